@@ -1,0 +1,33 @@
+"""The exception tree of pyclik.
+
+Every error pyclik raises on purpose derives from :class:`PyclikError`, so a caller can
+catch the library's complaints in one place and let genuine bugs propagate.
+"""
+
+from __future__ import annotations
+
+
+class PyclikError(Exception):
+    """Base class of every error raised by pyclik."""
+
+
+class InvalidInputError(PyclikError, ValueError):
+    """An argument has the wrong shape, type, value or is not finite.
+
+    The message names the argument, what was expected and what was given.
+    """
+
+
+class NotARotationError(InvalidInputError):
+    """A matrix given as a rotation is not close enough to SO(3) to be projected onto it."""
+
+
+class ConfigError(PyclikError):
+    """A configuration file (model, simulation) is missing, malformed or inconsistent.
+
+    The message names the file, the key and what was expected.
+    """
+
+
+class SingularityError(PyclikError):
+    """A computation needs a full-rank Jacobian and the configuration is singular."""

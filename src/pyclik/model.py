@@ -1,0 +1,343 @@
+"""Kinematic model: a serial chain of revolute joints, built from DH tables.
+
+A chain is stored in the form a URDF importer fills: for each joint a fixed placement
+(the homogeneous transform from the previous joint's frame, or the base, to this joint's
+frame at ``q = 0``) followed by a rotation by ``q_j`` about a unit axis of that frame, and
+finally a fixed tool transform. DH tables are converted into that form on construction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pyclik._validation import as_array, as_vector
+from pyclik.errors import InvalidInputError
+from pyclik.typing import FloatArray
+
+
+def rot_x(angle: float) -> FloatArray:
+    """Homogeneous rotation about x by ``angle`` [rad], shape (4, 4)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
+
+
+def rot_z(angle: float) -> FloatArray:
+    """Homogeneous rotation about z by ``angle`` [rad], shape (4, 4)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+
+
+def translation(x: float, y: float, z: float) -> FloatArray:
+    """Homogeneous translation by ``(x, y, z)`` [m], shape (4, 4)."""
+    transform = np.eye(4)
+    transform[:3, 3] = (x, y, z)
+    return transform
+
+
+@dataclass(frozen=True)
+class DHRow:
+    """One row of a Denavit–Hartenberg table for a revolute joint.
+
+    The joint angle in the table is ``θ_i = q_i + theta_offset``.
+
+    Attributes:
+        a: Link length [m] (``a_{i-1}`` in modified DH, ``a_i`` in standard DH).
+        alpha: Link twist [rad] (``α_{i-1}`` in modified DH, ``α_i`` in standard DH).
+        d: Link offset along the joint axis [m].
+        theta_offset: Constant added to the joint variable [rad].
+    """
+
+    a: float
+    alpha: float
+    d: float
+    theta_offset: float = 0.0
+
+
+_UNBOUNDED = float("inf")
+
+
+@dataclass(frozen=True, eq=False)
+class SerialChain:
+    """A serial chain of revolute joints with joint limits.
+
+    Build it with :meth:`from_modified_dh`, :meth:`from_standard_dh`, or directly from
+    placements and axes (as a URDF importer would). Arrays are read-only after construction.
+
+    Attributes:
+        name: Chain name, used in messages.
+        joint_names: One name per joint.
+        placements: Fixed transform before each joint, shape (n, 4, 4); the first one
+            already includes the base transform.
+        axes: Unit rotation axis of each joint in its own frame, shape (n, 3).
+        tool: Fixed transform from the last joint frame to the tool frame, shape (4, 4).
+        lower: Lower position limits [rad], shape (n,); ``-inf`` where unlimited.
+        upper: Upper position limits [rad], shape (n,); ``+inf`` where unlimited.
+        velocity_limits: Joint speed limits [rad/s], shape (n,); ``+inf`` where unlimited.
+    """
+
+    name: str
+    joint_names: tuple[str, ...]
+    placements: FloatArray
+    axes: FloatArray
+    tool: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    velocity_limits: FloatArray
+    dh_rows: tuple[DHRow, ...] | None = field(default=None, repr=False)
+
+    @classmethod
+    def from_placements(
+        cls,
+        name: str,
+        placements: Sequence[FloatArray] | FloatArray,
+        axes: Sequence[Sequence[float]] | FloatArray,
+        tool: FloatArray | None = None,
+        *,
+        joint_names: Sequence[str] | None = None,
+        lower: Sequence[float] | FloatArray | None = None,
+        upper: Sequence[float] | FloatArray | None = None,
+        velocity_limits: Sequence[float] | FloatArray | None = None,
+        dh_rows: Sequence[DHRow] | None = None,
+    ) -> SerialChain:
+        """Build a chain from per-joint placements and axes, checking every input.
+
+        Args:
+            name: Chain name.
+            placements: Fixed transform before each joint, shape (n, 4, 4).
+            axes: Rotation axis of each joint in its frame, shape (n, 3); normalised here.
+            tool: Transform from the last joint frame to the tool [m], default identity.
+            joint_names: Default ``joint1 … jointn``.
+            lower: Lower position limits [rad], default unlimited.
+            upper: Upper position limits [rad], default unlimited.
+            velocity_limits: Speed limits [rad/s], default unlimited.
+            dh_rows: The DH table the chain came from, kept for reference.
+
+        Raises:
+            InvalidInputError: On a wrong shape, a non-finite value, a zero axis, a
+                non-rigid transform, ``lower > upper`` or a non-positive speed limit.
+        """
+        stacked = as_array(f"{name}.placements", placements, (None, 4, 4))
+        n = stacked.shape[0]
+        if n == 0:
+            raise InvalidInputError(f"{name}.placements: expected at least one joint, got 0")
+        for index, placement in enumerate(stacked):
+            _check_rigid(f"{name}.placements[{index}]", placement)
+        axis_array = as_array(f"{name}.axes", axes, (n, 3))
+        norms = np.linalg.norm(axis_array, axis=1)
+        if np.any(norms < 1e-9):
+            raise InvalidInputError(
+                f"{name}.axes: expected non-zero axes, got a zero axis at joint "
+                f"{int(np.argmin(norms)) + 1}"
+            )
+        axis_array = axis_array / norms[:, None]
+        tool_array = np.eye(4) if tool is None else as_array(f"{name}.tool", tool, (4, 4))
+        _check_rigid(f"{name}.tool", tool_array)
+        names = tuple(joint_names) if joint_names is not None else _default_names(n)
+        if len(names) != n or len(set(names)) != n:
+            raise InvalidInputError(
+                f"{name}.joint_names: expected {n} distinct names, got {list(names)}"
+            )
+        lower_array = _limit_vector(f"{name}.lower", lower, n, -_UNBOUNDED)
+        upper_array = _limit_vector(f"{name}.upper", upper, n, _UNBOUNDED)
+        if np.any(lower_array > upper_array):
+            j = int(np.argmax(lower_array > upper_array))
+            raise InvalidInputError(
+                f"{name}: expected lower <= upper for joint {names[j]}, got "
+                f"lower = {lower_array[j]}, upper = {upper_array[j]}"
+            )
+        speed_array = _limit_vector(f"{name}.velocity_limits", velocity_limits, n, _UNBOUNDED)
+        if np.any(speed_array <= 0.0):
+            raise InvalidInputError(
+                f"{name}.velocity_limits: expected positive limits [rad/s], got "
+                f"{speed_array.tolist()}"
+            )
+        for array in (stacked, axis_array, tool_array, lower_array, upper_array, speed_array):
+            array.setflags(write=False)
+        return cls(
+            name=name,
+            joint_names=names,
+            placements=stacked,
+            axes=axis_array,
+            tool=tool_array,
+            lower=lower_array,
+            upper=upper_array,
+            velocity_limits=speed_array,
+            dh_rows=tuple(dh_rows) if dh_rows is not None else None,
+        )
+
+    @classmethod
+    def from_modified_dh(
+        cls,
+        name: str,
+        rows: Sequence[DHRow],
+        *,
+        base: FloatArray | None = None,
+        tool: FloatArray | None = None,
+        joint_names: Sequence[str] | None = None,
+        lower: Sequence[float] | FloatArray | None = None,
+        upper: Sequence[float] | FloatArray | None = None,
+        velocity_limits: Sequence[float] | FloatArray | None = None,
+    ) -> SerialChain:
+        """Build a chain from a modified-DH table (Craig's convention, the paper's Table I).
+
+        Link transform ``T(i−1, i) = RotX(α_{i−1}) TransX(a_{i−1}) RotZ(θ_i) TransZ(d_i)``.
+        ``RotZ`` and ``TransZ`` commute, so each link is the fixed placement
+        ``RotX(α) TransX(a) TransZ(d) RotZ(theta_offset)`` followed by a rotation about z.
+
+        Args:
+            name: Chain name.
+            rows: One :class:`DHRow` per joint, base to tool.
+            base: Transform from the world to frame 0, default identity.
+            tool: Transform from the last DH frame to the tool, default identity.
+            joint_names: Default ``joint1 … jointn``.
+            lower: Lower position limits [rad].
+            upper: Upper position limits [rad].
+            velocity_limits: Speed limits [rad/s].
+        """
+        placements = [
+            rot_x(row.alpha) @ translation(row.a, 0.0, row.d) @ rot_z(row.theta_offset)
+            for row in _check_rows(name, rows)
+        ]
+        placements[0] = _base(name, base) @ placements[0]
+        return cls.from_placements(
+            name,
+            placements,
+            np.tile([0.0, 0.0, 1.0], (len(placements), 1)),
+            tool,
+            joint_names=joint_names,
+            lower=lower,
+            upper=upper,
+            velocity_limits=velocity_limits,
+            dh_rows=rows,
+        )
+
+    @classmethod
+    def from_standard_dh(
+        cls,
+        name: str,
+        rows: Sequence[DHRow],
+        *,
+        base: FloatArray | None = None,
+        tool: FloatArray | None = None,
+        joint_names: Sequence[str] | None = None,
+        lower: Sequence[float] | FloatArray | None = None,
+        upper: Sequence[float] | FloatArray | None = None,
+        velocity_limits: Sequence[float] | FloatArray | None = None,
+    ) -> SerialChain:
+        """Build a chain from a standard-DH table.
+
+        Link transform ``A_i = RotZ(θ_i) TransZ(d_i) TransX(a_i) RotX(α_i)``: the joint
+        rotation comes first, so the fixed part of link i becomes the placement of joint
+        i + 1 and the last link's fixed part joins the tool transform.
+
+        Args:
+            name: Chain name.
+            rows: One :class:`DHRow` per joint, base to tool.
+            base: Transform from the world to frame 0, default identity.
+            tool: Transform from the last DH frame to the tool, default identity.
+            joint_names: Default ``joint1 … jointn``.
+            lower: Lower position limits [rad].
+            upper: Upper position limits [rad].
+            velocity_limits: Speed limits [rad/s].
+        """
+        links = [
+            rot_z(row.theta_offset) @ translation(0.0, 0.0, row.d) @ translation(row.a, 0.0, 0.0)
+            @ rot_x(row.alpha)
+            for row in _check_rows(name, rows)
+        ]
+        placements = [_base(name, base), *links[:-1]]
+        tool_array = links[-1] if tool is None else links[-1] @ as_array(f"{name}.tool", tool, (4, 4))
+        return cls.from_placements(
+            name,
+            placements,
+            np.tile([0.0, 0.0, 1.0], (len(placements), 1)),
+            tool_array,
+            joint_names=joint_names,
+            lower=lower,
+            upper=upper,
+            velocity_limits=velocity_limits,
+            dh_rows=rows,
+        )
+
+    @property
+    def dof(self) -> int:
+        """Number of joints."""
+        return len(self.joint_names)
+
+    def with_limits(
+        self,
+        *,
+        lower: Sequence[float] | FloatArray | None = None,
+        upper: Sequence[float] | FloatArray | None = None,
+        velocity_limits: Sequence[float] | FloatArray | None = None,
+    ) -> SerialChain:
+        """Return a copy with some limits replaced; omitted ones are kept."""
+        return SerialChain.from_placements(
+            self.name,
+            self.placements,
+            self.axes,
+            self.tool,
+            joint_names=self.joint_names,
+            lower=self.lower if lower is None else lower,
+            upper=self.upper if upper is None else upper,
+            velocity_limits=self.velocity_limits if velocity_limits is None else velocity_limits,
+            dh_rows=self.dh_rows,
+        )
+
+    def check_configuration(self, q: object, name: str = "q") -> FloatArray:
+        """Return ``q`` as a finite float vector of length :attr:`dof`, or raise.
+
+        Raises:
+            InvalidInputError: Wrong length or non-finite entries; the message names the chain.
+        """
+        return as_vector(f"{name} (joint positions of {self.name}) [rad]", q, self.dof)
+
+
+def _default_names(n: int) -> tuple[str, ...]:
+    return tuple(f"joint{i + 1}" for i in range(n))
+
+
+def _check_rows(name: str, rows: Sequence[DHRow]) -> Sequence[DHRow]:
+    if len(rows) == 0:
+        raise InvalidInputError(f"{name}: expected at least one DH row, got none")
+    for index, row in enumerate(rows):
+        if not isinstance(row, DHRow):
+            raise InvalidInputError(
+                f"{name}: expected DHRow entries, got {type(row).__name__} at row {index + 1}"
+            )
+        as_vector(f"{name} DH row {index + 1}", [row.a, row.alpha, row.d, row.theta_offset], 4)
+    return rows
+
+
+def _base(name: str, base: FloatArray | None) -> FloatArray:
+    return np.eye(4) if base is None else as_array(f"{name}.base", base, (4, 4))
+
+
+def _limit_vector(
+    name: str, value: Sequence[float] | FloatArray | None, n: int, default: float
+) -> FloatArray:
+    if value is None:
+        return np.full(n, default)
+    try:
+        array = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name}: expected {n} numbers, got {value!r}") from exc
+    if array.shape != (n,) or np.any(np.isnan(array)):
+        raise InvalidInputError(f"{name}: expected {n} numbers (±inf allowed), got {value!r}")
+    return array
+
+
+def _check_rigid(name: str, transform: FloatArray) -> None:
+    rotation = transform[:3, :3]
+    if (
+        np.max(np.abs(rotation.T @ rotation - np.eye(3))) > 1e-9
+        or np.linalg.det(rotation) <= 0.0
+        or np.max(np.abs(transform[3] - (0.0, 0.0, 0.0, 1.0))) > 0.0
+    ):
+        raise InvalidInputError(
+            f"{name}: expected a rigid homogeneous transform (orthonormal rotation, "
+            f"last row [0, 0, 0, 1]), got {transform.tolist()}"
+        )
