@@ -31,3 +31,7 @@ class ConfigError(PyclikError):
 
 class SingularityError(PyclikError):
     """A computation needs a full-rank Jacobian and the configuration is singular."""
+
+
+class NumericalError(PyclikError):
+    """A computation produced a non-finite value (for instance a diverging simulation)."""

@@ -1,0 +1,77 @@
+"""The paper's numbers (Table II, Sections V and VII), with READING.md's corrections.
+
+Every constant here cites where it comes from; the departures from the printed text are:
+the ellipse centre ``h = −0.405`` (printed +0.405), the rotation path of Section III
+(Table II prints the reversed log), and R_f projected onto SO(3) (printed to 3 decimals).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pyclik._validation import as_choice
+from pyclik.trajectories import (
+    EllipsePath,
+    GeodesicRotation,
+    LinearTimeScaling,
+    PoseTrajectory,
+    QuinticTimeScaling,
+    TimeScaling,
+)
+
+R_INITIAL = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+"""R_i of Table II: the right-arm tool rotation at q = 0 (a +90° rotation about y)."""
+
+R_FINAL_PRINTED = np.array([[0.0, -0.174, 0.985], [0.0, 0.985, 0.174], [-1.0, 0.0, 0.0]])
+"""R_f as printed in Table II (≈ Rz(10°)·R_i, not exactly orthonormal)."""
+
+P_INITIAL = np.array([0.386, -0.325, -0.244])
+"""P_i = P_f of Table II [m]."""
+
+ELLIPSE_CENTER = np.array([0.386, -0.405, -0.244])
+"""Ellipse centre (x, h, k) [m]: Table II's plane x = 0.386, with h = −0.405 (READING.md)."""
+
+ELLIPSE_SEMI_AXES = (0.08, 0.05)
+"""(a, b) of Table II [m], along y and z."""
+
+GAINS_KP1 = np.array([256.0, 256.0, 256.0, 2.56, 7.11, 64.0]) * 1e-4
+"""K_p1 of Table II [1/s], position gains first."""
+
+GAINS_KP2 = GAINS_KP1 * 100.0
+"""K_p2 of Table II [1/s] = K_p1 · 100."""
+
+DAMPING_SQ = 1e-3
+"""λ² of Sections V-A and V-B."""
+
+THETA1_LIMITS = (0.0, 0.05)
+"""Test range of θ1 [rad] for joint-limit avoidance (Section VII)."""
+
+DURATION = 10.0
+"""Trajectory duration T [s]; not printed, READING.md's default (s = t/T)."""
+
+RATE_HZ = 100.0
+"""Control rate [Hz] of the hardware (Section VI), used for the simulations too."""
+
+TIMINGS = ("linear", "quintic")
+
+
+def time_scaling(kind: str, duration: float) -> TimeScaling:
+    """Return the ``"linear"`` (the paper's s = t/T) or ``"quintic"`` time scaling."""
+    if as_choice("timing", kind, TIMINGS) == "linear":
+        return LinearTimeScaling(duration)
+    return QuinticTimeScaling(duration)
+
+
+def ellipse_trajectory(duration: float = DURATION, timing: str = "linear") -> PoseTrajectory:
+    """The paper's ellipse with its rotation from R_i to R_f (Table II, Section III).
+
+    Args:
+        duration: T [s].
+        timing: ``"linear"`` (the paper's) or ``"quintic"`` (starts and stops at rest).
+    """
+    a, b = ELLIPSE_SEMI_AXES
+    return PoseTrajectory(
+        path=EllipsePath(ELLIPSE_CENTER, a, b),
+        orientation=GeodesicRotation(R_INITIAL, R_FINAL_PRINTED),
+        timing=time_scaling(timing, duration),
+    )

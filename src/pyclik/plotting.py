@@ -1,0 +1,167 @@
+"""Figures of simulation runs: one run, and the paper's Fig. 4, 5 and 6 panel by panel."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only: no display on CI or on a robot's computer
+
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from pyclik.simulation import SimulationResult  # noqa: E402
+
+_STYLES = ("-", "--", "-.", ":")
+
+
+def _grid(title: str) -> tuple[Figure, list[Axes]]:
+    figure, axes = plt.subplots(2, 3, figsize=(15, 8.5), layout="constrained")
+    figure.suptitle(title)
+    flat = list(axes.ravel())
+    for letter, axis in zip("abcdef", flat, strict=True):
+        axis.set_title(f"({letter})", loc="left", fontweight="bold")
+        axis.grid(visible=True, alpha=0.3)
+    return figure, flat
+
+
+def _path_panel(axis: Axes, runs: Sequence[SimulationResult]) -> None:
+    desired = runs[0].desired_positions
+    axis.plot(desired[:, 1], desired[:, 2], "k-", linewidth=3, alpha=0.25, label="desired")
+    for run, style in zip(runs, _STYLES, strict=False):
+        actual = run.actual_positions
+        axis.plot(actual[:, 1], actual[:, 2], style, label=run.label)
+    axis.set_xlabel("y [m]")
+    axis.set_ylabel("z [m]")
+    axis.set_aspect("equal", adjustable="datalim")
+    axis.set_title("Y–Z path: desired vs actual", fontsize="medium")
+    axis.legend(fontsize="small")
+
+
+def _position_error_panel(axis: Axes, runs: Sequence[SimulationResult]) -> None:
+    for run, style in zip(runs, _STYLES, strict=False):
+        axis.plot(run.time, run.position_error * 1e3, style, label=run.label)
+    axis.set_xlabel("t [s]")
+    axis.set_ylabel("normalised position error [mm]")
+    axis.set_title("Position error", fontsize="medium")
+    axis.legend(fontsize="small")
+
+
+def _orientation_error_panel(axis: Axes, runs: Sequence[SimulationResult]) -> None:
+    for run, style in zip(runs, _STYLES, strict=False):
+        (line,) = axis.plot(run.time, run.euler_error, style, label=f"{run.label}: Euler (paper)")
+        axis.plot(
+            run.time,
+            run.angle_error,
+            style,
+            color=line.get_color(),
+            linewidth=2.5,
+            alpha=0.5,
+            label=f"{run.label}: geodesic",
+        )
+    axis.set_yscale("symlog", linthresh=1e-4)
+    axis.set_xlabel("t [s]")
+    axis.set_ylabel("error [rad]")
+    axis.set_title("Orientation error (thin: Euler, thick: geodesic)", fontsize="medium")
+    axis.legend(fontsize="x-small")
+
+
+def _manipulability_panel(axis: Axes, runs: Sequence[SimulationResult]) -> None:
+    for run, style in zip(runs, _STYLES, strict=False):
+        axis.plot(run.time, run.manipulability, style, label=run.label)
+    axis.set_xlabel("t [s]")
+    axis.set_ylabel("w = sqrt(det(J Jᵀ))")
+    axis.set_title("Manipulability", fontsize="medium")
+    axis.legend(fontsize="small")
+
+
+def _joints_panel(axis: Axes, run: SimulationResult) -> None:
+    for j, name in enumerate(run.joint_names):
+        axis.plot(run.time, run.joint_positions[:, j], label=name)
+    axis.set_xlabel("t [s]")
+    axis.set_ylabel("θ [rad]")
+    axis.set_title(f"Joint angles: {run.label}", fontsize="medium")
+    axis.legend(fontsize="x-small", ncol=2)
+
+
+def _joint_limit_panel(axis: Axes, runs: Sequence[SimulationResult], joint: int) -> None:
+    lower, upper = runs[0].lower[joint], runs[0].upper[joint]
+    axis.axhspan(lower, upper, color="tab:green", alpha=0.12, label="allowed range")
+    for bound in (lower, upper):
+        axis.axhline(bound, color="tab:green", linewidth=1)
+    for run, style in zip(runs, _STYLES, strict=False):
+        axis.plot(run.time, run.joint_positions[:, joint], style, label=run.label)
+    axis.set_xlabel("t [s]")
+    axis.set_ylabel(f"{runs[0].joint_names[joint]} [rad]")
+    axis.set_title(f"{runs[0].joint_names[joint]} without and with limit avoidance", fontsize="medium")
+    axis.legend(fontsize="small")
+
+
+def _joint_speed_panel(axis: Axes, run: SimulationResult) -> None:
+    for j, name in enumerate(run.joint_names):
+        axis.plot(run.time, run.joint_velocities[:, j], label=name)
+    axis.set_xlabel("t [s]")
+    axis.set_ylabel("θ̇ [rad/s]")
+    axis.set_title("Joint velocities", fontsize="medium")
+    axis.legend(fontsize="x-small", ncol=2)
+
+
+def _save(figure: Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
+def plot_run(run: SimulationResult, path: Path, title: str | None = None) -> Path:
+    """Six panels for one run: path, position and orientation errors, w, joints, speeds.
+
+    Returns:
+        ``path``, written as PNG.
+    """
+    figure, axes = _grid(title or run.label)
+    _path_panel(axes[0], [run])
+    _position_error_panel(axes[1], [run])
+    _orientation_error_panel(axes[2], [run])
+    _manipulability_panel(axes[3], [run])
+    _joints_panel(axes[4], run)
+    _joint_speed_panel(axes[5], run)
+    return _save(figure, path)
+
+
+def plot_solver_comparison(
+    first: SimulationResult, second: SimulationResult, path: Path, title: str
+) -> Path:
+    """Fig. 4 layout: (a) path, (b) position error, (c) orientation error, (d) manipulability,
+    (e) and (f) joint angles of each run.
+    """
+    runs = [first, second]
+    figure, axes = _grid(title)
+    _path_panel(axes[0], runs)
+    _position_error_panel(axes[1], runs)
+    _orientation_error_panel(axes[2], runs)
+    _manipulability_panel(axes[3], runs)
+    _joints_panel(axes[4], first)
+    _joints_panel(axes[5], second)
+    return _save(figure, path)
+
+
+def plot_limit_comparison(
+    without: SimulationResult, with_avoidance: SimulationResult, path: Path, title: str
+) -> Path:
+    """Fig. 5 and 6 layout: (a) path, (b) position error, (c) orientation error, (d) joint
+    angles without and (e) with joint-limit avoidance, (f) the first limited joint in both.
+    """
+    runs = [without, with_avoidance]
+    limited = [j for j in range(len(without.joint_names)) if without.upper[j] < float("inf")]
+    figure, axes = _grid(title)
+    _path_panel(axes[0], runs)
+    _position_error_panel(axes[1], runs)
+    _orientation_error_panel(axes[2], runs)
+    _joints_panel(axes[3], without)
+    _joints_panel(axes[4], with_avoidance)
+    _joint_limit_panel(axes[5], runs, limited[0] if limited else 0)
+    return _save(figure, path)

@@ -1,0 +1,78 @@
+"""Generalised inverses of the Jacobian and the null-space projector (Section IV-A).
+
+All three come from one thin SVD ``J = U S Vᵀ`` so that a control step factorises the
+Jacobian once:
+
+- pseudoinverse ``J⁺ = Jᵀ(J Jᵀ)⁻¹ = V S⁻¹ Uᵀ`` (eq. 2),
+- damped least squares ``J* = (JᵀJ + λ²I)⁻¹Jᵀ = V diag(σ/(σ² + λ²)) Uᵀ`` (eq. 3),
+- null-space projector ``N = I − J⁺J = I − V_r V_rᵀ`` (eq. 4–5), over the ``r`` singular
+  directions that are numerically non-zero.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+import numpy as np
+
+from pyclik.typing import FloatArray
+
+RANK_TOLERANCE = 1e-12
+"""Singular values below this fraction of the largest count as zero in ``J⁺`` and ``N``."""
+
+
+class SolverKind(StrEnum):
+    """Which generalised inverse solves the primary task."""
+
+    PSEUDOINVERSE = "pinv"
+    """Moore–Penrose pseudoinverse, eq. (2) and (6)."""
+    DAMPED_LEAST_SQUARES = "dls"
+    """Damped least squares (singularity-robust inverse), eq. (3) and (7)."""
+
+
+Svd = tuple[FloatArray, FloatArray, FloatArray]
+"""``(U, σ, Vᵀ)`` of a thin SVD: (m, r), (r,), (r, n)."""
+
+
+def thin_svd(jacobian: FloatArray) -> Svd:
+    """Thin SVD of the Jacobian, singular values descending."""
+    u, sigma, vt = np.linalg.svd(jacobian, full_matrices=False)
+    return u, sigma, vt
+
+
+def _rank(sigma: FloatArray) -> int:
+    return int(np.count_nonzero(sigma > RANK_TOLERANCE * sigma[0])) if sigma[0] > 0.0 else 0
+
+
+def pseudoinverse(svd: Svd) -> FloatArray:
+    """Moore–Penrose pseudoinverse ``J⁺`` (eq. 2), (n, m)."""
+    u, sigma, vt = svd
+    r = _rank(sigma)
+    result: FloatArray = (vt[:r].T / sigma[:r]) @ u[:, :r].T
+    return result
+
+
+def damped_least_squares(svd: Svd, damping_sq: float) -> FloatArray:
+    """Damped least-squares inverse ``J* = (JᵀJ + λ²I)⁻¹Jᵀ`` (eq. 3), (n, m).
+
+    Args:
+        svd: Thin SVD of J.
+        damping_sq: λ² [dimensionless for this paper's mixed units]; 0 gives J⁺ away
+            from singularities.
+    """
+    u, sigma, vt = svd
+    result: FloatArray = (vt.T * (sigma / (sigma * sigma + damping_sq))) @ u.T
+    return result
+
+
+def null_space_projector(svd: Svd) -> FloatArray:
+    """Orthogonal projector onto the null space of J, ``N = I − J⁺J`` (eq. 4–5), (n, n).
+
+    The paper uses this projector with both inverses, DLS included.
+    """
+    _, sigma, vt = svd
+    r = _rank(sigma)
+    n = vt.shape[1]
+    row_space = vt[:r]
+    result: FloatArray = np.eye(n) - row_space.T @ row_space
+    return result
