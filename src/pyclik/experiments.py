@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -208,9 +208,11 @@ def paper_betas(settings: ExperimentSettings) -> dict[str, float]:
 
 
 def paper_runs(settings: ExperimentSettings, betas: dict[str, float]) -> list[RunSpec]:
-    """Set 1 (pinv vs DLS with manipulability, K_p1), the same pinv run with the paper's
-    Euler-angle feedback, and Set 2 (DLS without and with joint-limit avoidance on
-    θ1 ∈ [0, 0.05] rad, for K_p1 and K_p2).
+    """The runs of a reproduction, Set 1 then Set 2.
+
+    Set 1: pinv vs DLS with manipulability, K_p1, plus the pinv run with the paper's
+    Euler-angle feedback. Set 2: DLS without and with joint-limit avoidance on
+    θ1 ∈ [0, 0.05] rad, for K_p1 and K_p2.
     """
     free_arm = right_arm(settings.dimensions, theta1_limited=False)
     limited_arm = right_arm(settings.dimensions, theta1_limited=True)
@@ -317,7 +319,12 @@ def check_claims(runs: dict[str, SimulationResult]) -> list[Claim]:
             f"{_fmt(high.position_error_rms, 'm')}"
         )
     claims.append(
-        Claim("2", "Set 2: DLS with K_p2 tracks better than with K_p1.", bool(better), "; ".join(parts))
+        Claim(
+            "2",
+            "Set 2: DLS with K_p2 tracks better than with K_p1.",
+            bool(better),
+            "; ".join(parts),
+        )
     )
     inside = True
     parts = []
@@ -366,8 +373,8 @@ def claim3_sweep(
         try:
             run = spec.run(trajectory, settings.rate_hz)
         except NumericalError:
-            rows.append(SweepRow(l3, gain_name, factor, factor * beta, *([float("nan")] * 2), -1,
-                                 float("nan"), float("nan")))
+            nan = float("nan")
+            rows.append(SweepRow(l3, gain_name, factor, factor * beta, nan, nan, -1, nan, nan))
             continue
         metrics = run.metrics()
         theta = run.joint_positions[:, 0]

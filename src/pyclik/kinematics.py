@@ -202,5 +202,4 @@ def manipulability_gradient(chain: SerialChain, q: object) -> FloatArray:
 
 def singular_values(chain: SerialChain, q: object) -> FloatArray:
     """Singular values of the Jacobian at ``q``, descending, (min(6, n),)."""
-    values: FloatArray = np.linalg.svd(jacobian(chain, q), compute_uv=False)
-    return values
+    return np.linalg.svd(jacobian(chain, q), compute_uv=False).astype(np.float64)

@@ -244,12 +244,16 @@ class SerialChain:
             velocity_limits: Speed limits [rad/s].
         """
         links = [
-            rot_z(row.theta_offset) @ translation(0.0, 0.0, row.d) @ translation(row.a, 0.0, 0.0)
+            rot_z(row.theta_offset)
+            @ translation(0.0, 0.0, row.d)
+            @ translation(row.a, 0.0, 0.0)
             @ rot_x(row.alpha)
             for row in _check_rows(name, rows)
         ]
         placements = [_base(name, base), *links[:-1]]
-        tool_array = links[-1] if tool is None else links[-1] @ as_array(f"{name}.tool", tool, (4, 4))
+        tool_array = (
+            links[-1] if tool is None else links[-1] @ as_array(f"{name}.tool", tool, (4, 4))
+        )
         return cls.from_placements(
             name,
             placements,

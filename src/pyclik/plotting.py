@@ -9,11 +9,11 @@ import matplotlib
 
 matplotlib.use("Agg")  # files only: no display on CI or on a robot's computer
 
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
-from pyclik.simulation import SimulationResult  # noqa: E402
+from pyclik.simulation import SimulationResult
 
 _STYLES = ("-", "--", "-.", ":")
 
@@ -96,7 +96,9 @@ def _joint_limit_panel(axis: Axes, runs: Sequence[SimulationResult], joint: int)
         axis.plot(run.time, run.joint_positions[:, joint], style, label=run.label)
     axis.set_xlabel("t [s]")
     axis.set_ylabel(f"{runs[0].joint_names[joint]} [rad]")
-    axis.set_title(f"{runs[0].joint_names[joint]} without and with limit avoidance", fontsize="medium")
+    axis.set_title(
+        f"{runs[0].joint_names[joint]} without and with limit avoidance", fontsize="medium"
+    )
     axis.legend(fontsize="small")
 
 
@@ -135,8 +137,13 @@ def plot_run(run: SimulationResult, path: Path, title: str | None = None) -> Pat
 def plot_solver_comparison(
     first: SimulationResult, second: SimulationResult, path: Path, title: str
 ) -> Path:
-    """Fig. 4 layout: (a) path, (b) position error, (c) orientation error, (d) manipulability,
+    """Draw the paper's Fig. 4 for two runs (pinv and DLS).
+
+    Panels: (a) path, (b) position error, (c) orientation error, (d) manipulability,
     (e) and (f) joint angles of each run.
+
+    Returns:
+        ``path``, written as PNG.
     """
     runs = [first, second]
     figure, axes = _grid(title)
@@ -152,8 +159,13 @@ def plot_solver_comparison(
 def plot_limit_comparison(
     without: SimulationResult, with_avoidance: SimulationResult, path: Path, title: str
 ) -> Path:
-    """Fig. 5 and 6 layout: (a) path, (b) position error, (c) orientation error, (d) joint
-    angles without and (e) with joint-limit avoidance, (f) the first limited joint in both.
+    """Draw the paper's Fig. 5 or 6 for a run without and one with joint-limit avoidance.
+
+    Panels: (a) path, (b) position error, (c) orientation error, (d) joint angles without
+    and (e) with avoidance, (f) the first limited joint in both, with its allowed range.
+
+    Returns:
+        ``path``, written as PNG.
     """
     runs = [without, with_avoidance]
     limited = [j for j in range(len(without.joint_names)) if without.upper[j] < float("inf")]

@@ -155,7 +155,7 @@ def euler_zyx(rotations: FloatArray) -> FloatArray:
         angles[locked, 0] = np.arctan2(-locked_batch[:, 0, 1], locked_batch[:, 1, 1])
         angles[locked, 1] = np.arctan2(-locked_batch[:, 2, 0], cos_beta[locked])
         angles[locked, 2] = 0.0
-    result: FloatArray = angles.reshape(matrices.shape[:-2] + (3,))
+    result: FloatArray = angles.reshape((*matrices.shape[:-2], 3))
     return result
 
 
@@ -163,4 +163,3 @@ def wrap_angle(angles: FloatArray) -> FloatArray:
     """Wrap angles [rad] into ``(−π, π]``."""
     wrapped: FloatArray = np.pi - np.mod(np.pi - np.asarray(angles, dtype=np.float64), 2 * np.pi)
     return wrapped
-

@@ -224,12 +224,12 @@ def simulate(
     q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
     dt = 1.0 / as_positive("rate_hz [Hz]", rate_hz)
     total = trajectory.duration if duration is None else as_positive("duration [s]", duration)
-    steps = int(math.floor(total / dt + 1e-9)) + 1
+    steps = math.floor(total / dt + 1e-9) + 1
     plant = plant or IdealPlant()
 
     n = chain.dof
     m = len(controller.objectives)
-    time = np.arange(steps) * dt
+    time = np.arange(steps, dtype=np.float64) * dt
     series = {
         "joint_positions": np.empty((steps, n)),
         "joint_references": np.empty((steps, n)),

@@ -1,0 +1,84 @@
+"""pyclik: constraint-aware closed-loop inverse kinematics for redundant robot arms.
+
+The layers, each a module: model (``SerialChain``) → kinematics → trajectories →
+solvers and objectives → controller (``ClikController``) → plants and simulation →
+experiments, configuration files and the command line.
+"""
+
+from pyclik.controller import ClikController, OrientationFeedback, StepResult
+from pyclik.errors import (
+    ConfigError,
+    InvalidInputError,
+    NotARotationError,
+    NumericalError,
+    PyclikError,
+    SingularityError,
+)
+from pyclik.humanoid import HumanoidDimensions, humanoid_arm, humanoid_upper_body
+from pyclik.kinematics import (
+    Pose,
+    forward_kinematics,
+    jacobian,
+    joint_frames,
+    manipulability,
+    manipulability_gradient,
+    singular_values,
+)
+from pyclik.model import DHRow, SerialChain
+from pyclik.objectives import JointLimitAvoidance, Manipulability
+from pyclik.plants import FirstOrderServoPlant, IdealPlant
+from pyclik.plotting import plot_run
+from pyclik.simulation import Metrics, SimulationResult, simulate
+from pyclik.solvers import SolverKind
+from pyclik.trajectories import (
+    EllipsePath,
+    GeodesicRotation,
+    LinearTimeScaling,
+    LinePath,
+    PoseTrajectory,
+    QuinticTimeScaling,
+    TrajectorySample,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ClikController",
+    "ConfigError",
+    "DHRow",
+    "EllipsePath",
+    "FirstOrderServoPlant",
+    "GeodesicRotation",
+    "HumanoidDimensions",
+    "IdealPlant",
+    "InvalidInputError",
+    "JointLimitAvoidance",
+    "LinePath",
+    "LinearTimeScaling",
+    "Manipulability",
+    "Metrics",
+    "NotARotationError",
+    "NumericalError",
+    "OrientationFeedback",
+    "Pose",
+    "PoseTrajectory",
+    "PyclikError",
+    "QuinticTimeScaling",
+    "SerialChain",
+    "SimulationResult",
+    "SingularityError",
+    "SolverKind",
+    "StepResult",
+    "TrajectorySample",
+    "__version__",
+    "forward_kinematics",
+    "humanoid_arm",
+    "humanoid_upper_body",
+    "jacobian",
+    "joint_frames",
+    "manipulability",
+    "manipulability_gradient",
+    "plot_run",
+    "simulate",
+    "singular_values",
+]

@@ -1,0 +1,234 @@
+"""The ``pyclik`` command line: ``reproduce`` the paper, ``simulate`` one configuration."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from pyclik.config import build_simulation, read_yaml
+from pyclik.errors import PyclikError
+from pyclik.experiments import ExperimentSettings, reproduce
+from pyclik.humanoid import HumanoidDimensions
+from pyclik.plotting import plot_run
+from pyclik.simulation import simulate
+
+
+def _progress(line: str) -> None:
+    print(f"  {line}", file=sys.stderr, flush=True)
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    defaults = ExperimentSettings()
+    dims = defaults.dimensions
+    if args.l3 is not None:
+        total = dims.l3 + dims.l4
+        dims = HumanoidDimensions(dims.l1, dims.l2, args.l3, total - args.l3)
+    settings = replace(
+        defaults,
+        dimensions=dims,
+        duration=args.duration if args.duration is not None else defaults.duration,
+        timing=args.timing,
+    )
+    out = Path(args.out)
+    print(f"Reproducing the paper's simulation sets into {out}/ …", file=sys.stderr)
+    result = reproduce(out, settings, _progress, sweep=not args.no_sweep)
+    print(f"\nClaims (details in {out / 'report.md'}):")
+    for claim in result.claims:
+        verdict = "holds" if claim.holds else "DOES NOT HOLD"
+        print(f"  {claim.key:>2}  {verdict:<13} {claim.statement}")
+    figures = ("fig4_set1.png", "fig5_set2_kp1.png", "fig6_set2_kp2.png")
+    print(f"\nFigures: {', '.join(str(out / name) for name in figures)}")
+    print(f"Metrics: {out / 'metrics.json'}   wall time {result.wall_time:.1f} s")
+    return 0
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """Flags given on the command line, as config sections (flags beat the file)."""
+    sections: dict[str, dict[str, Any]] = {
+        "model": {},
+        "trajectory": {},
+        "controller": {},
+        "simulation": {},
+    }
+    flags = {
+        ("model", "arm"): args.arm,
+        ("trajectory", "duration"): args.duration,
+        ("trajectory", "timing"): args.timing,
+        ("controller", "solver"): args.solver,
+        ("controller", "damping_sq"): args.damping_sq,
+        ("controller", "orientation_feedback"): args.orientation_feedback,
+        ("simulation", "rate_hz"): args.rate,
+        ("simulation", "plant"): args.plant,
+        ("simulation", "bandwidth"): args.bandwidth,
+    }
+    for (section, key), value in flags.items():
+        if value is not None:
+            sections[section][key] = value
+    if args.gains is not None:
+        sections["controller"]["gains"] = (
+            args.gains[0]
+            if len(args.gains) == 1 and args.gains[0] in ("kp1", "kp2")
+            else [float(g) for g in args.gains]
+            if len(args.gains) > 1
+            else float(args.gains[0])
+        )
+    if args.objective is not None:
+        sections["controller"]["objectives"] = (
+            [] if args.objective == "none" else [{"type": args.objective, "beta": args.beta}]
+        )
+    if args.limit:
+        limits = {}
+        for item in args.limit:
+            name, _, bounds = item.partition("=")
+            low, _, high = bounds.partition(":")
+            try:
+                limits[name] = [float(low), float(high)]
+            except ValueError:
+                raise PyclikError(
+                    f"--limit: expected JOINT=LOWER:UPPER in rad (e.g. joint1=0:0.05), got {item!r}"
+                ) from None
+        sections["model"]["limits"] = limits
+    return sections
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    data: Any = read_yaml(Path(args.config)) if args.config else {}
+    source = args.config or "<command line>"
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise PyclikError(
+            f"{source}: expected a mapping at the top level, got {type(data).__name__}"
+        )
+    for section, values in _overrides(args).items():
+        if values:
+            merged = data.get(section) or {}
+            if not isinstance(merged, dict):
+                raise PyclikError(f"{source}: {section}: expected a mapping, got {merged!r}")
+            data[section] = {**merged, **values}
+    setup = build_simulation(data, source)
+    started = time.perf_counter()
+    result = simulate(
+        setup.controller,
+        setup.trajectory,
+        setup.q0,
+        plant=setup.plant,
+        rate_hz=setup.rate_hz,
+        label=setup.label,
+    )
+    elapsed = time.perf_counter() - started
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = result.metrics()
+    plot_run(result, out / "run.png", title=f"{setup.label}: {setup.controller.chain.name}")
+    result.write_csv(out / "timeseries.csv")
+    (out / "metrics.json").write_text(json.dumps(metrics.to_dict(), indent=2) + "\n")
+    print(f"Simulated {result.time[-1]:g} s at {setup.rate_hz:g} Hz in {elapsed:.2f} s")
+    m = metrics
+    print(
+        f"  position error   max {m.position_error_max:.3e} m    RMS {m.position_error_rms:.3e} m"
+    )
+    print(f"  geodesic error   max {m.angle_error_max:.3e} rad  RMS {m.angle_error_rms:.3e} rad")
+    print(f"  manipulability   min {m.manipulability_min:.4g}")
+    print(
+        f"  limit violations {m.limit_violation_samples} samples, "
+        f"worst {m.worst_limit_excess:.3g} rad"
+    )
+    print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``pyclik`` command."""
+    parser = argparse.ArgumentParser(
+        prog="pyclik",
+        description="Constraint-aware closed-loop inverse kinematics for redundant arms.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    rep = commands.add_parser(
+        "reproduce",
+        help="run the paper's two simulation sets; write figures, metrics.json, report.md",
+        description="Run Set 1 (pinv vs DLS with manipulability) and Set 2 (DLS with and "
+        "without joint-limit avoidance, K_p1 and K_p2) on the paper's ellipse, check the "
+        "paper's claims and write Fig. 4-6, metrics.json and report.md.",
+    )
+    rep.add_argument("--out", default="results", help="output folder (default: results)")
+    rep.add_argument("--l3", type=float, help="forearm length l3 [m] (l3 + l4 stays 0.386)")
+    rep.add_argument("--duration", type=float, help="trajectory duration T [s] (default 10)")
+    rep.add_argument(
+        "--timing",
+        choices=("linear", "quintic"),
+        default="linear",
+        help="time scaling: the paper's s = t/T (default) or quintic",
+    )
+    rep.add_argument(
+        "--no-sweep", action="store_true", help="skip the β × l3/l4 sensitivity sweep of claim 3"
+    )
+    rep.set_defaults(handler=_reproduce)
+
+    sim = commands.add_parser(
+        "simulate",
+        help="simulate one configuration (YAML file and/or flags)",
+        description="Simulate one CLIK run and write run.png, timeseries.csv and metrics.json. "
+        "Defaults: right arm, the paper's ellipse, DLS, λ² = 1e-3, K_p2, no secondary "
+        "objective, ideal plant, 100 Hz. Flags override the --config file.",
+    )
+    sim.add_argument("--config", help="YAML simulation file (see pyclik.config.build_simulation)")
+    sim.add_argument("--out", default="results/simulate", help="output folder")
+    sim.add_argument("--arm", choices=("right", "left"), help="which humanoid arm")
+    sim.add_argument("--solver", choices=("pinv", "dls"), help="generalised inverse (default dls)")
+    sim.add_argument(
+        "--gains",
+        nargs="+",
+        metavar="K",
+        help="K_p [1/s]: kp1, kp2, one number, or six (position first)",
+    )
+    sim.add_argument("--damping-sq", type=float, help="λ² of DLS")
+    sim.add_argument(
+        "--objective",
+        choices=("none", "manipulability", "joint_limits"),
+        help="secondary objective in the null space",
+    )
+    sim.add_argument("--beta", type=float, default=None, help="gain β of the objective")
+    sim.add_argument(
+        "--limit",
+        action="append",
+        metavar="JOINT=LO:HI",
+        help="position limit [rad], e.g. joint1=0:0.05 (repeatable)",
+    )
+    sim.add_argument("--duration", type=float, help="trajectory duration T [s]")
+    sim.add_argument("--timing", choices=("linear", "quintic"), help="time scaling")
+    sim.add_argument("--rate", type=float, help="control rate [Hz]")
+    sim.add_argument("--plant", choices=("ideal", "servo"), help="joint-level plant")
+    sim.add_argument("--bandwidth", type=float, help="servo plant bandwidth [rad/s]")
+    sim.add_argument(
+        "--orientation-feedback",
+        choices=("log", "euler"),
+        help="orientation error fed back: log map (default) or Euler angles",
+    )
+    sim.set_defaults(handler=_simulate)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``pyclik`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    if getattr(args, "objective", None) not in (None, "none") and args.beta is None:
+        build_parser().error("--objective needs --beta")
+    try:
+        status: int = args.handler(args)
+    except PyclikError as exc:
+        print(f"pyclik: error: {exc}", file=sys.stderr)
+        return 2
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

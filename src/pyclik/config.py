@@ -1,0 +1,460 @@
+"""YAML files: robot models (DH tables) and simulation settings.
+
+Every problem with a file raises :class:`~pyclik.errors.ConfigError` whose message names
+the file, the key (as a dotted path) and what was expected; YAML syntax errors name the
+line and column. Unknown keys are errors too, so a typo never silently falls back to a
+default. Angles may be written as expressions of ``pi`` (``pi/2``, ``-pi/2``, ``0.5*pi``).
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+import yaml
+
+from pyclik.controller import ClikController
+from pyclik.errors import ConfigError, InvalidInputError
+from pyclik.humanoid import SIDES, HumanoidDimensions, Side, humanoid_arm
+from pyclik.model import DHRow, SerialChain
+from pyclik.objectives import JointLimitAvoidance, Manipulability, Objective
+from pyclik.paper import (
+    ELLIPSE_CENTER,
+    ELLIPSE_SEMI_AXES,
+    GAINS_KP1,
+    GAINS_KP2,
+    P_INITIAL,
+    R_FINAL_PRINTED,
+    R_INITIAL,
+    time_scaling,
+)
+from pyclik.plants import FirstOrderServoPlant, IdealPlant, Plant
+from pyclik.trajectories import EllipsePath, GeodesicRotation, LinePath, PoseTrajectory
+from pyclik.trajectories import Path as TaskPath
+from pyclik.typing import FloatArray
+
+T = TypeVar("T")
+
+_OPERATORS: dict[type, Callable[..., float]] = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+    ast.USub: operator.neg,
+    ast.UAdd: operator.pos,
+}
+_NAMES = {"pi": math.pi, "inf": math.inf}
+
+
+def _evaluate(node: ast.AST) -> float:
+    if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+        return float(node.value)
+    if isinstance(node, ast.Name) and node.id in _NAMES:
+        return _NAMES[node.id]
+    if isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS:
+        return _OPERATORS[type(node.op)](_evaluate(node.left), _evaluate(node.right))
+    if isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
+        return _OPERATORS[type(node.op)](_evaluate(node.operand))
+    raise ValueError(ast.dump(node))
+
+
+class _Section:
+    """A mapping read from a file, which remembers where it is for error messages."""
+
+    def __init__(self, data: object, source: str, path: str) -> None:
+        self.source = source
+        self.path = path
+        if data is None:
+            data = {}
+        if not isinstance(data, Mapping):
+            raise self.error(f"expected a mapping, got {type(data).__name__} {data!r}")
+        self.data = dict(data)
+        self._used: set[str] = set()
+
+    def where(self, key: str | None = None) -> str:
+        dotted = ".".join(part for part in (self.path, key) if part)
+        return f"{self.source}: {dotted or '(top level)'}"
+
+    def error(self, message: str, key: str | None = None) -> ConfigError:
+        return ConfigError(f"{self.where(key)}: {message}")
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: object = None) -> Any:
+        self._used.add(key)
+        return self.data.get(key, default)
+
+    def section(self, key: str) -> _Section:
+        return _Section(self.raw(key), self.source, ".".join(p for p in (self.path, key) if p))
+
+    def number(self, key: str, default: float | None = None) -> float:
+        value = self.raw(key, default)
+        if value is None:
+            raise self.error("expected a number, but the key is missing", key)
+        return self.to_number(value, key)
+
+    def to_number(self, value: object, key: str) -> float:
+        if isinstance(value, bool):
+            raise self.error(f"expected a number, got {value!r}", key)
+        if isinstance(value, int | float):
+            number = float(value)
+        elif isinstance(value, str):
+            try:
+                number = _evaluate(ast.parse(value.strip(), mode="eval").body)
+            except (SyntaxError, ValueError, ZeroDivisionError) as exc:
+                raise self.error(
+                    f"expected a number or an expression of pi (e.g. pi/2), got {value!r}", key
+                ) from exc
+        else:
+            raise self.error(f"expected a number, got {type(value).__name__} {value!r}", key)
+        if math.isnan(number):
+            raise self.error(f"expected a number, got {value!r}", key)
+        return number
+
+    def vector(self, key: str, size: int | None, default: object = None) -> FloatArray:
+        value = self.raw(key, default)
+        if not isinstance(value, list | tuple | np.ndarray) or (
+            size is not None and len(value) != size
+        ):
+            expected = f"a list of {size} numbers" if size else "a list of numbers"
+            raise self.error(f"expected {expected}, got {value!r}", key)
+        return np.array([self.to_number(item, f"{key}[{i}]") for i, item in enumerate(value)])
+
+    def matrix(self, key: str, default: object) -> FloatArray:
+        value = self.raw(key, default)
+        rows = np.asarray(value, dtype=object)
+        if rows.shape != (3, 3):
+            raise self.error(f"expected a 3×3 matrix (list of 3 rows), got {value!r}", key)
+        return np.array([[self.to_number(x, key) for x in row] for row in rows])
+
+    def choice(self, key: str, choices: tuple[str, ...], default: str) -> str:
+        value = self.raw(key, default)
+        if value not in choices:
+            raise self.error(f"expected one of {', '.join(choices)}; got {value!r}", key)
+        return str(value)
+
+    def text(self, key: str, default: str | None = None) -> str:
+        value = self.raw(key, default)
+        if not isinstance(value, str):
+            raise self.error(f"expected a string, got {value!r}", key)
+        return value
+
+    def finish(self) -> None:
+        unknown = sorted(set(self.data) - self._used)
+        if unknown:
+            raise self.error(
+                f"unknown key(s) {', '.join(map(str, unknown))}; expected some of "
+                f"{', '.join(sorted(self._used))}"
+            )
+
+    def build(self, key: str | None, make: Callable[[], T]) -> T:
+        """Call a constructor and turn its InvalidInputError into a ConfigError here."""
+        try:
+            return make()
+        except InvalidInputError as exc:
+            raise self.error(str(exc), key) from exc
+
+
+def read_yaml(path: Path) -> object:
+    """Parse a YAML file, turning a missing file or a syntax error into :class:`ConfigError`."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the file ({exc.strerror})") from exc
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        place = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(f"{path}: {place}malformed YAML ({problem})") from exc
+
+
+def _chain(spec: _Section, name: str) -> SerialChain:
+    convention = spec.choice("convention", ("modified_dh", "standard_dh"), "modified_dh")
+    joints = spec.raw("joints")
+    if not isinstance(joints, list) or not joints:
+        raise spec.error(f"expected a non-empty list of joints, got {joints!r}", "joints")
+    rows, names, lower, upper, speed = [], [], [], [], []
+    for index, entry in enumerate(joints):
+        joint = _Section(entry, spec.source, f"{spec.path}.joints[{index}]")
+        names.append(joint.text("name", f"joint{index + 1}"))
+        rows.append(
+            DHRow(
+                a=joint.number("a", 0.0),
+                alpha=joint.number("alpha", 0.0),
+                d=joint.number("d", 0.0),
+                theta_offset=joint.number("theta_offset", 0.0),
+            )
+        )
+        lower.append(joint.number("lower", -math.inf))
+        upper.append(joint.number("upper", math.inf))
+        speed.append(joint.number("velocity_limit", math.inf))
+        joint.finish()
+    base = _transform(spec, "base")
+    tool = _transform(spec, "tool")
+    spec.finish()
+    build = (
+        SerialChain.from_modified_dh
+        if convention == "modified_dh"
+        else SerialChain.from_standard_dh
+    )
+    return spec.build(
+        None,
+        lambda: build(
+            name,
+            rows,
+            base=base,
+            tool=tool,
+            joint_names=names,
+            lower=lower,
+            upper=upper,
+            velocity_limits=speed,
+        ),
+    )
+
+
+def _transform(spec: _Section, key: str) -> FloatArray | None:
+    """A fixed transform ``{xyz: [m], rpy: [rad]}``, rpy as URDF (fixed-axis X, Y, Z)."""
+    if not spec.has(key):
+        return None
+    part = spec.section(key)
+    xyz = part.vector("xyz", 3, [0.0, 0.0, 0.0])
+    roll, pitch, yaw = part.vector("rpy", 3, [0.0, 0.0, 0.0])
+    part.finish()
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
+    transform = np.eye(4)
+    transform[:3, :3] = [
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ]
+    transform[:3, 3] = xyz
+    return transform
+
+
+def load_model(path: Path) -> dict[str, SerialChain]:
+    """Load every chain of a model file.
+
+    Format::
+
+        chains:
+          right_arm:
+            convention: modified_dh        # or standard_dh
+            base: {xyz: [0, 0, 0], rpy: [0, 0, 0]}   # optional [m], [rad]
+            tool: {xyz: [0, 0, 0.1]}                 # optional
+            joints:
+              - {name: joint1, a: 0, alpha: pi/2, d: 0.325, theta_offset: pi/2,
+                 lower: -2.9, upper: 2.9, velocity_limit: 2.0}
+
+    Returns:
+        Chains by name, in file order.
+
+    Raises:
+        ConfigError: Missing file, malformed YAML, an unknown or missing key, a bad value.
+    """
+    top = _Section(read_yaml(path), str(path), "")
+    chains = top.section("chains")
+    top.finish()
+    if not chains.data:
+        raise chains.error("expected at least one chain")
+    result = {str(name): _chain(chains.section(str(name)), str(name)) for name in chains.data}
+    chains.finish()
+    return result
+
+
+BUILTIN_MODEL = Path(__file__).parent / "data" / "humanoid_upper_body.yaml"
+"""The paper's humanoid as a model file: both arms, READING.md's link lengths."""
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationSetup:
+    """Everything :func:`~pyclik.simulation.simulate` needs, built from a config.
+
+    Attributes:
+        controller: The CLIK controller, with its chain.
+        trajectory: Desired pose and twist.
+        plant: Joint-level plant.
+        q0: Initial joint positions [rad].
+        rate_hz: Control rate [Hz].
+        label: Name of the run.
+    """
+
+    controller: ClikController
+    trajectory: PoseTrajectory
+    plant: Plant
+    q0: FloatArray
+    rate_hz: float
+    label: str
+
+
+def _model(spec: _Section) -> SerialChain:
+    if spec.has("file"):
+        model_file = Path(spec.text("file"))
+        if not model_file.is_absolute():
+            model_file = Path(spec.source).parent / model_file
+        chains = load_model(model_file)
+        name = spec.text("chain", next(iter(chains)))
+        if name not in chains:
+            raise spec.error(f"expected one of {', '.join(chains)}; got {name!r}", "chain")
+        chain = chains[name]
+    else:
+        spec.choice("builtin", ("humanoid",), "humanoid")
+        dims = spec.section("dimensions")
+        defaults = HumanoidDimensions()
+        lengths = {
+            key: dims.number(key, getattr(defaults, key)) for key in ("l1", "l2", "l3", "l4")
+        }
+        dims.finish()
+        side: Side = "left" if spec.choice("arm", SIDES, "right") == "left" else "right"
+        chain = spec.build("dimensions", lambda: humanoid_arm(side, HumanoidDimensions(**lengths)))
+    limits = spec.section("limits")
+    lower, upper = chain.lower.copy(), chain.upper.copy()
+    for joint_name in limits.data:
+        if joint_name not in chain.joint_names:
+            raise limits.error(
+                f"expected a joint of {chain.name} ({', '.join(chain.joint_names)}), got "
+                f"{joint_name!r}"
+            )
+        j = chain.joint_names.index(str(joint_name))
+        lower[j], upper[j] = limits.vector(str(joint_name), 2)
+    limits.finish()
+    spec.finish()
+    return spec.build("limits", lambda: chain.with_limits(lower=lower, upper=upper))
+
+
+def _trajectory(spec: _Section) -> PoseTrajectory:
+    kind = spec.choice("path", ("ellipse", "circle", "line"), "ellipse")
+    path: TaskPath
+    if kind == "line":
+        start = spec.vector("start", 3, P_INITIAL.tolist())
+        end = spec.vector("end", 3, P_INITIAL.tolist())
+        path = spec.build(None, lambda: LinePath(start, end))
+    else:
+        center = spec.vector("center", 3, ELLIPSE_CENTER.tolist())
+        u = spec.vector("first_axis", 3, [0.0, 1.0, 0.0])
+        v = spec.vector("second_axis", 3, [0.0, 0.0, 1.0])
+        if kind == "circle":
+            radius = spec.number("radius", ELLIPSE_SEMI_AXES[0])
+            path = spec.build(None, lambda: EllipsePath.circle(center, radius, u, v))
+        else:
+            a, b = spec.vector("semi_axes", 2, list(ELLIPSE_SEMI_AXES))
+            path = spec.build(None, lambda: EllipsePath(center, a, b, u, v))
+    start_rotation = spec.matrix("start_rotation", R_INITIAL.tolist())
+    end_rotation = spec.matrix("end_rotation", R_FINAL_PRINTED.tolist())
+    orientation = spec.build(None, lambda: GeodesicRotation(start_rotation, end_rotation))
+    duration = spec.number("duration", 10.0)
+    timing_kind = spec.choice("timing", ("linear", "quintic"), "linear")
+    timing = spec.build("duration", lambda: time_scaling(timing_kind, duration))
+    spec.finish()
+    return PoseTrajectory(path, orientation, timing)
+
+
+def _gains(spec: _Section) -> FloatArray | float:
+    value = spec.raw("gains", "kp2")
+    if value == "kp1":
+        return GAINS_KP1
+    if value == "kp2":
+        return GAINS_KP2
+    if isinstance(value, list):
+        return spec.vector("gains", 6)
+    if isinstance(value, str):
+        raise spec.error(
+            f"expected kp1, kp2, a number or a list of 6 numbers [1/s]; got {value!r}", "gains"
+        )
+    return spec.to_number(value, "gains")
+
+
+def _objectives(spec: _Section, chain: SerialChain) -> list[Objective]:
+    entries = spec.raw("objectives", [])
+    if not isinstance(entries, list):
+        raise spec.error(f"expected a list of objectives, got {entries!r}", "objectives")
+    objectives: list[Objective] = []
+    for index, entry in enumerate(entries):
+        item = _Section(entry, spec.source, f"{spec.path}.objectives[{index}]")
+        kind = item.choice("type", ("manipulability", "joint_limits"), "manipulability")
+        beta = item.number("beta")
+        item.finish()
+        objective: Objective
+        if kind == "manipulability":
+            objective = item.build("beta", partial(Manipulability, beta))
+        else:
+            objective = item.build("beta", partial(JointLimitAvoidance.from_chain, chain, beta))
+        objectives.append(objective)
+    return objectives
+
+
+def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
+    """Build a :class:`SimulationSetup` from a parsed config; every key has a default.
+
+    Format (all sections and keys optional; defaults shown)::
+
+        model: {builtin: humanoid, arm: right, dimensions: {l3: 0.236, l4: 0.150},
+                limits: {joint1: [0, 0.05]}}     # or {file: model.yaml, chain: right_arm}
+        trajectory: {path: ellipse, center: [0.386, -0.405, -0.244], semi_axes: [0.08, 0.05],
+                     duration: 10, timing: linear, start_rotation: R_i, end_rotation: R_f}
+        controller: {solver: dls, damping_sq: 0.001, gains: kp2, orientation_feedback: log,
+                     objectives: [{type: joint_limits, beta: 0.005}]}
+        simulation: {rate_hz: 100, plant: ideal, bandwidth: 30, q0: [0, 0, 0, 0, 0, 0, 0],
+                     label: run}
+
+    Raises:
+        ConfigError: Naming ``source``, the key and what was expected.
+    """
+    top = _Section(data, source, "")
+    chain = _model(top.section("model"))
+    trajectory = _trajectory(top.section("trajectory"))
+    control = top.section("controller")
+    gains = _gains(control)
+    objectives = _objectives(control, chain)
+    solver = control.text("solver", "dls")
+    damping_sq = control.number("damping_sq", 1e-3)
+    feedback = control.text("orientation_feedback", "log")
+    control.finish()
+    controller = control.build(
+        None,
+        lambda: ClikController(
+            chain,
+            solver=solver,
+            gains=gains,
+            damping_sq=damping_sq,
+            objectives=objectives,
+            orientation_feedback=feedback,
+        ),
+    )
+    sim = top.section("simulation")
+    rate_hz = sim.number("rate_hz", 100.0)
+    plant_kind = sim.choice("plant", ("ideal", "servo"), "ideal")
+    bandwidth = sim.number("bandwidth", 30.0)
+    plant: Plant = (
+        IdealPlant()
+        if plant_kind == "ideal"
+        else sim.build("bandwidth", lambda: FirstOrderServoPlant(bandwidth))
+    )
+    q0 = sim.vector("q0", chain.dof, [0.0] * chain.dof)
+    label = sim.text("label", "run")
+    sim.finish()
+    top.finish()
+    if rate_hz <= 0:
+        raise sim.error(f"expected a positive rate [Hz], got {rate_hz}", "rate_hz")
+    return SimulationSetup(controller, trajectory, plant, q0, rate_hz, label)
+
+
+def load_simulation(path: Path) -> SimulationSetup:
+    """Read a simulation config file; see :func:`build_simulation` for the format."""
+    return build_simulation(read_yaml(path), str(path))
