@@ -240,6 +240,11 @@ def paper_runs(settings: ExperimentSettings, betas: dict[str, float]) -> list[Ru
     return specs
 
 
+def _span(values: FloatArray) -> str:
+    """``[min, max]`` with significant digits, so −4e-19 does not print as −0.0000."""
+    return f"[{np.min(values):.4g}, {np.max(values):.4g}]"
+
+
 def _fmt(value: float, unit: str) -> str:
     return f"{value:.3g} {unit}"
 
@@ -335,7 +340,7 @@ def check_claims(runs: dict[str, SimulationResult]) -> list[Claim]:
             violations = run.metrics().limit_violation_samples
             inside &= (violations == 0) if variant == "with" else (violations > 0)
             parts.append(
-                f"{label} {variant}: θ1 ∈ [{theta.min():.4f}, {theta.max():.4f}] rad, "
+                f"{label} {variant}: θ1 ∈ {_span(theta)} rad, "
                 f"{violations} of {len(theta)} samples outside"
             )
     claims.append(
@@ -512,7 +517,7 @@ def render_report(result: Reproduction) -> str:
         lines.append(
             f"| {key} | {m.position_error_max:.3e} | {m.position_error_rms:.3e} | "
             f"{m.euler_error_max:.3f} | {m.angle_error_max:.3e} | {m.angle_error_rms:.3e} | "
-            f"{m.manipulability_min:.4f} | [{theta.min():.4f}, {theta.max():.4f}] | "
+            f"{m.manipulability_min:.4f} | {_span(theta)} | "
             f"{m.limit_violation_samples} | {m.max_joint_speed:.3f} |"
         )
     lines += [
@@ -550,7 +555,7 @@ def render_report(result: Reproduction) -> str:
                 continue
             lines.append(
                 f"| {row.l3} | {row.gains} | {row.beta_factor:g} | {row.beta:.3g} | "
-                f"[{row.theta1_min:.4f}, {row.theta1_max:.4f}] | {row.violation_samples} | "
+                f"{_span(np.array([row.theta1_min, row.theta1_max]))} | {row.violation_samples} | "
                 f"{row.position_error_max:.3e} | {row.max_joint_speed:.3f} |"
             )
         lines.append("")

@@ -245,7 +245,32 @@ def simulate(
     }
     q = plant.reset(q)
     reference = q.copy()
-    for k in range(steps):
+    # A diverging run overflows on its way to inf; the controller then raises NumericalError,
+    # which says more than numpy's overflow warnings would.
+    with np.errstate(over="ignore", invalid="ignore"):
+        _run_loop(controller, trajectory, plant, q, reference, time, dt, series)
+    return SimulationResult(
+        label=label,
+        joint_names=chain.joint_names,
+        lower=chain.lower,
+        upper=chain.upper,
+        velocity_limits=chain.velocity_limits,
+        time=time,
+        **series,
+    )
+
+
+def _run_loop(
+    controller: ClikController,
+    trajectory: PoseTrajectory,
+    plant: Plant,
+    q: FloatArray,
+    reference: FloatArray,
+    time: FloatArray,
+    dt: float,
+    series: dict[str, FloatArray],
+) -> None:
+    for k in range(time.shape[0]):
         desired = trajectory.sample(float(time[k]))
         result = controller.step(q, desired)
         series["joint_positions"][k] = q
@@ -261,12 +286,3 @@ def simulate(
         series["objective_values"][k] = result.objective_values
         reference = reference + result.joint_velocity * dt
         q = plant.step(reference, dt)
-    return SimulationResult(
-        label=label,
-        joint_names=chain.joint_names,
-        lower=chain.lower,
-        upper=chain.upper,
-        velocity_limits=chain.velocity_limits,
-        time=time,
-        **series,
-    )

@@ -1,0 +1,107 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pyclik import ClikController, JointLimitAvoidance, humanoid_arm, simulate
+from pyclik.cli import main
+from pyclik.paper import GAINS_KP1, ellipse_trajectory
+
+
+def test_simulate_flags_match_the_python_api(tmp_path: Path) -> None:
+    status = main(
+        [
+            "simulate",
+            "--out",
+            str(tmp_path),
+            "--gains",
+            "kp1",
+            "--limit",
+            "joint1=0:0.05",
+            "--objective",
+            "joint_limits",
+            "--beta",
+            "0.5",
+        ]
+    )
+    assert status == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    arm = humanoid_arm("right").with_limits(
+        lower=[0.0] + [-np.inf] * 6, upper=[0.05] + [np.inf] * 6
+    )
+    controller = ClikController(
+        arm, gains=GAINS_KP1, objectives=[JointLimitAvoidance.from_chain(arm, 0.5)]
+    )
+    expected = simulate(controller, ellipse_trajectory()).metrics()
+    assert metrics["position_error_max"] == pytest.approx(expected.position_error_max, rel=1e-12)
+    assert metrics["limit_violation_samples"] == expected.limit_violation_samples
+    assert (tmp_path / "run.png").stat().st_size > 50_000
+    assert len((tmp_path / "timeseries.csv").read_text().splitlines()) == 1002
+
+
+def test_flags_override_the_config_file(tmp_path: Path) -> None:
+    config = tmp_path / "sim.yaml"
+    config.write_text("trajectory: {duration: 2}\ncontroller: {solver: dls}\n")
+    assert (
+        main(["simulate", "--config", str(config), "--out", str(tmp_path), "--duration", "1"]) == 0
+    )
+    lines = (tmp_path / "timeseries.csv").read_text().splitlines()
+    assert len(lines) == 1 + 101  # 1 s at 100 Hz, not the file's 2 s
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["simulate", "--limit", "joint1=zero:1"], "--limit: expected JOINT=LOWER:UPPER"),
+        (["simulate", "--gains", "1", "2", "3"], "controller.gains: expected a list of 6 numbers"),
+        (
+            ["simulate", "--duration", "-3"],
+            "trajectory.duration: duration [s]: expected a positive",
+        ),
+        (["simulate", "--config", "/nonexistent/sim.yaml"], "/nonexistent/sim.yaml: cannot read"),
+    ],
+)
+def test_errors_are_one_line_and_status_2(
+    argv: list[str], expected: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main([*argv, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pyclik: error: ")
+    assert expected in err
+    assert "Traceback" not in err
+
+
+def test_malformed_yaml_names_the_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("model:\n  arm: [right\n")
+    assert main(["simulate", "--config", str(bad), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err
+    assert "line 3" in err
+
+
+def test_objective_needs_beta(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["simulate", "--objective", "manipulability"])
+    assert info.value.code == 2
+    assert "--objective needs --beta" in capsys.readouterr().err
+
+
+def test_reproduce_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["reproduce", "--out", str(tmp_path), "--no-sweep"]) == 0
+    out = capsys.readouterr().out
+    for key in ("1a", "1b", "1c", "2", "3"):
+        assert f" {key}  " in out
+    assert (tmp_path / "report.md").exists()
+    payload = json.loads((tmp_path / "metrics.json").read_text())
+    assert payload["claim3_sweep"] == []
+
+
+def test_console_script_help() -> None:
+    script = Path(sys.executable).parent / "pyclik"
+    result = subprocess.run([str(script), "--help"], capture_output=True, text=True, check=True)
+    assert "reproduce" in result.stdout
+    assert "simulate" in result.stdout

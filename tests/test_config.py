@@ -1,0 +1,201 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pyclik.config import BUILTIN_MODEL, build_simulation, load_model, load_simulation
+from pyclik.errors import ConfigError
+from pyclik.humanoid import humanoid_arm
+from pyclik.kinematics import forward_kinematics
+from pyclik.objectives import JointLimitAvoidance, Manipulability
+from pyclik.paper import GAINS_KP1, GAINS_KP2
+from pyclik.plants import FirstOrderServoPlant
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+
+
+def write(tmp_path: Path, text: str, name: str = "file.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(("chain", "side"), [("right_arm", "right"), ("left_arm", "left")])
+def test_builtin_model_file_matches_python_builder(chain: str, side: str) -> None:
+    loaded = load_model(BUILTIN_MODEL)[chain]
+    built = humanoid_arm(side)  # type: ignore[arg-type]
+    rng = np.random.default_rng(3)
+    for q in rng.uniform(-np.pi, np.pi, (5, 7)):
+        a, b = forward_kinematics(loaded, q), forward_kinematics(built, q)
+        np.testing.assert_allclose(a.position, b.position, atol=1e-12)
+        np.testing.assert_allclose(a.rotation, b.rotation, atol=1e-12)
+    assert loaded.joint_names == built.joint_names
+
+
+def test_model_file_reads_limits_expressions_and_tool(tmp_path: Path) -> None:
+    path = write(
+        tmp_path,
+        """
+chains:
+  arm:
+    convention: standard_dh
+    tool: {xyz: [0, 0, 0.1]}
+    joints:
+      - {a: 0.5, alpha: -pi/2, lower: -0.5*pi, upper: pi/4, velocity_limit: 2}
+      - {a: 0.3}
+""",
+    )
+    chain = load_model(path)["arm"]
+    np.testing.assert_allclose(chain.lower, [-np.pi / 2, -np.inf])
+    np.testing.assert_allclose(chain.upper, [np.pi / 4, np.inf])
+    np.testing.assert_allclose(chain.velocity_limits, [2.0, np.inf])
+    # At q = 0: x = 0.5 + 0.3 along x; alpha1 = -pi/2 turns z1 onto +y0; tool 0.1 along z2.
+    pose = forward_kinematics(chain, [0.0, 0.0])
+    np.testing.assert_allclose(pose.position, [0.8, 0.1, 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (
+            "chains: {arm: {joints: [{alpha: pi/}]}}",
+            "chains.arm.joints[0].alpha: expected a number",
+        ),
+        ("chains: {arm: {joints: [{alpah: 1}]}}", "chains.arm.joints[0]: unknown key(s) alpah"),
+        ("chains: {arm: {joints: []}}", "chains.arm.joints: expected a non-empty list"),
+        ("chains: {arm: {convention: dh, joints: [{}]}}", "chains.arm.convention: expected one of"),
+        ("chains: {}", "chains: expected at least one chain"),
+        ("chains: {arm: {joints: [{lower: 1, upper: 0}]}}", "expected lower <= upper"),
+        ("chains: [1, 2]", "chains: expected a mapping, got list"),
+        ("chains: {arm: {joints: [{a: 1}]\n", "line 2, column 1: malformed YAML"),
+    ],
+)
+def test_malformed_model_files_name_file_key_and_expectation(
+    tmp_path: Path, text: str, expected: str
+) -> None:
+    path = write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_model(path)
+    assert str(path) in str(info.value)
+    assert expected in str(info.value)
+
+
+def test_missing_file_is_a_config_error(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="cannot read the file"):
+        load_model(tmp_path / "nope.yaml")
+
+
+def test_simulation_defaults() -> None:
+    setup = build_simulation({})
+    assert setup.controller.solver == "dls"
+    np.testing.assert_allclose(setup.controller.gains, GAINS_KP2)
+    assert setup.controller.objectives == ()
+    assert setup.rate_hz == 100.0
+    assert setup.trajectory.duration == 10.0
+    np.testing.assert_array_equal(setup.q0, np.zeros(7))
+
+
+def test_simulation_config_builds_what_it_says(tmp_path: Path) -> None:
+    setup = build_simulation(
+        {
+            "model": {
+                "arm": "left",
+                "dimensions": {"l3": 0.2, "l4": 0.186},
+                "limits": {"joint8": [0, 0.05]},
+            },
+            "trajectory": {"path": "circle", "radius": 0.03, "timing": "quintic", "duration": 4},
+            "controller": {
+                "solver": "pinv",
+                "gains": "kp1",
+                "objectives": [
+                    {"type": "manipulability", "beta": 2},
+                    {"type": "joint_limits", "beta": 0.1},
+                ],
+            },
+            "simulation": {"plant": "servo", "bandwidth": 20, "rate_hz": 50},
+        }
+    )
+    chain = setup.controller.chain
+    assert chain.name == "humanoid_left_arm"
+    assert (chain.lower[0], chain.upper[0]) == (0.0, 0.05)
+    assert setup.controller.solver == "pinv"
+    np.testing.assert_allclose(setup.controller.gains, GAINS_KP1)
+    first, second = setup.controller.objectives
+    assert isinstance(first, Manipulability)
+    assert first.gain == 2
+    assert isinstance(second, JointLimitAvoidance)
+    assert second.gain == 0.1
+    assert isinstance(setup.plant, FirstOrderServoPlant)
+    assert setup.plant.bandwidth == 20
+    assert setup.trajectory.duration == 4
+    # A circle of radius 0.03 about the default centre, starting at centre + r·ŷ.
+    start = setup.trajectory.sample(0.0).position
+    np.testing.assert_allclose(start, [0.386, -0.405 + 0.03, -0.244])
+    # l3 + l4 = 0.386 still: the tool position at q = 0 is unchanged for the left arm.
+    np.testing.assert_allclose(
+        forward_kinematics(chain, np.zeros(7)).position, [0.386, 0.325, -0.244]
+    )
+
+
+@pytest.mark.parametrize(
+    ("data", "expected"),
+    [
+        (
+            {"controller": {"solver": "foo"}},
+            "controller: solver: expected one of pinv, dls; got 'foo'",
+        ),
+        ({"controler": {}}, "(top level): unknown key(s) controler"),
+        (
+            {"trajectory": {"duration": -1}},
+            "trajectory.duration: duration [s]: expected a positive",
+        ),
+        (
+            {"trajectory": {"path": "spiral"}},
+            "trajectory.path: expected one of ellipse, circle, line",
+        ),
+        ({"controller": {"gains": [1, 2, 3]}}, "controller.gains: expected a list of 6 numbers"),
+        ({"controller": {"gains": "kp9"}}, "controller.gains: expected kp1, kp2"),
+        ({"controller": {"objectives": [{"type": "speed", "beta": 1}]}}, "objectives[0].type"),
+        ({"controller": {"objectives": [{"type": "manipulability"}]}}, "objectives[0].beta"),
+        (
+            {"controller": {"objectives": [{"type": "joint_limits", "beta": 1}]}},
+            "at least one joint with finite",
+        ),
+        (
+            {"model": {"limits": {"jointX": [0, 1]}}},
+            "model.limits: expected a joint of humanoid_right_arm",
+        ),
+        ({"model": {"arm": "middle"}}, "model.arm: expected one of right, left"),
+        (
+            {"trajectory": {"end_rotation": [[1, 0, 0], [0, 1, 0], [0, 0, 2]]}},
+            "end (R_f): expected a rotation",
+        ),
+        ({"simulation": {"q0": [0, 0]}}, "simulation.q0: expected a list of 7 numbers"),
+        ({"simulation": {"rate_hz": 0}}, "simulation.rate_hz: expected a positive rate"),
+        (
+            {"simulation": {"plant": "servo", "bandwidth": -3}},
+            "bandwidth [rad/s]: expected a positive",
+        ),
+        ([1, 2], "(top level): expected a mapping, got list"),
+    ],
+)
+def test_bad_simulation_configs_are_named(data: object, expected: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        build_simulation(data, "sim.yaml")
+    assert str(info.value).startswith("sim.yaml: ")
+    assert expected in str(info.value)
+
+
+def test_simulation_model_from_file_relative_to_config(tmp_path: Path) -> None:
+    write(tmp_path, BUILTIN_MODEL.read_text(), "robot.yaml")
+    config = write(tmp_path, "model: {file: robot.yaml, chain: left_arm}\n", "sim.yaml")
+    assert load_simulation(config).controller.chain.name == "left_arm"
+    wrong = write(tmp_path, "model: {file: robot.yaml, chain: leg}\n", "wrong.yaml")
+    with pytest.raises(ConfigError, match=r"model.chain: expected one of right_arm, left_arm"):
+        load_simulation(wrong)
+
+
+def test_shipped_example_config_loads() -> None:
+    setup = load_simulation(EXAMPLES / "paper_set2_kp2.yaml")
+    assert setup.controller.chain.upper[0] == 0.05
+    assert isinstance(setup.controller.objectives[0], JointLimitAvoidance)

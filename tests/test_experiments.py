@@ -1,0 +1,132 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pyclik import paper
+from pyclik.experiments import (
+    ExperimentSettings,
+    Reproduction,
+    check_claims,
+    claim3_sweep,
+    paper_betas,
+    reproduce,
+    right_arm,
+    rule_beta,
+)
+from pyclik.humanoid import HumanoidDimensions
+from pyclik.kinematics import jacobian
+from pyclik.objectives import JointLimitAvoidance, Manipulability
+from pyclik.simulation import SimulationResult
+
+FAST = ExperimentSettings(sweep_l3=(0.236,), sweep_beta_factors=(100.0,))
+
+
+@pytest.fixture(scope="module")
+def reproduction(tmp_path_factory: pytest.TempPathFactory) -> tuple[Reproduction, Path]:
+    out = tmp_path_factory.mktemp("reproduce")
+    return reproduce(out, FAST), out
+
+
+def test_reproduction_writes_every_file(reproduction: tuple[Reproduction, Path]) -> None:
+    result, out = reproduction
+    for name in ("fig4_set1.png", "fig5_set2_kp1.png", "fig6_set2_kp2.png"):
+        assert (out / name).stat().st_size > 50_000, name
+    for key in result.runs:
+        lines = (out / "runs" / f"{key}.csv").read_text().splitlines()
+        assert len(lines) == 1 + 1001
+    payload = json.loads((out / "metrics.json").read_text())
+    assert set(payload["runs"]) == set(result.runs)
+    assert [c["key"] for c in payload["claims"]] == ["1a", "1b", "1c", "2", "3"]
+    assert len(payload["claim3_sweep"]) == 2 * 2  # one l3 × two gains × (none, β × 100)
+    report = (out / "report.md").read_text()
+    for claim in result.claims:
+        verdict = "**holds**" if claim.holds else "**does not hold**"
+        assert f"| {claim.key} | {claim.statement} | {verdict} |" in report
+    for figure in ("fig4_set1.png", "fig5_set2_kp1.png", "fig6_set2_kp2.png"):
+        assert f"]({figure})" in report
+
+
+def test_metrics_json_agrees_with_the_runs(reproduction: tuple[Reproduction, Path]) -> None:
+    result, out = reproduction
+    payload = json.loads((out / "metrics.json").read_text())
+    for key, run in result.runs.items():
+        error = np.sqrt(np.mean((run.desired_positions - run.actual_positions) ** 2, axis=1))
+        assert payload["runs"][key]["position_error_max"] == pytest.approx(error.max(), rel=1e-12)
+
+
+def test_claim_3_verdict_follows_the_joint_trajectories(
+    reproduction: tuple[Reproduction, Path],
+) -> None:
+    result, _ = reproduction
+    runs = result.runs
+    low, high = paper.THETA1_LIMITS
+
+    def outside(run: SimulationResult) -> bool:
+        theta = run.joint_positions[:, 0]
+        return bool(np.any((theta < low - 1e-9) | (theta > high + 1e-9)))
+
+    expected = all(
+        not outside(runs[f"set2_{g}_with"]) and outside(runs[f"set2_{g}_without"])
+        for g in ("kp1", "kp2")
+    )
+    claim = next(c for c in result.claims if c.key == "3")
+    assert claim.holds is expected
+
+
+def test_claim_2_verdict_follows_the_errors(reproduction: tuple[Reproduction, Path]) -> None:
+    result, _ = reproduction
+    runs = result.runs
+    expected = all(
+        runs[f"set2_kp2_{v}"].position_error.max() < runs[f"set2_kp1_{v}"].position_error.max()
+        and np.sqrt(np.mean(runs[f"set2_kp2_{v}"].position_error ** 2))
+        < np.sqrt(np.mean(runs[f"set2_kp1_{v}"].position_error ** 2))
+        for v in ("without", "with")
+    )
+    assert next(c for c in result.claims if c.key == "2").holds is expected
+
+
+def test_claims_flip_when_the_runs_are_swapped(reproduction: tuple[Reproduction, Path]) -> None:
+    result, _ = reproduction
+    swapped = dict(result.runs)
+    swapped["set1_pinv"], swapped["set1_dls"] = result.runs["set1_dls"], result.runs["set1_pinv"]
+    swapped["set2_kp1_with"], swapped["set2_kp2_with"] = (
+        result.runs["set2_kp2_with"],
+        result.runs["set2_kp1_with"],
+    )
+    original = {c.key: c.holds for c in result.claims}
+    flipped = {c.key: c.holds for c in check_claims(swapped)}
+    assert original["1a"]
+    assert not flipped["1a"]
+    assert original["2"]
+    assert not flipped["2"]
+
+
+def test_rule_beta_sets_the_initial_secondary_speed() -> None:
+    arm = right_arm(HumanoidDimensions(), theta1_limited=True)
+    q0 = np.zeros(7)
+    for objective in (Manipulability(1.0), JointLimitAvoidance.from_chain(arm, 1.0)):
+        beta = rule_beta(objective, arm, q0, 0.1)
+        _, gradient = objective.evaluate(q0, jacobian(arm, q0))
+        assert beta * np.linalg.norm(gradient) == pytest.approx(0.1)
+    # θ1 starts at its lower limit: |∂W/∂θ1| = 1/(θmax − θmin) = 20, so β = 0.1/20.
+    assert paper_betas(ExperimentSettings())["joint_limits"] == pytest.approx(0.005)
+
+
+def test_limit_avoidance_pushes_theta1_inwards() -> None:
+    """The sign reading of READING.md: −β∂W/∂θ keeps θ1 lower than no avoidance at all."""
+    rows = claim3_sweep(ExperimentSettings(sweep_l3=(0.236,), sweep_beta_factors=(100.0,)), 0.005)
+    by_key = {(row.gains, row.beta_factor): row for row in rows}
+    for gains in ("K_p1", "K_p2"):
+        assert by_key[(gains, 100.0)].theta1_max < by_key[(gains, 0.0)].theta1_max - 0.01
+        assert by_key[(gains, 100.0)].violation_samples < by_key[(gains, 0.0)].violation_samples
+
+
+def test_diverging_sweep_runs_are_reported_not_raised() -> None:
+    settings = ExperimentSettings(sweep_l3=(0.236,), sweep_beta_factors=(1e4,))
+    rows = claim3_sweep(settings, 0.005)
+    diverged = [row for row in rows if row.beta_factor == 1e4]
+    assert diverged
+    assert all(row.diverged and np.isnan(row.theta1_max) for row in diverged)
+    assert not any(row.diverged for row in rows if row.beta_factor == 0.0)
