@@ -19,7 +19,10 @@ def test_quick_start_runs_as_written(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     code = python_block_after("## Quick start")
-    assert len(code.strip().splitlines()) <= 12
+    statements = [
+        line for line in code.splitlines() if line.strip() and not line.startswith(("from", "import"))
+    ]
+    assert len(statements) <= 10
     monkeypatch.chdir(tmp_path)
     exec(compile(code, str(README), "exec"), {"__name__": "__quickstart__"})
     printed = capsys.readouterr().out
