@@ -38,7 +38,7 @@ def test_model_file_reads_limits_expressions_and_tool(tmp_path: Path) -> None:
         """
 chains:
   arm:
-    convention: standard_dh
+    convention: standard
     tool: {xyz: [0, 0, 0.1]}
     joints:
       - {a: 0.5, alpha: -pi/2, lower: -0.5*pi, upper: pi/4, velocity_limit: 2}
@@ -63,7 +63,10 @@ chains:
         ),
         ("chains: {arm: {joints: [{alpah: 1}]}}", "chains.arm.joints[0]: unknown key(s) alpah"),
         ("chains: {arm: {joints: []}}", "chains.arm.joints: expected a non-empty list"),
-        ("chains: {arm: {convention: dh, joints: [{}]}}", "chains.arm.convention: expected one of"),
+        (
+            "chains: {arm: {convention: dh, joints: [{}]}}",
+            "chains.arm.convention: expected one of modified, standard",
+        ),
         ("chains: {}", "chains: expected at least one chain"),
         ("chains: {arm: {joints: [{lower: 1, upper: 0}]}}", "expected lower <= upper"),
         ("chains: [1, 2]", "chains: expected a mapping, got list"),

@@ -23,7 +23,7 @@ import yaml
 from pyclik.controller import ClikController
 from pyclik.errors import ConfigError, InvalidInputError
 from pyclik.humanoid import SIDES, HumanoidDimensions, Side, humanoid_arm
-from pyclik.model import DHRow, SerialChain
+from pyclik.model import DH_CONVENTIONS, DHRow, SerialChain
 from pyclik.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.paper import (
     ELLIPSE_CENTER,
@@ -179,7 +179,7 @@ def read_yaml(path: Path) -> object:
 
 
 def _chain(spec: _Section, name: str) -> SerialChain:
-    convention = spec.choice("convention", ("modified_dh", "standard_dh"), "modified_dh")
+    convention = spec.choice("convention", DH_CONVENTIONS, "modified")
     joints = spec.raw("joints")
     if not isinstance(joints, list) or not joints:
         raise spec.error(f"expected a non-empty list of joints, got {joints!r}", "joints")
@@ -202,16 +202,12 @@ def _chain(spec: _Section, name: str) -> SerialChain:
     base = _transform(spec, "base")
     tool = _transform(spec, "tool")
     spec.finish()
-    build = (
-        SerialChain.from_modified_dh
-        if convention == "modified_dh"
-        else SerialChain.from_standard_dh
-    )
     return spec.build(
         None,
-        lambda: build(
+        lambda: SerialChain.from_dh(
             name,
             rows,
+            convention=convention,
             base=base,
             tool=tool,
             joint_names=names,
@@ -255,7 +251,7 @@ def load_model(path: Path) -> dict[str, SerialChain]:
 
         chains:
           right_arm:
-            convention: modified_dh        # or standard_dh
+            convention: modified        # or standard
             base: {xyz: [0, 0, 0], rpy: [0, 0, 0]}   # optional [m], [rad]
             tool: {xyz: [0, 0, 0.1]}                 # optional
             joints:

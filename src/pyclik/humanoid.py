@@ -69,9 +69,10 @@ def humanoid_arm(side: Side = "right", dimensions: HumanoidDimensions | None = N
         dimensions: Link lengths, default :class:`HumanoidDimensions`.
     """
     first = 1 if side == "right" else 8
-    return SerialChain.from_modified_dh(
+    return SerialChain.from_dh(
         f"humanoid_{side}_arm",
         humanoid_arm_dh(side, dimensions),
+        convention="modified",
         joint_names=[f"joint{first + i}" for i in range(7)],
     )
 

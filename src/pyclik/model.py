@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pyclik._validation import as_array, as_vector
+from pyclik._validation import as_array, as_choice, as_vector
 from pyclik.errors import InvalidInputError
 from pyclik.typing import FloatArray
 
@@ -58,12 +58,15 @@ class DHRow:
 
 _UNBOUNDED = float("inf")
 
+DH_CONVENTIONS = ("modified", "standard")
+"""Names accepted by :meth:`SerialChain.from_dh`."""
+
 
 @dataclass(frozen=True, eq=False)
 class SerialChain:
     """A serial chain of revolute joints with joint limits.
 
-    Build it with :meth:`from_modified_dh`, :meth:`from_standard_dh`, or directly from
+    Build it with :meth:`from_dh` (modified or standard DH), or directly from
     placements and axes (as a URDF importer would). Arrays are read-only after construction.
 
     Attributes:
@@ -169,11 +172,12 @@ class SerialChain:
         )
 
     @classmethod
-    def from_modified_dh(
+    def from_dh(
         cls,
         name: str,
         rows: Sequence[DHRow],
         *,
+        convention: str = "modified",
         base: FloatArray | None = None,
         tool: FloatArray | None = None,
         joint_names: Sequence[str] | None = None,
@@ -181,84 +185,52 @@ class SerialChain:
         upper: Sequence[float] | FloatArray | None = None,
         velocity_limits: Sequence[float] | FloatArray | None = None,
     ) -> SerialChain:
-        """Build a chain from a modified-DH table (Craig's convention, the paper's Table I).
+        """Build a chain from a Denavit–Hartenberg table.
 
-        Link transform ``T(i−1, i) = RotX(α_{i−1}) TransX(a_{i−1}) RotZ(θ_i) TransZ(d_i)``.
-        ``RotZ`` and ``TransZ`` commute, so each link is the fixed placement
+        ``"modified"`` (Craig's convention, the paper's Table I): link transform
+        ``T(i−1, i) = RotX(α_{i−1}) TransX(a_{i−1}) RotZ(θ_i) TransZ(d_i)``. ``RotZ`` and
+        ``TransZ`` commute, so each link is the fixed placement
         ``RotX(α) TransX(a) TransZ(d) RotZ(theta_offset)`` followed by a rotation about z.
 
+        ``"standard"``: link transform ``A_i = RotZ(θ_i) TransZ(d_i) TransX(a_i) RotX(α_i)``.
+        The joint rotation comes first, so the fixed part of link i becomes the placement of
+        joint i + 1 and the last link's fixed part joins the tool transform.
+
         Args:
             name: Chain name.
             rows: One :class:`DHRow` per joint, base to tool.
+            convention: ``"modified"`` or ``"standard"``.
             base: Transform from the world to frame 0, default identity.
             tool: Transform from the last DH frame to the tool, default identity.
             joint_names: Default ``joint1 … jointn``.
             lower: Lower position limits [rad].
             upper: Upper position limits [rad].
             velocity_limits: Speed limits [rad/s].
+
+        Raises:
+            InvalidInputError: On an unknown convention or any invalid input.
         """
-        placements = [
-            rot_x(row.alpha) @ translation(row.a, 0.0, row.d) @ rot_z(row.theta_offset)
-            for row in _check_rows(name, rows)
-        ]
-        placements[0] = _base(name, base) @ placements[0]
+        checked = _check_rows(name, rows)
+        base_transform = np.eye(4) if base is None else as_array(f"{name}.base", base, (4, 4))
+        tool_transform = np.eye(4) if tool is None else as_array(f"{name}.tool", tool, (4, 4))
+        if as_choice("convention", convention, DH_CONVENTIONS) == "modified":
+            placements = [
+                rot_x(row.alpha) @ translation(row.a, 0.0, row.d) @ rot_z(row.theta_offset)
+                for row in checked
+            ]
+            placements[0] = base_transform @ placements[0]
+        else:
+            links = [
+                rot_z(row.theta_offset) @ translation(row.a, 0.0, row.d) @ rot_x(row.alpha)
+                for row in checked
+            ]
+            placements = [base_transform, *links[:-1]]
+            tool_transform = links[-1] @ tool_transform
         return cls.from_placements(
             name,
             placements,
             np.tile([0.0, 0.0, 1.0], (len(placements), 1)),
-            tool,
-            joint_names=joint_names,
-            lower=lower,
-            upper=upper,
-            velocity_limits=velocity_limits,
-            dh_rows=rows,
-        )
-
-    @classmethod
-    def from_standard_dh(
-        cls,
-        name: str,
-        rows: Sequence[DHRow],
-        *,
-        base: FloatArray | None = None,
-        tool: FloatArray | None = None,
-        joint_names: Sequence[str] | None = None,
-        lower: Sequence[float] | FloatArray | None = None,
-        upper: Sequence[float] | FloatArray | None = None,
-        velocity_limits: Sequence[float] | FloatArray | None = None,
-    ) -> SerialChain:
-        """Build a chain from a standard-DH table.
-
-        Link transform ``A_i = RotZ(θ_i) TransZ(d_i) TransX(a_i) RotX(α_i)``: the joint
-        rotation comes first, so the fixed part of link i becomes the placement of joint
-        i + 1 and the last link's fixed part joins the tool transform.
-
-        Args:
-            name: Chain name.
-            rows: One :class:`DHRow` per joint, base to tool.
-            base: Transform from the world to frame 0, default identity.
-            tool: Transform from the last DH frame to the tool, default identity.
-            joint_names: Default ``joint1 … jointn``.
-            lower: Lower position limits [rad].
-            upper: Upper position limits [rad].
-            velocity_limits: Speed limits [rad/s].
-        """
-        links = [
-            rot_z(row.theta_offset)
-            @ translation(0.0, 0.0, row.d)
-            @ translation(row.a, 0.0, 0.0)
-            @ rot_x(row.alpha)
-            for row in _check_rows(name, rows)
-        ]
-        placements = [_base(name, base), *links[:-1]]
-        tool_array = (
-            links[-1] if tool is None else links[-1] @ as_array(f"{name}.tool", tool, (4, 4))
-        )
-        return cls.from_placements(
-            name,
-            placements,
-            np.tile([0.0, 0.0, 1.0], (len(placements), 1)),
-            tool_array,
+            tool_transform,
             joint_names=joint_names,
             lower=lower,
             upper=upper,
@@ -314,10 +286,6 @@ def _check_rows(name: str, rows: Sequence[DHRow]) -> Sequence[DHRow]:
             )
         as_vector(f"{name} DH row {index + 1}", [row.a, row.alpha, row.d, row.theta_offset], 4)
     return rows
-
-
-def _base(name: str, base: FloatArray | None) -> FloatArray:
-    return np.eye(4) if base is None else as_array(f"{name}.base", base, (4, 4))
 
 
 def _limit_vector(

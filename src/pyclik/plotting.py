@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -14,6 +14,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from pyclik.simulation import SimulationResult
+from pyclik.typing import FloatArray
 
 _STYLES = ("-", "--", "-.", ":")
 
@@ -41,13 +42,52 @@ def _path_panel(axis: Axes, runs: Sequence[SimulationResult]) -> None:
     axis.legend(fontsize="small")
 
 
-def _position_error_panel(axis: Axes, runs: Sequence[SimulationResult]) -> None:
+def _series_panel(
+    axis: Axes,
+    runs: Sequence[SimulationResult],
+    values: Callable[[SimulationResult], FloatArray],
+    ylabel: str,
+    title: str,
+) -> None:
+    """One line per run of a scalar time series."""
     for run, style in zip(runs, _STYLES, strict=False):
-        axis.plot(run.time, run.position_error * 1e3, style, label=run.label)
+        axis.plot(run.time, values(run), style, label=run.label)
     axis.set_xlabel("t [s]")
-    axis.set_ylabel("normalised position error [mm]")
-    axis.set_title("Position error", fontsize="medium")
+    axis.set_ylabel(ylabel)
+    axis.set_title(title, fontsize="medium")
     axis.legend(fontsize="small")
+
+
+def _per_joint_panel(
+    axis: Axes, run: SimulationResult, values: FloatArray, ylabel: str, title: str
+) -> None:
+    """One line per joint of a (K, n) time series."""
+    for j, name in enumerate(run.joint_names):
+        axis.plot(run.time, values[:, j], label=name)
+    axis.set_xlabel("t [s]")
+    axis.set_ylabel(ylabel)
+    axis.set_title(title, fontsize="medium")
+    axis.legend(fontsize="x-small", ncol=2)
+
+
+def _position_error_panel(axis: Axes, runs: Sequence[SimulationResult]) -> None:
+    _series_panel(
+        axis,
+        runs,
+        lambda run: run.position_error * 1e3,
+        "normalised position error [mm]",
+        "Position error",
+    )
+
+
+def _manipulability_panel(axis: Axes, runs: Sequence[SimulationResult]) -> None:
+    _series_panel(
+        axis, runs, lambda run: run.manipulability, "w = sqrt(det(J Jᵀ))", "Manipulability"
+    )
+
+
+def _joints_panel(axis: Axes, run: SimulationResult) -> None:
+    _per_joint_panel(axis, run, run.joint_positions, "θ [rad]", f"Joint angles: {run.label}")
 
 
 def _orientation_error_panel(axis: Axes, runs: Sequence[SimulationResult]) -> None:
@@ -69,24 +109,6 @@ def _orientation_error_panel(axis: Axes, runs: Sequence[SimulationResult]) -> No
     axis.legend(fontsize="x-small")
 
 
-def _manipulability_panel(axis: Axes, runs: Sequence[SimulationResult]) -> None:
-    for run, style in zip(runs, _STYLES, strict=False):
-        axis.plot(run.time, run.manipulability, style, label=run.label)
-    axis.set_xlabel("t [s]")
-    axis.set_ylabel("w = sqrt(det(J Jᵀ))")
-    axis.set_title("Manipulability", fontsize="medium")
-    axis.legend(fontsize="small")
-
-
-def _joints_panel(axis: Axes, run: SimulationResult) -> None:
-    for j, name in enumerate(run.joint_names):
-        axis.plot(run.time, run.joint_positions[:, j], label=name)
-    axis.set_xlabel("t [s]")
-    axis.set_ylabel("θ [rad]")
-    axis.set_title(f"Joint angles: {run.label}", fontsize="medium")
-    axis.legend(fontsize="x-small", ncol=2)
-
-
 def _joint_limit_panel(axis: Axes, runs: Sequence[SimulationResult], joint: int) -> None:
     lower, upper = runs[0].lower[joint], runs[0].upper[joint]
     axis.axhspan(lower, upper, color="tab:green", alpha=0.12, label="allowed range")
@@ -100,15 +122,6 @@ def _joint_limit_panel(axis: Axes, runs: Sequence[SimulationResult], joint: int)
         f"{runs[0].joint_names[joint]} without and with limit avoidance", fontsize="medium"
     )
     axis.legend(fontsize="small")
-
-
-def _joint_speed_panel(axis: Axes, run: SimulationResult) -> None:
-    for j, name in enumerate(run.joint_names):
-        axis.plot(run.time, run.joint_velocities[:, j], label=name)
-    axis.set_xlabel("t [s]")
-    axis.set_ylabel("θ̇ [rad/s]")
-    axis.set_title("Joint velocities", fontsize="medium")
-    axis.legend(fontsize="x-small", ncol=2)
 
 
 def _save(figure: Figure, path: Path) -> Path:
@@ -130,7 +143,7 @@ def plot_run(run: SimulationResult, path: Path, title: str | None = None) -> Pat
     _orientation_error_panel(axes[2], [run])
     _manipulability_panel(axes[3], [run])
     _joints_panel(axes[4], run)
-    _joint_speed_panel(axes[5], run)
+    _per_joint_panel(axes[5], run, run.joint_velocities, "θ̇ [rad/s]", "Joint velocities")
     return _save(figure, path)
 
 

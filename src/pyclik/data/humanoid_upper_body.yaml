@@ -4,7 +4,7 @@
 # (l3 + l4 = 0.386 is fixed by P_i; the split is a default). No joint limits are printed.
 chains:
   right_arm:
-    convention: modified_dh
+    convention: modified
     joints:
       - {name: joint1, a: 0, alpha: pi/2, d: 0.325, theta_offset: pi/2}
       - {name: joint2, a: 0, alpha: pi/2, d: 0, theta_offset: -pi/2}
@@ -14,7 +14,7 @@ chains:
       - {name: joint6, a: 0, alpha: pi/2, d: 0, theta_offset: 0}
       - {name: joint7, a: 0, alpha: -pi/2, d: 0.150, theta_offset: 0}
   left_arm:
-    convention: modified_dh
+    convention: modified
     joints:
       - {name: joint8, a: 0, alpha: pi/2, d: -0.325, theta_offset: pi/2}
       - {name: joint9, a: 0, alpha: pi/2, d: 0, theta_offset: -pi/2}
