@@ -215,21 +215,24 @@ def simulate(
         label: Name of the run, kept in the result.
 
     Returns:
-        The time series of ``round(duration·rate) + 1`` samples, ``t = 0 … duration``.
+        The time series at ``t_k = k / rate`` for every ``t_k ≤ duration``, that is
+        ``⌊duration·rate⌋ + 1`` samples.
 
     Raises:
         InvalidInputError: On a bad ``q0``, rate or duration.
     """
     chain = controller.chain
     q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
-    dt = 1.0 / as_positive("rate_hz [Hz]", rate_hz)
+    rate_hz = as_positive("rate_hz [Hz]", rate_hz)
+    dt = 1.0 / rate_hz
     total = trajectory.duration if duration is None else as_positive("duration [s]", duration)
-    steps = math.floor(total / dt + 1e-9) + 1
+    # The 1e-9 absorbs rounding in total·rate (10 s · 100 Hz must give 1001 samples).
+    steps = math.floor(total * rate_hz + 1e-9) + 1
     plant = plant or IdealPlant()
 
     n = chain.dof
     m = len(controller.objectives)
-    time = np.arange(steps, dtype=np.float64) * dt
+    time = np.arange(steps, dtype=np.float64) / rate_hz
     series = {
         "joint_positions": np.empty((steps, n)),
         "joint_references": np.empty((steps, n)),

@@ -47,8 +47,8 @@ class LinearTimeScaling:
         as_positive("duration [s]", self.duration)
 
     def __call__(self, t: float) -> tuple[float, float]:
-        """Return ``(s, ṡ)`` at time ``t`` [s]."""
-        if t <= 0.0:
+        """Return ``(s, ṡ)`` at time ``t`` [s]; ``ṡ = 1/T`` on the closed interval [0, T]."""
+        if t < 0.0:
             return 0.0, 0.0
         if t > self.duration:
             return 1.0, 0.0
