@@ -15,6 +15,9 @@ from pyclik.errors import SingularityError
 from pyclik.model import SerialChain
 from pyclik.typing import FloatArray
 
+RANK_TOLERANCE = 1e-12
+"""Singular values of J below this fraction of the largest count as zero."""
+
 
 @dataclass(frozen=True, eq=False)
 class Pose:
@@ -130,25 +133,33 @@ def hessian_kernel(jacobian: FloatArray) -> FloatArray:
     return hessian
 
 
+def is_rank_deficient(singular_values: FloatArray, rows: int) -> bool:
+    """Whether a Jacobian with these singular values (descending) has rank below ``rows``."""
+    return bool(
+        singular_values.shape[0] < rows
+        or singular_values[-1] <= RANK_TOLERANCE * singular_values[0]
+    )
+
+
 def manipulability_kernel(jacobian: FloatArray) -> tuple[float, FloatArray]:
-    """Yoshikawa manipulability ``w = sqrt(det(J Jᵀ))`` (eq. 8) and its gradient ``∂w/∂q``.
+    """Yoshikawa manipulability ``w = sqrt(det(J Jᵀ)) = Π σ_i`` (eq. 8) and ``∂w/∂q``.
 
     ``∂w/∂q_k = w · tr((J Jᵀ)⁻¹ H_k Jᵀ) = w · Σ H_k ∘ ((J Jᵀ)⁻¹ J)`` (Haviland & Corke
-    2023, eq. 62), with ``H_k = ∂J/∂q_k`` from :func:`hessian_kernel`.
+    2023, eq. 62), with ``H_k = ∂J/∂q_k`` from :func:`hessian_kernel` and, from the thin
+    SVD ``J = U S Vᵀ``, ``(J Jᵀ)⁻¹ J = U S⁻¹ Vᵀ``.
 
     Args:
         jacobian: Geometric Jacobian, (6, n).
 
     Returns:
-        ``(w, gradient)`` with gradient of shape (n,). At an exact singularity ``w = 0``
-        has no gradient; zeros are returned there.
+        ``(w, gradient)`` with gradient of shape (n,). Where J is rank-deficient (see
+        :func:`is_rank_deficient`) w has no gradient; zeros are returned there.
     """
-    gram = jacobian @ jacobian.T
-    determinant = float(np.linalg.det(gram))
-    if determinant <= 0.0:
-        return 0.0, np.zeros(jacobian.shape[1])
-    w = float(np.sqrt(determinant))
-    weighted = np.linalg.solve(gram, jacobian)
+    u, sigma, vt = np.linalg.svd(jacobian, full_matrices=False)
+    w = float(np.prod(sigma)) if sigma.shape[0] == jacobian.shape[0] else 0.0
+    if is_rank_deficient(sigma, jacobian.shape[0]):
+        return w, np.zeros(jacobian.shape[1])
+    weighted = (u / sigma) @ vt
     gradient: FloatArray = w * np.einsum("kaj,aj->k", hessian_kernel(jacobian), weighted)
     return w, gradient
 
@@ -190,14 +201,17 @@ def manipulability_gradient(chain: SerialChain, q: object) -> FloatArray:
     """Analytic gradient ``∂w/∂q`` of the manipulability at ``q``, (n,).
 
     Raises:
-        SingularityError: ``q`` is exactly singular, where ``w`` has no gradient.
+        SingularityError: J is rank-deficient at ``q`` (see :func:`is_rank_deficient`),
+            where ``w`` has no gradient.
     """
-    w, gradient = manipulability_kernel(jacobian(chain, q))
-    if w == 0.0:
+    matrix = jacobian(chain, q)
+    sigma = np.linalg.svd(matrix, compute_uv=False).astype(np.float64)
+    if is_rank_deficient(sigma, 6):
         raise SingularityError(
-            f"manipulability_gradient: {chain.name} is singular at q = {np.asarray(q).tolist()}"
+            f"manipulability_gradient: {chain.name} is singular at q = {np.asarray(q).tolist()} "
+            f"(smallest singular value {sigma[-1]:.3g}, largest {sigma[0]:.3g})"
         )
-    return gradient
+    return manipulability_kernel(matrix)[1]
 
 
 def singular_values(chain: SerialChain, q: object) -> FloatArray:

@@ -15,10 +15,8 @@ from enum import StrEnum
 
 import numpy as np
 
+from pyclik.kinematics import RANK_TOLERANCE
 from pyclik.typing import FloatArray
-
-RANK_TOLERANCE = 1e-12
-"""Singular values below this fraction of the largest count as zero in ``J⁺`` and ``N``."""
 
 
 class SolverKind(StrEnum):
