@@ -8,10 +8,7 @@ where the textbook formulas lose all precision.
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from pyclik.typing import FloatArray
 
@@ -128,11 +125,15 @@ def project_to_so3(matrix: FloatArray) -> FloatArray:
 def euler_zyx(rotations: FloatArray) -> FloatArray:
     """ZYX Euler angles ``(α, β, γ)`` [rad] of one or many rotations, as MATLAB's ``rotm2eul``.
 
-    ``R = Rz(α) Ry(β) Rx(γ)`` with ``β ∈ [−π/2, π/2]``, computed by scipy. At gimbal lock
+    ``R = Rz(α) Ry(β) Rx(γ)`` with ``β ∈ [−π/2, π/2]``, by ``rotm2eul``'s closed form:
+    ``α = atan2(R21, R11)``, ``β = atan2(−R31, hypot(R11, R21))``, ``γ = atan2(R32, R33)``.
+    Every ``atan2`` stays exact arbitrarily close to the lock. At gimbal lock
     (``cos β`` below :data:`GIMBAL_LOCK_TOLERANCE`) only ``α ∓ γ`` is defined; like
     ``rotm2eul`` this function then sets ``γ = 0`` and puts the whole rotation about the
-    vertical axis into ``α``. That case is detected here rather than left to scipy's
-    warning, because the paper's initial orientation R_i sits exactly on it (READING.md).
+    vertical axis into ``α``. The paper's initial orientation R_i sits exactly on that case
+    (READING.md). scipy's ``as_euler`` is not used: it also sets ``γ = 0`` in a band up to
+    ``cos β ≈ 1e-7``, which costs ~1e-8 rad on this trajectory; the tests use it as the
+    independent reference away from the lock.
 
     Args:
         rotations: Shape (3, 3) or (k, 3, 3).
@@ -140,26 +141,22 @@ def euler_zyx(rotations: FloatArray) -> FloatArray:
     Returns:
         Angles ``[α, β, γ]`` [rad], shape (3,) or (k, 3).
     """
-    matrices = np.asarray(rotations, dtype=np.float64)
-    batch = matrices.reshape(-1, 3, 3)
-    cos_beta = np.hypot(batch[:, 0, 0], batch[:, 1, 0])
+    r = np.asarray(rotations, dtype=np.float64)
+    cos_beta = np.hypot(r[..., 0, 0], r[..., 1, 0])
     locked = cos_beta < GIMBAL_LOCK_TOLERANCE
-    angles = np.empty((batch.shape[0], 3))
-    if np.any(~locked):
-        with warnings.catch_warnings():
-            # Near (not at) the lock scipy may still warn; the values it returns are exact.
-            warnings.simplefilter("ignore", UserWarning)
-            angles[~locked] = Rotation.from_matrix(batch[~locked]).as_euler("ZYX")
-    if np.any(locked):
-        locked_batch = batch[locked]
-        angles[locked, 0] = np.arctan2(-locked_batch[:, 0, 1], locked_batch[:, 1, 1])
-        angles[locked, 1] = np.arctan2(-locked_batch[:, 2, 0], cos_beta[locked])
-        angles[locked, 2] = 0.0
-    result: FloatArray = angles.reshape((*matrices.shape[:-2], 3))
-    return result
+    angles = np.empty((*r.shape[:-2], 3))
+    angles[..., 0] = np.where(
+        locked,
+        np.arctan2(-r[..., 0, 1], r[..., 1, 1]),
+        np.arctan2(r[..., 1, 0], r[..., 0, 0]),
+    )
+    angles[..., 1] = np.arctan2(-r[..., 2, 0], cos_beta)
+    angles[..., 2] = np.where(locked, 0.0, np.arctan2(r[..., 2, 1], r[..., 2, 2]))
+    return angles
 
 
 def wrap_angle(angles: FloatArray) -> FloatArray:
     """Wrap angles [rad] into ``(−π, π]``."""
-    wrapped: FloatArray = np.pi - np.mod(np.pi - np.asarray(angles, dtype=np.float64), 2 * np.pi)
-    return wrapped
+    # mod may round a result just below 0 up to 2π, so fold [−π, π] onto (−π, π] afterwards.
+    wrapped: FloatArray = np.mod(np.asarray(angles, dtype=np.float64) + np.pi, 2 * np.pi) - np.pi
+    return np.where(wrapped <= -np.pi, wrapped + 2 * np.pi, wrapped)
