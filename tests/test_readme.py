@@ -20,7 +20,9 @@ def test_quick_start_runs_as_written(
 ) -> None:
     code = python_block_after("## Quick start")
     statements = [
-        line for line in code.splitlines() if line.strip() and not line.startswith(("from", "import"))
+        line
+        for line in code.splitlines()
+        if line.strip() and not line.startswith(("from", "import"))
     ]
     assert len(statements) <= 10
     monkeypatch.chdir(tmp_path)
