@@ -131,9 +131,9 @@ def test_simulation_config_builds_what_it_says(tmp_path: Path) -> None:
     assert isinstance(setup.plant, FirstOrderServoPlant)
     assert setup.plant.bandwidth == 20
     assert setup.trajectory.duration == 4
-    # A circle of radius 0.03 about the default centre, starting at centre + r·ŷ.
+    # A circle of radius 0.03 about the left arm's default centre, starting at centre − r·ŷ.
     start = setup.trajectory.sample(0.0).position
-    np.testing.assert_allclose(start, [0.386, -0.405 + 0.03, -0.244])
+    np.testing.assert_allclose(start, [0.386, 0.405 - 0.03, -0.244])
     # l3 + l4 = 0.386 still: the tool position at q = 0 is unchanged for the left arm.
     np.testing.assert_allclose(
         forward_kinematics(chain, np.zeros(7)).position, [0.386, 0.325, -0.244]
@@ -187,6 +187,19 @@ def test_bad_simulation_configs_are_named(data: object, expected: str) -> None:
         build_simulation(data, "sim.yaml")
     assert str(info.value).startswith("sim.yaml: ")
     assert expected in str(info.value)
+
+
+@pytest.mark.parametrize("path", ["ellipse", "circle", "line"])
+def test_left_arm_defaults_to_the_mirrored_task(path: str) -> None:
+    setup = build_simulation({"model": {"arm": "left"}, "trajectory": {"path": path}})
+    start = forward_kinematics(setup.controller.chain, np.zeros(7)).position
+    if path == "line":
+        np.testing.assert_allclose(setup.trajectory.sample(0.0).position, start, atol=1e-12)
+    else:  # the centre sits on the outward side of the left arm: +y
+        center = setup.trajectory.path.center  # type: ignore[attr-defined]
+        assert center[1] == pytest.approx(0.405)
+        if path == "ellipse":
+            np.testing.assert_allclose(setup.trajectory.sample(0.0).position, start, atol=1e-12)
 
 
 def test_simulation_model_from_file_relative_to_config(tmp_path: Path) -> None:

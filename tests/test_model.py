@@ -399,3 +399,21 @@ def test_with_limits_keeps_kinematics_and_replaces_limits() -> None:
     assert limited.upper[0] == 0.05
     q = np.random.default_rng(3).uniform(-1, 1, size=7)
     np.testing.assert_array_equal(pose_matrix(limited, q), pose_matrix(chain, q))
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_reach_bounds_the_tool_distance_and_is_tight_for_the_humanoid(side: str) -> None:
+    arm = humanoid_arm(side)  # type: ignore[arg-type]
+    dims = HumanoidDimensions()
+    assert arm.reach == pytest.approx(dims.l2 + dims.l3 + dims.l4)
+    rng = np.random.default_rng(11)
+    distances = [
+        np.linalg.norm(forward_kinematics(arm, q).position - arm.first_joint_position)
+        for q in rng.uniform(-np.pi, np.pi, (200, 7))
+    ]
+    assert max(distances) <= arm.reach + 1e-12
+    # θ4 = q4 − π/2 = −π: the elbow is straight and the arm fully stretched (+π/2 folds it).
+    stretched = np.zeros(7)
+    stretched[3] = -np.pi / 2
+    reached = np.linalg.norm(forward_kinematics(arm, stretched).position - arm.first_joint_position)
+    assert reached == pytest.approx(arm.reach, abs=1e-12)

@@ -11,7 +11,7 @@ import numpy.typing as npt
 import pytest
 
 from pyclik.controller import ClikController
-from pyclik.errors import InvalidInputError
+from pyclik.errors import InvalidInputError, UnreachableError
 from pyclik.humanoid import humanoid_arm
 from pyclik.kinematics import forward_kinematics
 from pyclik.paper import DAMPING_SQ, GAINS_KP2, ellipse_trajectory
@@ -278,3 +278,35 @@ def test_bad_rate_raises(rate: float) -> None:
 def test_bad_duration_raises(duration: float) -> None:
     with pytest.raises(InvalidInputError, match="duration"):
         simulate(paper_controller(), ellipse_trajectory(10.0), duration=duration)
+
+
+class RecordingPlant(IdealPlant):
+    def __init__(self) -> None:
+        self.steps = 0
+
+    def step(self, reference: FloatArray, dt: float) -> FloatArray:
+        self.steps += 1
+        return super().step(reference, dt)
+
+
+def test_unreachable_trajectory_is_refused_before_any_command() -> None:
+    left = humanoid_arm("left")
+    plant = RecordingPlant()
+    controller = ClikController(left, gains=GAINS_KP2, damping_sq=DAMPING_SQ)
+    with pytest.raises(UnreachableError) as info:
+        simulate(controller, ellipse_trajectory(), plant=plant)  # the right arm's ellipse
+    message = str(info.value)
+    assert "humanoid_left_arm" in message
+    assert "t = 0 s" in message
+    assert f"reach of {left.reach:.4f} m" in message
+    assert plant.steps == 0
+
+
+def test_left_arm_tracks_its_mirrored_ellipse() -> None:
+    left = humanoid_arm("left")
+    trajectory = ellipse_trajectory(side="left")
+    start = forward_kinematics(left, np.zeros(7))
+    np.testing.assert_allclose(trajectory.sample(0.0).position, start.position, atol=1e-12)
+    np.testing.assert_allclose(trajectory.sample(10.0).position, start.position, atol=1e-12)
+    controller = ClikController(left, gains=GAINS_KP2, damping_sq=DAMPING_SQ)
+    assert simulate(controller, trajectory).metrics().position_error_max < 1e-3

@@ -13,6 +13,7 @@ from pyclik.errors import (
     NumericalError,
     PyclikError,
     SingularityError,
+    UnreachableError,
 )
 from pyclik.humanoid import HumanoidDimensions, humanoid_arm, humanoid_upper_body
 from pyclik.kinematics import (
@@ -70,6 +71,7 @@ __all__ = [
     "SolverKind",
     "StepResult",
     "TrajectorySample",
+    "UnreachableError",
     "__version__",
     "forward_kinematics",
     "humanoid_arm",

@@ -27,12 +27,14 @@ from pyclik.model import DH_CONVENTIONS, DHRow, SerialChain
 from pyclik.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.paper import (
     ELLIPSE_CENTER,
+    ELLIPSE_FIRST_AXIS,
     ELLIPSE_SEMI_AXES,
     GAINS_KP1,
     GAINS_KP2,
     P_INITIAL,
     R_FINAL_PRINTED,
     R_INITIAL,
+    for_side,
     time_scaling,
 )
 from pyclik.plants import FirstOrderServoPlant, IdealPlant, Plant
@@ -299,7 +301,9 @@ class SimulationSetup:
     label: str
 
 
-def _model(spec: _Section) -> SerialChain:
+def _model(spec: _Section) -> tuple[SerialChain, Side]:
+    """The chain, and the side whose version of the paper's task is the default."""
+    side: Side = "right"
     if spec.has("file"):
         model_file = Path(spec.text("file"))
         if not model_file.is_absolute():
@@ -317,7 +321,7 @@ def _model(spec: _Section) -> SerialChain:
             key: dims.number(key, getattr(defaults, key)) for key in ("l1", "l2", "l3", "l4")
         }
         dims.finish()
-        side: Side = "left" if spec.choice("arm", SIDES, "right") == "left" else "right"
+        side = "left" if spec.choice("arm", SIDES, "right") == "left" else "right"
         chain = spec.build("dimensions", lambda: humanoid_arm(side, HumanoidDimensions(**lengths)))
     limits = spec.section("limits")
     lower, upper = chain.lower.copy(), chain.upper.copy()
@@ -331,19 +335,19 @@ def _model(spec: _Section) -> SerialChain:
         lower[j], upper[j] = limits.vector(str(joint_name), 2)
     limits.finish()
     spec.finish()
-    return spec.build("limits", lambda: chain.with_limits(lower=lower, upper=upper))
+    return spec.build("limits", lambda: chain.with_limits(lower=lower, upper=upper)), side
 
 
-def _trajectory(spec: _Section) -> PoseTrajectory:
+def _trajectory(spec: _Section, side: Side) -> PoseTrajectory:
     kind = spec.choice("path", ("ellipse", "circle", "line"), "ellipse")
     path: TaskPath
     if kind == "line":
-        start = spec.vector("start", 3, P_INITIAL.tolist())
-        end = spec.vector("end", 3, P_INITIAL.tolist())
+        start = spec.vector("start", 3, for_side(P_INITIAL, side).tolist())
+        end = spec.vector("end", 3, for_side(P_INITIAL, side).tolist())
         path = spec.build(None, lambda: LinePath(start, end))
     else:
-        center = spec.vector("center", 3, ELLIPSE_CENTER.tolist())
-        u = spec.vector("first_axis", 3, [0.0, 1.0, 0.0])
+        center = spec.vector("center", 3, for_side(ELLIPSE_CENTER, side).tolist())
+        u = spec.vector("first_axis", 3, for_side(ELLIPSE_FIRST_AXIS, side).tolist())
         v = spec.vector("second_axis", 3, [0.0, 0.0, 1.0])
         if kind == "circle":
             radius = spec.number("radius", ELLIPSE_SEMI_AXES[0])
@@ -403,6 +407,8 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         model: {builtin: humanoid, arm: right, dimensions: {l3: 0.236, l4: 0.150},
                 limits: {joint1: [0, 0.05]}}     # or {file: model.yaml, chain: right_arm}
         trajectory: {path: ellipse, center: [0.386, -0.405, -0.244], semi_axes: [0.08, 0.05],
+                     # with model.arm left, the positions and first_axis default to their
+                     # mirror images (y → −y), so the path starts at the left arm's P_i
                      duration: 10, timing: linear, start_rotation: R_i, end_rotation: R_f}
         controller: {solver: dls, damping_sq: 0.001, gains: kp2, orientation_feedback: log,
                      objectives: [{type: joint_limits, beta: 0.005}]}
@@ -413,8 +419,8 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         ConfigError: Naming ``source``, the key and what was expected.
     """
     top = _Section(data, source, "")
-    chain = _model(top.section("model"))
-    trajectory = _trajectory(top.section("trajectory"))
+    chain, side = _model(top.section("model"))
+    trajectory = _trajectory(top.section("trajectory"), side)
     control = top.section("controller")
     gains = _gains(control)
     objectives = _objectives(control, chain)

@@ -18,6 +18,10 @@ class InvalidInputError(PyclikError, ValueError):
     """
 
 
+class UnreachableError(InvalidInputError):
+    """A desired pose lies outside what the chain can reach."""
+
+
 class NotARotationError(InvalidInputError):
     """A matrix given as a rotation is not close enough to SO(3) to be projected onto it."""
 

@@ -243,6 +243,23 @@ class SerialChain:
         """Number of joints."""
         return len(self.joint_names)
 
+    @property
+    def first_joint_position(self) -> FloatArray:
+        """Origin of the first joint in the base frame [m], (3,); no joint moves it."""
+        result: FloatArray = self.placements[0][:3, 3].copy()
+        return result
+
+    @property
+    def reach(self) -> float:
+        """Upper bound on the tool's distance from :attr:`first_joint_position` [m].
+
+        A joint rotates about an axis through its own origin, so the origins are linked by
+        fixed-length offsets: the sum of their lengths bounds the distance. Any target
+        farther away is unreachable in every configuration.
+        """
+        offsets = [*self.placements[1:, :3, 3], self.tool[:3, 3]]
+        return float(sum(np.linalg.norm(offset) for offset in offsets))
+
     def with_limits(
         self,
         *,

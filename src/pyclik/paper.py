@@ -18,6 +18,7 @@ from pyclik.trajectories import (
     QuinticTimeScaling,
     TimeScaling,
 )
+from pyclik.typing import FloatArray
 
 R_INITIAL = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
 """R_i of Table II: the right-arm tool rotation at q = 0 (a +90° rotation about y)."""
@@ -33,6 +34,9 @@ ELLIPSE_CENTER = np.array([0.386, -0.405, -0.244])
 
 ELLIPSE_SEMI_AXES = (0.08, 0.05)
 """(a, b) of Table II [m], along y and z."""
+
+ELLIPSE_FIRST_AXIS = np.array([0.0, 1.0, 0.0])
+"""Direction of the semi-axis a: the path starts at centre + a·ŷ = P_i."""
 
 GAINS_KP1 = np.array([256.0, 256.0, 256.0, 2.56, 7.11, 64.0]) * 1e-4
 """K_p1 of Table II [1/s], position gains first."""
@@ -62,16 +66,34 @@ def time_scaling(kind: str, duration: float) -> TimeScaling:
     return QuinticTimeScaling(duration)
 
 
-def ellipse_trajectory(duration: float = DURATION, timing: str = "linear") -> PoseTrajectory:
+def for_side(point: FloatArray, side: str) -> FloatArray:
+    """Return a point given for the right arm, mirrored in y (y → −y) for the left arm.
+
+    The arms are mirror images about the x–z plane (d1 = +l1, d8 = −l1) and share R_i at
+    q = 0, so the left arm's version of a task mirrors the positions and keeps rotations.
+    """
+    mirror = -1.0 if as_choice("side", side, ("right", "left")) == "left" else 1.0
+    result: FloatArray = np.asarray(point, dtype=np.float64) * np.array([1.0, mirror, 1.0])
+    return result
+
+
+def ellipse_trajectory(
+    duration: float = DURATION, timing: str = "linear", side: str = "right"
+) -> PoseTrajectory:
     """The paper's ellipse with its rotation from R_i to R_f (Table II, Section III).
 
     Args:
         duration: T [s].
         timing: ``"linear"`` (the paper's) or ``"quintic"`` (starts and stops at rest).
+        side: ``"right"`` (the paper's) or ``"left"``: the ellipse mirrored in y (centre and
+            first axis), starting at the left arm's tool position at q = 0; its centre
+            y = +0.405 is the printed value.
     """
     a, b = ELLIPSE_SEMI_AXES
     return PoseTrajectory(
-        path=EllipsePath(ELLIPSE_CENTER, a, b),
+        path=EllipsePath(
+            for_side(ELLIPSE_CENTER, side), a, b, first_axis=for_side(ELLIPSE_FIRST_AXIS, side)
+        ),
         orientation=GeodesicRotation(R_INITIAL, R_FINAL_PRINTED),
         timing=time_scaling(timing, duration),
     )

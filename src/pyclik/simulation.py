@@ -11,6 +11,8 @@ import numpy as np
 
 from pyclik._validation import as_positive
 from pyclik.controller import ClikController
+from pyclik.errors import UnreachableError
+from pyclik.model import SerialChain
 from pyclik.plants import IdealPlant, Plant
 from pyclik.rotations import euler_zyx, wrap_angle
 from pyclik.trajectories import PoseTrajectory
@@ -220,6 +222,8 @@ def simulate(
 
     Raises:
         InvalidInputError: On a bad ``q0``, rate or duration.
+        UnreachableError: A desired position lies beyond the chain's reach; nothing ran.
+        NumericalError: The controller produced a non-finite command.
     """
     chain = controller.chain
     q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
@@ -246,6 +250,7 @@ def simulate(
         "min_singular_values": np.empty(steps),
         "objective_values": np.empty((steps, m)),
     }
+    _check_reachable(chain, trajectory, time)
     q = plant.reset(q)
     reference = q.copy()
     # A diverging run overflows on its way to inf; the controller then raises NumericalError,
@@ -261,6 +266,20 @@ def simulate(
         time=time,
         **series,
     )
+
+
+def _check_reachable(chain: SerialChain, trajectory: PoseTrajectory, time: FloatArray) -> None:
+    """Refuse a trajectory with a point beyond the chain's reach, before any command."""
+    origin = chain.first_joint_position
+    for t in time:
+        position = trajectory.sample(float(t)).position
+        distance = float(np.linalg.norm(position - origin))
+        if distance > chain.reach + 1e-9:
+            raise UnreachableError(
+                f"trajectory: the desired position {np.round(position, 4).tolist()} m at "
+                f"t = {t:g} s is {distance:.4f} m from the first joint of {chain.name}, beyond "
+                f"its reach of {chain.reach:.4f} m"
+            )
 
 
 def _run_loop(
