@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import numpy.typing as npt
 import pytest
 
 from pyclik.controller import ClikController
@@ -21,8 +20,7 @@ from pyclik.trajectories import (
     PoseTrajectory,
     TrajectorySample,
 )
-
-FloatArray = npt.NDArray[np.float64]
+from pyclik.typing import FloatArray
 
 ARM = humanoid_arm("right")
 DT = 0.01

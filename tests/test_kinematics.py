@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import numpy.typing as npt
 import pytest
 
+from helpers import random_rigid
 from pyclik.errors import SingularityError
 from pyclik.humanoid import humanoid_arm
 from pyclik.kinematics import (
@@ -21,21 +21,9 @@ from pyclik.kinematics import (
 )
 from pyclik.model import SerialChain
 from pyclik.rotations import so3_log
-
-FloatArray = npt.NDArray[np.float64]
+from pyclik.typing import FloatArray
 
 STEP = 1e-6
-
-
-def random_rigid(rng: np.random.Generator) -> FloatArray:
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q @ np.diag(np.sign(np.diag(r)))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    transform = np.eye(4)
-    transform[:3, :3] = q
-    transform[:3, 3] = 0.3 * rng.normal(size=3)
-    return transform
 
 
 def general_chain() -> SerialChain:
@@ -43,9 +31,9 @@ def general_chain() -> SerialChain:
     rng = np.random.default_rng(99)
     return SerialChain.from_placements(
         "general",
-        [random_rigid(rng) for _ in range(7)],
+        [random_rigid(rng, 0.3) for _ in range(7)],
         rng.normal(size=(7, 3)),
-        random_rigid(rng),
+        random_rigid(rng, 0.3),
     )
 
 
@@ -151,7 +139,7 @@ def elbow_straight(seed: int) -> FloatArray:
 def coincident_axes_chain() -> SerialChain:
     """Six joints, the first two with the same axis through the same point: rank ≤ 5."""
     rng = np.random.default_rng(7)
-    placements = [np.eye(4), np.eye(4)] + [random_rigid(rng) for _ in range(4)]
+    placements = [np.eye(4), np.eye(4)] + [random_rigid(rng, 0.3) for _ in range(4)]
     return SerialChain.from_placements("coincident", placements, np.tile([0, 0, 1.0], (6, 1)))
 
 

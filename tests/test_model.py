@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import pytest
 
+from helpers import random_rigid
 from pyclik.errors import InvalidInputError
 from pyclik.humanoid import HumanoidDimensions, humanoid_arm, humanoid_arm_dh, humanoid_upper_body
 from pyclik.kinematics import forward_kinematics
 from pyclik.model import DHRow, SerialChain
-
-FloatArray = npt.NDArray[np.float64]
+from pyclik.typing import FloatArray
 
 PAPER_P_I = np.array([0.386, -0.325, -0.244])
 PAPER_R_I = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
@@ -84,17 +83,6 @@ def random_rows(rng: np.random.Generator, n: int) -> list[DHRow]:
     ]
 
 
-def random_rigid(rng: np.random.Generator) -> FloatArray:
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q @ np.diag(np.sign(np.diag(r)))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    transform = np.eye(4)
-    transform[:3, :3] = q
-    transform[:3, 3] = rng.normal(size=3)
-    return transform
-
-
 def pose_matrix(chain: SerialChain, q: FloatArray) -> FloatArray:
     return forward_kinematics(chain, q).matrix
 
@@ -154,37 +142,23 @@ def test_upper_body_arms_and_joint_names() -> None:
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_standard_dh_matches_hand_product(seed: int) -> None:
+@pytest.mark.parametrize(
+    ("convention", "hand_fk"), [("standard", standard_dh_fk), ("modified", modified_dh_fk)]
+)
+def test_dh_matches_hand_product(
+    seed: int, convention: str, hand_fk: Callable[..., FloatArray]
+) -> None:
     rng = np.random.default_rng(seed)
     rows = random_rows(rng, 6)
     base, tool = random_rigid(rng), random_rigid(rng)
-    plain = SerialChain.from_dh("std", rows, convention="standard")
-    placed = SerialChain.from_dh("std", rows, base=base, tool=tool, convention="standard")
+    plain = SerialChain.from_dh("chain", rows, convention=convention)
+    placed = SerialChain.from_dh("chain", rows, base=base, tool=tool, convention=convention)
     for _ in range(5):
         q = rng.uniform(-math.pi, math.pi, size=6)
         np.testing.assert_allclose(
-            pose_matrix(plain, q), standard_dh_fk(rows, q, np.eye(4), np.eye(4)), atol=1e-12
+            pose_matrix(plain, q), hand_fk(rows, q, np.eye(4), np.eye(4)), atol=1e-12
         )
-        np.testing.assert_allclose(
-            pose_matrix(placed, q), standard_dh_fk(rows, q, base, tool), atol=1e-12
-        )
-
-
-@pytest.mark.parametrize("seed", range(4))
-def test_modified_dh_matches_hand_product(seed: int) -> None:
-    rng = np.random.default_rng(10 + seed)
-    rows = random_rows(rng, 6)
-    base, tool = random_rigid(rng), random_rigid(rng)
-    plain = SerialChain.from_dh("mdh", rows, convention="modified")
-    placed = SerialChain.from_dh("mdh", rows, base=base, tool=tool, convention="modified")
-    for _ in range(5):
-        q = rng.uniform(-math.pi, math.pi, size=6)
-        np.testing.assert_allclose(
-            pose_matrix(plain, q), modified_dh_fk(rows, q, np.eye(4), np.eye(4)), atol=1e-12
-        )
-        np.testing.assert_allclose(
-            pose_matrix(placed, q), modified_dh_fk(rows, q, base, tool), atol=1e-12
-        )
+        np.testing.assert_allclose(pose_matrix(placed, q), hand_fk(rows, q, base, tool), atol=1e-12)
 
 
 def modified_to_standard(rows: Sequence[DHRow]) -> tuple[list[DHRow], FloatArray]:

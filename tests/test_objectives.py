@@ -6,7 +6,6 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-import numpy.typing as npt
 import pytest
 
 from pyclik.errors import InvalidInputError
@@ -14,8 +13,7 @@ from pyclik.humanoid import humanoid_arm
 from pyclik.kinematics import jacobian
 from pyclik.model import SerialChain
 from pyclik.objectives import JointLimitAvoidance, Manipulability, Sense
-
-FloatArray = npt.NDArray[np.float64]
+from pyclik.typing import FloatArray
 
 INF = math.inf
 LOWER = np.array([-1.0, 0.0, -INF, -2.0, -0.5, -INF, 0.2])

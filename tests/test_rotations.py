@@ -6,7 +6,6 @@ import math
 import warnings
 
 import numpy as np
-import numpy.typing as npt
 import pytest
 from scipy.spatial.transform import Rotation
 
@@ -20,8 +19,7 @@ from pyclik.rotations import (
     so3_log,
     wrap_angle,
 )
-
-FloatArray = npt.NDArray[np.float64]
+from pyclik.typing import FloatArray
 
 PAPER_R_I = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
 

@@ -7,7 +7,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 import pytest
 
 from pyclik.controller import ClikController
@@ -18,8 +17,7 @@ from pyclik.paper import DAMPING_SQ, GAINS_KP2, ellipse_trajectory
 from pyclik.plants import FirstOrderServoPlant, IdealPlant
 from pyclik.simulation import SimulationResult, simulate
 from pyclik.trajectories import GeodesicRotation, LinearTimeScaling, LinePath, PoseTrajectory
-
-FloatArray = npt.NDArray[np.float64]
+from pyclik.typing import FloatArray
 
 ARM = humanoid_arm("right")
 

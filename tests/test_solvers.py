@@ -6,14 +6,12 @@ import itertools
 import math
 
 import numpy as np
-import numpy.typing as npt
 import pytest
 
 from pyclik.humanoid import humanoid_arm
 from pyclik.kinematics import jacobian
 from pyclik.solvers import damped_least_squares, null_space_projector, pseudoinverse, thin_svd
-
-FloatArray = npt.NDArray[np.float64]
+from pyclik.typing import FloatArray
 
 
 def random_jacobian(seed: int) -> FloatArray:

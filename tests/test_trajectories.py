@@ -6,7 +6,6 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-import numpy.typing as npt
 import pytest
 from scipy.linalg import polar
 from scipy.spatial.transform import Rotation
@@ -24,8 +23,7 @@ from pyclik.trajectories import (
     QuinticTimeScaling,
     TimeScaling,
 )
-
-FloatArray = npt.NDArray[np.float64]
+from pyclik.typing import FloatArray
 
 PAPER_P_I = np.array([0.386, -0.325, -0.244])
 PAPER_R_I = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])

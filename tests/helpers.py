@@ -1,0 +1,17 @@
+"""Builders shared by several test modules."""
+
+import numpy as np
+
+from pyclik.typing import FloatArray
+
+
+def random_rigid(rng: np.random.Generator, translation_scale: float = 1.0) -> FloatArray:
+    """A random proper rigid transform: a QR rotation with det +1 and a normal translation."""
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q @ np.diag(np.sign(np.diag(r)))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    transform = np.eye(4)
+    transform[:3, :3] = q
+    transform[:3, 3] = translation_scale * rng.normal(size=3)
+    return transform
