@@ -13,6 +13,7 @@ from pyclik.humanoid import humanoid_arm
 from pyclik.kinematics import forward_kinematics, jacobian
 from pyclik.model import SerialChain
 from pyclik.objectives import JointLimitAvoidance, Manipulability
+from pyclik.rotations import euler_zyx, so3_exp, so3_log, wrap_angle
 from pyclik.trajectories import (
     GeodesicRotation,
     LinearTimeScaling,
@@ -237,3 +238,30 @@ def test_absurd_null_space_gain_raises_numerical_error() -> None:
         pytest.raises(NumericalError, match="non-finite"),
     ):
         controller.step(target_configuration(10), far_target_sample())
+
+
+@pytest.mark.parametrize("feedback", ["log", "euler"])
+def test_task_velocity_is_feedforward_plus_gain_times_error(feedback: str) -> None:
+    """Eq. (6) with J J⁺ = I at a full-rank configuration: J θ̇ = V_d + K_p (X_d − X)."""
+    rng = np.random.default_rng(21)
+    q = target_configuration(21)
+    here = forward_kinematics(ARM, q)
+    desired_rotation = so3_exp(rng.normal(scale=0.2, size=3)) @ here.rotation
+    desired = TrajectorySample(
+        time=0.0,
+        position=here.position + rng.normal(scale=0.01, size=3),
+        rotation=desired_rotation,
+        euler=euler_zyx(desired_rotation),
+        twist=rng.normal(size=6),
+    )
+    gains = np.array([1.0, 2.0, 3.0, 0.5, 0.7, 0.9])
+    controller = ClikController(ARM, solver="pinv", gains=gains, orientation_feedback=feedback)
+    result = controller.step(q, desired)
+    if feedback == "log":
+        orientation = so3_log(desired_rotation @ here.rotation.T)
+    else:
+        orientation = wrap_angle(euler_zyx(desired_rotation) - euler_zyx(here.rotation))
+    error = np.concatenate([desired.position - here.position, orientation])
+    np.testing.assert_allclose(
+        jacobian(ARM, q) @ result.joint_velocity, desired.twist + gains * error, atol=1e-9
+    )

@@ -15,7 +15,11 @@ import numpy as np
 
 from pyclik._validation import as_choice, as_gain_vector, as_non_negative
 from pyclik.errors import InvalidInputError, NumericalError
-from pyclik.kinematics import forward_kinematics_kernel, jacobian_kernel
+from pyclik.kinematics import (
+    forward_kinematics_kernel,
+    jacobian_kernel,
+    manipulability_from_singular_values,
+)
 from pyclik.model import SerialChain
 from pyclik.objectives import Objective
 from pyclik.rotations import euler_zyx, rotation_error, wrap_angle
@@ -174,7 +178,7 @@ class ClikController:
             rotation=rotation.copy(),
             position_error=position_error,
             orientation_error=orientation_error,
-            manipulability=float(np.prod(sigma)) if sigma.shape[0] == 6 else 0.0,
+            manipulability=manipulability_from_singular_values(sigma, 6),
             min_singular_value=float(sigma[-1]),
             objective_values=tuple(values),
             null_space_velocity=null_space_velocity,

@@ -141,6 +141,11 @@ def is_rank_deficient(singular_values: FloatArray, rows: int) -> bool:
     )
 
 
+def manipulability_from_singular_values(singular_values: FloatArray, rows: int) -> float:
+    """``w = Π σ_i`` (eq. 8); 0 for a Jacobian with fewer columns than ``rows``."""
+    return float(np.prod(singular_values)) if singular_values.shape[0] == rows else 0.0
+
+
 def manipulability_kernel(jacobian: FloatArray) -> tuple[float, FloatArray]:
     """Yoshikawa manipulability ``w = sqrt(det(J Jᵀ)) = Π σ_i`` (eq. 8) and ``∂w/∂q``.
 
@@ -156,7 +161,7 @@ def manipulability_kernel(jacobian: FloatArray) -> tuple[float, FloatArray]:
         :func:`is_rank_deficient`) w has no gradient; zeros are returned there.
     """
     u, sigma, vt = np.linalg.svd(jacobian, full_matrices=False)
-    w = float(np.prod(sigma)) if sigma.shape[0] == jacobian.shape[0] else 0.0
+    w = manipulability_from_singular_values(sigma, jacobian.shape[0])
     if is_rank_deficient(sigma, jacobian.shape[0]):
         return w, np.zeros(jacobian.shape[1])
     weighted = (u / sigma) @ vt
