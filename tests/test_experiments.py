@@ -130,3 +130,15 @@ def test_diverging_sweep_runs_are_reported_not_raised() -> None:
     assert diverged
     assert all(row.diverged and np.isnan(row.theta1_max) for row in diverged)
     assert not any(row.diverged for row in rows if row.beta_factor == 0.0)
+
+
+def test_diverged_rows_are_written_as_valid_json(tmp_path: Path) -> None:
+    settings = ExperimentSettings(sweep_l3=(0.236,), sweep_beta_factors=(1e4,))
+    reproduce(tmp_path, settings)
+    text = (tmp_path / "metrics.json").read_text()
+    assert "NaN" not in text
+    rows = json.loads(text)["claim3_sweep"]
+    diverged = [row for row in rows if row["beta_factor"] == 1e4]
+    assert diverged
+    assert all(row["theta1_max"] is None and row["violation_samples"] == -1 for row in diverged)
+    assert "| diverged |" in (tmp_path / "report.md").read_text()

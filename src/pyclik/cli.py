@@ -179,6 +179,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulate one CLIK run and write run.png, timeseries.csv and metrics.json. "
         "Defaults: right arm, the paper's ellipse, DLS, λ² = 1e-3, K_p2, no secondary "
         "objective, ideal plant, 100 Hz. Flags override the --config file.",
+        epilog="examples:\n"
+        "  pyclik simulate --config examples/paper_set2_kp2.yaml --out results/set2\n"
+        "  pyclik simulate --solver pinv --gains kp1 --objective manipulability --beta 10\n"
+        "  pyclik simulate --limit joint1=0:0.05 --objective joint_limits --beta 0.5\n"
+        "  pyclik simulate --arm left --plant servo --bandwidth 30",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sim.add_argument("--config", help="YAML simulation file (see pyclik.config.build_simulation)")
     sim.add_argument("--out", default="results/simulate", help="output folder")

@@ -462,11 +462,19 @@ def write_outputs(result: Reproduction, out_dir: Path) -> None:
         "betas": result.betas,
         "runs": {key: run.metrics().to_dict() for key, run in runs.items()},
         "claims": [asdict(claim) for claim in result.claims],
-        "claim3_sweep": [asdict(row) for row in result.sweep],
+        "claim3_sweep": [_json_row(row) for row in result.sweep],
         "wall_time_s": result.wall_time,
     }
-    (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=True) + "\n")
+    (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
     (out_dir / "report.md").write_text(render_report(result))
+
+
+def _json_row(row: SweepRow) -> dict[str, object]:
+    """A sweep row for JSON: NaN (a diverged run) becomes null, since JSON has no NaN."""
+    return {
+        key: None if isinstance(value, float) and np.isnan(value) else value
+        for key, value in asdict(row).items()
+    }
 
 
 def render_report(result: Reproduction) -> str:
