@@ -19,6 +19,7 @@ from pyclik.humanoid import HumanoidDimensions
 from pyclik.kinematics import jacobian
 from pyclik.objectives import JointLimitAvoidance, Manipulability
 from pyclik.simulation import SimulationResult
+from pyclik.solvers import null_space_projector, thin_svd
 
 FAST = ExperimentSettings(sweep_l3=(0.236,), sweep_beta_factors=(100.0,))
 
@@ -142,3 +143,14 @@ def test_diverged_rows_are_written_as_valid_json(tmp_path: Path) -> None:
     assert diverged
     assert all(row["theta1_max"] is None and row["violation_samples"] == -1 for row in diverged)
     assert "| diverged |" in (tmp_path / "report.md").read_text()
+
+
+def test_theta1_has_no_null_space_share_at_q0(reproduction: tuple[Reproduction, Path]) -> None:
+    """The README's explanation of claim 3: at q0 = 0 self-motion cannot move θ1."""
+    for l3 in (0.186, 0.236, 0.286):
+        arm = right_arm(HumanoidDimensions(l3=l3, l4=0.386 - l3), theta1_limited=False)
+        projector = null_space_projector(thin_svd(jacobian(arm, np.zeros(7))))
+        assert abs(projector[0, 0]) < 1e-12
+        assert np.linalg.norm(projector[0]) < 1e-12
+    _, out = reproduction
+    assert "zero to rounding: the self-motion cannot move θ1" in (out / "report.md").read_text()

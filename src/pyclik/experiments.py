@@ -28,7 +28,7 @@ from pyclik.model import SerialChain
 from pyclik.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.plotting import plot_limit_comparison, plot_solver_comparison
 from pyclik.simulation import SimulationResult, simulate
-from pyclik.solvers import SolverKind
+from pyclik.solvers import SolverKind, null_space_projector, thin_svd
 from pyclik.trajectories import PoseTrajectory
 from pyclik.typing import FloatArray
 
@@ -469,6 +469,24 @@ def write_outputs(result: Reproduction, out_dir: Path) -> None:
     (out_dir / "report.md").write_text(render_report(result))
 
 
+def _theta1_null_space_share(dimensions: HumanoidDimensions) -> float:
+    """``N₁₁`` of the right arm at q = 0: how much self-motion can move θ1 there."""
+    arm = right_arm(dimensions, theta1_limited=False)
+    return float(null_space_projector(thin_svd(jacobian(arm, np.zeros(arm.dof))))[0, 0])
+
+
+def _null_space_note(share: float) -> str:
+    if abs(share) < 1e-9:
+        return (
+            f"At q0 = 0 the null-space projector's entry for θ1 is N₁₁ = {share:.1e}, zero to "
+            "rounding: the self-motion cannot move θ1 at the start at all, whatever β."
+        )
+    return (
+        f"At q0 = 0 the null-space projector's entry for θ1 is N₁₁ = {share:.3g}: the "
+        "self-motion moves θ1 by that fraction of the gradient step."
+    )
+
+
 def _json_row(row: SweepRow) -> dict[str, object]:
     """A sweep row for JSON: NaN (a diverged run) becomes null, since JSON has no NaN."""
     return {
@@ -549,6 +567,8 @@ def render_report(result: Reproduction) -> str:
             "Gradient projection is a soft method: whether θ1 stays in range depends on β and "
             "on the unknown split of l3 + l4 = 0.386 m. This sweep is reported, not used to pick "
             "the numbers above. β × 0 is the run without avoidance.",
+            "",
+            _null_space_note(_theta1_null_space_share(s.dimensions)),
             "",
             "| l3 [m] | gains | β × | β | θ1 range [rad] | samples outside | pos. max [m] | "
             "max ǀθ̇ǀ [rad/s] |",
