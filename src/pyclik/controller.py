@@ -22,6 +22,7 @@ from pyclik.kinematics import (
 )
 from pyclik.model import SerialChain
 from pyclik.objectives import Objective
+from pyclik.paper import DAMPING_SQ
 from pyclik.rotations import euler_zyx, rotation_error, wrap_angle
 from pyclik.solvers import (
     SolverKind,
@@ -32,9 +33,6 @@ from pyclik.solvers import (
 )
 from pyclik.trajectories import TrajectorySample
 from pyclik.typing import FloatArray
-
-PAPER_DAMPING_SQ = 1e-3
-"""λ² of Sections V-A and V-B."""
 
 
 class OrientationFeedback(StrEnum):
@@ -97,7 +95,7 @@ class ClikController:
         *,
         solver: str = SolverKind.DAMPED_LEAST_SQUARES,
         gains: Sequence[float] | FloatArray | float = 1.0,
-        damping_sq: float = PAPER_DAMPING_SQ,
+        damping_sq: float = DAMPING_SQ,
         objectives: Sequence[Objective] = (),
         orientation_feedback: str = OrientationFeedback.LOG,
     ) -> None:
