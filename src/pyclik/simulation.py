@@ -15,7 +15,7 @@ from pyclik.errors import UnreachableError
 from pyclik.model import SerialChain
 from pyclik.plants import IdealPlant, Plant
 from pyclik.rotations import euler_zyx, wrap_angle
-from pyclik.trajectories import PoseTrajectory
+from pyclik.trajectories import PoseTrajectory, TrajectorySample
 from pyclik.typing import FloatArray
 
 DEFAULT_RATE_HZ = 100.0
@@ -149,15 +149,19 @@ class SimulationResult:
 
     def metrics(self) -> Metrics:
         """Compute the run's :class:`Metrics`."""
+        # Each derived series once: the Euler errors convert every stored rotation.
+        position_error = self.position_error
+        euler_error = self.euler_error
+        angle_error = self.angle_error
         excess = self.limit_excess
         speed_excess = np.abs(self.joint_velocities) - self.velocity_limits
         return Metrics(
-            position_error_max=float(np.max(self.position_error)),
-            position_error_rms=_rms(self.position_error),
-            euler_error_max=float(np.max(self.euler_error)),
-            euler_error_rms=_rms(self.euler_error),
-            angle_error_max=float(np.max(self.angle_error)),
-            angle_error_rms=_rms(self.angle_error),
+            position_error_max=float(np.max(position_error)),
+            position_error_rms=_rms(position_error),
+            euler_error_max=float(np.max(euler_error)),
+            euler_error_rms=_rms(euler_error),
+            angle_error_max=float(np.max(angle_error)),
+            angle_error_rms=_rms(angle_error),
             manipulability_min=float(np.min(self.manipulability)),
             manipulability_mean=float(np.mean(self.manipulability)),
             min_singular_value=float(np.min(self.min_singular_values)),
@@ -250,13 +254,14 @@ def simulate(
         "min_singular_values": np.empty(steps),
         "objective_values": np.empty((steps, m)),
     }
-    _check_reachable(chain, trajectory, time)
+    desired = [trajectory.sample(float(t)) for t in time]
+    _check_reachable(chain, desired)
     q = plant.reset(q)
     reference = q.copy()
     # A diverging run overflows on its way to inf; the controller then raises NumericalError,
     # which says more than numpy's overflow warnings would.
     with np.errstate(over="ignore", invalid="ignore"):
-        _run_loop(controller, trajectory, plant, q, reference, time, dt, series)
+        _run_loop(controller, desired, plant, q, reference, dt, series)
     return SimulationResult(
         label=label,
         joint_names=chain.joint_names,
@@ -268,32 +273,29 @@ def simulate(
     )
 
 
-def _check_reachable(chain: SerialChain, trajectory: PoseTrajectory, time: FloatArray) -> None:
+def _check_reachable(chain: SerialChain, desired: list[TrajectorySample]) -> None:
     """Refuse a trajectory with a point beyond the chain's reach, before any command."""
     origin = chain.first_joint_position
-    for t in time:
-        position = trajectory.sample(float(t)).position
-        distance = float(np.linalg.norm(position - origin))
+    for sample in desired:
+        distance = float(np.linalg.norm(sample.position - origin))
         if distance > chain.reach + 1e-9:
             raise UnreachableError(
-                f"trajectory: the desired position {np.round(position, 4).tolist()} m at "
-                f"t = {t:g} s is {distance:.4f} m from the first joint of {chain.name}, beyond "
-                f"its reach of {chain.reach:.4f} m"
+                f"trajectory: the desired position {np.round(sample.position, 4).tolist()} m at "
+                f"t = {sample.time:g} s is {distance:.4f} m from the first joint of "
+                f"{chain.name}, beyond its reach of {chain.reach:.4f} m"
             )
 
 
 def _run_loop(
     controller: ClikController,
-    trajectory: PoseTrajectory,
+    desired_samples: list[TrajectorySample],
     plant: Plant,
     q: FloatArray,
     reference: FloatArray,
-    time: FloatArray,
     dt: float,
     series: dict[str, FloatArray],
 ) -> None:
-    for k in range(time.shape[0]):
-        desired = trajectory.sample(float(time[k]))
+    for k, desired in enumerate(desired_samples):
         result = controller.step(q, desired)
         series["joint_positions"][k] = q
         series["joint_references"][k] = reference
