@@ -2,6 +2,8 @@
 
 import numpy as np
 
+from pyclik.kinematics import thin_svd
+from pyclik.objectives import Objective
 from pyclik.typing import FloatArray
 
 
@@ -15,3 +17,8 @@ def random_rigid(rng: np.random.Generator, translation_scale: float = 1.0) -> Fl
     transform[:3, :3] = q
     transform[:3, 3] = translation_scale * rng.normal(size=3)
     return transform
+
+
+def evaluate(objective: Objective, q: FloatArray, jacobian: FloatArray) -> tuple[float, FloatArray]:
+    """``objective.evaluate`` with the Jacobian's SVD computed here, as the controller does."""
+    return objective.evaluate(q, jacobian, thin_svd(jacobian))

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from helpers import evaluate
 from pyclik.controller import ClikController
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.humanoid import humanoid_arm
@@ -130,7 +131,7 @@ def test_null_space_term_does_not_move_the_task(
     np.testing.assert_allclose(
         result.joint_velocity - result.null_space_velocity, plain.joint_velocity, atol=1e-12
     )
-    value, _ = objective.evaluate(q, j)
+    value, _ = evaluate(objective, q, j)
     assert result.objective_values == pytest.approx((value,), rel=1e-12)
 
 
@@ -161,7 +162,7 @@ def test_joint_limit_objective_moves_joints_towards_mid_range() -> None:
     controller = ClikController(ARM, solver="pinv", gains=5.0, objectives=[objective])
     final = run(controller, stationary(target.position, target.rotation), q0, seconds=1.0)
     j = jacobian(ARM, q0)
-    assert objective.evaluate(final, j)[0] < objective.evaluate(q0, j)[0]
+    assert evaluate(objective, final, j)[0] < evaluate(objective, q0, j)[0]
 
 
 # --- input checks -------------------------------------------------------------------------

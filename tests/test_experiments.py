@@ -4,6 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import evaluate
 from pyclik import paper
 from pyclik.experiments import (
     ExperimentSettings,
@@ -16,10 +17,10 @@ from pyclik.experiments import (
     rule_beta,
 )
 from pyclik.humanoid import HumanoidDimensions
-from pyclik.kinematics import jacobian
+from pyclik.kinematics import jacobian, thin_svd
 from pyclik.objectives import JointLimitAvoidance, Manipulability
 from pyclik.simulation import SimulationResult
-from pyclik.solvers import null_space_projector, thin_svd
+from pyclik.solvers import null_space_projector
 
 FAST = ExperimentSettings(sweep_l3=(0.236,), sweep_beta_factors=(100.0,))
 
@@ -109,7 +110,7 @@ def test_rule_beta_sets_the_initial_secondary_speed() -> None:
     q0 = np.zeros(7)
     for objective in (Manipulability(1.0), JointLimitAvoidance.from_chain(arm, 1.0)):
         beta = rule_beta(objective, arm, q0, 0.1)
-        _, gradient = objective.evaluate(q0, jacobian(arm, q0))
+        _, gradient = evaluate(objective, q0, jacobian(arm, q0))
         assert beta * np.linalg.norm(gradient) == pytest.approx(0.1)
     # θ1 starts at its lower limit: |∂W/∂θ1| = 1/(θmax − θmin) = 20, so β = 0.1/20.
     assert paper_betas(ExperimentSettings())["joint_limits"] == pytest.approx(0.005)

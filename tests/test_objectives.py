@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from helpers import evaluate
 from pyclik.errors import InvalidInputError
 from pyclik.humanoid import humanoid_arm
 from pyclik.kinematics import jacobian
@@ -49,7 +50,7 @@ def svd_manipulability(chain: SerialChain, q: FloatArray) -> float:
 def test_joint_limit_value_matches_eq_ten(seed: int) -> None:
     q = np.random.default_rng(seed).uniform(-2.0, 2.0, size=7)
     objective = JointLimitAvoidance(LOWER, UPPER, gain=1.0)
-    value, _ = objective.evaluate(q, np.zeros((6, 7)))
+    value, _ = evaluate(objective, q, np.zeros((6, 7)))
     assert value == pytest.approx(hand_cost(q), rel=1e-12)
 
 
@@ -57,18 +58,18 @@ def test_joint_limit_value_matches_eq_ten(seed: int) -> None:
 def test_joint_limit_gradient_matches_finite_differences(seed: int) -> None:
     q = np.random.default_rng(10 + seed).uniform(-2.0, 2.0, size=7)
     objective = JointLimitAvoidance(LOWER, UPPER, gain=1.0)
-    _, gradient = objective.evaluate(q, np.zeros((6, 7)))
+    _, gradient = evaluate(objective, q, np.zeros((6, 7)))
     np.testing.assert_allclose(gradient, finite_difference(hand_cost, q), atol=1e-6)
 
 
 def test_joint_limit_value_at_mid_range_is_zero_and_at_limits_is_a_quarter_each() -> None:
     objective = JointLimitAvoidance(LOWER, UPPER, gain=1.0)
     mid = np.where(LIMITED, 0.5 * (np.where(LIMITED, LOWER, 0) + np.where(LIMITED, UPPER, 0)), 3.0)
-    value, gradient = objective.evaluate(mid, np.zeros((6, 7)))
+    value, gradient = evaluate(objective, mid, np.zeros((6, 7)))
     assert value == 0.0
     np.testing.assert_array_equal(gradient, np.zeros(7))
     at_upper = np.where(LIMITED, UPPER, 3.0)
-    value, _ = objective.evaluate(at_upper, np.zeros((6, 7)))
+    value, _ = evaluate(objective, at_upper, np.zeros((6, 7)))
     assert value == pytest.approx(0.25 * int(np.sum(LIMITED)), rel=1e-12)
 
 
@@ -76,12 +77,12 @@ def test_only_limited_joints_contribute() -> None:
     objective = JointLimitAvoidance(LOWER, UPPER, gain=1.0)
     rng = np.random.default_rng(20)
     q = rng.uniform(-1.0, 1.0, size=7)
-    value, gradient = objective.evaluate(q, np.zeros((6, 7)))
+    value, gradient = evaluate(objective, q, np.zeros((6, 7)))
     np.testing.assert_array_equal(gradient[~LIMITED], np.zeros(int(np.sum(~LIMITED))))
     assert np.all(gradient[LIMITED] != 0.0)
     moved = q.copy()
     moved[~LIMITED] += rng.uniform(-50.0, 50.0, size=int(np.sum(~LIMITED)))
-    moved_value, _ = objective.evaluate(moved, np.zeros((6, 7)))
+    moved_value, _ = evaluate(objective, moved, np.zeros((6, 7)))
     assert moved_value == value
 
 
@@ -89,9 +90,9 @@ def test_minimising_step_reduces_joint_limit_cost() -> None:
     objective = JointLimitAvoidance(LOWER, UPPER, gain=0.5)
     assert objective.sense is Sense.MINIMISE
     q = np.random.default_rng(21).uniform(-2.0, 2.0, size=7)
-    value, gradient = objective.evaluate(q, np.zeros((6, 7)))
+    value, gradient = evaluate(objective, q, np.zeros((6, 7)))
     stepped = q + 1e-3 * int(objective.sense) * objective.gain * gradient
-    assert objective.evaluate(stepped, np.zeros((6, 7)))[0] < value
+    assert evaluate(objective, stepped, np.zeros((6, 7)))[0] < value
 
 
 def test_from_chain_uses_chain_limits() -> None:
@@ -100,7 +101,7 @@ def test_from_chain_uses_chain_limits() -> None:
     assert objective.dof == 7
     assert objective.gain == 2.0
     q = np.random.default_rng(22).uniform(-1.0, 1.0, size=7)
-    assert objective.evaluate(q, np.zeros((6, 7)))[0] == pytest.approx(hand_cost(q), rel=1e-12)
+    assert evaluate(objective, q, np.zeros((6, 7)))[0] == pytest.approx(hand_cost(q), rel=1e-12)
 
 
 @pytest.mark.parametrize(("index", "side"), [(0, "lower"), (3, "upper")])
@@ -150,7 +151,7 @@ def test_manipulability_gradient_matches_finite_differences(seed: int) -> None:
     objective = Manipulability(gain=1.0)
     assert objective.sense is Sense.MAXIMISE
     assert objective.dof is None
-    value, gradient = objective.evaluate(q, jacobian(ARM, q))
+    value, gradient = evaluate(objective, q, jacobian(ARM, q))
     assert value == pytest.approx(svd_manipulability(ARM, q), rel=1e-10)
     expected = finite_difference(lambda x: svd_manipulability(ARM, x), q)
     np.testing.assert_allclose(gradient, expected, atol=1e-7)
@@ -159,7 +160,7 @@ def test_manipulability_gradient_matches_finite_differences(seed: int) -> None:
 def test_maximising_step_increases_manipulability() -> None:
     q = np.random.default_rng(40).uniform(-math.pi, math.pi, size=7)
     objective = Manipulability(gain=1.0)
-    value, gradient = objective.evaluate(q, jacobian(ARM, q))
+    value, gradient = evaluate(objective, q, jacobian(ARM, q))
     stepped = q + 1e-3 * int(objective.sense) * gradient
     assert svd_manipulability(ARM, stepped) > value
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from pyclik.humanoid import humanoid_arm
-from pyclik.kinematics import jacobian
-from pyclik.solvers import damped_least_squares, null_space_projector, pseudoinverse, thin_svd
+from pyclik.kinematics import jacobian, thin_svd
+from pyclik.solvers import damped_least_squares, null_space_projector, pseudoinverse
 from pyclik.typing import FloatArray
 
 

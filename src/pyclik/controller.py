@@ -19,6 +19,7 @@ from pyclik.kinematics import (
     forward_kinematics_kernel,
     jacobian_kernel,
     manipulability_from_singular_values,
+    thin_svd,
 )
 from pyclik.model import SerialChain
 from pyclik.objectives import Objective
@@ -29,7 +30,6 @@ from pyclik.solvers import (
     damped_least_squares,
     null_space_projector,
     pseudoinverse,
-    thin_svd,
 )
 from pyclik.trajectories import TrajectorySample
 from pyclik.typing import FloatArray
@@ -156,7 +156,7 @@ class ClikController:
         values = []
         secondary = np.zeros(self.chain.dof)
         for objective in self.objectives:
-            value, gradient = objective.evaluate(q, jacobian)
+            value, gradient = objective.evaluate(q, jacobian, svd)
             values.append(value)
             secondary += (int(objective.sense) * objective.gain) * gradient
         null_space_velocity = (

@@ -23,12 +23,12 @@ from pyclik._validation import as_positive
 from pyclik.controller import ClikController, OrientationFeedback
 from pyclik.errors import NumericalError
 from pyclik.humanoid import HumanoidDimensions, humanoid_arm
-from pyclik.kinematics import jacobian
+from pyclik.kinematics import jacobian, thin_svd
 from pyclik.model import SerialChain
 from pyclik.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.plotting import plot_limit_comparison, plot_solver_comparison
 from pyclik.simulation import SimulationResult, simulate
-from pyclik.solvers import SolverKind, null_space_projector, thin_svd
+from pyclik.solvers import SolverKind, null_space_projector
 from pyclik.trajectories import PoseTrajectory
 from pyclik.typing import FloatArray
 
@@ -151,7 +151,8 @@ def rule_beta(objective: Objective, chain: SerialChain, q0: FloatArray, speed: f
     Raises:
         NumericalError: The gradient vanishes at ``q0``, so the rule gives no β.
     """
-    _, gradient = objective.evaluate(q0, jacobian(chain, q0))
+    matrix = jacobian(chain, q0)
+    _, gradient = objective.evaluate(q0, matrix, thin_svd(matrix))
     norm = float(np.linalg.norm(gradient))
     if norm == 0.0:
         raise NumericalError(f"rule_beta: ∇{objective.name} is zero at q0 = {q0.tolist()}")

@@ -133,12 +133,26 @@ def hessian_kernel(jacobian: FloatArray) -> FloatArray:
     return hessian
 
 
+Svd = tuple[FloatArray, FloatArray, FloatArray]
+"""``(U, σ, Vᵀ)`` of a thin SVD: (m, r), (r,), (r, n)."""
+
+
+def thin_svd(jacobian: FloatArray) -> Svd:
+    """Thin SVD of the Jacobian, singular values descending; one per control step."""
+    u, sigma, vt = np.linalg.svd(jacobian, full_matrices=False)
+    return u, sigma, vt
+
+
+def numerical_rank(singular_values: FloatArray) -> int:
+    """How many singular values (descending) exceed :data:`RANK_TOLERANCE` of the largest."""
+    if singular_values[0] <= 0.0:
+        return 0
+    return int(np.count_nonzero(singular_values > RANK_TOLERANCE * singular_values[0]))
+
+
 def is_rank_deficient(singular_values: FloatArray, rows: int) -> bool:
     """Whether a Jacobian with these singular values (descending) has rank below ``rows``."""
-    return bool(
-        singular_values.shape[0] < rows
-        or singular_values[-1] <= RANK_TOLERANCE * singular_values[0]
-    )
+    return numerical_rank(singular_values) < rows
 
 
 def manipulability_from_singular_values(singular_values: FloatArray, rows: int) -> float:
@@ -146,7 +160,7 @@ def manipulability_from_singular_values(singular_values: FloatArray, rows: int) 
     return float(np.prod(singular_values)) if singular_values.shape[0] == rows else 0.0
 
 
-def manipulability_kernel(jacobian: FloatArray) -> tuple[float, FloatArray]:
+def manipulability_kernel(jacobian: FloatArray, svd: Svd) -> tuple[float, FloatArray]:
     """Yoshikawa manipulability ``w = sqrt(det(J Jᵀ)) = Π σ_i`` (eq. 8) and ``∂w/∂q``.
 
     ``∂w/∂q_k = w · tr((J Jᵀ)⁻¹ H_k Jᵀ) = w · Σ H_k ∘ ((J Jᵀ)⁻¹ J)`` (Haviland & Corke
@@ -155,12 +169,13 @@ def manipulability_kernel(jacobian: FloatArray) -> tuple[float, FloatArray]:
 
     Args:
         jacobian: Geometric Jacobian, (6, n).
+        svd: Its :func:`thin_svd`, which the control step has already computed.
 
     Returns:
         ``(w, gradient)`` with gradient of shape (n,). Where J is rank-deficient (see
         :func:`is_rank_deficient`) w has no gradient; zeros are returned there.
     """
-    u, sigma, vt = np.linalg.svd(jacobian, full_matrices=False)
+    u, sigma, vt = svd
     w = manipulability_from_singular_values(sigma, jacobian.shape[0])
     if is_rank_deficient(sigma, jacobian.shape[0]):
         return w, np.zeros(jacobian.shape[1])
@@ -199,7 +214,7 @@ def jacobian(chain: SerialChain, q: object) -> FloatArray:
 
 def manipulability(chain: SerialChain, q: object) -> float:
     """Yoshikawa manipulability ``sqrt(det(J Jᵀ))`` of ``chain`` at ``q`` (eq. 8)."""
-    return manipulability_kernel(jacobian(chain, q))[0]
+    return manipulability_from_singular_values(singular_values(chain, q), 6)
 
 
 def manipulability_gradient(chain: SerialChain, q: object) -> FloatArray:
@@ -210,13 +225,14 @@ def manipulability_gradient(chain: SerialChain, q: object) -> FloatArray:
             where ``w`` has no gradient.
     """
     matrix = jacobian(chain, q)
-    sigma = np.linalg.svd(matrix, compute_uv=False).astype(np.float64)
+    svd = thin_svd(matrix)
+    sigma = svd[1]
     if is_rank_deficient(sigma, 6):
         raise SingularityError(
             f"manipulability_gradient: {chain.name} is singular at q = {np.asarray(q).tolist()} "
             f"(smallest singular value {sigma[-1]:.3g}, largest {sigma[0]:.3g})"
         )
-    return manipulability_kernel(matrix)[1]
+    return manipulability_kernel(matrix, svd)[1]
 
 
 def singular_values(chain: SerialChain, q: object) -> FloatArray:

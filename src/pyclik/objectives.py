@@ -16,7 +16,7 @@ import numpy as np
 
 from pyclik._validation import as_non_negative
 from pyclik.errors import InvalidInputError
-from pyclik.kinematics import manipulability_kernel
+from pyclik.kinematics import Svd, manipulability_kernel
 from pyclik.model import SerialChain
 from pyclik.typing import FloatArray
 
@@ -51,8 +51,14 @@ class Objective(Protocol):
         """Number of joints the objective is defined for, or None for any chain."""
         ...
 
-    def evaluate(self, q: FloatArray, jacobian: FloatArray) -> tuple[float, FloatArray]:
-        """Return ``(f(q), ∇f(q))`` given the configuration [rad] and its Jacobian (6, n)."""
+    def evaluate(self, q: FloatArray, jacobian: FloatArray, svd: Svd) -> tuple[float, FloatArray]:
+        """Return ``(f(q), ∇f(q))``.
+
+        Args:
+            q: Configuration [rad], (n,).
+            jacobian: Its geometric Jacobian, (6, n).
+            svd: The Jacobian's thin SVD, computed once per step by the controller.
+        """
         ...
 
 
@@ -76,9 +82,9 @@ class Manipulability:
         """Defined for any chain."""
         return None
 
-    def evaluate(self, q: FloatArray, jacobian: FloatArray) -> tuple[float, FloatArray]:
+    def evaluate(self, q: FloatArray, jacobian: FloatArray, svd: Svd) -> tuple[float, FloatArray]:
         """Return ``(w, ∂w/∂q)``; the gradient is analytic (kinematic Hessian)."""
-        return manipulability_kernel(jacobian)
+        return manipulability_kernel(jacobian, svd)
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,7 +152,7 @@ class JointLimitAvoidance:
         """Use the chain's finite position limits."""
         return cls(chain.lower, chain.upper, gain)
 
-    def evaluate(self, q: FloatArray, jacobian: FloatArray) -> tuple[float, FloatArray]:
+    def evaluate(self, q: FloatArray, jacobian: FloatArray, svd: Svd) -> tuple[float, FloatArray]:
         """Return ``(W, ∂W/∂θ)`` with ``∂W/∂θ_i = 2(θ_i − θ_mean,i)/(θ_max,i − θ_min,i)²``."""
         scaled = (q - self._mean) * self._inverse_span
         return float(scaled @ scaled), 2.0 * scaled * self._inverse_span

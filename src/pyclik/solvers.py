@@ -15,7 +15,7 @@ from enum import StrEnum
 
 import numpy as np
 
-from pyclik.kinematics import RANK_TOLERANCE
+from pyclik.kinematics import Svd, numerical_rank
 from pyclik.typing import FloatArray
 
 
@@ -28,24 +28,10 @@ class SolverKind(StrEnum):
     """Damped least squares (singularity-robust inverse), eq. (3) and (7)."""
 
 
-Svd = tuple[FloatArray, FloatArray, FloatArray]
-"""``(U, σ, Vᵀ)`` of a thin SVD: (m, r), (r,), (r, n)."""
-
-
-def thin_svd(jacobian: FloatArray) -> Svd:
-    """Thin SVD of the Jacobian, singular values descending."""
-    u, sigma, vt = np.linalg.svd(jacobian, full_matrices=False)
-    return u, sigma, vt
-
-
-def _rank(sigma: FloatArray) -> int:
-    return int(np.count_nonzero(sigma > RANK_TOLERANCE * sigma[0])) if sigma[0] > 0.0 else 0
-
-
 def pseudoinverse(svd: Svd) -> FloatArray:
     """Moore–Penrose pseudoinverse ``J⁺`` (eq. 2), (n, m)."""
     u, sigma, vt = svd
-    r = _rank(sigma)
+    r = numerical_rank(sigma)
     result: FloatArray = (vt[:r].T / sigma[:r]) @ u[:, :r].T
     return result
 
@@ -69,7 +55,7 @@ def null_space_projector(svd: Svd) -> FloatArray:
     The paper uses this projector with both inverses, DLS included.
     """
     _, sigma, vt = svd
-    r = _rank(sigma)
+    r = numerical_rank(sigma)
     n = vt.shape[1]
     row_space = vt[:r]
     result: FloatArray = np.eye(n) - row_space.T @ row_space
