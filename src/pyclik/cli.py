@@ -225,9 +225,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pyclik`` console script; returns the exit status."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if getattr(args, "objective", None) not in (None, "none") and args.beta is None:
-        build_parser().error("--objective needs --beta")
+        parser.error("--objective needs --beta")
     try:
         status: int = args.handler(args)
     except PyclikError as exc:

@@ -124,6 +124,19 @@ def _joint_limit_panel(axis: Axes, runs: Sequence[SimulationResult], joint: int)
     axis.legend(fontsize="small")
 
 
+def _tracking_figure(title: str, runs: Sequence[SimulationResult]) -> tuple[Figure, list[Axes]]:
+    """Create the 2×3 grid and draw the panels every figure shares.
+
+    Those are (a) path, (b) position error and (c) orientation error; (d)–(f) are the
+    caller's.
+    """
+    figure, axes = _grid(title)
+    _path_panel(axes[0], runs)
+    _position_error_panel(axes[1], runs)
+    _orientation_error_panel(axes[2], runs)
+    return figure, axes
+
+
 def _save(figure: Figure, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=110)
@@ -137,10 +150,7 @@ def plot_run(run: SimulationResult, path: Path, title: str | None = None) -> Pat
     Returns:
         ``path``, written as PNG.
     """
-    figure, axes = _grid(title or run.label)
-    _path_panel(axes[0], [run])
-    _position_error_panel(axes[1], [run])
-    _orientation_error_panel(axes[2], [run])
+    figure, axes = _tracking_figure(title or run.label, [run])
     _manipulability_panel(axes[3], [run])
     _joints_panel(axes[4], run)
     _per_joint_panel(axes[5], run, run.joint_velocities, "θ̇ [rad/s]", "Joint velocities")
@@ -159,10 +169,7 @@ def plot_solver_comparison(
         ``path``, written as PNG.
     """
     runs = [first, second]
-    figure, axes = _grid(title)
-    _path_panel(axes[0], runs)
-    _position_error_panel(axes[1], runs)
-    _orientation_error_panel(axes[2], runs)
+    figure, axes = _tracking_figure(title, runs)
     _manipulability_panel(axes[3], runs)
     _joints_panel(axes[4], first)
     _joints_panel(axes[5], second)
@@ -182,10 +189,7 @@ def plot_limit_comparison(
     """
     runs = [without, with_avoidance]
     limited = [j for j in range(len(without.joint_names)) if without.upper[j] < float("inf")]
-    figure, axes = _grid(title)
-    _path_panel(axes[0], runs)
-    _position_error_panel(axes[1], runs)
-    _orientation_error_panel(axes[2], runs)
+    figure, axes = _tracking_figure(title, runs)
     _joints_panel(axes[3], without)
     _joints_panel(axes[4], with_avoidance)
     _joint_limit_panel(axes[5], runs, limited[0] if limited else 0)

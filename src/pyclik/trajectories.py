@@ -34,8 +34,8 @@ class TimeScaling(Protocol):
 
 
 @dataclass(frozen=True)
-class LinearTimeScaling:
-    """The paper's ``s = t / T``: constant rate, so the motion starts and stops abruptly.
+class _FixedDuration:
+    """A time scaling over ``[0, T]``, ``T > 0``.
 
     Attributes:
         duration: T [s].
@@ -45,6 +45,11 @@ class LinearTimeScaling:
 
     def __post_init__(self) -> None:
         as_positive("duration [s]", self.duration)
+
+
+@dataclass(frozen=True)
+class LinearTimeScaling(_FixedDuration):
+    """The paper's ``s = t / T``: constant rate, so the motion starts and stops abruptly."""
 
     def __call__(self, t: float) -> tuple[float, float]:
         """Return ``(s, ṡ)`` at time ``t`` [s]; ``ṡ = 1/T`` on the closed interval [0, T]."""
@@ -56,19 +61,11 @@ class LinearTimeScaling:
 
 
 @dataclass(frozen=True)
-class QuinticTimeScaling:
+class QuinticTimeScaling(_FixedDuration):
     """``s = 10τ³ − 15τ⁴ + 6τ⁵`` with ``τ = t / T``: zero rate and acceleration at both ends.
 
     Lynch & Park, *Modern Robotics*, eq. 9.11.
-
-    Attributes:
-        duration: T [s].
     """
-
-    duration: float
-
-    def __post_init__(self) -> None:
-        as_positive("duration [s]", self.duration)
 
     def __call__(self, t: float) -> tuple[float, float]:
         """Return ``(s, ṡ)`` at time ``t`` [s]."""
