@@ -147,6 +147,11 @@ class JointLimitAvoidance:
         """Number of joints the limits are given for."""
         return int(self.lower.shape[0])
 
+    @property
+    def normalisation(self) -> tuple[FloatArray, FloatArray]:
+        """``(θ_mean, 1/(θ_max − θ_min))`` per joint [rad, 1/rad], 0 where unlimited."""
+        return self._mean, self._inverse_span
+
     @classmethod
     def from_chain(cls, chain: SerialChain, gain: float) -> JointLimitAvoidance:
         """Use the chain's finite position limits."""

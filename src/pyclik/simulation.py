@@ -231,16 +231,13 @@ def simulate(
     """
     chain = controller.chain
     q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
-    rate_hz = as_positive("rate_hz [Hz]", rate_hz)
+    time = sample_times(trajectory.duration if duration is None else duration, rate_hz)
     dt = 1.0 / rate_hz
-    total = trajectory.duration if duration is None else as_positive("duration [s]", duration)
-    # The 1e-9 absorbs rounding in total·rate (10 s · 100 Hz must give 1001 samples).
-    steps = math.floor(total * rate_hz + 1e-9) + 1
+    steps = time.shape[0]
     plant = plant or IdealPlant()
 
     n = chain.dof
     m = len(controller.objectives)
-    time = np.arange(steps, dtype=np.float64) / rate_hz
     series = {
         "joint_positions": np.empty((steps, n)),
         "joint_references": np.empty((steps, n)),
@@ -255,7 +252,7 @@ def simulate(
         "objective_values": np.empty((steps, m)),
     }
     desired = [trajectory.sample(float(t)) for t in time]
-    _check_reachable(chain, desired)
+    check_reachable(chain, desired)
     q = plant.reset(q)
     reference = q.copy()
     # A diverging run overflows on its way to inf; the controller then raises NumericalError,
@@ -273,7 +270,21 @@ def simulate(
     )
 
 
-def _check_reachable(chain: SerialChain, desired: list[TrajectorySample]) -> None:
+def sample_times(duration: float, rate_hz: float) -> FloatArray:
+    """Control instants ``t_k = k / rate`` [s] for every ``t_k ≤ duration``.
+
+    Raises:
+        InvalidInputError: ``duration`` [s] or ``rate_hz`` [Hz] is not positive.
+    """
+    rate_hz = as_positive("rate_hz [Hz]", rate_hz)
+    total = as_positive("duration [s]", duration)
+    # The 1e-9 absorbs rounding in total·rate (10 s · 100 Hz must give 1001 samples).
+    steps = math.floor(total * rate_hz + 1e-9) + 1
+    result: FloatArray = np.arange(steps, dtype=np.float64) / rate_hz
+    return result
+
+
+def check_reachable(chain: SerialChain, desired: list[TrajectorySample]) -> None:
     """Refuse a trajectory with a point beyond the chain's reach, before any command."""
     origin = chain.first_joint_position
     for sample in desired:

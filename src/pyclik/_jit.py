@@ -1,0 +1,30 @@
+"""The one place that configures numba for pyclik's compiled kernels.
+
+``cache=True`` writes the machine code next to the sources (or to ``NUMBA_CACHE_DIR``), so
+only the first process on a machine pays the compilation. ``error_model="numpy"`` makes a
+division by zero give inf/NaN instead of raising, as numpy does: the kernels check their
+outputs for finiteness themselves. ``fastmath`` stays off so that results are bitwise
+reproducible and NaN checks are not optimised away.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+
+Function = TypeVar("Function", bound=Callable[..., Any])
+
+
+def jit(function: Function) -> Function:
+    """Compile ``function`` with numba (nopython, cached, numpy error model)."""
+    return cast(Function, numba.njit(cache=True, nogil=True, error_model="numpy")(function))
+
+
+def parallel_jit(function: Function) -> Function:
+    """As :func:`jit`, with ``prange`` loops spread over the CPU cores."""
+    return cast(
+        Function,
+        numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)(function),
+    )
