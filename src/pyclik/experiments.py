@@ -20,6 +20,7 @@ import numpy as np
 
 from pyclik import paper
 from pyclik._validation import as_positive
+from pyclik.batch import simulate_batch
 from pyclik.controller import ClikController, OrientationFeedback
 from pyclik.errors import NumericalError
 from pyclik.humanoid import HumanoidDimensions, humanoid_arm
@@ -27,9 +28,8 @@ from pyclik.kinematics import jacobian, thin_svd
 from pyclik.model import SerialChain
 from pyclik.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.plotting import plot_limit_comparison, plot_solver_comparison
-from pyclik.simulation import SimulationResult, simulate
+from pyclik.simulation import SimulationResult
 from pyclik.solvers import SolverKind, null_space_projector
-from pyclik.trajectories import PoseTrajectory
 from pyclik.typing import FloatArray
 
 Progress = Callable[[str], None]
@@ -181,9 +181,9 @@ class RunSpec:
     objectives: tuple[Objective, ...] = ()
     orientation_feedback: OrientationFeedback = OrientationFeedback.LOG
 
-    def run(self, trajectory: PoseTrajectory, rate_hz: float) -> SimulationResult:
-        """Simulate this run on the ideal plant from q = 0."""
-        controller = ClikController(
+    def controller(self) -> ClikController:
+        """The run's controller, with the paper's λ²."""
+        return ClikController(
             self.chain,
             solver=self.solver,
             gains=self.gains,
@@ -191,7 +191,6 @@ class RunSpec:
             objectives=self.objectives,
             orientation_feedback=self.orientation_feedback,
         )
-        return simulate(controller, trajectory, rate_hz=rate_hz, label=self.label)
 
 
 def paper_betas(settings: ExperimentSettings) -> dict[str, float]:
@@ -369,19 +368,27 @@ def claim3_sweep(
         for gain_name, gains in (("K_p1", paper.GAINS_KP1), ("K_p2", paper.GAINS_KP2))
         for factor in (0.0, *settings.sweep_beta_factors)
     ]
-    rows = []
-    for index, (l3, gain_name, gains, factor) in enumerate(grid, start=1):
-        report(f"[{index}/{len(grid)}] sweep l3 = {l3} m, {gain_name}, β × {factor:g}")
-        dims = replace(settings.dimensions, l3=l3, l4=total_length - l3)
-        arm = right_arm(dims, theta1_limited=True)
+    arms = {
+        l3: right_arm(
+            replace(settings.dimensions, l3=l3, l4=total_length - l3), theta1_limited=True
+        )
+        for l3 in settings.sweep_l3
+    }
+    controllers = []
+    for l3, _, gains, factor in grid:
+        arm = arms[l3]
         objectives = (JointLimitAvoidance.from_chain(arm, factor * beta),) if factor else ()
         spec = RunSpec("sweep", "sweep", arm, SolverKind.DAMPED_LEAST_SQUARES, gains, objectives)
-        try:
-            run = spec.run(trajectory, settings.rate_hz)
-        except NumericalError:
+        controllers.append(spec.controller())
+    report(f"sweep: {len(grid)} runs over l3 × gains × β, batched")
+    batch = simulate_batch(controllers, trajectory, rate_hz=settings.rate_hz, record=True)
+    rows = []
+    for index, (l3, gain_name, _, factor) in enumerate(grid):
+        if batch.metrics.diverged_at[index] >= 0:
             nan = float("nan")
             rows.append(SweepRow(l3, gain_name, factor, factor * beta, nan, nan, -1, nan, nan))
             continue
+        run = batch.run(index)
         metrics = run.metrics()
         theta = run.joint_positions[:, 0]
         rows.append(
@@ -416,7 +423,7 @@ def reproduce(
     Args:
         out_dir: Output folder, created if missing.
         settings: Default :class:`ExperimentSettings`.
-        progress: Called with a line of text before each run.
+        progress: Called with a line of text before each batch of runs.
         sweep: Also run the claim-3 sensitivity sweep.
     """
     settings = settings or ExperimentSettings()
@@ -425,10 +432,15 @@ def reproduce(
     trajectory = paper.ellipse_trajectory(settings.duration, settings.timing)
     betas = paper_betas(settings)
     specs = paper_runs(settings, betas)
-    runs = {}
-    for index, spec in enumerate(specs, start=1):
-        report(f"[{index}/{len(specs)}] {spec.key}")
-        runs[spec.key] = spec.run(trajectory, settings.rate_hz)
+    report(f"Set 1 and Set 2: {len(specs)} runs, batched")
+    batch = simulate_batch(
+        [spec.controller() for spec in specs],
+        trajectory,
+        rate_hz=settings.rate_hz,
+        record=True,
+        labels=[spec.label for spec in specs],
+    )
+    runs = {spec.key: batch.run(index) for index, spec in enumerate(specs)}
     claims = check_claims(runs)
     rows = claim3_sweep(settings, betas["joint_limits"], progress) if sweep else []
     wall_time = time.perf_counter() - started
