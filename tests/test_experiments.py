@@ -22,7 +22,9 @@ from pyclik.objectives import JointLimitAvoidance, Manipulability
 from pyclik.simulation import SimulationResult
 from pyclik.solvers import null_space_projector
 
-FAST = ExperimentSettings(sweep_l3=(0.236,), sweep_beta_factors=(100.0,))
+FAST = ExperimentSettings(
+    sweep_l3=(0.236,), sweep_beta_factors=(100.0,), tune_samples=40, tune_rounds=2
+)
 
 
 @pytest.fixture(scope="module")
@@ -126,7 +128,9 @@ def test_limit_avoidance_pushes_theta1_inwards() -> None:
 
 
 def test_diverging_sweep_runs_are_reported_not_raised() -> None:
-    settings = ExperimentSettings(sweep_l3=(0.236,), sweep_beta_factors=(1e4,))
+    settings = ExperimentSettings(
+        sweep_l3=(0.236,), sweep_beta_factors=(1e4,), tune_samples=10, tune_rounds=1
+    )
     rows = claim3_sweep(settings, 0.005)
     diverged = [row for row in rows if row.beta_factor == 1e4]
     assert diverged
@@ -135,7 +139,9 @@ def test_diverging_sweep_runs_are_reported_not_raised() -> None:
 
 
 def test_diverged_rows_are_written_as_valid_json(tmp_path: Path) -> None:
-    settings = ExperimentSettings(sweep_l3=(0.236,), sweep_beta_factors=(1e4,))
+    settings = ExperimentSettings(
+        sweep_l3=(0.236,), sweep_beta_factors=(1e4,), tune_samples=10, tune_rounds=1
+    )
     reproduce(tmp_path, settings)
     text = (tmp_path / "metrics.json").read_text()
     assert "NaN" not in text

@@ -11,12 +11,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from pyclik.config import build_simulation, read_yaml
+from pyclik.config import SimulationSetup, build_simulation, load_simulation, read_yaml
 from pyclik.errors import PyclikError
-from pyclik.experiments import ExperimentSettings, reproduce
+from pyclik.experiments import ExperimentSettings, paper_betas, reproduce, set2_tuning
 from pyclik.humanoid import HumanoidDimensions
-from pyclik.plotting import plot_run
+from pyclik.plotting import plot_run, plot_tuning
 from pyclik.simulation import simulate
+from pyclik.tuning import factory_from, tune
 
 
 def _progress(line: str) -> None:
@@ -144,6 +145,78 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress_bar(done: int, total: int) -> None:
+    width = 30
+    filled = round(width * done / total)
+    end = "\n" if done == total else ""
+    bar = "#" * filled + "." * (width - filled)
+    print(f"\r  tune [{bar}] {done}/{total} runs", end=end, file=sys.stderr, flush=True)
+
+
+def _tune(args: argparse.Namespace) -> int:
+    settings = replace(
+        ExperimentSettings(),
+        tune_samples=args.samples,
+        tune_rounds=args.rounds,
+        tune_max_joint_speed=args.max_joint_speed,
+    )
+    started = time.perf_counter()
+    if args.config:
+        setup = load_simulation(Path(args.config))
+        title = f"{setup.label} tuning"
+        result = tune(
+            factory_from(setup.controller),
+            setup.trajectory,
+            setup.q0,
+            plant=setup.plant,
+            rate_hz=setup.rate_hz,
+            samples=args.samples,
+            rounds=args.rounds,
+            criterion=args.criterion,
+            max_joint_speed=args.max_joint_speed,
+            baselines={
+                "given": (setup.controller.gains, setup.controller.damping_sq, _beta(setup))
+            },
+            seed=args.seed,
+            progress=_progress_bar,
+        )
+    else:
+        title = "Set 2 tuning"
+        beta = paper_betas(settings)["joint_limits"]
+        result = set2_tuning(
+            settings, beta, _progress_bar, criterion=args.criterion, seed=args.seed
+        )
+    elapsed = time.perf_counter() - started
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    plot_tuning(result, out / "tune.png", title)
+    result.write_csv(out / "tune.csv")
+    print(f"{len(result.candidates)} candidates in {elapsed:.1f} s; {title}")
+    header = f"  {'':<8}{'K_p pos':>9}{'K_p rot':>9}{'λ²':>10}{'β':>10}{'max [m]':>11}"
+    print(header + f"{'RMS [m]':>11}{'outside':>9}{'max|θ̇|':>9}")
+    for row in [*result.baselines, *result.ranked()[: args.top]]:
+        print(
+            f"  {row.label:<8}{row.gains[0]:>9.3g}{row.gains[3]:>9.3g}{row.damping_sq:>10.3g}"
+            f"{row.beta:>10.3g}{row.position_error_max:>11.3e}{row.position_error_rms:>11.3e}"
+            f"{row.limit_violation_samples:>9}{row.max_joint_speed:>9.3f}"
+        )
+    if result.best is None:
+        print("No feasible candidate: widen the search or relax --max-joint-speed.")
+    print(f"Wrote {out / 'tune.png'}, {out / 'tune.csv'}")
+    return 0
+
+
+def _beta(setup: SimulationSetup) -> float:
+    """β of the given controller's objectives (tuning gives them all one β)."""
+    gains = {objective.gain for objective in setup.controller.objectives}
+    if len(gains) != 1:
+        raise PyclikError(
+            f"{setup.label}: expected exactly one secondary objective to tune β for, got "
+            f"{len(setup.controller.objectives)} with gains {sorted(gains)}"
+        )
+    return gains.pop()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``pyclik`` command."""
     parser = argparse.ArgumentParser(
@@ -220,6 +293,28 @@ def build_parser() -> argparse.ArgumentParser:
         help="orientation error fed back: log map (default) or Euler angles",
     )
     sim.set_defaults(handler=_simulate)
+
+    tun = commands.add_parser(
+        "tune",
+        help="search K_p, λ² and β (default: the paper's Set 2)",
+        description="Random search in log space over K_p (one position and one orientation "
+        "gain), λ² and β, refined around the best, minimising the max or RMS position error "
+        "with no joint-limit violation and |θ̇| under a bound. Writes tune.png and tune.csv. "
+        "Default task: Set 2 (DLS, joint-limit avoidance, θ1 in [0, 0.05] rad) with the "
+        "paper's K_p1 and K_p2 as baselines; --config tunes a simulation file with one "
+        "secondary objective instead.",
+    )
+    tun.add_argument("--config", help="YAML simulation file (default: the paper's Set 2)")
+    tun.add_argument("--out", default="results/tune", help="output folder")
+    tun.add_argument("--samples", type=int, default=1000, help="candidates per round")
+    tun.add_argument("--rounds", type=int, default=3, help="search rounds")
+    tun.add_argument("--criterion", choices=("max", "rms"), default="max", help="error minimised")
+    tun.add_argument(
+        "--max-joint-speed", type=float, default=1.0, help="bound on |θ̇| [rad/s] (default 1)"
+    )
+    tun.add_argument("--seed", type=int, default=0, help="random seed")
+    tun.add_argument("--top", type=int, default=10, help="rows of the results table")
+    tun.set_defaults(handler=_tune)
     return parser
 
 

@@ -27,9 +27,11 @@ from pyclik.humanoid import HumanoidDimensions, humanoid_arm
 from pyclik.kinematics import jacobian, thin_svd
 from pyclik.model import SerialChain
 from pyclik.objectives import JointLimitAvoidance, Manipulability, Objective
-from pyclik.plotting import plot_limit_comparison, plot_solver_comparison
+from pyclik.plotting import plot_limit_comparison, plot_solver_comparison, plot_tuning
 from pyclik.simulation import SimulationResult
 from pyclik.solvers import SolverKind, null_space_projector
+from pyclik.tuning import Candidate, TuneResult, factory_from, tune
+from pyclik.tuning import Progress as TuneProgress
 from pyclik.typing import FloatArray
 
 Progress = Callable[[str], None]
@@ -47,6 +49,9 @@ class ExperimentSettings:
         secondary_speed: Speed of the β rule [rad/s] (see the module docstring).
         sweep_l3: Forearm lengths l3 [m] of the sensitivity sweep (l4 = l3 + l4 − l3).
         sweep_beta_factors: Multiples of the rule's β in the sweep.
+        tune_samples: Candidates per round of the Set 2 tuning.
+        tune_rounds: Rounds of the Set 2 tuning.
+        tune_max_joint_speed: Speed bound of the Set 2 tuning [rad/s].
     """
 
     dimensions: HumanoidDimensions = field(default_factory=HumanoidDimensions)
@@ -56,6 +61,9 @@ class ExperimentSettings:
     secondary_speed: float = 0.1
     sweep_l3: tuple[float, ...] = (0.186, 0.236, 0.286)
     sweep_beta_factors: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0)
+    tune_samples: int = 1000
+    tune_rounds: int = 3
+    tune_max_joint_speed: float = 1.0
 
     def __post_init__(self) -> None:
         as_positive("duration [s]", self.duration)
@@ -123,6 +131,7 @@ class Reproduction:
         runs: Each run by key (``set1_pinv``, ``set1_dls``, ``set2_kp1_without`` …).
         claims: The paper's claims, checked.
         sweep: The claim-3 sensitivity sweep.
+        tuning: K_p, λ² and β searched on Set 2, None if skipped.
         wall_time: Time to compute everything [s].
     """
 
@@ -131,6 +140,7 @@ class Reproduction:
     runs: dict[str, SimulationResult]
     claims: list[Claim]
     sweep: list[SweepRow]
+    tuning: TuneResult | None
     wall_time: float
 
 
@@ -407,12 +417,49 @@ def claim3_sweep(
     return rows
 
 
+def set2_tuning(
+    settings: ExperimentSettings,
+    beta: float,
+    progress: TuneProgress | None = None,
+    *,
+    criterion: str = "max",
+    seed: int = 0,
+) -> TuneResult:
+    """Search K_p, λ² and β for Set 2 (DLS, joint-limit avoidance, θ1 ∈ [0, 0.05] rad).
+
+    The paper's K_p1 and K_p2, with its λ² and the rule's ``beta``, are the baselines;
+    ``criterion`` and ``seed`` are passed to :func:`~pyclik.tuning.tune`.
+    """
+    arm = right_arm(settings.dimensions, theta1_limited=True)
+    template = ClikController(
+        arm,
+        solver=SolverKind.DAMPED_LEAST_SQUARES,
+        objectives=[JointLimitAvoidance.from_chain(arm, beta)],
+    )
+    return tune(
+        factory_from(template),
+        paper.ellipse_trajectory(settings.duration, settings.timing),
+        rate_hz=settings.rate_hz,
+        samples=settings.tune_samples,
+        rounds=settings.tune_rounds,
+        max_joint_speed=settings.tune_max_joint_speed,
+        baselines={
+            "K_p1": (paper.GAINS_KP1, paper.DAMPING_SQ, beta),
+            "K_p2": (paper.GAINS_KP2, paper.DAMPING_SQ, beta),
+        },
+        criterion=criterion,
+        seed=seed,
+        progress=progress,
+    )
+
+
 def reproduce(
     out_dir: Path,
     settings: ExperimentSettings | None = None,
     progress: Progress | None = None,
     *,
     sweep: bool = True,
+    tuning: bool = True,
 ) -> Reproduction:
     """Run both sets, check the claims, and write figures, ``metrics.json`` and ``report.md``.
 
@@ -425,6 +472,8 @@ def reproduce(
         settings: Default :class:`ExperimentSettings`.
         progress: Called with a line of text before each batch of runs.
         sweep: Also run the claim-3 sensitivity sweep.
+        tuning: Also tune K_p, λ² and β on Set 2 (:func:`set2_tuning`); writes ``tune.png``
+            and ``tune.csv``.
     """
     settings = settings or ExperimentSettings()
     report = progress or (lambda _: None)
@@ -443,8 +492,12 @@ def reproduce(
     runs = {spec.key: batch.run(index) for index, spec in enumerate(specs)}
     claims = check_claims(runs)
     rows = claim3_sweep(settings, betas["joint_limits"], progress) if sweep else []
+    tuned = None
+    if tuning:
+        report(f"tuning Set 2: {settings.tune_samples * settings.tune_rounds} candidates")
+        tuned = set2_tuning(settings, betas["joint_limits"])
     wall_time = time.perf_counter() - started
-    result = Reproduction(settings, betas, runs, claims, rows, wall_time)
+    result = Reproduction(settings, betas, runs, claims, rows, tuned, wall_time)
     write_outputs(result, out_dir)
     return result
 
@@ -466,6 +519,9 @@ def write_outputs(result: Reproduction, out_dir: Path) -> None:
             out_dir / f"{figure}_set2_{name}.png",
             f"Fig. {figure[-1]} — Set 2: DLS, {label}, without vs with joint-limit avoidance",
         )
+    if result.tuning is not None:
+        plot_tuning(result.tuning, out_dir / "tune.png", "Set 2 tuning (pyclik tune)")
+        result.tuning.write_csv(out_dir / "tune.csv")
     (out_dir / "runs").mkdir(exist_ok=True)
     for key, run in runs.items():
         run.write_csv(out_dir / "runs" / f"{key}.csv")
@@ -476,6 +532,7 @@ def write_outputs(result: Reproduction, out_dir: Path) -> None:
         "runs": {key: run.metrics().to_dict() for key, run in runs.items()},
         "claims": [asdict(claim) for claim in result.claims],
         "claim3_sweep": [_json_row(row) for row in result.sweep],
+        "set2_tuning": _tuning_json(result.tuning),
         "wall_time_s": result.wall_time,
     }
     (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
@@ -500,12 +557,74 @@ def _null_space_note(share: float) -> str:
     )
 
 
-def _json_row(row: SweepRow) -> dict[str, object]:
-    """A sweep row for JSON: NaN (a diverged run) becomes null, since JSON has no NaN."""
+def _json_row(row: SweepRow | Candidate) -> dict[str, object]:
+    """A sweep or tuning row for JSON: NaN (a diverged run) becomes null, as JSON has no NaN."""
     return {
         key: None if isinstance(value, float) and np.isnan(value) else value
         for key, value in asdict(row).items()
     }
+
+
+def _tuning_json(tuning: TuneResult | None) -> dict[str, object] | None:
+    if tuning is None:
+        return None
+    rows = [*tuning.baselines, *([tuning.best] if tuning.best else [])]
+    return {
+        "candidates": len(tuning.candidates),
+        "feasible": sum(c.feasible for c in tuning.candidates),
+        "max_joint_speed": tuning.max_joint_speed,
+        "rows": [_json_row(row) for row in rows],
+    }
+
+
+def tuning_section(tuning: TuneResult) -> list[str]:
+    """The report's lines on the Set 2 tuning, with the verdict against K_p2."""
+    baselines = {c.label: c for c in tuning.baselines}
+    kp2 = baselines["K_p2"]
+    best = tuning.best
+    feasible = [c for c in tuning.candidates if c.feasible]
+    lines = [
+        "## Set 2 tuned by `pyclik tune`",
+        "",
+        f"{len(tuning.candidates)} candidates (random search in log space, refined around the "
+        f"best), minimising the {tuning.criterion.value} position error subject to no sample "
+        f"with θ1 outside [0, 0.05] rad, no divergence and |θ̇| ≤ {tuning.max_joint_speed:g} "
+        f"rad/s; {len(feasible)} were feasible. K_p is searched as one position and one "
+        "orientation gain.",
+        "",
+        "| gains | K_p position [1/s] | K_p orientation [1/s] | λ² | β | pos. max [m] | "
+        "pos. RMS [m] | samples outside | max ǀθ̇ǀ [rad/s] | feasible |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in [*tuning.baselines, *([best] if best else [])]:
+        name = "tuned" if row is best else row.label
+        orientation = ", ".join(f"{g:.3g}" for g in row.gains[3:])
+        lines.append(
+            f"| {name} | {row.gains[0]:.3g} | {orientation} | {row.damping_sq:.3g} | "
+            f"{row.beta:.3g} | {row.position_error_max:.3e} | {row.position_error_rms:.3e} | "
+            f"{row.limit_violation_samples} | {row.max_joint_speed:.3f} | "
+            f"{'yes' if row.feasible else 'no'} |"
+        )
+    lines.append("")
+    if best is not None and best.position_error_max < kp2.position_error_max:
+        lines.append(
+            f"The tuned gains beat K_p2's max error ({kp2.position_error_max:.3e} m) with θ1 "
+            f"inside [0, 0.05] rad: {best.position_error_max:.3e} m."
+        )
+    else:
+        fastest = max((c.gains[0] for c in feasible), default=float("nan"))
+        shown = f"{best.position_error_max:.3e} m" if best else "none"
+        lines.append(
+            f"No candidate beats K_p2's max error ({kp2.position_error_max:.3e} m, with "
+            f"{kp2.limit_violation_samples} samples outside) while keeping θ1 inside: the best "
+            f"feasible max error is {shown}. θ1 starts on its lower limit and the null space "
+            "cannot move θ1 at q0 (N₁₁ = 0, above), so gradient projection keeps θ1 ≥ 0 only "
+            "by tracking loosely enough that the primary task itself does not push θ1 down: "
+            f"no feasible candidate has a position gain above {fastest:.3g} 1/s, against 2.56 "
+            "1/s for K_p2. Beating it in range needs a hard joint-limit method, not other gains."
+        )
+    lines += ["", "![Set 2 tuning](tune.png)", ""]
+    return lines
 
 
 def render_report(result: Reproduction) -> str:
@@ -600,6 +719,8 @@ def render_report(result: Reproduction) -> str:
                 f"{row.position_error_max:.3e} | {row.max_joint_speed:.3f} |"
             )
         lines.append("")
+    if result.tuning is not None:
+        lines += tuning_section(result.tuning)
     lines += [
         "## Readings of the paper used here (READING.md)",
         "",

@@ -14,6 +14,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from pyclik.simulation import SimulationResult
+from pyclik.tuning import Candidate, Criterion, TuneResult
 from pyclik.typing import FloatArray
 
 _STYLES = ("-", "--", "-.", ":")
@@ -193,4 +194,67 @@ def plot_limit_comparison(
     _joints_panel(axes[3], without)
     _joints_panel(axes[4], with_avoidance)
     _joint_limit_panel(axes[5], runs, limited[0] if limited else 0)
+    return _save(figure, path)
+
+
+def plot_tuning(result: TuneResult, path: Path, title: str = "pyclik tune") -> Path:
+    """Error against each searched parameter: feasible, infeasible, best and baselines.
+
+    Returns:
+        ``path``, written as PNG.
+    """
+    figure, axes = plt.subplots(1, 4, figsize=(17, 4.6), layout="constrained", sharey=True)
+    figure.suptitle(
+        f"{title}: {result.criterion.value} position error, |θ̇| ≤ {result.max_joint_speed:g} "
+        "rad/s, no limit violation"
+    )
+    criterion = result.criterion
+
+    def error(candidate: Candidate) -> float:
+        if criterion is Criterion.MAX:
+            return candidate.position_error_max
+        return candidate.position_error_rms
+
+    parameters: list[tuple[str, Callable[[Candidate], float]]] = [
+        ("position gain [1/s]", lambda c: c.gains[0]),
+        ("orientation gain [1/s]", lambda c: c.gains[3]),
+        ("λ²", lambda c: c.damping_sq),
+        ("β", lambda c: c.beta),
+    ]
+    finite = [c for c in result.candidates if c.limit_violation_samples >= 0]
+    for axis, (name, value) in zip(axes, parameters, strict=True):
+        infeasible = [c for c in finite if not c.feasible]
+        feasible = [c for c in finite if c.feasible]
+        axis.scatter(
+            [value(c) for c in infeasible],
+            [error(c) for c in infeasible],
+            s=6,
+            color="0.7",
+            label="infeasible",
+        )
+        axis.scatter(
+            [value(c) for c in feasible],
+            [error(c) for c in feasible],
+            s=6,
+            color="tab:blue",
+            label="feasible",
+        )
+        if result.best is not None:
+            axis.scatter(
+                [value(result.best)],
+                [error(result.best)],
+                s=120,
+                marker="*",
+                color="tab:red",
+                label="best feasible",
+                zorder=3,
+            )
+        for baseline, style in zip(result.baselines, _STYLES, strict=False):
+            axis.axhline(error(baseline), color="k", linestyle=style, label=baseline.label)
+        axis.set_xscale("log")
+        axis.set_yscale("log")
+        axis.set_xlabel(name)
+        axis.grid(visible=True, alpha=0.3)
+    axes[0].set_ylabel(f"{criterion.value} position error [m]")
+    axes[0].legend(loc="best", fontsize=8)
     return _save(figure, path)
