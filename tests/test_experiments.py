@@ -15,6 +15,7 @@ from pyclik.experiments import (
     reproduce,
     right_arm,
     rule_beta,
+    theta1_floor,
 )
 from pyclik.humanoid import HumanoidDimensions
 from pyclik.kinematics import jacobian, thin_svd
@@ -161,3 +162,31 @@ def test_theta1_has_no_null_space_share_at_q0(reproduction: tuple[Reproduction, 
         assert np.linalg.norm(projector[0]) < 1e-12
     _, out = reproduction
     assert "zero to rounding: the self-motion cannot move θ1" in (out / "report.md").read_text()
+
+
+def test_report_puts_the_tuned_gains_beside_the_paper_gains(
+    reproduction: tuple[Reproduction, Path],
+) -> None:
+    result, out = reproduction
+    assert result.tuning is not None
+    assert len(result.tuning.candidates) == 80
+    report = (out / "report.md").read_text()
+    assert "## Set 2 tuned by `pyclik tune`" in report
+    for label in ("| K_p1 |", "| K_p2 |"):
+        assert label in report
+    assert ("| tuned |" in report) == (result.tuning.best is not None)
+    assert (out / "tune.png").stat().st_size > 10_000
+    tuning = json.loads((out / "metrics.json").read_text())["set2_tuning"]
+    assert tuning["candidates"] == 80
+    assert [row["label"] for row in tuning["rows"]][:2] == ["K_p1", "K_p2"]
+
+
+def test_theta1_floor_shows_the_pose_needs_theta1_past_its_limit_in_mid_path(
+    reproduction: tuple[Reproduction, Path],
+) -> None:
+    result, _ = reproduction
+    floor = dict(theta1_floor(FAST, result.runs["set2_kp2_with"], (4.0, 6.0)))
+    run_theta = result.runs["set2_kp2_with"].joint_positions[600, 0]
+    # Early on the pose leaves room below the limit; at t = 6 s it does not.
+    assert floor[4.0] < paper.THETA1_LIMITS[1]
+    assert paper.THETA1_LIMITS[1] < floor[6.0] < run_theta

@@ -28,8 +28,9 @@ from pyclik.kinematics import jacobian, thin_svd
 from pyclik.model import SerialChain
 from pyclik.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.plotting import plot_limit_comparison, plot_solver_comparison, plot_tuning
-from pyclik.simulation import SimulationResult
+from pyclik.simulation import LIMIT_TOLERANCE, SimulationResult
 from pyclik.solvers import SolverKind, null_space_projector
+from pyclik.trajectories import GeodesicRotation, LinearTimeScaling, LinePath, PoseTrajectory
 from pyclik.tuning import Candidate, TuneResult, factory_from, tune
 from pyclik.tuning import Progress as TuneProgress
 from pyclik.typing import FloatArray
@@ -577,8 +578,53 @@ def _tuning_json(tuning: TuneResult | None) -> dict[str, object] | None:
     }
 
 
-def tuning_section(tuning: TuneResult) -> list[str]:
-    """The report's lines on the Set 2 tuning, with the verdict against K_p2."""
+def theta1_floor(
+    settings: ExperimentSettings, run: SimulationResult, times: tuple[float, ...]
+) -> list[tuple[float, float]]:
+    """Smallest θ1 [rad] that still gives the desired pose exactly, at each of ``times`` [s].
+
+    From ``run``'s configuration at that time, a pseudoinverse CLIK holds the desired pose
+    (K_p = 20 1/s) while the null space walks θ1 down (a joint-limit cost centred at
+    θ1 = −1 rad) for 60 s, to the local minimum of θ1 over the self-motion. A floor above
+    0.05 rad means no controller can keep θ1 in range there and track the pose exactly.
+
+    Returns:
+        ``(t, θ1_min)`` pairs.
+    """
+    arm = right_arm(settings.dimensions, theta1_limited=False)
+    trajectory = paper.ellipse_trajectory(settings.duration, settings.timing)
+    lower = np.full(arm.dof, -np.inf)
+    upper = np.full(arm.dof, np.inf)
+    lower[0], upper[0] = -2.0, 0.0
+    walk_down = ClikController(
+        arm, solver="pinv", gains=20.0, objectives=[JointLimitAvoidance(lower, upper, 1.0)]
+    )
+    holds = []
+    starts = []
+    for t in times:
+        desired = trajectory.sample(t)
+        holds.append(
+            PoseTrajectory(
+                LinePath(desired.position, desired.position),
+                GeodesicRotation(desired.rotation, desired.rotation),
+                LinearTimeScaling(60.0),
+            )
+        )
+        starts.append(run.joint_positions[int(np.argmin(np.abs(run.time - t)))])
+    batch = simulate_batch([walk_down] * len(times), holds, np.array(starts), record=True)
+    return [(t, float(batch.run(i).joint_positions[-1, 0])) for i, t in enumerate(times)]
+
+
+def tuning_section(
+    tuning: TuneResult, kp2_run: SimulationResult, floor: list[tuple[float, float]]
+) -> list[str]:
+    """The report's lines on the Set 2 tuning, with the verdict against K_p2.
+
+    Args:
+        tuning: The search.
+        kp2_run: Set 2 with K_p2 and avoidance, to say where θ1 leaves its range.
+        floor: :func:`theta1_floor` along the path.
+    """
     baselines = {c.label: c for c in tuning.baselines}
     kp2 = baselines["K_p2"]
     best = tuning.best
@@ -614,14 +660,26 @@ def tuning_section(tuning: TuneResult) -> list[str]:
     else:
         fastest = max((c.gains[0] for c in feasible), default=float("nan"))
         shown = f"{best.position_error_max:.3e} m" if best else "none"
+        theta = kp2_run.joint_positions[:, 0]
+        outside = np.nonzero(kp2_run.limit_excess[:, 0] > LIMIT_TOLERANCE)[0]
+        where = (
+            f"between t = {kp2_run.time[outside[0]]:.2f} s and {kp2_run.time[outside[-1]]:.2f} s"
+            if outside.size
+            else "nowhere"
+        )
+        side = "upper" if theta.max() > paper.THETA1_LIMITS[1] else "lower"
         lines.append(
             f"No candidate beats K_p2's max error ({kp2.position_error_max:.3e} m, with "
             f"{kp2.limit_violation_samples} samples outside) while keeping θ1 inside: the best "
-            f"feasible max error is {shown}. θ1 starts on its lower limit and the null space "
-            "cannot move θ1 at q0 (N₁₁ = 0, above), so gradient projection keeps θ1 ≥ 0 only "
-            "by tracking loosely enough that the primary task itself does not push θ1 down: "
-            f"no feasible candidate has a position gain above {fastest:.3g} 1/s, against 2.56 "
-            "1/s for K_p2. Beating it in range needs a hard joint-limit method, not other gains."
+            f"feasible max error is {shown}. With K_p2, θ1 leaves through the {side} limit "
+            f"{where} (θ1 up to {theta.max():.4f} rad). There the desired pose itself needs θ1 "
+            "past the limit: the smallest θ1 that still gives the pose exactly, walking the "
+            "self-motion down from that run to a local minimum, is "
+            + ", ".join(f"{value:.4f} rad at t = {t:g} s" for t, value in floor)
+            + ". So every candidate that keeps θ1 inside must miss the pose in mid-path; "
+            f"the feasible ones do it by tracking loosely: none has a position gain above "
+            f"{fastest:.3g} 1/s, against 2.56 1/s for K_p2. Keeping θ1 in range at K_p2's "
+            "accuracy is a job for a hard joint-limit method, not for other gains."
         )
     lines += ["", "![Set 2 tuning](tune.png)", ""]
     return lines
@@ -720,7 +778,9 @@ def render_report(result: Reproduction) -> str:
             )
         lines.append("")
     if result.tuning is not None:
-        lines += tuning_section(result.tuning)
+        kp2_run = result.runs["set2_kp2_with"]
+        floor = theta1_floor(result.settings, kp2_run, (5.0, 5.5, 6.0, 6.5, 7.0))
+        lines += tuning_section(result.tuning, kp2_run, floor)
     lines += [
         "## Readings of the paper used here (READING.md)",
         "",
