@@ -2,8 +2,14 @@
 
 The layers, each a module: model (``SerialChain``) → kinematics → trajectories →
 solvers and objectives → controller (``ClikController``) → plants and simulation →
-experiments, configuration files and the command line.
+experiments, configuration files and the command line. The compiled step
+(``CompiledController``), the batch simulator (``simulate_batch``), tuning (``tune``) and
+plotting (``plot_run``) load on first use, so ``import pyclik`` pays for neither numba nor
+matplotlib.
 """
+
+import importlib
+from typing import TYPE_CHECKING
 
 from pyclik.controller import ClikController, OrientationFeedback, StepResult
 from pyclik.errors import (
@@ -28,7 +34,6 @@ from pyclik.kinematics import (
 from pyclik.model import DHRow, SerialChain
 from pyclik.objectives import JointLimitAvoidance, Manipulability
 from pyclik.plants import FirstOrderServoPlant, IdealPlant
-from pyclik.plotting import plot_run
 from pyclik.simulation import Metrics, SimulationResult, simulate
 from pyclik.solvers import SolverKind
 from pyclik.trajectories import (
@@ -45,6 +50,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ClikController",
+    "CompiledController",
     "ConfigError",
     "DHRow",
     "EllipsePath",
@@ -82,5 +88,28 @@ __all__ = [
     "manipulability_gradient",
     "plot_run",
     "simulate",
+    "simulate_batch",
     "singular_values",
+    "tune",
 ]
+
+_LAZY = {
+    "CompiledController": "pyclik.compiled",
+    "plot_run": "pyclik.plotting",
+    "simulate_batch": "pyclik.batch",
+    "tune": "pyclik.tuning",
+}
+
+if TYPE_CHECKING:
+    from pyclik.batch import simulate_batch
+    from pyclik.compiled import CompiledController
+    from pyclik.plotting import plot_run
+    from pyclik.tuning import tune
+
+
+def __getattr__(name: str) -> object:
+    """Load the heavy parts of the API (numba, matplotlib) on first use."""
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'pyclik' has no attribute {name!r}")
+    return getattr(importlib.import_module(module), name)
