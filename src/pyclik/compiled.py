@@ -351,6 +351,35 @@ def _jacobi_svd(jacobian: FloatArray, u: FloatArray, sigma: FloatArray, vt: Floa
 
 
 @jit
+def _triple(
+    jacobian: FloatArray,
+    first_row: int,
+    first: int,
+    second_row: int,
+    second: int,
+    weighted: FloatArray,
+    weight_row: int,
+    column: int,
+) -> float:
+    """The triple product ``(x × y)·u`` of three 3-vectors read down columns.
+
+    x is ``jacobian[first_row : first_row + 3, first]``, y likewise from ``second_row``
+    and ``second``, u is ``weighted[weight_row : weight_row + 3, column]``.
+    """
+    x0 = jacobian[first_row, first]
+    x1 = jacobian[first_row + 1, first]
+    x2 = jacobian[first_row + 2, first]
+    y0 = jacobian[second_row, second]
+    y1 = jacobian[second_row + 1, second]
+    y2 = jacobian[second_row + 2, second]
+    return float(
+        (x1 * y2 - x2 * y1) * weighted[weight_row, column]
+        + (x2 * y0 - x0 * y2) * weighted[weight_row + 1, column]
+        + (x0 * y1 - x1 * y0) * weighted[weight_row + 2, column]
+    )
+
+
+@jit
 def _manipulability_gradient(
     jacobian: FloatArray, weighted: FloatArray, w: float, gradient: FloatArray
 ) -> None:
@@ -364,23 +393,9 @@ def _manipulability_gradient(
     for k in range(n):
         total = 0.0
         for j in range(n):
-            first = min(j, k)
-            last = max(j, k)
-            z0, z1, z2 = jacobian[3, first], jacobian[4, first], jacobian[5, first]
-            v0, v1, v2 = jacobian[0, last], jacobian[1, last], jacobian[2, last]
-            total += (
-                (z1 * v2 - z2 * v1) * weighted[0, j]
-                + (z2 * v0 - z0 * v2) * weighted[1, j]
-                + (z0 * v1 - z1 * v0) * weighted[2, j]
-            )
+            total += _triple(jacobian, 3, min(j, k), 0, max(j, k), weighted, 0, j)
             if k < j:
-                a0, a1, a2 = jacobian[3, k], jacobian[4, k], jacobian[5, k]
-                b0, b1, b2 = jacobian[3, j], jacobian[4, j], jacobian[5, j]
-                total += (
-                    (a1 * b2 - a2 * b1) * weighted[3, j]
-                    + (a2 * b0 - a0 * b2) * weighted[4, j]
-                    + (a0 * b1 - a1 * b0) * weighted[5, j]
-                )
+                total += _triple(jacobian, 3, k, 3, j, weighted, 3, j)
         gradient[k] = w * total
 
 
@@ -392,6 +407,30 @@ def _apply_symmetric(matrix: FloatArray, vector: FloatArray, out: FloatArray) ->
         for c in range(m):
             value += matrix[a, c] * vector[c]
         out[a] = value
+
+
+@jit
+def _transposed_product(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None:
+    """``out = matrixᵀ vector``."""
+    rows, columns = matrix.shape
+    for j in range(columns):
+        value = 0.0
+        for a in range(rows):
+            value += matrix[a, j] * vector[a]
+        out[j] = value
+
+
+@jit
+def _add_projected(
+    matrix: FloatArray, coefficients: FloatArray, secondary: FloatArray, out: FloatArray
+) -> None:
+    """``out += secondary − matrixᵀ coefficients``: the null-space term ``N θ̇₀`` (eq. 4–5)."""
+    rows, columns = matrix.shape
+    for j in range(columns):
+        value = secondary[j]
+        for a in range(rows):
+            value -= matrix[a, j] * coefficients[a]
+        out[j] += value
 
 
 @jit
@@ -527,11 +566,7 @@ def clik_step(
             _apply_symmetric(damped, task, coefficients)
         else:
             _apply_symmetric(gram_inverse, task, coefficients)
-        for j in range(n):
-            value = 0.0
-            for a in range(6):
-                value += jacobian[a, j] * coefficients[a]
-            joint_velocity[j] = value
+        _transposed_product(jacobian, coefficients, joint_velocity)
         cost = _secondary_gradient(settings, q, jacobian, weighted, w, secondary)
         # N θ̇₀ = θ̇₀ − Jᵀ A⁻¹ J θ̇₀.
         projected = np.empty(6)
@@ -541,11 +576,7 @@ def clik_step(
                 value += jacobian[a, j] * secondary[j]
             projected[a] = value
         _apply_symmetric(gram_inverse, projected, coefficients)
-        for j in range(n):
-            value = secondary[j]
-            for a in range(6):
-                value -= jacobian[a, j] * coefficients[a]
-            joint_velocity[j] += value
+        _add_projected(jacobian, coefficients, secondary, joint_velocity)
         diagnostics[Diagnostic.USED_SVD] = 0.0
     else:
         u = np.empty((6, 6))
@@ -572,11 +603,7 @@ def clik_step(
                 coefficients[i] = value * sigma[i] / (sigma[i] * sigma[i] + damping_sq)
             else:
                 coefficients[i] = value / sigma[i] if in_rank[i] else 0.0
-        for j in range(n):
-            value = 0.0
-            for i in range(6):
-                value += vt[i, j] * coefficients[i]
-            joint_velocity[j] = value
+        _transposed_product(vt, coefficients, joint_velocity)
         # U S⁻¹ Vᵀ = (J Jᵀ)⁻¹ J; w has no gradient where J is rank-deficient.
         for a in range(6):
             for j in range(n):
@@ -593,11 +620,7 @@ def clik_step(
                 for j in range(n):
                     value += vt[i, j] * secondary[j]
             coefficients[i] = value
-        for j in range(n):
-            value = secondary[j]
-            for i in range(6):
-                value -= vt[i, j] * coefficients[i]
-            joint_velocity[j] += value
+        _add_projected(vt, coefficients, secondary, joint_velocity)
         diagnostics[Diagnostic.USED_SVD] = 1.0
 
     for a in range(3):

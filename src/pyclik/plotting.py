@@ -223,22 +223,18 @@ def plot_tuning(result: TuneResult, path: Path, title: str = "pyclik tune") -> P
     ]
     finite = [c for c in result.candidates if c.limit_violation_samples >= 0]
     for axis, (name, value) in zip(axes, parameters, strict=True):
-        infeasible = [c for c in finite if not c.feasible]
-        feasible = [c for c in finite if c.feasible]
-        axis.scatter(
-            [value(c) for c in infeasible],
-            [error(c) for c in infeasible],
-            s=6,
-            color="0.7",
-            label="infeasible",
-        )
-        axis.scatter(
-            [value(c) for c in feasible],
-            [error(c) for c in feasible],
-            s=6,
-            color="tab:blue",
-            label="feasible",
-        )
+        for feasible, color, label in (
+            (False, "0.7", "infeasible"),
+            (True, "tab:blue", "feasible"),
+        ):
+            subset = [c for c in finite if c.feasible == feasible]
+            axis.scatter(
+                [value(c) for c in subset],
+                [error(c) for c in subset],
+                s=6,
+                color=color,
+                label=label,
+            )
         if result.best is not None:
             axis.scatter(
                 [value(result.best)],
