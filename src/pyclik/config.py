@@ -165,14 +165,19 @@ class _Section:
             raise self.error(str(exc), key) from exc
 
 
-def read_yaml(path: Path) -> object:
-    """Parse a YAML file, turning a missing file or a syntax error into :class:`ConfigError`."""
+def read_yaml(path: Path, loader: type[yaml.SafeLoader] = yaml.SafeLoader) -> object:
+    """Parse a YAML file, turning a missing file or a syntax error into :class:`ConfigError`.
+
+    Args:
+        path: The file.
+        loader: A safe loader; :mod:`pyclik.motion` passes one that records line numbers.
+    """
     try:
         text = Path(path).read_text()
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read the file ({exc.strerror})") from exc
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=loader)  # safe: the type admits SafeLoader subclasses only
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         place = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
