@@ -39,3 +39,11 @@ class SingularityError(PyclikError):
 
 class NumericalError(PyclikError):
     """A computation produced a non-finite value (for instance a diverging simulation)."""
+
+
+class SafetyError(PyclikError):
+    """The ROS outer loop refused a measurement or a motion (:mod:`pyclik.safety`).
+
+    For instance a joint state with missing, non-finite or out-of-range joints, or a motion
+    whose start is far from the measured pose. The message names what was refused and why.
+    """
