@@ -245,7 +245,8 @@ def test_write_csv_header_and_rows(tmp_path: Path, limited_run: SimulationResult
     header, body = rows[0], rows[1:]
     assert len(body) == limited_run.time.shape[0]
     assert header[0] == "time_s"
-    assert len(header) == 1 + 6 + 4 + 3 * 7
+    # time, 3 × (desired, actual), 2 rotation vectors, 4 errors and w, σ_min, no objective
+    assert len(header) == 1 + 6 + 6 + 4 + 1 + 3 * 7
     assert len(set(header)) == len(header)
     for name in ("joint1_rad", "joint7_velocity_rad_s", "desired_x_m", "actual_z_m"):
         assert name in header

@@ -14,7 +14,7 @@ from pyclik.controller import ClikController
 from pyclik.errors import UnreachableError
 from pyclik.model import SerialChain
 from pyclik.plants import IdealPlant, Plant
-from pyclik.rotations import euler_zyx, wrap_angle
+from pyclik.rotations import euler_zyx, so3_log, wrap_angle
 from pyclik.trajectories import PoseTrajectory, TrajectorySample
 from pyclik.typing import FloatArray
 
@@ -172,15 +172,29 @@ class SimulationResult:
         )
 
     def write_csv(self, path: Path) -> None:
-        """Write the time series, one row per sample, with a header naming units."""
+        """Write the time series, one row per sample, with a header naming units.
+
+        :func:`pyclik.runlog.read_run_csv` reads the file back into a result.
+        """
         columns: list[tuple[str, FloatArray]] = [("time_s", self.time)]
         for axis, index in (("x", 0), ("y", 1), ("z", 2)):
             columns.append((f"desired_{axis}_m", self.desired_positions[:, index]))
             columns.append((f"actual_{axis}_m", self.actual_positions[:, index]))
+        # Rotation vectors log(R) keep the rotations, so pyclik.runlog can read a run back.
+        for which, rotations in (
+            ("desired", self.desired_rotations),
+            ("actual", self.actual_rotations),
+        ):
+            rotvecs = np.array([so3_log(rotation) for rotation in rotations]).reshape(-1, 3)
+            for axis, index in (("x", 0), ("y", 1), ("z", 2)):
+                columns.append((f"{which}_rotvec_{axis}_rad", rotvecs[:, index]))
         columns.append(("position_error_m", self.position_error))
         columns.append(("euler_error_rad", self.euler_error))
         columns.append(("angle_error_rad", self.angle_error))
         columns.append(("manipulability", self.manipulability))
+        columns.append(("min_singular_value", self.min_singular_values))
+        for j in range(self.objective_values.shape[1]):
+            columns.append((f"objective{j + 1}", self.objective_values[:, j]))
         for j, name in enumerate(self.joint_names):
             columns.append((f"{name}_rad", self.joint_positions[:, j]))
             columns.append((f"{name}_reference_rad", self.joint_references[:, j]))
