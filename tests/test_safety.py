@@ -26,7 +26,8 @@ def test_reader_maps_by_name_and_ignores_extra_joints() -> None:
     positions = [5.0, *(0.02 * np.arange(7, 0, -1)), 7.0]
     np.testing.assert_allclose(reader.read(names, positions), 0.02 * np.arange(1, 8))
     # The index map is cached per name order; another order must not reuse it.
-    np.testing.assert_allclose(reader.read(list(NAMES), 0.01 * np.arange(7)), 0.01 * np.arange(7))
+    other = [0.01 * j for j in range(7)]
+    np.testing.assert_allclose(reader.read(list(NAMES), other), other)
 
 
 def test_reader_names_the_missing_joints() -> None:
