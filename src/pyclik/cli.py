@@ -15,7 +15,8 @@ from pyclik.config import build_simulation, read_yaml
 from pyclik.errors import PyclikError
 from pyclik.experiments import ExperimentSettings, reproduce
 from pyclik.humanoid import HumanoidDimensions
-from pyclik.plotting import plot_run
+from pyclik.plotting import plot_run, plot_solver_comparison
+from pyclik.runlog import read_run_csv
 from pyclik.simulation import simulate
 
 
@@ -144,6 +145,91 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plot(args: argparse.Namespace) -> int:
+    runs = [read_run_csv(Path(path)) for path in args.runs]
+    if len(runs) > 2:
+        raise PyclikError(f"plot: expected one or two CSV files, got {len(runs)}")
+    first = Path(args.runs[0])
+    if len(runs) == 1:
+        out = Path(args.out) if args.out else first.with_suffix(".png")
+        plot_run(runs[0], out)
+    else:
+        out = Path(args.out or first.with_name(f"{first.stem}_vs_{Path(args.runs[1]).stem}.png"))
+        plot_solver_comparison(runs[0], runs[1], out, f"{runs[0].label} vs {runs[1].label}")
+    print(f"Wrote {out}")
+    return 0
+
+
+def _ros_args(args: argparse.Namespace) -> list[str]:
+    """The ``--ros-args`` part of a node's command line from ``-p`` and ``--params-file``."""
+    result = []
+    for item in args.param or []:
+        if ":=" not in item:
+            raise PyclikError(f"-p: expected NAME:=VALUE (e.g. rate_hz:=200), got {item!r}")
+        result += ["-p", item]
+    if args.params_file:
+        result += ["--params-file", args.params_file]
+    return result
+
+
+def _ros_controller(args: argparse.Namespace) -> int:
+    from pyclik.ros.controller import run_controller
+
+    overrides = {"arms_file": args.arms, "motion": args.motion, "log_dir": args.log_dir}
+    return run_controller({k: v for k, v in overrides.items() if v}, _ros_args(args))
+
+
+def _ros_sim_hw(args: argparse.Namespace) -> int:
+    from pyclik.ros.sim_hw import run_sim_hw
+
+    return run_sim_hw({"arms_file": args.arms} if args.arms else {}, _ros_args(args))
+
+
+def _add_plot_and_ros(commands: Any) -> None:
+    """The ``plot`` and ``ros`` subcommands."""
+    plot = commands.add_parser(
+        "plot",
+        help="draw the figures of a run CSV (simulation or ROS controller); two side by side",
+        description="Read timeseries CSVs written by 'pyclik simulate' or by the ROS controller "
+        "node (--log-dir) and draw the figure 'pyclik simulate' draws; with two files, one "
+        "figure comparing them (path, errors, manipulability, the joints of each).",
+    )
+    plot.add_argument("runs", nargs="+", metavar="RUN.csv", help="one or two run CSV files")
+    plot.add_argument("--out", help="PNG file (default: RUN.png, or A_vs_B.png)")
+    plot.set_defaults(handler=_plot)
+
+    ros = commands.add_parser(
+        "ros",
+        help="ROS 2 nodes: the CLIK controller and simulated hardware (needs pyclik[ros])",
+        description="ROS 2 nodes (rclpy from the ros-jazzy-* wheels: pip install 'pyclik[ros]').",
+    )
+    nodes = ros.add_subparsers(dest="node", required=True, metavar="NODE")
+    controller = nodes.add_parser(
+        "controller",
+        help="the CLIK outer loop: /joint_states in, joint references out",
+        description="Run the CLIK controller node (parameters and topics: pyclik.ros.controller).",
+        epilog="example:\n  pyclik ros controller --motion examples/motions/paper_ellipse.yaml "
+        "--log-dir runs -p rate_hz:=100",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    controller.add_argument("--motion", help="motion file to run once joint states arrive")
+    controller.add_argument("--log-dir", help="folder for one CSV per arm and motion")
+    sim = nodes.add_parser(
+        "sim-hw",
+        help="simulated inner position loops (first-order servo) publishing /joint_states",
+        description="Run the simulated hardware node (parameters: pyclik.ros.sim_hw).",
+        epilog="example:\n  pyclik ros sim-hw -p bandwidth:=30 -p rate_hz:=500",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    for node, handler in ((controller, _ros_controller), (sim, _ros_sim_hw)):
+        node.add_argument("--arms", help="arms file: models and controllers (pyclik.ros.arms)")
+        node.add_argument(
+            "-p", "--param", action="append", metavar="NAME:=VALUE", help="ROS parameter"
+        )
+        node.add_argument("--params-file", help="ROS parameter YAML file")
+        node.set_defaults(handler=handler)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``pyclik`` command."""
     parser = argparse.ArgumentParser(
@@ -220,6 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="orientation error fed back: log map (default) or Euler angles",
     )
     sim.set_defaults(handler=_simulate)
+    _add_plot_and_ros(commands)
     return parser
 
 

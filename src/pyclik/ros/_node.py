@@ -1,0 +1,71 @@
+"""What both nodes do alike: start a node, read its parameters, spin until signalled."""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+from collections.abc import Iterator
+from typing import Any
+
+from pyclik.errors import InvalidInputError
+from pyclik.ros import import_rclpy
+
+
+@contextlib.contextmanager
+def open_node(name: str, ros_args: list[str], overrides: dict[str, str]) -> Iterator[Any]:
+    """A node in a context of its own, destroyed and shut down on leaving.
+
+    Args:
+        name: Node name.
+        ros_args: Arguments after ``--ros-args`` (``-p name:=value``, ``--params-file``).
+        overrides: Parameters given by pyclik's own options, which beat ``ros_args``.
+    """
+    rclpy = import_rclpy()
+    # Both signals end spin() with KeyboardInterrupt, so the node cleans up (the controller
+    # writes a running motion's log); SIGINT also where the parent started us ignoring it.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    context = rclpy.context.Context()
+    rclpy.init(args=["pyclik", "--ros-args", *ros_args], context=context)
+    parameters = [rclpy.parameter.Parameter(key, value=value) for key, value in overrides.items()]
+    node = rclpy.create_node(name, context=context, parameter_overrides=parameters)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def declare_parameters(node: Any, defaults: dict[str, Any]) -> dict[str, Any]:
+    """Declare ``defaults`` as parameters and return their values, checked against the types.
+
+    A parameter whose default is a number accepts an int or a float (ROS would refuse
+    ``rate_hz:=200`` for a float); the others must keep the default's type.
+
+    Raises:
+        InvalidInputError: Naming the parameter, the expected type and the value.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    loose = ParameterDescriptor(dynamic_typing=True)
+    values = {}
+    for name, default in defaults.items():
+        value = node.declare_parameter(name, default, loose).value
+        number = isinstance(default, int | float) and not isinstance(default, bool)
+        if number and (isinstance(value, bool) or not isinstance(value, int | float)):
+            raise InvalidInputError(f"parameter {name}: expected a number, got {value!r}")
+        if not number and not isinstance(value, type(default)):
+            raise InvalidInputError(
+                f"parameter {name}: expected a {type(default).__name__}, got {value!r}"
+            )
+        values[name] = value
+    return values
+
+
+def spin(node: Any) -> None:
+    """Spin ``node`` until SIGINT or SIGTERM."""
+    rclpy = import_rclpy()
+    executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    with contextlib.suppress(KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        executor.spin()

@@ -1,0 +1,66 @@
+"""Which arms the ROS nodes drive, with their models and controllers, from one YAML file.
+
+Both nodes read the same file, so the joints the controller commands are the joints the
+simulated hardware reports. Format (every key optional; the default is both arms of the
+paper's humanoid with the default controller)::
+
+    arms:
+      right:
+        model: {builtin: humanoid, arm: right, limits: {joint1: [0, 0.05]}}
+        controller: {solver: dls, gains: kp2, objectives: [{type: manipulability, beta: 10}]}
+      left:
+        model: {file: robot.yaml, chain: left_arm}   # velocity_limit per joint lives here
+
+The ``model`` and ``controller`` sections are those of a simulation file
+(:func:`pyclik.config.build_simulation`); a builtin model defaults to the arm's own side
+and a model file to the chain ``<arm>_arm``. Commands list the joints arm by arm, in the
+order of this file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pyclik.config import _Section, build_simulation, read_yaml
+from pyclik.controller import ClikController
+from pyclik.humanoid import SIDES
+
+
+def build_arms(data: object, source: str = "<arms>") -> dict[str, ClikController]:
+    """One controller per arm from a parsed arms file (see the module docstring).
+
+    Raises:
+        ConfigError: Naming ``source``, the arm, the key and what was expected.
+    """
+    top = _Section(data, source, "")
+    arms = top.section("arms")
+    top.finish()
+    names = list(arms.data) or list(SIDES)
+    controllers = {}
+    for name in names:
+        spec = arms.section(str(name))
+        if name not in SIDES:
+            raise arms.error(f"expected an arm of {', '.join(SIDES)}, got {name!r}")
+        model: dict[str, Any] = dict(spec.section("model").data)
+        if "file" in model:
+            model.setdefault("chain", f"{name}_arm")
+            if isinstance(model["file"], str):  # relative to this file, not to the arm's key
+                model["file"] = str(Path(source).parent / model["file"])
+        else:
+            model.setdefault("arm", name)
+        controller = spec.section("controller").data
+        spec.finish()
+        setup = build_simulation(
+            {"model": model, "controller": controller}, f"{source}: arms.{name}"
+        )
+        controllers[str(name)] = setup.controller
+    arms.finish()
+    return controllers
+
+
+def load_arms(path: Path | None) -> dict[str, ClikController]:
+    """Read an arms file, or the default (both humanoid arms) when ``path`` is ``None``."""
+    if path is None:
+        return build_arms({})
+    return build_arms(read_yaml(Path(path)), str(path))

@@ -1,0 +1,265 @@
+"""The controller node: ``pyclik ros controller`` (Section VI's outer loop over ROS 2).
+
+Topics (``~`` is the node name, ``pyclik_controller``):
+
+- subscribes ``/joint_states`` (``sensor_msgs/JointState``, best effort, so that reliable
+  and best-effort publishers both connect), mapped by joint name;
+- publishes the joint references every cycle, once a valid joint state has arrived, as
+  ``std_msgs/Float64MultiArray`` on ``/<position_controller>/commands`` (a ros2_control
+  forward position controller; the joints arm by arm in the order of the arms file) or,
+  with ``command_interface:=trajectory``, as a one-point ``trajectory_msgs/JointTrajectory``
+  reached in one period on ``/<trajectory_controller>/joint_trajectory``;
+- publishes per arm ``~/<arm>/actual_pose`` and, while a motion runs, ``~/<arm>/desired_pose``
+  (``geometry_msgs/PoseStamped`` in ``frame_id``) and ``~/<arm>/tracking_error``
+  (``std_msgs/Float64MultiArray``: ``p_d − p`` [m], then ``log(R_d Rᵀ)`` [rad]);
+- subscribes ``~/start_motion`` (``std_msgs/String``: the path of a motion file);
+- publishes ``~/status`` (``std_msgs/String``, transient local: late subscribers get the
+  recent lines): started, finished (with errors and loop timing), refused, aborted, holding.
+
+Parameters (``-p NAME:=VALUE`` on the command line, or ``--params-file``): ``arms_file``,
+``motion``, ``log_dir``, ``rate_hz`` (100), ``stale_timeout`` (0.2 s),
+``start_position_tolerance`` (0.01 m), ``start_angle_tolerance`` (0.05 rad),
+``feedback_margin`` (0.05 rad), ``command_interface`` (``position`` or ``trajectory``),
+``position_controller`` (``forward_position_controller``), ``trajectory_controller``
+(``joint_trajectory_controller``), ``frame_id`` (``base``), ``joint_states_topic``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pyclik.errors import InvalidInputError, PyclikError
+from pyclik.motion import Motion, load_motion
+from pyclik.ros import import_rclpy
+from pyclik.ros._node import declare_parameters, open_node, spin
+from pyclik.ros.arms import load_arms
+from pyclik.ros.loop import CycleOutput, LoopSettings, OuterLoop
+from pyclik.typing import FloatArray
+
+NODE_NAME = "pyclik_controller"
+COMMAND_INTERFACES = ("position", "trajectory")
+_REPEAT_PERIOD = 1.0
+"""The same feedback complaint is reported at most once per this many seconds [s]."""
+
+
+def quaternion_xyzw(rotation: FloatArray) -> tuple[float, float, float, float]:
+    """Unit quaternion ``(x, y, z, w)`` of a rotation matrix, ``w ≥ 0``.
+
+    Shepperd's method (J. Guidance and Control 1(3), 1978): take the square root of the
+    largest of the four diagonal combinations, so no division is by a small number.
+    """
+    r = rotation
+    trace = float(np.trace(r))
+    largest = int(np.argmax([trace, r[0, 0], r[1, 1], r[2, 2]]))
+    if largest == 0:
+        s = 2.0 * math.sqrt(1.0 + trace)  # 4w
+        q = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1], 0.25 * s * s]) / s
+    else:
+        i = largest - 1
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])  # 4 q_i
+        q = np.empty(4)
+        q[i] = 0.25 * s
+        q[j] = (r[j, i] + r[i, j]) / s
+        q[k] = (r[k, i] + r[i, k]) / s
+        q[3] = (r[k, j] - r[j, k]) / s
+    if q[3] < 0.0:
+        q = -q
+    return float(q[0]), float(q[1]), float(q[2]), float(q[3])
+
+
+def _settings(node: Any) -> tuple[LoopSettings, dict[str, str]]:
+    """Declare the node's parameters and read them once."""
+    defaults = LoopSettings()
+    numbers = {
+        "rate_hz": defaults.rate_hz,
+        "stale_timeout": defaults.stale_timeout,
+        "start_position_tolerance": defaults.start_position_tolerance,
+        "start_angle_tolerance": defaults.start_angle_tolerance,
+        "feedback_margin": defaults.feedback_margin,
+    }
+    texts = {
+        "arms_file": "",
+        "motion": "",
+        "log_dir": "",
+        "command_interface": "position",
+        "position_controller": "forward_position_controller",
+        "trajectory_controller": "joint_trajectory_controller",
+        "frame_id": "base",
+        "joint_states_topic": "/joint_states",
+    }
+    values = declare_parameters(node, {**numbers, **texts})
+    if values["command_interface"] not in COMMAND_INTERFACES:
+        raise InvalidInputError(
+            f"parameter command_interface: expected one of {', '.join(COMMAND_INTERFACES)}; "
+            f"got {values['command_interface']!r}"
+        )
+    settings = LoopSettings(
+        **{name: float(values[name]) for name in numbers},
+        log_dir=Path(values["log_dir"]) if values["log_dir"] else None,
+    )
+    return settings, {name: str(values[name]) for name in texts}
+
+
+class _Reporter:
+    """Logs a status line and publishes it on ``~/status``; damps repeated complaints."""
+
+    def __init__(self, node: Any, publisher: Any, message_type: Any) -> None:
+        self._node = node
+        self._publisher = publisher
+        self._type = message_type
+        self._last: dict[str, float] = {}
+
+    def __call__(self, text: str, level: str = "info", *, repeat_key: str | None = None) -> None:
+        if repeat_key is not None:
+            now = time.monotonic()
+            key = f"{repeat_key}:{text}"
+            if now - self._last.get(key, -np.inf) < _REPEAT_PERIOD:
+                return
+            self._last[key] = now
+        logger = self._node.get_logger()
+        {"info": logger.info, "warn": logger.warning, "error": logger.error}[level](text)
+        self._publisher.publish(self._type(data=text))
+
+
+def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
+    """Run the controller node until it is interrupted; return the exit status.
+
+    Args:
+        overrides: Parameters that beat ``ros_args``: the command line's ``arms_file``
+            (:mod:`pyclik.ros.arms`; default both humanoid arms), ``motion`` (run once the
+            first valid joint state has arrived) and ``log_dir``.
+        ros_args: Arguments after ``--ros-args`` (``-p name:=value``, ``--params-file``).
+
+    Raises:
+        PyclikError: rclpy is missing, a parameter, the arms file or the motion file is
+            wrong; nothing is published.
+    """
+    import_rclpy()
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray, String
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    loop: OuterLoop | None = None
+    with open_node(NODE_NAME, ros_args, overrides) as node:
+        try:
+            settings, texts = _settings(node)
+            loop = OuterLoop(
+                load_arms(Path(texts["arms_file"]) if texts["arms_file"] else None), settings
+            )
+            pending: Motion | None = load_motion(Path(texts["motion"])) if texts["motion"] else None
+
+            status_qos = QoSProfile(  # type: ignore[no-untyped-call]  # rclpy leaves it unannotated
+                depth=50, durability=DurabilityPolicy.TRANSIENT_LOCAL
+            )
+            report = _Reporter(node, node.create_publisher(String, "~/status", status_qos), String)
+            trajectory_mode = texts["command_interface"] == "trajectory"
+            if trajectory_mode:
+                command_topic = f"/{texts['trajectory_controller']}/joint_trajectory"
+                command_publisher = node.create_publisher(JointTrajectory, command_topic, 10)
+            else:
+                command_topic = f"/{texts['position_controller']}/commands"
+                command_publisher = node.create_publisher(Float64MultiArray, command_topic, 10)
+            pose_publishers = {
+                (arm, kind): node.create_publisher(PoseStamped, f"~/{arm}/{kind}_pose", 10)
+                for arm in loop.controllers
+                for kind in ("actual", "desired")
+            }
+            error_publishers = {
+                arm: node.create_publisher(Float64MultiArray, f"~/{arm}/tracking_error", 10)
+                for arm in loop.controllers
+            }
+            period = 1.0 / settings.rate_hz
+
+            def pose_message(position: FloatArray, rotation: FloatArray) -> Any:
+                message = PoseStamped()
+                message.header.stamp = node.get_clock().now().to_msg()
+                message.header.frame_id = texts["frame_id"]
+                message.pose.position.x, message.pose.position.y, message.pose.position.z = (
+                    float(v) for v in position
+                )
+                orientation = message.pose.orientation
+                orientation.x, orientation.y, orientation.z, orientation.w = quaternion_xyzw(
+                    rotation
+                )
+                return message
+
+            def publish(output: CycleOutput) -> None:
+                for line in output.events:
+                    report(line, "warn" if line.startswith(("aborted", "holding")) else "info")
+                if output.reference is None:
+                    return
+                if trajectory_mode:
+                    message = JointTrajectory()
+                    message.joint_names = list(loop.joint_names)
+                    point = JointTrajectoryPoint()
+                    point.positions = output.reference.tolist()
+                    point.time_from_start.nanosec = int(period * 1e9)
+                    message.points = [point]
+                else:
+                    message = Float64MultiArray(data=output.reference.tolist())
+                command_publisher.publish(message)
+                for arm, part in output.arms.items():
+                    pose_publishers[arm, "actual"].publish(
+                        pose_message(part.actual.position, part.actual.rotation)
+                    )
+                    if part.desired is not None and part.step is not None:
+                        pose_publishers[arm, "desired"].publish(
+                            pose_message(part.desired.position, part.desired.rotation)
+                        )
+                        error = np.concatenate(
+                            [part.step.position_error, part.step.orientation_error]
+                        )
+                        error_publishers[arm].publish(Float64MultiArray(data=error.tolist()))
+
+            def start(motion: Motion) -> None:
+                try:
+                    report(loop.start(motion, time.monotonic()))
+                except PyclikError as exc:
+                    report(f"motion refused: {exc}", "error")
+
+            def on_joint_state(message: Any) -> None:
+                try:
+                    loop.joint_state(list(message.name), message.position, time.monotonic())
+                except PyclikError as exc:
+                    report(f"joint state rejected: {exc}", "error", repeat_key="feedback")
+
+            def on_timer() -> None:
+                nonlocal pending
+                publish(loop.cycle(time.monotonic()))
+                if pending is not None and loop.measured is not None and not loop.holding:
+                    motion, pending = pending, None
+                    start(motion)
+
+            def on_start_motion(message: Any) -> None:
+                try:
+                    motion = load_motion(Path(message.data))
+                except PyclikError as exc:
+                    report(f"motion refused: {exc}", "error")
+                    return
+                start(motion)
+
+            node.create_subscription(
+                JointState, texts["joint_states_topic"], on_joint_state, qos_profile_sensor_data
+            )
+            node.create_subscription(String, "~/start_motion", on_start_motion, 10)
+            node.create_timer(period, on_timer)
+            report(
+                f"ready: {', '.join(loop.controllers)} arm(s) at {settings.rate_hz:g} Hz, joints "
+                f"{', '.join(loop.joint_names)}; commands on {command_topic}; waiting for "
+                f"{texts['joint_states_topic']}"
+            )
+            spin(node)
+        finally:
+            # The context may be shut down by now (SIGINT): keep the partial log, print the line.
+            for line in loop.stop("interrupted") if loop is not None else []:
+                print(f"pyclik controller: {line}", file=sys.stderr)
+    return 0

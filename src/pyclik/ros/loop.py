@@ -1,0 +1,308 @@
+"""The outer loop of Section VI without ROS: feedback in, references out, once per cycle.
+
+:class:`OuterLoop` is what the controller node runs; the node only moves messages. Per
+cycle it checks the feedback (:mod:`pyclik.safety`), runs :meth:`ClikController.step` per
+arm of the running motion, integrates ``q_ref += θ̇ dt`` within the limits and records the
+run. ``dt`` is the measured time since the previous cycle, capped at two periods, so a late
+cycle does not make the reference fall behind the trajectory, which is sampled at the
+measured time since the motion started.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pyclik._validation import as_non_negative, as_positive
+from pyclik.controller import ClikController, StepResult
+from pyclik.errors import PyclikError, SafetyError
+from pyclik.kinematics import Pose, forward_kinematics
+from pyclik.motion import Motion, MotionTrajectory, check_reachable
+from pyclik.runlog import RunRecorder
+from pyclik.safety import (
+    DEFAULT_FEEDBACK_MARGIN,
+    CommandLimiter,
+    JointStateReader,
+    StaleWatchdog,
+    check_start,
+)
+from pyclik.trajectories import TrajectorySample
+from pyclik.typing import FloatArray
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """Settings of the outer loop.
+
+    Attributes:
+        rate_hz: Control rate [Hz]; the paper's hardware runs at 100 Hz.
+        stale_timeout: Age of the last valid joint state [s] past which the loop holds.
+        start_position_tolerance: Largest distance [m] between a motion's start and the
+            measured tool position.
+        start_angle_tolerance: Largest angle [rad] between a motion's start rotation and
+            the measured one.
+        feedback_margin: Accepted excess of a measured joint over its limits [rad].
+        log_dir: Folder for one CSV per arm and motion; ``None`` records nothing.
+    """
+
+    rate_hz: float = 100.0
+    stale_timeout: float = 0.2
+    start_position_tolerance: float = 0.01
+    start_angle_tolerance: float = 0.05
+    feedback_margin: float = DEFAULT_FEEDBACK_MARGIN
+    log_dir: Path | None = None
+
+    def __post_init__(self) -> None:
+        as_positive("rate_hz [Hz]", self.rate_hz)
+        as_positive("stale_timeout [s]", self.stale_timeout)
+        as_non_negative("start_position_tolerance [m]", self.start_position_tolerance)
+        as_non_negative("start_angle_tolerance [rad]", self.start_angle_tolerance)
+        as_non_negative("feedback_margin [rad]", self.feedback_margin)
+
+
+@dataclass(frozen=True, eq=False)
+class ArmOutput:
+    """One arm's part of a cycle, for the pose and error topics.
+
+    Attributes:
+        actual: The measured tool pose.
+        desired: The desired pose and twist, or ``None`` when no motion runs.
+        step: The CLIK step (errors in it), or ``None`` when no motion runs.
+    """
+
+    actual: Pose
+    desired: TrajectorySample | None
+    step: StepResult | None
+
+
+@dataclass(frozen=True, eq=False)
+class CycleOutput:
+    """What one cycle publishes.
+
+    Attributes:
+        reference: Joint references of all arms [rad], in :attr:`OuterLoop.joint_names`
+            order, or ``None`` (nothing to send: no valid joint state yet).
+        arms: Per arm, once a joint state has arrived.
+        events: Status lines (motion finished, aborted, holding, …) for the log and topic.
+    """
+
+    reference: FloatArray | None
+    arms: dict[str, ArmOutput] = field(default_factory=dict)
+    events: list[str] = field(default_factory=list)
+
+
+@dataclass(eq=False)
+class _Run:
+    """The motion being run."""
+
+    motion: Motion
+    started: float
+    trajectories: dict[str, MotionTrajectory]
+    recorders: dict[str, RunRecorder]
+    cycle_times: list[float] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return Path(self.motion.source).name
+
+    @property
+    def duration(self) -> float:
+        return max(trajectory.duration for trajectory in self.trajectories.values())
+
+
+def loop_timing(times: FloatArray, rate_hz: float) -> tuple[float, float]:
+    """Mean period and 99th percentile of ``|period − 1/rate|`` of cycle times [s].
+
+    Args:
+        times: Cycle start times [s], at least two.
+        rate_hz: Nominal rate [Hz].
+    """
+    periods = np.diff(times)
+    return float(np.mean(periods)), float(np.percentile(np.abs(periods - 1.0 / rate_hz), 99))
+
+
+class OuterLoop:
+    """Per-cycle logic of the controller node, for one or more arms.
+
+    Args:
+        controllers: One CLIK controller per arm name, in command order.
+        settings: Rate, timeouts, tolerances and the log folder.
+    """
+
+    def __init__(self, controllers: dict[str, ClikController], settings: LoopSettings) -> None:
+        self.settings = settings
+        self.controllers = dict(controllers)
+        self.limiters = {arm: CommandLimiter(c.chain) for arm, c in controllers.items()}
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for arm, controller in controllers.items():
+            self.slices[arm] = slice(start, start + controller.chain.dof)
+            start += controller.chain.dof
+        chains = [c.chain for c in controllers.values()]
+        self.joint_names = tuple(name for chain in chains for name in chain.joint_names)
+        self.reader = JointStateReader(
+            self.joint_names,
+            np.concatenate([chain.lower for chain in chains]),
+            np.concatenate([chain.upper for chain in chains]),
+            settings.feedback_margin,
+        )
+        self.watchdog = StaleWatchdog(settings.stale_timeout)
+        self.measured: FloatArray | None = None
+        self.reference: FloatArray | None = None
+        self.holding = False
+        self.run: _Run | None = None
+        self._last_cycle = 0.0
+
+    def joint_state(
+        self, names: list[str], positions: list[float] | FloatArray, now: float
+    ) -> None:
+        """Take a joint-state message received at ``now`` [s].
+
+        Raises:
+            SafetyError: The message is rejected (missing, non-finite or out-of-range
+                joints); it does not count as fresh.
+        """
+        self.measured = self.reader.read(names, positions)
+        self.watchdog.feed(now)
+        if self.reference is None:
+            self.reference = self.measured.copy()
+
+    def start(self, motion: Motion, now: float) -> str:
+        """Start ``motion`` at ``now`` [s] from the measured state; return a status line.
+
+        Every arm is checked before any moves: a configured arm, fresh feedback, a start
+        close to the measured pose, a reachable path.
+
+        Raises:
+            SafetyError: A motion runs already, the feedback is missing or stale, the file
+                names an arm that is not configured, or a start is far from the measured
+                pose.
+            ConfigError: A path does not fit the measured start (``start: current``).
+            UnreachableError: A desired position lies beyond the arm's reach.
+        """
+        if self.run is not None:
+            raise SafetyError(
+                f"{motion.source}: refused: {self.run.name} is running; wait until it finishes"
+            )
+        if self.measured is None or self.reference is None or self.watchdog.is_stale(now):
+            raise SafetyError(
+                f"{motion.source}: refused: no valid joint state for "
+                f"{self.watchdog.age(now):.3g} s (timeout {self.watchdog.timeout:g} s)"
+            )
+        unknown = [arm for arm in motion.arms if arm not in self.controllers]
+        if unknown:
+            raise SafetyError(
+                f"{motion.source}: refused: arm(s) {', '.join(unknown)} not configured "
+                f"(configured: {', '.join(self.controllers)})"
+            )
+        trajectories = {}
+        for arm, arm_motion in motion.arms.items():
+            chain = self.controllers[arm].chain
+            q = self.measured[self.slices[arm]]
+            measured = forward_kinematics(chain, q)
+            if arm_motion.start is not None:
+                check_start(
+                    chain,
+                    q,
+                    arm_motion.start,
+                    self.settings.start_position_tolerance,
+                    self.settings.start_angle_tolerance,
+                )
+            trajectories[arm] = arm_motion.build(measured)
+            check_reachable(chain, trajectories[arm], self.settings.rate_hz)
+        label = Path(motion.source).stem
+        recorders = {
+            arm: RunRecorder(self.controllers[arm].chain, f"{label}_{arm}") for arm in motion.arms
+        }
+        for arm in motion.arms:
+            self.reference[self.slices[arm]] = self.measured[self.slices[arm]]
+        self.run = _Run(motion, now, trajectories, recorders)
+        self._last_cycle = now
+        return f"started {self.run.name}: {', '.join(motion.arms)} arm(s), {self.run.duration:g} s"
+
+    def cycle(self, now: float) -> CycleOutput:
+        """Run one control cycle at ``now`` [s]."""
+        if self.measured is None or self.reference is None:
+            return CycleOutput(None)
+        events: list[str] = []
+        if self.watchdog.is_stale(now):
+            if not self.holding:
+                self.holding = True
+                self.reference = self.measured.copy()
+                reason = (
+                    f"no valid joint state for {self.watchdog.age(now):.3f} s "
+                    f"(timeout {self.watchdog.timeout:g} s)"
+                )
+                events += self.stop(f"aborted: {reason}")
+                events.append(f"holding the last measured position: {reason}")
+            return CycleOutput(self.reference.copy(), self._idle_outputs(self.measured), events)
+        if self.holding:
+            self.holding = False
+            events.append("joint states are back; holding until the next motion")
+        if self.run is None:
+            return CycleOutput(self.reference.copy(), self._idle_outputs(self.measured), events)
+        try:
+            arms = self._advance(self.run, now, self.measured, self.reference)
+        except PyclikError as exc:
+            events += self.stop(f"aborted: {exc}")
+            return CycleOutput(self.reference.copy(), self._idle_outputs(self.measured), events)
+        if now - self.run.started >= self.run.duration:
+            events += self.stop("finished")
+        return CycleOutput(self.reference.copy(), arms, events)
+
+    def _advance(
+        self, run: _Run, now: float, measured: FloatArray, reference: FloatArray
+    ) -> dict[str, ArmOutput]:
+        """One CLIK step per arm of ``run``; updates ``reference`` in place."""
+        t = now - run.started
+        dt = min(max(now - self._last_cycle, 1e-6), 2.0 / self.settings.rate_hz)
+        self._last_cycle = now
+        run.cycle_times.append(t)
+        outputs = self._idle_outputs(measured)
+        for arm, trajectory in run.trajectories.items():
+            part = self.slices[arm]
+            q = measured[part]
+            desired = trajectory.sample(t)
+            step = self.controllers[arm].step(q, desired)
+            command = self.limiters[arm].limit(reference[part], step.joint_velocity, dt)
+            reference[part] = command.reference
+            run.recorders[arm].append(t, q, command.reference, command.velocity, desired, step)
+            outputs[arm] = ArmOutput(Pose(step.position, step.rotation), desired, step)
+        return outputs
+
+    def _idle_outputs(self, measured: FloatArray) -> dict[str, ArmOutput]:
+        """The measured tool pose of every arm, with no desired pose."""
+        return {
+            arm: ArmOutput(forward_kinematics(c.chain, measured[self.slices[arm]]), None, None)
+            for arm, c in self.controllers.items()
+        }
+
+    def stop(self, outcome: str) -> list[str]:
+        """End the running motion (if any) with ``outcome``; write its logs; return the status.
+
+        The status line names the motion, the time it ran, each arm's largest normalised
+        position error, the loop's mean period and p99 jitter, and the CSV files.
+        """
+        run, self.run = self.run, None
+        if run is None:
+            return []
+        parts = [
+            f"{outcome} {run.name} after {run.cycle_times[-1] if run.cycle_times else 0:.2f} s"
+        ]
+        for arm, recorder in run.recorders.items():
+            if len(recorder):
+                error = recorder.result().metrics().position_error_max
+                parts.append(f"{arm} max position error {error * 1e3:.3f} mm")
+        if len(run.cycle_times) > 2:
+            mean, jitter = loop_timing(np.array(run.cycle_times), self.settings.rate_hz)
+            parts.append(f"loop period mean {mean * 1e3:.3f} ms, p99 jitter {jitter * 1e3:.3f} ms")
+        if self.settings.log_dir is not None:
+            self.settings.log_dir.mkdir(parents=True, exist_ok=True)
+            for recorder in run.recorders.values():
+                if len(recorder):
+                    path = self.settings.log_dir / f"{recorder.label}.csv"
+                    recorder.result().write_csv(path)
+                    parts.append(f"log {path}")
+        return ["; ".join(parts)]

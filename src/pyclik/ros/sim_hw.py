@@ -1,0 +1,200 @@
+"""Simulated hardware: ``pyclik ros sim-hw``, the arms' inner position loops over ROS 2.
+
+Stands in for a ros2_control robot: it takes the references the controller node sends and
+moves each joint as a :class:`~pyclik.plants.FirstOrderServoPlant` (the cascaded inner
+loop of Section VI), optionally after a command delay and with Gaussian measurement noise,
+and publishes ``sensor_msgs/JointState`` on ``/joint_states``.
+
+It subscribes to both command forms: ``std_msgs/Float64MultiArray`` on
+``/<position_controller>/commands`` (every joint, in the order of the arms file) and
+``trajectory_msgs/JointTrajectory`` on ``/<trajectory_controller>/joint_trajectory``,
+whose last point is taken as the reference by joint name at once (the plant's lag stands
+in for the interpolation). A command of the wrong size, with unknown joints or non-finite
+values is ignored and logged.
+
+Parameters (``-p NAME:=VALUE``): ``arms_file``, ``rate_hz`` (500), ``bandwidth``
+(30 rad/s), ``delay`` (0 s), ``noise`` (0 rad, standard deviation), ``seed`` (0),
+``initial_positions`` (all zeros), ``position_controller``, ``trajectory_controller``,
+``joint_states_topic``.
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pyclik._validation import as_non_negative, as_positive, as_vector
+from pyclik.errors import InvalidInputError, PyclikError
+from pyclik.plants import FirstOrderServoPlant
+from pyclik.ros import import_rclpy
+from pyclik.ros._node import declare_parameters, open_node, spin
+from pyclik.ros.arms import load_arms
+from pyclik.typing import FloatArray
+
+NODE_NAME = "pyclik_sim_hw"
+
+
+class SimulatedJoints:
+    """Joints behind first-order servo loops, with a command delay and measurement noise.
+
+    Args:
+        joint_names: The joints, in command order.
+        q0: Initial positions [rad], (n,).
+        bandwidth: ω_b of each inner loop [rad/s].
+        delay: Time a command takes to reach the inner loop [s].
+        noise: Standard deviation of the noise added to each measurement [rad].
+        seed: Seed of the noise.
+    """
+
+    def __init__(
+        self,
+        joint_names: Sequence[str],
+        q0: FloatArray,
+        bandwidth: float,
+        delay: float = 0.0,
+        noise: float = 0.0,
+        seed: int = 0,
+    ) -> None:
+        self.joint_names = tuple(joint_names)
+        self._index = {name: i for i, name in enumerate(self.joint_names)}
+        self.plant = FirstOrderServoPlant(bandwidth)
+        self.delay = as_non_negative("delay [s]", delay)
+        self.noise = as_non_negative("noise [rad]", noise)
+        self._rng = np.random.default_rng(seed)
+        self._q = self.plant.reset(as_vector("initial positions [rad]", q0, len(joint_names)))
+        self._reference = self._q.copy()
+        self._queue: collections.deque[tuple[float, FloatArray]] = collections.deque()
+        self._last: float | None = None
+
+    def command(self, positions: Sequence[float], now: float) -> None:
+        """Take a reference for every joint [rad], in order, received at ``now`` [s].
+
+        Raises:
+            InvalidInputError: Wrong size or a non-finite value; the command is dropped.
+        """
+        reference = as_vector("command [rad]", positions, len(self.joint_names))
+        self._queue.append((now, reference))
+
+    def command_by_name(self, names: Sequence[str], positions: Sequence[float], now: float) -> None:
+        """Take references [rad] for the named joints; the others keep theirs.
+
+        Raises:
+            InvalidInputError: An unknown joint, names and positions of different sizes, a
+                non-finite value; the command is dropped.
+        """
+        unknown = [name for name in names if name not in self._index]
+        if unknown or len(names) != len(positions):
+            raise InvalidInputError(
+                f"trajectory command: expected one position per known joint "
+                f"({', '.join(self.joint_names)}); got names {list(names)} and "
+                f"{len(positions)} positions"
+            )
+        values = as_vector("trajectory command [rad]", positions, len(names))
+        latest = self._queue[-1][1] if self._queue else self._reference
+        reference = latest.copy()
+        reference[[self._index[name] for name in names]] = values
+        self._queue.append((now, reference))
+
+    def step(self, now: float) -> FloatArray:
+        """Advance the plant to ``now`` [s]; return the measured positions [rad], (n,)."""
+        while self._queue and self._queue[0][0] <= now - self.delay:
+            self._reference = self._queue.popleft()[1]
+        if self._last is not None and now > self._last:
+            self._q = self.plant.step(self._reference, now - self._last)
+        self._last = now
+        if self.noise == 0.0:
+            return self._q.copy()
+        measured: FloatArray = self._q + self._rng.normal(0.0, self.noise, self._q.shape)
+        return measured
+
+
+def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
+    """Run the simulated hardware until interrupted; return the exit status.
+
+    Args:
+        overrides: Parameters that beat ``ros_args``, e.g. the command line's ``arms_file``
+            (:mod:`pyclik.ros.arms`; default both humanoid arms).
+        ros_args: Arguments after ``--ros-args``.
+
+    Raises:
+        PyclikError: rclpy is missing, or a parameter or the arms file is wrong.
+    """
+    import_rclpy()
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
+
+    with open_node(NODE_NAME, ros_args, overrides) as node:
+        p = declare_parameters(
+            node,
+            {
+                "arms_file": "",
+                "rate_hz": 500.0,
+                "bandwidth": 30.0,
+                "delay": 0.0,
+                "noise": 0.0,
+                "seed": 0,
+                "initial_positions": [],
+                "position_controller": "forward_position_controller",
+                "trajectory_controller": "joint_trajectory_controller",
+                "joint_states_topic": "/joint_states",
+            },
+        )
+        controllers = load_arms(Path(p["arms_file"]) if p["arms_file"] else None)
+        names = [name for c in controllers.values() for name in c.chain.joint_names]
+        joints = SimulatedJoints(
+            names,
+            np.asarray(p["initial_positions"] or [0.0] * len(names), dtype=np.float64),
+            float(p["bandwidth"]),
+            float(p["delay"]),
+            float(p["noise"]),
+            int(p["seed"]),
+        )
+        rate_hz = as_positive("parameter rate_hz [Hz]", float(p["rate_hz"]))
+        logger = node.get_logger()
+        publisher = node.create_publisher(JointState, p["joint_states_topic"], 10)
+
+        def on_command(message: Any) -> None:
+            try:
+                joints.command(message.data, time.monotonic())
+            except PyclikError as exc:
+                logger.error(f"command dropped: {exc}", throttle_duration_sec=1.0)
+
+        def on_trajectory(message: Any) -> None:
+            if not message.points:
+                logger.error("trajectory command dropped: no points", throttle_duration_sec=1.0)
+                return
+            try:
+                joints.command_by_name(
+                    list(message.joint_names), message.points[-1].positions, time.monotonic()
+                )
+            except PyclikError as exc:
+                logger.error(f"command dropped: {exc}", throttle_duration_sec=1.0)
+
+        def on_timer() -> None:
+            measured = joints.step(time.monotonic())
+            message = JointState()
+            message.header.stamp = node.get_clock().now().to_msg()
+            message.name = names
+            message.position = measured.tolist()
+            publisher.publish(message)
+
+        node.create_subscription(
+            Float64MultiArray, f"/{p['position_controller']}/commands", on_command, 10
+        )
+        node.create_subscription(
+            JointTrajectory, f"/{p['trajectory_controller']}/joint_trajectory", on_trajectory, 10
+        )
+        node.create_timer(1.0 / rate_hz, on_timer)
+        logger.info(
+            f"ready: {len(names)} joints ({', '.join(names)}), servo bandwidth "
+            f"{joints.plant.bandwidth:g} rad/s, delay {joints.delay:g} s, noise "
+            f"{joints.noise:g} rad; {p['joint_states_topic']} at {rate_hz:g} Hz"
+        )
+        spin(node)
+    return 0
