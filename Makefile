@@ -14,8 +14,9 @@ $(VENV)/.installed-base: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
 	touch $@
 
+# [ros] too: the tests run both ROS nodes end to end, and mypy checks them against rclpy.
 $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,ros]'
 	touch $@ $(VENV)/.installed-base
 
 demo: $(VENV)/.installed-base
