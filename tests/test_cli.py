@@ -105,3 +105,29 @@ def test_console_script_help() -> None:
     result = subprocess.run([str(script), "--help"], capture_output=True, text=True, check=True)
     assert "reproduce" in result.stdout
     assert "simulate" in result.stdout
+
+
+def test_plot_reads_run_csvs_back(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    for name, solver in (("a", "dls"), ("b", "pinv")):
+        assert (
+            main(["simulate", "--out", str(tmp_path / name), "--duration", "1", "--solver", solver])
+            == 0
+        )
+    first, second = tmp_path / "a" / "timeseries.csv", tmp_path / "b" / "timeseries.csv"
+    assert main(["plot", str(first)]) == 0
+    assert (tmp_path / "a" / "timeseries.png").stat().st_size > 50_000
+    out = tmp_path / "both.png"
+    assert main(["plot", str(first), str(second), "--out", str(out)]) == 0
+    assert out.stat().st_size > 50_000
+    capsys.readouterr()
+    assert main(["plot", str(first), str(first), str(first)]) == 2
+    assert "expected one or two CSV files, got 3" in capsys.readouterr().err
+    assert main(["plot", str(tmp_path / "none.csv")]) == 2
+    assert "none.csv: cannot read the file" in capsys.readouterr().err
+
+
+def test_ros_parameters_need_name_and_value(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["ros", "sim-hw", "-p", "rate_hz=200"]) == 2
+    assert (
+        "-p: expected NAME:=VALUE (e.g. rate_hz:=200), got 'rate_hz=200'" in capsys.readouterr().err
+    )

@@ -101,16 +101,27 @@ class SimulatedJoints:
         self._queue.append((now, reference))
 
     def step(self, now: float) -> FloatArray:
-        """Advance the plant to ``now`` [s]; return the measured positions [rad], (n,)."""
-        while self._queue and self._queue[0][0] <= now - self.delay:
-            self._reference = self._queue.popleft()[1]
-        if self._last is not None and now > self._last:
-            self._q = self.plant.step(self._reference, now - self._last)
-        self._last = now
+        """Advance the plant to ``now`` [s]; return the measured positions [rad], (n,).
+
+        Each command takes over at its arrival time plus the delay, also between steps,
+        so the plant integrates exactly the references in force over each interval.
+        """
+        while self._queue and self._queue[0][0] + self.delay <= now:
+            received, reference = self._queue.popleft()
+            self._advance(received + self.delay)
+            self._reference = reference
+        self._advance(now)
         if self.noise == 0.0:
             return self._q.copy()
         measured: FloatArray = self._q + self._rng.normal(0.0, self.noise, self._q.shape)
         return measured
+
+    def _advance(self, until: float) -> None:
+        """Integrate the plant under the current reference up to ``until`` [s]."""
+        if self._last is not None and until > self._last:
+            self._q = self.plant.step(self._reference, until - self._last)
+        if self._last is None or until > self._last:
+            self._last = until
 
 
 def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:

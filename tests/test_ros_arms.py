@@ -1,0 +1,59 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pyclik.config import BUILTIN_MODEL
+from pyclik.errors import ConfigError
+from pyclik.ros.arms import build_arms, load_arms
+
+
+def test_default_is_both_humanoid_arms() -> None:
+    arms = load_arms(None)
+    assert list(arms) == ["right", "left"]
+    assert arms["right"].chain.joint_names[0] == "joint1"
+    assert arms["left"].chain.joint_names[0] == "joint8"
+
+
+def test_sections_are_those_of_a_simulation_file(tmp_path: Path) -> None:
+    (tmp_path / "robot.yaml").write_text(BUILTIN_MODEL.read_text())
+    path = tmp_path / "arms.yaml"
+    path.write_text(
+        "arms:\n"
+        "  left:\n"
+        "    model: {file: robot.yaml}\n"  # relative to this file; chain left_arm
+        "    controller: {solver: pinv, gains: kp1}\n"
+        "  right:\n"
+        "    model: {limits: {joint1: [0, 0.05]}}\n"
+    )
+    arms = load_arms(path)
+    assert list(arms) == ["left", "right"]
+    assert arms["left"].chain.name == "left_arm"
+    assert arms["left"].solver == "pinv"
+    assert arms["left"].gains[0] == pytest.approx(0.0256)
+    assert arms["right"].chain.upper[0] == 0.05
+    assert np.isinf(arms["right"].chain.upper[1])
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        (
+            {"arms": {"middle": {}}},
+            r"arms.yaml: arms: expected an arm of right, left, got 'middle'",
+        ),
+        ({"arm": {}}, r"arms.yaml: \(top level\): unknown key\(s\) arm"),
+        ({"arms": {"right": {"controler": {}}}}, r"arms.right: unknown key\(s\) controler"),
+        (
+            {"arms": {"right": {"model": {"limits": {"joint9": [0, 1]}}}}},
+            r"arms.yaml: arms.right: model.limits: expected a joint of humanoid_right_arm",
+        ),
+        (
+            {"arms": {"left": {"controller": {"gains": "kp3"}}}},
+            r"arms.yaml: arms.left: controller.gains: expected kp1, kp2",
+        ),
+    ],
+)
+def test_errors_name_the_file_arm_and_key(data: object, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        build_arms(data, "arms.yaml")
