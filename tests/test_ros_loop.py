@@ -61,7 +61,8 @@ def test_paper_ellipse_is_tracked_and_logged(tmp_path: Path) -> None:
     assert events[0].startswith("finished paper_ellipse.yaml after 10.00 s; right max position")
     assert loop.run is None
     result = read_run_csv(tmp_path / "paper_ellipse_right.csv")
-    assert result.time.shape[0] == 1000
+    assert result.time.shape[0] == 1001  # t = 0 to 10 s, as in a simulation
+    assert result.time[0] == 0.0
     # A simulation of the same loop gives 0.55 mm: the loop adds no error of its own.
     assert result.metrics().position_error_max < 0.7e-3
     mean, jitter = loop_timing(result.time, RATE)

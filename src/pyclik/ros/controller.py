@@ -123,8 +123,14 @@ class _Reporter:
             if now - self._last.get(key, -np.inf) < _REPEAT_PERIOD:
                 return
             self._last[key] = now
+        # One call site per severity: rclpy refuses two severities from one line of code.
         logger = self._node.get_logger()
-        {"info": logger.info, "warn": logger.warning, "error": logger.error}[level](text)
+        if level == "error":
+            logger.error(text)
+        elif level == "warn":
+            logger.warning(text)
+        else:
+            logger.info(text)
         self._publisher.publish(self._type(data=text))
 
 

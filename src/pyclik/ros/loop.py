@@ -3,9 +3,10 @@
 :class:`OuterLoop` is what the controller node runs; the node only moves messages. Per
 cycle it checks the feedback (:mod:`pyclik.safety`), runs :meth:`ClikController.step` per
 arm of the running motion, integrates ``q_ref += θ̇ dt`` within the limits and records the
-run. ``dt`` is the measured time since the previous cycle, capped at two periods, so a late
-cycle does not make the reference fall behind the trajectory, which is sampled at the
-measured time since the motion started.
+run. A motion's time starts at its first cycle (t = 0, as in a simulation), not when it
+was accepted, so the checks at the start cost no tracking. ``dt`` is the measured time since
+the previous cycle, capped at the stale timeout, so a late cycle does not make the reference
+fall behind the trajectory, which is sampled at the measured time since the first cycle.
 """
 
 from __future__ import annotations
@@ -98,10 +99,11 @@ class _Run:
     """The motion being run."""
 
     motion: Motion
-    started: float
     trajectories: dict[str, MotionTrajectory]
     recorders: dict[str, RunRecorder]
     cycle_times: list[float] = field(default_factory=list)
+    started: float | None = None
+    last_cycle: float = 0.0
 
     @property
     def name(self) -> str:
@@ -153,7 +155,6 @@ class OuterLoop:
         self.reference: FloatArray | None = None
         self.holding = False
         self.run: _Run | None = None
-        self._last_cycle = 0.0
 
     def joint_state(
         self, names: list[str], positions: list[float] | FloatArray, now: float
@@ -170,10 +171,10 @@ class OuterLoop:
             self.reference = self.measured.copy()
 
     def start(self, motion: Motion, now: float) -> str:
-        """Start ``motion`` at ``now`` [s] from the measured state; return a status line.
+        """Accept ``motion`` at ``now`` [s]; it starts at the next cycle. Return a status line.
 
-        Every arm is checked before any moves: a configured arm, fresh feedback, a start
-        close to the measured pose, a reachable path.
+        Every arm is checked, at the measured state, before any moves: a configured arm,
+        fresh feedback, a start close to the measured pose, a reachable path.
 
         Raises:
             SafetyError: A motion runs already, the feedback is missing or stale, the file
@@ -218,8 +219,7 @@ class OuterLoop:
         }
         for arm in motion.arms:
             self.reference[self.slices[arm]] = self.measured[self.slices[arm]]
-        self.run = _Run(motion, now, trajectories, recorders)
-        self._last_cycle = now
+        self.run = _Run(motion, trajectories, recorders)
         return f"started {self.run.name}: {', '.join(motion.arms)} arm(s), {self.run.duration:g} s"
 
     def cycle(self, now: float) -> CycleOutput:
@@ -248,7 +248,7 @@ class OuterLoop:
         except PyclikError as exc:
             events += self.stop(f"aborted: {exc}")
             return CycleOutput(self.reference.copy(), self._idle_outputs(self.measured), events)
-        if now - self.run.started >= self.run.duration:
+        if self.run.cycle_times[-1] >= self.run.duration:
             events += self.stop("finished")
         return CycleOutput(self.reference.copy(), arms, events)
 
@@ -256,9 +256,11 @@ class OuterLoop:
         self, run: _Run, now: float, measured: FloatArray, reference: FloatArray
     ) -> dict[str, ArmOutput]:
         """One CLIK step per arm of ``run``; updates ``reference`` in place."""
+        if run.started is None:
+            run.started, run.last_cycle = now, now - 1.0 / self.settings.rate_hz
         t = now - run.started
-        dt = min(max(now - self._last_cycle, 1e-6), 2.0 / self.settings.rate_hz)
-        self._last_cycle = now
+        dt = min(max(now - run.last_cycle, 1e-6), self.settings.stale_timeout)
+        run.last_cycle = now
         run.cycle_times.append(t)
         outputs = self._idle_outputs(measured)
         for arm, trajectory in run.trajectories.items():
