@@ -2,7 +2,11 @@ import os
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from pyclik.errors import ConfigError
+from pyclik.motion import load_motion
 
 README = Path(__file__).parent.parent / "README.md"
 
@@ -42,3 +46,21 @@ def test_readme_commands_exist_in_makefile() -> None:
     ci = (README.parent / ".ci" / "run").read_text()
     assert re.search(r"^make test$", ci, re.MULTILINE)
     assert os.access(README.parent / ".ci" / "run", os.X_OK)
+
+
+def test_motion_example_and_error_are_what_pyclik_does(tmp_path: Path) -> None:
+    text = README.read_text().split("### Motion files", 1)[1]
+    example = re.search(r"```yaml\n(.*?)```", text, re.DOTALL)
+    assert example
+    path = tmp_path / "motion.yaml"
+    path.write_text(example.group(1))
+    trajectory = load_motion(path).arms["right"].build()
+    assert trajectory.duration == 12.0
+    np.testing.assert_allclose(trajectory.sample(12.0).position, [0.386, -0.325, -0.2])
+    quoted = re.search(r"`(bad\.yaml: line 4: .*?)`", text)
+    assert quoted
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("right:\n  start: current\n  segments:\n    - path: spline\n      duration: 2\n")
+    with pytest.raises(ConfigError) as error:
+        load_motion(bad)
+    assert str(error.value) == f"{tmp_path}/{quoted.group(1)}"

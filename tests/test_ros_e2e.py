@@ -120,6 +120,22 @@ class Launcher:
             node.stop()
 
 
+def run_motion(ros: Launcher, motion: str, *params: str) -> tuple[Node, Node]:
+    """Start the simulated hardware and a controller that runs ``motion``, logging to runs/."""
+    sim_hw = ros.start("sim_hw", "ros", "sim-hw")
+    controller = ros.start(
+        "controller",
+        "ros",
+        "controller",
+        "--motion",
+        str(MOTIONS / motion),
+        "--log-dir",
+        str(ros.folder / "runs"),
+        *params,
+    )
+    return sim_hw, controller
+
+
 @contextlib.contextmanager
 def launched(folder: Path) -> Iterator[Launcher]:
     launcher = Launcher(folder)
@@ -140,16 +156,7 @@ def ellipse_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[SimulationRes
     """The paper's ellipse on the right arm, run once over DDS; the CSV log and the output."""
     folder = tmp_path_factory.mktemp("ellipse")
     with launched(folder) as ros:
-        ros.start("sim_hw", "ros", "sim-hw")
-        controller = ros.start(
-            "controller",
-            "ros",
-            "controller",
-            "--motion",
-            str(MOTIONS / "paper_ellipse.yaml"),
-            "--log-dir",
-            str(folder / "runs"),
-        )
+        _, controller = run_motion(ros, "paper_ellipse.yaml")
         controller.wait_for(r"finished paper_ellipse\.yaml after", timeout=60.0)
     return read_run_csv(folder / "runs" / "paper_ellipse_right.csv"), controller.text()
 
@@ -187,16 +194,7 @@ def test_loop_rate(ellipse_run: tuple[SimulationResult, str]) -> None:
 
 
 def test_stopping_the_hardware_makes_the_controller_hold(ros: Launcher) -> None:
-    sim_hw = ros.start("sim_hw", "ros", "sim-hw")
-    controller = ros.start(
-        "controller",
-        "ros",
-        "controller",
-        "--motion",
-        str(MOTIONS / "paper_ellipse.yaml"),
-        "--log-dir",
-        str(ros.folder / "runs"),
-    )
+    sim_hw, controller = run_motion(ros, "paper_ellipse.yaml")
     controller.wait_for(r"started paper_ellipse\.yaml", timeout=30.0)
     time.sleep(1.0)
     sim_hw.process.kill()  # the hardware is gone at once: no more joint states
@@ -327,18 +325,7 @@ def test_missing_joints_and_a_malformed_motion_get_clear_errors(
 
 def test_dual_arm_motion_moves_both_arms(ros: Launcher) -> None:
     # The trajectory form of the commands, so that both forms run end to end.
-    ros.start("sim_hw", "ros", "sim-hw")
-    controller = ros.start(
-        "controller",
-        "ros",
-        "controller",
-        "--motion",
-        str(MOTIONS / "dual_arm.yaml"),
-        "--log-dir",
-        str(ros.folder / "runs"),
-        "-p",
-        "command_interface:=trajectory",
-    )
+    _, controller = run_motion(ros, "dual_arm.yaml", "-p", "command_interface:=trajectory")
     controller.wait_for(r"commands on /joint_trajectory_controller/joint_trajectory", 30.0)
     controller.wait_for(r"finished dual_arm\.yaml after", timeout=60.0)
     for side in ("right", "left"):
