@@ -262,7 +262,7 @@ class OuterLoop:
         dt = min(max(now - run.last_cycle, 1e-6), self.settings.stale_timeout)
         run.last_cycle = now
         run.cycle_times.append(t)
-        outputs = self._idle_outputs(measured)
+        outputs = self._idle_outputs(measured, skip=tuple(run.trajectories))
         for arm, trajectory in run.trajectories.items():
             part = self.slices[arm]
             q = measured[part]
@@ -274,11 +274,14 @@ class OuterLoop:
             outputs[arm] = ArmOutput(Pose(step.position, step.rotation), desired, step)
         return outputs
 
-    def _idle_outputs(self, measured: FloatArray) -> dict[str, ArmOutput]:
-        """The measured tool pose of every arm, with no desired pose."""
+    def _idle_outputs(
+        self, measured: FloatArray, skip: tuple[str, ...] = ()
+    ) -> dict[str, ArmOutput]:
+        """The measured tool pose of every arm but ``skip``, with no desired pose."""
         return {
             arm: ArmOutput(forward_kinematics(c.chain, measured[self.slices[arm]]), None, None)
             for arm, c in self.controllers.items()
+            if arm not in skip
         }
 
     def stop(self, outcome: str) -> list[str]:
