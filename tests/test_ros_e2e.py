@@ -213,11 +213,30 @@ def test_stopping_the_hardware_makes_the_controller_hold(ros: Launcher) -> None:
     assert 1.0 < partial.time[-1] < 5.0
 
 
-def test_malformed_motion_at_launch_is_an_error(tmp_path: Path) -> None:
+BAD_SPLINE = "right:\n  start: current\n  segments:\n    - {path: spline, duration: 2}\n"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["controller", "--motion", "{bad}"],
+            "{bad}: line 4: right.segments[0].path: expected one of line, ellipse, circle, "
+            "waypoints; got 'spline'",
+        ),
+        (
+            ["controller", "-p", "command_interface:=velocity"],
+            "parameter command_interface: expected one of position, trajectory; got 'velocity'",
+        ),
+        (["controller", "-p", "stale_timeout:=-1"], "stale_timeout [s]: expected a positive"),
+        (["sim-hw", "-p", "rate_hz:=abc"], "parameter rate_hz: expected a number, got 'abc'"),
+    ],
+)
+def test_errors_at_launch_end_the_node(tmp_path: Path, args: list[str], message: str) -> None:
     bad = tmp_path / "bad.yaml"
-    bad.write_text("right:\n  start: current\n  segments:\n    - {path: spline, duration: 2}\n")
+    bad.write_text(BAD_SPLINE)
     finished = subprocess.run(
-        [PYCLIK, "ros", "controller", "--motion", str(bad)],
+        [PYCLIK, "ros", *(arg.format(bad=bad) for arg in args)],
         env=ros_environment(),
         capture_output=True,
         text=True,
@@ -225,10 +244,7 @@ def test_malformed_motion_at_launch_is_an_error(tmp_path: Path) -> None:
         check=False,
     )
     assert finished.returncode == 2
-    assert (
-        f"pyclik: error: {bad}: line 4: right.segments[0].path: expected one of line, ellipse, "
-        "circle, waypoints; got 'spline'" in finished.stderr
-    )
+    assert f"pyclik: error: {message.format(bad=bad)}" in finished.stderr
 
 
 class Client:
