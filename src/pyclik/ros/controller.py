@@ -149,6 +149,7 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
     """
     import_rclpy()
     from geometry_msgs.msg import PoseStamped
+    from rclpy.duration import Duration
     from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, String
@@ -184,6 +185,7 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
                 for arm in loop.controllers
             }
             period = 1.0 / settings.rate_hz
+            one_period = Duration(seconds=period).to_msg()
 
             def pose_message(position: FloatArray, rotation: FloatArray) -> Any:
                 message = PoseStamped()
@@ -208,7 +210,7 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
                     message.joint_names = list(loop.joint_names)
                     point = JointTrajectoryPoint()
                     point.positions = output.reference.tolist()
-                    point.time_from_start.nanosec = int(period * 1e9)
+                    point.time_from_start = one_period
                     message.points = [point]
                 else:
                     message = Float64MultiArray(data=output.reference.tolist())
