@@ -227,6 +227,12 @@ BAD_FILES = [
         "  segments:\n    - {path: line, goal: {position: [0.3, 0, 0]}, duration: 1}\n",
         r"right.start: expected either rotation or rpy, got both",
     ),
+    (
+        "right:\n  start: {position: [0.38, -0.3, -0.24], rpy: [0, pi/2, 0]}\n  segments:\n"
+        "    - path: waypoints\n      points: [[0.38, -0.3, -0.24]]\n      duration: 1\n",
+        r"line 4: right.segments\[0\].points: points: expected at least two points, no two "
+        r"consecutive ones equal",
+    ),
     ("up: 1\n", r"line 1: \(top level\): unknown key\(s\) up; expected some of description, left"),
     ("description: nothing\n", r"expected at least one arm \(right, left\), got none"),
     ("right: [1, 2]\n", r"line 1: right: expected a mapping, got list"),

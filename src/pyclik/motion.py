@@ -206,9 +206,9 @@ class ArmMotion:
             current: The measured tool pose; needed when the file says ``start: current``.
 
         Raises:
-            ConfigError: A segment does not fit its start (a closed path that does not
-                start there, a line of zero length), naming the file and line; or
-                ``current`` is missing where the file asks for it.
+            ConfigError: A closed path does not start at its segment's start, or waypoints
+                repeat a point, naming the file and line; or ``current`` is missing where
+                the file asks for it.
         """
         pose = self.start or current
         if pose is None:
@@ -318,8 +318,8 @@ class _MotionSection(_Section):
         return result
 
 
-def _rotation(spec: _MotionSection, default: FloatArray | None) -> FloatArray | None:
-    """``rotation`` (matrix) or ``rpy`` of ``spec``, projected onto SO(3); ``default`` if none."""
+def _rotation(spec: _MotionSection) -> FloatArray | None:
+    """``rotation`` (matrix) or ``rpy`` of ``spec``, projected onto SO(3); ``None`` if neither."""
     if spec.has("rotation") and spec.has("rpy"):
         raise spec.error("expected either rotation or rpy, got both")
     if spec.has("rpy"):
@@ -328,7 +328,7 @@ def _rotation(spec: _MotionSection, default: FloatArray | None) -> FloatArray | 
     if spec.has("rotation"):
         matrix = spec.matrix("rotation", None)
         return spec.build("rotation", lambda: as_rotation("rotation", matrix))
-    return default
+    return None
 
 
 def _start(top: _MotionSection, key: str) -> Pose | None:
@@ -342,7 +342,7 @@ def _start(top: _MotionSection, key: str) -> Pose | None:
         )
     spec = top.section(key)
     position = spec.vector("position", 3)
-    rotation = _rotation(spec, None)
+    rotation = _rotation(spec)
     if rotation is None:
         raise spec.error("expected a rotation (3×3 matrix) or rpy [rad], but neither is given")
     spec.finish()
@@ -372,7 +372,7 @@ def _segment(spec: _MotionSection) -> _Segment:
         options["end"] = (
             goal.vector("position", 3) if goal.has("position") else options["points"][-1]
         )
-    rotation = _rotation(goal, None)
+    rotation = _rotation(goal)
     goal.finish()
     for key in ("center", "first_axis", "second_axis"):
         if kind in CLOSED_PATHS and spec.has(key):
