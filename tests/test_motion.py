@@ -230,7 +230,7 @@ BAD_FILES = [
     (
         "right:\n  start: {position: [0.38, -0.3, -0.24], rpy: [0, pi/2, 0]}\n  segments:\n"
         "    - path: waypoints\n      points: [[0.38, -0.3, -0.24]]\n      duration: 1\n",
-        r"line 4: right.segments\[0\].points: points: expected at least two points, no two "
+        r"line 5: right.segments\[0\].points: points: expected at least two points, no two "
         r"consecutive ones equal",
     ),
     ("up: 1\n", r"line 1: \(top level\): unknown key\(s\) up; expected some of description, left"),
