@@ -161,7 +161,15 @@ def ellipse_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[SimulationRes
     return read_run_csv(folder / "runs" / "paper_ellipse_right.csv"), controller.text()
 
 
-def test_paper_ellipse_is_tracked(ellipse_run: tuple[SimulationResult, str]) -> None:
+def show(capsys: pytest.CaptureFixture[str], line: str) -> None:
+    """Print a measured number in the test run's output, captured or not."""
+    with capsys.disabled():
+        print(f"\n  {line}", end="")
+
+
+def test_paper_ellipse_is_tracked(
+    ellipse_run: tuple[SimulationResult, str], capsys: pytest.CaptureFixture[str]
+) -> None:
     run, output = ellipse_run
     assert run.time[-1] >= 10.0
     assert run.time.shape[0] > 900
@@ -175,25 +183,30 @@ def test_paper_ellipse_is_tracked(ellipse_run: tuple[SimulationResult, str]) -> 
         plant=FirstOrderServoPlant(30.0),
     ).metrics()
     error = run.metrics().position_error_max
-    print(
-        f"\nmax normalised position error over DDS {error * 1e3:.3f} mm (tolerance "
-        f"{TRACKING_TOLERANCE * 1e3:g} mm); simulated {simulated.position_error_max * 1e3:.3f} mm"
+    show(
+        capsys,
+        f"max normalised position error over DDS {error * 1e3:.3f} mm (tolerance "
+        f"{TRACKING_TOLERANCE * 1e3:g} mm); simulated {simulated.position_error_max * 1e3:.3f} mm",
     )
     assert error < TRACKING_TOLERANCE
     assert f"right max position error {error * 1e3:.3f} mm" in output
 
 
-def test_loop_rate(ellipse_run: tuple[SimulationResult, str]) -> None:
+def test_loop_rate(
+    ellipse_run: tuple[SimulationResult, str], capsys: pytest.CaptureFixture[str]
+) -> None:
     run, output = ellipse_run
     mean, jitter = loop_timing(run.time, 100.0)
-    print(f"\nloop period mean {mean * 1e3:.3f} ms, p99 jitter {jitter * 1e3:.3f} ms")
+    show(capsys, f"loop period mean {mean * 1e3:.3f} ms, p99 jitter {jitter * 1e3:.3f} ms")
     assert "loop period mean" in output
     # Sanity only: the machine is shared, so no tight bound on time.
     assert 0.008 < mean < 0.015
     assert jitter < 0.025
 
 
-def test_stopping_the_hardware_makes_the_controller_hold(ros: Launcher) -> None:
+def test_stopping_the_hardware_makes_the_controller_hold(
+    ros: Launcher, capsys: pytest.CaptureFixture[str]
+) -> None:
     sim_hw, controller = run_motion(ros, "paper_ellipse.yaml")
     controller.wait_for(r"started paper_ellipse\.yaml", timeout=30.0)
     time.sleep(1.0)
@@ -204,7 +217,10 @@ def test_stopping_the_hardware_makes_the_controller_hold(ros: Launcher) -> None:
         timeout=10.0,
     )
     delay = float(found.group(1)) - killed
-    print(f"\nholding {delay * 1e3:.0f} ms after the last joint state (timeout {STALE_TIMEOUT} s)")
+    show(
+        capsys,
+        f"holding {delay * 1e3:.0f} ms after the last joint state (timeout {STALE_TIMEOUT} s)",
+    )
     assert delay < STALE_TIMEOUT + 0.5
     assert re.search(
         r"aborted: no valid joint state for 0\.2\d+ s \(timeout 0\.2 s\)", controller.text()
@@ -339,7 +355,7 @@ def test_missing_joints_and_a_malformed_motion_get_clear_errors(
     assert client.spin_until(said(expected), 10.0, publish_and_start), status
 
 
-def test_dual_arm_motion_moves_both_arms(ros: Launcher) -> None:
+def test_dual_arm_motion_moves_both_arms(ros: Launcher, capsys: pytest.CaptureFixture[str]) -> None:
     # The trajectory form of the commands, so that both forms run end to end.
     _, controller = run_motion(ros, "dual_arm.yaml", "-p", "command_interface:=trajectory")
     controller.wait_for(r"commands on /joint_trajectory_controller/joint_trajectory", 30.0)
@@ -351,5 +367,5 @@ def test_dual_arm_motion_moves_both_arms(ros: Launcher) -> None:
         assert run.actual_positions[at_3s, 0] == pytest.approx(0.346, abs=3e-3)
         assert np.ptp(run.joint_positions, axis=0).max() > 0.05
         error = run.metrics().position_error_max
-        print(f"\n{side} arm: max normalised position error {error * 1e3:.3f} mm")
+        show(capsys, f"{side} arm: max normalised position error {error * 1e3:.3f} mm")
         assert error < TRACKING_TOLERANCE

@@ -107,22 +107,63 @@ def _settings(node: Any) -> tuple[LoopSettings, dict[str, str]]:
     return settings, {name: str(values[name]) for name in texts}
 
 
-class _Reporter:
-    """Logs a status line and publishes it on ``~/status``; damps repeated complaints."""
+class _Outputs:
+    """What the node publishes: commands, tool poses, tracking errors and status lines.
 
-    def __init__(self, node: Any, publisher: Any, message_type: Any) -> None:
+    Args:
+        node: The rclpy node.
+        loop: The outer loop, for the arms and joint names.
+        texts: The node's text parameters (controllers, frame).
+        period: Control period [s]; a trajectory command is to be reached in one period.
+    """
+
+    def __init__(self, node: Any, loop: OuterLoop, texts: dict[str, str], period: float) -> None:
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.duration import Duration
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from std_msgs.msg import Float64MultiArray, String
+        from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
         self._node = node
-        self._publisher = publisher
-        self._type = message_type
-        self._last: dict[str, float] = {}
+        self._loop = loop
+        self._frame_id = texts["frame_id"]
+        self._pose_type, self._array_type, self._string_type = (
+            PoseStamped,
+            Float64MultiArray,
+            String,
+        )
+        self._trajectory_types = (JointTrajectory, JointTrajectoryPoint)
+        self._one_period = Duration(seconds=period).to_msg()
+        self.trajectory_mode = texts["command_interface"] == "trajectory"
+        if self.trajectory_mode:
+            self.command_topic = f"/{texts['trajectory_controller']}/joint_trajectory"
+            self._commands = node.create_publisher(JointTrajectory, self.command_topic, 10)
+        else:
+            self.command_topic = f"/{texts['position_controller']}/commands"
+            self._commands = node.create_publisher(Float64MultiArray, self.command_topic, 10)
+        self._poses = {
+            (arm, kind): node.create_publisher(PoseStamped, f"~/{arm}/{kind}_pose", 10)
+            for arm in loop.controllers
+            for kind in ("actual", "desired")
+        }
+        self._errors = {
+            arm: node.create_publisher(Float64MultiArray, f"~/{arm}/tracking_error", 10)
+            for arm in loop.controllers
+        }
+        history = QoSProfile(  # type: ignore[no-untyped-call]  # rclpy leaves it unannotated
+            depth=50, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        self._status = node.create_publisher(String, "~/status", history)
+        self._said: dict[str, float] = {}
 
-    def __call__(self, text: str, level: str = "info", *, repeat_key: str | None = None) -> None:
+    def status(self, text: str, level: str = "info", *, repeat_key: str | None = None) -> None:
+        """Log ``text`` and publish it on ``~/status``; once a second per ``repeat_key``."""
         if repeat_key is not None:
             now = time.monotonic()
             key = f"{repeat_key}:{text}"
-            if now - self._last.get(key, -np.inf) < _REPEAT_PERIOD:
+            if now - self._said.get(key, -np.inf) < _REPEAT_PERIOD:
                 return
-            self._last[key] = now
+            self._said[key] = now
         # One call site per severity: rclpy refuses two severities from one line of code.
         logger = self._node.get_logger()
         if level == "error":
@@ -131,7 +172,42 @@ class _Reporter:
             logger.warning(text)
         else:
             logger.info(text)
-        self._publisher.publish(self._type(data=text))
+        self._status.publish(self._string_type(data=text))
+
+    def cycle(self, output: CycleOutput) -> None:
+        """Publish one cycle: its status lines, the command, the poses and errors."""
+        for line in output.events:
+            self.status(line, "warn" if line.startswith(("aborted", "holding")) else "info")
+        if output.reference is None:
+            return
+        references = output.reference.tolist()
+        if self.trajectory_mode:
+            trajectory_type, point_type = self._trajectory_types
+            point = point_type(positions=references, time_from_start=self._one_period)
+            command = trajectory_type(joint_names=list(self._loop.joint_names), points=[point])
+        else:
+            command = self._array_type(data=references)
+        self._commands.publish(command)
+        for arm, part in output.arms.items():
+            self._poses[arm, "actual"].publish(
+                self._pose(part.actual.position, part.actual.rotation)
+            )
+            if part.desired is not None and part.step is not None:
+                desired = self._pose(part.desired.position, part.desired.rotation)
+                self._poses[arm, "desired"].publish(desired)
+                error = np.concatenate([part.step.position_error, part.step.orientation_error])
+                self._errors[arm].publish(self._array_type(data=error.tolist()))
+
+    def _pose(self, position: FloatArray, rotation: FloatArray) -> Any:
+        message = self._pose_type()
+        message.header.stamp = self._node.get_clock().now().to_msg()
+        message.header.frame_id = self._frame_id
+        message.pose.position.x, message.pose.position.y, message.pose.position.z = (
+            float(v) for v in position
+        )
+        orientation = message.pose.orientation
+        orientation.x, orientation.y, orientation.z, orientation.w = quaternion_xyzw(rotation)
+        return message
 
 
 def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
@@ -148,101 +224,34 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
             wrong; nothing is published.
     """
     import_rclpy()
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.duration import Duration
-    from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+    from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray, String
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    from std_msgs.msg import String
 
     loop: OuterLoop | None = None
     with open_node(NODE_NAME, ros_args, overrides) as node:
         try:
             settings, texts = _settings(node)
-            loop = OuterLoop(
-                load_arms(Path(texts["arms_file"]) if texts["arms_file"] else None), settings
-            )
+            arms = load_arms(Path(texts["arms_file"]) if texts["arms_file"] else None)
+            loop = OuterLoop(arms, settings)
             pending: Motion | None = load_motion(Path(texts["motion"])) if texts["motion"] else None
-
-            status_qos = QoSProfile(  # type: ignore[no-untyped-call]  # rclpy leaves it unannotated
-                depth=50, durability=DurabilityPolicy.TRANSIENT_LOCAL
-            )
-            report = _Reporter(node, node.create_publisher(String, "~/status", status_qos), String)
-            trajectory_mode = texts["command_interface"] == "trajectory"
-            if trajectory_mode:
-                command_topic = f"/{texts['trajectory_controller']}/joint_trajectory"
-                command_publisher = node.create_publisher(JointTrajectory, command_topic, 10)
-            else:
-                command_topic = f"/{texts['position_controller']}/commands"
-                command_publisher = node.create_publisher(Float64MultiArray, command_topic, 10)
-            pose_publishers = {
-                (arm, kind): node.create_publisher(PoseStamped, f"~/{arm}/{kind}_pose", 10)
-                for arm in loop.controllers
-                for kind in ("actual", "desired")
-            }
-            error_publishers = {
-                arm: node.create_publisher(Float64MultiArray, f"~/{arm}/tracking_error", 10)
-                for arm in loop.controllers
-            }
-            period = 1.0 / settings.rate_hz
-            one_period = Duration(seconds=period).to_msg()
-
-            def pose_message(position: FloatArray, rotation: FloatArray) -> Any:
-                message = PoseStamped()
-                message.header.stamp = node.get_clock().now().to_msg()
-                message.header.frame_id = texts["frame_id"]
-                message.pose.position.x, message.pose.position.y, message.pose.position.z = (
-                    float(v) for v in position
-                )
-                orientation = message.pose.orientation
-                orientation.x, orientation.y, orientation.z, orientation.w = quaternion_xyzw(
-                    rotation
-                )
-                return message
-
-            def publish(output: CycleOutput) -> None:
-                for line in output.events:
-                    report(line, "warn" if line.startswith(("aborted", "holding")) else "info")
-                if output.reference is None:
-                    return
-                if trajectory_mode:
-                    message = JointTrajectory()
-                    message.joint_names = list(loop.joint_names)
-                    point = JointTrajectoryPoint()
-                    point.positions = output.reference.tolist()
-                    point.time_from_start = one_period
-                    message.points = [point]
-                else:
-                    message = Float64MultiArray(data=output.reference.tolist())
-                command_publisher.publish(message)
-                for arm, part in output.arms.items():
-                    pose_publishers[arm, "actual"].publish(
-                        pose_message(part.actual.position, part.actual.rotation)
-                    )
-                    if part.desired is not None and part.step is not None:
-                        pose_publishers[arm, "desired"].publish(
-                            pose_message(part.desired.position, part.desired.rotation)
-                        )
-                        error = np.concatenate(
-                            [part.step.position_error, part.step.orientation_error]
-                        )
-                        error_publishers[arm].publish(Float64MultiArray(data=error.tolist()))
+            outputs = _Outputs(node, loop, texts, 1.0 / settings.rate_hz)
 
             def start(motion: Motion) -> None:
                 try:
-                    report(loop.start(motion, time.monotonic()))
+                    outputs.status(loop.start(motion, time.monotonic()))
                 except PyclikError as exc:
-                    report(f"motion refused: {exc}", "error")
+                    outputs.status(f"motion refused: {exc}", "error")
 
             def on_joint_state(message: Any) -> None:
                 try:
                     loop.joint_state(list(message.name), message.position, time.monotonic())
                 except PyclikError as exc:
-                    report(f"joint state rejected: {exc}", "error", repeat_key="feedback")
+                    outputs.status(f"joint state rejected: {exc}", "error", repeat_key="feedback")
 
             def on_timer() -> None:
                 nonlocal pending
-                publish(loop.cycle(time.monotonic()))
+                outputs.cycle(loop.cycle(time.monotonic()))
                 if pending is not None and loop.measured is not None and not loop.holding:
                     motion, pending = pending, None
                     start(motion)
@@ -251,7 +260,7 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
                 try:
                     motion = load_motion(Path(message.data))
                 except PyclikError as exc:
-                    report(f"motion refused: {exc}", "error")
+                    outputs.status(f"motion refused: {exc}", "error")
                     return
                 start(motion)
 
@@ -259,10 +268,10 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
                 JointState, texts["joint_states_topic"], on_joint_state, qos_profile_sensor_data
             )
             node.create_subscription(String, "~/start_motion", on_start_motion, 10)
-            node.create_timer(period, on_timer)
-            report(
+            node.create_timer(1.0 / settings.rate_hz, on_timer)
+            outputs.status(
                 f"ready: {', '.join(loop.controllers)} arm(s) at {settings.rate_hz:g} Hz, joints "
-                f"{', '.join(loop.joint_names)}; commands on {command_topic}; waiting for "
+                f"{', '.join(loop.joint_names)}; commands on {outputs.command_topic}; waiting for "
                 f"{texts['joint_states_topic']}"
             )
             spin(node)
