@@ -35,7 +35,7 @@ def run_with_servo(loop: OuterLoop, seconds: float, start: float = 0.0) -> list[
     for k in range(round(seconds * RATE)):
         now = start + (k + 1) * DT
         output = loop.cycle(now)
-        events += output.events
+        events += output.events + output.warnings
         assert output.reference is not None
         feed(loop, plant.step(output.reference, DT), now)
     return events
@@ -83,14 +83,14 @@ def test_stale_feedback_aborts_and_holds_the_last_measured_position(tmp_path: Pa
     last = loop.measured.copy()
     assert loop.reference is not None
     assert not np.allclose(loop.reference, last)  # the reference leads the servo
-    assert loop.cycle(1.05).events == []
+    assert loop.cycle(1.05).warnings == []
     output = loop.cycle(1.111)
-    assert output.events[0].startswith("aborted: no valid joint state for 0.111 s (timeout 0.1")
-    assert output.events[1].startswith("holding the last measured position")
+    assert output.warnings[0].startswith("aborted: no valid joint state for 0.111 s (timeout 0.1")
+    assert output.warnings[1].startswith("holding the last measured position")
     np.testing.assert_array_equal(output.reference, last)
     assert loop.run is None
     assert (tmp_path / "paper_ellipse_right.csv").exists()  # the partial run is kept
-    assert loop.cycle(1.2).events == []  # said once
+    assert loop.cycle(1.2).warnings == []  # said once
     np.testing.assert_array_equal(loop.cycle(1.3).reference, last)
     with pytest.raises(SafetyError, match="refused: no valid joint state"):
         loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 1.3)
@@ -105,7 +105,7 @@ def test_rejected_feedback_does_not_count_as_fresh() -> None:
     q[3] = np.nan
     with pytest.raises(SafetyError, match="joint4 = nan rad rejected"):
         feed(loop, q, 0.05)
-    assert loop.cycle(0.15).events[0].startswith("holding the last measured position")
+    assert loop.cycle(0.15).warnings[0].startswith("holding the last measured position")
 
 
 def test_motion_far_from_the_measured_pose_is_refused() -> None:
@@ -161,12 +161,32 @@ def test_velocity_limits_hold_on_every_command(tmp_path: Path) -> None:
     )
     loop.joint_state(list(slow.joint_names), np.zeros(7), 0.0)
     loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
-    run_with_servo(loop, 3.0)
+    events = run_with_servo(loop, 3.0)
+    scaled = [line for line in events if "scaled" in line]
+    assert len(scaled) == 1
+    assert scaled[0].startswith("right: joint velocity scaled by 0.")
     loop.stop("stopped")
     run = read_run_csv(tmp_path / "paper_ellipse_right.csv")
     assert np.max(np.abs(run.joint_velocities)) == pytest.approx(0.05, rel=1e-9)
     # Scaled, not clipped per joint, the tool stays near the path but falls behind in time.
     assert run.metrics().position_error_max > 5e-3
+
+
+def test_position_limits_hold_and_are_reported_once(tmp_path: Path) -> None:
+    lower = np.full(7, -np.inf)
+    lower[1] = -0.01  # the ellipse drives joint 2 to -0.75 rad
+    arm = humanoid_arm("right").with_limits(lower=lower)
+    loop = OuterLoop(
+        {"right": ClikController(arm, gains=GAINS_KP2)}, LoopSettings(log_dir=tmp_path)
+    )
+    loop.joint_state(list(arm.joint_names), np.zeros(7), 0.0)
+    loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
+    events = run_with_servo(loop, 2.0)
+    assert events.count("right: joint2 reference held at its position limit (said once)") == 1
+    loop.stop("stopped")
+    run = read_run_csv(tmp_path / "paper_ellipse_right.csv")
+    assert np.min(run.joint_references[:, 1]) == -0.01
+    assert np.min(run.joint_positions[:, 1]) >= -0.01
 
 
 def test_loop_timing() -> None:

@@ -177,7 +177,9 @@ class _Outputs:
     def cycle(self, output: CycleOutput) -> None:
         """Publish one cycle: its status lines, the command, the poses and errors."""
         for line in output.events:
-            self.status(line, "warn" if line.startswith(("aborted", "holding")) else "info")
+            self.status(line)
+        for line in output.warnings:
+            self.status(line, "warn")
         if output.reference is None:
             return
         references = output.reference.tolist()

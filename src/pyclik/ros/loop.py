@@ -26,6 +26,7 @@ from pyclik.safety import (
     DEFAULT_FEEDBACK_MARGIN,
     CommandLimiter,
     JointStateReader,
+    LimitedCommand,
     StaleWatchdog,
     check_start,
 )
@@ -86,12 +87,14 @@ class CycleOutput:
         reference: Joint references of all arms [rad], in :attr:`OuterLoop.joint_names`
             order, or ``None`` (nothing to send: no valid joint state yet).
         arms: Per arm, once a joint state has arrived.
-        events: Status lines (motion finished, aborted, holding, …) for the log and topic.
+        events: Status lines (motion finished, joint states back) for the log and topic.
+        warnings: Status lines that want attention (aborted, holding, a limit reached).
     """
 
     reference: FloatArray | None
     arms: dict[str, ArmOutput] = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
 
 @dataclass(eq=False)
@@ -102,6 +105,8 @@ class _Run:
     trajectories: dict[str, MotionTrajectory]
     recorders: dict[str, RunRecorder]
     cycle_times: list[float] = field(default_factory=list)
+    limited: set[str] = field(default_factory=set)
+    """Limits already reported in this run, so each is said once."""
     started: float | None = None
     last_cycle: float = 0.0
 
@@ -112,6 +117,22 @@ class _Run:
     @property
     def duration(self) -> float:
         return max(trajectory.duration for trajectory in self.trajectories.values())
+
+
+def _first_limits(run: _Run, arm: str, command: LimitedCommand) -> list[str]:
+    """Status lines for the limits ``command`` met that ``run`` has not reported yet."""
+    lines = []
+    if command.velocity_scale < 1.0 and arm not in run.limited:
+        run.limited.add(arm)
+        lines.append(
+            f"{arm}: joint velocity scaled by {command.velocity_scale:.3g} to the velocity "
+            "limits (said once per motion)"
+        )
+    for name in command.clamped:
+        if name not in run.limited:
+            run.limited.add(name)
+            lines.append(f"{arm}: {name} reference held at its position limit (said once)")
+    return lines
 
 
 def loop_timing(times: FloatArray, rate_hz: float) -> tuple[float, float]:
@@ -227,6 +248,7 @@ class OuterLoop:
         if self.measured is None or self.reference is None:
             return CycleOutput(None)
         events: list[str] = []
+        warnings: list[str] = []
         if self.watchdog.is_stale(now):
             if not self.holding:
                 self.holding = True
@@ -235,27 +257,34 @@ class OuterLoop:
                     f"no valid joint state for {self.watchdog.age(now):.3f} s "
                     f"(timeout {self.watchdog.timeout:g} s)"
                 )
-                events += self.stop(f"aborted: {reason}")
-                events.append(f"holding the last measured position: {reason}")
-            return CycleOutput(self.reference.copy(), self._idle_outputs(self.measured), events)
+                warnings += self.stop(f"aborted: {reason}")
+                warnings.append(f"holding the last measured position: {reason}")
+            idle = self._idle_outputs(self.measured)
+            return CycleOutput(self.reference.copy(), idle, events, warnings)
         if self.holding:
             self.holding = False
             events.append("joint states are back; holding until the next motion")
         if self.run is None:
             return CycleOutput(self.reference.copy(), self._idle_outputs(self.measured), events)
         try:
-            arms = self._advance(self.run, now, self.measured, self.reference)
+            arms = self._advance(self.run, now, self.measured, self.reference, warnings)
         except PyclikError as exc:
-            events += self.stop(f"aborted: {exc}")
-            return CycleOutput(self.reference.copy(), self._idle_outputs(self.measured), events)
+            warnings += self.stop(f"aborted: {exc}")
+            idle = self._idle_outputs(self.measured)
+            return CycleOutput(self.reference.copy(), idle, events, warnings)
         if self.run.cycle_times[-1] >= self.run.duration:
             events += self.stop("finished")
-        return CycleOutput(self.reference.copy(), arms, events)
+        return CycleOutput(self.reference.copy(), arms, events, warnings)
 
     def _advance(
-        self, run: _Run, now: float, measured: FloatArray, reference: FloatArray
+        self,
+        run: _Run,
+        now: float,
+        measured: FloatArray,
+        reference: FloatArray,
+        warnings: list[str],
     ) -> dict[str, ArmOutput]:
-        """One CLIK step per arm of ``run``; updates ``reference`` in place."""
+        """One CLIK step per arm of ``run``; updates ``reference`` and ``warnings`` in place."""
         if run.started is None:
             run.started, run.last_cycle = now, now - 1.0 / self.settings.rate_hz
         t = now - run.started
@@ -270,6 +299,7 @@ class OuterLoop:
             step = self.controllers[arm].step(q, desired)
             command = self.limiters[arm].limit(reference[part], step.joint_velocity, dt)
             reference[part] = command.reference
+            warnings += _first_limits(run, arm, command)
             run.recorders[arm].append(t, q, command.reference, command.velocity, desired, step)
             outputs[arm] = ArmOutput(Pose(step.position, step.rotation), desired, step)
         return outputs
