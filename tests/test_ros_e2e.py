@@ -120,9 +120,14 @@ class Launcher:
             node.stop()
 
 
-def run_motion(ros: Launcher, motion: str, *params: str) -> tuple[Node, Node]:
-    """Start the simulated hardware and a controller that runs ``motion``, logging to runs/."""
-    sim_hw = ros.start("sim_hw", "ros", "sim-hw")
+def run_motion(
+    ros: Launcher, motion: str, *params: str, hardware: tuple[str, ...] = ()
+) -> tuple[Node, Node]:
+    """Start the simulated hardware and a controller that runs ``motion``, logging to runs/.
+
+    ``params`` go to the controller, ``hardware`` to the simulated hardware.
+    """
+    sim_hw = ros.start("sim_hw", "ros", "sim-hw", *hardware)
     controller = ros.start(
         "controller",
         "ros",
@@ -207,7 +212,11 @@ def test_loop_rate(
 def test_stopping_the_hardware_makes_the_controller_hold(
     ros: Launcher, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    sim_hw, controller = run_motion(ros, "paper_ellipse.yaml")
+    # Delay and noise on, so that they run end to end too; the loop must still hold.
+    sim_hw, controller = run_motion(
+        ros, "paper_ellipse.yaml", hardware=("-p", "delay:=0.01", "-p", "noise:=0.0005")
+    )
+    sim_hw.wait_for(r"delay 0\.01 s, noise 0\.0005 rad", timeout=30.0)
     controller.wait_for(r"started paper_ellipse\.yaml", timeout=30.0)
     time.sleep(1.0)
     sim_hw.process.kill()  # the hardware is gone at once: no more joint states
