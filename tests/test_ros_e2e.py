@@ -33,7 +33,7 @@ MOTIONS = Path(__file__).parent.parent / "examples" / "motions"
 TRACKING_TOLERANCE = 4e-3
 """Largest normalised position error [m] accepted over DDS with the 30 rad/s servo plant.
 
-Measured on the 2-core machine (2026-12-13): 0.62 to 0.91 mm over five runs (the same
+Measured on the 2-core machine (2026-12-13): 0.61 to 0.91 mm over seven runs (the same
 loop simulated at exact periods: 0.58 mm). The margin is for a loaded machine: a cycle
 that comes 0.1 s late leaves the servo without a new reference for that long, about 2 mm
 behind on this path. A wrong joint mapping or a lost feed-forward term gives centimetres.
