@@ -94,6 +94,21 @@ def test_reference_is_clamped_to_the_position_limits() -> None:
     assert command.reference[5] == pytest.approx(-0.01)
 
 
+def test_reference_past_a_limit_comes_back_at_the_speed_limit() -> None:
+    # Measured 0.03 rad past joint7's upper limit (inside the feedback margin).
+    limiter = limited_arm([1.0] * 7)
+    reference = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.23])
+    outwards = np.array([0, 0, 0, 0, 0, 0, 1.0])
+    seen = []
+    for _ in range(5):
+        command = limiter.limit(reference, outwards, 0.01)
+        assert np.all(np.abs(command.velocity) <= 1.0 + 1e-12)
+        assert command.reference[6] <= max(reference[6], 0.2)
+        reference = command.reference
+        seen.append(reference[6])
+    np.testing.assert_allclose(seen, [0.22, 0.21, 0.2, 0.2, 0.2], atol=1e-12)
+
+
 def test_start_far_from_the_measured_pose_is_refused() -> None:
     q = np.zeros(7)
     home = forward_kinematics(ARM, q)

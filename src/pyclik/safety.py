@@ -156,7 +156,8 @@ class CommandLimiter:
         """Scale ``velocity`` [rad/s] into the limits, integrate it for ``dt`` [s], clamp.
 
         The whole vector is scaled by ``min(1, min_i v_max,i / |θ̇_i|)``, which keeps its
-        direction in joint space.
+        direction in joint space. The reference never moves faster than ``v_max``: one that
+        starts past a position limit moves back towards it at ``v_max``, never outwards.
 
         Args:
             reference: The current reference [rad], (n,).
@@ -167,7 +168,13 @@ class CommandLimiter:
         over = speed > self.velocity_limits
         scale = float(np.min(self.velocity_limits[over] / speed[over])) if np.any(over) else 1.0
         wanted = reference + (scale * dt) * velocity
-        new_reference = np.clip(wanted, self.lower, self.upper)
+        # The reachable band [ref − v_max dt, ref + v_max dt] meets [lower, upper] unless the
+        # reference starts past a limit (the arm measured there, within the feedback
+        # margin): then it comes back at the speed limit rather than jumping inside.
+        step = self.velocity_limits * dt
+        low = np.maximum(self.lower, reference - step)
+        high = np.minimum(self.upper, reference + step)
+        new_reference = np.clip(wanted, np.minimum(low, high), np.maximum(low, high))
         clamped = tuple(
             name
             for name, w, r in zip(self.joint_names, wanted, new_reference, strict=True)
