@@ -400,11 +400,12 @@ def _manipulability_gradient(
 
 
 @jit
-def _apply_symmetric(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None:
-    m = matrix.shape[0]
-    for a in range(m):
+def _product(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None:
+    """``out = matrix vector``."""
+    rows, columns = matrix.shape
+    for a in range(rows):
         value = 0.0
-        for c in range(m):
+        for c in range(columns):
             value += matrix[a, c] * vector[c]
         out[a] = value
 
@@ -563,19 +564,15 @@ def clik_step(
             if not _cholesky(gram, damping_sq, factor):
                 return False
             _inverse_from_cholesky(factor, damped)
-            _apply_symmetric(damped, task, coefficients)
+            _product(damped, task, coefficients)
         else:
-            _apply_symmetric(gram_inverse, task, coefficients)
+            _product(gram_inverse, task, coefficients)
         _transposed_product(jacobian, coefficients, joint_velocity)
         cost = _secondary_gradient(settings, q, jacobian, weighted, w, secondary)
         # N θ̇₀ = θ̇₀ − Jᵀ A⁻¹ J θ̇₀.
         projected = np.empty(6)
-        for a in range(6):
-            value = 0.0
-            for j in range(n):
-                value += jacobian[a, j] * secondary[j]
-            projected[a] = value
-        _apply_symmetric(gram_inverse, projected, coefficients)
+        _product(jacobian, secondary, projected)
+        _product(gram_inverse, projected, coefficients)
         _add_projected(jacobian, coefficients, secondary, joint_velocity)
         diagnostics[Diagnostic.USED_SVD] = 0.0
     else:
@@ -595,14 +592,12 @@ def clik_step(
         for i in range(6):
             in_rank[i] = largest > 0.0 and sigma[i] > RANK_TOLERANCE * largest
             rank += 1 if in_rank[i] else 0
+        _transposed_product(u, task, coefficients)
         for i in range(6):
-            value = 0.0
-            for a in range(6):
-                value += u[a, i] * task[a]
             if dls:
-                coefficients[i] = value * sigma[i] / (sigma[i] * sigma[i] + damping_sq)
+                coefficients[i] = coefficients[i] * sigma[i] / (sigma[i] * sigma[i] + damping_sq)
             else:
-                coefficients[i] = value / sigma[i] if in_rank[i] else 0.0
+                coefficients[i] = coefficients[i] / sigma[i] if in_rank[i] else 0.0
         _transposed_product(vt, coefficients, joint_velocity)
         # U S⁻¹ Vᵀ = (J Jᵀ)⁻¹ J; w has no gradient where J is rank-deficient.
         for a in range(6):
@@ -614,12 +609,10 @@ def clik_step(
                 weighted[a, j] = value
         cost = _secondary_gradient(settings, q, jacobian, weighted, w, secondary)
         # N θ̇₀ = θ̇₀ − V_r V_rᵀ θ̇₀.
+        _product(vt, secondary, coefficients)
         for i in range(6):
-            value = 0.0
-            if in_rank[i]:
-                for j in range(n):
-                    value += vt[i, j] * secondary[j]
-            coefficients[i] = value
+            if not in_rank[i]:
+                coefficients[i] = 0.0
         _add_projected(vt, coefficients, secondary, joint_velocity)
         diagnostics[Diagnostic.USED_SVD] = 1.0
 
