@@ -7,6 +7,7 @@ import pytest
 from helpers import evaluate
 from pyclik import paper
 from pyclik.experiments import (
+    FLOOR_TIMES,
     ExperimentSettings,
     Reproduction,
     check_claims,
@@ -179,6 +180,10 @@ def test_report_puts_the_tuned_gains_beside_the_paper_gains(
     tuning = json.loads((out / "metrics.json").read_text())["set2_tuning"]
     assert tuning["candidates"] == 80
     assert [row["label"] for row in tuning["rows"]][:2] == ["K_p1", "K_p2"]
+    assert [p["time_s"] for p in tuning["theta1_floor"]] == list(FLOOR_TIMES)
+    assert [p["theta1_min_rad"] for p in tuning["theta1_floor"]] == [
+        value for _, value in result.theta1_floor
+    ]
 
 
 def test_theta1_floor_shows_the_pose_needs_theta1_past_its_limit_in_mid_path(

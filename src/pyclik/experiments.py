@@ -133,6 +133,8 @@ class Reproduction:
         claims: The paper's claims, checked.
         sweep: The claim-3 sensitivity sweep.
         tuning: K_p, λ² and β searched on Set 2, None if skipped.
+        theta1_floor: :func:`theta1_floor` of the K_p2 run at :data:`FLOOR_TIMES`, which
+            explains the tuning's verdict; empty if the tuning was skipped.
         wall_time: Time to compute everything [s].
     """
 
@@ -142,6 +144,7 @@ class Reproduction:
     claims: list[Claim]
     sweep: list[SweepRow]
     tuning: TuneResult | None
+    theta1_floor: list[tuple[float, float]]
     wall_time: float
 
 
@@ -494,11 +497,13 @@ def reproduce(
     claims = check_claims(runs)
     rows = claim3_sweep(settings, betas["joint_limits"], progress) if sweep else []
     tuned = None
+    floor: list[tuple[float, float]] = []
     if tuning:
         report(f"tuning Set 2: {settings.tune_samples * settings.tune_rounds} candidates")
         tuned = set2_tuning(settings, betas["joint_limits"])
+        floor = theta1_floor(settings, runs["set2_kp2_with"], FLOOR_TIMES)
     wall_time = time.perf_counter() - started
-    result = Reproduction(settings, betas, runs, claims, rows, tuned, wall_time)
+    result = Reproduction(settings, betas, runs, claims, rows, tuned, floor, wall_time)
     write_outputs(result, out_dir)
     return result
 
@@ -533,7 +538,7 @@ def write_outputs(result: Reproduction, out_dir: Path) -> None:
         "runs": {key: run.metrics().to_dict() for key, run in runs.items()},
         "claims": [asdict(claim) for claim in result.claims],
         "claim3_sweep": [_json_row(row) for row in result.sweep],
-        "set2_tuning": _tuning_json(result.tuning),
+        "set2_tuning": _tuning_json(result.tuning, result.theta1_floor),
         "wall_time_s": result.wall_time,
     }
     (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
@@ -566,7 +571,9 @@ def _json_row(row: SweepRow | Candidate) -> dict[str, object]:
     }
 
 
-def _tuning_json(tuning: TuneResult | None) -> dict[str, object] | None:
+def _tuning_json(
+    tuning: TuneResult | None, floor: list[tuple[float, float]]
+) -> dict[str, object] | None:
     if tuning is None:
         return None
     rows = [*tuning.baselines, *([tuning.best] if tuning.best else [])]
@@ -575,7 +582,12 @@ def _tuning_json(tuning: TuneResult | None) -> dict[str, object] | None:
         "feasible": sum(c.feasible for c in tuning.candidates),
         "max_joint_speed": tuning.max_joint_speed,
         "rows": [_json_row(row) for row in rows],
+        "theta1_floor": [{"time_s": t, "theta1_min_rad": value} for t, value in floor],
     }
+
+
+FLOOR_TIMES = (5.0, 5.5, 6.0, 6.5, 7.0)
+"""Times [s] at which the report gives :func:`theta1_floor`: where K_p2 leaves the range."""
 
 
 def theta1_floor(
@@ -778,9 +790,7 @@ def render_report(result: Reproduction) -> str:
             )
         lines.append("")
     if result.tuning is not None:
-        kp2_run = result.runs["set2_kp2_with"]
-        floor = theta1_floor(result.settings, kp2_run, (5.0, 5.5, 6.0, 6.5, 7.0))
-        lines += tuning_section(result.tuning, kp2_run, floor)
+        lines += tuning_section(result.tuning, result.runs["set2_kp2_with"], result.theta1_floor)
     lines += [
         "## Readings of the paper used here (READING.md)",
         "",
