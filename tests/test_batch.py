@@ -7,6 +7,7 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
+from helpers import SERIES
 from pyclik.batch import BatchMetrics, simulate_batch
 from pyclik.controller import ClikController
 from pyclik.errors import InvalidInputError, NumericalError, UnreachableError
@@ -91,17 +92,7 @@ def test_batch_matches_the_reference_simulation() -> None:
         )
         reference = simulate(controller, trajectories[i], plant=plant)
         run = batch.run(i)
-        for name in (
-            "joint_positions",
-            "joint_references",
-            "joint_velocities",
-            "actual_positions",
-            "actual_rotations",
-            "orientation_errors",
-            "manipulability",
-            "min_singular_values",
-            "objective_values",
-        ):
+        for name in SERIES:
             np.testing.assert_allclose(
                 getattr(run, name), getattr(reference, name), rtol=1e-9, atol=1e-11, err_msg=name
             )

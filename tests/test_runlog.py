@@ -3,6 +3,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import SERIES
 from pyclik import ClikController, FirstOrderServoPlant, Manipulability, humanoid_arm, simulate
 from pyclik.errors import ConfigError
 from pyclik.paper import GAINS_KP2, ellipse_trajectory
@@ -10,20 +11,7 @@ from pyclik.runlog import RunRecorder, read_run_csv
 from pyclik.simulation import SimulationResult
 
 ARM = humanoid_arm("right").with_limits(upper=[0.05] + [np.inf] * 6)
-FIELDS = (
-    "time",
-    "joint_positions",
-    "joint_references",
-    "joint_velocities",
-    "desired_positions",
-    "desired_rotations",
-    "actual_positions",
-    "actual_rotations",
-    "orientation_errors",
-    "manipulability",
-    "min_singular_values",
-    "objective_values",
-)
+FIELDS = ("time", *SERIES)
 
 
 @pytest.fixture(scope="module")

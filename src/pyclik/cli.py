@@ -155,12 +155,6 @@ def _progress_bar(done: int, total: int) -> None:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    settings = replace(
-        ExperimentSettings(),
-        tune_samples=args.samples,
-        tune_rounds=args.rounds,
-        tune_max_joint_speed=args.max_joint_speed,
-    )
     started = time.perf_counter()
     if args.config:
         setup = load_simulation(Path(args.config))
@@ -183,6 +177,12 @@ def _tune(args: argparse.Namespace) -> int:
         )
     else:
         title = "Set 2 tuning"
+        settings = replace(
+            ExperimentSettings(),
+            tune_samples=args.samples,
+            tune_rounds=args.rounds,
+            tune_max_joint_speed=args.max_joint_speed,
+        )
         beta = paper_betas(settings)["joint_limits"]
         result = set2_tuning(
             settings, beta, _progress_bar, criterion=args.criterion, seed=args.seed

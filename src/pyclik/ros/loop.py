@@ -326,18 +326,18 @@ class OuterLoop:
         parts = [
             f"{outcome} {run.name} after {run.cycle_times[-1] if run.cycle_times else 0:.2f} s"
         ]
-        for arm, recorder in run.recorders.items():
-            if len(recorder):
-                error = recorder.result().metrics().position_error_max
-                parts.append(f"{arm} max position error {error * 1e3:.3f} mm")
+        # Each arm's recording becomes a result once, for its error and for its log.
+        results = {arm: rec.result() for arm, rec in run.recorders.items() if len(rec)}
+        for arm, result in results.items():
+            error = result.metrics().position_error_max
+            parts.append(f"{arm} max position error {error * 1e3:.3f} mm")
         if len(run.cycle_times) > 2:
             mean, jitter = loop_timing(np.array(run.cycle_times), self.settings.rate_hz)
             parts.append(f"loop period mean {mean * 1e3:.3f} ms, p99 jitter {jitter * 1e3:.3f} ms")
         if self.settings.log_dir is not None:
             self.settings.log_dir.mkdir(parents=True, exist_ok=True)
-            for recorder in run.recorders.values():
-                if len(recorder):
-                    path = self.settings.log_dir / f"{recorder.label}.csv"
-                    recorder.result().write_csv(path)
-                    parts.append(f"log {path}")
+            for result in results.values():
+                path = self.settings.log_dir / f"{result.label}.csv"
+                result.write_csv(path)
+                parts.append(f"log {path}")
         return ["; ".join(parts)]
