@@ -29,16 +29,16 @@ from collections.abc import Callable
 import numpy as np
 
 from pyclik import ClikController, JointLimitAvoidance, Manipulability, simulate
-from pyclik.batch import simulate_batch
-from pyclik.compiled import CompiledController
-from pyclik.experiments import right_arm
-from pyclik.humanoid import HumanoidDimensions
-from pyclik.kinematics import hessian_kernel
-from pyclik.model import SerialChain
+from pyclik.control.compiled import CompiledController
+from pyclik.geometry.rotations import so3_log
 from pyclik.paper import DAMPING_SQ, GAINS_KP2, ellipse_trajectory
-from pyclik.rotations import so3_log
-from pyclik.simulation import sample_times
-from pyclik.trajectories import TrajectorySample
+from pyclik.paper.humanoid import HumanoidDimensions
+from pyclik.paper.runs import right_arm
+from pyclik.robot.chain import SerialChain
+from pyclik.robot.kinematics import hessian_kernel
+from pyclik.sim.batch import simulate_batch
+from pyclik.trajectory.pose import TrajectorySample
+from pyclik.trajectory.sampling import sample_times
 from pyclik.typing import FloatArray
 
 DT = 0.01
@@ -231,7 +231,7 @@ def fresh_process_seconds(code: str, repeats: int) -> float:
 FIRST_STEP = (
     "import numpy as np\n"
     "from pyclik import ClikController, humanoid_arm\n"
-    "from pyclik.compiled import CompiledController\n"
+    "from pyclik.control.compiled import CompiledController\n"
     "from pyclik.paper import ellipse_trajectory\n"
     "step = CompiledController(ClikController(humanoid_arm('right')))\n"
     "step.step(np.zeros(7), ellipse_trajectory().sample(0.0))\n"

@@ -7,7 +7,7 @@ model:
   limits:
     joint1: [0, 0.05]          # [rad]
 trajectory:
-  path: ellipse                # Table II, centre h = -0.405 (READING.md)
+  path: ellipse                # Table II, centre h = -0.405 (docs/paper.md)
   center: [0.386, -0.405, -0.244]
   semi_axes: [0.08, 0.05]      # [m]
   start_rotation: [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]

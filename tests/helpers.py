@@ -1,9 +1,10 @@
 """Builders shared by several test modules."""
 
 import numpy as np
+from scipy.linalg import polar
 
-from pyclik.kinematics import thin_svd
-from pyclik.objectives import Objective
+from pyclik.control.objectives import Objective
+from pyclik.robot.kinematics import thin_svd
 from pyclik.typing import FloatArray
 
 SERIES = (
@@ -37,3 +38,11 @@ def random_rigid(rng: np.random.Generator, translation_scale: float = 1.0) -> Fl
 def evaluate(objective: Objective, q: FloatArray, jacobian: FloatArray) -> tuple[float, FloatArray]:
     """``objective.evaluate`` with the Jacobian's SVD computed here, as the controller does."""
     return objective.evaluate(q, jacobian, thin_svd(jacobian))
+
+
+def nearest_rotation(matrix: FloatArray) -> FloatArray:
+    """The rotation nearest to ``matrix`` (polar decomposition), as scipy computes it."""
+    unitary, _ = polar(matrix)
+    result: FloatArray = np.asarray(unitary, dtype=np.float64)
+    assert np.linalg.det(result) > 0.0
+    return result

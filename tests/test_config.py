@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from pyclik.config import BUILTIN_MODEL, build_simulation, load_model, load_simulation
+from pyclik.control.objectives import JointLimitAvoidance, Manipulability
 from pyclik.errors import ConfigError
-from pyclik.humanoid import humanoid_arm
-from pyclik.kinematics import forward_kinematics
-from pyclik.objectives import JointLimitAvoidance, Manipulability
 from pyclik.paper import GAINS_KP1, GAINS_KP2
-from pyclik.plants import FirstOrderServoPlant
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.robot.kinematics import forward_kinematics
+from pyclik.sim.plants import FirstOrderServoPlant
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 

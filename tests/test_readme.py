@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from pyclik.errors import ConfigError
-from pyclik.motion import load_motion
+from pyclik.paper import motion_path_defaults
+from pyclik.trajectory.motion import load_motion
 
 README = Path(__file__).parent.parent / "README.md"
 
@@ -54,7 +55,8 @@ def test_motion_example_and_error_are_what_pyclik_does(tmp_path: Path) -> None:
     assert example
     path = tmp_path / "motion.yaml"
     path.write_text(example.group(1))
-    trajectory = load_motion(path).arms["right"].build()
+    # The README shows the file as the ROS node reads it: with the paper's ellipse defaults.
+    trajectory = load_motion(path, defaults=motion_path_defaults()).arms["right"].build()
     assert trajectory.duration == 12.0
     np.testing.assert_allclose(trajectory.sample(12.0).position, [0.386, -0.325, -0.2])
     quoted = re.search(r"`(bad\.yaml: line 4: .*?)`", text)

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from pyclik.cli import main
-from pyclik.controller import ClikController
+from pyclik.control.controller import ClikController
+from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Sense
 from pyclik.errors import InvalidInputError
-from pyclik.experiments import right_arm
-from pyclik.humanoid import HumanoidDimensions, humanoid_arm
-from pyclik.objectives import JointLimitAvoidance, Manipulability, Sense
 from pyclik.paper import DAMPING_SQ, GAINS_KP2, ellipse_trajectory
+from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
+from pyclik.paper.runs import right_arm
 from pyclik.tuning import Criterion, SearchSpace, TuneResult, factory_from, tune
 
 ARM = right_arm(HumanoidDimensions(), theta1_limited=True)

@@ -11,7 +11,9 @@ matplotlib.
 import importlib
 from typing import TYPE_CHECKING
 
-from pyclik.controller import ClikController, OrientationFeedback, StepResult
+from pyclik.control.controller import ClikController, OrientationFeedback, StepResult
+from pyclik.control.objectives import JointLimitAvoidance, Manipulability
+from pyclik.control.solvers import SolverKind
 from pyclik.errors import (
     ConfigError,
     InvalidInputError,
@@ -21,8 +23,9 @@ from pyclik.errors import (
     SingularityError,
     UnreachableError,
 )
-from pyclik.humanoid import HumanoidDimensions, humanoid_arm, humanoid_upper_body
-from pyclik.kinematics import (
+from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm, humanoid_upper_body
+from pyclik.robot.chain import DHRow, SerialChain
+from pyclik.robot.kinematics import (
     Pose,
     forward_kinematics,
     jacobian,
@@ -31,20 +34,11 @@ from pyclik.kinematics import (
     manipulability_gradient,
     singular_values,
 )
-from pyclik.model import DHRow, SerialChain
-from pyclik.objectives import JointLimitAvoidance, Manipulability
-from pyclik.plants import FirstOrderServoPlant, IdealPlant
-from pyclik.simulation import Metrics, SimulationResult, simulate
-from pyclik.solvers import SolverKind
-from pyclik.trajectories import (
-    EllipsePath,
-    GeodesicRotation,
-    LinearTimeScaling,
-    LinePath,
-    PoseTrajectory,
-    QuinticTimeScaling,
-    TrajectorySample,
-)
+from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant
+from pyclik.sim.simulation import Metrics, SimulationResult, simulate
+from pyclik.trajectory.paths import EllipsePath, LinePath
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
+from pyclik.trajectory.timing import LinearTimeScaling, QuinticTimeScaling
 
 __version__ = "0.1.0"
 
@@ -94,16 +88,16 @@ __all__ = [
 ]
 
 _LAZY = {
-    "CompiledController": "pyclik.compiled",
+    "CompiledController": "pyclik.control.compiled",
     "plot_run": "pyclik.plotting",
-    "simulate_batch": "pyclik.batch",
+    "simulate_batch": "pyclik.sim.batch",
     "tune": "pyclik.tuning",
 }
 
 if TYPE_CHECKING:
-    from pyclik.batch import simulate_batch
-    from pyclik.compiled import CompiledController
+    from pyclik.control.compiled import CompiledController
     from pyclik.plotting import plot_run
+    from pyclik.sim.batch import simulate_batch
     from pyclik.tuning import tune
 
 

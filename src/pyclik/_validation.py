@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from pyclik.errors import InvalidInputError, NotARotationError
-from pyclik.rotations import project_to_so3
+from pyclik.geometry.rotations import project_to_so3
 from pyclik.typing import FloatArray
 
 ROTATION_TOLERANCE = 1e-2

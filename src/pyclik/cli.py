@@ -11,13 +11,16 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from pyclik.config import SimulationSetup, build_simulation, load_simulation, read_yaml
+from pyclik.config import SimulationSetup, build_simulation, load_simulation
 from pyclik.errors import PyclikError
-from pyclik.experiments import ExperimentSettings, paper_betas, reproduce, set2_tuning
-from pyclik.humanoid import HumanoidDimensions
+from pyclik.files import read_yaml
+from pyclik.paper.humanoid import HumanoidDimensions
+from pyclik.paper.reproduce import reproduce
+from pyclik.paper.runs import ExperimentSettings, paper_betas
+from pyclik.paper.set2_tuning import set2_tuning
 from pyclik.plotting import plot_run, plot_solver_comparison, plot_tuning
-from pyclik.runlog import read_run_csv
-from pyclik.simulation import simulate
+from pyclik.sim.runlog import read_run_csv
+from pyclik.sim.simulation import simulate
 from pyclik.tuning import factory_from, tune
 
 

@@ -8,23 +8,16 @@ default. Angles may be written as expressions of ``pi`` (``pi/2``, ``-pi/2``, ``
 
 from __future__ import annotations
 
-import ast
 import math
-import operator
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any, TypeVar
 
 import numpy as np
-import yaml
 
-from pyclik.controller import ClikController
-from pyclik.errors import ConfigError, InvalidInputError
-from pyclik.humanoid import SIDES, HumanoidDimensions, Side, humanoid_arm
-from pyclik.model import DH_CONVENTIONS, DHRow, SerialChain
-from pyclik.objectives import JointLimitAvoidance, Manipulability, Objective
+from pyclik.control.controller import ClikController
+from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
+from pyclik.files import Section, read_yaml
 from pyclik.paper import (
     ELLIPSE_CENTER,
     ELLIPSE_FIRST_AXIS,
@@ -35,164 +28,25 @@ from pyclik.paper import (
     R_FINAL_PRINTED,
     R_INITIAL,
     for_side,
-    time_scaling,
 )
-from pyclik.plants import FirstOrderServoPlant, IdealPlant, Plant
-from pyclik.trajectories import EllipsePath, GeodesicRotation, LinePath, PoseTrajectory
-from pyclik.trajectories import Path as TaskPath
+from pyclik.paper.humanoid import SIDES, HumanoidDimensions, Side, humanoid_arm
+from pyclik.robot.chain import DH_CONVENTIONS, DHRow, SerialChain
+from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
+from pyclik.trajectory.paths import EllipsePath, LinePath
+from pyclik.trajectory.paths import Path as TaskPath
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
+from pyclik.trajectory.timing import time_scaling
 from pyclik.typing import FloatArray
 
-T = TypeVar("T")
 
-_OPERATORS: dict[type, Callable[..., float]] = {
-    ast.Add: operator.add,
-    ast.Sub: operator.sub,
-    ast.Mult: operator.mul,
-    ast.Div: operator.truediv,
-    ast.USub: operator.neg,
-    ast.UAdd: operator.pos,
-}
-_NAMES = {"pi": math.pi, "inf": math.inf}
-
-
-def _evaluate(node: ast.AST) -> float:
-    if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
-        return float(node.value)
-    if isinstance(node, ast.Name) and node.id in _NAMES:
-        return _NAMES[node.id]
-    if isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS:
-        return _OPERATORS[type(node.op)](_evaluate(node.left), _evaluate(node.right))
-    if isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
-        return _OPERATORS[type(node.op)](_evaluate(node.operand))
-    raise ValueError(ast.dump(node))
-
-
-class _Section:
-    """A mapping read from a file, which remembers where it is for error messages."""
-
-    def __init__(self, data: object, source: str, path: str) -> None:
-        self.source = source
-        self.path = path
-        if data is None:
-            data = {}
-        if not isinstance(data, Mapping):
-            raise self.error(f"expected a mapping, got {type(data).__name__} {data!r}")
-        self.data = dict(data)
-        self._used: set[str] = set()
-
-    def where(self, key: str | None = None) -> str:
-        dotted = ".".join(part for part in (self.path, key) if part)
-        return f"{self.source}: {dotted or '(top level)'}"
-
-    def error(self, message: str, key: str | None = None) -> ConfigError:
-        return ConfigError(f"{self.where(key)}: {message}")
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def raw(self, key: str, default: object = None) -> Any:
-        self._used.add(key)
-        return self.data.get(key, default)
-
-    def section(self, key: str) -> _Section:
-        return _Section(self.raw(key), self.source, ".".join(p for p in (self.path, key) if p))
-
-    def number(self, key: str, default: float | None = None) -> float:
-        value = self.raw(key, default)
-        if value is None:
-            raise self.error("expected a number, but the key is missing", key)
-        return self.to_number(value, key)
-
-    def to_number(self, value: object, key: str) -> float:
-        if isinstance(value, bool):
-            raise self.error(f"expected a number, got {value!r}", key)
-        if isinstance(value, int | float):
-            number = float(value)
-        elif isinstance(value, str):
-            try:
-                number = _evaluate(ast.parse(value.strip(), mode="eval").body)
-            except (SyntaxError, ValueError, ZeroDivisionError) as exc:
-                raise self.error(
-                    f"expected a number or an expression of pi (e.g. pi/2), got {value!r}", key
-                ) from exc
-        else:
-            raise self.error(f"expected a number, got {type(value).__name__} {value!r}", key)
-        if math.isnan(number):
-            raise self.error(f"expected a number, got {value!r}", key)
-        return number
-
-    def vector(self, key: str, size: int | None, default: object = None) -> FloatArray:
-        value = self.raw(key, default)
-        if not isinstance(value, list | tuple | np.ndarray) or (
-            size is not None and len(value) != size
-        ):
-            expected = f"a list of {size} numbers" if size else "a list of numbers"
-            raise self.error(f"expected {expected}, got {value!r}", key)
-        return np.array([self.to_number(item, f"{key}[{i}]") for i, item in enumerate(value)])
-
-    def matrix(self, key: str, default: object) -> FloatArray:
-        value = self.raw(key, default)
-        rows = np.asarray(value, dtype=object)
-        if rows.shape != (3, 3):
-            raise self.error(f"expected a 3×3 matrix (list of 3 rows), got {value!r}", key)
-        return np.array([[self.to_number(x, key) for x in row] for row in rows])
-
-    def choice(self, key: str, choices: tuple[str, ...], default: str) -> str:
-        value = self.raw(key, default)
-        if value not in choices:
-            raise self.error(f"expected one of {', '.join(choices)}; got {value!r}", key)
-        return str(value)
-
-    def text(self, key: str, default: str | None = None) -> str:
-        value = self.raw(key, default)
-        if not isinstance(value, str):
-            raise self.error(f"expected a string, got {value!r}", key)
-        return value
-
-    def finish(self) -> None:
-        unknown = sorted(set(self.data) - self._used)
-        if unknown:
-            raise self.error(
-                f"unknown key(s) {', '.join(map(str, unknown))}; expected some of "
-                f"{', '.join(sorted(self._used))}"
-            )
-
-    def build(self, key: str | None, make: Callable[[], T]) -> T:
-        """Call a constructor and turn its InvalidInputError into a ConfigError here."""
-        try:
-            return make()
-        except InvalidInputError as exc:
-            raise self.error(str(exc), key) from exc
-
-
-def read_yaml(path: Path, loader: type[yaml.SafeLoader] = yaml.SafeLoader) -> object:
-    """Parse a YAML file, turning a missing file or a syntax error into :class:`ConfigError`.
-
-    Args:
-        path: The file.
-        loader: A safe loader; :mod:`pyclik.motion` passes one that records line numbers.
-    """
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the file ({exc.strerror})") from exc
-    try:
-        return yaml.load(text, Loader=loader)  # safe: the type admits SafeLoader subclasses only
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        place = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(f"{path}: {place}malformed YAML ({problem})") from exc
-
-
-def _chain(spec: _Section, name: str) -> SerialChain:
+def _chain(spec: Section, name: str) -> SerialChain:
     convention = spec.choice("convention", DH_CONVENTIONS, "modified")
     joints = spec.raw("joints")
     if not isinstance(joints, list) or not joints:
         raise spec.error(f"expected a non-empty list of joints, got {joints!r}", "joints")
     rows, names, lower, upper, speed = [], [], [], [], []
     for index, entry in enumerate(joints):
-        joint = _Section(entry, spec.source, f"{spec.path}.joints[{index}]")
+        joint = Section(entry, spec.source, f"{spec.path}.joints[{index}]")
         names.append(joint.text("name", f"joint{index + 1}"))
         rows.append(
             DHRow(
@@ -225,7 +79,7 @@ def _chain(spec: _Section, name: str) -> SerialChain:
     )
 
 
-def _transform(spec: _Section, key: str) -> FloatArray | None:
+def _transform(spec: Section, key: str) -> FloatArray | None:
     """A fixed transform ``{xyz: [m], rpy: [rad]}``, rpy as URDF (fixed-axis X, Y, Z)."""
     if not spec.has(key):
         return None
@@ -271,7 +125,7 @@ def load_model(path: Path) -> dict[str, SerialChain]:
     Raises:
         ConfigError: Missing file, malformed YAML, an unknown or missing key, a bad value.
     """
-    top = _Section(read_yaml(path), str(path), "")
+    top = Section(read_yaml(path), str(path), "")
     chains = top.section("chains")
     top.finish()
     if not chains.data:
@@ -282,12 +136,12 @@ def load_model(path: Path) -> dict[str, SerialChain]:
 
 
 BUILTIN_MODEL = Path(__file__).parent / "data" / "humanoid_upper_body.yaml"
-"""The paper's humanoid as a model file: both arms, READING.md's link lengths."""
+"""The paper's humanoid as a model file: both arms, docs/paper.md's link lengths."""
 
 
 @dataclass(frozen=True, eq=False)
 class SimulationSetup:
-    """Everything :func:`~pyclik.simulation.simulate` needs, built from a config.
+    """Everything :func:`~pyclik.sim.simulation.simulate` needs, built from a config.
 
     Attributes:
         controller: The CLIK controller, with its chain.
@@ -306,7 +160,7 @@ class SimulationSetup:
     label: str
 
 
-def _model(spec: _Section) -> tuple[SerialChain, Side]:
+def _model(spec: Section) -> tuple[SerialChain, Side]:
     """The chain, and the side whose version of the paper's task is the default."""
     side: Side = "right"
     if spec.has("file"):
@@ -343,7 +197,7 @@ def _model(spec: _Section) -> tuple[SerialChain, Side]:
     return spec.build("limits", lambda: chain.with_limits(lower=lower, upper=upper)), side
 
 
-def _trajectory(spec: _Section, side: Side) -> PoseTrajectory:
+def _trajectory(spec: Section, side: Side) -> PoseTrajectory:
     kind = spec.choice("path", ("ellipse", "circle", "line"), "ellipse")
     path: TaskPath
     if kind == "line":
@@ -370,7 +224,7 @@ def _trajectory(spec: _Section, side: Side) -> PoseTrajectory:
     return PoseTrajectory(path, orientation, timing)
 
 
-def _gains(spec: _Section) -> FloatArray | float:
+def _gains(spec: Section) -> FloatArray | float:
     value = spec.raw("gains", "kp2")
     if value == "kp1":
         return GAINS_KP1
@@ -385,13 +239,13 @@ def _gains(spec: _Section) -> FloatArray | float:
     return spec.to_number(value, "gains")
 
 
-def _objectives(spec: _Section, chain: SerialChain) -> list[Objective]:
+def _objectives(spec: Section, chain: SerialChain) -> list[Objective]:
     entries = spec.raw("objectives", [])
     if not isinstance(entries, list):
         raise spec.error(f"expected a list of objectives, got {entries!r}", "objectives")
     objectives: list[Objective] = []
     for index, entry in enumerate(entries):
-        item = _Section(entry, spec.source, f"{spec.path}.objectives[{index}]")
+        item = Section(entry, spec.source, f"{spec.path}.objectives[{index}]")
         kind = item.choice("type", ("manipulability", "joint_limits"), "manipulability")
         beta = item.number("beta")
         item.finish()
@@ -423,7 +277,7 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
     Raises:
         ConfigError: Naming ``source``, the key and what was expected.
     """
-    top = _Section(data, source, "")
+    top = Section(data, source, "")
     chain, side = _model(top.section("model"))
     trajectory = _trajectory(top.section("trajectory"), side)
     control = top.section("controller")

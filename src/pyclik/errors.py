@@ -42,7 +42,7 @@ class NumericalError(PyclikError):
 
 
 class SafetyError(PyclikError):
-    """The ROS outer loop refused a measurement or a motion (:mod:`pyclik.safety`).
+    """The ROS outer loop refused a measurement or a motion (:mod:`pyclik.control.safety`).
 
     For instance a joint state with missing, non-finite or out-of-range joints, or a motion
     whose start is far from the measured pose. The message names what was refused and why.

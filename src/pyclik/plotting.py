@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from pyclik.simulation import SimulationResult
+from pyclik.sim.simulation import SimulationResult
 from pyclik.tuning import Candidate, Criterion, TuneResult
 from pyclik.typing import FloatArray
 

@@ -1,7 +1,7 @@
 """Automatic tuning of K_p, λ² and β, where the paper tuned "by trial and error".
 
 A random search in log space over a box, refined around the best candidate in later rounds,
-each round one :func:`~pyclik.batch.simulate_batch`. A candidate is *feasible* when its run
+each round one :func:`~pyclik.sim.batch.simulate_batch`. A candidate is *feasible* when its run
 does not diverge, no joint passes a position limit and no joint is faster than a speed
 bound; among the feasible ones the search minimises the max or RMS position error.
 
@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from pyclik._validation import as_choice, as_positive
-from pyclik.batch import BatchMetrics, simulate_batch
-from pyclik.controller import ClikController
+from pyclik.control.controller import ClikController
+from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.errors import InvalidInputError
-from pyclik.objectives import JointLimitAvoidance, Manipulability, Objective
-from pyclik.plants import Plant
-from pyclik.trajectories import PoseTrajectory
+from pyclik.sim.batch import BatchMetrics, simulate_batch
+from pyclik.sim.plants import Plant
+from pyclik.trajectory.pose import PoseTrajectory
 from pyclik.typing import FloatArray
 
 ControllerFactory = Callable[[FloatArray, float, float], ClikController]

@@ -22,9 +22,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from pyclik.config import _Section, build_simulation, read_yaml
-from pyclik.controller import ClikController
-from pyclik.humanoid import SIDES
+from pyclik.config import build_simulation
+from pyclik.control.controller import ClikController
+from pyclik.files import Section, read_yaml
+from pyclik.paper.humanoid import SIDES
 
 
 def build_arms(data: object, source: str = "<arms>") -> dict[str, ClikController]:
@@ -33,7 +34,7 @@ def build_arms(data: object, source: str = "<arms>") -> dict[str, ClikController
     Raises:
         ConfigError: Naming ``source``, the arm, the key and what was expected.
     """
-    top = _Section(data, source, "")
+    top = Section(data, source, "")
     arms = top.section("arms")
     top.finish()
     names = list(arms.data) or list(SIDES)

@@ -35,17 +35,21 @@ from typing import Any
 import numpy as np
 
 from pyclik.errors import InvalidInputError, PyclikError
-from pyclik.motion import Motion, load_motion
+from pyclik.paper import motion_path_defaults
 from pyclik.ros import import_rclpy
 from pyclik.ros._node import declare_parameters, open_node, spin
 from pyclik.ros.arms import load_arms
 from pyclik.ros.loop import CycleOutput, LoopSettings, OuterLoop
+from pyclik.trajectory.motion import Motion, load_motion
 from pyclik.typing import FloatArray
 
 NODE_NAME = "pyclik_controller"
 COMMAND_INTERFACES = ("position", "trajectory")
 _REPEAT_PERIOD = 1.0
 """The same feedback complaint is reported at most once per this many seconds [s]."""
+
+PATH_DEFAULTS = motion_path_defaults()
+"""Motion files' ellipse defaults: the paper's, as this node's default arms are its humanoid."""
 
 
 def quaternion_xyzw(rotation: FloatArray) -> tuple[float, float, float, float]:
@@ -236,7 +240,11 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
             settings, texts = _settings(node)
             arms = load_arms(Path(texts["arms_file"]) if texts["arms_file"] else None)
             loop = OuterLoop(arms, settings)
-            pending: Motion | None = load_motion(Path(texts["motion"])) if texts["motion"] else None
+            pending: Motion | None = (
+                load_motion(Path(texts["motion"]), defaults=PATH_DEFAULTS)
+                if texts["motion"]
+                else None
+            )
             outputs = _Outputs(node, loop, texts, 1.0 / settings.rate_hz)
 
             def start(motion: Motion) -> None:
@@ -260,7 +268,7 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
 
             def on_start_motion(message: Any) -> None:
                 try:
-                    motion = load_motion(Path(message.data))
+                    motion = load_motion(Path(message.data), defaults=PATH_DEFAULTS)
                 except PyclikError as exc:
                     outputs.status(f"motion refused: {exc}", "error")
                     return

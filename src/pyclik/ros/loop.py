@@ -1,7 +1,7 @@
 """The outer loop of Section VI without ROS: feedback in, references out, once per cycle.
 
 :class:`OuterLoop` is what the controller node runs; the node only moves messages. Per
-cycle it checks the feedback (:mod:`pyclik.safety`), runs :meth:`ClikController.step` per
+cycle it checks the feedback (:mod:`pyclik.control.safety`), runs :meth:`ClikController.step` per
 arm of the running motion, integrates ``q_ref += θ̇ dt`` within the limits and records the
 run. A motion's time starts at its first cycle (t = 0, as in a simulation), not when it
 was accepted, so the checks at the start cost no tracking. ``dt`` is the measured time since
@@ -17,12 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from pyclik._validation import as_non_negative, as_positive
-from pyclik.controller import ClikController, StepResult
-from pyclik.errors import PyclikError, SafetyError
-from pyclik.kinematics import Pose, forward_kinematics
-from pyclik.motion import Motion, MotionTrajectory, check_reachable
-from pyclik.runlog import RunRecorder
-from pyclik.safety import (
+from pyclik.control.controller import ClikController, StepResult
+from pyclik.control.safety import (
     DEFAULT_FEEDBACK_MARGIN,
     CommandLimiter,
     JointStateReader,
@@ -30,7 +26,11 @@ from pyclik.safety import (
     StaleWatchdog,
     check_start,
 )
-from pyclik.trajectories import TrajectorySample
+from pyclik.errors import PyclikError, SafetyError
+from pyclik.robot.kinematics import Pose, forward_kinematics
+from pyclik.sim.runlog import RunRecorder
+from pyclik.trajectory.motion import Motion, MotionTrajectory, check_reachable
+from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
 
 

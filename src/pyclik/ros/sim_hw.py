@@ -1,7 +1,7 @@
 """Simulated hardware: ``pyclik ros sim-hw``, the arms' inner position loops over ROS 2.
 
 Stands in for a ros2_control robot: it takes the references the controller node sends and
-moves each joint as a :class:`~pyclik.plants.FirstOrderServoPlant` (the cascaded inner
+moves each joint as a :class:`~pyclik.sim.plants.FirstOrderServoPlant` (the cascaded inner
 loop of Section VI), optionally after a command delay and with Gaussian measurement noise,
 and publishes ``sensor_msgs/JointState`` on ``/joint_states``.
 
@@ -30,10 +30,10 @@ import numpy as np
 
 from pyclik._validation import as_non_negative, as_positive, as_vector
 from pyclik.errors import InvalidInputError, PyclikError
-from pyclik.plants import FirstOrderServoPlant
 from pyclik.ros import import_rclpy
 from pyclik.ros._node import declare_parameters, open_node, spin
 from pyclik.ros.arms import load_arms
+from pyclik.sim.plants import FirstOrderServoPlant
 from pyclik.typing import FloatArray
 
 NODE_NAME = "pyclik_sim_hw"

@@ -1,0 +1,852 @@
+"""The CLIK step compiled with numba: the hot path of real-time loops and batch simulation.
+
+:meth:`ClikController.step <pyclik.control.controller.ClikController.step>` is the reference: numpy,
+one SVD per step, written to be read. This module computes the same step with no Python in
+the loop, and the tests hold the two together at seeded random configurations.
+
+Where the reference takes the SVD ``J = U S Vᵀ``, the compiled step works with the Cholesky
+factor ``L Lᵀ = A = J Jᵀ``, which costs a fraction of an SVD and gives the same quantities
+exactly in exact arithmetic:
+
+- ``J⁺ v = Jᵀ A⁻¹ v`` (eq. 2), ``J* v = Jᵀ (A + λ²I)⁻¹ v`` (eq. 3; the push-through
+  identity ``(JᵀJ + λ²I)⁻¹Jᵀ = Jᵀ(JJᵀ + λ²I)⁻¹``), ``N s = s − Jᵀ A⁻¹ J s`` (eq. 4–5);
+- ``w = sqrt(det A) = Π L_ii`` (eq. 8) and ``(J Jᵀ)⁻¹ J = A⁻¹ J`` in the manipulability
+  gradient (Haviland & Corke 2023, eq. 62).
+
+Solving with ``A`` loses accuracy as ``κ(J)²``, so where ``tr(A)·tr(A⁻¹)`` (between
+``κ(J)²`` and ``36 κ(J)²``) exceeds :data:`CONDITION_LIMIT`, or the factorisation fails,
+the step falls back to a one-sided Jacobi SVD and the reference's formulas, rank
+truncation included. Either way the result agrees with the reference to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from pyclik._jit import inline_jit, jit
+from pyclik.control.controller import ClikController, OrientationFeedback
+from pyclik.control.objectives import JointLimitAvoidance, Manipulability
+from pyclik.control.solvers import SolverKind
+from pyclik.errors import InvalidInputError, NumericalError
+from pyclik.geometry.rotations import GIMBAL_LOCK_TOLERANCE
+from pyclik.robot.kinematics import RANK_TOLERANCE
+from pyclik.trajectory.pose import TrajectorySample
+from pyclik.typing import FloatArray
+
+CONDITION_LIMIT = 1e6
+"""``tr(A)·tr(A⁻¹)`` above which the step uses the SVD: Cholesky solves then lose up to
+``1e6·ε ≈ 2e-10`` relative accuracy, still far below anything a controller can see."""
+
+_SMALL_ANGLE = 1e-4
+_NEAR_PI = 1e-3
+# The same thresholds as pyclik.geometry.rotations.so3_log, which this module's log map mirrors.
+
+
+class Setting(IntEnum):
+    """Layout of the settings vector of one controller (:func:`pack_settings`)."""
+
+    SOLVER = 0
+    """0: pseudoinverse, 1: damped least squares."""
+    FEEDBACK = 1
+    """0: log map, 1: ZYX Euler differences."""
+    DAMPING_SQ = 2
+    MANIPULABILITY_GAIN = 3
+    JOINT_LIMIT_GAIN = 4
+    GAINS = 5
+    """K_p, 6 entries from here; then θ_mean (n) and 1/(θ_max − θ_min) (n)."""
+
+
+SETTINGS_HEAD = Setting.GAINS + 6
+
+
+class Diagnostic(IntEnum):
+    """Layout of the diagnostics vector written by one step."""
+
+    POSITION = 0
+    """Tool position [m], 3 entries."""
+    ROTATION = 3
+    """Tool rotation, 9 entries, row-major."""
+    POSITION_ERROR = 12
+    """``p_d − p`` [m], 3 entries."""
+    ORIENTATION_ERROR = 15
+    """``log(R_d Rᵀ)`` [rad], 3 entries."""
+    MANIPULABILITY = 18
+    JOINT_LIMIT_COST = 19
+    """W of eq. (10), 0 without joint-limit avoidance."""
+    USED_SVD = 20
+    """1 where the step fell back to the SVD, else 0."""
+
+
+DIAGNOSTICS_SIZE = 21
+
+
+def pack_settings(controller: ClikController) -> FloatArray:
+    """The controller's solver, gains, λ², β and limits as the kernels' settings vector.
+
+    Raises:
+        InvalidInputError: The controller has an objective the compiled step does not
+            know (it knows :class:`Manipulability` and one :class:`JointLimitAvoidance`).
+    """
+    n = controller.chain.dof
+    settings = np.zeros(SETTINGS_HEAD + 2 * n)
+    settings[Setting.SOLVER] = 0.0 if controller.solver is SolverKind.PSEUDOINVERSE else 1.0
+    euler = controller.orientation_feedback is OrientationFeedback.EULER
+    settings[Setting.FEEDBACK] = 1.0 if euler else 0.0
+    settings[Setting.DAMPING_SQ] = controller.damping_sq
+    settings[Setting.GAINS : SETTINGS_HEAD] = controller.gains
+    limits_seen = False
+    for objective in controller.objectives:
+        if isinstance(objective, Manipulability):
+            settings[Setting.MANIPULABILITY_GAIN] += objective.gain
+        elif isinstance(objective, JointLimitAvoidance) and not limits_seen:
+            limits_seen = True
+            settings[Setting.JOINT_LIMIT_GAIN] = objective.gain
+            mean, inverse_span = objective.normalisation
+            settings[SETTINGS_HEAD : SETTINGS_HEAD + n] = mean
+            settings[SETTINGS_HEAD + n :] = inverse_span
+        else:
+            raise InvalidInputError(
+                f"compiled step: expected Manipulability objectives and at most one "
+                f"JointLimitAvoidance, got {objective.name} ({type(objective).__name__}) "
+                f"among {[o.name for o in controller.objectives]}"
+            )
+    return settings
+
+
+@jit
+def forward_kinematics(
+    placements: FloatArray, axes: FloatArray, tool: FloatArray, q: FloatArray, frames: FloatArray
+) -> None:
+    """Joint frames and tool pose, as :func:`pyclik.robot.kinematics.forward_kinematics_kernel`.
+
+    Args:
+        placements: Fixed transform before each joint, (n, 4, 4).
+        axes: Unit joint axes in their own frames, (n, 3).
+        tool: Last joint frame to tool, (4, 4).
+        q: Joint positions [rad], (n,).
+        frames: Output, (n + 1, 3, 4): ``[R | p]`` of each joint after its rotation, then
+            of the tool.
+    """
+    n = q.shape[0]
+    rotation = np.empty((3, 3))
+    moved = np.empty((3, 4))
+    for j in range(n + 1):
+        placement = tool if j == n else placements[j]
+        for a in range(3):
+            for b in range(4):
+                if j == 0:
+                    moved[a, b] = placement[a, b]
+                else:
+                    previous = frames[j - 1]
+                    value = previous[a, 0] * placement[0, b]
+                    value += previous[a, 1] * placement[1, b]
+                    value += previous[a, 2] * placement[2, b]
+                    moved[a, b] = value + (previous[a, 3] if b == 3 else 0.0)
+        if j == n:
+            frames[n] = moved
+            break
+        # Rodrigues: R = c I + s [u]x + (1 - c) u uᵀ.
+        x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
+        c, s = math.cos(q[j]), math.sin(q[j])
+        v = 1.0 - c
+        rotation[0, 0], rotation[0, 1], rotation[0, 2] = (
+            c + x * x * v,
+            x * y * v - z * s,
+            x * z * v + y * s,
+        )
+        rotation[1, 0], rotation[1, 1], rotation[1, 2] = (
+            y * x * v + z * s,
+            c + y * y * v,
+            y * z * v - x * s,
+        )
+        rotation[2, 0], rotation[2, 1], rotation[2, 2] = (
+            z * x * v - y * s,
+            z * y * v + x * s,
+            c + z * z * v,
+        )
+        for a in range(3):
+            for b in range(3):
+                frames[j, a, b] = (
+                    moved[a, 0] * rotation[0, b]
+                    + moved[a, 1] * rotation[1, b]
+                    + moved[a, 2] * rotation[2, b]
+                )
+            frames[j, a, 3] = moved[a, 3]
+
+
+@jit
+def geometric_jacobian(frames: FloatArray, axes: FloatArray, jacobian: FloatArray) -> None:
+    """``J[:, j] = [z_j × (p_e − p_j); z_j]`` (Siciliano et al., eq. 3.30) into ``jacobian``."""
+    n = axes.shape[0]
+    tool = frames[n]
+    for j in range(n):
+        frame = frames[j]
+        z0 = frame[0, 0] * axes[j, 0] + frame[0, 1] * axes[j, 1] + frame[0, 2] * axes[j, 2]
+        z1 = frame[1, 0] * axes[j, 0] + frame[1, 1] * axes[j, 1] + frame[1, 2] * axes[j, 2]
+        z2 = frame[2, 0] * axes[j, 0] + frame[2, 1] * axes[j, 1] + frame[2, 2] * axes[j, 2]
+        l0 = tool[0, 3] - frame[0, 3]
+        l1 = tool[1, 3] - frame[1, 3]
+        l2 = tool[2, 3] - frame[2, 3]
+        jacobian[0, j] = z1 * l2 - z2 * l1
+        jacobian[1, j] = z2 * l0 - z0 * l2
+        jacobian[2, j] = z0 * l1 - z1 * l0
+        jacobian[3, j] = z0
+        jacobian[4, j] = z1
+        jacobian[5, j] = z2
+
+
+@jit
+def so3_log_of_product(desired: FloatArray, actual: FloatArray, out: FloatArray) -> None:
+    """``log(R_d Rᵀ)`` [rad] into ``out``, as :func:`pyclik.geometry.rotations.rotation_error`."""
+    r = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            r[a, b] = (
+                desired[a, 0] * actual[b, 0]
+                + desired[a, 1] * actual[b, 1]
+                + desired[a, 2] * actual[b, 2]
+            )
+    s0 = 0.5 * (r[2, 1] - r[1, 2])
+    s1 = 0.5 * (r[0, 2] - r[2, 0])
+    s2 = 0.5 * (r[1, 0] - r[0, 1])
+    sin_theta = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+    cos_theta = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
+    theta = math.atan2(sin_theta, cos_theta)
+    if theta < _SMALL_ANGLE:
+        factor = 1.0 + theta * theta / 6.0
+    elif math.pi - theta > _NEAR_PI:
+        factor = theta / sin_theta
+    else:
+        # Near π the axis comes from the symmetric part, as in so3_log.
+        best = 0
+        for a in range(1, 3):
+            if r[a, a] > r[best, best]:
+                best = a
+        column = np.empty(3)
+        for a in range(3):
+            column[a] = 0.5 * (r[a, best] + r[best, a]) - (cos_theta if a == best else 0.0)
+        norm = math.sqrt(column[0] ** 2 + column[1] ** 2 + column[2] ** 2)
+        sign = 1.0 if column[0] * s0 + column[1] * s1 + column[2] * s2 >= 0.0 else -1.0
+        for a in range(3):
+            out[a] = sign * theta * column[a] / norm
+        return
+    out[0], out[1], out[2] = s0 * factor, s1 * factor, s2 * factor
+
+
+@jit
+def _euler_zyx(r: FloatArray, out: FloatArray) -> None:
+    """ZYX Euler angles [rad] as :func:`pyclik.geometry.rotations.euler_zyx` (``rotm2eul``)."""
+    cos_beta = math.hypot(r[0, 0], r[1, 0])
+    if cos_beta < GIMBAL_LOCK_TOLERANCE:
+        out[0] = math.atan2(-r[0, 1], r[1, 1])
+        out[2] = 0.0
+    else:
+        out[0] = math.atan2(r[1, 0], r[0, 0])
+        out[2] = math.atan2(r[2, 1], r[2, 2])
+    out[1] = math.atan2(-r[2, 0], cos_beta)
+
+
+@jit
+def _wrap_angle(angle: float) -> float:
+    """``angle`` wrapped into (−π, π] [rad], as :func:`pyclik.geometry.rotations.wrap_angle`."""
+    wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
+    return wrapped + 2.0 * math.pi if wrapped <= -math.pi else wrapped
+
+
+@jit
+def _cholesky(a: FloatArray, damping_sq: float, factor: FloatArray) -> bool:
+    """``L Lᵀ = a + λ²I`` into ``factor`` (lower); False if not positive definite."""
+    m = a.shape[0]
+    for i in range(m):
+        for k in range(i + 1):
+            value = a[i, k] + (damping_sq if i == k else 0.0)
+            for p in range(k):
+                value -= factor[i, p] * factor[k, p]
+            if i == k:
+                if not value > 0.0:
+                    return False
+                factor[i, i] = math.sqrt(value)
+            else:
+                factor[i, k] = value / factor[k, k]
+    return True
+
+
+@jit
+def _inverse_from_cholesky(factor: FloatArray, inverse: FloatArray) -> None:
+    """``(L Lᵀ)⁻¹`` from the lower factor L, into ``inverse``."""
+    m = factor.shape[0]
+    lower_inverse = np.zeros((m, m))
+    for i in range(m):
+        lower_inverse[i, i] = 1.0 / factor[i, i]
+        for k in range(i):
+            value = 0.0
+            for p in range(k, i):
+                value -= factor[i, p] * lower_inverse[p, k]
+            lower_inverse[i, k] = value / factor[i, i]
+    for i in range(m):
+        for k in range(i + 1):
+            value = 0.0
+            for p in range(i, m):
+                value += lower_inverse[p, i] * lower_inverse[p, k]
+            inverse[i, k] = value
+            inverse[k, i] = value
+
+
+@jit
+def _jacobi_svd(jacobian: FloatArray, u: FloatArray, sigma: FloatArray, vt: FloatArray) -> None:
+    """Thin SVD ``J = U diag(σ) Vᵀ`` of a (6, n) Jacobian by one-sided Jacobi (Hestenes).
+
+    Jacobi rotations ``G`` orthogonalise the columns of ``B = Jᵀ G`` (Demmel & Veselić,
+    1992); then ``σ_i = ‖b_i‖``, row i of ``Vᵀ`` is ``b_i/σ_i`` and ``U = G``. The six
+    values are not sorted; rows whose σ is 0 stay 0. For n < 6, 6 − n of them are 0.
+    """
+    m, n = jacobian.shape
+    b = np.empty((n, m))
+    for j in range(n):
+        for a in range(m):
+            b[j, a] = jacobian[a, j]
+    for a in range(m):
+        for column in range(m):
+            u[a, column] = 1.0 if a == column else 0.0
+    for _sweep in range(60):
+        rotated = False
+        for i in range(m - 1):
+            for k in range(i + 1, m):
+                alpha = 0.0
+                beta = 0.0
+                gamma = 0.0
+                for j in range(n):
+                    alpha += b[j, i] * b[j, i]
+                    beta += b[j, k] * b[j, k]
+                    gamma += b[j, i] * b[j, k]
+                if gamma == 0.0 or abs(gamma) <= 1e-15 * math.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = c * t
+                for j in range(n):
+                    first, second = b[j, i], b[j, k]
+                    b[j, i] = c * first - s * second
+                    b[j, k] = s * first + c * second
+                for a in range(m):
+                    first, second = u[a, i], u[a, k]
+                    u[a, i] = c * first - s * second
+                    u[a, k] = s * first + c * second
+        if not rotated:
+            break
+    for i in range(m):
+        norm = 0.0
+        for j in range(n):
+            norm += b[j, i] * b[j, i]
+        norm = math.sqrt(norm)
+        sigma[i] = norm
+        for j in range(n):
+            vt[i, j] = b[j, i] / norm if norm > 0.0 else 0.0
+
+
+@jit
+def _triple(
+    jacobian: FloatArray,
+    first_row: int,
+    first: int,
+    second_row: int,
+    second: int,
+    weighted: FloatArray,
+    weight_row: int,
+    column: int,
+) -> float:
+    """The triple product ``(x × y)·u`` of three 3-vectors read down columns.
+
+    x is ``jacobian[first_row : first_row + 3, first]``, y likewise from ``second_row``
+    and ``second``, u is ``weighted[weight_row : weight_row + 3, column]``.
+    """
+    x0 = jacobian[first_row, first]
+    x1 = jacobian[first_row + 1, first]
+    x2 = jacobian[first_row + 2, first]
+    y0 = jacobian[second_row, second]
+    y1 = jacobian[second_row + 1, second]
+    y2 = jacobian[second_row + 2, second]
+    return float(
+        (x1 * y2 - x2 * y1) * weighted[weight_row, column]
+        + (x2 * y0 - x0 * y2) * weighted[weight_row + 1, column]
+        + (x0 * y1 - x1 * y0) * weighted[weight_row + 2, column]
+    )
+
+
+@jit
+def _manipulability_gradient(
+    jacobian: FloatArray, weighted: FloatArray, w: float, gradient: FloatArray
+) -> None:
+    """``∂w/∂q_k = w Σ_{a,j} H[k,a,j]·((J Jᵀ)⁻¹ J)[a,j]`` (Haviland & Corke 2023, eq. 62).
+
+    The Hessian of :func:`pyclik.robot.kinematics.hessian_kernel` is never stored:
+    ``H[k,:3,j] = z_min(j,k) × J_v,max(j,k)`` and ``H[k,3:,j] = z_k × z_j`` for ``k < j``,
+    each contracted with the matching column of ``weighted`` as a triple product.
+    """
+    n = jacobian.shape[1]
+    for k in range(n):
+        total = 0.0
+        for j in range(n):
+            total += _triple(jacobian, 3, min(j, k), 0, max(j, k), weighted, 0, j)
+            if k < j:
+                total += _triple(jacobian, 3, k, 3, j, weighted, 3, j)
+        gradient[k] = w * total
+
+
+@jit
+def _product(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None:
+    """``out = matrix vector``."""
+    rows, columns = matrix.shape
+    for a in range(rows):
+        value = 0.0
+        for c in range(columns):
+            value += matrix[a, c] * vector[c]
+        out[a] = value
+
+
+@jit
+def _transposed_product(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None:
+    """``out = matrixᵀ vector``."""
+    rows, columns = matrix.shape
+    for j in range(columns):
+        value = 0.0
+        for a in range(rows):
+            value += matrix[a, j] * vector[a]
+        out[j] = value
+
+
+@jit
+def _add_projected(
+    matrix: FloatArray, coefficients: FloatArray, secondary: FloatArray, out: FloatArray
+) -> None:
+    """``out += secondary − matrixᵀ coefficients``: the null-space term ``N θ̇₀`` (eq. 4–5)."""
+    rows, columns = matrix.shape
+    for j in range(columns):
+        value = secondary[j]
+        for a in range(rows):
+            value -= matrix[a, j] * coefficients[a]
+        out[j] += value
+
+
+@jit
+def _secondary_gradient(
+    settings: FloatArray,
+    q: FloatArray,
+    jacobian: FloatArray,
+    weighted: FloatArray,
+    w: float,
+    secondary: FloatArray,
+) -> float:
+    """``θ̇₀ = Σ sense·β·∇f`` into ``secondary``; returns the joint-limit cost W (eq. 10)."""
+    n = q.shape[0]
+    for j in range(n):
+        secondary[j] = 0.0
+    beta_w = settings[Setting.MANIPULABILITY_GAIN]
+    if beta_w != 0.0:
+        _manipulability_gradient(jacobian, weighted, w, secondary)
+        for j in range(n):
+            secondary[j] *= beta_w
+    beta_limits = settings[Setting.JOINT_LIMIT_GAIN]
+    cost = 0.0
+    for j in range(n):
+        inverse_span = settings[SETTINGS_HEAD + n + j]
+        scaled = (q[j] - settings[SETTINGS_HEAD + j]) * inverse_span
+        cost += scaled * scaled
+        # Minimised: θ̇₀ = −β ∂W/∂θ (eq. 11 with docs/paper.md's sign).
+        secondary[j] -= beta_limits * 2.0 * scaled * inverse_span
+    return cost
+
+
+@inline_jit
+def _task_velocity(
+    settings: FloatArray,
+    tool_frame: FloatArray,
+    desired_position: FloatArray,
+    desired_rotation: FloatArray,
+    desired_twist: FloatArray,
+    desired_euler: FloatArray,
+    error: FloatArray,
+    orientation_error: FloatArray,
+    task: FloatArray,
+) -> None:
+    """Pose error ``X_d − X`` and the task velocity ``v_d + K_p (X_d − X)`` of eq. (6)–(7).
+
+    ``error`` gets the position error and, by the feedback setting, the log-map rotation
+    error or the paper's wrapped Euler difference; ``orientation_error`` always the log map.
+    """
+    actual_rotation = tool_frame[:, :3]
+    so3_log_of_product(desired_rotation, actual_rotation, orientation_error)
+    for a in range(3):
+        error[a] = desired_position[a] - tool_frame[a, 3]
+    if settings[Setting.FEEDBACK] == 0.0:
+        error[3:] = orientation_error
+    else:
+        actual_euler = np.empty(3)
+        _euler_zyx(actual_rotation, actual_euler)
+        for a in range(3):
+            error[3 + a] = _wrap_angle(desired_euler[a] - actual_euler[a])
+    for a in range(6):
+        task[a] = desired_twist[a] + settings[Setting.GAINS + a] * error[a]
+
+
+@inline_jit
+def _gram(jacobian: FloatArray, gram: FloatArray) -> None:
+    """``J Jᵀ``, (6, 6), filled symmetrically."""
+    n = jacobian.shape[1]
+    for a in range(6):
+        for c in range(a + 1):
+            value = 0.0
+            for j in range(n):
+                value += jacobian[a, j] * jacobian[c, j]
+            gram[a, c] = value
+            gram[c, a] = value
+
+
+@inline_jit
+def _well_conditioned_inverse(gram: FloatArray, factor: FloatArray, inverse: FloatArray) -> bool:
+    """``(J Jᵀ)⁻¹`` by Cholesky, if it exists and ``tr(JJᵀ)·tr((JJᵀ)⁻¹) ≤ CONDITION_LIMIT``.
+
+    The trace product bounds the condition number from above, so the fast path is taken
+    only where Cholesky is as accurate as the reference's SVD.
+    """
+    if not _cholesky(gram, 0.0, factor):
+        return False
+    _inverse_from_cholesky(factor, inverse)
+    trace = 0.0
+    trace_inverse = 0.0
+    for a in range(6):
+        trace += gram[a, a]
+        trace_inverse += inverse[a, a]
+    return trace * trace_inverse <= CONDITION_LIMIT
+
+
+@inline_jit
+def _solve_by_cholesky(
+    settings: FloatArray,
+    q: FloatArray,
+    jacobian: FloatArray,
+    gram: FloatArray,
+    factor: FloatArray,
+    gram_inverse: FloatArray,
+    task: FloatArray,
+    joint_velocity: FloatArray,
+) -> tuple[bool, float, float]:
+    """θ̇ of eq. (6)/(7) plus ``N θ̇₀`` where J is well conditioned.
+
+    Args:
+        settings: From :func:`pack_settings`.
+        q: Joint positions [rad], (n,).
+        jacobian: J, (6, n).
+        gram: J Jᵀ, (6, 6).
+        factor: Its Cholesky factor, (6, 6); overwritten by the damped one for DLS.
+        gram_inverse: (J Jᵀ)⁻¹, (6, 6).
+        task: ``v_d + K_p (X_d − X)``, (6,).
+        joint_velocity: Output θ̇ [rad/s], (n,).
+
+    Returns:
+        Whether the damped factorisation succeeded, the manipulability w (eq. 8) and the
+        joint-limit cost W (eq. 10).
+    """
+    n = q.shape[0]
+    w = 1.0
+    for a in range(6):
+        w *= factor[a, a]
+    # (J Jᵀ)⁻¹ J, used by the manipulability gradient.
+    weighted = np.empty((6, n))
+    for a in range(6):
+        for j in range(n):
+            value = 0.0
+            for c in range(6):
+                value += gram_inverse[a, c] * jacobian[c, j]
+            weighted[a, j] = value
+    coefficients = np.empty(6)
+    if settings[Setting.SOLVER] == 1.0:
+        damped = np.empty((6, 6))
+        if not _cholesky(gram, settings[Setting.DAMPING_SQ], factor):
+            return False, w, 0.0
+        _inverse_from_cholesky(factor, damped)
+        _product(damped, task, coefficients)
+    else:
+        _product(gram_inverse, task, coefficients)
+    _transposed_product(jacobian, coefficients, joint_velocity)
+    secondary = np.empty(n)
+    cost = _secondary_gradient(settings, q, jacobian, weighted, w, secondary)
+    # N θ̇₀ = θ̇₀ − Jᵀ A⁻¹ J θ̇₀.
+    projected = np.empty(6)
+    _product(jacobian, secondary, projected)
+    _product(gram_inverse, projected, coefficients)
+    _add_projected(jacobian, coefficients, secondary, joint_velocity)
+    return True, w, cost
+
+
+@inline_jit
+def _solve_by_svd(
+    settings: FloatArray,
+    q: FloatArray,
+    jacobian: FloatArray,
+    task: FloatArray,
+    joint_velocity: FloatArray,
+) -> tuple[float, float]:
+    """θ̇ of eq. (6)/(7) plus ``N θ̇₀`` from a Jacobi SVD, with the reference's rank cut.
+
+    Returns:
+        The manipulability w (eq. 8) and the joint-limit cost W (eq. 10).
+    """
+    n = q.shape[0]
+    u = np.empty((6, 6))
+    sigma = np.empty(6)
+    vt = np.empty((6, n))
+    _jacobi_svd(jacobian, u, sigma, vt)
+    largest = 0.0
+    # Π σ_i (eq. 8); 0 for fewer joints than task rows, as the reference.
+    w = 1.0 if n >= 6 else 0.0
+    for i in range(6):
+        largest = max(largest, sigma[i])
+        w *= sigma[i]
+    # numerical_rank: σ above RANK_TOLERANCE of the largest.
+    in_rank = np.empty(6, dtype=np.bool_)
+    rank = 0
+    for i in range(6):
+        in_rank[i] = largest > 0.0 and sigma[i] > RANK_TOLERANCE * largest
+        rank += 1 if in_rank[i] else 0
+    coefficients = np.empty(6)
+    _transposed_product(u, task, coefficients)
+    dls = settings[Setting.SOLVER] == 1.0
+    damping_sq = settings[Setting.DAMPING_SQ]
+    for i in range(6):
+        if dls:
+            coefficients[i] = coefficients[i] * sigma[i] / (sigma[i] * sigma[i] + damping_sq)
+        else:
+            coefficients[i] = coefficients[i] / sigma[i] if in_rank[i] else 0.0
+    _transposed_product(vt, coefficients, joint_velocity)
+    # U S⁻¹ Vᵀ = (J Jᵀ)⁻¹ J; w has no gradient where J is rank-deficient.
+    weighted = np.empty((6, n))
+    for a in range(6):
+        for j in range(n):
+            value = 0.0
+            if rank == 6:
+                for i in range(6):
+                    value += u[a, i] * vt[i, j] / sigma[i]
+            weighted[a, j] = value
+    secondary = np.empty(n)
+    cost = _secondary_gradient(settings, q, jacobian, weighted, w, secondary)
+    # N θ̇₀ = θ̇₀ − V_r V_rᵀ θ̇₀.
+    _product(vt, secondary, coefficients)
+    for i in range(6):
+        if not in_rank[i]:
+            coefficients[i] = 0.0
+    _add_projected(vt, coefficients, secondary, joint_velocity)
+    return w, cost
+
+
+@inline_jit
+def _integrate(joint_velocity: FloatArray, reference: FloatArray, dt: float) -> bool:
+    """``reference += θ̇·dt`` (Section VI's outer loop) if θ̇ is finite; whether it was."""
+    n = joint_velocity.shape[0]
+    for j in range(n):
+        if not math.isfinite(joint_velocity[j]):
+            return False
+    for j in range(n):
+        reference[j] += joint_velocity[j] * dt
+    return True
+
+
+@jit
+def clik_step(
+    placements: FloatArray,
+    axes: FloatArray,
+    tool: FloatArray,
+    settings: FloatArray,
+    q: FloatArray,
+    desired_position: FloatArray,
+    desired_rotation: FloatArray,
+    desired_twist: FloatArray,
+    desired_euler: FloatArray,
+    reference: FloatArray,
+    dt: float,
+    joint_velocity: FloatArray,
+    diagnostics: FloatArray,
+) -> bool:
+    """One CLIK step (eq. 6–7 with the null-space term), as ``ClikController.step``.
+
+    Kinematics, task velocity, the solve (Cholesky where J is well conditioned, else SVD,
+    each with its null-space term), diagnostics and integration, each a helper above.
+
+    Args:
+        placements: The chain's fixed transforms, (n, 4, 4).
+        axes: The chain's joint axes, (n, 3).
+        tool: The chain's tool transform, (4, 4).
+        settings: From :func:`pack_settings`.
+        q: Measured joint positions [rad], (n,).
+        desired_position: p_d [m], (3,).
+        desired_rotation: R_d, (3, 3).
+        desired_twist: V_d [m/s, rad/s], (6,).
+        desired_euler: ZYX Euler angles of R_d [rad], (3,), for the Euler feedback.
+        reference: Joint reference [rad], (n,), integrated in place: ``+= θ̇·dt`` where θ̇
+            is finite, as the outer loop of Section VI does.
+        dt: Control period [s]; 0 leaves ``reference`` as it is.
+        joint_velocity: Output θ̇ [rad/s], (n,).
+        diagnostics: Output, laid out as :class:`Diagnostic`.
+
+    Returns:
+        Whether θ̇ is finite.
+    """
+    n = q.shape[0]
+    frames = np.empty((n + 1, 3, 4))
+    jacobian = np.empty((6, n))
+    forward_kinematics(placements, axes, tool, q, frames)
+    geometric_jacobian(frames, axes, jacobian)
+    tool_frame = frames[n]
+
+    error = np.empty(6)
+    orientation_error = np.empty(3)
+    task = np.empty(6)
+    _task_velocity(
+        settings,
+        tool_frame,
+        desired_position,
+        desired_rotation,
+        desired_twist,
+        desired_euler,
+        error,
+        orientation_error,
+        task,
+    )
+
+    gram = np.empty((6, 6))
+    _gram(jacobian, gram)
+    factor = np.zeros((6, 6))
+    gram_inverse = np.empty((6, 6))
+    if _well_conditioned_inverse(gram, factor, gram_inverse):
+        solved, w, cost = _solve_by_cholesky(
+            settings, q, jacobian, gram, factor, gram_inverse, task, joint_velocity
+        )
+        if not solved:
+            return False
+        diagnostics[Diagnostic.USED_SVD] = 0.0
+    else:
+        w, cost = _solve_by_svd(settings, q, jacobian, task, joint_velocity)
+        diagnostics[Diagnostic.USED_SVD] = 1.0
+
+    for a in range(3):
+        diagnostics[Diagnostic.POSITION + a] = tool_frame[a, 3]
+        diagnostics[Diagnostic.POSITION_ERROR + a] = error[a]
+        diagnostics[Diagnostic.ORIENTATION_ERROR + a] = orientation_error[a]
+        for c in range(3):
+            diagnostics[Diagnostic.ROTATION + 3 * a + c] = tool_frame[a, c]
+    diagnostics[Diagnostic.MANIPULABILITY] = w
+    diagnostics[Diagnostic.JOINT_LIMIT_COST] = cost
+    return _integrate(joint_velocity, reference, dt)
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledStepResult:
+    """Diagnostics of the last compiled step (the fields of ``StepResult`` it computes).
+
+    Attributes:
+        position: Tool position [m], (3,).
+        rotation: Tool rotation, (3, 3).
+        position_error: ``p_d − p`` [m], (3,).
+        orientation_error: ``log(R_d Rᵀ)`` [rad], (3,).
+        manipulability: ``sqrt(det(J Jᵀ))``.
+        joint_limit_cost: W of eq. (10), 0 without joint-limit avoidance.
+        used_svd: Whether J was too ill-conditioned for the Cholesky path.
+    """
+
+    position: FloatArray
+    rotation: FloatArray
+    position_error: FloatArray
+    orientation_error: FloatArray
+    manipulability: float
+    joint_limit_cost: float
+    used_svd: bool
+
+
+class CompiledController:
+    """A :class:`~pyclik.control.controller.ClikController` run through the compiled step.
+
+    Build it once per controller; each :meth:`step` is one call into machine code. The
+    controller's settings are copied at construction.
+
+    Args:
+        controller: The reference controller, whose chain and settings are used.
+
+    Raises:
+        InvalidInputError: The controller has an objective the compiled step does not know.
+    """
+
+    def __init__(self, controller: ClikController) -> None:
+        self.controller = controller
+        chain = controller.chain
+        self._placements = np.ascontiguousarray(chain.placements)
+        self._axes = np.ascontiguousarray(chain.axes)
+        self._tool = np.ascontiguousarray(chain.tool)
+        self.settings = pack_settings(controller)
+        self._diagnostics = np.zeros(DIAGNOSTICS_SIZE)
+        self._no_reference = np.zeros(chain.dof)
+
+    def step(
+        self,
+        q: FloatArray,
+        desired: TrajectorySample,
+        reference: FloatArray | None = None,
+        dt: float = 0.0,
+    ) -> FloatArray:
+        """Joint velocity θ̇ [rad/s] at measured ``q`` [rad], as ``ClikController.step``.
+
+        ``q`` (and ``reference``) are trusted to be finite float64 vectors of the chain's
+        size, as in the reference.
+
+        Args:
+            q: Measured joint positions [rad], (n,).
+            desired: Desired pose and twist.
+            reference: Joint reference [rad], (n,), updated in place to
+                ``reference + θ̇·dt`` (the integration of the outer loop); None for none.
+            dt: Control period [s] of that integration.
+
+        Raises:
+            NumericalError: θ̇ is not finite; no command is returned.
+        """
+        joint_velocity = np.empty(q.shape[0])
+        if not clik_step(
+            self._placements,
+            self._axes,
+            self._tool,
+            self.settings,
+            q,
+            desired.position,
+            desired.rotation,
+            desired.twist,
+            desired.euler,
+            self._no_reference if reference is None else reference,
+            dt if reference is not None else 0.0,
+            joint_velocity,
+            self._diagnostics,
+        ):
+            raise NumericalError(
+                f"{self.controller.chain.name}: the compiled CLIK step gave a non-finite "
+                f"joint velocity at t = {desired.time:g} s, q = {q.tolist()}"
+            )
+        return joint_velocity
+
+    @property
+    def last(self) -> CompiledStepResult:
+        """Diagnostics of the last :meth:`step`."""
+        d = self._diagnostics
+        return CompiledStepResult(
+            position=d[Diagnostic.POSITION : Diagnostic.POSITION + 3].copy(),
+            rotation=d[Diagnostic.ROTATION : Diagnostic.ROTATION + 9].reshape(3, 3).copy(),
+            position_error=d[Diagnostic.POSITION_ERROR : Diagnostic.POSITION_ERROR + 3].copy(),
+            orientation_error=d[
+                Diagnostic.ORIENTATION_ERROR : Diagnostic.ORIENTATION_ERROR + 3
+            ].copy(),
+            manipulability=float(d[Diagnostic.MANIPULABILITY]),
+            joint_limit_cost=float(d[Diagnostic.JOINT_LIMIT_COST]),
+            used_svd=bool(d[Diagnostic.USED_SVD]),
+        )

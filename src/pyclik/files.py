@@ -1,0 +1,269 @@
+"""YAML files: safe reading, and sections that check their keys and name what is wrong.
+
+The one place where pyclik reads YAML: robot models, simulation settings, motion files and
+ROS arms files all go through :func:`read_yaml` and a :class:`Section` (or a
+:class:`LineSection`, whose messages also give the line). Every problem raises
+:class:`~pyclik.errors.ConfigError` naming the file, the key (as a dotted path) and what was
+expected; unknown keys are errors, so a typo never silently falls back to a default. Numbers
+may be written as expressions of ``pi`` (``pi/2``, ``-pi/2``, ``0.5*pi``).
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+import yaml
+
+from pyclik.errors import ConfigError, InvalidInputError
+from pyclik.typing import FloatArray
+
+T = TypeVar("T")
+
+_OPERATORS: dict[type, Callable[..., float]] = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+    ast.USub: operator.neg,
+    ast.UAdd: operator.pos,
+}
+_NAMES = {"pi": math.pi, "inf": math.inf}
+
+
+def _evaluate(node: ast.AST) -> float:
+    if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+        return float(node.value)
+    if isinstance(node, ast.Name) and node.id in _NAMES:
+        return _NAMES[node.id]
+    if isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS:
+        return _OPERATORS[type(node.op)](_evaluate(node.left), _evaluate(node.right))
+    if isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
+        return _OPERATORS[type(node.op)](_evaluate(node.operand))
+    raise ValueError(ast.dump(node))
+
+
+class Section:
+    """A mapping read from a file, which remembers where it is for error messages.
+
+    Each getter marks its key as read; :meth:`finish` then refuses the keys nothing read.
+
+    Attributes:
+        source: The file's name, first in every message.
+        path: The dotted key of this mapping in the file ("" at the top level).
+        data: The mapping as parsed.
+    """
+
+    def __init__(self, data: object, source: str, path: str) -> None:
+        self.source = source
+        self.path = path
+        if data is None:
+            data = {}
+        if not isinstance(data, Mapping):
+            raise self.error(f"expected a mapping, got {type(data).__name__} {data!r}")
+        self.data = dict(data)
+        self._used: set[str] = set()
+
+    def where(self, key: str | None = None) -> str:
+        """``file: dotted.key`` for messages; the section itself when ``key`` is ``None``."""
+        dotted = ".".join(part for part in (self.path, key) if part)
+        return f"{self.source}: {dotted or '(top level)'}"
+
+    def error(self, message: str, key: str | None = None) -> ConfigError:
+        """A :class:`ConfigError` whose message starts with :meth:`where` ``(key)``."""
+        return ConfigError(f"{self.where(key)}: {message}")
+
+    def has(self, key: str) -> bool:
+        """Whether the file gives ``key`` (without marking it as read)."""
+        return key in self.data
+
+    def raw(self, key: str, default: object = None) -> Any:
+        """The value of ``key`` as parsed (``default`` if absent), marking it as read."""
+        self._used.add(key)
+        return self.data.get(key, default)
+
+    def section(self, key: str) -> Section:
+        """The mapping under ``key`` (empty if absent) as a section of its own."""
+        return Section(self.raw(key), self.source, ".".join(p for p in (self.path, key) if p))
+
+    def number(self, key: str, default: float | None = None) -> float:
+        """The number under ``key``; ``default`` if absent, an error if there is none."""
+        value = self.raw(key, default)
+        if value is None:
+            raise self.error("expected a number, but the key is missing", key)
+        return self.to_number(value, key)
+
+    def to_number(self, value: object, key: str) -> float:
+        """``value`` as a float: a number or an expression of ``pi``; never NaN or a bool."""
+        if isinstance(value, bool):
+            raise self.error(f"expected a number, got {value!r}", key)
+        if isinstance(value, int | float):
+            number = float(value)
+        elif isinstance(value, str):
+            try:
+                number = _evaluate(ast.parse(value.strip(), mode="eval").body)
+            except (SyntaxError, ValueError, ZeroDivisionError) as exc:
+                raise self.error(
+                    f"expected a number or an expression of pi (e.g. pi/2), got {value!r}", key
+                ) from exc
+        else:
+            raise self.error(f"expected a number, got {type(value).__name__} {value!r}", key)
+        if math.isnan(number):
+            raise self.error(f"expected a number, got {value!r}", key)
+        return number
+
+    def vector(self, key: str, size: int | None, default: object = None) -> FloatArray:
+        """The list of numbers under ``key``, of length ``size`` unless ``None``."""
+        value = self.raw(key, default)
+        if not isinstance(value, list | tuple | np.ndarray) or (
+            size is not None and len(value) != size
+        ):
+            expected = f"a list of {size} numbers" if size else "a list of numbers"
+            raise self.error(f"expected {expected}, got {value!r}", key)
+        return np.array([self.to_number(item, f"{key}[{i}]") for i, item in enumerate(value)])
+
+    def matrix(self, key: str, default: object) -> FloatArray:
+        """The 3×3 matrix (a list of 3 rows of numbers) under ``key``."""
+        value = self.raw(key, default)
+        rows = np.asarray(value, dtype=object)
+        if rows.shape != (3, 3):
+            raise self.error(f"expected a 3×3 matrix (list of 3 rows), got {value!r}", key)
+        return np.array([[self.to_number(x, key) for x in row] for row in rows])
+
+    def choice(self, key: str, choices: tuple[str, ...], default: str) -> str:
+        """The string under ``key``, one of ``choices``."""
+        value = self.raw(key, default)
+        if value not in choices:
+            raise self.error(f"expected one of {', '.join(choices)}; got {value!r}", key)
+        return str(value)
+
+    def text(self, key: str, default: str | None = None) -> str:
+        """The string under ``key``; ``default`` if absent, an error if there is none."""
+        value = self.raw(key, default)
+        if not isinstance(value, str):
+            raise self.error(f"expected a string, got {value!r}", key)
+        return value
+
+    def finish(self) -> None:
+        """Refuse the keys that nothing read: a typo is an error, never a silent default."""
+        unknown = sorted(set(self.data) - self._used)
+        if unknown:
+            raise self.error(
+                f"unknown key(s) {', '.join(map(str, unknown))}; expected some of "
+                f"{', '.join(sorted(self._used))}"
+            )
+
+    def build(self, key: str | None, make: Callable[[], T]) -> T:
+        """Call a constructor and turn its InvalidInputError into a ConfigError here."""
+        try:
+            return make()
+        except InvalidInputError as exc:
+            raise self.error(str(exc), key) from exc
+
+
+def read_yaml(path: Path, loader: type[yaml.SafeLoader] = yaml.SafeLoader) -> object:
+    """Parse a YAML file, turning a missing file or a syntax error into :class:`ConfigError`.
+
+    Args:
+        path: The file.
+        loader: A safe loader; :mod:`pyclik.trajectory.motion` passes one that records line numbers.
+    """
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the file ({exc.strerror})") from exc
+    try:
+        return yaml.load(text, Loader=loader)  # safe: the type admits SafeLoader subclasses only
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        place = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(f"{path}: {place}malformed YAML ({problem})") from exc
+
+
+class LineDict(dict[Any, Any]):
+    """A YAML mapping that remembers the line of itself and of each key (1-based)."""
+
+    line = 0
+    key_lines: dict[Any, int]
+
+
+class LineLoader(yaml.SafeLoader):
+    """A safe loader whose mappings are :class:`LineDict` and that refuses duplicate keys."""
+
+
+def _construct_mapping(loader: LineLoader, node: yaml.MappingNode) -> LineDict:
+    loader.flatten_mapping(node)
+    mapping = LineDict()
+    mapping.line = node.start_mark.line + 1
+    mapping.key_lines = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        if key in mapping:
+            raise yaml.constructor.ConstructorError(
+                "while reading a mapping",
+                node.start_mark,
+                f"duplicate key {key!r}",
+                key_node.start_mark,
+            )
+        mapping[key] = loader.construct_object(value_node, deep=True)
+        mapping.key_lines[key] = key_node.start_mark.line + 1
+    return mapping
+
+
+LineLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+class LineSection(Section):
+    """A :class:`Section` of a file read with :class:`LineLoader`: messages also name the line."""
+
+    def __init__(self, data: object, source: str, path: str) -> None:
+        # Set first: the base class reports a non-mapping through where().
+        self.data_lines = data if isinstance(data, LineDict) else LineDict()
+        super().__init__(data, source, path)
+
+    def line_of(self, key: str | None) -> int:
+        """Line of ``key`` (of the mapping itself if ``key`` is absent); 0 if unknown."""
+        lines: dict[Any, int] = getattr(self.data_lines, "key_lines", {})
+        return lines.get(key, self.data_lines.line)
+
+    def where(self, key: str | None = None) -> str:
+        """``file: line N: dotted.key`` for messages (no line where it is unknown)."""
+        dotted = ".".join(part for part in (self.path, key) if part) or "(top level)"
+        line = self.line_of(key)
+        return f"{self.source}: line {line}: {dotted}" if line else f"{self.source}: {dotted}"
+
+    def section(self, key: str) -> LineSection:
+        """The mapping under ``key`` as a line-aware section, placed at ``key``'s line if empty."""
+        child = ".".join(p for p in (self.path, key) if p)
+        value = self.raw(key)
+        if value is not None and not isinstance(value, dict):
+            raise self.error(f"expected a mapping, got {type(value).__name__} {value!r}", key)
+        return LineSection(value if value is not None else self._at(key), self.source, child)
+
+    def _at(self, key: str) -> LineDict:
+        """An empty mapping placed at ``key``'s line, for a missing or empty section."""
+        empty = LineDict()
+        empty.line = self.line_of(key)
+        empty.key_lines = {}
+        return empty
+
+    def items(self, key: str) -> list[LineSection]:
+        """The mappings of a non-empty list under ``key``."""
+        entries = self.raw(key)
+        if not isinstance(entries, list) or not entries:
+            raise self.error(f"expected a non-empty list, got {entries!r}", key)
+        path = ".".join(p for p in (self.path, key) if p)
+        result = []
+        for index, entry in enumerate(entries):
+            if not isinstance(entry, dict):
+                raise self.error(
+                    f"expected a mapping, got {type(entry).__name__} {entry!r}", f"{key}[{index}]"
+                )
+            result.append(LineSection(entry, self.source, f"{path}[{index}]"))
+        return result

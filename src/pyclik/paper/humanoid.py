@@ -1,0 +1,101 @@
+"""The humanoid upper body of the paper: two 7-DOF S-R-S arms from Table I (modified DH).
+
+Link lengths follow docs/paper.md: Table II's ``P_i = (0.386, −0.325, −0.244)`` equals the
+right-arm tool position at ``q = 0``, ``(l3 + l4, −l1, −l2)``, which fixes ``l1``, ``l2``
+and ``l3 + l4``; the split of ``l3 + l4`` is not printed and defaults to 0.236 / 0.150 m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from pyclik._validation import as_choice, as_positive
+from pyclik.robot.chain import DHRow, SerialChain
+
+Side = Literal["right", "left"]
+SIDES: tuple[Side, ...] = ("right", "left")
+
+HALF_PI = np.pi / 2
+
+
+@dataclass(frozen=True)
+class HumanoidDimensions:
+    """Link lengths of the humanoid arm [m], shared by both arms.
+
+    Attributes:
+        l1: Shoulder offset from the torso centre along the base z axis [m].
+        l2: Upper-arm length (shoulder centre to elbow) [m].
+        l3: Forearm length (elbow to wrist centre) [m].
+        l4: Wrist centre to tool point [m].
+    """
+
+    l1: float = 0.325
+    l2: float = 0.244
+    l3: float = 0.236
+    l4: float = 0.150
+
+    def __post_init__(self) -> None:
+        for name in ("l1", "l2", "l3", "l4"):
+            as_positive(f"HumanoidDimensions.{name} [m]", getattr(self, name))
+
+
+def humanoid_arm_dh(side: Side, dimensions: HumanoidDimensions | None = None) -> list[DHRow]:
+    """Return Table I for one arm: right is joints 1–7, left is joints 8–14.
+
+    The two tables differ only in the sign of the first offset: ``d1 = +l1`` (right),
+    ``d8 = −l1`` (left).
+    """
+    dims = dimensions or HumanoidDimensions()
+    sign = 1.0 if as_choice("side", side, SIDES) == "right" else -1.0
+    return [
+        DHRow(a=0.0, alpha=HALF_PI, d=sign * dims.l1, theta_offset=HALF_PI),
+        DHRow(a=0.0, alpha=HALF_PI, d=0.0, theta_offset=-HALF_PI),
+        DHRow(a=0.0, alpha=HALF_PI, d=dims.l2, theta_offset=HALF_PI),
+        DHRow(a=0.0, alpha=-HALF_PI, d=0.0, theta_offset=-HALF_PI),
+        DHRow(a=0.0, alpha=-HALF_PI, d=dims.l3, theta_offset=0.0),
+        DHRow(a=0.0, alpha=HALF_PI, d=0.0, theta_offset=0.0),
+        DHRow(a=0.0, alpha=-HALF_PI, d=dims.l4, theta_offset=0.0),
+    ]
+
+
+def humanoid_arm(side: Side = "right", dimensions: HumanoidDimensions | None = None) -> SerialChain:
+    """Build one arm of the paper's humanoid, with no joint limits (none are printed).
+
+    Args:
+        side: ``"right"`` (joints 1–7) or ``"left"`` (joints 8–14).
+        dimensions: Link lengths, default :class:`HumanoidDimensions`.
+    """
+    first = 1 if side == "right" else 8
+    return SerialChain.from_dh(
+        f"humanoid_{side}_arm",
+        humanoid_arm_dh(side, dimensions),
+        convention="modified",
+        joint_names=[f"joint{first + i}" for i in range(7)],
+    )
+
+
+@dataclass(frozen=True)
+class HumanoidUpperBody:
+    """Both arms of the humanoid, in one shared base frame (the torso).
+
+    Attributes:
+        right: Right arm, joints 1–7.
+        left: Left arm, joints 8–14.
+    """
+
+    right: SerialChain
+    left: SerialChain
+
+    def arm(self, side: Side) -> SerialChain:
+        """Return the arm on ``side``."""
+        return self.right if side == "right" else self.left
+
+
+def humanoid_upper_body(dimensions: HumanoidDimensions | None = None) -> HumanoidUpperBody:
+    """Build both arms of the paper's humanoid upper body."""
+    return HumanoidUpperBody(
+        right=humanoid_arm("right", dimensions), left=humanoid_arm("left", dimensions)
+    )

@@ -1,0 +1,274 @@
+"""A reproduction's outputs: figures, ``metrics.json``, per-run CSVs and ``report.md``."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pyclik.paper import parameters
+from pyclik.paper.claims import span
+from pyclik.paper.sweep import SweepRow, theta1_null_space_share
+from pyclik.plotting import plot_limit_comparison, plot_solver_comparison, plot_tuning
+from pyclik.sim.simulation import LIMIT_TOLERANCE, SimulationResult
+from pyclik.tuning import Candidate, TuneResult
+
+if TYPE_CHECKING:
+    from pyclik.paper.reproduce import Reproduction
+
+
+def write_outputs(result: Reproduction, out_dir: Path) -> None:
+    """Write the figures, ``metrics.json``, ``report.md`` and the per-run CSV files."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    runs = result.runs
+    plot_solver_comparison(
+        runs["set1_pinv"],
+        runs["set1_dls"],
+        out_dir / "fig4_set1.png",
+        "Fig. 4 — Set 1: pinv vs DLS, K_p1, manipulability in the null space",
+    )
+    for figure, name, label in (("fig5", "kp1", "K_p1"), ("fig6", "kp2", "K_p2")):
+        plot_limit_comparison(
+            runs[f"set2_{name}_without"],
+            runs[f"set2_{name}_with"],
+            out_dir / f"{figure}_set2_{name}.png",
+            f"Fig. {figure[-1]} — Set 2: DLS, {label}, without vs with joint-limit avoidance",
+        )
+    if result.tuning is not None:
+        plot_tuning(result.tuning, out_dir / "tune.png", "Set 2 tuning (pyclik tune)")
+        result.tuning.write_csv(out_dir / "tune.csv")
+    (out_dir / "runs").mkdir(exist_ok=True)
+    for key, run in runs.items():
+        run.write_csv(out_dir / "runs" / f"{key}.csv")
+    settings = asdict(result.settings)
+    payload = {
+        "settings": settings,
+        "betas": result.betas,
+        "runs": {key: run.metrics().to_dict() for key, run in runs.items()},
+        "claims": [asdict(claim) for claim in result.claims],
+        "claim3_sweep": [_json_row(row) for row in result.sweep],
+        "set2_tuning": _tuning_json(result.tuning, result.theta1_floor),
+        "wall_time_s": result.wall_time,
+    }
+    (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
+    (out_dir / "report.md").write_text(render_report(result))
+
+
+def _null_space_note(share: float) -> str:
+    if abs(share) < 1e-9:
+        return (
+            f"At q0 = 0 the null-space projector's entry for θ1 is N₁₁ = {share:.1e}, zero to "
+            "rounding: the self-motion cannot move θ1 at the start at all, whatever β."
+        )
+    return (
+        f"At q0 = 0 the null-space projector's entry for θ1 is N₁₁ = {share:.3g}: the "
+        "self-motion moves θ1 by that fraction of the gradient step."
+    )
+
+
+def _json_row(row: SweepRow | Candidate) -> dict[str, object]:
+    """A sweep or tuning row for JSON: NaN (a diverged run) becomes null, as JSON has no NaN."""
+    return {
+        key: None if isinstance(value, float) and np.isnan(value) else value
+        for key, value in asdict(row).items()
+    }
+
+
+def _tuning_json(
+    tuning: TuneResult | None, floor: list[tuple[float, float]]
+) -> dict[str, object] | None:
+    if tuning is None:
+        return None
+    rows = [*tuning.baselines, *([tuning.best] if tuning.best else [])]
+    return {
+        "candidates": len(tuning.candidates),
+        "feasible": sum(c.feasible for c in tuning.candidates),
+        "max_joint_speed": tuning.max_joint_speed,
+        "rows": [_json_row(row) for row in rows],
+        "theta1_floor": [{"time_s": t, "theta1_min_rad": value} for t, value in floor],
+    }
+
+
+def tuning_section(
+    tuning: TuneResult, kp2_run: SimulationResult, floor: list[tuple[float, float]]
+) -> list[str]:
+    """The report's lines on the Set 2 tuning, with the verdict against K_p2.
+
+    Args:
+        tuning: The search.
+        kp2_run: Set 2 with K_p2 and avoidance, to say where θ1 leaves its range.
+        floor: :func:`theta1_floor` along the path.
+    """
+    baselines = {c.label: c for c in tuning.baselines}
+    kp2 = baselines["K_p2"]
+    best = tuning.best
+    feasible = [c for c in tuning.candidates if c.feasible]
+    lines = [
+        "## Set 2 tuned by `pyclik tune`",
+        "",
+        f"{len(tuning.candidates)} candidates (random search in log space, refined around the "
+        f"best), minimising the {tuning.criterion.value} position error subject to no sample "
+        f"with θ1 outside [0, 0.05] rad, no divergence and |θ̇| ≤ {tuning.max_joint_speed:g} "
+        f"rad/s; {len(feasible)} were feasible. K_p is searched as one position and one "
+        "orientation gain.",
+        "",
+        "| gains | K_p position [1/s] | K_p orientation [1/s] | λ² | β | pos. max [m] | "
+        "pos. RMS [m] | samples outside | max ǀθ̇ǀ [rad/s] | feasible |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in [*tuning.baselines, *([best] if best else [])]:
+        name = "tuned" if row is best else row.label
+        orientation = ", ".join(f"{g:.3g}" for g in row.gains[3:])
+        lines.append(
+            f"| {name} | {row.gains[0]:.3g} | {orientation} | {row.damping_sq:.3g} | "
+            f"{row.beta:.3g} | {row.position_error_max:.3e} | {row.position_error_rms:.3e} | "
+            f"{row.limit_violation_samples} | {row.max_joint_speed:.3f} | "
+            f"{'yes' if row.feasible else 'no'} |"
+        )
+    lines.append("")
+    if best is not None and best.position_error_max < kp2.position_error_max:
+        lines.append(
+            f"The tuned gains beat K_p2's max error ({kp2.position_error_max:.3e} m) with θ1 "
+            f"inside [0, 0.05] rad: {best.position_error_max:.3e} m."
+        )
+    else:
+        fastest = max((c.gains[0] for c in feasible), default=float("nan"))
+        shown = f"{best.position_error_max:.3e} m" if best else "none"
+        theta = kp2_run.joint_positions[:, 0]
+        outside = np.nonzero(kp2_run.limit_excess[:, 0] > LIMIT_TOLERANCE)[0]
+        where = (
+            f"between t = {kp2_run.time[outside[0]]:.2f} s and {kp2_run.time[outside[-1]]:.2f} s"
+            if outside.size
+            else "nowhere"
+        )
+        side = "upper" if theta.max() > parameters.THETA1_LIMITS[1] else "lower"
+        lines.append(
+            f"No candidate beats K_p2's max error ({kp2.position_error_max:.3e} m, with "
+            f"{kp2.limit_violation_samples} samples outside) while keeping θ1 inside: the best "
+            f"feasible max error is {shown}. With K_p2, θ1 leaves through the {side} limit "
+            f"{where} (θ1 up to {theta.max():.4f} rad). There the desired pose itself needs θ1 "
+            "past the limit: the smallest θ1 that still gives the pose exactly, walking the "
+            "self-motion down from that run to a local minimum, is "
+            + ", ".join(f"{value:.4f} rad at t = {t:g} s" for t, value in floor)
+            + ". So every candidate that keeps θ1 inside must miss the pose in mid-path; "
+            f"the feasible ones do it by tracking loosely: none has a position gain above "
+            f"{fastest:.3g} 1/s, against 2.56 1/s for K_p2. Keeping θ1 in range at K_p2's "
+            "accuracy is a job for a hard joint-limit method, not for other gains."
+        )
+    lines += ["", "![Set 2 tuning](tune.png)", ""]
+    return lines
+
+
+def render_report(result: Reproduction) -> str:
+    """The reproduction report in Markdown."""
+    s = result.settings
+    d = s.dimensions
+    lines = [
+        "# Reproduction of *Constraint-Aware CLIK of a Humanoid Upper Body*",
+        "",
+        f"Computed by pyclik in {result.wall_time:.1f} s. Right arm, ideal plant, q(0) = 0, "
+        f"T = {s.duration:g} s, {s.rate_hz:g} Hz, {s.timing} time scaling, λ² = "
+        f"{parameters.DAMPING_SQ:g}, K_p1 and K_p2 of Table II. Link lengths l1 = {d.l1} m, "
+        f"l2 = {d.l2} m, l3 = {d.l3} m, l4 = {d.l4} m.",
+        "",
+        "## Claims",
+        "",
+        "| # | claim | verdict | numbers |",
+        "|---|---|---|---|",
+    ]
+    for claim in result.claims:
+        verdict = "**holds**" if claim.holds else "**does not hold**"
+        lines.append(f"| {claim.key} | {claim.statement} | {verdict} | {claim.evidence} |")
+    lines += [
+        "",
+        "## How β was chosen",
+        "",
+        "The paper prints no β. One rule for both objectives, computed rather than tuned: "
+        f"β·‖∇f(q0)‖ = {s.secondary_speed:g} rad/s at q0 = 0, about 40 % of the primary "
+        "task's peak joint speed on this trajectory. That gives "
+        f"β = {result.betas['manipulability']:.4g} for manipulability (maximised, +β∇w) and "
+        f"β = {result.betas['joint_limits']:.4g} for joint-limit avoidance (minimised, −β∇W; "
+        "eq. 11 prints +β, docs/paper.md).",
+        "",
+        "## Runs",
+        "",
+        "Normalised errors as in Section V-A. The Euler error uses ZYX angles, which are "
+        "gimbal-locked along this whole trajectory (R_i is a +90° turn about y), so it jumps "
+        "by up to ~π for rotations a fraction of a milliradian apart; the geodesic angle "
+        "‖log(R_dᵀR)‖ is the meaningful orientation error.",
+        "",
+        "| run | pos. max [m] | pos. RMS [m] | Euler max [rad] | geodesic max [rad] | "
+        "geodesic RMS [rad] | min w | θ1 range [rad] | limit violations | max ǀθ̇ǀ [rad/s] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, run in result.runs.items():
+        m = run.metrics()
+        theta = run.joint_positions[:, 0]
+        lines.append(
+            f"| {key} | {m.position_error_max:.3e} | {m.position_error_rms:.3e} | "
+            f"{m.euler_error_max:.3f} | {m.angle_error_max:.3e} | {m.angle_error_rms:.3e} | "
+            f"{m.manipulability_min:.4f} | {span(theta)} | "
+            f"{m.limit_violation_samples} | {m.max_joint_speed:.3f} |"
+        )
+    lines += [
+        "",
+        "`set1_pinv_euler_feedback` repeats `set1_pinv` with the paper's literal Euler-angle "
+        "difference as orientation feedback instead of the log map.",
+        "",
+        "## Figures",
+        "",
+        "![Fig. 4](fig4_set1.png)",
+        "",
+        "![Fig. 5](fig5_set2_kp1.png)",
+        "",
+        "![Fig. 6](fig6_set2_kp2.png)",
+        "",
+    ]
+    if result.sweep:
+        lines += [
+            "## Claim 3: sensitivity to β and to the l3/l4 split",
+            "",
+            "Gradient projection is a soft method: whether θ1 stays in range depends on β and "
+            "on the unknown split of l3 + l4 = 0.386 m. This sweep is reported, not used to pick "
+            "the numbers above. β × 0 is the run without avoidance.",
+            "",
+            _null_space_note(theta1_null_space_share(s.dimensions)),
+            "",
+            "| l3 [m] | gains | β × | β | θ1 range [rad] | samples outside | pos. max [m] | "
+            "max ǀθ̇ǀ [rad/s] |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for row in result.sweep:
+            if row.diverged:
+                lines.append(
+                    f"| {row.l3} | {row.gains} | {row.beta_factor:g} | {row.beta:.3g} | "
+                    "diverged | – | – | – |"
+                )
+                continue
+            lines.append(
+                f"| {row.l3} | {row.gains} | {row.beta_factor:g} | {row.beta:.3g} | "
+                f"{span(np.array([row.theta1_min, row.theta1_max]))} | {row.violation_samples} | "
+                f"{row.position_error_max:.3e} | {row.max_joint_speed:.3f} |"
+            )
+        lines.append("")
+    if result.tuning is not None:
+        lines += tuning_section(result.tuning, result.runs["set2_kp2_with"], result.theta1_floor)
+    lines += [
+        "## Readings of the paper used here (docs/paper.md)",
+        "",
+        "- l1 = 0.325 m, l2 = 0.244 m, l3 + l4 = 0.386 m from P_i; the l3/l4 split is a default.",
+        "- Ellipse centre h = −0.405 m (printed +0.405), so that s = 0 gives P_i.",
+        "- Rotation path R_i exp(s log(R_iᵀR_f)) of Section III (Table II prints the reverse); "
+        "R_f projected onto SO(3).",
+        "- Joint-limit cost minimised: θ̇₀ = −β∂W/∂θ (eq. 11 prints +β).",
+        "- Orientation fed back through log(R_d Rᵀ), not Euler differences (gimbal lock).",
+        "- T = 10 s, 100 Hz: not printed.",
+        "",
+        "A failed claim is a finding, not a bug to tune away: guaranteeing limits is a job for "
+        "a hard-limit method, not for a bigger β.",
+        "",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,95 @@
+"""``pyclik reproduce``: both sets, the claims, the sweep and the tuning, in one call."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from pyclik.paper import parameters
+from pyclik.paper.claims import Claim, check_claims
+from pyclik.paper.floor import FLOOR_TIMES, theta1_floor
+from pyclik.paper.report import write_outputs
+from pyclik.paper.runs import ExperimentSettings, Progress, paper_betas, paper_runs
+from pyclik.paper.set2_tuning import set2_tuning
+from pyclik.paper.sweep import SweepRow, claim3_sweep
+from pyclik.sim.batch import simulate_batch
+from pyclik.sim.simulation import SimulationResult
+from pyclik.tuning import TuneResult
+
+
+@dataclass(frozen=True, eq=False)
+class Reproduction:
+    """All runs and conclusions of a reproduction.
+
+    Attributes:
+        settings: The settings used.
+        betas: β of each objective, by objective name.
+        runs: Each run by key (``set1_pinv``, ``set1_dls``, ``set2_kp1_without`` …).
+        claims: The paper's claims, checked.
+        sweep: The claim-3 sensitivity sweep.
+        tuning: K_p, λ² and β searched on Set 2, None if skipped.
+        theta1_floor: :func:`theta1_floor` of the K_p2 run at :data:`FLOOR_TIMES`, which
+            explains the tuning's verdict; empty if the tuning was skipped.
+        wall_time: Time to compute everything [s].
+    """
+
+    settings: ExperimentSettings
+    betas: dict[str, float]
+    runs: dict[str, SimulationResult]
+    claims: list[Claim]
+    sweep: list[SweepRow]
+    tuning: TuneResult | None
+    theta1_floor: list[tuple[float, float]]
+    wall_time: float
+
+
+def reproduce(
+    out_dir: Path,
+    settings: ExperimentSettings | None = None,
+    progress: Progress | None = None,
+    *,
+    sweep: bool = True,
+    tuning: bool = True,
+) -> Reproduction:
+    """Run both sets, check the claims, and write figures, ``metrics.json`` and ``report.md``.
+
+    Files written to ``out_dir``: ``fig4_set1.png``, ``fig5_set2_kp1.png``,
+    ``fig6_set2_kp2.png``, ``metrics.json``, ``report.md`` and one CSV time series per run
+    under ``runs/``.
+
+    Args:
+        out_dir: Output folder, created if missing.
+        settings: Default :class:`ExperimentSettings`.
+        progress: Called with a line of text before each batch of runs.
+        sweep: Also run the claim-3 sensitivity sweep.
+        tuning: Also tune K_p, λ² and β on Set 2 (:func:`set2_tuning`); writes ``tune.png``
+            and ``tune.csv``.
+    """
+    settings = settings or ExperimentSettings()
+    report = progress or (lambda _: None)
+    started = time.perf_counter()
+    trajectory = parameters.ellipse_trajectory(settings.duration, settings.timing)
+    betas = paper_betas(settings)
+    specs = paper_runs(settings, betas)
+    report(f"Set 1 and Set 2: {len(specs)} runs, batched")
+    batch = simulate_batch(
+        [spec.controller() for spec in specs],
+        trajectory,
+        rate_hz=settings.rate_hz,
+        record=True,
+        labels=[spec.label for spec in specs],
+    )
+    runs = {spec.key: batch.run(index) for index, spec in enumerate(specs)}
+    claims = check_claims(runs)
+    rows = claim3_sweep(settings, betas["joint_limits"], progress) if sweep else []
+    tuned = None
+    floor: list[tuple[float, float]] = []
+    if tuning:
+        report(f"tuning Set 2: {settings.tune_samples * settings.tune_rounds} candidates")
+        tuned = set2_tuning(settings, betas["joint_limits"])
+        floor = theta1_floor(settings, runs["set2_kp2_with"], FLOOR_TIMES)
+    wall_time = time.perf_counter() - started
+    result = Reproduction(settings, betas, runs, claims, rows, tuned, floor, wall_time)
+    write_outputs(result, out_dir)
+    return result

@@ -1,0 +1,1 @@
+"""Simulation: plants, the fixed-rate closed loop, batches of runs and run logs."""

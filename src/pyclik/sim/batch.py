@@ -1,0 +1,519 @@
+"""Batch simulation: many independent closed-loop runs advanced together, compiled.
+
+Each run has its own controller (solver, K_p, λ², β, chain), start configuration, plant and
+trajectory; all share the control rate and the number of steps. The runs are spread over
+the CPU cores and each follows exactly the loop of :func:`pyclik.sim.simulation.simulate`
+through :func:`pyclik.control.compiled.clik_step`, so a run's result does not depend on the batch
+it is in. Metrics are accumulated on the fly; the full time series are kept only when
+asked for (``record=True``), since 10,000 runs of 1,001 steps would need gigabytes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from numba import prange
+
+from pyclik._jit import jit, parallel_jit
+from pyclik.control.compiled import (
+    DIAGNOSTICS_SIZE,
+    Diagnostic,
+    clik_step,
+    forward_kinematics,
+    geometric_jacobian,
+    pack_settings,
+)
+from pyclik.control.controller import ClikController
+from pyclik.control.objectives import Manipulability
+from pyclik.errors import InvalidInputError, NumericalError
+from pyclik.robot.chain import SerialChain
+from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
+from pyclik.sim.simulation import (
+    DEFAULT_RATE_HZ,
+    LIMIT_TOLERANCE,
+    SimulationResult,
+)
+from pyclik.trajectory.pose import PoseTrajectory
+from pyclik.trajectory.sampling import check_reachable, sample_times
+from pyclik.typing import FloatArray
+
+
+class _Summary(IntEnum):
+    POSITION_ERROR_MAX = 0
+    POSITION_ERROR_SUM_SQ = 1
+    ANGLE_ERROR_MAX = 2
+    ANGLE_ERROR_SUM_SQ = 3
+    MANIPULABILITY_MIN = 4
+    MANIPULABILITY_SUM = 5
+    MAX_JOINT_SPEED = 6
+    LIMIT_VIOLATION_SAMPLES = 7
+    WORST_LIMIT_EXCESS = 8
+    VELOCITY_VIOLATION_SAMPLES = 9
+    DIVERGED_AT = 10
+
+
+_SUMMARY_SIZE = 11
+
+
+@jit
+def _run_one(
+    placements: FloatArray,
+    axes: FloatArray,
+    tool: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    speed_limits: FloatArray,
+    settings: FloatArray,
+    q0: FloatArray,
+    decay: float,
+    positions: FloatArray,
+    rotations: FloatArray,
+    twists: FloatArray,
+    eulers: FloatArray,
+    dt: float,
+    summary: FloatArray,
+    record: bool,
+    recorded_q: FloatArray,
+    recorded_reference: FloatArray,
+    recorded_velocity: FloatArray,
+    recorded_diagnostics: FloatArray,
+) -> None:
+    """The loop of ``simulate`` for one run, accumulating :class:`_Summary` into ``summary``."""
+    n = q0.shape[0]
+    steps = positions.shape[0]
+    q = q0.copy()
+    reference = q0.copy()
+    velocity = np.empty(n)
+    diagnostics = np.empty(DIAGNOSTICS_SIZE)
+    summary[:] = 0.0
+    summary[_Summary.MANIPULABILITY_MIN] = np.inf
+    summary[_Summary.DIVERGED_AT] = -1.0
+    for k in range(steps):
+        if record:
+            recorded_q[k] = q
+            recorded_reference[k] = reference
+        if not clik_step(
+            placements,
+            axes,
+            tool,
+            settings,
+            q,
+            positions[k],
+            rotations[k],
+            twists[k],
+            eulers[k],
+            reference,
+            dt,
+            velocity,
+            diagnostics,
+        ):
+            summary[:] = np.nan
+            summary[_Summary.DIVERGED_AT] = k
+            return
+        if record:
+            recorded_velocity[k] = velocity
+            recorded_diagnostics[k] = diagnostics
+        error_sq = 0.0
+        angle_sq = 0.0
+        for a in range(3):
+            error_sq += diagnostics[Diagnostic.POSITION_ERROR + a] ** 2
+            angle_sq += diagnostics[Diagnostic.ORIENTATION_ERROR + a] ** 2
+        # The paper's normalised position error sqrt(Σ(p_d − p)²/3) (Section V-A).
+        position_error = math.sqrt(error_sq / 3.0)
+        summary[_Summary.POSITION_ERROR_MAX] = max(
+            summary[_Summary.POSITION_ERROR_MAX], position_error
+        )
+        summary[_Summary.POSITION_ERROR_SUM_SQ] += position_error * position_error
+        summary[_Summary.ANGLE_ERROR_MAX] = max(
+            summary[_Summary.ANGLE_ERROR_MAX], math.sqrt(angle_sq)
+        )
+        summary[_Summary.ANGLE_ERROR_SUM_SQ] += angle_sq
+        w = diagnostics[Diagnostic.MANIPULABILITY]
+        summary[_Summary.MANIPULABILITY_MIN] = min(summary[_Summary.MANIPULABILITY_MIN], w)
+        summary[_Summary.MANIPULABILITY_SUM] += w
+        past_limit = False
+        too_fast = False
+        for j in range(n):
+            excess = max(lower[j] - q[j], q[j] - upper[j], 0.0)
+            summary[_Summary.WORST_LIMIT_EXCESS] = max(summary[_Summary.WORST_LIMIT_EXCESS], excess)
+            past_limit |= excess > LIMIT_TOLERANCE
+            speed = abs(velocity[j])
+            summary[_Summary.MAX_JOINT_SPEED] = max(summary[_Summary.MAX_JOINT_SPEED], speed)
+            too_fast |= speed - speed_limits[j] > 0.0
+        summary[_Summary.LIMIT_VIOLATION_SAMPLES] += 1.0 if past_limit else 0.0
+        summary[_Summary.VELOCITY_VIOLATION_SAMPLES] += 1.0 if too_fast else 0.0
+        # The plant: q ← q_ref + (q − q_ref)·exp(−ω_b dt); decay 0 is the ideal plant.
+        for j in range(n):
+            q[j] = reference[j] + (q[j] - reference[j]) * decay
+
+
+@parallel_jit
+def _run_batch(
+    placements: FloatArray,
+    axes: FloatArray,
+    tool: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    speed_limits: FloatArray,
+    chain_index: np.ndarray,
+    settings: FloatArray,
+    q0: FloatArray,
+    decay: FloatArray,
+    trajectory_index: np.ndarray,
+    positions: FloatArray,
+    rotations: FloatArray,
+    twists: FloatArray,
+    eulers: FloatArray,
+    dt: float,
+    summary: FloatArray,
+    record: bool,
+    recorded_q: FloatArray,
+    recorded_reference: FloatArray,
+    recorded_velocity: FloatArray,
+    recorded_diagnostics: FloatArray,
+) -> None:
+    for run in prange(q0.shape[0]):
+        # prange counts in uint64; uint64 mixed with int64 would type as float64.
+        i = np.int64(run)
+        c = chain_index[i]
+        t = trajectory_index[i]
+        # Without recording, the series arrays hold one unused row.
+        r = i if record else np.int64(0)
+        _run_one(
+            placements[c],
+            axes[c],
+            tool[c],
+            lower[c],
+            upper[c],
+            speed_limits[c],
+            settings[i],
+            q0[i],
+            decay[i],
+            positions[t],
+            rotations[t],
+            twists[t],
+            eulers[t],
+            dt,
+            summary[i],
+            record,
+            recorded_q[r],
+            recorded_reference[r],
+            recorded_velocity[r],
+            recorded_diagnostics[r],
+        )
+
+
+@jit
+def _jacobians(
+    placements: FloatArray, axes: FloatArray, tool: FloatArray, configurations: FloatArray
+) -> FloatArray:
+    """Geometric Jacobian at each row of ``configurations`` [rad], (K, 6, n)."""
+    steps, n = configurations.shape
+    result = np.empty((steps, 6, n))
+    frames = np.empty((n + 1, 3, 4))
+    for k in range(steps):
+        forward_kinematics(placements, axes, tool, configurations[k], frames)
+        geometric_jacobian(frames, axes, result[k])
+    return result
+
+
+@dataclass(frozen=True, eq=False)
+class BatchMetrics:
+    """The :class:`~pyclik.sim.simulation.Metrics` of every run of a batch, one array each.
+
+    A diverged run has NaN in every float field and −1 in the counts. Euler-angle errors
+    and singular values are not accumulated on the fly; record the batch for those.
+
+    Attributes:
+        position_error_max: Max normalised position error [m], (N,).
+        position_error_rms: RMS normalised position error [m], (N,).
+        angle_error_max: Max geodesic angle error [rad], (N,).
+        angle_error_rms: RMS geodesic angle error [rad], (N,).
+        manipulability_min: Smallest manipulability, (N,).
+        manipulability_mean: Mean manipulability, (N,).
+        max_joint_speed: Largest |θ̇| [rad/s], (N,).
+        limit_violation_samples: Samples with a joint past a position limit, (N,).
+        worst_limit_excess: Largest excess over a position limit [rad], (N,).
+        velocity_violation_samples: Samples with |θ̇| above a velocity limit, (N,).
+        diverged_at: Step at which θ̇ became non-finite, −1 for none, (N,).
+    """
+
+    position_error_max: FloatArray
+    position_error_rms: FloatArray
+    angle_error_max: FloatArray
+    angle_error_rms: FloatArray
+    manipulability_min: FloatArray
+    manipulability_mean: FloatArray
+    max_joint_speed: FloatArray
+    limit_violation_samples: np.ndarray
+    worst_limit_excess: FloatArray
+    velocity_violation_samples: np.ndarray
+    diverged_at: np.ndarray
+
+    @classmethod
+    def from_summary(cls, summary: FloatArray, steps: int) -> BatchMetrics:
+        """Metrics from the kernel's per-run accumulators over ``steps`` samples."""
+        diverged = summary[:, _Summary.DIVERGED_AT] >= 0
+
+        def count(column: int) -> np.ndarray:
+            return np.where(diverged, -1, np.nan_to_num(summary[:, column])).astype(np.int64)
+
+        return cls(
+            position_error_max=summary[:, _Summary.POSITION_ERROR_MAX],
+            position_error_rms=np.sqrt(summary[:, _Summary.POSITION_ERROR_SUM_SQ] / steps),
+            angle_error_max=summary[:, _Summary.ANGLE_ERROR_MAX],
+            angle_error_rms=np.sqrt(summary[:, _Summary.ANGLE_ERROR_SUM_SQ] / steps),
+            manipulability_min=summary[:, _Summary.MANIPULABILITY_MIN],
+            manipulability_mean=summary[:, _Summary.MANIPULABILITY_SUM] / steps,
+            max_joint_speed=summary[:, _Summary.MAX_JOINT_SPEED],
+            limit_violation_samples=count(_Summary.LIMIT_VIOLATION_SAMPLES),
+            worst_limit_excess=summary[:, _Summary.WORST_LIMIT_EXCESS],
+            velocity_violation_samples=count(_Summary.VELOCITY_VIOLATION_SAMPLES),
+            diverged_at=summary[:, _Summary.DIVERGED_AT].astype(np.int64),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """Outcome of :func:`simulate_batch`.
+
+    Attributes:
+        controllers: The controllers, one per run.
+        labels: Name of each run.
+        time: Control instants t_k [s], (K,).
+        metrics: Per-run metrics.
+        recorded: Whether the time series were kept (then :meth:`run` works).
+    """
+
+    controllers: tuple[ClikController, ...]
+    labels: tuple[str, ...]
+    time: FloatArray
+    metrics: BatchMetrics
+    recorded: bool
+    _desired: tuple[FloatArray, FloatArray]
+    _trajectory_index: np.ndarray
+    _series: tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+
+    def __len__(self) -> int:
+        return len(self.controllers)
+
+    def run(self, index: int) -> SimulationResult:
+        """The full :class:`~pyclik.sim.simulation.SimulationResult` of run ``index``.
+
+        Raises:
+            InvalidInputError: The batch was not recorded, or ``index`` is out of range.
+            NumericalError: That run diverged, as ``simulate`` would have raised.
+        """
+        if not self.recorded:
+            raise InvalidInputError(
+                "BatchResult.run: expected a batch simulated with record=True, got one "
+                "without time series"
+            )
+        if not 0 <= index < len(self):
+            raise InvalidInputError(
+                f"BatchResult.run: expected an index in [0, {len(self) - 1}], got {index}"
+            )
+        controller = self.controllers[index]
+        chain = controller.chain
+        diverged_at = int(self.metrics.diverged_at[index])
+        if diverged_at >= 0:
+            raise NumericalError(
+                f"{self.labels[index]}: {chain.name} diverged at t = "
+                f"{self.time[diverged_at]:g} s (non-finite joint velocity)"
+            )
+        q, reference, velocity, diagnostics = (series[index] for series in self._series)
+        jacobians = _jacobians(chain.placements, chain.axes, chain.tool, q)
+        sigma = np.linalg.svd(jacobians, compute_uv=False).astype(np.float64)
+        w = diagnostics[:, Diagnostic.MANIPULABILITY]
+        columns = [
+            w
+            if isinstance(objective, Manipulability)
+            else diagnostics[:, Diagnostic.JOINT_LIMIT_COST]
+            for objective in controller.objectives
+        ]
+        steps = self.time.shape[0]
+        positions, rotations = (desired[self._trajectory_index[index]] for desired in self._desired)
+        rotation = Diagnostic.ROTATION
+        return SimulationResult(
+            label=self.labels[index],
+            joint_names=chain.joint_names,
+            lower=chain.lower,
+            upper=chain.upper,
+            velocity_limits=chain.velocity_limits,
+            time=self.time,
+            joint_positions=q,
+            joint_references=reference,
+            joint_velocities=velocity,
+            desired_positions=positions,
+            desired_rotations=rotations,
+            actual_positions=diagnostics[:, Diagnostic.POSITION : Diagnostic.POSITION + 3],
+            actual_rotations=diagnostics[:, rotation : rotation + 9].reshape(steps, 3, 3),
+            orientation_errors=diagnostics[
+                :, Diagnostic.ORIENTATION_ERROR : Diagnostic.ORIENTATION_ERROR + 3
+            ],
+            manipulability=w,
+            min_singular_values=sigma[:, -1],
+            objective_values=np.column_stack(columns) if columns else np.empty((steps, 0)),
+        )
+
+
+def _decay(plant: Plant, dt: float, index: int) -> float:
+    """``exp(−ω_b dt)`` of a plant the kernel knows; 0 for the ideal plant."""
+    if isinstance(plant, IdealPlant):
+        return 0.0
+    if isinstance(plant, FirstOrderServoPlant):
+        return math.exp(-plant.bandwidth * dt)
+    raise InvalidInputError(
+        f"plants[{index}]: expected IdealPlant or FirstOrderServoPlant, got {type(plant).__name__}"
+    )
+
+
+def _per_run(name: str, value: object, count: int) -> list[object]:
+    """One item for all runs, or a sequence of exactly ``count`` items."""
+    if isinstance(value, Sequence) and not isinstance(value, str):
+        if len(value) != count:
+            raise InvalidInputError(
+                f"{name}: expected one for all runs or {count} (one per run), got {len(value)}"
+            )
+        return list(value)
+    return [value] * count
+
+
+def simulate_batch(
+    controllers: Sequence[ClikController],
+    trajectories: PoseTrajectory | Sequence[PoseTrajectory],
+    q0: object = None,
+    *,
+    plants: Plant | Sequence[Plant] | None = None,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    duration: float | None = None,
+    record: bool = False,
+    labels: Sequence[str] | None = None,
+) -> BatchResult:
+    """Run ``len(controllers)`` closed-loop simulations at once, as ``simulate`` runs one.
+
+    Args:
+        controllers: One controller per run; their chains must have the same joint count.
+        trajectories: One for all runs or one per run.
+        q0: Start configuration [rad]: None (zeros), (n,) for all runs, or (N, n).
+        plants: :class:`IdealPlant` (default) or :class:`FirstOrderServoPlant`, one for all
+            runs or one per run.
+        rate_hz: Control rate [Hz].
+        duration: Simulated time [s]; default the trajectories' common duration.
+        record: Keep every run's time series, for :meth:`BatchResult.run`.
+        labels: Name of each run, default ``run0, run1, …``.
+
+    Returns:
+        Per-run metrics and, with ``record``, the time series.
+
+    Raises:
+        InvalidInputError: On no controllers, mismatched joint counts or sequence lengths,
+            a bad ``q0``, rate or duration, or an unsupported objective or plant.
+        UnreachableError: A desired position lies beyond a chain's reach; nothing ran.
+    """
+    runs = len(controllers)
+    if runs == 0:
+        raise InvalidInputError("simulate_batch: expected at least one controller, got none")
+    chains: dict[int, SerialChain] = {}
+    for controller in controllers:
+        chains.setdefault(id(controller.chain), controller.chain)
+    dofs = {chain.dof for chain in chains.values()}
+    if len(dofs) != 1:
+        raise InvalidInputError(
+            f"simulate_batch: expected chains with one joint count, got {sorted(dofs)}"
+        )
+    n = dofs.pop()
+    trajectory_list = _per_run("trajectories", trajectories, runs)
+    distinct: dict[int, PoseTrajectory] = {}
+    for trajectory in trajectory_list:
+        if not isinstance(trajectory, PoseTrajectory):
+            raise InvalidInputError(
+                f"trajectories: expected PoseTrajectory, got {type(trajectory).__name__}"
+            )
+        distinct.setdefault(id(trajectory), trajectory)
+    if duration is None:
+        durations = {trajectory.duration for trajectory in distinct.values()}
+        if len(durations) != 1:
+            raise InvalidInputError(
+                f"simulate_batch: trajectories of different durations {sorted(durations)} s "
+                "need an explicit duration"
+            )
+        duration = durations.pop()
+    time = sample_times(duration, rate_hz)
+    dt = 1.0 / rate_hz
+    chain_slot = {key: slot for slot, key in enumerate(chains)}
+    trajectory_slot = {key: slot for slot, key in enumerate(distinct)}
+    chain_index = np.array([chain_slot[id(c.chain)] for c in controllers], dtype=np.int64)
+    trajectory_index = np.array([trajectory_slot[id(t)] for t in trajectory_list], dtype=np.int64)
+
+    samples = {key: [t.sample(float(s)) for s in time] for key, t in distinct.items()}
+    checked: set[tuple[int, int]] = set()
+    for controller, trajectory in zip(controllers, trajectory_list, strict=True):
+        pair = (id(controller.chain), id(trajectory))
+        if pair not in checked:
+            checked.add(pair)
+            check_reachable(controller.chain, samples[id(trajectory)])
+    positions = np.array([[s.position for s in samples[key]] for key in distinct])
+    rotations = np.array([[s.rotation for s in samples[key]] for key in distinct])
+    twists = np.array([[s.twist for s in samples[key]] for key in distinct])
+    eulers = np.array([[s.euler for s in samples[key]] for key in distinct])
+
+    starts = np.zeros((runs, n))
+    if q0 is not None:
+        given = np.asarray(q0, dtype=np.float64)
+        rows = given if given.ndim == 2 else np.broadcast_to(given, (runs, *given.shape))
+        if rows.shape[0] != runs:
+            raise InvalidInputError(
+                f"q0: expected shape ({n},) or ({runs}, {n}), got {given.shape}"
+            )
+        for i, (controller, row) in enumerate(zip(controllers, rows, strict=True)):
+            starts[i] = controller.chain.check_configuration(row, f"q0[{i}]")
+    plant_list = _per_run("plants", IdealPlant() if plants is None else plants, runs)
+    decay = np.array([_decay(plant, dt, i) for i, plant in enumerate(plant_list)])  # type: ignore[arg-type]
+    settings = np.array([pack_settings(controller) for controller in controllers])
+
+    stacked = list(chains.values())
+    summary = np.empty((runs, _SUMMARY_SIZE))
+    kept = runs if record else 1
+    steps = time.shape[0]
+    series = (
+        np.zeros((kept, steps, n)),
+        np.zeros((kept, steps, n)),
+        np.zeros((kept, steps, n)),
+        np.zeros((kept, steps, DIAGNOSTICS_SIZE)),
+    )
+    _run_batch(
+        np.array([chain.placements for chain in stacked]),
+        np.array([chain.axes for chain in stacked]),
+        np.array([chain.tool for chain in stacked]),
+        np.array([chain.lower for chain in stacked]),
+        np.array([chain.upper for chain in stacked]),
+        np.array([chain.velocity_limits for chain in stacked]),
+        chain_index,
+        settings,
+        starts,
+        decay,
+        trajectory_index,
+        positions,
+        rotations,
+        twists,
+        eulers,
+        dt,
+        summary,
+        record,
+        *series,
+    )
+    return BatchResult(
+        controllers=tuple(controllers),
+        labels=tuple(labels) if labels is not None else tuple(f"run{i}" for i in range(runs)),
+        time=time,
+        metrics=BatchMetrics.from_summary(summary, steps),
+        recorded=record,
+        _desired=(positions, rotations),
+        _trajectory_index=trajectory_index,
+        _series=series,
+    )

@@ -1,0 +1,404 @@
+"""Motion files: the paper's Motion Initialization Module (Section VI), apart from the controller.
+
+A motion file says, per arm, where the motion starts and the segments it runs through in
+sequence; both arms in one file make a dual-arm task. Format::
+
+    description: the paper's ellipse        # optional
+    right:                                  # one key per arm, by the arm's name
+      start: current                        # the measured tool pose when the motion starts
+      # or: start: {position: [0.386, -0.325, -0.244],       [m]
+      #             rotation: [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]}   # or rpy: [r, p, y] [rad]
+      segments:
+        - path: ellipse                     # line | ellipse | circle | waypoints
+          goal: {rotation: [[0, -0.174, 0.985], [0, 0.985, 0.174], [-1, 0, 0]]}
+          timing: linear                    # linear (default) | quintic
+          duration: 10                      # [s]
+
+Each segment starts where the previous one ended (the first at ``start``) and ends at its
+goal pose; the rotation turns along the geodesic from the start rotation to the goal's
+(Section III), which defaults to no rotation. The paths:
+
+- ``line``: straight to ``goal.position`` (required).
+- ``waypoints``: straight through ``points: [[x, y, z], …]`` [m] to ``goal.position``
+  (default: the last point), parameterised by arc length; the velocity changes direction
+  at each point.
+- ``ellipse``: ``center`` [m], ``semi_axes: [a, b]`` [m], ``first_axis``, ``second_axis``;
+  the defaults are the arm's :class:`PathDefaults`: the ROS front end passes the paper's
+  ellipse (Table II, mirrored in y for the left arm,
+  :func:`pyclik.paper.motion_path_defaults`); without them ``center`` and ``semi_axes``
+  are required. It starts at ``center + a·first_axis``, which must be the segment's start
+  within :data:`JOIN_TOLERANCE`, and ends there: ``goal`` holds a rotation only.
+- ``circle``: ``radius`` [m] (required), ``first_axis``, ``second_axis`` as for the
+  ellipse; ``center`` defaults to ``start − radius·first_axis``, a circle through the start.
+
+Rotations are a 3×3 ``rotation`` matrix (projected onto SO(3), so three printed decimals
+do) or ``rpy: [roll, pitch, yaw]`` [rad] with ``R = Rz(yaw) Ry(pitch) Rx(roll)``: the ZYX
+Euler angles (yaw, pitch, roll), as in URDF. Positions are continuous at the joins; the
+velocity is continuous there only with ``quintic`` timing (zero at both ends).
+
+Every problem raises :class:`~pyclik.errors.ConfigError` naming the file, the line, the
+dotted key and what was expected; unknown and duplicate keys are errors.
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pyclik._validation import as_positive, as_rotation, as_vector
+from pyclik.errors import ConfigError, InvalidInputError
+from pyclik.files import LineLoader, LineSection, read_yaml
+from pyclik.geometry.rotations import so3_exp
+from pyclik.robot.chain import SerialChain
+from pyclik.robot.kinematics import Pose
+from pyclik.trajectory.paths import EllipsePath, LinePath, PolylinePath
+from pyclik.trajectory.paths import Path as TaskPath
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
+from pyclik.trajectory.sampling import check_reachable as check_samples_reachable
+from pyclik.trajectory.sampling import sample_times
+from pyclik.trajectory.timing import time_scaling
+from pyclik.typing import FloatArray
+
+JOIN_TOLERANCE = 1e-3
+"""Largest gap [m] between a closed path's first point and the segment's start."""
+
+PATHS = ("line", "ellipse", "circle", "waypoints")
+CLOSED_PATHS = ("ellipse", "circle")
+
+
+@dataclass(frozen=True, eq=False)
+class PathDefaults:
+    """What an arm's closed paths take where a segment leaves a key out.
+
+    The library's own defaults put circles in the y–z plane and give ellipses no centre or
+    semi-axes (a segment must then name them); :func:`pyclik.paper.motion_path_defaults`
+    gives the paper's ellipse, mirrored for the left arm.
+
+    Attributes:
+        first_axis: Unit direction of the first semi-axis, (3,).
+        second_axis: Unit direction of the second semi-axis, (3,).
+        ellipse_center: Centre of an ellipse [m], (3,), or ``None`` (required in the file).
+        ellipse_semi_axes: ``(a, b)`` of an ellipse [m], or ``None`` (required in the file).
+    """
+
+    first_axis: FloatArray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))
+    second_axis: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    ellipse_center: FloatArray | None = None
+    ellipse_semi_axes: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "first_axis", as_vector("first_axis", self.first_axis, 3))
+        object.__setattr__(self, "second_axis", as_vector("second_axis", self.second_axis, 3))
+        if self.ellipse_center is not None:
+            center = as_vector("ellipse_center [m]", self.ellipse_center, 3)
+            object.__setattr__(self, "ellipse_center", center)
+
+
+def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> FloatArray:
+    """``Rz(yaw) Ry(pitch) Rx(roll)``: fixed-axis X, Y, Z angles [rad] as in URDF, (3, 3)."""
+    result: FloatArray = (
+        so3_exp(np.array([0.0, 0.0, yaw]))
+        @ so3_exp(np.array([0.0, pitch, 0.0]))
+        @ so3_exp(np.array([roll, 0.0, 0.0]))
+    )
+    return result
+
+
+@dataclass(frozen=True, eq=False)
+class MotionTrajectory:
+    """Segments run one after the other: pose and twist over ``[0, duration]``.
+
+    Attributes:
+        segments: The segments, each starting where the previous one ends.
+    """
+
+    segments: tuple[PoseTrajectory, ...]
+    _starts: list[float] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not self.segments:
+            raise InvalidInputError("segments: expected at least one segment, got none")
+        starts = np.cumsum([0.0] + [segment.duration for segment in self.segments])
+        object.__setattr__(self, "_starts", starts.tolist())
+
+    @property
+    def duration(self) -> float:
+        """Total duration [s]."""
+        return self._starts[-1]
+
+    def sample(self, t: float) -> TrajectorySample:
+        """Desired pose and twist at time ``t`` [s], held at the ends outside [0, duration].
+
+        At a join the later segment answers (its start is the earlier one's end).
+
+        Raises:
+            InvalidInputError: ``t`` is not a finite number.
+        """
+        starts = self._starts
+        index = min(max(bisect.bisect_right(starts, t) - 1, 0), len(self.segments) - 1)
+        return replace(self.segments[index].sample(t - starts[index]), time=t)
+
+
+@dataclass(frozen=True, eq=False)
+class _Segment:
+    """One segment as read from the file; its path needs the start pose to be built."""
+
+    section: LineSection
+    path: str
+    goal_rotation: FloatArray | None
+    options: dict[str, Any]
+    timing: str
+    duration: float
+
+
+@dataclass(frozen=True, eq=False)
+class ArmMotion:
+    """One arm's part of a motion file.
+
+    Attributes:
+        arm: The arm's name, as the file's top-level key.
+        start: The start pose, or ``None`` for ``current`` (the measured pose).
+        segments: The segments as read; :meth:`build` turns them into a trajectory.
+        defaults: What the arm's closed paths take where a segment leaves a key out.
+    """
+
+    arm: str
+    start: Pose | None
+    segments: tuple[_Segment, ...]
+    defaults: PathDefaults = field(default_factory=PathDefaults)
+
+    def build(self, current: Pose | None = None) -> MotionTrajectory:
+        """Build the trajectory from ``start``, or from ``current`` if ``start`` is ``current``.
+
+        Args:
+            current: The measured tool pose; needed when the file says ``start: current``.
+
+        Raises:
+            ConfigError: A closed path does not start at its segment's start, or waypoints
+                repeat a point, naming the file and line; or ``current`` is missing where
+                the file asks for it.
+        """
+        pose = self.start or current
+        if pose is None:
+            raise ConfigError(f"{self.arm}.start: is 'current', but no measured pose was given")
+        built = []
+        for segment in self.segments:
+            trajectory = _build_segment(segment, pose, self.defaults)
+            end = trajectory.sample(trajectory.duration)
+            pose = Pose(end.position, end.rotation)
+            built.append(trajectory)
+        return MotionTrajectory(tuple(built))
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """A motion file: one :class:`ArmMotion` per arm it names.
+
+    Attributes:
+        source: The file, for messages.
+        description: Free text from the file ("" if none).
+        arms: By arm name, in file order.
+    """
+
+    source: str
+    description: str
+    arms: dict[str, ArmMotion]
+
+
+def _rotation(spec: LineSection) -> FloatArray | None:
+    """``rotation`` (matrix) or ``rpy`` of ``spec``, projected onto SO(3); ``None`` if neither."""
+    if spec.has("rotation") and spec.has("rpy"):
+        raise spec.error("expected either rotation or rpy, got both")
+    if spec.has("rpy"):
+        roll, pitch, yaw = spec.vector("rpy", 3)
+        return rotation_from_rpy(roll, pitch, yaw)
+    if spec.has("rotation"):
+        matrix = spec.matrix("rotation", None)
+        return spec.build("rotation", lambda: as_rotation("rotation", matrix))
+    return None
+
+
+def _start(top: LineSection, key: str) -> Pose | None:
+    if top.raw(key) == "current":
+        return None
+    if not isinstance(top.raw(key), dict):
+        raise top.error(
+            f"expected 'current' or a mapping with position and rotation (or rpy); "
+            f"got {top.raw(key)!r}",
+            key,
+        )
+    spec = top.section(key)
+    position = spec.vector("position", 3)
+    rotation = _rotation(spec)
+    if rotation is None:
+        raise spec.error("expected a rotation (3×3 matrix) or rpy [rad], but neither is given")
+    spec.finish()
+    return Pose(position, rotation)
+
+
+def _segment(spec: LineSection) -> _Segment:
+    kind = spec.choice("path", PATHS, "line")
+    goal = spec.section("goal")
+    if kind in CLOSED_PATHS and goal.has("position"):
+        raise goal.error(
+            f"expected no position: an {kind} ends where it starts (give a rotation only)",
+            "position",
+        )
+    options: dict[str, Any] = {}
+    if kind == "line":
+        options["end"] = goal.vector("position", 3)
+    if kind == "waypoints":
+        points = spec.raw("points")
+        if not isinstance(points, list) or not points:
+            raise spec.error(
+                f"expected a non-empty list of [x, y, z] [m], got {points!r}", "points"
+            )
+        options["points"] = [
+            spec.vector(f"points[{i}]", 3, point) for i, point in enumerate(points)
+        ]
+        options["end"] = (
+            goal.vector("position", 3) if goal.has("position") else options["points"][-1]
+        )
+    rotation = _rotation(goal)
+    goal.finish()
+    for key in ("center", "first_axis", "second_axis"):
+        if kind in CLOSED_PATHS and spec.has(key):
+            options[key] = spec.vector(key, 3)
+    if kind == "ellipse" and spec.has("semi_axes"):
+        options["semi_axes"] = spec.vector("semi_axes", 2)
+    if kind == "circle":
+        options["radius"] = spec.number("radius")
+    timing = spec.choice("timing", ("linear", "quintic"), "linear")
+    duration = spec.number("duration")
+    spec.build("duration", lambda: as_positive("duration [s]", duration))
+    spec.finish()
+    return _Segment(spec, kind, rotation, options, timing, duration)
+
+
+def _path(segment: _Segment, start: FloatArray, defaults: PathDefaults) -> TaskPath:
+    spec, options = segment.section, segment.options
+    if segment.path == "line":
+        return spec.build("goal.position", lambda: LinePath(start, options["end"]))
+    if segment.path == "waypoints":
+        points = np.array([start, *options["points"]])
+        if np.linalg.norm(options["end"] - points[-1]) > 1e-9:
+            points = np.vstack([points, options["end"]])
+        return spec.build("points", lambda: PolylinePath(points))
+    u = options.get("first_axis", defaults.first_axis)
+    v = options.get("second_axis", defaults.second_axis)
+    path: EllipsePath
+    if segment.path == "circle":
+        radius = options["radius"]
+        center = options.get("center", start - radius * np.asarray(u))
+        path = spec.build(None, lambda: EllipsePath.circle(center, radius, u, v))
+    else:
+        semi_axes = options.get("semi_axes", defaults.ellipse_semi_axes)
+        center = options.get("center", defaults.ellipse_center)
+        missing = [
+            key for key, value in (("semi_axes", semi_axes), ("center", center)) if value is None
+        ]
+        if semi_axes is None or center is None:
+            raise spec.error(
+                f"expected {' and '.join(missing)} [m]: this arm has no default ellipse"
+            )
+        a, b = semi_axes
+        path = spec.build(None, lambda: EllipsePath(center, a, b, u, v))
+    gap = float(np.linalg.norm(path.position(0.0) - start))
+    if gap > JOIN_TOLERANCE:
+        raise spec.error(
+            f"expected the {segment.path} to start at the segment's start "
+            f"{np.round(start, 4).tolist()} m (within {JOIN_TOLERANCE:g} m), but it starts at "
+            f"{np.round(path.position(0.0), 4).tolist()} m, {gap:.4f} m away "
+            "(center + first semi-axis · first_axis)",
+            "center",
+        )
+    return path
+
+
+def _build_segment(segment: _Segment, start: Pose, defaults: PathDefaults) -> PoseTrajectory:
+    path = _path(segment, start.position, defaults)
+    end_rotation = start.rotation if segment.goal_rotation is None else segment.goal_rotation
+    return PoseTrajectory(
+        path,
+        GeodesicRotation(start.rotation, end_rotation),
+        time_scaling(segment.timing, segment.duration),
+    )
+
+
+def parse_motion(
+    data: object,
+    source: str = "<motion>",
+    arms: Collection[str] | None = None,
+    defaults: Mapping[str, PathDefaults] | None = None,
+) -> Motion:
+    """Build a :class:`Motion` from parsed YAML (see the module docstring for the format).
+
+    Segments of an arm with an explicit start are built here once, so every error shows
+    on load; with ``start: current`` the paths that depend on the start (a closed path's
+    join) are checked when the motion starts.
+
+    Args:
+        data: The parsed file.
+        source: The file's name, for messages.
+        arms: The arm names the file may use; ``None`` takes every top-level key but
+            ``description`` as an arm.
+        defaults: Per arm name, what its closed paths take where a segment leaves a key
+            out; arms not in it get :class:`PathDefaults` ``()``.
+
+    Raises:
+        ConfigError: Naming ``source``, the line, the key and what was expected.
+    """
+    top = LineSection(data, source, "")
+    description = top.text("description", "")
+    names = [key for key in top.data if key != "description"] if arms is None else list(arms)
+    motions: dict[str, ArmMotion] = {}
+    for arm in names:
+        if top.raw(arm) is None:  # raw() also lists the arm among the expected keys
+            continue
+        spec = top.section(str(arm))
+        start = _start(spec, "start")
+        segments = tuple(_segment(item) for item in spec.items("segments"))
+        spec.finish()
+        arm_defaults = (defaults or {}).get(arm, PathDefaults())
+        motions[arm] = ArmMotion(str(arm), start, segments, arm_defaults)
+        if start is not None:
+            motions[arm].build()
+    top.finish()
+    if not motions:
+        expected = f" ({', '.join(names)})" if arms is not None else ""
+        raise top.error(f"expected at least one arm{expected}, got none")
+    return Motion(source, description, motions)
+
+
+def load_motion(
+    path: Path,
+    arms: Collection[str] | None = None,
+    defaults: Mapping[str, PathDefaults] | None = None,
+) -> Motion:
+    """Read and validate a motion file; see the module docstring for the format.
+
+    Args:
+        path: The file.
+        arms: The arm names the file may use (see :func:`parse_motion`).
+        defaults: Per arm name, the closed paths' defaults (see :func:`parse_motion`).
+
+    Raises:
+        ConfigError: Missing file, malformed YAML, an unknown, duplicate or missing key, a
+            bad value; the message names the file, the line and the key.
+    """
+    return parse_motion(read_yaml(Path(path), LineLoader), str(path), arms, defaults)
+
+
+def check_reachable(chain: SerialChain, trajectory: MotionTrajectory, rate_hz: float) -> None:
+    """Refuse a trajectory that leaves ``chain``'s reach, sampled at ``rate_hz`` [Hz].
+
+    Raises:
+        UnreachableError: Naming the time, the point and both distances.
+    """
+    times = sample_times(trajectory.duration, rate_hz)
+    check_samples_reachable(chain, [trajectory.sample(float(t)) for t in times])

@@ -1,0 +1,123 @@
+"""Pose trajectories (Section III): pose and twist over time from a path and a rotation.
+
+A :class:`PoseTrajectory` combines a position :class:`~pyclik.trajectory.paths.Path`, a
+:class:`GeodesicRotation` and a :class:`~pyclik.trajectory.timing.TimeScaling` ``s(t)``. It
+returns the desired pose ``X_d`` (position, rotation and, for reporting, ZYX Euler angles)
+and twist ``V_d = [ṗ, ω]``. Note that ``Ẋ_d ≠ V_d``: the angular velocity ``ω`` is not the
+derivative of the Euler angles.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pyclik._validation import as_rotation
+from pyclik.errors import InvalidInputError
+from pyclik.geometry.rotations import euler_zyx, so3_exp, so3_log
+from pyclik.trajectory.paths import Path
+from pyclik.trajectory.timing import TimeScaling
+from pyclik.typing import FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class GeodesicRotation:
+    """Geodesic orientation ``R(s) = R_i exp(s log(R_iᵀ R_f))`` (Section III).
+
+    Table II prints ``log(R_fᵀ R_i)``, which turns the other way and does not end at R_f;
+    this follows Section III (docs/paper.md). Both inputs are projected onto SO(3), so the
+    paper's R_f, printed to three decimals, is accepted.
+
+    Attributes:
+        start: R_i, (3, 3).
+        end: R_f, (3, 3).
+    """
+
+    start: FloatArray
+    end: FloatArray
+    _body_rotvec: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        start = as_rotation("start (R_i)", self.start)
+        end = as_rotation("end (R_f)", self.end)
+        object.__setattr__(self, "start", start)
+        object.__setattr__(self, "end", end)
+        object.__setattr__(self, "_body_rotvec", so3_log(start.T @ end))
+
+    def rotation(self, s: float) -> FloatArray:
+        """R(s), (3, 3)."""
+        result: FloatArray = self.start @ so3_exp(s * self._body_rotvec)
+        return result
+
+    def angular_velocity(self, s_rate: float) -> FloatArray:
+        """``ω`` from ``Ṙ Rᵀ = [R_i φ]× ṡ`` in the base frame [rad/s], (3,).
+
+        Constant along the path for a constant ``ṡ`` (docs/paper.md).
+
+        Args:
+            s_rate: ``ṡ`` [1/s].
+        """
+        result: FloatArray = (self.start @ self._body_rotvec) * s_rate
+        return result
+
+
+@dataclass(frozen=True, eq=False)
+class TrajectorySample:
+    """Desired pose and twist at one time.
+
+    Attributes:
+        time: t [s].
+        position: Desired position [m], (3,).
+        rotation: Desired rotation R_d, (3, 3).
+        euler: ZYX Euler angles of R_d [rad], (3,), for reporting only.
+        twist: V_d = [ṗ (m/s), ω (rad/s)] in the base frame, (6,).
+    """
+
+    time: float
+    position: FloatArray
+    rotation: FloatArray
+    euler: FloatArray
+    twist: FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class PoseTrajectory:
+    """Pose and twist over time from a path, a geodesic rotation and a time scaling.
+
+    Attributes:
+        path: Position path p(s).
+        orientation: Orientation R(s).
+        timing: Time scaling s(t); its duration is the trajectory's.
+    """
+
+    path: Path
+    orientation: GeodesicRotation
+    timing: TimeScaling
+
+    @property
+    def duration(self) -> float:
+        """Duration [s]."""
+        return self.timing.duration
+
+    def sample(self, t: float) -> TrajectorySample:
+        """Desired pose and twist at time ``t`` [s] (held at the ends outside [0, T]).
+
+        Raises:
+            InvalidInputError: ``t`` is not a finite number.
+        """
+        if not math.isfinite(t):
+            raise InvalidInputError(f"t [s]: expected a finite time, got {t}")
+        s, s_rate = self.timing(t)
+        rotation = self.orientation.rotation(s)
+        twist = np.empty(6)
+        twist[:3] = self.path.tangent(s) * s_rate
+        twist[3:] = self.orientation.angular_velocity(s_rate)
+        return TrajectorySample(
+            time=t,
+            position=self.path.position(s),
+            rotation=rotation,
+            euler=euler_zyx(rotation),
+            twist=twist,
+        )

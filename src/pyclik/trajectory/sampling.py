@@ -1,0 +1,40 @@
+"""A trajectory sampled at the control rate, and the check that it stays within reach."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pyclik._validation import as_positive
+from pyclik.errors import UnreachableError
+from pyclik.robot.chain import SerialChain
+from pyclik.trajectory.pose import TrajectorySample
+from pyclik.typing import FloatArray
+
+
+def sample_times(duration: float, rate_hz: float) -> FloatArray:
+    """Control instants ``t_k = k / rate`` [s] for every ``t_k ≤ duration``.
+
+    Raises:
+        InvalidInputError: ``duration`` [s] or ``rate_hz`` [Hz] is not positive.
+    """
+    rate_hz = as_positive("rate_hz [Hz]", rate_hz)
+    total = as_positive("duration [s]", duration)
+    # The 1e-9 absorbs rounding in total·rate (10 s · 100 Hz must give 1001 samples).
+    steps = math.floor(total * rate_hz + 1e-9) + 1
+    result: FloatArray = np.arange(steps, dtype=np.float64) / rate_hz
+    return result
+
+
+def check_reachable(chain: SerialChain, desired: list[TrajectorySample]) -> None:
+    """Refuse a trajectory with a point beyond the chain's reach, before any command."""
+    origin = chain.first_joint_position
+    for sample in desired:
+        distance = float(np.linalg.norm(sample.position - origin))
+        if distance > chain.reach + 1e-9:
+            raise UnreachableError(
+                f"trajectory: the desired position {np.round(sample.position, 4).tolist()} m at "
+                f"t = {sample.time:g} s is {distance:.4f} m from the first joint of "
+                f"{chain.name}, beyond its reach of {chain.reach:.4f} m"
+            )

@@ -1,0 +1,190 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import evaluate
+from pyclik import paper
+from pyclik.control.objectives import JointLimitAvoidance, Manipulability
+from pyclik.control.solvers import null_space_projector
+from pyclik.paper.claims import check_claims
+from pyclik.paper.floor import FLOOR_TIMES, theta1_floor
+from pyclik.paper.humanoid import HumanoidDimensions
+from pyclik.paper.reproduce import Reproduction, reproduce
+from pyclik.paper.runs import ExperimentSettings, paper_betas, right_arm, rule_beta
+from pyclik.paper.sweep import claim3_sweep
+from pyclik.robot.kinematics import jacobian, thin_svd
+from pyclik.sim.simulation import SimulationResult
+
+FAST = ExperimentSettings(
+    sweep_l3=(0.236,), sweep_beta_factors=(100.0,), tune_samples=40, tune_rounds=2
+)
+
+
+@pytest.fixture(scope="module")
+def reproduction(tmp_path_factory: pytest.TempPathFactory) -> tuple[Reproduction, Path]:
+    out = tmp_path_factory.mktemp("reproduce")
+    return reproduce(out, FAST), out
+
+
+def test_reproduction_writes_every_file(reproduction: tuple[Reproduction, Path]) -> None:
+    result, out = reproduction
+    for name in ("fig4_set1.png", "fig5_set2_kp1.png", "fig6_set2_kp2.png"):
+        assert (out / name).stat().st_size > 50_000, name
+    for key in result.runs:
+        lines = (out / "runs" / f"{key}.csv").read_text().splitlines()
+        assert len(lines) == 1 + 1001
+    payload = json.loads((out / "metrics.json").read_text())
+    assert set(payload["runs"]) == set(result.runs)
+    assert [c["key"] for c in payload["claims"]] == ["1a", "1b", "1c", "2", "3"]
+    assert len(payload["claim3_sweep"]) == 2 * 2  # one l3 × two gains × (none, β × 100)
+    report = (out / "report.md").read_text()
+    for claim in result.claims:
+        verdict = "**holds**" if claim.holds else "**does not hold**"
+        assert f"| {claim.key} | {claim.statement} | {verdict} |" in report
+    for figure in ("fig4_set1.png", "fig5_set2_kp1.png", "fig6_set2_kp2.png"):
+        assert f"]({figure})" in report
+
+
+def test_metrics_json_agrees_with_the_runs(reproduction: tuple[Reproduction, Path]) -> None:
+    result, out = reproduction
+    payload = json.loads((out / "metrics.json").read_text())
+    for key, run in result.runs.items():
+        error = np.sqrt(np.mean((run.desired_positions - run.actual_positions) ** 2, axis=1))
+        assert payload["runs"][key]["position_error_max"] == pytest.approx(error.max(), rel=1e-12)
+
+
+def test_claim_3_verdict_follows_the_joint_trajectories(
+    reproduction: tuple[Reproduction, Path],
+) -> None:
+    result, _ = reproduction
+    runs = result.runs
+    low, high = paper.THETA1_LIMITS
+
+    def outside(run: SimulationResult) -> bool:
+        theta = run.joint_positions[:, 0]
+        return bool(np.any((theta < low - 1e-9) | (theta > high + 1e-9)))
+
+    expected = all(
+        not outside(runs[f"set2_{g}_with"]) and outside(runs[f"set2_{g}_without"])
+        for g in ("kp1", "kp2")
+    )
+    claim = next(c for c in result.claims if c.key == "3")
+    assert claim.holds is expected
+
+
+def test_claim_2_verdict_follows_the_errors(reproduction: tuple[Reproduction, Path]) -> None:
+    result, _ = reproduction
+    runs = result.runs
+    expected = all(
+        runs[f"set2_kp2_{v}"].position_error.max() < runs[f"set2_kp1_{v}"].position_error.max()
+        and np.sqrt(np.mean(runs[f"set2_kp2_{v}"].position_error ** 2))
+        < np.sqrt(np.mean(runs[f"set2_kp1_{v}"].position_error ** 2))
+        for v in ("without", "with")
+    )
+    assert next(c for c in result.claims if c.key == "2").holds is expected
+
+
+def test_claims_flip_when_the_runs_are_swapped(reproduction: tuple[Reproduction, Path]) -> None:
+    result, _ = reproduction
+    swapped = dict(result.runs)
+    swapped["set1_pinv"], swapped["set1_dls"] = result.runs["set1_dls"], result.runs["set1_pinv"]
+    swapped["set2_kp1_with"], swapped["set2_kp2_with"] = (
+        result.runs["set2_kp2_with"],
+        result.runs["set2_kp1_with"],
+    )
+    original = {c.key: c.holds for c in result.claims}
+    flipped = {c.key: c.holds for c in check_claims(swapped)}
+    assert original["1a"]
+    assert not flipped["1a"]
+    assert original["2"]
+    assert not flipped["2"]
+
+
+def test_rule_beta_sets_the_initial_secondary_speed() -> None:
+    arm = right_arm(HumanoidDimensions(), theta1_limited=True)
+    q0 = np.zeros(7)
+    for objective in (Manipulability(1.0), JointLimitAvoidance.from_chain(arm, 1.0)):
+        beta = rule_beta(objective, arm, q0, 0.1)
+        _, gradient = evaluate(objective, q0, jacobian(arm, q0))
+        assert beta * np.linalg.norm(gradient) == pytest.approx(0.1)
+    # θ1 starts at its lower limit: |∂W/∂θ1| = 1/(θmax − θmin) = 20, so β = 0.1/20.
+    assert paper_betas(ExperimentSettings())["joint_limits"] == pytest.approx(0.005)
+
+
+def test_limit_avoidance_pushes_theta1_inwards() -> None:
+    """The sign reading of docs/paper.md: −β∂W/∂θ keeps θ1 lower than no avoidance at all."""
+    rows = claim3_sweep(ExperimentSettings(sweep_l3=(0.236,), sweep_beta_factors=(100.0,)), 0.005)
+    by_key = {(row.gains, row.beta_factor): row for row in rows}
+    for gains in ("K_p1", "K_p2"):
+        assert by_key[(gains, 100.0)].theta1_max < by_key[(gains, 0.0)].theta1_max - 0.01
+        assert by_key[(gains, 100.0)].violation_samples < by_key[(gains, 0.0)].violation_samples
+
+
+def test_diverging_sweep_runs_are_reported_not_raised() -> None:
+    settings = ExperimentSettings(
+        sweep_l3=(0.236,), sweep_beta_factors=(1e4,), tune_samples=10, tune_rounds=1
+    )
+    rows = claim3_sweep(settings, 0.005)
+    diverged = [row for row in rows if row.beta_factor == 1e4]
+    assert diverged
+    assert all(row.diverged and np.isnan(row.theta1_max) for row in diverged)
+    assert not any(row.diverged for row in rows if row.beta_factor == 0.0)
+
+
+def test_diverged_rows_are_written_as_valid_json(tmp_path: Path) -> None:
+    settings = ExperimentSettings(
+        sweep_l3=(0.236,), sweep_beta_factors=(1e4,), tune_samples=10, tune_rounds=1
+    )
+    reproduce(tmp_path, settings)
+    text = (tmp_path / "metrics.json").read_text()
+    assert "NaN" not in text
+    rows = json.loads(text)["claim3_sweep"]
+    diverged = [row for row in rows if row["beta_factor"] == 1e4]
+    assert diverged
+    assert all(row["theta1_max"] is None and row["violation_samples"] == -1 for row in diverged)
+    assert "| diverged |" in (tmp_path / "report.md").read_text()
+
+
+def test_theta1_has_no_null_space_share_at_q0(reproduction: tuple[Reproduction, Path]) -> None:
+    """The README's explanation of claim 3: at q0 = 0 self-motion cannot move θ1."""
+    for l3 in (0.186, 0.236, 0.286):
+        arm = right_arm(HumanoidDimensions(l3=l3, l4=0.386 - l3), theta1_limited=False)
+        projector = null_space_projector(thin_svd(jacobian(arm, np.zeros(7))))
+        assert abs(projector[0, 0]) < 1e-12
+        assert np.linalg.norm(projector[0]) < 1e-12
+    _, out = reproduction
+    assert "zero to rounding: the self-motion cannot move θ1" in (out / "report.md").read_text()
+
+
+def test_report_puts_the_tuned_gains_beside_the_paper_gains(
+    reproduction: tuple[Reproduction, Path],
+) -> None:
+    result, out = reproduction
+    assert result.tuning is not None
+    assert len(result.tuning.candidates) == 80
+    report = (out / "report.md").read_text()
+    assert "## Set 2 tuned by `pyclik tune`" in report
+    for label in ("| K_p1 |", "| K_p2 |"):
+        assert label in report
+    assert ("| tuned |" in report) == (result.tuning.best is not None)
+    assert (out / "tune.png").stat().st_size > 10_000
+    tuning = json.loads((out / "metrics.json").read_text())["set2_tuning"]
+    assert tuning["candidates"] == 80
+    assert [row["label"] for row in tuning["rows"]][:2] == ["K_p1", "K_p2"]
+    assert [p["time_s"] for p in tuning["theta1_floor"]] == list(FLOOR_TIMES)
+    assert [p["theta1_min_rad"] for p in tuning["theta1_floor"]] == [
+        value for _, value in result.theta1_floor
+    ]
+
+
+def test_theta1_floor_shows_the_pose_needs_theta1_past_its_limit_in_mid_path(
+    reproduction: tuple[Reproduction, Path],
+) -> None:
+    result, _ = reproduction
+    floor = dict(theta1_floor(FAST, result.runs["set2_kp2_with"], (4.0, 6.0)))
+    run_theta = result.runs["set2_kp2_with"].joint_positions[600, 0]
+    # Early on the pose leaves room below the limit; at t = 6 s it does not.
+    assert floor[4.0] < paper.THETA1_LIMITS[1]
+    assert paper.THETA1_LIMITS[1] < floor[6.0] < run_theta

@@ -1,0 +1,198 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pyclik import ClikController, FirstOrderServoPlant, humanoid_arm
+from pyclik.errors import SafetyError, UnreachableError
+from pyclik.paper import GAINS_KP2
+from pyclik.ros.loop import LoopSettings, OuterLoop, loop_timing
+from pyclik.sim.runlog import read_run_csv
+from pyclik.trajectory.motion import load_motion, parse_motion
+from pyclik.typing import FloatArray
+
+EXAMPLES = Path(__file__).parents[2] / "examples" / "motions"
+RATE = 100.0
+DT = 1.0 / RATE
+
+
+def make_loop(tmp_path: Path | None = None, stale_timeout: float = 0.2) -> OuterLoop:
+    arms = {side: ClikController(humanoid_arm(side), gains=GAINS_KP2) for side in ("right", "left")}
+    settings = LoopSettings(stale_timeout=stale_timeout, log_dir=tmp_path)
+    return OuterLoop(arms, settings)
+
+
+def feed(loop: OuterLoop, q: FloatArray, now: float) -> None:
+    loop.joint_state(list(loop.joint_names), q, now)
+
+
+def run_with_servo(loop: OuterLoop, seconds: float, start: float = 0.0) -> list[str]:
+    """Close the loop through a servo plant at exact periods; return the status lines."""
+    plant = FirstOrderServoPlant(30.0)
+    assert loop.measured is not None
+    plant.reset(loop.measured)
+    events = []
+    for k in range(round(seconds * RATE)):
+        now = start + (k + 1) * DT
+        output = loop.cycle(now)
+        events += output.events + output.warnings
+        assert output.reference is not None
+        feed(loop, plant.step(output.reference, DT), now)
+    return events
+
+
+def test_no_command_before_a_valid_joint_state() -> None:
+    loop = make_loop()
+    assert loop.cycle(0.0).reference is None
+    with pytest.raises(SafetyError, match=r"missing joint\(s\) joint14"):
+        loop.joint_state(list(loop.joint_names[:-1]), np.zeros(13), 0.0)
+    assert loop.cycle(0.01).reference is None
+    feed(loop, np.zeros(14), 0.02)
+    np.testing.assert_array_equal(loop.cycle(0.03).reference, np.zeros(14))
+
+
+def test_paper_ellipse_is_tracked_and_logged(tmp_path: Path) -> None:
+    loop = make_loop(tmp_path)
+    feed(loop, np.zeros(14), 0.0)
+    motion = load_motion(EXAMPLES / "paper_ellipse.yaml")
+    assert loop.start(motion, 0.0) == "started paper_ellipse.yaml: right arm(s), 10 s"
+    events = run_with_servo(loop, 10.05)
+    assert len(events) == 1
+    assert events[0].startswith("finished paper_ellipse.yaml after 10.00 s; right max position")
+    assert loop.run is None
+    result = read_run_csv(tmp_path / "paper_ellipse_right.csv")
+    assert result.time.shape[0] == 1001  # t = 0 to 10 s, as in a simulation
+    assert result.time[0] == 0.0
+    # A simulation of the same loop gives 0.55 mm: the loop adds no error of its own.
+    assert result.metrics().position_error_max < 0.7e-3
+    mean, jitter = loop_timing(result.time, RATE)
+    assert mean == pytest.approx(DT)
+    assert jitter < 1e-9
+    assert f"{result.metrics().position_error_max * 1e3:.3f} mm" in events[0]
+    # The left arm was not in the motion: its reference never moved.
+    assert loop.reference is not None
+    np.testing.assert_array_equal(loop.reference[7:], 0.0)
+
+
+def test_stale_feedback_aborts_and_holds_the_last_measured_position(tmp_path: Path) -> None:
+    loop = make_loop(tmp_path, stale_timeout=0.1)
+    feed(loop, np.zeros(14), 0.0)
+    loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
+    run_with_servo(loop, 1.0)
+    assert loop.measured is not None
+    last = loop.measured.copy()
+    assert loop.reference is not None
+    assert not np.allclose(loop.reference, last)  # the reference leads the servo
+    assert loop.cycle(1.05).warnings == []
+    output = loop.cycle(1.111)
+    assert output.warnings[0].startswith("aborted: no valid joint state for 0.111 s (timeout 0.1")
+    assert output.warnings[1].startswith("holding the last measured position")
+    np.testing.assert_array_equal(output.reference, last)
+    assert loop.run is None
+    assert (tmp_path / "paper_ellipse_right.csv").exists()  # the partial run is kept
+    assert loop.cycle(1.2).warnings == []  # said once
+    np.testing.assert_array_equal(loop.cycle(1.3).reference, last)
+    with pytest.raises(SafetyError, match="refused: no valid joint state"):
+        loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 1.3)
+    feed(loop, last, 1.4)
+    assert loop.cycle(1.41).events == ["joint states are back; holding until the next motion"]
+
+
+def test_rejected_feedback_does_not_count_as_fresh() -> None:
+    loop = make_loop(stale_timeout=0.1)
+    feed(loop, np.zeros(14), 0.0)
+    q = np.zeros(14)
+    q[3] = np.nan
+    with pytest.raises(SafetyError, match="joint4 = nan rad rejected"):
+        feed(loop, q, 0.05)
+    assert loop.cycle(0.15).warnings[0].startswith("holding the last measured position")
+
+
+def test_motion_far_from_the_measured_pose_is_refused() -> None:
+    loop = make_loop()
+    q = np.zeros(14)
+    q[1] = 0.2
+    feed(loop, q, 0.0)
+    with pytest.raises(SafetyError, match=r"humanoid_right_arm: motion refused: its start"):
+        loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
+    assert loop.run is None
+    # 'start: current' starts anywhere.
+    loop.start(load_motion(EXAMPLES / "dual_arm.yaml"), 0.0)
+    with pytest.raises(SafetyError, match=r"dual_arm\.yaml is running"):
+        loop.start(load_motion(EXAMPLES / "dual_arm.yaml"), 0.0)
+
+
+def test_unconfigured_arm_and_unreachable_motion_are_refused() -> None:
+    arms = {"right": ClikController(humanoid_arm("right"), gains=GAINS_KP2)}
+    loop = OuterLoop(arms, LoopSettings())
+    loop.joint_state([f"joint{j}" for j in range(1, 8)], np.zeros(7), 0.0)
+    with pytest.raises(SafetyError, match=r"arm\(s\) left not configured \(configured: right\)"):
+        loop.start(load_motion(EXAMPLES / "dual_arm.yaml"), 0.0)
+    far = parse_motion(
+        {
+            "right": {
+                "start": "current",
+                "segments": [{"goal": {"position": [1, 0, 0]}, "duration": 1}],
+            }
+        }
+    )
+    with pytest.raises(UnreachableError):
+        loop.start(far, 0.0)
+
+
+def test_dual_arm_motion_moves_both_arms(tmp_path: Path) -> None:
+    loop = make_loop(tmp_path)
+    feed(loop, np.zeros(14), 0.0)
+    loop.start(load_motion(EXAMPLES / "dual_arm.yaml"), 0.0)
+    events = run_with_servo(loop, 8.05)
+    assert "right max position error" in events[-1]
+    assert "left max position error" in events[-1]
+    for side in ("right", "left"):
+        run = read_run_csv(tmp_path / f"dual_arm_{side}.csv")
+        at_3s = int(np.argmin(np.abs(run.time - 3.0)))
+        assert run.actual_positions[at_3s, 0] == pytest.approx(0.346, abs=2e-3)
+        assert run.metrics().position_error_max < 2e-3
+
+
+def test_velocity_limits_hold_on_every_command(tmp_path: Path) -> None:
+    slow = humanoid_arm("right").with_limits(velocity_limits=np.full(7, 0.05))
+    loop = OuterLoop(
+        {"right": ClikController(slow, gains=GAINS_KP2)}, LoopSettings(log_dir=tmp_path)
+    )
+    loop.joint_state(list(slow.joint_names), np.zeros(7), 0.0)
+    loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
+    events = run_with_servo(loop, 3.0)
+    scaled = [line for line in events if "scaled" in line]
+    assert len(scaled) == 1
+    assert scaled[0].startswith("right: joint velocity scaled by 0.")
+    loop.stop("stopped")
+    run = read_run_csv(tmp_path / "paper_ellipse_right.csv")
+    assert np.max(np.abs(run.joint_velocities)) == pytest.approx(0.05, rel=1e-9)
+    # Scaled, not clipped per joint, the tool stays near the path but falls behind in time.
+    assert run.metrics().position_error_max > 5e-3
+
+
+def test_position_limits_hold_and_are_reported_once(tmp_path: Path) -> None:
+    lower = np.full(7, -np.inf)
+    lower[1] = -0.01  # the ellipse drives joint 2 to -0.75 rad
+    arm = humanoid_arm("right").with_limits(lower=lower)
+    loop = OuterLoop(
+        {"right": ClikController(arm, gains=GAINS_KP2)}, LoopSettings(log_dir=tmp_path)
+    )
+    loop.joint_state(list(arm.joint_names), np.zeros(7), 0.0)
+    loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
+    events = run_with_servo(loop, 2.0)
+    assert events.count("right: joint2 reference held at its position limit (said once)") == 1
+    loop.stop("stopped")
+    run = read_run_csv(tmp_path / "paper_ellipse_right.csv")
+    assert np.min(run.joint_references[:, 1]) == -0.01
+    assert np.min(run.joint_positions[:, 1]) >= -0.01
+
+
+def test_loop_timing() -> None:
+    mean, jitter = loop_timing(np.arange(11, dtype=np.float64) * 0.012, 100.0)
+    assert mean == pytest.approx(0.012)
+    assert jitter == pytest.approx(0.002)
+    mean, jitter = loop_timing(np.cumsum([0.0] + [0.01, 0.014] * 5, dtype=np.float64), 100.0)
+    assert mean == pytest.approx(0.012)
+    assert jitter == pytest.approx(0.004)

@@ -1,0 +1,167 @@
+"""Tests of pyclik.sim.batch: a batch equals its runs alone and the reference simulation."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import pytest
+
+from helpers import SERIES
+from pyclik.control.controller import ClikController
+from pyclik.control.objectives import JointLimitAvoidance, Manipulability
+from pyclik.errors import InvalidInputError, NumericalError, UnreachableError
+from pyclik.paper import GAINS_KP1, GAINS_KP2, ellipse_trajectory
+from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
+from pyclik.paper.runs import right_arm
+from pyclik.sim.batch import BatchMetrics, simulate_batch
+from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
+from pyclik.sim.simulation import simulate
+from pyclik.trajectory.paths import LinePath
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
+from pyclik.trajectory.timing import LinearTimeScaling
+
+LIMITED = right_arm(HumanoidDimensions(), theta1_limited=True)
+FREE = humanoid_arm("right")
+ELLIPSE = ellipse_trajectory(duration=2.0)
+QUINTIC = ellipse_trajectory(duration=2.0, timing="quintic")
+
+
+def varied_batch(runs: int) -> tuple[list[ClikController], list[PoseTrajectory], list[Plant]]:
+    rng = np.random.default_rng(21)
+    controllers = []
+    trajectories = []
+    plants: list[Plant] = []
+    for i in range(runs):
+        chain = LIMITED if i % 2 else FREE
+        objectives = (
+            [JointLimitAvoidance.from_chain(LIMITED, float(rng.uniform(0.0, 2.0)))]
+            if i % 3 == 0
+            else [Manipulability(float(rng.uniform(0.0, 10.0)))]
+        )
+        controllers.append(
+            ClikController(
+                chain,
+                solver="pinv" if i % 4 == 1 else "dls",
+                gains=GAINS_KP2 * rng.uniform(0.2, 5.0),
+                damping_sq=float(rng.uniform(1e-4, 1e-2)),
+                objectives=objectives,
+            )
+        )
+        trajectories.append(QUINTIC if i % 5 == 0 else ELLIPSE)
+        plants.append(
+            FirstOrderServoPlant(float(rng.uniform(20.0, 60.0))) if i % 2 else IdealPlant()
+        )
+    return controllers, trajectories, plants
+
+
+def test_each_run_of_a_batch_equals_the_run_alone() -> None:
+    controllers, trajectories, plants = varied_batch(12)
+    q0 = np.random.default_rng(1).uniform(-0.05, 0.05, (12, 7))
+    q0[:, 0] = np.abs(q0[:, 0])
+    batch = simulate_batch(controllers, trajectories, q0, plants=plants, record=True)
+    for i in range(12):
+        alone = simulate_batch(
+            [controllers[i]], trajectories[i], q0[i], plants=plants[i], record=True
+        )
+        for field in fields(BatchMetrics):
+            np.testing.assert_allclose(
+                getattr(batch.metrics, field.name)[i],
+                getattr(alone.metrics, field.name)[0],
+                rtol=1e-12,
+                atol=1e-12,
+            )
+        np.testing.assert_allclose(
+            batch.run(i).joint_positions, alone.run(0).joint_positions, rtol=0, atol=1e-12
+        )
+
+
+def test_batch_matches_the_reference_simulation() -> None:
+    controllers, trajectories, plants = varied_batch(6)
+    batch = simulate_batch(controllers, trajectories, plants=plants, record=True)
+    for i, controller in enumerate(controllers):
+        # A fresh plant: a servo plant carries its state from one run to the next.
+        given = plants[i]
+        plant = (
+            FirstOrderServoPlant(given.bandwidth)
+            if isinstance(given, FirstOrderServoPlant)
+            else IdealPlant()
+        )
+        reference = simulate(controller, trajectories[i], plant=plant)
+        run = batch.run(i)
+        for name in SERIES:
+            np.testing.assert_allclose(
+                getattr(run, name), getattr(reference, name), rtol=1e-9, atol=1e-11, err_msg=name
+            )
+        expected = reference.metrics()
+        for field in fields(BatchMetrics):
+            if field.name != "diverged_at":
+                assert getattr(batch.metrics, field.name)[i] == pytest.approx(
+                    getattr(expected, field.name), rel=1e-9, abs=1e-12
+                ), field.name
+        recorded = run.metrics().to_dict()
+        for name, value in expected.to_dict().items():
+            if name.startswith("euler"):
+                # ZYX angles are gimbal-locked on this path (docs/paper.md): rounding-level
+                # differences in R move them by ~1e-8 rad, so they are no test of equality.
+                continue
+            assert recorded[name] == pytest.approx(value, rel=1e-9, abs=1e-12), name
+
+
+def test_diverged_run_is_marked_and_leaves_the_others_alone() -> None:
+    stable = ClikController(FREE, gains=GAINS_KP1)
+    # K_p·dt ≫ 2 makes the loop unstable; this K_p overflows to inf at once.
+    unstable = ClikController(FREE, solver="pinv", gains=1e308)
+    with pytest.raises(NumericalError, match=r"t = 0\.01 s"):
+        simulate(unstable, ELLIPSE)
+    batch = simulate_batch([stable, unstable], ELLIPSE, record=True)
+    assert batch.metrics.diverged_at[0] == -1
+    assert batch.metrics.diverged_at[1] == 1
+    assert np.isnan(batch.metrics.position_error_max[1])
+    assert batch.metrics.limit_violation_samples[1] == -1
+    assert batch.metrics.position_error_max[0] < 1e-2
+    batch.run(0)
+    with pytest.raises(NumericalError, match="diverged"):
+        batch.run(1)
+
+
+def test_unrecorded_batch_has_metrics_but_no_series() -> None:
+    batch = simulate_batch([ClikController(FREE)], ELLIPSE)
+    assert batch.metrics.position_error_max.shape == (1,)
+    with pytest.raises(InvalidInputError, match="record=True"):
+        batch.run(0)
+
+
+def test_bad_batches_are_refused_by_name() -> None:
+    controller = ClikController(FREE)
+    with pytest.raises(InvalidInputError, match="at least one controller"):
+        simulate_batch([], ELLIPSE)
+    short = ClikController(FREE.with_limits(lower=np.zeros(7), upper=np.ones(7)))
+    with pytest.raises(InvalidInputError, match="trajectories: expected one for all runs or 2"):
+        simulate_batch([controller, short], [ELLIPSE, ELLIPSE, ELLIPSE])
+    with pytest.raises(InvalidInputError, match="different durations"):
+        simulate_batch([controller, controller], [ELLIPSE, ellipse_trajectory(3.0)])
+    with pytest.raises(InvalidInputError, match="q0"):
+        simulate_batch([controller, controller], ELLIPSE, np.zeros((3, 7)))
+    with pytest.raises(InvalidInputError, match="q0\\[1\\]"):
+        simulate_batch([controller, controller], ELLIPSE, [[0.0] * 7, [np.nan] * 7])
+
+    class Other:
+        def reset(self, q0: np.ndarray) -> np.ndarray:
+            return q0
+
+        def step(self, reference: np.ndarray, dt: float) -> np.ndarray:
+            return reference
+
+    with pytest.raises(InvalidInputError, match="plants\\[0\\]: expected IdealPlant"):
+        simulate_batch([controller], ELLIPSE, plants=Other())
+
+
+def test_unreachable_trajectory_is_refused_before_running() -> None:
+    far = PoseTrajectory(
+        LinePath(np.zeros(3), np.array([5.0, 0.0, 0.0])),
+        GeodesicRotation(np.eye(3), np.eye(3)),
+        LinearTimeScaling(1.0),
+    )
+    with pytest.raises(UnreachableError, match="beyond its reach"):
+        simulate_batch([ClikController(FREE)], far)

@@ -1,0 +1,223 @@
+"""Tests of pyclik.trajectory.timing, paths and pose: scalings, twists by finite differences."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from pyclik.errors import InvalidInputError, NotARotationError
+from pyclik.geometry.rotations import so3_log
+from pyclik.paper import ellipse_trajectory
+from pyclik.trajectory.paths import EllipsePath, LinePath, Path
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
+from pyclik.trajectory.timing import LinearTimeScaling, QuinticTimeScaling, TimeScaling
+from pyclik.typing import FloatArray
+
+PAPER_P_I = np.array([0.386, -0.325, -0.244])
+PAPER_R_I = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+DURATION = 4.0
+STEP = 1e-6
+
+
+def line_path() -> Path:
+    return LinePath(np.array([0.1, -0.2, 0.3]), np.array([-0.4, 0.5, 0.2]))
+
+
+def tilted_frame() -> tuple[FloatArray, FloatArray]:
+    rotation = Rotation.from_rotvec([0.3, -0.5, 0.8]).as_matrix()
+    return rotation[:, 0].copy(), rotation[:, 1].copy()
+
+
+def ellipse_path() -> Path:
+    u, v = tilted_frame()
+    return EllipsePath(np.array([0.3, -0.1, 0.2]), 0.12, 0.05, u, v)
+
+
+def circle_path() -> Path:
+    u, v = tilted_frame()
+    return EllipsePath.circle(np.array([0.2, 0.0, -0.1]), 0.07, u, v)
+
+
+PATHS: dict[str, Callable[[], Path]] = {
+    "line": line_path,
+    "ellipse": ellipse_path,
+    "circle": circle_path,
+    "circle_yz": lambda: EllipsePath.circle(np.zeros(3), 0.1),
+}
+TIMINGS: dict[str, Callable[[float], TimeScaling]] = {
+    "linear": LinearTimeScaling,
+    "quintic": QuinticTimeScaling,
+}
+
+
+def random_orientation() -> GeodesicRotation:
+    start = Rotation.from_rotvec([0.4, 0.1, -0.3]).as_matrix()
+    end = Rotation.from_rotvec([-0.5, 1.2, 0.6]).as_matrix()
+    return GeodesicRotation(start, end)
+
+
+def build(path: str, timing: str) -> PoseTrajectory:
+    return PoseTrajectory(PATHS[path](), random_orientation(), TIMINGS[timing](DURATION))
+
+
+# --- twist vs finite differences ----------------------------------------------------------
+
+
+@pytest.mark.parametrize("path", sorted(PATHS))
+@pytest.mark.parametrize("timing", sorted(TIMINGS))
+@pytest.mark.parametrize("fraction", [0.1, 0.37, 0.5, 0.81, 0.95])
+def test_twist_matches_finite_differences(path: str, timing: str, fraction: float) -> None:
+    trajectory = build(path, timing)
+    t = fraction * DURATION
+    plus, minus = trajectory.sample(t + STEP), trajectory.sample(t - STEP)
+    twist = trajectory.sample(t).twist
+    linear = (plus.position - minus.position) / (2 * STEP)
+    angular = so3_log(plus.rotation @ minus.rotation.T) / (2 * STEP)
+    np.testing.assert_allclose(twist[:3], linear, atol=1e-8)
+    np.testing.assert_allclose(twist[3:], angular, atol=1e-8)
+    assert np.linalg.norm(twist) > 1e-3  # interior samples are moving
+
+
+# --- the paper's ellipse ------------------------------------------------------------------
+
+
+def test_rotation_end_is_exact_for_rotations() -> None:
+    orientation = random_orientation()
+    end = Rotation.from_rotvec([-0.5, 1.2, 0.6]).as_matrix()
+    np.testing.assert_allclose(orientation.rotation(1.0), end, atol=1e-12)
+    np.testing.assert_allclose(orientation.rotation(0.0), orientation.start, atol=1e-15)
+
+
+# --- timing -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("path", sorted(PATHS))
+def test_quintic_timing_has_zero_twist_at_ends(path: str) -> None:
+    trajectory = build(path, "quintic")
+    np.testing.assert_allclose(trajectory.sample(0.0).twist, np.zeros(6), atol=1e-15)
+    np.testing.assert_allclose(trajectory.sample(DURATION).twist, np.zeros(6), atol=1e-15)
+    assert np.linalg.norm(trajectory.sample(0.5 * DURATION).twist) > 1e-2
+
+
+def test_quintic_time_scaling_values() -> None:
+    timing = QuinticTimeScaling(2.0)
+    for t in (0.0, 0.3, 1.0, 1.7, 2.0):
+        tau = t / 2.0
+        s, rate = timing(t)
+        assert s == pytest.approx(10 * tau**3 - 15 * tau**4 + 6 * tau**5, abs=1e-13)
+        expected_rate = (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / 2.0
+        assert rate == pytest.approx(expected_rate, abs=1e-13)
+
+
+@pytest.mark.parametrize("path", sorted(PATHS))
+@pytest.mark.parametrize("timing", sorted(TIMINGS))
+def test_samples_outside_duration_are_held(path: str, timing: str) -> None:
+    trajectory = build(path, timing)
+    for t, end in (
+        (-1.0, 0.0),
+        (-1e-9, 0.0),
+        (DURATION + 1e-9, DURATION),
+        (DURATION + 5, DURATION),
+    ):
+        outside, at_end = trajectory.sample(t), trajectory.sample(end)
+        assert outside.time == t
+        np.testing.assert_allclose(outside.position, at_end.position, atol=1e-15)
+        np.testing.assert_allclose(outside.rotation, at_end.rotation, atol=1e-15)
+        np.testing.assert_array_equal(outside.twist, np.zeros(6))
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.1, 0.5, 0.9, 1.0])
+def test_linear_timing_angular_velocity_is_constant(fraction: float) -> None:
+    trajectory = build("line", "linear")
+    orientation = random_orientation()
+    body = Rotation.from_matrix(orientation.start.T @ orientation.end).as_rotvec()
+    expected = orientation.start @ body / DURATION  # ω = R_i log(R_iᵀ R_f) ṡ, ṡ = 1/T
+    twist = trajectory.sample(fraction * DURATION).twist
+    np.testing.assert_allclose(twist[3:], expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.3, 1.0])
+def test_line_with_linear_timing_has_constant_linear_velocity(fraction: float) -> None:
+    start, end = np.array([0.1, -0.2, 0.3]), np.array([-0.4, 0.5, 0.2])
+    trajectory = build("line", "linear")
+    twist = trajectory.sample(fraction * DURATION).twist
+    np.testing.assert_allclose(twist[:3], (end - start) / DURATION, atol=1e-15)
+
+
+def test_linear_time_scaling_values() -> None:
+    timing = LinearTimeScaling(4.0)
+    assert timing(1.0) == (0.25, 0.25)
+    assert timing(4.0)[0] == 1.0
+    assert timing(-1.0) == (0.0, 0.0)
+    assert timing(5.0) == (1.0, 0.0)
+
+
+def test_euler_of_sample_is_reported() -> None:
+    sample = ellipse_trajectory(10.0).sample(0.0)
+    np.testing.assert_allclose(sample.euler, [0.0, math.pi / 2, 0.0], atol=1e-15)
+
+
+# --- bad input ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("duration", [0.0, -1.5])
+@pytest.mark.parametrize("timing", sorted(TIMINGS))
+def test_non_positive_duration_raises(duration: float, timing: str) -> None:
+    with pytest.raises(InvalidInputError, match=rf"duration.*{duration}"):
+        TIMINGS[timing](duration)
+
+
+@pytest.mark.parametrize(
+    ("matrix", "pattern"),
+    [
+        (np.diag([1.0, 1.0, 2.0]), r"R_f.*= 3.*det = 2"),
+        (np.diag([1.0, 1.0, -1.0]), r"R_f.*det = -1"),
+        (np.zeros((3, 3)), r"R_f.*det = 0"),
+    ],
+)
+def test_non_rotation_end_raises(matrix: FloatArray, pattern: str) -> None:
+    with pytest.raises(NotARotationError, match=pattern):
+        GeodesicRotation(PAPER_R_I, matrix)
+
+
+def test_non_rotation_start_raises() -> None:
+    with pytest.raises(NotARotationError, match="R_i"):
+        GeodesicRotation(np.diag([1.0, -1.0, 1.0]), PAPER_R_I)
+
+
+def test_rotation_of_wrong_shape_raises() -> None:
+    with pytest.raises(InvalidInputError, match=r"R_f.*\(3, 3\)"):
+        GeodesicRotation(PAPER_R_I, np.eye(4))
+
+
+def test_non_unit_ellipse_axis_raises() -> None:
+    with pytest.raises(InvalidInputError, match=r"first_axis.*unit.*norm 2"):
+        EllipsePath(np.zeros(3), 0.1, 0.1, np.array([0.0, 2.0, 0.0]), np.array([0.0, 0.0, 1.0]))
+
+
+def test_non_orthogonal_ellipse_axes_raise() -> None:
+    with pytest.raises(InvalidInputError, match=r"second_axis.*orthogonal.*0\.6"):
+        EllipsePath(np.zeros(3), 0.1, 0.1, np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.6, 0.8]))
+
+
+@pytest.mark.parametrize("field", ["semi_axis_a", "semi_axis_b"])
+def test_non_positive_semi_axis_raises(field: str) -> None:
+    axes = {"semi_axis_a": 0.1, "semi_axis_b": 0.1, field: -0.2}
+    with pytest.raises(InvalidInputError, match=rf"{field}.*-0\.2"):
+        EllipsePath(np.zeros(3), axes["semi_axis_a"], axes["semi_axis_b"])
+
+
+def test_line_endpoint_with_nan_raises() -> None:
+    with pytest.raises(InvalidInputError, match=r"P_f.*nan"):
+        LinePath(np.zeros(3), np.array([0.0, math.nan, 0.0]))
+
+
+@pytest.mark.parametrize("t", [math.nan, math.inf, -math.inf])
+def test_non_finite_time_raises(t: float) -> None:
+    trajectory = build("line", "linear")
+    with pytest.raises(InvalidInputError, match=rf"t \[s\].*{t}"):
+        trajectory.sample(t)
