@@ -28,3 +28,15 @@ def parallel_jit(function: Function) -> Function:
         Function,
         numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)(function),
     )
+
+
+def inline_jit(function: Function) -> Function:
+    """As :func:`jit`, inlined into its callers at numba's IR level.
+
+    For the helpers that give a long kernel its named steps: inlined, they cost nothing
+    over one long function (a called helper measured 8 % slower on the CLIK step).
+    """
+    return cast(
+        Function,
+        numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(function),
+    )
