@@ -1,8 +1,11 @@
 """pyclik: constraint-aware closed-loop inverse kinematics for redundant robot arms.
 
-The layers, each a module: model (``SerialChain``) → kinematics → trajectories →
-solvers and objectives → controller (``ClikController``) → plants and simulation →
-experiments, configuration files and the command line. The compiled step
+The layers, each a subpackage: ``geometry`` (rotations) → ``robot`` (``SerialChain`` and
+its kinematics) → ``trajectory`` (time scalings, paths, pose trajectories, motion files) →
+``control`` (solvers, objectives, ``ClikController`` and its compiled twin) → ``sim``
+(plants, ``simulate``, batches, run logs); then the front ends: ``paper`` (the paper's
+humanoid, numbers and experiments), tuning, plotting, configuration files, the command
+line and ``ros``. The compiled step
 (``CompiledController``), the batch simulator (``simulate_batch``), tuning (``tune``) and
 plotting (``plot_run``) load on first use, so ``import pyclik`` pays for neither numba nor
 matplotlib.
