@@ -17,7 +17,7 @@ import numpy as np
 
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
-from pyclik.files import Section, read_yaml
+from pyclik.files import Section, brief, read_yaml
 from pyclik.paper import (
     ELLIPSE_CENTER,
     ELLIPSE_FIRST_AXIS,
@@ -43,7 +43,7 @@ def _chain(spec: Section, name: str) -> SerialChain:
     convention = spec.choice("convention", DH_CONVENTIONS, "modified")
     joints = spec.raw("joints")
     if not isinstance(joints, list) or not joints:
-        raise spec.error(f"expected a non-empty list of joints, got {joints!r}", "joints")
+        raise spec.error(f"expected a non-empty list of joints, got {brief(joints)}", "joints")
     rows, names, lower, upper, speed = [], [], [], [], []
     for index, entry in enumerate(joints):
         joint = Section(entry, spec.source, f"{spec.path}.joints[{index}]")
@@ -242,7 +242,7 @@ def _gains(spec: Section) -> FloatArray | float:
 def _objectives(spec: Section, chain: SerialChain) -> list[Objective]:
     entries = spec.raw("objectives", [])
     if not isinstance(entries, list):
-        raise spec.error(f"expected a list of objectives, got {entries!r}", "objectives")
+        raise spec.error(f"expected a list of objectives, got {brief(entries)}", "objectives")
     objectives: list[Objective] = []
     for index, entry in enumerate(entries):
         item = Section(entry, spec.source, f"{spec.path}.objectives[{index}]")

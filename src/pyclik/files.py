@@ -13,6 +13,7 @@ from __future__ import annotations
 import ast
 import math
 import operator
+import reprlib
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
@@ -34,6 +35,16 @@ _OPERATORS: dict[type, Callable[..., float]] = {
     ast.UAdd: operator.pos,
 }
 _NAMES = {"pi": math.pi, "inf": math.inf}
+
+
+_BRIEF = reprlib.Repr()
+_BRIEF.maxlevel, _BRIEF.maxlist, _BRIEF.maxdict = 3, 8, 8
+_BRIEF.maxstring = _BRIEF.maxother = 60
+
+
+def brief(value: object) -> str:
+    """``repr(value)``, cut to a line: a hostile file's value must not flood the message."""
+    return _BRIEF.repr(value)
 
 
 def _evaluate(node: ast.AST) -> float:
@@ -65,7 +76,7 @@ class Section:
         if data is None:
             data = {}
         if not isinstance(data, Mapping):
-            raise self.error(f"expected a mapping, got {type(data).__name__} {data!r}")
+            raise self.error(f"expected a mapping, got {type(data).__name__} {brief(data)}")
         self.data = dict(data)
         self._used: set[str] = set()
 
@@ -101,20 +112,25 @@ class Section:
     def to_number(self, value: object, key: str) -> float:
         """``value`` as a float: a number or an expression of ``pi``; never NaN or a bool."""
         if isinstance(value, bool):
-            raise self.error(f"expected a number, got {value!r}", key)
+            raise self.error(f"expected a number, got {brief(value)}", key)
         if isinstance(value, int | float):
-            number = float(value)
+            try:
+                number = float(value)
+            except OverflowError as exc:
+                raise self.error(
+                    f"expected a number within ±1.8e308, got {len(str(value))} digits", key
+                ) from exc
         elif isinstance(value, str):
             try:
                 number = _evaluate(ast.parse(value.strip(), mode="eval").body)
             except (SyntaxError, ValueError, ZeroDivisionError) as exc:
                 raise self.error(
-                    f"expected a number or an expression of pi (e.g. pi/2), got {value!r}", key
+                    f"expected a number or an expression of pi (e.g. pi/2), got {brief(value)}", key
                 ) from exc
         else:
-            raise self.error(f"expected a number, got {type(value).__name__} {value!r}", key)
+            raise self.error(f"expected a number, got {type(value).__name__} {brief(value)}", key)
         if math.isnan(number):
-            raise self.error(f"expected a number, got {value!r}", key)
+            raise self.error(f"expected a number, got {brief(value)}", key)
         return number
 
     def vector(self, key: str, size: int | None, default: object = None) -> FloatArray:
@@ -124,7 +140,7 @@ class Section:
             size is not None and len(value) != size
         ):
             expected = f"a list of {size} numbers" if size else "a list of numbers"
-            raise self.error(f"expected {expected}, got {value!r}", key)
+            raise self.error(f"expected {expected}, got {brief(value)}", key)
         return np.array([self.to_number(item, f"{key}[{i}]") for i, item in enumerate(value)])
 
     def matrix(self, key: str, default: object) -> FloatArray:
@@ -132,21 +148,21 @@ class Section:
         value = self.raw(key, default)
         rows = np.asarray(value, dtype=object)
         if rows.shape != (3, 3):
-            raise self.error(f"expected a 3×3 matrix (list of 3 rows), got {value!r}", key)
+            raise self.error(f"expected a 3×3 matrix (list of 3 rows), got {brief(value)}", key)
         return np.array([[self.to_number(x, key) for x in row] for row in rows])
 
     def choice(self, key: str, choices: tuple[str, ...], default: str) -> str:
         """The string under ``key``, one of ``choices``."""
         value = self.raw(key, default)
         if value not in choices:
-            raise self.error(f"expected one of {', '.join(choices)}; got {value!r}", key)
+            raise self.error(f"expected one of {', '.join(choices)}; got {brief(value)}", key)
         return str(value)
 
     def text(self, key: str, default: str | None = None) -> str:
         """The string under ``key``; ``default`` if absent, an error if there is none."""
         value = self.raw(key, default)
         if not isinstance(value, str):
-            raise self.error(f"expected a string, got {value!r}", key)
+            raise self.error(f"expected a string, got {brief(value)}", key)
         return value
 
     def finish(self) -> None:
@@ -166,24 +182,106 @@ class Section:
             raise self.error(str(exc), key) from exc
 
 
-def read_yaml(path: Path, loader: type[yaml.SafeLoader] = yaml.SafeLoader) -> object:
-    """Parse a YAML file, turning a missing file or a syntax error into :class:`ConfigError`.
+MAX_FILE_BYTES = 1 << 20
+"""Largest file pyclik reads [bytes] (1 MiB): its models, settings and motions are a few kB,
+and parsing a megabyte takes about a second, so a larger file is refused, not parsed."""
+
+_PARSER: type[yaml.SafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class FileLoader(_PARSER):  # type: ignore[valid-type,misc]
+    """The safe loader of every pyclik file: libyaml's parser where PyYAML has it.
+
+    It refuses what a hostile or broken file could use against the reader: aliases
+    (``*name``, which a "billion laughs" file multiplies into gigabytes) and duplicate keys
+    (where the last one would silently win).
+    """
+
+    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
+        """Construct ``node``; a node met a second time is an alias, refused."""
+        if node in self.constructed_objects:
+            raise yaml.constructor.ConstructorError(
+                None,
+                None,
+                "found an alias (*name); pyclik's files may not use aliases",
+                node.start_mark,
+            )
+        return super().construct_object(node, deep)
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        """Construct a mapping, refusing a key that stands twice."""
+        _refuse_duplicate_keys(node)
+        result: dict[Any, Any] = super().construct_mapping(node, deep)
+        return result
+
+
+def _refuse_duplicate_keys(node: yaml.MappingNode) -> None:
+    # Keys are compared as written (tag and text): constructing them here would construct
+    # them twice, which construct_object takes for an alias.
+    seen: set[Any] = set()
+    for key_node, _ in node.value:
+        key = (
+            (key_node.tag, key_node.value)
+            if isinstance(key_node, yaml.ScalarNode)
+            else id(key_node)
+        )
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                "while reading a mapping",
+                node.start_mark,
+                f"duplicate key {key_node.value!r}",
+                key_node.start_mark,
+            )
+        seen.add(key)
+
+
+def _read_text(path: Path) -> str:
+    """The file as UTF-8 text, refusing a missing, oversized, binary or non-UTF-8 file."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ConfigError(
+                f"{path}: the file has {size:,} bytes, more than the {MAX_FILE_BYTES:,} a "
+                "pyclik file may have"
+            )
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the file ({exc.strerror})") from exc
+    if b"\0" in data:
+        raise ConfigError(f"{path}: expected a YAML text file, got binary data (a NUL byte)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{path}: expected UTF-8 text, got byte 0x{data[exc.start]:02x} at offset "
+            f"{exc.start} (save the file as UTF-8)"
+        ) from exc
+
+
+def read_yaml(path: Path, loader: type[FileLoader] = FileLoader) -> object:
+    """Parse a YAML file safely; every problem is a :class:`ConfigError` naming the file.
+
+    Refused: a missing or unreadable file, one over :data:`MAX_FILE_BYTES`, binary data,
+    text that is not UTF-8, malformed YAML (with its line and column), aliases, duplicate
+    keys, numbers of more digits than Python converts, nesting too deep to construct.
 
     Args:
         path: The file.
-        loader: A safe loader; :mod:`pyclik.trajectory.motion` passes one that records line numbers.
+        loader: :class:`FileLoader` or a subclass (:class:`LineLoader` records lines).
     """
+    path = Path(path)
+    text = _read_text(path)
     try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the file ({exc.strerror})") from exc
-    try:
-        return yaml.load(text, Loader=loader)  # safe: the type admits SafeLoader subclasses only
+        return yaml.load(text, Loader=loader)  # safe: FileLoader derives from a safe loader
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         place = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise ConfigError(f"{path}: {place}malformed YAML ({problem})") from exc
+    except ValueError as exc:  # an integer of more than 4,300 digits
+        raise ConfigError(f"{path}: a value could not be read ({exc})") from exc
+    except RecursionError as exc:
+        raise ConfigError(f"{path}: the file is nested too deeply to read") from exc
 
 
 class LineDict(dict[Any, Any]):
@@ -193,24 +291,18 @@ class LineDict(dict[Any, Any]):
     key_lines: dict[Any, int]
 
 
-class LineLoader(yaml.SafeLoader):
-    """A safe loader whose mappings are :class:`LineDict` and that refuses duplicate keys."""
+class LineLoader(FileLoader):
+    """A :class:`FileLoader` whose mappings are :class:`LineDict` (each key's line)."""
 
 
 def _construct_mapping(loader: LineLoader, node: yaml.MappingNode) -> LineDict:
     loader.flatten_mapping(node)
+    _refuse_duplicate_keys(node)
     mapping = LineDict()
     mapping.line = node.start_mark.line + 1
     mapping.key_lines = {}
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=True)
-        if key in mapping:
-            raise yaml.constructor.ConstructorError(
-                "while reading a mapping",
-                node.start_mark,
-                f"duplicate key {key!r}",
-                key_node.start_mark,
-            )
         mapping[key] = loader.construct_object(value_node, deep=True)
         mapping.key_lines[key] = key_node.start_mark.line + 1
     return mapping
@@ -243,7 +335,7 @@ class LineSection(Section):
         child = ".".join(p for p in (self.path, key) if p)
         value = self.raw(key)
         if value is not None and not isinstance(value, dict):
-            raise self.error(f"expected a mapping, got {type(value).__name__} {value!r}", key)
+            raise self.error(f"expected a mapping, got {type(value).__name__} {brief(value)}", key)
         return LineSection(value if value is not None else self._at(key), self.source, child)
 
     def _at(self, key: str) -> LineDict:
@@ -257,13 +349,14 @@ class LineSection(Section):
         """The mappings of a non-empty list under ``key``."""
         entries = self.raw(key)
         if not isinstance(entries, list) or not entries:
-            raise self.error(f"expected a non-empty list, got {entries!r}", key)
+            raise self.error(f"expected a non-empty list, got {brief(entries)}", key)
         path = ".".join(p for p in (self.path, key) if p)
         result = []
         for index, entry in enumerate(entries):
             if not isinstance(entry, dict):
                 raise self.error(
-                    f"expected a mapping, got {type(entry).__name__} {entry!r}", f"{key}[{index}]"
+                    f"expected a mapping, got {type(entry).__name__} {brief(entry)}",
+                    f"{key}[{index}]",
                 )
             result.append(LineSection(entry, self.source, f"{path}[{index}]"))
         return result

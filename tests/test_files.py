@@ -1,0 +1,96 @@
+"""Tests of pyclik.files: hostile and broken files end as one ConfigError naming the file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pyclik.config import load_model, load_simulation
+from pyclik.errors import ConfigError
+from pyclik.files import MAX_FILE_BYTES, Section, brief, read_yaml
+from pyclik.trajectory.motion import load_motion
+
+
+def billion_laughs(key: str) -> str:
+    """Nine levels of nine aliases each: 9⁹ strings if a loader expands them."""
+    lines = [f'l0: &l0 ["{"lol" * 3}"]']
+    lines += [f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9)}]" for i in range(1, 10)]
+    return "\n".join(lines) + f"\n{key}: *l9\n"
+
+
+HOSTILE: list[tuple[str, bytes, str]] = [
+    (
+        "alias bomb",
+        billion_laughs("description").encode(),
+        r"line \d+, column \d+: .*may not use aliases",
+    ),
+    ("latin-1", "description: café\n".encode("latin-1"), r"expected UTF-8 text, got byte 0xe9"),
+    ("binary", b"\x7fELF\x00\x01\x02\x00", r"expected a YAML text file, got binary data"),
+    ("5,000 digits", b"gains: " + b"9" * 5000 + b"\n", r"a value could not be read .*digits"),
+    ("10,000 deep", b"gains: " + b"[" * 10_000 + b"]" * 10_000 + b"\n", r"nesting depth"),
+    ("too large", b"description: " + b"x" * MAX_FILE_BYTES + b"\n", r"more than the 1,048,576"),
+    (
+        "duplicate key",
+        b"solver: dls\nsolver: pinv\n",
+        r"line 2, column 1: .*duplicate key 'solver'",
+    ),
+]
+
+
+@pytest.mark.parametrize(("case", "content", "message"), HOSTILE, ids=[c[0] for c in HOSTILE])
+def test_hostile_files_are_refused_with_the_file_name(
+    tmp_path: Path, case: str, content: bytes, message: str
+) -> None:
+    path = tmp_path / "hostile.yaml"
+    path.write_bytes(content)
+    with pytest.raises(ConfigError, match=rf"^{path}: .*{message}"):
+        read_yaml(path)
+
+
+@pytest.mark.parametrize("load", [load_model, load_simulation, load_motion])
+@pytest.mark.parametrize(
+    ("case", "content", "message"), HOSTILE[:3], ids=[c[0] for c in HOSTILE[:3]]
+)
+def test_every_kind_of_file_reads_through_the_same_guard(
+    tmp_path: Path, load: object, case: str, content: bytes, message: str
+) -> None:
+    path = tmp_path / "hostile.yaml"
+    path.write_bytes(content)
+    with pytest.raises(ConfigError, match=message):
+        load(path)  # type: ignore[operator]
+
+
+def test_duplicate_keys_in_config_and_model_files(tmp_path: Path) -> None:
+    config = tmp_path / "config.yaml"
+    config.write_text("controller:\n  solver: dls\n  gains: kp2\n  solver: pinv\n")
+    with pytest.raises(ConfigError, match=r"line 4, column 3: .*duplicate key 'solver'"):
+        load_simulation(config)
+    model = tmp_path / "model.yaml"
+    model.write_text("chains:\n  arm:\n    joints: []\n  arm:\n    joints: []\n")
+    with pytest.raises(ConfigError, match=r"line 4, column 3: .*duplicate key 'arm'"):
+        load_model(model)
+
+
+def test_a_huge_number_is_refused_where_it_stands() -> None:
+    section = Section({"gains": 10**400}, "settings.yaml", "controller")
+    with pytest.raises(ConfigError, match=r"controller.gains: expected a number within"):
+        section.number("gains")
+
+
+def test_values_in_messages_are_cut_short() -> None:
+    nested: list[object] = []
+    for _ in range(500):
+        nested = [nested]
+    assert len(brief(nested)) < 40
+    assert len(brief("x" * 10_000)) < 80
+    section = Section({"gains": nested}, "settings.yaml", "")
+    with pytest.raises(ConfigError) as raised:
+        section.vector("gains", 6)
+    assert len(str(raised.value)) < 120
+
+
+def test_anchors_without_aliases_and_plain_files_still_read(tmp_path: Path) -> None:
+    path = tmp_path / "ok.yaml"
+    path.write_text("a: &anchor 1\nb: [2, 3]\nc: café\n")
+    assert read_yaml(path) == {"a": 1, "b": [2, 3], "c": "café"}
