@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,19 @@ from pyclik.typing import FloatArray
 
 IndexArray = npt.NDArray[np.intp]
 
+TRADEOFF_SEED = "set2_kp2_with"
+"""The reproduction's run whose configurations seed its trade-off floor (Set 2, K_p2, avoidance)."""
+
+TRADEOFF_RUNS = {
+    "set2_kp1_without": "soft: K_p1, no avoidance",
+    "set2_kp1_with": "soft: K_p1, avoidance",
+    "set2_kp2_without": "soft: K_p2, no avoidance",
+    "set2_kp2_with": "soft: K_p2, avoidance",
+}
+"""The reproduction's runs placed against its floor, by key, with their labels there; the
+tuned soft run follows them when the tuning ran. A new method is one more entry."""
+
+
 WEIGHT_RATIOS = np.logspace(-2.0, 7.0, 19)
 """Default ``w/(1 − w)``, half a decade apart: from orientation almost alone (1e-2: the angle
 error is then ~1e-6 rad, the position error within 1e-5 of its limit for exact orientation)
@@ -54,6 +68,10 @@ STEP_TOLERANCE = 1e-12
 """A sample has converged when a step, accepted or not, moves no joint by more than this
 [rad]: near the solution steps shrink at least linearly, so the errors are then converged to
 far below the 3 digits the report prints."""
+
+ZERO_ERROR = 1e-9
+"""Errors below this [m, rad] count as zero: where the limits do not bind, a sample converges
+to an exact pose, ~1e-16 m and rad."""
 
 MAX_ITERATIONS = 200
 """Levenberg–Marquardt iterations per weight before a sample counts as not converged."""
@@ -116,6 +134,24 @@ class TradeoffFloor:
         return result
 
     @property
+    def bound_samples(self) -> npt.NDArray[np.bool_]:
+        """Samples where the limits cost some error at some weight (over ZERO_ERROR), (K,)."""
+        missed = (self.position_errors > ZERO_ERROR) | (self.angle_errors > ZERO_ERROR)
+        result: npt.NDArray[np.bool_] = np.any(missed, axis=0)
+        return result
+
+    @property
+    def binds(self) -> bool:
+        """Whether the limits cost any error: some sample misses its pose by over ZERO_ERROR.
+
+        With l3 = 0.286 m, for instance, every pose of the path is reachable with θ1 inside
+        [0, 0.05] rad, and the floor is zero at every weight.
+        """
+        return bool(
+            self.position_error_max[0] > ZERO_ERROR or self.angle_error_max[-1] > ZERO_ERROR
+        )
+
+    @property
     def worst_time(self) -> FloatArray:
         """Sample time of the largest angle error at each weight [s], (W,).
 
@@ -143,6 +179,9 @@ class TradeoffFloor:
             position_error: The run's max normalised position error [m], > 0.
             angle_error: The run's max geodesic angle error [rad], > 0.
 
+        Returns:
+            The factor; ``inf`` where the floor is zero (not :attr:`binds`).
+
         Raises:
             InvalidInputError: An error is not finite and positive.
         """
@@ -154,6 +193,8 @@ class TradeoffFloor:
                 f"TradeoffFloor.factor: expected finite positive errors, got position "
                 f"{position_error} m, angle {angle_error} rad"
             )
+        if not self.binds:
+            return math.inf
         log_p, log_a = self._log_curve()
         slope = math.log10(angle_error) - math.log10(position_error)
         # log a − log p falls along the curve, from position-weighted to orientation-weighted.
@@ -170,9 +211,51 @@ class TradeoffFloor:
         """``log10`` of the curve's points with both errors positive, position weight falling."""
         p, a = self.position_error_max[::-1], self.angle_error_max[::-1]
         keep = (p > 0.0) & (a > 0.0)
-        if not np.any(keep):
-            raise NumericalError("TradeoffFloor: every point of the curve has a zero error")
         return np.log10(p[keep]), np.log10(a[keep])
+
+
+@dataclass(frozen=True)
+class MethodDistance:
+    """Where one run lies against the floor.
+
+    Attributes:
+        label: The method's name.
+        position_error_max: Its max normalised position error [m].
+        angle_error_max: Its max geodesic angle error [rad].
+        factor: :meth:`TradeoffFloor.factor` of those two errors.
+        limit_violation_samples: Its samples past a position limit: a run with some can
+            be below the floor (factor < 1).
+    """
+
+    label: str
+    position_error_max: float
+    angle_error_max: float
+    factor: float
+    limit_violation_samples: int
+
+    @property
+    def inside_limits(self) -> bool:
+        """Whether the run kept every joint inside its position limits."""
+        return self.limit_violation_samples == 0
+
+
+def method_distances(
+    floor: TradeoffFloor, methods: Sequence[tuple[str, SimulationResult]]
+) -> list[MethodDistance]:
+    """Each ``(label, run)`` of ``methods`` placed against ``floor``, in order."""
+    placed = []
+    for label, run in methods:
+        metrics = run.metrics()
+        placed.append(
+            MethodDistance(
+                label,
+                metrics.position_error_max,
+                metrics.angle_error_max,
+                floor.factor(metrics.position_error_max, metrics.angle_error_max),
+                metrics.limit_violation_samples,
+            )
+        )
+    return placed
 
 
 def weights_from_ratios(ratios: FloatArray) -> FloatArray:
