@@ -1,15 +1,17 @@
-"""Figures of simulation runs: one run, and the paper's Fig. 4, 5 and 6 panel by panel."""
+"""Figures of simulation runs: one run, the paper's Fig. 4, 5 and 6, tuning and trade-off."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Protocol
 
 import matplotlib
 
 matplotlib.use("Agg")  # files only: no display on CI or on a robot's computer
 
 import matplotlib.pyplot as plt
+import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
@@ -18,6 +20,55 @@ from pyclik.tuning import Candidate, Criterion, TuneResult
 from pyclik.typing import FloatArray
 
 _STYLES = ("-", "--", "-.", ":")
+
+
+class TradeoffCurve(Protocol):
+    """A floor of (max position error, max angle error), one point per weight.
+
+    :class:`pyclik.paper.tradeoff.TradeoffFloor` is one.
+    """
+
+    @property
+    def position_error_max(self) -> FloatArray:
+        """Max normalised position error of each point [m], (W,), falling."""
+        ...
+
+    @property
+    def angle_error_max(self) -> FloatArray:
+        """Max angle error of each point [rad], (W,), rising."""
+        ...
+
+
+class TradeoffPoint(Protocol):
+    """One method against a :class:`TradeoffCurve`.
+
+    :class:`pyclik.paper.tradeoff.MethodDistance` is one.
+    """
+
+    @property
+    def label(self) -> str:
+        """The method's name."""
+        ...
+
+    @property
+    def position_error_max(self) -> float:
+        """Max normalised position error [m]."""
+        ...
+
+    @property
+    def angle_error_max(self) -> float:
+        """Max angle error [rad]."""
+        ...
+
+    @property
+    def factor(self) -> float:
+        """Both errors over the floor's along the diagonal of the log axes (1: on it)."""
+        ...
+
+    @property
+    def inside_limits(self) -> bool:
+        """Whether the run kept every joint inside its position limits."""
+        ...
 
 
 def _grid(title: str) -> tuple[Figure, list[Axes]]:
@@ -253,4 +304,67 @@ def plot_tuning(result: TuneResult, path: Path, title: str = "pyclik tune") -> P
         axis.grid(visible=True, alpha=0.3)
     axes[0].set_ylabel(f"{criterion.value} position error [m]")
     axes[0].legend(loc="best", fontsize=8)
+    return _save(figure, path)
+
+
+def plot_tradeoff(
+    floor: TradeoffCurve, methods: Sequence[TradeoffPoint], path: Path, title: str
+) -> Path:
+    """The floor curve, log axes, and each method as a point with its distance to it.
+
+    The region below the curve (and its flat extensions past both ends) cannot be reached
+    inside the limits. Each method's point is joined by a dotted line to where it meets
+    the curve when both errors shrink by its factor (a diagonal on log axes); filled
+    markers kept the limits, hollow ones left them.
+
+    Returns:
+        ``path``, written as PNG.
+    """
+    figure, axis = plt.subplots(figsize=(9, 6.5), layout="constrained")
+    keep = (floor.position_error_max > 0.0) & (floor.angle_error_max > 0.0)
+    position, angle = floor.position_error_max[keep], floor.angle_error_max[keep]
+    xs = [*position, *(m.position_error_max for m in methods)]
+    ys = [*angle, *(m.angle_error_max for m in methods)]
+    left, right = min(xs) / 3.0, max(xs) * 3.0
+    bottom, top = min(ys) / 3.0, max(ys) * 3.0
+    if position.size:
+        # Position rising, with the flat ends: the angle of exact position to the left, a
+        # drop at the position of exact orientation to the right.
+        edge_x = [left, *position[::-1], position[0]]
+        edge_y = [angle[-1], *angle[::-1], bottom]
+        axis.fill_between(edge_x, bottom, edge_y, color="0.85", label="not reachable inside limits")
+        axis.plot(edge_x, edge_y, "k-", linewidth=2, label="trade-off floor")
+        axis.plot(position, angle, "ko", markersize=3)
+    markers = "osD^vP*Xh"
+    for index, method in enumerate(methods):
+        color = f"C{index % 10}"
+        marker = markers[index % len(markers)]
+        axis.plot(
+            [method.position_error_max],
+            [method.angle_error_max],
+            marker,
+            markersize=9,
+            color=color,
+            markerfacecolor=color if method.inside_limits else "none",
+            markeredgewidth=2,
+            linestyle="none",
+            label=f"{method.label}: ×{method.factor:.3g}"
+            + ("" if method.inside_limits else " (leaves the limits)"),
+        )
+        if np.isfinite(method.factor):
+            axis.plot(
+                [method.position_error_max, method.position_error_max / method.factor],
+                [method.angle_error_max, method.angle_error_max / method.factor],
+                ":",
+                color=color,
+            )
+    axis.set_xscale("log")
+    axis.set_yscale("log")
+    axis.set_xlim(left, right)
+    axis.set_ylim(bottom, top)
+    axis.set_xlabel("max normalised position error [m]")
+    axis.set_ylabel("max geodesic angle error [rad]")
+    axis.set_title(title)
+    axis.grid(visible=True, which="both", alpha=0.3)
+    axis.legend(fontsize="small", loc="lower left")
     return _save(figure, path)
