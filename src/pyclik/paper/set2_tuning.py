@@ -2,13 +2,27 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance
 from pyclik.control.solvers import SolverKind
 from pyclik.paper import parameters
 from pyclik.paper.runs import ExperimentSettings, right_arm
+from pyclik.sim.batch import simulate_batch
+from pyclik.sim.simulation import SimulationResult
+from pyclik.tuning import Candidate, TuneResult, factory_from, tune
 from pyclik.tuning import Progress as TuneProgress
-from pyclik.tuning import TuneResult, factory_from, tune
+
+
+def _template(settings: ExperimentSettings, beta: float) -> ClikController:
+    """Set 2's controller (DLS, joint-limit avoidance at ``beta``, θ1 ∈ [0, 0.05] rad)."""
+    arm = right_arm(settings.dimensions, theta1_limited=True)
+    return ClikController(
+        arm,
+        solver=SolverKind.DAMPED_LEAST_SQUARES,
+        objectives=[JointLimitAvoidance.from_chain(arm, beta)],
+    )
 
 
 def set2_tuning(
@@ -24,14 +38,8 @@ def set2_tuning(
     The paper's K_p1 and K_p2, with its λ² and the rule's ``beta``, are the baselines;
     ``criterion`` and ``seed`` are passed to :func:`~pyclik.tuning.tune`.
     """
-    arm = right_arm(settings.dimensions, theta1_limited=True)
-    template = ClikController(
-        arm,
-        solver=SolverKind.DAMPED_LEAST_SQUARES,
-        objectives=[JointLimitAvoidance.from_chain(arm, beta)],
-    )
     return tune(
-        factory_from(template),
+        factory_from(_template(settings, beta)),
         parameters.ellipse_trajectory(settings.duration, settings.timing),
         rate_hz=settings.rate_hz,
         samples=settings.tune_samples,
@@ -45,3 +53,15 @@ def set2_tuning(
         seed=seed,
         progress=progress,
     )
+
+
+def tuned_run(settings: ExperimentSettings, candidate: Candidate) -> SimulationResult:
+    """Set 2 run with a candidate's K_p, λ² and β, recorded (the tuning keeps only metrics)."""
+    controller = factory_from(_template(settings, candidate.beta))(
+        np.array(candidate.gains), candidate.damping_sq, candidate.beta
+    )
+    trajectory = parameters.ellipse_trajectory(settings.duration, settings.timing)
+    batch = simulate_batch(
+        [controller], trajectory, rate_hz=settings.rate_hz, record=True, labels=["tuned"]
+    )
+    return batch.run(0)
