@@ -42,7 +42,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     )
     out = Path(args.out)
     print(f"Reproducing the paper's simulation sets into {out}/ …", file=sys.stderr)
-    result = reproduce(out, settings, _progress, sweep=not args.no_sweep)
+    result = reproduce(out, settings, _progress, sweep=not args.no_sweep, floor=not args.no_floor)
     print(f"\nClaims (details in {out / 'report.md'}):")
     for claim in result.claims:
         verdict = "holds" if claim.holds else "DOES NOT HOLD"
@@ -332,6 +332,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument(
         "--no-sweep", action="store_true", help="skip the β × l3/l4 sensitivity sweep of claim 3"
+    )
+    rep.add_argument(
+        "--no-floor",
+        action="store_true",
+        help="skip Set 2's trade-off floor (best poses inside the limits) and tradeoff.png",
     )
     rep.set_defaults(handler=_reproduce)
 

@@ -12,7 +12,20 @@ import numpy as np
 from pyclik.paper import parameters
 from pyclik.paper.claims import span
 from pyclik.paper.sweep import SweepRow, theta1_null_space_share
-from pyclik.plotting import plot_limit_comparison, plot_solver_comparison, plot_tuning
+from pyclik.paper.tradeoff import (
+    STEP_TOLERANCE,
+    TRADEOFF_SEED,
+    ZERO_ERROR,
+    MethodDistance,
+    TradeoffFloor,
+    method_distances,
+)
+from pyclik.plotting import (
+    plot_limit_comparison,
+    plot_solver_comparison,
+    plot_tradeoff,
+    plot_tuning,
+)
 from pyclik.sim.simulation import LIMIT_TOLERANCE, SimulationResult
 from pyclik.tuning import Candidate, TuneResult
 
@@ -40,6 +53,13 @@ def write_outputs(result: Reproduction, out_dir: Path) -> None:
     if result.tuning is not None:
         plot_tuning(result.tuning, out_dir / "tune.png", "Set 2 tuning (pyclik tune)")
         result.tuning.write_csv(out_dir / "tune.csv")
+    if result.tradeoff is not None:
+        plot_tradeoff(
+            result.tradeoff,
+            method_distances(result.tradeoff, result.tradeoff_methods),
+            out_dir / "tradeoff.png",
+            "Set 2: trade-off floor inside θ1 ∈ [0, 0.05] rad, and each method",
+        )
     (out_dir / "runs").mkdir(exist_ok=True)
     for key, run in runs.items():
         run.write_csv(out_dir / "runs" / f"{key}.csv")
@@ -51,6 +71,7 @@ def write_outputs(result: Reproduction, out_dir: Path) -> None:
         "claims": [asdict(claim) for claim in result.claims],
         "claim3_sweep": [_json_row(row) for row in result.sweep],
         "set2_tuning": _tuning_json(result.tuning, result.theta1_floor),
+        "tradeoff_floor": _tradeoff_json(result),
         "wall_time_s": result.wall_time,
     }
     (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
@@ -90,6 +111,113 @@ def _tuning_json(
         "rows": [_json_row(row) for row in rows],
         "theta1_floor": [{"time_s": t, "theta1_min_rad": value} for t, value in floor],
     }
+
+
+def _tradeoff_json(result: Reproduction) -> dict[str, object] | None:
+    floor = result.tradeoff
+    if floor is None:
+        return None
+    return {
+        "seed_run": TRADEOFF_SEED,
+        "samples": int(floor.time.size),
+        "bound_samples": int(np.count_nonzero(floor.bound_samples)),
+        "binds": floor.binds,
+        "step_tolerance_rad": STEP_TOLERANCE,
+        "exact_orientation_position_error_m": float(floor.position_error_max[0]),
+        "exact_position_angle_error_rad": float(floor.angle_error_max[-1]),
+        "curve": [
+            {
+                "position_weight": float(w),
+                "weight_ratio": float(w / (1.0 - w)),
+                "position_error_max_m": float(p),
+                "angle_error_max_rad": float(a),
+                "worst_time_s": float(t),
+                "iterations": int(n),
+            }
+            for w, p, a, t, n in zip(
+                floor.weights,
+                floor.position_error_max,
+                floor.angle_error_max,
+                floor.worst_time,
+                floor.iterations,
+                strict=True,
+            )
+        ],
+        "methods": [
+            {
+                "label": m.label,
+                "position_error_max_m": m.position_error_max,
+                "angle_error_max_rad": m.angle_error_max,
+                "floor_factor": m.factor if np.isfinite(m.factor) else None,
+                "limit_violation_samples": m.limit_violation_samples,
+            }
+            for m in method_distances(floor, result.tradeoff_methods)
+        ],
+        "wall_time_s": floor.wall_time,
+    }
+
+
+def tradeoff_section(floor: TradeoffFloor, methods: list[MethodDistance]) -> list[str]:
+    """The report's lines on the trade-off floor and each method's distance to it."""
+    lines = [
+        "## Trade-off floor: what the joint limits allow",
+        "",
+        f"At every sample of Set 2 ({floor.time.size}) and for each position weight w, the best "
+        "pose inside the limits: min over q of w·‖p_d − p(q)‖² + (1 − w)·‖log(R_d R(q)ᵀ)‖², "
+        "q inside [q_min, q_max] (θ1 ∈ [0, 0.05] rad), solved by projected "
+        f"Levenberg–Marquardt, seeded from the run `{TRADEOFF_SEED}` and continued from "
+        f"weight to weight, to steps below {STEP_TOLERANCE:g} rad; "
+        f"{floor.weights.size} weights with w/(1 − w) from "
+        f"{floor.weights[0] / (1 - floor.weights[0]):.0e} to "
+        f"{floor.weights[-1] / (1 - floor.weights[-1]):.0e}, in {floor.wall_time:.2f} s. "
+        "The curve is, per weight, the max over t of the normalised position error and of "
+        "the geodesic angle error. Joint velocity limits are not part of it: each sample is "
+        "solved on its own, so a controller bound by |θ̇| limits can only be further away.",
+        "",
+    ]
+    if not floor.binds:
+        return [
+            *lines,
+            f"Every desired pose is reachable inside the limits (no error above {ZERO_ERROR:g} "
+            "at any sample and weight): the floor is zero, and any error is the controller's.",
+            "",
+        ]
+    bound = floor.time[floor.bound_samples]
+    lines += [
+        f"The limits cost some error at {bound.size} samples, t = {bound[0]:.2f}–"
+        f"{bound[-1]:.2f} s. For exact position (largest w) the floor's angle error is "
+        f"{floor.angle_error_max[-1]:.3e} rad; for exact orientation (smallest w) its "
+        f"position error is {floor.position_error_max[0]:.3e} m. The worst sample is at "
+        f"t = {floor.worst_time.min():.2f}–{floor.worst_time.max():.2f} s for every weight.",
+        "",
+        "| w/(1 − w) | pos. max [m] | geodesic max [rad] | worst t [s] |",
+        "|---|---|---|---|",
+    ]
+    for w, p, a, t in zip(
+        floor.weights,
+        floor.position_error_max,
+        floor.angle_error_max,
+        floor.worst_time,
+        strict=True,
+    ):
+        lines.append(f"| {w / (1 - w):.2g} | {p:.3e} | {a:.3e} | {t:.2f} |")
+    lines += [
+        "",
+        "Distance of each method: the factor by which both its max errors must shrink, "
+        "together, to meet the floor (a diagonal on the figure's log axes; log10 of it is "
+        "the distance in decades). 1 is on the floor, 2 twice what the limits allow at that "
+        "ratio of position to angle error; below 1 only a run that leaves the limits can be.",
+        "",
+        "| method | pos. max [m] | geodesic max [rad] | × floor | samples outside |",
+        "|---|---|---|---|---|",
+    ]
+    for m in methods:
+        lines.append(
+            f"| {m.label} | {m.position_error_max:.3e} | {m.angle_error_max:.3e} | "
+            f"{m.factor:.3g} | {m.limit_violation_samples} |"
+        )
+    lines += ["", "![Trade-off floor](tradeoff.png)", ""]
+    return lines
 
 
 def tuning_section(
@@ -256,6 +384,10 @@ def render_report(result: Reproduction) -> str:
         lines.append("")
     if result.tuning is not None:
         lines += tuning_section(result.tuning, result.runs["set2_kp2_with"], result.theta1_floor)
+    if result.tradeoff is not None:
+        lines += tradeoff_section(
+            result.tradeoff, method_distances(result.tradeoff, result.tradeoff_methods)
+        )
     lines += [
         "## Readings of the paper used here (docs/paper.md)",
         "",

@@ -3,16 +3,23 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from pyclik.paper import parameters
 from pyclik.paper.claims import Claim, check_claims
 from pyclik.paper.floor import FLOOR_TIMES, theta1_floor
 from pyclik.paper.report import write_outputs
-from pyclik.paper.runs import ExperimentSettings, Progress, paper_betas, paper_runs
-from pyclik.paper.set2_tuning import set2_tuning
+from pyclik.paper.runs import ExperimentSettings, Progress, paper_betas, paper_runs, right_arm
+from pyclik.paper.set2_tuning import set2_tuning, tuned_run
 from pyclik.paper.sweep import SweepRow, claim3_sweep
+from pyclik.paper.tradeoff import (
+    TRADEOFF_RUNS,
+    TRADEOFF_SEED,
+    WEIGHT_RATIOS,
+    TradeoffFloor,
+    tradeoff_floor,
+)
 from pyclik.sim.batch import simulate_batch
 from pyclik.sim.simulation import SimulationResult
 from pyclik.tuning import TuneResult
@@ -32,6 +39,10 @@ class Reproduction:
         theta1_floor: :func:`theta1_floor` of the K_p2 run at :data:`FLOOR_TIMES`, which
             explains the tuning's verdict; empty if the tuning was skipped.
         wall_time: Time to compute everything [s].
+        tradeoff: The trade-off floor of Set 2 (:func:`tradeoff_floor`, seeded from
+            :data:`TRADEOFF_SEED`), None if skipped.
+        tradeoff_methods: ``(label, run)`` of each method placed against the floor:
+            :data:`TRADEOFF_RUNS`, then the tuned soft run; empty if the floor was skipped.
     """
 
     settings: ExperimentSettings
@@ -42,6 +53,8 @@ class Reproduction:
     tuning: TuneResult | None
     theta1_floor: list[tuple[float, float]]
     wall_time: float
+    tradeoff: TradeoffFloor | None = None
+    tradeoff_methods: list[tuple[str, SimulationResult]] = field(default_factory=list)
 
 
 def reproduce(
@@ -51,12 +64,13 @@ def reproduce(
     *,
     sweep: bool = True,
     tuning: bool = True,
+    floor: bool = True,
 ) -> Reproduction:
     """Run both sets, check the claims, and write figures, ``metrics.json`` and ``report.md``.
 
     Files written to ``out_dir``: ``fig4_set1.png``, ``fig5_set2_kp1.png``,
-    ``fig6_set2_kp2.png``, ``metrics.json``, ``report.md`` and one CSV time series per run
-    under ``runs/``.
+    ``fig6_set2_kp2.png``, ``metrics.json``, ``report.md``, one CSV time series per run
+    under ``runs/`` and, with ``floor``, ``tradeoff.png``.
 
     Args:
         out_dir: Output folder, created if missing.
@@ -65,6 +79,8 @@ def reproduce(
         sweep: Also run the claim-3 sensitivity sweep.
         tuning: Also tune K_p, λ² and β on Set 2 (:func:`set2_tuning`); writes ``tune.png``
             and ``tune.csv``.
+        floor: Also compute Set 2's trade-off floor (:func:`tradeoff_floor`, about a
+            second) and place the soft runs against it.
     """
     settings = settings or ExperimentSettings()
     report = progress or (lambda _: None)
@@ -84,12 +100,24 @@ def reproduce(
     claims = check_claims(runs)
     rows = claim3_sweep(settings, betas["joint_limits"], progress) if sweep else []
     tuned = None
-    floor: list[tuple[float, float]] = []
+    theta1: list[tuple[float, float]] = []
     if tuning:
         report(f"tuning Set 2: {settings.tune_samples * settings.tune_rounds} candidates")
         tuned = set2_tuning(settings, betas["joint_limits"])
-        floor = theta1_floor(settings, runs["set2_kp2_with"], FLOOR_TIMES)
+        theta1 = theta1_floor(settings, runs["set2_kp2_with"], FLOOR_TIMES)
+    tradeoff = None
+    methods: list[tuple[str, SimulationResult]] = []
+    if floor:
+        samples = runs[TRADEOFF_SEED].time.size
+        report(f"trade-off floor: {WEIGHT_RATIOS.size} weights × {samples} samples")
+        arm = right_arm(settings.dimensions, theta1_limited=True)
+        tradeoff = tradeoff_floor(arm, runs[TRADEOFF_SEED])
+        methods = [(label, runs[key]) for key, label in TRADEOFF_RUNS.items()]
+        if tuned is not None and tuned.best is not None:
+            methods.append(("soft: tuned (pyclik tune)", tuned_run(settings, tuned.best)))
     wall_time = time.perf_counter() - started
-    result = Reproduction(settings, betas, runs, claims, rows, tuned, floor, wall_time)
+    result = Reproduction(
+        settings, betas, runs, claims, rows, tuned, theta1, wall_time, tradeoff, methods
+    )
     write_outputs(result, out_dir)
     return result
