@@ -14,6 +14,7 @@ from pyclik.paper.humanoid import HumanoidDimensions
 from pyclik.paper.reproduce import Reproduction, reproduce
 from pyclik.paper.runs import ExperimentSettings, paper_betas, right_arm, rule_beta
 from pyclik.paper.sweep import claim3_sweep
+from pyclik.paper.tradeoff import TRADEOFF_RUNS, TRADEOFF_SEED, WEIGHT_RATIOS
 from pyclik.robot.kinematics import jacobian, thin_svd
 from pyclik.sim.simulation import SimulationResult
 
@@ -45,6 +46,27 @@ def test_reproduction_writes_every_file(reproduction: tuple[Reproduction, Path])
         assert f"| {claim.key} | {claim.statement} | {verdict} |" in report
     for figure in ("fig4_set1.png", "fig5_set2_kp1.png", "fig6_set2_kp2.png"):
         assert f"]({figure})" in report
+
+
+def test_reproduce_writes_the_floor(reproduction: tuple[Reproduction, Path]) -> None:
+    result, out = reproduction
+    assert result.tradeoff is not None  # on by default
+    assert (out / "tradeoff.png").stat().st_size > 30_000
+    payload = json.loads((out / "metrics.json").read_text())
+    section = payload["tradeoff_floor"]
+    assert section["seed_run"] == TRADEOFF_SEED
+    assert len(section["curve"]) == WEIGHT_RATIOS.size
+    assert section["exact_position_angle_error_rad"] == result.tradeoff.angle_error_max[-1]
+    labels = [m["label"] for m in section["methods"]]
+    assert labels == [label for label, _ in result.tradeoff_methods]
+    assert labels[: len(TRADEOFF_RUNS)] == list(TRADEOFF_RUNS.values())
+    tuned = result.tuning is not None and result.tuning.best is not None
+    assert ("soft: tuned (pyclik tune)" in labels) == tuned
+    report = (out / "report.md").read_text()
+    assert "## Trade-off floor: what the joint limits allow" in report
+    assert "](tradeoff.png)" in report
+    for method in section["methods"]:
+        assert f"| {method['label']} | {method['position_error_max_m']:.3e} |" in report
 
 
 def test_metrics_json_agrees_with_the_runs(reproduction: tuple[Reproduction, Path]) -> None:
