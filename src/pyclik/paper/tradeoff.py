@@ -8,21 +8,27 @@ exactly. For each sample time t and each weight w ∈ [0, 1] the floor solves
 
 (a bound-constrained nonlinear least-squares problem) and takes, per weight, the max over t
 of the normalised position error ‖p_d − p‖/√3 (Section V-A) and of the geodesic angle
-‖log(R_d Rᵀ)‖. That curve is what the joint position limits allow: a controller inside the
-limits cannot be better than it at every sample (see :meth:`TradeoffFloor.factor` for how
-far a run is from it). Joint velocity limits are not part of this static floor: each sample
+‖log(R_d Rᵀ)‖. That curve is what the joint position limits allow. On Set 2 the worst
+sample is the same for every weight, to one sample (t = 6.38–6.39 s,
+:attr:`TradeoffFloor.worst_time`), so the curve is that instant's own trade-off: a run
+inside the limits has errors on or above it there, and its max errors cannot lie below the
+curve (:meth:`TradeoffFloor.factor` says how
+far above they are). Joint velocity limits are not part of this static floor: each sample
 is solved on its own, as if the arm could be anywhere inside the box at every instant, so a
-controller with |θ̇| bounds can only be further from it.
+controller with |θ̇| bounds can only be further from it. The problem is not convex; the
+tests check the solutions against scipy's solver and against another seed.
 
-The solver is a projected Levenberg–Marquardt method (Kanzow, Yamashita & Fukushima, "Levenberg–
-Marquardt methods with strong local convergence properties for solving nonlinear equations
-with convex constraints", J. Comput. Appl. Math. 172, 2004): the step solves
-``(J_rᵀJ_r + μ·(diag(J_rᵀJ_r) + ε I)) Δ = −J_rᵀ r`` on the joints not held at a bound, is
-projected onto the box, and is kept only if it lowers the cost. The orientation residual's
-Jacobian is taken as ``−J_ω``: that is exact for the gradient of ``½‖log(R_d Rᵀ)‖²`` (the
-Riemannian gradient of half a squared geodesic distance is the log itself) and an
-approximation only in the Gauss–Newton curvature, so the fixed points are the true
-stationary points.
+The solver is a projected Levenberg–Marquardt method, after Kanzow, Yamashita & Fukushima
+("Levenberg–Marquardt methods with strong local convergence properties for solving
+nonlinear equations with convex constraints", J. Comput. Appl. Math. 172, 2004): the step
+solves ``(J_rᵀJ_r + μ·(diag(J_rᵀJ_r) + ε)) Δ = −J_rᵀ r`` (Marquardt's scaling, ε =
+:data:`DIAGONAL_FLOOR`) on the joints not held at a bound (a joint at a bound whose gradient
+points outwards), is projected onto the box, and is kept only if it lowers the cost; μ starts
+at 1e-3, falls threefold after a kept step (to no less than 1e-15) and rises fourfold after
+a refused one. The orientation residual's Jacobian is taken as ``−J_ω``: that is exact for
+the gradient of ``½‖log(R_d Rᵀ)‖²`` (the Riemannian gradient of half a squared geodesic
+distance is minus the log itself) and an approximation only in the Gauss–Newton curvature,
+so the fixed points are the true stationary points.
 """
 
 from __future__ import annotations
@@ -72,6 +78,9 @@ far below the 3 digits the report prints."""
 ZERO_ERROR = 1e-9
 """Errors below this [m, rad] count as zero: where the limits do not bind, a sample converges
 to an exact pose, ~1e-16 m and rad."""
+
+DIAGONAL_FLOOR = 1e-12
+"""ε added to Marquardt's diagonal, so that a joint with no effect on the task is still damped."""
 
 MAX_ITERATIONS = 200
 """Levenberg–Marquardt iterations per weight before a sample counts as not converged."""
@@ -155,10 +164,10 @@ class TradeoffFloor:
     def worst_time(self) -> FloatArray:
         """Sample time of the largest angle error at each weight [s], (W,).
 
-        Where it is one sample for every weight (here t ≈ 6.38 s) and the position error
-        peaks there too, the curve is that sample's own trade-off, which every run inside
-        the limits must respect at that instant: the curve is then a true floor of the max
-        errors, not only of the weighted costs.
+        Where it is one sample for every weight (on Set 2 to one sample, t = 6.38–6.39 s)
+        and the position error peaks there too, the curve is that sample's own trade-off,
+        which every run inside the limits must respect at that instant: the curve is then a
+        floor of the max errors, not only of the weighted costs.
         """
         result: FloatArray = self.time[np.argmax(self.angle_errors, axis=1)]
         return result
@@ -362,7 +371,7 @@ def _solve(
         qa = q[rows]
         free = ~(((qa <= lower) & (gradient > 0.0)) | ((qa >= upper) & (gradient < 0.0)))
         normal = np.einsum("kij,kil->kjl", jr, jr)
-        diagonal = np.einsum("kjj->kj", normal) + 1e-12
+        diagonal = np.einsum("kjj->kj", normal) + DIAGONAL_FLOOR
         system = normal + damping[rows, None, None] * (diagonal[:, :, None] * eye)
         system = np.where(free[:, :, None] & free[:, None, :], system, eye)
         step = np.linalg.solve(system, np.where(free, -gradient, 0.0)[..., None])[..., 0]
