@@ -1,3 +1,4 @@
+import re
 from pathlib import Path
 
 import numpy as np
@@ -6,6 +7,7 @@ import pytest
 from pyclik import humanoid_arm
 from pyclik.errors import ConfigError, UnreachableError
 from pyclik.kinematics import Pose, forward_kinematics
+from pyclik.model import SerialChain
 from pyclik.motion import (
     MotionTrajectory,
     PolylinePath,
@@ -163,6 +165,39 @@ def test_unreachable_motion_is_refused(tmp_path: Path) -> None:
     with pytest.raises(UnreachableError, match=r"beyond its reach"):
         check_reachable(humanoid_arm("right"), trajectory, 100.0)
     check_reachable(humanoid_arm("right"), MotionTrajectory((ellipse_trajectory(),)), 100.0)
+
+
+@pytest.mark.parametrize(
+    "segment",
+    [
+        "{path: line, goal: {position: [1.0, -0.3, -0.2]}, timing: quintic, duration: 4}",
+        "{path: waypoints, points: [[0.4, -0.3, -0.2], [1.0, -0.3, -0.2]], duration: 4}",
+        "{path: circle, radius: 0.4, first_axis: [-1, 0, 0], duration: 4}",
+    ],
+)
+def test_reach_check_names_the_first_time_out_of_reach_like_the_cycles(
+    tmp_path: Path, segment: str
+) -> None:
+    first_line = "{path: line, goal: {position: [0.386, -0.3, -0.244]}, duration: 1}"
+    text = f"right:\n  start: current\n  segments:\n    - {first_line}\n    - {segment}\n"
+    trajectory = load_motion(write(tmp_path, text)).arms["right"].build(q0_pose("right"))
+    arm = humanoid_arm("right")
+    # What the control cycles would meet: every sample at 100 Hz, one at a time.
+    times = np.arange(0, 501) / 100.0
+    distances = [
+        np.linalg.norm(trajectory.sample(float(t)).position - arm.first_joint_position)
+        for t in times
+    ]
+    first = float(times[np.argmax(np.array(distances) > arm.reach + 1e-9)])
+    found = re.search(r"at t = ([\d.]+) s", _refusal(arm, trajectory))
+    assert found is not None
+    assert float(found.group(1)) == pytest.approx(first, abs=0.02)
+
+
+def _refusal(arm: SerialChain, trajectory: MotionTrajectory) -> str:
+    with pytest.raises(UnreachableError, match=r"beyond its reach of 0\.\d{4} m") as refused:
+        check_reachable(arm, trajectory, 100.0)
+    return str(refused.value)
 
 
 BAD_FILES = [

@@ -41,6 +41,7 @@ dotted key and what was expected; unknown and duplicate keys are errors.
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -50,7 +51,7 @@ import yaml
 
 from pyclik._validation import as_positive, as_rotation
 from pyclik.config import _Section, read_yaml
-from pyclik.errors import ConfigError, InvalidInputError
+from pyclik.errors import ConfigError, InvalidInputError, UnreachableError
 from pyclik.humanoid import SIDES, Side
 from pyclik.kinematics import Pose
 from pyclik.model import SerialChain
@@ -62,8 +63,6 @@ from pyclik.paper import (
     time_scaling,
 )
 from pyclik.rotations import so3_exp
-from pyclik.simulation import check_reachable as check_samples_reachable
-from pyclik.simulation import sample_times
 from pyclik.trajectories import (
     EllipsePath,
     GeodesicRotation,
@@ -128,6 +127,13 @@ class PolylinePath:
         index, along = self._piece(s)
         direction = self.points[index + 1] - self.points[index]
         result: FloatArray = self.points[index] + direction * (along / np.linalg.norm(direction))
+        return result
+
+    def positions(self, s: FloatArray) -> FloatArray:
+        """Positions [m], (m, 3), at the path parameters ``s``, (m,), in [0, 1], at once."""
+        distance = np.clip(s, 0.0, 1.0) * self.length
+        columns = [np.interp(distance, self._breaks, self.points[:, i]) for i in range(3)]
+        result: FloatArray = np.column_stack(columns)
         return result
 
     def tangent(self, s: float) -> FloatArray:
@@ -470,10 +476,67 @@ def load_motion(path: Path) -> Motion:
 
 
 def check_reachable(chain: SerialChain, trajectory: MotionTrajectory, rate_hz: float) -> None:
-    """Refuse a trajectory that leaves ``chain``'s reach, sampled at ``rate_hz`` [Hz].
+    """Refuse a trajectory that leaves ``chain``'s reach, sampled at ``rate_hz`` [Hz] or finer.
+
+    The tool runs through each segment's path once, from s = 0 to s = 1, so the path is
+    sampled in s, all samples at once, with as many points as the segment has control
+    cycles: the same points as the cycles for linear timing, finer than the coarsest cycle
+    for quintic timing. The reach is a constant of the chain and is computed once. This
+    keeps the check to milliseconds for a motion of minutes.
 
     Raises:
         UnreachableError: Naming the time, the point and both distances.
     """
-    times = sample_times(trajectory.duration, rate_hz)
-    check_samples_reachable(chain, [trajectory.sample(float(t)) for t in times])
+    rate_hz = as_positive("rate_hz [Hz]", rate_hz)
+    reach = chain.reach
+    origin = chain.first_joint_position
+    start = 0.0
+    for segment in trajectory.segments:
+        s = np.linspace(0.0, 1.0, math.ceil(segment.duration * rate_hz) + 1)
+        distances = np.linalg.norm(_path_positions(segment.path, s) - origin, axis=1)
+        far = np.flatnonzero(distances > reach + 1e-9)
+        if far.size:
+            k = int(far[0])
+            point = segment.path.position(float(s[k]))
+            t = start + _time_at(segment, float(s[k]))
+            raise UnreachableError(
+                f"trajectory: the desired position {np.round(point, 4).tolist()} m at "
+                f"t = {t:.6g} s is {distances[k]:.4f} m from the first joint of "
+                f"{chain.name}, beyond its reach of {reach:.4f} m"
+            )
+        start += segment.duration
+
+
+def _path_positions(path: TaskPath, s: FloatArray) -> FloatArray:
+    """Positions [m], (m, 3), of ``path`` at the path parameters ``s``, (m,), in [0, 1]."""
+    column = s[:, np.newaxis]
+    result: FloatArray
+    if isinstance(path, LinePath):
+        result = path.start + column * (path.end - path.start)
+    elif isinstance(path, EllipsePath):
+        angle = 2.0 * np.pi * column
+        result = (
+            path.center
+            + path.semi_axis_a * np.cos(angle) * path.first_axis
+            + path.semi_axis_b * np.sin(angle) * path.second_axis
+        )
+    elif isinstance(path, PolylinePath):
+        result = path.positions(s)
+    else:  # a path of another module: one sample at a time
+        result = np.array([path.position(float(value)) for value in s])
+    return result
+
+
+def _time_at(segment: PoseTrajectory, s: float) -> float:
+    """The first time [s] at which ``segment`` reaches the path parameter ``s``.
+
+    Bisection: every time scaling takes s from 0 to 1 without going back.
+    """
+    low, high = 0.0, segment.duration
+    for _ in range(60):
+        middle = 0.5 * (low + high)
+        if segment.timing(middle)[0] < s:
+            low = middle
+        else:
+            high = middle
+    return high
