@@ -222,7 +222,7 @@ def test_stopping_the_hardware_makes_the_controller_hold(
     sim_hw.process.kill()  # the hardware is gone at once: no more joint states
     killed = time.time()
     found = controller.wait_for(
-        r"\[WARN\] \[(\d+\.\d+)\] \[pyclik_controller\]: holding the last measured position",
+        r"\[WARN\] \[(\d+\.\d+)\] \[pyclik_controller\]: holding the last commanded reference",
         timeout=10.0,
     )
     delay = float(found.group(1)) - killed
@@ -231,8 +231,11 @@ def test_stopping_the_hardware_makes_the_controller_hold(
         f"holding {delay * 1e3:.0f} ms after the last joint state (timeout {STALE_TIMEOUT} s)",
     )
     assert delay < STALE_TIMEOUT + 0.5
-    assert re.search(
-        r"aborted: no valid joint state for 0\.2\d+ s \(timeout 0\.2 s\)", controller.text()
+    # The report (errors, the CSV) is written beside the control cycle, so it comes after.
+    controller.wait_for(
+        r"aborted: no valid joint state for 0\.2\d+ s \(timeout 0\.2 s\) paper_ellipse\.yaml "
+        r"after .*; log ",
+        timeout=10.0,
     )
     partial = read_run_csv(ros.folder / "runs" / "paper_ellipse_right.csv")
     assert 1.0 < partial.time[-1] < 5.0

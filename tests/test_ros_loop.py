@@ -36,6 +36,8 @@ def run_with_servo(loop: OuterLoop, seconds: float, start: float = 0.0) -> list[
         now = start + (k + 1) * DT
         output = loop.cycle(now)
         events += output.events + output.warnings
+        if output.ended is not None:
+            events.append(output.ended.report())
         assert output.reference is not None
         feed(loop, plant.step(output.reference, DT), now)
     return events
@@ -74,28 +76,65 @@ def test_paper_ellipse_is_tracked_and_logged(tmp_path: Path) -> None:
     np.testing.assert_array_equal(loop.reference[7:], 0.0)
 
 
-def test_stale_feedback_aborts_and_holds_the_last_measured_position(tmp_path: Path) -> None:
+def test_stale_feedback_aborts_and_holds_the_last_command_without_a_step(
+    tmp_path: Path,
+) -> None:
     loop = make_loop(tmp_path, stale_timeout=0.1)
     feed(loop, np.zeros(14), 0.0)
     loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
     run_with_servo(loop, 1.0)
     assert loop.measured is not None
     last = loop.measured.copy()
-    assert loop.reference is not None
-    assert not np.allclose(loop.reference, last)  # the reference leads the servo
-    assert loop.cycle(1.05).warnings == []
+    # The feedback stops: cycles go on from the frozen measurement until the timeout.
+    sent = [loop.cycle(1.0 + k * DT).reference for k in range(1, 10)]
     output = loop.cycle(1.111)
-    assert output.warnings[0].startswith("aborted: no valid joint state for 0.111 s (timeout 0.1")
-    assert output.warnings[1].startswith("holding the last measured position")
-    np.testing.assert_array_equal(output.reference, last)
+    assert output.warnings[0].startswith(
+        "holding the last commanded reference: no valid joint state for 0.111 s (timeout 0.1"
+    )
+    assert output.ended is not None
+    assert output.ended.report().startswith(
+        "aborted: no valid joint state for 0.111 s (timeout 0.1 s) paper_ellipse.yaml after 1.08"
+    )
+    assert sent[-1] is not None
+    assert not np.allclose(sent[-1], last)  # the reference leads the frozen measurement
+    np.testing.assert_array_equal(output.reference, sent[-1])  # the first held command
     assert loop.run is None
     assert (tmp_path / "paper_ellipse_right.csv").exists()  # the partial run is kept
     assert loop.cycle(1.2).warnings == []  # said once
-    np.testing.assert_array_equal(loop.cycle(1.3).reference, last)
-    with pytest.raises(SafetyError, match="refused: no valid joint state"):
-        loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 1.3)
+    np.testing.assert_array_equal(loop.cycle(1.3).reference, sent[-1])
+    with pytest.raises(SafetyError, match=r"dual_arm\.yaml: no valid joint state for 0\.3 s"):
+        loop.start(load_motion(EXAMPLES / "dual_arm.yaml"), 1.3)
     feed(loop, last, 1.4)
     assert loop.cycle(1.41).events == ["joint states are back; holding until the next motion"]
+
+
+def test_feedback_age_is_from_its_receipt_not_its_processing() -> None:
+    loop = make_loop(stale_timeout=0.1)
+    feed(loop, np.zeros(14), 0.0)
+    # Processed at 0.5 s, received at 0.35 s: 0.15 s old at 0.5 s, so stale.
+    feed(loop, np.zeros(14), 0.35)
+    held = loop.cycle(0.5).warnings
+    assert held[0].startswith(
+        "holding the last commanded reference: no valid joint state for 0.150"
+    )
+    feed(loop, np.zeros(14), 0.45)
+    assert loop.cycle(0.5).events == ["joint states are back; holding until the next motion"]
+
+
+def test_prepared_motion_is_checked_again_when_it_begins() -> None:
+    loop = make_loop()
+    feed(loop, np.zeros(14), 0.0)
+    prepared = loop.prepare(load_motion(EXAMPLES / "dual_arm.yaml"), np.zeros(14))
+    q = np.zeros(14)
+    q[1] = 0.2  # the right arm moved after the motion was prepared
+    feed(loop, q, 0.01)
+    with pytest.raises(SafetyError, match=r"^humanoid_right_arm: the motion's start .* m is "):
+        loop.begin(prepared, 0.02)
+    assert loop.run is None
+    feed(loop, np.zeros(14), 0.03)
+    assert loop.begin(prepared, 0.04).startswith("started dual_arm.yaml: right, left arm(s), 8 s")
+    with pytest.raises(SafetyError, match=r"^.*dual_arm\.yaml: dual_arm\.yaml is running"):
+        loop.begin(prepared, 0.05)
 
 
 def test_rejected_feedback_does_not_count_as_fresh() -> None:
@@ -105,7 +144,7 @@ def test_rejected_feedback_does_not_count_as_fresh() -> None:
     q[3] = np.nan
     with pytest.raises(SafetyError, match="joint4 = nan rad rejected"):
         feed(loop, q, 0.05)
-    assert loop.cycle(0.15).warnings[0].startswith("holding the last measured position")
+    assert loop.cycle(0.15).warnings[0].startswith("holding the last commanded reference")
 
 
 def test_motion_far_from_the_measured_pose_is_refused() -> None:
@@ -113,12 +152,12 @@ def test_motion_far_from_the_measured_pose_is_refused() -> None:
     q = np.zeros(14)
     q[1] = 0.2
     feed(loop, q, 0.0)
-    with pytest.raises(SafetyError, match=r"humanoid_right_arm: motion refused: its start"):
+    with pytest.raises(SafetyError, match=r"^humanoid_right_arm: the motion's start"):
         loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
     assert loop.run is None
     # 'start: current' starts anywhere.
     loop.start(load_motion(EXAMPLES / "dual_arm.yaml"), 0.0)
-    with pytest.raises(SafetyError, match=r"dual_arm\.yaml is running"):
+    with pytest.raises(SafetyError, match=r"dual_arm\.yaml: dual_arm\.yaml is running"):
         loop.start(load_motion(EXAMPLES / "dual_arm.yaml"), 0.0)
 
 

@@ -62,6 +62,8 @@ def test_watchdog() -> None:
     assert not watchdog.is_stale(1.099)
     assert watchdog.is_stale(1.101)
     assert watchdog.age(1.5) == pytest.approx(0.5)
+    watchdog.feed(0.9)  # an older message processed late does not make the feedback younger
+    assert watchdog.age(1.5) == pytest.approx(0.5)
 
 
 def test_velocity_is_scaled_as_a_whole_keeping_its_direction() -> None:
@@ -116,7 +118,10 @@ def test_start_far_from_the_measured_pose_is_refused() -> None:
     near = Pose(home.position + np.array([0.0, 0.005, 0.0]), home.rotation)
     check_start(ARM, q, near, 0.01, 0.05)
     far = Pose(home.position + np.array([0.0, 0.02, 0.0]), home.rotation)
-    with pytest.raises(SafetyError, match=r"motion refused: .* is 0.0200 m and 0.0000 rad from"):
+    with pytest.raises(
+        SafetyError,
+        match=r"^humanoid_right_arm: the motion's start .* is 0.0200 m and 0.0000 rad from",
+    ):
         check_start(ARM, q, far, 0.01, 0.05)
     turned = Pose(home.position, forward_kinematics(ARM, np.full(7, 0.1)).rotation)
     with pytest.raises(SafetyError, match=r"expected within 0.01 m and 0.05 rad"):

@@ -7,9 +7,9 @@ cycle; they are pure Python so that they can be tested without ROS:
   chain's joints by name; extra joints are ignored, a missing joint, a non-finite position
   or one beyond a position limit by more than a margin rejects the whole message
   (:class:`~pyclik.errors.SafetyError`). A rejected message does not count as fresh.
-- **Stale feedback** (:class:`StaleWatchdog`): no accepted joint state for ``timeout``
-  seconds makes the node abort the running motion and hold the last measured position;
-  it says so in its log and on its status topic.
+- **Stale feedback** (:class:`StaleWatchdog`): no accepted joint state received for
+  ``timeout`` seconds makes the node abort the running motion and hold the last commanded
+  reference (no step); it says so in its log and on its status topic.
 - **Commands** (:class:`CommandLimiter`): the joint velocity is scaled down as a whole
   so that every ``|θ̇_i| ≤ v_max,i`` (scaling the whole vector keeps its direction, so
   the tool stays on its path and falls behind in time instead of leaving it), and the
@@ -99,7 +99,11 @@ class JointStateReader:
 
 
 class StaleWatchdog:
-    """Says when the last accepted measurement is older than ``timeout``.
+    """Says when the newest accepted measurement is older than ``timeout``.
+
+    The age is that of the feedback: now minus the time the newest accepted measurement
+    was received, not minus the time it was processed, so a message that waited in a
+    queue counts as old as it is.
 
     Args:
         timeout: Largest accepted age of the last measurement [s].
@@ -109,9 +113,9 @@ class StaleWatchdog:
         self.timeout = as_positive("stale timeout [s]", timeout)
         self._last = -math.inf
 
-    def feed(self, now: float) -> None:
-        """Record an accepted measurement at ``now`` [s]."""
-        self._last = now
+    def feed(self, received: float) -> None:
+        """Record an accepted measurement received at ``received`` [s]."""
+        self._last = max(self._last, received)
 
     def age(self, now: float) -> float:
         """Time since the last accepted measurement [s]; ``inf`` if there was none."""
@@ -210,7 +214,7 @@ def check_start(
     angle = geodesic_angle(start.rotation, measured.rotation)
     if distance > position_tolerance or angle > angle_tolerance:
         raise SafetyError(
-            f"{chain.name}: motion refused: its start {np.round(start.position, 4).tolist()} m "
+            f"{chain.name}: the motion's start {np.round(start.position, 4).tolist()} m "
             f"is {distance:.4f} m and {angle:.4f} rad from the measured tool pose "
             f"{np.round(measured.position, 4).tolist()} m; expected within "
             f"{position_tolerance:g} m and {angle_tolerance:g} rad (move the arm there first, "

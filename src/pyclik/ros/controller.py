@@ -26,11 +26,14 @@ Parameters (``-p NAME:=VALUE`` on the command line, or ``--params-file``): ``arm
 
 from __future__ import annotations
 
+import collections
 import math
 import sys
 import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -39,11 +42,12 @@ from pyclik.motion import Motion, load_motion
 from pyclik.ros import import_rclpy
 from pyclik.ros._node import declare_parameters, open_node, spin
 from pyclik.ros.arms import load_arms
-from pyclik.ros.loop import CycleOutput, LoopSettings, OuterLoop
+from pyclik.ros.loop import CycleOutput, EndedRun, LoopSettings, OuterLoop, PreparedMotion
 from pyclik.typing import FloatArray
 
 NODE_NAME = "pyclik_controller"
 COMMAND_INTERFACES = ("position", "trajectory")
+_T = TypeVar("_T")
 _REPEAT_PERIOD = 1.0
 """The same feedback complaint is reported at most once per this many seconds [s]."""
 
@@ -212,6 +216,74 @@ class _Outputs:
         return message
 
 
+class _Jobs:
+    """Work done beside the control cycle, one job at a time, in order of submission.
+
+    Preparing a motion and reporting an ended one take from milliseconds to a second; in
+    the executor's thread they would delay the control timer and leave joint states
+    queued. A worker thread runs them instead; the control cycle takes the results, so
+    the loop's state is only ever touched by the executor's thread.
+    """
+
+    def __init__(self) -> None:
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pyclik-worker")
+        self._jobs: collections.deque[
+            tuple[Future[Any], Callable[[Any], None], Callable[[PyclikError], None]]
+        ] = collections.deque()
+
+    def submit(
+        self,
+        work: Callable[[], _T],
+        done: Callable[[_T], None],
+        failed: Callable[[PyclikError], None],
+    ) -> None:
+        """Run ``work`` on the worker; :meth:`deliver` passes its result to ``done``."""
+        self._jobs.append((self._pool.submit(work), done, failed))
+
+    def deliver(self) -> None:
+        """Hand the results of the finished jobs, in order, to their callbacks."""
+        while self._jobs and self._jobs[0][0].done():
+            future, done, failed = self._jobs.popleft()
+            try:
+                result = future.result()
+            except PyclikError as exc:
+                failed(exc)
+            else:
+                done(result)
+
+    def close(self) -> None:
+        """Let the submitted jobs finish (a report writes its logs), then end the worker."""
+        self._pool.shutdown(wait=True)
+
+
+def _take_waiting(subscription: Any) -> Iterator[tuple[Any, dict[str, int]]]:
+    """The messages waiting in ``subscription``'s queue, with their infos, oldest first.
+
+    rclpy's executors run a ready timer before the ready subscriptions and take one
+    message per subscription per wait, so the control timer would decide on stale
+    feedback while fresh joint states wait behind it. This takes them as the executor
+    itself does.
+    """
+    while True:
+        with subscription.handle:
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+        if taken is None:
+            return
+        yield taken
+
+
+def _received(info: dict[str, int], now: float) -> float:
+    """When the middleware received a message [s], on ``time.monotonic``'s clock.
+
+    The message info stamps the reception on the system clock [ns]; where the middleware
+    leaves it out (0), the message counts as received ``now``.
+    """
+    stamp = info.get("received_timestamp", 0)
+    if not stamp:
+        return now
+    return now - max(0.0, (time.time_ns() - stamp) * 1e-9)
+
+
 def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
     """Run the controller node until it is interrupted; return the exit status.
 
@@ -231,6 +303,7 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
     from std_msgs.msg import String
 
     loop: OuterLoop | None = None
+    jobs = _Jobs()
     with open_node(NODE_NAME, ros_args, overrides) as node:
         try:
             settings, texts = _settings(node)
@@ -239,34 +312,58 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
             pending: Motion | None = load_motion(Path(texts["motion"])) if texts["motion"] else None
             outputs = _Outputs(node, loop, texts, 1.0 / settings.rate_hz)
 
-            def start(motion: Motion) -> None:
-                try:
-                    outputs.status(loop.start(motion, time.monotonic()))
-                except PyclikError as exc:
-                    outputs.status(f"motion refused: {exc}", "error")
+            def refuse(exc: PyclikError) -> None:
+                outputs.status(f"motion refused: {exc}", "error")
 
-            def on_joint_state(message: Any) -> None:
+            def begin(prepared: PreparedMotion) -> None:
                 try:
-                    loop.joint_state(list(message.name), message.position, time.monotonic())
+                    outputs.status(loop.begin(prepared, time.monotonic()))
+                except PyclikError as exc:
+                    refuse(exc)
+
+            def prepare(motion: Motion | Path) -> None:
+                # A copy: the worker must not see the measurement change under it.
+                measured = None if loop.measured is None else loop.measured.copy()
+
+                def work() -> PreparedMotion:
+                    loaded = motion if isinstance(motion, Motion) else load_motion(motion)
+                    return loop.prepare(loaded, measured)
+
+                jobs.submit(work, begin, refuse)
+
+            def on_joint_state(message: Any, info: dict[str, int]) -> None:
+                try:
+                    loop.joint_state(
+                        list(message.name), message.position, _received(info, time.monotonic())
+                    )
                 except PyclikError as exc:
                     outputs.status(f"joint state rejected: {exc}", "error", repeat_key="feedback")
 
+            def report(ended: EndedRun) -> None:
+                level = "info" if ended.finished else "warn"
+                jobs.submit(
+                    ended.report,
+                    lambda line: outputs.status(line, level),
+                    lambda exc: outputs.status(f"{ended.outcome}; no report: {exc}", "error"),
+                )
+
             def on_timer() -> None:
                 nonlocal pending
-                outputs.cycle(loop.cycle(time.monotonic()))
+                for message, info in _take_waiting(joint_states):
+                    on_joint_state(message, info)
+                output = loop.cycle(time.monotonic())
+                outputs.cycle(output)
+                if output.ended is not None:
+                    report(output.ended)
+                jobs.deliver()
                 if pending is not None and loop.measured is not None and not loop.holding:
                     motion, pending = pending, None
-                    start(motion)
+                    prepare(motion)
 
             def on_start_motion(message: Any) -> None:
-                try:
-                    motion = load_motion(Path(message.data))
-                except PyclikError as exc:
-                    outputs.status(f"motion refused: {exc}", "error")
-                    return
-                start(motion)
+                prepare(Path(message.data))
 
-            node.create_subscription(
+            joint_states = node.create_subscription(
                 JointState, texts["joint_states_topic"], on_joint_state, qos_profile_sensor_data
             )
             node.create_subscription(String, "~/start_motion", on_start_motion, 10)
@@ -278,6 +375,7 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
             )
             spin(node)
         finally:
+            jobs.close()
             # The context may be shut down by now (SIGINT): keep the partial log, print the line.
             for line in loop.stop("interrupted") if loop is not None else []:
                 print(f"pyclik controller: {line}", file=sys.stderr)

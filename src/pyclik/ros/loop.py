@@ -7,6 +7,10 @@ run. A motion's time starts at its first cycle (t = 0, as in a simulation), not 
 was accepted, so the checks at the start cost no tracking. ``dt`` is the measured time since
 the previous cycle, capped at the stale timeout, so a late cycle does not make the reference
 fall behind the trajectory, which is sampled at the measured time since the first cycle.
+
+Nothing slow runs in :meth:`OuterLoop.cycle`: building and checking a motion
+(:meth:`OuterLoop.prepare`) and reporting an ended one (:meth:`EndedRun.report`, which
+writes the logs) are separate steps, which the node runs beside the control cycle.
 """
 
 from __future__ import annotations
@@ -87,14 +91,17 @@ class CycleOutput:
         reference: Joint references of all arms [rad], in :attr:`OuterLoop.joint_names`
             order, or ``None`` (nothing to send: no valid joint state yet).
         arms: Per arm, once a joint state has arrived.
-        events: Status lines (motion finished, joint states back) for the log and topic.
-        warnings: Status lines that want attention (aborted, holding, a limit reached).
+        events: Status lines (joint states back) for the log and topic.
+        warnings: Status lines that want attention (holding, a limit reached).
+        ended: The motion that ended in this cycle (finished or aborted), to be reported
+            with :meth:`EndedRun.report`.
     """
 
     reference: FloatArray | None
     arms: dict[str, ArmOutput] = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    ended: EndedRun | None = None
 
 
 @dataclass(eq=False)
@@ -133,6 +140,69 @@ def _first_limits(run: _Run, arm: str, command: LimitedCommand) -> list[str]:
             run.limited.add(name)
             lines.append(f"{arm}: {name} reference held at its position limit (said once)")
     return lines
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedMotion:
+    """A motion built and checked by :meth:`OuterLoop.prepare`, ready for :meth:`OuterLoop.begin`.
+
+    Attributes:
+        motion: The motion file.
+        trajectories: Per arm of the motion, its trajectory from the measured start.
+    """
+
+    motion: Motion
+    trajectories: dict[str, MotionTrajectory]
+
+
+@dataclass(frozen=True, eq=False)
+class EndedRun:
+    """A motion that has ended but is not reported yet.
+
+    The report computes each arm's errors and writes the logs, which takes a fraction of
+    a second for a motion of minutes, so the node makes it beside the control cycle.
+
+    Attributes:
+        outcome: ``finished``, ``aborted: <why>`` or ``interrupted``.
+        run: The run, with its recordings.
+        rate_hz: The nominal control rate [Hz], for the loop timing.
+        log_dir: Folder for one CSV per arm, or ``None``.
+    """
+
+    outcome: str
+    run: _Run
+    rate_hz: float
+    log_dir: Path | None
+
+    @property
+    def finished(self) -> bool:
+        """Whether the motion ran to its end."""
+        return self.outcome == "finished"
+
+    def report(self) -> str:
+        """Write the logs and return the status line.
+
+        The line names the motion, the time it ran, each arm's largest normalised position
+        error, the loop's mean period and p99 jitter, and the CSV files.
+        """
+        run = self.run
+        ran = run.cycle_times[-1] if run.cycle_times else 0.0
+        parts = [f"{self.outcome} {run.name} after {ran:.2f} s"]
+        # Each arm's recording becomes a result once, for its error and for its log.
+        results = {arm: rec.result() for arm, rec in run.recorders.items() if len(rec)}
+        for arm, result in results.items():
+            error = result.metrics().position_error_max
+            parts.append(f"{arm} max position error {error * 1e3:.3f} mm")
+        if len(run.cycle_times) > 2:
+            mean, jitter = loop_timing(np.array(run.cycle_times), self.rate_hz)
+            parts.append(f"loop period mean {mean * 1e3:.3f} ms, p99 jitter {jitter * 1e3:.3f} ms")
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            for result in results.values():
+                path = self.log_dir / f"{result.label}.csv"
+                result.write_csv(path)
+                parts.append(f"log {path}")
+        return "; ".join(parts)
 
 
 def loop_timing(times: FloatArray, rate_hz: float) -> tuple[float, float]:
@@ -178,52 +248,47 @@ class OuterLoop:
         self.run: _Run | None = None
 
     def joint_state(
-        self, names: list[str], positions: list[float] | FloatArray, now: float
+        self, names: list[str], positions: list[float] | FloatArray, received: float
     ) -> None:
-        """Take a joint-state message received at ``now`` [s].
+        """Take a joint-state message received at ``received`` [s].
+
+        ``received`` is when the message arrived, not when it is processed: the stale
+        rule measures the age of the feedback, not the node's own latency.
 
         Raises:
             SafetyError: The message is rejected (missing, non-finite or out-of-range
                 joints); it does not count as fresh.
         """
         self.measured = self.reader.read(names, positions)
-        self.watchdog.feed(now)
+        self.watchdog.feed(received)
         if self.reference is None:
             self.reference = self.measured.copy()
 
-    def start(self, motion: Motion, now: float) -> str:
-        """Accept ``motion`` at ``now`` [s]; it starts at the next cycle. Return a status line.
+    def prepare(self, motion: Motion, measured: FloatArray | None) -> PreparedMotion:
+        """Build and check ``motion`` at the joint positions ``measured`` [rad], (n,).
 
-        Every arm is checked, at the measured state, before any moves: a configured arm,
-        fresh feedback, a start close to the measured pose, a reachable path.
+        This is the slow part of starting a motion; it reads only the arms and settings,
+        so the node runs it beside the control cycle, on a copy of the measurement, and
+        hands the result to :meth:`begin`.
 
         Raises:
-            SafetyError: A motion runs already, the feedback is missing or stale, the file
-                names an arm that is not configured, or a start is far from the measured
-                pose.
+            SafetyError: There is no measurement, the file names an arm that is not
+                configured, or a start is far from the measured pose.
             ConfigError: A path does not fit the measured start (``start: current``).
             UnreachableError: A desired position lies beyond the arm's reach.
         """
-        if self.run is not None:
-            raise SafetyError(
-                f"{motion.source}: refused: {self.run.name} is running; wait until it finishes"
-            )
-        if self.measured is None or self.reference is None or self.watchdog.is_stale(now):
-            raise SafetyError(
-                f"{motion.source}: refused: no valid joint state for "
-                f"{self.watchdog.age(now):.3g} s (timeout {self.watchdog.timeout:g} s)"
-            )
+        if measured is None:
+            raise SafetyError(f"{motion.source}: no valid joint state has arrived yet")
         unknown = [arm for arm in motion.arms if arm not in self.controllers]
         if unknown:
             raise SafetyError(
-                f"{motion.source}: refused: arm(s) {', '.join(unknown)} not configured "
+                f"{motion.source}: arm(s) {', '.join(unknown)} not configured "
                 f"(configured: {', '.join(self.controllers)})"
             )
         trajectories = {}
         for arm, arm_motion in motion.arms.items():
             chain = self.controllers[arm].chain
-            q = self.measured[self.slices[arm]]
-            measured = forward_kinematics(chain, q)
+            q = measured[self.slices[arm]]
             if arm_motion.start is not None:
                 check_start(
                     chain,
@@ -232,35 +297,79 @@ class OuterLoop:
                     self.settings.start_position_tolerance,
                     self.settings.start_angle_tolerance,
                 )
-            trajectories[arm] = arm_motion.build(measured)
+            trajectories[arm] = arm_motion.build(forward_kinematics(chain, q))
             check_reachable(chain, trajectories[arm], self.settings.rate_hz)
+        return PreparedMotion(motion, trajectories)
+
+    def begin(self, prepared: PreparedMotion, now: float) -> str:
+        """Run ``prepared`` from the next cycle, checked again at ``now`` [s]; return the status.
+
+        The arms may have moved since :meth:`prepare` measured them, so each start is
+        checked once more against the latest measurement (one forward kinematics per arm).
+
+        Raises:
+            SafetyError: A motion runs already, the feedback is missing or stale, or an
+                arm is no longer at its motion's start.
+        """
+        motion = prepared.motion
+        if self.run is not None:
+            raise SafetyError(
+                f"{motion.source}: {self.run.name} is running; wait until it finishes"
+            )
+        if self.measured is None or self.reference is None or self.watchdog.is_stale(now):
+            raise SafetyError(
+                f"{motion.source}: no valid joint state for {self.watchdog.age(now):.3g} s "
+                f"(timeout {self.watchdog.timeout:g} s)"
+            )
+        for arm, trajectory in prepared.trajectories.items():
+            first = trajectory.sample(0.0)
+            check_start(
+                self.controllers[arm].chain,
+                self.measured[self.slices[arm]],
+                Pose(first.position, first.rotation),
+                self.settings.start_position_tolerance,
+                self.settings.start_angle_tolerance,
+            )
         label = Path(motion.source).stem
         recorders = {
             arm: RunRecorder(self.controllers[arm].chain, f"{label}_{arm}") for arm in motion.arms
         }
         for arm in motion.arms:
             self.reference[self.slices[arm]] = self.measured[self.slices[arm]]
-        self.run = _Run(motion, trajectories, recorders)
+        self.run = _Run(motion, prepared.trajectories, recorders)
         return f"started {self.run.name}: {', '.join(motion.arms)} arm(s), {self.run.duration:g} s"
 
+    def start(self, motion: Motion, now: float) -> str:
+        """:meth:`prepare` at the latest measurement, then :meth:`begin`, in one call.
+
+        Raises:
+            SafetyError, ConfigError, UnreachableError: As those two do.
+        """
+        return self.begin(self.prepare(motion, self.measured), now)
+
     def cycle(self, now: float) -> CycleOutput:
-        """Run one control cycle at ``now`` [s]."""
+        """Run one control cycle at ``now`` [s].
+
+        When the feedback goes stale the running motion ends and the reference stays
+        where it was last commanded: the first held command equals the last one sent,
+        so holding moves nothing by a step.
+        """
         if self.measured is None or self.reference is None:
             return CycleOutput(None)
         events: list[str] = []
         warnings: list[str] = []
         if self.watchdog.is_stale(now):
+            ended = None
             if not self.holding:
                 self.holding = True
-                self.reference = self.measured.copy()
                 reason = (
                     f"no valid joint state for {self.watchdog.age(now):.3f} s "
                     f"(timeout {self.watchdog.timeout:g} s)"
                 )
-                warnings += self.stop(f"aborted: {reason}")
-                warnings.append(f"holding the last measured position: {reason}")
+                ended = self.end(f"aborted: {reason}")
+                warnings.append(f"holding the last commanded reference: {reason}")
             idle = self._idle_outputs(self.measured)
-            return CycleOutput(self.reference.copy(), idle, events, warnings)
+            return CycleOutput(self.reference.copy(), idle, events, warnings, ended)
         if self.holding:
             self.holding = False
             events.append("joint states are back; holding until the next motion")
@@ -269,12 +378,12 @@ class OuterLoop:
         try:
             arms = self._advance(self.run, now, self.measured, self.reference, warnings)
         except PyclikError as exc:
-            warnings += self.stop(f"aborted: {exc}")
             idle = self._idle_outputs(self.measured)
-            return CycleOutput(self.reference.copy(), idle, events, warnings)
-        if self.run.cycle_times[-1] >= self.run.duration:
-            events += self.stop("finished")
-        return CycleOutput(self.reference.copy(), arms, events, warnings)
+            return CycleOutput(
+                self.reference.copy(), idle, events, warnings, self.end(f"aborted: {exc}")
+            )
+        ended = self.end("finished") if self.run.cycle_times[-1] >= self.run.duration else None
+        return CycleOutput(self.reference.copy(), arms, events, warnings, ended)
 
     def _advance(
         self,
@@ -314,30 +423,14 @@ class OuterLoop:
             if arm not in skip
         }
 
-    def stop(self, outcome: str) -> list[str]:
-        """End the running motion (if any) with ``outcome``; write its logs; return the status.
-
-        The status line names the motion, the time it ran, each arm's largest normalised
-        position error, the loop's mean period and p99 jitter, and the CSV files.
-        """
+    def end(self, outcome: str) -> EndedRun | None:
+        """End the running motion (if any) with ``outcome``, to be reported later."""
         run, self.run = self.run, None
         if run is None:
-            return []
-        parts = [
-            f"{outcome} {run.name} after {run.cycle_times[-1] if run.cycle_times else 0:.2f} s"
-        ]
-        # Each arm's recording becomes a result once, for its error and for its log.
-        results = {arm: rec.result() for arm, rec in run.recorders.items() if len(rec)}
-        for arm, result in results.items():
-            error = result.metrics().position_error_max
-            parts.append(f"{arm} max position error {error * 1e3:.3f} mm")
-        if len(run.cycle_times) > 2:
-            mean, jitter = loop_timing(np.array(run.cycle_times), self.settings.rate_hz)
-            parts.append(f"loop period mean {mean * 1e3:.3f} ms, p99 jitter {jitter * 1e3:.3f} ms")
-        if self.settings.log_dir is not None:
-            self.settings.log_dir.mkdir(parents=True, exist_ok=True)
-            for result in results.values():
-                path = self.settings.log_dir / f"{result.label}.csv"
-                result.write_csv(path)
-                parts.append(f"log {path}")
-        return ["; ".join(parts)]
+            return None
+        return EndedRun(outcome, run, self.settings.rate_hz, self.settings.log_dir)
+
+    def stop(self, outcome: str) -> list[str]:
+        """End the running motion (if any) with ``outcome`` and report it now."""
+        ended = self.end(outcome)
+        return [] if ended is None else [ended.report()]
