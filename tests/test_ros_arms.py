@@ -8,11 +8,21 @@ from pyclik.errors import ConfigError
 from pyclik.ros.arms import build_arms, load_arms
 
 
-def test_default_is_both_humanoid_arms() -> None:
+def test_default_is_both_humanoid_arms_with_the_model_files_limits() -> None:
     arms = load_arms(None)
     assert list(arms) == ["right", "left"]
     assert arms["right"].chain.joint_names[0] == "joint1"
     assert arms["left"].chain.joint_names[0] == "joint8"
+    for arm in arms.values():
+        np.testing.assert_array_equal(arm.chain.lower, -2.9)
+        np.testing.assert_array_equal(arm.chain.upper, 2.9)
+        np.testing.assert_array_equal(arm.chain.velocity_limits, 2.0)
+
+
+def test_builtin_model_is_the_arm_built_in_code_without_limits() -> None:
+    arms = build_arms({"arms": {"right": {"model": {"builtin": "humanoid"}}}})
+    assert np.isinf(arms["right"].chain.upper).all()
+    assert np.isinf(arms["right"].chain.velocity_limits).all()
 
 
 def test_sections_are_those_of_a_simulation_file(tmp_path: Path) -> None:
@@ -32,7 +42,7 @@ def test_sections_are_those_of_a_simulation_file(tmp_path: Path) -> None:
     assert arms["left"].solver == "pinv"
     assert arms["left"].gains[0] == pytest.approx(0.0256)
     assert arms["right"].chain.upper[0] == 0.05
-    assert np.isinf(arms["right"].chain.upper[1])
+    assert arms["right"].chain.upper[1] == 2.9  # the others from the shipped model file
 
 
 @pytest.mark.parametrize(
@@ -46,7 +56,7 @@ def test_sections_are_those_of_a_simulation_file(tmp_path: Path) -> None:
         ({"arms": {"right": {"controler": {}}}}, r"arms.right: unknown key\(s\) controler"),
         (
             {"arms": {"right": {"model": {"limits": {"joint9": [0, 1]}}}}},
-            r"arms.yaml: arms.right: model.limits: expected a joint of humanoid_right_arm",
+            r"arms.yaml: arms.right: model.limits: expected a joint of right_arm \(joint1, ",
         ),
         (
             {"arms": {"left": {"controller": {"gains": "kp3"}}}},

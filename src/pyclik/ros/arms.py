@@ -2,19 +2,23 @@
 
 Both nodes read the same file, so the joints the controller commands are the joints the
 simulated hardware reports. Format (every key optional; the default is both arms of the
-paper's humanoid with the default controller)::
+paper's humanoid, from its model file, with the default controller)::
 
     arms:
       right:
-        model: {builtin: humanoid, arm: right, limits: {joint1: [0, 0.05]}}
+        model: {limits: {joint1: [0, 0.05]}}   # the shipped model file, θ1's range changed
         controller: {solver: dls, gains: kp2, objectives: [{type: manipulability, beta: 10}]}
       left:
         model: {file: robot.yaml, chain: left_arm}   # velocity_limit per joint lives here
 
 The ``model`` and ``controller`` sections are those of a simulation file
-(:func:`pyclik.config.build_simulation`); a builtin model defaults to the arm's own side
-and a model file to the chain ``<arm>_arm``. Commands list the joints arm by arm, in the
-order of this file.
+(:func:`pyclik.config.build_simulation`). A model without ``file`` or ``builtin`` is the
+shipped model file of the paper's humanoid (:data:`pyclik.config.BUILTIN_MODEL`), whose
+position and velocity limits (a choice, given there) make the safety rules act by default;
+``builtin: humanoid`` (or ``dimensions``) builds the arm in code, as the paper's
+experiments do, without limits. A builtin model defaults to the arm's own side and a model
+file to the chain ``<arm>_arm``. Commands list the joints arm by arm, in the order of this
+file.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from pyclik.config import _Section, build_simulation, read_yaml
+from pyclik.config import BUILTIN_MODEL, _Section, build_simulation, read_yaml
 from pyclik.controller import ClikController
 from pyclik.humanoid import SIDES
 
@@ -43,6 +47,8 @@ def build_arms(data: object, source: str = "<arms>") -> dict[str, ClikController
         if name not in SIDES:
             raise arms.error(f"expected an arm of {', '.join(SIDES)}, got {name!r}")
         model: dict[str, Any] = dict(spec.section("model").data)
+        if not {"file", "builtin", "dimensions"} & set(model):
+            model["file"] = str(BUILTIN_MODEL)
         if "file" in model:
             model.setdefault("chain", f"{name}_arm")
             if isinstance(model["file"], str):  # relative to this file, not to the arm's key
