@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test lint typecheck unit bench clean
+.PHONY: demo test test-loaded lint typecheck unit bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -42,6 +42,16 @@ unit: $(VENV)/.installed-dev
 	$(BIN)/pytest
 
 test: lint typecheck unit
+
+# The ROS end-to-end tests on a loaded machine: two busy processes (one per core of the
+# 2-core machine they were measured on) run beside them, so that a controller that lets
+# its own work or the load delay its cycle fails here. The trap ends the busy processes
+# whatever pytest does; the status is pytest's.
+test-loaded: $(VENV)/.installed-dev
+	@$(PYTHON) -c 'while True: pass' & one=$$!; \
+	$(PYTHON) -c 'while True: pass' & two=$$!; \
+	trap 'kill $$one $$two 2>/dev/null' EXIT INT TERM; \
+	$(BIN)/pytest -s tests/test_ros_e2e.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .mypy_cache .ruff_cache .pytest_cache

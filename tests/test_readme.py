@@ -40,7 +40,7 @@ def test_quick_start_runs_as_written(
 def test_readme_commands_exist_in_makefile() -> None:
     makefile = (README.parent / "Makefile").read_text()
     text = README.read_text()
-    for target in ("demo", "test"):
+    for target in ("demo", "test", "test-loaded"):
         assert f"make {target}" in text
         assert re.search(rf"^{target}:", makefile, re.MULTILINE)
     ci = (README.parent / ".ci" / "run").read_text()

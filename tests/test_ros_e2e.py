@@ -22,8 +22,10 @@ import numpy as np
 import pytest
 
 from pyclik import ClikController, FirstOrderServoPlant, humanoid_arm, simulate
+from pyclik.motion import load_motion
 from pyclik.paper import GAINS_KP2, ellipse_trajectory
-from pyclik.ros.loop import loop_timing
+from pyclik.ros.arms import load_arms
+from pyclik.ros.loop import LoopSettings, OuterLoop, loop_timing
 from pyclik.runlog import read_run_csv
 from pyclik.simulation import SimulationResult
 
@@ -241,6 +243,80 @@ def test_stopping_the_hardware_makes_the_controller_hold(
     assert 1.0 < partial.time[-1] < 5.0
 
 
+P_INITIAL_START = (
+    "  start: {position: [0.386, -0.325, -0.244], rotation: [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]}\n"
+)
+
+
+def laps(folder: Path, name: str, durations: list[float]) -> Path:
+    """A motion file: the paper's ellipse once per duration [s], from P_i and R_i."""
+    segments = "".join(f"    - {{path: ellipse, duration: {d:g}}}\n" for d in durations)
+    path = folder / name
+    path.write_text(f"right:\n{P_INITIAL_START}  segments:\n{segments}")
+    return path
+
+
+def error_at_exact_periods(motion: Path) -> float:
+    """Largest normalised position error [m] of ``motion``, the loop run at exact periods.
+
+    The default arms and the simulated hardware's servo plant, at 100 Hz, without ROS: what
+    the motion costs the loop itself. Laps of the ellipse drift in the null space (the
+    redundant arm does not come back to the same joints), so the error grows lap by lap.
+    """
+    loop = OuterLoop(load_arms(None), LoopSettings())
+    plant = FirstOrderServoPlant(30.0)
+    q = plant.reset(np.zeros(len(loop.joint_names)))
+    loop.joint_state(list(loop.joint_names), q, 0.0)
+    loop.start(load_motion(motion), 0.0)
+    now = 0.0
+    while True:
+        now += 0.01
+        output = loop.cycle(now)
+        if output.ended is not None:
+            return output.ended.run.recorders["right"].result().metrics().position_error_max
+        assert output.reference is not None
+        loop.joint_state(list(loop.joint_names), plant.step(output.reference, 0.01), now)
+
+
+def test_60_s_and_120_s_motions_finish_with_the_default_settings(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Both at once, each in a domain of its own, so that the test takes two minutes, not three.
+    runs = {60: tmp_path / "60s", 120: tmp_path / "120s"}
+    expected = {}
+    with contextlib.ExitStack() as stack:
+        controllers = {}
+        for seconds, folder in runs.items():
+            folder.mkdir()
+            ros = stack.enter_context(launched(folder))
+            motion = laps(folder, f"laps_{seconds}s.yaml", [10.0] * (seconds // 10))
+            controllers[seconds] = run_motion(ros, str(motion))[1]
+            expected[seconds] = motion
+        for seconds, controller in controllers.items():
+            controller.wait_for(rf"started laps_{seconds}s\.yaml", timeout=30.0)
+        # Meanwhile, the same motions at exact periods.
+        expected_errors = {
+            seconds: error_at_exact_periods(path) for seconds, path in expected.items()
+        }
+        for seconds, controller in controllers.items():
+            # Generous: the loop keeps time by the clock, so only a stop would take longer.
+            controller.wait_for(rf"finished laps_{seconds}s\.yaml after {seconds}\.\d\d s", 200.0)
+    for seconds, folder in runs.items():
+        run = read_run_csv(folder / "runs" / f"laps_{seconds}s_right.csv")
+        assert run.time[-1] >= seconds
+        assert run.time.shape[0] > 0.9 * seconds * 100
+        mean, jitter = loop_timing(run.time, 100.0)
+        error = run.metrics().position_error_max
+        show(
+            capsys,
+            f"{seconds} s motion: loop period mean {mean * 1e3:.3f} ms, p99 jitter "
+            f"{jitter * 1e3:.3f} ms; max normalised position error {error * 1e3:.3f} mm "
+            f"(at exact periods {expected_errors[seconds] * 1e3:.3f} mm)",
+        )
+        assert error < expected_errors[seconds] + TRACKING_TOLERANCE
+        assert "aborted" not in (folder / "controller.log").read_text()
+
+
 BAD_SPLINE = "right:\n  start: current\n  segments:\n    - {path: spline, duration: 2}\n"
 
 
@@ -342,8 +418,9 @@ def test_missing_joints_and_a_malformed_motion_get_clear_errors(
     start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
     names = [f"joint{j}" for j in range(1, 15)]
 
-    def publish(joints: list[str]) -> Callable[[], None]:
-        return lambda: states.publish(JointState(name=joints, position=[0.0] * len(joints)))
+    def publish(joints: list[str], q: list[float] | None = None) -> Callable[[], None]:
+        positions = q or [0.0] * len(joints)
+        return lambda: states.publish(JointState(name=joints, position=positions))
 
     def said(text: str) -> Callable[[], bool]:
         return lambda: any(text in line for line in status)
@@ -366,6 +443,22 @@ def test_missing_joints_and_a_malformed_motion_get_clear_errors(
 
     assert client.spin_until(said(expected), 10.0, publish_and_start), status
 
+    # The default limits (±2.9 rad, in the model file) act on the feedback.
+    beyond = "joint state rejected: joint state: joint1 = 3.0 rad rejected; expected a finite "
+    assert client.spin_until(said(beyond), 10.0, publish(names, [3.0] + [0.0] * 13)), status
+    assert "in [-2.95, 2.95] rad (limits ± margin)" in next(s for s in status if beyond in s)
+
+    # A start far from the arm: one "motion refused" prefix, the arm's name, both numbers.
+    moved = [0.0, 0.2] + [0.0] * 12
+
+    def publish_moved_and_start() -> None:
+        publish(names, moved)()
+        start.publish(String(data=str(MOTIONS / "paper_ellipse.yaml")))
+
+    far = "motion refused: right_arm: the motion's start [0.386, -0.325, -0.244] m is "
+    assert client.spin_until(said(far), 10.0, publish_moved_and_start), status
+    assert all(line.count("refused") <= 1 for line in status), status
+
 
 def test_dual_arm_motion_moves_both_arms(ros: Launcher, capsys: pytest.CaptureFixture[str]) -> None:
     # The trajectory form of the commands, so that both forms run end to end.
@@ -381,3 +474,67 @@ def test_dual_arm_motion_moves_both_arms(ros: Launcher, capsys: pytest.CaptureFi
         error = run.metrics().position_error_max
         show(capsys, f"{side} arm: max normalised position error {error * 1e3:.3f} mm")
         assert error < TRACKING_TOLERANCE
+
+
+def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
+    ros: Launcher, client: Client, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from std_msgs.msg import Float64MultiArray, String
+
+    status: list[str] = []
+    commands: list[list[float]] = []
+    client.node.create_subscription(
+        String, "/pyclik_controller/status", lambda m: status.append(m.data), 50
+    )
+    client.node.create_subscription(
+        Float64MultiArray,
+        "/forward_position_controller/commands",
+        lambda m: commands.append(list(m.data)),
+        100,
+    )
+    start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
+    sim_hw = ros.start("sim_hw", "ros", "sim-hw")
+    controller = ros.start("controller", "ros", "controller", "--log-dir", str(ros.folder / "runs"))
+
+    # Start only once this client hears the commands and the controller hears it, so that
+    # it sees the whole motion even where discovery is slow.
+    def connected() -> bool:
+        return len(commands) > 10 and start.get_subscription_count() > 0
+
+    assert client.spin_until(connected, 60.0, lambda: None), controller.text()
+    # A lap in 1 s needs 2.6 rad/s: the default limit of 2 rad/s scales it. Then a slow lap.
+    start.publish(String(data=str(laps(ros.folder, "fast_then_slow.yaml", [1.0, 10.0]))))
+
+    def said(text: str) -> Callable[[], bool]:
+        return lambda: any(text in line for line in status)
+
+    assert client.spin_until(said("started fast_then_slow.yaml"), 30.0, lambda: None), status
+    started = time.monotonic()
+    assert client.spin_until(said("right: joint velocity scaled by"), 10.0, lambda: None), status
+    client.spin_until(lambda: time.monotonic() > started + 3.0, 10.0, lambda: None)
+    sim_hw.process.kill()  # mid-way through the slow lap
+    holding = "holding the last commanded reference: no valid joint state for"
+    assert client.spin_until(said(holding), 10.0, lambda: None), status
+    count = len(commands)
+    assert client.spin_until(lambda: len(commands) > count + 20, 10.0, lambda: None)
+    controller.wait_for(r"aborted: no valid joint state .*; log ", timeout=10.0)
+
+    run = read_run_csv(ros.folder / "runs" / "fast_then_slow_right.csv")
+    assert 2.0 < run.time[-1] < 10.0
+    # The limit acted, and no reference moved faster than it, cycle by cycle.
+    assert np.max(np.abs(run.joint_velocities)) == pytest.approx(2.0, rel=1e-9)
+    steps = np.abs(np.diff(run.joint_references, axis=0))
+    assert np.all(steps <= 2.0 * np.diff(run.time)[:, np.newaxis] + 1e-12)
+    # The held command is the last one of the run, repeated: no step back.
+    held = commands[-1]
+    np.testing.assert_array_equal(held[:7], run.joint_references[-1])
+    assert all(command == held for command in commands[count:])
+    moving = [command for command in commands if command != held]
+    hold_step = np.max(np.abs(np.subtract(held, moving[-1])))
+    show(
+        capsys,
+        f"hold: first held command = last command sent; last step before it "
+        f"{hold_step * 1e3:.2f} mrad (v_max·dt = 20 mrad); largest step in the run "
+        f"{steps.max() * 1e3:.2f} mrad",
+    )
+    assert hold_step <= 2.0 * np.max(np.diff(run.time)) + 1e-12
