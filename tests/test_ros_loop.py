@@ -1,3 +1,4 @@
+import re
 from pathlib import Path
 
 import numpy as np
@@ -86,14 +87,14 @@ def test_stale_feedback_aborts_and_holds_the_last_command_without_a_step(
     assert loop.measured is not None
     last = loop.measured.copy()
     # The feedback stops: cycles go on from the frozen measurement until the timeout.
-    sent = [loop.cycle(1.0 + k * DT).reference for k in range(1, 10)]
-    output = loop.cycle(1.111)
-    assert output.warnings[0].startswith(
-        "holding the last commanded reference: no valid joint state for 0.111 s (timeout 0.1"
-    )
+    sent = [loop.cycle(1.005 + k * DT).reference for k in range(10)]
+    output = loop.cycle(1.105)
+    reason = "no valid joint state for 0.105 s (timeout 0.1 s; this cycle 0.000 s late)"
+    assert output.warnings == [f"holding the last commanded reference: {reason}"]
     assert output.ended is not None
-    assert output.ended.report().startswith(
-        "aborted: no valid joint state for 0.111 s (timeout 0.1 s) paper_ellipse.yaml after 1.08"
+    assert re.match(
+        rf"aborted: {re.escape(reason)} paper_ellipse\.yaml after 1\.0\d s; right",
+        output.ended.report(),
     )
     assert sent[-1] is not None
     assert not np.allclose(sent[-1], last)  # the reference leads the frozen measurement
@@ -119,6 +120,20 @@ def test_feedback_age_is_from_its_receipt_not_its_processing() -> None:
     )
     feed(loop, np.zeros(14), 0.45)
     assert loop.cycle(0.5).events == ["joint states are back; holding until the next motion"]
+
+
+def test_a_late_cycle_does_not_count_its_own_delay_as_feedback_age() -> None:
+    loop = make_loop(stale_timeout=0.1)
+    feed(loop, np.zeros(14), 0.0)
+    for k in range(1, 6):
+        assert loop.cycle(k * DT).warnings == []
+    # The node did not run from 0.05 to 0.35 s: nor did its middleware threads.
+    assert loop.cycle(0.35).warnings == []
+    # One timely cycle later, still nothing: the feedback is lost.
+    assert loop.cycle(0.36).warnings == [
+        "holding the last commanded reference: no valid joint state for 0.360 s "
+        "(timeout 0.1 s; this cycle 0.000 s late)"
+    ]
 
 
 def test_prepared_motion_is_checked_again_when_it_begins() -> None:

@@ -22,6 +22,10 @@ Parameters (``-p NAME:=VALUE`` on the command line, or ``--params-file``): ``arm
 ``feedback_margin`` (0.05 rad), ``command_interface`` (``position`` or ``trajectory``),
 ``position_controller`` (``forward_position_controller``), ``trajectory_controller``
 (``joint_trajectory_controller``), ``frame_id`` (``base``), ``joint_states_topic``.
+
+Threads: one executor thread runs the control timer and the subscriptions and alone
+touches the :class:`~pyclik.ros.loop.OuterLoop`; a worker thread prepares motions and
+writes the reports of ended ones, and the timer takes its results between cycles.
 """
 
 from __future__ import annotations

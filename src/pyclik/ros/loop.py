@@ -246,6 +246,7 @@ class OuterLoop:
         self.reference: FloatArray | None = None
         self.holding = False
         self.run: _Run | None = None
+        self._previous_cycle: float | None = None
 
     def joint_state(
         self, names: list[str], positions: list[float] | FloatArray, received: float
@@ -354,17 +355,25 @@ class OuterLoop:
         where it was last commanded: the first held command equals the last one sent,
         so holding moves nothing by a step.
         """
+        # Time since the previous cycle beyond one period is this node's own delay (it was
+        # not running): its middleware threads could not receive either, so that time
+        # does not count as the feedback's age. A real loss is still seen one timely
+        # cycle later.
+        previous, self._previous_cycle = self._previous_cycle, now
+        period = 1.0 / self.settings.rate_hz
+        own_delay = 0.0 if previous is None else max(0.0, now - previous - period)
         if self.measured is None or self.reference is None:
             return CycleOutput(None)
         events: list[str] = []
         warnings: list[str] = []
-        if self.watchdog.is_stale(now):
+        if self.watchdog.age(now) - own_delay > self.watchdog.timeout:
             ended = None
             if not self.holding:
                 self.holding = True
                 reason = (
                     f"no valid joint state for {self.watchdog.age(now):.3f} s "
-                    f"(timeout {self.watchdog.timeout:g} s)"
+                    f"(timeout {self.watchdog.timeout:g} s; this cycle "
+                    f"{own_delay:.3f} s late)"
                 )
                 ended = self.end(f"aborted: {reason}")
                 warnings.append(f"holding the last commanded reference: {reason}")
