@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from pyclik import ClikController, FirstOrderServoPlant, humanoid_arm, simulate
-from pyclik.paper import GAINS_KP2, ellipse_trajectory
+from pyclik.paper import GAINS_KP2, ellipse_trajectory, motion_path_defaults
 from pyclik.ros.arms import load_arms
 from pyclik.ros.loop import LoopSettings, OuterLoop, loop_timing
 from pyclik.sim.runlog import read_run_csv
@@ -268,7 +268,7 @@ def error_at_exact_periods(motion: Path) -> float:
     plant = FirstOrderServoPlant(30.0)
     q = plant.reset(np.zeros(len(loop.joint_names)))
     loop.joint_state(list(loop.joint_names), q, 0.0)
-    loop.start(load_motion(motion), 0.0)
+    loop.start(load_motion(motion, defaults=motion_path_defaults()), 0.0)
     now = 0.0
     while True:
         now += 0.01
@@ -528,7 +528,14 @@ def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
     # The held command is the last one of the run, repeated: no step back.
     held = commands[-1]
     np.testing.assert_array_equal(held[:7], run.joint_references[-1])
-    assert all(command == held for command in commands[count:])
+    # Commands and status travel on different topics, so a command sent just before the
+    # "holding" status may arrive after it: the hold must begin within a few cycles of the
+    # status and last to the end.
+    first_held = len(commands)
+    while first_held > 0 and commands[first_held - 1] == held:
+        first_held -= 1
+    assert first_held <= count + 10, (first_held, count)
+    assert len(commands) - first_held > 20
     moving = [command for command in commands if command != held]
     hold_step = np.max(np.abs(np.subtract(held, moving[-1])))
     show(
