@@ -1,0 +1,1 @@
+"""Hard joint constraints: the per-step velocity box, the SNS solver and the QP route."""
