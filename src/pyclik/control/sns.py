@@ -81,6 +81,11 @@ BOX_TOLERANCE = 1e-12
 """Largest excursion outside the box [rad/s] that rounding may leave; the result is clipped
 to the box, so it is in fact 0, and the tests hold the unclipped result to this."""
 
+SCALE_TOLERANCE = 1e-12
+"""A saturated set must raise the task scale by more than this to count as better, and a
+level whose best scale is no more than this is dropped (Δ = 0): rounding alone must not
+decide which joints saturate."""
+
 REFINEMENT_ITERATIONS_PER_JOINT = 3
 """Active-set iterations allowed per joint; the method ends well before in practice."""
 
@@ -354,16 +359,18 @@ def largest_scale(
     low = 0.0
     high = 1.0
     critical = -1
+    # Rounding must not turn a joint sitting on its bound into one that leaves it.
+    negligible = SCALE_TOLERANCE * max(1.0, float(np.max(np.abs(direction))))
     for j in np.flatnonzero(free):
         x, a = start[j], direction[j]
-        if a > 0.0:
-            enter, leave = (lower[j] - x) / a, (upper[j] - x) / a
-        elif a < 0.0:
-            enter, leave = (upper[j] - x) / a, (lower[j] - x) / a
-        elif lower[j] <= x <= upper[j]:
-            continue
-        else:
+        if abs(a) <= negligible:
+            if lower[j] - BOX_TOLERANCE <= x <= upper[j] + BOX_TOLERANCE:
+                continue
             enter, leave = np.inf, -np.inf
+        elif a > 0.0:
+            enter, leave = (lower[j] - x) / a, (upper[j] - x) / a
+        else:
+            enter, leave = (upper[j] - x) / a, (lower[j] - x) / a
         low = max(low, enter)
         if leave < high:
             high, critical = leave, int(j)
@@ -457,7 +464,7 @@ def _saturate(
         if critical >= 0:
             reached = base[critical] + candidate.b[critical] + candidate.a[critical]
             move = float(np.clip(reached, lower[critical], upper[critical]) - base[critical])
-        if best is None or scale > best.scale:
+        if best is None or scale > best.scale + SCALE_TOLERANCE:
             best = _Level(
                 delta=candidate.b + scale * candidate.a,
                 scale=scale,
@@ -495,7 +502,7 @@ def _solve_level(
     args = (base, above, jacobian, residual, lower, upper)
     everything = np.ones(n, dtype=np.bool_)
     best, full_rank = _saturate(*args, everything, np.zeros(n), -1, threshold, max_damping_sq)
-    if best is None:
+    if best is None or best.scale <= SCALE_TOLERANCE:
         return np.zeros(n), 0.0, everything, 0.0
     for _ in range(n * n):
         if best.scale >= 1.0 or best.critical < 0:
@@ -509,7 +516,7 @@ def _solve_level(
             moves[j] = 0.0
             moves[best.critical] = best.critical_move
             trial, _ = _saturate(*args, free, moves, full_rank, threshold, max_damping_sq)
-            if trial is not None and trial.scale > best.scale + 1e-12:
+            if trial is not None and trial.scale > best.scale + SCALE_TOLERANCE:
                 better = trial
                 break
         if better is None:
@@ -590,7 +597,7 @@ def solve_numpy(problem: SnsProblem) -> SnsResult:
             problem.threshold,
             problem.max_damping_sq,
         )
-        saturated_by[free & (delta != 0.0)] = -1
+        saturated_by[free & (np.abs(delta) > BOX_TOLERANCE)] = -1
         saturated_by[~free] = k
         velocity = np.clip(velocity + delta, lower, upper)
         if jacobian is not None and scales[k] > 0.0:

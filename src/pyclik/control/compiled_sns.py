@@ -1,0 +1,724 @@
+"""The SNS solver of :mod:`pyclik.control.sns` compiled with numba, for the per-step loop.
+
+The same algorithm step for step, held to the numpy reference by the tests. Where the
+reference takes an SVD of each restricted task ``M = J_k P`` (m_k, n), the kernel
+diagonalises ``M Mᵀ = U diag(σ²) Uᵀ`` (m_k, m_k) by cyclic Jacobi rotations (Golub & Van
+Loan, Matrix Computations, 4th ed., Algorithm 8.5.3) and forms the damped inverse as
+``Mᵀ U diag(1/(σ² + λ²)) Uᵀ``, which equals ``V diag(σ/(σ² + λ²)) Uᵀ``. Squaring M resolves
+a singular value only down to ``sqrt(ε_machine) σ_max``, far below
+:data:`~pyclik.control.sns.RANK_TOLERANCE` and the damping threshold ε, so both routes take
+the same decisions.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from pyclik._jit import jit
+from pyclik.control.sns import (
+    BOX_TOLERANCE,
+    DEFAULT_MAX_DAMPING_SQ,
+    DEFAULT_THRESHOLD,
+    RANK_TOLERANCE,
+    REFINEMENT_ITERATIONS_PER_JOINT,
+    SCALE_TOLERANCE,
+    IntArray,
+    SnsProblem,
+    SnsResult,
+    Task,
+)
+from pyclik.errors import NumericalError
+from pyclik.typing import FloatArray
+
+_JACOBI_SWEEPS = 30
+
+
+def compiled_sns_solve(
+    tasks: Sequence[Task],
+    lower: Any,
+    upper: Any,
+    *,
+    secondary: Any = None,
+    threshold: float = DEFAULT_THRESHOLD,
+    max_damping_sq: float = DEFAULT_MAX_DAMPING_SQ,
+) -> SnsResult:
+    """:func:`pyclik.control.sns.sns_solve` through the compiled kernel :func:`sns_kernel`.
+
+    Raises:
+        InvalidInputError: See :meth:`pyclik.control.sns.SnsProblem.check`.
+        NumericalError: The kernel returned a non-finite θ̇ (it never should).
+    """
+    problem = SnsProblem.check(tasks, lower, upper, secondary, threshold, max_damping_sq)
+    n = problem.lower.shape[0]
+    n_tasks = problem.level_ends.shape[0]
+    velocity = np.empty(n)
+    scales = np.empty(n_tasks + 1)
+    saturated_by = np.empty(n, dtype=np.int64)
+    damping = np.empty(n_tasks + 1)
+    if not sns_kernel(
+        problem.jacobians,
+        problem.velocities,
+        problem.level_ends,
+        problem.lower,
+        problem.upper,
+        problem.secondary,
+        problem.has_secondary,
+        problem.threshold,
+        problem.max_damping_sq,
+        velocity,
+        scales,
+        saturated_by,
+        damping,
+    ):
+        raise NumericalError(f"compiled_sns_solve: non-finite θ̇ {velocity.tolist()}")
+    levels = n_tasks + (1 if problem.has_secondary else 0)
+    return SnsResult(
+        joint_velocity=velocity,
+        task_scales=scales[:n_tasks].copy(),
+        secondary_scale=float(scales[n_tasks]) if problem.has_secondary else None,
+        saturated_by=saturated_by,
+        damping_sq=damping[:levels].copy(),
+    )
+
+
+@jit
+def _matmul(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
+    """``out = a b``; loops beat a BLAS call at these sizes and need no SciPy."""
+    rows, inner = a.shape
+    columns = b.shape[1]
+    for i in range(rows):
+        for j in range(columns):
+            value = 0.0
+            for p in range(inner):
+                value += a[i, p] * b[p, j]
+            out[i, j] = value
+
+
+@jit
+def _matvec(a: FloatArray, x: FloatArray, out: FloatArray) -> None:
+    """``out = a x``."""
+    rows, inner = a.shape
+    for i in range(rows):
+        value = 0.0
+        for p in range(inner):
+            value += a[i, p] * x[p]
+        out[i] = value
+
+
+@jit
+def _adaptive_damping_sq(sigma_min: float, threshold: float, max_damping_sq: float) -> float:
+    """As :func:`pyclik.control.sns.adaptive_damping_sq`."""
+    if sigma_min >= threshold:
+        return 0.0
+    ratio = sigma_min / threshold
+    return (1.0 - ratio * ratio) * max_damping_sq
+
+
+@jit
+def _symmetric_eigen(a: FloatArray, vectors: FloatArray) -> None:
+    """Diagonalise the symmetric ``a`` in place (cyclic Jacobi); eigenvectors as columns."""
+    m = a.shape[0]
+    for i in range(m):
+        for k in range(m):
+            vectors[i, k] = 1.0 if i == k else 0.0
+    for _sweep in range(_JACOBI_SWEEPS):
+        off = 0.0
+        scale = 0.0
+        for i in range(m):
+            scale += a[i, i] * a[i, i]
+            for k in range(i + 1, m):
+                off += a[i, k] * a[i, k]
+        if off <= 1e-32 * scale or off == 0.0:
+            return
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(m):
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p] = c * akp - s * akq
+                    a[k, q] = s * akp + c * akq
+                for k in range(m):
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k] = c * apk - s * aqk
+                    a[q, k] = s * apk + c * aqk
+                for k in range(m):
+                    vkp, vkq = vectors[k, p], vectors[k, q]
+                    vectors[k, p] = c * vkp - s * vkq
+                    vectors[k, q] = s * vkp + c * vkq
+
+
+@jit
+def _damped_inverse(
+    matrix: FloatArray,
+    threshold: float,
+    max_damping_sq: float,
+    inverse: FloatArray,
+) -> tuple[int, float]:
+    """As :func:`pyclik.control.sns.damped_inverse`, into ``inverse`` (n, m)."""
+    m, n = matrix.shape
+    gram = np.empty((m, m))
+    for i in range(m):
+        for k in range(i + 1):
+            value = 0.0
+            for j in range(n):
+                value += matrix[i, j] * matrix[k, j]
+            gram[i, k] = value
+            gram[k, i] = value
+    vectors = np.empty((m, m))
+    _symmetric_eigen(gram, vectors)
+    largest = 0.0
+    for i in range(m):
+        largest = max(largest, gram[i, i])
+    cutoff = RANK_TOLERANCE * RANK_TOLERANCE * largest
+    rank = 0
+    smallest = math.inf
+    for i in range(m):
+        if largest > 0.0 and gram[i, i] > cutoff:
+            rank += 1
+            smallest = min(smallest, gram[i, i])
+    damping_sq = 0.0
+    if rank > 0:
+        damping_sq = _adaptive_damping_sq(math.sqrt(smallest), threshold, max_damping_sq)
+    # U diag(1/(σ² + λ²)) Uᵀ over the rank, then Mᵀ times it.
+    weights = np.zeros((m, m))
+    for i in range(m):
+        if largest > 0.0 and gram[i, i] > cutoff:
+            gain = 1.0 / (gram[i, i] + damping_sq)
+            for a in range(m):
+                for b in range(m):
+                    weights[a, b] += vectors[a, i] * gain * vectors[b, i]
+    for j in range(n):
+        for b in range(m):
+            value = 0.0
+            for a in range(m):
+                value += matrix[a, j] * weights[a, b]
+            inverse[j, b] = value
+    return rank, damping_sq
+
+
+@jit
+def _compensate(
+    jacobians: FloatArray,
+    starts: IntArray,
+    ends: IntArray,
+    above: IntArray,
+    n_above: int,
+    free: Any,
+    moves: FloatArray,
+    threshold: float,
+    max_damping_sq: float,
+    correction: FloatArray,
+    projector: FloatArray,
+) -> int:
+    """As the reference's ``_compensate``; the tasks above are ``above[:n_above]``."""
+    n = moves.shape[0]
+    for i in range(n):
+        correction[i] = 0.0 if free[i] else moves[i]
+        for j in range(n):
+            projector[i, j] = 1.0 if (i == j and free[i]) else 0.0
+    rank = 0
+    for level in range(n_above):
+        first, last = starts[above[level]], ends[above[level]]
+        rows = last - first
+        restricted = np.empty((rows, n))
+        _matmul(jacobians[first:last], projector, restricted)
+        inverse = np.empty((n, rows))
+        task_rank, _ = _damped_inverse(restricted, threshold, max_damping_sq, inverse)
+        seen = np.empty(rows)
+        _matvec(jacobians[first:last], correction, seen)
+        # correction -= inverse seen; projector -= inverse restricted.
+        for i in range(n):
+            value = 0.0
+            for r in range(rows):
+                value += inverse[i, r] * seen[r]
+            correction[i] -= value
+            for j in range(n):
+                value = 0.0
+                for r in range(rows):
+                    value += inverse[i, r] * restricted[r, j]
+                projector[i, j] -= value
+        rank += task_rank
+    return rank
+
+
+@jit
+def _candidate(
+    jacobians: FloatArray,
+    starts: IntArray,
+    ends: IntArray,
+    above: IntArray,
+    n_above: int,
+    level: int,
+    residual: FloatArray,
+    free: Any,
+    moves: FloatArray,
+    threshold: float,
+    max_damping_sq: float,
+    a: FloatArray,
+    b: FloatArray,
+) -> tuple[int, float]:
+    """As the reference's ``_candidate`` into ``a`` and ``b``; ``level`` −1 is θ̇₀ (J = I).
+
+    Returns:
+        The rank of the stack and the level's λ².
+    """
+    n = moves.shape[0]
+    correction = np.empty(n)
+    projector = np.empty((n, n))
+    rank = _compensate(
+        jacobians,
+        starts,
+        ends,
+        above,
+        n_above,
+        free,
+        moves,
+        threshold,
+        max_damping_sq,
+        correction,
+        projector,
+    )
+    if level < 0:
+        _matvec(projector, residual, a)
+        _matvec(projector, correction, b)
+        for j in range(n):
+            b[j] = correction[j] - b[j]
+        return rank, 0.0
+    jacobian = jacobians[starts[level] : ends[level]]
+    rows = jacobian.shape[0]
+    restricted = np.empty((rows, n))
+    _matmul(jacobian, projector, restricted)
+    inverse = np.empty((n, rows))
+    task_rank, damping_sq = _damped_inverse(restricted, threshold, max_damping_sq, inverse)
+    _matvec(inverse, residual, a)
+    seen = np.empty(rows)
+    _matvec(jacobian, correction, seen)
+    _matvec(inverse, seen, b)
+    for j in range(n):
+        b[j] = correction[j] - b[j]
+    return rank + task_rank, damping_sq
+
+
+@jit
+def _largest_scale(
+    start: FloatArray, direction: FloatArray, lower: FloatArray, upper: FloatArray, free: Any
+) -> tuple[float, int]:
+    """As :func:`pyclik.control.sns.largest_scale`."""
+    low = 0.0
+    high = 1.0
+    critical = -1
+    largest = 1.0
+    for j in range(start.shape[0]):
+        largest = max(largest, abs(direction[j]))
+    negligible = SCALE_TOLERANCE * largest
+    for j in range(start.shape[0]):
+        if not free[j]:
+            continue
+        x, a = start[j], direction[j]
+        if abs(a) <= negligible:
+            if lower[j] - BOX_TOLERANCE <= x <= upper[j] + BOX_TOLERANCE:
+                continue
+            enter, leave = math.inf, -math.inf
+        elif a > 0.0:
+            enter, leave = (lower[j] - x) / a, (upper[j] - x) / a
+        else:
+            enter, leave = (upper[j] - x) / a, (lower[j] - x) / a
+        low = max(low, enter)
+        if leave < high:
+            high, critical = leave, j
+    return (high if low <= high else -1.0), critical
+
+
+@jit
+def _all_finite(values: FloatArray) -> bool:
+    # A loop, not all(): numba compiles generator expressions poorly.
+    for value in values:  # noqa: SIM110
+        if not math.isfinite(value):
+            return False
+    return True
+
+
+@jit
+def _saturate(
+    jacobians: FloatArray,
+    starts: IntArray,
+    ends: IntArray,
+    above: IntArray,
+    n_above: int,
+    level: int,
+    base: FloatArray,
+    residual: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    free: Any,
+    moves: FloatArray,
+    full_rank: int,
+    threshold: float,
+    max_damping_sq: float,
+    best_delta: FloatArray,
+    best_free: Any,
+    best_moves: FloatArray,
+) -> tuple[float, float, int, float, int]:
+    """As the reference's ``_saturate``; the best level goes into the ``best_*`` arrays.
+
+    ``free`` and ``moves`` are modified.
+
+    Returns:
+        The best scale (−1 if none was feasible), its λ², its critical joint and that
+        joint's move, and the rank of the stack at the first solve.
+    """
+    n = base.shape[0]
+    a = np.empty(n)
+    b = np.empty(n)
+    best_scale = -2.0
+    best_damping = 0.0
+    best_critical = -1
+    best_move = 0.0
+    for _ in range(n + 1):
+        rank, damping_sq = _candidate(
+            jacobians,
+            starts,
+            ends,
+            above,
+            n_above,
+            level,
+            residual,
+            free,
+            moves,
+            threshold,
+            max_damping_sq,
+            a,
+            b,
+        )
+        if not (_all_finite(a) and _all_finite(b)):
+            break
+        if full_rank < 0:
+            full_rank = rank
+        elif rank < full_rank and level >= 0:
+            break
+        scale, critical = _largest_scale(base + b, a, lower, upper, free)
+        move = 0.0
+        if critical >= 0:
+            reached = base[critical] + b[critical] + a[critical]
+            move = min(max(reached, lower[critical]), upper[critical]) - base[critical]
+        if scale > best_scale + SCALE_TOLERANCE:
+            best_scale, best_damping, best_critical, best_move = (
+                scale,
+                damping_sq,
+                critical,
+                move,
+            )
+            best_delta[:] = b + scale * a
+            best_free[:] = free
+            best_moves[:] = moves
+        any_free = False
+        for j in range(n):
+            any_free = any_free or free[j]
+        if critical < 0 or not any_free:
+            break
+        free[critical] = False
+        moves[critical] = move
+    return max(best_scale, -1.0), best_damping, best_critical, best_move, full_rank
+
+
+@jit
+def _refine(
+    jacobians: FloatArray,
+    starts: IntArray,
+    ends: IntArray,
+    above: IntArray,
+    n_above: int,
+    level: int,
+    base: FloatArray,
+    residual: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    threshold: float,
+    delta: FloatArray,
+    free: Any,
+) -> None:
+    """As the reference's ``_refine``, updating ``delta`` and ``free`` in place."""
+    n = base.shape[0]
+    stack = np.empty(n_above + 1, dtype=np.int64)
+    stack[:n_above] = above[:n_above]
+    stack[n_above] = level
+    unit = np.zeros(n)
+    moved = np.empty(n)
+    projector = np.empty((n, n))
+    a = np.empty(n)
+    b = np.empty(n)
+    for _ in range(REFINEMENT_ITERATIONS_PER_JOINT * n):
+        norm = 0.0
+        for j in range(n):
+            norm += delta[j] * delta[j]
+        worst = 0.0
+        release = -1
+        for j in range(n):
+            if free[j]:
+                continue
+            unit[j] = 1.0
+            _compensate(
+                jacobians,
+                starts,
+                ends,
+                stack,
+                n_above + 1,
+                free,
+                unit,
+                threshold,
+                0.0,
+                moved,
+                projector,
+            )
+            unit[j] = 0.0
+            multiplier = 0.0
+            for i in range(n):
+                multiplier += delta[i] * moved[i]
+            if base[j] + delta[j] >= upper[j]:
+                multiplier = -multiplier
+            if multiplier < worst - 1e-12 * max(1.0, norm):
+                worst, release = multiplier, j
+        if release < 0:
+            return
+        free[release] = True
+        _candidate(
+            jacobians,
+            starts,
+            ends,
+            above,
+            n_above,
+            level,
+            residual,
+            free,
+            delta,
+            threshold,
+            0.0,
+            a,
+            b,
+        )
+        step = b + a - delta
+        if not _all_finite(step):
+            return
+        length, blocking = _largest_scale(base + delta, step, lower, upper, free)
+        if length < 0.0:
+            return
+        delta += length * step
+        if blocking >= 0:
+            free[blocking] = False
+            reached = base[blocking] + delta[blocking]
+            delta[blocking] = min(max(reached, lower[blocking]), upper[blocking]) - base[blocking]
+
+
+@jit
+def _solve_level(
+    jacobians: FloatArray,
+    starts: IntArray,
+    ends: IntArray,
+    above: IntArray,
+    n_above: int,
+    level: int,
+    base: FloatArray,
+    residual: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    threshold: float,
+    max_damping_sq: float,
+    delta: FloatArray,
+    free: Any,
+) -> tuple[float, float]:
+    """As the reference's ``_solve_level``, into ``delta`` and ``free``; returns (s, λ²)."""
+    n = base.shape[0]
+    trial_free = np.ones(n, dtype=np.bool_)
+    trial_moves = np.zeros(n)
+    trial_delta = np.empty(n)
+    trial_best_free = np.empty(n, dtype=np.bool_)
+    best_moves = np.empty(n)
+    trial_best_moves = np.empty(n)
+    scale, damping_sq, critical, move, full_rank = _saturate(
+        jacobians,
+        starts,
+        ends,
+        above,
+        n_above,
+        level,
+        base,
+        residual,
+        lower,
+        upper,
+        trial_free,
+        trial_moves,
+        -1,
+        threshold,
+        max_damping_sq,
+        delta,
+        free,
+        best_moves,
+    )
+    if scale <= SCALE_TOLERANCE:
+        delta[:] = 0.0
+        free[:] = True
+        return 0.0, 0.0
+    for _ in range(n * n):
+        if scale >= 1.0 or critical < 0:
+            break
+        improved = False
+        for j in range(n):
+            if free[j]:
+                continue
+            trial_free[:] = free
+            trial_free[j] = True
+            trial_free[critical] = False
+            trial_moves[:] = best_moves
+            trial_moves[j] = 0.0
+            trial_moves[critical] = move
+            result = _saturate(
+                jacobians,
+                starts,
+                ends,
+                above,
+                n_above,
+                level,
+                base,
+                residual,
+                lower,
+                upper,
+                trial_free,
+                trial_moves,
+                full_rank,
+                threshold,
+                max_damping_sq,
+                trial_delta,
+                trial_best_free,
+                trial_best_moves,
+            )
+            if result[0] > scale + SCALE_TOLERANCE:
+                scale, damping_sq, critical, move = result[0], result[1], result[2], result[3]
+                delta[:] = trial_delta
+                free[:] = trial_best_free
+                best_moves[:] = trial_best_moves
+                improved = True
+                break
+        if not improved:
+            break
+    if level >= 0 and damping_sq == 0.0 and scale == 1.0:
+        rows = ends[level] - starts[level]
+        for i in range(n_above):
+            rows += ends[above[i]] - starts[above[i]]
+        if full_rank == rows:
+            _refine(
+                jacobians,
+                starts,
+                ends,
+                above,
+                n_above,
+                level,
+                base,
+                residual,
+                lower,
+                upper,
+                threshold,
+                delta,
+                free,
+            )
+    return scale, damping_sq
+
+
+@jit
+def sns_kernel(
+    jacobians: FloatArray,
+    velocities: FloatArray,
+    level_ends: IntArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    secondary: FloatArray,
+    has_secondary: bool,
+    threshold: float,
+    max_damping_sq: float,
+    velocity: FloatArray,
+    scales: FloatArray,
+    saturated_by: IntArray,
+    damping: FloatArray,
+) -> bool:
+    """SNS on a checked, stacked problem (:class:`~pyclik.control.sns.SnsProblem`).
+
+    Args:
+        jacobians: Stacked task Jacobians (M, n).
+        velocities: Stacked desired velocities (M,).
+        level_ends: Row after the last of each task (L,).
+        lower: Lower bound of θ̇ [rad/s] (n,).
+        upper: Upper bound of θ̇ [rad/s] (n,).
+        secondary: θ̇₀ [rad/s] (n,), used when ``has_secondary``.
+        has_secondary: Whether θ̇₀ is a last level.
+        threshold: ε of the adaptive damping.
+        max_damping_sq: λ²_max of the adaptive damping.
+        velocity: Output θ̇ [rad/s] (n,).
+        scales: Output task scales (L + 1,), θ̇₀'s last (0 without one).
+        saturated_by: Output (n,), as :attr:`SnsResult.saturated_by`.
+        damping: Output λ² per level (L + 1,).
+
+    Returns:
+        Whether θ̇ is finite (it is, whatever the input, as long as the box is not NaN).
+    """
+    n = lower.shape[0]
+    n_tasks = level_ends.shape[0]
+    starts = np.empty(n_tasks, dtype=np.int64)
+    for k in range(n_tasks):
+        starts[k] = 0 if k == 0 else level_ends[k - 1]
+    above = np.empty(n_tasks, dtype=np.int64)
+    n_above = 0
+    for j in range(n):
+        velocity[j] = min(max(0.0, lower[j]), upper[j])
+        saturated_by[j] = -1
+    scales[:] = 0.0
+    damping[:] = 0.0
+    delta = np.empty(n)
+    free = np.empty(n, dtype=np.bool_)
+    residual = np.empty(max(n, jacobians.shape[0]))
+    levels = n_tasks + (1 if has_secondary else 0)
+    for k in range(levels):
+        level = k if k < n_tasks else -1
+        if level >= 0:
+            rows = level_ends[level] - starts[level]
+            target = residual[:rows]
+            _matvec(jacobians[starts[level] : level_ends[level]], velocity, target)
+            for i in range(rows):
+                target[i] = velocities[starts[level] + i] - target[i]
+        else:
+            target = residual[:n]
+            target[:] = secondary
+        scales[k], damping[k] = _solve_level(
+            jacobians,
+            starts,
+            level_ends,
+            above,
+            n_above,
+            level,
+            velocity,
+            target,
+            lower,
+            upper,
+            threshold,
+            max_damping_sq,
+            delta,
+            free,
+        )
+        for j in range(n):
+            if not free[j]:
+                saturated_by[j] = k
+            elif abs(delta[j]) > BOX_TOLERANCE:
+                saturated_by[j] = -1
+            velocity[j] = min(max(velocity[j] + delta[j], lower[j]), upper[j])
+        if level >= 0 and scales[k] > 0.0:
+            above[n_above] = level
+            n_above += 1
+    return _all_finite(velocity)
