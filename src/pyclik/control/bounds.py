@@ -9,10 +9,12 @@ mirror for ``Q̇_max``, with ``θ̇_prev ± A_max T`` for the acceleration):
 - position: ``(q_min − q)/dt <= θ̇ <= (q_max − q)/dt`` keeps the next sample inside;
 - velocity: ``|θ̇| <= v_max``;
 - braking: ``θ̇ <= B(q_max − q)`` and ``θ̇ >= −B(q − q_min)``, so that the arm can still stop
-  before the limit decelerating at ``a_max``. ``B(d) = −a dt/2 + sqrt((a dt/2)² + 2 a d)`` is
-  the discrete-time form of the paper's ``sqrt(2 a d)`` (it tends to it as ``dt → 0``): it is
-  the largest v with ``v²/(2a) + v dt/2 <= d``, and since ``v − a dt`` then satisfies the same
-  inequality at the next sample, a box that honours it stays consistent step after step;
+  before the limit decelerating at ``a_max``. ``B(d)`` is the discrete-time form of the
+  paper's ``sqrt(2 a d)`` (it tends to it as ``dt → 0``): the largest v whose stopping
+  distance ``dt Σ_{j>=0} max(v − j h, 0)`` with ``h = a dt`` is at most d, which is
+  ``B(d) = d/(dt (K + 1)) + h K/2`` with ``K = floor((sqrt(1 + 8 d/(h dt)) − 1)/2)``. As the
+  stopping distance from ``v − h`` is that from v less ``v dt``, a box that honours it stays
+  consistent step after step (the test of braking checks that acceleration never yields);
 - acceleration: ``θ̇_prev − a_max dt <= θ̇ <= θ̇_prev + a_max dt``.
 
 **When they conflict**, the rule is a strict order, position > velocity > braking >
@@ -141,16 +143,17 @@ def checked_box_inputs(
 
 
 def braking_speed(distance: FloatArray, a_max: FloatArray, dt: float) -> FloatArray:
-    """``B(d) = −a dt/2 + sqrt((a dt/2)² + 2 a d)`` [rad/s]: 0 for ``d <= 0``, +inf for a = inf.
+    """``B(d)`` [rad/s] of the module docstring: 0 for ``d <= 0``, +inf for ``a_max`` = inf.
 
     The largest velocity held for one period from which decelerating at ``a_max`` stops
-    within ``distance`` [rad] (module docstring).
+    within ``distance`` [rad].
     """
-    half_step = 0.5 * np.where(np.isfinite(a_max), a_max, 0.0) * dt
+    step = np.where(np.isfinite(a_max), a_max, 1.0) * dt
     reach = np.maximum(distance, 0.0)
     with np.errstate(invalid="ignore"):
-        speed = -half_step + np.sqrt(half_step * half_step + 2.0 * a_max * reach)
-    result: FloatArray = np.where(np.isfinite(a_max), speed, np.inf)
+        steps = np.floor((np.sqrt(1.0 + 8.0 * reach / (step * dt)) - 1.0) / 2.0)
+        speed = reach / (dt * (steps + 1.0)) + 0.5 * step * steps
+    result: FloatArray = np.where(np.isfinite(a_max) & np.isfinite(reach), speed, np.inf)
     return result
 
 
@@ -187,10 +190,12 @@ def velocity_box_numpy(
 @jit
 def _braking_speed(distance: float, a_max: float, dt: float) -> float:
     """:func:`braking_speed` for one joint."""
-    if not math.isfinite(a_max):
+    reach = max(distance, 0.0)
+    if not (math.isfinite(a_max) and math.isfinite(reach)):
         return math.inf
-    half_step = 0.5 * a_max * dt
-    return -half_step + math.sqrt(half_step * half_step + 2.0 * a_max * max(distance, 0.0))
+    step = a_max * dt
+    steps = math.floor((math.sqrt(1.0 + 8.0 * reach / (step * dt)) - 1.0) / 2.0)
+    return reach / (dt * (steps + 1.0)) + 0.5 * step * steps
 
 
 @jit
