@@ -610,6 +610,8 @@ def _solve_level(
                 break
         if not improved:
             break
+    if critical >= 0:
+        free[critical] = False
     if level >= 0 and damping_sq == 0.0 and scale == 1.0:
         rows = ends[level] - starts[level]
         for i in range(n_above):

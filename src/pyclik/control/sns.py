@@ -522,7 +522,10 @@ def _solve_level(
         if better is None:
             break
         best = better
-    delta, free = best.delta, best.free
+    delta, free = best.delta, best.free.copy()
+    if best.critical >= 0:
+        # The joint that limits the scale sits on its bound too.
+        free[best.critical] = False
     exact = jacobian is not None and best.damping_sq == 0.0 and best.scale == 1.0
     if exact and jacobian is not None and full_rank == sum(t.shape[0] for t in [*above, jacobian]):
         delta, free = _refine(base, above, jacobian, residual, delta, free, lower, upper, threshold)

@@ -1,0 +1,209 @@
+"""SNS: box always respected, numba equals numpy, scaling, priorities, damping, input checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pyclik.control.compiled_sns import compiled_sns_solve
+from pyclik.control.sns import BOX_TOLERANCE, sns_solve
+from pyclik.errors import InvalidInputError
+from pyclik.humanoid import humanoid_arm
+from pyclik.kinematics import forward_kinematics_kernel, jacobian_kernel
+
+N = 7
+
+
+def random_problem(seed: int) -> dict[str, object]:
+    """Two 3-D levels on 7 joints, a box that binds, θ̇₀ on odd seeds."""
+    rng = np.random.default_rng(seed)
+    return {
+        "tasks": [
+            (rng.normal(size=(3, N)), rng.normal(size=3) * rng.uniform(0.1, 3.0)) for _ in range(2)
+        ],
+        "lower": -rng.uniform(0.05, 1.5, N),
+        "upper": rng.uniform(0.05, 1.5, N),
+        "secondary": rng.normal(size=N) if seed % 2 else None,
+    }
+
+
+def inside(velocity: np.ndarray, lower: object, upper: object) -> bool:
+    return bool(
+        np.all(velocity >= np.asarray(lower) - BOX_TOLERANCE)
+        and np.all(velocity <= np.asarray(upper) + BOX_TOLERANCE)
+    )
+
+
+@pytest.mark.parametrize("seed", range(200))
+def test_box_is_respected_and_results_are_finite(seed: int) -> None:
+    problem = random_problem(seed)
+    for solve in (sns_solve, compiled_sns_solve):
+        result = solve(**problem)  # type: ignore[arg-type]
+        assert np.all(np.isfinite(result.joint_velocity))
+        assert inside(result.joint_velocity, problem["lower"], problem["upper"])
+        assert np.all((result.task_scales >= 0.0) & (result.task_scales <= 1.0))
+
+
+def test_compiled_equals_reference() -> None:
+    """Agreement to 1e-10 but on rare degenerate problems, where after level 1 several joints
+    sit on their bounds and rounding picks a different saturation order at level 2."""
+    agree = 0
+    seeds = range(300)
+    for seed in seeds:
+        problem = random_problem(seed)
+        reference = sns_solve(**problem)  # type: ignore[arg-type]
+        compiled = compiled_sns_solve(**problem)  # type: ignore[arg-type]
+        difference = np.max(np.abs(reference.joint_velocity - compiled.joint_velocity))
+        scales = np.max(np.abs(reference.task_scales - compiled.task_scales))
+        agree += difference <= 1e-10 and scales <= 1e-10
+        # Level 1 never depends on the order: it always agrees.
+        first = [problem["tasks"][0]]  # type: ignore[index]
+        single = sns_solve(first, problem["lower"], problem["upper"])
+        single_compiled = compiled_sns_solve(first, problem["lower"], problem["upper"])
+        np.testing.assert_allclose(
+            single_compiled.joint_velocity, single.joint_velocity, atol=1e-10
+        )
+    assert agree >= 0.98 * len(seeds)
+
+
+@pytest.mark.parametrize("seed", range(200))
+def test_scale_below_one_exactly_when_the_scaled_task_is_met(seed: int) -> None:
+    problem = random_problem(seed)
+    jacobian, velocity = problem["tasks"][0]  # type: ignore[index]
+    for solve in (sns_solve, compiled_sns_solve):
+        # Exactness holds undamped: keep the adaptive damping off for random Jacobians.
+        result = solve([(jacobian, velocity)], problem["lower"], problem["upper"], threshold=1e-9)
+        scale = result.task_scales[0]
+        np.testing.assert_allclose(jacobian @ result.joint_velocity, scale * velocity, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(100))
+def test_level_one_is_met_whatever_level_two_asks(seed: int) -> None:
+    problem = random_problem(seed)
+    tasks: list[tuple[np.ndarray, np.ndarray]] = problem["tasks"]  # type: ignore[assignment]
+    alone = sns_solve([tasks[0]], problem["lower"], problem["upper"], threshold=1e-9)
+    both = sns_solve(**problem, threshold=1e-9)  # type: ignore[arg-type]
+    assert both.task_scales[0] == pytest.approx(alone.task_scales[0], abs=1e-9)
+    jacobian, velocity = tasks[0]
+    np.testing.assert_allclose(
+        jacobian @ both.joint_velocity, both.task_scales[0] * velocity, atol=1e-9
+    )
+
+
+def test_unconstrained_single_level_is_the_pseudoinverse() -> None:
+    rng = np.random.default_rng(7)
+    jacobian, velocity = rng.normal(size=(6, N)), rng.normal(size=6)
+    result = sns_solve([(jacobian, velocity)], -np.inf, np.inf)
+    np.testing.assert_allclose(
+        result.joint_velocity, np.linalg.pinv(jacobian) @ velocity, atol=1e-12
+    )
+    assert result.task_scales[0] == 1.0
+    assert not result.saturated.any()
+
+
+def test_infeasible_level_is_scaled_and_saturates_joints() -> None:
+    jacobian = np.eye(2, N)
+    result = sns_solve([(jacobian, [2.0, 0.5])], -1.0, 1.0)
+    assert result.task_scales[0] == pytest.approx(0.5)
+    np.testing.assert_allclose(result.joint_velocity[:2], [1.0, 0.25])
+    assert result.saturated_by[0] == 0
+
+
+def test_dropped_level_is_reported() -> None:
+    # Level 2 asks joint 0 to move up, where its box ends at 0.
+    upper = np.ones(N)
+    upper[0] = 0.0
+    tasks = [(np.eye(N)[1:2], [0.5]), (np.eye(1, N), [1.0])]
+    for solve in (sns_solve, compiled_sns_solve):
+        result = solve(tasks, -1.0, upper)
+        assert result.dropped_levels == (1,)
+        np.testing.assert_allclose(result.joint_velocity, 0.5 * np.eye(N)[1], atol=1e-15)
+
+
+def test_secondary_velocity_stays_in_the_null_space() -> None:
+    rng = np.random.default_rng(3)
+    jacobian, velocity = rng.normal(size=(3, N)), rng.normal(size=3) * 0.1
+    secondary = rng.normal(size=N)
+    for solve in (sns_solve, compiled_sns_solve):
+        result = solve([(jacobian, velocity)], -0.5, 0.5, secondary=secondary)
+        np.testing.assert_allclose(jacobian @ result.joint_velocity, velocity, atol=1e-9)
+        assert result.secondary_scale is not None
+        assert inside(result.joint_velocity, -0.5, 0.5)
+
+
+def test_adaptive_damping_at_a_straight_elbow() -> None:
+    """At the elbow singularity (θ4 = π/2 straightens the arm) velocities stay bounded."""
+    chain = humanoid_arm()
+    q = np.zeros(N)
+    q[3] = np.pi / 2
+    frames, tool = forward_kinematics_kernel(chain.placements, chain.axes, chain.tool, q)
+    jacobian = jacobian_kernel(frames, chain.axes, tool)
+    sigma = np.linalg.svd(jacobian[:3], compute_uv=False)
+    assert sigma[-1] < 1e-9  # singular indeed: the wrist cannot move along the arm
+    # Ask for motion along the arm, the direction it has lost.
+    along = tool[:3, 3] / np.linalg.norm(tool[:3, 3])
+    for solve in (sns_solve, compiled_sns_solve):
+        result = solve([(jacobian[:3], 0.1 * along), (jacobian[3:], np.zeros(3))], -np.inf, np.inf)
+        assert np.all(np.isfinite(result.joint_velocity))
+        assert np.max(np.abs(result.joint_velocity)) < 10.0
+    # Near (not at) the singularity the damping is on, and grows as σ_min falls.
+    damping = []
+    for angle in (0.3, 0.1, 0.01):
+        q[3] = np.pi / 2 - angle
+        frames, tool = forward_kinematics_kernel(chain.placements, chain.axes, chain.tool, q)
+        jacobian = jacobian_kernel(frames, chain.axes, tool)
+        result = sns_solve([(jacobian[:3], 0.1 * along)], -np.inf, np.inf, threshold=0.05)
+        damping.append(result.damping_sq[0])
+    assert damping[0] <= damping[1] <= damping[2]
+    assert damping[2] > 0.0
+
+
+@pytest.mark.parametrize("scale", [1e-150, 1e150])
+def test_extreme_inputs_stay_in_the_box_and_finite(scale: float) -> None:
+    rng = np.random.default_rng(11)
+    tasks = [
+        (rng.normal(size=(3, N)) * scale, rng.normal(size=3) / scale),
+        (rng.normal(size=(3, N)), rng.normal(size=3) * scale),
+    ]
+    for solve in (sns_solve, compiled_sns_solve):
+        result = solve(tasks, -1.0, 1.0, secondary=rng.normal(size=N) * scale)
+        assert np.all(np.isfinite(result.joint_velocity))
+        assert inside(result.joint_velocity, -1.0, 1.0)
+
+
+def test_box_without_zero_is_still_respected() -> None:
+    rng = np.random.default_rng(5)
+    lower = rng.uniform(0.1, 0.2, N)
+    for solve in (sns_solve, compiled_sns_solve):
+        result = solve([(rng.normal(size=(3, N)), rng.normal(size=3))], lower, lower + 0.1)
+        assert inside(result.joint_velocity, lower, lower + 0.1)
+
+
+@pytest.mark.parametrize(
+    ("tasks", "lower", "message"),
+    [
+        ([], -1.0, "tasks: expected a non-empty sequence"),
+        ([(np.zeros((3, N)), np.zeros(2))], -1.0, "tasks\\[0\\] velocity: expected shape"),
+        ([(np.zeros(N), np.zeros(1))], -1.0, "tasks\\[0\\] Jacobian: expected shape"),
+        ([(np.full((1, N), np.nan), np.zeros(1))], -1.0, "tasks\\[0\\] Jacobian: expected finite"),
+        (
+            [(np.zeros((1, N)), np.zeros(1)), (np.zeros((1, 3)), np.zeros(1))],
+            -1.0,
+            "tasks\\[1\\] Jacobian: expected shape \\(any, 7\\)",
+        ),
+        ([(np.zeros((1, N)), np.zeros(1))], np.nan, "lower \\[rad/s\\]: expected numbers"),
+        ([(np.zeros((1, N)), np.zeros(1))], 2.0, "expected lower \\[rad/s\\] <= upper"),
+    ],
+)
+def test_invalid_input_names_what_is_wrong(tasks: object, lower: object, message: str) -> None:
+    for solve in (sns_solve, compiled_sns_solve):
+        with pytest.raises(InvalidInputError, match=message):
+            solve(tasks, lower, 1.0)  # type: ignore[arg-type]
+
+
+def test_invalid_secondary_and_damping() -> None:
+    task = [(np.zeros((1, N)), np.zeros(1))]
+    with pytest.raises(InvalidInputError, match="secondary \\(θ̇₀\\) \\[rad/s\\]"):
+        sns_solve(task, -1.0, 1.0, secondary=np.zeros(3))
+    with pytest.raises(InvalidInputError, match="threshold \\(ε\\)"):
+        compiled_sns_solve(task, -1.0, 1.0, threshold=0.0)
