@@ -25,13 +25,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from pyclik.compiled import forward_kinematics, geometric_jacobian
 from pyclik.control.bounds import checked_box_inputs, velocity_box_kernel
+from pyclik.control.compiled import forward_kinematics, geometric_jacobian
 from pyclik.control.compiled_sns import sns_kernel
 from pyclik.control.qp import weighted_qp_matrices
 from pyclik.control.sns import SnsProblem, solve_numpy
-from pyclik.humanoid import humanoid_arm
-from pyclik.model import SerialChain
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.robot.chain import SerialChain
 from pyclik.typing import FloatArray
 
 DT = 0.01

@@ -8,8 +8,8 @@ import pytest
 from pyclik.control.compiled_sns import compiled_sns_solve
 from pyclik.control.sns import BOX_TOLERANCE, sns_solve
 from pyclik.errors import InvalidInputError
-from pyclik.humanoid import humanoid_arm
-from pyclik.kinematics import forward_kinematics_kernel, jacobian_kernel
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.robot.kinematics import forward_kinematics_kernel, jacobian_kernel
 
 N = 7
 
