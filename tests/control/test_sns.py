@@ -44,26 +44,40 @@ def test_box_is_respected_and_results_are_finite(seed: int) -> None:
         assert np.all((result.task_scales >= 0.0) & (result.task_scales <= 1.0))
 
 
-def test_compiled_equals_reference() -> None:
-    """Agreement to 1e-10 but on rare degenerate problems, where after level 1 several joints
-    sit on their bounds and rounding picks a different saturation order at level 2."""
-    agree = 0
-    seeds = range(300)
-    for seed in seeds:
-        problem = random_problem(seed)
-        reference = sns_solve(**problem)  # type: ignore[arg-type]
-        compiled = compiled_sns_solve(**problem)  # type: ignore[arg-type]
-        difference = np.max(np.abs(reference.joint_velocity - compiled.joint_velocity))
-        scales = np.max(np.abs(reference.task_scales - compiled.task_scales))
-        agree += difference <= 1e-10 and scales <= 1e-10
-        # Level 1 never depends on the order: it always agrees.
-        first = [problem["tasks"][0]]  # type: ignore[index]
-        single = sns_solve(first, problem["lower"], problem["upper"])
-        single_compiled = compiled_sns_solve(first, problem["lower"], problem["upper"])
-        np.testing.assert_allclose(
-            single_compiled.joint_velocity, single.joint_velocity, atol=1e-10
-        )
-    assert agree >= 0.98 * len(seeds)
+def mixed_problem(seed: int) -> dict[str, object]:
+    """One to three levels of 1–4 rows, boxes with and without 0, θ̇₀ on odd seeds, and
+    the damping off (ε = 1e-9) on every third: where ties and rank decisions are tested."""
+    rng = np.random.default_rng(50000 + seed)
+    rows = rng.integers(1, 5, int(rng.integers(1, 4)))
+    lower = -rng.uniform(0.0, 1.5, N)
+    upper = rng.uniform(0.0, 1.5, N)
+    if seed % 5 == 0:
+        lower = lower + 0.2
+        upper = np.maximum(upper, lower)
+    return {
+        "tasks": [
+            (rng.normal(size=(m, N)), rng.normal(size=m) * rng.uniform(0.1, 3.0)) for m in rows
+        ],
+        "lower": lower,
+        "upper": upper,
+        "secondary": rng.normal(size=N) if seed % 2 else None,
+        "threshold": 1e-9 if seed % 3 == 0 else 1e-2,
+    }
+
+
+@pytest.mark.parametrize(
+    "problem",
+    [random_problem(seed) for seed in range(300)] + [mixed_problem(seed) for seed in range(600)],
+)
+def test_compiled_equals_reference(problem: dict[str, object]) -> None:
+    """The same algorithm with the same tie-breaking: equal to 1e-9 on every problem,
+    degenerate ones included (joints already on their bounds, levels left no freedom)."""
+    reference = sns_solve(**problem)  # type: ignore[arg-type]
+    compiled = compiled_sns_solve(**problem)  # type: ignore[arg-type]
+    np.testing.assert_allclose(compiled.joint_velocity, reference.joint_velocity, atol=1e-9)
+    np.testing.assert_allclose(compiled.task_scales, reference.task_scales, atol=1e-9)
+    np.testing.assert_array_equal(compiled.saturated_by, reference.saturated_by)
+    assert compiled.secondary_scale == pytest.approx(reference.secondary_scale, abs=1e-9)
 
 
 @pytest.mark.parametrize("seed", range(200))

@@ -25,6 +25,7 @@ from pyclik.control.sns import (
     DEFAULT_THRESHOLD,
     RANK_TOLERANCE,
     REFINEMENT_ITERATIONS_PER_JOINT,
+    SATURATION_TOLERANCE,
     SCALE_TOLERANCE,
     IntArray,
     SnsProblem,
@@ -110,6 +111,16 @@ def _matvec(a: FloatArray, x: FloatArray, out: FloatArray) -> None:
 
 
 @jit
+def _frobenius(matrix: FloatArray) -> float:
+    """``‖matrix‖_F``, the size against which :data:`RANK_TOLERANCE` cuts the rank."""
+    total = 0.0
+    for i in range(matrix.shape[0]):
+        for j in range(matrix.shape[1]):
+            total += matrix[i, j] * matrix[i, j]
+    return math.sqrt(total)
+
+
+@jit
 def _adaptive_damping_sq(sigma_min: float, threshold: float, max_damping_sq: float) -> float:
     """As :func:`pyclik.control.sns.adaptive_damping_sq`."""
     if sigma_min >= threshold:
@@ -160,6 +171,7 @@ def _symmetric_eigen(a: FloatArray, vectors: FloatArray) -> None:
 @jit
 def _damped_inverse(
     matrix: FloatArray,
+    size: float,
     threshold: float,
     max_damping_sq: float,
     inverse: FloatArray,
@@ -176,14 +188,11 @@ def _damped_inverse(
             gram[k, i] = value
     vectors = np.empty((m, m))
     _symmetric_eigen(gram, vectors)
-    largest = 0.0
-    for i in range(m):
-        largest = max(largest, gram[i, i])
-    cutoff = RANK_TOLERANCE * RANK_TOLERANCE * largest
+    cutoff = (RANK_TOLERANCE * size) ** 2
     rank = 0
     smallest = math.inf
     for i in range(m):
-        if largest > 0.0 and gram[i, i] > cutoff:
+        if size > 0.0 and gram[i, i] > cutoff:
             rank += 1
             smallest = min(smallest, gram[i, i])
     damping_sq = 0.0
@@ -192,7 +201,7 @@ def _damped_inverse(
     # U diag(1/(σ² + λ²)) Uᵀ over the rank, then Mᵀ times it.
     weights = np.zeros((m, m))
     for i in range(m):
-        if largest > 0.0 and gram[i, i] > cutoff:
+        if size > 0.0 and gram[i, i] > cutoff:
             gain = 1.0 / (gram[i, i] + damping_sq)
             for a in range(m):
                 for b in range(m):
@@ -233,7 +242,8 @@ def _compensate(
         restricted = np.empty((rows, n))
         _matmul(jacobians[first:last], projector, restricted)
         inverse = np.empty((n, rows))
-        task_rank, _ = _damped_inverse(restricted, threshold, max_damping_sq, inverse)
+        size = _frobenius(jacobians[first:last])
+        task_rank, _ = _damped_inverse(restricted, size, threshold, max_damping_sq, inverse)
         seen = np.empty(rows)
         _matvec(jacobians[first:last], correction, seen)
         # correction -= inverse seen; projector -= inverse restricted.
@@ -299,7 +309,8 @@ def _candidate(
     restricted = np.empty((rows, n))
     _matmul(jacobian, projector, restricted)
     inverse = np.empty((n, rows))
-    task_rank, damping_sq = _damped_inverse(restricted, threshold, max_damping_sq, inverse)
+    size = _frobenius(jacobian)
+    task_rank, damping_sq = _damped_inverse(restricted, size, threshold, max_damping_sq, inverse)
     _matvec(inverse, residual, a)
     seen = np.empty(rows)
     _matvec(jacobian, correction, seen)
@@ -335,7 +346,9 @@ def _largest_scale(
             enter, leave = (upper[j] - x) / a, (lower[j] - x) / a
         low = max(low, enter)
         if leave < high:
-            high, critical = leave, j
+            if critical < 0 or leave < high - SCALE_TOLERANCE:
+                critical = j
+            high = leave
     return (high if low <= high else -1.0), critical
 
 
@@ -484,7 +497,8 @@ def _refine(
             multiplier = 0.0
             for i in range(n):
                 multiplier += delta[i] * moved[i]
-            if base[j] + delta[j] >= upper[j]:
+            reached = base[j] + delta[j]
+            if upper[j] - reached <= reached - lower[j]:
                 multiplier = -multiplier
             if multiplier < worst - 1e-12 * max(1.0, norm):
                 worst, release = multiplier, j
@@ -715,11 +729,15 @@ def sns_kernel(
             free,
         )
         for j in range(n):
-            if not free[j]:
-                saturated_by[j] = k
-            elif abs(delta[j]) > BOX_TOLERANCE:
-                saturated_by[j] = -1
             velocity[j] = min(max(velocity[j] + delta[j], lower[j]), upper[j])
+            at_bound = (
+                abs(velocity[j] - lower[j]) <= SATURATION_TOLERANCE
+                or abs(velocity[j] - upper[j]) <= SATURATION_TOLERANCE
+            )
+            if not at_bound:
+                saturated_by[j] = -1
+            elif saturated_by[j] < 0:
+                saturated_by[j] = k
         if level >= 0 and scales[k] > 0.0:
             above[n_above] = level
             n_above += 1

@@ -72,7 +72,10 @@ DEFAULT_MAX_DAMPING_SQ = 1e-3
 """λ²_max: the damping at an exact singularity, the paper's constant λ² (Section V-A)."""
 
 RANK_TOLERANCE = 1e-6
-"""Singular values at or below this fraction of the largest count as exactly 0.
+"""Singular values of a restricted task ``J_k P`` at or below this fraction of ``‖J_k‖_F``
+count as exactly 0. Relative to the task before restriction, not to the restricted matrix's
+own largest σ: where the levels above leave no freedom, ``J_k P`` is rounding noise, and a
+cut relative to the noise itself would count it as rank.
 
 Well above the ``sqrt(ε_machine) ≈ 1.5e-8`` to which the compiled kernel, which works from
 ``J Jᵀ``, resolves a small singular value."""
@@ -85,6 +88,11 @@ SCALE_TOLERANCE = 1e-12
 """A saturated set must raise the task scale by more than this to count as better, and a
 level whose best scale is no more than this is dropped (Δ = 0): rounding alone must not
 decide which joints saturate."""
+
+SATURATION_TOLERANCE = 1e-10
+"""A joint within this of a bound [rad/s] counts as saturated in the diagnostics. Read from
+the velocity after each level, not from the saturated sets the search went through: two
+searches that reach the same θ̇ by different sets report the same joints."""
 
 REFINEMENT_ITERATIONS_PER_JOINT = 3
 """Active-set iterations allowed per joint; the method ends well before in practice."""
@@ -104,8 +112,9 @@ class SnsResult:
         task_scales: Scale s_k in [0, 1] of each task, in priority order: 1 where met,
             0 where dropped.
         secondary_scale: Scale of θ̇₀, or None without one.
-        saturated_by: (n,): for each joint, the level that holds it at a bound (its task
-            index, or the number of tasks for θ̇₀), −1 where it is free.
+        saturated_by: (n,): for each joint at a bound of the box at the end, the first
+            level (task index, or the number of tasks for θ̇₀) after which it stayed there
+            (:data:`SATURATION_TOLERANCE`); −1 for the joints inside.
         damping_sq: λ² applied at each level (then θ̇₀, 0), after its last saturation.
     """
 
@@ -262,16 +271,18 @@ def adaptive_damping_sq(sigma_min: float, threshold: float, max_damping_sq: floa
 
 
 def damped_inverse(
-    matrix: FloatArray, threshold: float, max_damping_sq: float
+    matrix: FloatArray, size: float, threshold: float, max_damping_sq: float
 ) -> tuple[FloatArray, int, float]:
     """``V diag(σ/(σ² + λ²)) Uᵀ`` with the adaptive λ², over the numerical rank.
+
+    The rank counts the σ above ``RANK_TOLERANCE · size``, ``size`` the Frobenius norm of
+    the task before restriction (:data:`RANK_TOLERANCE`).
 
     Returns:
         The inverse (n, m), the numerical rank and the λ² used.
     """
     u, sigma, vt = np.linalg.svd(matrix, full_matrices=False)
-    largest = sigma[0] if sigma.size else 0.0
-    rank = int(np.count_nonzero(sigma > RANK_TOLERANCE * largest)) if largest > 0.0 else 0
+    rank = int(np.count_nonzero(sigma > RANK_TOLERANCE * size)) if size > 0.0 else 0
     if rank == 0:
         return np.zeros(matrix.T.shape), 0, 0.0
     damping_sq = adaptive_damping_sq(float(sigma[rank - 1]), threshold, max_damping_sq)
@@ -311,7 +322,8 @@ def _compensate(
     rank = 0
     for task in above:
         restricted = task @ projector
-        inverse, task_rank, _ = damped_inverse(restricted, threshold, max_damping_sq)
+        size = float(np.linalg.norm(task))
+        inverse, task_rank, _ = damped_inverse(restricted, size, threshold, max_damping_sq)
         correction = correction - inverse @ (task @ correction)
         projector = projector - inverse @ restricted
         rank += task_rank
@@ -334,7 +346,10 @@ def _candidate(
     correction, projector, rank = _compensate(above, free, moves, threshold, max_damping_sq)
     if jacobian is None:
         return _Candidate(projector @ residual, correction - projector @ correction, rank, 0.0)
-    inverse, task_rank, damping_sq = damped_inverse(jacobian @ projector, threshold, max_damping_sq)
+    size = float(np.linalg.norm(jacobian))
+    inverse, task_rank, damping_sq = damped_inverse(
+        jacobian @ projector, size, threshold, max_damping_sq
+    )
     return _Candidate(
         a=inverse @ residual,
         b=correction - inverse @ (jacobian @ correction),
@@ -373,7 +388,10 @@ def largest_scale(
             enter, leave = (upper[j] - x) / a, (lower[j] - x) / a
         low = max(low, enter)
         if leave < high:
-            high, critical = leave, int(j)
+            # Ties within SCALE_TOLERANCE go to the lowest index, whatever the rounding.
+            if critical < 0 or leave < high - SCALE_TOLERANCE:
+                critical = int(j)
+            high = leave
     return (high if low <= high else -1.0), critical
 
 
@@ -553,7 +571,10 @@ def _refine(
     free = free.copy()
     n = base.shape[0]
     for _ in range(REFINEMENT_ITERATIONS_PER_JOINT * n):
-        at_upper = base + delta >= upper
+        # The nearer bound, not ``>= upper``: rounding may leave a saturated joint an ulp
+        # short of its bound.
+        reached = base + delta
+        at_upper = upper - reached <= reached - lower
         release = _multiplier_release(above, jacobian, delta, free, at_upper, threshold)
         if release < 0:
             break
@@ -590,7 +611,7 @@ def solve_numpy(problem: SnsProblem) -> SnsResult:
     above: list[FloatArray] = []
     for k, (jacobian, target) in enumerate(levels):
         residual = target if jacobian is None else target - jacobian @ velocity
-        delta, scales[k], free, damping[k] = _solve_level(
+        delta, scales[k], _, damping[k] = _solve_level(
             velocity,
             above,
             jacobian,
@@ -600,9 +621,12 @@ def solve_numpy(problem: SnsProblem) -> SnsResult:
             problem.threshold,
             problem.max_damping_sq,
         )
-        saturated_by[free & (np.abs(delta) > BOX_TOLERANCE)] = -1
-        saturated_by[~free] = k
         velocity = np.clip(velocity + delta, lower, upper)
+        at_bound = (np.abs(velocity - lower) <= SATURATION_TOLERANCE) | (
+            np.abs(velocity - upper) <= SATURATION_TOLERANCE
+        )
+        saturated_by[~at_bound] = -1
+        saturated_by[at_bound & (saturated_by < 0)] = k
         if jacobian is not None and scales[k] > 0.0:
             above.append(jacobian)
     n_tasks = problem.level_ends.shape[0]
