@@ -1,15 +1,15 @@
-"""The hard-limit solve against references measured in the same run: medians, p90, ratios.
+"""The compiled hard-limit step against references measured in the same run: medians, p90, ratios.
 
-One problem, the goals of issue 10: the paper's 7-DOF right arm near ``θ1 = 0.05`` (its
-limit in Section VII, ``θ1 ∈ [0, 0.05]``, ``|θ̇| <= 1 rad/s``, 100 Hz), two priority levels
-(3-D position, then 3-D orientation) asking more than the box allows, so bounds are active.
+The problem of issue 10's goals: the paper's Set 2 (the right arm on the ellipse, K_p2,
+θ1 ∈ [0, 0.05] rad, |θ̇| <= 1 rad/s, 100 Hz), two priority levels (3-D position, then 3-D
+orientation). The state is taken from the SNS run itself, at the sample of t ∈ [5, 7] s with
+the most joints saturated and level 2 scaled (0 < s₂ < 1), so that bounds are active.
 
-- ``SNS kernel``: :func:`pyclik.control.compiled_sns.sns_kernel` called from Python with
-  preallocated outputs;
-- ``compiled step``: FK, Jacobian, the box and the SNS kernel, each a compiled call from
-  Python (four calls; one fused kernel would save three dispatches);
-- ``daqp``: ``daqp.solve`` on the weighted QP of the same problem (position weighted 1e4);
-- ``SNS numpy reference``: :func:`pyclik.control.sns.solve_numpy`;
+- ``compiled step``: :meth:`pyclik.control.compiled.CompiledController.step`, one fused
+  kernel (FK, Jacobian, task velocity, box, SNS, integration) called from Python;
+- ``daqp``: ``daqp.solve`` on the weighted QP of the same state and box (position weighted
+  1e4), matrices built beforehand: the solver alone;
+- ``numpy reference step``: :meth:`pyclik.control.controller.ClikController.step`;
 - ``pink solve_ik``: a FrameTask on a Pinocchio model of the same chain, with pink's
   configuration and velocity limits, through daqp.
 
@@ -25,18 +25,24 @@ from collections.abc import Callable
 
 import numpy as np
 
-from pyclik.control.bounds import checked_box_inputs, velocity_box_kernel
-from pyclik.control.compiled import forward_kinematics, geometric_jacobian
-from pyclik.control.compiled_sns import sns_kernel
+from pyclik.control.bounds import velocity_box
+from pyclik.control.compiled import CompiledController
+from pyclik.control.controller import ClikController
 from pyclik.control.qp import weighted_qp_matrices
-from pyclik.control.sns import SnsProblem, solve_numpy
-from pyclik.paper.humanoid import humanoid_arm
+from pyclik.control.sns import SnsProblem
+from pyclik.paper import parameters
+from pyclik.paper.humanoid import HumanoidDimensions
+from pyclik.paper.runs import right_arm
 from pyclik.robot.chain import SerialChain
+from pyclik.robot.kinematics import jacobian
+from pyclik.sim.simulation import simulate
+from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
 
-DT = 0.01
+DT = 1.0 / parameters.RATE_HZ
 V_MAX = 1.0
 POSITION_WEIGHT = 1e4
+WINDOW = (5.0, 7.0)
 
 
 def timings(call: Callable[[], object], rounds: int) -> tuple[float, float]:
@@ -52,23 +58,37 @@ def timings(call: Callable[[], object], rounds: int) -> tuple[float, float]:
     return float(np.median(values)), float(np.percentile(values, 90))
 
 
-def problem_arrays(chain: SerialChain) -> dict[str, FloatArray]:
-    """Configuration, limits and the two task velocities of the benchmark's problem."""
-    q = np.array([0.045, 0.3, -0.2, 0.6, 0.1, -0.4, 0.2])
-    q_min = np.full(7, -np.pi)
-    q_max = np.full(7, np.pi)
-    q_min[0], q_max[0] = 0.0, 0.05
-    # More than |θ̇| <= 1 rad/s and θ̇1 <= 0.5 rad/s allow: the box binds.
-    return {
-        "q": q,
-        "q_min": q_min,
-        "q_max": q_max,
-        "linear": np.array([0.3, -0.4, 0.25]),
-        "angular": np.array([0.6, -0.4, 0.8]),
-    }
+def bound_state(
+    controller: ClikController,
+) -> tuple[FloatArray, TrajectorySample, FloatArray, int]:
+    """q, the desired sample and θ̇_prev of the Set 2 SNS run where bounds act most.
+
+    Returns:
+        The state and its sample index.
+    """
+    trajectory = parameters.ellipse_trajectory()
+    run = simulate(controller, trajectory)
+    best, most = -1, -1
+    for k, t in enumerate(run.time):
+        if not WINDOW[0] <= t <= WINDOW[1]:
+            continue
+        desired = trajectory.sample(float(t))
+        result = controller.step(run.joint_positions[k], desired, DT, run.joint_velocities[k - 1])
+        scaled = 0.0 < result.task_scales[1] < 1.0
+        if scaled and len(result.saturated) > most:
+            best, most = k, len(result.saturated)
+    k = best if best >= 0 else int(np.searchsorted(run.time, 6.0))
+    return (
+        run.joint_positions[k].copy(),
+        trajectory.sample(float(run.time[k])),
+        run.joint_velocities[k - 1].copy(),
+        k,
+    )
 
 
-def pink_solver(chain: SerialChain, arrays: dict[str, FloatArray]) -> Callable[[], object] | None:
+def pink_solver(
+    chain: SerialChain, q: FloatArray, desired: TrajectorySample
+) -> Callable[[], object] | None:
     """The ``solve_ik`` of pink on the same chain and limits; None if pink is not installed."""
     try:
         import pink
@@ -94,17 +114,15 @@ def pink_solver(chain: SerialChain, arrays: dict[str, FloatArray]) -> Callable[[
             chain.joint_names[j],
             np.array([1e3]),
             np.array([V_MAX]),
-            arrays["q_min"][j : j + 1],
-            arrays["q_max"][j : j + 1],
+            chain.lower[j : j + 1],
+            chain.upper[j : j + 1],
         )
     tool = pin.SE3(chain.tool[:3, :3].copy(), chain.tool[:3, 3].copy())
     model.addFrame(pin.Frame("tool", parent, tool, pin.FrameType.OP_FRAME))
     data = model.createData()
-    configuration = pink.Configuration(model, data, arrays["q"].copy())
+    configuration = pink.Configuration(model, data, q.copy())
     task = FrameTask("tool", position_cost=1.0, orientation_cost=1e-2)
-    target = configuration.get_transform_frame_to_world("tool").copy()
-    target.translation = target.translation + arrays["linear"] * DT
-    task.set_target(target)
+    task.set_target(pin.SE3(desired.rotation.copy(), desired.position.copy()))
     limits = [ConfigurationLimit(model), VelocityLimit(model)]
 
     def solve() -> object:
@@ -114,56 +132,41 @@ def pink_solver(chain: SerialChain, arrays: dict[str, FloatArray]) -> Callable[[
 
 
 def main() -> None:
-    """Measure every case and print medians, p90 and ratios to the compiled kernel."""
+    """Measure every case and print medians, p90 and ratios to the compiled step."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=20000, help="calls timed per case")
     rounds = parser.parse_args().rounds
 
-    chain = humanoid_arm()
-    arrays = problem_arrays(chain)
-    placements = np.ascontiguousarray(chain.placements)
-    axes = np.ascontiguousarray(chain.axes)
-    tool = np.ascontiguousarray(chain.tool)
-    frames = np.empty((8, 3, 4))
-    jacobian = np.empty((6, 7))
-    box_args = checked_box_inputs(
-        arrays["q"], arrays["q_min"], arrays["q_max"], V_MAX, DT, np.zeros(7), 20.0
+    chain = right_arm(HumanoidDimensions(), theta1_limited=True).with_limits(
+        velocity_limits=np.full(7, V_MAX)
     )
-    lower, upper = np.empty(7), np.empty(7)
-    forward_kinematics(placements, axes, tool, arrays["q"], frames)
-    geometric_jacobian(frames, axes, jacobian)
-    velocity_box_kernel(*box_args, lower, upper)
-    tasks = [(jacobian[:3], arrays["linear"]), (jacobian[3:], arrays["angular"])]
-    problem = SnsProblem.check(tasks, lower, upper, None, 1e-2, 1e-3)
-    velocity = np.empty(7)
-    scales = np.empty(3)
-    saturated_by = np.empty(7, dtype=np.int64)
-    damping = np.empty(3)
-    sns_args = (
-        problem.jacobians,
-        problem.velocities,
-        problem.level_ends,
-        problem.lower,
-        problem.upper,
-        problem.secondary,
-        False,
-        problem.threshold,
-        problem.max_damping_sq,
-        velocity,
-        scales,
-        saturated_by,
-        damping,
+    controller = ClikController(
+        chain, solver="sns", gains=parameters.GAINS_KP2, priorities=("position", "orientation")
     )
-
-    def kernel() -> object:
-        return sns_kernel(*sns_args)
+    q, desired, previous, k = bound_state(controller)
+    compiled = CompiledController(controller)
+    reference_joints = q.copy()
 
     def step() -> object:
-        forward_kinematics(placements, axes, tool, arrays["q"], frames)
-        geometric_jacobian(frames, axes, jacobian)
-        velocity_box_kernel(*box_args, lower, upper)
-        return sns_kernel(*sns_args)
+        reference_joints[:] = q
+        return compiled.step(q, desired, reference_joints, DT, previous)
 
+    result = controller.step(q, desired, DT, previous)
+    fast = compiled.step(q, desired, reference_joints, DT, previous)
+    print(
+        f"state: Set 2 SNS run, t = {desired.time:.2f} s (sample {k}), "
+        f"{len(result.saturated)} joints saturated {list(result.saturated)}, task scales "
+        f"{np.round(result.task_scales, 3).tolist()}; compiled vs numpy: "
+        f"{np.max(np.abs(fast - result.joint_velocity)):.1e} rad/s"
+    )
+    matrix = jacobian(chain, q)
+    task = desired.twist + controller.gains * np.concatenate(
+        [result.position_error, result.orientation_error]
+    )
+    lower, upper = velocity_box(q, chain.lower, chain.upper, chain.velocity_limits, DT)
+    problem = SnsProblem.check(
+        [(matrix[:3], task[:3]), (matrix[3:], task[3:])], lower, upper, None, 1e-2, 1e-3
+    )
     hessian, gradient = weighted_qp_matrices(problem, np.array([POSITION_WEIGHT, 1.0]), 1e-9)
     no_rows = np.zeros((0, 7))
 
@@ -172,34 +175,26 @@ def main() -> None:
 
         return daqp.solve(hessian, gradient, no_rows, upper, lower)
 
-    kernel()
-    reference = solve_numpy(problem)
-    saturated = int(np.count_nonzero(reference.saturated))
-    print(
-        f"problem: 7 joints, 2 levels (position, orientation), {saturated} joints saturated, "
-        f"task scales {np.round(reference.task_scales, 3).tolist()}; "
-        f"kernel vs numpy: {np.max(np.abs(velocity - reference.joint_velocity)):.1e} rad/s"
-    )
     cases: list[tuple[str, Callable[[], object] | None]] = [
-        ("pyclik SNS kernel", kernel),
-        ("pyclik compiled step (FK+J+box+SNS)", step),
+        ("pyclik compiled step (fused)", step),
         ("daqp on the same QP", qp),
-        ("pyclik SNS numpy reference", lambda: solve_numpy(problem)),
-        ("pink solve_ik (daqp)", pink_solver(chain, arrays)),
+        ("pyclik numpy reference step", lambda: controller.step(q, desired, DT, previous)),
+        ("pink solve_ik (daqp)", pink_solver(chain, q, desired)),
     ]
     try:
         import daqp  # noqa: F401
     except ImportError:
-        cases[2] = ("daqp on the same QP", None)
-    print(f"{'case':40s} {'median µs':>10s} {'p90 µs':>9s} {'÷ kernel':>9s}")
+        cases[1] = ("daqp on the same QP", None)
+    print(f"{'case':34s} {'median µs':>10s} {'p90 µs':>9s} {'÷ compiled':>11s}")
     base: float | None = None
     for name, call in cases:
         if call is None:
-            print(f"{name:40s} not installed")
+            print(f"{name:34s} not installed")
             continue
-        median, p90 = timings(call, rounds if "pink" not in name else max(1, rounds // 10))
+        slow = "pink" in name or "numpy" in name
+        median, p90 = timings(call, max(1, rounds // 10) if slow else rounds)
         base = base if base is not None else median
-        print(f"{name:40s} {median:10.2f} {p90:9.2f} {median / base:8.1f}×")
+        print(f"{name:34s} {median:10.2f} {p90:9.2f} {median / base:10.1f}×")
 
 
 if __name__ == "__main__":

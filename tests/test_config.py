@@ -145,9 +145,20 @@ def test_simulation_config_builds_what_it_says(tmp_path: Path) -> None:
     [
         (
             {"controller": {"solver": "foo"}},
-            "controller: solver: expected one of pinv, dls; got 'foo'",
+            "controller: solver: expected one of pinv, dls, sns, qp; got 'foo'",
         ),
         ({"controler": {}}, "(top level): unknown key(s) controler"),
+        (
+            {"controller": {"solver": "sns", "tasks": ["position", "elbow"]}},
+            "controller: priorities[1]: expected one of position, orientation, pose",
+        ),
+        ({"controller": {"tasks": "position"}}, "controller.tasks: expected a list of task"),
+        (
+            {"controller": {"tasks": ["position"], "task_weights": [1, 2]}},
+            "controller.task_weights",
+        ),
+        ({"controller": {"acceleration_limit": -1}}, "acceleration_limit [rad/s²]: expected"),
+        ({"model": {"velocity_limits": 0}}, "velocity_limits: expected positive"),
         (
             {"trajectory": {"duration": -1}},
             "trajectory.duration: duration [s]: expected a positive",
@@ -215,3 +226,34 @@ def test_shipped_example_config_loads() -> None:
     setup = load_simulation(EXAMPLES / "paper_set2_kp2.yaml")
     assert setup.controller.chain.upper[0] == 0.05
     assert isinstance(setup.controller.objectives[0], JointLimitAvoidance)
+
+
+def test_hard_solver_config() -> None:
+    setup = build_simulation(
+        {
+            "model": {"limits": {"joint1": [0, 0.05]}, "velocity_limits": 1.0},
+            "controller": {
+                "solver": "sns",
+                "tasks": ["position", "orientation"],
+                "acceleration_limit": [50] * 7,
+                "damping_threshold": 0.02,
+            },
+        }
+    )
+    controller = setup.controller
+    assert controller.solver == "sns"
+    assert controller.priorities == ("position", "orientation")
+    assert controller.acceleration_limit is not None
+    np.testing.assert_array_equal(controller.acceleration_limit, np.full(7, 50.0))
+    np.testing.assert_array_equal(controller.chain.velocity_limits, np.ones(7))
+    assert controller.damping_threshold == 0.02
+    weighted = build_simulation(
+        {
+            "controller": {
+                "solver": "qp",
+                "tasks": ["position", "orientation"],
+                "task_weights": [1e4, 1],
+            }
+        }
+    )
+    np.testing.assert_array_equal(weighted.controller.task_weights, [1e4, 1.0])

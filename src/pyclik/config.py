@@ -17,6 +17,7 @@ import numpy as np
 
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
+from pyclik.control.sns import DEFAULT_THRESHOLD
 from pyclik.files import Section, read_yaml
 from pyclik.paper import (
     ELLIPSE_CENTER,
@@ -193,8 +194,22 @@ def _model(spec: Section) -> tuple[SerialChain, Side]:
         j = chain.joint_names.index(str(joint_name))
         lower[j], upper[j] = limits.vector(str(joint_name), 2)
     limits.finish()
+    speeds = spec.raw("velocity_limits", None)
+    velocity_limits = (
+        None
+        if speeds is None
+        else (
+            spec.vector("velocity_limits", chain.dof)
+            if isinstance(speeds, list)
+            else np.full(chain.dof, spec.number("velocity_limits"))
+        )
+    )
     spec.finish()
-    return spec.build("limits", lambda: chain.with_limits(lower=lower, upper=upper)), side
+    limited = spec.build(
+        "limits",
+        lambda: chain.with_limits(lower=lower, upper=upper, velocity_limits=velocity_limits),
+    )
+    return limited, side
 
 
 def _trajectory(spec: Section, side: Side) -> PoseTrajectory:
@@ -271,6 +286,15 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
                      duration: 10, timing: linear, start_rotation: R_i, end_rotation: R_f}
         controller: {solver: dls, damping_sq: 0.001, gains: kp2, orientation_feedback: log,
                      objectives: [{type: joint_limits, beta: 0.005}]}
+        # The hard solvers (solver: sns or qp) keep θ̇ inside the box of the model's
+        # position and velocity limits (model: {velocity_limits: 1.0} or a list of n
+        # [rad/s]; unlimited by default, an infinite box) and of an optional acceleration
+        # limit [rad/s²], one number or a list of n:
+        controller: {solver: sns, gains: kp2, tasks: [position, orientation],
+                     acceleration_limit: null, damping_threshold: 0.01, damping_sq: 0.001}
+        # tasks: names in decreasing priority (position, orientation, pose); default [pose].
+        # For sns, damping_sq is λ²_max of the adaptive damping (ε = damping_threshold);
+        # for qp, δ of ‖θ̇‖², with task_weights: one weight > 0 per entry of tasks.
         simulation: {rate_hz: 100, plant: ideal, bandwidth: 30, q0: [0, 0, 0, 0, 0, 0, 0],
                      label: run}
 
@@ -286,6 +310,21 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
     solver = control.text("solver", "dls")
     damping_sq = control.number("damping_sq", 1e-3)
     feedback = control.text("orientation_feedback", "log")
+    tasks = control.raw("tasks", ["pose"])
+    if not isinstance(tasks, list) or not all(isinstance(name, str) for name in tasks):
+        raise control.error(f"expected a list of task names, got {tasks!r}", "tasks")
+    weights = control.vector("task_weights", len(tasks), [1.0] * len(tasks))
+    acceleration = control.raw("acceleration_limit", None)
+    acceleration_limit = (
+        None
+        if acceleration is None
+        else (
+            control.vector("acceleration_limit", chain.dof)
+            if isinstance(acceleration, list)
+            else control.number("acceleration_limit")
+        )
+    )
+    threshold = control.number("damping_threshold", DEFAULT_THRESHOLD)
     control.finish()
     controller = control.build(
         None,
@@ -296,6 +335,10 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
             damping_sq=damping_sq,
             objectives=objectives,
             orientation_feedback=feedback,
+            priorities=tasks,
+            task_weights=weights,
+            acceleration_limit=acceleration_limit,
+            damping_threshold=threshold,
         ),
     )
     sim = top.section("simulation")

@@ -24,12 +24,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from pyclik._jit import inline_jit, jit
-from pyclik.control.controller import ClikController, OrientationFeedback
+from pyclik.control.bounds import velocity_box_kernel
+from pyclik.control.compiled_sns import sns_kernel
+from pyclik.control.controller import TASK_ROWS, ClikController, OrientationFeedback
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
+from pyclik.control.sns import IntArray
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.geometry.rotations import GIMBAL_LOCK_TOLERANCE
@@ -527,6 +532,61 @@ def _well_conditioned_inverse(gram: FloatArray, factor: FloatArray, inverse: Flo
 
 
 @inline_jit
+def _weighted_from_cholesky(
+    jacobian: FloatArray, factor: FloatArray, gram_inverse: FloatArray, weighted: FloatArray
+) -> float:
+    """``(J Jᵀ)⁻¹ J`` into ``weighted``, for the manipulability gradient; returns w (eq. 8)."""
+    n = jacobian.shape[1]
+    w = 1.0
+    for a in range(6):
+        w *= factor[a, a]
+    for a in range(6):
+        for j in range(n):
+            value = 0.0
+            for c in range(6):
+                value += gram_inverse[a, c] * jacobian[c, j]
+            weighted[a, j] = value
+    return w
+
+
+@inline_jit
+def _weighted_from_svd(
+    jacobian: FloatArray,
+    u: FloatArray,
+    sigma: FloatArray,
+    vt: FloatArray,
+    in_rank: npt.NDArray[np.bool_],
+    weighted: FloatArray,
+) -> float:
+    """The Jacobi SVD of J, its rank and ``U S⁻¹ Vᵀ = (J Jᵀ)⁻¹ J``; returns w (eq. 8).
+
+    ``in_rank`` marks the σ above the reference's rank cut; ``weighted`` is 0 where J is
+    rank-deficient (w has no gradient there).
+    """
+    n = jacobian.shape[1]
+    _jacobi_svd(jacobian, u, sigma, vt)
+    largest = 0.0
+    # Π σ_i (eq. 8); 0 for fewer joints than task rows, as the reference.
+    w = 1.0 if n >= 6 else 0.0
+    for i in range(6):
+        largest = max(largest, sigma[i])
+        w *= sigma[i]
+    # numerical_rank: σ above RANK_TOLERANCE of the largest.
+    rank = 0
+    for i in range(6):
+        in_rank[i] = largest > 0.0 and sigma[i] > RANK_TOLERANCE * largest
+        rank += 1 if in_rank[i] else 0
+    for a in range(6):
+        for j in range(n):
+            value = 0.0
+            if rank == 6:
+                for i in range(6):
+                    value += u[a, i] * vt[i, j] / sigma[i]
+            weighted[a, j] = value
+    return w
+
+
+@inline_jit
 def _solve_by_cholesky(
     settings: FloatArray,
     q: FloatArray,
@@ -554,17 +614,8 @@ def _solve_by_cholesky(
         joint-limit cost W (eq. 10).
     """
     n = q.shape[0]
-    w = 1.0
-    for a in range(6):
-        w *= factor[a, a]
-    # (J Jᵀ)⁻¹ J, used by the manipulability gradient.
     weighted = np.empty((6, n))
-    for a in range(6):
-        for j in range(n):
-            value = 0.0
-            for c in range(6):
-                value += gram_inverse[a, c] * jacobian[c, j]
-            weighted[a, j] = value
+    w = _weighted_from_cholesky(jacobian, factor, gram_inverse, weighted)
     coefficients = np.empty(6)
     if settings[Setting.SOLVER] == 1.0:
         damped = np.empty((6, 6))
@@ -602,19 +653,9 @@ def _solve_by_svd(
     u = np.empty((6, 6))
     sigma = np.empty(6)
     vt = np.empty((6, n))
-    _jacobi_svd(jacobian, u, sigma, vt)
-    largest = 0.0
-    # Π σ_i (eq. 8); 0 for fewer joints than task rows, as the reference.
-    w = 1.0 if n >= 6 else 0.0
-    for i in range(6):
-        largest = max(largest, sigma[i])
-        w *= sigma[i]
-    # numerical_rank: σ above RANK_TOLERANCE of the largest.
     in_rank = np.empty(6, dtype=np.bool_)
-    rank = 0
-    for i in range(6):
-        in_rank[i] = largest > 0.0 and sigma[i] > RANK_TOLERANCE * largest
-        rank += 1 if in_rank[i] else 0
+    weighted = np.empty((6, n))
+    w = _weighted_from_svd(jacobian, u, sigma, vt, in_rank, weighted)
     coefficients = np.empty(6)
     _transposed_product(u, task, coefficients)
     dls = settings[Setting.SOLVER] == 1.0
@@ -625,15 +666,6 @@ def _solve_by_svd(
         else:
             coefficients[i] = coefficients[i] / sigma[i] if in_rank[i] else 0.0
     _transposed_product(vt, coefficients, joint_velocity)
-    # U S⁻¹ Vᵀ = (J Jᵀ)⁻¹ J; w has no gradient where J is rank-deficient.
-    weighted = np.empty((6, n))
-    for a in range(6):
-        for j in range(n):
-            value = 0.0
-            if rank == 6:
-                for i in range(6):
-                    value += u[a, i] * vt[i, j] / sigma[i]
-            weighted[a, j] = value
     secondary = np.empty(n)
     cost = _secondary_gradient(settings, q, jacobian, weighted, w, secondary)
     # N θ̇₀ = θ̇₀ − V_r V_rᵀ θ̇₀.
@@ -745,6 +777,163 @@ def clik_step(
     return _integrate(joint_velocity, reference, dt)
 
 
+@inline_jit
+def _secondary_velocity(
+    settings: FloatArray, q: FloatArray, jacobian: FloatArray, secondary: FloatArray
+) -> tuple[float, float, bool]:
+    """θ̇₀ = Σ sense·β·∇f into ``secondary``, by Cholesky or, if J is ill-conditioned, SVD.
+
+    Returns:
+        w (eq. 8), the joint-limit cost W (eq. 10) and whether the SVD was used.
+    """
+    n = q.shape[0]
+    gram = np.empty((6, 6))
+    _gram(jacobian, gram)
+    factor = np.zeros((6, 6))
+    gram_inverse = np.empty((6, 6))
+    weighted = np.empty((6, n))
+    used_svd = not _well_conditioned_inverse(gram, factor, gram_inverse)
+    if used_svd:
+        u = np.empty((6, 6))
+        sigma = np.empty(6)
+        vt = np.empty((6, n))
+        in_rank = np.empty(6, dtype=np.bool_)
+        w = _weighted_from_svd(jacobian, u, sigma, vt, in_rank, weighted)
+    else:
+        w = _weighted_from_cholesky(jacobian, factor, gram_inverse, weighted)
+    cost = _secondary_gradient(settings, q, jacobian, weighted, w, secondary)
+    return w, cost, used_svd
+
+
+@jit
+def sns_clik_step(
+    placements: FloatArray,
+    axes: FloatArray,
+    tool: FloatArray,
+    settings: FloatArray,
+    rows: IntArray,
+    level_ends: IntArray,
+    box_limits: FloatArray,
+    has_secondary: bool,
+    threshold: float,
+    q: FloatArray,
+    desired_position: FloatArray,
+    desired_rotation: FloatArray,
+    desired_twist: FloatArray,
+    desired_euler: FloatArray,
+    previous_velocity: FloatArray,
+    reference: FloatArray,
+    dt: float,
+    integrate: bool,
+    joint_velocity: FloatArray,
+    diagnostics: FloatArray,
+    scales: FloatArray,
+    saturated_by: IntArray,
+) -> bool:
+    """One hard-limit CLIK step, as ``ClikController.step`` with ``solver="sns"``.
+
+    Kinematics and task velocity as :func:`clik_step`, θ̇₀ from the objectives, the box of
+    :func:`pyclik.control.bounds.velocity_box_kernel`, SNS over the priority levels
+    (:func:`pyclik.control.compiled_sns.sns_kernel`) and integration, in one call.
+
+    Args:
+        placements: The chain's fixed transforms, (n, 4, 4).
+        axes: The chain's joint axes, (n, 3).
+        tool: The chain's tool transform, (4, 4).
+        settings: From :func:`pack_settings`; λ² is SNS's λ²_max.
+        rows: Rows of the 6-D task in priority order, (M,).
+        level_ends: Index in ``rows`` after each level, (L,).
+        box_limits: ``q_min, q_max`` [rad], ``v_max`` [rad/s], ``a_max`` [rad/s²] (inf for
+            none), (4, n).
+        has_secondary: Whether θ̇₀ is SNS's last level.
+        threshold: ε of the adaptive damping.
+        q: Measured joint positions [rad], (n,).
+        desired_position: p_d [m], (3,).
+        desired_rotation: R_d, (3, 3).
+        desired_twist: V_d [m/s, rad/s], (6,).
+        desired_euler: ZYX Euler angles of R_d [rad], (3,).
+        previous_velocity: θ̇ of the last period [rad/s], (n,), for the acceleration limit.
+        reference: Joint reference [rad], (n,), ``+= θ̇·dt`` when ``integrate``.
+        dt: Control period [s], > 0.
+        integrate: Whether to integrate ``reference``.
+        joint_velocity: Output θ̇ [rad/s], (n,).
+        diagnostics: Output, laid out as :class:`Diagnostic`.
+        scales: Output scale per level, (L + 1,), θ̇₀'s last.
+        saturated_by: Output (n,), as :attr:`pyclik.control.sns.SnsResult.saturated_by`.
+
+    Returns:
+        Whether θ̇ is finite.
+    """
+    n = q.shape[0]
+    frames = np.empty((n + 1, 3, 4))
+    jacobian = np.empty((6, n))
+    forward_kinematics(placements, axes, tool, q, frames)
+    geometric_jacobian(frames, axes, jacobian)
+    tool_frame = frames[n]
+    error = np.empty(6)
+    orientation_error = np.empty(3)
+    task = np.empty(6)
+    _task_velocity(
+        settings,
+        tool_frame,
+        desired_position,
+        desired_rotation,
+        desired_twist,
+        desired_euler,
+        error,
+        orientation_error,
+        task,
+    )
+    secondary = np.empty(n)
+    w, cost, used_svd = _secondary_velocity(settings, q, jacobian, secondary)
+    lower = np.empty(n)
+    upper = np.empty(n)
+    velocity_box_kernel(
+        q,
+        box_limits[0],
+        box_limits[1],
+        box_limits[2],
+        box_limits[3],
+        previous_velocity,
+        dt,
+        lower,
+        upper,
+    )
+    m = rows.shape[0]
+    stacked = np.empty((m, n))
+    targets = np.empty(m)
+    for i in range(m):
+        targets[i] = task[rows[i]]
+        for j in range(n):
+            stacked[i, j] = jacobian[rows[i], j]
+    damping = np.empty(scales.shape[0])
+    sns_kernel(
+        stacked,
+        targets,
+        level_ends,
+        lower,
+        upper,
+        secondary,
+        has_secondary,
+        threshold,
+        settings[Setting.DAMPING_SQ],
+        joint_velocity,
+        scales,
+        saturated_by,
+        damping,
+    )
+    for a in range(3):
+        diagnostics[Diagnostic.POSITION + a] = tool_frame[a, 3]
+        diagnostics[Diagnostic.POSITION_ERROR + a] = error[a]
+        diagnostics[Diagnostic.ORIENTATION_ERROR + a] = orientation_error[a]
+        for c in range(3):
+            diagnostics[Diagnostic.ROTATION + 3 * a + c] = tool_frame[a, c]
+    diagnostics[Diagnostic.MANIPULABILITY] = w
+    diagnostics[Diagnostic.JOINT_LIMIT_COST] = cost
+    diagnostics[Diagnostic.USED_SVD] = 1.0 if used_svd else 0.0
+    return _integrate(joint_velocity, reference, dt if integrate else 0.0)
+
+
 @dataclass(frozen=True, eq=False)
 class CompiledStepResult:
     """Diagnostics of the last compiled step (the fields of ``StepResult`` it computes).
@@ -757,6 +946,9 @@ class CompiledStepResult:
         manipulability: ``sqrt(det(J Jᵀ))``.
         joint_limit_cost: W of eq. (10), 0 without joint-limit avoidance.
         used_svd: Whether J was too ill-conditioned for the Cholesky path.
+        saturated: Joints held at a bound of the box (``"sns"``), in index order.
+        task_scales: Scale of each priority level (``"sns"``), empty otherwise.
+        dropped_levels: Priority levels with scale 0 (``"sns"``).
     """
 
     position: FloatArray
@@ -766,6 +958,9 @@ class CompiledStepResult:
     manipulability: float
     joint_limit_cost: float
     used_svd: bool
+    saturated: tuple[int, ...] = ()
+    task_scales: tuple[float, ...] = ()
+    dropped_levels: tuple[int, ...] = ()
 
 
 class CompiledController:
@@ -782,6 +977,11 @@ class CompiledController:
     """
 
     def __init__(self, controller: ClikController) -> None:
+        if controller.solver is SolverKind.QP:
+            raise InvalidInputError(
+                "compiled step: expected solver 'pinv', 'dls' or 'sns', got 'qp' (daqp is "
+                "called from Python; use ClikController.step)"
+            )
         self.controller = controller
         chain = controller.chain
         self._placements = np.ascontiguousarray(chain.placements)
@@ -790,6 +990,22 @@ class CompiledController:
         self.settings = pack_settings(controller)
         self._diagnostics = np.zeros(DIAGNOSTICS_SIZE)
         self._no_reference = np.zeros(chain.dof)
+        levels = [TASK_ROWS[name] for name in controller.priorities]
+        self._rows = np.array([row for level in levels for row in level], dtype=np.int64)
+        self._level_ends = np.cumsum([len(level) for level in levels]).astype(np.int64)
+        acceleration = controller.acceleration_limit
+        self._box_limits = np.ascontiguousarray(
+            np.vstack(
+                [
+                    chain.lower,
+                    chain.upper,
+                    chain.velocity_limits,
+                    np.full(chain.dof, np.inf) if acceleration is None else acceleration,
+                ]
+            )
+        )
+        self._scales = np.zeros(len(levels) + 1)
+        self._saturated_by = np.full(chain.dof, -1, dtype=np.int64)
 
     def step(
         self,
@@ -797,23 +1013,32 @@ class CompiledController:
         desired: TrajectorySample,
         reference: FloatArray | None = None,
         dt: float = 0.0,
+        previous_velocity: FloatArray | None = None,
     ) -> FloatArray:
         """Joint velocity θ̇ [rad/s] at measured ``q`` [rad], as ``ClikController.step``.
 
-        ``q`` (and ``reference``) are trusted to be finite float64 vectors of the chain's
-        size, as in the reference.
+        ``q`` (and ``reference``, ``previous_velocity``) are trusted to be finite float64
+        vectors of the chain's size, as in the reference.
 
         Args:
             q: Measured joint positions [rad], (n,).
             desired: Desired pose and twist.
             reference: Joint reference [rad], (n,), updated in place to
                 ``reference + θ̇·dt`` (the integration of the outer loop); None for none.
-            dt: Control period [s] of that integration.
+            dt: Control period [s] of that integration; ``"sns"`` needs it (> 0) for its
+                box even without ``reference``.
+            previous_velocity: θ̇ of the last period [rad/s], (n,); ``"sns"`` with an
+                acceleration limit needs it.
 
         Raises:
+            InvalidInputError: ``"sns"`` without a positive ``dt``, or with an acceleration
+                limit and no ``previous_velocity``.
             NumericalError: θ̇ is not finite; no command is returned.
         """
         joint_velocity = np.empty(q.shape[0])
+        if self.controller.solver is SolverKind.SNS:
+            self._sns_step(q, desired, reference, dt, previous_velocity, joint_velocity)
+            return joint_velocity
         if not clik_step(
             self._placements,
             self._axes,
@@ -835,10 +1060,70 @@ class CompiledController:
             )
         return joint_velocity
 
+    def _sns_step(
+        self,
+        q: FloatArray,
+        desired: TrajectorySample,
+        reference: FloatArray | None,
+        dt: float,
+        previous_velocity: FloatArray | None,
+        joint_velocity: FloatArray,
+    ) -> None:
+        """:meth:`step` through :func:`sns_clik_step`."""
+        controller = self.controller
+        if not dt > 0.0:
+            raise InvalidInputError(
+                f"{controller.chain.name}: solver 'sns' needs the control period dt [s] > 0 "
+                f"for its joint-velocity box, got {dt!r}"
+            )
+        if previous_velocity is None:
+            if controller.acceleration_limit is not None:
+                raise InvalidInputError(
+                    f"{controller.chain.name}: previous_velocity [rad/s]: expected the last "
+                    "period's θ̇ (n,) with an acceleration limit, got None"
+                )
+            previous_velocity = self._no_reference
+        if not sns_clik_step(
+            self._placements,
+            self._axes,
+            self._tool,
+            self.settings,
+            self._rows,
+            self._level_ends,
+            self._box_limits,
+            bool(controller.objectives),
+            controller.damping_threshold,
+            q,
+            desired.position,
+            desired.rotation,
+            desired.twist,
+            desired.euler,
+            previous_velocity,
+            self._no_reference if reference is None else reference,
+            dt,
+            reference is not None,
+            joint_velocity,
+            self._diagnostics,
+            self._scales,
+            self._saturated_by,
+        ):
+            raise NumericalError(
+                f"{controller.chain.name}: the compiled SNS step gave a non-finite joint "
+                f"velocity at t = {desired.time:g} s, q = {q.tolist()}"
+            )
+
     @property
     def last(self) -> CompiledStepResult:
         """Diagnostics of the last :meth:`step`."""
         d = self._diagnostics
+        hard: dict[str, Any] = {}
+        if self.controller.solver is SolverKind.SNS:
+            scales = self._scales[: len(self.controller.priorities)]
+            hard = {
+                "saturated": tuple(int(j) for j in np.flatnonzero(self._saturated_by >= 0)),
+                "task_scales": tuple(float(x) for x in scales),
+                "dropped_levels": tuple(int(k) for k in np.flatnonzero(scales == 0.0)),
+            }
         return CompiledStepResult(
             position=d[Diagnostic.POSITION : Diagnostic.POSITION + 3].copy(),
             rotation=d[Diagnostic.ROTATION : Diagnostic.ROTATION + 9].reshape(3, 3).copy(),
@@ -849,4 +1134,5 @@ class CompiledController:
             manipulability=float(d[Diagnostic.MANIPULABILITY]),
             joint_limit_cost=float(d[Diagnostic.JOINT_LIMIT_COST]),
             used_svd=bool(d[Diagnostic.USED_SVD]),
+            **hard,
         )

@@ -3,6 +3,13 @@
 ``θ̇ = J#(θ) (V_d + K_p (X_d − X)) + N(J) θ̇₀`` with ``J#`` the pseudoinverse or the
 damped least-squares inverse, ``N = I − J⁺J`` and ``θ̇₀ = Σ sense·β·∇f`` over the
 secondary objectives.
+
+The hard solvers solve the same task velocity ``v = V_d + K_p (X_d − X)`` inside the box of
+:func:`pyclik.control.bounds.velocity_box` (the chain's position and velocity limits, an
+optional acceleration limit): ``"sns"`` as a stack of tasks with strict priorities, θ̇₀ the
+last level (:func:`pyclik.control.sns.sns_solve`), ``"qp"`` as one weighted least-squares
+cost (:func:`pyclik.control.qp.qp_solve`, without θ̇₀). A joint without a limit has an
+infinite box on that side.
 """
 
 from __future__ import annotations
@@ -10,13 +17,19 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Any
 
 import numpy as np
 
-from pyclik._validation import as_choice, as_gain_vector, as_non_negative
+from pyclik._validation import as_choice, as_gain_vector, as_non_negative, as_positive
+from pyclik.control._checks import as_positive_limits
+from pyclik.control.bounds import velocity_box
 from pyclik.control.objectives import Objective
+from pyclik.control.qp import qp_solve
+from pyclik.control.sns import DEFAULT_THRESHOLD, SATURATION_TOLERANCE, sns_solve
 from pyclik.control.solvers import (
     DEFAULT_DAMPING_SQ,
+    HARD_SOLVERS,
     SolverKind,
     damped_least_squares,
     null_space_projector,
@@ -33,6 +46,50 @@ from pyclik.robot.kinematics import (
 )
 from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
+
+
+class TaskName(StrEnum):
+    """The rows of the 6-D task a priority level takes."""
+
+    POSITION = "position"
+    """Rows 0–2: the tool position [m/s]."""
+    ORIENTATION = "orientation"
+    """Rows 3–5: the tool orientation [rad/s]."""
+    POSE = "pose"
+    """All six rows as one level."""
+
+
+TASK_ROWS = {
+    TaskName.POSITION: (0, 1, 2),
+    TaskName.ORIENTATION: (3, 4, 5),
+    TaskName.POSE: (0, 1, 2, 3, 4, 5),
+}
+"""Rows of J and of the task velocity for each task name."""
+
+
+def check_priorities(priorities: Sequence[str]) -> tuple[TaskName, ...]:
+    """Task names in decreasing priority, no row twice.
+
+    Raises:
+        InvalidInputError: Not a non-empty sequence of names, an unknown name, or two
+            levels that share a row (``("pose", "position")``).
+    """
+    if isinstance(priorities, str) or not isinstance(priorities, Sequence) or not priorities:
+        raise InvalidInputError(
+            f"priorities: expected a non-empty sequence of task names "
+            f"({', '.join(TaskName)}), got {priorities!r}"
+        )
+    names = tuple(
+        TaskName(as_choice(f"priorities[{k}]", name, tuple(TaskName)))
+        for k, name in enumerate(priorities)
+    )
+    rows = [row for name in names for row in TASK_ROWS[name]]
+    if len(rows) != len(set(rows)):
+        raise InvalidInputError(
+            f"priorities: expected levels that share no row of the 6-D task, got "
+            f"{[str(name) for name in names]}"
+        )
+    return names
 
 
 class OrientationFeedback(StrEnum):
@@ -58,7 +115,12 @@ class StepResult:
         manipulability: ``sqrt(det(J Jᵀ))`` at the measured configuration.
         min_singular_value: Smallest singular value of J.
         objective_values: Value of each secondary objective, in order.
-        null_space_velocity: ``N θ̇₀`` [rad/s], (n,).
+        null_space_velocity: ``N θ̇₀`` [rad/s], (n,); zeros for the hard solvers, where θ̇₀
+            is SNS's last level, saturated with the others.
+        saturated: Joints held at a bound of the box (hard solvers), in index order.
+        task_scales: Scale of each priority level in [0, 1] (``"sns"``): 1 where the task
+            is met, below 1 where the box scaled it; empty for the other solvers.
+        dropped_levels: Priority levels with scale 0 (``"sns"``).
     """
 
     joint_velocity: FloatArray
@@ -70,6 +132,9 @@ class StepResult:
     min_singular_value: float
     objective_values: tuple[float, ...]
     null_space_velocity: FloatArray
+    saturated: tuple[int, ...] = ()
+    task_scales: tuple[float, ...] = ()
+    dropped_levels: tuple[int, ...] = ()
 
 
 class ClikController:
@@ -77,17 +142,31 @@ class ClikController:
 
     Args:
         chain: The arm.
-        solver: ``"pinv"`` (eq. 6) or ``"dls"`` (eq. 7).
+        solver: ``"pinv"`` (eq. 6), ``"dls"`` (eq. 7), or a hard solver: ``"sns"``
+            (prioritised, :mod:`pyclik.control.sns`) or ``"qp"`` (weighted, daqp,
+            :mod:`pyclik.control.qp`).
         gains: K_p, the diagonal of the gain matrix [1/s]: 6 values, position first, or one
             value for all.
-        damping_sq: λ² of the DLS inverse (ignored by ``"pinv"``); default
+        damping_sq: λ² of the DLS inverse (ignored by ``"pinv"``); for ``"sns"`` λ²_max
+            of the adaptive damping, for ``"qp"`` the weight δ of ``‖θ̇‖²``; default
             :data:`~pyclik.control.solvers.DEFAULT_DAMPING_SQ`.
         objectives: Secondary objectives projected onto the null space; empty for none.
+            ``"qp"`` takes none.
         orientation_feedback: ``"log"`` (default) or the paper's ``"euler"``.
+        priorities: Task names (:class:`TaskName`) in decreasing priority, for ``"sns"``
+            levels and for ``"qp"`` the weighted terms: ``("position", "orientation")`` or
+            ``("pose",)`` (default).
+        task_weights: ``"qp"``: a weight > 0 per entry of ``priorities``; default all 1.
+        acceleration_limit: a_max [rad/s²] of the box, one value or one per joint; None
+            (default) for none. Then :meth:`step` needs ``previous_velocity``.
+        damping_threshold: ε [units of J] of ``"sns"``'s adaptive damping: σ_min below it
+            is damped (Chiaverini et al. 1994).
 
     Raises:
-        InvalidInputError: On an unknown solver or feedback name, gains of the wrong size or
-            sign, a negative λ², or an objective built for another number of joints.
+        InvalidInputError: On an unknown solver, feedback or task name, gains of the wrong
+            size or sign, a negative λ², an objective built for another number of joints,
+            objectives with ``"qp"``, weights of the wrong size or sign, a non-positive
+            acceleration limit or ε.
     """
 
     def __init__(
@@ -99,6 +178,10 @@ class ClikController:
         damping_sq: float = DEFAULT_DAMPING_SQ,
         objectives: Sequence[Objective] = (),
         orientation_feedback: str = OrientationFeedback.LOG,
+        priorities: Sequence[str] = (TaskName.POSE,),
+        task_weights: Sequence[float] | FloatArray | None = None,
+        acceleration_limit: Sequence[float] | FloatArray | float | None = None,
+        damping_threshold: float = DEFAULT_THRESHOLD,
     ) -> None:
         self.chain = chain
         self.solver = SolverKind(as_choice("solver", solver, tuple(SolverKind)))
@@ -114,8 +197,41 @@ class ClikController:
                     f"but {chain.name} has {chain.dof}"
                 )
         self.objectives = tuple(objectives)
+        self.priorities = check_priorities(priorities)
+        if self.solver is SolverKind.QP and self.objectives:
+            raise InvalidInputError(
+                f"objectives: the weighted QP takes no secondary objectives, got "
+                f"{[o.name for o in self.objectives]}; use solver='sns'"
+            )
+        levels = len(self.priorities)
+        self.task_weights = (
+            np.ones(levels)
+            if task_weights is None
+            else as_positive_limits("task_weights", task_weights, levels)
+        )
+        if not np.all(np.isfinite(self.task_weights)):
+            raise InvalidInputError(
+                f"task_weights: expected finite weights, got {self.task_weights.tolist()}"
+            )
+        self.acceleration_limit = (
+            None
+            if acceleration_limit is None
+            else as_positive_limits("acceleration_limit [rad/s²]", acceleration_limit, chain.dof)
+        )
+        self.damping_threshold = as_positive("damping_threshold (ε)", damping_threshold)
 
-    def step(self, q: FloatArray, desired: TrajectorySample) -> StepResult:
+    @property
+    def hard(self) -> bool:
+        """Whether the solver keeps θ̇ in the box by construction (``"sns"``, ``"qp"``)."""
+        return self.solver in HARD_SOLVERS
+
+    def step(
+        self,
+        q: FloatArray,
+        desired: TrajectorySample,
+        dt: float | None = None,
+        previous_velocity: FloatArray | None = None,
+    ) -> StepResult:
         """Compute the joint velocity at measured joint positions ``q`` [rad].
 
         ``q`` is trusted to be a finite vector of the chain's size (check user input with
@@ -124,11 +240,17 @@ class ClikController:
         Args:
             q: Measured joint positions [rad], (n,).
             desired: Desired pose and twist from the trajectory.
+            dt: Control period [s]; the hard solvers need it for the box, the others
+                ignore it.
+            previous_velocity: θ̇ of the last period [rad/s], (n,); needed with an
+                acceleration limit, ignored without one.
 
         Returns:
             The joint velocity and the step's diagnostics.
 
         Raises:
+            InvalidInputError: A hard solver without ``dt``, or with an acceleration limit
+                and no ``previous_velocity``.
             NumericalError: The joint velocity is not finite; no command is returned.
         """
         frames, tool_pose = forward_kinematics_kernel(
@@ -148,22 +270,28 @@ class ClikController:
         else:
             pose_error[3:] = wrap_angle(desired.euler - euler_zyx(rotation))
 
-        if self.solver is SolverKind.PSEUDOINVERSE:
-            inverse = pseudoinverse(svd)
-        else:
-            inverse = damped_least_squares(svd, self.damping_sq)
-        joint_velocity = inverse @ (desired.twist + self.gains * pose_error)
-
+        task = desired.twist + self.gains * pose_error
         values = []
         secondary = np.zeros(self.chain.dof)
         for objective in self.objectives:
             value, gradient = objective.evaluate(q, jacobian, svd)
             values.append(value)
             secondary += (int(objective.sense) * objective.gain) * gradient
-        null_space_velocity = (
-            null_space_projector(svd) @ secondary if self.objectives else np.zeros_like(q)
-        )
-        joint_velocity = joint_velocity + null_space_velocity
+        hard: dict[str, Any] = {}
+        if self.hard:
+            joint_velocity, hard = self._hard_solve(
+                q, jacobian, task, secondary, dt, previous_velocity
+            )
+            null_space_velocity = np.zeros_like(q)
+        else:
+            if self.solver is SolverKind.PSEUDOINVERSE:
+                inverse = pseudoinverse(svd)
+            else:
+                inverse = damped_least_squares(svd, self.damping_sq)
+            null_space_velocity = (
+                null_space_projector(svd) @ secondary if self.objectives else np.zeros_like(q)
+            )
+            joint_velocity = inverse @ task + null_space_velocity
         if not np.all(np.isfinite(joint_velocity)):
             raise NumericalError(
                 f"{self.chain.name}: the CLIK step gave a non-finite joint velocity at "
@@ -181,4 +309,57 @@ class ClikController:
             min_singular_value=float(sigma[-1]),
             objective_values=tuple(values),
             null_space_velocity=null_space_velocity,
+            **hard,
         )
+
+    def _hard_solve(
+        self,
+        q: FloatArray,
+        jacobian: FloatArray,
+        task: FloatArray,
+        secondary: FloatArray,
+        dt: float | None,
+        previous_velocity: FloatArray | None,
+    ) -> tuple[FloatArray, dict[str, Any]]:
+        """θ̇ of ``"sns"`` or ``"qp"`` inside the box, and the step's hard-limit diagnostics."""
+        if dt is None:
+            raise InvalidInputError(
+                f"{self.chain.name}: solver {str(self.solver)!r} needs the control period "
+                "dt [s] for its joint-velocity box, got None"
+            )
+        lower, upper = velocity_box(
+            q,
+            self.chain.lower,
+            self.chain.upper,
+            self.chain.velocity_limits,
+            dt,
+            previous_velocity=previous_velocity if self.acceleration_limit is not None else None,
+            a_max=self.acceleration_limit,
+        )
+        tasks = [
+            (jacobian[list(TASK_ROWS[name])], task[list(TASK_ROWS[name])])
+            for name in self.priorities
+        ]
+        if self.solver is SolverKind.QP:
+            solution = qp_solve(
+                tasks, lower, upper, weights=self.task_weights, damping=self.damping_sq
+            ).joint_velocity
+            scales: tuple[float, ...] = ()
+            dropped: tuple[int, ...] = ()
+        else:
+            result = sns_solve(
+                tasks,
+                lower,
+                upper,
+                secondary=secondary if self.objectives else None,
+                threshold=self.damping_threshold,
+                max_damping_sq=self.damping_sq,
+            )
+            solution = result.joint_velocity
+            scales = tuple(float(s) for s in result.task_scales)
+            dropped = result.dropped_levels
+        at_bound = (np.abs(solution - lower) <= SATURATION_TOLERANCE) | (
+            np.abs(solution - upper) <= SATURATION_TOLERANCE
+        )
+        saturated = tuple(int(j) for j in np.flatnonzero(at_bound))
+        return solution, {"saturated": saturated, "task_scales": scales, "dropped_levels": dropped}

@@ -26,6 +26,14 @@ class SolverKind(StrEnum):
     """Moore–Penrose pseudoinverse, eq. (2) and (6)."""
     DAMPED_LEAST_SQUARES = "dls"
     """Damped least squares (singularity-robust inverse), eq. (3) and (7)."""
+    SNS = "sns"
+    """Prioritised tasks under the hard joint-velocity box (:mod:`pyclik.control.sns`)."""
+    QP = "qp"
+    """One weighted QP under the same box, through daqp (:mod:`pyclik.control.qp`)."""
+
+
+HARD_SOLVERS = frozenset({SolverKind.SNS, SolverKind.QP})
+"""The solvers whose θ̇ lies in the box of :mod:`pyclik.control.bounds` by construction."""
 
 
 DEFAULT_DAMPING_SQ = 1e-3

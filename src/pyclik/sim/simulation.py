@@ -220,7 +220,9 @@ def simulate(
 
     Each period: sample ``X_d, V_d`` at ``t_k``, compute ``θ̇`` at the measured ``θ``,
     integrate the reference ``q_ref += θ̇·dt`` (the outer loop of Section VI publishes
-    references, not velocities) and let the plant move for ``dt``.
+    references, not velocities) and let the plant move for ``dt``. The step gets ``dt`` and
+    the last period's θ̇ (zeros at the start), from which the hard solvers (``"sns"``,
+    ``"qp"``) build their joint-velocity box.
 
     Args:
         controller: The CLIK controller.
@@ -290,8 +292,10 @@ def _run_loop(
     dt: float,
     series: dict[str, FloatArray],
 ) -> None:
+    previous_velocity = np.zeros_like(q)
     for k, desired in enumerate(desired_samples):
-        result = controller.step(q, desired)
+        result = controller.step(q, desired, dt, previous_velocity)
+        previous_velocity = result.joint_velocity
         series["joint_positions"][k] = q
         series["joint_references"][k] = reference
         series["joint_velocities"][k] = result.joint_velocity

@@ -1,0 +1,210 @@
+"""The hard solvers in the step: the box holds in closed loop, compiled equals reference."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from pyclik.control.compiled import CompiledController
+from pyclik.control.controller import ClikController
+from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
+from pyclik.errors import InvalidInputError
+from pyclik.geometry.rotations import euler_zyx, so3_exp
+from pyclik.paper import parameters
+from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
+from pyclik.paper.runs import right_arm
+from pyclik.robot.chain import SerialChain
+from pyclik.robot.kinematics import forward_kinematics
+from pyclik.sim.simulation import SimulationResult, simulate
+from pyclik.trajectory.paths import LinePath
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
+from pyclik.trajectory.timing import LinearTimeScaling
+
+DT = 0.01
+LIMIT_TOLERANCE = 1e-9
+SET2_ARM = right_arm(HumanoidDimensions(), theta1_limited=True).with_limits(
+    velocity_limits=np.ones(7)
+)
+ARM = humanoid_arm("right").with_limits(
+    lower=np.full(7, -2.0), upper=np.full(7, 2.0), velocity_limits=np.full(7, 1.0)
+)
+PRIORITIES = [("position", "orientation"), ("pose",), ("orientation", "position"), ("position",)]
+
+
+def random_sample(rng: np.random.Generator) -> TrajectorySample:
+    rotation = so3_exp(rng.normal(size=3))
+    return TrajectorySample(
+        time=float(rng.uniform(0.0, 10.0)),
+        position=rng.uniform(-0.5, 0.5, 3),
+        rotation=rotation,
+        euler=euler_zyx(rotation),
+        twist=rng.normal(scale=0.2, size=6),
+    )
+
+
+def assert_inside_limits(run: SimulationResult, chain: SerialChain) -> None:
+    q = run.joint_positions
+    assert np.all(q >= chain.lower - LIMIT_TOLERANCE)
+    assert np.all(q <= chain.upper + LIMIT_TOLERANCE)
+    assert np.all(np.abs(run.joint_velocities) <= chain.velocity_limits + LIMIT_TOLERANCE)
+
+
+@pytest.mark.parametrize("priorities", PRIORITIES)
+@pytest.mark.parametrize("objectives", ["none", "both"])
+@pytest.mark.parametrize("acceleration", [None, 30.0])
+def test_compiled_sns_step_matches_the_reference(
+    priorities: tuple[str, ...], objectives: str, acceleration: float | None
+) -> None:
+    rng = np.random.default_rng(11)
+    chosen: tuple[Objective, ...] = (
+        (Manipulability(2.0), JointLimitAvoidance.from_chain(ARM, 0.3))
+        if objectives == "both"
+        else ()
+    )
+    controller = ClikController(
+        ARM,
+        solver="sns",
+        gains=rng.uniform(0.5, 5.0, 6),
+        priorities=priorities,
+        objectives=chosen,
+        acceleration_limit=acceleration,
+    )
+    compiled = CompiledController(controller)
+    for _ in range(60):
+        # Some starts outside the position limits: the box leads back in.
+        q = rng.uniform(-2.1, 2.1, 7)
+        desired = random_sample(rng)
+        previous = rng.uniform(-1.0, 1.0, 7)
+        reference = controller.step(q, desired, DT, previous)
+        integrated = q.copy()
+        velocity = compiled.step(q, desired, integrated, DT, previous)
+        np.testing.assert_allclose(velocity, reference.joint_velocity, rtol=0.0, atol=1e-10)
+        np.testing.assert_allclose(integrated, q + DT * velocity, rtol=0.0, atol=1e-15)
+        last = compiled.last
+        assert last.saturated == reference.saturated
+        np.testing.assert_allclose(last.task_scales, reference.task_scales, atol=1e-10)
+        assert last.dropped_levels == reference.dropped_levels
+        np.testing.assert_allclose(last.position_error, reference.position_error, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {"solver": "sns", "priorities": ("position", "orientation")},
+        {"solver": "sns", "priorities": ("pose",), "acceleration_limit": 20.0},
+        {"solver": "qp", "priorities": ("position", "orientation"), "task_weights": (1e4, 1.0)},
+    ],
+)
+def test_set2_stays_inside_the_limits(settings: dict[str, Any]) -> None:
+    controller = ClikController(SET2_ARM, gains=parameters.GAINS_KP2, **settings)
+    run = simulate(controller, parameters.ellipse_trajectory())
+    assert_inside_limits(run, SET2_ARM)
+    # θ1 does reach its limit: the bound is active, not idle.
+    assert np.max(run.joint_positions[:, 0]) > parameters.THETA1_LIMITS[1] - 1e-6
+
+
+def test_set2_position_first_tracks_position() -> None:
+    controller = ClikController(
+        SET2_ARM,
+        solver="sns",
+        gains=parameters.GAINS_KP2,
+        priorities=("position", "orientation"),
+    )
+    run = simulate(controller, parameters.ellipse_trajectory())
+    soft = simulate(
+        ClikController(SET2_ARM, solver="dls", gains=parameters.GAINS_KP2),
+        parameters.ellipse_trajectory(),
+    )
+    assert run.metrics().position_error_max < 1e-4
+    # The soft solver tracks better only by leaving the limits.
+    assert np.max(soft.joint_positions[:, 0]) > parameters.THETA1_LIMITS[1] + 1e-3
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_limits_and_targets_stay_inside(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    centre = rng.uniform(-1.0, 1.0, 7)
+    span = rng.uniform(0.02, 1.5, 7)
+    chain = ARM.with_limits(
+        lower=centre - span, upper=centre + span, velocity_limits=rng.uniform(0.2, 2.0, 7)
+    )
+    start = forward_kinematics(chain, np.zeros(7))
+    goal = forward_kinematics(chain, rng.uniform(-2.0, 2.0, 7))
+    trajectory = PoseTrajectory(
+        LinePath(start.position, goal.position),
+        GeodesicRotation(start.rotation, goal.rotation),
+        LinearTimeScaling(1.0),
+    )
+    controller = ClikController(
+        chain,
+        solver="sns",
+        gains=rng.uniform(1.0, 50.0),
+        priorities=PRIORITIES[seed % len(PRIORITIES)],
+        objectives=(JointLimitAvoidance.from_chain(chain, 0.5),) if seed % 2 else (),
+    )
+    # q0 = 0 may lie outside these limits: the box ramps it back in at the velocity limit.
+    run = simulate(controller, trajectory, duration=1.5)
+    outside = np.maximum(chain.lower - run.joint_positions, run.joint_positions - chain.upper)
+    # Once inside, never outside again.
+    inside = np.all(outside <= LIMIT_TOLERANCE, axis=1)
+    first = int(np.argmax(inside)) if inside.any() else run.time.shape[0]
+    assert np.all(inside[first:])
+    assert np.all(np.abs(run.joint_velocities) <= chain.velocity_limits + LIMIT_TOLERANCE)
+
+
+def test_the_box_uses_the_period_and_the_acceleration_limit() -> None:
+    controller = ClikController(ARM, solver="sns", gains=5.0, acceleration_limit=10.0)
+    rng = np.random.default_rng(3)
+    desired = random_sample(rng)
+    previous = np.zeros(7)
+    result = controller.step(np.zeros(7), desired, DT, previous)
+    assert np.all(np.abs(result.joint_velocity - previous) <= 10.0 * DT + LIMIT_TOLERANCE)
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"priorities": ("position", "elbow")}, "priorities\\[1\\]: expected one of"),
+        ({"priorities": ("pose", "position")}, "share no row"),
+        ({"priorities": "position"}, "priorities: expected a non-empty sequence"),
+        ({"priorities": ()}, "priorities: expected a non-empty sequence"),
+        ({"solver": "qp", "objectives": (Manipulability(1.0),)}, "takes no secondary"),
+        ({"task_weights": (1.0, 2.0)}, "task_weights: expected shape \\(1,\\)"),
+        ({"task_weights": (0.0,)}, "task_weights: expected positive"),
+        ({"acceleration_limit": -1.0}, "acceleration_limit \\[rad/s²\\]: expected positive"),
+        ({"acceleration_limit": [np.nan] * 7}, "acceleration_limit \\[rad/s²\\]: .*NaN"),
+        ({"damping_threshold": 0.0}, "damping_threshold \\(ε\\)"),
+    ],
+)
+def test_bad_settings_name_what_is_wrong(settings: dict[str, Any], message: str) -> None:
+    arguments: dict[str, Any] = {"solver": "sns"}
+    arguments.update(settings)
+    with pytest.raises(InvalidInputError, match=message):
+        ClikController(ARM, **arguments)
+
+
+def test_hard_step_needs_the_period_and_the_previous_velocity() -> None:
+    desired = random_sample(np.random.default_rng(0))
+    plain = ClikController(ARM, solver="sns")
+    with pytest.raises(InvalidInputError, match="needs the control period dt"):
+        plain.step(np.zeros(7), desired)
+    with pytest.raises(InvalidInputError, match="needs the control period dt"):
+        CompiledController(plain).step(np.zeros(7), desired)
+    accelerating = ClikController(ARM, solver="sns", acceleration_limit=5.0)
+    with pytest.raises(InvalidInputError, match="previous_velocity"):
+        accelerating.step(np.zeros(7), desired, DT)
+    with pytest.raises(InvalidInputError, match="previous_velocity"):
+        CompiledController(accelerating).step(np.zeros(7), desired, dt=DT)
+    with pytest.raises(InvalidInputError, match="got 'qp'"):
+        CompiledController(ClikController(ARM, solver="qp"))
+
+
+def test_joints_without_limits_get_an_infinite_box() -> None:
+    free = humanoid_arm("right")
+    controller = ClikController(free, solver="sns", gains=2.0)
+    desired = random_sample(np.random.default_rng(1))
+    result = controller.step(np.zeros(7), desired, DT)
+    assert result.saturated == ()
+    assert result.task_scales == (1.0,)
