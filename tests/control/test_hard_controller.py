@@ -17,6 +17,7 @@ from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
 from pyclik.paper.runs import right_arm
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics
+from pyclik.sim.batch import simulate_batch
 from pyclik.sim.simulation import SimulationResult, simulate
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
@@ -208,3 +209,35 @@ def test_joints_without_limits_get_an_infinite_box() -> None:
     result = controller.step(np.zeros(7), desired, DT)
     assert result.saturated == ()
     assert result.task_scales == (1.0,)
+
+
+def test_batch_runs_sns_as_simulate_does() -> None:
+    trajectory = parameters.ellipse_trajectory()
+    controllers = [
+        ClikController(
+            SET2_ARM,
+            solver=solver,
+            gains=parameters.GAINS_KP2,
+            priorities=priorities,
+            objectives=(JointLimitAvoidance.from_chain(SET2_ARM, 0.01),) if objectives else (),
+            acceleration_limit=acceleration,
+        )
+        for solver, priorities, objectives, acceleration in [
+            ("sns", ("position", "orientation"), False, None),
+            ("sns", ("pose",), True, 20.0),
+            ("dls", ("pose",), False, None),
+        ]
+    ]
+    batch = simulate_batch(controllers, trajectory, record=True)
+    for index, controller in enumerate(controllers):
+        alone = simulate(controller, trajectory)
+        together = batch.run(index)
+        np.testing.assert_allclose(
+            together.joint_positions, alone.joint_positions, rtol=0.0, atol=1e-9
+        )
+        if controller.hard:
+            assert_inside_limits(together, SET2_ARM)
+    assert batch.metrics.limit_violation_samples[:2].tolist() == [0, 0]
+    assert batch.metrics.velocity_violation_samples[:2].tolist() == [0, 0]
+    with pytest.raises(InvalidInputError, match="got qp"):
+        simulate_batch([ClikController(SET2_ARM, solver="qp")], trajectory)

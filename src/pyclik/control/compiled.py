@@ -122,6 +122,48 @@ def pack_settings(controller: ClikController) -> FloatArray:
     return settings
 
 
+class Hard(IntEnum):
+    """Layout of the hard-limit settings vector of one controller (:func:`pack_hard_settings`)."""
+
+    SNS = 0
+    """1 for ``solver="sns"``, else 0."""
+    THRESHOLD = 1
+    """ε of the adaptive damping."""
+    SECONDARY = 2
+    """1 where θ̇₀ is SNS's last level (the controller has objectives)."""
+    LEVELS = 3
+    """L, the number of priority levels."""
+    LEVEL_ENDS = 4
+    """Index in the rows after each level, L of :data:`MAX_LEVELS` entries."""
+    ROWS = LEVEL_ENDS + 2
+    """Rows of the 6-D task in priority order, 6 entries (the first ``level_ends[L − 1]``
+    used); then a_max [rad/s²] (n, inf for none)."""
+
+
+MAX_LEVELS = 2
+"""At most two levels share no row of the 6-D task: position and orientation."""
+
+HARD_HEAD = Hard.ROWS + 6
+
+
+def pack_hard_settings(controller: ClikController) -> FloatArray:
+    """The controller's solver, priorities, ε and acceleration limit as a vector (:class:`Hard`)."""
+    n = controller.chain.dof
+    hard = np.zeros(HARD_HEAD + n)
+    hard[Hard.SNS] = 1.0 if controller.solver is SolverKind.SNS else 0.0
+    hard[Hard.THRESHOLD] = controller.damping_threshold
+    hard[Hard.SECONDARY] = 1.0 if controller.objectives else 0.0
+    levels = [TASK_ROWS[name] for name in controller.priorities]
+    hard[Hard.LEVELS] = len(levels)
+    ends = np.cumsum([len(level) for level in levels])
+    hard[Hard.LEVEL_ENDS : Hard.LEVEL_ENDS + len(levels)] = ends
+    rows = [row for level in levels for row in level]
+    hard[Hard.ROWS : Hard.ROWS + len(rows)] = rows
+    acceleration = controller.acceleration_limit
+    hard[HARD_HEAD:] = np.inf if acceleration is None else acceleration
+    return hard
+
+
 @jit
 def forward_kinematics(
     placements: FloatArray, axes: FloatArray, tool: FloatArray, q: FloatArray, frames: FloatArray
@@ -811,11 +853,10 @@ def sns_clik_step(
     axes: FloatArray,
     tool: FloatArray,
     settings: FloatArray,
-    rows: IntArray,
-    level_ends: IntArray,
-    box_limits: FloatArray,
-    has_secondary: bool,
-    threshold: float,
+    hard: FloatArray,
+    q_min: FloatArray,
+    q_max: FloatArray,
+    v_max: FloatArray,
     q: FloatArray,
     desired_position: FloatArray,
     desired_rotation: FloatArray,
@@ -841,12 +882,10 @@ def sns_clik_step(
         axes: The chain's joint axes, (n, 3).
         tool: The chain's tool transform, (4, 4).
         settings: From :func:`pack_settings`; λ² is SNS's λ²_max.
-        rows: Rows of the 6-D task in priority order, (M,).
-        level_ends: Index in ``rows`` after each level, (L,).
-        box_limits: ``q_min, q_max`` [rad], ``v_max`` [rad/s], ``a_max`` [rad/s²] (inf for
-            none), (4, n).
-        has_secondary: Whether θ̇₀ is SNS's last level.
-        threshold: ε of the adaptive damping.
+        hard: From :func:`pack_hard_settings`.
+        q_min: The chain's lower position limits [rad], (n,).
+        q_max: Its upper position limits [rad], (n,).
+        v_max: Its velocity limits [rad/s], (n,).
         q: Measured joint positions [rad], (n,).
         desired_position: p_d [m], (3,).
         desired_rotation: R_d, (3, 3).
@@ -858,7 +897,7 @@ def sns_clik_step(
         integrate: Whether to integrate ``reference``.
         joint_velocity: Output θ̇ [rad/s], (n,).
         diagnostics: Output, laid out as :class:`Diagnostic`.
-        scales: Output scale per level, (L + 1,), θ̇₀'s last.
+        scales: Output scale per level, (L + 1,) at least, θ̇₀'s after the levels.
         saturated_by: Output (n,), as :attr:`pyclik.control.sns.SnsResult.saturated_by`.
 
     Returns:
@@ -889,24 +928,21 @@ def sns_clik_step(
     lower = np.empty(n)
     upper = np.empty(n)
     velocity_box_kernel(
-        q,
-        box_limits[0],
-        box_limits[1],
-        box_limits[2],
-        box_limits[3],
-        previous_velocity,
-        dt,
-        lower,
-        upper,
+        q, q_min, q_max, v_max, hard[HARD_HEAD:], previous_velocity, dt, lower, upper
     )
-    m = rows.shape[0]
+    levels = int(hard[Hard.LEVELS])
+    level_ends = np.empty(levels, dtype=np.int64)
+    for k in range(levels):
+        level_ends[k] = int(hard[Hard.LEVEL_ENDS + k])
+    m = level_ends[levels - 1]
     stacked = np.empty((m, n))
     targets = np.empty(m)
     for i in range(m):
-        targets[i] = task[rows[i]]
+        row = int(hard[Hard.ROWS + i])
+        targets[i] = task[row]
         for j in range(n):
-            stacked[i, j] = jacobian[rows[i], j]
-    damping = np.empty(scales.shape[0])
+            stacked[i, j] = jacobian[row, j]
+    damping = np.empty(levels + 1)
     sns_kernel(
         stacked,
         targets,
@@ -914,8 +950,8 @@ def sns_clik_step(
         lower,
         upper,
         secondary,
-        has_secondary,
-        threshold,
+        hard[Hard.SECONDARY] == 1.0,
+        hard[Hard.THRESHOLD],
         settings[Setting.DAMPING_SQ],
         joint_velocity,
         scales,
@@ -990,21 +1026,8 @@ class CompiledController:
         self.settings = pack_settings(controller)
         self._diagnostics = np.zeros(DIAGNOSTICS_SIZE)
         self._no_reference = np.zeros(chain.dof)
-        levels = [TASK_ROWS[name] for name in controller.priorities]
-        self._rows = np.array([row for level in levels for row in level], dtype=np.int64)
-        self._level_ends = np.cumsum([len(level) for level in levels]).astype(np.int64)
-        acceleration = controller.acceleration_limit
-        self._box_limits = np.ascontiguousarray(
-            np.vstack(
-                [
-                    chain.lower,
-                    chain.upper,
-                    chain.velocity_limits,
-                    np.full(chain.dof, np.inf) if acceleration is None else acceleration,
-                ]
-            )
-        )
-        self._scales = np.zeros(len(levels) + 1)
+        self.hard_settings = pack_hard_settings(controller)
+        self._scales = np.zeros(MAX_LEVELS + 1)
         self._saturated_by = np.full(chain.dof, -1, dtype=np.int64)
 
     def step(
@@ -1088,11 +1111,10 @@ class CompiledController:
             self._axes,
             self._tool,
             self.settings,
-            self._rows,
-            self._level_ends,
-            self._box_limits,
-            bool(controller.objectives),
-            controller.damping_threshold,
+            self.hard_settings,
+            controller.chain.lower,
+            controller.chain.upper,
+            controller.chain.velocity_limits,
             q,
             desired.position,
             desired.rotation,

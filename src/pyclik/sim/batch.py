@@ -3,9 +3,11 @@
 Each run has its own controller (solver, K_p, λ², β, chain), start configuration, plant and
 trajectory; all share the control rate and the number of steps. The runs are spread over
 the CPU cores and each follows exactly the loop of :func:`pyclik.sim.simulation.simulate`
-through :func:`pyclik.control.compiled.clik_step`, so a run's result does not depend on the batch
-it is in. Metrics are accumulated on the fly; the full time series are kept only when
-asked for (``record=True``), since 10,000 runs of 1,001 steps would need gigabytes.
+through :func:`pyclik.control.compiled.clik_step` (or, for ``solver="sns"``,
+:func:`pyclik.control.compiled.sns_clik_step`, given the last period's θ̇ for its box), so a
+run's result does not depend on the batch it is in. Metrics are accumulated on the fly; the
+full time series are kept only when asked for (``record=True``), since 10,000 runs of 1,001
+steps would need gigabytes.
 """
 
 from __future__ import annotations
@@ -21,14 +23,19 @@ from numba import prange
 from pyclik._jit import jit, parallel_jit
 from pyclik.control.compiled import (
     DIAGNOSTICS_SIZE,
+    MAX_LEVELS,
     Diagnostic,
+    Hard,
     clik_step,
     forward_kinematics,
     geometric_jacobian,
+    pack_hard_settings,
     pack_settings,
+    sns_clik_step,
 )
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import Manipulability
+from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.robot.chain import SerialChain
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
@@ -68,6 +75,7 @@ def _run_one(
     upper: FloatArray,
     speed_limits: FloatArray,
     settings: FloatArray,
+    hard: FloatArray,
     q0: FloatArray,
     decay: float,
     positions: FloatArray,
@@ -87,8 +95,12 @@ def _run_one(
     steps = positions.shape[0]
     q = q0.copy()
     reference = q0.copy()
-    velocity = np.empty(n)
+    velocity = np.zeros(n)
+    previous = np.zeros(n)
     diagnostics = np.empty(DIAGNOSTICS_SIZE)
+    sns = hard[Hard.SNS] == 1.0
+    scales = np.empty(MAX_LEVELS + 1)
+    saturated_by = np.empty(n, dtype=np.int64)
     summary[:] = 0.0
     summary[_Summary.MANIPULABILITY_MIN] = np.inf
     summary[_Summary.DIVERGED_AT] = -1.0
@@ -96,21 +108,48 @@ def _run_one(
         if record:
             recorded_q[k] = q
             recorded_reference[k] = reference
-        if not clik_step(
-            placements,
-            axes,
-            tool,
-            settings,
-            q,
-            positions[k],
-            rotations[k],
-            twists[k],
-            eulers[k],
-            reference,
-            dt,
-            velocity,
-            diagnostics,
-        ):
+        previous[:] = velocity
+        if sns:
+            finite = sns_clik_step(
+                placements,
+                axes,
+                tool,
+                settings,
+                hard,
+                lower,
+                upper,
+                speed_limits,
+                q,
+                positions[k],
+                rotations[k],
+                twists[k],
+                eulers[k],
+                previous,
+                reference,
+                dt,
+                True,
+                velocity,
+                diagnostics,
+                scales,
+                saturated_by,
+            )
+        else:
+            finite = clik_step(
+                placements,
+                axes,
+                tool,
+                settings,
+                q,
+                positions[k],
+                rotations[k],
+                twists[k],
+                eulers[k],
+                reference,
+                dt,
+                velocity,
+                diagnostics,
+            )
+        if not finite:
             summary[:] = np.nan
             summary[_Summary.DIVERGED_AT] = k
             return
@@ -161,6 +200,7 @@ def _run_batch(
     speed_limits: FloatArray,
     chain_index: np.ndarray,
     settings: FloatArray,
+    hard: FloatArray,
     q0: FloatArray,
     decay: FloatArray,
     trajectory_index: np.ndarray,
@@ -191,6 +231,7 @@ def _run_batch(
             upper[c],
             speed_limits[c],
             settings[i],
+            hard[i],
             q0[i],
             decay[i],
             positions[t],
@@ -475,6 +516,13 @@ def simulate_batch(
     plant_list = _per_run("plants", IdealPlant() if plants is None else plants, runs)
     decay = np.array([_decay(plant, dt, i) for i, plant in enumerate(plant_list)])  # type: ignore[arg-type]
     settings = np.array([pack_settings(controller) for controller in controllers])
+    for controller in controllers:
+        if controller.solver is SolverKind.QP:
+            raise InvalidInputError(
+                "simulate_batch: expected solvers pinv, dls or sns, got qp (daqp runs from "
+                "Python; use simulate)"
+            )
+    hard = np.array([pack_hard_settings(controller) for controller in controllers])
 
     stacked = list(chains.values())
     summary = np.empty((runs, _SUMMARY_SIZE))
@@ -495,6 +543,7 @@ def simulate_batch(
         np.array([chain.velocity_limits for chain in stacked]),
         chain_index,
         settings,
+        hard,
         starts,
         decay,
         trajectory_index,
