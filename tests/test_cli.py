@@ -8,7 +8,7 @@ import pytest
 
 from pyclik import ClikController, JointLimitAvoidance, humanoid_arm, simulate
 from pyclik.cli import main
-from pyclik.paper import GAINS_KP1, ellipse_trajectory
+from pyclik.paper import GAINS_KP1, GAINS_KP2, ellipse_trajectory
 
 
 def test_simulate_flags_match_the_python_api(tmp_path: Path) -> None:
@@ -40,6 +40,27 @@ def test_simulate_flags_match_the_python_api(tmp_path: Path) -> None:
     assert metrics["limit_violation_samples"] == expected.limit_violation_samples
     assert (tmp_path / "run.png").stat().st_size > 50_000
     assert len((tmp_path / "timeseries.csv").read_text().splitlines()) == 1002
+
+
+def test_simulate_with_sns_and_priorities(tmp_path: Path) -> None:
+    argv = ["simulate", "--out", str(tmp_path), "--limit", "joint1=0:0.05"]
+    argv += ["--velocity-limit", "1", "--solver", "sns", "--priority", "position,orientation"]
+    argv += ["--acceleration-limit", "100", "--duration", "3"]
+    assert main(argv) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    arm = humanoid_arm("right").with_limits(
+        lower=[0.0] + [-np.inf] * 6, upper=[0.05] + [np.inf] * 6, velocity_limits=np.ones(7)
+    )
+    controller = ClikController(
+        arm,
+        solver="sns",
+        gains=GAINS_KP2,
+        priorities=("position", "orientation"),
+        acceleration_limit=100.0,
+    )
+    expected = simulate(controller, ellipse_trajectory(3.0)).metrics()
+    assert metrics["position_error_max"] == pytest.approx(expected.position_error_max, rel=1e-12)
+    assert metrics["limit_violation_samples"] == 0
 
 
 def test_flags_override_the_config_file(tmp_path: Path) -> None:

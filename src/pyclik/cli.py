@@ -63,10 +63,12 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     }
     flags = {
         ("model", "arm"): args.arm,
+        ("model", "velocity_limits"): args.velocity_limit,
         ("trajectory", "duration"): args.duration,
         ("trajectory", "timing"): args.timing,
         ("controller", "solver"): args.solver,
         ("controller", "damping_sq"): args.damping_sq,
+        ("controller", "acceleration_limit"): args.acceleration_limit,
         ("controller", "orientation_feedback"): args.orientation_feedback,
         ("simulation", "rate_hz"): args.rate,
         ("simulation", "plant"): args.plant,
@@ -83,6 +85,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
             if len(args.gains) > 1
             else float(args.gains[0])
         )
+    if args.priority is not None:
+        sections["controller"]["tasks"] = [name.strip() for name in args.priority.split(",")]
     if args.objective is not None:
         sections["controller"]["objectives"] = (
             [] if args.objective == "none" else [{"type": args.objective, "beta": args.beta}]
@@ -345,20 +349,38 @@ def build_parser() -> argparse.ArgumentParser:
         "  pyclik simulate --config examples/paper_set2_kp2.yaml --out results/set2\n"
         "  pyclik simulate --solver pinv --gains kp1 --objective manipulability --beta 10\n"
         "  pyclik simulate --limit joint1=0:0.05 --objective joint_limits --beta 0.5\n"
+        "  pyclik simulate --limit joint1=0:0.05 --velocity-limit 1 --solver sns "
+        "--priority position,orientation\n"
         "  pyclik simulate --arm left --plant servo --bandwidth 30",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sim.add_argument("--config", help="YAML simulation file (see pyclik.config.build_simulation)")
     sim.add_argument("--out", default="results/simulate", help="output folder")
     sim.add_argument("--arm", choices=("right", "left"), help="which humanoid arm")
-    sim.add_argument("--solver", choices=("pinv", "dls"), help="generalised inverse (default dls)")
+    sim.add_argument(
+        "--solver",
+        choices=("pinv", "dls", "sns", "qp"),
+        help="generalised inverse (default dls), or a hard-limit solver: sns (priorities), "
+        "qp (weighted, daqp)",
+    )
+    sim.add_argument(
+        "--priority",
+        metavar="TASKS",
+        help="sns/qp tasks in decreasing priority, e.g. position,orientation (default pose)",
+    )
+    sim.add_argument(
+        "--velocity-limit", type=float, help="speed limit of every joint [rad/s] (default none)"
+    )
+    sim.add_argument(
+        "--acceleration-limit", type=float, help="sns/qp: a_max of every joint [rad/s²]"
+    )
     sim.add_argument(
         "--gains",
         nargs="+",
         metavar="K",
         help="K_p [1/s]: kp1, kp2, one number, or six (position first)",
     )
-    sim.add_argument("--damping-sq", type=float, help="λ² of DLS")
+    sim.add_argument("--damping-sq", type=float, help="λ² of DLS (λ²_max of sns)")
     sim.add_argument(
         "--objective",
         choices=("none", "manipulability", "joint_limits"),

@@ -167,6 +167,10 @@ def factory_from(template: ClikController) -> ControllerFactory:
             damping_sq=damping_sq,
             objectives=[_with_gain(objective, beta) for objective in template.objectives],
             orientation_feedback=template.orientation_feedback,
+            priorities=template.priorities,
+            task_weights=template.task_weights,
+            acceleration_limit=template.acceleration_limit,
+            damping_threshold=template.damping_threshold,
         )
 
     return make
