@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from pyclik._jit import jit
+from pyclik._jit import inline_jit, jit
 from pyclik.control.sns import (
     BOX_TOLERANCE,
     DEFAULT_MAX_DAMPING_SQ,
@@ -168,6 +168,94 @@ def _symmetric_eigen(a: FloatArray, vectors: FloatArray) -> None:
                     vectors[k, q] = s * vkp + c * vkq
 
 
+@inline_jit
+def _smallest_eigenvalue(
+    g00: float, g01: float, g02: float, g11: float, g12: float, g22: float, m: int
+) -> float:
+    """The smallest eigenvalue of a symmetric m × m matrix, m <= 3, in closed form.
+
+    For m = 3 the trigonometric solution of the characteristic cubic (Smith, "Eigenvalues
+    of a symmetric 3 × 3 matrix", Commun. ACM 4(4), 1961); its error is about
+    ``ε_machine`` times the largest eigenvalue, as for the Jacobi method it replaces.
+    """
+    if m == 1:
+        return g00
+    if m == 2:
+        half = 0.5 * (g00 - g11)
+        return 0.5 * (g00 + g11) - math.sqrt(half * half + g01 * g01)
+    off = g01 * g01 + g02 * g02 + g12 * g12
+    mean = (g00 + g11 + g22) / 3.0
+    spread = (g00 - mean) ** 2 + (g11 - mean) ** 2 + (g22 - mean) ** 2 + 2.0 * off
+    if spread == 0.0:
+        return mean
+    p = math.sqrt(spread / 6.0)
+    b00, b11, b22 = (g00 - mean) / p, (g11 - mean) / p, (g22 - mean) / p
+    b01, b02, b12 = g01 / p, g02 / p, g12 / p
+    half_det = 0.5 * (
+        b00 * (b11 * b22 - b12 * b12)
+        - b01 * (b01 * b22 - b12 * b02)
+        + b02 * (b01 * b12 - b11 * b02)
+    )
+    angle = math.acos(min(1.0, max(-1.0, half_det))) / 3.0
+    return mean + 2.0 * p * math.cos(angle + 2.0 * math.pi / 3.0)
+
+
+@inline_jit
+def _full_rank_damped_inverse(
+    matrix: FloatArray,
+    size: float,
+    threshold: float,
+    max_damping_sq: float,
+    inverse: FloatArray,
+) -> float:
+    """:func:`_damped_inverse` of a full-rank matrix of at most 3 rows, without allocating.
+
+    ``Mᵀ (M Mᵀ + λ²I)⁻¹`` with the inverse of the (padded) 3 × 3 matrix from its adjugate,
+    σ_min² from :func:`_smallest_eigenvalue`.
+
+    Returns:
+        The λ² used, or −1 where M is rank-deficient (nothing written).
+    """
+    m, n = matrix.shape
+    g = np.zeros(6)
+    # g: 00, 01, 02, 11, 12, 22 of M Mᵀ.
+    for j in range(n):
+        x0 = matrix[0, j]
+        x1 = matrix[1, j] if m > 1 else 0.0
+        x2 = matrix[2, j] if m > 2 else 0.0
+        g[0] += x0 * x0
+        g[1] += x0 * x1
+        g[2] += x0 * x2
+        g[3] += x1 * x1
+        g[4] += x1 * x2
+        g[5] += x2 * x2
+    smallest = _smallest_eigenvalue(g[0], g[1], g[2], g[3], g[4], g[5], m)
+    if not (size > 0.0 and smallest > (RANK_TOLERANCE * size) ** 2):
+        return -1.0
+    damping_sq = _adaptive_damping_sq(math.sqrt(smallest), threshold, max_damping_sq)
+    a00 = g[0] + damping_sq
+    a11 = g[3] + damping_sq if m > 1 else 1.0
+    a22 = g[5] + damping_sq if m > 2 else 1.0
+    a01, a02, a12 = g[1], g[2], g[4]
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    scale = 1.0 / (a00 * c00 + a01 * c01 + a02 * c02)
+    for j in range(n):
+        x0 = matrix[0, j]
+        x1 = matrix[1, j] if m > 1 else 0.0
+        x2 = matrix[2, j] if m > 2 else 0.0
+        inverse[j, 0] = (x0 * c00 + x1 * c01 + x2 * c02) * scale
+        if m > 1:
+            inverse[j, 1] = (x0 * c01 + x1 * c11 + x2 * c12) * scale
+        if m > 2:
+            inverse[j, 2] = (x0 * c02 + x1 * c12 + x2 * c22) * scale
+    return damping_sq
+
+
 @jit
 def _damped_inverse(
     matrix: FloatArray,
@@ -176,8 +264,16 @@ def _damped_inverse(
     max_damping_sq: float,
     inverse: FloatArray,
 ) -> tuple[int, float]:
-    """As :func:`pyclik.control.sns.damped_inverse`, into ``inverse`` (n, m)."""
+    """As :func:`pyclik.control.sns.damped_inverse`, into ``inverse`` (n, m).
+
+    Up to 3 rows at full rank in closed form (:func:`_full_rank_damped_inverse`); else by
+    the Jacobi eigen-decomposition of ``M Mᵀ`` over its numerical rank.
+    """
     m, n = matrix.shape
+    if m <= 3:
+        damping_sq = _full_rank_damped_inverse(matrix, size, threshold, max_damping_sq, inverse)
+        if damping_sq >= 0.0:
+            return m, damping_sq
     gram = np.empty((m, m))
     for i in range(m):
         for k in range(i + 1):
