@@ -10,8 +10,9 @@ OUT ?= results
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
+# [qp] (daqp, one small wheel): reproduce's weighted hard-limit run of claim 3 needs it.
 $(VENV)/.installed-base: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e .
+	$(BIN)/python -m pip install --quiet -e '.[qp]'
 	touch $@
 
 # [ros] too: the tests run both ROS nodes end to end, and mypy checks them against rclpy.

@@ -8,11 +8,20 @@ from helpers import evaluate
 from pyclik import paper
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
 from pyclik.control.solvers import null_space_projector
-from pyclik.paper.claims import check_claims
+from pyclik.paper.claims import POSITION_FIRST_GOAL, check_claims
 from pyclik.paper.floor import FLOOR_TIMES, theta1_floor
 from pyclik.paper.humanoid import HumanoidDimensions
+from pyclik.paper.parameters import HARD_VELOCITY_LIMIT
 from pyclik.paper.reproduce import Reproduction, reproduce
-from pyclik.paper.runs import ExperimentSettings, paper_betas, right_arm, rule_beta
+from pyclik.paper.runs import (
+    HARD_KEYS,
+    HARD_POSITION_FIRST,
+    HARD_WEIGHTED,
+    ExperimentSettings,
+    paper_betas,
+    right_arm,
+    rule_beta,
+)
 from pyclik.paper.sweep import claim3_sweep
 from pyclik.paper.tradeoff import TRADEOFF_RUNS, TRADEOFF_SEED, WEIGHT_RATIOS
 from pyclik.robot.kinematics import jacobian, thin_svd
@@ -38,7 +47,7 @@ def test_reproduction_writes_every_file(reproduction: tuple[Reproduction, Path])
         assert len(lines) == 1 + 1001
     payload = json.loads((out / "metrics.json").read_text())
     assert set(payload["runs"]) == set(result.runs)
-    assert [c["key"] for c in payload["claims"]] == ["1a", "1b", "1c", "2", "3"]
+    assert [c["key"] for c in payload["claims"]] == ["1a", "1b", "1c", "2", "3", "3-hard"]
     assert len(payload["claim3_sweep"]) == 2 * 2  # one l3 × two gains × (none, β × 100)
     report = (out / "report.md").read_text()
     for claim in result.claims:
@@ -94,6 +103,42 @@ def test_claim_3_verdict_follows_the_joint_trajectories(
     )
     claim = next(c for c in result.claims if c.key == "3")
     assert claim.holds is expected
+
+
+def test_hard_runs_keep_both_limits_and_the_report_says_so(
+    reproduction: tuple[Reproduction, Path],
+) -> None:
+    result, out = reproduction
+    pytest.importorskip("daqp")
+    assert HARD_WEIGHTED in result.runs
+    for key in HARD_KEYS:
+        run = result.runs[key]
+        theta = run.joint_positions[:, 0]
+        assert theta.min() >= paper.THETA1_LIMITS[0] - 1e-9, key
+        assert theta.max() <= paper.THETA1_LIMITS[1] + 1e-9, key
+        assert np.abs(run.joint_velocities).max() <= HARD_VELOCITY_LIMIT + 1e-9, key
+        # The limit binds: θ1 reaches its upper limit, where the soft K_p2 run leaves it.
+        assert theta.max() == pytest.approx(paper.THETA1_LIMITS[1], abs=1e-9), key
+    soft = result.runs["set2_kp2_with"].position_error.max()
+    claim = next(c for c in result.claims if c.key == "3-hard")
+    expected = bool(result.runs[HARD_POSITION_FIRST].position_error.max() < soft) and bool(
+        result.runs[HARD_WEIGHTED].position_error.max() < soft
+    )
+    assert claim.holds is expected
+    payload = json.loads((out / "metrics.json").read_text())["claim3_hard"]
+    keys = [row["key"] for row in payload["rows"]]
+    assert keys[:2] == ["set2_kp2_without", "set2_kp2_with"]
+    assert keys[-len(HARD_KEYS) :] == list(HARD_KEYS)
+    assert all(row["limit_violation_samples"] == 0 for row in payload["rows"][-3:])
+    goals = payload["goals"]
+    assert [g["run"] for g in goals] == [HARD_POSITION_FIRST, HARD_POSITION_FIRST, HARD_WEIGHTED]
+    first = result.runs[HARD_POSITION_FIRST].position_error.max()
+    assert goals[0]["measured"] == pytest.approx(first, rel=1e-12)
+    assert goals[0]["met"] is bool(first <= POSITION_FIRST_GOAL)
+    report = (out / "report.md").read_text()
+    assert "## Claim 3 with hard limits" in report
+    for row in payload["rows"]:
+        assert f"| {row['label']} | {row['limit_violation_samples']} |" in report
 
 
 def test_claim_2_verdict_follows_the_errors(reproduction: tuple[Reproduction, Path]) -> None:

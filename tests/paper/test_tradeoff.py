@@ -14,7 +14,14 @@ from pyclik.errors import InvalidInputError
 from pyclik.geometry.rotations import rotation_error
 from pyclik.paper.parameters import ellipse_trajectory
 from pyclik.paper.reproduce import reproduce
-from pyclik.paper.runs import ExperimentSettings, paper_betas, paper_runs, right_arm
+from pyclik.paper.runs import (
+    ExperimentSettings,
+    hard_runs,
+    paper_betas,
+    paper_runs,
+    right_arm,
+    simulate_specs,
+)
 from pyclik.paper.tradeoff import (
     TRADEOFF_RUNS,
     TRADEOFF_SEED,
@@ -27,7 +34,6 @@ from pyclik.paper.tradeoff import (
 from pyclik.plotting import plot_tradeoff
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics
-from pyclik.sim.batch import simulate_batch
 from pyclik.sim.simulation import SimulationResult
 from pyclik.typing import FloatArray
 
@@ -37,12 +43,11 @@ SETTINGS = ExperimentSettings()
 @pytest.fixture(scope="module")
 def set2_runs() -> dict[str, SimulationResult]:
     specs = [
-        spec for spec in paper_runs(SETTINGS, paper_betas(SETTINGS)) if spec.key in TRADEOFF_RUNS
+        spec
+        for spec in [*paper_runs(SETTINGS, paper_betas(SETTINGS)), *hard_runs(SETTINGS)]
+        if spec.key in TRADEOFF_RUNS
     ]
-    batch = simulate_batch(
-        [spec.controller() for spec in specs], ellipse_trajectory(SETTINGS.duration), record=True
-    )
-    return {spec.key: batch.run(index) for index, spec in enumerate(specs)}
+    return simulate_specs(specs, ellipse_trajectory(SETTINGS.duration), SETTINGS.rate_hz)
 
 
 @pytest.fixture(scope="module")
@@ -229,9 +234,9 @@ def test_weights_from_ratios() -> None:
 def test_method_distances_follow_the_runs(
     floor: TradeoffFloor, set2_runs: dict[str, SimulationResult], tmp_path: Path
 ) -> None:
-    methods = [(label, set2_runs[key]) for key, label in TRADEOFF_RUNS.items()]
+    methods = [(label, set2_runs[key]) for key, label in TRADEOFF_RUNS.items() if key in set2_runs]
     placed = method_distances(floor, methods)
-    assert [m.label for m in placed] == list(TRADEOFF_RUNS.values())
+    assert [m.label for m in placed] == [label for label, _ in methods]
     for m, (_, run) in zip(placed, methods, strict=True):
         metrics = run.metrics()
         assert m.position_error_max == metrics.position_error_max
@@ -242,6 +247,9 @@ def test_method_distances_follow_the_runs(
     assert not by_label["soft: K_p2, avoidance"].inside_limits
     assert by_label["soft: K_p2, avoidance"].factor < 1.0
     assert by_label["soft: K_p1, avoidance"].factor > 1.0
+    # A hard method keeps the limits, so it cannot be below the floor.
+    assert by_label["hard: SNS, position first"].inside_limits
+    assert by_label["hard: SNS, position first"].factor >= 1.0
     path = plot_tradeoff(floor, placed, tmp_path / "tradeoff.png", "trade-off")
     assert path.stat().st_size > 30_000
 

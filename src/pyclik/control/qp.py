@@ -15,6 +15,7 @@ Unlike :mod:`pyclik.control.sns` there are no priorities, only weights: a task w
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -35,6 +36,11 @@ INFINITY = 1e30
 
 class MissingDependencyError(PyclikError, ImportError):
     """An optional dependency of pyclik is not installed; the message names the extra."""
+
+
+def daqp_available() -> bool:
+    """Whether daqp, and so :func:`qp_solve`, is installed (the ``qp`` extra)."""
+    return importlib.util.find_spec("daqp") is not None
 
 
 @dataclass(frozen=True, eq=False)

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pyclik.paper.runs import HARD_KEYS, HARD_POSE, HARD_POSITION_FIRST, HARD_WEIGHTED
+from pyclik.paper.tradeoff import TradeoffFloor
 from pyclik.sim.simulation import SimulationResult
 from pyclik.typing import FloatArray
 
@@ -47,6 +49,10 @@ def check_claims(runs: dict[str, SimulationResult]) -> list[Claim]:
     - 1c: ``w_DLS ≥ w_pinv`` at every sample, up to rounding (1e-12 relative).
     - 2: K_p2 has lower max and RMS position error than K_p1, with and without avoidance.
     - 3: for K_p1 and K_p2, no sample outside [0, 0.05] rad with avoidance, and some without.
+    - 3-hard: every hard-limit run of :func:`~pyclik.paper.runs.hard_runs` has no sample
+      outside [0, 0.05] rad and none above its speed limit, and the two modes of claim 3
+      (position first; weighted, where daqp ran it) have a lower max position error than
+      the soft K_p2 run with avoidance.
     """
     pinv, dls = runs["set1_pinv"].metrics(), runs["set1_dls"].metrics()
     claims = [
@@ -139,4 +145,117 @@ def check_claims(runs: dict[str, SimulationResult]) -> list[Claim]:
             "; ".join(parts),
         )
     )
+    claims.append(_hard_claim(runs))
     return claims
+
+
+def _hard_claim(runs: dict[str, SimulationResult]) -> Claim:
+    """Claim 3-hard of :func:`check_claims`."""
+    soft = runs["set2_kp2_with"].metrics()
+    held = True
+    parts = []
+    for key in HARD_KEYS:
+        if key not in runs:
+            parts.append(f"{key} not run: the QP needs daqp (pip install 'pyclik[qp]')")
+            continue
+        run = runs[key]
+        m = run.metrics()
+        held &= m.limit_violation_samples == 0 and m.velocity_violation_samples == 0
+        if key != HARD_POSE:
+            held &= m.position_error_max < soft.position_error_max
+        parts.append(
+            f"{run.label}: θ1 ∈ {span(run.joint_positions[:, 0])} rad, "
+            f"{m.limit_violation_samples} samples outside, max ǀθ̇ǀ {m.max_joint_speed:.3g} "
+            f"rad/s, position error max {_fmt(m.position_error_max, 'm')}, angle max "
+            f"{_fmt(m.angle_error_max, 'rad')}"
+        )
+    parts.append(
+        f"soft K_p2 with avoidance: position error max {_fmt(soft.position_error_max, 'm')}"
+    )
+    return Claim(
+        "3-hard",
+        "Set 2 with hard limits (K_p2, θ1 ∈ [0, 0.05] rad, ǀθ̇ǀ ≤ 1 rad/s): θ1 stays inside, "
+        "position first and with one weighted task, tracking better than the soft K_p2 run.",
+        bool(held),
+        "; ".join(parts),
+    )
+
+
+POSITION_FIRST_GOAL = 5e-5
+"""Issue 10's goal for the position-first hard run: max normalised position error [m]."""
+
+FLOOR_ANGLE_MARGIN = 0.10
+"""Position first: max angle error within this fraction above the floor for exact position."""
+
+WEIGHTED_FLOOR_MARGIN = 0.05
+"""Weighted: the run's :meth:`TradeoffFloor.factor` within this fraction above 1."""
+
+
+@dataclass(frozen=True)
+class Goal:
+    """One of issue 10's accuracy goals for a hard-limit run, with the measured value.
+
+    Attributes:
+        run: Key of the run.
+        statement: The goal in words.
+        measured: The run's value [the unit of ``unit``].
+        target: The largest value that meets the goal.
+        unit: Unit of both, for the report (``"m"``, ``"rad"``, ``"× floor"``).
+    """
+
+    run: str
+    statement: str
+    measured: float
+    target: float
+    unit: str
+
+    @property
+    def met(self) -> bool:
+        """Whether the measured value is at most the target."""
+        return self.measured <= self.target
+
+    @property
+    def excess(self) -> float:
+        """How far above the target the value is, as a fraction of it (≤ 0 when met)."""
+        return self.measured / self.target - 1.0
+
+
+def hard_goals(runs: dict[str, SimulationResult], floor: TradeoffFloor) -> list[Goal]:
+    """Issue 10's goals for the hard-limit runs, fixed before looking at the numbers.
+
+    - Position first: max position error ≤ :data:`POSITION_FIRST_GOAL`, and max angle
+      error ≤ (1 + :data:`FLOOR_ANGLE_MARGIN`) × the floor's angle error for exact
+      position (its largest weight).
+    - Weighted (where the QP ran): ``floor.factor`` ≤ 1 + :data:`WEIGHTED_FLOOR_MARGIN`.
+    """
+    first = runs[HARD_POSITION_FIRST].metrics()
+    exact_position = float(floor.angle_error_max[-1])
+    goals = [
+        Goal(
+            HARD_POSITION_FIRST,
+            "position first: max position error",
+            first.position_error_max,
+            POSITION_FIRST_GOAL,
+            "m",
+        ),
+        Goal(
+            HARD_POSITION_FIRST,
+            f"position first: max angle error, within {FLOOR_ANGLE_MARGIN:.0%} of the floor "
+            f"for exact position ({exact_position:.3e} rad)",
+            first.angle_error_max,
+            (1.0 + FLOOR_ANGLE_MARGIN) * exact_position,
+            "rad",
+        ),
+    ]
+    if HARD_WEIGHTED in runs:
+        weighted = runs[HARD_WEIGHTED].metrics()
+        goals.append(
+            Goal(
+                HARD_WEIGHTED,
+                f"weighted: distance to the floor, within {WEIGHTED_FLOOR_MARGIN:.0%}",
+                floor.factor(weighted.position_error_max, weighted.angle_error_max),
+                1.0 + WEIGHTED_FLOOR_MARGIN,
+                "× floor",
+            )
+        )
+    return goals

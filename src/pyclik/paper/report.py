@@ -10,11 +10,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pyclik.paper import parameters
-from pyclik.paper.claims import span
+from pyclik.paper.claims import Goal, hard_goals, span
+from pyclik.paper.runs import HARD_KEYS, HARD_WEIGHTED
 from pyclik.paper.sweep import SweepRow, theta1_null_space_share
 from pyclik.paper.tradeoff import (
     STEP_TOLERANCE,
+    TRADEOFF_RUNS,
     TRADEOFF_SEED,
+    TUNED_LABEL,
     ZERO_ERROR,
     MethodDistance,
     TradeoffFloor,
@@ -72,6 +75,7 @@ def write_outputs(result: Reproduction, out_dir: Path) -> None:
         "claim3_sweep": [_json_row(row) for row in result.sweep],
         "set2_tuning": _tuning_json(result.tuning, result.theta1_floor),
         "tradeoff_floor": _tradeoff_json(result),
+        "claim3_hard": _hard_json(result),
         "wall_time_s": result.wall_time,
     }
     (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
@@ -155,6 +159,105 @@ def _tradeoff_json(result: Reproduction) -> dict[str, object] | None:
         ],
         "wall_time_s": floor.wall_time,
     }
+
+
+SOFT_BESIDE_HARD = ("set2_kp2_without", "set2_kp2_with")
+"""The soft runs the hard-limit section compares with, before the tuned one."""
+
+
+def _hard_rows(result: Reproduction) -> list[tuple[str, str, SimulationResult]]:
+    """``(key, label, run)`` of the soft K_p2 runs, the tuned run and the hard runs that ran."""
+    keys = [key for key in (*SOFT_BESIDE_HARD, *HARD_KEYS) if key in result.runs]
+    rows = [(key, TRADEOFF_RUNS[key], result.runs[key]) for key in keys]
+    tuned = dict(result.tradeoff_methods).get(TUNED_LABEL)
+    if tuned is not None:
+        rows.insert(len(SOFT_BESIDE_HARD), ("set2_tuned", TUNED_LABEL, tuned))
+    return rows
+
+
+def _factor(floor: TradeoffFloor | None, run: SimulationResult) -> float | None:
+    """``floor.factor`` of the run's max errors; None without a floor or where it is zero."""
+    if floor is None:
+        return None
+    m = run.metrics()
+    factor = floor.factor(m.position_error_max, m.angle_error_max)
+    return factor if np.isfinite(factor) else None
+
+
+def _goals(result: Reproduction) -> list[Goal]:
+    """:func:`hard_goals` against the floor; none where the floor was skipped or is zero."""
+    floor = result.tradeoff
+    return hard_goals(result.runs, floor) if floor is not None and floor.binds else []
+
+
+def _hard_json(result: Reproduction) -> dict[str, object]:
+    rows = []
+    for key, label, run in _hard_rows(result):
+        m = run.metrics()
+        rows.append(
+            {
+                "key": key,
+                "label": label,
+                "limit_violation_samples": m.limit_violation_samples,
+                "velocity_violation_samples": m.velocity_violation_samples,
+                "max_joint_speed_rad_s": m.max_joint_speed,
+                "position_error_max_m": m.position_error_max,
+                "angle_error_max_rad": m.angle_error_max,
+                "floor_factor": _factor(result.tradeoff, run),
+            }
+        )
+    return {
+        "velocity_limit_rad_s": parameters.HARD_VELOCITY_LIMIT,
+        "position_weight": parameters.HARD_POSITION_WEIGHT,
+        "rows": rows,
+        "goals": [
+            {**asdict(goal), "met": goal.met, "excess": goal.excess} for goal in _goals(result)
+        ],
+    }
+
+
+def hard_section(result: Reproduction) -> list[str]:
+    """The report's lines on claim 3 redone with hard limits, beside the soft runs."""
+    lines = [
+        "## Claim 3 with hard limits",
+        "",
+        "Set 2 at K_p2 with θ1 ∈ [0, 0.05] rad and every ǀθ̇ǀ ≤ "
+        f"{parameters.HARD_VELOCITY_LIMIT:g} rad/s, kept by construction: each command lies "
+        "in the joint-velocity box of the next period. Position before orientation by SNS "
+        f"(λ²_max = {parameters.DAMPING_SQ:g}), one 6-D task weighted "
+        f"{parameters.HARD_POSITION_WEIGHT:.0e} to 1 by the QP (daqp, δ = "
+        f"{parameters.DAMPING_SQ:g}) and, for comparison, one unweighted 6-D SNS level. "
+        "The soft runs have no speed limit; their numbers are those above.",
+        "",
+        "| run | samples outside | θ1 range [rad] | max ǀθ̇ǀ [rad/s] | pos. max [m] | "
+        "geodesic max [rad] | × floor |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for _, label, run in _hard_rows(result):
+        m = run.metrics()
+        factor = _factor(result.tradeoff, run)
+        lines.append(
+            f"| {label} | {m.limit_violation_samples} | {span(run.joint_positions[:, 0])} | "
+            f"{m.max_joint_speed:.3f} | {m.position_error_max:.3e} | {m.angle_error_max:.3e} | "
+            f"{'–' if factor is None else f'{factor:.3g}'} |"
+        )
+    lines.append("")
+    if HARD_WEIGHTED not in result.runs:
+        lines += [
+            "The weighted QP did not run: daqp is not installed (`pip install pyclik[qp]`).",
+            "",
+        ]
+    goals = _goals(result)
+    if goals:
+        lines += ["Issue 10's goals:", ""]
+        for goal in goals:
+            verdict = "met" if goal.met else f"missed by {goal.excess:.0%}"
+            lines.append(
+                f"- {goal.statement}: {goal.measured:.3e} {goal.unit}, goal ≤ "
+                f"{goal.target:.3e} {goal.unit}: **{verdict}**."
+            )
+        lines.append("")
+    return lines
 
 
 def tradeoff_section(floor: TradeoffFloor, methods: list[MethodDistance]) -> list[str]:
@@ -388,6 +491,7 @@ def render_report(result: Reproduction) -> str:
         lines += tradeoff_section(
             result.tradeoff, method_distances(result.tradeoff, result.tradeoff_methods)
         )
+    lines += hard_section(result)
     lines += [
         "## Readings of the paper used here (docs/paper.md)",
         "",

@@ -10,17 +10,25 @@ from pyclik.paper import parameters
 from pyclik.paper.claims import Claim, check_claims
 from pyclik.paper.floor import FLOOR_TIMES, theta1_floor
 from pyclik.paper.report import write_outputs
-from pyclik.paper.runs import ExperimentSettings, Progress, paper_betas, paper_runs, right_arm
+from pyclik.paper.runs import (
+    ExperimentSettings,
+    Progress,
+    hard_runs,
+    paper_betas,
+    paper_runs,
+    right_arm,
+    simulate_specs,
+)
 from pyclik.paper.set2_tuning import set2_tuning, tuned_run
 from pyclik.paper.sweep import SweepRow, claim3_sweep
 from pyclik.paper.tradeoff import (
     TRADEOFF_RUNS,
     TRADEOFF_SEED,
+    TUNED_LABEL,
     WEIGHT_RATIOS,
     TradeoffFloor,
     tradeoff_floor,
 )
-from pyclik.sim.batch import simulate_batch
 from pyclik.sim.simulation import SimulationResult
 from pyclik.tuning import TuneResult
 
@@ -32,7 +40,8 @@ class Reproduction:
     Attributes:
         settings: The settings used.
         betas: β of each objective, by objective name.
-        runs: Each run by key (``set1_pinv``, ``set1_dls``, ``set2_kp1_without`` …).
+        runs: Each run by key (``set1_pinv``, ``set1_dls``, ``set2_kp1_without`` …, then
+            the hard-limit runs of :func:`hard_runs`).
         claims: The paper's claims, checked.
         sweep: The claim-3 sensitivity sweep.
         tuning: K_p, λ² and β searched on Set 2, None if skipped.
@@ -42,7 +51,8 @@ class Reproduction:
         tradeoff: The trade-off floor of Set 2 (:func:`tradeoff_floor`, seeded from
             :data:`TRADEOFF_SEED`), None if skipped.
         tradeoff_methods: ``(label, run)`` of each method placed against the floor:
-            :data:`TRADEOFF_RUNS`, then the tuned soft run; empty if the floor was skipped.
+            :data:`TRADEOFF_RUNS` that ran (the QP needs daqp), then the tuned soft run;
+            empty if the floor was skipped.
     """
 
     settings: ExperimentSettings
@@ -87,16 +97,9 @@ def reproduce(
     started = time.perf_counter()
     trajectory = parameters.ellipse_trajectory(settings.duration, settings.timing)
     betas = paper_betas(settings)
-    specs = paper_runs(settings, betas)
-    report(f"Set 1 and Set 2: {len(specs)} runs, batched")
-    batch = simulate_batch(
-        [spec.controller() for spec in specs],
-        trajectory,
-        rate_hz=settings.rate_hz,
-        record=True,
-        labels=[spec.label for spec in specs],
-    )
-    runs = {spec.key: batch.run(index) for index, spec in enumerate(specs)}
+    specs = [*paper_runs(settings, betas), *hard_runs(settings)]
+    report(f"Set 1 and Set 2, soft and hard limits: {len(specs)} runs")
+    runs = simulate_specs(specs, trajectory, settings.rate_hz)
     claims = check_claims(runs)
     rows = claim3_sweep(settings, betas["joint_limits"], progress) if sweep else []
     tuned = None
@@ -112,9 +115,9 @@ def reproduce(
         report(f"trade-off floor: {WEIGHT_RATIOS.size} weights × {samples} samples")
         arm = right_arm(settings.dimensions, theta1_limited=True)
         tradeoff = tradeoff_floor(arm, runs[TRADEOFF_SEED])
-        methods = [(label, runs[key]) for key, label in TRADEOFF_RUNS.items()]
+        methods = [(label, runs[key]) for key, label in TRADEOFF_RUNS.items() if key in runs]
         if tuned is not None and tuned.best is not None:
-            methods.append(("soft: tuned (pyclik tune)", tuned_run(settings, tuned.best)))
+            methods.append((TUNED_LABEL, tuned_run(settings, tuned.best)))
     wall_time = time.perf_counter() - started
     result = Reproduction(
         settings, betas, runs, claims, rows, tuned, theta1, wall_time, tradeoff, methods

@@ -10,7 +10,7 @@ it is reported, never used to pick the headline numbers.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,12 +18,16 @@ import numpy as np
 from pyclik._validation import as_positive
 from pyclik.control.controller import ClikController, OrientationFeedback
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
+from pyclik.control.qp import daqp_available
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import NumericalError
 from pyclik.paper import parameters
 from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import jacobian, thin_svd
+from pyclik.sim.batch import simulate_batch
+from pyclik.sim.simulation import SimulationResult, simulate
+from pyclik.trajectory.pose import PoseTrajectory
 from pyclik.trajectory.timing import time_scaling
 from pyclik.typing import FloatArray
 
@@ -76,6 +80,15 @@ def right_arm(dimensions: HumanoidDimensions, *, theta1_limited: bool) -> Serial
     return arm.with_limits(lower=lower, upper=upper)
 
 
+def hard_arm(dimensions: HumanoidDimensions) -> SerialChain:
+    """The right arm of the hard-limit runs: θ1 ∈ [0, 0.05] rad, every |θ̇| ≤ 1 rad/s.
+
+    The speed bound is :data:`~pyclik.paper.parameters.HARD_VELOCITY_LIMIT`.
+    """
+    arm = right_arm(dimensions, theta1_limited=True)
+    return arm.with_limits(velocity_limits=np.full(arm.dof, parameters.HARD_VELOCITY_LIMIT))
+
+
 def rule_beta(objective: Objective, chain: SerialChain, q0: FloatArray, speed: float) -> float:
     """β such that ``β·‖∇f(q0)‖ = speed`` [rad/s]: the rule of this module's docstring.
 
@@ -102,6 +115,8 @@ class RunSpec:
         gains: K_p [1/s], (6,).
         objectives: Secondary objectives.
         orientation_feedback: How the orientation error is fed back.
+        priorities: Task levels of the hard solvers (``ClikController``'s ``priorities``).
+        task_weights: Weight of each level for ``"qp"``; None for all 1.
     """
 
     key: str
@@ -111,9 +126,11 @@ class RunSpec:
     gains: FloatArray
     objectives: tuple[Objective, ...] = ()
     orientation_feedback: OrientationFeedback = OrientationFeedback.LOG
+    priorities: tuple[str, ...] = ("pose",)
+    task_weights: tuple[float, ...] | None = None
 
     def controller(self) -> ClikController:
-        """The run's controller, with the paper's λ²."""
+        """The run's controller, with the paper's λ² (λ²_max for ``"sns"``, δ for ``"qp"``)."""
         return ClikController(
             self.chain,
             solver=self.solver,
@@ -121,6 +138,8 @@ class RunSpec:
             damping_sq=parameters.DAMPING_SQ,
             objectives=self.objectives,
             orientation_feedback=self.orientation_feedback,
+            priorities=self.priorities,
+            task_weights=self.task_weights,
         )
 
 
@@ -169,3 +188,80 @@ def paper_runs(settings: ExperimentSettings, betas: dict[str, float]) -> list[Ru
             RunSpec(f"set2_{name}_with", "with avoidance", limited_arm, dls, gains, avoidance)
         )
     return specs
+
+
+HARD_POSITION_FIRST = "set2_kp2_hard_position_first"
+"""Key of the hard-limit run with position before orientation (SNS, two levels)."""
+
+HARD_WEIGHTED = "set2_kp2_hard_weighted"
+"""Key of the hard-limit run with one weighted 6-D task (the QP)."""
+
+HARD_POSE = "set2_kp2_hard_pose"
+"""Key of the hard-limit run with one unweighted 6-D level (SNS, ``("pose",)``)."""
+
+HARD_KEYS = (HARD_POSITION_FIRST, HARD_WEIGHTED, HARD_POSE)
+"""The hard-limit runs' keys, in the order of the report."""
+
+
+def hard_runs(settings: ExperimentSettings) -> list[RunSpec]:
+    """Claim 3 redone with hard limits: Set 2, K_p2, on :func:`hard_arm`.
+
+    Position before orientation with SNS; one weighted 6-D task with the QP, position
+    weighted :data:`~pyclik.paper.parameters.HARD_POSITION_WEIGHT` over orientation (only
+    where daqp is installed: the ``qp`` extra); and one unweighted 6-D SNS level, where
+    1 m of position error weighs as 1 rad of orientation error. SNS's single level has no
+    weight, so the QP is the weighted mode: only it can be placed against the floor at a
+    chosen weight. No secondary objective: the box, not a gradient, keeps θ1 inside.
+    """
+    arm = hard_arm(settings.dimensions)
+    gains = parameters.GAINS_KP2
+    specs = [
+        RunSpec(
+            HARD_POSITION_FIRST,
+            "hard: SNS, position before orientation",
+            arm,
+            SolverKind.SNS,
+            gains,
+            priorities=("position", "orientation"),
+        ),
+        RunSpec(HARD_POSE, "hard: SNS, one 6-D level", arm, SolverKind.SNS, gains),
+    ]
+    if daqp_available():
+        specs.insert(
+            1,
+            RunSpec(
+                HARD_WEIGHTED,
+                f"hard: QP, position weighted {parameters.HARD_POSITION_WEIGHT:.0e}",
+                arm,
+                SolverKind.QP,
+                gains,
+                priorities=("position", "orientation"),
+                task_weights=(parameters.HARD_POSITION_WEIGHT, 1.0),
+            ),
+        )
+    return specs
+
+
+def simulate_specs(
+    specs: Sequence[RunSpec], trajectory: PoseTrajectory, rate_hz: float
+) -> dict[str, SimulationResult]:
+    """Every run of ``specs`` by key, in order: compiled ones in one batch, ``"qp"`` alone.
+
+    ``simulate_batch`` runs the compiled solvers (pinv, DLS, SNS); the QP calls daqp from
+    Python, so its runs go through ``simulate``. A run's result does not depend on its batch.
+    """
+    compiled = [spec for spec in specs if spec.solver is not SolverKind.QP]
+    batch = simulate_batch(
+        [spec.controller() for spec in compiled],
+        trajectory,
+        rate_hz=rate_hz,
+        record=True,
+        labels=[spec.label for spec in compiled],
+    )
+    done = {spec.key: batch.run(index) for index, spec in enumerate(compiled)}
+    return {
+        spec.key: done[spec.key]
+        if spec.key in done
+        else simulate(spec.controller(), trajectory, rate_hz=rate_hz, label=spec.label)
+        for spec in specs
+    }

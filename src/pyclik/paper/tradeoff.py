@@ -44,6 +44,7 @@ import numpy.typing as npt
 from pyclik._jit import jit
 from pyclik.control.compiled import forward_kinematics, geometric_jacobian, so3_log_of_product
 from pyclik.errors import InvalidInputError, NumericalError
+from pyclik.paper.runs import HARD_POSE, HARD_POSITION_FIRST, HARD_WEIGHTED
 from pyclik.robot.chain import SerialChain
 from pyclik.sim.simulation import SimulationResult
 from pyclik.typing import FloatArray
@@ -58,9 +59,16 @@ TRADEOFF_RUNS = {
     "set2_kp1_with": "soft: K_p1, avoidance",
     "set2_kp2_without": "soft: K_p2, no avoidance",
     "set2_kp2_with": "soft: K_p2, avoidance",
+    HARD_POSITION_FIRST: "hard: SNS, position first",
+    HARD_WEIGHTED: "hard: QP, position weighted 1e4",
+    HARD_POSE: "hard: SNS, one 6-D level",
 }
 """The reproduction's runs placed against its floor, by key, with their labels there; the
-tuned soft run follows them when the tuning ran. A new method is one more entry."""
+tuned soft run follows them when the tuning ran. A new method is one more entry. The hard
+runs are :func:`pyclik.paper.runs.hard_runs`'s; the QP's appears only where daqp is installed."""
+
+TUNED_LABEL = "soft: tuned (pyclik tune)"
+"""Label of the tuned soft run, placed after :data:`TRADEOFF_RUNS` when the tuning ran."""
 
 
 WEIGHT_RATIOS = np.logspace(-2.0, 7.0, 19)
