@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test lint typecheck unit bench clean
+.PHONY: demo test lint typecheck unit bench stress clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,10 @@ $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
 # Not part of test: timings on a shared machine are reported, never asserted.
 bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench.py
+
+# The full stress suite (10,000 random SNS runs) and SNS batch throughput; make test runs 1,000.
+stress: $(VENV)/.installed-base
+	$(BIN)/python -m pyclik.stress --runs 10000 --throughput
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check .

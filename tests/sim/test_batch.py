@@ -95,10 +95,21 @@ def test_batch_matches_the_reference_simulation() -> None:
             )
         expected = reference.metrics()
         for field in fields(BatchMetrics):
-            if field.name != "diverged_at":
+            if hasattr(expected, field.name):
                 assert getattr(batch.metrics, field.name)[i] == pytest.approx(
                     getattr(expected, field.name), rel=1e-9, abs=1e-12
                 ), field.name
+        # The batch-only accumulators, from the reference's series.
+        assert batch.metrics.final_position_error[i] == pytest.approx(
+            reference.position_error[-1], rel=1e-9, abs=1e-12
+        )
+        assert batch.metrics.final_angle_error[i] == pytest.approx(
+            reference.angle_error[-1], rel=1e-9, abs=1e-12
+        )
+        speed_excess = np.abs(reference.joint_velocities) - reference.velocity_limits
+        assert batch.metrics.worst_speed_excess[i] == pytest.approx(
+            speed_excess.max(), rel=1e-9, abs=1e-12
+        )
         recorded = run.metrics().to_dict()
         for name, value in expected.to_dict().items():
             if name.startswith("euler"):

@@ -23,6 +23,7 @@ from numba import prange
 from pyclik._jit import jit, parallel_jit
 from pyclik.control.compiled import (
     DIAGNOSTICS_SIZE,
+    HARD_HEAD,
     MAX_LEVELS,
     Diagnostic,
     Hard,
@@ -61,9 +62,18 @@ class _Summary(IntEnum):
     WORST_LIMIT_EXCESS = 8
     VELOCITY_VIOLATION_SAMPLES = 9
     DIVERGED_AT = 10
+    WORST_SPEED_EXCESS = 11
+    WORST_ACCELERATION_EXCESS = 12
+    WORST_EXCESS_GROWTH = 13
+    MIN_TASK_SCALE = 14
+    SCALED_STEPS = 15
+    DROPPED_STEPS = 16
+    LAST_SCALED_STEP = 17
+    FINAL_POSITION_ERROR = 18
+    FINAL_ANGLE_ERROR = 19
 
 
-_SUMMARY_SIZE = 11
+_SUMMARY_SIZE = 20
 
 
 @jit
@@ -101,9 +111,17 @@ def _run_one(
     sns = hard[Hard.SNS] == 1.0
     scales = np.empty(MAX_LEVELS + 1)
     saturated_by = np.empty(n, dtype=np.int64)
+    levels = int(hard[Hard.LEVELS])
+    acceleration_limits = hard[HARD_HEAD:]
+    last_excess = np.zeros(n)
     summary[:] = 0.0
     summary[_Summary.MANIPULABILITY_MIN] = np.inf
     summary[_Summary.DIVERGED_AT] = -1.0
+    summary[_Summary.WORST_SPEED_EXCESS] = -np.inf
+    summary[_Summary.WORST_ACCELERATION_EXCESS] = -np.inf
+    summary[_Summary.WORST_EXCESS_GROWTH] = -np.inf
+    summary[_Summary.MIN_TASK_SCALE] = 1.0
+    summary[_Summary.LAST_SCALED_STEP] = -1.0
     for k in range(steps):
         if record:
             recorded_q[k] = q
@@ -171,6 +189,17 @@ def _run_one(
             summary[_Summary.ANGLE_ERROR_MAX], math.sqrt(angle_sq)
         )
         summary[_Summary.ANGLE_ERROR_SUM_SQ] += angle_sq
+        summary[_Summary.FINAL_POSITION_ERROR] = position_error
+        summary[_Summary.FINAL_ANGLE_ERROR] = math.sqrt(angle_sq)
+        if sns:
+            smallest = 1.0
+            for level in range(levels):
+                smallest = min(smallest, scales[level])
+            summary[_Summary.MIN_TASK_SCALE] = min(summary[_Summary.MIN_TASK_SCALE], smallest)
+            if smallest < 1.0:
+                summary[_Summary.SCALED_STEPS] += 1.0
+                summary[_Summary.LAST_SCALED_STEP] = k
+            summary[_Summary.DROPPED_STEPS] += 1.0 if smallest == 0.0 else 0.0
         w = diagnostics[Diagnostic.MANIPULABILITY]
         summary[_Summary.MANIPULABILITY_MIN] = min(summary[_Summary.MANIPULABILITY_MIN], w)
         summary[_Summary.MANIPULABILITY_SUM] += w
@@ -179,10 +208,25 @@ def _run_one(
         for j in range(n):
             excess = max(lower[j] - q[j], q[j] - upper[j], 0.0)
             summary[_Summary.WORST_LIMIT_EXCESS] = max(summary[_Summary.WORST_LIMIT_EXCESS], excess)
+            if k > 0:
+                summary[_Summary.WORST_EXCESS_GROWTH] = max(
+                    summary[_Summary.WORST_EXCESS_GROWTH], excess - last_excess[j]
+                )
+            last_excess[j] = excess
             past_limit |= excess > LIMIT_TOLERANCE
             speed = abs(velocity[j])
             summary[_Summary.MAX_JOINT_SPEED] = max(summary[_Summary.MAX_JOINT_SPEED], speed)
             too_fast |= speed - speed_limits[j] > 0.0
+            summary[_Summary.WORST_SPEED_EXCESS] = max(
+                summary[_Summary.WORST_SPEED_EXCESS], speed - speed_limits[j]
+            )
+            if math.isfinite(acceleration_limits[j]):
+                # The commanded acceleration by finite differences, from rest at k = 0.
+                acceleration = abs(velocity[j] - previous[j]) / dt
+                summary[_Summary.WORST_ACCELERATION_EXCESS] = max(
+                    summary[_Summary.WORST_ACCELERATION_EXCESS],
+                    acceleration - acceleration_limits[j],
+                )
         summary[_Summary.LIMIT_VIOLATION_SAMPLES] += 1.0 if past_limit else 0.0
         summary[_Summary.VELOCITY_VIOLATION_SAMPLES] += 1.0 if too_fast else 0.0
         # The plant: q ← q_ref + (q − q_ref)·exp(−ω_b dt); decay 0 is the ideal plant.
@@ -281,6 +325,20 @@ class BatchMetrics:
         worst_limit_excess: Largest excess over a position limit [rad], (N,).
         velocity_violation_samples: Samples with |θ̇| above a velocity limit, (N,).
         diverged_at: Step at which θ̇ became non-finite, −1 for none, (N,).
+        worst_speed_excess: Largest ``|θ̇_j| − v_max,j`` over steps and joints [rad/s],
+            negative when every limit is kept with room, (N,).
+        worst_acceleration_excess: Largest ``|θ̇_k,j − θ̇_k−1,j|/dt − a_max,j`` over steps
+            and the joints with an acceleration limit (θ̇_−1 = 0) [rad/s²]; −inf with none,
+            (N,).
+        worst_excess_growth: Largest growth from one sample to the next of a joint's excess
+            over its position limits [rad]: ≤ 0 where a joint outside only moves back, (N,).
+        min_task_scale: Smallest task scale of any level and step (``"sns"``; 1 for the
+            other solvers), (N,).
+        scaled_steps: Steps with a level scaled below 1 (``"sns"``), (N,).
+        dropped_steps: Steps with a level dropped, scale 0 (``"sns"``), (N,).
+        last_scaled_step: Last step with a level scaled below 1, −1 for none, (N,).
+        final_position_error: Normalised position error at the last sample [m], (N,).
+        final_angle_error: Geodesic angle error at the last sample [rad], (N,).
     """
 
     position_error_max: FloatArray
@@ -294,6 +352,15 @@ class BatchMetrics:
     worst_limit_excess: FloatArray
     velocity_violation_samples: np.ndarray
     diverged_at: np.ndarray
+    worst_speed_excess: FloatArray
+    worst_acceleration_excess: FloatArray
+    worst_excess_growth: FloatArray
+    min_task_scale: FloatArray
+    scaled_steps: np.ndarray
+    dropped_steps: np.ndarray
+    last_scaled_step: np.ndarray
+    final_position_error: FloatArray
+    final_angle_error: FloatArray
 
     @classmethod
     def from_summary(cls, summary: FloatArray, steps: int) -> BatchMetrics:
@@ -315,6 +382,17 @@ class BatchMetrics:
             worst_limit_excess=summary[:, _Summary.WORST_LIMIT_EXCESS],
             velocity_violation_samples=count(_Summary.VELOCITY_VIOLATION_SAMPLES),
             diverged_at=summary[:, _Summary.DIVERGED_AT].astype(np.int64),
+            worst_speed_excess=summary[:, _Summary.WORST_SPEED_EXCESS],
+            worst_acceleration_excess=summary[:, _Summary.WORST_ACCELERATION_EXCESS],
+            worst_excess_growth=summary[:, _Summary.WORST_EXCESS_GROWTH],
+            min_task_scale=summary[:, _Summary.MIN_TASK_SCALE],
+            scaled_steps=count(_Summary.SCALED_STEPS),
+            dropped_steps=count(_Summary.DROPPED_STEPS),
+            last_scaled_step=np.where(
+                diverged, -1, np.nan_to_num(summary[:, _Summary.LAST_SCALED_STEP], nan=-1.0)
+            ).astype(np.int64),
+            final_position_error=summary[:, _Summary.FINAL_POSITION_ERROR],
+            final_angle_error=summary[:, _Summary.FINAL_ANGLE_ERROR],
         )
 
 

@@ -30,11 +30,12 @@ def sample_times(duration: float, rate_hz: float) -> FloatArray:
 def check_reachable(chain: SerialChain, desired: list[TrajectorySample]) -> None:
     """Refuse a trajectory with a point beyond the chain's reach, before any command."""
     origin = chain.first_joint_position
+    reach = chain.reach
     for sample in desired:
         distance = float(np.linalg.norm(sample.position - origin))
-        if distance > chain.reach + 1e-9:
+        if distance > reach + 1e-9:
             raise UnreachableError(
                 f"trajectory: the desired position {np.round(sample.position, 4).tolist()} m at "
                 f"t = {sample.time:g} s is {distance:.4f} m from the first joint of "
-                f"{chain.name}, beyond its reach of {chain.reach:.4f} m"
+                f"{chain.name}, beyond its reach of {reach:.4f} m"
             )

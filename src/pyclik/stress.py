@@ -1,0 +1,438 @@
+"""The stress suite: random closed-loop SNS runs in batch, and what every one of them must keep.
+
+A front end (it takes the paper's arm, which the core library may not import). Each run
+drives the paper's right arm (:func:`pyclik.paper.humanoid_arm` kinematics, Table I)
+with random limits, start, target, gains and period through :func:`simulate_batch` (the fused
+compiled SNS step), and is checked for:
+
+- **position**: a run that starts inside its limits never has a sample past one by more
+  than :data:`TOLERANCE` [rad]; a joint that starts outside never moves further out (the
+  excess never grows by more than :data:`TOLERANCE` from one sample to the next);
+- **velocity**: no ``|θ̇_j|`` above ``v_max,j`` by more than :data:`TOLERANCE` [rad/s];
+- **acceleration**: where ``a_max`` is set and the run starts inside its limits, no
+  ``|θ̇_k − θ̇_k−1|/dt`` above it by more than :data:`TOLERANCE` [rad/s²] (a start outside
+  may need more: the box puts position before acceleration, :mod:`pyclik.control.bounds`);
+- **finite**: no run returns a non-finite θ̇;
+- **reported**: a run ends tracking (final errors under :data:`TRACKING_POSITION` and
+  :data:`TRACKING_ANGLE` for the tasks it has), or with a level scaled below 1 or dropped
+  in its last :data:`REPORT_WINDOW` of steps. A trajectory beyond the arm's reach is refused
+  before any command (``UnreachableError``), which counts as reported: its runs are not
+  simulated.
+
+Run ``python -m pyclik.stress --runs 10000`` (``make stress``) for the summary table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pyclik.control.controller import ClikController
+from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
+from pyclik.errors import UnreachableError
+from pyclik.geometry.rotations import so3_exp
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.paper.parameters import ellipse_trajectory
+from pyclik.paper.runs import ExperimentSettings, hard_runs
+from pyclik.robot.chain import SerialChain
+from pyclik.robot.kinematics import forward_kinematics
+from pyclik.sim.batch import BatchMetrics, simulate_batch
+from pyclik.trajectory.paths import LinePath
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
+from pyclik.trajectory.sampling import check_reachable, sample_times
+from pyclik.trajectory.timing import time_scaling
+from pyclik.typing import FloatArray
+
+TOLERANCE = 1e-9
+"""Largest excess over a position [rad], velocity [rad/s] or acceleration [rad/s²] limit."""
+
+TRACKING_POSITION = 1e-3
+"""A run tracks when its final normalised position error is at most this [m]."""
+
+TRACKING_ANGLE = 1e-2
+"""... and, where orientation is a task, its final geodesic angle error at most this [rad]."""
+
+REPORT_WINDOW = 0.1
+"""Fraction of the last steps in which a scaled or dropped level counts as a report."""
+
+STEPS = 300
+"""Control steps per run."""
+
+GROUPS = 10
+"""Groups of runs sharing one random period dt (``simulate_batch`` shares it)."""
+
+TRAJECTORIES_PER_GROUP = 40
+"""Random trajectories per group, each shared by the group's runs that draw it."""
+
+DT_RANGE = (1e-3, 2e-2)
+"""Control periods [s], drawn log-uniform."""
+
+GAIN_DT_RANGE = (1e-2, 4.0)
+"""K_p·dt, drawn log-uniform: from slow to past 2, where the discrete error loop diverges."""
+
+PRIORITIES: tuple[tuple[str, ...], ...] = (("position", "orientation"), ("pose",), ("position",))
+"""The task stacks drawn from."""
+
+Progress = Callable[[str], None]
+
+
+def stretched_elbow(chain: SerialChain) -> float:
+    """q4 [rad] that stretches the arm (elbow straight: the outer workspace boundary).
+
+    The distance of the tool from the first joint, with the other joints at 0, is largest
+    there; found by golden-section search on [−π, 0] (unimodal on this S-R-S arm).
+    """
+    origin = chain.first_joint_position
+
+    def distance(q4: float) -> float:
+        q = np.zeros(chain.dof)
+        q[3] = q4
+        return float(np.linalg.norm(forward_kinematics(chain, q).position - origin))
+
+    low, high = -math.pi, 0.0
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(80):
+        a, b = high - ratio * (high - low), low + ratio * (high - low)
+        if distance(a) > distance(b):
+            high = b
+        else:
+            low = a
+    return 0.5 * (low + high)
+
+
+@dataclass(frozen=True)
+class StressReport:
+    """What the stress suite found; every ``*_violations`` must be 0.
+
+    Attributes:
+        runs: Runs drawn.
+        refused: Runs whose trajectory leaves the reach, refused before any command.
+        steps: Arm-steps simulated.
+        position_violations: Runs past a position limit (from inside) or moving further out.
+        velocity_violations: Runs with a speed over its limit.
+        acceleration_violations: Runs started inside with an acceleration over its limit.
+        non_finite: Runs that returned a non-finite θ̇.
+        silent: Runs that end neither tracking nor with a scaled or dropped level.
+        tracking: Runs that end tracking.
+        scaled: Runs with some step scaled below 1.
+        dropped: Runs with some step that dropped a level.
+        outside_starts: Runs started outside their limits.
+        acceleration_yielded: Of those with an acceleration limit, runs that exceeded it
+            (the box's order: position first).
+        batch_time: Wall time in ``simulate_batch`` [s].
+        wall_time: Wall time of the whole suite, drawing included [s].
+    """
+
+    runs: int
+    refused: int
+    steps: int
+    position_violations: int
+    velocity_violations: int
+    acceleration_violations: int
+    non_finite: int
+    silent: int
+    tracking: int
+    scaled: int
+    dropped: int
+    outside_starts: int
+    acceleration_yielded: int
+    batch_time: float
+    wall_time: float
+
+    @property
+    def violations(self) -> int:
+        """Runs that broke a property, summed over the properties."""
+        return (
+            self.position_violations
+            + self.velocity_violations
+            + self.acceleration_violations
+            + self.non_finite
+            + self.silent
+        )
+
+    @property
+    def arm_steps_per_second(self) -> float:
+        """Throughput of the batch [arm-steps/s]."""
+        return self.steps / self.batch_time
+
+    def table(self) -> str:
+        """The summary as a Markdown table."""
+        rows = [
+            ("runs (refused: beyond reach)", f"{self.runs:,} ({self.refused:,})"),
+            ("arm-steps", f"{self.steps:,}"),
+            ("position violations", f"{self.position_violations}"),
+            ("velocity violations", f"{self.velocity_violations}"),
+            ("acceleration violations", f"{self.acceleration_violations}"),
+            ("non-finite θ̇", f"{self.non_finite}"),
+            ("silent (neither tracking nor reported)", f"{self.silent}"),
+            ("end tracking", f"{self.tracking:,}"),
+            ("scaled (some level < 1) / dropped", f"{self.scaled:,} / {self.dropped:,}"),
+            (
+                "starts outside (acceleration yields)",
+                f"{self.outside_starts:,} ({self.acceleration_yielded:,})",
+            ),
+            ("wall time: batch / total", f"{self.batch_time:.1f} s / {self.wall_time:.1f} s"),
+            ("throughput", f"{self.arm_steps_per_second:,.0f} arm-steps/s"),
+        ]
+        lines = ["| property | value |", "|---|---|"]
+        lines += [f"| {name} | {value} |" for name, value in rows]
+        return "\n".join(lines)
+
+
+def _log_uniform(rng: np.random.Generator, bounds: tuple[float, float], size: int) -> FloatArray:
+    low, high = np.log10(bounds[0]), np.log10(bounds[1])
+    result: FloatArray = 10.0 ** rng.uniform(low, high, size)
+    return result
+
+
+def _random_chain(rng: np.random.Generator, arm: SerialChain) -> SerialChain:
+    """The arm with random limits: narrow (1 mrad) to full turns, some joints unlimited.
+
+    Half the chains get wide limits around 0 (π to 2π rad), so that some targets are
+    reachable inside them and the suite sees runs that track as well as scaled ones.
+    """
+    n = arm.dof
+    wide = rng.random() < 0.5
+    centre = rng.uniform(-0.3, 0.3, n) if wide else rng.uniform(-1.5, 1.5, n)
+    width = _log_uniform(rng, (math.pi, 2.0 * math.pi) if wide else (1e-3, 2.0 * math.pi), n)
+    free = rng.random(n) < 0.1
+    lower = np.where(free, -np.inf, centre - width / 2.0)
+    upper = np.where(free, np.inf, centre + width / 2.0)
+    return arm.with_limits(
+        lower=lower, upper=upper, velocity_limits=_log_uniform(rng, (0.2, 5.0), n)
+    )
+
+
+def _random_start(rng: np.random.Generator, chain: SerialChain, stretch: float) -> FloatArray:
+    """Inside the limits, outside some of them, or with the elbow straight (singular)."""
+    low = np.where(np.isfinite(chain.lower), chain.lower, -math.pi)
+    high = np.where(np.isfinite(chain.upper), chain.upper, math.pi)
+    q: FloatArray = rng.uniform(low, high)
+    kind = rng.random()
+    if kind < 0.25:
+        out = rng.random(chain.dof) < 0.4
+        side = rng.random(chain.dof) < 0.5
+        beyond = rng.uniform(0.0, 0.5, chain.dof)
+        q = np.where(out & side, high + beyond, np.where(out, low - beyond, q))
+    elif kind < 0.5:
+        q[3] = stretch
+    return q
+
+
+def _random_pose(
+    rng: np.random.Generator, arm: SerialChain, kind: str, stretch: float
+) -> tuple[FloatArray, FloatArray]:
+    """A target ``(p, R)``: reachable, stretched (singular), inside the inner hole, or beyond."""
+    q = rng.uniform(-1.5, 1.5, arm.dof)
+    if kind == "stretched":
+        q[3] = stretch
+    pose = forward_kinematics(arm, q)
+    origin = arm.first_joint_position
+    if kind in ("hole", "beyond"):
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        # The hole: nearer the shoulder than the folded arm reaches; beyond: past the reach.
+        distance = rng.uniform(0.0, 0.1) if kind == "hole" else arm.reach * rng.uniform(1.01, 1.5)
+        return origin + distance * direction, pose.rotation
+    return pose.position, pose.rotation
+
+
+def _random_trajectory(
+    rng: np.random.Generator, arm: SerialChain, stretch: float, duration: float
+) -> PoseTrajectory:
+    """A line between two random targets with a geodesic turn, then held."""
+    kinds = ("reachable", "reachable", "stretched", "hole", "beyond")
+    start = _random_pose(rng, arm, "reachable", stretch)
+    end = _random_pose(rng, arm, kinds[int(rng.integers(len(kinds)))], stretch)
+    rotation = end[1] if rng.random() < 0.5 else start[1] @ so3_exp(rng.normal(size=3))
+    return PoseTrajectory(
+        path=LinePath(start[0], end[0]),
+        orientation=GeodesicRotation(start[1], rotation),
+        timing=time_scaling("quintic" if rng.random() < 0.5 else "linear", duration),
+    )
+
+
+def _random_controller(rng: np.random.Generator, chain: SerialChain, dt: float) -> ClikController:
+    gains = np.repeat(_log_uniform(rng, GAIN_DT_RANGE, 2) / dt, 3)
+    objectives: list[Objective] = []
+    pick = rng.random()
+    if pick < 0.2:
+        objectives.append(Manipulability(float(_log_uniform(rng, (1e-2, 10.0), 1)[0])))
+    elif pick < 0.4 and np.all(np.isfinite(chain.lower)) and np.all(np.isfinite(chain.upper)):
+        gain = float(_log_uniform(rng, (1e-4, 1e-1), 1)[0])
+        objectives.append(JointLimitAvoidance.from_chain(chain, gain))
+    return ClikController(
+        chain,
+        solver="sns",
+        gains=gains,
+        damping_sq=float(_log_uniform(rng, (1e-6, 1e-1), 1)[0]),
+        objectives=objectives,
+        priorities=PRIORITIES[int(rng.integers(len(PRIORITIES)))],
+        acceleration_limit=(
+            float(_log_uniform(rng, (1.0, 300.0), 1)[0]) if rng.random() < 0.5 else None
+        ),
+        damping_threshold=float(_log_uniform(rng, (1e-3, 1e-1), 1)[0]),
+    )
+
+
+def stress_suite(
+    runs: int,
+    seed: int = 0,
+    *,
+    steps: int = STEPS,
+    groups: int = GROUPS,
+    progress: Progress | None = None,
+) -> StressReport:
+    """Draw ``runs`` random runs (module docstring), simulate them in batch and check them.
+
+    Args:
+        runs: Number of runs, split evenly over ``groups`` periods.
+        seed: Seed of the random draws.
+        steps: Control steps per run.
+        groups: Number of random periods dt.
+        progress: Called with a line of text before each group.
+    """
+    started = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    arm = humanoid_arm("right")
+    stretch = stretched_elbow(arm)
+    counts = {"refused": 0, "steps": 0, "position": 0, "velocity": 0, "acceleration": 0}
+    counts |= {"finite": 0, "silent": 0, "tracking": 0, "scaled": 0, "dropped": 0}
+    counts |= {"outside": 0, "yielded": 0}
+    batch_time = 0.0
+    sizes = np.full(groups, runs // groups) + (np.arange(groups) < runs % groups)
+    for group, (size, dt) in enumerate(
+        zip(sizes, _log_uniform(rng, DT_RANGE, groups), strict=True)
+    ):
+        if progress is not None:
+            progress(f"group {group + 1}/{groups}: {size} runs, dt = {dt * 1e3:.2f} ms")
+        duration = (steps - 0.5) * dt
+        trajectories = [
+            _random_trajectory(rng, arm, stretch, 0.6 * duration)
+            for _ in range(TRAJECTORIES_PER_GROUP)
+        ]
+        times = sample_times(duration, 1.0 / dt)
+        reachable = []
+        for trajectory in trajectories:
+            try:
+                check_reachable(arm, [trajectory.sample(float(t)) for t in times])
+                reachable.append(True)
+            except UnreachableError:
+                reachable.append(False)
+        chosen = rng.integers(len(trajectories), size=int(size))
+        kept = [i for i in chosen if reachable[i]]
+        counts["refused"] += int(size) - len(kept)
+        if not kept:
+            continue
+        chains = [_random_chain(rng, arm) for _ in kept]
+        starts = np.array([_random_start(rng, chain, stretch) for chain in chains])
+        controllers = [_random_controller(rng, chain, float(dt)) for chain in chains]
+        tic = time.perf_counter()
+        batch = simulate_batch(
+            controllers,
+            [trajectories[i] for i in kept],
+            starts,
+            rate_hz=1.0 / float(dt),
+            duration=duration,
+        )
+        batch_time += time.perf_counter() - tic
+        _check(batch.metrics, controllers, starts, batch.time.size, counts)
+        counts["steps"] += len(kept) * batch.time.size
+    return StressReport(
+        runs=runs,
+        refused=counts["refused"],
+        steps=counts["steps"],
+        position_violations=counts["position"],
+        velocity_violations=counts["velocity"],
+        acceleration_violations=counts["acceleration"],
+        non_finite=counts["finite"],
+        silent=counts["silent"],
+        tracking=counts["tracking"],
+        scaled=counts["scaled"],
+        dropped=counts["dropped"],
+        outside_starts=counts["outside"],
+        acceleration_yielded=counts["yielded"],
+        batch_time=batch_time,
+        wall_time=time.perf_counter() - started,
+    )
+
+
+def _check(
+    metrics: BatchMetrics,
+    controllers: Sequence[ClikController],
+    starts: FloatArray,
+    steps: int,
+    counts: dict[str, int],
+) -> None:
+    """Add one batch's runs to ``counts``, property by property (module docstring)."""
+    lower = np.array([c.chain.lower for c in controllers])
+    upper = np.array([c.chain.upper for c in controllers])
+    inside = np.all((starts >= lower) & (starts <= upper), axis=1)
+    limited = np.array([c.acceleration_limit is not None for c in controllers])
+    oriented = np.array(
+        ["position" not in c.priorities or len(c.priorities) > 1 for c in controllers]
+    )
+    finite = metrics.diverged_at < 0
+    past = inside & (metrics.worst_limit_excess > TOLERANCE)
+    further_out = metrics.worst_excess_growth > TOLERANCE
+    accelerated = metrics.worst_acceleration_excess > TOLERANCE
+    tracking = (metrics.final_position_error <= TRACKING_POSITION) & (
+        ~oriented | (metrics.final_angle_error <= TRACKING_ANGLE)
+    )
+    reported = metrics.last_scaled_step >= steps - math.ceil(REPORT_WINDOW * steps)
+    counts["position"] += int(np.count_nonzero(finite & (past | further_out)))
+    counts["velocity"] += int(np.count_nonzero(finite & (metrics.worst_speed_excess > TOLERANCE)))
+    counts["acceleration"] += int(np.count_nonzero(finite & inside & limited & accelerated))
+    counts["finite"] += int(np.count_nonzero(~finite))
+    counts["silent"] += int(np.count_nonzero(finite & ~tracking & ~reported))
+    counts["tracking"] += int(np.count_nonzero(finite & tracking))
+    counts["scaled"] += int(np.count_nonzero(metrics.scaled_steps > 0))
+    counts["dropped"] += int(np.count_nonzero(metrics.dropped_steps > 0))
+    counts["outside"] += int(np.count_nonzero(~inside))
+    counts["yielded"] += int(np.count_nonzero(~inside & limited & accelerated))
+
+
+def sns_throughput(runs: int) -> float:
+    """Arm-steps/s of ``simulate_batch`` with SNS on claim 3's hard task, ``runs`` at once.
+
+    Set 2 (the paper's ellipse, K_p2, 100 Hz, 1,001 steps) with position before
+    orientation inside θ1 ∈ [0, 0.05] rad and ǀθ̇ǀ ≤ 1 rad/s: the box binds, as in
+    ``pyclik reproduce``. One warm-up run first, so compilation is not timed.
+    """
+    settings = ExperimentSettings()
+    spec = hard_runs(settings)[0]
+    trajectory = ellipse_trajectory(settings.duration)
+    controllers = [spec.controller()] * runs
+    simulate_batch(controllers[:1], trajectory, rate_hz=settings.rate_hz)
+    tic = time.perf_counter()
+    batch = simulate_batch(controllers, trajectory, rate_hz=settings.rate_hz)
+    return runs * batch.time.size / (time.perf_counter() - tic)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m pyclik.stress``: run the suite, print the table; 1 on any violation."""
+    parser = argparse.ArgumentParser(prog="python -m pyclik.stress", description=__doc__)
+    parser.add_argument("--runs", type=int, default=10_000, help="number of runs (10000)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    parser.add_argument("--steps", type=int, default=STEPS, help=f"steps per run ({STEPS})")
+    parser.add_argument(
+        "--throughput",
+        action="store_true",
+        help="also time SNS batch throughput on claim 3's hard task, --runs at once",
+    )
+    args = parser.parse_args(argv)
+    report = stress_suite(args.runs, args.seed, steps=args.steps, progress=print)
+    print(report.table())
+    if args.throughput:
+        print(f"SNS batch, claim 3's hard task, N = {args.runs:,} × 1,001 steps: ", end="")
+        print(f"{sns_throughput(args.runs):,.0f} arm-steps/s")
+    return 1 if report.violations else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
