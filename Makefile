@@ -5,13 +5,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded lint typecheck unit bench clean
+.PHONY: demo test test-loaded lint typecheck unit bench stress clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
+# [qp] (daqp, one small wheel): reproduce's weighted hard-limit run of claim 3 needs it.
 $(VENV)/.installed-base: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e .
+	$(BIN)/python -m pip install --quiet -e '.[qp]'
 	touch $@
 
 # [ros] too: the tests run both ROS nodes end to end, and mypy checks them against rclpy.
@@ -30,6 +31,10 @@ $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
 # Not part of test: timings on a shared machine are reported, never asserted.
 bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench.py
+
+# The full stress suite (10,000 random SNS runs) and SNS batch throughput; make test runs 1,000.
+stress: $(VENV)/.installed-base
+	$(BIN)/python -m pyclik.stress --runs 10000 --throughput
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check .
@@ -51,7 +56,7 @@ test-loaded: $(VENV)/.installed-dev
 	@$(PYTHON) -c 'while True: pass' & one=$$!; \
 	$(PYTHON) -c 'while True: pass' & two=$$!; \
 	trap 'kill $$one $$two 2>/dev/null' EXIT INT TERM; \
-	$(BIN)/pytest -s tests/test_ros_e2e.py
+	$(BIN)/pytest -s tests/ros/test_e2e.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .mypy_cache .ruff_cache .pytest_cache

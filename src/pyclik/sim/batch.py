@@ -3,9 +3,11 @@
 Each run has its own controller (solver, K_p, λ², β, chain), start configuration, plant and
 trajectory; all share the control rate and the number of steps. The runs are spread over
 the CPU cores and each follows exactly the loop of :func:`pyclik.sim.simulation.simulate`
-through :func:`pyclik.control.compiled.clik_step`, so a run's result does not depend on the batch
-it is in. Metrics are accumulated on the fly; the full time series are kept only when
-asked for (``record=True``), since 10,000 runs of 1,001 steps would need gigabytes.
+through :func:`pyclik.control.compiled.clik_step` (or, for ``solver="sns"``,
+:func:`pyclik.control.compiled.sns_clik_step`, given the last period's θ̇ for its box), so a
+run's result does not depend on the batch it is in. Metrics are accumulated on the fly; the
+full time series are kept only when asked for (``record=True``), since 10,000 runs of 1,001
+steps would need gigabytes.
 """
 
 from __future__ import annotations
@@ -21,14 +23,20 @@ from numba import prange
 from pyclik._jit import jit, parallel_jit
 from pyclik.control.compiled import (
     DIAGNOSTICS_SIZE,
+    HARD_HEAD,
+    MAX_LEVELS,
     Diagnostic,
+    Hard,
     clik_step,
     forward_kinematics,
     geometric_jacobian,
+    pack_hard_settings,
     pack_settings,
+    sns_clik_step,
 )
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import Manipulability
+from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.robot.chain import SerialChain
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
@@ -54,9 +62,18 @@ class _Summary(IntEnum):
     WORST_LIMIT_EXCESS = 8
     VELOCITY_VIOLATION_SAMPLES = 9
     DIVERGED_AT = 10
+    WORST_SPEED_EXCESS = 11
+    WORST_ACCELERATION_EXCESS = 12
+    WORST_EXCESS_GROWTH = 13
+    MIN_TASK_SCALE = 14
+    SCALED_STEPS = 15
+    DROPPED_STEPS = 16
+    LAST_SCALED_STEP = 17
+    FINAL_POSITION_ERROR = 18
+    FINAL_ANGLE_ERROR = 19
 
 
-_SUMMARY_SIZE = 11
+_SUMMARY_SIZE = 20
 
 
 @jit
@@ -68,6 +85,7 @@ def _run_one(
     upper: FloatArray,
     speed_limits: FloatArray,
     settings: FloatArray,
+    hard: FloatArray,
     q0: FloatArray,
     decay: float,
     positions: FloatArray,
@@ -87,30 +105,69 @@ def _run_one(
     steps = positions.shape[0]
     q = q0.copy()
     reference = q0.copy()
-    velocity = np.empty(n)
+    velocity = np.zeros(n)
+    previous = np.zeros(n)
     diagnostics = np.empty(DIAGNOSTICS_SIZE)
+    sns = hard[Hard.SNS] == 1.0
+    scales = np.empty(MAX_LEVELS + 1)
+    saturated_by = np.empty(n, dtype=np.int64)
+    levels = int(hard[Hard.LEVELS])
+    acceleration_limits = hard[HARD_HEAD:]
+    last_excess = np.zeros(n)
     summary[:] = 0.0
     summary[_Summary.MANIPULABILITY_MIN] = np.inf
     summary[_Summary.DIVERGED_AT] = -1.0
+    summary[_Summary.WORST_SPEED_EXCESS] = -np.inf
+    summary[_Summary.WORST_ACCELERATION_EXCESS] = -np.inf
+    summary[_Summary.WORST_EXCESS_GROWTH] = -np.inf
+    summary[_Summary.MIN_TASK_SCALE] = 1.0
+    summary[_Summary.LAST_SCALED_STEP] = -1.0
     for k in range(steps):
         if record:
             recorded_q[k] = q
             recorded_reference[k] = reference
-        if not clik_step(
-            placements,
-            axes,
-            tool,
-            settings,
-            q,
-            positions[k],
-            rotations[k],
-            twists[k],
-            eulers[k],
-            reference,
-            dt,
-            velocity,
-            diagnostics,
-        ):
+        previous[:] = velocity
+        if sns:
+            finite = sns_clik_step(
+                placements,
+                axes,
+                tool,
+                settings,
+                hard,
+                lower,
+                upper,
+                speed_limits,
+                q,
+                positions[k],
+                rotations[k],
+                twists[k],
+                eulers[k],
+                previous,
+                reference,
+                dt,
+                True,
+                velocity,
+                diagnostics,
+                scales,
+                saturated_by,
+            )
+        else:
+            finite = clik_step(
+                placements,
+                axes,
+                tool,
+                settings,
+                q,
+                positions[k],
+                rotations[k],
+                twists[k],
+                eulers[k],
+                reference,
+                dt,
+                velocity,
+                diagnostics,
+            )
+        if not finite:
             summary[:] = np.nan
             summary[_Summary.DIVERGED_AT] = k
             return
@@ -132,6 +189,17 @@ def _run_one(
             summary[_Summary.ANGLE_ERROR_MAX], math.sqrt(angle_sq)
         )
         summary[_Summary.ANGLE_ERROR_SUM_SQ] += angle_sq
+        summary[_Summary.FINAL_POSITION_ERROR] = position_error
+        summary[_Summary.FINAL_ANGLE_ERROR] = math.sqrt(angle_sq)
+        if sns:
+            smallest = 1.0
+            for level in range(levels):
+                smallest = min(smallest, scales[level])
+            summary[_Summary.MIN_TASK_SCALE] = min(summary[_Summary.MIN_TASK_SCALE], smallest)
+            if smallest < 1.0:
+                summary[_Summary.SCALED_STEPS] += 1.0
+                summary[_Summary.LAST_SCALED_STEP] = k
+            summary[_Summary.DROPPED_STEPS] += 1.0 if smallest == 0.0 else 0.0
         w = diagnostics[Diagnostic.MANIPULABILITY]
         summary[_Summary.MANIPULABILITY_MIN] = min(summary[_Summary.MANIPULABILITY_MIN], w)
         summary[_Summary.MANIPULABILITY_SUM] += w
@@ -140,10 +208,25 @@ def _run_one(
         for j in range(n):
             excess = max(lower[j] - q[j], q[j] - upper[j], 0.0)
             summary[_Summary.WORST_LIMIT_EXCESS] = max(summary[_Summary.WORST_LIMIT_EXCESS], excess)
+            if k > 0:
+                summary[_Summary.WORST_EXCESS_GROWTH] = max(
+                    summary[_Summary.WORST_EXCESS_GROWTH], excess - last_excess[j]
+                )
+            last_excess[j] = excess
             past_limit |= excess > LIMIT_TOLERANCE
             speed = abs(velocity[j])
             summary[_Summary.MAX_JOINT_SPEED] = max(summary[_Summary.MAX_JOINT_SPEED], speed)
             too_fast |= speed - speed_limits[j] > 0.0
+            summary[_Summary.WORST_SPEED_EXCESS] = max(
+                summary[_Summary.WORST_SPEED_EXCESS], speed - speed_limits[j]
+            )
+            if math.isfinite(acceleration_limits[j]):
+                # The commanded acceleration by finite differences, from rest at k = 0.
+                acceleration = abs(velocity[j] - previous[j]) / dt
+                summary[_Summary.WORST_ACCELERATION_EXCESS] = max(
+                    summary[_Summary.WORST_ACCELERATION_EXCESS],
+                    acceleration - acceleration_limits[j],
+                )
         summary[_Summary.LIMIT_VIOLATION_SAMPLES] += 1.0 if past_limit else 0.0
         summary[_Summary.VELOCITY_VIOLATION_SAMPLES] += 1.0 if too_fast else 0.0
         # The plant: q ← q_ref + (q − q_ref)·exp(−ω_b dt); decay 0 is the ideal plant.
@@ -161,6 +244,7 @@ def _run_batch(
     speed_limits: FloatArray,
     chain_index: np.ndarray,
     settings: FloatArray,
+    hard: FloatArray,
     q0: FloatArray,
     decay: FloatArray,
     trajectory_index: np.ndarray,
@@ -191,6 +275,7 @@ def _run_batch(
             upper[c],
             speed_limits[c],
             settings[i],
+            hard[i],
             q0[i],
             decay[i],
             positions[t],
@@ -240,6 +325,20 @@ class BatchMetrics:
         worst_limit_excess: Largest excess over a position limit [rad], (N,).
         velocity_violation_samples: Samples with |θ̇| above a velocity limit, (N,).
         diverged_at: Step at which θ̇ became non-finite, −1 for none, (N,).
+        worst_speed_excess: Largest ``|θ̇_j| − v_max,j`` over steps and joints [rad/s],
+            negative when every limit is kept with room, (N,).
+        worst_acceleration_excess: Largest ``|θ̇_k,j − θ̇_k−1,j|/dt − a_max,j`` over steps
+            and the joints with an acceleration limit (θ̇_−1 = 0) [rad/s²]; −inf with none,
+            (N,).
+        worst_excess_growth: Largest growth from one sample to the next of a joint's excess
+            over its position limits [rad]: ≤ 0 where a joint outside only moves back, (N,).
+        min_task_scale: Smallest task scale of any level and step (``"sns"``; 1 for the
+            other solvers), (N,).
+        scaled_steps: Steps with a level scaled below 1 (``"sns"``), (N,).
+        dropped_steps: Steps with a level dropped, scale 0 (``"sns"``), (N,).
+        last_scaled_step: Last step with a level scaled below 1, −1 for none, (N,).
+        final_position_error: Normalised position error at the last sample [m], (N,).
+        final_angle_error: Geodesic angle error at the last sample [rad], (N,).
     """
 
     position_error_max: FloatArray
@@ -253,6 +352,15 @@ class BatchMetrics:
     worst_limit_excess: FloatArray
     velocity_violation_samples: np.ndarray
     diverged_at: np.ndarray
+    worst_speed_excess: FloatArray
+    worst_acceleration_excess: FloatArray
+    worst_excess_growth: FloatArray
+    min_task_scale: FloatArray
+    scaled_steps: np.ndarray
+    dropped_steps: np.ndarray
+    last_scaled_step: np.ndarray
+    final_position_error: FloatArray
+    final_angle_error: FloatArray
 
     @classmethod
     def from_summary(cls, summary: FloatArray, steps: int) -> BatchMetrics:
@@ -274,6 +382,17 @@ class BatchMetrics:
             worst_limit_excess=summary[:, _Summary.WORST_LIMIT_EXCESS],
             velocity_violation_samples=count(_Summary.VELOCITY_VIOLATION_SAMPLES),
             diverged_at=summary[:, _Summary.DIVERGED_AT].astype(np.int64),
+            worst_speed_excess=summary[:, _Summary.WORST_SPEED_EXCESS],
+            worst_acceleration_excess=summary[:, _Summary.WORST_ACCELERATION_EXCESS],
+            worst_excess_growth=summary[:, _Summary.WORST_EXCESS_GROWTH],
+            min_task_scale=summary[:, _Summary.MIN_TASK_SCALE],
+            scaled_steps=count(_Summary.SCALED_STEPS),
+            dropped_steps=count(_Summary.DROPPED_STEPS),
+            last_scaled_step=np.where(
+                diverged, -1, np.nan_to_num(summary[:, _Summary.LAST_SCALED_STEP], nan=-1.0)
+            ).astype(np.int64),
+            final_position_error=summary[:, _Summary.FINAL_POSITION_ERROR],
+            final_angle_error=summary[:, _Summary.FINAL_ANGLE_ERROR],
         )
 
 
@@ -475,6 +594,13 @@ def simulate_batch(
     plant_list = _per_run("plants", IdealPlant() if plants is None else plants, runs)
     decay = np.array([_decay(plant, dt, i) for i, plant in enumerate(plant_list)])  # type: ignore[arg-type]
     settings = np.array([pack_settings(controller) for controller in controllers])
+    for controller in controllers:
+        if controller.solver is SolverKind.QP:
+            raise InvalidInputError(
+                "simulate_batch: expected solvers pinv, dls or sns, got qp (daqp runs from "
+                "Python; use simulate)"
+            )
+    hard = np.array([pack_hard_settings(controller) for controller in controllers])
 
     stacked = list(chains.values())
     summary = np.empty((runs, _SUMMARY_SIZE))
@@ -495,6 +621,7 @@ def simulate_batch(
         np.array([chain.velocity_limits for chain in stacked]),
         chain_index,
         settings,
+        hard,
         starts,
         decay,
         trajectory_index,
