@@ -18,7 +18,7 @@ import numpy as np
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.control.sns import DEFAULT_THRESHOLD
-from pyclik.files import Section, read_yaml
+from pyclik.files import Section, brief, read_yaml
 from pyclik.paper import (
     ELLIPSE_CENTER,
     ELLIPSE_FIRST_AXIS,
@@ -44,7 +44,7 @@ def _chain(spec: Section, name: str) -> SerialChain:
     convention = spec.choice("convention", DH_CONVENTIONS, "modified")
     joints = spec.raw("joints")
     if not isinstance(joints, list) or not joints:
-        raise spec.error(f"expected a non-empty list of joints, got {joints!r}", "joints")
+        raise spec.error(f"expected a non-empty list of joints, got {brief(joints)}", "joints")
     rows, names, lower, upper, speed = [], [], [], [], []
     for index, entry in enumerate(joints):
         joint = Section(entry, spec.source, f"{spec.path}.joints[{index}]")
@@ -257,7 +257,7 @@ def _gains(spec: Section) -> FloatArray | float:
 def _objectives(spec: Section, chain: SerialChain) -> list[Objective]:
     entries = spec.raw("objectives", [])
     if not isinstance(entries, list):
-        raise spec.error(f"expected a list of objectives, got {entries!r}", "objectives")
+        raise spec.error(f"expected a list of objectives, got {brief(entries)}", "objectives")
     objectives: list[Objective] = []
     for index, entry in enumerate(entries):
         item = Section(entry, spec.source, f"{spec.path}.objectives[{index}]")
@@ -312,7 +312,7 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
     feedback = control.text("orientation_feedback", "log")
     tasks = control.raw("tasks", ["pose"])
     if not isinstance(tasks, list) or not all(isinstance(name, str) for name in tasks):
-        raise control.error(f"expected a list of task names, got {tasks!r}", "tasks")
+        raise control.error(f"expected a list of task names, got {brief(tasks)}", "tasks")
     weights = control.vector("task_weights", len(tasks), [1.0] * len(tasks))
     acceleration = control.raw("acceleration_limit", None)
     acceleration_limit = (
