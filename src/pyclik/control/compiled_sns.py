@@ -99,6 +99,22 @@ def _matmul(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
             out[i, j] = value
 
 
+@inline_jit
+def _restrict(
+    jacobian: FloatArray, projector: FloatArray, free: Any, diagonal: bool, out: FloatArray
+) -> None:
+    """``out = J P``, with ``diagonal`` where P is ``diag(free)`` (no task lies above).
+
+    Then the product only zeroes the saturated joints' columns: O(m n) instead of O(m n²).
+    """
+    if not diagonal:
+        _matmul(jacobian, projector, out)
+        return
+    for i in range(jacobian.shape[0]):
+        for j in range(jacobian.shape[1]):
+            out[i, j] = jacobian[i, j] if free[j] else 0.0
+
+
 @jit
 def _matvec(a: FloatArray, x: FloatArray, out: FloatArray) -> None:
     """``out = a x``."""
@@ -336,7 +352,7 @@ def _compensate(
         first, last = starts[above[level]], ends[above[level]]
         rows = last - first
         restricted = np.empty((rows, n))
-        _matmul(jacobians[first:last], projector, restricted)
+        _restrict(jacobians[first:last], projector, free, level == 0, restricted)
         inverse = np.empty((n, rows))
         size = _frobenius(jacobians[first:last])
         task_rank, _ = _damped_inverse(restricted, size, threshold, max_damping_sq, inverse)
@@ -403,7 +419,7 @@ def _candidate(
     jacobian = jacobians[starts[level] : ends[level]]
     rows = jacobian.shape[0]
     restricted = np.empty((rows, n))
-    _matmul(jacobian, projector, restricted)
+    _restrict(jacobian, projector, free, n_above == 0, restricted)
     inverse = np.empty((n, rows))
     size = _frobenius(jacobian)
     task_rank, damping_sq = _damped_inverse(restricted, size, threshold, max_damping_sq, inverse)
