@@ -510,6 +510,11 @@ def _saturate(
     best_critical = -1
     best_move = 0.0
     for _ in range(n + 1):
+        n_free = 0
+        for j in range(n):
+            n_free += 1 if free[j] else 0
+        if level >= 0 and n_free < full_rank:
+            break
         rank, damping_sq = _candidate(
             jacobians,
             starts,

@@ -21,7 +21,8 @@ largest s in [0, 1] that keeps every free joint inside the box is the task scale
 below 1 the most critical joint (the first to leave the box as s grows) is saturated at the
 bound it would cross and the level is solved again (Flacco et al. 2015, Algorithm 1 with the
 scaling of Algorithm 3). The level stops when the task is met, or when one more saturation
-would lower the rank of the stack: then the best scale seen is kept. At s = 1 the task is met
+would lower the rank of the stack: then the best scale seen is kept. Fewer free joints than
+that rank cannot carry it, so the loop stops there without solving again. At s = 1 the task is met
 exactly, ``J_k θ̇ = v_k``; at s < 1, ``J_k θ̇ = J_k θ̇_{k−1} + s r_k``: the part of the task
 the levels above left undone is scaled. This generalises the paper's ``J_k θ̇ = s v_k``
 (equal for the first level whenever 0 is inside the box) so that s = 0, "level dropped",
@@ -470,6 +471,8 @@ def _saturate(
     moves = moves.copy()
     best: _Level | None = None
     for _ in range(n + 1):
+        if jacobian is not None and np.count_nonzero(free) < full_rank:
+            break
         candidate = _candidate(above, jacobian, residual, free, moves, threshold, max_damping_sq)
         if not (np.all(np.isfinite(candidate.a)) and np.all(np.isfinite(candidate.b))):
             break
