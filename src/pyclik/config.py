@@ -312,7 +312,7 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
     feedback = control.text("orientation_feedback", "log")
     tasks = control.raw("tasks", ["pose"])
     if not isinstance(tasks, list) or not all(isinstance(name, str) for name in tasks):
-        raise control.error(f"expected a list of task names, got {tasks!r}", "tasks")
+        raise control.error(f"expected a list of task names, got {brief(tasks)}", "tasks")
     weights = control.vector("task_weights", len(tasks), [1.0] * len(tasks))
     acceleration = control.raw("acceleration_limit", None)
     acceleration_limit = (
