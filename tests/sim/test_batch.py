@@ -116,7 +116,8 @@ def test_diverged_run_is_marked_and_leaves_the_others_alone() -> None:
         simulate(unstable, ELLIPSE)
     batch = simulate_batch([stable, unstable], ELLIPSE, record=True)
     assert batch.metrics.diverged_at[0] == -1
-    assert batch.metrics.diverged_at[1] == 1
+    # Its first command is finite but far above the divergence speed; then it overflows.
+    assert batch.metrics.diverged_at[1] == 0
     assert np.isnan(batch.metrics.position_error_max[1])
     assert batch.metrics.limit_violation_samples[1] == -1
     assert batch.metrics.position_error_max[0] < 1e-2

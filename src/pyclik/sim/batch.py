@@ -44,6 +44,7 @@ from pyclik.sim.simulation import (
     LIMIT_TOLERANCE,
     SimulationResult,
 )
+from pyclik.sim.verdict import Evidence, RunVerdict, Verdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory
 from pyclik.trajectory.sampling import check_reachable, sample_times
 from pyclik.typing import FloatArray
@@ -61,9 +62,13 @@ class _Summary(IntEnum):
     WORST_LIMIT_EXCESS = 8
     VELOCITY_VIOLATION_SAMPLES = 9
     DIVERGED_AT = 10
+    EARLY_DISTANCE = 11
+    LATE_DISTANCE = 12
+    SPEED_RATIO_MAX = 13
+    WORST_STEP = 14
 
 
-_SUMMARY_SIZE = 11
+_SUMMARY_SIZE = 15
 
 
 @jit
@@ -74,6 +79,7 @@ def _run_one(
     lower: FloatArray,
     upper: FloatArray,
     speed_limits: FloatArray,
+    divergence: FloatArray,
     settings: FloatArray,
     hard: FloatArray,
     q0: FloatArray,
@@ -83,14 +89,21 @@ def _run_one(
     twists: FloatArray,
     eulers: FloatArray,
     dt: float,
+    edge: int,
     summary: FloatArray,
+    worst_q: FloatArray,
     record: bool,
     recorded_q: FloatArray,
     recorded_reference: FloatArray,
     recorded_velocity: FloatArray,
     recorded_diagnostics: FloatArray,
 ) -> None:
-    """The loop of ``simulate`` for one run, accumulating :class:`_Summary` into ``summary``."""
+    """The loop of ``simulate`` for one run, accumulating :class:`_Summary` into ``summary``.
+
+    ``divergence`` holds each joint's divergence speed [rad/s], ``edge`` the samples in a
+    tenth of the run (:mod:`pyclik.sim.verdict`); ``worst_q`` gets θ at the sample of the
+    largest position error, where the verdict looks for a singularity.
+    """
     n = q0.shape[0]
     steps = positions.shape[0]
     q = q0.copy()
@@ -150,8 +163,9 @@ def _run_one(
                 diagnostics,
             )
         if not finite:
+            first = summary[_Summary.DIVERGED_AT]
             summary[:] = np.nan
-            summary[_Summary.DIVERGED_AT] = k
+            summary[_Summary.DIVERGED_AT] = k if first < 0.0 else first
             return
         if record:
             recorded_velocity[k] = velocity
@@ -163,9 +177,15 @@ def _run_one(
             angle_sq += diagnostics[Diagnostic.ORIENTATION_ERROR + a] ** 2
         # The paper's normalised position error sqrt(Σ(p_d − p)²/3) (Section V-A).
         position_error = math.sqrt(error_sq / 3.0)
-        summary[_Summary.POSITION_ERROR_MAX] = max(
-            summary[_Summary.POSITION_ERROR_MAX], position_error
-        )
+        if k == 0 or position_error > summary[_Summary.POSITION_ERROR_MAX]:
+            summary[_Summary.POSITION_ERROR_MAX] = position_error
+            summary[_Summary.WORST_STEP] = k
+            worst_q[:] = q
+        distance = math.sqrt(error_sq)
+        if k < edge:
+            summary[_Summary.EARLY_DISTANCE] = max(summary[_Summary.EARLY_DISTANCE], distance)
+        if k >= steps - edge:
+            summary[_Summary.LATE_DISTANCE] = max(summary[_Summary.LATE_DISTANCE], distance)
         summary[_Summary.POSITION_ERROR_SUM_SQ] += position_error * position_error
         summary[_Summary.ANGLE_ERROR_MAX] = max(
             summary[_Summary.ANGLE_ERROR_MAX], math.sqrt(angle_sq)
@@ -183,6 +203,10 @@ def _run_one(
             speed = abs(velocity[j])
             summary[_Summary.MAX_JOINT_SPEED] = max(summary[_Summary.MAX_JOINT_SPEED], speed)
             too_fast |= speed - speed_limits[j] > 0.0
+            ratio = speed / divergence[j]
+            summary[_Summary.SPEED_RATIO_MAX] = max(summary[_Summary.SPEED_RATIO_MAX], ratio)
+            if ratio > 1.0 and summary[_Summary.DIVERGED_AT] < 0.0:
+                summary[_Summary.DIVERGED_AT] = k
         summary[_Summary.LIMIT_VIOLATION_SAMPLES] += 1.0 if past_limit else 0.0
         summary[_Summary.VELOCITY_VIOLATION_SAMPLES] += 1.0 if too_fast else 0.0
         # The plant: q ← q_ref + (q − q_ref)·exp(−ω_b dt); decay 0 is the ideal plant.
@@ -198,6 +222,7 @@ def _run_batch(
     lower: FloatArray,
     upper: FloatArray,
     speed_limits: FloatArray,
+    divergence: FloatArray,
     chain_index: np.ndarray,
     settings: FloatArray,
     hard: FloatArray,
@@ -209,7 +234,9 @@ def _run_batch(
     twists: FloatArray,
     eulers: FloatArray,
     dt: float,
+    edge: int,
     summary: FloatArray,
+    worst_q: FloatArray,
     record: bool,
     recorded_q: FloatArray,
     recorded_reference: FloatArray,
@@ -230,6 +257,7 @@ def _run_batch(
             lower[c],
             upper[c],
             speed_limits[c],
+            divergence[c],
             settings[i],
             hard[i],
             q0[i],
@@ -239,7 +267,9 @@ def _run_batch(
             twists[t],
             eulers[t],
             dt,
+            edge,
             summary[i],
+            worst_q[i],
             record,
             recorded_q[r],
             recorded_reference[r],
@@ -266,8 +296,9 @@ def _jacobians(
 class BatchMetrics:
     """The :class:`~pyclik.sim.simulation.Metrics` of every run of a batch, one array each.
 
-    A diverged run has NaN in every float field and −1 in the counts. Euler-angle errors
-    and singular values are not accumulated on the fly; record the batch for those.
+    A run whose θ̇ became non-finite has NaN in every float field and −1 in the counts.
+    Euler-angle errors and singular values are not accumulated on the fly; record the
+    batch for those.
 
     Attributes:
         position_error_max: Max normalised position error [m], (N,).
@@ -280,7 +311,9 @@ class BatchMetrics:
         limit_violation_samples: Samples with a joint past a position limit, (N,).
         worst_limit_excess: Largest excess over a position limit [rad], (N,).
         velocity_violation_samples: Samples with |θ̇| above a velocity limit, (N,).
-        diverged_at: Step at which θ̇ became non-finite, −1 for none, (N,).
+        diverged_at: Step at which the run diverged (:mod:`pyclik.sim.verdict`): θ̇
+            non-finite or above the divergence speed, or, for an error that grew, the first
+            step of the last tenth; −1 for none, (N,).
     """
 
     position_error_max: FloatArray
@@ -296,12 +329,17 @@ class BatchMetrics:
     diverged_at: np.ndarray
 
     @classmethod
-    def from_summary(cls, summary: FloatArray, steps: int) -> BatchMetrics:
+    def from_summary(
+        cls, summary: FloatArray, steps: int, verdicts: Sequence[RunVerdict]
+    ) -> BatchMetrics:
         """Metrics from the kernel's per-run accumulators over ``steps`` samples."""
-        diverged = summary[:, _Summary.DIVERGED_AT] >= 0
+        grew = np.array([v.verdict is Verdict.DIVERGED for v in verdicts])
+        found = summary[:, _Summary.DIVERGED_AT]
+        diverged_at = np.where(found >= 0, found, np.where(grew, steps - tenth(steps), -1))
+        nonfinite = np.isnan(summary[:, _Summary.POSITION_ERROR_MAX])
 
         def count(column: int) -> np.ndarray:
-            return np.where(diverged, -1, np.nan_to_num(summary[:, column])).astype(np.int64)
+            return np.where(nonfinite, -1, np.nan_to_num(summary[:, column])).astype(np.int64)
 
         return cls(
             position_error_max=summary[:, _Summary.POSITION_ERROR_MAX],
@@ -314,7 +352,7 @@ class BatchMetrics:
             limit_violation_samples=count(_Summary.LIMIT_VIOLATION_SAMPLES),
             worst_limit_excess=summary[:, _Summary.WORST_LIMIT_EXCESS],
             velocity_violation_samples=count(_Summary.VELOCITY_VIOLATION_SAMPLES),
-            diverged_at=summary[:, _Summary.DIVERGED_AT].astype(np.int64),
+            diverged_at=diverged_at.astype(np.int64),
         )
 
 
@@ -327,6 +365,7 @@ class BatchResult:
         labels: Name of each run.
         time: Control instants t_k [s], (K,).
         metrics: Per-run metrics.
+        verdicts: Each run's verdict (:mod:`pyclik.sim.verdict`).
         recorded: Whether the time series were kept (then :meth:`run` works).
     """
 
@@ -334,6 +373,7 @@ class BatchResult:
     labels: tuple[str, ...]
     time: FloatArray
     metrics: BatchMetrics
+    verdicts: tuple[RunVerdict, ...]
     recorded: bool
     _desired: tuple[FloatArray, FloatArray]
     _trajectory_index: np.ndarray
@@ -360,8 +400,8 @@ class BatchResult:
             )
         controller = self.controllers[index]
         chain = controller.chain
-        diverged_at = int(self.metrics.diverged_at[index])
-        if diverged_at >= 0:
+        if np.isnan(self.metrics.position_error_max[index]):
+            diverged_at = int(self.metrics.diverged_at[index])
             raise NumericalError(
                 f"{self.labels[index]}: {chain.name} diverged at t = "
                 f"{self.time[diverged_at]:g} s (non-finite joint velocity)"
@@ -400,6 +440,25 @@ class BatchResult:
             min_singular_values=sigma[:, -1],
             objective_values=np.column_stack(columns) if columns else np.empty((steps, 0)),
         )
+
+
+def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evidence:
+    """A run's :class:`~pyclik.sim.verdict.Evidence` from its accumulators."""
+    if np.isnan(row[_Summary.POSITION_ERROR_MAX]):
+        inf = math.inf
+        return Evidence(False, inf, inf, inf, inf, inf, 0.0, 0, 0)
+    jacobian = _jacobians(chain.placements, chain.axes, chain.tool, worst_q[np.newaxis])[0]
+    return Evidence(
+        finite=True,
+        distance_max=math.sqrt(3.0) * row[_Summary.POSITION_ERROR_MAX],
+        early_distance=row[_Summary.EARLY_DISTANCE],
+        late_distance=row[_Summary.LATE_DISTANCE],
+        angle_max=row[_Summary.ANGLE_ERROR_MAX],
+        speed_ratio_max=row[_Summary.SPEED_RATIO_MAX],
+        singular_value=float(np.linalg.svd(jacobian, compute_uv=False)[-1]),
+        limit_violation_samples=int(row[_Summary.LIMIT_VIOLATION_SAMPLES]),
+        velocity_violation_samples=int(row[_Summary.VELOCITY_VIOLATION_SAMPLES]),
+    )
 
 
 def _decay(plant: Plant, dt: float, index: int) -> float:
@@ -526,6 +585,7 @@ def simulate_batch(
 
     stacked = list(chains.values())
     summary = np.empty((runs, _SUMMARY_SIZE))
+    worst_q = np.zeros((runs, n))
     kept = runs if record else 1
     steps = time.shape[0]
     series = (
@@ -541,6 +601,7 @@ def simulate_batch(
         np.array([chain.lower for chain in stacked]),
         np.array([chain.upper for chain in stacked]),
         np.array([chain.velocity_limits for chain in stacked]),
+        np.array([divergence_speeds(chain.velocity_limits) for chain in stacked]),
         chain_index,
         settings,
         hard,
@@ -552,15 +613,22 @@ def simulate_batch(
         twists,
         eulers,
         dt,
+        tenth(steps),
         summary,
+        worst_q,
         record,
         *series,
+    )
+    verdicts = tuple(
+        judge(_evidence(row, controller.chain, q))
+        for row, controller, q in zip(summary, controllers, worst_q, strict=True)
     )
     return BatchResult(
         controllers=tuple(controllers),
         labels=tuple(labels) if labels is not None else tuple(f"run{i}" for i in range(runs)),
         time=time,
-        metrics=BatchMetrics.from_summary(summary, steps),
+        metrics=BatchMetrics.from_summary(summary, steps, verdicts),
+        verdicts=verdicts,
         recorded=record,
         _desired=(positions, rotations),
         _trajectory_index=trajectory_index,

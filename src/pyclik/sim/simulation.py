@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import numpy as np
 from pyclik.control.controller import ClikController
 from pyclik.geometry.rotations import euler_zyx, so3_log, wrap_angle
 from pyclik.sim.plants import IdealPlant, Plant
+from pyclik.sim.verdict import Evidence, RunVerdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.trajectory.sampling import check_reachable, sample_times
 from pyclik.typing import FloatArray
@@ -29,6 +31,7 @@ class Metrics:
     Attributes:
         position_error_max: Max of the paper's normalised position error [m].
         position_error_rms: RMS of the normalised position error [m].
+        position_distance_max: Max distance ``‖p_d − p‖`` [m], √3 × the normalised error.
         euler_error_max: Max of the paper's normalised ZYX Euler error [rad].
         euler_error_rms: RMS of the normalised Euler error [rad].
         angle_error_max: Max geodesic angle ``‖log(R_dᵀ R)‖`` [rad].
@@ -44,6 +47,7 @@ class Metrics:
 
     position_error_max: float
     position_error_rms: float
+    position_distance_max: float
     euler_error_max: float
     euler_error_rms: float
     angle_error_max: float
@@ -155,6 +159,7 @@ class SimulationResult:
         return Metrics(
             position_error_max=float(np.max(position_error)),
             position_error_rms=_rms(position_error),
+            position_distance_max=math.sqrt(3.0) * float(np.max(position_error)),
             euler_error_max=float(np.max(euler_error)),
             euler_error_rms=_rms(euler_error),
             angle_error_max=float(np.max(angle_error)),
@@ -167,6 +172,29 @@ class SimulationResult:
             worst_limit_excess=float(np.max(excess)),
             velocity_violation_samples=int(np.count_nonzero(np.any(speed_excess > 0.0, axis=1))),
         )
+
+    def evidence(self) -> Evidence:
+        """The numbers :func:`pyclik.sim.verdict.judge` decides this run's verdict from."""
+        distance = np.linalg.norm(self.desired_positions - self.actual_positions, axis=1)
+        edge = tenth(distance.shape[0])
+        speeds = np.abs(self.joint_velocities) / divergence_speeds(self.velocity_limits)
+        excess = self.limit_excess
+        speed_excess = np.abs(self.joint_velocities) - self.velocity_limits
+        return Evidence(
+            finite=bool(np.all(np.isfinite(self.joint_velocities))),
+            distance_max=float(np.max(distance)),
+            early_distance=float(np.max(distance[:edge])),
+            late_distance=float(np.max(distance[-edge:])),
+            angle_max=float(np.max(self.angle_error)),
+            speed_ratio_max=float(np.max(speeds)),
+            singular_value=float(self.min_singular_values[int(np.argmax(distance))]),
+            limit_violation_samples=int(np.count_nonzero(np.any(excess > LIMIT_TOLERANCE, axis=1))),
+            velocity_violation_samples=int(np.count_nonzero(np.any(speed_excess > 0.0, axis=1))),
+        )
+
+    def verdict(self) -> RunVerdict:
+        """Tracked, degraded, diverged or stalled, by the rules of :mod:`pyclik.sim.verdict`."""
+        return judge(self.evidence())
 
     def write_csv(self, path: Path) -> None:
         """Write the time series, one row per sample, with a header naming units.
