@@ -206,3 +206,28 @@ def test_log_map_matches_the_reference_over_the_whole_range(angle: float) -> Non
         out = np.empty(3)
         so3_log_of_product(desired, actual, out)
         np.testing.assert_allclose(out, rotation_error(desired, actual), atol=1e-12)
+
+
+@pytest.mark.parametrize("solver", ["dls", "sns"])
+@pytest.mark.parametrize(
+    ("argument", "value"),
+    [
+        ("q", np.zeros(6)),
+        ("q", np.zeros(8)),
+        ("q", np.zeros((7, 1))),
+        ("q", np.zeros(7, dtype=np.int64)),
+        ("q", [0.0] * 7),
+        ("reference", np.zeros(6)),
+        ("previous_velocity", np.zeros(6)),
+    ],
+)
+def test_vectors_of_the_wrong_shape_are_refused_before_the_kernel(
+    solver: str, argument: str, value: object
+) -> None:
+    compiled = CompiledController(ClikController(ARM, solver=solver))
+    given: dict[str, object] = {"q": np.zeros(7), "reference": np.zeros(7)}
+    given["previous_velocity"] = np.zeros(7)
+    given[argument] = value
+    sample = random_sample(np.random.default_rng(5))
+    with pytest.raises(InvalidInputError, match=rf"{argument} .*expected a float64 array"):
+        compiled.step(given["q"], sample, given["reference"], 0.01, given["previous_velocity"])  # type: ignore[arg-type]

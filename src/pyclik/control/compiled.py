@@ -1040,8 +1040,8 @@ class CompiledController:
     ) -> FloatArray:
         """Joint velocity θ̇ [rad/s] at measured ``q`` [rad], as ``ClikController.step``.
 
-        ``q`` (and ``reference``, ``previous_velocity``) are trusted to be finite float64
-        vectors of the chain's size, as in the reference.
+        The shapes of ``q``, ``reference`` and ``previous_velocity`` are checked once per
+        call (the kernel would read past a short array); their values are not.
 
         Args:
             q: Measured joint positions [rad], (n,).
@@ -1054,10 +1054,16 @@ class CompiledController:
                 acceleration limit needs it.
 
         Raises:
-            InvalidInputError: ``"sns"`` without a positive ``dt``, or with an acceleration
-                limit and no ``previous_velocity``.
+            InvalidInputError: A vector that is not a float64 array of the chain's size;
+                ``"sns"`` without a positive ``dt``, or with an acceleration limit and no
+                ``previous_velocity``.
             NumericalError: θ̇ is not finite; no command is returned.
         """
+        self._check_vector("q [rad]", q)
+        if reference is not None:
+            self._check_vector("reference [rad]", reference)
+        if previous_velocity is not None:
+            self._check_vector("previous_velocity [rad/s]", previous_velocity)
         joint_velocity = np.empty(q.shape[0])
         if self.controller.solver is SolverKind.SNS:
             self._sns_step(q, desired, reference, dt, previous_velocity, joint_velocity)
@@ -1082,6 +1088,22 @@ class CompiledController:
                 f"joint velocity at t = {desired.time:g} s, q = {q.tolist()}"
             )
         return joint_velocity
+
+    def _check_vector(self, name: str, value: object) -> None:
+        """Raise unless ``value`` is a float64 array of shape (n,), which the kernels index."""
+        n = self.controller.chain.dof
+        if not (
+            isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (n,)
+        ):
+            given = (
+                f"{value.dtype} array of shape {value.shape}"
+                if isinstance(value, np.ndarray)
+                else type(value).__name__
+            )
+            raise InvalidInputError(
+                f"{self.controller.chain.name}: {name}: expected a float64 array of shape "
+                f"({n},), got {given}"
+            )
 
     def _sns_step(
         self,
