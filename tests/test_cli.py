@@ -1,3 +1,4 @@
+import contextlib
 import json
 import subprocess
 import sys
@@ -76,8 +77,17 @@ def test_flags_override_the_config_file(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("argv", "expected"),
     [
-        (["simulate", "--limit", "joint1=zero:1"], "--limit: expected JOINT=LOWER:UPPER"),
-        (["simulate", "--gains", "1", "2", "3"], "controller.gains: expected a list of 6 numbers"),
+        (["simulate", "--limit", "joint1=zero:1"], "limits.joint1[0]: expected a number or"),
+        (["simulate", "--limit", "joint1=0"], "--limit: expected JOINT=LOWER:UPPER"),
+        (["simulate", "--gains", "1", "2", "3"], "--gains: expected kp1, kp2, one number or six"),
+        (["simulate", "--gains", "fast"], "--gains: expected kp1, kp2"),
+        (["tune", "--seed", "-1"], "--seed: expected an integer ≥ 0, got -1"),
+        (["simulate", "--rate", "fast"], "--rate: invalid float value"),
+        (["simulate", "--beta", "3"], "--beta: has no effect without --objective"),
+        (["simulate", "--bandwidth", "3"], "--bandwidth: has no effect without --plant servo"),
+        (["simulate", "--solver", "pinv", "--damping-sq", "0.1"], "--damping-sq: has no effect"),
+        (["simulate", "--priority", "pose"], "--priority: has no effect without --solver sns"),
+        (["simulate", "--acceleration-limit", "3"], "--acceleration-limit: has no effect"),
         (
             ["simulate", "--duration", "-3"],
             "trajectory.duration: duration [s]: expected a positive",
@@ -88,8 +98,10 @@ def test_flags_override_the_config_file(tmp_path: Path) -> None:
 def test_errors_are_one_line_and_status_2(
     argv: list[str], expected: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main([*argv, "--out", str(tmp_path)]) == 2
+    with contextlib.suppress(SystemExit):
+        assert main([*argv, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
+    assert err.count("\n") == 1
     assert err.startswith("pyclik: error: ")
     assert expected in err
     assert "Traceback" not in err
@@ -152,3 +164,94 @@ def test_ros_parameters_need_name_and_value(capsys: pytest.CaptureFixture[str]) 
     assert (
         "-p: expected NAME:=VALUE (e.g. rate_hz:=200), got 'rate_hz=200'" in capsys.readouterr().err
     )
+
+
+def test_limit_takes_expressions_of_pi(tmp_path: Path) -> None:
+    argv = ["simulate", "--out", str(tmp_path), "--duration", "1", "--limit", "joint1=-pi/2:pi/2"]
+    assert main(argv) == 0
+    resolved = json.loads((tmp_path / "metrics.json").read_text())["configuration"]["resolved"]
+    assert resolved["upper_limits"][0] == pytest.approx(np.pi / 2)
+
+
+def test_a_diverged_run_exits_1_unless_kept_going(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["simulate", "--out", str(tmp_path), "--gains", "300", "--duration", "2"]
+    assert main(argv) == 1
+    captured = capsys.readouterr()
+    assert "K_p·dt = 300 1/s × 0.01 s = 3" in captured.err
+    assert "Verdict: diverged" in captured.out
+    assert "normalised" in captured.out
+    assert "distance max" in captured.out
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["verdict"]["verdict"] == "diverged"
+    assert metrics["pyclik_version"]
+    assert metrics["written_at"]
+    assert metrics["configuration"]["resolved"]["gains"] == [300.0] * 6
+    assert main([*argv, "--keep-going"]) == 0
+
+
+def test_warnings_for_q0_outside_a_limit_and_a_far_start(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = tmp_path / "sim.yaml"
+    config.write_text(
+        "model: {limits: {joint1: [0.1, 0.2]}}\n"
+        "simulation: {q0: [0, 0, 0, 0.5, 0, 0, 0]}\ntrajectory: {duration: 1}\n"
+    )
+    main(["simulate", "--config", str(config), "--out", str(tmp_path / "a"), "--keep-going"])
+    err = capsys.readouterr().err
+    assert "q0: joint1 = 0 rad is outside its limit [0.1, 0.2] rad" in err
+    assert "the trajectory starts" in err
+    assert "start: current" in err
+    argv = ["--out", str(tmp_path / "b"), "--start", "current", "--keep-going"]
+    main(["simulate", "--config", str(config), *argv])
+    assert "the trajectory starts" not in capsys.readouterr().err
+
+
+def test_out_is_checked_before_the_run_and_replaced_whole(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    file = tmp_path / "file"
+    file.write_text("")
+    for out in (file, file / "below"):
+        assert main(["simulate", "--out", str(out)]) == 2
+        assert capsys.readouterr().err.count("\n") == 1
+    out = tmp_path / "run"
+    assert main(["simulate", "--out", str(out), "--duration", "1"]) == 0
+    before = (out / "metrics.json").read_text()
+
+    def broken(self: object, path: Path) -> None:
+        raise OSError("disk full")
+
+    monkeypatch.setattr("pyclik.sim.simulation.SimulationResult.write_csv", broken)
+    with pytest.raises(OSError, match="disk full"):
+        main(["simulate", "--out", str(out), "--duration", "2"])
+    assert (out / "metrics.json").read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "run"]
+
+
+def test_plot_out_names_what_it_writes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "--out", str(tmp_path / "run"), "--duration", "1"]) == 0
+    csv_file = str(tmp_path / "run" / "timeseries.csv")
+    capsys.readouterr()
+    assert main(["plot", csv_file, "--out", str(tmp_path / "out.txt")]) == 2
+    assert not (tmp_path / "out.txt").exists()
+    assert main(["plot", csv_file, "--out", str(tmp_path / "name")]) == 0
+    assert f"Wrote {tmp_path / 'name.png'}" in capsys.readouterr().out
+    assert (tmp_path / "name.png").stat().st_size > 0
+
+
+def test_closed_pipe_and_ctrl_c_exit_quietly() -> None:
+    command = [sys.executable, "-m", "pyclik.cli", "simulate", "--help"]
+    piped = subprocess.run(f"{' '.join(command)} | head -c 1", shell=True, capture_output=True)
+    assert b"Traceback" not in piped.stderr
+    script = (
+        "import pyclik.cli as c\n"
+        "def stop(args): raise KeyboardInterrupt\n"
+        "c._plot = stop\n"
+        "import sys; sys.exit(c.main(['plot', 'x.csv']))"
+    )
+    interrupted = subprocess.run([sys.executable, "-c", script], capture_output=True)
+    assert interrupted.returncode == 130
+    assert b"Traceback" not in interrupted.stderr

@@ -4,24 +4,24 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import replace
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
-from pyclik.config import SimulationSetup, build_simulation, load_simulation
 from pyclik.errors import PyclikError
-from pyclik.files import read_yaml
-from pyclik.paper.humanoid import HumanoidDimensions
-from pyclik.paper.reproduce import reproduce
-from pyclik.paper.runs import ExperimentSettings, paper_betas
-from pyclik.paper.set2_tuning import set2_tuning
-from pyclik.plotting import plot_run, plot_solver_comparison, plot_tuning
-from pyclik.sim.runlog import read_run_csv
-from pyclik.sim.simulation import simulate
-from pyclik.tuning import factory_from, tune
+from pyclik.output import check_file, check_folder, replace_file, replace_folder
+
+if TYPE_CHECKING:
+    from pyclik.config import SimulationSetup
+    from pyclik.sim.simulation import SimulationResult
+
+# The handlers import what they use, so that ``pyclik --help`` loads neither numpy's
+# kernels nor numba nor matplotlib.
 
 
 def _progress(line: str) -> None:
@@ -29,6 +29,12 @@ def _progress(line: str) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
+    from pyclik.paper.humanoid import HumanoidDimensions
+    from pyclik.paper.reproduce import reproduce
+    from pyclik.paper.runs import ExperimentSettings
+
+    out = Path(args.out)
+    check_folder(out)
     defaults = ExperimentSettings()
     dims = defaults.dimensions
     if args.l3 is not None:
@@ -40,7 +46,6 @@ def _reproduce(args: argparse.Namespace) -> int:
         duration=args.duration if args.duration is not None else defaults.duration,
         timing=args.timing,
     )
-    out = Path(args.out)
     print(f"Reproducing the paper's simulation sets into {out}/ …", file=sys.stderr)
     result = reproduce(out, settings, _progress, sweep=not args.no_sweep, floor=not args.no_floor)
     print(f"\nClaims (details in {out / 'report.md'}):")
@@ -65,6 +70,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         ("model", "arm"): args.arm,
         ("model", "velocity_limits"): args.velocity_limit,
         ("trajectory", "duration"): args.duration,
+        ("simulation", "time"): args.time,
+        ("simulation", "start"): args.start,
         ("trajectory", "timing"): args.timing,
         ("controller", "solver"): args.solver,
         ("controller", "damping_sq"): args.damping_sq,
@@ -78,13 +85,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         if value is not None:
             sections[section][key] = value
     if args.gains is not None:
-        sections["controller"]["gains"] = (
-            args.gains[0]
-            if len(args.gains) == 1 and args.gains[0] in ("kp1", "kp2")
-            else [float(g) for g in args.gains]
-            if len(args.gains) > 1
-            else float(args.gains[0])
-        )
+        sections["controller"]["gains"] = _gains(args.gains)
     if args.priority is not None:
         sections["controller"]["tasks"] = [name.strip() for name in args.priority.split(",")]
     if args.objective is not None:
@@ -94,19 +95,61 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     if args.limit:
         limits = {}
         for item in args.limit:
-            name, _, bounds = item.partition("=")
-            low, _, high = bounds.partition(":")
-            try:
-                limits[name] = [float(low), float(high)]
-            except ValueError:
+            name, equals, bounds = item.partition("=")
+            low, colon, high = bounds.partition(":")
+            if not (name and equals and colon and low and high):
                 raise PyclikError(
-                    f"--limit: expected JOINT=LOWER:UPPER in rad (e.g. joint1=0:0.05), got {item!r}"
-                ) from None
+                    f"--limit: expected JOINT=LOWER:UPPER in rad (e.g. joint1=0:pi/2), got {item!r}"
+                )
+            limits[name] = [low, high]
         sections["model"]["limits"] = limits
     return sections
 
 
+def _gains(given: list[str]) -> str | float | list[float]:
+    """``--gains``: kp1, kp2, one number or six [1/s]."""
+    if len(given) == 1 and given[0] in ("kp1", "kp2"):
+        return given[0]
+    try:
+        numbers = [float(g) for g in given]
+    except ValueError:
+        numbers = []
+    if len(numbers) not in (1, 6):
+        raise PyclikError(
+            f"--gains: expected kp1, kp2, one number or six numbers [1/s], got {' '.join(given)!r}"
+        )
+    return numbers[0] if len(numbers) == 1 else numbers
+
+
+def _reject_ineffective(args: argparse.Namespace, data: dict[str, Any]) -> None:
+    """Refuse flags that the resolved settings would ignore."""
+    controller = data.get("controller") or {}
+    solver = controller.get("solver", "dls")
+    plant = (data.get("simulation") or {}).get("plant", "ideal")
+    hard = solver in ("sns", "qp")
+    ignored = [
+        ("--beta", args.beta is not None and args.objective in (None, "none"), "--objective"),
+        ("--bandwidth", args.bandwidth is not None and plant != "servo", "--plant servo"),
+        ("--damping-sq", args.damping_sq is not None and solver == "pinv", "a solver but pinv"),
+        ("--priority", args.priority is not None and not hard, "--solver sns or qp"),
+        (
+            "--acceleration-limit",
+            args.acceleration_limit is not None and not hard,
+            "--solver sns or qp",
+        ),
+    ]
+    for flag, unused, needs in ignored:
+        if unused:
+            raise PyclikError(f"{flag}: has no effect without {needs}")
+
+
 def _simulate(args: argparse.Namespace) -> int:
+    from pyclik.config import build_simulation
+    from pyclik.files import read_yaml
+    from pyclik.plotting import plot_run
+    from pyclik.sim.checks import preflight
+    from pyclik.sim.verdict import Verdict
+
     data: Any = read_yaml(Path(args.config)) if args.config else {}
     source = args.config or "<command line>"
     if data is None:
@@ -121,36 +164,109 @@ def _simulate(args: argparse.Namespace) -> int:
             if not isinstance(merged, dict):
                 raise PyclikError(f"{source}: {section}: expected a mapping, got {merged!r}")
             data[section] = {**merged, **values}
-    setup = build_simulation(data, source)
-    started = time.perf_counter()
-    result = simulate(
-        setup.controller,
-        setup.trajectory,
-        setup.q0,
-        plant=setup.plant,
-        rate_hz=setup.rate_hz,
-        label=setup.label,
-    )
-    elapsed = time.perf_counter() - started
+    _reject_ineffective(args, data)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_folder(out)
+    setup = build_simulation(data, source)
+    for warning in preflight(setup.controller, setup.trajectory, setup.q0, setup.rate_hz):
+        print(f"pyclik: warning: {warning}", file=sys.stderr)
+    started = time.perf_counter()
+    result = _run(setup)
+    elapsed = time.perf_counter() - started
     metrics = result.metrics()
-    plot_run(result, out / "run.png", title=f"{setup.label}: {setup.controller.chain.name}")
-    result.write_csv(out / "timeseries.csv")
-    (out / "metrics.json").write_text(json.dumps(metrics.to_dict(), indent=2) + "\n")
+    verdict = result.verdict()
+    record = {
+        "pyclik_version": _version(),
+        "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
+        "configuration": {"source": source, "settings": data, "resolved": _resolved(setup)},
+        "verdict": verdict.to_dict(),
+        **metrics.to_dict(),
+    }
+    with replace_folder(out) as staging:
+        plot_run(result, staging / "run.png", title=f"{setup.label}: {setup.controller.chain.name}")
+        result.write_csv(staging / "timeseries.csv")
+        (staging / "metrics.json").write_text(json.dumps(record, indent=2) + "\n")
     print(f"Simulated {result.time[-1]:g} s at {setup.rate_hz:g} Hz in {elapsed:.2f} s")
     m = metrics
     print(
         f"  position error   max {m.position_error_max:.3e} m    RMS {m.position_error_rms:.3e} m"
+        f"  (normalised ‖e‖/√3; distance max {m.position_distance_max:.3e} m)"
     )
     print(f"  geodesic error   max {m.angle_error_max:.3e} rad  RMS {m.angle_error_rms:.3e} rad")
     print(f"  manipulability   min {m.manipulability_min:.4g}")
+    print(f"  max |θ̇|          {m.max_joint_speed:.3g} rad/s")
     print(
         f"  limit violations {m.limit_violation_samples} samples, "
         f"worst {m.worst_limit_excess:.3g} rad"
     )
+    print(f"Verdict: {verdict.verdict}" + "".join(f"\n  {r}" for r in verdict.reasons))
     print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
-    return 0
+    failed = verdict.verdict in (Verdict.DIVERGED, Verdict.STALLED)
+    return 1 if failed and not args.keep_going else 0
+
+
+def _run(setup: SimulationSetup) -> SimulationResult:
+    """The run of ``setup``: the compiled step where it applies, else the reference loop."""
+    from pyclik.control.solvers import SolverKind
+    from pyclik.sim.simulation import simulate
+
+    controller = setup.controller
+    if controller.solver is SolverKind.QP:
+        return simulate(
+            controller,
+            setup.trajectory,
+            setup.q0,
+            plant=setup.plant,
+            rate_hz=setup.rate_hz,
+            duration=setup.simulated_time,
+            label=setup.label,
+        )
+    from pyclik.sim.batch import simulate_batch
+
+    batch = simulate_batch(
+        [controller],
+        setup.trajectory,
+        setup.q0,
+        plants=setup.plant,
+        rate_hz=setup.rate_hz,
+        duration=setup.simulated_time,
+        record=True,
+        labels=[setup.label],
+    )
+    return batch.run(0)
+
+
+def _version() -> str:
+    from pyclik import __version__
+
+    return __version__
+
+
+def _finite(values: Any) -> list[float | None]:
+    return [float(v) if abs(v) != float("inf") else None for v in values]
+
+
+def _resolved(setup: SimulationSetup) -> dict[str, Any]:
+    """The settings a run used, defaults included, for metrics.json."""
+    controller = setup.controller
+    chain = controller.chain
+    return {
+        "chain": chain.name,
+        # JSON has no infinity: an absent limit is null.
+        "lower_limits": _finite(chain.lower),
+        "upper_limits": _finite(chain.upper),
+        "velocity_limits": _finite(chain.velocity_limits),
+        "solver": str(controller.solver.value),
+        "gains": controller.gains.tolist(),
+        "damping_sq": controller.damping_sq,
+        "objectives": [{"type": o.name, "beta": o.gain} for o in controller.objectives],
+        "priorities": list(controller.priorities),
+        "rate_hz": setup.rate_hz,
+        "plant": repr(setup.plant),
+        "q0": setup.q0.tolist(),
+        "trajectory_duration_s": setup.trajectory.duration,
+        "simulated_time_s": setup.simulated_time,
+    }
 
 
 def _progress_bar(done: int, total: int) -> None:
@@ -162,6 +278,14 @@ def _progress_bar(done: int, total: int) -> None:
 
 
 def _tune(args: argparse.Namespace) -> int:
+    from pyclik.config import load_simulation
+    from pyclik.paper.runs import ExperimentSettings, paper_betas
+    from pyclik.paper.set2_tuning import set2_tuning
+    from pyclik.plotting import plot_tuning
+    from pyclik.tuning import factory_from, tune
+
+    out = Path(args.out)
+    check_folder(out)
     started = time.perf_counter()
     if args.config:
         setup = load_simulation(Path(args.config))
@@ -195,10 +319,9 @@ def _tune(args: argparse.Namespace) -> int:
             settings, beta, _progress_bar, criterion=args.criterion, seed=args.seed
         )
     elapsed = time.perf_counter() - started
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    plot_tuning(result, out / "tune.png", title)
-    result.write_csv(out / "tune.csv")
+    with replace_folder(out) as staging:
+        plot_tuning(result, staging / "tune.png", title)
+        result.write_csv(staging / "tune.csv")
     print(f"{len(result.candidates)} candidates in {elapsed:.1f} s; {title}")
     header = f"  {'':<8}{'K_p pos':>9}{'K_p rot':>9}{'λ²':>10}{'β':>10}{'max [m]':>11}"
     print(header + f"{'RMS [m]':>11}{'outside':>9}{'max|θ̇|':>9}")
@@ -225,17 +348,36 @@ def _beta(setup: SimulationSetup) -> float:
     return gains.pop()
 
 
+PLOT_FORMATS = (".png", ".pdf", ".svg")
+"""File types ``pyclik plot --out`` writes (a name without a suffix gets ``.png``)."""
+
+
 def _plot(args: argparse.Namespace) -> int:
-    runs = [read_run_csv(Path(path)) for path in args.runs]
-    if len(runs) > 2:
-        raise PyclikError(f"plot: expected one or two CSV files, got {len(runs)}")
+    from pyclik.plotting import plot_run, plot_solver_comparison
+    from pyclik.sim.runlog import read_run_csv
+
+    if len(args.runs) > 2:
+        raise PyclikError(f"plot: expected one or two CSV files, got {len(args.runs)}")
     first = Path(args.runs[0])
-    if len(runs) == 1:
-        out = Path(args.out) if args.out else first.with_suffix(".png")
-        plot_run(runs[0], out)
+    if args.out is None:
+        second = f"_vs_{Path(args.runs[1]).stem}" if len(args.runs) == 2 else ""
+        out = first.with_name(f"{first.stem}{second}.png")
     else:
-        out = Path(args.out or first.with_name(f"{first.stem}_vs_{Path(args.runs[1]).stem}.png"))
-        plot_solver_comparison(runs[0], runs[1], out, f"{runs[0].label} vs {runs[1].label}")
+        out = Path(args.out)
+        if not out.suffix:
+            out = out.with_suffix(".png")
+        if out.suffix.lower() not in PLOT_FORMATS:
+            raise PyclikError(
+                f"--out {out}: expected a file ending in {', '.join(PLOT_FORMATS)}, got "
+                f"{out.suffix!r}"
+            )
+    check_file(out)
+    runs = [read_run_csv(Path(path)) for path in args.runs]
+    with replace_file(out) as staging:
+        if len(runs) == 1:
+            plot_run(runs[0], staging)
+        else:
+            plot_solver_comparison(runs[0], runs[1], staging, f"{runs[0].label} vs {runs[1].label}")
     print(f"Wrote {out}")
     return 0
 
@@ -310,9 +452,35 @@ def _add_plot_and_ros(commands: Any) -> None:
         node.set_defaults(handler=handler)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one line on stderr, exit status 2, as pyclik's own."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"pyclik: error: {self.prog}: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _integer(text: str, low: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ {low}, got {text!r}") from None
+    if value < low:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ {low}, got {value}")
+    return value
+
+
+def _non_negative(text: str) -> int:
+    return _integer(text, 0)
+
+
+def _positive(text: str) -> int:
+    return _integer(text, 1)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``pyclik`` command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="pyclik",
         description="Constraint-aware closed-loop inverse kinematics for redundant arms.",
     )
@@ -398,7 +566,26 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="JOINT=LO:HI",
         help="position limit [rad], e.g. joint1=0:0.05 (repeatable)",
     )
-    sim.add_argument("--duration", type=float, help="trajectory duration T [s]")
+    sim.add_argument(
+        "--duration",
+        type=float,
+        help="trajectory duration T [s]: the time the path takes (default 10); see --time",
+    )
+    sim.add_argument(
+        "--time",
+        type=float,
+        help="simulated time [s] (default T; past T the target holds its end pose)",
+    )
+    sim.add_argument(
+        "--start",
+        choices=("trajectory", "current"),
+        help="current: move the trajectory to start at the tool's pose at q0",
+    )
+    sim.add_argument(
+        "--keep-going",
+        action="store_true",
+        help="exit 0 even when the run diverged or stalled at a singularity",
+    )
     sim.add_argument("--timing", choices=("linear", "quintic"), help="time scaling")
     sim.add_argument("--rate", type=float, help="control rate [Hz]")
     sim.add_argument("--plant", choices=("ideal", "servo"), help="joint-level plant")
@@ -422,30 +609,44 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tun.add_argument("--config", help="YAML simulation file (default: the paper's Set 2)")
     tun.add_argument("--out", default="results/tune", help="output folder")
-    tun.add_argument("--samples", type=int, default=1000, help="candidates per round")
-    tun.add_argument("--rounds", type=int, default=3, help="search rounds")
+    tun.add_argument("--samples", type=_positive, default=1000, help="candidates per round")
+    tun.add_argument("--rounds", type=_positive, default=3, help="search rounds")
     tun.add_argument("--criterion", choices=("max", "rms"), default="max", help="error minimised")
     tun.add_argument(
         "--max-joint-speed", type=float, default=1.0, help="bound on |θ̇| [rad/s] (default 1)"
     )
-    tun.add_argument("--seed", type=int, default=0, help="random seed")
-    tun.add_argument("--top", type=int, default=10, help="rows of the results table")
+    tun.add_argument("--seed", type=_non_negative, default=0, help="random seed (≥ 0)")
+    tun.add_argument("--top", type=_non_negative, default=10, help="rows of the results table")
     tun.set_defaults(handler=_tune)
     _add_plot_and_ros(commands)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``pyclik`` console script; returns the exit status."""
+    """Entry point of the ``pyclik`` console script; returns the exit status.
+
+    0 on success; 1 for a simulated run that diverged or stalled (unless ``--keep-going``);
+    2 for every error, as one line on stderr; 130 on Ctrl-C; 141 when stdout was closed
+    (``pyclik … | head``). None of these prints a traceback.
+    """
     parser = build_parser()
-    args = parser.parse_args(argv)
-    if getattr(args, "objective", None) not in (None, "none") and args.beta is None:
-        parser.error("--objective needs --beta")
     try:
+        args = parser.parse_args(argv)
+        if getattr(args, "objective", None) not in (None, "none") and args.beta is None:
+            parser.error("--objective needs --beta")
         status: int = args.handler(args)
+        sys.stdout.flush()
     except PyclikError as exc:
         print(f"pyclik: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # Later writes to the closed pipe (at exit) would raise again.
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), sys.stdout.fileno())
+        return 141
     return status
 
 

@@ -32,10 +32,11 @@ from pyclik.paper import (
 )
 from pyclik.paper.humanoid import SIDES, HumanoidDimensions, Side, humanoid_arm
 from pyclik.robot.chain import DH_CONVENTIONS, DHRow, SerialChain
+from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.trajectory.paths import EllipsePath, LinePath
 from pyclik.trajectory.paths import Path as TaskPath
-from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, start_at
 from pyclik.trajectory.timing import time_scaling
 from pyclik.typing import FloatArray
 
@@ -151,6 +152,7 @@ class SimulationSetup:
         q0: Initial joint positions [rad].
         rate_hz: Control rate [Hz].
         label: Name of the run.
+        time: Simulated time [s], None for the trajectory's duration T.
     """
 
     controller: ClikController
@@ -159,6 +161,12 @@ class SimulationSetup:
     q0: FloatArray
     rate_hz: float
     label: str
+    time: float | None = None
+
+    @property
+    def simulated_time(self) -> float:
+        """Simulated time [s]: ``time``, or the trajectory's duration."""
+        return self.trajectory.duration if self.time is None else self.time
 
 
 def _model(spec: Section) -> tuple[SerialChain, Side]:
@@ -296,7 +304,10 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         # For sns, damping_sq is λ²_max of the adaptive damping (ε = damping_threshold);
         # for qp, δ of ‖θ̇‖², with task_weights: one weight > 0 per entry of tasks.
         simulation: {rate_hz: 100, plant: ideal, bandwidth: 30, q0: [0, 0, 0, 0, 0, 0, 0],
-                     label: run}
+                     label: run, time: null, start: trajectory}
+        # time: simulated time [s], default the trajectory's duration (held at its end
+        # pose after it); start: current moves the trajectory to start at the tool's pose
+        # at q0, as motion files' start: current does.
 
     Raises:
         ConfigError: Naming ``source``, the key and what was expected.
@@ -352,11 +363,17 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
     )
     q0 = sim.vector("q0", chain.dof, [0.0] * chain.dof)
     label = sim.text("label", "run")
+    time = None if sim.raw("time") is None else sim.number("time")
+    if sim.choice("start", ("trajectory", "current"), "trajectory") == "current":
+        tool = sim.build("q0", lambda: forward_kinematics(chain, q0))
+        trajectory = start_at(trajectory, tool.position, tool.rotation)
     sim.finish()
     top.finish()
     if rate_hz <= 0:
         raise sim.error(f"expected a positive rate [Hz], got {rate_hz}", "rate_hz")
-    return SimulationSetup(controller, trajectory, plant, q0, rate_hz, label)
+    if time is not None and not time > 0:
+        raise sim.error(f"expected a positive simulated time [s], got {time}", "time")
+    return SimulationSetup(controller, trajectory, plant, q0, rate_hz, label, time)
 
 
 def load_simulation(path: Path) -> SimulationSetup:

@@ -173,3 +173,28 @@ class PolylinePath:
         direction = self.points[index + 1] - self.points[index]
         result: FloatArray = direction * (self.length / np.linalg.norm(direction))
         return result
+
+
+@dataclass(frozen=True, eq=False)
+class ShiftedPath:
+    """Another path moved by a constant offset: ``p(s) = path(s) + offset``.
+
+    Attributes:
+        path: The path moved.
+        offset: The translation [m], (3,).
+    """
+
+    path: Path
+    offset: FloatArray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "offset", as_vector("offset [m]", self.offset, 3))
+
+    def position(self, s: float) -> FloatArray:
+        """Position at ``s`` [m], (3,)."""
+        result: FloatArray = self.path.position(s) + self.offset
+        return result
+
+    def tangent(self, s: float) -> FloatArray:
+        """Derivative ``dp/ds`` [m], (3,), the moved path's."""
+        return self.path.tangent(s)

@@ -17,7 +17,7 @@ import numpy as np
 from pyclik._validation import as_rotation
 from pyclik.errors import InvalidInputError
 from pyclik.geometry.rotations import euler_zyx, so3_exp, so3_log
-from pyclik.trajectory.paths import Path
+from pyclik.trajectory.paths import Path, ShiftedPath
 from pyclik.trajectory.timing import TimeScaling
 from pyclik.typing import FloatArray
 
@@ -121,3 +121,24 @@ class PoseTrajectory:
             euler=euler_zyx(rotation),
             twist=twist,
         )
+
+
+def start_at(
+    trajectory: PoseTrajectory, position: FloatArray, rotation: FloatArray
+) -> PoseTrajectory:
+    """``trajectory`` moved to start at a measured pose, as motion files' ``start: current``.
+
+    The path is translated so that it starts at ``position``; the orientation turns on the
+    geodesic from ``rotation`` to the trajectory's end rotation. The timing is unchanged.
+
+    Args:
+        trajectory: The trajectory to move.
+        position: The tool's position [m], (3,).
+        rotation: The tool's rotation, (3, 3).
+    """
+    offset = np.asarray(position, dtype=np.float64) - trajectory.path.position(0.0)
+    return PoseTrajectory(
+        ShiftedPath(trajectory.path, offset),
+        GeodesicRotation(rotation, trajectory.orientation.end),
+        trajectory.timing,
+    )
