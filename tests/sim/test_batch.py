@@ -94,8 +94,9 @@ def test_batch_matches_the_reference_simulation() -> None:
                 getattr(run, name), getattr(reference, name), rtol=1e-9, atol=1e-11, err_msg=name
             )
         expected = reference.metrics()
+        assert batch.metrics.task_scale_min[i] == reference.task_scale_min
         for field in fields(BatchMetrics):
-            if field.name != "diverged_at":
+            if field.name not in ("diverged_at", "task_scale_min"):
                 assert getattr(batch.metrics, field.name)[i] == pytest.approx(
                     getattr(expected, field.name), rel=1e-9, abs=1e-12
                 ), field.name

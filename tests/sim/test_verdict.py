@@ -113,3 +113,16 @@ def test_pinv_next_to_a_singularity_has_diverged() -> None:
     q0 = STRETCHED - np.array([0, 0, 0, 1e-7, 0, 0, 0])
     run = simulate(ClikController(ARM, solver="pinv"), _line_from_tool(q0, 0.1), q0)
     assert run.verdict().verdict is Verdict.DIVERGED
+
+
+def test_a_task_the_sns_box_scaled_down_is_degraded() -> None:
+    # 0.05 rad/s per joint cannot follow the ellipse: SNS scales the pose task below 1.
+    slow = ARM.with_limits(velocity_limits=[0.05] * ARM.dof)
+    controller = ClikController(slow, solver="sns")
+    run = simulate(controller, ELLIPSE)
+    batch = simulate_batch([controller], ELLIPSE)
+    assert run.task_scale_min < 1.0
+    assert batch.metrics.task_scale_min[0] == pytest.approx(run.task_scale_min, abs=1e-9)
+    for verdict in (run.verdict(), batch.verdicts[0]):
+        assert verdict.verdict is Verdict.DEGRADED
+        assert any("scaled down" in reason for reason in verdict.reasons)

@@ -66,9 +66,19 @@ class _Summary(IntEnum):
     LATE_DISTANCE = 12
     SPEED_RATIO_MAX = 13
     WORST_STEP = 14
+    TASK_SCALE_MIN = 15
 
 
-_SUMMARY_SIZE = 15
+_SUMMARY_SIZE = 16
+
+
+def fresh_summary(runs: int) -> FloatArray:
+    """Accumulators of ``runs`` runs before their first step, (runs, 16)."""
+    summary = np.zeros((runs, _SUMMARY_SIZE))
+    summary[:, _Summary.MANIPULABILITY_MIN] = np.inf
+    summary[:, _Summary.DIVERGED_AT] = -1.0
+    summary[:, _Summary.TASK_SCALE_MIN] = 1.0
+    return summary
 
 
 @jit
@@ -82,13 +92,17 @@ def _run_one(
     divergence: FloatArray,
     settings: FloatArray,
     hard: FloatArray,
-    q0: FloatArray,
+    q: FloatArray,
+    reference: FloatArray,
+    velocity: FloatArray,
     decay: float,
     positions: FloatArray,
     rotations: FloatArray,
     twists: FloatArray,
     eulers: FloatArray,
     dt: float,
+    first: int,
+    steps: int,
     edge: int,
     summary: FloatArray,
     worst_q: FloatArray,
@@ -98,29 +112,28 @@ def _run_one(
     recorded_velocity: FloatArray,
     recorded_diagnostics: FloatArray,
 ) -> None:
-    """The loop of ``simulate`` for one run, accumulating :class:`_Summary` into ``summary``.
+    """The loop of ``simulate`` over steps ``first …`` of a run of ``steps``, in place.
 
+    The run's state, θ (``q``), the reference and the last θ̇ (``velocity``), is carried in
+    and out, so that a long run goes chunk by chunk (``positions`` and the other desired
+    series hold the chunk's samples, and so do the ``recorded_*`` series); ``summary``
+    accumulates :class:`_Summary` over the chunks (start from :func:`fresh_summary`).
     ``divergence`` holds each joint's divergence speed [rad/s], ``edge`` the samples in a
     tenth of the run (:mod:`pyclik.sim.verdict`); ``worst_q`` gets θ at the sample of the
     largest position error, where the verdict looks for a singularity.
     """
-    n = q0.shape[0]
-    steps = positions.shape[0]
-    q = q0.copy()
-    reference = q0.copy()
-    velocity = np.zeros(n)
+    n = q.shape[0]
     previous = np.zeros(n)
     diagnostics = np.empty(DIAGNOSTICS_SIZE)
     sns = hard[Hard.SNS] == 1.0
+    levels = int(hard[Hard.LEVELS])
     scales = np.empty(MAX_LEVELS + 1)
     saturated_by = np.empty(n, dtype=np.int64)
-    summary[:] = 0.0
-    summary[_Summary.MANIPULABILITY_MIN] = np.inf
-    summary[_Summary.DIVERGED_AT] = -1.0
-    for k in range(steps):
+    for c in range(positions.shape[0]):
+        k = first + c
         if record:
-            recorded_q[k] = q
-            recorded_reference[k] = reference
+            recorded_q[c] = q
+            recorded_reference[c] = reference
         previous[:] = velocity
         if sns:
             finite = sns_clik_step(
@@ -133,10 +146,10 @@ def _run_one(
                 upper,
                 speed_limits,
                 q,
-                positions[k],
-                rotations[k],
-                twists[k],
-                eulers[k],
+                positions[c],
+                rotations[c],
+                twists[c],
+                eulers[c],
                 previous,
                 reference,
                 dt,
@@ -153,10 +166,10 @@ def _run_one(
                 tool,
                 settings,
                 q,
-                positions[k],
-                rotations[k],
-                twists[k],
-                eulers[k],
+                positions[c],
+                rotations[c],
+                twists[c],
+                eulers[c],
                 reference,
                 dt,
                 velocity,
@@ -168,8 +181,13 @@ def _run_one(
             summary[_Summary.DIVERGED_AT] = k if first < 0.0 else first
             return
         if record:
-            recorded_velocity[k] = velocity
-            recorded_diagnostics[k] = diagnostics
+            recorded_velocity[c] = velocity
+            recorded_diagnostics[c] = diagnostics
+        if sns:
+            for level in range(levels):
+                summary[_Summary.TASK_SCALE_MIN] = min(
+                    summary[_Summary.TASK_SCALE_MIN], scales[level]
+                )
         error_sq = 0.0
         angle_sq = 0.0
         for a in range(3):
@@ -250,6 +268,7 @@ def _run_batch(
         t = trajectory_index[i]
         # Without recording, the series arrays hold one unused row.
         r = i if record else np.int64(0)
+        start = q0[i]
         _run_one(
             placements[c],
             axes[c],
@@ -260,13 +279,17 @@ def _run_batch(
             divergence[c],
             settings[i],
             hard[i],
-            q0[i],
+            start.copy(),
+            start.copy(),
+            np.zeros(start.shape[0]),
             decay[i],
             positions[t],
             rotations[t],
             twists[t],
             eulers[t],
             dt,
+            0,
+            positions.shape[1],
             edge,
             summary[i],
             worst_q[i],
@@ -314,6 +337,8 @@ class BatchMetrics:
         diverged_at: Step at which the run diverged (:mod:`pyclik.sim.verdict`): θ̇
             non-finite or above the divergence speed, or, for an error that grew, the first
             step of the last tenth; −1 for none, (N,).
+        task_scale_min: Smallest scale ``solver="sns"`` gave a task (1 for the other
+            solvers), (N,).
     """
 
     position_error_max: FloatArray
@@ -327,6 +352,7 @@ class BatchMetrics:
     worst_limit_excess: FloatArray
     velocity_violation_samples: np.ndarray
     diverged_at: np.ndarray
+    task_scale_min: FloatArray
 
     @classmethod
     def from_summary(
@@ -353,6 +379,7 @@ class BatchMetrics:
             worst_limit_excess=summary[:, _Summary.WORST_LIMIT_EXCESS],
             velocity_violation_samples=count(_Summary.VELOCITY_VIOLATION_SAMPLES),
             diverged_at=diverged_at.astype(np.int64),
+            task_scale_min=summary[:, _Summary.TASK_SCALE_MIN],
         )
 
 
@@ -439,6 +466,7 @@ class BatchResult:
             manipulability=w,
             min_singular_values=sigma[:, -1],
             objective_values=np.column_stack(columns) if columns else np.empty((steps, 0)),
+            task_scale_min=float(self.metrics.task_scale_min[index]),
         )
 
 
@@ -458,6 +486,7 @@ def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evide
         singular_value=float(np.linalg.svd(jacobian, compute_uv=False)[-1]),
         limit_violation_samples=int(row[_Summary.LIMIT_VIOLATION_SAMPLES]),
         velocity_violation_samples=int(row[_Summary.VELOCITY_VIOLATION_SAMPLES]),
+        task_scale_min=row[_Summary.TASK_SCALE_MIN],
     )
 
 
@@ -584,7 +613,7 @@ def simulate_batch(
     hard = np.array([pack_hard_settings(controller) for controller in controllers])
 
     stacked = list(chains.values())
-    summary = np.empty((runs, _SUMMARY_SIZE))
+    summary = fresh_summary(runs)
     worst_q = np.zeros((runs, n))
     kept = runs if record else 1
     steps = time.shape[0]

@@ -89,6 +89,8 @@ class SimulationResult:
         manipulability: w, (K,).
         min_singular_values: σ_min of J, (K,).
         objective_values: One column per secondary objective, (K, m).
+        task_scale_min: Smallest scale a hard solver (``"sns"``) gave a task along the run,
+            1 for the other solvers.
     """
 
     label: str
@@ -108,6 +110,7 @@ class SimulationResult:
     manipulability: FloatArray
     min_singular_values: FloatArray
     objective_values: FloatArray
+    task_scale_min: float = 1.0
 
     @property
     def position_error(self) -> FloatArray:
@@ -190,6 +193,7 @@ class SimulationResult:
             singular_value=float(self.min_singular_values[int(np.argmax(distance))]),
             limit_violation_samples=int(np.count_nonzero(np.any(excess > LIMIT_TOLERANCE, axis=1))),
             velocity_violation_samples=int(np.count_nonzero(np.any(speed_excess > 0.0, axis=1))),
+            task_scale_min=self.task_scale_min,
         )
 
     def verdict(self) -> RunVerdict:
@@ -299,7 +303,7 @@ def simulate(
     # A diverging run overflows on its way to inf; the controller then raises NumericalError,
     # which says more than numpy's overflow warnings would.
     with np.errstate(over="ignore", invalid="ignore"):
-        _run_loop(controller, desired, plant, q, reference, dt, series)
+        task_scale_min = _run_loop(controller, desired, plant, q, reference, dt, series)
     return SimulationResult(
         label=label,
         joint_names=chain.joint_names,
@@ -308,6 +312,7 @@ def simulate(
         velocity_limits=chain.velocity_limits,
         time=time,
         **series,
+        task_scale_min=task_scale_min,
     )
 
 
@@ -319,11 +324,14 @@ def _run_loop(
     reference: FloatArray,
     dt: float,
     series: dict[str, FloatArray],
-) -> None:
+) -> float:
+    """Fill ``series``; return the smallest task scale of a hard solver (1 without one)."""
     previous_velocity = np.zeros_like(q)
+    task_scale_min = 1.0
     for k, desired in enumerate(desired_samples):
         result = controller.step(q, desired, dt, previous_velocity)
         previous_velocity = result.joint_velocity
+        task_scale_min = min((task_scale_min, *result.task_scales))
         series["joint_positions"][k] = q
         series["joint_references"][k] = reference
         series["joint_velocities"][k] = result.joint_velocity
@@ -337,3 +345,4 @@ def _run_loop(
         series["objective_values"][k] = result.objective_values
         reference = reference + result.joint_velocity * dt
         q = plant.step(reference, dt)
+    return task_scale_min
