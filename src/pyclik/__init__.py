@@ -5,43 +5,12 @@ its kinematics) → ``trajectory`` (time scalings, paths, pose trajectories, mot
 ``control`` (solvers, objectives, ``ClikController`` and its compiled twin) → ``sim``
 (plants, ``simulate``, batches, run logs); then the front ends: ``paper`` (the paper's
 humanoid, numbers and experiments), tuning, plotting, configuration files, the command
-line and ``ros``. The compiled step
-(``CompiledController``), the batch simulator (``simulate_batch``), tuning (``tune``) and
-plotting (``plot_run``) load on first use, so ``import pyclik`` pays for neither numba nor
-matplotlib.
+line and ``ros``. Every name of ``__all__`` loads from its module on first use, so
+``import pyclik`` (and ``pyclik --help``) pays for neither numpy nor numba nor matplotlib.
 """
 
 import importlib
 from typing import TYPE_CHECKING
-
-from pyclik.control.controller import ClikController, OrientationFeedback, StepResult
-from pyclik.control.objectives import JointLimitAvoidance, Manipulability
-from pyclik.control.solvers import SolverKind
-from pyclik.errors import (
-    ConfigError,
-    InvalidInputError,
-    NotARotationError,
-    NumericalError,
-    PyclikError,
-    SingularityError,
-    UnreachableError,
-)
-from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm, humanoid_upper_body
-from pyclik.robot.chain import DHRow, SerialChain
-from pyclik.robot.kinematics import (
-    Pose,
-    forward_kinematics,
-    jacobian,
-    joint_frames,
-    manipulability,
-    manipulability_gradient,
-    singular_values,
-)
-from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant
-from pyclik.sim.simulation import Metrics, SimulationResult, simulate
-from pyclik.trajectory.paths import EllipsePath, LinePath
-from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
-from pyclik.trajectory.timing import LinearTimeScaling, QuinticTimeScaling
 
 __version__ = "0.1.0"
 
@@ -90,23 +59,86 @@ __all__ = [
     "tune",
 ]
 
-_LAZY = {
-    "CompiledController": "pyclik.control.compiled",
-    "plot_run": "pyclik.plotting",
-    "simulate_batch": "pyclik.sim.batch",
-    "tune": "pyclik.tuning",
+_MODULES = {
+    "pyclik.control.compiled": ("CompiledController",),
+    "pyclik.control.controller": ("ClikController", "OrientationFeedback", "StepResult"),
+    "pyclik.control.objectives": ("JointLimitAvoidance", "Manipulability"),
+    "pyclik.control.solvers": ("SolverKind",),
+    "pyclik.errors": (
+        "ConfigError",
+        "InvalidInputError",
+        "NotARotationError",
+        "NumericalError",
+        "PyclikError",
+        "SingularityError",
+        "UnreachableError",
+    ),
+    "pyclik.paper.humanoid": ("HumanoidDimensions", "humanoid_arm", "humanoid_upper_body"),
+    "pyclik.plotting": ("plot_run",),
+    "pyclik.robot.chain": ("DHRow", "SerialChain"),
+    "pyclik.robot.kinematics": (
+        "Pose",
+        "forward_kinematics",
+        "jacobian",
+        "joint_frames",
+        "manipulability",
+        "manipulability_gradient",
+        "singular_values",
+    ),
+    "pyclik.sim.batch": ("simulate_batch",),
+    "pyclik.sim.plants": ("FirstOrderServoPlant", "IdealPlant"),
+    "pyclik.sim.simulation": ("Metrics", "SimulationResult", "simulate"),
+    "pyclik.trajectory.paths": ("EllipsePath", "LinePath"),
+    "pyclik.trajectory.pose": ("GeodesicRotation", "PoseTrajectory", "TrajectorySample"),
+    "pyclik.trajectory.timing": ("LinearTimeScaling", "QuinticTimeScaling"),
+    "pyclik.tuning": ("tune",),
 }
+_LAZY = {name: module for module, names in _MODULES.items() for name in names}
 
 if TYPE_CHECKING:
     from pyclik.control.compiled import CompiledController
+    from pyclik.control.controller import ClikController, OrientationFeedback, StepResult
+    from pyclik.control.objectives import JointLimitAvoidance, Manipulability
+    from pyclik.control.solvers import SolverKind
+    from pyclik.errors import (
+        ConfigError,
+        InvalidInputError,
+        NotARotationError,
+        NumericalError,
+        PyclikError,
+        SingularityError,
+        UnreachableError,
+    )
+    from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm, humanoid_upper_body
     from pyclik.plotting import plot_run
+    from pyclik.robot.chain import DHRow, SerialChain
+    from pyclik.robot.kinematics import (
+        Pose,
+        forward_kinematics,
+        jacobian,
+        joint_frames,
+        manipulability,
+        manipulability_gradient,
+        singular_values,
+    )
     from pyclik.sim.batch import simulate_batch
+    from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant
+    from pyclik.sim.simulation import Metrics, SimulationResult, simulate
+    from pyclik.trajectory.paths import EllipsePath, LinePath
+    from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
+    from pyclik.trajectory.timing import LinearTimeScaling, QuinticTimeScaling
     from pyclik.tuning import tune
 
 
 def __getattr__(name: str) -> object:
-    """Load the heavy parts of the API (numba, matplotlib) on first use."""
+    """Load each name of the API from its module on first use, and keep it."""
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'pyclik' has no attribute {name!r}")
-    return getattr(importlib.import_module(module), name)
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
