@@ -10,10 +10,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from pyclik.errors import InvalidInputError, NotARotationError
-from pyclik.geometry.rotations import so3_log
+from pyclik.geometry.rotations import so3_exp, so3_exp_many, so3_log, so3_log_many
 from pyclik.paper import ellipse_trajectory
-from pyclik.trajectory.paths import EllipsePath, LinePath, Path
-from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
+from pyclik.trajectory.paths import EllipsePath, LinePath, Path, PolylinePath
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, start_at
 from pyclik.trajectory.timing import LinearTimeScaling, QuinticTimeScaling, TimeScaling
 from pyclik.typing import FloatArray
 
@@ -221,3 +221,56 @@ def test_non_finite_time_raises(t: float) -> None:
     trajectory = build("line", "linear")
     with pytest.raises(InvalidInputError, match=rf"t \[s\].*{t}"):
         trajectory.sample(t)
+
+
+# --- whole arrays of t against the per-sample reference -------------------------------------
+
+
+def _moved(path: str, timing: str) -> PoseTrajectory:
+    """``build`` on a polyline through the path's points and moved, for the other paths."""
+    trajectory = build(path, timing)
+    corners = trajectory.path.positions(np.linspace(0.0, 1.0, 5))
+    return start_at(
+        PoseTrajectory(PolylinePath(corners), trajectory.orientation, trajectory.timing),
+        np.array([0.1, -0.2, 0.05]),
+        trajectory.orientation.end,
+    )
+
+
+@pytest.mark.parametrize("path", sorted(PATHS))
+@pytest.mark.parametrize("timing", sorted(TIMINGS))
+@pytest.mark.parametrize("moved", [False, True], ids=["path", "polyline_moved"])
+def test_sample_many_matches_sample(path: str, timing: str, moved: bool) -> None:
+    trajectory = _moved(path, timing) if moved else build(path, timing)
+    # Before, inside and after [0, T], both ends exactly.
+    times = np.concatenate([[-1.0, 0.0, DURATION, DURATION + 1.0], np.linspace(0, DURATION, 97)])
+    many = trajectory.sample_many(times)
+    for k, t in enumerate(times):
+        one = trajectory.sample(float(t))
+        for name, value in (
+            ("positions", one.position),
+            ("rotations", one.rotation),
+            ("eulers", one.euler),
+            ("twists", one.twist),
+        ):
+            np.testing.assert_allclose(getattr(many, name)[k], value, rtol=0, atol=1e-12)
+
+
+def test_so3_exp_and_log_of_many_match_one_at_a_time() -> None:
+    rng = np.random.default_rng(3)
+    axes = rng.normal(size=(40, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    # Zero, tiny, ordinary, near π and π itself.
+    angles = np.concatenate(
+        [[0.0, 1e-9, 1e-5], rng.uniform(0, np.pi, 32), np.pi - np.array([1e-4, 1e-7, 0.0])]
+    )
+    vectors = axes[: len(angles)] * angles[:, None]
+    rotations = so3_exp_many(vectors)
+    for vector, rotation, log in zip(vectors, rotations, so3_log_many(rotations), strict=True):
+        np.testing.assert_allclose(rotation, so3_exp(vector), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(log, so3_log(rotation), rtol=0, atol=1e-12)
+
+
+def test_sample_many_refuses_a_non_finite_time() -> None:
+    with pytest.raises(InvalidInputError, match="finite"):
+        build("line", "linear").sample_many(np.array([0.0, np.nan]))

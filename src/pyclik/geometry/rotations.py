@@ -82,6 +82,48 @@ def so3_log(rotation: FloatArray) -> FloatArray:
     return theta * axis
 
 
+def so3_exp_many(rotation_vectors: FloatArray) -> FloatArray:
+    """:func:`so3_exp` of each row of ``rotation_vectors`` [rad], (K, 3) → (K, 3, 3)."""
+    phi = np.asarray(rotation_vectors, dtype=np.float64).reshape(-1, 3)
+    theta_sq = np.einsum("ki,ki->k", phi, phi)
+    theta = np.sqrt(theta_sq)
+    small = theta < _SMALL_ANGLE
+    # np.where evaluates both branches: the series' rows hide the 0/0 of the closed form.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(
+            small, 1.0 - theta_sq / 6.0 + theta_sq * theta_sq / 120.0, np.sin(theta) / theta
+        )
+        b = np.where(
+            small,
+            0.5 - theta_sq / 24.0 + theta_sq * theta_sq / 720.0,
+            (1.0 - np.cos(theta)) / theta_sq,
+        )
+    x, y, z = phi[:, 0], phi[:, 1], phi[:, 2]
+    zero = np.zeros_like(x)
+    k = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=1).reshape(-1, 3, 3)
+    result: FloatArray = np.eye(3) + a[:, None, None] * k + b[:, None, None] * (k @ k)
+    return result
+
+
+def so3_log_many(rotations: FloatArray) -> FloatArray:
+    """:func:`so3_log` of each of ``rotations``, (K, 3, 3) → (K, 3) [rad]."""
+    r = np.asarray(rotations, dtype=np.float64).reshape(-1, 3, 3)
+    sin_axis = 0.5 * np.stack(
+        [r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1
+    )
+    sin_theta = np.linalg.norm(sin_axis, axis=1)
+    cos_theta = 0.5 * (np.trace(r, axis1=1, axis2=2) - 1.0)
+    theta = np.arctan2(sin_theta, cos_theta)
+    small = theta < _SMALL_ANGLE
+    with np.errstate(divide="ignore", invalid="ignore"):
+        factor = np.where(small, 1.0 + theta * theta / 6.0, theta / sin_theta)
+    result: FloatArray = sin_axis * factor[:, None]
+    # Near π the axis comes from the symmetric part: the few such rows go one by one.
+    for k in np.flatnonzero(~small & (np.pi - theta <= _NEAR_PI)):
+        result[k] = so3_log(r[k])
+    return result
+
+
 def rotation_error(desired: FloatArray, actual: FloatArray) -> FloatArray:
     """Orientation error ``log(R_d Rᵀ)`` expressed in the base frame [rad].
 

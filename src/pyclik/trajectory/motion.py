@@ -401,4 +401,5 @@ def check_reachable(chain: SerialChain, trajectory: MotionTrajectory, rate_hz: f
         UnreachableError: Naming the time, the point and both distances.
     """
     times = sample_times(trajectory.duration, rate_hz)
-    check_samples_reachable(chain, [trajectory.sample(float(t)) for t in times])
+    positions = np.array([trajectory.sample(float(t)).position for t in times])
+    check_samples_reachable(chain, times, positions)

@@ -24,6 +24,14 @@ class Path(Protocol):
         """Derivative ``dp/ds`` at ``s`` [m], (3,)."""
         ...
 
+    def positions(self, s: FloatArray) -> FloatArray:
+        """:meth:`position` at each of ``s``, (K,) → (K, 3) [m]."""
+        ...
+
+    def tangents(self, s: FloatArray) -> FloatArray:
+        """:meth:`tangent` at each of ``s``, (K,) → (K, 3) [m]."""
+        ...
+
 
 @dataclass(frozen=True, eq=False)
 class LinePath:
@@ -49,6 +57,16 @@ class LinePath:
     def tangent(self, s: float) -> FloatArray:
         """Derivative ``dp/ds`` [m], (3,)."""
         result: FloatArray = self.end - self.start
+        return result
+
+    def positions(self, s: FloatArray) -> FloatArray:
+        """Position at each of ``s`` [m], (K, 3)."""
+        result: FloatArray = self.start + s[:, None] * (self.end - self.start)
+        return result
+
+    def tangents(self, s: FloatArray) -> FloatArray:
+        """``dp/ds`` at each of ``s`` [m], (K, 3)."""
+        result: FloatArray = np.broadcast_to(self.end - self.start, (len(s), 3)).copy()
         return result
 
 
@@ -127,6 +145,25 @@ class EllipsePath:
         )
         return result
 
+    def positions(self, s: FloatArray) -> FloatArray:
+        """Position at each of ``s`` [m], (K, 3)."""
+        angle = (2.0 * math.pi * s)[:, None]
+        result: FloatArray = (
+            self.center
+            + self.semi_axis_a * np.cos(angle) * self.first_axis
+            + self.semi_axis_b * np.sin(angle) * self.second_axis
+        )
+        return result
+
+    def tangents(self, s: FloatArray) -> FloatArray:
+        """``dp/ds`` at each of ``s`` [m], (K, 3)."""
+        angle = (2.0 * math.pi * s)[:, None]
+        result: FloatArray = (2.0 * math.pi) * (
+            -self.semi_axis_a * np.sin(angle) * self.first_axis
+            + self.semi_axis_b * np.cos(angle) * self.second_axis
+        )
+        return result
+
 
 @dataclass(frozen=True, eq=False)
 class PolylinePath:
@@ -174,6 +211,28 @@ class PolylinePath:
         result: FloatArray = direction * (self.length / np.linalg.norm(direction))
         return result
 
+    def _pieces(self, s: FloatArray) -> tuple[np.ndarray, FloatArray, FloatArray]:
+        """:meth:`_piece` at each of ``s``, and each piece's direction (K, 3) [m]."""
+        distance = np.clip(s, 0.0, 1.0) * self.length
+        breaks = self._breaks
+        index = np.minimum(np.searchsorted(breaks, distance, side="right") - 1, len(breaks) - 2)
+        direction = self.points[index + 1] - self.points[index]
+        return index, distance - breaks[index], direction
+
+    def positions(self, s: FloatArray) -> FloatArray:
+        """Position at each of ``s`` [m], (K, 3)."""
+        index, along, direction = self._pieces(s)
+        norms = np.linalg.norm(direction, axis=1)
+        result: FloatArray = self.points[index] + direction * (along / norms)[:, None]
+        return result
+
+    def tangents(self, s: FloatArray) -> FloatArray:
+        """``dp/ds`` at each of ``s`` [m], (K, 3)."""
+        _, _, direction = self._pieces(s)
+        norms = np.linalg.norm(direction, axis=1)
+        result: FloatArray = direction * (self.length / norms)[:, None]
+        return result
+
 
 @dataclass(frozen=True, eq=False)
 class ShiftedPath:
@@ -198,3 +257,12 @@ class ShiftedPath:
     def tangent(self, s: float) -> FloatArray:
         """Derivative ``dp/ds`` [m], (3,), the moved path's."""
         return self.path.tangent(s)
+
+    def positions(self, s: FloatArray) -> FloatArray:
+        """Position at each of ``s`` [m], (K, 3)."""
+        result: FloatArray = self.path.positions(s) + self.offset
+        return result
+
+    def tangents(self, s: FloatArray) -> FloatArray:
+        """``dp/ds`` at each of ``s`` [m], (K, 3), the moved path's."""
+        return self.path.tangents(s)

@@ -16,7 +16,7 @@ import numpy as np
 
 from pyclik._validation import as_rotation
 from pyclik.errors import InvalidInputError
-from pyclik.geometry.rotations import euler_zyx, so3_exp, so3_log
+from pyclik.geometry.rotations import euler_zyx, so3_exp, so3_exp_many, so3_log
 from pyclik.trajectory.paths import Path, ShiftedPath
 from pyclik.trajectory.timing import TimeScaling
 from pyclik.typing import FloatArray
@@ -51,6 +51,11 @@ class GeodesicRotation:
         result: FloatArray = self.start @ so3_exp(s * self._body_rotvec)
         return result
 
+    def rotations(self, s: FloatArray) -> FloatArray:
+        """R(s) at each of ``s``, (K, 3, 3)."""
+        result: FloatArray = self.start @ so3_exp_many(s[:, None] * self._body_rotvec)
+        return result
+
     def angular_velocity(self, s_rate: float) -> FloatArray:
         """``ω`` from ``Ṙ Rᵀ = [R_i φ]× ṡ`` in the base frame [rad/s], (3,).
 
@@ -80,6 +85,25 @@ class TrajectorySample:
     rotation: FloatArray
     euler: FloatArray
     twist: FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class TrajectorySamples:
+    """Desired poses and twists at K times, :class:`TrajectorySample` as arrays.
+
+    Attributes:
+        time: t [s], (K,).
+        positions: Desired positions [m], (K, 3).
+        rotations: Desired rotations R_d, (K, 3, 3).
+        eulers: ZYX Euler angles of R_d [rad], (K, 3).
+        twists: V_d = [ṗ (m/s), ω (rad/s)] in the base frame, (K, 6).
+    """
+
+    time: FloatArray
+    positions: FloatArray
+    rotations: FloatArray
+    eulers: FloatArray
+    twists: FloatArray
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,6 +145,22 @@ class PoseTrajectory:
             euler=euler_zyx(rotation),
             twist=twist,
         )
+
+    def sample_many(self, times: FloatArray) -> TrajectorySamples:
+        """:meth:`sample` at each of ``times`` [s], (K,), computed on whole arrays.
+
+        Raises:
+            InvalidInputError: A time is not a finite number.
+        """
+        t = np.asarray(times, dtype=np.float64)
+        if not np.all(np.isfinite(t)):
+            raise InvalidInputError(f"t [s]: expected finite times, got {t[~np.isfinite(t)][0]}")
+        s, s_rate = self.timing.arrays(t)
+        rotations = self.orientation.rotations(s)
+        twists = np.empty((t.shape[0], 6))
+        twists[:, :3] = self.path.tangents(s) * s_rate[:, None]
+        twists[:, 3:] = self.orientation.angular_velocity(1.0) * s_rate[:, None]
+        return TrajectorySamples(t, self.path.positions(s), rotations, euler_zyx(rotations), twists)
 
 
 def start_at(

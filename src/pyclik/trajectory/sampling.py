@@ -9,7 +9,6 @@ import numpy as np
 from pyclik._validation import as_positive
 from pyclik.errors import UnreachableError
 from pyclik.robot.chain import SerialChain
-from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
 
 
@@ -27,14 +26,20 @@ def sample_times(duration: float, rate_hz: float) -> FloatArray:
     return result
 
 
-def check_reachable(chain: SerialChain, desired: list[TrajectorySample]) -> None:
-    """Refuse a trajectory with a point beyond the chain's reach, before any command."""
-    origin = chain.first_joint_position
-    for sample in desired:
-        distance = float(np.linalg.norm(sample.position - origin))
-        if distance > chain.reach + 1e-9:
-            raise UnreachableError(
-                f"trajectory: the desired position {np.round(sample.position, 4).tolist()} m at "
-                f"t = {sample.time:g} s is {distance:.4f} m from the first joint of "
-                f"{chain.name}, beyond its reach of {chain.reach:.4f} m"
-            )
+def check_reachable(chain: SerialChain, times: FloatArray, positions: FloatArray) -> None:
+    """Refuse a trajectory with a point beyond the chain's reach, before any command.
+
+    Args:
+        chain: The arm.
+        times: t [s], (K,).
+        positions: Desired positions at those times [m], (K, 3).
+    """
+    distances = np.linalg.norm(positions - chain.first_joint_position, axis=1)
+    beyond = np.flatnonzero(distances > chain.reach + 1e-9)
+    if beyond.size:
+        k = beyond[0]
+        raise UnreachableError(
+            f"trajectory: the desired position {np.round(positions[k], 4).tolist()} m at "
+            f"t = {times[k]:g} s is {distances[k]:.4f} m from the first joint of "
+            f"{chain.name}, beyond its reach of {chain.reach:.4f} m"
+        )

@@ -6,9 +6,12 @@ Each maps time ``t`` [s] to the path parameter ``s ∈ [0, 1]`` and its rate ``�
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
+
+import numpy as np
 
 from pyclik._validation import as_choice, as_positive
+from pyclik.typing import FloatArray
 
 
 class TimeScaling(Protocol):
@@ -21,6 +24,10 @@ class TimeScaling(Protocol):
 
     def __call__(self, t: float) -> tuple[float, float]:
         """Return ``(s, ṡ)`` at time ``t`` [s]; constant ``(0, 0)`` before 0, ``(1, 0)`` after."""
+        ...
+
+    def arrays(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``(s, ṡ)`` at each of the times ``t`` [s], as ``__call__`` gives one, (K,) each."""
         ...
 
 
@@ -50,6 +57,12 @@ class LinearTimeScaling(_FixedDuration):
             return 1.0, 0.0
         return t / self.duration, 1.0 / self.duration
 
+    def arrays(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``(s, ṡ)`` at each of the times ``t`` [s], (K,) each."""
+        inside = (t >= 0.0) & (t <= self.duration)
+        s = np.where(t < 0.0, 0.0, np.where(t > self.duration, 1.0, t / self.duration))
+        return s, np.where(inside, 1.0 / self.duration, 0.0)
+
 
 @dataclass(frozen=True)
 class QuinticTimeScaling(_FixedDuration):
@@ -60,7 +73,14 @@ class QuinticTimeScaling(_FixedDuration):
 
     def __call__(self, t: float) -> tuple[float, float]:
         """Return ``(s, ṡ)`` at time ``t`` [s]."""
-        tau = min(max(t / self.duration, 0.0), 1.0)
+        return self._at(min(max(t / self.duration, 0.0), 1.0))
+
+    def arrays(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``(s, ṡ)`` at each of the times ``t`` [s], (K,) each."""
+        return self._at(np.clip(t / self.duration, 0.0, 1.0))
+
+    def _at(self, tau: Any) -> tuple[Any, Any]:
+        """``(s, ṡ)`` at ``τ = t/T`` in [0, 1], a number or an array."""
         s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
         rate = 30.0 * tau * tau * (1.0 - tau) ** 2 / self.duration
         return s, rate
