@@ -221,10 +221,10 @@ def test_out_is_checked_before_the_run_and_replaced_whole(
     assert main(["simulate", "--out", str(out), "--duration", "1"]) == 0
     before = (out / "metrics.json").read_text()
 
-    def broken(self: object, path: Path) -> None:
+    def broken(self: object) -> None:
         raise OSError("disk full")
 
-    monkeypatch.setattr("pyclik.sim.simulation.SimulationResult.write_csv", broken)
+    monkeypatch.setattr("pyclik.sim.simulation.SimulationResult.csv_rows", broken)
     with pytest.raises(OSError, match="disk full"):
         main(["simulate", "--out", str(out), "--duration", "2"])
     assert (out / "metrics.json").read_text() == before

@@ -18,7 +18,7 @@ from pyclik.output import check_file, check_folder, replace_file, replace_folder
 
 if TYPE_CHECKING:
     from pyclik.config import SimulationSetup
-    from pyclik.sim.simulation import SimulationResult
+    from pyclik.sim.stream import StreamedRun
 
 # The handlers import what they use, so that ``pyclik --help`` loads neither numpy's
 # kernels nor numba nor matplotlib.
@@ -171,22 +171,25 @@ def _simulate(args: argparse.Namespace) -> int:
     for warning in preflight(setup.controller, setup.trajectory, setup.q0, setup.rate_hz):
         print(f"pyclik: warning: {warning}", file=sys.stderr)
     started = time.perf_counter()
-    result = _run(setup)
-    elapsed = time.perf_counter() - started
-    metrics = result.metrics()
-    verdict = result.verdict()
-    record = {
-        "pyclik_version": _version(),
-        "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
-        "configuration": {"source": source, "settings": data, "resolved": _resolved(setup)},
-        "verdict": verdict.to_dict(),
-        **metrics.to_dict(),
-    }
     with replace_folder(out) as staging:
-        plot_run(result, staging / "run.png", title=f"{setup.label}: {setup.controller.chain.name}")
-        result.write_csv(staging / "timeseries.csv")
+        run = _run(setup, staging / "timeseries.csv")
+        elapsed = time.perf_counter() - started
+        metrics = run.metrics
+        verdict = run.verdict
+        record = {
+            "pyclik_version": _version(),
+            "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
+            "configuration": {"source": source, "settings": data, "resolved": _resolved(setup)},
+            "verdict": verdict.to_dict(),
+            **metrics.to_dict(),
+        }
+        title = f"{setup.label}: {setup.controller.chain.name}"
+        if run.stride > 1:
+            title += f" (1 sample in {run.stride} of {run.samples:,} drawn)"
+        plot_run(run.preview, staging / "run.png", title=title)
         (staging / "metrics.json").write_text(json.dumps(record, indent=2) + "\n")
-    print(f"Simulated {result.time[-1]:g} s at {setup.rate_hz:g} Hz in {elapsed:.2f} s")
+    simulated = (run.samples - 1) / setup.rate_hz
+    print(f"Simulated {simulated:g} s at {setup.rate_hz:g} Hz in {elapsed:.2f} s")
     m = metrics
     print(
         f"  position error   max {m.position_error_max:.3e} m    RMS {m.position_error_rms:.3e} m"
@@ -205,14 +208,18 @@ def _simulate(args: argparse.Namespace) -> int:
     return 1 if failed and not args.keep_going else 0
 
 
-def _run(setup: SimulationSetup) -> SimulationResult:
-    """The run of ``setup``: the compiled step where it applies, else the reference loop."""
+def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
+    """Run ``setup`` and write its series to ``csv_path``.
+
+    Streamed on the compiled step where it applies, else (``qp``) by the reference loop.
+    """
     from pyclik.control.solvers import SolverKind
     from pyclik.sim.simulation import simulate
+    from pyclik.sim.stream import StreamedRun, simulate_to_csv
 
     controller = setup.controller
     if controller.solver is SolverKind.QP:
-        return simulate(
+        result = simulate(
             controller,
             setup.trajectory,
             setup.q0,
@@ -221,19 +228,19 @@ def _run(setup: SimulationSetup) -> SimulationResult:
             duration=setup.simulated_time,
             label=setup.label,
         )
-    from pyclik.sim.batch import simulate_batch
-
-    batch = simulate_batch(
-        [controller],
+        result.write_csv(csv_path)
+        return StreamedRun(result.summary(), result, 1, result.time.shape[0])
+    return simulate_to_csv(
+        controller,
         setup.trajectory,
+        csv_path,
         setup.q0,
-        plants=setup.plant,
+        plant=setup.plant,
         rate_hz=setup.rate_hz,
         duration=setup.simulated_time,
-        record=True,
-        labels=[setup.label],
+        label=setup.label,
+        progress=_ProgressBar("simulate", "steps"),
     )
-    return batch.run(0)
 
 
 def _version() -> str:
@@ -269,12 +276,31 @@ def _resolved(setup: SimulationSetup) -> dict[str, Any]:
     }
 
 
-def _progress_bar(done: int, total: int) -> None:
-    width = 30
-    filled = round(width * done / total)
-    end = "\n" if done == total else ""
-    bar = "#" * filled + "." * (width - filled)
-    print(f"\r  tune [{bar}] {done}/{total} runs", end=end, file=sys.stderr, flush=True)
+class _ProgressBar:
+    """A progress bar on stderr, drawn only on a terminal and once a task has run a while."""
+
+    DELAY = 2.0
+    """Seconds before the bar appears: short tasks print nothing [s]."""
+
+    def __init__(self, task: str, unit: str) -> None:
+        self.task = task
+        self.unit = unit
+        self.started = time.perf_counter()
+        self.shown = False
+
+    def __call__(self, done: int, total: int) -> None:
+        """Draw the bar at ``done`` of ``total`` units."""
+        if not sys.stderr.isatty():
+            return
+        if not self.shown and time.perf_counter() - self.started < self.DELAY and done < total:
+            return
+        self.shown = True
+        width = 30
+        filled = round(width * done / total)
+        end = "\n" if done == total else ""
+        bar = "#" * filled + "." * (width - filled)
+        line = f"\r  {self.task} [{bar}] {done:,}/{total:,} {self.unit}"
+        print(line, end=end, file=sys.stderr, flush=True)
 
 
 def _tune(args: argparse.Namespace) -> int:
@@ -304,7 +330,7 @@ def _tune(args: argparse.Namespace) -> int:
                 "given": (setup.controller.gains, setup.controller.damping_sq, _beta(setup))
             },
             seed=args.seed,
-            progress=_progress_bar,
+            progress=_ProgressBar("tune", "runs"),
         )
     else:
         title = "Set 2 tuning"
@@ -316,7 +342,7 @@ def _tune(args: argparse.Namespace) -> int:
         )
         beta = paper_betas(settings)["joint_limits"]
         result = set2_tuning(
-            settings, beta, _progress_bar, criterion=args.criterion, seed=args.seed
+            settings, beta, _ProgressBar("tune", "runs"), criterion=args.criterion, seed=args.seed
         )
     elapsed = time.perf_counter() - started
     with replace_folder(out) as staging:

@@ -50,7 +50,9 @@ from pyclik.trajectory.sampling import check_reachable, sample_times
 from pyclik.typing import FloatArray
 
 
-class _Summary(IntEnum):
+class Summary(IntEnum):
+    """Layout of a run's accumulators in the kernel (:func:`fresh_summary`)."""
+
     POSITION_ERROR_MAX = 0
     POSITION_ERROR_SUM_SQ = 1
     ANGLE_ERROR_MAX = 2
@@ -75,14 +77,14 @@ _SUMMARY_SIZE = 16
 def fresh_summary(runs: int) -> FloatArray:
     """Accumulators of ``runs`` runs before their first step, (runs, 16)."""
     summary = np.zeros((runs, _SUMMARY_SIZE))
-    summary[:, _Summary.MANIPULABILITY_MIN] = np.inf
-    summary[:, _Summary.DIVERGED_AT] = -1.0
-    summary[:, _Summary.TASK_SCALE_MIN] = 1.0
+    summary[:, Summary.MANIPULABILITY_MIN] = np.inf
+    summary[:, Summary.DIVERGED_AT] = -1.0
+    summary[:, Summary.TASK_SCALE_MIN] = 1.0
     return summary
 
 
 @jit
-def _run_one(
+def run_steps(
     placements: FloatArray,
     axes: FloatArray,
     tool: FloatArray,
@@ -117,7 +119,7 @@ def _run_one(
     The run's state, θ (``q``), the reference and the last θ̇ (``velocity``), is carried in
     and out, so that a long run goes chunk by chunk (``positions`` and the other desired
     series hold the chunk's samples, and so do the ``recorded_*`` series); ``summary``
-    accumulates :class:`_Summary` over the chunks (start from :func:`fresh_summary`).
+    accumulates :class:`Summary` over the chunks (start from :func:`fresh_summary`).
     ``divergence`` holds each joint's divergence speed [rad/s], ``edge`` the samples in a
     tenth of the run (:mod:`pyclik.sim.verdict`); ``worst_q`` gets θ at the sample of the
     largest position error, where the verdict looks for a singularity.
@@ -176,17 +178,17 @@ def _run_one(
                 diagnostics,
             )
         if not finite:
-            first = summary[_Summary.DIVERGED_AT]
+            first = summary[Summary.DIVERGED_AT]
             summary[:] = np.nan
-            summary[_Summary.DIVERGED_AT] = k if first < 0.0 else first
+            summary[Summary.DIVERGED_AT] = k if first < 0.0 else first
             return
         if record:
             recorded_velocity[c] = velocity
             recorded_diagnostics[c] = diagnostics
         if sns:
             for level in range(levels):
-                summary[_Summary.TASK_SCALE_MIN] = min(
-                    summary[_Summary.TASK_SCALE_MIN], scales[level]
+                summary[Summary.TASK_SCALE_MIN] = min(
+                    summary[Summary.TASK_SCALE_MIN], scales[level]
                 )
         error_sq = 0.0
         angle_sq = 0.0
@@ -195,38 +197,38 @@ def _run_one(
             angle_sq += diagnostics[Diagnostic.ORIENTATION_ERROR + a] ** 2
         # The paper's normalised position error sqrt(Σ(p_d − p)²/3) (Section V-A).
         position_error = math.sqrt(error_sq / 3.0)
-        if k == 0 or position_error > summary[_Summary.POSITION_ERROR_MAX]:
-            summary[_Summary.POSITION_ERROR_MAX] = position_error
-            summary[_Summary.WORST_STEP] = k
+        if k == 0 or position_error > summary[Summary.POSITION_ERROR_MAX]:
+            summary[Summary.POSITION_ERROR_MAX] = position_error
+            summary[Summary.WORST_STEP] = k
             worst_q[:] = q
         distance = math.sqrt(error_sq)
         if k < edge:
-            summary[_Summary.EARLY_DISTANCE] = max(summary[_Summary.EARLY_DISTANCE], distance)
+            summary[Summary.EARLY_DISTANCE] = max(summary[Summary.EARLY_DISTANCE], distance)
         if k >= steps - edge:
-            summary[_Summary.LATE_DISTANCE] = max(summary[_Summary.LATE_DISTANCE], distance)
-        summary[_Summary.POSITION_ERROR_SUM_SQ] += position_error * position_error
-        summary[_Summary.ANGLE_ERROR_MAX] = max(
-            summary[_Summary.ANGLE_ERROR_MAX], math.sqrt(angle_sq)
+            summary[Summary.LATE_DISTANCE] = max(summary[Summary.LATE_DISTANCE], distance)
+        summary[Summary.POSITION_ERROR_SUM_SQ] += position_error * position_error
+        summary[Summary.ANGLE_ERROR_MAX] = max(
+            summary[Summary.ANGLE_ERROR_MAX], math.sqrt(angle_sq)
         )
-        summary[_Summary.ANGLE_ERROR_SUM_SQ] += angle_sq
+        summary[Summary.ANGLE_ERROR_SUM_SQ] += angle_sq
         w = diagnostics[Diagnostic.MANIPULABILITY]
-        summary[_Summary.MANIPULABILITY_MIN] = min(summary[_Summary.MANIPULABILITY_MIN], w)
-        summary[_Summary.MANIPULABILITY_SUM] += w
+        summary[Summary.MANIPULABILITY_MIN] = min(summary[Summary.MANIPULABILITY_MIN], w)
+        summary[Summary.MANIPULABILITY_SUM] += w
         past_limit = False
         too_fast = False
         for j in range(n):
             excess = max(lower[j] - q[j], q[j] - upper[j], 0.0)
-            summary[_Summary.WORST_LIMIT_EXCESS] = max(summary[_Summary.WORST_LIMIT_EXCESS], excess)
+            summary[Summary.WORST_LIMIT_EXCESS] = max(summary[Summary.WORST_LIMIT_EXCESS], excess)
             past_limit |= excess > LIMIT_TOLERANCE
             speed = abs(velocity[j])
-            summary[_Summary.MAX_JOINT_SPEED] = max(summary[_Summary.MAX_JOINT_SPEED], speed)
+            summary[Summary.MAX_JOINT_SPEED] = max(summary[Summary.MAX_JOINT_SPEED], speed)
             too_fast |= speed - speed_limits[j] > 0.0
             ratio = speed / divergence[j]
-            summary[_Summary.SPEED_RATIO_MAX] = max(summary[_Summary.SPEED_RATIO_MAX], ratio)
-            if ratio > 1.0 and summary[_Summary.DIVERGED_AT] < 0.0:
-                summary[_Summary.DIVERGED_AT] = k
-        summary[_Summary.LIMIT_VIOLATION_SAMPLES] += 1.0 if past_limit else 0.0
-        summary[_Summary.VELOCITY_VIOLATION_SAMPLES] += 1.0 if too_fast else 0.0
+            summary[Summary.SPEED_RATIO_MAX] = max(summary[Summary.SPEED_RATIO_MAX], ratio)
+            if ratio > 1.0 and summary[Summary.DIVERGED_AT] < 0.0:
+                summary[Summary.DIVERGED_AT] = k
+        summary[Summary.LIMIT_VIOLATION_SAMPLES] += 1.0 if past_limit else 0.0
+        summary[Summary.VELOCITY_VIOLATION_SAMPLES] += 1.0 if too_fast else 0.0
         # The plant: q ← q_ref + (q − q_ref)·exp(−ω_b dt); decay 0 is the ideal plant.
         for j in range(n):
             q[j] = reference[j] + (q[j] - reference[j]) * decay
@@ -269,7 +271,7 @@ def _run_batch(
         # Without recording, the series arrays hold one unused row.
         r = i if record else np.int64(0)
         start = q0[i]
-        _run_one(
+        run_steps(
             placements[c],
             axes[c],
             tool[c],
@@ -360,26 +362,26 @@ class BatchMetrics:
     ) -> BatchMetrics:
         """Metrics from the kernel's per-run accumulators over ``steps`` samples."""
         grew = np.array([v.verdict is Verdict.DIVERGED for v in verdicts])
-        found = summary[:, _Summary.DIVERGED_AT]
+        found = summary[:, Summary.DIVERGED_AT]
         diverged_at = np.where(found >= 0, found, np.where(grew, steps - tenth(steps), -1))
-        nonfinite = np.isnan(summary[:, _Summary.POSITION_ERROR_MAX])
+        nonfinite = np.isnan(summary[:, Summary.POSITION_ERROR_MAX])
 
         def count(column: int) -> np.ndarray:
             return np.where(nonfinite, -1, np.nan_to_num(summary[:, column])).astype(np.int64)
 
         return cls(
-            position_error_max=summary[:, _Summary.POSITION_ERROR_MAX],
-            position_error_rms=np.sqrt(summary[:, _Summary.POSITION_ERROR_SUM_SQ] / steps),
-            angle_error_max=summary[:, _Summary.ANGLE_ERROR_MAX],
-            angle_error_rms=np.sqrt(summary[:, _Summary.ANGLE_ERROR_SUM_SQ] / steps),
-            manipulability_min=summary[:, _Summary.MANIPULABILITY_MIN],
-            manipulability_mean=summary[:, _Summary.MANIPULABILITY_SUM] / steps,
-            max_joint_speed=summary[:, _Summary.MAX_JOINT_SPEED],
-            limit_violation_samples=count(_Summary.LIMIT_VIOLATION_SAMPLES),
-            worst_limit_excess=summary[:, _Summary.WORST_LIMIT_EXCESS],
-            velocity_violation_samples=count(_Summary.VELOCITY_VIOLATION_SAMPLES),
+            position_error_max=summary[:, Summary.POSITION_ERROR_MAX],
+            position_error_rms=np.sqrt(summary[:, Summary.POSITION_ERROR_SUM_SQ] / steps),
+            angle_error_max=summary[:, Summary.ANGLE_ERROR_MAX],
+            angle_error_rms=np.sqrt(summary[:, Summary.ANGLE_ERROR_SUM_SQ] / steps),
+            manipulability_min=summary[:, Summary.MANIPULABILITY_MIN],
+            manipulability_mean=summary[:, Summary.MANIPULABILITY_SUM] / steps,
+            max_joint_speed=summary[:, Summary.MAX_JOINT_SPEED],
+            limit_violation_samples=count(Summary.LIMIT_VIOLATION_SAMPLES),
+            worst_limit_excess=summary[:, Summary.WORST_LIMIT_EXCESS],
+            velocity_violation_samples=count(Summary.VELOCITY_VIOLATION_SAMPLES),
             diverged_at=diverged_at.astype(np.int64),
-            task_scale_min=summary[:, _Summary.TASK_SCALE_MIN],
+            task_scale_min=summary[:, Summary.TASK_SCALE_MIN],
         )
 
 
@@ -433,64 +435,94 @@ class BatchResult:
                 f"{self.labels[index]}: {chain.name} diverged at t = "
                 f"{self.time[diverged_at]:g} s (non-finite joint velocity)"
             )
-        q, reference, velocity, diagnostics = (series[index] for series in self._series)
-        jacobians = _jacobians(chain.placements, chain.axes, chain.tool, q)
-        sigma = np.linalg.svd(jacobians, compute_uv=False).astype(np.float64)
-        w = diagnostics[:, Diagnostic.MANIPULABILITY]
-        columns = [
-            w
-            if isinstance(objective, Manipulability)
-            else diagnostics[:, Diagnostic.JOINT_LIMIT_COST]
-            for objective in controller.objectives
-        ]
-        steps = self.time.shape[0]
         positions, rotations = (desired[self._trajectory_index[index]] for desired in self._desired)
-        rotation = Diagnostic.ROTATION
-        return SimulationResult(
-            label=self.labels[index],
-            joint_names=chain.joint_names,
-            lower=chain.lower,
-            upper=chain.upper,
-            velocity_limits=chain.velocity_limits,
-            time=self.time,
-            joint_positions=q,
-            joint_references=reference,
-            joint_velocities=velocity,
-            desired_positions=positions,
-            desired_rotations=rotations,
-            actual_positions=diagnostics[:, Diagnostic.POSITION : Diagnostic.POSITION + 3],
-            actual_rotations=diagnostics[:, rotation : rotation + 9].reshape(steps, 3, 3),
-            orientation_errors=diagnostics[
-                :, Diagnostic.ORIENTATION_ERROR : Diagnostic.ORIENTATION_ERROR + 3
-            ],
-            manipulability=w,
-            min_singular_values=sigma[:, -1],
-            objective_values=np.column_stack(columns) if columns else np.empty((steps, 0)),
-            task_scale_min=float(self.metrics.task_scale_min[index]),
+        q, reference, velocity, diagnostics = self._series
+        return recorded_result(
+            controller,
+            self.labels[index],
+            self.time,
+            q[index],
+            reference[index],
+            velocity[index],
+            diagnostics[index],
+            positions,
+            rotations,
+            float(self.metrics.task_scale_min[index]),
         )
+
+
+def recorded_result(
+    controller: ClikController,
+    label: str,
+    time: FloatArray,
+    q: FloatArray,
+    reference: FloatArray,
+    velocity: FloatArray,
+    diagnostics: FloatArray,
+    positions: FloatArray,
+    rotations: FloatArray,
+    task_scale_min: float,
+) -> SimulationResult:
+    """The :class:`~pyclik.sim.simulation.SimulationResult` of series :func:`run_steps` kept.
+
+    The series: θ, references [rad] and θ̇ [rad/s], (K, n); diagnostics,
+    (K, DIAGNOSTICS_SIZE); the desired positions [m] and rotations, (K, 3) and (K, 3, 3).
+    """
+    chain = controller.chain
+    jacobians = _jacobians(chain.placements, chain.axes, chain.tool, q)
+    sigma = np.linalg.svd(jacobians, compute_uv=False).astype(np.float64)
+    w = diagnostics[:, Diagnostic.MANIPULABILITY]
+    columns = [
+        w if isinstance(objective, Manipulability) else diagnostics[:, Diagnostic.JOINT_LIMIT_COST]
+        for objective in controller.objectives
+    ]
+    steps = time.shape[0]
+    rotation = Diagnostic.ROTATION
+    return SimulationResult(
+        label=label,
+        joint_names=chain.joint_names,
+        lower=chain.lower,
+        upper=chain.upper,
+        velocity_limits=chain.velocity_limits,
+        time=time,
+        joint_positions=q,
+        joint_references=reference,
+        joint_velocities=velocity,
+        desired_positions=positions,
+        desired_rotations=rotations,
+        actual_positions=diagnostics[:, Diagnostic.POSITION : Diagnostic.POSITION + 3],
+        actual_rotations=diagnostics[:, rotation : rotation + 9].reshape(steps, 3, 3),
+        orientation_errors=diagnostics[
+            :, Diagnostic.ORIENTATION_ERROR : Diagnostic.ORIENTATION_ERROR + 3
+        ],
+        manipulability=w,
+        min_singular_values=sigma[:, -1],
+        objective_values=np.column_stack(columns) if columns else np.empty((steps, 0)),
+        task_scale_min=task_scale_min,
+    )
 
 
 def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evidence:
     """A run's :class:`~pyclik.sim.verdict.Evidence` from its accumulators."""
-    if np.isnan(row[_Summary.POSITION_ERROR_MAX]):
+    if np.isnan(row[Summary.POSITION_ERROR_MAX]):
         inf = math.inf
         return Evidence(False, inf, inf, inf, inf, inf, 0.0, 0, 0)
     jacobian = _jacobians(chain.placements, chain.axes, chain.tool, worst_q[np.newaxis])[0]
     return Evidence(
         finite=True,
-        distance_max=math.sqrt(3.0) * row[_Summary.POSITION_ERROR_MAX],
-        early_distance=row[_Summary.EARLY_DISTANCE],
-        late_distance=row[_Summary.LATE_DISTANCE],
-        angle_max=row[_Summary.ANGLE_ERROR_MAX],
-        speed_ratio_max=row[_Summary.SPEED_RATIO_MAX],
+        distance_max=math.sqrt(3.0) * row[Summary.POSITION_ERROR_MAX],
+        early_distance=row[Summary.EARLY_DISTANCE],
+        late_distance=row[Summary.LATE_DISTANCE],
+        angle_max=row[Summary.ANGLE_ERROR_MAX],
+        speed_ratio_max=row[Summary.SPEED_RATIO_MAX],
         singular_value=float(np.linalg.svd(jacobian, compute_uv=False)[-1]),
-        limit_violation_samples=int(row[_Summary.LIMIT_VIOLATION_SAMPLES]),
-        velocity_violation_samples=int(row[_Summary.VELOCITY_VIOLATION_SAMPLES]),
-        task_scale_min=row[_Summary.TASK_SCALE_MIN],
+        limit_violation_samples=int(row[Summary.LIMIT_VIOLATION_SAMPLES]),
+        velocity_violation_samples=int(row[Summary.VELOCITY_VIOLATION_SAMPLES]),
+        task_scale_min=row[Summary.TASK_SCALE_MIN],
     )
 
 
-def _decay(plant: Plant, dt: float, index: int) -> float:
+def plant_decay(plant: Plant, dt: float, index: int) -> float:
     """``exp(−ω_b dt)`` of a plant the kernel knows; 0 for the ideal plant."""
     if isinstance(plant, IdealPlant):
         return 0.0
@@ -579,17 +611,17 @@ def simulate_batch(
     chain_index = np.array([chain_slot[id(c.chain)] for c in controllers], dtype=np.int64)
     trajectory_index = np.array([trajectory_slot[id(t)] for t in trajectory_list], dtype=np.int64)
 
-    samples = {key: [t.sample(float(s)) for s in time] for key, t in distinct.items()}
+    samples = {key: t.sample_many(time) for key, t in distinct.items()}
     checked: set[tuple[int, int]] = set()
     for controller, trajectory in zip(controllers, trajectory_list, strict=True):
         pair = (id(controller.chain), id(trajectory))
         if pair not in checked:
             checked.add(pair)
-            check_reachable(controller.chain, samples[id(trajectory)])
-    positions = np.array([[s.position for s in samples[key]] for key in distinct])
-    rotations = np.array([[s.rotation for s in samples[key]] for key in distinct])
-    twists = np.array([[s.twist for s in samples[key]] for key in distinct])
-    eulers = np.array([[s.euler for s in samples[key]] for key in distinct])
+            check_reachable(controller.chain, time, samples[id(trajectory)].positions)
+    positions = np.array([samples[key].positions for key in distinct])
+    rotations = np.array([samples[key].rotations for key in distinct])
+    twists = np.array([samples[key].twists for key in distinct])
+    eulers = np.array([samples[key].eulers for key in distinct])
 
     starts = np.zeros((runs, n))
     if q0 is not None:
@@ -602,7 +634,7 @@ def simulate_batch(
         for i, (controller, row) in enumerate(zip(controllers, rows, strict=True)):
             starts[i] = controller.chain.check_configuration(row, f"q0[{i}]")
     plant_list = _per_run("plants", IdealPlant() if plants is None else plants, runs)
-    decay = np.array([_decay(plant, dt, i) for i, plant in enumerate(plant_list)])  # type: ignore[arg-type]
+    decay = np.array([plant_decay(plant, dt, i) for i, plant in enumerate(plant_list)])  # type: ignore[arg-type]
     settings = np.array([pack_settings(controller) for controller in controllers])
     for controller in controllers:
         if controller.solver is SolverKind.QP:

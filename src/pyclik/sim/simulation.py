@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import asdict, dataclass
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from pyclik.control.controller import ClikController
-from pyclik.geometry.rotations import euler_zyx, so3_log, wrap_angle
+from pyclik.geometry.rotations import euler_zyx, so3_log_many, wrap_angle
 from pyclik.sim.plants import IdealPlant, Plant
 from pyclik.sim.verdict import Evidence, RunVerdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
@@ -112,6 +114,20 @@ class SimulationResult:
     objective_values: FloatArray
     task_scale_min: float = 1.0
 
+    def rows(self, index: slice) -> SimulationResult:
+        """The result restricted to the samples ``index`` picks, e.g. ``slice(0, None, 10)``."""
+        rows: dict[str, Any] = {name: getattr(self, name)[index] for name in _SERIES}
+        return replace(self, **rows)
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[SimulationResult]) -> SimulationResult:
+        """Consecutive pieces of one run joined (label, chain and task scale of the first)."""
+        series: dict[str, Any] = {
+            name: np.concatenate([getattr(p, name) for p in parts]) for name in _SERIES
+        }
+        task_scale_min = min(part.task_scale_min for part in parts)
+        return replace(parts[0], **series, task_scale_min=task_scale_min)
+
     @property
     def position_error(self) -> FloatArray:
         """The paper's normalised position error ``sqrt(Σ(p_d − p)²/3)`` [m], (K,)."""
@@ -153,46 +169,53 @@ class SimulationResult:
 
     def metrics(self) -> Metrics:
         """Compute the run's :class:`Metrics`."""
+        return self.summary().metrics()
+
+    def evidence(self) -> Evidence:
+        """The numbers :func:`pyclik.sim.verdict.judge` decides this run's verdict from."""
+        return self.summary().evidence()
+
+    def summary(self, first: int = 0, samples: int | None = None) -> RunSummary:
+        """Sums, extremes and counts of these rows, as rows ``first …`` of a longer run.
+
+        Args:
+            first: Index of this result's first row in the whole run.
+            samples: Samples of the whole run (default this result's), for its tenths.
+        """
+        total = self.time.shape[0] if samples is None else samples
+        index = first + np.arange(self.time.shape[0])
+        edge = tenth(total)
         # Each derived series once: the Euler errors convert every stored rotation.
         position_error = self.position_error
         euler_error = self.euler_error
         angle_error = self.angle_error
         excess = self.limit_excess
-        speed_excess = np.abs(self.joint_velocities) - self.velocity_limits
-        return Metrics(
+        speed = np.abs(self.joint_velocities)
+        distance = math.sqrt(3.0) * position_error
+        worst = int(np.argmax(distance))
+        return RunSummary(
+            samples=self.time.shape[0],
             position_error_max=float(np.max(position_error)),
-            position_error_rms=_rms(position_error),
-            position_distance_max=math.sqrt(3.0) * float(np.max(position_error)),
+            position_error_sum_sq=float(np.sum(position_error**2)),
             euler_error_max=float(np.max(euler_error)),
-            euler_error_rms=_rms(euler_error),
+            euler_error_sum_sq=float(np.sum(euler_error**2)),
             angle_error_max=float(np.max(angle_error)),
-            angle_error_rms=_rms(angle_error),
+            angle_error_sum_sq=float(np.sum(angle_error**2)),
             manipulability_min=float(np.min(self.manipulability)),
-            manipulability_mean=float(np.mean(self.manipulability)),
+            manipulability_sum=float(np.sum(self.manipulability)),
             min_singular_value=float(np.min(self.min_singular_values)),
-            max_joint_speed=float(np.max(np.abs(self.joint_velocities))),
+            max_joint_speed=float(np.max(speed)),
             limit_violation_samples=int(np.count_nonzero(np.any(excess > LIMIT_TOLERANCE, axis=1))),
             worst_limit_excess=float(np.max(excess)),
-            velocity_violation_samples=int(np.count_nonzero(np.any(speed_excess > 0.0, axis=1))),
-        )
-
-    def evidence(self) -> Evidence:
-        """The numbers :func:`pyclik.sim.verdict.judge` decides this run's verdict from."""
-        distance = np.linalg.norm(self.desired_positions - self.actual_positions, axis=1)
-        edge = tenth(distance.shape[0])
-        speeds = np.abs(self.joint_velocities) / divergence_speeds(self.velocity_limits)
-        excess = self.limit_excess
-        speed_excess = np.abs(self.joint_velocities) - self.velocity_limits
-        return Evidence(
+            velocity_violation_samples=int(
+                np.count_nonzero(np.any(speed - self.velocity_limits > 0.0, axis=1))
+            ),
             finite=bool(np.all(np.isfinite(self.joint_velocities))),
-            distance_max=float(np.max(distance)),
-            early_distance=float(np.max(distance[:edge])),
-            late_distance=float(np.max(distance[-edge:])),
-            angle_max=float(np.max(self.angle_error)),
-            speed_ratio_max=float(np.max(speeds)),
-            singular_value=float(self.min_singular_values[int(np.argmax(distance))]),
-            limit_violation_samples=int(np.count_nonzero(np.any(excess > LIMIT_TOLERANCE, axis=1))),
-            velocity_violation_samples=int(np.count_nonzero(np.any(speed_excess > 0.0, axis=1))),
+            distance_max=float(distance[worst]),
+            singular_value=float(self.min_singular_values[worst]),
+            early_distance=float(np.max(distance, where=index < edge, initial=0.0)),
+            late_distance=float(np.max(distance, where=index >= total - edge, initial=0.0)),
+            speed_ratio_max=float(np.max(speed / divergence_speeds(self.velocity_limits))),
             task_scale_min=self.task_scale_min,
         )
 
@@ -205,37 +228,162 @@ class SimulationResult:
 
         :func:`pyclik.sim.runlog.read_run_csv` reads the file back into a result.
         """
-        columns: list[tuple[str, FloatArray]] = [("time_s", self.time)]
-        for axis, index in (("x", 0), ("y", 1), ("z", 2)):
-            columns.append((f"desired_{axis}_m", self.desired_positions[:, index]))
-            columns.append((f"actual_{axis}_m", self.actual_positions[:, index]))
-        # Rotation vectors log(R) keep the rotations, so pyclik.sim.runlog can read a run back.
-        for which, rotations in (
-            ("desired", self.desired_rotations),
-            ("actual", self.actual_rotations),
-        ):
-            rotvecs = np.array([so3_log(rotation) for rotation in rotations]).reshape(-1, 3)
-            for axis, index in (("x", 0), ("y", 1), ("z", 2)):
-                columns.append((f"{which}_rotvec_{axis}_rad", rotvecs[:, index]))
-        columns.append(("position_error_m", self.position_error))
-        columns.append(("euler_error_rad", self.euler_error))
-        columns.append(("angle_error_rad", self.angle_error))
-        columns.append(("manipulability", self.manipulability))
-        columns.append(("min_singular_value", self.min_singular_values))
-        for j in range(self.objective_values.shape[1]):
-            columns.append((f"objective{j + 1}", self.objective_values[:, j]))
-        for j, name in enumerate(self.joint_names):
-            columns.append((f"{name}_rad", self.joint_positions[:, j]))
-            columns.append((f"{name}_reference_rad", self.joint_references[:, j]))
-            columns.append((f"{name}_velocity_rad_s", self.joint_velocities[:, j]))
         with path.open("w", newline="") as handle:
             writer = csv.writer(handle)
-            writer.writerow([name for name, _ in columns])
-            writer.writerows(np.column_stack([values for _, values in columns]).tolist())
+            writer.writerow(self.csv_header())
+            writer.writerows(self.csv_rows().tolist())
+
+    def csv_header(self) -> list[str]:
+        """Column names of :meth:`write_csv`, units in the names."""
+        names = ["time_s"]
+        names += [f"{which}_{axis}_m" for axis in "xyz" for which in ("desired", "actual")]
+        names += [f"{which}_rotvec_{axis}_rad" for which in ("desired", "actual") for axis in "xyz"]
+        names += ["position_error_m", "euler_error_rad", "angle_error_rad", "manipulability"]
+        names += ["min_singular_value"]
+        names += [f"objective{j + 1}" for j in range(self.objective_values.shape[1])]
+        for name in self.joint_names:
+            names += [f"{name}_rad", f"{name}_reference_rad", f"{name}_velocity_rad_s"]
+        return names
+
+    def csv_rows(self) -> FloatArray:
+        """The rows of :meth:`write_csv`, (K, columns of :meth:`csv_header`)."""
+        positions = np.stack([self.desired_positions, self.actual_positions], axis=2)
+        # Rotation vectors log(R) keep the rotations, so pyclik.sim.runlog can read a run back.
+        rotvecs = [so3_log_many(self.desired_rotations), so3_log_many(self.actual_rotations)]
+        joints = np.stack(
+            [self.joint_positions, self.joint_references, self.joint_velocities], axis=2
+        )
+        steps = self.time.shape[0]
+        return np.column_stack(
+            [
+                self.time,
+                positions.reshape(steps, 6),
+                *rotvecs,
+                self.position_error,
+                self.euler_error,
+                self.angle_error,
+                self.manipulability,
+                self.min_singular_values,
+                self.objective_values,
+                joints.reshape(steps, -1),
+            ]
+        )
 
 
-def _rms(values: FloatArray) -> float:
-    return float(np.sqrt(np.mean(values**2)))
+@dataclass(frozen=True)
+class RunSummary:
+    """Sums, extremes and counts of some rows of a run: its Metrics and Evidence follow.
+
+    :meth:`merge` joins consecutive rows, so a long run is summarised chunk by chunk
+    (:mod:`pyclik.sim.stream`). The fields are those of :class:`Metrics` (sums of squares
+    for the RMS values, a sum for the mean) and of :class:`~pyclik.sim.verdict.Evidence`;
+    ``samples`` counts the rows and ``singular_value``
+    is σ_min at the first row of the largest distance.
+    """
+
+    samples: int
+    position_error_max: float
+    position_error_sum_sq: float
+    euler_error_max: float
+    euler_error_sum_sq: float
+    angle_error_max: float
+    angle_error_sum_sq: float
+    manipulability_min: float
+    manipulability_sum: float
+    min_singular_value: float
+    max_joint_speed: float
+    limit_violation_samples: int
+    worst_limit_excess: float
+    velocity_violation_samples: int
+    finite: bool
+    distance_max: float
+    singular_value: float
+    early_distance: float
+    late_distance: float
+    speed_ratio_max: float
+    task_scale_min: float
+
+    def merge(self, later: RunSummary) -> RunSummary:
+        """The summary of these rows followed by ``later``'s."""
+        first_worst = self.distance_max >= later.distance_max
+        worst = self if first_worst else later
+        return RunSummary(
+            samples=self.samples + later.samples,
+            position_error_max=max(self.position_error_max, later.position_error_max),
+            position_error_sum_sq=self.position_error_sum_sq + later.position_error_sum_sq,
+            euler_error_max=max(self.euler_error_max, later.euler_error_max),
+            euler_error_sum_sq=self.euler_error_sum_sq + later.euler_error_sum_sq,
+            angle_error_max=max(self.angle_error_max, later.angle_error_max),
+            angle_error_sum_sq=self.angle_error_sum_sq + later.angle_error_sum_sq,
+            manipulability_min=min(self.manipulability_min, later.manipulability_min),
+            manipulability_sum=self.manipulability_sum + later.manipulability_sum,
+            min_singular_value=min(self.min_singular_value, later.min_singular_value),
+            max_joint_speed=max(self.max_joint_speed, later.max_joint_speed),
+            limit_violation_samples=self.limit_violation_samples + later.limit_violation_samples,
+            worst_limit_excess=max(self.worst_limit_excess, later.worst_limit_excess),
+            velocity_violation_samples=(
+                self.velocity_violation_samples + later.velocity_violation_samples
+            ),
+            finite=self.finite and later.finite,
+            distance_max=worst.distance_max,
+            singular_value=worst.singular_value,
+            early_distance=max(self.early_distance, later.early_distance),
+            late_distance=max(self.late_distance, later.late_distance),
+            speed_ratio_max=max(self.speed_ratio_max, later.speed_ratio_max),
+            task_scale_min=min(self.task_scale_min, later.task_scale_min),
+        )
+
+    def metrics(self) -> Metrics:
+        """The :class:`Metrics` of these rows."""
+        k = self.samples
+        return Metrics(
+            position_error_max=self.position_error_max,
+            position_error_rms=math.sqrt(self.position_error_sum_sq / k),
+            position_distance_max=math.sqrt(3.0) * self.position_error_max,
+            euler_error_max=self.euler_error_max,
+            euler_error_rms=math.sqrt(self.euler_error_sum_sq / k),
+            angle_error_max=self.angle_error_max,
+            angle_error_rms=math.sqrt(self.angle_error_sum_sq / k),
+            manipulability_min=self.manipulability_min,
+            manipulability_mean=self.manipulability_sum / k,
+            min_singular_value=self.min_singular_value,
+            max_joint_speed=self.max_joint_speed,
+            limit_violation_samples=self.limit_violation_samples,
+            worst_limit_excess=self.worst_limit_excess,
+            velocity_violation_samples=self.velocity_violation_samples,
+        )
+
+    def evidence(self) -> Evidence:
+        """The :class:`~pyclik.sim.verdict.Evidence` of these rows."""
+        return Evidence(
+            finite=self.finite,
+            distance_max=self.distance_max,
+            early_distance=self.early_distance,
+            late_distance=self.late_distance,
+            angle_max=self.angle_error_max,
+            speed_ratio_max=self.speed_ratio_max,
+            singular_value=self.singular_value,
+            limit_violation_samples=self.limit_violation_samples,
+            velocity_violation_samples=self.velocity_violation_samples,
+            task_scale_min=self.task_scale_min,
+        )
+
+
+_SERIES = (
+    "time",
+    "joint_positions",
+    "joint_references",
+    "joint_velocities",
+    "desired_positions",
+    "desired_rotations",
+    "actual_positions",
+    "actual_rotations",
+    "orientation_errors",
+    "manipulability",
+    "min_singular_values",
+    "objective_values",
+)
+"""The fields of :class:`SimulationResult` with one row per sample."""
 
 
 def simulate(
@@ -297,7 +445,7 @@ def simulate(
         "objective_values": np.empty((steps, m)),
     }
     desired = [trajectory.sample(float(t)) for t in time]
-    check_reachable(chain, desired)
+    check_reachable(chain, time, np.array([sample.position for sample in desired]))
     q = plant.reset(q)
     reference = q.copy()
     # A diverging run overflows on its way to inf; the controller then raises NumericalError,

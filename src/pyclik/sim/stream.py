@@ -1,0 +1,186 @@
+"""A long run streamed to disk: the compiled loop in chunks, metrics on the fly.
+
+:func:`simulate_to_csv` runs the loop of :func:`pyclik.sim.simulation.simulate` through the
+kernel of :func:`pyclik.sim.batch.simulate_batch`, :data:`CHUNK_STEPS` steps at a time,
+carrying θ, the reference and the last θ̇ from chunk to chunk. Each chunk's desired poses
+are sampled on whole arrays (:meth:`~pyclik.trajectory.pose.PoseTrajectory.sample_many`),
+its rows are appended to the CSV and its :class:`~pyclik.sim.simulation.RunSummary` merged
+into the run's; only every ``stride``-th row is kept, for the figure. Memory is bounded by
+the chunk, whatever the run's length: 600 s at 1 kHz is 600,001 rows and 470 MB of CSV.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pyclik.control.compiled import DIAGNOSTICS_SIZE, pack_hard_settings, pack_settings
+from pyclik.control.controller import ClikController
+from pyclik.control.solvers import SolverKind
+from pyclik.errors import InvalidInputError, NumericalError
+from pyclik.sim.batch import Summary, fresh_summary, plant_decay, recorded_result, run_steps
+from pyclik.sim.plants import IdealPlant, Plant
+from pyclik.sim.simulation import DEFAULT_RATE_HZ, Metrics, RunSummary, SimulationResult
+from pyclik.sim.verdict import RunVerdict, divergence_speeds, judge, tenth
+from pyclik.trajectory.pose import PoseTrajectory
+from pyclik.trajectory.sampling import check_reachable, sample_times
+
+CHUNK_STEPS = 10_000
+"""Steps per chunk: 10,000 rows of the series are about 4 MB."""
+
+FIGURE_SAMPLES = 20_000
+"""At most this many rows are kept for the figure (every ``stride``-th of a longer run)."""
+
+
+@dataclass(frozen=True, eq=False)
+class StreamedRun:
+    """What :func:`simulate_to_csv` keeps of a run.
+
+    Attributes:
+        summary: Sums and extremes over every sample, for :attr:`metrics` and :attr:`verdict`.
+        preview: Every ``stride``-th sample, for the figure (the whole run when stride is 1).
+        stride: Samples between two rows of ``preview``.
+        samples: Samples of the whole run.
+    """
+
+    summary: RunSummary
+    preview: SimulationResult
+    stride: int
+    samples: int
+
+    @property
+    def metrics(self) -> Metrics:
+        """The run's :class:`~pyclik.sim.simulation.Metrics`, over every sample."""
+        return self.summary.metrics()
+
+    @property
+    def verdict(self) -> RunVerdict:
+        """The run's verdict (:mod:`pyclik.sim.verdict`), over every sample."""
+        return judge(self.summary.evidence())
+
+
+def simulate_to_csv(
+    controller: ClikController,
+    trajectory: PoseTrajectory,
+    path: Path,
+    q0: object = None,
+    *,
+    plant: Plant | None = None,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    duration: float | None = None,
+    label: str = "run",
+    chunk_steps: int = CHUNK_STEPS,
+    progress: Callable[[int, int], None] | None = None,
+) -> StreamedRun:
+    """Run ``simulate``'s loop on the compiled step and write its CSV to ``path`` as it goes.
+
+    The file is :meth:`~pyclik.sim.simulation.SimulationResult.write_csv`'s, and the
+    metrics those of ``simulate`` (to rounding), in memory bounded by ``chunk_steps``.
+
+    Args:
+        controller: Solver ``"pinv"``, ``"dls"`` or ``"sns"`` (``"qp"`` runs in Python:
+            use ``simulate``).
+        trajectory: Desired pose and twist over time.
+        path: The CSV file to write.
+        q0: Initial joint positions [rad], default zeros.
+        plant: :class:`IdealPlant` (default) or :class:`FirstOrderServoPlant`.
+        rate_hz: Control rate [Hz].
+        duration: Simulated time [s], default the trajectory's duration.
+        label: Name of the run.
+        chunk_steps: Steps per chunk.
+        progress: Called with (steps done, steps in all) after each chunk.
+
+    Raises:
+        InvalidInputError: On a bad ``q0``, rate, duration, solver or plant.
+        UnreachableError: A desired position lies beyond the chain's reach; nothing ran.
+        NumericalError: θ̇ became non-finite.
+    """
+    chain = controller.chain
+    if controller.solver is SolverKind.QP:
+        raise InvalidInputError(
+            "simulate_to_csv: expected solvers pinv, dls or sns, got qp (use simulate)"
+        )
+    q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
+    time = sample_times(trajectory.duration if duration is None else duration, rate_hz)
+    dt = 1.0 / rate_hz
+    steps = time.shape[0]
+    chunks = [time[k : k + chunk_steps] for k in range(0, steps, chunk_steps)]
+    for times in chunks:
+        check_reachable(chain, times, trajectory.sample_many(times).positions)
+    decay = plant_decay(IdealPlant() if plant is None else plant, dt, 0)
+    settings, hard = pack_settings(controller), pack_hard_settings(controller)
+    divergence = divergence_speeds(chain.velocity_limits)
+    reference, velocity = q.copy(), np.zeros(chain.dof)
+    accumulators, worst_q = fresh_summary(1)[0], np.zeros(chain.dof)
+    stride = max(1, math.ceil(steps / FIGURE_SAMPLES))
+    summary: RunSummary | None = None
+    kept: list[SimulationResult] = []
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        first = 0
+        for times in chunks:
+            desired = trajectory.sample_many(times)
+            count = times.shape[0]
+            series = (
+                np.empty((count, chain.dof)),
+                np.empty((count, chain.dof)),
+                np.empty((count, chain.dof)),
+                np.empty((count, DIAGNOSTICS_SIZE)),
+            )
+            run_steps(
+                chain.placements,
+                chain.axes,
+                chain.tool,
+                chain.lower,
+                chain.upper,
+                chain.velocity_limits,
+                divergence,
+                settings,
+                hard,
+                q,
+                reference,
+                velocity,
+                decay,
+                desired.positions,
+                desired.rotations,
+                desired.twists,
+                desired.eulers,
+                dt,
+                first,
+                steps,
+                tenth(steps),
+                accumulators,
+                worst_q,
+                True,
+                *series,
+            )
+            if np.isnan(accumulators[Summary.POSITION_ERROR_MAX]):
+                raise NumericalError(
+                    f"{label}: {chain.name} gave a non-finite joint velocity between t = "
+                    f"{times[0]:g} s and t = {times[-1]:g} s"
+                )
+            part = recorded_result(
+                controller,
+                label,
+                times,
+                *series,  # θ, references, θ̇ and diagnostics
+                desired.positions,
+                desired.rotations,
+                float(accumulators[Summary.TASK_SCALE_MIN]),
+            )
+            if first == 0:
+                writer.writerow(part.csv_header())
+            writer.writerows(part.csv_rows().tolist())
+            chunk_summary = part.summary(first, steps)
+            summary = chunk_summary if summary is None else summary.merge(chunk_summary)
+            kept.append(part.rows(slice((-first) % stride, None, stride)))
+            first += count
+            if progress is not None:
+                progress(first, steps)
+    assert summary is not None  # sample_times gives at least one sample
+    return StreamedRun(summary, SimulationResult.concatenate(kept), stride, steps)

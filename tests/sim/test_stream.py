@@ -1,0 +1,84 @@
+"""Tests of pyclik.sim.stream: a run in chunks equals the compiled simulate, file and metrics."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pyclik.control.controller import ClikController
+from pyclik.control.objectives import JointLimitAvoidance, Manipulability
+from pyclik.errors import InvalidInputError
+from pyclik.paper import ellipse_trajectory
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.sim import stream
+from pyclik.sim.batch import simulate_batch
+from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
+from pyclik.sim.stream import simulate_to_csv
+
+ARM = humanoid_arm("right")
+ELLIPSE = ellipse_trajectory(duration=2.0)
+CASES: dict[str, tuple[ClikController, Plant]] = {
+    "dls_manipulability": (ClikController(ARM, objectives=[Manipulability(10.0)]), IdealPlant()),
+    "pinv_servo": (ClikController(ARM, solver="pinv"), FirstOrderServoPlant(30.0)),
+    "dls_joint_limits": (
+        ClikController(ARM, objectives=[JointLimitAvoidance(np.zeros(7), np.full(7, 0.5), 0.5)]),
+        IdealPlant(),
+    ),
+    "sns_slow": (
+        ClikController(ARM.with_limits(velocity_limits=[0.3] * 7), solver="sns"),
+        IdealPlant(),
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_a_run_in_chunks_equals_the_compiled_simulate(case: str, tmp_path: Path) -> None:
+    controller, plant = CASES[case]
+    expected = simulate_batch([controller], ELLIPSE, plants=plant, record=True).run(0)
+    expected.write_csv(tmp_path / "expected.csv")
+    done: list[int] = []
+    # 57 steps a chunk: chunks end mid-tenth and the last one is short.
+    run = simulate_to_csv(
+        controller,
+        ELLIPSE,
+        tmp_path / "streamed.csv",
+        plant=plant,
+        chunk_steps=57,
+        progress=lambda steps, total: done.append(steps),
+    )
+    assert done[-1] == run.samples == expected.time.shape[0]
+    streamed_file = (tmp_path / "streamed.csv").read_text().splitlines()
+    expected_file = (tmp_path / "expected.csv").read_text().splitlines()
+    assert streamed_file[0] == expected_file[0]
+    np.testing.assert_allclose(
+        np.loadtxt(streamed_file[1:], delimiter=","),
+        np.loadtxt(expected_file[1:], delimiter=","),
+        rtol=0,
+        atol=1e-12,
+    )
+    for name, value in expected.metrics().to_dict().items():
+        assert getattr(run.metrics, name) == pytest.approx(value, rel=1e-12, abs=1e-12), name
+    assert run.verdict == expected.verdict()
+    assert run.stride == 1
+    np.testing.assert_array_equal(run.preview.joint_positions, expected.joint_positions)
+
+
+def test_a_long_run_keeps_one_sample_in_stride_for_the_figure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(stream, "FIGURE_SAMPLES", 40)
+    controller, plant = CASES["dls_manipulability"]
+    expected = simulate_batch([controller], ELLIPSE, plants=plant, record=True).run(0)
+    run = simulate_to_csv(controller, ELLIPSE, tmp_path / "run.csv", chunk_steps=33)
+    assert run.stride == 6  # 201 samples, at most 40 kept
+    np.testing.assert_array_equal(run.preview.time, expected.time[::6])
+    np.testing.assert_allclose(
+        run.preview.joint_positions, expected.joint_positions[::6], atol=1e-12
+    )
+
+
+def test_qp_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(InvalidInputError, match="qp"):
+        simulate_to_csv(ClikController(ARM, solver="qp"), ELLIPSE, tmp_path / "x.csv")
