@@ -320,7 +320,7 @@ def stress_suite(
         reachable = []
         for trajectory in trajectories:
             try:
-                check_reachable(arm, [trajectory.sample(float(t)) for t in times])
+                check_reachable(arm, times, trajectory.sample_many(times).positions)
                 reachable.append(True)
             except UnreachableError:
                 reachable.append(False)

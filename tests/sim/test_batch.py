@@ -94,8 +94,12 @@ def test_batch_matches_the_reference_simulation() -> None:
                 getattr(run, name), getattr(reference, name), rtol=1e-9, atol=1e-11, err_msg=name
             )
         expected = reference.metrics()
+        assert batch.metrics.task_scale_min[i] == reference.task_scale_min
         for field in fields(BatchMetrics):
-            if hasattr(expected, field.name):
+            if hasattr(expected, field.name) and field.name not in (
+                "diverged_at",
+                "task_scale_min",
+            ):
                 assert getattr(batch.metrics, field.name)[i] == pytest.approx(
                     getattr(expected, field.name), rel=1e-9, abs=1e-12
                 ), field.name
@@ -127,7 +131,8 @@ def test_diverged_run_is_marked_and_leaves_the_others_alone() -> None:
         simulate(unstable, ELLIPSE)
     batch = simulate_batch([stable, unstable], ELLIPSE, record=True)
     assert batch.metrics.diverged_at[0] == -1
-    assert batch.metrics.diverged_at[1] == 1
+    # Its first command is finite but far above the divergence speed; then it overflows.
+    assert batch.metrics.diverged_at[1] == 0
     assert np.isnan(batch.metrics.position_error_max[1])
     assert batch.metrics.limit_violation_samples[1] == -1
     assert batch.metrics.position_error_max[0] < 1e-2

@@ -45,12 +45,15 @@ from pyclik.sim.simulation import (
     LIMIT_TOLERANCE,
     SimulationResult,
 )
+from pyclik.sim.verdict import Evidence, RunVerdict, Verdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory
 from pyclik.trajectory.sampling import check_reachable, sample_times
 from pyclik.typing import FloatArray
 
 
-class _Summary(IntEnum):
+class Summary(IntEnum):
+    """Layout of a run's accumulators in the kernel (:func:`fresh_summary`)."""
+
     POSITION_ERROR_MAX = 0
     POSITION_ERROR_SUM_SQ = 1
     ANGLE_ERROR_MAX = 2
@@ -62,70 +65,93 @@ class _Summary(IntEnum):
     WORST_LIMIT_EXCESS = 8
     VELOCITY_VIOLATION_SAMPLES = 9
     DIVERGED_AT = 10
-    WORST_SPEED_EXCESS = 11
-    WORST_ACCELERATION_EXCESS = 12
-    WORST_EXCESS_GROWTH = 13
-    MIN_TASK_SCALE = 14
-    SCALED_STEPS = 15
-    DROPPED_STEPS = 16
-    LAST_SCALED_STEP = 17
-    FINAL_POSITION_ERROR = 18
-    FINAL_ANGLE_ERROR = 19
+    EARLY_DISTANCE = 11
+    LATE_DISTANCE = 12
+    SPEED_RATIO_MAX = 13
+    WORST_STEP = 14
+    TASK_SCALE_MIN = 15
+    WORST_SPEED_EXCESS = 16
+    WORST_ACCELERATION_EXCESS = 17
+    WORST_EXCESS_GROWTH = 18
+    SCALED_STEPS = 19
+    DROPPED_STEPS = 20
+    LAST_SCALED_STEP = 21
+    FINAL_POSITION_ERROR = 22
+    FINAL_ANGLE_ERROR = 23
 
 
-_SUMMARY_SIZE = 20
+_SUMMARY_SIZE = 24
+
+
+def fresh_summary(runs: int) -> FloatArray:
+    """Accumulators of ``runs`` runs before their first step, (runs, 24)."""
+    summary = np.zeros((runs, _SUMMARY_SIZE))
+    summary[:, Summary.MANIPULABILITY_MIN] = np.inf
+    summary[:, Summary.DIVERGED_AT] = -1.0
+    summary[:, Summary.TASK_SCALE_MIN] = 1.0
+    summary[:, Summary.WORST_SPEED_EXCESS] = -np.inf
+    summary[:, Summary.WORST_ACCELERATION_EXCESS] = -np.inf
+    summary[:, Summary.WORST_EXCESS_GROWTH] = -np.inf
+    summary[:, Summary.LAST_SCALED_STEP] = -1.0
+    return summary
 
 
 @jit
-def _run_one(
+def run_steps(
     placements: FloatArray,
     axes: FloatArray,
     tool: FloatArray,
     lower: FloatArray,
     upper: FloatArray,
     speed_limits: FloatArray,
+    divergence: FloatArray,
     settings: FloatArray,
     hard: FloatArray,
-    q0: FloatArray,
+    q: FloatArray,
+    reference: FloatArray,
+    velocity: FloatArray,
     decay: float,
     positions: FloatArray,
     rotations: FloatArray,
     twists: FloatArray,
     eulers: FloatArray,
     dt: float,
+    first: int,
+    steps: int,
+    edge: int,
     summary: FloatArray,
+    worst_q: FloatArray,
     record: bool,
     recorded_q: FloatArray,
     recorded_reference: FloatArray,
     recorded_velocity: FloatArray,
     recorded_diagnostics: FloatArray,
 ) -> None:
-    """The loop of ``simulate`` for one run, accumulating :class:`_Summary` into ``summary``."""
-    n = q0.shape[0]
-    steps = positions.shape[0]
-    q = q0.copy()
-    reference = q0.copy()
-    velocity = np.zeros(n)
+    """The loop of ``simulate`` over steps ``first …`` of a run of ``steps``, in place.
+
+    The run's state, θ (``q``), the reference and the last θ̇ (``velocity``), is carried in
+    and out, so that a long run goes chunk by chunk (``positions`` and the other desired
+    series hold the chunk's samples, and so do the ``recorded_*`` series); ``summary``
+    accumulates :class:`Summary` over the chunks (start from :func:`fresh_summary`).
+    ``divergence`` holds each joint's divergence speed [rad/s], ``edge`` the samples in a
+    tenth of the run (:mod:`pyclik.sim.verdict`); ``worst_q`` gets θ at the sample of the
+    largest position error, where the verdict looks for a singularity.
+    """
+    n = q.shape[0]
     previous = np.zeros(n)
     diagnostics = np.empty(DIAGNOSTICS_SIZE)
     sns = hard[Hard.SNS] == 1.0
+    levels = int(hard[Hard.LEVELS])
     scales = np.empty(MAX_LEVELS + 1)
     saturated_by = np.empty(n, dtype=np.int64)
-    levels = int(hard[Hard.LEVELS])
     acceleration_limits = hard[HARD_HEAD:]
+    # Each joint's excess over its position limits at the previous sample of this chunk.
     last_excess = np.zeros(n)
-    summary[:] = 0.0
-    summary[_Summary.MANIPULABILITY_MIN] = np.inf
-    summary[_Summary.DIVERGED_AT] = -1.0
-    summary[_Summary.WORST_SPEED_EXCESS] = -np.inf
-    summary[_Summary.WORST_ACCELERATION_EXCESS] = -np.inf
-    summary[_Summary.WORST_EXCESS_GROWTH] = -np.inf
-    summary[_Summary.MIN_TASK_SCALE] = 1.0
-    summary[_Summary.LAST_SCALED_STEP] = -1.0
-    for k in range(steps):
+    for c in range(positions.shape[0]):
+        k = first + c
         if record:
-            recorded_q[k] = q
-            recorded_reference[k] = reference
+            recorded_q[c] = q
+            recorded_reference[c] = reference
         previous[:] = velocity
         if sns:
             finite = sns_clik_step(
@@ -138,10 +164,10 @@ def _run_one(
                 upper,
                 speed_limits,
                 q,
-                positions[k],
-                rotations[k],
-                twists[k],
-                eulers[k],
+                positions[c],
+                rotations[c],
+                twists[c],
+                eulers[c],
                 previous,
                 reference,
                 dt,
@@ -158,22 +184,28 @@ def _run_one(
                 tool,
                 settings,
                 q,
-                positions[k],
-                rotations[k],
-                twists[k],
-                eulers[k],
+                positions[c],
+                rotations[c],
+                twists[c],
+                eulers[c],
                 reference,
                 dt,
                 velocity,
                 diagnostics,
             )
         if not finite:
+            first = summary[Summary.DIVERGED_AT]
             summary[:] = np.nan
-            summary[_Summary.DIVERGED_AT] = k
+            summary[Summary.DIVERGED_AT] = k if first < 0.0 else first
             return
         if record:
-            recorded_velocity[k] = velocity
-            recorded_diagnostics[k] = diagnostics
+            recorded_velocity[c] = velocity
+            recorded_diagnostics[c] = diagnostics
+        if sns:
+            for level in range(levels):
+                summary[Summary.TASK_SCALE_MIN] = min(
+                    summary[Summary.TASK_SCALE_MIN], scales[level]
+                )
         error_sq = 0.0
         angle_sq = 0.0
         for a in range(3):
@@ -181,54 +213,65 @@ def _run_one(
             angle_sq += diagnostics[Diagnostic.ORIENTATION_ERROR + a] ** 2
         # The paper's normalised position error sqrt(Σ(p_d − p)²/3) (Section V-A).
         position_error = math.sqrt(error_sq / 3.0)
-        summary[_Summary.POSITION_ERROR_MAX] = max(
-            summary[_Summary.POSITION_ERROR_MAX], position_error
+        if k == 0 or position_error > summary[Summary.POSITION_ERROR_MAX]:
+            summary[Summary.POSITION_ERROR_MAX] = position_error
+            summary[Summary.WORST_STEP] = k
+            worst_q[:] = q
+        distance = math.sqrt(error_sq)
+        if k < edge:
+            summary[Summary.EARLY_DISTANCE] = max(summary[Summary.EARLY_DISTANCE], distance)
+        if k >= steps - edge:
+            summary[Summary.LATE_DISTANCE] = max(summary[Summary.LATE_DISTANCE], distance)
+        summary[Summary.POSITION_ERROR_SUM_SQ] += position_error * position_error
+        summary[Summary.ANGLE_ERROR_MAX] = max(
+            summary[Summary.ANGLE_ERROR_MAX], math.sqrt(angle_sq)
         )
-        summary[_Summary.POSITION_ERROR_SUM_SQ] += position_error * position_error
-        summary[_Summary.ANGLE_ERROR_MAX] = max(
-            summary[_Summary.ANGLE_ERROR_MAX], math.sqrt(angle_sq)
-        )
-        summary[_Summary.ANGLE_ERROR_SUM_SQ] += angle_sq
-        summary[_Summary.FINAL_POSITION_ERROR] = position_error
-        summary[_Summary.FINAL_ANGLE_ERROR] = math.sqrt(angle_sq)
+        summary[Summary.ANGLE_ERROR_SUM_SQ] += angle_sq
+        summary[Summary.FINAL_POSITION_ERROR] = position_error
+        summary[Summary.FINAL_ANGLE_ERROR] = math.sqrt(angle_sq)
         if sns:
             smallest = 1.0
             for level in range(levels):
                 smallest = min(smallest, scales[level])
-            summary[_Summary.MIN_TASK_SCALE] = min(summary[_Summary.MIN_TASK_SCALE], smallest)
             if smallest < 1.0:
-                summary[_Summary.SCALED_STEPS] += 1.0
-                summary[_Summary.LAST_SCALED_STEP] = k
-            summary[_Summary.DROPPED_STEPS] += 1.0 if smallest == 0.0 else 0.0
+                summary[Summary.SCALED_STEPS] += 1.0
+                summary[Summary.LAST_SCALED_STEP] = k
+            summary[Summary.DROPPED_STEPS] += 1.0 if smallest == 0.0 else 0.0
         w = diagnostics[Diagnostic.MANIPULABILITY]
-        summary[_Summary.MANIPULABILITY_MIN] = min(summary[_Summary.MANIPULABILITY_MIN], w)
-        summary[_Summary.MANIPULABILITY_SUM] += w
+        summary[Summary.MANIPULABILITY_MIN] = min(summary[Summary.MANIPULABILITY_MIN], w)
+        summary[Summary.MANIPULABILITY_SUM] += w
         past_limit = False
         too_fast = False
         for j in range(n):
             excess = max(lower[j] - q[j], q[j] - upper[j], 0.0)
-            summary[_Summary.WORST_LIMIT_EXCESS] = max(summary[_Summary.WORST_LIMIT_EXCESS], excess)
-            if k > 0:
-                summary[_Summary.WORST_EXCESS_GROWTH] = max(
-                    summary[_Summary.WORST_EXCESS_GROWTH], excess - last_excess[j]
+            summary[Summary.WORST_LIMIT_EXCESS] = max(summary[Summary.WORST_LIMIT_EXCESS], excess)
+            # Growth is compared within a chunk only: the first sample of a chunk has no
+            # previous one here (a run of simulate_batch is one chunk).
+            if c > 0:
+                summary[Summary.WORST_EXCESS_GROWTH] = max(
+                    summary[Summary.WORST_EXCESS_GROWTH], excess - last_excess[j]
                 )
             last_excess[j] = excess
             past_limit |= excess > LIMIT_TOLERANCE
             speed = abs(velocity[j])
-            summary[_Summary.MAX_JOINT_SPEED] = max(summary[_Summary.MAX_JOINT_SPEED], speed)
+            summary[Summary.MAX_JOINT_SPEED] = max(summary[Summary.MAX_JOINT_SPEED], speed)
             too_fast |= speed - speed_limits[j] > 0.0
-            summary[_Summary.WORST_SPEED_EXCESS] = max(
-                summary[_Summary.WORST_SPEED_EXCESS], speed - speed_limits[j]
+            summary[Summary.WORST_SPEED_EXCESS] = max(
+                summary[Summary.WORST_SPEED_EXCESS], speed - speed_limits[j]
             )
             if math.isfinite(acceleration_limits[j]):
                 # The commanded acceleration by finite differences, from rest at k = 0.
                 acceleration = abs(velocity[j] - previous[j]) / dt
-                summary[_Summary.WORST_ACCELERATION_EXCESS] = max(
-                    summary[_Summary.WORST_ACCELERATION_EXCESS],
+                summary[Summary.WORST_ACCELERATION_EXCESS] = max(
+                    summary[Summary.WORST_ACCELERATION_EXCESS],
                     acceleration - acceleration_limits[j],
                 )
-        summary[_Summary.LIMIT_VIOLATION_SAMPLES] += 1.0 if past_limit else 0.0
-        summary[_Summary.VELOCITY_VIOLATION_SAMPLES] += 1.0 if too_fast else 0.0
+            ratio = speed / divergence[j]
+            summary[Summary.SPEED_RATIO_MAX] = max(summary[Summary.SPEED_RATIO_MAX], ratio)
+            if ratio > 1.0 and summary[Summary.DIVERGED_AT] < 0.0:
+                summary[Summary.DIVERGED_AT] = k
+        summary[Summary.LIMIT_VIOLATION_SAMPLES] += 1.0 if past_limit else 0.0
+        summary[Summary.VELOCITY_VIOLATION_SAMPLES] += 1.0 if too_fast else 0.0
         # The plant: q ← q_ref + (q − q_ref)·exp(−ω_b dt); decay 0 is the ideal plant.
         for j in range(n):
             q[j] = reference[j] + (q[j] - reference[j]) * decay
@@ -242,6 +285,7 @@ def _run_batch(
     lower: FloatArray,
     upper: FloatArray,
     speed_limits: FloatArray,
+    divergence: FloatArray,
     chain_index: np.ndarray,
     settings: FloatArray,
     hard: FloatArray,
@@ -253,7 +297,9 @@ def _run_batch(
     twists: FloatArray,
     eulers: FloatArray,
     dt: float,
+    edge: int,
     summary: FloatArray,
+    worst_q: FloatArray,
     record: bool,
     recorded_q: FloatArray,
     recorded_reference: FloatArray,
@@ -267,23 +313,31 @@ def _run_batch(
         t = trajectory_index[i]
         # Without recording, the series arrays hold one unused row.
         r = i if record else np.int64(0)
-        _run_one(
+        start = q0[i]
+        run_steps(
             placements[c],
             axes[c],
             tool[c],
             lower[c],
             upper[c],
             speed_limits[c],
+            divergence[c],
             settings[i],
             hard[i],
-            q0[i],
+            start.copy(),
+            start.copy(),
+            np.zeros(start.shape[0]),
             decay[i],
             positions[t],
             rotations[t],
             twists[t],
             eulers[t],
             dt,
+            0,
+            positions.shape[1],
+            edge,
             summary[i],
+            worst_q[i],
             record,
             recorded_q[r],
             recorded_reference[r],
@@ -310,8 +364,9 @@ def _jacobians(
 class BatchMetrics:
     """The :class:`~pyclik.sim.simulation.Metrics` of every run of a batch, one array each.
 
-    A diverged run has NaN in every float field and −1 in the counts. Euler-angle errors
-    and singular values are not accumulated on the fly; record the batch for those.
+    A run whose θ̇ became non-finite has NaN in every float field and −1 in the counts.
+    Euler-angle errors and singular values are not accumulated on the fly; record the
+    batch for those.
 
     Attributes:
         position_error_max: Max normalised position error [m], (N,).
@@ -324,7 +379,11 @@ class BatchMetrics:
         limit_violation_samples: Samples with a joint past a position limit, (N,).
         worst_limit_excess: Largest excess over a position limit [rad], (N,).
         velocity_violation_samples: Samples with |θ̇| above a velocity limit, (N,).
-        diverged_at: Step at which θ̇ became non-finite, −1 for none, (N,).
+        diverged_at: Step at which the run diverged (:mod:`pyclik.sim.verdict`): θ̇
+            non-finite or above the divergence speed, or, for an error that grew, the first
+            step of the last tenth; −1 for none, (N,).
+        task_scale_min: Smallest scale ``solver="sns"`` gave a task (1 for the other
+            solvers), (N,).
         worst_speed_excess: Largest ``|θ̇_j| − v_max,j`` over steps and joints [rad/s],
             negative when every limit is kept with room, (N,).
         worst_acceleration_excess: Largest ``|θ̇_k,j − θ̇_k−1,j|/dt − a_max,j`` over steps
@@ -332,8 +391,6 @@ class BatchMetrics:
             (N,).
         worst_excess_growth: Largest growth from one sample to the next of a joint's excess
             over its position limits [rad]: ≤ 0 where a joint outside only moves back, (N,).
-        min_task_scale: Smallest task scale of any level and step (``"sns"``; 1 for the
-            other solvers), (N,).
         scaled_steps: Steps with a level scaled below 1 (``"sns"``), (N,).
         dropped_steps: Steps with a level dropped, scale 0 (``"sns"``), (N,).
         last_scaled_step: Last step with a level scaled below 1, −1 for none, (N,).
@@ -352,10 +409,10 @@ class BatchMetrics:
     worst_limit_excess: FloatArray
     velocity_violation_samples: np.ndarray
     diverged_at: np.ndarray
+    task_scale_min: FloatArray
     worst_speed_excess: FloatArray
     worst_acceleration_excess: FloatArray
     worst_excess_growth: FloatArray
-    min_task_scale: FloatArray
     scaled_steps: np.ndarray
     dropped_steps: np.ndarray
     last_scaled_step: np.ndarray
@@ -363,36 +420,41 @@ class BatchMetrics:
     final_angle_error: FloatArray
 
     @classmethod
-    def from_summary(cls, summary: FloatArray, steps: int) -> BatchMetrics:
+    def from_summary(
+        cls, summary: FloatArray, steps: int, verdicts: Sequence[RunVerdict]
+    ) -> BatchMetrics:
         """Metrics from the kernel's per-run accumulators over ``steps`` samples."""
-        diverged = summary[:, _Summary.DIVERGED_AT] >= 0
+        grew = np.array([v.verdict is Verdict.DIVERGED for v in verdicts])
+        found = summary[:, Summary.DIVERGED_AT]
+        diverged_at = np.where(found >= 0, found, np.where(grew, steps - tenth(steps), -1))
+        nonfinite = np.isnan(summary[:, Summary.POSITION_ERROR_MAX])
 
         def count(column: int) -> np.ndarray:
-            return np.where(diverged, -1, np.nan_to_num(summary[:, column])).astype(np.int64)
+            return np.where(nonfinite, -1, np.nan_to_num(summary[:, column])).astype(np.int64)
 
         return cls(
-            position_error_max=summary[:, _Summary.POSITION_ERROR_MAX],
-            position_error_rms=np.sqrt(summary[:, _Summary.POSITION_ERROR_SUM_SQ] / steps),
-            angle_error_max=summary[:, _Summary.ANGLE_ERROR_MAX],
-            angle_error_rms=np.sqrt(summary[:, _Summary.ANGLE_ERROR_SUM_SQ] / steps),
-            manipulability_min=summary[:, _Summary.MANIPULABILITY_MIN],
-            manipulability_mean=summary[:, _Summary.MANIPULABILITY_SUM] / steps,
-            max_joint_speed=summary[:, _Summary.MAX_JOINT_SPEED],
-            limit_violation_samples=count(_Summary.LIMIT_VIOLATION_SAMPLES),
-            worst_limit_excess=summary[:, _Summary.WORST_LIMIT_EXCESS],
-            velocity_violation_samples=count(_Summary.VELOCITY_VIOLATION_SAMPLES),
-            diverged_at=summary[:, _Summary.DIVERGED_AT].astype(np.int64),
-            worst_speed_excess=summary[:, _Summary.WORST_SPEED_EXCESS],
-            worst_acceleration_excess=summary[:, _Summary.WORST_ACCELERATION_EXCESS],
-            worst_excess_growth=summary[:, _Summary.WORST_EXCESS_GROWTH],
-            min_task_scale=summary[:, _Summary.MIN_TASK_SCALE],
-            scaled_steps=count(_Summary.SCALED_STEPS),
-            dropped_steps=count(_Summary.DROPPED_STEPS),
+            position_error_max=summary[:, Summary.POSITION_ERROR_MAX],
+            position_error_rms=np.sqrt(summary[:, Summary.POSITION_ERROR_SUM_SQ] / steps),
+            angle_error_max=summary[:, Summary.ANGLE_ERROR_MAX],
+            angle_error_rms=np.sqrt(summary[:, Summary.ANGLE_ERROR_SUM_SQ] / steps),
+            manipulability_min=summary[:, Summary.MANIPULABILITY_MIN],
+            manipulability_mean=summary[:, Summary.MANIPULABILITY_SUM] / steps,
+            max_joint_speed=summary[:, Summary.MAX_JOINT_SPEED],
+            limit_violation_samples=count(Summary.LIMIT_VIOLATION_SAMPLES),
+            worst_limit_excess=summary[:, Summary.WORST_LIMIT_EXCESS],
+            velocity_violation_samples=count(Summary.VELOCITY_VIOLATION_SAMPLES),
+            diverged_at=diverged_at.astype(np.int64),
+            task_scale_min=summary[:, Summary.TASK_SCALE_MIN],
+            worst_speed_excess=summary[:, Summary.WORST_SPEED_EXCESS],
+            worst_acceleration_excess=summary[:, Summary.WORST_ACCELERATION_EXCESS],
+            worst_excess_growth=summary[:, Summary.WORST_EXCESS_GROWTH],
+            scaled_steps=count(Summary.SCALED_STEPS),
+            dropped_steps=count(Summary.DROPPED_STEPS),
             last_scaled_step=np.where(
-                diverged, -1, np.nan_to_num(summary[:, _Summary.LAST_SCALED_STEP], nan=-1.0)
+                nonfinite, -1, np.nan_to_num(summary[:, Summary.LAST_SCALED_STEP], nan=-1.0)
             ).astype(np.int64),
-            final_position_error=summary[:, _Summary.FINAL_POSITION_ERROR],
-            final_angle_error=summary[:, _Summary.FINAL_ANGLE_ERROR],
+            final_position_error=summary[:, Summary.FINAL_POSITION_ERROR],
+            final_angle_error=summary[:, Summary.FINAL_ANGLE_ERROR],
         )
 
 
@@ -405,6 +467,7 @@ class BatchResult:
         labels: Name of each run.
         time: Control instants t_k [s], (K,).
         metrics: Per-run metrics.
+        verdicts: Each run's verdict (:mod:`pyclik.sim.verdict`).
         recorded: Whether the time series were kept (then :meth:`run` works).
     """
 
@@ -412,6 +475,7 @@ class BatchResult:
     labels: tuple[str, ...]
     time: FloatArray
     metrics: BatchMetrics
+    verdicts: tuple[RunVerdict, ...]
     recorded: bool
     _desired: tuple[FloatArray, FloatArray]
     _trajectory_index: np.ndarray
@@ -438,49 +502,100 @@ class BatchResult:
             )
         controller = self.controllers[index]
         chain = controller.chain
-        diverged_at = int(self.metrics.diverged_at[index])
-        if diverged_at >= 0:
+        if np.isnan(self.metrics.position_error_max[index]):
+            diverged_at = int(self.metrics.diverged_at[index])
             raise NumericalError(
                 f"{self.labels[index]}: {chain.name} diverged at t = "
                 f"{self.time[diverged_at]:g} s (non-finite joint velocity)"
             )
-        q, reference, velocity, diagnostics = (series[index] for series in self._series)
-        jacobians = _jacobians(chain.placements, chain.axes, chain.tool, q)
-        sigma = np.linalg.svd(jacobians, compute_uv=False).astype(np.float64)
-        w = diagnostics[:, Diagnostic.MANIPULABILITY]
-        columns = [
-            w
-            if isinstance(objective, Manipulability)
-            else diagnostics[:, Diagnostic.JOINT_LIMIT_COST]
-            for objective in controller.objectives
-        ]
-        steps = self.time.shape[0]
         positions, rotations = (desired[self._trajectory_index[index]] for desired in self._desired)
-        rotation = Diagnostic.ROTATION
-        return SimulationResult(
-            label=self.labels[index],
-            joint_names=chain.joint_names,
-            lower=chain.lower,
-            upper=chain.upper,
-            velocity_limits=chain.velocity_limits,
-            time=self.time,
-            joint_positions=q,
-            joint_references=reference,
-            joint_velocities=velocity,
-            desired_positions=positions,
-            desired_rotations=rotations,
-            actual_positions=diagnostics[:, Diagnostic.POSITION : Diagnostic.POSITION + 3],
-            actual_rotations=diagnostics[:, rotation : rotation + 9].reshape(steps, 3, 3),
-            orientation_errors=diagnostics[
-                :, Diagnostic.ORIENTATION_ERROR : Diagnostic.ORIENTATION_ERROR + 3
-            ],
-            manipulability=w,
-            min_singular_values=sigma[:, -1],
-            objective_values=np.column_stack(columns) if columns else np.empty((steps, 0)),
+        q, reference, velocity, diagnostics = self._series
+        return recorded_result(
+            controller,
+            self.labels[index],
+            self.time,
+            q[index],
+            reference[index],
+            velocity[index],
+            diagnostics[index],
+            positions,
+            rotations,
+            float(self.metrics.task_scale_min[index]),
         )
 
 
-def _decay(plant: Plant, dt: float, index: int) -> float:
+def recorded_result(
+    controller: ClikController,
+    label: str,
+    time: FloatArray,
+    q: FloatArray,
+    reference: FloatArray,
+    velocity: FloatArray,
+    diagnostics: FloatArray,
+    positions: FloatArray,
+    rotations: FloatArray,
+    task_scale_min: float,
+) -> SimulationResult:
+    """The :class:`~pyclik.sim.simulation.SimulationResult` of series :func:`run_steps` kept.
+
+    The series: θ, references [rad] and θ̇ [rad/s], (K, n); diagnostics,
+    (K, DIAGNOSTICS_SIZE); the desired positions [m] and rotations, (K, 3) and (K, 3, 3).
+    """
+    chain = controller.chain
+    jacobians = _jacobians(chain.placements, chain.axes, chain.tool, q)
+    sigma = np.linalg.svd(jacobians, compute_uv=False).astype(np.float64)
+    w = diagnostics[:, Diagnostic.MANIPULABILITY]
+    columns = [
+        w if isinstance(objective, Manipulability) else diagnostics[:, Diagnostic.JOINT_LIMIT_COST]
+        for objective in controller.objectives
+    ]
+    steps = time.shape[0]
+    rotation = Diagnostic.ROTATION
+    return SimulationResult(
+        label=label,
+        joint_names=chain.joint_names,
+        lower=chain.lower,
+        upper=chain.upper,
+        velocity_limits=chain.velocity_limits,
+        time=time,
+        joint_positions=q,
+        joint_references=reference,
+        joint_velocities=velocity,
+        desired_positions=positions,
+        desired_rotations=rotations,
+        actual_positions=diagnostics[:, Diagnostic.POSITION : Diagnostic.POSITION + 3],
+        actual_rotations=diagnostics[:, rotation : rotation + 9].reshape(steps, 3, 3),
+        orientation_errors=diagnostics[
+            :, Diagnostic.ORIENTATION_ERROR : Diagnostic.ORIENTATION_ERROR + 3
+        ],
+        manipulability=w,
+        min_singular_values=sigma[:, -1],
+        objective_values=np.column_stack(columns) if columns else np.empty((steps, 0)),
+        task_scale_min=task_scale_min,
+    )
+
+
+def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evidence:
+    """A run's :class:`~pyclik.sim.verdict.Evidence` from its accumulators."""
+    if np.isnan(row[Summary.POSITION_ERROR_MAX]):
+        inf = math.inf
+        return Evidence(False, inf, inf, inf, inf, inf, 0.0, 0, 0)
+    jacobian = _jacobians(chain.placements, chain.axes, chain.tool, worst_q[np.newaxis])[0]
+    return Evidence(
+        finite=True,
+        distance_max=math.sqrt(3.0) * row[Summary.POSITION_ERROR_MAX],
+        early_distance=row[Summary.EARLY_DISTANCE],
+        late_distance=row[Summary.LATE_DISTANCE],
+        angle_max=row[Summary.ANGLE_ERROR_MAX],
+        speed_ratio_max=row[Summary.SPEED_RATIO_MAX],
+        singular_value=float(np.linalg.svd(jacobian, compute_uv=False)[-1]),
+        limit_violation_samples=int(row[Summary.LIMIT_VIOLATION_SAMPLES]),
+        velocity_violation_samples=int(row[Summary.VELOCITY_VIOLATION_SAMPLES]),
+        task_scale_min=row[Summary.TASK_SCALE_MIN],
+    )
+
+
+def plant_decay(plant: Plant, dt: float, index: int) -> float:
     """``exp(−ω_b dt)`` of a plant the kernel knows; 0 for the ideal plant."""
     if isinstance(plant, IdealPlant):
         return 0.0
@@ -569,17 +684,17 @@ def simulate_batch(
     chain_index = np.array([chain_slot[id(c.chain)] for c in controllers], dtype=np.int64)
     trajectory_index = np.array([trajectory_slot[id(t)] for t in trajectory_list], dtype=np.int64)
 
-    samples = {key: [t.sample(float(s)) for s in time] for key, t in distinct.items()}
+    samples = {key: t.sample_many(time) for key, t in distinct.items()}
     checked: set[tuple[int, int]] = set()
     for controller, trajectory in zip(controllers, trajectory_list, strict=True):
         pair = (id(controller.chain), id(trajectory))
         if pair not in checked:
             checked.add(pair)
-            check_reachable(controller.chain, samples[id(trajectory)])
-    positions = np.array([[s.position for s in samples[key]] for key in distinct])
-    rotations = np.array([[s.rotation for s in samples[key]] for key in distinct])
-    twists = np.array([[s.twist for s in samples[key]] for key in distinct])
-    eulers = np.array([[s.euler for s in samples[key]] for key in distinct])
+            check_reachable(controller.chain, time, samples[id(trajectory)].positions)
+    positions = np.array([samples[key].positions for key in distinct])
+    rotations = np.array([samples[key].rotations for key in distinct])
+    twists = np.array([samples[key].twists for key in distinct])
+    eulers = np.array([samples[key].eulers for key in distinct])
 
     starts = np.zeros((runs, n))
     if q0 is not None:
@@ -592,7 +707,7 @@ def simulate_batch(
         for i, (controller, row) in enumerate(zip(controllers, rows, strict=True)):
             starts[i] = controller.chain.check_configuration(row, f"q0[{i}]")
     plant_list = _per_run("plants", IdealPlant() if plants is None else plants, runs)
-    decay = np.array([_decay(plant, dt, i) for i, plant in enumerate(plant_list)])  # type: ignore[arg-type]
+    decay = np.array([plant_decay(plant, dt, i) for i, plant in enumerate(plant_list)])  # type: ignore[arg-type]
     settings = np.array([pack_settings(controller) for controller in controllers])
     for controller in controllers:
         if controller.solver is SolverKind.QP:
@@ -603,7 +718,8 @@ def simulate_batch(
     hard = np.array([pack_hard_settings(controller) for controller in controllers])
 
     stacked = list(chains.values())
-    summary = np.empty((runs, _SUMMARY_SIZE))
+    summary = fresh_summary(runs)
+    worst_q = np.zeros((runs, n))
     kept = runs if record else 1
     steps = time.shape[0]
     series = (
@@ -619,6 +735,7 @@ def simulate_batch(
         np.array([chain.lower for chain in stacked]),
         np.array([chain.upper for chain in stacked]),
         np.array([chain.velocity_limits for chain in stacked]),
+        np.array([divergence_speeds(chain.velocity_limits) for chain in stacked]),
         chain_index,
         settings,
         hard,
@@ -630,15 +747,22 @@ def simulate_batch(
         twists,
         eulers,
         dt,
+        tenth(steps),
         summary,
+        worst_q,
         record,
         *series,
+    )
+    verdicts = tuple(
+        judge(_evidence(row, controller.chain, q))
+        for row, controller, q in zip(summary, controllers, worst_q, strict=True)
     )
     return BatchResult(
         controllers=tuple(controllers),
         labels=tuple(labels) if labels is not None else tuple(f"run{i}" for i in range(runs)),
         time=time,
-        metrics=BatchMetrics.from_summary(summary, steps),
+        metrics=BatchMetrics.from_summary(summary, steps, verdicts),
+        verdicts=verdicts,
         recorded=record,
         _desired=(positions, rotations),
         _trajectory_index=trajectory_index,

@@ -411,7 +411,7 @@ def check_reachable(chain: SerialChain, trajectory: MotionTrajectory, rate_hz: f
     start = 0.0
     for segment in trajectory.segments:
         s = np.linspace(0.0, 1.0, math.ceil(segment.duration * rate_hz) + 1)
-        distances = np.linalg.norm(_path_positions(segment.path, s) - origin, axis=1)
+        distances = np.linalg.norm(segment.path.positions(s) - origin, axis=1)
         far = np.flatnonzero(distances > reach + 1e-9)
         if far.size:
             k = int(far[0])
@@ -423,26 +423,6 @@ def check_reachable(chain: SerialChain, trajectory: MotionTrajectory, rate_hz: f
                 f"{chain.name}, beyond its reach of {reach:.4f} m"
             )
         start += segment.duration
-
-
-def _path_positions(path: TaskPath, s: FloatArray) -> FloatArray:
-    """Positions [m], (m, 3), of ``path`` at the path parameters ``s``, (m,), in [0, 1]."""
-    column = s[:, np.newaxis]
-    result: FloatArray
-    if isinstance(path, LinePath):
-        result = path.start + column * (path.end - path.start)
-    elif isinstance(path, EllipsePath):
-        angle = 2.0 * np.pi * column
-        result = (
-            path.center
-            + path.semi_axis_a * np.cos(angle) * path.first_axis
-            + path.semi_axis_b * np.sin(angle) * path.second_axis
-        )
-    elif isinstance(path, PolylinePath):
-        result = path.positions(s)
-    else:  # a path of another module: one sample at a time
-        result = np.array([path.position(float(value)) for value in s])
-    return result
 
 
 def _time_at(segment: PoseTrajectory, s: float) -> float:
