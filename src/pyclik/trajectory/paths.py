@@ -167,6 +167,13 @@ class PolylinePath:
         result: FloatArray = self.points[index] + direction * (along / np.linalg.norm(direction))
         return result
 
+    def positions(self, s: FloatArray) -> FloatArray:
+        """Positions [m], (m, 3), at the path parameters ``s``, (m,), in [0, 1], at once."""
+        distance = np.clip(s, 0.0, 1.0) * self.length
+        columns = [np.interp(distance, self._breaks, self.points[:, i]) for i in range(3)]
+        result: FloatArray = np.column_stack(columns)
+        return result
+
     def tangent(self, s: float) -> FloatArray:
         """``dp/ds`` [m], (3,): the piece's unit direction times the total length."""
         index, _ = self._piece(s)
