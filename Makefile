@@ -51,7 +51,7 @@ test-loaded: $(VENV)/.installed-dev
 	@$(PYTHON) -c 'while True: pass' & one=$$!; \
 	$(PYTHON) -c 'while True: pass' & two=$$!; \
 	trap 'kill $$one $$two 2>/dev/null' EXIT INT TERM; \
-	$(BIN)/pytest -s tests/test_ros_e2e.py
+	$(BIN)/pytest -s tests/ros/test_e2e.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .mypy_cache .ruff_cache .pytest_cache

@@ -1037,6 +1037,8 @@ class CompiledController:
         reference: FloatArray | None = None,
         dt: float = 0.0,
         previous_velocity: FloatArray | None = None,
+        *,
+        box_position: FloatArray | None = None,
     ) -> FloatArray:
         """Joint velocity θ̇ [rad/s] at measured ``q`` [rad], as ``ClikController.step``.
 
@@ -1052,6 +1054,10 @@ class CompiledController:
                 box even without ``reference``.
             previous_velocity: θ̇ of the last period [rad/s], (n,); ``"sns"`` with an
                 acceleration limit needs it.
+            box_position: ``"sns"``: the joint positions [rad], (n,), the box's position and
+                braking bounds are taken from; default ``q``. An outer loop that integrates
+                a reference the arm lags behind passes that reference, so that
+                ``reference + θ̇ dt`` stays inside the limits.
 
         Raises:
             InvalidInputError: ``"sns"`` without a positive ``dt``, or with an acceleration
@@ -1060,7 +1066,9 @@ class CompiledController:
         """
         joint_velocity = np.empty(q.shape[0])
         if self.controller.solver is SolverKind.SNS:
-            self._sns_step(q, desired, reference, dt, previous_velocity, joint_velocity)
+            self._sns_step(
+                q, desired, reference, dt, previous_velocity, box_position, joint_velocity
+            )
             return joint_velocity
         if not clik_step(
             self._placements,
@@ -1090,10 +1098,17 @@ class CompiledController:
         reference: FloatArray | None,
         dt: float,
         previous_velocity: FloatArray | None,
+        box_position: FloatArray | None,
         joint_velocity: FloatArray,
     ) -> None:
         """:meth:`step` through :func:`sns_clik_step`."""
         controller = self.controller
+        lower, upper = controller.chain.lower, controller.chain.upper
+        if box_position is not None:
+            # The box sees q only through q_min − q and q_max − q: limits shifted by
+            # q − box_position give the box at box_position.
+            offset = q - box_position
+            lower, upper = lower + offset, upper + offset
         if not dt > 0.0:
             raise InvalidInputError(
                 f"{controller.chain.name}: solver 'sns' needs the control period dt [s] > 0 "
@@ -1112,8 +1127,8 @@ class CompiledController:
             self._tool,
             self.settings,
             self.hard_settings,
-            controller.chain.lower,
-            controller.chain.upper,
+            lower,
+            upper,
             controller.chain.velocity_limits,
             q,
             desired.position,

@@ -13,7 +13,10 @@ cycle; they are pure Python so that they can be tested without ROS:
 - **Commands** (:class:`CommandLimiter`): the joint velocity is scaled down as a whole
   so that every ``|θ̇_i| ≤ v_max,i`` (scaling the whole vector keeps its direction, so
   the tool stays on its path and falls behind in time instead of leaving it), and the
-  integrated reference is clamped to ``[lower, upper]``.
+  integrated reference is clamped to ``[lower, upper]``. With a hard-limit solver
+  (``solver="sns"``, its box taken at the reference) θ̇ is inside these limits already,
+  so this is a last-resort check that should never act; :attr:`LimitedCommand.acted`
+  says when it did.
 - **Start** (:func:`check_start`): a motion whose start pose is farther from the measured
   tool pose than a position or angle tolerance is refused; it is not blended in.
 """
@@ -36,6 +39,11 @@ from pyclik.typing import FloatArray
 
 DEFAULT_FEEDBACK_MARGIN = 0.05
 """How far past a position limit [rad] a measured joint may be before it is rejected."""
+
+CLAMP_TOLERANCE = 1e-9
+"""Largest change [rad] of a reference by :meth:`CommandLimiter.limit` that does not count
+as acting: a box bound met exactly can come out a few ulps past it (1e-15 rad here), and the
+limiter corrects that silently. The issue's stress properties allow the same 1e-9."""
 
 
 class JointStateReader:
@@ -135,12 +143,15 @@ class LimitedCommand:
         velocity: The velocity actually applied, ``(reference − previous) / dt`` [rad/s].
         velocity_scale: The factor applied to the requested velocity, in (0, 1].
         clamped: Names of the joints whose reference was clamped to a position limit.
+        acted: Whether the limits moved the reference by more than
+            :data:`CLAMP_TOLERANCE` from ``previous + θ̇ dt``.
     """
 
     reference: FloatArray
     velocity: FloatArray
     velocity_scale: float
     clamped: tuple[str, ...]
+    acted: bool
 
 
 class CommandLimiter:
@@ -179,12 +190,14 @@ class CommandLimiter:
         low = np.maximum(self.lower, reference - step)
         high = np.minimum(self.upper, reference + step)
         new_reference = np.clip(wanted, np.minimum(low, high), np.maximum(low, high))
+        moved = np.abs(new_reference - (reference + dt * velocity)) > CLAMP_TOLERANCE
         clamped = tuple(
             name
-            for name, w, r in zip(self.joint_names, wanted, new_reference, strict=True)
-            if w != r
+            for name, w, r, m in zip(self.joint_names, wanted, new_reference, moved, strict=True)
+            if w != r and m
         )
-        return LimitedCommand(new_reference, (new_reference - reference) / dt, scale, clamped)
+        velocity_out = (new_reference - reference) / dt
+        return LimitedCommand(new_reference, velocity_out, scale, clamped, bool(np.any(moved)))
 
 
 def check_start(

@@ -12,11 +12,20 @@ paper's humanoid, from its model file, with the default controller)::
         model: {file: robot.yaml, chain: left_arm}   # velocity_limit per joint lives here
 
 The ``model`` and ``controller`` sections are those of a simulation file
-(:func:`pyclik.config.build_simulation`). A model without ``file`` or ``builtin`` is the
-shipped model file of the paper's humanoid (:data:`pyclik.config.BUILTIN_MODEL`), whose
-position and velocity limits (a choice, given there) make the safety rules act by default;
-``builtin: humanoid`` (or ``dimensions``) builds the arm in code, as the paper's
-experiments do, without limits. A builtin model defaults to the arm's own side and a model
+(:func:`pyclik.config.build_simulation`), with one default changed: the controller is the
+hard-limit solver, ``{solver: sns, tasks: [position, orientation], gains: kp2}``, which
+keeps every command inside the arm's position and velocity limits (and an
+``acceleration_limit`` if given) by construction, position before orientation where both
+cannot be met. ``solver: dls`` or ``pinv`` (default ``tasks: [pose]``) is the soft CLIK of
+the paper, whose commands the node's last-resort limiter clamps. ``solver: qp`` is refused:
+the node runs the compiled step, which has no QP (:mod:`pyclik.ros.loop`).
+
+A model without ``file`` or ``builtin`` is the shipped model file of the paper's humanoid
+(:data:`pyclik.config.BUILTIN_MODEL`), whose position and velocity limits (a choice, given
+there) make the limits act by default; ``builtin: humanoid`` (or ``dimensions``) builds the
+arm in code, as the paper's experiments do, without limits (the default solver is then
+the prioritised solve in an unbounded box). A builtin model defaults to the arm's own side
+and a model
 file to the chain ``<arm>_arm``. Commands list the joints arm by arm, in the order of this
 file.
 """
@@ -30,6 +39,12 @@ from pyclik.config import BUILTIN_MODEL, build_simulation
 from pyclik.control.controller import ClikController
 from pyclik.files import Section, read_yaml
 from pyclik.paper.humanoid import SIDES
+
+DEFAULT_SOLVER = "sns"
+"""The arms file's default solver: limits hold inside the step, not by clamping after it."""
+
+DEFAULT_TASKS = ("position", "orientation")
+"""The default solver's priority levels: the tool's position before its orientation."""
 
 
 def build_arms(data: object, source: str = "<arms>") -> dict[str, ClikController]:
@@ -56,7 +71,17 @@ def build_arms(data: object, source: str = "<arms>") -> dict[str, ClikController
                 model["file"] = str(Path(source).parent / model["file"])
         else:
             model.setdefault("arm", name)
-        controller = spec.section("controller").data
+        control = spec.section("controller")
+        controller: dict[str, Any] = dict(control.data)
+        solver = controller.setdefault("solver", DEFAULT_SOLVER)
+        if solver == "qp":
+            raise control.error(
+                "expected sns, dls or pinv (the ROS controller runs the compiled step, "
+                "which has no QP), got 'qp'",
+                "solver",
+            )
+        if solver == "sns":
+            controller.setdefault("tasks", list(DEFAULT_TASKS))
         spec.finish()
         setup = build_simulation(
             {"model": model, "controller": controller}, f"{source}: arms.{name}"

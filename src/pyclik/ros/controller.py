@@ -25,7 +25,9 @@ Parameters (``-p NAME:=VALUE`` on the command line, or ``--params-file``): ``arm
 
 Threads: one executor thread runs the control timer and the subscriptions and alone
 touches the :class:`~pyclik.ros.loop.OuterLoop`; a worker thread prepares motions and
-writes the reports of ended ones, and the timer takes its results between cycles.
+writes the reports of ended ones, and the timer takes its results between cycles. The
+compiled steps are compiled (or loaded from numba's cache) before the node says ``ready``
+and subscribes, so no cycle waits for numba.
 """
 
 from __future__ import annotations
@@ -356,7 +358,9 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
                     outputs.status(f"joint state rejected: {exc}", "error", repeat_key="feedback")
 
             def report(ended: EndedRun) -> None:
-                level = "info" if ended.finished else "warn"
+                # A clamp that acted is worth a warning even on a finished motion: the
+                # solver let a command out of the limits.
+                level = "info" if ended.finished and not ended.clamped else "warn"
                 jobs.submit(
                     ended.report,
                     lambda line: outputs.status(line, level),
@@ -379,15 +383,18 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
             def on_start_motion(message: Any) -> None:
                 prepare(Path(message.data))
 
+            # Before the subscriptions and the timer: the first cycle must not compile.
+            warm_up = loop.warm_up()
             joint_states = node.create_subscription(
                 JointState, texts["joint_states_topic"], on_joint_state, qos_profile_sensor_data
             )
             node.create_subscription(String, "~/start_motion", on_start_motion, 10)
             node.create_timer(1.0 / settings.rate_hz, on_timer)
+            solvers = ", ".join(f"{arm} ({c.solver})" for arm, c in loop.controllers.items())
             outputs.status(
-                f"ready: {', '.join(loop.controllers)} arm(s) at {settings.rate_hz:g} Hz, joints "
-                f"{', '.join(loop.joint_names)}; commands on {outputs.command_topic}; waiting for "
-                f"{texts['joint_states_topic']}"
+                f"ready: {solvers} arm(s) at {settings.rate_hz:g} Hz, compiled steps ready in "
+                f"{warm_up:.2f} s, joints {', '.join(loop.joint_names)}; commands on "
+                f"{outputs.command_topic}; waiting for {texts['joint_states_topic']}"
             )
             spin(node)
         finally:

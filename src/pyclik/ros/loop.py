@@ -1,9 +1,17 @@
 """The outer loop of Section VI without ROS: feedback in, references out, once per cycle.
 
 :class:`OuterLoop` is what the controller node runs; the node only moves messages. Per
-cycle it checks the feedback (:mod:`pyclik.control.safety`), runs :meth:`ClikController.step` per
-arm of the running motion, integrates ``q_ref += θ̇ dt`` within the limits and records the
-run. A motion's time starts at its first cycle (t = 0, as in a simulation), not when it
+cycle it checks the feedback (:mod:`pyclik.control.safety`), runs the compiled step
+(:class:`~pyclik.control.compiled.CompiledController`) per arm of the running motion,
+integrates ``q_ref += θ̇ dt`` and records the run. With ``solver="sns"`` (the arms file's
+default, :mod:`pyclik.ros.arms`) the step keeps θ̇ inside the box of the chain's limits
+taken at the commanded reference, for the measured ``dt`` and the previous commanded θ̇,
+so ``q_ref + θ̇ dt`` is inside the limits by construction; the limiter after it
+(:class:`~pyclik.control.safety.CommandLimiter`) stays as a last-resort check, and every
+cycle in which it acts is counted per arm and reported with the motion. With a soft solver
+(``dls``, ``pinv``) the limiter is what enforces the limits, and its count shows it.
+
+A motion's time starts at its first cycle (t = 0, as in a simulation), not when it
 was accepted, so the checks at the start cost no tracking. ``dt`` is the measured time since
 the previous cycle, capped at the stale timeout, so a late cycle does not make the reference
 fall behind the trajectory, which is sampled at the measured time since the first cycle.
@@ -15,13 +23,18 @@ writes the logs) are separate steps, which the node runs beside the control cycl
 
 from __future__ import annotations
 
+import json
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from pyclik._validation import as_non_negative, as_positive
+from pyclik.control import compiled
+from pyclik.control.compiled import CompiledController
 from pyclik.control.controller import ClikController, StepResult
+from pyclik.control.objectives import Manipulability
 from pyclik.control.safety import (
     DEFAULT_FEEDBACK_MARGIN,
     CommandLimiter,
@@ -31,6 +44,8 @@ from pyclik.control.safety import (
     check_start,
 )
 from pyclik.errors import PyclikError, SafetyError
+from pyclik.geometry.rotations import euler_zyx
+from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import Pose, forward_kinematics
 from pyclik.sim.runlog import RunRecorder
 from pyclik.trajectory.motion import Motion, MotionTrajectory, check_reachable
@@ -111,7 +126,13 @@ class _Run:
     motion: Motion
     trajectories: dict[str, MotionTrajectory]
     recorders: dict[str, RunRecorder]
+    previous_velocity: dict[str, FloatArray]
+    """Per arm, the θ̇ commanded last cycle [rad/s], for the box's acceleration bounds."""
     cycle_times: list[float] = field(default_factory=list)
+    step_times: dict[str, list[float]] = field(default_factory=dict)
+    """Per arm, the compute time of each cycle's compiled step [s]."""
+    clamps: dict[str, int] = field(default_factory=dict)
+    """Per arm, the cycles in which the last-resort limiter acted."""
     limited: set[str] = field(default_factory=set)
     """Limits already reported in this run, so each is said once."""
     started: float | None = None
@@ -126,20 +147,79 @@ class _Run:
         return max(trajectory.duration for trajectory in self.trajectories.values())
 
 
-def _first_limits(run: _Run, arm: str, command: LimitedCommand) -> list[str]:
-    """Status lines for the limits ``command`` met that ``run`` has not reported yet."""
+def _first_limits(
+    run: _Run,
+    arm: str,
+    chain: SerialChain,
+    last: compiled.CompiledStepResult,
+    command: LimitedCommand,
+) -> list[str]:
+    """Status lines for the limits this cycle met that ``run`` has not reported yet.
+
+    The solver's own (joints saturated in the box, tasks scaled) once per arm; the
+    last-resort limiter's once per arm and kind.
+    """
     lines = []
-    if command.velocity_scale < 1.0 and arm not in run.limited:
-        run.limited.add(arm)
+    bound = last.saturated or any(scale < 1.0 for scale in last.task_scales)
+    if bound and f"{arm}:box" not in run.limited:
+        run.limited.add(f"{arm}:box")
+        saturated = ", ".join(chain.joint_names[j] for j in last.saturated) or "none"
+        scales = ", ".join(f"{scale:.3g}" for scale in last.task_scales)
         lines.append(
-            f"{arm}: joint velocity scaled by {command.velocity_scale:.3g} to the velocity "
-            "limits (said once per motion)"
+            f"{arm}: limits bind inside the solve: {saturated} saturated, task scales {scales} "
+            "(said once per motion)"
+        )
+    if command.acted and command.velocity_scale < 1.0 and f"{arm}:scale" not in run.limited:
+        run.limited.add(f"{arm}:scale")
+        lines.append(
+            f"{arm}: last-resort clamp: joint velocity scaled by {command.velocity_scale:.3g} "
+            "to the velocity limits (said once per motion)"
         )
     for name in command.clamped:
-        if name not in run.limited:
-            run.limited.add(name)
-            lines.append(f"{arm}: {name} reference held at its position limit (said once)")
+        if f"{arm}:{name}" not in run.limited:
+            run.limited.add(f"{arm}:{name}")
+            lines.append(
+                f"{arm}: last-resort clamp: {name} reference held at its position limit "
+                "(said once per motion)"
+            )
     return lines
+
+
+def _step_result(
+    controller: ClikController,
+    velocity: FloatArray,
+    last: compiled.CompiledStepResult,
+    q: FloatArray,
+) -> StepResult:
+    """The compiled step's diagnostics as the reference step's result, for the run's log.
+
+    σ_min, which the compiled step does not compute, comes from one Jacobian and its
+    singular values (about 9 µs); the objectives' values from the step's w and W. The log
+    has no column for ``N θ̇₀``, which is left at zeros.
+    """
+    chain = controller.chain
+    frames = np.empty((chain.dof + 1, 3, 4))
+    jacobian = np.empty((6, chain.dof))
+    compiled.forward_kinematics(chain.placements, chain.axes, chain.tool, q, frames)
+    compiled.geometric_jacobian(frames, chain.axes, jacobian)
+    values = tuple(
+        last.manipulability if isinstance(objective, Manipulability) else last.joint_limit_cost
+        for objective in controller.objectives
+    )
+    return StepResult(
+        joint_velocity=velocity,
+        position=last.position,
+        rotation=last.rotation,
+        position_error=last.position_error,
+        orientation_error=last.orientation_error,
+        manipulability=last.manipulability,
+        min_singular_value=float(np.linalg.svd(jacobian, compute_uv=False)[-1]),
+        objective_values=values,
+        null_space_velocity=np.zeros_like(velocity),
+        saturated=last.saturated,
+        task_scales=last.task_scales,
+        dropped_levels=last.dropped_levels,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -179,28 +259,60 @@ class EndedRun:
         """Whether the motion ran to its end."""
         return self.outcome == "finished"
 
+    @property
+    def clamped(self) -> bool:
+        """Whether the last-resort limiter acted in any cycle of any arm."""
+        return any(self.run.clamps.values())
+
     def report(self) -> str:
         """Write the logs and return the status line.
 
-        The line names the motion, the time it ran, each arm's largest normalised position
-        error, the loop's mean period and p99 jitter, and the CSV files.
+        The line names the motion, the time it ran, per arm its largest normalised position
+        error, the median compute time of its step and the cycles in which the last-resort
+        limiter acted, then the loop's mean period and p99 jitter, and the files: per arm
+        the CSV and ``<motion>_<arm>_summary.json`` with the same numbers.
         """
         run = self.run
         ran = run.cycle_times[-1] if run.cycle_times else 0.0
         parts = [f"{self.outcome} {run.name} after {ran:.2f} s"]
-        # Each arm's recording becomes a result once, for its error and for its log.
-        results = {arm: rec.result() for arm, rec in run.recorders.items() if len(rec)}
-        for arm, result in results.items():
-            error = result.metrics().position_error_max
-            parts.append(f"{arm} max position error {error * 1e3:.3f} mm")
+        timing: dict[str, float] = {}
         if len(run.cycle_times) > 2:
             mean, jitter = loop_timing(np.array(run.cycle_times), self.rate_hz)
-            parts.append(f"loop period mean {mean * 1e3:.3f} ms, p99 jitter {jitter * 1e3:.3f} ms")
+            timing = {"loop_period_mean_s": mean, "loop_period_jitter_p99_s": jitter}
+        # Each arm's recording becomes a result once, for its error and for its log.
+        results = {arm: rec.result() for arm, rec in run.recorders.items() if len(rec)}
+        summaries = {}
+        for arm, result in results.items():
+            error = result.metrics().position_error_max
+            step_time = float(np.median(run.step_times[arm]))
+            cycles = len(run.step_times[arm])
+            parts.append(
+                f"{arm} max position error {error * 1e3:.3f} mm, step median "
+                f"{step_time * 1e6:.1f} µs, last-resort clamp acted in {run.clamps[arm]} of "
+                f"{cycles} cycles"
+            )
+            summaries[arm] = {
+                "motion": run.name,
+                "arm": arm,
+                "outcome": self.outcome,
+                "cycles": cycles,
+                "clamp_cycles": run.clamps[arm],
+                "position_error_max_m": error,
+                "step_time_median_s": step_time,
+                **timing,
+            }
+        if timing:
+            parts.append(
+                f"loop period mean {timing['loop_period_mean_s'] * 1e3:.3f} ms, p99 jitter "
+                f"{timing['loop_period_jitter_p99_s'] * 1e3:.3f} ms"
+            )
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
-            for result in results.values():
+            for arm, result in results.items():
                 path = self.log_dir / f"{result.label}.csv"
                 result.write_csv(path)
+                summary = self.log_dir / f"{result.label}_summary.json"
+                summary.write_text(json.dumps(summaries[arm], indent=2) + "\n")
                 parts.append(f"log {path}")
         return "; ".join(parts)
 
@@ -227,6 +339,7 @@ class OuterLoop:
     def __init__(self, controllers: dict[str, ClikController], settings: LoopSettings) -> None:
         self.settings = settings
         self.controllers = dict(controllers)
+        self.steps = {arm: CompiledController(c) for arm, c in controllers.items()}
         self.limiters = {arm: CommandLimiter(c.chain) for arm, c in controllers.items()}
         self.slices: dict[str, slice] = {}
         start = 0
@@ -337,7 +450,15 @@ class OuterLoop:
         }
         for arm in motion.arms:
             self.reference[self.slices[arm]] = self.measured[self.slices[arm]]
-        self.run = _Run(motion, prepared.trajectories, recorders)
+        arms = tuple(motion.arms)
+        self.run = _Run(
+            motion,
+            prepared.trajectories,
+            recorders,
+            previous_velocity={arm: np.zeros(self.controllers[arm].chain.dof) for arm in arms},
+            step_times={arm: [] for arm in arms},
+            clamps=dict.fromkeys(arms, 0),
+        )
         return f"started {self.run.name}: {', '.join(motion.arms)} arm(s), {self.run.duration:g} s"
 
     def start(self, motion: Motion, now: float) -> str:
@@ -414,13 +535,49 @@ class OuterLoop:
             part = self.slices[arm]
             q = measured[part]
             desired = trajectory.sample(t)
-            step = self.controllers[arm].step(q, desired)
-            command = self.limiters[arm].limit(reference[part], step.joint_velocity, dt)
+            started = time.perf_counter()
+            velocity = self.steps[arm].step(
+                q,
+                desired,
+                dt=dt,
+                previous_velocity=run.previous_velocity[arm],
+                box_position=reference[part],
+            )
+            run.step_times[arm].append(time.perf_counter() - started)
+            last = self.steps[arm].last
+            command = self.limiters[arm].limit(reference[part], velocity, dt)
             reference[part] = command.reference
-            warnings += _first_limits(run, arm, command)
+            run.previous_velocity[arm] = command.velocity
+            run.clamps[arm] += command.acted
+            chain = self.controllers[arm].chain
+            warnings += _first_limits(run, arm, chain, last, command)
+            step = _step_result(self.controllers[arm], velocity, last, q)
             run.recorders[arm].append(t, q, command.reference, command.velocity, desired, step)
             outputs[arm] = ArmOutput(Pose(step.position, step.rotation), desired, step)
         return outputs
+
+    def warm_up(self) -> float:
+        """Compile every arm's step (numba) before the first cycle; return the time [s].
+
+        The first call of a compiled kernel in a process compiles it, or loads it from
+        numba's cache: seconds, which a control cycle must not wait for. One step per arm
+        at its joints' zero (clipped into the limits), towards its own pose, compiles
+        everything a cycle runs; it changes nothing of the loop's state.
+        """
+        started = time.perf_counter()
+        period = 1.0 / self.settings.rate_hz
+        for arm, controller in self.controllers.items():
+            chain = controller.chain
+            q = np.clip(np.zeros(chain.dof), chain.lower, chain.upper)
+            pose = forward_kinematics(chain, q)
+            desired = TrajectorySample(
+                0.0, pose.position, pose.rotation, euler_zyx(pose.rotation), np.zeros(6)
+            )
+            velocity = self.steps[arm].step(
+                q, desired, dt=period, previous_velocity=np.zeros(chain.dof), box_position=q
+            )
+            _step_result(controller, velocity, self.steps[arm].last, q)
+        return time.perf_counter() - started
 
     def _idle_outputs(
         self, measured: FloatArray, skip: tuple[str, ...] = ()
