@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from pyclik import humanoid_arm
-from pyclik.control.safety import CommandLimiter, JointStateReader, StaleWatchdog, check_start
+from pyclik.control.safety import (
+    CLAMP_TOLERANCE,
+    CommandLimiter,
+    JointStateReader,
+    StaleWatchdog,
+    check_start,
+)
 from pyclik.errors import SafetyError
 from pyclik.robot.kinematics import Pose, forward_kinematics
 
@@ -83,6 +89,7 @@ def test_within_limits_nothing_changes() -> None:
     velocity = np.full(7, 0.3)
     command = limiter.limit(np.full(7, 0.1), velocity, 0.01)
     assert command.velocity_scale == 1.0
+    assert not command.acted
     np.testing.assert_allclose(command.reference, 0.1 + 0.003)
 
 
@@ -92,8 +99,26 @@ def test_reference_is_clamped_to_the_position_limits() -> None:
     command = limiter.limit(reference, np.array([0, 0, 0, 0, 0, -1.0, 1.0]), 0.01)
     assert command.reference[6] == 0.2
     assert command.clamped == ("joint7",)
+    assert command.acted
     assert command.velocity[6] == pytest.approx(0.5)  # what was applied, not what was asked
     assert command.reference[5] == pytest.approx(-0.01)
+
+
+def test_a_box_bound_met_to_rounding_does_not_count_as_acting() -> None:
+    # A hard solver that saturates joint7 at its box gives r + θ̇ dt at the limit up to
+    # rounding: 1e-14 rad past it here. The limiter corrects it, and that is not acting.
+    limiter = limited_arm([10.0] * 7)
+    reference = np.full(7, 0.1)
+    reference[6] = 0.2 - 0.0123456789
+    velocity = np.zeros(7)
+    velocity[6] = (0.2 - reference[6]) / 0.01 + 1e-12
+    assert reference[6] + 0.01 * velocity[6] > 0.2
+    command = limiter.limit(reference, velocity, 0.01)
+    assert command.reference[6] == 0.2
+    assert command.clamped == ()
+    assert not command.acted
+    velocity[6] += 2 * CLAMP_TOLERANCE / 0.01
+    assert limiter.limit(reference, velocity, 0.01).acted
 
 
 def test_reference_past_a_limit_comes_back_at_the_speed_limit() -> None:

@@ -17,6 +17,9 @@ def test_default_is_both_humanoid_arms_with_the_model_files_limits() -> None:
         np.testing.assert_array_equal(arm.chain.lower, -2.9)
         np.testing.assert_array_equal(arm.chain.upper, 2.9)
         np.testing.assert_array_equal(arm.chain.velocity_limits, 2.0)
+        # The hard-limit solver, position before orientation, by default.
+        assert arm.solver == "sns"
+        assert arm.priorities == ("position", "orientation")
 
 
 def test_builtin_model_is_the_arm_built_in_code_without_limits() -> None:

@@ -8,6 +8,7 @@ its test ends, whatever happened.
 
 import contextlib
 import itertools
+import json
 import os
 import re
 import signal
@@ -160,12 +161,21 @@ def ros(tmp_path: Path) -> Iterator[Launcher]:
 
 @pytest.fixture(scope="module")
 def ellipse_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[SimulationResult, str]:
-    """The paper's ellipse on the right arm, run once over DDS; the CSV log and the output."""
+    """The paper's ellipse on the right arm, run once over DDS; the CSV log and the output.
+
+    The default arms: the compiled SNS step, position before orientation.
+    """
     folder = tmp_path_factory.mktemp("ellipse")
     with launched(folder) as ros:
         _, controller = run_motion(ros, "paper_ellipse.yaml")
         controller.wait_for(r"finished paper_ellipse\.yaml after", timeout=60.0)
     return read_run_csv(folder / "runs" / "paper_ellipse_right.csv"), controller.text()
+
+
+def summary(folder: Path, label: str) -> dict[str, Any]:
+    """The summary the controller wrote for one arm's run in ``folder``/runs."""
+    data: dict[str, Any] = json.loads((folder / "runs" / f"{label}_summary.json").read_text())
+    return data
 
 
 def show(capsys: pytest.CaptureFixture[str], line: str) -> None:
@@ -197,6 +207,32 @@ def test_paper_ellipse_is_tracked(
     )
     assert error < TRACKING_TOLERANCE
     assert f"right max position error {error * 1e3:.3f} mm" in output
+
+
+def test_hard_solver_runs_compiled_and_never_needs_the_clamp(
+    ellipse_run: tuple[SimulationResult, str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    run, output = ellipse_run
+    ready = re.search(
+        r"ready: right \(sns\), left \(sns\) arm\(s\) at 100 Hz, compiled steps "
+        r"ready in (\d+\.\d+) s",
+        output,
+    )
+    assert ready, output
+    found = re.search(
+        r"right max position error [\d.]+ mm, step median ([\d.]+) µs, "
+        r"last-resort clamp acted in (\d+) of (\d+) cycles",
+        output,
+    )
+    assert found, output
+    show(
+        capsys,
+        f"compiled steps ready in {ready.group(1)} s; step median {found.group(1)} µs, "
+        f"clamp acted in {found.group(2)} of {found.group(3)} cycles",
+    )
+    assert int(found.group(2)) == 0
+    assert int(found.group(3)) == run.time.shape[0]
+    assert "[WARN]" not in output
 
 
 def test_loop_rate(
@@ -474,6 +510,29 @@ def test_dual_arm_motion_moves_both_arms(ros: Launcher, capsys: pytest.CaptureFi
         error = run.metrics().position_error_max
         show(capsys, f"{side} arm: max normalised position error {error * 1e3:.3f} mm")
         assert error < TRACKING_TOLERANCE
+        assert summary(ros.folder, f"dual_arm_{side}")["clamp_cycles"] == 0
+    assert controller.text().count("last-resort clamp acted in 0 of") == 2
+
+
+def test_a_soft_solver_with_tight_limits_needs_the_clamp(ros: Launcher) -> None:
+    # The old behaviour, still detectable: DLS leaves a 0.5 rad/s limit to the clamp, on a
+    # lap of the ellipse in 2 s that needs 1.3 rad/s.
+    arms = ros.folder / "arms.yaml"
+    arms.write_text(
+        "arms:\n  right:\n    model: {velocity_limits: 0.5}\n    controller: {solver: dls}\n"
+        "  left: {}\n"
+    )
+    motion = laps(ros.folder, "fast_lap.yaml", [2.0])
+    _, controller = run_motion(
+        ros, str(motion), "--arms", str(arms), hardware=("--arms", str(arms))
+    )
+    controller.wait_for(r"ready: right \(dls\), left \(sns\)", timeout=30.0)
+    controller.wait_for(r"\[WARN\] .*right: last-resort clamp: joint velocity scaled by", 30.0)
+    found = controller.wait_for(
+        r"\[WARN\] .*finished fast_lap\.yaml after .* last-resort clamp acted in (\d+) of", 30.0
+    )
+    assert int(found.group(1)) > 50
+    assert summary(ros.folder, "fast_lap_right")["clamp_cycles"] == int(found.group(1))
 
 
 def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
@@ -510,7 +569,8 @@ def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
 
     assert client.spin_until(said("started fast_then_slow.yaml"), 30.0, lambda: None), status
     started = time.monotonic()
-    assert client.spin_until(said("right: joint velocity scaled by"), 10.0, lambda: None), status
+    bound = "right: limits bind inside the solve: "
+    assert client.spin_until(said(bound), 10.0, lambda: None), status
     client.spin_until(lambda: time.monotonic() > started + 3.0, 10.0, lambda: None)
     sim_hw.process.kill()  # mid-way through the slow lap
     holding = "holding the last commanded reference: no valid joint state for"
@@ -521,6 +581,9 @@ def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
 
     run = read_run_csv(ros.folder / "runs" / "fast_then_slow_right.csv")
     assert 2.0 < run.time[-1] < 10.0
+    # The limits held inside the solve, on frozen feedback too, so the clamp never acted.
+    assert summary(ros.folder, "fast_then_slow_right")["clamp_cycles"] == 0
+    assert not any("last-resort clamp:" in line for line in status), status
     # The limit acted, and no reference moved faster than it, cycle by cycle.
     assert np.max(np.abs(run.joint_velocities)) == pytest.approx(2.0, rel=1e-9)
     steps = np.abs(np.diff(run.joint_references, axis=0))

@@ -1,12 +1,16 @@
+import json
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from pyclik import ClikController, FirstOrderServoPlant, humanoid_arm
-from pyclik.errors import SafetyError, UnreachableError
+from pyclik.control.compiled import sns_clik_step
+from pyclik.errors import ConfigError, SafetyError, UnreachableError
 from pyclik.paper import GAINS_KP2
+from pyclik.ros.arms import build_arms, load_arms
 from pyclik.ros.loop import LoopSettings, OuterLoop, loop_timing
 from pyclik.sim.runlog import read_run_csv
 from pyclik.trajectory.motion import load_motion, parse_motion
@@ -21,6 +25,12 @@ def make_loop(tmp_path: Path | None = None, stale_timeout: float = 0.2) -> Outer
     arms = {side: ClikController(humanoid_arm(side), gains=GAINS_KP2) for side in ("right", "left")}
     settings = LoopSettings(stale_timeout=stale_timeout, log_dir=tmp_path)
     return OuterLoop(arms, settings)
+
+
+def summary(folder: Path, label: str) -> dict[str, Any]:
+    """The summary a report wrote for one arm's run."""
+    data: dict[str, Any] = json.loads((folder / f"{label}_summary.json").read_text())
+    return data
 
 
 def feed(loop: OuterLoop, q: FloatArray, now: float) -> None:
@@ -218,8 +228,12 @@ def test_velocity_limits_hold_on_every_command(tmp_path: Path) -> None:
     events = run_with_servo(loop, 3.0)
     scaled = [line for line in events if "scaled" in line]
     assert len(scaled) == 1
-    assert scaled[0].startswith("right: joint velocity scaled by 0.")
-    loop.stop("stopped")
+    assert scaled[0].startswith("right: last-resort clamp: joint velocity scaled by 0.")
+    # The soft solver leaves the limits to the clamp, which acts nearly every cycle.
+    (line,) = loop.stop("stopped")
+    clamps = summary(tmp_path, "paper_ellipse_right")["clamp_cycles"]
+    assert clamps > 200
+    assert re.search(rf"right .* last-resort clamp acted in {clamps} of 30\d cycles", line)
     run = read_run_csv(tmp_path / "paper_ellipse_right.csv")
     assert np.max(np.abs(run.joint_velocities)) == pytest.approx(0.05, rel=1e-9)
     # Scaled, not clipped per joint, the tool stays near the path but falls behind in time.
@@ -236,8 +250,10 @@ def test_position_limits_hold_and_are_reported_once(tmp_path: Path) -> None:
     loop.joint_state(list(arm.joint_names), np.zeros(7), 0.0)
     loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
     events = run_with_servo(loop, 2.0)
-    assert events.count("right: joint2 reference held at its position limit (said once)") == 1
+    held = "right: last-resort clamp: joint2 reference held at its position limit"
+    assert sum(line.startswith(held) for line in events) == 1
     loop.stop("stopped")
+    assert summary(tmp_path, "paper_ellipse_right")["clamp_cycles"] > 0
     run = read_run_csv(tmp_path / "paper_ellipse_right.csv")
     assert np.min(run.joint_references[:, 1]) == -0.01
     assert np.min(run.joint_positions[:, 1]) >= -0.01
@@ -250,3 +266,69 @@ def test_loop_timing() -> None:
     mean, jitter = loop_timing(np.cumsum([0.0] + [0.01, 0.014] * 5, dtype=np.float64), 100.0)
     assert mean == pytest.approx(0.012)
     assert jitter == pytest.approx(0.004)
+
+
+@pytest.mark.parametrize(
+    ("motion", "arms"), [("paper_ellipse", ("right",)), ("dual_arm", ("right", "left"))]
+)
+def test_hard_solver_on_the_default_arms_never_needs_the_clamp(
+    tmp_path: Path, motion: str, arms: tuple[str, ...]
+) -> None:
+    loop = OuterLoop(load_arms(None), LoopSettings(log_dir=tmp_path))
+    assert {c.solver for c in loop.controllers.values()} == {"sns"}
+    feed(loop, np.zeros(14), 0.0)
+    loop.start(load_motion(EXAMPLES / f"{motion}.yaml"), 0.0)
+    events = run_with_servo(loop, 10.05)
+    for arm in arms:
+        assert summary(tmp_path, f"{motion}_{arm}")["clamp_cycles"] == 0
+        assert f"{arm} max position error" in events[-1]
+        assert read_run_csv(tmp_path / f"{motion}_{arm}.csv").metrics().position_error_max < 2e-3
+    assert events[-1].count("last-resort clamp acted in 0 of") == len(arms)
+
+
+def test_hard_solver_keeps_tight_limits_inside_the_solve(tmp_path: Path) -> None:
+    # Joint 2 would go to -0.75 rad on the ellipse and the joints need up to 0.3 rad/s.
+    data = {
+        "arms": {
+            "right": {
+                "model": {"limits": {"joint2": [-0.01, 2.9]}, "velocity_limits": 0.1},
+                "controller": {"acceleration_limit": 2.0},
+            }
+        }
+    }
+    arm = build_arms(data)["right"]
+    loop = OuterLoop({"right": arm}, LoopSettings(log_dir=tmp_path))
+    feed(loop, np.zeros(7), 0.0)
+    loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
+    events = run_with_servo(loop, 10.05)
+    bound = [line for line in events if "inside the solve" in line]
+    assert len(bound) == 1
+    assert bound[0].startswith("right: limits bind inside the solve: ")
+    assert not any("last-resort clamp:" in line for line in events)
+    # The box is taken at the commanded reference, which the servo lags: from the measured
+    # joints it would let the reference past the limit, and the clamp would act.
+    assert summary(tmp_path, "paper_ellipse_right")["clamp_cycles"] == 0
+    run = read_run_csv(tmp_path / "paper_ellipse_right.csv")
+    assert np.min(run.joint_references[:, 1]) >= -0.01 - 1e-12
+    assert np.max(np.abs(run.joint_velocities)) <= 0.1 * (1 + 1e-9)
+    accelerations = np.abs(np.diff(run.joint_velocities, axis=0)) / DT
+    assert np.max(accelerations) <= 2.0 * (1 + 1e-6)
+
+
+def test_warm_up_compiles_the_steps_and_changes_nothing() -> None:
+    loop = OuterLoop(load_arms(None), LoopSettings())
+    seconds = loop.warm_up()
+    assert seconds > 0.0
+    assert sns_clik_step.signatures  # type: ignore[attr-defined]  # numba's dispatcher
+    assert loop.measured is None
+    assert loop.reference is None
+    assert loop.run is None
+    assert loop.cycle(0.0).reference is None
+
+
+def test_qp_is_refused_in_the_arms_file() -> None:
+    data = {"arms": {"right": {"controller": {"solver": "qp"}}}}
+    with pytest.raises(
+        ConfigError, match=r"arms.right.controller.*solver.*expected sns, dls or pinv"
+    ):
+        build_arms(data, "arms.yaml")

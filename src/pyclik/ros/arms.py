@@ -25,9 +25,8 @@ A model without ``file`` or ``builtin`` is the shipped model file of the paper's
 there) make the limits act by default; ``builtin: humanoid`` (or ``dimensions``) builds the
 arm in code, as the paper's experiments do, without limits (the default solver is then
 the prioritised solve in an unbounded box). A builtin model defaults to the arm's own side
-and a model
-file to the chain ``<arm>_arm``. Commands list the joints arm by arm, in the order of this
-file.
+and a model file to the chain ``<arm>_arm``. Commands list the joints arm by arm, in the
+order of this file.
 """
 
 from __future__ import annotations
