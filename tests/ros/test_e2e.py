@@ -232,7 +232,9 @@ def test_hard_solver_runs_compiled_and_never_needs_the_clamp(
     )
     assert int(found.group(2)) == 0
     assert int(found.group(3)) == run.time.shape[0]
-    assert "[WARN]" not in output
+    # Said at info level: a finished motion whose clamp acted is a warning.
+    assert re.search(r"\[INFO\] .*: finished paper_ellipse\.yaml", output), output
+    assert "last-resort clamp:" not in output
 
 
 def test_loop_rate(
