@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from pyclik import ClikController, FirstOrderServoPlant, humanoid_arm, simulate
-from pyclik.paper import GAINS_KP2, ellipse_trajectory
+from pyclik.paper import GAINS_KP2, ellipse_trajectory, motion_path_defaults
 from pyclik.ros.arms import load_arms
 from pyclik.ros.loop import LoopSettings, OuterLoop, loop_timing
 from pyclik.sim.runlog import read_run_csv
@@ -306,7 +306,7 @@ def error_at_exact_periods(motion: Path) -> float:
     plant = FirstOrderServoPlant(30.0)
     q = plant.reset(np.zeros(len(loop.joint_names)))
     loop.joint_state(list(loop.joint_names), q, 0.0)
-    loop.start(load_motion(motion), 0.0)
+    loop.start(load_motion(motion, defaults=motion_path_defaults()), 0.0)
     now = 0.0
     while True:
         now += 0.01
