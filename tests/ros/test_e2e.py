@@ -518,23 +518,27 @@ def test_dual_arm_motion_moves_both_arms(ros: Launcher, capsys: pytest.CaptureFi
 
 def test_a_soft_solver_with_tight_limits_needs_the_clamp(ros: Launcher) -> None:
     # The old behaviour, still detectable: DLS leaves a 0.5 rad/s limit to the clamp, on a
-    # lap of the ellipse in 2 s that needs 1.3 rad/s.
+    # 0.17 m line in 1 s (from wherever the arm is) that needs more.
     arms = ros.folder / "arms.yaml"
     arms.write_text(
         "arms:\n  right:\n    model: {velocity_limits: 0.5}\n    controller: {solver: dls}\n"
         "  left: {}\n"
     )
-    motion = laps(ros.folder, "fast_lap.yaml", [2.0])
+    motion = ros.folder / "fast_line.yaml"
+    motion.write_text(
+        "right:\n  start: current\n  segments:\n"
+        "    - {path: line, goal: {position: [0.3, -0.3, -0.1]}, duration: 1}\n"
+    )
     _, controller = run_motion(
         ros, str(motion), "--arms", str(arms), hardware=("--arms", str(arms))
     )
     controller.wait_for(r"ready: right \(dls\), left \(sns\)", timeout=30.0)
     controller.wait_for(r"\[WARN\] .*right: last-resort clamp: joint velocity scaled by", 30.0)
     found = controller.wait_for(
-        r"\[WARN\] .*finished fast_lap\.yaml after .* last-resort clamp acted in (\d+) of", 30.0
+        r"\[WARN\] .*finished fast_line\.yaml after .* last-resort clamp acted in (\d+) of", 30.0
     )
     assert int(found.group(1)) > 50
-    assert summary(ros.folder, "fast_lap_right")["clamp_cycles"] == int(found.group(1))
+    assert summary(ros.folder, "fast_line_right")["clamp_cycles"] == int(found.group(1))
 
 
 def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
