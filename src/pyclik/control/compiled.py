@@ -731,6 +731,26 @@ def _integrate(joint_velocity: FloatArray, reference: FloatArray, dt: float) -> 
     return True
 
 
+@inline_jit
+def _report(
+    diagnostics: FloatArray,
+    tool_frame: FloatArray,
+    error: FloatArray,
+    orientation_error: FloatArray,
+    w: float,
+    cost: float,
+) -> None:
+    """The step's tool pose, errors, w (eq. 8) and W (eq. 10) into ``diagnostics``."""
+    for a in range(3):
+        diagnostics[Diagnostic.POSITION + a] = tool_frame[a, 3]
+        diagnostics[Diagnostic.POSITION_ERROR + a] = error[a]
+        diagnostics[Diagnostic.ORIENTATION_ERROR + a] = orientation_error[a]
+        for c in range(3):
+            diagnostics[Diagnostic.ROTATION + 3 * a + c] = tool_frame[a, c]
+    diagnostics[Diagnostic.MANIPULABILITY] = w
+    diagnostics[Diagnostic.JOINT_LIMIT_COST] = cost
+
+
 @jit
 def clik_step(
     placements: FloatArray,
@@ -808,14 +828,7 @@ def clik_step(
         w, cost = _solve_by_svd(settings, q, jacobian, task, joint_velocity)
         diagnostics[Diagnostic.USED_SVD] = 1.0
 
-    for a in range(3):
-        diagnostics[Diagnostic.POSITION + a] = tool_frame[a, 3]
-        diagnostics[Diagnostic.POSITION_ERROR + a] = error[a]
-        diagnostics[Diagnostic.ORIENTATION_ERROR + a] = orientation_error[a]
-        for c in range(3):
-            diagnostics[Diagnostic.ROTATION + 3 * a + c] = tool_frame[a, c]
-    diagnostics[Diagnostic.MANIPULABILITY] = w
-    diagnostics[Diagnostic.JOINT_LIMIT_COST] = cost
+    _report(diagnostics, tool_frame, error, orientation_error, w, cost)
     return _integrate(joint_velocity, reference, dt)
 
 
@@ -958,14 +971,7 @@ def sns_clik_step(
         saturated_by,
         damping,
     )
-    for a in range(3):
-        diagnostics[Diagnostic.POSITION + a] = tool_frame[a, 3]
-        diagnostics[Diagnostic.POSITION_ERROR + a] = error[a]
-        diagnostics[Diagnostic.ORIENTATION_ERROR + a] = orientation_error[a]
-        for c in range(3):
-            diagnostics[Diagnostic.ROTATION + 3 * a + c] = tool_frame[a, c]
-    diagnostics[Diagnostic.MANIPULABILITY] = w
-    diagnostics[Diagnostic.JOINT_LIMIT_COST] = cost
+    _report(diagnostics, tool_frame, error, orientation_error, w, cost)
     diagnostics[Diagnostic.USED_SVD] = 1.0 if used_svd else 0.0
     return _integrate(joint_velocity, reference, dt if integrate else 0.0)
 
