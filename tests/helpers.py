@@ -7,21 +7,6 @@ from pyclik.control.objectives import Objective
 from pyclik.robot.kinematics import thin_svd
 from pyclik.typing import FloatArray
 
-SERIES = (
-    "joint_positions",
-    "joint_references",
-    "joint_velocities",
-    "desired_positions",
-    "desired_rotations",
-    "actual_positions",
-    "actual_rotations",
-    "orientation_errors",
-    "manipulability",
-    "min_singular_values",
-    "objective_values",
-)
-"""The per-sample series of a SimulationResult, for tests that compare two runs."""
-
 
 def random_rigid(rng: np.random.Generator, translation_scale: float = 1.0) -> FloatArray:
     """A random proper rigid transform: a QR rotation with det +1 and a normal translation."""

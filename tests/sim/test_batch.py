@@ -7,7 +7,6 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from helpers import SERIES
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
 from pyclik.errors import InvalidInputError, NumericalError, UnreachableError
@@ -16,7 +15,7 @@ from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
 from pyclik.paper.runs import right_arm
 from pyclik.sim.batch import BatchMetrics, simulate_batch
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
-from pyclik.sim.simulation import simulate
+from pyclik.sim.simulation import SERIES, simulate
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
 from pyclik.trajectory.timing import LinearTimeScaling

@@ -3,15 +3,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import SERIES
 from pyclik import ClikController, FirstOrderServoPlant, Manipulability, humanoid_arm, simulate
 from pyclik.errors import ConfigError
 from pyclik.paper import GAINS_KP2, ellipse_trajectory
 from pyclik.sim.runlog import RunRecorder, read_run_csv
-from pyclik.sim.simulation import SimulationResult
+from pyclik.sim.simulation import SERIES, SimulationResult
 
 ARM = humanoid_arm("right").with_limits(upper=[0.05] + [np.inf] * 6)
-FIELDS = ("time", *SERIES)
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +20,7 @@ def run() -> SimulationResult:
 
 def assert_same(first: SimulationResult, second: SimulationResult) -> None:
     assert first.joint_names == second.joint_names
-    for name in FIELDS:
+    for name in SERIES:
         np.testing.assert_allclose(getattr(first, name), getattr(second, name), atol=2e-15)
 
 

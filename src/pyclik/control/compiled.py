@@ -751,6 +751,46 @@ def _report(
     diagnostics[Diagnostic.JOINT_LIMIT_COST] = cost
 
 
+@inline_jit
+def _kinematics_and_task(
+    placements: FloatArray,
+    axes: FloatArray,
+    tool: FloatArray,
+    settings: FloatArray,
+    q: FloatArray,
+    desired_position: FloatArray,
+    desired_rotation: FloatArray,
+    desired_twist: FloatArray,
+    desired_euler: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """FK, the geometric Jacobian and the task velocity of eq. (6)–(7): the start of a step.
+
+    Returns:
+        The joint frames, (n + 1, 3, 4), the tool's last; J, (6, n); the pose error
+        ``X_d − X``, (6,); the log-map rotation error, (3,); ``v_d + K_p (X_d − X)``, (6,).
+    """
+    n = q.shape[0]
+    frames = np.empty((n + 1, 3, 4))
+    jacobian = np.empty((6, n))
+    forward_kinematics(placements, axes, tool, q, frames)
+    geometric_jacobian(frames, axes, jacobian)
+    error = np.empty(6)
+    orientation_error = np.empty(3)
+    task = np.empty(6)
+    _task_velocity(
+        settings,
+        frames[n],
+        desired_position,
+        desired_rotation,
+        desired_twist,
+        desired_euler,
+        error,
+        orientation_error,
+        task,
+    )
+    return frames, jacobian, error, orientation_error, task
+
+
 @jit
 def clik_step(
     placements: FloatArray,
@@ -792,26 +832,18 @@ def clik_step(
         Whether θ̇ is finite.
     """
     n = q.shape[0]
-    frames = np.empty((n + 1, 3, 4))
-    jacobian = np.empty((6, n))
-    forward_kinematics(placements, axes, tool, q, frames)
-    geometric_jacobian(frames, axes, jacobian)
-    tool_frame = frames[n]
-
-    error = np.empty(6)
-    orientation_error = np.empty(3)
-    task = np.empty(6)
-    _task_velocity(
+    frames, jacobian, error, orientation_error, task = _kinematics_and_task(
+        placements,
+        axes,
+        tool,
         settings,
-        tool_frame,
+        q,
         desired_position,
         desired_rotation,
         desired_twist,
         desired_euler,
-        error,
-        orientation_error,
-        task,
     )
+    tool_frame = frames[n]
 
     gram = np.empty((6, 6))
     _gram(jacobian, gram)
@@ -917,25 +949,18 @@ def sns_clik_step(
         Whether θ̇ is finite.
     """
     n = q.shape[0]
-    frames = np.empty((n + 1, 3, 4))
-    jacobian = np.empty((6, n))
-    forward_kinematics(placements, axes, tool, q, frames)
-    geometric_jacobian(frames, axes, jacobian)
-    tool_frame = frames[n]
-    error = np.empty(6)
-    orientation_error = np.empty(3)
-    task = np.empty(6)
-    _task_velocity(
+    frames, jacobian, error, orientation_error, task = _kinematics_and_task(
+        placements,
+        axes,
+        tool,
         settings,
-        tool_frame,
+        q,
         desired_position,
         desired_rotation,
         desired_twist,
         desired_euler,
-        error,
-        orientation_error,
-        task,
     )
+    tool_frame = frames[n]
     secondary = np.empty(n)
     w, cost, used_svd = _secondary_velocity(settings, q, jacobian, secondary)
     lower = np.empty(n)

@@ -116,14 +116,14 @@ class SimulationResult:
 
     def rows(self, index: slice) -> SimulationResult:
         """The result restricted to the samples ``index`` picks, e.g. ``slice(0, None, 10)``."""
-        rows: dict[str, Any] = {name: getattr(self, name)[index] for name in _SERIES}
+        rows: dict[str, Any] = {name: getattr(self, name)[index] for name in SERIES}
         return replace(self, **rows)
 
     @classmethod
     def concatenate(cls, parts: Sequence[SimulationResult]) -> SimulationResult:
         """Consecutive pieces of one run joined (label, chain and task scale of the first)."""
         series: dict[str, Any] = {
-            name: np.concatenate([getattr(p, name) for p in parts]) for name in _SERIES
+            name: np.concatenate([getattr(p, name) for p in parts]) for name in SERIES
         }
         task_scale_min = min(part.task_scale_min for part in parts)
         return replace(parts[0], **series, task_scale_min=task_scale_min)
@@ -369,7 +369,7 @@ class RunSummary:
         )
 
 
-_SERIES = (
+SERIES = (
     "time",
     "joint_positions",
     "joint_references",
@@ -383,7 +383,7 @@ _SERIES = (
     "min_singular_values",
     "objective_values",
 )
-"""The fields of :class:`SimulationResult` with one row per sample."""
+"""The fields of :class:`SimulationResult` with one row per sample (the CSV's columns)."""
 
 
 def simulate(
