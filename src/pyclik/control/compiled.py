@@ -1203,6 +1203,11 @@ class CompiledController:
             )
 
     @property
+    def diagnostics(self) -> FloatArray:
+        """The last step's diagnostics, indexed by :class:`Diagnostic` (a live view)."""
+        return self._diagnostics
+
+    @property
     def last(self) -> CompiledStepResult:
         """Diagnostics of the last :meth:`step`."""
         d = self._diagnostics

@@ -1,0 +1,569 @@
+"""A physics twin: the arm simulated by MuJoCo, each joint behind a cascaded position servo.
+
+Section VI of the paper sends CLIK's joint references to the hardware's cascaded joint
+controllers [18]. :class:`MujocoPlant` stands in for them with rigid-body dynamics: the
+chain becomes an MJCF model (:func:`chain_mjcf`, or a user's own MJCF with real inertias),
+and every joint is driven, at each physics step, by
+
+* a position loop ``v_ref = K_p (q_ref − q)``, clipped to the chain's speed limit,
+* around a PI velocity loop ``τ = K_v (v_ref − q̇) + K_i ∫(v_ref − q̇) dt``,
+* plus, optionally, the bias forces ``c(q, q̇) + g(q)`` (MuJoCo's ``qfrc_bias``: gravity,
+  Coriolis and centrifugal) as feed-forward,
+* the sum clipped to the joint's torque limit (and the integral kept inside it: no wind-up).
+
+The joints also have rotor inertia (``armature``), viscous damping and Coulomb friction
+(``frictionloss``). ``K_v`` is set per joint from the diagonal of the joint-space inertia
+at the reset configuration (``K_v = ω_v M_jj``), so the velocity loop's bandwidth is ω_v
+whatever the link masses, as a drive's auto-tuning does; ``K_p`` is the position loop's
+bandwidth, the counterpart of :class:`~pyclik.sim.plants.FirstOrderServoPlant`'s ω_b.
+
+The paper prints no masses or inertias. :func:`default_link_inertias` makes plausible ones
+from the link lengths (how, in its docstring); every result that depends on them says so.
+
+``mujoco`` is an optional dependency (``pip install 'pyclik[physics]'``), imported when a
+plant is built.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from pyclik._jit import jit
+from pyclik._validation import as_array, as_non_negative, as_positive, as_vector
+from pyclik.errors import InvalidInputError, NumericalError, PyclikError
+from pyclik.robot.chain import SerialChain
+from pyclik.typing import FloatArray
+
+DEFAULT_PHYSICS_RATE_HZ = 1000.0
+"""Physics steps per second [Hz]; the servo loops run at this rate too."""
+
+GRAVITY = (0.0, 0.0, -9.81)
+"""Gravity in the chain's base frame [m/s²]: the humanoid's base z axis points up."""
+
+TOOL_SITE = "tool"
+"""Name of the tool site in a generated model."""
+
+JOINT_TYPES = {"revolute": "hinge"}
+"""MJCF joint type of each joint kind a chain may have (a prismatic joint is ``"slide"``)."""
+
+
+def import_mujoco() -> ModuleType:
+    """Import MuJoCo, or say how to install it.
+
+    Raises:
+        PyclikError: The ``mujoco`` package is not installed.
+    """
+    try:
+        import mujoco
+    except ImportError as exc:
+        raise PyclikError(
+            f"the MuJoCo plant needs the mujoco package, which is not installed ({exc}); "
+            "install it with: pip install 'pyclik[physics]'"
+        ) from exc
+    module: ModuleType = mujoco
+    return module
+
+
+@dataclass(frozen=True, eq=False)
+class LinkInertia:
+    """Mass properties of one link, in the frame of the joint that moves it.
+
+    Attributes:
+        mass: [kg], > 0.
+        center: Centre of mass [m], (3,).
+        inertia: Inertia tensor about the centre of mass [kg·m²], (3, 3), symmetric
+            positive definite.
+    """
+
+    mass: float
+    center: FloatArray
+    inertia: FloatArray
+
+    def __post_init__(self) -> None:
+        as_positive("LinkInertia.mass [kg]", self.mass)
+        as_vector("LinkInertia.center [m]", self.center, 3)
+        tensor = as_array("LinkInertia.inertia [kg·m²]", self.inertia, (3, 3))
+        if np.max(np.abs(tensor - tensor.T)) > 1e-12 or np.min(np.linalg.eigvalsh(tensor)) <= 0:
+            raise InvalidInputError(
+                f"LinkInertia.inertia: expected a symmetric positive definite tensor "
+                f"[kg·m²], got {tensor.tolist()}"
+            )
+
+
+@dataclass(frozen=True)
+class JointDynamics:
+    """Drive-train properties of every joint of a generated model.
+
+    Defaults, for a geared joint of a humanoid arm: a rotor of about 1e-6 kg·m² behind a
+    100:1 gear reflects ``1e-6 · 100² = 0.01`` kg·m²; damping and friction are small next
+    to the servo's gains and to the gravity torques (≈ 10 N·m at the shoulder).
+
+    Attributes:
+        armature: Reflected rotor inertia [kg·m²].
+        damping: Viscous friction [N·m·s/rad].
+        friction: Coulomb friction (MuJoCo's ``frictionloss``) [N·m].
+    """
+
+    armature: float = 0.01
+    damping: float = 0.2
+    friction: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("armature", "damping", "friction"):
+            as_non_negative(f"JointDynamics.{name}", getattr(self, name))
+
+
+@dataclass(frozen=True)
+class CascadedServo:
+    """Gains and limits of the joint servos (the same for every joint).
+
+    Attributes:
+        bandwidth: Position-loop gain K_p, the position loop's bandwidth [rad/s].
+        velocity_bandwidth: ω_v, the velocity loop's bandwidth [rad/s];
+            ``K_v = ω_v M_jj(q0)`` [N·m·s/rad].
+        integral_ratio: ``K_i = integral_ratio · ω_v · K_v`` [N·m/rad]: the PI zero sits a
+            factor below ω_v.
+        torque_limit: Largest |τ| a joint's drive gives [N·m]; one number or one per joint.
+            The default is about 3× the largest static gravity torque of the default
+            humanoid arm (4.3 kg at up to 0.3 m: ≈ 12 N·m).
+        gravity_compensation: Add the bias forces ``c(q, q̇) + g(q)`` as feed-forward.
+    """
+
+    bandwidth: float = 30.0
+    velocity_bandwidth: float = 200.0
+    integral_ratio: float = 0.25
+    torque_limit: float | tuple[float, ...] = 40.0
+    gravity_compensation: bool = True
+
+    def __post_init__(self) -> None:
+        as_positive("CascadedServo.bandwidth [rad/s]", self.bandwidth)
+        as_positive("CascadedServo.velocity_bandwidth [rad/s]", self.velocity_bandwidth)
+        as_non_negative("CascadedServo.integral_ratio", self.integral_ratio)
+
+    def torque_limits(self, n: int) -> FloatArray:
+        """The torque limit of each of ``n`` joints [N·m], (n,).
+
+        Raises:
+            InvalidInputError: Not one number or n, or a limit that is not positive.
+        """
+        limits = np.broadcast_to(np.asarray(self.torque_limit, dtype=np.float64), (n,)).copy()
+        if np.any(~(limits > 0)):
+            raise InvalidInputError(
+                f"CascadedServo.torque_limit: expected positive limits [N·m], got "
+                f"{self.torque_limit!r}"
+            )
+        return limits
+
+
+def default_link_inertias(
+    chain: SerialChain,
+    *,
+    mass_per_metre: float = 4.0,
+    actuator_mass: float = 0.25,
+    radius: float = 0.04,
+) -> tuple[LinkInertia, ...]:
+    """Plausible mass properties for a chain whose real ones are unknown (the paper's).
+
+    Each link is an actuator (a solid sphere of ``actuator_mass`` and ``radius`` at its
+    joint's origin) plus a tube (a solid cylinder of ``radius``, ``mass_per_metre`` per
+    metre) from that origin to the next joint's origin (the tool point for the last link).
+    For the paper's humanoid arm (links 0.244, 0.236 and 0.150 m) this gives 4.3 kg for the
+    arm: a little more than a human arm of these lengths (about 5 % of a 70 kg body, 3.5 kg,
+    by Winter's anthropometric tables, *Biomechanics and Motor Control of Human Movement*,
+    Table 4.1) and about half a Kinova Gen3's 8.2 kg for its 0.9 m reach.
+
+    Args:
+        chain: The chain.
+        mass_per_metre: Linear density of the tubes [kg/m].
+        actuator_mass: Mass of one actuator [kg].
+        radius: Radius of the tubes and the actuators [m].
+    """
+    density = as_positive("mass_per_metre [kg/m]", mass_per_metre)
+    motor = as_positive("actuator_mass [kg]", actuator_mass)
+    r = as_positive("radius [m]", radius)
+    segments = [*chain.placements[1:, :3, 3], chain.tool[:3, 3]]
+    links = []
+    for segment in segments:
+        length = float(np.linalg.norm(segment))
+        tube = density * length
+        mass = motor + tube
+        center = tube * segment / 2.0 / mass
+        # The sphere's and the cylinder's own tensors, moved to the common centre (Steiner).
+        inertia = (0.4 * motor * r * r) * np.eye(3) + _steiner(motor, -center)
+        if length > 0.0:
+            along = segment / length
+            axial, transverse = 0.5 * tube * r * r, tube * (3 * r * r + length * length) / 12
+            own = transverse * np.eye(3) + (axial - transverse) * np.outer(along, along)
+            inertia += own + _steiner(tube, segment / 2.0 - center)
+        links.append(LinkInertia(mass, center, inertia))
+    return tuple(links)
+
+
+def _steiner(mass: float, offset: FloatArray) -> FloatArray:
+    """Parallel-axis term of a point mass at ``offset`` [kg·m²], (3, 3)."""
+    result: FloatArray = mass * (float(offset @ offset) * np.eye(3) - np.outer(offset, offset))
+    return result
+
+
+def chain_mjcf(
+    chain: SerialChain,
+    inertias: Sequence[LinkInertia] | None = None,
+    joints: JointDynamics | None = None,
+    *,
+    physics_rate_hz: float = DEFAULT_PHYSICS_RATE_HZ,
+    gravity: Sequence[float] = GRAVITY,
+) -> str:
+    """The MJCF model of ``chain``: one body per joint, nested, and a ``tool`` site.
+
+    Body ``i`` sits at the chain's placement ``i`` in its parent (written as position and
+    unit quaternion with 17 significant digits, so MuJoCo's FK is the chain's to rounding),
+    its joint turns about the chain's axis through the body's origin, and the tool site is
+    the chain's tool transform in the last body. Geoms are visual only (no contacts).
+
+    Args:
+        chain: The chain.
+        inertias: One per joint, default :func:`default_link_inertias`.
+        joints: Drive-train properties, default :class:`JointDynamics`.
+        physics_rate_hz: Physics rate [Hz], the model's timestep is its inverse.
+        gravity: Gravity in the base frame [m/s²], (3,).
+
+    Raises:
+        InvalidInputError: Wrong number of inertias, or a bad rate or gravity.
+    """
+    mujoco = import_mujoco()
+    links = default_link_inertias(chain) if inertias is None else tuple(inertias)
+    if len(links) != chain.dof:
+        raise InvalidInputError(
+            f"inertias of {chain.name}: expected {chain.dof} LinkInertia, got {len(links)}"
+        )
+    drive = joints or JointDynamics()
+    timestep = 1.0 / as_positive("physics_rate_hz [Hz]", physics_rate_hz)
+    g = as_vector("gravity [m/s²]", gravity, 3)
+
+    def numbers(values: Any) -> str:
+        return " ".join(f"{float(v):.17g}" for v in np.ravel(values))
+
+    def frame(transform: FloatArray) -> str:
+        quaternion = np.empty(4)
+        mujoco.mju_mat2Quat(quaternion, np.ascontiguousarray(transform[:3, :3]).ravel())
+        return f'pos="{numbers(transform[:3, 3])}" quat="{numbers(quaternion)}"'
+
+    lines = [
+        f'<mujoco model="{chain.name}">',
+        '  <compiler angle="radian" autolimits="true"/>',
+        f'  <option timestep="{timestep:.17g}" integrator="implicitfast" gravity="{numbers(g)}"/>',
+        '  <default><geom contype="0" conaffinity="0" group="1" rgba="0.6 0.6 0.7 1"/></default>',
+        "  <worldbody>",
+    ]
+    segments = [*chain.placements[1:, :3, 3], chain.tool[:3, 3]]
+    for index, (name, link) in enumerate(zip(chain.joint_names, links, strict=True)):
+        pad = "  " * (index + 2)
+        tensor = link.inertia
+        full = [tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2]]
+        lines += [
+            f'{pad}<body name="{name}_link" {frame(chain.placements[index])}>',
+            f'{pad}  <joint name="{name}" type="{JOINT_TYPES[_joint_kind(chain, index)]}" '
+            f'axis="{numbers(chain.axes[index])}" armature="{drive.armature:.17g}" '
+            f'damping="{drive.damping:.17g}" frictionloss="{drive.friction:.17g}"/>',
+            f'{pad}  <inertial pos="{numbers(link.center)}" mass="{link.mass:.17g}" '
+            f'fullinertia="{numbers(full)}"/>',
+            f'{pad}  <geom type="sphere" size="0.04" mass="0"/>',
+        ]
+        if np.linalg.norm(segments[index]) > 0.0:
+            lines.append(
+                f'{pad}  <geom type="capsule" size="0.03" fromto="0 0 0 '
+                f'{numbers(segments[index])}" mass="0"/>'
+            )
+    lines.append(f'{"  " * (chain.dof + 2)}<site name="{TOOL_SITE}" {frame(chain.tool)}/>')
+    lines += [f"{'  ' * (index + 2)}</body>" for index in reversed(range(chain.dof))]
+    lines += ["  </worldbody>", "</mujoco>"]
+    return "\n".join(lines) + "\n"
+
+
+def _joint_kind(chain: SerialChain, index: int) -> str:
+    """The kind of joint ``index``: every joint of a :class:`SerialChain` is revolute."""
+    return "revolute"
+
+
+class MujocoPlant:
+    """The arm simulated by MuJoCo, each joint behind a :class:`CascadedServo`.
+
+    Satisfies :class:`~pyclik.sim.plants.Plant`: :meth:`step` holds a reference for ``dt``
+    and returns the measured joint positions. It also exposes what a robot's joint states
+    carry (:attr:`velocities`, :attr:`efforts`) and what the twin reports (the extremes
+    of the positions and the peak torques over every physics step since :meth:`reset`).
+
+    Args:
+        chain: The kinematic chain; its joint names name the model's joints, its speed
+            limits clip the position loop's output.
+        mjcf: A model to load instead of generating one: a path to an MJCF file, or MJCF
+            text. It must have the chain's joints and ``tool_site``; its actuators are
+            disabled (the servos apply the torques), its other joints are left passive.
+        tool_site: Site whose pose is the tool's, in a loaded model.
+        inertias: Link mass properties of a generated model (default
+            :func:`default_link_inertias`); not with ``mjcf``.
+        joints: Drive-train properties of a generated model; not with ``mjcf``.
+        servo: Servo gains and limits, default :class:`CascadedServo`.
+        physics_rate_hz: Physics and servo rate [Hz], default 1000.
+
+    Raises:
+        InvalidInputError: Inconsistent arguments, a model without the chain's joints or the
+            tool site, or a velocity loop too fast for the physics rate.
+        PyclikError: MuJoCo is not installed or rejects the model.
+    """
+
+    def __init__(
+        self,
+        chain: SerialChain,
+        *,
+        mjcf: str | Path | None = None,
+        tool_site: str = TOOL_SITE,
+        inertias: Sequence[LinkInertia] | None = None,
+        joints: JointDynamics | None = None,
+        servo: CascadedServo | None = None,
+        physics_rate_hz: float = DEFAULT_PHYSICS_RATE_HZ,
+    ) -> None:
+        mujoco = import_mujoco()
+        self._mujoco = mujoco
+        self.chain = chain
+        self.servo = servo or CascadedServo()
+        self.physics_rate_hz = as_positive("physics_rate_hz [Hz]", physics_rate_hz)
+        # The servo is explicit in the step: ω_v h must stay well below 2 for stability.
+        if self.servo.velocity_bandwidth / self.physics_rate_hz > 0.5:
+            raise InvalidInputError(
+                f"MujocoPlant: expected velocity_bandwidth <= physics_rate_hz / 2 "
+                f"[rad/s], got {self.servo.velocity_bandwidth:g} at "
+                f"{self.physics_rate_hz:g} Hz"
+            )
+        if mjcf is not None and (inertias is not None or joints is not None):
+            raise InvalidInputError(
+                "MujocoPlant: inertias and joints describe a generated model; a loaded mjcf "
+                "has its own"
+            )
+        if mjcf is None:
+            self.mjcf = chain_mjcf(chain, inertias, joints, physics_rate_hz=physics_rate_hz)
+            self.model = self._compile(mujoco.MjModel.from_xml_string, self.mjcf)
+        else:
+            self.mjcf = Path(mjcf).read_text() if isinstance(mjcf, Path) else mjcf
+            loader = (
+                mujoco.MjModel.from_xml_path
+                if isinstance(mjcf, Path)
+                else mujoco.MjModel.from_xml_string
+            )
+            self.model = self._compile(loader, str(mjcf))
+            self.model.opt.timestep = 1.0 / self.physics_rate_hz
+            self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_ACTUATION
+        self.data = mujoco.MjData(self.model)
+        self._joint_ids = np.array([self._id("joint", name) for name in chain.joint_names])
+        self._site = self._id("site", tool_site)
+        self._qpos_index = self.model.jnt_qposadr[self._joint_ids].astype(np.int64)
+        self._dof_index = self.model.jnt_dofadr[self._joint_ids].astype(np.int64)
+        self.torque_limits = self.servo.torque_limits(chain.dof)
+        self._speed_limits = np.array(chain.velocity_limits, dtype=np.float64)
+        n = chain.dof
+        self._integral = np.zeros(n)
+        self._kv = np.zeros(n)
+        self._ki = np.zeros(n)
+        self._reference = np.zeros(n)
+        self._efforts = np.zeros(n)
+        self._peak = np.zeros(n)
+        self._low = np.zeros(n)
+        self._high = np.zeros(n)
+        self._pending = 0.0
+        self.reset(np.zeros(n))
+
+    def _compile(self, loader: Any, source: str) -> Any:
+        try:
+            return loader(source)
+        except ValueError as exc:
+            raise PyclikError(
+                f"MujocoPlant: MuJoCo rejected the model of {self.chain.name}: {exc}"
+            ) from exc
+
+    def _id(self, kind: str, name: str) -> int:
+        mujoco = self._mujoco
+        object_type = {"joint": mujoco.mjtObj.mjOBJ_JOINT, "site": mujoco.mjtObj.mjOBJ_SITE}[kind]
+        index = int(mujoco.mj_name2id(self.model, object_type, name))
+        if index < 0:
+            raise InvalidInputError(
+                f"MujocoPlant: expected a {kind} named {name!r} in the model of {self.chain.name}"
+            )
+        if kind == "joint" and int(self.model.jnt_type[index]) != mujoco.mjtJoint.mjJNT_HINGE:
+            raise InvalidInputError(f"MujocoPlant: joint {name!r} is not a hinge (revolute) joint")
+        return index
+
+    def __repr__(self) -> str:
+        s = self.servo
+        return (
+            f"MujocoPlant({self.chain.name}, bandwidth={s.bandwidth:g} rad/s, "
+            f"velocity_bandwidth={s.velocity_bandwidth:g} rad/s, "
+            f"torque_limit={s.torque_limit!r} N·m, gravity_compensation="
+            f"{s.gravity_compensation}, physics {self.physics_rate_hz:g} Hz)"
+        )
+
+    @property
+    def timestep(self) -> float:
+        """Physics step [s]."""
+        return float(self.model.opt.timestep)
+
+    def reset(self, q0: FloatArray) -> FloatArray:
+        """Place the joints at ``q0`` [rad] at rest, tune ``K_v`` there; return ``q0``."""
+        mujoco = self._mujoco
+        q = self.chain.check_configuration(q0, "q0")
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self._qpos_index] = q
+        mujoco.mj_forward(self.model, self.data)
+        mass_matrix = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, self.data, mass_matrix)
+        diagonal = mass_matrix[self._dof_index, self._dof_index]
+        self._kv = self.servo.velocity_bandwidth * diagonal
+        self._ki = self.servo.integral_ratio * self.servo.velocity_bandwidth * self._kv
+        self._integral[:] = 0.0
+        self._reference = q.copy()
+        self._efforts[:] = 0.0
+        self._peak[:] = 0.0
+        self._low = q.copy()
+        self._high = q.copy()
+        self._pending = 0.0
+        return q.copy()
+
+    def step(self, reference: FloatArray, dt: float) -> FloatArray:
+        """Hold ``reference`` [rad] for ``dt`` [s] of physics; return the joint positions.
+
+        Runs as many physics steps as fit in ``dt`` plus what earlier calls left over, so
+        calls of any length add up to the right simulated time.
+
+        Raises:
+            InvalidInputError: A reference of the wrong size or not finite, or ``dt < 0``.
+            NumericalError: The physics went unstable (non-finite state).
+        """
+        self._reference = self.chain.check_configuration(reference, "reference")
+        self._pending += as_non_negative("dt [s]", dt)
+        h = self.timestep
+        steps = math.floor(self._pending / h + 1e-9)
+        self._pending -= steps * h
+        mujoco, model, data = self._mujoco, self.model, self.data
+        qpos, qvel, bias, applied = data.qpos, data.qvel, data.qfrc_bias, data.qfrc_applied
+        compensation = 1.0 if self.servo.gravity_compensation else 0.0
+        for _ in range(steps):
+            mujoco.mj_step1(model, data)
+            servo_torques(
+                qpos,
+                qvel,
+                bias,
+                applied,
+                self._qpos_index,
+                self._dof_index,
+                self._reference,
+                self._integral,
+                self.servo.bandwidth,
+                self._kv,
+                self._ki,
+                self._speed_limits,
+                self.torque_limits,
+                compensation,
+                h,
+                self._efforts,
+                self._peak,
+                self._low,
+                self._high,
+            )
+            mujoco.mj_step2(model, data)
+        q = self.positions
+        np.minimum(self._low, q, out=self._low)
+        np.maximum(self._high, q, out=self._high)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(self.velocities))):
+            raise NumericalError(
+                f"MujocoPlant: the physics of {self.chain.name} went unstable (non-finite "
+                f"state at t = {data.time:.4g} s); lower the servo gains or raise the rate"
+            )
+        return q
+
+    @property
+    def positions(self) -> FloatArray:
+        """Joint positions now [rad], (n,)."""
+        result: FloatArray = self.data.qpos[self._qpos_index].copy()
+        return result
+
+    @property
+    def velocities(self) -> FloatArray:
+        """Joint velocities now [rad/s], (n,)."""
+        result: FloatArray = self.data.qvel[self._dof_index].copy()
+        return result
+
+    @property
+    def efforts(self) -> FloatArray:
+        """Torques the servos applied in the last physics step [N·m], (n,)."""
+        return self._efforts.copy()
+
+    @property
+    def peak_efforts(self) -> FloatArray:
+        """Largest |τ| of each joint since :meth:`reset` [N·m], (n,)."""
+        return self._peak.copy()
+
+    @property
+    def position_extremes(self) -> tuple[FloatArray, FloatArray]:
+        """Lowest and highest position of each joint over every physics step [rad]."""
+        return self._low.copy(), self._high.copy()
+
+    def tool_pose(self, q: FloatArray) -> FloatArray:
+        """The tool site's pose at joint positions ``q`` by MuJoCo's kinematics, (4, 4).
+
+        Sets the state to ``q`` at rest; call :meth:`reset` before stepping again.
+        """
+        self.data.qpos[self._qpos_index] = self.chain.check_configuration(q)
+        self._mujoco.mj_kinematics(self.model, self.data)
+        pose = np.eye(4)
+        pose[:3, :3] = self.data.site_xmat[self._site].reshape(3, 3)
+        pose[:3, 3] = self.data.site_xpos[self._site]
+        return pose
+
+
+@jit
+def servo_torques(
+    qpos: FloatArray,
+    qvel: FloatArray,
+    bias: FloatArray,
+    applied: FloatArray,
+    qpos_index: Any,
+    dof_index: Any,
+    reference: FloatArray,
+    integral: FloatArray,
+    position_gain: float,
+    kv: FloatArray,
+    ki: FloatArray,
+    speed_limits: FloatArray,
+    torque_limits: FloatArray,
+    compensation: float,
+    h: float,
+    efforts: FloatArray,
+    peak: FloatArray,
+    low: FloatArray,
+    high: FloatArray,
+) -> None:
+    """One physics step of every joint's cascaded servo; writes ``applied`` and ``efforts``.
+
+    ``v_ref = clip(K_p (q_ref − q), ±v_max)``; ``e_v = v_ref − q̇``;
+    ``I ← clip(I + K_i e_v h, ±τ_max)``; ``τ = clip(K_v e_v + I + bias, ±τ_max)``.
+    Also folds the positions into the extremes and |τ| into the peaks.
+    """
+    for j in range(reference.shape[0]):
+        q = qpos[qpos_index[j]]
+        low[j] = min(low[j], q)
+        high[j] = max(high[j], q)
+        limit = torque_limits[j]
+        speed = min(max(position_gain * (reference[j] - q), -speed_limits[j]), speed_limits[j])
+        error = speed - qvel[dof_index[j]]
+        integral[j] = min(max(integral[j] + ki[j] * error * h, -limit), limit)
+        torque = kv[j] * error + integral[j] + compensation * bias[dof_index[j]]
+        torque = min(max(torque, -limit), limit)
+        applied[dof_index[j]] = torque
+        efforts[j] = torque
+        peak[j] = max(peak[j], abs(torque))

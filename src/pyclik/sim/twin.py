@@ -1,0 +1,138 @@
+"""The closed loop on the physics twin: the compiled CLIK step driving a :class:`MujocoPlant`.
+
+:func:`~pyclik.sim.simulation.simulate` takes any plant, this one included, through the
+reference controller. :func:`simulate_physics` runs the same loop as the ROS outer loop
+(:mod:`pyclik.ros.loop`) does on hardware: the compiled step, and for ``"sns"`` the
+joint-velocity box taken at the commanded reference, which the arm lags behind, so that
+``q_ref + θ̇ dt`` stays inside the limits. It also records what only physics has: the
+joint velocities and torques, and the extremes of every joint over every physics step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pyclik.control.compiled import DIAGNOSTICS_SIZE, CompiledController
+from pyclik.control.controller import ClikController
+from pyclik.control.solvers import SolverKind
+from pyclik.sim.batch import recorded_result
+from pyclik.sim.mujoco_plant import MujocoPlant
+from pyclik.sim.simulation import DEFAULT_RATE_HZ, SimulationResult
+from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
+from pyclik.trajectory.sampling import check_reachable, sample_times
+from pyclik.typing import FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class PhysicsRun:
+    """One run on the physics twin.
+
+    Attributes:
+        result: The run's series at the control rate; ``joint_positions`` are the physics
+            state at each sample.
+        joint_velocities: Measured q̇ at each sample [rad/s], (K, n).
+        efforts: Servo torques of the last physics step before each sample [N·m], (K, n).
+        peak_efforts: Largest |τ| of each joint over every physics step [N·m], (n,).
+        lowest: Lowest position of each joint over every physics step [rad], (n,).
+        highest: Highest position of each joint over every physics step [rad], (n,).
+        torque_limits: The servos' torque limits [N·m], (n,).
+    """
+
+    result: SimulationResult
+    joint_velocities: FloatArray
+    efforts: FloatArray
+    peak_efforts: FloatArray
+    lowest: FloatArray
+    highest: FloatArray
+    torque_limits: FloatArray
+
+    @property
+    def limit_margin(self) -> float:
+        """Smallest distance of any joint inside its limits over every physics step [rad].
+
+        Negative when a joint went past a limit; +inf for a chain without limits.
+        """
+        result = self.result
+        margins = np.minimum(self.lowest - result.lower, result.upper - self.highest)
+        return float(np.min(margins))
+
+
+def simulate_physics(
+    controller: ClikController,
+    trajectory: PoseTrajectory,
+    plant: MujocoPlant,
+    q0: object = None,
+    *,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    duration: float | None = None,
+    label: str = "run",
+) -> PhysicsRun:
+    """Run the compiled CLIK step at ``rate_hz`` on ``plant``.
+
+    Each period: sample ``X_d, V_d``, compute θ̇ at the measured θ (the box of ``"sns"``
+    at the reference), integrate ``q_ref += θ̇ dt`` and let the physics run for ``dt``.
+
+    Args:
+        controller: Solver pinv, dls or sns (the compiled step has no ``"qp"``).
+        trajectory: Desired pose and twist over time.
+        plant: The physics twin, built for ``controller.chain``.
+        q0: Initial joint positions [rad], default zeros.
+        rate_hz: Control rate [Hz], default 100.
+        duration: Simulated time [s], default the trajectory's duration.
+        label: Name of the run.
+
+    Raises:
+        InvalidInputError: Solver ``"qp"``, a bad ``q0``, rate or duration.
+        UnreachableError: A desired position lies beyond the chain's reach.
+        NumericalError: θ̇ or the physics became non-finite.
+    """
+    chain = controller.chain
+    compiled = CompiledController(controller)
+    q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
+    time = sample_times(trajectory.duration if duration is None else duration, rate_hz)
+    dt = 1.0 / rate_hz
+    desired = trajectory.sample_many(time)
+    check_reachable(chain, time, desired.positions)
+    steps, n = time.shape[0], chain.dof
+    positions, references, commands = (np.empty((steps, n)) for _ in range(3))
+    velocities, efforts = np.empty((steps, n)), np.empty((steps, n))
+    diagnostics = np.empty((steps, DIAGNOSTICS_SIZE))
+    q = plant.reset(q)
+    reference, previous = q.copy(), np.zeros(n)
+    hard = controller.solver is SolverKind.SNS
+    task_scale_min = 1.0
+    for k in range(steps):
+        positions[k], references[k] = q, reference
+        velocities[k], efforts[k] = plant.velocities, plant.efforts
+        box = reference.copy() if hard else None
+        sample = TrajectorySample(
+            float(time[k]),
+            desired.positions[k],
+            desired.rotations[k],
+            desired.eulers[k],
+            desired.twists[k],
+        )
+        previous = compiled.step(q, sample, reference, dt, previous, box_position=box)
+        commands[k] = previous
+        diagnostics[k] = compiled.diagnostics
+        if hard:
+            task_scale_min = min((task_scale_min, *compiled.last.task_scales))
+        q = plant.step(reference, dt)
+    result = recorded_result(
+        controller,
+        label,
+        time,
+        positions,
+        references,
+        commands,
+        diagnostics,
+        desired.positions,
+        desired.rotations,
+        task_scale_min,
+    )
+    lowest, highest = plant.position_extremes
+    return PhysicsRun(
+        result, velocities, efforts, plant.peak_efforts, lowest, highest, plant.torque_limits
+    )

@@ -1,0 +1,66 @@
+"""Tests of pyclik.sim.twin: the compiled CLIK loop on the physics twin."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pyclik.control.controller import ClikController
+from pyclik.errors import InvalidInputError
+from pyclik.paper import DAMPING_SQ, GAINS_KP2, ellipse_trajectory
+from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
+from pyclik.paper.runs import hard_arm
+from pyclik.sim.mujoco_plant import CascadedServo, MujocoPlant
+from pyclik.sim.simulation import simulate
+from pyclik.sim.twin import simulate_physics
+
+ARM = humanoid_arm("right")
+TRAJECTORY = ellipse_trajectory(10.0)
+
+
+def test_tracked_run_follows_the_ellipse_as_the_ideal_plant_nearly_does() -> None:
+    controller = ClikController(ARM, solver="dls", gains=GAINS_KP2, damping_sq=DAMPING_SQ)
+    run = simulate_physics(controller, TRAJECTORY, MujocoPlant(ARM), duration=2.0)
+    ideal = simulate(controller, TRAJECTORY, duration=2.0)
+    physics_error = run.result.metrics().position_distance_max
+    ideal_error = ideal.metrics().position_distance_max
+    # The servo's lag adds to the ideal plant's error, by less than 2 mm here.
+    assert ideal_error < physics_error < ideal_error + 2e-3
+    assert run.result.time.shape == ideal.time.shape
+    # The recorded positions are the physics state, not the references.
+    assert np.max(np.abs(run.result.joint_positions - run.result.joint_references)) > 1e-5
+    assert np.all(run.peak_efforts <= run.torque_limits)
+    assert np.all(np.abs(run.efforts) <= run.torque_limits)
+
+
+def test_slower_servo_tracks_worse() -> None:
+    controller = ClikController(ARM, solver="dls", gains=GAINS_KP2, damping_sq=DAMPING_SQ)
+    errors = [
+        simulate_physics(
+            controller,
+            TRAJECTORY,
+            MujocoPlant(ARM, servo=CascadedServo(bandwidth=bandwidth)),
+            duration=2.0,
+        )
+        .result.metrics()
+        .position_distance_max
+        for bandwidth in (30.0, 5.0)
+    ]
+    assert errors[0] < errors[1]
+
+
+def test_hard_solver_keeps_references_inside_and_the_physics_within_its_overshoot() -> None:
+    arm = hard_arm(HumanoidDimensions())
+    controller = ClikController(arm, solver="sns", gains=GAINS_KP2, damping_sq=DAMPING_SQ)
+    run = simulate_physics(controller, TRAJECTORY, MujocoPlant(arm), duration=4.0)
+    references = run.result.joint_references
+    assert np.all(references[:, 0] >= arm.lower[0])
+    assert np.all(references[:, 0] <= arm.upper[0])
+    # θ1 reaches its upper limit, so the margin is small; the servo overshoots by < 0.1 mrad.
+    assert -1e-4 < run.limit_margin < 1e-3
+
+
+def test_qp_is_refused() -> None:
+    controller = ClikController(ARM, solver="qp", gains=GAINS_KP2, damping_sq=DAMPING_SQ)
+    with pytest.raises(InvalidInputError, match="qp"):
+        simulate_physics(controller, TRAJECTORY, MujocoPlant(ARM), duration=0.1)
