@@ -64,6 +64,18 @@ def test_simulate_with_sns_and_priorities(tmp_path: Path) -> None:
     assert metrics["limit_violation_samples"] == 0
 
 
+def test_mujoco_plant_runs_the_physics_twin_and_records_its_torques(tmp_path: Path) -> None:
+    argv = ["simulate", "--plant", "mujoco", "--bandwidth", "20", "--duration", "1"]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    record = json.loads((tmp_path / "metrics.json").read_text())
+    assert record["configuration"]["resolved"]["plant"].startswith("MujocoPlant(")
+    assert "bandwidth=20 rad/s" in record["configuration"]["resolved"]["plant"]
+    physics = record["physics"]
+    assert 0 < max(physics["peak_efforts_nm"]) <= min(physics["torque_limits_nm"])
+    lines = (tmp_path / "timeseries.csv").read_text().splitlines()
+    assert len(lines) == 1 + 101
+
+
 def test_flags_override_the_config_file(tmp_path: Path) -> None:
     config = tmp_path / "sim.yaml"
     config.write_text("trajectory: {duration: 2}\ncontroller: {solver: dls}\n")
@@ -84,7 +96,10 @@ def test_flags_override_the_config_file(tmp_path: Path) -> None:
         (["tune", "--seed", "-1"], "--seed: expected an integer ≥ 0, got -1"),
         (["simulate", "--rate", "fast"], "--rate: invalid float value"),
         (["simulate", "--beta", "3"], "--beta: has no effect without --objective"),
-        (["simulate", "--bandwidth", "3"], "--bandwidth: has no effect without --plant servo"),
+        (
+            ["simulate", "--bandwidth", "3"],
+            "--bandwidth: has no effect without --plant servo or mujoco",
+        ),
         (["simulate", "--solver", "pinv", "--damping-sq", "0.1"], "--damping-sq: has no effect"),
         (["simulate", "--priority", "pose"], "--priority: has no effect without --solver sns"),
         (["simulate", "--acceleration-limit", "3"], "--acceleration-limit: has no effect"),

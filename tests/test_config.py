@@ -9,6 +9,7 @@ from pyclik.errors import ConfigError
 from pyclik.paper import GAINS_KP1, GAINS_KP2
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.kinematics import forward_kinematics
+from pyclik.sim.mujoco_plant import MujocoPlant, chain_mjcf
 from pyclik.sim.plants import FirstOrderServoPlant
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
@@ -190,6 +191,22 @@ def test_simulation_config_builds_what_it_says(tmp_path: Path) -> None:
             {"simulation": {"plant": "servo", "bandwidth": -3}},
             "bandwidth [rad/s]: expected a positive",
         ),
+        (
+            {"simulation": {"plant": "servo", "physics": {"torque_limit": 5}}},
+            "simulation.physics: has no effect without plant: mujoco",
+        ),
+        (
+            {"simulation": {"plant": "mujoco", "physics": {"torque_limt": 5}}},
+            "simulation.physics: unknown key(s) torque_limt",
+        ),
+        (
+            {"simulation": {"plant": "mujoco", "physics": {"torque_limit": [1, 2]}}},
+            "simulation.physics.torque_limit: expected a list of 7 numbers",
+        ),
+        (
+            {"simulation": {"plant": "mujoco", "physics": {"mjcf": "nowhere.xml"}}},
+            "simulation.physics.mjcf: expected an MJCF file",
+        ),
         ([1, 2], "(top level): expected a mapping, got list"),
     ],
 )
@@ -198,6 +215,24 @@ def test_bad_simulation_configs_are_named(data: object, expected: str) -> None:
         build_simulation(data, "sim.yaml")
     assert str(info.value).startswith("sim.yaml: ")
     assert expected in str(info.value)
+
+
+def test_mujoco_plant_takes_its_physics_settings(tmp_path: Path) -> None:
+    mjcf = tmp_path / "arm.xml"
+    mjcf.write_text(chain_mjcf(humanoid_arm("right")))
+    config = tmp_path / "sim.yaml"
+    config.write_text(
+        "simulation: {plant: mujoco, bandwidth: 12, physics: {velocity_bandwidth: 150, "
+        "torque_limit: [9, 9, 9, 9, 2, 2, 2], gravity_compensation: false, rate_hz: 2000, "
+        "mjcf: arm.xml}}\n"
+    )
+    plant = load_simulation(config).plant
+    assert isinstance(plant, MujocoPlant)
+    assert plant.servo.bandwidth == 12
+    assert plant.servo.velocity_bandwidth == 150
+    assert not plant.servo.gravity_compensation
+    np.testing.assert_allclose(plant.torque_limits, [9, 9, 9, 9, 2, 2, 2])
+    assert plant.timestep == pytest.approx(5e-4)
 
 
 @pytest.mark.parametrize("path", ["ellipse", "circle", "line"])

@@ -129,7 +129,11 @@ def _reject_ineffective(args: argparse.Namespace, data: dict[str, Any]) -> None:
     hard = solver in ("sns", "qp")
     ignored = [
         ("--beta", args.beta is not None and args.objective in (None, "none"), "--objective"),
-        ("--bandwidth", args.bandwidth is not None and plant != "servo", "--plant servo"),
+        (
+            "--bandwidth",
+            args.bandwidth is not None and plant not in ("servo", "mujoco"),
+            "--plant servo or mujoco",
+        ),
         ("--damping-sq", args.damping_sq is not None and solver == "pinv", "a solver but pinv"),
         ("--priority", args.priority is not None and not hard, "--solver sns or qp"),
         (
@@ -182,6 +186,7 @@ def _simulate(args: argparse.Namespace) -> int:
             "configuration": {"source": source, "settings": data, "resolved": _resolved(setup)},
             "verdict": verdict.to_dict(),
             **metrics.to_dict(),
+            **_physics_record(setup),
         }
         title = f"{setup.label}: {setup.controller.chain.name}"
         if run.stride > 1:
@@ -211,13 +216,28 @@ def _simulate(args: argparse.Namespace) -> int:
 def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
     """Run ``setup`` and write its series to ``csv_path``.
 
-    Streamed on the compiled step where it applies, else (``qp``) by the reference loop.
+    Streamed on the compiled step where it applies, else (``qp``) by the reference loop;
+    on the physics twin by :func:`~pyclik.sim.twin.simulate_physics` (``qp``: the loop).
     """
     from pyclik.control.solvers import SolverKind
+    from pyclik.sim.mujoco_plant import MujocoPlant
     from pyclik.sim.simulation import simulate
     from pyclik.sim.stream import StreamedRun, simulate_to_csv
+    from pyclik.sim.twin import simulate_physics
 
     controller = setup.controller
+    if isinstance(setup.plant, MujocoPlant) and controller.solver is not SolverKind.QP:
+        run = simulate_physics(
+            controller,
+            setup.trajectory,
+            setup.plant,
+            setup.q0,
+            rate_hz=setup.rate_hz,
+            duration=setup.simulated_time,
+            label=setup.label,
+        )
+        run.result.write_csv(csv_path)
+        return StreamedRun(run.result.summary(), run.result, 1, run.result.time.shape[0])
     if controller.solver is SolverKind.QP:
         result = simulate(
             controller,
@@ -241,6 +261,24 @@ def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
         label=setup.label,
         progress=_ProgressBar("simulate", "steps"),
     )
+
+
+def _physics_record(setup: SimulationSetup) -> dict[str, Any]:
+    """What the physics twin measured over every physics step, for metrics.json."""
+    from pyclik.sim.mujoco_plant import MujocoPlant
+
+    plant = setup.plant
+    if not isinstance(plant, MujocoPlant):
+        return {}
+    lowest, highest = plant.position_extremes
+    return {
+        "physics": {
+            "peak_efforts_nm": plant.peak_efforts.tolist(),
+            "torque_limits_nm": plant.torque_limits.tolist(),
+            "lowest_positions_rad": lowest.tolist(),
+            "highest_positions_rad": highest.tolist(),
+        }
+    }
 
 
 def _version() -> str:
@@ -614,8 +652,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--timing", choices=("linear", "quintic"), help="time scaling")
     sim.add_argument("--rate", type=float, help="control rate [Hz]")
-    sim.add_argument("--plant", choices=("ideal", "servo"), help="joint-level plant")
-    sim.add_argument("--bandwidth", type=float, help="servo plant bandwidth [rad/s]")
+    sim.add_argument(
+        "--plant",
+        choices=("ideal", "servo", "mujoco"),
+        help="joint-level plant (mujoco: the physics twin, pyclik[physics])",
+    )
+    sim.add_argument(
+        "--bandwidth", type=float, help="servo or mujoco position-loop bandwidth [rad/s]"
+    )
     sim.add_argument(
         "--orientation-feedback",
         choices=("log", "euler"),

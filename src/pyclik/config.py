@@ -281,6 +281,74 @@ def _objectives(spec: Section, chain: SerialChain) -> list[Objective]:
     return objectives
 
 
+PLANTS = ("ideal", "servo", "mujoco")
+"""The plants a config may name (``simulation.plant``)."""
+
+
+def _mujoco_plant(spec: Section, chain: SerialChain, bandwidth: float) -> Plant:
+    """The physics twin of ``simulation.physics`` (:mod:`pyclik.sim.mujoco_plant`)."""
+    from pyclik.sim.mujoco_plant import (
+        DEFAULT_PHYSICS_RATE_HZ,
+        DEFAULT_TORQUE_LIMIT,
+        TOOL_SITE,
+        CascadedServo,
+        JointDynamics,
+        MujocoPlant,
+    )
+
+    servo_defaults, joint_defaults = CascadedServo(), JointDynamics()
+    limit = spec.raw("torque_limit", DEFAULT_TORQUE_LIMIT)
+    torque_limit = (
+        tuple(spec.vector("torque_limit", chain.dof))
+        if isinstance(limit, list)
+        else spec.number("torque_limit", DEFAULT_TORQUE_LIMIT)
+    )
+    compensation = spec.raw("gravity_compensation", True)
+    if not isinstance(compensation, bool):
+        raise spec.error(
+            f"expected true or false, got {brief(compensation)}", "gravity_compensation"
+        )
+    servo = spec.build(
+        None,
+        lambda: CascadedServo(
+            bandwidth=bandwidth,
+            velocity_bandwidth=spec.number("velocity_bandwidth", servo_defaults.velocity_bandwidth),
+            integral_ratio=spec.number("integral_ratio", servo_defaults.integral_ratio),
+            torque_limit=torque_limit,
+            gravity_compensation=compensation,
+        ),
+    )
+    rate_hz = spec.number("rate_hz", DEFAULT_PHYSICS_RATE_HZ)
+    mjcf = None
+    if spec.has("mjcf"):
+        mjcf = Path(spec.text("mjcf"))
+        if not mjcf.is_absolute():
+            mjcf = Path(spec.source).parent / mjcf
+        if not mjcf.is_file():
+            raise spec.error(f"expected an MJCF file, got {str(mjcf)!r}, which is not one", "mjcf")
+    tool_site = spec.text("tool_site", TOOL_SITE)
+    drive = {
+        key: spec.number(key, getattr(joint_defaults, key))
+        for key in ("armature", "damping", "friction")
+        if spec.has(key)
+    }
+    if mjcf is not None and drive:
+        raise spec.error(f"{', '.join(drive)}: a loaded mjcf has its own", "mjcf")
+    joints = spec.build(None, lambda: JointDynamics(**drive)) if drive else None
+    spec.finish()
+    return spec.build(
+        None,
+        lambda: MujocoPlant(
+            chain,
+            mjcf=mjcf,
+            tool_site=tool_site,
+            joints=joints,
+            servo=servo,
+            physics_rate_hz=rate_hz,
+        ),
+    )
+
+
 def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
     """Build a :class:`SimulationSetup` from a parsed config; every key has a default.
 
@@ -305,6 +373,14 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         # for qp, δ of ‖θ̇‖², with task_weights: one weight > 0 per entry of tasks.
         simulation: {rate_hz: 100, plant: ideal, bandwidth: 30, q0: [0, 0, 0, 0, 0, 0, 0],
                      label: run, time: null, start: trajectory}
+        # plant: ideal, servo (a first-order lag of bandwidth [rad/s]) or mujoco, the
+        # physics twin (pyclik[physics]), whose position loops have that bandwidth:
+        simulation: {plant: mujoco, bandwidth: 30,
+                     physics: {velocity_bandwidth: 200, integral_ratio: 0.25,
+                               torque_limit: 40, gravity_compensation: true, rate_hz: 1000,
+                               armature: 0.01, damping: 0.2, friction: 0.1}}
+        # physics.mjcf: a model file with real inertias instead of the generated one
+        # (with tool_site: its tool's site); armature, damping, friction are then its own.
         # time: simulated time [s], default the trajectory's duration (held at its end
         # pose after it); start: current moves the trajectory to start at the tool's pose
         # at q0, as motion files' start: current does.
@@ -354,13 +430,17 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
     )
     sim = top.section("simulation")
     rate_hz = sim.number("rate_hz", 100.0)
-    plant_kind = sim.choice("plant", ("ideal", "servo"), "ideal")
+    plant_kind = sim.choice("plant", PLANTS, "ideal")
     bandwidth = sim.number("bandwidth", 30.0)
     plant: Plant = (
         IdealPlant()
         if plant_kind == "ideal"
         else sim.build("bandwidth", lambda: FirstOrderServoPlant(bandwidth))
     )
+    if sim.has("physics") and plant_kind != "mujoco":
+        raise sim.error("has no effect without plant: mujoco", "physics")
+    if plant_kind == "mujoco":
+        plant = _mujoco_plant(sim.section("physics"), chain, bandwidth)
     q0 = sim.vector("q0", chain.dof, [0.0] * chain.dof)
     label = sim.text("label", "run")
     time = None if sim.raw("time") is None else sim.number("time")

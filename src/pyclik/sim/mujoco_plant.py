@@ -47,6 +47,9 @@ DEFAULT_PHYSICS_RATE_HZ = 1000.0
 GRAVITY = (0.0, 0.0, -9.81)
 """Gravity in the chain's base frame [m/s²]: the humanoid's base z axis points up."""
 
+DEFAULT_TORQUE_LIMIT = 40.0
+"""Torque limit of every joint's drive [N·m]; see :class:`CascadedServo`."""
+
 TOOL_SITE = "tool"
 """Name of the tool site in a generated model."""
 
@@ -139,7 +142,7 @@ class CascadedServo:
     bandwidth: float = 30.0
     velocity_bandwidth: float = 200.0
     integral_ratio: float = 0.25
-    torque_limit: float | tuple[float, ...] = 40.0
+    torque_limit: float | tuple[float, ...] = DEFAULT_TORQUE_LIMIT
     gravity_compensation: bool = True
 
     def __post_init__(self) -> None:
