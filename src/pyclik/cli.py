@@ -468,7 +468,8 @@ def _ros_controller(args: argparse.Namespace) -> int:
 def _ros_sim_hw(args: argparse.Namespace) -> int:
     from pyclik.ros.sim_hw import run_sim_hw
 
-    return run_sim_hw({"arms_file": args.arms} if args.arms else {}, _ros_args(args))
+    overrides = {"arms_file": args.arms, "physics": args.physics}
+    return run_sim_hw({k: v for k, v in overrides.items() if v}, _ros_args(args))
 
 
 def _add_plot_and_ros(commands: Any) -> None:
@@ -504,7 +505,8 @@ def _add_plot_and_ros(commands: Any) -> None:
         "sim-hw",
         help="simulated inner position loops (first-order servo) publishing /joint_states",
         description="Run the simulated hardware node (parameters: pyclik.ros.sim_hw).",
-        epilog="example:\n  pyclik ros sim-hw -p bandwidth:=30 -p rate_hz:=500",
+        epilog="examples:\n  pyclik ros sim-hw -p bandwidth:=30 -p rate_hz:=500\n"
+        "  pyclik ros sim-hw --physics mujoco -p torque_limit:=20",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     for node, handler in ((controller, _ros_controller), (sim, _ros_sim_hw)):
@@ -514,6 +516,11 @@ def _add_plot_and_ros(commands: Any) -> None:
         )
         node.add_argument("--params-file", help="ROS parameter YAML file")
         node.set_defaults(handler=handler)
+    sim.add_argument(
+        "--physics",
+        choices=("servo", "mujoco"),
+        help="first-order servo lags (default) or the MuJoCo twin (pyclik[physics])",
+    )
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,10 +1,13 @@
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 
 from pyclik.errors import InvalidInputError
-from pyclik.ros.sim_hw import SimulatedJoints
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.ros.sim_hw import PHYSICS_DEFAULTS, ArmPlants, SimulatedJoints, physics_plant
+from pyclik.sim.mujoco_plant import CascadedServo
 
 NAMES = ("a", "b", "c")
 
@@ -52,3 +55,37 @@ def test_noise_is_on_the_measurement_only() -> None:
     samples = np.array([joints.step(0.001 * k) for k in range(2000)])
     assert np.std(samples) == pytest.approx(0.01, rel=0.1)
     assert abs(np.mean(samples)) < 1e-3  # the plant itself stays at rest
+
+
+def test_mujoco_arms_follow_commands_and_report_velocities_and_efforts() -> None:
+    arms = [humanoid_arm("right"), humanoid_arm("left")]
+    plant = ArmPlants(arms, CascadedServo(), 1000.0)
+    names = [name for arm in arms for name in arm.joint_names]
+    joints = SimulatedJoints(names, np.zeros(14), bandwidth=30.0, plant=plant)
+    joints.step(0.0)
+    target = np.linspace(-0.1, 0.1, 14)
+    joints.command(target, 0.0)
+    moving = joints.step(0.02)
+    velocities, efforts = joints.velocities_and_efforts()
+    assert len(velocities) == len(efforts) == 14
+    assert np.all(np.sign(velocities) == np.sign(target))
+    np.testing.assert_allclose(joints.step(2.0), target, atol=1e-4)
+    assert np.all(np.abs(moving) < np.abs(target))
+    assert plant.plants[0].data.time == pytest.approx(2.0)
+    assert plant.plants[1].data.time == pytest.approx(2.0)
+
+
+def test_servo_lags_report_no_velocities_or_efforts() -> None:
+    joints = SimulatedJoints(NAMES, np.zeros(3), bandwidth=10.0)
+    assert joints.velocities_and_efforts() == ([], [])
+
+
+def test_physics_parameters_need_mujoco() -> None:
+    parameters: dict[str, Any] = {"physics": "servo", "bandwidth": 30.0, **PHYSICS_DEFAULTS}
+    assert physics_plant(parameters, [humanoid_arm("right")]) is None
+    with pytest.raises(InvalidInputError, match="torque_limit: has no effect without physics"):
+        physics_plant({**parameters, "torque_limit": 5.0}, [humanoid_arm("right")])
+    with pytest.raises(InvalidInputError, match="parameter physics: expected one of"):
+        physics_plant({**parameters, "physics": "bullet"}, [humanoid_arm("right")])
+    mujoco = physics_plant({**parameters, "physics": "mujoco"}, [humanoid_arm("right")])
+    assert isinstance(mujoco, ArmPlants)

@@ -12,15 +12,25 @@ whose last point is taken as the reference by joint name at once (the plant's la
 in for the interpolation). A command of the wrong size, with unknown joints or non-finite
 values is ignored and logged.
 
+With ``physics:=mujoco`` (``pyclik ros sim-hw --physics mujoco``) each arm is a
+:class:`~pyclik.sim.mujoco_plant.MujocoPlant` instead: rigid-body dynamics at
+``physics_rate_hz`` (1 kHz), each joint behind a cascaded position servo of position-loop
+``bandwidth``, and ``/joint_states`` carries the joint velocities and the servo torques
+(efforts) as well. The masses and inertias are the assumed ones of
+:func:`~pyclik.sim.mujoco_plant.default_link_inertias`.
+
 Parameters (``-p NAME:=VALUE``): ``arms_file``, ``rate_hz`` (500), ``bandwidth``
 (30 rad/s), ``delay`` (0 s), ``noise`` (0 rad, standard deviation), ``seed`` (0),
 ``initial_positions`` (all zeros), ``position_controller``, ``trajectory_controller``,
-``joint_states_topic``.
+``joint_states_topic``, ``physics`` (``servo`` or ``mujoco``); with ``physics:=mujoco``
+only: ``physics_rate_hz`` (1000 Hz), ``velocity_bandwidth`` (200 rad/s),
+``torque_limit`` (40 N·m), ``gravity_compensation`` (true).
 """
 
 from __future__ import annotations
 
 import collections
+import itertools
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,27 +38,88 @@ from typing import Any
 
 import numpy as np
 
-from pyclik._validation import as_non_negative, as_positive, as_vector
+from pyclik._validation import as_choice, as_non_negative, as_positive, as_vector
 from pyclik.errors import InvalidInputError, PyclikError
+from pyclik.robot.chain import SerialChain
 from pyclik.ros import import_rclpy
 from pyclik.ros._node import declare_parameters, open_node, spin
 from pyclik.ros.arms import load_arms
+from pyclik.sim.mujoco_plant import (
+    DEFAULT_PHYSICS_RATE_HZ,
+    DEFAULT_TORQUE_LIMIT,
+    CascadedServo,
+    MujocoPlant,
+)
 from pyclik.sim.plants import FirstOrderServoPlant
 from pyclik.typing import FloatArray
 
 NODE_NAME = "pyclik_sim_hw"
 
 
+PHYSICS = ("servo", "mujoco")
+"""Values of the ``physics`` parameter: first-order servo lags, or the MuJoCo twin."""
+
+PHYSICS_DEFAULTS: dict[str, Any] = {
+    "physics_rate_hz": DEFAULT_PHYSICS_RATE_HZ,
+    "velocity_bandwidth": CascadedServo().velocity_bandwidth,
+    "torque_limit": DEFAULT_TORQUE_LIMIT,
+    "gravity_compensation": True,
+}
+"""The parameters of ``physics:=mujoco`` alone, with their defaults."""
+
+
+class ArmPlants:
+    """One :class:`MujocoPlant` per arm, stepped together, as one plant of all the joints.
+
+    Args:
+        chains: The arms, in command order.
+        servo: The servos of every joint.
+        physics_rate_hz: Physics rate [Hz].
+    """
+
+    def __init__(
+        self, chains: Sequence[SerialChain], servo: CascadedServo, physics_rate_hz: float
+    ) -> None:
+        self.plants = [
+            MujocoPlant(chain, servo=servo, physics_rate_hz=physics_rate_hz) for chain in chains
+        ]
+        ends = np.cumsum([0, *(chain.dof for chain in chains)])
+        parts = [slice(int(a), int(b)) for a, b in itertools.pairwise(ends)]
+        self._arms = list(zip(self.plants, parts, strict=True))
+
+    def __repr__(self) -> str:
+        return ", ".join(map(repr, self.plants))
+
+    def reset(self, q0: FloatArray) -> FloatArray:
+        """Place every arm at its part of ``q0`` [rad] at rest."""
+        return np.concatenate([plant.reset(q0[part]) for plant, part in self._arms])
+
+    def step(self, reference: FloatArray, dt: float) -> FloatArray:
+        """Step every arm's physics by ``dt`` [s] under its part of ``reference`` [rad]."""
+        return np.concatenate([plant.step(reference[part], dt) for plant, part in self._arms])
+
+    @property
+    def velocities(self) -> FloatArray:
+        """Joint velocities of all arms [rad/s]."""
+        return np.concatenate([p.velocities for p in self.plants])
+
+    @property
+    def efforts(self) -> FloatArray:
+        """Servo torques of all arms [N·m]."""
+        return np.concatenate([p.efforts for p in self.plants])
+
+
 class SimulatedJoints:
-    """Joints behind first-order servo loops, with a command delay and measurement noise.
+    """Joints behind servo loops, with a command delay and measurement noise.
 
     Args:
         joint_names: The joints, in command order.
         q0: Initial positions [rad], (n,).
-        bandwidth: ω_b of each inner loop [rad/s].
+        bandwidth: ω_b of each inner loop [rad/s]; unused with ``plant``.
         delay: Time a command takes to reach the inner loop [s].
         noise: Standard deviation of the noise added to each measurement [rad].
         seed: Seed of the noise.
+        plant: The joints' plant, default first-order servo lags of ``bandwidth``.
     """
 
     def __init__(
@@ -59,10 +130,11 @@ class SimulatedJoints:
         delay: float = 0.0,
         noise: float = 0.0,
         seed: int = 0,
+        plant: FirstOrderServoPlant | ArmPlants | None = None,
     ) -> None:
         self.joint_names = tuple(joint_names)
         self._index = {name: i for i, name in enumerate(self.joint_names)}
-        self.plant = FirstOrderServoPlant(bandwidth)
+        self.plant = plant or FirstOrderServoPlant(bandwidth)
         self.delay = as_non_negative("delay [s]", delay)
         self.noise = as_non_negative("noise [rad]", noise)
         self._rng = np.random.default_rng(seed)
@@ -116,6 +188,12 @@ class SimulatedJoints:
         measured: FloatArray = self._q + self._rng.normal(0.0, self.noise, self._q.shape)
         return measured
 
+    def velocities_and_efforts(self) -> tuple[list[float], list[float]]:
+        """The physics' joint velocities [rad/s] and torques [N·m]; empty for servo lags."""
+        if isinstance(self.plant, ArmPlants):
+            return self.plant.velocities.tolist(), self.plant.efforts.tolist()
+        return [], []
+
     def _advance(self, until: float) -> None:
         """Integrate the plant under the current reference up to ``until`` [s]."""
         if self._last is not None and until > self._last:
@@ -154,10 +232,13 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
                 "position_controller": "forward_position_controller",
                 "trajectory_controller": "joint_trajectory_controller",
                 "joint_states_topic": "/joint_states",
+                "physics": "servo",
+                **PHYSICS_DEFAULTS,
             },
         )
         controllers = load_arms(Path(p["arms_file"]) if p["arms_file"] else None)
         names = [name for c in controllers.values() for name in c.chain.joint_names]
+        plant = physics_plant(p, [c.chain for c in controllers.values()])
         joints = SimulatedJoints(
             names,
             np.asarray(p["initial_positions"] or [0.0] * len(names), dtype=np.float64),
@@ -165,6 +246,7 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             float(p["delay"]),
             float(p["noise"]),
             int(p["seed"]),
+            plant,
         )
         rate_hz = as_positive("parameter rate_hz [Hz]", float(p["rate_hz"]))
         logger = node.get_logger()
@@ -193,6 +275,7 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             message.header.stamp = node.get_clock().now().to_msg()
             message.name = names
             message.position = measured.tolist()
+            message.velocity, message.effort = joints.velocities_and_efforts()
             publisher.publish(message)
 
         node.create_subscription(
@@ -204,8 +287,37 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
         node.create_timer(1.0 / rate_hz, on_timer)
         logger.info(
             f"ready: {len(names)} joints ({', '.join(names)}), servo bandwidth "
-            f"{joints.plant.bandwidth:g} rad/s, delay {joints.delay:g} s, noise "
+            f"{float(p['bandwidth']):g} rad/s, delay {joints.delay:g} s, noise "
             f"{joints.noise:g} rad; {p['joint_states_topic']} at {rate_hz:g} Hz"
+            + (f"; physics: {joints.plant!r}" if plant is not None else "")
         )
         spin(node)
     return 0
+
+
+def physics_plant(parameters: dict[str, Any], chains: Sequence[SerialChain]) -> ArmPlants | None:
+    """The MuJoCo arms of ``physics:=mujoco``; None (servo lags) for ``physics:=servo``.
+
+    Raises:
+        InvalidInputError: An unknown ``physics``, or a physics parameter without mujoco.
+    """
+    physics = as_choice("parameter physics", parameters["physics"], PHYSICS)
+    if physics == "servo":
+        given = [k for k, v in PHYSICS_DEFAULTS.items() if parameters[k] != v]
+        if given:
+            raise InvalidInputError(
+                f"parameter {given[0]}: has no effect without physics:=mujoco (--physics mujoco)"
+            )
+        return None
+    if not isinstance(parameters["gravity_compensation"], bool):
+        raise InvalidInputError(
+            "parameter gravity_compensation: expected true or false, got "
+            f"{parameters['gravity_compensation']!r}"
+        )
+    servo = CascadedServo(
+        bandwidth=float(parameters["bandwidth"]),
+        velocity_bandwidth=float(parameters["velocity_bandwidth"]),
+        torque_limit=float(parameters["torque_limit"]),
+        gravity_compensation=parameters["gravity_compensation"],
+    )
+    return ArmPlants(chains, servo, float(parameters["physics_rate_hz"]))
