@@ -58,6 +58,30 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _twin(args: argparse.Namespace) -> int:
+    from pyclik.paper.runs import ExperimentSettings
+    from pyclik.paper.twin import twin_report, write_twin
+
+    out = Path(args.out)
+    check_folder(out)
+    defaults = ExperimentSettings()
+    settings = replace(defaults, duration=args.duration or defaults.duration)
+    print(f"Set 2 on the physics twin into {out}/ …", file=sys.stderr)
+    report = twin_report(settings, _progress)
+    with replace_folder(out) as staging:
+        write_twin(report, staging)
+    for row in report.rows:
+        distance = row.physics.result.metrics().position_distance_max
+        print(
+            f"  {row.label}: max ‖p_d − p‖ {distance * 1e3:.3f} mm, θ1 in "
+            f"[{row.physics.lowest[0] * 1e3:.3f}, {row.physics.highest[0] * 1e3:.3f}] mrad, "
+            f"peak |τ| {max(row.physics.peak_efforts):.2f} N·m"
+        )
+    print(f"Real-time factor {report.real_time_factor:.0f}× (1 kHz physics, 100 Hz control)")
+    print(f"Wrote {out / 'twin.md'}, {out / 'twin.json'}, {out / 'twin.png'}")
+    return 0
+
+
 def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     """Flags given on the command line, as config sections (flags beat the file)."""
     sections: dict[str, dict[str, Any]] = {
@@ -582,6 +606,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="skip Set 2's trade-off floor (best poses inside the limits) and tradeoff.png",
     )
     rep.set_defaults(handler=_reproduce)
+
+    twin = commands.add_parser(
+        "twin",
+        help="Set 2 on the MuJoCo physics twin beside the ideal plant (needs pyclik[physics])",
+        description="Run Set 2 (K_p2, θ1 in [0, 0.05] rad) with the soft method (DLS with "
+        "joint-limit avoidance) and the hard-limit one (SNS) on the physics twin and on the "
+        "ideal plant, sweep the servo bandwidth, and rerun with the assumed masses halved "
+        "and doubled; write twin.md, twin.json and twin.png.",
+    )
+    twin.add_argument("--out", default="twin", help="output folder, replaced whole (default: twin)")
+    twin.add_argument("--duration", type=float, help="trajectory duration T [s] (default 10)")
+    twin.set_defaults(handler=_twin)
 
     sim = commands.add_parser(
         "simulate",

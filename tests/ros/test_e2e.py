@@ -249,12 +249,15 @@ def test_loop_rate(
     assert jitter < 0.025
 
 
+@pytest.mark.parametrize("physics", ["servo", "mujoco"])
 def test_stopping_the_hardware_makes_the_controller_hold(
-    ros: Launcher, capsys: pytest.CaptureFixture[str]
+    ros: Launcher, capsys: pytest.CaptureFixture[str], physics: str
 ) -> None:
     # Delay and noise on, so that they run end to end too; the loop must still hold.
     sim_hw, controller = run_motion(
-        ros, "paper_ellipse.yaml", hardware=("-p", "delay:=0.01", "-p", "noise:=0.0005")
+        ros,
+        "paper_ellipse.yaml",
+        hardware=("--physics", physics, "-p", "delay:=0.01", "-p", "noise:=0.0005"),
     )
     sim_hw.wait_for(r"delay 0\.01 s, noise 0\.0005 rad", timeout=30.0)
     controller.wait_for(r"started paper_ellipse\.yaml", timeout=30.0)
@@ -612,3 +615,70 @@ def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
         f"{steps.max() * 1e3:.2f} mrad",
     )
     assert hold_step <= 2.0 * np.max(np.diff(run.time)) + 1e-12
+
+
+TWIN_MARGIN = 5e-4
+"""How far inside θ1 ∈ [0, 0.05] rad the controller's limits sit on the physics twin [rad].
+
+The hard-limit solver keeps the references inside its limits; the servos then lag and,
+when the other joints accelerate, the coupling pushes θ1 by up to 0.24 mrad (measured over
+DDS, 2026-12-14), so the limits of the solve leave that much room to the arm's own.
+"""
+
+
+def test_paper_ellipse_on_the_physics_twin_keeps_theta1_inside_by_the_physics_state(
+    ros: Launcher, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arms = ros.folder / "arms.yaml"
+    arms.write_text(
+        f"arms:\n  right:\n    model: {{limits: {{joint1: [{TWIN_MARGIN}, "
+        f"{0.05 - TWIN_MARGIN}]}}}}\n  left: {{}}\n"
+    )
+    sim_hw, controller = run_motion(
+        ros,
+        "paper_ellipse.yaml",
+        "--arms",
+        str(arms),
+        hardware=("--physics", "mujoco", "--arms", str(arms)),
+    )
+    sim_hw.wait_for(r"physics: MujocoPlant\(right_arm, bandwidth=30 rad/s", timeout=30.0)
+    controller.wait_for(r"finished paper_ellipse\.yaml after", timeout=60.0)
+    sim_hw.stop()
+    extremes = sim_hw.wait_for(
+        r"physics over every step: joint1 \[(-?[\d.]+), (-?[\d.]+)\] rad peak ([\d.]+)", 10.0
+    )
+    lowest, highest, peak = (float(extremes.group(k)) for k in (1, 2, 3))
+    run = read_run_csv(ros.folder / "runs" / "paper_ellipse_right.csv")
+    error = run.metrics().position_error_max
+    show(
+        capsys,
+        f"twin over DDS: max normalised position error {error * 1e3:.3f} mm; θ1 over every "
+        f"physics step [{lowest * 1e3:.3f}, {highest * 1e3:.3f}] mrad; joint1 peak {peak:.2f} N·m",
+    )
+    assert error < TRACKING_TOLERANCE
+    assert 0.0 <= lowest <= highest <= 0.05
+    assert 0.0 < peak < 40.0
+
+
+def test_the_twin_publishes_efforts_and_a_far_start_is_refused_on_it(
+    ros: Launcher, client: Client
+) -> None:
+    from sensor_msgs.msg import JointState
+
+    states: list[Any] = []
+    client.node.create_subscription(JointState, "/joint_states", states.append, 10)
+    start = [0.0, 0.2] + [0.0] * 12
+    _, controller = run_motion(
+        ros,
+        "paper_ellipse.yaml",
+        hardware=("--physics", "mujoco", "-p", f"initial_positions:={start}"),
+    )
+    controller.wait_for(
+        r"motion refused: right_arm: the motion's start \[0\.386, -0\.325, -0\.244\] m is ",
+        timeout=60.0,
+    )
+    assert client.spin_until(lambda: len(states) > 5, 20.0, lambda: None)
+    last = states[-1]
+    assert len(last.velocity) == len(last.effort) == len(last.position) == 14
+    np.testing.assert_allclose(last.position, start, atol=1e-3)  # held at rest by its servos
+    assert any(abs(effort) > 0.1 for effort in last.effort)  # against gravity

@@ -108,6 +108,18 @@ class ArmPlants:
         """Servo torques of all arms [N·m]."""
         return np.concatenate([p.efforts for p in self.plants])
 
+    def extremes(self, names: Sequence[str]) -> str:
+        """Each joint's lowest and highest position [rad] and peak |τ| [N·m] since reset."""
+        low, high = (
+            np.concatenate(parts)
+            for parts in zip(*(p.position_extremes for p in self.plants), strict=True)
+        )
+        peak = np.concatenate([p.peak_efforts for p in self.plants])
+        return ", ".join(
+            f"{name} [{a:.6f}, {b:.6f}] rad peak {t:.3f} N·m"
+            for name, a, b, t in zip(names, low, high, peak, strict=True)
+        )
+
 
 class SimulatedJoints:
     """Joints behind servo loops, with a command delay and measurement noise.
@@ -292,6 +304,8 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             + (f"; physics: {joints.plant!r}" if plant is not None else "")
         )
         spin(node)
+        if plant is not None:
+            logger.info(f"physics over every step: {plant.extremes(names)}")
     return 0
 
 

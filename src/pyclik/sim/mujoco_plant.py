@@ -380,6 +380,10 @@ class MujocoPlant:
         self._low = np.zeros(n)
         self._high = np.zeros(n)
         self._pending = 0.0
+        # One physics step now compiles (or loads) the servo kernel, so that the first
+        # step of a run, or of a ROS node's timer, is not late by that.
+        self.reset(np.zeros(n))
+        self.step(np.zeros(n), self.timestep)
         self.reset(np.zeros(n))
 
     def _compile(self, loader: Any, source: str) -> Any:

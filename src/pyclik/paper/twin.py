@@ -1,0 +1,457 @@
+"""``pyclik twin``: Set 2 on the physics twin beside the ideal plant, and a servo sweep.
+
+Section VI runs the CLIK outer loop on hardware whose cascaded joint servos follow its
+references. This report puts the paper's Set 2 (K_p2, θ1 ∈ [0, 0.05] rad) on the MuJoCo
+twin (:class:`~pyclik.sim.mujoco_plant.MujocoPlant`) and on the ideal plant of Section V:
+the soft method (DLS with joint-limit avoidance) and the hard-limit one (SNS, position
+before orientation), tracking, θ1 measured from the physics state at every physics step,
+and the servos' peak torques; then a sweep of the position loop's bandwidth, beside the
+first-order servo plant of the same bandwidth, to show where tracking breaks down.
+
+The paper prints no masses: the twin's are
+:func:`~pyclik.sim.mujoco_plant.default_link_inertias`. The report reruns the physics runs
+with every mass and inertia halved and doubled, to show which numbers move with them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pyclik.paper import parameters
+from pyclik.paper.parameters import ellipse_trajectory
+from pyclik.paper.runs import (
+    HARD_POSITION_FIRST,
+    ExperimentSettings,
+    RunSpec,
+    hard_runs,
+    paper_betas,
+    paper_runs,
+)
+from pyclik.robot.chain import SerialChain
+from pyclik.sim.batch import simulate_batch
+from pyclik.sim.mujoco_plant import CascadedServo, LinkInertia, MujocoPlant, default_link_inertias
+from pyclik.sim.plants import FirstOrderServoPlant
+from pyclik.sim.simulation import SimulationResult
+from pyclik.sim.twin import PhysicsRun, simulate_physics
+from pyclik.trajectory.pose import PoseTrajectory
+
+Progress = Callable[[str], None]
+
+SOFT = "set2_kp2_with"
+"""Key of the soft run: DLS, K_p2, joint-limit avoidance on θ1 (Fig. 6)."""
+
+MARGIN = 5e-4
+"""How far inside θ1's limits the hard solver's limits sit in the margin run [rad].
+
+The servos lag behind the references and the joints' coupling pushes θ1 about; 0.5 mrad
+covers what this report and the ROS test on the twin measure (up to 0.24 mrad).
+"""
+
+BANDWIDTHS = (1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 30.0, 50.0, 100.0)
+"""Position-loop bandwidths of the sweep [rad/s]."""
+
+GOAL = 2e-3
+"""Tracking goal of the sweep: largest distance ``‖p_d − p‖`` [m]."""
+
+MASS_SCALES = (0.5, 2.0)
+"""Factors on every mass and inertia of the sensitivity runs."""
+
+
+@dataclass(frozen=True, eq=False)
+class TwinRow:
+    """One method on the ideal plant and on the twin.
+
+    Attributes:
+        key: Identifier in ``twin.json``.
+        label: Name in the report.
+        ideal: The run on the ideal plant.
+        physics: The run on the twin.
+    """
+
+    key: str
+    label: str
+    ideal: SimulationResult
+    physics: PhysicsRun
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """The tracking of the soft and hard methods at one servo bandwidth.
+
+    Attributes:
+        bandwidth: Position-loop bandwidth [rad/s].
+        physics: Largest distance on the twin, by method key [m].
+        first_order: Largest distance on the first-order servo plant, by method key [m].
+        theta1_excess: How far θ1 went past its limits on the twin, by method key [rad].
+    """
+
+    bandwidth: float
+    physics: dict[str, float]
+    first_order: dict[str, float]
+    theta1_excess: dict[str, float]
+
+
+@dataclass(frozen=True, eq=False)
+class TwinReport:
+    """Everything ``pyclik twin`` computes.
+
+    Attributes:
+        rows: The methods, ideal beside twin.
+        sweep: The bandwidth sweep.
+        sensitivity: Distance [m], θ1 range [rad] and peak torque [N·m] of each physics
+            run with every mass scaled, by scale then method key.
+        real_time_factor: Simulated time over CPU time of the hard run on the twin, 1 kHz
+            physics and the 100 Hz compiled step, measured once everything is compiled.
+        wall_time: Time to compute everything [s].
+    """
+
+    rows: list[TwinRow]
+    sweep: list[SweepPoint]
+    sensitivity: dict[float, dict[str, dict[str, float]]]
+    real_time_factor: float
+    wall_time: float
+
+
+def _specs(settings: ExperimentSettings) -> list[RunSpec]:
+    """The soft and the hard run of Set 2 with K_p2, and the hard run with a margin."""
+    by_key = {s.key: s for s in paper_runs(settings, paper_betas(settings))}
+    hard = next(s for s in hard_runs(settings) if s.key == HARD_POSITION_FIRST)
+    arm = hard.chain
+    shrunk = arm.with_limits(lower=arm.lower + MARGIN, upper=arm.upper - MARGIN)
+    return [
+        replace(by_key[SOFT], label="soft: DLS + joint-limit avoidance"),
+        replace(hard, label="hard: SNS, position before orientation"),
+        replace(
+            hard,
+            key=f"{HARD_POSITION_FIRST}_margin",
+            label=f"hard: SNS, limits {MARGIN * 1e3:g} mrad inside",
+            chain=shrunk,
+        ),
+    ]
+
+
+def _scaled(links: Sequence[LinkInertia], factor: float) -> list[LinkInertia]:
+    return [LinkInertia(link.mass * factor, link.center, link.inertia * factor) for link in links]
+
+
+def _physics(
+    spec: RunSpec,
+    trajectory: PoseTrajectory,
+    arm: SerialChain,
+    servo: CascadedServo,
+    links: Sequence[LinkInertia] | None = None,
+) -> PhysicsRun:
+    """``spec`` on the twin of ``arm`` (the real limits: the spec's may be shrunk)."""
+    run = simulate_physics(
+        spec.controller(),
+        trajectory,
+        MujocoPlant(arm, inertias=links, servo=servo),
+        label=spec.label,
+    )
+    # Judge the run against the arm's limits, not the margin the controller planned with.
+    result = replace(run.result, lower=arm.lower, upper=arm.upper)
+    return replace(run, result=result)
+
+
+def twin_report(
+    settings: ExperimentSettings | None = None,
+    progress: Progress | None = None,
+    *,
+    bandwidths: Sequence[float] = BANDWIDTHS,
+    servo: CascadedServo | None = None,
+) -> TwinReport:
+    """Run the methods on both plants, the bandwidth sweep and the mass sensitivity.
+
+    Args:
+        settings: Duration, rate and link lengths (default :class:`ExperimentSettings`).
+        progress: Called with a line per stage.
+        bandwidths: Position-loop bandwidths of the sweep [rad/s].
+        servo: The twin's servos, default :class:`CascadedServo`.
+    """
+    settings = settings or ExperimentSettings()
+    servo = servo or CascadedServo()
+    say = progress or (lambda line: None)
+    started = time.perf_counter()
+    trajectory = ellipse_trajectory(settings.duration, settings.timing)
+    specs = _specs(settings)
+    arm = specs[1].chain  # the hard arm: θ1 ∈ [0, 0.05] rad, every |θ̇| ≤ 1 rad/s
+    # The ideal plant and the first-order lags through the compiled batch (its SNS box is
+    # at the measured joints, which are the references on the ideal plant).
+    ideal_batch = simulate_batch(
+        [spec.controller() for spec in specs], trajectory, rate_hz=settings.rate_hz, record=True
+    )
+    lag_specs = [spec for _ in bandwidths for spec in specs[:2]]
+    lags = simulate_batch(
+        [spec.controller() for spec in lag_specs],
+        trajectory,
+        plants=[FirstOrderServoPlant(b) for b in bandwidths for _ in specs[:2]],
+        rate_hz=settings.rate_hz,
+    )
+    lag_distance = np.sqrt(3.0) * lags.metrics.position_error_max
+    rows = []
+    for index, spec in enumerate(specs):
+        say(f"twin: {spec.label}")
+        ideal = replace(ideal_batch.run(index), lower=arm.lower, upper=arm.upper)
+        rows.append(TwinRow(spec.key, spec.label, ideal, _physics(spec, trajectory, arm, servo)))
+    sweep = []
+    for index, bandwidth in enumerate(bandwidths):
+        say(f"twin: servo bandwidth {bandwidth:g} rad/s")
+        tuned = replace(servo, bandwidth=bandwidth)
+        twin: dict[str, float] = {}
+        first_order: dict[str, float] = {}
+        excess: dict[str, float] = {}
+        for offset, spec in enumerate(specs[:2]):
+            run = _physics(spec, trajectory, arm, tuned)
+            twin[spec.key] = run.result.metrics().position_distance_max
+            excess[spec.key] = max(0.0, -run.limit_margin)
+            first_order[spec.key] = float(lag_distance[2 * index + offset])
+        sweep.append(SweepPoint(bandwidth, twin, first_order, excess))
+    sensitivity: dict[float, dict[str, dict[str, float]]] = {}
+    links = default_link_inertias(arm)
+    for factor in MASS_SCALES:
+        say(f"twin: masses × {factor:g}")
+        sensitivity[factor] = {}
+        for spec in specs:
+            run = _physics(spec, trajectory, arm, servo, _scaled(links, factor))
+            sensitivity[factor][spec.key] = {
+                "distance_max_m": run.result.metrics().position_distance_max,
+                "theta1_lowest_rad": float(run.lowest[0]),
+                "theta1_highest_rad": float(run.highest[0]),
+                "peak_effort_nm": float(np.max(run.peak_efforts)),
+            }
+    # Timed last, everything compiled: the loop itself, not numba's first call. By this
+    # process's CPU time, which other work on a shared machine does not inflate.
+    timed = time.process_time()
+    _physics(specs[1], trajectory, arm, servo)
+    real_time_factor = settings.duration / (time.process_time() - timed)
+    return TwinReport(rows, sweep, sensitivity, real_time_factor, time.perf_counter() - started)
+
+
+def breakdown_bandwidth(report: TwinReport, key: str) -> float | None:
+    """Smallest bandwidth of the sweep from which up every bandwidth tracks within GOAL."""
+    good = None
+    for point in sorted(report.sweep, key=lambda p: p.bandwidth, reverse=True):
+        if point.physics[key] > GOAL:
+            break
+        good = point.bandwidth
+    return good
+
+
+def _row_record(row: TwinRow) -> dict[str, Any]:
+    ideal, physics = row.ideal.metrics(), row.physics.result.metrics()
+    return {
+        "label": row.label,
+        "ideal_distance_max_m": ideal.position_distance_max,
+        "physics_distance_max_m": physics.position_distance_max,
+        "ideal_theta1_range_rad": [
+            float(np.min(row.ideal.joint_positions[:, 0])),
+            float(np.max(row.ideal.joint_positions[:, 0])),
+        ],
+        "physics_theta1_range_rad": [float(row.physics.lowest[0]), float(row.physics.highest[0])],
+        "physics_limit_margin_rad": row.physics.limit_margin,
+        "peak_efforts_nm": row.physics.peak_efforts.tolist(),
+        "torque_limits_nm": row.physics.torque_limits.tolist(),
+    }
+
+
+def write_twin(report: TwinReport, out: Path) -> None:
+    """Write ``twin.json``, ``twin.md`` and ``twin.png`` into ``out`` (which exists)."""
+    record = {
+        "rows": {row.key: _row_record(row) for row in report.rows},
+        "sweep": [
+            {
+                "bandwidth_rad_s": p.bandwidth,
+                "physics_distance_max_m": p.physics,
+                "first_order_distance_max_m": p.first_order,
+                "physics_theta1_excess_rad": p.theta1_excess,
+            }
+            for p in report.sweep
+        ],
+        "mass_sensitivity": {f"{k:g}": v for k, v in report.sensitivity.items()},
+        "real_time_factor": report.real_time_factor,
+        "machine": _machine(),
+        "wall_time_s": report.wall_time,
+    }
+    (out / "twin.json").write_text(json.dumps(record, indent=2) + "\n")
+    (out / "twin.md").write_text(_markdown(report, record))
+    _figure(report, out / "twin.png")
+
+
+def _machine() -> str:
+    return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def _markdown(report: TwinReport, record: dict[str, Any]) -> str:
+    rows = record["rows"]
+    lines = [
+        "# Set 2 on the physics twin",
+        "",
+        "The paper's ellipse, Set 2 with K_p2 and θ1 ∈ [0, 0.05] rad, on the MuJoCo twin: each "
+        "joint behind a cascaded servo (position loop of 30 rad/s around a PI velocity loop "
+        "of 200 rad/s, 40 N·m torque limit, bias-force feed-forward), physics at 1 kHz, the "
+        "100 Hz outer loop of Section VI (the compiled step; SNS's box at the reference). "
+        "θ1 and the torques are measured at every physics step.",
+        "",
+        "| method | ideal: max ‖p_d − p‖ | twin: max ‖p_d − p‖ | ideal θ1 range | "
+        "twin θ1 range (every physics step) | twin peak |τ| |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in rows.values():
+        low, high = row["physics_theta1_range_rad"]
+        ideal_low, ideal_high = row["ideal_theta1_range_rad"]
+        lines.append(
+            f"| {row['label']} | {row['ideal_distance_max_m'] * 1e3:.3f} mm | "
+            f"{row['physics_distance_max_m'] * 1e3:.3f} mm | "
+            f"[{ideal_low * 1e3:.3f}, {ideal_high * 1e3:.3f}] mrad | "
+            f"[{low * 1e3:.3f}, {high * 1e3:.3f}] mrad | "
+            f"{max(row['peak_efforts_nm']):.2f} N·m |"
+        )
+    soft, hard = (report.rows[0].key, report.rows[1].key)
+    lines += [
+        "",
+        "The soft method leaves θ1's range on both plants: gradient projection does not "
+        "bound it. The hard method keeps its references inside by construction; the arm "
+        "behind the servos does not quite follow (the coupling of the joints pushes θ1 past "
+        "0 by a fraction of a mrad at the start, and the servo overshoots the upper limit "
+        "slightly). Limits a little inside the real ones (the margin row) keep the physics "
+        "state inside too.",
+        "",
+        f"## Servo bandwidth sweep (goal: max ‖p_d − p‖ ≤ {GOAL * 1e3:g} mm)",
+        "",
+        "The twin's position-loop bandwidth, beside pyclik's first-order servo plant of the "
+        "same bandwidth (q̇ = ω_b (q_ref − q), run by the compiled batch, whose SNS box is at "
+        "the measured joints):",
+        "",
+        "| bandwidth [rad/s] | soft, twin | soft, first-order lag | hard, twin | "
+        "hard, first-order lag | hard: θ1 past its limits (twin) |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for p in report.sweep:
+        lines.append(
+            f"| {p.bandwidth:g} | {p.physics[soft] * 1e3:.3f} mm | "
+            f"{p.first_order[soft] * 1e3:.3f} mm | {p.physics[hard] * 1e3:.3f} mm | "
+            f"{p.first_order[hard] * 1e3:.3f} mm | {p.theta1_excess[hard] * 1e3:.3f} mrad |"
+        )
+    lowest = min(p.bandwidth for p in report.sweep)
+    for key, name in ((soft, "soft"), (hard, "hard")):
+        edge = breakdown_bandwidth(report, key)
+        if edge is None:
+            verdict = f"does not track within {GOAL * 1e3:g} mm at any bandwidth swept"
+        elif edge == lowest:
+            verdict = f"tracks within {GOAL * 1e3:g} mm at every bandwidth swept"
+        else:
+            verdict = (
+                f"tracks within {GOAL * 1e3:g} mm from {edge:g} rad/s up; below that, "
+                "tracking breaks down"
+            )
+        lines += ["", f"The {name} method {verdict}."]
+    lines += [
+        "",
+        "## What depends on the assumed inertias",
+        "",
+        "The paper prints no masses; the twin's are assumed (pyclik.sim.mujoco_plant."
+        "default_link_inertias: 0.25 kg per actuator, 4 kg/m of link, 4.3 kg for the arm). "
+        "The physics runs again with every mass and inertia scaled:",
+        "",
+        "| masses | method | max ‖p_d − p‖ | θ1 range | peak |τ| |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    nominal = {
+        row.key: {
+            "distance_max_m": row.physics.result.metrics().position_distance_max,
+            "theta1_lowest_rad": float(row.physics.lowest[0]),
+            "theta1_highest_rad": float(row.physics.highest[0]),
+            "peak_effort_nm": float(np.max(row.physics.peak_efforts)),
+        }
+        for row in report.rows
+    }
+    for factor, runs in sorted({1.0: nominal, **report.sensitivity}.items()):
+        for key, values in runs.items():
+            distance = values["distance_max_m"] * 1e3
+            lines.append(
+                f"| × {factor:g} | {rows[key]['label']} | {distance:.3f} mm | "
+                f"[{values['theta1_lowest_rad'] * 1e3:.3f}, "
+                f"{values['theta1_highest_rad'] * 1e3:.3f}] mrad | "
+                f"{values['peak_effort_nm']:.2f} N·m |"
+            )
+    lines += [
+        "",
+        "The peak torques scale with the masses (gravity dominates them); the tracking "
+        "errors and θ1's excursions move little, because the servos' velocity gains are set "
+        "from the joint-space inertia (K_v = ω_v M_jj) and the bias forces are fed forward. "
+        "The ideal plant's numbers depend on no mass.",
+        "",
+        f"Real-time factor of one arm on the twin (1 kHz physics, the 100 Hz compiled step "
+        f"in the loop): {report.real_time_factor:.0f}× on {record['machine']} (simulated time "
+        "over the CPU time of the run, so that other work on the machine does not count).",
+        "",
+        f"Computed in {report.wall_time:.1f} s. Figure: twin.png.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _figure(report: TwinReport, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, as pyclik.plotting
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(2, 2, figsize=(12, 8), layout="constrained")
+    tracking, theta1, torques, sweep = axes.ravel()
+    for row, style in zip(report.rows[:2], ("-", "--"), strict=True):
+        ideal, physics = row.ideal, row.physics.result
+        tracking.plot(
+            ideal.time, np.sqrt(3) * ideal.position_error * 1e3, style, label=f"{row.label}, ideal"
+        )
+        tracking.plot(
+            physics.time,
+            np.sqrt(3) * physics.position_error * 1e3,
+            style,
+            label=f"{row.label}, twin",
+        )
+    for row in report.rows:
+        theta1.plot(
+            row.physics.result.time, row.physics.result.joint_positions[:, 0] * 1e3, label=row.label
+        )
+    for bound in parameters.THETA1_LIMITS:
+        theta1.axhline(bound * 1e3, color="k", lw=0.8, ls=":")
+    hard = report.rows[1].physics
+    for j in range(hard.efforts.shape[1]):
+        torques.plot(hard.result.time, hard.efforts[:, j], lw=0.8, label=f"joint {j + 1}")
+    soft_key, hard_key = report.rows[0].key, report.rows[1].key
+    bandwidths = [p.bandwidth for p in report.sweep]
+    for key, name in ((soft_key, "soft"), (hard_key, "hard")):
+        sweep.loglog(
+            bandwidths, [p.physics[key] * 1e3 for p in report.sweep], "o-", label=f"{name}, twin"
+        )
+        sweep.loglog(
+            bandwidths,
+            [p.first_order[key] * 1e3 for p in report.sweep],
+            "x--",
+            label=f"{name}, first-order lag",
+        )
+    sweep.axhline(GOAL * 1e3, color="k", lw=0.8, ls=":")
+    for axis, title, ylabel in (
+        (tracking, "(a) tracking, K_p2", "‖p_d − p‖ [mm]"),
+        (theta1, "(b) θ1 on the twin, limits dotted", "θ1 [mrad]"),
+        (torques, "(c) servo torques, hard method on the twin", "τ [N·m]"),
+        (sweep, "(d) servo bandwidth sweep", "max ‖p_d − p‖ [mm]"),
+    ):
+        axis.set_title(title)
+        axis.set_ylabel(ylabel)
+        axis.set_xlabel("bandwidth [rad/s]" if axis is sweep else "t [s]")
+        axis.grid(True, alpha=0.3)
+        axis.legend(fontsize=7)
+    figure.suptitle("Set 2 on the physics twin (assumed masses: pyclik.sim.mujoco_plant)")
+    figure.savefig(path, dpi=110)
+    plt.close(figure)

@@ -1,0 +1,64 @@
+"""Tests of pyclik.paper.twin: Set 2 on the physics twin, the servo sweep, the report."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from pyclik.paper.runs import ExperimentSettings
+from pyclik.paper.twin import GOAL, MARGIN, TwinReport, breakdown_bandwidth, twin_report, write_twin
+
+
+@pytest.fixture(scope="module")
+def report() -> TwinReport:
+    return twin_report(replace(ExperimentSettings(), duration=2.0), bandwidths=(2.0, 30.0))
+
+
+def test_rows_put_each_method_on_both_plants(report: TwinReport) -> None:
+    soft, hard, margin = report.rows
+    for row in report.rows:
+        assert row.ideal.time.shape == row.physics.result.time.shape
+        # The servos' lag costs tracking; the ideal plant has none.
+        ideal = row.ideal.metrics().position_distance_max
+        assert row.physics.result.metrics().position_distance_max > ideal
+    # The arm starts at θ1's lower limit: behind the servos it dips below it; limits of the
+    # hard solver a margin inside make the dip smaller (on this 5× faster ellipse they do
+    # not take it away; on the paper's 10 s, twin.md shows they do).
+    assert hard.physics.lowest[0] < 0.0
+    assert hard.physics.lowest[0] < margin.physics.lowest[0]
+    # From q0 = 0 the first command steps the reference into the solver's limits.
+    assert margin.physics.result.joint_references[1:, 0].min() >= MARGIN - 1e-12
+    assert soft.key == "set2_kp2_with"
+    assert report.real_time_factor > 1.0
+
+
+def test_sweep_tracks_worse_at_a_low_bandwidth(report: TwinReport) -> None:
+    slow, fast = report.sweep
+    for key in slow.physics:
+        assert slow.physics[key] > 2.0 * fast.physics[key]
+        assert slow.first_order[key] > 2.0 * fast.first_order[key]
+    # On this fast ellipse even 30 rad/s misses 2 mm: no bandwidth swept tracks within it.
+    assert fast.physics["set2_kp2_with"] > GOAL
+    assert breakdown_bandwidth(report, "set2_kp2_with") is None
+    tracked = replace(report, sweep=[slow, replace(fast, physics={"set2_kp2_with": GOAL})])
+    assert breakdown_bandwidth(tracked, "set2_kp2_with") == 30.0
+
+
+def test_heavier_arms_need_more_torque(report: TwinReport) -> None:
+    light, heavy = report.sensitivity[0.5], report.sensitivity[2.0]
+    for key in light:
+        assert heavy[key]["peak_effort_nm"] > 3.0 * light[key]["peak_effort_nm"]
+
+
+def test_outputs_say_what_depends_on_the_inertias(report: TwinReport, tmp_path: Path) -> None:
+    write_twin(report, tmp_path)
+    text = (tmp_path / "twin.md").read_text()
+    assert "What depends on the assumed inertias" in text
+    assert "default_link_inertias" in text
+    record = json.loads((tmp_path / "twin.json").read_text())
+    assert set(record["rows"]) == {row.key for row in report.rows}
+    assert record["mass_sensitivity"].keys() == {"0.5", "2"}
+    assert (tmp_path / "twin.png").stat().st_size > 10_000
