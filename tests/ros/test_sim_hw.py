@@ -64,7 +64,7 @@ def test_mujoco_arms_follow_commands_and_report_velocities_and_efforts() -> None
     joints = SimulatedJoints(names, np.zeros(14), bandwidth=30.0, plant=plant)
     joints.step(0.0)
     target = np.linspace(-0.1, 0.1, 14)
-    joints.command(target, 0.0)
+    joints.command(target.tolist(), 0.0)
     moving = joints.step(0.02)
     velocities, efforts = joints.velocities_and_efforts()
     assert len(velocities) == len(efforts) == 14
