@@ -76,6 +76,15 @@ def test_mujoco_plant_runs_the_physics_twin_and_records_its_torques(tmp_path: Pa
     assert len(lines) == 1 + 101
 
 
+def test_twin_writes_its_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "twin"
+    assert main(["twin", "--out", str(out), "--duration", "1"]) == 0
+    assert {path.name for path in out.iterdir()} == {"twin.md", "twin.json", "twin.png"}
+    printed = capsys.readouterr().out
+    assert "hard: SNS, position before orientation: max ‖p_d − p‖" in printed
+    assert "Real-time factor" in printed
+
+
 def test_flags_override_the_config_file(tmp_path: Path) -> None:
     config = tmp_path / "sim.yaml"
     config.write_text("trajectory: {duration: 2}\ncontroller: {solver: dls}\n")

@@ -122,6 +122,10 @@ def test_bad_arguments_are_refused() -> None:
         MujocoPlant(ARM, mjcf=chain_mjcf(ARM), inertias=default_link_inertias(ARM))
     with pytest.raises(InvalidInputError, match="torque_limit"):
         MujocoPlant(ARM, servo=CascadedServo(torque_limit=0.0))
+    with pytest.raises(InvalidInputError, match="cannot read the MJCF file"):
+        MujocoPlant(ARM, mjcf=Path("/nonexistent/arm.xml"))
+    with pytest.raises(InvalidInputError, match="site named 'hand'"):
+        MujocoPlant(ARM, mjcf=chain_mjcf(ARM), tool_site="hand")
     plant = MujocoPlant(ARM)
     with pytest.raises(InvalidInputError, match="reference"):
         plant.step(np.full(ARM.dof, np.nan), 0.01)

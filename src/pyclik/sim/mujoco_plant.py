@@ -354,7 +354,13 @@ class MujocoPlant:
             self.mjcf = chain_mjcf(chain, inertias, joints, physics_rate_hz=physics_rate_hz)
             self.model = self._compile(mujoco.MjModel.from_xml_string, self.mjcf)
         else:
-            self.mjcf = Path(mjcf).read_text() if isinstance(mjcf, Path) else mjcf
+            try:
+                self.mjcf = mjcf.read_text() if isinstance(mjcf, Path) else mjcf
+            except (OSError, UnicodeDecodeError) as exc:
+                raise InvalidInputError(
+                    f"MujocoPlant: cannot read the MJCF file {mjcf}: {exc}"
+                ) from exc
+            # From a path, MuJoCo finds the file's includes and meshes beside it.
             loader = (
                 mujoco.MjModel.from_xml_path
                 if isinstance(mjcf, Path)
