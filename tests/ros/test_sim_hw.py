@@ -6,7 +6,7 @@ import pytest
 
 from pyclik.errors import InvalidInputError
 from pyclik.paper.humanoid import humanoid_arm
-from pyclik.ros.sim_hw import PHYSICS_DEFAULTS, ArmPlants, SimulatedJoints, physics_plant
+from pyclik.ros.sim_hw import ArmPlants, SimulatedJoints, physics_defaults, physics_plant
 from pyclik.sim.mujoco_plant import CascadedServo
 
 NAMES = ("a", "b", "c")
@@ -81,7 +81,7 @@ def test_servo_lags_report_no_velocities_or_efforts() -> None:
 
 
 def test_physics_parameters_need_mujoco() -> None:
-    parameters: dict[str, Any] = {"physics": "servo", "bandwidth": 30.0, **PHYSICS_DEFAULTS}
+    parameters: dict[str, Any] = {"physics": "servo", "bandwidth": 30.0, **physics_defaults()}
     assert physics_plant(parameters, [humanoid_arm("right")]) is None
     with pytest.raises(InvalidInputError, match="torque_limit: has no effect without physics"):
         physics_plant({**parameters, "torque_limit": 5.0}, [humanoid_arm("right")])

@@ -34,7 +34,7 @@ import itertools
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,14 +44,11 @@ from pyclik.robot.chain import SerialChain
 from pyclik.ros import import_rclpy
 from pyclik.ros._node import declare_parameters, open_node, spin
 from pyclik.ros.arms import load_arms
-from pyclik.sim.mujoco_plant import (
-    DEFAULT_PHYSICS_RATE_HZ,
-    DEFAULT_TORQUE_LIMIT,
-    CascadedServo,
-    MujocoPlant,
-)
 from pyclik.sim.plants import FirstOrderServoPlant
 from pyclik.typing import FloatArray
+
+if TYPE_CHECKING:
+    from pyclik.sim.mujoco_plant import CascadedServo, MujocoPlant
 
 NODE_NAME = "pyclik_sim_hw"
 
@@ -59,13 +56,24 @@ NODE_NAME = "pyclik_sim_hw"
 PHYSICS = ("servo", "mujoco")
 """Values of the ``physics`` parameter: first-order servo lags, or the MuJoCo twin."""
 
-PHYSICS_DEFAULTS: dict[str, Any] = {
-    "physics_rate_hz": DEFAULT_PHYSICS_RATE_HZ,
-    "velocity_bandwidth": CascadedServo().velocity_bandwidth,
-    "torque_limit": DEFAULT_TORQUE_LIMIT,
-    "gravity_compensation": True,
-}
-"""The parameters of ``physics:=mujoco`` alone, with their defaults."""
+
+def physics_defaults() -> dict[str, Any]:
+    """The parameters of ``physics:=mujoco`` alone, with their defaults.
+
+    Imported here, not with the module: the servo lags need neither MuJoCo nor numba.
+    """
+    from pyclik.sim.mujoco_plant import (
+        DEFAULT_PHYSICS_RATE_HZ,
+        DEFAULT_TORQUE_LIMIT,
+        CascadedServo,
+    )
+
+    return {
+        "physics_rate_hz": DEFAULT_PHYSICS_RATE_HZ,
+        "velocity_bandwidth": CascadedServo().velocity_bandwidth,
+        "torque_limit": DEFAULT_TORQUE_LIMIT,
+        "gravity_compensation": True,
+    }
 
 
 class ArmPlants:
@@ -80,7 +88,9 @@ class ArmPlants:
     def __init__(
         self, chains: Sequence[SerialChain], servo: CascadedServo, physics_rate_hz: float
     ) -> None:
-        self.plants = [
+        from pyclik.sim.mujoco_plant import MujocoPlant
+
+        self.plants: list[MujocoPlant] = [
             MujocoPlant(chain, servo=servo, physics_rate_hz=physics_rate_hz) for chain in chains
         ]
         ends = np.cumsum([0, *(chain.dof for chain in chains)])
@@ -245,7 +255,7 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
                 "trajectory_controller": "joint_trajectory_controller",
                 "joint_states_topic": "/joint_states",
                 "physics": "servo",
-                **PHYSICS_DEFAULTS,
+                **physics_defaults(),
             },
         )
         controllers = load_arms(Path(p["arms_file"]) if p["arms_file"] else None)
@@ -317,12 +327,14 @@ def physics_plant(parameters: dict[str, Any], chains: Sequence[SerialChain]) -> 
     """
     physics = as_choice("parameter physics", parameters["physics"], PHYSICS)
     if physics == "servo":
-        given = [k for k, v in PHYSICS_DEFAULTS.items() if parameters[k] != v]
+        given = [k for k, v in physics_defaults().items() if parameters[k] != v]
         if given:
             raise InvalidInputError(
                 f"parameter {given[0]}: has no effect without physics:=mujoco (--physics mujoco)"
             )
         return None
+    from pyclik.sim.mujoco_plant import CascadedServo
+
     if not isinstance(parameters["gravity_compensation"], bool):
         raise InvalidInputError(
             "parameter gravity_compensation: expected true or false, got "
