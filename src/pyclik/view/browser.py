@@ -1,0 +1,387 @@
+"""The live 3-D view in the browser: ``pyclik view``, ``simulate --view``, ``ros controller --view``.
+
+A :class:`BrowserView` serves a three.js page with `viser <https://viser.studio>`_ (the
+``view`` extra) on a local port and draws, per arm: the links as cylinders and the joints
+as spheres along the joint frames of its model (:func:`pyclik.view.scene.skeleton`), each
+joint coloured by how close it is to a position limit (grey, orange near, red at it), the
+desired and actual tool frames, and the desired and actual tool paths so far. A time
+slider and a play checkbox replay a finished run; while a control loop runs, the view
+follows it live until the slider is moved.
+
+viser rather than meshcat or rerun: its client is one self-contained page inside the
+wheel (no CDN, no internet needed, unlike meshcat's), it runs in the same Python process
+with no separate viewer binary (rerun has one), and it has GUI inputs (the time slider)
+and loads URDF meshes through yourdfpy.
+
+Drawing never runs in the control loop's thread: :meth:`BrowserView.publish` only stores
+the latest sample (a reference assignment); a daemon thread takes it at
+:data:`DEFAULT_FPS`, computes the arms' joint frames, keeps the history for the slider and
+sends the scene updates.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from pyclik.errors import PyclikError
+from pyclik.robot.chain import SerialChain
+from pyclik.robot.kinematics import forward_kinematics_kernel
+from pyclik.typing import FloatArray
+from pyclik.view.scene import (
+    ACTUAL_PATH_COLOUR,
+    DESIRED_PATH_COLOUR,
+    LIMIT_COLOURS,
+    LINK_COLOUR,
+    ArmTrack,
+    bounds,
+    limit_states,
+    skeleton,
+)
+
+DEFAULT_PORT = 8080
+DEFAULT_FPS = 30.0
+"""Scene updates per second the drawing thread aims at [1/s]."""
+
+MAX_PATH_SEGMENTS = 2000
+"""The drawn paths keep at most this many segments (every k-th sample of a long run)."""
+
+LINK_RADIUS_FRACTION = 0.03
+"""Link radius as a fraction of the arm's reach; joints are 1.6 times as wide."""
+
+INSTALL_HINT = "pip install 'pyclik[view]'"
+
+Sample = tuple[FloatArray, FloatArray | None, FloatArray | None]
+"""One arm's live sample: ``(q [rad], p_d [m] or None, R_d or None)``."""
+
+
+def import_viser() -> Any:
+    """The viser module, or a :class:`~pyclik.errors.PyclikError` saying how to install it."""
+    try:
+        import viser
+    except ImportError as exc:
+        raise PyclikError(f"the 3-D view needs viser, which is not installed: {INSTALL_HINT}") from exc
+    return viser
+
+
+def _z_to(directions: FloatArray) -> FloatArray:
+    """Unit quaternions ``(w, x, y, z)`` turning +z onto each unit direction, (N, 4).
+
+    The half-way quaternion ``(1 + z·d, z × d)``, normalised; for ``d = −z``, a half turn
+    about x.
+    """
+    d = directions
+    q = np.column_stack([1.0 + d[:, 2], -d[:, 1], d[:, 0], np.zeros(len(d))])
+    norm = np.linalg.norm(q, axis=1)
+    flipped = norm < 1e-9
+    q[flipped] = (0.0, 1.0, 0.0, 0.0)
+    norm[flipped] = 1.0
+    result: FloatArray = q / norm[:, None]
+    return result
+
+
+def _wxyz(rotation: FloatArray) -> FloatArray:
+    """Unit quaternion ``(w, x, y, z)`` of a rotation matrix (viser's convention)."""
+    from viser import transforms
+
+    wxyz: FloatArray = transforms.SO3.from_matrix(rotation).wxyz
+    return wxyz
+
+
+def _segments(points: FloatArray) -> FloatArray:
+    """Consecutive pairs of ``points`` with both ends finite, thinned to the cap, (S, 2, 3)."""
+    stride = max(1, -(-len(points) // MAX_PATH_SEGMENTS))
+    kept = points[::stride] if stride > 1 else points
+    pairs = np.stack([kept[:-1], kept[1:]], axis=1)
+    finite = np.all(np.isfinite(pairs), axis=(1, 2))
+    result: FloatArray = pairs[finite]
+    return result
+
+
+class _Recording:
+    """A live arm's samples, appended by the drawing thread, as a growing :class:`ArmTrack`."""
+
+    def __init__(self, name: str, chain: SerialChain) -> None:
+        self.name = name
+        self.chain = chain
+        self.count = 0
+        n = chain.dof
+        size = 1024
+        self._arrays = {
+            "time": np.empty(size),
+            "points": np.empty((size, n + 2, 3)),
+            "states": np.empty((size, n), dtype=np.int8),
+            "desired_positions": np.empty((size, 3)),
+            "desired_rotations": np.empty((size, 3, 3)),
+            "actual_positions": np.empty((size, 3)),
+            "actual_rotations": np.empty((size, 3, 3)),
+        }
+
+    def append(self, t: float, sample: Sample) -> None:
+        q, desired_position, desired_rotation = sample
+        if self.count == self._arrays["time"].shape[0]:
+            self._arrays = {
+                key: np.concatenate([array, np.empty_like(array)])
+                for key, array in self._arrays.items()
+            }
+        chain, k, a = self.chain, self.count, self._arrays
+        _, tool = forward_kinematics_kernel(chain.placements, chain.axes, chain.tool, q)
+        a["time"][k] = t
+        a["points"][k] = skeleton(chain, q)
+        a["states"][k] = limit_states(chain.lower, chain.upper, q)
+        a["desired_positions"][k] = np.nan if desired_position is None else desired_position
+        a["desired_rotations"][k] = np.nan if desired_rotation is None else desired_rotation
+        a["actual_positions"][k] = tool[:3, 3]
+        a["actual_rotations"][k] = tool[:3, :3]
+        self.count += 1
+
+    def track(self) -> ArmTrack:
+        """The samples so far (views, not copies)."""
+        n = self.count
+        return ArmTrack(self.name, self.chain, **{k: a[:n] for k, a in self._arrays.items()})
+
+
+class _ArmNodes:
+    """The scene nodes of one arm, updated in place each frame."""
+
+    def __init__(self, server: Any, name: str, chain: SerialChain) -> None:
+        import trimesh
+
+        prefix = f"/arms/{name}"
+        radius = LINK_RADIUS_FRACTION * max(chain.reach, 0.1)
+        self.radius = radius
+        cylinder = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=16)
+        sphere = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+        links = chain.dof + 1
+        identity = np.tile([1.0, 0.0, 0.0, 0.0], (links, 1))
+        self.links = server.scene.add_batched_meshes_simple(
+            f"{prefix}/links",
+            cylinder.vertices,
+            cylinder.faces,
+            batched_wxyzs=identity,
+            batched_positions=np.zeros((links, 3)),
+            batched_scales=np.zeros((links, 3)),
+            batched_colors=LINK_COLOUR,
+            lod="off",
+        )
+        self.joints = server.scene.add_batched_meshes_simple(
+            f"{prefix}/joints",
+            sphere.vertices,
+            sphere.faces,
+            batched_wxyzs=identity[:-1],
+            batched_positions=np.zeros((chain.dof, 3)),
+            batched_scales=np.full(chain.dof, 1.6 * radius),
+            batched_colors=np.repeat(LIMIT_COLOURS[:1], chain.dof, axis=0),
+            lod="off",
+        )
+        length = 4.0 * radius
+        self.desired = server.scene.add_frame(
+            f"{prefix}/desired_tool",
+            axes_length=1.4 * length,
+            axes_radius=0.08 * length,
+            origin_color=DESIRED_PATH_COLOUR,
+        )
+        self.actual = server.scene.add_frame(
+            f"{prefix}/actual_tool",
+            axes_length=length,
+            axes_radius=0.12 * length,
+            origin_color=ACTUAL_PATH_COLOUR,
+        )
+        self._server, self._prefix = server, prefix
+        self._drawn = -1
+
+    def draw(self, track: ArmTrack, k: int) -> None:
+        """Show sample ``k`` of ``track``."""
+        if k == self._drawn:
+            return
+        self._drawn = k
+        points = track.points[k]
+        starts, ends = points[:-1], points[1:]
+        offsets = ends - starts
+        lengths = np.linalg.norm(offsets, axis=1)
+        directions = offsets / np.where(lengths > 0.0, lengths, 1.0)[:, None]
+        directions[lengths == 0.0] = (0.0, 0.0, 1.0)
+        scales = np.column_stack([np.full_like(lengths, self.radius)] * 2 + [lengths])
+        self.links.batched_positions = (starts + ends) / 2.0
+        self.links.batched_wxyzs = _z_to(directions)
+        self.links.batched_scales = scales
+        self.joints.batched_positions = points[1:-1]
+        self.joints.batched_colors = LIMIT_COLOURS[track.states[k]]
+        self.actual.position = track.actual_positions[k]
+        self.actual.wxyz = _wxyz(track.actual_rotations[k])
+        desired = track.desired_positions[k]
+        self.desired.visible = bool(np.all(np.isfinite(desired)))
+        if self.desired.visible:
+            self.desired.position = desired
+            self.desired.wxyz = _wxyz(track.desired_rotations[k])
+        for which, path, colour in (
+            ("desired_path", track.desired_positions[: k + 1], DESIRED_PATH_COLOUR),
+            ("actual_path", track.actual_positions[: k + 1], ACTUAL_PATH_COLOUR),
+        ):
+            segments = _segments(path)
+            # A new node, not new points on the old one: its colours keep the points' count.
+            self._server.scene.add_line_segments(
+                f"{self._prefix}/{which}",
+                segments if len(segments) else np.zeros((1, 2, 3)),
+                colour,
+                thickness=0.3 * self.radius,
+                visible=len(segments) > 0,
+            )
+
+
+class BrowserView:
+    """A viser server drawing arms: a replay of finished runs, or a control loop live.
+
+    Args:
+        chains: The arms to draw, by name (a run's label or a controller's arm).
+        host: Address to serve on; the default serves this computer only.
+        port: TCP port; 0 picks a free one (see :attr:`port`).
+        fps: Scene updates per second [1/s].
+        title: Shown above the controls.
+
+    Raises:
+        PyclikError: viser is not installed, or the port cannot be opened.
+    """
+
+    def __init__(
+        self,
+        chains: Mapping[str, SerialChain],
+        *,
+        host: str = "127.0.0.1",
+        port: int = DEFAULT_PORT,
+        fps: float = DEFAULT_FPS,
+        title: str = "pyclik",
+    ) -> None:
+        viser = import_viser()
+        if port == 0:
+            port = _free_port(host)
+        try:
+            self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
+        except OSError as exc:
+            raise PyclikError(f"view: cannot serve on {host}:{port} ({exc})") from exc
+        self.host, self.port = host, int(self.server.get_port())
+        self.server.scene.set_up_direction("+z")
+        self.chains = dict(chains)
+        self._nodes = {name: _ArmNodes(self.server, name, c) for name, c in chains.items()}
+        self._recordings = {name: _Recording(name, c) for name, c in chains.items()}
+        self._tracks: dict[str, ArmTrack] = {}
+        self._latest: tuple[float, Mapping[str, Sample]] | None = None
+        self._taken: tuple[float, Mapping[str, Sample]] | None = None
+        self._period = 1.0 / fps
+        gui = self.server.gui
+        self.time_slider = gui.add_slider("time [s]", 0.0, 1.0, 0.01, 0.0)
+        self.follow = gui.add_checkbox("follow live", True)
+        self.playing = gui.add_checkbox("play", False)
+        self.time_slider.on_update(self._slider_moved)
+        self.frames = 0
+        """Scene updates sent so far (one per changed time, all arms at once)."""
+        self._frame_times: list[float] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._draw_loop, name="pyclik-view", daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        """The page's address."""
+        return f"http://{self.host}:{self.port}/"
+
+    def show(self, tracks: Sequence[ArmTrack]) -> None:
+        """Replay finished runs: the slider spans their time, play runs it at real speed."""
+        self._tracks = {track.name: track for track in tracks}
+        self.follow.value = False
+        end = max(float(track.time[-1]) for track in tracks)
+        step = min(float(np.min(np.diff(t.time))) if len(t.time) > 1 else 0.01 for t in tracks)
+        self.time_slider.step = step
+        self.time_slider.max = max(end, step)
+        self._look_at(tracks)
+        self._draw(0.0)
+
+    def publish(self, t: float, samples: Mapping[str, Sample]) -> None:
+        """Hand the latest sample of a live run to the drawing thread; returns at once.
+
+        Called from the control loop: it stores a reference and nothing else.
+
+        Args:
+            t: Time of the sample [s].
+            samples: Per arm, its joint positions and its desired tool pose (or None).
+        """
+        self._latest = (t, samples)
+
+    def frame_rate(self, window: float = 2.0) -> float:
+        """Scene updates per second over the last ``window`` seconds [1/s]."""
+        now = time.perf_counter()
+        recent = [t for t in self._frame_times if t >= now - window]
+        return len(recent) / window
+
+    def close(self) -> None:
+        """Stop the drawing thread and the server."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.server.stop()
+
+    def _slider_moved(self, event: Any) -> None:
+        if event.client is not None:
+            self.follow.value = False
+
+    def _look_at(self, tracks: Sequence[ArmTrack]) -> None:
+        centre, half = bounds(tracks)
+        size = 4.0 * half
+        floor = (centre[0], centre[1], centre[2] - half)
+        self.server.scene.add_grid("/grid", width=size, height=size, cell_size=size / 20, position=floor)
+        camera = self.server.initial_camera
+        camera.look_at = tuple(centre)
+        camera.position = tuple(centre + half * np.array([3.2, -2.0, 1.6]))
+
+    def _draw_loop(self) -> None:
+        next_frame = time.perf_counter()
+        last = next_frame
+        while not self._stop.is_set():
+            now = time.perf_counter()
+            latest = self._latest
+            if latest is not None and latest is not self._taken:
+                self._taken = latest
+                t, samples = latest
+                for name, sample in samples.items():
+                    self._recordings[name].append(t, sample)
+                live = [r.track() for r in self._recordings.values() if r.count]
+                if not self._tracks:
+                    self._look_at(live)
+                self._tracks = {track.name: track for track in live}
+                self.time_slider.max = max(t, self.time_slider.step)
+                if self.follow.value:
+                    self.time_slider.value = t
+            elif self.playing.value and self._tracks:
+                t = self.time_slider.value + (now - last)
+                self.time_slider.value = t if t <= self.time_slider.max else 0.0
+            last = now
+            if self._tracks:
+                self._draw(self.time_slider.value)
+            next_frame += self._period
+            self._stop.wait(max(0.0, next_frame - time.perf_counter()))
+            next_frame = max(next_frame, time.perf_counter() - self._period)
+
+    def _draw(self, t: float) -> None:
+        changed = False
+        with self.server.atomic():
+            for name, track in self._tracks.items():
+                nodes = self._nodes[name]
+                before = nodes._drawn
+                nodes.draw(track, track.index(t))
+                changed = changed or nodes._drawn != before
+        if changed:
+            self.frames += 1
+            now = time.perf_counter()
+            self._frame_times = [f for f in self._frame_times if f >= now - 10.0] + [now]
+
+
+def _free_port(host: str) -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind((host, 0))
+        port: int = probe.getsockname()[1]
+        return port
