@@ -204,6 +204,8 @@ def _simulate(args: argparse.Namespace) -> int:
     )
     print(f"Verdict: {verdict.verdict}" + "".join(f"\n  {r}" for r in verdict.reasons))
     print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
+    if args.view:
+        _serve_view([out], None, args.host, args.port)
     failed = verdict.verdict in (Verdict.DIVERGED, Verdict.STALLED)
     return 1 if failed and not args.keep_going else 0
 
@@ -424,7 +426,8 @@ def _ros_controller(args: argparse.Namespace) -> int:
     from pyclik.ros.controller import run_controller
 
     overrides = {"arms_file": args.arms, "motion": args.motion, "log_dir": args.log_dir}
-    return run_controller({k: v for k, v in overrides.items() if v}, _ros_args(args))
+    view = {"host": args.host, "port": args.port} if args.view else None
+    return run_controller({k: v for k, v in overrides.items() if v}, _ros_args(args), view)
 
 
 def _ros_sim_hw(args: argparse.Namespace) -> int:
@@ -462,6 +465,7 @@ def _add_plot_and_ros(commands: Any) -> None:
     )
     controller.add_argument("--motion", help="motion file to run once joint states arrive")
     controller.add_argument("--log-dir", help="folder for one CSV per arm and motion")
+    _add_view_flags(controller, "show the arms live in the browser (needs pyclik[view])")
     sim = nodes.add_parser(
         "sim-hw",
         help="simulated inner position loops (first-order servo) publishing /joint_states",
@@ -476,6 +480,122 @@ def _add_plot_and_ros(commands: Any) -> None:
         )
         node.add_argument("--params-file", help="ROS parameter YAML file")
         node.set_defaults(handler=handler)
+
+
+def _add_view_flags(parser: Any, help_text: str) -> None:
+    """``--view``, ``--host`` and ``--port`` of a command that can open the browser view."""
+    from pyclik.view import DEFAULT_PORT
+
+    parser.add_argument("--view", action="store_true", help=help_text)
+    parser.add_argument(
+        "--host", default="127.0.0.1", help="view: address to serve on (default 127.0.0.1)"
+    )
+    parser.add_argument(
+        "--port", type=_non_negative, default=DEFAULT_PORT, help="view: TCP port (0: any free)"
+    )
+
+
+def _add_view_and_animate(commands: Any) -> None:
+    """The ``view`` and ``animate`` subcommands."""
+    view = commands.add_parser(
+        "view",
+        help="replay runs in a 3-D view in the browser, with a time slider (needs pyclik[view])",
+        description="Serve a 3-D view of run CSVs (from 'pyclik simulate' folders, ROS log "
+        "folders or files) on a local port: the arms, their joints coloured near a limit, the "
+        "desired and actual tool frames and paths, a time slider. Every asset is served from "
+        "the installed package: no internet needed.",
+        epilog="examples:\n  pyclik view results/simulate\n"
+        "  pyclik view runs/paper_ellipse_right.csv runs/paper_ellipse_left.csv\n"
+        "  pyclik view results/simulate --screenshot view.png --time 5",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    view.add_argument("runs", nargs="+", metavar="RUN", help="run CSVs or folders of them")
+    view.add_argument("--model", help="model file with the arms (default: found by joint names)")
+    view.add_argument(
+        "--screenshot",
+        metavar="PNG",
+        help="save the page as drawn by headless Chromium and exit (needs playwright, chromium)",
+    )
+    view.add_argument("--time", type=float, default=0.0, help="time shown first [s]")
+    _add_view_flags(view, argparse.SUPPRESS)
+    view.set_defaults(handler=_view)
+
+    anim = commands.add_parser(
+        "animate",
+        help="write an animation of runs (GIF, or MP4 with ffmpeg) without a browser",
+        description="Draw run CSVs in matplotlib 3-D, frame by frame, into a GIF or an MP4: "
+        "the elements of 'pyclik view'. Several runs share one panel (both arms of a "
+        "ROS run); --side-by-side gives each its own.",
+        epilog="example:\n  pyclik animate results/simulate/timeseries.csv --out run.gif",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    anim.add_argument("runs", nargs="+", metavar="RUN", help="run CSVs or folders of them")
+    anim.add_argument("--out", required=True, help="output file: .gif or .mp4")
+    anim.add_argument("--model", help="model file with the arms (default: found by joint names)")
+    anim.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
+    anim.add_argument("--side-by-side", action="store_true", help="one panel per run")
+    anim.set_defaults(handler=_animate)
+
+
+def _serve_view(runs: list[Path], model: str | None, host: str, port: int) -> None:
+    """Serve the view of ``runs`` until Ctrl-C."""
+    from pyclik.view.browser import BrowserView
+    from pyclik.view.scene import load_tracks
+
+    tracks = load_tracks(runs, Path(model) if model else None)
+    view = BrowserView({t.name: t.chain for t in tracks}, host=host, port=port)
+    view.show(tracks)
+    print(f"View of {len(tracks)} run(s) at {view.url} (Ctrl-C to stop)", flush=True)
+    try:
+        while True:
+            time.sleep(3600.0)
+    finally:
+        view.close()
+
+
+def _view(args: argparse.Namespace) -> int:
+    if args.screenshot is None:
+        _serve_view([Path(r) for r in args.runs], args.model, args.host, args.port)
+        return 0
+    from pyclik.view.browser import BrowserView
+    from pyclik.view.scene import load_tracks
+    from pyclik.view.screenshot import screenshot
+
+    out = Path(args.screenshot)
+    check_file(out)
+    tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
+    view = BrowserView({t.name: t.chain for t in tracks}, host=args.host, port=args.port)
+    try:
+        view.show(tracks)
+        view.time_slider.value = args.time
+        with replace_file(out) as staging:
+            screenshot(view.url, staging)
+    finally:
+        view.close()
+    print(f"Wrote {out}")
+    return 0
+
+
+def _animate(args: argparse.Namespace) -> int:
+    from pyclik.view.animate import FORMATS, animate
+    from pyclik.view.scene import load_tracks
+
+    out = Path(args.out)
+    if out.suffix.lower() not in FORMATS:
+        raise PyclikError(
+            f"--out {out}: expected a file ending in {', '.join(FORMATS)}, got {out.suffix!r}"
+        )
+    if args.fps <= 0:
+        raise PyclikError(f"--fps: expected a positive number of frames per second, got {args.fps}")
+    check_file(out)
+    tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
+    panels = [(t.name, [t]) for t in tracks] if args.side_by_side else [("", tracks)]
+    started = time.perf_counter()
+    with replace_file(out) as staging:
+        frames = animate(panels, staging, args.fps)
+    elapsed = time.perf_counter() - started
+    print(f"Wrote {out}: {frames} frames in {elapsed:.1f} s")
+    return 0
 
 
 class _Parser(argparse.ArgumentParser):
@@ -621,6 +741,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("log", "euler"),
         help="orientation error fed back: log map (default) or Euler angles",
     )
+    _add_view_flags(sim, "then replay the run in the browser (needs pyclik[view])")
     sim.set_defaults(handler=_simulate)
 
     tun = commands.add_parser(
@@ -645,6 +766,7 @@ def build_parser() -> argparse.ArgumentParser:
     tun.add_argument("--top", type=_non_negative, default=10, help="rows of the results table")
     tun.set_defaults(handler=_tune)
     _add_plot_and_ros(commands)
+    _add_view_and_animate(commands)
     return parser
 
 

@@ -32,6 +32,7 @@ from pyclik.errors import PyclikError
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics_kernel
 from pyclik.typing import FloatArray
+from pyclik.view import DEFAULT_PORT
 from pyclik.view.scene import (
     ACTUAL_PATH_COLOUR,
     DESIRED_PATH_COLOUR,
@@ -43,7 +44,6 @@ from pyclik.view.scene import (
     skeleton,
 )
 
-DEFAULT_PORT = 8080
 DEFAULT_FPS = 30.0
 """Scene updates per second the drawing thread aims at [1/s]."""
 
@@ -174,7 +174,7 @@ class _ArmNodes:
             sphere.faces,
             batched_wxyzs=identity[:-1],
             batched_positions=np.zeros((chain.dof, 3)),
-            batched_scales=np.full(chain.dof, 1.6 * radius),
+            batched_scales=np.zeros(chain.dof),
             batched_colors=np.repeat(LIMIT_COLOURS[:1], chain.dof, axis=0),
             lod="off",
         )
@@ -184,12 +184,14 @@ class _ArmNodes:
             axes_length=1.4 * length,
             axes_radius=0.08 * length,
             origin_color=DESIRED_PATH_COLOUR,
+            visible=False,
         )
         self.actual = server.scene.add_frame(
             f"{prefix}/actual_tool",
             axes_length=length,
             axes_radius=0.12 * length,
             origin_color=ACTUAL_PATH_COLOUR,
+            visible=False,
         )
         self._server, self._prefix = server, prefix
         self._drawn = -1
@@ -210,6 +212,8 @@ class _ArmNodes:
         self.links.batched_wxyzs = _z_to(directions)
         self.links.batched_scales = scales
         self.joints.batched_positions = points[1:-1]
+        self.joints.batched_scales = np.full(len(points) - 2, 1.6 * self.radius)
+        self.actual.visible = True
         self.joints.batched_colors = LIMIT_COLOURS[track.states[k]]
         self.actual.position = track.actual_positions[k]
         self.actual.wxyz = _wxyz(track.actual_rotations[k])
@@ -334,7 +338,7 @@ class BrowserView:
         self.server.scene.add_grid("/grid", width=size, height=size, cell_size=size / 20, position=floor)
         camera = self.server.initial_camera
         camera.look_at = tuple(centre)
-        camera.position = tuple(centre + half * np.array([3.2, -2.0, 1.6]))
+        camera.position = tuple(centre + half * np.array([2.2, -1.4, 1.1]))
 
     def _draw_loop(self) -> None:
         next_frame = time.perf_counter()

@@ -1,0 +1,134 @@
+"""The browser view in a real browser: headless Chromium draws the arm and follows the slider.
+
+Needs Debian's chromium and the playwright package (the test extra); without them the
+tests fail with the install command (pyclik.view.screenshot), they are not skipped.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from pyclik.control.controller import ClikController
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.paper.parameters import GAINS_KP2, ellipse_trajectory
+from pyclik.sim.simulation import simulate
+from pyclik.typing import FloatArray
+from pyclik.view.browser import BrowserView
+from pyclik.view.scene import ArmTrack
+from pyclik.view.screenshot import Page, open_page
+
+WIDTH, HEIGHT = 800, 600
+
+
+def image(png: bytes) -> FloatArray:
+    result: FloatArray = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float)
+    return result
+
+
+def project(client: Any, points: FloatArray) -> FloatArray:
+    """Pixel coordinates (u right, v down) of world points in the client's camera, (N, 2).
+
+    viser's camera: ``wxyz`` turns camera axes (OpenCV: x right, y down, z forward) into
+    world axes; ``fov`` is the vertical field of view [rad].
+    """
+    from viser import transforms
+
+    camera = client.camera
+    rotation = transforms.SO3(camera.wxyz).as_matrix()
+    local = (points - camera.position) @ rotation
+    focal = (HEIGHT / 2.0) / np.tan(camera.fov / 2.0)
+    u = WIDTH / 2.0 + focal * local[:, 0] / local[:, 2]
+    v = HEIGHT / 2.0 + focal * local[:, 1] / local[:, 2]
+    result: FloatArray = np.column_stack([u, v])
+    return result
+
+
+def changed_near(before: FloatArray, after: FloatArray, pixels: FloatArray, radius: int = 6) -> int:
+    """How many of ``pixels`` have a changed pixel within ``radius`` of them."""
+    changed = np.any(np.abs(before - after) > 30.0, axis=2)
+    hits = 0
+    for u, v in np.round(pixels).astype(int):
+        window = changed[max(v - radius, 0) : v + radius + 1, max(u - radius, 0) : u + radius + 1]
+        hits += bool(window.any())
+    return hits
+
+
+@pytest.fixture(scope="module")
+def track() -> ArmTrack:
+    arm = humanoid_arm("right")
+    run = simulate(ClikController(arm, gains=GAINS_KP2), ellipse_trajectory(4.0), label="right")
+    return ArmTrack.from_run(arm, run)
+
+
+@pytest.fixture(scope="module")
+def view(track: ArmTrack) -> Iterator[BrowserView]:
+    shown = BrowserView({track.name: track.chain}, port=0)
+    shown.show([track])
+    yield shown
+    shown.close()
+
+
+@pytest.fixture(scope="module")
+def page(view: BrowserView) -> Iterator[Page]:
+    with open_page(view.url, WIDTH, HEIGHT) as opened:
+        yield opened
+
+
+def arm_visible(view: BrowserView, visible: bool) -> None:
+    for nodes in view._nodes.values():
+        for handle in (nodes.links, nodes.joints, nodes.actual, nodes.desired):
+            handle.visible = visible
+
+
+def test_the_arm_is_drawn_where_its_joints_project(
+    view: BrowserView, page: Page, track: ArmTrack
+) -> None:
+    drawn = image(page.steady_screenshot())
+    arm_visible(view, False)
+    try:
+        empty = image(page.steady_screenshot())
+    finally:
+        arm_visible(view, True)
+    (client,) = view.server.get_clients().values()
+    joints = project(client, track.points[0][1:])
+    inside = (joints[:, 0] > 0) & (joints[:, 0] < WIDTH) & (joints[:, 1] > 0) & (joints[:, 1] < HEIGHT)
+    assert inside.all(), f"the joints project outside the page: {joints.tolist()}"
+    # Every joint and the tool: something was drawn there that the empty scene lacks.
+    assert changed_near(empty, drawn, joints) == len(joints)
+    # And the difference is the arm, not the whole page.
+    assert np.mean(np.any(np.abs(empty - drawn) > 30.0, axis=2)) < 0.2
+
+
+def test_moving_the_slider_in_the_page_moves_the_arm(
+    view: BrowserView, page: Page, track: ArmTrack
+) -> None:
+    start = image(page.steady_screenshot())
+    (client,) = view.server.get_clients().values()
+    assert view.time_slider.value == 0.0
+    # A click half-way along the slider's track, as a user would move it.
+    box = page.page.locator(".mantine-Slider-root").first.bounding_box()
+    page.page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    deadline = time.monotonic() + 30.0
+    while view.time_slider.value == 0.0 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    middle = view.time_slider.value
+    assert middle == pytest.approx(float(track.time[-1]) / 2, abs=0.5)
+    end = image(page.steady_screenshot())
+    # The tool was at p(0) and is now at p(t), a path's width away: both places changed.
+    k = track.index(middle)
+    assert np.linalg.norm(track.points[0][-1] - track.points[k][-1]) > 0.1
+    tool = project(client, np.array([track.points[0][-1], track.points[k][-1]]))
+    assert changed_near(start, end, tool) == 2
+
+
+def test_every_request_stays_on_the_view(view: BrowserView, page: Page) -> None:
+    assert page.requests
+    foreign = [url for url in page.requests if not url.startswith((view.url, "blob:", "data:"))]
+    assert not foreign
