@@ -25,7 +25,7 @@ RANKS = (
 )
 RANK = {part: rank for rank, parts in enumerate(RANKS) for part in parts}
 CORE_LAYERS = ("geometry", "robot", "trajectory", "control", "sim")
-FRONT_ENDS = ("paper", "tuning", "plotting", "config", "cli", "output", "ros", "stress")
+FRONT_ENDS = ("paper", "tuning", "plotting", "config", "cli", "output", "ros", "stress", "view")
 
 
 def imported_modules(path: Path) -> set[str]:

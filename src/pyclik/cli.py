@@ -47,7 +47,14 @@ def _reproduce(args: argparse.Namespace) -> int:
         timing=args.timing,
     )
     print(f"Reproducing the paper's simulation sets into {out}/ …", file=sys.stderr)
-    result = reproduce(out, settings, _progress, sweep=not args.no_sweep, floor=not args.no_floor)
+    result = reproduce(
+        out,
+        settings,
+        _progress,
+        sweep=not args.no_sweep,
+        floor=not args.no_floor,
+        animation=not args.no_animation,
+    )
     print(f"\nClaims (details in {out / 'report.md'}):")
     for claim in result.claims:
         verdict = "holds" if claim.holds else "DOES NOT HOLD"
@@ -655,6 +662,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-floor",
         action="store_true",
         help="skip Set 2's trade-off floor (best poses inside the limits) and tradeoff.png",
+    )
+    rep.add_argument(
+        "--no-animation",
+        action="store_true",
+        help="skip set2_soft_vs_hard.gif, Set 2's soft and hard-limit runs animated",
     )
     rep.set_defaults(handler=_reproduce)
 

@@ -98,7 +98,9 @@ def test_the_arm_is_drawn_where_its_joints_project(
         arm_visible(view, True)
     (client,) = view.server.get_clients().values()
     joints = project(client, track.points[0][1:])
-    inside = (joints[:, 0] > 0) & (joints[:, 0] < WIDTH) & (joints[:, 1] > 0) & (joints[:, 1] < HEIGHT)
+    inside = (
+        (joints[:, 0] > 0) & (joints[:, 0] < WIDTH) & (joints[:, 1] > 0) & (joints[:, 1] < HEIGHT)
+    )
     assert inside.all(), f"the joints project outside the page: {joints.tolist()}"
     # Every joint and the tool: something was drawn there that the empty scene lacks.
     assert changed_near(empty, drawn, joints) == len(joints)

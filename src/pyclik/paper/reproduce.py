@@ -11,8 +11,10 @@ from pyclik.paper.claims import Claim, check_claims
 from pyclik.paper.floor import FLOOR_TIMES, theta1_floor
 from pyclik.paper.report import write_outputs
 from pyclik.paper.runs import (
+    HARD_POSITION_FIRST,
     ExperimentSettings,
     Progress,
+    hard_arm,
     hard_runs,
     paper_betas,
     paper_runs,
@@ -75,6 +77,7 @@ def reproduce(
     sweep: bool = True,
     tuning: bool = True,
     floor: bool = True,
+    animation: bool = True,
 ) -> Reproduction:
     """Run both sets, check the claims, and write figures, ``metrics.json`` and ``report.md``.
 
@@ -91,6 +94,7 @@ def reproduce(
             and ``tune.csv``.
         floor: Also compute Set 2's trade-off floor (:func:`tradeoff_floor`, about a
             second) and place the soft runs against it.
+        animation: Also write ``set2_soft_vs_hard.gif`` (:func:`write_set2_animation`).
     """
     settings = settings or ExperimentSettings()
     report = progress or (lambda _: None)
@@ -123,4 +127,30 @@ def reproduce(
         settings, betas, runs, claims, rows, tuned, theta1, wall_time, tradeoff, methods
     )
     write_outputs(result, out_dir)
+    if animation:
+        report(f"animation: {ANIMATION_FILE}")
+        write_set2_animation(result, out_dir / ANIMATION_FILE)
     return result
+
+
+ANIMATION_FILE = "set2_soft_vs_hard.gif"
+"""The animation :func:`reproduce` writes: Set 2 (K_p2), soft and hard limits side by side."""
+
+
+def write_set2_animation(result: Reproduction, out: Path) -> None:
+    """Animate Set 2 with K_p2: DLS with joint-limit avoidance beside SNS (hard limits).
+
+    Each arm in its own panel, θ1 ∈ [0, 0.05] rad on both, so a joint at its limit shows
+    red. At 10 frames per second and 720 × 360 px, to keep ``make demo`` fast (about 3 s).
+    """
+    from pyclik.view.animate import animate
+    from pyclik.view.scene import ArmTrack
+
+    dims = result.settings.dimensions
+    soft = ArmTrack.from_run(right_arm(dims, theta1_limited=True), result.runs["set2_kp2_with"])
+    hard = ArmTrack.from_run(hard_arm(dims), result.runs[HARD_POSITION_FIRST])
+    panels = [
+        ("soft: DLS, joint-limit avoidance", [soft]),
+        ("hard: SNS, position before orientation", [hard]),
+    ]
+    animate(panels, out, fps=10.0, width=720, height=360)

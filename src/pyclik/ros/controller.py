@@ -39,7 +39,7 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -51,6 +51,9 @@ from pyclik.ros.arms import load_arms
 from pyclik.ros.loop import CycleOutput, EndedRun, LoopSettings, OuterLoop, PreparedMotion
 from pyclik.trajectory.motion import Motion, load_motion
 from pyclik.typing import FloatArray
+
+if TYPE_CHECKING:
+    from pyclik.view.browser import LiveView
 
 NODE_NAME = "pyclik_controller"
 COMMAND_INTERFACES = ("position", "trajectory")
@@ -294,7 +297,21 @@ def _received(info: dict[str, int], now: float) -> float:
     return now - max(0.0, (time.time_ns() - stamp) * 1e-9)
 
 
-def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
+def _view_samples(loop: OuterLoop, measured: FloatArray, output: CycleOutput) -> dict[str, Any]:
+    """Per arm, its measured joints and desired tool pose (None when idle), for the view."""
+    samples = {}
+    for arm, part in loop.slices.items():
+        desired = output.arms[arm].desired if arm in output.arms else None
+        position, rotation = (
+            (None, None) if desired is None else (desired.position, desired.rotation)
+        )
+        samples[arm] = (measured[part].copy(), position, rotation)
+    return samples
+
+
+def run_controller(
+    overrides: dict[str, str], ros_args: list[str], view: dict[str, Any] | None = None
+) -> int:
     """Run the controller node until it is interrupted; return the exit status.
 
     Args:
@@ -302,6 +319,9 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
             (:mod:`pyclik.ros.arms`; default both humanoid arms), ``motion`` (run once the
             first valid joint state has arrived) and ``log_dir``.
         ros_args: Arguments after ``--ros-args`` (``-p name:=value``, ``--params-file``).
+        view: Keyword arguments of :class:`pyclik.view.browser.LiveView` (``host``,
+            ``port``) to show the arms live in the browser, or None. Each cycle hands the
+            view its measurement and desired poses; the view draws from its own thread.
 
     Raises:
         PyclikError: rclpy is missing, a parameter, the arms file or the motion file is
@@ -313,6 +333,7 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
     from std_msgs.msg import String
 
     loop: OuterLoop | None = None
+    browser: LiveView | None = None
     jobs = _Jobs()
     with open_node(NODE_NAME, ros_args, overrides) as node:
         try:
@@ -371,8 +392,11 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
                 nonlocal pending
                 for message, info in _take_waiting(joint_states):
                     on_joint_state(message, info)
-                output = loop.cycle(time.monotonic())
+                now = time.monotonic()
+                output = loop.cycle(now)
                 outputs.cycle(output)
+                if browser is not None and loop.measured is not None:
+                    browser.publish(now, _view_samples(loop, loop.measured, output))
                 if output.ended is not None:
                     report(output.ended)
                 jobs.deliver()
@@ -385,6 +409,12 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
 
             # Before the subscriptions and the timer: the first cycle must not compile.
             warm_up = loop.warm_up()
+            if view is not None:
+                from pyclik.view.browser import LiveView
+
+                chains = {arm: c.chain for arm, c in loop.controllers.items()}
+                browser = LiveView(chains, title=NODE_NAME, **view)
+                outputs.status(f"view at {browser.url}")
             joint_states = node.create_subscription(
                 JointState, texts["joint_states_topic"], on_joint_state, qos_profile_sensor_data
             )
@@ -399,6 +429,8 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
             spin(node)
         finally:
             jobs.close()
+            if browser is not None:
+                print(f"pyclik controller: {browser.close()}", file=sys.stderr)
             # The context may be shut down by now (SIGINT): keep the partial log, print the line.
             for line in loop.stop("interrupted") if loop is not None else []:
                 print(f"pyclik controller: {line}", file=sys.stderr)

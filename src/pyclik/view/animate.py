@@ -20,18 +20,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only: no display on CI or on a robot's computer
-
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from pyclik.errors import PyclikError
 from pyclik.view.scene import (
     ACTUAL_PATH_COLOUR,
     DESIRED_PATH_COLOUR,
     LIMIT_COLOURS,
+    LIMIT_SIZES,
     LINK_COLOUR,
     ArmTrack,
     bounds,
@@ -47,6 +45,8 @@ DEFAULT_FPS = 20.0
 FFMPEG_HINT = "apt-get install ffmpeg, or pip install imageio-ffmpeg; or write a .gif"
 
 _AXES = ("tab:red", "tab:green", "tab:blue")
+_JOINT_SIZE = 30.0
+"""Marker area of a free joint [pt²]."""
 
 
 def _rgb(colour: Sequence[int] | np.ndarray) -> tuple[float, ...]:
@@ -94,7 +94,7 @@ class _Panel:
                 for lw in (1.0, 2.0)
                 for colour in _AXES
             ]
-            joints = axes.scatter([], [], [], s=30, depthshade=False, animated=True)
+            joints = axes.scatter([], [], [], s=_JOINT_SIZE, depthshade=False, animated=True)
             self.artists.append([links, path, joints, *frames])
 
     def update(self, t: float) -> list[Any]:
@@ -109,6 +109,7 @@ class _Panel:
             joint_points = points[1:-1]
             joints._offsets3d = (joint_points[:, 0], joint_points[:, 1], joint_points[:, 2])
             joints.set_color(LIMIT_COLOURS[track.states[k]] / 255.0)
+            joints.set_sizes(_JOINT_SIZE * LIMIT_SIZES[track.states[k]] ** 2)
             poses = (
                 (track.desired_positions[k], track.desired_rotations[k]),
                 (track.actual_positions[k], track.actual_rotations[k]),
@@ -149,29 +150,29 @@ def render_frames(
         times = np.append(times, end)
     period = float(first.time[1] - first.time[0]) * stride if first.time.shape[0] > 1 else 1.0
     dpi = 100
-    figure = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
-    try:
-        cells = [figure.add_subplot(1, len(panels), i + 1, projection="3d") for i in range(len(panels))]
-        built = [_Panel(axes, tracks, title) for axes, (title, tracks) in zip(cells, panels, strict=True)]
-        clock = figure.text(0.01, 0.01, "", fontsize=8, animated=True)
-        canvas = figure.canvas
-        canvas.draw()
-        background = canvas.copy_from_bbox(figure.bbox)
-        frames = []
-        for t in times:
-            canvas.restore_region(background)
-            for panel in built:
-                for artist in panel.update(float(t)):
-                    # Axes3D.draw projects its collections before drawing them; alone, the
-                    # joints' scatter must be projected here.
-                    if hasattr(artist, "do_3d_projection"):
-                        artist.do_3d_projection()
-                    panel.axes.draw_artist(artist)
-            clock.set_text(f"t = {t:5.2f} s")
-            figure.draw_artist(clock)
-            frames.append(np.asarray(canvas.buffer_rgba())[:, :, :3].copy())
-    finally:
-        plt.close(figure)
+    # A figure of its own canvas, not pyplot's: files only, no display, nothing to close.
+    figure = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+    canvas: Any = FigureCanvasAgg(figure)  # matplotlib's Agg backend is untyped
+    cells = [figure.add_subplot(1, len(panels), i + 1, projection="3d") for i in range(len(panels))]
+    built = [
+        _Panel(axes, tracks, title) for axes, (title, tracks) in zip(cells, panels, strict=True)
+    ]
+    clock = figure.text(0.01, 0.01, "", fontsize=8, animated=True)
+    canvas.draw()
+    background = canvas.copy_from_bbox(figure.bbox)
+    frames = []
+    for t in times:
+        canvas.restore_region(background)
+        for panel in built:
+            for artist in panel.update(float(t)):
+                # Axes3D.draw projects its collections before drawing them; alone, the
+                # joints' scatter must be projected here.
+                if hasattr(artist, "do_3d_projection"):
+                    artist.do_3d_projection()
+                panel.axes.draw_artist(artist)
+        clock.set_text(f"t = {t:5.2f} s")
+        figure.draw_artist(clock)
+        frames.append(np.asarray(canvas.buffer_rgba())[:, :, :3].copy())
     return frames, 1.0 / period
 
 
@@ -185,12 +186,14 @@ def write_animation(frames: Sequence[np.ndarray], fps: float, out: Path) -> None
     if suffix == ".gif":
         from PIL import Image
 
-        # One palette for all frames (the first's): quantising each frame anew costs more
-        # than drawing it, and the scene's few colours are all in the first frame.
-        first = Image.fromarray(frames[0]).quantize(colors=64, method=Image.Quantize.FASTOCTREE)
-        images = [
-            Image.fromarray(frame).quantize(palette=first, dither=Image.Dither.NONE)
-            for frame in frames[1:]
+        # One palette for all frames, from the first, middle and last (the paths and the
+        # joints' limit colours appear only later): a palette per frame costs more than
+        # drawing the frame.
+        sample = np.concatenate([frames[0], frames[len(frames) // 2], frames[-1]])
+        palette = Image.fromarray(sample).quantize(colors=64, method=Image.Quantize.FASTOCTREE)
+        first, *images = [
+            Image.fromarray(frame).quantize(palette=palette, dither=Image.Dither.NONE)
+            for frame in frames
         ]
         first.save(
             out,
@@ -215,7 +218,9 @@ def write_animation(frames: Sequence[np.ndarray], fps: float, out: Path) -> None
         "-i", "-",
         "-c:v", "libx264", "-preset", "veryfast", "-pix_fmt", "yuv420p", str(out),
     ]  # fmt: skip
-    encoder = subprocess.run(command, input=b"".join(f.tobytes() for f in frames), capture_output=True)
+    encoder = subprocess.run(
+        command, input=b"".join(f.tobytes() for f in frames), capture_output=True
+    )
     if encoder.returncode != 0:
         raise PyclikError(f"--out {out}: ffmpeg failed: {encoder.stderr.decode().strip()}")
 

@@ -1,4 +1,4 @@
-"""The live 3-D view in the browser: ``pyclik view``, ``simulate --view``, ``ros controller --view``.
+"""The 3-D view in the browser: ``pyclik view``, ``simulate --view``, ``ros controller --view``.
 
 A :class:`BrowserView` serves a three.js page with `viser <https://viser.studio>`_ (the
 ``view`` extra) on a local port and draws, per arm: the links as cylinders and the joints
@@ -37,6 +37,7 @@ from pyclik.view.scene import (
     ACTUAL_PATH_COLOUR,
     DESIRED_PATH_COLOUR,
     LIMIT_COLOURS,
+    LIMIT_SIZES,
     LINK_COLOUR,
     ArmTrack,
     bounds,
@@ -64,7 +65,9 @@ def import_viser() -> Any:
     try:
         import viser
     except ImportError as exc:
-        raise PyclikError(f"the 3-D view needs viser, which is not installed: {INSTALL_HINT}") from exc
+        raise PyclikError(
+            f"the 3-D view needs viser, which is not installed: {INSTALL_HINT}"
+        ) from exc
     return viser
 
 
@@ -75,13 +78,14 @@ def _z_to(directions: FloatArray) -> FloatArray:
     about x.
     """
     d = directions
-    q = np.column_stack([1.0 + d[:, 2], -d[:, 1], d[:, 0], np.zeros(len(d))])
+    q = np.zeros((len(d), 4))
+    q[:, 0], q[:, 1], q[:, 2] = 1.0 + d[:, 2], -d[:, 1], d[:, 0]
     norm = np.linalg.norm(q, axis=1)
     flipped = norm < 1e-9
     q[flipped] = (0.0, 1.0, 0.0, 0.0)
     norm[flipped] = 1.0
-    result: FloatArray = q / norm[:, None]
-    return result
+    q /= norm[:, None]
+    return q
 
 
 def _wxyz(rotation: FloatArray) -> FloatArray:
@@ -111,7 +115,7 @@ class _Recording:
         self.count = 0
         n = chain.dof
         size = 1024
-        self._arrays = {
+        self._arrays: dict[str, np.ndarray] = {
             "time": np.empty(size),
             "points": np.empty((size, n + 2, 3)),
             "states": np.empty((size, n), dtype=np.int8),
@@ -212,7 +216,7 @@ class _ArmNodes:
         self.links.batched_wxyzs = _z_to(directions)
         self.links.batched_scales = scales
         self.joints.batched_positions = points[1:-1]
-        self.joints.batched_scales = np.full(len(points) - 2, 1.6 * self.radius)
+        self.joints.batched_scales = 1.6 * self.radius * LIMIT_SIZES[track.states[k]]
         self.actual.visible = True
         self.joints.batched_colors = LIMIT_COLOURS[track.states[k]]
         self.actual.position = track.actual_positions[k]
@@ -284,6 +288,8 @@ class BrowserView:
         self.frames = 0
         """Scene updates sent so far (one per changed time, all arms at once)."""
         self._frame_times: list[float] = []
+        self._first_frame: float | None = None
+        self._draw_seconds: list[float] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._draw_loop, name="pyclik-view", daemon=True)
         self._thread.start()
@@ -321,6 +327,17 @@ class BrowserView:
         recent = [t for t in self._frame_times if t >= now - window]
         return len(recent) / window
 
+    def summary(self) -> str:
+        """Scene updates sent, their mean rate and the median time to draw one."""
+        if self._first_frame is None or self.frames < 2:
+            return f"view: {self.frames} scene updates"
+        span = self._frame_times[-1] - self._first_frame
+        draw = float(np.median(self._draw_seconds)) * 1e3
+        return (
+            f"view: {self.frames} scene updates in {span:.1f} s, {(self.frames - 1) / span:.1f} "
+            f"per second; median {draw:.2f} ms to draw one"
+        )
+
     def close(self) -> None:
         """Stop the drawing thread and the server."""
         self._stop.set()
@@ -335,7 +352,9 @@ class BrowserView:
         centre, half = bounds(tracks)
         size = 4.0 * half
         floor = (centre[0], centre[1], centre[2] - half)
-        self.server.scene.add_grid("/grid", width=size, height=size, cell_size=size / 20, position=floor)
+        self.server.scene.add_grid(
+            "/grid", width=size, height=size, cell_size=size / 20, position=floor
+        )
         camera = self.server.initial_camera
         camera.look_at = tuple(centre)
         camera.position = tuple(centre + half * np.array([2.2, -1.4, 1.1]))
@@ -369,6 +388,7 @@ class BrowserView:
             next_frame = max(next_frame, time.perf_counter() - self._period)
 
     def _draw(self, t: float) -> None:
+        started = time.perf_counter()
         changed = False
         with self.server.atomic():
             for name, track in self._tracks.items():
@@ -379,7 +399,9 @@ class BrowserView:
         if changed:
             self.frames += 1
             now = time.perf_counter()
+            self._first_frame = now if self._first_frame is None else self._first_frame
             self._frame_times = [f for f in self._frame_times if f >= now - 10.0] + [now]
+            self._draw_seconds = [*self._draw_seconds[-9999:], now - started]
 
 
 def _free_port(host: str) -> int:
@@ -389,3 +411,159 @@ def _free_port(host: str) -> int:
         probe.bind((host, 0))
         port: int = probe.getsockname()[1]
         return port
+
+
+class LiveView:
+    """A :class:`BrowserView` in a process of its own, fed through shared memory.
+
+    The control loop's process keeps only a small shared array: :meth:`publish` writes
+    the latest sample into it (a few µs, never blocking, no lock the view could hold),
+    guarded by a sequence number that is odd while a write is under way (a seqlock). The
+    view's process reads it at its frame rate and draws. So the view's Python work (the
+    joint frames, the messages, the websocket) never competes with the loop for the
+    interpreter lock, which a thread of the same process would.
+
+    Args:
+        chains: The arms, by name, in the order of the samples.
+        host: Address to serve on.
+        port: TCP port; 0 picks a free one.
+        fps: Scene updates per second [1/s].
+        title: Shown above the controls.
+
+    Raises:
+        PyclikError: viser is missing, or the view did not start (its error is given).
+    """
+
+    def __init__(
+        self,
+        chains: Mapping[str, SerialChain],
+        *,
+        host: str = "127.0.0.1",
+        port: int = DEFAULT_PORT,
+        fps: float = DEFAULT_FPS,
+        title: str = "pyclik",
+    ) -> None:
+        import multiprocessing
+        from multiprocessing import shared_memory
+
+        import_viser()
+        self.chains = dict(chains)
+        self._layout = _layout(self.chains)
+        size = self._layout[-1]
+        self._memory = shared_memory.SharedMemory(create=True, size=8 * size)
+        self._buffer: FloatArray = np.ndarray((size,), dtype=np.float64, buffer=self._memory.buf)
+        self._buffer[:] = 0.0
+        # Spawned, not forked: the loop's process runs middleware threads a fork would copy
+        # in whatever state they are.
+        context = multiprocessing.get_context("spawn")
+        self._stop = context.Event()
+        self._replies, sender = context.Pipe(duplex=False)
+        self._process = context.Process(
+            target=_serve_live,
+            args=(self.chains, host, port, fps, title, self._memory.name, self._stop, sender),
+            name="pyclik-view",
+            daemon=True,
+        )
+        self._process.start()
+        reply = (
+            self._replies.recv() if self._replies.poll(60.0) else "error: the view did not start"
+        )
+        if reply.startswith("error: "):
+            self.close()
+            raise PyclikError(f"view: {reply.removeprefix('error: ')}")
+        self.url = reply
+
+    def publish(self, t: float, samples: Mapping[str, Sample]) -> None:
+        """Write the latest sample for the view's process; returns at once.
+
+        Args:
+            t: Time of the sample [s].
+            samples: Per arm, its joint positions and its desired tool pose (or None).
+        """
+        buffer = self._buffer
+        buffer[0] += 1.0  # odd: a write is under way
+        buffer[1] = t
+        offsets = self._layout
+        for index, (name, (q, position, rotation)) in enumerate(samples.items()):
+            start = offsets[index]
+            n = self.chains[name].dof
+            buffer[start : start + n] = q
+            if position is None or rotation is None:
+                buffer[start + n] = 0.0
+            else:
+                buffer[start + n] = 1.0
+                buffer[start + n + 1 : start + n + 4] = position
+                buffer[start + n + 4 : start + n + 13] = rotation.reshape(9)
+        buffer[0] += 1.0
+
+    def close(self) -> str:
+        """Stop the view's process; return its :meth:`BrowserView.summary`."""
+        self._stop.set()
+        summary = "view: no summary"
+        if self._replies.poll(10.0):
+            summary = self._replies.recv()
+        self._process.join(timeout=10.0)
+        if self._process.is_alive():
+            self._process.terminate()
+        self._memory.close()
+        self._memory.unlink()
+        return summary
+
+
+def _layout(chains: Mapping[str, SerialChain]) -> list[int]:
+    """Offsets of each arm's sample in the shared array, then its size.
+
+    ``[sequence, t]``, then per arm ``q (n), has_desired, p_d (3), R_d (9)``.
+    """
+    offsets = [2]
+    for chain in chains.values():
+        offsets.append(offsets[-1] + chain.dof + 13)
+    return offsets
+
+
+def _serve_live(
+    chains: dict[str, SerialChain],
+    host: str,
+    port: int,
+    fps: float,
+    title: str,
+    memory_name: str,
+    stop: Any,
+    replies: Any,
+) -> None:
+    """The view's process: serve, copy each new sample out of shared memory, draw it."""
+    from multiprocessing import shared_memory
+
+    try:
+        view = BrowserView(chains, host=host, port=port, fps=fps, title=title)
+    except PyclikError as exc:
+        replies.send(f"error: {exc}")
+        return
+    memory = shared_memory.SharedMemory(name=memory_name)
+    offsets = _layout(chains)
+    shared: FloatArray = np.ndarray((offsets[-1],), dtype=np.float64, buffer=memory.buf)
+    replies.send(view.url)
+    seen = 0.0
+    period = 1.0 / fps
+    try:
+        while not stop.wait(period / 2.0):
+            copy = shared.copy()
+            if copy[0] == seen or copy[0] % 2.0 or shared[0] != copy[0]:
+                continue  # nothing new, or a write was under way: the next read will do
+            seen = copy[0]
+            samples: dict[str, Sample] = {}
+            for index, (name, chain) in enumerate(chains.items()):
+                start, n = offsets[index], chain.dof
+                q = copy[start : start + n]
+                if copy[start + n]:
+                    position = copy[start + n + 1 : start + n + 4]
+                    rotation = copy[start + n + 4 : start + n + 13].reshape(3, 3)
+                    samples[name] = (q, position, rotation)
+                else:
+                    samples[name] = (q, None, None)
+            view.publish(float(copy[1]), samples)
+    finally:
+        view.close()
+        replies.send(view.summary())
+        del shared
+        memory.close()

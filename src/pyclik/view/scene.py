@@ -34,6 +34,10 @@ FREE, NEAR, AT = 0, 1, 2
 LIMIT_COLOURS = np.array([[120, 125, 135], [250, 150, 0], [220, 20, 20]], dtype=np.uint8)
 """RGB colour of a joint in each limit state (grey, orange, red)."""
 
+LIMIT_SIZES = np.array([1.0, 1.5, 1.9])
+"""Size of a joint in each limit state, relative to a free one: joints that share an origin
+(a spherical shoulder) still show the one at a limit."""
+
 LINK_COLOUR = (40, 80, 150)
 DESIRED_PATH_COLOUR = (60, 170, 90)
 ACTUAL_PATH_COLOUR = (230, 120, 30)

@@ -1,0 +1,112 @@
+"""The ROS controller's loop period with and without the browser view, and the view's rate.
+
+Runs examples/motions/dual_arm.yaml (both arms of the paper's humanoid, 8 s at 100 Hz) over
+DDS: ``pyclik ros controller`` first (with ``--view`` a headless Chromium page opens the
+view before the arms move), then ``pyclik ros sim-hw``, whose first joint state starts the
+motion. Prints per run the loop's mean period and p99 jitter (from the controller's
+summary files) and, with the view, the scene updates per second it sent.
+
+    .venv/bin/python scripts/measure_view.py --runs 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from pyclik.view.screenshot import open_page
+
+ROOT = Path(__file__).resolve().parents[1]
+PYCLIK = str(Path(sys.executable).with_name("pyclik"))
+MOTION = ROOT / "examples" / "motions" / "dual_arm.yaml"
+
+
+def wait_for(log: Path, pattern: str, timeout: float) -> re.Match[str]:
+    """Wait until ``log`` matches ``pattern``; exit with the log if it does not in time."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        found = re.search(pattern, log.read_text())
+        if found:
+            return found
+        time.sleep(0.1)
+    raise SystemExit(f"no {pattern!r} in {timeout:g} s in {log}:\n{log.read_text()}")
+
+
+def run(folder: Path, view: bool, domain: int) -> dict[str, float | str]:
+    """One motion in ``folder``: the loop's timing and, with ``view``, the view's summary."""
+    env = {
+        **os.environ,
+        "ROS_DOMAIN_ID": str(domain),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "PYTHONUNBUFFERED": "1",
+    }
+    logs = folder / "logs"
+    command = ["ros", "controller", "--motion", str(MOTION), "--log-dir", str(logs)]
+    if view:
+        command += ["--view", "--port", "0"]
+    controller_log = folder / "controller.log"
+    hardware_log = folder / "sim_hw.log"
+    with controller_log.open("w") as out, hardware_log.open("w") as hw_out:
+        controller = subprocess.Popen([PYCLIK, *command], env=env, stdout=out, stderr=out)
+        hardware = None
+        try:
+            if view:
+                url = wait_for(controller_log, r"view at (http://\S+)", 60.0)[1]
+                with open_page(url) as page:
+                    wait_for(controller_log, r"ready:", 60.0)
+                    hardware = subprocess.Popen(
+                        [PYCLIK, "ros", "sim-hw"], env=env, stdout=hw_out, stderr=hw_out
+                    )
+                    wait_for(controller_log, r"finished", 60.0)
+                    page.page.screenshot()
+            else:
+                wait_for(controller_log, r"ready:", 60.0)
+                hardware = subprocess.Popen(
+                    [PYCLIK, "ros", "sim-hw"], env=env, stdout=hw_out, stderr=hw_out
+                )
+                wait_for(controller_log, r"finished", 60.0)
+        finally:
+            for process in (controller, hardware):
+                if process is not None:
+                    process.send_signal(signal.SIGINT)
+                    process.wait(timeout=10.0)
+    (summary,) = sorted(logs.glob("*_right_summary.json"))
+    numbers = json.loads(summary.read_text())
+    result: dict[str, float | str] = {
+        "period_ms": numbers["loop_period_mean_s"] * 1e3,
+        "jitter_p99_ms": numbers["loop_period_jitter_p99_s"] * 1e3,
+    }
+    found = re.search(r"view: .*", controller_log.read_text())
+    if found:
+        result["view"] = found[0]
+    return result
+
+
+def main() -> None:
+    """Alternate runs without and with the view; print each."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=2, help="runs of each kind")
+    args = parser.parse_args()
+    for index in range(args.runs):
+        for view in (False, True):
+            with tempfile.TemporaryDirectory() as folder:
+                result = run(Path(folder), view, 50 + (os.getpid() + 2 * index + view) % 40)
+            label = "with view   " if view else "without view"
+            extra = f"; {result['view']}" if "view" in result else ""
+            print(
+                f"{label}: loop period mean {result['period_ms']:.3f} ms, "
+                f"p99 jitter {result['jitter_p99_ms']:.3f} ms{extra}",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
