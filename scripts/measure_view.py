@@ -65,14 +65,14 @@ def run(folder: Path, view: bool, domain: int) -> dict[str, float | str]:
                     hardware = subprocess.Popen(
                         [PYCLIK, "ros", "sim-hw"], env=env, stdout=hw_out, stderr=hw_out
                     )
-                    wait_for(controller_log, r"finished", 60.0)
+                    wait_for(controller_log, r"(finished|aborted)", 60.0)
                     page.page.screenshot()
             else:
                 wait_for(controller_log, r"ready:", 60.0)
                 hardware = subprocess.Popen(
                     [PYCLIK, "ros", "sim-hw"], env=env, stdout=hw_out, stderr=hw_out
                 )
-                wait_for(controller_log, r"finished", 60.0)
+                wait_for(controller_log, r"(finished|aborted)", 60.0)
         finally:
             for process in (controller, hardware):
                 if process is not None:
@@ -84,7 +84,9 @@ def run(folder: Path, view: bool, domain: int) -> dict[str, float | str]:
         "period_ms": numbers["loop_period_mean_s"] * 1e3,
         "jitter_p99_ms": numbers["loop_period_jitter_p99_s"] * 1e3,
     }
-    found = re.search(r"view: .*", controller_log.read_text())
+    text = controller_log.read_text()
+    result["outcome"] = "finished" if re.search(r"\]: finished", text) else "aborted"
+    found = re.search(r"view: .*", text)
     if found:
         result["view"] = found[0]
     return result
@@ -103,7 +105,7 @@ def main() -> None:
             extra = f"; {result['view']}" if "view" in result else ""
             print(
                 f"{label}: loop period mean {result['period_ms']:.3f} ms, "
-                f"p99 jitter {result['jitter_p99_ms']:.3f} ms{extra}",
+                f"p99 jitter {result['jitter_p99_ms']:.3f} ms ({result['outcome']}){extra}",
                 flush=True,
             )
 

@@ -7,7 +7,9 @@ tests fail with the install command (pyclik.view.screenshot), they are not skipp
 from __future__ import annotations
 
 import io
+import re
 import time
+import urllib.request
 from collections.abc import Iterator
 from typing import Any
 
@@ -20,7 +22,7 @@ from pyclik.paper.humanoid import humanoid_arm
 from pyclik.paper.parameters import GAINS_KP2, ellipse_trajectory
 from pyclik.sim.simulation import simulate
 from pyclik.typing import FloatArray
-from pyclik.view.browser import BrowserView
+from pyclik.view.browser import BrowserView, LiveView
 from pyclik.view.scene import ArmTrack
 from pyclik.view.screenshot import Page, open_page
 
@@ -134,3 +136,28 @@ def test_every_request_stays_on_the_view(view: BrowserView, page: Page) -> None:
     assert page.requests
     foreign = [url for url in page.requests if not url.startswith((view.url, "blob:", "data:"))]
     assert not foreign
+
+
+def test_live_view_draws_in_its_own_process() -> None:
+    chains = {side: humanoid_arm(side) for side in ("right", "left")}
+    live = LiveView(chains, port=0)
+    try:
+        with urllib.request.urlopen(live.url, timeout=30.0) as response:
+            assert b"<html" in response.read(4096).lower()
+        trajectory = ellipse_trajectory(2.0)
+        started = time.monotonic()
+        t = 0.0
+        while t < 2.0:
+            desired = trajectory.sample(t)
+            q = np.full(7, 0.3 * t)
+            live.publish(
+                t, {"right": (q, desired.position, desired.rotation), "left": (q, None, None)}
+            )
+            time.sleep(0.01)
+            t = time.monotonic() - started
+    finally:
+        summary = live.close()
+    found = re.match(r"view: (\d+) scene updates", summary)
+    assert found, summary
+    # 30 per second are asked for; a loaded machine gets fewer, but the view did draw.
+    assert int(found[1]) >= 5, summary

@@ -92,7 +92,7 @@ def _wxyz(rotation: FloatArray) -> FloatArray:
     """Unit quaternion ``(w, x, y, z)`` of a rotation matrix (viser's convention)."""
     from viser import transforms
 
-    wxyz: FloatArray = transforms.SO3.from_matrix(rotation).wxyz
+    wxyz: FloatArray = np.asarray(transforms.SO3.from_matrix(rotation).wxyz, dtype=np.float64)
     return wxyz
 
 
