@@ -40,8 +40,11 @@ def wait_for(log: Path, pattern: str, timeout: float) -> re.Match[str]:
     raise SystemExit(f"no {pattern!r} in {timeout:g} s in {log}:\n{log.read_text()}")
 
 
-def run(folder: Path, view: bool, domain: int) -> dict[str, float | str]:
-    """One motion in ``folder``: the loop's timing and, with ``view``, the view's summary."""
+def run(folder: Path, view: bool, page: bool, domain: int) -> dict[str, float | str]:
+    """One motion in ``folder``: the loop's timing and, with ``view``, the view's summary.
+
+    With ``page`` a headless Chromium shows the view meanwhile, on the same two cores.
+    """
     env = {
         **os.environ,
         "ROS_DOMAIN_ID": str(domain),
@@ -58,15 +61,15 @@ def run(folder: Path, view: bool, domain: int) -> dict[str, float | str]:
         controller = subprocess.Popen([PYCLIK, *command], env=env, stdout=out, stderr=out)
         hardware = None
         try:
-            if view:
+            if page:
                 url = wait_for(controller_log, r"view at (http://\S+)", 60.0)[1]
-                with open_page(url) as page:
+                with open_page(url) as opened:
                     wait_for(controller_log, r"ready:", 60.0)
                     hardware = subprocess.Popen(
                         [PYCLIK, "ros", "sim-hw"], env=env, stdout=hw_out, stderr=hw_out
                     )
                     wait_for(controller_log, r"(finished|aborted)", 60.0)
-                    page.page.screenshot()
+                    opened.page.screenshot()
             else:
                 wait_for(controller_log, r"ready:", 60.0)
                 hardware = subprocess.Popen(
@@ -93,18 +96,19 @@ def run(folder: Path, view: bool, domain: int) -> dict[str, float | str]:
 
 
 def main() -> None:
-    """Alternate runs without and with the view; print each."""
+    """Alternate runs without the view, with it and with it shown in Chromium; print each."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=2, help="runs of each kind")
     args = parser.parse_args()
     for index in range(args.runs):
-        for view in (False, True):
+        for mode, (view, page) in enumerate(((False, False), (True, False), (True, True))):
             with tempfile.TemporaryDirectory() as folder:
-                result = run(Path(folder), view, 50 + (os.getpid() + 2 * index + view) % 40)
-            label = "with view   " if view else "without view"
+                domain = 50 + (os.getpid() + 3 * index + mode) % 40
+                result = run(Path(folder), view, page, domain)
+            label = ("without view", "view, no page", "view in Chromium")[mode]
             extra = f"; {result['view']}" if "view" in result else ""
             print(
-                f"{label}: loop period mean {result['period_ms']:.3f} ms, "
+                f"{label:<16}: loop period mean {result['period_ms']:.3f} ms, "
                 f"p99 jitter {result['jitter_p99_ms']:.3f} ms ({result['outcome']}){extra}",
                 flush=True,
             )

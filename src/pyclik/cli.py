@@ -531,16 +531,22 @@ def _add_view_and_animate(commands: Any) -> None:
         "animate",
         help="write an animation of runs (GIF, or MP4 with ffmpeg) without a browser",
         description="Draw run CSVs in matplotlib 3-D, frame by frame, into a GIF or an MP4: "
-        "the elements of 'pyclik view'. Several runs share one panel (both arms of a "
+        "the elements of 'pyclik view', or one still into a PNG. Several runs share one panel "
+        "(both arms of a "
         "ROS run); --side-by-side gives each its own.",
         epilog="example:\n  pyclik animate results/simulate/timeseries.csv --out run.gif",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     anim.add_argument("runs", nargs="+", metavar="RUN", help="run CSVs or folders of them")
-    anim.add_argument("--out", required=True, help="output file: .gif or .mp4")
+    anim.add_argument(
+        "--out", required=True, help="output file: .gif, .mp4, or .png (one still, see --time)"
+    )
     anim.add_argument("--model", help="model file with the arms (default: found by joint names)")
     anim.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
     anim.add_argument("--side-by-side", action="store_true", help="one panel per run")
+    anim.add_argument(
+        "--time", type=float, help="the still's time for a .png [s] (default: middle)"
+    )
     anim.set_defaults(handler=_animate)
 
 
@@ -599,9 +605,9 @@ def _animate(args: argparse.Namespace) -> int:
     panels = [(t.name, [t]) for t in tracks] if args.side_by_side else [("", tracks)]
     started = time.perf_counter()
     with replace_file(out) as staging:
-        frames = animate(panels, staging, args.fps)
+        frames = animate(panels, staging, args.fps, at=args.time)
     elapsed = time.perf_counter() - started
-    print(f"Wrote {out}: {frames} frames in {elapsed:.1f} s")
+    print(f"Wrote {out}: {frames} frame{'s' if frames != 1 else ''} in {elapsed:.1f} s")
     return 0
 
 

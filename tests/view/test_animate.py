@@ -54,7 +54,7 @@ def test_gif_and_mp4(track: ArmTrack, tmp_path: Path) -> None:
     else:
         write_animation(frames, rate, mp4)
         assert mp4.read_bytes()[4:8] == b"ftyp"
-    with pytest.raises(PyclikError, match="expected a file ending in .gif, .mp4"):
+    with pytest.raises(PyclikError, match="expected a file ending in .gif, .mp4, .png"):
         write_animation(frames, rate, tmp_path / "run.avi")
 
 
@@ -65,5 +65,9 @@ def test_animate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert "Wrote" in capsys.readouterr().out
     with Image.open(out) as image:
         assert image.n_frames == 11
+    still = tmp_path / "still.png"
+    assert main(["animate", str(tmp_path / "run"), "--out", str(still), "--time", "0.5"]) == 0
+    with Image.open(still) as image:
+        assert image.size == (640, 480)
     assert main(["animate", str(tmp_path / "run"), "--out", str(tmp_path / "run.avi")]) == 2
-    assert "expected a file ending in .gif, .mp4" in capsys.readouterr().err
+    assert "expected a file ending in .gif, .mp4, .png" in capsys.readouterr().err

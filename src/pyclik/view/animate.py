@@ -36,8 +36,8 @@ from pyclik.view.scene import (
     frame_rate_stride,
 )
 
-FORMATS = (".gif", ".mp4")
-"""File types :func:`animate` writes."""
+FORMATS = (".gif", ".mp4", ".png")
+"""File types :func:`animate` writes: a PNG is one still frame."""
 
 DEFAULT_FPS = 20.0
 """Frames per second of an animation [1/s]: a 10 s run is 200 frames."""
@@ -127,6 +127,7 @@ def render_frames(
     fps: float = DEFAULT_FPS,
     width: int = 640,
     height: int = 480,
+    at: float | None = None,
 ) -> tuple[list[np.ndarray], float]:
     """The frames of an animation: RGB images (height, width, 3), and their rate [1/s].
 
@@ -136,6 +137,7 @@ def render_frames(
             so the rate returned is the runs' sample rate over k.
         width: Image width [px].
         height: Image height [px].
+        at: Only the frame at this time [s] (a still, for a PNG).
 
     Raises:
         PyclikError: No panel, or a panel without an arm.
@@ -148,6 +150,8 @@ def render_frames(
     end = max(float(t.time[-1]) for _, tracks in panels for t in tracks)
     if times[-1] < end:
         times = np.append(times, end)
+    if at is not None:
+        times = np.array([at])
     period = float(first.time[1] - first.time[0]) * stride if first.time.shape[0] > 1 else 1.0
     dpi = 100
     # A figure of its own canvas, not pyplot's: files only, no display, nothing to close.
@@ -177,12 +181,19 @@ def render_frames(
 
 
 def write_animation(frames: Sequence[np.ndarray], fps: float, out: Path) -> None:
-    """Encode ``frames`` at ``fps`` [1/s] into ``out``, a .gif (pillow) or .mp4 (ffmpeg).
+    """Encode ``frames`` at ``fps`` [1/s] into ``out``: .gif (pillow), .mp4 (ffmpeg), .png.
+
+    A PNG holds the first frame only (see ``at`` of :func:`render_frames`).
 
     Raises:
         PyclikError: The suffix is neither, or an MP4 is asked for with no ffmpeg.
     """
     suffix = out.suffix.lower()
+    if suffix == ".png":
+        from PIL import Image
+
+        Image.fromarray(frames[0]).save(out, format="PNG")
+        return
     if suffix == ".gif":
         from PIL import Image
 
@@ -231,8 +242,14 @@ def animate(
     fps: float = DEFAULT_FPS,
     width: int = 640,
     height: int = 480,
+    at: float | None = None,
 ) -> int:
-    """Render ``panels`` (see :func:`render_frames`) into ``out``; return the frame count."""
-    frames, rate = render_frames(panels, fps, width, height)
+    """Render ``panels`` (see :func:`render_frames`) into ``out``; return the frame count.
+
+    A PNG ``out`` is the still at ``at`` [s], default the middle of the runs.
+    """
+    if out.suffix.lower() == ".png" and at is None:
+        at = max(float(t.time[-1]) for _, tracks in panels for t in tracks) / 2.0
+    frames, rate = render_frames(panels, fps, width, height, at)
     write_animation(frames, rate, out)
     return len(frames)
