@@ -61,6 +61,8 @@ def _reproduce(args: argparse.Namespace) -> int:
         print(f"  {claim.key:>2}  {verdict:<13} {claim.statement}")
     figures = ("fig4_set1.png", "fig5_set2_kp1.png", "fig6_set2_kp2.png")
     print(f"\nFigures: {', '.join(str(out / name) for name in figures)}")
+    if not args.no_animation:
+        print(f"Animation: {out / 'set2_soft_vs_hard.gif'}")
     print(f"Metrics: {out / 'metrics.json'}   wall time {result.wall_time:.1f} s")
     return 0
 

@@ -3,6 +3,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from helpers import evaluate
 from pyclik import paper
@@ -12,7 +13,7 @@ from pyclik.paper.claims import POSITION_FIRST_GOAL, check_claims
 from pyclik.paper.floor import FLOOR_TIMES, theta1_floor
 from pyclik.paper.humanoid import HumanoidDimensions
 from pyclik.paper.parameters import HARD_VELOCITY_LIMIT
-from pyclik.paper.reproduce import Reproduction, reproduce
+from pyclik.paper.reproduce import ANIMATION_FILE, Reproduction, reproduce
 from pyclik.paper.runs import (
     HARD_KEYS,
     HARD_POSITION_FIRST,
@@ -55,6 +56,10 @@ def test_reproduction_writes_every_file(reproduction: tuple[Reproduction, Path])
         assert f"| {claim.key} | {claim.statement} | {verdict} |" in report
     for figure in ("fig4_set1.png", "fig5_set2_kp1.png", "fig6_set2_kp2.png"):
         assert f"]({figure})" in report
+    # Set 2's soft and hard runs side by side, one frame every 0.1 s of the 10 s.
+    with Image.open(out / ANIMATION_FILE) as animation:
+        assert animation.n_frames == 101
+        assert animation.size == (720, 360)
 
 
 def test_reproduce_writes_the_floor(reproduction: tuple[Reproduction, Path]) -> None:

@@ -54,7 +54,7 @@ def test_gif_and_mp4(track: ArmTrack, tmp_path: Path) -> None:
     else:
         write_animation(frames, rate, mp4)
         assert mp4.read_bytes()[4:8] == b"ftyp"
-    with pytest.raises(PyclikError, match="expected a file ending in .gif, .mp4, .png"):
+    with pytest.raises(PyclikError, match=r"expected a file ending in \.gif, \.mp4, \.png"):
         write_animation(frames, rate, tmp_path / "run.avi")
 
 

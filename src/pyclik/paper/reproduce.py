@@ -83,7 +83,8 @@ def reproduce(
 
     Files written to ``out_dir``: ``fig4_set1.png``, ``fig5_set2_kp1.png``,
     ``fig6_set2_kp2.png``, ``metrics.json``, ``report.md``, one CSV time series per run
-    under ``runs/`` and, with ``floor``, ``tradeoff.png``.
+    under ``runs/``, with ``floor`` ``tradeoff.png`` and, with ``animation``,
+    :data:`ANIMATION_FILE`.
 
     Args:
         out_dir: Output folder, created if missing.
