@@ -3,7 +3,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from PIL import Image
+from PIL import Image, ImageSequence
 
 from helpers import evaluate
 from pyclik import paper
@@ -58,7 +58,7 @@ def test_reproduction_writes_every_file(reproduction: tuple[Reproduction, Path])
         assert f"]({figure})" in report
     # Set 2's soft and hard runs side by side, one frame every 0.1 s of the 10 s.
     with Image.open(out / ANIMATION_FILE) as animation:
-        assert animation.n_frames == 101
+        assert sum(1 for _ in ImageSequence.Iterator(animation)) == 101
         assert animation.size == (720, 360)
 
 

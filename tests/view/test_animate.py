@@ -2,7 +2,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from PIL import Image
+from PIL import Image, ImageSequence
 
 from pyclik.cli import main
 from pyclik.control.controller import ClikController
@@ -45,7 +45,7 @@ def test_gif_and_mp4(track: ArmTrack, tmp_path: Path) -> None:
     gif = tmp_path / "run.gif"
     write_animation(frames, rate, gif)
     with Image.open(gif) as image:
-        assert image.n_frames == len(frames)
+        assert sum(1 for _ in ImageSequence.Iterator(image)) == len(frames)
         assert image.info["duration"] == 200
     mp4 = tmp_path / "run.mp4"
     if ffmpeg_executable() is None:
@@ -64,7 +64,7 @@ def test_animate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert main(["animate", str(tmp_path / "run"), "--out", str(out), "--fps", "10"]) == 0
     assert "Wrote" in capsys.readouterr().out
     with Image.open(out) as image:
-        assert image.n_frames == 11
+        assert sum(1 for _ in ImageSequence.Iterator(image)) == 11
     still = tmp_path / "still.png"
     assert main(["animate", str(tmp_path / "run"), "--out", str(still), "--time", "0.5"]) == 0
     with Image.open(still) as image:

@@ -51,6 +51,9 @@ DEFAULT_FPS = 30.0
 MAX_PATH_SEGMENTS = 2000
 """The drawn paths keep at most this many segments (every k-th sample of a long run)."""
 
+PATH_CHUNK = 50
+"""Segments per chunk of a drawn path (see :class:`_Path`)."""
+
 LINK_RADIUS_FRACTION = 0.03
 """Link radius as a fraction of the arm's reach; joints are 1.6 times as wide."""
 
@@ -96,14 +99,57 @@ def _wxyz(rotation: FloatArray) -> FloatArray:
     return wxyz
 
 
-def _segments(points: FloatArray) -> FloatArray:
-    """Consecutive pairs of ``points`` with both ends finite, thinned to the cap, (S, 2, 3)."""
-    stride = max(1, -(-len(points) // MAX_PATH_SEGMENTS))
-    kept = points[::stride] if stride > 1 else points
-    pairs = np.stack([kept[:-1], kept[1:]], axis=1)
-    finite = np.all(np.isfinite(pairs), axis=(1, 2))
-    result: FloatArray = pairs[finite]
-    return result
+class _Path:
+    """A path drawn as line segments in chunks: only the last, growing chunk is resent.
+
+    A chunk holds :data:`PATH_CHUNK` segments and, once full, is sent once and kept; so a
+    frame sends at most that many segments, however long the path. Samples are thinned
+    to keep the path under :data:`MAX_PATH_SEGMENTS`, with a stride that only doubles (then
+    every chunk is drawn anew, once per doubling).
+    """
+
+    def __init__(self, server: Any, name: str, colour: tuple[int, int, int], width: float) -> None:
+        self._server, self._name, self._colour, self._width = server, name, colour, width
+        self._stride = 1
+        self._chunks: dict[int, tuple[Any, int]] = {}
+        """Per chunk index, its node and the end (exclusive) of the samples it shows."""
+
+    def draw(self, positions: FloatArray, k: int) -> None:
+        """Show the path through ``positions[: k + 1]`` [m]."""
+        stride = self._stride
+        while len(positions) > stride * MAX_PATH_SEGMENTS:
+            stride *= 2
+        if stride != self._stride:
+            self._stride = stride
+            self._remove(0)
+        span = PATH_CHUNK * stride
+        last = k // span
+        self._remove(last + 1)
+        for index in range(last + 1):
+            start = index * span
+            end = min(start + span, k) + 1
+            shown = self._chunks.get(index)
+            if shown is not None and shown[1] == end:
+                continue
+            points = positions[start:end:stride]
+            if (end - 1 - start) % stride:
+                points = np.concatenate([points, positions[end - 1 : end]])
+            pairs = np.stack([points[:-1], points[1:]], axis=1)
+            pairs = pairs[np.all(np.isfinite(pairs), axis=(1, 2))]
+            if shown is not None:
+                shown[0].remove()
+            handle = self._server.scene.add_line_segments(
+                f"{self._name}/{index}",
+                pairs if len(pairs) else np.zeros((1, 2, 3)),
+                self._colour,
+                thickness=self._width,
+                visible=len(pairs) > 0,
+            )
+            self._chunks[index] = (handle, end)
+
+    def _remove(self, first: int) -> None:
+        for index in [i for i in self._chunks if i >= first]:
+            self._chunks.pop(index)[0].remove()
 
 
 class _Recording:
@@ -197,7 +243,11 @@ class _ArmNodes:
             origin_color=ACTUAL_PATH_COLOUR,
             visible=False,
         )
-        self._server, self._prefix = server, prefix
+        self.paths = (
+            _Path(server, f"{prefix}/desired_path", DESIRED_PATH_COLOUR, 0.3 * radius),
+            _Path(server, f"{prefix}/actual_path", ACTUAL_PATH_COLOUR, 0.3 * radius),
+        )
+        self._states = b""
         self._drawn = -1
 
     def draw(self, track: ArmTrack, k: int) -> None:
@@ -216,29 +266,24 @@ class _ArmNodes:
         self.links.batched_wxyzs = _z_to(directions)
         self.links.batched_scales = scales
         self.joints.batched_positions = points[1:-1]
-        self.joints.batched_scales = 1.6 * self.radius * LIMIT_SIZES[track.states[k]]
-        self.actual.visible = True
-        self.joints.batched_colors = LIMIT_COLOURS[track.states[k]]
+        states = track.states[k]
+        if states.tobytes() != self._states:
+            self._states = states.tobytes()
+            self.joints.batched_scales = 1.6 * self.radius * LIMIT_SIZES[states]
+            self.joints.batched_colors = LIMIT_COLOURS[states]
+        if not self.actual.visible:
+            self.actual.visible = True
         self.actual.position = track.actual_positions[k]
         self.actual.wxyz = _wxyz(track.actual_rotations[k])
         desired = track.desired_positions[k]
-        self.desired.visible = bool(np.all(np.isfinite(desired)))
-        if self.desired.visible:
+        visible = bool(np.all(np.isfinite(desired)))
+        if self.desired.visible != visible:
+            self.desired.visible = visible
+        if visible:
             self.desired.position = desired
             self.desired.wxyz = _wxyz(track.desired_rotations[k])
-        for which, path, colour in (
-            ("desired_path", track.desired_positions[: k + 1], DESIRED_PATH_COLOUR),
-            ("actual_path", track.actual_positions[: k + 1], ACTUAL_PATH_COLOUR),
-        ):
-            segments = _segments(path)
-            # A new node, not new points on the old one: its colours keep the points' count.
-            self._server.scene.add_line_segments(
-                f"{self._prefix}/{which}",
-                segments if len(segments) else np.zeros((1, 2, 3)),
-                colour,
-                thickness=0.3 * self.radius,
-                visible=len(segments) > 0,
-            )
+        self.paths[0].draw(track.desired_positions, k)
+        self.paths[1].draw(track.actual_positions, k)
 
 
 class BrowserView:
