@@ -491,11 +491,12 @@ def _add_plot_and_ros(commands: Any) -> None:
         node.set_defaults(handler=handler)
 
 
-def _add_view_flags(parser: Any, help_text: str) -> None:
-    """``--view``, ``--host`` and ``--port`` of a command that can open the browser view."""
+def _add_view_flags(parser: Any, help_text: str | None) -> None:
+    """``--host``, ``--port`` and (with ``help_text``) ``--view`` of a command with the view."""
     from pyclik.view import DEFAULT_PORT
 
-    parser.add_argument("--view", action="store_true", help=help_text)
+    if help_text is not None:
+        parser.add_argument("--view", action="store_true", help=help_text)
     parser.add_argument(
         "--host", default="127.0.0.1", help="view: address to serve on (default 127.0.0.1)"
     )
@@ -526,7 +527,7 @@ def _add_view_and_animate(commands: Any) -> None:
         help="save the page as drawn by headless Chromium and exit (needs playwright, chromium)",
     )
     view.add_argument("--time", type=float, default=0.0, help="time shown first [s]")
-    _add_view_flags(view, argparse.SUPPRESS)
+    _add_view_flags(view, None)
     view.set_defaults(handler=_view)
 
     anim = commands.add_parser(

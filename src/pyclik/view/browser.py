@@ -250,10 +250,10 @@ class _ArmNodes:
         self._states = b""
         self._drawn = -1
 
-    def draw(self, track: ArmTrack, k: int) -> None:
-        """Show sample ``k`` of ``track``."""
+    def draw(self, track: ArmTrack, k: int) -> bool:
+        """Show sample ``k`` of ``track``; return whether anything changed."""
         if k == self._drawn:
-            return
+            return False
         self._drawn = k
         points = track.points[k]
         starts, ends = points[:-1], points[1:]
@@ -284,6 +284,7 @@ class _ArmNodes:
             self.desired.wxyz = _wxyz(track.desired_rotations[k])
         self.paths[0].draw(track.desired_positions, k)
         self.paths[1].draw(track.actual_positions, k)
+        return True
 
 
 class BrowserView:
@@ -332,8 +333,8 @@ class BrowserView:
         self.time_slider.on_update(self._slider_moved)
         self.frames = 0
         """Scene updates sent so far (one per changed time, all arms at once)."""
-        self._frame_times: list[float] = []
         self._first_frame: float | None = None
+        self._last_frame = 0.0
         self._draw_seconds: list[float] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._draw_loop, name="pyclik-view", daemon=True)
@@ -366,17 +367,11 @@ class BrowserView:
         """
         self._latest = (t, samples)
 
-    def frame_rate(self, window: float = 2.0) -> float:
-        """Scene updates per second over the last ``window`` seconds [1/s]."""
-        now = time.perf_counter()
-        recent = [t for t in self._frame_times if t >= now - window]
-        return len(recent) / window
-
     def summary(self) -> str:
         """Scene updates sent, their mean rate and the median time to draw one."""
         if self._first_frame is None or self.frames < 2:
             return f"view: {self.frames} scene updates"
-        span = self._frame_times[-1] - self._first_frame
+        span = self._last_frame - self._first_frame
         draw = float(np.median(self._draw_seconds)) * 1e3
         return (
             f"view: {self.frames} scene updates in {span:.1f} s, {(self.frames - 1) / span:.1f} "
@@ -437,15 +432,12 @@ class BrowserView:
         changed = False
         with self.server.atomic():
             for name, track in self._tracks.items():
-                nodes = self._nodes[name]
-                before = nodes._drawn
-                nodes.draw(track, track.index(t))
-                changed = changed or nodes._drawn != before
+                changed = self._nodes[name].draw(track, track.index(t)) or changed
         if changed:
             self.frames += 1
             now = time.perf_counter()
             self._first_frame = now if self._first_frame is None else self._first_frame
-            self._frame_times = [f for f in self._frame_times if f >= now - 10.0] + [now]
+            self._last_frame = now
             self._draw_seconds = [*self._draw_seconds[-9999:], now - started]
 
 
