@@ -158,6 +158,10 @@ def test_simulation_config_builds_what_it_says(tmp_path: Path) -> None:
             "controller.task_weights",
         ),
         ({"controller": {"acceleration_limit": -1}}, "acceleration_limit [rad/s²]: expected"),
+        (
+            {"controller": {"curvature_compensation": True}},
+            "curvature_compensation: only the hard solvers",
+        ),
         ({"model": {"velocity_limits": 0}}, "velocity_limits: expected positive"),
         (
             {"trajectory": {"duration": -1}},
@@ -247,6 +251,11 @@ def test_hard_solver_config() -> None:
     np.testing.assert_array_equal(controller.acceleration_limit, np.full(7, 50.0))
     np.testing.assert_array_equal(controller.chain.velocity_limits, np.ones(7))
     assert controller.damping_threshold == 0.02
+    assert controller.curvature_compensation
+    uncompensated = build_simulation(
+        {"controller": {"solver": "sns", "curvature_compensation": False}}
+    )
+    assert not uncompensated.controller.curvature_compensation
     weighted = build_simulation(
         {
             "controller": {

@@ -303,6 +303,8 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         # tasks: names in decreasing priority (position, orientation, pose); default [pose].
         # For sns, damping_sq is λ²_max of the adaptive damping (ε = damping_threshold);
         # for qp, δ of ‖θ̇‖², with task_weights: one weight > 0 per entry of tasks.
+        # curvature_compensation: true/false; default null, on for sns and qp (the
+        # forward kinematics' curvature over one period is taken off the task velocity).
         simulation: {rate_hz: 100, plant: ideal, bandwidth: 30, q0: [0, 0, 0, 0, 0, 0, 0],
                      label: run, time: null, start: trajectory}
         # time: simulated time [s], default the trajectory's duration (held at its end
@@ -336,6 +338,7 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         )
     )
     threshold = control.number("damping_threshold", DEFAULT_THRESHOLD)
+    compensation = control.raw("curvature_compensation", None)
     control.finish()
     controller = control.build(
         None,
@@ -350,6 +353,7 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
             task_weights=weights,
             acceleration_limit=acceleration_limit,
             damping_threshold=threshold,
+            curvature_compensation=compensation,
         ),
     )
     sim = top.section("simulation")

@@ -171,6 +171,7 @@ def factory_from(template: ClikController) -> ControllerFactory:
             task_weights=template.task_weights,
             acceleration_limit=template.acceleration_limit,
             damping_threshold=template.damping_threshold,
+            curvature_compensation=template.curvature_compensation,
         )
 
     return make

@@ -16,7 +16,7 @@ from pyclik.paper import parameters
 from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
 from pyclik.paper.runs import right_arm
 from pyclik.robot.chain import SerialChain
-from pyclik.robot.kinematics import forward_kinematics
+from pyclik.robot.kinematics import forward_kinematics, jacobian
 from pyclik.sim.batch import simulate_batch
 from pyclik.sim.simulation import SimulationResult, simulate
 from pyclik.trajectory.paths import LinePath
@@ -107,18 +107,25 @@ def test_set2_stays_inside_the_limits(settings: dict[str, Any]) -> None:
 
 
 def test_set2_position_first_tracks_position() -> None:
-    controller = ClikController(
-        SET2_ARM,
-        solver="sns",
-        gains=parameters.GAINS_KP2,
-        priorities=("position", "orientation"),
-    )
-    run = simulate(controller, parameters.ellipse_trajectory())
+    def position_first(compensation: bool) -> ClikController:
+        return ClikController(
+            SET2_ARM,
+            solver="sns",
+            gains=parameters.GAINS_KP2,
+            priorities=("position", "orientation"),
+            curvature_compensation=compensation,
+        )
+
+    run = simulate(position_first(True), parameters.ellipse_trajectory())
+    uncompensated = simulate(position_first(False), parameters.ellipse_trajectory())
     soft = simulate(
         ClikController(SET2_ARM, solver="dls", gains=parameters.GAINS_KP2),
         parameters.ellipse_trajectory(),
     )
-    assert run.metrics().position_error_max < 1e-4
+    # Issue 10's goal for position first; the curvature of the forward kinematics over
+    # one period is what the uncompensated step leaves above it.
+    assert run.metrics().position_error_max <= 5e-5
+    assert uncompensated.metrics().position_error_max > 1.5 * run.metrics().position_error_max
     # The soft solver tracks better only by leaving the limits.
     assert np.max(soft.joint_positions[:, 0]) > parameters.THETA1_LIMITS[1] + 1e-3
 
@@ -177,6 +184,8 @@ def test_the_box_uses_the_period_and_the_acceleration_limit() -> None:
         ({"acceleration_limit": -1.0}, "acceleration_limit \\[rad/s²\\]: expected positive"),
         ({"acceleration_limit": [np.nan] * 7}, "acceleration_limit \\[rad/s²\\]: .*NaN"),
         ({"damping_threshold": 0.0}, "damping_threshold \\(ε\\)"),
+        ({"solver": "dls", "curvature_compensation": True}, "only the hard solvers"),
+        ({"curvature_compensation": 1}, "curvature_compensation: expected True"),
     ],
 )
 def test_bad_settings_name_what_is_wrong(settings: dict[str, Any], message: str) -> None:
@@ -241,3 +250,71 @@ def test_batch_runs_sns_as_simulate_does() -> None:
     assert batch.metrics.velocity_violation_samples[:2].tolist() == [0, 0]
     with pytest.raises(InvalidInputError, match="got qp"):
         simulate_batch([ClikController(SET2_ARM, solver="qp")], trajectory)
+
+
+def test_compensation_is_the_default_of_the_hard_solvers_only() -> None:
+    assert ClikController(ARM, solver="sns").curvature_compensation
+    assert ClikController(ARM, solver="qp").curvature_compensation
+    assert not ClikController(ARM, solver="dls").curvature_compensation
+    assert not ClikController(
+        ARM, solver="sns", curvature_compensation=False
+    ).curvature_compensation
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_curvature_remainder_is_the_second_order_term_of_the_kinematics(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    controller = ClikController(ARM, solver="sns")
+    q = rng.uniform(-1.5, 1.5, 7)
+    velocity = rng.uniform(-1.0, 1.0, 7)
+    pose = forward_kinematics(ARM, q)
+    tool_pose = np.eye(4)
+    tool_pose[:3, :3], tool_pose[:3, 3] = pose.rotation, pose.position
+    matrix = jacobian(ARM, q)
+    h = 1e-4
+    # Central second difference of the position along θ̇: ρ_p = ½ dt² d²p/ds² + O(dt³).
+    ahead = forward_kinematics(ARM, q + h * velocity).position
+    behind = forward_kinematics(ARM, q - h * velocity).position
+    curvature = (ahead - 2.0 * pose.position + behind) / h**2
+    coarse, fine = (
+        controller.curvature_remainder(q, tool_pose, matrix, velocity, dt) for dt in (1e-2, 5e-3)
+    )
+    np.testing.assert_allclose(coarse[:3], 0.5e-2 * curvature, rtol=0.0, atol=1e-4)
+    np.testing.assert_allclose(fine[:3], 0.25e-2 * curvature, rtol=0.0, atol=2.5e-5)
+    # The orientation rows are second order too: ρ/dt halves with dt.
+    np.testing.assert_allclose(
+        fine[3:], 0.5 * coarse[3:], rtol=0.0, atol=2e-2 * np.abs(coarse[3:]).max()
+    )
+
+
+def test_compiled_step_matches_the_reference_without_compensation() -> None:
+    rng = np.random.default_rng(5)
+    controller = ClikController(
+        ARM,
+        solver="sns",
+        gains=2.0,
+        priorities=("position", "orientation"),
+        curvature_compensation=False,
+    )
+    compiled = CompiledController(controller)
+    compensated = ClikController(
+        ARM, solver="sns", gains=2.0, priorities=("position", "orientation")
+    )
+    for _ in range(20):
+        q = rng.uniform(-1.9, 1.9, 7)
+        desired = random_sample(rng)
+        previous = rng.uniform(-1.0, 1.0, 7)
+        reference = controller.step(q, desired, DT, previous).joint_velocity
+        np.testing.assert_allclose(
+            compiled.step(q, desired, dt=DT, previous_velocity=previous),
+            reference,
+            rtol=0.0,
+            atol=1e-10,
+        )
+        # Without a previous velocity there is nothing to predict with: no compensation.
+        np.testing.assert_allclose(
+            compensated.step(q, desired, DT).joint_velocity,
+            controller.step(q, desired, DT).joint_velocity,
+            rtol=0.0,
+            atol=0.0,
+        )

@@ -137,13 +137,16 @@ class Hard(IntEnum):
     """Index in the rows after each level, L of :data:`MAX_LEVELS` entries."""
     ROWS = LEVEL_ENDS + 2
     """Rows of the 6-D task in priority order, 6 entries (the first ``level_ends[L − 1]``
-    used); then a_max [rad/s²] (n, inf for none)."""
+    used)."""
+    CURVATURE_COMPENSATION = ROWS + 6
+    """1 where the task velocity subtracts the predicted curvature ``ρ/dt``
+    (``ClikController.curvature_compensation``); then a_max [rad/s²] (n, inf for none)."""
 
 
 MAX_LEVELS = 2
 """At most two levels share no row of the 6-D task: position and orientation."""
 
-HARD_HEAD = Hard.ROWS + 6
+HARD_HEAD = Hard.CURVATURE_COMPENSATION + 1
 
 
 def pack_hard_settings(controller: ClikController) -> FloatArray:
@@ -159,6 +162,7 @@ def pack_hard_settings(controller: ClikController) -> FloatArray:
     hard[Hard.LEVEL_ENDS : Hard.LEVEL_ENDS + len(levels)] = ends
     rows = [row for level in levels for row in level]
     hard[Hard.ROWS : Hard.ROWS + len(rows)] = rows
+    hard[Hard.CURVATURE_COMPENSATION] = 1.0 if controller.curvature_compensation else 0.0
     acceleration = controller.acceleration_limit
     hard[HARD_HEAD:] = np.inf if acceleration is None else acceleration
     return hard
@@ -892,6 +896,39 @@ def _secondary_velocity(
     return w, cost, used_svd
 
 
+@inline_jit
+def _compensate_curvature(
+    placements: FloatArray,
+    axes: FloatArray,
+    tool: FloatArray,
+    q: FloatArray,
+    tool_frame: FloatArray,
+    jacobian: FloatArray,
+    velocity: FloatArray,
+    dt: float,
+    task: FloatArray,
+) -> None:
+    """``task −= ρ(q, θ̇ dt)/dt``, the curvature of one period at ``velocity`` (θ̇_prev).
+
+    As ``ClikController.curvature_remainder``: ``ρ = [p(q + θ̇ dt) − p(q),
+    log(R(q + θ̇ dt) R(q)ᵀ)] − J θ̇ dt``.
+    """
+    n = q.shape[0]
+    moved_q = np.empty(n)
+    for j in range(n):
+        moved_q[j] = q[j] + velocity[j] * dt
+    moved = np.empty((n + 1, 3, 4))
+    forward_kinematics(placements, axes, tool, moved_q, moved)
+    turn = np.empty(3)
+    so3_log_of_product(moved[n, :, :3], tool_frame[:, :3], turn)
+    for a in range(6):
+        displacement = moved[n, a, 3] - tool_frame[a, 3] if a < 3 else turn[a - 3]
+        linear = 0.0
+        for j in range(n):
+            linear += jacobian[a, j] * velocity[j]
+        task[a] -= displacement / dt - linear
+
+
 @jit
 def sns_clik_step(
     placements: FloatArray,
@@ -918,7 +955,8 @@ def sns_clik_step(
 ) -> bool:
     """One hard-limit CLIK step, as ``ClikController.step`` with ``solver="sns"``.
 
-    Kinematics and task velocity as :func:`clik_step`, θ̇₀ from the objectives, the box of
+    Kinematics and task velocity as :func:`clik_step` (less the predicted curvature ``ρ/dt``
+    where compensated, :func:`_compensate_curvature`), θ̇₀ from the objectives, the box of
     :func:`pyclik.control.bounds.velocity_box_kernel`, SNS over the priority levels
     (:func:`pyclik.control.compiled_sns.sns_kernel`) and integration, in one call.
 
@@ -936,7 +974,8 @@ def sns_clik_step(
         desired_rotation: R_d, (3, 3).
         desired_twist: V_d [m/s, rad/s], (6,).
         desired_euler: ZYX Euler angles of R_d [rad], (3,).
-        previous_velocity: θ̇ of the last period [rad/s], (n,), for the acceleration limit.
+        previous_velocity: θ̇ of the last period [rad/s], (n,), for the acceleration limit
+            and the curvature compensation.
         reference: Joint reference [rad], (n,), ``+= θ̇·dt`` when ``integrate``.
         dt: Control period [s], > 0.
         integrate: Whether to integrate ``reference``.
@@ -961,6 +1000,10 @@ def sns_clik_step(
         desired_euler,
     )
     tool_frame = frames[n]
+    if hard[Hard.CURVATURE_COMPENSATION] == 1.0:
+        _compensate_curvature(
+            placements, axes, tool, q, tool_frame, jacobian, previous_velocity, dt, task
+        )
     secondary = np.empty(n)
     w, cost, used_svd = _secondary_velocity(settings, q, jacobian, secondary)
     lower = np.empty(n)
@@ -1084,7 +1127,8 @@ class CompiledController:
             dt: Control period [s] of that integration; ``"sns"`` needs it (> 0) for its
                 box even without ``reference``.
             previous_velocity: θ̇ of the last period [rad/s], (n,); ``"sns"`` with an
-                acceleration limit needs it.
+                acceleration limit needs it, and curvature compensation predicts with it
+                (None: zeros, no compensation).
             box_position: ``"sns"``: the joint positions [rad], (n,), the box's position and
                 braking bounds are taken from; default ``q``. An outer loop that integrates
                 a reference the arm lags behind passes that reference, so that

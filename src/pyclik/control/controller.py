@@ -10,6 +10,21 @@ optional acceleration limit): ``"sns"`` as a stack of tasks with strict prioriti
 last level (:func:`pyclik.control.sns.sns_solve`), ``"qp"`` as one weighted least-squares
 cost (:func:`pyclik.control.qp.qp_solve`, without θ̇₀). A joint without a limit has an
 infinite box on that side.
+
+**Curvature compensation** (hard solvers, on by default). The loop holds θ̇ for one period,
+so the task moves by ``x(q + θ̇ dt) − x(q) = J θ̇ dt + ρ(q, θ̇ dt)``, where ρ is the remainder
+of the first-order Taylor expansion of the forward kinematics, ``½ θ̇ᵀ ∇²x θ̇ dt² + O(dt³)``
+(for the orientation rows, ``log(R(q + θ̇ dt) R(q)ᵀ) − J_ω θ̇ dt``). Eq. (6) asks only
+``J θ̇ = v``; over a sampled loop ρ acts as a disturbance ``ρ/dt`` on the task velocity and
+leaves a steady error ``ρ/(K_p dt²)``: at the paper's K_p2 (2.56 s⁻¹) and 100 Hz, with the
+null-space motion that the box forces at up to 1 rad/s, about 4e-5 m. Asking instead
+``J θ̇ = v − ρ(q, θ̇ dt)/dt`` makes the step's displacement exact to the order of the
+remainder; θ̇ is unknown until solved, so ρ is predicted with the last period's θ̇ (one
+fixed-point step from the previous command: the error of the prediction is
+``O(|θ̇| |θ̇ − θ̇_prev| dt²)``, small wherever θ̇ varies little from period to period). It
+costs one forward kinematics per step, needs no state beyond ``previous_velocity`` (zero
+without it, then no compensation), and bounded θ̇ keeps it bounded. Soft solvers keep the
+paper's eq. (6)–(7) unchanged and take no compensation.
 """
 
 from __future__ import annotations
@@ -161,12 +176,16 @@ class ClikController:
             (default) for none. Then :meth:`step` needs ``previous_velocity``.
         damping_threshold: ε [units of J] of ``"sns"``'s adaptive damping: σ_min below it
             is damped (Chiaverini et al. 1994).
+        curvature_compensation: Hard solvers: subtract the predicted curvature of the
+            forward kinematics over one period, ``ρ(q, θ̇_prev dt)/dt``, from the task
+            velocity (module docstring). None (default): on for the hard solvers, off for
+            the soft ones, which do not take it.
 
     Raises:
         InvalidInputError: On an unknown solver, feedback or task name, gains of the wrong
             size or sign, a negative λ², an objective built for another number of joints,
             objectives with ``"qp"``, weights of the wrong size or sign, a non-positive
-            acceleration limit or ε.
+            acceleration limit or ε, or curvature compensation asked of a soft solver.
     """
 
     def __init__(
@@ -182,6 +201,7 @@ class ClikController:
         task_weights: Sequence[float] | FloatArray | None = None,
         acceleration_limit: Sequence[float] | FloatArray | float | None = None,
         damping_threshold: float = DEFAULT_THRESHOLD,
+        curvature_compensation: bool | None = None,
     ) -> None:
         self.chain = chain
         self.solver = SolverKind(as_choice("solver", solver, tuple(SolverKind)))
@@ -219,6 +239,19 @@ class ClikController:
             else as_positive_limits("acceleration_limit [rad/s²]", acceleration_limit, chain.dof)
         )
         self.damping_threshold = as_positive("damping_threshold (ε)", damping_threshold)
+        if curvature_compensation is not None and not isinstance(curvature_compensation, bool):
+            raise InvalidInputError(
+                f"curvature_compensation: expected True, False or None, got "
+                f"{curvature_compensation!r}"
+            )
+        if curvature_compensation and not self.hard:
+            raise InvalidInputError(
+                f"curvature_compensation: only the hard solvers ('sns', 'qp') take it; "
+                f"solver {str(self.solver)!r} keeps the paper's eq. (6)-(7)"
+            )
+        self.curvature_compensation = (
+            self.hard if curvature_compensation is None else curvature_compensation
+        )
 
     @property
     def hard(self) -> bool:
@@ -243,7 +276,8 @@ class ClikController:
             dt: Control period [s]; the hard solvers need it for the box, the others
                 ignore it.
             previous_velocity: θ̇ of the last period [rad/s], (n,); needed with an
-                acceleration limit, ignored without one.
+                acceleration limit; with curvature compensation, the prediction of θ̇
+                (None: no compensation); ignored otherwise.
 
         Returns:
             The joint velocity and the step's diagnostics.
@@ -280,7 +314,7 @@ class ClikController:
         hard: dict[str, Any] = {}
         if self.hard:
             joint_velocity, hard = self._hard_solve(
-                q, jacobian, task, secondary, dt, previous_velocity
+                q, tool_pose, jacobian, task, secondary, dt, previous_velocity
             )
             null_space_velocity = np.zeros_like(q)
         else:
@@ -315,6 +349,7 @@ class ClikController:
     def _hard_solve(
         self,
         q: FloatArray,
+        tool_pose: FloatArray,
         jacobian: FloatArray,
         task: FloatArray,
         secondary: FloatArray,
@@ -336,6 +371,8 @@ class ClikController:
             previous_velocity=previous_velocity if self.acceleration_limit is not None else None,
             a_max=self.acceleration_limit,
         )
+        if self.curvature_compensation and previous_velocity is not None:
+            task = task - self.curvature_remainder(q, tool_pose, jacobian, previous_velocity, dt)
         tasks = [
             (jacobian[list(TASK_ROWS[name])], task[list(TASK_ROWS[name])])
             for name in self.priorities
@@ -363,3 +400,32 @@ class ClikController:
         )
         saturated = tuple(int(j) for j in np.flatnonzero(at_bound))
         return solution, {"saturated": saturated, "task_scales": scales, "dropped_levels": dropped}
+
+    def curvature_remainder(
+        self,
+        q: FloatArray,
+        tool_pose: FloatArray,
+        jacobian: FloatArray,
+        velocity: FloatArray,
+        dt: float,
+    ) -> FloatArray:
+        """``ρ(q, θ̇ dt)/dt`` [m/s, rad/s], (6,): what one period at θ̇ moves the tool beyond ``J θ̇``.
+
+        ``ρ = [p(q + θ̇ dt) − p(q), log(R(q + θ̇ dt) R(q)ᵀ)] − J θ̇ dt``, the remainder of the
+        first-order Taylor expansion of the forward kinematics (module docstring).
+
+        Args:
+            q: Joint positions [rad], (n,).
+            tool_pose: The tool pose at ``q``, (4, 4).
+            jacobian: J at ``q``, (6, n).
+            velocity: θ̇ held for the period [rad/s], (n,).
+            dt: The period [s].
+        """
+        _, moved = forward_kinematics_kernel(
+            self.chain.placements, self.chain.axes, self.chain.tool, q + velocity * dt
+        )
+        remainder = np.empty(6)
+        remainder[:3] = moved[:3, 3] - tool_pose[:3, 3]
+        remainder[3:] = rotation_error(moved[:3, :3], tool_pose[:3, :3])
+        result: FloatArray = remainder / dt - jacobian @ velocity
+        return result

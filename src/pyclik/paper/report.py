@@ -227,7 +227,10 @@ def hard_section(result: Reproduction) -> list[str]:
         f"(λ²_max = {parameters.DAMPING_SQ:g}), one 6-D task weighted "
         f"{parameters.HARD_POSITION_WEIGHT:.0e} to 1 by the QP (daqp, δ = "
         f"{parameters.DAMPING_SQ:g}) and, for comparison, one unweighted 6-D SNS level. "
-        "The soft runs have no speed limit; their numbers are those above.",
+        "The hard runs subtract the forward kinematics' curvature over one period, "
+        "predicted with the last command, from the task velocity (the hard solvers' "
+        "default, `curvature_compensation`); the soft runs have no speed limit and keep "
+        "the paper's eq. (6)-(7); their numbers are those above.",
         "",
         "| run | samples outside | θ1 range [rad] | max ǀθ̇ǀ [rad/s] | pos. max [m] | "
         "geodesic max [rad] | × floor |",
