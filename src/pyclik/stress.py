@@ -9,15 +9,27 @@ compiled SNS step), and is checked for:
   than :data:`TOLERANCE` [rad]; a joint that starts outside never moves further out (the
   excess never grows by more than :data:`TOLERANCE` from one sample to the next);
 - **velocity**: no ``|θ̇_j|`` above ``v_max,j`` by more than :data:`TOLERANCE` [rad/s];
-- **acceleration**: where ``a_max`` is set and the run starts inside its limits, no
-  ``|θ̇_k − θ̇_k−1|/dt`` above it by more than :data:`TOLERANCE` [rad/s²] (a start outside
-  may need more: the box puts position before acceleration, :mod:`pyclik.control.bounds`);
+- **acceleration**: where ``a_max`` is set, no ``|θ̇_k − θ̇_k−1|/dt`` above it by more than
+  :data:`TOLERANCE` [rad/s²] at any step k computed with every joint inside its position
+  limits at samples k − 1 and k (θ̇_−1 = 0: a start inside is checked from the first
+  step). That is every step of a run that starts inside. A run that starts outside is
+  checked from the step after it is back inside: before, the box puts position first
+  (:mod:`pyclik.control.bounds`), so the joints return at up to ``v_max`` and the step
+  back inside may have to brake harder than ``a_max``. From a sample inside reached by a
+  command of the box, braking keeps the box consistent step after step, so acceleration
+  never has to yield again;
 - **finite**: no run returns a non-finite θ̇;
-- **reported**: a run ends tracking (final errors under :data:`TRACKING_POSITION` and
-  :data:`TRACKING_ANGLE` for the tasks it has), or with a level scaled below 1 or dropped
-  in its last :data:`REPORT_WINDOW` of steps. A trajectory beyond the arm's reach is refused
-  before any command (``UnreachableError``), which counts as reported: its runs are not
-  simulated.
+- **reported**: a run ends *tracking*, or with a *report* from the solver. Tracking: the
+  final errors are under :data:`TRACKING_POSITION` and :data:`TRACKING_ANGLE` for the tasks
+  it has, or every task is met exactly over the last tenth of the steps (no report) and the
+  error of each task not yet under its tolerance contracts there at least at half the
+  designed rate of eq. (6):
+  ``e_final <= e_max · ((1 + |1 − K_p dt|)/2)^(W − 1)``, ``e_max`` the largest error of
+  the W samples of that tenth, where the target is held (a slow gain still converging).
+  Report: a level scaled below 1, dropped, or damped (SNS's adaptive λ² > 0: the level is
+  near a singularity and not met exactly) in the last :data:`REPORT_WINDOW` of steps. A
+  trajectory beyond the arm's reach is refused before any command (``UnreachableError``),
+  which counts as reported: its runs are not simulated.
 
 Run ``python -m pyclik.stress --runs 10000`` (``make stress``) for the summary table.
 """
@@ -31,6 +43,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
@@ -42,6 +55,7 @@ from pyclik.paper.runs import ExperimentSettings, hard_runs
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.batch import BatchMetrics, simulate_batch
+from pyclik.sim.verdict import tenth
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
 from pyclik.trajectory.sampling import check_reachable, sample_times
@@ -115,15 +129,21 @@ class StressReport:
         steps: Arm-steps simulated.
         position_violations: Runs past a position limit (from inside) or moving further out.
         velocity_violations: Runs with a speed over its limit.
-        acceleration_violations: Runs started inside with an acceleration over its limit.
+        acceleration_violations: Runs with an acceleration over its limit at a step
+            computed inside the limits (module docstring).
         non_finite: Runs that returned a non-finite θ̇.
-        silent: Runs that end neither tracking nor with a scaled or dropped level.
-        tracking: Runs that end tracking.
+        silent: Runs that end neither tracking nor with a report.
+        tracking: Runs that end within the tracking tolerances.
+        converging: Runs that end tracking by contraction: outside the tolerances, every
+            task met exactly, the error falling at least at half the designed rate.
+        reported: Runs that end with a report (scaled, dropped or damped level), and not
+            within the tolerances.
+        damped_at_end: Of those, runs whose report includes a damped level.
         scaled: Runs with some step scaled below 1.
         dropped: Runs with some step that dropped a level.
         outside_starts: Runs started outside their limits.
         acceleration_yielded: Of those with an acceleration limit, runs that exceeded it
-            (the box's order: position first).
+            on the way back inside (the box's order: position first).
         batch_time: Wall time in ``simulate_batch`` [s].
         wall_time: Wall time of the whole suite, drawing included [s].
     """
@@ -137,6 +157,9 @@ class StressReport:
     non_finite: int
     silent: int
     tracking: int
+    converging: int
+    reported: int
+    damped_at_end: int
     scaled: int
     dropped: int
     outside_starts: int
@@ -170,7 +193,14 @@ class StressReport:
             ("acceleration violations", f"{self.acceleration_violations}"),
             ("non-finite θ̇", f"{self.non_finite}"),
             ("silent (neither tracking nor reported)", f"{self.silent}"),
-            ("end tracking", f"{self.tracking:,}"),
+            (
+                "end tracking: within tolerance / converging",
+                f"{self.tracking:,} / {self.converging:,}",
+            ),
+            (
+                "end reported (of which a damped level)",
+                f"{self.reported:,} ({self.damped_at_end:,})",
+            ),
             ("scaled (some level < 1) / dropped", f"{self.scaled:,} / {self.dropped:,}"),
             (
                 "starts outside (acceleration yields)",
@@ -303,6 +333,7 @@ def stress_suite(
     stretch = stretched_elbow(arm)
     counts = {"refused": 0, "steps": 0, "position": 0, "velocity": 0, "acceleration": 0}
     counts |= {"finite": 0, "silent": 0, "tracking": 0, "scaled": 0, "dropped": 0}
+    counts |= {"converging": 0, "reported": 0, "damped": 0}
     counts |= {"outside": 0, "yielded": 0}
     batch_time = 0.0
     sizes = np.full(groups, runs // groups) + (np.arange(groups) < runs % groups)
@@ -341,7 +372,7 @@ def stress_suite(
             duration=duration,
         )
         batch_time += time.perf_counter() - tic
-        _check(batch.metrics, controllers, starts, batch.time.size, counts)
+        _check(batch.metrics, controllers, starts, batch.time.size, float(dt), counts)
         counts["steps"] += len(kept) * batch.time.size
     return StressReport(
         runs=runs,
@@ -353,6 +384,9 @@ def stress_suite(
         non_finite=counts["finite"],
         silent=counts["silent"],
         tracking=counts["tracking"],
+        converging=counts["converging"],
+        reported=counts["reported"],
+        damped_at_end=counts["damped"],
         scaled=counts["scaled"],
         dropped=counts["dropped"],
         outside_starts=counts["outside"],
@@ -362,11 +396,33 @@ def stress_suite(
     )
 
 
+def contracts(
+    final: FloatArray, late_max: FloatArray, gain_dt: FloatArray, window: int
+) -> npt.NDArray[np.bool_]:
+    """Whether errors fall at least at half the designed rate of eq. (6) over a window.
+
+    Under ``J θ̇ = K_p e`` met exactly, with the target held, the error of the sampled loop
+    is multiplied by ``|1 − K_p dt|`` each step. Half that rate, ``(1 + |1 − K_p dt|)/2``,
+    leaves room for the curvature of the kinematics; it is 1 or more from ``K_p dt >= 2``,
+    where the loop cannot contract.
+
+    Args:
+        final: The errors at the last sample, (N,).
+        late_max: The largest errors over the window's samples, (N,).
+        gain_dt: K_p·dt of each run, (N,).
+        window: Samples in the window, W.
+    """
+    rate = 0.5 * (1.0 + np.abs(1.0 - gain_dt))
+    result: npt.NDArray[np.bool_] = (rate < 1.0) & (final <= late_max * rate ** (window - 1))
+    return result
+
+
 def _check(
     metrics: BatchMetrics,
     controllers: Sequence[ClikController],
     starts: FloatArray,
     steps: int,
+    dt: float,
     counts: dict[str, int],
 ) -> None:
     """Add one batch's runs to ``counts``, property by property (module docstring)."""
@@ -381,16 +437,37 @@ def _check(
     past = inside & (metrics.worst_limit_excess > TOLERANCE)
     further_out = metrics.worst_excess_growth > TOLERANCE
     accelerated = metrics.worst_acceleration_excess > TOLERANCE
+    accelerated_inside = metrics.worst_inside_acceleration_excess > TOLERANCE
     tracking = (metrics.final_position_error <= TRACKING_POSITION) & (
         ~oriented | (metrics.final_angle_error <= TRACKING_ANGLE)
     )
-    reported = metrics.last_scaled_step >= steps - math.ceil(REPORT_WINDOW * steps)
+    window_start = steps - math.ceil(REPORT_WINDOW * steps)
+    damped = metrics.last_damped_step >= window_start
+    reported = (metrics.last_scaled_step >= window_start) | damped
+    gains = np.array([c.gains for c in controllers])
+    window = tenth(steps)
+    # Each task within its tolerance or contracting; not all within: converging.
+    position_settles = (metrics.final_position_error <= TRACKING_POSITION) | contracts(
+        math.sqrt(3.0) * metrics.final_position_error,
+        metrics.late_distance_max,
+        gains[:, 0] * dt,
+        window,
+    )
+    angle_settles = (
+        ~oriented
+        | (metrics.final_angle_error <= TRACKING_ANGLE)
+        | contracts(metrics.final_angle_error, metrics.late_angle_max, gains[:, 3] * dt, window)
+    )
+    converging = position_settles & angle_settles & ~tracking & ~reported
     counts["position"] += int(np.count_nonzero(finite & (past | further_out)))
     counts["velocity"] += int(np.count_nonzero(finite & (metrics.worst_speed_excess > TOLERANCE)))
-    counts["acceleration"] += int(np.count_nonzero(finite & inside & limited & accelerated))
+    counts["acceleration"] += int(np.count_nonzero(finite & limited & accelerated_inside))
     counts["finite"] += int(np.count_nonzero(~finite))
-    counts["silent"] += int(np.count_nonzero(finite & ~tracking & ~reported))
+    counts["silent"] += int(np.count_nonzero(finite & ~tracking & ~converging & ~reported))
     counts["tracking"] += int(np.count_nonzero(finite & tracking))
+    counts["converging"] += int(np.count_nonzero(finite & converging))
+    counts["reported"] += int(np.count_nonzero(finite & ~tracking & reported))
+    counts["damped"] += int(np.count_nonzero(finite & ~tracking & damped))
     counts["scaled"] += int(np.count_nonzero(metrics.scaled_steps > 0))
     counts["dropped"] += int(np.count_nonzero(metrics.dropped_steps > 0))
     counts["outside"] += int(np.count_nonzero(~inside))

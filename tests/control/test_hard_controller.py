@@ -87,6 +87,7 @@ def test_compiled_sns_step_matches_the_reference(
         assert last.saturated == reference.saturated
         np.testing.assert_allclose(last.task_scales, reference.task_scales, atol=1e-10)
         assert last.dropped_levels == reference.dropped_levels
+        assert last.task_damping_sq == pytest.approx(reference.task_damping_sq, abs=1e-9)
         np.testing.assert_allclose(last.position_error, reference.position_error, atol=1e-12)
 
 

@@ -7,15 +7,18 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
+from pyclik.control.compiled import CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
 from pyclik.errors import InvalidInputError, NumericalError, UnreachableError
 from pyclik.paper import GAINS_KP1, GAINS_KP2, ellipse_trajectory
 from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
 from pyclik.paper.runs import right_arm
+from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.batch import BatchMetrics, simulate_batch
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.sim.simulation import SERIES, simulate
+from pyclik.stress import stretched_elbow
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
 from pyclik.trajectory.timing import LinearTimeScaling
@@ -180,3 +183,58 @@ def test_unreachable_trajectory_is_refused_before_running() -> None:
     )
     with pytest.raises(UnreachableError, match="beyond its reach"):
         simulate_batch([ClikController(FREE)], far)
+
+
+def test_sns_accumulators_match_the_compiled_step_by_step() -> None:
+    # Starts outside the limits near the straight elbow (a wide ε: SNS damps), with an
+    # acceleration limit: the damping, late-window and inside-acceleration accumulators,
+    # against the same kernel stepped from Python.
+    arm = FREE.with_limits(
+        lower=np.full(7, -1.0), upper=np.full(7, 1.0), velocity_limits=np.full(7, 2.0)
+    )
+    dt = 0.01
+    start = np.zeros(7)
+    start[3] = stretched_elbow(FREE) + 0.3
+    start[0] = 1.3
+    target = LinePath(forward_kinematics(FREE, start).position, np.array([0.3, -0.3, -0.3]))
+    trajectory = PoseTrajectory(
+        target, GeodesicRotation(np.eye(3), np.eye(3)), LinearTimeScaling(0.5)
+    )
+    controller = ClikController(
+        arm,
+        solver="sns",
+        gains=5.0,
+        priorities=("position", "orientation"),
+        acceleration_limit=40.0,
+        damping_threshold=0.2,
+    )
+    batch = simulate_batch([controller], trajectory, start[None, :], duration=1.0)
+    steps = batch.time.size
+    compiled = CompiledController(controller)
+    q = start.copy()
+    previous = np.zeros(7)
+    damped, distance, angle, inside_excess = [], [], [], [-np.inf]
+    was_inside = True
+    for t in batch.time:
+        velocity = compiled.step(q, trajectory.sample(float(t)), dt=dt, previous_velocity=previous)
+        last = compiled.last
+        damped.append(last.task_damping_sq > 0.0)
+        distance.append(float(np.linalg.norm(last.position_error)))
+        angle.append(float(np.linalg.norm(last.orientation_error)))
+        inside = bool(np.all((q >= arm.lower) & (q <= arm.upper)))
+        if inside and was_inside:
+            inside_excess.append(float(np.max(np.abs(velocity - previous) / dt - 40.0)))
+        was_inside = inside
+        previous = velocity
+        q = q + dt * velocity
+    metrics = batch.metrics
+    assert metrics.damped_steps[0] == sum(damped) > 0
+    assert metrics.last_damped_step[0] == max(k for k, d in enumerate(damped) if d)
+    late = steps - steps // 10
+    assert metrics.late_distance_max[0] == pytest.approx(max(distance[late:]), rel=1e-12)
+    assert metrics.late_angle_max[0] == pytest.approx(max(angle[late:]), rel=1e-12, abs=1e-15)
+    assert metrics.worst_inside_acceleration_excess[0] == pytest.approx(
+        max(inside_excess), rel=1e-12, abs=1e-12
+    )
+    # The way back inside yields to position; from inside, a_max holds.
+    assert metrics.worst_acceleration_excess[0] > 0.0 >= max(inside_excess[1:]) - 1e-9

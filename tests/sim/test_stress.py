@@ -4,7 +4,7 @@ import numpy as np
 
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.kinematics import jacobian
-from pyclik.stress import StressReport, stress_suite, stretched_elbow
+from pyclik.stress import StressReport, contracts, stress_suite, stretched_elbow
 
 
 def test_stretched_elbow_is_singular() -> None:
@@ -27,4 +27,28 @@ def test_thousand_random_runs_keep_the_limits() -> None:
     assert report.velocity_violations == 0
     assert report.acceleration_violations == 0
     assert report.non_finite == 0
+    # Every run ends tracking or with a report; both kinds of each occur.
+    assert report.silent == 0
+    assert report.tracking + report.converging > 0
+    assert report.reported > report.damped_at_end > 0
     assert "| position violations | 0 |" in report.table()
+
+
+def test_contraction_at_half_the_designed_rate() -> None:
+    gain_dt = np.array([0.02, 0.02, 0.02, 1.5, 2.0, 3.0])
+    window = 30
+    start = np.ones(6)
+    designed = start * np.abs(1.0 - gain_dt) ** (window - 1)
+    # Decaying as designed, or at 60 % of that rate, passes; stuck, slower, or a gain past
+    # the loop's stability limit (K_p dt >= 2) does not.
+    final = np.array([designed[0], (1.0 - 0.6 * 0.02) ** (window - 1), 1.0, designed[3], 0.0, 0.0])
+    assert contracts(final, start, gain_dt, window).tolist() == [
+        True,
+        True,
+        False,
+        True,
+        False,
+        False,
+    ]
+    slower = np.full(1, (1.0 - 0.4 * 0.02) ** (window - 1))
+    assert not contracts(slower, np.ones(1), np.full(1, 0.02), window)[0]

@@ -84,9 +84,12 @@ class Diagnostic(IntEnum):
     """W of eq. (10), 0 without joint-limit avoidance."""
     USED_SVD = 20
     """1 where the step fell back to the SVD, else 0."""
+    TASK_DAMPING_SQ = 21
+    """The SNS step only: the largest λ² of the adaptive damping over the task levels, 0
+    where every level was inverted undamped (then a level at scale 1 is met exactly)."""
 
 
-DIAGNOSTICS_SIZE = 21
+DIAGNOSTICS_SIZE = 22
 
 
 def pack_settings(controller: ClikController) -> FloatArray:
@@ -1041,6 +1044,7 @@ def sns_clik_step(
     )
     _report(diagnostics, tool_frame, error, orientation_error, w, cost)
     diagnostics[Diagnostic.USED_SVD] = 1.0 if used_svd else 0.0
+    diagnostics[Diagnostic.TASK_DAMPING_SQ] = np.max(damping[:levels])
     return _integrate(joint_velocity, reference, dt if integrate else 0.0)
 
 
@@ -1059,6 +1063,8 @@ class CompiledStepResult:
         saturated: Joints held at a bound of the box (``"sns"``), in index order.
         task_scales: Scale of each priority level (``"sns"``), empty otherwise.
         dropped_levels: Priority levels with scale 0 (``"sns"``).
+        task_damping_sq: Largest λ² SNS's adaptive damping applied to a task level, 0
+            where none was damped (``"sns"``; 0 for the other solvers).
     """
 
     position: FloatArray
@@ -1071,6 +1077,7 @@ class CompiledStepResult:
     saturated: tuple[int, ...] = ()
     task_scales: tuple[float, ...] = ()
     dropped_levels: tuple[int, ...] = ()
+    task_damping_sq: float = 0.0
 
 
 class CompiledController:
@@ -1257,6 +1264,7 @@ class CompiledController:
                 "saturated": tuple(int(j) for j in np.flatnonzero(self._saturated_by >= 0)),
                 "task_scales": tuple(float(x) for x in scales),
                 "dropped_levels": tuple(int(k) for k in np.flatnonzero(scales == 0.0)),
+                "task_damping_sq": float(d[Diagnostic.TASK_DAMPING_SQ]),
             }
         return CompiledStepResult(
             position=d[Diagnostic.POSITION : Diagnostic.POSITION + 3].copy(),

@@ -136,6 +136,9 @@ class StepResult:
         task_scales: Scale of each priority level in [0, 1] (``"sns"``): 1 where the task
             is met, below 1 where the box scaled it; empty for the other solvers.
         dropped_levels: Priority levels with scale 0 (``"sns"``).
+        task_damping_sq: Largest λ² ``"sns"``'s adaptive damping applied to a task level
+            (:attr:`pyclik.control.sns.SnsResult.damping_sq`), 0 where none was damped:
+            a level at scale 1 is then met exactly. 0 for the other solvers.
     """
 
     joint_velocity: FloatArray
@@ -150,6 +153,7 @@ class StepResult:
     saturated: tuple[int, ...] = ()
     task_scales: tuple[float, ...] = ()
     dropped_levels: tuple[int, ...] = ()
+    task_damping_sq: float = 0.0
 
 
 class ClikController:
@@ -383,6 +387,7 @@ class ClikController:
             ).joint_velocity
             scales: tuple[float, ...] = ()
             dropped: tuple[int, ...] = ()
+            damping_sq = 0.0
         else:
             result = sns_solve(
                 tasks,
@@ -395,11 +400,17 @@ class ClikController:
             solution = result.joint_velocity
             scales = tuple(float(s) for s in result.task_scales)
             dropped = result.dropped_levels
+            damping_sq = float(np.max(result.damping_sq[: len(tasks)]))
         at_bound = (np.abs(solution - lower) <= SATURATION_TOLERANCE) | (
             np.abs(solution - upper) <= SATURATION_TOLERANCE
         )
         saturated = tuple(int(j) for j in np.flatnonzero(at_bound))
-        return solution, {"saturated": saturated, "task_scales": scales, "dropped_levels": dropped}
+        return solution, {
+            "saturated": saturated,
+            "task_scales": scales,
+            "dropped_levels": dropped,
+            "task_damping_sq": damping_sq,
+        }
 
     def curvature_remainder(
         self,

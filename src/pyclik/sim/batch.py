@@ -78,13 +78,17 @@ class Summary(IntEnum):
     LAST_SCALED_STEP = 21
     FINAL_POSITION_ERROR = 22
     FINAL_ANGLE_ERROR = 23
+    DAMPED_STEPS = 24
+    LAST_DAMPED_STEP = 25
+    LATE_ANGLE = 26
+    WORST_INSIDE_ACCELERATION_EXCESS = 27
 
 
-_SUMMARY_SIZE = 24
+_SUMMARY_SIZE = 28
 
 
 def fresh_summary(runs: int) -> FloatArray:
-    """Accumulators of ``runs`` runs before their first step, (runs, 24)."""
+    """Accumulators of ``runs`` runs before their first step, (runs, 28)."""
     summary = np.zeros((runs, _SUMMARY_SIZE))
     summary[:, Summary.MANIPULABILITY_MIN] = np.inf
     summary[:, Summary.DIVERGED_AT] = -1.0
@@ -93,6 +97,8 @@ def fresh_summary(runs: int) -> FloatArray:
     summary[:, Summary.WORST_ACCELERATION_EXCESS] = -np.inf
     summary[:, Summary.WORST_EXCESS_GROWTH] = -np.inf
     summary[:, Summary.LAST_SCALED_STEP] = -1.0
+    summary[:, Summary.LAST_DAMPED_STEP] = -1.0
+    summary[:, Summary.WORST_INSIDE_ACCELERATION_EXCESS] = -np.inf
     return summary
 
 
@@ -147,6 +153,10 @@ def run_steps(
     acceleration_limits = hard[HARD_HEAD:]
     # Each joint's excess over its position limits at the previous sample of this chunk.
     last_excess = np.zeros(n)
+    # Whether every joint was inside its limits at the previous sample. A run starts at
+    # rest, a state the box could have produced wherever q is inside; a later chunk does
+    # not see the sample before its first, whose step it leaves out.
+    was_inside = first == 0
     for c in range(positions.shape[0]):
         k = first + c
         if record:
@@ -229,6 +239,8 @@ def run_steps(
         summary[Summary.ANGLE_ERROR_SUM_SQ] += angle_sq
         summary[Summary.FINAL_POSITION_ERROR] = position_error
         summary[Summary.FINAL_ANGLE_ERROR] = math.sqrt(angle_sq)
+        if k >= steps - edge:
+            summary[Summary.LATE_ANGLE] = max(summary[Summary.LATE_ANGLE], math.sqrt(angle_sq))
         if sns:
             smallest = 1.0
             for level in range(levels):
@@ -237,11 +249,17 @@ def run_steps(
                 summary[Summary.SCALED_STEPS] += 1.0
                 summary[Summary.LAST_SCALED_STEP] = k
             summary[Summary.DROPPED_STEPS] += 1.0 if smallest == 0.0 else 0.0
+            if diagnostics[Diagnostic.TASK_DAMPING_SQ] > 0.0:
+                summary[Summary.DAMPED_STEPS] += 1.0
+                summary[Summary.LAST_DAMPED_STEP] = k
         w = diagnostics[Diagnostic.MANIPULABILITY]
         summary[Summary.MANIPULABILITY_MIN] = min(summary[Summary.MANIPULABILITY_MIN], w)
         summary[Summary.MANIPULABILITY_SUM] += w
         past_limit = False
         too_fast = False
+        inside = True
+        for j in range(n):
+            inside &= lower[j] <= q[j] <= upper[j]
         for j in range(n):
             excess = max(lower[j] - q[j], q[j] - upper[j], 0.0)
             summary[Summary.WORST_LIMIT_EXCESS] = max(summary[Summary.WORST_LIMIT_EXCESS], excess)
@@ -266,10 +284,16 @@ def run_steps(
                     summary[Summary.WORST_ACCELERATION_EXCESS],
                     acceleration - acceleration_limits[j],
                 )
+                if inside and was_inside:
+                    summary[Summary.WORST_INSIDE_ACCELERATION_EXCESS] = max(
+                        summary[Summary.WORST_INSIDE_ACCELERATION_EXCESS],
+                        acceleration - acceleration_limits[j],
+                    )
             ratio = speed / divergence[j]
             summary[Summary.SPEED_RATIO_MAX] = max(summary[Summary.SPEED_RATIO_MAX], ratio)
             if ratio > 1.0 and summary[Summary.DIVERGED_AT] < 0.0:
                 summary[Summary.DIVERGED_AT] = k
+        was_inside = inside
         summary[Summary.LIMIT_VIOLATION_SAMPLES] += 1.0 if past_limit else 0.0
         summary[Summary.VELOCITY_VIOLATION_SAMPLES] += 1.0 if too_fast else 0.0
         # The plant: q ← q_ref + (q − q_ref)·exp(−ω_b dt); decay 0 is the ideal plant.
@@ -391,11 +415,22 @@ class BatchMetrics:
             (N,).
         worst_excess_growth: Largest growth from one sample to the next of a joint's excess
             over its position limits [rad]: ≤ 0 where a joint outside only moves back, (N,).
+        worst_inside_acceleration_excess: As ``worst_acceleration_excess``, over the steps
+            computed with every joint inside its position limits at that sample and at the
+            one before (from the start for a start inside, at rest): the steps from which
+            the box never has to let the acceleration yield (:mod:`pyclik.control.bounds`);
+            −inf with none, (N,).
         scaled_steps: Steps with a level scaled below 1 (``"sns"``), (N,).
         dropped_steps: Steps with a level dropped, scale 0 (``"sns"``), (N,).
         last_scaled_step: Last step with a level scaled below 1, −1 for none, (N,).
+        damped_steps: Steps where SNS damped a task level (λ² > 0, near a singularity of
+            that level), (N,).
+        last_damped_step: Last such step, −1 for none, (N,).
         final_position_error: Normalised position error at the last sample [m], (N,).
         final_angle_error: Geodesic angle error at the last sample [rad], (N,).
+        late_distance_max: Largest ``‖p_d − p‖`` over the last tenth of the samples [m],
+            (N,).
+        late_angle_max: Largest geodesic angle error over the last tenth [rad], (N,).
     """
 
     position_error_max: FloatArray
@@ -418,6 +453,11 @@ class BatchMetrics:
     last_scaled_step: np.ndarray
     final_position_error: FloatArray
     final_angle_error: FloatArray
+    worst_inside_acceleration_excess: FloatArray
+    damped_steps: np.ndarray
+    last_damped_step: np.ndarray
+    late_distance_max: FloatArray
+    late_angle_max: FloatArray
 
     @classmethod
     def from_summary(
@@ -431,6 +471,10 @@ class BatchMetrics:
 
         def count(column: int) -> np.ndarray:
             return np.where(nonfinite, -1, np.nan_to_num(summary[:, column])).astype(np.int64)
+
+        def last_step(column: int) -> np.ndarray:
+            found = np.nan_to_num(summary[:, column], nan=-1.0)
+            return np.where(nonfinite, -1, found).astype(np.int64)
 
         return cls(
             position_error_max=summary[:, Summary.POSITION_ERROR_MAX],
@@ -450,11 +494,14 @@ class BatchMetrics:
             worst_excess_growth=summary[:, Summary.WORST_EXCESS_GROWTH],
             scaled_steps=count(Summary.SCALED_STEPS),
             dropped_steps=count(Summary.DROPPED_STEPS),
-            last_scaled_step=np.where(
-                nonfinite, -1, np.nan_to_num(summary[:, Summary.LAST_SCALED_STEP], nan=-1.0)
-            ).astype(np.int64),
+            last_scaled_step=last_step(Summary.LAST_SCALED_STEP),
             final_position_error=summary[:, Summary.FINAL_POSITION_ERROR],
             final_angle_error=summary[:, Summary.FINAL_ANGLE_ERROR],
+            worst_inside_acceleration_excess=summary[:, Summary.WORST_INSIDE_ACCELERATION_EXCESS],
+            damped_steps=count(Summary.DAMPED_STEPS),
+            last_damped_step=last_step(Summary.LAST_DAMPED_STEP),
+            late_distance_max=summary[:, Summary.LATE_DISTANCE],
+            late_angle_max=summary[:, Summary.LATE_ANGLE],
         )
 
 
