@@ -55,7 +55,7 @@ from pyclik.paper.runs import ExperimentSettings, hard_runs
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.batch import BatchMetrics, simulate_batch
-from pyclik.sim.verdict import tenth
+from pyclik.sim.verdict import Verdict, tenth
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
 from pyclik.trajectory.sampling import check_reachable, sample_times
@@ -144,6 +144,9 @@ class StressReport:
         outside_starts: Runs started outside their limits.
         acceleration_yielded: Of those with an acceleration limit, runs that exceeded it
             on the way back inside (the box's order: position first).
+        verdicts: Runs per verdict of :func:`pyclik.sim.verdict.judge` (tracked,
+            degraded, stalled, diverged), for information: the verdicts judge the whole run
+            against fixed tolerances, the properties above judge what the solver did.
         batch_time: Wall time in ``simulate_batch`` [s].
         wall_time: Wall time of the whole suite, drawing included [s].
     """
@@ -164,6 +167,7 @@ class StressReport:
     dropped: int
     outside_starts: int
     acceleration_yielded: int
+    verdicts: dict[str, int]
     batch_time: float
     wall_time: float
 
@@ -205,6 +209,10 @@ class StressReport:
             (
                 "starts outside (acceleration yields)",
                 f"{self.outside_starts:,} ({self.acceleration_yielded:,})",
+            ),
+            (
+                "verdicts: " + " / ".join(self.verdicts),
+                " / ".join(f"{count:,}" for count in self.verdicts.values()),
             ),
             ("wall time: batch / total", f"{self.batch_time:.1f} s / {self.wall_time:.1f} s"),
             ("throughput", f"{self.arm_steps_per_second:,.0f} arm-steps/s"),
@@ -335,6 +343,7 @@ def stress_suite(
     counts |= {"finite": 0, "silent": 0, "tracking": 0, "scaled": 0, "dropped": 0}
     counts |= {"converging": 0, "reported": 0, "damped": 0}
     counts |= {"outside": 0, "yielded": 0}
+    verdicts = dict.fromkeys((str(v) for v in Verdict), 0)
     batch_time = 0.0
     sizes = np.full(groups, runs // groups) + (np.arange(groups) < runs % groups)
     for group, (size, dt) in enumerate(
@@ -373,6 +382,8 @@ def stress_suite(
         )
         batch_time += time.perf_counter() - tic
         _check(batch.metrics, controllers, starts, batch.time.size, float(dt), counts)
+        for verdict in batch.verdicts:
+            verdicts[str(verdict.verdict)] += 1
         counts["steps"] += len(kept) * batch.time.size
     return StressReport(
         runs=runs,
@@ -391,6 +402,7 @@ def stress_suite(
         dropped=counts["dropped"],
         outside_starts=counts["outside"],
         acceleration_yielded=counts["yielded"],
+        verdicts=verdicts,
         batch_time=batch_time,
         wall_time=time.perf_counter() - started,
     )
@@ -433,7 +445,10 @@ def _check(
     oriented = np.array(
         ["position" not in c.priorities or len(c.priorities) > 1 for c in controllers]
     )
-    finite = metrics.diverged_at < 0
+    # NaN marks a run whose θ̇ became non-finite; ``diverged_at`` also marks runs that only
+    # fell behind a target moving out of reach (the verdict's "error grew"), which are
+    # judged by the other properties like any run.
+    finite = ~np.isnan(metrics.final_position_error)
     past = inside & (metrics.worst_limit_excess > TOLERANCE)
     further_out = metrics.worst_excess_growth > TOLERANCE
     accelerated = metrics.worst_acceleration_excess > TOLERANCE

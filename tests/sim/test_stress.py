@@ -30,6 +30,7 @@ def test_thousand_random_runs_keep_the_limits() -> None:
     # Every run ends tracking or with a report; both kinds of each occur.
     assert report.silent == 0
     assert report.tracking + report.converging > 0
+    assert sum(report.verdicts.values()) == report.runs - report.refused
     assert report.reported > report.damped_at_end > 0
     assert "| position violations | 0 |" in report.table()
 

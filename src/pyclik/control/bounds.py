@@ -27,6 +27,12 @@ yield, the next sample still respects the position and velocity limits but the s
 acceleration exceeds ``a_max``: this only happens from a state the box could not have
 produced (a start outside the limits or moving too fast towards one).
 
+What holds for a start outside, precisely: the joints outside move back, never further out,
+at up to ``v_max``, and may exceed ``a_max`` until, and at, the first step computed with
+every joint inside its limits (that step may have to brake a joint arriving fast). From
+the step after it, ``a_max`` holds at every step, as it does from the first step of a start
+inside at rest: ``pyclik.stress`` checks exactly this on every run.
+
 Limits may be infinite: ``q_min = −inf``, ``v_max = +inf`` or ``a_max = +inf`` (or
 ``a_max=None``) switch that bound off.
 """
