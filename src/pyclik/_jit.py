@@ -40,3 +40,19 @@ def inline_jit(function: Function) -> Function:
         Function,
         numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(function),
     )
+
+
+def no_allocation_jit(function: Function) -> Function:
+    """As :func:`jit`, without numba's reference counting, for helpers that allocate nothing.
+
+    numba counts the references to every array a compiled function receives or slices, with
+    an atomic increment and decrement each: in the SNS kernel's small helpers these took
+    half the time (measured with ``perf``: ``NRT_incref``/``NRT_decref`` the hottest
+    instructions). Without the runtime (``_nrt=False``) a function cannot create an array
+    (``np.empty`` fails to compile) and a view it makes must not outlive the call; it may
+    read and write the arrays it is given, and its callers keep counting as usual.
+    """
+    return cast(
+        Function,
+        numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)(function),
+    )

@@ -8,6 +8,14 @@ Loan, Matrix Computations, 4th ed., Algorithm 8.5.3) and forms the damped invers
 a singular value only down to ``sqrt(ε_machine) σ_max``, far below
 :data:`~pyclik.control.sns.RANK_TOLERANCE` and the damping threshold ε, so both routes take
 the same decisions.
+
+For speed (the kernel runs in every control period): the reference's n × n projectors are
+never formed. A stack of levels is kept as its restricted tasks ``R_i`` and their damped
+inverses, from which products with the projector follow (:func:`_factor_stack`); a
+joint's compensated move is computed from these factors once per saturated set, not once
+per joint. All scratch is carved from two arrays allocated once per solve, and the helpers,
+which allocate nothing, run without numba's reference counting
+(:func:`pyclik._jit.no_allocation_jit`).
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from pyclik._jit import inline_jit, jit
+from pyclik._jit import inline_jit, jit, no_allocation_jit
 from pyclik.control.sns import (
     BOX_TOLERANCE,
     DEFAULT_MAX_DAMPING_SQ,
@@ -86,57 +94,7 @@ def compiled_sns_solve(
     )
 
 
-@jit
-def _matmul(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
-    """``out = a b``; loops beat a BLAS call at these sizes and need no SciPy."""
-    rows, inner = a.shape
-    columns = b.shape[1]
-    for i in range(rows):
-        for j in range(columns):
-            value = 0.0
-            for p in range(inner):
-                value += a[i, p] * b[p, j]
-            out[i, j] = value
-
-
-@inline_jit
-def _restrict(
-    jacobian: FloatArray, projector: FloatArray, free: Any, diagonal: bool, out: FloatArray
-) -> None:
-    """``out = J P``, with ``diagonal`` where P is ``diag(free)`` (no task lies above).
-
-    Then the product only zeroes the saturated joints' columns: O(m n) instead of O(m n²).
-    """
-    if not diagonal:
-        _matmul(jacobian, projector, out)
-        return
-    for i in range(jacobian.shape[0]):
-        for j in range(jacobian.shape[1]):
-            out[i, j] = jacobian[i, j] if free[j] else 0.0
-
-
-@jit
-def _matvec(a: FloatArray, x: FloatArray, out: FloatArray) -> None:
-    """``out = a x``."""
-    rows, inner = a.shape
-    for i in range(rows):
-        value = 0.0
-        for p in range(inner):
-            value += a[i, p] * x[p]
-        out[i] = value
-
-
-@jit
-def _frobenius(matrix: FloatArray) -> float:
-    """``‖matrix‖_F``, the size against which :data:`RANK_TOLERANCE` cuts the rank."""
-    total = 0.0
-    for i in range(matrix.shape[0]):
-        for j in range(matrix.shape[1]):
-            total += matrix[i, j] * matrix[i, j]
-    return math.sqrt(total)
-
-
-@jit
+@no_allocation_jit
 def _adaptive_damping_sq(sigma_min: float, threshold: float, max_damping_sq: float) -> float:
     """As :func:`pyclik.control.sns.adaptive_damping_sq`."""
     if sigma_min >= threshold:
@@ -145,7 +103,7 @@ def _adaptive_damping_sq(sigma_min: float, threshold: float, max_damping_sq: flo
     return (1.0 - ratio * ratio) * max_damping_sq
 
 
-@jit
+@no_allocation_jit
 def _symmetric_eigen(a: FloatArray, vectors: FloatArray) -> None:
     """Diagonalise the symmetric ``a`` in place (cyclic Jacobi); eigenvectors as columns."""
     m = a.shape[0]
@@ -217,168 +175,261 @@ def _smallest_eigenvalue(
 
 
 @inline_jit
-def _full_rank_damped_inverse(
-    matrix: FloatArray,
+def _full_rank_inverse(
+    restricted: FloatArray,
+    first: int,
+    rows: int,
     size: float,
     threshold: float,
     max_damping_sq: float,
     inverse: FloatArray,
 ) -> float:
-    """:func:`_damped_inverse` of a full-rank matrix of at most 3 rows, without allocating.
+    """:func:`_damped_inverse` of a full-rank block of at most 3 rows, in closed form.
 
-    ``Mᵀ (M Mᵀ + λ²I)⁻¹`` with the inverse of the (padded) 3 × 3 matrix from its adjugate,
-    σ_min² from :func:`_smallest_eigenvalue`.
+    ``(M Mᵀ + λ²I)⁻¹ M`` from the adjugate of the (padded) 3 × 3 matrix, σ_min² from
+    :func:`_smallest_eigenvalue`.
 
     Returns:
         The λ² used, or −1 where M is rank-deficient (nothing written).
     """
-    m, n = matrix.shape
-    g = np.zeros(6)
-    # g: 00, 01, 02, 11, 12, 22 of M Mᵀ.
+    n = restricted.shape[1]
+    second = first + 1 if rows > 1 else first
+    third = first + 2 if rows > 2 else first
+    g00 = g01 = g02 = g11 = g12 = g22 = 0.0
     for j in range(n):
-        x0 = matrix[0, j]
-        x1 = matrix[1, j] if m > 1 else 0.0
-        x2 = matrix[2, j] if m > 2 else 0.0
-        g[0] += x0 * x0
-        g[1] += x0 * x1
-        g[2] += x0 * x2
-        g[3] += x1 * x1
-        g[4] += x1 * x2
-        g[5] += x2 * x2
-    smallest = _smallest_eigenvalue(g[0], g[1], g[2], g[3], g[4], g[5], m)
+        x0 = restricted[first, j]
+        x1 = restricted[second, j] if rows > 1 else 0.0
+        x2 = restricted[third, j] if rows > 2 else 0.0
+        g00 += x0 * x0
+        g01 += x0 * x1
+        g02 += x0 * x2
+        g11 += x1 * x1
+        g12 += x1 * x2
+        g22 += x2 * x2
+    smallest = _smallest_eigenvalue(g00, g01, g02, g11, g12, g22, rows)
     if not (size > 0.0 and smallest > (RANK_TOLERANCE * size) ** 2):
         return -1.0
     damping_sq = _adaptive_damping_sq(math.sqrt(smallest), threshold, max_damping_sq)
-    a00 = g[0] + damping_sq
-    a11 = g[3] + damping_sq if m > 1 else 1.0
-    a22 = g[5] + damping_sq if m > 2 else 1.0
-    a01, a02, a12 = g[1], g[2], g[4]
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    scale = 1.0 / (a00 * c00 + a01 * c01 + a02 * c02)
+    a00 = g00 + damping_sq
+    a11 = g11 + damping_sq if rows > 1 else 1.0
+    a22 = g22 + damping_sq if rows > 2 else 1.0
+    c00 = a11 * a22 - g12 * g12
+    c01 = g02 * g12 - g01 * a22
+    c02 = g01 * g12 - g02 * a11
+    c11 = a00 * a22 - g02 * g02
+    c12 = g01 * g02 - a00 * g12
+    c22 = a00 * a11 - g01 * g01
+    scale = 1.0 / (a00 * c00 + g01 * c01 + g02 * c02)
+    c00, c01, c02, c11, c12, c22 = (
+        c00 * scale,
+        c01 * scale,
+        c02 * scale,
+        c11 * scale,
+        c12 * scale,
+        c22 * scale,
+    )
     for j in range(n):
-        x0 = matrix[0, j]
-        x1 = matrix[1, j] if m > 1 else 0.0
-        x2 = matrix[2, j] if m > 2 else 0.0
-        inverse[j, 0] = (x0 * c00 + x1 * c01 + x2 * c02) * scale
-        if m > 1:
-            inverse[j, 1] = (x0 * c01 + x1 * c11 + x2 * c12) * scale
-        if m > 2:
-            inverse[j, 2] = (x0 * c02 + x1 * c12 + x2 * c22) * scale
+        x0 = restricted[first, j]
+        x1 = restricted[second, j] if rows > 1 else 0.0
+        x2 = restricted[third, j] if rows > 2 else 0.0
+        inverse[first, j] = x0 * c00 + x1 * c01 + x2 * c02
+        if rows > 1:
+            inverse[second, j] = x0 * c01 + x1 * c11 + x2 * c12
+        if rows > 2:
+            inverse[third, j] = x0 * c02 + x1 * c12 + x2 * c22
     return damping_sq
 
 
-@jit
+@no_allocation_jit
 def _damped_inverse(
-    matrix: FloatArray,
+    restricted: FloatArray,
+    first: int,
+    rows: int,
     size: float,
     threshold: float,
     max_damping_sq: float,
     inverse: FloatArray,
+    gram: FloatArray,
+    vectors: FloatArray,
 ) -> tuple[int, float]:
-    """As :func:`pyclik.control.sns.damped_inverse`, into ``inverse`` (n, m).
+    """As :func:`pyclik.control.sns.damped_inverse`, transposed, on the block of ``rows``.
 
-    Up to 3 rows at full rank in closed form (:func:`_full_rank_damped_inverse`); else by
-    the Jacobi eigen-decomposition of ``M Mᵀ`` over its numerical rank.
+    ``M = restricted[first : first + rows]``; ``inverse[first : first + rows]`` gets the
+    transpose of its damped inverse, ``U diag(1/(σ² + λ²)) Uᵀ M`` over the numerical rank
+    (module docstring). Up to 3 rows at full rank in closed form
+    (:func:`_full_rank_inverse`); else by the Jacobi eigen-decomposition of ``M Mᵀ``,
+    in the scratch ``gram`` and ``vectors`` (at least rows × rows).
     """
-    m, n = matrix.shape
-    if m <= 3:
-        damping_sq = _full_rank_damped_inverse(matrix, size, threshold, max_damping_sq, inverse)
+    n = restricted.shape[1]
+    if rows <= 3:
+        damping_sq = _full_rank_inverse(
+            restricted, first, rows, size, threshold, max_damping_sq, inverse
+        )
         if damping_sq >= 0.0:
-            return m, damping_sq
-    gram = np.empty((m, m))
-    for i in range(m):
+            return rows, damping_sq
+    square = gram[:rows, :rows]
+    basis = vectors[:rows, :rows]
+    for i in range(rows):
         for k in range(i + 1):
             value = 0.0
             for j in range(n):
-                value += matrix[i, j] * matrix[k, j]
-            gram[i, k] = value
-            gram[k, i] = value
-    vectors = np.empty((m, m))
-    _symmetric_eigen(gram, vectors)
+                value += restricted[first + i, j] * restricted[first + k, j]
+            square[i, k] = value
+            square[k, i] = value
+    _symmetric_eigen(square, basis)
     cutoff = (RANK_TOLERANCE * size) ** 2
     rank = 0
     smallest = math.inf
-    for i in range(m):
-        if size > 0.0 and gram[i, i] > cutoff:
+    for i in range(rows):
+        if size > 0.0 and square[i, i] > cutoff:
             rank += 1
-            smallest = min(smallest, gram[i, i])
+            smallest = min(smallest, square[i, i])
     damping_sq = 0.0
     if rank > 0:
         damping_sq = _adaptive_damping_sq(math.sqrt(smallest), threshold, max_damping_sq)
-    # U diag(1/(σ² + λ²)) Uᵀ over the rank, then Mᵀ times it.
-    weights = np.zeros((m, m))
-    for i in range(m):
-        if size > 0.0 and gram[i, i] > cutoff:
-            gain = 1.0 / (gram[i, i] + damping_sq)
-            for a in range(m):
-                for b in range(m):
-                    weights[a, b] += vectors[a, i] * gain * vectors[b, i]
-    for j in range(n):
-        for b in range(m):
-            value = 0.0
-            for a in range(m):
-                value += matrix[a, j] * weights[a, b]
-            inverse[j, b] = value
+    for a in range(rows):
+        for j in range(n):
+            inverse[first + a, j] = 0.0
+    for i in range(rows):
+        if not (size > 0.0 and square[i, i] > cutoff):
+            continue
+        gain = 1.0 / (square[i, i] + damping_sq)
+        # Row a of U diag(gain) Uᵀ M, one eigenvector at a time.
+        for j in range(n):
+            along = 0.0
+            for b in range(rows):
+                along += basis[b, i] * restricted[first + b, j]
+            along *= gain
+            for a in range(rows):
+                inverse[first + a, j] += basis[a, i] * along
     return rank, damping_sq
 
 
-@jit
-def _compensate(
+@no_allocation_jit
+def _factor_stack(
     jacobians: FloatArray,
     starts: IntArray,
     ends: IntArray,
-    above: IntArray,
-    n_above: int,
+    stack: IntArray,
+    depth: int,
     free: Any,
-    moves: FloatArray,
     threshold: float,
     max_damping_sq: float,
-    correction: FloatArray,
-    projector: FloatArray,
-) -> int:
-    """As the reference's ``_compensate``; the tasks above are ``above[:n_above]``."""
-    n = moves.shape[0]
-    for i in range(n):
-        correction[i] = 0.0 if free[i] else moves[i]
-        for j in range(n):
-            projector[i, j] = 1.0 if (i == j and free[i]) else 0.0
+    restricted: FloatArray,
+    inverse: FloatArray,
+    gram: FloatArray,
+    vectors: FloatArray,
+) -> tuple[int, float]:
+    """The restricted tasks of ``stack[:depth]`` and their damped inverses, for ``free``.
+
+    Level i of the stack, task ``J_i``, is restricted to the motions of the free joints
+    that keep the levels before it: ``R_i = J_i P_{i−1}`` with ``P_0 = diag(free)`` and
+    ``P_i = P_{i−1} − R_i^# R_i`` (Siciliano & Slotine 1991), so that
+    ``P_{i−1} = diag(free) − Σ_{h<i} R_h^# R_h`` and
+    ``R_i = J_i diag(free) − Σ_{h<i} (J_i R_h^#) R_h``: the n × n projector of the
+    reference is never formed. Rows ``R_i`` go into ``restricted`` and the transposed
+    inverses into ``inverse``, stacked in the order of the levels.
+
+    Returns:
+        The rank of the stack and the λ² of its last level.
+    """
+    n = jacobians.shape[1]
+    filled = 0
     rank = 0
-    for level in range(n_above):
-        first, last = starts[above[level]], ends[above[level]]
-        rows = last - first
-        restricted = np.empty((rows, n))
-        _restrict(jacobians[first:last], projector, free, level == 0, restricted)
-        inverse = np.empty((n, rows))
-        size = _frobenius(jacobians[first:last])
-        task_rank, _ = _damped_inverse(restricted, size, threshold, max_damping_sq, inverse)
-        seen = np.empty(rows)
-        _matvec(jacobians[first:last], correction, seen)
-        # correction -= inverse seen; projector -= inverse restricted.
-        for i in range(n):
-            value = 0.0
-            for r in range(rows):
-                value += inverse[i, r] * seen[r]
-            correction[i] -= value
+    damping_sq = 0.0
+    for level in range(depth):
+        first = starts[stack[level]]
+        rows = ends[stack[level]] - first
+        for r in range(rows):
+            row = filled + r
             for j in range(n):
-                value = 0.0
-                for r in range(rows):
-                    value += inverse[i, r] * restricted[r, j]
-                projector[i, j] -= value
-        rank += task_rank
-    return rank
+                restricted[row, j] = jacobians[first + r, j] if free[j] else 0.0
+            for s in range(filled):
+                coupling = 0.0
+                for j in range(n):
+                    coupling += jacobians[first + r, j] * inverse[s, j]
+                for j in range(n):
+                    restricted[row, j] -= coupling * restricted[s, j]
+        size = 0.0
+        for r in range(rows):
+            for j in range(n):
+                size += jacobians[first + r, j] * jacobians[first + r, j]
+        level_rank, damping_sq = _damped_inverse(
+            restricted,
+            filled,
+            rows,
+            math.sqrt(size),
+            threshold,
+            max_damping_sq,
+            inverse,
+            gram,
+            vectors,
+        )
+        rank += level_rank
+        filled += rows
+    return rank, damping_sq
 
 
-@jit
+@no_allocation_jit
+def _compensate_move(
+    jacobians: FloatArray,
+    starts: IntArray,
+    ends: IntArray,
+    stack: IntArray,
+    depth: int,
+    inverse: FloatArray,
+    correction: FloatArray,
+    seen: FloatArray,
+) -> None:
+    """``x ← x − R_i^# (J_i x)`` for each level i of ``stack[:depth]``, in place.
+
+    The free joints cancel, level by level, what the move ``x`` of the saturated ones does
+    to each task (the reference's ``_compensate``), with the inverses of :func:`_factor_stack`.
+    ``seen`` is scratch for ``J_i x``, of at least the rows of a level.
+    """
+    n = correction.shape[0]
+    filled = 0
+    for level in range(depth):
+        first = starts[stack[level]]
+        rows = ends[stack[level]] - first
+        for r in range(rows):
+            value = 0.0
+            for j in range(n):
+                value += jacobians[first + r, j] * correction[j]
+            seen[r] = value
+        for r in range(rows):
+            for j in range(n):
+                correction[j] -= inverse[filled + r, j] * seen[r]
+        filled += rows
+
+
+@no_allocation_jit
+def _project(
+    restricted: FloatArray,
+    inverse: FloatArray,
+    rows: int,
+    free: Any,
+    x: FloatArray,
+    out: FloatArray,
+) -> None:
+    """``out = P x`` with ``P = diag(free) − Σ R_h^# R_h`` over the first ``rows`` rows."""
+    n = out.shape[0]
+    for j in range(n):
+        out[j] = x[j] if free[j] else 0.0
+    for s in range(rows):
+        seen = 0.0
+        for j in range(n):
+            seen += restricted[s, j] * x[j]
+        for j in range(n):
+            out[j] -= inverse[s, j] * seen
+
+
+@no_allocation_jit
 def _candidate(
     jacobians: FloatArray,
     starts: IntArray,
     ends: IntArray,
-    above: IntArray,
+    stack: IntArray,
     n_above: int,
     level: int,
     residual: FloatArray,
@@ -386,68 +437,85 @@ def _candidate(
     moves: FloatArray,
     threshold: float,
     max_damping_sq: float,
+    factors: Any,
     a: FloatArray,
     b: FloatArray,
 ) -> tuple[int, float]:
     """As the reference's ``_candidate`` into ``a`` and ``b``; ``level`` −1 is θ̇₀ (J = I).
 
+    ``stack`` holds the levels above in its first ``n_above`` entries and ``level`` after
+    them; ``factors`` is the scratch (restricted, inverse, gram, vectors, correction, seen).
+
     Returns:
         The rank of the stack and the level's λ².
     """
+    restricted, inverse, gram, vectors, correction, seen = factors
     n = moves.shape[0]
-    correction = np.empty(n)
-    projector = np.empty((n, n))
-    rank = _compensate(
+    depth = n_above + (1 if level >= 0 else 0)
+    rank, damping_sq = _factor_stack(
         jacobians,
         starts,
         ends,
-        above,
-        n_above,
+        stack,
+        depth,
         free,
-        moves,
         threshold,
         max_damping_sq,
-        correction,
-        projector,
+        restricted,
+        inverse,
+        gram,
+        vectors,
     )
+    for j in range(n):
+        correction[j] = 0.0 if free[j] else moves[j]
+    _compensate_move(jacobians, starts, ends, stack, n_above, inverse, correction, seen)
+    above_rows = 0
+    for i in range(n_above):
+        above_rows += ends[stack[i]] - starts[stack[i]]
     if level < 0:
-        _matvec(projector, residual, a)
-        _matvec(projector, correction, b)
+        # J = I: the inverse of the restricted level is the projector itself.
+        _project(restricted, inverse, above_rows, free, residual, a)
+        _project(restricted, inverse, above_rows, free, correction, b)
         for j in range(n):
             b[j] = correction[j] - b[j]
         return rank, 0.0
-    jacobian = jacobians[starts[level] : ends[level]]
-    rows = jacobian.shape[0]
-    restricted = np.empty((rows, n))
-    _restrict(jacobian, projector, free, n_above == 0, restricted)
-    inverse = np.empty((n, rows))
-    size = _frobenius(jacobian)
-    task_rank, damping_sq = _damped_inverse(restricted, size, threshold, max_damping_sq, inverse)
-    _matvec(inverse, residual, a)
-    seen = np.empty(rows)
-    _matvec(jacobian, correction, seen)
-    _matvec(inverse, seen, b)
+    first = starts[level]
+    rows = ends[level] - first
     for j in range(n):
-        b[j] = correction[j] - b[j]
-    return rank + task_rank, damping_sq
+        a[j] = 0.0
+        b[j] = correction[j]
+    for r in range(rows):
+        observed = 0.0
+        for j in range(n):
+            observed += jacobians[first + r, j] * correction[j]
+        wanted = residual[r]
+        for j in range(n):
+            a[j] += inverse[above_rows + r, j] * wanted
+            b[j] -= inverse[above_rows + r, j] * observed
+    return rank, damping_sq
 
 
-@jit
+@no_allocation_jit
 def _largest_scale(
-    start: FloatArray, direction: FloatArray, lower: FloatArray, upper: FloatArray, free: Any
+    base: FloatArray,
+    offset: FloatArray,
+    direction: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    free: Any,
 ) -> tuple[float, int]:
-    """As :func:`pyclik.control.sns.largest_scale`."""
+    """As :func:`pyclik.control.sns.largest_scale` from ``start = base + offset``."""
     low = 0.0
     high = 1.0
     critical = -1
     largest = 1.0
-    for j in range(start.shape[0]):
+    for j in range(base.shape[0]):
         largest = max(largest, abs(direction[j]))
     negligible = SCALE_TOLERANCE * largest
-    for j in range(start.shape[0]):
+    for j in range(base.shape[0]):
         if not free[j]:
             continue
-        x, a = start[j], direction[j]
+        x, a = base[j] + offset[j], direction[j]
         if abs(a) <= negligible:
             if lower[j] - BOX_TOLERANCE <= x <= upper[j] + BOX_TOLERANCE:
                 continue
@@ -464,7 +532,7 @@ def _largest_scale(
     return (high if low <= high else -1.0), critical
 
 
-@jit
+@no_allocation_jit
 def _all_finite(values: FloatArray) -> bool:
     # A loop, not all(): numba compiles generator expressions poorly.
     for value in values:  # noqa: SIM110
@@ -473,12 +541,12 @@ def _all_finite(values: FloatArray) -> bool:
     return True
 
 
-@jit
+@no_allocation_jit
 def _saturate(
     jacobians: FloatArray,
     starts: IntArray,
     ends: IntArray,
-    above: IntArray,
+    stack: IntArray,
     n_above: int,
     level: int,
     base: FloatArray,
@@ -490,21 +558,22 @@ def _saturate(
     full_rank: int,
     threshold: float,
     max_damping_sq: float,
+    factors: Any,
+    a: FloatArray,
+    b: FloatArray,
     best_delta: FloatArray,
     best_free: Any,
     best_moves: FloatArray,
 ) -> tuple[float, float, int, float, int]:
     """As the reference's ``_saturate``; the best level goes into the ``best_*`` arrays.
 
-    ``free`` and ``moves`` are modified.
+    ``free`` and ``moves`` are modified; ``a`` and ``b`` are scratch.
 
     Returns:
         The best scale (−1 if none was feasible), its λ², its critical joint and that
         joint's move, and the rank of the stack at the first solve.
     """
     n = base.shape[0]
-    a = np.empty(n)
-    b = np.empty(n)
     best_scale = -2.0
     best_damping = 0.0
     best_critical = -1
@@ -519,7 +588,7 @@ def _saturate(
             jacobians,
             starts,
             ends,
-            above,
+            stack,
             n_above,
             level,
             residual,
@@ -527,6 +596,7 @@ def _saturate(
             moves,
             threshold,
             max_damping_sq,
+            factors,
             a,
             b,
         )
@@ -536,7 +606,7 @@ def _saturate(
             full_rank = rank
         elif rank < full_rank and level >= 0:
             break
-        scale, critical = _largest_scale(base + b, a, lower, upper, free)
+        scale, critical = _largest_scale(base, b, a, lower, upper, free)
         move = 0.0
         if critical >= 0:
             reached = base[critical] + b[critical] + a[critical]
@@ -548,25 +618,23 @@ def _saturate(
                 critical,
                 move,
             )
-            best_delta[:] = b + scale * a
-            best_free[:] = free
-            best_moves[:] = moves
-        any_free = False
-        for j in range(n):
-            any_free = any_free or free[j]
-        if critical < 0 or not any_free:
+            for j in range(n):
+                best_delta[j] = b[j] + scale * a[j]
+                best_free[j] = free[j]
+                best_moves[j] = moves[j]
+        if critical < 0 or n_free == 0:
             break
         free[critical] = False
         moves[critical] = move
     return max(best_scale, -1.0), best_damping, best_critical, best_move, full_rank
 
 
-@jit
+@no_allocation_jit
 def _refine(
     jacobians: FloatArray,
     starts: IntArray,
     ends: IntArray,
-    above: IntArray,
+    stack: IntArray,
     n_above: int,
     level: int,
     base: FloatArray,
@@ -576,41 +644,46 @@ def _refine(
     threshold: float,
     delta: FloatArray,
     free: Any,
+    factors: Any,
+    vectors: FloatArray,
 ) -> None:
-    """As the reference's ``_refine``, updating ``delta`` and ``free`` in place."""
+    """As the reference's ``_refine``, updating ``delta`` and ``free`` in place.
+
+    ``vectors`` is scratch (4, n). A joint's multiplier needs its unit move compensated
+    through the whole stack; the stack is factored once per saturated set for all joints.
+    """
+    restricted, inverse, gram, eigenvectors, _, seen = factors
     n = base.shape[0]
-    stack = np.empty(n_above + 1, dtype=np.int64)
-    stack[:n_above] = above[:n_above]
-    stack[n_above] = level
-    unit = np.zeros(n)
-    moved = np.empty(n)
-    projector = np.empty((n, n))
-    a = np.empty(n)
-    b = np.empty(n)
+    moved = vectors[0]
+    a = vectors[1]
+    b = vectors[2]
+    step = vectors[3]
     for _ in range(REFINEMENT_ITERATIONS_PER_JOINT * n):
         norm = 0.0
         for j in range(n):
             norm += delta[j] * delta[j]
+        _factor_stack(
+            jacobians,
+            starts,
+            ends,
+            stack,
+            n_above + 1,
+            free,
+            threshold,
+            0.0,
+            restricted,
+            inverse,
+            gram,
+            eigenvectors,
+        )
         worst = 0.0
         release = -1
         for j in range(n):
             if free[j]:
                 continue
-            unit[j] = 1.0
-            _compensate(
-                jacobians,
-                starts,
-                ends,
-                stack,
-                n_above + 1,
-                free,
-                unit,
-                threshold,
-                0.0,
-                moved,
-                projector,
-            )
-            unit[j] = 0.0
+            for i in range(n):
+                moved[i] = 1.0 if i == j else 0.0
+            _compensate_move(jacobians, starts, ends, stack, n_above + 1, inverse, moved, seen)
             multiplier = 0.0
             for i in range(n):
                 multiplier += delta[i] * moved[i]
@@ -626,7 +699,7 @@ def _refine(
             jacobians,
             starts,
             ends,
-            above,
+            stack,
             n_above,
             level,
             residual,
@@ -634,28 +707,31 @@ def _refine(
             delta,
             threshold,
             0.0,
+            factors,
             a,
             b,
         )
-        step = b + a - delta
+        for j in range(n):
+            step[j] = b[j] + a[j] - delta[j]
         if not _all_finite(step):
             return
-        length, blocking = _largest_scale(base + delta, step, lower, upper, free)
+        length, blocking = _largest_scale(base, delta, step, lower, upper, free)
         if length < 0.0:
             return
-        delta += length * step
+        for j in range(n):
+            delta[j] += length * step[j]
         if blocking >= 0:
             free[blocking] = False
             reached = base[blocking] + delta[blocking]
             delta[blocking] = min(max(reached, lower[blocking]), upper[blocking]) - base[blocking]
 
 
-@jit
+@no_allocation_jit
 def _solve_level(
     jacobians: FloatArray,
     starts: IntArray,
     ends: IntArray,
-    above: IntArray,
+    stack: IntArray,
     n_above: int,
     level: int,
     base: FloatArray,
@@ -666,20 +742,32 @@ def _solve_level(
     max_damping_sq: float,
     delta: FloatArray,
     free: Any,
+    factors: Any,
+    vectors: FloatArray,
+    flags: Any,
 ) -> tuple[float, float]:
-    """As the reference's ``_solve_level``, into ``delta`` and ``free``; returns (s, λ²)."""
+    """As the reference's ``_solve_level``, into ``delta`` and ``free``; returns (s, λ²).
+
+    ``stack[n_above]`` must be ``level``; ``vectors`` (8, n) and ``flags`` (2, n) are
+    scratch.
+    """
     n = base.shape[0]
-    trial_free = np.ones(n, dtype=np.bool_)
-    trial_moves = np.zeros(n)
-    trial_delta = np.empty(n)
-    trial_best_free = np.empty(n, dtype=np.bool_)
-    best_moves = np.empty(n)
-    trial_best_moves = np.empty(n)
+    trial_moves = vectors[0]
+    trial_delta = vectors[1]
+    best_moves = vectors[2]
+    trial_best_moves = vectors[3]
+    a = vectors[4]
+    b = vectors[5]
+    trial_free = flags[0]
+    trial_best_free = flags[1]
+    for j in range(n):
+        trial_free[j] = True
+        trial_moves[j] = 0.0
     scale, damping_sq, critical, move, full_rank = _saturate(
         jacobians,
         starts,
         ends,
-        above,
+        stack,
         n_above,
         level,
         base,
@@ -691,13 +779,17 @@ def _solve_level(
         -1,
         threshold,
         max_damping_sq,
+        factors,
+        a,
+        b,
         delta,
         free,
         best_moves,
     )
     if scale <= SCALE_TOLERANCE:
-        delta[:] = 0.0
-        free[:] = True
+        for j in range(n):
+            delta[j] = 0.0
+            free[j] = True
         return 0.0, 0.0
     for _ in range(n * n):
         if scale >= 1.0 or critical < 0:
@@ -706,17 +798,18 @@ def _solve_level(
         for j in range(n):
             if free[j]:
                 continue
-            trial_free[:] = free
+            for i in range(n):
+                trial_free[i] = free[i]
+                trial_moves[i] = best_moves[i]
             trial_free[j] = True
             trial_free[critical] = False
-            trial_moves[:] = best_moves
             trial_moves[j] = 0.0
             trial_moves[critical] = move
             result = _saturate(
                 jacobians,
                 starts,
                 ends,
-                above,
+                stack,
                 n_above,
                 level,
                 base,
@@ -728,15 +821,19 @@ def _solve_level(
                 full_rank,
                 threshold,
                 max_damping_sq,
+                factors,
+                a,
+                b,
                 trial_delta,
                 trial_best_free,
                 trial_best_moves,
             )
             if result[0] > scale + SCALE_TOLERANCE:
                 scale, damping_sq, critical, move = result[0], result[1], result[2], result[3]
-                delta[:] = trial_delta
-                free[:] = trial_best_free
-                best_moves[:] = trial_best_moves
+                for i in range(n):
+                    delta[i] = trial_delta[i]
+                    free[i] = trial_best_free[i]
+                    best_moves[i] = trial_best_moves[i]
                 improved = True
                 break
         if not improved:
@@ -744,15 +841,15 @@ def _solve_level(
     if critical >= 0:
         free[critical] = False
     if level >= 0 and damping_sq == 0.0 and scale == 1.0:
-        rows = ends[level] - starts[level]
-        for i in range(n_above):
-            rows += ends[above[i]] - starts[above[i]]
+        rows = 0
+        for i in range(n_above + 1):
+            rows += ends[stack[i]] - starts[stack[i]]
         if full_rank == rows:
             _refine(
                 jacobians,
                 starts,
                 ends,
-                above,
+                stack,
                 n_above,
                 level,
                 base,
@@ -762,6 +859,8 @@ def _solve_level(
                 threshold,
                 delta,
                 free,
+                factors,
+                vectors[4:],
             )
     return scale, damping_sq
 
@@ -803,47 +902,68 @@ def sns_kernel(
         Whether θ̇ is finite (it is, whatever the input, as long as the box is not NaN).
     """
     n = lower.shape[0]
+    m = jacobians.shape[0]
     n_tasks = level_ends.shape[0]
-    starts = np.empty(n_tasks, dtype=np.int64)
+    # All scratch in two blocks: the solve allocates nothing else.
+    indices = np.empty(2 * n_tasks + 1, dtype=np.int64)
+    starts = indices[:n_tasks]
+    stack = indices[n_tasks:]
     for k in range(n_tasks):
         starts[k] = 0 if k == 0 else level_ends[k - 1]
-    above = np.empty(n_tasks, dtype=np.int64)
+    work = np.empty(2 * m * n + 2 * m * m + 10 * n + m + max(n, m))
+    restricted = work[: m * n].reshape((m, n))
+    inverse = work[m * n : 2 * m * n].reshape((m, n))
+    offset = 2 * m * n
+    gram = work[offset : offset + m * m].reshape((m, m))
+    eigenvectors = work[offset + m * m : offset + 2 * m * m].reshape((m, m))
+    offset += 2 * m * m
+    vectors = work[offset : offset + 8 * n].reshape((8, n))
+    correction = work[offset + 8 * n : offset + 9 * n]
+    delta = work[offset + 9 * n : offset + 10 * n]
+    seen = work[offset + 10 * n : offset + 10 * n + m]
+    residual = work[offset + 10 * n + m :]
+    factors = (restricted, inverse, gram, eigenvectors, correction, seen)
+    flags = np.empty((3, n), dtype=np.bool_)
+    free = flags[2]
     n_above = 0
     for j in range(n):
         velocity[j] = min(max(0.0, lower[j]), upper[j])
         saturated_by[j] = -1
     scales[:] = 0.0
     damping[:] = 0.0
-    delta = np.empty(n)
-    free = np.empty(n, dtype=np.bool_)
-    residual = np.empty(max(n, jacobians.shape[0]))
     levels = n_tasks + (1 if has_secondary else 0)
     for k in range(levels):
         level = k if k < n_tasks else -1
         if level >= 0:
-            rows = level_ends[level] - starts[level]
-            target = residual[:rows]
-            _matvec(jacobians[starts[level] : level_ends[level]], velocity, target)
+            stack[n_above] = level
+            first = starts[level]
+            rows = level_ends[level] - first
             for i in range(rows):
-                target[i] = velocities[starts[level] + i] - target[i]
+                value = velocities[first + i]
+                for j in range(n):
+                    value -= jacobians[first + i, j] * velocity[j]
+                residual[i] = value
         else:
-            target = residual[:n]
-            target[:] = secondary
+            for j in range(n):
+                residual[j] = secondary[j]
         scales[k], damping[k] = _solve_level(
             jacobians,
             starts,
             level_ends,
-            above,
+            stack,
             n_above,
             level,
             velocity,
-            target,
+            residual,
             lower,
             upper,
             threshold,
             max_damping_sq,
             delta,
             free,
+            factors,
+            vectors,
+            flags[:2],
         )
         for j in range(n):
             velocity[j] = min(max(velocity[j] + delta[j], lower[j]), upper[j])
@@ -856,6 +976,5 @@ def sns_kernel(
             elif saturated_by[j] < 0:
                 saturated_by[j] = k
         if level >= 0 and scales[k] > 0.0:
-            above[n_above] = level
             n_above += 1
     return _all_finite(velocity)
