@@ -13,8 +13,14 @@ the most joints saturated and level 2 scaled (0 < s₂ < 1), so that bounds are 
 - ``pink solve_ik``: a FrameTask on a Pinocchio model of the same chain, with pink's
   configuration and velocity limits, through daqp.
 
-Run ``python benchmarks/bench_hard_limits.py`` (``--rounds 20`` for a smoke test). The
-machine is shared and noisy: quote medians and ratios, not single timings.
+Then the floor under the step, in the same run: numba's dispatch of a function with the
+step's arguments (and with the 21 it took before they were packed), the shape checks, the
+soft compiled step (DLS) from Python, and, timed inside compiled loops (no dispatch), FK
+with the Jacobian, the SNS solve alone and the whole SNS step. Last, the batch throughput
+of SNS on claim 3's hard task (:func:`pyclik.stress.sns_throughput`, ``--runs`` arms).
+
+Run ``python benchmarks/bench_hard_limits.py`` (``--rounds 20 --runs 100`` for a smoke
+test). The machine is shared and noisy: quote medians and ratios, not single timings.
 """
 
 from __future__ import annotations
@@ -22,11 +28,20 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
+from pyclik._jit import jit
 from pyclik.control.bounds import velocity_box
-from pyclik.control.compiled import CompiledController
+from pyclik.control.compiled import (
+    CompiledController,
+    forward_kinematics,
+    geometric_jacobian,
+    is_float_vector,
+    packed_sns_step,
+)
+from pyclik.control.compiled_sns import sns_kernel
 from pyclik.control.controller import ClikController
 from pyclik.control.qp import weighted_qp_matrices
 from pyclik.control.sns import SnsProblem
@@ -36,6 +51,7 @@ from pyclik.paper.runs import right_arm
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import jacobian
 from pyclik.sim.simulation import simulate
+from pyclik.stress import sns_throughput
 from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
 
@@ -56,6 +72,93 @@ def timings(call: Callable[[], object], rounds: int) -> tuple[float, float]:
         samples.append(time.perf_counter_ns() - started)
     values = np.array(samples) / 1e3
     return float(np.median(values)), float(np.percentile(values, 90))
+
+
+def looped(call: Callable[[int], object], rounds: int) -> float:
+    """Median [µs] per iteration of a compiled loop ``call(iterations)``, in batches of 50.
+
+    Short batches, so that the median skips the ones another process interrupted.
+    """
+    call(1)
+    batches = max(5, rounds // 50)
+    samples = []
+    for _ in range(batches):
+        started = time.perf_counter_ns()
+        call(50)
+        samples.append((time.perf_counter_ns() - started) / 50)
+    return float(np.median(samples)) / 1e3
+
+
+@jit
+def _empty_14(
+    a0: object,
+    a1: object,
+    a2: object,
+    a3: object,
+    a4: object,
+    a5: object,
+    a6: object,
+    a7: object,
+    a8: object,
+    a9: object,
+    a10: object,
+    a11: object,
+    a12: object,
+    a13: object,
+) -> bool:
+    """Nothing, with as many arguments as :func:`packed_sns_step`: the dispatch alone."""
+    return True
+
+
+@jit
+def _empty_21(
+    a0: object,
+    a1: object,
+    a2: object,
+    a3: object,
+    a4: object,
+    a5: object,
+    a6: object,
+    a7: object,
+    a8: object,
+    a9: object,
+    a10: object,
+    a11: object,
+    a12: object,
+    a13: object,
+    a14: object,
+    a15: object,
+    a16: object,
+    a17: object,
+    a18: object,
+    a19: object,
+    a20: object,
+) -> bool:
+    """Nothing, with as many arguments as :func:`sns_clik_step` (the entry before packing)."""
+    return True
+
+
+@jit
+def _loop_kinematics(
+    placements: FloatArray, axes: FloatArray, tool: FloatArray, q: FloatArray, iterations: int
+) -> None:
+    frames = np.empty((q.shape[0] + 1, 3, 4))
+    jacobian = np.empty((6, q.shape[0]))
+    for _ in range(iterations):
+        forward_kinematics(placements, axes, tool, q, frames)
+        geometric_jacobian(frames, axes, jacobian)
+
+
+@jit
+def _loop_sns(arguments: tuple[Any, ...], iterations: int) -> None:
+    for _ in range(iterations):
+        sns_kernel(*arguments)
+
+
+@jit
+def _loop_step(arguments: tuple[Any, ...], iterations: int) -> None:
+    for _ in range(iterations):
+        packed_sns_step(*arguments)
 
 
 def bound_state(
@@ -131,11 +234,86 @@ def pink_solver(
     return solve
 
 
+def floor(
+    compiled: CompiledController,
+    soft: CompiledController,
+    problem: SnsProblem,
+    state: tuple[FloatArray, TrajectorySample, FloatArray],
+    rounds: int,
+) -> list[tuple[str, float]]:
+    """Median [µs] of each piece under the step (module docstring), same state."""
+    q, desired, previous = state
+    chain = compiled.controller.chain
+    integrated = q.copy()
+    velocity = np.empty(7)
+    outputs = np.zeros(32)
+    saturated_by = np.zeros(7, dtype=np.int64)
+    packed = (
+        compiled.constants,
+        q,
+        desired.position,
+        desired.rotation,
+        desired.twist,
+        desired.euler,
+        previous,
+        integrated,
+        q,
+        DT,
+        True,
+        velocity,
+        outputs,
+        saturated_by,
+    )
+    unpacked = (*packed, *packed[:7])
+    solve = (
+        problem.jacobians,
+        problem.velocities,
+        problem.level_ends,
+        problem.lower,
+        problem.upper,
+        problem.secondary,
+        problem.has_secondary,
+        problem.threshold,
+        problem.max_damping_sq,
+        velocity,
+        np.empty(3),
+        saturated_by,
+        np.empty(3),
+    )
+    shape = (7,)
+
+    def checks() -> object:
+        return [is_float_vector(x, shape) for x in (q, integrated, previous)]
+
+    def soft_step() -> object:
+        integrated[:] = q
+        return soft.step(q, desired, integrated, DT)
+
+    kinematics = (chain.placements.copy(), chain.axes.copy(), chain.tool.copy(), q)
+    return [
+        (
+            f"numba dispatch, {len(packed)} arguments (the step's)",
+            timings(lambda: _empty_14(*packed), rounds)[0],
+        ),
+        (
+            "numba dispatch, 21 arguments (before packing)",
+            timings(lambda: _empty_21(*unpacked), rounds)[0],
+        ),
+        ("shape checks of q, reference, θ̇_prev", timings(checks, rounds)[0]),
+        ("soft compiled step (DLS) from Python", timings(soft_step, rounds)[0]),
+        ("in-kernel: FK + Jacobian", looped(lambda k: _loop_kinematics(*kinematics, k), rounds)),
+        ("in-kernel: SNS solve alone", looped(lambda k: _loop_sns(solve, k), rounds)),
+        ("in-kernel: whole SNS step", looped(lambda k: _loop_step(packed, k), rounds)),
+    ]
+
+
 def main() -> None:
     """Measure every case and print medians, p90 and ratios to the compiled step."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=20000, help="calls timed per case")
-    rounds = parser.parse_args().rounds
+    parser.add_argument("--runs", type=int, default=10_000, help="arms in the batch (10000)")
+    arguments = parser.parse_args()
+    rounds = arguments.rounds
 
     chain = right_arm(HumanoidDimensions(), theta1_limited=True).with_limits(
         velocity_limits=np.full(7, V_MAX)
@@ -185,16 +363,27 @@ def main() -> None:
         import daqp  # noqa: F401
     except ImportError:
         cases[1] = ("daqp on the same QP", None)
-    print(f"{'case':34s} {'median µs':>10s} {'p90 µs':>9s} {'÷ compiled':>11s}")
+    print(f"{'case':44s} {'median µs':>10s} {'p90 µs':>9s} {'÷ compiled':>11s}")
     base: float | None = None
     for name, call in cases:
         if call is None:
-            print(f"{name:34s} not installed")
+            print(f"{name:44s} not installed")
             continue
         slow = "pink" in name or "numpy" in name
         median, p90 = timings(call, max(1, rounds // 10) if slow else rounds)
         base = base if base is not None else median
-        print(f"{name:34s} {median:10.2f} {p90:9.2f} {median / base:10.1f}×")
+        print(f"{name:44s} {median:10.2f} {p90:9.2f} {median / base:10.1f}×")
+
+    soft = CompiledController(
+        ClikController(chain, solver="dls", gains=parameters.GAINS_KP2, damping_sq=1e-3)
+    )
+    print("\nthe floor under the step, same state:")
+    for name, median in floor(compiled, soft, problem, (q, desired, previous), rounds):
+        print(f"{name:44s} {median:10.2f}")
+    print(
+        f"\nbatch SNS, claim 3's hard task, N = {arguments.runs:,} × 1,001 steps: "
+        f"{sns_throughput(arguments.runs):,.0f} arm-steps/s"
+    )
 
 
 if __name__ == "__main__":

@@ -241,3 +241,32 @@ def test_batch_runs_sns_as_simulate_does() -> None:
     assert batch.metrics.velocity_violation_samples[:2].tolist() == [0, 0]
     with pytest.raises(InvalidInputError, match="got qp"):
         simulate_batch([ClikController(SET2_ARM, solver="qp")], trajectory)
+
+
+def test_box_position_gives_the_box_of_limits_shifted_by_q_minus_it() -> None:
+    """The packed step shifts the limits inside the kernel: as a chain with shifted limits."""
+    rng = np.random.default_rng(23)
+    controller = ClikController(ARM, solver="sns", priorities=("position", "orientation"))
+    compiled = CompiledController(controller)
+    for _ in range(20):
+        q = rng.uniform(-1.9, 1.9, 7)
+        box_position = q + rng.uniform(-0.05, 0.05, 7)
+        shift = q - box_position
+        shifted = ClikController(
+            ARM.with_limits(lower=ARM.lower + shift, upper=ARM.upper + shift),
+            solver="sns",
+            priorities=("position", "orientation"),
+        )
+        desired = random_sample(rng)
+        previous = rng.uniform(-1.0, 1.0, 7)
+        expected = shifted.step(q, desired, DT, previous).joint_velocity
+        velocity = compiled.step(q, desired, None, DT, previous, box_position=box_position)
+        np.testing.assert_allclose(velocity, expected, rtol=0.0, atol=1e-10)
+
+
+@pytest.mark.parametrize("value", [np.zeros(6), np.zeros(7, dtype=np.int64), [0.0] * 7])
+def test_box_position_of_the_wrong_shape_is_refused(value: object) -> None:
+    compiled = CompiledController(ClikController(ARM, solver="sns"))
+    sample = random_sample(np.random.default_rng(3))
+    with pytest.raises(InvalidInputError, match=r"box_position .*expected a float64 array"):
+        compiled.step(np.zeros(7), sample, None, DT, box_position=value)  # type: ignore[arg-type]

@@ -221,3 +221,20 @@ def test_invalid_secondary_and_damping() -> None:
         sns_solve(task, -1.0, 1.0, secondary=np.zeros(3))
     with pytest.raises(InvalidInputError, match="threshold \\(ε\\)"):
         compiled_sns_solve(task, -1.0, 1.0, threshold=0.0)
+
+
+@pytest.mark.parametrize("ratio", [0.5, 0.99, 1.01, 1.5, 3.0, 10.0, 100.0])
+def test_damping_near_the_threshold_is_decided_as_the_reference(ratio: float) -> None:
+    """σ_min of a 3-row level at ``ratio`` times ε: the compiled shortcut that skips the
+    cubic well above ε takes the reference's decision on each side of it."""
+    rng = np.random.default_rng(int(ratio * 100))
+    threshold = 1e-2
+    u, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    v, _ = np.linalg.qr(rng.normal(size=(N, 3)))
+    jacobian = u @ np.diag([1.0, 0.3, ratio * threshold]) @ v.T
+    task = [(jacobian, rng.normal(size=3) * 0.01)]
+    reference = sns_solve(task, -1.0, 1.0, threshold=threshold)
+    compiled = compiled_sns_solve(task, -1.0, 1.0, threshold=threshold)
+    assert (reference.damping_sq[0] > 0.0) == (ratio < 1.0)
+    np.testing.assert_allclose(compiled.damping_sq, reference.damping_sq, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(compiled.joint_velocity, reference.joint_velocity, atol=1e-9)

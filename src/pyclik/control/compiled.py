@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import numpy.typing as npt
@@ -575,13 +575,23 @@ def _well_conditioned_inverse(gram: FloatArray, factor: FloatArray, inverse: Flo
 
 @inline_jit
 def _weighted_from_cholesky(
-    jacobian: FloatArray, factor: FloatArray, gram_inverse: FloatArray, weighted: FloatArray
+    jacobian: FloatArray,
+    factor: FloatArray,
+    gram_inverse: FloatArray,
+    weighted: FloatArray,
+    settings: FloatArray,
 ) -> float:
-    """``(J Jᵀ)⁻¹ J`` into ``weighted``, for the manipulability gradient; returns w (eq. 8)."""
+    """``(J Jᵀ)⁻¹ J`` into ``weighted``, for the manipulability gradient; returns w (eq. 8).
+
+    ``weighted`` is left as it is where the settings have no manipulability gain: only
+    the gradient reads it.
+    """
     n = jacobian.shape[1]
     w = 1.0
     for a in range(6):
         w *= factor[a, a]
+    if settings[Setting.MANIPULABILITY_GAIN] == 0.0:
+        return w
     for a in range(6):
         for j in range(n):
             value = 0.0
@@ -657,7 +667,7 @@ def _solve_by_cholesky(
     """
     n = q.shape[0]
     weighted = np.empty((6, n))
-    w = _weighted_from_cholesky(jacobian, factor, gram_inverse, weighted)
+    w = _weighted_from_cholesky(jacobian, factor, gram_inverse, weighted, settings)
     coefficients = np.empty(6)
     if settings[Setting.SOLVER] == 1.0:
         damped = np.empty((6, 6))
@@ -887,7 +897,7 @@ def _secondary_velocity(
         in_rank = np.empty(6, dtype=np.bool_)
         w = _weighted_from_svd(jacobian, u, sigma, vt, in_rank, weighted)
     else:
-        w = _weighted_from_cholesky(jacobian, factor, gram_inverse, weighted)
+        w = _weighted_from_cholesky(jacobian, factor, gram_inverse, weighted, settings)
     cost = _secondary_gradient(settings, q, jacobian, weighted, w, secondary)
     return w, cost, used_svd
 
@@ -1001,6 +1011,163 @@ def sns_clik_step(
     return _integrate(joint_velocity, reference, dt if integrate else 0.0)
 
 
+def pack_constants(controller: ClikController) -> FloatArray:
+    """Everything a compiled step needs that is fixed per controller, as one vector.
+
+    The chain's placements (16 n), axes (3 n) and tool (16), its position limits q_min and
+    q_max [rad] and velocity limits [rad/s] (n each), then :func:`pack_settings` and
+    :func:`pack_hard_settings`: one argument where eight cost about 60 ns each to pass
+    from Python (:func:`packed_clik_step`, :func:`packed_sns_step`).
+
+    Raises:
+        InvalidInputError: As :func:`pack_settings`.
+    """
+    chain = controller.chain
+    return np.concatenate(
+        [
+            np.ravel(chain.placements),
+            np.ravel(chain.axes),
+            np.ravel(chain.tool),
+            chain.lower,
+            chain.upper,
+            chain.velocity_limits,
+            pack_settings(controller),
+            pack_hard_settings(controller),
+        ]
+    )
+
+
+@inline_jit
+def _unpack_constants(
+    constants: FloatArray, n: int
+) -> tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray
+]:
+    """Views of :func:`pack_constants`.
+
+    Returns:
+        Placements, axes, tool, q_min, q_max, v_max, settings and hard settings.
+    """
+    placements = constants[: 16 * n].reshape((n, 4, 4))
+    offset = 16 * n
+    axes = constants[offset : offset + 3 * n].reshape((n, 3))
+    offset += 3 * n
+    tool = constants[offset : offset + 16].reshape((4, 4))
+    offset += 16
+    q_min = constants[offset : offset + n]
+    q_max = constants[offset + n : offset + 2 * n]
+    v_max = constants[offset + 2 * n : offset + 3 * n]
+    offset += 3 * n
+    settings = constants[offset : offset + SETTINGS_HEAD + 2 * n]
+    hard = constants[offset + SETTINGS_HEAD + 2 * n :]
+    return placements, axes, tool, q_min, q_max, v_max, settings, hard
+
+
+@jit
+def packed_clik_step(
+    constants: FloatArray,
+    q: FloatArray,
+    desired_position: FloatArray,
+    desired_rotation: FloatArray,
+    desired_twist: FloatArray,
+    desired_euler: FloatArray,
+    reference: FloatArray,
+    dt: float,
+    joint_velocity: FloatArray,
+    diagnostics: FloatArray,
+) -> bool:
+    """:func:`clik_step` with the controller's constants in one vector (:func:`pack_constants`)."""
+    placements, axes, tool, _, _, _, settings, _ = _unpack_constants(constants, q.shape[0])
+    return clik_step(
+        placements,
+        axes,
+        tool,
+        settings,
+        q,
+        desired_position,
+        desired_rotation,
+        desired_twist,
+        desired_euler,
+        reference,
+        dt,
+        joint_velocity,
+        diagnostics,
+    )
+
+
+@jit
+def packed_sns_step(
+    constants: FloatArray,
+    q: FloatArray,
+    desired_position: FloatArray,
+    desired_rotation: FloatArray,
+    desired_twist: FloatArray,
+    desired_euler: FloatArray,
+    previous_velocity: FloatArray,
+    reference: FloatArray,
+    box_position: FloatArray,
+    dt: float,
+    integrate: bool,
+    joint_velocity: FloatArray,
+    outputs: FloatArray,
+    saturated_by: IntArray,
+) -> bool:
+    """:func:`sns_clik_step` with the constants in one vector (:func:`pack_constants`).
+
+    The box is taken at ``box_position`` [rad] (``q`` for the measured position): it sees
+    q only through ``q_min − q`` and ``q_max − q``, so limits shifted by
+    ``q − box_position`` give the box there. ``outputs`` holds the diagnostics
+    (:class:`Diagnostic`), then the scale per level.
+    """
+    n = q.shape[0]
+    placements, axes, tool, q_min, q_max, v_max, settings, hard = _unpack_constants(constants, n)
+    lower = np.empty(n)
+    upper = np.empty(n)
+    for j in range(n):
+        shift = q[j] - box_position[j]
+        lower[j] = q_min[j] + shift
+        upper[j] = q_max[j] + shift
+    return sns_clik_step(
+        placements,
+        axes,
+        tool,
+        settings,
+        hard,
+        lower,
+        upper,
+        v_max,
+        q,
+        desired_position,
+        desired_rotation,
+        desired_twist,
+        desired_euler,
+        previous_velocity,
+        reference,
+        dt,
+        integrate,
+        joint_velocity,
+        outputs[:DIAGNOSTICS_SIZE],
+        outputs[DIAGNOSTICS_SIZE:],
+        saturated_by,
+    )
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
+def is_float_vector(value: object, shape: tuple[int]) -> bool:
+    """Whether ``value`` is a float64 array of ``shape``, which the kernels index unchecked.
+
+    Called up to three times per step: ``is`` on numpy's float64 descriptor first, which
+    costs a fraction of ``dtype == np.float64`` (that converts the type on every call).
+    """
+    return (
+        isinstance(value, np.ndarray)
+        and value.shape == shape
+        and (value.dtype is _FLOAT64 or value.dtype == _FLOAT64)
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class CompiledStepResult:
     """Diagnostics of the last compiled step (the fields of ``StepResult`` it computes).
@@ -1051,15 +1218,15 @@ class CompiledController:
             )
         self.controller = controller
         chain = controller.chain
-        self._placements = np.ascontiguousarray(chain.placements)
-        self._axes = np.ascontiguousarray(chain.axes)
-        self._tool = np.ascontiguousarray(chain.tool)
-        self.settings = pack_settings(controller)
-        self._diagnostics = np.zeros(DIAGNOSTICS_SIZE)
+        self.constants = pack_constants(controller)
+        """The controller's chain and settings as the kernels take them (:func:`pack_constants`)."""
+        self._sns = controller.solver is SolverKind.SNS
+        self._outputs = np.zeros(DIAGNOSTICS_SIZE + MAX_LEVELS + 1)
+        self._diagnostics = self._outputs[:DIAGNOSTICS_SIZE]
+        self._scales = self._outputs[DIAGNOSTICS_SIZE:]
         self._no_reference = np.zeros(chain.dof)
-        self.hard_settings = pack_hard_settings(controller)
-        self._scales = np.zeros(MAX_LEVELS + 1)
         self._saturated_by = np.full(chain.dof, -1, dtype=np.int64)
+        self._vector_shape = (chain.dof,)
 
     def step(
         self,
@@ -1096,22 +1263,21 @@ class CompiledController:
                 ``previous_velocity``.
             NumericalError: θ̇ is not finite; no command is returned.
         """
-        self._check_vector("q [rad]", q)
-        if reference is not None:
-            self._check_vector("reference [rad]", reference)
-        if previous_velocity is not None:
-            self._check_vector("previous_velocity [rad/s]", previous_velocity)
+        shape = self._vector_shape
+        if not is_float_vector(q, shape):
+            self._refuse_vector("q [rad]", q)
+        if reference is not None and not is_float_vector(reference, shape):
+            self._refuse_vector("reference [rad]", reference)
+        if previous_velocity is not None and not is_float_vector(previous_velocity, shape):
+            self._refuse_vector("previous_velocity [rad/s]", previous_velocity)
         joint_velocity = np.empty(q.shape[0])
-        if self.controller.solver is SolverKind.SNS:
+        if self._sns:
             self._sns_step(
                 q, desired, reference, dt, previous_velocity, box_position, joint_velocity
             )
             return joint_velocity
-        if not clik_step(
-            self._placements,
-            self._axes,
-            self._tool,
-            self.settings,
+        if not packed_clik_step(
+            self.constants,
             q,
             desired.position,
             desired.rotation,
@@ -1128,21 +1294,18 @@ class CompiledController:
             )
         return joint_velocity
 
-    def _check_vector(self, name: str, value: object) -> None:
-        """Raise unless ``value`` is a float64 array of shape (n,), which the kernels index."""
+    def _refuse_vector(self, name: str, value: object) -> NoReturn:
+        """Raise for ``value``, which is not a float64 array of shape (n,)."""
         n = self.controller.chain.dof
-        if not (
-            isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (n,)
-        ):
-            given = (
-                f"{value.dtype} array of shape {value.shape}"
-                if isinstance(value, np.ndarray)
-                else type(value).__name__
-            )
-            raise InvalidInputError(
-                f"{self.controller.chain.name}: {name}: expected a float64 array of shape "
-                f"({n},), got {given}"
-            )
+        given = (
+            f"{value.dtype} array of shape {value.shape}"
+            if isinstance(value, np.ndarray)
+            else type(value).__name__
+        )
+        raise InvalidInputError(
+            f"{self.controller.chain.name}: {name}: expected a float64 array of shape "
+            f"({n},), got {given}"
+        )
 
     def _sns_step(
         self,
@@ -1154,14 +1317,10 @@ class CompiledController:
         box_position: FloatArray | None,
         joint_velocity: FloatArray,
     ) -> None:
-        """:meth:`step` through :func:`sns_clik_step`."""
+        """:meth:`step` through :func:`packed_sns_step`."""
         controller = self.controller
-        lower, upper = controller.chain.lower, controller.chain.upper
-        if box_position is not None:
-            # The box sees q only through q_min − q and q_max − q: limits shifted by
-            # q − box_position give the box at box_position.
-            offset = q - box_position
-            lower, upper = lower + offset, upper + offset
+        if box_position is not None and not is_float_vector(box_position, self._vector_shape):
+            self._refuse_vector("box_position [rad]", box_position)
         if not dt > 0.0:
             raise InvalidInputError(
                 f"{controller.chain.name}: solver 'sns' needs the control period dt [s] > 0 "
@@ -1174,15 +1333,8 @@ class CompiledController:
                     "period's θ̇ (n,) with an acceleration limit, got None"
                 )
             previous_velocity = self._no_reference
-        if not sns_clik_step(
-            self._placements,
-            self._axes,
-            self._tool,
-            self.settings,
-            self.hard_settings,
-            lower,
-            upper,
-            controller.chain.velocity_limits,
+        if not packed_sns_step(
+            self.constants,
             q,
             desired.position,
             desired.rotation,
@@ -1190,11 +1342,11 @@ class CompiledController:
             desired.euler,
             previous_velocity,
             self._no_reference if reference is None else reference,
+            q if box_position is None else box_position,
             dt,
             reference is not None,
             joint_velocity,
-            self._diagnostics,
-            self._scales,
+            self._outputs,
             self._saturated_by,
         ):
             raise NumericalError(
@@ -1207,7 +1359,7 @@ class CompiledController:
         """Diagnostics of the last :meth:`step`."""
         d = self._diagnostics
         hard: dict[str, Any] = {}
-        if self.controller.solver is SolverKind.SNS:
+        if self._sns:
             scales = self._scales[: len(self.controller.priorities)]
             hard = {
                 "saturated": tuple(int(j) for j in np.flatnonzero(self._saturated_by >= 0)),

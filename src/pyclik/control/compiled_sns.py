@@ -206,10 +206,22 @@ def _full_rank_inverse(
         g11 += x1 * x1
         g12 += x1 * x2
         g22 += x2 * x2
-    smallest = _smallest_eigenvalue(g00, g01, g02, g11, g12, g22, rows)
-    if not (size > 0.0 and smallest > (RANK_TOLERANCE * size) ** 2):
-        return -1.0
-    damping_sq = _adaptive_damping_sq(math.sqrt(smallest), threshold, max_damping_sq)
+    cutoff = (RANK_TOLERANCE * size) ** 2
+    damping_sq = 0.0
+    trace = g00 + g11 + g22
+    determinant = (
+        g00 * (g11 * g22 - g12 * g12)
+        - g01 * (g01 * g22 - g12 * g02)
+        + g02 * (g01 * g12 - g11 * g02)
+    )
+    # σ_min² = det/(λ₂λ₃) >= 4 det/tr²: well above ε² and the rank cut (with a margin for
+    # rounding) it is neither rank-deficient nor damped, and the cubic is not solved.
+    clear = 2.0 * max(threshold * threshold, cutoff) + 1e-12 * trace
+    if not (rows == 3 and size > 0.0 and 4.0 * determinant > clear * trace * trace):
+        smallest = _smallest_eigenvalue(g00, g01, g02, g11, g12, g22, rows)
+        if not (size > 0.0 and smallest > cutoff):
+            return -1.0
+        damping_sq = _adaptive_damping_sq(math.sqrt(smallest), threshold, max_damping_sq)
     a00 = g00 + damping_sq
     a11 = g11 + damping_sq if rows > 1 else 1.0
     a22 = g22 + damping_sq if rows > 2 else 1.0
