@@ -380,9 +380,15 @@ def main() -> None:
     print("\nthe floor under the step, same state:")
     for name, median in floor(compiled, soft, problem, (q, desired, previous), rounds):
         print(f"{name:44s} {median:10.2f}")
+    started = time.process_time()
+    throughput = sns_throughput(arguments.runs)
+    # CPU time of every thread of this process, warm-up and setup included: what the batch
+    # would give on cores of its own, where other jobs share them.
+    per_cpu_second = arguments.runs * 1001 / (time.process_time() - started)
     print(
         f"\nbatch SNS, claim 3's hard task, N = {arguments.runs:,} × 1,001 steps: "
-        f"{sns_throughput(arguments.runs):,.0f} arm-steps/s"
+        f"{throughput:,.0f} arm-steps/s ({per_cpu_second:,.0f} per CPU-second, "
+        f"{2 * per_cpu_second:,.0f}/s on 2 free cores)"
     )
 
 

@@ -28,3 +28,35 @@ def test_benchmark_prints_each_case_with_a_reference() -> None:
     disagreement = re.search(r"disagreement between implementations: (\S+) rad/s", out)
     assert disagreement is not None
     assert float(disagreement.group(1)) < 1e-9
+
+
+HARD_LIMITS = SCRIPT.parent / "bench_hard_limits.py"
+
+
+def test_hard_limit_benchmark_prints_the_cases_the_floor_and_the_batch() -> None:
+    result = subprocess.run(
+        [sys.executable, str(HARD_LIMITS), "--rounds", "20", "--runs", "4"],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=900,
+    )
+    out = result.stdout
+    agreement = re.search(r"compiled vs numpy: (\S+) rad/s", out)
+    assert agreement is not None
+    assert float(agreement.group(1)) < 1e-9
+    assert re.search(r"pyclik compiled step \(fused\)\s+\d+\.\d+\s+\d+\.\d+\s+1\.0×", out)
+    for case in ("daqp on the same QP", "pink solve_ik \\(daqp\\)"):
+        assert re.search(rf"{case}\s+(not installed|\d+\.\d+\s+\d+\.\d+\s+\d+\.\d×)", out)
+    assert re.search(r"pyclik numpy reference step\s+\d+\.\d+", out)
+    for piece in (
+        "numba dispatch, 14 arguments",
+        "numba dispatch, 21 arguments",
+        "shape checks",
+        "soft compiled step",
+        "in-kernel: FK \\+ Jacobian",
+        "in-kernel: SNS solve alone",
+        "in-kernel: whole SNS step",
+    ):
+        assert re.search(rf"{piece}.*\s\d+\.\d+\n", out), piece
+    assert re.search(r"N = 4 × 1,001 steps: [\d,]+ arm-steps/s \([\d,]+ per CPU-second", out)

@@ -52,7 +52,9 @@ def no_allocation_jit(function: Function) -> Function:
     (``np.empty`` fails to compile) and a view it makes must not outlive the call; it may
     read and write the arrays it is given, and its callers keep counting as usual.
     """
+    # A private option of numba's, absent from its type stubs.
+    without_runtime: dict[str, Any] = {"_nrt": False}
     return cast(
         Function,
-        numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)(function),
+        numba.njit(cache=True, nogil=True, error_model="numpy", **without_runtime)(function),
     )

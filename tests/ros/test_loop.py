@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pyclik import ClikController, FirstOrderServoPlant, humanoid_arm
-from pyclik.control.compiled import sns_clik_step
+from pyclik.control.compiled import packed_sns_step
 from pyclik.errors import ConfigError, SafetyError, UnreachableError
 from pyclik.paper import GAINS_KP2
 from pyclik.ros.arms import build_arms, load_arms
@@ -319,7 +319,7 @@ def test_warm_up_compiles_the_steps_and_changes_nothing() -> None:
     loop = OuterLoop(load_arms(None), LoopSettings())
     seconds = loop.warm_up()
     assert seconds > 0.0
-    assert sns_clik_step.signatures  # type: ignore[attr-defined]  # numba's dispatcher
+    assert packed_sns_step.signatures  # type: ignore[attr-defined]  # numba's dispatcher
     assert loop.measured is None
     assert loop.reference is None
     assert loop.run is None
