@@ -106,7 +106,11 @@ def _empty_14(
     a12: object,
     a13: object,
 ) -> bool:
-    """Nothing, with as many arguments as :func:`packed_sns_step`: the dispatch alone."""
+    """Nothing, with as many arguments as :func:`packed_sns_step`: the dispatch alone.
+
+    Named arguments, not ``*arguments``: numba would pack those into a tuple, which costs
+    0.2 µs more than the step's dispatch.
+    """
     return True
 
 
