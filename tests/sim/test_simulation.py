@@ -15,7 +15,7 @@ from pyclik.paper import DAMPING_SQ, GAINS_KP2, ellipse_trajectory
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant
-from pyclik.sim.simulation import SimulationResult, simulate
+from pyclik.sim.simulation import SimulationResult, simulate, write_csv_header, write_csv_rows
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
 from pyclik.trajectory.timing import LinearTimeScaling
@@ -258,6 +258,42 @@ def test_write_csv_header_and_rows(tmp_path: Path, limited_run: SimulationResult
         [float(row[column]) for row in body], limited_run.joint_positions[:, 0], rtol=1e-15
     )
     np.testing.assert_allclose([float(row[0]) for row in body], limited_run.time, rtol=1e-15)
+
+
+def test_csv_rows_read_back_bit_for_bit(tmp_path: Path) -> None:
+    rng = np.random.default_rng(11)
+    # Seeded doubles over the whole exponent range, signs, zeros, subnormals and extremes.
+    bits = rng.integers(0, 2**63, size=(500, 7), dtype=np.uint64)
+    finite = bits.view(np.float64)
+    finite = np.where(np.isfinite(finite), finite, 1.0)
+    special = np.array([[0.0, -0.0, 5e-324, -2.2250738585072014e-308, 1e-5, 1e16, 1.8e308]])
+    rows = np.vstack([finite, special, rng.standard_normal((50, 7))])
+    path = tmp_path / "rows.csv"
+    with path.open("wb") as handle:
+        write_csv_header(handle, [f"c{j}" for j in range(7)])
+        write_csv_rows(handle, rows)
+        write_csv_rows(handle, rows[:0])  # no rows: writes nothing
+    lines = path.read_text().split("\n")
+    assert lines[0] == ",".join(f"c{j}" for j in range(7))
+    assert lines[-1] == ""
+    back = np.array([[float(text) for text in line.split(",")] for line in lines[1:-1]])
+    np.testing.assert_array_equal(back.view(np.uint64), rows.view(np.uint64))
+
+
+def test_csv_rows_with_non_finite_values_read_back(tmp_path: Path) -> None:
+    rows = np.array([[0.1, math.nan, math.inf], [-math.inf, 1e-300, -0.0]])
+    path = tmp_path / "rows.csv"
+    with path.open("wb") as handle:
+        write_csv_rows(handle, rows)
+    assert path.read_text().splitlines() == ["0.1,nan,inf", "-inf,1e-300,-0.0"]
+
+
+def test_rows_are_copies(limited_run: SimulationResult) -> None:
+    # A view would keep the whole result alive behind a few kept rows (pyclik.sim.stream).
+    kept = limited_run.rows(slice(0, None, 10))
+    np.testing.assert_array_equal(kept.joint_positions, limited_run.joint_positions[::10])
+    assert not np.shares_memory(kept.joint_positions, limited_run.joint_positions)
+    assert not np.shares_memory(kept.actual_rotations, limited_run.actual_rotations)
 
 
 # --- bad input ----------------------------------------------------------------------------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +78,24 @@ def test_a_long_run_keeps_one_sample_in_stride_for_the_figure(
     np.testing.assert_allclose(
         run.preview.joint_positions, expected.joint_positions[::6], atol=1e-12
     )
+
+
+def test_memory_does_not_grow_with_the_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(stream, "FIGURE_SAMPLES", 20)
+    controller = ClikController(ARM)
+    hold = ellipse_trajectory(duration=1.0)  # past T the target holds its end pose
+
+    def peak(duration: float) -> int:
+        tracemalloc.start()
+        simulate_to_csv(controller, hold, tmp_path / "run.csv", duration=duration, chunk_steps=100)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        return peak
+
+    peak(1.0)  # the first call loads the compiled kernels
+    short, long = peak(5.0), peak(40.0)
+    # 8x the samples: a run that kept its chunks would need about 8x the memory.
+    assert long < 1.5 * short, (short, long)
 
 
 def test_qp_is_refused(tmp_path: Path) -> None:

@@ -15,7 +15,7 @@ import numpy as np
 
 from pyclik.control.controller import StepResult
 from pyclik.errors import ConfigError
-from pyclik.geometry.rotations import rotation_error, so3_exp
+from pyclik.geometry.rotations import so3_exp_many, so3_log_many
 from pyclik.robot.chain import SerialChain
 from pyclik.sim.simulation import SimulationResult
 from pyclik.trajectory.pose import TrajectorySample
@@ -134,7 +134,7 @@ def read_run_csv(path: Path, chain: SerialChain | None = None) -> SimulationResu
 
     def rotations(which: str) -> FloatArray:
         rotvecs = columns(*(f"{which}_rotvec_{axis}_rad" for axis in "xyz"))
-        return np.array([so3_exp(rotvec) for rotvec in rotvecs])
+        return so3_exp_many(rotvecs)
 
     names = tuple(name[: -len(_JOINT_SUFFIX)] for name in header if name.endswith(_JOINT_SUFFIX))
     if chain is not None and chain.joint_names != names:
@@ -160,9 +160,8 @@ def read_run_csv(path: Path, chain: SerialChain | None = None) -> SimulationResu
         desired_rotations=desired_rotations,
         actual_positions=columns(*(f"actual_{axis}_m" for axis in "xyz")),
         actual_rotations=actual_rotations,
-        orientation_errors=np.array(
-            [rotation_error(d, a) for d, a in zip(desired_rotations, actual_rotations, strict=True)]
-        ).reshape(-1, 3),
+        # rotation_error's log(R_d Rᵀ), row by row.
+        orientation_errors=so3_log_many(desired_rotations @ actual_rotations.transpose(0, 2, 1)),
         manipulability=columns("manipulability")[:, 0],
         min_singular_values=columns("min_singular_value")[:, 0],
         objective_values=columns(*objectives),

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
+import orjson
 
 from pyclik.control.controller import ClikController
 from pyclik.geometry.rotations import euler_zyx, so3_log_many, wrap_angle
@@ -115,8 +117,11 @@ class SimulationResult:
     task_scale_min: float = 1.0
 
     def rows(self, index: slice) -> SimulationResult:
-        """The result restricted to the samples ``index`` picks, e.g. ``slice(0, None, 10)``."""
-        rows: dict[str, Any] = {name: getattr(self, name)[index] for name in SERIES}
+        """The samples ``index`` picks, e.g. ``slice(0, None, 10)``, copied out of this result.
+
+        A copy, not a view: a few rows kept of a large result do not keep all of it alive.
+        """
+        rows: dict[str, Any] = {name: getattr(self, name)[index].copy() for name in SERIES}
         return replace(self, **rows)
 
     @classmethod
@@ -226,12 +231,12 @@ class SimulationResult:
     def write_csv(self, path: Path) -> None:
         """Write the time series, one row per sample, with a header naming units.
 
+        Every number reads back to the same float64 (:func:`write_csv_rows`), and
         :func:`pyclik.sim.runlog.read_run_csv` reads the file back into a result.
         """
-        with path.open("w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(self.csv_header())
-            writer.writerows(self.csv_rows().tolist())
+        with path.open("wb") as handle:
+            write_csv_header(handle, self.csv_header())
+            write_csv_rows(handle, self.csv_rows())
 
     def csv_header(self) -> list[str]:
         """Column names of :meth:`write_csv`, units in the names."""
@@ -367,6 +372,34 @@ class RunSummary:
             velocity_violation_samples=self.velocity_violation_samples,
             task_scale_min=self.task_scale_min,
         )
+
+
+def write_csv_header(handle: BinaryIO, names: Sequence[str]) -> None:
+    """Write the header line of a CSV file opened in binary mode (names quoted as needed)."""
+    line = io.StringIO()
+    csv.writer(line, lineterminator="\n").writerow(names)
+    handle.write(line.getvalue().encode())
+
+
+def write_csv_rows(handle: BinaryIO, rows: FloatArray) -> None:
+    """Append ``rows`` (K, columns) to a CSV file opened in binary mode, one line a row.
+
+    Each number is written as the shortest decimal that reads back to the same float64
+    (``float(text) == value`` bit for bit, as Python's ``repr``; ``1e-05`` may read
+    ``0.00001``); NaN and infinities as ``nan``, ``inf`` and ``-inf``. orjson formats the
+    finite rows in C (Ryu), about ten times faster than the csv module; a block with a
+    non-finite value, which JSON cannot hold, goes through ``repr``.
+    """
+    block = np.ascontiguousarray(rows, dtype=np.float64)
+    if block.shape[0] == 0:
+        return
+    if np.all(np.isfinite(block)):
+        # [[a,b],[c,d]] → a,b\nc,d\n, written through a view: no copy of the chunk's text.
+        text = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY).replace(b"],[", b"\n")
+        handle.write(memoryview(text)[2:-2])
+        handle.write(b"\n")
+    else:
+        handle.write("".join(",".join(map(repr, row)) + "\n" for row in block.tolist()).encode())
 
 
 SERIES = (

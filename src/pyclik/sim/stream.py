@@ -11,7 +11,6 @@ the chunk, whatever the run's length: 600 s at 1 kHz is 600,001 rows and 470 MB 
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,7 +24,14 @@ from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.sim.batch import Summary, fresh_summary, plant_decay, recorded_result, run_steps
 from pyclik.sim.plants import IdealPlant, Plant
-from pyclik.sim.simulation import DEFAULT_RATE_HZ, Metrics, RunSummary, SimulationResult
+from pyclik.sim.simulation import (
+    DEFAULT_RATE_HZ,
+    Metrics,
+    RunSummary,
+    SimulationResult,
+    write_csv_header,
+    write_csv_rows,
+)
 from pyclik.sim.verdict import RunVerdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory
 from pyclik.trajectory.sampling import check_reachable, sample_times
@@ -120,8 +126,7 @@ def simulate_to_csv(
     stride = max(1, math.ceil(steps / FIGURE_SAMPLES))
     summary: RunSummary | None = None
     kept: list[SimulationResult] = []
-    with path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
+    with path.open("wb") as handle:
         first = 0
         for times in chunks:
             desired = trajectory.sample_many(times)
@@ -174,8 +179,8 @@ def simulate_to_csv(
                 float(accumulators[Summary.TASK_SCALE_MIN]),
             )
             if first == 0:
-                writer.writerow(part.csv_header())
-            writer.writerows(part.csv_rows().tolist())
+                write_csv_header(handle, part.csv_header())
+            write_csv_rows(handle, part.csv_rows())
             chunk_summary = part.summary(first, steps)
             summary = chunk_summary if summary is None else summary.merge(chunk_summary)
             kept.append(part.rows(slice((-first) % stride, None, stride)))
