@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 
 import numba
-from numba.core.caching import NullCache
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "pyclik"
 
@@ -77,7 +76,8 @@ def test_every_kernel_is_cached() -> None:
         if isinstance(value, numba.core.registry.CPUDispatcher)
     }
     assert len(dispatchers) > 50  # every helper of the compiled step is one
-    uncached = [name for name, jit in dispatchers.items() if isinstance(jit._cache, NullCache)]
+    # numba reports no cache path for a function compiled without cache=True.
+    uncached = [name for name, jit in dispatchers.items() if jit.stats.cache_path is None]
     assert uncached == []
 
 
