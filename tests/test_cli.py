@@ -1,5 +1,6 @@
 import contextlib
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -133,6 +134,26 @@ def test_reproduce_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert payload["claim3_sweep"] == []
 
 
+def test_reproduce_out_is_replaced_whole(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "results"
+    out.mkdir()
+    (out / "metrics.json").write_text("the last run")
+
+    def broken(result: object) -> str:
+        raise OSError("disk full")
+
+    # report.md is written last: by then the new figures and metrics.json exist.
+    monkeypatch.setattr("pyclik.paper.report.render_report", broken)
+    argv = ["reproduce", "--out", str(out), "--no-sweep", "--no-floor", "--duration", "2"]
+    with pytest.raises(OSError, match="disk full"):
+        main(argv)
+    assert sorted(path.name for path in out.iterdir()) == ["metrics.json"]
+    assert (out / "metrics.json").read_text() == "the last run"
+    assert [path.name for path in tmp_path.iterdir()] == ["results"]
+
+
 def test_console_script_help() -> None:
     script = Path(sys.executable).parent / "pyclik"
     result = subprocess.run([str(script), "--help"], capture_output=True, text=True, check=True)
@@ -164,6 +185,23 @@ def test_ros_parameters_need_name_and_value(capsys: pytest.CaptureFixture[str]) 
     assert (
         "-p: expected NAME:=VALUE (e.g. rate_hz:=200), got 'rate_hz=200'" in capsys.readouterr().err
     )
+
+
+@pytest.mark.parametrize("node", ["sim-hw", "controller"])
+@pytest.mark.parametrize(
+    "content",
+    [bytes(range(256)) * 8, "arms: {caf\xe9: 1}\n".encode("latin-1")],
+    ids=["binary", "latin-1"],
+)
+def test_ros_arms_file_that_is_not_text_is_one_line_error(
+    node: str, content: bytes, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arms = tmp_path / "arms.yaml"
+    arms.write_bytes(content)
+    assert main(["ros", node, "--arms", str(arms)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"pyclik: error: {arms}: expected ")
+    assert err.count("\n") == 1
 
 
 def test_limit_takes_expressions_of_pi(tmp_path: Path) -> None:
@@ -242,10 +280,27 @@ def test_plot_out_names_what_it_writes(tmp_path: Path, capsys: pytest.CaptureFix
     assert (tmp_path / "name.png").stat().st_size > 0
 
 
-def test_closed_pipe_and_ctrl_c_exit_quietly() -> None:
-    command = [sys.executable, "-m", "pyclik.cli", "simulate", "--help"]
-    piped = subprocess.run(f"{' '.join(command)} | head -c 1", shell=True, capture_output=True)
-    assert b"Traceback" not in piped.stderr
+@pytest.mark.parametrize("simulate", [False, True], ids=["help", "simulate"])
+def test_a_closed_pipe_exits_quietly(simulate: bool, tmp_path: Path) -> None:
+    command = ["simulate", "--duration", "0.2", "--out", str(tmp_path)] if simulate else ["--help"]
+    # The read end is closed before pyclik starts, so its first write to stdout surely fails
+    # (``pyclik … | head -c 1`` races: head may still be reading).
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        piped = subprocess.run(
+            [sys.executable, "-m", "pyclik.cli", *command],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            check=False,
+        )
+    finally:
+        os.close(write)
+    assert piped.returncode in (0, 141)
+    assert piped.stderr == b""
+
+
+def test_ctrl_c_exits_quietly() -> None:
     script = (
         "import pyclik.cli as c\n"
         "def stop(args): raise KeyboardInterrupt\n"

@@ -47,7 +47,9 @@ def _reproduce(args: argparse.Namespace) -> int:
         timing=args.timing,
     )
     print(f"Reproducing the paper's simulation sets into {out}/ …", file=sys.stderr)
-    result = reproduce(out, settings, _progress, sweep=not args.no_sweep, floor=not args.no_floor)
+    with replace_folder(out) as staging:
+        sweep, floor = not args.no_sweep, not args.no_floor
+        result = reproduce(staging, settings, _progress, sweep=sweep, floor=floor)
     print(f"\nClaims (details in {out / 'report.md'}):")
     for claim in result.claims:
         verdict = "holds" if claim.holds else "DOES NOT HOLD"
