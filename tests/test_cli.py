@@ -310,3 +310,109 @@ def test_ctrl_c_exits_quietly() -> None:
     interrupted = subprocess.run([sys.executable, "-c", script], capture_output=True)
     assert interrupted.returncode == 130
     assert b"Traceback" not in interrupted.stderr
+
+
+def _unwritable_folder(tmp_path: Path) -> Path:
+    """A folder this process cannot write in (root writes anywhere but in /proc/sys)."""
+    folder = tmp_path / "read-only"
+    folder.mkdir()
+    folder.chmod(0o500)
+    if os.access(folder, os.W_OK):
+        folder = Path("/proc/sys")
+    if not folder.is_dir() or os.access(folder, os.W_OK):
+        pytest.skip("no folder this process cannot write in")
+    return folder
+
+
+@pytest.mark.parametrize(
+    ("command", "compute"),
+    [
+        (["simulate"], "pyclik.sim.stream.simulate_to_csv"),
+        (["reproduce"], "pyclik.paper.reproduce.reproduce"),
+        (["tune"], "pyclik.tuning.tune"),
+    ],
+    ids=["simulate", "reproduce", "tune"],
+)
+def test_out_is_checked_before_any_compute(
+    command: list[str],
+    compute: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def computed(*args: object, **kwargs: object) -> None:
+        raise AssertionError("computed before checking --out")
+
+    monkeypatch.setattr(compute, computed)
+    file = tmp_path / "file"
+    file.write_text("")
+    unwritable = _unwritable_folder(tmp_path)
+    for out, message in (
+        (file, "expected a folder, got a file"),
+        (file / "below", f"{file} is a file, not a folder"),
+        (unwritable / "run", f"cannot write in {unwritable}"),
+    ):
+        assert main([*command, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err == f"pyclik: error: --out {out}: {message}\n"
+
+
+def test_help_loads_no_numerical_library() -> None:
+    # What keeps ``pyclik --help`` fast (0.06 s of CPU; numpy, numba and matplotlib take 1 s).
+    script = (
+        "import sys\n"
+        "from pyclik.cli import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "print([m for m in ('numpy', 'numba', 'matplotlib', 'yaml') if m in sys.modules])"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.stdout.splitlines()[-1] == "[]"
+
+
+def test_time_is_the_simulated_time_and_duration_the_trajectory_period(tmp_path: Path) -> None:
+    argv = ["simulate", "--out", str(tmp_path), "--duration", "1", "--time", "3"]
+    assert main(argv) == 0
+    rows = (tmp_path / "timeseries.csv").read_text().splitlines()[1:]
+    assert len(rows) == 301  # 3 s at 100 Hz and t = 0
+    resolved = json.loads((tmp_path / "metrics.json").read_text())["configuration"]["resolved"]
+    assert resolved["trajectory_duration_s"] == 1.0
+    assert resolved["simulated_time_s"] == 3.0
+    # Past T = 1 s the target holds its end pose.
+    last = np.array([float(value) for value in rows[-1].split(",")[1:7]])
+    middle = np.array([float(value) for value in rows[150].split(",")[1:7]])
+    np.testing.assert_array_equal(last[0::2], middle[0::2])
+
+
+class _Terminal:
+    """A stderr that says it is a terminal and keeps what is written."""
+
+    def __init__(self) -> None:
+        self.text = ""
+
+    def isatty(self) -> bool:
+        return True
+
+    def write(self, text: str) -> None:
+        self.text += text
+
+    def flush(self) -> None:
+        pass
+
+
+def test_progress_bar_shows_only_on_a_terminal_and_after_a_while(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pyclik.cli import _ProgressBar
+
+    _ProgressBar("simulate", "steps")(5, 10)  # not a terminal
+    assert capsys.readouterr().err == ""
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    bar = _ProgressBar("simulate", "steps")
+    bar(1_000, 600_001)
+    assert terminal.text == ""  # a short task prints nothing
+    bar.started -= _ProgressBar.DELAY
+    bar(300_000, 600_001)
+    assert terminal.text.endswith("] 300,000/600,001 steps")
+    bar(600_001, 600_001)
+    assert terminal.text.endswith(f"[{'#' * 30}] 600,001/600,001 steps\n")

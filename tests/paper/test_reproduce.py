@@ -1,9 +1,11 @@
 import json
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import pyclik
 from helpers import evaluate
 from pyclik import paper
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
@@ -47,6 +49,9 @@ def test_reproduction_writes_every_file(reproduction: tuple[Reproduction, Path])
         assert len(lines) == 1 + 1001
     payload = json.loads((out / "metrics.json").read_text())
     assert set(payload["runs"]) == set(result.runs)
+    assert payload["pyclik_version"] == pyclik.__version__
+    assert datetime.fromisoformat(payload["written_at"]).tzinfo is not None
+    assert payload["settings"]["duration"] == FAST.duration
     assert [c["key"] for c in payload["claims"]] == ["1a", "1b", "1c", "2", "3", "3-hard"]
     assert len(payload["claim3_sweep"]) == 2 * 2  # one l3 × two gains × (none, β × 100)
     report = (out / "report.md").read_text()

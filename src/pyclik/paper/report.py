@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pyclik import __version__
 from pyclik.paper import parameters
 from pyclik.paper.claims import Goal, hard_goals, span
 from pyclik.paper.runs import HARD_KEYS, HARD_WEIGHTED
@@ -68,6 +70,9 @@ def write_outputs(result: Reproduction, out_dir: Path) -> None:
         run.write_csv(out_dir / "runs" / f"{key}.csv")
     settings = asdict(result.settings)
     payload = {
+        # What the folder alone needs to reproduce the result: version, time and settings.
+        "pyclik_version": __version__,
+        "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
         "settings": settings,
         "betas": result.betas,
         "runs": {key: run.metrics().to_dict() for key, run in runs.items()},
