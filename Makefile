@@ -11,8 +11,10 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 # [qp] (daqp, one small wheel): reproduce's weighted hard-limit run of claim 3 needs it.
+# --no-compile: pip would byte-compile every installed file (5 of its 12 s of CPU); Python
+# compiles the few modules pyclik imports on first use instead.
 $(VENV)/.installed-base: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[qp]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[qp]'
 	touch $@
 
 # [ros] too: the tests run both ROS nodes end to end, and mypy checks them against rclpy.
