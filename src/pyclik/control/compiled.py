@@ -1051,9 +1051,13 @@ class CompiledController:
             )
         self.controller = controller
         chain = controller.chain
-        self._placements = np.ascontiguousarray(chain.placements)
-        self._axes = np.ascontiguousarray(chain.axes)
-        self._tool = np.ascontiguousarray(chain.tool)
+        # Writable copies: the kernels then have the types the batch compiled and cached
+        # (numba compiles a read-only argument apart).
+        self._placements = np.array(chain.placements)
+        self._axes = np.array(chain.axes)
+        self._tool = np.array(chain.tool)
+        self._lower, self._upper = np.array(chain.lower), np.array(chain.upper)
+        self._velocity_limits = np.array(chain.velocity_limits)
         self.settings = pack_settings(controller)
         self._diagnostics = np.zeros(DIAGNOSTICS_SIZE)
         self._no_reference = np.zeros(chain.dof)
@@ -1156,7 +1160,7 @@ class CompiledController:
     ) -> None:
         """:meth:`step` through :func:`sns_clik_step`."""
         controller = self.controller
-        lower, upper = controller.chain.lower, controller.chain.upper
+        lower, upper = self._lower, self._upper
         if box_position is not None:
             # The box sees q only through q_min − q and q_max − q: limits shifted by
             # q − box_position give the box at box_position.
@@ -1182,7 +1186,7 @@ class CompiledController:
             self.hard_settings,
             lower,
             upper,
-            controller.chain.velocity_limits,
+            self._velocity_limits,
             q,
             desired.position,
             desired.rotation,

@@ -688,7 +688,8 @@ def _solve_level(
         upper,
         trial_free,
         trial_moves,
-        -1,
+        # int64, as full_rank below: one compiled _saturate, not one per literal.
+        np.int64(-1),  # type: ignore[arg-type]
         threshold,
         max_damping_sq,
         delta,
@@ -808,7 +809,8 @@ def sns_kernel(
     for k in range(n_tasks):
         starts[k] = 0 if k == 0 else level_ends[k - 1]
     above = np.empty(n_tasks, dtype=np.int64)
-    n_above = 0
+    # int64, not the literal 0: numba would compile every callee for Literal[int](0) too.
+    n_above: int = np.int64(0)  # type: ignore[assignment]
     for j in range(n):
         velocity[j] = min(max(0.0, lower[j]), upper[j])
         saturated_by[j] = -1

@@ -171,7 +171,8 @@ def run_steps(
                 previous,
                 reference,
                 dt,
-                True,
+                # A bool, not Literal[True]: the type CompiledController passes.
+                np.bool_(True),  # type: ignore[arg-type]
                 velocity,
                 diagnostics,
                 scales,
@@ -333,7 +334,8 @@ def _run_batch(
             twists[t],
             eulers[t],
             dt,
-            0,
+            # int64, not Literal[0], as the streamed run's first step: one run_steps.
+            np.int64(0),  # type: ignore[arg-type]
             positions.shape[1],
             edge,
             summary[i],
@@ -542,7 +544,7 @@ def recorded_result(
     (K, DIAGNOSTICS_SIZE); the desired positions [m] and rotations, (K, 3) and (K, 3, 3).
     """
     chain = controller.chain
-    jacobians = _jacobians(chain.placements, chain.axes, chain.tool, q)
+    jacobians = _jacobians(*writable_kinematics(chain)[:3], q)
     sigma = np.linalg.svd(jacobians, compute_uv=False).astype(np.float64)
     w = diagnostics[:, Diagnostic.MANIPULABILITY]
     columns = [
@@ -580,7 +582,7 @@ def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evide
     if np.isnan(row[Summary.POSITION_ERROR_MAX]):
         inf = math.inf
         return Evidence(False, inf, inf, inf, inf, inf, 0.0, 0, 0)
-    jacobian = _jacobians(chain.placements, chain.axes, chain.tool, worst_q[np.newaxis])[0]
+    jacobian = _jacobians(*writable_kinematics(chain)[:3], worst_q[np.newaxis])[0]
     return Evidence(
         finite=True,
         distance_max=math.sqrt(3.0) * row[Summary.POSITION_ERROR_MAX],
@@ -592,6 +594,25 @@ def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evide
         limit_violation_samples=int(row[Summary.LIMIT_VIOLATION_SAMPLES]),
         velocity_violation_samples=int(row[Summary.VELOCITY_VIOLATION_SAMPLES]),
         task_scale_min=row[Summary.TASK_SCALE_MIN],
+    )
+
+
+def writable_kinematics(
+    chain: SerialChain,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Writable copies of the placements, axes, tool, lower, upper and velocity limits.
+
+    The chain's arrays are read-only, and numba compiles a kernel once per read-only or
+    writable argument: copies give every caller the types of the batch's stacked arrays,
+    so one cached machine code serves the batch, the streamed run and the Jacobians.
+    """
+    return (
+        np.array(chain.placements),
+        np.array(chain.axes),
+        np.array(chain.tool),
+        np.array(chain.lower),
+        np.array(chain.upper),
+        np.array(chain.velocity_limits),
     )
 
 

@@ -22,7 +22,14 @@ from pyclik.control.compiled import DIAGNOSTICS_SIZE, pack_hard_settings, pack_s
 from pyclik.control.controller import ClikController
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
-from pyclik.sim.batch import Summary, fresh_summary, plant_decay, recorded_result, run_steps
+from pyclik.sim.batch import (
+    Summary,
+    fresh_summary,
+    plant_decay,
+    recorded_result,
+    run_steps,
+    writable_kinematics,
+)
 from pyclik.sim.plants import IdealPlant, Plant
 from pyclik.sim.simulation import (
     DEFAULT_RATE_HZ,
@@ -120,6 +127,7 @@ def simulate_to_csv(
         check_reachable(chain, times, trajectory.sample_many(times).positions)
     decay = plant_decay(IdealPlant() if plant is None else plant, dt, 0)
     settings, hard = pack_settings(controller), pack_hard_settings(controller)
+    kinematics = writable_kinematics(chain)
     divergence = divergence_speeds(chain.velocity_limits)
     reference, velocity = q.copy(), np.zeros(chain.dof)
     accumulators, worst_q = fresh_summary(1)[0], np.zeros(chain.dof)
@@ -138,12 +146,7 @@ def simulate_to_csv(
                 np.empty((count, DIAGNOSTICS_SIZE)),
             )
             run_steps(
-                chain.placements,
-                chain.axes,
-                chain.tool,
-                chain.lower,
-                chain.upper,
-                chain.velocity_limits,
+                *kinematics,
                 divergence,
                 settings,
                 hard,
