@@ -1,0 +1,606 @@
+"""The 3-D view in the browser: ``pyclik view``, ``simulate --view``, ``ros controller --view``.
+
+A :class:`BrowserView` serves a three.js page with `viser <https://viser.studio>`_ (the
+``view`` extra) on a local port and draws, per arm: the links as cylinders and the joints
+as spheres along the joint frames of its model (:func:`pyclik.view.scene.skeleton`), each
+joint coloured by how close it is to a position limit (grey, orange near, red at it), the
+desired and actual tool frames, and the desired and actual tool paths so far. A time
+slider and a play checkbox replay a finished run; while a control loop runs, the view
+follows it live until the slider is moved.
+
+viser rather than meshcat or rerun: its client is one self-contained page inside the
+wheel (no CDN, no internet needed, unlike meshcat's), it runs in the same Python process
+with no separate viewer binary (rerun has one), and it has GUI inputs (the time slider)
+and loads URDF meshes through yourdfpy.
+
+Drawing never runs in the control loop's thread: :meth:`BrowserView.publish` only stores
+the latest sample (a reference assignment); a daemon thread takes it at
+:data:`DEFAULT_FPS`, computes the arms' joint frames, keeps the history for the slider and
+sends the scene updates.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from pyclik.errors import PyclikError
+from pyclik.robot.chain import SerialChain
+from pyclik.robot.kinematics import forward_kinematics_kernel
+from pyclik.typing import FloatArray
+from pyclik.view import DEFAULT_PORT
+from pyclik.view.scene import (
+    ACTUAL_PATH_COLOUR,
+    DESIRED_PATH_COLOUR,
+    LIMIT_COLOURS,
+    LIMIT_SIZES,
+    LINK_COLOUR,
+    ArmTrack,
+    bounds,
+    limit_states,
+    skeleton,
+)
+
+DEFAULT_FPS = 30.0
+"""Scene updates per second the drawing thread aims at [1/s]."""
+
+MAX_PATH_SEGMENTS = 2000
+"""The drawn paths keep at most this many segments (every k-th sample of a long run)."""
+
+PATH_CHUNK = 50
+"""Segments per chunk of a drawn path (see :class:`_Path`)."""
+
+LINK_RADIUS_FRACTION = 0.03
+"""Link radius as a fraction of the arm's reach; joints are 1.6 times as wide."""
+
+INSTALL_HINT = "pip install 'pyclik[view]'"
+
+Sample = tuple[FloatArray, FloatArray | None, FloatArray | None]
+"""One arm's live sample: ``(q [rad], p_d [m] or None, R_d or None)``."""
+
+
+def import_viser() -> Any:
+    """The viser module, or a :class:`~pyclik.errors.PyclikError` saying how to install it."""
+    try:
+        import viser
+    except ImportError as exc:
+        raise PyclikError(
+            f"the 3-D view needs viser, which is not installed: {INSTALL_HINT}"
+        ) from exc
+    return viser
+
+
+def _z_to(directions: FloatArray) -> FloatArray:
+    """Unit quaternions ``(w, x, y, z)`` turning +z onto each unit direction, (N, 4).
+
+    The half-way quaternion ``(1 + z·d, z × d)``, normalised; for ``d = −z``, a half turn
+    about x.
+    """
+    d = directions
+    q = np.zeros((len(d), 4))
+    q[:, 0], q[:, 1], q[:, 2] = 1.0 + d[:, 2], -d[:, 1], d[:, 0]
+    norm = np.linalg.norm(q, axis=1)
+    flipped = norm < 1e-9
+    q[flipped] = (0.0, 1.0, 0.0, 0.0)
+    norm[flipped] = 1.0
+    q /= norm[:, None]
+    return q
+
+
+def _wxyz(rotation: FloatArray) -> FloatArray:
+    """Unit quaternion ``(w, x, y, z)`` of a rotation matrix (viser's convention)."""
+    from viser import transforms
+
+    wxyz: FloatArray = np.asarray(transforms.SO3.from_matrix(rotation).wxyz, dtype=np.float64)
+    return wxyz
+
+
+class _Path:
+    """A path drawn as line segments in chunks: only the last, growing chunk is resent.
+
+    A chunk holds :data:`PATH_CHUNK` segments and, once full, is sent once and kept; so a
+    frame sends at most that many segments, however long the path. Samples are thinned
+    to keep the path under :data:`MAX_PATH_SEGMENTS`, with a stride that only doubles (then
+    every chunk is drawn anew, once per doubling).
+    """
+
+    def __init__(self, server: Any, name: str, colour: tuple[int, int, int], width: float) -> None:
+        self._server, self._name, self._colour, self._width = server, name, colour, width
+        self._stride = 1
+        self._chunks: dict[int, tuple[Any, int]] = {}
+        """Per chunk index, its node and the end (exclusive) of the samples it shows."""
+
+    def draw(self, positions: FloatArray, k: int) -> None:
+        """Show the path through ``positions[: k + 1]`` [m]."""
+        stride = self._stride
+        while len(positions) > stride * MAX_PATH_SEGMENTS:
+            stride *= 2
+        if stride != self._stride:
+            self._stride = stride
+            self._remove(0)
+        span = PATH_CHUNK * stride
+        last = k // span
+        self._remove(last + 1)
+        for index in range(last + 1):
+            start = index * span
+            end = min(start + span, k) + 1
+            shown = self._chunks.get(index)
+            if shown is not None and shown[1] == end:
+                continue
+            points = positions[start:end:stride]
+            if (end - 1 - start) % stride:
+                points = np.concatenate([points, positions[end - 1 : end]])
+            pairs = np.stack([points[:-1], points[1:]], axis=1)
+            pairs = pairs[np.all(np.isfinite(pairs), axis=(1, 2))]
+            if shown is not None:
+                shown[0].remove()
+            handle = self._server.scene.add_line_segments(
+                f"{self._name}/{index}",
+                pairs if len(pairs) else np.zeros((1, 2, 3)),
+                self._colour,
+                thickness=self._width,
+                visible=len(pairs) > 0,
+            )
+            self._chunks[index] = (handle, end)
+
+    def _remove(self, first: int) -> None:
+        for index in [i for i in self._chunks if i >= first]:
+            self._chunks.pop(index)[0].remove()
+
+
+class _Recording:
+    """A live arm's samples, appended by the drawing thread, as a growing :class:`ArmTrack`."""
+
+    def __init__(self, name: str, chain: SerialChain) -> None:
+        self.name = name
+        self.chain = chain
+        self.count = 0
+        n = chain.dof
+        size = 1024
+        self._arrays: dict[str, np.ndarray] = {
+            "time": np.empty(size),
+            "points": np.empty((size, n + 2, 3)),
+            "states": np.empty((size, n), dtype=np.int8),
+            "desired_positions": np.empty((size, 3)),
+            "desired_rotations": np.empty((size, 3, 3)),
+            "actual_positions": np.empty((size, 3)),
+            "actual_rotations": np.empty((size, 3, 3)),
+        }
+
+    def append(self, t: float, sample: Sample) -> None:
+        q, desired_position, desired_rotation = sample
+        if self.count == self._arrays["time"].shape[0]:
+            self._arrays = {
+                key: np.concatenate([array, np.empty_like(array)])
+                for key, array in self._arrays.items()
+            }
+        chain, k, a = self.chain, self.count, self._arrays
+        _, tool = forward_kinematics_kernel(chain.placements, chain.axes, chain.tool, q)
+        a["time"][k] = t
+        a["points"][k] = skeleton(chain, q)
+        a["states"][k] = limit_states(chain.lower, chain.upper, q)
+        a["desired_positions"][k] = np.nan if desired_position is None else desired_position
+        a["desired_rotations"][k] = np.nan if desired_rotation is None else desired_rotation
+        a["actual_positions"][k] = tool[:3, 3]
+        a["actual_rotations"][k] = tool[:3, :3]
+        self.count += 1
+
+    def track(self) -> ArmTrack:
+        """The samples so far (views, not copies)."""
+        n = self.count
+        return ArmTrack(self.name, self.chain, **{k: a[:n] for k, a in self._arrays.items()})
+
+
+class _ArmNodes:
+    """The scene nodes of one arm, updated in place each frame."""
+
+    def __init__(self, server: Any, name: str, chain: SerialChain) -> None:
+        import trimesh
+
+        prefix = f"/arms/{name}"
+        radius = LINK_RADIUS_FRACTION * max(chain.reach, 0.1)
+        self.radius = radius
+        cylinder = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=16)
+        sphere = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+        links = chain.dof + 1
+        identity = np.tile([1.0, 0.0, 0.0, 0.0], (links, 1))
+        self.links = server.scene.add_batched_meshes_simple(
+            f"{prefix}/links",
+            cylinder.vertices,
+            cylinder.faces,
+            batched_wxyzs=identity,
+            batched_positions=np.zeros((links, 3)),
+            batched_scales=np.zeros((links, 3)),
+            batched_colors=LINK_COLOUR,
+            lod="off",
+        )
+        self.joints = server.scene.add_batched_meshes_simple(
+            f"{prefix}/joints",
+            sphere.vertices,
+            sphere.faces,
+            batched_wxyzs=identity[:-1],
+            batched_positions=np.zeros((chain.dof, 3)),
+            batched_scales=np.zeros(chain.dof),
+            batched_colors=np.repeat(LIMIT_COLOURS[:1], chain.dof, axis=0),
+            lod="off",
+        )
+        length = 4.0 * radius
+        self.desired = server.scene.add_frame(
+            f"{prefix}/desired_tool",
+            axes_length=1.4 * length,
+            axes_radius=0.08 * length,
+            origin_color=DESIRED_PATH_COLOUR,
+            visible=False,
+        )
+        self.actual = server.scene.add_frame(
+            f"{prefix}/actual_tool",
+            axes_length=length,
+            axes_radius=0.12 * length,
+            origin_color=ACTUAL_PATH_COLOUR,
+            visible=False,
+        )
+        self.paths = (
+            _Path(server, f"{prefix}/desired_path", DESIRED_PATH_COLOUR, 0.3 * radius),
+            _Path(server, f"{prefix}/actual_path", ACTUAL_PATH_COLOUR, 0.3 * radius),
+        )
+        self._states = b""
+        self._drawn = -1
+
+    def draw(self, track: ArmTrack, k: int) -> bool:
+        """Show sample ``k`` of ``track``; return whether anything changed."""
+        if k == self._drawn:
+            return False
+        self._drawn = k
+        points = track.points[k]
+        starts, ends = points[:-1], points[1:]
+        offsets = ends - starts
+        lengths = np.linalg.norm(offsets, axis=1)
+        directions = offsets / np.where(lengths > 0.0, lengths, 1.0)[:, None]
+        directions[lengths == 0.0] = (0.0, 0.0, 1.0)
+        scales = np.column_stack([np.full_like(lengths, self.radius)] * 2 + [lengths])
+        self.links.batched_positions = (starts + ends) / 2.0
+        self.links.batched_wxyzs = _z_to(directions)
+        self.links.batched_scales = scales
+        self.joints.batched_positions = points[1:-1]
+        states = track.states[k]
+        if states.tobytes() != self._states:
+            self._states = states.tobytes()
+            self.joints.batched_scales = 1.6 * self.radius * LIMIT_SIZES[states]
+            self.joints.batched_colors = LIMIT_COLOURS[states]
+        if not self.actual.visible:
+            self.actual.visible = True
+        self.actual.position = track.actual_positions[k]
+        self.actual.wxyz = _wxyz(track.actual_rotations[k])
+        desired = track.desired_positions[k]
+        visible = bool(np.all(np.isfinite(desired)))
+        if self.desired.visible != visible:
+            self.desired.visible = visible
+        if visible:
+            self.desired.position = desired
+            self.desired.wxyz = _wxyz(track.desired_rotations[k])
+        self.paths[0].draw(track.desired_positions, k)
+        self.paths[1].draw(track.actual_positions, k)
+        return True
+
+
+class BrowserView:
+    """A viser server drawing arms: a replay of finished runs, or a control loop live.
+
+    Args:
+        chains: The arms to draw, by name (a run's label or a controller's arm).
+        host: Address to serve on; the default serves this computer only.
+        port: TCP port; 0 picks a free one (see :attr:`port`).
+        fps: Scene updates per second [1/s].
+        title: Shown above the controls.
+
+    Raises:
+        PyclikError: viser is not installed, or the port cannot be opened.
+    """
+
+    def __init__(
+        self,
+        chains: Mapping[str, SerialChain],
+        *,
+        host: str = "127.0.0.1",
+        port: int = DEFAULT_PORT,
+        fps: float = DEFAULT_FPS,
+        title: str = "pyclik",
+    ) -> None:
+        viser = import_viser()
+        if port == 0:
+            port = _free_port(host)
+        try:
+            self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
+        except OSError as exc:
+            raise PyclikError(f"view: cannot serve on {host}:{port} ({exc})") from exc
+        self.host, self.port = host, int(self.server.get_port())
+        self.server.scene.set_up_direction("+z")
+        self.chains = dict(chains)
+        self._nodes = {name: _ArmNodes(self.server, name, c) for name, c in chains.items()}
+        self._recordings = {name: _Recording(name, c) for name, c in chains.items()}
+        self._tracks: dict[str, ArmTrack] = {}
+        self._latest: tuple[float, Mapping[str, Sample]] | None = None
+        self._taken: tuple[float, Mapping[str, Sample]] | None = None
+        self._period = 1.0 / fps
+        gui = self.server.gui
+        self.time_slider = gui.add_slider("time [s]", 0.0, 1.0, 0.01, 0.0)
+        self.follow = gui.add_checkbox("follow live", True)
+        self.playing = gui.add_checkbox("play", False)
+        self.time_slider.on_update(self._slider_moved)
+        self.frames = 0
+        """Scene updates sent so far (one per changed time, all arms at once)."""
+        self._first_frame: float | None = None
+        self._last_frame = 0.0
+        self._draw_seconds: list[float] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._draw_loop, name="pyclik-view", daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        """The page's address."""
+        return f"http://{self.host}:{self.port}/"
+
+    def show(self, tracks: Sequence[ArmTrack]) -> None:
+        """Replay finished runs: the slider spans their time, play runs it at real speed."""
+        self._tracks = {track.name: track for track in tracks}
+        self.follow.value = False
+        end = max(float(track.time[-1]) for track in tracks)
+        step = min(float(np.min(np.diff(t.time))) if len(t.time) > 1 else 0.01 for t in tracks)
+        self.time_slider.step = step
+        self.time_slider.max = max(end, step)
+        self._look_at(tracks)
+        self._draw(0.0)
+
+    def publish(self, t: float, samples: Mapping[str, Sample]) -> None:
+        """Hand the latest sample of a live run to the drawing thread; returns at once.
+
+        Called from the control loop: it stores a reference and nothing else.
+
+        Args:
+            t: Time of the sample [s].
+            samples: Per arm, its joint positions and its desired tool pose (or None).
+        """
+        self._latest = (t, samples)
+
+    def summary(self) -> str:
+        """Scene updates sent, their mean rate and the median time to draw one."""
+        if self._first_frame is None or self.frames < 2:
+            return f"view: {self.frames} scene updates"
+        span = self._last_frame - self._first_frame
+        draw = float(np.median(self._draw_seconds)) * 1e3
+        return (
+            f"view: {self.frames} scene updates in {span:.1f} s, {(self.frames - 1) / span:.1f} "
+            f"per second; median {draw:.2f} ms to draw one"
+        )
+
+    def close(self) -> None:
+        """Stop the drawing thread and the server."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.server.stop()
+
+    def _slider_moved(self, event: Any) -> None:
+        if event.client is not None:
+            self.follow.value = False
+
+    def _look_at(self, tracks: Sequence[ArmTrack]) -> None:
+        centre, half = bounds(tracks)
+        size = 4.0 * half
+        floor = (centre[0], centre[1], centre[2] - half)
+        self.server.scene.add_grid(
+            "/grid", width=size, height=size, cell_size=size / 20, position=floor
+        )
+        camera = self.server.initial_camera
+        camera.look_at = tuple(centre)
+        camera.position = tuple(centre + half * np.array([2.2, -1.4, 1.1]))
+
+    def _draw_loop(self) -> None:
+        next_frame = time.perf_counter()
+        last = next_frame
+        while not self._stop.is_set():
+            now = time.perf_counter()
+            latest = self._latest
+            if latest is not None and latest is not self._taken:
+                self._taken = latest
+                t, samples = latest
+                for name, sample in samples.items():
+                    self._recordings[name].append(t, sample)
+                live = [r.track() for r in self._recordings.values() if r.count]
+                if not self._tracks:
+                    self._look_at(live)
+                self._tracks = {track.name: track for track in live}
+                self.time_slider.max = max(t, self.time_slider.step)
+                if self.follow.value:
+                    self.time_slider.value = t
+            elif self.playing.value and self._tracks:
+                t = self.time_slider.value + (now - last)
+                self.time_slider.value = t if t <= self.time_slider.max else 0.0
+            last = now
+            if self._tracks:
+                self._draw(self.time_slider.value)
+            next_frame += self._period
+            self._stop.wait(max(0.0, next_frame - time.perf_counter()))
+            next_frame = max(next_frame, time.perf_counter() - self._period)
+
+    def _draw(self, t: float) -> None:
+        started = time.perf_counter()
+        changed = False
+        with self.server.atomic():
+            for name, track in self._tracks.items():
+                changed = self._nodes[name].draw(track, track.index(t)) or changed
+        if changed:
+            self.frames += 1
+            now = time.perf_counter()
+            self._first_frame = now if self._first_frame is None else self._first_frame
+            self._last_frame = now
+            self._draw_seconds = [*self._draw_seconds[-9999:], now - started]
+
+
+def _free_port(host: str) -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind((host, 0))
+        port: int = probe.getsockname()[1]
+        return port
+
+
+class LiveView:
+    """A :class:`BrowserView` in a process of its own, fed through shared memory.
+
+    The control loop's process keeps only a small shared array: :meth:`publish` writes
+    the latest sample into it (a few µs, never blocking, no lock the view could hold),
+    guarded by a sequence number that is odd while a write is under way (a seqlock). The
+    view's process reads it at its frame rate and draws. So the view's Python work (the
+    joint frames, the messages, the websocket) never competes with the loop for the
+    interpreter lock, which a thread of the same process would.
+
+    Args:
+        chains: The arms, by name, in the order of the samples.
+        host: Address to serve on.
+        port: TCP port; 0 picks a free one.
+        fps: Scene updates per second [1/s].
+        title: Shown above the controls.
+
+    Raises:
+        PyclikError: viser is missing, or the view did not start (its error is given).
+    """
+
+    def __init__(
+        self,
+        chains: Mapping[str, SerialChain],
+        *,
+        host: str = "127.0.0.1",
+        port: int = DEFAULT_PORT,
+        fps: float = DEFAULT_FPS,
+        title: str = "pyclik",
+    ) -> None:
+        import multiprocessing
+        from multiprocessing import shared_memory
+
+        import_viser()
+        self.chains = dict(chains)
+        self._layout = _layout(self.chains)
+        size = self._layout[-1]
+        self._memory = shared_memory.SharedMemory(create=True, size=8 * size)
+        self._buffer: FloatArray = np.ndarray((size,), dtype=np.float64, buffer=self._memory.buf)
+        self._buffer[:] = 0.0
+        # Spawned, not forked: the loop's process runs middleware threads a fork would copy
+        # in whatever state they are.
+        context = multiprocessing.get_context("spawn")
+        self._stop = context.Event()
+        self._replies, sender = context.Pipe(duplex=False)
+        self._process = context.Process(
+            target=_serve_live,
+            args=(self.chains, host, port, fps, title, self._memory.name, self._stop, sender),
+            name="pyclik-view",
+            daemon=True,
+        )
+        self._process.start()
+        reply = (
+            self._replies.recv() if self._replies.poll(60.0) else "error: the view did not start"
+        )
+        if reply.startswith("error: "):
+            self.close()
+            raise PyclikError(f"view: {reply.removeprefix('error: ')}")
+        self.url = reply
+
+    def publish(self, t: float, samples: Mapping[str, Sample]) -> None:
+        """Write the latest sample for the view's process; returns at once.
+
+        Args:
+            t: Time of the sample [s].
+            samples: Per arm, its joint positions and its desired tool pose (or None).
+        """
+        buffer = self._buffer
+        buffer[0] += 1.0  # odd: a write is under way
+        buffer[1] = t
+        offsets = self._layout
+        for index, (name, (q, position, rotation)) in enumerate(samples.items()):
+            start = offsets[index]
+            n = self.chains[name].dof
+            buffer[start : start + n] = q
+            if position is None or rotation is None:
+                buffer[start + n] = 0.0
+            else:
+                buffer[start + n] = 1.0
+                buffer[start + n + 1 : start + n + 4] = position
+                buffer[start + n + 4 : start + n + 13] = rotation.reshape(9)
+        buffer[0] += 1.0
+
+    def close(self) -> str:
+        """Stop the view's process; return its :meth:`BrowserView.summary`."""
+        self._stop.set()
+        summary = "view: no summary"
+        if self._replies.poll(10.0):
+            summary = self._replies.recv()
+        self._process.join(timeout=10.0)
+        if self._process.is_alive():
+            self._process.terminate()
+        self._memory.close()
+        self._memory.unlink()
+        return summary
+
+
+def _layout(chains: Mapping[str, SerialChain]) -> list[int]:
+    """Offsets of each arm's sample in the shared array, then its size.
+
+    ``[sequence, t]``, then per arm ``q (n), has_desired, p_d (3), R_d (9)``.
+    """
+    offsets = [2]
+    for chain in chains.values():
+        offsets.append(offsets[-1] + chain.dof + 13)
+    return offsets
+
+
+def _serve_live(
+    chains: dict[str, SerialChain],
+    host: str,
+    port: int,
+    fps: float,
+    title: str,
+    memory_name: str,
+    stop: Any,
+    replies: Any,
+) -> None:
+    """The view's process: serve, copy each new sample out of shared memory, draw it."""
+    from multiprocessing import shared_memory
+
+    try:
+        view = BrowserView(chains, host=host, port=port, fps=fps, title=title)
+    except PyclikError as exc:
+        replies.send(f"error: {exc}")
+        return
+    memory = shared_memory.SharedMemory(name=memory_name)
+    offsets = _layout(chains)
+    shared: FloatArray = np.ndarray((offsets[-1],), dtype=np.float64, buffer=memory.buf)
+    replies.send(view.url)
+    seen = 0.0
+    period = 1.0 / fps
+    try:
+        while not stop.wait(period / 2.0):
+            copy = shared.copy()
+            if copy[0] == seen or copy[0] % 2.0 or shared[0] != copy[0]:
+                continue  # nothing new, or a write was under way: the next read will do
+            seen = copy[0]
+            samples: dict[str, Sample] = {}
+            for index, (name, chain) in enumerate(chains.items()):
+                start, n = offsets[index], chain.dof
+                q = copy[start : start + n]
+                if copy[start + n]:
+                    position = copy[start + n + 1 : start + n + 4]
+                    rotation = copy[start + n + 4 : start + n + 13].reshape(3, 3)
+                    samples[name] = (q, position, rotation)
+                else:
+                    samples[name] = (q, None, None)
+            view.publish(float(copy[1]), samples)
+    finally:
+        view.close()
+        replies.send(view.summary())
+        del shared
+        memory.close()
