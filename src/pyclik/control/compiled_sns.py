@@ -788,7 +788,8 @@ def _solve_level(
         upper,
         trial_free,
         trial_moves,
-        -1,
+        # int64, as full_rank below: one compiled _saturate, not one per literal.
+        np.int64(-1),  # type: ignore[arg-type]
         threshold,
         max_damping_sq,
         factors,
@@ -937,7 +938,8 @@ def sns_kernel(
     factors = (restricted, inverse, gram, eigenvectors, correction, seen)
     flags = np.empty((3, n), dtype=np.bool_)
     free = flags[2]
-    n_above = 0
+    # int64, not the literal 0: numba would compile every callee for Literal[int](0) too.
+    n_above: int = np.int64(0)  # type: ignore[assignment]
     for j in range(n):
         velocity[j] = min(max(0.0, lower[j]), upper[j])
         saturated_by[j] = -1
