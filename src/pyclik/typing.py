@@ -7,3 +7,6 @@ import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 """A float64 numpy array; shapes are given in each docstring."""
+
+BoolArray = npt.NDArray[np.bool_]
+"""A boolean numpy array; shapes are given in each docstring."""

@@ -172,12 +172,14 @@ def forward_kinematics(
 
     Args:
         placements: Fixed transform before each joint, (n, 4, 4).
-        axes: Unit joint axes in their own frames, (n, 3).
+        axes: The chain's kernel axes, (n, 4): unit joint axes in their own frames and 1.0
+            for a prismatic joint; (n, 3) for revolute joints only.
         tool: Last joint frame to tool, (4, 4).
-        q: Joint positions [rad], (n,).
-        frames: Output, (n + 1, 3, 4): ``[R | p]`` of each joint after its rotation, then
+        q: Joint positions [rad or m], (n,).
+        frames: Output, (n + 1, 3, 4): ``[R | p]`` of each joint after its motion, then
             of the tool.
     """
+    packed = axes.shape[1] > 3
     n = q.shape[0]
     rotation = np.empty((3, 3))
     moved = np.empty((3, 4))
@@ -196,8 +198,17 @@ def forward_kinematics(
         if j == n:
             frames[n] = moved
             break
-        # Rodrigues: R = c I + s [u]x + (1 - c) u uᵀ.
         x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
+        if packed and axes[j, 3] != 0.0:
+            # A prismatic joint slides its frame by q_j along its axis.
+            for a in range(3):
+                for b in range(3):
+                    frames[j, a, b] = moved[a, b]
+                frames[j, a, 3] = moved[a, 3] + q[j] * (
+                    moved[a, 0] * x + moved[a, 1] * y + moved[a, 2] * z
+                )
+            continue
+        # Rodrigues: R = c I + s [u]x + (1 - c) u uᵀ.
         c, s = math.cos(q[j]), math.sin(q[j])
         v = 1.0 - c
         rotation[0, 0], rotation[0, 1], rotation[0, 2] = (
@@ -227,14 +238,22 @@ def forward_kinematics(
 
 @jit
 def geometric_jacobian(frames: FloatArray, axes: FloatArray, jacobian: FloatArray) -> None:
-    """``J[:, j] = [z_j × (p_e − p_j); z_j]`` (Siciliano et al., eq. 3.30) into ``jacobian``."""
+    """``J[:, j] = [z_j × (p_e − p_j); z_j]``, ``[z_j; 0]`` for a prismatic joint.
+
+    Siciliano et al., eq. 3.30, into ``jacobian``; ``axes`` as :func:`forward_kinematics`.
+    """
     n = axes.shape[0]
+    packed = axes.shape[1] > 3
     tool = frames[n]
     for j in range(n):
         frame = frames[j]
         z0 = frame[0, 0] * axes[j, 0] + frame[0, 1] * axes[j, 1] + frame[0, 2] * axes[j, 2]
         z1 = frame[1, 0] * axes[j, 0] + frame[1, 1] * axes[j, 1] + frame[1, 2] * axes[j, 2]
         z2 = frame[2, 0] * axes[j, 0] + frame[2, 1] * axes[j, 1] + frame[2, 2] * axes[j, 2]
+        if packed and axes[j, 3] != 0.0:
+            jacobian[0, j], jacobian[1, j], jacobian[2, j] = z0, z1, z2
+            jacobian[3, j] = jacobian[4, j] = jacobian[5, j] = 0.0
+            continue
         l0 = tool[0, 3] - frame[0, 3]
         l1 = tool[1, 3] - frame[1, 3]
         l2 = tool[2, 3] - frame[2, 3]
@@ -814,7 +833,7 @@ def clik_step(
 
     Args:
         placements: The chain's fixed transforms, (n, 4, 4).
-        axes: The chain's joint axes, (n, 3).
+        axes: The chain's kernel axes, (n, 4).
         tool: The chain's tool transform, (4, 4).
         settings: From :func:`pack_settings`.
         q: Measured joint positions [rad], (n,).
@@ -924,7 +943,7 @@ def sns_clik_step(
 
     Args:
         placements: The chain's fixed transforms, (n, 4, 4).
-        axes: The chain's joint axes, (n, 3).
+        axes: The chain's kernel axes, (n, 4).
         tool: The chain's tool transform, (4, 4).
         settings: From :func:`pack_settings`; λ² is SNS's λ²_max.
         hard: From :func:`pack_hard_settings`.
@@ -1052,7 +1071,7 @@ class CompiledController:
         self.controller = controller
         chain = controller.chain
         self._placements = np.ascontiguousarray(chain.placements)
-        self._axes = np.ascontiguousarray(chain.axes)
+        self._axes = chain.kernel_axes
         self._tool = np.ascontiguousarray(chain.tool)
         self.settings = pack_settings(controller)
         self._diagnostics = np.zeros(DIAGNOSTICS_SIZE)

@@ -254,9 +254,9 @@ class ClikController:
             NumericalError: The joint velocity is not finite; no command is returned.
         """
         frames, tool_pose = forward_kinematics_kernel(
-            self.chain.placements, self.chain.axes, self.chain.tool, q
+            self.chain.placements, self.chain.kernel_axes, self.chain.tool, q
         )
-        jacobian = jacobian_kernel(frames, self.chain.axes, tool_pose)
+        jacobian = jacobian_kernel(frames, self.chain.kernel_axes, tool_pose)
         svd = thin_svd(jacobian)
         position = tool_pose[:3, 3]
         rotation = tool_pose[:3, :3]

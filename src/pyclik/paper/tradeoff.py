@@ -356,7 +356,7 @@ def _solve(
         jacobians = np.empty((rows.size, 6, chain.dof))
         _pose_errors(
             chain.placements,
-            chain.axes,
+            chain.kernel_axes,
             chain.tool,
             at,
             run.desired_positions[rows],

@@ -1,21 +1,25 @@
-"""Kinematic model: a serial chain of revolute joints, built from DH tables.
+"""Kinematic model: a serial chain of revolute and prismatic joints.
 
-A chain is stored in the form a URDF importer fills: for each joint a fixed placement
-(the homogeneous transform from the previous joint's frame, or the base, to this joint's
-frame at ``q = 0``) followed by a rotation by ``q_j`` about a unit axis of that frame, and
-finally a fixed tool transform. DH tables are converted into that form on construction.
+A chain is stored in the form URDF uses: for each joint a fixed placement (the homogeneous
+transform from the previous joint's frame, or the base, to this joint's frame at
+``q = 0``) followed by the joint's motion along a unit axis of that frame (a rotation by
+``q_j`` [rad] for a revolute joint, a translation by ``q_j`` [m] for a prismatic one), and
+finally a fixed tool transform. DH tables are converted into that form on construction;
+:mod:`pyclik.robot.urdf` reads URDF files into it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from pyclik._validation import as_array, as_choice, as_vector
 from pyclik.errors import InvalidInputError
-from pyclik.typing import FloatArray
+from pyclik.typing import BoolArray, FloatArray
 
 
 def rot_x(angle: float) -> FloatArray:
@@ -61,24 +65,33 @@ _UNBOUNDED = float("inf")
 DH_CONVENTIONS = ("modified", "standard")
 """Names accepted by :meth:`SerialChain.from_dh`."""
 
+REVOLUTE = "revolute"
+PRISMATIC = "prismatic"
+JOINT_KINDS = (REVOLUTE, PRISMATIC)
+"""Joint kinds of a chain: a rotation [rad] or a translation [m] along the joint's axis."""
+
 
 @dataclass(frozen=True, eq=False)
 class SerialChain:
-    """A serial chain of revolute joints with joint limits.
+    """A serial chain of revolute and prismatic joints with joint limits.
 
-    Build it with :meth:`from_dh` (modified or standard DH), or directly from
-    placements and axes (as a URDF importer would). Arrays are read-only after construction.
+    Build it with :meth:`from_dh` (modified or standard DH), :meth:`from_urdf`, or directly
+    from placements and axes. Arrays are read-only after construction. Units of a joint's
+    position, limits and speed are those of its kind: [rad], [rad/s] for a revolute joint,
+    [m], [m/s] for a prismatic one.
 
     Attributes:
         name: Chain name, used in messages.
         joint_names: One name per joint.
         placements: Fixed transform before each joint, shape (n, 4, 4); the first one
             already includes the base transform.
-        axes: Unit rotation axis of each joint in its own frame, shape (n, 3).
+        axes: Unit axis of each joint in its own frame, shape (n, 3).
         tool: Fixed transform from the last joint frame to the tool frame, shape (4, 4).
-        lower: Lower position limits [rad], shape (n,); ``-inf`` where unlimited.
-        upper: Upper position limits [rad], shape (n,); ``+inf`` where unlimited.
-        velocity_limits: Joint speed limits [rad/s], shape (n,); ``+inf`` where unlimited.
+        lower: Lower position limits [rad or m], shape (n,); ``-inf`` where unlimited.
+        upper: Upper position limits [rad or m], shape (n,); ``+inf`` where unlimited.
+        velocity_limits: Joint speed limits [rad/s or m/s], shape (n,); ``+inf`` where
+            unlimited.
+        joint_kinds: :data:`REVOLUTE` or :data:`PRISMATIC` per joint.
     """
 
     name: str
@@ -90,6 +103,7 @@ class SerialChain:
     upper: FloatArray
     velocity_limits: FloatArray
     dh_rows: tuple[DHRow, ...] | None = field(default=None, repr=False)
+    joint_kinds: tuple[str, ...] = ()
 
     @classmethod
     def from_placements(
@@ -104,23 +118,27 @@ class SerialChain:
         upper: Sequence[float] | FloatArray | None = None,
         velocity_limits: Sequence[float] | FloatArray | None = None,
         dh_rows: Sequence[DHRow] | None = None,
+        joint_kinds: Sequence[str] | None = None,
     ) -> SerialChain:
         """Build a chain from per-joint placements and axes, checking every input.
 
         Args:
             name: Chain name.
             placements: Fixed transform before each joint, shape (n, 4, 4).
-            axes: Rotation axis of each joint in its frame, shape (n, 3); normalised here.
+            axes: Axis of each joint in its frame, shape (n, 3); normalised here.
             tool: Transform from the last joint frame to the tool [m], default identity.
             joint_names: Default ``joint1 … jointn``.
-            lower: Lower position limits [rad], default unlimited.
-            upper: Upper position limits [rad], default unlimited.
-            velocity_limits: Speed limits [rad/s], default unlimited.
+            lower: Lower position limits [rad or m], default unlimited.
+            upper: Upper position limits [rad or m], default unlimited.
+            velocity_limits: Speed limits [rad/s or m/s], default unlimited.
             dh_rows: The DH table the chain came from, kept for reference.
+            joint_kinds: :data:`REVOLUTE` or :data:`PRISMATIC` per joint, default all
+                revolute.
 
         Raises:
             InvalidInputError: On a wrong shape, a non-finite value, a zero axis, a
-                non-rigid transform, ``lower > upper`` or a non-positive speed limit.
+                non-rigid transform, ``lower > upper``, a non-positive speed limit or an
+                unknown joint kind.
         """
         stacked = as_array(f"{name}.placements", placements, (None, 4, 4))
         n = stacked.shape[0]
@@ -154,8 +172,13 @@ class SerialChain:
         speed_array = _limit_vector(f"{name}.velocity_limits", velocity_limits, n, _UNBOUNDED)
         if np.any(speed_array <= 0.0):
             raise InvalidInputError(
-                f"{name}.velocity_limits: expected positive limits [rad/s], got "
+                f"{name}.velocity_limits: expected positive limits [rad/s or m/s], got "
                 f"{speed_array.tolist()}"
+            )
+        kinds = tuple(joint_kinds) if joint_kinds is not None else (REVOLUTE,) * n
+        if len(kinds) != n or any(kind not in JOINT_KINDS for kind in kinds):
+            raise InvalidInputError(
+                f"{name}.joint_kinds: expected {n} of {', '.join(JOINT_KINDS)}, got {list(kinds)}"
             )
         for array in (stacked, axis_array, tool_array, lower_array, upper_array, speed_array):
             array.setflags(write=False)
@@ -169,7 +192,44 @@ class SerialChain:
             upper=upper_array,
             velocity_limits=speed_array,
             dh_rows=tuple(dh_rows) if dh_rows is not None else None,
+            joint_kinds=kinds,
         )
+
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        *,
+        base: str,
+        tip: str,
+        tool: FloatArray | None = None,
+        name: str | None = None,
+    ) -> SerialChain:
+        """The chain of a URDF file from link ``base`` to link ``tip``.
+
+        See :func:`pyclik.robot.urdf.chain_from_urdf` (needs the ``urdf`` extra).
+        """
+        from pyclik.robot.urdf import chain_from_urdf
+
+        return chain_from_urdf(path, base=base, tip=tip, tool=tool, name=name)
+
+    @classmethod
+    def from_urdf_string(
+        cls,
+        text: str,
+        *,
+        base: str,
+        tip: str,
+        tool: FloatArray | None = None,
+        name: str | None = None,
+    ) -> SerialChain:
+        """The chain of a URDF document from link ``base`` to link ``tip``.
+
+        See :func:`pyclik.robot.urdf.chain_from_urdf_string` (needs the ``urdf`` extra).
+        """
+        from pyclik.robot.urdf import chain_from_urdf_string
+
+        return chain_from_urdf_string(text, base=base, tip=tip, tool=tool, name=name)
 
     @classmethod
     def from_dh(
@@ -243,9 +303,30 @@ class SerialChain:
         """Number of joints."""
         return len(self.joint_names)
 
+    @cached_property
+    def prismatic(self) -> BoolArray:
+        """Whether each joint is prismatic, (n,), read-only."""
+        mask = np.array([kind == PRISMATIC for kind in self.joint_kinds], dtype=bool)
+        mask.setflags(write=False)
+        return mask
+
+    @cached_property
+    def kernel_axes(self) -> FloatArray:
+        """The axes with each joint's kind, as the kinematics kernels take them, (n, 4).
+
+        Columns 0–2 are :attr:`axes`, column 3 is 1.0 for a prismatic joint and 0.0 for a
+        revolute one: one array carries both through every compiled kernel.
+        """
+        packed = np.ascontiguousarray(np.column_stack([self.axes, self.prismatic]))
+        packed.setflags(write=False)
+        return packed
+
     @property
     def first_joint_position(self) -> FloatArray:
-        """Origin of the first joint in the base frame [m], (3,); no joint moves it."""
+        """Origin of the first joint's placement in the base frame [m], (3,).
+
+        No revolute joint moves it; a prismatic first joint slides the chain from it.
+        """
         result: FloatArray = self.placements[0][:3, 3].copy()
         return result
 
@@ -253,12 +334,15 @@ class SerialChain:
     def reach(self) -> float:
         """Upper bound on the tool's distance from :attr:`first_joint_position` [m].
 
-        A joint rotates about an axis through its own origin, so the origins are linked by
-        fixed-length offsets: the sum of their lengths bounds the distance. Any target
-        farther away is unreachable in every configuration.
+        A revolute joint rotates about an axis through its own origin, so the origins are
+        linked by fixed-length offsets, and a prismatic joint adds at most its largest
+        travel ``max(|lower|, |upper|)``: the sum bounds the distance (infinite for an
+        unlimited prismatic joint). Any target farther away is unreachable in every
+        configuration.
         """
         offsets = [*self.placements[1:, :3, 3], self.tool[:3, 3]]
-        return float(sum(np.linalg.norm(offset) for offset in offsets))
+        travel = np.maximum(np.abs(self.lower), np.abs(self.upper))[self.prismatic]
+        return float(sum(np.linalg.norm(offset) for offset in offsets) + np.sum(travel))
 
     def with_limits(
         self,
@@ -278,6 +362,7 @@ class SerialChain:
             upper=self.upper if upper is None else upper,
             velocity_limits=self.velocity_limits if velocity_limits is None else velocity_limits,
             dh_rows=self.dh_rows,
+            joint_kinds=self.joint_kinds,
         )
 
     def check_configuration(self, q: object, name: str = "q") -> FloatArray:
@@ -286,7 +371,8 @@ class SerialChain:
         Raises:
             InvalidInputError: Wrong length or non-finite entries; the message names the chain.
         """
-        return as_vector(f"{name} (joint positions of {self.name}) [rad]", q, self.dof)
+        unit = "[rad or m]" if PRISMATIC in self.joint_kinds else "[rad]"
+        return as_vector(f"{name} (joint positions of {self.name}) {unit}", q, self.dof)
 
 
 def _default_names(n: int) -> tuple[str, ...]:

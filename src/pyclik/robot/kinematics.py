@@ -13,7 +13,7 @@ import numpy as np
 
 from pyclik.errors import SingularityError
 from pyclik.robot.chain import SerialChain
-from pyclik.typing import FloatArray
+from pyclik.typing import BoolArray, FloatArray
 
 RANK_TOLERANCE = 1e-12
 """Singular values of J below this fraction of the largest count as zero."""
@@ -54,6 +54,14 @@ def axis_rotation(axis: FloatArray, angle: float) -> FloatArray:
     )
 
 
+def prismatic_mask(axes: FloatArray) -> BoolArray:
+    """Which joints are prismatic, from kernel axes: column 3 of (n, 4), none of (n, 3)."""
+    if axes.shape[1] < 4:
+        return np.zeros(axes.shape[0], dtype=bool)
+    mask: BoolArray = axes[:, 3] != 0.0
+    return mask
+
+
 def forward_kinematics_kernel(
     placements: FloatArray, axes: FloatArray, tool: FloatArray, q: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
@@ -61,21 +69,29 @@ def forward_kinematics_kernel(
 
     Args:
         placements: Fixed transform before each joint, (n, 4, 4).
-        axes: Unit joint axes in their own frames, (n, 3).
+        axes: :attr:`~pyclik.robot.chain.SerialChain.kernel_axes`, (n, 4): unit joint
+            axes in their own frames and 1.0 for a prismatic joint; (n, 3) for a chain of
+            revolute joints only.
         tool: Last joint frame to tool, (4, 4).
-        q: Joint positions [rad], (n,).
+        q: Joint positions [rad or m], (n,).
 
     Returns:
-        ``(frames, tool_pose)``: the world frame of each joint after its rotation,
+        ``(frames, tool_pose)``: the world frame of each joint after its motion,
         (n, 4, 4), and the tool pose, (4, 4).
     """
     n = q.shape[0]
+    prismatic = prismatic_mask(axes)
     frames = np.empty((n, 4, 4))
     current = np.eye(4)
     rotation = np.eye(4)
+    slide = np.eye(4)
     for j in range(n):
-        rotation[:3, :3] = axis_rotation(axes[j], q[j])
-        current = current @ placements[j] @ rotation
+        if prismatic[j]:
+            slide[:3, 3] = axes[j, :3] * q[j]
+            current = current @ placements[j] @ slide
+        else:
+            rotation[:3, :3] = axis_rotation(axes[j, :3], q[j])
+            current = current @ placements[j] @ rotation
         frames[j] = current
     return frames, current @ tool
 
@@ -83,23 +99,26 @@ def forward_kinematics_kernel(
 def jacobian_kernel(frames: FloatArray, axes: FloatArray, tool_pose: FloatArray) -> FloatArray:
     """Geometric Jacobian in the base frame from the joint frames (no checks).
 
-    Column j is ``[z_j × (p_e − p_j); z_j]`` with ``z_j`` the joint axis and ``p_j`` the
-    joint origin in the base frame (Siciliano et al., *Robotics*, eq. 3.30): linear rows
-    first, then angular rows.
+    Column j is ``[z_j × (p_e − p_j); z_j]`` for a revolute joint and ``[z_j; 0]`` for a
+    prismatic one, with ``z_j`` the joint axis and ``p_j`` the joint origin in the base
+    frame (Siciliano et al., *Robotics*, eq. 3.30): linear rows first, then angular rows.
+    It maps θ̇ to the tool's linear velocity at its origin and its angular velocity, both
+    in the base frame (Pinocchio's ``LOCAL_WORLD_ALIGNED`` Jacobian of the tool frame).
 
     Args:
         frames: World frame of each joint, (n, 4, 4).
-        axes: Unit joint axes in their own frames, (n, 3).
+        axes: Kernel axes, (n, 4) or (n, 3), as :func:`forward_kinematics_kernel`.
         tool_pose: Tool pose, (4, 4).
 
     Returns:
         Jacobian, (6, n).
     """
-    z = np.einsum("jab,jb->ja", frames[:, :3, :3], axes)
+    prismatic = prismatic_mask(axes)
+    z = np.einsum("jab,jb->ja", frames[:, :3, :3], axes[:, :3])
     lever = tool_pose[:3, 3] - frames[:, :3, 3]
     jacobian = np.empty((6, frames.shape[0]))
-    jacobian[:3] = np.cross(z, lever).T
-    jacobian[3:] = z.T
+    jacobian[:3] = np.where(prismatic[:, None], z, np.cross(z, lever)).T
+    jacobian[3:] = np.where(prismatic[:, None], 0.0, z).T
     return jacobian
 
 
@@ -109,7 +128,9 @@ def hessian_kernel(jacobian: FloatArray) -> FloatArray:
     From Haviland & Corke, "Manipulator Differential Kinematics, Part I" (2023), eq. 16–18,
     which needs only the Jacobian itself: with ``J_v``, ``z`` its linear and angular columns,
     ``∂J_v,j/∂q_k = z_min(j,k) × J_v,max(j,k)`` and ``∂z_j/∂q_k = z_k × z_j`` for ``k < j``
-    (0 otherwise).
+    (0 otherwise). The formula holds with prismatic joints too, whose angular column is
+    zero: a prismatic joint turns no column, and its own linear column ``z_j`` turns only
+    with the revolute joints before it (``z_k × z_j``, k < j).
 
     Args:
         jacobian: Geometric Jacobian, (6, n).
@@ -185,9 +206,9 @@ def manipulability_kernel(jacobian: FloatArray, svd: Svd) -> tuple[float, FloatA
 
 
 def joint_frames(chain: SerialChain, q: object) -> FloatArray:
-    """World frame of every joint of ``chain`` at ``q`` (after its rotation), (n, 4, 4)."""
+    """World frame of every joint of ``chain`` at ``q`` (after its motion), (n, 4, 4)."""
     frames, _ = forward_kinematics_kernel(
-        chain.placements, chain.axes, chain.tool, chain.check_configuration(q)
+        chain.placements, chain.kernel_axes, chain.tool, chain.check_configuration(q)
     )
     return frames
 
@@ -199,7 +220,7 @@ def forward_kinematics(chain: SerialChain, q: object) -> Pose:
         InvalidInputError: ``q`` has the wrong length or a non-finite entry.
     """
     _, tool_pose = forward_kinematics_kernel(
-        chain.placements, chain.axes, chain.tool, chain.check_configuration(q)
+        chain.placements, chain.kernel_axes, chain.tool, chain.check_configuration(q)
     )
     return Pose(position=tool_pose[:3, 3].copy(), rotation=tool_pose[:3, :3].copy())
 
@@ -207,9 +228,9 @@ def forward_kinematics(chain: SerialChain, q: object) -> Pose:
 def jacobian(chain: SerialChain, q: object) -> FloatArray:
     """Geometric Jacobian of ``chain`` at ``q`` in the base frame, (6, n), linear rows first."""
     frames, tool_pose = forward_kinematics_kernel(
-        chain.placements, chain.axes, chain.tool, chain.check_configuration(q)
+        chain.placements, chain.kernel_axes, chain.tool, chain.check_configuration(q)
     )
-    return jacobian_kernel(frames, chain.axes, tool_pose)
+    return jacobian_kernel(frames, chain.kernel_axes, tool_pose)
 
 
 def manipulability(chain: SerialChain, q: object) -> float:

@@ -200,8 +200,8 @@ def _step_result(
     chain = controller.chain
     frames = np.empty((chain.dof + 1, 3, 4))
     jacobian = np.empty((6, chain.dof))
-    compiled.forward_kinematics(chain.placements, chain.axes, chain.tool, q, frames)
-    compiled.geometric_jacobian(frames, chain.axes, jacobian)
+    compiled.forward_kinematics(chain.placements, chain.kernel_axes, chain.tool, q, frames)
+    compiled.geometric_jacobian(frames, chain.kernel_axes, jacobian)
     values = tuple(
         last.manipulability if isinstance(objective, Manipulability) else last.joint_limit_cost
         for objective in controller.objectives

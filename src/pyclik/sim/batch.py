@@ -542,7 +542,7 @@ def recorded_result(
     (K, DIAGNOSTICS_SIZE); the desired positions [m] and rotations, (K, 3) and (K, 3, 3).
     """
     chain = controller.chain
-    jacobians = _jacobians(chain.placements, chain.axes, chain.tool, q)
+    jacobians = _jacobians(chain.placements, chain.kernel_axes, chain.tool, q)
     sigma = np.linalg.svd(jacobians, compute_uv=False).astype(np.float64)
     w = diagnostics[:, Diagnostic.MANIPULABILITY]
     columns = [
@@ -580,7 +580,7 @@ def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evide
     if np.isnan(row[Summary.POSITION_ERROR_MAX]):
         inf = math.inf
         return Evidence(False, inf, inf, inf, inf, inf, 0.0, 0, 0)
-    jacobian = _jacobians(chain.placements, chain.axes, chain.tool, worst_q[np.newaxis])[0]
+    jacobian = _jacobians(chain.placements, chain.kernel_axes, chain.tool, worst_q[np.newaxis])[0]
     return Evidence(
         finite=True,
         distance_max=math.sqrt(3.0) * row[Summary.POSITION_ERROR_MAX],
@@ -730,7 +730,7 @@ def simulate_batch(
     )
     _run_batch(
         np.array([chain.placements for chain in stacked]),
-        np.array([chain.axes for chain in stacked]),
+        np.array([chain.kernel_axes for chain in stacked]),
         np.array([chain.tool for chain in stacked]),
         np.array([chain.lower for chain in stacked]),
         np.array([chain.upper for chain in stacked]),

@@ -134,7 +134,7 @@ def simulate_to_csv(
             )
             run_steps(
                 chain.placements,
-                chain.axes,
+                chain.kernel_axes,
                 chain.tool,
                 chain.lower,
                 chain.upper,
