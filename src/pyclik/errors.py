@@ -33,6 +33,15 @@ class ConfigError(PyclikError):
     """
 
 
+class UrdfError(ConfigError):
+    """A URDF document cannot be read as a serial chain (:mod:`pyclik.robot.urdf`).
+
+    Malformed XML, an unknown link, a tip that is not below the base, or a joint pyclik does
+    not model (mimic, floating, planar). The message names the document and the link or
+    joint.
+    """
+
+
 class SingularityError(PyclikError):
     """A computation needs a full-rank Jacobian and the configuration is singular."""
 

@@ -235,8 +235,16 @@ def _refuse_duplicate_keys(node: yaml.MappingNode) -> None:
         seen.add(key)
 
 
-def _read_text(path: Path) -> str:
-    """The file as UTF-8 text, refusing a missing, oversized, binary or non-UTF-8 file."""
+def read_text(path: Path, kind: str = "YAML") -> str:
+    """The file as UTF-8 text, refusing a missing, oversized, binary or non-UTF-8 file.
+
+    Args:
+        path: The file.
+        kind: What the file should be ("YAML", "URDF"), for the messages.
+
+    Raises:
+        ConfigError: Naming the file and what is wrong with it.
+    """
     try:
         size = path.stat().st_size
         if size > MAX_FILE_BYTES:
@@ -248,7 +256,7 @@ def _read_text(path: Path) -> str:
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read the file ({exc.strerror})") from exc
     if b"\0" in data:
-        raise ConfigError(f"{path}: expected a YAML text file, got binary data (a NUL byte)")
+        raise ConfigError(f"{path}: expected a {kind} text file, got binary data (a NUL byte)")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -270,7 +278,7 @@ def read_yaml(path: Path, loader: type[FileLoader] = FileLoader) -> object:
         loader: :class:`FileLoader` or a subclass (:class:`LineLoader` records lines).
     """
     path = Path(path)
-    text = _read_text(path)
+    text = read_text(path)
     try:
         return yaml.load(text, Loader=loader)  # safe: FileLoader derives from a safe loader
     except yaml.YAMLError as exc:

@@ -160,26 +160,64 @@ def test_unknown_objective_is_refused_by_name() -> None:
         CompiledController(ClikController(ARM, objectives=twice))
 
 
-def test_kinematics_kernels_match_the_reference() -> None:
+def random_chain(prismatic: tuple[int, ...] = ()) -> SerialChain:
     rng = np.random.default_rng(5)
-    chain = SerialChain.from_placements(
+    return SerialChain.from_placements(
         "random",
         [random_rigid(rng, 0.3) for _ in range(7)],
         rng.normal(size=(7, 3)),
         tool=random_rigid(rng, 0.1),
+        joint_kinds=["prismatic" if j in prismatic else "revolute" for j in range(7)],
     )
+
+
+@pytest.mark.parametrize(
+    ("prismatic", "axes"),
+    [((), "axes"), ((), "kernel_axes"), ((0, 3, 6), "kernel_axes"), ((1, 2), "kernel_axes")],
+)
+def test_kinematics_kernels_match_the_reference(prismatic: tuple[int, ...], axes: str) -> None:
+    # Kernels take (n, 4) kernel axes, or (n, 3) axes of a chain of revolute joints only.
+    chain = random_chain(prismatic)
+    joint_axes = getattr(chain, axes)
+    rng = np.random.default_rng(6)
     for _ in range(20):
         q = rng.uniform(-np.pi, np.pi, 7)
-        frames, tool_pose = forward_kinematics_kernel(chain.placements, chain.axes, chain.tool, q)
+        frames, tool_pose = forward_kinematics_kernel(chain.placements, joint_axes, chain.tool, q)
         compiled_frames = np.empty((8, 3, 4))
-        forward_kinematics(chain.placements, chain.axes, chain.tool, q, compiled_frames)
+        forward_kinematics(chain.placements, joint_axes, chain.tool, q, compiled_frames)
         np.testing.assert_allclose(compiled_frames[:7], frames[:, :3, :], atol=1e-13)
         np.testing.assert_allclose(compiled_frames[7], tool_pose[:3, :], atol=1e-13)
         compiled_jacobian = np.empty((6, 7))
-        geometric_jacobian(compiled_frames, chain.axes, compiled_jacobian)
+        geometric_jacobian(compiled_frames, joint_axes, compiled_jacobian)
         np.testing.assert_allclose(
-            compiled_jacobian, jacobian_kernel(frames, chain.axes, tool_pose), atol=1e-13
+            compiled_jacobian, jacobian_kernel(frames, joint_axes, tool_pose), atol=1e-13
         )
+        if prismatic:
+            np.testing.assert_array_equal(compiled_jacobian[3:, list(prismatic)], 0.0)
+
+
+@pytest.mark.parametrize("solver", ["pinv", "dls", "sns"])
+def test_compiled_step_matches_the_reference_with_prismatic_joints(solver: str) -> None:
+    # The manipulability gradient of the compiled step uses the Hessian of the Jacobian's
+    # columns, which must hold for the prismatic columns [z; 0] too.
+    chain = random_chain((0, 3, 6)).with_limits(
+        lower=np.full(7, -3.0), upper=np.full(7, 3.0), velocity_limits=np.full(7, 50.0)
+    )
+    controller = ClikController(
+        chain,
+        solver=solver,
+        gains=2.0,
+        damping_sq=1e-3,
+        objectives=(Manipulability(2.0), JointLimitAvoidance.from_chain(chain, 0.3)),
+    )
+    compiled = CompiledController(controller)
+    rng = np.random.default_rng(8)
+    for _ in range(30):
+        q = rng.uniform(-1.0, 1.0, 7)
+        sample = random_sample(rng)
+        expected = controller.step(q, sample, dt=0.01)
+        got = compiled.step(q, sample, dt=0.01)
+        assert relative_difference(expected.joint_velocity, got) < 1e-9
 
 
 @pytest.mark.parametrize("rank", [6, 4, 0])

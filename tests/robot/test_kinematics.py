@@ -37,10 +37,20 @@ def general_chain() -> SerialChain:
     )
 
 
+def mixed_chain() -> SerialChain:
+    """The general chain with joints 1, 4 and 7 prismatic (the first and last too)."""
+    chain = general_chain()
+    kinds = ["prismatic" if j in (0, 3, 6) else "revolute" for j in range(7)]
+    return SerialChain.from_placements(
+        "mixed", chain.placements, chain.axes, chain.tool, joint_kinds=kinds
+    )
+
+
 CHAINS = {
     "right": humanoid_arm("right"),
     "left": humanoid_arm("left"),
     "general": general_chain(),
+    "mixed": mixed_chain(),
 }
 
 
@@ -115,6 +125,19 @@ def test_manipulability_gradient_matches_finite_differences(name: str) -> None:
     for q in configurations(4):
         gradient = manipulability_gradient(chain, q)
         np.testing.assert_allclose(gradient, fd_manipulability(chain, q), atol=1e-7)
+
+
+def test_prismatic_joint_slides_the_tool_along_its_axis_without_turning_it() -> None:
+    chain = CHAINS["mixed"]
+    q = configurations(5, 1)[0]
+    moved = q.copy()
+    moved[3] += 0.25
+    before, after = forward_kinematics(chain, q), forward_kinematics(chain, moved)
+    axis = joint_frames(chain, q)[3, :3, :3] @ chain.axes[3]
+    np.testing.assert_allclose(after.position - before.position, 0.25 * axis, atol=1e-12)
+    np.testing.assert_allclose(after.rotation, before.rotation, atol=1e-12)
+    column = jacobian(chain, q)[:, 3]
+    np.testing.assert_allclose(column, np.concatenate([axis, np.zeros(3)]), atol=1e-12)
 
 
 def test_joint_frames_end_at_last_joint() -> None:

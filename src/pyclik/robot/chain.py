@@ -11,9 +11,9 @@ finally a fixed tool transform. DH tables are converted into that form on constr
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 from dataclasses import dataclass, field
 from functools import cached_property
+from pathlib import Path
 
 import numpy as np
 

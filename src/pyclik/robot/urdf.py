@@ -1,0 +1,230 @@
+"""URDF import: the serial chain between two links of a URDF document.
+
+yourdfpy (the ``urdf`` extra) parses the document; no mesh is loaded and no scene graph is
+built, so a URDF whose ``package://`` meshes are not installed reads as well as one whose
+are. The chain is walked from the tip link up to the base link:
+
+- ``fixed`` joints are folded into the placement of the next moving joint (or the tool);
+- ``revolute`` joints keep their ``<limit>`` lower, upper [rad] and velocity [rad/s];
+- ``continuous`` joints are revolute with unlimited position, and keep their velocity limit;
+- ``prismatic`` joints keep their limits in [m] and [m/s];
+- ``mimic``, ``floating`` and ``planar`` joints, an unknown link, and a tip that is not
+  below the base raise :class:`~pyclik.errors.UrdfError` naming the joint or link.
+
+A joint without a velocity in its ``<limit>`` is unlimited in speed; soft limits
+(``<safety_controller>``), dynamics and calibration are not read.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pyclik.errors import InvalidInputError, UrdfError
+from pyclik.files import read_text
+from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain
+from pyclik.typing import FloatArray
+
+MOVING_JOINTS = {"revolute": REVOLUTE, "continuous": REVOLUTE, "prismatic": PRISMATIC}
+"""URDF joint types a chain models, and the chain's kind for each."""
+
+UNSUPPORTED_JOINTS = ("floating", "planar")
+"""URDF joint types with more than one degree of freedom, which a serial chain cannot hold."""
+
+
+def chain_from_urdf(
+    path: str | Path,
+    *,
+    base: str,
+    tip: str,
+    tool: FloatArray | None = None,
+    name: str | None = None,
+) -> SerialChain:
+    """The chain of the URDF file ``path`` from link ``base`` to link ``tip``.
+
+    Args:
+        path: The URDF file (at most :data:`pyclik.files.MAX_FILE_BYTES`).
+        base: The link whose frame is the chain's base frame.
+        tip: The link whose frame, times ``tool``, is the chain's tool frame.
+        tool: A fixed transform from the tip link's frame to the tool [m], default identity.
+        name: The chain's name, default ``tip``.
+
+    Raises:
+        UrdfError: An unreadable or malformed file, an unknown link, a tip not below the
+            base, no moving joint between them, or a joint that cannot be modelled.
+    """
+    source = str(path)
+    return _chain(_parse(read_text(Path(path), "URDF"), source), source, base, tip, tool, name)
+
+
+def chain_from_urdf_string(
+    text: str,
+    *,
+    base: str,
+    tip: str,
+    tool: FloatArray | None = None,
+    name: str | None = None,
+    source: str = "<URDF string>",
+) -> SerialChain:
+    """The chain of the URDF document ``text``; as :func:`chain_from_urdf`.
+
+    Args:
+        text: The URDF document.
+        base: The base link.
+        tip: The tip link.
+        tool: Tip link frame to tool [m], default identity.
+        name: The chain's name, default ``tip``.
+        source: What the messages call the document.
+    """
+    return _chain(_parse(text, source), source, base, tip, tool, name)
+
+
+def _parse(text: str, source: str) -> Any:
+    """The document's yourdfpy ``Robot``, after a strict XML check of our own."""
+    try:
+        import yourdfpy
+        from lxml import etree
+    except ImportError as exc:
+        raise UrdfError(
+            f"{source}: reading a URDF needs yourdfpy; install it with pip install 'pyclik[urdf]'"
+        ) from exc
+    data = text.encode("utf-8")
+    # yourdfpy falls back to a recovering parser on broken XML (and only logs it), which
+    # could drop joints silently: refuse the document here instead. No DTD is loaded or
+    # allowed, so no entity can expand or reach outside the document.
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+    try:
+        root = etree.fromstring(data, parser)
+    except etree.XMLSyntaxError as exc:
+        raise UrdfError(f"{source}: malformed XML ({exc})") from exc
+    if root.getroottree().docinfo.doctype:
+        raise UrdfError(f"{source}: expected a URDF without a DOCTYPE, got one")
+    if root.tag != "robot":
+        raise UrdfError(f"{source}: expected a <robot> document, got <{root.tag}>")
+    quiet = logging.getLogger("yourdfpy")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
+    try:
+        model = yourdfpy.URDF.load(
+            io.BytesIO(data),
+            build_scene_graph=False,
+            build_collision_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
+    except (AttributeError, KeyError, TypeError, ValueError) as exc:
+        raise UrdfError(f"{source}: malformed URDF ({type(exc).__name__}: {exc})") from exc
+    finally:
+        quiet.setLevel(level)
+    return model.robot
+
+
+def _path_to(robot: Any, source: str, base: str, tip: str) -> list[Any]:
+    """The joints from ``base`` down to ``tip``, base first."""
+    links = {link.name for link in robot.links}
+    for role, link in (("base", base), ("tip", tip)):
+        if link not in links:
+            known = ", ".join(sorted(links)[:12]) + (", …" if len(links) > 12 else "")
+            raise UrdfError(f"{source}: {role} link {link!r} is not in the URDF (links: {known})")
+    parent_joint = {joint.child: joint for joint in robot.joints}
+    path: list[Any] = []
+    link = tip
+    while link != base:
+        if link not in parent_joint:
+            raise UrdfError(
+                f"{source}: tip link {tip!r} is not below base link {base!r}: going up from "
+                f"{tip!r} ends at the root link {link!r} without meeting {base!r}"
+            )
+        if len(path) == len(robot.joints):
+            raise UrdfError(f"{source}: the joints above link {tip!r} form a loop")
+        joint = parent_joint[link]
+        path.append(joint)
+        link = joint.parent
+    return path[::-1]
+
+
+def _chain(
+    robot: Any,
+    source: str,
+    base: str,
+    tip: str,
+    tool: FloatArray | None,
+    name: str | None,
+) -> SerialChain:
+    placements: list[FloatArray] = []
+    axes: list[FloatArray] = []
+    names: list[str] = []
+    kinds: list[str] = []
+    lower: list[float] = []
+    upper: list[float] = []
+    speeds: list[float] = []
+    pending = np.eye(4)
+    for joint in _path_to(robot, source, base, tip):
+        origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, dtype=float)
+        if joint.type == "fixed":
+            pending = pending @ origin
+            continue
+        where = f"{source}: joint {joint.name!r}"
+        if joint.type in UNSUPPORTED_JOINTS:
+            raise UrdfError(
+                f"{where}: expected a revolute, continuous, prismatic or fixed joint, got a "
+                f"{joint.type} joint, which has more than one degree of freedom"
+            )
+        if joint.type not in MOVING_JOINTS:
+            raise UrdfError(f"{where}: unknown joint type {joint.type!r}")
+        if joint.mimic is not None:
+            raise UrdfError(
+                f"{where}: mimics joint {joint.mimic.joint!r}; pyclik does not model mimic "
+                "joints (pick a tip above it, or drop the <mimic>)"
+            )
+        low, high, speed = _limits(joint, where)
+        placements.append(pending @ origin)
+        pending = np.eye(4)
+        axes.append(np.asarray(joint.axis, dtype=float))
+        names.append(str(joint.name))
+        kinds.append(MOVING_JOINTS[joint.type])
+        lower.append(low)
+        upper.append(high)
+        speeds.append(speed)
+    if not placements:
+        raise UrdfError(
+            f"{source}: expected at least one moving joint between link {base!r} and link "
+            f"{tip!r}, got only fixed joints"
+        )
+    try:
+        return SerialChain.from_placements(
+            name or tip,
+            placements,
+            np.array(axes),
+            pending if tool is None else pending @ tool,
+            joint_names=names,
+            lower=lower,
+            upper=upper,
+            velocity_limits=speeds,
+            joint_kinds=kinds,
+        )
+    except InvalidInputError as exc:
+        raise UrdfError(f"{source}: chain {base!r} → {tip!r}: {exc}") from exc
+
+
+def _limits(joint: Any, where: str) -> tuple[float, float, float]:
+    """``(lower, upper, velocity)`` of a moving joint from its ``<limit>``."""
+    limit = joint.limit
+    if joint.type == "continuous":
+        speed = None if limit is None else limit.velocity
+        return -np.inf, np.inf, np.inf if speed is None else float(speed)
+    if limit is None:
+        raise UrdfError(f"{where}: a {joint.type} joint needs a <limit>, got none")
+    # The URDF specification's defaults for a <limit> without lower or upper.
+    low = 0.0 if limit.lower is None else float(limit.lower)
+    high = 0.0 if limit.upper is None else float(limit.upper)
+    speed = np.inf if limit.velocity is None else float(limit.velocity)
+    if not low <= high:
+        raise UrdfError(f"{where}: expected lower <= upper in its <limit>, got {low} > {high}")
+    if not speed > 0.0:
+        raise UrdfError(f"{where}: expected a positive velocity in its <limit>, got {speed}")
+    return low, high, speed

@@ -1,0 +1,314 @@
+"""Tests of pyclik.robot.urdf: real arms against Pinocchio, prismatic joints, bad files."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import subprocess
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pyclik.errors import ConfigError, UrdfError
+from pyclik.files import MAX_FILE_BYTES
+from pyclik.geometry.rotations import so3_log
+from pyclik.robot.chain import SerialChain
+from pyclik.robot.kinematics import forward_kinematics, jacobian
+from pyclik.robot.urdf import chain_from_urdf_string
+from pyclik.typing import FloatArray
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "validate_urdf.py"
+
+
+def load_script() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("validate_urdf", SCRIPT)
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["validate_urdf"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+VALIDATE = load_script()
+
+
+@pytest.mark.parametrize("robot", VALIDATE.ROBOTS, ids=lambda robot: robot.label)
+def test_fk_jacobian_and_limits_equal_pinocchio_on_real_arms(robot: object) -> None:
+    result = VALIDATE.compare(robot, 1000, seed=0)
+    assert result.configurations == 1000
+    assert result.fk_error <= 1e-12
+    assert result.jacobian_error <= 1e-12
+    assert result.limits_equal
+
+
+def test_validation_script_prints_a_row_per_robot() -> None:
+    result = subprocess.run(
+        [sys.executable, str(SCRIPT), "--configs", "20"],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=300,
+    )
+    for robot in VALIDATE.ROBOTS:
+        assert robot.label in result.stdout
+    assert "all agree" in result.stdout
+
+
+MIXED = """<?xml version="1.0"?>
+<robot name="mixed">
+  <link name="world"/>
+  <link name="plate"/>
+  <link name="carriage"/>
+  <link name="upper"/>
+  <link name="lower"/>
+  <link name="slider"/>
+  <link name="wrist"/>
+  <link name="flange"/>
+  <link name="camera"/>
+  <joint name="mount" type="fixed">
+    <parent link="world"/><child link="plate"/>
+    <origin xyz="0.1 -0.2 0.3" rpy="0.1 0.2 -0.3"/>
+  </joint>
+  <joint name="rail" type="prismatic">
+    <parent link="plate"/><child link="carriage"/>
+    <origin xyz="0 0 0.05" rpy="0 0 0.4"/>
+    <axis xyz="1 1 0"/>
+    <limit lower="-0.4" upper="0.6" velocity="0.5" effort="100"/>
+  </joint>
+  <joint name="shoulder" type="revolute">
+    <parent link="carriage"/><child link="upper"/>
+    <origin xyz="0 0.1 0.2" rpy="1.2 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" velocity="1.5" effort="10"/>
+  </joint>
+  <joint name="elbow" type="continuous">
+    <parent link="upper"/><child link="lower"/>
+    <origin xyz="0.3 0 0" rpy="0 -0.7 0.2"/>
+    <axis xyz="0 1 0"/>
+    <limit velocity="2.5" effort="10"/>
+  </joint>
+  <joint name="telescope" type="prismatic">
+    <parent link="lower"/><child link="slider"/>
+    <origin xyz="0.25 0.02 0" rpy="0 0 0"/>
+    <axis xyz="0.2 0 -1"/>
+    <limit lower="0" upper="0.15" velocity="0.2" effort="50"/>
+  </joint>
+  <joint name="wrist_roll" type="revolute">
+    <parent link="slider"/><child link="wrist"/>
+    <origin xyz="0 0 0.1" rpy="0.3 0.3 0.3"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-3" upper="3" velocity="3" effort="5"/>
+  </joint>
+  <joint name="flange_mount" type="fixed">
+    <parent link="wrist"/><child link="flange"/>
+    <origin xyz="0.05 0 0.02" rpy="0 1.5707963267948966 0"/>
+  </joint>
+  <joint name="camera_mount" type="fixed">
+    <parent link="wrist"/><child link="camera"/>
+    <origin xyz="0 0.1 0"/>
+  </joint>
+</robot>
+"""
+"""Fixed joints before, between and after prismatic, revolute and continuous joints."""
+
+MIXED_CHAIN = SerialChain.from_urdf_string(MIXED, base="world", tip="flange")
+
+
+def mixed_configurations(count: int, seed: int) -> FloatArray:
+    return VALIDATE.random_configurations(MIXED_CHAIN, count, seed)  # type: ignore[no-any-return]
+
+
+def test_joints_kinds_and_limits_are_the_urdfs() -> None:
+    chain = MIXED_CHAIN
+    assert chain.name == "flange"
+    assert chain.joint_names == ("rail", "shoulder", "elbow", "telescope", "wrist_roll")
+    assert chain.joint_kinds == ("prismatic", "revolute", "revolute", "prismatic", "revolute")
+    np.testing.assert_array_equal(chain.lower, [-0.4, -2.0, -math.inf, 0.0, -3.0])
+    np.testing.assert_array_equal(chain.upper, [0.6, 2.0, math.inf, 0.15, 3.0])
+    np.testing.assert_array_equal(chain.velocity_limits, [0.5, 1.5, 2.5, 0.2, 3.0])
+    np.testing.assert_allclose(np.linalg.norm(chain.axes, axis=1), 1.0, rtol=1e-15)
+
+
+def test_prismatic_and_continuous_chain_equals_pinocchio() -> None:
+    model = pin.buildModelFromXML(MIXED)
+    data = model.createData()
+    frame = model.getFrameId("flange")
+    for q in mixed_configurations(200, seed=1):
+        q_pin = pin.neutral(model)
+        for name, value in zip(MIXED_CHAIN.joint_names, q, strict=True):
+            joint = model.joints[model.getJointId(name)]
+            if joint.nq == 2:
+                q_pin[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
+            else:
+                q_pin[joint.idx_q] = value
+        pin.computeJointJacobians(model, data, q_pin)
+        pin.updateFramePlacements(model, data)
+        pose = forward_kinematics(MIXED_CHAIN, q)
+        np.testing.assert_allclose(pose.matrix, data.oMf[frame].homogeneous, rtol=0, atol=1e-12)
+        expected = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+        np.testing.assert_allclose(jacobian(MIXED_CHAIN, q), expected, rtol=0, atol=1e-12)
+
+
+def test_jacobian_matches_finite_differences_of_fk() -> None:
+    # The manipulability gradient with prismatic joints: tests/robot/test_kinematics.py.
+    h = 1e-6
+    for q in mixed_configurations(10, seed=2):
+        numeric = np.empty((6, MIXED_CHAIN.dof))
+        for k in range(MIXED_CHAIN.dof):
+            dq = np.zeros(MIXED_CHAIN.dof)
+            dq[k] = h
+            plus = forward_kinematics(MIXED_CHAIN, q + dq)
+            minus = forward_kinematics(MIXED_CHAIN, q - dq)
+            numeric[:3, k] = (plus.position - minus.position) / (2 * h)
+            numeric[3:, k] = so3_log(plus.rotation @ minus.rotation.T) / (2 * h)
+        np.testing.assert_allclose(jacobian(MIXED_CHAIN, q), numeric, atol=1e-8)
+
+
+def test_tool_offset_follows_the_tip() -> None:
+    tool = np.eye(4)
+    tool[:3, 3] = (0.0, 0.0, 0.1)
+    with_tool = SerialChain.from_urdf_string(MIXED, base="world", tip="flange", tool=tool)
+    q = mixed_configurations(1, seed=3)[0]
+    tip = forward_kinematics(MIXED_CHAIN, q).matrix
+    np.testing.assert_allclose(forward_kinematics(with_tool, q).matrix, tip @ tool, atol=1e-15)
+
+
+def test_a_chain_may_start_below_the_root() -> None:
+    upper = SerialChain.from_urdf_string(MIXED, base="upper", tip="camera")
+    assert upper.joint_names == ("elbow", "telescope", "wrist_roll")
+    q = mixed_configurations(1, seed=4)[0]
+    full = SerialChain.from_urdf_string(MIXED, base="world", tip="camera")
+    frames = forward_kinematics(
+        SerialChain.from_urdf_string(MIXED, base="world", tip="upper"), q[:2]
+    ).matrix
+    np.testing.assert_allclose(
+        frames @ forward_kinematics(upper, q[2:]).matrix,
+        forward_kinematics(full, q).matrix,
+        atol=1e-14,
+    )
+
+
+def test_reach_bounds_the_tool_distance_with_prismatic_travel() -> None:
+    chain = MIXED_CHAIN
+    distances = [
+        np.linalg.norm(forward_kinematics(chain, q).position - chain.first_joint_position)
+        for q in mixed_configurations(500, seed=5)
+    ]
+    assert max(distances) <= chain.reach
+    offsets = sum(np.linalg.norm(p[:3, 3]) for p in chain.placements[1:])
+    assert chain.reach == pytest.approx(offsets + np.linalg.norm(chain.tool[:3, 3]) + 0.6 + 0.15)
+
+
+def test_from_urdf_reads_a_file(tmp_path: Path) -> None:
+    path = tmp_path / "mixed.urdf"
+    path.write_text(MIXED)
+    chain = SerialChain.from_urdf(path, base="world", tip="flange", name="arm")
+    assert chain.name == "arm"
+    np.testing.assert_array_equal(chain.placements, MIXED_CHAIN.placements)
+
+
+def joint(name: str, kind: str, parent: str, child: str, extra: str = "") -> str:
+    return (
+        f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+        f'<axis xyz="0 0 1"/>{extra}</joint>'
+    )
+
+
+def robot(*joints: str, links: str = "a b c") -> str:
+    body = "".join(f'<link name="{link}"/>' for link in links.split())
+    return f'<robot name="bad">{body}{"".join(joints)}</robot>'
+
+
+LIMIT = '<limit lower="-1" upper="1" velocity="1"/>'
+
+
+@pytest.mark.parametrize(
+    ("text", "base", "tip", "message"),
+    [
+        (
+            robot(
+                joint("j1", "revolute", "a", "b", LIMIT),
+                joint("j2", "revolute", "b", "c", LIMIT + '<mimic joint="j1"/>'),
+            ),
+            "a",
+            "c",
+            r"joint 'j2': mimics joint 'j1'",
+        ),
+        (robot(joint("free", "floating", "a", "b")), "a", "b", r"joint 'free'.* floating joint"),
+        (robot(joint("flat", "planar", "a", "b")), "a", "b", r"joint 'flat'.* planar joint"),
+        (robot(joint("j1", "revolute", "a", "b", LIMIT)), "a", "hand", r"tip link 'hand' is not"),
+        (robot(joint("j1", "revolute", "a", "b", LIMIT)), "arm", "b", r"base link 'arm' is not"),
+        (
+            robot(
+                joint("j1", "revolute", "a", "b", LIMIT), joint("j2", "revolute", "a", "c", LIMIT)
+            ),
+            "b",
+            "c",
+            r"tip link 'c' is not below base link 'b'.*root link 'a'",
+        ),
+        (
+            robot(joint("j1", "revolute", "a", "b", LIMIT)),
+            "b",
+            "a",
+            r"tip link 'a' is not below base link 'b'",
+        ),
+        (robot(joint("j1", "fixed", "a", "b")), "a", "b", r"at least one moving joint.*'a'.*'b'"),
+        (robot(joint("j1", "revolute", "a", "b")), "a", "b", r"joint 'j1': a revolute joint needs"),
+        (
+            robot(joint("j1", "prismatic", "a", "b", '<limit lower="1" upper="0" velocity="1"/>')),
+            "a",
+            "b",
+            r"joint 'j1': expected lower <= upper",
+        ),
+        (
+            robot(joint("j1", "revolute", "a", "b", '<limit lower="0" upper="1" velocity="0"/>')),
+            "a",
+            "b",
+            r"joint 'j1': expected a positive velocity",
+        ),
+        (
+            robot(joint("j1", "revolute", "a", "b", LIMIT).replace('"0 0 1"', '"0 0 0"')),
+            "a",
+            "b",
+            r"zero axis",
+        ),
+        (robot(joint("j1", "screw", "a", "b")), "a", "b", r"joint 'j1': unknown joint type"),
+        ("<robot name='x'><link name='a'>", "a", "a", r"malformed XML"),
+        ("<model name='x'/>", "a", "a", r"expected a <robot> document, got <model>"),
+        (
+            '<!DOCTYPE robot [<!ENTITY e "x">]><robot name="x"><link name="a"/></robot>',
+            "a",
+            "a",
+            r"without a DOCTYPE",
+        ),
+    ],
+)
+def test_bad_documents_raise_a_urdf_error_naming_the_joint_or_link(
+    text: str, base: str, tip: str, message: str
+) -> None:
+    with pytest.raises(UrdfError, match=message) as caught:
+        chain_from_urdf_string(text, base=base, tip=tip, source="bad.urdf")
+    assert str(caught.value).startswith("bad.urdf: ")
+
+
+def test_mimic_joints_of_a_real_gripper_are_refused() -> None:
+    talos = VALIDATE.robots_folder() / "talos_data/robots/talos_full_v2.urdf"
+    message = r"joint 'gripper_left_inner_double_joint': mimics joint 'gripper_left_joint'"
+    with pytest.raises(UrdfError, match=message):
+        SerialChain.from_urdf(
+            talos, base="gripper_left_base_link", tip="gripper_left_inner_double_link"
+        )
+
+
+def test_unreadable_files_raise_config_errors(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"cannot read the file"):
+        SerialChain.from_urdf(tmp_path / "missing.urdf", base="a", tip="b")
+    large = tmp_path / "large.urdf"
+    large.write_bytes(b"<robot>" + b" " * MAX_FILE_BYTES + b"</robot>")
+    with pytest.raises(ConfigError, match=r"more than the 1,048,576"):
+        SerialChain.from_urdf(large, base="a", tip="b")
