@@ -69,6 +69,10 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     flags = {
         ("model", "arm"): args.arm,
         ("model", "velocity_limits"): args.velocity_limit,
+        ("model", "urdf"): None if args.urdf is None else str(Path(args.urdf).resolve()),
+        ("model", "base"): args.base,
+        ("model", "tip"): args.tip,
+        ("trajectory", "path"): args.path,
         ("trajectory", "duration"): args.duration,
         ("simulation", "time"): args.time,
         ("simulation", "start"): args.start,
@@ -556,6 +560,17 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--config", help="YAML simulation file (see pyclik.config.build_simulation)")
     sim.add_argument("--out", default="results/simulate", help="output folder")
     sim.add_argument("--arm", choices=("right", "left"), help="which humanoid arm")
+    sim.add_argument(
+        "--urdf",
+        metavar="FILE",
+        help="a URDF robot instead of the humanoid, with --base and --tip; the task then "
+        "starts at the tool's pose at q0 (default mid-limits)",
+    )
+    sim.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
+    sim.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link (the tool)")
+    sim.add_argument(
+        "--path", choices=("ellipse", "circle", "line"), help="the task's path (default ellipse)"
+    )
     sim.add_argument(
         "--solver",
         choices=("pinv", "dls", "sns", "qp"),

@@ -1,4 +1,4 @@
-"""YAML files: robot models (DH tables) and simulation settings.
+"""YAML files: robot models (DH tables or URDF chains) and simulation settings.
 
 Every problem with a file raises :class:`~pyclik.errors.ConfigError` whose message names
 the file, the key (as a dotted path) and what was expected; YAML syntax errors name the
@@ -31,7 +31,7 @@ from pyclik.paper import (
     for_side,
 )
 from pyclik.paper.humanoid import SIDES, HumanoidDimensions, Side, humanoid_arm
-from pyclik.robot.chain import DH_CONVENTIONS, DHRow, SerialChain
+from pyclik.robot.chain import DH_CONVENTIONS, DHRow, SerialChain, rot_z
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.trajectory.paths import EllipsePath, LinePath
@@ -41,7 +41,11 @@ from pyclik.trajectory.timing import time_scaling
 from pyclik.typing import FloatArray
 
 
-def _chain(spec: Section, name: str) -> SerialChain:
+def _chain(spec: Section, name: str, urdf: Path | None = None) -> SerialChain:
+    if spec.has("urdf") or (urdf is not None and not spec.has("joints")):
+        chain = _urdf_chain(spec, name, urdf)
+        spec.finish()
+        return chain
     convention = spec.choice("convention", DH_CONVENTIONS, "modified")
     joints = spec.raw("joints")
     if not isinstance(joints, list) or not joints:
@@ -79,6 +83,28 @@ def _chain(spec: Section, name: str) -> SerialChain:
             velocity_limits=speed,
         ),
     )
+
+
+def _urdf_chain(spec: Section, name: str | None, urdf: Path | None = None) -> SerialChain:
+    """``{urdf: FILE, base: LINK, tip: LINK, tool: {xyz, rpy}}``; FILE relative to the file.
+
+    ``urdf`` may be left out where the model file names one for all its chains.
+    """
+    path = urdf if not spec.has("urdf") else _relative_to(spec, spec.text("urdf"))
+    if path is None:
+        raise spec.error("expected the URDF file of the chain, but the key is missing", "urdf")
+    base = spec.text("base")
+    tip = spec.text("tip")
+    tool = _transform(spec, "tool")
+    return spec.build(
+        "urdf", lambda: SerialChain.from_urdf(path, base=base, tip=tip, tool=tool, name=name)
+    )
+
+
+def _relative_to(spec: Section, name: str) -> Path:
+    """``name`` as a path, relative to the folder of the file ``spec`` comes from."""
+    path = Path(name)
+    return path if path.is_absolute() else Path(spec.source).parent / path
 
 
 def _transform(spec: Section, key: str) -> FloatArray | None:
@@ -121,18 +147,29 @@ def load_model(path: Path) -> dict[str, SerialChain]:
               - {name: joint1, a: 0, alpha: pi/2, d: 0.325, theta_offset: pi/2,
                  lower: -2.9, upper: 2.9, velocity_limit: 2.0}
 
+    or chains of a URDF (:meth:`SerialChain.from_urdf`), the file relative to the model
+    file; several chains may share a base (the two arms of a humanoid)::
+
+        urdf: talos_reduced.urdf         # optional: the URDF of every chain without its own
+        chains:
+          left_arm: {base: torso_2_link, tip: arm_left_7_link}
+          right_arm: {base: torso_2_link, tip: arm_right_7_link, tool: {xyz: [0, 0, -0.1]}}
+          other: {urdf: other.urdf, base: base_link, tip: tool0}
+
     Returns:
         Chains by name, in file order.
 
     Raises:
-        ConfigError: Missing file, malformed YAML, an unknown or missing key, a bad value.
+        ConfigError: Missing file, malformed YAML, an unknown or missing key, a bad value;
+            :class:`~pyclik.errors.UrdfError` for a URDF that cannot give the chain.
     """
     top = Section(read_yaml(path), str(path), "")
+    urdf = _relative_to(top, top.text("urdf")) if top.has("urdf") else None
     chains = top.section("chains")
     top.finish()
     if not chains.data:
         raise chains.error("expected at least one chain")
-    result = {str(name): _chain(chains.section(str(name)), str(name)) for name in chains.data}
+    result = {str(name): _chain(chains.section(str(name)), str(name), urdf) for name in chains.data}
     chains.finish()
     return result
 
@@ -169,18 +206,78 @@ class SimulationSetup:
         return self.trajectory.duration if self.time is None else self.time
 
 
-def _model(spec: Section) -> tuple[SerialChain, Side]:
-    """The chain, and the side whose version of the paper's task is the default."""
-    side: Side = "right"
+@dataclass(frozen=True, eq=False)
+class TaskDefaults:
+    """Where the default trajectory runs: the paper's task, or the same task at the tool.
+
+    Attributes:
+        start: Start of the default line [m], (3,).
+        end: End of the default line [m], (3,).
+        center: Centre of the default ellipse and circle [m], (3,).
+        first_axis: Direction of the ellipse's semi-axis a, (3,).
+        start_rotation: Tool rotation at the start, (3, 3).
+        end_rotation: Tool rotation at the end, (3, 3).
+    """
+
+    start: FloatArray
+    end: FloatArray
+    center: FloatArray
+    first_axis: FloatArray
+    start_rotation: FloatArray
+    end_rotation: FloatArray
+
+    @classmethod
+    def paper(cls, side: Side) -> TaskDefaults:
+        """Table II's task for the humanoid arm ``side`` (the line has P_i = P_f)."""
+        return cls(
+            for_side(P_INITIAL, side),
+            for_side(P_INITIAL, side),
+            for_side(ELLIPSE_CENTER, side),
+            for_side(ELLIPSE_FIRST_AXIS, side),
+            R_INITIAL,
+            R_FINAL_PRINTED,
+        )
+
+    @classmethod
+    def at_tool(cls, chain: SerialChain, q0: FloatArray) -> TaskDefaults:
+        """Table II's task moved to start at the tool's pose at ``q0`` (a URDF robot's).
+
+        The ellipse and circle start at the tool as Table II's start at P_i (centre
+        ``P_i + (c − P_i)``, semi-axis a along ŷ), the line crosses the ellipse's width
+        (``2 (c − P_i)``), and the tool turns by Table II's 10° about the base z axis
+        (``R_f ≈ Rz(10°) R_i``).
+        """
+        tool = forward_kinematics(chain, q0)
+        offset = ELLIPSE_CENTER - P_INITIAL
+        turn = rot_z(math.radians(10.0))[:3, :3]
+        return cls(
+            tool.position,
+            tool.position + 2.0 * offset,
+            tool.position + offset,
+            ELLIPSE_FIRST_AXIS,
+            tool.rotation,
+            turn @ tool.rotation,
+        )
+
+
+def _model(spec: Section) -> tuple[SerialChain, Side | None]:
+    """The chain, and the side whose version of the paper's task is the default.
+
+    The side is ``None`` for a URDF chain (one not built from a DH table), whose default task
+    starts at its tool instead.
+    """
+    side: Side | None = "right"
+    if spec.has("urdf"):
+        chain = _urdf_chain(spec, spec.text("name") if spec.has("name") else None)
+        return _limited(spec, chain), None
     if spec.has("file"):
-        model_file = Path(spec.text("file"))
-        if not model_file.is_absolute():
-            model_file = Path(spec.source).parent / model_file
-        chains = load_model(model_file)
+        chains = load_model(_relative_to(spec, spec.text("file")))
         name = spec.text("chain", next(iter(chains)))
         if name not in chains:
             raise spec.error(f"expected one of {', '.join(chains)}; got {name!r}", "chain")
         chain = chains[name]
+        if chain.dh_rows is None:
+            side = None
     else:
         spec.choice("builtin", ("humanoid",), "humanoid")
         dims = spec.section("dimensions")
@@ -191,6 +288,11 @@ def _model(spec: Section) -> tuple[SerialChain, Side]:
         dims.finish()
         side = "left" if spec.choice("arm", SIDES, "right") == "left" else "right"
         chain = spec.build("dimensions", lambda: humanoid_arm(side, HumanoidDimensions(**lengths)))
+    return _limited(spec, chain), side
+
+
+def _limited(spec: Section, chain: SerialChain) -> SerialChain:
+    """``chain`` with the section's ``limits`` and ``velocity_limits``; the section finished."""
     limits = spec.section("limits")
     lower, upper = chain.lower.copy(), chain.upper.copy()
     for joint_name in limits.data:
@@ -213,23 +315,22 @@ def _model(spec: Section) -> tuple[SerialChain, Side]:
         )
     )
     spec.finish()
-    limited = spec.build(
+    return spec.build(
         "limits",
         lambda: chain.with_limits(lower=lower, upper=upper, velocity_limits=velocity_limits),
     )
-    return limited, side
 
 
-def _trajectory(spec: Section, side: Side) -> PoseTrajectory:
+def _trajectory(spec: Section, defaults: TaskDefaults) -> PoseTrajectory:
     kind = spec.choice("path", ("ellipse", "circle", "line"), "ellipse")
     path: TaskPath
     if kind == "line":
-        start = spec.vector("start", 3, for_side(P_INITIAL, side).tolist())
-        end = spec.vector("end", 3, for_side(P_INITIAL, side).tolist())
+        start = spec.vector("start", 3, defaults.start.tolist())
+        end = spec.vector("end", 3, defaults.end.tolist())
         path = spec.build(None, lambda: LinePath(start, end))
     else:
-        center = spec.vector("center", 3, for_side(ELLIPSE_CENTER, side).tolist())
-        u = spec.vector("first_axis", 3, for_side(ELLIPSE_FIRST_AXIS, side).tolist())
+        center = spec.vector("center", 3, defaults.center.tolist())
+        u = spec.vector("first_axis", 3, defaults.first_axis.tolist())
         v = spec.vector("second_axis", 3, [0.0, 0.0, 1.0])
         if kind == "circle":
             radius = spec.number("radius", ELLIPSE_SEMI_AXES[0])
@@ -237,8 +338,8 @@ def _trajectory(spec: Section, side: Side) -> PoseTrajectory:
         else:
             a, b = spec.vector("semi_axes", 2, list(ELLIPSE_SEMI_AXES))
             path = spec.build(None, lambda: EllipsePath(center, a, b, u, v))
-    start_rotation = spec.matrix("start_rotation", R_INITIAL.tolist())
-    end_rotation = spec.matrix("end_rotation", R_FINAL_PRINTED.tolist())
+    start_rotation = spec.matrix("start_rotation", defaults.start_rotation.tolist())
+    end_rotation = spec.matrix("end_rotation", defaults.end_rotation.tolist())
     orientation = spec.build(None, lambda: GeodesicRotation(start_rotation, end_rotation))
     duration = spec.number("duration", 10.0)
     timing_kind = spec.choice("timing", ("linear", "quintic"), "linear")
@@ -288,6 +389,11 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
 
         model: {builtin: humanoid, arm: right, dimensions: {l3: 0.236, l4: 0.150},
                 limits: {joint1: [0, 0.05]}}     # or {file: model.yaml, chain: right_arm}
+        # or a URDF chain, the file relative to this one (limits, velocity_limits as above):
+        model: {urdf: panda.urdf, base: panda_link0, tip: panda_hand, tool: {xyz: [0, 0, 0.1]}}
+        # For a URDF chain, q0 defaults to the middle of the limits (0 where unlimited) and
+        # the trajectory's positions and rotations to Table II's task moved to the tool's
+        # pose at q0 (TaskDefaults.at_tool): the paths start at the tool, which turns 10°.
         trajectory: {path: ellipse, center: [0.386, -0.405, -0.244], semi_axes: [0.08, 0.05],
                      # with model.arm left, the positions and first_axis default to their
                      # mirror images (y → −y), so the path starts at the left arm's P_i
@@ -314,7 +420,18 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
     """
     top = Section(data, source, "")
     chain, side = _model(top.section("model"))
-    trajectory = _trajectory(top.section("trajectory"), side)
+    sim = top.section("simulation")
+    # A URDF's q = 0 may lie outside its limits (the Panda's joint 4): start mid-range.
+    middle = np.zeros(chain.dof)
+    limited = np.isfinite(chain.lower) & np.isfinite(chain.upper)
+    middle[limited] = (chain.lower[limited] + chain.upper[limited]) / 2.0
+    q0 = sim.vector("q0", chain.dof, middle.tolist() if side is None else [0.0] * chain.dof)
+    defaults = (
+        sim.build("q0", lambda: TaskDefaults.at_tool(chain, q0))
+        if side is None
+        else TaskDefaults.paper(side)
+    )
+    trajectory = _trajectory(top.section("trajectory"), defaults)
     control = top.section("controller")
     gains = _gains(control)
     objectives = _objectives(control, chain)
@@ -352,7 +469,6 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
             damping_threshold=threshold,
         ),
     )
-    sim = top.section("simulation")
     rate_hz = sim.number("rate_hz", 100.0)
     plant_kind = sim.choice("plant", ("ideal", "servo"), "ideal")
     bandwidth = sim.number("bandwidth", 30.0)
@@ -361,7 +477,6 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         if plant_kind == "ideal"
         else sim.build("bandwidth", lambda: FirstOrderServoPlant(bandwidth))
     )
-    q0 = sim.vector("q0", chain.dof, [0.0] * chain.dof)
     label = sim.text("label", "run")
     time = None if sim.raw("time") is None else sim.number("time")
     if sim.choice("start", ("trajectory", "current"), "trajectory") == "current":
