@@ -1,5 +1,10 @@
 """Builders shared by several test modules."""
 
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
 import numpy as np
 from scipy.linalg import polar
 
@@ -31,3 +36,25 @@ def nearest_rotation(matrix: FloatArray) -> FloatArray:
     result: FloatArray = np.asarray(unitary, dtype=np.float64)
     assert np.linalg.det(result) > 0.0
     return result
+
+
+def _load_validation_script() -> ModuleType:
+    """scripts/validate_urdf.py as a module: its robots and its comparison with Pinocchio."""
+    script = Path(__file__).resolve().parents[1] / "scripts" / "validate_urdf.py"
+    spec = importlib.util.spec_from_file_location("validate_urdf", script)
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["validate_urdf"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+VALIDATE_URDF = _load_validation_script()
+"""scripts/validate_urdf.py, loaded once."""
+
+ROBOTS_FOLDER: Path = VALIDATE_URDF.robots_folder()
+"""example-robot-data's robots folder (the test extra installs the wheel)."""
+
+PANDA_URDF = ROBOTS_FOLDER / "panda_description/urdf/panda.urdf"
+TALOS_URDF = ROBOTS_FOLDER / "talos_data/robots/talos_reduced.urdf"

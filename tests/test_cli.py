@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import PANDA_URDF
 from pyclik import ClikController, JointLimitAvoidance, humanoid_arm, simulate
 from pyclik.cli import main
 from pyclik.paper import GAINS_KP1, GAINS_KP2, ellipse_trajectory
@@ -255,3 +256,17 @@ def test_closed_pipe_and_ctrl_c_exit_quietly() -> None:
     interrupted = subprocess.run([sys.executable, "-c", script], capture_output=True)
     assert interrupted.returncode == 130
     assert b"Traceback" not in interrupted.stderr
+
+
+@pytest.mark.parametrize("path", ["line", "ellipse", "circle"])
+def test_simulate_a_urdf_arm(tmp_path: Path, path: str) -> None:
+    argv = ["simulate", "--out", str(tmp_path), "--urdf", str(PANDA_URDF)]
+    argv += ["--base", "panda_link0", "--tip", "panda_hand", "--path", path, "--duration", "2"]
+    assert main(argv) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["verdict"]["verdict"] == "tracked"
+    assert metrics["limit_violation_samples"] == 0
+    # The task starts at the tool (no initial error) and a 2 s path stays within millimetres.
+    assert metrics["position_error_max"] < 5e-3
+    assert metrics["configuration"]["resolved"]["joints"][0] == "panda_joint1"
+    assert (tmp_path / "run.png").stat().st_size > 50_000

@@ -1,13 +1,16 @@
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from helpers import PANDA_URDF, TALOS_URDF
 from pyclik.config import BUILTIN_MODEL, build_simulation, load_model, load_simulation
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
 from pyclik.errors import ConfigError
 from pyclik.paper import GAINS_KP1, GAINS_KP2
 from pyclik.paper.humanoid import humanoid_arm
+from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.plants import FirstOrderServoPlant
 
@@ -257,3 +260,81 @@ def test_hard_solver_config() -> None:
         }
     )
     np.testing.assert_array_equal(weighted.controller.task_weights, [1e4, 1.0])
+
+
+def test_model_file_chains_of_one_urdf_share_its_base(tmp_path: Path) -> None:
+    # Two arms of Talos from one URDF named once, relative to the model file.
+    shutil.copy(TALOS_URDF, tmp_path / "talos.urdf")
+    path = write(
+        tmp_path,
+        """
+urdf: talos.urdf
+chains:
+  left_arm: {base: torso_2_link, tip: arm_left_7_link}
+  right_arm: {base: torso_2_link, tip: arm_right_7_link, tool: {xyz: [0, 0, -0.1]}}
+""",
+    )
+    chains = load_model(path)
+    assert list(chains) == ["left_arm", "right_arm"]
+    left = SerialChain.from_urdf(TALOS_URDF, base="torso_2_link", tip="arm_left_7_link")
+    assert chains["left_arm"].joint_names == left.joint_names
+    np.testing.assert_array_equal(chains["left_arm"].placements, left.placements)
+    np.testing.assert_array_equal(chains["left_arm"].upper, left.upper)
+    right = chains["right_arm"]
+    assert right.name == "right_arm"
+    assert right.joint_names[0] == "arm_right_1_joint"
+    np.testing.assert_allclose(right.tool[:3, 3], [0.0, 0.0, -0.1], atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "chains:\n  arm: {urdf: missing.urdf, base: a, tip: b}\n",
+            r"missing.urdf: cannot read the file",
+        ),
+        (
+            "urdf: talos.urdf\nchains:\n  arm: {base: torso_2_link, tip: leg_left_6_link}\n",
+            r"tip link 'leg_left_6_link' is not below base link 'torso_2_link'",
+        ),
+        (
+            "urdf: talos.urdf\nchains:\n  arm: {base: torso_2_link}\n",
+            r"chains.arm.tip: expected a string",
+        ),
+        (
+            "urdf: talos.urdf\nchains:\n  arm: {base: torso_2_link, tip: arm_left_7_link, "
+            "convention: standard}\n",
+            r"chains.arm: unknown key\(s\) convention",
+        ),
+    ],
+)
+def test_bad_urdf_chains_in_a_model_file_are_named(tmp_path: Path, text: str, message: str) -> None:
+    shutil.copy(TALOS_URDF, tmp_path / "talos.urdf")
+    with pytest.raises(ConfigError, match=message):
+        load_model(write(tmp_path, text))
+
+
+def test_urdf_simulation_starts_at_the_tool_mid_limits(tmp_path: Path) -> None:
+    shutil.copy(PANDA_URDF, tmp_path / "panda.urdf")
+    config = write(
+        tmp_path,
+        "model: {urdf: panda.urdf, base: panda_link0, tip: panda_hand, velocity_limits: 1.0}\n"
+        "trajectory: {path: circle}\n",
+        "sim.yaml",
+    )
+    setup = load_simulation(config)
+    chain = setup.controller.chain
+    assert chain.name == "panda_hand"
+    np.testing.assert_array_equal(chain.velocity_limits, np.ones(7))
+    np.testing.assert_allclose(setup.q0, (chain.lower + chain.upper) / 2, rtol=1e-15)
+    tool = forward_kinematics(chain, setup.q0)
+    start = setup.trajectory.sample(0.0)
+    np.testing.assert_allclose(start.position, tool.position, atol=1e-12)
+    np.testing.assert_allclose(start.rotation, tool.rotation, atol=1e-12)
+    # The circle's far side is one diameter (2 × 0.08 m) from the start, along −y.
+    halfway = setup.trajectory.sample(setup.trajectory.duration / 2)
+    np.testing.assert_allclose(halfway.position - tool.position, [0, -0.16, 0], atol=1e-12)
+    turn = setup.trajectory.sample(setup.trajectory.duration).rotation @ tool.rotation.T
+    angle = np.radians(10.0)
+    rz = [[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]]
+    np.testing.assert_allclose(turn, rz, atol=1e-12)

@@ -263,6 +263,8 @@ def _resolved(setup: SimulationSetup) -> dict[str, Any]:
     chain = controller.chain
     return {
         "chain": chain.name,
+        "joints": list(chain.joint_names),
+        "joint_kinds": list(chain.joint_kinds),
         # JSON has no infinity: an absent limit is null.
         "lower_limits": _finite(chain.lower),
         "upper_limits": _finite(chain.upper),

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import subprocess
 import sys
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from helpers import ROBOTS_FOLDER, VALIDATE_URDF
 from pyclik.errors import ConfigError, UrdfError
 from pyclik.files import MAX_FILE_BYTES
 from pyclik.geometry.rotations import so3_log
@@ -21,20 +20,8 @@ from pyclik.robot.kinematics import forward_kinematics, jacobian
 from pyclik.robot.urdf import chain_from_urdf_string
 from pyclik.typing import FloatArray
 
+VALIDATE = VALIDATE_URDF
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "validate_urdf.py"
-
-
-def load_script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("validate_urdf", SCRIPT)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["validate_urdf"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-VALIDATE = load_script()
 
 
 @pytest.mark.parametrize("robot", VALIDATE.ROBOTS, ids=lambda robot: robot.label)
@@ -297,7 +284,7 @@ def test_bad_documents_raise_a_urdf_error_naming_the_joint_or_link(
 
 
 def test_mimic_joints_of_a_real_gripper_are_refused() -> None:
-    talos = VALIDATE.robots_folder() / "talos_data/robots/talos_full_v2.urdf"
+    talos = ROBOTS_FOLDER / "talos_data/robots/talos_full_v2.urdf"
     message = r"joint 'gripper_left_inner_double_joint': mimics joint 'gripper_left_joint'"
     with pytest.raises(UrdfError, match=message):
         SerialChain.from_urdf(
