@@ -1,10 +1,13 @@
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from helpers import TALOS_URDF
 from pyclik.config import BUILTIN_MODEL
 from pyclik.errors import ConfigError
+from pyclik.robot.chain import SerialChain
 from pyclik.ros.arms import build_arms, load_arms
 
 
@@ -53,7 +56,8 @@ def test_sections_are_those_of_a_simulation_file(tmp_path: Path) -> None:
     [
         (
             {"arms": {"middle": {}}},
-            r"arms.yaml: arms: expected an arm of right, left, got 'middle'",
+            r"arms.yaml: arms: expected an arm of right, left \(or a model from a file or URDF\), "
+            r"got 'middle'",
         ),
         ({"arm": {}}, r"arms.yaml: \(top level\): unknown key\(s\) arm"),
         ({"arms": {"right": {"controler": {}}}}, r"arms.right: unknown key\(s\) controler"),
@@ -70,3 +74,46 @@ def test_sections_are_those_of_a_simulation_file(tmp_path: Path) -> None:
 def test_errors_name_the_file_arm_and_key(data: object, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         build_arms(data, "arms.yaml")
+
+
+TALOS_ARMS = """
+urdf: talos.urdf
+arms:
+  left_arm: {model: {base: torso_2_link, tip: arm_left_7_link, velocity_limits: 1.0}}
+  right_arm:
+    model: {base: torso_2_link, tip: arm_right_7_link}
+    controller: {solver: dls}
+"""
+
+
+def test_arms_of_a_urdf_share_its_base_and_take_any_name(tmp_path: Path) -> None:
+    shutil.copy(TALOS_URDF, tmp_path / "talos.urdf")
+    path = tmp_path / "arms.yaml"
+    path.write_text(TALOS_ARMS)
+    arms = load_arms(path)
+    assert list(arms) == ["left_arm", "right_arm"]
+    left, right = arms["left_arm"].chain, arms["right_arm"].chain
+    assert left.name == "left_arm"
+    assert left.joint_names == tuple(f"arm_left_{k}_joint" for k in range(1, 8))
+    np.testing.assert_array_equal(left.velocity_limits, np.ones(7))
+    expected = SerialChain.from_urdf(TALOS_URDF, base="torso_2_link", tip="arm_right_7_link")
+    np.testing.assert_array_equal(right.placements, expected.placements)
+    np.testing.assert_array_equal(right.velocity_limits, expected.velocity_limits)
+    assert arms["left_arm"].solver == "sns"
+    assert arms["right_arm"].solver == "dls"
+
+
+def test_an_arm_may_name_its_own_urdf(tmp_path: Path) -> None:
+    shutil.copy(TALOS_URDF, tmp_path / "talos.urdf")
+    data = {
+        "arms": {
+            "arm": {
+                "model": {"urdf": "talos.urdf", "base": "torso_2_link", "tip": "arm_left_7_link"}
+            }
+        }
+    }
+    arms = build_arms(data, str(tmp_path / "arms.yaml"))
+    assert arms["arm"].chain.dof == 7
+    data["arms"]["arm"]["model"]["tip"] = "arm_left_9_link"
+    with pytest.raises(ConfigError, match=r"tip link 'arm_left_9_link' is not in the URDF"):
+        build_arms(data, str(tmp_path / "arms.yaml"))

@@ -1,15 +1,18 @@
 import json
 import re
+import shutil
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from helpers import TALOS_URDF
 from pyclik import ClikController, FirstOrderServoPlant, humanoid_arm
 from pyclik.control.compiled import sns_clik_step
 from pyclik.errors import ConfigError, SafetyError, UnreachableError
 from pyclik.paper import GAINS_KP2
+from pyclik.robot.kinematics import forward_kinematics
 from pyclik.ros.arms import build_arms, load_arms
 from pyclik.ros.loop import LoopSettings, OuterLoop, loop_timing
 from pyclik.sim.runlog import read_run_csv
@@ -332,3 +335,48 @@ def test_qp_is_refused_in_the_arms_file() -> None:
         ConfigError, match=r"arms.right.controller.*solver.*expected sns, dls or pinv"
     ):
         build_arms(data, "arms.yaml")
+
+
+def test_dual_arm_urdf_robot_is_driven_as_the_humanoid(tmp_path: Path) -> None:
+    # Talos's two arms from its URDF, sharing the torso: a circle and a line at once.
+    shutil.copy(TALOS_URDF, tmp_path / "talos.urdf")
+    arms_file = tmp_path / "arms.yaml"
+    arms_file.write_text(
+        "urdf: talos.urdf\narms:\n"
+        "  left: {model: {base: torso_2_link, tip: arm_left_7_link, velocity_limits: 1.0}}\n"
+        "  right: {model: {base: torso_2_link, tip: arm_right_7_link, velocity_limits: 1.0}}\n"
+    )
+    arms = load_arms(arms_file)
+    loop = OuterLoop(arms, LoopSettings(log_dir=tmp_path))
+    q0 = {arm: (c.chain.lower + c.chain.upper) / 2 for arm, c in arms.items()}
+    feed(loop, np.concatenate([q0["left"], q0["right"]]), 0.0)
+    left_tool = forward_kinematics(arms["left"].chain, q0["left"]).position
+    goal = (left_tool + np.array([0.03, 0.0, -0.02])).tolist()
+    motion = parse_motion(
+        {
+            "left": {
+                "start": "current",
+                "segments": [
+                    {"path": "line", "goal": {"position": goal}, "timing": "quintic", "duration": 3}
+                ],
+            },
+            "right": {
+                "start": "current",
+                "segments": [
+                    {"path": "circle", "radius": 0.03, "timing": "quintic", "duration": 3}
+                ],
+            },
+        },
+        "talos_motion.yaml",
+        arms=arms,
+    )
+    loop.start(motion, 0.0)
+    events = run_with_servo(loop, 3.05)
+    assert "left max position error" in events[-1]
+    assert "right max position error" in events[-1]
+    for arm in ("left", "right"):
+        run = read_run_csv(tmp_path / f"talos_motion_{arm}.csv")
+        assert run.metrics().position_error_max < 2e-3
+        assert run.metrics().limit_violation_samples == 0
+    left_run = read_run_csv(tmp_path / "talos_motion_left.csv")
+    np.testing.assert_allclose(left_run.actual_positions[-1], goal, atol=2e-3)

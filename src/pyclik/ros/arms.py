@@ -20,7 +20,16 @@ cannot be met. ``solver: dls`` or ``pinv`` (default ``tasks: [pose]``) is the so
 the paper, whose commands the node's last-resort limiter clamps. ``solver: qp`` is refused:
 the node runs the compiled step, which has no QP (:mod:`pyclik.ros.loop`).
 
-A model without ``file`` or ``builtin`` is the shipped model file of the paper's humanoid
+A URDF robot's arms come from its URDF (:meth:`pyclik.SerialChain.from_urdf`), named once
+for every arm or in an arm's model, relative to this file; the arms may then have any name
+and share a base (the two arms of a humanoid)::
+
+    urdf: talos_reduced.urdf
+    arms:
+      left: {model: {base: torso_2_link, tip: arm_left_7_link, velocity_limits: 1.0}}
+      right: {model: {base: torso_2_link, tip: arm_right_7_link}}
+
+A model without ``file``, ``builtin`` or ``urdf`` is the shipped model file of the paper's humanoid
 (:data:`pyclik.config.BUILTIN_MODEL`), whose position and velocity limits (a choice, given
 there) make the limits act by default; ``builtin: humanoid`` (or ``dimensions``) builds the
 arm in code, as the paper's experiments do, without limits (the default solver is then
@@ -53,21 +62,30 @@ def build_arms(data: object, source: str = "<arms>") -> dict[str, ClikController
         ConfigError: Naming ``source``, the arm, the key and what was expected.
     """
     top = Section(data, source, "")
+    urdf = top.text("urdf") if top.has("urdf") else None
     arms = top.section("arms")
     top.finish()
     names = list(arms.data) or list(SIDES)
     controllers = {}
     for name in names:
         spec = arms.section(str(name))
-        if name not in SIDES:
-            raise arms.error(f"expected an arm of {', '.join(SIDES)}, got {name!r}")
         model: dict[str, Any] = dict(spec.section("model").data)
-        if not {"file", "builtin", "dimensions"} & set(model):
+        if urdf is not None and not {"file", "builtin", "dimensions", "urdf"} & set(model):
+            model["urdf"] = urdf
+        if name not in SIDES and not {"file", "urdf"} & set(model):
+            raise arms.error(
+                f"expected an arm of {', '.join(SIDES)} (or a model from a file or URDF), "
+                f"got {name!r}"
+            )
+        if not {"file", "builtin", "dimensions", "urdf"} & set(model):
             model["file"] = str(BUILTIN_MODEL)
-        if "file" in model:
+        for key in ("file", "urdf"):
+            if isinstance(model.get(key), str):  # relative to this file, not to the arm's key
+                model[key] = str(Path(source).parent / model[key])
+        if "urdf" in model:
+            model.setdefault("name", str(name))
+        elif "file" in model:
             model.setdefault("chain", f"{name}_arm")
-            if isinstance(model["file"], str):  # relative to this file, not to the arm's key
-                model["file"] = str(Path(source).parent / model["file"])
         else:
             model.setdefault("arm", name)
         control = spec.section("controller")

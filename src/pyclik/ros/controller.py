@@ -43,13 +43,14 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from pyclik.control.controller import ClikController
 from pyclik.errors import InvalidInputError, PyclikError
 from pyclik.paper import motion_path_defaults
 from pyclik.ros import import_rclpy
 from pyclik.ros._node import declare_parameters, open_node, spin
 from pyclik.ros.arms import load_arms
 from pyclik.ros.loop import CycleOutput, EndedRun, LoopSettings, OuterLoop, PreparedMotion
-from pyclik.trajectory.motion import Motion, load_motion
+from pyclik.trajectory.motion import Motion, PathDefaults, load_motion
 from pyclik.typing import FloatArray
 
 NODE_NAME = "pyclik_controller"
@@ -59,7 +60,20 @@ _REPEAT_PERIOD = 1.0
 """The same feedback complaint is reported at most once per this many seconds [s]."""
 
 PATH_DEFAULTS = motion_path_defaults()
-"""Motion files' ellipse defaults: the paper's, as this node's default arms are its humanoid."""
+"""Motion files' ellipse defaults for the humanoid's arms: the paper's."""
+
+
+def path_defaults(arms: dict[str, ClikController]) -> dict[str, PathDefaults]:
+    """:data:`PATH_DEFAULTS` of the arms that are the humanoid's (built from its DH table).
+
+    A URDF arm named ``right`` or ``left`` gets none: the paper's ellipse is not near its
+    tool, so a motion file's ellipse must give its centre there.
+    """
+    return {
+        arm: defaults
+        for arm, defaults in PATH_DEFAULTS.items()
+        if arm in arms and arms[arm].chain.dh_rows is not None
+    }
 
 
 def quaternion_xyzw(rotation: FloatArray) -> tuple[float, float, float, float]:
@@ -319,10 +333,9 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
             settings, texts = _settings(node)
             arms = load_arms(Path(texts["arms_file"]) if texts["arms_file"] else None)
             loop = OuterLoop(arms, settings)
+            defaults = path_defaults(arms)
             pending: Motion | None = (
-                load_motion(Path(texts["motion"]), defaults=PATH_DEFAULTS)
-                if texts["motion"]
-                else None
+                load_motion(Path(texts["motion"]), defaults=defaults) if texts["motion"] else None
             )
             outputs = _Outputs(node, loop, texts, 1.0 / settings.rate_hz)
 
@@ -343,7 +356,7 @@ def run_controller(overrides: dict[str, str], ros_args: list[str]) -> int:
                     loaded = (
                         motion
                         if isinstance(motion, Motion)
-                        else load_motion(motion, defaults=PATH_DEFAULTS)
+                        else load_motion(motion, defaults=defaults)
                     )
                     return loop.prepare(loaded, measured)
 
