@@ -44,6 +44,7 @@ __all__ = [
     "StepResult",
     "TrajectorySample",
     "UnreachableError",
+    "UrdfError",
     "__version__",
     "forward_kinematics",
     "humanoid_arm",
@@ -72,6 +73,7 @@ _MODULES = {
         "PyclikError",
         "SingularityError",
         "UnreachableError",
+        "UrdfError",
     ),
     "pyclik.paper.humanoid": ("HumanoidDimensions", "humanoid_arm", "humanoid_upper_body"),
     "pyclik.plotting": ("plot_run",),
@@ -108,6 +110,7 @@ if TYPE_CHECKING:
         PyclikError,
         SingularityError,
         UnreachableError,
+        UrdfError,
     )
     from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm, humanoid_upper_body
     from pyclik.plotting import plot_run
