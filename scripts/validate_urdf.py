@@ -17,6 +17,7 @@ import sys
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, distribution
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -106,6 +107,25 @@ def random_configurations(chain: SerialChain, count: int, seed: int) -> FloatArr
     return samples
 
 
+def pinocchio_configuration(model: Any, joints: list[Any], q: FloatArray) -> FloatArray:
+    """Pinocchio's configuration vector for the chain's ``q``, other joints at neutral.
+
+    Args:
+        model: The Pinocchio model.
+        joints: The model's joints of the chain, base to tip.
+        q: The chain's joint positions [rad or m].
+    """
+    import pinocchio as pin
+
+    q_pin: FloatArray = pin.neutral(model)
+    for joint, value in zip(joints, q, strict=True):
+        if joint.nq == 2:  # a continuous joint: Pinocchio stores (cos q, sin q)
+            q_pin[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
+        else:
+            q_pin[joint.idx_q] = value
+    return q_pin
+
+
 def compare(robot: Robot, configurations: int, seed: int) -> Agreement:
     """Compare pyclik's chain of ``robot`` with Pinocchio's model of the same URDF."""
     import pinocchio as pin
@@ -119,13 +139,7 @@ def compare(robot: Robot, configurations: int, seed: int) -> Agreement:
     base_frame, tip_frame = model.getFrameId(robot.base), model.getFrameId(robot.tip)
     fk_error = jacobian_error = 0.0
     for q in random_configurations(chain, configurations, seed):
-        q_pin = pin.neutral(model)
-        for joint, value in zip(joints, q, strict=True):
-            if joint.nq == 2:  # a continuous joint: Pinocchio stores (cos q, sin q)
-                q_pin[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
-            else:
-                q_pin[joint.idx_q] = value
-        pin.computeJointJacobians(model, data, q_pin)
+        pin.computeJointJacobians(model, data, pinocchio_configuration(model, joints, q))
         pin.updateFramePlacements(model, data)
         base = data.oMf[base_frame]
         expected_pose = (base.inverse() * data.oMf[tip_frame]).homogeneous
@@ -141,15 +155,14 @@ def compare(robot: Robot, configurations: int, seed: int) -> Agreement:
     )
 
 
-def limits_agree(chain: SerialChain, model: object, joints: list[object]) -> bool:
+def limits_agree(chain: SerialChain, model: Any, joints: list[Any]) -> bool:
     """Whether the chain's limits are Pinocchio's: position (±inf for continuous), speed."""
     lower, upper, speed = [], [], []
     for joint in joints:
-        index_q, index_v = joint.idx_q, joint.idx_v  # type: ignore[attr-defined]
-        continuous = joint.nq == 2  # type: ignore[attr-defined]
-        lower.append(-np.inf if continuous else model.lowerPositionLimit[index_q])  # type: ignore[attr-defined]
-        upper.append(np.inf if continuous else model.upperPositionLimit[index_q])  # type: ignore[attr-defined]
-        speed.append(model.velocityLimit[index_v])  # type: ignore[attr-defined]
+        continuous = joint.nq == 2
+        lower.append(-np.inf if continuous else model.lowerPositionLimit[joint.idx_q])
+        upper.append(np.inf if continuous else model.upperPositionLimit[joint.idx_q])
+        speed.append(model.velocityLimit[joint.idx_v])
     return bool(
         np.array_equal(chain.lower, lower)
         and np.array_equal(chain.upper, upper)

@@ -125,14 +125,9 @@ def test_prismatic_and_continuous_chain_equals_pinocchio() -> None:
     model = pin.buildModelFromXML(MIXED)
     data = model.createData()
     frame = model.getFrameId("flange")
+    joints = [model.joints[model.getJointId(name)] for name in MIXED_CHAIN.joint_names]
     for q in mixed_configurations(200, seed=1):
-        q_pin = pin.neutral(model)
-        for name, value in zip(MIXED_CHAIN.joint_names, q, strict=True):
-            joint = model.joints[model.getJointId(name)]
-            if joint.nq == 2:
-                q_pin[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
-            else:
-                q_pin[joint.idx_q] = value
+        q_pin = VALIDATE.pinocchio_configuration(model, joints, q)
         pin.computeJointJacobians(model, data, q_pin)
         pin.updateFramePlacements(model, data)
         pose = forward_kinematics(MIXED_CHAIN, q)
