@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from helpers import TALOS_URDF
 from pyclik import ClikController, FirstOrderServoPlant, humanoid_arm, simulate
 from pyclik.paper import GAINS_KP2, ellipse_trajectory, motion_path_defaults
 from pyclik.ros.arms import load_arms
@@ -612,3 +613,36 @@ def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
         f"{steps.max() * 1e3:.2f} mrad",
     )
     assert hold_step <= 2.0 * np.max(np.diff(run.time)) + 1e-12
+
+
+def test_dual_arm_urdf_robot_over_dds(ros: Launcher, capsys: pytest.CaptureFixture[str]) -> None:
+    # Talos's two arms from its URDF (one arms file for both nodes), each drawing a circle.
+    arms = ros.folder / "arms.yaml"
+    arms.write_text(
+        f"urdf: {TALOS_URDF}\narms:\n"
+        "  left: {model: {base: torso_2_link, tip: arm_left_7_link}}\n"
+        "  right: {model: {base: torso_2_link, tip: arm_right_7_link}}\n"
+    )
+    chains = [controller.chain for controller in load_arms(arms).values()]
+    q0 = np.concatenate([(chain.lower + chain.upper) / 2 for chain in chains])
+    motion = ros.folder / "circles.yaml"
+    circle = "{path: circle, radius: 0.03, timing: quintic, duration: 8}"
+    motion.write_text(
+        "".join(f"{arm}:\n  start: current\n  segments: [{circle}]\n" for arm in ("left", "right"))
+    )
+    initial = "initial_positions:=[" + ", ".join(f"{x:.6f}" for x in q0) + "]"
+    _, controller = run_motion(
+        ros, str(motion), "--arms", str(arms), hardware=("--arms", str(arms), "-p", initial)
+    )
+    controller.wait_for(r"joints arm_left_1_joint, .*arm_right_7_joint", timeout=30.0)
+    controller.wait_for(r"finished circles\.yaml after", timeout=60.0)
+    for chain, arm in zip(chains, ("left", "right"), strict=True):
+        run = read_run_csv(ros.folder / "runs" / f"circles_{arm}.csv")
+        np.testing.assert_allclose(
+            run.joint_positions[0], (chain.lower + chain.upper) / 2, atol=1e-5
+        )
+        assert np.ptp(run.joint_positions, axis=0).max() > 0.01
+        error = run.metrics().position_error_max
+        show(capsys, f"Talos {arm} arm: max normalised position error {error * 1e3:.3f} mm")
+        assert error < TRACKING_TOLERANCE
+        assert run.metrics().limit_violation_samples == 0
