@@ -240,6 +240,18 @@ LIMIT = '<limit lower="-1" upper="1" velocity="1"/>'
             r"tip link 'a' is not below base link 'b'",
         ),
         (robot(joint("j1", "fixed", "a", "b")), "a", "b", r"at least one moving joint.*'a'.*'b'"),
+        (
+            robot(joint("j1", "fixed", "a", "c"), joint("j2", "fixed", "b", "c")),
+            "a",
+            "c",
+            r"link 'c' is the child of joints 'j1' and 'j2'",
+        ),
+        (
+            robot(joint("j1", "fixed", "b", "c"), joint("j2", "fixed", "c", "b")),
+            "a",
+            "c",
+            r"the joints above link 'c' form a loop",
+        ),
         (robot(joint("j1", "revolute", "a", "b")), "a", "b", r"joint 'j1': a revolute joint needs"),
         (
             robot(joint("j1", "prismatic", "a", "b", '<limit lower="1" upper="0" velocity="1"/>')),

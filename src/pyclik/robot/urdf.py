@@ -18,7 +18,6 @@ A joint without a velocity in its ``<limit>`` is unlimited in speed; soft limits
 from __future__ import annotations
 
 import io
-import logging
 from pathlib import Path
 from typing import Any
 
@@ -105,9 +104,6 @@ def _parse(text: str, source: str) -> Any:
         raise UrdfError(f"{source}: expected a URDF without a DOCTYPE, got one")
     if root.tag != "robot":
         raise UrdfError(f"{source}: expected a <robot> document, got <{root.tag}>")
-    quiet = logging.getLogger("yourdfpy")
-    level = quiet.level
-    quiet.setLevel(logging.CRITICAL)
     try:
         model = yourdfpy.URDF.load(
             io.BytesIO(data),
@@ -118,8 +114,6 @@ def _parse(text: str, source: str) -> Any:
         )
     except (AttributeError, KeyError, TypeError, ValueError) as exc:
         raise UrdfError(f"{source}: malformed URDF ({type(exc).__name__}: {exc})") from exc
-    finally:
-        quiet.setLevel(level)
     return model.robot
 
 
@@ -130,7 +124,14 @@ def _path_to(robot: Any, source: str, base: str, tip: str) -> list[Any]:
         if link not in links:
             known = ", ".join(sorted(links)[:12]) + (", …" if len(links) > 12 else "")
             raise UrdfError(f"{source}: {role} link {link!r} is not in the URDF (links: {known})")
-    parent_joint = {joint.child: joint for joint in robot.joints}
+    parent_joint: dict[str, Any] = {}
+    for joint in robot.joints:
+        if joint.child in parent_joint:
+            raise UrdfError(
+                f"{source}: link {joint.child!r} is the child of joints "
+                f"{parent_joint[joint.child].name!r} and {joint.name!r}; a URDF is a tree"
+            )
+        parent_joint[joint.child] = joint
     path: list[Any] = []
     link = tip
     while link != base:
