@@ -4,7 +4,8 @@ Usage: ``python scripts/validate_urdf.py [--configs 1000] [--seed 0]`` (needs th
 extra: yourdfpy, pin, example-robot-data). For each robot of :data:`ROBOTS`, from the URDF
 that the example-robot-data wheel installs, it builds the chain with
 :meth:`~pyclik.SerialChain.from_urdf` and the model with ``pinocchio.buildModelFromUrdf``,
-then at seeded random configurations within the limits compares the tip pose (relative to
+then at seeded random configurations within the limits (``SerialChain.random_configurations``)
+compares the tip pose (relative to
 the base link) and the geometric Jacobian (the tip's ``LOCAL_WORLD_ALIGNED`` Jacobian,
 rotated into the base link's axes), and checks the limits are the URDF's. It prints one
 row per robot and exits 1 if an error exceeds :data:`TOLERANCE` or a limit differs.
@@ -98,15 +99,6 @@ class Agreement:
         return self.limits_equal and max(self.fk_error, self.jacobian_error) <= TOLERANCE
 
 
-def random_configurations(chain: SerialChain, count: int, seed: int) -> FloatArray:
-    """``count`` configurations uniform within the limits, unlimited joints in [−π, π]."""
-    rng = np.random.default_rng(seed)
-    low = np.where(np.isfinite(chain.lower), chain.lower, -np.pi)
-    high = np.where(np.isfinite(chain.upper), chain.upper, np.pi)
-    samples: FloatArray = rng.uniform(low, high, size=(count, chain.dof))
-    return samples
-
-
 def pinocchio_configuration(model: Any, joints: list[Any], q: FloatArray) -> FloatArray:
     """Pinocchio's configuration vector for the chain's ``q``, other joints at neutral.
 
@@ -138,7 +130,7 @@ def compare(robot: Robot, configurations: int, seed: int) -> Agreement:
     columns = [joint.idx_v for joint in joints]
     base_frame, tip_frame = model.getFrameId(robot.base), model.getFrameId(robot.tip)
     fk_error = jacobian_error = 0.0
-    for q in random_configurations(chain, configurations, seed):
+    for q in chain.random_configurations(configurations, np.random.default_rng(seed)):
         pin.computeJointJacobians(model, data, pinocchio_configuration(model, joints, q))
         pin.updateFramePlacements(model, data)
         base = data.oMf[base_frame]

@@ -396,3 +396,36 @@ def test_reach_bounds_the_tool_distance_and_is_tight_for_the_humanoid(side: str)
     stretched[3] = -np.pi / 2
     reached = np.linalg.norm(forward_kinematics(arm, stretched).position - arm.first_joint_position)
     assert reached == pytest.approx(arm.reach, abs=1e-12)
+
+
+def test_random_configurations_fill_the_limits_and_turn_unlimited_joints_fully() -> None:
+    chain = SerialChain.from_placements(
+        "mixed",
+        np.tile(np.eye(4), (3, 1, 1)),
+        np.eye(3),
+        lower=[-0.5, -np.inf, 0.1],
+        upper=[0.25, np.inf, 0.3],
+        joint_kinds=["revolute", "revolute", "prismatic"],
+    )
+    samples = chain.random_configurations(4000, np.random.default_rng(0))
+    assert samples.shape == (4000, 3)
+    np.testing.assert_allclose(samples.min(axis=0), [-0.5, -np.pi, 0.1], atol=2e-3)
+    np.testing.assert_allclose(samples.max(axis=0), [0.25, np.pi, 0.3], atol=2e-3)
+    again = chain.random_configurations(4000, np.random.default_rng(0))
+    np.testing.assert_array_equal(samples, again)
+    sliding = chain.with_limits(upper=[0.25, np.inf, np.inf])
+    with pytest.raises(InvalidInputError, match=r"prismatic joint joint3"):
+        sliding.random_configurations(1, np.random.default_rng(0))
+
+
+def test_joint_kinds_are_checked_and_kept() -> None:
+    with pytest.raises(InvalidInputError, match=r"mixed.joint_kinds: expected 2 of revolute"):
+        SerialChain.from_placements(
+            "mixed", np.tile(np.eye(4), (2, 1, 1)), np.eye(3)[:2], joint_kinds=["revolute", "screw"]
+        )
+    chain = SerialChain.from_placements(
+        "mixed", np.tile(np.eye(4), (2, 1, 1)), np.eye(3)[:2], joint_kinds=["prismatic", "revolute"]
+    )
+    assert chain.with_limits(lower=[-1.0, -1.0]).joint_kinds == ("prismatic", "revolute")
+    np.testing.assert_array_equal(chain.kernel_axes[:, 3], [1.0, 0.0])
+    assert not chain.kernel_axes.flags.writeable

@@ -107,7 +107,7 @@ MIXED_CHAIN = SerialChain.from_urdf_string(MIXED, base="world", tip="flange")
 
 
 def mixed_configurations(count: int, seed: int) -> FloatArray:
-    return VALIDATE.random_configurations(MIXED_CHAIN, count, seed)  # type: ignore[no-any-return]
+    return MIXED_CHAIN.random_configurations(count, np.random.default_rng(seed))
 
 
 def test_joints_kinds_and_limits_are_the_urdfs() -> None:

@@ -365,6 +365,28 @@ class SerialChain:
             joint_kinds=self.joint_kinds,
         )
 
+    def random_configurations(self, count: int, rng: np.random.Generator) -> FloatArray:
+        """``count`` configurations drawn uniformly within the limits, (count, n).
+
+        An unlimited revolute joint (a URDF ``continuous`` one) is drawn in [−π, π], which
+        covers all its poses; IK seeds and validation samples are drawn this way.
+
+        Raises:
+            InvalidInputError: A prismatic joint without limits, which has no range to draw in.
+        """
+        unlimited = ~(np.isfinite(self.lower) & np.isfinite(self.upper))
+        if np.any(unlimited & self.prismatic):
+            j = int(np.argmax(unlimited & self.prismatic))
+            raise InvalidInputError(
+                f"{self.name}: expected finite limits [m] on prismatic joint "
+                f"{self.joint_names[j]} to draw configurations in, got "
+                f"[{self.lower[j]}, {self.upper[j]}]"
+            )
+        low = np.where(unlimited, -np.pi, self.lower)
+        high = np.where(unlimited, np.pi, self.upper)
+        samples: FloatArray = rng.uniform(low, high, size=(count, self.dof))
+        return samples
+
     def check_configuration(self, q: object, name: str = "q") -> FloatArray:
         """Return ``q`` as a finite float vector of length :attr:`dof`, or raise.
 
