@@ -433,7 +433,7 @@ class ClikController:
             dt: The period [s].
         """
         _, moved = forward_kinematics_kernel(
-            self.chain.placements, self.chain.axes, self.chain.tool, q + velocity * dt
+            self.chain.placements, self.chain.kernel_axes, self.chain.tool, q + velocity * dt
         )
         remainder = np.empty(6)
         remainder[:3] = moved[:3, 3] - tool_pose[:3, 3]
