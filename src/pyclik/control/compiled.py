@@ -1080,10 +1080,10 @@ def sns_clik_step(
 def pack_constants(controller: ClikController) -> FloatArray:
     """Everything a compiled step needs that is fixed per controller, as one vector.
 
-    The chain's placements (16 n), kernel axes (4 n: axis and kind) and tool (16), its position limits q_min and
-    q_max [rad] and velocity limits [rad/s] (n each), then :func:`pack_settings` and
-    :func:`pack_hard_settings`: one argument where eight cost about 60 ns each to pass
-    from Python (:func:`packed_clik_step`, :func:`packed_sns_step`).
+    The chain's placements (16 n), kernel axes (4 n: axis and kind) and tool (16), its
+    position limits q_min and q_max [rad] and velocity limits [rad/s] (n each), then
+    :func:`pack_settings` and :func:`pack_hard_settings`: one argument where eight cost
+    about 60 ns each to pass from Python (:func:`packed_clik_step`, :func:`packed_sns_step`).
 
     Raises:
         InvalidInputError: As :func:`pack_settings`.
