@@ -10,7 +10,7 @@ import pytest
 from helpers import random_rigid
 from pyclik.errors import InvalidInputError
 from pyclik.paper.humanoid import humanoid_arm
-from pyclik.robot.chain import SerialChain
+from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.mujoco_plant import (
     CascadedServo,
@@ -24,9 +24,16 @@ ARM = humanoid_arm("right")
 
 
 def random_chain(rng: np.random.Generator, n: int) -> SerialChain:
+    """Random placements and axes, about one joint in three prismatic (MJCF slide joints)."""
     placements = [random_rigid(rng, 0.2) for _ in range(n)]
+    kinds = [PRISMATIC if rng.random() < 1 / 3 else REVOLUTE for _ in range(n)]
+    kinds[0] = PRISMATIC
     return SerialChain.from_placements(
-        "random", placements, rng.normal(size=(n, 3)), random_rigid(rng, 0.1)
+        "random",
+        placements,
+        rng.normal(size=(n, 3)),
+        random_rigid(rng, 0.1),
+        joint_kinds=kinds,
     )
 
 

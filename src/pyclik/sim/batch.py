@@ -647,7 +647,7 @@ def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evide
 def writable_kinematics(
     chain: SerialChain,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Writable copies of the placements, axes, tool, lower, upper and velocity limits.
+    """Writable copies of the placements, kernel axes, tool, lower, upper and velocity limits.
 
     The chain's arrays are read-only, and numba compiles a kernel once per read-only or
     writable argument: copies give every caller the types of the batch's stacked arrays,
@@ -655,7 +655,7 @@ def writable_kinematics(
     """
     return (
         np.array(chain.placements),
-        np.array(chain.axes),
+        np.array(chain.kernel_axes),
         np.array(chain.tool),
         np.array(chain.lower),
         np.array(chain.upper),
@@ -798,7 +798,7 @@ def simulate_batch(
     )
     _run_batch(
         np.array([chain.placements for chain in stacked]),
-        np.array([chain.axes for chain in stacked]),
+        np.array([chain.kernel_axes for chain in stacked]),
         np.array([chain.tool for chain in stacked]),
         np.array([chain.lower for chain in stacked]),
         np.array([chain.upper for chain in stacked]),

@@ -38,7 +38,7 @@ import numpy as np
 from pyclik._jit import jit
 from pyclik._validation import as_array, as_non_negative, as_positive, as_vector
 from pyclik.errors import InvalidInputError, NumericalError, PyclikError
-from pyclik.robot.chain import SerialChain
+from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain
 from pyclik.typing import FloatArray
 
 DEFAULT_PHYSICS_RATE_HZ = 1000.0
@@ -53,8 +53,8 @@ DEFAULT_TORQUE_LIMIT = 40.0
 TOOL_SITE = "tool"
 """Name of the tool site in a generated model."""
 
-JOINT_TYPES = {"revolute": "hinge"}
-"""MJCF joint type of each joint kind a chain may have (a prismatic joint is ``"slide"``)."""
+JOINT_TYPES = {REVOLUTE: "hinge", PRISMATIC: "slide"}
+"""MJCF joint type of each joint kind a chain may have."""
 
 
 def import_mujoco() -> ModuleType:
@@ -272,7 +272,7 @@ def chain_mjcf(
         full = [tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2]]
         lines += [
             f'{pad}<body name="{name}_link" {frame(chain.placements[index])}>',
-            f'{pad}  <joint name="{name}" type="{JOINT_TYPES[_joint_kind(chain, index)]}" '
+            f'{pad}  <joint name="{name}" type="{JOINT_TYPES[chain.joint_kinds[index]]}" '
             f'axis="{numbers(chain.axes[index])}" armature="{drive.armature:.17g}" '
             f'damping="{drive.damping:.17g}" frictionloss="{drive.friction:.17g}"/>',
             f'{pad}  <inertial pos="{numbers(link.center)}" mass="{link.mass:.17g}" '
@@ -288,11 +288,6 @@ def chain_mjcf(
     lines += [f"{'  ' * (index + 2)}</body>" for index in reversed(range(chain.dof))]
     lines += ["  </worldbody>", "</mujoco>"]
     return "\n".join(lines) + "\n"
-
-
-def _joint_kind(chain: SerialChain, index: int) -> str:
-    """The kind of joint ``index``: every joint of a :class:`SerialChain` is revolute."""
-    return "revolute"
 
 
 class MujocoPlant:
@@ -408,8 +403,17 @@ class MujocoPlant:
             raise InvalidInputError(
                 f"MujocoPlant: expected a {kind} named {name!r} in the model of {self.chain.name}"
             )
-        if kind == "joint" and int(self.model.jnt_type[index]) != mujoco.mjtJoint.mjJNT_HINGE:
-            raise InvalidInputError(f"MujocoPlant: joint {name!r} is not a hinge (revolute) joint")
+        if kind == "joint":
+            joint_kind = self.chain.joint_kinds[self.chain.joint_names.index(name)]
+            expected = {
+                REVOLUTE: mujoco.mjtJoint.mjJNT_HINGE,
+                PRISMATIC: mujoco.mjtJoint.mjJNT_SLIDE,
+            }
+            if int(self.model.jnt_type[index]) != expected[joint_kind]:
+                raise InvalidInputError(
+                    f"MujocoPlant: joint {name!r} is {joint_kind} in {self.chain.name}, expected "
+                    f"a {JOINT_TYPES[joint_kind]} joint in the model"
+                )
         return index
 
     def __repr__(self) -> str:

@@ -179,7 +179,7 @@ class _Recording:
                 for key, array in self._arrays.items()
             }
         chain, k, a = self.chain, self.count, self._arrays
-        _, tool = forward_kinematics_kernel(chain.placements, chain.axes, chain.tool, q)
+        _, tool = forward_kinematics_kernel(chain.placements, chain.kernel_axes, chain.tool, q)
         a["time"][k] = t
         a["points"][k] = skeleton(chain, q)
         a["states"][k] = limit_states(chain.lower, chain.upper, q)

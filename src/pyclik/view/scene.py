@@ -53,7 +53,7 @@ def skeleton(chain: SerialChain, q: FloatArray) -> FloatArray:
     Returns:
         (n + 2, 3).
     """
-    frames, tool = forward_kinematics_kernel(chain.placements, chain.axes, chain.tool, q)
+    frames, tool = forward_kinematics_kernel(chain.placements, chain.kernel_axes, chain.tool, q)
     points = np.empty((chain.dof + 2, 3))
     points[0] = 0.0
     points[1:-1] = frames[:, :3, 3]
