@@ -240,8 +240,8 @@ class IkSolver:
             NotARotationError: The target's rotation is not a rotation matrix.
         """
         batch = self._solve(
-            _as_float(target_pose)[None],
-            None if seed is None else _as_float(seed)[None],
+            _as_float("target_pose", target_pose)[None],
+            None if seed is None else _as_float("seed [rad]", seed)[None],
             random_seed,
             single=True,
         )
@@ -269,8 +269,8 @@ class IkSolver:
             NotARotationError: As :meth:`solve`.
         """
         return self._solve(
-            _as_float(targets),
-            None if seeds is None else _as_float(seeds),
+            _as_float("targets", targets),
+            None if seeds is None else _as_float("seeds [rad]", seeds),
             random_seed,
             single=False,
         )
@@ -368,12 +368,14 @@ class IkSolver:
             )
 
 
-def _as_float(value: object) -> FloatArray:
+def _as_float(name: str, value: object) -> FloatArray:
     """``value`` as a C-contiguous float64 array, without a copy where it already is one."""
     try:
         return np.ascontiguousarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"expected numbers, got {type(value).__name__} {value!r}") from exc
+        raise InvalidInputError(
+            f"{name}: expected numbers, got {type(value).__name__} {value!r}"
+        ) from exc
 
 
 def _as_count(name: str, value: object, least: int) -> int:

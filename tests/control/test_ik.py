@@ -1,0 +1,204 @@
+"""Positional IK (pyclik.control.ik): convergence inside the limits, failure, bad input."""
+
+import numpy as np
+import pytest
+
+from pyclik.control.compiled import CompiledController
+from pyclik.control.controller import ClikController
+from pyclik.control.ik import IkSolver, solve_ik, solve_ik_batch
+from pyclik.errors import InvalidInputError, NotARotationError
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.robot.chain import SerialChain
+from pyclik.robot.kinematics import forward_kinematics
+from pyclik.trajectory.pose import TrajectorySample
+from pyclik.typing import FloatArray
+
+TARGETS = 40
+
+
+def limited_arm() -> SerialChain:
+    """The paper's right arm with limits that bind: ±2 rad, joint 4 only one way."""
+    lower = np.full(7, -2.0)
+    upper = np.full(7, 2.0)
+    lower[3], upper[3] = -2.0, 0.1
+    return humanoid_arm("right").with_limits(lower=lower, upper=upper)
+
+
+def reachable(chain: SerialChain, rng: np.random.Generator, m: int) -> FloatArray:
+    configurations = rng.uniform(chain.lower, chain.upper, (m, chain.dof))
+    return np.array([forward_kinematics(chain, q).matrix for q in configurations])
+
+
+def pose_errors(chain: SerialChain, q: FloatArray, target: FloatArray) -> tuple[float, float]:
+    pose = forward_kinematics(chain, q)
+    relative = target[:3, :3] @ pose.rotation.T
+    angle = np.arccos(np.clip((np.trace(relative) - 1.0) / 2.0, -1.0, 1.0))
+    return float(np.linalg.norm(target[:3, 3] - pose.position)), float(angle)
+
+
+def test_converges_inside_the_limits_from_random_seeds() -> None:
+    chain = limited_arm()
+    rng = np.random.default_rng(12)
+    targets = reachable(chain, rng, TARGETS)
+    seeds = rng.uniform(chain.lower, chain.upper, (TARGETS, chain.dof))
+    for target, seed in zip(targets, seeds, strict=True):
+        result = solve_ik(chain, target, seed)
+        assert result.success
+        # Exactly inside, not within rounding.
+        assert np.all(result.q >= chain.lower)
+        assert np.all(result.q <= chain.upper)
+        position_error, angle_error = pose_errors(chain, result.q, target)
+        assert position_error <= 1e-6
+        assert angle_error <= 1e-5 + 1e-8
+        assert result.position_error == pytest.approx(position_error, abs=1e-12)
+
+
+def test_a_seed_at_the_solution_takes_no_step() -> None:
+    chain = limited_arm()
+    q = np.array([0.1, -0.4, 0.3, -1.0, 0.5, 0.2, -0.3])
+    result = solve_ik(chain, forward_kinematics(chain, q).matrix, q)
+    assert result.success
+    assert (result.iterations, result.restarts) == (0, 0)
+    np.testing.assert_array_equal(result.q, q)
+
+
+def test_tighter_tolerances_are_met() -> None:
+    chain = limited_arm()
+    rng = np.random.default_rng(3)
+    target = reachable(chain, rng, 1)[0]
+    result = solve_ik(chain, target, position_tolerance=1e-9, angle_tolerance=1e-9)
+    assert result.success
+    position_error, _ = pose_errors(chain, result.q, target)
+    assert position_error <= 1e-9
+
+
+def test_the_first_step_is_the_sns_step_with_unit_gain_and_period() -> None:
+    # The solver's step is the hard-limit step: from a seed where the full Newton step
+    # would leave the limits, the first iterate is q + θ̇·1 s of the compiled SNS step.
+    chain = limited_arm()
+    seed = np.array([1.9, -1.9, 1.9, 0.05, 1.9, -1.9, 1.9])
+    target = forward_kinematics(chain, seed + [0.09, -0.09, 0.09, 0.04, 0.09, -0.09, 0.09]).matrix
+    controller = ClikController(
+        chain, solver="sns", gains=1.0, priorities=("position", "orientation")
+    )
+    desired = TrajectorySample(
+        time=0.0,
+        position=target[:3, 3],
+        rotation=target[:3, :3],
+        euler=np.zeros(3),
+        twist=np.zeros(6),
+    )
+    error = np.linalg.norm(desired.position - forward_kinematics(chain, seed).position)
+    assert error < 0.2  # below the solver's largest full step, so K_p stays 1
+    compiled = CompiledController(controller)
+    velocity = compiled.step(seed, desired, dt=1.0)
+    assert compiled.last.saturated  # the limits bind: SNS's own step, not J⁺ v
+    expected = np.clip(seed + velocity, chain.lower, chain.upper)
+    first = solve_ik(chain, target, seed, max_iterations=1, restarts=0)
+    assert first.iterations == 1
+    np.testing.assert_allclose(first.q, expected, atol=1e-12)
+
+
+def test_unreachable_targets_fail_without_an_exception() -> None:
+    chain = limited_arm()
+    far = np.eye(4)
+    far[:3, 3] = chain.first_joint_position + [0.0, 0.0, 2.0 * chain.reach]
+    result = solve_ik(chain, far)
+    assert not result.success
+    assert result.iterations == 0  # beyond the reach: no step is tried
+    assert result.position_error > chain.reach
+    assert np.all((result.q >= chain.lower) & (result.q <= chain.upper))
+    # Within reach but outside the limits: joint 1 locked at 0 cannot turn the tool.
+    locked = chain.with_limits(lower=[0.0, *chain.lower[1:]], upper=[0.0, *chain.upper[1:]])
+    q = np.array([1.0, -0.4, 0.3, -1.0, 0.5, 0.2, -0.3])
+    turned = forward_kinematics(chain, q).matrix
+    missed = solve_ik(locked, turned, max_iterations=20, restarts=3)
+    assert not missed.success
+    assert missed.restarts == 3
+    assert missed.q[0] == 0.0
+    assert missed.position_error > 1e-6 or missed.angle_error > 1e-5
+
+
+def test_batch_equals_single_solves() -> None:
+    chain = limited_arm()
+    rng = np.random.default_rng(8)
+    targets = reachable(chain, rng, 12)
+    seeds = rng.uniform(chain.lower, chain.upper, (12, chain.dof))
+    for given in (seeds, None):
+        batch = solve_ik_batch(chain, targets, given, random_seed=100)
+        assert len(batch) == 12
+        for i in range(12):
+            single = solve_ik(
+                chain, targets[i], None if given is None else given[i], random_seed=100 + i
+            )
+            np.testing.assert_array_equal(batch.q[i], single.q)
+            assert batch[i].iterations == single.iterations
+            assert batch[i].restarts == single.restarts
+            assert bool(batch.success[i]) == single.success
+
+
+def test_random_seeds_are_reproducible_and_differ_between_seeds() -> None:
+    chain = limited_arm()
+    target = reachable(chain, np.random.default_rng(9), 1)[0]
+    first = solve_ik(chain, target, random_seed=4)
+    again = IkSolver(chain).solve(target, random_seed=4)
+    other = solve_ik(chain, target, random_seed=5)
+    np.testing.assert_array_equal(first.q, again.q)
+    assert not np.array_equal(first.q, other.q)
+
+
+def test_seed_outside_the_limits_is_clipped_into_them() -> None:
+    chain = limited_arm()
+    target = reachable(chain, np.random.default_rng(10), 1)[0]
+    result = solve_ik(chain, target, np.full(7, 5.0), max_iterations=1, restarts=0)
+    assert np.all((result.q >= chain.lower) & (result.q <= chain.upper))
+
+
+def test_unlimited_joints_are_solved_too() -> None:
+    chain = humanoid_arm("right")
+    rng = np.random.default_rng(11)
+    q = rng.uniform(-np.pi, np.pi, 7)
+    result = solve_ik(chain, forward_kinematics(chain, q).matrix)
+    assert result.success
+
+
+@pytest.mark.parametrize(
+    ("change", "error", "words"),
+    [
+        (lambda t: t[:3], InvalidInputError, "shape (4, 4)"),
+        (lambda t: np.where(np.eye(4) == 1, np.nan, t), InvalidInputError, "finite"),
+        (lambda t: t + np.diag([0, 0, 0, 1.0]), InvalidInputError, "last row"),
+        (lambda t: t @ np.diag([1.0, 1.0, 1.01, 1.0]), NotARotationError, "rotation"),
+        (lambda t: t @ np.diag([1.0, 1.0, -1.0, 1.0]), NotARotationError, "det"),
+        (lambda t: "pose", InvalidInputError, "numbers"),
+    ],
+)
+def test_bad_targets_get_a_clear_error(change, error, words) -> None:  # type: ignore[no-untyped-def]
+    chain = limited_arm()
+    target = forward_kinematics(chain, np.zeros(7)).matrix
+    with pytest.raises(error, match="target_pose") as raised:
+        solve_ik(chain, change(target))
+    assert words in str(raised.value)
+
+
+def test_bad_seeds_and_settings_get_a_clear_error() -> None:
+    chain = limited_arm()
+    target = forward_kinematics(chain, np.zeros(7)).matrix
+    with pytest.raises(InvalidInputError, match=r"seed \[rad\]: expected shape \(7,\)"):
+        solve_ik(chain, target, np.zeros(6))
+    with pytest.raises(InvalidInputError, match="seed.*finite"):
+        solve_ik(chain, target, np.full(7, np.nan))
+    with pytest.raises(InvalidInputError, match="position_tolerance"):
+        solve_ik(chain, target, position_tolerance=0.0)
+    with pytest.raises(InvalidInputError, match="restarts"):
+        solve_ik(chain, target, restarts=-1)
+    with pytest.raises(InvalidInputError, match="random_seed"):
+        solve_ik(chain, target, random_seed=-2)
+    with pytest.raises(InvalidInputError, match="chain"):
+        IkSolver("arm")  # type: ignore[arg-type]
+    targets = np.stack([target, target])
+    targets[1, 0, 0] = np.inf
+    with pytest.raises(InvalidInputError, match=r"targets\[1\]"):
+        solve_ik_batch(chain, targets)
+    with pytest.raises(InvalidInputError, match=r"seeds \[rad\]: expected shape \(2, 7\)"):
+        solve_ik_batch(chain, np.stack([target, target]), np.zeros((3, 7)))
