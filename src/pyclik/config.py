@@ -19,6 +19,7 @@ from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.control.sns import DEFAULT_THRESHOLD
 from pyclik.files import Section, brief, read_yaml
+from pyclik.geometry.rotations import rpy_matrix
 from pyclik.paper import (
     ELLIPSE_CENTER,
     ELLIPSE_FIRST_AXIS,
@@ -89,20 +90,8 @@ def _transform(spec: Section, key: str) -> FloatArray | None:
     xyz = part.vector("xyz", 3, [0.0, 0.0, 0.0])
     roll, pitch, yaw = part.vector("rpy", 3, [0.0, 0.0, 0.0])
     part.finish()
-    cr, sr, cp, sp, cy, sy = (
-        math.cos(roll),
-        math.sin(roll),
-        math.cos(pitch),
-        math.sin(pitch),
-        math.cos(yaw),
-        math.sin(yaw),
-    )
     transform = np.eye(4)
-    transform[:3, :3] = [
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ]
+    transform[:3, :3] = rpy_matrix(roll, pitch, yaw)
     transform[:3, 3] = xyz
     return transform
 

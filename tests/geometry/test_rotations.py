@@ -13,7 +13,9 @@ from pyclik.geometry.rotations import (
     euler_zyx,
     geodesic_angle,
     project_to_so3,
+    quaternion_matrix,
     rotation_error,
+    rpy_matrix,
     skew,
     so3_exp,
     so3_log,
@@ -351,3 +353,14 @@ def test_wrap_angle_edges_stay_in_half_open_interval(angle: float) -> None:
 def test_wrap_angle_maps_minus_pi_to_pi() -> None:
     assert float(wrap_angle(np.array(-math.pi))) == pytest.approx(math.pi, abs=1e-15)
     assert float(wrap_angle(np.array(math.pi))) == pytest.approx(math.pi, abs=1e-15)
+
+
+def test_rpy_and_quaternion_matrices_match_scipy() -> None:
+    rng = np.random.default_rng(21)
+    for _ in range(20):
+        roll, pitch, yaw = rng.uniform(-np.pi, np.pi, 3)
+        expected = Rotation.from_euler("xyz", [roll, pitch, yaw]).as_matrix()
+        np.testing.assert_allclose(rpy_matrix(roll, pitch, yaw), expected, atol=1e-14)
+        x, y, z, w = rng.normal(size=4)
+        expected = Rotation.from_quat([x, y, z, w]).as_matrix()
+        np.testing.assert_allclose(quaternion_matrix(w, x, y, z), expected, atol=1e-14)

@@ -202,3 +202,33 @@ def wrap_angle(angles: FloatArray) -> FloatArray:
     # mod may round a result just below 0 up to 2π, so fold [−π, π] onto (−π, π] afterwards.
     wrapped: FloatArray = np.mod(np.asarray(angles, dtype=np.float64) + np.pi, 2 * np.pi) - np.pi
     return np.where(wrapped <= -np.pi, wrapped + 2 * np.pi, wrapped)
+
+
+def rpy_matrix(roll: float, pitch: float, yaw: float) -> FloatArray:
+    """Rotation of URDF's ``rpy`` [rad]: fixed-axis X, Y, Z, ``Rz(yaw) Ry(pitch) Rx(roll)``."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def quaternion_matrix(w: float, x: float, y: float, z: float) -> FloatArray:
+    """Rotation of the unit quaternion ``w + x i + y j + z k`` (Hamilton convention).
+
+    The quaternion is normalised first; the caller checks that it is not zero.
+    """
+    norm = np.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
