@@ -75,7 +75,7 @@ class Outcome:
 
 def robots_folder() -> Path:
     """The robots of the example-robot-data wheel (installed under cmeel's prefix)."""
-    import cmeel  # type: ignore[import-untyped]
+    import cmeel
 
     folder = Path(cmeel.__file__).parent.parent / "cmeel.prefix/share/example-robot-data/robots"
     if not folder.is_dir():
@@ -141,6 +141,7 @@ def pinocchio_configuration(model: Any, q: FloatArray) -> FloatArray:
 
 
 def check_against_pinocchio(chain: SerialChain, model: Any, base: str, tip: str) -> None:
+    """Stop unless the chain's FK equals Pinocchio's (base → tip) at 20 random configurations."""
     import pinocchio as pin
 
     data = model.createData()
@@ -189,6 +190,7 @@ def chain_urdf(chain: SerialChain) -> str:
 
 
 def build_robots(folder: Path, names: list[str]) -> list[Robot]:
+    """The robots named in ``names`` (see the module docstring)."""
     robots = []
     if "humanoid" in names:
         arm = humanoid_arm("right").with_limits(lower=np.full(7, -2.0), upper=np.full(7, 2.0))
@@ -239,6 +241,7 @@ def measure(
     targets: FloatArray,
     seeds: FloatArray,
 ) -> Outcome:
+    """Time ``solve`` on each target from its seed and check its answer with :func:`solved`."""
     solve(targets[0], seeds[0])  # warm-up (compilation, caches)
     success = np.zeros(len(targets), dtype=bool)
     times = np.zeros(len(targets))
@@ -251,6 +254,7 @@ def measure(
 
 
 def pyclik_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArray | None]:
+    """The solver of pyclik.control.ik, a new random seed per solve."""
     solver = IkSolver(robot.chain)
     counter = iter(range(1 << 62))
 
@@ -262,6 +266,7 @@ def pyclik_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArray
 
 
 def rtb_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArray | None]:
+    """RTB's C++ ik_LM on the ETS base → tip of the same URDF."""
     import roboticstoolbox as rtb
 
     # RTB resolves package:// through the ament prefixes; the wheel's robots are in cmeel's.
@@ -279,6 +284,7 @@ def rtb_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArray | 
 
 
 def trac_ik_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArray | None]:
+    """TRAC-IK (pytracik) on the same URDF."""
     import pytracik
     from scipy.spatial.transform import Rotation
 
@@ -296,6 +302,7 @@ def trac_ik_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArra
 
 
 def pink_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArray | None]:
+    """The solve_ik of pink iterated, on Pinocchio's model of the same URDF reduced to the chain."""
     import pink
     import pink.exceptions
     import pinocchio as pin
@@ -325,9 +332,10 @@ def pink_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArray |
         task.set_target(base_pose * pin.SE3(target))
         for _ in range(100):
             error = task.compute_error(configuration)
-            if np.linalg.norm(error[:3]) < 0.5 * POSITION_TOLERANCE and np.linalg.norm(
-                error[3:]
-            ) < 0.5 * ANGLE_TOLERANCE:
+            if (
+                np.linalg.norm(error[:3]) < 0.5 * POSITION_TOLERANCE
+                and np.linalg.norm(error[3:]) < 0.5 * ANGLE_TOLERANCE
+            ):
                 break
             try:
                 velocity = pink.solve_ik(configuration, [task], 1.0, solver="daqp", limits=limits)
@@ -353,6 +361,7 @@ PEERS = {"rtb ik_LM": rtb_solver, "trac-ik": trac_ik_solver, "pink": pink_solver
 
 
 def report(robot: Robot, outcomes: list[Outcome]) -> None:
+    """Print one robot's table: success, median, p99 and success within each budget."""
     print(f"\n{robot.name} ({robot.chain.dof} joints, {robot.base} → {robot.tip})")
     header = f"{'solver':<10} {'targets':>7} {'success':>8} {'median µs':>10} {'p99 µs':>9}"
     print(header + "".join(f" {f'≤{b:g} µs':>9}" for b in BUDGETS_US))
@@ -369,6 +378,7 @@ def report(robot: Robot, outcomes: list[Outcome]) -> None:
 
 
 def main() -> None:
+    """Run every solver on every robot and print the tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--targets", type=int, default=10_000)
     parser.add_argument("--pink-targets", type=int, default=1_000)
@@ -381,7 +391,10 @@ def main() -> None:
     for robot in robots:
         rng = np.random.default_rng(2026)
         targets = np.array(
-            [forward_kinematics(robot.chain, q).matrix for q in draw(robot.chain, rng, args.targets)]
+            [
+                forward_kinematics(robot.chain, q).matrix
+                for q in draw(robot.chain, rng, args.targets)
+            ]
         )
         seeds = draw(robot.chain, rng, args.targets)
         outcomes = [measure("pyclik", robot.chain, pyclik_solver(robot), targets, seeds)]

@@ -255,3 +255,30 @@ def test_closed_pipe_and_ctrl_c_exit_quietly() -> None:
     interrupted = subprocess.run([sys.executable, "-c", script], capture_output=True)
     assert interrupted.returncode == 130
     assert b"Traceback" not in interrupted.stderr
+
+
+def test_ik_prints_a_solution_that_reaches_the_target(capsys: pytest.CaptureFixture[str]) -> None:
+    from pyclik.config import BUILTIN_MODEL, load_model
+    from pyclik.geometry.rotations import quaternion_matrix
+    from pyclik.robot.kinematics import forward_kinematics
+
+    chain = load_model(BUILTIN_MODEL)["left_arm"]
+    argv = ["ik", "--chain", "left_arm", "--position", "0.3", "0.4", "-0.1"]
+    assert main([*argv, "--quaternion", "0.7", "0", "0.7", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("left_arm: solved, position error")
+    q = [float(line.split()[1]) for line in out.splitlines()[1:]]
+    pose = forward_kinematics(chain, q)
+    # Printed to 9 decimals: the pose is that close, not to the solver's tolerance.
+    np.testing.assert_allclose(pose.position, [0.3, 0.4, -0.1], atol=1e-7)
+    np.testing.assert_allclose(pose.rotation, quaternion_matrix(0.7, 0, 0.7, 0.1), atol=1e-7)
+
+
+def test_ik_failure_is_one_line_and_status_1(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["ik", "--position", "3", "0", "0", "--rpy", "0", "0", "0"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("pyclik: ik: no solution for right_arm within 1e-06 m")
+    assert captured.err.count("\n") == 1
+    assert main(["ik", "--position", "0", "0", "0", "--quaternion", "0", "0", "0", "0"]) == 2
+    assert "--quaternion: expected a non-zero" in capsys.readouterr().err

@@ -20,7 +20,8 @@ RANKS = (
     ("_validation", "files"),
     ("robot",),
     ("trajectory",),
-    ("control",),
+    # pyclik.ik re-exports pyclik.control.ik under a short name.
+    ("control", "ik"),
     ("sim",),
 )
 RANK = {part: rank for rank, parts in enumerate(RANKS) for part in parts}

@@ -24,6 +24,8 @@ __all__ = [
     "GeodesicRotation",
     "HumanoidDimensions",
     "IdealPlant",
+    "IkResult",
+    "IkSolver",
     "InvalidInputError",
     "JointLimitAvoidance",
     "LinePath",
@@ -56,12 +58,15 @@ __all__ = [
     "simulate",
     "simulate_batch",
     "singular_values",
+    "solve_ik",
+    "solve_ik_batch",
     "tune",
 ]
 
 _MODULES = {
     "pyclik.control.compiled": ("CompiledController",),
     "pyclik.control.controller": ("ClikController", "OrientationFeedback", "StepResult"),
+    "pyclik.control.ik": ("IkResult", "IkSolver", "solve_ik", "solve_ik_batch"),
     "pyclik.control.objectives": ("JointLimitAvoidance", "Manipulability"),
     "pyclik.control.solvers": ("SolverKind",),
     "pyclik.errors": (
@@ -98,6 +103,7 @@ _LAZY = {name: module for module, names in _MODULES.items() for name in names}
 if TYPE_CHECKING:
     from pyclik.control.compiled import CompiledController
     from pyclik.control.controller import ClikController, OrientationFeedback, StepResult
+    from pyclik.control.ik import IkResult, IkSolver, solve_ik, solve_ik_batch
     from pyclik.control.objectives import JointLimitAvoidance, Manipulability
     from pyclik.control.solvers import SolverKind
     from pyclik.errors import (

@@ -1,4 +1,4 @@
-"""The ``pyclik`` command line: ``reproduce`` the paper, ``simulate`` one configuration."""
+"""The ``pyclik`` command line: ``reproduce`` the paper, ``simulate`` one configuration, ``ik``."""
 
 from __future__ import annotations
 
@@ -496,12 +496,110 @@ def _integer(text: str, low: int) -> int:
     return value
 
 
+def _ik(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from pyclik.config import BUILTIN_MODEL, load_model
+    from pyclik.control.ik import IkSolver
+    from pyclik.geometry.rotations import quaternion_matrix, rpy_matrix
+
+    chains = load_model(Path(args.model) if args.model else BUILTIN_MODEL)
+    name = args.chain or next(iter(chains))
+    if name not in chains:
+        raise PyclikError(f"--chain: expected one of {', '.join(chains)}, got {name!r}")
+    chain = chains[name]
+    target = np.eye(4)
+    target[:3, 3] = args.position
+    if args.quaternion is not None:
+        if not np.linalg.norm(args.quaternion) > 0.0:
+            raise PyclikError(f"--quaternion: expected a non-zero w x y z, got {args.quaternion}")
+        target[:3, :3] = quaternion_matrix(*args.quaternion)
+    elif args.rpy is not None:
+        target[:3, :3] = rpy_matrix(*args.rpy)
+    solver = IkSolver(
+        chain,
+        position_tolerance=args.position_tolerance,
+        angle_tolerance=args.angle_tolerance,
+        restarts=args.restarts,
+    )
+    result = solver.solve(target, args.seed, random_seed=args.random_seed)
+    summary = (
+        f"position error {result.position_error:.3g} m, angle error {result.angle_error:.3g} "
+        f"rad after {result.iterations} steps and {result.restarts} restarts"
+    )
+    if not result.success:
+        raise IkFailedError(
+            f"ik: no solution for {chain.name} within {args.position_tolerance:g} m and "
+            f"{args.angle_tolerance:g} rad (best: {summary})"
+        )
+    width = max(len(joint) for joint in chain.joint_names)
+    print(f"{chain.name}: solved, {summary}")
+    for joint, value in zip(chain.joint_names, result.q, strict=True):
+        print(f"  {joint:<{width}}  {value: .9f} rad")
+    return 0
+
+
+class IkFailedError(PyclikError):
+    """``pyclik ik`` found no solution; the exit status is 1, not 2."""
+
+
 def _non_negative(text: str) -> int:
     return _integer(text, 0)
 
 
 def _positive(text: str) -> int:
     return _integer(text, 1)
+
+
+def _add_ik(commands: Any) -> None:
+    """The ``ik`` subcommand."""
+    ik = commands.add_parser(
+        "ik",
+        help="joint positions for a tool pose, inside the joint limits (positional IK)",
+        description="Solve positional inverse kinematics: iterate the hard-limit SNS step "
+        "from a seed (random by default) until the tool is within the tolerances of the "
+        "target, with random restarts inside the limits (pyclik.control.ik). Prints the "
+        "joint positions and the residuals; exits 1 with one line on stderr when no "
+        "solution is found.",
+        epilog="examples:\n"
+        "  pyclik ik --position 0.3 -0.4 -0.1 --rpy 0 1.57 0\n"
+        "  pyclik ik --model arm.yaml --chain left_arm --position 0.3 0.4 -0.1 "
+        "--quaternion 1 0 0 0",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ik.add_argument(
+        "--model", help="model YAML file (pyclik.config.load_model; default: the humanoid)"
+    )
+    ik.add_argument("--chain", help="chain of the model (default: its first, right_arm)")
+    ik.add_argument(
+        "--position",
+        type=float,
+        nargs=3,
+        required=True,
+        metavar=("X", "Y", "Z"),
+        help="target tool position in the base frame [m]",
+    )
+    turn = ik.add_mutually_exclusive_group(required=True)
+    turn.add_argument(
+        "--rpy",
+        type=float,
+        nargs=3,
+        metavar=("R", "P", "Y"),
+        help="target orientation as URDF roll, pitch, yaw (fixed axes X, Y, Z) [rad]",
+    )
+    turn.add_argument(
+        "--quaternion",
+        type=float,
+        nargs=4,
+        metavar=("W", "X", "Y", "Z"),
+        help="target orientation as a quaternion (normalised here)",
+    )
+    ik.add_argument("--seed", type=float, nargs="+", metavar="Q", help="start [rad], one per joint")
+    ik.add_argument("--position-tolerance", type=float, default=1e-6, help="[m] (default 1e-6)")
+    ik.add_argument("--angle-tolerance", type=float, default=1e-5, help="[rad] (default 1e-5)")
+    ik.add_argument("--restarts", type=_non_negative, default=100, help="random restarts")
+    ik.add_argument("--random-seed", type=_non_negative, default=0, help="seed of the restarts")
+    ik.set_defaults(handler=_ik)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -644,6 +742,7 @@ def build_parser() -> argparse.ArgumentParser:
     tun.add_argument("--seed", type=_non_negative, default=0, help="random seed (≥ 0)")
     tun.add_argument("--top", type=_non_negative, default=10, help="rows of the results table")
     tun.set_defaults(handler=_tune)
+    _add_ik(commands)
     _add_plot_and_ros(commands)
     return parser
 
@@ -651,7 +750,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pyclik`` console script; returns the exit status.
 
-    0 on success; 1 for a simulated run that diverged or stalled (unless ``--keep-going``);
+    0 on success; 1 for a simulated run that diverged or stalled (unless ``--keep-going``)
+    or an ``ik`` target with no solution found;
     2 for every error, as one line on stderr; 130 on Ctrl-C; 141 when stdout was closed
     (``pyclik … | head``). None of these prints a traceback.
     """
@@ -662,6 +762,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--objective needs --beta")
         status: int = args.handler(args)
         sys.stdout.flush()
+    except IkFailedError as exc:
+        print(f"pyclik: {exc}", file=sys.stderr)
+        return 1
     except PyclikError as exc:
         print(f"pyclik: error: {exc}", file=sys.stderr)
         return 2

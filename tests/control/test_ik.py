@@ -77,7 +77,9 @@ def test_the_first_step_is_the_sns_step_with_unit_gain_and_period() -> None:
     # would leave the limits, the first iterate is q + θ̇·1 s of the compiled SNS step.
     chain = limited_arm()
     seed = np.array([1.9, -1.9, 1.9, 0.05, 1.9, -1.9, 1.9])
-    target = forward_kinematics(chain, seed + [0.09, -0.09, 0.09, 0.04, 0.09, -0.09, 0.09]).matrix
+    target = forward_kinematics(
+        chain, seed + np.array([0.09, -0.09, 0.09, 0.04, 0.09, -0.09, 0.09])
+    ).matrix
     controller = ClikController(
         chain, solver="sns", gains=1.0, priorities=("position", "orientation")
     )
@@ -102,7 +104,7 @@ def test_the_first_step_is_the_sns_step_with_unit_gain_and_period() -> None:
 def test_unreachable_targets_fail_without_an_exception() -> None:
     chain = limited_arm()
     far = np.eye(4)
-    far[:3, 3] = chain.first_joint_position + [0.0, 0.0, 2.0 * chain.reach]
+    far[:3, 3] = chain.first_joint_position + np.array([0.0, 0.0, 2.0 * chain.reach])
     result = solve_ik(chain, far)
     assert not result.success
     assert result.iterations == 0  # beyond the reach: no step is tried
@@ -186,7 +188,7 @@ def test_bad_seeds_and_settings_get_a_clear_error() -> None:
     target = forward_kinematics(chain, np.zeros(7)).matrix
     with pytest.raises(InvalidInputError, match=r"seed \[rad\]: expected shape \(7,\)"):
         solve_ik(chain, target, np.zeros(6))
-    with pytest.raises(InvalidInputError, match="seed.*finite"):
+    with pytest.raises(InvalidInputError, match=r"seed.*finite"):
         solve_ik(chain, target, np.full(7, np.nan))
     with pytest.raises(InvalidInputError, match="position_tolerance"):
         solve_ik(chain, target, position_tolerance=0.0)

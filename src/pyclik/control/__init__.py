@@ -5,4 +5,5 @@
 Hard joint constraints: :mod:`~pyclik.control.bounds` (the per-step velocity box),
 :mod:`~pyclik.control.sns` (SNS, numpy reference), :mod:`~pyclik.control.compiled_sns`
 (its numba kernel) and :mod:`~pyclik.control.qp` (the weighted QP route through daqp).
+:mod:`~pyclik.control.ik` iterates the compiled SNS step to solve positional IK.
 """
