@@ -72,14 +72,31 @@ def test_tighter_tolerances_are_met() -> None:
     assert position_error <= 1e-9
 
 
-def test_the_first_step_is_the_sns_step_with_unit_gain_and_period() -> None:
-    # The solver's step is the hard-limit step: from a seed where the full Newton step
-    # would leave the limits, the first iterate is q + θ̇·1 s of the compiled SNS step.
+@pytest.mark.parametrize(
+    ("seed", "offset", "saturates"),
+    [
+        # Near the limits: the full Newton step would leave them, SNS saturates joints.
+        (
+            [1.9, -1.9, 1.9, 0.05, 1.9, -1.9, 1.9],
+            [0.09, -0.09, 0.09, 0.04, 0.09, -0.09, 0.09],
+            True,
+        ),
+        # In the middle: J⁺ v fits the box (the kernel's shortcut, which must equal SNS).
+        (
+            [0.3, -0.5, 0.2, -1.0, 0.4, 0.6, -0.2],
+            [0.05, 0.02, -0.03, 0.04, -0.02, 0.03, 0.01],
+            False,
+        ),
+    ],
+)
+def test_the_first_step_is_the_sns_step_with_unit_gain_and_period(
+    seed: list[float], offset: list[float], saturates: bool
+) -> None:
+    # The solver's step is the hard-limit step: the first iterate is q + θ̇·1 s of the
+    # compiled SNS step with K_p = 1 and priorities position, orientation.
     chain = limited_arm()
-    seed = np.array([1.9, -1.9, 1.9, 0.05, 1.9, -1.9, 1.9])
-    target = forward_kinematics(
-        chain, seed + np.array([0.09, -0.09, 0.09, 0.04, 0.09, -0.09, 0.09])
-    ).matrix
+    start = np.array(seed)
+    target = forward_kinematics(chain, start + np.array(offset)).matrix
     controller = ClikController(
         chain, solver="sns", gains=1.0, priorities=("position", "orientation")
     )
@@ -90,13 +107,13 @@ def test_the_first_step_is_the_sns_step_with_unit_gain_and_period() -> None:
         euler=np.zeros(3),
         twist=np.zeros(6),
     )
-    error = np.linalg.norm(desired.position - forward_kinematics(chain, seed).position)
+    error = np.linalg.norm(desired.position - forward_kinematics(chain, start).position)
     assert error < 0.2  # below the solver's largest full step, so K_p stays 1
     compiled = CompiledController(controller)
-    velocity = compiled.step(seed, desired, dt=1.0)
-    assert compiled.last.saturated  # the limits bind: SNS's own step, not J⁺ v
-    expected = np.clip(seed + velocity, chain.lower, chain.upper)
-    first = solve_ik(chain, target, seed, max_iterations=1, restarts=0)
+    velocity = compiled.step(start, desired, dt=1.0)
+    assert bool(compiled.last.saturated) == saturates
+    expected = np.clip(start + velocity, chain.lower, chain.upper)
+    first = solve_ik(chain, target, start, max_iterations=1, restarts=0)
     assert first.iterations == 1
     np.testing.assert_allclose(first.q, expected, atol=1e-12)
 

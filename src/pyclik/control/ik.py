@@ -51,7 +51,7 @@ from pyclik.control.compiled import (
     pack_settings,
     sns_clik_step,
 )
-from pyclik.control.compiled_sns import _all_finite
+from pyclik.control.compiled_sns import _all_finite, _smallest_eigenvalue
 from pyclik.control.controller import ClikController, TaskName
 from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ, DEFAULT_THRESHOLD
 from pyclik.control.solvers import SolverKind
@@ -90,7 +90,7 @@ _ANGLE_LENGTH = 0.1
 _PROGRESS = 0.9
 """A step makes progress when the measure falls below this fraction of its best so far."""
 
-_STALL_ITERATIONS = 5
+_STALL_ITERATIONS = 3
 """Steps in a row without progress before the attempt is abandoned for a restart."""
 
 _REACH_MARGIN = 1e-9
@@ -718,22 +718,35 @@ def _unconstrained_step(
 ) -> bool:
     """``q + gain·J⁺ task`` into ``stepped``, where it is the SNS step; whether it is.
 
-    SNS returns ``J⁺ v`` (eq. 2) when that lies in the box and no level is damped. The
-    first holds when ``q + J⁺ v`` is inside the limits; the second when
-    ``σ_min(J) >= ε``, since each level's restricted task has σ_min at least that of J
-    (Cauchy interlacing for the first level, the Schur complement of ``J Jᵀ`` for the
-    second), checked here through ``σ_min² >= 1/tr((J Jᵀ)⁻¹) >= ε²``. Elsewhere (False)
-    the caller takes the SNS step itself.
+    With both levels met in full and no joint saturated, SNS's two-level solution
+    ``J₁⁺v₁ + (J₂P₁)⁺(v₂ − J₂J₁⁺v₁)`` is the minimum-norm solution ``J⁺ v`` of the stacked
+    task (eq. 2; Siciliano & Slotine, ICAR 1991). That is SNS's answer when ``q + J⁺ v``
+    lies inside the limits and no level is damped: ``σ_min >= ε`` for the position rows
+    (the 3 × 3 block ``J₁J₁ᵀ`` of ``J Jᵀ``) and for the orientation rows restricted to the
+    position level's null space, whose ``(J₂P₁)(J₂P₁)ᵀ`` is the Schur complement of that
+    block, the inverse of the orientation block of ``(J Jᵀ)⁻¹``. Elsewhere (False) the
+    caller takes the SNS step itself.
     """
     n = q.shape[0]
     _gram(jacobian, gram)
     if not _cholesky(gram, 0.0, factor):
         return False
     _inverse_from_cholesky(factor, gram_inverse)
-    trace_inverse = 0.0
-    for a in range(6):
-        trace_inverse += gram_inverse[a, a]
-    if not trace_inverse * threshold_sq <= 1.0:
+    position_smallest = _smallest_eigenvalue(
+        gram[0, 0], gram[0, 1], gram[0, 2], gram[1, 1], gram[1, 2], gram[2, 2], 3
+    )
+    # The Schur complement's inverse is the orientation block of (J Jᵀ)⁻¹: its largest
+    # eigenvalue is 1/σ_min² of the orientation level.
+    orientation_largest = -_smallest_eigenvalue(
+        -gram_inverse[3, 3],
+        -gram_inverse[3, 4],
+        -gram_inverse[3, 5],
+        -gram_inverse[4, 4],
+        -gram_inverse[4, 5],
+        -gram_inverse[5, 5],
+        3,
+    )
+    if not (position_smallest >= threshold_sq and orientation_largest * threshold_sq <= 1.0):
         return False
     _product(gram_inverse, task, coefficients)
     _transposed_product(jacobian, coefficients, stepped)
