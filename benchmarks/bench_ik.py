@@ -214,6 +214,18 @@ def build_robots(folder: Path, names: list[str]) -> list[Robot]:
     return robots
 
 
+class PeerError(Exception):
+    """A peer loads the robot differently from its URDF; it is not measured on it."""
+
+
+def check_peer_kinematics(chain: SerialChain, fk: Callable[[FloatArray], FloatArray]) -> None:
+    """Raise :class:`PeerError` unless the peer's tool pose equals the chain's (1e-9)."""
+    for q in draw(chain, np.random.default_rng(1), 5):
+        gap = float(np.max(np.abs(fk(q) - forward_kinematics(chain, q).matrix)))
+        if gap > 1e-9:
+            raise PeerError(f"its forward kinematics differs from the URDF's by {gap:.3g}")
+
+
 def draw(chain: SerialChain, rng: np.random.Generator, m: int) -> FloatArray:
     """Configurations uniform inside the limits (±π for an unlimited joint), (m, n)."""
     low = np.where(np.isfinite(chain.lower), chain.lower, -np.pi)
@@ -274,7 +286,8 @@ def rtb_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArray | 
     model = rtb.Robot.URDF(str(robot.urdf))
     ets = model.ets(start=robot.base, end=robot.tip)
     if ets.n != robot.chain.dof:
-        raise SystemExit(f"{robot.name}: RTB's chain has {ets.n} joints")
+        raise PeerError(f"RTB's chain has {ets.n} joints, the URDF's {robot.chain.dof}")
+    check_peer_kinematics(robot.chain, lambda q: np.asarray(ets.fkine(q).A))
 
     def solve(target: FloatArray, seed: FloatArray) -> FloatArray | None:
         solution = ets.ik_LM(target, q0=seed, tol=1e-13, joint_limits=True)
@@ -291,6 +304,15 @@ def trac_ik_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArra
     solver = pytracik.TRAC_IK(
         robot.base, robot.tip, robot.urdf.read_text(), 0.005, 1e-6, pytracik.SolveType.Speed
     )
+    # pytracik reads some URDFs' limits as [0, 0] (the Panda's): give it the chain's, the
+    # float range standing for an unlimited joint as it does for a continuous one.
+    unlimited = float(np.finfo(np.float32).max)
+    pytracik.set_joint_limits(
+        solver,
+        np.where(np.isfinite(robot.chain.lower), robot.chain.lower, -unlimited),
+        np.where(np.isfinite(robot.chain.upper), robot.chain.upper, unlimited),
+    )
+    check_peer_kinematics(robot.chain, lambda q: np.asarray(pytracik.fk(solver, q)))
 
     def solve(target: FloatArray, seed: FloatArray) -> FloatArray | None:
         x, y, z, w = Rotation.from_matrix(target[:3, :3]).as_quat()
