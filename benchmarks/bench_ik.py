@@ -21,9 +21,8 @@ Robots: the paper's humanoid right arm (Table I, with limits ±2 rad on every jo
 the paper prints none; written to a URDF here for the peers) and, from the
 example-robot-data wheel, Franka Panda (panda_link0 → panda_hand_tcp), Kinova Jaco 2
 (j2s6s200_link_base → j2s6s200_end_effector), UR5 (base_link → tool0) and Talos's left
-arm (torso_2_link → arm_left_7_link). ``SerialChain.from_urdf`` is not on this branch yet,
-so their chains are built here from Pinocchio's URDF loader (the other joints locked at
-zero) and checked against Pinocchio's FK.
+arm (torso_2_link → arm_left_7_link), loaded with ``SerialChain.from_urdf`` and checked
+against Pinocchio's FK of the same URDF.
 
 Run ``python benchmarks/bench_ik.py`` (``--targets 200 --pink-targets 20`` for a smoke
 test); it needs the ``bench`` extra.
@@ -83,47 +82,19 @@ def robots_folder() -> Path:
     return folder
 
 
-def chain_from_pinocchio(name: str, urdf: Path, base: str, tip: str) -> SerialChain:
-    """The chain base → tip of a URDF, from Pinocchio's model with the other joints locked."""
+def reduced_model(robot_urdf: Path, base: str, tip: str) -> Any:
+    """Pinocchio's model of a URDF with every joint off the path base → tip locked at 0."""
     import pinocchio as pin
 
-    model = pin.buildModelFromUrdf(str(urdf))
-    tip_frame = model.getFrameId(tip)
-    base_frame = model.getFrameId(base)
+    full = pin.buildModelFromUrdf(str(robot_urdf))
+    base_joint = full.frames[full.getFrameId(base)].parentJoint
     on_path = []
-    joint = model.frames[tip_frame].parentJoint
-    base_joint = model.frames[base_frame].parentJoint
+    joint = full.frames[full.getFrameId(tip)].parentJoint
     while joint != base_joint:
         on_path.append(joint)
-        joint = model.parents[joint]
-    locked = [j for j in range(1, model.njoints) if j not in on_path]
-    reduced = pin.buildReducedModel(model, locked, pin.neutral(model))
-    data = reduced.createData()
-    pin.forwardKinematics(reduced, data, pin.neutral(reduced))
-    pin.updateFramePlacements(reduced, data)
-    base_pose = data.oMf[reduced.getFrameId(base)].homogeneous
-    placements, axes, lower, upper, names = [], [], [], [], []
-    for j in range(1, reduced.njoints):
-        placement = reduced.jointPlacements[j].homogeneous
-        placements.append(np.linalg.inv(base_pose) @ placement if j == 1 else placement)
-        joint_model = reduced.joints[j]
-        kind = joint_model.shortname()
-        axis = {"X": [1.0, 0, 0], "Y": [0, 1.0, 0], "Z": [0, 0, 1.0]}
-        if kind.startswith(("JointModelRUB", "JointModelR")) and kind[-1] in axis:
-            axes.append(axis[kind[-1]])
-        else:
-            axes.append(list(joint_model.extract().axis))
-        continuous = kind.startswith("JointModelRUB")
-        index = joint_model.idx_q
-        lower.append(-np.inf if continuous else reduced.lowerPositionLimit[index])
-        upper.append(np.inf if continuous else reduced.upperPositionLimit[index])
-        names.append(reduced.names[j])
-    tool = reduced.frames[reduced.getFrameId(tip)].placement.homogeneous
-    chain = SerialChain.from_placements(
-        name, placements, axes, tool, joint_names=names, lower=lower, upper=upper
-    )
-    check_against_pinocchio(chain, reduced, base, tip)
-    return chain
+        joint = full.parents[joint]
+    locked = [j for j in range(1, full.njoints) if j not in on_path]
+    return pin.buildReducedModel(full, locked, pin.neutral(full))
 
 
 def pinocchio_configuration(model: Any, q: FloatArray) -> FloatArray:
@@ -140,10 +111,11 @@ def pinocchio_configuration(model: Any, q: FloatArray) -> FloatArray:
     return np.array(values)
 
 
-def check_against_pinocchio(chain: SerialChain, model: Any, base: str, tip: str) -> None:
+def check_against_pinocchio(chain: SerialChain, robot_urdf: Path, base: str, tip: str) -> None:
     """Stop unless the chain's FK equals Pinocchio's (base → tip) at 20 random configurations."""
     import pinocchio as pin
 
+    model = reduced_model(robot_urdf, base, tip)
     data = model.createData()
     rng = np.random.default_rng(0)
     for q in draw(chain, rng, 20):
@@ -210,7 +182,9 @@ def build_robots(folder: Path, names: list[str]) -> list[Robot]:
     for name, (relative, base, tip) in described.items():
         if name in names:
             urdf = folder / relative
-            robots.append(Robot(name, chain_from_pinocchio(name, urdf, base, tip), urdf, base, tip))
+            chain = SerialChain.from_urdf(urdf, base=base, tip=tip, name=name)
+            check_against_pinocchio(chain, urdf, base, tip)
+            robots.append(Robot(name, chain, urdf, base, tip))
     return robots
 
 
@@ -331,18 +305,8 @@ def pink_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArray |
     from pink.limits import ConfigurationLimit
     from pink.tasks import FrameTask
 
-    full = pin.buildModelFromXML(robot.urdf.read_text())
-    tip_frame = full.getFrameId(robot.tip)
-    base_joint = full.frames[full.getFrameId(robot.base)].parentJoint
-    on_path = []
-    joint = full.frames[tip_frame].parentJoint
-    while joint != base_joint:
-        on_path.append(joint)
-        joint = full.parents[joint]
-    locked = [j for j in range(1, full.njoints) if j not in on_path]
-    model = pin.buildReducedModel(full, locked, pin.neutral(full))
+    model = reduced_model(robot.urdf, robot.base, robot.tip)
     data = model.createData()
-    base_pose = pin.SE3.Identity()
     pin.forwardKinematics(model, data, pin.neutral(model))
     pin.updateFramePlacements(model, data)
     base_pose = data.oMf[model.getFrameId(robot.base)]
@@ -361,7 +325,7 @@ def pink_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArray |
                 break
             try:
                 velocity = pink.solve_ik(configuration, [task], 1.0, solver="daqp", limits=limits)
-            except pink.exceptions.NoSolutionFound:
+            except pink.exceptions.PinkError:  # no QP solution, or an iterate past a limit
                 return None
             configuration.integrate_inplace(velocity, 1.0)
         q = configuration.q

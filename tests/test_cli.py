@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import PANDA_URDF
 from pyclik import ClikController, JointLimitAvoidance, humanoid_arm, simulate
 from pyclik.cli import main
 from pyclik.paper import GAINS_KP1, GAINS_KP2, ellipse_trajectory
@@ -269,9 +270,9 @@ def test_ik_prints_a_solution_that_reaches_the_target(capsys: pytest.CaptureFixt
     assert out.startswith("left_arm: solved, position error")
     q = [float(line.split()[1]) for line in out.splitlines()[1:]]
     pose = forward_kinematics(chain, q)
-    # Printed to 9 decimals: the pose is that close, not to the solver's tolerance.
-    np.testing.assert_allclose(pose.position, [0.3, 0.4, -0.1], atol=1e-7)
-    np.testing.assert_allclose(pose.rotation, quaternion_matrix(0.7, 0, 0.7, 0.1), atol=1e-7)
+    # Within the tolerances (1e-6 m, 1e-5 rad), plus the rounding to 9 decimals.
+    np.testing.assert_allclose(pose.position, [0.3, 0.4, -0.1], atol=1.1e-6)
+    np.testing.assert_allclose(pose.rotation, quaternion_matrix(0.7, 0, 0.7, 0.1), atol=1.1e-5)
 
 
 def test_ik_failure_is_one_line_and_status_1(capsys: pytest.CaptureFixture[str]) -> None:
@@ -282,3 +283,38 @@ def test_ik_failure_is_one_line_and_status_1(capsys: pytest.CaptureFixture[str])
     assert captured.err.count("\n") == 1
     assert main(["ik", "--position", "0", "0", "0", "--quaternion", "0", "0", "0", "0"]) == 2
     assert "--quaternion: expected a non-zero" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("path", ["line", "ellipse", "circle"])
+def test_simulate_a_urdf_arm(tmp_path: Path, path: str) -> None:
+    argv = ["simulate", "--out", str(tmp_path), "--urdf", str(PANDA_URDF)]
+    argv += ["--base", "panda_link0", "--tip", "panda_hand", "--path", path, "--duration", "2"]
+    assert main(argv) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["verdict"]["verdict"] == "tracked"
+    assert metrics["limit_violation_samples"] == 0
+    # The task starts at the tool (no initial error) and a 2 s path stays within millimetres.
+    assert metrics["position_error_max"] < 5e-3
+    assert metrics["configuration"]["resolved"]["joints"][0] == "panda_joint1"
+    assert (tmp_path / "run.png").stat().st_size > 50_000
+
+
+def test_ik_on_a_urdf_arm(capsys: pytest.CaptureFixture[str]) -> None:
+    from pyclik.robot.chain import SerialChain
+    from pyclik.robot.kinematics import forward_kinematics
+
+    chain = SerialChain.from_urdf(PANDA_URDF, base="panda_link0", tip="panda_hand")
+    target = forward_kinematics(chain, (chain.lower + chain.upper) / 2.0 + 0.1)
+    argv = ["ik", "--urdf", str(PANDA_URDF), "--base", "panda_link0", "--tip", "panda_hand"]
+    argv += ["--position", *(repr(float(x)) for x in target.position)]
+    roll = np.arctan2(target.rotation[2, 1], target.rotation[2, 2])
+    pitch = -np.arcsin(target.rotation[2, 0])
+    yaw = np.arctan2(target.rotation[1, 0], target.rotation[0, 0])
+    assert main([*argv, "--rpy", *(repr(float(a)) for a in (roll, pitch, yaw))]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[0] == "panda_joint1"
+    q = np.array([float(line.split()[1]) for line in lines[1:]])
+    assert np.all((q >= chain.lower) & (q <= chain.upper))
+    np.testing.assert_allclose(forward_kinematics(chain, q).position, target.position, atol=1.1e-6)
+    assert main([*argv[:4], "--position", "0", "0", "0", "--rpy", "0", "0", "0"]) == 2
+    assert "--urdf: expected --base LINK and --tip LINK" in capsys.readouterr().err

@@ -46,6 +46,7 @@ __all__ = [
     "StepResult",
     "TrajectorySample",
     "UnreachableError",
+    "UrdfError",
     "__version__",
     "forward_kinematics",
     "humanoid_arm",
@@ -77,6 +78,7 @@ _MODULES = {
         "PyclikError",
         "SingularityError",
         "UnreachableError",
+        "UrdfError",
     ),
     "pyclik.paper.humanoid": ("HumanoidDimensions", "humanoid_arm", "humanoid_upper_body"),
     "pyclik.plotting": ("plot_run",),
@@ -114,6 +116,7 @@ if TYPE_CHECKING:
         PyclikError,
         SingularityError,
         UnreachableError,
+        UrdfError,
     )
     from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm, humanoid_upper_body
     from pyclik.plotting import plot_run

@@ -69,6 +69,10 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     flags = {
         ("model", "arm"): args.arm,
         ("model", "velocity_limits"): args.velocity_limit,
+        ("model", "urdf"): None if args.urdf is None else str(Path(args.urdf).resolve()),
+        ("model", "base"): args.base,
+        ("model", "tip"): args.tip,
+        ("trajectory", "path"): args.path,
         ("trajectory", "duration"): args.duration,
         ("simulation", "time"): args.time,
         ("simulation", "start"): args.start,
@@ -259,6 +263,8 @@ def _resolved(setup: SimulationSetup) -> dict[str, Any]:
     chain = controller.chain
     return {
         "chain": chain.name,
+        "joints": list(chain.joint_names),
+        "joint_kinds": list(chain.joint_kinds),
         # JSON has no infinity: an absent limit is null.
         "lower_limits": _finite(chain.lower),
         "upper_limits": _finite(chain.upper),
@@ -502,12 +508,22 @@ def _ik(args: argparse.Namespace) -> int:
     from pyclik.config import BUILTIN_MODEL, load_model
     from pyclik.control.ik import IkSolver
     from pyclik.geometry.rotations import quaternion_matrix, rpy_matrix
+    from pyclik.robot.chain import SerialChain
 
-    chains = load_model(Path(args.model) if args.model else BUILTIN_MODEL)
-    name = args.chain or next(iter(chains))
-    if name not in chains:
-        raise PyclikError(f"--chain: expected one of {', '.join(chains)}, got {name!r}")
-    chain = chains[name]
+    if args.urdf is not None:
+        if args.model or args.chain or not (args.base and args.tip):
+            raise PyclikError(
+                "--urdf: expected --base LINK and --tip LINK, without --model/--chain"
+            )
+        chain = SerialChain.from_urdf(args.urdf, base=args.base, tip=args.tip)
+    else:
+        if args.base or args.tip:
+            raise PyclikError("--base/--tip: expected with --urdf FILE")
+        chains = load_model(Path(args.model) if args.model else BUILTIN_MODEL)
+        name = args.chain or next(iter(chains))
+        if name not in chains:
+            raise PyclikError(f"--chain: expected one of {', '.join(chains)}, got {name!r}")
+        chain = chains[name]
     target = np.eye(4)
     target[:3, 3] = args.position
     if args.quaternion is not None:
@@ -534,8 +550,8 @@ def _ik(args: argparse.Namespace) -> int:
         )
     width = max(len(joint) for joint in chain.joint_names)
     print(f"{chain.name}: solved, {summary}")
-    for joint, value in zip(chain.joint_names, result.q, strict=True):
-        print(f"  {joint:<{width}}  {value: .9f} rad")
+    for joint, value, prismatic in zip(chain.joint_names, result.q, chain.prismatic, strict=True):
+        print(f"  {joint:<{width}}  {value: .9f} {'m' if prismatic else 'rad'}")
     return 0
 
 
@@ -559,18 +575,23 @@ def _add_ik(commands: Any) -> None:
         description="Solve positional inverse kinematics: iterate the hard-limit SNS step "
         "from a seed (random by default) until the tool is within the tolerances of the "
         "target, with random restarts inside the limits (pyclik.control.ik). Prints the "
-        "joint positions and the residuals; exits 1 with one line on stderr when no "
-        "solution is found.",
+        "joint positions (rad, or m for a prismatic joint) and the residuals; exits 1 with "
+        "one line on stderr when no solution is found.",
         epilog="examples:\n"
         "  pyclik ik --position 0.3 -0.4 -0.1 --rpy 0 1.57 0\n"
         "  pyclik ik --model arm.yaml --chain left_arm --position 0.3 0.4 -0.1 "
-        "--quaternion 1 0 0 0",
+        "--quaternion 1 0 0 0\n"
+        "  pyclik ik --urdf panda.urdf --base panda_link0 --tip panda_hand "
+        "--position 0.4 0 0.4 --rpy 3.14159 0 0",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ik.add_argument(
         "--model", help="model YAML file (pyclik.config.load_model; default: the humanoid)"
     )
     ik.add_argument("--chain", help="chain of the model (default: its first, right_arm)")
+    ik.add_argument("--urdf", metavar="FILE", help="a URDF robot instead of a model file")
+    ik.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
+    ik.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link (the tool)")
     ik.add_argument(
         "--position",
         type=float,
@@ -654,6 +675,17 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--config", help="YAML simulation file (see pyclik.config.build_simulation)")
     sim.add_argument("--out", default="results/simulate", help="output folder")
     sim.add_argument("--arm", choices=("right", "left"), help="which humanoid arm")
+    sim.add_argument(
+        "--urdf",
+        metavar="FILE",
+        help="a URDF robot instead of the humanoid, with --base and --tip; the task then "
+        "starts at the tool's pose at q0 (default mid-limits)",
+    )
+    sim.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
+    sim.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link (the tool)")
+    sim.add_argument(
+        "--path", choices=("ellipse", "circle", "line"), help="the task's path (default ellipse)"
+    )
     sim.add_argument(
         "--solver",
         choices=("pinv", "dls", "sns", "qp"),

@@ -206,7 +206,7 @@ class IkSolver:
         self.max_iterations = _as_count("max_iterations", max_iterations, 1)
         self.restarts = _as_count("restarts", restarts, 0)
         self._placements = np.ascontiguousarray(chain.placements)
-        self._axes = np.ascontiguousarray(chain.axes)
+        self._axes = chain.kernel_axes
         self._tool = np.ascontiguousarray(chain.tool)
         self._settings = pack_settings(controller)
         self._hard = pack_hard_settings(controller)
