@@ -316,5 +316,5 @@ def test_ik_on_a_urdf_arm(capsys: pytest.CaptureFixture[str]) -> None:
     q = np.array([float(line.split()[1]) for line in lines[1:]])
     assert np.all((q >= chain.lower) & (q <= chain.upper))
     np.testing.assert_allclose(forward_kinematics(chain, q).position, target.position, atol=1.1e-6)
-    assert main([*argv[:4], "--position", "0", "0", "0", "--rpy", "0", "0", "0"]) == 2
+    assert main([*argv[:3], "--position", "0", "0", "0", "--rpy", "0", "0", "0"]) == 2
     assert "--urdf: expected --base LINK and --tip LINK" in capsys.readouterr().err
