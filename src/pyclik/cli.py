@@ -506,7 +506,7 @@ def _ik(args: argparse.Namespace) -> int:
     import numpy as np
 
     from pyclik.config import BUILTIN_MODEL, load_model
-    from pyclik.control.ik import IkSolver
+    from pyclik.control.ik import DEFAULT_RESTARTS, IkSolver
     from pyclik.geometry.rotations import quaternion_matrix, rpy_matrix
     from pyclik.robot.chain import SerialChain
 
@@ -536,7 +536,7 @@ def _ik(args: argparse.Namespace) -> int:
         chain,
         position_tolerance=args.position_tolerance,
         angle_tolerance=args.angle_tolerance,
-        restarts=args.restarts,
+        restarts=DEFAULT_RESTARTS if args.restarts is None else args.restarts,
     )
     result = solver.solve(target, args.seed, random_seed=args.random_seed)
     summary = (
@@ -618,7 +618,9 @@ def _add_ik(commands: Any) -> None:
     ik.add_argument("--seed", type=float, nargs="+", metavar="Q", help="start [rad], one per joint")
     ik.add_argument("--position-tolerance", type=float, default=1e-6, help="[m] (default 1e-6)")
     ik.add_argument("--angle-tolerance", type=float, default=1e-5, help="[rad] (default 1e-5)")
-    ik.add_argument("--restarts", type=_non_negative, default=100, help="random restarts")
+    ik.add_argument(
+        "--restarts", type=_non_negative, help="random restarts (default: solve_ik's, 300)"
+    )
     ik.add_argument("--random-seed", type=_non_negative, default=0, help="seed of the restarts")
     ik.set_defaults(handler=_ik)
 

@@ -5,7 +5,13 @@ import pytest
 
 from pyclik.control.compiled import CompiledController
 from pyclik.control.controller import ClikController
-from pyclik.control.ik import IkSolver, solve_ik, solve_ik_batch
+from pyclik.control.ik import (
+    DEFAULT_DAMPING_SQ,
+    DEFAULT_DAMPING_THRESHOLD,
+    IkSolver,
+    solve_ik,
+    solve_ik_batch,
+)
 from pyclik.errors import InvalidInputError, NotARotationError
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.chain import SerialChain
@@ -98,7 +104,12 @@ def test_the_first_step_is_the_sns_step_with_unit_gain_and_period(
     start = np.array(seed)
     target = forward_kinematics(chain, start + np.array(offset)).matrix
     controller = ClikController(
-        chain, solver="sns", gains=1.0, priorities=("position", "orientation")
+        chain,
+        solver="sns",
+        gains=1.0,
+        priorities=("position", "orientation"),
+        damping_sq=DEFAULT_DAMPING_SQ,
+        damping_threshold=DEFAULT_DAMPING_THRESHOLD,
     )
     desired = TrajectorySample(
         time=0.0,

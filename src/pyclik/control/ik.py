@@ -53,7 +53,6 @@ from pyclik.control.compiled import (
 )
 from pyclik.control.compiled_sns import _all_finite, _smallest_eigenvalue
 from pyclik.control.controller import ClikController, TaskName
-from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ, DEFAULT_THRESHOLD
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NotARotationError
 from pyclik.robot.chain import SerialChain
@@ -68,8 +67,18 @@ DEFAULT_ANGLE_TOLERANCE = 1e-5
 DEFAULT_MAX_ITERATIONS = 50
 """Steps of one attempt before the solver restarts from a random configuration."""
 
-DEFAULT_RESTARTS = 100
+DEFAULT_RESTARTS = 300
 """Random restarts after the seeded attempt, before the solver reports failure."""
+
+DEFAULT_DAMPING_SQ = 1e-6
+"""λ²_max of SNS's adaptive damping in IK, far below the controller's
+:data:`~pyclik.control.sns.DEFAULT_MAX_DAMPING_SQ` (1e-3): a damped step corrects only
+``σ²/(σ² + λ²)`` of the error along a direction of singular value σ, so near a singular
+solution the controller's damping slows the last steps until the attempt stalls (on
+Talos's arm 3.5 % of the benchmark's targets failed so)."""
+
+DEFAULT_DAMPING_THRESHOLD = 1e-3
+"""ε of that damping in IK: σ_min below it is damped (the controller's default is 1e-2)."""
 
 TARGET_ROTATION_TOLERANCE = 1e-9
 """Largest accepted ``max|RᵀR − I|`` of a target's rotation: it is projected onto SO(3),
@@ -183,8 +192,8 @@ class IkSolver:
         angle_tolerance: float = DEFAULT_ANGLE_TOLERANCE,
         max_iterations: int = DEFAULT_MAX_ITERATIONS,
         restarts: int = DEFAULT_RESTARTS,
-        damping_sq: float = DEFAULT_MAX_DAMPING_SQ,
-        damping_threshold: float = DEFAULT_THRESHOLD,
+        damping_sq: float = DEFAULT_DAMPING_SQ,
+        damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
     ) -> None:
         if not isinstance(chain, SerialChain):
             raise InvalidInputError(f"chain: expected a SerialChain, got {type(chain).__name__}")
@@ -393,9 +402,14 @@ def _as_seed_number(seed: object) -> int:
 
 @functools.lru_cache(maxsize=16)
 def _cached_solver(
-    chain: SerialChain, settings: tuple[float, float, int, int, float, float]
+    chain: SerialChain,
+    position_tolerance: float,
+    angle_tolerance: float,
+    max_iterations: int,
+    restarts: int,
+    damping_sq: float,
+    damping_threshold: float,
 ) -> IkSolver:
-    position_tolerance, angle_tolerance, max_iterations, restarts, damping_sq, threshold = settings
     return IkSolver(
         chain,
         position_tolerance=position_tolerance,
@@ -403,8 +417,16 @@ def _cached_solver(
         max_iterations=max_iterations,
         restarts=restarts,
         damping_sq=damping_sq,
-        damping_threshold=threshold,
+        damping_threshold=damping_threshold,
     )
+
+
+def _solver(chain: SerialChain, *settings: Any) -> IkSolver:
+    """The kept solver for these settings, or a new one where they cannot be kept."""
+    try:
+        return _cached_solver(chain, *settings)
+    except TypeError:  # unhashable settings: IkSolver names what is wrong with them
+        return _cached_solver.__wrapped__(chain, *settings)
 
 
 def solve_ik(
@@ -417,8 +439,8 @@ def solve_ik(
     max_iterations: int = DEFAULT_MAX_ITERATIONS,
     restarts: int = DEFAULT_RESTARTS,
     random_seed: int = 0,
-    damping_sq: float = DEFAULT_MAX_DAMPING_SQ,
-    damping_threshold: float = DEFAULT_THRESHOLD,
+    damping_sq: float = DEFAULT_DAMPING_SQ,
+    damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
 ) -> IkResult:
     """:meth:`IkSolver.solve` through a solver kept for the last 16 chains and settings.
 
@@ -426,7 +448,8 @@ def solve_ik(
         InvalidInputError: As :class:`IkSolver` and :meth:`IkSolver.solve`.
         NotARotationError: As :meth:`IkSolver.solve`.
     """
-    settings = (
+    solver = _solver(
+        chain,
         position_tolerance,
         angle_tolerance,
         max_iterations,
@@ -434,7 +457,7 @@ def solve_ik(
         damping_sq,
         damping_threshold,
     )
-    return _solver(chain, settings).solve(target_pose, seed, random_seed=random_seed)
+    return solver.solve(target_pose, seed, random_seed=random_seed)
 
 
 def solve_ik_batch(
@@ -447,8 +470,8 @@ def solve_ik_batch(
     max_iterations: int = DEFAULT_MAX_ITERATIONS,
     restarts: int = DEFAULT_RESTARTS,
     random_seed: int = 0,
-    damping_sq: float = DEFAULT_MAX_DAMPING_SQ,
-    damping_threshold: float = DEFAULT_THRESHOLD,
+    damping_sq: float = DEFAULT_DAMPING_SQ,
+    damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
 ) -> IkBatchResult:
     """:meth:`IkSolver.solve_batch` through a solver kept as :func:`solve_ik` keeps it.
 
@@ -456,7 +479,8 @@ def solve_ik_batch(
         InvalidInputError: As :class:`IkSolver` and :meth:`IkSolver.solve_batch`.
         NotARotationError: As :meth:`IkSolver.solve_batch`.
     """
-    settings = (
+    solver = _solver(
+        chain,
         position_tolerance,
         angle_tolerance,
         max_iterations,
@@ -464,23 +488,7 @@ def solve_ik_batch(
         damping_sq,
         damping_threshold,
     )
-    return _solver(chain, settings).solve_batch(targets, seeds, random_seed=random_seed)
-
-
-def _solver(chain: SerialChain, settings: tuple[Any, ...]) -> IkSolver:
-    """The cached solver, or, for settings that cannot be cached (unhashable), a new one."""
-    try:
-        return _cached_solver(chain, settings)
-    except TypeError:
-        return IkSolver(
-            chain,
-            position_tolerance=settings[0],
-            angle_tolerance=settings[1],
-            max_iterations=settings[2],
-            restarts=settings[3],
-            damping_sq=settings[4],
-            damping_threshold=settings[5],
-        )
+    return solver.solve_batch(targets, seeds, random_seed=random_seed)
 
 
 _TARGET_OK = 0
