@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded lint typecheck unit bench stress clean
+.PHONY: demo test test-loaded lint typecheck unit bench bench-ik stress clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,10 @@ $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
 # Not part of test: timings on a shared machine are reported, never asserted.
 bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench.py
+
+# Positional IK against RTB's ik_LM, TRAC-IK and pink: 10,000 targets per robot (a few minutes).
+bench-ik: $(VENV)/.installed-bench
+	$(BIN)/python benchmarks/bench_ik.py
 
 # The full stress suite (10,000 random SNS runs) and SNS batch throughput; make test runs 1,000.
 stress: $(VENV)/.installed-base
