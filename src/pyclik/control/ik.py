@@ -248,13 +248,52 @@ class IkSolver:
                 not ``[0, 0, 0, 1]``; a seed of the wrong length or non-finite.
             NotARotationError: The target's rotation is not a rotation matrix.
         """
-        batch = self._solve(
-            _as_float("target_pose", target_pose)[None],
-            None if seed is None else _as_float("seed [rad]", seed)[None],
-            random_seed,
-            single=True,
+        pose = _as_float("target_pose", target_pose)
+        start = self._no_seed[0] if seed is None else _as_float("seed [rad]", seed)
+        # A quick test of the common case; anything else goes through the full checks of
+        # _solve, which name what is wrong (or solve, where the quick test was too strict).
+        if (
+            pose.shape != (4, 4)
+            or start.shape != (self.chain.dof,)
+            or (seed is not None and not math.isfinite(float(start @ start)))
+            or _bad_target(pose[None], TARGET_ROTATION_TOLERANCE)[1] != _TARGET_OK
+        ):
+            return self._solve(
+                pose[None], None if seed is None else start[None], random_seed, single=True
+            )[0]
+        q = np.empty(self.chain.dof)
+        errors = np.empty(2)
+        counts = np.empty(2, dtype=np.int64)
+        success = _ik_kernel(
+            self._placements,
+            self._axes,
+            self._tool,
+            self._settings,
+            self._hard,
+            self._lower,
+            self._upper,
+            self._draw_low,
+            self._draw_high,
+            self._first_joint,
+            self._reach,
+            self.tolerances,
+            self.max_iterations,
+            self.restarts,
+            pose,
+            start,
+            np.uint64(_as_seed_number(random_seed)),
+            q,
+            errors,
+            counts,
         )
-        return batch[0]
+        return IkResult(
+            q=q,
+            success=bool(success),
+            position_error=float(errors[0]),
+            angle_error=float(errors[1]),
+            iterations=int(counts[0]),
+            restarts=int(counts[1]),
+        )
 
     def solve_batch(
         self,
