@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from pyclik.control.compiled import CompiledController
 from pyclik.control.controller import ClikController
@@ -15,7 +16,7 @@ from pyclik.control.ik import (
 from pyclik.errors import InvalidInputError, NotARotationError
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.chain import SerialChain
-from pyclik.robot.kinematics import forward_kinematics
+from pyclik.robot.kinematics import forward_kinematics, jacobian
 from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
 
@@ -81,9 +82,9 @@ def test_tighter_tolerances_are_met() -> None:
 @pytest.mark.parametrize(
     ("seed", "offset", "saturates"),
     [
-        # Near the limits: the full Newton step would leave them, SNS saturates joints.
+        # At the limits, pushed outward: not even a shortened step fits, SNS saturates.
         (
-            [1.9, -1.9, 1.9, 0.05, 1.9, -1.9, 1.9],
+            [2.0, -2.0, 2.0, 0.1, 2.0, -2.0, 2.0],
             [0.09, -0.09, 0.09, 0.04, 0.09, -0.09, 0.09],
             True,
         ),
@@ -232,3 +233,45 @@ def test_bad_seeds_and_settings_get_a_clear_error() -> None:
         solve_ik_batch(chain, targets)
     with pytest.raises(InvalidInputError, match=r"seeds \[rad\]: expected shape \(2, 7\)"):
         solve_ik_batch(chain, np.stack([target, target]), np.zeros((3, 7)))
+
+
+def test_a_shortened_step_is_the_sns_step_with_a_lower_gain() -> None:
+    # Near the limits the full Newton step leaves them; the solver lowers K_p until the
+    # step fits, and that step is what SNS returns with that K_p (nothing saturated).
+    chain = limited_arm()
+    start = np.array([1.9, -1.9, 1.9, 0.05, 1.9, -1.9, 1.9])
+    offset = np.array([0.09, -0.09, 0.09, 0.04, 0.09, -0.09, 0.09])
+    target = forward_kinematics(chain, start + offset).matrix
+    pose = forward_kinematics(chain, start)
+    error = np.concatenate(
+        [
+            target[:3, 3] - pose.position,
+            Rotation.from_matrix(target[:3, :3] @ pose.rotation.T).as_rotvec(),
+        ]
+    )
+    newton = np.linalg.pinv(jacobian(chain, start)) @ error
+    room = np.where(newton > 0, chain.upper - start, chain.lower - start) / newton
+    gain = float(np.min(room))
+    assert 0.1 < gain < 1.0  # the full step leaves the limits, a shortened one fits
+    first = solve_ik(chain, target, start, max_iterations=1, restarts=0)
+    np.testing.assert_allclose(first.q, start + gain * newton, atol=1e-10)
+    desired = TrajectorySample(
+        time=0.0,
+        position=target[:3, 3],
+        rotation=target[:3, :3],
+        euler=np.zeros(3),
+        twist=np.zeros(6),
+    )
+    controller = ClikController(
+        chain,
+        solver="sns",
+        gains=gain,
+        priorities=("position", "orientation"),
+        damping_sq=DEFAULT_DAMPING_SQ,
+        damping_threshold=DEFAULT_DAMPING_THRESHOLD,
+    )
+    compiled = CompiledController(controller)
+    velocity = compiled.step(start, desired, dt=1.0)
+    np.testing.assert_allclose(
+        first.q, np.clip(start + velocity, chain.lower, chain.upper), atol=1e-10
+    )
