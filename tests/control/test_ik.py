@@ -111,6 +111,7 @@ def test_the_first_step_is_the_sns_step_with_unit_gain_and_period(
         priorities=("position", "orientation"),
         damping_sq=DEFAULT_DAMPING_SQ,
         damping_threshold=DEFAULT_DAMPING_THRESHOLD,
+        curvature_compensation=False,
     )
     desired = TrajectorySample(
         time=0.0,
@@ -269,6 +270,7 @@ def test_a_shortened_step_is_the_sns_step_with_a_lower_gain() -> None:
         priorities=("position", "orientation"),
         damping_sq=DEFAULT_DAMPING_SQ,
         damping_threshold=DEFAULT_DAMPING_THRESHOLD,
+        curvature_compensation=False,
     )
     compiled = CompiledController(controller)
     velocity = compiled.step(start, desired, dt=1.0)

@@ -214,6 +214,8 @@ class IkSolver:
             damping_sq=damping_sq,
             priorities=(TaskName.POSITION, TaskName.ORIENTATION),
             damping_threshold=damping_threshold,
+            # A static target: no motion over a period whose curvature could be predicted.
+            curvature_compensation=False,
         )
         self.chain = chain
         self.tolerances = np.array(
