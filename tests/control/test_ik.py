@@ -43,6 +43,32 @@ def pose_errors(chain: SerialChain, q: FloatArray, target: FloatArray) -> tuple[
     return float(np.linalg.norm(target[:3, 3] - pose.position)), float(angle)
 
 
+def sns_first_iterate(
+    chain: SerialChain, start: FloatArray, target: FloatArray, gain: float
+) -> tuple[FloatArray, tuple[int, ...]]:
+    """``q + θ̇·1 s`` of the compiled SNS step with the solver's settings and K_p = ``gain``,
+    clipped as the solver clips, and the joints SNS saturated."""
+    controller = ClikController(
+        chain,
+        solver="sns",
+        gains=gain,
+        priorities=("position", "orientation"),
+        damping_sq=DEFAULT_DAMPING_SQ,
+        damping_threshold=DEFAULT_DAMPING_THRESHOLD,
+        curvature_compensation=False,
+    )
+    desired = TrajectorySample(
+        time=0.0,
+        position=target[:3, 3],
+        rotation=target[:3, :3],
+        euler=np.zeros(3),
+        twist=np.zeros(6),
+    )
+    compiled = CompiledController(controller)
+    velocity = compiled.step(start, desired, dt=1.0)
+    return np.clip(start + velocity, chain.lower, chain.upper), compiled.last.saturated
+
+
 def test_converges_inside_the_limits_from_random_seeds() -> None:
     chain = limited_arm()
     rng = np.random.default_rng(12)
@@ -104,28 +130,10 @@ def test_the_first_step_is_the_sns_step_with_unit_gain_and_period(
     chain = limited_arm()
     start = np.array(seed)
     target = forward_kinematics(chain, start + np.array(offset)).matrix
-    controller = ClikController(
-        chain,
-        solver="sns",
-        gains=1.0,
-        priorities=("position", "orientation"),
-        damping_sq=DEFAULT_DAMPING_SQ,
-        damping_threshold=DEFAULT_DAMPING_THRESHOLD,
-        curvature_compensation=False,
-    )
-    desired = TrajectorySample(
-        time=0.0,
-        position=target[:3, 3],
-        rotation=target[:3, :3],
-        euler=np.zeros(3),
-        twist=np.zeros(6),
-    )
-    error = np.linalg.norm(desired.position - forward_kinematics(chain, start).position)
+    error = np.linalg.norm(target[:3, 3] - forward_kinematics(chain, start).position)
     assert error < 0.2  # below the solver's largest full step, so K_p stays 1
-    compiled = CompiledController(controller)
-    velocity = compiled.step(start, desired, dt=1.0)
-    assert bool(compiled.last.saturated) == saturates
-    expected = np.clip(start + velocity, chain.lower, chain.upper)
+    expected, saturated = sns_first_iterate(chain, start, target, 1.0)
+    assert bool(saturated) == saturates
     first = solve_ik(chain, target, start, max_iterations=1, restarts=0)
     assert first.iterations == 1
     np.testing.assert_allclose(first.q, expected, atol=1e-12)
@@ -238,7 +246,7 @@ def test_bad_seeds_and_settings_get_a_clear_error() -> None:
 
 def test_a_shortened_step_is_the_sns_step_with_a_lower_gain() -> None:
     # Near the limits the full Newton step leaves them; the solver lowers K_p until the
-    # step fits, and that step is what SNS returns with that K_p (nothing saturated).
+    # step fits, and that step is what SNS returns with that K_p.
     chain = limited_arm()
     start = np.array([1.9, -1.9, 1.9, 0.05, 1.9, -1.9, 1.9])
     offset = np.array([0.09, -0.09, 0.09, 0.04, 0.09, -0.09, 0.09])
@@ -256,24 +264,7 @@ def test_a_shortened_step_is_the_sns_step_with_a_lower_gain() -> None:
     assert 0.1 < gain < 1.0  # the full step leaves the limits, a shortened one fits
     first = solve_ik(chain, target, start, max_iterations=1, restarts=0)
     np.testing.assert_allclose(first.q, start + gain * newton, atol=1e-10)
-    desired = TrajectorySample(
-        time=0.0,
-        position=target[:3, 3],
-        rotation=target[:3, :3],
-        euler=np.zeros(3),
-        twist=np.zeros(6),
-    )
-    controller = ClikController(
-        chain,
-        solver="sns",
-        gains=gain,
-        priorities=("position", "orientation"),
-        damping_sq=DEFAULT_DAMPING_SQ,
-        damping_threshold=DEFAULT_DAMPING_THRESHOLD,
-        curvature_compensation=False,
-    )
-    compiled = CompiledController(controller)
-    velocity = compiled.step(start, desired, dt=1.0)
-    np.testing.assert_allclose(
-        first.q, np.clip(start + velocity, chain.lower, chain.upper), atol=1e-10
-    )
+    expected, saturated = sns_first_iterate(chain, start, target, gain)
+    # Only the joint that sets K_p is at a bound: it ends exactly on it.
+    assert saturated == (int(np.argmin(room)),)
+    np.testing.assert_allclose(first.q, expected, atol=1e-10)
