@@ -202,9 +202,7 @@ def check_peer_kinematics(chain: SerialChain, fk: Callable[[FloatArray], FloatAr
 
 def draw(chain: SerialChain, rng: np.random.Generator, m: int) -> FloatArray:
     """Configurations uniform inside the limits (±π for an unlimited joint), (m, n)."""
-    low = np.where(np.isfinite(chain.lower), chain.lower, -np.pi)
-    high = np.where(np.isfinite(chain.upper), chain.upper, np.pi)
-    return rng.uniform(low, high, (m, chain.dof))
+    return chain.random_configurations(m, rng)
 
 
 def solved(chain: SerialChain, q: FloatArray | None, target: FloatArray) -> bool:

@@ -194,12 +194,19 @@ def test_seed_outside_the_limits_is_clipped_into_them() -> None:
     assert np.all((result.q >= chain.lower) & (result.q <= chain.upper))
 
 
-def test_unlimited_joints_are_solved_too() -> None:
+def test_unlimited_and_half_limited_joints_are_solved_too() -> None:
     chain = humanoid_arm("right")
     rng = np.random.default_rng(11)
     q = rng.uniform(-np.pi, np.pi, 7)
     result = solve_ik(chain, forward_kinematics(chain, q).matrix)
     assert result.success
+    # Limited on one side only: restarts draw one turn inwards from the limit.
+    half = chain.with_limits(lower=np.full(7, 4.0))
+    for random_seed in range(5):
+        target = forward_kinematics(half, rng.uniform(4.0, 4.0 + 2 * np.pi, 7)).matrix
+        result = solve_ik(half, target, random_seed=random_seed)
+        assert result.success
+        assert np.all(result.q >= 4.0)
 
 
 @pytest.mark.parametrize(
@@ -268,3 +275,25 @@ def test_a_shortened_step_is_the_sns_step_with_a_lower_gain() -> None:
     # Only the joint that sets K_p is at a bound: it ends exactly on it.
     assert saturated == (int(np.argmin(room)),)
     np.testing.assert_allclose(first.q, expected, atol=1e-10)
+
+
+def test_prismatic_joints_are_solved_and_need_limits() -> None:
+    arm = limited_arm()
+    kinds = ["revolute"] * 6 + ["prismatic"]
+    slider = SerialChain.from_placements(
+        "slider",
+        arm.placements,
+        arm.axes,
+        arm.tool,
+        joint_kinds=kinds,
+        lower=[*arm.lower[:6], 0.0],
+        upper=[*arm.upper[:6], 0.3],
+    )
+    rng = np.random.default_rng(13)
+    for random_seed in range(5):
+        target = forward_kinematics(slider, slider.random_configurations(1, rng)[0]).matrix
+        result = solve_ik(slider, target, random_seed=random_seed)
+        assert result.success
+        assert 0.0 <= result.q[6] <= 0.3
+    with pytest.raises(InvalidInputError, match="prismatic joint joint7"):
+        IkSolver(slider.with_limits(upper=[*arm.upper[:6], np.inf]))

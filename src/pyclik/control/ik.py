@@ -89,7 +89,7 @@ TARGET_ROTATION_TOLERANCE = 1e-9
 which must not move it by more than a tiny fraction of the angle tolerance."""
 
 _UNLIMITED_SPAN = math.pi
-"""Restarts draw an unlimited joint from ``[−π, π]`` [rad]: one full turn."""
+"""Restarts draw an unlimited revolute joint from ``[−π, π]`` [rad]: one full turn."""
 
 _MAX_POSITION_STEP = 0.2
 """Largest position error [m] one step corrects in full; a larger one is scaled to it."""
@@ -233,8 +233,7 @@ class IkSolver:
         self._hard = pack_hard_settings(controller)
         self._lower = np.ascontiguousarray(chain.lower)
         self._upper = np.ascontiguousarray(chain.upper)
-        self._draw_low = np.where(np.isfinite(chain.lower), chain.lower, -_UNLIMITED_SPAN)
-        self._draw_high = np.where(np.isfinite(chain.upper), chain.upper, _UNLIMITED_SPAN)
+        self._draw_low, self._draw_high = _draw_range(chain)
         self._first_joint = chain.first_joint_position
         self._reach = chain.reach * (1.0 + _REACH_MARGIN)
         self._no_seed = np.full((1, chain.dof), np.nan)
@@ -426,6 +425,33 @@ class IkSolver:
             raise InvalidInputError(
                 f"{label} [rad]: expected finite joint positions, got {seeds[row].tolist()}"
             )
+
+
+def _draw_range(chain: SerialChain) -> tuple[FloatArray, FloatArray]:
+    """Where restarts draw each joint [rad, m]: its limits, one turn where one side is open.
+
+    A revolute joint unlimited on both sides is drawn in [−π, π]; one limited on one side
+    only in the turn from that limit inwards, so that every draw is inside the limits.
+
+    Raises:
+        InvalidInputError: A prismatic joint without both limits: it has no range to draw in.
+    """
+    lower, upper = chain.lower, chain.upper
+    open_prismatic = chain.prismatic & ~(np.isfinite(lower) & np.isfinite(upper))
+    if np.any(open_prismatic):
+        j = int(np.argmax(open_prismatic))
+        raise InvalidInputError(
+            f"{chain.name}: IK restarts need finite limits [m] on prismatic joint "
+            f"{chain.joint_names[j]}, got [{lower[j]}, {upper[j]}]"
+        )
+    turn = 2.0 * _UNLIMITED_SPAN
+    low = np.where(
+        np.isfinite(lower), lower, np.where(np.isfinite(upper), upper - turn, -_UNLIMITED_SPAN)
+    )
+    high = np.where(
+        np.isfinite(upper), upper, np.where(np.isfinite(lower), lower + turn, _UNLIMITED_SPAN)
+    )
+    return low, high
 
 
 def _as_float(name: str, value: object) -> FloatArray:
