@@ -443,6 +443,33 @@ def test_progress_bar_shows_only_on_a_terminal_and_after_a_while(
     assert terminal.text.endswith(f"[{'#' * 30}] 600,001/600,001 steps\n")
 
 
+def test_ik_prints_a_solution_that_reaches_the_target(capsys: pytest.CaptureFixture[str]) -> None:
+    from pyclik.config import BUILTIN_MODEL, load_model
+    from pyclik.geometry.rotations import quaternion_matrix
+    from pyclik.robot.kinematics import forward_kinematics
+
+    chain = load_model(BUILTIN_MODEL)["left_arm"]
+    argv = ["ik", "--chain", "left_arm", "--position", "0.3", "0.4", "-0.1"]
+    assert main([*argv, "--quaternion", "0.7", "0", "0.7", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("left_arm: solved, position error")
+    q = [float(line.split()[1]) for line in out.splitlines()[1:]]
+    pose = forward_kinematics(chain, q)
+    # Within the tolerances (1e-6 m, 1e-5 rad), plus the rounding to 9 decimals.
+    np.testing.assert_allclose(pose.position, [0.3, 0.4, -0.1], atol=1.1e-6)
+    np.testing.assert_allclose(pose.rotation, quaternion_matrix(0.7, 0, 0.7, 0.1), atol=1.1e-5)
+
+
+def test_ik_failure_is_one_line_and_status_1(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["ik", "--position", "3", "0", "0", "--rpy", "0", "0", "0"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("pyclik: ik: no solution for right_arm within 1e-06 m")
+    assert captured.err.count("\n") == 1
+    assert main(["ik", "--position", "0", "0", "0", "--quaternion", "0", "0", "0", "0"]) == 2
+    assert "--quaternion: expected a non-zero" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("path", ["line", "ellipse", "circle"])
 def test_simulate_a_urdf_arm(tmp_path: Path, path: str) -> None:
     argv = ["simulate", "--out", str(tmp_path), "--urdf", str(PANDA_URDF)]
@@ -455,3 +482,24 @@ def test_simulate_a_urdf_arm(tmp_path: Path, path: str) -> None:
     assert metrics["position_error_max"] < 5e-3
     assert metrics["configuration"]["resolved"]["joints"][0] == "panda_joint1"
     assert (tmp_path / "run.png").stat().st_size > 50_000
+
+
+def test_ik_on_a_urdf_arm(capsys: pytest.CaptureFixture[str]) -> None:
+    from pyclik.robot.chain import SerialChain
+    from pyclik.robot.kinematics import forward_kinematics
+
+    chain = SerialChain.from_urdf(PANDA_URDF, base="panda_link0", tip="panda_hand")
+    target = forward_kinematics(chain, (chain.lower + chain.upper) / 2.0 + 0.1)
+    argv = ["ik", "--urdf", str(PANDA_URDF), "--base", "panda_link0", "--tip", "panda_hand"]
+    argv += ["--position", *(repr(float(x)) for x in target.position)]
+    roll = np.arctan2(target.rotation[2, 1], target.rotation[2, 2])
+    pitch = -np.arcsin(target.rotation[2, 0])
+    yaw = np.arctan2(target.rotation[1, 0], target.rotation[0, 0])
+    assert main([*argv, "--rpy", *(repr(float(a)) for a in (roll, pitch, yaw))]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[0] == "panda_joint1"
+    q = np.array([float(line.split()[1]) for line in lines[1:]])
+    assert np.all((q >= chain.lower) & (q <= chain.upper))
+    np.testing.assert_allclose(forward_kinematics(chain, q).position, target.position, atol=1.1e-6)
+    assert main([*argv[:3], "--position", "0", "0", "0", "--rpy", "0", "0", "0"]) == 2
+    assert "--urdf: expected --base LINK and --tip LINK" in capsys.readouterr().err
