@@ -4,11 +4,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pyclik.control.compiled import CompiledController
-from pyclik.control.controller import ClikController
 from pyclik.control.ik import (
     DEFAULT_DAMPING_SQ,
-    DEFAULT_DAMPING_THRESHOLD,
     IkSolver,
     solve_ik,
     solve_ik_batch,
@@ -17,7 +14,6 @@ from pyclik.errors import InvalidInputError, NotARotationError
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics, jacobian
-from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
 
 TARGETS = 40
@@ -43,30 +39,41 @@ def pose_errors(chain: SerialChain, q: FloatArray, target: FloatArray) -> tuple[
     return float(np.linalg.norm(target[:3, 3] - pose.position)), float(angle)
 
 
-def sns_first_iterate(
-    chain: SerialChain, start: FloatArray, target: FloatArray, gain: float
-) -> tuple[FloatArray, tuple[int, ...]]:
-    """``q + θ̇·1 s`` of the compiled SNS step with the solver's settings and K_p = ``gain``,
-    clipped as the solver clips, and the joints SNS saturated."""
-    controller = ClikController(
-        chain,
-        solver="sns",
-        gains=gain,
-        priorities=("position", "orientation"),
-        damping_sq=DEFAULT_DAMPING_SQ,
-        damping_threshold=DEFAULT_DAMPING_THRESHOLD,
-        curvature_compensation=False,
-    )
-    desired = TrajectorySample(
-        time=0.0,
-        position=target[:3, 3],
-        rotation=target[:3, :3],
-        euler=np.zeros(3),
-        twist=np.zeros(6),
-    )
-    compiled = CompiledController(controller)
-    velocity = compiled.step(start, desired, dt=1.0)
-    return np.clip(start + velocity, chain.lower, chain.upper), compiled.last.saturated
+def pose_error(chain: SerialChain, q: FloatArray, target: FloatArray) -> FloatArray:
+    """``[p_d − p, log(R_d Rᵀ)]``, (6,), by scipy's rotation vector."""
+    pose = forward_kinematics(chain, q)
+    rotation = Rotation.from_matrix(target[:3, :3] @ pose.rotation.T).as_rotvec()
+    return np.concatenate([target[:3, 3] - pose.position, rotation])
+
+
+def damped_first_iterate(
+    chain: SerialChain, start: FloatArray, target: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The solver's first step, written out in numpy: ``Jᵀ(J Jᵀ + λI)⁻¹ K_p e`` with
+    ``λ = 0.05 eᵀe + w̄_N``, joints at a limit pushed outward held (their columns dropped,
+    solved once more), shortened to fit down to a tenth. Returns the iterate and the
+    unshortened step."""
+    error = pose_error(chain, start, target)
+    gain = min(1.0, 0.2 / float(np.linalg.norm(error[:3])), 1.0 / float(np.linalg.norm(error[3:])))
+    damping = 0.05 * error @ error + DEFAULT_DAMPING_SQ
+    full = jacobian(chain, start)
+    held = np.zeros(chain.dof, dtype=bool)
+    for _ in range(2):
+        free = full * ~held
+        step = gain * free.T @ np.linalg.solve(free @ free.T + damping * np.eye(6), error)
+        outward = ~held & (
+            ((step > 0) & (start >= chain.upper)) | ((step < 0) & (start <= chain.lower))
+        )
+        step[outward] = 0.0
+        if not outward.any():
+            break
+        held |= outward
+    room = np.where(step > 0, chain.upper - start, chain.lower - start)
+    moving = step != 0
+    fits = min(1.0, float(np.min(room[moving] / step[moving])))
+    if fits < 0.1:
+        fits = 1.0
+    return np.clip(start + fits * step, chain.lower, chain.upper), step
 
 
 def test_converges_inside_the_limits_from_random_seeds() -> None:
@@ -106,15 +113,15 @@ def test_tighter_tolerances_are_met() -> None:
 
 
 @pytest.mark.parametrize(
-    ("seed", "offset", "saturates"),
+    ("seed", "offset", "held"),
     [
-        # At the limits, pushed outward: not even a shortened step fits, SNS saturates.
+        # Two joints at their limits, pushed outward: they are held, the others solved again.
         (
-            [2.0, -2.0, 2.0, 0.1, 2.0, -2.0, 2.0],
-            [0.09, -0.09, 0.09, 0.04, 0.09, -0.09, 0.09],
+            [2.0, -0.5, 0.2, 0.1, 0.4, 0.6, -0.2],
+            [0.09, 0.02, -0.03, 0.04, -0.02, 0.03, 0.01],
             True,
         ),
-        # In the middle: J⁺ v fits the box (the kernel's shortcut, which must equal SNS).
+        # In the middle: the damped step fits the box as it is.
         (
             [0.3, -0.5, 0.2, -1.0, 0.4, 0.6, -0.2],
             [0.05, 0.02, -0.03, 0.04, -0.02, 0.03, 0.01],
@@ -122,21 +129,22 @@ def test_tighter_tolerances_are_met() -> None:
         ),
     ],
 )
-def test_the_first_step_is_the_sns_step_with_unit_gain_and_period(
-    seed: list[float], offset: list[float], saturates: bool
+def test_the_first_step_is_the_projected_damped_step(
+    seed: list[float], offset: list[float], held: bool
 ) -> None:
-    # The solver's step is the hard-limit step: the first iterate is q + θ̇·1 s of the
-    # compiled SNS step with K_p = 1 and priorities position, orientation.
     chain = limited_arm()
     start = np.array(seed)
     target = forward_kinematics(chain, start + np.array(offset)).matrix
-    error = np.linalg.norm(target[:3, 3] - forward_kinematics(chain, start).position)
-    assert error < 0.2  # below the solver's largest full step, so K_p stays 1
-    expected, saturated = sns_first_iterate(chain, start, target, 1.0)
-    assert bool(saturated) == saturates
+    expected, step = damped_first_iterate(chain, start, target)
+    at_limit = (start <= chain.lower) | (start >= chain.upper)
+    assert bool(np.any(at_limit & (step == 0.0))) == held
     first = solve_ik(chain, target, start, max_iterations=1, restarts=0)
     assert first.iterations == 1
     np.testing.assert_allclose(first.q, expected, atol=1e-12)
+    # A step towards the solution: the pose error falls.
+    assert np.linalg.norm(pose_error(chain, first.q, target)) < np.linalg.norm(
+        pose_error(chain, start, target)
+    )
 
 
 def test_unreachable_targets_fail_without_an_exception() -> None:
@@ -251,30 +259,22 @@ def test_bad_seeds_and_settings_get_a_clear_error() -> None:
         solve_ik_batch(chain, np.stack([target, target]), np.zeros((3, 7)))
 
 
-def test_a_shortened_step_is_the_sns_step_with_a_lower_gain() -> None:
-    # Near the limits the full Newton step leaves them; the solver lowers K_p until the
-    # step fits, and that step is what SNS returns with that K_p.
+def test_a_step_that_leaves_the_limits_is_shortened_to_fit() -> None:
+    # Near the limits the full damped step leaves them; the solver shortens it until it
+    # fits, so the joint that sets the length ends exactly on its bound.
     chain = limited_arm()
     start = np.array([1.9, -1.9, 1.9, 0.05, 1.9, -1.9, 1.9])
     offset = np.array([0.09, -0.09, 0.09, 0.04, 0.09, -0.09, 0.09])
     target = forward_kinematics(chain, start + offset).matrix
-    pose = forward_kinematics(chain, start)
-    error = np.concatenate(
-        [
-            target[:3, 3] - pose.position,
-            Rotation.from_matrix(target[:3, :3] @ pose.rotation.T).as_rotvec(),
-        ]
-    )
-    newton = np.linalg.pinv(jacobian(chain, start)) @ error
-    room = np.where(newton > 0, chain.upper - start, chain.lower - start) / newton
-    gain = float(np.min(room))
-    assert 0.1 < gain < 1.0  # the full step leaves the limits, a shortened one fits
+    expected, step = damped_first_iterate(chain, start, target)
+    room = np.where(step > 0, chain.upper - start, chain.lower - start) / step
+    fits = float(np.min(room))
+    assert 0.1 < fits < 1.0  # the full step leaves the limits, a shortened one fits
     first = solve_ik(chain, target, start, max_iterations=1, restarts=0)
-    np.testing.assert_allclose(first.q, start + gain * newton, atol=1e-10)
-    expected, saturated = sns_first_iterate(chain, start, target, gain)
-    # Only the joint that sets K_p is at a bound: it ends exactly on it.
-    assert saturated == (int(np.argmin(room)),)
-    np.testing.assert_allclose(first.q, expected, atol=1e-10)
+    np.testing.assert_allclose(first.q, start + fits * step, atol=1e-10)
+    np.testing.assert_allclose(first.q, expected, atol=1e-12)
+    bound = int(np.argmin(room))
+    assert first.q[bound] in (chain.lower[bound], chain.upper[bound])
 
 
 def test_prismatic_joints_are_solved_and_need_limits() -> None:
