@@ -35,6 +35,8 @@ import numpy as np
 from pyclik._jit import jit
 from pyclik.control.bounds import velocity_box
 from pyclik.control.compiled import (
+    DIAGNOSTICS_SIZE,
+    MAX_LEVELS,
     CompiledController,
     forward_kinematics,
     geometric_jacobian,
@@ -250,7 +252,7 @@ def floor(
     chain = compiled.controller.chain
     integrated = q.copy()
     velocity = np.empty(7)
-    outputs = np.zeros(32)
+    outputs = np.zeros(DIAGNOSTICS_SIZE + MAX_LEVELS + 1)
     saturated_by = np.zeros(7, dtype=np.int64)
     packed = (
         compiled.constants,
@@ -293,7 +295,7 @@ def floor(
         integrated[:] = q
         return soft.step(q, desired, integrated, DT)
 
-    kinematics = (chain.placements.copy(), chain.axes.copy(), chain.tool.copy(), q)
+    kinematics = (chain.placements.copy(), chain.kernel_axes.copy(), chain.tool.copy(), q)
     return [
         (
             f"numba dispatch, {len(packed)} arguments (the step's)",
