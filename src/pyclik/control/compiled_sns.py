@@ -7,7 +7,10 @@ Loan, Matrix Computations, 4th ed., Algorithm 8.5.3) and forms the damped invers
 ``Mᵀ U diag(1/(σ² + λ²)) Uᵀ``, which equals ``V diag(σ/(σ² + λ²)) Uᵀ``. Squaring M resolves
 a singular value only down to ``sqrt(ε_machine) σ_max``, far below
 :data:`~pyclik.control.sns.RANK_TOLERANCE` and the damping threshold ε, so both routes take
-the same decisions.
+the same decisions. Blocks of up to 3 rows take σ_min² in closed form from the cubic
+(:func:`_smallest_eigenvalue`) where that is as accurate as Jacobi, and Jacobi where it is
+not (two small singular values close together, :data:`_CUBIC_CONDITION`): an inaccurate
+σ_min² would put the rank cut elsewhere than the reference's SVD and saturate other joints.
 
 For speed (the kernel runs in every control period): the reference's n × n projectors are
 never formed. A stack of levels is kept as its restricted tasks ``R_i`` and their damped
@@ -44,6 +47,13 @@ from pyclik.errors import NumericalError
 from pyclik.typing import FloatArray
 
 _JACOBI_SWEEPS = 30
+
+_CUBIC_CONDITION = 16.0
+"""Largest condition of the closed-form smallest eigenvalue (:func:`_smallest_eigenvalue`)
+that is trusted: its error is then below about ``17 ε_machine tr``, as accurate as Jacobi's
+to within a small factor; above it, where the two smallest eigenvalues meet, the error grows
+as ``ε_machine tr²/gap`` and would decide the rank cut and the damping other than the
+reference's SVD does, so the level goes to Jacobi."""
 
 
 def compiled_sns_solve(
@@ -145,23 +155,35 @@ def _symmetric_eigen(a: FloatArray, vectors: FloatArray) -> None:
 @inline_jit
 def _smallest_eigenvalue(
     g00: float, g01: float, g02: float, g11: float, g12: float, g22: float, m: int
-) -> float:
+) -> tuple[float, float]:
     """The smallest eigenvalue of a symmetric m × m matrix, m <= 3, in closed form.
 
     For m = 3 the trigonometric solution of the characteristic cubic (Smith, "Eigenvalues
-    of a symmetric 3 × 3 matrix", Commun. ACM 4(4), 1961); its error is about
-    ``ε_machine`` times the largest eigenvalue, as for the Jacobi method it replaces.
+    of a symmetric 3 × 3 matrix", Commun. ACM 4(4), 1961): with ``B = (G − mean I)/p``,
+    ``r = det(B)/2`` and ``φ = arccos(r)/3``, ``λ_min = mean + 2p cos(φ + 2π/3)``. Rounding
+    perturbs r by about ``ε_machine (1 + tr/p)`` (the entries of B lose ``tr/p`` digits where
+    the eigenvalues cluster), and arccos multiplies that by ``κ = 2|sin(φ + 2π/3)|/(3
+    sqrt(1 − r²))``, unbounded where the two smallest eigenvalues meet: there the closed
+    form is no longer accurate to ``ε_machine tr`` as Jacobi is (Kopp, "Efficient numerical
+    diagonalization of hermitian 3 × 3 matrices", Int. J. Mod. Phys. C 19(3), 2008, whose
+    hybrid method likewise falls back to an iterative one where its error estimate is large).
+
+    Returns:
+        λ_min and its condition ``κ (1 + tr/p)``: the error of λ_min is below about
+        ``ε_machine tr (1 + condition)`` (0 for m <= 2, whose formulas are accurate to
+        ``ε_machine tr``; inf where r rounds to ±1).
     """
     if m == 1:
-        return g00
+        return g00, 0.0
     if m == 2:
         half = 0.5 * (g00 - g11)
-        return 0.5 * (g00 + g11) - math.sqrt(half * half + g01 * g01)
+        return 0.5 * (g00 + g11) - math.sqrt(half * half + g01 * g01), 0.0
     off = g01 * g01 + g02 * g02 + g12 * g12
-    mean = (g00 + g11 + g22) / 3.0
+    trace = g00 + g11 + g22
+    mean = trace / 3.0
     spread = (g00 - mean) ** 2 + (g11 - mean) ** 2 + (g22 - mean) ** 2 + 2.0 * off
     if spread == 0.0:
-        return mean
+        return mean, 0.0
     p = math.sqrt(spread / 6.0)
     b00, b11, b22 = (g00 - mean) / p, (g11 - mean) / p, (g22 - mean) / p
     b01, b02, b12 = g01 / p, g02 / p, g12 / p
@@ -170,8 +192,14 @@ def _smallest_eigenvalue(
         - b01 * (b01 * b22 - b12 * b02)
         + b02 * (b01 * b12 - b11 * b02)
     )
-    angle = math.acos(min(1.0, max(-1.0, half_det))) / 3.0
-    return mean + 2.0 * p * math.cos(angle + 2.0 * math.pi / 3.0)
+    half_det = min(1.0, max(-1.0, half_det))
+    angle = math.acos(half_det) / 3.0
+    smallest = mean + 2.0 * p * math.cos(angle + 2.0 * math.pi / 3.0)
+    sine_triple = math.sqrt(1.0 - half_det * half_det)
+    if sine_triple == 0.0:
+        return smallest, math.inf
+    kappa = 2.0 * abs(math.sin(angle + 2.0 * math.pi / 3.0)) / (3.0 * sine_triple)
+    return smallest, kappa * (1.0 + abs(trace) / p)
 
 
 @inline_jit
@@ -190,7 +218,8 @@ def _full_rank_inverse(
     :func:`_smallest_eigenvalue`.
 
     Returns:
-        The λ² used, or −1 where M is rank-deficient (nothing written).
+        The λ² used, or −1 where M is rank-deficient or the cubic is ill-conditioned
+        (:data:`_CUBIC_CONDITION`; nothing written): the caller falls back to Jacobi.
     """
     n = restricted.shape[1]
     second = first + 1 if rows > 1 else first
@@ -218,8 +247,8 @@ def _full_rank_inverse(
     # rounding) it is neither rank-deficient nor damped, and the cubic is not solved.
     clear = 2.0 * max(threshold * threshold, cutoff) + 1e-12 * trace
     if not (rows == 3 and size > 0.0 and 4.0 * determinant > clear * trace * trace):
-        smallest = _smallest_eigenvalue(g00, g01, g02, g11, g12, g22, rows)
-        if not (size > 0.0 and smallest > cutoff):
+        smallest, condition = _smallest_eigenvalue(g00, g01, g02, g11, g12, g22, rows)
+        if not (size > 0.0 and smallest > cutoff and condition <= _CUBIC_CONDITION):
             return -1.0
         damping_sq = _adaptive_damping_sq(math.sqrt(smallest), threshold, max_damping_sq)
     a00 = g00 + damping_sq
