@@ -19,6 +19,7 @@ from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics, jacobian
 from pyclik.sim.batch import simulate_batch
 from pyclik.sim.simulation import SimulationResult, simulate
+from pyclik.stress import stretched_elbow
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
 from pyclik.trajectory.timing import LinearTimeScaling
@@ -89,6 +90,55 @@ def test_compiled_sns_step_matches_the_reference(
         assert last.dropped_levels == reference.dropped_levels
         assert last.task_damping_sq == pytest.approx(reference.task_damping_sq, abs=1e-9)
         np.testing.assert_allclose(last.position_error, reference.position_error, atol=1e-12)
+
+
+@pytest.mark.parametrize("compensation", [True, False])
+def test_compiled_sns_step_matches_the_reference_damped_and_outside_the_limits(
+    compensation: bool,
+) -> None:
+    """A closed-loop run through the damped region from a start outside the limits, the
+    orientation level dropped on half of them: the compiled step saturated joints (0, 3, 5)
+    at step 17 where the reference saturated (0, 3), 0.45 rad/s apart, because its closed
+    form for σ_min² of the position rows, with two tiny singular values, kept a rank the
+    reference's SVD had cut."""
+    free = humanoid_arm("right")
+    arm = free.with_limits(
+        lower=np.full(7, -1.0), upper=np.full(7, 1.0), velocity_limits=np.full(7, 2.0)
+    )
+    start = np.zeros(7)
+    start[0], start[3] = 1.3, stretched_elbow(free) + 0.3
+    trajectory = PoseTrajectory(
+        LinePath(forward_kinematics(free, start).position, np.array([0.3, -0.3, -0.3])),
+        GeodesicRotation(np.eye(3), np.eye(3)),
+        LinearTimeScaling(0.5),
+    )
+    controller = ClikController(
+        arm,
+        solver="sns",
+        gains=5.0,
+        priorities=("position", "orientation"),
+        acceleration_limit=40.0,
+        damping_threshold=0.2,
+        curvature_compensation=compensation,
+    )
+    compiled = CompiledController(controller)
+    q = start.copy()
+    previous = np.zeros(7)
+    damped = dropped = 0
+    for k in range(30):
+        desired = trajectory.sample(k * DT)
+        reference = controller.step(q, desired, DT, previous)
+        velocity = compiled.step(q, desired, dt=DT, previous_velocity=previous)
+        np.testing.assert_allclose(velocity, reference.joint_velocity, rtol=0.0, atol=1e-10)
+        assert compiled.last.saturated == reference.saturated
+        assert compiled.last.task_damping_sq == pytest.approx(reference.task_damping_sq, abs=1e-12)
+        damped += reference.task_damping_sq > 0.0
+        dropped += reference.dropped_levels == (1,)
+        previous = reference.joint_velocity
+        q = q + DT * previous
+    # The run is in the class it is meant to cover.
+    assert damped >= 10
+    assert dropped >= 10
 
 
 @pytest.mark.parametrize(

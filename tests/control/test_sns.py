@@ -5,13 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pyclik.control.bounds import velocity_box
 from pyclik.control.compiled_sns import compiled_sns_solve
-from pyclik.control.sns import BOX_TOLERANCE, sns_solve
+from pyclik.control.sns import BOX_TOLERANCE, RANK_TOLERANCE, sns_solve
 from pyclik.errors import InvalidInputError
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.kinematics import forward_kinematics_kernel, jacobian_kernel
+from pyclik.stress import stretched_elbow
 
 N = 7
+ARM = humanoid_arm("right")
+STRETCHED = stretched_elbow(ARM)
 
 
 def random_problem(seed: int) -> dict[str, object]:
@@ -65,9 +69,52 @@ def mixed_problem(seed: int) -> dict[str, object]:
     }
 
 
+def clustered_jacobian(rng: np.random.Generator, smallest: float, second: float) -> np.ndarray:
+    """A 3 × 7 Jacobian with singular values (σ₁, ``second`` σ₁, ``smallest``·cut): two
+    tiny and close, where the closed-form eigenvalue loses its accuracy."""
+    u, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    v, _ = np.linalg.qr(rng.normal(size=(N, 3)))
+    largest = rng.uniform(0.3, 1.5)
+    sigma = np.array([largest, second * largest, 0.0])
+    # ‖J‖_F is the norm of σ; the cut is RANK_TOLERANCE times it.
+    sigma[2] = smallest * RANK_TOLERANCE * np.linalg.norm(sigma)
+    jacobian: np.ndarray = (u * sigma) @ v.T
+    return jacobian
+
+
+def arm_problem(seed: int) -> dict[str, object]:
+    """The class of the compiled step's damped rank cut (issue: reference and compiled step
+    saturating different joints): the humanoid arm near its stretched elbow, position then
+    orientation, the box of limits ±1 rad from positions up to 0.4 rad outside them (0 not
+    in it), an acceleration window, ε = 0.2 so that damping is on, orientation requests
+    that often drop level 2; on every third seed a level with two tiny singular values
+    around the rank cut instead of the arm's position rows."""
+    rng = np.random.default_rng(90000 + seed)
+    q = rng.uniform(-1.4, 1.4, N)
+    q[3] = STRETCHED + rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-4.0, -0.5)
+    frames, tool = forward_kinematics_kernel(ARM.placements, ARM.axes, ARM.tool, q)
+    jacobian = jacobian_kernel(frames, ARM.axes, tool)
+    position = jacobian[:3]
+    if seed % 3 == 2:
+        position = clustered_jacobian(rng, rng.uniform(0.5, 2.0), 10.0 ** rng.uniform(-5, -2))
+    previous = rng.uniform(-2.0, 2.0, N)
+    lower, upper = velocity_box(q, -1.0, 1.0, 2.0, 0.01, previous_velocity=previous, a_max=40.0)
+    return {
+        "tasks": [
+            (position, rng.normal(size=3) * rng.uniform(0.05, 2.0)),
+            (jacobian[3:], rng.normal(size=3) * rng.uniform(0.1, 8.0)),
+        ],
+        "lower": lower,
+        "upper": upper,
+        "threshold": 0.2 if seed % 4 else 0.05,
+    }
+
+
 @pytest.mark.parametrize(
     "problem",
-    [random_problem(seed) for seed in range(300)] + [mixed_problem(seed) for seed in range(600)],
+    [random_problem(seed) for seed in range(300)]
+    + [mixed_problem(seed) for seed in range(600)]
+    + [arm_problem(seed) for seed in range(300)],
 )
 def test_compiled_equals_reference(problem: dict[str, object]) -> None:
     """The same algorithm with the same tie-breaking: equal to 1e-9 on every problem,
@@ -237,4 +284,23 @@ def test_damping_near_the_threshold_is_decided_as_the_reference(ratio: float) ->
     compiled = compiled_sns_solve(task, -1.0, 1.0, threshold=threshold)
     assert (reference.damping_sq[0] > 0.0) == (ratio < 1.0)
     np.testing.assert_allclose(compiled.damping_sq, reference.damping_sq, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(compiled.joint_velocity, reference.joint_velocity, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("smallest", [0.5, 0.9, 1.1, 2.0])
+def test_rank_cut_between_two_tiny_singular_values_is_decided_as_the_reference(
+    seed: int, smallest: float
+) -> None:
+    """σ₃ at ``smallest`` times the rank cut with σ₂ ≈ 1e-4 σ₁ beside it: the compiled
+    closed form for 3 rows, whose error grows as the two meet, counted σ₃ above the cut
+    where the reference's SVD counts it below (the reproducer's step 17: the compiled step
+    kept saturating with a rank the reference had lost). Its accuracy is now checked and the
+    level goes to Jacobi where it is not enough."""
+    rng = np.random.default_rng(seed)
+    jacobian = clustered_jacobian(rng, smallest, 2e-4)
+    task = [(jacobian, rng.normal(size=3))]
+    reference = sns_solve(task, -2.0, 2.0, threshold=0.2)
+    compiled = compiled_sns_solve(task, -2.0, 2.0, threshold=0.2)
+    np.testing.assert_allclose(compiled.damping_sq, reference.damping_sq, rtol=1e-12)
     np.testing.assert_allclose(compiled.joint_velocity, reference.joint_velocity, atol=1e-9)
