@@ -5,14 +5,16 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded lint typecheck unit bench stress clean
+.PHONY: demo test test-loaded lint typecheck unit bench bench-ik stress clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 # [qp] (daqp, one small wheel): reproduce's weighted hard-limit run of claim 3 needs it.
+# --no-compile: pip would byte-compile every installed file (5 of its 12 s of CPU); Python
+# compiles the few modules pyclik imports on first use instead.
 $(VENV)/.installed-base: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[qp]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[qp]'
 	touch $@
 
 # [ros] too: the tests run both ROS nodes end to end, and mypy checks them against rclpy.
@@ -31,6 +33,10 @@ $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
 # Not part of test: timings on a shared machine are reported, never asserted.
 bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench.py
+
+# Positional IK against RTB's ik_LM, TRAC-IK and pink: 10,000 targets per robot (a few minutes).
+bench-ik: $(VENV)/.installed-bench
+	$(BIN)/python benchmarks/bench_ik.py
 
 # The full stress suite (10,000 random SNS runs) and SNS batch throughput; make test runs 1,000.
 stress: $(VENV)/.installed-base

@@ -1,5 +1,6 @@
 import contextlib
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -7,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import PANDA_URDF
 from pyclik import ClikController, JointLimitAvoidance, humanoid_arm, simulate
 from pyclik.cli import main
 from pyclik.paper import GAINS_KP1, GAINS_KP2, ellipse_trajectory
@@ -64,6 +66,27 @@ def test_simulate_with_sns_and_priorities(tmp_path: Path) -> None:
     assert metrics["limit_violation_samples"] == 0
 
 
+def test_mujoco_plant_runs_the_physics_twin_and_records_its_torques(tmp_path: Path) -> None:
+    argv = ["simulate", "--plant", "mujoco", "--bandwidth", "20", "--duration", "1"]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    record = json.loads((tmp_path / "metrics.json").read_text())
+    assert record["configuration"]["resolved"]["plant"].startswith("MujocoPlant(")
+    assert "bandwidth=20 rad/s" in record["configuration"]["resolved"]["plant"]
+    physics = record["physics"]
+    assert 0 < max(physics["peak_efforts_nm"]) <= min(physics["torque_limits_nm"])
+    lines = (tmp_path / "timeseries.csv").read_text().splitlines()
+    assert len(lines) == 1 + 101
+
+
+def test_twin_writes_its_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "twin"
+    assert main(["twin", "--out", str(out), "--duration", "1"]) == 0
+    assert {path.name for path in out.iterdir()} == {"twin.md", "twin.json", "twin.png"}
+    printed = capsys.readouterr().out
+    assert "hard: SNS, position before orientation: max ‖p_d − p‖" in printed
+    assert "Real-time factor" in printed
+
+
 def test_flags_override_the_config_file(tmp_path: Path) -> None:
     config = tmp_path / "sim.yaml"
     config.write_text("trajectory: {duration: 2}\ncontroller: {solver: dls}\n")
@@ -84,7 +107,10 @@ def test_flags_override_the_config_file(tmp_path: Path) -> None:
         (["tune", "--seed", "-1"], "--seed: expected an integer ≥ 0, got -1"),
         (["simulate", "--rate", "fast"], "--rate: invalid float value"),
         (["simulate", "--beta", "3"], "--beta: has no effect without --objective"),
-        (["simulate", "--bandwidth", "3"], "--bandwidth: has no effect without --plant servo"),
+        (
+            ["simulate", "--bandwidth", "3"],
+            "--bandwidth: has no effect without --plant servo or mujoco",
+        ),
         (["simulate", "--solver", "pinv", "--damping-sq", "0.1"], "--damping-sq: has no effect"),
         (["simulate", "--priority", "pose"], "--priority: has no effect without --solver sns"),
         (["simulate", "--acceleration-limit", "3"], "--acceleration-limit: has no effect"),
@@ -133,6 +159,26 @@ def test_reproduce_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert payload["claim3_sweep"] == []
 
 
+def test_reproduce_out_is_replaced_whole(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "results"
+    out.mkdir()
+    (out / "metrics.json").write_text("the last run")
+
+    def broken(result: object) -> str:
+        raise OSError("disk full")
+
+    # report.md is written last: by then the new figures and metrics.json exist.
+    monkeypatch.setattr("pyclik.paper.report.render_report", broken)
+    argv = ["reproduce", "--out", str(out), "--no-sweep", "--no-floor", "--duration", "2"]
+    with pytest.raises(OSError, match="disk full"):
+        main(argv)
+    assert sorted(path.name for path in out.iterdir()) == ["metrics.json"]
+    assert (out / "metrics.json").read_text() == "the last run"
+    assert [path.name for path in tmp_path.iterdir()] == ["results"]
+
+
 def test_console_script_help() -> None:
     script = Path(sys.executable).parent / "pyclik"
     result = subprocess.run([str(script), "--help"], capture_output=True, text=True, check=True)
@@ -164,6 +210,23 @@ def test_ros_parameters_need_name_and_value(capsys: pytest.CaptureFixture[str]) 
     assert (
         "-p: expected NAME:=VALUE (e.g. rate_hz:=200), got 'rate_hz=200'" in capsys.readouterr().err
     )
+
+
+@pytest.mark.parametrize("node", ["sim-hw", "controller"])
+@pytest.mark.parametrize(
+    "content",
+    [bytes(range(256)) * 8, "arms: {caf\xe9: 1}\n".encode("latin-1")],
+    ids=["binary", "latin-1"],
+)
+def test_ros_arms_file_that_is_not_text_is_one_line_error(
+    node: str, content: bytes, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arms = tmp_path / "arms.yaml"
+    arms.write_bytes(content)
+    assert main(["ros", node, "--arms", str(arms)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"pyclik: error: {arms}: expected ")
+    assert err.count("\n") == 1
 
 
 def test_limit_takes_expressions_of_pi(tmp_path: Path) -> None:
@@ -242,10 +305,27 @@ def test_plot_out_names_what_it_writes(tmp_path: Path, capsys: pytest.CaptureFix
     assert (tmp_path / "name.png").stat().st_size > 0
 
 
-def test_closed_pipe_and_ctrl_c_exit_quietly() -> None:
-    command = [sys.executable, "-m", "pyclik.cli", "simulate", "--help"]
-    piped = subprocess.run(f"{' '.join(command)} | head -c 1", shell=True, capture_output=True)
-    assert b"Traceback" not in piped.stderr
+@pytest.mark.parametrize("simulate", [False, True], ids=["help", "simulate"])
+def test_a_closed_pipe_exits_quietly(simulate: bool, tmp_path: Path) -> None:
+    command = ["simulate", "--duration", "0.2", "--out", str(tmp_path)] if simulate else ["--help"]
+    # The read end is closed before pyclik starts, so its first write to stdout surely fails
+    # (``pyclik … | head -c 1`` races: head may still be reading).
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        piped = subprocess.run(
+            [sys.executable, "-m", "pyclik.cli", *command],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            check=False,
+        )
+    finally:
+        os.close(write)
+    assert piped.returncode in (0, 141)
+    assert piped.stderr == b""
+
+
+def test_ctrl_c_exits_quietly() -> None:
     script = (
         "import pyclik.cli as c\n"
         "def stop(args): raise KeyboardInterrupt\n"
@@ -255,3 +335,171 @@ def test_closed_pipe_and_ctrl_c_exit_quietly() -> None:
     interrupted = subprocess.run([sys.executable, "-c", script], capture_output=True)
     assert interrupted.returncode == 130
     assert b"Traceback" not in interrupted.stderr
+
+
+def _unwritable_folder(tmp_path: Path) -> Path:
+    """A folder this process cannot write in (root writes anywhere but in /proc/sys)."""
+    folder = tmp_path / "read-only"
+    folder.mkdir()
+    folder.chmod(0o500)
+    if os.access(folder, os.W_OK):
+        folder = Path("/proc/sys")
+    if not folder.is_dir() or os.access(folder, os.W_OK):
+        pytest.skip("no folder this process cannot write in")
+    return folder
+
+
+@pytest.mark.parametrize(
+    ("command", "compute"),
+    [
+        (["simulate"], "pyclik.sim.stream.simulate_to_csv"),
+        (["reproduce"], "pyclik.paper.reproduce.reproduce"),
+        (["tune"], "pyclik.tuning.tune"),
+    ],
+    ids=["simulate", "reproduce", "tune"],
+)
+def test_out_is_checked_before_any_compute(
+    command: list[str],
+    compute: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def computed(*args: object, **kwargs: object) -> None:
+        raise AssertionError("computed before checking --out")
+
+    monkeypatch.setattr(compute, computed)
+    file = tmp_path / "file"
+    file.write_text("")
+    unwritable = _unwritable_folder(tmp_path)
+    for out, message in (
+        (file, "expected a folder, got a file"),
+        (file / "below", f"{file} is a file, not a folder"),
+        (unwritable / "run", f"cannot write in {unwritable}"),
+    ):
+        assert main([*command, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err == f"pyclik: error: --out {out}: {message}\n"
+
+
+def test_help_loads_no_numerical_library() -> None:
+    # What keeps ``pyclik --help`` fast (0.06 s of CPU; numpy, numba and matplotlib take 1 s).
+    script = (
+        "import sys\n"
+        "from pyclik.cli import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "print([m for m in ('numpy', 'numba', 'matplotlib', 'yaml') if m in sys.modules])"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.stdout.splitlines()[-1] == "[]"
+
+
+def test_time_is_the_simulated_time_and_duration_the_trajectory_period(tmp_path: Path) -> None:
+    argv = ["simulate", "--out", str(tmp_path), "--duration", "1", "--time", "3"]
+    assert main(argv) == 0
+    rows = (tmp_path / "timeseries.csv").read_text().splitlines()[1:]
+    assert len(rows) == 301  # 3 s at 100 Hz and t = 0
+    resolved = json.loads((tmp_path / "metrics.json").read_text())["configuration"]["resolved"]
+    assert resolved["trajectory_duration_s"] == 1.0
+    assert resolved["simulated_time_s"] == 3.0
+    # Past T = 1 s the target holds its end pose.
+    last = np.array([float(value) for value in rows[-1].split(",")[1:7]])
+    middle = np.array([float(value) for value in rows[150].split(",")[1:7]])
+    np.testing.assert_array_equal(last[0::2], middle[0::2])
+
+
+class _Terminal:
+    """A stderr that says it is a terminal and keeps what is written."""
+
+    def __init__(self) -> None:
+        self.text = ""
+
+    def isatty(self) -> bool:
+        return True
+
+    def write(self, text: str) -> None:
+        self.text += text
+
+    def flush(self) -> None:
+        pass
+
+
+def test_progress_bar_shows_only_on_a_terminal_and_after_a_while(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pyclik.cli import _ProgressBar
+
+    _ProgressBar("simulate", "steps")(5, 10)  # not a terminal
+    assert capsys.readouterr().err == ""
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    bar = _ProgressBar("simulate", "steps")
+    bar(1_000, 600_001)
+    assert terminal.text == ""  # a short task prints nothing
+    bar.started -= _ProgressBar.DELAY
+    bar(300_000, 600_001)
+    assert terminal.text.endswith("] 300,000/600,001 steps")
+    bar(600_001, 600_001)
+    assert terminal.text.endswith(f"[{'#' * 30}] 600,001/600,001 steps\n")
+
+
+def test_ik_prints_a_solution_that_reaches_the_target(capsys: pytest.CaptureFixture[str]) -> None:
+    from pyclik.config import BUILTIN_MODEL, load_model
+    from pyclik.geometry.rotations import quaternion_matrix
+    from pyclik.robot.kinematics import forward_kinematics
+
+    chain = load_model(BUILTIN_MODEL)["left_arm"]
+    argv = ["ik", "--chain", "left_arm", "--position", "0.3", "0.4", "-0.1"]
+    assert main([*argv, "--quaternion", "0.7", "0", "0.7", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("left_arm: solved, position error")
+    q = [float(line.split()[1]) for line in out.splitlines()[1:]]
+    pose = forward_kinematics(chain, q)
+    # Within the tolerances (1e-6 m, 1e-5 rad), plus the rounding to 9 decimals.
+    np.testing.assert_allclose(pose.position, [0.3, 0.4, -0.1], atol=1.1e-6)
+    np.testing.assert_allclose(pose.rotation, quaternion_matrix(0.7, 0, 0.7, 0.1), atol=1.1e-5)
+
+
+def test_ik_failure_is_one_line_and_status_1(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["ik", "--position", "3", "0", "0", "--rpy", "0", "0", "0"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("pyclik: ik: no solution for right_arm within 1e-06 m")
+    assert captured.err.count("\n") == 1
+    assert main(["ik", "--position", "0", "0", "0", "--quaternion", "0", "0", "0", "0"]) == 2
+    assert "--quaternion: expected a non-zero" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("path", ["line", "ellipse", "circle"])
+def test_simulate_a_urdf_arm(tmp_path: Path, path: str) -> None:
+    argv = ["simulate", "--out", str(tmp_path), "--urdf", str(PANDA_URDF)]
+    argv += ["--base", "panda_link0", "--tip", "panda_hand", "--path", path, "--duration", "2"]
+    assert main(argv) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["verdict"]["verdict"] == "tracked"
+    assert metrics["limit_violation_samples"] == 0
+    # The task starts at the tool (no initial error) and a 2 s path stays within millimetres.
+    assert metrics["position_error_max"] < 5e-3
+    assert metrics["configuration"]["resolved"]["joints"][0] == "panda_joint1"
+    assert (tmp_path / "run.png").stat().st_size > 50_000
+
+
+def test_ik_on_a_urdf_arm(capsys: pytest.CaptureFixture[str]) -> None:
+    from pyclik.robot.chain import SerialChain
+    from pyclik.robot.kinematics import forward_kinematics
+
+    chain = SerialChain.from_urdf(PANDA_URDF, base="panda_link0", tip="panda_hand")
+    target = forward_kinematics(chain, (chain.lower + chain.upper) / 2.0 + 0.1)
+    argv = ["ik", "--urdf", str(PANDA_URDF), "--base", "panda_link0", "--tip", "panda_hand"]
+    argv += ["--position", *(repr(float(x)) for x in target.position)]
+    roll = np.arctan2(target.rotation[2, 1], target.rotation[2, 2])
+    pitch = -np.arcsin(target.rotation[2, 0])
+    yaw = np.arctan2(target.rotation[1, 0], target.rotation[0, 0])
+    assert main([*argv, "--rpy", *(repr(float(a)) for a in (roll, pitch, yaw))]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[0] == "panda_joint1"
+    q = np.array([float(line.split()[1]) for line in lines[1:]])
+    assert np.all((q >= chain.lower) & (q <= chain.upper))
+    np.testing.assert_allclose(forward_kinematics(chain, q).position, target.position, atol=1.1e-6)
+    assert main([*argv[:3], "--position", "0", "0", "0", "--rpy", "0", "0", "0"]) == 2
+    assert "--urdf: expected --base LINK and --tip LINK" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""The ``pyclik`` command line: ``reproduce`` the paper, ``simulate`` one configuration."""
+"""The ``pyclik`` command line: ``reproduce`` the paper, ``simulate`` one configuration, ``ik``."""
 
 from __future__ import annotations
 
@@ -47,14 +47,15 @@ def _reproduce(args: argparse.Namespace) -> int:
         timing=args.timing,
     )
     print(f"Reproducing the paper's simulation sets into {out}/ …", file=sys.stderr)
-    result = reproduce(
-        out,
-        settings,
-        _progress,
-        sweep=not args.no_sweep,
-        floor=not args.no_floor,
-        animation=not args.no_animation,
-    )
+    with replace_folder(out) as staging:
+        result = reproduce(
+            staging,
+            settings,
+            _progress,
+            sweep=not args.no_sweep,
+            floor=not args.no_floor,
+            animation=not args.no_animation,
+        )
     print(f"\nClaims (details in {out / 'report.md'}):")
     for claim in result.claims:
         verdict = "holds" if claim.holds else "DOES NOT HOLD"
@@ -64,6 +65,30 @@ def _reproduce(args: argparse.Namespace) -> int:
     if not args.no_animation:
         print(f"Animation: {out / 'set2_soft_vs_hard.gif'}")
     print(f"Metrics: {out / 'metrics.json'}   wall time {result.wall_time:.1f} s")
+    return 0
+
+
+def _twin(args: argparse.Namespace) -> int:
+    from pyclik.paper.runs import ExperimentSettings
+    from pyclik.paper.twin import twin_report, write_twin
+
+    out = Path(args.out)
+    check_folder(out)
+    defaults = ExperimentSettings()
+    settings = replace(defaults, duration=args.duration or defaults.duration)
+    print(f"Set 2 on the physics twin into {out}/ …", file=sys.stderr)
+    report = twin_report(settings, _progress)
+    with replace_folder(out) as staging:
+        write_twin(report, staging)
+    for row in report.rows:
+        distance = row.physics.result.metrics().position_distance_max
+        print(
+            f"  {row.label}: max ‖p_d − p‖ {distance * 1e3:.3f} mm, θ1 in "
+            f"[{row.physics.lowest[0] * 1e3:.3f}, {row.physics.highest[0] * 1e3:.3f}] mrad, "
+            f"peak |τ| {max(row.physics.peak_efforts):.2f} N·m"
+        )
+    print(f"Real-time factor {report.real_time_factor:.0f}× (1 kHz physics, 100 Hz control)")
+    print(f"Wrote {out / 'twin.md'}, {out / 'twin.json'}, {out / 'twin.png'}")
     return 0
 
 
@@ -78,6 +103,10 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     flags = {
         ("model", "arm"): args.arm,
         ("model", "velocity_limits"): args.velocity_limit,
+        ("model", "urdf"): None if args.urdf is None else str(Path(args.urdf).resolve()),
+        ("model", "base"): args.base,
+        ("model", "tip"): args.tip,
+        ("trajectory", "path"): args.path,
         ("trajectory", "duration"): args.duration,
         ("simulation", "time"): args.time,
         ("simulation", "start"): args.start,
@@ -138,7 +167,11 @@ def _reject_ineffective(args: argparse.Namespace, data: dict[str, Any]) -> None:
     hard = solver in ("sns", "qp")
     ignored = [
         ("--beta", args.beta is not None and args.objective in (None, "none"), "--objective"),
-        ("--bandwidth", args.bandwidth is not None and plant != "servo", "--plant servo"),
+        (
+            "--bandwidth",
+            args.bandwidth is not None and plant not in ("servo", "mujoco"),
+            "--plant servo or mujoco",
+        ),
         ("--damping-sq", args.damping_sq is not None and solver == "pinv", "a solver but pinv"),
         ("--priority", args.priority is not None and not hard, "--solver sns or qp"),
         (
@@ -191,6 +224,7 @@ def _simulate(args: argparse.Namespace) -> int:
             "configuration": {"source": source, "settings": data, "resolved": _resolved(setup)},
             "verdict": verdict.to_dict(),
             **metrics.to_dict(),
+            **_physics_record(setup),
         }
         title = f"{setup.label}: {setup.controller.chain.name}"
         if run.stride > 1:
@@ -222,13 +256,28 @@ def _simulate(args: argparse.Namespace) -> int:
 def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
     """Run ``setup`` and write its series to ``csv_path``.
 
-    Streamed on the compiled step where it applies, else (``qp``) by the reference loop.
+    Streamed on the compiled step where it applies, else (``qp``) by the reference loop;
+    on the physics twin by :func:`~pyclik.sim.twin.simulate_physics` (``qp``: the loop).
     """
     from pyclik.control.solvers import SolverKind
+    from pyclik.sim.mujoco_plant import MujocoPlant
     from pyclik.sim.simulation import simulate
     from pyclik.sim.stream import StreamedRun, simulate_to_csv
+    from pyclik.sim.twin import simulate_physics
 
     controller = setup.controller
+    if isinstance(setup.plant, MujocoPlant) and controller.solver is not SolverKind.QP:
+        run = simulate_physics(
+            controller,
+            setup.trajectory,
+            setup.plant,
+            setup.q0,
+            rate_hz=setup.rate_hz,
+            duration=setup.simulated_time,
+            label=setup.label,
+        )
+        run.result.write_csv(csv_path)
+        return StreamedRun(run.result.summary(), run.result, 1, run.result.time.shape[0])
     if controller.solver is SolverKind.QP:
         result = simulate(
             controller,
@@ -254,6 +303,24 @@ def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
     )
 
 
+def _physics_record(setup: SimulationSetup) -> dict[str, Any]:
+    """What the physics twin measured over every physics step, for metrics.json."""
+    from pyclik.sim.mujoco_plant import MujocoPlant
+
+    plant = setup.plant
+    if not isinstance(plant, MujocoPlant):
+        return {}
+    lowest, highest = plant.position_extremes
+    return {
+        "physics": {
+            "peak_efforts_nm": plant.peak_efforts.tolist(),
+            "torque_limits_nm": plant.torque_limits.tolist(),
+            "lowest_positions_rad": lowest.tolist(),
+            "highest_positions_rad": highest.tolist(),
+        }
+    }
+
+
 def _version() -> str:
     from pyclik import __version__
 
@@ -270,6 +337,8 @@ def _resolved(setup: SimulationSetup) -> dict[str, Any]:
     chain = controller.chain
     return {
         "chain": chain.name,
+        "joints": list(chain.joint_names),
+        "joint_kinds": list(chain.joint_kinds),
         # JSON has no infinity: an absent limit is null.
         "lower_limits": _finite(chain.lower),
         "upper_limits": _finite(chain.upper),
@@ -442,7 +511,8 @@ def _ros_controller(args: argparse.Namespace) -> int:
 def _ros_sim_hw(args: argparse.Namespace) -> int:
     from pyclik.ros.sim_hw import run_sim_hw
 
-    return run_sim_hw({"arms_file": args.arms} if args.arms else {}, _ros_args(args))
+    overrides = {"arms_file": args.arms, "physics": args.physics}
+    return run_sim_hw({k: v for k, v in overrides.items() if v}, _ros_args(args))
 
 
 def _add_plot_and_ros(commands: Any) -> None:
@@ -479,7 +549,8 @@ def _add_plot_and_ros(commands: Any) -> None:
         "sim-hw",
         help="simulated inner position loops (first-order servo) publishing /joint_states",
         description="Run the simulated hardware node (parameters: pyclik.ros.sim_hw).",
-        epilog="example:\n  pyclik ros sim-hw -p bandwidth:=30 -p rate_hz:=500",
+        epilog="examples:\n  pyclik ros sim-hw -p bandwidth:=30 -p rate_hz:=500\n"
+        "  pyclik ros sim-hw --physics mujoco -p torque_limit:=20",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     for node, handler in ((controller, _ros_controller), (sim, _ros_sim_hw)):
@@ -489,6 +560,11 @@ def _add_plot_and_ros(commands: Any) -> None:
         )
         node.add_argument("--params-file", help="ROS parameter YAML file")
         node.set_defaults(handler=handler)
+    sim.add_argument(
+        "--physics",
+        choices=("servo", "mujoco"),
+        help="first-order servo lags (default) or the MuJoCo twin (pyclik[physics])",
+    )
 
 
 def _add_view_flags(parser: Any, help_text: str | None) -> None:
@@ -632,12 +708,127 @@ def _integer(text: str, low: int) -> int:
     return value
 
 
+def _ik(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from pyclik.config import BUILTIN_MODEL, load_model
+    from pyclik.control.ik import DEFAULT_RESTARTS, IkSolver
+    from pyclik.geometry.rotations import quaternion_matrix, rpy_matrix
+    from pyclik.robot.chain import SerialChain
+
+    if args.urdf is not None:
+        if args.model or args.chain or not (args.base and args.tip):
+            raise PyclikError(
+                "--urdf: expected --base LINK and --tip LINK, without --model/--chain"
+            )
+        chain = SerialChain.from_urdf(args.urdf, base=args.base, tip=args.tip)
+    else:
+        if args.base or args.tip:
+            raise PyclikError("--base/--tip: expected with --urdf FILE")
+        chains = load_model(Path(args.model) if args.model else BUILTIN_MODEL)
+        name = args.chain or next(iter(chains))
+        if name not in chains:
+            raise PyclikError(f"--chain: expected one of {', '.join(chains)}, got {name!r}")
+        chain = chains[name]
+    target = np.eye(4)
+    target[:3, 3] = args.position
+    if args.quaternion is not None:
+        if not np.linalg.norm(args.quaternion) > 0.0:
+            raise PyclikError(f"--quaternion: expected a non-zero w x y z, got {args.quaternion}")
+        target[:3, :3] = quaternion_matrix(*args.quaternion)
+    elif args.rpy is not None:
+        target[:3, :3] = rpy_matrix(*args.rpy)
+    solver = IkSolver(
+        chain,
+        position_tolerance=args.position_tolerance,
+        angle_tolerance=args.angle_tolerance,
+        restarts=DEFAULT_RESTARTS if args.restarts is None else args.restarts,
+    )
+    result = solver.solve(target, args.seed, random_seed=args.random_seed)
+    summary = (
+        f"position error {result.position_error:.3g} m, angle error {result.angle_error:.3g} "
+        f"rad after {result.iterations} steps and {result.restarts} restarts"
+    )
+    if not result.success:
+        raise IkFailedError(
+            f"ik: no solution for {chain.name} within {args.position_tolerance:g} m and "
+            f"{args.angle_tolerance:g} rad (best: {summary})"
+        )
+    width = max(len(joint) for joint in chain.joint_names)
+    print(f"{chain.name}: solved, {summary}")
+    for joint, value, prismatic in zip(chain.joint_names, result.q, chain.prismatic, strict=True):
+        print(f"  {joint:<{width}}  {value: .9f} {'m' if prismatic else 'rad'}")
+    return 0
+
+
+class IkFailedError(PyclikError):
+    """``pyclik ik`` found no solution; the exit status is 1, not 2."""
+
+
 def _non_negative(text: str) -> int:
     return _integer(text, 0)
 
 
 def _positive(text: str) -> int:
     return _integer(text, 1)
+
+
+def _add_ik(commands: Any) -> None:
+    """The ``ik`` subcommand."""
+    ik = commands.add_parser(
+        "ik",
+        help="joint positions for a tool pose, inside the joint limits (positional IK)",
+        description="Solve positional inverse kinematics: iterate the hard-limit SNS step "
+        "from a seed (random by default) until the tool is within the tolerances of the "
+        "target, with random restarts inside the limits (pyclik.control.ik). Prints the "
+        "joint positions (rad, or m for a prismatic joint) and the residuals; exits 1 with "
+        "one line on stderr when no solution is found.",
+        epilog="examples:\n"
+        "  pyclik ik --position 0.3 -0.4 -0.1 --rpy 0 1.57 0\n"
+        "  pyclik ik --model arm.yaml --chain left_arm --position 0.3 0.4 -0.1 "
+        "--quaternion 1 0 0 0\n"
+        "  pyclik ik --urdf panda.urdf --base panda_link0 --tip panda_hand "
+        "--position 0.4 0 0.4 --rpy 3.14159 0 0",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ik.add_argument(
+        "--model", help="model YAML file (pyclik.config.load_model; default: the humanoid)"
+    )
+    ik.add_argument("--chain", help="chain of the model (default: its first, right_arm)")
+    ik.add_argument("--urdf", metavar="FILE", help="a URDF robot instead of a model file")
+    ik.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
+    ik.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link (the tool)")
+    ik.add_argument(
+        "--position",
+        type=float,
+        nargs=3,
+        required=True,
+        metavar=("X", "Y", "Z"),
+        help="target tool position in the base frame [m]",
+    )
+    turn = ik.add_mutually_exclusive_group(required=True)
+    turn.add_argument(
+        "--rpy",
+        type=float,
+        nargs=3,
+        metavar=("R", "P", "Y"),
+        help="target orientation as URDF roll, pitch, yaw (fixed axes X, Y, Z) [rad]",
+    )
+    turn.add_argument(
+        "--quaternion",
+        type=float,
+        nargs=4,
+        metavar=("W", "X", "Y", "Z"),
+        help="target orientation as a quaternion (normalised here)",
+    )
+    ik.add_argument("--seed", type=float, nargs="+", metavar="Q", help="start [rad], one per joint")
+    ik.add_argument("--position-tolerance", type=float, default=1e-6, help="[m] (default 1e-6)")
+    ik.add_argument("--angle-tolerance", type=float, default=1e-5, help="[rad] (default 1e-5)")
+    ik.add_argument(
+        "--restarts", type=_non_negative, help="random restarts (default: solve_ik's, 300)"
+    )
+    ik.add_argument("--random-seed", type=_non_negative, default=0, help="seed of the restarts")
+    ik.set_defaults(handler=_ik)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -679,6 +870,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.set_defaults(handler=_reproduce)
 
+    twin = commands.add_parser(
+        "twin",
+        help="Set 2 on the MuJoCo physics twin beside the ideal plant (needs pyclik[physics])",
+        description="Run Set 2 (K_p2, θ1 in [0, 0.05] rad) with the soft method (DLS with "
+        "joint-limit avoidance) and the hard-limit one (SNS) on the physics twin and on the "
+        "ideal plant, sweep the servo bandwidth, and rerun with the assumed masses halved "
+        "and doubled; write twin.md, twin.json and twin.png.",
+    )
+    twin.add_argument("--out", default="twin", help="output folder, replaced whole (default: twin)")
+    twin.add_argument("--duration", type=float, help="trajectory duration T [s] (default 10)")
+    twin.set_defaults(handler=_twin)
+
     sim = commands.add_parser(
         "simulate",
         help="simulate one configuration (YAML file and/or flags)",
@@ -697,6 +900,17 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--config", help="YAML simulation file (see pyclik.config.build_simulation)")
     sim.add_argument("--out", default="results/simulate", help="output folder")
     sim.add_argument("--arm", choices=("right", "left"), help="which humanoid arm")
+    sim.add_argument(
+        "--urdf",
+        metavar="FILE",
+        help="a URDF robot instead of the humanoid, with --base and --tip; the task then "
+        "starts at the tool's pose at q0 (default mid-limits)",
+    )
+    sim.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
+    sim.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link (the tool)")
+    sim.add_argument(
+        "--path", choices=("ellipse", "circle", "line"), help="the task's path (default ellipse)"
+    )
     sim.add_argument(
         "--solver",
         choices=("pinv", "dls", "sns", "qp"),
@@ -755,8 +969,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--timing", choices=("linear", "quintic"), help="time scaling")
     sim.add_argument("--rate", type=float, help="control rate [Hz]")
-    sim.add_argument("--plant", choices=("ideal", "servo"), help="joint-level plant")
-    sim.add_argument("--bandwidth", type=float, help="servo plant bandwidth [rad/s]")
+    sim.add_argument(
+        "--plant",
+        choices=("ideal", "servo", "mujoco"),
+        help="joint-level plant (mujoco: the physics twin, pyclik[physics])",
+    )
+    sim.add_argument(
+        "--bandwidth", type=float, help="servo or mujoco position-loop bandwidth [rad/s]"
+    )
     sim.add_argument(
         "--orientation-feedback",
         choices=("log", "euler"),
@@ -786,6 +1006,7 @@ def build_parser() -> argparse.ArgumentParser:
     tun.add_argument("--seed", type=_non_negative, default=0, help="random seed (≥ 0)")
     tun.add_argument("--top", type=_non_negative, default=10, help="rows of the results table")
     tun.set_defaults(handler=_tune)
+    _add_ik(commands)
     _add_plot_and_ros(commands)
     _add_view_and_animate(commands)
     return parser
@@ -794,7 +1015,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pyclik`` console script; returns the exit status.
 
-    0 on success; 1 for a simulated run that diverged or stalled (unless ``--keep-going``);
+    0 on success; 1 for a simulated run that diverged or stalled (unless ``--keep-going``)
+    or an ``ik`` target with no solution found;
     2 for every error, as one line on stderr; 130 on Ctrl-C; 141 when stdout was closed
     (``pyclik … | head``). None of these prints a traceback.
     """
@@ -805,6 +1027,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--objective needs --beta")
         status: int = args.handler(args)
         sys.stdout.flush()
+    except IkFailedError as exc:
+        print(f"pyclik: {exc}", file=sys.stderr)
+        return 1
     except PyclikError as exc:
         print(f"pyclik: error: {exc}", file=sys.stderr)
         return 2
