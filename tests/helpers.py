@@ -8,8 +8,14 @@ from types import ModuleType
 import numpy as np
 from scipy.linalg import polar
 
+from pyclik.control.controller import ClikController
 from pyclik.control.objectives import Objective
-from pyclik.robot.kinematics import thin_svd
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.robot.kinematics import forward_kinematics, thin_svd
+from pyclik.stress import stretched_elbow
+from pyclik.trajectory.paths import LinePath
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
+from pyclik.trajectory.timing import LinearTimeScaling
 from pyclik.typing import FloatArray
 
 
@@ -58,3 +64,35 @@ ROBOTS_FOLDER: Path = VALIDATE_URDF.robots_folder()
 
 PANDA_URDF = ROBOTS_FOLDER / "panda_description/urdf/panda.urdf"
 TALOS_URDF = ROBOTS_FOLDER / "talos_data/robots/talos_reduced.urdf"
+
+
+def damped_outside_start(
+    curvature_compensation: bool = True,
+) -> tuple[ClikController, FloatArray, PoseTrajectory]:
+    """SNS from outside the limits near the stretched elbow, damped: (controller, start, line).
+
+    The free right arm with limits ±1 rad and 2 rad/s, q1 = 1.3 rad (outside) and the elbow
+    0.3 rad past straight; a 0.5 s line, gains 5, position then orientation, a_max 40 rad/s²
+    and ε = 0.2, wide enough that SNS damps on most steps.
+    """
+    free = humanoid_arm("right")
+    arm = free.with_limits(
+        lower=np.full(7, -1.0), upper=np.full(7, 1.0), velocity_limits=np.full(7, 2.0)
+    )
+    start = np.zeros(7)
+    start[0], start[3] = 1.3, stretched_elbow(free) + 0.3
+    trajectory = PoseTrajectory(
+        LinePath(forward_kinematics(free, start).position, np.array([0.3, -0.3, -0.3])),
+        GeodesicRotation(np.eye(3), np.eye(3)),
+        LinearTimeScaling(0.5),
+    )
+    controller = ClikController(
+        arm,
+        solver="sns",
+        gains=5.0,
+        priorities=("position", "orientation"),
+        acceleration_limit=40.0,
+        damping_threshold=0.2,
+        curvature_compensation=curvature_compensation,
+    )
+    return controller, start, trajectory

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from helpers import damped_outside_start
 from pyclik.control.compiled import CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
@@ -19,7 +20,6 @@ from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics, jacobian
 from pyclik.sim.batch import simulate_batch
 from pyclik.sim.simulation import SimulationResult, simulate
-from pyclik.stress import stretched_elbow
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
 from pyclik.trajectory.timing import LinearTimeScaling
@@ -101,26 +101,7 @@ def test_compiled_sns_step_matches_the_reference_damped_and_outside_the_limits(
     at step 17 where the reference saturated (0, 3), 0.45 rad/s apart, because its closed
     form for σ_min² of the position rows, with two tiny singular values, kept a rank the
     reference's SVD had cut."""
-    free = humanoid_arm("right")
-    arm = free.with_limits(
-        lower=np.full(7, -1.0), upper=np.full(7, 1.0), velocity_limits=np.full(7, 2.0)
-    )
-    start = np.zeros(7)
-    start[0], start[3] = 1.3, stretched_elbow(free) + 0.3
-    trajectory = PoseTrajectory(
-        LinePath(forward_kinematics(free, start).position, np.array([0.3, -0.3, -0.3])),
-        GeodesicRotation(np.eye(3), np.eye(3)),
-        LinearTimeScaling(0.5),
-    )
-    controller = ClikController(
-        arm,
-        solver="sns",
-        gains=5.0,
-        priorities=("position", "orientation"),
-        acceleration_limit=40.0,
-        damping_threshold=0.2,
-        curvature_compensation=compensation,
-    )
+    controller, start, trajectory = damped_outside_start(compensation)
     compiled = CompiledController(controller)
     q = start.copy()
     previous = np.zeros(7)

@@ -7,6 +7,7 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
+from helpers import damped_outside_start
 from pyclik.control.compiled import CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
@@ -14,11 +15,9 @@ from pyclik.errors import InvalidInputError, NumericalError, UnreachableError
 from pyclik.paper import GAINS_KP1, GAINS_KP2, ellipse_trajectory
 from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
 from pyclik.paper.runs import right_arm
-from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.batch import BatchMetrics, simulate_batch
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.sim.simulation import SERIES, simulate
-from pyclik.stress import stretched_elbow
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
 from pyclik.trajectory.timing import LinearTimeScaling
@@ -189,25 +188,9 @@ def test_sns_accumulators_match_the_compiled_step_by_step() -> None:
     # Starts outside the limits near the straight elbow (a wide ε: SNS damps), with an
     # acceleration limit: the damping, late-window and inside-acceleration accumulators,
     # against the same kernel stepped from Python.
-    arm = FREE.with_limits(
-        lower=np.full(7, -1.0), upper=np.full(7, 1.0), velocity_limits=np.full(7, 2.0)
-    )
+    controller, start, trajectory = damped_outside_start()
+    arm = controller.chain
     dt = 0.01
-    start = np.zeros(7)
-    start[3] = stretched_elbow(FREE) + 0.3
-    start[0] = 1.3
-    target = LinePath(forward_kinematics(FREE, start).position, np.array([0.3, -0.3, -0.3]))
-    trajectory = PoseTrajectory(
-        target, GeodesicRotation(np.eye(3), np.eye(3)), LinearTimeScaling(0.5)
-    )
-    controller = ClikController(
-        arm,
-        solver="sns",
-        gains=5.0,
-        priorities=("position", "orientation"),
-        acceleration_limit=40.0,
-        damping_threshold=0.2,
-    )
     batch = simulate_batch([controller], trajectory, start[None, :], duration=1.0)
     steps = batch.time.size
     compiled = CompiledController(controller)
