@@ -55,7 +55,7 @@ from pyclik.control.compiled import (
     pack_settings,
     sns_clik_step,
 )
-from pyclik.control.compiled_sns import _all_finite, _smallest_eigenvalue
+from pyclik.control.compiled_sns import _CUBIC_CONDITION, _all_finite, _smallest_eigenvalue
 from pyclik.control.controller import ClikController, TaskName
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NotARotationError
@@ -820,12 +820,12 @@ def _unconstrained_step(
     if not _cholesky(gram, 0.0, factor):
         return False
     _inverse_from_cholesky(factor, gram_inverse)
-    position_smallest = _smallest_eigenvalue(
+    position_smallest, position_condition = _smallest_eigenvalue(
         gram[0, 0], gram[0, 1], gram[0, 2], gram[1, 1], gram[1, 2], gram[2, 2], 3
     )
     # The Schur complement's inverse is the orientation block of (J Jᵀ)⁻¹: its largest
     # eigenvalue is 1/σ_min² of the orientation level.
-    orientation_largest = -_smallest_eigenvalue(
+    negated_largest, orientation_condition = _smallest_eigenvalue(
         -gram_inverse[3, 3],
         -gram_inverse[3, 4],
         -gram_inverse[3, 5],
@@ -834,7 +834,12 @@ def _unconstrained_step(
         -gram_inverse[5, 5],
         3,
     )
-    if not (position_smallest >= threshold_sq and orientation_largest * threshold_sq <= 1.0):
+    # Where the closed form is not accurate enough to decide (two eigenvalues close
+    # together), SNS decides instead.
+    accurate = max(position_condition, orientation_condition) <= _CUBIC_CONDITION
+    if not (
+        accurate and position_smallest >= threshold_sq and -negated_largest * threshold_sq <= 1.0
+    ):
         return False
     _product(gram_inverse, task, coefficients)
     _transposed_product(jacobian, coefficients, stepped)
