@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -20,7 +21,7 @@ from pyclik.robot.kinematics import forward_kinematics, jacobian
 from pyclik.sim.batch import simulate_batch
 from pyclik.sim.simulation import SimulationResult, simulate
 from pyclik.trajectory.paths import LinePath
-from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample, start_at
 from pyclik.trajectory.timing import LinearTimeScaling
 
 DT = 0.01
@@ -161,6 +162,52 @@ def test_random_limits_and_targets_stay_inside(seed: int) -> None:
     first = int(np.argmax(inside)) if inside.any() else run.time.shape[0]
     assert np.all(inside[first:])
     assert np.all(np.abs(run.joint_velocities) <= chain.velocity_limits + LIMIT_TOLERANCE)
+
+
+@pytest.mark.parametrize("priorities", [("pose",), ("position", "orientation")])
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_start_just_outside_a_limit_recovers_and_tracks(
+    priorities: tuple[str, ...], compiled: bool
+) -> None:
+    # Set 2's arm 0.2 mrad below θ1's lower limit, on the paper's ellipse started at the
+    # tool there. Back at θ1 = 0 the task asks θ1 down by what the start was below, which no
+    # other joint gives at q = 0 (J without its first column has rank 5): SNS used to drop
+    # the level there for good, and the arm never moved (160 mm behind, scale 0 throughout).
+    controller = ClikController(
+        SET2_ARM,
+        solver="sns",
+        gains=parameters.GAINS_KP2,
+        damping_sq=parameters.DAMPING_SQ,
+        priorities=priorities,
+    )
+    stepper = CompiledController(controller) if compiled else None
+    excess = 2e-4
+    q = np.zeros(7)
+    q[0] = SET2_ARM.lower[0] - excess
+    tool = forward_kinematics(SET2_ARM, q)
+    trajectory = start_at(parameters.ellipse_trajectory(), tool.position, tool.rotation)
+    back = math.ceil(excess / (SET2_ARM.velocity_limits[0] * DT))
+    previous = np.zeros(7)
+    for k in range(300):
+        desired = trajectory.sample(k * DT)
+        if stepper is None:
+            result = controller.step(q, desired, DT, previous)
+            velocity, scales, error = (
+                result.joint_velocity,
+                result.task_scales,
+                result.position_error,
+            )
+        else:
+            velocity = stepper.step(q, desired, None, DT, previous)
+            scales, error = stepper.last.task_scales, stepper.last.position_error
+        if k >= back:
+            assert (
+                SET2_ARM.lower[0] - LIMIT_TOLERANCE <= q[0] <= SET2_ARM.upper[0] + LIMIT_TOLERANCE
+            )
+            assert scales == (1.0,) * len(priorities)
+            assert np.linalg.norm(error) < 1e-3
+        previous = velocity
+        q = q + DT * velocity
 
 
 def test_the_box_uses_the_period_and_the_acceleration_limit() -> None:

@@ -134,6 +134,19 @@ def test_dropped_level_is_reported() -> None:
         np.testing.assert_allclose(result.joint_velocity, 0.5 * np.eye(N)[1], atol=1e-15)
 
 
+def test_a_level_left_rank_deficient_by_its_saturation_keeps_what_it_can() -> None:
+    # Row 0 asks joint 0 up, where its box ends at 0, and no other joint moves row 0: held at
+    # its bound, joint 0 leaves the level rank 1. Row 1 is still met, not the whole level
+    # dropped (which, with Δ = 0 leaving q as it is, would repeat at every later step).
+    upper = np.ones(N)
+    upper[0] = 0.0
+    tasks = [(np.eye(2, N), [1.0, 0.5])]
+    for solve in (sns_solve, compiled_sns_solve):
+        result = solve(tasks, -1.0, upper)
+        assert result.dropped_levels == ()
+        np.testing.assert_allclose(result.joint_velocity, 0.5 * np.eye(N)[1], atol=1e-15)
+
+
 def test_secondary_velocity_stays_in_the_null_space() -> None:
     rng = np.random.default_rng(3)
     jacobian, velocity = rng.normal(size=(3, N)), rng.normal(size=3) * 0.1
