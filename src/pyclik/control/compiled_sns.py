@@ -617,13 +617,7 @@ def _saturate(
         if full_rank < 0:
             full_rank = rank
         elif rank < full_rank and level >= 0:
-            moving = False
-            for j in range(n):
-                moving = moving or a[j] != 0.0
-            if best_scale > SCALE_TOLERANCE or not moving:
-                break
-            # As the reference: at scale 0 so far, go on at the lower rank while a ≠ 0.
-            full_rank = rank
+            break
         scale, critical = _largest_scale(base, b, a, lower, upper, free)
         move = 0.0
         if critical >= 0:

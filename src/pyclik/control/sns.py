@@ -22,15 +22,9 @@ below 1 the most critical joint (the first to leave the box as s grows) is satur
 bound it would cross and the level is solved again (Flacco et al. 2015, Algorithm 1 with the
 scaling of Algorithm 3). The level stops when the task is met, or when one more saturation
 would lower the rank of the stack: then the best scale seen is kept. Fewer free joints than
-that rank cannot carry it, so the loop stops there without solving again. Where the best
-scale seen is 0, a drop in rank does not stop the loop while the free joints still move the
-level (a ≠ 0): it goes on at the lower rank, as for a level rank-deficient from the first
-solve, and the part of the task no free joint can move is left undone. Stopping would drop
-the level, and Δ = 0 leaves q where it is: a joint on its bound that the level needs moved
-outwards, the other joints singular in that direction, would stall the arm for good. At
-s = 1 a level of full rank is met exactly, ``J_k θ̇ = v_k``; at s < 1,
-``J_k θ̇ = J_k θ̇_{k−1} + s r_k``: the part of the task the levels above left undone is
-scaled. This generalises the paper's ``J_k θ̇ = s v_k``
+that rank cannot carry it, so the loop stops there without solving again. At s = 1 the task is met
+exactly, ``J_k θ̇ = v_k``; at s < 1, ``J_k θ̇ = J_k θ̇_{k−1} + s r_k``: the part of the task
+the levels above left undone is scaled. This generalises the paper's ``J_k θ̇ = s v_k``
 (equal for the first level whenever 0 is inside the box) so that s = 0, "level dropped",
 always means ``Δ = 0`` and is always feasible; that is what makes the result lie in the box
 whatever the input.
@@ -485,10 +479,7 @@ def _saturate(
         if full_rank < 0:
             full_rank = candidate.rank
         elif candidate.rank < full_rank and jacobian is not None:
-            if (best is not None and best.scale > SCALE_TOLERANCE) or not np.any(candidate.a):
-                break
-            # At scale 0 so far, go on at the lower rank (module docstring).
-            full_rank = candidate.rank
+            break
         scale, critical = largest_scale(base + candidate.b, candidate.a, lower, upper, free)
         move = 0.0
         if critical >= 0:
