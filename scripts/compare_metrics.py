@@ -11,8 +11,8 @@ import json
 import sys
 from pathlib import Path
 
-TIMING_KEYS = frozenset({"wall_time_s"})
-"""Keys whose values are wall-clock times [s], different in every run."""
+TIMING_KEYS = frozenset({"wall_time_s", "written_at"})
+"""Keys whose values are wall-clock times [s] or the time of writing, different in every run."""
 
 
 def differences(before: object, after: object, path: str = "") -> list[str]:

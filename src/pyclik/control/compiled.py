@@ -171,6 +171,18 @@ def pack_hard_settings(controller: ClikController) -> FloatArray:
     return hard
 
 
+@inline_jit
+def copy_vector(source: FloatArray, target: FloatArray) -> None:
+    """``target[:] = source`` for two vectors of one length, which the caller guarantees.
+
+    numba's slice assignment checks the shapes, and the error message it would format
+    costs its string machinery: about 3 s of the first compile, for a check the kernels'
+    fixed shapes never fail.
+    """
+    for i in range(source.shape[0]):
+        target[i] = source[i]
+
+
 @jit
 def forward_kinematics(
     placements: FloatArray, axes: FloatArray, tool: FloatArray, q: FloatArray, frames: FloatArray
@@ -203,7 +215,8 @@ def forward_kinematics(
                     value += previous[a, 2] * placement[2, b]
                     moved[a, b] = value + (previous[a, 3] if b == 3 else 0.0)
         if j == n:
-            frames[n] = moved
+            for a in range(3):
+                copy_vector(moved[a], frames[n, a])
             break
         x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
         if packed and axes[j, 3] != 0.0:
@@ -558,7 +571,7 @@ def _task_velocity(
     for a in range(3):
         error[a] = desired_position[a] - tool_frame[a, 3]
     if settings[Setting.FEEDBACK] == 0.0:
-        error[3:] = orientation_error
+        copy_vector(orientation_error, error[3:])
     else:
         actual_euler = np.empty(3)
         _euler_zyx(actual_rotation, actual_euler)

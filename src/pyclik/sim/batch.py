@@ -2,8 +2,9 @@
 
 Each run has its own controller (solver, K_p, λ², β, chain), start configuration, plant and
 trajectory; all share the control rate and the number of steps. The runs are spread over
-the CPU cores and each follows exactly the loop of :func:`pyclik.sim.simulation.simulate`
-through :func:`pyclik.control.compiled.clik_step` (or, for ``solver="sns"``,
+the CPU cores (one thread per core, each running one compiled run at a time) and each
+follows exactly the loop of :func:`pyclik.sim.simulation.simulate` through
+:func:`pyclik.control.compiled.clik_step` (or, for ``solver="sns"``,
 :func:`pyclik.control.compiled.sns_clik_step`, given the last period's θ̇ for its box), so a
 run's result does not depend on the batch it is in. Metrics are accumulated on the fly; the
 full time series are kept only when asked for (``record=True``), since 10,000 runs of 1,001
@@ -13,14 +14,16 @@ steps would need gigabytes.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import IntEnum
 
+import numba
 import numpy as np
-from numba import prange
 
-from pyclik._jit import jit, parallel_jit
+from pyclik._jit import jit
 from pyclik.control.compiled import (
     DIAGNOSTICS_SIZE,
     HARD_HEAD,
@@ -28,6 +31,7 @@ from pyclik.control.compiled import (
     Diagnostic,
     Hard,
     clik_step,
+    copy_vector,
     forward_kinematics,
     geometric_jacobian,
     pack_hard_settings,
@@ -85,6 +89,10 @@ class Summary(IntEnum):
 
 
 _SUMMARY_SIZE = 28
+
+# numba.config sets its attributes at import, unknown to its type stubs.
+BATCH_THREADS: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+"""Threads :func:`simulate_batch` runs on: one per CPU core, or ``NUMBA_NUM_THREADS``."""
 
 
 def fresh_summary(runs: int) -> FloatArray:
@@ -160,9 +168,9 @@ def run_steps(
     for c in range(positions.shape[0]):
         k = first + c
         if record:
-            recorded_q[c] = q
-            recorded_reference[c] = reference
-        previous[:] = velocity
+            copy_vector(q, recorded_q[c])
+            copy_vector(reference, recorded_reference[c])
+        copy_vector(velocity, previous)
         if sns:
             finite = sns_clik_step(
                 placements,
@@ -210,8 +218,8 @@ def run_steps(
             summary[Summary.DIVERGED_AT] = k if first < 0.0 else first
             return
         if record:
-            recorded_velocity[c] = velocity
-            recorded_diagnostics[c] = diagnostics
+            copy_vector(velocity, recorded_velocity[c])
+            copy_vector(diagnostics, recorded_diagnostics[c])
         if sns:
             for level in range(levels):
                 summary[Summary.TASK_SCALE_MIN] = min(
@@ -227,7 +235,7 @@ def run_steps(
         if k == 0 or position_error > summary[Summary.POSITION_ERROR_MAX]:
             summary[Summary.POSITION_ERROR_MAX] = position_error
             summary[Summary.WORST_STEP] = k
-            worst_q[:] = q
+            copy_vector(q, worst_q)
         distance = math.sqrt(error_sq)
         if k < edge:
             summary[Summary.EARLY_DISTANCE] = max(summary[Summary.EARLY_DISTANCE], distance)
@@ -302,7 +310,6 @@ def run_steps(
             q[j] = reference[j] + (q[j] - reference[j]) * decay
 
 
-@parallel_jit
 def _run_batch(
     placements: FloatArray,
     axes: FloatArray,
@@ -331,45 +338,73 @@ def _run_batch(
     recorded_velocity: FloatArray,
     recorded_diagnostics: FloatArray,
 ) -> None:
-    for run in prange(q0.shape[0]):
-        # prange counts in uint64; uint64 mixed with int64 would type as float64.
-        i = np.int64(run)
-        c = chain_index[i]
-        t = trajectory_index[i]
-        # Without recording, the series arrays hold one unused row.
-        r = i if record else np.int64(0)
-        start = q0[i]
-        run_steps(
-            placements[c],
-            axes[c],
-            tool[c],
-            lower[c],
-            upper[c],
-            speed_limits[c],
-            divergence[c],
-            settings[i],
-            hard[i],
-            start.copy(),
-            start.copy(),
-            np.zeros(start.shape[0]),
-            decay[i],
-            positions[t],
-            rotations[t],
-            twists[t],
-            eulers[t],
-            dt,
-            # int64, not Literal[0], as the streamed run's first step: one run_steps.
-            np.int64(0),  # type: ignore[arg-type]
-            positions.shape[1],
-            edge,
-            summary[i],
-            worst_q[i],
-            record,
-            recorded_q[r],
-            recorded_reference[r],
-            recorded_velocity[r],
-            recorded_diagnostics[r],
-        )
+    """Every run through :func:`run_steps`, on :data:`BATCH_THREADS` threads, in place.
+
+    ``run_steps`` releases the GIL, so the threads compute in parallel and only take turns
+    to pass each run's arguments (a few µs against milliseconds of steps). A compiled
+    ``prange`` loop around ``run_steps`` would do the same, but numba optimises the whole
+    step again inside it: a third of the first run's compile, for no faster batch. Each
+    thread takes the next run when it finishes one, so a batch of slow SNS runs and fast
+    pinv runs keeps both cores busy to its end.
+    """
+    runs = q0.shape[0]
+    following = iter(range(runs))
+    handing_out = threading.Lock()
+    stop = threading.Event()
+
+    def work() -> None:
+        while not stop.is_set():
+            with handing_out:
+                i = next(following, None)
+            if i is None:
+                return
+            c = chain_index[i]
+            t = trajectory_index[i]
+            # Without recording, the series arrays hold one unused row.
+            r = i if record else 0
+            run_steps(
+                placements[c],
+                axes[c],
+                tool[c],
+                lower[c],
+                upper[c],
+                speed_limits[c],
+                divergence[c],
+                settings[i],
+                hard[i],
+                q0[i].copy(),
+                q0[i].copy(),
+                np.zeros(q0.shape[1]),
+                float(decay[i]),
+                positions[t],
+                rotations[t],
+                twists[t],
+                eulers[t],
+                dt,
+                0,
+                positions.shape[1],
+                edge,
+                summary[i],
+                worst_q[i],
+                record,
+                recorded_q[r],
+                recorded_reference[r],
+                recorded_velocity[r],
+                recorded_diagnostics[r],
+            )
+
+    threads = min(BATCH_THREADS, runs)
+    if threads == 1:
+        work()
+        return
+    with ThreadPoolExecutor(threads, thread_name_prefix="pyclik-batch") as pool:
+        workers = [pool.submit(work) for _ in range(threads)]
+        try:
+            for worker in workers:
+                worker.result()
+        finally:
+            # On an error or Ctrl-C here, the other threads end after their current run.
+            stop.set()
 
 
 @jit
