@@ -11,10 +11,14 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 # [qp] (daqp, one small wheel): reproduce's weighted hard-limit run of claim 3 needs it.
-# --no-compile: pip would byte-compile every installed file (5 of its 12 s of CPU); Python
-# compiles the few modules pyclik imports on first use instead.
+# uv installs the same wheels in about 1 s of CPU where pip takes 7 s (pip installs uv
+# itself first, about 1 s); where uv cannot (no uv wheel, an index only pip is configured
+# for) pip does it all. Neither byte-compiles the installed files (pip's --no-compile, 5 of
+# its 12 s of CPU otherwise): Python compiles the few modules pyclik imports on first use.
 $(VENV)/.installed-base: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet --no-compile -e '.[qp]'
+	{ $(BIN)/python -m pip install --quiet --no-compile uv && \
+	  $(BIN)/uv pip install --quiet --python $(BIN)/python -e '.[qp]'; } || \
+	  $(BIN)/python -m pip install --quiet --no-compile -e '.[qp]'
 	touch $@
 
 # [ros] too: the tests run both ROS nodes end to end, and mypy checks them against rclpy.
