@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import threading
 from dataclasses import fields
+from typing import Any
 
 import numpy as np
 import pytest
@@ -15,6 +17,7 @@ from pyclik.errors import InvalidInputError, NumericalError, UnreachableError
 from pyclik.paper import GAINS_KP1, GAINS_KP2, ellipse_trajectory
 from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
 from pyclik.paper.runs import right_arm
+from pyclik.sim import batch as batch_module
 from pyclik.sim.batch import BatchMetrics, simulate_batch
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.sim.simulation import SERIES, simulate
@@ -75,6 +78,55 @@ def test_each_run_of_a_batch_equals_the_run_alone() -> None:
         np.testing.assert_allclose(
             batch.run(i).joint_positions, alone.run(0).joint_positions, rtol=0, atol=1e-12
         )
+
+
+def mixed_batch() -> tuple[list[ClikController], list[PoseTrajectory], list[Plant]]:
+    controllers, trajectories, plants = varied_batch(8)
+    sns = ClikController(LIMITED.with_limits(velocity_limits=[1.0] * 7), solver="sns")
+    return [*controllers, sns, sns], [*trajectories, ELLIPSE, QUINTIC], [*plants, *plants[:2]]
+
+
+def test_threads_give_the_batch_of_one_thread_bit_for_bit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    controllers, trajectories, plants = mixed_batch()
+    ran_on: list[str] = []
+    compiled_run = batch_module.run_steps
+
+    def recording_run(*arguments: Any) -> None:
+        ran_on.append(threading.current_thread().name)
+        compiled_run(*arguments)
+
+    monkeypatch.setattr(batch_module, "run_steps", recording_run)
+    monkeypatch.setattr(batch_module, "BATCH_THREADS", 2)
+    threaded = simulate_batch(controllers, trajectories, plants=plants, record=True)
+    assert len(ran_on) == len(controllers)
+    assert all(name.startswith("pyclik-batch") for name in ran_on)
+    ran_on.clear()
+    monkeypatch.setattr(batch_module, "BATCH_THREADS", 1)
+    serial = simulate_batch(controllers, trajectories, plants=plants, record=True)
+    assert ran_on == [threading.current_thread().name] * len(controllers)
+    for field in fields(BatchMetrics):
+        np.testing.assert_array_equal(
+            getattr(threaded.metrics, field.name), getattr(serial.metrics, field.name)
+        )
+    for i in range(len(controllers)):
+        for name in ("joint_positions", "joint_velocities", "position_error"):
+            np.testing.assert_array_equal(
+                getattr(threaded.run(i), name), getattr(serial.run(i), name)
+            )
+
+
+def test_an_error_in_a_batch_thread_reaches_the_caller(monkeypatch: pytest.MonkeyPatch) -> None:
+    controllers, trajectories, plants = mixed_batch()
+
+    def failing_run(*arguments: Any) -> None:
+        raise MemoryError("no room for the run")
+
+    monkeypatch.setattr(batch_module, "run_steps", failing_run)
+    monkeypatch.setattr(batch_module, "BATCH_THREADS", 2)
+    with pytest.raises(MemoryError, match="no room"):
+        simulate_batch(controllers, trajectories, plants=plants)
 
 
 def test_batch_matches_the_reference_simulation() -> None:
