@@ -306,3 +306,68 @@ def test_unreadable_files_raise_config_errors(tmp_path: Path) -> None:
     large.write_bytes(b"<robot>" + b" " * MAX_FILE_BYTES + b"</robot>")
     with pytest.raises(ConfigError, match=r"more than the 1,048,576"):
         SerialChain.from_urdf(large, base="a", tip="b")
+
+
+def visual(mesh: str, material: str = "") -> str:
+    origin = '<origin xyz="0.1 0 0.2" rpy="0 0.5 0"/>'
+    return f"<visual>{origin}<geometry>{mesh}</geometry>{material}</visual>"
+
+
+def test_visual_meshes_are_kept_as_resolved_references(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    package = tmp_path / "arm_description"
+    (package / "urdf").mkdir(parents=True)
+    (package / "meshes").mkdir()
+    for name in ("base.stl", "upper.stl"):
+        (package / "meshes" / name).write_text("solid empty\nendsolid empty\n")
+    installed = tmp_path / "install" / "share" / "tools_description"
+    installed.mkdir(parents=True)
+    (installed / "flange.stl").write_text("solid empty\nendsolid empty\n")
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path / "install"))
+    base = visual('<mesh filename="package://arm_description/meshes/base.stl"/>')
+    upper = visual(
+        '<mesh filename="../meshes/upper.stl" scale="2 2 3"/>', '<material name="steel"/>'
+    )
+    box = visual('<box size="1 1 1"/>')
+    flange = visual('<mesh filename="package://tools_description/flange.stl"/>')
+    gone = visual(
+        '<mesh filename="package://arm_description/meshes/gone.stl"/>',
+        '<material name="red"><color rgba="1 0 0 0.5"/></material>',
+    )
+    document = f"""<robot name="visual">
+      <material name="steel"><color rgba="0.5 0.5 0.6 1"/></material>
+      <link name="world">{base}</link>
+      <link name="upper">{upper}</link>
+      <link name="lower">{box}</link>
+      <link name="flange">{flange}{gone}</link>
+      {joint("shoulder", "revolute", "world", "upper", LIMIT)}
+      {joint("elbow", "revolute", "upper", "lower", LIMIT)}
+      <joint name="mount" type="fixed"><parent link="lower"/><child link="flange"/>
+        <origin xyz="0 0 0.3"/></joint>
+    </robot>"""
+    path = package / "urdf" / "arm.urdf"
+    path.write_text(document)
+    chain = SerialChain.from_urdf(path, base="world", tip="flange")
+    # The box of "lower" is not a mesh: it is drawn as the view's own link.
+    assert [(v.link, v.frame, v.found) for v in chain.visuals] == [
+        ("world", -1, True),
+        ("upper", 0, True),
+        ("flange", 1, True),
+        ("flange", 1, False),
+    ]
+    assert [Path(v.mesh) for v in chain.visuals[:3]] == [
+        (package / "meshes" / "base.stl").resolve(),
+        (package / "meshes" / "upper.stl").resolve(),
+        (installed / "flange.stl").resolve(),
+    ]
+    assert chain.visuals[3].mesh == "package://arm_description/meshes/gone.stl"
+    assert chain.visuals[1].scale == (2.0, 2.0, 3.0)
+    assert chain.visuals[1].colour == (0.5, 0.5, 0.6, 1.0)
+    assert chain.visuals[0].colour is None
+    assert chain.visuals[3].colour == (1.0, 0.0, 0.0, 0.5)
+    # The flange's mesh sits on the elbow's frame, past the fixed mount.
+    mount = np.eye(4)
+    mount[2, 3] = 0.3
+    np.testing.assert_allclose(chain.visuals[2].origin, mount @ chain.visuals[0].origin)
+    assert chain.with_limits(velocity_limits=[1.0, 1.0]).visuals == chain.visuals

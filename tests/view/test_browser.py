@@ -17,13 +17,15 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from helpers import PANDA_URDF
 from pyclik.control.controller import ClikController
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.paper.parameters import GAINS_KP2, ellipse_trajectory
+from pyclik.robot.chain import SerialChain
 from pyclik.sim.simulation import simulate
 from pyclik.typing import FloatArray
 from pyclik.view.browser import BrowserView, LiveView
-from pyclik.view.scene import ArmTrack
+from pyclik.view.scene import ArmTrack, load_meshes, visual_poses
 from pyclik.view.screenshot import Page, open_page
 
 WIDTH, HEIGHT = 800, 600
@@ -136,6 +138,40 @@ def test_every_request_stays_on_the_view(view: BrowserView, page: Page) -> None:
     assert page.requests
     foreign = [url for url in page.requests if not url.startswith((view.url, "blob:", "data:"))]
     assert not foreign
+
+
+def test_a_urdf_arm_is_drawn_with_its_meshes() -> None:
+    panda = SerialChain.from_urdf(PANDA_URDF, base="panda_link0", tip="panda_hand")
+    meshes = load_meshes(panda)
+    assert meshes is not None
+    q = np.array([0.3, -0.4, 0.2, -2.0, 0.1, 1.8, 0.6])
+    shown = BrowserView({"panda": panda}, port=0)
+    try:
+        shown.publish(0.0, {"panda": (q, None, None)})
+        deadline = time.monotonic() + 30.0
+        while shown.frames == 0 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        (nodes,) = shown._nodes.values()
+        assert nodes.meshes is not None
+        assert not nodes.links.visible  # the meshes replace the cylinders
+        with open_page(shown.url, WIDTH, HEIGHT) as opened:
+            drawn = image(opened.steady_screenshot())
+            for handle in nodes.meshes.frames.values():
+                handle.visible = False
+            bare = image(opened.steady_screenshot())
+            (client,) = shown.server.get_clients().values()
+    finally:
+        shown.close()
+    # The middle of each link's mesh, where pyclik's kinematics puts it, is drawn.
+    middles = np.array(
+        [
+            (pose @ np.append(mesh.bounding_box.centroid, 1.0))[:3]
+            for (_, mesh), pose in zip(meshes, visual_poses(panda, q), strict=True)
+        ]
+    )
+    assert changed_near(bare, drawn, project(client, middles), radius=2) == len(middles)
+    # Meshes, not lines: the arm covers a good part of the page.
+    assert np.mean(np.any(np.abs(bare - drawn) > 30.0, axis=2)) > 0.02
 
 
 def test_live_view_draws_in_its_own_process() -> None:

@@ -3,11 +3,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import PANDA_URDF
 from pyclik.cli import main
 from pyclik.control.controller import ClikController
 from pyclik.errors import ConfigError
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.paper.parameters import ellipse_trajectory
+from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics, joint_frames
 from pyclik.sim.simulation import simulate
 from pyclik.view.scene import (
@@ -17,8 +19,10 @@ from pyclik.view.scene import (
     ArmTrack,
     frame_rate_stride,
     limit_states,
+    load_meshes,
     load_tracks,
     skeleton,
+    visual_poses,
 )
 
 
@@ -83,3 +87,43 @@ def test_frame_stride_gives_the_asked_rate() -> None:
     assert frame_rate_stride(time, 20.0) == 5
     assert frame_rate_stride(time, 500.0) == 1
     assert frame_rate_stride(time[:1], 20.0) == 1
+
+
+def test_urdf_meshes_are_posed_where_the_urdf_puts_their_links() -> None:
+    import yourdfpy
+
+    chain = SerialChain.from_urdf(PANDA_URDF, base="panda_link0", tip="panda_hand")
+    assert [v.link for v in chain.visuals] == [f"panda_link{i}" for i in range(8)] + ["panda_hand"]
+    # yourdfpy's own scene graph is the reference: the link frames it computes, times each
+    # visual's origin in the URDF.
+    reference = yourdfpy.URDF.load(str(PANDA_URDF), build_scene_graph=True, load_meshes=False)
+    origins = {
+        link.name: np.eye(4) if link.visuals[0].origin is None else link.visuals[0].origin
+        for link in reference.robot.links
+        if link.visuals
+    }
+    rng = np.random.default_rng(11)
+    for q in chain.random_configurations(4, rng):
+        reference.update_cfg(dict(zip(chain.joint_names, q, strict=True)))
+        poses = visual_poses(chain, q)
+        for visual, pose in zip(chain.visuals, poses, strict=True):
+            expected = reference.get_transform(visual.link, "panda_link0") @ origins[visual.link]
+            np.testing.assert_allclose(pose, expected, atol=1e-12)
+    meshes = load_meshes(chain)
+    assert meshes is not None
+    assert [visual for visual, _ in meshes] == list(chain.visuals)
+    assert all(len(mesh.faces) > 1000 for _, mesh in meshes)
+
+
+def test_a_missing_mesh_warns_and_draws_the_arm_as_links(tmp_path: Path) -> None:
+    # A copy of the Panda's URDF elsewhere, naming its meshes by absolute path, one of them
+    # wrong.
+    text = PANDA_URDF.read_text().replace("visual/link3.dae", "visual/link3_gone.dae")
+    package = "package://example-robot-data/robots/panda_description/"
+    path = tmp_path / "panda.urdf"
+    path.write_text(text.replace(package, f"{PANDA_URDF.parents[1]}/"))
+    chain = SerialChain.from_urdf(path, base="panda_link0", tip="panda_hand")
+    assert [v.link for v in chain.visuals if not v.found] == ["panda_link3"]
+    with pytest.warns(UserWarning, match=r"link3_gone.dae of link 'panda_link3' \(no such file\)"):
+        assert load_meshes(chain) is None
+    assert load_meshes(humanoid_arm("right")) is None

@@ -72,6 +72,35 @@ JOINT_KINDS = (REVOLUTE, PRISMATIC)
 
 
 @dataclass(frozen=True, eq=False)
+class LinkVisual:
+    """A mesh a URDF draws with one link of a chain: plain data, nothing loaded.
+
+    The 3-D view loads the file (trimesh) and poses it from the chain's own forward
+    kinematics: at ``frames[frame] @ origin``, where ``frames`` are the joint frames of
+    :func:`~pyclik.robot.kinematics.forward_kinematics_kernel` and ``frame = -1`` is the
+    chain's base frame.
+
+    Attributes:
+        link: The URDF link the mesh belongs to.
+        frame: Index of the chain frame the link moves with (-1: the base frame).
+        origin: That frame to the mesh's frame, (4, 4) [m].
+        mesh: The mesh file, resolved to a path on this machine where found (``package://``
+            and relative names), else as the URDF gives it.
+        found: Whether ``mesh`` names an existing file.
+        scale: The URDF's ``<mesh scale>`` per axis.
+        colour: The URDF's material colour, RGBA in [0, 1], or None (the file's own).
+    """
+
+    link: str
+    frame: int
+    origin: FloatArray
+    mesh: str
+    found: bool
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    colour: tuple[float, float, float, float] | None = None
+
+
+@dataclass(frozen=True, eq=False)
 class SerialChain:
     """A serial chain of revolute and prismatic joints with joint limits.
 
@@ -92,6 +121,7 @@ class SerialChain:
         velocity_limits: Joint speed limits [rad/s or m/s], shape (n,); ``+inf`` where
             unlimited.
         joint_kinds: :data:`REVOLUTE` or :data:`PRISMATIC` per joint.
+        visuals: The meshes a URDF gives the chain's links (empty for other chains).
     """
 
     name: str
@@ -104,6 +134,7 @@ class SerialChain:
     velocity_limits: FloatArray
     dh_rows: tuple[DHRow, ...] | None = field(default=None, repr=False)
     joint_kinds: tuple[str, ...] = ()
+    visuals: tuple[LinkVisual, ...] = field(default=(), repr=False)
 
     @classmethod
     def from_placements(
@@ -119,6 +150,7 @@ class SerialChain:
         velocity_limits: Sequence[float] | FloatArray | None = None,
         dh_rows: Sequence[DHRow] | None = None,
         joint_kinds: Sequence[str] | None = None,
+        visuals: Sequence[LinkVisual] = (),
     ) -> SerialChain:
         """Build a chain from per-joint placements and axes, checking every input.
 
@@ -134,6 +166,7 @@ class SerialChain:
             dh_rows: The DH table the chain came from, kept for reference.
             joint_kinds: :data:`REVOLUTE` or :data:`PRISMATIC` per joint, default all
                 revolute.
+            visuals: Meshes drawn with the links (:class:`LinkVisual`), for the 3-D view.
 
         Raises:
             InvalidInputError: On a wrong shape, a non-finite value, a zero axis, a
@@ -175,6 +208,12 @@ class SerialChain:
                 f"{name}.velocity_limits: expected positive limits [rad/s or m/s], got "
                 f"{speed_array.tolist()}"
             )
+        for visual in visuals:
+            if not -1 <= visual.frame < n:
+                raise InvalidInputError(
+                    f"{name}.visuals: expected the mesh of link {visual.link!r} on a frame "
+                    f"from -1 (the base) to {n - 1}, got {visual.frame}"
+                )
         kinds = tuple(joint_kinds) if joint_kinds is not None else (REVOLUTE,) * n
         if len(kinds) != n or any(kind not in JOINT_KINDS for kind in kinds):
             raise InvalidInputError(
@@ -193,6 +232,7 @@ class SerialChain:
             velocity_limits=speed_array,
             dh_rows=tuple(dh_rows) if dh_rows is not None else None,
             joint_kinds=kinds,
+            visuals=tuple(visuals),
         )
 
     @classmethod
@@ -363,6 +403,7 @@ class SerialChain:
             velocity_limits=self.velocity_limits if velocity_limits is None else velocity_limits,
             dh_rows=self.dh_rows,
             joint_kinds=self.joint_kinds,
+            visuals=self.visuals,
         )
 
     def random_configurations(self, count: int, rng: np.random.Generator) -> FloatArray:

@@ -13,11 +13,19 @@ are. The chain is walked from the tip link up to the base link:
 
 A joint without a velocity in its ``<limit>`` is unlimited in speed; soft limits
 (``<safety_controller>``), dynamics and calibration are not read.
+
+The ``<visual>`` meshes of the links from the base to the tip are kept as plain
+:class:`~pyclik.robot.chain.LinkVisual` references (file, placement on the chain's frames,
+scale, colour) for the 3-D view; nothing is loaded here. A ``package://NAME/…`` file is
+looked for in the folders above the URDF named NAME or holding a NAME folder, then under
+``ROS_PACKAGE_PATH`` and ``AMENT_PREFIX_PATH``; a relative one next to the URDF. Boxes,
+cylinders and spheres are not kept (the view draws such links as its own links).
 """
 
 from __future__ import annotations
 
 import io
+import os
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +33,7 @@ import numpy as np
 
 from pyclik.errors import InvalidInputError, UrdfError
 from pyclik.files import read_text
-from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain
+from pyclik.robot.chain import PRISMATIC, REVOLUTE, LinkVisual, SerialChain
 from pyclik.typing import FloatArray
 
 MOVING_JOINTS = {"revolute": REVOLUTE, "continuous": REVOLUTE, "prismatic": PRISMATIC}
@@ -57,7 +65,8 @@ def chain_from_urdf(
             base, no moving joint between them, or a joint that cannot be modelled.
     """
     source = str(path)
-    return _chain(_parse(read_text(Path(path), "URDF"), source), source, base, tip, tool, name)
+    robot = _parse(read_text(Path(path), "URDF"), source)
+    return _chain(robot, source, base, tip, tool, name, Path(path).resolve().parent)
 
 
 def chain_from_urdf_string(
@@ -77,9 +86,11 @@ def chain_from_urdf_string(
         tip: The tip link.
         tool: Tip link frame to tool [m], default identity.
         name: The chain's name, default ``tip``.
-        source: What the messages call the document.
+        source: What the messages call the document; its ``package://`` meshes are looked
+            for under ``ROS_PACKAGE_PATH`` and ``AMENT_PREFIX_PATH``, its relative ones in
+            the working folder.
     """
-    return _chain(_parse(text, source), source, base, tip, tool, name)
+    return _chain(_parse(text, source), source, base, tip, tool, name, Path.cwd())
 
 
 def _parse(text: str, source: str) -> Any:
@@ -155,7 +166,11 @@ def _chain(
     tip: str,
     tool: FloatArray | None,
     name: str | None,
+    folder: Path,
 ) -> SerialChain:
+    path = _path_to(robot, source, base, tip)
+    links = {link.name: link for link in robot.links}
+    visuals = _visuals(robot, links[base], -1, np.eye(4), folder)
     placements: list[FloatArray] = []
     axes: list[FloatArray] = []
     names: list[str] = []
@@ -164,10 +179,11 @@ def _chain(
     upper: list[float] = []
     speeds: list[float] = []
     pending = np.eye(4)
-    for joint in _path_to(robot, source, base, tip):
+    for joint in path:
         origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, dtype=float)
         if joint.type == "fixed":
             pending = pending @ origin
+            visuals += _visuals(robot, links[joint.child], len(placements) - 1, pending, folder)
             continue
         where = f"{source}: joint {joint.name!r}"
         if joint.type in UNSUPPORTED_JOINTS:
@@ -191,6 +207,7 @@ def _chain(
         lower.append(low)
         upper.append(high)
         speeds.append(speed)
+        visuals += _visuals(robot, links[joint.child], len(placements) - 1, np.eye(4), folder)
     if not placements:
         raise UrdfError(
             f"{source}: expected at least one moving joint between link {base!r} and link "
@@ -207,6 +224,7 @@ def _chain(
             upper=upper,
             velocity_limits=speeds,
             joint_kinds=kinds,
+            visuals=visuals,
         )
     except InvalidInputError as exc:
         raise UrdfError(f"{source}: chain {base!r} → {tip!r}: {exc}") from exc
@@ -229,3 +247,70 @@ def _limits(joint: Any, where: str) -> tuple[float, float, float]:
     if not speed > 0.0:
         raise UrdfError(f"{where}: expected a positive velocity in its <limit>, got {speed}")
     return low, high, speed
+
+
+def _visuals(
+    robot: Any, link: Any, frame: int, offset: FloatArray, folder: Path
+) -> list[LinkVisual]:
+    """The mesh visuals of ``link``, which sits at ``offset`` on chain frame ``frame``."""
+    colours = {m.name: m.color for m in robot.materials if m.color is not None}
+    visuals = []
+    for visual in link.visuals:
+        mesh = visual.geometry.mesh if visual.geometry is not None else None
+        if mesh is None:
+            continue
+        origin = np.eye(4) if visual.origin is None else np.asarray(visual.origin, dtype=float)
+        scale = np.ones(3) if mesh.scale is None else np.broadcast_to(mesh.scale, 3)
+        material = visual.material
+        colour = None
+        if material is not None:
+            colour = material.color if material.color is not None else colours.get(material.name)
+        path, found = _mesh_file(str(mesh.filename), folder)
+        visuals.append(
+            LinkVisual(
+                link=str(link.name),
+                frame=frame,
+                origin=offset @ origin,
+                mesh=path,
+                found=found,
+                scale=(float(scale[0]), float(scale[1]), float(scale[2])),
+                colour=None if colour is None else _rgba(colour.rgba),
+            )
+        )
+    return visuals
+
+
+def _mesh_file(name: str, folder: Path) -> tuple[str, bool]:
+    """``name`` of a URDF in ``folder`` as a file on this machine, and whether it exists."""
+    if name.startswith("package://"):
+        package, _, rest = name.removeprefix("package://").partition("/")
+        candidates = [root / rest for root in _package_folders(package, folder)]
+    else:
+        path = Path(name.removeprefix("file://"))
+        candidates = [path if path.is_absolute() else folder / path]
+    for candidate in candidates:
+        if candidate.is_file():
+            return str(candidate.resolve()), True
+    return name, False
+
+
+def _package_folders(package: str, folder: Path) -> list[Path]:
+    """Where the files of ROS package ``package`` may be, nearest first.
+
+    A URDF usually sits inside its description package (``NAME/urdf/robot.urdf``) or
+    beside it; installed packages are under ``ROS_PACKAGE_PATH`` (ROS 1) or
+    ``AMENT_PREFIX_PATH``'s ``share`` folders (ROS 2). A candidate is only used where it
+    holds the file asked for.
+    """
+    above = [folder, *folder.parents]
+    found = [p for p in above if p.name == package] + [p / package for p in above]
+    for root in filter(None, os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep)):
+        found += [Path(root), Path(root) / package]
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        found.append(Path(prefix) / "share" / package)
+    return found
+
+
+def _rgba(values: Any) -> tuple[float, float, float, float]:
+    red, green, blue, alpha = (float(value) for value in values)
+    return red, green, blue, alpha

@@ -4,7 +4,9 @@ A :class:`BrowserView` serves a three.js page with `viser <https://viser.studio>
 ``view`` extra) on a local port and draws, per arm: the links as cylinders and the joints
 as spheres along the joint frames of its model (:func:`pyclik.view.scene.skeleton`), each
 joint coloured by how close it is to a position limit (grey, orange near, red at it), the
-desired and actual tool frames, and the desired and actual tool paths so far. A time
+desired and actual tool frames, and the desired and actual tool paths so far. An arm read
+from a URDF with visual meshes is drawn with them instead of cylinders, each posed from
+pyclik's forward kinematics; its joints then show only near or at a limit. A time
 slider and a play checkbox replay a finished run; while a control loop runs, the view
 follows it live until the slider is moved.
 
@@ -42,6 +44,7 @@ from pyclik.view.scene import (
     ArmTrack,
     bounds,
     limit_states,
+    load_meshes,
     skeleton,
 )
 
@@ -56,6 +59,10 @@ PATH_CHUNK = 50
 
 LINK_RADIUS_FRACTION = 0.03
 """Link radius as a fraction of the arm's reach; joints are 1.6 times as wide."""
+
+MESH_JOINT_SIZES = np.array([0.0, 2.0, 2.4])
+"""Joint sizes of an arm drawn with meshes, per limit state: a free joint is not drawn (the
+mesh shows it), one near or at a limit sticks out of the mesh."""
 
 INSTALL_HINT = "pip install 'pyclik[view]'"
 
@@ -163,6 +170,7 @@ class _Recording:
         size = 1024
         self._arrays: dict[str, np.ndarray] = {
             "time": np.empty(size),
+            "joint_positions": np.empty((size, n)),
             "points": np.empty((size, n + 2, 3)),
             "states": np.empty((size, n), dtype=np.int8),
             "desired_positions": np.empty((size, 3)),
@@ -181,6 +189,7 @@ class _Recording:
         chain, k, a = self.chain, self.count, self._arrays
         _, tool = forward_kinematics_kernel(chain.placements, chain.kernel_axes, chain.tool, q)
         a["time"][k] = t
+        a["joint_positions"][k] = q
         a["points"][k] = skeleton(chain, q)
         a["states"][k] = limit_states(chain.lower, chain.upper, q)
         a["desired_positions"][k] = np.nan if desired_position is None else desired_position
@@ -195,6 +204,44 @@ class _Recording:
         return ArmTrack(self.name, self.chain, **{k: a[:n] for k, a in self._arrays.items()})
 
 
+class _MeshNodes:
+    """An arm's URDF meshes: a node per chain frame they move with, each mesh fixed below it.
+
+    viser composes a node's pose with its parent's, so a frame sends one pose per moving
+    chain frame, however many meshes hang on it.
+    """
+
+    def __init__(self, server: Any, prefix: str, meshes: Sequence[tuple[Any, Any]]) -> None:
+        self.frames: dict[int, Any] = {}
+        for index, (visual, mesh) in enumerate(meshes):
+            parent = self.frames.get(visual.frame)
+            if parent is None:
+                parent = server.scene.add_frame(f"{prefix}/meshes/{visual.frame + 1}", False)
+                self.frames[visual.frame] = parent
+            name = f"{parent.name}/{index}"
+            pose = {"position": visual.origin[:3, 3], "wxyz": _wxyz(visual.origin[:3, :3])}
+            if visual.colour is None:
+                server.scene.add_mesh_trimesh(name, mesh, **pose)
+            else:
+                red, green, blue, alpha = visual.colour
+                server.scene.add_mesh_simple(
+                    name,
+                    mesh.vertices,
+                    mesh.faces,
+                    color=(red, green, blue),
+                    opacity=alpha if alpha < 1.0 else None,
+                    **pose,
+                )
+
+    def draw(self, chain: SerialChain, q: FloatArray) -> None:
+        """Pose every mesh for joint positions ``q`` [rad]."""
+        frames, _ = forward_kinematics_kernel(chain.placements, chain.kernel_axes, chain.tool, q)
+        for frame, handle in self.frames.items():
+            if frame >= 0:
+                handle.position = frames[frame][:3, 3]
+                handle.wxyz = _wxyz(frames[frame][:3, :3])
+
+
 class _ArmNodes:
     """The scene nodes of one arm, updated in place each frame."""
 
@@ -202,6 +249,9 @@ class _ArmNodes:
         import trimesh
 
         prefix = f"/arms/{name}"
+        meshes = load_meshes(chain)
+        self.meshes = None if meshes is None else _MeshNodes(server, prefix, meshes)
+        self.joint_sizes = LIMIT_SIZES if meshes is None else MESH_JOINT_SIZES
         radius = LINK_RADIUS_FRACTION * max(chain.reach, 0.1)
         self.radius = radius
         cylinder = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=16)
@@ -217,6 +267,7 @@ class _ArmNodes:
             batched_scales=np.zeros((links, 3)),
             batched_colors=LINK_COLOUR,
             lod="off",
+            visible=meshes is None,
         )
         self.joints = server.scene.add_batched_meshes_simple(
             f"{prefix}/joints",
@@ -266,10 +317,12 @@ class _ArmNodes:
         self.links.batched_wxyzs = _z_to(directions)
         self.links.batched_scales = scales
         self.joints.batched_positions = points[1:-1]
+        if self.meshes is not None:
+            self.meshes.draw(track.chain, track.joint_positions[k])
         states = track.states[k]
         if states.tobytes() != self._states:
             self._states = states.tobytes()
-            self.joints.batched_scales = 1.6 * self.radius * LIMIT_SIZES[states]
+            self.joints.batched_scales = 1.6 * self.radius * self.joint_sizes[states]
             self.joints.batched_colors = LIMIT_COLOURS[states]
         if not self.actual.visible:
             self.actual.visible = True

@@ -3,24 +3,31 @@
 Both front ends (:mod:`pyclik.view.browser`, :mod:`pyclik.view.animate`) draw the same
 elements from the same numbers, computed here: the arm as a polyline through its base, its
 joint origins and its tool (the skeleton), each joint coloured by how close it is to a
-position limit, the desired and actual tool frames, and the tool's path so far.
+position limit, the desired and actual tool frames, and the tool's path so far. A chain
+read from a URDF also carries its links' meshes (:attr:`SerialChain.visuals`), loaded by
+:func:`load_meshes` and posed by :func:`visual_poses` from pyclik's own kinematics.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pyclik.errors import ConfigError
-from pyclik.robot.chain import SerialChain
+from pyclik.robot.chain import LinkVisual, SerialChain
 from pyclik.robot.kinematics import forward_kinematics_kernel
 from pyclik.sim.simulation import SimulationResult
 from pyclik.typing import FloatArray
+
+if TYPE_CHECKING:
+    import trimesh
 
 NEAR_LIMIT_FRACTION = 0.1
 """A joint within this fraction of its range from a position limit is drawn as near it."""
@@ -61,6 +68,53 @@ def skeleton(chain: SerialChain, q: FloatArray) -> FloatArray:
     return points
 
 
+def visual_poses(chain: SerialChain, q: FloatArray) -> FloatArray:
+    """World pose of each of the chain's :attr:`~SerialChain.visuals` at ``q`` [rad], (V, 4, 4).
+
+    A visual on joint frame ``j`` sits at ``frames[j] @ origin``, one on the base frame
+    (``j = -1``) at ``origin``: the view's world frame is the chain's base frame, as in
+    :func:`skeleton`.
+    """
+    frames, _ = forward_kinematics_kernel(chain.placements, chain.kernel_axes, chain.tool, q)
+    poses = np.array([v.origin for v in chain.visuals]).reshape(-1, 4, 4)
+    for index, visual in enumerate(chain.visuals):
+        if visual.frame >= 0:
+            poses[index] = frames[visual.frame] @ visual.origin
+    return poses
+
+
+def load_meshes(chain: SerialChain) -> list[tuple[LinkVisual, trimesh.Trimesh]] | None:
+    """The chain's visual meshes, scaled as the URDF says; None if it has none to draw.
+
+    A mesh file that is missing or that trimesh cannot read gives a warning naming it and
+    None: the arm is then drawn as links, not as a part of its meshes.
+    """
+    import trimesh
+
+    if not chain.visuals:
+        return None
+    loaded = []
+    for visual in chain.visuals:
+        problem = "" if visual.found else "no such file"
+        mesh = None
+        if visual.found:
+            try:
+                mesh = trimesh.load(visual.mesh, force="mesh")
+            # trimesh's loaders raise whatever their parsers do (pycollada's, numpy's, ...).
+            except Exception as exc:
+                problem = f"{type(exc).__name__}: {exc}"
+        if mesh is None or not isinstance(mesh, trimesh.Trimesh) or not len(mesh.faces):
+            warnings.warn(
+                f"view: {chain.name}: cannot draw the mesh {visual.mesh} of link "
+                f"{visual.link!r} ({problem or 'no triangles in it'}); drawing the arm as links",
+                stacklevel=2,
+            )
+            return None
+        mesh.apply_transform(np.diag([*visual.scale, 1.0]))
+        loaded.append((visual, mesh))
+    return loaded
+
+
 def limit_states(lower: FloatArray, upper: FloatArray, q: FloatArray) -> np.ndarray:
     """:data:`FREE`, :data:`NEAR` or :data:`AT` for each joint of ``q`` [rad], shape of ``q``.
 
@@ -81,6 +135,7 @@ class ArmTrack:
         name: The arm's name in the view (the run's label).
         chain: The arm's model (its limits colour the joints).
         time: Sample times [s], (K,).
+        joint_positions: θ of every sample [rad], (K, n).
         points: :func:`skeleton` of every sample [m], (K, n + 2, 3).
         states: :func:`limit_states` of every sample, (K, n).
         desired_positions: p_d [m], (K, 3).
@@ -92,6 +147,7 @@ class ArmTrack:
     name: str
     chain: SerialChain
     time: FloatArray
+    joint_positions: FloatArray
     points: FloatArray
     states: np.ndarray
     desired_positions: FloatArray
@@ -116,6 +172,7 @@ class ArmTrack:
             name=run.label,
             chain=chain,
             time=run.time,
+            joint_positions=q,
             points=np.array([skeleton(chain, row) for row in q]).reshape(len(q), -1, 3),
             states=limit_states(chain.lower, chain.upper, q),
             desired_positions=run.desired_positions,
@@ -134,6 +191,8 @@ def bounds(tracks: Sequence[ArmTrack]) -> tuple[FloatArray, float]:
     every = np.concatenate(
         [np.concatenate([t.points.reshape(-1, 3), t.desired_positions]) for t in tracks]
     )
+    # A live arm without a desired pose records NaN for it.
+    every = every[np.all(np.isfinite(every), axis=1)]
     low, high = every.min(axis=0), every.max(axis=0)
     return (low + high) / 2.0, max(float(np.max(high - low)) / 2.0, 0.05)
 
