@@ -7,7 +7,8 @@ import json
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -19,6 +20,7 @@ from pyclik.output import check_file, check_folder, replace_file, replace_folder
 if TYPE_CHECKING:
     from pyclik.config import SimulationSetup
     from pyclik.sim.stream import StreamedRun
+    from pyclik.view.browser import LiveRun
 
 # The handlers import what they use, so that ``pyclik --help`` loads neither numpy's
 # kernels nor numba nor matplotlib.
@@ -212,57 +214,94 @@ def _simulate(args: argparse.Namespace) -> int:
     setup = build_simulation(data, source)
     for warning in preflight(setup.controller, setup.trajectory, setup.q0, setup.rate_hz):
         print(f"pyclik: warning: {warning}", file=sys.stderr)
-    started = time.perf_counter()
-    with replace_folder(out) as staging:
-        run = _run(setup, staging / "timeseries.csv")
-        elapsed = time.perf_counter() - started
-        metrics = run.metrics
-        verdict = run.verdict
-        record = {
-            "pyclik_version": _version(),
-            "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
-            "configuration": {"source": source, "settings": data, "resolved": _resolved(setup)},
-            "verdict": verdict.to_dict(),
-            **metrics.to_dict(),
-            **_physics_record(setup),
-        }
-        title = f"{setup.label}: {setup.controller.chain.name}"
-        if run.stride > 1:
-            title += f" (1 sample in {run.stride} of {run.samples:,} drawn)"
-        plot_run(run.preview, staging / "run.png", title=title)
-        (staging / "metrics.json").write_text(json.dumps(record, indent=2) + "\n")
-    simulated = (run.samples - 1) / setup.rate_hz
-    print(f"Simulated {simulated:g} s at {setup.rate_hz:g} Hz in {elapsed:.2f} s")
-    m = metrics
-    print(
-        f"  position error   max {m.position_error_max:.3e} m    RMS {m.position_error_rms:.3e} m"
-        f"  (normalised ‖e‖/√3; distance max {m.position_distance_max:.3e} m)"
-    )
-    print(f"  geodesic error   max {m.angle_error_max:.3e} rad  RMS {m.angle_error_rms:.3e} rad")
-    print(f"  manipulability   min {m.manipulability_min:.4g}")
-    print(f"  max |θ̇|          {m.max_joint_speed:.3g} rad/s")
-    print(
-        f"  limit violations {m.limit_violation_samples} samples, "
-        f"worst {m.worst_limit_excess:.3g} rad"
-    )
-    print(f"Verdict: {verdict.verdict}" + "".join(f"\n  {r}" for r in verdict.reasons))
-    print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
-    if args.view:
-        _serve_view([out], None, args.host, args.port)
+    with _simulation_view(setup, args) as live:
+        started = time.perf_counter()
+        with replace_folder(out) as staging:
+            run = _run(setup, staging / "timeseries.csv", live)
+            elapsed = time.perf_counter() - started
+            metrics = run.metrics
+            verdict = run.verdict
+            record = {
+                "pyclik_version": _version(),
+                "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
+                "configuration": {"source": source, "settings": data, "resolved": _resolved(setup)},
+                "verdict": verdict.to_dict(),
+                **metrics.to_dict(),
+                **_physics_record(setup),
+            }
+            title = f"{setup.label}: {setup.controller.chain.name}"
+            if run.stride > 1:
+                title += f" (1 sample in {run.stride} of {run.samples:,} drawn)"
+            plot_run(run.preview, staging / "run.png", title=title)
+            (staging / "metrics.json").write_text(json.dumps(record, indent=2) + "\n")
+        simulated = (run.samples - 1) / setup.rate_hz
+        print(f"Simulated {simulated:g} s at {setup.rate_hz:g} Hz in {elapsed:.2f} s")
+        m = metrics
+        print(
+            f"  position error   max {m.position_error_max:.3e} m    "
+            f"RMS {m.position_error_rms:.3e} m"
+            f"  (normalised ‖e‖/√3; distance max {m.position_distance_max:.3e} m)"
+        )
+        print(
+            f"  geodesic error   max {m.angle_error_max:.3e} rad  RMS {m.angle_error_rms:.3e} rad"
+        )
+        print(f"  manipulability   min {m.manipulability_min:.4g}")
+        print(f"  max |θ̇|          {m.max_joint_speed:.3g} rad/s")
+        print(
+            f"  limit violations {m.limit_violation_samples} samples, "
+            f"worst {m.worst_limit_excess:.3g} rad"
+        )
+        print(f"Verdict: {verdict.verdict}" + "".join(f"\n  {r}" for r in verdict.reasons))
+        print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
+        if live is not None:
+            _replay_finished(live, setup, run)
     failed = verdict.verdict in (Verdict.DIVERGED, Verdict.STALLED)
     return 1 if failed and not args.keep_going else 0
 
 
-def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
-    """Run ``setup`` and write its series to ``csv_path``.
+@contextmanager
+def _simulation_view(setup: SimulationSetup, args: argparse.Namespace) -> Iterator[LiveRun | None]:
+    """With ``--view``, a live view of the run (its own process), closed at the end."""
+    if not args.view:
+        yield None
+        return
+    from pyclik.view.browser import LiveRun, LiveView
+
+    view = LiveView(
+        {setup.label: setup.controller.chain},
+        host=args.host,
+        port=args.port,
+        title=f"pyclik simulate: {setup.label}",
+    )
+    print(f"View at {view.url}, live as the run is computed", flush=True)
+    try:
+        yield LiveRun(view, setup.label, real_time=args.pace == "real")
+    finally:
+        print(f"pyclik simulate: {view.close()}", file=sys.stderr)
+
+
+def _replay_finished(live: LiveRun, setup: SimulationSetup, run: StreamedRun) -> None:
+    """Hand the whole run to the view for the slider, and serve it until Ctrl-C."""
+    from pyclik.view.scene import ArmTrack
+
+    live.view.show([ArmTrack.from_run(setup.controller.chain, run.preview)])
+    print(f"Replay of the run at {live.view.url} (Ctrl-C to stop)", flush=True)
+    while True:
+        time.sleep(3600.0)
+
+
+def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) -> StreamedRun:
+    """Run ``setup`` and write its series to ``csv_path``, streaming it to ``live``.
 
     Streamed on the compiled step where it applies, else (``qp``) by the reference loop;
     on the physics twin by :func:`~pyclik.sim.twin.simulate_physics` (``qp``: the loop).
+    The compiled step hands ``live`` each few steps as it computes them (a frame's worth
+    at the view's rate); the others the whole run once it is computed.
     """
     from pyclik.control.solvers import SolverKind
     from pyclik.sim.mujoco_plant import MujocoPlant
     from pyclik.sim.simulation import simulate
-    from pyclik.sim.stream import StreamedRun, simulate_to_csv
+    from pyclik.sim.stream import CHUNK_STEPS, StreamedRun, simulate_to_csv
     from pyclik.sim.twin import simulate_physics
 
     controller = setup.controller
@@ -277,6 +316,8 @@ def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
             label=setup.label,
         )
         run.result.write_csv(csv_path)
+        if live is not None:
+            live(run.result)
         return StreamedRun(run.result.summary(), run.result, 1, run.result.time.shape[0])
     if controller.solver is SolverKind.QP:
         result = simulate(
@@ -289,6 +330,8 @@ def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
             label=setup.label,
         )
         result.write_csv(csv_path)
+        if live is not None:
+            live(result)
         return StreamedRun(result.summary(), result, 1, result.time.shape[0])
     return simulate_to_csv(
         controller,
@@ -300,6 +343,8 @@ def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
         duration=setup.simulated_time,
         label=setup.label,
         progress=_ProgressBar("simulate", "steps"),
+        chunk_steps=CHUNK_STEPS if live is None else live.chunk_steps(setup.rate_hz),
+        on_chunk=live,
     )
 
 
@@ -982,7 +1027,15 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("log", "euler"),
         help="orientation error fed back: log map (default) or Euler angles",
     )
-    _add_view_flags(sim, "then replay the run in the browser (needs pyclik[view])")
+    _add_view_flags(
+        sim, "show the run live in the browser as it is computed, then replay it (pyclik[view])"
+    )
+    sim.add_argument(
+        "--pace",
+        choices=("real", "computed"),
+        default="real",
+        help="view: stream the run at real time (default) or as fast as it is computed",
+    )
     sim.set_defaults(handler=_simulate)
 
     tun = commands.add_parser(

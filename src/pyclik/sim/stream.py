@@ -89,6 +89,7 @@ def simulate_to_csv(
     label: str = "run",
     chunk_steps: int = CHUNK_STEPS,
     progress: Callable[[int, int], None] | None = None,
+    on_chunk: Callable[[SimulationResult], None] | None = None,
 ) -> StreamedRun:
     """Run ``simulate``'s loop on the compiled step and write its CSV to ``path`` as it goes.
 
@@ -107,6 +108,8 @@ def simulate_to_csv(
         label: Name of the run.
         chunk_steps: Steps per chunk.
         progress: Called with (steps done, steps in all) after each chunk.
+        on_chunk: Called with each chunk's samples as soon as they are computed (the live
+            view of ``pyclik simulate --view``).
 
     Raises:
         InvalidInputError: On a bad ``q0``, rate, duration, solver or plant.
@@ -187,6 +190,8 @@ def simulate_to_csv(
             chunk_summary = part.summary(first, steps)
             summary = chunk_summary if summary is None else summary.merge(chunk_summary)
             kept.append(part.rows(slice((-first) % stride, None, stride)))
+            if on_chunk is not None:
+                on_chunk(part)
             first += count
             if progress is not None:
                 progress(first, steps)

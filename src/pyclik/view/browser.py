@@ -33,6 +33,7 @@ import numpy as np
 from pyclik.errors import PyclikError
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics_kernel
+from pyclik.sim.simulation import SimulationResult
 from pyclik.typing import FloatArray
 from pyclik.view import DEFAULT_PORT
 from pyclik.view.scene import (
@@ -301,6 +302,10 @@ class _ArmNodes:
         self._states = b""
         self._drawn = -1
 
+    def redraw(self) -> None:
+        """Draw the next sample even if its index is the one drawn last (a new track)."""
+        self._drawn = -1
+
     def draw(self, track: ArmTrack, k: int) -> bool:
         """Show sample ``k`` of ``track``; return whether anything changed."""
         if k == self._drawn:
@@ -378,6 +383,8 @@ class BrowserView:
         self._tracks: dict[str, ArmTrack] = {}
         self._latest: tuple[float, Mapping[str, Sample]] | None = None
         self._taken: tuple[float, Mapping[str, Sample]] | None = None
+        self._taking = threading.Lock()
+        """Held while a live sample is taken into the tracks, so :meth:`show` cannot interleave."""
         self._period = 1.0 / fps
         gui = self.server.gui
         self.time_slider = gui.add_slider("time [s]", 0.0, 1.0, 0.01, 0.0)
@@ -399,8 +406,15 @@ class BrowserView:
         return f"http://{self.host}:{self.port}/"
 
     def show(self, tracks: Sequence[ArmTrack]) -> None:
-        """Replay finished runs: the slider spans their time, play runs it at real speed."""
-        self._tracks = {track.name: track for track in tracks}
+        """Replay finished runs: the slider spans their time, play runs it at real speed.
+
+        Samples of a live run published before are dropped: the finished run replaces them.
+        """
+        with self._taking:
+            self._tracks = {track.name: track for track in tracks}
+            self._taken = self._latest
+        for nodes in self._nodes.values():
+            nodes.redraw()
         self.follow.value = False
         end = max(float(track.time[-1]) for track in tracks)
         step = min(float(np.min(np.diff(t.time))) if len(t.time) > 1 else 0.01 for t in tracks)
@@ -457,20 +471,7 @@ class BrowserView:
         last = next_frame
         while not self._stop.is_set():
             now = time.perf_counter()
-            latest = self._latest
-            if latest is not None and latest is not self._taken:
-                self._taken = latest
-                t, samples = latest
-                for name, sample in samples.items():
-                    self._recordings[name].append(t, sample)
-                live = [r.track() for r in self._recordings.values() if r.count]
-                if not self._tracks:
-                    self._look_at(live)
-                self._tracks = {track.name: track for track in live}
-                self.time_slider.max = max(t, self.time_slider.step)
-                if self.follow.value:
-                    self.time_slider.value = t
-            elif self.playing.value and self._tracks:
+            if not self._take_latest() and self.playing.value and self._tracks:
                 t = self.time_slider.value + (now - last)
                 self.time_slider.value = t if t <= self.time_slider.max else 0.0
             last = now
@@ -479,6 +480,25 @@ class BrowserView:
             next_frame += self._period
             self._stop.wait(max(0.0, next_frame - time.perf_counter()))
             next_frame = max(next_frame, time.perf_counter() - self._period)
+
+    def _take_latest(self) -> bool:
+        """Record the newest live sample, if there is one not taken yet; say whether."""
+        with self._taking:
+            latest = self._latest
+            if latest is None or latest is self._taken:
+                return False
+            self._taken = latest
+            t, samples = latest
+            for name, sample in samples.items():
+                self._recordings[name].append(t, sample)
+            live = [r.track() for r in self._recordings.values() if r.count]
+            if not self._tracks:
+                self._look_at(live)
+            self._tracks = {track.name: track for track in live}
+        self.time_slider.max = max(t, self.time_slider.step)
+        if self.follow.value:
+            self.time_slider.value = t
+        return True
 
     def _draw(self, t: float) -> None:
         started = time.perf_counter()
@@ -548,9 +568,17 @@ class LiveView:
         context = multiprocessing.get_context("spawn")
         self._stop = context.Event()
         self._replies, sender = context.Pipe(duplex=False)
+        receiver, self._commands = context.Pipe(duplex=False)
         self._process = context.Process(
             target=_serve_live,
-            args=(self.chains, host, port, fps, title, self._memory.name, self._stop, sender),
+            args=(
+                self.chains,
+                (host, port, fps, title),
+                self._memory.name,
+                self._stop,
+                receiver,
+                sender,
+            ),
             name="pyclik-view",
             daemon=True,
         )
@@ -586,6 +614,14 @@ class LiveView:
                 buffer[start + n + 4 : start + n + 13] = rotation.reshape(9)
         buffer[0] += 1.0
 
+    def show(self, tracks: Sequence[ArmTrack]) -> None:
+        """Replace the live samples by finished runs, for the slider (:meth:`BrowserView.show`).
+
+        The tracks are sent to the view's process whole (a pipe); it shows them at its next
+        frame.
+        """
+        self._commands.send(list(tracks))
+
     def close(self) -> str:
         """Stop the view's process; return its :meth:`BrowserView.summary`."""
         self._stop.set()
@@ -598,6 +634,43 @@ class LiveView:
         self._memory.close()
         self._memory.unlink()
         return summary
+
+
+class LiveRun:
+    """Streams a simulated run into a :class:`LiveView` as it is computed.
+
+    ``pyclik simulate --view`` hands it each computed chunk of the run
+    (:func:`pyclik.sim.stream.simulate_to_csv`'s ``on_chunk``); it publishes every sample,
+    either at real time (waiting until the wall clock, counted from the first sample,
+    reaches the sample's time) or as soon as it is computed.
+
+    Args:
+        view: The view to publish to.
+        name: The run's arm in the view.
+        real_time: Pace the samples at real time; else publish them as they come.
+    """
+
+    def __init__(self, view: LiveView, name: str, *, real_time: bool = True) -> None:
+        self.view, self.name, self.real_time = view, name, real_time
+        self._start: float | None = None
+
+    @staticmethod
+    def chunk_steps(rate_hz: float) -> int:
+        """Steps of a chunk computed between two publications: one frame's worth."""
+        return max(1, round(rate_hz / DEFAULT_FPS))
+
+    def __call__(self, part: SimulationResult) -> None:
+        """Publish the samples of ``part``, a chunk of the run."""
+        for k, t in enumerate(part.time):
+            if self.real_time:
+                now = time.perf_counter()
+                if self._start is None:
+                    self._start = now - float(t)
+                wait = self._start + float(t) - now
+                if wait > 0.0:
+                    time.sleep(wait)
+            sample = (part.joint_positions[k], part.desired_positions[k], part.desired_rotations[k])
+            self.view.publish(float(t), {self.name: sample})
 
 
 def _layout(chains: Mapping[str, SerialChain]) -> list[int]:
@@ -613,17 +686,19 @@ def _layout(chains: Mapping[str, SerialChain]) -> list[int]:
 
 def _serve_live(
     chains: dict[str, SerialChain],
-    host: str,
-    port: int,
-    fps: float,
-    title: str,
+    serve: tuple[str, int, float, str],
     memory_name: str,
     stop: Any,
+    commands: Any,
     replies: Any,
 ) -> None:
-    """The view's process: serve, copy each new sample out of shared memory, draw it."""
+    """The view's process: serve, copy each new sample out of shared memory, draw it.
+
+    ``serve`` is ``(host, port, fps, title)``; ``commands`` brings finished runs to show.
+    """
     from multiprocessing import shared_memory
 
+    host, port, fps, title = serve
     try:
         view = BrowserView(chains, host=host, port=port, fps=fps, title=title)
     except PyclikError as exc:
@@ -637,6 +712,8 @@ def _serve_live(
     period = 1.0 / fps
     try:
         while not stop.wait(period / 2.0):
+            if commands.poll():
+                view.show(commands.recv())
             copy = shared.copy()
             if copy[0] == seen or copy[0] % 2.0 or shared[0] != copy[0]:
                 continue  # nothing new, or a write was under way: the next read will do
