@@ -3,7 +3,9 @@
 Chromium is Debian's (``apt-get install chromium``), driven through the ``playwright``
 package (the ``test`` extra) with no browser download of its own. WebGL is drawn in
 software (SwiftShader), so no GPU is needed. Every request the page makes is recorded,
-so a caller can check that nothing leaves the machine.
+so a caller can check that nothing leaves the machine, and the page counts what it
+receives and draws (:meth:`Page.count_frames`), so the view's frame rate is measured in the
+browser, not at the server.
 """
 
 from __future__ import annotations
@@ -36,6 +38,46 @@ CHROMIUM_ARGS = (
     "--enable-unsafe-swiftshader",
 )
 
+FRAME_PROBE = """
+(() => {
+  // What the page receives and draws, for Page.count_frames. viser's client reads its
+  // websocket in a worker and posts the scene messages to the page: a message from a
+  // worker is a scene update received. An animation frame that issued WebGL draw calls
+  // is a frame drawn; one drawn after an update arrived is a frame that showed it.
+  const probe = {messages: 0, frames: 0, updated: 0, fresh: false, draws: 0};
+  window.__pyclikFrames = probe;
+  const NativeWorker = window.Worker;
+  window.Worker = function (...args) {
+    const worker = new NativeWorker(...args);
+    worker.addEventListener("message", () => { probe.messages++; probe.fresh = true; });
+    return worker;
+  };
+  window.Worker.prototype = NativeWorker.prototype;
+  for (const context of [WebGLRenderingContext, WebGL2RenderingContext]) {
+    for (const name of ["drawArrays", "drawElements", "drawArraysInstanced",
+                        "drawElementsInstanced"]) {
+      const native = context.prototype[name];
+      if (native === undefined) continue;
+      context.prototype[name] = function (...args) {
+        probe.draws++;
+        return native.apply(this, args);
+      };
+    }
+  }
+  const nativeFrame = window.requestAnimationFrame.bind(window);
+  window.requestAnimationFrame = (callback) => nativeFrame((time) => {
+    const before = probe.draws;
+    const fresh = probe.fresh;
+    callback(time);
+    if (probe.draws > before) {
+      probe.frames++;
+      if (fresh) { probe.updated++; probe.fresh = false; }
+    }
+  });
+})();
+"""
+"""Counts, in the page, scene messages received and animation frames drawn (see above)."""
+
 SCENE_TIMEOUT = 60.0
 """Longest wait for the page to draw a steady scene [s] (software WebGL on a busy machine)."""
 
@@ -53,17 +95,65 @@ def chromium_executable() -> str:
     raise PyclikError(f"the browser view's screenshot needs Chromium: {CHROMIUM_INSTALL}")
 
 
+@dataclass(frozen=True)
+class FrameCounts:
+    """What the page received and drew over ``seconds`` (:meth:`Page.count_frames`).
+
+    Attributes:
+        seconds: Wall time counted over [s].
+        websocket_frames: Websocket frames the page received from the server.
+        messages: Scene messages the page's websocket worker handed to the page.
+        frames: Animation frames in which the page drew (issued WebGL draw calls).
+        updated_frames: Frames drawn after a new scene message: the updates shown.
+    """
+
+    seconds: float
+    websocket_frames: int
+    messages: int
+    frames: int
+    updated_frames: int
+
+    def summary(self) -> str:
+        """The counts per second, one line."""
+        rate = 1.0 / self.seconds
+        return (
+            f"browser: {self.updated_frames * rate:.1f} updated frames drawn per second "
+            f"({self.frames * rate:.1f} frames drawn, {self.websocket_frames * rate:.1f} "
+            f"websocket frames received per second, over {self.seconds:.1f} s)"
+        )
+
+
 @dataclass
 class Page:
-    """An open page of the view, and every URL it has requested.
+    """An open page of the view, every URL it has requested, and the frames it received.
 
     Attributes:
         page: The playwright page.
         requests: URLs the page requested, in order.
+        websocket_frames: Websocket frames received so far.
     """
 
     page: Any
     requests: list[str] = field(default_factory=list)
+    websocket_frames: int = 0
+
+    def received(self, _payload: object) -> None:
+        """Count a websocket frame (playwright's ``framereceived``)."""
+        self.websocket_frames += 1
+
+    def count_frames(self, seconds: float) -> FrameCounts:
+        """Count what the page receives and draws over the next ``seconds`` [s]."""
+        before, frames = self.page.evaluate("({...window.__pyclikFrames})"), self.websocket_frames
+        started = time.monotonic()
+        self.page.wait_for_timeout(seconds * 1000.0)
+        after = self.page.evaluate("({...window.__pyclikFrames})")
+        return FrameCounts(
+            seconds=time.monotonic() - started,
+            websocket_frames=self.websocket_frames - frames,
+            messages=int(after["messages"] - before["messages"]),
+            frames=int(after["frames"] - before["frames"]),
+            updated_frames=int(after["updated"] - before["updated"]),
+        )
 
     def steady_screenshot(self, out: Path | None = None) -> bytes:
         """A PNG of the page once two screenshots half a second apart are the same.
@@ -111,6 +201,8 @@ def open_page(url: str, width: int = 960, height: int = 600) -> Iterator[Page]:
             page = context.new_page()
             opened = Page(page)
             page.on("request", lambda request: opened.requests.append(request.url))
+            page.on("websocket", lambda socket: socket.on("framereceived", opened.received))
+            page.add_init_script(FRAME_PROBE)
             page.goto(url)
             page.wait_for_selector("canvas", timeout=SCENE_TIMEOUT * 1000)
             page.add_style_tag(content=".mantine-Notifications-root { display: none; }")
