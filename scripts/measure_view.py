@@ -4,9 +4,13 @@ Runs examples/motions/dual_arm.yaml (both arms of the paper's humanoid, 8 s at 1
 DDS: ``pyclik ros controller`` first (with ``--view`` a headless Chromium page opens the
 view before the arms move), then ``pyclik ros sim-hw``, whose first joint state starts the
 motion. Prints per run the loop's mean period and p99 jitter (from the controller's
-summary files) and, with the view, the scene updates per second it sent.
+summary files), with the view the scene updates per second the server sent, and with the
+page what the browser received and drew over the middle of the motion
+(:meth:`pyclik.view.screenshot.Page.count_frames`: websocket frames received, animation
+frames drawn, and frames drawn after a new scene update, the updates the page showed).
 
     .venv/bin/python scripts/measure_view.py --runs 2
+    .venv/bin/python scripts/measure_view.py --runs 1 --viewport 480x300
 """
 
 from __future__ import annotations
@@ -40,10 +44,17 @@ def wait_for(log: Path, pattern: str, timeout: float) -> re.Match[str]:
     raise SystemExit(f"no {pattern!r} in {timeout:g} s in {log}:\n{log.read_text()}")
 
 
-def run(folder: Path, view: bool, page: bool, domain: int) -> dict[str, float | str]:
+COUNT_SECONDS = 4.0
+"""The browser's frames are counted over this long, from 2 s into the 8 s motion [s]."""
+
+
+def run(
+    folder: Path, view: bool, page: bool, domain: int, viewport: tuple[int, int]
+) -> dict[str, float | str]:
     """One motion in ``folder``: the loop's timing and, with ``view``, the view's summary.
 
-    With ``page`` a headless Chromium shows the view meanwhile, on the same two cores.
+    With ``page`` a headless Chromium of ``viewport`` (width, height) [px] shows the view
+    meanwhile, on the same two cores, and counts what it receives and draws.
     """
     env = {
         **os.environ,
@@ -57,17 +68,20 @@ def run(folder: Path, view: bool, page: bool, domain: int) -> dict[str, float | 
         command += ["--view", "--port", "0"]
     controller_log = folder / "controller.log"
     hardware_log = folder / "sim_hw.log"
+    browser = ""
     with controller_log.open("w") as out, hardware_log.open("w") as hw_out:
         controller = subprocess.Popen([PYCLIK, *command], env=env, stdout=out, stderr=out)
         hardware = None
         try:
             if page:
                 url = wait_for(controller_log, r"view at (http://\S+)", 60.0)[1]
-                with open_page(url) as opened:
+                with open_page(url, *viewport) as opened:
                     wait_for(controller_log, r"ready:", 60.0)
                     hardware = subprocess.Popen(
                         [PYCLIK, "ros", "sim-hw"], env=env, stdout=hw_out, stderr=hw_out
                     )
+                    opened.page.wait_for_timeout(2000.0)
+                    browser = opened.count_frames(COUNT_SECONDS).summary()
                     wait_for(controller_log, r"(finished|aborted)", 60.0)
                     opened.page.screenshot()
             else:
@@ -91,7 +105,7 @@ def run(folder: Path, view: bool, page: bool, domain: int) -> dict[str, float | 
     result["outcome"] = "finished" if re.search(r"\]: finished", text) else "aborted"
     found = re.search(r"view: .*", text)
     if found:
-        result["view"] = found[0]
+        result["view"] = found[0] + (f"; {browser}" if browser else "")
     return result
 
 
@@ -99,12 +113,14 @@ def main() -> None:
     """Alternate runs without the view, with it and with it shown in Chromium; print each."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=2, help="runs of each kind")
+    parser.add_argument("--viewport", default="960x600", help="the page's size, WIDTHxHEIGHT [px]")
     args = parser.parse_args()
+    width, height = (int(side) for side in args.viewport.split("x"))
     for index in range(args.runs):
         for mode, (view, page) in enumerate(((False, False), (True, False), (True, True))):
             with tempfile.TemporaryDirectory() as folder:
                 domain = 50 + (os.getpid() + 3 * index + mode) % 40
-                result = run(Path(folder), view, page, domain)
+                result = run(Path(folder), view, page, domain, (width, height))
             label = ("without view", "view, no page", "view in Chromium")[mode]
             extra = f"; {result['view']}" if "view" in result else ""
             print(

@@ -8,9 +8,14 @@ from __future__ import annotations
 
 import io
 import re
+import signal
+import subprocess
+import sys
+import threading
 import time
 import urllib.request
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -197,3 +202,82 @@ def test_live_view_draws_in_its_own_process() -> None:
     assert found, summary
     # 30 per second are asked for; a loaded machine gets fewer, but the view did draw.
     assert int(found[1]) >= 5, summary
+
+
+def publish_while(live: LiveView, running: threading.Event) -> None:
+    """Publish both arms moving at 100 Hz until ``running`` is cleared."""
+    trajectory = ellipse_trajectory(60.0)
+    started = time.monotonic()
+    while running.is_set():
+        t = time.monotonic() - started
+        desired = trajectory.sample(min(t, 60.0))
+        q = 0.5 * np.sin(np.arange(7) + t)
+        live.publish(
+            t, {"right": (q, desired.position, desired.rotation), "left": (-q, None, None)}
+        )
+        time.sleep(0.01)
+
+
+def test_the_page_counts_the_updates_it_receives_and_draws() -> None:
+    live = LiveView({side: humanoid_arm(side) for side in ("right", "left")}, port=0)
+    running = threading.Event()
+    running.set()
+    publisher = threading.Thread(target=publish_while, args=(live, running))
+    publisher.start()
+    try:
+        with open_page(live.url, WIDTH, HEIGHT) as opened:
+            moving = opened.count_frames(2.0)
+            running.clear()
+            publisher.join()
+            opened.page.wait_for_timeout(1000.0)
+            still = opened.count_frames(2.0)
+    finally:
+        running.clear()
+        publisher.join()
+        live.close()
+    assert moving.websocket_frames > 0
+    assert moving.messages > 0
+    assert 0 < moving.updated_frames <= moving.frames
+    assert moving.updated_frames <= moving.messages
+    # Once the arms stop, no update arrives and none is drawn.
+    assert still.websocket_frames == still.messages == still.updated_frames == 0
+    assert "updated frames drawn per second" in moving.summary()
+
+
+def wait_for_line(log: Path, pattern: str, timeout: float = 120.0) -> re.Match[str]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        found = re.search(pattern, log.read_text())
+        if found:
+            return found
+        time.sleep(0.1)
+    raise AssertionError(f"no {pattern!r} in {timeout:g} s:\n{log.read_text()}")
+
+
+def test_simulate_view_is_live_then_replays_the_whole_run(tmp_path: Path) -> None:
+    log = tmp_path / "simulate.log"
+    pyclik = Path(sys.executable).with_name("pyclik")
+    # Long enough at real time for Chromium to open the page on a busy machine.
+    command = [str(pyclik), "simulate", "--out", str(tmp_path / "run"), "--duration", "20"]
+    with log.open("w") as out:
+        process = subprocess.Popen([*command, "--view", "--port", "0"], stdout=out, stderr=out)
+    try:
+        url = wait_for_line(log, r"View at (http://\S+),")[1]
+        with open_page(url, WIDTH, HEIGHT) as opened:
+            thumb = opened.page.locator(".mantine-Slider-thumb").first
+            live = opened.count_frames(1.5)
+            during = float(thumb.get_attribute("aria-valuemax") or "nan")
+            # At real time, the run is still being computed while the page shows it.
+            assert "Simulated" not in log.read_text()
+            wait_for_line(log, r"Replay of the run at")
+            deadline = time.monotonic() + 30.0
+            while float(thumb.get_attribute("aria-valuemax") or "nan") < 20.0:
+                assert time.monotonic() < deadline, "the slider never spanned the run"
+                opened.page.wait_for_timeout(200.0)
+    finally:
+        process.send_signal(signal.SIGINT)
+        process.wait(timeout=30.0)
+    assert live.updated_frames > 0, live.summary()
+    assert 0.0 < during < 20.0
+    assert process.returncode == 130
+    assert re.search(r"pyclik simulate: view: \d+ scene updates", log.read_text())
