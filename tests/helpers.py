@@ -44,19 +44,19 @@ def nearest_rotation(matrix: FloatArray) -> FloatArray:
     return result
 
 
-def _load_validation_script() -> ModuleType:
-    """scripts/validate_urdf.py as a module: its robots and its comparison with Pinocchio."""
-    script = Path(__file__).resolve().parents[1] / "scripts" / "validate_urdf.py"
-    spec = importlib.util.spec_from_file_location("validate_urdf", script)
+def load_script(name: str) -> ModuleType:
+    """scripts/NAME.py as a module (validate_urdf: its robots and its check with Pinocchio)."""
+    script = Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, script)
     assert spec is not None
     assert spec.loader is not None
     module = importlib.util.module_from_spec(spec)
-    sys.modules["validate_urdf"] = module
+    sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
 
 
-VALIDATE_URDF = _load_validation_script()
+VALIDATE_URDF = load_script("validate_urdf")
 """scripts/validate_urdf.py, loaded once."""
 
 ROBOTS_FOLDER: Path = VALIDATE_URDF.robots_folder()

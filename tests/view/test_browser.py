@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from helpers import PANDA_URDF
+from helpers import PANDA_URDF, load_script
 from pyclik.control.controller import ClikController
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.paper.parameters import GAINS_KP2, ellipse_trajectory
@@ -244,17 +244,8 @@ def test_the_page_counts_the_updates_it_receives_and_draws() -> None:
     assert "updated frames drawn per second" in moving.summary()
 
 
-def wait_for_line(log: Path, pattern: str, timeout: float = 120.0) -> re.Match[str]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        found = re.search(pattern, log.read_text())
-        if found:
-            return found
-        time.sleep(0.1)
-    raise AssertionError(f"no {pattern!r} in {timeout:g} s:\n{log.read_text()}")
-
-
 def test_simulate_view_is_live_then_replays_the_whole_run(tmp_path: Path) -> None:
+    wait_for = load_script("measure_view").wait_for
     log = tmp_path / "simulate.log"
     pyclik = Path(sys.executable).with_name("pyclik")
     # Long enough at real time for Chromium to open the page on a busy machine.
@@ -262,14 +253,14 @@ def test_simulate_view_is_live_then_replays_the_whole_run(tmp_path: Path) -> Non
     with log.open("w") as out:
         process = subprocess.Popen([*command, "--view", "--port", "0"], stdout=out, stderr=out)
     try:
-        url = wait_for_line(log, r"View at (http://\S+),")[1]
+        url = wait_for(log, r"View at (http://\S+),", 120.0)[1]
         with open_page(url, WIDTH, HEIGHT) as opened:
             thumb = opened.page.locator(".mantine-Slider-thumb").first
             live = opened.count_frames(1.5)
             during = float(thumb.get_attribute("aria-valuemax") or "nan")
             # At real time, the run is still being computed while the page shows it.
             assert "Simulated" not in log.read_text()
-            wait_for_line(log, r"Replay of the run at")
+            wait_for(log, r"Replay of the run at", 120.0)
             deadline = time.monotonic() + 30.0
             while float(thumb.get_attribute("aria-valuemax") or "nan") < 20.0:
                 assert time.monotonic() < deadline, "the slider never spanned the run"
