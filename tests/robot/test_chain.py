@@ -17,7 +17,7 @@ from pyclik.paper.humanoid import (
     humanoid_arm_dh,
     humanoid_upper_body,
 )
-from pyclik.robot.chain import DHRow, SerialChain
+from pyclik.robot.chain import DHRow, LinkVisual, SerialChain
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.typing import FloatArray
 
@@ -429,3 +429,16 @@ def test_joint_kinds_are_checked_and_kept() -> None:
     assert chain.with_limits(lower=[-1.0, -1.0]).joint_kinds == ("prismatic", "revolute")
     np.testing.assert_array_equal(chain.kernel_axes[:, 3], [1.0, 0.0])
     assert not chain.kernel_axes.flags.writeable
+
+
+def test_a_visual_must_sit_on_a_frame_of_the_chain() -> None:
+    def on(frame: int) -> LinkVisual:
+        return LinkVisual(link="hand", frame=frame, origin=np.eye(4), mesh="hand.stl", found=False)
+
+    placements, axes = [np.eye(4), np.eye(4)], [[0.0, 0.0, 1.0]] * 2
+    chain = SerialChain.from_placements("arm", placements, axes, visuals=[on(-1), on(1)])
+    assert [v.frame for v in chain.visuals] == [-1, 1]
+    with pytest.raises(
+        InvalidInputError, match=r"mesh of link 'hand'.*-1 \(the base\) to 1, got 2"
+    ):
+        SerialChain.from_placements("arm", placements, axes, visuals=[on(2)])
