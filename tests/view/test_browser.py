@@ -84,8 +84,9 @@ def view(track: ArmTrack) -> Iterator[BrowserView]:
     shown.close()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def page(view: BrowserView) -> Iterator[Page]:
+    # One page per test: playwright's sync API cannot run while another test's is open.
     with open_page(view.url, WIDTH, HEIGHT) as opened:
         yield opened
 
