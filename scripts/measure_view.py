@@ -11,6 +11,13 @@ frames drawn, and frames drawn after a new scene update, the updates the page sh
 
     .venv/bin/python scripts/measure_view.py --runs 2
     .venv/bin/python scripts/measure_view.py --runs 1 --viewport 480x300
+
+``--levers`` measures instead what limits the browser's frame rate: the view of both arms
+moving (samples published at 100 Hz, no control loop) as shipped, then with one thing
+changed at a time (a smaller page, no environment map, fewer updates per second), then
+the two that help together.
+
+    .venv/bin/python scripts/measure_view.py --levers
 """
 
 from __future__ import annotations
@@ -23,9 +30,17 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
+import numpy as np
+
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.paper.parameters import ellipse_trajectory
+from pyclik.view.browser import DEFAULT_FPS, BrowserView, Sample
 from pyclik.view.screenshot import open_page
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -109,12 +124,69 @@ def run(
     return result
 
 
+LEVERS: dict[str, dict[str, Any]] = {
+    "as shipped": {},
+    "page 480x300": {"viewport": (480, 300)},
+    "no environment map": {"environment": False},
+    "10 updates/s": {"fps": 10.0},
+    "480x300, no env. map": {"viewport": (480, 300), "environment": False},
+}
+"""What ``--levers`` changes, one at a time, from the view as shipped (960 x 600 page)."""
+
+
+def publish_moving_arms(view: Any, running: threading.Event) -> None:
+    """Publish both arms of the humanoid moving, at 100 Hz, until ``running`` is cleared.
+
+    ``view`` is a :class:`BrowserView` or a :class:`~pyclik.view.browser.LiveView`.
+    """
+    trajectory = ellipse_trajectory(60.0)
+    started = time.monotonic()
+    while running.is_set():
+        t = time.monotonic() - started
+        desired = trajectory.sample(min(t, 60.0))
+        q = 0.5 * np.sin(np.arange(7) + t)
+        samples: Mapping[str, Sample] = {
+            "right": (q, desired.position, desired.rotation),
+            "left": (-q, None, None),
+        }
+        view.publish(t, samples)
+        time.sleep(0.01)
+
+
+def levers(seconds: float) -> None:
+    """Print the browser's counts for each of :data:`LEVERS`, over ``seconds`` [s] each."""
+    for label, change in LEVERS.items():
+        chains = {side: humanoid_arm(side) for side in ("right", "left")}
+        view = BrowserView(chains, port=0, fps=change.get("fps", DEFAULT_FPS))
+        if not change.get("environment", True):
+            view.server.scene.configure_environment_map(None)
+        running = threading.Event()
+        running.set()
+        publisher = threading.Thread(target=publish_moving_arms, args=(view, running))
+        publisher.start()
+        try:
+            with open_page(view.url, *change.get("viewport", (960, 600))) as opened:
+                opened.page.wait_for_timeout(3000.0)
+                counts = opened.count_frames(seconds)
+        finally:
+            running.clear()
+            publisher.join()
+            view.close()
+        print(f"{label:<20}: {counts.summary()}; {view.summary()}", flush=True)
+
+
 def main() -> None:
     """Alternate runs without the view, with it and with it shown in Chromium; print each."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=2, help="runs of each kind")
     parser.add_argument("--viewport", default="960x600", help="the page's size, WIDTHxHEIGHT [px]")
+    parser.add_argument(
+        "--levers", action="store_true", help="what limits the browser's frame rate (see above)"
+    )
     args = parser.parse_args()
+    if args.levers:
+        levers(COUNT_SECONDS)
+        return
     width, height = (int(side) for side in args.viewport.split("x"))
     for index in range(args.runs):
         for mode, (view, page) in enumerate(((False, False), (True, False), (True, True))):

@@ -205,25 +205,12 @@ def test_live_view_draws_in_its_own_process() -> None:
     assert int(found[1]) >= 5, summary
 
 
-def publish_while(live: LiveView, running: threading.Event) -> None:
-    """Publish both arms moving at 100 Hz until ``running`` is cleared."""
-    trajectory = ellipse_trajectory(60.0)
-    started = time.monotonic()
-    while running.is_set():
-        t = time.monotonic() - started
-        desired = trajectory.sample(min(t, 60.0))
-        q = 0.5 * np.sin(np.arange(7) + t)
-        live.publish(
-            t, {"right": (q, desired.position, desired.rotation), "left": (-q, None, None)}
-        )
-        time.sleep(0.01)
-
-
 def test_the_page_counts_the_updates_it_receives_and_draws() -> None:
     live = LiveView({side: humanoid_arm(side) for side in ("right", "left")}, port=0)
     running = threading.Event()
     running.set()
-    publisher = threading.Thread(target=publish_while, args=(live, running))
+    publish = load_script("measure_view").publish_moving_arms
+    publisher = threading.Thread(target=publish, args=(live, running))
     publisher.start()
     try:
         with open_page(live.url, WIDTH, HEIGHT) as opened:
