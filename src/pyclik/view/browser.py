@@ -378,7 +378,7 @@ class BrowserView:
         self.host, self.port = host, int(self.server.get_port())
         self.server.scene.set_up_direction("+z")
         # Shadow maps are drawn every frame; in software WebGL (SwiftShader, no GPU) they
-        # cost about a third of the frame rate (scripts/measure_view.py --browser).
+        # cost about a third of the frames drawn (README, "See the robot").
         self.server.scene.configure_default_lights(True, cast_shadow=False)
         self.chains = dict(chains)
         self._nodes = {name: _ArmNodes(self.server, name, c) for name, c in chains.items()}
