@@ -114,6 +114,7 @@ def test_flags_override_the_config_file(tmp_path: Path) -> None:
         (["simulate", "--solver", "pinv", "--damping-sq", "0.1"], "--damping-sq: has no effect"),
         (["simulate", "--priority", "pose"], "--priority: has no effect without --solver sns"),
         (["simulate", "--acceleration-limit", "3"], "--acceleration-limit: has no effect"),
+        (["simulate", "--pace", "computed"], "--pace: has no effect without --view"),
         (
             ["simulate", "--duration", "-3"],
             "trajectory.duration: duration [s]: expected a positive",

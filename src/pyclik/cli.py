@@ -176,6 +176,7 @@ def _reject_ineffective(args: argparse.Namespace, data: dict[str, Any]) -> None:
         ),
         ("--damping-sq", args.damping_sq is not None and solver == "pinv", "a solver but pinv"),
         ("--priority", args.priority is not None and not hard, "--solver sns or qp"),
+        ("--pace", args.pace is not None and not args.view, "--view"),
         (
             "--acceleration-limit",
             args.acceleration_limit is not None and not hard,
@@ -275,7 +276,7 @@ def _simulation_view(setup: SimulationSetup, args: argparse.Namespace) -> Iterat
     )
     print(f"View at {view.url}, live as the run is computed", flush=True)
     try:
-        yield LiveRun(view, setup.label, real_time=args.pace == "real")
+        yield LiveRun(view, setup.label, real_time=args.pace != "computed")
     finally:
         print(f"pyclik simulate: {view.close()}", file=sys.stderr)
 
@@ -1033,7 +1034,6 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--pace",
         choices=("real", "computed"),
-        default="real",
         help="view: stream the run at real time (default) or as fast as it is computed",
     )
     sim.set_defaults(handler=_simulate)

@@ -29,7 +29,7 @@ from pyclik.paper.parameters import GAINS_KP2, ellipse_trajectory
 from pyclik.robot.chain import SerialChain
 from pyclik.sim.simulation import simulate
 from pyclik.typing import FloatArray
-from pyclik.view.browser import BrowserView, LiveView
+from pyclik.view.browser import BrowserView, LiveRun, LiveView
 from pyclik.view.scene import ArmTrack, load_meshes, visual_poses
 from pyclik.view.screenshot import Page, open_page
 
@@ -260,3 +260,21 @@ def test_simulate_view_is_live_then_replays_the_whole_run(tmp_path: Path) -> Non
     assert 0.0 < during < 20.0
     assert process.returncode == 130
     assert re.search(r"pyclik simulate: view: \d+ scene updates", log.read_text())
+
+
+def test_a_live_run_is_paced_at_real_time_unless_told_otherwise() -> None:
+    arm = humanoid_arm("right")
+    run = simulate(ClikController(arm, gains=GAINS_KP2), ellipse_trajectory(1.0), label="right")
+    live = LiveView({"right": arm}, port=0)
+    try:
+        LiveRun(live, "right", real_time=False)(run)
+        started = time.perf_counter()
+        paced = LiveRun(live, "right")
+        for first in range(0, len(run.time), 10):
+            paced(run.rows(slice(first, first + 10)))
+        elapsed = time.perf_counter() - started
+    finally:
+        summary = live.close()
+    # Each sample waits for its time, counted from the first: the run takes its own length.
+    assert elapsed >= float(run.time[-1] - run.time[0])
+    assert re.match(r"view: [1-9]\d* scene updates", summary), summary
