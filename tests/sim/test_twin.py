@@ -10,9 +10,10 @@ from pyclik.errors import InvalidInputError
 from pyclik.paper import DAMPING_SQ, GAINS_KP2, ellipse_trajectory
 from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
 from pyclik.paper.runs import hard_arm
+from pyclik.robot.chain import SerialChain
 from pyclik.sim.mujoco_plant import CascadedServo, MujocoPlant
 from pyclik.sim.simulation import simulate
-from pyclik.sim.twin import simulate_physics
+from pyclik.sim.twin import MARGIN_HEADROOM, PhysicsRun, simulate_physics
 
 ARM = humanoid_arm("right")
 TRAJECTORY = ellipse_trajectory(10.0)
@@ -64,3 +65,41 @@ def test_qp_is_refused() -> None:
     controller = ClikController(ARM, solver="qp", gains=GAINS_KP2, damping_sq=DAMPING_SQ)
     with pytest.raises(InvalidInputError, match="qp"):
         simulate_physics(controller, TRAJECTORY, MujocoPlant(ARM), duration=0.1)
+
+
+def _hard_start(arm: SerialChain, feedforward: str) -> PhysicsRun:
+    """The first half second of the hard method on the ellipse, where θ1 leaves its lower
+    limit, from the configuration inside the limits nearest to zeros."""
+    controller = ClikController(
+        arm,
+        solver="sns",
+        gains=GAINS_KP2,
+        damping_sq=DAMPING_SQ,
+        priorities=("position", "orientation"),
+    )
+    plant = MujocoPlant(arm, servo=CascadedServo(feedforward=feedforward))
+    q0 = np.clip(np.zeros(arm.dof), arm.lower, arm.upper)
+    return simulate_physics(controller, TRAJECTORY, plant, q0, duration=0.5)
+
+
+def test_inverse_dynamics_feedforward_keeps_theta1_closer_to_its_references() -> None:
+    arm = hard_arm(HumanoidDimensions())
+    held, fed = (_hard_start(arm, feedforward) for feedforward in ("none", "inertia"))
+    # The other joints' accelerations push θ1 below 0 through M's off-diagonal terms; fed
+    # forward, M(q) q̈ cancels most of that push, and the ramp's velocity most of the lag.
+    assert 0.0 < fed.overshoot[0] < 0.5 * held.overshoot[0]
+    fed_error = fed.result.metrics().position_distance_max
+    assert fed_error < 0.5 * held.result.metrics().position_distance_max
+    assert held.limited_overshoot == pytest.approx(held.overshoot[0])
+
+
+def test_the_margin_the_twin_measures_keeps_the_physics_state_inside() -> None:
+    arm = hard_arm(HumanoidDimensions())
+    measured = _hard_start(arm, "none")
+    margin = measured.suggested_limit_margin
+    assert margin == pytest.approx(MARGIN_HEADROOM * measured.overshoot[0])
+    assert margin > 0.0
+    # Planned that far inside, from a start that far inside: the state stays in the limits.
+    shrunk = arm.with_limits(lower=arm.lower + margin, upper=arm.upper - margin)
+    run = _hard_start(shrunk, "none")
+    assert arm.lower[0] <= run.lowest[0] < shrunk.lower[0]

@@ -11,6 +11,18 @@ and every joint is driven, at each physics step, by
   Coriolis and centrifugal) as feed-forward,
 * the sum clipped to the joint's torque limit (and the integral kept inside it: no wind-up).
 
+With ``feedforward="velocity"`` the drive does what a cyclic-synchronous-position drive
+does with its command stream: it interpolates each new reference linearly over the command
+period, from where the last ramp stood (so the ramp never leaves the references' convex
+hull: a reference inside the limits keeps the ramp inside), and feeds the ramp's velocity
+forward, ``v_ref = K_p (q_ramp − q) + q̇_ramp``. ``feedforward="inertia"`` adds the
+inertial term of the inverse dynamics, ``M(q) q̈_ramp`` with the full joint-space inertia
+(MuJoCo's ``mj_mulM``), which cancels the coupling through which the other joints'
+accelerations push a joint; with the bias forces that is ``τ_ff = M(q) q̈ + c(q, q̇) + g(q)``,
+what ``mj_inverse`` computes at the measured state (Siciliano et al., *Robotics*, eq. 8.57's
+feed-forward). ``q̈_ramp`` is the ramp's change of velocity over one physics step, so
+the feed-forward gives the momentum change the ramp asks for in that step.
+
 The joints also have rotor inertia (``armature``), viscous damping and Coulomb friction
 (``frictionloss``). ``K_v`` is set per joint from the diagonal of the joint-space inertia
 at the reset configuration (``K_v = ω_v M_jj``), so the velocity loop's bandwidth is ω_v
@@ -36,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from pyclik._jit import jit
-from pyclik._validation import as_array, as_non_negative, as_positive, as_vector
+from pyclik._validation import as_array, as_choice, as_non_negative, as_positive, as_vector
 from pyclik.errors import InvalidInputError, NumericalError, PyclikError
 from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain
 from pyclik.typing import FloatArray
@@ -46,6 +58,9 @@ DEFAULT_PHYSICS_RATE_HZ = 1000.0
 
 GRAVITY = (0.0, 0.0, -9.81)
 """Gravity in the chain's base frame [m/s²]: the humanoid's base z axis points up."""
+
+FEEDFORWARDS = ("none", "velocity", "inertia")
+"""Values of :attr:`CascadedServo.feedforward`, each adding to the one before it."""
 
 DEFAULT_TORQUE_LIMIT = 40.0
 """Torque limit of every joint's drive [N·m]; see :class:`CascadedServo`."""
@@ -137,6 +152,9 @@ class CascadedServo:
             The default is about 3× the largest static gravity torque of the default
             humanoid arm (4.3 kg at up to 0.3 m: ≈ 12 N·m).
         gravity_compensation: Add the bias forces ``c(q, q̇) + g(q)`` as feed-forward.
+        feedforward: From the references (module docstring): ``"none"`` holds each
+            reference for its period; ``"velocity"`` ramps to it over the period and feeds
+            the ramp's velocity forward; ``"inertia"`` also feeds ``M(q) q̈_ramp`` forward.
     """
 
     bandwidth: float = 30.0
@@ -144,11 +162,13 @@ class CascadedServo:
     integral_ratio: float = 0.25
     torque_limit: float | tuple[float, ...] = DEFAULT_TORQUE_LIMIT
     gravity_compensation: bool = True
+    feedforward: str = "none"
 
     def __post_init__(self) -> None:
         as_positive("CascadedServo.bandwidth [rad/s]", self.bandwidth)
         as_positive("CascadedServo.velocity_bandwidth [rad/s]", self.velocity_bandwidth)
         as_non_negative("CascadedServo.integral_ratio", self.integral_ratio)
+        as_choice("CascadedServo.feedforward", self.feedforward, FEEDFORWARDS)
 
     def torque_limits(self, n: int) -> FloatArray:
         """The torque limit of each of ``n`` joints [N·m], (n,).
@@ -376,10 +396,21 @@ class MujocoPlant:
         self._kv = np.zeros(n)
         self._ki = np.zeros(n)
         self._reference = np.zeros(n)
+        # The ramp of feedforward "velocity" and "inertia": from _start to _reference over
+        # _period; _target and _ramp_velocity are where it stands and how fast it moves.
+        self._start = np.zeros(n)
+        self._target = np.zeros(n)
+        self._ramp_velocity = np.zeros(n)
+        self._period = 0.0
+        self._elapsed = 0.0
+        self._ramp_acceleration = np.zeros(self.model.nv)
+        self._feed_torque = np.zeros(self.model.nv)
         self._efforts = np.zeros(n)
         self._peak = np.zeros(n)
         self._low = np.zeros(n)
         self._high = np.zeros(n)
+        self._reference_low = np.zeros(n)
+        self._reference_high = np.zeros(n)
         self._pending = 0.0
         # One physics step now compiles (or loads) the servo kernel, so that the first
         # step of a run, or of a ROS node's timer, is not late by that.
@@ -422,7 +453,8 @@ class MujocoPlant:
             f"MujocoPlant({self.chain.name}, bandwidth={s.bandwidth:g} rad/s, "
             f"velocity_bandwidth={s.velocity_bandwidth:g} rad/s, "
             f"torque_limit={s.torque_limit!r} N·m, gravity_compensation="
-            f"{s.gravity_compensation}, physics {self.physics_rate_hz:g} Hz)"
+            f"{s.gravity_compensation}, feedforward={s.feedforward}, physics "
+            f"{self.physics_rate_hz:g} Hz)"
         )
 
     @property
@@ -443,25 +475,61 @@ class MujocoPlant:
         self._kv = self.servo.velocity_bandwidth * diagonal
         self._ki = self.servo.integral_ratio * self.servo.velocity_bandwidth * self._kv
         self._integral[:] = 0.0
-        self._reference = q.copy()
+        self._reference, self._start, self._target = q.copy(), q.copy(), q.copy()
+        self._ramp_velocity[:] = 0.0
+        self._period = self._elapsed = 0.0
         self._efforts[:] = 0.0
         self._peak[:] = 0.0
-        self._low = q.copy()
-        self._high = q.copy()
+        self._low, self._high = q.copy(), q.copy()
+        self._reference_low, self._reference_high = q.copy(), q.copy()
         self._pending = 0.0
         return q.copy()
 
-    def step(self, reference: FloatArray, dt: float) -> FloatArray:
-        """Hold ``reference`` [rad] for ``dt`` [s] of physics; return the joint positions.
+    def command(self, reference: FloatArray, period: float) -> None:
+        """Take a new reference [rad], sent once per ``period`` [s] (the command period).
 
-        Runs as many physics steps as fit in ``dt`` plus what earlier calls left over, so
-        calls of any length add up to the right simulated time.
+        With ``feedforward="none"`` the servos hold it from now on; otherwise they ramp to
+        it over ``period`` from where the last ramp stands, feeding the ramp forward.
+
+        Raises:
+            InvalidInputError: A reference of the wrong size or not finite, or
+                ``period < 0``.
+        """
+        reference = self.chain.check_configuration(reference, "reference")
+        period = as_non_negative("period [s]", period)
+        np.minimum(self._reference_low, reference, out=self._reference_low)
+        np.maximum(self._reference_high, reference, out=self._reference_high)
+        if self.servo.feedforward == "none":
+            self._target = reference.copy()
+        else:
+            # From where the last ramp stands now (_target is where it stood one physics
+            # step ago), so that the ramps join without a pause.
+            done = 1.0 if self._period <= 0.0 else min(1.0, self._elapsed / self._period)
+            self._start = self._start + (self._reference - self._start) * done
+            self._elapsed = 0.0
+        self._reference, self._period = reference, period
+
+    def step(self, reference: FloatArray, dt: float) -> FloatArray:
+        """Take ``reference`` [rad] as the command of a period ``dt`` [s], run ``dt`` of
+        physics; return the joint positions (:meth:`command`, then :meth:`advance`).
 
         Raises:
             InvalidInputError: A reference of the wrong size or not finite, or ``dt < 0``.
             NumericalError: The physics went unstable (non-finite state).
         """
-        self._reference = self.chain.check_configuration(reference, "reference")
+        self.command(reference, dt)
+        return self.advance(dt)
+
+    def advance(self, dt: float) -> FloatArray:
+        """Run ``dt`` [s] of physics under the last command; return the joint positions.
+
+        Runs as many physics steps as fit in ``dt`` plus what earlier calls left over, so
+        calls of any length add up to the right simulated time.
+
+        Raises:
+            InvalidInputError: ``dt < 0``.
+            NumericalError: The physics went unstable (non-finite state).
+        """
         self._pending += as_non_negative("dt [s]", dt)
         h = self.timestep
         steps = math.floor(self._pending / h + 1e-9)
@@ -469,8 +537,26 @@ class MujocoPlant:
         mujoco, model, data = self._mujoco, self.model, self.data
         qpos, qvel, bias, applied = data.qpos, data.qvel, data.qfrc_bias, data.qfrc_applied
         compensation = 1.0 if self.servo.gravity_compensation else 0.0
+        ramp = self.servo.feedforward != "none"
+        inertia = self.servo.feedforward == "inertia"
         for _ in range(steps):
             mujoco.mj_step1(model, data)
+            if ramp:
+                ramp_references(
+                    self._start,
+                    self._reference,
+                    self._elapsed,
+                    self._period,
+                    h,
+                    self._dof_index,
+                    self._target,
+                    self._ramp_velocity,
+                    self._ramp_acceleration,
+                )
+                self._elapsed += h
+                if inertia:
+                    # M(q) q̈_ramp: mj_step1 has computed the inertia at this state.
+                    mujoco.mj_mulM(model, data, self._feed_torque, self._ramp_acceleration)
             servo_torques(
                 qpos,
                 qvel,
@@ -478,7 +564,9 @@ class MujocoPlant:
                 applied,
                 self._qpos_index,
                 self._dof_index,
-                self._reference,
+                self._target,
+                self._ramp_velocity,
+                self._feed_torque,
                 self._integral,
                 self.servo.bandwidth,
                 self._kv,
@@ -530,6 +618,20 @@ class MujocoPlant:
         """Lowest and highest position of each joint over every physics step [rad]."""
         return self._low.copy(), self._high.copy()
 
+    @property
+    def overshoot(self) -> FloatArray:
+        """How far each joint went past the range of its references since :meth:`reset`
+        [rad], (n,), ≥ 0.
+
+        The servos' share of a limit: with every reference inside limits set this much
+        inside the arm's own, the physics state stays inside the arm's.
+        """
+        result: FloatArray = np.maximum(
+            0.0,
+            np.maximum(self._reference_low - self._low, self._high - self._reference_high),
+        )
+        return result
+
     def tool_pose(self, q: FloatArray) -> FloatArray:
         """The tool site's pose at joint positions ``q`` by MuJoCo's kinematics, (4, 4).
 
@@ -544,6 +646,35 @@ class MujocoPlant:
 
 
 @jit
+def ramp_references(
+    start: FloatArray,
+    end: FloatArray,
+    elapsed: float,
+    period: float,
+    h: float,
+    dof_index: Any,
+    target: FloatArray,
+    velocity: FloatArray,
+    acceleration: FloatArray,
+) -> None:
+    """Where the reference ramp stands at ``elapsed`` [s] into its ``period``, and how it
+    moves over the next physics step ``h``; writes ``target``, ``velocity``, ``acceleration``.
+
+    ``q_ramp(t) = start + (end − start) min(1, t / period)``; ``velocity`` is
+    ``(q_ramp(t + h) − q_ramp(t)) / h`` and ``acceleration`` (by dof) its change since the
+    last step over ``h``.
+    """
+    now = 1.0 if period <= 0.0 else min(1.0, elapsed / period)
+    ahead = 1.0 if period <= 0.0 else min(1.0, (elapsed + h) / period)
+    for j in range(start.shape[0]):
+        span = end[j] - start[j]
+        target[j] = start[j] + span * now
+        speed = span * (ahead - now) / h
+        acceleration[dof_index[j]] = (speed - velocity[j]) / h
+        velocity[j] = speed
+
+
+@jit
 def servo_torques(
     qpos: FloatArray,
     qvel: FloatArray,
@@ -551,7 +682,9 @@ def servo_torques(
     applied: FloatArray,
     qpos_index: Any,
     dof_index: Any,
-    reference: FloatArray,
+    target: FloatArray,
+    feed_velocity: FloatArray,
+    feed_torque: FloatArray,
     integral: FloatArray,
     position_gain: float,
     kv: FloatArray,
@@ -567,20 +700,22 @@ def servo_torques(
 ) -> None:
     """One physics step of every joint's cascaded servo; writes ``applied`` and ``efforts``.
 
-    ``v_ref = clip(K_p (q_ref − q), ±v_max)``; ``e_v = v_ref − q̇``;
-    ``I ← clip(I + K_i e_v h, ±τ_max)``; ``τ = clip(K_v e_v + I + bias, ±τ_max)``.
+    ``v_ref = clip(K_p (q_ref − q) + q̇_ff, ±v_max)``; ``e_v = v_ref − q̇``;
+    ``I ← clip(I + K_i e_v h, ±τ_max)``; ``τ = clip(K_v e_v + I + bias + τ_ff, ±τ_max)``.
     Also folds the positions into the extremes and |τ| into the peaks.
     """
-    for j in range(reference.shape[0]):
+    for j in range(target.shape[0]):
         q = qpos[qpos_index[j]]
+        dof = dof_index[j]
         low[j] = min(low[j], q)
         high[j] = max(high[j], q)
         limit = torque_limits[j]
-        speed = min(max(position_gain * (reference[j] - q), -speed_limits[j]), speed_limits[j])
-        error = speed - qvel[dof_index[j]]
+        speed = position_gain * (target[j] - q) + feed_velocity[j]
+        speed = min(max(speed, -speed_limits[j]), speed_limits[j])
+        error = speed - qvel[dof]
         integral[j] = min(max(integral[j] + ki[j] * error * h, -limit), limit)
-        torque = kv[j] * error + integral[j] + compensation * bias[dof_index[j]]
+        torque = kv[j] * error + integral[j] + compensation * bias[dof] + feed_torque[dof]
         torque = min(max(torque, -limit), limit)
-        applied[dof_index[j]] = torque
+        applied[dof] = torque
         efforts[j] = torque
         peak[j] = max(peak[j], abs(torque))

@@ -25,6 +25,15 @@ from pyclik.trajectory.sampling import check_reachable, sample_times
 from pyclik.typing import FloatArray
 
 
+MARGIN_HEADROOM = 1.25
+"""Factor on the measured overshoot in :attr:`PhysicsRun.suggested_limit_margin`.
+
+Planning inside a margin moves the arm a little differently near the limits, so the
+overshoot of the rerun differs from the one measured by a few per cent (the paper's
+ellipse: 0.0619 mrad measured, 0.0638 mrad with that margin); a quarter more covers it.
+"""
+
+
 @dataclass(frozen=True, eq=False)
 class PhysicsRun:
     """One run on the physics twin.
@@ -38,6 +47,8 @@ class PhysicsRun:
         lowest: Lowest position of each joint over every physics step [rad], (n,).
         highest: Highest position of each joint over every physics step [rad], (n,).
         torque_limits: The servos' torque limits [N·m], (n,).
+        overshoot: How far each joint went past the range of its references over every
+            physics step [rad], (n,) (:attr:`MujocoPlant.overshoot`).
     """
 
     result: SimulationResult
@@ -47,6 +58,7 @@ class PhysicsRun:
     lowest: FloatArray
     highest: FloatArray
     torque_limits: FloatArray
+    overshoot: FloatArray
 
     @property
     def limit_margin(self) -> float:
@@ -57,6 +69,24 @@ class PhysicsRun:
         result = self.result
         margins = np.minimum(self.lowest - result.lower, result.upper - self.highest)
         return float(np.min(margins))
+
+    @property
+    def limited_overshoot(self) -> float:
+        """Largest :attr:`overshoot` of a joint with limits [rad] (0 for a chain without)."""
+        limited = np.isfinite(self.result.lower) | np.isfinite(self.result.upper)
+        return float(np.max(self.overshoot[limited], initial=0.0))
+
+    @property
+    def suggested_limit_margin(self) -> float:
+        """The ``limit_margin`` [rad] this run calibrates: :attr:`limited_overshoot` times
+        :data:`MARGIN_HEADROOM`.
+
+        The physics passed the references by up to :attr:`limited_overshoot`; a hard solver
+        planning this far inside the limits (a model's ``limit_margin``,
+        :mod:`pyclik.config`), from a start as far inside, keeps the physics state inside
+        them on the same motion and servos.
+        """
+        return MARGIN_HEADROOM * self.limited_overshoot
 
 
 def simulate_physics(
@@ -134,5 +164,12 @@ def simulate_physics(
     )
     lowest, highest = plant.position_extremes
     return PhysicsRun(
-        result, velocities, efforts, plant.peak_efforts, lowest, highest, plant.torque_limits
+        result,
+        velocities,
+        efforts,
+        plant.peak_efforts,
+        lowest,
+        highest,
+        plant.torque_limits,
+        plant.overshoot,
     )
