@@ -510,8 +510,9 @@ class MujocoPlant:
         self._reference, self._period = reference, period
 
     def step(self, reference: FloatArray, dt: float) -> FloatArray:
-        """Take ``reference`` [rad] as the command of a period ``dt`` [s], run ``dt`` of
-        physics; return the joint positions (:meth:`command`, then :meth:`advance`).
+        """Command ``reference`` [rad] for a period ``dt`` [s], run it; return the positions.
+
+        :meth:`command`, then :meth:`advance`.
 
         Raises:
             InvalidInputError: A reference of the wrong size or not finite, or ``dt < 0``.
@@ -620,8 +621,7 @@ class MujocoPlant:
 
     @property
     def overshoot(self) -> FloatArray:
-        """How far each joint went past the range of its references since :meth:`reset`
-        [rad], (n,), ≥ 0.
+        """How far each joint went past its references' range since reset [rad], (n,), ≥ 0.
 
         The servos' share of a limit: with every reference inside limits set this much
         inside the arm's own, the physics state stays inside the arm's.
@@ -657,8 +657,9 @@ def ramp_references(
     velocity: FloatArray,
     acceleration: FloatArray,
 ) -> None:
-    """Where the reference ramp stands at ``elapsed`` [s] into its ``period``, and how it
-    moves over the next physics step ``h``; writes ``target``, ``velocity``, ``acceleration``.
+    """The reference ramp at ``elapsed`` [s] into its ``period`` and over the next step ``h``.
+
+    Writes ``target``, ``velocity`` and ``acceleration``.
 
     ``q_ramp(t) = start + (end − start) min(1, t / period)``; ``velocity`` is
     ``(q_ramp(t + h) − q_ramp(t)) / h`` and ``acceleration`` (by dof) its change since the

@@ -24,7 +24,6 @@ from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.trajectory.sampling import check_reachable, sample_times
 from pyclik.typing import FloatArray
 
-
 MARGIN_HEADROOM = 1.25
 """Factor on the measured overshoot in :attr:`PhysicsRun.suggested_limit_margin`.
 
@@ -78,8 +77,9 @@ class PhysicsRun:
 
     @property
     def suggested_limit_margin(self) -> float:
-        """The ``limit_margin`` [rad] this run calibrates: :attr:`limited_overshoot` times
-        :data:`MARGIN_HEADROOM`.
+        """The ``limit_margin`` [rad] this run calibrates: overshoot × headroom.
+
+        :attr:`limited_overshoot` times :data:`MARGIN_HEADROOM`.
 
         The physics passed the references by up to :attr:`limited_overshoot`; a hard solver
         planning this far inside the limits (a model's ``limit_margin``,
