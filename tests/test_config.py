@@ -231,13 +231,14 @@ def test_mujoco_plant_takes_its_physics_settings(tmp_path: Path) -> None:
     config.write_text(
         "simulation: {plant: mujoco, bandwidth: 12, physics: {velocity_bandwidth: 150, "
         "torque_limit: [9, 9, 9, 9, 2, 2, 2], gravity_compensation: false, rate_hz: 2000, "
-        "mjcf: arm.xml}}\n"
+        "feedforward: inertia, mjcf: arm.xml}}\n"
     )
     plant = load_simulation(config).plant
     assert isinstance(plant, MujocoPlant)
     assert plant.servo.bandwidth == 12
     assert plant.servo.velocity_bandwidth == 150
     assert not plant.servo.gravity_compensation
+    assert plant.servo.feedforward == "inertia"
     np.testing.assert_allclose(plant.torque_limits, [9, 9, 9, 9, 2, 2, 2])
     assert plant.timestep == pytest.approx(5e-4)
 
@@ -382,3 +383,13 @@ def test_urdf_simulation_starts_at_the_tool_mid_limits(tmp_path: Path) -> None:
     angle = np.radians(10.0)
     rz = [[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]]
     np.testing.assert_allclose(turn, rz, atol=1e-12)
+
+
+def test_limit_margin_takes_the_limits_inside_and_is_checked() -> None:
+    model = {"limits": {"joint1": [0.0, 0.05]}, "limit_margin": 2e-4}
+    chain = build_simulation({"model": model}).controller.chain
+    np.testing.assert_allclose([chain.lower[0], chain.upper[0]], [2e-4, 0.05 - 2e-4])
+    assert np.isinf(chain.lower[1])  # an unlimited joint stays so
+    for margin, expected in ((-1e-4, "expected a margin >= 0"), (0.03, "leaves joint1 a range")):
+        with pytest.raises(ConfigError, match=expected):
+            build_simulation({"model": {**model, "limit_margin": margin}})

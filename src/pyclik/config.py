@@ -303,6 +303,20 @@ def _limited(spec: Section, chain: SerialChain) -> SerialChain:
             else np.full(chain.dof, spec.number("velocity_limits"))
         )
     )
+    # The servos' share of the limits: the controller plans this far inside them, so the
+    # arm behind its servos, which passes the references by a little, stays inside
+    # (measured on the physics twin: PhysicsRun.suggested_limit_margin, pyclik twin).
+    margin = spec.number("limit_margin", 0.0)
+    if not margin >= 0.0:
+        raise spec.error(f"expected a margin >= 0 [rad], got {margin}", "limit_margin")
+    lower, upper = lower + margin, upper - margin
+    if np.any(lower > upper):
+        j = int(np.argmax(lower > upper))
+        raise spec.error(
+            f"expected a margin that leaves {chain.joint_names[j]} a range, got {margin} rad "
+            f"inside [{lower[j] - margin:g}, {upper[j] + margin:g}] rad",
+            "limit_margin",
+        )
     spec.finish()
     return spec.build(
         "limits",
@@ -380,6 +394,7 @@ def _mujoco_plant(spec: Section, chain: SerialChain, bandwidth: float) -> Plant:
     from pyclik.sim.mujoco_plant import (
         DEFAULT_PHYSICS_RATE_HZ,
         DEFAULT_TORQUE_LIMIT,
+        FEEDFORWARDS,
         TOOL_SITE,
         CascadedServo,
         JointDynamics,
@@ -398,6 +413,7 @@ def _mujoco_plant(spec: Section, chain: SerialChain, bandwidth: float) -> Plant:
         raise spec.error(
             f"expected true or false, got {brief(compensation)}", "gravity_compensation"
         )
+    feedforward = spec.choice("feedforward", FEEDFORWARDS, servo_defaults.feedforward)
     servo = spec.build(
         None,
         lambda: CascadedServo(
@@ -406,6 +422,7 @@ def _mujoco_plant(spec: Section, chain: SerialChain, bandwidth: float) -> Plant:
             integral_ratio=spec.number("integral_ratio", servo_defaults.integral_ratio),
             torque_limit=torque_limit,
             gravity_compensation=compensation,
+            feedforward=feedforward,
         ),
     )
     rate_hz = spec.number("rate_hz", DEFAULT_PHYSICS_RATE_HZ)
@@ -448,6 +465,9 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
                 limits: {joint1: [0, 0.05]}}     # or {file: model.yaml, chain: right_arm}
         # or a URDF chain, the file relative to this one (limits, velocity_limits as above):
         model: {urdf: panda.urdf, base: panda_link0, tip: panda_hand, tool: {xyz: [0, 0, 0.1]}}
+        # limit_margin [rad] (default 0), in any model: the chain's position limits taken
+        # that far inside, for the servos' overshoot past the references (calibrate it on
+        # the physics twin: pyclik twin, PhysicsRun.suggested_limit_margin).
         # For a URDF chain, q0 defaults to the middle of the limits (0 where unlimited) and
         # the trajectory's positions and rotations to Table II's task moved to the tool's
         # pose at q0 (TaskDefaults.at_tool): the paths start at the tool, which turns 10°.
@@ -475,7 +495,9 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         simulation: {plant: mujoco, bandwidth: 30,
                      physics: {velocity_bandwidth: 200, integral_ratio: 0.25,
                                torque_limit: 40, gravity_compensation: true, rate_hz: 1000,
-                               armature: 0.01, damping: 0.2, friction: 0.1}}
+                               feedforward: none, armature: 0.01, damping: 0.2, friction: 0.1}}
+        # feedforward: none, velocity (each reference ramped to over its period, the
+        # ramp's velocity fed forward) or inertia (also M(q) q̈ of the ramp).
         # physics.mjcf: a model file with real inertias instead of the generated one
         # (with tool_site: its tool's site); armature, damping, friction are then its own.
         # time: simulated time [s], default the trajectory's duration (held at its end

@@ -36,6 +36,11 @@ arm in code, as the paper's experiments do, without limits (the default solver i
 the prioritised solve in an unbounded box). A builtin model defaults to the arm's own side
 and a model file to the chain ``<arm>_arm``. Commands list the joints arm by arm, in the
 order of this file.
+
+A model's ``limit_margin`` [rad] (default 0) has the controller plan that far inside the
+arm's position limits, leaving its servos room to pass the references (``model:
+{limits: {joint1: [0, 0.05]}, limit_margin: 3e-5}``); ``pyclik twin`` measures how much
+room the physics twin's servos need (:attr:`pyclik.sim.twin.PhysicsRun.suggested_limit_margin`).
 """
 
 from __future__ import annotations
