@@ -618,45 +618,62 @@ def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
     assert hold_step <= 2.0 * np.max(np.diff(run.time)) + 1e-12
 
 
-TWIN_MARGIN = 5e-4
-"""How far inside θ1 ∈ [0, 0.05] rad the controller's limits sit on the physics twin [rad].
-
-The hard-limit solver keeps the references inside its limits; the servos then lag and,
-when the other joints accelerate, the coupling pushes θ1 by up to 0.24 mrad (measured over
-DDS, 2026-12-14), so the limits of the solve leave that much room to the arm's own.
-"""
-
-
 def test_paper_ellipse_on_the_physics_twin_keeps_theta1_inside_by_the_physics_state(
     ros: Launcher, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    from pyclik.sim.mujoco_plant import CascadedServo, MujocoPlant
+    from pyclik.sim.twin import simulate_physics
+
+    # Calibrate first, as before hardware: the twin, in this process, measures how far the
+    # servos pass the references on this motion (the coupling of the joints pushes θ1
+    # below its references as the others accelerate); the arms file's limit_margin leaves
+    # them that room. The default servos hold each reference for its period: fed forward
+    # from the references, they track better but pass them by more over DDS than in
+    # process, by the commands' timing (the README's twin section).
     arms = ros.folder / "arms.yaml"
-    arms.write_text(
-        f"arms:\n  right:\n    model: {{limits: {{joint1: [{TWIN_MARGIN}, "
-        f"{0.05 - TWIN_MARGIN}]}}}}\n  left: {{}}\n"
-    )
+    model = "model: {limits: {joint1: [0, 0.05]}"
+    arms.write_text(f"arms:\n  right:\n    {model}}}\n  left: {{}}\n")
+    servo = CascadedServo()
+    right = load_arms(arms)["right"]
+    twin = simulate_physics(right, ellipse_trajectory(10.0), MujocoPlant(right.chain, servo=servo))
+    margin = twin.suggested_limit_margin
+    assert 0.0 < margin < 1e-4
+    arms.write_text(f"arms:\n  right:\n    {model}, limit_margin: {margin!r}}}\n  left: {{}}\n")
+    start = "initial_positions:=[" + ", ".join([repr(margin)] + ["0.0"] * 13) + "]"
     sim_hw, controller = run_motion(
         ros,
         "paper_ellipse.yaml",
         "--arms",
         str(arms),
-        hardware=("--physics", "mujoco", "--arms", str(arms)),
+        hardware=(
+            "--physics",
+            "mujoco",
+            "--arms",
+            str(arms),
+            "-p",
+            start,
+        ),
     )
     sim_hw.wait_for(r"physics: MujocoPlant\(right_arm, bandwidth=30 rad/s", timeout=30.0)
     controller.wait_for(r"finished paper_ellipse\.yaml after", timeout=60.0)
     sim_hw.stop()
     extremes = sim_hw.wait_for(
-        r"physics over every step: joint1 \[(-?[\d.]+), (-?[\d.]+)\] rad peak ([\d.]+)", 10.0
+        r"physics over every step: joint1 \[(-?[\d.]+), (-?[\d.]+)\] rad peak ([\d.]+) N·m "
+        r"past the references ([\d.]+) rad",
+        10.0,
     )
-    lowest, highest, peak = (float(extremes.group(k)) for k in (1, 2, 3))
+    lowest, highest, peak, past = (float(extremes.group(k)) for k in (1, 2, 3, 4))
     run = read_run_csv(ros.folder / "runs" / "paper_ellipse_right.csv")
     error = run.metrics().position_error_max
     show(
         capsys,
         f"twin over DDS: max normalised position error {error * 1e3:.3f} mm; θ1 over every "
-        f"physics step [{lowest * 1e3:.3f}, {highest * 1e3:.3f}] mrad; joint1 peak {peak:.2f} N·m",
+        f"physics step [{lowest * 1e3:.4f}, {highest * 1e3:.4f}] mrad, past its references by "
+        f"{past * 1e3:.4f} mrad (limit_margin {margin * 1e3:.4f} mrad, from the twin in "
+        f"process); joint1 peak {peak:.2f} N·m",
     )
     assert error < TRACKING_TOLERANCE
+    assert run.metrics().position_distance_max < 2e-3
     assert 0.0 <= lowest <= highest <= 0.05
     assert 0.0 < peak < 40.0
 

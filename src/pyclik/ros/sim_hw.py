@@ -24,7 +24,12 @@ Parameters (``-p NAME:=VALUE``): ``arms_file``, ``rate_hz`` (500), ``bandwidth``
 ``initial_positions`` (all zeros), ``position_controller``, ``trajectory_controller``,
 ``joint_states_topic``, ``physics`` (``servo`` or ``mujoco``); with ``physics:=mujoco``
 only: ``physics_rate_hz`` (1000 Hz), ``velocity_bandwidth`` (200 rad/s),
-``torque_limit`` (40 N·m), ``gravity_compensation`` (true).
+``torque_limit`` (40 N·m), ``gravity_compensation`` (true), ``feedforward`` (``none``,
+``velocity`` or ``inertia``: :class:`~pyclik.sim.mujoco_plant.CascadedServo`) and
+``command_period`` (0.01 s, the controller's period, over which the ``velocity`` and
+``inertia`` servos ramp to each command). On shutdown it logs each joint's range and peak
+torque over every physics step, and how far it passed the range of its references: the
+``limit_margin`` the arms file's models need (:mod:`pyclik.ros.arms`).
 """
 
 from __future__ import annotations
@@ -73,6 +78,8 @@ def physics_defaults() -> dict[str, Any]:
         "velocity_bandwidth": CascadedServo().velocity_bandwidth,
         "torque_limit": DEFAULT_TORQUE_LIMIT,
         "gravity_compensation": True,
+        "feedforward": CascadedServo().feedforward,
+        "command_period": 0.01,
     }
 
 
@@ -108,6 +115,15 @@ class ArmPlants:
         """Step every arm's physics by ``dt`` [s] under its part of ``reference`` [rad]."""
         return np.concatenate([plant.step(reference[part], dt) for plant, part in self._arms])
 
+    def command(self, reference: FloatArray, period: float) -> None:
+        """Give every arm its part of ``reference`` [rad], sent once per ``period`` [s]."""
+        for plant, part in self._arms:
+            plant.command(reference[part], period)
+
+    def advance(self, dt: float) -> FloatArray:
+        """Step every arm's physics by ``dt`` [s] under its last command."""
+        return np.concatenate([plant.advance(dt) for plant, _ in self._arms])
+
     @property
     def velocities(self) -> FloatArray:
         """Joint velocities of all arms [rad/s]."""
@@ -125,9 +141,10 @@ class ArmPlants:
             for parts in zip(*(p.position_extremes for p in self.plants), strict=True)
         )
         peak = np.concatenate([p.peak_efforts for p in self.plants])
+        past = np.concatenate([p.overshoot for p in self.plants])
         return ", ".join(
-            f"{name} [{a:.6f}, {b:.6f}] rad peak {t:.3f} N·m"
-            for name, a, b, t in zip(names, low, high, peak, strict=True)
+            f"{name} [{a:.6f}, {b:.6f}] rad peak {t:.3f} N·m past the references {o:.7f} rad"
+            for name, a, b, t, o in zip(names, low, high, peak, past, strict=True)
         )
 
 
@@ -142,6 +159,7 @@ class SimulatedJoints:
         noise: Standard deviation of the noise added to each measurement [rad].
         seed: Seed of the noise.
         plant: The joints' plant, default first-order servo lags of ``bandwidth``.
+        command_period: The physics' command period [s] (:meth:`ArmPlants.command`).
     """
 
     def __init__(
@@ -153,12 +171,14 @@ class SimulatedJoints:
         noise: float = 0.0,
         seed: int = 0,
         plant: FirstOrderServoPlant | ArmPlants | None = None,
+        command_period: float = 0.01,
     ) -> None:
         self.joint_names = tuple(joint_names)
         self._index = {name: i for i, name in enumerate(self.joint_names)}
         self.plant = plant or FirstOrderServoPlant(bandwidth)
         self.delay = as_non_negative("delay [s]", delay)
         self.noise = as_non_negative("noise [rad]", noise)
+        self.command_period = as_non_negative("command_period [s]", command_period)
         self._rng = np.random.default_rng(seed)
         self._q = self.plant.reset(as_vector("initial positions [rad]", q0, len(joint_names)))
         self._reference = self._q.copy()
@@ -204,6 +224,8 @@ class SimulatedJoints:
             received, reference = self._queue.popleft()
             self._advance(received + self.delay)
             self._reference = reference
+            if isinstance(self.plant, ArmPlants):
+                self.plant.command(reference, self.command_period)
         self._advance(now)
         if self.noise == 0.0:
             return self._q.copy()
@@ -219,7 +241,11 @@ class SimulatedJoints:
     def _advance(self, until: float) -> None:
         """Integrate the plant under the current reference up to ``until`` [s]."""
         if self._last is not None and until > self._last:
-            self._q = self.plant.step(self._reference, until - self._last)
+            self._q = (
+                self.plant.advance(until - self._last)
+                if isinstance(self.plant, ArmPlants)
+                else self.plant.step(self._reference, until - self._last)
+            )
         if self._last is None or until > self._last:
             self._last = until
 
@@ -269,6 +295,7 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             float(p["noise"]),
             int(p["seed"]),
             plant,
+            float(p["command_period"]),
         )
         rate_hz = as_positive("parameter rate_hz [Hz]", float(p["rate_hz"]))
         logger = node.get_logger()
@@ -345,5 +372,6 @@ def physics_plant(parameters: dict[str, Any], chains: Sequence[SerialChain]) -> 
         velocity_bandwidth=float(parameters["velocity_bandwidth"]),
         torque_limit=float(parameters["torque_limit"]),
         gravity_compensation=parameters["gravity_compensation"],
+        feedforward=str(parameters["feedforward"]),
     )
     return ArmPlants(chains, servo, float(parameters["physics_rate_hz"]))

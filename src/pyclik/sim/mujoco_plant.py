@@ -620,12 +620,13 @@ class MujocoPlant:
         return self._low.copy(), self._high.copy()
 
     @property
-    def overshoot(self) -> FloatArray:
-        """How far each joint went past its references' range since reset [rad], (n,), ≥ 0.
+    def reference_extremes(self) -> tuple[FloatArray, FloatArray]:
+        """Lowest and highest reference of each joint commanded since :meth:`reset` [rad]."""
+        return self._reference_low.copy(), self._reference_high.copy()
 
-        The servos' share of a limit: with every reference inside limits set this much
-        inside the arm's own, the physics state stays inside the arm's.
-        """
+    @property
+    def overshoot(self) -> FloatArray:
+        """How far each joint went past its references' range since reset [rad], (n,), ≥ 0."""
         result: FloatArray = np.maximum(
             0.0,
             np.maximum(self._reference_low - self._low, self._high - self._reference_high),

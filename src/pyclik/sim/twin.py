@@ -24,12 +24,13 @@ from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.trajectory.sampling import check_reachable, sample_times
 from pyclik.typing import FloatArray
 
-MARGIN_HEADROOM = 1.25
+MARGIN_HEADROOM = 1.5
 """Factor on the measured overshoot in :attr:`PhysicsRun.suggested_limit_margin`.
 
-Planning inside a margin moves the arm a little differently near the limits, so the
-overshoot of the rerun differs from the one measured by a few per cent (the paper's
-ellipse: 0.0619 mrad measured, 0.0638 mrad with that margin); a quarter more covers it.
+Planning inside a margin moves the arm a little differently near the limits, and a real
+command stream's timing differs from a simulated one: on the paper's ellipse the overshoot
+of 0.0619 mrad measured in process was 0.0638 mrad rerun with that margin and 0.062 to
+0.068 mrad behind ROS 2 (2026-12-14); half as much again covers both.
 """
 
 
@@ -46,8 +47,8 @@ class PhysicsRun:
         lowest: Lowest position of each joint over every physics step [rad], (n,).
         highest: Highest position of each joint over every physics step [rad], (n,).
         torque_limits: The servos' torque limits [N·m], (n,).
-        overshoot: How far each joint went past the range of its references over every
-            physics step [rad], (n,) (:attr:`MujocoPlant.overshoot`).
+        reference_lowest: Lowest reference of each joint [rad], (n,).
+        reference_highest: Highest reference of each joint [rad], (n,).
     """
 
     result: SimulationResult
@@ -57,7 +58,8 @@ class PhysicsRun:
     lowest: FloatArray
     highest: FloatArray
     torque_limits: FloatArray
-    overshoot: FloatArray
+    reference_lowest: FloatArray
+    reference_highest: FloatArray
 
     @property
     def limit_margin(self) -> float:
@@ -70,21 +72,41 @@ class PhysicsRun:
         return float(np.min(margins))
 
     @property
+    def overshoot(self) -> FloatArray:
+        """How far each joint went past the range of its references [rad], (n,), ≥ 0."""
+        result: FloatArray = np.maximum(
+            0.0,
+            np.maximum(self.reference_lowest - self.lowest, self.highest - self.reference_highest),
+        )
+        return result
+
+    @property
     def limited_overshoot(self) -> float:
-        """Largest :attr:`overshoot` of a joint with limits [rad] (0 for a chain without)."""
-        limited = np.isfinite(self.result.lower) | np.isfinite(self.result.upper)
-        return float(np.max(self.overshoot[limited], initial=0.0))
+        """How far the physics passed its references where that matters for a limit [rad].
+
+        The largest overshoot past a side of the references' range that lies nearer its
+        limit than the overshoot itself (a side that kept farther away needs no margin, and
+        one the references reached does: the state passes it by the overshoot). 0 when no
+        joint came near a limit.
+        """
+        result = self.result
+        below = self.reference_lowest - self.lowest
+        above = self.highest - self.reference_highest
+        near_low = self.reference_lowest - result.lower < below
+        near_high = result.upper - self.reference_highest < above
+        return float(
+            max(np.max(below[near_low], initial=0.0), np.max(above[near_high], initial=0.0))
+        )
 
     @property
     def suggested_limit_margin(self) -> float:
         """The ``limit_margin`` [rad] this run calibrates: overshoot × headroom.
 
-        :attr:`limited_overshoot` times :data:`MARGIN_HEADROOM`.
-
-        The physics passed the references by up to :attr:`limited_overshoot`; a hard solver
-        planning this far inside the limits (a model's ``limit_margin``,
-        :mod:`pyclik.config`), from a start as far inside, keeps the physics state inside
-        them on the same motion and servos.
+        :attr:`limited_overshoot` times :data:`MARGIN_HEADROOM`. The physics passed the
+        references by up to :attr:`limited_overshoot` near a limit; a hard solver planning
+        this far inside the limits (a model's ``limit_margin``, :mod:`pyclik.config`), from
+        a start as far inside, keeps the physics state inside them on the same motion and
+        servos.
         """
         return MARGIN_HEADROOM * self.limited_overshoot
 
@@ -171,5 +193,5 @@ def simulate_physics(
         lowest,
         highest,
         plant.torque_limits,
-        plant.overshoot,
+        *plant.reference_extremes,
     )
