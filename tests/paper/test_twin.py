@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from pyclik.paper.runs import ExperimentSettings
-from pyclik.paper.twin import GOAL, MARGIN, TwinReport, breakdown_bandwidth, twin_report, write_twin
+from pyclik.paper.twin import GOAL, TwinReport, breakdown_bandwidth, twin_report, write_twin
 
 
 @pytest.fixture(scope="module")
@@ -18,19 +18,25 @@ def report() -> TwinReport:
 
 
 def test_rows_put_each_method_on_both_plants(report: TwinReport) -> None:
-    soft, hard, margin = report.rows
+    soft, hard, velocity, inertia, margin = report.rows
     for row in report.rows:
         assert row.ideal.time.shape == row.physics.result.time.shape
         # The servos' lag costs tracking; the ideal plant has none.
         ideal = row.ideal.metrics().position_distance_max
         assert row.physics.result.metrics().position_distance_max > ideal
-    # The arm starts at θ1's lower limit: behind the servos it dips below it; limits of the
-    # hard solver a margin inside make the dip smaller (on this 5× faster ellipse they do
-    # not take it away; on the paper's 10 s, twin.md shows they do).
+    # The arm starts at θ1's lower limit: behind the servos it dips below it as the other
+    # joints accelerate. Fed forward, the servos track better; on this 5× faster ellipse,
+    # which starts at speed, the feed-forward's first step saturates the torques and θ1
+    # dips further (tests/sim/test_twin.py shows the opposite at the paper's speed).
     assert hard.physics.lowest[0] < 0.0
-    assert hard.physics.lowest[0] < margin.physics.lowest[0]
-    # From q0 = 0 the first command steps the reference into the solver's limits.
-    assert margin.physics.result.joint_references[1:, 0].min() >= MARGIN - 1e-12
+    for fed in (velocity, inertia):
+        tracking = fed.physics.result.metrics().position_distance_max
+        assert tracking < hard.physics.result.metrics().position_distance_max
+    # The margin row plans inside the margin the hard row measured, from as far inside.
+    planned = hard.physics.suggested_limit_margin
+    assert planned > 0.0
+    assert margin.physics.result.joint_references[:, 0].min() >= planned - 1e-12
+    assert margin.physics.lowest[0] > hard.physics.lowest[0]
     assert soft.key == "set2_kp2_with"
     assert report.real_time_factor > 1.0
 
@@ -49,6 +55,7 @@ def test_sweep_tracks_worse_at_a_low_bandwidth(report: TwinReport) -> None:
 
 def test_heavier_arms_need_more_torque(report: TwinReport) -> None:
     light, heavy = report.sensitivity[0.5], report.sensitivity[2.0]
+    assert light.keys() == {"set2_kp2_with", "set2_kp2_hard_position_first"}
     for key in light:
         assert heavy[key]["peak_effort_nm"] > 3.0 * light[key]["peak_effort_nm"]
 

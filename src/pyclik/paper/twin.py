@@ -8,6 +8,12 @@ before orientation), tracking, θ1 measured from the physics state at every phys
 and the servos' peak torques; then a sweep of the position loop's bandwidth, beside the
 first-order servo plant of the same bandwidth, to show where tracking breaks down.
 
+The hard method runs behind each of the servo's feed-forward settings (holding the
+references, velocity, inverse dynamics: :class:`~pyclik.sim.mujoco_plant.CascadedServo`);
+the twin measures how far the physics passed the references near θ1's limits and reruns
+the hard method with that ``limit_margin`` (:attr:`~pyclik.sim.twin.PhysicsRun.
+suggested_limit_margin`), from a start as far inside, to show the state then stays inside.
+
 The paper prints no masses: the twin's are
 :func:`~pyclik.sim.mujoco_plant.default_link_inertias`. The report reruns the physics runs
 with every mass and inertia halved and doubled, to show which numbers move with them.
@@ -41,7 +47,7 @@ from pyclik.sim.batch import simulate_batch
 from pyclik.sim.mujoco_plant import CascadedServo, LinkInertia, MujocoPlant, default_link_inertias
 from pyclik.sim.plants import FirstOrderServoPlant
 from pyclik.sim.simulation import SimulationResult
-from pyclik.sim.twin import PhysicsRun, simulate_physics
+from pyclik.sim.twin import MARGIN_HEADROOM, PhysicsRun, simulate_physics
 from pyclik.trajectory.pose import PoseTrajectory
 
 Progress = Callable[[str], None]
@@ -49,12 +55,8 @@ Progress = Callable[[str], None]
 SOFT = "set2_kp2_with"
 """Key of the soft run: DLS, K_p2, joint-limit avoidance on θ1 (Fig. 6)."""
 
-MARGIN = 5e-4
-"""How far inside θ1's limits the hard solver's limits sit in the margin run [rad].
-
-The servos lag behind the references and the joints' coupling pushes θ1 about; 0.5 mrad
-covers what this report and the ROS test on the twin measure (up to 0.24 mrad).
-"""
+FEEDFORWARD_ROWS = ("velocity", "inertia")
+"""The servo feed-forwards the hard method also runs behind, beside the default's."""
 
 BANDWIDTHS = (1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 30.0, 50.0, 100.0)
 """Position-loop bandwidths of the sweep [rad/s]."""
@@ -122,21 +124,24 @@ class TwinReport:
 
 
 def _specs(settings: ExperimentSettings) -> list[RunSpec]:
-    """The soft and the hard run of Set 2 with K_p2, and the hard run with a margin."""
+    """The soft and the hard run of Set 2 with K_p2."""
     by_key = {s.key: s for s in paper_runs(settings, paper_betas(settings))}
     hard = next(s for s in hard_runs(settings) if s.key == HARD_POSITION_FIRST)
-    arm = hard.chain
-    shrunk = arm.with_limits(lower=arm.lower + MARGIN, upper=arm.upper - MARGIN)
     return [
         replace(by_key[SOFT], label="soft: DLS + joint-limit avoidance"),
         replace(hard, label="hard: SNS, position before orientation"),
-        replace(
-            hard,
-            key=f"{HARD_POSITION_FIRST}_margin",
-            label=f"hard: SNS, limits {MARGIN * 1e3:g} mrad inside",
-            chain=shrunk,
-        ),
     ]
+
+
+def _margin_spec(hard: RunSpec, margin: float) -> RunSpec:
+    """The hard run planning ``margin`` [rad] inside the arm's limits."""
+    arm = hard.chain
+    return replace(
+        hard,
+        key=f"{HARD_POSITION_FIRST}_margin",
+        label=f"hard: SNS, limit_margin {margin * 1e3:.4f} mrad (measured by the twin)",
+        chain=arm.with_limits(lower=arm.lower + margin, upper=arm.upper - margin),
+    )
 
 
 def _scaled(links: Sequence[LinkInertia], factor: float) -> list[LinkInertia]:
@@ -150,11 +155,14 @@ def _physics(
     servo: CascadedServo,
     links: Sequence[LinkInertia] | None = None,
 ) -> PhysicsRun:
-    """``spec`` on the twin of ``arm`` (the real limits: the spec's may be shrunk)."""
+    """``spec`` on the twin of ``arm`` (the real limits: the spec's may be shrunk), from
+    the configuration inside the spec's limits nearest to zeros."""
+    chain = spec.chain
     run = simulate_physics(
         spec.controller(),
         trajectory,
         MujocoPlant(arm, inertias=links, servo=servo),
+        np.clip(np.zeros(chain.dof), chain.lower, chain.upper),
         label=spec.label,
     )
     # Judge the run against the arm's limits, not the margin the controller planned with.
@@ -202,6 +210,28 @@ def twin_report(
         say(f"twin: {spec.label}")
         ideal = replace(ideal_batch.run(index), lower=arm.lower, upper=arm.upper)
         rows.append(TwinRow(spec.key, spec.label, ideal, _physics(spec, trajectory, arm, servo)))
+    hard = specs[1]
+    for feedforward in FEEDFORWARD_ROWS:
+        say(f"twin: {hard.label}, feed-forward {feedforward}")
+        fed = _physics(hard, trajectory, arm, replace(servo, feedforward=feedforward))
+        label = f"{hard.label}; servo feed-forward: {feedforward}"
+        rows.append(TwinRow(f"{hard.key}_{feedforward}", label, rows[1].ideal, fed))
+    # The twin calibrates the margin: what the default servos passed the references by
+    # near θ1's limits, with headroom; the rerun inside it shows the state stays inside.
+    planned = _margin_spec(hard, rows[1].physics.suggested_limit_margin)
+    say(f"twin: {planned.label}")
+    start = np.clip(np.zeros(arm.dof), planned.chain.lower, planned.chain.upper)
+    margin_ideal = simulate_batch(
+        [planned.controller()], trajectory, start, rate_hz=settings.rate_hz, record=True
+    ).run(0)
+    rows.append(
+        TwinRow(
+            planned.key,
+            planned.label,
+            replace(margin_ideal, lower=arm.lower, upper=arm.upper),
+            _physics(planned, trajectory, arm, servo),
+        )
+    )
     sweep = []
     for index, bandwidth in enumerate(bandwidths):
         say(f"twin: servo bandwidth {bandwidth:g} rad/s")
@@ -258,6 +288,9 @@ def _row_record(row: TwinRow) -> dict[str, Any]:
         ],
         "physics_theta1_range_rad": [float(row.physics.lowest[0]), float(row.physics.highest[0])],
         "physics_limit_margin_rad": row.physics.limit_margin,
+        "physics_theta1_past_references_rad": float(row.physics.overshoot[0]),
+        "physics_overshoot_near_limits_rad": row.physics.limited_overshoot,
+        "suggested_limit_margin_rad": row.physics.suggested_limit_margin,
         "peak_efforts_nm": row.physics.peak_efforts.tolist(),
         "torque_limits_nm": row.physics.torque_limits.tolist(),
     }
@@ -297,13 +330,15 @@ def _markdown(report: TwinReport, record: dict[str, Any]) -> str:
         "",
         "The paper's ellipse, Set 2 with K_p2 and θ1 ∈ [0, 0.05] rad, on the MuJoCo twin: each "
         "joint behind a cascaded servo (position loop of 30 rad/s around a PI velocity loop "
-        "of 200 rad/s, 40 N·m torque limit, bias-force feed-forward), physics at 1 kHz, the "
-        "100 Hz outer loop of Section VI (the compiled step; SNS's box at the reference). "
-        "θ1 and the torques are measured at every physics step.",
+        "of 200 rad/s, 40 N·m torque limit, bias-force feed-forward; each reference held "
+        "for its period unless a row says the servos feed it forward), physics at 1 kHz, "
+        "the 100 Hz outer loop of Section VI (the compiled step; SNS's box at the "
+        "reference). θ1 and the torques are measured at every physics step; 'past the "
+        "references' is how far θ1's state went beyond the range of its references.",
         "",
         "| method | ideal: max ‖p_d − p‖ | twin: max ‖p_d − p‖ | ideal θ1 range | "
-        "twin θ1 range (every physics step) | twin peak |τ| |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "twin θ1 range (every physics step) | θ1 past its references | twin peak |τ| |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for row in rows.values():
         low, high = row["physics_theta1_range_rad"]
@@ -312,18 +347,32 @@ def _markdown(report: TwinReport, record: dict[str, Any]) -> str:
             f"| {row['label']} | {row['ideal_distance_max_m'] * 1e3:.3f} mm | "
             f"{row['physics_distance_max_m'] * 1e3:.3f} mm | "
             f"[{ideal_low * 1e3:.3f}, {ideal_high * 1e3:.3f}] mrad | "
-            f"[{low * 1e3:.3f}, {high * 1e3:.3f}] mrad | "
+            f"[{low * 1e3:.4f}, {high * 1e3:.4f}] mrad | "
+            f"{row['physics_theta1_past_references_rad'] * 1e3:.4f} mrad | "
             f"{max(row['peak_efforts_nm']):.2f} N·m |"
         )
     soft, hard = (report.rows[0].key, report.rows[1].key)
+    held, margin_row = rows[hard], report.rows[-1].physics
+    inertia = rows[f"{hard}_inertia"]
     lines += [
         "",
         "The soft method leaves θ1's range on both plants: gradient projection does not "
         "bound it. The hard method keeps its references inside by construction; the arm "
-        "behind the servos does not quite follow (the coupling of the joints pushes θ1 past "
-        "0 by a fraction of a mrad at the start, and the servo overshoots the upper limit "
-        "slightly). Limits a little inside the real ones (the margin row) keep the physics "
-        "state inside too.",
+        "behind the servos does not quite follow: as the other joints accelerate, the "
+        "coupling through the joint-space inertia pushes θ1 past its references by "
+        f"{held['physics_theta1_past_references_rad'] * 1e3:.4f} mrad. Fed forward from the "
+        "references (each ramped to over its period, its velocity and M(q) q̈ added), the "
+        f"servos pass them by {inertia['physics_theta1_past_references_rad'] * 1e3:.4f} mrad "
+        f"and track to {inertia['physics_distance_max_m'] * 1e3:.3f} mm "
+        f"(held: {held['physics_distance_max_m'] * 1e3:.3f} mm), at a peak torque of "
+        f"{max(inertia['peak_efforts_nm']):.2f} N·m; velocity alone tracks better but "
+        "passes the references by more (the ramp stops at a limit faster than the velocity "
+        "loop). The twin calibrates the margin the rest needs: the held servos' overshoot "
+        f"near a limit times {MARGIN_HEADROOM:g}, "
+        f"{held['suggested_limit_margin_rad'] * 1e3:.4f} mrad, as the model's limit_margin; "
+        "planned that far inside, from a start as far inside (the last row), the physics "
+        f"state keeps a margin of {margin_row.limit_margin * 1e3:.4f} mrad inside θ1's "
+        "limits" + (" (inside)." if margin_row.limit_margin >= 0.0 else " (OUTSIDE)."),
         "",
         f"## Servo bandwidth sweep (goal: max ‖p_d − p‖ ≤ {GOAL * 1e3:g} mm)",
         "",
