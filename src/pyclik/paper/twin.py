@@ -155,8 +155,10 @@ def _physics(
     servo: CascadedServo,
     links: Sequence[LinkInertia] | None = None,
 ) -> PhysicsRun:
-    """``spec`` on the twin of ``arm`` (the real limits: the spec's may be shrunk), from
-    the configuration inside the spec's limits nearest to zeros."""
+    """``spec`` on the twin of ``arm``, judged by the arm's limits (the spec's may be shrunk).
+
+    From the configuration inside the spec's limits nearest to zeros.
+    """
     chain = spec.chain
     run = simulate_physics(
         spec.controller(),
