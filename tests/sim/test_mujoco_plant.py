@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from helpers import random_rigid
+from helpers import PANDA_URDF, TALOS_URDF, random_rigid
 from pyclik.errors import InvalidInputError
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.mujoco_plant import (
     CascadedServo,
+    URDF_ARMATURE,
     JointDynamics,
     MujocoPlant,
     chain_mjcf,
@@ -136,3 +138,46 @@ def test_bad_arguments_are_refused() -> None:
     plant = MujocoPlant(ARM)
     with pytest.raises(InvalidInputError, match="reference"):
         plant.step(np.full(ARM.dof, np.nan), 0.01)
+
+
+def test_a_urdf_robot_keeps_its_kinematics_inertias_and_effort_limits() -> None:
+    # Talos's right arm hangs off its torso, with the other arm, legs and grippers welded:
+    # the tool pose is in the frame of the chain's base link, not MuJoCo's world.
+    for urdf, base, tip in (
+        (PANDA_URDF, "panda_link0", "panda_hand"),
+        (TALOS_URDF, "torso_2_link", "arm_right_7_link"),
+    ):
+        chain = SerialChain.from_urdf(urdf, base=base, tip=tip)
+        plant = MujocoPlant(chain, urdf=urdf)
+        rng = np.random.default_rng(4)
+        for q in chain.random_configurations(20, rng):
+            pose = forward_kinematics(chain, q)
+            mujoco_pose = plant.tool_pose(q)
+            np.testing.assert_allclose(mujoco_pose[:3, 3], pose.position, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(mujoco_pose[:3, :3], pose.rotation, rtol=0, atol=1e-12)
+        assert plant.model.nv == chain.dof  # the fingers and the rest are welded
+    # The Panda's masses are its URDF's <inertial> ones; its drives stop at its efforts.
+    panda = SerialChain.from_urdf(PANDA_URDF, base="panda_link0", tip="panda_hand")
+    plant = MujocoPlant(panda, urdf=PANDA_URDF, servo=CascadedServo(torque_limit=math.inf))
+    assert plant.model.body("panda_link1").mass[0] == pytest.approx(4.970684)
+    np.testing.assert_allclose(plant.torque_limits, [87.0] * 4 + [12.0] * 3)
+    np.testing.assert_allclose(plant.model.dof_armature, URDF_ARMATURE)
+    np.testing.assert_allclose(plant.model.dof_damping, 0.003)  # the URDF's <dynamics>
+    geared = MujocoPlant(panda, urdf=PANDA_URDF, joints=JointDynamics(armature=0.3, damping=1))
+    np.testing.assert_allclose(geared.model.dof_armature, 0.3)
+    np.testing.assert_allclose(geared.model.dof_damping, 1.0)
+    with pytest.raises(InvalidInputError, match="a loaded urdf has its own"):
+        MujocoPlant(panda, urdf=PANDA_URDF, inertias=default_link_inertias(panda))
+
+
+def test_the_panda_with_its_real_inertias_holds_a_pose_and_follows_a_step() -> None:
+    panda = SerialChain.from_urdf(PANDA_URDF, base="panda_link0", tip="panda_hand")
+    plant = MujocoPlant(panda, urdf=PANDA_URDF)
+    q0 = (panda.lower + panda.upper) / 2.0
+    plant.reset(q0)
+    held = plant.step(q0, 1.0)
+    np.testing.assert_allclose(held, q0, atol=1e-4)
+    assert abs(plant.efforts[1]) > 1.0  # the shoulder holds the arm against gravity
+    goal = q0 + 0.05
+    reached = plant.step(goal, 1.0)
+    np.testing.assert_allclose(reached, goal, atol=1e-4)

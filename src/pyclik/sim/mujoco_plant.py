@@ -32,6 +32,12 @@ bandwidth, the counterpart of :class:`~pyclik.sim.plants.FirstOrderServoPlant`'s
 The paper prints no masses or inertias. :func:`default_link_inertias` makes plausible ones
 from the link lengths (how, in its docstring); every result that depends on them says so.
 
+A URDF with real inertias (``urdf=``) is compiled by MuJoCo directly (:func:`urdf_spec`):
+its ``<inertial>`` tags, joint damping and friction and effort limits are the robot's; its
+meshes are dropped (dynamics need none), the joints outside the chain are welded, and its
+joint ranges are not enforced by the physics (a real arm's hard stops lie beyond its
+software limits), so that the twin measures how far the servos pass them.
+
 ``mujoco`` is an optional dependency (``pip install 'pyclik[physics]'``), imported when a
 plant is built.
 """
@@ -64,6 +70,14 @@ FEEDFORWARDS = ("none", "velocity", "inertia")
 
 DEFAULT_TORQUE_LIMIT = 40.0
 """Torque limit of every joint's drive [N·m]; see :class:`CascadedServo`."""
+
+URDF_ARMATURE = 0.1
+"""Rotor inertia given to each joint of a URDF robot [kg·m²], which a URDF does not carry.
+
+MuJoCo Menagerie's Panda (``franka_emika_panda/panda.xml``) gives its joints 0.1; without
+any, the decentralised velocity loops of a light wrist behind a heavy shoulder are far
+faster than ω_v through the joints' coupling and chatter at the torque limits.
+"""
 
 TOOL_SITE = "tool"
 """Name of the tool site in a generated model."""
@@ -310,6 +324,72 @@ def chain_mjcf(
     return "\n".join(lines) + "\n"
 
 
+def urdf_spec(chain: SerialChain, urdf: str | Path) -> Any:
+    """MuJoCo's model of a URDF robot for ``chain``, with its own inertias, as an ``MjSpec``.
+
+    The links keep their ``<inertial>`` tags; ``<visual>`` and ``<collision>`` are dropped
+    (no meshes to find), every joint outside the chain becomes fixed, fixed links stay
+    bodies of their own (``fusestatic="false"``, so the frames are the URDF's), and the tool
+    site sits at the chain's tool transform in the body of the chain's last joint.
+
+    Args:
+        chain: The chain, from the same URDF (:meth:`SerialChain.from_urdf`).
+        urdf: A path to the URDF file, or URDF text.
+
+    Raises:
+        InvalidInputError: An unreadable file or not a URDF document.
+        PyclikError: MuJoCo rejects the model.
+    """
+    import xml.etree.ElementTree as ElementTree
+
+    mujoco = import_mujoco()
+    try:
+        text = urdf.read_text() if isinstance(urdf, Path) else urdf
+        root = ElementTree.fromstring(text)
+    except (OSError, UnicodeDecodeError, ElementTree.ParseError) as exc:
+        raise InvalidInputError(
+            f"MujocoPlant: cannot read the URDF {brief_source(urdf)}: {exc}"
+        ) from exc
+    if root.tag != "robot":
+        raise InvalidInputError(
+            f"MujocoPlant: expected a URDF <robot> document, got <{root.tag}> in "
+            f"{brief_source(urdf)}"
+        )
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for element in link.findall(tag):
+                link.remove(element)
+    for joint in root.iter("joint"):
+        if joint.get("name") not in chain.joint_names:
+            joint.set("type", "fixed")
+    for extension in root.findall("mujoco"):
+        root.remove(extension)
+    extension = ElementTree.SubElement(root, "mujoco")
+    ElementTree.SubElement(extension, "compiler", fusestatic="false", discardvisual="true")
+    try:
+        spec = mujoco.MjSpec.from_string(ElementTree.tostring(root, encoding="unicode"))
+        model = spec.compile()
+    except ValueError as exc:
+        raise PyclikError(f"MujocoPlant: MuJoCo rejected the URDF of {chain.name}: {exc}") from exc
+    last = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, chain.joint_names[-1]))
+    if last < 0:
+        raise InvalidInputError(
+            f"MujocoPlant: expected a joint named {chain.joint_names[-1]!r} in the URDF of "
+            f"{chain.name}"
+        )
+    quaternion = np.empty(4)
+    mujoco.mju_mat2Quat(quaternion, np.ascontiguousarray(chain.tool[:3, :3]).ravel())
+    spec.body(model.body(model.jnt_bodyid[last]).name).add_site(
+        name=TOOL_SITE, pos=chain.tool[:3, 3], quat=quaternion
+    )
+    return spec
+
+
+def brief_source(source: str | Path) -> str:
+    """A file's name, or ``"text"`` for a document given as a string."""
+    return str(source) if isinstance(source, Path) else "text"
+
+
 class MujocoPlant:
     """The arm simulated by MuJoCo, each joint behind a :class:`CascadedServo`.
 
@@ -325,6 +405,11 @@ class MujocoPlant:
             text. It must have the chain's joints and ``tool_site``; its actuators are
             disabled (the servos apply the torques), its other joints are left passive.
         tool_site: Site whose pose is the tool's, in a loaded model.
+        urdf: A URDF to load instead (a path, or URDF text), with its real inertias
+            (:func:`urdf_spec`); the tool pose is then in the frame of the chain's base
+            link. Each drive's torque limit is the smaller of the servo's and the URDF's
+            effort limit. ``joints`` then sets the chain's joints' drive train; by default
+            they keep the URDF's damping and friction and get :data:`URDF_ARMATURE`.
         inertias: Link mass properties of a generated model (default
             :func:`default_link_inertias`); not with ``mjcf``.
         joints: Drive-train properties of a generated model; not with ``mjcf``.
@@ -347,6 +432,7 @@ class MujocoPlant:
         joints: JointDynamics | None = None,
         servo: CascadedServo | None = None,
         physics_rate_hz: float = DEFAULT_PHYSICS_RATE_HZ,
+        urdf: str | Path | None = None,
     ) -> None:
         mujoco = import_mujoco()
         self._mujoco = mujoco
@@ -365,7 +451,18 @@ class MujocoPlant:
                 "MujocoPlant: inertias and joints describe a generated model; a loaded mjcf "
                 "has its own"
             )
-        if mjcf is None:
+        if urdf is not None and inertias is not None:
+            raise InvalidInputError(
+                "MujocoPlant: inertias describe a generated model; a loaded urdf has its own"
+            )
+        if mjcf is not None and urdf is not None:
+            raise InvalidInputError("MujocoPlant: expected an mjcf or a urdf, got both")
+        if urdf is not None:
+            self.mjcf = ""
+            self.model = urdf_spec(chain, urdf).compile()
+            self.model.opt.timestep = 1.0 / self.physics_rate_hz
+            self.model.jnt_limited[:] = 0
+        elif mjcf is None:
             self.mjcf = chain_mjcf(chain, inertias, joints, physics_rate_hz=physics_rate_hz)
             self.model = self._compile(mujoco.MjModel.from_xml_string, self.mjcf)
         else:
@@ -390,6 +487,31 @@ class MujocoPlant:
         self._qpos_index = self.model.jnt_qposadr[self._joint_ids].astype(np.int64)
         self._dof_index = self.model.jnt_dofadr[self._joint_ids].astype(np.int64)
         self.torque_limits = self.servo.torque_limits(chain.dof)
+        if urdf is not None:
+            dofs = self._dof_index
+            self.model.dof_armature[dofs] = URDF_ARMATURE if joints is None else joints.armature
+            if joints is not None:
+                self.model.dof_damping[dofs] = joints.damping
+                self.model.dof_frictionloss[dofs] = joints.friction
+            efforts = np.where(
+                self.model.jnt_actfrclimited[self._joint_ids],
+                np.max(np.abs(self.model.jnt_actfrcrange[self._joint_ids]), axis=1),
+                np.inf,
+            )
+            self.torque_limits = np.minimum(self.torque_limits, efforts)
+        # The chain's base in MuJoCo's world: the first joint's body sits at the chain's
+        # first placement from it (the identity for a generated model).
+        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_kinematics(self.model, self.data)
+        first = self.model.jnt_bodyid[self._joint_ids[0]]
+        body = np.eye(4)
+        body[:3, :3] = self.data.xmat[first].reshape(3, 3)
+        body[:3, 3] = self.data.xpos[first]
+        self._world_to_base = (
+            np.linalg.inv(body @ np.linalg.inv(chain.placements[0]))
+            if urdf is not None
+            else np.eye(4)
+        )
         self._speed_limits = np.array(chain.velocity_limits, dtype=np.float64)
         n = chain.dof
         self._integral = np.zeros(n)
@@ -643,7 +765,8 @@ class MujocoPlant:
         pose = np.eye(4)
         pose[:3, :3] = self.data.site_xmat[self._site].reshape(3, 3)
         pose[:3, 3] = self.data.site_xpos[self._site]
-        return pose
+        result: FloatArray = self._world_to_base @ pose
+        return result
 
 
 @jit
