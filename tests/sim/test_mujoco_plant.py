@@ -14,8 +14,8 @@ from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.mujoco_plant import (
-    CascadedServo,
     URDF_ARMATURE,
+    CascadedServo,
     JointDynamics,
     MujocoPlant,
     chain_mjcf,
