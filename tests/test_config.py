@@ -393,3 +393,20 @@ def test_limit_margin_takes_the_limits_inside_and_is_checked() -> None:
     for margin, expected in ((-1e-4, "expected a margin >= 0"), (0.03, "leaves joint1 a range")):
         with pytest.raises(ConfigError, match=expected):
             build_simulation({"model": {**model, "limit_margin": margin}})
+
+
+def test_mujoco_plant_loads_the_models_urdf_with_its_inertias(tmp_path: Path) -> None:
+    shutil.copy(PANDA_URDF, tmp_path / "panda.urdf")
+    config = write(
+        tmp_path,
+        "model: {urdf: panda.urdf, base: panda_link0, tip: panda_hand}\n"
+        "simulation: {plant: mujoco, physics: {urdf: panda.urdf, torque_limit: 100}}\n",
+        "sim.yaml",
+    )
+    plant = load_simulation(config).plant
+    assert isinstance(plant, MujocoPlant)
+    assert plant.model.body("panda_hand").mass[0] == pytest.approx(0.73)
+    np.testing.assert_allclose(plant.torque_limits, [87.0] * 4 + [12.0] * 3)
+    both = config.read_text().replace("physics: {", "physics: {mjcf: sim.yaml, ")
+    with pytest.raises(ConfigError, match="expected an mjcf or a urdf, got both"):
+        load_simulation(write(tmp_path, both, "both.yaml"))

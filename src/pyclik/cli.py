@@ -317,6 +317,7 @@ def _physics_record(setup: SimulationSetup) -> dict[str, Any]:
             "torque_limits_nm": plant.torque_limits.tolist(),
             "lowest_positions_rad": lowest.tolist(),
             "highest_positions_rad": highest.tolist(),
+            "past_references_rad": plant.overshoot.tolist(),
         }
     }
 

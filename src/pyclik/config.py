@@ -433,6 +433,15 @@ def _mujoco_plant(spec: Section, chain: SerialChain, bandwidth: float) -> Plant:
             mjcf = Path(spec.source).parent / mjcf
         if not mjcf.is_file():
             raise spec.error(f"expected an MJCF file, got {str(mjcf)!r}, which is not one", "mjcf")
+    urdf = None
+    if spec.has("urdf"):
+        urdf = Path(spec.text("urdf"))
+        if not urdf.is_absolute():
+            urdf = Path(spec.source).parent / urdf
+        if not urdf.is_file():
+            raise spec.error(f"expected a URDF file, got {str(urdf)!r}, which is not one", "urdf")
+        if mjcf is not None:
+            raise spec.error("expected an mjcf or a urdf, got both", "urdf")
     tool_site = spec.text("tool_site", TOOL_SITE)
     drive = {
         key: spec.number(key, getattr(joint_defaults, key))
@@ -452,6 +461,7 @@ def _mujoco_plant(spec: Section, chain: SerialChain, bandwidth: float) -> Plant:
             joints=joints,
             servo=servo,
             physics_rate_hz=rate_hz,
+            urdf=urdf,
         ),
     )
 
@@ -500,6 +510,9 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         # ramp's velocity fed forward) or inertia (also M(q) q̈ of the ramp).
         # physics.mjcf: a model file with real inertias instead of the generated one
         # (with tool_site: its tool's site); armature, damping, friction are then its own.
+        # physics.urdf: the model's URDF, with its real inertias and effort limits
+        # (MujocoPlant's urdf); armature, damping, friction then set its chain's joints
+        # (default: armature 0.1 kg·m², the URDF's damping and friction).
         # time: simulated time [s], default the trajectory's duration (held at its end
         # pose after it); start: current moves the trajectory to start at the tool's pose
         # at q0, as motion files' start: current does.
