@@ -170,10 +170,17 @@ def test_a_urdf_robot_keeps_its_kinematics_inertias_and_effort_limits() -> None:
         MujocoPlant(panda, urdf=PANDA_URDF, inertias=default_link_inertias(panda))
 
 
+PANDA_SERVO = CascadedServo(velocity_bandwidth=100.0)
+"""Servos for the Panda: its light wrist behind a heavy shoulder couples the velocity loops
+into ones 13× faster than ω_v, unstable at 1 kHz with the default ω_v = 200 rad/s."""
+
+
 def test_the_panda_with_its_real_inertias_holds_a_pose_and_follows_a_step() -> None:
     panda = SerialChain.from_urdf(PANDA_URDF, base="panda_link0", tip="panda_hand")
-    plant = MujocoPlant(panda, urdf=PANDA_URDF)
     q0 = (panda.lower + panda.upper) / 2.0
+    with pytest.raises(InvalidInputError, match=r"unstable at 1000 Hz: .* below 1\d\d rad/s"):
+        MujocoPlant(panda, urdf=PANDA_URDF).reset(q0)
+    plant = MujocoPlant(panda, urdf=PANDA_URDF, servo=PANDA_SERVO)
     plant.reset(q0)
     held = plant.step(q0, 1.0)
     np.testing.assert_allclose(held, q0, atol=1e-4)

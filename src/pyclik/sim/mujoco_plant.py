@@ -595,6 +595,21 @@ class MujocoPlant:
         mujoco.mj_fullM(self.model, self.data, mass_matrix)
         diagonal = mass_matrix[self._dof_index, self._dof_index]
         self._kv = self.servo.velocity_bandwidth * diagonal
+        # The decentralised velocity loops together: q̈ = M⁻¹ K_v (v_ref − q̇), explicit in
+        # the physics step, is stable while every eigenvalue λ of M⁻¹ K_v has λ h < 2
+        # (forward Euler's |1 − λ h| < 1). The joints' coupling makes the largest λ a
+        # multiple of ω_v: about 7× on the default humanoid, 13× on the Panda.
+        block = mass_matrix[np.ix_(self._dof_index, self._dof_index)]
+        fastest = float(np.max(np.linalg.eigvals(np.linalg.solve(block, np.diag(self._kv))).real))
+        if fastest * self.timestep >= 2.0:
+            bound = 2.0 / self.timestep * self.servo.velocity_bandwidth / fastest
+            raise InvalidInputError(
+                f"MujocoPlant: the velocity loops of {self.chain.name} at q0 are unstable at "
+                f"{self.physics_rate_hz:g} Hz: through the joints' coupling they are as fast "
+                f"as {fastest:.0f} rad/s, expected below {2.0 / self.timestep:.0f} rad/s; "
+                f"lower velocity_bandwidth below {bound:.0f} rad/s (now "
+                f"{self.servo.velocity_bandwidth:g}), raise the physics rate or the armature"
+            )
         self._ki = self.servo.integral_ratio * self.servo.velocity_bandwidth * self._kv
         self._integral[:] = 0.0
         self._reference, self._start, self._target = q.copy(), q.copy(), q.copy()
