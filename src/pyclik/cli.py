@@ -78,6 +78,36 @@ def _twin(args: argparse.Namespace) -> int:
     settings = replace(defaults, duration=args.duration or defaults.duration)
     print(f"Set 2 on the physics twin into {out}/ …", file=sys.stderr)
     report = twin_report(settings, _progress)
+    if args.urdf is not None:
+        from pyclik.config import build_simulation
+        from pyclik.paper.twin import URDF_FIRST_JOINT_LIMITS, urdf_twin
+
+        urdf = Path(args.urdf).resolve()
+        links = {key: value for key, value in (("base", args.base), ("tip", args.tip)) if value}
+
+        def urdf_setup(limits: dict[str, Any]) -> SimulationSetup:
+            model = {"urdf": str(urdf), **links, "velocity_limits": 1.0, "limits": limits}
+            return build_simulation(
+                {
+                    "model": model,
+                    "trajectory": {"path": "ellipse", "duration": settings.duration},
+                    "controller": {
+                        "solver": "sns",
+                        "gains": "kp2",
+                        "tasks": ["position", "orientation"],
+                    },
+                },
+                "pyclik twin --urdf",
+            )
+
+        # Set 2's θ1 ∈ [0, 0.05] rad on the robot's first joint, so that a limit binds.
+        first = urdf_setup({}).controller.chain.joint_names[0]
+        setup = urdf_setup({first: list(URDF_FIRST_JOINT_LIMITS)})
+        _progress(f"twin: {setup.controller.chain.name} from {urdf.name}, its real inertias")
+        robot = urdf_twin(
+            setup.controller, setup.trajectory, setup.q0, urdf, rate_hz=settings.rate_hz
+        )
+        report = replace(report, urdf=robot)
     with replace_folder(out) as staging:
         write_twin(report, staging)
     for row in report.rows:
@@ -881,6 +911,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     twin.add_argument("--out", default="twin", help="output folder, replaced whole (default: twin)")
     twin.add_argument("--duration", type=float, help="trajectory duration T [s] (default 10)")
+    twin.add_argument(
+        "--urdf",
+        metavar="FILE",
+        help="also run a URDF robot with its real inertias (the hard method on the ellipse "
+        "at its tool, on the twin and the ideal plant), with --base and --tip",
+    )
+    twin.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
+    twin.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link")
     twin.set_defaults(handler=_twin)
 
     sim = commands.add_parser(

@@ -6,10 +6,21 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from helpers import PANDA_URDF
+from pyclik.config import build_simulation
 from pyclik.paper.runs import ExperimentSettings
-from pyclik.paper.twin import GOAL, TwinReport, breakdown_bandwidth, twin_report, write_twin
+from pyclik.paper.twin import (
+    GOAL,
+    URDF_FIRST_JOINT_LIMITS,
+    TwinReport,
+    breakdown_bandwidth,
+    twin_report,
+    urdf_twin,
+    write_twin,
+)
 
 
 @pytest.fixture(scope="module")
@@ -69,3 +80,37 @@ def test_outputs_say_what_depends_on_the_inertias(report: TwinReport, tmp_path: 
     assert set(record["rows"]) == {row.key for row in report.rows}
     assert record["mass_sensitivity"].keys() == {"0.5", "2"}
     assert (tmp_path / "twin.png").stat().st_size > 10_000
+
+
+def test_a_urdf_robot_runs_with_its_real_inertias_into_the_report(
+    report: TwinReport, tmp_path: Path
+) -> None:
+    setup = build_simulation(
+        {
+            "model": {
+                "urdf": str(PANDA_URDF),
+                "base": "panda_link0",
+                "tip": "panda_hand",
+                "velocity_limits": 1.0,
+                "limits": {"panda_joint1": list(URDF_FIRST_JOINT_LIMITS)},
+            },
+            "trajectory": {"path": "ellipse", "duration": 2.0},
+            "controller": {"solver": "sns", "gains": "kp2", "tasks": ["position", "orientation"]},
+        }
+    )
+    robot = urdf_twin(setup.controller, setup.trajectory, setup.q0, PANDA_URDF, rate_hz=100.0)
+    physics = robot.physics
+    ideal_error = robot.ideal.metrics().position_distance_max
+    # On this 5× faster ellipse the servos lag by millimetres (twin.md's 10 s: under 1 mm).
+    assert ideal_error < physics.result.metrics().position_distance_max < ideal_error + 1e-2
+    np.testing.assert_allclose(physics.torque_limits, [87.0] * 4 + [12.0] * 3)
+    assert np.all(physics.peak_efforts < physics.torque_limits)
+    assert physics.peak_efforts[1] > 10.0  # the shoulder carries the arm's real weight
+    # The ellipse leaves joint 1's Set 2 range: its references stay in it, the state
+    # passes them by a little, which the suggested margin covers.
+    assert physics.reference_highest[0] <= URDF_FIRST_JOINT_LIMITS[1] + 1e-12
+    assert physics.suggested_limit_margin >= -physics.limit_margin
+    write_twin(replace(report, urdf=robot), tmp_path)
+    assert "A URDF robot with its real inertias: panda.urdf" in (tmp_path / "twin.md").read_text()
+    record = json.loads((tmp_path / "twin.json").read_text())
+    assert record["urdf_robot"]["torque_limits_nm"] == physics.torque_limits.tolist()

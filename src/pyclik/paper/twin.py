@@ -22,6 +22,7 @@ with every mass and inertia halved and doubled, to show which numbers move with 
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import time
@@ -32,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from pyclik.control.controller import ClikController
 from pyclik.paper import parameters
 from pyclik.paper.parameters import ellipse_trajectory
 from pyclik.paper.runs import (
@@ -46,9 +48,10 @@ from pyclik.robot.chain import SerialChain
 from pyclik.sim.batch import simulate_batch
 from pyclik.sim.mujoco_plant import CascadedServo, LinkInertia, MujocoPlant, default_link_inertias
 from pyclik.sim.plants import FirstOrderServoPlant
-from pyclik.sim.simulation import SimulationResult
+from pyclik.sim.simulation import SimulationResult, simulate
 from pyclik.sim.twin import MARGIN_HEADROOM, PhysicsRun, simulate_physics
 from pyclik.trajectory.pose import PoseTrajectory
+from pyclik.typing import FloatArray
 
 Progress = Callable[[str], None]
 
@@ -102,6 +105,60 @@ class SweepPoint:
     theta1_excess: dict[str, float]
 
 
+URDF_SERVO = CascadedServo(velocity_bandwidth=100.0, torque_limit=math.inf)
+"""The servos of a URDF robot's twin: torque limits the URDF's efforts, ω_v = 100 rad/s.
+
+The Panda's coupling makes its velocity loops 13× faster than ω_v (MujocoPlant refuses
+200 rad/s at 1 kHz); 100 rad/s keeps them stable with room.
+"""
+
+
+URDF_FIRST_JOINT_LIMITS = parameters.THETA1_LIMITS
+"""The range ``pyclik twin --urdf`` gives a URDF robot's first joint [rad]: Set 2's θ1."""
+
+
+@dataclass(frozen=True, eq=False)
+class UrdfTwin:
+    """A URDF robot with its real inertias, the hard method on the twin and the ideal plant.
+
+    Attributes:
+        source: The URDF file.
+        ideal: The run on the ideal plant.
+        physics: The run on the twin (:func:`urdf_twin`).
+        velocity_bandwidth: ω_v of its servos [rad/s].
+    """
+
+    source: str
+    ideal: SimulationResult
+    physics: PhysicsRun
+    velocity_bandwidth: float
+
+
+def urdf_twin(
+    controller: ClikController,
+    trajectory: PoseTrajectory,
+    q0: FloatArray,
+    urdf: Path,
+    *,
+    rate_hz: float,
+    servo: CascadedServo = URDF_SERVO,
+) -> UrdfTwin:
+    """Run ``controller`` on the ideal plant and on the twin of ``urdf`` with its inertias.
+
+    Args:
+        controller: A controller of a chain from ``urdf``.
+        trajectory: Its task.
+        q0: Start [rad], (n,).
+        urdf: The URDF file (:class:`MujocoPlant`'s ``urdf``).
+        rate_hz: Control rate [Hz].
+        servo: The twin's servos, default :data:`URDF_SERVO`.
+    """
+    ideal = simulate(controller, trajectory, q0, rate_hz=rate_hz, label="ideal")
+    plant = MujocoPlant(controller.chain, urdf=urdf, servo=servo)
+    physics = simulate_physics(controller, trajectory, plant, q0, rate_hz=rate_hz, label="twin")
+    return UrdfTwin(str(urdf), ideal, physics, servo.velocity_bandwidth)
+
+
 @dataclass(frozen=True, eq=False)
 class TwinReport:
     """Everything ``pyclik twin`` computes.
@@ -114,6 +171,7 @@ class TwinReport:
         real_time_factor: Simulated time over CPU time of the hard run on the twin, 1 kHz
             physics and the 100 Hz compiled step, measured once everything is compiled.
         wall_time: Time to compute everything [s].
+        urdf: A URDF robot with its real inertias, if one was given.
     """
 
     rows: list[TwinRow]
@@ -121,6 +179,7 @@ class TwinReport:
     sensitivity: dict[float, dict[str, dict[str, float]]]
     real_time_factor: float
     wall_time: float
+    urdf: UrdfTwin | None = None
 
 
 def _specs(settings: ExperimentSettings) -> list[RunSpec]:
@@ -313,12 +372,67 @@ def write_twin(report: TwinReport, out: Path) -> None:
         ],
         "mass_sensitivity": {f"{k:g}": v for k, v in report.sensitivity.items()},
         "real_time_factor": report.real_time_factor,
+        **({} if report.urdf is None else {"urdf_robot": _urdf_record(report.urdf)}),
         "machine": _machine(),
         "wall_time_s": report.wall_time,
     }
     (out / "twin.json").write_text(json.dumps(record, indent=2) + "\n")
     (out / "twin.md").write_text(_markdown(report, record))
     _figure(report, out / "twin.png")
+
+
+def _urdf_record(robot: UrdfTwin) -> dict[str, Any]:
+    physics = robot.physics
+    return {
+        "urdf": robot.source,
+        "joints": list(physics.result.joint_names),
+        "ideal_distance_max_m": robot.ideal.metrics().position_distance_max,
+        "physics_distance_max_m": physics.result.metrics().position_distance_max,
+        "physics_limit_margin_rad": physics.limit_margin,
+        "physics_past_references_rad": physics.overshoot.tolist(),
+        "suggested_limit_margin_rad": physics.suggested_limit_margin,
+        "peak_efforts_nm": physics.peak_efforts.tolist(),
+        "torque_limits_nm": physics.torque_limits.tolist(),
+        "velocity_bandwidth_rad_s": robot.velocity_bandwidth,
+    }
+
+
+def _urdf_lines(record: dict[str, Any]) -> list[str]:
+    """The report's section on a URDF robot with its real inertias."""
+    peaks = ", ".join(
+        f"{peak:.2f}/{limit:g}"
+        for peak, limit in zip(record["peak_efforts_nm"], record["torque_limits_nm"], strict=True)
+    )
+    past = max(record["physics_past_references_rad"])
+    margin = record["physics_limit_margin_rad"]
+    return [
+        "",
+        f"## A URDF robot with its real inertias: {Path(record['urdf']).name}",
+        "",
+        f"{record['urdf']}, compiled by MuJoCo with its <inertial> tags, joint damping and "
+        "effort limits (the drives' torque limits); its meshes dropped and the joints "
+        "outside the chain welded. Assumed, as a URDF carries none: the rotor inertia "
+        "(0.1 kg·m² per joint, MuJoCo Menagerie's Panda) and the servo gains (position loop "
+        f"30 rad/s, velocity loop {record['velocity_bandwidth_rad_s']:g} rad/s). The hard "
+        "method (SNS, position before orientation, K_p2, |θ̇| ≤ 1 rad/s) on the ellipse "
+        "started at the tool's pose mid-limits (the simulation file's URDF default), with "
+        f"Set 2's range [{URDF_FIRST_JOINT_LIMITS[0]:g}, {URDF_FIRST_JOINT_LIMITS[1]:g}] rad "
+        f"on its first joint ({record['joints'][0]}), which the ellipse leaves:",
+        "",
+        "| | ideal | twin |",
+        "| --- | --- | --- |",
+        f"| max ‖p_d − p‖ | {record['ideal_distance_max_m'] * 1e3:.3f} mm | "
+        f"{record['physics_distance_max_m'] * 1e3:.3f} mm |",
+        f"| nearest approach to a limit (every physics step) | | "
+        f"{abs(margin) * 1e3:.4f} mrad {'inside' if margin >= 0 else 'past it'} |",
+        f"| largest passing of a joint's references | | {past * 1e3:.4f} mrad |",
+        f"| limit_margin the twin suggests (near a limit × {MARGIN_HEADROOM:g}) | | "
+        f"{record['suggested_limit_margin_rad'] * 1e3:.4f} mrad |",
+        f"| peak / effort limit per joint [N·m] | | {peaks} |",
+        "",
+        "The peak torques and the passing of the references depend on the real inertias "
+        "and on the assumed rotor inertia and gains; the ideal plant's numbers on neither.",
+    ]
 
 
 def _machine() -> str:
@@ -446,9 +560,10 @@ def _markdown(report: TwinReport, record: dict[str, Any]) -> str:
         "over the CPU time of the run, so that other work on the machine does not count).",
         "",
         f"Computed in {report.wall_time:.1f} s. Figure: twin.png.",
-        "",
     ]
-    return "\n".join(lines)
+    if "urdf_robot" in record:
+        lines += _urdf_lines(record["urdf_robot"])
+    return "\n".join([*lines, ""])
 
 
 def _figure(report: TwinReport, path: Path) -> None:
