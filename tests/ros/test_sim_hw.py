@@ -9,6 +9,7 @@ from pyclik.paper.humanoid import humanoid_arm
 from pyclik.ros.sim_hw import ArmPlants, SimulatedJoints, physics_defaults, physics_plant
 from pyclik.sim.mujoco_plant import CascadedServo
 
+NAMES7 = tuple(humanoid_arm("right").joint_names)
 NAMES = ("a", "b", "c")
 
 
@@ -89,3 +90,20 @@ def test_physics_parameters_need_mujoco() -> None:
         physics_plant({**parameters, "physics": "bullet"}, [humanoid_arm("right")])
     mujoco = physics_plant({**parameters, "physics": "mujoco"}, [humanoid_arm("right")])
     assert isinstance(mujoco, ArmPlants)
+
+
+def test_feedforward_servos_ramp_to_each_command_over_its_period() -> None:
+    parameters: dict[str, Any] = {"physics": "mujoco", "bandwidth": 30.0, **physics_defaults()}
+    parameters.update(feedforward="inertia", command_period=0.02)
+    plant = physics_plant(parameters, [humanoid_arm("right")])
+    assert isinstance(plant, ArmPlants)
+    assert plant.plants[0].servo.feedforward == "inertia"
+    joints = SimulatedJoints(NAMES7, np.zeros(7), 30.0, plant=plant, command_period=0.02)
+    joints.step(0.0)
+    target = np.full(7, 0.002)  # slow enough for the feed-forward to stay in the torques
+    joints.command(target.tolist(), 0.0)
+    # Halfway through the period the arm is near halfway along the ramp, not at the step.
+    halfway = joints.step(0.01)
+    np.testing.assert_allclose(halfway, target / 2, atol=3e-4)  # held: 26 % of the step
+    np.testing.assert_allclose(joints.step(0.5), target, atol=1e-5)
+    np.testing.assert_allclose(plant.plants[0].reference_extremes[1], target)
