@@ -618,8 +618,8 @@ def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
     assert hold_step <= 2.0 * np.max(np.diff(run.time)) + 1e-12
 
 
-STALL_PERIOD = 0.025
-"""Longest loop period [s] (2.5 × the nominal 10 ms) with which the twin's margin is judged."""
+STALL_PERIOD = 0.05
+"""Longest loop period [s] (5 × the nominal 10 ms) with which the twin's margin is judged."""
 
 
 def test_paper_ellipse_on_the_physics_twin_keeps_theta1_inside_by_the_physics_state(
