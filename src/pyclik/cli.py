@@ -122,6 +122,13 @@ def _twin(args: argparse.Namespace) -> int:
     return 0
 
 
+def _urdf_arguments(parser: argparse.ArgumentParser, urdf_help: str) -> None:
+    """``--urdf FILE --base LINK --tip LINK`` on ``parser``."""
+    parser.add_argument("--urdf", metavar="FILE", help=urdf_help)
+    parser.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
+    parser.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link (the tool)")
+
+
 def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     """Flags given on the command line, as config sections (flags beat the file)."""
     sections: dict[str, dict[str, Any]] = {
@@ -911,14 +918,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     twin.add_argument("--out", default="twin", help="output folder, replaced whole (default: twin)")
     twin.add_argument("--duration", type=float, help="trajectory duration T [s] (default 10)")
-    twin.add_argument(
-        "--urdf",
-        metavar="FILE",
-        help="also run a URDF robot with its real inertias (the hard method on the ellipse "
-        "at its tool, on the twin and the ideal plant), with --base and --tip",
+    _urdf_arguments(
+        twin,
+        "also run a URDF robot with its real inertias (the hard method on the ellipse at its "
+        "tool, on the twin and the ideal plant), with --base and --tip",
     )
-    twin.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
-    twin.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link")
     twin.set_defaults(handler=_twin)
 
     sim = commands.add_parser(
@@ -939,14 +943,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--config", help="YAML simulation file (see pyclik.config.build_simulation)")
     sim.add_argument("--out", default="results/simulate", help="output folder")
     sim.add_argument("--arm", choices=("right", "left"), help="which humanoid arm")
-    sim.add_argument(
-        "--urdf",
-        metavar="FILE",
-        help="a URDF robot instead of the humanoid, with --base and --tip; the task then "
-        "starts at the tool's pose at q0 (default mid-limits)",
+    _urdf_arguments(
+        sim,
+        "a URDF robot instead of the humanoid, with --base and --tip; the task then starts at "
+        "the tool's pose at q0 (default mid-limits)",
     )
-    sim.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
-    sim.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link (the tool)")
     sim.add_argument(
         "--path", choices=("ellipse", "circle", "line"), help="the task's path (default ellipse)"
     )

@@ -389,6 +389,18 @@ PLANTS = ("ideal", "servo", "mujoco")
 """The plants a config may name (``simulation.plant``)."""
 
 
+def _model_file(spec: Section, key: str, kind: str) -> Path | None:
+    """The file under ``key``, relative to the config file; None if absent."""
+    if not spec.has(key):
+        return None
+    path = Path(spec.text(key))
+    if not path.is_absolute():
+        path = Path(spec.source).parent / path
+    if not path.is_file():
+        raise spec.error(f"expected {kind} file, got {str(path)!r}, which is not one", key)
+    return path
+
+
 def _mujoco_plant(spec: Section, chain: SerialChain, bandwidth: float) -> Plant:
     """The physics twin of ``simulation.physics`` (:mod:`pyclik.sim.mujoco_plant`)."""
     from pyclik.sim.mujoco_plant import (
@@ -426,22 +438,9 @@ def _mujoco_plant(spec: Section, chain: SerialChain, bandwidth: float) -> Plant:
         ),
     )
     rate_hz = spec.number("rate_hz", DEFAULT_PHYSICS_RATE_HZ)
-    mjcf = None
-    if spec.has("mjcf"):
-        mjcf = Path(spec.text("mjcf"))
-        if not mjcf.is_absolute():
-            mjcf = Path(spec.source).parent / mjcf
-        if not mjcf.is_file():
-            raise spec.error(f"expected an MJCF file, got {str(mjcf)!r}, which is not one", "mjcf")
-    urdf = None
-    if spec.has("urdf"):
-        urdf = Path(spec.text("urdf"))
-        if not urdf.is_absolute():
-            urdf = Path(spec.source).parent / urdf
-        if not urdf.is_file():
-            raise spec.error(f"expected a URDF file, got {str(urdf)!r}, which is not one", "urdf")
-        if mjcf is not None:
-            raise spec.error("expected an mjcf or a urdf, got both", "urdf")
+    mjcf, urdf = _model_file(spec, "mjcf", "an MJCF"), _model_file(spec, "urdf", "a URDF")
+    if mjcf is not None and urdf is not None:
+        raise spec.error("expected an mjcf or a urdf, got both", "urdf")
     tool_site = spec.text("tool_site", TOOL_SITE)
     drive = {
         key: spec.number(key, getattr(joint_defaults, key))

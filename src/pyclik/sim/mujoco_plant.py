@@ -764,11 +764,7 @@ class MujocoPlant:
     @property
     def overshoot(self) -> FloatArray:
         """How far each joint went past its references' range since reset [rad], (n,), ≥ 0."""
-        result: FloatArray = np.maximum(
-            0.0,
-            np.maximum(self._reference_low - self._low, self._high - self._reference_high),
-        )
-        return result
+        return overshoot(self._low, self._high, self._reference_low, self._reference_high)
 
     def tool_pose(self, q: FloatArray) -> FloatArray:
         """The tool site's pose at joint positions ``q`` by MuJoCo's kinematics, (4, 4).
@@ -782,6 +778,19 @@ class MujocoPlant:
         pose[:3, 3] = self.data.site_xpos[self._site]
         result: FloatArray = self._world_to_base @ pose
         return result
+
+
+def overshoot(
+    lowest: FloatArray,
+    highest: FloatArray,
+    reference_lowest: FloatArray,
+    reference_highest: FloatArray,
+) -> FloatArray:
+    """How far each joint's positions went past the range of its references [rad], ≥ 0."""
+    result: FloatArray = np.maximum(
+        0.0, np.maximum(reference_lowest - lowest, highest - reference_highest)
+    )
+    return result
 
 
 @jit

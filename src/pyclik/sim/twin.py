@@ -18,7 +18,7 @@ from pyclik.control.compiled import DIAGNOSTICS_SIZE, CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.control.solvers import SolverKind
 from pyclik.sim.batch import recorded_result
-from pyclik.sim.mujoco_plant import MujocoPlant
+from pyclik.sim.mujoco_plant import MujocoPlant, overshoot
 from pyclik.sim.simulation import DEFAULT_RATE_HZ, SimulationResult
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.trajectory.sampling import check_reachable, sample_times
@@ -74,11 +74,7 @@ class PhysicsRun:
     @property
     def overshoot(self) -> FloatArray:
         """How far each joint went past the range of its references [rad], (n,), ≥ 0."""
-        result: FloatArray = np.maximum(
-            0.0,
-            np.maximum(self.reference_lowest - self.lowest, self.highest - self.reference_highest),
-        )
-        return result
+        return overshoot(self.lowest, self.highest, self.reference_lowest, self.reference_highest)
 
     @property
     def limited_overshoot(self) -> float:
