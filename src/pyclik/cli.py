@@ -80,6 +80,36 @@ def _twin(args: argparse.Namespace) -> int:
     settings = replace(defaults, duration=args.duration or defaults.duration)
     print(f"Set 2 on the physics twin into {out}/ …", file=sys.stderr)
     report = twin_report(settings, _progress)
+    if args.urdf is not None:
+        from pyclik.config import build_simulation
+        from pyclik.paper.twin import URDF_FIRST_JOINT_LIMITS, urdf_twin
+
+        urdf = Path(args.urdf).resolve()
+        links = {key: value for key, value in (("base", args.base), ("tip", args.tip)) if value}
+
+        def urdf_setup(limits: dict[str, Any]) -> SimulationSetup:
+            model = {"urdf": str(urdf), **links, "velocity_limits": 1.0, "limits": limits}
+            return build_simulation(
+                {
+                    "model": model,
+                    "trajectory": {"path": "ellipse", "duration": settings.duration},
+                    "controller": {
+                        "solver": "sns",
+                        "gains": "kp2",
+                        "tasks": ["position", "orientation"],
+                    },
+                },
+                "pyclik twin --urdf",
+            )
+
+        # Set 2's θ1 ∈ [0, 0.05] rad on the robot's first joint, so that a limit binds.
+        first = urdf_setup({}).controller.chain.joint_names[0]
+        setup = urdf_setup({first: list(URDF_FIRST_JOINT_LIMITS)})
+        _progress(f"twin: {setup.controller.chain.name} from {urdf.name}, its real inertias")
+        robot = urdf_twin(
+            setup.controller, setup.trajectory, setup.q0, urdf, rate_hz=settings.rate_hz
+        )
+        report = replace(report, urdf=robot)
     with replace_folder(out) as staging:
         write_twin(report, staging)
     for row in report.rows:
@@ -92,6 +122,13 @@ def _twin(args: argparse.Namespace) -> int:
     print(f"Real-time factor {report.real_time_factor:.0f}× (1 kHz physics, 100 Hz control)")
     print(f"Wrote {out / 'twin.md'}, {out / 'twin.json'}, {out / 'twin.png'}")
     return 0
+
+
+def _urdf_arguments(parser: argparse.ArgumentParser, urdf_help: str) -> None:
+    """``--urdf FILE --base LINK --tip LINK`` on ``parser``."""
+    parser.add_argument("--urdf", metavar="FILE", help=urdf_help)
+    parser.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
+    parser.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link (the tool)")
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
@@ -363,6 +400,7 @@ def _physics_record(setup: SimulationSetup) -> dict[str, Any]:
             "torque_limits_nm": plant.torque_limits.tolist(),
             "lowest_positions_rad": lowest.tolist(),
             "highest_positions_rad": highest.tolist(),
+            "past_references_rad": plant.overshoot.tolist(),
         }
     }
 
@@ -926,6 +964,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     twin.add_argument("--out", default="twin", help="output folder, replaced whole (default: twin)")
     twin.add_argument("--duration", type=float, help="trajectory duration T [s] (default 10)")
+    _urdf_arguments(
+        twin,
+        "also run a URDF robot with its real inertias (the hard method on the ellipse at its "
+        "tool, on the twin and the ideal plant), with --base and --tip",
+    )
     twin.set_defaults(handler=_twin)
 
     sim = commands.add_parser(
@@ -946,14 +989,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--config", help="YAML simulation file (see pyclik.config.build_simulation)")
     sim.add_argument("--out", default="results/simulate", help="output folder")
     sim.add_argument("--arm", choices=("right", "left"), help="which humanoid arm")
-    sim.add_argument(
-        "--urdf",
-        metavar="FILE",
-        help="a URDF robot instead of the humanoid, with --base and --tip; the task then "
-        "starts at the tool's pose at q0 (default mid-limits)",
+    _urdf_arguments(
+        sim,
+        "a URDF robot instead of the humanoid, with --base and --tip; the task then starts at "
+        "the tool's pose at q0 (default mid-limits)",
     )
-    sim.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
-    sim.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link (the tool)")
     sim.add_argument(
         "--path", choices=("ellipse", "circle", "line"), help="the task's path (default ellipse)"
     )

@@ -11,6 +11,18 @@ and every joint is driven, at each physics step, by
   Coriolis and centrifugal) as feed-forward,
 * the sum clipped to the joint's torque limit (and the integral kept inside it: no wind-up).
 
+With ``feedforward="velocity"`` the drive does what a cyclic-synchronous-position drive
+does with its command stream: it interpolates each new reference linearly over the command
+period, from where the last ramp stood (so the ramp never leaves the references' convex
+hull: a reference inside the limits keeps the ramp inside), and feeds the ramp's velocity
+forward, ``v_ref = K_p (q_ramp − q) + q̇_ramp``. ``feedforward="inertia"`` adds the
+inertial term of the inverse dynamics, ``M(q) q̈_ramp`` with the full joint-space inertia
+(MuJoCo's ``mj_mulM``), which cancels the coupling through which the other joints'
+accelerations push a joint; with the bias forces that is ``τ_ff = M(q) q̈ + c(q, q̇) + g(q)``,
+what ``mj_inverse`` computes at the measured state (Siciliano et al., *Robotics*, eq. 8.57's
+feed-forward). ``q̈_ramp`` is the ramp's change of velocity over one physics step, so
+the feed-forward gives the momentum change the ramp asks for in that step.
+
 The joints also have rotor inertia (``armature``), viscous damping and Coulomb friction
 (``frictionloss``). ``K_v`` is set per joint from the diagonal of the joint-space inertia
 at the reset configuration (``K_v = ω_v M_jj``), so the velocity loop's bandwidth is ω_v
@@ -19,6 +31,12 @@ bandwidth, the counterpart of :class:`~pyclik.sim.plants.FirstOrderServoPlant`'s
 
 The paper prints no masses or inertias. :func:`default_link_inertias` makes plausible ones
 from the link lengths (how, in its docstring); every result that depends on them says so.
+
+A URDF with real inertias (``urdf=``) is compiled by MuJoCo directly (:func:`urdf_spec`):
+its ``<inertial>`` tags, joint damping and friction and effort limits are the robot's; its
+meshes are dropped (dynamics need none), the joints outside the chain are welded, and its
+joint ranges are not enforced by the physics (a real arm's hard stops lie beyond its
+software limits), so that the twin measures how far the servos pass them.
 
 ``mujoco`` is an optional dependency (``pip install 'pyclik[physics]'``), imported when a
 plant is built.
@@ -36,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from pyclik._jit import jit
-from pyclik._validation import as_array, as_non_negative, as_positive, as_vector
+from pyclik._validation import as_array, as_choice, as_non_negative, as_positive, as_vector
 from pyclik.errors import InvalidInputError, NumericalError, PyclikError
 from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain
 from pyclik.typing import FloatArray
@@ -47,8 +65,19 @@ DEFAULT_PHYSICS_RATE_HZ = 1000.0
 GRAVITY = (0.0, 0.0, -9.81)
 """Gravity in the chain's base frame [m/s²]: the humanoid's base z axis points up."""
 
+FEEDFORWARDS = ("none", "velocity", "inertia")
+"""Values of :attr:`CascadedServo.feedforward`, each adding to the one before it."""
+
 DEFAULT_TORQUE_LIMIT = 40.0
 """Torque limit of every joint's drive [N·m]; see :class:`CascadedServo`."""
+
+URDF_ARMATURE = 0.1
+"""Rotor inertia given to each joint of a URDF robot [kg·m²], which a URDF does not carry.
+
+MuJoCo Menagerie's Panda (``franka_emika_panda/panda.xml``) gives its joints 0.1; without
+any, the decentralised velocity loops of a light wrist behind a heavy shoulder are far
+faster than ω_v through the joints' coupling and chatter at the torque limits.
+"""
 
 TOOL_SITE = "tool"
 """Name of the tool site in a generated model."""
@@ -137,6 +166,9 @@ class CascadedServo:
             The default is about 3× the largest static gravity torque of the default
             humanoid arm (4.3 kg at up to 0.3 m: ≈ 12 N·m).
         gravity_compensation: Add the bias forces ``c(q, q̇) + g(q)`` as feed-forward.
+        feedforward: From the references (module docstring): ``"none"`` holds each
+            reference for its period; ``"velocity"`` ramps to it over the period and feeds
+            the ramp's velocity forward; ``"inertia"`` also feeds ``M(q) q̈_ramp`` forward.
     """
 
     bandwidth: float = 30.0
@@ -144,11 +176,13 @@ class CascadedServo:
     integral_ratio: float = 0.25
     torque_limit: float | tuple[float, ...] = DEFAULT_TORQUE_LIMIT
     gravity_compensation: bool = True
+    feedforward: str = "none"
 
     def __post_init__(self) -> None:
         as_positive("CascadedServo.bandwidth [rad/s]", self.bandwidth)
         as_positive("CascadedServo.velocity_bandwidth [rad/s]", self.velocity_bandwidth)
         as_non_negative("CascadedServo.integral_ratio", self.integral_ratio)
+        as_choice("CascadedServo.feedforward", self.feedforward, FEEDFORWARDS)
 
     def torque_limits(self, n: int) -> FloatArray:
         """The torque limit of each of ``n`` joints [N·m], (n,).
@@ -290,6 +324,72 @@ def chain_mjcf(
     return "\n".join(lines) + "\n"
 
 
+def urdf_spec(chain: SerialChain, urdf: str | Path) -> Any:
+    """MuJoCo's model of a URDF robot for ``chain``, with its own inertias, as an ``MjSpec``.
+
+    The links keep their ``<inertial>`` tags; ``<visual>`` and ``<collision>`` are dropped
+    (no meshes to find), every joint outside the chain becomes fixed, fixed links stay
+    bodies of their own (``fusestatic="false"``, so the frames are the URDF's), and the tool
+    site sits at the chain's tool transform in the body of the chain's last joint.
+
+    Args:
+        chain: The chain, from the same URDF (:meth:`SerialChain.from_urdf`).
+        urdf: A path to the URDF file, or URDF text.
+
+    Raises:
+        InvalidInputError: An unreadable file or not a URDF document.
+        PyclikError: MuJoCo rejects the model.
+    """
+    import xml.etree.ElementTree as ElementTree
+
+    mujoco = import_mujoco()
+    try:
+        text = urdf.read_text() if isinstance(urdf, Path) else urdf
+        root = ElementTree.fromstring(text)
+    except (OSError, UnicodeDecodeError, ElementTree.ParseError) as exc:
+        raise InvalidInputError(
+            f"MujocoPlant: cannot read the URDF {brief_source(urdf)}: {exc}"
+        ) from exc
+    if root.tag != "robot":
+        raise InvalidInputError(
+            f"MujocoPlant: expected a URDF <robot> document, got <{root.tag}> in "
+            f"{brief_source(urdf)}"
+        )
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for element in link.findall(tag):
+                link.remove(element)
+    for joint in root.iter("joint"):
+        if joint.get("name") not in chain.joint_names:
+            joint.set("type", "fixed")
+    for extension in root.findall("mujoco"):
+        root.remove(extension)
+    extension = ElementTree.SubElement(root, "mujoco")
+    ElementTree.SubElement(extension, "compiler", fusestatic="false", discardvisual="true")
+    try:
+        spec = mujoco.MjSpec.from_string(ElementTree.tostring(root, encoding="unicode"))
+        model = spec.compile()
+    except ValueError as exc:
+        raise PyclikError(f"MujocoPlant: MuJoCo rejected the URDF of {chain.name}: {exc}") from exc
+    last = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, chain.joint_names[-1]))
+    if last < 0:
+        raise InvalidInputError(
+            f"MujocoPlant: expected a joint named {chain.joint_names[-1]!r} in the URDF of "
+            f"{chain.name}"
+        )
+    quaternion = np.empty(4)
+    mujoco.mju_mat2Quat(quaternion, np.ascontiguousarray(chain.tool[:3, :3]).ravel())
+    spec.body(model.body(model.jnt_bodyid[last]).name).add_site(
+        name=TOOL_SITE, pos=chain.tool[:3, 3], quat=quaternion
+    )
+    return spec
+
+
+def brief_source(source: str | Path) -> str:
+    """A file's name, or ``"text"`` for a document given as a string."""
+    return str(source) if isinstance(source, Path) else "text"
+
+
 class MujocoPlant:
     """The arm simulated by MuJoCo, each joint behind a :class:`CascadedServo`.
 
@@ -305,6 +405,11 @@ class MujocoPlant:
             text. It must have the chain's joints and ``tool_site``; its actuators are
             disabled (the servos apply the torques), its other joints are left passive.
         tool_site: Site whose pose is the tool's, in a loaded model.
+        urdf: A URDF to load instead (a path, or URDF text), with its real inertias
+            (:func:`urdf_spec`); the tool pose is then in the frame of the chain's base
+            link. Each drive's torque limit is the smaller of the servo's and the URDF's
+            effort limit. ``joints`` then sets the chain's joints' drive train; by default
+            they keep the URDF's damping and friction and get :data:`URDF_ARMATURE`.
         inertias: Link mass properties of a generated model (default
             :func:`default_link_inertias`); not with ``mjcf``.
         joints: Drive-train properties of a generated model; not with ``mjcf``.
@@ -327,6 +432,7 @@ class MujocoPlant:
         joints: JointDynamics | None = None,
         servo: CascadedServo | None = None,
         physics_rate_hz: float = DEFAULT_PHYSICS_RATE_HZ,
+        urdf: str | Path | None = None,
     ) -> None:
         mujoco = import_mujoco()
         self._mujoco = mujoco
@@ -345,7 +451,18 @@ class MujocoPlant:
                 "MujocoPlant: inertias and joints describe a generated model; a loaded mjcf "
                 "has its own"
             )
-        if mjcf is None:
+        if urdf is not None and inertias is not None:
+            raise InvalidInputError(
+                "MujocoPlant: inertias describe a generated model; a loaded urdf has its own"
+            )
+        if mjcf is not None and urdf is not None:
+            raise InvalidInputError("MujocoPlant: expected an mjcf or a urdf, got both")
+        if urdf is not None:
+            self.mjcf = ""
+            self.model = urdf_spec(chain, urdf).compile()
+            self.model.opt.timestep = 1.0 / self.physics_rate_hz
+            self.model.jnt_limited[:] = 0
+        elif mjcf is None:
             self.mjcf = chain_mjcf(chain, inertias, joints, physics_rate_hz=physics_rate_hz)
             self.model = self._compile(mujoco.MjModel.from_xml_string, self.mjcf)
         else:
@@ -370,16 +487,52 @@ class MujocoPlant:
         self._qpos_index = self.model.jnt_qposadr[self._joint_ids].astype(np.int64)
         self._dof_index = self.model.jnt_dofadr[self._joint_ids].astype(np.int64)
         self.torque_limits = self.servo.torque_limits(chain.dof)
+        if urdf is not None:
+            dofs = self._dof_index
+            self.model.dof_armature[dofs] = URDF_ARMATURE if joints is None else joints.armature
+            if joints is not None:
+                self.model.dof_damping[dofs] = joints.damping
+                self.model.dof_frictionloss[dofs] = joints.friction
+            efforts = np.where(
+                self.model.jnt_actfrclimited[self._joint_ids],
+                np.max(np.abs(self.model.jnt_actfrcrange[self._joint_ids]), axis=1),
+                np.inf,
+            )
+            self.torque_limits = np.minimum(self.torque_limits, efforts)
+        # The chain's base in MuJoCo's world: the first joint's body sits at the chain's
+        # first placement from it (the identity for a generated model).
+        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_kinematics(self.model, self.data)
+        first = self.model.jnt_bodyid[self._joint_ids[0]]
+        body = np.eye(4)
+        body[:3, :3] = self.data.xmat[first].reshape(3, 3)
+        body[:3, 3] = self.data.xpos[first]
+        self._world_to_base = (
+            np.linalg.inv(body @ np.linalg.inv(chain.placements[0]))
+            if urdf is not None
+            else np.eye(4)
+        )
         self._speed_limits = np.array(chain.velocity_limits, dtype=np.float64)
         n = chain.dof
         self._integral = np.zeros(n)
         self._kv = np.zeros(n)
         self._ki = np.zeros(n)
         self._reference = np.zeros(n)
+        # The ramp of feedforward "velocity" and "inertia": from _start to _reference over
+        # _period; _target and _ramp_velocity are where it stands and how fast it moves.
+        self._start = np.zeros(n)
+        self._target = np.zeros(n)
+        self._ramp_velocity = np.zeros(n)
+        self._period = 0.0
+        self._elapsed = 0.0
+        self._ramp_acceleration = np.zeros(self.model.nv)
+        self._feed_torque = np.zeros(self.model.nv)
         self._efforts = np.zeros(n)
         self._peak = np.zeros(n)
         self._low = np.zeros(n)
         self._high = np.zeros(n)
+        self._reference_low = np.zeros(n)
+        self._reference_high = np.zeros(n)
         self._pending = 0.0
         # One physics step now compiles (or loads) the servo kernel, so that the first
         # step of a run, or of a ROS node's timer, is not late by that.
@@ -422,7 +575,8 @@ class MujocoPlant:
             f"MujocoPlant({self.chain.name}, bandwidth={s.bandwidth:g} rad/s, "
             f"velocity_bandwidth={s.velocity_bandwidth:g} rad/s, "
             f"torque_limit={s.torque_limit!r} N·m, gravity_compensation="
-            f"{s.gravity_compensation}, physics {self.physics_rate_hz:g} Hz)"
+            f"{s.gravity_compensation}, feedforward={s.feedforward}, physics "
+            f"{self.physics_rate_hz:g} Hz)"
         )
 
     @property
@@ -441,27 +595,79 @@ class MujocoPlant:
         mujoco.mj_fullM(self.model, self.data, mass_matrix)
         diagonal = mass_matrix[self._dof_index, self._dof_index]
         self._kv = self.servo.velocity_bandwidth * diagonal
+        # The decentralised velocity loops together: q̈ = M⁻¹ K_v (v_ref − q̇), explicit in
+        # the physics step, is stable while every eigenvalue λ of M⁻¹ K_v has λ h < 2
+        # (forward Euler's |1 − λ h| < 1). The joints' coupling makes the largest λ a
+        # multiple of ω_v: about 7× on the default humanoid, 13× on the Panda.
+        block = mass_matrix[np.ix_(self._dof_index, self._dof_index)]
+        fastest = float(np.max(np.linalg.eigvals(np.linalg.solve(block, np.diag(self._kv))).real))
+        if fastest * self.timestep >= 2.0:
+            bound = 2.0 / self.timestep * self.servo.velocity_bandwidth / fastest
+            raise InvalidInputError(
+                f"MujocoPlant: the velocity loops of {self.chain.name} at q0 are unstable at "
+                f"{self.physics_rate_hz:g} Hz: through the joints' coupling they are as fast "
+                f"as {fastest:.0f} rad/s, expected below {2.0 / self.timestep:.0f} rad/s; "
+                f"lower velocity_bandwidth below {bound:.0f} rad/s (now "
+                f"{self.servo.velocity_bandwidth:g}), raise the physics rate or the armature"
+            )
         self._ki = self.servo.integral_ratio * self.servo.velocity_bandwidth * self._kv
         self._integral[:] = 0.0
-        self._reference = q.copy()
+        self._reference, self._start, self._target = q.copy(), q.copy(), q.copy()
+        self._ramp_velocity[:] = 0.0
+        self._period = self._elapsed = 0.0
         self._efforts[:] = 0.0
         self._peak[:] = 0.0
-        self._low = q.copy()
-        self._high = q.copy()
+        self._low, self._high = q.copy(), q.copy()
+        self._reference_low, self._reference_high = q.copy(), q.copy()
         self._pending = 0.0
         return q.copy()
 
-    def step(self, reference: FloatArray, dt: float) -> FloatArray:
-        """Hold ``reference`` [rad] for ``dt`` [s] of physics; return the joint positions.
+    def command(self, reference: FloatArray, period: float) -> None:
+        """Take a new reference [rad], sent once per ``period`` [s] (the command period).
 
-        Runs as many physics steps as fit in ``dt`` plus what earlier calls left over, so
-        calls of any length add up to the right simulated time.
+        With ``feedforward="none"`` the servos hold it from now on; otherwise they ramp to
+        it over ``period`` from where the last ramp stands, feeding the ramp forward.
+
+        Raises:
+            InvalidInputError: A reference of the wrong size or not finite, or
+                ``period < 0``.
+        """
+        reference = self.chain.check_configuration(reference, "reference")
+        period = as_non_negative("period [s]", period)
+        np.minimum(self._reference_low, reference, out=self._reference_low)
+        np.maximum(self._reference_high, reference, out=self._reference_high)
+        if self.servo.feedforward == "none":
+            self._target = reference.copy()
+        else:
+            # From where the last ramp stands now (_target is where it stood one physics
+            # step ago), so that the ramps join without a pause.
+            done = 1.0 if self._period <= 0.0 else min(1.0, self._elapsed / self._period)
+            self._start = self._start + (self._reference - self._start) * done
+            self._elapsed = 0.0
+        self._reference, self._period = reference, period
+
+    def step(self, reference: FloatArray, dt: float) -> FloatArray:
+        """Command ``reference`` [rad] for a period ``dt`` [s], run it; return the positions.
+
+        :meth:`command`, then :meth:`advance`.
 
         Raises:
             InvalidInputError: A reference of the wrong size or not finite, or ``dt < 0``.
             NumericalError: The physics went unstable (non-finite state).
         """
-        self._reference = self.chain.check_configuration(reference, "reference")
+        self.command(reference, dt)
+        return self.advance(dt)
+
+    def advance(self, dt: float) -> FloatArray:
+        """Run ``dt`` [s] of physics under the last command; return the joint positions.
+
+        Runs as many physics steps as fit in ``dt`` plus what earlier calls left over, so
+        calls of any length add up to the right simulated time.
+
+        Raises:
+            InvalidInputError: ``dt < 0``.
+            NumericalError: The physics went unstable (non-finite state).
+        """
         self._pending += as_non_negative("dt [s]", dt)
         h = self.timestep
         steps = math.floor(self._pending / h + 1e-9)
@@ -469,8 +675,26 @@ class MujocoPlant:
         mujoco, model, data = self._mujoco, self.model, self.data
         qpos, qvel, bias, applied = data.qpos, data.qvel, data.qfrc_bias, data.qfrc_applied
         compensation = 1.0 if self.servo.gravity_compensation else 0.0
+        ramp = self.servo.feedforward != "none"
+        inertia = self.servo.feedforward == "inertia"
         for _ in range(steps):
             mujoco.mj_step1(model, data)
+            if ramp:
+                ramp_references(
+                    self._start,
+                    self._reference,
+                    self._elapsed,
+                    self._period,
+                    h,
+                    self._dof_index,
+                    self._target,
+                    self._ramp_velocity,
+                    self._ramp_acceleration,
+                )
+                self._elapsed += h
+                if inertia:
+                    # M(q) q̈_ramp: mj_step1 has computed the inertia at this state.
+                    mujoco.mj_mulM(model, data, self._feed_torque, self._ramp_acceleration)
             servo_torques(
                 qpos,
                 qvel,
@@ -478,7 +702,9 @@ class MujocoPlant:
                 applied,
                 self._qpos_index,
                 self._dof_index,
-                self._reference,
+                self._target,
+                self._ramp_velocity,
+                self._feed_torque,
                 self._integral,
                 self.servo.bandwidth,
                 self._kv,
@@ -530,6 +756,16 @@ class MujocoPlant:
         """Lowest and highest position of each joint over every physics step [rad]."""
         return self._low.copy(), self._high.copy()
 
+    @property
+    def reference_extremes(self) -> tuple[FloatArray, FloatArray]:
+        """Lowest and highest reference of each joint commanded since :meth:`reset` [rad]."""
+        return self._reference_low.copy(), self._reference_high.copy()
+
+    @property
+    def overshoot(self) -> FloatArray:
+        """How far each joint went past its references' range since reset [rad], (n,), ≥ 0."""
+        return overshoot(self._low, self._high, self._reference_low, self._reference_high)
+
     def tool_pose(self, q: FloatArray) -> FloatArray:
         """The tool site's pose at joint positions ``q`` by MuJoCo's kinematics, (4, 4).
 
@@ -540,7 +776,51 @@ class MujocoPlant:
         pose = np.eye(4)
         pose[:3, :3] = self.data.site_xmat[self._site].reshape(3, 3)
         pose[:3, 3] = self.data.site_xpos[self._site]
-        return pose
+        result: FloatArray = self._world_to_base @ pose
+        return result
+
+
+def overshoot(
+    lowest: FloatArray,
+    highest: FloatArray,
+    reference_lowest: FloatArray,
+    reference_highest: FloatArray,
+) -> FloatArray:
+    """How far each joint's positions went past the range of its references [rad], ≥ 0."""
+    result: FloatArray = np.maximum(
+        0.0, np.maximum(reference_lowest - lowest, highest - reference_highest)
+    )
+    return result
+
+
+@jit
+def ramp_references(
+    start: FloatArray,
+    end: FloatArray,
+    elapsed: float,
+    period: float,
+    h: float,
+    dof_index: Any,
+    target: FloatArray,
+    velocity: FloatArray,
+    acceleration: FloatArray,
+) -> None:
+    """The reference ramp at ``elapsed`` [s] into its ``period`` and over the next step ``h``.
+
+    Writes ``target``, ``velocity`` and ``acceleration``.
+
+    ``q_ramp(t) = start + (end − start) min(1, t / period)``; ``velocity`` is
+    ``(q_ramp(t + h) − q_ramp(t)) / h`` and ``acceleration`` (by dof) its change since the
+    last step over ``h``.
+    """
+    now = 1.0 if period <= 0.0 else min(1.0, elapsed / period)
+    ahead = 1.0 if period <= 0.0 else min(1.0, (elapsed + h) / period)
+    for j in range(start.shape[0]):
+        span = end[j] - start[j]
+        target[j] = start[j] + span * now
+        speed = span * (ahead - now) / h
+        acceleration[dof_index[j]] = (speed - velocity[j]) / h
+        velocity[j] = speed
 
 
 @jit
@@ -551,7 +831,9 @@ def servo_torques(
     applied: FloatArray,
     qpos_index: Any,
     dof_index: Any,
-    reference: FloatArray,
+    target: FloatArray,
+    feed_velocity: FloatArray,
+    feed_torque: FloatArray,
     integral: FloatArray,
     position_gain: float,
     kv: FloatArray,
@@ -567,20 +849,22 @@ def servo_torques(
 ) -> None:
     """One physics step of every joint's cascaded servo; writes ``applied`` and ``efforts``.
 
-    ``v_ref = clip(K_p (q_ref − q), ±v_max)``; ``e_v = v_ref − q̇``;
-    ``I ← clip(I + K_i e_v h, ±τ_max)``; ``τ = clip(K_v e_v + I + bias, ±τ_max)``.
+    ``v_ref = clip(K_p (q_ref − q) + q̇_ff, ±v_max)``; ``e_v = v_ref − q̇``;
+    ``I ← clip(I + K_i e_v h, ±τ_max)``; ``τ = clip(K_v e_v + I + bias + τ_ff, ±τ_max)``.
     Also folds the positions into the extremes and |τ| into the peaks.
     """
-    for j in range(reference.shape[0]):
+    for j in range(target.shape[0]):
         q = qpos[qpos_index[j]]
+        dof = dof_index[j]
         low[j] = min(low[j], q)
         high[j] = max(high[j], q)
         limit = torque_limits[j]
-        speed = min(max(position_gain * (reference[j] - q), -speed_limits[j]), speed_limits[j])
-        error = speed - qvel[dof_index[j]]
+        speed = position_gain * (target[j] - q) + feed_velocity[j]
+        speed = min(max(speed, -speed_limits[j]), speed_limits[j])
+        error = speed - qvel[dof]
         integral[j] = min(max(integral[j] + ki[j] * error * h, -limit), limit)
-        torque = kv[j] * error + integral[j] + compensation * bias[dof_index[j]]
+        torque = kv[j] * error + integral[j] + compensation * bias[dof] + feed_torque[dof]
         torque = min(max(torque, -limit), limit)
-        applied[dof_index[j]] = torque
+        applied[dof] = torque
         efforts[j] = torque
         peak[j] = max(peak[j], abs(torque))
