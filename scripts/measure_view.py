@@ -4,9 +4,20 @@ Runs examples/motions/dual_arm.yaml (both arms of the paper's humanoid, 8 s at 1
 DDS: ``pyclik ros controller`` first (with ``--view`` a headless Chromium page opens the
 view before the arms move), then ``pyclik ros sim-hw``, whose first joint state starts the
 motion. Prints per run the loop's mean period and p99 jitter (from the controller's
-summary files) and, with the view, the scene updates per second it sent.
+summary files), with the view the scene updates per second the server sent, and with the
+page what the browser received and drew over the middle of the motion
+(:meth:`pyclik.view.screenshot.Page.count_frames`: websocket frames received, animation
+frames drawn, and frames drawn after a new scene update, the updates the page showed).
 
     .venv/bin/python scripts/measure_view.py --runs 2
+    .venv/bin/python scripts/measure_view.py --runs 1 --viewport 480x300
+
+``--levers`` measures instead what limits the browser's frame rate: the view of both arms
+moving (samples published at 100 Hz, no control loop) as shipped, then with one thing
+changed at a time (a smaller page, no environment map, fewer updates per second), then
+the two that help together.
+
+    .venv/bin/python scripts/measure_view.py --levers
 """
 
 from __future__ import annotations
@@ -19,9 +30,17 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
+import numpy as np
+
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.paper.parameters import ellipse_trajectory
+from pyclik.view.browser import DEFAULT_FPS, BrowserView, Sample
 from pyclik.view.screenshot import open_page
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,10 +59,17 @@ def wait_for(log: Path, pattern: str, timeout: float) -> re.Match[str]:
     raise SystemExit(f"no {pattern!r} in {timeout:g} s in {log}:\n{log.read_text()}")
 
 
-def run(folder: Path, view: bool, page: bool, domain: int) -> dict[str, float | str]:
+COUNT_SECONDS = 4.0
+"""The browser's frames are counted over this long, from 2 s into the 8 s motion [s]."""
+
+
+def run(
+    folder: Path, view: bool, page: bool, domain: int, viewport: tuple[int, int]
+) -> dict[str, float | str]:
     """One motion in ``folder``: the loop's timing and, with ``view``, the view's summary.
 
-    With ``page`` a headless Chromium shows the view meanwhile, on the same two cores.
+    With ``page`` a headless Chromium of ``viewport`` (width, height) [px] shows the view
+    meanwhile, on the same two cores, and counts what it receives and draws.
     """
     env = {
         **os.environ,
@@ -57,17 +83,20 @@ def run(folder: Path, view: bool, page: bool, domain: int) -> dict[str, float | 
         command += ["--view", "--port", "0"]
     controller_log = folder / "controller.log"
     hardware_log = folder / "sim_hw.log"
+    browser = ""
     with controller_log.open("w") as out, hardware_log.open("w") as hw_out:
         controller = subprocess.Popen([PYCLIK, *command], env=env, stdout=out, stderr=out)
         hardware = None
         try:
             if page:
                 url = wait_for(controller_log, r"view at (http://\S+)", 60.0)[1]
-                with open_page(url) as opened:
+                with open_page(url, *viewport) as opened:
                     wait_for(controller_log, r"ready:", 60.0)
                     hardware = subprocess.Popen(
                         [PYCLIK, "ros", "sim-hw"], env=env, stdout=hw_out, stderr=hw_out
                     )
+                    opened.page.wait_for_timeout(2000.0)
+                    browser = opened.count_frames(COUNT_SECONDS).summary()
                     wait_for(controller_log, r"(finished|aborted)", 60.0)
                     opened.page.screenshot()
             else:
@@ -91,20 +120,79 @@ def run(folder: Path, view: bool, page: bool, domain: int) -> dict[str, float | 
     result["outcome"] = "finished" if re.search(r"\]: finished", text) else "aborted"
     found = re.search(r"view: .*", text)
     if found:
-        result["view"] = found[0]
+        result["view"] = found[0] + (f"; {browser}" if browser else "")
     return result
+
+
+LEVERS: dict[str, dict[str, Any]] = {
+    "as shipped": {},
+    "page 480x300": {"viewport": (480, 300)},
+    "no environment map": {"environment": False},
+    "10 updates/s": {"fps": 10.0},
+    "480x300, no env. map": {"viewport": (480, 300), "environment": False},
+}
+"""What ``--levers`` changes, one at a time, from the view as shipped (960 x 600 page)."""
+
+
+def publish_moving_arms(view: Any, running: threading.Event) -> None:
+    """Publish both arms of the humanoid moving, at 100 Hz, until ``running`` is cleared.
+
+    ``view`` is a :class:`BrowserView` or a :class:`~pyclik.view.browser.LiveView`.
+    """
+    trajectory = ellipse_trajectory(60.0)
+    started = time.monotonic()
+    while running.is_set():
+        t = time.monotonic() - started
+        desired = trajectory.sample(min(t, 60.0))
+        q = 0.5 * np.sin(np.arange(7) + t)
+        samples: Mapping[str, Sample] = {
+            "right": (q, desired.position, desired.rotation),
+            "left": (-q, None, None),
+        }
+        view.publish(t, samples)
+        time.sleep(0.01)
+
+
+def levers(seconds: float) -> None:
+    """Print the browser's counts for each of :data:`LEVERS`, over ``seconds`` [s] each."""
+    for label, change in LEVERS.items():
+        chains = {side: humanoid_arm(side) for side in ("right", "left")}
+        view = BrowserView(chains, port=0, fps=change.get("fps", DEFAULT_FPS))
+        if not change.get("environment", True):
+            view.server.scene.configure_environment_map(None)
+        running = threading.Event()
+        running.set()
+        publisher = threading.Thread(target=publish_moving_arms, args=(view, running))
+        publisher.start()
+        try:
+            with open_page(view.url, *change.get("viewport", (960, 600))) as opened:
+                opened.page.wait_for_timeout(3000.0)
+                counts = opened.count_frames(seconds)
+        finally:
+            running.clear()
+            publisher.join()
+            view.close()
+        print(f"{label:<20}: {counts.summary()}; {view.summary()}", flush=True)
 
 
 def main() -> None:
     """Alternate runs without the view, with it and with it shown in Chromium; print each."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=2, help="runs of each kind")
+    parser.add_argument("--viewport", default="960x600", help="the page's size, WIDTHxHEIGHT [px]")
+    parser.add_argument(
+        "--levers", action="store_true", help="what limits the browser's frame rate (see above)"
+    )
     args = parser.parse_args()
+    if args.levers:
+        levers(COUNT_SECONDS)
+        return
+    width, height = (int(side) for side in args.viewport.split("x"))
     for index in range(args.runs):
         for mode, (view, page) in enumerate(((False, False), (True, False), (True, True))):
             with tempfile.TemporaryDirectory() as folder:
                 domain = 50 + (os.getpid() + 3 * index + mode) % 40
-                result = run(Path(folder), view, page, domain)
+                result = run(Path(folder), view, page, domain, (width, height))
             label = ("without view", "view, no page", "view in Chromium")[mode]
             extra = f"; {result['view']}" if "view" in result else ""
             print(
