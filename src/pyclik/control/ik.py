@@ -34,6 +34,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 from typing import Any
 
 import numba
@@ -48,10 +49,10 @@ from pyclik.control.compiled import (
     Setting,
     _cholesky,
     _task_velocity,
+    _unpack_constants,
     forward_kinematics,
     geometric_jacobian,
-    pack_hard_settings,
-    pack_settings,
+    pack_constants,
     sns_clik_step,
 )
 from pyclik.control.compiled_sns import _all_finite
@@ -123,27 +124,61 @@ _UNIT = 1.0 / 9007199254740992.0
 """``2⁻⁵³``: a 53-bit integer times this is a uniform double in [0, 1)."""
 
 
-@dataclass(frozen=True, eq=False)
 class IkResult:
     """The answer of :func:`solve_ik` for one target.
 
-    Attributes:
-        q: Joint positions [rad], (n,), always inside the chain's limits; the solution when
-            ``success``, else the last iterate of the last attempt (the seed when the target
-            is out of reach).
-        success: Whether both errors of ``q`` are within their tolerances.
-        position_error: ``‖p_d − p(q)‖`` [m].
-        angle_error: ``‖log(R_d R(q)ᵀ)‖`` [rad].
-        iterations: Steps taken over all attempts.
-        restarts: Random restarts taken (0 where the seeded attempt converged).
+    A view of the kernel's output vector (the joint positions, then :class:`_Output`): each
+    attribute is read from it when asked, which spares a solve the conversion of six fields
+    it may never read (a frozen dataclass of them cost 1.8 µs of a 10 µs call).
     """
 
-    q: FloatArray
-    success: bool
-    position_error: float
-    angle_error: float
-    iterations: int
-    restarts: int
+    __slots__ = ("_dof", "_status", "_values")
+
+    def __init__(self, values: FloatArray, dof: int, status: int) -> None:
+        self._values = values
+        self._dof = dof
+        self._status = status
+
+    @property
+    def q(self) -> FloatArray:
+        """Joint positions [rad], (n,), always inside the chain's limits.
+
+        The solution when :attr:`success`, else the last iterate of the last attempt (the
+        seed when the target is out of reach).
+        """
+        return self._values[: self._dof]
+
+    @property
+    def success(self) -> bool:
+        """Whether both errors of :attr:`q` are within their tolerances."""
+        return self._status == _SOLVED
+
+    @property
+    def position_error(self) -> float:
+        """``‖p_d − p(q)‖`` [m]."""
+        return float(self._values[self._dof + _Output.POSITION_ERROR])
+
+    @property
+    def angle_error(self) -> float:
+        """``‖log(R_d R(q)ᵀ)‖`` [rad]."""
+        return float(self._values[self._dof + _Output.ANGLE_ERROR])
+
+    @property
+    def iterations(self) -> int:
+        """Steps taken over all attempts."""
+        return int(self._values[self._dof + _Output.ITERATIONS])
+
+    @property
+    def restarts(self) -> int:
+        """Random restarts taken (0 where the seeded attempt converged)."""
+        return int(self._values[self._dof + _Output.RESTARTS])
+
+    def __repr__(self) -> str:
+        return (
+            f"IkResult(q={self.q.tolist()}, success={self.success}, "
+            f"position_error={self.position_error:.3g}, angle_error={self.angle_error:.3g}, "
+            f"iterations={self.iterations}, restarts={self.restarts})"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,18 +206,22 @@ class IkBatchResult:
 
     def __getitem__(self, index: int) -> IkResult:
         """The answer for target ``index`` as :class:`IkResult`."""
-        return IkResult(
-            q=self.q[index].copy(),
-            success=bool(self.success[index]),
-            position_error=float(self.position_error[index]),
-            angle_error=float(self.angle_error[index]),
-            iterations=int(self.iterations[index]),
-            restarts=int(self.restarts[index]),
-        )
+        dof = self.q.shape[1]
+        values = np.empty(dof + _OUTPUT_SIZE)
+        values[:dof] = self.q[index]
+        values[dof + _Output.POSITION_ERROR] = self.position_error[index]
+        values[dof + _Output.ANGLE_ERROR] = self.angle_error[index]
+        values[dof + _Output.ITERATIONS] = self.iterations[index]
+        values[dof + _Output.RESTARTS] = self.restarts[index]
+        return IkResult(values, dof, _SOLVED if self.success[index] else _FAILED)
 
 
 class IkSolver:
     """Positional IK for one chain with fixed settings; build once, solve many times.
+
+    The chain, its limits and the settings are packed once into one vector
+    (:func:`_pack_ik_constants`), so that a solve passes the compiled kernel four arrays and
+    a seed rather than twenty arguments (about 60 ns each to pass from Python).
 
     Args:
         chain: The arm; its position limits bound every iterate.
@@ -230,17 +269,14 @@ class IkSolver:
         )
         self.max_iterations = _as_count("max_iterations", max_iterations, 1)
         self.restarts = _as_count("restarts", restarts, 0)
-        self._placements = np.ascontiguousarray(chain.placements)
-        self._axes = chain.kernel_axes
-        self._tool = np.ascontiguousarray(chain.tool)
-        self._settings = pack_settings(controller)
-        self._hard = pack_hard_settings(controller)
-        self._lower = np.ascontiguousarray(chain.lower)
-        self._upper = np.ascontiguousarray(chain.upper)
-        self._draw_low, self._draw_high = _draw_range(chain)
-        self._first_joint = chain.first_joint_position
-        self._reach = chain.reach * (1.0 + _REACH_MARGIN)
-        self._no_seed = np.full((1, chain.dof), np.nan)
+        self.constants = _pack_ik_constants(
+            controller, self.tolerances, self.max_iterations, self.restarts
+        )
+        """The chain, limits and settings as the kernels take them (:func:`_pack_ik_constants`)."""
+        self._dof = chain.dof
+        self._seed_shape = (chain.dof,)
+        self._output_size = chain.dof + _OUTPUT_SIZE
+        self._no_seed = np.empty(0)
 
     def solve(self, target_pose: object, seed: object = None, *, random_seed: int = 0) -> IkResult:
         """Joint positions that put the tool at ``target_pose``, inside the limits.
@@ -264,51 +300,18 @@ class IkSolver:
             NotARotationError: The target's rotation is not a rotation matrix.
         """
         pose = _as_float("target_pose", target_pose)
-        start = self._no_seed[0] if seed is None else _as_float("seed [rad]", seed)
-        # A quick test of the common case; anything else goes through the full checks of
-        # _solve, which name what is wrong (or solve, where the quick test was too strict).
-        if (
-            pose.shape != (4, 4)
-            or start.shape != (self.chain.dof,)
-            or (seed is not None and not math.isfinite(float(start @ start)))
-            or _bad_target(pose[None], TARGET_ROTATION_TOLERANCE)[1] != _TARGET_OK
-        ):
-            return self._solve(
-                pose[None], None if seed is None else start[None], random_seed, single=True
-            )[0]
-        q = np.empty(self.chain.dof)
-        errors = np.empty(2)
-        counts = np.empty(2, dtype=np.int64)
-        success = _ik_kernel(
-            self._placements,
-            self._axes,
-            self._tool,
-            self._settings,
-            self._hard,
-            self._lower,
-            self._upper,
-            self._draw_low,
-            self._draw_high,
-            self._first_joint,
-            self._reach,
-            self.tolerances,
-            self.max_iterations,
-            self.restarts,
-            pose,
-            start,
-            np.uint64(_as_seed_number(random_seed)),
-            q,
-            errors,
-            counts,
+        start = self._no_seed if seed is None else _as_float("seed [rad]", seed)
+        # The shapes here, the values in the kernel (which returns a _BAD_* status for a
+        # target or seed it refuses before taking a step): named by the batch's checks.
+        if pose.shape != (4, 4) or (seed is not None and start.shape != self._seed_shape):
+            self._check_batch(pose[None], None if seed is None else start[None], single=True)
+        values = np.empty(self._output_size)
+        status = _ik_kernel(
+            self.constants, pose, start, np.uint64(_as_seed_number(random_seed)), values
         )
-        return IkResult(
-            q=q,
-            success=bool(success),
-            position_error=float(errors[0]),
-            angle_error=float(errors[1]),
-            iterations=int(counts[0]),
-            restarts=int(counts[1]),
-        )
+        if status >= _BAD_INPUT:
+            self._check_batch(pose[None], None if seed is None else start[None], single=True)
+        return IkResult(values, self._dof, status)
 
     def solve_batch(
         self,
@@ -331,17 +334,32 @@ class IkSolver:
             InvalidInputError: As :meth:`solve`, naming the target or seed row.
             NotARotationError: As :meth:`solve`.
         """
-        return self._solve(
-            _as_float("targets", targets),
-            None if seeds is None else _as_float("seeds [rad]", seeds),
-            random_seed,
-            single=False,
+        poses = _as_float("targets", targets)
+        starts = None if seeds is None else _as_float("seeds [rad]", seeds)
+        self._check_batch(poses, starts, single=False)
+        count = poses.shape[0]
+        values = np.empty((count, self._output_size))
+        status = np.empty(count, dtype=np.int64)
+        _ik_batch_kernel(
+            self.constants,
+            poses,
+            np.empty((count, 0)) if starts is None else starts,
+            np.uint64(_as_seed_number(random_seed)),
+            values,
+            status,
+        )
+        n = self._dof
+        return IkBatchResult(
+            q=np.ascontiguousarray(values[:, :n]),
+            success=status == _SOLVED,
+            position_error=values[:, n + _Output.POSITION_ERROR],
+            angle_error=values[:, n + _Output.ANGLE_ERROR],
+            iterations=values[:, n + _Output.ITERATIONS].astype(np.int64),
+            restarts=values[:, n + _Output.RESTARTS].astype(np.int64),
         )
 
-    def _solve(
-        self, poses: FloatArray, seeds: FloatArray | None, random_seed: int, *, single: bool
-    ) -> IkBatchResult:
-        """Check the targets and seeds, named as the calling method names them; solve."""
+    def _check_batch(self, poses: FloatArray, seeds: FloatArray | None, *, single: bool) -> None:
+        """Raise on bad targets or seeds, named as the calling method names them."""
         names = ("target_pose", "seed") if single else ("targets", "seeds")
         if poses.ndim != 3 or poses.shape[1:] != (4, 4):
             shape = poses.shape[1:] if single else poses.shape
@@ -349,49 +367,9 @@ class IkSolver:
             raise InvalidInputError(
                 f"{names[0]}: expected shape {wanted} for {self.chain.name}, got shape {shape}"
             )
-        count = poses.shape[0]
         self._check_targets(poses, names[0], single)
-        starts = self._no_seed if seeds is None else seeds
-        if seeds is None and count != 1:
-            starts = np.full((count, self.chain.dof), np.nan)
-        elif seeds is not None:
-            self._check_seeds(starts, count, names[1], single)
-        q = np.empty((count, self.chain.dof))
-        errors = np.empty((count, 2))
-        counts = np.empty((count, 2), dtype=np.int64)
-        success = np.empty(count, dtype=np.bool_)
-        kernel = _ik_rows_kernel if count == 1 else _ik_batch_kernel
-        kernel(
-            self._placements,
-            self._axes,
-            self._tool,
-            self._settings,
-            self._hard,
-            self._lower,
-            self._upper,
-            self._draw_low,
-            self._draw_high,
-            self._first_joint,
-            self._reach,
-            self.tolerances,
-            self.max_iterations,
-            self.restarts,
-            poses,
-            starts,
-            np.uint64(_as_seed_number(random_seed)),
-            q,
-            errors,
-            counts,
-            success,
-        )
-        return IkBatchResult(
-            q=q,
-            success=success,
-            position_error=errors[:, 0],
-            angle_error=errors[:, 1],
-            iterations=counts[:, 0],
-            restarts=counts[:, 1],
-        )
+        if seeds is not None:
+            self._check_seeds(seeds, poses.shape[0], names[1], single)
 
     def _check_targets(self, poses: FloatArray, name: str, single: bool) -> None:
         """Raise on the first target that is not a rigid transform (:func:`_bad_target`)."""
@@ -456,6 +434,28 @@ def _draw_range(chain: SerialChain) -> tuple[FloatArray, FloatArray]:
         np.isfinite(upper), upper, np.where(np.isfinite(lower), lower + turn, _UNLIMITED_SPAN)
     )
     return low, high
+
+
+def _pack_ik_constants(
+    controller: ClikController, tolerances: FloatArray, max_iterations: int, restarts: int
+) -> FloatArray:
+    """The IK solver's constants as one vector: the IK head, then the controller's.
+
+    The head is the restarts' draw range (:func:`_draw_range`, n each), the first joint's
+    origin [m] (3), then :class:`_Head`: the reach [m] (with :data:`_REACH_MARGIN`), both
+    tolerances and both counts; after it, :func:`~pyclik.control.compiled.pack_constants`.
+    """
+    chain = controller.chain
+    draw_low, draw_high = _draw_range(chain)
+    head = np.empty(len(_Head))
+    head[_Head.REACH] = chain.reach * (1.0 + _REACH_MARGIN)
+    head[_Head.POSITION_TOLERANCE] = tolerances[0]
+    head[_Head.ANGLE_TOLERANCE] = tolerances[1]
+    head[_Head.MAX_ITERATIONS] = max_iterations
+    head[_Head.RESTARTS] = restarts
+    return np.concatenate(
+        [draw_low, draw_high, chain.first_joint_position, head, pack_constants(controller)]
+    )
 
 
 def _as_float(name: str, value: object) -> FloatArray:
@@ -572,39 +572,83 @@ def solve_ik_batch(
     return solver.solve_batch(targets, seeds, random_seed=random_seed)
 
 
+_FAILED = 0
+"""Status of a solve that ran out of attempts (or whose target is out of reach)."""
+
+_SOLVED = 1
+"""Status of a solve within both tolerances."""
+
 _TARGET_OK = 0
-_TARGET_NOT_FINITE = 1
-_TARGET_LAST_ROW = 2
-_TARGET_NOT_A_ROTATION = 3
+_TARGET_NOT_FINITE = 2
+_TARGET_LAST_ROW = 3
+_TARGET_NOT_A_ROTATION = 4
+_SEED_NOT_FINITE = 5
+
+_BAD_INPUT = _TARGET_NOT_FINITE
+"""Statuses from this one up: the kernel refused the target or seed before any step."""
+
+
+class _Output(IntEnum):
+    """Layout of a solve's output vector after its n joint positions."""
+
+    POSITION_ERROR = 0
+    ANGLE_ERROR = 1
+    ITERATIONS = 2
+    RESTARTS = 3
+
+
+_OUTPUT_SIZE = len(_Output)
+
+
+class _Head(IntEnum):
+    """Layout of the scalars of :func:`_pack_ik_constants`, after its 2n + 3 leading values."""
+
+    REACH = 0
+    POSITION_TOLERANCE = 1
+    ANGLE_TOLERANCE = 2
+    MAX_ITERATIONS = 3
+    RESTARTS = 4
+
+
+_HEAD_SIZE = len(_Head) + 3
+"""The IK head is 2n + this long: draws' low and high ends (n each), first joint, scalars."""
+
+
+@inline_jit
+def _target_problem(pose: FloatArray, tolerance: float) -> int:
+    """``_TARGET_OK``, or why ``pose`` is not a finite ``[R p; 0 0 0 1]`` with R a rotation."""
+    for a in range(4):
+        for b in range(4):
+            if not math.isfinite(pose[a, b]):
+                return _TARGET_NOT_FINITE
+    if pose[3, 0] != 0.0 or pose[3, 1] != 0.0 or pose[3, 2] != 0.0 or pose[3, 3] != 1.0:
+        return _TARGET_LAST_ROW
+    for a in range(3):
+        for b in range(3):
+            dot = pose[0, a] * pose[0, b] + pose[1, a] * pose[1, b] + pose[2, a] * pose[2, b]
+            if abs(dot - (1.0 if a == b else 0.0)) > tolerance:
+                return _TARGET_NOT_A_ROTATION
+    determinant = (
+        pose[0, 0] * (pose[1, 1] * pose[2, 2] - pose[1, 2] * pose[2, 1])
+        - pose[0, 1] * (pose[1, 0] * pose[2, 2] - pose[1, 2] * pose[2, 0])
+        + pose[0, 2] * (pose[1, 0] * pose[2, 1] - pose[1, 1] * pose[2, 0])
+    )
+    if determinant <= 0.0:
+        return _TARGET_NOT_A_ROTATION
+    return _TARGET_OK
 
 
 @jit
 def _bad_target(poses: FloatArray, tolerance: float) -> tuple[int, int]:
-    """The first pose that is not finite, not ``[R p; 0 0 0 1]`` or whose R is no rotation.
+    """The first pose :func:`_target_problem` refuses.
 
     Returns:
-        Its index and which of the three (``_TARGET_*``), or ``(-1, _TARGET_OK)``.
+        Its index and the problem (``_TARGET_*``), or ``(-1, _TARGET_OK)``.
     """
     for index in range(poses.shape[0]):
-        pose = poses[index]
-        for a in range(4):
-            for b in range(4):
-                if not math.isfinite(pose[a, b]):
-                    return index, _TARGET_NOT_FINITE
-        if pose[3, 0] != 0.0 or pose[3, 1] != 0.0 or pose[3, 2] != 0.0 or pose[3, 3] != 1.0:
-            return index, _TARGET_LAST_ROW
-        for a in range(3):
-            for b in range(3):
-                dot = pose[0, a] * pose[0, b] + pose[1, a] * pose[1, b] + pose[2, a] * pose[2, b]
-                if abs(dot - (1.0 if a == b else 0.0)) > tolerance:
-                    return index, _TARGET_NOT_A_ROTATION
-        determinant = (
-            pose[0, 0] * (pose[1, 1] * pose[2, 2] - pose[1, 2] * pose[2, 1])
-            - pose[0, 1] * (pose[1, 0] * pose[2, 2] - pose[1, 2] * pose[2, 0])
-            + pose[0, 2] * (pose[1, 0] * pose[2, 1] - pose[1, 1] * pose[2, 0])
-        )
-        if determinant <= 0.0:
-            return index, _TARGET_NOT_A_ROTATION
+        problem = _target_problem(poses[index], tolerance)
+        if problem != _TARGET_OK:
+            return index, problem
     return -1, _TARGET_OK
 
 
@@ -621,62 +665,53 @@ def _next_uniform(state: npt.NDArray[np.uint64]) -> float:
 
 @jit
 def _ik_kernel(
-    placements: FloatArray,
-    axes: FloatArray,
-    tool: FloatArray,
-    settings: FloatArray,
-    hard: FloatArray,
-    lower: FloatArray,
-    upper: FloatArray,
-    draw_low: FloatArray,
-    draw_high: FloatArray,
-    first_joint: FloatArray,
-    reach: float,
-    tolerances: FloatArray,
-    max_iterations: int,
-    restarts: int,
+    constants: FloatArray,
     target: FloatArray,
     seed: FloatArray,
     random_seed: np.uint64,
-    q: FloatArray,
-    errors: FloatArray,
-    counts: npt.NDArray[np.int64],
-) -> bool:
-    """Iterate the IK step from ``seed`` (NaN: a random start) until the pose is reached.
+    out: FloatArray,
+) -> int:
+    """Iterate the IK step from ``seed`` until the pose is reached.
 
     Args:
-        placements: The chain's fixed transforms, (n, 4, 4).
-        axes: The chain's joint axes, (n, 3).
-        tool: The chain's tool transform, (4, 4).
-        settings: From :func:`~pyclik.control.compiled.pack_settings`.
-        hard: From :func:`~pyclik.control.compiled.pack_hard_settings`.
-        lower: Lower position limits [rad], (n,).
-        upper: Upper position limits [rad], (n,).
-        draw_low: Lower end of the restarts' draws [rad], (n,), finite.
-        draw_high: Upper end of the restarts' draws [rad], (n,), finite.
-        first_joint: Origin of the first joint [m], (3,).
-        reach: Largest reachable distance from it [m].
-        tolerances: Position [m] and angle [rad] tolerances, (2,).
-        max_iterations: Steps per attempt.
-        restarts: Random restarts after the first attempt.
-        target: Desired tool pose, (4, 4), with an exact rotation.
-        seed: Start [rad], (n,), clipped into the limits; NaN for a random one.
+        constants: From :func:`_pack_ik_constants`.
+        target: Desired tool pose, (4, 4); refused unless :func:`_target_problem` accepts it.
+        seed: Start [rad], (n,), clipped into the limits, refused unless finite; or (0,)
+            for a random start.
         random_seed: Seed of the draws.
-        q: Output joint positions [rad], (n,).
-        errors: Output position [m] and angle [rad] errors of ``q``, (2,).
-        counts: Output steps and restarts taken, (2,).
+        out: Output joint positions [rad], (n,), then :class:`_Output`.
 
     Returns:
-        Whether ``q`` is within both tolerances.
+        ``_SOLVED``, ``_FAILED``, or the ``_TARGET_*`` or ``_SEED_NOT_FINITE`` problem
+        that made it refuse the input (``out`` then holds nothing).
     """
-    n = q.shape[0]
+    n = out.shape[0] - _OUTPUT_SIZE
+    problem = _target_problem(target, TARGET_ROTATION_TOLERANCE)
+    if problem != _TARGET_OK:
+        return problem
+    if seed.shape[0] != 0 and not _all_finite(seed):
+        return _SEED_NOT_FINITE
+    draw_low = constants[:n]
+    draw_high = constants[n : 2 * n]
+    first_joint = constants[2 * n : 2 * n + 3]
+    head = constants[2 * n + 3 : 2 * n + _HEAD_SIZE]
+    reach = head[_Head.REACH]
+    position_tolerance = head[_Head.POSITION_TOLERANCE]
+    angle_tolerance = head[_Head.ANGLE_TOLERANCE]
+    max_iterations = int(head[_Head.MAX_ITERATIONS])
+    restarts = int(head[_Head.RESTARTS])
+    placements, axes, tool, lower, upper, _, settings, hard = _unpack_constants(
+        constants[2 * n + _HEAD_SIZE :], n
+    )
+    q = out[:n]
+    errors = out[n:]
     state = np.empty(1, dtype=np.uint64)
     state[0] = random_seed
-    # The seed's own draws, so that a NaN seed is a random start.
     for j in range(n):
-        q[j] = min(max(seed[j], lower[j]), upper[j])
-        if not math.isfinite(seed[j]):
+        if seed.shape[0] == 0:
             q[j] = draw_low[j] + (draw_high[j] - draw_low[j]) * _next_uniform(state)
+        else:
+            q[j] = min(max(seed[j], lower[j]), upper[j])
     desired_position = np.ascontiguousarray(target[:3, 3])
     desired_rotation = np.ascontiguousarray(target[:3, :3])
     no_twist = np.zeros(6)
@@ -702,7 +737,7 @@ def _ik_kernel(
     distance = 0.0
     for a in range(3):
         distance += (desired_position[a] - first_joint[a]) ** 2
-    out_of_reach = math.sqrt(distance) > reach + tolerances[0]
+    out_of_reach = math.sqrt(distance) > reach + position_tolerance
     damping_floor = settings[Setting.DAMPING_SQ]
     steps = 0
     for attempt in range(restarts + 1):
@@ -727,12 +762,12 @@ def _ik_kernel(
             )
             position_error = math.sqrt(error[0] ** 2 + error[1] ** 2 + error[2] ** 2)
             angle_error = math.sqrt(error[3] ** 2 + error[4] ** 2 + error[5] ** 2)
-            errors[0] = position_error
-            errors[1] = angle_error
-            counts[0] = steps
-            counts[1] = attempt
-            if position_error <= tolerances[0] and angle_error <= tolerances[1]:
-                return True
+            errors[_Output.POSITION_ERROR] = position_error
+            errors[_Output.ANGLE_ERROR] = angle_error
+            errors[_Output.ITERATIONS] = steps
+            errors[_Output.RESTARTS] = attempt
+            if position_error <= position_tolerance and angle_error <= angle_tolerance:
+                return _SOLVED
             if out_of_reach or iteration == max_iterations:
                 break
             progress = position_error + _ANGLE_LENGTH * angle_error
@@ -794,9 +829,9 @@ def _ik_kernel(
             for j in range(n):
                 q[j] = min(max(stepped[j], lower[j]), upper[j])
         if out_of_reach:
-            return False
+            return _FAILED
     # On failure q is the last iterate, whose errors are in ``errors``.
-    return False
+    return _FAILED
 
 
 @inline_jit
@@ -902,59 +937,18 @@ def _cholesky_solve(factor: FloatArray, right: FloatArray, out: FloatArray) -> N
         out[i] = value / factor[i, i]
 
 
-def _ik_rows(
-    placements: FloatArray,
-    axes: FloatArray,
-    tool: FloatArray,
-    settings: FloatArray,
-    hard: FloatArray,
-    lower: FloatArray,
-    upper: FloatArray,
-    draw_low: FloatArray,
-    draw_high: FloatArray,
-    first_joint: FloatArray,
-    reach: float,
-    tolerances: FloatArray,
-    max_iterations: int,
-    restarts: int,
+@parallel_jit
+def _ik_batch_kernel(
+    constants: FloatArray,
     targets: FloatArray,
     seeds: FloatArray,
     random_seed: np.uint64,
-    q: FloatArray,
-    errors: FloatArray,
-    counts: npt.NDArray[np.int64],
-    success: npt.NDArray[np.bool_],
+    out: FloatArray,
+    status: npt.NDArray[np.int64],
 ) -> None:
-    """:func:`_ik_kernel` over the rows of ``targets``; row i seeded ``random_seed + i``.
+    """:func:`_ik_kernel` over the rows of ``targets``, spread over the cores.
 
-    Compiled twice: :func:`_ik_batch_kernel` spreads the rows over the cores, and
-    :func:`_ik_rows_kernel` runs them in this thread, which saves a single solve the
-    start of the thread pool.
+    Row i is seeded ``random_seed + i``; ``seeds`` is (m, n), or (m, 0) for random starts.
     """
     for i in numba.prange(targets.shape[0]):
-        success[i] = _ik_kernel(
-            placements,
-            axes,
-            tool,
-            settings,
-            hard,
-            lower,
-            upper,
-            draw_low,
-            draw_high,
-            first_joint,
-            reach,
-            tolerances,
-            max_iterations,
-            restarts,
-            targets[i],
-            seeds[i],
-            random_seed + np.uint64(i),
-            q[i],
-            errors[i],
-            counts[i],
-        )
-
-
-_ik_batch_kernel = parallel_jit(_ik_rows)
-_ik_rows_kernel = jit(_ik_rows)
+        status[i] = _ik_kernel(constants, targets[i], seeds[i], random_seed + np.uint64(i), out[i])
