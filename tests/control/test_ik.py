@@ -5,6 +5,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from pyclik.control.ik import (
+    _ERROR_DAMPING,
+    _MAX_ANGLE_STEP,
+    _MAX_POSITION_STEP,
+    _SHORTEST_STEP,
     DEFAULT_DAMPING_SQ,
     IkSolver,
     solve_ik,
@@ -50,12 +54,16 @@ def damped_first_iterate(
     chain: SerialChain, start: FloatArray, target: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """The solver's first step, written out in numpy: ``Jᵀ(J Jᵀ + λI)⁻¹ K_p e`` with
-    ``λ = 0.05 eᵀe + w̄_N``, joints at a limit pushed outward held (their columns dropped,
+    ``λ = c eᵀe + w̄_N``, joints at a limit pushed outward held (their columns dropped,
     solved once more), shortened to fit down to a tenth. Returns the iterate and the
     unshortened step."""
     error = pose_error(chain, start, target)
-    gain = min(1.0, 0.2 / float(np.linalg.norm(error[:3])), 1.0 / float(np.linalg.norm(error[3:])))
-    damping = 0.05 * error @ error + DEFAULT_DAMPING_SQ
+    gain = min(
+        1.0,
+        _MAX_POSITION_STEP / float(np.linalg.norm(error[:3])),
+        _MAX_ANGLE_STEP / float(np.linalg.norm(error[3:])),
+    )
+    damping = _ERROR_DAMPING * error @ error + DEFAULT_DAMPING_SQ
     full = jacobian(chain, start)
     held = np.zeros(chain.dof, dtype=bool)
     for _ in range(2):
@@ -71,7 +79,7 @@ def damped_first_iterate(
     room = np.where(step > 0, chain.upper - start, chain.lower - start)
     moving = step != 0
     fits = min(1.0, float(np.min(room[moving] / step[moving])))
-    if fits < 0.1:
+    if fits < _SHORTEST_STEP:
         fits = 1.0
     return np.clip(start + fits * step, chain.lower, chain.upper), step
 

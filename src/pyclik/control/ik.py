@@ -1,4 +1,4 @@
-"""Positional inverse kinematics to convergence: a projected damped Newton step, and SNS.
+"""Positional inverse kinematics to convergence: a projected damped Newton step.
 
 Each iteration solves ``J Δq = X_d − X`` (eq. 6 with ``V_d = 0``, K_p = 1 [1/s] and period
 ``dt = 1`` s) on the pose error, whose orientation part is the log map ``log(R_d Rᵀ)``, by
@@ -6,23 +6,25 @@ a Levenberg–Marquardt step ``Δq = Jᵀ(J Jᵀ + λI)⁻¹ K_p e`` whose dampi
 error (Sugihara 2011, :func:`_projected_damped_step`), projected into the limits: a joint
 at a limit whose step points out of it is held there and the others are solved again, and
 the step is shortened to fit the limits (down to a tenth, else clipped joint by joint).
-K_p is lowered where the pose error is large (a step is trusted for 0.2 m and 1 rad).
-Where that step has made no progress for :data:`_STALL_ITERATIONS` − 1 steps, the next is
-one call of the compiled SNS step (:func:`pyclik.control.compiled.sns_clik_step`) with the
-same K_p and dt: its box (:func:`pyclik.control.bounds.velocity_box_kernel` with no velocity
-or acceleration limit) is ``(q_min − q)/dt <= θ̇ <= (q_max − q)/dt``, so SNS saturates the
-joints that would leave their limits and moves the others to keep the task, which gets an
-attempt out of a corner where the projection stalls. Every iterate is clipped into the
-limits (which only removes the rounding of ``q + Δq``), so every iterate is inside them.
-The damped step costs one or two 6 × 6 Cholesky solves, about 2 µs an iteration with the
-kinematics on a 7-joint arm; an SNS call about 13 µs.
+K_p is lowered where the pose error is large (a step is trusted for 1 m and 2 rad). Every
+iterate is clipped into the limits (which only removes the rounding of ``q + Δq``), so
+every iterate is inside them. A step costs one or two 6 × 6 Cholesky solves, about 1 µs
+with the kinematics on a 7-joint arm.
 
-An attempt stops when both errors are below their tolerances (success), or after
-``max_iterations`` steps; then the solver restarts from a configuration drawn uniformly
-inside the limits (``[−π, π]`` for an unlimited joint), up to ``restarts`` times. The
-draws come from SplitMix64 (Steele, Lea & Flood, "Fast splittable pseudorandom number
-generators", OOPSLA 2014) seeded per target, so a batch gives the same answers as one
-solve at a time, whatever the number of threads.
+The SNS step (:func:`pyclik.control.compiled.sns_clik_step`) is not taken: where the
+projected step stalled, one SNS call (about 13 µs) rescued fewer attempts than one more
+projected step. Over 5,000 targets per robot from random seeds without restarts, the
+first attempt converged on 36.8 / 45.2 / 76.1 / 45.5 / 60.6 % of the humanoid arm / Panda
+/ Kinova / UR5 / Talos arm targets with SNS at the second stalled step, and on
+38.3 / 46.2 / 79.9 / 48.1 / 60.6 % with the projected step there.
+
+An attempt stops when both errors are below their tolerances (success), after
+``max_iterations`` steps, or after :data:`_STALL_ITERATIONS` steps in a row without
+progress; then the solver restarts from a configuration drawn uniformly inside the limits
+(``[−π, π]`` for an unlimited joint), up to ``restarts`` times. The draws come from
+SplitMix64 (Steele, Lea & Flood, "Fast splittable pseudorandom number generators", OOPSLA
+2014) seeded per target, so a batch gives the same answers as one solve at a time,
+whatever the number of threads.
 
 A target farther from the first joint than :attr:`SerialChain.reach
 <pyclik.robot.chain.SerialChain.reach>` is unreachable in every configuration: the solver
@@ -44,20 +46,12 @@ import numpy.typing as npt
 from pyclik._jit import inline_jit, jit, parallel_jit
 from pyclik._validation import as_positive
 from pyclik.control.compiled import (
-    DIAGNOSTICS_SIZE,
-    MAX_LEVELS,
-    Setting,
     _cholesky,
-    _task_velocity,
-    _unpack_constants,
     forward_kinematics,
     geometric_jacobian,
-    pack_constants,
-    sns_clik_step,
+    so3_log_of_product,
 )
 from pyclik.control.compiled_sns import _all_finite
-from pyclik.control.controller import ClikController, TaskName
-from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NotARotationError
 from pyclik.robot.chain import SerialChain
 from pyclik.typing import FloatArray
@@ -74,16 +68,14 @@ DEFAULT_MAX_ITERATIONS = 50
 DEFAULT_RESTARTS = 300
 """Random restarts after the seeded attempt, before the solver reports failure."""
 
-DEFAULT_DAMPING_SQ = 1e-6
-"""λ²_max of SNS's adaptive damping in IK, far below the controller's
-:data:`~pyclik.control.sns.DEFAULT_MAX_DAMPING_SQ` (1e-3): a damped step corrects only
-``σ²/(σ² + λ²)`` of the error along a direction of singular value σ, so near a singular
-solution the controller's damping slows the last steps until the attempt stalls (on
-Talos's arm 3.5 % of the benchmark's targets failed so). It is also the floor w̄_N of the
-damped step's λ (:func:`_projected_damped_step`)."""
-
-DEFAULT_DAMPING_THRESHOLD = 1e-3
-"""ε of that damping in IK: σ_min below it is damped (the controller's default is 1e-2)."""
+DEFAULT_DAMPING_SQ = 1e-9
+"""The floor w̄_N of the damped step's λ (:func:`_projected_damped_step`). A damped step
+corrects only ``σ²/(σ² + λ)`` of the error along a direction of singular value σ, so
+near a singular solution a larger floor slows the last steps until the attempt stalls:
+with 1e-6, a UR5 target whose solutions have σ_min ≈ 1e-4 (wrist almost straight) and a
+Kinova one failed all 300 restarts, 2 of the benchmark's first 2,000 targets per robot;
+with 1e-9, none, and the medians fell by 4–10 %. Far from a solution the error term of λ
+damps the step instead."""
 
 TARGET_ROTATION_TOLERANCE = 1e-9
 """Largest accepted ``max|RᵀR − I|`` of a target's rotation: it is projected onto SO(3),
@@ -92,27 +84,31 @@ which must not move it by more than a tiny fraction of the angle tolerance."""
 _UNLIMITED_SPAN = math.pi
 """Restarts draw an unlimited revolute joint from ``[−π, π]`` [rad]: one full turn."""
 
-_MAX_POSITION_STEP = 0.2
-"""Largest position error [m] one step corrects in full; a larger one is scaled to it."""
+_MAX_POSITION_STEP = 1.0
+"""Largest position error [m] one step corrects in full; a larger one is scaled to it.
+With 0.2 m and 1 rad (and :data:`_PROGRESS` 0.9, :data:`_ERROR_DAMPING` 0.05) attempts
+from afar crept and were abandoned as stalled: 45.2 % of first attempts converged on the
+Panda against 40.4 % with these (5,000 targets), 45.5 against 39.0 % on the UR5."""
 
-_MAX_ANGLE_STEP = 1.0
+_MAX_ANGLE_STEP = 2.0
 """Largest rotation error [rad] one step corrects in full."""
 
 _ANGLE_LENGTH = 0.1
 """Metres per radian in the progress measure ``‖p_d − p‖ + this·‖log(R_d Rᵀ)‖`` [m]."""
 
-_PROGRESS = 0.9
+_PROGRESS = 0.98
 """A step makes progress when the measure falls below this fraction of its best so far."""
 
 _SHORTEST_STEP = 0.1
 """Where the projected step leaves the limits, the solver shortens it down to this fraction
 of the full step, and beyond that clips it joint by joint into the limits instead."""
 
-_ERROR_DAMPING = 0.05
+_ERROR_DAMPING = 0.02
 """λ = this · eᵀe + w̄_N in the damped step: Sugihara's rule (λ = ½ eᵀe + w̄_N) with the
-error term a tenth of his. His damps far steps so much that attempts stall and restart:
-on the benchmark's Panda, median 48 µs per solve against 35 µs with this one (1,000
-targets each), at equal success."""
+error term a 25th of his. His damps far steps so much that attempts stall and restart:
+on the benchmark's Panda, median 48 µs per solve against 35 µs with a tenth of his (1,000
+targets each), at equal success; a 25th took 5 % fewer steps per solve than a tenth on the
+Panda and UR5 (300 first attempts each), and 0.2 of his 20 % more."""
 
 _STALL_ITERATIONS = 3
 """Steps in a row without progress before the attempt is abandoned for a restart."""
@@ -221,7 +217,8 @@ class IkSolver:
 
     The chain, its limits and the settings are packed once into one vector
     (:func:`_pack_ik_constants`), so that a solve passes the compiled kernel four arrays and
-    a seed rather than twenty arguments (about 60 ns each to pass from Python).
+    a seed rather than twenty arguments (about 60 ns each to pass from Python); the
+    kernel checks the target's and seed's values, Python only their shapes.
 
     Args:
         chain: The arm; its position limits bound every iterate.
@@ -229,12 +226,11 @@ class IkSolver:
         angle_tolerance: Largest accepted rotation error [rad].
         max_iterations: Steps per attempt.
         restarts: Random restarts after the first attempt.
-        damping_sq: λ²_max of SNS's adaptive damping.
-        damping_threshold: ε of that damping: σ_min below it is damped.
+        damping_sq: The floor w̄_N of the damped step's λ, > 0.
 
     Raises:
         InvalidInputError: A chain that is not a :class:`SerialChain`, a non-positive
-            tolerance, a count below its least value, or a bad damping setting.
+            tolerance or damping, or a count below its least value.
     """
 
     def __init__(
@@ -246,20 +242,9 @@ class IkSolver:
         max_iterations: int = DEFAULT_MAX_ITERATIONS,
         restarts: int = DEFAULT_RESTARTS,
         damping_sq: float = DEFAULT_DAMPING_SQ,
-        damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
     ) -> None:
         if not isinstance(chain, SerialChain):
             raise InvalidInputError(f"chain: expected a SerialChain, got {type(chain).__name__}")
-        controller = ClikController(
-            chain,
-            solver=SolverKind.SNS,
-            gains=1.0,
-            damping_sq=damping_sq,
-            priorities=(TaskName.POSITION, TaskName.ORIENTATION),
-            damping_threshold=damping_threshold,
-            # A static target: no motion over a period whose curvature could be predicted.
-            curvature_compensation=False,
-        )
         self.chain = chain
         self.tolerances = np.array(
             [
@@ -270,7 +255,11 @@ class IkSolver:
         self.max_iterations = _as_count("max_iterations", max_iterations, 1)
         self.restarts = _as_count("restarts", restarts, 0)
         self.constants = _pack_ik_constants(
-            controller, self.tolerances, self.max_iterations, self.restarts
+            chain,
+            self.tolerances,
+            self.max_iterations,
+            self.restarts,
+            as_positive("damping_sq", damping_sq),
         )
         """The chain, limits and settings as the kernels take them (:func:`_pack_ik_constants`)."""
         self._dof = chain.dof
@@ -437,24 +426,40 @@ def _draw_range(chain: SerialChain) -> tuple[FloatArray, FloatArray]:
 
 
 def _pack_ik_constants(
-    controller: ClikController, tolerances: FloatArray, max_iterations: int, restarts: int
+    chain: SerialChain,
+    tolerances: FloatArray,
+    max_iterations: int,
+    restarts: int,
+    damping_floor: float,
 ) -> FloatArray:
-    """The IK solver's constants as one vector: the IK head, then the controller's.
+    """Everything a solve needs that is fixed per solver, as one vector.
 
-    The head is the restarts' draw range (:func:`_draw_range`, n each), the first joint's
-    origin [m] (3), then :class:`_Head`: the reach [m] (with :data:`_REACH_MARGIN`), both
-    tolerances and both counts; after it, :func:`~pyclik.control.compiled.pack_constants`.
+    :class:`_Head` (the reach [m] with :data:`_REACH_MARGIN`, both tolerances, both counts,
+    the damping floor), the restarts' draw range (:func:`_draw_range`, n each), the first
+    joint's origin [m] (3), then the chain's placements (16 n), kernel axes (4 n), tool
+    (16) and position limits (n each): one argument where fifteen cost about 60 ns each to
+    pass from Python (:func:`_unpack_ik_constants` takes it apart).
     """
-    chain = controller.chain
     draw_low, draw_high = _draw_range(chain)
-    head = np.empty(len(_Head))
+    head = np.empty(_HEAD_SIZE)
     head[_Head.REACH] = chain.reach * (1.0 + _REACH_MARGIN)
     head[_Head.POSITION_TOLERANCE] = tolerances[0]
     head[_Head.ANGLE_TOLERANCE] = tolerances[1]
     head[_Head.MAX_ITERATIONS] = max_iterations
     head[_Head.RESTARTS] = restarts
+    head[_Head.DAMPING_FLOOR] = damping_floor
     return np.concatenate(
-        [draw_low, draw_high, chain.first_joint_position, head, pack_constants(controller)]
+        [
+            head,
+            draw_low,
+            draw_high,
+            chain.first_joint_position,
+            np.ravel(chain.placements),
+            np.ravel(chain.kernel_axes),
+            np.ravel(chain.tool),
+            chain.lower,
+            chain.upper,
+        ]
     )
 
 
@@ -489,7 +494,6 @@ def _cached_solver(
     max_iterations: int,
     restarts: int,
     damping_sq: float,
-    damping_threshold: float,
 ) -> IkSolver:
     return IkSolver(
         chain,
@@ -498,7 +502,6 @@ def _cached_solver(
         max_iterations=max_iterations,
         restarts=restarts,
         damping_sq=damping_sq,
-        damping_threshold=damping_threshold,
     )
 
 
@@ -521,7 +524,6 @@ def solve_ik(
     restarts: int = DEFAULT_RESTARTS,
     random_seed: int = 0,
     damping_sq: float = DEFAULT_DAMPING_SQ,
-    damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
 ) -> IkResult:
     """:meth:`IkSolver.solve` through a solver kept for the last 16 chains and settings.
 
@@ -536,7 +538,6 @@ def solve_ik(
         max_iterations,
         restarts,
         damping_sq,
-        damping_threshold,
     )
     return solver.solve(target_pose, seed, random_seed=random_seed)
 
@@ -552,7 +553,6 @@ def solve_ik_batch(
     restarts: int = DEFAULT_RESTARTS,
     random_seed: int = 0,
     damping_sq: float = DEFAULT_DAMPING_SQ,
-    damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
 ) -> IkBatchResult:
     """:meth:`IkSolver.solve_batch` through a solver kept as :func:`solve_ik` keeps it.
 
@@ -567,7 +567,6 @@ def solve_ik_batch(
         max_iterations,
         restarts,
         damping_sq,
-        damping_threshold,
     )
     return solver.solve_batch(targets, seeds, random_seed=random_seed)
 
@@ -601,17 +600,17 @@ _OUTPUT_SIZE = len(_Output)
 
 
 class _Head(IntEnum):
-    """Layout of the scalars of :func:`_pack_ik_constants`, after its 2n + 3 leading values."""
+    """Layout of the scalars that open :func:`_pack_ik_constants`."""
 
     REACH = 0
     POSITION_TOLERANCE = 1
     ANGLE_TOLERANCE = 2
     MAX_ITERATIONS = 3
     RESTARTS = 4
+    DAMPING_FLOOR = 5
 
 
-_HEAD_SIZE = len(_Head) + 3
-"""The IK head is 2n + this long: draws' low and high ends (n each), first joint, scalars."""
+_HEAD_SIZE = len(_Head)
 
 
 @inline_jit
@@ -671,7 +670,7 @@ def _ik_kernel(
     random_seed: np.uint64,
     out: FloatArray,
 ) -> int:
-    """Iterate the IK step from ``seed`` until the pose is reached.
+    """Iterate the projected damped step from ``seed`` until the pose is reached.
 
     Args:
         constants: From :func:`_pack_ik_constants`.
@@ -691,20 +690,14 @@ def _ik_kernel(
         return problem
     if seed.shape[0] != 0 and not _all_finite(seed):
         return _SEED_NOT_FINITE
-    draw_low = constants[:n]
-    draw_high = constants[n : 2 * n]
-    first_joint = constants[2 * n : 2 * n + 3]
-    head = constants[2 * n + 3 : 2 * n + _HEAD_SIZE]
-    reach = head[_Head.REACH]
+    head, draw_low, draw_high, first_joint, placements, axes, tool, lower, upper = (
+        _unpack_ik_constants(constants, n)
+    )
     position_tolerance = head[_Head.POSITION_TOLERANCE]
     angle_tolerance = head[_Head.ANGLE_TOLERANCE]
-    max_iterations = int(head[_Head.MAX_ITERATIONS])
-    restarts = int(head[_Head.RESTARTS])
-    placements, axes, tool, lower, upper, _, settings, hard = _unpack_constants(
-        constants[2 * n + _HEAD_SIZE :], n
-    )
+    damping_floor = head[_Head.DAMPING_FLOOR]
     q = out[:n]
-    errors = out[n:]
+    results = out[n:]
     state = np.empty(1, dtype=np.uint64)
     state[0] = random_seed
     for j in range(n):
@@ -712,35 +705,22 @@ def _ik_kernel(
             q[j] = draw_low[j] + (draw_high[j] - draw_low[j]) * _next_uniform(state)
         else:
             q[j] = min(max(seed[j], lower[j]), upper[j])
-    desired_position = np.ascontiguousarray(target[:3, 3])
     desired_rotation = np.ascontiguousarray(target[:3, :3])
-    no_twist = np.zeros(6)
-    # Unused: the log-map feedback of pack_settings ignores the Euler angles.
-    no_euler = np.zeros(3)
-    no_velocity = np.zeros(n)
-    infinite = np.full(n, np.inf)
     stepped = np.empty(n)
-    joint_velocity = np.empty(n)
-    diagnostics = np.empty(DIAGNOSTICS_SIZE)
-    scales = np.empty(MAX_LEVELS + 1)
-    saturated_by = np.empty(n, dtype=np.int64)
-    scaled_settings = settings.copy()
     frames = np.empty((n + 1, 3, 4))
     jacobian = np.empty((6, n))
     error = np.empty(6)
-    orientation_error = np.empty(3)
-    task = np.empty(6)
     gram = np.empty((6, 6))
     factor = np.zeros((6, 6))
     coefficients = np.empty(6)
     locked = np.zeros(n, dtype=np.bool_)
     distance = 0.0
     for a in range(3):
-        distance += (desired_position[a] - first_joint[a]) ** 2
-    out_of_reach = math.sqrt(distance) > reach + position_tolerance
-    damping_floor = settings[Setting.DAMPING_SQ]
+        distance += (target[a, 3] - first_joint[a]) ** 2
+    out_of_reach = math.sqrt(distance) > head[_Head.REACH] + position_tolerance
+    max_iterations = int(head[_Head.MAX_ITERATIONS])
     steps = 0
-    for attempt in range(restarts + 1):
+    for attempt in range(int(head[_Head.RESTARTS]) + 1):
         if attempt > 0:
             for j in range(n):
                 q[j] = draw_low[j] + (draw_high[j] - draw_low[j]) * _next_uniform(state)
@@ -748,24 +728,15 @@ def _ik_kernel(
         stalled = 0
         for iteration in range(max_iterations + 1):
             forward_kinematics(placements, axes, tool, q, frames)
-            geometric_jacobian(frames, axes, jacobian)
-            _task_velocity(
-                settings,
-                frames[n],
-                desired_position,
-                desired_rotation,
-                no_twist,
-                no_euler,
-                error,
-                orientation_error,
-                task,
-            )
+            so3_log_of_product(desired_rotation, frames[n, :, :3], error[3:])
+            for a in range(3):
+                error[a] = target[a, 3] - frames[n, a, 3]
             position_error = math.sqrt(error[0] ** 2 + error[1] ** 2 + error[2] ** 2)
             angle_error = math.sqrt(error[3] ** 2 + error[4] ** 2 + error[5] ** 2)
-            errors[_Output.POSITION_ERROR] = position_error
-            errors[_Output.ANGLE_ERROR] = angle_error
-            errors[_Output.ITERATIONS] = steps
-            errors[_Output.RESTARTS] = attempt
+            results[_Output.POSITION_ERROR] = position_error
+            results[_Output.ANGLE_ERROR] = angle_error
+            results[_Output.ITERATIONS] = steps
+            results[_Output.RESTARTS] = attempt
             if position_error <= position_tolerance and angle_error <= angle_tolerance:
                 return _SOLVED
             if out_of_reach or iteration == max_iterations:
@@ -780,10 +751,11 @@ def _ik_kernel(
                     break
             # The Newton step is trusted within a bounded pose change: K_p is scaled down.
             gain = min(1.0, _MAX_POSITION_STEP / position_error, _MAX_ANGLE_STEP / angle_error)
+            geometric_jacobian(frames, axes, jacobian)
             steps += 1
-            if stalled < _STALL_ITERATIONS - 1 and _projected_damped_step(
+            if not _projected_damped_step(
                 jacobian,
-                task,
+                error,
                 gain,
                 damping_floor,
                 q,
@@ -795,43 +767,50 @@ def _ik_kernel(
                 locked,
                 stepped,
             ):
-                q[:] = stepped
-                continue
-            # The projected step has stalled: before the attempt is abandoned, the SNS step,
-            # which saturates joints and moves the others to keep the task, takes over.
-            scaled_settings[Setting.GAINS : Setting.GAINS + 6] = gain
-            stepped[:] = q
-            sns_clik_step(
-                placements,
-                axes,
-                tool,
-                scaled_settings,
-                hard,
-                lower,
-                upper,
-                infinite,
-                q,
-                desired_position,
-                desired_rotation,
-                no_twist,
-                no_euler,
-                no_velocity,
-                stepped,
-                1.0,
-                True,
-                joint_velocity,
-                diagnostics,
-                scales,
-                saturated_by,
-            )
-            if not _all_finite(stepped):
-                break
-            for j in range(n):
-                q[j] = min(max(stepped[j], lower[j]), upper[j])
+                break  # a non-finite Jacobian: no step from here
+            q[:] = stepped
         if out_of_reach:
             return _FAILED
-    # On failure q is the last iterate, whose errors are in ``errors``.
+    # On failure q is the last iterate, whose errors are in ``results``.
     return _FAILED
+
+
+@inline_jit
+def _unpack_ik_constants(
+    constants: FloatArray, n: int
+) -> tuple[
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+]:
+    """Views of :func:`_pack_ik_constants`.
+
+    Returns:
+        The head (:class:`_Head`), the draws' low and high ends, the first joint's origin,
+        the placements, axes, tool, lower and upper limits.
+    """
+    head = constants[:_HEAD_SIZE]
+    offset = _HEAD_SIZE
+    draw_low = constants[offset : offset + n]
+    draw_high = constants[offset + n : offset + 2 * n]
+    offset += 2 * n
+    first_joint = constants[offset : offset + 3]
+    offset += 3
+    placements = constants[offset : offset + 16 * n].reshape((n, 4, 4))
+    offset += 16 * n
+    axes = constants[offset : offset + 4 * n].reshape((n, 4))
+    offset += 4 * n
+    tool = constants[offset : offset + 16].reshape((4, 4))
+    offset += 16
+    lower = constants[offset : offset + n]
+    upper = constants[offset + n : offset + 2 * n]
+    return head, draw_low, draw_high, first_joint, placements, axes, tool, lower, upper
 
 
 @inline_jit
@@ -866,7 +845,7 @@ def _projected_damped_step(
 
     Returns:
         False where ``J Jᵀ + λI`` has no Cholesky factor (a non-finite J); the caller then
-        takes the SNS step.
+        ends the attempt.
     """
     n = q.shape[0]
     energy = 0.0
