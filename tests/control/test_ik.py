@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from helpers import ROBOTS_FOLDER
 from pyclik.control.ik import (
     _ERROR_DAMPING,
     _MAX_ANGLE_STEP,
@@ -11,6 +12,7 @@ from pyclik.control.ik import (
     _SHORTEST_STEP,
     DEFAULT_DAMPING_SQ,
     IkSolver,
+    _unpack_ik_constants,
     solve_ik,
     solve_ik_batch,
 )
@@ -188,9 +190,69 @@ def test_batch_equals_single_solves() -> None:
                 chain, targets[i], None if given is None else given[i], random_seed=100 + i
             )
             np.testing.assert_array_equal(batch.q[i], single.q)
-            assert batch[i].iterations == single.iterations
-            assert batch[i].restarts == single.restarts
+            row = batch[i]
+            np.testing.assert_array_equal(row.q, single.q)
+            assert (row.success, row.iterations, row.restarts) == (
+                single.success,
+                single.iterations,
+                single.restarts,
+            )
+            assert (row.position_error, row.angle_error) == (
+                single.position_error,
+                single.angle_error,
+            )
             assert bool(batch.success[i]) == single.success
+
+
+def test_the_packed_constants_hold_the_chain_and_the_settings() -> None:
+    chain = limited_arm().with_limits(upper=[np.inf, *limited_arm().upper[1:]])
+    solver = IkSolver(
+        chain, position_tolerance=2e-6, angle_tolerance=3e-5, max_iterations=7, restarts=4
+    )
+    head, low, high, first, placements, axes, tool, lower, upper = _unpack_ik_constants(
+        solver.constants, chain.dof
+    )
+    assert head.tolist() == [chain.reach * (1 + 1e-9), 2e-6, 3e-5, 7.0, 4.0, DEFAULT_DAMPING_SQ]
+    # Restarts draw inside the limits, one turn down from the finite side where one is open.
+    np.testing.assert_array_equal(low, chain.lower)
+    np.testing.assert_array_equal(high, [chain.lower[0] + 2 * np.pi, *chain.upper[1:]])
+    np.testing.assert_array_equal(first, chain.first_joint_position)
+    np.testing.assert_array_equal(placements, chain.placements)
+    np.testing.assert_array_equal(axes, chain.kernel_axes)
+    np.testing.assert_array_equal(tool, chain.tool)
+    np.testing.assert_array_equal(lower, chain.lower)
+    np.testing.assert_array_equal(upper, chain.upper)
+
+
+def test_a_result_reads_its_fields_from_the_kernels_output() -> None:
+    chain = limited_arm()
+    q = np.array([0.1, -0.4, 0.3, -1.0, 0.5, 0.2, -0.3])
+    target = forward_kinematics(chain, q).matrix
+    result = solve_ik(chain, target, q + 0.05)
+    assert result.success
+    assert isinstance(result.iterations, int)
+    assert isinstance(result.position_error, float)
+    assert result.q.shape == (7,)
+    position_error, _ = pose_errors(chain, result.q, target)
+    assert result.position_error == pytest.approx(position_error, abs=1e-12)
+    assert f"iterations={result.iterations}" in repr(result)
+    with pytest.raises(AttributeError):
+        result.success = False  # type: ignore[misc]
+
+
+def test_a_solution_near_a_singularity_converges() -> None:
+    # The UR5 with its wrist almost straight (σ_min ≈ 1e-4): a damping floor of 1e-6
+    # corrects ~1 % of the error along that direction per step, so attempts run out.
+    ur5 = SerialChain.from_urdf(
+        ROBOTS_FOLDER / "ur_description/urdf/ur5_robot.urdf", base="base_link", tip="tool0"
+    )
+    q = np.array([0.688, -4.34, -0.918, -4.72, 0.082, -1.524])
+    assert np.linalg.svd(jacobian(ur5, q), compute_uv=False)[-1] < 2e-4
+    targets = np.repeat(forward_kinematics(ur5, q).matrix[None], 50, axis=0)
+    seeds = q + np.random.default_rng(3).uniform(-0.3, 0.3, (50, 6))
+    solved = solve_ik_batch(ur5, targets, seeds, restarts=0).success.mean()
+    assert solved >= 0.9
+    assert solve_ik_batch(ur5, targets, seeds, restarts=0, damping_sq=1e-6).success.mean() < 0.5
 
 
 def test_random_seeds_are_reproducible_and_differ_between_seeds() -> None:
