@@ -6,6 +6,8 @@ from scipy.spatial.transform import Rotation
 
 from helpers import ROBOTS_FOLDER
 from pyclik.control.ik import (
+    _CENTRING_GAIN,
+    _CENTRING_RADIUS,
     _ERROR_DAMPING,
     _MAX_ANGLE_STEP,
     _MAX_POSITION_STEP,
@@ -57,12 +59,15 @@ def damped_first_iterate(
 ) -> tuple[FloatArray, FloatArray]:
     """The solver's first step, written out in numpy: ``Jᵀ(J Jᵀ + λI)⁻¹ K_p e`` with
     ``λ = c eᵀe + w̄_N``, joints at a limit pushed outward held (their columns dropped,
-    solved once more), shortened to fit down to a tenth. Returns the iterate and the
-    unshortened step."""
+    solved once more), plus the null-space term ``z − Jᵀ(J Jᵀ + λI)⁻¹ J z`` with
+    ``z = k (q_mid − q)`` on the joints not held (position error above the centring
+    radius), shortened to fit down to a tenth. Returns the iterate and the unshortened
+    step."""
     error = pose_error(chain, start, target)
+    position_error = float(np.linalg.norm(error[:3]))
     gain = min(
         1.0,
-        _MAX_POSITION_STEP / float(np.linalg.norm(error[:3])),
+        _MAX_POSITION_STEP / position_error,
         _MAX_ANGLE_STEP / float(np.linalg.norm(error[3:])),
     )
     damping = _ERROR_DAMPING * error @ error + DEFAULT_DAMPING_SQ
@@ -70,7 +75,8 @@ def damped_first_iterate(
     held = np.zeros(chain.dof, dtype=bool)
     for _ in range(2):
         free = full * ~held
-        step = gain * free.T @ np.linalg.solve(free @ free.T + damping * np.eye(6), error)
+        gram = free @ free.T + damping * np.eye(6)
+        step = gain * free.T @ np.linalg.solve(gram, error)
         outward = ~held & (
             ((step > 0) & (start >= chain.upper)) | ((step < 0) & (start <= chain.lower))
         )
@@ -78,6 +84,9 @@ def damped_first_iterate(
         if not outward.any():
             break
         held |= outward
+    if position_error > _CENTRING_RADIUS:
+        centring = _CENTRING_GAIN * (0.5 * (chain.lower + chain.upper) - start) * ~held
+        step += (centring - full.T @ np.linalg.solve(gram, full @ centring)) * ~held
     room = np.where(step > 0, chain.upper - start, chain.lower - start)
     moving = step != 0
     fits = min(1.0, float(np.min(room[moving] / step[moving])))
@@ -209,14 +218,17 @@ def test_the_packed_constants_hold_the_chain_and_the_settings() -> None:
     solver = IkSolver(
         chain, position_tolerance=2e-6, angle_tolerance=3e-5, max_iterations=7, restarts=4
     )
-    head, low, high, first, placements, axes, tool, lower, upper = _unpack_ik_constants(
-        solver.constants, chain.dof
+    head, low, high, first, centre, centring, placements, axes, tool, lower, upper = (
+        _unpack_ik_constants(solver.constants, chain.dof)
     )
     assert head.tolist() == [chain.reach * (1 + 1e-9), 2e-6, 3e-5, 7.0, 4.0, DEFAULT_DAMPING_SQ]
     # Restarts draw inside the limits, one turn down from the finite side where one is open.
     np.testing.assert_array_equal(low, chain.lower)
     np.testing.assert_array_equal(high, [chain.lower[0] + 2 * np.pi, *chain.upper[1:]])
     np.testing.assert_array_equal(first, chain.first_joint_position)
+    # The null-space term pulls the joints with two finite limits to their midpoints.
+    np.testing.assert_array_equal(centre, [0.0, *(0.5 * (chain.lower + chain.upper))[1:]])
+    np.testing.assert_array_equal(centring, [0.0, *[_CENTRING_GAIN] * 6])
     np.testing.assert_array_equal(placements, chain.placements)
     np.testing.assert_array_equal(axes, chain.kernel_axes)
     np.testing.assert_array_equal(tool, chain.tool)
@@ -248,6 +260,8 @@ def test_a_solution_near_a_singularity_converges() -> None:
     )
     q = np.array([0.688, -4.34, -0.918, -4.72, 0.082, -1.524])
     assert np.linalg.svd(jacobian(ur5, q), compute_uv=False)[-1] < 2e-4
+    # No null space on a 6-joint arm: no centring term, which would pull it off the task.
+    assert not np.any(_unpack_ik_constants(IkSolver(ur5).constants, 6)[5])
     targets = np.repeat(forward_kinematics(ur5, q).matrix[None], 50, axis=0)
     seeds = q + np.random.default_rng(3).uniform(-0.3, 0.3, (50, 6))
     solved = solve_ik_batch(ur5, targets, seeds, restarts=0).success.mean()

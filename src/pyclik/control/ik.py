@@ -110,6 +110,26 @@ on the benchmark's Panda, median 48 µs per solve against 35 µs with a tenth of
 targets each), at equal success; a 25th took 5 % fewer steps per solve than a tenth on the
 Panda and UR5 (300 first attempts each), and 0.2 of his 20 % more."""
 
+_CENTRING_GAIN = 0.6
+"""k of the null-space term ``(I − J⁺J) k (q_mid − q)`` added to the damped step while the
+position error is above :data:`_CENTRING_RADIUS`, on joints with both limits finite of a
+redundant arm: the gradient projection of the paper's joint-limit objective (Liégeois
+1977), which keeps the arm off its limits, where attempts stall. First attempts converged
+more often with it (400 targets each, from random seeds): 35 → 50 % on the humanoid arm,
+45 → 54 % on the Panda, 62 → 68 % on Talos's arm. A 6-joint arm has no null space, and
+the damped term pulled the UR5 off near-singular solutions (34 % of attempts from seeds
+within 0.3 rad of one failed with it, 2 % without)."""
+
+_TASK_SIZE = 6
+"""Rows of the pose task; an arm with more joints is redundant."""
+
+_CENTRING_RADIUS = 0.01
+"""Position error [m] below which the null-space term stops, so that it does not slow the
+last, Gauss–Newton steps (``J⁺`` is damped, so the term is not exactly in the null space).
+It also stops for the rest of an attempt at its first step without progress, since it
+may be what holds the attempt (a solution near a limit): with it kept on there, 4 of
+Talos's first 2,000 targets failed every restart."""
+
 _STALL_ITERATIONS = 3
 """Steps in a row without progress before the attempt is abandoned for a restart."""
 
@@ -436,11 +456,19 @@ def _pack_ik_constants(
 
     :class:`_Head` (the reach [m] with :data:`_REACH_MARGIN`, both tolerances, both counts,
     the damping floor), the restarts' draw range (:func:`_draw_range`, n each), the first
-    joint's origin [m] (3), then the chain's placements (16 n), kernel axes (4 n), tool
-    (16) and position limits (n each): one argument where fifteen cost about 60 ns each to
-    pass from Python (:func:`_unpack_ik_constants` takes it apart).
+    joint's origin [m] (3), the limits' midpoints and each joint's centring gain (n each:
+    :data:`_CENTRING_GAIN` where both limits are finite on a redundant arm, else 0 with
+    midpoint 0), then the
+    chain's placements (16 n), kernel axes (4 n), tool (16) and position limits (n each):
+    one argument where seventeen cost about 60 ns each to pass from Python
+    (:func:`_unpack_ik_constants` takes it apart).
     """
     draw_low, draw_high = _draw_range(chain)
+    # Only a redundant arm has a null space to move in; without one, the damped term
+    # would pull the arm off its task towards the midpoints.
+    bounded = np.isfinite(chain.lower) & np.isfinite(chain.upper) & (chain.dof > _TASK_SIZE)
+    centre = np.zeros(chain.dof)
+    centre[bounded] = 0.5 * (chain.lower[bounded] + chain.upper[bounded])
     head = np.empty(_HEAD_SIZE)
     head[_Head.REACH] = chain.reach * (1.0 + _REACH_MARGIN)
     head[_Head.POSITION_TOLERANCE] = tolerances[0]
@@ -454,6 +482,8 @@ def _pack_ik_constants(
             draw_low,
             draw_high,
             chain.first_joint_position,
+            centre,
+            np.where(bounded, _CENTRING_GAIN, 0.0),
             np.ravel(chain.placements),
             np.ravel(chain.kernel_axes),
             np.ravel(chain.tool),
@@ -690,9 +720,19 @@ def _ik_kernel(
         return problem
     if seed.shape[0] != 0 and not _all_finite(seed):
         return _SEED_NOT_FINITE
-    head, draw_low, draw_high, first_joint, placements, axes, tool, lower, upper = (
-        _unpack_ik_constants(constants, n)
-    )
+    (
+        head,
+        draw_low,
+        draw_high,
+        first_joint,
+        centre,
+        centring,
+        placements,
+        axes,
+        tool,
+        lower,
+        upper,
+    ) = _unpack_ik_constants(constants, n)
     position_tolerance = head[_Head.POSITION_TOLERANCE]
     angle_tolerance = head[_Head.ANGLE_TOLERANCE]
     damping_floor = head[_Head.DAMPING_FLOOR]
@@ -714,6 +754,7 @@ def _ik_kernel(
     factor = np.zeros((6, 6))
     coefficients = np.empty(6)
     locked = np.zeros(n, dtype=np.bool_)
+    centring_step = np.empty(n)
     distance = 0.0
     for a in range(3):
         distance += (target[a, 3] - first_joint[a]) ** 2
@@ -726,6 +767,8 @@ def _ik_kernel(
                 q[j] = draw_low[j] + (draw_high[j] - draw_low[j]) * _next_uniform(state)
         best = math.inf
         stalled = 0
+        # The null-space term until the attempt first stalls: it may be what holds it.
+        centring_on = True
         for iteration in range(max_iterations + 1):
             forward_kinematics(placements, axes, tool, q, frames)
             so3_log_of_product(desired_rotation, frames[n, :, :3], error[3:])
@@ -747,6 +790,7 @@ def _ik_kernel(
                 stalled = 0
             else:
                 stalled += 1
+                centring_on = False
                 if stalled >= _STALL_ITERATIONS:
                     break
             # The Newton step is trusted within a bounded pose change: K_p is scaled down.
@@ -761,10 +805,14 @@ def _ik_kernel(
                 q,
                 lower,
                 upper,
+                centre,
+                centring,
+                centring_on and position_error > _CENTRING_RADIUS,
                 gram,
                 factor,
                 coefficients,
                 locked,
+                centring_step,
                 stepped,
             ):
                 break  # a non-finite Jacobian: no step from here
@@ -788,12 +836,15 @@ def _unpack_ik_constants(
     FloatArray,
     FloatArray,
     FloatArray,
+    FloatArray,
+    FloatArray,
 ]:
     """Views of :func:`_pack_ik_constants`.
 
     Returns:
         The head (:class:`_Head`), the draws' low and high ends, the first joint's origin,
-        the placements, axes, tool, lower and upper limits.
+        the limits' midpoints, the centring gains, the placements, axes, tool, lower and
+        upper limits.
     """
     head = constants[:_HEAD_SIZE]
     offset = _HEAD_SIZE
@@ -802,6 +853,9 @@ def _unpack_ik_constants(
     offset += 2 * n
     first_joint = constants[offset : offset + 3]
     offset += 3
+    centre = constants[offset : offset + n]
+    centring = constants[offset + n : offset + 2 * n]
+    offset += 2 * n
     placements = constants[offset : offset + 16 * n].reshape((n, 4, 4))
     offset += 16 * n
     axes = constants[offset : offset + 4 * n].reshape((n, 4))
@@ -810,7 +864,19 @@ def _unpack_ik_constants(
     offset += 16
     lower = constants[offset : offset + n]
     upper = constants[offset + n : offset + 2 * n]
-    return head, draw_low, draw_high, first_joint, placements, axes, tool, lower, upper
+    return (
+        head,
+        draw_low,
+        draw_high,
+        first_joint,
+        centre,
+        centring,
+        placements,
+        axes,
+        tool,
+        lower,
+        upper,
+    )
 
 
 @inline_jit
@@ -822,10 +888,14 @@ def _projected_damped_step(
     q: FloatArray,
     lower: FloatArray,
     upper: FloatArray,
+    centre: FloatArray,
+    centring: FloatArray,
+    centred: bool,
     gram: FloatArray,
     factor: FloatArray,
     coefficients: FloatArray,
     locked: npt.NDArray[np.bool_],
+    centring_step: FloatArray,
     stepped: FloatArray,
 ) -> bool:
     """The damped Newton step ``q + Jᵀ(J Jᵀ + λI)⁻¹ K_p e`` projected into the limits.
@@ -839,9 +909,11 @@ def _projected_damped_step(
     factor. The projection is Bertsekas's projected Newton step
     ("Projected Newton methods for optimization problems with simple constraints", SIAM
     J. Control Optim. 20(2), 1982): a joint at a limit whose step points out of it is
-    held there (its column leaves J) and the step is solved again for the others; the
-    result is shortened to fit the limits, or, where it would shrink below
-    :data:`_SHORTEST_STEP` of itself, clipped joint by joint into them.
+    held there (its column leaves J) and the step is solved again for the others. Where
+    ``centred``, the null-space term ``z − Jᵀ(J Jᵀ + λI)⁻¹ J z`` with
+    ``z = centring ∘ (centre − q)`` on the joints not held (:data:`_CENTRING_GAIN`) is
+    added, with the same factor. The result is shortened to fit the limits, or, where it
+    would shrink below :data:`_SHORTEST_STEP` of itself, clipped joint by joint into them.
 
     Returns:
         False where ``J Jᵀ + λI`` has no Cholesky factor (a non-finite J); the caller then
@@ -873,6 +945,22 @@ def _projected_damped_step(
             stepped[j] = value
         if not newly_locked:
             break
+    if centred:
+        for j in range(n):
+            centring_step[j] = 0.0 if locked[j] else centring[j] * (centre[j] - q[j])
+        # coefficients = (J Jᵀ + λI)⁻¹ J z, solved in place (the task's are used up).
+        for a in range(6):
+            value = 0.0
+            for j in range(n):
+                value += jacobian[a, j] * centring_step[j]
+            coefficients[a] = value
+        _cholesky_solve(factor, coefficients, coefficients)
+        for j in range(n):
+            if not locked[j]:
+                value = centring_step[j]
+                for a in range(6):
+                    value -= jacobian[a, j] * coefficients[a]
+                stepped[j] += value
     fits = 1.0
     for j in range(n):
         if stepped[j] > 0.0:
@@ -902,7 +990,10 @@ def _masked_gram(jacobian: FloatArray, locked: npt.NDArray[np.bool_], gram: Floa
 
 @inline_jit
 def _cholesky_solve(factor: FloatArray, right: FloatArray, out: FloatArray) -> None:
-    """``out = (L Lᵀ)⁻¹ right`` by forward and back substitution on the lower factor L."""
+    """``out = (L Lᵀ)⁻¹ right`` by forward and back substitution on the lower factor L.
+
+    ``out`` may be ``right``: row i of ``right`` is read before ``out[i]`` is written.
+    """
     m = factor.shape[0]
     for i in range(m):
         value = right[i]
