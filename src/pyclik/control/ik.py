@@ -128,7 +128,11 @@ _CENTRING_RADIUS = 0.01
 last, Gauss–Newton steps (``J⁺`` is damped, so the term is not exactly in the null space).
 It also stops for the rest of an attempt at its first step without progress, since it
 may be what holds the attempt (a solution near a limit): with it kept on there, 4 of
-Talos's first 2,000 targets failed every restart."""
+Talos's first 2,000 targets failed every restart. And it is used on every other attempt
+only (the first, the third, …): some solutions it steers away from, such as one of
+Talos's benchmark targets with its elbow almost straight (σ_min ≈ 8e-4), which 0.4 % of
+attempts with it reached and 22 % without; that target failed all 300 restarts when
+every attempt had the term."""
 
 _STALL_ITERATIONS = 3
 """Steps in a row without progress before the attempt is abandoned for a restart."""
@@ -767,8 +771,9 @@ def _ik_kernel(
                 q[j] = draw_low[j] + (draw_high[j] - draw_low[j]) * _next_uniform(state)
         best = math.inf
         stalled = 0
-        # The null-space term until the attempt first stalls: it may be what holds it.
-        centring_on = True
+        # The null-space term until the attempt first stalls, since it may be what holds
+        # it; and on every other attempt only, since some solutions it never reaches.
+        centring_on = attempt % 2 == 0
         for iteration in range(max_iterations + 1):
             forward_kinematics(placements, axes, tool, q, frames)
             so3_log_of_product(desired_rotation, frames[n, :, :3], error[3:])
