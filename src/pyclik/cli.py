@@ -780,9 +780,9 @@ def _add_ik(commands: Any) -> None:
         help="joint positions for a tool pose, inside the joint limits (positional IK)",
         description="Solve positional inverse kinematics: iterate a damped Newton step "
         "projected into the joint limits from a seed (random by default) until the tool is "
-        "within the tolerances of the target, with random restarts inside the limits (pyclik.control.ik). Prints the "
-        "joint positions (rad, or m for a prismatic joint) and the residuals; exits 1 with "
-        "one line on stderr when no solution is found.",
+        "within the tolerances of the target, with random restarts inside the limits "
+        "(pyclik.control.ik). Prints the joint positions (rad, or m for a prismatic joint) "
+        "and the residuals; exits 1 with one line on stderr when no solution is found.",
         epilog="examples:\n"
         "  pyclik ik --position 0.3 -0.4 -0.1 --rpy 0 1.57 0\n"
         "  pyclik ik --model arm.yaml --chain left_arm --position 0.3 0.4 -0.1 "
