@@ -7,7 +7,7 @@ when the returned configuration is inside the limits and its pose is within 1e-6
 (each peer's own success flag is not trusted). Each solve is timed from Python, one call
 per target.
 
-- ``pyclik``: :meth:`pyclik.control.ik.IkSolver.solve` (projected LM, SNS at stalls, restarts);
+- ``pyclik``: :meth:`pyclik.control.ik.IkSolver.solve` (projected LM, restarts);
 - ``rtb ik_LM``: Robotics Toolbox's C++ Levenberg–Marquardt on an ETS of the same URDF
   (``joint_limits=True``, 30 iterations × 100 searches, ``tol`` 1e-13 on ``½eᵀe``);
 - ``trac-ik``: TRAC-IK through ``pytracik`` (Speed mode, 5 ms timeout, ε = 1e-6);
