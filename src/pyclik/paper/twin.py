@@ -8,6 +8,12 @@ before orientation), tracking, θ1 measured from the physics state at every phys
 and the servos' peak torques; then a sweep of the position loop's bandwidth, beside the
 first-order servo plant of the same bandwidth, to show where tracking breaks down.
 
+The hard method runs behind each of the servo's feed-forward settings (holding the
+references, velocity, inverse dynamics: :class:`~pyclik.sim.mujoco_plant.CascadedServo`);
+the twin measures how far the physics passed the references near θ1's limits and reruns
+the hard method with that ``limit_margin`` (:attr:`~pyclik.sim.twin.PhysicsRun.
+suggested_limit_margin`), from a start as far inside, to show the state then stays inside.
+
 The paper prints no masses: the twin's are
 :func:`~pyclik.sim.mujoco_plant.default_link_inertias`. The report reruns the physics runs
 with every mass and inertia halved and doubled, to show which numbers move with them.
@@ -16,6 +22,7 @@ with every mass and inertia halved and doubled, to show which numbers move with 
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import time
@@ -26,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from pyclik.control.controller import ClikController
 from pyclik.paper import parameters
 from pyclik.paper.parameters import ellipse_trajectory
 from pyclik.paper.runs import (
@@ -40,21 +48,18 @@ from pyclik.robot.chain import SerialChain
 from pyclik.sim.batch import simulate_batch
 from pyclik.sim.mujoco_plant import CascadedServo, LinkInertia, MujocoPlant, default_link_inertias
 from pyclik.sim.plants import FirstOrderServoPlant
-from pyclik.sim.simulation import SimulationResult
-from pyclik.sim.twin import PhysicsRun, simulate_physics
+from pyclik.sim.simulation import SimulationResult, simulate
+from pyclik.sim.twin import MARGIN_HEADROOM, PhysicsRun, simulate_physics
 from pyclik.trajectory.pose import PoseTrajectory
+from pyclik.typing import FloatArray
 
 Progress = Callable[[str], None]
 
 SOFT = "set2_kp2_with"
 """Key of the soft run: DLS, K_p2, joint-limit avoidance on θ1 (Fig. 6)."""
 
-MARGIN = 5e-4
-"""How far inside θ1's limits the hard solver's limits sit in the margin run [rad].
-
-The servos lag behind the references and the joints' coupling pushes θ1 about; 0.5 mrad
-covers what this report and the ROS test on the twin measure (up to 0.24 mrad).
-"""
+FEEDFORWARD_ROWS = ("velocity", "inertia")
+"""The servo feed-forwards the hard method also runs behind, beside the default's."""
 
 BANDWIDTHS = (1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 30.0, 50.0, 100.0)
 """Position-loop bandwidths of the sweep [rad/s]."""
@@ -100,6 +105,60 @@ class SweepPoint:
     theta1_excess: dict[str, float]
 
 
+URDF_SERVO = CascadedServo(velocity_bandwidth=100.0, torque_limit=math.inf)
+"""The servos of a URDF robot's twin: torque limits the URDF's efforts, ω_v = 100 rad/s.
+
+The Panda's coupling makes its velocity loops 13× faster than ω_v (MujocoPlant refuses
+200 rad/s at 1 kHz); 100 rad/s keeps them stable with room.
+"""
+
+
+URDF_FIRST_JOINT_LIMITS = parameters.THETA1_LIMITS
+"""The range ``pyclik twin --urdf`` gives a URDF robot's first joint [rad]: Set 2's θ1."""
+
+
+@dataclass(frozen=True, eq=False)
+class UrdfTwin:
+    """A URDF robot with its real inertias, the hard method on the twin and the ideal plant.
+
+    Attributes:
+        source: The URDF file.
+        ideal: The run on the ideal plant.
+        physics: The run on the twin (:func:`urdf_twin`).
+        velocity_bandwidth: ω_v of its servos [rad/s].
+    """
+
+    source: str
+    ideal: SimulationResult
+    physics: PhysicsRun
+    velocity_bandwidth: float
+
+
+def urdf_twin(
+    controller: ClikController,
+    trajectory: PoseTrajectory,
+    q0: FloatArray,
+    urdf: Path,
+    *,
+    rate_hz: float,
+    servo: CascadedServo = URDF_SERVO,
+) -> UrdfTwin:
+    """Run ``controller`` on the ideal plant and on the twin of ``urdf`` with its inertias.
+
+    Args:
+        controller: A controller of a chain from ``urdf``.
+        trajectory: Its task.
+        q0: Start [rad], (n,).
+        urdf: The URDF file (:class:`MujocoPlant`'s ``urdf``).
+        rate_hz: Control rate [Hz].
+        servo: The twin's servos, default :data:`URDF_SERVO`.
+    """
+    ideal = simulate(controller, trajectory, q0, rate_hz=rate_hz, label="ideal")
+    plant = MujocoPlant(controller.chain, urdf=urdf, servo=servo)
+    physics = simulate_physics(controller, trajectory, plant, q0, rate_hz=rate_hz, label="twin")
+    return UrdfTwin(str(urdf), ideal, physics, servo.velocity_bandwidth)
+
+
 @dataclass(frozen=True, eq=False)
 class TwinReport:
     """Everything ``pyclik twin`` computes.
@@ -112,6 +171,7 @@ class TwinReport:
         real_time_factor: Simulated time over CPU time of the hard run on the twin, 1 kHz
             physics and the 100 Hz compiled step, measured once everything is compiled.
         wall_time: Time to compute everything [s].
+        urdf: A URDF robot with its real inertias, if one was given.
     """
 
     rows: list[TwinRow]
@@ -119,24 +179,28 @@ class TwinReport:
     sensitivity: dict[float, dict[str, dict[str, float]]]
     real_time_factor: float
     wall_time: float
+    urdf: UrdfTwin | None = None
 
 
 def _specs(settings: ExperimentSettings) -> list[RunSpec]:
-    """The soft and the hard run of Set 2 with K_p2, and the hard run with a margin."""
+    """The soft and the hard run of Set 2 with K_p2."""
     by_key = {s.key: s for s in paper_runs(settings, paper_betas(settings))}
     hard = next(s for s in hard_runs(settings) if s.key == HARD_POSITION_FIRST)
-    arm = hard.chain
-    shrunk = arm.with_limits(lower=arm.lower + MARGIN, upper=arm.upper - MARGIN)
     return [
         replace(by_key[SOFT], label="soft: DLS + joint-limit avoidance"),
         replace(hard, label="hard: SNS, position before orientation"),
-        replace(
-            hard,
-            key=f"{HARD_POSITION_FIRST}_margin",
-            label=f"hard: SNS, limits {MARGIN * 1e3:g} mrad inside",
-            chain=shrunk,
-        ),
     ]
+
+
+def _margin_spec(hard: RunSpec, margin: float) -> RunSpec:
+    """The hard run planning ``margin`` [rad] inside the arm's limits."""
+    arm = hard.chain
+    return replace(
+        hard,
+        key=f"{HARD_POSITION_FIRST}_margin",
+        label=f"hard: SNS, limit_margin {margin * 1e3:.4f} mrad (measured by the twin)",
+        chain=arm.with_limits(lower=arm.lower + margin, upper=arm.upper - margin),
+    )
 
 
 def _scaled(links: Sequence[LinkInertia], factor: float) -> list[LinkInertia]:
@@ -150,11 +214,16 @@ def _physics(
     servo: CascadedServo,
     links: Sequence[LinkInertia] | None = None,
 ) -> PhysicsRun:
-    """``spec`` on the twin of ``arm`` (the real limits: the spec's may be shrunk)."""
+    """``spec`` on the twin of ``arm``, judged by the arm's limits (the spec's may be shrunk).
+
+    From the configuration inside the spec's limits nearest to zeros.
+    """
+    chain = spec.chain
     run = simulate_physics(
         spec.controller(),
         trajectory,
         MujocoPlant(arm, inertias=links, servo=servo),
+        np.clip(np.zeros(chain.dof), chain.lower, chain.upper),
         label=spec.label,
     )
     # Judge the run against the arm's limits, not the margin the controller planned with.
@@ -202,6 +271,28 @@ def twin_report(
         say(f"twin: {spec.label}")
         ideal = replace(ideal_batch.run(index), lower=arm.lower, upper=arm.upper)
         rows.append(TwinRow(spec.key, spec.label, ideal, _physics(spec, trajectory, arm, servo)))
+    hard = specs[1]
+    for feedforward in FEEDFORWARD_ROWS:
+        say(f"twin: {hard.label}, feed-forward {feedforward}")
+        fed = _physics(hard, trajectory, arm, replace(servo, feedforward=feedforward))
+        label = f"{hard.label}; servo feed-forward: {feedforward}"
+        rows.append(TwinRow(f"{hard.key}_{feedforward}", label, rows[1].ideal, fed))
+    # The twin calibrates the margin: what the default servos passed the references by
+    # near θ1's limits, with headroom; the rerun inside it shows the state stays inside.
+    planned = _margin_spec(hard, rows[1].physics.suggested_limit_margin)
+    say(f"twin: {planned.label}")
+    start = np.clip(np.zeros(arm.dof), planned.chain.lower, planned.chain.upper)
+    margin_ideal = simulate_batch(
+        [planned.controller()], trajectory, start, rate_hz=settings.rate_hz, record=True
+    ).run(0)
+    rows.append(
+        TwinRow(
+            planned.key,
+            planned.label,
+            replace(margin_ideal, lower=arm.lower, upper=arm.upper),
+            _physics(planned, trajectory, arm, servo),
+        )
+    )
     sweep = []
     for index, bandwidth in enumerate(bandwidths):
         say(f"twin: servo bandwidth {bandwidth:g} rad/s")
@@ -258,6 +349,9 @@ def _row_record(row: TwinRow) -> dict[str, Any]:
         ],
         "physics_theta1_range_rad": [float(row.physics.lowest[0]), float(row.physics.highest[0])],
         "physics_limit_margin_rad": row.physics.limit_margin,
+        "physics_theta1_past_references_rad": float(row.physics.overshoot[0]),
+        "physics_overshoot_near_limits_rad": row.physics.limited_overshoot,
+        "suggested_limit_margin_rad": row.physics.suggested_limit_margin,
         "peak_efforts_nm": row.physics.peak_efforts.tolist(),
         "torque_limits_nm": row.physics.torque_limits.tolist(),
     }
@@ -278,12 +372,67 @@ def write_twin(report: TwinReport, out: Path) -> None:
         ],
         "mass_sensitivity": {f"{k:g}": v for k, v in report.sensitivity.items()},
         "real_time_factor": report.real_time_factor,
+        **({} if report.urdf is None else {"urdf_robot": _urdf_record(report.urdf)}),
         "machine": _machine(),
         "wall_time_s": report.wall_time,
     }
     (out / "twin.json").write_text(json.dumps(record, indent=2) + "\n")
     (out / "twin.md").write_text(_markdown(report, record))
     _figure(report, out / "twin.png")
+
+
+def _urdf_record(robot: UrdfTwin) -> dict[str, Any]:
+    physics = robot.physics
+    return {
+        "urdf": robot.source,
+        "joints": list(physics.result.joint_names),
+        "ideal_distance_max_m": robot.ideal.metrics().position_distance_max,
+        "physics_distance_max_m": physics.result.metrics().position_distance_max,
+        "physics_limit_margin_rad": physics.limit_margin,
+        "physics_past_references_rad": physics.overshoot.tolist(),
+        "suggested_limit_margin_rad": physics.suggested_limit_margin,
+        "peak_efforts_nm": physics.peak_efforts.tolist(),
+        "torque_limits_nm": physics.torque_limits.tolist(),
+        "velocity_bandwidth_rad_s": robot.velocity_bandwidth,
+    }
+
+
+def _urdf_lines(record: dict[str, Any]) -> list[str]:
+    """The report's section on a URDF robot with its real inertias."""
+    peaks = ", ".join(
+        f"{peak:.2f}/{limit:g}"
+        for peak, limit in zip(record["peak_efforts_nm"], record["torque_limits_nm"], strict=True)
+    )
+    past = max(record["physics_past_references_rad"])
+    margin = record["physics_limit_margin_rad"]
+    return [
+        "",
+        f"## A URDF robot with its real inertias: {Path(record['urdf']).name}",
+        "",
+        f"{record['urdf']}, compiled by MuJoCo with its <inertial> tags, joint damping and "
+        "effort limits (the drives' torque limits); its meshes dropped and the joints "
+        "outside the chain welded. Assumed, as a URDF carries none: the rotor inertia "
+        "(0.1 kg·m² per joint, MuJoCo Menagerie's Panda) and the servo gains (position loop "
+        f"30 rad/s, velocity loop {record['velocity_bandwidth_rad_s']:g} rad/s). The hard "
+        "method (SNS, position before orientation, K_p2, |θ̇| ≤ 1 rad/s) on the ellipse "
+        "started at the tool's pose mid-limits (the simulation file's URDF default), with "
+        f"Set 2's range [{URDF_FIRST_JOINT_LIMITS[0]:g}, {URDF_FIRST_JOINT_LIMITS[1]:g}] rad "
+        f"on its first joint ({record['joints'][0]}), which the ellipse leaves:",
+        "",
+        "| | ideal | twin |",
+        "| --- | --- | --- |",
+        f"| max ‖p_d − p‖ | {record['ideal_distance_max_m'] * 1e3:.3f} mm | "
+        f"{record['physics_distance_max_m'] * 1e3:.3f} mm |",
+        f"| nearest approach to a limit (every physics step) | | "
+        f"{abs(margin) * 1e3:.4f} mrad {'inside' if margin >= 0 else 'past it'} |",
+        f"| largest passing of a joint's references | | {past * 1e3:.4f} mrad |",
+        f"| limit_margin the twin suggests (near a limit × {MARGIN_HEADROOM:g}) | | "
+        f"{record['suggested_limit_margin_rad'] * 1e3:.4f} mrad |",
+        f"| peak / effort limit per joint [N·m] | | {peaks} |",
+        "",
+        "The peak torques and the passing of the references depend on the real inertias "
+        "and on the assumed rotor inertia and gains; the ideal plant's numbers on neither.",
+    ]
 
 
 def _machine() -> str:
@@ -297,13 +446,15 @@ def _markdown(report: TwinReport, record: dict[str, Any]) -> str:
         "",
         "The paper's ellipse, Set 2 with K_p2 and θ1 ∈ [0, 0.05] rad, on the MuJoCo twin: each "
         "joint behind a cascaded servo (position loop of 30 rad/s around a PI velocity loop "
-        "of 200 rad/s, 40 N·m torque limit, bias-force feed-forward), physics at 1 kHz, the "
-        "100 Hz outer loop of Section VI (the compiled step; SNS's box at the reference). "
-        "θ1 and the torques are measured at every physics step.",
+        "of 200 rad/s, 40 N·m torque limit, bias-force feed-forward; each reference held "
+        "for its period unless a row says the servos feed it forward), physics at 1 kHz, "
+        "the 100 Hz outer loop of Section VI (the compiled step; SNS's box at the "
+        "reference). θ1 and the torques are measured at every physics step; 'past the "
+        "references' is how far θ1's state went beyond the range of its references.",
         "",
         "| method | ideal: max ‖p_d − p‖ | twin: max ‖p_d − p‖ | ideal θ1 range | "
-        "twin θ1 range (every physics step) | twin peak |τ| |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "twin θ1 range (every physics step) | θ1 past its references | twin peak |τ| |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for row in rows.values():
         low, high = row["physics_theta1_range_rad"]
@@ -312,18 +463,32 @@ def _markdown(report: TwinReport, record: dict[str, Any]) -> str:
             f"| {row['label']} | {row['ideal_distance_max_m'] * 1e3:.3f} mm | "
             f"{row['physics_distance_max_m'] * 1e3:.3f} mm | "
             f"[{ideal_low * 1e3:.3f}, {ideal_high * 1e3:.3f}] mrad | "
-            f"[{low * 1e3:.3f}, {high * 1e3:.3f}] mrad | "
+            f"[{low * 1e3:.4f}, {high * 1e3:.4f}] mrad | "
+            f"{row['physics_theta1_past_references_rad'] * 1e3:.4f} mrad | "
             f"{max(row['peak_efforts_nm']):.2f} N·m |"
         )
     soft, hard = (report.rows[0].key, report.rows[1].key)
+    held, margin_row = rows[hard], report.rows[-1].physics
+    inertia = rows[f"{hard}_inertia"]
     lines += [
         "",
         "The soft method leaves θ1's range on both plants: gradient projection does not "
         "bound it. The hard method keeps its references inside by construction; the arm "
-        "behind the servos does not quite follow (the coupling of the joints pushes θ1 past "
-        "0 by a fraction of a mrad at the start, and the servo overshoots the upper limit "
-        "slightly). Limits a little inside the real ones (the margin row) keep the physics "
-        "state inside too.",
+        "behind the servos does not quite follow: as the other joints accelerate, the "
+        "coupling through the joint-space inertia pushes θ1 past its references by "
+        f"{held['physics_theta1_past_references_rad'] * 1e3:.4f} mrad. Fed forward from the "
+        "references (each ramped to over its period, its velocity and M(q) q̈ added), the "
+        f"servos pass them by {inertia['physics_theta1_past_references_rad'] * 1e3:.4f} mrad "
+        f"and track to {inertia['physics_distance_max_m'] * 1e3:.3f} mm "
+        f"(held: {held['physics_distance_max_m'] * 1e3:.3f} mm), at a peak torque of "
+        f"{max(inertia['peak_efforts_nm']):.2f} N·m; velocity alone tracks better but "
+        "passes the references by more (the ramp stops at a limit faster than the velocity "
+        "loop). The twin calibrates the margin the rest needs: the held servos' overshoot "
+        f"near a limit times {MARGIN_HEADROOM:g}, "
+        f"{held['suggested_limit_margin_rad'] * 1e3:.4f} mrad, as the model's limit_margin; "
+        "planned that far inside, from a start as far inside (the last row), the physics "
+        f"state keeps a margin of {margin_row.limit_margin * 1e3:.4f} mrad inside θ1's "
+        "limits" + (" (inside)." if margin_row.limit_margin >= 0.0 else " (OUTSIDE)."),
         "",
         f"## Servo bandwidth sweep (goal: max ‖p_d − p‖ ≤ {GOAL * 1e3:g} mm)",
         "",
@@ -395,9 +560,10 @@ def _markdown(report: TwinReport, record: dict[str, Any]) -> str:
         "over the CPU time of the run, so that other work on the machine does not count).",
         "",
         f"Computed in {report.wall_time:.1f} s. Figure: twin.png.",
-        "",
     ]
-    return "\n".join(lines)
+    if "urdf_robot" in record:
+        lines += _urdf_lines(record["urdf_robot"])
+    return "\n".join([*lines, ""])
 
 
 def _figure(report: TwinReport, path: Path) -> None:
