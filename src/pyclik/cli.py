@@ -7,7 +7,8 @@ import json
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -19,6 +20,7 @@ from pyclik.output import check_file, check_folder, replace_file, replace_folder
 if TYPE_CHECKING:
     from pyclik.config import SimulationSetup
     from pyclik.sim.stream import StreamedRun
+    from pyclik.view.browser import LiveRun
 
 # The handlers import what they use, so that ``pyclik --help`` loads neither numpy's
 # kernels nor numba nor matplotlib.
@@ -78,6 +80,36 @@ def _twin(args: argparse.Namespace) -> int:
     settings = replace(defaults, duration=args.duration or defaults.duration)
     print(f"Set 2 on the physics twin into {out}/ …", file=sys.stderr)
     report = twin_report(settings, _progress)
+    if args.urdf is not None:
+        from pyclik.config import build_simulation
+        from pyclik.paper.twin import URDF_FIRST_JOINT_LIMITS, urdf_twin
+
+        urdf = Path(args.urdf).resolve()
+        links = {key: value for key, value in (("base", args.base), ("tip", args.tip)) if value}
+
+        def urdf_setup(limits: dict[str, Any]) -> SimulationSetup:
+            model = {"urdf": str(urdf), **links, "velocity_limits": 1.0, "limits": limits}
+            return build_simulation(
+                {
+                    "model": model,
+                    "trajectory": {"path": "ellipse", "duration": settings.duration},
+                    "controller": {
+                        "solver": "sns",
+                        "gains": "kp2",
+                        "tasks": ["position", "orientation"],
+                    },
+                },
+                "pyclik twin --urdf",
+            )
+
+        # Set 2's θ1 ∈ [0, 0.05] rad on the robot's first joint, so that a limit binds.
+        first = urdf_setup({}).controller.chain.joint_names[0]
+        setup = urdf_setup({first: list(URDF_FIRST_JOINT_LIMITS)})
+        _progress(f"twin: {setup.controller.chain.name} from {urdf.name}, its real inertias")
+        robot = urdf_twin(
+            setup.controller, setup.trajectory, setup.q0, urdf, rate_hz=settings.rate_hz
+        )
+        report = replace(report, urdf=robot)
     with replace_folder(out) as staging:
         write_twin(report, staging)
     for row in report.rows:
@@ -90,6 +122,13 @@ def _twin(args: argparse.Namespace) -> int:
     print(f"Real-time factor {report.real_time_factor:.0f}× (1 kHz physics, 100 Hz control)")
     print(f"Wrote {out / 'twin.md'}, {out / 'twin.json'}, {out / 'twin.png'}")
     return 0
+
+
+def _urdf_arguments(parser: argparse.ArgumentParser, urdf_help: str) -> None:
+    """``--urdf FILE --base LINK --tip LINK`` on ``parser``."""
+    parser.add_argument("--urdf", metavar="FILE", help=urdf_help)
+    parser.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
+    parser.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link (the tool)")
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
@@ -174,6 +213,7 @@ def _reject_ineffective(args: argparse.Namespace, data: dict[str, Any]) -> None:
         ),
         ("--damping-sq", args.damping_sq is not None and solver == "pinv", "a solver but pinv"),
         ("--priority", args.priority is not None and not hard, "--solver sns or qp"),
+        ("--pace", args.pace is not None and not args.view, "--view"),
         (
             "--acceleration-limit",
             args.acceleration_limit is not None and not hard,
@@ -212,57 +252,94 @@ def _simulate(args: argparse.Namespace) -> int:
     setup = build_simulation(data, source)
     for warning in preflight(setup.controller, setup.trajectory, setup.q0, setup.rate_hz):
         print(f"pyclik: warning: {warning}", file=sys.stderr)
-    started = time.perf_counter()
-    with replace_folder(out) as staging:
-        run = _run(setup, staging / "timeseries.csv")
-        elapsed = time.perf_counter() - started
-        metrics = run.metrics
-        verdict = run.verdict
-        record = {
-            "pyclik_version": _version(),
-            "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
-            "configuration": {"source": source, "settings": data, "resolved": _resolved(setup)},
-            "verdict": verdict.to_dict(),
-            **metrics.to_dict(),
-            **_physics_record(setup),
-        }
-        title = f"{setup.label}: {setup.controller.chain.name}"
-        if run.stride > 1:
-            title += f" (1 sample in {run.stride} of {run.samples:,} drawn)"
-        plot_run(run.preview, staging / "run.png", title=title)
-        (staging / "metrics.json").write_text(json.dumps(record, indent=2) + "\n")
-    simulated = (run.samples - 1) / setup.rate_hz
-    print(f"Simulated {simulated:g} s at {setup.rate_hz:g} Hz in {elapsed:.2f} s")
-    m = metrics
-    print(
-        f"  position error   max {m.position_error_max:.3e} m    RMS {m.position_error_rms:.3e} m"
-        f"  (normalised ‖e‖/√3; distance max {m.position_distance_max:.3e} m)"
-    )
-    print(f"  geodesic error   max {m.angle_error_max:.3e} rad  RMS {m.angle_error_rms:.3e} rad")
-    print(f"  manipulability   min {m.manipulability_min:.4g}")
-    print(f"  max |θ̇|          {m.max_joint_speed:.3g} rad/s")
-    print(
-        f"  limit violations {m.limit_violation_samples} samples, "
-        f"worst {m.worst_limit_excess:.3g} rad"
-    )
-    print(f"Verdict: {verdict.verdict}" + "".join(f"\n  {r}" for r in verdict.reasons))
-    print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
-    if args.view:
-        _serve_view([out], None, args.host, args.port)
+    with _simulation_view(setup, args) as live:
+        started = time.perf_counter()
+        with replace_folder(out) as staging:
+            run = _run(setup, staging / "timeseries.csv", live)
+            elapsed = time.perf_counter() - started
+            metrics = run.metrics
+            verdict = run.verdict
+            record = {
+                "pyclik_version": _version(),
+                "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
+                "configuration": {"source": source, "settings": data, "resolved": _resolved(setup)},
+                "verdict": verdict.to_dict(),
+                **metrics.to_dict(),
+                **_physics_record(setup),
+            }
+            title = f"{setup.label}: {setup.controller.chain.name}"
+            if run.stride > 1:
+                title += f" (1 sample in {run.stride} of {run.samples:,} drawn)"
+            plot_run(run.preview, staging / "run.png", title=title)
+            (staging / "metrics.json").write_text(json.dumps(record, indent=2) + "\n")
+        simulated = (run.samples - 1) / setup.rate_hz
+        print(f"Simulated {simulated:g} s at {setup.rate_hz:g} Hz in {elapsed:.2f} s")
+        m = metrics
+        print(
+            f"  position error   max {m.position_error_max:.3e} m    "
+            f"RMS {m.position_error_rms:.3e} m"
+            f"  (normalised ‖e‖/√3; distance max {m.position_distance_max:.3e} m)"
+        )
+        print(
+            f"  geodesic error   max {m.angle_error_max:.3e} rad  RMS {m.angle_error_rms:.3e} rad"
+        )
+        print(f"  manipulability   min {m.manipulability_min:.4g}")
+        print(f"  max |θ̇|          {m.max_joint_speed:.3g} rad/s")
+        print(
+            f"  limit violations {m.limit_violation_samples} samples, "
+            f"worst {m.worst_limit_excess:.3g} rad"
+        )
+        print(f"Verdict: {verdict.verdict}" + "".join(f"\n  {r}" for r in verdict.reasons))
+        print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
+        if live is not None:
+            _replay_finished(live, setup, run)
     failed = verdict.verdict in (Verdict.DIVERGED, Verdict.STALLED)
     return 1 if failed and not args.keep_going else 0
 
 
-def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
-    """Run ``setup`` and write its series to ``csv_path``.
+@contextmanager
+def _simulation_view(setup: SimulationSetup, args: argparse.Namespace) -> Iterator[LiveRun | None]:
+    """With ``--view``, a live view of the run (its own process), closed at the end."""
+    if not args.view:
+        yield None
+        return
+    from pyclik.view.browser import LiveRun, LiveView
+
+    view = LiveView(
+        {setup.label: setup.controller.chain},
+        host=args.host,
+        port=args.port,
+        title=f"pyclik simulate: {setup.label}",
+    )
+    print(f"View at {view.url}, live as the run is computed", flush=True)
+    try:
+        yield LiveRun(view, setup.label, real_time=args.pace != "computed")
+    finally:
+        print(f"pyclik simulate: {view.close()}", file=sys.stderr)
+
+
+def _replay_finished(live: LiveRun, setup: SimulationSetup, run: StreamedRun) -> None:
+    """Hand the whole run to the view for the slider, and serve it until Ctrl-C."""
+    from pyclik.view.scene import ArmTrack
+
+    live.view.show([ArmTrack.from_run(setup.controller.chain, run.preview)])
+    print(f"Replay of the run at {live.view.url} (Ctrl-C to stop)", flush=True)
+    while True:
+        time.sleep(3600.0)
+
+
+def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) -> StreamedRun:
+    """Run ``setup`` and write its series to ``csv_path``, streaming it to ``live``.
 
     Streamed on the compiled step where it applies, else (``qp``) by the reference loop;
     on the physics twin by :func:`~pyclik.sim.twin.simulate_physics` (``qp``: the loop).
+    The compiled step hands ``live`` each few steps as it computes them (a frame's worth
+    at the view's rate); the others the whole run once it is computed.
     """
     from pyclik.control.solvers import SolverKind
     from pyclik.sim.mujoco_plant import MujocoPlant
     from pyclik.sim.simulation import simulate
-    from pyclik.sim.stream import StreamedRun, simulate_to_csv
+    from pyclik.sim.stream import CHUNK_STEPS, StreamedRun, simulate_to_csv
     from pyclik.sim.twin import simulate_physics
 
     controller = setup.controller
@@ -277,6 +354,8 @@ def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
             label=setup.label,
         )
         run.result.write_csv(csv_path)
+        if live is not None:
+            live(run.result)
         return StreamedRun(run.result.summary(), run.result, 1, run.result.time.shape[0])
     if controller.solver is SolverKind.QP:
         result = simulate(
@@ -289,6 +368,8 @@ def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
             label=setup.label,
         )
         result.write_csv(csv_path)
+        if live is not None:
+            live(result)
         return StreamedRun(result.summary(), result, 1, result.time.shape[0])
     return simulate_to_csv(
         controller,
@@ -300,6 +381,8 @@ def _run(setup: SimulationSetup, csv_path: Path) -> StreamedRun:
         duration=setup.simulated_time,
         label=setup.label,
         progress=_ProgressBar("simulate", "steps"),
+        chunk_steps=CHUNK_STEPS if live is None else live.chunk_steps(setup.rate_hz),
+        on_chunk=live,
     )
 
 
@@ -317,6 +400,7 @@ def _physics_record(setup: SimulationSetup) -> dict[str, Any]:
             "torque_limits_nm": plant.torque_limits.tolist(),
             "lowest_positions_rad": lowest.tolist(),
             "highest_positions_rad": highest.tolist(),
+            "past_references_rad": plant.overshoot.tolist(),
         }
     }
 
@@ -778,11 +862,11 @@ def _add_ik(commands: Any) -> None:
     ik = commands.add_parser(
         "ik",
         help="joint positions for a tool pose, inside the joint limits (positional IK)",
-        description="Solve positional inverse kinematics: iterate the hard-limit SNS step "
-        "from a seed (random by default) until the tool is within the tolerances of the "
-        "target, with random restarts inside the limits (pyclik.control.ik). Prints the "
-        "joint positions (rad, or m for a prismatic joint) and the residuals; exits 1 with "
-        "one line on stderr when no solution is found.",
+        description="Solve positional inverse kinematics: iterate a damped Newton step "
+        "projected into the joint limits from a seed (random by default) until the tool is "
+        "within the tolerances of the target, with random restarts inside the limits "
+        "(pyclik.control.ik). Prints the joint positions (rad, or m for a prismatic joint) "
+        "and the residuals; exits 1 with one line on stderr when no solution is found.",
         epilog="examples:\n"
         "  pyclik ik --position 0.3 -0.4 -0.1 --rpy 0 1.57 0\n"
         "  pyclik ik --model arm.yaml --chain left_arm --position 0.3 0.4 -0.1 "
@@ -880,6 +964,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     twin.add_argument("--out", default="twin", help="output folder, replaced whole (default: twin)")
     twin.add_argument("--duration", type=float, help="trajectory duration T [s] (default 10)")
+    _urdf_arguments(
+        twin,
+        "also run a URDF robot with its real inertias (the hard method on the ellipse at its "
+        "tool, on the twin and the ideal plant), with --base and --tip",
+    )
     twin.set_defaults(handler=_twin)
 
     sim = commands.add_parser(
@@ -900,14 +989,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--config", help="YAML simulation file (see pyclik.config.build_simulation)")
     sim.add_argument("--out", default="results/simulate", help="output folder")
     sim.add_argument("--arm", choices=("right", "left"), help="which humanoid arm")
-    sim.add_argument(
-        "--urdf",
-        metavar="FILE",
-        help="a URDF robot instead of the humanoid, with --base and --tip; the task then "
-        "starts at the tool's pose at q0 (default mid-limits)",
+    _urdf_arguments(
+        sim,
+        "a URDF robot instead of the humanoid, with --base and --tip; the task then starts at "
+        "the tool's pose at q0 (default mid-limits)",
     )
-    sim.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link")
-    sim.add_argument("--tip", metavar="LINK", help="--urdf: the chain's tip link (the tool)")
     sim.add_argument(
         "--path", choices=("ellipse", "circle", "line"), help="the task's path (default ellipse)"
     )
@@ -982,7 +1068,14 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("log", "euler"),
         help="orientation error fed back: log map (default) or Euler angles",
     )
-    _add_view_flags(sim, "then replay the run in the browser (needs pyclik[view])")
+    _add_view_flags(
+        sim, "show the run live in the browser as it is computed, then replay it (pyclik[view])"
+    )
+    sim.add_argument(
+        "--pace",
+        choices=("real", "computed"),
+        help="view: stream the run at real time (default) or as fast as it is computed",
+    )
     sim.set_defaults(handler=_simulate)
 
     tun = commands.add_parser(

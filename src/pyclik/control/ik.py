@@ -1,4 +1,4 @@
-"""Positional inverse kinematics to convergence: a projected damped Newton step, and SNS.
+"""Positional inverse kinematics to convergence: a projected damped Newton step.
 
 Each iteration solves ``J Δq = X_d − X`` (eq. 6 with ``V_d = 0``, K_p = 1 [1/s] and period
 ``dt = 1`` s) on the pose error, whose orientation part is the log map ``log(R_d Rᵀ)``, by
@@ -6,23 +6,25 @@ a Levenberg–Marquardt step ``Δq = Jᵀ(J Jᵀ + λI)⁻¹ K_p e`` whose dampi
 error (Sugihara 2011, :func:`_projected_damped_step`), projected into the limits: a joint
 at a limit whose step points out of it is held there and the others are solved again, and
 the step is shortened to fit the limits (down to a tenth, else clipped joint by joint).
-K_p is lowered where the pose error is large (a step is trusted for 0.2 m and 1 rad).
-Where that step has made no progress for :data:`_STALL_ITERATIONS` − 1 steps, the next is
-one call of the compiled SNS step (:func:`pyclik.control.compiled.sns_clik_step`) with the
-same K_p and dt: its box (:func:`pyclik.control.bounds.velocity_box_kernel` with no velocity
-or acceleration limit) is ``(q_min − q)/dt <= θ̇ <= (q_max − q)/dt``, so SNS saturates the
-joints that would leave their limits and moves the others to keep the task, which gets an
-attempt out of a corner where the projection stalls. Every iterate is clipped into the
-limits (which only removes the rounding of ``q + Δq``), so every iterate is inside them.
-The damped step costs one or two 6 × 6 Cholesky solves, about 2 µs an iteration with the
-kinematics on a 7-joint arm; an SNS call about 13 µs.
+K_p is lowered where the pose error is large (a step is trusted for 1 m and 2 rad). Every
+iterate is clipped into the limits (which only removes the rounding of ``q + Δq``), so
+every iterate is inside them. A step costs one or two 6 × 6 Cholesky solves, about 1 µs
+with the kinematics on a 7-joint arm.
 
-An attempt stops when both errors are below their tolerances (success), or after
-``max_iterations`` steps; then the solver restarts from a configuration drawn uniformly
-inside the limits (``[−π, π]`` for an unlimited joint), up to ``restarts`` times. The
-draws come from SplitMix64 (Steele, Lea & Flood, "Fast splittable pseudorandom number
-generators", OOPSLA 2014) seeded per target, so a batch gives the same answers as one
-solve at a time, whatever the number of threads.
+The SNS step (:func:`pyclik.control.compiled.sns_clik_step`) is not taken: where the
+projected step stalled, one SNS call (about 13 µs) rescued fewer attempts than one more
+projected step. Over 5,000 targets per robot from random seeds without restarts, the
+first attempt converged on 36.8 / 45.2 / 76.1 / 45.5 / 60.6 % of the humanoid arm / Panda
+/ Kinova / UR5 / Talos arm targets with SNS at the second stalled step, and on
+38.3 / 46.2 / 79.9 / 48.1 / 60.6 % with the projected step there.
+
+An attempt stops when both errors are below their tolerances (success), after
+``max_iterations`` steps, or after :data:`_STALL_ITERATIONS` steps in a row without
+progress; then the solver restarts from a configuration drawn uniformly inside the limits
+(``[−π, π]`` for an unlimited joint), up to ``restarts`` times. The draws come from
+SplitMix64 (Steele, Lea & Flood, "Fast splittable pseudorandom number generators", OOPSLA
+2014) seeded per target, so a batch gives the same answers as one solve at a time,
+whatever the number of threads.
 
 A target farther from the first joint than :attr:`SerialChain.reach
 <pyclik.robot.chain.SerialChain.reach>` is unreachable in every configuration: the solver
@@ -34,6 +36,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 from typing import Any
 
 import numba
@@ -43,20 +46,12 @@ import numpy.typing as npt
 from pyclik._jit import inline_jit, jit, parallel_jit
 from pyclik._validation import as_positive
 from pyclik.control.compiled import (
-    DIAGNOSTICS_SIZE,
-    MAX_LEVELS,
-    Setting,
     _cholesky,
-    _task_velocity,
     forward_kinematics,
     geometric_jacobian,
-    pack_hard_settings,
-    pack_settings,
-    sns_clik_step,
+    so3_log_of_product,
 )
 from pyclik.control.compiled_sns import _all_finite
-from pyclik.control.controller import ClikController, TaskName
-from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NotARotationError
 from pyclik.robot.chain import SerialChain
 from pyclik.typing import FloatArray
@@ -73,16 +68,14 @@ DEFAULT_MAX_ITERATIONS = 50
 DEFAULT_RESTARTS = 300
 """Random restarts after the seeded attempt, before the solver reports failure."""
 
-DEFAULT_DAMPING_SQ = 1e-6
-"""λ²_max of SNS's adaptive damping in IK, far below the controller's
-:data:`~pyclik.control.sns.DEFAULT_MAX_DAMPING_SQ` (1e-3): a damped step corrects only
-``σ²/(σ² + λ²)`` of the error along a direction of singular value σ, so near a singular
-solution the controller's damping slows the last steps until the attempt stalls (on
-Talos's arm 3.5 % of the benchmark's targets failed so). It is also the floor w̄_N of the
-damped step's λ (:func:`_projected_damped_step`)."""
-
-DEFAULT_DAMPING_THRESHOLD = 1e-3
-"""ε of that damping in IK: σ_min below it is damped (the controller's default is 1e-2)."""
+DEFAULT_DAMPING_SQ = 1e-9
+"""The floor w̄_N of the damped step's λ (:func:`_projected_damped_step`). A damped step
+corrects only ``σ²/(σ² + λ)`` of the error along a direction of singular value σ, so
+near a singular solution a larger floor slows the last steps until the attempt stalls:
+with 1e-6, a UR5 target whose solutions have σ_min ≈ 1e-4 (wrist almost straight) and a
+Kinova one failed all 300 restarts, 2 of the benchmark's first 2,000 targets per robot;
+with 1e-9, none, and the medians fell by 4–10 %. Far from a solution the error term of λ
+damps the step instead."""
 
 TARGET_ROTATION_TOLERANCE = 1e-9
 """Largest accepted ``max|RᵀR − I|`` of a target's rotation: it is projected onto SO(3),
@@ -91,27 +84,55 @@ which must not move it by more than a tiny fraction of the angle tolerance."""
 _UNLIMITED_SPAN = math.pi
 """Restarts draw an unlimited revolute joint from ``[−π, π]`` [rad]: one full turn."""
 
-_MAX_POSITION_STEP = 0.2
-"""Largest position error [m] one step corrects in full; a larger one is scaled to it."""
+_MAX_POSITION_STEP = 1.0
+"""Largest position error [m] one step corrects in full; a larger one is scaled to it.
+With 0.2 m and 1 rad (and :data:`_PROGRESS` 0.9, :data:`_ERROR_DAMPING` 0.05) attempts
+from afar crept and were abandoned as stalled: 45.2 % of first attempts converged on the
+Panda against 40.4 % with these (5,000 targets), 45.5 against 39.0 % on the UR5."""
 
-_MAX_ANGLE_STEP = 1.0
+_MAX_ANGLE_STEP = 2.0
 """Largest rotation error [rad] one step corrects in full."""
 
 _ANGLE_LENGTH = 0.1
 """Metres per radian in the progress measure ``‖p_d − p‖ + this·‖log(R_d Rᵀ)‖`` [m]."""
 
-_PROGRESS = 0.9
+_PROGRESS = 0.98
 """A step makes progress when the measure falls below this fraction of its best so far."""
 
 _SHORTEST_STEP = 0.1
 """Where the projected step leaves the limits, the solver shortens it down to this fraction
 of the full step, and beyond that clips it joint by joint into the limits instead."""
 
-_ERROR_DAMPING = 0.05
+_ERROR_DAMPING = 0.02
 """λ = this · eᵀe + w̄_N in the damped step: Sugihara's rule (λ = ½ eᵀe + w̄_N) with the
-error term a tenth of his. His damps far steps so much that attempts stall and restart:
-on the benchmark's Panda, median 48 µs per solve against 35 µs with this one (1,000
-targets each), at equal success."""
+error term a 25th of his. His damps far steps so much that attempts stall and restart:
+on the benchmark's Panda, median 48 µs per solve against 35 µs with a tenth of his (1,000
+targets each), at equal success; a 25th took 5 % fewer steps per solve than a tenth on the
+Panda and UR5 (300 first attempts each), and 0.2 of his 20 % more."""
+
+_CENTRING_GAIN = 0.6
+"""k of the null-space term ``(I − J⁺J) k (q_mid − q)`` added to the damped step while the
+position error is above :data:`_CENTRING_RADIUS`, on joints with both limits finite of a
+redundant arm: the gradient projection of the paper's joint-limit objective (Liégeois
+1977), which keeps the arm off its limits, where attempts stall. First attempts converged
+more often with it (400 targets each, from random seeds): 35 → 50 % on the humanoid arm,
+45 → 54 % on the Panda, 62 → 68 % on Talos's arm. A 6-joint arm has no null space, and
+the damped term pulled the UR5 off near-singular solutions (34 % of attempts from seeds
+within 0.3 rad of one failed with it, 2 % without)."""
+
+_TASK_SIZE = 6
+"""Rows of the pose task; an arm with more joints is redundant."""
+
+_CENTRING_RADIUS = 0.01
+"""Position error [m] below which the null-space term stops, so that it does not slow the
+last, Gauss–Newton steps (``J⁺`` is damped, so the term is not exactly in the null space).
+It also stops for the rest of an attempt at its first step without progress, since it
+may be what holds the attempt (a solution near a limit): with it kept on there, 4 of
+Talos's first 2,000 targets failed every restart. And it is used on every other attempt
+only (the first, the third, …): some solutions it steers away from, such as one of
+Talos's benchmark targets with its elbow almost straight (σ_min ≈ 8e-4), which 0.4 % of
+attempts with it reached and 22 % without; that target failed all 300 restarts when
+every attempt had the term."""
 
 _STALL_ITERATIONS = 3
 """Steps in a row without progress before the attempt is abandoned for a restart."""
@@ -123,27 +144,61 @@ _UNIT = 1.0 / 9007199254740992.0
 """``2⁻⁵³``: a 53-bit integer times this is a uniform double in [0, 1)."""
 
 
-@dataclass(frozen=True, eq=False)
 class IkResult:
     """The answer of :func:`solve_ik` for one target.
 
-    Attributes:
-        q: Joint positions [rad], (n,), always inside the chain's limits; the solution when
-            ``success``, else the last iterate of the last attempt (the seed when the target
-            is out of reach).
-        success: Whether both errors of ``q`` are within their tolerances.
-        position_error: ``‖p_d − p(q)‖`` [m].
-        angle_error: ``‖log(R_d R(q)ᵀ)‖`` [rad].
-        iterations: Steps taken over all attempts.
-        restarts: Random restarts taken (0 where the seeded attempt converged).
+    A view of the kernel's output vector (the joint positions, then :class:`_Output`): each
+    attribute is read from it when asked, which spares a solve the conversion of six fields
+    it may never read (a frozen dataclass of them cost 1.8 µs of a 10 µs call).
     """
 
-    q: FloatArray
-    success: bool
-    position_error: float
-    angle_error: float
-    iterations: int
-    restarts: int
+    __slots__ = ("_dof", "_status", "_values")
+
+    def __init__(self, values: FloatArray, dof: int, status: int) -> None:
+        self._values = values
+        self._dof = dof
+        self._status = status
+
+    @property
+    def q(self) -> FloatArray:
+        """Joint positions [rad], (n,), always inside the chain's limits.
+
+        The solution when :attr:`success`, else the last iterate of the last attempt (the
+        seed when the target is out of reach).
+        """
+        return self._values[: self._dof]
+
+    @property
+    def success(self) -> bool:
+        """Whether both errors of :attr:`q` are within their tolerances."""
+        return self._status == _SOLVED
+
+    @property
+    def position_error(self) -> float:
+        """``‖p_d − p(q)‖`` [m]."""
+        return float(self._values[self._dof + _Output.POSITION_ERROR])
+
+    @property
+    def angle_error(self) -> float:
+        """``‖log(R_d R(q)ᵀ)‖`` [rad]."""
+        return float(self._values[self._dof + _Output.ANGLE_ERROR])
+
+    @property
+    def iterations(self) -> int:
+        """Steps taken over all attempts."""
+        return int(self._values[self._dof + _Output.ITERATIONS])
+
+    @property
+    def restarts(self) -> int:
+        """Random restarts taken (0 where the seeded attempt converged)."""
+        return int(self._values[self._dof + _Output.RESTARTS])
+
+    def __repr__(self) -> str:
+        return (
+            f"IkResult(q={self.q.tolist()}, success={self.success}, "
+            f"position_error={self.position_error:.3g}, angle_error={self.angle_error:.3g}, "
+            f"iterations={self.iterations}, restarts={self.restarts})"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,18 +226,23 @@ class IkBatchResult:
 
     def __getitem__(self, index: int) -> IkResult:
         """The answer for target ``index`` as :class:`IkResult`."""
-        return IkResult(
-            q=self.q[index].copy(),
-            success=bool(self.success[index]),
-            position_error=float(self.position_error[index]),
-            angle_error=float(self.angle_error[index]),
-            iterations=int(self.iterations[index]),
-            restarts=int(self.restarts[index]),
-        )
+        dof = self.q.shape[1]
+        values = np.empty(dof + _OUTPUT_SIZE)
+        values[:dof] = self.q[index]
+        values[dof + _Output.POSITION_ERROR] = self.position_error[index]
+        values[dof + _Output.ANGLE_ERROR] = self.angle_error[index]
+        values[dof + _Output.ITERATIONS] = self.iterations[index]
+        values[dof + _Output.RESTARTS] = self.restarts[index]
+        return IkResult(values, dof, _SOLVED if self.success[index] else _FAILED)
 
 
 class IkSolver:
     """Positional IK for one chain with fixed settings; build once, solve many times.
+
+    The chain, its limits and the settings are packed once into one vector
+    (:func:`_pack_ik_constants`), so that a solve passes the compiled kernel four arrays and
+    a seed rather than twenty arguments (about 60 ns each to pass from Python); the
+    kernel checks the target's and seed's values, Python only their shapes.
 
     Args:
         chain: The arm; its position limits bound every iterate.
@@ -190,12 +250,11 @@ class IkSolver:
         angle_tolerance: Largest accepted rotation error [rad].
         max_iterations: Steps per attempt.
         restarts: Random restarts after the first attempt.
-        damping_sq: λ²_max of SNS's adaptive damping.
-        damping_threshold: ε of that damping: σ_min below it is damped.
+        damping_sq: The floor w̄_N of the damped step's λ, > 0.
 
     Raises:
         InvalidInputError: A chain that is not a :class:`SerialChain`, a non-positive
-            tolerance, a count below its least value, or a bad damping setting.
+            tolerance or damping, or a count below its least value.
     """
 
     def __init__(
@@ -207,20 +266,9 @@ class IkSolver:
         max_iterations: int = DEFAULT_MAX_ITERATIONS,
         restarts: int = DEFAULT_RESTARTS,
         damping_sq: float = DEFAULT_DAMPING_SQ,
-        damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
     ) -> None:
         if not isinstance(chain, SerialChain):
             raise InvalidInputError(f"chain: expected a SerialChain, got {type(chain).__name__}")
-        controller = ClikController(
-            chain,
-            solver=SolverKind.SNS,
-            gains=1.0,
-            damping_sq=damping_sq,
-            priorities=(TaskName.POSITION, TaskName.ORIENTATION),
-            damping_threshold=damping_threshold,
-            # A static target: no motion over a period whose curvature could be predicted.
-            curvature_compensation=False,
-        )
         self.chain = chain
         self.tolerances = np.array(
             [
@@ -230,17 +278,18 @@ class IkSolver:
         )
         self.max_iterations = _as_count("max_iterations", max_iterations, 1)
         self.restarts = _as_count("restarts", restarts, 0)
-        self._placements = np.ascontiguousarray(chain.placements)
-        self._axes = chain.kernel_axes
-        self._tool = np.ascontiguousarray(chain.tool)
-        self._settings = pack_settings(controller)
-        self._hard = pack_hard_settings(controller)
-        self._lower = np.ascontiguousarray(chain.lower)
-        self._upper = np.ascontiguousarray(chain.upper)
-        self._draw_low, self._draw_high = _draw_range(chain)
-        self._first_joint = chain.first_joint_position
-        self._reach = chain.reach * (1.0 + _REACH_MARGIN)
-        self._no_seed = np.full((1, chain.dof), np.nan)
+        self.constants = _pack_ik_constants(
+            chain,
+            self.tolerances,
+            self.max_iterations,
+            self.restarts,
+            as_positive("damping_sq", damping_sq),
+        )
+        """The chain, limits and settings as the kernels take them (:func:`_pack_ik_constants`)."""
+        self._dof = chain.dof
+        self._seed_shape = (chain.dof,)
+        self._output_size = chain.dof + _OUTPUT_SIZE
+        self._no_seed = np.empty(0)
 
     def solve(self, target_pose: object, seed: object = None, *, random_seed: int = 0) -> IkResult:
         """Joint positions that put the tool at ``target_pose``, inside the limits.
@@ -264,51 +313,18 @@ class IkSolver:
             NotARotationError: The target's rotation is not a rotation matrix.
         """
         pose = _as_float("target_pose", target_pose)
-        start = self._no_seed[0] if seed is None else _as_float("seed [rad]", seed)
-        # A quick test of the common case; anything else goes through the full checks of
-        # _solve, which name what is wrong (or solve, where the quick test was too strict).
-        if (
-            pose.shape != (4, 4)
-            or start.shape != (self.chain.dof,)
-            or (seed is not None and not math.isfinite(float(start @ start)))
-            or _bad_target(pose[None], TARGET_ROTATION_TOLERANCE)[1] != _TARGET_OK
-        ):
-            return self._solve(
-                pose[None], None if seed is None else start[None], random_seed, single=True
-            )[0]
-        q = np.empty(self.chain.dof)
-        errors = np.empty(2)
-        counts = np.empty(2, dtype=np.int64)
-        success = _ik_kernel(
-            self._placements,
-            self._axes,
-            self._tool,
-            self._settings,
-            self._hard,
-            self._lower,
-            self._upper,
-            self._draw_low,
-            self._draw_high,
-            self._first_joint,
-            self._reach,
-            self.tolerances,
-            self.max_iterations,
-            self.restarts,
-            pose,
-            start,
-            np.uint64(_as_seed_number(random_seed)),
-            q,
-            errors,
-            counts,
+        start = self._no_seed if seed is None else _as_float("seed [rad]", seed)
+        # The shapes here, the values in the kernel (which returns a _BAD_* status for a
+        # target or seed it refuses before taking a step): named by the batch's checks.
+        if pose.shape != (4, 4) or (seed is not None and start.shape != self._seed_shape):
+            self._check_batch(pose[None], None if seed is None else start[None], single=True)
+        values = np.empty(self._output_size)
+        status = _ik_kernel(
+            self.constants, pose, start, np.uint64(_as_seed_number(random_seed)), values
         )
-        return IkResult(
-            q=q,
-            success=bool(success),
-            position_error=float(errors[0]),
-            angle_error=float(errors[1]),
-            iterations=int(counts[0]),
-            restarts=int(counts[1]),
-        )
+        if status >= _BAD_INPUT:
+            self._check_batch(pose[None], None if seed is None else start[None], single=True)
+        return IkResult(values, self._dof, status)
 
     def solve_batch(
         self,
@@ -331,17 +347,32 @@ class IkSolver:
             InvalidInputError: As :meth:`solve`, naming the target or seed row.
             NotARotationError: As :meth:`solve`.
         """
-        return self._solve(
-            _as_float("targets", targets),
-            None if seeds is None else _as_float("seeds [rad]", seeds),
-            random_seed,
-            single=False,
+        poses = _as_float("targets", targets)
+        starts = None if seeds is None else _as_float("seeds [rad]", seeds)
+        self._check_batch(poses, starts, single=False)
+        count = poses.shape[0]
+        values = np.empty((count, self._output_size))
+        status = np.empty(count, dtype=np.int64)
+        _ik_batch_kernel(
+            self.constants,
+            poses,
+            np.empty((count, 0)) if starts is None else starts,
+            np.uint64(_as_seed_number(random_seed)),
+            values,
+            status,
+        )
+        n = self._dof
+        return IkBatchResult(
+            q=np.ascontiguousarray(values[:, :n]),
+            success=status == _SOLVED,
+            position_error=values[:, n + _Output.POSITION_ERROR],
+            angle_error=values[:, n + _Output.ANGLE_ERROR],
+            iterations=values[:, n + _Output.ITERATIONS].astype(np.int64),
+            restarts=values[:, n + _Output.RESTARTS].astype(np.int64),
         )
 
-    def _solve(
-        self, poses: FloatArray, seeds: FloatArray | None, random_seed: int, *, single: bool
-    ) -> IkBatchResult:
-        """Check the targets and seeds, named as the calling method names them; solve."""
+    def _check_batch(self, poses: FloatArray, seeds: FloatArray | None, *, single: bool) -> None:
+        """Raise on bad targets or seeds, named as the calling method names them."""
         names = ("target_pose", "seed") if single else ("targets", "seeds")
         if poses.ndim != 3 or poses.shape[1:] != (4, 4):
             shape = poses.shape[1:] if single else poses.shape
@@ -349,49 +380,9 @@ class IkSolver:
             raise InvalidInputError(
                 f"{names[0]}: expected shape {wanted} for {self.chain.name}, got shape {shape}"
             )
-        count = poses.shape[0]
         self._check_targets(poses, names[0], single)
-        starts = self._no_seed if seeds is None else seeds
-        if seeds is None and count != 1:
-            starts = np.full((count, self.chain.dof), np.nan)
-        elif seeds is not None:
-            self._check_seeds(starts, count, names[1], single)
-        q = np.empty((count, self.chain.dof))
-        errors = np.empty((count, 2))
-        counts = np.empty((count, 2), dtype=np.int64)
-        success = np.empty(count, dtype=np.bool_)
-        kernel = _ik_rows_kernel if count == 1 else _ik_batch_kernel
-        kernel(
-            self._placements,
-            self._axes,
-            self._tool,
-            self._settings,
-            self._hard,
-            self._lower,
-            self._upper,
-            self._draw_low,
-            self._draw_high,
-            self._first_joint,
-            self._reach,
-            self.tolerances,
-            self.max_iterations,
-            self.restarts,
-            poses,
-            starts,
-            np.uint64(_as_seed_number(random_seed)),
-            q,
-            errors,
-            counts,
-            success,
-        )
-        return IkBatchResult(
-            q=q,
-            success=success,
-            position_error=errors[:, 0],
-            angle_error=errors[:, 1],
-            iterations=counts[:, 0],
-            restarts=counts[:, 1],
-        )
+        if seeds is not None:
+            self._check_seeds(seeds, poses.shape[0], names[1], single)
 
     def _check_targets(self, poses: FloatArray, name: str, single: bool) -> None:
         """Raise on the first target that is not a rigid transform (:func:`_bad_target`)."""
@@ -458,6 +449,54 @@ def _draw_range(chain: SerialChain) -> tuple[FloatArray, FloatArray]:
     return low, high
 
 
+def _pack_ik_constants(
+    chain: SerialChain,
+    tolerances: FloatArray,
+    max_iterations: int,
+    restarts: int,
+    damping_floor: float,
+) -> FloatArray:
+    """Everything a solve needs that is fixed per solver, as one vector.
+
+    :class:`_Head` (the reach [m] with :data:`_REACH_MARGIN`, both tolerances, both counts,
+    the damping floor), the restarts' draw range (:func:`_draw_range`, n each), the first
+    joint's origin [m] (3), the limits' midpoints and each joint's centring gain (n each:
+    :data:`_CENTRING_GAIN` where both limits are finite on a redundant arm, else 0 with
+    midpoint 0), then the
+    chain's placements (16 n), kernel axes (4 n), tool (16) and position limits (n each):
+    one argument where seventeen cost about 60 ns each to pass from Python
+    (:func:`_unpack_ik_constants` takes it apart).
+    """
+    draw_low, draw_high = _draw_range(chain)
+    # Only a redundant arm has a null space to move in; without one, the damped term
+    # would pull the arm off its task towards the midpoints.
+    bounded = np.isfinite(chain.lower) & np.isfinite(chain.upper) & (chain.dof > _TASK_SIZE)
+    centre = np.zeros(chain.dof)
+    centre[bounded] = 0.5 * (chain.lower[bounded] + chain.upper[bounded])
+    head = np.empty(_HEAD_SIZE)
+    head[_Head.REACH] = chain.reach * (1.0 + _REACH_MARGIN)
+    head[_Head.POSITION_TOLERANCE] = tolerances[0]
+    head[_Head.ANGLE_TOLERANCE] = tolerances[1]
+    head[_Head.MAX_ITERATIONS] = max_iterations
+    head[_Head.RESTARTS] = restarts
+    head[_Head.DAMPING_FLOOR] = damping_floor
+    return np.concatenate(
+        [
+            head,
+            draw_low,
+            draw_high,
+            chain.first_joint_position,
+            centre,
+            np.where(bounded, _CENTRING_GAIN, 0.0),
+            np.ravel(chain.placements),
+            np.ravel(chain.kernel_axes),
+            np.ravel(chain.tool),
+            chain.lower,
+            chain.upper,
+        ]
+    )
+
+
 def _as_float(name: str, value: object) -> FloatArray:
     """``value`` as a C-contiguous float64 array, without a copy where it already is one."""
     try:
@@ -489,7 +528,6 @@ def _cached_solver(
     max_iterations: int,
     restarts: int,
     damping_sq: float,
-    damping_threshold: float,
 ) -> IkSolver:
     return IkSolver(
         chain,
@@ -498,7 +536,6 @@ def _cached_solver(
         max_iterations=max_iterations,
         restarts=restarts,
         damping_sq=damping_sq,
-        damping_threshold=damping_threshold,
     )
 
 
@@ -521,7 +558,6 @@ def solve_ik(
     restarts: int = DEFAULT_RESTARTS,
     random_seed: int = 0,
     damping_sq: float = DEFAULT_DAMPING_SQ,
-    damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
 ) -> IkResult:
     """:meth:`IkSolver.solve` through a solver kept for the last 16 chains and settings.
 
@@ -536,7 +572,6 @@ def solve_ik(
         max_iterations,
         restarts,
         damping_sq,
-        damping_threshold,
     )
     return solver.solve(target_pose, seed, random_seed=random_seed)
 
@@ -552,7 +587,6 @@ def solve_ik_batch(
     restarts: int = DEFAULT_RESTARTS,
     random_seed: int = 0,
     damping_sq: float = DEFAULT_DAMPING_SQ,
-    damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
 ) -> IkBatchResult:
     """:meth:`IkSolver.solve_batch` through a solver kept as :func:`solve_ik` keeps it.
 
@@ -567,44 +601,87 @@ def solve_ik_batch(
         max_iterations,
         restarts,
         damping_sq,
-        damping_threshold,
     )
     return solver.solve_batch(targets, seeds, random_seed=random_seed)
 
 
+_FAILED = 0
+"""Status of a solve that ran out of attempts (or whose target is out of reach)."""
+
+_SOLVED = 1
+"""Status of a solve within both tolerances."""
+
 _TARGET_OK = 0
-_TARGET_NOT_FINITE = 1
-_TARGET_LAST_ROW = 2
-_TARGET_NOT_A_ROTATION = 3
+_TARGET_NOT_FINITE = 2
+_TARGET_LAST_ROW = 3
+_TARGET_NOT_A_ROTATION = 4
+_SEED_NOT_FINITE = 5
+
+_BAD_INPUT = _TARGET_NOT_FINITE
+"""Statuses from this one up: the kernel refused the target or seed before any step."""
+
+
+class _Output(IntEnum):
+    """Layout of a solve's output vector after its n joint positions."""
+
+    POSITION_ERROR = 0
+    ANGLE_ERROR = 1
+    ITERATIONS = 2
+    RESTARTS = 3
+
+
+_OUTPUT_SIZE = len(_Output)
+
+
+class _Head(IntEnum):
+    """Layout of the scalars that open :func:`_pack_ik_constants`."""
+
+    REACH = 0
+    POSITION_TOLERANCE = 1
+    ANGLE_TOLERANCE = 2
+    MAX_ITERATIONS = 3
+    RESTARTS = 4
+    DAMPING_FLOOR = 5
+
+
+_HEAD_SIZE = len(_Head)
+
+
+@inline_jit
+def _target_problem(pose: FloatArray, tolerance: float) -> int:
+    """``_TARGET_OK``, or why ``pose`` is not a finite ``[R p; 0 0 0 1]`` with R a rotation."""
+    for a in range(4):
+        for b in range(4):
+            if not math.isfinite(pose[a, b]):
+                return _TARGET_NOT_FINITE
+    if pose[3, 0] != 0.0 or pose[3, 1] != 0.0 or pose[3, 2] != 0.0 or pose[3, 3] != 1.0:
+        return _TARGET_LAST_ROW
+    for a in range(3):
+        for b in range(3):
+            dot = pose[0, a] * pose[0, b] + pose[1, a] * pose[1, b] + pose[2, a] * pose[2, b]
+            if abs(dot - (1.0 if a == b else 0.0)) > tolerance:
+                return _TARGET_NOT_A_ROTATION
+    determinant = (
+        pose[0, 0] * (pose[1, 1] * pose[2, 2] - pose[1, 2] * pose[2, 1])
+        - pose[0, 1] * (pose[1, 0] * pose[2, 2] - pose[1, 2] * pose[2, 0])
+        + pose[0, 2] * (pose[1, 0] * pose[2, 1] - pose[1, 1] * pose[2, 0])
+    )
+    if determinant <= 0.0:
+        return _TARGET_NOT_A_ROTATION
+    return _TARGET_OK
 
 
 @jit
 def _bad_target(poses: FloatArray, tolerance: float) -> tuple[int, int]:
-    """The first pose that is not finite, not ``[R p; 0 0 0 1]`` or whose R is no rotation.
+    """The first pose :func:`_target_problem` refuses.
 
     Returns:
-        Its index and which of the three (``_TARGET_*``), or ``(-1, _TARGET_OK)``.
+        Its index and the problem (``_TARGET_*``), or ``(-1, _TARGET_OK)``.
     """
     for index in range(poses.shape[0]):
-        pose = poses[index]
-        for a in range(4):
-            for b in range(4):
-                if not math.isfinite(pose[a, b]):
-                    return index, _TARGET_NOT_FINITE
-        if pose[3, 0] != 0.0 or pose[3, 1] != 0.0 or pose[3, 2] != 0.0 or pose[3, 3] != 1.0:
-            return index, _TARGET_LAST_ROW
-        for a in range(3):
-            for b in range(3):
-                dot = pose[0, a] * pose[0, b] + pose[1, a] * pose[1, b] + pose[2, a] * pose[2, b]
-                if abs(dot - (1.0 if a == b else 0.0)) > tolerance:
-                    return index, _TARGET_NOT_A_ROTATION
-        determinant = (
-            pose[0, 0] * (pose[1, 1] * pose[2, 2] - pose[1, 2] * pose[2, 1])
-            - pose[0, 1] * (pose[1, 0] * pose[2, 2] - pose[1, 2] * pose[2, 0])
-            + pose[0, 2] * (pose[1, 0] * pose[2, 1] - pose[1, 1] * pose[2, 0])
-        )
-        if determinant <= 0.0:
-            return index, _TARGET_NOT_A_ROTATION
+        problem = _target_problem(poses[index], tolerance)
+        if problem != _TARGET_OK:
+            return index, problem
     return -1, _TARGET_OK
 
 
@@ -621,118 +698,95 @@ def _next_uniform(state: npt.NDArray[np.uint64]) -> float:
 
 @jit
 def _ik_kernel(
-    placements: FloatArray,
-    axes: FloatArray,
-    tool: FloatArray,
-    settings: FloatArray,
-    hard: FloatArray,
-    lower: FloatArray,
-    upper: FloatArray,
-    draw_low: FloatArray,
-    draw_high: FloatArray,
-    first_joint: FloatArray,
-    reach: float,
-    tolerances: FloatArray,
-    max_iterations: int,
-    restarts: int,
+    constants: FloatArray,
     target: FloatArray,
     seed: FloatArray,
     random_seed: np.uint64,
-    q: FloatArray,
-    errors: FloatArray,
-    counts: npt.NDArray[np.int64],
-) -> bool:
-    """Iterate the IK step from ``seed`` (NaN: a random start) until the pose is reached.
+    out: FloatArray,
+) -> int:
+    """Iterate the projected damped step from ``seed`` until the pose is reached.
 
     Args:
-        placements: The chain's fixed transforms, (n, 4, 4).
-        axes: The chain's joint axes, (n, 3).
-        tool: The chain's tool transform, (4, 4).
-        settings: From :func:`~pyclik.control.compiled.pack_settings`.
-        hard: From :func:`~pyclik.control.compiled.pack_hard_settings`.
-        lower: Lower position limits [rad], (n,).
-        upper: Upper position limits [rad], (n,).
-        draw_low: Lower end of the restarts' draws [rad], (n,), finite.
-        draw_high: Upper end of the restarts' draws [rad], (n,), finite.
-        first_joint: Origin of the first joint [m], (3,).
-        reach: Largest reachable distance from it [m].
-        tolerances: Position [m] and angle [rad] tolerances, (2,).
-        max_iterations: Steps per attempt.
-        restarts: Random restarts after the first attempt.
-        target: Desired tool pose, (4, 4), with an exact rotation.
-        seed: Start [rad], (n,), clipped into the limits; NaN for a random one.
+        constants: From :func:`_pack_ik_constants`.
+        target: Desired tool pose, (4, 4); refused unless :func:`_target_problem` accepts it.
+        seed: Start [rad], (n,), clipped into the limits, refused unless finite; or (0,)
+            for a random start.
         random_seed: Seed of the draws.
-        q: Output joint positions [rad], (n,).
-        errors: Output position [m] and angle [rad] errors of ``q``, (2,).
-        counts: Output steps and restarts taken, (2,).
+        out: Output joint positions [rad], (n,), then :class:`_Output`.
 
     Returns:
-        Whether ``q`` is within both tolerances.
+        ``_SOLVED``, ``_FAILED``, or the ``_TARGET_*`` or ``_SEED_NOT_FINITE`` problem
+        that made it refuse the input (``out`` then holds nothing).
     """
-    n = q.shape[0]
+    n = out.shape[0] - _OUTPUT_SIZE
+    problem = _target_problem(target, TARGET_ROTATION_TOLERANCE)
+    if problem != _TARGET_OK:
+        return problem
+    if seed.shape[0] != 0 and not _all_finite(seed):
+        return _SEED_NOT_FINITE
+    (
+        head,
+        draw_low,
+        draw_high,
+        first_joint,
+        centre,
+        centring,
+        placements,
+        axes,
+        tool,
+        lower,
+        upper,
+    ) = _unpack_ik_constants(constants, n)
+    position_tolerance = head[_Head.POSITION_TOLERANCE]
+    angle_tolerance = head[_Head.ANGLE_TOLERANCE]
+    damping_floor = head[_Head.DAMPING_FLOOR]
+    q = out[:n]
+    results = out[n:]
     state = np.empty(1, dtype=np.uint64)
     state[0] = random_seed
-    # The seed's own draws, so that a NaN seed is a random start.
     for j in range(n):
-        q[j] = min(max(seed[j], lower[j]), upper[j])
-        if not math.isfinite(seed[j]):
+        if seed.shape[0] == 0:
             q[j] = draw_low[j] + (draw_high[j] - draw_low[j]) * _next_uniform(state)
-    desired_position = np.ascontiguousarray(target[:3, 3])
+        else:
+            q[j] = min(max(seed[j], lower[j]), upper[j])
     desired_rotation = np.ascontiguousarray(target[:3, :3])
-    no_twist = np.zeros(6)
-    # Unused: the log-map feedback of pack_settings ignores the Euler angles.
-    no_euler = np.zeros(3)
-    no_velocity = np.zeros(n)
-    infinite = np.full(n, np.inf)
     stepped = np.empty(n)
-    joint_velocity = np.empty(n)
-    diagnostics = np.empty(DIAGNOSTICS_SIZE)
-    scales = np.empty(MAX_LEVELS + 1)
-    saturated_by = np.empty(n, dtype=np.int64)
-    scaled_settings = settings.copy()
     frames = np.empty((n + 1, 3, 4))
     jacobian = np.empty((6, n))
     error = np.empty(6)
-    orientation_error = np.empty(3)
-    task = np.empty(6)
     gram = np.empty((6, 6))
     factor = np.zeros((6, 6))
     coefficients = np.empty(6)
     locked = np.zeros(n, dtype=np.bool_)
+    centring_step = np.empty(n)
     distance = 0.0
     for a in range(3):
-        distance += (desired_position[a] - first_joint[a]) ** 2
-    out_of_reach = math.sqrt(distance) > reach + tolerances[0]
-    damping_floor = settings[Setting.DAMPING_SQ]
+        distance += (target[a, 3] - first_joint[a]) ** 2
+    out_of_reach = math.sqrt(distance) > head[_Head.REACH] + position_tolerance
+    max_iterations = int(head[_Head.MAX_ITERATIONS])
     steps = 0
-    for attempt in range(restarts + 1):
+    for attempt in range(int(head[_Head.RESTARTS]) + 1):
         if attempt > 0:
             for j in range(n):
                 q[j] = draw_low[j] + (draw_high[j] - draw_low[j]) * _next_uniform(state)
         best = math.inf
         stalled = 0
+        # The null-space term until the attempt first stalls, since it may be what holds
+        # it; and on every other attempt only, since some solutions it never reaches.
+        centring_on = attempt % 2 == 0
         for iteration in range(max_iterations + 1):
             forward_kinematics(placements, axes, tool, q, frames)
-            geometric_jacobian(frames, axes, jacobian)
-            _task_velocity(
-                settings,
-                frames[n],
-                desired_position,
-                desired_rotation,
-                no_twist,
-                no_euler,
-                error,
-                orientation_error,
-                task,
-            )
+            so3_log_of_product(desired_rotation, frames[n, :, :3], error[3:])
+            for a in range(3):
+                error[a] = target[a, 3] - frames[n, a, 3]
             position_error = math.sqrt(error[0] ** 2 + error[1] ** 2 + error[2] ** 2)
             angle_error = math.sqrt(error[3] ** 2 + error[4] ** 2 + error[5] ** 2)
-            errors[0] = position_error
-            errors[1] = angle_error
-            counts[0] = steps
-            counts[1] = attempt
-            if position_error <= tolerances[0] and angle_error <= tolerances[1]:
-                return True
+            results[_Output.POSITION_ERROR] = position_error
+            results[_Output.ANGLE_ERROR] = angle_error
+            results[_Output.ITERATIONS] = steps
+            results[_Output.RESTARTS] = attempt
+            if position_error <= position_tolerance and angle_error <= angle_tolerance:
+                return _SOLVED
             if out_of_reach or iteration == max_iterations:
                 break
             progress = position_error + _ANGLE_LENGTH * angle_error
@@ -741,62 +795,93 @@ def _ik_kernel(
                 stalled = 0
             else:
                 stalled += 1
+                centring_on = False
                 if stalled >= _STALL_ITERATIONS:
                     break
             # The Newton step is trusted within a bounded pose change: K_p is scaled down.
             gain = min(1.0, _MAX_POSITION_STEP / position_error, _MAX_ANGLE_STEP / angle_error)
+            geometric_jacobian(frames, axes, jacobian)
             steps += 1
-            if stalled < _STALL_ITERATIONS - 1 and _projected_damped_step(
+            if not _projected_damped_step(
                 jacobian,
-                task,
+                error,
                 gain,
                 damping_floor,
                 q,
                 lower,
                 upper,
+                centre,
+                centring,
+                centring_on and position_error > _CENTRING_RADIUS,
                 gram,
                 factor,
                 coefficients,
                 locked,
+                centring_step,
                 stepped,
             ):
-                q[:] = stepped
-                continue
-            # The projected step has stalled: before the attempt is abandoned, the SNS step,
-            # which saturates joints and moves the others to keep the task, takes over.
-            scaled_settings[Setting.GAINS : Setting.GAINS + 6] = gain
-            stepped[:] = q
-            sns_clik_step(
-                placements,
-                axes,
-                tool,
-                scaled_settings,
-                hard,
-                lower,
-                upper,
-                infinite,
-                q,
-                desired_position,
-                desired_rotation,
-                no_twist,
-                no_euler,
-                no_velocity,
-                stepped,
-                1.0,
-                True,
-                joint_velocity,
-                diagnostics,
-                scales,
-                saturated_by,
-            )
-            if not _all_finite(stepped):
-                break
-            for j in range(n):
-                q[j] = min(max(stepped[j], lower[j]), upper[j])
+                break  # a non-finite Jacobian: no step from here
+            q[:] = stepped
         if out_of_reach:
-            return False
-    # On failure q is the last iterate, whose errors are in ``errors``.
-    return False
+            return _FAILED
+    # On failure q is the last iterate, whose errors are in ``results``.
+    return _FAILED
+
+
+@inline_jit
+def _unpack_ik_constants(
+    constants: FloatArray, n: int
+) -> tuple[
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+]:
+    """Views of :func:`_pack_ik_constants`.
+
+    Returns:
+        The head (:class:`_Head`), the draws' low and high ends, the first joint's origin,
+        the limits' midpoints, the centring gains, the placements, axes, tool, lower and
+        upper limits.
+    """
+    head = constants[:_HEAD_SIZE]
+    offset = _HEAD_SIZE
+    draw_low = constants[offset : offset + n]
+    draw_high = constants[offset + n : offset + 2 * n]
+    offset += 2 * n
+    first_joint = constants[offset : offset + 3]
+    offset += 3
+    centre = constants[offset : offset + n]
+    centring = constants[offset + n : offset + 2 * n]
+    offset += 2 * n
+    placements = constants[offset : offset + 16 * n].reshape((n, 4, 4))
+    offset += 16 * n
+    axes = constants[offset : offset + 4 * n].reshape((n, 4))
+    offset += 4 * n
+    tool = constants[offset : offset + 16].reshape((4, 4))
+    offset += 16
+    lower = constants[offset : offset + n]
+    upper = constants[offset + n : offset + 2 * n]
+    return (
+        head,
+        draw_low,
+        draw_high,
+        first_joint,
+        centre,
+        centring,
+        placements,
+        axes,
+        tool,
+        lower,
+        upper,
+    )
 
 
 @inline_jit
@@ -808,10 +893,14 @@ def _projected_damped_step(
     q: FloatArray,
     lower: FloatArray,
     upper: FloatArray,
+    centre: FloatArray,
+    centring: FloatArray,
+    centred: bool,
     gram: FloatArray,
     factor: FloatArray,
     coefficients: FloatArray,
     locked: npt.NDArray[np.bool_],
+    centring_step: FloatArray,
     stepped: FloatArray,
 ) -> bool:
     """The damped Newton step ``q + Jᵀ(J Jᵀ + λI)⁻¹ K_p e`` projected into the limits.
@@ -825,13 +914,15 @@ def _projected_damped_step(
     factor. The projection is Bertsekas's projected Newton step
     ("Projected Newton methods for optimization problems with simple constraints", SIAM
     J. Control Optim. 20(2), 1982): a joint at a limit whose step points out of it is
-    held there (its column leaves J) and the step is solved again for the others; the
-    result is shortened to fit the limits, or, where it would shrink below
-    :data:`_SHORTEST_STEP` of itself, clipped joint by joint into them.
+    held there (its column leaves J) and the step is solved again for the others. Where
+    ``centred``, the null-space term ``z − Jᵀ(J Jᵀ + λI)⁻¹ J z`` with
+    ``z = centring ∘ (centre − q)`` on the joints not held (:data:`_CENTRING_GAIN`) is
+    added, with the same factor. The result is shortened to fit the limits, or, where it
+    would shrink below :data:`_SHORTEST_STEP` of itself, clipped joint by joint into them.
 
     Returns:
         False where ``J Jᵀ + λI`` has no Cholesky factor (a non-finite J); the caller then
-        takes the SNS step.
+        ends the attempt.
     """
     n = q.shape[0]
     energy = 0.0
@@ -859,6 +950,22 @@ def _projected_damped_step(
             stepped[j] = value
         if not newly_locked:
             break
+    if centred:
+        for j in range(n):
+            centring_step[j] = 0.0 if locked[j] else centring[j] * (centre[j] - q[j])
+        # coefficients = (J Jᵀ + λI)⁻¹ J z, solved in place (the task's are used up).
+        for a in range(6):
+            value = 0.0
+            for j in range(n):
+                value += jacobian[a, j] * centring_step[j]
+            coefficients[a] = value
+        _cholesky_solve(factor, coefficients, coefficients)
+        for j in range(n):
+            if not locked[j]:
+                value = centring_step[j]
+                for a in range(6):
+                    value -= jacobian[a, j] * coefficients[a]
+                stepped[j] += value
     fits = 1.0
     for j in range(n):
         if stepped[j] > 0.0:
@@ -888,7 +995,10 @@ def _masked_gram(jacobian: FloatArray, locked: npt.NDArray[np.bool_], gram: Floa
 
 @inline_jit
 def _cholesky_solve(factor: FloatArray, right: FloatArray, out: FloatArray) -> None:
-    """``out = (L Lᵀ)⁻¹ right`` by forward and back substitution on the lower factor L."""
+    """``out = (L Lᵀ)⁻¹ right`` by forward and back substitution on the lower factor L.
+
+    ``out`` may be ``right``: row i of ``right`` is read before ``out[i]`` is written.
+    """
     m = factor.shape[0]
     for i in range(m):
         value = right[i]
@@ -902,59 +1012,18 @@ def _cholesky_solve(factor: FloatArray, right: FloatArray, out: FloatArray) -> N
         out[i] = value / factor[i, i]
 
 
-def _ik_rows(
-    placements: FloatArray,
-    axes: FloatArray,
-    tool: FloatArray,
-    settings: FloatArray,
-    hard: FloatArray,
-    lower: FloatArray,
-    upper: FloatArray,
-    draw_low: FloatArray,
-    draw_high: FloatArray,
-    first_joint: FloatArray,
-    reach: float,
-    tolerances: FloatArray,
-    max_iterations: int,
-    restarts: int,
+@parallel_jit
+def _ik_batch_kernel(
+    constants: FloatArray,
     targets: FloatArray,
     seeds: FloatArray,
     random_seed: np.uint64,
-    q: FloatArray,
-    errors: FloatArray,
-    counts: npt.NDArray[np.int64],
-    success: npt.NDArray[np.bool_],
+    out: FloatArray,
+    status: npt.NDArray[np.int64],
 ) -> None:
-    """:func:`_ik_kernel` over the rows of ``targets``; row i seeded ``random_seed + i``.
+    """:func:`_ik_kernel` over the rows of ``targets``, spread over the cores.
 
-    Compiled twice: :func:`_ik_batch_kernel` spreads the rows over the cores, and
-    :func:`_ik_rows_kernel` runs them in this thread, which saves a single solve the
-    start of the thread pool.
+    Row i is seeded ``random_seed + i``; ``seeds`` is (m, n), or (m, 0) for random starts.
     """
     for i in numba.prange(targets.shape[0]):
-        success[i] = _ik_kernel(
-            placements,
-            axes,
-            tool,
-            settings,
-            hard,
-            lower,
-            upper,
-            draw_low,
-            draw_high,
-            first_joint,
-            reach,
-            tolerances,
-            max_iterations,
-            restarts,
-            targets[i],
-            seeds[i],
-            random_seed + np.uint64(i),
-            q[i],
-            errors[i],
-            counts[i],
-        )
-
-
-_ik_batch_kernel = parallel_jit(_ik_rows)
-_ik_rows_kernel = jit(_ik_rows)
+        status[i] = _ik_kernel(constants, targets[i], seeds[i], random_seed + np.uint64(i), out[i])

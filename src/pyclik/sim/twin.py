@@ -18,11 +18,20 @@ from pyclik.control.compiled import DIAGNOSTICS_SIZE, CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.control.solvers import SolverKind
 from pyclik.sim.batch import recorded_result
-from pyclik.sim.mujoco_plant import MujocoPlant
+from pyclik.sim.mujoco_plant import MujocoPlant, overshoot
 from pyclik.sim.simulation import DEFAULT_RATE_HZ, SimulationResult
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.trajectory.sampling import check_reachable, sample_times
 from pyclik.typing import FloatArray
+
+MARGIN_HEADROOM = 1.5
+"""Factor on the measured overshoot in :attr:`PhysicsRun.suggested_limit_margin`.
+
+Planning inside a margin moves the arm a little differently near the limits, and a real
+command stream's timing differs from a simulated one: on the paper's ellipse the overshoot
+of 0.0619 mrad measured in process was 0.0638 mrad rerun with that margin and 0.062 to
+0.068 mrad behind ROS 2 (2026-12-14); half as much again covers both.
+"""
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,6 +47,8 @@ class PhysicsRun:
         lowest: Lowest position of each joint over every physics step [rad], (n,).
         highest: Highest position of each joint over every physics step [rad], (n,).
         torque_limits: The servos' torque limits [N·m], (n,).
+        reference_lowest: Lowest reference of each joint [rad], (n,).
+        reference_highest: Highest reference of each joint [rad], (n,).
     """
 
     result: SimulationResult
@@ -47,6 +58,8 @@ class PhysicsRun:
     lowest: FloatArray
     highest: FloatArray
     torque_limits: FloatArray
+    reference_lowest: FloatArray
+    reference_highest: FloatArray
 
     @property
     def limit_margin(self) -> float:
@@ -57,6 +70,41 @@ class PhysicsRun:
         result = self.result
         margins = np.minimum(self.lowest - result.lower, result.upper - self.highest)
         return float(np.min(margins))
+
+    @property
+    def overshoot(self) -> FloatArray:
+        """How far each joint went past the range of its references [rad], (n,), ≥ 0."""
+        return overshoot(self.lowest, self.highest, self.reference_lowest, self.reference_highest)
+
+    @property
+    def limited_overshoot(self) -> float:
+        """How far the physics passed its references where that matters for a limit [rad].
+
+        The largest overshoot past a side of the references' range that lies nearer its
+        limit than the overshoot itself (a side that kept farther away needs no margin, and
+        one the references reached does: the state passes it by the overshoot). 0 when no
+        joint came near a limit.
+        """
+        result = self.result
+        below = self.reference_lowest - self.lowest
+        above = self.highest - self.reference_highest
+        near_low = self.reference_lowest - result.lower < below
+        near_high = result.upper - self.reference_highest < above
+        return float(
+            max(np.max(below[near_low], initial=0.0), np.max(above[near_high], initial=0.0))
+        )
+
+    @property
+    def suggested_limit_margin(self) -> float:
+        """The ``limit_margin`` [rad] this run calibrates: overshoot × headroom.
+
+        :attr:`limited_overshoot` times :data:`MARGIN_HEADROOM`. The physics passed the
+        references by up to :attr:`limited_overshoot` near a limit; a hard solver planning
+        this far inside the limits (a model's ``limit_margin``, :mod:`pyclik.config`), from
+        a start as far inside, keeps the physics state inside them on the same motion and
+        servos.
+        """
+        return MARGIN_HEADROOM * self.limited_overshoot
 
 
 def simulate_physics(
@@ -134,5 +182,12 @@ def simulate_physics(
     )
     lowest, highest = plant.position_extremes
     return PhysicsRun(
-        result, velocities, efforts, plant.peak_efforts, lowest, highest, plant.torque_limits
+        result,
+        velocities,
+        efforts,
+        plant.peak_efforts,
+        lowest,
+        highest,
+        plant.torque_limits,
+        *plant.reference_extremes,
     )

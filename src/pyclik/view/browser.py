@@ -4,7 +4,9 @@ A :class:`BrowserView` serves a three.js page with `viser <https://viser.studio>
 ``view`` extra) on a local port and draws, per arm: the links as cylinders and the joints
 as spheres along the joint frames of its model (:func:`pyclik.view.scene.skeleton`), each
 joint coloured by how close it is to a position limit (grey, orange near, red at it), the
-desired and actual tool frames, and the desired and actual tool paths so far. A time
+desired and actual tool frames, and the desired and actual tool paths so far. An arm read
+from a URDF with visual meshes is drawn with them instead of cylinders, each posed from
+pyclik's forward kinematics; its joints then show only near or at a limit. A time
 slider and a play checkbox replay a finished run; while a control loop runs, the view
 follows it live until the slider is moved.
 
@@ -31,6 +33,7 @@ import numpy as np
 from pyclik.errors import PyclikError
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics_kernel
+from pyclik.sim.simulation import SimulationResult
 from pyclik.typing import FloatArray
 from pyclik.view import DEFAULT_PORT
 from pyclik.view.scene import (
@@ -42,6 +45,7 @@ from pyclik.view.scene import (
     ArmTrack,
     bounds,
     limit_states,
+    load_meshes,
     skeleton,
 )
 
@@ -56,6 +60,10 @@ PATH_CHUNK = 50
 
 LINK_RADIUS_FRACTION = 0.03
 """Link radius as a fraction of the arm's reach; joints are 1.6 times as wide."""
+
+MESH_JOINT_SIZES = np.array([0.0, 2.0, 2.4])
+"""Joint sizes of an arm drawn with meshes, per limit state: a free joint is not drawn (the
+mesh shows it), one near or at a limit sticks out of the mesh."""
 
 INSTALL_HINT = "pip install 'pyclik[view]'"
 
@@ -163,6 +171,7 @@ class _Recording:
         size = 1024
         self._arrays: dict[str, np.ndarray] = {
             "time": np.empty(size),
+            "joint_positions": np.empty((size, n)),
             "points": np.empty((size, n + 2, 3)),
             "states": np.empty((size, n), dtype=np.int8),
             "desired_positions": np.empty((size, 3)),
@@ -181,6 +190,7 @@ class _Recording:
         chain, k, a = self.chain, self.count, self._arrays
         _, tool = forward_kinematics_kernel(chain.placements, chain.kernel_axes, chain.tool, q)
         a["time"][k] = t
+        a["joint_positions"][k] = q
         a["points"][k] = skeleton(chain, q)
         a["states"][k] = limit_states(chain.lower, chain.upper, q)
         a["desired_positions"][k] = np.nan if desired_position is None else desired_position
@@ -195,6 +205,44 @@ class _Recording:
         return ArmTrack(self.name, self.chain, **{k: a[:n] for k, a in self._arrays.items()})
 
 
+class _MeshNodes:
+    """An arm's URDF meshes: a node per chain frame they move with, each mesh fixed below it.
+
+    viser composes a node's pose with its parent's, so a frame sends one pose per moving
+    chain frame, however many meshes hang on it.
+    """
+
+    def __init__(self, server: Any, prefix: str, meshes: Sequence[tuple[Any, Any]]) -> None:
+        self.frames: dict[int, Any] = {}
+        for index, (visual, mesh) in enumerate(meshes):
+            parent = self.frames.get(visual.frame)
+            if parent is None:
+                parent = server.scene.add_frame(f"{prefix}/meshes/{visual.frame + 1}", False)
+                self.frames[visual.frame] = parent
+            name = f"{parent.name}/{index}"
+            pose = {"position": visual.origin[:3, 3], "wxyz": _wxyz(visual.origin[:3, :3])}
+            if visual.colour is None:
+                server.scene.add_mesh_trimesh(name, mesh, **pose)
+            else:
+                red, green, blue, alpha = visual.colour
+                server.scene.add_mesh_simple(
+                    name,
+                    mesh.vertices,
+                    mesh.faces,
+                    color=(red, green, blue),
+                    opacity=alpha if alpha < 1.0 else None,
+                    **pose,
+                )
+
+    def draw(self, chain: SerialChain, q: FloatArray) -> None:
+        """Pose every mesh for joint positions ``q`` [rad]."""
+        frames, _ = forward_kinematics_kernel(chain.placements, chain.kernel_axes, chain.tool, q)
+        for frame, handle in self.frames.items():
+            if frame >= 0:
+                handle.position = frames[frame][:3, 3]
+                handle.wxyz = _wxyz(frames[frame][:3, :3])
+
+
 class _ArmNodes:
     """The scene nodes of one arm, updated in place each frame."""
 
@@ -202,6 +250,9 @@ class _ArmNodes:
         import trimesh
 
         prefix = f"/arms/{name}"
+        meshes = load_meshes(chain)
+        self.meshes = None if meshes is None else _MeshNodes(server, prefix, meshes)
+        self.joint_sizes = LIMIT_SIZES if meshes is None else MESH_JOINT_SIZES
         radius = LINK_RADIUS_FRACTION * max(chain.reach, 0.1)
         self.radius = radius
         cylinder = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=16)
@@ -217,6 +268,7 @@ class _ArmNodes:
             batched_scales=np.zeros((links, 3)),
             batched_colors=LINK_COLOUR,
             lod="off",
+            visible=meshes is None,
         )
         self.joints = server.scene.add_batched_meshes_simple(
             f"{prefix}/joints",
@@ -250,6 +302,10 @@ class _ArmNodes:
         self._states = b""
         self._drawn = -1
 
+    def redraw(self) -> None:
+        """Draw the next sample even if its index is the one drawn last (a new track)."""
+        self._drawn = -1
+
     def draw(self, track: ArmTrack, k: int) -> bool:
         """Show sample ``k`` of ``track``; return whether anything changed."""
         if k == self._drawn:
@@ -266,10 +322,12 @@ class _ArmNodes:
         self.links.batched_wxyzs = _z_to(directions)
         self.links.batched_scales = scales
         self.joints.batched_positions = points[1:-1]
+        if self.meshes is not None:
+            self.meshes.draw(track.chain, track.joint_positions[k])
         states = track.states[k]
         if states.tobytes() != self._states:
             self._states = states.tobytes()
-            self.joints.batched_scales = 1.6 * self.radius * LIMIT_SIZES[states]
+            self.joints.batched_scales = 1.6 * self.radius * self.joint_sizes[states]
             self.joints.batched_colors = LIMIT_COLOURS[states]
         if not self.actual.visible:
             self.actual.visible = True
@@ -319,12 +377,17 @@ class BrowserView:
             raise PyclikError(f"view: cannot serve on {host}:{port} ({exc})") from exc
         self.host, self.port = host, int(self.server.get_port())
         self.server.scene.set_up_direction("+z")
+        # Shadow maps are drawn every frame; in software WebGL (SwiftShader, no GPU) they
+        # cost about a third of the frames drawn (README, "See the robot").
+        self.server.scene.configure_default_lights(True, cast_shadow=False)
         self.chains = dict(chains)
         self._nodes = {name: _ArmNodes(self.server, name, c) for name, c in chains.items()}
         self._recordings = {name: _Recording(name, c) for name, c in chains.items()}
         self._tracks: dict[str, ArmTrack] = {}
         self._latest: tuple[float, Mapping[str, Sample]] | None = None
         self._taken: tuple[float, Mapping[str, Sample]] | None = None
+        self._taking = threading.Lock()
+        """Held while a live sample is taken into the tracks, so :meth:`show` cannot interleave."""
         self._period = 1.0 / fps
         gui = self.server.gui
         self.time_slider = gui.add_slider("time [s]", 0.0, 1.0, 0.01, 0.0)
@@ -346,8 +409,15 @@ class BrowserView:
         return f"http://{self.host}:{self.port}/"
 
     def show(self, tracks: Sequence[ArmTrack]) -> None:
-        """Replay finished runs: the slider spans their time, play runs it at real speed."""
-        self._tracks = {track.name: track for track in tracks}
+        """Replay finished runs: the slider spans their time, play runs it at real speed.
+
+        Samples of a live run published before are dropped: the finished run replaces them.
+        """
+        with self._taking:
+            self._tracks = {track.name: track for track in tracks}
+            self._taken = self._latest
+        for nodes in self._nodes.values():
+            nodes.redraw()
         self.follow.value = False
         end = max(float(track.time[-1]) for track in tracks)
         step = min(float(np.min(np.diff(t.time))) if len(t.time) > 1 else 0.01 for t in tracks)
@@ -404,20 +474,7 @@ class BrowserView:
         last = next_frame
         while not self._stop.is_set():
             now = time.perf_counter()
-            latest = self._latest
-            if latest is not None and latest is not self._taken:
-                self._taken = latest
-                t, samples = latest
-                for name, sample in samples.items():
-                    self._recordings[name].append(t, sample)
-                live = [r.track() for r in self._recordings.values() if r.count]
-                if not self._tracks:
-                    self._look_at(live)
-                self._tracks = {track.name: track for track in live}
-                self.time_slider.max = max(t, self.time_slider.step)
-                if self.follow.value:
-                    self.time_slider.value = t
-            elif self.playing.value and self._tracks:
+            if not self._take_latest() and self.playing.value and self._tracks:
                 t = self.time_slider.value + (now - last)
                 self.time_slider.value = t if t <= self.time_slider.max else 0.0
             last = now
@@ -426,6 +483,25 @@ class BrowserView:
             next_frame += self._period
             self._stop.wait(max(0.0, next_frame - time.perf_counter()))
             next_frame = max(next_frame, time.perf_counter() - self._period)
+
+    def _take_latest(self) -> bool:
+        """Record the newest live sample, if there is one not taken yet; say whether."""
+        with self._taking:
+            latest = self._latest
+            if latest is None or latest is self._taken:
+                return False
+            self._taken = latest
+            t, samples = latest
+            for name, sample in samples.items():
+                self._recordings[name].append(t, sample)
+            live = [r.track() for r in self._recordings.values() if r.count]
+            if not self._tracks:
+                self._look_at(live)
+            self._tracks = {track.name: track for track in live}
+        self.time_slider.max = max(t, self.time_slider.step)
+        if self.follow.value:
+            self.time_slider.value = t
+        return True
 
     def _draw(self, t: float) -> None:
         started = time.perf_counter()
@@ -495,9 +571,17 @@ class LiveView:
         context = multiprocessing.get_context("spawn")
         self._stop = context.Event()
         self._replies, sender = context.Pipe(duplex=False)
+        receiver, self._commands = context.Pipe(duplex=False)
         self._process = context.Process(
             target=_serve_live,
-            args=(self.chains, host, port, fps, title, self._memory.name, self._stop, sender),
+            args=(
+                self.chains,
+                (host, port, fps, title),
+                self._memory.name,
+                self._stop,
+                receiver,
+                sender,
+            ),
             name="pyclik-view",
             daemon=True,
         )
@@ -533,6 +617,14 @@ class LiveView:
                 buffer[start + n + 4 : start + n + 13] = rotation.reshape(9)
         buffer[0] += 1.0
 
+    def show(self, tracks: Sequence[ArmTrack]) -> None:
+        """Replace the live samples by finished runs, for the slider (:meth:`BrowserView.show`).
+
+        The tracks are sent to the view's process whole (a pipe); it shows them at its next
+        frame.
+        """
+        self._commands.send(list(tracks))
+
     def close(self) -> str:
         """Stop the view's process; return its :meth:`BrowserView.summary`."""
         self._stop.set()
@@ -545,6 +637,43 @@ class LiveView:
         self._memory.close()
         self._memory.unlink()
         return summary
+
+
+class LiveRun:
+    """Streams a simulated run into a :class:`LiveView` as it is computed.
+
+    ``pyclik simulate --view`` hands it each computed chunk of the run
+    (:func:`pyclik.sim.stream.simulate_to_csv`'s ``on_chunk``); it publishes every sample,
+    either at real time (waiting until the wall clock, counted from the first sample,
+    reaches the sample's time) or as soon as it is computed.
+
+    Args:
+        view: The view to publish to.
+        name: The run's arm in the view.
+        real_time: Pace the samples at real time; else publish them as they come.
+    """
+
+    def __init__(self, view: LiveView, name: str, *, real_time: bool = True) -> None:
+        self.view, self.name, self.real_time = view, name, real_time
+        self._start: float | None = None
+
+    @staticmethod
+    def chunk_steps(rate_hz: float) -> int:
+        """Steps of a chunk computed between two publications: one frame's worth."""
+        return max(1, round(rate_hz / DEFAULT_FPS))
+
+    def __call__(self, part: SimulationResult) -> None:
+        """Publish the samples of ``part``, a chunk of the run."""
+        for k, t in enumerate(part.time):
+            if self.real_time:
+                now = time.perf_counter()
+                if self._start is None:
+                    self._start = now - float(t)
+                wait = self._start + float(t) - now
+                if wait > 0.0:
+                    time.sleep(wait)
+            sample = (part.joint_positions[k], part.desired_positions[k], part.desired_rotations[k])
+            self.view.publish(float(t), {self.name: sample})
 
 
 def _layout(chains: Mapping[str, SerialChain]) -> list[int]:
@@ -560,17 +689,19 @@ def _layout(chains: Mapping[str, SerialChain]) -> list[int]:
 
 def _serve_live(
     chains: dict[str, SerialChain],
-    host: str,
-    port: int,
-    fps: float,
-    title: str,
+    serve: tuple[str, int, float, str],
     memory_name: str,
     stop: Any,
+    commands: Any,
     replies: Any,
 ) -> None:
-    """The view's process: serve, copy each new sample out of shared memory, draw it."""
+    """The view's process: serve, copy each new sample out of shared memory, draw it.
+
+    ``serve`` is ``(host, port, fps, title)``; ``commands`` brings finished runs to show.
+    """
     from multiprocessing import shared_memory
 
+    host, port, fps, title = serve
     try:
         view = BrowserView(chains, host=host, port=port, fps=fps, title=title)
     except PyclikError as exc:
@@ -584,6 +715,8 @@ def _serve_live(
     period = 1.0 / fps
     try:
         while not stop.wait(period / 2.0):
+            if commands.poll():
+                view.show(commands.recv())
             copy = shared.copy()
             if copy[0] == seen or copy[0] % 2.0 or shared[0] != copy[0]:
                 continue  # nothing new, or a write was under way: the next read will do
