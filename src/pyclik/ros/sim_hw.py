@@ -30,11 +30,14 @@ only: ``physics_rate_hz`` (1000 Hz), ``velocity_bandwidth`` (200 rad/s),
 from __future__ import annotations
 
 import collections
-import itertools
+import math
+import os
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+from xml.etree import ElementTree
 
 import numpy as np
 
@@ -57,6 +60,13 @@ PHYSICS = ("servo", "mujoco")
 """Values of the ``physics`` parameter: first-order servo lags, or the MuJoCo twin."""
 
 
+WATCH_PERIOD = 0.05
+"""How often the node checks the physics thread [s] (and so how soon it sees a signal)."""
+
+DEFAULT_PHYSICS_PRIORITY = 50
+"""``SCHED_FIFO`` priority of the physics thread: ros2_control's controller manager's default."""
+
+
 def physics_defaults() -> dict[str, Any]:
     """The parameters of ``physics:=mujoco`` alone, with their defaults.
 
@@ -73,66 +83,101 @@ def physics_defaults() -> dict[str, Any]:
         "velocity_bandwidth": CascadedServo().velocity_bandwidth,
         "torque_limit": DEFAULT_TORQUE_LIMIT,
         "gravity_compensation": True,
+        "physics_priority": DEFAULT_PHYSICS_PRIORITY,
     }
 
 
-class ArmPlants:
-    """One :class:`MujocoPlant` per arm, stepped together, as one plant of all the joints.
+def arms_plant(
+    chains: Sequence[SerialChain], servo: CascadedServo, physics_rate_hz: float
+) -> MujocoPlant:
+    """Every arm in one MuJoCo model, so that one physics step advances them all.
+
+    One model of ``N`` arms steps in one ``mj_step`` and one servo kernel call: on the
+    2-core machine 25 µs for 8 humanoid arms, against 8 × 23 µs for a plant per arm (most
+    of that the Python calls around MuJoCo's). The arms are separate trees of the world
+    body (no contacts), so the joint-space inertia is block diagonal and each arm moves as
+    it would alone. The plant sees the arms as one :func:`joint_set`.
 
     Args:
-        chains: The arms, in command order.
+        chains: The arms, in command order; their joint names must differ.
         servo: The servos of every joint.
         physics_rate_hz: Physics rate [Hz].
     """
+    from pyclik.sim.mujoco_plant import TOOL_SITE, MujocoPlant
 
-    def __init__(
-        self, chains: Sequence[SerialChain], servo: CascadedServo, physics_rate_hz: float
-    ) -> None:
-        from pyclik.sim.mujoco_plant import MujocoPlant
+    return MujocoPlant(
+        joint_set(chains),
+        mjcf=arms_mjcf(chains, physics_rate_hz),
+        tool_site=f"{TOOL_SITE}0",
+        servo=servo,
+        physics_rate_hz=physics_rate_hz,
+    )
 
-        self.plants: list[MujocoPlant] = [
-            MujocoPlant(chain, servo=servo, physics_rate_hz=physics_rate_hz) for chain in chains
-        ]
-        ends = np.cumsum([0, *(chain.dof for chain in chains)])
-        parts = [slice(int(a), int(b)) for a, b in itertools.pairwise(ends)]
-        self._arms = list(zip(self.plants, parts, strict=True))
 
-    def __repr__(self) -> str:
-        return ", ".join(map(repr, self.plants))
+def joint_set(chains: Sequence[SerialChain]) -> SerialChain:
+    """The joints of every arm, in command order, as one chain: names, kinds and limits.
 
-    def reset(self, q0: FloatArray) -> FloatArray:
-        """Place every arm at its part of ``q0`` [rad] at rest."""
-        return np.concatenate([plant.reset(q0[part]) for plant, part in self._arms])
+    Only those are read by a plant loaded from :func:`arms_mjcf`, whose kinematics come
+    from the model; the placements are each arm's own, put end to end, and are not a
+    robot's.
+    """
+    return SerialChain.from_placements(
+        " + ".join(chain.name for chain in chains),
+        np.concatenate([chain.placements for chain in chains]),
+        np.concatenate([chain.axes for chain in chains]),
+        joint_names=[name for chain in chains for name in chain.joint_names],
+        lower=np.concatenate([chain.lower for chain in chains]),
+        upper=np.concatenate([chain.upper for chain in chains]),
+        velocity_limits=np.concatenate([chain.velocity_limits for chain in chains]),
+        joint_kinds=[kind for chain in chains for kind in chain.joint_kinds],
+    )
 
-    def step(self, reference: FloatArray, dt: float) -> FloatArray:
-        """Step every arm's physics by ``dt`` [s] under its part of ``reference`` [rad]."""
-        return np.concatenate([plant.step(reference[part], dt) for plant, part in self._arms])
 
-    @property
-    def velocities(self) -> FloatArray:
-        """Joint velocities of all arms [rad/s]."""
-        return np.concatenate([p.velocities for p in self.plants])
+def arms_mjcf(chains: Sequence[SerialChain], physics_rate_hz: float) -> str:
+    """One MJCF model of every arm, each arm's generated bodies under one world body.
 
-    @property
-    def efforts(self) -> FloatArray:
-        """Servo torques of all arms [N·m]."""
-        return np.concatenate([p.efforts for p in self.plants])
+    Each arm is :func:`~pyclik.sim.mujoco_plant.chain_mjcf`'s model of it (the default
+    inertias); arm ``k``'s tool site is renamed ``tool<k>``.
 
-    def extremes(self, names: Sequence[str]) -> str:
-        """Each joint's lowest and highest position [rad] and peak |τ| [N·m] since reset."""
-        low, high = (
-            np.concatenate(parts)
-            for parts in zip(*(p.position_extremes for p in self.plants), strict=True)
+    Raises:
+        InvalidInputError: Two arms share a joint name.
+    """
+    from pyclik.sim.mujoco_plant import TOOL_SITE, chain_mjcf
+
+    names = [name for chain in chains for name in chain.joint_names]
+    shared = sorted({name for name in names if names.count(name) > 1})
+    if shared:
+        raise InvalidInputError(
+            f"arms: expected every joint name once, got {', '.join(shared)} in several arms"
         )
-        peak = np.concatenate([p.peak_efforts for p in self.plants])
-        return ", ".join(
-            f"{name} [{a:.6f}, {b:.6f}] rad peak {t:.3f} N·m"
-            for name, a, b, t in zip(names, low, high, peak, strict=True)
-        )
+    documents = [
+        ElementTree.fromstring(chain_mjcf(chain, physics_rate_hz=physics_rate_hz))
+        for chain in chains
+    ]
+    for index, document in enumerate(documents):
+        for site in document.iter("site"):
+            site.set("name", f"{TOOL_SITE}{index}")
+    model = documents[0]
+    model.set("model", "arms")
+    world = next(model.iter("worldbody"))
+    for document in documents[1:]:
+        world.extend(list(next(document.iter("worldbody"))))
+    return ElementTree.tostring(model, encoding="unicode")
+
+
+def physics_extremes(plant: MujocoPlant, names: Sequence[str]) -> str:
+    """Each joint's lowest and highest position [rad] and peak |τ| [N·m] since reset."""
+    low, high = plant.position_extremes
+    return ", ".join(
+        f"{name} [{a:.6f}, {b:.6f}] rad peak {t:.3f} N·m"
+        for name, a, b, t in zip(names, low, high, plant.peak_efforts, strict=True)
+    )
 
 
 class SimulatedJoints:
     """Joints behind servo loops, with a command delay and measurement noise.
+
+    Thread-safe: commands may come from one thread while another advances the plant.
 
     Args:
         joint_names: The joints, in command order.
@@ -152,7 +197,7 @@ class SimulatedJoints:
         delay: float = 0.0,
         noise: float = 0.0,
         seed: int = 0,
-        plant: FirstOrderServoPlant | ArmPlants | None = None,
+        plant: FirstOrderServoPlant | MujocoPlant | None = None,
     ) -> None:
         self.joint_names = tuple(joint_names)
         self._index = {name: i for i, name in enumerate(self.joint_names)}
@@ -164,6 +209,7 @@ class SimulatedJoints:
         self._reference = self._q.copy()
         self._queue: collections.deque[tuple[float, FloatArray]] = collections.deque()
         self._last: float | None = None
+        self._lock = threading.Lock()
 
     def command(self, positions: Sequence[float], now: float) -> None:
         """Take a reference for every joint [rad], in order, received at ``now`` [s].
@@ -172,7 +218,8 @@ class SimulatedJoints:
             InvalidInputError: Wrong size or a non-finite value; the command is dropped.
         """
         reference = as_vector("command [rad]", positions, len(self.joint_names))
-        self._queue.append((now, reference))
+        with self._lock:
+            self._queue.append((now, reference))
 
     def command_by_name(self, names: Sequence[str], positions: Sequence[float], now: float) -> None:
         """Take references [rad] for the named joints; the others keep theirs.
@@ -189,32 +236,45 @@ class SimulatedJoints:
                 f"{len(positions)} positions"
             )
         values = as_vector("trajectory command [rad]", positions, len(names))
-        latest = self._queue[-1][1] if self._queue else self._reference
-        reference = latest.copy()
-        reference[[self._index[name] for name in names]] = values
-        self._queue.append((now, reference))
+        with self._lock:
+            latest = self._queue[-1][1] if self._queue else self._reference
+            reference = latest.copy()
+            reference[[self._index[name] for name in names]] = values
+            self._queue.append((now, reference))
 
     def step(self, now: float) -> FloatArray:
-        """Advance the plant to ``now`` [s]; return the measured positions [rad], (n,).
+        """Advance the plant to ``now`` [s]; return the measured positions [rad], (n,)."""
+        self.advance(now)
+        return self.measure()
+
+    def advance(self, now: float) -> None:
+        """Advance the plant to ``now`` [s].
 
         Each command takes over at its arrival time plus the delay, also between steps,
         so the plant integrates exactly the references in force over each interval.
         """
-        while self._queue and self._queue[0][0] + self.delay <= now:
-            received, reference = self._queue.popleft()
-            self._advance(received + self.delay)
-            self._reference = reference
-        self._advance(now)
+        with self._lock:
+            while self._queue and self._queue[0][0] + self.delay <= now:
+                received, reference = self._queue.popleft()
+                self._advance(received + self.delay)
+                self._reference = reference
+            self._advance(now)
+
+    def measure(self) -> FloatArray:
+        """The measured positions [rad], (n,): the plant's, plus the noise."""
+        with self._lock:
+            q = self._q.copy()
         if self.noise == 0.0:
-            return self._q.copy()
-        measured: FloatArray = self._q + self._rng.normal(0.0, self.noise, self._q.shape)
+            return q
+        measured: FloatArray = q + self._rng.normal(0.0, self.noise, q.shape)
         return measured
 
     def velocities_and_efforts(self) -> tuple[list[float], list[float]]:
         """The physics' joint velocities [rad/s] and torques [N·m]; empty for servo lags."""
-        if isinstance(self.plant, ArmPlants):
+        if isinstance(self.plant, FirstOrderServoPlant):
+            return [], []
+        with self._lock:
             return self.plant.velocities.tolist(), self.plant.efforts.tolist()
-        return [], []
 
     def _advance(self, until: float) -> None:
         """Integrate the plant under the current reference up to ``until`` [s]."""
@@ -222,6 +282,129 @@ class SimulatedJoints:
             self._q = self.plant.step(self._reference, until - self._last)
         if self._last is None or until > self._last:
             self._last = until
+
+
+class RealTimePhysics:
+    """Advances the joints by one physics period per period of the wall clock, in a thread.
+
+    Real hardware's servos run every period whatever the ROS side does; so does this loop,
+    beside the node's executor (MuJoCo and the servo kernel release the GIL while they
+    compute). A period whose step comes only in a later period (the thread was not
+    scheduled in time) is *late*: its step is taken then, so the simulated time keeps up
+    with the wall clock as long as the machine can keep up at all.
+
+    The thread also publishes the state, every ``state_period`` after the step that ends
+    it: a timer of the node's executor would hold the GIL for each of its callbacks
+    (rclpy's executor is Python) and delay the physics periods that fall in them.
+
+    Like ros2_control's controller manager, the thread asks for real-time scheduling
+    (``SCHED_FIFO`` at ``priority``), so that other processes on a busy machine do not
+    delay its periods; where that is not permitted it runs under ordinary scheduling, and
+    :meth:`start` says so. On the 2-core machine at load 6, two arms had 30 % of their
+    periods late under ordinary scheduling and 0.02 % under ``SCHED_FIFO``.
+
+    Args:
+        joints: The joints to advance.
+        period: Physics period [s].
+        publish: Called with the time [s] after the steps that end each state period.
+        state_period: Period of ``publish`` [s], at least ``period``.
+        priority: ``SCHED_FIFO`` priority of the thread, 1 to 99; 0 for ordinary scheduling.
+
+    If the plant or ``publish`` fails, the thread ends and :meth:`check` raises the error.
+    """
+
+    def __init__(
+        self,
+        joints: SimulatedJoints,
+        period: float,
+        publish: Callable[[], None],
+        state_period: float,
+        priority: int = 0,
+    ) -> None:
+        if not 0 <= priority <= 99:
+            raise InvalidInputError(
+                f"parameter physics_priority: expected 0 (ordinary scheduling) to 99, "
+                f"got {priority}"
+            )
+        self.joints = joints
+        self.period = as_positive("physics period [s]", period)
+        self.state_period = max(self.period, as_positive("state period [s]", state_period))
+        self.priority = priority
+        self.scheduling = ""
+        self.steps = 0
+        self.late = 0
+        self.largest_lag = 0.0
+        self.wall_time = 0.0
+        self.error: Exception | None = None
+        self._publish = publish
+        self._scheduled = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="physics", daemon=True)
+
+    def start(self) -> str:
+        """Start stepping from now; return the thread's scheduling, in words."""
+        self._thread.start()
+        self._scheduled.wait()
+        return self.scheduling
+
+    def stop(self) -> None:
+        """Stop stepping and wait for the thread."""
+        self._stop.set()
+        self._thread.join()
+
+    def check(self) -> None:
+        """Raise the error that stopped the physics, if one did."""
+        if self.error is not None:
+            raise self.error
+
+    def report(self) -> str:
+        """Steps, real-time factor, late periods and the largest lag, as one line."""
+        simulated = self.steps * self.period
+        factor = simulated / self.wall_time if self.wall_time > 0.0 else math.nan
+        share = self.late / self.steps if self.steps else 0.0
+        return (
+            f"physics timing: {self.steps} steps of {self.period * 1e3:g} ms, "
+            f"{simulated:.3f} s simulated in {self.wall_time:.3f} s (real-time factor "
+            f"{factor:.4f}); {self.late} late ({share * 100:.3f} %), largest lag "
+            f"{self.largest_lag * 1e3:.2f} ms"
+        )
+
+    def _schedule(self) -> str:
+        """Ask for ``SCHED_FIFO`` for this thread; what it got, in words."""
+        if self.priority == 0:
+            return "ordinary scheduling"
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+        except (OSError, AttributeError) as exc:  # not permitted, or not Linux
+            return f"ordinary scheduling (SCHED_FIFO priority {self.priority} refused: {exc})"
+        return f"SCHED_FIFO priority {self.priority}"
+
+    def _run(self) -> None:
+        self.scheduling = self._schedule()
+        self._scheduled.set()
+        start = time.monotonic()
+        published = -math.inf
+        try:
+            self.joints.advance(start)
+            while not self._stop.is_set():
+                wait = start + (self.steps + 1) * self.period - time.monotonic()
+                if wait > 0.0:
+                    time.sleep(wait)
+                due = int((time.monotonic() - start) / self.period)
+                if due <= self.steps:
+                    continue
+                simulated = start + due * self.period
+                self.joints.advance(simulated)
+                self.late += due - self.steps - 1
+                self.steps = due
+                self.wall_time = time.monotonic() - start
+                self.largest_lag = max(self.largest_lag, self.wall_time - due * self.period)
+                if simulated - published >= self.state_period - 0.5 * self.period:
+                    published = simulated
+                    self._publish()
+        # The thread's boundary: whatever failed is raised again in the node (check).
+        except Exception as exc:
+            self.error = exc
 
 
 def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
@@ -291,8 +474,8 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             except PyclikError as exc:
                 logger.error(f"command dropped: {exc}", throttle_duration_sec=1.0)
 
-        def on_timer() -> None:
-            measured = joints.step(time.monotonic())
+        def publish() -> None:
+            measured = joints.measure()
             message = JointState()
             message.header.stamp = node.get_clock().now().to_msg()
             message.name = names
@@ -300,26 +483,56 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             message.velocity, message.effort = joints.velocities_and_efforts()
             publisher.publish(message)
 
+        physics = (
+            None
+            if plant is None
+            else RealTimePhysics(
+                joints,
+                plant.timestep,
+                publish,
+                1.0 / rate_hz,
+                int(p["physics_priority"]),
+            )
+        )
+
+        def on_timer() -> None:  # servo lags: exact over any interval, stepped as published
+            joints.advance(time.monotonic())
+            publish()
+
+        if physics is None:
+            node.create_timer(1.0 / rate_hz, on_timer)
+        else:
+            # Wakes the executor, so that it sees a signal (and a failed physics) soon.
+            node.create_timer(WATCH_PERIOD, physics.check)
         node.create_subscription(
             Float64MultiArray, f"/{p['position_controller']}/commands", on_command, 10
         )
         node.create_subscription(
             JointTrajectory, f"/{p['trajectory_controller']}/joint_trajectory", on_trajectory, 10
         )
-        node.create_timer(1.0 / rate_hz, on_timer)
         logger.info(
             f"ready: {len(names)} joints ({', '.join(names)}), servo bandwidth "
             f"{float(p['bandwidth']):g} rad/s, delay {joints.delay:g} s, noise "
             f"{joints.noise:g} rad; {p['joint_states_topic']} at {rate_hz:g} Hz"
             + (f"; physics: {joints.plant!r}" if plant is not None else "")
         )
-        spin(node)
+        if physics is not None:
+            scheduling = physics.start()
+            (logger.info if "refused" not in scheduling else logger.warning)(
+                f"physics thread: {scheduling}"
+            )
+        try:
+            spin(node)
+        finally:
+            if physics is not None:
+                physics.stop()
+                logger.info(physics.report())
         if plant is not None:
-            logger.info(f"physics over every step: {plant.extremes(names)}")
+            logger.info(f"physics over every step: {physics_extremes(plant, names)}")
     return 0
 
 
-def physics_plant(parameters: dict[str, Any], chains: Sequence[SerialChain]) -> ArmPlants | None:
+def physics_plant(parameters: dict[str, Any], chains: Sequence[SerialChain]) -> MujocoPlant | None:
     """The MuJoCo arms of ``physics:=mujoco``; None (servo lags) for ``physics:=servo``.
 
     Raises:
@@ -346,4 +559,4 @@ def physics_plant(parameters: dict[str, Any], chains: Sequence[SerialChain]) -> 
         torque_limit=float(parameters["torque_limit"]),
         gravity_compensation=parameters["gravity_compensation"],
     )
-    return ArmPlants(chains, servo, float(parameters["physics_rate_hz"]))
+    return arms_plant(chains, servo, float(parameters["physics_rate_hz"]))
