@@ -89,7 +89,9 @@ def write_inputs(folder: Path, arms: int, seconds: float) -> tuple[Path, Path]:
     return arms_file, motion
 
 
-def measure(folder: Path, arms: int, seconds: float, domain: int) -> dict[str, Any]:
+def measure(
+    folder: Path, arms: int, seconds: float, domain: int, rate_hz: float | None
+) -> dict[str, Any]:
     """One run of ``arms`` arms in ``folder``; the numbers the module docstring lists."""
     arms_file, motion = write_inputs(folder, arms, seconds)
     env = {
@@ -106,7 +108,8 @@ def measure(folder: Path, arms: int, seconds: float, domain: int) -> dict[str, A
     with hardware_log.open("w") as hw_out, controller_log.open("w") as out:
         try:
             hardware = subprocess.Popen(
-                [PYCLIK, "ros", "sim-hw", "--physics", "mujoco", "--arms", str(arms_file)],
+                [PYCLIK, "ros", "sim-hw", "--physics", "mujoco", "--arms", str(arms_file)]
+                + ([] if rate_hz is None else ["-p", f"rate_hz:={rate_hz:g}"]),
                 env=env,
                 stdout=hw_out,
                 stderr=hw_out,
@@ -114,8 +117,14 @@ def measure(folder: Path, arms: int, seconds: float, domain: int) -> dict[str, A
             processes.append(hardware)
             wait_for(hardware_log, r"ready:", 60.0, hardware)
             controller = subprocess.Popen(
-                [PYCLIK, "ros", "controller", "--arms", str(arms_file), "--motion", str(motion)]
-                + ["--log-dir", str(logs)],
+                [
+                    PYCLIK,
+                    "ros",
+                    "controller",
+                    *("--arms", str(arms_file), "--motion", str(motion)),
+                    "--log-dir",
+                    str(logs),
+                ],
                 env=env,
                 stdout=out,
                 stderr=out,
@@ -160,12 +169,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--arms", type=int, nargs="+", default=[1, 5, 8], help="arm counts N")
     parser.add_argument("--seconds", type=float, default=10.0, help="duration of the ellipse")
+    parser.add_argument(
+        "--rate-hz", type=float, help="rate of /joint_states (default sim-hw's, 500 Hz)"
+    )
     parser.add_argument("--json", type=Path, help="also write the results to this file")
     args = parser.parse_args()
     results = []
     for index, arms in enumerate(args.arms):
         with tempfile.TemporaryDirectory() as folder:
-            result = measure(Path(folder), arms, args.seconds, 1 + (os.getpid() + index) % 100)
+            domain = 1 + (os.getpid() + index) % 100
+            result = measure(Path(folder), arms, args.seconds, domain, args.rate_hz)
         results.append(result)
         errors = result["position_error_max_mm"]
         print(

@@ -9,6 +9,7 @@ its test ends, whatever happened.
 import contextlib
 import itertools
 import json
+import math
 import os
 import re
 import signal
@@ -545,8 +546,9 @@ def test_a_soft_solver_with_tight_limits_needs_the_clamp(ros: Launcher) -> None:
     assert summary(ros.folder, "fast_line_right")["clamp_cycles"] == int(found.group(1))
 
 
+@pytest.mark.parametrize("physics", ["servo", "mujoco"])
 def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
-    ros: Launcher, client: Client, capsys: pytest.CaptureFixture[str]
+    ros: Launcher, client: Client, capsys: pytest.CaptureFixture[str], physics: str
 ) -> None:
     from std_msgs.msg import Float64MultiArray, String
 
@@ -562,7 +564,7 @@ def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
         100,
     )
     start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
-    sim_hw = ros.start("sim_hw", "ros", "sim-hw")
+    sim_hw = ros.start("sim_hw", "ros", "sim-hw", "--physics", physics)
     controller = ros.start("controller", "ros", "controller", "--log-dir", str(ros.folder / "runs"))
 
     # Start only once this client hears the commands and the controller hears it, so that
@@ -642,7 +644,7 @@ def test_paper_ellipse_on_the_physics_twin_keeps_theta1_inside_by_the_physics_st
         str(arms),
         hardware=("--physics", "mujoco", "--arms", str(arms)),
     )
-    sim_hw.wait_for(r"physics: MujocoPlant\(right_arm, bandwidth=30 rad/s", timeout=30.0)
+    sim_hw.wait_for(r"physics: MujocoPlant\(right_arm \+ left_arm, bandwidth=30 rad/s", 30.0)
     controller.wait_for(r"finished paper_ellipse\.yaml after", timeout=60.0)
     sim_hw.stop()
     extremes = sim_hw.wait_for(
@@ -716,3 +718,104 @@ def test_dual_arm_urdf_robot_over_dds(ros: Launcher, capsys: pytest.CaptureFixtu
         show(capsys, f"Talos {arm} arm: max normalised position error {error * 1e3:.3f} mm")
         assert error < TRACKING_TOLERANCE
         assert run.metrics().limit_violation_samples == 0
+
+
+def relay_faults(
+    ros: Launcher, client: Client, physics: str, first: Callable[[Any], None]
+) -> tuple[Node, Callable[[Callable[[Any], None] | None], None], list[str], list[list[float]]]:
+    """The hardware's joint states relayed to the controller through ``client``, faults added.
+
+    The simulated hardware publishes on /hardware/joint_states; the client passes each
+    message on to /joint_states after the fault in force (a function that edits it, or None),
+    ``first`` from the start. Returns the controller, the setter of the fault, the status
+    lines and the commands.
+    """
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray, String
+
+    status: list[str] = []
+    commands: list[list[float]] = []
+    fault: list[Callable[[Any], None] | None] = [first]
+    client.node.create_subscription(
+        String, "/pyclik_controller/status", lambda m: status.append(m.data), 50
+    )
+    client.node.create_subscription(
+        Float64MultiArray,
+        "/forward_position_controller/commands",
+        lambda m: commands.append(list(m.data)),
+        100,
+    )
+    relayed = client.node.create_publisher(JointState, "/joint_states", 10)
+
+    def relay(message: Any) -> None:
+        edit = fault[0]
+        if edit is not None:
+            edit(message)
+        relayed.publish(message)
+
+    client.node.create_subscription(JointState, "/hardware/joint_states", relay, 10)
+    hardware = ("--physics", physics, "-p", "joint_states_topic:=/hardware/joint_states")
+    ros.start("sim_hw", "ros", "sim-hw", *hardware)
+    controller = ros.start("controller", "ros", "controller", "--log-dir", str(ros.folder / "runs"))
+    return controller, lambda edit: fault.__setitem__(0, edit), status, commands
+
+
+def _drop_last_joint(message: Any) -> None:
+    message.name, message.position = message.name[:-1], message.position[:-1]
+
+
+def _drop_last_position(message: Any) -> None:
+    message.position = message.position[:-1]
+
+
+def _nan_at_joint3(message: Any) -> None:
+    message.position[2] = math.nan
+
+
+def _joint1_beyond_its_limit(message: Any) -> None:
+    message.position[0] = 3.0
+
+
+@pytest.mark.parametrize("physics", ["servo", "mujoco"])
+def test_bad_joint_states_from_the_hardware_are_rejected_and_a_bad_one_mid_motion_holds(
+    ros: Launcher, client: Client, physics: str
+) -> None:
+    from std_msgs.msg import String
+
+    controller, set_fault, status, commands = relay_faults(ros, client, physics, _drop_last_joint)
+    controller.wait_for("ready:", timeout=30.0)
+
+    def said(text: str) -> Callable[[], bool]:
+        return lambda: any(text in line for line in status)
+
+    rejected = "joint state rejected: joint state: "
+    faults = [
+        (_drop_last_joint, "missing joint(s) joint14; expected all of joint1"),
+        (_drop_last_position, "expected one position per name, got 14 names and 13 positions"),
+        (_nan_at_joint3, "joint3 = nan rad rejected; expected a finite value"),
+        (_joint1_beyond_its_limit, "joint1 = 3.0 rad rejected; expected a finite value"),
+    ]
+    for edit, message in faults:
+        set_fault(edit)
+        assert client.spin_until(said(rejected + message), 30.0, lambda: None), status
+    assert commands == []  # no command without a valid joint state
+
+    set_fault(None)
+    assert client.spin_until(lambda: len(commands) > 5, 10.0, lambda: None), status
+    # Idle, the controller holds the arm where the hardware first said it was: at rest at 0.
+    np.testing.assert_allclose(commands[-1], 0.0, atol=1e-3)
+
+    start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
+    assert client.spin_until(
+        said("started paper_ellipse.yaml"),
+        30.0,
+        lambda: start.publish(String(data=str(MOTIONS / "paper_ellipse.yaml"))),
+    ), status
+    client.spin_until(lambda: False, 1.0, lambda: None)
+    set_fault(_nan_at_joint3)  # the feedback goes bad mid-motion: it counts as none
+    holding = "holding the last commanded reference: no valid joint state for"
+    assert client.spin_until(said(holding), 10.0, lambda: None), status
+    controller.wait_for(r"aborted: no valid joint state .*; log ", timeout=10.0)
+    run = read_run_csv(ros.folder / "runs" / "paper_ellipse_right.csv")
+    assert 0.5 < run.time[-1] < 5.0
+    assert np.all(np.isfinite(run.joint_positions))

@@ -1,4 +1,5 @@
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -6,8 +7,14 @@ import pytest
 
 from pyclik.errors import InvalidInputError
 from pyclik.paper.humanoid import humanoid_arm
-from pyclik.ros.sim_hw import ArmPlants, SimulatedJoints, physics_defaults, physics_plant
-from pyclik.sim.mujoco_plant import CascadedServo
+from pyclik.ros.sim_hw import (
+    RealTimePhysics,
+    SimulatedJoints,
+    arms_plant,
+    physics_defaults,
+    physics_plant,
+)
+from pyclik.sim.mujoco_plant import CascadedServo, MujocoPlant
 
 NAMES = ("a", "b", "c")
 
@@ -59,7 +66,7 @@ def test_noise_is_on_the_measurement_only() -> None:
 
 def test_mujoco_arms_follow_commands_and_report_velocities_and_efforts() -> None:
     arms = [humanoid_arm("right"), humanoid_arm("left")]
-    plant = ArmPlants(arms, CascadedServo(), 1000.0)
+    plant = arms_plant(arms, CascadedServo(), 1000.0)
     names = [name for arm in arms for name in arm.joint_names]
     joints = SimulatedJoints(names, np.zeros(14), bandwidth=30.0, plant=plant)
     joints.step(0.0)
@@ -71,8 +78,66 @@ def test_mujoco_arms_follow_commands_and_report_velocities_and_efforts() -> None
     assert np.all(np.sign(velocities) == np.sign(target))
     np.testing.assert_allclose(joints.step(2.0), target, atol=1e-4)
     assert np.all(np.abs(moving) < np.abs(target))
-    assert plant.plants[0].data.time == pytest.approx(2.0)
-    assert plant.plants[1].data.time == pytest.approx(2.0)
+    assert plant.data.time == pytest.approx(2.0)
+
+
+def test_one_model_of_every_arm_moves_each_arm_as_its_own_plant_would() -> None:
+    arms = [humanoid_arm("right"), humanoid_arm("left")]
+    together = arms_plant(arms, CascadedServo(), 1000.0)
+    alone = [MujocoPlant(arm) for arm in arms]
+    rng = np.random.default_rng(7)
+    q0 = rng.uniform(-0.5, 0.5, 14)
+    together.reset(q0)
+    for k, plant in enumerate(alone):
+        plant.reset(q0[7 * k : 7 * k + 7])
+    for _ in range(5):
+        reference = rng.uniform(-1.0, 1.0, 14)
+        q = together.step(reference, 0.1)
+        each = [plant.step(reference[7 * k : 7 * k + 7], 0.1) for k, plant in enumerate(alone)]
+        np.testing.assert_allclose(q, np.concatenate(each), atol=1e-12)
+        np.testing.assert_allclose(
+            together.efforts, np.concatenate([p.efforts for p in alone]), atol=1e-9
+        )
+
+
+def test_arms_sharing_a_joint_name_are_refused() -> None:
+    with pytest.raises(InvalidInputError, match=r"joint_names: expected 14 distinct names"):
+        arms_plant([humanoid_arm("right")] * 2, CascadedServo(), 1000.0)
+
+
+def test_real_time_physics_steps_every_period_and_publishes_at_its_rate() -> None:
+    arms = [humanoid_arm("right")]
+    plant = arms_plant(arms, CascadedServo(), 1000.0)
+    joints = SimulatedJoints(arms[0].joint_names, np.zeros(7), bandwidth=30.0, plant=plant)
+    published: list[int] = []
+    physics = RealTimePhysics(joints, plant.timestep, lambda: published.append(1), 0.004)
+    assert physics.start() == "ordinary scheduling"
+    time.sleep(0.3)
+    physics.stop()
+    physics.check()
+    assert physics.steps > 100
+    # Every period is stepped, late or not: the simulated time is the steps' time.
+    assert plant.data.time == pytest.approx(physics.steps * 0.001, abs=1e-9)
+    assert 0 <= physics.late < physics.steps
+    # One state every 4 steps; a late step pushes the next one back by its period.
+    assert (physics.steps - physics.late) / 4 - 1 <= len(published) <= physics.steps / 4 + 1
+    assert f"{physics.steps} steps of 1 ms" in physics.report()
+
+
+def test_real_time_physics_hands_its_failure_to_the_node() -> None:
+    joints = SimulatedJoints(NAMES, np.zeros(3), bandwidth=10.0)
+
+    def fail() -> None:
+        raise InvalidInputError("publish failed")
+
+    physics = RealTimePhysics(joints, 0.001, fail, 0.001)
+    physics.start()
+    time.sleep(0.05)
+    physics.stop()
+    with pytest.raises(InvalidInputError, match="publish failed"):
+        physics.check()
+    with pytest.raises(InvalidInputError, match="physics_priority: expected 0"):
+        RealTimePhysics(joints, 0.001, fail, 0.001, priority=100)
 
 
 def test_servo_lags_report_no_velocities_or_efforts() -> None:
@@ -88,4 +153,4 @@ def test_physics_parameters_need_mujoco() -> None:
     with pytest.raises(InvalidInputError, match="parameter physics: expected one of"):
         physics_plant({**parameters, "physics": "bullet"}, [humanoid_arm("right")])
     mujoco = physics_plant({**parameters, "physics": "mujoco"}, [humanoid_arm("right")])
-    assert isinstance(mujoco, ArmPlants)
+    assert isinstance(mujoco, MujocoPlant)

@@ -137,19 +137,11 @@ def arms_mjcf(chains: Sequence[SerialChain], physics_rate_hz: float) -> str:
     """One MJCF model of every arm, each arm's generated bodies under one world body.
 
     Each arm is :func:`~pyclik.sim.mujoco_plant.chain_mjcf`'s model of it (the default
-    inertias); arm ``k``'s tool site is renamed ``tool<k>``.
-
-    Raises:
-        InvalidInputError: Two arms share a joint name.
+    inertias); arm ``k``'s tool site is renamed ``tool<k>``. The joint names must differ
+    between the arms (:func:`joint_set` checks it).
     """
     from pyclik.sim.mujoco_plant import TOOL_SITE, chain_mjcf
 
-    names = [name for chain in chains for name in chain.joint_names]
-    shared = sorted({name for name in names if names.count(name) > 1})
-    if shared:
-        raise InvalidInputError(
-            f"arms: expected every joint name once, got {', '.join(shared)} in several arms"
-        )
     documents = [
         ElementTree.fromstring(chain_mjcf(chain, physics_rate_hz=physics_rate_hz))
         for chain in chains
