@@ -12,11 +12,17 @@ whose last point is taken as the reference by joint name at once (the plant's la
 in for the interpolation). A command of the wrong size, with unknown joints or non-finite
 values is ignored and logged.
 
-With ``physics:=mujoco`` (``pyclik ros sim-hw --physics mujoco``) each arm is a
-:class:`~pyclik.sim.mujoco_plant.MujocoPlant` instead: rigid-body dynamics at
-``physics_rate_hz`` (1 kHz), each joint behind a cascaded position servo of position-loop
-``bandwidth``, and ``/joint_states`` carries the joint velocities and the servo torques
-(efforts) as well. The masses and inertias are the assumed ones of
+With ``physics:=mujoco`` (``pyclik ros sim-hw --physics mujoco``) the arms are one
+:class:`~pyclik.sim.mujoco_plant.MujocoPlant` of every arm (:func:`arms_plant`: one model,
+so one physics step advances them all): rigid-body dynamics at ``physics_rate_hz``
+(1 kHz), each joint behind a cascaded position servo of position-loop ``bandwidth``, and
+``/joint_states`` carries the joint velocities and the servo torques (efforts) as well.
+The physics runs in a thread of its own, one step per period of the wall clock
+(:class:`RealTimePhysics`, ``SCHED_FIFO`` at ``physics_priority`` where permitted), which
+publishes ``/joint_states`` at ``rate_hz``: the physics rate is the servos', the state
+rate only needs to be a few times the controller's 100 Hz. When the node stops it logs
+the physics timing (real-time factor, late periods) and each joint's extremes and peak
+torque. The masses and inertias are the assumed ones of
 :func:`~pyclik.sim.mujoco_plant.default_link_inertias`.
 
 Parameters (``-p NAME:=VALUE``): ``arms_file``, ``rate_hz`` (500), ``bandwidth``
@@ -24,7 +30,8 @@ Parameters (``-p NAME:=VALUE``): ``arms_file``, ``rate_hz`` (500), ``bandwidth``
 ``initial_positions`` (all zeros), ``position_controller``, ``trajectory_controller``,
 ``joint_states_topic``, ``physics`` (``servo`` or ``mujoco``); with ``physics:=mujoco``
 only: ``physics_rate_hz`` (1000 Hz), ``velocity_bandwidth`` (200 rad/s),
-``torque_limit`` (40 N·m), ``gravity_compensation`` (true).
+``torque_limit`` (40 N·m), ``gravity_compensation`` (true), ``physics_priority`` (50;
+0 for ordinary scheduling).
 """
 
 from __future__ import annotations
