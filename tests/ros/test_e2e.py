@@ -401,6 +401,23 @@ class Client:
         self.node = node
         self.executor = executor
 
+    def status_and_commands(self) -> tuple[list[str], list[list[float]]]:
+        """Lists that fill with the controller's status lines and position commands."""
+        from std_msgs.msg import Float64MultiArray, String
+
+        status: list[str] = []
+        commands: list[list[float]] = []
+        self.node.create_subscription(
+            String, "/pyclik_controller/status", lambda m: status.append(m.data), 50
+        )
+        self.node.create_subscription(
+            Float64MultiArray,
+            "/forward_position_controller/commands",
+            lambda m: commands.append(list(m.data)),
+            100,
+        )
+        return status, commands
+
     def spin_until(
         self, done: Callable[[], bool], timeout: float, every: Callable[[], Any]
     ) -> bool:
@@ -550,19 +567,9 @@ def test_a_soft_solver_with_tight_limits_needs_the_clamp(ros: Launcher) -> None:
 def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
     ros: Launcher, client: Client, capsys: pytest.CaptureFixture[str], physics: str
 ) -> None:
-    from std_msgs.msg import Float64MultiArray, String
+    from std_msgs.msg import String
 
-    status: list[str] = []
-    commands: list[list[float]] = []
-    client.node.create_subscription(
-        String, "/pyclik_controller/status", lambda m: status.append(m.data), 50
-    )
-    client.node.create_subscription(
-        Float64MultiArray,
-        "/forward_position_controller/commands",
-        lambda m: commands.append(list(m.data)),
-        100,
-    )
+    status, commands = client.status_and_commands()
     start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
     sim_hw = ros.start("sim_hw", "ros", "sim-hw", "--physics", physics)
     controller = ros.start("controller", "ros", "controller", "--log-dir", str(ros.folder / "runs"))
@@ -731,20 +738,9 @@ def relay_faults(
     lines and the commands.
     """
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray, String
 
-    status: list[str] = []
-    commands: list[list[float]] = []
+    status, commands = client.status_and_commands()
     fault: list[Callable[[Any], None] | None] = [first]
-    client.node.create_subscription(
-        String, "/pyclik_controller/status", lambda m: status.append(m.data), 50
-    )
-    client.node.create_subscription(
-        Float64MultiArray,
-        "/forward_position_controller/commands",
-        lambda m: commands.append(list(m.data)),
-        100,
-    )
     relayed = client.node.create_publisher(JointState, "/joint_states", 10)
 
     def relay(message: Any) -> None:
