@@ -8,22 +8,29 @@ from __future__ import annotations
 
 import io
 import re
+import signal
+import subprocess
+import sys
+import threading
 import time
 import urllib.request
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 from PIL import Image
 
+from helpers import PANDA_URDF, load_script
 from pyclik.control.controller import ClikController
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.paper.parameters import GAINS_KP2, ellipse_trajectory
+from pyclik.robot.chain import SerialChain
 from pyclik.sim.simulation import simulate
 from pyclik.typing import FloatArray
-from pyclik.view.browser import BrowserView, LiveView
-from pyclik.view.scene import ArmTrack
+from pyclik.view.browser import BrowserView, LiveRun, LiveView
+from pyclik.view.scene import ArmTrack, load_meshes, visual_poses
 from pyclik.view.screenshot import Page, open_page
 
 WIDTH, HEIGHT = 800, 600
@@ -77,8 +84,9 @@ def view(track: ArmTrack) -> Iterator[BrowserView]:
     shown.close()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def page(view: BrowserView) -> Iterator[Page]:
+    # One page per test: playwright's sync API cannot run while another test's is open.
     with open_page(view.url, WIDTH, HEIGHT) as opened:
         yield opened
 
@@ -138,6 +146,40 @@ def test_every_request_stays_on_the_view(view: BrowserView, page: Page) -> None:
     assert not foreign
 
 
+def test_a_urdf_arm_is_drawn_with_its_meshes() -> None:
+    panda = SerialChain.from_urdf(PANDA_URDF, base="panda_link0", tip="panda_hand")
+    meshes = load_meshes(panda)
+    assert meshes is not None
+    q = np.array([0.3, -0.4, 0.2, -2.0, 0.1, 1.8, 0.6])
+    shown = BrowserView({"panda": panda}, port=0)
+    try:
+        shown.publish(0.0, {"panda": (q, None, None)})
+        deadline = time.monotonic() + 30.0
+        while shown.frames == 0 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        (nodes,) = shown._nodes.values()
+        assert nodes.meshes is not None
+        assert not nodes.links.visible  # the meshes replace the cylinders
+        with open_page(shown.url, WIDTH, HEIGHT) as opened:
+            drawn = image(opened.steady_screenshot())
+            for handle in nodes.meshes.frames.values():
+                handle.visible = False
+            bare = image(opened.steady_screenshot())
+            (client,) = shown.server.get_clients().values()
+    finally:
+        shown.close()
+    # The middle of each link's mesh, where pyclik's kinematics puts it, is drawn.
+    middles = np.array(
+        [
+            (pose @ np.append(mesh.bounding_box.centroid, 1.0))[:3]
+            for (_, mesh), pose in zip(meshes, visual_poses(panda, q), strict=True)
+        ]
+    )
+    assert changed_near(bare, drawn, project(client, middles), radius=2) == len(middles)
+    # Meshes, not lines: the arm covers a good part of the page.
+    assert np.mean(np.any(np.abs(bare - drawn) > 30.0, axis=2)) > 0.02
+
+
 def test_live_view_draws_in_its_own_process() -> None:
     chains = {side: humanoid_arm(side) for side in ("right", "left")}
     live = LiveView(chains, port=0)
@@ -161,3 +203,78 @@ def test_live_view_draws_in_its_own_process() -> None:
     assert found, summary
     # 30 per second are asked for; a loaded machine gets fewer, but the view did draw.
     assert int(found[1]) >= 5, summary
+
+
+def test_the_page_counts_the_updates_it_receives_and_draws() -> None:
+    live = LiveView({side: humanoid_arm(side) for side in ("right", "left")}, port=0)
+    running = threading.Event()
+    running.set()
+    publish = load_script("measure_view").publish_moving_arms
+    publisher = threading.Thread(target=publish, args=(live, running))
+    publisher.start()
+    try:
+        with open_page(live.url, WIDTH, HEIGHT) as opened:
+            moving = opened.count_frames(2.0)
+            running.clear()
+            publisher.join()
+            opened.page.wait_for_timeout(1000.0)
+            still = opened.count_frames(2.0)
+    finally:
+        running.clear()
+        publisher.join()
+        live.close()
+    assert moving.websocket_frames > 0
+    assert moving.messages > 0
+    assert 0 < moving.updated_frames <= moving.frames
+    assert moving.updated_frames <= moving.messages
+    # Once the arms stop, no update arrives and none is drawn.
+    assert still.websocket_frames == still.messages == still.updated_frames == 0
+    assert "updated frames drawn per second" in moving.summary()
+
+
+def test_simulate_view_is_live_then_replays_the_whole_run(tmp_path: Path) -> None:
+    wait_for = load_script("measure_view").wait_for
+    log = tmp_path / "simulate.log"
+    pyclik = Path(sys.executable).with_name("pyclik")
+    # Long enough at real time for Chromium to open the page on a busy machine.
+    command = [str(pyclik), "simulate", "--out", str(tmp_path / "run"), "--duration", "20"]
+    with log.open("w") as out:
+        process = subprocess.Popen([*command, "--view", "--port", "0"], stdout=out, stderr=out)
+    try:
+        url = wait_for(log, r"View at (http://\S+),", 120.0)[1]
+        with open_page(url, WIDTH, HEIGHT) as opened:
+            thumb = opened.page.locator(".mantine-Slider-thumb").first
+            live = opened.count_frames(1.5)
+            during = float(thumb.get_attribute("aria-valuemax") or "nan")
+            # At real time, the run is still being computed while the page shows it.
+            assert "Simulated" not in log.read_text()
+            wait_for(log, r"Replay of the run at", 120.0)
+            deadline = time.monotonic() + 30.0
+            while float(thumb.get_attribute("aria-valuemax") or "nan") < 20.0:
+                assert time.monotonic() < deadline, "the slider never spanned the run"
+                opened.page.wait_for_timeout(200.0)
+    finally:
+        process.send_signal(signal.SIGINT)
+        process.wait(timeout=30.0)
+    assert live.updated_frames > 0, live.summary()
+    assert 0.0 < during < 20.0
+    assert process.returncode == 130
+    assert re.search(r"pyclik simulate: view: \d+ scene updates", log.read_text())
+
+
+def test_a_live_run_is_paced_at_real_time_unless_told_otherwise() -> None:
+    arm = humanoid_arm("right")
+    run = simulate(ClikController(arm, gains=GAINS_KP2), ellipse_trajectory(1.0), label="right")
+    live = LiveView({"right": arm}, port=0)
+    try:
+        LiveRun(live, "right", real_time=False)(run)
+        started = time.perf_counter()
+        paced = LiveRun(live, "right")
+        for first in range(0, len(run.time), 10):
+            paced(run.rows(slice(first, first + 10)))
+        elapsed = time.perf_counter() - started
+    finally:
+        summary = live.close()
+    # Each sample waits for its time, counted from the first: the run takes its own length.
+    assert elapsed >= float(run.time[-1] - run.time[0])
+    assert re.match(r"view: [1-9]\d* scene updates", summary), summary

@@ -30,8 +30,13 @@ Parameters (``-p NAME:=VALUE``): ``arms_file``, ``rate_hz`` (500), ``bandwidth``
 ``initial_positions`` (all zeros), ``position_controller``, ``trajectory_controller``,
 ``joint_states_topic``, ``physics`` (``servo`` or ``mujoco``); with ``physics:=mujoco``
 only: ``physics_rate_hz`` (1000 Hz), ``velocity_bandwidth`` (200 rad/s),
-``torque_limit`` (40 N·m), ``gravity_compensation`` (true), ``physics_priority`` (50;
-0 for ordinary scheduling).
+``torque_limit`` (40 N·m), ``gravity_compensation`` (true), ``feedforward`` (``none``,
+``velocity`` or ``inertia``: :class:`~pyclik.sim.mujoco_plant.CascadedServo`),
+``command_period`` (0.01 s, the controller's period, over which the ``velocity`` and
+``inertia`` servos ramp to each command) and ``physics_priority`` (50; 0 for ordinary
+scheduling). On shutdown it logs each joint's range and peak torque over every physics
+step, and how far it passed the range of its references: the ``limit_margin`` the arms
+file's models need (:mod:`pyclik.ros.arms`).
 """
 
 from __future__ import annotations
@@ -90,6 +95,8 @@ def physics_defaults() -> dict[str, Any]:
         "velocity_bandwidth": CascadedServo().velocity_bandwidth,
         "torque_limit": DEFAULT_TORQUE_LIMIT,
         "gravity_compensation": True,
+        "feedforward": CascadedServo().feedforward,
+        "command_period": 0.01,
         "physics_priority": DEFAULT_PHYSICS_PRIORITY,
     }
 
@@ -165,11 +172,13 @@ def arms_mjcf(chains: Sequence[SerialChain], physics_rate_hz: float) -> str:
 
 
 def physics_extremes(plant: MujocoPlant, names: Sequence[str]) -> str:
-    """Each joint's lowest and highest position [rad] and peak |τ| [N·m] since reset."""
+    """Each joint's range [rad], peak |τ| [N·m] and overshoot past its references [rad]."""
     low, high = plant.position_extremes
     return ", ".join(
-        f"{name} [{a:.6f}, {b:.6f}] rad peak {t:.3f} N·m"
-        for name, a, b, t in zip(names, low, high, plant.peak_efforts, strict=True)
+        f"{name} [{a:.6f}, {b:.6f}] rad peak {t:.3f} N·m past the references {o:.7f} rad"
+        for name, a, b, t, o in zip(
+            names, low, high, plant.peak_efforts, plant.overshoot, strict=True
+        )
     )
 
 
@@ -186,6 +195,7 @@ class SimulatedJoints:
         noise: Standard deviation of the noise added to each measurement [rad].
         seed: Seed of the noise.
         plant: The joints' plant, default first-order servo lags of ``bandwidth``.
+        command_period: The physics' command period [s] (``MujocoPlant.command``).
     """
 
     def __init__(
@@ -197,12 +207,14 @@ class SimulatedJoints:
         noise: float = 0.0,
         seed: int = 0,
         plant: FirstOrderServoPlant | MujocoPlant | None = None,
+        command_period: float = 0.01,
     ) -> None:
         self.joint_names = tuple(joint_names)
         self._index = {name: i for i, name in enumerate(self.joint_names)}
         self.plant = plant or FirstOrderServoPlant(bandwidth)
         self.delay = as_non_negative("delay [s]", delay)
         self.noise = as_non_negative("noise [rad]", noise)
+        self.command_period = as_non_negative("command_period [s]", command_period)
         self._rng = np.random.default_rng(seed)
         self._q = self.plant.reset(as_vector("initial positions [rad]", q0, len(joint_names)))
         self._reference = self._q.copy()
@@ -257,6 +269,8 @@ class SimulatedJoints:
                 received, reference = self._queue.popleft()
                 self._advance(received + self.delay)
                 self._reference = reference
+                if not isinstance(self.plant, FirstOrderServoPlant):
+                    self.plant.command(reference, self.command_period)
             self._advance(now)
 
     def measure(self) -> FloatArray:
@@ -278,7 +292,11 @@ class SimulatedJoints:
     def _advance(self, until: float) -> None:
         """Integrate the plant under the current reference up to ``until`` [s]."""
         if self._last is not None and until > self._last:
-            self._q = self.plant.step(self._reference, until - self._last)
+            self._q = (
+                self.plant.step(self._reference, until - self._last)
+                if isinstance(self.plant, FirstOrderServoPlant)
+                else self.plant.advance(until - self._last)
+            )
         if self._last is None or until > self._last:
             self._last = until
 
@@ -451,6 +469,7 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             float(p["noise"]),
             int(p["seed"]),
             plant,
+            float(p["command_period"]),
         )
         rate_hz = as_positive("parameter rate_hz [Hz]", float(p["rate_hz"]))
         logger = node.get_logger()
@@ -557,5 +576,6 @@ def physics_plant(parameters: dict[str, Any], chains: Sequence[SerialChain]) -> 
         velocity_bandwidth=float(parameters["velocity_bandwidth"]),
         torque_limit=float(parameters["torque_limit"]),
         gravity_compensation=parameters["gravity_compensation"],
+        feedforward=str(parameters["feedforward"]),
     )
     return arms_plant(chains, servo, float(parameters["physics_rate_hz"]))
