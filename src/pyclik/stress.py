@@ -54,7 +54,7 @@ from pyclik.paper.parameters import ellipse_trajectory
 from pyclik.paper.runs import ExperimentSettings, hard_runs
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics
-from pyclik.sim.batch import BatchMetrics, simulate_batch
+from pyclik.sim.batch import KERNEL_MIN_RUNS, BatchMetrics, simulate_batch
 from pyclik.sim.verdict import Verdict, tenth
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
@@ -494,13 +494,18 @@ def sns_throughput(runs: int) -> float:
 
     Set 2 (the paper's ellipse, K_p2, 100 Hz, 1,001 steps) with position before
     orientation inside θ1 ∈ [0, 0.05] rad and ǀθ̇ǀ ≤ 1 rad/s: the box binds, as in
-    ``pyclik reproduce``. One warm-up run first, so compilation is not timed.
+    ``pyclik reproduce``. One warm-up run first, on the same path, so compilation is not timed.
     """
     settings = ExperimentSettings()
     spec = hard_runs(settings)[0]
     trajectory = ellipse_trajectory(settings.duration)
     controllers = [spec.controller()] * runs
-    simulate_batch(controllers[:1], trajectory, rate_hz=settings.rate_hz)
+    # Warm up the path the timed batch takes: the threads, or the kernel from
+    # KERNEL_MIN_RUNS runs on.
+    warm_up_from = 1 if runs >= KERNEL_MIN_RUNS else KERNEL_MIN_RUNS
+    simulate_batch(
+        controllers[:1], trajectory, rate_hz=settings.rate_hz, kernel_min_runs=warm_up_from
+    )
     tic = time.perf_counter()
     batch = simulate_batch(controllers, trajectory, rate_hz=settings.rate_hz)
     return runs * batch.time.size / (time.perf_counter() - tic)

@@ -117,6 +117,29 @@ def test_threads_give_the_batch_of_one_thread_bit_for_bit(
             )
 
 
+def test_the_prange_kernel_gives_the_batch_of_the_threads_bit_for_bit() -> None:
+    controllers, trajectories, plants = mixed_batch()
+    assert len(controllers) < batch_module.KERNEL_MIN_RUNS
+    q0 = np.random.default_rng(4).uniform(-0.05, 0.05, (len(controllers), 7))
+    q0[:, 0] = np.abs(q0[:, 0])
+    threaded = simulate_batch(controllers, trajectories, q0, plants=plants, record=True)
+    kernel = simulate_batch(
+        controllers, trajectories, q0, plants=plants, record=True, kernel_min_runs=1
+    )
+    assert {c.solver for c in controllers} == {"pinv", "dls", "sns"}
+    assert np.count_nonzero(threaded.metrics.scaled_steps) > 0  # the SNS box binds
+    for field in fields(BatchMetrics):
+        np.testing.assert_array_equal(
+            getattr(kernel.metrics, field.name), getattr(threaded.metrics, field.name)
+        )
+    assert kernel.verdicts == threaded.verdicts
+    for i in range(len(controllers)):
+        for name in ("joint_positions", "joint_references", "joint_velocities", "manipulability"):
+            np.testing.assert_array_equal(
+                getattr(kernel.run(i), name), getattr(threaded.run(i), name)
+            )
+
+
 def test_an_error_in_a_batch_thread_reaches_the_caller(monkeypatch: pytest.MonkeyPatch) -> None:
     controllers, trajectories, plants = mixed_batch()
 
@@ -214,6 +237,8 @@ def test_bad_batches_are_refused_by_name() -> None:
         simulate_batch([controller, controller], ELLIPSE, np.zeros((3, 7)))
     with pytest.raises(InvalidInputError, match="q0\\[1\\]"):
         simulate_batch([controller, controller], ELLIPSE, [[0.0] * 7, [np.nan] * 7])
+    with pytest.raises(InvalidInputError, match="kernel_min_runs of at least 1, got 0"):
+        simulate_batch([controller], ELLIPSE, kernel_min_runs=0)
 
     class Other:
         def reset(self, q0: np.ndarray) -> np.ndarray:

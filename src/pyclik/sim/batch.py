@@ -2,7 +2,8 @@
 
 Each run has its own controller (solver, K_p, λ², β, chain), start configuration, plant and
 trajectory; all share the control rate and the number of steps. The runs are spread over
-the CPU cores (one thread per core, each running one compiled run at a time) and each
+the CPU cores (one thread per core, each running one compiled run at a time, or for large
+batches a compiled ``prange`` loop, :data:`KERNEL_MIN_RUNS`) and each
 follows exactly the loop of :func:`pyclik.sim.simulation.simulate` through
 :func:`pyclik.control.compiled.clik_step` (or, for ``solver="sns"``,
 :func:`pyclik.control.compiled.sns_clik_step`, given the last period's θ̇ for its box), so a
@@ -19,11 +20,13 @@ from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import Any
 
 import numba
 import numpy as np
+from numba import prange
 
-from pyclik._jit import jit
+from pyclik._jit import jit, parallel_jit
 from pyclik.control.compiled import (
     DIAGNOSTICS_SIZE,
     HARD_HEAD,
@@ -93,6 +96,19 @@ _SUMMARY_SIZE = 28
 # numba.config sets its attributes at import, unknown to its type stubs.
 BATCH_THREADS: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
 """Threads :func:`simulate_batch` runs on: one per CPU core, or ``NUMBA_NUM_THREADS``."""
+
+KERNEL_MIN_RUNS = 5_000
+"""Runs from which :func:`simulate_batch` goes through its compiled ``prange`` kernel.
+
+The kernel runs claim 3's hard SNS task about 7 % faster than the threads (N = 10,000 on
+both cores, same process: 515,000 against 481,000 arm-steps/s, 0.14 ms less per run of
+1,001 steps), but its first call compiles the step again: about 11 CPU-seconds, then
+cached on disk. Within one process that pays only from about 80,000 runs; across processes
+it pays from the second. So the batches of ``pyclik reproduce`` and ``pyclik tune`` (at
+most 500 runs, tuning's chunks), of the stress suite (1,000 per period at its 10,000) and
+of the tests stay below and never compile it, and the throughput benchmarks (10,000) use
+it: a batch of 5,000 runs takes about as long as the compile.
+"""
 
 
 def fresh_summary(runs: int) -> FloatArray:
@@ -310,7 +326,8 @@ def run_steps(
             q[j] = reference[j] + (q[j] - reference[j]) * decay
 
 
-def _run_batch(
+def _run_arguments(
+    i: int | np.int64,
     placements: FloatArray,
     axes: FloatArray,
     tool: FloatArray,
@@ -337,17 +354,84 @@ def _run_batch(
     recorded_reference: FloatArray,
     recorded_velocity: FloatArray,
     recorded_diagnostics: FloatArray,
-) -> None:
-    """Every run through :func:`run_steps`, on :data:`BATCH_THREADS` threads, in place.
+) -> tuple[Any, ...]:
+    """The arguments of :func:`run_steps` for run ``i`` of a batch, in its order.
 
-    ``run_steps`` releases the GIL, so the threads compute in parallel and only take turns
-    to pass each run's arguments (a few µs against milliseconds of steps). A compiled
-    ``prange`` loop around ``run_steps`` would do the same, but numba optimises the whole
-    step again inside it: a third of the first run's compile, for no faster batch. Each
-    thread takes the next run when it finishes one, so a batch of slow SNS runs and fast
-    pinv runs keeps both cores busy to its end.
+    Plain Python for the thread path, which then calls the ``run_steps`` the streamed run
+    compiles too, and compiled into the ``prange`` kernel (:data:`_compiled_run_arguments`):
+    one list of the 28 arguments for both. ``first`` is an int64 on both paths, as the
+    streamed run passes it, so that all three share one machine code of ``run_steps``.
     """
-    runs = q0.shape[0]
+    c = chain_index[i]
+    t = trajectory_index[i]
+    # Without recording, the series arrays hold one unused row.
+    r = i if record else np.int64(0)
+    start = q0[i]
+    return (
+        placements[c],
+        axes[c],
+        tool[c],
+        lower[c],
+        upper[c],
+        speed_limits[c],
+        divergence[c],
+        settings[i],
+        hard[i],
+        start.copy(),
+        start.copy(),
+        np.zeros(start.shape[0]),
+        decay[i],
+        positions[t],
+        rotations[t],
+        twists[t],
+        eulers[t],
+        dt,
+        np.int64(0),
+        positions.shape[1],
+        edge,
+        summary[i],
+        worst_q[i],
+        record,
+        recorded_q[r],
+        recorded_reference[r],
+        recorded_velocity[r],
+        recorded_diagnostics[r],
+    )
+
+
+_compiled_run_arguments = jit(_run_arguments)
+
+
+@parallel_jit
+def _run_batch_kernel(runs: int, *batch: Any) -> None:
+    """Every run through :func:`run_steps`, spread over the cores by numba's ``prange``.
+
+    ``batch``: the arguments of :func:`_run_arguments` after the run's index.
+
+    Inside this kernel numba optimises the whole step again (about 11 CPU-s the first time,
+    cached on disk afterwards) and runs it faster than the thread path, most likely as it
+    marks the arrays of a parallel loop as not aliasing one another (see
+    :data:`KERNEL_MIN_RUNS`).
+    """
+    for run in prange(runs):
+        # prange counts in uint64; uint64 mixed with int64 would type as float64.
+        run_steps(*_compiled_run_arguments(np.int64(run), *batch))
+
+
+def _run_batch(runs: int, batch: tuple[Any, ...], kernel_min_runs: int) -> None:
+    """Every run of ``batch`` (the arguments of :func:`_run_arguments` after ``i``), in place.
+
+    From ``kernel_min_runs`` runs on, the compiled :func:`_run_batch_kernel`; below, the
+    threads: ``run_steps`` releases the GIL, so :data:`BATCH_THREADS` threads compute in
+    parallel and only take turns to pass each run's arguments (a few µs against
+    milliseconds of steps), and they call the ``run_steps`` the streamed run compiles too,
+    so a small batch adds nothing to the first run's compile. Each thread takes the next
+    run when it finishes one, so a batch of slow SNS runs and fast pinv runs keeps both
+    cores busy to its end.
+    """
+    if runs >= kernel_min_runs:
+        _run_batch_kernel(runs, *batch)
+        return
     following = iter(range(runs))
     handing_out = threading.Lock()
     stop = threading.Event()
@@ -358,40 +442,7 @@ def _run_batch(
                 i = next(following, None)
             if i is None:
                 return
-            c = chain_index[i]
-            t = trajectory_index[i]
-            # Without recording, the series arrays hold one unused row.
-            r = i if record else 0
-            run_steps(
-                placements[c],
-                axes[c],
-                tool[c],
-                lower[c],
-                upper[c],
-                speed_limits[c],
-                divergence[c],
-                settings[i],
-                hard[i],
-                q0[i].copy(),
-                q0[i].copy(),
-                np.zeros(q0.shape[1]),
-                float(decay[i]),
-                positions[t],
-                rotations[t],
-                twists[t],
-                eulers[t],
-                dt,
-                0,
-                positions.shape[1],
-                edge,
-                summary[i],
-                worst_q[i],
-                record,
-                recorded_q[r],
-                recorded_reference[r],
-                recorded_velocity[r],
-                recorded_diagnostics[r],
-            )
+            run_steps(*_run_arguments(i, *batch))
 
     threads = min(BATCH_THREADS, runs)
     if threads == 1:
@@ -730,6 +781,7 @@ def simulate_batch(
     duration: float | None = None,
     record: bool = False,
     labels: Sequence[str] | None = None,
+    kernel_min_runs: int = KERNEL_MIN_RUNS,
 ) -> BatchResult:
     """Run ``len(controllers)`` closed-loop simulations at once, as ``simulate`` runs one.
 
@@ -743,18 +795,26 @@ def simulate_batch(
         duration: Simulated time [s]; default the trajectories' common duration.
         record: Keep every run's time series, for :meth:`BatchResult.run`.
         labels: Name of each run, default ``run0, run1, …``.
+        kernel_min_runs: Batches of at least this many runs go through the compiled
+            ``prange`` kernel, smaller ones over threads (:data:`KERNEL_MIN_RUNS`); both
+            give the same results bit for bit.
 
     Returns:
         Per-run metrics and, with ``record``, the time series.
 
     Raises:
         InvalidInputError: On no controllers, mismatched joint counts or sequence lengths,
-            a bad ``q0``, rate or duration, or an unsupported objective or plant.
+            a bad ``q0``, rate, duration or ``kernel_min_runs``, or an unsupported
+            objective or plant.
         UnreachableError: A desired position lies beyond a chain's reach; nothing ran.
     """
     runs = len(controllers)
     if runs == 0:
         raise InvalidInputError("simulate_batch: expected at least one controller, got none")
+    if kernel_min_runs < 1:
+        raise InvalidInputError(
+            f"simulate_batch: expected kernel_min_runs of at least 1, got {kernel_min_runs}"
+        )
     chains: dict[int, SerialChain] = {}
     for controller in controllers:
         chains.setdefault(id(controller.chain), controller.chain)
@@ -831,7 +891,7 @@ def simulate_batch(
         np.zeros((kept, steps, n)),
         np.zeros((kept, steps, DIAGNOSTICS_SIZE)),
     )
-    _run_batch(
+    batch = (
         np.array([chain.placements for chain in stacked]),
         np.array([chain.kernel_axes for chain in stacked]),
         np.array([chain.tool for chain in stacked]),
@@ -856,6 +916,7 @@ def simulate_batch(
         record,
         *series,
     )
+    _run_batch(runs, batch, kernel_min_runs)
     verdicts = tuple(
         judge(_evidence(row, controller.chain, q))
         for row, controller, q in zip(summary, controllers, worst_q, strict=True)
