@@ -523,11 +523,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="also time SNS batch throughput on claim 3's hard task, --runs at once",
     )
     args = parser.parse_args(argv)
+    # Timed before the suite: after the suite's batches on threads, the prange kernel of a
+    # large batch ran 4 % slower in the same process (500,000 against 523,000 arm-steps/s).
+    throughput = sns_throughput(args.runs) if args.throughput else None
     report = stress_suite(args.runs, args.seed, steps=args.steps, progress=print)
     print(report.table())
-    if args.throughput:
+    if throughput is not None:
         print(f"SNS batch, claim 3's hard task, N = {args.runs:,} × 1,001 steps: ", end="")
-        print(f"{sns_throughput(args.runs):,.0f} arm-steps/s")
+        print(f"{throughput:,.0f} arm-steps/s")
     return 1 if report.violations else 0
 
 
