@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import threading
 from dataclasses import fields
+from typing import Any
 
 import numpy as np
 import pytest
@@ -15,6 +17,7 @@ from pyclik.errors import InvalidInputError, NumericalError, UnreachableError
 from pyclik.paper import GAINS_KP1, GAINS_KP2, ellipse_trajectory
 from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
 from pyclik.paper.runs import right_arm
+from pyclik.sim import batch as batch_module
 from pyclik.sim.batch import BatchMetrics, simulate_batch
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.sim.simulation import SERIES, simulate
@@ -75,6 +78,78 @@ def test_each_run_of_a_batch_equals_the_run_alone() -> None:
         np.testing.assert_allclose(
             batch.run(i).joint_positions, alone.run(0).joint_positions, rtol=0, atol=1e-12
         )
+
+
+def mixed_batch() -> tuple[list[ClikController], list[PoseTrajectory], list[Plant]]:
+    controllers, trajectories, plants = varied_batch(8)
+    sns = ClikController(LIMITED.with_limits(velocity_limits=[1.0] * 7), solver="sns")
+    return [*controllers, sns, sns], [*trajectories, ELLIPSE, QUINTIC], [*plants, *plants[:2]]
+
+
+def test_threads_give_the_batch_of_one_thread_bit_for_bit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    controllers, trajectories, plants = mixed_batch()
+    ran_on: list[str] = []
+    compiled_run = batch_module.run_steps
+
+    def recording_run(*arguments: Any) -> None:
+        ran_on.append(threading.current_thread().name)
+        compiled_run(*arguments)
+
+    monkeypatch.setattr(batch_module, "run_steps", recording_run)
+    monkeypatch.setattr(batch_module, "BATCH_THREADS", 2)
+    threaded = simulate_batch(controllers, trajectories, plants=plants, record=True)
+    assert len(ran_on) == len(controllers)
+    assert all(name.startswith("pyclik-batch") for name in ran_on)
+    ran_on.clear()
+    monkeypatch.setattr(batch_module, "BATCH_THREADS", 1)
+    serial = simulate_batch(controllers, trajectories, plants=plants, record=True)
+    assert ran_on == [threading.current_thread().name] * len(controllers)
+    for field in fields(BatchMetrics):
+        np.testing.assert_array_equal(
+            getattr(threaded.metrics, field.name), getattr(serial.metrics, field.name)
+        )
+    for i in range(len(controllers)):
+        for name in ("joint_positions", "joint_velocities", "position_error"):
+            np.testing.assert_array_equal(
+                getattr(threaded.run(i), name), getattr(serial.run(i), name)
+            )
+
+
+def test_the_prange_kernel_gives_the_batch_of_the_threads_bit_for_bit() -> None:
+    controllers, trajectories, plants = mixed_batch()
+    assert len(controllers) < batch_module.KERNEL_MIN_RUNS
+    q0 = np.random.default_rng(4).uniform(-0.05, 0.05, (len(controllers), 7))
+    q0[:, 0] = np.abs(q0[:, 0])
+    threaded = simulate_batch(controllers, trajectories, q0, plants=plants, record=True)
+    kernel = simulate_batch(
+        controllers, trajectories, q0, plants=plants, record=True, kernel_min_runs=1
+    )
+    assert {c.solver for c in controllers} == {"pinv", "dls", "sns"}
+    assert np.count_nonzero(threaded.metrics.scaled_steps) > 0  # the SNS box binds
+    for field in fields(BatchMetrics):
+        np.testing.assert_array_equal(
+            getattr(kernel.metrics, field.name), getattr(threaded.metrics, field.name)
+        )
+    assert kernel.verdicts == threaded.verdicts
+    for i in range(len(controllers)):
+        for name in ("joint_positions", "joint_references", "joint_velocities", "manipulability"):
+            np.testing.assert_array_equal(
+                getattr(kernel.run(i), name), getattr(threaded.run(i), name)
+            )
+
+
+def test_an_error_in_a_batch_thread_reaches_the_caller(monkeypatch: pytest.MonkeyPatch) -> None:
+    controllers, trajectories, plants = mixed_batch()
+
+    def failing_run(*arguments: Any) -> None:
+        raise MemoryError("no room for the run")
+
+    monkeypatch.setattr(batch_module, "run_steps", failing_run)
+    monkeypatch.setattr(batch_module, "BATCH_THREADS", 2)
+    with pytest.raises(MemoryError, match="no room"):
+        simulate_batch(controllers, trajectories, plants=plants)
 
 
 def test_batch_matches_the_reference_simulation() -> None:
@@ -162,6 +237,8 @@ def test_bad_batches_are_refused_by_name() -> None:
         simulate_batch([controller, controller], ELLIPSE, np.zeros((3, 7)))
     with pytest.raises(InvalidInputError, match="q0\\[1\\]"):
         simulate_batch([controller, controller], ELLIPSE, [[0.0] * 7, [np.nan] * 7])
+    with pytest.raises(InvalidInputError, match="kernel_min_runs of at least 1, got 0"):
+        simulate_batch([controller], ELLIPSE, kernel_min_runs=0)
 
     class Other:
         def reset(self, q0: np.ndarray) -> np.ndarray:

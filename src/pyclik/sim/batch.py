@@ -2,8 +2,10 @@
 
 Each run has its own controller (solver, K_p, λ², β, chain), start configuration, plant and
 trajectory; all share the control rate and the number of steps. The runs are spread over
-the CPU cores and each follows exactly the loop of :func:`pyclik.sim.simulation.simulate`
-through :func:`pyclik.control.compiled.clik_step` (or, for ``solver="sns"``,
+the CPU cores (one thread per core, each running one compiled run at a time, or for large
+batches a compiled ``prange`` loop, :data:`KERNEL_MIN_RUNS`) and each
+follows exactly the loop of :func:`pyclik.sim.simulation.simulate` through
+:func:`pyclik.control.compiled.clik_step` (or, for ``solver="sns"``,
 :func:`pyclik.control.compiled.sns_clik_step`, given the last period's θ̇ for its box), so a
 run's result does not depend on the batch it is in. Metrics are accumulated on the fly; the
 full time series are kept only when asked for (``record=True``), since 10,000 runs of 1,001
@@ -13,10 +15,14 @@ steps would need gigabytes.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import Any
 
+import numba
 import numpy as np
 from numba import prange
 
@@ -28,6 +34,7 @@ from pyclik.control.compiled import (
     Diagnostic,
     Hard,
     clik_step,
+    copy_vector,
     forward_kinematics,
     geometric_jacobian,
     pack_hard_settings,
@@ -85,6 +92,23 @@ class Summary(IntEnum):
 
 
 _SUMMARY_SIZE = 28
+
+# numba.config sets its attributes at import, unknown to its type stubs.
+BATCH_THREADS: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+"""Threads :func:`simulate_batch` runs on: one per CPU core, or ``NUMBA_NUM_THREADS``."""
+
+KERNEL_MIN_RUNS = 5_000
+"""Runs from which :func:`simulate_batch` goes through its compiled ``prange`` kernel.
+
+The kernel runs claim 3's hard SNS task about 7 % faster than the threads (N = 10,000 on
+both cores, same process: 515,000 against 481,000 arm-steps/s, 0.14 ms less per run of
+1,001 steps), but its first call compiles the step again: about 11 CPU-seconds, then
+cached on disk. Within one process that pays only from about 80,000 runs; across processes
+it pays from the second. So the batches of ``pyclik reproduce`` and ``pyclik tune`` (at
+most 500 runs, tuning's chunks), of the stress suite (1,000 per period at its 10,000) and
+of the tests stay below and never compile it, and the throughput benchmarks (10,000) use
+it: a batch of 5,000 runs takes about as long as the compile.
+"""
 
 
 def fresh_summary(runs: int) -> FloatArray:
@@ -160,9 +184,9 @@ def run_steps(
     for c in range(positions.shape[0]):
         k = first + c
         if record:
-            recorded_q[c] = q
-            recorded_reference[c] = reference
-        previous[:] = velocity
+            copy_vector(q, recorded_q[c])
+            copy_vector(reference, recorded_reference[c])
+        copy_vector(velocity, previous)
         if sns:
             finite = sns_clik_step(
                 placements,
@@ -210,8 +234,8 @@ def run_steps(
             summary[Summary.DIVERGED_AT] = k if first < 0.0 else first
             return
         if record:
-            recorded_velocity[c] = velocity
-            recorded_diagnostics[c] = diagnostics
+            copy_vector(velocity, recorded_velocity[c])
+            copy_vector(diagnostics, recorded_diagnostics[c])
         if sns:
             for level in range(levels):
                 summary[Summary.TASK_SCALE_MIN] = min(
@@ -227,7 +251,7 @@ def run_steps(
         if k == 0 or position_error > summary[Summary.POSITION_ERROR_MAX]:
             summary[Summary.POSITION_ERROR_MAX] = position_error
             summary[Summary.WORST_STEP] = k
-            worst_q[:] = q
+            copy_vector(q, worst_q)
         distance = math.sqrt(error_sq)
         if k < edge:
             summary[Summary.EARLY_DISTANCE] = max(summary[Summary.EARLY_DISTANCE], distance)
@@ -302,8 +326,8 @@ def run_steps(
             q[j] = reference[j] + (q[j] - reference[j]) * decay
 
 
-@parallel_jit
-def _run_batch(
+def _run_arguments(
+    i: int | np.int64,
     placements: FloatArray,
     axes: FloatArray,
     tool: FloatArray,
@@ -330,46 +354,108 @@ def _run_batch(
     recorded_reference: FloatArray,
     recorded_velocity: FloatArray,
     recorded_diagnostics: FloatArray,
-) -> None:
-    for run in prange(q0.shape[0]):
+) -> tuple[Any, ...]:
+    """The arguments of :func:`run_steps` for run ``i`` of a batch, in its order.
+
+    Plain Python for the thread path, which then calls the ``run_steps`` the streamed run
+    compiles too, and compiled into the ``prange`` kernel (:data:`_compiled_run_arguments`):
+    one list of the 28 arguments for both. ``first`` is an int64 on both paths, as the
+    streamed run passes it, so that all three share one machine code of ``run_steps``.
+    """
+    c = chain_index[i]
+    t = trajectory_index[i]
+    # Without recording, the series arrays hold one unused row.
+    r = i if record else np.int64(0)
+    start = q0[i]
+    return (
+        placements[c],
+        axes[c],
+        tool[c],
+        lower[c],
+        upper[c],
+        speed_limits[c],
+        divergence[c],
+        settings[i],
+        hard[i],
+        start.copy(),
+        start.copy(),
+        np.zeros(start.shape[0]),
+        decay[i],
+        positions[t],
+        rotations[t],
+        twists[t],
+        eulers[t],
+        dt,
+        np.int64(0),
+        positions.shape[1],
+        edge,
+        summary[i],
+        worst_q[i],
+        record,
+        recorded_q[r],
+        recorded_reference[r],
+        recorded_velocity[r],
+        recorded_diagnostics[r],
+    )
+
+
+_compiled_run_arguments = jit(_run_arguments)
+
+
+@parallel_jit
+def _run_batch_kernel(runs: int, *batch: Any) -> None:
+    """Every run through :func:`run_steps`, spread over the cores by numba's ``prange``.
+
+    ``batch``: the arguments of :func:`_run_arguments` after the run's index.
+
+    Inside this kernel numba optimises the whole step again (about 11 CPU-s the first time,
+    cached on disk afterwards) and runs it faster than the thread path, most likely as it
+    marks the arrays of a parallel loop as not aliasing one another (see
+    :data:`KERNEL_MIN_RUNS`).
+    """
+    for run in prange(runs):
         # prange counts in uint64; uint64 mixed with int64 would type as float64.
-        i = np.int64(run)
-        c = chain_index[i]
-        t = trajectory_index[i]
-        # Without recording, the series arrays hold one unused row.
-        r = i if record else np.int64(0)
-        start = q0[i]
-        run_steps(
-            placements[c],
-            axes[c],
-            tool[c],
-            lower[c],
-            upper[c],
-            speed_limits[c],
-            divergence[c],
-            settings[i],
-            hard[i],
-            start.copy(),
-            start.copy(),
-            np.zeros(start.shape[0]),
-            decay[i],
-            positions[t],
-            rotations[t],
-            twists[t],
-            eulers[t],
-            dt,
-            # int64, not Literal[0], as the streamed run's first step: one run_steps.
-            np.int64(0),  # type: ignore[arg-type]
-            positions.shape[1],
-            edge,
-            summary[i],
-            worst_q[i],
-            record,
-            recorded_q[r],
-            recorded_reference[r],
-            recorded_velocity[r],
-            recorded_diagnostics[r],
-        )
+        run_steps(*_compiled_run_arguments(np.int64(run), *batch))
+
+
+def _run_batch(runs: int, batch: tuple[Any, ...], kernel_min_runs: int) -> None:
+    """Every run of ``batch`` (the arguments of :func:`_run_arguments` after ``i``), in place.
+
+    From ``kernel_min_runs`` runs on, the compiled :func:`_run_batch_kernel`; below, the
+    threads: ``run_steps`` releases the GIL, so :data:`BATCH_THREADS` threads compute in
+    parallel and only take turns to pass each run's arguments (a few µs against
+    milliseconds of steps), and they call the ``run_steps`` the streamed run compiles too,
+    so a small batch adds nothing to the first run's compile. Each thread takes the next
+    run when it finishes one, so a batch of slow SNS runs and fast pinv runs keeps both
+    cores busy to its end.
+    """
+    if runs >= kernel_min_runs:
+        _run_batch_kernel(runs, *batch)
+        return
+    following = iter(range(runs))
+    handing_out = threading.Lock()
+    stop = threading.Event()
+
+    def work() -> None:
+        while not stop.is_set():
+            with handing_out:
+                i = next(following, None)
+            if i is None:
+                return
+            run_steps(*_run_arguments(i, *batch))
+
+    threads = min(BATCH_THREADS, runs)
+    if threads == 1:
+        work()
+        return
+    with ThreadPoolExecutor(threads, thread_name_prefix="pyclik-batch") as pool:
+        workers = [pool.submit(work) for _ in range(threads)]
+        try:
+            for worker in workers:
+                worker.result()
+        finally:
+            # On an error or Ctrl-C here, the other threads end after their current run.
+            stop.set()
 
 
 @jit
@@ -695,6 +781,7 @@ def simulate_batch(
     duration: float | None = None,
     record: bool = False,
     labels: Sequence[str] | None = None,
+    kernel_min_runs: int = KERNEL_MIN_RUNS,
 ) -> BatchResult:
     """Run ``len(controllers)`` closed-loop simulations at once, as ``simulate`` runs one.
 
@@ -708,18 +795,26 @@ def simulate_batch(
         duration: Simulated time [s]; default the trajectories' common duration.
         record: Keep every run's time series, for :meth:`BatchResult.run`.
         labels: Name of each run, default ``run0, run1, …``.
+        kernel_min_runs: Batches of at least this many runs go through the compiled
+            ``prange`` kernel, smaller ones over threads (:data:`KERNEL_MIN_RUNS`); both
+            give the same results bit for bit.
 
     Returns:
         Per-run metrics and, with ``record``, the time series.
 
     Raises:
         InvalidInputError: On no controllers, mismatched joint counts or sequence lengths,
-            a bad ``q0``, rate or duration, or an unsupported objective or plant.
+            a bad ``q0``, rate, duration or ``kernel_min_runs``, or an unsupported
+            objective or plant.
         UnreachableError: A desired position lies beyond a chain's reach; nothing ran.
     """
     runs = len(controllers)
     if runs == 0:
         raise InvalidInputError("simulate_batch: expected at least one controller, got none")
+    if kernel_min_runs < 1:
+        raise InvalidInputError(
+            f"simulate_batch: expected kernel_min_runs of at least 1, got {kernel_min_runs}"
+        )
     chains: dict[int, SerialChain] = {}
     for controller in controllers:
         chains.setdefault(id(controller.chain), controller.chain)
@@ -796,7 +891,7 @@ def simulate_batch(
         np.zeros((kept, steps, n)),
         np.zeros((kept, steps, DIAGNOSTICS_SIZE)),
     )
-    _run_batch(
+    batch = (
         np.array([chain.placements for chain in stacked]),
         np.array([chain.kernel_axes for chain in stacked]),
         np.array([chain.tool for chain in stacked]),
@@ -821,6 +916,7 @@ def simulate_batch(
         record,
         *series,
     )
+    _run_batch(runs, batch, kernel_min_runs)
     verdicts = tuple(
         judge(_evidence(row, controller.chain, q))
         for row, controller, q in zip(summary, controllers, worst_q, strict=True)
