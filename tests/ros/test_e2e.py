@@ -690,14 +690,18 @@ def test_paper_ellipse_on_the_physics_twin_keeps_theta1_inside_by_the_physics_st
     # The twin calibrated the margin at the loop's period: a machine that stalls the loop
     # (two busy processes beside it) lets the arm drift, then the catch-up accelerates the
     # other joints hard, whose coupling pushes θ1 further (0.41 mrad after stalls of up to
-    # 131 ms, 2026-12-14). Then the goal's conditions do not hold and the test says so.
+    # 131 ms, 2026-12-14). So the goal is asserted whenever it held or the loop kept its
+    # period; only a run that stalled and missed it is skipped, naming the stall.
+    distance = run.metrics().position_distance_max
+    held = distance < 2e-3 and 0.0 <= lowest <= highest <= 0.05
     stall = float(np.max(np.diff(run.time)))
-    if stall > STALL_PERIOD:
+    if not held and stall > STALL_PERIOD:
         pytest.skip(
-            f"the loop stalled for {stall * 1e3:.0f} ms (θ1 in [{lowest * 1e3:.4f}, "
-            f"{highest * 1e3:.4f}] mrad); the twin's margin holds at the nominal period"
+            f"the loop stalled for {stall * 1e3:.0f} ms: {distance * 1e3:.3f} mm, θ1 in "
+            f"[{lowest * 1e3:.4f}, {highest * 1e3:.4f}] mrad; the twin's margin holds at the "
+            "nominal period"
         )
-    assert run.metrics().position_distance_max < 2e-3
+    assert distance < 2e-3
     assert 0.0 <= lowest <= highest <= 0.05
 
 
