@@ -269,8 +269,7 @@ class SimulatedJoints:
                 received, reference = self._queue.popleft()
                 self._advance(received + self.delay)
                 self._reference = reference
-                if not isinstance(self.plant, FirstOrderServoPlant):
-                    self.plant.command(reference, self.command_period)
+                self.plant.command(reference, self.command_period)
             self._advance(now)
 
     def measure(self) -> FloatArray:
@@ -292,11 +291,7 @@ class SimulatedJoints:
     def _advance(self, until: float) -> None:
         """Integrate the plant under the current reference up to ``until`` [s]."""
         if self._last is not None and until > self._last:
-            self._q = (
-                self.plant.step(self._reference, until - self._last)
-                if isinstance(self.plant, FirstOrderServoPlant)
-                else self.plant.advance(until - self._last)
-            )
+            self._q = self.plant.advance(until - self._last)
         if self._last is None or until > self._last:
             self._last = until
 

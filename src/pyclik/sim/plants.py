@@ -58,14 +58,30 @@ class FirstOrderServoPlant:
     def __init__(self, bandwidth: float) -> None:
         self.bandwidth = as_positive("bandwidth [rad/s]", bandwidth)
         self._q = np.zeros(0)
+        self._reference = np.zeros(0)
 
     def reset(self, q0: FloatArray) -> FloatArray:
-        """Place the joints at ``q0`` [rad]."""
+        """Place the joints at ``q0`` [rad], their reference there too."""
         self._q = np.array(q0, dtype=np.float64)
+        self._reference = self._q.copy()
+        return self._q.copy()
+
+    def command(self, reference: FloatArray, period: float) -> None:
+        """Take a new reference [rad], held from now on; ``period`` [s] is not needed.
+
+        The command half of :meth:`step`, as :meth:`MujocoPlant.command
+        <pyclik.sim.mujoco_plant.MujocoPlant.command>`, for a caller (the simulated
+        hardware) whose commands and steps come apart.
+        """
+        self._reference = np.array(reference, dtype=np.float64)
+
+    def advance(self, dt: float) -> FloatArray:
+        """Advance the lag by ``dt`` [s] towards the last reference; return the positions."""
+        decay = math.exp(-self.bandwidth * dt)
+        self._q = self._reference + (self._q - self._reference) * decay
         return self._q.copy()
 
     def step(self, reference: FloatArray, dt: float) -> FloatArray:
         """Advance the lag by ``dt`` [s] towards ``reference`` [rad]."""
-        decay = math.exp(-self.bandwidth * dt)
-        self._q = reference + (self._q - reference) * decay
-        return self._q.copy()
+        self.command(reference, dt)
+        return self.advance(dt)
