@@ -42,6 +42,7 @@ from pyclik.view.scene import (
     LIMIT_COLOURS,
     LIMIT_SIZES,
     LINK_COLOUR,
+    MESH_JOINT_SIZES,
     ArmTrack,
     bounds,
     limit_states,
@@ -60,10 +61,6 @@ PATH_CHUNK = 50
 
 LINK_RADIUS_FRACTION = 0.03
 """Link radius as a fraction of the arm's reach; joints are 1.6 times as wide."""
-
-MESH_JOINT_SIZES = np.array([0.0, 2.0, 2.4])
-"""Joint sizes of an arm drawn with meshes, per limit state: a free joint is not drawn (the
-mesh shows it), one near or at a limit sticks out of the mesh."""
 
 INSTALL_HINT = "pip install 'pyclik[view]'"
 

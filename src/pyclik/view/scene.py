@@ -45,6 +45,10 @@ LIMIT_SIZES = np.array([1.0, 1.5, 1.9])
 """Size of a joint in each limit state, relative to a free one: joints that share an origin
 (a spherical shoulder) still show the one at a limit."""
 
+MESH_JOINT_SIZES = np.array([0.0, 2.0, 2.4])
+"""Joint sizes of an arm drawn with meshes, per limit state: a free joint is not drawn (the
+mesh shows it), one near or at a limit sticks out of the mesh."""
+
 LINK_COLOUR = (40, 80, 150)
 DESIRED_PATH_COLOUR = (60, 170, 90)
 ACTUAL_PATH_COLOUR = (230, 120, 30)
@@ -87,11 +91,19 @@ def load_meshes(chain: SerialChain) -> list[tuple[LinkVisual, trimesh.Trimesh]] 
     """The chain's visual meshes, scaled as the URDF says; None if it has none to draw.
 
     A mesh file that is missing or that trimesh cannot read gives a warning naming it and
-    None: the arm is then drawn as links, not as a part of its meshes.
+    None: the arm is then drawn as links, not as a part of its meshes. So does a missing
+    trimesh (the ``view`` extra's; ``pyclik animate`` runs without it).
     """
-    import trimesh
-
     if not chain.visuals:
+        return None
+    try:
+        import trimesh
+    except ImportError:
+        warnings.warn(
+            f"view: {chain.name}: cannot draw its meshes without trimesh "
+            "(pip install 'pyclik[view]'); drawing the arm as links",
+            stacklevel=2,
+        )
         return None
     loaded = []
     for visual in chain.visuals:
