@@ -4,6 +4,10 @@ The elements of the browser view (:mod:`pyclik.view.scene`) in matplotlib 3-D: t
 links, its joints coloured by their limit state, the desired path (whole, faint) and the
 actual path so far, the desired and actual tool frames. One panel per group of arms, side
 by side (``pyclik reproduce`` puts Set 2's soft and hard-limit runs next to each other).
+An arm read from a URDF with visual meshes is drawn with them, as in the view: each mesh
+simplified once to :data:`MESH_FACES` triangles (:func:`simplify_mesh`), all of an arm's
+in one polygon collection, posed each frame by pyclik's forward kinematics and shaded
+flat from one light; its joints then show only near or at a limit.
 
 Fast because nothing is redrawn that does not move: the axes, panes and the desired path
 are drawn once and kept as a bitmap; each frame restores it and draws only the moving
@@ -23,17 +27,23 @@ from typing import Any
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from pyclik.errors import PyclikError
+from pyclik.robot.chain import SerialChain
+from pyclik.typing import FloatArray
 from pyclik.view.scene import (
     ACTUAL_PATH_COLOUR,
     DESIRED_PATH_COLOUR,
     LIMIT_COLOURS,
     LIMIT_SIZES,
     LINK_COLOUR,
+    MESH_JOINT_SIZES,
     ArmTrack,
     bounds,
     frame_rate_stride,
+    load_meshes,
+    visual_poses,
 )
 
 FORMATS = (".gif", ".mp4", ".png")
@@ -47,6 +57,17 @@ FFMPEG_HINT = "apt-get install ffmpeg, or pip install imageio-ffmpeg; or write a
 _AXES = ("tab:red", "tab:green", "tab:blue")
 _JOINT_SIZE = 30.0
 """Marker area of a free joint [pt²]."""
+
+MESH_FACES = 300
+"""Triangles a link's mesh is simplified to (the Panda's have 7,000 to 22,000): its shape
+still reads, and a frame of the Panda costs about twice as much as one of its links
+(``scripts/measure_animate.py``; 600 cost 40 % more again)."""
+
+MESH_COLOUR = (0.8, 0.8, 0.8, 1.0)
+"""RGBA of a mesh whose file and URDF give no colour."""
+
+AMBIENT = 0.35
+"""Brightness of a face turned away from the light; one facing it has 1."""
 
 
 def _rgb(colour: Sequence[int] | np.ndarray) -> tuple[float, ...]:
@@ -66,10 +87,166 @@ def ffmpeg_executable() -> str | None:
     return executable
 
 
+def simplify_mesh(
+    vertices: FloatArray, faces: np.ndarray, target: int = MESH_FACES
+) -> tuple[FloatArray, np.ndarray, np.ndarray]:
+    """A mesh of at most ``target`` triangles of about the shape of ``vertices``, ``faces``.
+
+    Vertex clustering: the vertices in each cell of a cubic grid merge into their mean;
+    triangles that collapse, or repeat another, go. The grid is the finest (found by
+    bisection over the cells along the mesh's longest side) that leaves at most ``target``
+    triangles. Quadric decimation keeps the shape better, but trimesh's needs the
+    fast-simplification package; this needs numpy only, and a few ms per mesh.
+
+    Args:
+        vertices: (V, 3) [m].
+        faces: (F, 3) vertex indices, counter-clockwise seen from outside.
+        target: Most triangles wanted.
+
+    Returns:
+        The new vertices [m], (V', 3); the new faces, (F', 3), each wound to face as the
+        old face it keeps; and for each old vertex its new one, (V,).
+    """
+    if len(faces) <= target:
+        return vertices, faces, np.arange(len(vertices))
+    low = vertices.min(axis=0)
+    extent = max(float(np.max(vertices.max(axis=0) - low)), 1e-12)
+
+    def cluster(cells: int) -> tuple[np.ndarray, np.ndarray]:
+        """Each vertex's cell, and the old faces that keep a new one (one per new face)."""
+        index = np.minimum((vertices - low) * (cells / extent), cells - 1).astype(np.int64)
+        keys = (index[:, 0] * (cells + 1) + index[:, 1]) * (cells + 1) + index[:, 2]
+        _, labels = np.unique(keys, return_inverse=True)
+        new = labels[faces]
+        whole = np.flatnonzero(
+            (new[:, 0] != new[:, 1]) & (new[:, 1] != new[:, 2]) & (new[:, 0] != new[:, 2])
+        )
+        ordered = np.sort(new[whole], axis=1)
+        n = int(labels.max()) + 1
+        _, first = np.unique((ordered[:, 0] * n + ordered[:, 1]) * n + ordered[:, 2], True)
+        return labels, whole[np.sort(first)]
+
+    coarse, fine = 1, 512
+    labels, kept = cluster(coarse)
+    while fine - coarse > 1:
+        middle = (coarse + fine) // 2
+        trial = cluster(middle)
+        if len(trial[1]) <= target:
+            coarse, (labels, kept) = middle, trial
+        else:
+            fine = middle
+    count = int(labels.max()) + 1
+    merged = (
+        np.column_stack([np.bincount(labels, vertices[:, axis], count) for axis in range(3)])
+        / np.bincount(labels, minlength=count)[:, None]
+    )
+    triangles = labels[faces[kept]]
+    # Moving the corners to the cells' means can turn a triangle over: turn it back to
+    # face the way the old one did, so that faces turned away from the camera can be left
+    # out (the animation does) without leaving holes.
+    flipped = np.sum(_normals(merged[triangles]) * _normals(vertices[faces[kept]]), axis=1) < 0
+    triangles[flipped] = triangles[flipped][:, ::-1]
+    return merged, triangles, labels
+
+
+def _normals(corners: FloatArray) -> FloatArray:
+    """Unit normals of triangles (F, 3, 3), by the right hand along their corners, (F, 3)."""
+    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-15)[:, None]
+    return normal
+
+
+class _MeshArm:
+    """An arm's URDF meshes, simplified, as one collection of triangles posed each frame.
+
+    One collection, not one per link: matplotlib orders the triangles of a collection by
+    depth, so the links hide each other where they overlap.
+    """
+
+    def __init__(self, axes: Any, chain: SerialChain, meshes: Sequence[tuple[Any, Any]]) -> None:
+        self.chain = chain
+        vertices, faces, normals, colours, owners = [], [], [], [], []
+        offset = 0
+        for index, (visual, mesh) in enumerate(meshes):
+            points, triangles, labels = simplify_mesh(
+                np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)
+            )
+            if visual.colour is not None:
+                rgba = np.tile(visual.colour, (len(points), 1))
+            elif mesh.visual.kind is not None:
+                # The file's own colours (vertex or face colours, or the texture's at the
+                # vertices), averaged into the merged vertices.
+                old = np.broadcast_to(  # one colour for the whole mesh, or one per vertex
+                    np.asarray(mesh.visual.to_color().vertex_colors, dtype=np.float64) / 255.0,
+                    (len(labels), 4),
+                )
+                rgba = (
+                    np.column_stack([np.bincount(labels, old[:, c], len(points)) for c in range(4)])
+                    / np.bincount(labels, minlength=len(points))[:, None]
+                )
+            else:
+                rgba = np.tile(MESH_COLOUR, (len(points), 1))
+            vertices.append(points)
+            faces.append(triangles + offset)
+            normals.append(_normals(points[triangles]))
+            colours.append(rgba[triangles].mean(axis=1))
+            owners.append(np.full(len(points), index))
+            offset += len(points)
+        self.vertices = np.concatenate(vertices)
+        self.faces = np.concatenate(faces)
+        self.normals = np.concatenate(normals)
+        self.colours = np.concatenate(colours)
+        self.vertex_owner = np.concatenate(owners)
+        self.face_owner = self.vertex_owner[self.faces[:, 0]]
+        # The camera's direction in the data frame; the panel's box is a cube of equal
+        # ranges, and mplot3d's camera far (nearly orthographic), so it is the same for
+        # every face.
+        elevation, azimuth = np.radians(axes.elev), np.radians(axes.azim)
+        self.eye = np.array(
+            [
+                np.cos(elevation) * np.cos(azimuth),
+                np.cos(elevation) * np.sin(azimuth),
+                np.sin(elevation),
+            ]
+        )
+        # The light sits above the camera, so that the tops of the links are the brightest.
+        light = self.eye + np.array([0.0, 0.0, 1.0])
+        self.light = light / np.linalg.norm(light)
+        self.collection = Poly3DCollection(
+            np.zeros((0, 3, 3)), linewidths=0.0, antialiased=False, animated=True
+        )
+        axes.add_collection3d(self.collection, autolim=False)
+
+    def update(self, q: FloatArray) -> Any:
+        """Pose the meshes at joint positions ``q`` [rad]; return the collection to draw.
+
+        Only the triangles facing the camera are drawn (about half of a closed mesh's),
+        each shaded by how squarely it faces the light.
+        """
+        poses = visual_poses(self.chain, q)
+        rotations, shifts = poses[:, :3, :3], poses[:, :3, 3]
+        owner = self.vertex_owner
+        world = np.einsum("vij,vj->vi", rotations[owner], self.vertices) + shifts[owner]
+        normals = np.einsum("fij,fj->fi", rotations[self.face_owner], self.normals)
+        front = normals @ self.eye > 0.0
+        brightness = AMBIENT + (1.0 - AMBIENT) * np.clip(normals[front] @ self.light, 0.0, None)
+        shaded = self.colours[front]
+        shaded[:, :3] *= brightness[:, None]
+        self.collection.set_verts(world[self.faces[front]])
+        self.collection.set_facecolor(shaded)
+        return self.collection
+
+
 class _Panel:
     """The moving artists of one panel: per arm its links, joints, paths and tool frames."""
 
-    def __init__(self, axes: Any, tracks: Sequence[ArmTrack], title: str) -> None:
+    def __init__(
+        self,
+        axes: Any,
+        tracks: Sequence[ArmTrack],
+        title: str,
+        meshes: dict[int, Sequence[tuple[Any, Any]] | None],
+    ) -> None:
         self.axes = axes
         self.tracks = tracks
         centre, half = bounds(tracks)
@@ -84,7 +261,10 @@ class _Panel:
         axes.view_init(elev=20.0, azim=-60.0)
         self.length = 0.15 * half
         self.artists: list[list[Any]] = []
+        self.meshes: list[_MeshArm | None] = []
         for track in tracks:
+            loaded = meshes[id(track.chain)]
+            self.meshes.append(None if loaded is None else _MeshArm(axes, track.chain, loaded))
             d = track.desired_positions
             axes.plot(d[:, 0], d[:, 1], d[:, 2], color=_rgb(DESIRED_PATH_COLOUR), lw=0.8, ls="--")
             links = axes.plot([], [], [], color=_rgb(LINK_COLOUR), lw=3.0, animated=True)[0]
@@ -100,16 +280,24 @@ class _Panel:
     def update(self, t: float) -> list[Any]:
         """Move every artist to time ``t`` [s]; return them, to be drawn."""
         moved = []
-        for track, (links, path, joints, *frames) in zip(self.tracks, self.artists, strict=True):
+        for track, mesh, (links, path, joints, *frames) in zip(
+            self.tracks, self.meshes, self.artists, strict=True
+        ):
             k = track.index(t)
             points = track.points[k]
-            links.set_data_3d(points[:, 0], points[:, 1], points[:, 2])
+            if mesh is None:
+                links.set_data_3d(points[:, 0], points[:, 1], points[:, 2])
+                moved.append(links)
+                sizes = LIMIT_SIZES
+            else:
+                moved.append(mesh.update(track.joint_positions[k]))
+                sizes = MESH_JOINT_SIZES
             actual = track.actual_positions[: k + 1]
             path.set_data_3d(actual[:, 0], actual[:, 1], actual[:, 2])
             joint_points = points[1:-1]
             joints._offsets3d = (joint_points[:, 0], joint_points[:, 1], joint_points[:, 2])
             joints.set_color(LIMIT_COLOURS[track.states[k]] / 255.0)
-            joints.set_sizes(_JOINT_SIZE * LIMIT_SIZES[track.states[k]] ** 2)
+            joints.set_sizes(_JOINT_SIZE * sizes[track.states[k]] ** 2)
             poses = (
                 (track.desired_positions[k], track.desired_rotations[k]),
                 (track.actual_positions[k], track.actual_rotations[k]),
@@ -118,7 +306,7 @@ class _Panel:
                 origin, rotation = poses[index // 3]
                 tip = origin + self.length * rotation[:, index % 3]
                 line.set_data_3d([origin[0], tip[0]], [origin[1], tip[1]], [origin[2], tip[2]])
-            moved += [links, path, joints, *frames]
+            moved += [path, joints, *frames]
         return moved
 
 
@@ -158,8 +346,15 @@ def render_frames(
     figure = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
     canvas: Any = FigureCanvasAgg(figure)  # matplotlib's Agg backend is untyped
     cells = [figure.add_subplot(1, len(panels), i + 1, projection="3d") for i in range(len(panels))]
+    # Loaded once per chain: side by side panels of one arm share its meshes.
+    meshes: dict[int, Sequence[tuple[Any, Any]] | None] = {}
+    for _, tracks in panels:
+        for track in tracks:
+            if id(track.chain) not in meshes:
+                meshes[id(track.chain)] = load_meshes(track.chain)
     built = [
-        _Panel(axes, tracks, title) for axes, (title, tracks) in zip(cells, panels, strict=True)
+        _Panel(axes, tracks, title, meshes)
+        for axes, (title, tracks) in zip(cells, panels, strict=True)
     ]
     clock = figure.text(0.01, 0.01, "", fontsize=8, animated=True)
     canvas.draw()
