@@ -694,9 +694,9 @@ def _add_view_and_animate(commands: Any) -> None:
         "animate",
         help="write an animation of runs (GIF, or MP4 with ffmpeg) without a browser",
         description="Draw run CSVs in matplotlib 3-D, frame by frame, into a GIF or an MP4: "
-        "the elements of 'pyclik view', or one still into a PNG. Several runs share one panel "
-        "(both arms of a "
-        "ROS run); --side-by-side gives each its own.",
+        "the elements of 'pyclik view' (a URDF arm with its meshes, simplified), or one still "
+        "into a PNG. Several runs share one panel (both arms of a ROS run); --side-by-side "
+        "gives each its own.",
         epilog="example:\n  pyclik animate results/simulate/timeseries.csv --out run.gif",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
