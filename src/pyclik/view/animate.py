@@ -96,7 +96,8 @@ def simplify_mesh(
     triangles that collapse, or repeat another, go. The grid is the finest (found by
     bisection over the cells along the mesh's longest side) that leaves at most ``target``
     triangles. Quadric decimation keeps the shape better, but trimesh's needs the
-    fast-simplification package; this needs numpy only, and a few ms per mesh.
+    fast-simplification package; this needs numpy only, and about 20 ms for a mesh of
+    20,000 triangles.
 
     Args:
         vertices: (V, 3) [m].
@@ -238,7 +239,7 @@ class _MeshArm:
 
 
 class _Panel:
-    """The moving artists of one panel: per arm its links, joints, paths and tool frames."""
+    """The moving artists of one panel: per arm its links or meshes, joints, paths, frames."""
 
     def __init__(
         self,
