@@ -198,17 +198,27 @@ def test_meshes_are_simplified_to_a_few_hundred_triangles_of_their_shape(
 
 
 def test_animate_a_urdf_run_finds_its_meshes(tmp_path: Path) -> None:
-    # The run's metrics.json names its URDF: the animation draws its meshes, not links.
-    argv = ["simulate", "--out", str(tmp_path / "run"), "--duration", "0.5"]
+    run = tmp_path / "run"
+    argv = ["simulate", "--out", str(run), "--duration", "0.5"]
     argv += ["--urdf", str(PANDA_URDF), "--base", "panda_link0", "--tip", "panda_hand"]
     assert main(argv) == 0
-    still_png = tmp_path / "still.png"
-    assert main(["animate", str(tmp_path / "run"), "--out", str(still_png), "--time", "0.2"]) == 0
-    with Image.open(still_png) as image:
-        drawn = np.asarray(image.convert("RGB")).astype(int)
-    (track,) = load_tracks([tmp_path / "run"])
+    model = tmp_path / "panda.yaml"
+    model.write_text(
+        f"urdf: {PANDA_URDF}\nchains:\n  panda: {{base: panda_link0, tip: panda_hand}}\n"
+    )
+    # The run's metrics.json names its URDF; so does a model file, for the CSV alone.
+    stills = []
+    for name, source in (("metrics", [str(run)]), ("model", [str(run / "timeseries.csv")])):
+        out = tmp_path / f"{name}.png"
+        extra = ["--model", str(model)] if name == "model" else []
+        assert main(["animate", *source, *extra, "--out", str(out), "--time", "0.2"]) == 0
+        with Image.open(out) as image:
+            stills.append(np.asarray(image.convert("RGB")).astype(int))
+    assert np.array_equal(stills[0], stills[1])
+    (track,) = load_tracks([run])
     assert track.chain.visuals
     bare = dataclasses.replace(track, chain=dataclasses.replace(track.chain, visuals=()))
     links = render_frames([("", [bare])], at=0.2)[0][0].astype(int)
-    assert near(drawn, LINK_COLOUR).sum() < 0.2 * near(links, LINK_COLOUR).sum()
-    assert np.mean(np.any(np.abs(drawn - links) > 30, axis=2)) > 0.02
+    # Drawn with meshes, not links.
+    assert near(stills[0], LINK_COLOUR).sum() < 0.2 * near(links, LINK_COLOUR).sum()
+    assert np.mean(np.any(np.abs(stills[0] - links) > 30, axis=2)) > 0.02
