@@ -216,7 +216,7 @@ def test_hard_solver_runs_compiled_and_never_needs_the_clamp(
 ) -> None:
     run, output = ellipse_run
     ready = re.search(
-        r"ready: right \(sns\), left \(sns\) arm\(s\) at 100 Hz, compiled steps "
+        r"ready: right \(sns\), left \(sns\) arm\(s\) at 100 Hz \((.*?)\), compiled steps "
         r"ready in (\d+\.\d+) s",
         output,
     )
@@ -229,7 +229,8 @@ def test_hard_solver_runs_compiled_and_never_needs_the_clamp(
     assert found, output
     show(
         capsys,
-        f"compiled steps ready in {ready.group(1)} s; step median {found.group(1)} µs, "
+        f"loop: {ready.group(1)}; compiled steps ready in {ready.group(2)} s; step median "
+        f"{found.group(1)} µs, "
         f"clamp acted in {found.group(2)} of {found.group(3)} cycles",
     )
     assert int(found.group(2)) == 0

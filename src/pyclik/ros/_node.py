@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 from collections.abc import Iterator
 from typing import Any
@@ -60,6 +61,42 @@ def declare_parameters(node: Any, defaults: dict[str, Any]) -> dict[str, Any]:
             )
         values[name] = value
     return values
+
+
+REALTIME_PRIORITY = 50
+"""``SCHED_FIFO`` priority the nodes' real-time threads ask for: ros2_control's controller
+manager's default."""
+
+
+def check_priority(parameter: str, priority: int) -> int:
+    """``priority`` if it is 0 (ordinary scheduling) to 99 (``SCHED_FIFO``).
+
+    Raises:
+        InvalidInputError: Naming ``parameter`` and the value.
+    """
+    if not 0 <= priority <= 99:
+        raise InvalidInputError(
+            f"parameter {parameter}: expected 0 (ordinary scheduling) to 99, got {priority}"
+        )
+    return priority
+
+
+def ask_for_realtime(priority: int) -> str:
+    """Ask for ``SCHED_FIFO`` at ``priority`` for the calling thread; what it got, in words.
+
+    The threads and processes it starts afterwards get ordinary scheduling back
+    (``SCHED_RESET_ON_FORK``): only this thread preempts the rest of the machine. Where
+    real-time scheduling is not permitted (no ``CAP_SYS_NICE``) or not Linux, the thread
+    keeps ordinary scheduling and the words say why.
+    """
+    if priority == 0:
+        return "ordinary scheduling"
+    try:
+        policy = os.SCHED_FIFO | os.SCHED_RESET_ON_FORK
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:  # not permitted, or not Linux
+        return f"ordinary scheduling (SCHED_FIFO priority {priority} refused: {exc})"
+    return f"SCHED_FIFO priority {priority}"
 
 
 def spin(node: Any) -> None:

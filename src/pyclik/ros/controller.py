@@ -21,13 +21,18 @@ Parameters (``-p NAME:=VALUE`` on the command line, or ``--params-file``): ``arm
 ``start_position_tolerance`` (0.01 m), ``start_angle_tolerance`` (0.05 rad),
 ``feedback_margin`` (0.05 rad), ``command_interface`` (``position`` or ``trajectory``),
 ``position_controller`` (``forward_position_controller``), ``trajectory_controller``
-(``joint_trajectory_controller``), ``frame_id`` (``base``), ``joint_states_topic``.
+(``joint_trajectory_controller``), ``frame_id`` (``base``), ``joint_states_topic``,
+``loop_priority`` (50; 0 for ordinary scheduling).
 
 Threads: one executor thread runs the control timer and the subscriptions and alone
 touches the :class:`~pyclik.ros.loop.OuterLoop`; a worker thread prepares motions and
 writes the reports of ended ones, and the timer takes its results between cycles. The
 compiled steps are compiled (or loaded from numba's cache) before the node says ``ready``
-and subscribes, so no cycle waits for numba.
+and subscribes, so no cycle waits for numba. Like ros2_control's controller manager, the
+executor thread asks for real-time scheduling (``SCHED_FIFO`` at ``loop_priority``), so
+that other programs on the machine (a browser drawing the view in software, a build) do
+not stretch the loop's periods; the threads and processes it starts later do not inherit
+it. Where it is refused the loop runs under ordinary scheduling, and ``ready`` says so.
 """
 
 from __future__ import annotations
@@ -47,7 +52,14 @@ from pyclik.control.controller import ClikController
 from pyclik.errors import InvalidInputError, PyclikError
 from pyclik.paper import motion_path_defaults
 from pyclik.ros import import_rclpy
-from pyclik.ros._node import declare_parameters, open_node, spin
+from pyclik.ros._node import (
+    REALTIME_PRIORITY,
+    ask_for_realtime,
+    check_priority,
+    declare_parameters,
+    open_node,
+    spin,
+)
 from pyclik.ros.arms import load_arms
 from pyclik.ros.loop import CycleOutput, EndedRun, LoopSettings, OuterLoop, PreparedMotion
 from pyclik.trajectory.motion import Motion, PathDefaults, load_motion
@@ -105,8 +117,8 @@ def quaternion_xyzw(rotation: FloatArray) -> tuple[float, float, float, float]:
     return float(q[0]), float(q[1]), float(q[2]), float(q[3])
 
 
-def _settings(node: Any) -> tuple[LoopSettings, dict[str, str]]:
-    """Declare the node's parameters and read them once."""
+def _settings(node: Any) -> tuple[LoopSettings, dict[str, str], int]:
+    """Declare the node's parameters and read them once; the last is ``loop_priority``."""
     defaults = LoopSettings()
     numbers = {
         "rate_hz": defaults.rate_hz,
@@ -125,7 +137,7 @@ def _settings(node: Any) -> tuple[LoopSettings, dict[str, str]]:
         "frame_id": "base",
         "joint_states_topic": "/joint_states",
     }
-    values = declare_parameters(node, {**numbers, **texts})
+    values = declare_parameters(node, {**numbers, **texts, "loop_priority": REALTIME_PRIORITY})
     if values["command_interface"] not in COMMAND_INTERFACES:
         raise InvalidInputError(
             f"parameter command_interface: expected one of {', '.join(COMMAND_INTERFACES)}; "
@@ -135,7 +147,8 @@ def _settings(node: Any) -> tuple[LoopSettings, dict[str, str]]:
         **{name: float(values[name]) for name in numbers},
         log_dir=Path(values["log_dir"]) if values["log_dir"] else None,
     )
-    return settings, {name: str(values[name]) for name in texts}
+    priority = check_priority("loop_priority", int(values["loop_priority"]))
+    return settings, {name: str(values[name]) for name in texts}, priority
 
 
 class _Outputs:
@@ -351,7 +364,7 @@ def run_controller(
     jobs = _Jobs()
     with open_node(NODE_NAME, ros_args, overrides) as node:
         try:
-            settings, texts = _settings(node)
+            settings, texts, priority = _settings(node)
             arms = load_arms(Path(texts["arms_file"]) if texts["arms_file"] else None)
             loop = OuterLoop(arms, settings)
             defaults = path_defaults(arms)
@@ -434,10 +447,13 @@ def run_controller(
             node.create_subscription(String, "~/start_motion", on_start_motion, 10)
             node.create_timer(1.0 / settings.rate_hz, on_timer)
             solvers = ", ".join(f"{arm} ({c.solver})" for arm, c in loop.controllers.items())
+            # This thread spins the executor, so the loop runs under what it gets here.
+            scheduling = ask_for_realtime(priority)
             outputs.status(
-                f"ready: {solvers} arm(s) at {settings.rate_hz:g} Hz, compiled steps ready in "
-                f"{warm_up:.2f} s, joints {', '.join(loop.joint_names)}; commands on "
-                f"{outputs.command_topic}; waiting for {texts['joint_states_topic']}"
+                f"ready: {solvers} arm(s) at {settings.rate_hz:g} Hz ({scheduling}), compiled "
+                f"steps ready in {warm_up:.2f} s, joints {', '.join(loop.joint_names)}; "
+                f"commands on {outputs.command_topic}; waiting for "
+                f"{texts['joint_states_topic']}"
             )
             spin(node)
         finally:

@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import collections
 import math
-import os
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -57,7 +56,14 @@ from pyclik._validation import as_choice, as_non_negative, as_positive, as_vecto
 from pyclik.errors import InvalidInputError, PyclikError
 from pyclik.robot.chain import SerialChain
 from pyclik.ros import import_rclpy
-from pyclik.ros._node import declare_parameters, open_node, spin
+from pyclik.ros._node import (
+    REALTIME_PRIORITY,
+    ask_for_realtime,
+    check_priority,
+    declare_parameters,
+    open_node,
+    spin,
+)
 from pyclik.ros.arms import load_arms
 from pyclik.sim.plants import FirstOrderServoPlant
 from pyclik.typing import FloatArray
@@ -74,9 +80,6 @@ PHYSICS = ("servo", "mujoco")
 
 WATCH_PERIOD = 0.05
 """How often the node checks the physics thread [s] (and so how soon it sees a signal)."""
-
-DEFAULT_PHYSICS_PRIORITY = 50
-"""``SCHED_FIFO`` priority of the physics thread: ros2_control's controller manager's default."""
 
 
 def physics_defaults() -> dict[str, Any]:
@@ -97,7 +100,7 @@ def physics_defaults() -> dict[str, Any]:
         "gravity_compensation": True,
         "feedforward": CascadedServo().feedforward,
         "command_period": 0.01,
-        "physics_priority": DEFAULT_PHYSICS_PRIORITY,
+        "physics_priority": REALTIME_PRIORITY,
     }
 
 
@@ -333,15 +336,10 @@ class RealTimePhysics:
         state_period: float,
         priority: int = 0,
     ) -> None:
-        if not 0 <= priority <= 99:
-            raise InvalidInputError(
-                f"parameter physics_priority: expected 0 (ordinary scheduling) to 99, "
-                f"got {priority}"
-            )
         self.joints = joints
         self.period = as_positive("physics period [s]", period)
         self.state_period = max(self.period, as_positive("state period [s]", state_period))
-        self.priority = priority
+        self.priority = check_priority("physics_priority", priority)
         self.scheduling = ""
         self.steps = 0
         self.late = 0
@@ -381,18 +379,8 @@ class RealTimePhysics:
             f"{self.largest_lag * 1e3:.2f} ms"
         )
 
-    def _schedule(self) -> str:
-        """Ask for ``SCHED_FIFO`` for this thread; what it got, in words."""
-        if self.priority == 0:
-            return "ordinary scheduling"
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
-        except (OSError, AttributeError) as exc:  # not permitted, or not Linux
-            return f"ordinary scheduling (SCHED_FIFO priority {self.priority} refused: {exc})"
-        return f"SCHED_FIFO priority {self.priority}"
-
     def _run(self) -> None:
-        self.scheduling = self._schedule()
+        self.scheduling = ask_for_realtime(self.priority)
         self._scheduled.set()
         start = time.monotonic()
         published = -math.inf
