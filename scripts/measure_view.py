@@ -10,12 +10,14 @@ page what the browser received and drew over the middle of the motion
 frames drawn, and frames drawn after a new scene update, the updates the page showed).
 
     .venv/bin/python scripts/measure_view.py --runs 2
-    .venv/bin/python scripts/measure_view.py --runs 1 --viewport 480x300
+    .venv/bin/python scripts/measure_view.py --runs 1 --render-scale 1 0.5
 
-``--levers`` measures instead what limits the browser's frame rate: the view of both arms
-moving (samples published at 100 Hz, no control loop) as shipped, then with one thing
-changed at a time (a smaller page, no environment map, fewer updates per second), then
-the two that help together.
+``--render-scale`` runs the view in Chromium once per scale given (``--render-scale`` of
+``pyclik ros controller``: the page's pixels drawn per page pixel; "page" is the page's own
+choice). ``--levers`` measures instead what limits the browser's frame rate: the view of
+both arms moving (samples published at 100 Hz, no control loop) as shipped, then with one
+thing changed at a time (the render scale, a smaller page, fewer updates per second, no
+WebGL antialiasing in Chromium).
 
     .venv/bin/python scripts/measure_view.py --levers
 """
@@ -64,12 +66,18 @@ COUNT_SECONDS = 4.0
 
 
 def run(
-    folder: Path, view: bool, page: bool, domain: int, viewport: tuple[int, int]
+    folder: Path,
+    view: bool,
+    page: bool,
+    domain: int,
+    viewport: tuple[int, int],
+    render_scale: float | None = None,
 ) -> dict[str, float | str]:
     """One motion in ``folder``: the loop's timing and, with ``view``, the view's summary.
 
     With ``page`` a headless Chromium of ``viewport`` (width, height) [px] shows the view
-    meanwhile, on the same two cores, and counts what it receives and draws.
+    meanwhile, on the same two cores, drawing at ``render_scale`` (None: the page's own),
+    and counts what it receives and draws.
     """
     env = {
         **os.environ,
@@ -81,6 +89,8 @@ def run(
     command = ["ros", "controller", "--motion", str(MOTION), "--log-dir", str(logs)]
     if view:
         command += ["--view", "--port", "0"]
+        if render_scale is not None:
+            command += ["--render-scale", f"{render_scale:g}"]
     controller_log = folder / "controller.log"
     hardware_log = folder / "sim_hw.log"
     browser = ""
@@ -126,10 +136,11 @@ def run(
 
 LEVERS: dict[str, dict[str, Any]] = {
     "as shipped": {},
+    "render scale 0.75": {"render_scale": 0.75},
+    "render scale 0.5": {"render_scale": 0.5},
     "page 480x300": {"viewport": (480, 300)},
-    "no environment map": {"environment": False},
     "10 updates/s": {"fps": 10.0},
-    "480x300, no env. map": {"viewport": (480, 300), "environment": False},
+    "no WebGL MSAA": {"browser_args": ("--webgl-antialiasing-mode=none",)},
 }
 """What ``--levers`` changes, one at a time, from the view as shipped (960 x 600 page)."""
 
@@ -157,15 +168,20 @@ def levers(seconds: float) -> None:
     """Print the browser's counts for each of :data:`LEVERS`, over ``seconds`` [s] each."""
     for label, change in LEVERS.items():
         chains = {side: humanoid_arm(side) for side in ("right", "left")}
-        view = BrowserView(chains, port=0, fps=change.get("fps", DEFAULT_FPS))
-        if not change.get("environment", True):
-            view.server.scene.configure_environment_map(None)
+        view = BrowserView(
+            chains,
+            port=0,
+            fps=change.get("fps", DEFAULT_FPS),
+            render_scale=change.get("render_scale"),
+        )
         running = threading.Event()
         running.set()
         publisher = threading.Thread(target=publish_moving_arms, args=(view, running))
         publisher.start()
         try:
-            with open_page(view.url, *change.get("viewport", (960, 600))) as opened:
+            width, height = change.get("viewport", (960, 600))
+            extra = change.get("browser_args", ())
+            with open_page(view.url, width, height, browser_args=extra) as opened:
                 opened.page.wait_for_timeout(3000.0)
                 counts = opened.count_frames(seconds)
         finally:
@@ -181,6 +197,12 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=2, help="runs of each kind")
     parser.add_argument("--viewport", default="960x600", help="the page's size, WIDTHxHEIGHT [px]")
     parser.add_argument(
+        "--render-scale",
+        nargs="+",
+        default=["page"],
+        help="render scales of the page, one run in Chromium each ('page': its own choice)",
+    )
+    parser.add_argument(
         "--levers", action="store_true", help="what limits the browser's frame rate (see above)"
     )
     args = parser.parse_args()
@@ -188,12 +210,18 @@ def main() -> None:
         levers(COUNT_SECONDS)
         return
     width, height = (int(side) for side in args.viewport.split("x"))
+    scales = [None if scale == "page" else float(scale) for scale in args.render_scale]
+    modes = [(False, False, None), (True, False, None)] + [(True, True, s) for s in scales]
     for index in range(args.runs):
-        for mode, (view, page) in enumerate(((False, False), (True, False), (True, True))):
+        for mode, (view, page, scale) in enumerate(modes):
             with tempfile.TemporaryDirectory() as folder:
-                domain = 50 + (os.getpid() + 3 * index + mode) % 40
-                result = run(Path(folder), view, page, domain, (width, height))
-            label = ("without view", "view, no page", "view in Chromium")[mode]
+                domain = 50 + (os.getpid() + len(modes) * index + mode) % 40
+                result = run(Path(folder), view, page, domain, (width, height), scale)
+            label = (
+                ("without view", "view, no page")[mode]
+                if mode < 2
+                else (f"view in Chromium, render scale {'page' if scale is None else f'{scale:g}'}")
+            )
             extra = f"; {result['view']}" if "view" in result else ""
             print(
                 f"{label:<16}: loop period mean {result['period_ms']:.3f} ms, "

@@ -310,6 +310,7 @@ def _simulation_view(setup: SimulationSetup, args: argparse.Namespace) -> Iterat
         host=args.host,
         port=args.port,
         title=f"pyclik simulate: {setup.label}",
+        render_scale=args.render_scale,
     )
     print(f"View at {view.url}, live as the run is computed", flush=True)
     try:
@@ -588,7 +589,11 @@ def _ros_controller(args: argparse.Namespace) -> int:
     from pyclik.ros.controller import run_controller
 
     overrides = {"arms_file": args.arms, "motion": args.motion, "log_dir": args.log_dir}
-    view = {"host": args.host, "port": args.port} if args.view else None
+    view = (
+        {"host": args.host, "port": args.port, "render_scale": args.render_scale}
+        if args.view
+        else None
+    )
     return run_controller({k: v for k, v in overrides.items() if v}, _ros_args(args), view)
 
 
@@ -663,6 +668,13 @@ def _add_view_flags(parser: Any, help_text: str | None) -> None:
     parser.add_argument(
         "--port", type=_non_negative, default=DEFAULT_PORT, help="view: TCP port (0: any free)"
     )
+    parser.add_argument(
+        "--render-scale",
+        type=float,
+        metavar="S",
+        help="view: the page draws the scene at S pixels per page pixel (in the URL; "
+        "default: the page's own; 0.5 for a browser without a GPU)",
+    )
 
 
 def _add_view_and_animate(commands: Any) -> None:
@@ -713,13 +725,18 @@ def _add_view_and_animate(commands: Any) -> None:
     anim.set_defaults(handler=_animate)
 
 
-def _serve_view(runs: list[Path], model: str | None, host: str, port: int) -> None:
+def _serve_view(runs: list[Path], args: argparse.Namespace) -> None:
     """Serve the view of ``runs`` until Ctrl-C."""
     from pyclik.view.browser import BrowserView
     from pyclik.view.scene import load_tracks
 
-    tracks = load_tracks(runs, Path(model) if model else None)
-    view = BrowserView({t.name: t.chain for t in tracks}, host=host, port=port)
+    tracks = load_tracks(runs, Path(args.model) if args.model else None)
+    view = BrowserView(
+        {t.name: t.chain for t in tracks},
+        host=args.host,
+        port=args.port,
+        render_scale=args.render_scale,
+    )
     view.show(tracks)
     print(f"View of {len(tracks)} run(s) at {view.url} (Ctrl-C to stop)", flush=True)
     try:
@@ -731,7 +748,7 @@ def _serve_view(runs: list[Path], model: str | None, host: str, port: int) -> No
 
 def _view(args: argparse.Namespace) -> int:
     if args.screenshot is None:
-        _serve_view([Path(r) for r in args.runs], args.model, args.host, args.port)
+        _serve_view([Path(r) for r in args.runs], args)
         return 0
     from pyclik.view.browser import BrowserView
     from pyclik.view.scene import load_tracks
@@ -740,7 +757,12 @@ def _view(args: argparse.Namespace) -> int:
     out = Path(args.screenshot)
     check_file(out)
     tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
-    view = BrowserView({t.name: t.chain for t in tracks}, host=args.host, port=args.port)
+    view = BrowserView(
+        {t.name: t.chain for t in tracks},
+        host=args.host,
+        port=args.port,
+        render_scale=args.render_scale,
+    )
     try:
         view.show(tracks)
         view.time_slider.value = args.time

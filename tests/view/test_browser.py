@@ -278,3 +278,87 @@ def test_a_live_run_is_paced_at_real_time_unless_told_otherwise() -> None:
     # Each sample waits for its time, counted from the first: the run takes its own length.
     assert elapsed >= float(run.time[-1] - run.time[0])
     assert re.match(r"view: [1-9]\d* scene updates", summary), summary
+
+
+def test_a_path_is_a_trail_of_points_closer_than_their_spacing() -> None:
+    from pyclik.view.browser import MAX_TRAIL_STEPS, _trail
+
+    rng = np.random.default_rng(7)
+    samples = np.cumsum(rng.normal(scale=0.01, size=(50, 3)), axis=0)
+    trail = _trail(samples, 0.004)
+    gaps = np.linalg.norm(np.diff(trail, axis=0), axis=1)
+    steps = np.linalg.norm(np.diff(samples, axis=0), axis=1)
+    # Every sample is on the trail, and no two neighbours are farther apart than the
+    # spacing unless their segment needed more than MAX_TRAIL_STEPS points.
+    assert all(np.any(np.all(np.isclose(trail, s), axis=1)) for s in samples)
+    assert np.all(gaps <= np.maximum(0.004, steps.max() / MAX_TRAIL_STEPS) + 1e-12)
+    assert np.all(gaps[gaps > 0.004 + 1e-12] >= 0.004)
+    # A sample without a desired pose (NaN) drops the segments on either side of it.
+    samples[20] = np.nan
+    broken = _trail(samples, 0.004)
+    assert np.all(np.isfinite(broken))
+    assert len(broken) < len(trail)
+    assert len(_trail(samples[20:21], 0.004)) == 0
+
+
+def test_a_growing_path_resends_only_its_last_chunk_in_place() -> None:
+    from pyclik.view.browser import PATH_CHUNK, _Path
+
+    shown = BrowserView({"right": humanoid_arm("right")}, port=0)
+    try:
+        path = _Path(shown.server, "/test_path", (0, 150, 0), 0.01)
+        angles = np.linspace(0.0, 6.0, 2 * PATH_CHUNK + 40)
+        positions = np.column_stack([0.3 * np.cos(angles), 0.3 * np.sin(angles), angles * 0.01])
+        path.draw(positions, 10)
+        first = path._chunks[0][0]
+        for k in range(11, len(positions)):
+            path.draw(positions, k)
+        # One node per chunk; the first, filled long ago, is the node it started as.
+        assert sorted(path._chunks) == [0, 1, 2]
+        assert path._chunks[0][0] is first
+        assert path._chunks[0][1] == PATH_CHUNK + 1  # it ends where the next begins
+        last = np.asarray(path._chunks[2][0].points)
+        assert np.allclose(last[-1], positions[-1], atol=1e-6)
+        path.draw(positions, 5)  # back to the start (the slider moved): chunks 1, 2 go
+        assert sorted(path._chunks) == [0]
+    finally:
+        shown.close()
+
+
+def test_the_render_scale_goes_into_the_url_and_is_checked() -> None:
+    from pyclik.errors import InvalidInputError
+
+    shown = BrowserView({"right": humanoid_arm("right")}, port=0, render_scale=0.5)
+    try:
+        assert shown.url.endswith("/?fixedDpr=0.5")
+    finally:
+        shown.close()
+    for bad in (0.0, -1.0, 5.0, float("nan")):
+        with pytest.raises(InvalidInputError, match=r"render_scale: expected a number in"):
+            BrowserView({"right": humanoid_arm("right")}, port=0, render_scale=bad)
+    with pytest.raises(InvalidInputError, match=r"render_scale"):
+        LiveView({"right": humanoid_arm("right")}, port=0, render_scale=0.0)
+
+
+def test_the_arm_follows_every_live_sample_and_the_slider_a_few_times_a_second() -> None:
+    from pyclik.view.browser import SLIDER_UPDATES
+
+    arm = humanoid_arm("right")
+    shown = BrowserView({"right": arm}, port=0)
+    moved: list[float] = []
+    shown.time_slider.on_update(lambda _: moved.append(time.monotonic()))
+    try:
+        started = time.monotonic()
+        while time.monotonic() - started < 2.0:
+            t = time.monotonic() - started
+            shown.publish(t, {"right": (np.full(7, 0.2 * t), None, None)})
+            time.sleep(0.01)
+        time.sleep(0.5)
+        drawn = shown._time
+    finally:
+        shown.close()
+    assert drawn == pytest.approx(2.0, abs=0.1)
+    assert shown.time_slider.value == pytest.approx(drawn, abs=1e-9)
+    # The arm is drawn at every update (30 per second asked); the slider moved far less.
+    assert shown.frames > len(moved)
+    assert len(moved) <= 2.5 * SLIDER_UPDATES + 2

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from pyclik.errors import PyclikError
+from pyclik.errors import InvalidInputError, PyclikError
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics_kernel
 from pyclik.sim.simulation import SimulationResult
@@ -53,11 +53,20 @@ from pyclik.view.scene import (
 DEFAULT_FPS = 30.0
 """Scene updates per second the drawing thread aims at [1/s]."""
 
+SLIDER_UPDATES = 5.0
+"""Times per second the time slider follows a live run or a replay [1/s]. Each move of it
+makes the page lay out and draw its control panel again; at every frame, in software WebGL,
+that took a tenth of the page's frames (README, "See the robot")."""
+
 MAX_PATH_SEGMENTS = 2000
 """The drawn paths keep at most this many segments (every k-th sample of a long run)."""
 
-PATH_CHUNK = 50
-"""Segments per chunk of a drawn path (see :class:`_Path`)."""
+PATH_CHUNK = 250
+"""Samples per chunk of a drawn path (see :class:`_Path`): a long run's path is a few
+chunks, each one draw call."""
+
+MAX_TRAIL_STEPS = 8
+"""A drawn path puts at most this many points on the segment between two samples."""
 
 LINK_RADIUS_FRACTION = 0.03
 """Link radius as a fraction of the arm's reach; joints are 1.6 times as wide."""
@@ -66,6 +75,17 @@ INSTALL_HINT = "pip install 'pyclik[view]'"
 
 Sample = tuple[FloatArray, FloatArray | None, FloatArray | None]
 """One arm's live sample: ``(q [rad], p_d [m] or None, R_d or None)``."""
+
+
+def check_render_scale(scale: float | None) -> float | None:
+    """``scale`` if it is None or a number in (0, 4] (a :class:`BrowserView`'s).
+
+    Raises:
+        InvalidInputError: Naming the value.
+    """
+    if scale is not None and not (isinstance(scale, int | float) and 0.0 < scale <= 4.0):
+        raise InvalidInputError(f"view: render_scale: expected a number in (0, 4], got {scale!r}")
+    return scale
 
 
 def import_viser() -> Any:
@@ -104,17 +124,42 @@ def _wxyz(rotation: FloatArray) -> FloatArray:
     return wxyz
 
 
-class _Path:
-    """A path drawn as line segments in chunks: only the last, growing chunk is resent.
+def _trail(points: FloatArray, spacing: float) -> FloatArray:
+    """Points along the polyline through ``points`` [m], at most ``spacing`` [m] apart.
 
-    A chunk holds :data:`PATH_CHUNK` segments and, once full, is sent once and kept; so a
-    frame sends at most that many segments, however long the path. Samples are thinned
-    to keep the path under :data:`MAX_PATH_SEGMENTS`, with a stride that only doubles (then
-    every chunk is drawn anew, once per doubling).
+    Each segment is cut into equal steps, at most :data:`MAX_TRAIL_STEPS` of them (a
+    faster segment shows gaps rather than costing unbounded points). Segments with a
+    non-finite end (no desired pose) are left out.
+    """
+    finite = np.all(np.isfinite(points), axis=1)
+    if len(points) < 2:
+        return points[finite]
+    steps = points[1:] - points[:-1]
+    kept = finite[1:] & finite[:-1]
+    lengths = np.where(kept, np.linalg.norm(np.where(kept[:, None], steps, 0.0), axis=1), 0.0)
+    counts = np.where(kept, np.clip(np.ceil(lengths / spacing), 1, MAX_TRAIL_STEPS), 0)
+    counts = counts.astype(np.int64)
+    segment = np.repeat(np.arange(len(steps)), counts)
+    first = np.repeat(np.cumsum(counts) - counts, counts)
+    fraction = (np.arange(len(segment)) - first) / np.repeat(counts, counts)
+    trail = points[segment] + fraction[:, None] * steps[segment]
+    return np.concatenate([trail, points[-1:]]) if finite[-1] else trail
+
+
+class _Path:
+    """A path drawn as a trail of points, in chunks: only the last, growing chunk is resent.
+
+    A chunk holds :data:`PATH_CHUNK` samples and, once full, is sent once and kept; the
+    growing chunk's points are updated in place, so a frame sends at most one chunk and
+    adds no scene node, however long the path. Samples are thinned to keep the path under
+    :data:`MAX_PATH_SEGMENTS`, with a stride that only doubles (then every chunk is drawn
+    anew, once per doubling). Points, closer than their size, rather than lines: viser's
+    lines are three.js's wide lines, a quad per segment, which in software WebGL cost
+    about 7 ms per chunk and frame against 1 ms for points (README, "See the robot").
     """
 
-    def __init__(self, server: Any, name: str, colour: tuple[int, int, int], width: float) -> None:
-        self._server, self._name, self._colour, self._width = server, name, colour, width
+    def __init__(self, server: Any, name: str, colour: tuple[int, int, int], size: float) -> None:
+        self._server, self._name, self._colour, self._size = server, name, colour, size
         self._stride = 1
         self._chunks: dict[int, tuple[Any, int]] = {}
         """Per chunk index, its node and the end (exclusive) of the samples it shows."""
@@ -136,20 +181,28 @@ class _Path:
             shown = self._chunks.get(index)
             if shown is not None and shown[1] == end:
                 continue
-            points = positions[start:end:stride]
+            samples = positions[start:end:stride]
             if (end - 1 - start) % stride:
-                points = np.concatenate([points, positions[end - 1 : end]])
-            pairs = np.stack([points[:-1], points[1:]], axis=1)
-            pairs = pairs[np.all(np.isfinite(pairs), axis=(1, 2))]
-            if shown is not None:
-                shown[0].remove()
-            handle = self._server.scene.add_line_segments(
-                f"{self._name}/{index}",
-                pairs if len(pairs) else np.zeros((1, 2, 3)),
-                self._colour,
-                thickness=self._width,
-                visible=len(pairs) > 0,
-            )
+                samples = np.concatenate([samples, positions[end - 1 : end]])
+            trail = _trail(samples, 0.5 * self._size).astype(np.float32)
+            visible = len(trail) > 0
+            points = trail if visible else np.zeros((1, 3), np.float32)
+            if shown is None:
+                handle = self._server.scene.add_point_cloud(
+                    f"{self._name}/{index}",
+                    points,
+                    self._colour,
+                    point_size=self._size,
+                    point_shape="circle",
+                    precision="float32",
+                    point_shading="flat",
+                    visible=visible,
+                )
+            else:
+                handle = shown[0]
+                handle.points = points
+                if handle.visible != visible:
+                    handle.visible = visible
             self._chunks[index] = (handle, end)
 
     def _remove(self, first: int) -> None:
@@ -252,8 +305,8 @@ class _ArmNodes:
         self.joint_sizes = LIMIT_SIZES if meshes is None else MESH_JOINT_SIZES
         radius = LINK_RADIUS_FRACTION * max(chain.reach, 0.1)
         self.radius = radius
-        cylinder = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=16)
-        sphere = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+        cylinder = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=10)
+        sphere = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
         links = chain.dof + 1
         identity = np.tile([1.0, 0.0, 0.0, 0.0], (links, 1))
         self.links = server.scene.add_batched_meshes_simple(
@@ -293,8 +346,8 @@ class _ArmNodes:
             visible=False,
         )
         self.paths = (
-            _Path(server, f"{prefix}/desired_path", DESIRED_PATH_COLOUR, 0.3 * radius),
-            _Path(server, f"{prefix}/actual_path", ACTUAL_PATH_COLOUR, 0.3 * radius),
+            _Path(server, f"{prefix}/desired_path", DESIRED_PATH_COLOUR, 0.4 * radius),
+            _Path(server, f"{prefix}/actual_path", ACTUAL_PATH_COLOUR, 0.4 * radius),
         )
         self._states = b""
         self._drawn = -1
@@ -351,9 +404,13 @@ class BrowserView:
         port: TCP port; 0 picks a free one (see :attr:`port`).
         fps: Scene updates per second [1/s].
         title: Shown above the controls.
+        render_scale: Pixels the page draws the scene with, per pixel of the page (viser's
+            ``fixedDpr``, in the :attr:`url`); None lets the page choose (viser lowers it
+            to 0.75 while it draws slowly). Below 1 for a browser without a GPU.
 
     Raises:
         PyclikError: viser is not installed, or the port cannot be opened.
+        InvalidInputError: ``render_scale`` is not a number in (0, 4].
     """
 
     def __init__(
@@ -364,7 +421,9 @@ class BrowserView:
         port: int = DEFAULT_PORT,
         fps: float = DEFAULT_FPS,
         title: str = "pyclik",
+        render_scale: float | None = None,
     ) -> None:
+        self.render_scale = check_render_scale(render_scale)
         viser = import_viser()
         if port == 0:
             port = _free_port(host)
@@ -374,9 +433,15 @@ class BrowserView:
             raise PyclikError(f"view: cannot serve on {host}:{port} ({exc})") from exc
         self.host, self.port = host, int(self.server.get_port())
         self.server.scene.set_up_direction("+z")
-        # Shadow maps are drawn every frame; in software WebGL (SwiftShader, no GPU) they
-        # cost about a third of the frames drawn (README, "See the robot").
+        # Shadow maps and the environment map's lighting are computed for every pixel of
+        # every frame; in software WebGL (SwiftShader, no GPU) they cost a third and half of
+        # the frames drawn (README, "See the robot"). A hemisphere light, a constant per
+        # pixel, lights the arms' undersides instead.
         self.server.scene.configure_default_lights(True, cast_shadow=False)
+        self.server.scene.configure_environment_map(None)
+        self.server.scene.add_light_hemisphere(
+            "/light", sky_color=(255, 255, 255), ground_color=(160, 160, 170), intensity=1.5
+        )
         self.chains = dict(chains)
         self._nodes = {name: _ArmNodes(self.server, name, c) for name, c in chains.items()}
         self._recordings = {name: _Recording(name, c) for name, c in chains.items()}
@@ -391,6 +456,11 @@ class BrowserView:
         self.follow = gui.add_checkbox("follow live", True)
         self.playing = gui.add_checkbox("play", False)
         self.time_slider.on_update(self._slider_moved)
+        self._time = 0.0
+        """The time drawn [s]: the live run's latest, the replay's, or the slider's."""
+        self._end = 0.0
+        """The time the slider should reach: the end of the runs shown [s]."""
+        self._slider_synced = 0.0
         self.frames = 0
         """Scene updates sent so far (one per changed time, all arms at once)."""
         self._first_frame: float | None = None
@@ -402,8 +472,9 @@ class BrowserView:
 
     @property
     def url(self) -> str:
-        """The page's address."""
-        return f"http://{self.host}:{self.port}/"
+        """The page's address (with the :attr:`render_scale`, if one was given)."""
+        query = "" if self.render_scale is None else f"?fixedDpr={self.render_scale:g}"
+        return f"http://{self.host}:{self.port}/{query}"
 
     def show(self, tracks: Sequence[ArmTrack]) -> None:
         """Replay finished runs: the slider spans their time, play runs it at real speed.
@@ -419,7 +490,9 @@ class BrowserView:
         end = max(float(track.time[-1]) for track in tracks)
         step = min(float(np.min(np.diff(t.time))) if len(t.time) > 1 else 0.01 for t in tracks)
         self.time_slider.step = step
-        self.time_slider.max = max(end, step)
+        self._end = max(end, step)
+        self.time_slider.max = self._end
+        self.time_slider.value = self._time = 0.0
         self._look_at(tracks)
         self._draw(0.0)
 
@@ -454,13 +527,16 @@ class BrowserView:
     def _slider_moved(self, event: Any) -> None:
         if event.client is not None:
             self.follow.value = False
+            self._time = float(self.time_slider.value)
 
     def _look_at(self, tracks: Sequence[ArmTrack]) -> None:
         centre, half = bounds(tracks)
-        size = 4.0 * half
+        # The floor's grid is shaded per pixel each frame: in software WebGL one as wide as
+        # the page's view costs a quarter of the frame, so it spans the arms' reach only.
+        size = 2.4 * half
         floor = (centre[0], centre[1], centre[2] - half)
         self.server.scene.add_grid(
-            "/grid", width=size, height=size, cell_size=size / 20, position=floor
+            "/grid", width=size, height=size, cell_size=size / 12, position=floor
         )
         camera = self.server.initial_camera
         camera.look_at = tuple(centre)
@@ -471,22 +547,40 @@ class BrowserView:
         last = next_frame
         while not self._stop.is_set():
             now = time.perf_counter()
-            if not self._take_latest() and self.playing.value and self._tracks:
-                t = self.time_slider.value + (now - last)
-                self.time_slider.value = t if t <= self.time_slider.max else 0.0
+            latest = self._take_latest()
+            moving = self.follow.value or self.playing.value
+            if latest is not None:
+                self._end = max(latest, self.time_slider.step)
+                if self.follow.value:
+                    self._time = latest
+            elif self.playing.value and self._tracks:
+                t = self._time + (now - last)
+                self._time = t if t <= self._end else 0.0
+            elif not moving:
+                self._time = float(self.time_slider.value)
             last = now
             if self._tracks:
-                self._draw(self.time_slider.value)
+                self._draw(self._time)
+                if now - self._slider_synced >= 1.0 / SLIDER_UPDATES:
+                    self._slider_synced = now
+                    self._sync_slider(moving)
             next_frame += self._period
             self._stop.wait(max(0.0, next_frame - time.perf_counter()))
             next_frame = max(next_frame, time.perf_counter() - self._period)
 
-    def _take_latest(self) -> bool:
-        """Record the newest live sample, if there is one not taken yet; say whether."""
+    def _sync_slider(self, moving: bool) -> None:
+        """Bring the slider to the runs' end and, while it follows or plays, the time drawn."""
+        if self.time_slider.max != self._end:
+            self.time_slider.max = self._end
+        if moving and self.time_slider.value != self._time:
+            self.time_slider.value = self._time
+
+    def _take_latest(self) -> float | None:
+        """Record the newest live sample, if there is one not taken yet; return its time [s]."""
         with self._taking:
             latest = self._latest
             if latest is None or latest is self._taken:
-                return False
+                return None
             self._taken = latest
             t, samples = latest
             for name, sample in samples.items():
@@ -495,10 +589,7 @@ class BrowserView:
             if not self._tracks:
                 self._look_at(live)
             self._tracks = {track.name: track for track in live}
-        self.time_slider.max = max(t, self.time_slider.step)
-        if self.follow.value:
-            self.time_slider.value = t
-        return True
+        return t
 
     def _draw(self, t: float) -> None:
         started = time.perf_counter()
@@ -539,9 +630,11 @@ class LiveView:
         port: TCP port; 0 picks a free one.
         fps: Scene updates per second [1/s].
         title: Shown above the controls.
+        render_scale: Pixels per page pixel the page draws with (:class:`BrowserView`).
 
     Raises:
         PyclikError: viser is missing, or the view did not start (its error is given).
+        InvalidInputError: ``render_scale`` is not a number in (0, 4].
     """
 
     def __init__(
@@ -552,10 +645,12 @@ class LiveView:
         port: int = DEFAULT_PORT,
         fps: float = DEFAULT_FPS,
         title: str = "pyclik",
+        render_scale: float | None = None,
     ) -> None:
         import multiprocessing
         from multiprocessing import shared_memory
 
+        check_render_scale(render_scale)
         import_viser()
         self.chains = dict(chains)
         self._layout = _layout(self.chains)
@@ -573,7 +668,7 @@ class LiveView:
             target=_serve_live,
             args=(
                 self.chains,
-                (host, port, fps, title),
+                (host, port, fps, title, render_scale),
                 self._memory.name,
                 self._stop,
                 receiver,
@@ -686,7 +781,7 @@ def _layout(chains: Mapping[str, SerialChain]) -> list[int]:
 
 def _serve_live(
     chains: dict[str, SerialChain],
-    serve: tuple[str, int, float, str],
+    serve: tuple[str, int, float, str, float | None],
     memory_name: str,
     stop: Any,
     commands: Any,
@@ -694,13 +789,16 @@ def _serve_live(
 ) -> None:
     """The view's process: serve, copy each new sample out of shared memory, draw it.
 
-    ``serve`` is ``(host, port, fps, title)``; ``commands`` brings finished runs to show.
+    ``serve`` is ``(host, port, fps, title, render_scale)``; ``commands`` brings finished
+    runs to show.
     """
     from multiprocessing import shared_memory
 
-    host, port, fps, title = serve
+    host, port, fps, title, render_scale = serve
     try:
-        view = BrowserView(chains, host=host, port=port, fps=fps, title=title)
+        view = BrowserView(
+            chains, host=host, port=port, fps=fps, title=title, render_scale=render_scale
+        )
     except PyclikError as exc:
         replies.send(f"error: {exc}")
         return

@@ -13,7 +13,7 @@ from __future__ import annotations
 import shutil
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -175,10 +175,13 @@ class Page:
 
 
 @contextmanager
-def open_page(url: str, width: int = 960, height: int = 600) -> Iterator[Page]:
+def open_page(
+    url: str, width: int = 960, height: int = 600, *, browser_args: Sequence[str] = ()
+) -> Iterator[Page]:
     """Open ``url`` in headless Chromium and wait until the view's canvas is there.
 
     The notice that WebGL runs in software is hidden: it says nothing about the scene.
+    ``browser_args`` are Chromium switches added to :data:`CHROMIUM_ARGS`.
 
     Raises:
         PyclikError: playwright or Chromium is missing (with the install command), or the
@@ -193,7 +196,7 @@ def open_page(url: str, width: int = 960, height: int = 600) -> Iterator[Page]:
         context = driver.chromium.launch_persistent_context(
             profile,
             executable_path=executable,
-            args=list(CHROMIUM_ARGS),
+            args=[*CHROMIUM_ARGS, *browser_args],
             headless=True,
             viewport={"width": width, "height": height},
         )
