@@ -27,6 +27,11 @@ Parameters (``-p NAME:=VALUE`` on the command line, or ``--params-file``): ``arm
 Threads: one executor thread runs the control timer and the subscriptions and alone
 touches the :class:`~pyclik.ros.loop.OuterLoop`; a worker thread prepares motions and
 writes the reports of ended ones, and the timer takes its results between cycles. The
+joint states are taken by the timer at the start of each cycle, with their reception
+times, from a subscription of a second node that no executor spins
+(``pyclik_controller_feedback``): woken for each of them (500 per second from the simulated
+hardware), rclpy's executor rebuilt its wait set in Python each time, about half the
+node's CPU time. The
 compiled steps are compiled (or loaded from numba's cache) before the node says ``ready``
 and subscribes, so no cycle waits for numba. Like ros2_control's controller manager, the
 executor thread asks for real-time scheduling (``SCHED_FIFO`` at ``loop_priority``), so
@@ -361,6 +366,7 @@ def run_controller(
 
     loop: OuterLoop | None = None
     browser: LiveView | None = None
+    feedback: Any = None
     jobs = _Jobs()
     with open_node(NODE_NAME, ros_args, overrides) as node:
         try:
@@ -441,7 +447,9 @@ def run_controller(
                 chains = {arm: c.chain for arm, c in loop.controllers.items()}
                 browser = LiveView(chains, title=NODE_NAME, **view)
                 outputs.status(f"view at {browser.url}")
-            joint_states = node.create_subscription(
+            feedback = import_rclpy().create_node(f"{NODE_NAME}_feedback", context=node.context)
+            # Never spun: on_timer takes what waits, so the callback is never called.
+            joint_states = feedback.create_subscription(
                 JointState, texts["joint_states_topic"], on_joint_state, qos_profile_sensor_data
             )
             node.create_subscription(String, "~/start_motion", on_start_motion, 10)
@@ -458,6 +466,8 @@ def run_controller(
             spin(node)
         finally:
             jobs.close()
+            if feedback is not None:
+                feedback.destroy_node()
             if browser is not None:
                 print(f"pyclik controller: {browser.close()}", file=sys.stderr)
             # The context may be shut down by now (SIGINT): keep the partial log, print the line.
