@@ -20,21 +20,22 @@ so one physics step advances them all): rigid-body dynamics at ``physics_rate_hz
 The physics runs in a thread of its own, one step per period of the wall clock
 (:class:`RealTimePhysics`, ``SCHED_FIFO`` at ``physics_priority`` where permitted), which
 publishes ``/joint_states`` at ``rate_hz``: the physics rate is the servos', the state
-rate only needs to be a few times the controller's 100 Hz. When the node stops it logs
-the physics timing (real-time factor, late periods) and each joint's extremes and peak
-torque. The masses and inertias are the assumed ones of
+rate only needs to be a few times the controller's 100 Hz. The servo lags, exact over any
+interval, are stepped by the same thread once per state period. When the node stops it
+logs the physics timing (real-time factor, late periods) and, with MuJoCo, each joint's
+extremes and peak torque. The masses and inertias are the assumed ones of
 :func:`~pyclik.sim.mujoco_plant.default_link_inertias`.
 
 Parameters (``-p NAME:=VALUE``): ``arms_file``, ``rate_hz`` (500), ``bandwidth``
 (30 rad/s), ``delay`` (0 s), ``noise`` (0 rad, standard deviation), ``seed`` (0),
 ``initial_positions`` (all zeros), ``position_controller``, ``trajectory_controller``,
-``joint_states_topic``, ``physics`` (``servo`` or ``mujoco``); with ``physics:=mujoco``
-only: ``physics_rate_hz`` (1000 Hz), ``velocity_bandwidth`` (200 rad/s),
-``torque_limit`` (40 N·m), ``gravity_compensation`` (true), ``feedforward`` (``none``,
-``velocity`` or ``inertia``: :class:`~pyclik.sim.mujoco_plant.CascadedServo`),
-``command_period`` (0.01 s, the controller's period, over which the ``velocity`` and
-``inertia`` servos ramp to each command) and ``physics_priority`` (50; 0 for ordinary
-scheduling). On shutdown it logs each joint's range and peak torque over every physics
+``joint_states_topic``, ``physics`` (``servo`` or ``mujoco``), ``physics_priority``
+(50; 0 for ordinary scheduling); with ``physics:=mujoco`` only: ``physics_rate_hz``
+(1000 Hz), ``velocity_bandwidth`` (200 rad/s), ``torque_limit`` (40 N·m),
+``gravity_compensation`` (true), ``feedforward`` (``none``, ``velocity`` or ``inertia``:
+:class:`~pyclik.sim.mujoco_plant.CascadedServo`) and ``command_period`` (0.01 s, the
+controller's period, over which the ``velocity`` and ``inertia`` servos ramp to each
+command). On shutdown it logs each joint's range and peak torque over every physics
 step, and how far it passed the range of its references: the ``limit_margin`` the arms
 file's models need (:mod:`pyclik.ros.arms`).
 """
@@ -100,7 +101,6 @@ def physics_defaults() -> dict[str, Any]:
         "gravity_compensation": True,
         "feedforward": CascadedServo().feedforward,
         "command_period": 0.01,
-        "physics_priority": REALTIME_PRIORITY,
     }
 
 
@@ -438,6 +438,7 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
                 "trajectory_controller": "joint_trajectory_controller",
                 "joint_states_topic": "/joint_states",
                 "physics": "servo",
+                "physics_priority": REALTIME_PRIORITY,
                 **physics_defaults(),
             },
         )
@@ -484,27 +485,18 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             message.velocity, message.effort = joints.velocities_and_efforts()
             publisher.publish(message)
 
-        physics = (
-            None
-            if plant is None
-            else RealTimePhysics(
-                joints,
-                plant.timestep,
-                publish,
-                1.0 / rate_hz,
-                int(p["physics_priority"]),
-            )
+        state_period = 1.0 / rate_hz
+        # A thread, not an executor timer: rclpy's executor, in Python, would cost about a
+        # quarter of a core to wake at 500 Hz, CPU a browser drawing the view beside it needs.
+        physics = RealTimePhysics(
+            joints,
+            state_period if plant is None else plant.timestep,
+            publish,
+            state_period,
+            int(p["physics_priority"]),
         )
-
-        def on_timer() -> None:  # servo lags: exact over any interval, stepped as published
-            joints.advance(time.monotonic())
-            publish()
-
-        if physics is None:
-            node.create_timer(1.0 / rate_hz, on_timer)
-        else:
-            # Wakes the executor, so that it sees a signal (and a failed physics) soon.
-            node.create_timer(WATCH_PERIOD, physics.check)
+        # Wakes the executor, so that it sees a signal (and a failed physics) soon.
+        node.create_timer(WATCH_PERIOD, physics.check)
         node.create_subscription(
             Float64MultiArray, f"/{p['position_controller']}/commands", on_command, 10
         )
@@ -517,17 +509,15 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             f"{joints.noise:g} rad; {p['joint_states_topic']} at {rate_hz:g} Hz"
             + (f"; physics: {joints.plant!r}" if plant is not None else "")
         )
-        if physics is not None:
-            scheduling = physics.start()
-            (logger.info if "refused" not in scheduling else logger.warning)(
-                f"physics thread: {scheduling}"
-            )
+        scheduling = physics.start()
+        (logger.info if "refused" not in scheduling else logger.warning)(
+            f"physics thread: {scheduling}"
+        )
         try:
             spin(node)
         finally:
-            if physics is not None:
-                physics.stop()
-                logger.info(physics.report())
+            physics.stop()
+            logger.info(physics.report())
         if plant is not None:
             logger.info(f"physics over every step: {physics_extremes(plant, names)}")
     return 0
