@@ -11,13 +11,16 @@ frames drawn, and frames drawn after a new scene update, the updates the page sh
 
     .venv/bin/python scripts/measure_view.py --runs 2
     .venv/bin/python scripts/measure_view.py --runs 1 --render-scale 1 0.5
+    .venv/bin/python scripts/measure_view.py --render-scale 0.5 \
+        --browser-arg=--webgl-antialiasing-mode=none
 
 ``--render-scale`` runs the view in Chromium once per scale given (``--render-scale`` of
 ``pyclik ros controller``: the page's pixels drawn per page pixel; "page" is the page's own
-choice). ``--levers`` measures instead what limits the browser's frame rate: the view of
-both arms moving (samples published at 100 Hz, no control loop) as shipped, then with one
-thing changed at a time (the render scale, a smaller page, fewer updates per second, no
-WebGL antialiasing in Chromium).
+choice); ``--browser-arg`` adds a Chromium switch to the page's browser. ``--levers``
+measures instead what limits the browser's frame rate: the view of both arms moving
+(samples published at 100 Hz, no control loop) as shipped, then with one thing changed at
+a time (the render scale, a smaller page, fewer updates per second, no WebGL antialiasing
+in Chromium), and the render scale 0.5 with no antialiasing.
 
     .venv/bin/python scripts/measure_view.py --levers
 """
@@ -72,12 +75,14 @@ def run(
     domain: int,
     viewport: tuple[int, int],
     render_scale: float | None = None,
+    browser_args: tuple[str, ...] = (),
 ) -> dict[str, float | str]:
     """One motion in ``folder``: the loop's timing and, with ``view``, the view's summary.
 
     With ``page`` a headless Chromium of ``viewport`` (width, height) [px] shows the view
     meanwhile, on the same two cores, drawing at ``render_scale`` (None: the page's own),
-    and counts what it receives and draws.
+    started with the Chromium switches ``browser_args``, and counts what it receives and
+    draws.
     """
     env = {
         **os.environ,
@@ -100,7 +105,7 @@ def run(
         try:
             if page:
                 url = wait_for(controller_log, r"view at (http://\S+)", 60.0)[1]
-                with open_page(url, *viewport) as opened:
+                with open_page(url, *viewport, browser_args=browser_args) as opened:
                     wait_for(controller_log, r"ready:", 60.0)
                     hardware = subprocess.Popen(
                         [PYCLIK, "ros", "sim-hw"], env=env, stdout=hw_out, stderr=hw_out
@@ -134,13 +139,17 @@ def run(
     return result
 
 
+NO_MSAA = "--webgl-antialiasing-mode=none"
+"""The Chromium switch that turns WebGL's multisampling off (SwiftShader's costliest part)."""
+
 LEVERS: dict[str, dict[str, Any]] = {
     "as shipped": {},
     "render scale 0.75": {"render_scale": 0.75},
     "render scale 0.5": {"render_scale": 0.5},
     "page 480x300": {"viewport": (480, 300)},
     "10 updates/s": {"fps": 10.0},
-    "no WebGL MSAA": {"browser_args": ("--webgl-antialiasing-mode=none",)},
+    "no WebGL MSAA": {"browser_args": (NO_MSAA,)},
+    "0.5, no WebGL MSAA": {"render_scale": 0.5, "browser_args": (NO_MSAA,)},
 }
 """What ``--levers`` changes, one at a time, from the view as shipped (960 x 600 page)."""
 
@@ -164,8 +173,27 @@ def publish_moving_arms(view: Any, running: threading.Event) -> None:
         time.sleep(0.01)
 
 
+def gpu_process_cpu() -> float:
+    """CPU time [s] used so far by Chromium's GPU processes (where SwiftShader draws)."""
+    ticks = 0
+    for entry in Path("/proc").iterdir():
+        try:
+            # Chromium rewrites its command line as one string: no split on NUL.
+            arguments = (entry / "cmdline").read_bytes()
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # not a process, or one that has ended
+            continue
+        if b"--type=gpu-process" in arguments:
+            ticks += int(fields[11]) + int(fields[12])  # utime, stime
+    return ticks / os.sysconf("SC_CLK_TCK")
+
+
 def levers(seconds: float) -> None:
-    """Print the browser's counts for each of :data:`LEVERS`, over ``seconds`` [s] each."""
+    """Print the page's counts and its GPU process's CPU for each of :data:`LEVERS`.
+
+    Args:
+        seconds: Time each is counted over [s].
+    """
     for label, change in LEVERS.items():
         chains = {side: humanoid_arm(side) for side in ("right", "left")}
         view = BrowserView(
@@ -183,12 +211,19 @@ def levers(seconds: float) -> None:
             extra = change.get("browser_args", ())
             with open_page(view.url, width, height, browser_args=extra) as opened:
                 opened.page.wait_for_timeout(3000.0)
+                gpu_before = gpu_process_cpu()
                 counts = opened.count_frames(seconds)
+                gpu = gpu_process_cpu() - gpu_before
         finally:
             running.clear()
             publisher.join()
             view.close()
-        print(f"{label:<20}: {counts.summary()}; {view.summary()}", flush=True)
+        per_frame = gpu / counts.frames * 1e3 if counts.frames else float("nan")
+        print(
+            f"{label:<20}: {counts.summary()}; GPU process {gpu / counts.seconds * 100:.0f} % "
+            f"of a core, {per_frame:.1f} ms per frame drawn; {view.summary()}",
+            flush=True,
+        )
 
 
 def main() -> None:
@@ -201,6 +236,12 @@ def main() -> None:
         nargs="+",
         default=["page"],
         help="render scales of the page, one run in Chromium each ('page': its own choice)",
+    )
+    parser.add_argument(
+        "--browser-arg",
+        action="append",
+        default=[],
+        help="a Chromium switch for the page, e.g. --browser-arg=--webgl-antialiasing-mode=none",
     )
     parser.add_argument(
         "--levers", action="store_true", help="what limits the browser's frame rate (see above)"
@@ -216,7 +257,15 @@ def main() -> None:
         for mode, (view, page, scale) in enumerate(modes):
             with tempfile.TemporaryDirectory() as folder:
                 domain = 50 + (os.getpid() + len(modes) * index + mode) % 40
-                result = run(Path(folder), view, page, domain, (width, height), scale)
+                result = run(
+                    Path(folder),
+                    view,
+                    page,
+                    domain,
+                    (width, height),
+                    scale,
+                    tuple(args.browser_arg),
+                )
             label = (
                 ("without view", "view, no page")[mode]
                 if mode < 2
