@@ -673,7 +673,8 @@ def _add_view_flags(parser: Any, help_text: str | None) -> None:
         type=float,
         metavar="S",
         help="view: the page draws the scene at S pixels per page pixel (in the URL; "
-        "default: the page's own; 0.5 for a browser without a GPU)",
+        "default: the page's own; 0.5 for a browser without a GPU, started with WebGL "
+        "antialiasing off: chromium --webgl-antialiasing-mode=none)",
     )
 
 

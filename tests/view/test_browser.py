@@ -201,7 +201,7 @@ def test_live_view_draws_in_its_own_process() -> None:
         summary = live.close()
     found = re.match(r"view: (\d+) scene updates", summary)
     assert found, summary
-    # 30 per second are asked for; a loaded machine gets fewer, but the view did draw.
+    # DEFAULT_FPS per second are asked for; a loaded machine gets fewer, but the view did draw.
     assert int(found[1]) >= 5, summary
 
 
@@ -359,6 +359,6 @@ def test_the_arm_follows_every_live_sample_and_the_slider_a_few_times_a_second()
         shown.close()
     assert drawn == pytest.approx(2.0, abs=0.1)
     assert shown.time_slider.value == pytest.approx(drawn, abs=1e-9)
-    # The arm is drawn at every update (30 per second asked); the slider moved far less.
+    # The arm is drawn at every update (DEFAULT_FPS per second asked); the slider moved far less.
     assert shown.frames > len(moved)
     assert len(moved) <= 2.5 * SLIDER_UPDATES + 2

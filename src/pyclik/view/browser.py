@@ -50,8 +50,10 @@ from pyclik.view.scene import (
     skeleton,
 )
 
-DEFAULT_FPS = 30.0
-"""Scene updates per second the drawing thread aims at [1/s]."""
+DEFAULT_FPS = 40.0
+"""Scene updates per second the drawing thread aims at [1/s]. Above the 30 a page should
+show: its frames and the updates are not in step, and a frame that comes after two
+updates shows only the later one (README, "See the robot")."""
 
 SLIDER_UPDATES = 5.0
 """Times per second the time slider follows a live run or a replay [1/s]. Each move of it
