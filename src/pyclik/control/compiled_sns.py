@@ -574,7 +574,8 @@ def _largest_scale(
 
 
 @no_allocation_jit
-def _all_finite(values: FloatArray) -> bool:
+def all_finite(values: FloatArray) -> bool:
+    """Whether every entry of ``values`` (1-D) is finite; compiled, allocates nothing."""
     # A loop, not all(): numba compiles generator expressions poorly.
     for value in values:  # noqa: SIM110
         if not math.isfinite(value):
@@ -641,7 +642,7 @@ def _saturate(
             a,
             b,
         )
-        if not (_all_finite(a) and _all_finite(b)):
+        if not (all_finite(a) and all_finite(b)):
             break
         if full_rank < 0:
             full_rank = rank
@@ -754,7 +755,7 @@ def _refine(
         )
         for j in range(n):
             step[j] = b[j] + a[j] - delta[j]
-        if not _all_finite(step):
+        if not all_finite(step):
             return
         length, blocking = _largest_scale(base, delta, step, lower, upper, free)
         if length < 0.0:
@@ -1020,4 +1021,4 @@ def sns_kernel(
                 saturated_by[j] = k
         if level >= 0 and scales[k] > 0.0:
             n_above += 1
-    return _all_finite(velocity)
+    return all_finite(velocity)

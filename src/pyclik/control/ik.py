@@ -51,7 +51,7 @@ from pyclik.control.compiled import (
     geometric_jacobian,
     so3_log_of_product,
 )
-from pyclik.control.compiled_sns import _all_finite
+from pyclik.control.compiled_sns import all_finite
 from pyclik.errors import InvalidInputError, NotARotationError
 from pyclik.robot.chain import SerialChain
 from pyclik.typing import FloatArray
@@ -722,7 +722,7 @@ def _ik_kernel(
     problem = _target_problem(target, TARGET_ROTATION_TOLERANCE)
     if problem != _TARGET_OK:
         return problem
-    if seed.shape[0] != 0 and not _all_finite(seed):
+    if seed.shape[0] != 0 and not all_finite(seed):
         return _SEED_NOT_FINITE
     (
         head,
