@@ -726,37 +726,13 @@ def _add_view_and_animate(commands: Any) -> None:
     anim.set_defaults(handler=_animate)
 
 
-def _serve_view(runs: list[Path], args: argparse.Namespace) -> None:
-    """Serve the view of ``runs`` until Ctrl-C."""
-    from pyclik.view.browser import BrowserView
-    from pyclik.view.scene import load_tracks
-
-    tracks = load_tracks(runs, Path(args.model) if args.model else None)
-    view = BrowserView(
-        {t.name: t.chain for t in tracks},
-        host=args.host,
-        port=args.port,
-        render_scale=args.render_scale,
-    )
-    view.show(tracks)
-    print(f"View of {len(tracks)} run(s) at {view.url} (Ctrl-C to stop)", flush=True)
-    try:
-        while True:
-            time.sleep(3600.0)
-    finally:
-        view.close()
-
-
 def _view(args: argparse.Namespace) -> int:
-    if args.screenshot is None:
-        _serve_view([Path(r) for r in args.runs], args)
-        return 0
     from pyclik.view.browser import BrowserView
     from pyclik.view.scene import load_tracks
-    from pyclik.view.screenshot import screenshot
 
-    out = Path(args.screenshot)
-    check_file(out)
+    out = None if args.screenshot is None else Path(args.screenshot)
+    if out is not None:
+        check_file(out)
     tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
     view = BrowserView(
         {t.name: t.chain for t in tracks},
@@ -766,9 +742,16 @@ def _view(args: argparse.Namespace) -> int:
     )
     try:
         view.show(tracks)
-        view.time_slider.value = args.time
-        with replace_file(out) as staging:
-            screenshot(view.url, staging)
+        if out is None:  # serve until Ctrl-C
+            print(f"View of {len(tracks)} run(s) at {view.url} (Ctrl-C to stop)", flush=True)
+            while True:
+                time.sleep(3600.0)
+        else:
+            from pyclik.view.screenshot import screenshot
+
+            view.time_slider.value = args.time
+            with replace_file(out) as staging:
+                screenshot(view.url, staging)
     finally:
         view.close()
     print(f"Wrote {out}")
