@@ -136,11 +136,7 @@ def simplify_mesh(
             coarse, (labels, kept) = middle, trial
         else:
             fine = middle
-    count = int(labels.max()) + 1
-    merged = (
-        np.column_stack([np.bincount(labels, vertices[:, axis], count) for axis in range(3)])
-        / np.bincount(labels, minlength=count)[:, None]
-    )
+    merged = _cluster_means(labels, vertices, int(labels.max()) + 1)
     triangles = labels[faces[kept]]
     # Moving the corners to the cells' means can turn a triangle over: turn it back to
     # face the way the old one did, so that faces turned away from the camera can be left
@@ -148,6 +144,18 @@ def simplify_mesh(
     flipped = np.sum(_normals(merged[triangles]) * _normals(vertices[faces[kept]]), axis=1) < 0
     triangles[flipped] = triangles[flipped][:, ::-1]
     return merged, triangles, labels
+
+
+def _cluster_means(labels: np.ndarray, values: FloatArray, count: int) -> FloatArray:
+    """The mean of the rows of ``values`` (V, k) in each of ``count`` clusters, (count, k).
+
+    ``labels`` (V,) gives each row's cluster; every cluster has at least one row.
+    """
+    sums = np.column_stack(
+        [np.bincount(labels, values[:, c], count) for c in range(values.shape[1])]
+    )
+    means: FloatArray = sums / np.bincount(labels, minlength=count)[:, None]
+    return means
 
 
 def _normals(corners: FloatArray) -> FloatArray:
@@ -181,10 +189,7 @@ class _MeshArm:
                     np.asarray(mesh.visual.to_color().vertex_colors, dtype=np.float64) / 255.0,
                     (len(labels), 4),
                 )
-                rgba = (
-                    np.column_stack([np.bincount(labels, old[:, c], len(points)) for c in range(4)])
-                    / np.bincount(labels, minlength=len(points))[:, None]
-                )
+                rgba = _cluster_means(labels, old, len(points))
             else:
                 rgba = np.tile(MESH_COLOUR, (len(points), 1))
             vertices.append(points)
