@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from pyclik._jit import jit
+from pyclik._validation import is_kernel_array
 from pyclik.control.bounds import velocity_box
 from pyclik.control.compiled import (
     DIAGNOSTICS_SIZE,
@@ -40,7 +41,6 @@ from pyclik.control.compiled import (
     CompiledController,
     forward_kinematics,
     geometric_jacobian,
-    is_float_vector,
     packed_sns_step,
 )
 from pyclik.control.compiled_sns import sns_kernel
@@ -289,7 +289,7 @@ def floor(
     shape = (7,)
 
     def checks() -> object:
-        return [is_float_vector(x, shape) for x in (q, integrated, previous)]
+        return [is_kernel_array(x, shape) for x in (q, integrated, previous)]
 
     def soft_step() -> object:
         integrated[:] = q

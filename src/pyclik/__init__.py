@@ -19,6 +19,7 @@ __all__ = [
     "CompiledController",
     "ConfigError",
     "DHRow",
+    "DelayedPlant",
     "EllipsePath",
     "FirstOrderServoPlant",
     "GeodesicRotation",
@@ -93,7 +94,7 @@ _MODULES = {
         "singular_values",
     ),
     "pyclik.sim.batch": ("simulate_batch",),
-    "pyclik.sim.plants": ("FirstOrderServoPlant", "IdealPlant"),
+    "pyclik.sim.plants": ("DelayedPlant", "FirstOrderServoPlant", "IdealPlant"),
     "pyclik.sim.simulation": ("Metrics", "SimulationResult", "simulate"),
     "pyclik.trajectory.paths": ("EllipsePath", "LinePath"),
     "pyclik.trajectory.pose": ("GeodesicRotation", "PoseTrajectory", "TrajectorySample"),
@@ -131,7 +132,7 @@ if TYPE_CHECKING:
         singular_values,
     )
     from pyclik.sim.batch import simulate_batch
-    from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant
+    from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, IdealPlant
     from pyclik.sim.simulation import Metrics, SimulationResult, simulate
     from pyclik.trajectory.paths import EllipsePath, LinePath
     from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample

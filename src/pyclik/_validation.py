@@ -7,7 +7,7 @@ kernels, which take arrays already checked.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -44,9 +44,32 @@ def as_array(name: str, value: Any, shape: tuple[int | None, ...]) -> FloatArray
     Raises:
         InvalidInputError: Wrong shape, non-numeric or non-finite entries.
     """
+    array = _real_array(name, value, shape)
+    if not np.all(np.isfinite(array)):
+        bad = np.argwhere(~np.isfinite(array))[0]
+        raise InvalidInputError(
+            f"{name}: expected finite values, got {array[tuple(bad)]} at index {tuple(bad)}"
+        )
+    return array
+
+
+def _real_array(name: str, value: Any, shape: tuple[int | None, ...]) -> FloatArray:
+    """``value`` as a new float64 array of ``shape``; complex or non-numeric is refused.
+
+    numpy would cast a complex value to its real part with no more than a warning: a
+    silent wrong answer here, so it is an error.
+    """
     try:
-        array = np.array(value, dtype=np.float64)
+        given = np.asarray(value)
+        if given.dtype.kind == "c":
+            raise InvalidInputError(
+                f"{name}: expected real numbers of shape {_shape_text(shape)}, got "
+                f"{_describe(value)}"
+            )
+        array = np.array(given, dtype=np.float64)
     except (TypeError, ValueError) as exc:
+        if isinstance(exc, InvalidInputError):
+            raise
         raise InvalidInputError(
             f"{name}: expected numbers of shape {_shape_text(shape)}, got {_describe(value)}"
         ) from exc
@@ -56,12 +79,54 @@ def as_array(name: str, value: Any, shape: tuple[int | None, ...]) -> FloatArray
         raise InvalidInputError(
             f"{name}: expected shape {_shape_text(shape)}, got shape {array.shape}"
         )
-    if not np.all(np.isfinite(array)):
-        bad = np.argwhere(~np.isfinite(array))[0]
-        raise InvalidInputError(
-            f"{name}: expected finite values, got {array[tuple(bad)]} at index {tuple(bad)}"
-        )
     return array
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
+def is_kernel_array(value: object, shape: tuple[int, ...]) -> bool:
+    """Whether ``value`` is already what a compiled kernel may be handed as it is.
+
+    A float64 ndarray of exactly ``shape``, C-contiguous, aligned and writable
+    (``flags.carray``): the kernels index their arrays unchecked, and numba would compile
+    (or refuse) another specialisation for any other layout. The check costs about 0.1 µs,
+    ``is`` on numpy's float64 descriptor first, a fraction of ``dtype == np.float64``.
+    """
+    return (
+        isinstance(value, np.ndarray)
+        and value.shape == shape
+        and (value.dtype is _FLOAT64 or value.dtype == _FLOAT64)
+        and value.flags.carray
+    )
+
+
+def as_kernel_array(name: str, value: object, shape: tuple[int | None, ...]) -> FloatArray:
+    """``value`` as a compiled kernel takes it: a C-contiguous, writable float64 array.
+
+    ``value`` itself where :func:`is_kernel_array` holds, else a converted copy (a
+    read-only, strided or float32 array, a list). Values are not checked: the kernels
+    report what is not finite.
+
+    Args:
+        name: Argument name used in the error message.
+        value: Anything array-like.
+        shape: Expected shape; ``None`` entries accept any length.
+
+    Raises:
+        InvalidInputError: Wrong shape, complex or non-numeric entries.
+    """
+    if None not in shape and is_kernel_array(value, cast(tuple[int, ...], shape)):
+        return cast(FloatArray, value)
+    return _real_array(name, value, shape)
+
+
+def precision_of(value: object) -> float:
+    """The machine epsilon of ``value``'s float type (float64's for anything else)."""
+    dtype = getattr(value, "dtype", None)
+    if isinstance(dtype, np.dtype) and dtype.kind == "f":
+        return float(np.finfo(dtype).eps)
+    return float(np.finfo(np.float64).eps)
 
 
 def as_vector(name: str, value: Any, size: int | None = None) -> FloatArray:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -253,10 +256,10 @@ def test_log_map_matches_the_reference_over_the_whole_range(angle: float) -> Non
         ("q", np.zeros(6)),
         ("q", np.zeros(8)),
         ("q", np.zeros((7, 1))),
-        ("q", np.zeros(7, dtype=np.int64)),
-        ("q", [0.0] * 7),
-        ("reference", np.zeros(6)),
+        ("q", np.zeros(7, dtype=np.complex128)),
+        ("q", ["a"] * 7),
         ("previous_velocity", np.zeros(6)),
+        ("box_position", np.zeros(8)),
     ],
 )
 def test_vectors_of_the_wrong_shape_are_refused_before_the_kernel(
@@ -265,7 +268,111 @@ def test_vectors_of_the_wrong_shape_are_refused_before_the_kernel(
     compiled = CompiledController(ClikController(ARM, solver=solver))
     given: dict[str, object] = {"q": np.zeros(7), "reference": np.zeros(7)}
     given["previous_velocity"] = np.zeros(7)
+    given["box_position"] = None
     given[argument] = value
     sample = random_sample(np.random.default_rng(5))
-    with pytest.raises(InvalidInputError, match=rf"{argument} .*expected a float64 array"):
-        compiled.step(given["q"], sample, given["reference"], 0.01, given["previous_velocity"])  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match=rf"{argument} \[rad(/s)?\]: expected"):
+        compiled.step(
+            given["q"],  # type: ignore[arg-type]
+            sample,
+            given["reference"],  # type: ignore[arg-type]
+            0.01,
+            given["previous_velocity"],  # type: ignore[arg-type]
+            box_position=given["box_position"],  # type: ignore[arg-type]
+        )
+
+
+def _read_only(value: FloatArray) -> FloatArray:
+    value = value.copy()
+    value.flags.writeable = False
+    return value
+
+
+@pytest.mark.parametrize("solver", ["dls", "sns"])
+@pytest.mark.parametrize(
+    "convert",
+    [
+        list,
+        lambda v: v.astype(np.float32),
+        _read_only,
+        lambda v: np.repeat(v, 2)[::2],
+    ],
+    ids=["list", "float32", "read-only", "strided"],
+)
+def test_inputs_in_another_layout_are_converted_not_read_past(
+    solver: str, convert: Callable[[FloatArray], object]
+) -> None:
+    rng = np.random.default_rng(11)
+    # Values a float32 holds exactly, so that the converted step is the float64 one.
+    q = rng.uniform(-1.0, 1.0, 7).astype(np.float32).astype(np.float64)
+    previous = rng.uniform(-0.1, 0.1, 7).astype(np.float32).astype(np.float64)
+    sample = random_sample(rng)
+    compiled = CompiledController(ClikController(ARM, solver=solver))
+    expected = compiled.step(q, sample, None, 0.01, previous)
+    got = compiled.step(convert(q), sample, None, 0.01, convert(previous))  # type: ignore[arg-type]
+    np.testing.assert_array_equal(got, expected)
+
+
+@pytest.mark.parametrize(
+    "reference",
+    [np.zeros(6), _read_only(np.zeros(7)), np.zeros(7, dtype=np.float32), [0.0] * 7],
+    ids=["short", "read-only", "float32", "list"],
+)
+def test_a_reference_it_cannot_update_in_place_is_refused(reference: object) -> None:
+    compiled = CompiledController(ClikController(ARM, solver="sns"))
+    sample = random_sample(np.random.default_rng(5))
+    with pytest.raises(InvalidInputError, match=r"reference \[rad\]: expected a writable"):
+        compiled.step(np.zeros(7), sample, reference, 0.01, np.zeros(7))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("position", np.zeros(2)),
+        ("twist", np.zeros(1)),
+        ("rotation", np.eye(2)),
+        ("euler", np.zeros(4)),
+        ("position", np.zeros(3, dtype=np.complex128)),
+    ],
+)
+def test_a_sample_with_short_arrays_never_reaches_a_kernel(field: str, value: FloatArray) -> None:
+    fields = {"position": np.zeros(3), "rotation": np.eye(3), "euler": np.zeros(3)}
+    fields["twist"] = np.zeros(6)
+    fields[field] = value
+    with pytest.raises(InvalidInputError, match=rf"TrajectorySample\.{field}: expected"):
+        TrajectorySample(0.0, **fields)
+    impostor = SimpleNamespace(time=0.0, **fields)
+    for solver in ("dls", "sns"):
+        controller = ClikController(ARM, solver=solver)
+        for step in (CompiledController(controller).step, controller.step):
+            with pytest.raises(InvalidInputError, match="desired: expected a TrajectorySample"):
+                step(np.zeros(7), impostor, 0.01, np.zeros(7))  # type: ignore[arg-type]
+
+
+def test_a_sample_from_read_only_or_float32_arrays_gives_the_float64_answer() -> None:
+    sample = random_sample(np.random.default_rng(8))
+    position = sample.position.astype(np.float32)
+    converted = TrajectorySample(
+        sample.time, position.astype(np.float64), sample.rotation, sample.euler, sample.twist
+    )
+    low = TrajectorySample(
+        np.float32(sample.time),  # type: ignore[arg-type]
+        position,  # type: ignore[arg-type]
+        _read_only(sample.rotation),
+        _read_only(sample.euler),
+        _read_only(sample.twist),
+    )
+    assert low.position.dtype == np.float64
+    assert low.twist.flags.writeable
+    assert isinstance(low.time, float)
+    for solver in ("dls", "sns"):
+        controller = ClikController(ARM, solver=solver)
+        compiled = CompiledController(controller)
+        expected = compiled.step(np.zeros(7), converted, None, 0.01, np.zeros(7))
+        np.testing.assert_array_equal(
+            compiled.step(np.zeros(7), low, None, 0.01, np.zeros(7)), expected
+        )
+        reference = controller.step(np.zeros(7), converted, 0.01, np.zeros(7)).joint_velocity
+        np.testing.assert_array_equal(
+            controller.step(np.zeros(7), low, 0.01, np.zeros(7)).joint_velocity, reference
+        )

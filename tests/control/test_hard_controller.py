@@ -432,9 +432,18 @@ def test_box_position_gives_the_box_of_limits_shifted_by_q_minus_it() -> None:
         np.testing.assert_allclose(velocity, expected, rtol=0.0, atol=1e-10)
 
 
-@pytest.mark.parametrize("value", [np.zeros(6), np.zeros(7, dtype=np.int64), [0.0] * 7])
+@pytest.mark.parametrize("value", [np.zeros(6), np.zeros((7, 1)), np.zeros(7, dtype=complex)])
 def test_box_position_of_the_wrong_shape_is_refused(value: object) -> None:
     compiled = CompiledController(ClikController(ARM, solver="sns"))
     sample = random_sample(np.random.default_rng(3))
-    with pytest.raises(InvalidInputError, match=r"box_position .*expected a float64 array"):
+    with pytest.raises(InvalidInputError, match=r"box_position \[rad\]: expected"):
         compiled.step(np.zeros(7), sample, None, DT, box_position=value)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("value", [np.zeros(7, dtype=np.int64), [0.0] * 7])
+def test_box_position_as_integers_or_a_list_is_converted(value: object) -> None:
+    compiled = CompiledController(ClikController(ARM, solver="sns"))
+    sample = random_sample(np.random.default_rng(3))
+    expected = compiled.step(np.zeros(7), sample, None, DT, box_position=np.zeros(7))
+    got = compiled.step(np.zeros(7), sample, None, DT, box_position=value)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(got, expected)

@@ -320,6 +320,47 @@ def test_bad_targets_get_a_clear_error(change, error, words) -> None:  # type: i
     assert words in str(raised.value)
 
 
+def test_a_float32_target_is_taken_at_its_precision() -> None:
+    chain = limited_arm()
+    target = forward_kinematics(
+        chain, np.array([0.3, 0.3, 0.3, -0.5, 0.3, 0.3, 0.3])
+    ).matrix.astype(np.float32)
+    rotation = target[:3, :3].astype(np.float64)
+    assert np.max(np.abs(rotation.T @ rotation - np.eye(3))) > 1e-9  # past float64's check
+    result = solve_ik(chain, target)
+    assert result.success
+    assert pose_errors(chain, result.q, target.astype(np.float64))[0] < 1e-6
+    batch = solve_ik_batch(chain, np.stack([target, target]))
+    assert np.all(batch.success)
+    # A float32 matrix that is no rotation at float32's precision is still refused.
+    skewed = target @ np.diag([1.0, 1.0, 1.001, 1.0]).astype(np.float32)
+    with pytest.raises(NotARotationError, match="float32's precision"):
+        solve_ik(chain, skewed)
+
+
+def test_read_only_and_strided_targets_are_solved_as_their_copies() -> None:
+    chain = limited_arm()
+    target = forward_kinematics(chain, np.array([0.3, 0.3, 0.3, -0.5, 0.3, 0.3, 0.3])).matrix
+    expected = solve_ik(chain, target).q
+    read_only = target.copy()
+    read_only.flags.writeable = False
+    strided = np.repeat(target, 2, axis=1)[:, ::2]
+    for given in (read_only, strided, target.tolist()):
+        np.testing.assert_array_equal(solve_ik(chain, given).q, expected)
+        np.testing.assert_array_equal(solve_ik_batch(chain, np.stack([given])).q[0], expected)
+
+
+def test_a_complex_target_or_seed_is_refused_not_truncated() -> None:
+    chain = limited_arm()
+    target = forward_kinematics(chain, np.zeros(7)).matrix
+    with pytest.raises(InvalidInputError, match="target_pose: expected real numbers"):
+        solve_ik(chain, target + 1e-3j)
+    with pytest.raises(InvalidInputError, match=r"seed \[rad\]: expected real numbers"):
+        solve_ik(chain, target, np.zeros(7) + 0j)
+    with pytest.raises(InvalidInputError, match="targets: expected real numbers"):
+        solve_ik_batch(chain, np.stack([target]).astype(complex))
+
+
 def test_bad_seeds_and_settings_get_a_clear_error() -> None:
     chain = limited_arm()
     target = forward_kinematics(chain, np.zeros(7)).matrix

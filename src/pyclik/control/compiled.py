@@ -30,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pyclik._jit import inline_jit, jit
+from pyclik._validation import as_kernel_array, is_kernel_array
 from pyclik.control.bounds import velocity_box_kernel
 from pyclik.control.compiled_sns import sns_kernel
 from pyclik.control.controller import TASK_ROWS, ClikController, OrientationFeedback
@@ -985,6 +986,7 @@ def sns_clik_step(
     q_max: FloatArray,
     v_max: FloatArray,
     q: FloatArray,
+    box_position: FloatArray,
     desired_position: FloatArray,
     desired_rotation: FloatArray,
     desired_twist: FloatArray,
@@ -1015,6 +1017,10 @@ def sns_clik_step(
         q_max: Its upper position limits [rad], (n,).
         v_max: Its velocity limits [rad/s], (n,).
         q: Measured joint positions [rad], (n,).
+        box_position: Joint positions [rad], (n,), the box's position and braking bounds
+            are taken at: the commanded reference where an outer loop integrates one that
+            the arm lags behind, so that the reference stays inside the limits whatever
+            the lag; ``q`` where the two are one.
         desired_position: p_d [m], (3,).
         desired_rotation: R_d, (3, 3).
         desired_twist: V_d [m/s, rad/s], (6,).
@@ -1054,7 +1060,7 @@ def sns_clik_step(
     lower = np.empty(n)
     upper = np.empty(n)
     velocity_box_kernel(
-        q, q_min, q_max, v_max, hard[HARD_HEAD:], previous_velocity, dt, lower, upper
+        box_position, q_min, q_max, v_max, hard[HARD_HEAD:], previous_velocity, dt, lower, upper
     )
     levels = int(hard[Hard.LEVELS])
     level_ends = np.empty(levels, dtype=np.int64)
@@ -1193,29 +1199,21 @@ def packed_sns_step(
 ) -> bool:
     """:func:`sns_clik_step` with the constants in one vector (:func:`pack_constants`).
 
-    The box is taken at ``box_position`` [rad] (``q`` for the measured position): it sees
-    q only through ``q_min − q`` and ``q_max − q``, so limits shifted by
-    ``q − box_position`` give the box there. ``outputs`` holds the diagnostics
-    (:class:`Diagnostic`), then the scale per level.
+    ``outputs`` holds the diagnostics (:class:`Diagnostic`), then the scale per level.
     """
     n = q.shape[0]
     placements, axes, tool, q_min, q_max, v_max, settings, hard = _unpack_constants(constants, n)
-    lower = np.empty(n)
-    upper = np.empty(n)
-    for j in range(n):
-        shift = q[j] - box_position[j]
-        lower[j] = q_min[j] + shift
-        upper[j] = q_max[j] + shift
     return sns_clik_step(
         placements,
         axes,
         tool,
         settings,
         hard,
-        lower,
-        upper,
+        q_min,
+        q_max,
         v_max,
         q,
+        box_position,
         desired_position,
         desired_rotation,
         desired_twist,
@@ -1228,22 +1226,6 @@ def packed_sns_step(
         outputs[:DIAGNOSTICS_SIZE],
         outputs[DIAGNOSTICS_SIZE:],
         saturated_by,
-    )
-
-
-_FLOAT64 = np.dtype(np.float64)
-
-
-def is_float_vector(value: object, shape: tuple[int]) -> bool:
-    """Whether ``value`` is a float64 array of ``shape``, which the kernels index unchecked.
-
-    Called up to three times per step: ``is`` on numpy's float64 descriptor first, which
-    costs a fraction of ``dtype == np.float64`` (that converts the type on every call).
-    """
-    return (
-        isinstance(value, np.ndarray)
-        and value.shape == shape
-        and (value.dtype is _FLOAT64 or value.dtype == _FLOAT64)
     )
 
 
@@ -1322,8 +1304,13 @@ class CompiledController:
     ) -> FloatArray:
         """Joint velocity θ̇ [rad/s] at measured ``q`` [rad], as ``ClikController.step``.
 
-        The shapes of ``q``, ``reference`` and ``previous_velocity`` are checked once per
-        call (the kernel would read past a short array); their values are not.
+        The kernels index their arrays unchecked, so every array is checked once per call
+        (about 0.1 µs each): ``desired`` must be a :class:`TrajectorySample` (which checks
+        its own arrays), the vectors float64 arrays of the chain's size, C-contiguous and
+        writable; an input that is not (a list, float32, read-only or strided) is
+        converted, a complex or misshapen one refused. ``reference``, updated in place,
+        is refused unless it is such an array already. The values are not checked: a
+        non-finite θ̇ raises.
 
         Args:
             q: Measured joint positions [rad], (n,).
@@ -1341,19 +1328,27 @@ class CompiledController:
                 ``reference + θ̇ dt`` stays inside the limits.
 
         Raises:
-            InvalidInputError: A vector that is not a float64 array of the chain's size;
-                ``"sns"`` without a positive ``dt``, or with an acceleration limit and no
-                ``previous_velocity``.
+            InvalidInputError: ``desired`` not a :class:`TrajectorySample`; a vector of the
+                wrong size, complex or not numbers; a ``reference`` that is not a writable
+                float64 array; ``"sns"`` without a positive ``dt``, or with an acceleration
+                limit and no ``previous_velocity``.
             NumericalError: θ̇ is not finite; no command is returned.
         """
         shape = self._vector_shape
-        if not is_float_vector(q, shape):
-            self._refuse_vector("q [rad]", q)
-        if reference is not None and not is_float_vector(reference, shape):
-            self._refuse_vector("reference [rad]", reference)
-        if previous_velocity is not None and not is_float_vector(previous_velocity, shape):
-            self._refuse_vector("previous_velocity [rad/s]", previous_velocity)
-        joint_velocity = np.empty(q.shape[0])
+        if not isinstance(desired, TrajectorySample):
+            raise InvalidInputError(
+                f"{self.controller.chain.name}: desired: expected a TrajectorySample, got "
+                f"{type(desired).__name__}"
+            )
+        if not is_kernel_array(q, shape):
+            q = self._vector("q [rad]", q)
+        if reference is not None and not is_kernel_array(reference, shape):
+            self._refuse_reference(reference)
+        if previous_velocity is not None and not is_kernel_array(previous_velocity, shape):
+            previous_velocity = self._vector("previous_velocity [rad/s]", previous_velocity)
+        if box_position is not None and not is_kernel_array(box_position, shape):
+            box_position = self._vector("box_position [rad]", box_position)
+        joint_velocity = np.empty(shape[0])
         if self._sns:
             self._sns_step(
                 q, desired, reference, dt, previous_velocity, box_position, joint_velocity
@@ -1377,17 +1372,23 @@ class CompiledController:
             )
         return joint_velocity
 
-    def _refuse_vector(self, name: str, value: object) -> NoReturn:
-        """Raise for ``value``, which is not a float64 array of shape (n,)."""
-        n = self.controller.chain.dof
+    def _vector(self, name: str, value: object) -> FloatArray:
+        """``value`` converted to a float64 vector of the chain's size, or refused."""
+        return as_kernel_array(f"{self.controller.chain.name}: {name}", value, self._vector_shape)
+
+    def _refuse_reference(self, value: object) -> NoReturn:
+        """Raise for ``reference``, which the step cannot update in place."""
         given = (
             f"{value.dtype} array of shape {value.shape}"
+            + ("" if value.flags.writeable else ", read-only")
+            + ("" if value.flags.c_contiguous else ", not contiguous")
             if isinstance(value, np.ndarray)
             else type(value).__name__
         )
         raise InvalidInputError(
-            f"{self.controller.chain.name}: {name}: expected a float64 array of shape "
-            f"({n},), got {given}"
+            f"{self.controller.chain.name}: reference [rad]: expected a writable, contiguous "
+            f"float64 array of shape ({self.controller.chain.dof},), updated in place, got "
+            f"{given}"
         )
 
     def _sns_step(
@@ -1402,8 +1403,6 @@ class CompiledController:
     ) -> None:
         """:meth:`step` through :func:`packed_sns_step`."""
         controller = self.controller
-        if box_position is not None and not is_float_vector(box_position, self._vector_shape):
-            self._refuse_vector("box_position [rad]", box_position)
         if not dt > 0.0:
             raise InvalidInputError(
                 f"{controller.chain.name}: solver 'sns' needs the control period dt [s] > 0 "

@@ -36,7 +36,14 @@ from typing import Any
 
 import numpy as np
 
-from pyclik._validation import as_choice, as_gain_vector, as_non_negative, as_positive
+from pyclik._validation import (
+    as_choice,
+    as_gain_vector,
+    as_kernel_array,
+    as_non_negative,
+    as_positive,
+    is_kernel_array,
+)
 from pyclik.control._checks import as_positive_limits
 from pyclik.control.bounds import velocity_box
 from pyclik.control.objectives import Objective
@@ -268,11 +275,15 @@ class ClikController:
         desired: TrajectorySample,
         dt: float | None = None,
         previous_velocity: FloatArray | None = None,
+        *,
+        box_position: FloatArray | None = None,
     ) -> StepResult:
         """Compute the joint velocity at measured joint positions ``q`` [rad].
 
-        ``q`` is trusted to be a finite vector of the chain's size (check user input with
-        :meth:`SerialChain.check_configuration`); this is the per-cycle hot path.
+        The per-cycle hot path: ``q`` goes to the compiled kinematics, so it is checked to
+        be a float64 vector of the chain's size (converted where it is not; its values are
+        not checked: :meth:`SerialChain.check_configuration` does for user input), and
+        ``desired`` to be a :class:`TrajectorySample`, which checks its own arrays.
 
         Args:
             q: Measured joint positions [rad], (n,).
@@ -282,15 +293,28 @@ class ClikController:
             previous_velocity: θ̇ of the last period [rad/s], (n,); needed with an
                 acceleration limit; with curvature compensation, the prediction of θ̇
                 (None: no compensation); ignored otherwise.
+            box_position: Hard solvers: the joint positions [rad], (n,), the box's position
+                and braking bounds are taken at; default ``q``. A loop that integrates a
+                reference the arm lags behind (a servo, a delay) passes that reference, so
+                that ``reference + θ̇ dt`` stays inside the limits whatever the lag.
 
         Returns:
             The joint velocity and the step's diagnostics.
 
         Raises:
-            InvalidInputError: A hard solver without ``dt``, or with an acceleration limit
-                and no ``previous_velocity``.
+            InvalidInputError: ``desired`` not a :class:`TrajectorySample`, a ``q`` of the
+                wrong size or not real numbers; a hard solver without ``dt``, or with an
+                acceleration limit and no ``previous_velocity``.
             NumericalError: The joint velocity is not finite; no command is returned.
         """
+        if not isinstance(desired, TrajectorySample):
+            raise InvalidInputError(
+                f"{self.chain.name}: desired: expected a TrajectorySample, got "
+                f"{type(desired).__name__}"
+            )
+        shape = (self.chain.dof,)
+        if not is_kernel_array(q, shape):
+            q = as_kernel_array(f"{self.chain.name}: q [rad]", q, shape)
         frames, tool_pose = forward_kinematics_kernel(
             self.chain.placements, self.chain.kernel_axes, self.chain.tool, q
         )
@@ -318,7 +342,14 @@ class ClikController:
         hard: dict[str, Any] = {}
         if self.hard:
             joint_velocity, hard = self._hard_solve(
-                q, tool_pose, jacobian, task, secondary, dt, previous_velocity
+                q,
+                tool_pose,
+                jacobian,
+                task,
+                secondary,
+                dt,
+                previous_velocity,
+                q if box_position is None else box_position,
             )
             null_space_velocity = np.zeros_like(q)
         else:
@@ -359,6 +390,7 @@ class ClikController:
         secondary: FloatArray,
         dt: float | None,
         previous_velocity: FloatArray | None,
+        box_position: FloatArray,
     ) -> tuple[FloatArray, dict[str, Any]]:
         """θ̇ of ``"sns"`` or ``"qp"`` inside the box, and the step's hard-limit diagnostics."""
         if dt is None:
@@ -367,7 +399,7 @@ class ClikController:
                 "dt [s] for its joint-velocity box, got None"
             )
         lower, upper = velocity_box(
-            q,
+            box_position,
             self.chain.lower,
             self.chain.upper,
             self.chain.velocity_limits,

@@ -37,14 +37,14 @@ import functools
 import math
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any
+from typing import Any, cast
 
 import numba
 import numpy as np
 import numpy.typing as npt
 
 from pyclik._jit import inline_jit, jit, parallel_jit
-from pyclik._validation import as_positive
+from pyclik._validation import as_kernel_array, as_positive, precision_of
 from pyclik.control.compiled import (
     _cholesky,
     forward_kinematics,
@@ -53,6 +53,7 @@ from pyclik.control.compiled import (
 )
 from pyclik.control.compiled_sns import all_finite
 from pyclik.errors import InvalidInputError, NotARotationError
+from pyclik.geometry.rotations import project_to_so3
 from pyclik.robot.chain import SerialChain
 from pyclik.typing import FloatArray
 
@@ -80,6 +81,10 @@ damps the step instead."""
 TARGET_ROTATION_TOLERANCE = 1e-9
 """Largest accepted ``max|RᵀR − I|`` of a target's rotation: it is projected onto SO(3),
 which must not move it by more than a tiny fraction of the angle tolerance."""
+
+LOW_PRECISION_TOLERANCE = 64.0
+"""A target of a lower float precision (float32) is accepted to this many of its machine
+epsilons of ``max|RᵀR − I|`` (float32: 7.6e-6), a few roundings of its own arithmetic."""
 
 _UNLIMITED_SPAN = math.pi
 """Restarts draw an unlimited revolute joint from ``[−π, π]`` [rad]: one full turn."""
@@ -312,7 +317,7 @@ class IkSolver:
                 not ``[0, 0, 0, 1]``; a seed of the wrong length or non-finite.
             NotARotationError: The target's rotation is not a rotation matrix.
         """
-        pose = _as_float("target_pose", target_pose)
+        pose = _as_targets("target_pose", target_pose)
         start = self._no_seed if seed is None else _as_float("seed [rad]", seed)
         # The shapes here, the values in the kernel (which returns a _BAD_* status for a
         # target or seed it refuses before taking a step): named by the batch's checks.
@@ -347,7 +352,7 @@ class IkSolver:
             InvalidInputError: As :meth:`solve`, naming the target or seed row.
             NotARotationError: As :meth:`solve`.
         """
-        poses = _as_float("targets", targets)
+        poses = _as_targets("targets", targets)
         starts = None if seeds is None else _as_float("seeds [rad]", seeds)
         self._check_batch(poses, starts, single=False)
         count = poses.shape[0]
@@ -498,13 +503,45 @@ def _pack_ik_constants(
 
 
 def _as_float(name: str, value: object) -> FloatArray:
-    """``value`` as a C-contiguous float64 array, without a copy where it already is one."""
+    """``value`` as the kernels take it (:func:`~pyclik._validation.as_kernel_array`).
+
+    Any shape: the callers name a wrong one. Complex or non-numeric is refused.
+    """
     try:
-        return np.ascontiguousarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(
-            f"{name}: expected numbers, got {type(value).__name__} {value!r}"
-        ) from exc
+        ndim = np.ndim(cast(Any, value))
+    except ValueError:  # ragged: as_kernel_array says so
+        ndim = 1
+    return as_kernel_array(name, value, (None,) * ndim)
+
+
+def _as_targets(name: str, value: object) -> FloatArray:
+    """Target poses as float64, a lower precision's rotations checked at it and projected.
+
+    A float32 rotation is orthonormal only to float32's precision (about 1e-7), far above
+    :data:`TARGET_ROTATION_TOLERANCE`: it is checked at :data:`LOW_PRECISION_TOLERANCE`
+    times its machine epsilon instead, then projected onto SO(3) in float64.
+
+    Raises:
+        NotARotationError: A rotation not orthonormal at its own precision.
+    """
+    poses = _as_float(name, value)
+    epsilon = precision_of(value)
+    if epsilon <= np.finfo(np.float64).eps or poses.shape[-2:] != (4, 4):
+        return poses
+    tolerance = max(TARGET_ROTATION_TOLERANCE, LOW_PRECISION_TOLERANCE * epsilon)
+    rotations = poses.reshape(-1, 4, 4)[:, :3, :3]
+    for index, rotation in enumerate(rotations):
+        if not np.all(np.isfinite(rotation)):
+            continue  # named by the kernel's checks
+        deviation = float(np.max(np.abs(rotation.T @ rotation - np.eye(3))))
+        if deviation > tolerance:
+            label = name if poses.ndim == 2 else f"{name}[{index}]"
+            raise NotARotationError(
+                f"{label}: expected a rotation matrix at {np.asarray(value).dtype}'s precision "
+                f"(max|RᵀR − I| <= {tolerance:.3g}), got max|RᵀR − I| = {deviation:.3g}"
+            )
+        rotations[index] = project_to_so3(rotation)
+    return poses
 
 
 def _as_count(name: str, value: object, least: int) -> int:

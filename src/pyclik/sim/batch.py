@@ -6,10 +6,10 @@ the CPU cores (one thread per core, each running one compiled run at a time, or 
 batches a compiled ``prange`` loop, :data:`KERNEL_MIN_RUNS`) and each
 follows exactly the loop of :func:`pyclik.sim.simulation.simulate` through
 :func:`pyclik.control.compiled.clik_step` (or, for ``solver="sns"``,
-:func:`pyclik.control.compiled.sns_clik_step`, given the last period's θ̇ for its box), so a
-run's result does not depend on the batch it is in. Metrics are accumulated on the fly; the
-full time series are kept only when asked for (``record=True``), since 10,000 runs of 1,001
-steps would need gigabytes.
+:func:`pyclik.control.compiled.sns_clik_step`, given the last period's θ̇ for its box,
+taken at the reference), so a run's result does not depend on the batch it is in. Metrics
+are accumulated on the fly; the full time series are kept only when asked for
+(``record=True``), since 10,000 runs of 1,001 steps would need gigabytes.
 """
 
 from __future__ import annotations
@@ -169,6 +169,9 @@ def run_steps(
     """
     n = q.shape[0]
     previous = np.zeros(n)
+    # The reference at this sample, before the step integrates it: with θ, what the limits
+    # are checked on (a lagging plant's θ trails it; with the ideal plant the two are one).
+    commanded = np.empty(n)
     diagnostics = np.empty(DIAGNOSTICS_SIZE)
     sns = hard[Hard.SNS] == 1.0
     levels = int(hard[Hard.LEVELS])
@@ -183,6 +186,7 @@ def run_steps(
     was_inside = first == 0
     for c in range(positions.shape[0]):
         k = first + c
+        copy_vector(reference, commanded)
         if record:
             copy_vector(q, recorded_q[c])
             copy_vector(reference, recorded_reference[c])
@@ -198,6 +202,9 @@ def run_steps(
                 upper,
                 speed_limits,
                 q,
+                # The box at the commanded reference, which a lagging plant's q trails: the
+                # reference, not q, is what must stay inside the limits.
+                reference,
                 positions[c],
                 rotations[c],
                 twists[c],
@@ -284,9 +291,15 @@ def run_steps(
         too_fast = False
         inside = True
         for j in range(n):
-            inside &= lower[j] <= q[j] <= upper[j]
+            inside &= lower[j] <= q[j] <= upper[j] and lower[j] <= commanded[j] <= upper[j]
         for j in range(n):
-            excess = max(lower[j] - q[j], q[j] - upper[j], 0.0)
+            excess = max(
+                lower[j] - q[j],
+                q[j] - upper[j],
+                lower[j] - commanded[j],
+                commanded[j] - upper[j],
+                0.0,
+            )
             summary[Summary.WORST_LIMIT_EXCESS] = max(summary[Summary.WORST_LIMIT_EXCESS], excess)
             # Growth is compared within a chunk only: the first sample of a chunk has no
             # previous one here (a run of simulate_batch is one chunk).
@@ -488,8 +501,10 @@ class BatchMetrics:
         manipulability_min: Smallest manipulability, (N,).
         manipulability_mean: Mean manipulability, (N,).
         max_joint_speed: Largest |θ̇| [rad/s], (N,).
-        limit_violation_samples: Samples with a joint past a position limit, (N,).
-        worst_limit_excess: Largest excess over a position limit [rad], (N,).
+        limit_violation_samples: Samples with a joint, measured or commanded (its
+            reference), past a position limit, (N,).
+        worst_limit_excess: Largest excess of θ or its reference over a position limit
+            [rad], (N,).
         velocity_violation_samples: Samples with |θ̇| above a velocity limit, (N,).
         diverged_at: Step at which the run diverged (:mod:`pyclik.sim.verdict`): θ̇
             non-finite or above the divergence speed, or, for an error that grew, the first

@@ -3,17 +3,19 @@
 The CLIK outer loop integrates its joint velocity into a joint reference; a plant then
 moves the joints towards it. :class:`IdealPlant` is the pure kinematic simulation of
 Section V; :class:`FirstOrderServoPlant` stands in for the cascaded inner position loop of
-Section VI.
+Section VI, and :class:`DelayedPlant` puts a transport delay in front of either.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Protocol
 
 import numpy as np
 
 from pyclik._validation import as_positive
+from pyclik.errors import InvalidInputError
 from pyclik.typing import FloatArray
 
 
@@ -85,3 +87,42 @@ class FirstOrderServoPlant:
         """Advance the lag by ``dt`` [s] towards ``reference`` [rad]."""
         self.command(reference, dt)
         return self.advance(dt)
+
+
+class DelayedPlant:
+    """Another plant behind a transport delay of whole control periods.
+
+    The reference commanded at period k reaches ``plant`` at period ``k + delay_steps``
+    (the bus and the drive's own cycle of a real arm); until then it holds the start. A
+    controller that planned its limits at the measured joints would see them late: the
+    hard solvers keep the limits on the reference itself, which no lag reaches.
+
+    Args:
+        plant: The plant that the delayed references drive.
+        delay_steps: The delay [control periods], ≥ 0 (0: ``plant`` as it is).
+
+    Raises:
+        InvalidInputError: A negative or non-integer ``delay_steps``.
+    """
+
+    def __init__(self, plant: Plant, delay_steps: int) -> None:
+        if isinstance(delay_steps, bool) or not isinstance(delay_steps, int | np.integer):
+            raise InvalidInputError(
+                f"delay_steps [periods]: expected a whole number, got {delay_steps!r}"
+            )
+        if delay_steps < 0:
+            raise InvalidInputError(f"delay_steps [periods]: expected >= 0, got {delay_steps}")
+        self.plant = plant
+        self.delay_steps = int(delay_steps)
+        self._pending: deque[FloatArray] = deque()
+
+    def reset(self, q0: FloatArray) -> FloatArray:
+        """Reset ``plant`` at ``q0`` [rad]; the references in flight hold ``q0``."""
+        measured = self.plant.reset(q0)
+        self._pending = deque(np.array(q0, dtype=np.float64) for _ in range(self.delay_steps))
+        return measured
+
+    def step(self, reference: FloatArray, dt: float) -> FloatArray:
+        """Send ``reference`` [rad]; ``plant`` moves for ``dt`` [s] towards the delayed one."""
+        self._pending.append(np.array(reference, dtype=np.float64))
+        return self.plant.step(self._pending.popleft(), dt)

@@ -44,8 +44,10 @@ class Metrics:
         manipulability_mean: Mean manipulability.
         min_singular_value: Smallest singular value of J along the run.
         max_joint_speed: Largest |θ̇| over all joints [rad/s].
-        limit_violation_samples: Samples with any joint past a position limit.
-        worst_limit_excess: Largest excess over a position limit [rad] (0 if none).
+        limit_violation_samples: Samples with any joint, measured or commanded (its
+            reference), past a position limit.
+        worst_limit_excess: Largest excess of θ or its reference over a position limit
+            [rad] (0 if none).
         velocity_violation_samples: Samples with any |θ̇| above its velocity limit.
     """
 
@@ -166,10 +168,14 @@ class SimulationResult:
 
     @property
     def limit_excess(self) -> FloatArray:
-        """How far each joint is past its position limits [rad], ≥ 0, (K, n)."""
-        below = self.lower - self.joint_positions
-        above = self.joint_positions - self.upper
-        result: FloatArray = np.maximum(np.maximum(below, above), 0.0)
+        """How far each joint, measured or commanded, is past its position limits [rad], (K, n).
+
+        ≥ 0: the larger excess of θ and of its reference, since behind a lagging plant the
+        reference, what was commanded, may pass a limit that θ has not reached yet.
+        """
+        lowest = np.minimum(self.joint_positions, self.joint_references)
+        highest = np.maximum(self.joint_positions, self.joint_references)
+        result: FloatArray = np.maximum(np.maximum(self.lower - lowest, highest - self.upper), 0.0)
         return result
 
     def metrics(self) -> Metrics:
@@ -435,7 +441,8 @@ def simulate(
     integrate the reference ``q_ref += θ̇·dt`` (the outer loop of Section VI publishes
     references, not velocities) and let the plant move for ``dt``. The step gets ``dt`` and
     the last period's θ̇ (zeros at the start), from which the hard solvers (``"sns"``,
-    ``"qp"``) build their joint-velocity box.
+    ``"qp"``) build their joint-velocity box, taken at the reference: what is commanded,
+    ``q_ref`` and its rate of change, keeps the limits whatever the plant's lag.
 
     Args:
         controller: The CLIK controller.
@@ -510,7 +517,8 @@ def _run_loop(
     previous_velocity = np.zeros_like(q)
     task_scale_min = 1.0
     for k, desired in enumerate(desired_samples):
-        result = controller.step(q, desired, dt, previous_velocity)
+        # The box at the reference, which a lagging plant's q trails (ClikController.step).
+        result = controller.step(q, desired, dt, previous_velocity, box_position=reference)
         previous_velocity = result.joint_velocity
         task_scale_min = min((task_scale_min, *result.task_scales))
         series["joint_positions"][k] = q

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pyclik._validation import as_rotation
+from pyclik._validation import as_kernel_array, as_rotation, as_scalar, is_kernel_array
 from pyclik.errors import InvalidInputError
 from pyclik.geometry.rotations import euler_zyx, so3_exp, so3_exp_many, so3_log
 from pyclik.trajectory.paths import Path, ShiftedPath
@@ -86,6 +86,32 @@ class TrajectorySample:
     euler: FloatArray
     twist: FloatArray
 
+    def __post_init__(self) -> None:
+        # The compiled steps index these arrays unchecked: the shapes and the float64
+        # layout they need are made sure of once, here, rather than in every step. A
+        # trajectory's own samples pass the first test (about 1 µs of a 20 µs sample).
+        if (
+            type(self.time) is float
+            and is_kernel_array(self.position, (3,))
+            and is_kernel_array(self.rotation, (3, 3))
+            and is_kernel_array(self.euler, (3,))
+            and is_kernel_array(self.twist, (6,))
+        ):
+            return
+        object.__setattr__(self, "time", as_scalar("TrajectorySample.time [s]", self.time))
+        for name, shape in _SAMPLE_SHAPES.items():
+            value = as_kernel_array(f"TrajectorySample.{name}", getattr(self, name), shape)
+            object.__setattr__(self, name, value)
+
+
+_SAMPLE_SHAPES: dict[str, tuple[int, ...]] = {
+    "position": (3,),
+    "rotation": (3, 3),
+    "euler": (3,),
+    "twist": (6,),
+}
+"""The shape of each array of a :class:`TrajectorySample`."""
+
 
 @dataclass(frozen=True, eq=False)
 class TrajectorySamples:
@@ -104,6 +130,18 @@ class TrajectorySamples:
     rotations: FloatArray
     eulers: FloatArray
     twists: FloatArray
+
+    def __post_init__(self) -> None:
+        # As TrajectorySample's: the batch and streamed loops hand these to the kernels.
+        time = as_kernel_array("TrajectorySamples.time [s]", self.time, (None,))
+        object.__setattr__(self, "time", time)
+        count = time.shape[0]
+        for name, shape in _SAMPLE_SHAPES.items():
+            field_name = f"{name}s"
+            value = as_kernel_array(
+                f"TrajectorySamples.{field_name}", getattr(self, field_name), (count, *shape)
+            )
+            object.__setattr__(self, field_name, value)
 
 
 @dataclass(frozen=True, eq=False)
