@@ -31,6 +31,14 @@ compiled SNS step), and is checked for:
   trajectory beyond the arm's reach is refused before any command (``UnreachableError``),
   which counts as reported: its runs are not simulated.
 
+**Behind a lagging plant.** Every other run of each group runs a second time behind a
+random plant that lags its reference: a first-order servo of :data:`SERVO_BANDWIDTHS`, half
+of them after a transport delay of 1 to :data:`MAX_DELAY_STEPS` periods. The box is taken at
+the reference, so what is commanded (the reference and its rate of change) is checked for
+the position, velocity and acceleration properties exactly as above, the measured joints
+for position too; whether such a run tracks is the plant's matter (a slow servo under a
+high gain oscillates), so these runs are not classified as tracking or reported.
+
 Run ``python -m pyclik.stress --runs 10000`` (``make stress``) for the summary table.
 """
 
@@ -55,6 +63,7 @@ from pyclik.paper.runs import ExperimentSettings, hard_runs
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.batch import KERNEL_MIN_RUNS, BatchMetrics, simulate_batch
+from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, Plant
 from pyclik.sim.verdict import Verdict, tenth
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
@@ -91,6 +100,12 @@ GAIN_DT_RANGE = (1e-2, 4.0)
 
 PRIORITIES: tuple[tuple[str, ...], ...] = (("position", "orientation"), ("pose",), ("position",))
 """The task stacks drawn from."""
+
+SERVO_BANDWIDTHS = (2.0, 50.0)
+"""Bandwidths ω_b of the lagging runs' servos [rad/s], drawn log-uniform."""
+
+MAX_DELAY_STEPS = 5
+"""Longest transport delay of a lagging run [control periods]."""
 
 Progress = Callable[[str], None]
 
@@ -141,6 +156,8 @@ class StressReport:
         damped_at_end: Of those, runs whose report includes a damped level.
         scaled: Runs with some step scaled below 1.
         dropped: Runs with some step that dropped a level.
+        lagged: Runs run again behind a lagging plant (module docstring), checked for the
+            limits (counted in the ``*_violations`` and ``non_finite``), not in ``runs``.
         outside_starts: Runs started outside their limits.
         acceleration_yielded: Of those with an acceleration limit, runs that exceeded it
             on the way back inside (the box's order: position first).
@@ -165,6 +182,7 @@ class StressReport:
     damped_at_end: int
     scaled: int
     dropped: int
+    lagged: int
     outside_starts: int
     acceleration_yielded: int
     verdicts: dict[str, int]
@@ -206,6 +224,7 @@ class StressReport:
                 f"{self.reported:,} ({self.damped_at_end:,})",
             ),
             ("scaled (some level < 1) / dropped", f"{self.scaled:,} / {self.dropped:,}"),
+            ("runs again behind a lagging plant", f"{self.lagged:,}"),
             (
                 "starts outside (acceleration yields)",
                 f"{self.outside_starts:,} ({self.acceleration_yielded:,})",
@@ -342,7 +361,10 @@ def stress_suite(
     counts = {"refused": 0, "steps": 0, "position": 0, "velocity": 0, "acceleration": 0}
     counts |= {"finite": 0, "silent": 0, "tracking": 0, "scaled": 0, "dropped": 0}
     counts |= {"converging": 0, "reported": 0, "damped": 0}
-    counts |= {"outside": 0, "yielded": 0}
+    counts |= {"outside": 0, "yielded": 0, "lagged": 0}
+    # The lagging plants from their own stream, so the other draws stay those of a suite
+    # without them.
+    plant_rng = np.random.default_rng([seed, 1])
     verdicts = dict.fromkeys((str(v) for v in Verdict), 0)
     batch_time = 0.0
     sizes = np.full(groups, runs // groups) + (np.arange(groups) < runs % groups)
@@ -385,6 +407,20 @@ def stress_suite(
         for verdict in batch.verdicts:
             verdicts[str(verdict.verdict)] += 1
         counts["steps"] += len(kept) * batch.time.size
+        again = slice(0, None, 2)
+        tic = time.perf_counter()
+        lagged = simulate_batch(
+            controllers[again],
+            [trajectories[i] for i in kept[again]],
+            starts[again],
+            plants=_lagging_plants(plant_rng, len(controllers[again])),
+            rate_hz=1.0 / float(dt),
+            duration=duration,
+        )
+        batch_time += time.perf_counter() - tic
+        _check_limits(lagged.metrics, controllers[again], starts[again], counts)
+        counts["lagged"] += len(controllers[again])
+        counts["steps"] += len(controllers[again]) * lagged.time.size
     return StressReport(
         runs=runs,
         refused=counts["refused"],
@@ -400,6 +436,7 @@ def stress_suite(
         damped_at_end=counts["damped"],
         scaled=counts["scaled"],
         dropped=counts["dropped"],
+        lagged=counts["lagged"],
         outside_starts=counts["outside"],
         acceleration_yielded=counts["yielded"],
         verdicts=verdicts,
@@ -438,10 +475,7 @@ def _check(
     counts: dict[str, int],
 ) -> None:
     """Add one batch's runs to ``counts``, property by property (module docstring)."""
-    lower = np.array([c.chain.lower for c in controllers])
-    upper = np.array([c.chain.upper for c in controllers])
-    inside = np.all((starts >= lower) & (starts <= upper), axis=1)
-    limited = np.array([c.acceleration_limit is not None for c in controllers])
+    _check_limits(metrics, controllers, starts, counts)
     oriented = np.array(
         ["position" not in c.priorities or len(c.priorities) > 1 for c in controllers]
     )
@@ -449,10 +483,6 @@ def _check(
     # fell behind a target moving out of reach (the verdict's "error grew"), which are
     # judged by the other properties like any run.
     finite = ~np.isnan(metrics.final_position_error)
-    past = inside & (metrics.worst_limit_excess > TOLERANCE)
-    further_out = metrics.worst_excess_growth > TOLERANCE
-    accelerated = metrics.worst_acceleration_excess > TOLERANCE
-    accelerated_inside = metrics.worst_inside_acceleration_excess > TOLERANCE
     tracking = (metrics.final_position_error <= TRACKING_POSITION) & (
         ~oriented | (metrics.final_angle_error <= TRACKING_ANGLE)
     )
@@ -474,10 +504,6 @@ def _check(
         | contracts(metrics.final_angle_error, metrics.late_angle_max, gains[:, 3] * dt, window)
     )
     converging = position_settles & angle_settles & ~tracking & ~reported
-    counts["position"] += int(np.count_nonzero(finite & (past | further_out)))
-    counts["velocity"] += int(np.count_nonzero(finite & (metrics.worst_speed_excess > TOLERANCE)))
-    counts["acceleration"] += int(np.count_nonzero(finite & limited & accelerated_inside))
-    counts["finite"] += int(np.count_nonzero(~finite))
     counts["silent"] += int(np.count_nonzero(finite & ~tracking & ~converging & ~reported))
     counts["tracking"] += int(np.count_nonzero(finite & tracking))
     counts["converging"] += int(np.count_nonzero(finite & converging))
@@ -485,8 +511,49 @@ def _check(
     counts["damped"] += int(np.count_nonzero(finite & ~tracking & damped))
     counts["scaled"] += int(np.count_nonzero(metrics.scaled_steps > 0))
     counts["dropped"] += int(np.count_nonzero(metrics.dropped_steps > 0))
+    lower = np.array([c.chain.lower for c in controllers])
+    upper = np.array([c.chain.upper for c in controllers])
+    inside = np.all((starts >= lower) & (starts <= upper), axis=1)
+    limited = np.array([c.acceleration_limit is not None for c in controllers])
+    accelerated = metrics.worst_acceleration_excess > TOLERANCE
     counts["outside"] += int(np.count_nonzero(~inside))
     counts["yielded"] += int(np.count_nonzero(~inside & limited & accelerated))
+
+
+def _check_limits(
+    metrics: BatchMetrics,
+    controllers: Sequence[ClikController],
+    starts: FloatArray,
+    counts: dict[str, int],
+) -> None:
+    """Add one batch's limit properties and non-finite runs to ``counts`` (module docstring).
+
+    The batch's excesses are of the measured joints and of the references both
+    (:class:`~pyclik.sim.batch.BatchMetrics`), so a lagging plant's commands are checked.
+    """
+    lower = np.array([c.chain.lower for c in controllers])
+    upper = np.array([c.chain.upper for c in controllers])
+    inside = np.all((starts >= lower) & (starts <= upper), axis=1)
+    limited = np.array([c.acceleration_limit is not None for c in controllers])
+    finite = ~np.isnan(metrics.final_position_error)
+    past = inside & (metrics.worst_limit_excess > TOLERANCE)
+    further_out = metrics.worst_excess_growth > TOLERANCE
+    accelerated_inside = metrics.worst_inside_acceleration_excess > TOLERANCE
+    counts["position"] += int(np.count_nonzero(finite & (past | further_out)))
+    counts["velocity"] += int(np.count_nonzero(finite & (metrics.worst_speed_excess > TOLERANCE)))
+    counts["acceleration"] += int(np.count_nonzero(finite & limited & accelerated_inside))
+    counts["finite"] += int(np.count_nonzero(~finite))
+
+
+def _lagging_plants(rng: np.random.Generator, count: int) -> list[Plant]:
+    """Servos of :data:`SERVO_BANDWIDTHS`, half behind a delay of 1 to MAX_DELAY_STEPS."""
+    plants: list[Plant] = []
+    for bandwidth in _log_uniform(rng, SERVO_BANDWIDTHS, count):
+        servo = FirstOrderServoPlant(float(bandwidth))
+        delayed = rng.random() < 0.5
+        delay = int(rng.integers(1, MAX_DELAY_STEPS + 1))
+        plants.append(DelayedPlant(servo, delay) if delayed else servo)
+    return plants
 
 
 def sns_throughput(runs: int) -> float:

@@ -139,3 +139,21 @@ def test_a_delayed_plant_passes_each_reference_on_after_its_delay() -> None:
 def test_a_delay_that_is_not_a_whole_number_of_periods_is_refused(delay: object) -> None:
     with pytest.raises(ValueError, match="delay_steps"):
         DelayedPlant(IdealPlant(), delay)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "plant",
+    [DelayedPlant(FirstOrderServoPlant(8.0), 3), DelayedPlant(DelayedPlant(IdealPlant(), 1), 2)],
+    ids=["servo after 3", "ideal after 1 + 2"],
+)
+def test_the_compiled_loops_delay_as_the_python_plant_does(plant: Plant, tmp_path: Path) -> None:
+    # simulate() steps the Python plant; the batch and the streamed loop its kernel form.
+    controller = ClikController(humanoid_arm("right"), solver="dls", gains=GAINS_KP2)
+    trajectory = ellipse_trajectory(duration=2.0)
+    expected = simulate(controller, trajectory, plant=plant, rate_hz=RATE)
+    batch = simulate_batch([controller], trajectory, plants=plant, record=True).run(0)
+    simulate_to_csv(controller, trajectory, tmp_path / "run.csv", plant=plant, chunk_steps=7)
+    streamed = read_run_csv(tmp_path / "run.csv")
+    for run in (batch, streamed):
+        np.testing.assert_allclose(run.joint_positions, expected.joint_positions, atol=1e-12)
+        np.testing.assert_allclose(run.joint_references, expected.joint_references, atol=1e-12)

@@ -1,4 +1,8 @@
-"""The stress suite at its small size: 1,000 random SNS runs keep every hard limit."""
+"""The stress suite at its small size: 1,000 random SNS runs keep every hard limit.
+
+Behind lagging plants too: the same suite with the box taken at the measured joints instead
+of the reference counted 253 position and 13 acceleration violations among its lagged runs.
+"""
 
 import numpy as np
 
@@ -23,6 +27,7 @@ def test_thousand_random_runs_keep_the_limits() -> None:
     assert report.refused > 0  # targets beyond the reach are drawn and refused
     assert report.outside_starts > 0
     assert report.scaled > 0
+    assert report.lagged > 300  # every other run again behind a servo, half of them delayed
     assert report.position_violations == 0
     assert report.velocity_violations == 0
     assert report.acceleration_violations == 0

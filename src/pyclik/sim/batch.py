@@ -46,7 +46,7 @@ from pyclik.control.objectives import Manipulability
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.robot.chain import SerialChain
-from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
+from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.sim.simulation import (
     DEFAULT_RATE_HZ,
     LIMIT_TOLERANCE,
@@ -141,6 +141,7 @@ def run_steps(
     reference: FloatArray,
     velocity: FloatArray,
     decay: float,
+    in_flight: FloatArray,
     positions: FloatArray,
     rotations: FloatArray,
     twists: FloatArray,
@@ -166,6 +167,11 @@ def run_steps(
     ``divergence`` holds each joint's divergence speed [rad/s], ``edge`` the samples in a
     tenth of the run (:mod:`pyclik.sim.verdict`); ``worst_q`` gets θ at the sample of the
     largest position error, where the verdict looks for a singularity.
+
+    The plant (:func:`plant_model`): the reference reaches a first-order servo of decay
+    ``exp(−ω_b dt)`` (0: the ideal plant) after ``D`` periods, ``in_flight`` (D, n) holding
+    the references on their way (the start before the first D have arrived), carried in
+    and out like the state: the one sent at step k sits in row ``k mod D``.
     """
     n = q.shape[0]
     previous = np.zeros(n)
@@ -334,9 +340,16 @@ def run_steps(
         was_inside = inside
         summary[Summary.LIMIT_VIOLATION_SAMPLES] += 1.0 if past_limit else 0.0
         summary[Summary.VELOCITY_VIOLATION_SAMPLES] += 1.0 if too_fast else 0.0
-        # The plant: q ← q_ref + (q − q_ref)·exp(−ω_b dt); decay 0 is the ideal plant.
+        # The plant: q ← q_ref + (q − q_ref)·exp(−ω_b dt), with q_ref the reference sent
+        # D periods ago; decay 0 is the ideal plant.
+        delay = in_flight.shape[0]
+        slot = k % delay if delay > 0 else 0
         for j in range(n):
-            q[j] = reference[j] + (q[j] - reference[j]) * decay
+            target = reference[j]
+            if delay > 0:
+                target = in_flight[slot, j]
+                in_flight[slot, j] = reference[j]
+            q[j] = target + (q[j] - target) * decay
 
 
 def _run_arguments(
@@ -353,6 +366,7 @@ def _run_arguments(
     hard: FloatArray,
     q0: FloatArray,
     decay: FloatArray,
+    delay: np.ndarray,
     trajectory_index: np.ndarray,
     positions: FloatArray,
     rotations: FloatArray,
@@ -372,7 +386,7 @@ def _run_arguments(
 
     Plain Python for the thread path, which then calls the ``run_steps`` the streamed run
     compiles too, and compiled into the ``prange`` kernel (:data:`_compiled_run_arguments`):
-    one list of the 28 arguments for both. ``first`` is an int64 on both paths, as the
+    one list of the 29 arguments for both. ``first`` is an int64 on both paths, as the
     streamed run passes it, so that all three share one machine code of ``run_steps``.
     """
     c = chain_index[i]
@@ -380,6 +394,9 @@ def _run_arguments(
     # Without recording, the series arrays hold one unused row.
     r = i if record else np.int64(0)
     start = q0[i]
+    in_flight = np.empty((delay[i], start.shape[0]))
+    for row in range(delay[i]):
+        in_flight[row] = start
     return (
         placements[c],
         axes[c],
@@ -394,6 +411,7 @@ def _run_arguments(
         start.copy(),
         np.zeros(start.shape[0]),
         decay[i],
+        in_flight,
         positions[t],
         rotations[t],
         twists[t],
@@ -764,14 +782,24 @@ def writable_kinematics(
     )
 
 
-def plant_decay(plant: Plant, dt: float, index: int) -> float:
-    """``exp(−ω_b dt)`` of a plant the kernel knows; 0 for the ideal plant."""
+def plant_model(plant: Plant, dt: float, index: int) -> tuple[float, int]:
+    """The kernel's form of a plant it knows: ``(exp(−ω_b dt), delay [periods])``.
+
+    Decay 0 is the ideal plant; a :class:`DelayedPlant` adds its delay to its plant's.
+
+    Raises:
+        InvalidInputError: A plant the kernel does not model (``plants[index]``).
+    """
+    if isinstance(plant, DelayedPlant):
+        decay, delay = plant_model(plant.plant, dt, index)
+        return decay, delay + plant.delay_steps
     if isinstance(plant, IdealPlant):
-        return 0.0
+        return 0.0, 0
     if isinstance(plant, FirstOrderServoPlant):
-        return math.exp(-plant.bandwidth * dt)
+        return math.exp(-plant.bandwidth * dt), 0
     raise InvalidInputError(
-        f"plants[{index}]: expected IdealPlant or FirstOrderServoPlant, got {type(plant).__name__}"
+        f"plants[{index}]: expected IdealPlant or FirstOrderServoPlant, either behind a "
+        f"DelayedPlant or not, got {type(plant).__name__}"
     )
 
 
@@ -804,8 +832,8 @@ def simulate_batch(
         controllers: One controller per run; their chains must have the same joint count.
         trajectories: One for all runs or one per run.
         q0: Start configuration [rad]: None (zeros), (n,) for all runs, or (N, n).
-        plants: :class:`IdealPlant` (default) or :class:`FirstOrderServoPlant`, one for all
-            runs or one per run.
+        plants: :class:`IdealPlant` (default) or :class:`FirstOrderServoPlant`, either
+            behind a :class:`DelayedPlant` or not, one for all runs or one per run.
         rate_hz: Control rate [Hz].
         duration: Simulated time [s]; default the trajectories' common duration.
         record: Keep every run's time series, for :meth:`BatchResult.run`.
@@ -885,7 +913,9 @@ def simulate_batch(
         for i, (controller, row) in enumerate(zip(controllers, rows, strict=True)):
             starts[i] = controller.chain.check_configuration(row, f"q0[{i}]")
     plant_list = _per_run("plants", IdealPlant() if plants is None else plants, runs)
-    decay = np.array([plant_decay(plant, dt, i) for i, plant in enumerate(plant_list)])  # type: ignore[arg-type]
+    models = [plant_model(plant, dt, i) for i, plant in enumerate(plant_list)]  # type: ignore[arg-type]
+    decay = np.array([model[0] for model in models])
+    delay = np.array([model[1] for model in models], dtype=np.int64)
     settings = np.array([pack_settings(controller) for controller in controllers])
     for controller in controllers:
         if controller.solver is SolverKind.QP:
@@ -919,6 +949,7 @@ def simulate_batch(
         hard,
         starts,
         decay,
+        delay,
         trajectory_index,
         positions,
         rotations,

@@ -25,7 +25,7 @@ from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.sim.batch import (
     Summary,
     fresh_summary,
-    plant_decay,
+    plant_model,
     recorded_result,
     run_steps,
     writable_kinematics,
@@ -102,7 +102,8 @@ def simulate_to_csv(
         trajectory: Desired pose and twist over time.
         path: The CSV file to write.
         q0: Initial joint positions [rad], default zeros.
-        plant: :class:`IdealPlant` (default) or :class:`FirstOrderServoPlant`.
+        plant: :class:`IdealPlant` (default) or :class:`FirstOrderServoPlant`, either
+            behind a :class:`DelayedPlant` or not.
         rate_hz: Control rate [Hz].
         duration: Simulated time [s], default the trajectory's duration.
         label: Name of the run.
@@ -128,11 +129,12 @@ def simulate_to_csv(
     chunks = [time[k : k + chunk_steps] for k in range(0, steps, chunk_steps)]
     for times in chunks:
         check_reachable(chain, times, trajectory.sample_many(times).positions)
-    decay = plant_decay(IdealPlant() if plant is None else plant, dt, 0)
+    decay, delay = plant_model(IdealPlant() if plant is None else plant, dt, 0)
     settings, hard = pack_settings(controller), pack_hard_settings(controller)
     kinematics = writable_kinematics(chain)
     divergence = divergence_speeds(chain.velocity_limits)
     reference, velocity = q.copy(), np.zeros(chain.dof)
+    in_flight = np.tile(q, (delay, 1))
     accumulators, worst_q = fresh_summary(1)[0], np.zeros(chain.dof)
     stride = max(1, math.ceil(steps / FIGURE_SAMPLES))
     summary: RunSummary | None = None
@@ -157,6 +159,7 @@ def simulate_to_csv(
                 reference,
                 velocity,
                 decay,
+                in_flight,
                 desired.positions,
                 desired.rotations,
                 desired.twists,
