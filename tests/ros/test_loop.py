@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from helpers import TALOS_URDF
-from pyclik import ClikController, FirstOrderServoPlant, humanoid_arm
+from pyclik import ClikController, DelayedPlant, FirstOrderServoPlant, humanoid_arm
 from pyclik.control.compiled import packed_sns_step
 from pyclik.errors import ConfigError, SafetyError, UnreachableError
 from pyclik.paper import GAINS_KP2
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.ros.arms import build_arms, load_arms
 from pyclik.ros.loop import LoopSettings, OuterLoop, loop_timing
+from pyclik.sim.plants import Plant
 from pyclik.sim.runlog import read_run_csv
 from pyclik.trajectory.motion import load_motion, parse_motion
 from pyclik.typing import FloatArray
@@ -40,9 +41,11 @@ def feed(loop: OuterLoop, q: FloatArray, now: float) -> None:
     loop.joint_state(list(loop.joint_names), q, now)
 
 
-def run_with_servo(loop: OuterLoop, seconds: float, start: float = 0.0) -> list[str]:
-    """Close the loop through a servo plant at exact periods; return the status lines."""
-    plant = FirstOrderServoPlant(30.0)
+def run_with_servo(
+    loop: OuterLoop, seconds: float, start: float = 0.0, plant: Plant | None = None
+) -> list[str]:
+    """Close the loop through a plant (a 30 rad/s servo) at exact periods; return the status."""
+    plant = plant or FirstOrderServoPlant(30.0)
     assert loop.measured is not None
     plant.reset(loop.measured)
     events = []
@@ -316,6 +319,45 @@ def test_hard_solver_keeps_tight_limits_inside_the_solve(tmp_path: Path) -> None
     assert np.max(np.abs(run.joint_velocities)) <= 0.1 * (1 + 1e-9)
     accelerations = np.abs(np.diff(run.joint_velocities, axis=0)) / DT
     assert np.max(accelerations) <= 2.0 * (1 + 1e-6)
+
+
+@pytest.mark.parametrize(
+    "plant",
+    [
+        FirstOrderServoPlant(5.0),
+        FirstOrderServoPlant(2.0),
+        DelayedPlant(FirstOrderServoPlant(20.0), 4),
+    ],
+    ids=["servo 5 rad/s", "servo 2 rad/s", "servo 20 rad/s after 4 periods"],
+)
+def test_references_keep_the_limits_behind_a_slow_or_delayed_arm(
+    tmp_path: Path, plant: Plant
+) -> None:
+    # The simulate scenario of a reliability review, over the outer loop: θ1 in
+    # [0, 0.05] rad, |θ̇| <= 1 rad/s, |θ̈| <= 5 rad/s², the arm well behind its references.
+    data = {
+        "arms": {
+            "right": {
+                "model": {"limits": {"joint1": [0.0, 0.05]}, "velocity_limits": 1.0},
+                "controller": {
+                    "acceleration_limit": 5.0,
+                },
+            }
+        }
+    }
+    loop = OuterLoop({"right": build_arms(data)["right"]}, LoopSettings(log_dir=tmp_path))
+    feed(loop, np.zeros(7), 0.0)
+    loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
+    events = run_with_servo(loop, 10.05, plant=plant)
+    assert not any("last-resort clamp:" in line for line in events)
+    run = read_run_csv(tmp_path / "paper_ellipse_right.csv")
+    assert np.max(np.abs(run.joint_references - run.joint_positions)) > 1e-3  # it does lag
+    assert np.min(run.joint_references[:, 0]) >= -1e-12
+    assert np.max(run.joint_references[:, 0]) <= 0.05 + 1e-12
+    assert np.max(run.joint_references[:, 0]) >= 0.05 - 1e-6  # the limit is reached
+    assert np.max(np.abs(run.joint_velocities)) <= 1.0 + 1e-12
+    accelerations = np.abs(np.diff(run.joint_velocities, axis=0)) / DT
+    assert np.max(accelerations) <= 5.0 * (1 + 1e-6)
 
 
 def test_warm_up_compiles_the_steps_and_changes_nothing() -> None:
