@@ -10,3 +10,6 @@ FloatArray = npt.NDArray[np.float64]
 
 BoolArray = npt.NDArray[np.bool_]
 """A boolean numpy array; shapes are given in each docstring."""
+
+IntArray = npt.NDArray[np.int64]
+"""An int64 numpy array (indices); shapes are given in each docstring."""

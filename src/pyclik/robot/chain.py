@@ -178,7 +178,7 @@ class SerialChain:
         if n == 0:
             raise InvalidInputError(f"{name}.placements: expected at least one joint, got 0")
         for index, placement in enumerate(stacked):
-            _check_rigid(f"{name}.placements[{index}]", placement)
+            check_rigid(f"{name}.placements[{index}]", placement)
         axis_array = as_array(f"{name}.axes", axes, (n, 3))
         norms = np.linalg.norm(axis_array, axis=1)
         if np.any(norms < 1e-9):
@@ -188,7 +188,7 @@ class SerialChain:
             )
         axis_array = axis_array / norms[:, None]
         tool_array = np.eye(4) if tool is None else as_array(f"{name}.tool", tool, (4, 4))
-        _check_rigid(f"{name}.tool", tool_array)
+        check_rigid(f"{name}.tool", tool_array)
         names = tuple(joint_names) if joint_names is not None else _default_names(n)
         if len(names) != n or len(set(names)) != n:
             raise InvalidInputError(
@@ -468,7 +468,11 @@ def _limit_vector(
     return array
 
 
-def _check_rigid(name: str, transform: FloatArray) -> None:
+def check_rigid(name: str, transform: FloatArray) -> None:
+    """Raise :class:`InvalidInputError` naming ``name`` unless ``transform`` is rigid.
+
+    Rigid: an orthonormal rotation with det +1 (to 1e-9) and a last row ``[0, 0, 0, 1]``.
+    """
     rotation = transform[:3, :3]
     if (
         np.max(np.abs(rotation.T @ rotation - np.eye(3))) > 1e-9
