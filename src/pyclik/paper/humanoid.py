@@ -8,12 +8,15 @@ and ``l3 + l4``; the split of ``l3 + l4`` is not printed and defaults to 0.236 /
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
 from pyclik._validation import as_choice, as_positive
 from pyclik.robot.chain import DHRow, SerialChain
+
+if TYPE_CHECKING:
+    from pyclik.robot.tree import KinematicTree
 
 Side = Literal["right", "left"]
 SIDES: tuple[Side, ...] = ("right", "left")
@@ -98,4 +101,34 @@ def humanoid_upper_body(dimensions: HumanoidDimensions | None = None) -> Humanoi
     """Build both arms of the paper's humanoid upper body."""
     return HumanoidUpperBody(
         right=humanoid_arm("right", dimensions), left=humanoid_arm("left", dimensions)
+    )
+
+
+HUMANOID_BASE = "torso"
+"""The humanoid tree's base frame: the torso, the frame of Table I's base."""
+
+HUMANOID_TOOLS: dict[Side, str] = {"right": "right_tool", "left": "left_tool"}
+"""The humanoid tree's tool frame of each arm."""
+
+
+def humanoid_tree(dimensions: HumanoidDimensions | None = None) -> KinematicTree:
+    """Both arms of the paper's humanoid as one tree on the torso: 14 joints, one ``q``.
+
+    ``q`` holds the right arm's joints 1–7, then the left arm's 8–14. The frames are
+    :data:`HUMANOID_BASE`, one per joint (``joint1`` … ``joint14``, the joint's frame after
+    its motion) and the tools :data:`HUMANOID_TOOLS`; each arm's kinematics are those of
+    :func:`humanoid_arm`. No inertials are printed, so the tree has no centre of mass.
+
+    Args:
+        dimensions: Link lengths, default :class:`HumanoidDimensions`.
+    """
+    # Imported here so that the arms alone load no compiled kernels.
+    from pyclik.robot.tree import KinematicTree
+
+    body = humanoid_upper_body(dimensions)
+    return KinematicTree.from_chains(
+        [body.right, body.left],
+        name="humanoid_upper_body",
+        base=HUMANOID_BASE,
+        tool_frames=[HUMANOID_TOOLS["right"], HUMANOID_TOOLS["left"]],
     )

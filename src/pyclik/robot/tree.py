@@ -58,9 +58,9 @@ class KinematicTree:
 
     Joints come in an order where each joint's parent comes before it (depth first from
     the root; for a URDF a link's child joints by name, as Pinocchio orders them); ``q``
-    and ``v`` follow that order after the floating base's entries. Arrays are read-only. Units of a joint's position, limits and
-    speed are those of its kind: [rad], [rad/s] for a revolute or continuous joint, [m],
-    [m/s] for a prismatic one.
+    and ``v`` follow that order after the floating base's entries. Arrays are read-only.
+    Units of a joint's position, limits and speed are those of its kind: [rad], [rad/s]
+    for a revolute or continuous joint, [m], [m/s] for a prismatic one.
 
     Attributes:
         name: The tree's name, used in messages.
@@ -191,6 +191,7 @@ class KinematicTree:
                 f"{list(tools)}"
             )
         builder = _Builder(name, base)
+        builder.add_frame(base, -1, np.eye(4))
         for chain, tool in zip(chains, tools, strict=True):
             parent = -1
             for j in range(chain.dof):
