@@ -24,7 +24,10 @@ tight enough to reject anything that is not meant to be a rotation.
 
 
 def _describe(value: Any) -> str:
-    array = np.asarray(value) if not isinstance(value, str) else None
+    try:
+        array = np.asarray(value) if not isinstance(value, str) else None
+    except ValueError:  # nested sequences of unequal lengths
+        array = None
     if array is not None and array.dtype != object:
         return f"an array of shape {array.shape} and dtype {array.dtype}"
     return f"{type(value).__name__} {value!r}"
@@ -42,14 +45,20 @@ def as_array(name: str, value: Any, shape: tuple[int | None, ...]) -> FloatArray
         A new float64 array.
 
     Raises:
-        InvalidInputError: Wrong shape, non-numeric or non-finite entries.
+        InvalidInputError: Wrong shape, non-numeric, complex or non-finite entries.
     """
     try:
-        array = np.array(value, dtype=np.float64)
+        # numpy would drop the imaginary part of complex numbers with only a warning.
+        real = not np.iscomplexobj(value)
+        array = np.array(value, dtype=np.float64) if real else np.empty(0)
     except (TypeError, ValueError) as exc:
         raise InvalidInputError(
             f"{name}: expected numbers of shape {_shape_text(shape)}, got {_describe(value)}"
         ) from exc
+    if not real:
+        raise InvalidInputError(
+            f"{name}: expected real numbers of shape {_shape_text(shape)}, got complex ones"
+        )
     if array.ndim != len(shape) or any(
         want is not None and got != want for got, want in zip(array.shape, shape, strict=True)
     ):

@@ -407,6 +407,10 @@ def test_bad_input_gives_one_line_errors(talos: Robot, humanoid: Robot) -> None:
     bad = q.copy()
     bad[9] = np.nan
     one_line_error(InvalidInputError, lambda: tree.center_of_mass(bad), "finite")
+    one_line_error(InvalidInputError, lambda: tree.com_jacobian(q * (1 + 1j)), "complex")
+    one_line_error(
+        InvalidInputError, lambda: tree.frame_pose([[0.0], [0.0, 1.0]], "base_link"), "q"
+    )
     bad = q.copy()
     bad[6] = 2.0
     one_line_error(InvalidInputError, lambda: tree.frame_pose(bad, "base_link"), "quaternion")
