@@ -2,5 +2,8 @@
 
 :mod:`~pyclik.robot.chain` holds :class:`~pyclik.robot.chain.SerialChain` (joint placements,
 axes and limits, built from DH tables), :mod:`~pyclik.robot.kinematics` its forward
-kinematics, geometric Jacobian and manipulability.
+kinematics, geometric Jacobian and manipulability. :mod:`~pyclik.robot.tree` holds
+:class:`~pyclik.robot.tree.KinematicTree` (joints, frames and inertials of a tree-shaped
+robot, from a URDF or from chains on one base), :mod:`~pyclik.robot.tree_kernels` its
+compiled kinematics and :mod:`~pyclik.robot.tree_reference` their numpy reference.
 """

@@ -36,6 +36,7 @@ import numpy as np
 from pyclik._validation import as_array, as_vector
 from pyclik.errors import InvalidInputError, UrdfError
 from pyclik.files import read_text
+from pyclik.geometry.rotations import skew
 from pyclik.robot import tree_kernels as kernels
 from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain, check_rigid
 from pyclik.robot.urdf import _limits, _parse
@@ -498,18 +499,12 @@ def _integrate_base(pose: FloatArray, twist: FloatArray) -> FloatArray:
     """
     linear, angular = twist[:3], twist[3:]
     theta = float(np.linalg.norm(angular))
-    skew = np.array(
-        [
-            [0.0, -angular[2], angular[1]],
-            [angular[2], 0.0, -angular[0]],
-            [-angular[1], angular[0], 0.0],
-        ]
-    )
+    cross = skew(angular)
     if theta < 1e-4:
         a, b = 0.5 - theta**2 / 24.0, 1.0 / 6.0 - theta**2 / 120.0
     else:
         a, b = (1.0 - np.cos(theta)) / theta**2, (theta - np.sin(theta)) / theta**3
-    shift = (np.eye(3) + a * skew + b * skew @ skew) @ linear
+    shift = (np.eye(3) + a * cross + b * cross @ cross) @ linear
     frame = np.empty((4, 4))
     kernels.base_pose(pose, frame)
     half = 0.5 * theta
