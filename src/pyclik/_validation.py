@@ -24,7 +24,10 @@ tight enough to reject anything that is not meant to be a rotation.
 
 
 def _describe(value: Any) -> str:
-    array = np.asarray(value) if not isinstance(value, str) else None
+    try:
+        array = np.asarray(value) if not isinstance(value, str) else None
+    except ValueError:  # nested sequences of unequal lengths
+        array = None
     if array is not None and array.dtype != object:
         return f"an array of shape {array.shape} and dtype {array.dtype}"
     return f"{type(value).__name__} {value!r}"
@@ -42,7 +45,7 @@ def as_array(name: str, value: Any, shape: tuple[int | None, ...]) -> FloatArray
         A new float64 array.
 
     Raises:
-        InvalidInputError: Wrong shape, non-numeric or non-finite entries.
+        InvalidInputError: Wrong shape, non-numeric, complex or non-finite entries.
     """
     array = _real_array(name, value, shape)
     if not np.all(np.isfinite(array)):
