@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded lint typecheck unit bench bench-ik stress clean
+.PHONY: demo test test-loaded lint typecheck unit bench bench-ik stress fuzz clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -45,6 +45,11 @@ bench-ik: $(VENV)/.installed-bench
 # The full stress suite (10,000 random SNS runs) and SNS batch throughput; make test runs 1,000.
 stress: $(VENV)/.installed-base
 	$(BIN)/python -m pyclik.stress --runs 10000 --throughput
+
+# Thousands of seeded mutations of valid files and flags through the CLI (make test runs 300):
+# every case must end in exit 0 with finite outputs, 1 with a verdict, or 2 with one line.
+fuzz: $(VENV)/.installed-dev
+	$(BIN)/python tests/fuzzing.py --cases 3000
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check .
