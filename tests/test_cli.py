@@ -504,3 +504,16 @@ def test_ik_on_a_urdf_arm(capsys: pytest.CaptureFixture[str]) -> None:
     np.testing.assert_allclose(forward_kinematics(chain, q).position, target.position, atol=1.1e-6)
     assert main([*argv[:3], "--position", "0", "0", "0", "--rpy", "0", "0", "0"]) == 2
     assert "--urdf: expected --base LINK and --tip LINK" in capsys.readouterr().err
+
+
+def test_an_infinite_limit_is_written_as_standard_json_and_read_back(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert main(["simulate", "--out", str(out), "--time", "0.5", "--velocity-limit", "inf"]) == 0
+
+    def refuse(constant: str) -> None:
+        raise AssertionError(f"metrics.json holds {constant}, which JSON lacks")
+
+    record = json.loads((out / "metrics.json").read_text(), parse_constant=refuse)
+    assert record["configuration"]["settings"]["model"]["velocity_limits"] == "inf"
+    # The settings rebuild the run's model, as pyclik animate and view do.
+    assert main(["animate", str(out), "--out", str(tmp_path / "still.png")]) == 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -271,7 +272,9 @@ def _simulate(args: argparse.Namespace) -> int:
             if run.stride > 1:
                 title += f" (1 sample in {run.stride} of {run.samples:,} drawn)"
             plot_run(run.preview, staging / "run.png", title=title)
-            (staging / "metrics.json").write_text(json.dumps(record, indent=2) + "\n")
+            (staging / "metrics.json").write_text(
+                json.dumps(_json_numbers(record), indent=2, allow_nan=False) + "\n"
+            )
         simulated = (run.samples - 1) / setup.rate_hz
         print(f"Simulated {simulated:g} s at {setup.rate_hz:g} Hz in {elapsed:.2f} s")
         m = metrics
@@ -410,6 +413,21 @@ def _version() -> str:
     from pyclik import __version__
 
     return __version__
+
+
+def _json_numbers(value: Any) -> Any:
+    """``value`` with each infinite float as the text ``"inf"``/``"-inf"``, which JSON lacks.
+
+    A simulation file reads that text back as the number (:data:`pyclik.files` names
+    ``inf``), so the settings in metrics.json rebuild the run; NaN never gets this far.
+    """
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    if isinstance(value, dict):
+        return {key: _json_numbers(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_numbers(item) for item in value]
+    return value
 
 
 def _finite(values: Any) -> list[float | None]:
