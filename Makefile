@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded lint typecheck unit bench bench-ik stress fuzz clean
+.PHONY: demo test test-loaded lint typecheck unit browser bench bench-ik stress fuzz clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -61,7 +61,14 @@ typecheck: $(VENV)/.installed-dev
 unit: $(VENV)/.installed-dev
 	$(BIN)/pytest
 
-test: lint typecheck unit
+# The browser view's tests (tests/view/test_browser.py) drive Debian's Chromium headless:
+# installed here where it is missing (apt-get, as root), so that make test runs on a fresh
+# machine as it is.
+browser:
+	@command -v chromium >/dev/null || \
+	  { apt-get update -qq && apt-get install -y -qq chromium >/dev/null; }
+
+test: browser lint typecheck unit
 
 # The ROS end-to-end tests on a loaded machine: two busy processes (one per core of the
 # 2-core machine they were measured on) run beside them, so that a controller that lets
