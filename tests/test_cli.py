@@ -230,6 +230,50 @@ def test_ros_arms_file_that_is_not_text_is_one_line_error(
     assert err.count("\n") == 1
 
 
+TARGET = ["--position", "0.3", "0", "0", "--rpy", "0", "0", "0"]
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["ik", "--model", "/dev/zero", *TARGET],
+        ["ik", "--urdf", "/dev/zero", "--base", "a", "--tip", "b", *TARGET],
+        ["simulate", "--config", "/dev/zero", "--out", "never"],
+        ["simulate", "--urdf", "/dev/zero", "--base", "a", "--tip", "b", "--out", "never"],
+        ["view", "--model", "/dev/zero", "run"],
+        ["ros", "sim-hw", "--arms", "/dev/zero"],
+        ["ros", "controller", "--arms", "/dev/zero"],
+        ["ros", "controller", "--motion", "/dev/zero"],
+    ],
+    ids=lambda argv: " ".join(argv[:3]),
+)
+def test_a_device_as_a_users_file_is_one_line_error(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err == "pyclik: error: /dev/zero: expected a regular file, got a character device\n"
+
+
+@pytest.mark.parametrize("pipe", ["stdin", "fifo"])
+def test_a_pipe_as_the_config_is_refused_unread(pipe: str, tmp_path: Path) -> None:
+    if pipe == "stdin":
+        # 5 MB of blank lines, which would parse as an empty (valid) config.
+        config, given = "/dev/stdin", b"\n" * 5_000_000
+    else:
+        # No writer ever opens it: a reader that waits for one would wait for ever.
+        config, given = str(tmp_path / "fifo"), b""
+        os.mkfifo(config)
+    argv = ["simulate", "--config", config, "--duration", "0.1", "--out", str(tmp_path / "run")]
+    # The timeout only keeps a regression from hanging the suite.
+    done = subprocess.run(
+        [sys.executable, "-m", "pyclik.cli", *argv], input=given, capture_output=True, timeout=600
+    )
+    assert done.returncode == 2
+    assert done.stderr == f"pyclik: error: {config}: expected a regular file, got a pipe\n".encode()
+    assert not (tmp_path / "run").exists()
+
+
 def test_limit_takes_expressions_of_pi(tmp_path: Path) -> None:
     argv = ["simulate", "--out", str(tmp_path), "--duration", "1", "--limit", "joint1=-pi/2:pi/2"]
     assert main(argv) == 0

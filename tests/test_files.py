@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -94,3 +95,27 @@ def test_anchors_without_aliases_and_plain_files_still_read(tmp_path: Path) -> N
     path = tmp_path / "ok.yaml"
     path.write_text("a: &anchor 1\nb: [2, 3]\nc: café\n")
     assert read_yaml(path) == {"a": 1, "b": [2, 3], "c": "café"}
+
+
+@pytest.mark.parametrize("device", ["/dev/null", "/dev/zero"])
+def test_a_device_is_refused_unread(device: str) -> None:
+    # /dev/zero never ends: a reader that trusts its size (0) reads until memory runs out.
+    with pytest.raises(ConfigError, match=rf"^{device}: expected a regular file, got a character"):
+        read_yaml(Path(device))
+
+
+def test_a_pipe_is_refused_unread() -> None:
+    read_end, write_end = os.pipe()
+    os.write(write_end, b"a: 1\n")
+    os.close(write_end)
+    try:
+        with pytest.raises(ConfigError, match=r"expected a regular file, got a pipe"):
+            read_yaml(Path(f"/dev/fd/{read_end}"))
+        assert os.read(read_end, 100) == b"a: 1\n"
+    finally:
+        os.close(read_end)
+
+
+def test_a_folder_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=rf"^{tmp_path}: expected a regular file, got a folder"):
+        read_yaml(tmp_path)

@@ -13,7 +13,9 @@ from __future__ import annotations
 import ast
 import math
 import operator
+import os
 import reprlib
+import stat
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
@@ -235,8 +237,27 @@ def _refuse_duplicate_keys(node: yaml.MappingNode) -> None:
         seen.add(key)
 
 
+_OPEN_FLAGS = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
+"""How :func:`read_text` opens: without blocking, as a FIFO's open waits for a writer that may
+never come (on a regular file the flag has no effect), and never taking a terminal as the
+process's own."""
+
+_NOT_REGULAR = (
+    (stat.S_ISDIR, "a folder"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a pipe"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
 def read_text(path: Path, kind: str = "YAML") -> str:
     """The file as UTF-8 text, refusing a missing, oversized, binary or non-UTF-8 file.
+
+    Only a regular file is read: a device (``/dev/zero`` never ends), a pipe or a folder is
+    refused before any byte is read, and at most :data:`MAX_FILE_BYTES` and one more are
+    ever read, whatever size the file claims. The type is that of the opened file, so no
+    other file can be put in its place between the check and the read.
 
     Args:
         path: The file.
@@ -246,15 +267,13 @@ def read_text(path: Path, kind: str = "YAML") -> str:
         ConfigError: Naming the file and what is wrong with it.
     """
     try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ConfigError(
-                f"{path}: the file has {size:,} bytes, more than the {MAX_FILE_BYTES:,} a "
-                "pyclik file may have"
-            )
-        data = path.read_bytes()
+        data = _read_regular_file(path, MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read the file ({exc.strerror})") from exc
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(
+            f"{path}: the file has more than the {MAX_FILE_BYTES:,} bytes a pyclik file may have"
+        )
     if b"\0" in data:
         raise ConfigError(f"{path}: expected a {kind} text file, got binary data (a NUL byte)")
     try:
@@ -264,6 +283,23 @@ def read_text(path: Path, kind: str = "YAML") -> str:
             f"{path}: expected UTF-8 text, got byte 0x{data[exc.start]:02x} at offset "
             f"{exc.start} (save the file as UTF-8)"
         ) from exc
+
+
+def _read_regular_file(path: Path, most: int) -> bytes:
+    """At most ``most`` bytes of ``path``, which must be a regular file (else ConfigError)."""
+    descriptor = os.open(path, _OPEN_FLAGS)
+    try:
+        mode = os.fstat(descriptor).st_mode
+        if not stat.S_ISREG(mode):
+            got = next((name for test, name in _NOT_REGULAR if test(mode)), "another kind")
+            raise ConfigError(f"{path}: expected a regular file, got {got}")
+        chunks: list[bytes] = []
+        while most > 0 and (chunk := os.read(descriptor, most)):
+            chunks.append(chunk)
+            most -= len(chunk)
+        return b"".join(chunks)
+    finally:
+        os.close(descriptor)
 
 
 def read_yaml(path: Path, loader: type[FileLoader] = FileLoader) -> object:

@@ -133,6 +133,11 @@ def test_bad_arguments_are_refused() -> None:
         MujocoPlant(ARM, servo=CascadedServo(torque_limit=0.0))
     with pytest.raises(InvalidInputError, match="cannot read the MJCF file"):
         MujocoPlant(ARM, mjcf=Path("/nonexistent/arm.xml"))
+    device = "/dev/zero: expected a regular file, got a character device"
+    with pytest.raises(InvalidInputError, match=f"cannot read the MJCF file {device}"):
+        MujocoPlant(ARM, mjcf=Path("/dev/zero"))
+    with pytest.raises(InvalidInputError, match=f"cannot read the URDF file {device}"):
+        MujocoPlant(ARM, urdf=Path("/dev/zero"))
     with pytest.raises(InvalidInputError, match="site named 'hand'"):
         MujocoPlant(ARM, mjcf=chain_mjcf(ARM), tool_site="hand")
     plant = MujocoPlant(ARM)

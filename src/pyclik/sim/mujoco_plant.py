@@ -55,7 +55,8 @@ import numpy as np
 
 from pyclik._jit import jit
 from pyclik._validation import as_array, as_choice, as_non_negative, as_positive, as_vector
-from pyclik.errors import InvalidInputError, NumericalError, PyclikError
+from pyclik.errors import ConfigError, InvalidInputError, NumericalError, PyclikError
+from pyclik.files import read_text
 from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain
 from pyclik.typing import FloatArray
 
@@ -343,10 +344,10 @@ def urdf_spec(chain: SerialChain, urdf: str | Path) -> Any:
     import xml.etree.ElementTree as ElementTree
 
     mujoco = import_mujoco()
+    text = _model_text(urdf, "URDF")
     try:
-        text = urdf.read_text() if isinstance(urdf, Path) else urdf
         root = ElementTree.fromstring(text)
-    except (OSError, UnicodeDecodeError, ElementTree.ParseError) as exc:
+    except ElementTree.ParseError as exc:
         raise InvalidInputError(
             f"MujocoPlant: cannot read the URDF {brief_source(urdf)}: {exc}"
         ) from exc
@@ -383,6 +384,24 @@ def urdf_spec(chain: SerialChain, urdf: str | Path) -> Any:
         name=TOOL_SITE, pos=chain.tool[:3, 3], quat=quaternion
     )
     return spec
+
+
+def _model_text(model: str | Path, kind: str) -> str:
+    """The document ``model``: given as text, or a file read through :func:`pyclik.files.read_text`.
+
+    Args:
+        model: A path, or the document itself.
+        kind: What the document is ("URDF", "MJCF"), for the messages.
+
+    Raises:
+        InvalidInputError: The file is missing, not a regular file, too large or not text.
+    """
+    if not isinstance(model, Path):
+        return model
+    try:
+        return read_text(model, kind)
+    except ConfigError as exc:
+        raise InvalidInputError(f"MujocoPlant: cannot read the {kind} file {exc}") from exc
 
 
 def brief_source(source: str | Path) -> str:
@@ -466,12 +485,7 @@ class MujocoPlant:
             self.mjcf = chain_mjcf(chain, inertias, joints, physics_rate_hz=physics_rate_hz)
             self.model = self._compile(mujoco.MjModel.from_xml_string, self.mjcf)
         else:
-            try:
-                self.mjcf = mjcf.read_text() if isinstance(mjcf, Path) else mjcf
-            except (OSError, UnicodeDecodeError) as exc:
-                raise InvalidInputError(
-                    f"MujocoPlant: cannot read the MJCF file {mjcf}: {exc}"
-                ) from exc
+            self.mjcf = _model_text(mjcf, "MJCF")
             # From a path, MuJoCo finds the file's includes and meshes beside it.
             loader = (
                 mujoco.MjModel.from_xml_path
