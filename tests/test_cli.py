@@ -101,6 +101,16 @@ def test_flags_override_the_config_file(tmp_path: Path) -> None:
     ("argv", "expected"),
     [
         (["simulate", "--limit", "joint1=zero:1"], "limits.joint1[0]: expected a number or"),
+        (
+            ["simulate", "--limit", f"joint1={'-' * 1000}1:1"],
+            "limits.joint1[0]: expected a number or an expression of pi (e.g. pi/2) of at most "
+            "100 characters, got 1,001",
+        ),
+        (
+            ["simulate", "--limit", f"joint1=0:{'+'.join(['1'] * 100_000)}"],
+            "limits.joint1[1]: expected a number or an expression of pi (e.g. pi/2) of at most "
+            "100 characters, got 199,999",
+        ),
         (["simulate", "--limit", "joint1=0"], "--limit: expected JOINT=LOWER:UPPER"),
         (["simulate", "--gains", "1", "2", "3"], "--gains: expected kp1, kp2, one number or six"),
         (["simulate", "--gains", "fast"], "--gains: expected kp1, kp2"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -119,3 +120,44 @@ def test_a_pipe_is_refused_unread() -> None:
 def test_a_folder_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=rf"^{tmp_path}: expected a regular file, got a folder"):
         read_yaml(tmp_path)
+
+
+MINUSES = "-" * 1000 + "1"
+TERMS = "+".join(["1"] * 100_000)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (MINUSES, r"at most 100 characters, got 1,001"),
+        (TERMS, r"at most 100 characters, got 199,999"),
+        ("-" * 40 + "1", r"nested at most 20 deep"),
+        ("1+" * 30 + "1", r"nested at most 20 deep"),
+    ],
+    ids=["1,000 minus signs", "100k terms", "40 minus signs", "31 terms"],
+)
+def test_long_or_deep_expressions_are_refused_naming_the_key(text: str, message: str) -> None:
+    section = Section({"gains": text}, "settings.yaml", "controller")
+    with pytest.raises(ConfigError, match=rf"^settings.yaml: controller.gains: .*{message}"):
+        section.number("gains")
+
+
+def test_expressions_within_the_bounds_still_evaluate() -> None:
+    # Twenty operators deep: nineteen signs and a division, or nineteen additions.
+    section = Section({"a": "-" * 18 + "+pi/2", "b": "+".join(["0.1"] * 20)}, "s.yaml", "")
+    assert section.number("a") == pytest.approx(math.pi / 2)
+    assert section.number("b") == pytest.approx(2.0)
+
+
+def test_long_expressions_in_files_name_the_file_and_key(tmp_path: Path) -> None:
+    config = tmp_path / "config.yaml"
+    config.write_text(f"trajectory:\n  duration: '{TERMS}'\n")
+    with pytest.raises(ConfigError, match=rf"^{config}: trajectory.duration: .*199,999"):
+        load_simulation(config)
+    motion = tmp_path / "motion.yaml"
+    segment = f"{{path: line, goal: {{position: [0.3, '{MINUSES}', 0]}}, duration: 1}}"
+    motion.write_text(f"right:\n  start: current\n  segments:\n    - {segment}\n")
+    with pytest.raises(
+        ConfigError, match=rf"^{motion}: line 4: right.segments\[0\].goal.position\[1\]: .*1,001"
+    ):
+        load_motion(motion)

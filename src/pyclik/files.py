@@ -5,7 +5,9 @@ ROS arms files all go through :func:`read_yaml` and a :class:`Section` (or a
 :class:`LineSection`, whose messages also give the line). Every problem raises
 :class:`~pyclik.errors.ConfigError` naming the file, the key (as a dotted path) and what was
 expected; unknown keys are errors, so a typo never silently falls back to a default. Numbers
-may be written as expressions of ``pi`` (``pi/2``, ``-pi/2``, ``0.5*pi``).
+may be written as expressions of ``pi`` (``pi/2``, ``-pi/2``, ``0.5*pi``) of at most
+:data:`MAX_EXPRESSION_CHARACTERS` characters and :data:`MAX_EXPRESSION_DEPTH` nested
+operators. Every file, YAML or not (URDF, MJCF), is read by :func:`read_text`.
 """
 
 from __future__ import annotations
@@ -49,15 +51,31 @@ def brief(value: object) -> str:
     return _BRIEF.repr(value)
 
 
-def _evaluate(node: ast.AST) -> float:
+MAX_EXPRESSION_CHARACTERS = 100
+"""Longest expression a number may be written as [characters]: ``-pi/2 + 0.25*pi`` needs a
+handful, and a bound keeps Python's parser from a stack or memory overflow on the rest."""
+
+MAX_EXPRESSION_DEPTH = 20
+"""Deepest nesting of operators an expression may have, so that evaluating it never nears
+Python's recursion limit, however the length bound is set."""
+
+
+class _TooDeepError(ValueError):
+    """An expression nested deeper than :data:`MAX_EXPRESSION_DEPTH`."""
+
+
+def _evaluate(node: ast.AST, depth: int = 0) -> float:
+    if depth > MAX_EXPRESSION_DEPTH:
+        raise _TooDeepError
     if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
         return float(node.value)
     if isinstance(node, ast.Name) and node.id in _NAMES:
         return _NAMES[node.id]
     if isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS:
-        return _OPERATORS[type(node.op)](_evaluate(node.left), _evaluate(node.right))
+        left, right = _evaluate(node.left, depth + 1), _evaluate(node.right, depth + 1)
+        return _OPERATORS[type(node.op)](left, right)
     if isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
-        return _OPERATORS[type(node.op)](_evaluate(node.operand))
+        return _OPERATORS[type(node.op)](_evaluate(node.operand, depth + 1))
     raise ValueError(ast.dump(node))
 
 
@@ -123,17 +141,29 @@ class Section:
                     f"expected a number within ±1.8e308, got {len(str(value))} digits", key
                 ) from exc
         elif isinstance(value, str):
-            try:
-                number = _evaluate(ast.parse(value.strip(), mode="eval").body)
-            except (SyntaxError, ValueError, ZeroDivisionError) as exc:
-                raise self.error(
-                    f"expected a number or an expression of pi (e.g. pi/2), got {brief(value)}", key
-                ) from exc
+            number = self._expression(value.strip(), key)
         else:
             raise self.error(f"expected a number, got {type(value).__name__} {brief(value)}", key)
         if math.isnan(number):
             raise self.error(f"expected a number, got {brief(value)}", key)
         return number
+
+    def _expression(self, text: str, key: str) -> float:
+        """The value of ``text``, an expression of ``pi`` within the bounds of length and depth."""
+        expected = "expected a number or an expression of pi (e.g. pi/2)"
+        if len(text) > MAX_EXPRESSION_CHARACTERS:
+            raise self.error(
+                f"{expected} of at most {MAX_EXPRESSION_CHARACTERS} characters, got {len(text):,}",
+                key,
+            )
+        try:
+            return _evaluate(ast.parse(text, mode="eval").body)
+        except _TooDeepError as exc:
+            raise self.error(
+                f"{expected} nested at most {MAX_EXPRESSION_DEPTH} deep, got {brief(text)}", key
+            ) from exc
+        except (SyntaxError, ValueError, ZeroDivisionError) as exc:
+            raise self.error(f"{expected}, got {brief(text)}", key) from exc
 
     def vector(self, key: str, size: int | None, default: object = None) -> FloatArray:
         """The list of numbers under ``key``, of length ``size`` unless ``None``."""
