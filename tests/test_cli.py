@@ -284,6 +284,32 @@ def test_a_pipe_as_the_config_is_refused_unread(pipe: str, tmp_path: Path) -> No
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.parametrize(
+    ("links", "axis", "message"),
+    [
+        ("a c", "0 0 1", "joint 'j1': its child link 'b' is not declared"),
+        ("a b c", "0 1", "joint 'j1': <axis> xyz: expected 3 finite numbers, got '0 1'"),
+    ],
+    ids=["undeclared link", "axis of two numbers"],
+)
+def test_a_defective_urdf_is_one_line_error(
+    links: str, axis: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    declared = "".join(f'<link name="{link}"/>' for link in links.split())
+    joints = "".join(
+        f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+        f'<axis xyz="{xyz}"/><limit lower="-1" upper="1" velocity="1"/></joint>'
+        for name, parent, child, xyz in (("j1", "a", "b", axis), ("j2", "b", "c", "0 0 1"))
+    )
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(f'<robot name="arm">{declared}{joints}</robot>')
+    assert main(["ik", "--urdf", str(urdf), "--base", "a", "--tip", "c", *TARGET]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"pyclik: error: {urdf}: line 1: ")
+    assert message in err
+    assert err.count("\n") == 1
+
+
 def test_limit_takes_expressions_of_pi(tmp_path: Path) -> None:
     argv = ["simulate", "--out", str(tmp_path), "--duration", "1", "--limit", "joint1=-pi/2:pi/2"]
     assert main(argv) == 0

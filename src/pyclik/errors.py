@@ -36,9 +36,9 @@ class ConfigError(PyclikError):
 class UrdfError(ConfigError):
     """A URDF document cannot be read as a serial chain (:mod:`pyclik.robot.urdf`).
 
-    Malformed XML, an unknown link, a tip that is not below the base, or a joint pyclik does
-    not model (mimic, floating, planar). The message names the document and the link or
-    joint.
+    Malformed XML, a malformed number or missing attribute, an unknown link, a tip that is
+    not below the base, or a joint pyclik does not model (mimic, floating, planar). The
+    message names the document and the link or joint.
     """
 
 

@@ -201,12 +201,29 @@ def joint(name: str, kind: str, parent: str, child: str, extra: str = "") -> str
     )
 
 
-def robot(*joints: str, links: str = "a b c") -> str:
-    body = "".join(f'<link name="{link}"/>' for link in links.split())
-    return f'<robot name="bad">{body}{"".join(joints)}</robot>'
+def robot(*joints: str, links: str = "a b c", body: str = "") -> str:
+    declared = "".join(f'<link name="{link}"/>' for link in links.split())
+    return f'<robot name="bad">{declared}{body}{"".join(joints)}</robot>'
 
 
 LIMIT = '<limit lower="-1" upper="1" velocity="1"/>'
+
+
+def axis(xyz: str) -> str:
+    return joint("j1", "revolute", "a", "b", LIMIT).replace('"0 0 1"', f'"{xyz}"')
+
+
+def visual(mesh: str, material: str = "") -> str:
+    origin = '<origin xyz="0.1 0 0.2" rpy="0 0.5 0"/>'
+    return f"<visual>{origin}<geometry>{mesh}</geometry>{material}</visual>"
+
+
+def link_m(inside: str) -> str:
+    return f'<link name="m">{inside}</link>'
+
+
+LINK_TO_M = joint("j1", "revolute", "a", "m", LIMIT)
+MESH = '<mesh filename="m.stl"/>'
 
 
 @pytest.mark.parametrize(
@@ -272,6 +289,128 @@ LIMIT = '<limit lower="-1" upper="1" velocity="1"/>'
             r"zero axis",
         ),
         (robot(joint("j1", "screw", "a", "b")), "a", "b", r"joint 'j1': unknown joint type"),
+        (
+            robot(
+                joint("j1", "revolute", "a", "b", LIMIT),
+                joint("j2", "revolute", "b", "c", LIMIT),
+                links="a c",
+            ),
+            "a",
+            "c",
+            r"line 1: joint 'j1': its child link 'b' is not declared \(no <link name='b'>\)",
+        ),
+        (
+            robot(joint("j1", "revolute", "arm", "b", LIMIT)),
+            "a",
+            "b",
+            r"joint 'j1': its parent link 'arm' is not declared",
+        ),
+        (
+            robot(axis("0 1")),
+            "a",
+            "b",
+            r"joint 'j1': <axis> xyz: expected 3 finite numbers, got '0 1'",
+        ),
+        (robot(axis("x y z")), "a", "b", r"joint 'j1': <axis> xyz: expected 3 finite numbers"),
+        (
+            robot(joint("j1", "revolute", "a", "b", LIMIT + '<origin rpy="0 0 1 2"/>')),
+            "a",
+            "b",
+            r"joint 'j1': <origin> rpy: expected 3 finite numbers, got '0 0 1 2'",
+        ),
+        (
+            robot(joint("j1", "revolute", "a", "b", LIMIT + '<origin xyz="inf 0 0"/>')),
+            "a",
+            "b",
+            r"joint 'j1': <origin> xyz: expected 3 finite numbers, got 'inf 0 0'",
+        ),
+        (
+            robot(joint("j1", "revolute", "a", "b", '<limit lower="low" upper="1"/>')),
+            "a",
+            "b",
+            r"joint 'j1': <limit> lower: expected a number, got 'low'",
+        ),
+        (
+            robot(joint("j1", "revolute", "a", "b", LIMIT + '<dynamics damping="0,1"/>')),
+            "a",
+            "b",
+            r"joint 'j1': <dynamics> damping: expected a finite number, got '0,1'",
+        ),
+        (
+            robot(LINK_TO_M, body=link_m(visual('<mesh filename="m.stl" scale="1 2"/>'))),
+            "a",
+            "m",
+            r"link 'm': <mesh> scale: expected 1 or 3 finite numbers, got '1 2'",
+        ),
+        (
+            robot(
+                LINK_TO_M,
+                body=link_m(visual(MESH, '<material name="r"><color rgba="1 0 0"/></material>')),
+            ),
+            "a",
+            "m",
+            r"link 'm': <color> rgba: expected 4 finite numbers, got '1 0 0'",
+        ),
+        (
+            robot(
+                LINK_TO_M,
+                body='<material name="red"><color rgba="1 0 0"/></material><link name="m"/>',
+            ),
+            "a",
+            "m",
+            r"material 'red': <color> rgba: expected 4 finite numbers, got '1 0 0'",
+        ),
+        (
+            robot(
+                LINK_TO_M,
+                body=link_m("<collision><geometry><box size='1 1'/></geometry></collision>"),
+            ),
+            "a",
+            "m",
+            r"link 'm': <box> size: expected 3 finite numbers, got '1 1'",
+        ),
+        (
+            robot(LINK_TO_M, body=link_m("<inertial><inertia ixx='heavy'/></inertial>")),
+            "a",
+            "m",
+            r"link 'm': <inertia> ixx: expected a finite number, got 'heavy'",
+        ),
+        (
+            robot(LINK_TO_M, body=link_m(visual("<mesh/>"))),
+            "a",
+            "m",
+            r"link 'm': <mesh>: expected a filename, got none",
+        ),
+        (
+            robot(LINK_TO_M, body=link_m("<visual><geometry><!-- none --></geometry></visual>")),
+            "a",
+            "m",
+            r"link 'm': <geometry>: expected one box, cylinder, sphere or mesh, got none",
+        ),
+        (
+            robot(LINK_TO_M, body=link_m("<visual><origin xyz='0 0 0'/></visual>")),
+            "a",
+            "m",
+            r"link 'm': <visual>: expected a <geometry>, got none",
+        ),
+        (
+            robot(LINK_TO_M, body="<link/>"),
+            "a",
+            "b",
+            r"<link>: expected a name, got none",
+        ),
+        (
+            robot('<joint name="j1" type="fixed"><parent link="a"/></joint>'),
+            "a",
+            "b",
+            r"joint 'j1': expected a <child link=\"…\"/>, got none",
+        ),
+        (
+            robot(LINK_TO_M, body="<link name='m'/><link name='m'/>"),
+            "a",
+            "m",
+            r"link 'm': declared twice",
+        ),
         ("<robot name='x'><link name='a'>", "a", "a", r"malformed XML"),
         ("<model name='x'/>", "a", "a", r"expected a <robot> document, got <model>"),
         (
@@ -306,11 +445,6 @@ def test_unreadable_files_raise_config_errors(tmp_path: Path) -> None:
     large.write_bytes(b"<robot>" + b" " * MAX_FILE_BYTES + b"</robot>")
     with pytest.raises(ConfigError, match=r"more than the 1,048,576"):
         SerialChain.from_urdf(large, base="a", tip="b")
-
-
-def visual(mesh: str, material: str = "") -> str:
-    origin = '<origin xyz="0.1 0 0.2" rpy="0 0.5 0"/>'
-    return f"<visual>{origin}<geometry>{mesh}</geometry>{material}</visual>"
 
 
 def test_visual_meshes_are_kept_as_resolved_references(

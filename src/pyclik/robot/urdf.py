@@ -12,7 +12,14 @@ are. The chain is walked from the tip link up to the base link:
   below the base raise :class:`~pyclik.errors.UrdfError` naming the joint or link.
 
 A joint without a velocity in its ``<limit>`` is unlimited in speed; soft limits
-(``<safety_controller>``), dynamics and calibration are not read.
+(``<safety_controller>``), dynamics and calibration are not used.
+
+Before yourdfpy reads the document, all of it is checked in one place (:data:`NUMBERS`,
+:data:`REQUIRED`): every number of a link, joint or material (origins, axes, limits,
+inertias, shapes, mesh scales, colours) has its count of numbers, finite but for a limit's
+``inf``; every attribute without a default is there; each geometry holds one shape; and
+every joint's parent and child are declared links. Each problem is a
+:class:`~pyclik.errors.UrdfError` naming the line and the link, joint or material.
 
 The ``<visual>`` meshes of the links from the base to the tip are kept as plain
 :class:`~pyclik.robot.chain.LinkVisual` references (file, placement on the chain's frames,
@@ -25,6 +32,7 @@ cylinders and spheres are not kept (the view draws such links as its own links).
 from __future__ import annotations
 
 import io
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -32,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from pyclik.errors import InvalidInputError, UrdfError
-from pyclik.files import read_text
+from pyclik.files import brief, read_text
 from pyclik.robot.chain import PRISMATIC, REVOLUTE, LinkVisual, SerialChain
 from pyclik.typing import FloatArray
 
@@ -41,6 +49,47 @@ MOVING_JOINTS = {"revolute": REVOLUTE, "continuous": REVOLUTE, "prismatic": PRIS
 
 UNSUPPORTED_JOINTS = ("floating", "planar")
 """URDF joint types with more than one degree of freedom, which a serial chain cannot hold."""
+
+NUMBERS: dict[str, dict[str, tuple[int, ...]]] = {
+    "origin": {"xyz": (3,), "rpy": (3,)},
+    "axis": {"xyz": (3,)},
+    "limit": dict.fromkeys(("lower", "upper", "velocity", "effort"), (1,)),
+    "dynamics": dict.fromkeys(("damping", "friction"), (1,)),
+    "mimic": dict.fromkeys(("multiplier", "offset"), (1,)),
+    "calibration": dict.fromkeys(("rising", "falling"), (1,)),
+    "safety_controller": dict.fromkeys(
+        ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"), (1,)
+    ),
+    "mass": {"value": (1,)},
+    "inertia": dict.fromkeys(("ixx", "ixy", "ixz", "iyy", "iyz", "izz"), (1,)),
+    "box": {"size": (3,)},
+    "cylinder": dict.fromkeys(("radius", "length"), (1,)),
+    "sphere": {"radius": (1,)},
+    "mesh": {"scale": (1, 3)},
+    "color": {"rgba": (4,)},
+}
+"""Per URDF element, the attributes read as numbers and how many numbers each may hold
+(space-separated; a mesh's scale is one factor for all axes or one per axis)."""
+
+UNBOUNDED = frozenset({"limit"})
+"""Elements whose numbers may be infinite (a limit of ``inf`` is no limit); all others must
+be finite."""
+
+REQUIRED: dict[str, tuple[str, ...]] = {
+    "robot": ("name",),
+    "link": ("name",),
+    "joint": ("name",),
+    "parent": ("link",),
+    "child": ("link",),
+    "mesh": ("filename",),
+    "box": ("size",),
+    "cylinder": ("radius", "length"),
+    "sphere": ("radius",),
+}
+"""Per URDF element, the attributes it must have (they have no default)."""
+
+SHAPES = ("box", "cylinder", "sphere", "mesh")
+"""The shapes a ``<geometry>`` holds exactly one of."""
 
 
 def chain_from_urdf(
@@ -106,7 +155,10 @@ def _parse(text: str, source: str) -> Any:
     # yourdfpy falls back to a recovering parser on broken XML (and only logs it), which
     # could drop joints silently: refuse the document here instead. No DTD is loaded or
     # allowed, so no entity can expand or reach outside the document.
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+    # Comments are dropped as yourdfpy drops them, so that the check below sees its tree.
+    parser = etree.XMLParser(
+        resolve_entities=False, no_network=True, load_dtd=False, remove_comments=True
+    )
     try:
         root = etree.fromstring(data, parser)
     except etree.XMLSyntaxError as exc:
@@ -115,6 +167,7 @@ def _parse(text: str, source: str) -> Any:
         raise UrdfError(f"{source}: expected a URDF without a DOCTYPE, got one")
     if root.tag != "robot":
         raise UrdfError(f"{source}: expected a <robot> document, got <{root.tag}>")
+    _check_document(root, source)
     try:
         model = yourdfpy.URDF.load(
             io.BytesIO(data),
@@ -126,6 +179,83 @@ def _parse(text: str, source: str) -> Any:
     except (AttributeError, KeyError, TypeError, ValueError) as exc:
         raise UrdfError(f"{source}: malformed URDF ({type(exc).__name__}: {exc})") from exc
     return model.robot
+
+
+def _check_document(root: Any, source: str) -> None:
+    """Refuse what yourdfpy would fail on or misread, naming the link, joint or material.
+
+    Every element of :data:`NUMBERS` in a link, joint or material has the right count of
+    numbers, finite unless :data:`UNBOUNDED`; every element of :data:`REQUIRED` has its
+    attributes; a geometry holds one of :data:`SHAPES`; the links and joints have unique
+    names, and every joint names a declared parent and child link.
+    """
+    _check_element(root, source, "<robot>")
+    declared: dict[str, set[str]] = {"link": set(), "joint": set()}
+    for owner in root.iterchildren("link", "joint", "material"):
+        name = owner.get("name")
+        label = f"<{owner.tag}>" if name is None else f"{owner.tag} {name!r}"
+        for element in owner.iter():
+            _check_element(element, source, label)
+        if owner.tag in declared:
+            if name in declared[owner.tag]:
+                raise UrdfError(f"{source}: line {owner.sourceline}: {label}: declared twice")
+            declared[owner.tag].add(name)
+    for joint in root.iterchildren("joint"):
+        for end in ("parent", "child"):
+            link = joint.find(end).get("link")
+            if link not in declared["link"]:
+                raise UrdfError(
+                    f"{source}: line {joint.sourceline}: joint {joint.get('name')!r}: its {end} "
+                    f"link {link!r} is not declared (no <link name={link!r}>)"
+                )
+
+
+def _check_element(element: Any, source: str, label: str) -> None:
+    """One element of a link, joint or material (see :func:`_check_document`)."""
+
+    def refuse(problem: str) -> UrdfError:
+        return UrdfError(f"{source}: line {element.sourceline}: {label}: {problem}")
+
+    tag = element.tag
+    for attribute in REQUIRED.get(tag, ()):
+        if element.get(attribute) is None:
+            # The label already names a robot, link or joint; the others are inside one.
+            place = "" if tag in ("robot", "link", "joint") else f"<{tag}>: "
+            raise refuse(f"{place}expected a {attribute}, got none")
+    for attribute, counts in NUMBERS.get(tag, {}).items():
+        text = element.get(attribute)
+        if text is not None and not _numbers_fit(text, counts, tag in UNBOUNDED):
+            finite = "" if tag in UNBOUNDED else "finite "
+            wanted = (
+                f"a {finite}number"
+                if counts == (1,)
+                else f"{' or '.join(map(str, counts))} {finite}numbers"
+            )
+            raise refuse(f"<{tag}> {attribute}: expected {wanted}, got {brief(text)}")
+    if tag == "joint":
+        for end in ("parent", "child"):
+            if element.find(end) is None:
+                raise refuse(f'expected a <{end} link="…"/>, got none')
+    if tag in ("visual", "collision") and element.find("geometry") is None:
+        raise refuse(f"<{tag}>: expected a <geometry>, got none")
+    if tag == "geometry":
+        shapes = [child.tag for child in element]
+        if len(shapes) != 1 or shapes[0] not in SHAPES:
+            got = ", ".join(f"<{shape}>" for shape in shapes) or "none"
+            raise refuse(
+                f"<geometry>: expected one {', '.join(SHAPES[:-1])} or {SHAPES[-1]}, got {got}"
+            )
+
+
+def _numbers_fit(text: str, counts: tuple[int, ...], unbounded: bool) -> bool:
+    """Whether ``text`` holds one of ``counts`` numbers: none NaN, infinite if ``unbounded``."""
+    try:
+        values = [float(part) for part in text.split()]
+    except ValueError:
+        return False
+    return len(values) in counts and all(
+        math.isfinite(value) or (unbounded and not math.isnan(value)) for value in values
+    )
 
 
 def _path_to(robot: Any, source: str, base: str, tip: str) -> list[Any]:
