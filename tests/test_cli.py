@@ -101,6 +101,16 @@ def test_flags_override_the_config_file(tmp_path: Path) -> None:
     ("argv", "expected"),
     [
         (["simulate", "--limit", "joint1=zero:1"], "limits.joint1[0]: expected a number or"),
+        (
+            ["simulate", "--limit", f"joint1={'-' * 1000}1:1"],
+            "limits.joint1[0]: expected a number or an expression of pi (e.g. pi/2) of at most "
+            "100 characters, got 1,001",
+        ),
+        (
+            ["simulate", "--limit", f"joint1=0:{'+'.join(['1'] * 100_000)}"],
+            "limits.joint1[1]: expected a number or an expression of pi (e.g. pi/2) of at most "
+            "100 characters, got 199,999",
+        ),
         (["simulate", "--limit", "joint1=0"], "--limit: expected JOINT=LOWER:UPPER"),
         (["simulate", "--gains", "1", "2", "3"], "--gains: expected kp1, kp2, one number or six"),
         (["simulate", "--gains", "fast"], "--gains: expected kp1, kp2"),
@@ -227,6 +237,76 @@ def test_ros_arms_file_that_is_not_text_is_one_line_error(
     assert main(["ros", node, "--arms", str(arms)]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"pyclik: error: {arms}: expected ")
+    assert err.count("\n") == 1
+
+
+TARGET = ["--position", "0.3", "0", "0", "--rpy", "0", "0", "0"]
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["ik", "--model", "/dev/zero", *TARGET],
+        ["ik", "--urdf", "/dev/zero", "--base", "a", "--tip", "b", *TARGET],
+        ["simulate", "--config", "/dev/zero", "--out", "never"],
+        ["simulate", "--urdf", "/dev/zero", "--base", "a", "--tip", "b", "--out", "never"],
+        ["view", "--model", "/dev/zero", "run"],
+        ["ros", "sim-hw", "--arms", "/dev/zero"],
+        ["ros", "controller", "--arms", "/dev/zero"],
+        ["ros", "controller", "--motion", "/dev/zero"],
+    ],
+    ids=lambda argv: " ".join(argv[:3]),
+)
+def test_a_device_as_a_users_file_is_one_line_error(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err == "pyclik: error: /dev/zero: expected a regular file, got a character device\n"
+
+
+@pytest.mark.parametrize("pipe", ["stdin", "fifo"])
+def test_a_pipe_as_the_config_is_refused_unread(pipe: str, tmp_path: Path) -> None:
+    if pipe == "stdin":
+        # 5 MB of blank lines, which would parse as an empty (valid) config.
+        config, given = "/dev/stdin", b"\n" * 5_000_000
+    else:
+        # No writer ever opens it: a reader that waits for one would wait for ever.
+        config, given = str(tmp_path / "fifo"), b""
+        os.mkfifo(config)
+    argv = ["simulate", "--config", config, "--duration", "0.1", "--out", str(tmp_path / "run")]
+    # The timeout only keeps a regression from hanging the suite.
+    done = subprocess.run(
+        [sys.executable, "-m", "pyclik.cli", *argv], input=given, capture_output=True, timeout=600
+    )
+    assert done.returncode == 2
+    assert done.stderr == f"pyclik: error: {config}: expected a regular file, got a pipe\n".encode()
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    ("links", "axis", "message"),
+    [
+        ("a c", "0 0 1", "joint 'j1': its child link 'b' is not declared"),
+        ("a b c", "0 1", "joint 'j1': <axis> xyz: expected 3 finite numbers, got '0 1'"),
+    ],
+    ids=["undeclared link", "axis of two numbers"],
+)
+def test_a_defective_urdf_is_one_line_error(
+    links: str, axis: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    declared = "".join(f'<link name="{link}"/>' for link in links.split())
+    joints = "".join(
+        f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+        f'<axis xyz="{xyz}"/><limit lower="-1" upper="1" velocity="1"/></joint>'
+        for name, parent, child, xyz in (("j1", "a", "b", axis), ("j2", "b", "c", "0 0 1"))
+    )
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(f'<robot name="arm">{declared}{joints}</robot>')
+    assert main(["ik", "--urdf", str(urdf), "--base", "a", "--tip", "c", *TARGET]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"pyclik: error: {urdf}: line 1: ")
+    assert message in err
     assert err.count("\n") == 1
 
 
