@@ -1,0 +1,871 @@
+"""A dense dual active-set QP solver compiled with numba, for the per-step loop.
+
+Solves
+
+    min_x  ½ xᵀ H x + cᵀ x   s.t.  lower <= x <= upper,   G x <= h,
+
+H symmetric positive definite, by the dual method of Goldfarb & Idnani ("A numerically
+stable dual method for solving strictly convex quadratic programs", Math. Programming 27,
+1983), the method of quadprog. It starts at the unconstrained minimum ``−H⁻¹c``, which is
+dual feasible, and adds the most violated constraint at each step, dropping the active
+constraints whose multipliers would turn negative, so that every iterate solves the problem
+restricted to its active set; a violated constraint that no step can satisfy proves the
+problem infeasible. The active normals ``N`` are kept as ``J = L⁻ᵀ Q`` and ``R`` with
+``L⁻¹ N = Q [R; 0]``, ``H = L Lᵀ``, updated by Givens rotations when a constraint enters or
+leaves (O(n²) each).
+
+Bounds are a constraint kind of their own, not 2n rows of G: the normal of a bound is a
+unit vector, so its projection ``Jᵀ eᵢ`` is a row of J (n products instead of n²) and its
+slack one subtraction. A bound with ``lower == upper`` is an equality: it enters first and
+never leaves, its multiplier of either sign. Infinite bounds are absent constraints.
+
+Constraints are numbered 0 … n−1 for the lower bounds, n … 2n−1 for the upper bounds and
+2n … 2n+m−1 for the rows of G. An active set is given and returned as a vector of n + m
+codes, one per variable then one per row: −1 at its lower bound, +1 at its upper bound (or
+the row active), 0 free. Multipliers follow daqp's convention, ``H x + c + λ_box +
+Gᵀ μ = 0``: λᵢ <= 0 at a lower bound, >= 0 at an upper bound, μ >= 0.
+
+A warm start factors the given active set, solves the equality-constrained problem on it,
+and drops the constraints whose multipliers come out negative (the most negative first)
+until the point is dual feasible, from where the dual method continues: one factorisation
+and no step for an active set that is still right, as in a control loop whose problem
+changes little from one period to the next.
+
+The kernel :func:`qp_kernel` takes checked arrays and a workspace
+(:func:`workspace_sizes`) and allocates nothing, so a compiled caller can run it in every
+control period; :func:`solve_qp` is its checked numpy front. :func:`least_squares_qp_solve`
+solves the weighted-task problem of :mod:`pyclik.control.qp` with it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+
+from pyclik._jit import inline_jit, no_allocation_jit
+from pyclik._validation import as_array, as_positive, as_vector
+from pyclik.control._checks import as_interval
+from pyclik.control.qp import DEFAULT_DAMPING, QpResult
+from pyclik.control.sns import IntArray, SnsProblem, Task
+from pyclik.errors import InvalidInputError, NumericalError
+from pyclik.typing import FloatArray
+
+PRIMAL_TOLERANCE = 1e-12
+"""A constraint counts as violated when its slack is below ``−PRIMAL_TOLERANCE (‖aᵢ‖ +
+|bᵢ|)``: a relative rounding margin, so that a constraint just made active (slack of the
+order of ``ε_machine``) is not added again."""
+
+DEPENDENCE_TOLERANCE = 1e-12
+"""A constraint whose normal, in the metric of H⁻¹, has a share below this outside the span
+of the active normals is taken as linearly dependent on them: it can only be reached by
+dropping one of them (a dual step)."""
+
+SYMMETRY_TOLERANCE = 1e-10
+"""Largest ``max|H − Hᵀ|`` accepted of H, relative to ``max|H|``."""
+
+DEFAULT_MAX_ITERATIONS = 1000
+"""Steps (a constraint added or dropped) before :attr:`QpStatus.ITERATION_LIMIT`. Each
+step raises the dual objective, so the limit only stops a cycle in degenerate problems."""
+
+
+class QpStatus(IntEnum):
+    """How a solve ended; the values are daqp's exit flags for the same outcomes."""
+
+    OPTIMAL = 1
+    """x is the minimum: primal and dual feasible, complementary."""
+    INFEASIBLE = -1
+    """No x satisfies the constraints: a violated constraint that no step can satisfy."""
+    ITERATION_LIMIT = -4
+    """The step limit was reached before the optimum (a cycle)."""
+    NOT_POSITIVE_DEFINITE = -5
+    """The Cholesky factorisation of H failed (from :func:`qp_kernel` only:
+    :func:`solve_qp` raises :class:`~pyclik.errors.InvalidInputError` instead)."""
+
+
+# Plain ints for the kernel, which numba cannot convert IntEnum members to.
+_OPTIMAL = int(QpStatus.OPTIMAL)
+_INFEASIBLE = int(QpStatus.INFEASIBLE)
+_ITERATION_LIMIT = int(QpStatus.ITERATION_LIMIT)
+_NOT_POSITIVE_DEFINITE = int(QpStatus.NOT_POSITIVE_DEFINITE)
+
+
+@dataclass(frozen=True, eq=False)
+class QpSolution:
+    """The outcome of :func:`solve_qp`.
+
+    Attributes:
+        status: How the solve ended; the other fields are meaningful when optimal.
+        x: The minimiser (n,); the last iterate when not optimal.
+        objective: ``½ xᵀ H x + cᵀ x`` at x.
+        active: Active set (n + m,), codes −1 / 0 / +1 (module docstring); pass it back as
+            ``active`` to warm-start the next solve.
+        multipliers: λ of the bounds then μ of the rows (n + m,), daqp's signs.
+        iterations: Constraints added and dropped.
+    """
+
+    status: QpStatus
+    x: FloatArray
+    objective: float
+    active: IntArray
+    multipliers: FloatArray
+    iterations: int
+
+
+def workspace_sizes(n: int, m: int) -> tuple[int, int]:
+    """Entries of the float and of the int64 workspaces :func:`qp_kernel` needs.
+
+    Args:
+        n: Variables.
+        m: Rows of G.
+    """
+    return 2 * n * n + 5 * n + m, 3 * n + m
+
+
+def least_squares_workspace_sizes(n: int) -> tuple[int, int]:
+    """Entries of the float and int64 workspaces of :func:`least_squares_qp_kernel`.
+
+    Args:
+        n: Joints.
+    """
+    solver_float, solver_int = workspace_sizes(n, 0)
+    return solver_float + n * n + 2 * n, solver_int
+
+
+def solve_qp(
+    hessian: Any,
+    gradient: Any,
+    lower: Any,
+    upper: Any,
+    rows: Any = None,
+    limits: Any = None,
+    *,
+    active: Any = None,
+    max_iterations: int = DEFAULT_MAX_ITERATIONS,
+) -> QpSolution:
+    """Solve ``min ½ xᵀHx + cᵀx`` s.t. ``lower <= x <= upper``, ``G x <= h`` (checked).
+
+    Args:
+        hessian: H (n, n), symmetric positive definite.
+        gradient: c (n,).
+        lower: Lower bounds (n,) or a scalar, −inf for none; ``lower == upper`` fixes x.
+        upper: Upper bounds (n,) or a scalar, +inf for none.
+        rows: G (m, n); None for no rows.
+        limits: h (m,); None for no rows.
+        active: An active set to warm-start from, (n + m,) codes as
+            :attr:`QpSolution.active`; None to start cold.
+        max_iterations: Steps before giving up (:attr:`QpStatus.ITERATION_LIMIT`).
+
+    Raises:
+        InvalidInputError: An argument of the wrong shape, not finite (the bounds may be
+            infinite, not NaN), ``lower > upper``, H not symmetric or not positive
+            definite, G given without h or h without G, an active code outside −1/0/+1 (a
+            row's outside 0/+1) or a ``max_iterations`` below 1.
+    """
+    h_matrix = as_array("H", hessian, (None, None))
+    n = h_matrix.shape[0]
+    if h_matrix.shape != (n, n) or n == 0:
+        raise InvalidInputError(
+            f"H: expected a non-empty square matrix, got shape {h_matrix.shape}"
+        )
+    asymmetry = float(np.max(np.abs(h_matrix - h_matrix.T)))
+    if asymmetry > SYMMETRY_TOLERANCE * float(np.max(np.abs(h_matrix))):
+        raise InvalidInputError(
+            f"H: expected a symmetric matrix, got max|H − Hᵀ| = {asymmetry:.3g}"
+        )
+    c = as_vector("c", gradient, n)
+    low, high = as_interval("lower", lower, "upper", upper, n)
+    if (rows is None) != (limits is None):
+        raise InvalidInputError("G, h: expected both or neither, got only one")
+    g_matrix = np.zeros((0, n)) if rows is None else as_array("G", rows, (None, n))
+    m = g_matrix.shape[0]
+    h_vector = np.zeros(0) if limits is None else as_vector("h", limits, m)
+    codes = np.zeros(n + m, dtype=np.int64)
+    if active is not None:
+        codes = _as_active_set(active, n, m)
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, int | np.integer):
+        raise InvalidInputError(f"max_iterations: expected an integer, got {max_iterations!r}")
+    if max_iterations < 1:
+        raise InvalidInputError(f"max_iterations: expected at least 1, got {max_iterations}")
+    x = np.empty(n)
+    multipliers = np.empty(n + m)
+    float_size, int_size = workspace_sizes(n, m)
+    status, iterations = qp_kernel(
+        h_matrix,
+        c,
+        low,
+        high,
+        np.ascontiguousarray(g_matrix),
+        h_vector,
+        active is not None,
+        int(max_iterations),
+        x,
+        multipliers,
+        codes,
+        np.empty(float_size),
+        np.empty(int_size, dtype=np.int64),
+    )
+    if status == QpStatus.NOT_POSITIVE_DEFINITE:
+        raise InvalidInputError(
+            "H: expected a positive definite matrix, its Cholesky factorisation failed"
+        )
+    return QpSolution(
+        status=QpStatus(status),
+        x=x,
+        objective=float(0.5 * x @ h_matrix @ x + c @ x),
+        active=codes,
+        multipliers=multipliers,
+        iterations=int(iterations),
+    )
+
+
+def _as_active_set(active: Any, n: int, m: int) -> IntArray:
+    """Check a warm-start active set: n + m integer codes, −1/0/+1 for bounds, 0/+1 rows."""
+    codes = np.asarray(active)
+    if codes.shape != (n + m,) or not np.issubdtype(codes.dtype, np.integer):
+        raise InvalidInputError(
+            f"active: expected {n + m} integer codes (−1, 0, +1), got an array of shape "
+            f"{codes.shape} and dtype {codes.dtype}"
+        )
+    wrong = (np.abs(codes) > 1) | (np.arange(n + m) >= n) & (codes < 0)
+    if np.any(wrong):
+        bad = int(np.argmax(wrong))
+        raise InvalidInputError(
+            f"active: expected −1, 0 or +1 for a bound and 0 or +1 for a row, got {codes[bad]} "
+            f"at index {bad}"
+        )
+    return codes.astype(np.int64)
+
+
+def least_squares_qp_solve(
+    tasks: Sequence[Task],
+    lower: Any,
+    upper: Any,
+    *,
+    weights: Any = None,
+    damping: float = DEFAULT_DAMPING,
+) -> QpResult:
+    """:func:`pyclik.control.qp.qp_solve` through :func:`least_squares_qp_kernel`.
+
+    ``min Σ_k w_k ‖J_k θ̇ − v_k‖² + δ ‖θ̇‖²`` s.t. ``lower <= θ̇ <= upper``, with the same
+    arguments, checks and result as :func:`~pyclik.control.qp.qp_solve`; ``iterations``
+    counts this solver's steps.
+
+    Raises:
+        InvalidInputError: As :func:`~pyclik.control.qp.qp_solve`.
+        NumericalError: The solver did not reach the optimum (it always should: a box
+            with ``lower <= upper`` is feasible and H is positive definite).
+    """
+    problem = SnsProblem.check(tasks, lower, upper, None, 1.0, 0.0)
+    n_tasks = problem.level_ends.shape[0]
+    if weights is None:
+        weight = np.ones(n_tasks)
+    else:
+        weight = as_vector("weights", weights, n_tasks)
+        if np.any(weight <= 0.0):
+            raise InvalidInputError(f"weights: expected positive weights, got {weight.tolist()}")
+    delta = as_positive("damping (δ)", damping)
+    n = problem.lower.shape[0]
+    velocity = np.empty(n)
+    float_size, int_size = least_squares_workspace_sizes(n)
+    status, iterations, cost = least_squares_qp_kernel(
+        problem.jacobians,
+        problem.velocities,
+        problem.level_ends,
+        weight,
+        delta,
+        problem.lower,
+        problem.upper,
+        False,
+        DEFAULT_MAX_ITERATIONS,
+        velocity,
+        np.zeros(n, dtype=np.int64),
+        np.empty(float_size),
+        np.empty(int_size, dtype=np.int64),
+    )
+    if status != QpStatus.OPTIMAL:
+        raise NumericalError(
+            f"least_squares_qp_solve: no optimal solution ({QpStatus(status).name}) for a box "
+            f"of {n} joints and {n_tasks} tasks"
+        )
+    return QpResult(joint_velocity=velocity, cost=cost, iterations=int(iterations))
+
+
+@no_allocation_jit
+def weighted_least_squares(
+    jacobians: FloatArray,
+    velocities: FloatArray,
+    level_ends: IntArray,
+    weights: FloatArray,
+    damping: float,
+    hessian: FloatArray,
+    gradient: FloatArray,
+) -> float:
+    """The ``(H, c)`` of ``Σ_k w_k ‖J_k x − v_k‖² + δ ‖x‖²`` written as ``½ xᵀHx + cᵀx + κ``.
+
+    ``H = 2 (Σ w_k J_kᵀ J_k + δ I)`` and ``c = −2 Σ w_k J_kᵀ v_k``, as
+    :func:`pyclik.control.qp.weighted_qp_matrices` (so the multipliers are daqp's too).
+
+    Args:
+        jacobians: Stacked task Jacobians (M, n).
+        velocities: Stacked desired velocities (M,).
+        level_ends: Row after the last of each task (L,).
+        weights: w_k (L,).
+        damping: δ.
+        hessian: Output H (n, n).
+        gradient: Output c (n,).
+
+    Returns:
+        The constant κ = ``Σ w_k ‖v_k‖²``, which the cost adds to the QP's objective.
+    """
+    n = gradient.shape[0]
+    for i in range(n):
+        gradient[i] = 0.0
+        for j in range(n):
+            hessian[i, j] = 2.0 * damping if i == j else 0.0
+    constant = 0.0
+    first = 0
+    for k in range(level_ends.shape[0]):
+        twice = 2.0 * weights[k]
+        for row in range(first, level_ends[k]):
+            wanted = velocities[row]
+            constant += weights[k] * wanted * wanted
+            for i in range(n):
+                scaled = twice * jacobians[row, i]
+                gradient[i] -= scaled * wanted
+                for j in range(i + 1):
+                    hessian[i, j] += scaled * jacobians[row, j]
+        first = level_ends[k]
+    for i in range(n):
+        for j in range(i):
+            hessian[j, i] = hessian[i, j]
+    return constant
+
+
+@no_allocation_jit
+def least_squares_qp_kernel(
+    jacobians: FloatArray,
+    velocities: FloatArray,
+    level_ends: IntArray,
+    weights: FloatArray,
+    damping: float,
+    lower: FloatArray,
+    upper: FloatArray,
+    warm_start: bool,
+    max_iterations: int,
+    velocity: FloatArray,
+    active: IntArray,
+    work: FloatArray,
+    indices: IntArray,
+) -> tuple[int, int, float]:
+    """The weighted-task QP in the box (:func:`least_squares_qp_solve`), built and solved.
+
+    Args:
+        jacobians: Stacked task Jacobians (M, n).
+        velocities: Stacked desired velocities (M,).
+        level_ends: Row after the last of each task (L,).
+        weights: w_k > 0 (L,).
+        damping: δ > 0.
+        lower: Lower bound of θ̇ [rad/s] (n,), −inf allowed.
+        upper: Upper bound of θ̇ [rad/s] (n,), +inf allowed, >= lower.
+        warm_start: Whether to start from ``active``.
+        max_iterations: Steps before :attr:`QpStatus.ITERATION_LIMIT`.
+        velocity: Output θ̇ [rad/s] (n,).
+        active: The active set of the box (n,): read when ``warm_start``, always written.
+        work: Float workspace, the first of :func:`least_squares_workspace_sizes`.
+        indices: Int64 workspace, the second of :func:`least_squares_workspace_sizes`.
+
+    Returns:
+        The :class:`QpStatus` value, the steps taken and the cost at θ̇.
+    """
+    n = velocity.shape[0]
+    solver_size = 2 * n * n + 5 * n
+    hessian = work[solver_size : solver_size + n * n].reshape((n, n))
+    gradient = work[solver_size + n * n : solver_size + n * n + n]
+    multipliers = work[solver_size + n * n + n : solver_size + n * n + 2 * n]
+    constant = weighted_least_squares(
+        jacobians, velocities, level_ends, weights, damping, hessian, gradient
+    )
+    # Zero-sized slices for "no G": the same compiled qp_kernel as every other caller's.
+    no_rows = work[:0].reshape((0, n))
+    status, iterations = qp_kernel(
+        hessian,
+        gradient,
+        lower,
+        upper,
+        no_rows,
+        work[:0],
+        warm_start,
+        max_iterations,
+        velocity,
+        multipliers,
+        active,
+        work,
+        indices,
+    )
+    cost = constant
+    for i in range(n):
+        half = 0.5 * hessian[i, i] * velocity[i] + gradient[i]
+        for j in range(i):
+            half += hessian[i, j] * velocity[j]
+        cost += half * velocity[i]
+    return status, iterations, cost
+
+
+@inline_jit
+def _slack(
+    constraint: int,
+    x: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    rows: FloatArray,
+    limits: FloatArray,
+) -> float:
+    """``aᵀx − b`` of constraint ``aᵀx >= b`` (module docstring's numbering); >= 0 holds."""
+    n = x.shape[0]
+    if constraint < n:
+        return float(x[constraint] - lower[constraint])
+    if constraint < 2 * n:
+        return float(upper[constraint - n] - x[constraint - n])
+    row = constraint - 2 * n
+    value = float(limits[row])
+    for j in range(n):
+        value -= rows[row, j] * x[j]
+    return value
+
+
+@inline_jit
+def _offset(constraint: int, lower: FloatArray, upper: FloatArray, limits: FloatArray) -> float:
+    """The offset b of constraint ``aᵀx >= b``: ``lowerᵢ``, ``−upperᵢ`` or ``−hᵣ``."""
+    n = lower.shape[0]
+    if constraint < n:
+        return float(lower[constraint])
+    if constraint < 2 * n:
+        return float(-upper[constraint - n])
+    return float(-limits[constraint - 2 * n])
+
+
+@inline_jit
+def _is_equality(constraint: int, lower: FloatArray, upper: FloatArray) -> bool:
+    """Whether the constraint is a fixed variable (``lower == upper``), entered as its lower."""
+    return constraint < lower.shape[0] and bool(lower[constraint] == upper[constraint])
+
+
+@inline_jit
+def _project_normal(
+    constraint: int, factor: FloatArray, rows: FloatArray, projected: FloatArray
+) -> float:
+    """``projected = Jᵀ a`` of the constraint's normal a; returns ``‖Jᵀ a‖²``."""
+    n = projected.shape[0]
+    total = 0.0
+    if constraint < 2 * n:
+        variable = constraint if constraint < n else constraint - n
+        sign = 1.0 if constraint < n else -1.0
+        for i in range(n):
+            value = sign * factor[variable, i]
+            projected[i] = value
+            total += value * value
+        return total
+    row = constraint - 2 * n
+    for i in range(n):
+        projected[i] = 0.0
+    for j in range(n):
+        along = rows[row, j]
+        if along == 0.0:
+            continue
+        for i in range(n):
+            projected[i] -= along * factor[j, i]
+    for i in range(n):
+        total += projected[i] * projected[i]
+    return total
+
+
+@inline_jit
+def _factor_hessian(hessian: FloatArray, lower_factor: FloatArray, factor: FloatArray) -> bool:
+    """``J = L⁻ᵀ`` of ``H = L Lᵀ`` into ``factor``; ``lower_factor`` is scratch for L.
+
+    Reads the lower triangle of H only. Returns False where H is not positive definite.
+    """
+    n = hessian.shape[0]
+    for j in range(n):
+        pivot = hessian[j, j]
+        for k in range(j):
+            pivot -= lower_factor[j, k] * lower_factor[j, k]
+        if not pivot > 0.0:
+            return False
+        diagonal = math.sqrt(pivot)
+        lower_factor[j, j] = diagonal
+        for i in range(j + 1, n):
+            value = hessian[i, j]
+            for k in range(j):
+                value -= lower_factor[i, k] * lower_factor[j, k]
+            lower_factor[i, j] = value / diagonal
+    # Column j of L⁻¹ by forward substitution, written transposed as row j of J.
+    for j in range(n):
+        for i in range(j):
+            factor[j, i] = 0.0
+        factor[j, j] = 1.0 / lower_factor[j, j]
+        for i in range(j + 1, n):
+            value = 0.0
+            for k in range(j, i):
+                value -= lower_factor[i, k] * factor[j, k]
+            factor[j, i] = value / lower_factor[i, i]
+    return True
+
+
+@inline_jit
+def _add_to_factor(factor: FloatArray, triangle: FloatArray, q: int, projected: FloatArray) -> None:
+    """Append the normal whose ``Jᵀ a`` is ``projected`` as active column ``q``.
+
+    Givens rotations fold ``projected[q + 1:]`` into ``projected[q]`` and turn the columns
+    of J alike, so that column q of R is ``projected[: q + 1]``.
+    """
+    n = projected.shape[0]
+    for i in range(n - 1, q, -1):
+        b = projected[i]
+        if b == 0.0:
+            continue
+        a = projected[i - 1]
+        length = math.hypot(a, b)
+        cosine, sine = a / length, b / length
+        projected[i - 1] = length
+        projected[i] = 0.0
+        for k in range(n):
+            first, second = factor[k, i - 1], factor[k, i]
+            factor[k, i - 1] = cosine * first + sine * second
+            factor[k, i] = cosine * second - sine * first
+    for i in range(q + 1):
+        triangle[i, q] = projected[i]
+
+
+@inline_jit
+def _drop_from_factor(
+    factor: FloatArray,
+    triangle: FloatArray,
+    q: int,
+    leaving: int,
+    order: IntArray,
+    position: IntArray,
+    multipliers: FloatArray,
+) -> None:
+    """Remove active column ``leaving`` of ``q``: shift R left and restore its triangle.
+
+    The rotations that zero the subdiagonal left by the shift turn the columns of J alike;
+    the active list and the multipliers shift with the columns.
+    """
+    n = factor.shape[0]
+    position[order[leaving]] = -1
+    for column in range(leaving, q - 1):
+        for i in range(column + 2):
+            triangle[i, column] = triangle[i, column + 1]
+        order[column] = order[column + 1]
+        position[order[column]] = column
+        multipliers[column] = multipliers[column + 1]
+    for i in range(leaving, q - 1):
+        a, b = triangle[i, i], triangle[i + 1, i]
+        if b == 0.0:
+            continue
+        length = math.hypot(a, b)
+        cosine, sine = a / length, b / length
+        for column in range(i, q - 1):
+            first, second = triangle[i, column], triangle[i + 1, column]
+            triangle[i, column] = cosine * first + sine * second
+            triangle[i + 1, column] = cosine * second - sine * first
+        triangle[i + 1, i] = 0.0
+        for k in range(n):
+            first, second = factor[k, i], factor[k, i + 1]
+            factor[k, i] = cosine * first + sine * second
+            factor[k, i + 1] = cosine * second - sine * first
+
+
+@inline_jit
+def _solve_triangle(triangle: FloatArray, q: int, right: FloatArray, out: FloatArray) -> None:
+    """``out[:q] = R⁻¹ right[:q]`` (back substitution)."""
+    for i in range(q - 1, -1, -1):
+        value = right[i]
+        for k in range(i + 1, q):
+            value -= triangle[i, k] * out[k]
+        out[i] = value / triangle[i, i]
+
+
+@inline_jit
+def _restricted_solution(
+    factor: FloatArray,
+    triangle: FloatArray,
+    q: int,
+    order: IntArray,
+    gradient: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    limits: FloatArray,
+    x: FloatArray,
+    multipliers: FloatArray,
+    scratch: FloatArray,
+    offsets: FloatArray,
+) -> None:
+    """The minimum with the q active constraints as equalities, and their multipliers.
+
+    With ``J = [J₁ J₂]`` split after column q and b the active offsets:
+    ``w = R⁻ᵀ b``, ``x = J₁ w − J₂ J₂ᵀ c`` and ``u = R⁻¹ (w + J₁ᵀ c)``, from the KKT system
+    ``H x + c = N u``, ``Nᵀ x = b`` with ``N = L Q₁ R``.
+    """
+    n = x.shape[0]
+    for i in range(q):
+        value = _offset(order[i], lower, upper, limits)
+        for k in range(i):
+            value -= triangle[k, i] * offsets[k]
+        offsets[i] = value / triangle[i, i]
+    for j in range(n):
+        along = 0.0
+        for i in range(n):
+            along += factor[i, j] * gradient[i]
+        scratch[j] = along + offsets[j] if j < q else along
+    for i in range(n):
+        value = 0.0
+        for j in range(n):
+            value += factor[i, j] * (offsets[j] if j < q else -scratch[j])
+        x[i] = value
+    _solve_triangle(triangle, q, scratch, multipliers)
+
+
+@inline_jit
+def _warm_constraint(
+    entry: int, code: int, lower: FloatArray, upper: FloatArray, limits: FloatArray
+) -> int:
+    """The constraint that code ``code`` of active-set entry ``entry`` names, or −1.
+
+    −1 too for a free entry, a fixed variable (already entered) and an infinite bound.
+    """
+    n: int = lower.shape[0]
+    if code == 0:
+        return -1
+    if entry >= n:
+        return n + entry
+    if lower[entry] == upper[entry]:
+        return -1
+    constraint = entry if code < 0 else n + entry
+    return constraint if math.isfinite(_offset(constraint, lower, upper, limits)) else -1
+
+
+@inline_jit
+def _enter_without_step(
+    constraint: int,
+    q: int,
+    factor: FloatArray,
+    triangle: FloatArray,
+    rows: FloatArray,
+    projected: FloatArray,
+    order: IntArray,
+    position: IntArray,
+) -> int:
+    """Add the constraint to the factorisation alone (x follows later); returns the new q.
+
+    A constraint dependent on the active ones is left out.
+    """
+    n = projected.shape[0]
+    if q == n:
+        return q
+    size = _project_normal(constraint, factor, rows, projected)
+    if _outside_share(projected, q) <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * size:
+        return q
+    _add_to_factor(factor, triangle, q, projected)
+    order[q] = constraint
+    position[constraint] = q
+    return q + 1
+
+
+@inline_jit
+def _outside_share(projected: FloatArray, q: int) -> float:
+    """``‖(Jᵀa)[q:]‖²``: the normal's part outside the active span, in H⁻¹'s metric."""
+    total = 0.0
+    for i in range(q, projected.shape[0]):
+        total += projected[i] * projected[i]
+    return total
+
+
+@inline_jit
+def _most_violated(
+    x: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    rows: FloatArray,
+    limits: FloatArray,
+    row_norms: FloatArray,
+    position: IntArray,
+) -> int:
+    """The inactive constraint of the most negative slack per unit normal, or −1 if none."""
+    n = x.shape[0]
+    entering = -1
+    worst = 0.0
+    for constraint in range(position.shape[0]):
+        if position[constraint] >= 0:
+            continue
+        slack = _slack(constraint, x, lower, upper, rows, limits)
+        if slack >= 0.0:
+            continue
+        norm = row_norms[constraint - 2 * n] if constraint >= 2 * n else 1.0
+        if slack >= -PRIMAL_TOLERANCE * (norm + abs(_offset(constraint, lower, upper, limits))):
+            continue
+        # A zero row with h < 0 cannot be met: it goes first and proves infeasibility.
+        score = slack / norm if norm > 0.0 else -math.inf
+        if score < worst:
+            entering, worst = constraint, score
+    return entering
+
+
+@no_allocation_jit
+def qp_kernel(
+    hessian: FloatArray,
+    gradient: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    rows: FloatArray,
+    limits: FloatArray,
+    warm_start: bool,
+    max_iterations: int,
+    x: FloatArray,
+    multipliers: FloatArray,
+    active: IntArray,
+    work: FloatArray,
+    indices: IntArray,
+) -> tuple[int, int]:
+    """The dual active-set method (module docstring) on checked arrays; allocates nothing.
+
+    Args:
+        hessian: H (n, n), symmetric positive definite (its lower triangle is read).
+        gradient: c (n,).
+        lower: Lower bounds (n,), −inf for none, not NaN.
+        upper: Upper bounds (n,), +inf for none, >= lower.
+        rows: G (m, n), finite.
+        limits: h (m,), finite.
+        warm_start: Whether to start from ``active``.
+        max_iterations: Steps before :attr:`QpStatus.ITERATION_LIMIT`.
+        x: Output minimiser (n,).
+        multipliers: Output λ then μ (n + m,), daqp's signs.
+        active: Active set (n + m,): read when ``warm_start``, always written.
+        work: Float workspace, at least the first of :func:`workspace_sizes`.
+        indices: Int64 workspace, at least the second of :func:`workspace_sizes`.
+
+    Returns:
+        The :class:`QpStatus` value and the steps taken (warm-start drops included).
+    """
+    n = x.shape[0]
+    m = limits.shape[0]
+    factor = work[: n * n].reshape((n, n))
+    triangle = work[n * n : 2 * n * n].reshape((n, n))
+    offset = 2 * n * n
+    projected = work[offset : offset + n]
+    dual_step = work[offset + n : offset + 2 * n]
+    duals = work[offset + 2 * n : offset + 3 * n]
+    scratch = work[offset + 3 * n : offset + 4 * n]
+    offsets = work[offset + 4 * n : offset + 5 * n]
+    row_norms = work[offset + 5 * n : offset + 5 * n + m]
+    order = indices[:n]
+    position = indices[n : 3 * n + m]
+    # R's storage holds L until the first constraint enters.
+    if not _factor_hessian(hessian, triangle, factor):
+        for i in range(n):
+            x[i] = 0.0
+        return _NOT_POSITIVE_DEFINITE, 0
+    for row in range(m):
+        norm = 0.0
+        for j in range(n):
+            norm += rows[row, j] * rows[row, j]
+        row_norms[row] = math.sqrt(norm)
+    for constraint in range(position.shape[0]):
+        position[constraint] = -1
+    # The fixed variables first, then the warm start's constraints, all as equalities.
+    q = 0
+    for variable in range(n):
+        if lower[variable] == upper[variable]:
+            q = _enter_without_step(variable, q, factor, triangle, rows, projected, order, position)
+    if warm_start:
+        for entry in range(n + m):
+            constraint = _warm_constraint(entry, active[entry], lower, upper, limits)
+            if constraint >= 0:
+                q = _enter_without_step(
+                    constraint, q, factor, triangle, rows, projected, order, position
+                )
+    iterations = 0
+    # Dual feasibility, the invariant of the method: drop negative multipliers.
+    while True:
+        _restricted_solution(
+            factor, triangle, q, order, gradient, lower, upper, limits, x, duals, scratch, offsets
+        )
+        leaving = -1
+        most = 0.0
+        for i in range(q):
+            if duals[i] < most and not _is_equality(order[i], lower, upper):
+                leaving, most = i, duals[i]
+        if leaving < 0:
+            break
+        _drop_from_factor(factor, triangle, q, leaving, order, position, duals)
+        q -= 1
+        iterations += 1
+    status = _OPTIMAL
+    while status == _OPTIMAL:
+        entering = _most_violated(x, lower, upper, rows, limits, row_norms, position)
+        if entering < 0:
+            break
+        slack = _slack(entering, x, lower, upper, rows, limits)
+        entering_dual = 0.0
+        while True:
+            if iterations >= max_iterations:
+                status = _ITERATION_LIMIT
+                break
+            iterations += 1
+            size = _project_normal(entering, factor, rows, projected)
+            outside = _outside_share(projected, q)
+            _solve_triangle(triangle, q, projected, dual_step)
+            # The dual step that first brings an active multiplier to zero.
+            partial = math.inf
+            leaving = -1
+            for i in range(q):
+                if dual_step[i] > 0.0 and not _is_equality(order[i], lower, upper):
+                    ratio = duals[i] / dual_step[i]
+                    if ratio < partial:
+                        partial, leaving = ratio, i
+            dependent = outside <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * size
+            full = math.inf if dependent else -slack / outside
+            step = min(partial, full)
+            if step == math.inf:
+                status = _INFEASIBLE
+                break
+            if not dependent:
+                # The primal step along z = J₂ (Jᵀa)[q:], which keeps the active rows.
+                for i in range(n):
+                    along = 0.0
+                    for j in range(q, n):
+                        along += factor[i, j] * projected[j]
+                    x[i] += step * along
+                slack += step * outside
+            for i in range(q):
+                duals[i] -= step * dual_step[i]
+            entering_dual += step
+            if full <= partial:
+                _add_to_factor(factor, triangle, q, projected)
+                order[q] = entering
+                position[entering] = q
+                duals[q] = entering_dual
+                q += 1
+                break
+            _drop_from_factor(factor, triangle, q, leaving, order, position, duals)
+            q -= 1
+    for entry in range(n + m):
+        active[entry] = 0
+        multipliers[entry] = 0.0
+    for i in range(q):
+        constraint = order[i]
+        if constraint < n:
+            # A fixed variable's multiplier may have either sign: it sits at both bounds.
+            multipliers[constraint] = -duals[i]
+            fixed = _is_equality(constraint, lower, upper)
+            active[constraint] = 1 if fixed and duals[i] < 0.0 else -1
+        else:
+            multipliers[constraint - n] = duals[i]
+            active[constraint - n] = 1
+    return status, iterations
