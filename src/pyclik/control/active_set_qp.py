@@ -65,6 +65,22 @@ DEPENDENCE_TOLERANCE = 1e-12
 of the active normals is taken as linearly dependent on them: it can only be reached by
 dropping one of them (a dual step)."""
 
+PROXIMAL_CONDITION = 1e6
+"""Estimated condition of H (:func:`_proximal_shift`) above which the kernel solves by
+proximal-point iterations: J = L⁻ᵀ is an explicit inverse, so a solve with it is accurate
+to about ``κ ε_machine`` relative, 1e-10 at this bound."""
+
+PROXIMAL_SHIFT = 1e-8
+"""ρ of the proximal iterations relative to ``max diag(H)``: each iteration solves with
+``H + ρI``, of condition below ``n/PROXIMAL_SHIFT``, and contracts the error along a
+direction of curvature μ by ``ρ/(ρ + μ)``."""
+
+PROXIMAL_TOLERANCE = 1e-13
+"""The proximal iterations stop when x moves less than this, relative to ``max(1, |x|)``."""
+
+PROXIMAL_ROUNDS = 50
+"""Proximal iterations at most."""
+
 SYMMETRY_TOLERANCE = 1e-10
 """Largest ``max|H − Hᵀ|`` accepted of H, relative to ``max|H|``."""
 
@@ -123,7 +139,7 @@ def workspace_sizes(n: int, m: int) -> tuple[int, int]:
         n: Variables.
         m: Rows of G.
     """
-    return 2 * n * n + 5 * n + m, 3 * n + m
+    return 2 * n * n + 7 * n + m, 3 * n + m
 
 
 def least_squares_workspace_sizes(n: int) -> tuple[int, int]:
@@ -383,7 +399,7 @@ def least_squares_qp_kernel(
         The :class:`QpStatus` value, the steps taken and the cost at θ̇.
     """
     n = velocity.shape[0]
-    solver_size = 2 * n * n + 5 * n
+    solver_size = 2 * n * n + 7 * n
     hessian = work[solver_size : solver_size + n * n].reshape((n, n))
     gradient = work[solver_size + n * n : solver_size + n * n + n]
     multipliers = work[solver_size + n * n + n : solver_size + n * n + 2 * n]
@@ -485,14 +501,16 @@ def _project_normal(
 
 
 @inline_jit
-def _factor_hessian(hessian: FloatArray, lower_factor: FloatArray, factor: FloatArray) -> bool:
-    """``J = L⁻ᵀ`` of ``H = L Lᵀ`` into ``factor``; ``lower_factor`` is scratch for L.
+def _factor_hessian(
+    hessian: FloatArray, shift: float, lower_factor: FloatArray, factor: FloatArray
+) -> bool:
+    """``J = L⁻ᵀ`` of ``H + shift I = L Lᵀ`` into ``factor``; ``lower_factor`` is scratch.
 
-    Reads the lower triangle of H only. Returns False where H is not positive definite.
+    Reads the lower triangle of H only. Returns False where it is not positive definite.
     """
     n = hessian.shape[0]
     for j in range(n):
-        pivot = hessian[j, j]
+        pivot = hessian[j, j] + shift
         for k in range(j):
             pivot -= lower_factor[j, k] * lower_factor[j, k]
         if not pivot > 0.0:
@@ -515,6 +533,26 @@ def _factor_hessian(hessian: FloatArray, lower_factor: FloatArray, factor: Float
                 value -= lower_factor[i, k] * factor[j, k]
             factor[j, i] = value / lower_factor[i, i]
     return True
+
+
+@inline_jit
+def _proximal_shift(hessian: FloatArray, factor: FloatArray) -> float:
+    """ρ of the proximal iterations, or 0 where H is well enough conditioned to solve as is.
+
+    ``max diag(H) · max diag(H⁻¹)`` (the latter the largest squared row of J = L⁻ᵀ) is
+    within a factor n² below κ(H); above :data:`PROXIMAL_CONDITION` the shift is
+    :data:`PROXIMAL_SHIFT` of ``max diag(H)``.
+    """
+    n = hessian.shape[0]
+    largest = 0.0
+    inverse_largest = 0.0
+    for i in range(n):
+        largest = max(largest, hessian[i, i])
+        row = 0.0
+        for j in range(n):
+            row += factor[i, j] * factor[i, j]
+        inverse_largest = max(inverse_largest, row)
+    return PROXIMAL_SHIFT * largest if largest * inverse_largest > PROXIMAL_CONDITION else 0.0
 
 
 @inline_jit
@@ -597,32 +635,37 @@ def _restricted_solution(
     factor: FloatArray,
     triangle: FloatArray,
     q: int,
-    order: IntArray,
-    gradient: FloatArray,
-    lower: FloatArray,
-    upper: FloatArray,
-    limits: FloatArray,
+    residual: FloatArray,
+    offsets: FloatArray,
     x: FloatArray,
     multipliers: FloatArray,
     scratch: FloatArray,
-    offsets: FloatArray,
 ) -> None:
-    """The minimum with the q active constraints as equalities, and their multipliers.
+    """Solve ``H x + g = N u``, ``Nᵀ x = b`` over the q active normals N.
 
-    With ``J = [J₁ J₂]`` split after column q and b the active offsets:
-    ``w = R⁻ᵀ b``, ``x = J₁ w − J₂ J₂ᵀ c`` and ``u = R⁻¹ (w + J₁ᵀ c)``, from the KKT system
-    ``H x + c = N u``, ``Nᵀ x = b`` with ``N = L Q₁ R``.
+    With ``J = [J₁ J₂]`` split after column q and ``N = L Q₁ R``: ``w = R⁻ᵀ b``,
+    ``x = J₁ w − J₂ J₂ᵀ g`` and ``u = R⁻¹ (w + J₁ᵀ g)``.
+
+    Args:
+        factor: J (n, n).
+        triangle: R, upper triangular in its first q rows and columns.
+        q: Active constraints.
+        residual: g (n,).
+        offsets: b in its first q entries; overwritten with w.
+        x: Output (n,).
+        multipliers: Output u in its first q entries.
+        scratch: (n,).
     """
     n = x.shape[0]
     for i in range(q):
-        value = _offset(order[i], lower, upper, limits)
+        value = offsets[i]
         for k in range(i):
             value -= triangle[k, i] * offsets[k]
         offsets[i] = value / triangle[i, i]
     for j in range(n):
         along = 0.0
         for i in range(n):
-            along += factor[i, j] * gradient[i]
+            along += factor[i, j] * residual[i]
         scratch[j] = along + offsets[j] if j < q else along
     for i in range(n):
         value = 0.0
@@ -717,6 +760,156 @@ def _most_violated(
     return entering
 
 
+@inline_jit
+def _step_towards(
+    entering: int,
+    q: int,
+    iterations: int,
+    max_iterations: int,
+    lower: FloatArray,
+    upper: FloatArray,
+    rows: FloatArray,
+    limits: FloatArray,
+    factor: FloatArray,
+    triangle: FloatArray,
+    order: IntArray,
+    position: IntArray,
+    x: FloatArray,
+    duals: FloatArray,
+    projected: FloatArray,
+    dual_step: FloatArray,
+) -> tuple[int, int, int]:
+    """Steps of the dual method until the violated constraint ``entering`` is active.
+
+    Each step moves x along ``z = J₂ (Jᵀa)[q:]``, which keeps the active constraints, and
+    the multipliers along ``−R⁻¹ (Jᵀa)[:q]``, by the shorter of the step that satisfies the
+    entering constraint (it enters) and the one that brings an active multiplier to zero
+    (that constraint leaves, and the steps go on). Where the entering normal depends on the
+    active ones (z = 0) only the multipliers move; if no multiplier can bound that step,
+    no x satisfies the constraints.
+
+    Returns:
+        The new q, the status and the steps counted so far.
+    """
+    n = x.shape[0]
+    slack = _slack(entering, x, lower, upper, rows, limits)
+    entering_dual = 0.0
+    while True:
+        if iterations >= max_iterations:
+            return q, _ITERATION_LIMIT, iterations
+        iterations += 1
+        size = _project_normal(entering, factor, rows, projected)
+        outside = _outside_share(projected, q)
+        _solve_triangle(triangle, q, projected, dual_step)
+        partial = math.inf
+        leaving = -1
+        for i in range(q):
+            if dual_step[i] > 0.0 and not _is_equality(order[i], lower, upper):
+                ratio = duals[i] / dual_step[i]
+                if ratio < partial:
+                    partial, leaving = ratio, i
+        dependent = outside <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * size
+        full = math.inf if dependent else -slack / outside
+        step = min(partial, full)
+        if step == math.inf:
+            return q, _INFEASIBLE, iterations
+        if not dependent:
+            for i in range(n):
+                along = 0.0
+                for j in range(q, n):
+                    along += factor[i, j] * projected[j]
+                x[i] += step * along
+            slack += step * outside
+        for i in range(q):
+            duals[i] -= step * dual_step[i]
+        entering_dual += step
+        if full <= partial:
+            _add_to_factor(factor, triangle, q, projected)
+            order[q] = entering
+            position[entering] = q
+            duals[q] = entering_dual
+            return q + 1, _OPTIMAL, iterations
+        _drop_from_factor(factor, triangle, q, leaving, order, position, duals)
+        q -= 1
+
+
+@inline_jit
+def _dual_method(
+    gradient: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    rows: FloatArray,
+    limits: FloatArray,
+    row_norms: FloatArray,
+    max_iterations: int,
+    factor: FloatArray,
+    triangle: FloatArray,
+    q: int,
+    iterations: int,
+    order: IntArray,
+    position: IntArray,
+    x: FloatArray,
+    duals: FloatArray,
+    vectors: Any,
+) -> tuple[int, int, int]:
+    """The dual method from the factored active set of q constraints, with gradient c.
+
+    x and the multipliers start at the minimum restricted to the active set. Dual
+    feasibility is the method's invariant, so a negative multiplier drops its constraint
+    first (and the restricted minimum is solved again); then steps towards the most
+    violated constraint (:func:`_step_towards`) until none is. ``vectors`` are four (n,)
+    scratch vectors.
+
+    Returns:
+        The new q, the status and the steps counted so far.
+    """
+    projected, dual_step, scratch, offsets = vectors
+    status = _OPTIMAL
+    restart = True
+    while True:
+        if restart:
+            for i in range(q):
+                offsets[i] = _offset(order[i], lower, upper, limits)
+            _restricted_solution(factor, triangle, q, gradient, offsets, x, duals, scratch)
+            restart = False
+        leaving = -1
+        most = 0.0
+        for i in range(q):
+            if duals[i] < most and not _is_equality(order[i], lower, upper):
+                leaving, most = i, duals[i]
+        if leaving >= 0:
+            if iterations >= max_iterations:
+                return q, _ITERATION_LIMIT, iterations
+            _drop_from_factor(factor, triangle, q, leaving, order, position, duals)
+            q -= 1
+            iterations += 1
+            restart = True
+            continue
+        entering = _most_violated(x, lower, upper, rows, limits, row_norms, position)
+        if entering < 0:
+            return q, status, iterations
+        q, status, iterations = _step_towards(
+            entering,
+            q,
+            iterations,
+            max_iterations,
+            lower,
+            upper,
+            rows,
+            limits,
+            factor,
+            triangle,
+            order,
+            position,
+            x,
+            duals,
+            projected,
+            dual_step,
+        )
+        if status != _OPTIMAL:
+            return q, status, iterations
+
+
 @no_allocation_jit
 def qp_kernel(
     hessian: FloatArray,
@@ -763,14 +956,19 @@ def qp_kernel(
     duals = work[offset + 2 * n : offset + 3 * n]
     scratch = work[offset + 3 * n : offset + 4 * n]
     offsets = work[offset + 4 * n : offset + 5 * n]
-    row_norms = work[offset + 5 * n : offset + 5 * n + m]
+    shifted = work[offset + 5 * n : offset + 6 * n]
+    center = work[offset + 6 * n : offset + 7 * n]
+    row_norms = work[offset + 7 * n : offset + 7 * n + m]
     order = indices[:n]
     position = indices[n : 3 * n + m]
     # R's storage holds L until the first constraint enters.
-    if not _factor_hessian(hessian, triangle, factor):
+    if not _factor_hessian(hessian, 0.0, triangle, factor):
         for i in range(n):
             x[i] = 0.0
         return _NOT_POSITIVE_DEFINITE, 0
+    shift = _proximal_shift(hessian, factor)
+    if shift > 0.0:
+        _factor_hessian(hessian, shift, triangle, factor)
     for row in range(m):
         norm = 0.0
         for j in range(n):
@@ -790,82 +988,60 @@ def qp_kernel(
                 q = _enter_without_step(
                     constraint, q, factor, triangle, rows, projected, order, position
                 )
+    for i in range(n):
+        center[i] = 0.0
+        shifted[i] = gradient[i]
     iterations = 0
-    # Dual feasibility, the invariant of the method: drop negative multipliers.
-    while True:
-        _restricted_solution(
-            factor, triangle, q, order, gradient, lower, upper, limits, x, duals, scratch, offsets
+    # With a shift, the proximal-point iterations: each solves the problem with
+    # H + ρI and c − ρ x_k from the active set of the last, until x stops moving.
+    for _ in range(PROXIMAL_ROUNDS if shift > 0.0 else 1):
+        q, status, iterations = _dual_method(
+            shifted,
+            lower,
+            upper,
+            rows,
+            limits,
+            row_norms,
+            max_iterations,
+            factor,
+            triangle,
+            q,
+            iterations,
+            order,
+            position,
+            x,
+            duals,
+            (projected, dual_step, scratch, offsets),
         )
-        leaving = -1
-        most = 0.0
-        for i in range(q):
-            if duals[i] < most and not _is_equality(order[i], lower, upper):
-                leaving, most = i, duals[i]
-        if leaving < 0:
+        if status != _OPTIMAL or shift == 0.0:
             break
-        _drop_from_factor(factor, triangle, q, leaving, order, position, duals)
-        q -= 1
-        iterations += 1
-    status = _OPTIMAL
-    while status == _OPTIMAL:
-        entering = _most_violated(x, lower, upper, rows, limits, row_norms, position)
-        if entering < 0:
+        moved = 0.0
+        size = 1.0
+        for i in range(n):
+            moved = max(moved, abs(x[i] - center[i]))
+            size = max(size, abs(x[i]))
+            center[i] = x[i]
+            shifted[i] = gradient[i] - shift * x[i]
+        if moved <= PROXIMAL_TOLERANCE * size:
             break
-        slack = _slack(entering, x, lower, upper, rows, limits)
-        entering_dual = 0.0
-        while True:
-            if iterations >= max_iterations:
-                status = _ITERATION_LIMIT
-                break
-            iterations += 1
-            size = _project_normal(entering, factor, rows, projected)
-            outside = _outside_share(projected, q)
-            _solve_triangle(triangle, q, projected, dual_step)
-            # The dual step that first brings an active multiplier to zero.
-            partial = math.inf
-            leaving = -1
-            for i in range(q):
-                if dual_step[i] > 0.0 and not _is_equality(order[i], lower, upper):
-                    ratio = duals[i] / dual_step[i]
-                    if ratio < partial:
-                        partial, leaving = ratio, i
-            dependent = outside <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * size
-            full = math.inf if dependent else -slack / outside
-            step = min(partial, full)
-            if step == math.inf:
-                status = _INFEASIBLE
-                break
-            if not dependent:
-                # The primal step along z = J₂ (Jᵀa)[q:], which keeps the active rows.
-                for i in range(n):
-                    along = 0.0
-                    for j in range(q, n):
-                        along += factor[i, j] * projected[j]
-                    x[i] += step * along
-                slack += step * outside
-            for i in range(q):
-                duals[i] -= step * dual_step[i]
-            entering_dual += step
-            if full <= partial:
-                _add_to_factor(factor, triangle, q, projected)
-                order[q] = entering
-                position[entering] = q
-                duals[q] = entering_dual
-                q += 1
-                break
-            _drop_from_factor(factor, triangle, q, leaving, order, position, duals)
-            q -= 1
     for entry in range(n + m):
         active[entry] = 0
         multipliers[entry] = 0.0
+    # The box holds to rounding (a bound may bind without being active, where a row binds
+    # at the same point): x is clipped into it, and set on the bounds that are active.
+    for i in range(n):
+        x[i] = min(max(x[i], lower[i]), upper[i])
     for i in range(q):
         constraint = order[i]
         if constraint < n:
+            x[constraint] = lower[constraint]
             # A fixed variable's multiplier may have either sign: it sits at both bounds.
             multipliers[constraint] = -duals[i]
             fixed = _is_equality(constraint, lower, upper)
             active[constraint] = 1 if fixed and duals[i] < 0.0 else -1
         else:
+            if constraint < 2 * n:
+                x[constraint - n] = upper[constraint - n]
             multipliers[constraint - n] = duals[i]
             active[constraint - n] = 1
     return status, iterations
