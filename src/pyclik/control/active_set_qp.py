@@ -25,6 +25,18 @@ codes, one per variable then one per row: −1 at its lower bound, +1 at its upp
 the row active), 0 free. Multipliers follow daqp's convention, ``H x + c + λ_box +
 Gᵀ μ = 0``: λᵢ <= 0 at a lower bound, >= 0 at an upper bound, μ >= 0.
 
+J = L⁻ᵀ is an explicit inverse, so a solve through it is accurate to about ``κ(H)
+ε_machine`` relative. The CLIK's weighted problems reach κ = 1e7 (a task weighted 1e4
+beside δ = 1e-3) to 1e14 (beside δ = 1e-9), where that lost the third digit. Above
+:data:`PROXIMAL_CONDITION` the kernel therefore takes proximal-point iterations, as daqp
+does for the same reason (Arnström, Bemporad & Axehill, "A dual active-set solver for
+embedded quadratic programming using recursive LDLᵀ updates", IEEE Trans. Automatic
+Control 67(8), 2022): each solves the problem with ``H + ρI`` (well conditioned) and
+``c − ρ x_k`` from the last active set, and they converge to the minimum of the problem as
+given; along directions of no curvature at all (the null space of the tasks) they stay
+near the start, 0, as the least-squares problem itself does, where a direct solve would
+be off by rounding amplified by κ.
+
 A warm start factors the given active set, solves the equality-constrained problem on it,
 and drops the constraints whose multipliers come out negative (the most negative first)
 until the point is dual feasible, from where the dual method continues: one factorisation
@@ -78,8 +90,13 @@ direction of curvature μ by ``ρ/(ρ + μ)``."""
 PROXIMAL_TOLERANCE = 1e-13
 """The proximal iterations stop when x moves less than this, relative to ``max(1, |x|)``."""
 
+PROXIMAL_STALL = 0.5
+"""The proximal iterations also stop when x moves more than this share of its last move:
+the error no longer contracts, it is at the floor of rounding (along directions of
+curvature below ρ, which contract by less than this, the QP determines x no better)."""
+
 PROXIMAL_ROUNDS = 50
-"""Proximal iterations at most."""
+"""Proximal iterations at most, before :attr:`QpStatus.ITERATION_LIMIT`."""
 
 SYMMETRY_TOLERANCE = 1e-10
 """Largest ``max|H − Hᵀ|`` accepted of H, relative to ``max|H|``."""
@@ -97,7 +114,7 @@ class QpStatus(IntEnum):
     INFEASIBLE = -1
     """No x satisfies the constraints: a violated constraint that no step can satisfy."""
     ITERATION_LIMIT = -4
-    """The step limit was reached before the optimum (a cycle)."""
+    """The step limit (a cycle) or :data:`PROXIMAL_ROUNDS` was reached before the optimum."""
     NOT_POSITIVE_DEFINITE = -5
     """The Cholesky factorisation of H failed (from :func:`qp_kernel` only:
     :func:`solve_qp` raises :class:`~pyclik.errors.InvalidInputError` instead)."""
@@ -994,6 +1011,9 @@ def qp_kernel(
     iterations = 0
     # With a shift, the proximal-point iterations: each solves the problem with
     # H + ρI and c − ρ x_k from the active set of the last, until x stops moving.
+    status = _OPTIMAL
+    converged = False
+    previous = math.inf
     for _ in range(PROXIMAL_ROUNDS if shift > 0.0 else 1):
         q, status, iterations = _dual_method(
             shifted,
@@ -1014,6 +1034,7 @@ def qp_kernel(
             (projected, dual_step, scratch, offsets),
         )
         if status != _OPTIMAL or shift == 0.0:
+            converged = True
             break
         moved = 0.0
         size = 1.0
@@ -1022,8 +1043,14 @@ def qp_kernel(
             size = max(size, abs(x[i]))
             center[i] = x[i]
             shifted[i] = gradient[i] - shift * x[i]
-        if moved <= PROXIMAL_TOLERANCE * size:
+        # Converged, or no longer contracting: at the floor of rounding, which the
+        # directions of almost no curvature reach first.
+        if moved <= PROXIMAL_TOLERANCE * size or moved > PROXIMAL_STALL * previous:
+            converged = True
             break
+        previous = moved
+    if not converged:
+        status = _ITERATION_LIMIT
     for entry in range(n + m):
         active[entry] = 0
         multipliers[entry] = 0.0
