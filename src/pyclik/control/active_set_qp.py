@@ -85,7 +85,9 @@ to about ``κ ε_machine`` relative, 1e-10 at this bound."""
 PROXIMAL_SHIFT = 1e-8
 """ρ of the proximal iterations relative to ``max diag(H)``: each iteration solves with
 ``H + ρI``, of condition below ``n/PROXIMAL_SHIFT``, and contracts the error along a
-direction of curvature μ by ``ρ/(ρ + μ)``."""
+direction of curvature μ by ``ρ/(ρ + μ)``. On the CLIK's weighted problems 1e-8 gave
+daqp's answer to 3e-11; 1e-12 left the solves inaccurate (1e-3 off), 1e-4 contracted the
+orientation task's directions too slowly to converge in :data:`PROXIMAL_ROUNDS`."""
 
 PROXIMAL_TOLERANCE = 1e-13
 """The proximal iterations stop when x moves less than this, relative to ``max(1, |x|)``."""
