@@ -41,7 +41,7 @@ from pyclik.control.compiled import (
     CompiledController,
     forward_kinematics,
     geometric_jacobian,
-    packed_sns_step,
+    packed_hard_step,
 )
 from pyclik.control.compiled_sns import sns_kernel
 from pyclik.control.controller import ClikController
@@ -108,7 +108,7 @@ def _empty_14(
     a12: object,
     a13: object,
 ) -> bool:
-    """Nothing, with as many arguments as :func:`packed_sns_step`: the dispatch alone.
+    """Nothing, with as many arguments as :func:`packed_hard_step`: the dispatch alone.
 
     Named arguments, not ``*arguments``: numba would pack those into a tuple, which costs
     0.2 µs more than the step's dispatch.
@@ -140,7 +140,7 @@ def _empty_21(
     a19: object,
     a20: object,
 ) -> bool:
-    """Nothing, with as many arguments as :func:`sns_clik_step` (the entry before packing)."""
+    """Nothing, with as many arguments as :func:`hard_clik_step` (the entry before packing)."""
     return True
 
 
@@ -164,7 +164,7 @@ def _loop_sns(arguments: tuple[Any, ...], iterations: int) -> None:
 @jit
 def _loop_step(arguments: tuple[Any, ...], iterations: int) -> None:
     for _ in range(iterations):
-        packed_sns_step(*arguments)
+        packed_hard_step(*arguments)
 
 
 def bound_state(

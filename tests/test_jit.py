@@ -95,7 +95,7 @@ def test_a_later_process_compiles_nothing(tmp_path: Path) -> None:
 
     use_every_kernel()  # compiles what the cache lacks (nothing after a first test run)
     later = use_every_kernel()
-    entry_points = {"packed_clik_step", "packed_sns_step", "run_steps", "_jacobians"}
+    entry_points = {"packed_clik_step", "packed_hard_step", "run_steps", "_jacobians"}
     assert entry_points | {"_pose_errors"} <= set(later)
     compiled = {name: misses for name, (_, misses) in later.items() if misses}
     assert compiled == {}

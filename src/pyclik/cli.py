@@ -340,14 +340,12 @@ def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) ->
     The compiled step hands ``live`` each few steps as it computes them (a frame's worth
     at the view's rate); the others the whole run once it is computed.
     """
-    from pyclik.control.solvers import SolverKind
     from pyclik.sim.mujoco_plant import MujocoPlant
-    from pyclik.sim.simulation import simulate
     from pyclik.sim.stream import CHUNK_STEPS, StreamedRun, simulate_to_csv
     from pyclik.sim.twin import simulate_physics
 
     controller = setup.controller
-    if isinstance(setup.plant, MujocoPlant) and controller.solver is not SolverKind.QP:
+    if isinstance(setup.plant, MujocoPlant):
         run = simulate_physics(
             controller,
             setup.trajectory,
@@ -361,20 +359,6 @@ def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) ->
         if live is not None:
             live(run.result)
         return StreamedRun(run.result.summary(), run.result, 1, run.result.time.shape[0])
-    if controller.solver is SolverKind.QP:
-        result = simulate(
-            controller,
-            setup.trajectory,
-            setup.q0,
-            plant=setup.plant,
-            rate_hz=setup.rate_hz,
-            duration=setup.simulated_time,
-            label=setup.label,
-        )
-        result.write_csv(csv_path)
-        if live is not None:
-            live(result)
-        return StreamedRun(result.summary(), result, 1, result.time.shape[0])
     return simulate_to_csv(
         controller,
         setup.trajectory,

@@ -298,8 +298,33 @@ def test_hard_step_needs_the_period_and_the_previous_velocity() -> None:
         accelerating.step(np.zeros(7), desired, DT)
     with pytest.raises(InvalidInputError, match="previous_velocity"):
         CompiledController(accelerating).step(np.zeros(7), desired, dt=DT)
-    with pytest.raises(InvalidInputError, match="got 'qp'"):
-        CompiledController(ClikController(ARM, solver="qp"))
+    weighted = CompiledController(ClikController(ARM, solver="qp"))
+    with pytest.raises(InvalidInputError, match="solver 'qp' needs the control period dt"):
+        weighted.step(np.zeros(7), desired)
+
+
+@pytest.mark.parametrize("acceleration_limit", [None, 3.0])
+def test_the_compiled_qp_step_is_the_reference_qp_step(acceleration_limit: float | None) -> None:
+    # The kernel's Goldfarb-Idnani solve against daqp, through the whole step.
+    rng = np.random.default_rng(4)
+    arm = ARM.with_limits(velocity_limits=np.full(7, 0.3))
+    controller = ClikController(
+        arm,
+        solver="qp",
+        priorities=("position", "orientation"),
+        task_weights=(1.0, 0.05),
+        acceleration_limit=acceleration_limit,
+    )
+    compiled = CompiledController(controller)
+    for _ in range(50):
+        q = rng.uniform(-1.0, 1.0, 7)
+        previous = rng.uniform(-0.3, 0.3, 7)
+        desired = random_sample(rng)
+        expected = controller.step(q, desired, DT, previous)
+        velocity = compiled.step(q, desired, None, DT, previous)
+        np.testing.assert_allclose(velocity, expected.joint_velocity, rtol=0.0, atol=1e-9)
+        assert compiled.last.saturated == expected.saturated
+        assert compiled.last.task_scales == expected.task_scales == ()
 
 
 def test_joints_without_limits_get_an_infinite_box() -> None:
@@ -339,8 +364,14 @@ def test_batch_runs_sns_as_simulate_does() -> None:
             assert_inside_limits(together, SET2_ARM)
     assert batch.metrics.limit_violation_samples[:2].tolist() == [0, 0]
     assert batch.metrics.velocity_violation_samples[:2].tolist() == [0, 0]
-    with pytest.raises(InvalidInputError, match="got qp"):
-        simulate_batch([ClikController(SET2_ARM, solver="qp")], trajectory)
+    # The batch's QP is the compiled kernel; simulate's ClikController calls daqp.
+    qp = ClikController(SET2_ARM, solver="qp", priorities=("position", "orientation"))
+    np.testing.assert_allclose(
+        simulate_batch([qp], trajectory, record=True).run(0).joint_velocities,
+        simulate(qp, trajectory).joint_velocities,
+        rtol=0.0,
+        atol=1e-9,
+    )
 
 
 def test_compensation_is_the_default_of_the_hard_solvers_only() -> None:

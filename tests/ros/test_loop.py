@@ -9,8 +9,8 @@ import pytest
 
 from helpers import TALOS_URDF
 from pyclik import ClikController, DelayedPlant, FirstOrderServoPlant, humanoid_arm
-from pyclik.control.compiled import packed_sns_step
-from pyclik.errors import ConfigError, SafetyError, UnreachableError
+from pyclik.control.compiled import packed_hard_step
+from pyclik.errors import SafetyError, UnreachableError
 from pyclik.paper import GAINS_KP2
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.ros.arms import build_arms, load_arms
@@ -364,19 +364,33 @@ def test_warm_up_compiles_the_steps_and_changes_nothing() -> None:
     loop = OuterLoop(load_arms(None), LoopSettings())
     seconds = loop.warm_up()
     assert seconds > 0.0
-    assert packed_sns_step.signatures  # type: ignore[attr-defined]  # numba's dispatcher
+    assert packed_hard_step.signatures  # type: ignore[attr-defined]  # numba's dispatcher
     assert loop.measured is None
     assert loop.reference is None
     assert loop.run is None
     assert loop.cycle(0.0).reference is None
 
 
-def test_qp_is_refused_in_the_arms_file() -> None:
-    data = {"arms": {"right": {"controller": {"solver": "qp"}}}}
-    with pytest.raises(
-        ConfigError, match=r"arms.right.controller.*solver.*expected sns, dls or pinv"
-    ):
-        build_arms(data, "arms.yaml")
+def test_the_qp_of_an_arms_file_keeps_tight_limits_inside_the_solve(tmp_path: Path) -> None:
+    data = {
+        "arms": {
+            "right": {
+                "model": {"limits": {"joint2": [-0.01, 2.9]}, "velocity_limits": 0.1},
+                "controller": {"solver": "qp", "task_weights": [1.0, 0.01]},
+            }
+        }
+    }
+    arm = build_arms(data, "arms.yaml")["right"]
+    assert arm.solver == "qp"
+    assert arm.priorities == ("position", "orientation")
+    loop = OuterLoop({"right": arm}, LoopSettings(log_dir=tmp_path))
+    feed(loop, np.zeros(7), 0.0)
+    loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
+    events = run_with_servo(loop, 10.05)
+    assert not any("last-resort clamp:" in line for line in events)
+    run = read_run_csv(tmp_path / "paper_ellipse_right.csv")
+    assert np.min(run.joint_references[:, 1]) >= -0.01 - 1e-12
+    assert np.max(np.abs(run.joint_velocities)) <= 0.1 * (1 + 1e-9)
 
 
 def test_dual_arm_urdf_robot_is_driven_as_the_humanoid(tmp_path: Path) -> None:

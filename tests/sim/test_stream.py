@@ -10,12 +10,13 @@ import pytest
 
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
-from pyclik.errors import InvalidInputError
 from pyclik.paper import ellipse_trajectory
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.sim import stream
 from pyclik.sim.batch import simulate_batch
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
+from pyclik.sim.runlog import read_run_csv
+from pyclik.sim.simulation import simulate
 from pyclik.sim.stream import simulate_to_csv
 
 ARM = humanoid_arm("right")
@@ -98,6 +99,12 @@ def test_memory_does_not_grow_with_the_run(tmp_path: Path, monkeypatch: pytest.M
     assert long < 1.5 * short, (short, long)
 
 
-def test_qp_is_refused(tmp_path: Path) -> None:
-    with pytest.raises(InvalidInputError, match="qp"):
-        simulate_to_csv(ClikController(ARM, solver="qp"), ELLIPSE, tmp_path / "x.csv")
+def test_the_streamed_qp_is_the_reference_qp(tmp_path: Path) -> None:
+    # The compiled QP kernel against daqp, through ClikController.step, over a run.
+    controller = ClikController(ARM, solver="qp", priorities=("position", "orientation"))
+    simulate_to_csv(controller, ELLIPSE, tmp_path / "x.csv", chunk_steps=300)
+    expected = simulate(controller, ELLIPSE)
+    streamed = read_run_csv(tmp_path / "x.csv")
+    np.testing.assert_allclose(
+        streamed.joint_velocities, expected.joint_velocities, rtol=0.0, atol=1e-9
+    )

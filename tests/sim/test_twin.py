@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from pyclik.control.controller import ClikController
-from pyclik.errors import InvalidInputError
 from pyclik.paper import DAMPING_SQ, GAINS_KP2, ellipse_trajectory
 from pyclik.paper.humanoid import HumanoidDimensions, humanoid_arm
 from pyclik.paper.runs import hard_arm
@@ -61,10 +60,13 @@ def test_hard_solver_keeps_references_inside_and_the_physics_within_its_overshoo
     assert -1e-4 < run.limit_margin < 1e-3
 
 
-def test_qp_is_refused() -> None:
+def test_the_qp_drives_the_twin_with_its_references_inside_the_limits() -> None:
     controller = ClikController(ARM, solver="qp", gains=GAINS_KP2, damping_sq=DAMPING_SQ)
-    with pytest.raises(InvalidInputError, match="qp"):
-        simulate_physics(controller, TRAJECTORY, MujocoPlant(ARM), duration=0.1)
+    run = simulate_physics(controller, TRAJECTORY, MujocoPlant(ARM), duration=1.0)
+    references = run.result.joint_references
+    assert np.all(np.isfinite(run.result.joint_velocities))
+    assert np.all(references >= ARM.lower - 1e-9)
+    assert np.all(references <= ARM.upper + 1e-9)
 
 
 def _hard_start(arm: SerialChain, feedforward: str) -> PhysicsRun:

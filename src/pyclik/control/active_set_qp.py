@@ -59,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from pyclik._jit import inline_jit, no_allocation_jit
+from pyclik._jit import inline_jit, jit, no_allocation_jit
 from pyclik._validation import as_array, as_positive, as_vector
 from pyclik.control._checks import as_interval
 from pyclik.control.qp import DEFAULT_DAMPING, QpResult
@@ -151,8 +151,11 @@ class QpSolution:
     iterations: int
 
 
+@jit
 def workspace_sizes(n: int, m: int) -> tuple[int, int]:
     """Entries of the float and of the int64 workspaces :func:`qp_kernel` needs.
+
+    Compiled, so that a compiled caller sizes the workspaces it makes by the same rule.
 
     Args:
         n: Variables.
@@ -161,6 +164,7 @@ def workspace_sizes(n: int, m: int) -> tuple[int, int]:
     return 2 * n * n + 7 * n + m, 3 * n + m
 
 
+@jit
 def least_squares_workspace_sizes(n: int) -> tuple[int, int]:
     """Entries of the float and int64 workspaces of :func:`least_squares_qp_kernel`.
 

@@ -31,11 +31,17 @@ import numpy.typing as npt
 
 from pyclik._jit import inline_jit, jit
 from pyclik._validation import as_kernel_array, is_kernel_array
+from pyclik.control.active_set_qp import (
+    DEFAULT_MAX_ITERATIONS,
+    QpStatus,
+    least_squares_qp_kernel,
+    least_squares_workspace_sizes,
+)
 from pyclik.control.bounds import velocity_box_kernel
 from pyclik.control.compiled_sns import sns_kernel
 from pyclik.control.controller import TASK_ROWS, ClikController, OrientationFeedback
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
-from pyclik.control.sns import IntArray
+from pyclik.control.sns import SATURATION_TOLERANCE, IntArray
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.geometry.rotations import GIMBAL_LOCK_TOLERANCE
@@ -126,11 +132,28 @@ def pack_settings(controller: ClikController) -> FloatArray:
     return settings
 
 
+class HardSolver(IntEnum):
+    """The solver a controller's hard settings name (:attr:`Hard.SOLVER`)."""
+
+    NONE = 0
+    """A soft solver (``"pinv"``, ``"dls"``): :func:`clik_step`."""
+    SNS = 1
+    """Strict priorities in the box (:func:`~pyclik.control.compiled_sns.sns_kernel`)."""
+    QP = 2
+    """The weighted tasks in the box
+    (:func:`~pyclik.control.active_set_qp.least_squares_qp_kernel`)."""
+
+
+_QP_SOLVER = float(HardSolver.QP)
+_OPTIMAL = int(QpStatus.OPTIMAL)
+# The kernels compare these floats and ints: numba cannot compare a float with an IntEnum.
+
+
 class Hard(IntEnum):
     """Layout of the hard-limit settings vector of one controller (:func:`pack_hard_settings`)."""
 
-    SNS = 0
-    """1 for ``solver="sns"``, else 0."""
+    SOLVER = 0
+    """A :class:`HardSolver`."""
     THRESHOLD = 1
     """ε of the adaptive damping."""
     SECONDARY = 2
@@ -139,7 +162,9 @@ class Hard(IntEnum):
     """L, the number of priority levels."""
     LEVEL_ENDS = 4
     """Index in the rows after each level, L of :data:`MAX_LEVELS` entries."""
-    ROWS = LEVEL_ENDS + 2
+    WEIGHTS = LEVEL_ENDS + 2
+    """``"qp"``: the weight w_k > 0 of each level, L of :data:`MAX_LEVELS` entries."""
+    ROWS = WEIGHTS + 2
     """Rows of the 6-D task in priority order, 6 entries (the first ``level_ends[L − 1]``
     used)."""
     CURVATURE_COMPENSATION = ROWS + 6
@@ -157,13 +182,16 @@ def pack_hard_settings(controller: ClikController) -> FloatArray:
     """The controller's solver, priorities, ε and acceleration limit as a vector (:class:`Hard`)."""
     n = controller.chain.dof
     hard = np.zeros(HARD_HEAD + n)
-    hard[Hard.SNS] = 1.0 if controller.solver is SolverKind.SNS else 0.0
+    hard[Hard.SOLVER] = {SolverKind.SNS: HardSolver.SNS, SolverKind.QP: HardSolver.QP}.get(
+        controller.solver, HardSolver.NONE
+    )
     hard[Hard.THRESHOLD] = controller.damping_threshold
     hard[Hard.SECONDARY] = 1.0 if controller.objectives else 0.0
     levels = [TASK_ROWS[name] for name in controller.priorities]
     hard[Hard.LEVELS] = len(levels)
     ends = np.cumsum([len(level) for level in levels])
     hard[Hard.LEVEL_ENDS : Hard.LEVEL_ENDS + len(levels)] = ends
+    hard[Hard.WEIGHTS : Hard.WEIGHTS + len(levels)] = controller.task_weights
     rows = [row for level in levels for row in level]
     hard[Hard.ROWS : Hard.ROWS + len(rows)] = rows
     hard[Hard.CURVATURE_COMPENSATION] = 1.0 if controller.curvature_compensation else 0.0
@@ -976,7 +1004,7 @@ def _compensate_curvature(
 
 
 @jit
-def sns_clik_step(
+def hard_clik_step(
     placements: FloatArray,
     axes: FloatArray,
     tool: FloatArray,
@@ -1000,12 +1028,16 @@ def sns_clik_step(
     scales: FloatArray,
     saturated_by: IntArray,
 ) -> bool:
-    """One hard-limit CLIK step, as ``ClikController.step`` with ``solver="sns"``.
+    """One hard-limit CLIK step, as ``ClikController.step`` with ``solver="sns"`` or ``"qp"``.
 
     Kinematics and task velocity as :func:`clik_step` (less the predicted curvature ``ρ/dt``
     where compensated, :func:`_compensate_curvature`), θ̇₀ from the objectives, the box of
     :func:`pyclik.control.bounds.velocity_box_kernel`, SNS over the priority levels
-    (:func:`pyclik.control.compiled_sns.sns_kernel`) and integration, in one call.
+    (:func:`pyclik.control.compiled_sns.sns_kernel`) or the weighted QP
+    (:func:`pyclik.control.active_set_qp.least_squares_qp_kernel`, without θ̇₀, as
+    ``ClikController``'s ``"qp"``) and integration, in one call. The QP reports a scale
+    of 1 for every level, and a joint within
+    :data:`~pyclik.control.sns.SATURATION_TOLERANCE` of a bound as saturated by level 0.
 
     Args:
         placements: The chain's fixed transforms, (n, 4, 4).
@@ -1074,26 +1106,79 @@ def sns_clik_step(
         targets[i] = task[row]
         for j in range(n):
             stacked[i, j] = jacobian[row, j]
-    damping = np.empty(levels + 1)
-    sns_kernel(
-        stacked,
-        targets,
-        level_ends,
-        lower,
-        upper,
-        secondary,
-        hard[Hard.SECONDARY] == 1.0,
-        hard[Hard.THRESHOLD],
-        settings[Setting.DAMPING_SQ],
-        joint_velocity,
-        scales,
-        saturated_by,
-        damping,
-    )
+    damping = np.zeros(levels + 1)
+    if hard[Hard.SOLVER] == _QP_SOLVER:
+        _weighted_solve(stacked, targets, level_ends, hard, settings, lower, upper, joint_velocity)
+        for k in range(levels + 1):
+            scales[k] = 1.0
+        for j in range(n):
+            at_bound = (
+                abs(joint_velocity[j] - lower[j]) <= SATURATION_TOLERANCE
+                or abs(joint_velocity[j] - upper[j]) <= SATURATION_TOLERANCE
+            )
+            saturated_by[j] = 0 if at_bound else -1
+    else:
+        sns_kernel(
+            stacked,
+            targets,
+            level_ends,
+            lower,
+            upper,
+            secondary,
+            hard[Hard.SECONDARY] == 1.0,
+            hard[Hard.THRESHOLD],
+            settings[Setting.DAMPING_SQ],
+            joint_velocity,
+            scales,
+            saturated_by,
+            damping,
+        )
     _report(diagnostics, tool_frame, error, orientation_error, w, cost)
     diagnostics[Diagnostic.USED_SVD] = 1.0 if used_svd else 0.0
     diagnostics[Diagnostic.TASK_DAMPING_SQ] = np.max(damping[:levels])
     return _integrate(joint_velocity, reference, dt if integrate else 0.0)
+
+
+@inline_jit
+def _weighted_solve(
+    stacked: FloatArray,
+    targets: FloatArray,
+    level_ends: IntArray,
+    hard: FloatArray,
+    settings: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    joint_velocity: FloatArray,
+) -> None:
+    """``"qp"``'s θ̇ into ``joint_velocity``: NaN where the solver stops short of the optimum.
+
+    It always reaches it (a box with ``lower <= upper`` is feasible and δ > 0 makes the
+    cost strictly convex); NaN makes the step report a non-finite θ̇ rather than a wrong one.
+    """
+    n = joint_velocity.shape[0]
+    levels = level_ends.shape[0]
+    weights = np.empty(levels)
+    for k in range(levels):
+        weights[k] = hard[Hard.WEIGHTS + k]
+    float_size, int_size = least_squares_workspace_sizes(n)
+    status, _, _ = least_squares_qp_kernel(
+        stacked,
+        targets,
+        level_ends,
+        weights,
+        settings[Setting.DAMPING_SQ],
+        lower,
+        upper,
+        False,
+        DEFAULT_MAX_ITERATIONS,
+        joint_velocity,
+        np.zeros(n, dtype=np.int64),
+        np.empty(float_size),
+        np.empty(int_size, dtype=np.int64),
+    )
+    if status != _OPTIMAL:
+        for j in range(n):
+            joint_velocity[j] = math.nan
 
 
 def pack_constants(controller: ClikController) -> FloatArray:
@@ -1102,7 +1187,7 @@ def pack_constants(controller: ClikController) -> FloatArray:
     The chain's placements (16 n), kernel axes (4 n: axis and kind) and tool (16), its
     position limits q_min and q_max [rad] and velocity limits [rad/s] (n each), then
     :func:`pack_settings` and :func:`pack_hard_settings`: one argument where eight cost
-    about 60 ns each to pass from Python (:func:`packed_clik_step`, :func:`packed_sns_step`).
+    about 60 ns each to pass from Python (:func:`packed_clik_step`, :func:`packed_hard_step`).
 
     Raises:
         InvalidInputError: As :func:`pack_settings`.
@@ -1181,7 +1266,7 @@ def packed_clik_step(
 
 
 @jit
-def packed_sns_step(
+def packed_hard_step(
     constants: FloatArray,
     q: FloatArray,
     desired_position: FloatArray,
@@ -1197,13 +1282,13 @@ def packed_sns_step(
     outputs: FloatArray,
     saturated_by: IntArray,
 ) -> bool:
-    """:func:`sns_clik_step` with the constants in one vector (:func:`pack_constants`).
+    """:func:`hard_clik_step` with the constants in one vector (:func:`pack_constants`).
 
     ``outputs`` holds the diagnostics (:class:`Diagnostic`), then the scale per level.
     """
     n = q.shape[0]
     placements, axes, tool, q_min, q_max, v_max, settings, hard = _unpack_constants(constants, n)
-    return sns_clik_step(
+    return hard_clik_step(
         placements,
         axes,
         tool,
@@ -1241,7 +1326,7 @@ class CompiledStepResult:
         manipulability: ``sqrt(det(J Jᵀ))``.
         joint_limit_cost: W of eq. (10), 0 without joint-limit avoidance.
         used_svd: Whether J was too ill-conditioned for the Cholesky path.
-        saturated: Joints held at a bound of the box (``"sns"``), in index order.
+        saturated: Joints held at a bound of the box (``"sns"``, ``"qp"``), in index order.
         task_scales: Scale of each priority level (``"sns"``), empty otherwise.
         dropped_levels: Priority levels with scale 0 (``"sns"``).
         task_damping_sq: Largest λ² SNS's adaptive damping applied to a task level, 0
@@ -1275,16 +1360,11 @@ class CompiledController:
     """
 
     def __init__(self, controller: ClikController) -> None:
-        if controller.solver is SolverKind.QP:
-            raise InvalidInputError(
-                "compiled step: expected solver 'pinv', 'dls' or 'sns', got 'qp' (daqp is "
-                "called from Python; use ClikController.step)"
-            )
         self.controller = controller
         chain = controller.chain
         self.constants = pack_constants(controller)
         """The controller's chain and settings as the kernels take them (:func:`pack_constants`)."""
-        self._sns = controller.solver is SolverKind.SNS
+        self._hard = controller.hard
         self._outputs = np.zeros(DIAGNOSTICS_SIZE + MAX_LEVELS + 1)
         self._diagnostics = self._outputs[:DIAGNOSTICS_SIZE]
         self._scales = self._outputs[DIAGNOSTICS_SIZE:]
@@ -1317,12 +1397,12 @@ class CompiledController:
             desired: Desired pose and twist.
             reference: Joint reference [rad], (n,), updated in place to
                 ``reference + θ̇·dt`` (the integration of the outer loop); None for none.
-            dt: Control period [s] of that integration; ``"sns"`` needs it (> 0) for its
+            dt: Control period [s] of that integration; a hard solver needs it (> 0) for its
                 box even without ``reference``.
-            previous_velocity: θ̇ of the last period [rad/s], (n,); ``"sns"`` with an
+            previous_velocity: θ̇ of the last period [rad/s], (n,); a hard solver with an
                 acceleration limit needs it, and curvature compensation predicts with it
                 (None: zeros, no compensation).
-            box_position: ``"sns"``: the joint positions [rad], (n,), the box's position and
+            box_position: A hard solver: the joint positions [rad], (n,), the box's position and
                 braking bounds are taken from; default ``q``. An outer loop that integrates
                 a reference the arm lags behind passes that reference, so that
                 ``reference + θ̇ dt`` stays inside the limits.
@@ -1330,7 +1410,7 @@ class CompiledController:
         Raises:
             InvalidInputError: ``desired`` not a :class:`TrajectorySample`; a vector of the
                 wrong size, complex or not numbers; a ``reference`` that is not a writable
-                float64 array; ``"sns"`` without a positive ``dt``, or with an acceleration
+                float64 array; a hard solver without a positive ``dt``, or with an acceleration
                 limit and no ``previous_velocity``.
             NumericalError: θ̇ is not finite; no command is returned.
         """
@@ -1349,8 +1429,8 @@ class CompiledController:
         if box_position is not None and not is_kernel_array(box_position, shape):
             box_position = self._vector("box_position [rad]", box_position)
         joint_velocity = np.empty(shape[0])
-        if self._sns:
-            self._sns_step(
+        if self._hard:
+            self._hard_step(
                 q, desired, reference, dt, previous_velocity, box_position, joint_velocity
             )
             return joint_velocity
@@ -1391,7 +1471,7 @@ class CompiledController:
             f"{given}"
         )
 
-    def _sns_step(
+    def _hard_step(
         self,
         q: FloatArray,
         desired: TrajectorySample,
@@ -1401,11 +1481,12 @@ class CompiledController:
         box_position: FloatArray | None,
         joint_velocity: FloatArray,
     ) -> None:
-        """:meth:`step` through :func:`packed_sns_step`."""
+        """:meth:`step` through :func:`packed_hard_step`."""
         controller = self.controller
         if not dt > 0.0:
             raise InvalidInputError(
-                f"{controller.chain.name}: solver 'sns' needs the control period dt [s] > 0 "
+                f"{controller.chain.name}: solver {str(controller.solver)!r} needs the control "
+                f"period dt [s] > 0 "
                 f"for its joint-velocity box, got {dt!r}"
             )
         if previous_velocity is None:
@@ -1415,7 +1496,7 @@ class CompiledController:
                     "period's θ̇ (n,) with an acceleration limit, got None"
                 )
             previous_velocity = self._no_reference
-        if not packed_sns_step(
+        if not packed_hard_step(
             self.constants,
             q,
             desired.position,
@@ -1432,8 +1513,8 @@ class CompiledController:
             self._saturated_by,
         ):
             raise NumericalError(
-                f"{controller.chain.name}: the compiled SNS step gave a non-finite joint "
-                f"velocity at t = {desired.time:g} s, q = {q.tolist()}"
+                f"{controller.chain.name}: the compiled {str(controller.solver).upper()} step "
+                f"gave a non-finite joint velocity at t = {desired.time:g} s, q = {q.tolist()}"
             )
 
     @property
@@ -1446,10 +1527,11 @@ class CompiledController:
         """Diagnostics of the last :meth:`step`."""
         d = self._diagnostics
         hard: dict[str, Any] = {}
-        if self._sns:
+        if self._hard:
+            hard["saturated"] = tuple(int(j) for j in np.flatnonzero(self._saturated_by >= 0))
+        if self.controller.solver is SolverKind.SNS:
             scales = self._scales[: len(self.controller.priorities)]
-            hard = {
-                "saturated": tuple(int(j) for j in np.flatnonzero(self._saturated_by >= 0)),
+            hard |= {
                 "task_scales": tuple(float(x) for x in scales),
                 "dropped_levels": tuple(int(k) for k in np.flatnonzero(scales == 0.0)),
                 "task_damping_sq": float(d[Diagnostic.TASK_DAMPING_SQ]),

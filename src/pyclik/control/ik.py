@@ -11,7 +11,7 @@ iterate is clipped into the limits (which only removes the rounding of ``q + Δq
 every iterate is inside them. A step costs one or two 6 × 6 Cholesky solves, about 1 µs
 with the kinematics on a 7-joint arm.
 
-The SNS step (:func:`pyclik.control.compiled.sns_clik_step`) is not taken: where the
+The SNS step (:func:`pyclik.control.compiled.hard_clik_step`) is not taken: where the
 projected step stalled, one SNS call (about 13 µs) rescued fewer attempts than one more
 projected step. Over 5,000 targets per robot from random seeds without restarts, the
 first attempt converged on 36.8 / 45.2 / 76.1 / 45.5 / 60.6 % of the humanoid arm / Panda

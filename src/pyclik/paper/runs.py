@@ -245,10 +245,11 @@ def hard_runs(settings: ExperimentSettings) -> list[RunSpec]:
 def simulate_specs(
     specs: Sequence[RunSpec], trajectory: PoseTrajectory, rate_hz: float
 ) -> dict[str, SimulationResult]:
-    """Every run of ``specs`` by key, in order: compiled ones in one batch, ``"qp"`` alone.
+    """Every run of ``specs`` by key, in order: the others in one batch, ``"qp"`` alone.
 
-    ``simulate_batch`` runs the compiled solvers (pinv, DLS, SNS); the QP calls daqp from
-    Python, so its runs go through ``simulate``. A run's result does not depend on its batch.
+    ``simulate_batch`` runs pinv, DLS and SNS; the QP runs through ``simulate``, whose
+    daqp solve is the oracle the compiled QP kernel is held to (to 1e-12 here), so that the
+    report's QP numbers are daqp's. A run's result does not depend on its batch.
     """
     compiled = [spec for spec in specs if spec.solver is not SolverKind.QP]
     batch = simulate_batch(

@@ -17,8 +17,9 @@ hard-limit solver, ``{solver: sns, tasks: [position, orientation], gains: kp2}``
 keeps every command inside the arm's position and velocity limits (and an
 ``acceleration_limit`` if given) by construction, position before orientation where both
 cannot be met. ``solver: dls`` or ``pinv`` (default ``tasks: [pose]``) is the soft CLIK of
-the paper, whose commands the node's last-resort limiter clamps. ``solver: qp`` is refused:
-the node runs the compiled step, which has no QP (:mod:`pyclik.ros.loop`).
+the paper, whose commands the node's last-resort limiter clamps. ``solver: qp`` (default
+``tasks: [position, orientation]`` too, with ``task_weights``) weighs the levels instead of
+ordering them, inside the same box.
 
 A URDF robot's arms come from its URDF (:meth:`pyclik.SerialChain.from_urdf`), named once
 for every arm or in an arm's model, relative to this file; the arms may then have any name
@@ -96,13 +97,7 @@ def build_arms(data: object, source: str = "<arms>") -> dict[str, ClikController
         control = spec.section("controller")
         controller: dict[str, Any] = dict(control.data)
         solver = controller.setdefault("solver", DEFAULT_SOLVER)
-        if solver == "qp":
-            raise control.error(
-                "expected sns, dls or pinv (the ROS controller runs the compiled step, "
-                "which has no QP), got 'qp'",
-                "solver",
-            )
-        if solver == "sns":
+        if solver in ("sns", "qp"):
             controller.setdefault("tasks", list(DEFAULT_TASKS))
         spec.finish()
         setup = build_simulation(

@@ -5,8 +5,8 @@ trajectory; all share the control rate and the number of steps. The runs are spr
 the CPU cores (one thread per core, each running one compiled run at a time, or for large
 batches a compiled ``prange`` loop, :data:`KERNEL_MIN_RUNS`) and each
 follows exactly the loop of :func:`pyclik.sim.simulation.simulate` through
-:func:`pyclik.control.compiled.clik_step` (or, for ``solver="sns"``,
-:func:`pyclik.control.compiled.sns_clik_step`, given the last period's θ̇ for its box,
+:func:`pyclik.control.compiled.clik_step` (or, for ``solver="sns"`` or ``"qp"``,
+:func:`pyclik.control.compiled.hard_clik_step`, given the last period's θ̇ for its box,
 taken at the reference), so a run's result does not depend on the batch it is in. Metrics
 are accumulated on the fly; the full time series are kept only when asked for
 (``record=True``), since 10,000 runs of 1,001 steps would need gigabytes.
@@ -33,17 +33,17 @@ from pyclik.control.compiled import (
     MAX_LEVELS,
     Diagnostic,
     Hard,
+    HardSolver,
     clik_step,
     copy_vector,
     forward_kinematics,
     geometric_jacobian,
+    hard_clik_step,
     pack_hard_settings,
     pack_settings,
-    sns_clik_step,
 )
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import Manipulability
-from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.robot.chain import SerialChain
 from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, IdealPlant, Plant
@@ -92,6 +92,9 @@ class Summary(IntEnum):
 
 
 _SUMMARY_SIZE = 28
+
+_SOFT = float(HardSolver.NONE)
+""":attr:`Hard.SOLVER` of a soft solver, as the float the kernel compares it with."""
 
 # numba.config sets its attributes at import, unknown to its type stubs.
 BATCH_THREADS: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
@@ -179,7 +182,9 @@ def run_steps(
     # are checked on (a lagging plant's θ trails it; with the ideal plant the two are one).
     commanded = np.empty(n)
     diagnostics = np.empty(DIAGNOSTICS_SIZE)
-    sns = hard[Hard.SNS] == 1.0
+    # A hard solver ("sns" or "qp") takes the fused step with the box; the QP's levels all
+    # report scale 1, so the counts of scaled levels below are SNS's alone.
+    sns = hard[Hard.SOLVER] != _SOFT
     levels = int(hard[Hard.LEVELS])
     scales = np.empty(MAX_LEVELS + 1)
     saturated_by = np.empty(n, dtype=np.int64)
@@ -198,7 +203,7 @@ def run_steps(
             copy_vector(reference, recorded_reference[c])
         copy_vector(velocity, previous)
         if sns:
-            finite = sns_clik_step(
+            finite = hard_clik_step(
                 placements,
                 axes,
                 tool,
@@ -917,12 +922,6 @@ def simulate_batch(
     decay = np.array([model[0] for model in models])
     delay = np.array([model[1] for model in models], dtype=np.int64)
     settings = np.array([pack_settings(controller) for controller in controllers])
-    for controller in controllers:
-        if controller.solver is SolverKind.QP:
-            raise InvalidInputError(
-                "simulate_batch: expected solvers pinv, dls or sns, got qp (daqp runs from "
-                "Python; use simulate)"
-            )
     hard = np.array([pack_hard_settings(controller) for controller in controllers])
 
     stacked = list(chains.values())

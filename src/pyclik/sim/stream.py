@@ -20,8 +20,7 @@ import numpy as np
 
 from pyclik.control.compiled import DIAGNOSTICS_SIZE, pack_hard_settings, pack_settings
 from pyclik.control.controller import ClikController
-from pyclik.control.solvers import SolverKind
-from pyclik.errors import InvalidInputError, NumericalError
+from pyclik.errors import NumericalError
 from pyclik.sim.batch import (
     Summary,
     fresh_summary,
@@ -97,8 +96,7 @@ def simulate_to_csv(
     metrics those of ``simulate`` (to rounding), in memory bounded by ``chunk_steps``.
 
     Args:
-        controller: Solver ``"pinv"``, ``"dls"`` or ``"sns"`` (``"qp"`` runs in Python:
-            use ``simulate``).
+        controller: The controller, any solver.
         trajectory: Desired pose and twist over time.
         path: The CSV file to write.
         q0: Initial joint positions [rad], default zeros.
@@ -113,15 +111,11 @@ def simulate_to_csv(
             view of ``pyclik simulate --view``).
 
     Raises:
-        InvalidInputError: On a bad ``q0``, rate, duration, solver or plant.
+        InvalidInputError: On a bad ``q0``, rate, duration or plant.
         UnreachableError: A desired position lies beyond the chain's reach; nothing ran.
         NumericalError: θ̇ became non-finite.
     """
     chain = controller.chain
-    if controller.solver is SolverKind.QP:
-        raise InvalidInputError(
-            "simulate_to_csv: expected solvers pinv, dls or sns, got qp (use simulate)"
-        )
     q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
     time = sample_times(trajectory.duration if duration is None else duration, rate_hz)
     dt = 1.0 / rate_hz

@@ -2,7 +2,7 @@
 
 :func:`~pyclik.sim.simulation.simulate` takes any plant, this one included, through the
 reference controller. :func:`simulate_physics` runs the same loop as the ROS outer loop
-(:mod:`pyclik.ros.loop`) does on hardware: the compiled step, and for ``"sns"`` the
+(:mod:`pyclik.ros.loop`) does on hardware: the compiled step, and for a hard solver the
 joint-velocity box taken at the commanded reference, which the arm lags behind, so that
 ``q_ref + θ̇ dt`` stays inside the limits. It also records what only physics has: the
 joint velocities and torques, and the extremes of every joint over every physics step.
@@ -16,7 +16,6 @@ import numpy as np
 
 from pyclik.control.compiled import DIAGNOSTICS_SIZE, CompiledController
 from pyclik.control.controller import ClikController
-from pyclik.control.solvers import SolverKind
 from pyclik.sim.batch import recorded_result
 from pyclik.sim.mujoco_plant import MujocoPlant, overshoot
 from pyclik.sim.simulation import DEFAULT_RATE_HZ, SimulationResult
@@ -119,11 +118,11 @@ def simulate_physics(
 ) -> PhysicsRun:
     """Run the compiled CLIK step at ``rate_hz`` on ``plant``.
 
-    Each period: sample ``X_d, V_d``, compute θ̇ at the measured θ (the box of ``"sns"``
-    at the reference), integrate ``q_ref += θ̇ dt`` and let the physics run for ``dt``.
+    Each period: sample ``X_d, V_d``, compute θ̇ at the measured θ (the box of a hard
+    solver at the reference), integrate ``q_ref += θ̇ dt`` and let the physics run for ``dt``.
 
     Args:
-        controller: Solver pinv, dls or sns (the compiled step has no ``"qp"``).
+        controller: The controller, any solver.
         trajectory: Desired pose and twist over time.
         plant: The physics twin, built for ``controller.chain``.
         q0: Initial joint positions [rad], default zeros.
@@ -132,7 +131,7 @@ def simulate_physics(
         label: Name of the run.
 
     Raises:
-        InvalidInputError: Solver ``"qp"``, a bad ``q0``, rate or duration.
+        InvalidInputError: A bad ``q0``, rate or duration.
         UnreachableError: A desired position lies beyond the chain's reach.
         NumericalError: θ̇ or the physics became non-finite.
     """
@@ -149,7 +148,7 @@ def simulate_physics(
     diagnostics = np.empty((steps, DIAGNOSTICS_SIZE))
     q = plant.reset(q)
     reference, previous = q.copy(), np.zeros(n)
-    hard = controller.solver is SolverKind.SNS
+    hard = controller.hard
     task_scale_min = 1.0
     for k in range(steps):
         positions[k], references[k] = q, reference
