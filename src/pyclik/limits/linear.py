@@ -1,0 +1,45 @@
+"""LinearLimit: fixed rows ``G v ≤ h``, the seam for the polygon and collision limits to come.
+
+The QP takes the rows as they are. SNS does not: it saturates joints against a box, and a
+general row is not a joint, so a stack with a LinearLimit is refused by SNS with an error
+that says so (``docs/architecture.md``, "Tasks and limits").
+"""
+
+from __future__ import annotations
+
+from pyclik._validation import as_array
+from pyclik.errors import InvalidInputError
+from pyclik.limits.base import Inequalities, Limit
+from pyclik.robot.configuration import Configuration
+from pyclik.robot.tree import KinematicTree
+
+
+class LinearLimit(Limit):
+    """Rows ``G v ≤ h`` on the joint velocity ``v``.
+
+    Args:
+        matrix: G, (m, n_v), in the units of ``h`` per unit of ``v``.
+        bound: h, (m,).
+        name: The limit's name in messages.
+
+    Raises:
+        InvalidInputError: G not 2-D, h not one value per row of G, or values not finite.
+    """
+
+    def __init__(self, matrix: object, bound: object, *, name: str = "linear limit") -> None:
+        super().__init__(name)
+        self.matrix = as_array(f"{name}: G", matrix, (None, None))
+        self.bound = as_array(f"{name}: h", bound, (self.matrix.shape[0],))
+
+    def check(self, tree: KinematicTree) -> None:
+        """Raise if the limit does not fit ``tree`` (:meth:`Limit.check`)."""
+        if self.matrix.shape[1] != tree.n_v:
+            raise InvalidInputError(
+                f"{self.name}: G has {self.matrix.shape[1]} columns, expected n_v = "
+                f"{tree.n_v} of tree {tree.name!r}"
+            )
+
+    def inequalities(self, configuration: Configuration, dt: float) -> Inequalities:
+        """``(G, h)``, the same at every step (:meth:`Limit.inequalities`)."""
+        del configuration, dt
+        return self.matrix, self.bound

@@ -1,0 +1,341 @@
+"""The compiled step of a stack, in the pieces a dispatch module puts together.
+
+A step is: the forward pass (:func:`begin`), each task's ``fill`` writing its rows of ``J``
+and ``e`` (the dispatch module's loop over the task table, :mod:`pyclik.stack.dispatch`),
+then :func:`finish_sns`: ``v = feed_forward + K_p e`` row by row, the rows scaled by
+``sqrt(w)``, the box of :func:`pyclik.control.bounds.velocity_box_kernel`, the joint-limit
+gradient as θ̇₀ and :func:`pyclik.control.compiled_sns.sns_kernel`, the single-arm step's
+kernels. :func:`finish_qp_terms` ends the step with the QP's ``(H, f)`` and box instead, for
+a QP kernel taking ``(H, f, lower, upper, G, h)``.
+
+Every array is a view of the packed buffers (:mod:`pyclik.stack.packing`) or of the step's
+scratch: the pieces allocate nothing but what ``sns_kernel`` does.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from pyclik._jit import inline_jit
+from pyclik.control.bounds import velocity_box_kernel
+from pyclik.control.compiled_sns import all_finite, sns_kernel
+from pyclik.robot import tree_kernels
+from pyclik.stack.packing import SOLVER_SIZE, TABLE_WIDTH, Column, Header, SolverSetting
+from pyclik.typing import FloatArray, IntArray
+
+
+@inline_jit
+def unpack(ints: IntArray, floats: FloatArray) -> Any:
+    """Views of the packed buffers: the tree, the table, the row terms and the settings."""
+    n = ints[Header.JOINTS]
+    m = ints[Header.FRAMES]
+    tasks = ints[Header.TASKS]
+    levels = ints[Header.LEVELS]
+    rows = ints[Header.ROWS]
+    start = ints[Header.JOINT_PARENTS]
+    parents = ints[start : start + n]
+    start = ints[Header.FRAME_JOINTS]
+    frame_joints = ints[start : start + m]
+    start = ints[Header.LEVEL_ENDS]
+    level_ends = ints[start : start + levels]
+    start = ints[Header.TABLE]
+    table = ints[start : start + tasks * TABLE_WIDTH].reshape((tasks, TABLE_WIDTH))
+    task_ints = ints[ints[Header.TASK_INTS] :]
+    start = ints[Header.JOINT_PLACEMENTS]
+    placements = floats[start : start + 16 * n].reshape((n, 4, 4))
+    axes = floats[start + 16 * n : start + 20 * n].reshape((n, 4))
+    start = ints[Header.FRAME_PLACEMENTS]
+    frame_placements = floats[start : start + 16 * m].reshape((m, 4, 4))
+    start = ints[Header.BODIES]
+    masses = floats[start : start + n + 1]
+    coms = floats[start + n + 1 : start + 4 * (n + 1)].reshape((n + 1, 3))
+    start = ints[Header.LIMITS]
+    limits = floats[start : start + 4 * n].reshape((4, n))
+    start = ints[Header.ROW_TERMS]
+    terms = floats[start : start + 3 * rows].reshape((3, rows))
+    task_floats = floats[ints[Header.TASK_FLOATS] :]
+    start = ints[Header.SOLVER]
+    settings = floats[start : start + SOLVER_SIZE]
+    start += SOLVER_SIZE
+    normalisation = floats[start : start + 2 * n].reshape((2, n))
+    return (
+        parents,
+        frame_joints,
+        level_ends,
+        table,
+        task_ints,
+        placements,
+        axes,
+        frame_placements,
+        masses,
+        coms,
+        limits,
+        terms,
+        task_floats,
+        settings,
+        normalisation,
+    )
+
+
+@inline_jit
+def carve_work(ints: IntArray, work: FloatArray) -> Any:
+    """The step's scratch arrays, views of ``work`` (:func:`pyclik.stack.packing.work_size`).
+
+    Returns:
+        Joint poses (n + 1, 4, 4), frame poses (m, 4, 4), J (M, n_v), v (M,), e (M,), a
+        scratch Jacobian (6, n_v), a scratch pose (4, 4), the box's lower and upper bounds
+        and θ̇₀ (n_v each).
+    """
+    n = ints[Header.JOINTS]
+    m = ints[Header.FRAMES]
+    n_v = ints[Header.VELOCITIES]
+    rows = ints[Header.ROWS]
+    joint_poses = work[: 16 * (n + 1)].reshape((n + 1, 4, 4))
+    offset = 16 * (n + 1)
+    frame_poses = work[offset : offset + 16 * m].reshape((m, 4, 4))
+    offset += 16 * m
+    jacobian = work[offset : offset + rows * n_v].reshape((rows, n_v))
+    offset += rows * n_v
+    velocity = work[offset : offset + rows]
+    error = work[offset + rows : offset + 2 * rows]
+    offset += 2 * rows
+    scratch = work[offset : offset + 6 * n_v].reshape((6, n_v))
+    offset += 6 * n_v
+    pose = work[offset : offset + 16].reshape((4, 4))
+    offset += 16
+    bounds = work[offset : offset + 3 * n_v].reshape((3, n_v))
+    return joint_poses, frame_poses, jacobian, velocity, error, scratch, pose, bounds
+
+
+@inline_jit
+def begin(ints: IntArray, floats: FloatArray, work: FloatArray, q: FloatArray) -> Any:
+    """The forward pass at ``q``; returns what the fills read and write.
+
+    Returns:
+        The kinematics tuple every ``fill`` takes (:data:`pyclik.tasks.base.KINEMATICS_FIELDS`),
+        the task table, the tasks' integers and floats, and the stacked J and e to fill.
+    """
+    floating = ints[Header.FLOATING] == 1
+    (
+        parents,
+        frame_joints,
+        _,
+        table,
+        task_ints,
+        placements,
+        axes,
+        frame_placements,
+        masses,
+        coms,
+        _,
+        _,
+        task_floats,
+        _,
+        _,
+    ) = unpack(ints, floats)
+    joint_poses, frame_poses, jacobian, _, error, scratch, pose, _ = carve_work(ints, work)
+    tree_kernels.forward_pass(
+        q,
+        floating,
+        parents,
+        placements,
+        axes,
+        frame_joints,
+        frame_placements,
+        joint_poses,
+        frame_poses,
+    )
+    kinematics = (
+        q,
+        floating,
+        parents,
+        axes,
+        frame_joints,
+        masses,
+        coms,
+        joint_poses,
+        frame_poses,
+        scratch,
+        pose,
+    )
+    return kinematics, table, task_ints, task_floats, jacobian, error
+
+
+@inline_jit
+def task_rows(
+    t: int,
+    table: IntArray,
+    task_ints: IntArray,
+    task_floats: FloatArray,
+    jacobian: FloatArray,
+    error: FloatArray,
+) -> Any:
+    """Task ``t``'s kind, its integers and floats, and its rows of J and e."""
+    first = table[t, Column.FIRST_ROW]
+    last = first + table[t, Column.ROWS]
+    start = table[t, Column.INT_OFFSET]
+    numbers = task_ints[start : start + table[t, Column.INT_COUNT]]
+    start = table[t, Column.FLOAT_OFFSET]
+    values = task_floats[start : start + table[t, Column.FLOAT_COUNT]]
+    return table[t, Column.KIND], numbers, values, jacobian[first:last], error[first:last]
+
+
+@inline_jit
+def _task_velocity(
+    ints: IntArray,
+    floats: FloatArray,
+    work: FloatArray,
+    q: FloatArray,
+    previous_velocity: FloatArray,
+    box_position: FloatArray,
+    dt: float,
+    outputs: FloatArray,
+) -> Any:
+    """``v = feed_forward + K_p e`` with the rows scaled by sqrt(w), the box and θ̇₀.
+
+    Writes the errors into ``outputs`` and returns what the solvers read: the weighted J
+    and v, the level ends, the box's lower and upper bounds, θ̇₀ and the settings.
+    """
+    n = ints[Header.JOINTS]
+    n_v = ints[Header.VELOCITIES]
+    rows = ints[Header.ROWS]
+    levels = ints[Header.LEVELS]
+    _, _, level_ends, _, _, _, _, _, _, _, limits, terms, _, settings, normalisation = unpack(
+        ints, floats
+    )
+    _, _, jacobian, velocity, error, _, _, bounds = carve_work(ints, work)
+    errors_at = 3 * levels + 2
+    for i in range(rows):
+        outputs[errors_at + i] = error[i]
+        root = math.sqrt(terms[2, i])
+        velocity[i] = root * (terms[1, i] + terms[0, i] * error[i])
+        for c in range(n_v):
+            jacobian[i, c] = root * jacobian[i, c]
+    offset = n_v - n
+    lower, upper, secondary = bounds[0], bounds[1], bounds[2]
+    for c in range(n_v):
+        lower[c] = -math.inf
+        upper[c] = math.inf
+        secondary[c] = 0.0
+    if ints[Header.HAS_BOX] == 1:
+        velocity_box_kernel(
+            box_position,
+            limits[0],
+            limits[1],
+            limits[2],
+            limits[3],
+            previous_velocity[offset:],
+            dt,
+            lower[offset:],
+            upper[offset:],
+        )
+    if ints[Header.HAS_SECONDARY] == 1:
+        # Joint-limit avoidance, minimised: θ̇₀ = −β ∂W/∂θ (eq. 10–11).
+        beta = settings[SolverSetting.JOINT_LIMIT_GAIN]
+        first_joint = q.shape[0] - n
+        for j in range(n):
+            scaled = (q[first_joint + j] - normalisation[0, j]) * normalisation[1, j]
+            secondary[offset + j] = -beta * (2.0 * scaled * normalisation[1, j])
+    return jacobian, velocity, level_ends, lower, upper, secondary, settings
+
+
+@inline_jit
+def _residuals(
+    jacobian: FloatArray,
+    velocity: FloatArray,
+    level_ends: IntArray,
+    joint_velocity: FloatArray,
+    residuals: FloatArray,
+) -> None:
+    """``‖J_k v − v_k‖`` of each level (rows already weighted) into ``residuals``."""
+    first = 0
+    for k in range(level_ends.shape[0]):
+        total = 0.0
+        for i in range(first, level_ends[k]):
+            value = -velocity[i]
+            for c in range(joint_velocity.shape[0]):
+                value += jacobian[i, c] * joint_velocity[c]
+            total += value * value
+        residuals[k] = math.sqrt(total)
+        first = level_ends[k]
+
+
+@inline_jit
+def finish_sns(
+    ints: IntArray,
+    floats: FloatArray,
+    work: FloatArray,
+    q: FloatArray,
+    previous_velocity: FloatArray,
+    box_position: FloatArray,
+    dt: float,
+    joint_velocity: FloatArray,
+    outputs: FloatArray,
+    saturated_by: IntArray,
+) -> bool:
+    """The rest of an SNS step once the tasks have filled J and e; whether v is finite."""
+    levels = ints[Header.LEVELS]
+    jacobian, velocity, level_ends, lower, upper, secondary, settings = _task_velocity(
+        ints, floats, work, q, previous_velocity, box_position, dt, outputs
+    )
+    sns_kernel(
+        jacobian,
+        velocity,
+        level_ends,
+        lower,
+        upper,
+        secondary,
+        ints[Header.HAS_SECONDARY] == 1,
+        settings[SolverSetting.THRESHOLD],
+        settings[SolverSetting.DAMPING_SQ],
+        joint_velocity,
+        outputs[: levels + 1],
+        saturated_by,
+        outputs[levels + 1 : 2 * levels + 2],
+    )
+    _residuals(jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :])
+    return all_finite(joint_velocity)
+
+
+@inline_jit
+def finish_qp_terms(
+    ints: IntArray,
+    floats: FloatArray,
+    work: FloatArray,
+    q: FloatArray,
+    previous_velocity: FloatArray,
+    box_position: FloatArray,
+    dt: float,
+    hessian: FloatArray,
+    gradient: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    outputs: FloatArray,
+) -> None:
+    """The QP of the step once the tasks have filled J and e: ``H``, ``f`` and the box.
+
+    ``H = 2 (Jᵀ W J + δ I)`` and ``f = −2 Jᵀ W v`` (:func:`pyclik.stack.solvers.qp_matrices`),
+    the box into ``lower`` and ``upper``: what a QP kernel ``(H, f, lower, upper, G, h)``
+    takes.
+    """
+    n_v = ints[Header.VELOCITIES]
+    rows = ints[Header.ROWS]
+    jacobian, velocity, _, box_lower, box_upper, _, settings = _task_velocity(
+        ints, floats, work, q, previous_velocity, box_position, dt, outputs
+    )
+    damping = settings[SolverSetting.DAMPING_SQ]
+    for a in range(n_v):
+        lower[a] = box_lower[a]
+        upper[a] = box_upper[a]
+        value = 0.0
+        for i in range(rows):
+            value += jacobian[i, a] * velocity[i]
+        gradient[a] = -2.0 * value
+        for b in range(a + 1):
+            value = 0.0
+            for i in range(rows):
+                value += jacobian[i, a] * jacobian[i, b]
+            value = 2.0 * value + (2.0 * damping if a == b else 0.0)
+            hessian[a, b] = value
+            hessian[b, a] = value

@@ -1,0 +1,362 @@
+"""Stack.pack(): a stack's objects turned into flat arrays once, for the compiled step.
+
+Two buffers hold everything a step reads (one argument each, where a dozen would cost
+about 60 ns apiece to pass from Python):
+
+- ``ints`` (int64): a header (:class:`Header`) of sizes and offsets, the tree's joint
+  parents and frame joints, the level ends, the **task table** (one row per task,
+  :class:`Column`: kind, level, first row, rows, and where its own integers and floats are)
+  and the tasks' integers (frame and joint indices, modes);
+- ``floats`` (float64): the tree's placements, axes, inertials and limits, the **row
+  terms** (each row's gain K_p, feed-forward and weight), the tasks' floats (targets), the
+  solver's settings and the secondary objective's.
+
+A task's target changes without repacking: :meth:`PackedStack.refresh` writes every task's
+floats and feed-forward into their places again (Python per task, once per change of
+targets, never inside the step).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from pyclik.control.objectives import JointLimitAvoidance
+from pyclik.errors import InvalidInputError
+from pyclik.limits.box import JointBox
+from pyclik.stack.stack import Stack
+from pyclik.tasks.base import Task
+from pyclik.typing import FloatArray, IntArray
+
+
+class Header(IntEnum):
+    """The header of ``ints``: sizes, then offsets into ``ints`` and ``floats``."""
+
+    JOINTS = 0
+    FRAMES = 1
+    FLOATING = 2
+    VELOCITIES = 3
+    TASKS = 4
+    LEVELS = 5
+    ROWS = 6
+    HAS_BOX = 7
+    HAS_SECONDARY = 8
+    JOINT_PARENTS = 9
+    """Offset in ``ints`` of the joint parents (n)."""
+    FRAME_JOINTS = 10
+    """Offset in ``ints`` of the frame joints (m)."""
+    LEVEL_ENDS = 11
+    """Offset in ``ints`` of the row after each level (L)."""
+    TABLE = 12
+    """Offset in ``ints`` of the task table (T × :data:`TABLE_WIDTH`)."""
+    TASK_INTS = 13
+    """Offset in ``ints`` of the tasks' integers."""
+    JOINT_PLACEMENTS = 14
+    """Offset in ``floats`` of the joint placements (16 n), then the kernel axes (4 n)."""
+    FRAME_PLACEMENTS = 15
+    """Offset in ``floats`` of the frame placements (16 m)."""
+    BODIES = 16
+    """Offset in ``floats`` of the body masses (n + 1), then their centres (3 (n + 1))."""
+    LIMITS = 17
+    """Offset in ``floats`` of q_min, q_max, v_max, a_max (n each)."""
+    ROW_TERMS = 18
+    """Offset in ``floats`` of the gains, feed-forwards and weights (M each)."""
+    TASK_FLOATS = 19
+    """Offset in ``floats`` of the tasks' floats."""
+    SOLVER = 20
+    """Offset in ``floats`` of :class:`SolverSetting`, then θ_mean and 1/(θ_max − θ_min)
+    (n each)."""
+
+
+HEADER_SIZE = len(Header)
+
+
+class Column(IntEnum):
+    """The columns of the task table."""
+
+    KIND = 0
+    """The kind's id in the dispatch module's ``KINDS``."""
+    LEVEL = 1
+    FIRST_ROW = 2
+    ROWS = 3
+    INT_OFFSET = 4
+    """Where the task's integers start, relative to :attr:`Header.TASK_INTS`."""
+    INT_COUNT = 5
+    FLOAT_OFFSET = 6
+    """Where the task's floats start, relative to :attr:`Header.TASK_FLOATS`."""
+    FLOAT_COUNT = 7
+
+
+TABLE_WIDTH = len(Column)
+
+
+class SolverSetting(IntEnum):
+    """The solver's settings in ``floats``, from :attr:`Header.SOLVER`."""
+
+    THRESHOLD = 0
+    """ε of SNS's adaptive damping."""
+    DAMPING_SQ = 1
+    """λ²_max of SNS, δ of the QP."""
+    JOINT_LIMIT_GAIN = 2
+    """β of the joint-limit avoidance (0 without)."""
+
+
+SOLVER_SIZE = len(SolverSetting)
+
+
+@dataclass(frozen=True, eq=False)
+class OutputLayout:
+    """Where a step's diagnostics are in its ``outputs`` vector.
+
+    Attributes:
+        levels: L.
+        rows: M.
+    """
+
+    levels: int
+    rows: int
+
+    @property
+    def scales(self) -> slice:
+        """Each level's SNS scale, then θ̇₀'s (L + 1)."""
+        return slice(0, self.levels + 1)
+
+    @property
+    def damping(self) -> slice:
+        """Each level's λ², then θ̇₀'s (L + 1)."""
+        return slice(self.levels + 1, 2 * self.levels + 2)
+
+    @property
+    def residuals(self) -> slice:
+        """Each level's ``‖diag(sqrt(w)) (J_k v − v_k)‖`` (L)."""
+        return slice(2 * self.levels + 2, 3 * self.levels + 2)
+
+    @property
+    def errors(self) -> slice:
+        """Every task's error e, stacked (M)."""
+        return slice(3 * self.levels + 2, 3 * self.levels + 2 + self.rows)
+
+    @property
+    def size(self) -> int:
+        """The length of ``outputs``."""
+        return 3 * self.levels + 2 + self.rows
+
+
+@dataclass(frozen=True, eq=False)
+class PackedStack:
+    """A stack as flat arrays (module docstring).
+
+    Attributes:
+        stack: The stack packed.
+        ints: The integer buffer.
+        floats: The float buffer.
+        work: Scratch the step carves its arrays from (never read across steps).
+        outputs: The layout of a step's ``outputs``.
+        row_starts: Each task's first row.
+        float_starts: Each task's first float in ``floats``.
+    """
+
+    stack: Stack
+    ints: IntArray
+    floats: FloatArray
+    work: FloatArray
+    outputs: OutputLayout
+    row_starts: tuple[int, ...]
+    float_starts: tuple[int, ...]
+
+    @property
+    def level_ends(self) -> tuple[int, ...]:
+        """The row after each level."""
+        start = int(self.ints[Header.LEVEL_ENDS])
+        return tuple(int(e) for e in self.ints[start : start + self.outputs.levels])
+
+    def weighted_rows(self) -> tuple[FloatArray, FloatArray]:
+        """The last step's ``diag(sqrt(w)) J`` (M, n_v) and ``diag(sqrt(w)) v`` (M,), views.
+
+        Where :func:`pyclik.stack.kernels.carve_work` puts them in :attr:`work`.
+        """
+        tree = self.stack.tree
+        n_v, rows = tree.n_v, self.outputs.rows
+        start = 16 * (tree.joint_count + 1) + 16 * len(tree.frame_names)
+        jacobian = self.work[start : start + rows * n_v].reshape(rows, n_v)
+        return jacobian, self.work[start + rows * n_v : start + rows * n_v + rows]
+
+    def refresh(self) -> None:
+        """Write every task's target and feed-forward into ``floats`` again."""
+        floats = self.floats
+        terms = int(self.ints[Header.ROW_TERMS])
+        rows = self.outputs.rows
+        for task, first, start in zip(
+            self.stack.tasks, self.row_starts, self.float_starts, strict=True
+        ):
+            values = task.kernel_floats()
+            floats[start : start + values.shape[0]] = values
+            floats[terms + rows + first : terms + rows + first + task.rows] = task.feed_forward
+
+    def update(self, time: float) -> None:
+        """Move the tasks that follow a trajectory to ``time`` [s] and write their targets."""
+        moved = [task.update(time) for task in self.stack.tasks]
+        if any(moved):
+            self.refresh()
+
+
+def work_size(stack: Stack) -> int:
+    """The length of a step's scratch (:func:`pyclik.stack.kernels.carve_work`)."""
+    tree = stack.tree
+    n, m, n_v, rows = tree.joint_count, len(tree.frame_names), tree.n_v, stack.rows
+    return 16 * (n + 1) + 16 * m + rows * n_v + 2 * rows + 6 * n_v + 16 + 3 * n_v
+
+
+def joint_limit_settings(stack: Stack) -> tuple[float, FloatArray, FloatArray]:
+    """β, θ_mean and 1/(θ_max − θ_min) of the stack's secondary objective (β 0 without).
+
+    Raises:
+        InvalidInputError: An objective the compiled step does not know: it knows one
+            :class:`~pyclik.control.objectives.JointLimitAvoidance`.
+    """
+    n = stack.tree.joint_count
+    if not stack.objectives:
+        return 0.0, np.zeros(n), np.zeros(n)
+    objective = stack.objectives[0]
+    if len(stack.objectives) > 1 or not isinstance(objective, JointLimitAvoidance):
+        raise InvalidInputError(
+            "compiled stack: expected at most one JointLimitAvoidance objective, got "
+            f"{[o.name for o in stack.objectives]} (the others run in Stack.solve)"
+        )
+    mean, inverse_span = objective.normalisation
+    return objective.gain, mean, inverse_span
+
+
+def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
+    """The stack as flat arrays, with each task's kind numbered as in ``kinds``.
+
+    Raises:
+        InvalidInputError: A task whose kind is not in ``kinds`` (not registered), or an
+            objective the compiled step does not know (:func:`joint_limit_settings`).
+    """
+    tree = stack.tree
+    tasks = stack.tasks
+    n = tree.joint_count
+    beta, mean, inverse_span = joint_limit_settings(stack)
+    level_of = [k for k, level in enumerate(stack.levels) for _ in level]
+    table = np.zeros((len(tasks), TABLE_WIDTH), dtype=np.int64)
+    task_ints: list[int] = []
+    task_floats: list[FloatArray] = []
+    row = 0
+    float_count = 0
+    for t, task in enumerate(tasks):
+        table[t, Column.KIND] = _kind_id(task, kinds)
+        values = np.asarray(task.kernel_floats(), dtype=np.float64)
+        numbers = task.kernel_ints(tree)
+        table[t, Column.LEVEL] = level_of[t]
+        table[t, Column.FIRST_ROW] = row
+        table[t, Column.ROWS] = task.rows
+        table[t, Column.INT_OFFSET] = len(task_ints)
+        table[t, Column.INT_COUNT] = len(numbers)
+        table[t, Column.FLOAT_OFFSET] = float_count
+        table[t, Column.FLOAT_COUNT] = values.shape[0]
+        task_ints.extend(numbers)
+        task_floats.append(values)
+        row += task.rows
+        float_count += values.shape[0]
+    level_ends = np.cumsum([sum(task.rows for task in level) for level in stack.levels])
+
+    ints = _Buffer(HEADER_SIZE)
+    header = np.zeros(HEADER_SIZE, dtype=np.int64)
+    header[Header.JOINT_PARENTS] = ints.add(tree.joint_parents)
+    header[Header.FRAME_JOINTS] = ints.add(tree.frame_joints)
+    header[Header.LEVEL_ENDS] = ints.add(level_ends)
+    header[Header.TABLE] = ints.add(table)
+    header[Header.TASK_INTS] = ints.add(np.array(task_ints, dtype=np.int64))
+
+    floats = _Buffer(0)
+    box = stack.box
+    if box is not None and not isinstance(box, JointBox):
+        raise InvalidInputError(
+            f"compiled stack: expected the box of a JointBox, got {box.name!r} "
+            f"({type(box).__name__}), which has no kernel"
+        )
+    accelerations = box.accelerations(tree) if box is not None else np.full(n, np.inf)
+    header[Header.JOINT_PLACEMENTS] = floats.add(tree.joint_placements)
+    floats.add(tree.kernel_axes)
+    header[Header.FRAME_PLACEMENTS] = floats.add(tree.frame_placements)
+    header[Header.BODIES] = floats.add(tree.body_masses)
+    floats.add(tree.body_coms)
+    header[Header.LIMITS] = floats.add(tree.lower)
+    floats.add(tree.upper)
+    floats.add(tree.velocity_limits)
+    floats.add(accelerations)
+    header[Header.ROW_TERMS] = floats.add(np.concatenate([task.gain for task in tasks]))
+    floats.add(np.concatenate([task.feed_forward for task in tasks]))
+    floats.add(np.concatenate([np.full(task.rows, task.weight) for task in tasks]))
+    header[Header.TASK_FLOATS] = floats.add(
+        np.concatenate(task_floats) if task_floats else np.zeros(0)
+    )
+    settings = np.zeros(SOLVER_SIZE)
+    settings[SolverSetting.THRESHOLD] = stack.threshold
+    settings[SolverSetting.DAMPING_SQ] = stack.damping_sq
+    settings[SolverSetting.JOINT_LIMIT_GAIN] = beta
+    header[Header.SOLVER] = floats.add(settings)
+    floats.add(mean)
+    floats.add(inverse_span)
+
+    header[Header.JOINTS] = n
+    header[Header.FRAMES] = len(tree.frame_names)
+    header[Header.FLOATING] = 1 if tree.floating_base else 0
+    header[Header.VELOCITIES] = tree.n_v
+    header[Header.TASKS] = len(tasks)
+    header[Header.LEVELS] = len(stack.levels)
+    header[Header.ROWS] = stack.rows
+    header[Header.HAS_BOX] = 1 if box is not None else 0
+    header[Header.HAS_SECONDARY] = 1 if stack.objectives else 0
+    int_buffer = ints.array(np.int64)
+    int_buffer[:HEADER_SIZE] = header
+    float_buffer = floats.array(np.float64)
+    task_start = int(header[Header.TASK_FLOATS])
+    return PackedStack(
+        stack=stack,
+        ints=int_buffer,
+        floats=float_buffer,
+        work=np.zeros(work_size(stack)),
+        outputs=OutputLayout(len(stack.levels), stack.rows),
+        row_starts=tuple(int(r) for r in table[:, Column.FIRST_ROW]),
+        float_starts=tuple(task_start + int(f) for f in table[:, Column.FLOAT_OFFSET]),
+    )
+
+
+def _kind_id(task: Task, kinds: tuple[str, ...]) -> int:
+    """The id of ``task``'s kind in ``kinds``, or raise naming the task."""
+    if task.kind not in kinds:
+        raise InvalidInputError(
+            f"task {task.name!r}: its kind {task.kind!r} is not registered (register_task in "
+            f"its file; registered: {', '.join(kinds)})"
+        )
+    return kinds.index(task.kind)
+
+
+class _Buffer:
+    """Arrays laid end to end, each flattened, their offsets recorded."""
+
+    def __init__(self, start: int) -> None:
+        self.parts: list[npt.NDArray[Any]] = []
+        self.size = start
+
+    def add(self, values: npt.NDArray[Any]) -> int:
+        """Append ``values`` flattened; return where they start."""
+        offset = self.size
+        self.parts.append(np.ravel(values))
+        self.size += int(np.size(values))
+        return offset
+
+    def array(self, dtype: type[np.generic]) -> npt.NDArray[Any]:
+        """The buffer, with the first ``start`` entries zero (a header to fill)."""
+        result = np.zeros(self.size, dtype=dtype)
+        offset = self.size - sum(int(part.size) for part in self.parts)
+        for part in self.parts:
+            result[offset : offset + part.size] = part
+            offset += part.size
+        return result

@@ -1,0 +1,134 @@
+"""The solvers of a stack (numpy reference): they see only stacked rows, a box and ``G v ≤ h``.
+
+No solver knows a task kind: each takes the levels as :class:`~pyclik.stack.stack.StackedRows`
+(``J``, ``v`` and the weight of each row, and where each level ends).
+
+- **SNS** (strict priorities): the tasks of a level weighed by scaling their rows by
+  ``sqrt(w)`` (the least-squares solution of the level is then the weighted one), solved by
+  :func:`pyclik.control.sns.sns_solve` inside the box; the secondary velocity is its last
+  level. It takes no linear rows: SNS saturates joints, and a row of ``G`` is not a joint.
+- **QP** (weights, no priorities): ``min Σ w ‖J v − v_d‖² + δ ‖v‖²`` over every row of every
+  level, inside the box and the rows ``G v ≤ h``, by daqp
+  (:func:`pyclik.control.qp.weighted_qp_matrices` gives ``H`` and ``f``).
+- **Soft** (the paper's eq. 6–7, no limits): level by level the damped (or pseudo-)
+  inverse of the level restricted to the null space of the levels above (Siciliano &
+  Slotine 1991), then ``N θ̇₀``. With one level this is ``J# v + N θ̇₀`` exactly as
+  :class:`~pyclik.control.controller.ClikController` computes it.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pyclik.control.qp import INFINITY, MissingDependencyError, weighted_qp_matrices
+from pyclik.control.sns import SATURATION_TOLERANCE, SnsProblem, SnsResult, sns_solve
+from pyclik.control.solvers import damped_least_squares, null_space_projector, pseudoinverse
+from pyclik.errors import NumericalError
+from pyclik.limits.base import Box, Inequalities
+from pyclik.robot.kinematics import thin_svd
+from pyclik.typing import FloatArray
+
+if TYPE_CHECKING:
+    from pyclik.stack.stack import StackedRows
+
+
+def weighted_levels(rows: StackedRows) -> list[tuple[FloatArray, FloatArray]]:
+    """``(diag(sqrt(w)) J_k, diag(sqrt(w)) v_k)`` of each level: the weights in the rows."""
+    result = []
+    for jacobian, velocity, weights in rows.levels():
+        root = np.sqrt(weights)
+        result.append((root[:, None] * jacobian, root * velocity))
+    return result
+
+
+def solve_sns(
+    rows: StackedRows,
+    box: Box,
+    secondary: FloatArray | None,
+    threshold: float,
+    max_damping_sq: float,
+) -> SnsResult:
+    """SNS over the levels inside the box, ``secondary`` (θ̇₀) as its last level."""
+    return sns_solve(
+        weighted_levels(rows),
+        box[0],
+        box[1],
+        secondary=secondary,
+        threshold=threshold,
+        max_damping_sq=max_damping_sq,
+    )
+
+
+def qp_matrices(rows: StackedRows, box: Box, damping: float) -> tuple[FloatArray, FloatArray]:
+    """``(H, f)`` of daqp's ``½ vᵀ H v + fᵀ v`` for ``Σ w ‖J v − v_d‖² + δ ‖v‖²``."""
+    problem = SnsProblem.check(weighted_levels(rows), box[0], box[1], None, 1.0, 0.0)
+    return weighted_qp_matrices(problem, np.ones(len(rows.level_ends)), damping)
+
+
+def solve_qp(rows: StackedRows, box: Box, inequalities: Inequalities, damping: float) -> FloatArray:
+    """The weighted QP over every row inside the box and ``G v ≤ h``, by daqp.
+
+    Raises:
+        MissingDependencyError: daqp is not installed.
+        NumericalError: daqp reports no optimal solution (infeasible rows ``G v ≤ h``).
+    """
+    try:
+        import daqp
+    except ImportError as exc:
+        raise MissingDependencyError(
+            "stack solver 'qp': needs daqp, which is not installed; install the extra with "
+            "`pip install pyclik[qp]`"
+        ) from exc
+    hessian, gradient = qp_matrices(rows, box, damping)
+    matrix, bound = inequalities
+    upper = np.concatenate([np.clip(box[1], -INFINITY, INFINITY), bound])
+    lower = np.concatenate([np.clip(box[0], -INFINITY, INFINITY), np.full(bound.shape, -INFINITY)])
+    velocity, _, exit_flag, _ = daqp.solve(hessian, gradient, matrix, upper, lower)
+    if exit_flag != 1:
+        raise NumericalError(
+            f"stack solver 'qp': daqp found no optimal solution (exit flag {exit_flag}, "
+            f"expected 1) for {hessian.shape[0]} velocities, {rows.velocity.shape[0]} task rows "
+            f"and {bound.shape[0]} rows G v <= h"
+        )
+    result: FloatArray = np.clip(np.asarray(velocity, dtype=np.float64), box[0], box[1])
+    return result
+
+
+def solve_soft(
+    rows: StackedRows, secondary: FloatArray | None, damping_sq: float | None
+) -> FloatArray:
+    """The paper's eq. (6) (``damping_sq`` None) or (7), level by level, plus ``N θ̇₀``."""
+    levels = weighted_levels(rows)
+    n = rows.jacobian.shape[1]
+    velocity = np.zeros(n)
+    projector: FloatArray | None = None
+    for jacobian, target in levels:
+        restricted = jacobian if projector is None else jacobian @ projector
+        svd = thin_svd(restricted)
+        inverse = (
+            pseudoinverse(svd) if damping_sq is None else damped_least_squares(svd, damping_sq)
+        )
+        residual = target if projector is None else target - jacobian @ velocity
+        velocity = inverse @ residual if projector is None else velocity + inverse @ residual
+        step = null_space_projector(svd)
+        projector = step if projector is None else projector @ step
+    if secondary is not None and projector is not None:
+        velocity = velocity + projector @ secondary
+    return velocity
+
+
+def saturated_columns(velocity: FloatArray, box: Box) -> tuple[int, ...]:
+    """The columns of ``velocity`` at a bound of ``box`` (:data:`SATURATION_TOLERANCE`)."""
+    lower, upper = box
+    at_bound = (np.abs(velocity - lower) <= SATURATION_TOLERANCE) | (
+        np.abs(velocity - upper) <= SATURATION_TOLERANCE
+    )
+    return tuple(int(j) for j in np.flatnonzero(at_bound))
+
+
+def active_rows(velocity: FloatArray, inequalities: Inequalities) -> tuple[int, ...]:
+    """The rows of ``G v ≤ h`` that hold with equality (:data:`SATURATION_TOLERANCE`)."""
+    matrix, bound = inequalities
+    return tuple(int(i) for i in np.flatnonzero(matrix @ velocity >= bound - SATURATION_TOLERANCE))

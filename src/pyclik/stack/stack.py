@@ -1,0 +1,410 @@
+"""Stack: priority levels of tasks, hard limits over all of them, and one solve.
+
+A :class:`Stack` holds, for one :class:`~pyclik.robot.tree.KinematicTree`,
+
+- levels of tasks in decreasing priority (:mod:`pyclik.tasks`), the tasks of a level
+  weighted against each other;
+- limits (:mod:`pyclik.limits`): at most one box, any number of linear rows ``G v ≤ h``;
+- optionally the paper's secondary objectives (:mod:`pyclik.control.objectives`), kept as a
+  null-space gradient ``θ̇₀ = Σ sense·β·∇f``, SNS's last level, so that eq. (6)–(7) stay
+  exactly the paper's.
+
+Everything that can be wrong with the stack is checked when it is built (:meth:`Stack.__init__`),
+before the first step, with a one-line error naming the task, frame or limit.
+
+:meth:`Stack.solve` is the numpy reference: each task computes its error and Jacobian from
+one :class:`~pyclik.robot.configuration.Configuration`, the levels are stacked into
+``(J_k, v_k, w_k)`` with ``v = feed_forward + K_p e`` (:meth:`Stack.stacked_rows`) and a
+solver of :mod:`pyclik.stack.solvers`, which knows no task kind, solves them.
+:class:`pyclik.stack.compiled.CompiledStack` runs the same step in one compiled call.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pyclik._validation import as_choice, as_non_negative, as_positive, as_vector
+from pyclik.control.objectives import Objective
+from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ, DEFAULT_THRESHOLD
+from pyclik.control.solvers import SolverKind
+from pyclik.errors import InvalidInputError
+from pyclik.limits.base import Box, Inequalities, Limit
+from pyclik.robot.configuration import Configuration
+from pyclik.robot.kinematics import thin_svd
+from pyclik.robot.tree import KinematicTree
+from pyclik.stack import solvers
+from pyclik.tasks.base import Task
+from pyclik.typing import FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class StackedRows:
+    """The levels of a stack at one configuration, as every solver takes them.
+
+    Attributes:
+        jacobian: Every task's J stacked, level by level, (M, n_v).
+        velocity: Their task velocities ``feed_forward + K_p e``, (M,).
+        weights: The weight of each row's task, (M,).
+        error: Their errors e, (M,).
+        level_ends: The row after each level, (L,).
+    """
+
+    jacobian: FloatArray
+    velocity: FloatArray
+    weights: FloatArray
+    error: FloatArray
+    level_ends: tuple[int, ...]
+
+    def levels(self) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
+        """``(J_k, v_k, w_k)`` of each level, views of the stacked arrays."""
+        starts = (0, *self.level_ends[:-1])
+        return [
+            (self.jacobian[a:b], self.velocity[a:b], self.weights[a:b])
+            for a, b in zip(starts, self.level_ends, strict=True)
+        ]
+
+
+@dataclass(frozen=True, eq=False)
+class StackResult:
+    """The joint velocity of one step of a stack, and what the step could not do.
+
+    Attributes:
+        joint_velocity: v [rad/s, m/s], (n_v,).
+        task_errors: Each task's error e at the step's configuration, in stack order.
+        level_scales: SNS: the scale of each level in [0, 1], below 1 where the limits
+            allowed only part of it; empty for the other solvers.
+        dropped_levels: SNS: the levels with scale 0.
+        level_damping_sq: SNS: the λ² its adaptive damping applied to each level, 0 where
+            the level was inverted undamped.
+        level_residuals: ``‖diag(sqrt(w)) (J_k v − v_k)‖`` of each level: 0 where the level
+            is met, every solver.
+        saturated: Columns of ``v`` at a bound of the box, in index order.
+        active_inequalities: Rows of the stacked ``G v ≤ h`` that hold with equality
+            (:data:`~pyclik.control.sns.SATURATION_TOLERANCE`).
+        objective_values: The value of each secondary objective.
+    """
+
+    joint_velocity: FloatArray
+    task_errors: tuple[FloatArray, ...]
+    level_scales: tuple[float, ...]
+    dropped_levels: tuple[int, ...]
+    level_damping_sq: tuple[float, ...]
+    level_residuals: tuple[float, ...]
+    saturated: tuple[int, ...]
+    active_inequalities: tuple[int, ...]
+    objective_values: tuple[float, ...]
+
+
+class Stack:
+    """Tasks in priority levels and hard limits on one tree, checked once.
+
+    Args:
+        tree: The robot.
+        levels: The priority levels, highest first; each a sequence of tasks (weighted
+            within the level) or a single task.
+        limits: Hard limits over every level: at most one box
+            (:class:`~pyclik.limits.box.JointBox`), any number of linear rows.
+        objectives: The paper's secondary objectives, as a null-space gradient after the
+            last level (:mod:`pyclik.control.objectives`), evaluated with the first level's
+            Jacobian; for a fixed base only.
+        threshold: ε of SNS's adaptive damping [units of J].
+        damping_sq: λ²: SNS's λ²_max, the DLS inverse's λ², the QP's weight δ of ``‖v‖²``.
+
+    Raises:
+        InvalidInputError: No level, an empty level, a task twice, a task on a frame or
+            joint the tree lacks, a relative task between frames no joint connects, a level
+            with more rows than the joints that move its tasks, two boxes, a limit that
+            does not fit the tree, objectives on a floating base or for another number of
+            joints, or damping settings out of range.
+    """
+
+    def __init__(
+        self,
+        tree: KinematicTree,
+        levels: Sequence[Sequence[Task] | Task],
+        *,
+        limits: Sequence[Limit] = (),
+        objectives: Sequence[Objective] = (),
+        threshold: float = DEFAULT_THRESHOLD,
+        damping_sq: float = DEFAULT_MAX_DAMPING_SQ,
+    ) -> None:
+        self.tree = tree
+        self.levels: tuple[tuple[Task, ...], ...] = tuple(
+            (level,) if isinstance(level, Task) else tuple(level) for level in levels
+        )
+        self.limits = tuple(limits)
+        self.objectives = tuple(objectives)
+        self.threshold = as_positive("threshold (ε)", threshold)
+        self.damping_sq = as_non_negative("damping_sq (λ²)", damping_sq)
+        self._check_levels()
+        self._check_limits()
+        self._check_objectives()
+
+    @property
+    def tasks(self) -> tuple[Task, ...]:
+        """Every task, level by level: the order of :attr:`StackResult.task_errors`."""
+        return tuple(task for level in self.levels for task in level)
+
+    @property
+    def rows(self) -> int:
+        """M, the rows of every level together."""
+        return sum(task.rows for task in self.tasks)
+
+    @property
+    def box(self) -> Limit | None:
+        """The limit that gives the box, if any."""
+        boxes = [limit for limit in self.limits if limit.gives_box]
+        return boxes[0] if boxes else None
+
+    def _check_levels(self) -> None:
+        if not self.levels:
+            raise InvalidInputError(f"stack on {self.tree.name!r}: expected at least one level")
+        seen: set[int] = set()
+        for k, level in enumerate(self.levels):
+            if not level:
+                raise InvalidInputError(f"stack on {self.tree.name!r}: level {k} has no task")
+            columns: set[int] = set()
+            for task in level:
+                if not isinstance(task, Task):
+                    raise InvalidInputError(
+                        f"stack on {self.tree.name!r}: level {k}: expected tasks, got "
+                        f"{type(task).__name__}"
+                    )
+                if id(task) in seen:
+                    raise InvalidInputError(f"task {task.name!r} is in the stack twice")
+                seen.add(id(task))
+                task.check(self.tree)
+                columns.update(int(c) for c in task.columns(self.tree))
+            rows = sum(task.rows for task in level)
+            if rows > len(columns):
+                raise InvalidInputError(
+                    f"level {k} ({', '.join(repr(task.name) for task in level)}): {rows} "
+                    f"equality rows, but only {len(columns)} joint velocities move its tasks; "
+                    "move some tasks to a level below"
+                )
+
+    def _check_limits(self) -> None:
+        boxes = 0
+        for limit in self.limits:
+            if not isinstance(limit, Limit):
+                raise InvalidInputError(
+                    f"stack on {self.tree.name!r}: expected limits, got {type(limit).__name__}"
+                )
+            limit.check(self.tree)
+            boxes += 1 if limit.gives_box else 0
+        if boxes > 1:
+            raise InvalidInputError(
+                f"stack on {self.tree.name!r}: expected at most one box limit, got {boxes}"
+            )
+
+    def _check_objectives(self) -> None:
+        if not self.objectives:
+            return
+        if self.tree.floating_base:
+            raise InvalidInputError(
+                f"objectives: the paper's objectives are defined on a fixed base; tree "
+                f"{self.tree.name!r} floats"
+            )
+        for objective in self.objectives:
+            if objective.dof is not None and objective.dof != self.tree.joint_count:
+                raise InvalidInputError(
+                    f"objectives: {objective.name} is defined for {objective.dof} joints, but "
+                    f"{self.tree.name!r} has {self.tree.joint_count}"
+                )
+
+    def update(self, time: float) -> None:
+        """Move every task that follows a trajectory to time ``time`` [s]."""
+        for task in self.tasks:
+            task.update(time)
+
+    def stacked_rows(self, configuration: Configuration) -> StackedRows:
+        """Each task's J, ``v = feed_forward + K_p e`` and weight, stacked level by level."""
+        tasks = self.tasks
+        errors = [task.error(configuration) for task in tasks]
+        return StackedRows(
+            jacobian=np.vstack([task.jacobian(configuration) for task in tasks]),
+            velocity=np.concatenate(
+                [task.feed_forward + task.gain * e for task, e in zip(tasks, errors, strict=True)]
+            ),
+            weights=np.concatenate([np.full(task.rows, task.weight) for task in tasks]),
+            error=np.concatenate(errors),
+            level_ends=tuple(np.cumsum([sum(t.rows for t in level) for level in self.levels])),
+        )
+
+    def secondary_velocity(
+        self, configuration: Configuration, rows: StackedRows
+    ) -> tuple[FloatArray | None, tuple[float, ...]]:
+        """θ̇₀ = Σ sense·β·∇f of the objectives (None without any), and their values.
+
+        Each objective is evaluated as the single-arm controller evaluates it, with the
+        first level's Jacobian and its SVD.
+        """
+        if not self.objectives:
+            return None, ()
+        jacobian = rows.levels()[0][0]
+        svd = thin_svd(jacobian)
+        q = configuration.joint_positions
+        secondary = np.zeros(self.tree.n_v)
+        values = []
+        for objective in self.objectives:
+            value, gradient = objective.evaluate(q, jacobian, svd)
+            values.append(value)
+            secondary += (int(objective.sense) * objective.gain) * gradient
+        return secondary, tuple(values)
+
+    def limits_at(
+        self,
+        configuration: Configuration,
+        dt: float,
+        previous_velocity: FloatArray,
+        box_position: FloatArray,
+    ) -> tuple[Box, Inequalities]:
+        """The box (infinite without one) and the stacked rows ``G v ≤ h`` of the limits."""
+        n_v = self.tree.n_v
+        box: Box = (np.full(n_v, -np.inf), np.full(n_v, np.inf))
+        matrices = [np.zeros((0, n_v))]
+        bounds = [np.zeros(0)]
+        for limit in self.limits:
+            given = limit.box(configuration, dt, previous_velocity, box_position)
+            if given is not None:
+                box = given
+            rows = limit.inequalities(configuration, dt)
+            if rows is not None:
+                matrices.append(rows[0])
+                bounds.append(rows[1])
+        return box, (np.vstack(matrices), np.concatenate(bounds))
+
+    def solve(
+        self,
+        configuration: Configuration,
+        dt: float | None = None,
+        *,
+        solver: str = SolverKind.SNS,
+        previous_velocity: object = None,
+        box_position: object = None,
+        time: float | None = None,
+    ) -> StackResult:
+        """One step: the joint velocity that best meets the levels inside the limits.
+
+        The numpy reference of :class:`pyclik.stack.compiled.CompiledStack`.
+
+        Args:
+            configuration: The measured state.
+            dt: Control period [s], > 0; the limits need it.
+            solver: ``"sns"`` (strict priorities inside the box), ``"qp"`` (one weighted
+                cost inside the box and the linear rows, daqp), or the paper's soft
+                ``"dls"`` / ``"pinv"`` (eq. 6–7 with priorities; they take no limits).
+            previous_velocity: v of the last period (n_v,) [rad/s]: the acceleration limit
+                needs it; default zeros.
+            box_position: Joint positions (n,) the box's position bounds are taken at,
+                default the configuration's.
+            time: If given, the trajectories' time [s]: tasks that follow one move there
+                first (:meth:`update`).
+
+        Raises:
+            InvalidInputError: An unknown solver; a hard solver without a positive ``dt``;
+                SNS with linear rows; a soft solver with limits; vectors of the wrong size.
+            MissingDependencyError: ``"qp"`` without daqp.
+            NumericalError: The QP found no solution.
+        """
+        kind = SolverKind(as_choice("solver", solver, tuple(SolverKind)))
+        if time is not None:
+            self.update(time)
+        rows = self.stacked_rows(configuration)
+        secondary, values = self.secondary_velocity(configuration, rows)
+        errors = _split(rows.error, [task.rows for task in self.tasks])
+        if kind in (SolverKind.PSEUDOINVERSE, SolverKind.DAMPED_LEAST_SQUARES):
+            if self.limits:
+                raise InvalidInputError(
+                    f"solver {str(kind)!r}: the paper's soft solvers take no limits; this stack "
+                    f"has {[limit.name for limit in self.limits]} (use 'sns' or 'qp')"
+                )
+            damping = self.damping_sq if kind is SolverKind.DAMPED_LEAST_SQUARES else None
+            velocity = solvers.solve_soft(rows, secondary, damping)
+            return _result(velocity, rows, errors, values)
+        period = as_positive(f"solver {str(kind)!r}: dt [s]", dt)
+        tree = self.tree
+        previous = (
+            np.zeros(tree.n_v)
+            if previous_velocity is None
+            else tree.check_velocity(previous_velocity, "previous_velocity")
+        )
+        at = (
+            configuration.joint_positions
+            if box_position is None
+            else _joint_vector(tree, box_position, "box_position")
+        )
+        box, inequalities = self.limits_at(configuration, period, previous, at)
+        if kind is SolverKind.SNS:
+            if inequalities[0].shape[0]:
+                raise InvalidInputError(
+                    f"solver 'sns': saturates joints against a box and takes no linear rows "
+                    f"G v <= h; this stack has {[lim.name for lim in self.limits]} (use 'qp')"
+                )
+            sns = solvers.solve_sns(rows, box, secondary, self.threshold, self.damping_sq)
+            return _result(
+                sns.joint_velocity,
+                rows,
+                errors,
+                values,
+                box=box,
+                scales=tuple(float(s) for s in sns.task_scales),
+                damping=tuple(float(d) for d in sns.damping_sq[: len(self.levels)]),
+            )
+        if secondary is not None:
+            raise InvalidInputError(
+                "solver 'qp': the weighted QP takes no secondary objectives; use 'sns'"
+            )
+        velocity = solvers.solve_qp(rows, box, inequalities, max(self.damping_sq, 1e-12))
+        return _result(velocity, rows, errors, values, box=box, inequalities=inequalities)
+
+
+def _joint_vector(tree: KinematicTree, value: object, name: str) -> FloatArray:
+    """``value`` as one finite entry per joint of ``tree``, or raise naming ``name``."""
+    return as_vector(
+        f"{name} (joints of {tree.name}, n = {tree.joint_count})", value, tree.joint_count
+    )
+
+
+def _split(values: FloatArray, sizes: Sequence[int]) -> tuple[FloatArray, ...]:
+    """``values`` cut into consecutive pieces of ``sizes``."""
+    ends = np.cumsum(sizes)
+    return tuple(values[end - size : end].copy() for end, size in zip(ends, sizes, strict=True))
+
+
+def _result(
+    velocity: FloatArray,
+    rows: StackedRows,
+    errors: tuple[FloatArray, ...],
+    values: tuple[float, ...],
+    *,
+    box: Box | None = None,
+    inequalities: Inequalities | None = None,
+    scales: tuple[float, ...] = (),
+    damping: tuple[float, ...] = (),
+) -> StackResult:
+    """The step's result with the diagnostics every solver shares."""
+    residuals = tuple(
+        float(np.linalg.norm(np.sqrt(w) * (jacobian @ velocity - v)))
+        for jacobian, v, w in rows.levels()
+    )
+    saturated: tuple[int, ...] = ()
+    if box is not None:
+        saturated = solvers.saturated_columns(velocity, box)
+    active: tuple[int, ...] = ()
+    if inequalities is not None:
+        active = solvers.active_rows(velocity, inequalities)
+    return StackResult(
+        joint_velocity=velocity,
+        task_errors=errors,
+        level_scales=scales,
+        dropped_levels=tuple(k for k, s in enumerate(scales) if s == 0.0),
+        level_damping_sq=damping,
+        level_residuals=residuals,
+        saturated=saturated,
+        active_inequalities=active,
+        objective_values=values,
+    )

@@ -1,0 +1,166 @@
+"""What a task is: an error and its Jacobian at a configuration, a gain, a weight; and the registry.
+
+A task asks the joint velocity ``v`` (n_v,) for ``J v = feed_forward + K_p e``: its error
+``e`` (k,) is what is left to do (target minus actual), its Jacobian ``J`` (k, n_v) maps
+``v`` to the rate of change of the measured quantity, so that ``ė = −J v`` for a fixed
+target and the feedback ``K_p e`` closes the loop (the CLIK law ``V_d + K_p (X_d − X)``). The
+weight ``w`` weighs a task against the others of its priority level (SNS: rows scaled by
+``sqrt(w)``) or of the whole stack (the QP: ``w ‖J v − v_d‖²``).
+
+Each task is two things, in its own file:
+
+- a class, deriving from :class:`Task`, that checks itself against the tree when a stack is
+  built, computes ``e`` and ``J`` in plain numpy from a
+  :class:`~pyclik.robot.configuration.Configuration` (the reference the tests hold the
+  kernels to), and packs what its kernel needs into integers and floats;
+- a compiled ``fill(kinematics, ints, floats, jacobian, error)`` (an ``@inline_jit``
+  function), which writes the task's rows of the stacked ``J`` and ``e`` from the step's one
+  forward pass. ``kinematics`` is the tuple :data:`KINEMATICS_FIELDS` names; ``ints`` and
+  ``floats`` are the task's own slices of the packed buffers (what :meth:`Task.kernel_ints`
+  and :meth:`Task.kernel_floats` gave); ``jacobian`` (k, n_v) and ``error`` (k,) are its rows.
+
+The file registers its kind (:func:`register_task`), which binds the class's
+:attr:`Task.kind` to the module holding ``fill``: the compiled step dispatches on it
+(:mod:`pyclik.stack.dispatch`).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar, NoReturn
+
+import numpy as np
+
+from pyclik._validation import as_gain_vector, as_positive
+from pyclik.errors import InvalidInputError
+from pyclik.robot.configuration import Configuration
+from pyclik.robot.tree import KinematicTree
+from pyclik.typing import FloatArray, IntArray
+
+KINEMATICS_FIELDS = (
+    "q",
+    "floating",
+    "joint_parents",
+    "joint_axes",
+    "frame_joints",
+    "body_masses",
+    "body_coms",
+    "joint_poses",
+    "frame_poses",
+    "scratch",
+    "pose",
+)
+"""The tuple every ``fill`` kernel receives first, in this order: the configuration (n_q,),
+whether the base floats, the tree's kernel arrays (:mod:`pyclik.robot.tree_kernels`), the
+step's forward pass (joint and frame poses), a scratch Jacobian (6, n_v) and a scratch pose
+(4, 4), both free for the task to overwrite."""
+
+_REGISTRY: dict[str, str] = {}
+
+
+def register_task(kind: str, module: str) -> None:
+    """Bind task kind ``kind`` to the module whose ``fill`` kernel computes its rows.
+
+    Called once by the file that defines the task (``register_task(MyTask.kind,
+    __name__)``). Registering a kind again with the same module is a no-op.
+
+    Raises:
+        InvalidInputError: ``kind`` is not an identifier, or is registered to another module.
+    """
+    if not kind.isidentifier():
+        raise InvalidInputError(f"register_task: expected an identifier as kind, got {kind!r}")
+    known = _REGISTRY.get(kind)
+    if known is not None and known != module:
+        raise InvalidInputError(
+            f"register_task: kind {kind!r} is registered to {known} already, not {module}"
+        )
+    _REGISTRY[kind] = module
+
+
+def registered_kinds() -> tuple[tuple[str, str], ...]:
+    """Every registered ``(kind, module)``, in the order of registration."""
+    return tuple(_REGISTRY.items())
+
+
+class Task(ABC):
+    """A task on a kinematic tree: an error, its Jacobian, a gain and a weight.
+
+    Args:
+        name: The task's name, used in messages and diagnostics.
+        rows: k, the number of rows.
+        gain: K_p [1/s], one value or one per row, >= 0.
+        weight: w > 0 against the other tasks of its level (SNS) or stack (QP).
+
+    Raises:
+        InvalidInputError: A gain of the wrong size or negative, a weight that is not
+            positive.
+    """
+
+    kind: ClassVar[str]
+    """The registered kind whose kernel fills this task's rows (:func:`register_task`)."""
+
+    def __init__(self, name: str, rows: int, gain: object, weight: float) -> None:
+        self.name = name
+        self.gain: FloatArray = as_gain_vector(f"{name}: gain (K_p) [1/s]", gain, rows)
+        self.weight = as_positive(f"{name}: weight", weight)
+        self.feed_forward: FloatArray = np.zeros(rows)
+        """The task velocity asked beside the feedback, (k,): a trajectory's twist."""
+
+    @property
+    def rows(self) -> int:
+        """k, the number of rows of ``e`` and ``J``."""
+        return int(self.gain.shape[0])
+
+    @abstractmethod
+    def check(self, tree: KinematicTree) -> None:
+        """Raise if the task cannot run on ``tree``; the message names the task.
+
+        Raises:
+            InvalidInputError: An unknown frame or joint, or a quantity no joint moves.
+        """
+
+    @abstractmethod
+    def columns(self, tree: KinematicTree) -> IntArray:
+        """The columns of ``v`` that can move the task: at most this many rows can be met."""
+
+    @abstractmethod
+    def error(self, configuration: Configuration) -> FloatArray:
+        """The error e (k,): the target minus the measured quantity, in the units of its rows."""
+
+    @abstractmethod
+    def jacobian(self, configuration: Configuration) -> FloatArray:
+        """The Jacobian J (k, n_v): the rate of the measured quantity per unit ``v``."""
+
+    @abstractmethod
+    def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
+        """The integers the task's ``fill`` kernel reads (frame or joint indices, a mode)."""
+
+    @abstractmethod
+    def kernel_floats(self) -> FloatArray:
+        """The floats the task's ``fill`` kernel reads (its target), 1-D."""
+
+    def update(self, time: float) -> bool:
+        """Move the target to time ``time`` [s]; whether it moves with time at all.
+
+        A task that follows a trajectory sets its target and feed-forward here; the others
+        keep theirs and return False.
+        """
+        del time
+        return False
+
+    def _unknown(self, what: str, tree: KinematicTree, exc: InvalidInputError) -> NoReturn:
+        """Raise ``exc`` again with the task's name and what it looked up."""
+        raise InvalidInputError(f"task {self.name!r}: {what}: {exc}") from None
+
+
+def joint_columns_of_frames(tree: KinematicTree, frames: tuple[int, ...]) -> IntArray:
+    """The columns of ``v`` that move any of ``frames`` (indices): their joints and ancestors."""
+    columns: set[int] = set()
+    for frame in frames:
+        joint = int(tree.frame_joints[frame])
+        while joint >= 0:
+            columns.add(tree.joint_offset + joint)
+            joint = int(tree.joint_parents[joint])
+        if tree.floating_base:
+            columns.update(range(tree.joint_offset))
+    return np.array(sorted(columns), dtype=np.int64)

@@ -1,0 +1,207 @@
+"""FrameTask: the pose, position or orientation of one frame, fixed or along a trajectory.
+
+The error is today's CLIK error (:mod:`pyclik.control.controller`): ``p_d − p`` [m] for the
+position rows and the log map ``log(R_d Rᵀ)`` [rad] for the orientation rows, both in the
+world frame; the Jacobian is the frame's (``J v = [ṗ; ω]``, linear rows first). Following a
+:class:`~pyclik.trajectory.pose.PoseTrajectory`, the target is its pose at the step's time
+and the feed-forward its twist ``V_d = [ṗ_d; ω_d]``, so that a stack of one pose task is
+eq. (6)–(7)'s ``V_d + K_p (X_d − X)``.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+
+from pyclik._jit import inline_jit
+from pyclik._validation import as_array, as_choice
+from pyclik.control.compiled import so3_log_of_product
+from pyclik.errors import InvalidInputError
+from pyclik.geometry.rotations import rotation_error
+from pyclik.robot import tree_kernels as kernels
+from pyclik.robot.chain import check_rigid
+from pyclik.robot.configuration import Configuration
+from pyclik.robot.tree import KinematicTree
+from pyclik.tasks.base import Task, joint_columns_of_frames, register_task
+from pyclik.trajectory.pose import PoseTrajectory
+from pyclik.typing import FloatArray, IntArray
+
+
+class FrameRows(IntEnum):
+    """Which rows of a frame's 6-D pose a task takes (the kernel's mode integer)."""
+
+    POSE = 0
+    """All six: position [m] then orientation [rad]."""
+    POSITION = 1
+    """The three position rows [m]."""
+    ORIENTATION = 2
+    """The three orientation rows [rad]."""
+
+
+ROW_NAMES = {
+    "pose": FrameRows.POSE,
+    "position": FrameRows.POSITION,
+    "orientation": FrameRows.ORIENTATION,
+}
+"""The ``rows`` argument's names."""
+
+FIRST_ROW = {FrameRows.POSE: 0, FrameRows.POSITION: 0, FrameRows.ORIENTATION: 3}
+"""The first row of the 6-D pose each mode takes."""
+
+ROW_COUNT = {FrameRows.POSE: 6, FrameRows.POSITION: 3, FrameRows.ORIENTATION: 3}
+"""The number of rows each mode takes."""
+
+
+class FrameTask(Task):
+    """Drive frame ``frame`` to a target pose (all of it, its position or its orientation).
+
+    Args:
+        frame: The frame's name in the tree.
+        target: A fixed target pose in the world, (4, 4) rigid [m]; or a
+            :class:`~pyclik.trajectory.pose.PoseTrajectory` to follow, whose twist is then
+            the feed-forward. Default: the identity until :meth:`set_target`.
+        rows: ``"pose"`` (6 rows), ``"position"`` or ``"orientation"`` (3 each).
+        gain: K_p [1/s], one value or one per row (position rows first).
+        weight: w > 0 against the other tasks of its level.
+        name: The task's name in messages, default ``frame`` and ``rows``.
+
+    Raises:
+        InvalidInputError: An unknown ``rows``, a target that is not a rigid transform or
+            a trajectory, gains of the wrong size or sign, a weight that is not positive.
+    """
+
+    kind = "frame"
+
+    def __init__(
+        self,
+        frame: str,
+        target: object = None,
+        *,
+        rows: str = "pose",
+        gain: object = 1.0,
+        weight: float = 1.0,
+        name: str | None = None,
+    ) -> None:
+        self.frame = frame
+        self.mode = ROW_NAMES[as_choice(f"FrameTask({frame!r}).rows", rows, tuple(ROW_NAMES))]
+        super().__init__(name or f"{frame} {rows}", ROW_COUNT[self.mode], gain, weight)
+        self.trajectory: PoseTrajectory | None = None
+        self.target: FloatArray = np.eye(4)
+        if isinstance(target, PoseTrajectory):
+            self.trajectory = target
+            self.update(0.0)
+        elif target is not None:
+            self.set_target(target)
+
+    def set_target(self, pose: object, twist: object = None) -> None:
+        """Set a fixed target pose (4, 4) [m] and the feed-forward twist (6,) [m/s, rad/s].
+
+        Raises:
+            InvalidInputError: A pose that is not rigid, a twist that is not 6 finite values.
+        """
+        what = f"task {self.name!r}: target"
+        target = as_array(what, pose, (4, 4))
+        check_rigid(what, target)
+        self.target = target
+        full = np.zeros(6) if twist is None else as_array(f"{what} twist", twist, (6,))
+        self.feed_forward = pose_rows(full, self.mode).copy()
+
+    def update(self, time: float) -> bool:
+        """Take the trajectory's pose and twist at ``time`` [s], if the task follows one."""
+        if self.trajectory is None:
+            return False
+        sample = self.trajectory.sample(time)
+        pose = np.eye(4)
+        pose[:3, :3] = sample.rotation
+        pose[:3, 3] = sample.position
+        self.target = pose
+        self.feed_forward = pose_rows(sample.twist, self.mode).copy()
+        return True
+
+    def check(self, tree: KinematicTree) -> None:
+        """Raise if the task cannot run on ``tree`` (:meth:`Task.check`)."""
+        try:
+            tree.frame_index(self.frame)
+        except InvalidInputError as exc:
+            what = "the frame of its trajectory" if self.trajectory is not None else "frame"
+            self._unknown(what, tree, exc)
+
+    def columns(self, tree: KinematicTree) -> IntArray:
+        """The columns of ``v`` that can move the task (:meth:`Task.columns`)."""
+        return joint_columns_of_frames(tree, (tree.frame_index(self.frame),))
+
+    def error(self, configuration: Configuration) -> FloatArray:
+        """The error e (:meth:`Task.error`)."""
+        return pose_error(self.target, configuration.frame_pose(self.frame), self.mode)
+
+    def jacobian(self, configuration: Configuration) -> FloatArray:
+        """The Jacobian J (:meth:`Task.jacobian`)."""
+        return pose_rows(configuration.frame_jacobian(self.frame), self.mode)
+
+    def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
+        """The integers ``fill`` reads (:meth:`Task.kernel_ints`)."""
+        return (tree.frame_index(self.frame), int(self.mode))
+
+    def kernel_floats(self) -> FloatArray:
+        """The floats ``fill`` reads: the target (:meth:`Task.kernel_floats`)."""
+        return np.ravel(self.target)
+
+
+def pose_error(target: FloatArray, pose: FloatArray, mode: FrameRows) -> FloatArray:
+    """``[p_d − p; log(R_d Rᵀ)]`` [m, rad] of two poses (4, 4), the rows ``mode`` takes."""
+    full = np.empty(6)
+    full[:3] = target[:3, 3] - pose[:3, 3]
+    full[3:] = rotation_error(target[:3, :3], pose[:3, :3])
+    return pose_rows(full, mode)
+
+
+def pose_rows(values: FloatArray, mode: FrameRows) -> FloatArray:
+    """The rows of a 6-row ``values`` (a pose error or Jacobian) that ``mode`` takes."""
+    first = FIRST_ROW[mode]
+    return values[first : first + ROW_COUNT[mode]]
+
+
+@inline_jit
+def write_pose_rows(
+    mode: int,
+    target: FloatArray,
+    pose: FloatArray,
+    full_jacobian: FloatArray,
+    jacobian: FloatArray,
+    error: FloatArray,
+) -> None:
+    """The rows ``mode`` takes of a pose's Jacobian (6, n_v) and of its error to ``target``.
+
+    The kernel twin of :func:`pose_rows` and :func:`pose_error`, shared by every task whose
+    rows are a pose's.
+    """
+    first = 3 if mode == FrameRows.ORIENTATION else 0
+    for r in range(jacobian.shape[0]):
+        for c in range(jacobian.shape[1]):
+            jacobian[r, c] = full_jacobian[first + r, c]
+    if mode != FrameRows.ORIENTATION:
+        for a in range(3):
+            error[a] = target[a, 3] - pose[a, 3]
+    if mode != FrameRows.POSITION:
+        so3_log_of_product(target[:3, :3], pose[:3, :3], error[error.shape[0] - 3 :])
+
+
+@inline_jit
+def fill(
+    kinematics: Any, ints: IntArray, floats: FloatArray, jacobian: FloatArray, error: FloatArray
+) -> None:
+    """The task's rows of ``J`` and ``e`` (:mod:`pyclik.tasks.base`); ints: frame, mode."""
+    _, floating, parents, axes, frame_joints, _, _, joint_poses, frame_poses, scratch, _ = (
+        kinematics
+    )
+    frame = ints[0]
+    kernels.frame_jacobian(
+        frame, floating, parents, axes, frame_joints, joint_poses, frame_poses, scratch
+    )
+    target = floats[:16].reshape((4, 4))
+    write_pose_rows(ints[1], target, frame_poses[frame], scratch, jacobian, error)
+
+
+register_task(FrameTask.kind, __name__)
