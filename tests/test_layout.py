@@ -22,10 +22,13 @@ RANKS = (
     ("trajectory",),
     # pyclik.ik re-exports pyclik.control.ik under a short name.
     ("control", "ik"),
+    # Tasks and limits on trees use the control layer's kernels (the box, the log map).
+    ("tasks", "limits"),
+    ("stack",),
     ("sim",),
 )
 RANK = {part: rank for rank, parts in enumerate(RANKS) for part in parts}
-CORE_LAYERS = ("geometry", "robot", "trajectory", "control", "sim")
+CORE_LAYERS = ("geometry", "robot", "trajectory", "control", "tasks", "limits", "stack", "sim")
 FRONT_ENDS = ("paper", "tuning", "plotting", "config", "cli", "output", "ros", "stress", "view")
 
 
