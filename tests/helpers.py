@@ -10,13 +10,35 @@ from scipy.linalg import polar
 
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import Objective
-from pyclik.paper.humanoid import humanoid_arm
+from pyclik.paper.humanoid import Side, humanoid_arm
+from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics, thin_svd
+from pyclik.robot.tree import KinematicTree
 from pyclik.stress import stretched_elbow
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
 from pyclik.trajectory.timing import LinearTimeScaling
 from pyclik.typing import FloatArray
+
+
+def limited_arm(side: Side) -> SerialChain:
+    """A humanoid arm with each joint within ±2 rad and the hard runs' 1 rad/s.
+
+    The paper prints no limits; these give the hard solvers a box to saturate against.
+    """
+    return humanoid_arm(side).with_limits(
+        lower=np.full(7, -2.0), upper=np.full(7, 2.0), velocity_limits=np.full(7, 1.0)
+    )
+
+
+def limited_humanoid_tree() -> KinematicTree:
+    """Both :func:`limited_arm` on the torso, tools ``right_tool`` and ``left_tool``."""
+    return KinematicTree.from_chains(
+        [limited_arm("right"), limited_arm("left")],
+        name="humanoid",
+        base="torso",
+        tool_frames=["right_tool", "left_tool"],
+    )
 
 
 def random_rigid(rng: np.random.Generator, translation_scale: float = 1.0) -> FloatArray:

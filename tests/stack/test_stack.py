@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from helpers import TALOS_URDF
+from helpers import TALOS_URDF, limited_arm, limited_humanoid_tree
 from pyclik.control.compiled import CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
@@ -27,22 +27,9 @@ from pyclik.typing import FloatArray
 DT = 0.01
 
 
-def limited(side: str) -> SerialChain:
-    """A humanoid arm with the paper's hard speed bound and position limits of ±2 rad."""
-    arm = humanoid_arm(side)  # type: ignore[arg-type]
-    return arm.with_limits(
-        lower=np.full(7, -2.0), upper=np.full(7, 2.0), velocity_limits=np.full(7, 1.0)
-    )
-
-
 @pytest.fixture(scope="module")
 def dual() -> KinematicTree:
-    return KinematicTree.from_chains(
-        [limited("right"), limited("left")],
-        name="humanoid",
-        base="torso",
-        tool_frames=["right_tool", "left_tool"],
-    )
+    return limited_humanoid_tree()
 
 
 @pytest.fixture(scope="module")
@@ -161,7 +148,7 @@ def one_arm_tree(arm: SerialChain) -> KinematicTree:
 
 @pytest.mark.parametrize("tree_of", ["one arm", "both arms"])
 def test_a_stack_of_one_frame_task_is_todays_sns_step(tree_of: str, dual: KinematicTree) -> None:
-    arm = limited("right")
+    arm = limited_arm("right")
     tree = one_arm_tree(arm) if tree_of == "one arm" else dual
     trajectory = ellipse_trajectory()
     controller = ClikController(arm, solver="sns", gains=GAINS_KP2)
@@ -205,7 +192,7 @@ def test_a_stack_of_one_frame_task_is_the_papers_soft_step(solver: str) -> None:
 
 
 def test_a_stack_of_one_frame_task_is_todays_qp_step() -> None:
-    arm = limited("right")
+    arm = limited_arm("right")
     tree = one_arm_tree(arm)
     trajectory = ellipse_trajectory()
     controller = ClikController(arm, solver="qp", gains=GAINS_KP2)

@@ -27,7 +27,7 @@ The file registers its kind (:func:`register_task`), which binds the class's
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import ClassVar, NoReturn
+from typing import ClassVar
 
 import numpy as np
 
@@ -148,9 +148,28 @@ class Task(ABC):
         del time
         return False
 
-    def _unknown(self, what: str, tree: KinematicTree, exc: InvalidInputError) -> NoReturn:
-        """Raise ``exc`` again with the task's name and what it looked up."""
-        raise InvalidInputError(f"task {self.name!r}: {what}: {exc}") from None
+    def frame_index(self, tree: KinematicTree, frame: str, what: str = "frame") -> int:
+        """``tree``'s index of ``frame``, for :meth:`check` and :meth:`kernel_ints`.
+
+        Raises:
+            InvalidInputError: ``tree`` has no such frame; the message names the task and
+                ``what`` the frame is to it.
+        """
+        try:
+            return tree.frame_index(frame)
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"task {self.name!r}: {what}: {exc}") from None
+
+    def joint_index(self, tree: KinematicTree, joint: str) -> int:
+        """``tree``'s index of ``joint`` (its rate is ``v[tree.joint_offset + index]``).
+
+        Raises:
+            InvalidInputError: ``tree`` has no such joint; the message names the task.
+        """
+        try:
+            return tree.joint_index(joint)
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"task {self.name!r}: joint: {exc}") from None
 
 
 def joint_columns_of_frames(tree: KinematicTree, frames: tuple[int, ...]) -> IntArray:

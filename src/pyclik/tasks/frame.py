@@ -18,7 +18,6 @@ import numpy as np
 from pyclik._jit import inline_jit
 from pyclik._validation import as_array, as_choice
 from pyclik.control.compiled import so3_log_of_product
-from pyclik.errors import InvalidInputError
 from pyclik.geometry.rotations import rotation_error
 from pyclik.robot import tree_kernels as kernels
 from pyclik.robot.chain import check_rigid
@@ -122,11 +121,8 @@ class FrameTask(Task):
 
     def check(self, tree: KinematicTree) -> None:
         """Raise if the task cannot run on ``tree`` (:meth:`Task.check`)."""
-        try:
-            tree.frame_index(self.frame)
-        except InvalidInputError as exc:
-            what = "the frame of its trajectory" if self.trajectory is not None else "frame"
-            self._unknown(what, tree, exc)
+        what = "the frame of its trajectory" if self.trajectory is not None else "frame"
+        self.frame_index(tree, self.frame, what)
 
     def columns(self, tree: KinematicTree) -> IntArray:
         """The columns of ``v`` that can move the task (:meth:`Task.columns`)."""

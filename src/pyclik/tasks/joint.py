@@ -68,10 +68,7 @@ class JointTask(Task):
     def check(self, tree: KinematicTree) -> None:
         """Raise if the task cannot run on ``tree`` (:meth:`Task.check`)."""
         for joint in self.joints:
-            try:
-                tree.joint_index(joint)
-            except InvalidInputError as exc:
-                self._unknown("joint", tree, exc)
+            self.joint_index(tree, joint)
 
     def columns(self, tree: KinematicTree) -> IntArray:
         """The columns of ``v`` that can move the task (:meth:`Task.columns`)."""

@@ -79,12 +79,10 @@ class RelativeFrameTask(Task):
 
     def check(self, tree: KinematicTree) -> None:
         """Raise if the task cannot run on ``tree`` (:meth:`Task.check`)."""
-        indices = []
-        for label, frame in (("frame_a", self.frame_a), ("frame_b", self.frame_b)):
-            try:
-                indices.append(tree.frame_index(frame))
-            except InvalidInputError as exc:
-                self._unknown(label, tree, exc)
+        indices = [
+            self.frame_index(tree, self.frame_a, "frame_a"),
+            self.frame_index(tree, self.frame_b, "frame_b"),
+        ]
         if tree.frame_joints[indices[0]] == tree.frame_joints[indices[1]]:
             raise InvalidInputError(
                 f"task {self.name!r}: no joint connects frames {self.frame_a!r} and "

@@ -1,0 +1,334 @@
+"""The 14-joint dual-arm stack step beside today's single-arm compiled SNS step, in one run.
+
+The stack: the paper's humanoid with both arms limited (±2 rad, the hard runs' 1 rad/s),
+level 1 both tools' poses (12 rows), level 2 a posture (14 rows), the joint box hard over
+both; at seeded random configurations with targets a few centimetres off. Printed side by
+side, medians over rounds:
+
+- ``stack, CompiledStack.step from Python``: one call, the arrays checked as a loop pays;
+- ``stack, compiled loop``: the dispatch module's ``sns_step`` in a numba loop, per step;
+- ``stack, numpy reference``: :meth:`pyclik.stack.Stack.solve`;
+- ``single arm, CompiledController.step``: today's compiled SNS step, one arm, one 6-row
+  level, for scale;
+- ``SNS alone``: :func:`~pyclik.control.compiled_sns.sns_kernel` on the stack's rows, so
+  that what the stack adds to the solver shows.
+
+``--dispatch`` also measures how the step reaches the tasks' kernels, each way in fresh
+processes with an empty numba cache (``cold``: everything compiled) and then again with
+that cache (``warm``: what a later process compiles): the generated if/elif of
+:mod:`pyclik.stack.dispatch` and ``numba.literal_unroll`` over a tuple of (kernel, task)
+pairs, one specialisation per stack composition.
+
+Run ``python benchmarks/bench_stack.py [--dispatch]`` (``--rounds 50`` for a smoke test).
+The machine is shared and noisy: quote medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numba import literal_unroll
+
+from pyclik._jit import jit
+from pyclik.control.compiled import CompiledController
+from pyclik.control.compiled_sns import sns_kernel
+from pyclik.control.controller import ClikController
+from pyclik.geometry.rotations import so3_exp
+from pyclik.limits import JointBox
+from pyclik.paper import GAINS_KP2, ellipse_trajectory
+from pyclik.paper.humanoid import humanoid_arm
+from pyclik.robot.configuration import Configuration
+from pyclik.robot.tree import KinematicTree
+from pyclik.stack import Stack
+from pyclik.stack import _dispatch as builtin_dispatch
+from pyclik.stack import kernels as stack_kernels
+from pyclik.stack.compiled import CompiledStack
+from pyclik.stack.packing import PackedStack
+from pyclik.tasks import FrameTask, PostureTask
+from pyclik.tasks.base import registered_kinds
+from pyclik.typing import FloatArray, IntArray
+
+DT = 0.01
+
+LOOP_CHUNK = 10
+"""Steps per compiled loop of :func:`loop_us`."""
+
+
+def dual_arm_tree() -> KinematicTree:
+    """The humanoid's two arms on the torso, each joint within ±2 rad and 1 rad/s."""
+    arms = [
+        humanoid_arm(side).with_limits(
+            lower=np.full(7, -2.0), upper=np.full(7, 2.0), velocity_limits=np.full(7, 1.0)
+        )
+        for side in ("right", "left")
+    ]
+    return KinematicTree.from_chains(
+        arms, name="humanoid", base="torso", tool_frames=["right_tool", "left_tool"]
+    )
+
+
+def dual_arm_stack(tree: KinematicTree, q: FloatArray, rng: np.random.Generator) -> Stack:
+    """Both tools' poses a few centimetres and degrees off, then a posture; the joint box."""
+    at = Configuration(tree, q)
+    hands = []
+    for frame in ("right_tool", "left_tool"):
+        target = at.frame_pose(frame).copy()
+        target[:3, 3] += 0.03 * rng.normal(size=3)
+        target[:3, :3] = so3_exp(0.05 * rng.normal(size=3)) @ target[:3, :3]
+        hands.append(FrameTask(frame, target, gain=GAINS_KP2))
+    posture = PostureTask(tree, gain=0.5)
+    return Stack(tree, [hands, [posture]], limits=[JointBox()])
+
+
+def median_us(call: Callable[[], object], rounds: int) -> float:
+    """Median wall time of ``call`` [µs] over ``rounds`` after a warm-up."""
+    for _ in range(5):
+        call()
+    times = np.empty(rounds)
+    for k in range(rounds):
+        start = time.perf_counter()
+        call()
+        times[k] = time.perf_counter() - start
+    return float(np.median(times) * 1e6)
+
+
+@jit
+def _stack_loop(
+    ints: IntArray,
+    floats: FloatArray,
+    work: FloatArray,
+    q: FloatArray,
+    zeros: FloatArray,
+    velocity: FloatArray,
+    outputs: FloatArray,
+    saturated_by: IntArray,
+    rounds: int,
+) -> float:
+    """``rounds`` stack steps in a compiled loop; returns a checksum so nothing is elided."""
+    total = 0.0
+    for _ in range(rounds):
+        builtin_dispatch.sns_step(
+            ints, floats, work, q, zeros, q, DT, velocity, outputs, saturated_by
+        )
+        total += velocity[0]
+    return total
+
+
+def loop_us(compiled: CompiledStack, q: FloatArray, rounds: int) -> float:
+    """Per-step time [µs] of the stack's ``sns_step`` in a compiled loop.
+
+    The median over loops of :data:`LOOP_CHUNK` steps: on a shared machine one long loop
+    is preempted by other processes, which a median over short ones leaves out.
+    """
+    packed = compiled.packed
+    arguments = (
+        packed.ints,
+        packed.floats,
+        packed.work,
+        q,
+        np.zeros(q.shape[0]),
+        np.empty(q.shape[0]),
+        np.zeros(packed.outputs.size),
+        np.full(q.shape[0], -1, dtype=np.int64),
+    )
+    return median_us(lambda: _stack_loop(*arguments, LOOP_CHUNK), rounds) / LOOP_CHUNK
+
+
+# -- dispatch by literal_unroll: the alternative measured against the generated if/elif ----
+
+
+@jit
+def _unrolled_step(
+    ints: IntArray,
+    floats: FloatArray,
+    work: FloatArray,
+    q: FloatArray,
+    previous_velocity: FloatArray,
+    box_position: FloatArray,
+    dt: float,
+    joint_velocity: FloatArray,
+    outputs: FloatArray,
+    saturated_by: IntArray,
+    fills: Any,
+) -> bool:
+    """The stack step with one inlined ``fill`` per task, chosen at compile time."""
+    kinematics, table, task_ints, task_floats, jacobian, error = stack_kernels.begin(
+        ints, floats, work, q
+    )
+    for entry in literal_unroll(fills):
+        fill, t = entry
+        _, numbers, values, rows, errors = stack_kernels.task_rows(
+            t, table, task_ints, task_floats, jacobian, error
+        )
+        fill(kinematics, numbers, values, rows, errors)
+    return stack_kernels.finish_sns(
+        ints,
+        floats,
+        work,
+        q,
+        previous_velocity,
+        box_position,
+        dt,
+        joint_velocity,
+        outputs,
+        saturated_by,
+    )
+
+
+def unrolled_call(packed: PackedStack) -> Callable[[FloatArray], FloatArray]:
+    """A step by :func:`_unrolled_step` for ``packed``'s tasks."""
+    fills = tuple(
+        (importlib.import_module(dict(_kinds())[task.kind]).fill, np.int64(t))
+        for t, task in enumerate(packed.stack.tasks)
+    )
+    n_v = packed.stack.tree.n_v
+    outputs = np.zeros(packed.outputs.size)
+    saturated_by = np.full(n_v, -1, dtype=np.int64)
+    zeros = np.zeros(n_v)
+
+    def step(q: FloatArray) -> FloatArray:
+        velocity = np.empty(n_v)
+        _unrolled_step(
+            packed.ints,
+            packed.floats,
+            packed.work,
+            q,
+            zeros,
+            q,
+            DT,
+            velocity,
+            outputs,
+            saturated_by,
+            fills,
+        )
+        return velocity
+
+    return step
+
+
+def _kinds() -> tuple[tuple[str, str], ...]:
+    return registered_kinds()
+
+
+def dispatch_child(variant: str, rounds: int) -> None:
+    """One variant in this process: the first step's time (its compile) and the median."""
+    rng = np.random.default_rng(0)
+    tree = dual_arm_tree()
+    q = rng.uniform(-1.0, 1.0, tree.n_q)
+    stack = dual_arm_stack(tree, q, rng)
+    start = time.perf_counter()
+    compiled = CompiledStack(stack)
+    if variant == "if/elif":
+        first = compiled.step(q, DT)
+        step: Callable[[FloatArray], FloatArray] = lambda x: compiled.step(x, DT)  # noqa: E731
+    else:
+        step = unrolled_call(compiled.packed)
+        first = step(q)
+    compile_s = time.perf_counter() - start
+    reference = stack.solve(Configuration(tree, q), DT).joint_velocity
+    print(
+        json.dumps(
+            {
+                "compile_s": compile_s,
+                "median_us": median_us(lambda: step(q), rounds),
+                "error": float(np.max(np.abs(first - reference))),
+            }
+        )
+    )
+
+
+def measure_dispatch(rounds: int) -> None:
+    """Each variant cold (empty cache) then warm (its cache), in fresh processes."""
+    print("\ndispatch (fresh processes; cold: empty numba cache, warm: a later process)")
+    print(f"{'variant':<16}{'cold compile [s]':>18}{'warm start [s]':>16}{'step [µs]':>12}")
+    for variant in ("if/elif", "literal_unroll"):
+        with tempfile.TemporaryDirectory() as cache:
+            env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYCLIK_CACHE_DIR": cache}
+            runs = []
+            for _ in range(2):
+                done = subprocess.run(
+                    [sys.executable, __file__, "--child", variant, "--rounds", str(rounds)],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                    env=env,
+                    timeout=1800,
+                )
+                runs.append(json.loads(done.stdout.splitlines()[-1]))
+        cold, warm = runs
+        print(
+            f"{variant:<16}{cold['compile_s']:>18.1f}{warm['compile_s']:>16.2f}"
+            f"{warm['median_us']:>12.1f}   (vs numpy {max(cold['error'], warm['error']):.1e})"
+        )
+
+
+def main() -> None:
+    """Print the step's cases side by side, then (``--dispatch``) the dispatch's."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=2000)
+    parser.add_argument("--dispatch", action="store_true", help="measure the dispatch too")
+    parser.add_argument("--child", choices=("if/elif", "literal_unroll"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        dispatch_child(args.child, args.rounds)
+        return
+    rng = np.random.default_rng(0)
+    tree = dual_arm_tree()
+    q = rng.uniform(-1.0, 1.0, tree.n_q)
+    stack = dual_arm_stack(tree, q, rng)
+    compiled = CompiledStack(stack)
+    at = Configuration(tree, q)
+    reference = stack.solve(at, DT)
+    rows = stack.stacked_rows(at)
+    jacobian = np.ascontiguousarray(rows.jacobian)
+    velocity = rows.velocity.copy()
+    ends = np.array(rows.level_ends, dtype=np.int64)
+    lower, upper = stack.limits_at(at, DT, np.zeros(tree.n_v), q)[0]
+    outputs = (np.empty(14), np.empty(3), np.empty(14, dtype=np.int64), np.empty(3))
+    secondary = np.zeros(14)
+
+    arm = humanoid_arm("right").with_limits(velocity_limits=np.full(7, 1.0))
+    single = CompiledController(ClikController(arm, solver="sns", gains=GAINS_KP2))
+    q_arm = q[:7].copy()
+    sample = ellipse_trajectory().sample(1.0)
+
+    cases = {
+        "stack, CompiledStack.step from Python": median_us(
+            lambda: compiled.step(q, DT), args.rounds
+        ),
+        "stack, compiled loop": loop_us(compiled, q, args.rounds),
+        "stack, numpy reference": median_us(lambda: stack.solve(at, DT), args.rounds // 10),
+        "SNS alone on the stack's rows": median_us(
+            lambda: sns_kernel(
+                jacobian, velocity, ends, lower, upper, secondary, False, 1e-2, 1e-3, *outputs
+            ),
+            args.rounds,
+        ),
+        "single arm, CompiledController.step": median_us(
+            lambda: single.step(q_arm, sample, None, DT), args.rounds
+        ),
+    }
+    agreement = float(np.max(np.abs(compiled.step(q, DT) - reference.joint_velocity)))
+    print(
+        f"14-joint dual-arm stack: 2 levels (12 + 14 rows), joint box; scales "
+        f"{compiled.last.level_scales}; medians over {args.rounds} rounds"
+    )
+    for name, value in cases.items():
+        print(f"{name:<42}{value:>10.2f} µs")
+    print(f"compiled step vs numpy reference: {agreement:.1e} rad/s")
+    if args.dispatch:
+        measure_dispatch(args.rounds)
+
+
+if __name__ == "__main__":
+    main()
