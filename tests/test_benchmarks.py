@@ -60,3 +60,27 @@ def test_hard_limit_benchmark_prints_the_cases_the_floor_and_the_batch() -> None
     ):
         assert re.search(rf"{piece}.*\s\d+\.\d+\n", out), piece
     assert re.search(r"N = 4 × 1,001 steps: [\d,]+ arm-steps/s \([\d,]+ per CPU-second", out)
+
+
+STACK = SCRIPT.parent / "bench_stack.py"
+
+
+def test_stack_benchmark_prints_the_dual_arm_step_beside_the_single_arm() -> None:
+    result = subprocess.run(
+        [sys.executable, str(STACK), "--rounds", "20"],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=900,
+    )
+    out = result.stdout
+    for case in (
+        r"stack, CompiledStack\.step from Python",
+        r"stack, compiled loop",
+        r"stack, numpy reference",
+        r"single arm, CompiledController\.step",
+    ):
+        assert re.search(case + r"\s+\d+\.\d+ µs", out), case
+    agreement = re.search(r"compiled step vs numpy reference: (\S+) rad/s", out)
+    assert agreement is not None
+    assert float(agreement.group(1)) < 1e-10
