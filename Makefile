@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded lint typecheck unit bench bench-ik stress fuzz clean
+.PHONY: demo test test-loaded lint typecheck unit docs bench bench-ik stress fuzz clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -61,7 +61,12 @@ typecheck: $(VENV)/.installed-dev
 unit: $(VENV)/.installed-dev
 	$(BIN)/pytest
 
-test: lint typecheck unit
+# The documentation site (mkdocs.yml, docs/): every warning fails it, a broken internal link
+# or anchor among them; the site is written to site/.
+docs: $(VENV)/.installed-dev
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
+test: lint typecheck unit docs
 
 # The ROS end-to-end tests on a loaded machine: two busy processes (one per core of the
 # 2-core machine they were measured on) run beside them, so that a controller that lets
@@ -74,4 +79,4 @@ test-loaded: $(VENV)/.installed-dev
 	$(BIN)/pytest -s tests/ros/test_e2e.py
 
 clean:
-	rm -rf $(VENV) $(OUT) .mypy_cache .ruff_cache .pytest_cache
+	rm -rf $(VENV) $(OUT) site .mypy_cache .ruff_cache .pytest_cache
