@@ -77,5 +77,6 @@ nav:
   - Architecture: architecture.md
   - Design notes:
       - Inverse kinematics: design/ik.md
+      - Measured choices: design/measured-choices.md
   - Benchmarks: benchmarks.md
   - Development: development.md

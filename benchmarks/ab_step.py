@@ -3,7 +3,7 @@
 Usage: ``python benchmarks/ab_step.py BEFORE_SRC AFTER_SRC [--rounds N]``, e.g. a worktree
 of an older commit (``git worktree add /tmp/before HEAD~5``) against ``src``. Each round
 runs one fresh process per tree, alternating, so load on a shared machine hits both alike;
-each process times the compiled step of the README's benchmark case (DLS, K_p2,
+each process times the compiled step of docs/benchmarks.md's CLIK-step case (DLS, K_p2,
 manipulability and joint-limit avoidance, the paper's ellipse at 100 Hz) through the
 public API, which both trees share.
 """

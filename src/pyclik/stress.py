@@ -591,7 +591,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     # Timed before the suite: after the suite's batches on threads, the prange kernel of a
-    # large batch ran 4 % slower in the same process (500,000 against 523,000 arm-steps/s).
+    # large batch runs a few percent slower in the same process (docs/design).
     throughput = sns_throughput(args.runs) if args.throughput else None
     report = stress_suite(args.runs, args.seed, steps=args.steps, progress=print)
     print(report.table())

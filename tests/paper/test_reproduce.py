@@ -225,7 +225,7 @@ def test_diverged_rows_are_written_as_valid_json(tmp_path: Path) -> None:
 
 
 def test_theta1_has_no_null_space_share_at_q0(reproduction: tuple[Reproduction, Path]) -> None:
-    """The README's explanation of claim 3: at q0 = 0 self-motion cannot move θ1."""
+    """The reproduction guide's explanation of claim 3: at q0 = 0 self-motion cannot move θ1."""
     for l3 in (0.186, 0.236, 0.286):
         arm = right_arm(HumanoidDimensions(l3=l3, l4=0.386 - l3), theta1_limited=False)
         projector = null_space_projector(thin_svd(jacobian(arm, np.zeros(7))))

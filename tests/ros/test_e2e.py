@@ -643,7 +643,7 @@ def test_paper_ellipse_on_the_physics_twin_keeps_theta1_inside_by_the_physics_st
     # below its references as the others accelerate); the arms file's limit_margin leaves
     # them that room. The default servos hold each reference for its period: fed forward
     # from the references, they track better but pass them by more over DDS than in
-    # process, by the commands' timing (the README's twin section).
+    # process, by the commands' timing (docs/benchmarks.md, "ROS 2 end to end").
     arms = ros.folder / "arms.yaml"
     model = "model: {limits: {joint1: [0, 0.05]}"
     arms.write_text(f"arms:\n  right:\n    {model}}}\n  left: {{}}\n")

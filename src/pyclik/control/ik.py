@@ -12,11 +12,9 @@ every iterate is inside them. A step costs one or two 6 × 6 Cholesky solves, ab
 with the kinematics on a 7-joint arm.
 
 The SNS step (:func:`pyclik.control.compiled.sns_clik_step`) is not taken: where the
-projected step stalled, one SNS call (about 13 µs) rescued fewer attempts than one more
-projected step. Over 5,000 targets per robot from random seeds without restarts, the
-first attempt converged on 36.8 / 45.2 / 76.1 / 45.5 / 60.6 % of the humanoid arm / Panda
-/ Kinova / UR5 / Talos arm targets with SNS at the second stalled step, and on
-38.3 / 46.2 / 79.9 / 48.1 / 60.6 % with the projected step there.
+projected step stalls, one SNS call costs about ten projected steps and rescues fewer
+attempts than one more projected step does (docs/design/ik.md has the measurements behind
+this module's constants).
 
 An attempt stops when both errors are below their tolerances (success), after
 ``max_iterations`` steps, or after :data:`_STALL_ITERATIONS` steps in a row without
@@ -72,11 +70,9 @@ DEFAULT_RESTARTS = 300
 DEFAULT_DAMPING_SQ = 1e-9
 """The floor w̄_N of the damped step's λ (:func:`_projected_damped_step`). A damped step
 corrects only ``σ²/(σ² + λ)`` of the error along a direction of singular value σ, so
-near a singular solution a larger floor slows the last steps until the attempt stalls:
-with 1e-6, a UR5 target whose solutions have σ_min ≈ 1e-4 (wrist almost straight) and a
-Kinova one failed all 300 restarts, 2 of the benchmark's first 2,000 targets per robot;
-with 1e-9, none, and the medians fell by 4–10 %. Far from a solution the error term of λ
-damps the step instead."""
+near a singular solution a larger floor slows the last steps until the attempt stalls
+(targets whose solutions have σ_min ≈ 1e-4 fail every restart with 1e-6). Far from a
+solution the error term of λ damps the step instead."""
 
 TARGET_ROTATION_TOLERANCE = 1e-9
 """Largest accepted ``max|RᵀR − I|`` of a target's rotation: it is projected onto SO(3),
@@ -91,9 +87,7 @@ _UNLIMITED_SPAN = math.pi
 
 _MAX_POSITION_STEP = 1.0
 """Largest position error [m] one step corrects in full; a larger one is scaled to it.
-With 0.2 m and 1 rad (and :data:`_PROGRESS` 0.9, :data:`_ERROR_DAMPING` 0.05) attempts
-from afar crept and were abandoned as stalled: 45.2 % of first attempts converged on the
-Panda against 40.4 % with these (5,000 targets), 45.5 against 39.0 % on the UR5."""
+Large enough that attempts from afar do not creep and get abandoned as stalled."""
 
 _MAX_ANGLE_STEP = 2.0
 """Largest rotation error [rad] one step corrects in full."""
@@ -110,20 +104,16 @@ of the full step, and beyond that clips it joint by joint into the limits instea
 
 _ERROR_DAMPING = 0.02
 """λ = this · eᵀe + w̄_N in the damped step: Sugihara's rule (λ = ½ eᵀe + w̄_N) with the
-error term a 25th of his. His damps far steps so much that attempts stall and restart:
-on the benchmark's Panda, median 48 µs per solve against 35 µs with a tenth of his (1,000
-targets each), at equal success; a 25th took 5 % fewer steps per solve than a tenth on the
-Panda and UR5 (300 first attempts each), and 0.2 of his 20 % more."""
+error term a 25th of his, whose full term damps far steps so much that attempts stall and
+restart; a 25th takes the fewest steps per solve of the fractions tried."""
 
 _CENTRING_GAIN = 0.6
 """k of the null-space term ``(I − J⁺J) k (q_mid − q)`` added to the damped step while the
 position error is above :data:`_CENTRING_RADIUS`, on joints with both limits finite of a
 redundant arm: the gradient projection of the paper's joint-limit objective (Liégeois
-1977), which keeps the arm off its limits, where attempts stall. First attempts converged
-more often with it (400 targets each, from random seeds): 35 → 50 % on the humanoid arm,
-45 → 54 % on the Panda, 62 → 68 % on Talos's arm. A 6-joint arm has no null space, and
-the damped term pulled the UR5 off near-singular solutions (34 % of attempts from seeds
-within 0.3 rad of one failed with it, 2 % without)."""
+1977), which keeps the arm off its limits, where attempts stall, so more first attempts
+converge. Only on redundant arms: a 6-joint arm has no null space, and there the damped
+term pulls the arm off near-singular solutions."""
 
 _TASK_SIZE = 6
 """Rows of the pose task; an arm with more joints is redundant."""
@@ -132,12 +122,9 @@ _CENTRING_RADIUS = 0.01
 """Position error [m] below which the null-space term stops, so that it does not slow the
 last, Gauss–Newton steps (``J⁺`` is damped, so the term is not exactly in the null space).
 It also stops for the rest of an attempt at its first step without progress, since it
-may be what holds the attempt (a solution near a limit): with it kept on there, 4 of
-Talos's first 2,000 targets failed every restart. And it is used on every other attempt
-only (the first, the third, …): some solutions it steers away from, such as one of
-Talos's benchmark targets with its elbow almost straight (σ_min ≈ 8e-4), which 0.4 % of
-attempts with it reached and 22 % without; that target failed all 300 restarts when
-every attempt had the term."""
+may be what holds the attempt (a solution near a limit). And it is used on every other
+attempt only (the first, the third, …), because it steers away from some solutions (an
+elbow almost straight), which the attempts without it still reach."""
 
 _STALL_ITERATIONS = 3
 """Steps in a row without progress before the attempt is abandoned for a restart."""
@@ -154,7 +141,7 @@ class IkResult:
 
     A view of the kernel's output vector (the joint positions, then :class:`_Output`): each
     attribute is read from it when asked, which spares a solve the conversion of six fields
-    it may never read (a frozen dataclass of them cost 1.8 µs of a 10 µs call).
+    it may never read (a frozen dataclass of them would be a sixth of a solve's time).
     """
 
     __slots__ = ("_dof", "_status", "_values")

@@ -43,7 +43,7 @@ DEFAULT_FEEDBACK_MARGIN = 0.05
 CLAMP_TOLERANCE = 1e-9
 """Largest change [rad] of a reference by :meth:`CommandLimiter.limit` that does not count
 as acting: a box bound met exactly can come out a few ulps past it (1e-15 rad here), and the
-limiter corrects that silently. The issue's stress properties allow the same 1e-9."""
+limiter corrects that silently. The stress suite's properties allow the same 1e-9."""
 
 
 class JointStateReader:

@@ -182,7 +182,7 @@ def _hard_claim(runs: dict[str, SimulationResult]) -> Claim:
 
 
 POSITION_FIRST_GOAL = 5e-5
-"""Issue 10's goal for the position-first hard run: max normalised position error [m]."""
+"""Goal of the position-first hard run: max normalised position error [m]."""
 
 FLOOR_ANGLE_MARGIN = 0.10
 """Position first: max angle error within this fraction above the floor for exact position."""
@@ -193,7 +193,7 @@ WEIGHTED_FLOOR_MARGIN = 0.05
 
 @dataclass(frozen=True)
 class Goal:
-    """One of issue 10's accuracy goals for a hard-limit run, with the measured value.
+    """One of the accuracy goals for a hard-limit run, with the measured value.
 
     Attributes:
         run: Key of the run.
@@ -221,7 +221,7 @@ class Goal:
 
 
 def hard_goals(runs: dict[str, SimulationResult], floor: TradeoffFloor) -> list[Goal]:
-    """Issue 10's goals for the hard-limit runs, fixed before looking at the numbers.
+    """The goals for the hard-limit runs, fixed before looking at the numbers.
 
     - Position first: max position error ≤ :data:`POSITION_FIRST_GOAL`, and max angle
       error ≤ (1 + :data:`FLOOR_ANGLE_MARGIN`) × the floor's angle error for exact

@@ -48,11 +48,11 @@ THETA1_LIMITS = (0.0, 0.05)
 
 HARD_VELOCITY_LIMIT = 1.0
 """|θ̇| bound [rad/s] of every joint in the hard-limit runs of claim 3; not the paper's (it
-prints none), issue 10's: the bound of the Set 2 tuning, where the soft runs peak at 0.24."""
+prints none): the bound of the Set 2 tuning, well above the soft runs' peak of 0.24."""
 
 HARD_POSITION_WEIGHT = 1e4
 """Weight of the position task over the orientation task [m⁻² per rad⁻²] in the weighted
-hard-limit run of claim 3 (issue 10's reference QP); one of the floor's weights."""
+hard-limit run of claim 3 (the reference QP); one of the floor's weights."""
 
 DURATION = 10.0
 """Trajectory duration T [s]; not printed, docs/paper.md's default (s = t/T)."""

@@ -109,9 +109,9 @@ def arms_plant(
 ) -> MujocoPlant:
     """Every arm in one MuJoCo model, so that one physics step advances them all.
 
-    One model of ``N`` arms steps in one ``mj_step`` and one servo kernel call: on the
-    2-core machine 25 µs for 8 humanoid arms, against 8 × 23 µs for a plant per arm (most
-    of that the Python calls around MuJoCo's). The arms are separate trees of the world
+    One model of ``N`` arms steps in one ``mj_step`` and one servo kernel call, where a plant
+    per arm would pay the Python calls around MuJoCo's once per arm (8 arms step in about
+    the time of one). The arms are separate trees of the world
     body (no contacts), so the joint-space inertia is block diagonal and each arm moves as
     it would alone. The plant sees the arms as one :func:`joint_set`.
 
@@ -315,8 +315,8 @@ class RealTimePhysics:
     Like ros2_control's controller manager, the thread asks for real-time scheduling
     (``SCHED_FIFO`` at ``priority``), so that other processes on a busy machine do not
     delay its periods; where that is not permitted it runs under ordinary scheduling, and
-    :meth:`start` says so. On the 2-core machine at load 6, two arms had 30 % of their
-    periods late under ordinary scheduling and 0.02 % under ``SCHED_FIFO``.
+    :meth:`start` says so. Under ordinary scheduling a loaded machine makes a large share of
+    the periods late (docs/design/measured-choices.md).
 
     Args:
         joints: The joints to advance.

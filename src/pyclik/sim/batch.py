@@ -100,14 +100,12 @@ BATCH_THREADS: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined
 KERNEL_MIN_RUNS = 5_000
 """Runs from which :func:`simulate_batch` goes through its compiled ``prange`` kernel.
 
-The kernel runs claim 3's hard SNS task about 7 % faster than the threads (N = 10,000 on
-both cores, same process: 515,000 against 481,000 arm-steps/s, 0.14 ms less per run of
-1,001 steps), but its first call compiles the step again: about 11 CPU-seconds, then
-cached on disk. Within one process that pays only from about 80,000 runs; across processes
-it pays from the second. So the batches of ``pyclik reproduce`` and ``pyclik tune`` (at
-most 500 runs, tuning's chunks), of the stress suite (1,000 per period at its 10,000) and
-of the tests stay below and never compile it, and the throughput benchmarks (10,000) use
-it: a batch of 5,000 runs takes about as long as the compile.
+The kernel runs a batch a few percent faster than the threads, but its first call compiles
+the step again (seconds of CPU, then cached on disk), which a batch of about this size
+takes to win back. So the batches of ``pyclik reproduce`` and ``pyclik tune`` (at most 500
+runs, tuning's chunks), of the stress suite and of the tests stay below and never compile
+it, and the throughput benchmarks (10,000) use it. The measurements are in
+docs/design/measured-choices.md.
 """
 
 
@@ -439,8 +437,8 @@ def _run_batch_kernel(runs: int, *batch: Any) -> None:
 
     ``batch``: the arguments of :func:`_run_arguments` after the run's index.
 
-    Inside this kernel numba optimises the whole step again (about 11 CPU-s the first time,
-    cached on disk afterwards) and runs it faster than the thread path, most likely as it
+    Inside this kernel numba optimises the whole step again (the first time, cached on disk
+    afterwards) and runs it faster than the thread path, most likely as it
     marks the arrays of a parallel loop as not aliasing one another (see
     :data:`KERNEL_MIN_RUNS`).
     """

@@ -28,9 +28,9 @@ MARGIN_HEADROOM = 1.5
 """Factor on the measured overshoot in :attr:`PhysicsRun.suggested_limit_margin`.
 
 Planning inside a margin moves the arm a little differently near the limits, and a real
-command stream's timing differs from a simulated one: on the paper's ellipse the overshoot
-of 0.0619 mrad measured in process was 0.0638 mrad rerun with that margin and 0.062 to
-0.068 mrad behind ROS 2 (2026-12-14); half as much again covers both.
+command stream's timing differs from a simulated one: both change the overshoot by up to
+a tenth on the paper's ellipse (docs/design/measured-choices.md), and half as much again
+covers both.
 """
 
 

@@ -53,12 +53,12 @@ from pyclik.view.scene import (
 DEFAULT_FPS = 40.0
 """Scene updates per second the drawing thread aims at [1/s]. Above the 30 a page should
 show: its frames and the updates are not in step, and a frame that comes after two
-updates shows only the later one (README, "See the robot")."""
+updates shows only the later one (docs/benchmarks.md, "The browser view")."""
 
 SLIDER_UPDATES = 5.0
 """Times per second the time slider follows a live run or a replay [1/s]. Each move of it
 makes the page lay out and draw its control panel again; at every frame, in software WebGL,
-that took a tenth of the page's frames (README, "See the robot")."""
+that took a tenth of the page's frames (docs/benchmarks.md, "The browser view")."""
 
 MAX_PATH_SEGMENTS = 2000
 """The drawn paths keep at most this many segments (every k-th sample of a long run)."""
@@ -157,7 +157,7 @@ class _Path:
     :data:`MAX_PATH_SEGMENTS`, with a stride that only doubles (then every chunk is drawn
     anew, once per doubling). Points, closer than their size, rather than lines: viser's
     lines are three.js's wide lines, a quad per segment, which in software WebGL cost
-    about 7 ms per chunk and frame against 1 ms for points (README, "See the robot").
+    about 7 ms per chunk and frame against 1 ms for points (docs/benchmarks.md, "The browser view").
     """
 
     def __init__(self, server: Any, name: str, colour: tuple[int, int, int], size: float) -> None:
@@ -437,8 +437,8 @@ class BrowserView:
         self.server.scene.set_up_direction("+z")
         # Shadow maps and the environment map's lighting are computed for every pixel of
         # every frame; in software WebGL (SwiftShader, no GPU) they cost a third and half of
-        # the frames drawn (README, "See the robot"). A hemisphere light, a constant per
-        # pixel, lights the arms' undersides instead.
+        # the frames drawn (docs/benchmarks.md, "The browser view"). A hemisphere light, a
+        # constant per pixel, lights the arms' undersides instead.
         self.server.scene.configure_default_lights(True, cast_shadow=False)
         self.server.scene.configure_environment_map(None)
         self.server.scene.add_light_hemisphere(
