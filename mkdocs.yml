@@ -35,6 +35,7 @@ plugins:
         python:
           paths: [src]
           options:
+            extensions: [scripts/mkdocs_roles.py:SphinxRoles]
             docstring_style: google
             show_source: false
             show_root_heading: true

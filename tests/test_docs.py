@@ -244,6 +244,10 @@ def test_api_reference_documents_every_public_name(tmp_path: Path) -> None:
     missing = [f"pyclik.{name}" for name in pyclik.__all__ if f"pyclik.{name}" not in inventory]
     assert missing == []
     assert [name for name in public_modules() if name not in inventory] == []
+    # The docstrings' Sphinx roles are links or code in the site, never printed verbatim.
+    for page in (tmp_path / "site" / "api").rglob("*.html"):
+        roles = re.findall(r":(?:mod|func|class|meth|attr|data|exc):`[^`]*`", page.read_text())
+        assert roles == [], page
 
 
 def test_a_broken_internal_link_fails_the_build(tmp_path: Path) -> None:
