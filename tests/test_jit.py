@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import ast
+import contextlib
 import importlib
 import json
+import os
+import random
+import shlex
+import shutil
 import subprocess
 import sys
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numba
+import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "pyclik"
 
@@ -100,3 +107,126 @@ def test_a_later_process_compiles_nothing(tmp_path: Path) -> None:
     compiled = {name: misses for name, (_, misses) in later.items() if misses}
     assert compiled == {}
     assert all(later[name][0] >= 1 for name in entry_points)
+
+
+# The smallest command that runs a compiled kernel (one, _ik_kernel; 8 s to compile cold).
+IK = [sys.executable, "-m", "pyclik.cli", "ik", "--position", "0.3", "-0.4", "-0.1"]
+IK += ["--rpy", "0", "1.57", "0"]
+# What makes numba cache elsewhere than beside the sources.
+CACHE_VARIABLES = ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")
+
+
+def run(command: Sequence[str], **env: str) -> subprocess.CompletedProcess[str]:
+    """``command`` in a fresh process with ``env`` added to (or, as "", removed from) ours."""
+    environment = {**os.environ, **env}
+    environment = {name: value for name, value in environment.items() if value}
+    return subprocess.run(
+        command, capture_output=True, text=True, env=environment, timeout=1800, check=False
+    )
+
+
+@pytest.fixture(scope="module")
+def warm_cache(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """A numba cache folder that holds ``pyclik ik``'s kernel, and what the command prints."""
+    folder = tmp_path_factory.mktemp("numba-cache")
+    done = run(IK, NUMBA_CACHE_DIR=str(folder))
+    assert done.returncode == 0, done.stderr
+    return folder, done.stdout
+
+
+DAMAGES: dict[str, tuple[str, Callable[[bytes], bytes]]] = {
+    "empty index": ("nbi", lambda data: b""),
+    "random index": ("nbi", lambda data: random.Random(0).randbytes(len(data))),
+    "truncated data": ("1.nbc", lambda data: data[: len(data) // 2]),
+}
+
+
+@pytest.mark.parametrize("damage", DAMAGES)
+def test_a_damaged_cache_file_is_compiled_again_with_one_warning(
+    damage: str, warm_cache: tuple[Path, str], tmp_path: Path
+) -> None:
+    cached, solved = warm_cache
+    cache = tmp_path / "cache"
+    shutil.copytree(cached, cache)
+    suffix, spoil = DAMAGES[damage]
+    [damaged] = cache.rglob(f"ik._ik_kernel-*.{suffix}")
+    damaged.write_bytes(spoil(damaged.read_bytes()))
+    first = run(IK, NUMBA_CACHE_DIR=str(cache))
+    assert (first.returncode, first.stdout) == (0, solved), first.stderr
+    [warning] = first.stderr.splitlines()
+    assert warning.startswith("pyclik: warning: numba's cache of _ik_kernel")
+    assert str(damaged.parent) in warning
+    # The kernel compiled again replaced the damaged file: the next run loads it, silent.
+    second = run(IK, NUMBA_CACHE_DIR=str(cache))
+    assert (second.returncode, second.stdout, second.stderr) == (0, solved, "")
+
+
+@contextlib.contextmanager
+def read_only(folders: Sequence[Path], command: Sequence[str]) -> Iterator[list[str]]:
+    """``command`` as run where ``folders`` cannot be written.
+
+    By their permissions; for root, whom permissions do not stop, in a private mount
+    namespace where they are mounted read-only.
+    """
+    if os.geteuid() != 0:
+        paths = [path for folder in folders for path in (folder, *folder.rglob("*"))]
+        modes = {path: path.stat().st_mode for path in paths}
+        for path in paths:
+            path.chmod(modes[path] & ~0o222)
+        try:
+            yield list(command)
+        finally:
+            for path in paths:
+                path.chmod(modes[path])
+        return
+    if run(["unshare", "--mount", "true"]).returncode != 0:
+        pytest.skip("root, but cannot mount folders read-only (unshare --mount)")
+    mounts = [
+        f"mount --bind {q} {q} && mount -o remount,bind,ro {q}"
+        for q in map(shlex.quote, map(str, folders))
+    ]
+    yield ["unshare", "--mount", "sh", "-c", " && ".join([*mounts, f"exec {shlex.join(command)}"])]
+
+
+def test_a_read_only_install_runs_uncached_with_one_warning_and_reads_its_cache(
+    tmp_path: Path,
+) -> None:
+    # A copy of the sources, without their cache, read-only, and a read-only home.
+    site = tmp_path / "site"
+    shutil.copytree(PACKAGE, site / "pyclik", ignore=shutil.ignore_patterns("__pycache__"))
+    home = tmp_path / "home"
+    home.mkdir()
+    env = {"PYTHONPATH": str(site), "HOME": str(home)} | dict.fromkeys(CACHE_VARIABLES, "")
+    with read_only([site, home], IK) as command:
+        uncached = run(command, **env)
+    assert uncached.returncode == 0, uncached.stderr
+    [warning] = uncached.stderr.splitlines()
+    assert warning.startswith("pyclik: warning: cannot write numba's cache")
+    assert "NUMBA_CACHE_DIR" in warning
+    assert not list(site.rglob("*.nbi"))
+    # Installed with the cache beside the sources (as by a first run before it is made
+    # read-only), the read-only install loads it: nothing to compile, nothing to warn of.
+    writable = run(IK, **env)
+    assert (writable.returncode, writable.stdout, writable.stderr) == (0, uncached.stdout, "")
+    with read_only([site, home], IK) as command:
+        cached = run(command, NUMBA_DEBUG_CACHE="1", **env)
+    lines = cached.stdout.splitlines(keepends=True)
+    printed = "".join(line for line in lines if not line.startswith("[cache]"))
+    assert (cached.returncode, printed, cached.stderr) == (0, uncached.stdout, "")
+    assert any(line.startswith("[cache] data loaded from") for line in lines)
+
+
+NO_SOURCE_FILE = """
+from pyclik._jit import jit
+namespace = {}
+exec("def double(x):\\n    return 2 * x\\n", namespace)
+print(jit(namespace["double"])(21))
+"""
+
+
+def test_a_function_with_no_place_to_cache_runs_uncached_with_one_warning() -> None:
+    # numba finds no cache folder for code without a source file.
+    done = run([sys.executable, "-c", NO_SOURCE_FILE])
+    assert (done.returncode, done.stdout) == (0, "42\n"), done.stderr
+    assert done.stderr.count("Warning: ") == 1
+    assert "no folder to cache numba's compiled code for double" in done.stderr

@@ -1,7 +1,10 @@
 """The one place that configures numba for pyclik's compiled kernels.
 
-``cache=True`` writes the machine code next to the sources (or to ``NUMBA_CACHE_DIR``), so
-only the first process on a machine pays the compilation. ``error_model="numpy"`` makes a
+The machine code is cached next to the sources (or in ``NUMBA_CACHE_DIR``, or the user's
+cache folder), so only the first process on a machine pays the compilation. No state of
+the cache stops a kernel (:class:`KernelCache`): a damaged file is compiled again and
+rewritten; a cache that cannot be written is read where it can be, and what it lacks is
+compiled for the one process; a process warns once. ``error_model="numpy"`` makes a
 division by zero give inf/NaN instead of raising, as numpy does: the kernels check their
 outputs for finiteness themselves. ``fastmath`` stays off so that results are bitwise
 reproducible and NaN checks are not optimised away.
@@ -9,25 +12,123 @@ reproducible and NaN checks are not optimised away.
 
 from __future__ import annotations
 
+import contextlib
+import inspect
+import os
+import warnings
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
 import numba
+from numba.core.caching import (
+    CompileResultCacheImpl,
+    FunctionCache,
+    InTreeCacheLocator,
+    NullCache,
+)
 
 Function = TypeVar("Function", bound=Callable[..., Any])
+
+_warned = False
+"""Whether this process has warned of a cache problem: one warning, not one per kernel."""
+
+
+def _warn_once(problem: str) -> None:
+    global _warned
+    if not _warned:
+        _warned = True
+        warnings.warn(problem, RuntimeWarning, stacklevel=2)
+
+
+class _ReadOnlyInTreeLocator(InTreeCacheLocator):
+    """The cache beside the sources even where it cannot be written: a read-only install.
+
+    numba's locators each want a folder they can write; where none is (a read-only install
+    and a read-only home) this one still loads the kernels cached there when the package
+    was installed, and what it lacks is compiled for the one process.
+    """
+
+    @classmethod
+    def from_function(cls, py_func: Callable[..., Any], py_file: str) -> Any:
+        """The locator of ``py_func``, if it has a source file (``None`` for ``exec``'d code)."""
+        return cls(py_func, py_file) if os.path.isfile(py_file) else None
+
+
+class _KernelCacheImpl(CompileResultCacheImpl):
+    """numba's cache of compiled functions, falling back on the read-only one beside the sources."""
+
+    # numba's attribute (a list), read by the base class's __init__.
+    _locator_classes = [  # noqa: RUF012
+        *CompileResultCacheImpl._locator_classes,
+        _ReadOnlyInTreeLocator,
+    ]
+
+
+class KernelCache(FunctionCache):
+    """numba's cache of one kernel, which no damaged or unwritable file can stop.
+
+    A file that cannot be read (empty, truncated, overwritten: unpickling it can raise
+    nearly any exception) is a miss: the kernel is compiled again and the file rewritten.
+    A cache that cannot be written leaves the kernel compiled for this process only.
+    """
+
+    _impl_class = _KernelCacheImpl
+
+    def load_overload(self, sig: Any, target_context: Any) -> Any:
+        """The cached compilation of ``sig``, or ``None`` to compile it (also if unreadable)."""
+        try:
+            return super().load_overload(sig, target_context)  # type: ignore[no-untyped-call]
+        # Whatever unpickling a damaged file raises.
+        except Exception as exc:
+            _warn_once(
+                f"numba's cache of {self._py_func.__name__} in {self.cache_path} cannot be "
+                f"read ({type(exc).__name__}: {exc}); compiling it again"
+            )
+            # An empty index, so that saving the new compilation does not read the damaged
+            # one again; the other signatures it held are compiled again as they are used.
+            # Where the index cannot be written, saving fails too and says so.
+            with contextlib.suppress(OSError):
+                self.flush()  # type: ignore[no-untyped-call]
+            return None
+
+    def save_overload(self, sig: Any, data: Any) -> None:
+        """Cache the compilation of ``sig`` where the cache can be written."""
+        try:
+            super().save_overload(sig, data)  # type: ignore[no-untyped-call]
+        # An unwritable folder, or a damaged index that could not be rewritten.
+        except Exception as exc:
+            _warn_once(
+                f"cannot write numba's cache in {self.cache_path} ({type(exc).__name__}: "
+                f"{exc}): the kernels are compiled for this run only (set NUMBA_CACHE_DIR "
+                "to a writable folder to keep them)"
+            )
+
+
+def _compile(function: Function, **options: Any) -> Function:
+    """``function`` compiled by numba as pyclik's kernels are, cached by :class:`KernelCache`."""
+    dispatcher = numba.njit(nogil=True, error_model="numpy", **options)(function)
+    cache: KernelCache | NullCache
+    try:
+        cache = KernelCache(function)  # type: ignore[no-untyped-call]
+    except RuntimeError:  # numba's "no locator available": no folder to read or write
+        _warn_once(
+            f"no folder to cache numba's compiled code for {function.__name__} (from "
+            f"{inspect.getfile(function)}); it is compiled in every run"
+        )
+        cache = NullCache()
+    # What numba's own ``enable_caching`` does, with this cache in place of numba's.
+    dispatcher._cache = cache
+    return cast(Function, dispatcher)
 
 
 def jit(function: Function) -> Function:
     """Compile ``function`` with numba (nopython, cached, numpy error model)."""
-    return cast(Function, numba.njit(cache=True, nogil=True, error_model="numpy")(function))
+    return _compile(function)
 
 
 def parallel_jit(function: Function) -> Function:
     """As :func:`jit`, with ``prange`` loops spread over the CPU cores."""
-    return cast(
-        Function,
-        numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)(function),
-    )
+    return _compile(function, parallel=True)
 
 
 def inline_jit(function: Function) -> Function:
@@ -36,10 +137,7 @@ def inline_jit(function: Function) -> Function:
     For the helpers that give a long kernel its named steps: inlined, they cost nothing
     over one long function (a called helper measured 8 % slower on the CLIK step).
     """
-    return cast(
-        Function,
-        numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(function),
-    )
+    return _compile(function, inline="always")
 
 
 def no_allocation_jit(function: Function) -> Function:
@@ -54,7 +152,4 @@ def no_allocation_jit(function: Function) -> Function:
     """
     # A private option of numba's, absent from its type stubs.
     without_runtime: dict[str, Any] = {"_nrt": False}
-    return cast(
-        Function,
-        numba.njit(cache=True, nogil=True, error_model="numpy", **without_runtime)(function),
-    )
+    return _compile(function, **without_runtime)

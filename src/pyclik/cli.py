@@ -7,6 +7,7 @@ import json
 import os
 import sys
 import time
+import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import replace
@@ -1111,6 +1112,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: object = None,
+    line: str | None = None,
+) -> None:
+    """Show a warning as the CLI shows its own: one line, ``pyclik: warning: …``."""
+    print(f"pyclik: warning: {message}", file=sys.stderr)
+
+
+@contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """While a command runs, the warnings of pyclik and its libraries shown as one line each."""
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        yield
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pyclik`` console script; returns the exit status.
 
@@ -1124,7 +1145,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         if getattr(args, "objective", None) not in (None, "none") and args.beta is None:
             parser.error("--objective needs --beta")
-        status: int = args.handler(args)
+        with _one_line_warnings():
+            status: int = args.handler(args)
         sys.stdout.flush()
     except IkFailedError as exc:
         print(f"pyclik: {exc}", file=sys.stderr)
