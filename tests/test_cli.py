@@ -173,8 +173,9 @@ def test_reproduce_out_is_replaced_whole(
     # report.md is written last: by then the new figures and metrics.json exist.
     monkeypatch.setattr("pyclik.paper.report.render_report", broken)
     argv = ["reproduce", "--out", str(out), "--no-sweep", "--no-floor", "--duration", "2"]
-    with pytest.raises(OSError, match="disk full"):
-        main(argv)
+    assert main(argv) == 2
+    error = capsys.readouterr().err.splitlines()[-1]
+    assert error == f"pyclik: error: --out {out}: cannot write (disk full)"
     assert sorted(path.name for path in out.iterdir()) == ["metrics.json"]
     assert (out / "metrics.json").read_text() == "the last run"
     assert [path.name for path in tmp_path.iterdir()] == ["results"]
@@ -289,8 +290,9 @@ def test_out_is_checked_before_the_run_and_replaced_whole(
         raise OSError("disk full")
 
     monkeypatch.setattr("pyclik.sim.simulation.SimulationResult.csv_rows", broken)
-    with pytest.raises(OSError, match="disk full"):
-        main(["simulate", "--out", str(out), "--duration", "2"])
+    capsys.readouterr()
+    assert main(["simulate", "--out", str(out), "--duration", "2"]) == 2
+    assert capsys.readouterr().err == f"pyclik: error: --out {out}: cannot write (disk full)\n"
     assert (out / "metrics.json").read_text() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "run"]
 
