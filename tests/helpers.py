@@ -1,11 +1,14 @@
 """Builders shared by several test modules."""
 
 import importlib.util
+import os
+import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
+import pytest
 from scipy.linalg import polar
 
 from pyclik.control.controller import ClikController
@@ -96,3 +99,19 @@ def damped_outside_start(
         curvature_compensation=curvature_compensation,
     )
     return controller, start, trajectory
+
+
+def in_mount_namespace(script: str) -> list[str]:
+    """A command that runs the shell ``script`` in a mount namespace of its own.
+
+    Its mounts (a small tmpfs, a read-only bind) are seen by nobody else and vanish with it.
+    As root, a plain mount namespace; for another user, one in a user namespace where it is
+    root. The test is skipped where neither can be made (a container without the rights).
+    """
+    unshare = ["unshare", "--mount"]
+    if os.geteuid() != 0:
+        unshare[1:1] = ["--user", "--map-root-user"]
+    probe = subprocess.run([*unshare, "true"], capture_output=True, check=False)
+    if probe.returncode != 0:
+        pytest.skip(f"cannot make a mount namespace: {probe.stderr.decode().strip()}")
+    return [*unshare, "sh", "-c", script]

@@ -1,14 +1,17 @@
 import contextlib
 import json
 import os
+import shlex
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from helpers import PANDA_URDF
+from helpers import PANDA_URDF, in_mount_namespace
 from pyclik import ClikController, JointLimitAvoidance, humanoid_arm, simulate
 from pyclik.cli import main
 from pyclik.paper import GAINS_KP1, GAINS_KP2, ellipse_trajectory
@@ -338,6 +341,59 @@ def test_ctrl_c_exits_quietly() -> None:
     interrupted = subprocess.run([sys.executable, "-c", script], capture_output=True)
     assert interrupted.returncode == 130
     assert b"Traceback" not in interrupted.stderr
+
+
+PYCLIK = [sys.executable, "-m", "pyclik.cli"]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_during_simulate_leaves_the_old_run_and_no_temporary_folder(
+    signum: signal.Signals, tmp_path: Path
+) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "metrics.json").write_text("the old run")
+    command = [*PYCLIK, "simulate", "--duration", "3600", "--out", str(out)]
+    running = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # Signalled once it writes its series (into a temporary folder beside --out).
+    while not any(tmp_path.glob(".run.new-*/timeseries.csv")):
+        assert running.poll() is None
+        time.sleep(0.05)
+    running.send_signal(signum)
+    stderr = running.communicate(timeout=600)[1]
+    assert running.returncode == 128 + signum
+    assert b"Traceback" not in stderr
+    assert os.listdir(tmp_path) == ["run"]
+    assert os.listdir(out) == ["metrics.json"]
+
+
+@pytest.mark.parametrize("command", ["simulate", "plot"])
+def test_a_full_disk_is_one_line_and_leaves_nothing_on_it(command: str, tmp_path: Path) -> None:
+    disk, listing = tmp_path / "disk", tmp_path / "listing"
+    disk.mkdir()
+    if command == "simulate":
+        out = disk / "run"
+        argv = ["simulate", "--duration", "0.5", "--out", str(out)]
+    else:
+        assert main(["simulate", "--duration", "0.5", "--out", str(tmp_path / "run")]) == 0
+        out = disk / "plot.png"
+        argv = ["plot", str(tmp_path / "run" / "timeseries.csv"), "--out", str(out)]
+    # A 16 kB tmpfs: the series (50 kB) or the figure (60 kB) do not fit.
+    full = shlex.quote(str(disk))
+    script = f"mount -t tmpfs -o size=16k tmpfs {full} && {shlex.join([*PYCLIK, *argv])}"
+    script += f"; status=$?; ls -A {full} > {shlex.quote(str(listing))}; exit $status"
+    done = subprocess.run(in_mount_namespace(script), capture_output=True, text=True)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == f"pyclik: error: --out {out}: cannot write (No space left on device)\n"
+    assert listing.read_text() == ""
+
+
+def test_stdout_on_a_full_device_is_one_line() -> None:
+    command = [*PYCLIK, "ik", "--position", "0.3", "-0.4", "-0.1", "--rpy", "0", "1.57", "0"]
+    with open("/dev/full", "w") as full:
+        done = subprocess.run(command, stdout=full, stderr=subprocess.PIPE, text=True)
+    assert done.returncode == 2
+    assert done.stderr == "pyclik: error: cannot write the output (No space left on device)\n"
 
 
 def _unwritable_folder(tmp_path: Path) -> Path:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import ast
-import contextlib
 import importlib
 import json
 import os
@@ -12,11 +11,13 @@ import shlex
 import shutil
 import subprocess
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numba
 import pytest
+
+from helpers import in_mount_namespace
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "pyclik"
 
@@ -161,31 +162,13 @@ def test_a_damaged_cache_file_is_compiled_again_with_one_warning(
     assert (second.returncode, second.stdout, second.stderr) == (0, solved, "")
 
 
-@contextlib.contextmanager
-def read_only(folders: Sequence[Path], command: Sequence[str]) -> Iterator[list[str]]:
-    """``command`` as run where ``folders`` cannot be written.
-
-    By their permissions; for root, whom permissions do not stop, in a private mount
-    namespace where they are mounted read-only.
-    """
-    if os.geteuid() != 0:
-        paths = [path for folder in folders for path in (folder, *folder.rglob("*"))]
-        modes = {path: path.stat().st_mode for path in paths}
-        for path in paths:
-            path.chmod(modes[path] & ~0o222)
-        try:
-            yield list(command)
-        finally:
-            for path in paths:
-                path.chmod(modes[path])
-        return
-    if run(["unshare", "--mount", "true"]).returncode != 0:
-        pytest.skip("root, but cannot mount folders read-only (unshare --mount)")
+def read_only(folders: Sequence[Path], command: Sequence[str]) -> list[str]:
+    """``command`` run where ``folders`` are mounted read-only (root writes past permissions)."""
     mounts = [
-        f"mount --bind {q} {q} && mount -o remount,bind,ro {q}"
-        for q in map(shlex.quote, map(str, folders))
+        f"mount --bind {folder} {folder} && mount -o remount,bind,ro {folder}"
+        for folder in map(shlex.quote, map(str, folders))
     ]
-    yield ["unshare", "--mount", "sh", "-c", " && ".join([*mounts, f"exec {shlex.join(command)}"])]
+    return in_mount_namespace(" && ".join([*mounts, f"exec {shlex.join(command)}"]))
 
 
 def test_a_read_only_install_runs_uncached_with_one_warning_and_reads_its_cache(
@@ -197,8 +180,7 @@ def test_a_read_only_install_runs_uncached_with_one_warning_and_reads_its_cache(
     home = tmp_path / "home"
     home.mkdir()
     env = {"PYTHONPATH": str(site), "HOME": str(home)} | dict.fromkeys(CACHE_VARIABLES, "")
-    with read_only([site, home], IK) as command:
-        uncached = run(command, **env)
+    uncached = run(read_only([site, home], IK), **env)
     assert uncached.returncode == 0, uncached.stderr
     [warning] = uncached.stderr.splitlines()
     assert warning.startswith("pyclik: warning: cannot write numba's cache")
@@ -208,8 +190,7 @@ def test_a_read_only_install_runs_uncached_with_one_warning_and_reads_its_cache(
     # read-only), the read-only install loads it: nothing to compile, nothing to warn of.
     writable = run(IK, **env)
     assert (writable.returncode, writable.stdout, writable.stderr) == (0, uncached.stdout, "")
-    with read_only([site, home], IK) as command:
-        cached = run(command, NUMBA_DEBUG_CACHE="1", **env)
+    cached = run(read_only([site, home], IK), NUMBA_DEBUG_CACHE="1", **env)
     lines = cached.stdout.splitlines(keepends=True)
     printed = "".join(line for line in lines if not line.startswith("[cache]"))
     assert (cached.returncode, printed, cached.stderr) == (0, uncached.stdout, "")

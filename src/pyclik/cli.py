@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Iterator, Sequence
@@ -13,10 +15,11 @@ from contextlib import contextmanager
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
+from types import FrameType
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from pyclik.errors import PyclikError
-from pyclik.output import check_file, check_folder, replace_file, replace_folder
+from pyclik.output import check_file, check_folder, describe, replace_file, replace_folder
 
 if TYPE_CHECKING:
     from pyclik.config import SimulationSetup
@@ -1132,20 +1135,114 @@ def _one_line_warnings() -> Iterator[None]:
         yield
 
 
+class _Terminated(BaseException):
+    """SIGTERM or SIGHUP, raised in the running command as Ctrl-C raises KeyboardInterrupt."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+_ENDING_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _send_again(signum: int) -> None:
+    """Send ``signum`` to this process again in a moment (from a thread of its own)."""
+    resend = threading.Timer(0.05, os.kill, (os.getpid(), signum))
+    resend.daemon = True
+    resend.start()
+
+
+def _in_numba(frame: FrameType | None) -> bool:
+    """Whether ``frame`` runs numba's or llvmlite's code, or is called by it."""
+    while frame is not None:
+        if frame.f_globals.get("__name__", "").startswith(("numba.", "llvmlite.")):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _end_by_exception(signum: int, frame: FrameType | None) -> None:
+    """Raise the exception of ``signum`` in the command, unless numba is at work.
+
+    An exception raised as numba compiles or loads a kernel can leave llvmlite broken (a
+    crash at exit) or vanish (in llvmlite's callbacks from C, which swallow it): the
+    signal is then sent again, to be raised once numba is done.
+    """
+    if _in_numba(frame):
+        _send_again(signum)
+    elif signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    else:
+        raise _Terminated(signum)
+
+
+@contextmanager
+def _signals_as_exceptions() -> Iterator[None]:
+    """While a command runs, Ctrl-C, SIGTERM and SIGHUP end it by an exception.
+
+    So the command removes its temporary folder and closes its view, which the default
+    action of SIGTERM and SIGHUP (the process killed at once) left behind. A signal the
+    caller ignores (``nohup``) stays ignored; off the main thread, where Python takes no
+    signals, nothing changes. An exception that Python could not raise (in a ``__del__``
+    or a callback from C) is sent again as its signal.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    replaced = {
+        signum: signal.signal(signum, _end_by_exception)
+        for signum in _ENDING_SIGNALS
+        if signal.getsignal(signum) in (signal.SIG_DFL, signal.default_int_handler)
+    }
+    unraisable_hook = sys.unraisablehook
+
+    def signal_again(unraisable: sys.UnraisableHookArgs) -> None:
+        swallowed = unraisable.exc_value
+        if isinstance(swallowed, _Terminated):
+            _send_again(swallowed.signum)
+        elif isinstance(swallowed, KeyboardInterrupt):
+            _send_again(signal.SIGINT)
+        else:
+            unraisable_hook(unraisable)
+
+    sys.unraisablehook = signal_again
+    try:
+        yield
+    finally:
+        sys.unraisablehook = unraisable_hook
+        for signum, previous in replaced.items():
+            signal.signal(signum, previous)
+
+
+def _let_go_of_stdout() -> None:
+    """Write what stdout holds; if it cannot be written (closed pipe, full disk), drop it.
+
+    Python would try again at exit, and print a traceback there.
+    """
+    try:
+        sys.stdout.flush()
+    except OSError:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), sys.stdout.fileno())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pyclik`` console script; returns the exit status.
 
     0 on success; 1 for a simulated run that diverged or stalled (unless ``--keep-going``)
     or an ``ik`` target with no solution found;
-    2 for every error, as one line on stderr; 130 on Ctrl-C; 141 when stdout was closed
-    (``pyclik … | head``). None of these prints a traceback.
+    2 for every error, as one line on stderr, a full disk (or stdout on one) included;
+    130 on Ctrl-C, 143 on SIGTERM, 129 on SIGHUP (128 + the signal), each after removing the
+    command's temporary files; 141 when stdout was closed (``pyclik … | head``). None of
+    these prints a traceback.
     """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
         if getattr(args, "objective", None) not in (None, "none") and args.beta is None:
             parser.error("--objective needs --beta")
-        with _one_line_warnings():
+        with _signals_as_exceptions(), _one_line_warnings():
             status: int = args.handler(args)
         sys.stdout.flush()
     except IkFailedError as exc:
@@ -1157,11 +1254,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(file=sys.stderr)
         return 130
+    except _Terminated as exc:
+        return 128 + exc.signum
     except BrokenPipeError:
-        # Later writes to the closed pipe (at exit) would raise again.
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), sys.stdout.fileno())
+        _let_go_of_stdout()
         return 141
+    except OSError as exc:  # stdout on a full disk; --out names itself (replace_folder)
+        _let_go_of_stdout()
+        print(f"pyclik: error: cannot write the output ({describe(exc)})", file=sys.stderr)
+        return 2
     return status
 
 
