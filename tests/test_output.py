@@ -7,17 +7,20 @@ every instant, and the next writer must leave nothing but the target behind.
 from __future__ import annotations
 
 import contextlib
+import errno
 import itertools
 import json
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 
+from pyclik import output
 from pyclik.output import replace_folder
 
 # Replaces the folder argv[1] argv[3] times, each time with a whole run named argv[2].
@@ -159,3 +162,35 @@ def test_a_writer_killed_at_any_step_loses_nothing_and_the_next_leaves_nothing(
         write_run(target, "next")  # the next writer, which cleans up after the killed one
         assert os.listdir(target.parent) == ["run"]
     assert kill_at == int(killed.stdout) > 10  # every step was killed once
+
+
+def test_a_ctrl_c_between_the_two_renames_of_a_swap_waits_for_the_second(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Where nothing exchanges two folders (as over NFS): the swap renames twice.
+    def cannot_exchange(first: Path, second: Path) -> None:
+        raise OSError(errno.EINVAL, "Invalid argument")
+
+    rename = os.rename
+
+    def ctrl_c_then_rename(source: Path, destination: Path) -> None:
+        os.kill(os.getpid(), signal.SIGINT)
+        rename(source, destination)
+
+    target = tmp_path / "run"
+    write_run(target, "old")
+    monkeypatch.setattr(output, "_exchange", cannot_exchange)
+    monkeypatch.setattr(os, "rename", ctrl_c_then_rename)
+    # Another thread, as numba's and the view's: the system may hand it the signal.
+    done = threading.Event()
+    other = threading.Thread(target=done.wait)
+    other.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            write_run(target, "new")
+    finally:
+        done.set()
+        other.join()
+    monkeypatch.undo()
+    assert (target / "done").read_text() == "new"
+    assert os.listdir(tmp_path) == ["run"]

@@ -3,8 +3,8 @@
 :func:`check_folder` and :func:`check_file` raise :class:`~pyclik.errors.PyclikError`
 before a command computes anything: a target that is a file (or a folder), lies under a
 file, or cannot be written. :func:`replace_folder` writes into a temporary folder beside the
-target and swaps it in by renames, so the target holds either the old run or the new one,
-never a mix; :func:`replace_file` does the same for one file.
+target and swaps it in at once, so the target holds either the old run or the new one at
+every instant, never a mix; :func:`replace_file` does the same for one file.
 """
 
 from __future__ import annotations
@@ -18,8 +18,10 @@ import os
 import shutil
 import signal
 import tempfile
+import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from types import FrameType
 from typing import cast
 
 from pyclik.errors import PyclikError
@@ -114,13 +116,32 @@ def _locked(folder: Path, blocking: bool = True) -> Iterator[bool]:
 
 @contextlib.contextmanager
 def _signals_held() -> Iterator[None]:
-    """SIGINT, SIGTERM and SIGHUP wait until the block is done (delivered at its end)."""
-    held = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    """SIGINT, SIGTERM and SIGHUP wait until the block is done, then act as they would have.
+
+    At Python's level, where their handlers run (in the main thread, whichever thread the
+    system gave the signal to); off the main thread, which cannot set handlers, they do not
+    wait.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    arrived: list[int] = []
+
+    def arrive(signum: int, frame: FrameType | None) -> None:
+        arrived.append(signum)
+
+    previous = {
+        signum: signal.signal(signum, arrive)
+        for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    }
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for signum, handler in previous.items():
+            # None: a handler set outside Python, which cannot be put back; the default's.
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+        for waited in arrived:
+            signal.raise_signal(waited)
 
 
 def _recover(target: Path) -> None:
