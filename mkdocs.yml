@@ -76,6 +76,7 @@ nav:
       - ROS 2: api/ros.md
       - The 3-D view: api/view.md
       - Files and the command line: api/front.md
+  - What pyclik promises: promises.md
   - Architecture: architecture.md
   - Design notes:
       - Inverse kinematics: design/ik.md
