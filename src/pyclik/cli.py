@@ -162,6 +162,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     for (section, key), value in flags.items():
         if value is not None:
             sections[section][key] = value
+    sections["trajectory"].update(_points_file(args))
     if args.gains is not None:
         sections["controller"]["gains"] = _gains(args.gains)
     if args.priority is not None:
@@ -182,6 +183,32 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
             limits[name] = [low, high]
         sections["model"]["limits"] = limits
     return sections
+
+
+def _points_file(args: argparse.Namespace) -> dict[str, list[Any]]:
+    """``--points FILE``: the waypoints' ``points`` (and ``times``) of the trajectory section."""
+    if args.points is None:
+        return {}
+    from pyclik.trajectory.waypoints import read_points_csv
+
+    points, times = read_points_csv(Path(args.points))
+    return {"points": points.tolist()} | ({} if times is None else {"times": times.tolist()})
+
+
+def _add_waypoint_flags(parser: argparse.ArgumentParser) -> None:
+    """``--path`` (with waypoints) and ``--points FILE`` of ``simulate``."""
+    parser.add_argument(
+        "--path",
+        choices=("ellipse", "circle", "line", "waypoints"),
+        help="the task's path (default ellipse); waypoints: through the --points file's",
+    )
+    parser.add_argument(
+        "--points",
+        metavar="FILE",
+        help="--path waypoints: CSV file, the header x,y,z or t,x,y,z, then one point per "
+        "line [m] (t: when the tool reaches it [s]; without t the path takes --duration), "
+        "from the path's start (the tool at q0 for --urdf)",
+    )
 
 
 def _gains(given: list[str]) -> str | float | list[float]:
@@ -215,6 +242,11 @@ def _reject_ineffective(args: argparse.Namespace, data: dict[str, Any]) -> None:
         ("--damping-sq", args.damping_sq is not None and solver == "pinv", "a solver but pinv"),
         ("--priority", args.priority is not None and not hard, "--solver sns or qp"),
         ("--pace", args.pace is not None and not args.view, "--view"),
+        (
+            "--points",
+            args.points is not None and (data.get("trajectory") or {}).get("path") != "waypoints",
+            "--path waypoints",
+        ),
         (
             "--acceleration-limit",
             args.acceleration_limit is not None and not hard,
@@ -1007,7 +1039,9 @@ def build_parser() -> argparse.ArgumentParser:
         "  pyclik simulate --limit joint1=0:0.05 --objective joint_limits --beta 0.5\n"
         "  pyclik simulate --limit joint1=0:0.05 --velocity-limit 1 --solver sns "
         "--priority position,orientation\n"
-        "  pyclik simulate --arm left --plant servo --bandwidth 30",
+        "  pyclik simulate --arm left --plant servo --bandwidth 30\n"
+        "  pyclik simulate --urdf arm.urdf --base base --tip tool --path waypoints "
+        "--points points.csv",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sim.add_argument("--config", help="YAML simulation file (see pyclik.config.build_simulation)")
@@ -1018,9 +1052,7 @@ def build_parser() -> argparse.ArgumentParser:
         "a URDF robot instead of the humanoid, with --base and --tip; the task then starts at "
         "the tool's pose at q0 (default mid-limits)",
     )
-    sim.add_argument(
-        "--path", choices=("ellipse", "circle", "line"), help="the task's path (default ellipse)"
-    )
+    _add_waypoint_flags(sim)
     sim.add_argument(
         "--solver",
         choices=("pinv", "dls", "sns", "qp"),

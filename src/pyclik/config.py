@@ -38,7 +38,8 @@ from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.trajectory.paths import EllipsePath, LinePath
 from pyclik.trajectory.paths import Path as TaskPath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, start_at
-from pyclik.trajectory.timing import time_scaling
+from pyclik.trajectory.timing import TIMINGS, time_scaling
+from pyclik.trajectory.waypoints import read_waypoints, waypoint_path
 from pyclik.typing import FloatArray
 
 
@@ -324,10 +325,19 @@ def _limited(spec: Section, chain: SerialChain) -> SerialChain:
     )
 
 
+PATHS = ("ellipse", "circle", "line", "waypoints")
+"""The paths a config may name (``trajectory.path``)."""
+
+
 def _trajectory(spec: Section, defaults: TaskDefaults) -> PoseTrajectory:
-    kind = spec.choice("path", ("ellipse", "circle", "line"), "ellipse")
+    kind = spec.choice("path", PATHS, "ellipse")
     path: TaskPath
-    if kind == "line":
+    times = None
+    if kind == "waypoints":
+        start = spec.vector("start", 3, defaults.start.tolist())
+        points, times = read_waypoints(spec)
+        path = spec.build("points", lambda: waypoint_path(start, points, times))
+    elif kind == "line":
         start = spec.vector("start", 3, defaults.start.tolist())
         end = spec.vector("end", 3, defaults.end.tolist())
         path = spec.build(None, lambda: LinePath(start, end))
@@ -344,8 +354,15 @@ def _trajectory(spec: Section, defaults: TaskDefaults) -> PoseTrajectory:
     start_rotation = spec.matrix("start_rotation", defaults.start_rotation.tolist())
     end_rotation = spec.matrix("end_rotation", defaults.end_rotation.tolist())
     orientation = spec.build(None, lambda: GeodesicRotation(start_rotation, end_rotation))
-    duration = spec.number("duration", 10.0)
-    timing_kind = spec.choice("timing", ("linear", "quintic"), "linear")
+    timing_kind = spec.choice("timing", TIMINGS, "linear")
+    if times is None:
+        duration = spec.number("duration", 10.0)
+    else:
+        # The times give the path its duration and its speed on each piece.
+        for key, default in (("duration", None), ("timing", "linear")):
+            if spec.raw(key, default) != default:
+                raise spec.error("has no effect with times (they give the timing)", key)
+        duration = float(times[-1])
     timing = spec.build("duration", lambda: time_scaling(timing_kind, duration))
     spec.finish()
     return PoseTrajectory(path, orientation, timing)
@@ -484,6 +501,12 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
                      # with model.arm left, the positions and first_axis default to their
                      # mirror images (y → −y), so the path starts at the left arm's P_i
                      duration: 10, timing: linear, start_rotation: R_i, end_rotation: R_f}
+        # path: circle (radius [m], center, first_axis, second_axis), line (start, end [m]),
+        # or waypoints: straight from start (default as the line's) through points [m],
+        # reaching each at its time [s] (increasing from above 0, at constant speed between
+        # them), or without times in duration (pyclik.trajectory.waypoints):
+        trajectory: {path: waypoints, points: [[0.4, -0.3, -0.2], [0.4, -0.3, -0.1]],
+                     times: [2, 4]}
         controller: {solver: dls, damping_sq: 0.001, gains: kp2, orientation_feedback: log,
                      objectives: [{type: joint_limits, beta: 0.005}]}
         # The hard solvers (solver: sns or qp) keep θ̇ inside the box of the model's

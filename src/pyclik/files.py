@@ -328,9 +328,13 @@ class LineSection(Section):
         super().__init__(data, source, path)
 
     def line_of(self, key: str | None) -> int:
-        """Line of ``key`` (of the mapping itself if ``key`` is absent); 0 if unknown."""
+        """Line of ``key`` (of the mapping itself if ``key`` is absent); 0 if unknown.
+
+        An item of a list, ``key[i]``, is placed at its list's key (flow lists are one line).
+        """
         lines: dict[Any, int] = getattr(self.data_lines, "key_lines", {})
-        return lines.get(key, self.data_lines.line)
+        listed = key.partition("[")[0] if isinstance(key, str) else key
+        return lines.get(key, lines.get(listed, self.data_lines.line))
 
     def where(self, key: str | None = None) -> str:
         """``file: line N: dotted.key`` for messages (no line where it is unknown)."""

@@ -21,7 +21,9 @@ goal pose; the rotation turns along the geodesic from the start rotation to the 
 - ``line``: straight to ``goal.position`` (required).
 - ``waypoints``: straight through ``points: [[x, y, z], …]`` [m] to ``goal.position``
   (default: the last point), parameterised by arc length; the velocity changes direction
-  at each point.
+  at each point. Or with ``times: […]`` [s] instead of ``duration`` and ``timing``: the
+  tool reaches each point at its time from the segment's start, increasing, at a constant
+  speed between them (:mod:`pyclik.trajectory.waypoints`), and the last point is the goal.
 - ``ellipse``: ``center`` [m], ``semi_axes: [a, b]`` [m], ``first_axis``, ``second_axis``;
   the defaults are the arm's :class:`PathDefaults`: the ROS front end passes the paper's
   ellipse (Table II, mirrored in y for the left arm,
@@ -57,10 +59,11 @@ from pyclik.files import LineLoader, LineSection, read_yaml
 from pyclik.geometry.rotations import so3_exp
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import Pose
-from pyclik.trajectory.paths import EllipsePath, LinePath, PolylinePath
+from pyclik.trajectory.paths import EllipsePath, LinePath
 from pyclik.trajectory.paths import Path as TaskPath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
-from pyclik.trajectory.timing import time_scaling
+from pyclik.trajectory.timing import TIMINGS, time_scaling
+from pyclik.trajectory.waypoints import read_waypoints, waypoint_path
 from pyclik.typing import FloatArray
 
 JOIN_TOLERANCE = 1e-3
@@ -251,18 +254,16 @@ def _segment(spec: LineSection) -> _Segment:
     options: dict[str, Any] = {}
     if kind == "line":
         options["end"] = goal.vector("position", 3)
+    times = None
     if kind == "waypoints":
-        points = spec.raw("points")
-        if not isinstance(points, list) or not points:
-            raise spec.error(
-                f"expected a non-empty list of [x, y, z] [m], got {points!r}", "points"
+        points, times = read_waypoints(spec)
+        if times is not None and goal.has("position"):
+            raise goal.error(
+                "expected no position with times: the last point is the goal", "position"
             )
-        options["points"] = [
-            spec.vector(f"points[{i}]", 3, point) for i, point in enumerate(points)
-        ]
-        options["end"] = (
-            goal.vector("position", 3) if goal.has("position") else options["points"][-1]
-        )
+        options["points"] = points
+        options["times"] = times
+        options["end"] = goal.vector("position", 3) if goal.has("position") else points[-1]
     rotation = _rotation(goal)
     goal.finish()
     for key in ("center", "first_axis", "second_axis"):
@@ -272,9 +273,15 @@ def _segment(spec: LineSection) -> _Segment:
         options["semi_axes"] = spec.vector("semi_axes", 2)
     if kind == "circle":
         options["radius"] = spec.number("radius")
-    timing = spec.choice("timing", ("linear", "quintic"), "linear")
-    duration = spec.number("duration")
-    spec.build("duration", lambda: as_positive("duration [s]", duration))
+    timing = spec.choice("timing", TIMINGS, "linear")
+    if times is None:
+        duration = spec.number("duration")
+        spec.build("duration", lambda: as_positive("duration [s]", duration))
+    else:
+        for key in ("duration", "timing"):
+            if spec.has(key):
+                raise spec.error("has no effect with times (they give the timing)", key)
+        duration = float(times[-1])
     spec.finish()
     return _Segment(spec, kind, rotation, options, timing, duration)
 
@@ -284,10 +291,10 @@ def _path(segment: _Segment, start: FloatArray, defaults: PathDefaults) -> TaskP
     if segment.path == "line":
         return spec.build("goal.position", lambda: LinePath(start, options["end"]))
     if segment.path == "waypoints":
-        points = np.array([start, *options["points"]])
+        points = options["points"]
         if np.linalg.norm(options["end"] - points[-1]) > 1e-9:
             points = np.vstack([points, options["end"]])
-        return spec.build("points", lambda: PolylinePath(points))
+        return spec.build("points", lambda: waypoint_path(start, points, options["times"]))
     u = options.get("first_axis", defaults.first_axis)
     v = options.get("second_axis", defaults.second_axis)
     path: EllipsePath

@@ -8,7 +8,7 @@ from typing import Protocol
 
 import numpy as np
 
-from pyclik._validation import as_positive, as_vector
+from pyclik._validation import as_array, as_positive, as_vector
 from pyclik.errors import InvalidInputError
 from pyclik.typing import FloatArray
 
@@ -167,70 +167,106 @@ class EllipsePath:
 
 @dataclass(frozen=True, eq=False)
 class PolylinePath:
-    """Straight pieces through ``points``, ``s`` proportional to the arc length.
+    """Straight pieces through ``points``; by default ``s`` is proportional to the arc length.
+
+    ``breaks`` gives instead the value of ``s`` at each point: with the linear time scaling
+    ``s = t/T`` the tool then reaches ``points[k]`` at ``t = breaks[k] T``, so a waypoint
+    path with times is this path with ``breaks = times / T`` (:meth:`timed`). Within a piece
+    ``s`` runs at a constant speed. Given breaks, two consecutive equal points make the tool
+    wait there.
 
     Attributes:
-        points: Corner points [m], (m, 3), m ≥ 2, no two consecutive ones equal.
+        points: Corner points [m], (m, 3), m ≥ 2.
+        breaks: ``s`` at each point, (m,), from 0 to 1, increasing; ``None`` for the arc
+            length (no two consecutive points equal).
     """
 
     points: FloatArray
+    breaks: FloatArray | None = None
     _breaks: FloatArray = field(init=False, repr=False)
+    _length: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        lengths = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
-        if self.points.shape[0] < 2 or np.any(lengths < 1e-9):
-            raise InvalidInputError(
-                f"points: expected at least two points, no two consecutive ones equal; got "
-                f"{np.round(self.points, 6).tolist()}"
+        points = as_array("points [m]", self.points, (None, 3))
+        object.__setattr__(self, "points", points)
+        lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        object.__setattr__(self, "_length", float(lengths.sum()))
+        if self.breaks is None:
+            if points.shape[0] < 2 or np.any(lengths < 1e-9):
+                raise InvalidInputError(
+                    f"points: expected at least two points, no two consecutive ones equal; got "
+                    f"{np.round(points, 6).tolist()}"
+                )
+            object.__setattr__(
+                self, "_breaks", np.concatenate([[0.0], np.cumsum(lengths)]) / self._length
             )
-        object.__setattr__(self, "_breaks", np.concatenate([[0.0], np.cumsum(lengths)]))
+            return
+        breaks = as_array("breaks", self.breaks, (points.shape[0],))
+        if (
+            points.shape[0] < 2
+            or breaks[0] != 0.0
+            or breaks[-1] != 1.0
+            or np.any(np.diff(breaks) <= 0.0)
+        ):
+            raise InvalidInputError(
+                "breaks: expected one per point, increasing from 0 to 1, at least two; got "
+                f"{np.round(breaks, 6).tolist()}"
+            )
+        object.__setattr__(self, "breaks", breaks)
+        object.__setattr__(self, "_breaks", breaks)
+
+    @classmethod
+    def timed(cls, points: FloatArray, times: FloatArray) -> PolylinePath:
+        """The path at ``points[k]`` at ``times[k]`` [s] when run in ``s = t/T``, ``T = times[-1]``.
+
+        Args:
+            points: The points [m], (m, 3), m ≥ 2.
+            times: When the tool is at each [s], (m,), increasing from 0.
+
+        Raises:
+            InvalidInputError: Shapes disagree, or the times do not increase from 0.
+        """
+        times = as_array("times [s]", times, (None,))
+        if times.shape[0] < 2 or times[0] != 0.0 or np.any(np.diff(times) <= 0.0):
+            raise InvalidInputError(
+                f"times [s]: expected at least two, increasing from 0; got {times.tolist()}"
+            )
+        return cls(points, times / times[-1])
 
     @property
     def length(self) -> float:
         """Total length [m]."""
-        return float(self._breaks[-1])
+        return self._length
 
-    def _piece(self, s: float) -> tuple[int, float]:
-        """The piece that holds ``s`` and the arc length from its first point [m]."""
-        distance = min(max(s, 0.0), 1.0) * self.length
+    def _pieces(self, s: FloatArray) -> tuple[np.ndarray, FloatArray]:
+        """The piece that holds each of ``s``, and the fraction of it done there."""
         breaks = self._breaks
-        index = min(int(np.searchsorted(breaks, distance, side="right")) - 1, len(breaks) - 2)
-        return index, distance - float(breaks[index])
+        clipped = np.clip(s, 0.0, 1.0)
+        index = np.minimum(np.searchsorted(breaks, clipped, side="right") - 1, len(breaks) - 2)
+        return index, (clipped - breaks[index]) / (breaks[index + 1] - breaks[index])
 
     def position(self, s: float) -> FloatArray:
         """Position at ``s`` [m], (3,)."""
-        index, along = self._piece(s)
-        direction = self.points[index + 1] - self.points[index]
-        result: FloatArray = self.points[index] + direction * (along / np.linalg.norm(direction))
+        result: FloatArray = self.positions(np.array([s]))[0]
         return result
 
     def tangent(self, s: float) -> FloatArray:
-        """``dp/ds`` [m], (3,): the piece's unit direction times the total length."""
-        index, _ = self._piece(s)
-        direction = self.points[index + 1] - self.points[index]
-        result: FloatArray = direction * (self.length / np.linalg.norm(direction))
+        """``dp/ds`` [m], (3,): the piece's direction over its share of ``s``."""
+        result: FloatArray = self.tangents(np.array([s]))[0]
         return result
-
-    def _pieces(self, s: FloatArray) -> tuple[np.ndarray, FloatArray, FloatArray]:
-        """:meth:`_piece` at each of ``s``, and each piece's direction (K, 3) [m]."""
-        distance = np.clip(s, 0.0, 1.0) * self.length
-        breaks = self._breaks
-        index = np.minimum(np.searchsorted(breaks, distance, side="right") - 1, len(breaks) - 2)
-        direction = self.points[index + 1] - self.points[index]
-        return index, distance - breaks[index], direction
 
     def positions(self, s: FloatArray) -> FloatArray:
         """Position at each of ``s`` [m], (K, 3)."""
-        index, along, direction = self._pieces(s)
-        norms = np.linalg.norm(direction, axis=1)
-        result: FloatArray = self.points[index] + direction * (along / norms)[:, None]
+        index, fraction = self._pieces(s)
+        start = self.points[index]
+        result: FloatArray = start + (self.points[index + 1] - start) * fraction[:, None]
         return result
 
     def tangents(self, s: FloatArray) -> FloatArray:
         """``dp/ds`` at each of ``s`` [m], (K, 3)."""
-        _, _, direction = self._pieces(s)
-        norms = np.linalg.norm(direction, axis=1)
-        result: FloatArray = direction * (self.length / norms)[:, None]
+        index, _ = self._pieces(s)
+        span = self._breaks[index + 1] - self._breaks[index]
+        result: FloatArray = (self.points[index + 1] - self.points[index]) / span[:, None]
         return result
 
 
