@@ -37,6 +37,7 @@ __all__ = [
     "NumericalError",
     "OrientationFeedback",
     "Pose",
+    "PolylinePath",
     "PoseTrajectory",
     "PyclikError",
     "QuinticTimeScaling",
@@ -63,6 +64,7 @@ __all__ = [
     "solve_ik",
     "solve_ik_batch",
     "tune",
+    "waypoint_trajectory",
 ]
 
 _MODULES = {
@@ -96,9 +98,10 @@ _MODULES = {
     "pyclik.sim.batch": ("simulate_batch",),
     "pyclik.sim.plants": ("DelayedPlant", "FirstOrderServoPlant", "IdealPlant"),
     "pyclik.sim.simulation": ("Metrics", "SimulationResult", "simulate"),
-    "pyclik.trajectory.paths": ("EllipsePath", "LinePath"),
+    "pyclik.trajectory.paths": ("EllipsePath", "LinePath", "PolylinePath"),
     "pyclik.trajectory.pose": ("GeodesicRotation", "PoseTrajectory", "TrajectorySample"),
     "pyclik.trajectory.timing": ("LinearTimeScaling", "QuinticTimeScaling"),
+    "pyclik.trajectory.waypoints": ("waypoint_trajectory",),
     "pyclik.tuning": ("tune",),
 }
 _LAZY = {name: module for module, names in _MODULES.items() for name in names}
@@ -134,9 +137,10 @@ if TYPE_CHECKING:
     from pyclik.sim.batch import simulate_batch
     from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, IdealPlant
     from pyclik.sim.simulation import Metrics, SimulationResult, simulate
-    from pyclik.trajectory.paths import EllipsePath, LinePath
+    from pyclik.trajectory.paths import EllipsePath, LinePath, PolylinePath
     from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
     from pyclik.trajectory.timing import LinearTimeScaling, QuinticTimeScaling
+    from pyclik.trajectory.waypoints import waypoint_trajectory
     from pyclik.tuning import tune
 
 

@@ -971,6 +971,53 @@ def _add_ik(commands: Any) -> None:
     ik.set_defaults(handler=_ik)
 
 
+def _examples(args: argparse.Namespace) -> int:
+    """Copy the shipped examples (scripts and their files) into ``args.folder``."""
+    import shutil
+    from importlib import resources
+
+    out = Path(args.folder)
+    check_folder(out, "examples")
+    if out.is_dir() and any(out.iterdir()):
+        raise PyclikError(f"examples: {out} is not empty; give a new or empty folder")
+    shipped = resources.files("pyclik") / "data" / "examples"
+    with resources.as_file(shipped) as source, replace_folder(out) as staging:
+        shutil.copytree(
+            source,
+            staging,
+            dirs_exist_ok=True,
+            symlinks=False,
+            ignore=shutil.ignore_patterns("__pycache__"),
+        )
+    scripts = sorted(path.name for path in out.glob("*.py"))
+    print(f"Copied {len(scripts)} examples and their files into {out}/:")
+    print("  " + " ".join(scripts))
+    print(f"Run one:  python {out / 'quickstart.py'}")
+    print(f"Or:       pyclik simulate --config {out / 'paper_set2_kp2.yaml'}")
+    return 0
+
+
+def _add_examples(commands: Any) -> None:
+    """The ``examples`` subcommand."""
+    examples = commands.add_parser(
+        "examples",
+        help="copy the example scripts and their files (models, motions, a URDF) into a folder",
+        description="Copy pyclik's runnable examples, one script per task (quick start, hard "
+        "limits, a URDF arm on waypoints, IK in batch, batch simulation, tuning, the physics "
+        "twin, ROS 2, the view, a motion file), with the files they and the README's "
+        "commands use, into FOLDER. Each script saves its figure into the folder it is "
+        "given, or the current one.",
+    )
+    examples.add_argument(
+        "folder",
+        nargs="?",
+        default="pyclik-examples",
+        metavar="FOLDER",
+        help="a new or empty folder (default: pyclik-examples)",
+    )
+    examples.set_defaults(handler=_examples)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``pyclik`` command."""
     parser = _Parser(
@@ -1156,6 +1203,7 @@ def build_parser() -> argparse.ArgumentParser:
     tun.add_argument("--top", type=_non_negative, default=10, help="rows of the results table")
     tun.set_defaults(handler=_tune)
     _add_ik(commands)
+    _add_examples(commands)
     _add_plot_and_ros(commands)
     _add_view_and_animate(commands)
     return parser
