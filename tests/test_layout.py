@@ -26,7 +26,18 @@ RANKS = (
 )
 RANK = {part: rank for rank, parts in enumerate(RANKS) for part in parts}
 CORE_LAYERS = ("geometry", "robot", "trajectory", "control", "sim")
-FRONT_ENDS = ("paper", "tuning", "plotting", "config", "cli", "output", "ros", "stress", "view")
+FRONT_ENDS = (
+    "paper",
+    "tuning",
+    "plotting",
+    "config",
+    "cli",
+    "output",
+    "ros",
+    "stress",
+    "view",
+    "warmup",
+)
 
 
 def imported_modules(path: Path) -> set[str]:

@@ -997,6 +997,30 @@ def _examples(args: argparse.Namespace) -> int:
     return 0
 
 
+def _warmup(args: argparse.Namespace) -> int:
+    """Compile every kernel the cache lacks; print each task's count and time."""
+    from pyclik.warmup import warmup
+
+    where = os.environ.get("NUMBA_CACHE_DIR") or "beside pyclik's sources"
+    print(f"Compiling pyclik's kernels once for this machine (numba cache: {where}) …")
+    started = time.perf_counter()
+    results = warmup(_ProgressBar("warmup", "tasks"))
+    width = max(len(result.task) for result in results)
+    for result in results:
+        done = (
+            f"skipped: {result.skipped}"
+            if result.skipped
+            else f"{result.compiled:3} compiled, {result.loaded:3} from the cache, "
+            f"{result.seconds:6.1f} s"
+        )
+        print(f"  {result.task:<{width}}  {done}")
+    compiled = sum(result.compiled for result in results)
+    loaded = sum(result.loaded for result in results)
+    elapsed = time.perf_counter() - started
+    print(f"Done in {elapsed:.1f} s: {compiled} kernels compiled, {loaded} loaded from the cache")
+    return 0
+
+
 def _add_examples(commands: Any) -> None:
     """The ``examples`` subcommand."""
     examples = commands.add_parser(
@@ -1016,6 +1040,17 @@ def _add_examples(commands: Any) -> None:
         help="a new or empty folder (default: pyclik-examples)",
     )
     examples.set_defaults(handler=_examples)
+    warm = commands.add_parser(
+        "warmup",
+        help="compile every numba kernel once, so that later runs start at once",
+        description="Compile pyclik's numba kernels (the CLIK steps, the batch and "
+        "streamed loops, the SNS solver, IK, the trade-off floor, the kinematic tree, the "
+        "physics twin's servos) for the argument types pyclik calls them with, into numba's "
+        "cache (beside the installed sources, or NUMBA_CACHE_DIR). Without it the first IK "
+        "call or the first 'pyclik reproduce' compiles them, about a minute of CPU. Prints "
+        "what each task compiled and how long it took.",
+    )
+    warm.set_defaults(handler=_warmup)
 
 
 def build_parser() -> argparse.ArgumentParser:
