@@ -33,8 +33,10 @@ def main() -> None:
     hard = ClikController(
         arm, solver="sns", gains=GAINS_KP2, priorities=["position", "orientation"]
     )
-    runs = [simulate(soft, trajectory, label="soft"), simulate(hard, trajectory, label="hard")]
-
+    runs = soft_run, hard_run = (
+        simulate(soft, trajectory, label="soft"),
+        simulate(hard, trajectory, label="hard"),
+    )
     for run in runs:
         m = run.metrics()
         print(
@@ -43,7 +45,7 @@ def main() -> None:
             f" rad, {m.limit_violation_samples} samples past a limit"
         )
     out.mkdir(parents=True, exist_ok=True)
-    figure = plot_limit_comparison(*runs, out / "hard_limits.png", "Set 2: soft against hard")
+    figure = plot_limit_comparison(soft_run, hard_run, out / "hard_limits.png", "Set 2: soft, hard")
     print(f"Wrote {figure}")
 
 

@@ -12,7 +12,7 @@ import argparse
 from pathlib import Path
 
 from pyclik import ClikController, forward_kinematics, humanoid_arm, simulate
-from pyclik.paper import GAINS_KP2, motion_path_defaults
+from pyclik.paper import GAINS_KP2, SIDES, motion_path_defaults
 from pyclik.plotting import plot_solver_comparison
 from pyclik.trajectory.motion import load_motion
 
@@ -29,7 +29,8 @@ def main() -> None:
     motion = load_motion(Path(args.motion), defaults=motion_path_defaults())
     print(f"{args.motion}: {motion.description or '(no description)'}")
     runs = []
-    for side, part in motion.arms.items():
+    for side in SIDES:
+        part = motion.arms[side]
         arm = humanoid_arm(side)
         trajectory = part.build(forward_kinematics(arm, [0.0] * arm.dof))
         run = simulate(ClikController(arm, gains=GAINS_KP2), trajectory, label=side)
@@ -40,7 +41,7 @@ def main() -> None:
             f"max position error {m.position_error_max:.3e} m"
         )
     out.mkdir(parents=True, exist_ok=True)
-    figure = plot_solver_comparison(*runs, out / "motion_file.png", motion.description)
+    figure = plot_solver_comparison(runs[0], runs[1], out / "motion_file.png", motion.description)
     print(f"Wrote {figure}")
 
 

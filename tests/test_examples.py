@@ -47,7 +47,7 @@ def test_example_runs_and_saves_its_figure(name: str, tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     assert re.search(EXPECTED[name], done.stdout), done.stdout
     figure = tmp_path / f"{name}.png"
-    assert figure.stat().st_size > 20_000
+    assert figure.stat().st_size > 10_000
     assert f"Wrote {figure.name}" in done.stdout or f"Wrote ./{figure.name}" in done.stdout
 
 

@@ -12,7 +12,7 @@ line and ``ros``. Every name of ``__all__`` loads from its module on first use, 
 import importlib
 from typing import TYPE_CHECKING
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "ClikController",

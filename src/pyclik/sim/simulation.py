@@ -17,6 +17,7 @@ from pyclik.control.controller import ClikController
 from pyclik.geometry.rotations import euler_zyx, so3_log_many, wrap_angle
 from pyclik.sim.plants import IdealPlant, Plant
 from pyclik.sim.verdict import Evidence, RunVerdict, divergence_speeds, judge, tenth
+from pyclik.trajectory.motion import MotionTrajectory
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.trajectory.sampling import check_reachable, sample_times
 from pyclik.typing import FloatArray
@@ -427,7 +428,7 @@ SERIES = (
 
 def simulate(
     controller: ClikController,
-    trajectory: PoseTrajectory,
+    trajectory: PoseTrajectory | MotionTrajectory,
     q0: object = None,
     *,
     plant: Plant | None = None,
@@ -446,7 +447,8 @@ def simulate(
 
     Args:
         controller: The CLIK controller.
-        trajectory: Desired pose and twist over time.
+        trajectory: Desired pose and twist over time: one path, or a motion file's
+            segments (:meth:`~pyclik.trajectory.motion.ArmMotion.build`).
         q0: Initial joint positions [rad], default zeros (the paper's initial pose).
         plant: Default :class:`IdealPlant`.
         rate_hz: Control rate [Hz], default 100.
