@@ -89,7 +89,7 @@ def test_the_rule_catches_an_upward_import(tmp_path: Path) -> None:
 
 
 def test_every_module_is_in_a_known_part() -> None:
-    known = set(RANK) | set(FRONT_ENDS) | {"__init__"}
+    known = set(RANK) | set(FRONT_ENDS) | {"__init__", "__main__"}
     for path in PACKAGE.iterdir():
         if path.suffix == ".py" or (path / "__init__.py").is_file():
             assert path.stem in known, f"{path.name} is in no layer of tests/test_layout.py"

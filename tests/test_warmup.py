@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -21,7 +22,6 @@ from pyclik import humanoid_arm, simulate_batch, solve_ik_batch, ClikController,
 from pyclik.cli import main
 from pyclik.paper import ellipse_trajectory
 from pyclik.paper.humanoid import humanoid_tree
-from pyclik.sim.mujoco_plant import MujocoPlant
 
 out = Path(sys.argv[1])
 modules = sys.argv[2].split(",")
@@ -76,8 +76,8 @@ def test_after_warmup_a_new_process_compiles_nothing(tmp_path: Path) -> None:
 
     first = pyclik("warmup")
     assert "numba cache: " + str(tmp_path / "cache") in first
-    assert "physics twin servos" in first
-    assert " 0 kernels compiled" not in first  # a fresh cache: it had to compile
+    assert re.search(r"physics twin servos +\d+ compiled", first), first
+    assert compiled_count(first) > 0  # a fresh cache: it had to compile
     done = subprocess.run(
         [sys.executable, "-c", FIRST_CALLS, str(tmp_path), ",".join(KERNEL_MODULES)],
         env=env,
@@ -89,4 +89,11 @@ def test_after_warmup_a_new_process_compiles_nothing(tmp_path: Path) -> None:
     )
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout.splitlines()[-1]) == {}
-    assert "Done in" in pyclik("warmup")
+    assert compiled_count(pyclik("warmup")) == 0
+
+
+def compiled_count(output: str) -> int:
+    """The kernels ``pyclik warmup`` says it compiled."""
+    found = re.search(r"Done in [\d.]+ s: (\d+) kernels compiled", output)
+    assert found, output
+    return int(found.group(1))
