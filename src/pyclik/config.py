@@ -359,8 +359,8 @@ def _trajectory(spec: Section, defaults: TaskDefaults) -> PoseTrajectory:
         duration = spec.number("duration", 10.0)
     else:
         # The times give the path its duration and its speed on each piece.
-        for key, default in (("duration", None), ("timing", "linear")):
-            if spec.raw(key, default) != default:
+        for key in ("duration", "timing"):
+            if spec.has(key):
                 raise spec.error("has no effect with times (they give the timing)", key)
         duration = float(times[-1])
     timing = spec.build("duration", lambda: time_scaling(timing_kind, duration))
