@@ -1,4 +1,4 @@
-"""``python -m pyclik``: the ``pyclik`` command, for an environment whose scripts are not on PATH."""
+"""``python -m pyclik``: the ``pyclik`` command, where its script is not on PATH."""
 
 import sys
 

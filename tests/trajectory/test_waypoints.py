@@ -109,7 +109,8 @@ def test_a_motion_file_takes_times(tmp_path: Path) -> None:
         f"right:\n  start: {start}\n  segments:\n    - path: waypoints\n"
         f"      points: {POINTS.tolist()}\n      times: [1, 2, 2]\n"
     )
-    with pytest.raises(ConfigError, match=r"line 6: right.segments\[0\].times\[2\]: expected a time after"):
+    expected = r"line 6: right.segments\[0\].times\[2\]: expected a time after"
+    with pytest.raises(ConfigError, match=expected):
         load_motion(motion)
 
 
