@@ -105,8 +105,12 @@ def test_simulation_format_lists_the_keys_the_parser_accepts(tmp_path: Path) -> 
         {**urdf_model, "tool": {"xyz": [0, 0, 0.1]}, "name": "panda"},
     ):
         accepted |= accepted_keys(simulation, {"model": {**model, PROBE: 1}}, "model")
+    # A waypoint path needs its points before the parser looks at the other keys.
+    waypoints = {"points": [[0.386, -0.3, -0.244]], "times": [1.0]}
     for path in choices(simulation, {"trajectory": {"path": PROBE}}):
-        data = {"trajectory": {"path": path, PROBE: 1}}
+        data = {
+            "trajectory": {"path": path, PROBE: 1, **(waypoints if path == "waypoints" else {})}
+        }
         accepted |= accepted_keys(simulation, data, "trajectory")
     mujoco = {"plant": "mujoco", "bandwidth": 30.0}
     accepted |= accepted_keys(
@@ -171,6 +175,8 @@ def test_motion_format_lists_the_keys_the_parser_accepts() -> None:
     for path in paths:
         segment = {"path": path, "duration": 1.0, **extras[path], PROBE: 1}
         accepted |= accepted_keys(motion, arm(segment), "right.segments[0]")
+    timed = {"path": "waypoints", **extras["waypoints"], "times": [1.0], PROBE: 1}
+    accepted |= accepted_keys(motion, arm(timed), "right.segments[0]")
     check_format("motion.md", accepted, {"right": "ARM"})
 
 

@@ -29,7 +29,18 @@ RANKS = (
 )
 RANK = {part: rank for rank, parts in enumerate(RANKS) for part in parts}
 CORE_LAYERS = ("geometry", "robot", "trajectory", "control", "tasks", "limits", "stack", "sim")
-FRONT_ENDS = ("paper", "tuning", "plotting", "config", "cli", "output", "ros", "stress", "view")
+FRONT_ENDS = (
+    "paper",
+    "tuning",
+    "plotting",
+    "config",
+    "cli",
+    "output",
+    "ros",
+    "stress",
+    "view",
+    "warmup",
+)
 
 
 def imported_modules(path: Path) -> set[str]:
@@ -81,7 +92,7 @@ def test_the_rule_catches_an_upward_import(tmp_path: Path) -> None:
 
 
 def test_every_module_is_in_a_known_part() -> None:
-    known = set(RANK) | set(FRONT_ENDS) | {"__init__"}
+    known = set(RANK) | set(FRONT_ENDS) | {"__init__", "__main__"}
     for path in PACKAGE.iterdir():
         if path.suffix == ".py" or (path / "__init__.py").is_file():
             assert path.stem in known, f"{path.name} is in no layer of tests/test_layout.py"

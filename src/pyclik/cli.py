@@ -166,6 +166,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     for (section, key), value in flags.items():
         if value is not None:
             sections[section][key] = value
+    sections["trajectory"].update(_points_file(args))
     if args.gains is not None:
         sections["controller"]["gains"] = _gains(args.gains)
     if args.priority is not None:
@@ -186,6 +187,32 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
             limits[name] = [low, high]
         sections["model"]["limits"] = limits
     return sections
+
+
+def _points_file(args: argparse.Namespace) -> dict[str, list[Any]]:
+    """``--points FILE``: the waypoints' ``points`` (and ``times``) of the trajectory section."""
+    if args.points is None:
+        return {}
+    from pyclik.trajectory.waypoints import read_points_csv
+
+    points, times = read_points_csv(Path(args.points))
+    return {"points": points.tolist()} | ({} if times is None else {"times": times.tolist()})
+
+
+def _add_waypoint_flags(parser: argparse.ArgumentParser) -> None:
+    """``--path`` (with waypoints) and ``--points FILE`` of ``simulate``."""
+    parser.add_argument(
+        "--path",
+        choices=("ellipse", "circle", "line", "waypoints"),
+        help="the task's path (default ellipse); waypoints: through the --points file's",
+    )
+    parser.add_argument(
+        "--points",
+        metavar="FILE",
+        help="--path waypoints: CSV file, the header x,y,z or t,x,y,z, then one point per "
+        "line [m] (t: when the tool reaches it [s]; without t the path takes --duration), "
+        "from the path's start (the tool at q0 for --urdf)",
+    )
 
 
 def _gains(given: list[str]) -> str | float | list[float]:
@@ -219,6 +246,11 @@ def _reject_ineffective(args: argparse.Namespace, data: dict[str, Any]) -> None:
         ("--damping-sq", args.damping_sq is not None and solver == "pinv", "a solver but pinv"),
         ("--priority", args.priority is not None and not hard, "--solver sns or qp"),
         ("--pace", args.pace is not None and not args.view, "--view"),
+        (
+            "--points",
+            args.points is not None and (data.get("trajectory") or {}).get("path") != "waypoints",
+            "--path waypoints",
+        ),
         (
             "--acceleration-limit",
             args.acceleration_limit is not None and not hard,
@@ -927,6 +959,88 @@ def _add_ik(commands: Any) -> None:
     ik.set_defaults(handler=_ik)
 
 
+def _examples(args: argparse.Namespace) -> int:
+    """Copy the shipped examples (scripts and their files) into ``args.folder``."""
+    import shutil
+    from importlib import resources
+
+    out = Path(args.folder)
+    check_folder(out, "examples")
+    if out.is_dir() and any(out.iterdir()):
+        raise PyclikError(f"examples: {out} is not empty; give a new or empty folder")
+    shipped = resources.files("pyclik") / "data" / "examples"
+    with resources.as_file(shipped) as source, replace_folder(out) as staging:
+        shutil.copytree(
+            source,
+            staging,
+            dirs_exist_ok=True,
+            symlinks=False,
+            ignore=shutil.ignore_patterns("__pycache__"),
+        )
+    scripts = sorted(path.name for path in out.glob("*.py"))
+    print(f"Copied {len(scripts)} examples and their files into {out}/:")
+    print("  " + " ".join(scripts))
+    print(f"Run one:  python {out / 'quickstart.py'}")
+    print(f"Or:       pyclik simulate --config {out / 'paper_set2_kp2.yaml'}")
+    return 0
+
+
+def _warmup(args: argparse.Namespace) -> int:
+    """Compile every kernel the cache lacks; print each task's count and time."""
+    from pyclik.warmup import warmup
+
+    where = os.environ.get("NUMBA_CACHE_DIR") or "beside pyclik's sources"
+    print(f"Compiling pyclik's kernels once for this machine (numba cache: {where}) …")
+    started = time.perf_counter()
+    results = warmup(_ProgressBar("warmup", "tasks"))
+    width = max(len(result.task) for result in results)
+    for result in results:
+        done = (
+            f"skipped: {result.skipped}"
+            if result.skipped
+            else f"{result.compiled:3} compiled, {result.loaded:3} from the cache, "
+            f"{result.seconds:6.1f} s"
+        )
+        print(f"  {result.task:<{width}}  {done}")
+    compiled = sum(result.compiled for result in results)
+    loaded = sum(result.loaded for result in results)
+    elapsed = time.perf_counter() - started
+    print(f"Done in {elapsed:.1f} s: {compiled} kernels compiled, {loaded} loaded from the cache")
+    return 0
+
+
+def _add_examples(commands: Any) -> None:
+    """The ``examples`` subcommand."""
+    examples = commands.add_parser(
+        "examples",
+        help="copy the example scripts and their files (models, motions, a URDF) into a folder",
+        description="Copy pyclik's runnable examples, one script per task (quick start, hard "
+        "limits, a URDF arm on waypoints, IK in batch, batch simulation, tuning, the physics "
+        "twin, ROS 2, the view, a motion file), with the files they and the README's "
+        "commands use, into FOLDER. Each script saves its figure into the folder it is "
+        "given, or the current one.",
+    )
+    examples.add_argument(
+        "folder",
+        nargs="?",
+        default="pyclik-examples",
+        metavar="FOLDER",
+        help="a new or empty folder (default: pyclik-examples)",
+    )
+    examples.set_defaults(handler=_examples)
+    warm = commands.add_parser(
+        "warmup",
+        help="compile every numba kernel once, so that later runs start at once",
+        description="Compile pyclik's numba kernels (the CLIK steps, the batch and "
+        "streamed loops, the SNS solver, IK, the trade-off floor, the kinematic tree, the "
+        "physics twin's servos) for the argument types pyclik calls them with, into numba's "
+        "cache (beside the installed sources, or NUMBA_CACHE_DIR). Without it the first IK "
+        "call or the first 'pyclik reproduce' compiles them, about a minute of CPU. Prints "
+        "what each task compiled and how long it took.",
+    )
+    warm.set_defaults(handler=_warmup)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``pyclik`` command."""
     parser = _Parser(
@@ -995,7 +1109,9 @@ def build_parser() -> argparse.ArgumentParser:
         "  pyclik simulate --limit joint1=0:0.05 --objective joint_limits --beta 0.5\n"
         "  pyclik simulate --limit joint1=0:0.05 --velocity-limit 1 --solver sns "
         "--priority position,orientation\n"
-        "  pyclik simulate --arm left --plant servo --bandwidth 30",
+        "  pyclik simulate --arm left --plant servo --bandwidth 30\n"
+        "  pyclik simulate --urdf arm.urdf --base base --tip tool --path waypoints "
+        "--points points.csv",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sim.add_argument("--config", help="YAML simulation file (see pyclik.config.build_simulation)")
@@ -1006,9 +1122,7 @@ def build_parser() -> argparse.ArgumentParser:
         "a URDF robot instead of the humanoid, with --base and --tip; the task then starts at "
         "the tool's pose at q0 (default mid-limits)",
     )
-    sim.add_argument(
-        "--path", choices=("ellipse", "circle", "line"), help="the task's path (default ellipse)"
-    )
+    _add_waypoint_flags(sim)
     sim.add_argument(
         "--solver",
         choices=("pinv", "dls", "sns", "qp"),
@@ -1112,6 +1226,7 @@ def build_parser() -> argparse.ArgumentParser:
     tun.add_argument("--top", type=_non_negative, default=10, help="rows of the results table")
     tun.set_defaults(handler=_tune)
     _add_ik(commands)
+    _add_examples(commands)
     _add_plot_and_ros(commands)
     _add_view_and_animate(commands)
     return parser
