@@ -479,6 +479,13 @@ def serve(folder: Path) -> None:
         print(json.dumps({"status": status, "seconds": seconds}), flush=True)
 
 
+def _fix_the_clock(path: Path) -> None:
+    """Give the seed run's metrics.json a fixed time of writing, so a seed draws the same cases."""
+    record = json.loads(path.read_text())
+    record["written_at"] = "2026-01-01T00:00:00+00:00"
+    path.write_text(json.dumps(record, indent=2) + "\n")
+
+
 def fuzz(count: int, seed: int, folder: Path, progress: bool = False) -> list[str]:
     """Run ``count`` cases of ``seed`` in ``folder``; return a line per broken promise."""
     runner = Runner(folder)
@@ -487,6 +494,7 @@ def fuzz(count: int, seed: int, folder: Path, progress: bool = False) -> list[st
         seed_run = runner.run(Case("seed", ("simulate", "--out", "out", "--time", "2")))
         if seed_run.status != 0:
             raise RuntimeError(f"the seed run failed: {seed_run.stderr}")
+        _fix_the_clock(seed_run.folder / "out" / "metrics.json")
         for number, case in enumerate(cases(count, seed, seed_run.folder / "out"), 1):
             outcome = runner.run(case)
             problem = judge(case, outcome)
