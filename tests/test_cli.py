@@ -120,6 +120,19 @@ def test_flags_override_the_config_file(tmp_path: Path) -> None:
             "trajectory.duration: duration [s]: expected a positive",
         ),
         (["simulate", "--config", "/nonexistent/sim.yaml"], "/nonexistent/sim.yaml: cannot read"),
+        (
+            ["simulate", "--rate", "1e-6"],
+            "simulation.rate_hz: rate_hz [Hz] 1e-06 over duration [s] 10: one sample, at t = 0",
+        ),
+        (["simulate", "--duration", "1e300"], "1e+302 samples; expected at most 2^53"),
+        (
+            ["simulate", "--solver", "qp", "--time", "1e12"],
+            "run: 1e+12 s at 100 Hz: 100,000,000,000,001 samples would hold",
+        ),
+        (
+            ["simulate", "--solver", "qp", "--rate", "1e9"],
+            "run: 10 s at 1e+09 Hz: 10,000,000,001 samples would hold",
+        ),
     ],
 )
 def test_errors_are_one_line_and_status_2(

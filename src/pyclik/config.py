@@ -38,6 +38,7 @@ from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.trajectory.paths import EllipsePath, LinePath
 from pyclik.trajectory.paths import Path as TaskPath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, start_at
+from pyclik.trajectory.sampling import sample_count
 from pyclik.trajectory.timing import time_scaling
 from pyclik.typing import FloatArray
 
@@ -595,6 +596,8 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         raise sim.error(f"expected a positive rate [Hz], got {rate_hz}", "rate_hz")
     if time is not None and not time > 0:
         raise sim.error(f"expected a positive simulated time [s], got {time}", "time")
+    simulated = trajectory.duration if time is None else time
+    sim.build("rate_hz", lambda: sample_count(simulated, rate_hz))
     return SimulationSetup(controller, trajectory, plant, q0, rate_hz, label, time)
 
 

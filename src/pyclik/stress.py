@@ -58,7 +58,7 @@ from pyclik.sim.batch import KERNEL_MIN_RUNS, BatchMetrics, simulate_batch
 from pyclik.sim.verdict import Verdict, tenth
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
-from pyclik.trajectory.sampling import check_reachable, sample_times
+from pyclik.trajectory.sampling import check_reachable, sample_times, series_bytes
 from pyclik.trajectory.timing import time_scaling
 from pyclik.typing import FloatArray
 
@@ -356,7 +356,7 @@ def stress_suite(
             _random_trajectory(rng, arm, stretch, 0.6 * duration)
             for _ in range(TRAJECTORIES_PER_GROUP)
         ]
-        times = sample_times(duration, 1.0 / dt)
+        times = sample_times(duration, 1.0 / dt, series_bytes(0), "stress")
         reachable = []
         for trajectory in trajectories:
             try:

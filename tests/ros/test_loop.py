@@ -10,13 +10,13 @@ import pytest
 from helpers import TALOS_URDF
 from pyclik import ClikController, FirstOrderServoPlant, humanoid_arm
 from pyclik.control.compiled import packed_sns_step
-from pyclik.errors import ConfigError, SafetyError, UnreachableError
+from pyclik.errors import ConfigError, InvalidInputError, SafetyError, UnreachableError
 from pyclik.paper import GAINS_KP2
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.ros.arms import build_arms, load_arms
 from pyclik.ros.loop import LoopSettings, OuterLoop, loop_timing
 from pyclik.sim.runlog import read_run_csv
-from pyclik.trajectory.motion import load_motion, parse_motion
+from pyclik.trajectory.motion import Motion, load_motion, parse_motion
 from pyclik.typing import FloatArray
 
 EXAMPLES = Path(__file__).parents[2] / "examples" / "motions"
@@ -205,6 +205,44 @@ def test_unconfigured_arm_and_unreachable_motion_are_refused() -> None:
     )
     with pytest.raises(UnreachableError):
         loop.start(far, 0.0)
+
+
+def segment_motion(duration: float) -> Motion:
+    """The right arm 2 cm along x from where it is, in ``duration`` [s]."""
+    goal = forward_kinematics(humanoid_arm("right"), np.zeros(7)).position + np.array(
+        [0.02, 0.0, 0.0]
+    )
+    segment = {"path": "line", "goal": {"position": goal.tolist()}, "duration": duration}
+    return parse_motion({"right": {"start": "current", "segments": [segment]}}, "long.yaml")
+
+
+@pytest.mark.parametrize(
+    ("duration", "message"),
+    [
+        (
+            1e12,
+            r"long\.yaml: 1e\+12 s at 100 Hz: 100,000,000,000,001 samples would hold "
+            r"[\d.]+ PB in memory at once",
+        ),
+        (0.005, r"one sample, at t = 0; expected at least two"),
+    ],
+)
+def test_a_motion_that_cannot_be_recorded_is_refused_and_the_running_one_goes_on(
+    tmp_path: Path, duration: float, message: str
+) -> None:
+    loop = make_loop(tmp_path)
+    feed(loop, np.zeros(14), 0.0)
+    loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
+    run_with_servo(loop, 4.0)
+    assert loop.measured is not None
+    # As the node does: prepared beside the cycles, on a copy of the measurement.
+    with pytest.raises(InvalidInputError, match=message):
+        loop.prepare(segment_motion(duration), loop.measured.copy())
+    events = run_with_servo(loop, 6.05, start=4.0)
+    assert events[-1].startswith("finished paper_ellipse.yaml after 10.00 s")
+    assert read_run_csv(tmp_path / "paper_ellipse_right.csv").time.shape[0] == 1001
+    # Once the loop is idle, a motion that fits runs.
+    assert loop.start(segment_motion(1.0), 10.1).startswith("started long.yaml")
 
 
 def test_dual_arm_motion_moves_both_arms(tmp_path: Path) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from pyclik.errors import InvalidInputError, UnreachableError
 from pyclik.paper import DAMPING_SQ, GAINS_KP2, ellipse_trajectory
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.kinematics import forward_kinematics
+from pyclik.sim.batch import simulate_batch
 from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant
 from pyclik.sim.simulation import SimulationResult, simulate, write_csv_header, write_csv_rows
 from pyclik.trajectory.paths import LinePath
@@ -315,6 +317,30 @@ def test_bad_rate_raises(rate: float) -> None:
 def test_bad_duration_raises(duration: float) -> None:
     with pytest.raises(InvalidInputError, match="duration"):
         simulate(paper_controller(), ellipse_trajectory(10.0), duration=duration)
+
+
+@pytest.mark.parametrize(("rate", "duration"), [(100.0, 1e12), (1e9, 10.0)])
+def test_a_run_beyond_memory_is_refused_with_its_size_before_it_starts(
+    rate: float, duration: float
+) -> None:
+    plant = RecordingPlant()
+    size = r"samples would hold [\d.]+ [TP]B in memory at once \([\d.]+ kB each\)"
+    with pytest.raises(
+        InvalidInputError, match=re.escape(f"paper: {duration:g} s at {rate:g} Hz: ") + f".*{size}"
+    ):
+        simulate(
+            paper_controller(),
+            ellipse_trajectory(10.0),
+            plant=plant,
+            rate_hz=rate,
+            duration=duration,
+            label="paper",
+        )
+    assert plant.steps == 0
+    with pytest.raises(InvalidInputError, match=rf"simulate_batch: .*{size}"):
+        simulate_batch(
+            [paper_controller()], [ellipse_trajectory(10.0)], rate_hz=rate, duration=duration
+        )
 
 
 class RecordingPlant(IdealPlant):

@@ -98,6 +98,41 @@ def test_memory_does_not_grow_with_the_run(tmp_path: Path, monkeypatch: pytest.M
     assert long < 1.5 * short, (short, long)
 
 
+class _StoppedError(Exception):
+    """Ends a run from its progress callback, as Ctrl-C would."""
+
+
+def test_a_run_too_long_for_memory_whole_still_runs_streamed(tmp_path: Path) -> None:
+    # 10^14 samples, petabytes whole, but one chunk at a time.
+    done: list[tuple[int, int]] = []
+
+    def stop_after_the_first_chunk(steps: int, total: int) -> None:
+        done.append((steps, total))
+        raise _StoppedError
+
+    path = tmp_path / "run.csv"
+    with pytest.raises(_StoppedError):
+        simulate_to_csv(
+            ClikController(ARM),
+            ELLIPSE,
+            path,
+            duration=1e12,
+            chunk_steps=100,
+            progress=stop_after_the_first_chunk,
+        )
+    assert done == [(100, 100_000_000_000_001)]
+    rows = path.read_text().splitlines()
+    assert len(rows) == 101
+    assert float(rows[-1].split(",")[0]) == pytest.approx(0.99)
+
+
+def test_a_chunk_beyond_memory_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(InvalidInputError, match=r"run: a chunk of the run: 1,000,000,000,001 "):
+        simulate_to_csv(
+            ClikController(ARM), ELLIPSE, tmp_path / "x.csv", duration=1e10, chunk_steps=10**15
+        )
+
+
 def test_qp_is_refused(tmp_path: Path) -> None:
     with pytest.raises(InvalidInputError, match="qp"):
         simulate_to_csv(ClikController(ARM, solver="qp"), ELLIPSE, tmp_path / "x.csv")

@@ -14,6 +14,7 @@ from pyclik.geometry.rotations import so3_exp, so3_exp_many, so3_log, so3_log_ma
 from pyclik.paper import ellipse_trajectory
 from pyclik.trajectory.paths import EllipsePath, LinePath, Path, PolylinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, start_at
+from pyclik.trajectory.sampling import chunk_times, sample_count, sample_times
 from pyclik.trajectory.timing import LinearTimeScaling, QuinticTimeScaling, TimeScaling
 from pyclik.typing import FloatArray
 
@@ -274,3 +275,40 @@ def test_so3_exp_and_log_of_many_match_one_at_a_time() -> None:
 def test_sample_many_refuses_a_non_finite_time() -> None:
     with pytest.raises(InvalidInputError, match="finite"):
         build("line", "linear").sample_many(np.array([0.0, np.nan]))
+
+
+@pytest.mark.parametrize(
+    ("duration", "rate_hz", "message"),
+    [
+        (10.0, 1e-6, r"one sample, at t = 0; expected at least two \(a rate of at least 0\.1 Hz\)"),
+        (1e300, 100.0, r"1e\+302 samples; expected at most 2\^53"),
+        (1e308, 1e10, r"inf samples; expected at most 2\^53"),
+    ],
+)
+def test_sample_count_refuses_one_sample_and_inexact_times(
+    duration: float, rate_hz: float, message: str
+) -> None:
+    with pytest.raises(InvalidInputError, match=message):
+        sample_count(duration, rate_hz)
+
+
+def test_sample_count_counts_both_ends() -> None:
+    assert sample_count(10.0, 100.0) == 1001
+    assert sample_count(1.0, 1.0) == 2
+
+
+def test_sample_times_refuses_what_would_not_fit_in_memory_and_says_its_size() -> None:
+    message = (
+        r"run: 1e\+12 s at 100 Hz: 100,000,000,000,001 samples would hold 108 PB in memory "
+        r"at once \(1\.08 kB each\); expected at most .* half of this machine's memory"
+    )
+    with pytest.raises(InvalidInputError, match=message):
+        sample_times(1e12, 100.0, 1072)
+    np.testing.assert_array_equal(
+        sample_times(0.05, 100.0, 1072), [0.0, 0.01, 0.02, 0.03, 0.04, 0.05]
+    )
+
+
+def test_chunk_times_are_the_rows_of_the_whole_runs_times() -> None:
+    whole = sample_times(12.345, 1000.0, 0)
+    np.testing.assert_array_equal(chunk_times(7000, 5346, 1000.0), whole[7000:])

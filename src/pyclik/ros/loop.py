@@ -50,7 +50,14 @@ from pyclik.robot.kinematics import Pose, forward_kinematics
 from pyclik.sim.runlog import RunRecorder
 from pyclik.trajectory.motion import Motion, MotionTrajectory, check_reachable
 from pyclik.trajectory.pose import TrajectorySample
+from pyclik.trajectory.sampling import check_memory, sample_count, series_bytes
 from pyclik.typing import FloatArray
+
+RECORDED_SERIES = 16
+"""Memory a motion's recording holds per arm and cycle, in series' worth
+(:func:`~pyclik.trajectory.sampling.series_bytes`): its rows as Python objects, then their
+result for the report beside them; 5.0 kB of the 6.5 kB this gives for the humanoid's arm
+measured."""
 
 
 @dataclass(frozen=True)
@@ -389,6 +396,8 @@ class OuterLoop:
             SafetyError: There is no measurement, the file names an arm that is not
                 configured, or a start is far from the measured pose.
             ConfigError: A path does not fit the measured start (``start: current``).
+            InvalidInputError: The motion's recording would not fit in memory, or it
+                lasts less than two cycles.
             UnreachableError: A desired position lies beyond the arm's reach.
         """
         if measured is None:
@@ -412,8 +421,21 @@ class OuterLoop:
                     self.settings.start_angle_tolerance,
                 )
             trajectories[arm] = arm_motion.build(forward_kinematics(chain, q))
-            check_reachable(chain, trajectories[arm], self.settings.rate_hz)
+        self._check_size(motion, trajectories)
+        for arm, trajectory in trajectories.items():
+            check_reachable(self.controllers[arm].chain, trajectory, self.settings.rate_hz)
         return PreparedMotion(motion, trajectories)
+
+    def _check_size(self, motion: Motion, trajectories: dict[str, MotionTrajectory]) -> None:
+        """Refuse a motion whose recording, one row per arm and cycle, would not fit in memory."""
+        duration = max(trajectory.duration for trajectory in trajectories.values())
+        rate = self.settings.rate_hz
+        held = 0
+        for arm in trajectories:
+            controller = self.controllers[arm]
+            held += RECORDED_SERIES * series_bytes(controller.chain.dof, len(controller.objectives))
+        what = f"{motion.source}: {duration:g} s at {rate:g} Hz"
+        check_memory(what, sample_count(duration, rate), held)
 
     def begin(self, prepared: PreparedMotion, now: float) -> str:
         """Run ``prepared`` from the next cycle, checked again at ``now`` [s]; return the status.

@@ -54,7 +54,7 @@ from pyclik.sim.simulation import (
 )
 from pyclik.sim.verdict import Evidence, RunVerdict, Verdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory
-from pyclik.trajectory.sampling import check_reachable, sample_times
+from pyclik.trajectory.sampling import check_reachable, sample_times, series_bytes
 from pyclik.typing import FloatArray
 
 
@@ -840,7 +840,11 @@ def simulate_batch(
                 "need an explicit duration"
             )
         duration = durations.pop()
-    time = sample_times(duration, rate_hz)
+    # The recorded runs' series, and each distinct trajectory's samples twice (sampled,
+    # then stacked).
+    kept = runs if record else 1
+    held = (kept + 2 * len(distinct)) * series_bytes(n)
+    time = sample_times(duration, rate_hz, held, "simulate_batch")
     dt = 1.0 / rate_hz
     chain_slot = {key: slot for slot, key in enumerate(chains)}
     trajectory_slot = {key: slot for slot, key in enumerate(distinct)}
@@ -883,7 +887,6 @@ def simulate_batch(
     stacked = list(chains.values())
     summary = fresh_summary(runs)
     worst_q = np.zeros((runs, n))
-    kept = runs if record else 1
     steps = time.shape[0]
     series = (
         np.zeros((kept, steps, n)),

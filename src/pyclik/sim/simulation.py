@@ -18,7 +18,7 @@ from pyclik.geometry.rotations import euler_zyx, so3_log_many, wrap_angle
 from pyclik.sim.plants import IdealPlant, Plant
 from pyclik.sim.verdict import Evidence, RunVerdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
-from pyclik.trajectory.sampling import check_reachable, sample_times
+from pyclik.trajectory.sampling import check_reachable, sample_times, series_bytes
 from pyclik.typing import FloatArray
 
 DEFAULT_RATE_HZ = 100.0
@@ -457,7 +457,10 @@ def simulate(
     """
     chain = controller.chain
     q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
-    time = sample_times(trajectory.duration if duration is None else duration, rate_hz)
+    # The series and a TrajectorySample object per sample beside them hold 3.1 times the
+    # series (1.3 kB per sample for the humanoid's arm).
+    held = 4 * series_bytes(chain.dof, len(controller.objectives))
+    time = sample_times(trajectory.duration if duration is None else duration, rate_hz, held, label)
     dt = 1.0 / rate_hz
     steps = time.shape[0]
     plant = plant or IdealPlant()

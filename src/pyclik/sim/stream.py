@@ -6,13 +6,15 @@ carrying θ, the reference and the last θ̇ from chunk to chunk. Each chunk's d
 are sampled on whole arrays (:meth:`~pyclik.trajectory.pose.PoseTrajectory.sample_many`),
 its rows are appended to the CSV and its :class:`~pyclik.sim.simulation.RunSummary` merged
 into the run's; only every ``stride``-th row is kept, for the figure. Memory is bounded by
-the chunk, whatever the run's length: 600 s at 1 kHz is 600,001 rows and 470 MB of CSV.
+the chunk, whatever the run's length: 600 s at 1 kHz is 600,001 rows and 470 MB of CSV. So
+the run's size is checked by the chunk (:func:`~pyclik.trajectory.sampling.check_memory`),
+not by its length, and its times are made chunk by chunk, never for the whole run at once.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,7 +43,14 @@ from pyclik.sim.simulation import (
 )
 from pyclik.sim.verdict import RunVerdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory
-from pyclik.trajectory.sampling import check_reachable, sample_times
+from pyclik.trajectory.sampling import (
+    check_memory,
+    check_reachable,
+    chunk_times,
+    sample_count,
+    series_bytes,
+)
+from pyclik.typing import FloatArray
 
 CHUNK_STEPS = 10_000
 """Steps per chunk: 10,000 rows of the series are about 4 MB."""
@@ -112,7 +121,8 @@ def simulate_to_csv(
             view of ``pyclik simulate --view``).
 
     Raises:
-        InvalidInputError: On a bad ``q0``, rate, duration, solver or plant.
+        InvalidInputError: On a bad ``q0``, rate, duration, solver or plant, or a chunk that
+            would not fit in memory.
         UnreachableError: A desired position lies beyond the chain's reach; nothing ran.
         NumericalError: θ̇ became non-finite.
     """
@@ -122,12 +132,21 @@ def simulate_to_csv(
             "simulate_to_csv: expected solvers pinv, dls or sns, got qp (use simulate)"
         )
     q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
-    time = sample_times(trajectory.duration if duration is None else duration, rate_hz)
+    steps = sample_count(trajectory.duration if duration is None else duration, rate_hz)
+    # A chunk's series, its desired samples, its result and its CSV text: 3.1 times the
+    # series' floats at most.
+    held = 4 * series_bytes(chain.dof, len(controller.objectives))
+    check_memory(f"{label}: a chunk of the run", min(chunk_steps, steps), held)
     dt = 1.0 / rate_hz
-    steps = time.shape[0]
-    chunks = [time[k : k + chunk_steps] for k in range(0, steps, chunk_steps)]
-    for times in chunks:
+
+    def chunks() -> Iterator[FloatArray]:
+        for first in range(0, steps, chunk_steps):
+            yield chunk_times(first, min(chunk_steps, steps - first), rate_hz)
+
+    for times in chunks():
         check_reachable(chain, times, trajectory.sample_many(times).positions)
+        if times[-1] >= trajectory.duration:
+            break  # past its end the trajectory holds the end pose, now checked
     decay = plant_decay(IdealPlant() if plant is None else plant, dt, 0)
     settings, hard = pack_settings(controller), pack_hard_settings(controller)
     kinematics = writable_kinematics(chain)
@@ -139,7 +158,7 @@ def simulate_to_csv(
     kept: list[SimulationResult] = []
     with path.open("wb") as handle:
         first = 0
-        for times in chunks:
+        for times in chunks():
             desired = trajectory.sample_many(times)
             count = times.shape[0]
             series = (
@@ -195,5 +214,5 @@ def simulate_to_csv(
             first += count
             if progress is not None:
                 progress(first, steps)
-    assert summary is not None  # sample_times gives at least one sample
+    assert summary is not None  # sample_count gives at least two samples
     return StreamedRun(summary, SimulationResult.concatenate(kept), stride, steps)

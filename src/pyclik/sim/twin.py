@@ -21,7 +21,7 @@ from pyclik.sim.batch import recorded_result
 from pyclik.sim.mujoco_plant import MujocoPlant, overshoot
 from pyclik.sim.simulation import DEFAULT_RATE_HZ, SimulationResult
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
-from pyclik.trajectory.sampling import check_reachable, sample_times
+from pyclik.trajectory.sampling import check_reachable, sample_times, series_bytes
 from pyclik.typing import FloatArray
 
 MARGIN_HEADROOM = 1.5
@@ -139,7 +139,9 @@ def simulate_physics(
     chain = controller.chain
     compiled = CompiledController(controller)
     q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
-    time = sample_times(trajectory.duration if duration is None else duration, rate_hz)
+    # Five joint arrays, the diagnostics and the desired samples, then the result's series.
+    held = 4 * series_bytes(chain.dof, len(controller.objectives))
+    time = sample_times(trajectory.duration if duration is None else duration, rate_hz, held, label)
     dt = 1.0 / rate_hz
     desired = trajectory.sample_many(time)
     check_reachable(chain, time, desired.positions)
