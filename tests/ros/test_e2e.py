@@ -564,6 +564,33 @@ def test_a_soft_solver_with_tight_limits_needs_the_clamp(ros: Launcher) -> None:
     assert summary(ros.folder, "fast_line_right")["clamp_cycles"] == int(found.group(1))
 
 
+def test_a_motion_too_long_to_record_is_refused_mid_motion_and_the_node_goes_on(
+    ros: Launcher, client: Client
+) -> None:
+    from std_msgs.msg import String
+
+    huge = ros.folder / "huge.yaml"
+    huge.write_text(
+        "right:\n  start: current\n  segments:\n"
+        "    - {path: line, goal: {position: [0.3, -0.3, -0.1]}, duration: 1e12}\n"
+    )
+    _, controller = run_motion(ros, "paper_ellipse.yaml")
+    status, commands = client.status_and_commands()
+    start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
+    controller.wait_for(r"started paper_ellipse\.yaml", timeout=60.0)
+    refused = f"motion refused: {huge}: 1e+12 s at 100 Hz: 100,000,000,000,001 samples would hold"
+
+    def said() -> bool:
+        return any(refused in line for line in status)
+
+    assert client.spin_until(said, 20.0, lambda: start.publish(String(data=str(huge)))), status
+    sent = len(commands)
+    controller.wait_for(r"finished paper_ellipse\.yaml after", timeout=60.0)
+    assert controller.process.poll() is None
+    # The commands go on after the motion, from the same node.
+    assert client.spin_until(lambda: len(commands) > sent + 50, 20.0, lambda: None), sent
+
+
 @pytest.mark.parametrize("physics", ["servo", "mujoco"])
 def test_feedback_lost_mid_motion_holds_the_last_command_within_the_limits(
     ros: Launcher, client: Client, capsys: pytest.CaptureFixture[str], physics: str
