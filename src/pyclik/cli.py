@@ -382,7 +382,11 @@ def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) ->
         duration=setup.simulated_time,
         label=setup.label,
         progress=_ProgressBar("simulate", "steps"),
-        chunk_steps=CHUNK_STEPS if live is None else live.chunk_steps(setup.rate_hz),
+        # A frame's worth for the view, but never more than a chunk: at 1 GHz a frame is
+        # 25 million steps, which would not fit in memory.
+        chunk_steps=CHUNK_STEPS
+        if live is None
+        else min(CHUNK_STEPS, live.chunk_steps(setup.rate_hz)),
         on_chunk=live,
     )
 

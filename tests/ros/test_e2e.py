@@ -378,6 +378,16 @@ BAD_SPLINE = "right:\n  start: current\n  segments:\n    - {path: spline, durati
         ),
         (["controller", "-p", "stale_timeout:=-1"], "stale_timeout [s]: expected a positive"),
         (["sim-hw", "-p", "rate_hz:=abc"], "parameter rate_hz: expected a number, got 'abc'"),
+        (
+            ["controller", "--params-file", "/nonexistent.yaml"],
+            "ROS arguments: Couldn't parse params file: '--params-file /nonexistent.yaml'. "
+            "Error: Error opening YAML file\n",
+        ),
+        (
+            ["sim-hw", "--params-file", "{bad}"],
+            "ROS arguments: Couldn't parse params file: '--params-file {bad}'. Error: Cannot "
+            "have a value before ros__parameters at line 2\n",
+        ),
     ],
 )
 def test_errors_at_launch_end_the_node(tmp_path: Path, args: list[str], message: str) -> None:
@@ -393,6 +403,7 @@ def test_errors_at_launch_end_the_node(tmp_path: Path, args: list[str], message:
     )
     assert finished.returncode == 2
     assert f"pyclik: error: {message.format(bad=bad)}" in finished.stderr
+    assert finished.stderr.count("\n") == 1, finished.stderr
 
 
 class Client:

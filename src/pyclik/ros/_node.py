@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
+import tempfile
 from collections.abc import Iterator
 from typing import Any
 
-from pyclik.errors import InvalidInputError
+from pyclik.errors import ConfigError, InvalidInputError
 from pyclik.ros import import_rclpy
 
 
@@ -20,6 +22,9 @@ def open_node(name: str, ros_args: list[str], overrides: dict[str, str]) -> Iter
         name: Node name.
         ros_args: Arguments after ``--ros-args`` (``-p name:=value``, ``--params-file``).
         overrides: Parameters given by pyclik's own options, which beat ``ros_args``.
+
+    Raises:
+        ConfigError: rcl refused ``ros_args`` (a parameter file it cannot read or parse).
     """
     rclpy = import_rclpy()
     # Both signals end spin() with KeyboardInterrupt, so the node cleans up (the controller
@@ -27,7 +32,7 @@ def open_node(name: str, ros_args: list[str], overrides: dict[str, str]) -> Iter
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     context = rclpy.context.Context()
-    rclpy.init(args=["pyclik", "--ros-args", *ros_args], context=context)
+    _init(rclpy, ros_args, context)
     parameters = [rclpy.parameter.Parameter(key, value=value) for key, value in overrides.items()]
     node = rclpy.create_node(name, context=context, parameter_overrides=parameters)
     try:
@@ -35,6 +40,36 @@ def open_node(name: str, ros_args: list[str], overrides: dict[str, str]) -> Iter
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def _init(rclpy: Any, ros_args: list[str], context: Any) -> None:
+    """``rclpy.init`` of ``context`` with ``ros_args``; rcl's refusal as one ConfigError.
+
+    Before it refuses, rcl logs a line of its own on stderr ("Failed to parse global
+    arguments"), which would precede pyclik's: what rcl writes during init is held, and
+    passed on only when init succeeds.
+
+    Raises:
+        ConfigError: rcl refused ``ros_args``.
+    """
+    stderr = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            rclpy.init(args=["pyclik", "--ros-args", *ros_args], context=context)
+        except rclpy.impl.implementation_singleton.rclpy_implementation.RCLError as exc:
+            raise ConfigError(f"ROS arguments: {_rcl_message(exc)}") from exc
+        finally:
+            os.dup2(stderr, 2)
+            os.close(stderr)
+        held.seek(0)
+        os.write(2, held.read())
+
+
+def _rcl_message(error: Exception) -> str:
+    """The complaint of rcl on one line, without its source locations (``, at /…/file.c:123``)."""
+    text = re.sub(r",? at /\S+:\d+", "", str(error)).removeprefix("failed to initialize rcl: ")
+    return " ".join(text.split())
 
 
 def declare_parameters(node: Any, defaults: dict[str, Any]) -> dict[str, Any]:
