@@ -7,6 +7,7 @@ tests fail with the install command (pyclik.view.screenshot), they are not skipp
 from __future__ import annotations
 
 import io
+import os
 import re
 import signal
 import subprocess
@@ -28,6 +29,7 @@ from pyclik.paper.humanoid import humanoid_arm
 from pyclik.paper.parameters import GAINS_KP2, ellipse_trajectory
 from pyclik.robot.chain import SerialChain
 from pyclik.sim.simulation import simulate
+from pyclik.sim.stream import simulate_to_csv
 from pyclik.typing import FloatArray
 from pyclik.view.browser import BrowserView, LiveRun, LiveView
 from pyclik.view.scene import ArmTrack, load_meshes, visual_poses
@@ -260,6 +262,44 @@ def test_simulate_view_is_live_then_replays_the_whole_run(tmp_path: Path) -> Non
     assert 0.0 < during < 20.0
     assert process.returncode == 130
     assert re.search(r"pyclik simulate: view: \d+ scene updates", log.read_text())
+
+
+def _sigint_as_at_a_terminal() -> None:
+    """In the child, before exec: SIGINT ends it even where the tests run with it ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize("wait_for_replay", [False, True], ids=["starting", "replaying"])
+def test_ctrl_c_at_a_terminal_ends_simulate_view_with_no_traceback(
+    tmp_path: Path, wait_for_replay: bool
+) -> None:
+    wait_for = load_script("measure_view").wait_for
+    # Compiled (cached) first, so that the Ctrl-C lands in the run: numba's compiler, in an
+    # LLVM callback, would swallow it.
+    simulate_to_csv(
+        ClikController(humanoid_arm("right")), ellipse_trajectory(0.1), tmp_path / "a.csv"
+    )
+    log = tmp_path / "simulate.log"
+    pyclik = Path(sys.executable).with_name("pyclik")
+    command = [str(pyclik), "simulate", "--out", str(tmp_path / "run"), "--duration", "3"]
+    with log.open("w") as out:
+        # A group of its own, as a terminal's foreground job: Ctrl-C reaches every process
+        # in it, the view's too. Paced at real time, the run is still computed at "View at".
+        process = subprocess.Popen(
+            [*command, "--view", "--port", "0"],
+            stdout=out,
+            stderr=out,
+            start_new_session=True,
+            preexec_fn=_sigint_as_at_a_terminal,
+        )
+    try:
+        wait_for(log, r"Replay of the run at" if wait_for_replay else r"View at", 120.0)
+    finally:
+        os.killpg(process.pid, signal.SIGINT)
+        process.wait(timeout=60.0)
+    assert process.returncode == 130, log.read_text()
+    assert "Traceback" not in log.read_text()
+    assert "KeyboardInterrupt" not in log.read_text()
 
 
 def test_a_live_run_is_paced_at_real_time_unless_told_otherwise() -> None:

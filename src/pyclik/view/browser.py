@@ -23,6 +23,7 @@ sends the scene updates.
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -679,7 +680,16 @@ class LiveView:
             name="pyclik-view",
             daemon=True,
         )
-        self._process.start()
+        # Ctrl-C at a terminal reaches the whole process group: the view's process would
+        # print its own KeyboardInterrupt traceback beside pyclik's one-line exit. It starts
+        # with SIGINT blocked (the mask passes through fork and exec, and Python does not
+        # unblock it) and ends when this process closes it; a Ctrl-C here meanwhile waits,
+        # blocked, until the start returns.
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            self._process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         reply = (
             self._replies.recv() if self._replies.poll(60.0) else "error: the view did not start"
         )
