@@ -1,6 +1,7 @@
 import contextlib
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -319,24 +320,47 @@ def test_plot_out_names_what_it_writes(tmp_path: Path, capsys: pytest.CaptureFix
     assert (tmp_path / "name.png").stat().st_size > 0
 
 
-@pytest.mark.parametrize("simulate", [False, True], ids=["help", "simulate"])
-def test_a_closed_pipe_exits_quietly(simulate: bool, tmp_path: Path) -> None:
-    command = ["simulate", "--duration", "0.2", "--out", str(tmp_path)] if simulate else ["--help"]
+@pytest.mark.parametrize("command", ["help", "simulate", "view", "simulate-view"])
+def test_a_closed_pipe_exits_quietly(command: str, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    if command == "view":
+        assert main(["simulate", "--duration", "0.2", "--out", str(run)]) == 0
+    argv = {
+        "help": ["--help"],
+        "simulate": ["simulate", "--duration", "0.2", "--out", str(run)],
+        # Serves until Ctrl-C: the closed pipe is its only way out.
+        "view": ["view", str(run), "--port", "0"],
+        "simulate-view": [
+            "simulate",
+            "--duration",
+            "0.2",
+            "--out",
+            str(run),
+            "--view",
+            "--port",
+            "0",
+        ],
+    }[command]
     # The read end is closed before pyclik starts, so its first write to stdout surely fails
     # (``pyclik … | head -c 1`` races: head may still be reading).
     read, write = os.pipe()
     os.close(read)
     try:
         piped = subprocess.run(
-            [sys.executable, "-m", "pyclik.cli", *command],
+            [sys.executable, "-m", "pyclik.cli", *argv],
             stdout=write,
             stderr=subprocess.PIPE,
             check=False,
+            timeout=120.0,
         )
     finally:
         os.close(write)
-    assert piped.returncode in (0, 141)
-    assert piped.stderr == b""
+    assert piped.returncode in ((0, 141) if command in ("help", "simulate") else (141,))
+    # The view, closed on the way out, says what it drew; nothing else is said.
+    closed = (
+        rb"pyclik simulate: view: \d+ scene updates[^\n]*\n" if command == "simulate-view" else b""
+    )
+    assert re.fullmatch(closed, piped.stderr), piped.stderr
 
 
 def test_ctrl_c_exits_quietly() -> None:

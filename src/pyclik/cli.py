@@ -312,8 +312,9 @@ def _simulation_view(setup: SimulationSetup, args: argparse.Namespace) -> Iterat
         title=f"pyclik simulate: {setup.label}",
         render_scale=args.render_scale,
     )
-    print(f"View at {view.url}, live as the run is computed", flush=True)
     try:
+        # Inside: on a closed pipe this print raises, and the view must still be closed.
+        print(f"View at {view.url}, live as the run is computed", flush=True)
         yield LiveRun(view, setup.label, real_time=args.pace != "computed")
     finally:
         print(f"pyclik simulate: {view.close()}", file=sys.stderr)

@@ -23,6 +23,8 @@ sends the scene updates.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import signal
 import threading
 import time
@@ -431,7 +433,11 @@ class BrowserView:
         if port == 0:
             port = _free_port(host)
         try:
-            self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
+            # viser draws its URL in a banner on stdout, which pyclik says itself; on a closed
+            # pipe (pyclik view RUN | head) rich, which draws it, would end the process with
+            # status 1 and no word, where pyclik's own print ends it with 141.
+            with contextlib.redirect_stdout(io.StringIO()):
+                self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
         except OSError as exc:
             raise PyclikError(f"view: cannot serve on {host}:{port} ({exc})") from exc
         self.host, self.port = host, int(self.server.get_port())
