@@ -4,6 +4,7 @@ import os
 import re
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -505,7 +506,54 @@ def test_ik_failure_is_one_line_and_status_1(capsys: pytest.CaptureFixture[str])
     assert captured.err.startswith("pyclik: ik: no solution for right_arm within 1e-06 m")
     assert captured.err.count("\n") == 1
     assert main(["ik", "--position", "0", "0", "0", "--quaternion", "0", "0", "0", "0"]) == 2
-    assert "--quaternion: expected a non-zero" in capsys.readouterr().err
+    assert "quaternion: expected finite numbers, not all zero" in capsys.readouterr().err
+
+
+IK = ["ik", "--position", "0.3", "-0.4", "-0.1"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "config", "expected"),
+    [
+        ([*IK, "--rpy", "inf", "0", "0"], None, "rpy: expected finite angles [rad], got inf 0.0"),
+        ([*IK, "--quaternion", "nan", "0", "0", "1"], None, "quaternion: expected finite"),
+        (["simulate"], "trajectory: {path: circle, radius: 1e308}", "within ±1e+150 m, got"),
+        (["simulate"], "trajectory: {center: [1e308, 0, 0]}", "center [m]: expected values"),
+        (["simulate"], "trajectory: {semi_axes: [1e308, 0.05]}", "semi_axis_a [m]: expected"),
+        (["simulate"], "trajectory: {path: line, end: [-1e200, 0, 0]}", "end (P_f) [m]:"),
+    ],
+)
+def test_huge_and_non_finite_numbers_are_one_line_with_no_numpy_warning(
+    argv: list[str],
+    config: str | None,
+    expected: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    if config is not None:
+        (tmp_path / "sim.yaml").write_text(config + "\n")
+        argv = [*argv, "--config", str(tmp_path / "sim.yaml"), "--out", str(tmp_path / "run")]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(argv) == 2
+    assert [str(warning.message) for warning in caught] == []
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert expected in err
+
+
+def test_a_huge_quaternion_is_the_same_rotation_and_a_huge_speed_limit_warns_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main([*IK, "--quaternion", "0", "1e308", "1e308", "0"]) == 0
+        huge = capsys.readouterr().out
+        assert main([*IK, "--quaternion", "0", "1", "1", "0"]) == 0
+        assert capsys.readouterr().out == huge
+        argv = ["simulate", "--velocity-limit", "1e308", "--duration", "0.5"]
+        assert main([*argv, "--out", str(tmp_path)]) == 0
+    assert [str(warning.message) for warning in caught] == []
 
 
 @pytest.mark.parametrize("path", ["line", "ellipse", "circle"])

@@ -828,8 +828,6 @@ def _ik(args: argparse.Namespace) -> int:
     target = np.eye(4)
     target[:3, 3] = args.position
     if args.quaternion is not None:
-        if not np.linalg.norm(args.quaternion) > 0.0:
-            raise PyclikError(f"--quaternion: expected a non-zero w x y z, got {args.quaternion}")
         target[:3, :3] = quaternion_matrix(*args.quaternion)
     elif args.rpy is not None:
         target[:3, :3] = rpy_matrix(*args.rpy)

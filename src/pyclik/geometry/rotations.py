@@ -8,8 +8,11 @@ where the textbook formulas lose all precision.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from pyclik.errors import InvalidInputError
 from pyclik.typing import FloatArray
 
 _SMALL_ANGLE = 1e-4
@@ -205,7 +208,13 @@ def wrap_angle(angles: FloatArray) -> FloatArray:
 
 
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> FloatArray:
-    """Rotation of URDF's ``rpy`` [rad]: fixed-axis X, Y, Z, ``Rz(yaw) Ry(pitch) Rx(roll)``."""
+    """Rotation of URDF's ``rpy`` [rad]: fixed-axis X, Y, Z, ``Rz(yaw) Ry(pitch) Rx(roll)``.
+
+    Raises:
+        InvalidInputError: An angle is not finite (its sine would be NaN).
+    """
+    if not all(math.isfinite(angle) for angle in (roll, pitch, yaw)):
+        raise InvalidInputError(f"rpy: expected finite angles [rad], got {roll} {pitch} {yaw}")
     cr, sr = np.cos(roll), np.sin(roll)
     cp, sp = np.cos(pitch), np.sin(pitch)
     cy, sy = np.cos(yaw), np.sin(yaw)
@@ -221,9 +230,20 @@ def rpy_matrix(roll: float, pitch: float, yaw: float) -> FloatArray:
 def quaternion_matrix(w: float, x: float, y: float, z: float) -> FloatArray:
     """Rotation of the unit quaternion ``w + x i + y j + z k`` (Hamilton convention).
 
-    The quaternion is normalised first; the caller checks that it is not zero.
+    The quaternion is normalised first, divided by its largest component before its norm
+    is taken, so that no square of a large component overflows.
+
+    Raises:
+        InvalidInputError: A component is not finite, or all are zero.
     """
-    norm = np.sqrt(w * w + x * x + y * y + z * z)
+    components = (w, x, y, z)
+    largest = max(abs(c) for c in components)
+    if not (math.isfinite(largest) and largest > 0.0):
+        raise InvalidInputError(
+            f"quaternion: expected finite numbers, not all zero; got {w} {x} {y} {z}"
+        )
+    w, x, y, z = (c / largest for c in components)
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / norm, x / norm, y / norm, z / norm
     return np.array(
         [

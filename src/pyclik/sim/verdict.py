@@ -116,9 +116,11 @@ def divergence_speeds(velocity_limits: FloatArray) -> FloatArray:
     :data:`SPEED_LIMIT_FACTOR` × the velocity limit, or :data:`SPEED_BOUND` without one.
     """
     limits = np.asarray(velocity_limits, dtype=np.float64)
-    result: FloatArray = np.where(
-        np.isfinite(limits), SPEED_LIMIT_FACTOR * limits, SPEED_BOUND
-    ).astype(np.float64)
+    finite = np.isfinite(limits)
+    # A limit within the factor of the largest float gives the largest float, not inf.
+    largest = np.finfo(np.float64).max / SPEED_LIMIT_FACTOR
+    result: FloatArray = np.full(limits.shape, SPEED_BOUND, dtype=np.float64)
+    result[finite] = SPEED_LIMIT_FACTOR * np.minimum(limits[finite], largest)
     return result
 
 

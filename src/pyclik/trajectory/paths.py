@@ -4,13 +4,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from pyclik._validation import as_positive, as_vector
 from pyclik.errors import InvalidInputError
 from pyclik.typing import FloatArray
+
+MAX_LENGTH = 1e150
+"""Largest coordinate or length of a path [m], in magnitude: the distances along and from it
+square them, which past about 1e154 overflows float64 (and no arm reaches a fraction of it)."""
+
+
+def _length(name: str, value: Any, size: int | None = None) -> FloatArray:
+    """A finite vector of ``size`` lengths [m] within ±:data:`MAX_LENGTH` (any size if None)."""
+    array = as_vector(name, value, size)
+    if np.any(np.abs(array) > MAX_LENGTH):
+        raise InvalidInputError(
+            f"{name}: expected values within ±{MAX_LENGTH:g} m, got {array.tolist()}"
+        )
+    return array
 
 
 class Path(Protocol):
@@ -46,8 +60,8 @@ class LinePath:
     end: FloatArray
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "start", as_vector("start (P_i) [m]", self.start, 3))
-        object.__setattr__(self, "end", as_vector("end (P_f) [m]", self.end, 3))
+        object.__setattr__(self, "start", _length("start (P_i) [m]", self.start, 3))
+        object.__setattr__(self, "end", _length("end (P_f) [m]", self.end, 3))
 
     def position(self, s: float) -> FloatArray:
         """Position at ``s`` [m], (3,)."""
@@ -93,9 +107,12 @@ class EllipsePath:
     second_axis: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "center", as_vector("center [m]", self.center, 3))
-        as_positive("semi_axis_a [m]", self.semi_axis_a)
-        as_positive("semi_axis_b [m]", self.semi_axis_b)
+        object.__setattr__(self, "center", _length("center [m]", self.center, 3))
+        for name, semi_axis in (
+            ("semi_axis_a [m]", self.semi_axis_a),
+            ("semi_axis_b [m]", self.semi_axis_b),
+        ):
+            _length(name, [as_positive(name, semi_axis)])
         u = as_vector("first_axis", self.first_axis, 3)
         v = as_vector("second_axis", self.second_axis, 3)
         for name, axis in (("first_axis", u), ("second_axis", v)):
@@ -177,6 +194,7 @@ class PolylinePath:
     _breaks: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        _length("points [m]", np.ravel(self.points))
         lengths = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
         if self.points.shape[0] < 2 or np.any(lengths < 1e-9):
             raise InvalidInputError(
@@ -247,7 +265,7 @@ class ShiftedPath:
     offset: FloatArray
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "offset", as_vector("offset [m]", self.offset, 3))
+        object.__setattr__(self, "offset", _length("offset [m]", self.offset, 3))
 
     def position(self, s: float) -> FloatArray:
         """Position at ``s`` [m], (3,)."""
