@@ -1,11 +1,13 @@
 import contextlib
 import json
 import os
+import re
 import shlex
 import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -133,6 +135,19 @@ def test_flags_override_the_config_file(tmp_path: Path) -> None:
             "trajectory.duration: duration [s]: expected a positive",
         ),
         (["simulate", "--config", "/nonexistent/sim.yaml"], "/nonexistent/sim.yaml: cannot read"),
+        (
+            ["simulate", "--rate", "1e-6"],
+            "simulation.rate_hz: rate_hz [Hz] 1e-06 over duration [s] 10: one sample, at t = 0",
+        ),
+        (["simulate", "--duration", "1e300"], "1e+302 samples; expected at most 2^53"),
+        (
+            ["simulate", "--solver", "qp", "--time", "1e12"],
+            "run: 1e+12 s at 100 Hz: 100,000,000,000,001 samples would hold",
+        ),
+        (
+            ["simulate", "--solver", "qp", "--rate", "1e9"],
+            "run: 10 s at 1e+09 Hz: 10,000,000,001 samples would hold",
+        ),
     ],
 )
 def test_errors_are_one_line_and_status_2(
@@ -391,24 +406,47 @@ def test_plot_out_names_what_it_writes(tmp_path: Path, capsys: pytest.CaptureFix
     assert (tmp_path / "name.png").stat().st_size > 0
 
 
-@pytest.mark.parametrize("simulate", [False, True], ids=["help", "simulate"])
-def test_a_closed_pipe_exits_quietly(simulate: bool, tmp_path: Path) -> None:
-    command = ["simulate", "--duration", "0.2", "--out", str(tmp_path)] if simulate else ["--help"]
+@pytest.mark.parametrize("command", ["help", "simulate", "view", "simulate-view"])
+def test_a_closed_pipe_exits_quietly(command: str, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    if command == "view":
+        assert main(["simulate", "--duration", "0.2", "--out", str(run)]) == 0
+    argv = {
+        "help": ["--help"],
+        "simulate": ["simulate", "--duration", "0.2", "--out", str(run)],
+        # Serves until Ctrl-C: the closed pipe is its only way out.
+        "view": ["view", str(run), "--port", "0"],
+        "simulate-view": [
+            "simulate",
+            "--duration",
+            "0.2",
+            "--out",
+            str(run),
+            "--view",
+            "--port",
+            "0",
+        ],
+    }[command]
     # The read end is closed before pyclik starts, so its first write to stdout surely fails
     # (``pyclik … | head -c 1`` races: head may still be reading).
     read, write = os.pipe()
     os.close(read)
     try:
         piped = subprocess.run(
-            [sys.executable, "-m", "pyclik.cli", *command],
+            [sys.executable, "-m", "pyclik.cli", *argv],
             stdout=write,
             stderr=subprocess.PIPE,
             check=False,
+            timeout=120.0,
         )
     finally:
         os.close(write)
-    assert piped.returncode in (0, 141)
-    assert piped.stderr == b""
+    assert piped.returncode in ((0, 141) if command in ("help", "simulate") else (141,))
+    # The view, closed on the way out, says what it drew; nothing else is said.
+    closed = (
+        rb"pyclik simulate: view: \d+ scene updates[^\n]*\n" if command == "simulate-view" else b""
+    )
+    assert re.fullmatch(closed, piped.stderr), piped.stderr
 
 
 def test_ctrl_c_exits_quietly() -> None:
@@ -606,7 +644,54 @@ def test_ik_failure_is_one_line_and_status_1(capsys: pytest.CaptureFixture[str])
     assert captured.err.startswith("pyclik: ik: no solution for right_arm within 1e-06 m")
     assert captured.err.count("\n") == 1
     assert main(["ik", "--position", "0", "0", "0", "--quaternion", "0", "0", "0", "0"]) == 2
-    assert "--quaternion: expected a non-zero" in capsys.readouterr().err
+    assert "quaternion: expected finite numbers, not all zero" in capsys.readouterr().err
+
+
+IK = ["ik", "--position", "0.3", "-0.4", "-0.1"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "config", "expected"),
+    [
+        ([*IK, "--rpy", "inf", "0", "0"], None, "rpy: expected finite angles [rad], got inf 0.0"),
+        ([*IK, "--quaternion", "nan", "0", "0", "1"], None, "quaternion: expected finite"),
+        (["simulate"], "trajectory: {path: circle, radius: 1e308}", "within ±1e+150 m, got"),
+        (["simulate"], "trajectory: {center: [1e308, 0, 0]}", "center [m]: expected values"),
+        (["simulate"], "trajectory: {semi_axes: [1e308, 0.05]}", "semi_axis_a [m]: expected"),
+        (["simulate"], "trajectory: {path: line, end: [-1e200, 0, 0]}", "end (P_f) [m]:"),
+    ],
+)
+def test_huge_and_non_finite_numbers_are_one_line_with_no_numpy_warning(
+    argv: list[str],
+    config: str | None,
+    expected: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    if config is not None:
+        (tmp_path / "sim.yaml").write_text(config + "\n")
+        argv = [*argv, "--config", str(tmp_path / "sim.yaml"), "--out", str(tmp_path / "run")]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(argv) == 2
+    assert [str(warning.message) for warning in caught] == []
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert expected in err
+
+
+def test_a_huge_quaternion_is_the_same_rotation_and_a_huge_speed_limit_warns_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main([*IK, "--quaternion", "0", "1e308", "1e308", "0"]) == 0
+        huge = capsys.readouterr().out
+        assert main([*IK, "--quaternion", "0", "1", "1", "0"]) == 0
+        assert capsys.readouterr().out == huge
+        argv = ["simulate", "--velocity-limit", "1e308", "--duration", "0.5"]
+        assert main([*argv, "--out", str(tmp_path)]) == 0
+    assert [str(warning.message) for warning in caught] == []
 
 
 @pytest.mark.parametrize("path", ["line", "ellipse", "circle"])

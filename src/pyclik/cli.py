@@ -351,8 +351,9 @@ def _simulation_view(setup: SimulationSetup, args: argparse.Namespace) -> Iterat
         title=f"pyclik simulate: {setup.label}",
         render_scale=args.render_scale,
     )
-    print(f"View at {view.url}, live as the run is computed", flush=True)
     try:
+        # Inside: on a closed pipe this print raises, and the view must still be closed.
+        print(f"View at {view.url}, live as the run is computed", flush=True)
         yield LiveRun(view, setup.label, real_time=args.pace != "computed")
     finally:
         print(f"pyclik simulate: {view.close()}", file=sys.stderr)
@@ -405,7 +406,11 @@ def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) ->
         duration=setup.simulated_time,
         label=setup.label,
         progress=_ProgressBar("simulate", "steps"),
-        chunk_steps=CHUNK_STEPS if live is None else live.chunk_steps(setup.rate_hz),
+        # A frame's worth for the view, but never more than a chunk: at 1 GHz a frame is
+        # 25 million steps, which would not fit in memory.
+        chunk_steps=CHUNK_STEPS
+        if live is None
+        else min(CHUNK_STEPS, live.chunk_steps(setup.rate_hz)),
         on_chunk=live,
     )
 
@@ -861,8 +866,6 @@ def _ik(args: argparse.Namespace) -> int:
     target = np.eye(4)
     target[:3, 3] = args.position
     if args.quaternion is not None:
-        if not np.linalg.norm(args.quaternion) > 0.0:
-            raise PyclikError(f"--quaternion: expected a non-zero w x y z, got {args.quaternion}")
         target[:3, :3] = quaternion_matrix(*args.quaternion)
     elif args.rpy is not None:
         target[:3, :3] = rpy_matrix(*args.rpy)

@@ -378,6 +378,16 @@ BAD_SPLINE = "right:\n  start: current\n  segments:\n    - {path: spline, durati
         ),
         (["controller", "-p", "stale_timeout:=-1"], "stale_timeout [s]: expected a positive"),
         (["sim-hw", "-p", "rate_hz:=abc"], "parameter rate_hz: expected a number, got 'abc'"),
+        (
+            ["controller", "--params-file", "/nonexistent.yaml"],
+            "ROS arguments: Couldn't parse params file: '--params-file /nonexistent.yaml'. "
+            "Error: Error opening YAML file\n",
+        ),
+        (
+            ["sim-hw", "--params-file", "{bad}"],
+            "ROS arguments: Couldn't parse params file: '--params-file {bad}'. Error: Cannot "
+            "have a value before ros__parameters at line 2\n",
+        ),
     ],
 )
 def test_errors_at_launch_end_the_node(tmp_path: Path, args: list[str], message: str) -> None:
@@ -393,6 +403,7 @@ def test_errors_at_launch_end_the_node(tmp_path: Path, args: list[str], message:
     )
     assert finished.returncode == 2
     assert f"pyclik: error: {message.format(bad=bad)}" in finished.stderr
+    assert finished.stderr.count("\n") == 1, finished.stderr
 
 
 class Client:
@@ -562,6 +573,33 @@ def test_a_soft_solver_with_tight_limits_needs_the_clamp(ros: Launcher) -> None:
     )
     assert int(found.group(1)) > 50
     assert summary(ros.folder, "fast_line_right")["clamp_cycles"] == int(found.group(1))
+
+
+def test_a_motion_too_long_to_record_is_refused_mid_motion_and_the_node_goes_on(
+    ros: Launcher, client: Client
+) -> None:
+    from std_msgs.msg import String
+
+    huge = ros.folder / "huge.yaml"
+    huge.write_text(
+        "right:\n  start: current\n  segments:\n"
+        "    - {path: line, goal: {position: [0.3, -0.3, -0.1]}, duration: 1e12}\n"
+    )
+    _, controller = run_motion(ros, "paper_ellipse.yaml")
+    status, commands = client.status_and_commands()
+    start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
+    controller.wait_for(r"started paper_ellipse\.yaml", timeout=60.0)
+    refused = f"motion refused: {huge}: 1e+12 s at 100 Hz: 100,000,000,000,001 samples would hold"
+
+    def said() -> bool:
+        return any(refused in line for line in status)
+
+    assert client.spin_until(said, 20.0, lambda: start.publish(String(data=str(huge)))), status
+    sent = len(commands)
+    controller.wait_for(r"finished paper_ellipse\.yaml after", timeout=60.0)
+    assert controller.process.poll() is None
+    # The commands go on after the motion, from the same node.
+    assert client.spin_until(lambda: len(commands) > sent + 50, 20.0, lambda: None), sent
 
 
 @pytest.mark.parametrize("physics", ["servo", "mujoco"])

@@ -23,6 +23,9 @@ sends the scene updates.
 
 from __future__ import annotations
 
+import contextlib
+import io
+import signal
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -430,7 +433,11 @@ class BrowserView:
         if port == 0:
             port = _free_port(host)
         try:
-            self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
+            # viser draws its URL in a banner on stdout, which pyclik says itself; on a closed
+            # pipe (pyclik view RUN | head) rich, which draws it, would end the process with
+            # status 1 and no word, where pyclik's own print ends it with 141.
+            with contextlib.redirect_stdout(io.StringIO()):
+                self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
         except OSError as exc:
             raise PyclikError(f"view: cannot serve on {host}:{port} ({exc})") from exc
         self.host, self.port = host, int(self.server.get_port())
@@ -679,7 +686,16 @@ class LiveView:
             name="pyclik-view",
             daemon=True,
         )
-        self._process.start()
+        # Ctrl-C at a terminal reaches the whole process group: the view's process would
+        # print its own KeyboardInterrupt traceback beside pyclik's one-line exit. It starts
+        # with SIGINT blocked (the mask passes through fork and exec, and Python does not
+        # unblock it) and ends when this process closes it; a Ctrl-C here meanwhile waits,
+        # blocked, until the start returns.
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            self._process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         reply = (
             self._replies.recv() if self._replies.poll(60.0) else "error: the view did not start"
         )
