@@ -504,3 +504,65 @@ def test_ik_on_a_urdf_arm(capsys: pytest.CaptureFixture[str]) -> None:
     np.testing.assert_allclose(forward_kinematics(chain, q).position, target.position, atol=1.1e-6)
     assert main([*argv[:3], "--position", "0", "0", "0", "--rpy", "0", "0", "0"]) == 2
     assert "--urdf: expected --base LINK and --tip LINK" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def broken_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, str]]:
+    """``pyclik simulate`` folders broken in one way each: the folder and the error expected."""
+    base = tmp_path_factory.mktemp("runs")
+    good = base / "good"
+    assert main(["simulate", "--out", str(good), "--duration", "0.5"]) == 0
+    lines = (good / "timeseries.csv").read_text().splitlines()
+    metrics = (good / "metrics.json").read_text()
+    fields = lines[5].split(",")
+    fields[1] = "nan"
+    cases = {
+        "nan": ([*lines[:5], ",".join(fields), *lines[6:]], metrics, "line 6: 'desired_x_m'"),
+        "reversed": ([lines[0], *reversed(lines[1:])], metrics, "line 3: 'time_s'"),
+        "truncated metrics": (lines, metrics[:200], "metrics.json: line "),
+        "no configuration": (lines, '{"verdict": {}}', "metrics.json: configuration.settings"),
+    }
+    folders = {}
+    for name, (csv_lines, json_text, expected) in cases.items():
+        folder = base / name.replace(" ", "_")
+        folder.mkdir()
+        (folder / "timeseries.csv").write_text("\n".join(csv_lines) + "\n")
+        (folder / "metrics.json").write_text(json_text)
+        folders[name] = (folder, expected)
+    return folders
+
+
+@pytest.mark.parametrize(
+    ("command", "case"),
+    [
+        *(
+            (command, case)
+            for command in ("plot", "animate", "view")
+            for case in ("nan", "reversed")
+        ),
+        # plot reads the CSV alone; view and animate the folder's metrics.json for the arm.
+        *(
+            (command, case)
+            for command in ("animate", "view")
+            for case in ("truncated metrics", "no configuration")
+        ),
+    ],
+)
+def test_a_broken_run_is_one_line_naming_the_file_and_line(
+    command: str, case: str, broken_runs: dict[str, tuple[Path, str]], tmp_path: Path
+) -> None:
+    folder, expected = broken_runs[case]
+    target = folder / "timeseries.csv" if command == "plot" else folder
+    out = {"plot": ["--out", str(tmp_path / "run.png")], "animate": ["--out", "run.gif"]}
+    # A subprocess with a timeout: view serves until Ctrl-C once it has read the runs.
+    done = subprocess.run(
+        [sys.executable, "-m", "pyclik.cli", command, str(target), *out.get(command, [])],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1
+    assert done.stderr.startswith(f"pyclik: error: {folder}")
+    assert expected in done.stderr

@@ -9,12 +9,17 @@ hardware run and a simulation with the same figures, side by side.
 from __future__ import annotations
 
 import csv
+import json
+import math
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any, BinaryIO
 
 import numpy as np
 
 from pyclik.control.controller import StepResult
 from pyclik.errors import ConfigError
+from pyclik.files import brief, read_text
 from pyclik.geometry.rotations import so3_exp_many, so3_log_many
 from pyclik.robot.chain import SerialChain
 from pyclik.sim.simulation import SimulationResult
@@ -22,6 +27,13 @@ from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
 
 _JOINT_SUFFIX = "_reference_rad"
+
+MAX_LINE_BYTES = 1 << 16
+"""Longest line of a run CSV [bytes]: a row of a 100-joint arm has about 8 kB, so a longer
+line is not a run's; it is refused before it is held whole."""
+
+ROWS_PER_BLOCK = 4096
+"""Rows of a run CSV converted to numbers at once: only this many rows are held as text."""
 
 
 class RunRecorder:
@@ -97,6 +109,13 @@ class RunRecorder:
 def read_run_csv(path: Path, chain: SerialChain | None = None) -> SimulationResult:
     """Read a CSV written by :meth:`~pyclik.sim.simulation.SimulationResult.write_csv`.
 
+    The file is read a block of rows at a time, so what it costs is its numbers (8 bytes
+    each), not its text. Every problem is refused with the line it is on: a line that is
+    not UTF-8 or longer than :data:`MAX_LINE_BYTES`, a column named twice, a row of the
+    wrong length, a value that is not a finite number, a ``time_s`` that does not
+    increase (a run's samples are in time order, and the view and the animation look
+    samples up by time).
+
     Args:
         path: The file.
         chain: The arm, for its position and velocity limits (the file has none); without
@@ -106,23 +125,11 @@ def read_run_csv(path: Path, chain: SerialChain | None = None) -> SimulationResu
         The run, labelled with the file's stem.
 
     Raises:
-        ConfigError: The file is missing, has no rows, lacks a column or holds a value
-            that is not a number; the message names the file and the column or row.
+        ConfigError: The file is missing or malformed; the message names the file and the
+            line, column or row.
     """
-    try:
-        with Path(path).open(newline="") as handle:
-            rows = list(csv.reader(handle))
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the file ({exc.strerror})") from exc
-    if len(rows) < 2:
-        raise ConfigError(f"{path}: expected a header and at least one row, got {len(rows)} lines")
-    header, body = rows[0], rows[1:]
-    try:
-        table = np.array(body, dtype=np.float64)
-    except ValueError as exc:
-        raise ConfigError(f"{path}: expected numbers in every row ({exc})") from exc
-    if table.ndim != 2 or table.shape[1] != len(header):
-        raise ConfigError(f"{path}: expected {len(header)} values in every row")
+    path = Path(path)
+    header, table = _read_table(path)
     column = {name: index for index, name in enumerate(header)}
 
     def columns(*names: str) -> FloatArray:
@@ -142,17 +149,25 @@ def read_run_csv(path: Path, chain: SerialChain | None = None) -> SimulationResu
             f"{path}: expected the joints of {chain.name} ({', '.join(chain.joint_names)}), "
             f"got {', '.join(names) or 'none'}"
         )
+    time = columns("time_s")[:, 0]
+    backwards = np.flatnonzero(np.diff(time) <= 0.0)
+    if backwards.size:
+        row = int(backwards[0]) + 1
+        raise ConfigError(
+            f"{path}: line {row + 2}: 'time_s': expected a time after the previous row's "
+            f"{float(time[row - 1])!r} s, got {float(time[row])!r} s (rows go in time order)"
+        )
     objectives = [name for name in header if name.startswith("objective")]
     desired_rotations = rotations("desired")
     actual_rotations = rotations("actual")
     n = len(names)
     return SimulationResult(
-        label=Path(path).stem,
+        label=path.stem,
         joint_names=names,
         lower=chain.lower if chain else np.full(n, -np.inf),
         upper=chain.upper if chain else np.full(n, np.inf),
         velocity_limits=chain.velocity_limits if chain else np.full(n, np.inf),
-        time=columns("time_s")[:, 0],
+        time=time,
         joint_positions=columns(*(f"{name}_rad" for name in names)),
         joint_references=columns(*(f"{name}_reference_rad" for name in names)),
         joint_velocities=columns(*(f"{name}_velocity_rad_s" for name in names)),
@@ -166,3 +181,125 @@ def read_run_csv(path: Path, chain: SerialChain | None = None) -> SimulationResu
         min_singular_values=columns("min_singular_value")[:, 0],
         objective_values=columns(*objectives),
     )
+
+
+def _read_table(path: Path) -> tuple[list[str], FloatArray]:
+    """The header and the rows, as numbers, of a run CSV (see :func:`read_run_csv`).
+
+    Row ``r`` (from 0) is on line ``r + 2``: pyclik writes one row a line, numbers unquoted.
+    """
+    try:
+        handle = path.open("rb")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the file ({exc.strerror})") from exc
+    with handle:
+        lines = _lines(path, handle)
+        first = next(lines, None)
+        if first is None:
+            raise ConfigError(f"{path}: expected a header and at least one row, got an empty file")
+        header = next(csv.reader([first[1].removeprefix("\ufeff")]), [])
+        seen: set[str] = set()
+        for name in header:
+            if name in seen:
+                raise ConfigError(f"{path}: line 1: the column {brief(name)} is named twice")
+            seen.add(name)
+        blocks: list[FloatArray] = []
+        block: list[list[str]] = []
+        numbers: list[int] = []
+        for number, text in lines:
+            row = text.rstrip("\r\n").split(",")
+            if len(row) != len(header):
+                raise ConfigError(
+                    f"{path}: line {number}: expected {len(header)} values, as the header "
+                    f"names, got {len(row)}"
+                )
+            block.append(row)
+            numbers.append(number)
+            if len(block) == ROWS_PER_BLOCK:
+                blocks.append(_numbers(path, header, block, numbers))
+                block, numbers = [], []
+        if block:
+            blocks.append(_numbers(path, header, block, numbers))
+    if not blocks:
+        raise ConfigError(f"{path}: expected a header and at least one row, got the header only")
+    return header, np.concatenate(blocks)
+
+
+def _lines(path: Path, handle: BinaryIO) -> Iterator[tuple[int, str]]:
+    """The lines of ``handle`` as text, with their numbers (from 1).
+
+    Each is read up to :data:`MAX_LINE_BYTES`, so that a file without line ends is never
+    held whole.
+    """
+    for number, raw in enumerate(iter(lambda: handle.readline(MAX_LINE_BYTES + 1), b""), 1):
+        if len(raw) > MAX_LINE_BYTES:
+            raise ConfigError(
+                f"{path}: line {number}: longer than {MAX_LINE_BYTES:,} bytes, which no run's "
+                "line is"
+            )
+        try:
+            yield number, raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"{path}: line {number}: expected UTF-8 text, got byte 0x{raw[exc.start]:02x} "
+                f"at column {exc.start + 1}"
+            ) from exc
+
+
+def _numbers(
+    path: Path, header: list[str], rows: list[list[str]], numbers: list[int]
+) -> FloatArray:
+    """``rows`` (on lines ``numbers``) as finite numbers, or an error naming the first bad one."""
+    try:
+        block = np.array(rows, dtype=np.float64)
+        if np.isfinite(block).all():
+            return block
+    except ValueError:
+        pass
+    # numpy converts text with Python's float, so the first entry it refused is found so.
+    number, name, text = next(
+        (number, name, text)
+        for row, number in zip(rows, numbers, strict=True)
+        for name, text in zip(header, row, strict=True)
+        if not _is_finite_number(text)
+    )
+    raise ConfigError(
+        f"{path}: line {number}: {brief(name)}: expected a finite number, got {brief(text.strip())}"
+    )
+
+
+def _is_finite_number(text: str) -> bool:
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
+
+
+def read_run_settings(path: Path) -> dict[str, Any]:
+    """The settings of a ``pyclik simulate`` run, from its ``metrics.json``.
+
+    ``configuration.settings`` of the record: the simulation file's sections and the flags,
+    which :func:`pyclik.config.build_simulation` turns back into the run's arm.
+
+    Raises:
+        ConfigError: The file cannot be read, is not JSON (with its line and column), or
+            is not a ``pyclik simulate`` record; the message names the file.
+    """
+    text = read_text(Path(path), "JSON")
+    try:
+        record = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(
+            f"{path}: line {exc.lineno}, column {exc.colno}: malformed JSON ({exc.msg})"
+        ) from exc
+    except RecursionError as exc:
+        raise ConfigError(f"{path}: the file is nested too deeply to read") from exc
+    configuration = record.get("configuration") if isinstance(record, dict) else None
+    settings = configuration.get("settings") if isinstance(configuration, dict) else None
+    if not isinstance(settings, dict):
+        given = "none" if settings is None else f"{type(settings).__name__} {brief(settings)}"
+        raise ConfigError(
+            f"{path}: configuration.settings: expected the mapping of settings a pyclik "
+            f"simulate run records, got {given}"
+        )
+    return settings

@@ -10,7 +10,6 @@ read from a URDF also carries its links' meshes (:attr:`SerialChain.visuals`), l
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from collections.abc import Sequence
@@ -265,7 +264,7 @@ def load_tracks(paths: Sequence[Path], model: Path | None = None) -> list[ArmTra
         ConfigError: A path, a file or a model is wrong, or no chain has a run's joints.
     """
     from pyclik.config import BUILTIN_MODEL, build_simulation, load_model
-    from pyclik.sim.runlog import read_run_csv
+    from pyclik.sim.runlog import read_run_csv, read_run_settings
 
     models = load_model(model if model is not None else BUILTIN_MODEL)
     tracks = []
@@ -274,7 +273,7 @@ def load_tracks(paths: Sequence[Path], model: Path | None = None) -> list[ArmTra
             run = read_run_csv(file)
             metrics = file.with_name("metrics.json")
             if model is None and metrics.is_file():
-                settings = json.loads(metrics.read_text())["configuration"]["settings"]
+                settings = read_run_settings(metrics)
                 chain = build_simulation(settings, str(metrics)).controller.chain
                 chain = chain_for(run.joint_names, {chain.name: chain}, str(file))
             else:
