@@ -566,3 +566,39 @@ def test_a_broken_run_is_one_line_naming_the_file_and_line(
     assert done.stderr.count("\n") == 1
     assert done.stderr.startswith(f"pyclik: error: {folder}")
     assert expected in done.stderr
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (
+            ["animate", "run", "--out", "a.gif", "--fps", "nan"],
+            "--fps: expected a finite number > 0",
+        ),
+        (
+            ["animate", "run", "--out", "a.gif", "--fps", "inf"],
+            "--fps: expected a finite number > 0",
+        ),
+        (["animate", "run", "--out", "a.gif", "--fps", "0"], "--fps: expected a finite number > 0"),
+        (
+            ["animate", "run", "--out", "a.png", "--time", "nan"],
+            "--time: expected a finite number ≥ 0",
+        ),
+        (
+            ["animate", "run", "--out", "a.png", "--time", "-1"],
+            "--time: expected a finite number ≥ 0",
+        ),
+        (["view", "run", "--time=-inf"], "--time: expected a finite number ≥ 0"),
+        (["view", "run", "--render-scale", "nan"], "--render-scale: expected a finite number > 0"),
+        (["view", "run", "--time", "soon"], "--time: expected a number ≥ 0, got 'soon'"),
+    ],
+)
+def test_numbers_of_flags_are_finite_and_checked_as_they_are_parsed(
+    argv: list[str], expected: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as stopped:
+        main(argv)
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert f"argument {expected}" in err

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -670,7 +671,7 @@ def _add_view_flags(parser: Any, help_text: str | None) -> None:
     )
     parser.add_argument(
         "--render-scale",
-        type=float,
+        type=_positive_number,
         metavar="S",
         help="view: the page draws the scene at S pixels per page pixel (in the URL; "
         "default: the page's own; 0.5 for a browser without a GPU, started with WebGL "
@@ -699,7 +700,7 @@ def _add_view_and_animate(commands: Any) -> None:
         metavar="PNG",
         help="save the page as drawn by headless Chromium and exit (needs playwright, chromium)",
     )
-    view.add_argument("--time", type=float, default=0.0, help="time shown first [s]")
+    view.add_argument("--time", type=_non_negative_number, default=0.0, help="time shown first [s]")
     _add_view_flags(view, None)
     view.set_defaults(handler=_view)
 
@@ -718,10 +719,14 @@ def _add_view_and_animate(commands: Any) -> None:
         "--out", required=True, help="output file: .gif, .mp4, or .png (one still, see --time)"
     )
     anim.add_argument("--model", help="model file with the arms (default: found by joint names)")
-    anim.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
+    anim.add_argument(
+        "--fps", type=_positive_number, default=20.0, help="frames per second (default 20)"
+    )
     anim.add_argument("--side-by-side", action="store_true", help="one panel per run")
     anim.add_argument(
-        "--time", type=float, help="the still's time for a .png [s] (default: middle)"
+        "--time",
+        type=_non_negative_number,
+        help="the still's time for a .png [s] (default: middle)",
     )
     anim.set_defaults(handler=_animate)
 
@@ -767,8 +772,6 @@ def _animate(args: argparse.Namespace) -> int:
         raise PyclikError(
             f"--out {out}: expected a file ending in {', '.join(FORMATS)}, got {out.suffix!r}"
         )
-    if args.fps <= 0:
-        raise PyclikError(f"--fps: expected a positive number of frames per second, got {args.fps}")
     check_file(out)
     tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
     panels = [(t.name, [t]) for t in tracks] if args.side_by_side else [("", tracks)]
@@ -786,6 +789,29 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         print(f"pyclik: error: {self.prog}: {message}", file=sys.stderr)
         raise SystemExit(2)
+
+
+def _number(text: str, low: float, low_allowed: bool) -> float:
+    """``text`` as a finite float above ``low`` (or at it, when ``low_allowed``).
+
+    argparse's own ``type=float`` takes ``nan`` and ``inf``, which no flag means.
+    """
+    bound = f"{'≥' if low_allowed else '>'} {low:g}"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number {bound}, got {text!r}") from None
+    if not math.isfinite(value) or value < low or (value == low and not low_allowed):
+        raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
+    return value
+
+
+def _positive_number(text: str) -> float:
+    return _number(text, 0.0, low_allowed=False)
+
+
+def _non_negative_number(text: str) -> float:
+    return _number(text, 0.0, low_allowed=True)
 
 
 def _integer(text: str, low: int) -> int:

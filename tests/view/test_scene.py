@@ -87,6 +87,9 @@ def test_frame_stride_gives_the_asked_rate() -> None:
     assert frame_rate_stride(time, 20.0) == 5
     assert frame_rate_stride(time, 500.0) == 1
     assert frame_rate_stride(time[:1], 20.0) == 1
+    # A rate so low that 1 / (fps · period) overflows: one frame, and the last.
+    assert frame_rate_stride(time, 1e-320) == 1000
+    assert frame_rate_stride(time, 5e-324) == 1000
 
 
 def test_urdf_meshes_are_posed_where_the_urdf_puts_their_links() -> None:

@@ -228,10 +228,11 @@ def chain_for(
 
 def frame_rate_stride(time: FloatArray, fps: float) -> int:
     """Samples per drawn frame so that a run of ``time`` [s] plays at about ``fps`` [1/s]."""
-    if time.shape[0] < 2:
-        return 1
-    period = float(time[-1] - time[0]) / (time.shape[0] - 1)
-    return max(1, math.floor(1.0 / (fps * period))) if period > 0 else 1
+    steps = len(time) - 1
+    frames = fps * float(time[-1] - time[0])
+    # Under a frame in the whole run, one stride spans it: steps / frames would overflow for
+    # an fps near zero.
+    return max(1, math.floor(steps / frames) if frames > 1.0 else steps)
 
 
 def run_files(path: Path) -> list[Path]:
