@@ -33,8 +33,10 @@ def measure(track: ArmTrack, out: Path) -> dict[str, float]:
     started = time.perf_counter()
     load_meshes(track.chain)
     loaded = time.perf_counter()
-    # render_frames loads the meshes itself: its time, less the load above, is the drawing.
-    frames, rate = animation.render_frames([("", [track])])
+    # render_frames loads the meshes itself: its time, less the load above, is the drawing
+    # (of every frame here, held for the encoder, which otherwise draws each as it takes it).
+    lazy, rate = animation.render_frames([("", [track])])
+    frames = list(lazy)
     drawn = time.perf_counter()
     animation.write_animation(frames, rate, out)
     done = time.perf_counter()

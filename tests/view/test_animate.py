@@ -66,8 +66,13 @@ def test_gif_and_mp4(track: ArmTrack, tmp_path: Path) -> None:
     gif = tmp_path / "run.gif"
     write_animation(frames, rate, gif)
     with Image.open(gif) as image:
-        assert sum(1 for _ in ImageSequence.Iterator(image)) == len(frames)
         assert image.info["duration"] == 200
+        shown = [np.asarray(f.convert("RGB")).astype(int) for f in ImageSequence.Iterator(image)]
+    # Each frame as the GIF shows it (its changed part over the frames before) is the frame
+    # drawn, to its 63 colours.
+    assert len(shown) == len(frames)
+    for back, drawn in zip(shown, frames, strict=True):
+        assert np.mean(np.max(np.abs(back - drawn), axis=2) > 60) < 1e-3
     mp4 = tmp_path / "run.mp4"
     if ffmpeg_executable() is None:
         with pytest.raises(PyclikError, match="imageio-ffmpeg"):
@@ -92,6 +97,26 @@ def test_animate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
         assert image.size == (640, 480)
     assert main(["animate", str(tmp_path / "run"), "--out", str(tmp_path / "run.avi")]) == 2
     assert "expected a file ending in .gif, .mp4, .png" in capsys.readouterr().err
+
+
+def test_an_animation_holds_one_frame_at_a_time(tmp_path: Path) -> None:
+    import tracemalloc
+
+    arm = humanoid_arm("right")
+    long_run = ArmTrack.from_run(arm, simulate(ClikController(arm), ellipse_trajectory(20.0)))
+    frame_bytes = 320 * 240 * 3
+    tracemalloc.start()
+    try:
+        frames, rate = render_frames([("", [long_run])], fps=10.0, width=320, height=240)
+        write_animation(frames, rate, tmp_path / "long.gif")
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    # The figure and one frame at a time take about 14 frames' worth (3 MB); held all at
+    # once, the frames alone would take 201 × 230 kB = 46 MB.
+    assert peak < 40 * frame_bytes
+    with Image.open(tmp_path / "long.gif") as image:
+        assert image.n_frames == 201
 
 
 PANDA_Q = np.array([0.3, -0.4, 0.2, -2.0, 0.1, 1.8, 0.6])

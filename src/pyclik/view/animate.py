@@ -18,11 +18,13 @@ pillow for a GIF, an ``ffmpeg`` executable for an MP4 (the system's, or the
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 import subprocess
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast, overload
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -65,6 +67,10 @@ still reads, and a frame of the Panda costs about twice as much as one of its li
 
 MESH_COLOUR = (0.8, 0.8, 0.8, 1.0)
 """RGBA of a mesh whose file and URDF give no colour."""
+
+_UNCHANGED = 63
+"""A GIF's colours (63, from the first, middle and last frames), and the index past them that
+marks a pixel left as the frame before drew it."""
 
 AMBIENT = 0.35
 """Brightness of a face turned away from the light; one facing it has 1."""
@@ -316,19 +322,90 @@ class _Panel:
         return moved
 
 
+class Frames(Sequence[np.ndarray]):
+    """The frames of an animation, each drawn when it is asked for: RGB (height, width, 3).
+
+    Only the frame asked for is held, so an animation of a long run costs one frame of
+    memory, not all of them (a 2,634-frame GIF held them all: 4.2 GB); the encoders of
+    :func:`write_animation` take them one by one. See :func:`render_frames`.
+
+    Attributes:
+        times: The time of each frame [s].
+    """
+
+    def __init__(
+        self,
+        panels: Sequence[tuple[str, Sequence[ArmTrack]]],
+        times: FloatArray,
+        width: int,
+        height: int,
+    ) -> None:
+        self.times = times
+        dpi = 100
+        # A figure of its own canvas, not pyplot's: files only, no display, nothing to close.
+        self._figure = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+        canvas: Any = FigureCanvasAgg(self._figure)  # matplotlib's Agg backend is untyped
+        self._canvas = canvas
+        cells = [
+            self._figure.add_subplot(1, len(panels), i + 1, projection="3d")
+            for i in range(len(panels))
+        ]
+        # Loaded once per chain: side by side panels of one arm share its meshes.
+        meshes: dict[int, Sequence[tuple[Any, Any]] | None] = {}
+        for _, tracks in panels:
+            for track in tracks:
+                if id(track.chain) not in meshes:
+                    meshes[id(track.chain)] = load_meshes(track.chain)
+        self._panels = [
+            _Panel(axes, tracks, title, meshes)
+            for axes, (title, tracks) in zip(cells, panels, strict=True)
+        ]
+        self._clock = self._figure.text(0.01, 0.01, "", fontsize=8, animated=True)
+        canvas.draw()
+        self._background = canvas.copy_from_bbox(self._figure.bbox)
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    @overload
+    def __getitem__(self, index: int) -> np.ndarray: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> list[np.ndarray]: ...
+
+    def __getitem__(self, index: int | slice) -> np.ndarray | list[np.ndarray]:
+        """Frame ``index`` drawn anew (a slice: those frames, in a list)."""
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        t = float(self.times[index])
+        canvas = self._canvas
+        canvas.restore_region(self._background)
+        for panel in self._panels:
+            for artist in panel.update(t):
+                # Axes3D.draw projects its collections before drawing them; alone, the
+                # joints' scatter must be projected here.
+                if hasattr(artist, "do_3d_projection"):
+                    artist.do_3d_projection()
+                panel.axes.draw_artist(artist)
+        self._clock.set_text(f"t = {t:5.2f} s")
+        self._figure.draw_artist(self._clock)
+        frame: np.ndarray = np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+        return frame
+
+
 def render_frames(
     panels: Sequence[tuple[str, Sequence[ArmTrack]]],
     fps: float = DEFAULT_FPS,
     width: int = 640,
     height: int = 480,
     at: float | None = None,
-) -> tuple[list[np.ndarray], float]:
-    """The frames of an animation: RGB images (height, width, 3), and their rate [1/s].
+) -> tuple[Frames, float]:
+    """The frames of an animation, drawn as they are taken (:class:`Frames`), and their rate.
 
     Args:
         panels: Per panel, its title and the arms drawn in it.
         fps: Frames per second wanted; the frames are every k-th sample of the runs,
-            so the rate returned is the runs' sample rate over k.
+            so the rate returned is the runs' sample rate over k [1/s].
         width: Image width [px].
         height: Image height [px].
         at: Only the frame at this time [s] (a still, for a PNG).
@@ -347,47 +424,18 @@ def render_frames(
     if at is not None:
         times = np.array([at])
     period = float(first.time[1] - first.time[0]) * stride if first.time.shape[0] > 1 else 1.0
-    dpi = 100
-    # A figure of its own canvas, not pyplot's: files only, no display, nothing to close.
-    figure = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
-    canvas: Any = FigureCanvasAgg(figure)  # matplotlib's Agg backend is untyped
-    cells = [figure.add_subplot(1, len(panels), i + 1, projection="3d") for i in range(len(panels))]
-    # Loaded once per chain: side by side panels of one arm share its meshes.
-    meshes: dict[int, Sequence[tuple[Any, Any]] | None] = {}
-    for _, tracks in panels:
-        for track in tracks:
-            if id(track.chain) not in meshes:
-                meshes[id(track.chain)] = load_meshes(track.chain)
-    built = [
-        _Panel(axes, tracks, title, meshes)
-        for axes, (title, tracks) in zip(cells, panels, strict=True)
-    ]
-    clock = figure.text(0.01, 0.01, "", fontsize=8, animated=True)
-    canvas.draw()
-    background = canvas.copy_from_bbox(figure.bbox)
-    frames = []
-    for t in times:
-        canvas.restore_region(background)
-        for panel in built:
-            for artist in panel.update(float(t)):
-                # Axes3D.draw projects its collections before drawing them; alone, the
-                # joints' scatter must be projected here.
-                if hasattr(artist, "do_3d_projection"):
-                    artist.do_3d_projection()
-                panel.axes.draw_artist(artist)
-        clock.set_text(f"t = {t:5.2f} s")
-        figure.draw_artist(clock)
-        frames.append(np.asarray(canvas.buffer_rgba())[:, :, :3].copy())
-    return frames, 1.0 / period
+    return Frames(panels, times, width, height), 1.0 / period
 
 
 def write_animation(frames: Sequence[np.ndarray], fps: float, out: Path) -> None:
     """Encode ``frames`` at ``fps`` [1/s] into ``out``: .gif (pillow), .mp4 (ffmpeg), .png.
 
-    A PNG holds the first frame only (see ``at`` of :func:`render_frames`).
+    A PNG holds the first frame only (see ``at`` of :func:`render_frames`). The frames are
+    taken one at a time and encoded as they come (:class:`Frames` draws each then).
 
     Raises:
-        PyclikError: The suffix is neither, or an MP4 is asked for with no ffmpeg.
+        PyclikError: The suffix is neither, or an MP4 is asked for with no ffmpeg, or
+            ffmpeg failed.
     """
     suffix = out.suffix.lower()
     if suffix == ".png":
@@ -396,25 +444,7 @@ def write_animation(frames: Sequence[np.ndarray], fps: float, out: Path) -> None
         Image.fromarray(frames[0]).save(out, format="PNG")
         return
     if suffix == ".gif":
-        from PIL import Image
-
-        # One palette for all frames, from the first, middle and last (the paths and the
-        # joints' limit colours appear only later): a palette per frame costs more than
-        # drawing the frame.
-        sample = np.concatenate([frames[0], frames[len(frames) // 2], frames[-1]])
-        palette = Image.fromarray(sample).quantize(colors=64, method=Image.Quantize.FASTOCTREE)
-        first, *images = [
-            Image.fromarray(frame).quantize(palette=palette, dither=Image.Dither.NONE)
-            for frame in frames
-        ]
-        first.save(
-            out,
-            format="GIF",
-            save_all=True,
-            append_images=images,
-            duration=round(1000.0 / fps),
-            loop=0,
-        )
+        _write_gif(frames, fps, out)
         return
     if suffix != ".mp4":
         raise PyclikError(
@@ -430,11 +460,67 @@ def write_animation(frames: Sequence[np.ndarray], fps: float, out: Path) -> None
         "-i", "-",
         "-c:v", "libx264", "-preset", "veryfast", "-pix_fmt", "yuv420p", str(out),
     ]  # fmt: skip
-    encoder = subprocess.run(
-        command, input=b"".join(f.tobytes() for f in frames), capture_output=True
-    )
-    if encoder.returncode != 0:
-        raise PyclikError(f"--out {out}: ffmpeg failed: {encoder.stderr.decode().strip()}")
+    # ffmpeg's complaints go to a file: a pipe it filled while pyclik writes frames to
+    # its input would stop both.
+    with tempfile.TemporaryFile() as errors:
+        encoder = subprocess.Popen(command, stdin=subprocess.PIPE, stderr=errors)
+        stdin = cast(IO[bytes], encoder.stdin)  # a pipe: stdin=PIPE
+        try:
+            for frame in frames:
+                stdin.write(frame.tobytes())
+        except BrokenPipeError:
+            pass  # ffmpeg stopped reading: its status and complaint say why
+        finally:
+            # Closed whatever happened (an error drawing a frame, Ctrl-C): ffmpeg ends at
+            # the end of its input, so the wait returns.
+            with contextlib.suppress(BrokenPipeError):
+                stdin.close()
+            status = encoder.wait()
+        if status != 0:
+            errors.seek(0)
+            complaint = errors.read().decode(errors="replace").strip()
+            raise PyclikError(f"--out {out}: ffmpeg failed: {complaint or 'no message'}")
+
+
+def _write_gif(frames: Sequence[np.ndarray], fps: float, out: Path) -> None:
+    """Write ``frames`` into a GIF at ``fps`` [1/s] as they come.
+
+    Each frame but the first is cropped to what changed. Pillow's own writer would hold
+    every frame until the end.
+    """
+    from PIL import GifImagePlugin, Image
+
+    # One palette for all frames, from the first, middle and last (the paths and the
+    # joints' limit colours appear only later): a palette per frame costs more than
+    # drawing the frame.
+    sample = np.concatenate([frames[0], frames[len(frames) // 2], frames[-1]])
+    palette = Image.fromarray(sample).quantize(colors=_UNCHANGED, method=Image.Quantize.FASTOCTREE)
+    duration = round(1000.0 / fps)
+    previous: np.ndarray | None = None
+    with out.open("wb") as handle:
+        for frame in frames:
+            image = Image.fromarray(frame).quantize(palette=palette, dither=Image.Dither.NONE)
+            indices = np.asarray(image)
+            if previous is None:
+                header, _ = GifImagePlugin.getheader(image, info={"loop": 0, "duration": duration})
+                handle.write(b"".join(header))
+                part, offset, extra = image, (0, 0), {}
+            else:
+                unchanged = indices == previous
+                rows = np.flatnonzero(~np.all(unchanged, axis=1))
+                columns = np.flatnonzero(~np.all(unchanged, axis=0))
+                # An unchanged frame still takes its time: one pixel, left as it was.
+                top, left = (int(rows[0]), int(columns[0])) if rows.size else (0, 0)
+                bottom, right = (int(rows[-1]) + 1, int(columns[-1]) + 1) if rows.size else (1, 1)
+                part = image.crop((left, top, right, bottom))
+                # Pixels as they were are transparent: long runs of one index, which the
+                # GIF's LZW packs into little.
+                kept = unchanged[top:bottom, left:right].astype(np.uint8) * 255
+                part.paste(_UNCHANGED, mask=Image.fromarray(kept))
+                offset, extra = (left, top), {"transparency": _UNCHANGED}
+            handle.write(b"".join(GifImagePlugin.getdata(part, offset, duration=duration, **extra)))
+            previous = indices
+        handle.write(b";")  # the GIF's trailer
 
 
 def animate(
