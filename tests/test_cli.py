@@ -3,6 +3,7 @@ import json
 import os
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -602,3 +603,51 @@ def test_numbers_of_flags_are_finite_and_checked_as_they_are_parsed(
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert f"argument {expected}" in err
+
+
+@pytest.fixture
+def taken_port() -> Iterator[int]:
+    """A loopback port some other socket listens on."""
+    import socket
+
+    with socket.socket() as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        yield listener.getsockname()[1]
+
+
+@pytest.mark.parametrize(
+    "command",
+    [["view", "RUN"], ["simulate", "--view", "--duration", "0.2"], ["ros", "controller", "--view"]],
+    ids=["view", "simulate", "ros controller"],
+)
+@pytest.mark.parametrize("address", ["port 99999", "port in use", "host not here"])
+def test_an_address_the_view_cannot_serve_on_is_one_line_before_anything_starts(
+    command: list[str], address: str, taken_port: int, tmp_path: Path
+) -> None:
+    flags = {
+        "port 99999": (["--port", "99999"], "--port: expected a TCP port in 0-65535, got 99999"),
+        "port in use": (
+            ["--port", str(taken_port)],
+            f"cannot serve on 127.0.0.1:{taken_port} (Address already in use)",
+        ),
+        # TEST-NET-1 (RFC 5737): no interface of this computer has it; binding sends nothing.
+        "host not here": (["--host", "192.0.2.1"], "cannot serve on 192.0.2.1:8080"),
+    }
+    given, expected = flags[address]
+    run = tmp_path / "run.csv"
+    run.write_text("time_s\n0\n")
+    argv = [str(run) if part == "RUN" else part for part in command]
+    if command[0] == "simulate":
+        argv += ["--out", str(tmp_path / "out")]
+    # A subprocess with a timeout: viser waited for ever for a server thread that had failed.
+    done = subprocess.run(
+        [sys.executable, "-m", "pyclik.cli", *argv, *given],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1
+    assert expected in done.stderr
+    assert not (tmp_path / "out").exists()

@@ -250,6 +250,8 @@ def _simulate(args: argparse.Namespace) -> int:
     _reject_ineffective(args, data)
     out = Path(args.out)
     check_folder(out)
+    if args.view:
+        _check_view_address(args)
     setup = build_simulation(data, source)
     for warning in preflight(setup.controller, setup.trajectory, setup.q0, setup.rate_hz):
         print(f"pyclik: warning: {warning}", file=sys.stderr)
@@ -590,6 +592,8 @@ def _ros_controller(args: argparse.Namespace) -> int:
     from pyclik.ros.controller import run_controller
 
     overrides = {"arms_file": args.arms, "motion": args.motion, "log_dir": args.log_dir}
+    if args.view:
+        _check_view_address(args)
     view = (
         {"host": args.host, "port": args.port, "render_scale": args.render_scale}
         if args.view
@@ -657,6 +661,20 @@ def _add_plot_and_ros(commands: Any) -> None:
     )
 
 
+def _port(text: str) -> int:
+    port = _integer(text, 0)
+    if port > 65535:
+        raise argparse.ArgumentTypeError(f"expected a TCP port in 0-65535, got {port}")
+    return port
+
+
+def _check_view_address(args: argparse.Namespace) -> None:
+    """``--host`` and ``--port`` of a command that serves the view, before it starts anything."""
+    from pyclik.view.address import check_address
+
+    check_address(args.host, args.port)
+
+
 def _add_view_flags(parser: Any, help_text: str | None) -> None:
     """``--host``, ``--port`` and (with ``help_text``) ``--view`` of a command with the view."""
     from pyclik.view import DEFAULT_PORT
@@ -667,7 +685,7 @@ def _add_view_flags(parser: Any, help_text: str | None) -> None:
         "--host", default="127.0.0.1", help="view: address to serve on (default 127.0.0.1)"
     )
     parser.add_argument(
-        "--port", type=_non_negative, default=DEFAULT_PORT, help="view: TCP port (0: any free)"
+        "--port", type=_port, default=DEFAULT_PORT, help="view: TCP port (0: any free)"
     )
     parser.add_argument(
         "--render-scale",
@@ -738,6 +756,7 @@ def _view(args: argparse.Namespace) -> int:
     out = None if args.screenshot is None else Path(args.screenshot)
     if out is not None:
         check_file(out)
+    _check_view_address(args)
     tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
     view = BrowserView(
         {t.name: t.chain for t in tracks},

@@ -205,6 +205,39 @@ def test_live_view_draws_in_its_own_process() -> None:
     assert int(found[1]) >= 5, summary
 
 
+def test_a_view_whose_process_ended_says_so_and_is_closed() -> None:
+    live = LiveView({"right": humanoid_arm("right")}, port=0)
+    assert live.alive
+    live._process.kill()
+    live._process.join(timeout=30.0)
+    assert not live.alive
+    # The end of the pipe, not a 10 s wait for a summary that never comes, nor an EOFError.
+    assert live.close() == "view: its process ended (exit code -9)"
+
+
+def test_an_address_that_cannot_be_served_is_refused_before_any_server_starts() -> None:
+    import socket
+
+    from pyclik.errors import InvalidInputError
+    from pyclik.view.address import check_address
+
+    with socket.socket() as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        taken = listener.getsockname()[1]
+        # A port out of range is checked alone: before the check, viser waited for ever
+        # (tests/test_cli.py runs the commands with it, in a subprocess with a timeout).
+        with pytest.raises(InvalidInputError, match="expected an integer in 0-65535, got 70000"):
+            check_address("127.0.0.1", 70000)
+        for make in (BrowserView, LiveView):
+            for host, port, message in (
+                ("127.0.0.1", taken, f"127.0.0.1:{taken} (Address already in use)"),
+                ("192.0.2.1", 0, "cannot serve on 192.0.2.1:0"),  # TEST-NET-1: not here
+            ):
+                with pytest.raises(InvalidInputError, match=re.escape(message)):
+                    make({"right": humanoid_arm("right")}, host=host, port=port)
+
+
 def test_the_page_counts_the_updates_it_receives_and_draws() -> None:
     live = LiveView({side: humanoid_arm(side) for side in ("right", "left")}, port=0)
     running = threading.Event()

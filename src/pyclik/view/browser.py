@@ -36,6 +36,7 @@ from pyclik.robot.kinematics import forward_kinematics_kernel
 from pyclik.sim.simulation import SimulationResult
 from pyclik.typing import FloatArray
 from pyclik.view import DEFAULT_PORT
+from pyclik.view.address import check_address
 from pyclik.view.scene import (
     ACTUAL_PATH_COLOUR,
     DESIRED_PATH_COLOUR,
@@ -49,6 +50,10 @@ from pyclik.view.scene import (
     load_meshes,
     skeleton,
 )
+
+START_TIMEOUT = 60.0
+"""Seconds a :class:`LiveView` waits for its process to serve (it imports viser and numba's
+kernels first) [s]."""
 
 DEFAULT_FPS = 40.0
 """Scene updates per second the drawing thread aims at [1/s]. Above the 30 a page should
@@ -412,7 +417,8 @@ class BrowserView:
 
     Raises:
         PyclikError: viser is not installed, or the port cannot be opened.
-        InvalidInputError: ``render_scale`` is not a number in (0, 4].
+        InvalidInputError: ``render_scale`` is not a number in (0, 4], or ``host:port``
+            cannot be served on (:func:`~pyclik.view.address.check_address`).
     """
 
     def __init__(
@@ -426,6 +432,7 @@ class BrowserView:
         render_scale: float | None = None,
     ) -> None:
         self.render_scale = check_render_scale(render_scale)
+        check_address(host, port)
         viser = import_viser()
         if port == 0:
             port = _free_port(host)
@@ -653,6 +660,7 @@ class LiveView:
         from multiprocessing import shared_memory
 
         check_render_scale(render_scale)
+        check_address(host, port)
         import_viser()
         self.chains = dict(chains)
         self._layout = _layout(self.chains)
@@ -680,13 +688,29 @@ class LiveView:
             daemon=True,
         )
         self._process.start()
-        reply = (
-            self._replies.recv() if self._replies.poll(60.0) else "error: the view did not start"
-        )
+        # Only the view's process writes replies: once it ends, a read finds the pipe's end.
+        sender.close()
+        reply = self._reply(START_TIMEOUT) or "error: did not start serving"
         if reply.startswith("error: "):
             self.close()
             raise PyclikError(f"view: {reply.removeprefix('error: ')}")
         self.url = reply
+
+    @property
+    def alive(self) -> bool:
+        """Whether the view's process still serves."""
+        return self._process.is_alive()
+
+    def _reply(self, timeout: float) -> str | None:
+        """The view's process's next reply; None if none came within ``timeout`` [s]."""
+        if not self._replies.poll(timeout):
+            return None
+        try:
+            reply: str = self._replies.recv()
+        except EOFError:
+            self._process.join(timeout=1.0)
+            return f"error: its process ended (exit code {self._process.exitcode})"
+        return reply
 
     def publish(self, t: float, samples: Mapping[str, Sample]) -> None:
         """Write the latest sample for the view's process; returns at once.
@@ -722,9 +746,8 @@ class LiveView:
     def close(self) -> str:
         """Stop the view's process; return its :meth:`BrowserView.summary`."""
         self._stop.set()
-        summary = "view: no summary"
-        if self._replies.poll(10.0):
-            summary = self._replies.recv()
+        reply = self._reply(10.0) or "view: no summary"
+        summary = f"view: {reply.removeprefix('error: ')}" if reply.startswith("error: ") else reply
         self._process.join(timeout=10.0)
         if self._process.is_alive():
             self._process.terminate()
@@ -801,8 +824,10 @@ def _serve_live(
         view = BrowserView(
             chains, host=host, port=port, fps=fps, title=title, render_scale=render_scale
         )
-    except PyclikError as exc:
-        replies.send(f"error: {exc}")
+    # Whatever stops the view from starting is the parent's one line, not this process's
+    # traceback: viser and its sockets raise what they raise.
+    except Exception as exc:
+        replies.send(f"error: {exc}" if isinstance(exc, PyclikError) else f"error: {exc!r}")
         return
     memory = shared_memory.SharedMemory(name=memory_name)
     offsets = _layout(chains)
