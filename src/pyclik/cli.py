@@ -319,17 +319,22 @@ def _simulation_view(setup: SimulationSetup, args: argparse.Namespace) -> Iterat
     try:
         yield LiveRun(view, setup.label, real_time=args.pace != "computed")
     finally:
-        print(f"pyclik simulate: {view.close()}", file=sys.stderr)
+        summary = view.close()
+        if view.failure is None:
+            print(f"pyclik simulate: {summary}", file=sys.stderr)
+    # Reached when the run and its replay ended without an error of their own.
+    if view.failure is not None:
+        raise PyclikError(view.failure)
 
 
 def _replay_finished(live: LiveRun, setup: SimulationSetup, run: StreamedRun) -> None:
-    """Hand the whole run to the view for the slider, and serve it until Ctrl-C."""
+    """Hand the whole run to the view for the slider; serve it until Ctrl-C or its end."""
     from pyclik.view.scene import ArmTrack
 
     live.view.show([ArmTrack.from_run(setup.controller.chain, run.preview)])
     print(f"Replay of the run at {live.view.url} (Ctrl-C to stop)", flush=True)
-    while True:
-        time.sleep(3600.0)
+    while live.view.alive:
+        time.sleep(0.5)
 
 
 def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) -> StreamedRun:
@@ -768,8 +773,7 @@ def _view(args: argparse.Namespace) -> int:
         view.show(tracks)
         if out is None:  # serve until Ctrl-C
             print(f"View of {len(tracks)} run(s) at {view.url} (Ctrl-C to stop)", flush=True)
-            while True:
-                time.sleep(3600.0)
+            view.serve()
         else:
             from pyclik.view.screenshot import screenshot
 

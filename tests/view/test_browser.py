@@ -205,6 +205,19 @@ def test_live_view_draws_in_its_own_process() -> None:
     assert int(found[1]) >= 5, summary
 
 
+def test_a_failure_of_the_drawing_thread_ends_serving_with_its_error() -> None:
+    from pyclik.errors import PyclikError
+
+    shown = BrowserView({"right": humanoid_arm("right")}, port=0)
+    try:
+        # An arm the view does not draw: the drawing thread fails as it takes the sample.
+        shown.publish(0.0, {"left": (np.zeros(7), None, None)})
+        with pytest.raises(PyclikError, match=r"view: drawing failed \(KeyError\('left'\)\)"):
+            shown.serve()
+    finally:
+        shown.close()
+
+
 def test_a_view_whose_process_ended_says_so_and_is_closed() -> None:
     live = LiveView({"right": humanoid_arm("right")}, port=0)
     assert live.alive

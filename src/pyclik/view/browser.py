@@ -23,6 +23,7 @@ sends the scene updates.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -476,6 +477,8 @@ class BrowserView:
         self._last_frame = 0.0
         self._draw_seconds: list[float] = []
         self._stop = threading.Event()
+        self.failure: Exception | None = None
+        """What ended the drawing thread, if it failed (see :meth:`serve`)."""
         self._thread = threading.Thread(target=self._draw_loop, name="pyclik-view", daemon=True)
         self._thread.start()
 
@@ -527,6 +530,21 @@ class BrowserView:
             f"per second; median {draw:.2f} ms to draw one"
         )
 
+    def serve(self) -> None:
+        """Serve until Ctrl-C or until the drawing thread ends.
+
+        Raises:
+            PyclikError: The drawing thread failed; the message gives its error.
+        """
+        while self._thread.is_alive():
+            self._thread.join(timeout=1.0)
+        self.check()
+
+    def check(self) -> None:
+        """Raise :class:`~pyclik.errors.PyclikError` if the drawing thread failed."""
+        if self.failure is not None:
+            raise PyclikError(f"view: drawing failed ({self.failure!r})")
+
     def close(self) -> None:
         """Stop the drawing thread and the server."""
         self._stop.set()
@@ -552,6 +570,13 @@ class BrowserView:
         camera.position = tuple(centre + half * np.array([2.2, -1.4, 1.1]))
 
     def _draw_loop(self) -> None:
+        try:
+            self._draw_frames()
+        # Kept for serve() and check(): a thread's exception would only be printed.
+        except Exception as exc:
+            self.failure = exc
+
+    def _draw_frames(self) -> None:
         next_frame = time.perf_counter()
         last = next_frame
         while not self._stop.is_set():
@@ -671,7 +696,6 @@ class LiveView:
         # Spawned, not forked: the loop's process runs middleware threads a fork would copy
         # in whatever state they are.
         context = multiprocessing.get_context("spawn")
-        self._stop = context.Event()
         self._replies, sender = context.Pipe(duplex=False)
         receiver, self._commands = context.Pipe(duplex=False)
         self._process = context.Process(
@@ -680,7 +704,6 @@ class LiveView:
                 self.chains,
                 (host, port, fps, title, render_scale),
                 self._memory.name,
-                self._stop,
                 receiver,
                 sender,
             ),
@@ -688,8 +711,12 @@ class LiveView:
             daemon=True,
         )
         self._process.start()
-        # Only the view's process writes replies: once it ends, a read finds the pipe's end.
+        # Only the view's process holds these ends now: once it ends, a read of the replies
+        # finds the pipe's end.
         sender.close()
+        receiver.close()
+        self.failure: str | None = None
+        """Why the view's process ended before :meth:`close` stopped it (set by close)."""
         reply = self._reply(START_TIMEOUT) or "error: did not start serving"
         if reply.startswith("error: "):
             self.close()
@@ -741,13 +768,21 @@ class LiveView:
         The tracks are sent to the view's process whole (a pipe); it shows them at its next
         frame.
         """
-        self._commands.send(list(tracks))
+        # A process that ended reads nothing: alive and close() say so.
+        with contextlib.suppress(BrokenPipeError):
+            self._commands.send(list(tracks))
 
     def close(self) -> str:
-        """Stop the view's process; return its :meth:`BrowserView.summary`."""
-        self._stop.set()
+        """Stop the view's process; return its :meth:`BrowserView.summary`.
+
+        The process stops at the end of its commands' pipe: no lock shared with it, which
+        a process killed while holding it (a ``multiprocessing.Event``'s) would leave held.
+        """
+        self._commands.close()
         reply = self._reply(10.0) or "view: no summary"
-        summary = f"view: {reply.removeprefix('error: ')}" if reply.startswith("error: ") else reply
+        if reply.startswith("error: "):
+            self.failure = f"view: {reply.removeprefix('error: ')}"
+        summary = self.failure or reply
         self._process.join(timeout=10.0)
         if self._process.is_alive():
             self._process.terminate()
@@ -808,14 +843,13 @@ def _serve_live(
     chains: dict[str, SerialChain],
     serve: tuple[str, int, float, str, float | None],
     memory_name: str,
-    stop: Any,
     commands: Any,
     replies: Any,
 ) -> None:
     """The view's process: serve, copy each new sample out of shared memory, draw it.
 
     ``serve`` is ``(host, port, fps, title, render_scale)``; ``commands`` brings finished
-    runs to show.
+    runs to show, and its end (the parent closed it) stops the process.
     """
     from multiprocessing import shared_memory
 
@@ -836,9 +870,13 @@ def _serve_live(
     seen = 0.0
     period = 1.0 / fps
     try:
-        while not stop.wait(period / 2.0):
-            if commands.poll():
-                view.show(commands.recv())
+        while True:
+            view.check()
+            if commands.poll(period / 2.0):
+                try:
+                    view.show(commands.recv())
+                except EOFError:
+                    break
             copy = shared.copy()
             if copy[0] == seen or copy[0] % 2.0 or shared[0] != copy[0]:
                 continue  # nothing new, or a write was under way: the next read will do
@@ -854,8 +892,11 @@ def _serve_live(
                 else:
                     samples[name] = (q, None, None)
             view.publish(float(copy[1]), samples)
+    except PyclikError as exc:
+        replies.send(f"error: {exc}")
     finally:
         view.close()
-        replies.send(view.summary())
+        if view.failure is None:
+            replies.send(view.summary())
         del shared
         memory.close()
