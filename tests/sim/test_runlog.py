@@ -1,4 +1,5 @@
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -92,7 +93,7 @@ def _swap_header_name(lines: list[bytes]) -> list[bytes]:
 
 
 # Each takes the lines of a valid run CSV (no line ends) and breaks one thing.
-HOSTILE_RUNS = {
+HOSTILE_RUNS: dict[str, tuple[Callable[[list[bytes]], list[bytes]], str]] = {
     "a byte that is not UTF-8": (
         lambda lines: [*lines[:11], b"\xff" + lines[11], *lines[12:]],
         r"line 12: expected UTF-8 text, got byte 0xff at column 1",

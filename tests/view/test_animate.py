@@ -116,7 +116,7 @@ def test_an_animation_holds_one_frame_at_a_time(tmp_path: Path) -> None:
     # once, the frames alone would take 201 × 230 kB = 46 MB.
     assert peak < 40 * frame_bytes
     with Image.open(tmp_path / "long.gif") as image:
-        assert image.n_frames == 201
+        assert sum(1 for _ in ImageSequence.Iterator(image)) == 201
 
 
 PANDA_Q = np.array([0.3, -0.4, 0.2, -2.0, 0.1, 1.8, 0.6])
