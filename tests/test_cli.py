@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -740,3 +741,149 @@ def test_an_infinite_limit_is_written_as_standard_json_and_read_back(tmp_path: P
     assert record["configuration"]["settings"]["model"]["velocity_limits"] == "inf"
     # The settings rebuild the run's model, as pyclik animate and view do.
     assert main(["animate", str(out), "--out", str(tmp_path / "still.png")]) == 0
+
+
+@pytest.fixture(scope="module")
+def broken_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, str]]:
+    """``pyclik simulate`` folders broken in one way each: the folder and the error expected."""
+    base = tmp_path_factory.mktemp("runs")
+    good = base / "good"
+    assert main(["simulate", "--out", str(good), "--duration", "0.5"]) == 0
+    lines = (good / "timeseries.csv").read_text().splitlines()
+    metrics = (good / "metrics.json").read_text()
+    fields = lines[5].split(",")
+    fields[1] = "nan"
+    cases = {
+        "nan": ([*lines[:5], ",".join(fields), *lines[6:]], metrics, "line 6: 'desired_x_m'"),
+        "reversed": ([lines[0], *reversed(lines[1:])], metrics, "line 3: 'time_s'"),
+        "truncated metrics": (lines, metrics[:200], "metrics.json: line "),
+        "no configuration": (lines, '{"verdict": {}}', "metrics.json: configuration.settings"),
+    }
+    folders = {}
+    for name, (csv_lines, json_text, expected) in cases.items():
+        folder = base / name.replace(" ", "_")
+        folder.mkdir()
+        (folder / "timeseries.csv").write_text("\n".join(csv_lines) + "\n")
+        (folder / "metrics.json").write_text(json_text)
+        folders[name] = (folder, expected)
+    return folders
+
+
+@pytest.mark.parametrize(
+    ("command", "case"),
+    [
+        *(
+            (command, case)
+            for command in ("plot", "animate", "view")
+            for case in ("nan", "reversed")
+        ),
+        # plot reads the CSV alone; view and animate the folder's metrics.json for the arm.
+        *(
+            (command, case)
+            for command in ("animate", "view")
+            for case in ("truncated metrics", "no configuration")
+        ),
+    ],
+)
+def test_a_broken_run_is_one_line_naming_the_file_and_line(
+    command: str, case: str, broken_runs: dict[str, tuple[Path, str]], tmp_path: Path
+) -> None:
+    folder, expected = broken_runs[case]
+    target = folder / "timeseries.csv" if command == "plot" else folder
+    out = {"plot": ["--out", str(tmp_path / "run.png")], "animate": ["--out", "run.gif"]}
+    # A subprocess with a timeout: view serves until Ctrl-C once it has read the runs.
+    done = subprocess.run(
+        [sys.executable, "-m", "pyclik.cli", command, str(target), *out.get(command, [])],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1
+    assert done.stderr.startswith(f"pyclik: error: {folder}")
+    assert expected in done.stderr
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (
+            ["animate", "run", "--out", "a.gif", "--fps", "nan"],
+            "--fps: expected a finite number > 0",
+        ),
+        (
+            ["animate", "run", "--out", "a.gif", "--fps", "inf"],
+            "--fps: expected a finite number > 0",
+        ),
+        (["animate", "run", "--out", "a.gif", "--fps", "0"], "--fps: expected a finite number > 0"),
+        (
+            ["animate", "run", "--out", "a.png", "--time", "nan"],
+            "--time: expected a finite number ≥ 0",
+        ),
+        (
+            ["animate", "run", "--out", "a.png", "--time", "-1"],
+            "--time: expected a finite number ≥ 0",
+        ),
+        (["view", "run", "--time=-inf"], "--time: expected a finite number ≥ 0"),
+        (["view", "run", "--render-scale", "nan"], "--render-scale: expected a finite number > 0"),
+        (["view", "run", "--time", "soon"], "--time: expected a number ≥ 0, got 'soon'"),
+    ],
+)
+def test_numbers_of_flags_are_finite_and_checked_as_they_are_parsed(
+    argv: list[str], expected: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as stopped:
+        main(argv)
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert f"argument {expected}" in err
+
+
+@pytest.fixture
+def taken_port() -> Iterator[int]:
+    """A loopback port some other socket listens on."""
+    import socket
+
+    with socket.socket() as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        yield listener.getsockname()[1]
+
+
+@pytest.mark.parametrize(
+    "command",
+    [["view", "RUN"], ["simulate", "--view", "--duration", "0.2"], ["ros", "controller", "--view"]],
+    ids=["view", "simulate", "ros controller"],
+)
+@pytest.mark.parametrize("address", ["port 99999", "port in use", "host not here"])
+def test_an_address_the_view_cannot_serve_on_is_one_line_before_anything_starts(
+    command: list[str], address: str, taken_port: int, tmp_path: Path
+) -> None:
+    flags = {
+        "port 99999": (["--port", "99999"], "--port: expected a TCP port in 0-65535, got 99999"),
+        "port in use": (
+            ["--port", str(taken_port)],
+            f"cannot serve on 127.0.0.1:{taken_port} (Address already in use)",
+        ),
+        # TEST-NET-1 (RFC 5737): no interface of this computer has it; binding sends nothing.
+        "host not here": (["--host", "192.0.2.1"], "cannot serve on 192.0.2.1:8080"),
+    }
+    given, expected = flags[address]
+    run = tmp_path / "run.csv"
+    run.write_text("time_s\n0\n")
+    argv = [str(run) if part == "RUN" else part for part in command]
+    if command[0] == "simulate":
+        argv += ["--out", str(tmp_path / "out")]
+    # A subprocess with a timeout: viser waited for ever for a server thread that had failed.
+    done = subprocess.run(
+        [sys.executable, "-m", "pyclik.cli", *argv, *given],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1
+    assert expected in done.stderr
+    assert not (tmp_path / "out").exists()

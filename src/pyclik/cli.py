@@ -286,6 +286,8 @@ def _simulate(args: argparse.Namespace) -> int:
     _reject_ineffective(args, data)
     out = Path(args.out)
     check_folder(out)
+    if args.view:
+        _check_view_address(args)
     setup = build_simulation(data, source)
     for warning in preflight(setup.controller, setup.trajectory, setup.q0, setup.rate_hz):
         print(f"pyclik: warning: {warning}", file=sys.stderr)
@@ -356,17 +358,22 @@ def _simulation_view(setup: SimulationSetup, args: argparse.Namespace) -> Iterat
         print(f"View at {view.url}, live as the run is computed", flush=True)
         yield LiveRun(view, setup.label, real_time=args.pace != "computed")
     finally:
-        print(f"pyclik simulate: {view.close()}", file=sys.stderr)
+        summary = view.close()
+        if view.failure is None:
+            print(f"pyclik simulate: {summary}", file=sys.stderr)
+    # Reached when the run and its replay ended without an error of their own.
+    if view.failure is not None:
+        raise PyclikError(view.failure)
 
 
 def _replay_finished(live: LiveRun, setup: SimulationSetup, run: StreamedRun) -> None:
-    """Hand the whole run to the view for the slider, and serve it until Ctrl-C."""
+    """Hand the whole run to the view for the slider; serve it until Ctrl-C or its end."""
     from pyclik.view.scene import ArmTrack
 
     live.view.show([ArmTrack.from_run(setup.controller.chain, run.preview)])
     print(f"Replay of the run at {live.view.url} (Ctrl-C to stop)", flush=True)
-    while True:
-        time.sleep(3600.0)
+    while live.view.alive:
+        time.sleep(0.5)
 
 
 def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) -> StreamedRun:
@@ -632,6 +639,8 @@ def _ros_controller(args: argparse.Namespace) -> int:
     from pyclik.ros.controller import run_controller
 
     overrides = {"arms_file": args.arms, "motion": args.motion, "log_dir": args.log_dir}
+    if args.view:
+        _check_view_address(args)
     view = (
         {"host": args.host, "port": args.port, "render_scale": args.render_scale}
         if args.view
@@ -699,6 +708,20 @@ def _add_plot_and_ros(commands: Any) -> None:
     )
 
 
+def _port(text: str) -> int:
+    port = _integer(text, 0)
+    if port > 65535:
+        raise argparse.ArgumentTypeError(f"expected a TCP port in 0-65535, got {port}")
+    return port
+
+
+def _check_view_address(args: argparse.Namespace) -> None:
+    """``--host`` and ``--port`` of a command that serves the view, before it starts anything."""
+    from pyclik.view.address import check_address
+
+    check_address(args.host, args.port)
+
+
 def _add_view_flags(parser: Any, help_text: str | None) -> None:
     """``--host``, ``--port`` and (with ``help_text``) ``--view`` of a command with the view."""
     from pyclik.view import DEFAULT_PORT
@@ -709,11 +732,11 @@ def _add_view_flags(parser: Any, help_text: str | None) -> None:
         "--host", default="127.0.0.1", help="view: address to serve on (default 127.0.0.1)"
     )
     parser.add_argument(
-        "--port", type=_non_negative, default=DEFAULT_PORT, help="view: TCP port (0: any free)"
+        "--port", type=_port, default=DEFAULT_PORT, help="view: TCP port (0: any free)"
     )
     parser.add_argument(
         "--render-scale",
-        type=float,
+        type=_positive_number,
         metavar="S",
         help="view: the page draws the scene at S pixels per page pixel (in the URL; "
         "default: the page's own; 0.5 for a browser without a GPU, started with WebGL "
@@ -742,7 +765,7 @@ def _add_view_and_animate(commands: Any) -> None:
         metavar="PNG",
         help="save the page as drawn by headless Chromium and exit (needs playwright, chromium)",
     )
-    view.add_argument("--time", type=float, default=0.0, help="time shown first [s]")
+    view.add_argument("--time", type=_non_negative_number, default=0.0, help="time shown first [s]")
     _add_view_flags(view, None)
     view.set_defaults(handler=_view)
 
@@ -761,10 +784,14 @@ def _add_view_and_animate(commands: Any) -> None:
         "--out", required=True, help="output file: .gif, .mp4, or .png (one still, see --time)"
     )
     anim.add_argument("--model", help="model file with the arms (default: found by joint names)")
-    anim.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
+    anim.add_argument(
+        "--fps", type=_positive_number, default=20.0, help="frames per second (default 20)"
+    )
     anim.add_argument("--side-by-side", action="store_true", help="one panel per run")
     anim.add_argument(
-        "--time", type=float, help="the still's time for a .png [s] (default: middle)"
+        "--time",
+        type=_non_negative_number,
+        help="the still's time for a .png [s] (default: middle)",
     )
     anim.set_defaults(handler=_animate)
 
@@ -776,6 +803,7 @@ def _view(args: argparse.Namespace) -> int:
     out = None if args.screenshot is None else Path(args.screenshot)
     if out is not None:
         check_file(out)
+    _check_view_address(args)
     tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
     view = BrowserView(
         {t.name: t.chain for t in tracks},
@@ -787,8 +815,7 @@ def _view(args: argparse.Namespace) -> int:
         view.show(tracks)
         if out is None:  # serve until Ctrl-C
             print(f"View of {len(tracks)} run(s) at {view.url} (Ctrl-C to stop)", flush=True)
-            while True:
-                time.sleep(3600.0)
+            view.serve()
         else:
             from pyclik.view.screenshot import screenshot
 
@@ -810,8 +837,6 @@ def _animate(args: argparse.Namespace) -> int:
         raise PyclikError(
             f"--out {out}: expected a file ending in {', '.join(FORMATS)}, got {out.suffix!r}"
         )
-    if args.fps <= 0:
-        raise PyclikError(f"--fps: expected a positive number of frames per second, got {args.fps}")
     check_file(out)
     tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
     panels = [(t.name, [t]) for t in tracks] if args.side_by_side else [("", tracks)]
@@ -829,6 +854,29 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         print(f"pyclik: error: {self.prog}: {message}", file=sys.stderr)
         raise SystemExit(2)
+
+
+def _number(text: str, low: float, low_allowed: bool) -> float:
+    """``text`` as a finite float above ``low`` (or at it, when ``low_allowed``).
+
+    argparse's own ``type=float`` takes ``nan`` and ``inf``, which no flag means.
+    """
+    bound = f"{'≥' if low_allowed else '>'} {low:g}"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number {bound}, got {text!r}") from None
+    if not math.isfinite(value) or value < low or (value == low and not low_allowed):
+        raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
+    return value
+
+
+def _positive_number(text: str) -> float:
+    return _number(text, 0.0, low_allowed=False)
+
+
+def _non_negative_number(text: str) -> float:
+    return _number(text, 0.0, low_allowed=True)
 
 
 def _integer(text: str, low: int) -> int:

@@ -10,6 +10,7 @@ import pytest
 
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
+from pyclik.errors import InvalidInputError
 from pyclik.paper import ellipse_trajectory
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.sim import stream

@@ -39,6 +39,7 @@ from pyclik.robot.kinematics import forward_kinematics_kernel
 from pyclik.sim.simulation import SimulationResult
 from pyclik.typing import FloatArray
 from pyclik.view import DEFAULT_PORT
+from pyclik.view.address import check_address
 from pyclik.view.scene import (
     ACTUAL_PATH_COLOUR,
     DESIRED_PATH_COLOUR,
@@ -52,6 +53,10 @@ from pyclik.view.scene import (
     load_meshes,
     skeleton,
 )
+
+START_TIMEOUT = 60.0
+"""Seconds a :class:`LiveView` waits for its process to serve (it imports viser and numba's
+kernels first) [s]."""
 
 DEFAULT_FPS = 40.0
 """Scene updates per second the drawing thread aims at [1/s]. Above the 30 a page should
@@ -415,7 +420,8 @@ class BrowserView:
 
     Raises:
         PyclikError: viser is not installed, or the port cannot be opened.
-        InvalidInputError: ``render_scale`` is not a number in (0, 4].
+        InvalidInputError: ``render_scale`` is not a number in (0, 4], or ``host:port``
+            cannot be served on (:func:`~pyclik.view.address.check_address`).
     """
 
     def __init__(
@@ -429,6 +435,7 @@ class BrowserView:
         render_scale: float | None = None,
     ) -> None:
         self.render_scale = check_render_scale(render_scale)
+        check_address(host, port)
         viser = import_viser()
         if port == 0:
             port = _free_port(host)
@@ -476,6 +483,8 @@ class BrowserView:
         self._last_frame = 0.0
         self._draw_seconds: list[float] = []
         self._stop = threading.Event()
+        self.failure: Exception | None = None
+        """What ended the drawing thread, if it failed (see :meth:`serve`)."""
         self._thread = threading.Thread(target=self._draw_loop, name="pyclik-view", daemon=True)
         self._thread.start()
 
@@ -527,6 +536,21 @@ class BrowserView:
             f"per second; median {draw:.2f} ms to draw one"
         )
 
+    def serve(self) -> None:
+        """Serve until Ctrl-C or until the drawing thread ends.
+
+        Raises:
+            PyclikError: The drawing thread failed; the message gives its error.
+        """
+        while self._thread.is_alive():
+            self._thread.join(timeout=1.0)
+        self.check()
+
+    def check(self) -> None:
+        """Raise :class:`~pyclik.errors.PyclikError` if the drawing thread failed."""
+        if self.failure is not None:
+            raise PyclikError(f"view: drawing failed ({self.failure!r})")
+
     def close(self) -> None:
         """Stop the drawing thread and the server."""
         self._stop.set()
@@ -552,6 +576,13 @@ class BrowserView:
         camera.position = tuple(centre + half * np.array([2.2, -1.4, 1.1]))
 
     def _draw_loop(self) -> None:
+        try:
+            self._draw_frames()
+        # Kept for serve() and check(): a thread's exception would only be printed.
+        except Exception as exc:
+            self.failure = exc
+
+    def _draw_frames(self) -> None:
         next_frame = time.perf_counter()
         last = next_frame
         while not self._stop.is_set():
@@ -660,6 +691,7 @@ class LiveView:
         from multiprocessing import shared_memory
 
         check_render_scale(render_scale)
+        check_address(host, port)
         import_viser()
         self.chains = dict(chains)
         self._layout = _layout(self.chains)
@@ -670,7 +702,6 @@ class LiveView:
         # Spawned, not forked: the loop's process runs middleware threads a fork would copy
         # in whatever state they are.
         context = multiprocessing.get_context("spawn")
-        self._stop = context.Event()
         self._replies, sender = context.Pipe(duplex=False)
         receiver, self._commands = context.Pipe(duplex=False)
         self._process = context.Process(
@@ -679,7 +710,6 @@ class LiveView:
                 self.chains,
                 (host, port, fps, title, render_scale),
                 self._memory.name,
-                self._stop,
                 receiver,
                 sender,
             ),
@@ -696,13 +726,33 @@ class LiveView:
             self._process.start()
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
-        reply = (
-            self._replies.recv() if self._replies.poll(60.0) else "error: the view did not start"
-        )
+        # Only the view's process holds these ends now: once it ends, a read of the replies
+        # finds the pipe's end.
+        sender.close()
+        receiver.close()
+        self.failure: str | None = None
+        """Why the view's process ended before :meth:`close` stopped it (set by close)."""
+        reply = self._reply(START_TIMEOUT) or "error: did not start serving"
         if reply.startswith("error: "):
             self.close()
             raise PyclikError(f"view: {reply.removeprefix('error: ')}")
         self.url = reply
+
+    @property
+    def alive(self) -> bool:
+        """Whether the view's process still serves."""
+        return self._process.is_alive()
+
+    def _reply(self, timeout: float) -> str | None:
+        """The view's process's next reply; None if none came within ``timeout`` [s]."""
+        if not self._replies.poll(timeout):
+            return None
+        try:
+            reply: str = self._replies.recv()
+        except EOFError:
+            self._process.join(timeout=1.0)
+            return f"error: its process ended (exit code {self._process.exitcode})"
+        return reply
 
     def publish(self, t: float, samples: Mapping[str, Sample]) -> None:
         """Write the latest sample for the view's process; returns at once.
@@ -733,14 +783,21 @@ class LiveView:
         The tracks are sent to the view's process whole (a pipe); it shows them at its next
         frame.
         """
-        self._commands.send(list(tracks))
+        # A process that ended reads nothing: alive and close() say so.
+        with contextlib.suppress(BrokenPipeError):
+            self._commands.send(list(tracks))
 
     def close(self) -> str:
-        """Stop the view's process; return its :meth:`BrowserView.summary`."""
-        self._stop.set()
-        summary = "view: no summary"
-        if self._replies.poll(10.0):
-            summary = self._replies.recv()
+        """Stop the view's process; return its :meth:`BrowserView.summary`.
+
+        The process stops at the end of its commands' pipe: no lock shared with it, which
+        a process killed while holding it (a ``multiprocessing.Event``'s) would leave held.
+        """
+        self._commands.close()
+        reply = self._reply(10.0) or "view: no summary"
+        if reply.startswith("error: "):
+            self.failure = f"view: {reply.removeprefix('error: ')}"
+        summary = self.failure or reply
         self._process.join(timeout=10.0)
         if self._process.is_alive():
             self._process.terminate()
@@ -801,14 +858,13 @@ def _serve_live(
     chains: dict[str, SerialChain],
     serve: tuple[str, int, float, str, float | None],
     memory_name: str,
-    stop: Any,
     commands: Any,
     replies: Any,
 ) -> None:
     """The view's process: serve, copy each new sample out of shared memory, draw it.
 
     ``serve`` is ``(host, port, fps, title, render_scale)``; ``commands`` brings finished
-    runs to show.
+    runs to show, and its end (the parent closed it) stops the process.
     """
     from multiprocessing import shared_memory
 
@@ -817,8 +873,10 @@ def _serve_live(
         view = BrowserView(
             chains, host=host, port=port, fps=fps, title=title, render_scale=render_scale
         )
-    except PyclikError as exc:
-        replies.send(f"error: {exc}")
+    # Whatever stops the view from starting is the parent's one line, not this process's
+    # traceback: viser and its sockets raise what they raise.
+    except Exception as exc:
+        replies.send(f"error: {exc}" if isinstance(exc, PyclikError) else f"error: {exc!r}")
         return
     memory = shared_memory.SharedMemory(name=memory_name)
     offsets = _layout(chains)
@@ -827,9 +885,13 @@ def _serve_live(
     seen = 0.0
     period = 1.0 / fps
     try:
-        while not stop.wait(period / 2.0):
-            if commands.poll():
-                view.show(commands.recv())
+        while True:
+            view.check()
+            if commands.poll(period / 2.0):
+                try:
+                    view.show(commands.recv())
+                except EOFError:
+                    break
             copy = shared.copy()
             if copy[0] == seen or copy[0] % 2.0 or shared[0] != copy[0]:
                 continue  # nothing new, or a write was under way: the next read will do
@@ -845,8 +907,11 @@ def _serve_live(
                 else:
                     samples[name] = (q, None, None)
             view.publish(float(copy[1]), samples)
+    except PyclikError as exc:
+        replies.send(f"error: {exc}")
     finally:
         view.close()
-        replies.send(view.summary())
+        if view.failure is None:
+            replies.send(view.summary())
         del shared
         memory.close()

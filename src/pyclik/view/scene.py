@@ -10,7 +10,6 @@ read from a URDF also carries its links' meshes (:attr:`SerialChain.visuals`), l
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from collections.abc import Sequence
@@ -229,10 +228,11 @@ def chain_for(
 
 def frame_rate_stride(time: FloatArray, fps: float) -> int:
     """Samples per drawn frame so that a run of ``time`` [s] plays at about ``fps`` [1/s]."""
-    if time.shape[0] < 2:
-        return 1
-    period = float(time[-1] - time[0]) / (time.shape[0] - 1)
-    return max(1, math.floor(1.0 / (fps * period))) if period > 0 else 1
+    steps = len(time) - 1
+    frames = fps * float(time[-1] - time[0])
+    # Under a frame in the whole run, one stride spans it: steps / frames would overflow for
+    # an fps near zero.
+    return max(1, math.floor(steps / frames) if frames > 1.0 else steps)
 
 
 def run_files(path: Path) -> list[Path]:
@@ -265,7 +265,7 @@ def load_tracks(paths: Sequence[Path], model: Path | None = None) -> list[ArmTra
         ConfigError: A path, a file or a model is wrong, or no chain has a run's joints.
     """
     from pyclik.config import BUILTIN_MODEL, build_simulation, load_model
-    from pyclik.sim.runlog import read_run_csv
+    from pyclik.sim.runlog import read_run_csv, read_run_settings
 
     models = load_model(model if model is not None else BUILTIN_MODEL)
     tracks = []
@@ -274,7 +274,7 @@ def load_tracks(paths: Sequence[Path], model: Path | None = None) -> list[ArmTra
             run = read_run_csv(file)
             metrics = file.with_name("metrics.json")
             if model is None and metrics.is_file():
-                settings = json.loads(metrics.read_text())["configuration"]["settings"]
+                settings = read_run_settings(metrics)
                 chain = build_simulation(settings, str(metrics)).controller.chain
                 chain = chain_for(run.joint_names, {chain.name: chain}, str(file))
             else:
