@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from pyclik.control.bounds import velocity_box
-from pyclik.control.compiled_sns import compiled_sns_solve
-from pyclik.control.sns import BOX_TOLERANCE, RANK_TOLERANCE, sns_solve
+from pyclik.control.compiled_sns import _undamped_inverse, compiled_sns_solve
+from pyclik.control.sns import BOX_TOLERANCE, RANK_TOLERANCE, damped_inverse, sns_solve
 from pyclik.errors import InvalidInputError
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.kinematics import forward_kinematics_kernel, jacobian_kernel
@@ -318,3 +318,129 @@ def test_rank_cut_between_two_tiny_singular_values_is_decided_as_the_reference(
     compiled = compiled_sns_solve(task, -2.0, 2.0, threshold=0.2)
     np.testing.assert_allclose(compiled.damping_sq, reference.damping_sq, rtol=1e-12)
     np.testing.assert_allclose(compiled.joint_velocity, reference.joint_velocity, atol=1e-9)
+
+
+# -- levels of more than CHOLESKY_ROWS rows: the Cholesky route -----------------------------
+
+WIDE = 14
+"""Joints of the stack's dual-arm levels (two hands' poses, a posture)."""
+
+
+def with_singular_values(rng: np.random.Generator, rows: int, sigma: np.ndarray) -> np.ndarray:
+    """A rows × WIDE matrix with the singular values ``sigma`` (rows of them)."""
+    u, _ = np.linalg.qr(rng.normal(size=(rows, rows)))
+    v, _ = np.linalg.qr(rng.normal(size=(WIDE, rows)))
+    matrix: np.ndarray = (u * sigma) @ v.T
+    return matrix
+
+
+def undamped_inverse(matrix: np.ndarray, threshold: float) -> tuple[int, np.ndarray]:
+    """The compiled Cholesky route on ``matrix``: its rank (−1: declined) and inverse."""
+    rows = matrix.shape[0]
+    inverse = np.zeros(matrix.shape)
+    rank = _undamped_inverse(
+        matrix,
+        0,
+        rows,
+        float(np.linalg.norm(matrix)),
+        threshold,
+        1e-3,
+        inverse,
+        matrix @ matrix.T,
+        np.zeros((rows, rows)),
+        np.zeros(8 * rows * rows),
+        np.zeros(rows, dtype=np.int64),
+    )
+    return int(rank), inverse.T
+
+
+def accepted_levels() -> list[np.ndarray]:
+    """Large levels the route must take: full rank, and rank-deficient as the stack makes
+    them (a posture restricted to what two hands leave, a low-rank product)."""
+    rng = np.random.default_rng(3)
+    hands = rng.normal(size=(12, WIDE))
+    posture = np.eye(WIDE) - np.linalg.pinv(hands) @ hands
+    low_rank = rng.normal(size=(9, 3)) @ rng.normal(size=(3, WIDE))
+    return [rng.normal(size=(rows, WIDE)) for rows in (7, 12, 14)] + [posture, low_rank]
+
+
+@pytest.mark.parametrize("matrix", accepted_levels())
+def test_a_large_level_clear_of_the_cut_and_eps_is_inverted_by_cholesky(
+    matrix: np.ndarray,
+) -> None:
+    threshold = 1e-2
+    size = float(np.linalg.norm(matrix))
+    reference, rank, damping_sq = damped_inverse(matrix, size, threshold, 1e-3)
+    got_rank, inverse = undamped_inverse(matrix, threshold)
+    assert (got_rank, damping_sq) == (rank, 0.0)
+    np.testing.assert_allclose(inverse, reference, rtol=0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize(("where", "ratio"), [("cut", 0.9), ("cut", 1.1), ("eps", 0.99)])
+def test_a_large_level_near_the_cut_or_eps_is_left_to_jacobi(
+    seed: int, where: str, ratio: float
+) -> None:
+    """σ_min at ``ratio`` times the rank cut or ε: the Cholesky bounds cannot tell which side
+    it is on, so the route declines (and the solve takes Jacobi, as the reference's SVD)."""
+    rng = np.random.default_rng(seed)
+    threshold = 1e-2
+    sigma = rng.uniform(0.5, 2.0, 8)
+    if where == "cut":
+        sigma[-1] = 0.0
+        sigma[-1] = ratio * RANK_TOLERANCE * np.linalg.norm(sigma)
+    else:
+        sigma[-1] = ratio * threshold
+    matrix = with_singular_values(rng, 8, sigma)
+    assert undamped_inverse(matrix, threshold)[0] == -1
+    task = [(matrix, rng.normal(size=8))]
+    reference = sns_solve(task, -np.inf, np.inf, threshold=threshold)
+    compiled = compiled_sns_solve(task, -np.inf, np.inf, threshold=threshold)
+    np.testing.assert_allclose(compiled.damping_sq, reference.damping_sq, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(compiled.joint_velocity, reference.joint_velocity, atol=1e-9)
+
+
+def large_level_problem(seed: int) -> dict[str, object]:
+    """Two levels of 7–14 rows on 14 joints, as a dual-arm stack gives them: random rows, a
+    posture below them, or a level with a singular value near the rank cut or ε (every
+    third seed); boxes that bind (the saturated joints leave the levels rank-deficient),
+    θ̇₀ on odd seeds."""
+    rng = np.random.default_rng(70000 + seed)
+    rows = int(rng.integers(7, 13))
+    first = rng.normal(size=(rows, WIDE))
+    if seed % 3 == 2:
+        sigma = rng.uniform(0.3, 2.0, rows)
+        cut = RANK_TOLERANCE * float(np.linalg.norm(sigma))
+        sigma[-1] = (cut if rng.random() < 0.5 else 1e-2) * rng.uniform(0.5, 2.0)
+        first = with_singular_values(rng, rows, sigma)
+    second = (
+        np.sqrt(rng.uniform(0.1, 1.0)) * np.eye(WIDE)
+        if seed % 2
+        else rng.normal(size=(int(rng.integers(7, 15)), WIDE))
+    )
+    return {
+        "tasks": [
+            (first, rng.normal(size=rows) * rng.uniform(0.1, 3.0)),
+            (second, rng.normal(size=second.shape[0]) * rng.uniform(0.1, 2.0)),
+        ],
+        "lower": -rng.uniform(0.1, 2.0, WIDE),
+        "upper": rng.uniform(0.1, 2.0, WIDE),
+        "secondary": rng.normal(size=WIDE) if seed % 2 else None,
+    }
+
+
+@pytest.mark.parametrize("seed", range(300))
+def test_compiled_equals_reference_on_large_levels(seed: int) -> None:
+    """1e-9 as on small levels where every level is undamped (the Cholesky route's; 7e-12
+    seen over 1000 seeds), 1e-7 where one is damped: those take Jacobi on ``M Mᵀ``, which
+    resolves σ only to ``sqrt(ε_machine) σ_max`` (module docstring of compiled_sns), and a
+    damped, nearly rank-deficient level of 14 rows turns that into 3e-8 (seen, the same
+    with the Cholesky route off)."""
+    problem = large_level_problem(seed)
+    reference = sns_solve(**problem)  # type: ignore[arg-type]
+    compiled = compiled_sns_solve(**problem)  # type: ignore[arg-type]
+    tolerance = 1e-7 if np.any(reference.damping_sq > 0.0) else 1e-9
+    np.testing.assert_allclose(compiled.joint_velocity, reference.joint_velocity, atol=tolerance)
+    np.testing.assert_allclose(compiled.task_scales, reference.task_scales, atol=tolerance)
+    np.testing.assert_allclose(compiled.damping_sq, reference.damping_sq, rtol=1e-9, atol=1e-15)
+    np.testing.assert_array_equal(compiled.saturated_by, reference.saturated_by)

@@ -38,7 +38,13 @@ from pyclik.control.active_set_qp import (
     least_squares_workspace_sizes,
 )
 from pyclik.control.bounds import velocity_box_kernel
-from pyclik.control.compiled_sns import sns_kernel
+from pyclik.control.compiled_sns import CONDITION_LIMIT as CONDITION_LIMIT
+from pyclik.control.compiled_sns import (
+    _cholesky,
+    _inverse_from_cholesky,
+    _well_conditioned_inverse,
+    sns_kernel,
+)
 from pyclik.control.controller import TASK_ROWS, ClikController, OrientationFeedback
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
 from pyclik.control.sns import SATURATION_TOLERANCE, IntArray
@@ -48,10 +54,6 @@ from pyclik.geometry.rotations import GIMBAL_LOCK_TOLERANCE
 from pyclik.robot.kinematics import RANK_TOLERANCE
 from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
-
-CONDITION_LIMIT = 1e6
-"""``tr(A)·tr(A⁻¹)`` above which the step uses the SVD: Cholesky solves then lose up to
-``1e6·ε ≈ 2e-10`` relative accuracy, still far below anything a controller can see."""
 
 _SMALL_ANGLE = 1e-4
 _NEAR_PI = 1e-3
@@ -373,45 +375,6 @@ def _wrap_angle(angle: float) -> float:
 
 
 @jit
-def _cholesky(a: FloatArray, damping_sq: float, factor: FloatArray) -> bool:
-    """``L Lᵀ = a + λ²I`` into ``factor`` (lower); False if not positive definite."""
-    m = a.shape[0]
-    for i in range(m):
-        for k in range(i + 1):
-            value = a[i, k] + (damping_sq if i == k else 0.0)
-            for p in range(k):
-                value -= factor[i, p] * factor[k, p]
-            if i == k:
-                if not value > 0.0:
-                    return False
-                factor[i, i] = math.sqrt(value)
-            else:
-                factor[i, k] = value / factor[k, k]
-    return True
-
-
-@jit
-def _inverse_from_cholesky(factor: FloatArray, inverse: FloatArray) -> None:
-    """``(L Lᵀ)⁻¹`` from the lower factor L, into ``inverse``."""
-    m = factor.shape[0]
-    lower_inverse = np.zeros((m, m))
-    for i in range(m):
-        lower_inverse[i, i] = 1.0 / factor[i, i]
-        for k in range(i):
-            value = 0.0
-            for p in range(k, i):
-                value -= factor[i, p] * lower_inverse[p, k]
-            lower_inverse[i, k] = value / factor[i, i]
-    for i in range(m):
-        for k in range(i + 1):
-            value = 0.0
-            for p in range(i, m):
-                value += lower_inverse[p, i] * lower_inverse[p, k]
-            inverse[i, k] = value
-            inverse[k, i] = value
-
-
-@jit
 def _jacobi_svd(jacobian: FloatArray, u: FloatArray, sigma: FloatArray, vt: FloatArray) -> None:
     """Thin SVD ``J = U diag(σ) Vᵀ`` of a (6, n) Jacobian by one-sided Jacobi (Hestenes).
 
@@ -621,24 +584,6 @@ def _gram(jacobian: FloatArray, gram: FloatArray) -> None:
                 value += jacobian[a, j] * jacobian[c, j]
             gram[a, c] = value
             gram[c, a] = value
-
-
-@inline_jit
-def _well_conditioned_inverse(gram: FloatArray, factor: FloatArray, inverse: FloatArray) -> bool:
-    """``(J Jᵀ)⁻¹`` by Cholesky, if it exists and ``tr(JJᵀ)·tr((JJᵀ)⁻¹) ≤ CONDITION_LIMIT``.
-
-    The trace product bounds the condition number from above, so the fast path is taken
-    only where Cholesky is as accurate as the reference's SVD.
-    """
-    if not _cholesky(gram, 0.0, factor):
-        return False
-    _inverse_from_cholesky(factor, inverse)
-    trace = 0.0
-    trace_inverse = 0.0
-    for a in range(6):
-        trace += gram[a, a]
-        trace_inverse += inverse[a, a]
-    return trace * trace_inverse <= CONDITION_LIMIT
 
 
 @inline_jit

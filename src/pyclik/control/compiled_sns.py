@@ -12,6 +12,15 @@ the same decisions. Blocks of up to 3 rows take σ_min² in closed form from the
 not (two small singular values close together, :data:`_CUBIC_CONDITION`): an inaccurate
 σ_min² would put the rank cut elsewhere than the reference's SVD and saturate other joints.
 
+Levels of more than :data:`CHOLESKY_ROWS` rows (the stack's: two hands' poses, a posture)
+skip the eigen-decomposition where a Cholesky factorisation proves it unneeded
+(:func:`_undamped_inverse`): a pivoted factorisation of ``M Mᵀ`` bounds the eigenvalues it
+leaves out from above and those it keeps from below, and where these bounds put the rank
+cut and ε on the same side as the eigenvalues themselves, with a margin for rounding, the
+level is undamped and its inverse is ``(M Mᵀ)⁺ M`` over the pivots' span, as the reference's.
+Elsewhere (near a singularity, where the level is damped or its rank in doubt) it takes
+Jacobi as before. Levels of up to :data:`CHOLESKY_ROWS` rows keep the routes above exactly.
+
 For speed (the kernel runs in every control period): the reference's n × n projectors are
 never formed. A stack of levels is kept as its restricted tasks ``R_i`` and their damped
 inverses, from which products with the projector follow (:func:`_factor_stack`); a
@@ -47,6 +56,32 @@ from pyclik.errors import NumericalError
 from pyclik.typing import FloatArray
 
 _JACOBI_SWEEPS = 30
+
+CONDITION_LIMIT = 1e6
+"""``tr(A)·tr(A⁻¹)`` above which a Cholesky route gives way to the SVD or Jacobi: Cholesky
+solves then lose up to ``1e6·ε ≈ 2e-10`` relative accuracy, still far below anything a
+controller can see."""
+
+CHOLESKY_ROWS = 6
+"""Levels of more rows than this try the Cholesky route (:func:`_undamped_inverse`) before
+Jacobi; those of up to this many (the single arm's) keep their arithmetic."""
+
+_DECISION_MARGIN = 1e-6
+"""Relative margin by which the Cholesky route's bounds on the eigenvalues of ``M Mᵀ``
+must clear the rank cut and ε²: far above the rounding of the bounds (``ε_machine`` times
+a condition below :data:`CONDITION_LIMIT`), so that a level it takes is decided as the
+reference's SVD decides it."""
+
+_RESIDUAL_SHARE = 0.5
+"""Share of the rank cut ``(RANK_TOLERANCE·size)²`` that the eigenvalues a pivoted
+factorisation leaves out may sum to, at most: the rounding of ``M Mᵀ`` (about ``rows
+ε_machine tr``) stays far below it, an eigenvalue near the cut does not."""
+
+_NEGLECTED_SHARE = 1e-10
+"""Largest ratio of the eigenvalues a pivoted factorisation leaves out (their sum) to the
+smallest it keeps (its lower bound): the inverse over the pivots' span then differs from
+the SVD's truncated one by about a tenth of this share, relative (measured on levels with
+a singular value just below the cut), below the rounding the kernels are held to."""
 
 _CUBIC_CONDITION = 16.0
 """Largest condition of the closed-form smallest eigenvalue (:func:`_smallest_eigenvalue`)
@@ -150,6 +185,262 @@ def _symmetric_eigen(a: FloatArray, vectors: FloatArray) -> None:
                     vkp, vkq = vectors[k, p], vectors[k, q]
                     vectors[k, p] = c * vkp - s * vkq
                     vectors[k, q] = s * vkp + c * vkq
+
+
+@no_allocation_jit
+def _cholesky(a: FloatArray, damping_sq: float, factor: FloatArray) -> bool:
+    """``L Lᵀ = a + λ²I`` into ``factor`` (lower); False if not positive definite."""
+    m = a.shape[0]
+    for i in range(m):
+        for k in range(i + 1):
+            value = a[i, k] + (damping_sq if i == k else 0.0)
+            for p in range(k):
+                value -= factor[i, p] * factor[k, p]
+            if i == k:
+                if not value > 0.0:
+                    return False
+                factor[i, i] = math.sqrt(value)
+            else:
+                factor[i, k] = value / factor[k, k]
+    return True
+
+
+@no_allocation_jit
+def _inverse_from_cholesky(factor: FloatArray, inverse: FloatArray) -> None:
+    """``(L Lᵀ)⁻¹`` from the lower factor L, into ``inverse``; allocates nothing.
+
+    ``L⁻¹`` is built in the lower triangle of ``inverse`` first; the product ``L⁻ᵀ L⁻¹``
+    then overwrites each entry of it only after the last read of that entry.
+    """
+    m = factor.shape[0]
+    for i in range(m):
+        inverse[i, i] = 1.0 / factor[i, i]
+        for k in range(i):
+            value = 0.0
+            for p in range(k, i):
+                value -= factor[i, p] * inverse[p, k]
+            inverse[i, k] = value / factor[i, i]
+    for i in range(m):
+        for k in range(i + 1):
+            value = 0.0
+            for p in range(i, m):
+                value += inverse[p, i] * inverse[p, k]
+            inverse[i, k] = value
+            inverse[k, i] = value
+
+
+@inline_jit
+def _well_conditioned_inverse(gram: FloatArray, factor: FloatArray, inverse: FloatArray) -> bool:
+    """``A⁻¹`` of ``A = J Jᵀ`` by Cholesky, if it exists and ``tr(A)·tr(A⁻¹) ≤ CONDITION_LIMIT``.
+
+    The trace product bounds the condition number from above, so the fast path is taken
+    only where Cholesky is as accurate as the reference's SVD. ``factor`` gets L (its lower
+    triangle), ``inverse`` A⁻¹; both at least the size of ``gram``; nothing is allocated.
+    """
+    if not _cholesky(gram, 0.0, factor):
+        return False
+    _inverse_from_cholesky(factor, inverse)
+    trace = 0.0
+    trace_inverse = 0.0
+    for a in range(gram.shape[0]):
+        trace += gram[a, a]
+        trace_inverse += inverse[a, a]
+    return trace * trace_inverse <= CONDITION_LIMIT
+
+
+@no_allocation_jit
+def _select_pivots(
+    square: FloatArray, rows: int, schur: FloatArray, pivots: IntArray, floor: float
+) -> tuple[int, float]:
+    """The pivots of a diagonally pivoted Cholesky factorisation of ``square`` (rows × rows).
+
+    Each step takes the row of the largest diagonal of the Schur complement left (Higham,
+    Accuracy and Stability of Numerical Algorithms, 2nd ed., §10.3), until that diagonal
+    is at most ``floor``; ``schur`` (at least rows × rows) holds the Schur complement.
+
+    Returns:
+        k, the pivots taken (the first k of ``pivots``, the other rows after them), and the
+        trace of the Schur complement left, which bounds the eigenvalues of ``square``
+        beyond the k-th from above (Weyl).
+    """
+    for i in range(rows):
+        pivots[i] = i
+        for s in range(rows):
+            schur[i, s] = square[i, s]
+    taken = 0
+    while taken < rows:
+        best = taken
+        for a in range(taken + 1, rows):
+            if schur[pivots[a], pivots[a]] > schur[pivots[best], pivots[best]]:
+                best = a
+        pivot = pivots[best]
+        largest = schur[pivot, pivot]
+        if not largest > floor:
+            break
+        pivots[best] = pivots[taken]
+        pivots[taken] = pivot
+        taken += 1
+        for a in range(taken, rows):
+            r = pivots[a]
+            scaled = schur[r, pivot] / largest
+            for b in range(taken, a + 1):
+                s = pivots[b]
+                schur[r, s] -= scaled * schur[s, pivot]
+                schur[s, r] = schur[r, s]
+    residual = 0.0
+    for a in range(taken, rows):
+        residual += schur[pivots[a], pivots[a]]
+    return taken, residual
+
+
+@no_allocation_jit
+def _spread_inverse(
+    square: FloatArray,
+    rows: int,
+    taken: int,
+    pivots: IntArray,
+    block_inverse: FloatArray,
+    dense: FloatArray,
+    pseudo: FloatArray,
+) -> bool:
+    """``pseudo = G_k⁺`` of the rank-k part of ``G = square`` that the pivots span.
+
+    With the pivot rows first, ``G_k = W G₁₁ Wᵀ`` for ``W = [I; X]``, ``X = G₂₁ G₁₁⁻¹``,
+    so ``G_k⁺ = W K⁻¹ G₁₁⁻¹ K⁻¹ Wᵀ`` with ``K = WᵀW = I + XᵀX`` (Ben-Israel & Greville,
+    Generalized Inverses, 2nd ed., the full-rank factorisation). K is at least I, so its
+    inverse (:func:`_well_conditioned_inverse`) costs no accuracy; ``dense`` is scratch.
+
+    Returns:
+        False where K's inverse is not accurate enough (nothing useful written).
+    """
+    k = taken
+    rest = rows - k
+    spread = dense[: rest * k].reshape((rest, k))
+    offset = rest * k
+    gram_k = dense[offset : offset + k * k].reshape((k, k))
+    factor = dense[offset + k * k : offset + 2 * k * k].reshape((k, k))
+    gram_k_inverse = dense[offset + 2 * k * k : offset + 3 * k * k].reshape((k, k))
+    middle = dense[offset + 3 * k * k : offset + 4 * k * k].reshape((k, k))
+    for a in range(rest):
+        r = pivots[k + a]
+        for c in range(k):
+            value = 0.0
+            for d in range(k):
+                value += square[r, pivots[d]] * block_inverse[d, c]
+            spread[a, c] = value
+    for c in range(k):
+        for d in range(c + 1):
+            value = 1.0 if c == d else 0.0
+            for a in range(rest):
+                value += spread[a, c] * spread[a, d]
+            gram_k[c, d] = value
+            gram_k[d, c] = value
+    if not _well_conditioned_inverse(gram_k, factor, gram_k_inverse):
+        return False
+    # middle = K⁻¹ G₁₁⁻¹ K⁻¹, through factor as scratch for G₁₁⁻¹ K⁻¹.
+    for c in range(k):
+        for d in range(k):
+            value = 0.0
+            for e in range(k):
+                value += block_inverse[c, e] * gram_k_inverse[e, d]
+            factor[c, d] = value
+    for c in range(k):
+        for d in range(k):
+            value = 0.0
+            for e in range(k):
+                value += gram_k_inverse[c, e] * factor[e, d]
+            middle[c, d] = value
+    # W middle, row by row into the rows of G_k⁺ it is multiplied into (Wᵀ's columns).
+    for a in range(rows):
+        for d in range(k):
+            if a < k:
+                value = middle[a, d]
+            else:
+                value = 0.0
+                for c in range(k):
+                    value += spread[a - k, c] * middle[c, d]
+            factor[0, d] = value
+        r = pivots[a]
+        for b in range(rows):
+            if b < k:
+                value = factor[0, b]
+            else:
+                value = 0.0
+                for d in range(k):
+                    value += factor[0, d] * spread[b - k, d]
+            pseudo[r, pivots[b]] = value
+    return True
+
+
+@no_allocation_jit
+def _undamped_inverse(
+    restricted: FloatArray,
+    first: int,
+    rows: int,
+    size: float,
+    threshold: float,
+    max_damping_sq: float,
+    inverse: FloatArray,
+    square: FloatArray,
+    schur: FloatArray,
+    dense: FloatArray,
+    pivots: IntArray,
+) -> int:
+    """:func:`_damped_inverse` by Cholesky, where that proves the level undamped.
+
+    ``square`` holds ``G = M Mᵀ`` (rows × rows, kept). A pivoted factorisation
+    (:func:`_select_pivots`) stops at k pivots once what it leaves out sums to at most
+    :data:`_RESIDUAL_SHARE` of the rank cut: the eigenvalues beyond the k-th are below the
+    cut. The k-th is at least ``λ_min(G₁₁) >= 1/‖G₁₁⁻¹‖_F`` (G ⪰ ``W G₁₁ Wᵀ`` and
+    ``WᵀW ⪰ I``, :func:`_spread_inverse`); where that clears the cut, and ε² where the
+    level would be damped, by :data:`_DECISION_MARGIN`, the rank is k and λ² is 0, as the
+    reference's SVD finds, and where what is left out is negligible beside it
+    (:data:`_NEGLECTED_SHARE`), ``inverse[first : first + rows] = G_k⁺ M``. ``schur`` (at
+    least rows × rows), ``dense`` (at least 8 rows²) and ``pivots`` (rows) are scratch.
+
+    Returns:
+        The rank, or −1 where the bounds do not decide or the factorisations are not
+        accurate enough (:data:`CONDITION_LIMIT`): the caller takes Jacobi.
+    """
+    n = restricted.shape[1]
+    cutoff = (RANK_TOLERANCE * size) ** 2
+    if not size > 0.0:
+        return -1
+    taken, residual = _select_pivots(square, rows, schur, pivots, _RESIDUAL_SHARE * cutoff / rows)
+    if taken == 0 or not residual <= _RESIDUAL_SHARE * cutoff:
+        return -1
+    k = taken
+    block = dense[: k * k].reshape((k, k))
+    factor = dense[k * k : 2 * k * k].reshape((k, k))
+    block_inverse = dense[2 * k * k : 3 * k * k].reshape((k, k))
+    for c in range(k):
+        for d in range(k):
+            block[c, d] = square[pivots[c], pivots[d]]
+    if not _well_conditioned_inverse(block, factor, block_inverse):
+        return -1
+    frobenius = 0.0
+    for c in range(k):
+        for d in range(k):
+            frobenius += block_inverse[c, d] * block_inverse[c, d]
+    needed = max(cutoff, threshold * threshold if max_damping_sq > 0.0 else 0.0)
+    if not needed * math.sqrt(frobenius) < (1.0 - _DECISION_MARGIN):
+        return -1
+    if not residual * math.sqrt(frobenius) <= _NEGLECTED_SHARE:
+        return -1
+    pseudo = schur[:rows, :rows]
+    if k == rows:
+        for c in range(k):
+            for d in range(k):
+                pseudo[pivots[c], pivots[d]] = block_inverse[c, d]
+    elif not _spread_inverse(square, rows, k, pivots, block_inverse, dense[3 * k * k :], pseudo):
+        return -1
+    for a in range(rows):
+        for j in range(n):
+            value = 0.0
+            for b in range(rows):
+                value += pseudo[a, b] * restricted[first + b, j]
+            inverse[first + a, j] = value
+    return k
 
 
 @inline_jit
@@ -290,17 +581,19 @@ def _damped_inverse(
     threshold: float,
     max_damping_sq: float,
     inverse: FloatArray,
-    gram: FloatArray,
-    vectors: FloatArray,
+    scratch: Any,
 ) -> tuple[int, float]:
     """As :func:`pyclik.control.sns.damped_inverse`, transposed, on the block of ``rows``.
 
     ``M = restricted[first : first + rows]``; ``inverse[first : first + rows]`` gets the
     transpose of its damped inverse, ``U diag(1/(σ² + λ²)) Uᵀ M`` over the numerical rank
     (module docstring). Up to 3 rows at full rank in closed form
-    (:func:`_full_rank_inverse`); else by the Jacobi eigen-decomposition of ``M Mᵀ``,
-    in the scratch ``gram`` and ``vectors`` (at least rows × rows).
+    (:func:`_full_rank_inverse`); more than :data:`CHOLESKY_ROWS` by Cholesky where that
+    proves the level undamped (:func:`_undamped_inverse`); else by the Jacobi
+    eigen-decomposition of ``M Mᵀ``. ``scratch`` is (gram, vectors, dense, pivots): two
+    matrices of at least rows × rows, 8 rows² floats and rows int64.
     """
+    gram, vectors, dense, pivots = scratch
     n = restricted.shape[1]
     if rows <= 3:
         damping_sq = _full_rank_inverse(
@@ -317,6 +610,22 @@ def _damped_inverse(
                 value += restricted[first + i, j] * restricted[first + k, j]
             square[i, k] = value
             square[k, i] = value
+    if rows > CHOLESKY_ROWS:
+        rank = _undamped_inverse(
+            restricted,
+            first,
+            rows,
+            size,
+            threshold,
+            max_damping_sq,
+            inverse,
+            square,
+            basis,
+            dense,
+            pivots,
+        )
+        if rank >= 0:
+            return rank, 0.0
     _symmetric_eigen(square, basis)
     cutoff = (RANK_TOLERANCE * size) ** 2
     rank = 0
@@ -347,6 +656,37 @@ def _damped_inverse(
 
 
 @no_allocation_jit
+def _reusable_levels(
+    stack: IntArray, depth: int, free: Any, max_damping_sq: float, memo: Any
+) -> int:
+    """How many of the first levels of ``stack[:depth]`` the last factorisation left as is.
+
+    A level is as it would be computed now where the free joints and the levels above are
+    the same and so is λ²_max, or where there is none now and the level was undamped (its
+    λ² is 0 either way, and so is the rest of its arithmetic).
+
+    ``memo`` is (integers, floats): the depth factored, the free joints (0/1, n), the
+    levels, their ranks (L each); the λ²_max each level was computed with, its λ² (L each).
+    """
+    memo_ints, memo_floats = memo
+    n = free.shape[0]
+    levels = memo_floats.shape[0] // 2
+    for j in range(n):
+        if memo_ints[1 + j] != (1 if free[j] else 0):
+            return 0
+    reused = 0
+    while reused < min(memo_ints[0], depth):
+        if memo_ints[1 + n + reused] != stack[reused]:
+            break
+        used = memo_floats[reused]
+        undamped = memo_floats[levels + reused] == 0.0
+        if not (used == max_damping_sq or (max_damping_sq == 0.0 and undamped)):
+            break
+        reused += 1
+    return reused
+
+
+@no_allocation_jit
 def _factor_stack(
     jacobians: FloatArray,
     starts: IntArray,
@@ -358,8 +698,8 @@ def _factor_stack(
     max_damping_sq: float,
     restricted: FloatArray,
     inverse: FloatArray,
-    gram: FloatArray,
-    vectors: FloatArray,
+    scratch: Any,
+    memo: Any,
 ) -> tuple[int, float]:
     """The restricted tasks of ``stack[:depth]`` and their damped inverses, for ``free``.
 
@@ -369,18 +709,29 @@ def _factor_stack(
     ``P_{i−1} = diag(free) − Σ_{h<i} R_h^# R_h`` and
     ``R_i = J_i diag(free) − Σ_{h<i} (J_i R_h^#) R_h``: the n × n projector of the
     reference is never formed. Rows ``R_i`` go into ``restricted`` and the transposed
-    inverses into ``inverse``, stacked in the order of the levels.
+    inverses into ``inverse``, stacked in the order of the levels; ``scratch`` is
+    :func:`_damped_inverse`'s. The levels the last call left as they would be computed
+    now are kept (:func:`_reusable_levels`, ``memo``): a level's candidates, its
+    refinement and the levels below all factor the levels above with the same free joints.
 
     Returns:
         The rank of the stack and the λ² of its last level.
     """
+    memo_ints, memo_floats = memo
     n = jacobians.shape[1]
+    levels = memo_floats.shape[0] // 2
+    reused = _reusable_levels(stack, depth, free, max_damping_sq, memo)
     filled = 0
     rank = 0
     damping_sq = 0.0
     for level in range(depth):
         first = starts[stack[level]]
         rows = ends[stack[level]] - first
+        if level < reused:
+            rank += memo_ints[1 + n + levels + level]
+            damping_sq = memo_floats[levels + level]
+            filled += rows
+            continue
         for r in range(rows):
             row = filled + r
             for j in range(n):
@@ -403,11 +754,18 @@ def _factor_stack(
             threshold,
             max_damping_sq,
             inverse,
-            gram,
-            vectors,
+            scratch,
         )
         rank += level_rank
         filled += rows
+        memo_ints[1 + n + level] = stack[level]
+        memo_ints[1 + n + levels + level] = level_rank
+        memo_floats[level] = max_damping_sq
+        memo_floats[levels + level] = damping_sq
+    if reused < depth:
+        memo_ints[0] = depth
+        for j in range(n):
+            memo_ints[1 + j] = 1 if free[j] else 0
     return rank, damping_sq
 
 
@@ -485,12 +843,13 @@ def _candidate(
     """As the reference's ``_candidate`` into ``a`` and ``b``; ``level`` −1 is θ̇₀ (J = I).
 
     ``stack`` holds the levels above in its first ``n_above`` entries and ``level`` after
-    them; ``factors`` is the scratch (restricted, inverse, gram, vectors, correction, seen).
+    them; ``factors`` is the scratch (restricted, inverse, the scratch of
+    :func:`_damped_inverse`, correction, seen, the memo of :func:`_factor_stack`).
 
     Returns:
         The rank of the stack and the level's λ².
     """
-    restricted, inverse, gram, vectors, correction, seen = factors
+    restricted, inverse, scratch, correction, seen, memo = factors
     n = moves.shape[0]
     depth = n_above + (1 if level >= 0 else 0)
     rank, damping_sq = _factor_stack(
@@ -504,8 +863,8 @@ def _candidate(
         max_damping_sq,
         restricted,
         inverse,
-        gram,
-        vectors,
+        scratch,
+        memo,
     )
     for j in range(n):
         correction[j] = 0.0 if free[j] else moves[j]
@@ -694,7 +1053,7 @@ def _refine(
     ``vectors`` is scratch (4, n). A joint's multiplier needs its unit move compensated
     through the whole stack; the stack is factored once per saturated set for all joints.
     """
-    restricted, inverse, gram, eigenvectors, _, seen = factors
+    restricted, inverse, scratch, _, seen, memo = factors
     n = base.shape[0]
     moved = vectors[0]
     a = vectors[1]
@@ -715,8 +1074,8 @@ def _refine(
             0.0,
             restricted,
             inverse,
-            gram,
-            eigenvectors,
+            scratch,
+            memo,
         )
         worst = 0.0
         release = -1
@@ -947,13 +1306,21 @@ def sns_kernel(
     n = lower.shape[0]
     m = jacobians.shape[0]
     n_tasks = level_ends.shape[0]
+    widest = 0
+    for k in range(n_tasks):
+        widest = max(widest, level_ends[k] - (0 if k == 0 else level_ends[k - 1]))
+    # The Cholesky route's scratch, for levels that take it (_undamped_inverse).
+    dense_size = 8 * widest * widest if widest > CHOLESKY_ROWS else 0
     # All scratch in two blocks: the solve allocates nothing else.
-    indices = np.empty(2 * n_tasks + 1, dtype=np.int64)
+    indices = np.empty(2 * n_tasks + 1 + widest + 1 + n + 2 * n_tasks, dtype=np.int64)
     starts = indices[:n_tasks]
-    stack = indices[n_tasks:]
+    stack = indices[n_tasks : 2 * n_tasks + 1]
+    pivots = indices[2 * n_tasks + 1 : 2 * n_tasks + 1 + widest]
+    memo_ints = indices[2 * n_tasks + 1 + widest :]
+    memo_ints[0] = 0
     for k in range(n_tasks):
         starts[k] = 0 if k == 0 else level_ends[k - 1]
-    work = np.empty(2 * m * n + 2 * m * m + 10 * n + m + max(n, m))
+    work = np.empty(2 * m * n + 2 * m * m + 10 * n + m + dense_size + 2 * n_tasks + max(n, m))
     restricted = work[: m * n].reshape((m, n))
     inverse = work[m * n : 2 * m * n].reshape((m, n))
     offset = 2 * m * n
@@ -964,8 +1331,13 @@ def sns_kernel(
     correction = work[offset + 8 * n : offset + 9 * n]
     delta = work[offset + 9 * n : offset + 10 * n]
     seen = work[offset + 10 * n : offset + 10 * n + m]
-    residual = work[offset + 10 * n + m :]
-    factors = (restricted, inverse, gram, eigenvectors, correction, seen)
+    offset += 10 * n + m
+    dense = work[offset : offset + dense_size]
+    offset += dense_size
+    memo = (memo_ints, work[offset : offset + 2 * n_tasks])
+    residual = work[offset + 2 * n_tasks :]
+    scratch = (gram, eigenvectors, dense, pivots)
+    factors = (restricted, inverse, scratch, correction, seen, memo)
     flags = np.empty((3, n), dtype=np.bool_)
     free = flags[2]
     # int64, not the literal 0: numba would compile every callee for Literal[int](0) too.

@@ -44,12 +44,11 @@ import numpy.typing as npt
 from pyclik._jit import inline_jit, jit, parallel_jit
 from pyclik._validation import as_kernel_array, as_positive, precision_of
 from pyclik.control.compiled import (
-    _cholesky,
     forward_kinematics,
     geometric_jacobian,
     so3_log_of_product,
 )
-from pyclik.control.compiled_sns import all_finite
+from pyclik.control.compiled_sns import _cholesky, all_finite
 from pyclik.errors import InvalidInputError, NotARotationError
 from pyclik.geometry.rotations import project_to_so3
 from pyclik.robot.chain import SerialChain
