@@ -10,7 +10,7 @@ from helpers import TALOS_URDF, limited_arm, limited_humanoid_tree
 from pyclik.control.compiled import CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
-from pyclik.errors import InvalidInputError
+from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.geometry.rotations import so3_exp
 from pyclik.limits import JointBox, LinearLimit
 from pyclik.paper import GAINS_KP2, ellipse_trajectory
@@ -247,6 +247,65 @@ def test_the_qp_keeps_linear_rows_and_reports_the_active_ones(dual: KinematicTre
     result = stack.solve(at, DT, solver="qp")
     assert float((row @ result.joint_velocity)[0]) <= bound + 1e-9
     assert result.active_inequalities == (0,)
+
+
+def with_binding_rows(
+    stack: Stack, q: FloatArray, previous: FloatArray, rng: np.random.Generator
+) -> Stack:
+    """``stack`` with 1–3 rows ``G v ≤ h`` that bind: each cuts halfway between a point of
+    the box and the QP's velocity without them, along a random direction."""
+    at = Configuration(stack.tree, q)
+    free = stack.solve(at, DT, solver="qp", previous_velocity=previous).joint_velocity
+    (lower, upper), _ = stack.limits_at(at, DT, previous, q)
+    inside = 0.5 * (np.maximum(lower, -1.0) + np.minimum(upper, 1.0))
+    directions = rng.normal(size=(int(rng.integers(1, 4)), stack.tree.n_v))
+    directions *= np.sign(directions @ (free - inside))[:, None]
+    bound = directions @ inside + 0.5 * (directions @ (free - inside))
+    rows = LinearLimit(directions, bound, name="cuts")
+    return Stack(stack.tree, stack.levels, limits=[*stack.limits, rows])
+
+
+def test_the_compiled_qp_is_the_numpy_reference_with_linear_rows(dual: KinematicTree) -> None:
+    """The compiled QP (the numba active-set kernel) against daqp on random dual-arm stacks,
+    the box and rows G v <= h that bind, from a cold and from a warm start."""
+    rng = np.random.default_rng(11)
+    for q in dual.random_configurations(25, rng):
+        previous = rng.uniform(-0.5, 0.5, dual.n_v)
+        stack = with_binding_rows(random_stack(dual, rng, q), q, previous, rng)
+        reference = stack.solve(Configuration(dual, q), DT, solver="qp", previous_velocity=previous)
+        assert reference.active_inequalities
+        compiled = CompiledStack(stack, solver="qp")
+        for _ in range(2):  # the second step starts from the first one's active set
+            velocity = compiled.step(q, DT, previous)
+            np.testing.assert_allclose(velocity, reference.joint_velocity, rtol=0.0, atol=1e-9)
+            last = compiled.last
+            np.testing.assert_allclose(last.level_residuals, reference.level_residuals, atol=1e-9)
+            assert last.active_inequalities == reference.active_inequalities
+            assert last.saturated == reference.saturated
+
+
+def test_the_warm_started_qp_follows_the_cold_one_along_a_motion(dual: KinematicTree) -> None:
+    rng = np.random.default_rng(12)
+    q = dual.random_configurations(1, rng)[0]
+    stack = with_binding_rows(random_stack(dual, rng, q), q, np.zeros(dual.n_v), rng)
+    warm = CompiledStack(stack, solver="qp")
+    cold = CompiledStack(stack, solver="qp", warm_start=False)
+    previous = np.zeros(dual.n_v)
+    for _ in range(30):
+        velocity = warm.step(q, DT, previous)
+        np.testing.assert_allclose(velocity, cold.step(q, DT, previous), rtol=0.0, atol=1e-12)
+        assert warm.last.active_inequalities == cold.last.active_inequalities
+        q = q + DT * velocity
+        previous = velocity
+
+
+def test_rows_the_box_cannot_meet_fail_the_compiled_qp_in_one_line(dual: KinematicTree) -> None:
+    rows = LinearLimit([np.eye(14)[0], -np.eye(14)[0]], [-1.0, -1.0], name="contradiction")
+    stack = Stack(dual, [[FrameTask("right_tool")]], limits=[JointBox(), rows])
+    with pytest.raises(NumericalError, match="no optimal solution") as caught:
+        CompiledStack(stack, solver="qp").step(np.zeros(14), DT)
+    assert "INFEASIBLE" in str(caught.value)
+    assert "\n" not in str(caught.value)
 
 
 # -- bad input: one line, naming the task or frame, before the first step -------------------

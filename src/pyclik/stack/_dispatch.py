@@ -67,6 +67,39 @@ def sns_step(
 
 
 @jit
+def qp_step(
+    ints: IntArray,
+    floats: FloatArray,
+    work: FloatArray,
+    q: FloatArray,
+    previous_velocity: FloatArray,
+    box_position: FloatArray,
+    dt: float,
+    joint_velocity: FloatArray,
+    outputs: FloatArray,
+    saturated_by: IntArray,
+    qp_floats: FloatArray,
+    qp_ints: IntArray,
+) -> bool:
+    """One QP step of a packed stack (:func:`pyclik.stack.kernels.finish_qp`)."""
+    fill_tasks(ints, floats, work, q)
+    return kernels.finish_qp(
+        ints,
+        floats,
+        work,
+        q,
+        previous_velocity,
+        box_position,
+        dt,
+        joint_velocity,
+        outputs,
+        saturated_by,
+        qp_floats,
+        qp_ints,
+    )
+
+
+@jit
 def qp_terms(
     ints: IntArray,
     floats: FloatArray,

@@ -2,27 +2,26 @@
 
 Build it once per stack (the stack is packed, :mod:`pyclik.stack.packing`, and the dispatch
 module of its task kinds loaded, :mod:`pyclik.stack.dispatch`); each :meth:`CompiledStack.step`
-is one call into machine code: the forward pass, every task's rows, the box and SNS. Its
-numbers are :meth:`pyclik.stack.Stack.solve`'s, to which the tests hold it at 1e-10.
-
-The QP runs its assembly compiled (``H``, ``f`` and the box from the same kernels) and
-solves with daqp from Python, until a compiled QP kernel taking ``(H, f, lower, upper, G,
-h)`` joins it inside the step (``docs/architecture.md``, "Tasks and limits").
+is one call into machine code: the forward pass, every task's rows, the box and SNS, or
+for the QP its ``(H, f)``, the box and the limits' rows ``G v ≤ h`` solved by the dual
+active-set kernel :func:`pyclik.control.active_set_qp.qp_kernel` in buffers made once, from
+the last step's active set. Its numbers are :meth:`pyclik.stack.Stack.solve`'s (daqp's for
+the QP), to which the tests hold it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import ModuleType
 from typing import NoReturn
 
 import numpy as np
 
 from pyclik._validation import as_choice, as_kernel_array, is_kernel_array
-from pyclik.control.qp import INFINITY, MissingDependencyError
-from pyclik.control.sns import SATURATION_TOLERANCE
+from pyclik.control.active_set_qp import QpStatus
 from pyclik.errors import InvalidInputError, NumericalError
+from pyclik.limits.linear import LinearLimit
 from pyclik.stack.dispatch import dispatch_module
+from pyclik.stack.kernels import QpInt, carve_qp, qp_buffer_sizes
 from pyclik.stack.packing import PackedStack, pack
 from pyclik.stack.stack import Stack
 from pyclik.typing import FloatArray
@@ -42,6 +41,8 @@ class CompiledStepDiagnostics:
         level_damping_sq: SNS: the λ² applied to each level.
         level_residuals: ``‖diag(sqrt(w)) (J_k v − v_k)‖`` of each level.
         saturated: Columns of ``v`` at a bound of the box.
+        active_inequalities: QP: the rows of ``G v ≤ h`` in its active set (held with
+            equality).
     """
 
     task_errors: tuple[FloatArray, ...]
@@ -50,6 +51,7 @@ class CompiledStepDiagnostics:
     level_damping_sq: tuple[float, ...]
     level_residuals: tuple[float, ...]
     saturated: tuple[int, ...]
+    active_inequalities: tuple[int, ...] = ()
 
 
 class CompiledStack:
@@ -57,37 +59,44 @@ class CompiledStack:
 
     The stack's tasks and settings are packed at construction; a task's new target reaches
     the step through :meth:`refresh` (or ``time`` in :meth:`step`, for the tasks that follow
-    a trajectory).
+    a trajectory), and so do new rows of a :class:`~pyclik.limits.linear.LinearLimit`.
 
     Args:
         stack: The stack.
         solver: ``"sns"`` or ``"qp"``.
+        warm_start: QP: start each solve from the active set of the last optimal one (the
+            same optimum, fewer steps where the limits that bind change little).
 
     Raises:
         InvalidInputError: An unknown solver; SNS with linear rows; the QP with secondary
-            objectives; a task kind that is not registered; an objective other than one
+            objectives or with rows of a limit other than a fixed
+            :class:`~pyclik.limits.linear.LinearLimit`; a task kind that is not
+            registered; an objective other than one
             :class:`~pyclik.control.objectives.JointLimitAvoidance`.
-        MissingDependencyError: ``"qp"`` without daqp.
     """
 
-    def __init__(self, stack: Stack, solver: str = "sns") -> None:
+    def __init__(self, stack: Stack, solver: str = "sns", *, warm_start: bool = True) -> None:
         self.stack = stack
         self.solver = as_choice("solver", solver, COMPILED_SOLVERS)
-        rows = [limit.name for limit in stack.limits if not limit.gives_box]
-        if self.solver == "sns" and rows:
+        row_limits = [limit for limit in stack.limits if not limit.gives_box]
+        if self.solver == "sns" and row_limits:
             raise InvalidInputError(
                 f"solver 'sns': saturates joints against a box and takes no linear rows "
-                f"G v <= h; this stack has {rows} (use 'qp')"
+                f"G v <= h; this stack has {[limit.name for limit in row_limits]} (use 'qp')"
             )
-        if rows:
+        unfixed = [limit.name for limit in row_limits if not isinstance(limit, LinearLimit)]
+        if unfixed:
             raise InvalidInputError(
-                f"compiled stack: linear rows {rows} have no kernel yet; use Stack.solve"
+                f"compiled stack: the rows of {unfixed} change with the state and have no "
+                "kernel yet; use Stack.solve"
             )
         if self.solver == "qp" and stack.objectives:
             raise InvalidInputError(
                 "solver 'qp': the weighted QP takes no secondary objectives; use 'sns'"
             )
-        self._daqp: ModuleType | None = _daqp() if self.solver == "qp" else None
+        self._linear: tuple[LinearLimit, ...] = tuple(
+            limit for limit in row_limits if isinstance(limit, LinearLimit)
+        )
         self._kernels = dispatch_module({task.kind for task in stack.tasks})
         self.packed: PackedStack = pack(stack, self._kernels.KINDS)
         tree = stack.tree
@@ -99,14 +108,30 @@ class CompiledStack:
         self._v_shape = (tree.n_v,)
         self._joint_shape = (tree.joint_count,)
         self._joint_offset_q = tree.n_q - tree.joint_count
+        m = sum(limit.matrix.shape[0] for limit in self._linear)
+        float_size, int_size = qp_buffer_sizes(tree.n_v, m) if self.solver == "qp" else (0, 0)
+        self._qp_floats = np.zeros(float_size)
+        self._qp_ints = np.zeros(int_size, dtype=np.int64)
         if self.solver == "qp":
-            self._hessian = np.zeros((tree.n_v, tree.n_v))
-            self._gradient = np.zeros(tree.n_v)
-            self._bounds = np.zeros((2, tree.n_v))
+            self._qp_ints[QpInt.ROWS] = m
+            self._qp_ints[QpInt.WARM_START] = 1 if warm_start else 0
+            self._write_rows()
+
+    def _write_rows(self) -> None:
+        """The linear limits' ``(G, h)``, stacked, into the QP's buffers."""
+        rows, limits = carve_qp(self.stack.tree.n_v, self._qp_floats, self._qp_ints)[:2]
+        first = 0
+        for limit in self._linear:
+            last = first + limit.matrix.shape[0]
+            rows[first:last] = limit.matrix
+            limits[first:last] = limit.bound
+            first = last
 
     def refresh(self) -> None:
-        """Take every task's current target and feed-forward (after ``set_target``)."""
+        """Take every task's target and feed-forward (after ``set_target``), and G and h."""
         self.packed.refresh()
+        if self.solver == "qp":
+            self._write_rows()
 
     def step(
         self,
@@ -136,7 +161,7 @@ class CompiledStack:
         Raises:
             InvalidInputError: A vector of the wrong size or not numbers, ``dt`` not > 0.
             NumericalError: v is not finite (no command is returned), or the QP found no
-                solution.
+                solution (its rows ``G v ≤ h`` cannot hold inside the box).
         """
         if not is_kernel_array(q, self._q_shape):
             q = as_kernel_array(f"{self.stack.tree.name}: q", q, self._q_shape)
@@ -156,8 +181,22 @@ class CompiledStack:
             self.packed.update(time)
         velocity = np.empty(self._v_shape[0])
         packed = self.packed
-        if self._daqp is not None:
-            self._qp_step(self._daqp, q, previous_velocity, box_position, dt, velocity)
+        if self.solver == "qp":
+            if not self._kernels.qp_step(
+                packed.ints,
+                packed.floats,
+                packed.work,
+                q,
+                previous_velocity,
+                box_position,
+                dt,
+                velocity,
+                self._outputs,
+                self._saturated_by,
+                self._qp_floats,
+                self._qp_ints,
+            ):
+                self._refuse_qp(q)
             return velocity
         if not self._kernels.sns_step(
             packed.ints,
@@ -177,56 +216,14 @@ class CompiledStack:
             )
         return velocity
 
-    def _qp_step(
-        self,
-        daqp: ModuleType,
-        q: FloatArray,
-        previous_velocity: FloatArray,
-        box_position: FloatArray,
-        dt: float,
-        velocity: FloatArray,
-    ) -> None:
-        """:meth:`step` by the compiled assembly and daqp."""
-        packed = self.packed
-        lower, upper = self._bounds[0], self._bounds[1]
-        self._kernels.qp_terms(
-            packed.ints,
-            packed.floats,
-            packed.work,
-            q,
-            previous_velocity,
-            box_position,
-            dt,
-            self._hessian,
-            self._gradient,
-            lower,
-            upper,
-            self._outputs,
+    def _refuse_qp(self, q: FloatArray) -> NoReturn:
+        status = QpStatus(int(self._qp_ints[QpInt.STATUS]))
+        rows = int(self._qp_ints[QpInt.ROWS])
+        raise NumericalError(
+            f"{self.stack.tree.name}: the compiled QP step found no optimal solution "
+            f"({status.name}) for {self.stack.tree.n_v} velocities, {self.stack.rows} task "
+            f"rows and {rows} rows G v <= h at q = {q.tolist()}"
         )
-        solution, _, exit_flag, _ = daqp.solve(
-            self._hessian,
-            self._gradient,
-            np.zeros((0, velocity.shape[0])),
-            np.clip(upper, -INFINITY, INFINITY),
-            np.clip(lower, -INFINITY, INFINITY),
-        )
-        if exit_flag != 1:
-            raise NumericalError(
-                f"{self.stack.tree.name}: daqp found no optimal solution (exit flag "
-                f"{exit_flag}, expected 1)"
-            )
-        velocity[:] = np.clip(solution, lower, upper)
-        jacobian, targets = packed.weighted_rows()
-        misfit = jacobian @ velocity - targets
-        ends = packed.level_ends
-        starts = (0, *ends[:-1])
-        self._outputs[packed.outputs.residuals] = [
-            np.linalg.norm(misfit[a:b]) for a, b in zip(starts, ends, strict=True)
-        ]
-        at_bound = (np.abs(velocity - lower) <= SATURATION_TOLERANCE) | (
-            np.abs(velocity - upper) <= SATURATION_TOLERANCE
-        )
-        self._saturated_by[:] = np.where(at_bound, 0, -1)
 
     def _refuse_period(self, dt: object) -> NoReturn:
         raise InvalidInputError(
@@ -246,29 +243,26 @@ class CompiledStack:
             for task, start in zip(self.stack.tasks, starts, strict=True)
         )
         levels = layout.levels
+        saturated = tuple(int(j) for j in np.flatnonzero(self._saturated_by >= 0))
+        residuals = tuple(float(r) for r in outputs[layout.residuals])
+        if self.solver == "qp":
+            active = carve_qp(self.stack.tree.n_v, self._qp_floats, self._qp_ints)[7]
+            rows = active[self.stack.tree.n_v :]
+            return CompiledStepDiagnostics(
+                task_errors=task_errors,
+                level_scales=(),
+                dropped_levels=(),
+                level_damping_sq=(),
+                level_residuals=residuals,
+                saturated=saturated,
+                active_inequalities=tuple(int(i) for i in np.flatnonzero(rows == 1)),
+            )
         scales = tuple(float(s) for s in outputs[layout.scales][:levels])
         return CompiledStepDiagnostics(
             task_errors=task_errors,
-            level_scales=scales if self._daqp is None else (),
-            dropped_levels=tuple(k for k, s in enumerate(scales) if s == 0.0)
-            if self._daqp is None
-            else (),
-            level_damping_sq=tuple(float(d) for d in outputs[layout.damping][:levels])
-            if self._daqp is None
-            else (),
-            level_residuals=tuple(float(r) for r in outputs[layout.residuals]),
-            saturated=tuple(int(j) for j in np.flatnonzero(self._saturated_by >= 0)),
+            level_scales=scales,
+            dropped_levels=tuple(k for k, s in enumerate(scales) if s == 0.0),
+            level_damping_sq=tuple(float(d) for d in outputs[layout.damping][:levels]),
+            level_residuals=residuals,
+            saturated=saturated,
         )
-
-
-def _daqp() -> ModuleType:
-    """daqp, or raise naming the extra that installs it."""
-    try:
-        import daqp
-    except ImportError as exc:
-        raise MissingDependencyError(
-            "compiled stack solver 'qp': needs daqp, which is not installed; install the "
-            "extra with `pip install pyclik[qp]`"
-        ) from exc
-    module: ModuleType = daqp
-    return module

@@ -5,24 +5,96 @@ and ``e`` (the dispatch module's loop over the task table, :mod:`pyclik.stack.di
 then :func:`finish_sns`: ``v = feed_forward + K_p e`` row by row, the rows scaled by
 ``sqrt(w)``, the box of :func:`pyclik.control.bounds.velocity_box_kernel`, the joint-limit
 gradient as θ̇₀ and :func:`pyclik.control.compiled_sns.sns_kernel`, the single-arm step's
-kernels. :func:`finish_qp_terms` ends the step with the QP's ``(H, f)`` and box instead, for
-a QP kernel taking ``(H, f, lower, upper, G, h)``.
+kernels. :func:`finish_qp` ends the step with the QP instead: its ``(H, f)`` and box
+(:func:`finish_qp_terms`) and the rows ``G v ≤ h`` solved by
+:func:`pyclik.control.active_set_qp.qp_kernel`, in the buffers of :func:`carve_qp`.
 
-Every array is a view of the packed buffers (:mod:`pyclik.stack.packing`) or of the step's
-scratch: the pieces allocate nothing but what ``sns_kernel`` does.
+Every array is a view of the packed buffers (:mod:`pyclik.stack.packing`), of the QP's
+buffers or of the step's scratch: the pieces allocate nothing but what ``sns_kernel`` does.
 """
 
 from __future__ import annotations
 
 import math
+from enum import IntEnum
 from typing import Any
 
 from pyclik._jit import inline_jit
+from pyclik.control.active_set_qp import DEFAULT_MAX_ITERATIONS, QpStatus, qp_kernel
+from pyclik.control.active_set_qp import workspace_sizes as solver_workspace_sizes
 from pyclik.control.bounds import velocity_box_kernel
 from pyclik.control.compiled_sns import all_finite, sns_kernel
+from pyclik.control.sns import SATURATION_TOLERANCE
 from pyclik.robot import tree_kernels
 from pyclik.stack.packing import SOLVER_SIZE, TABLE_WIDTH, Column, Header, SolverSetting
+from pyclik.stack.solvers import MIN_QP_DAMPING
 from pyclik.typing import FloatArray, IntArray
+
+_OPTIMAL = int(QpStatus.OPTIMAL)
+
+
+class QpInt(IntEnum):
+    """The header of the QP's integer buffer (:func:`carve_qp`)."""
+
+    ROWS = 0
+    """m, the rows of ``G v ≤ h``."""
+    WARM_START = 1
+    """1: start from the active set of the last solve (after an optimal one), else 0."""
+    STATUS = 2
+    """Written: the :class:`~pyclik.control.active_set_qp.QpStatus` of the last solve."""
+    ITERATIONS = 3
+    """Written: the constraints it added and dropped."""
+    LAST_OPTIMAL = 4
+    """Written: 1 where the last solve was optimal, so its active set can start the next."""
+
+
+QP_INT_HEADER = len(QpInt)
+
+
+def qp_buffer_sizes(n_v: int, m: int) -> tuple[int, int]:
+    """Entries of the QP's float and int64 buffers (:func:`carve_qp`) for n_v and m rows."""
+    solver_floats, solver_ints = solver_workspace_sizes(n_v, m)
+    floats = m * n_v + m + n_v * n_v + 3 * n_v + (n_v + m) + solver_floats
+    return int(floats), int(QP_INT_HEADER + (n_v + m) + solver_ints)
+
+
+@inline_jit
+def carve_qp(n_v: int, qp_floats: FloatArray, qp_ints: IntArray) -> Any:
+    """The QP's arrays, views of its two buffers (:func:`qp_buffer_sizes`).
+
+    Returns:
+        G (m, n_v) and h (m,), as the limits give them; H (n_v, n_v), f, the box's lower
+        and upper bounds (n_v each) of the step; the multipliers and the active set
+        (n_v + m each, :func:`~pyclik.control.active_set_qp.qp_kernel`'s); the solver's
+        float and int workspaces.
+    """
+    m = qp_ints[QpInt.ROWS]
+    rows = qp_floats[: m * n_v].reshape((m, n_v))
+    offset = m * n_v
+    limits = qp_floats[offset : offset + m]
+    offset += m
+    hessian = qp_floats[offset : offset + n_v * n_v].reshape((n_v, n_v))
+    offset += n_v * n_v
+    gradient = qp_floats[offset : offset + n_v]
+    lower = qp_floats[offset + n_v : offset + 2 * n_v]
+    upper = qp_floats[offset + 2 * n_v : offset + 3 * n_v]
+    offset += 3 * n_v
+    multipliers = qp_floats[offset : offset + n_v + m]
+    solver_floats = qp_floats[offset + n_v + m :]
+    active = qp_ints[QP_INT_HEADER : QP_INT_HEADER + n_v + m]
+    solver_ints = qp_ints[QP_INT_HEADER + n_v + m :]
+    return (
+        rows,
+        limits,
+        hessian,
+        gradient,
+        lower,
+        upper,
+        multipliers,
+        active,
+        solver_floats,
+        solver_ints,
+    )
 
 
 @inline_jit
@@ -315,16 +387,16 @@ def finish_qp_terms(
 ) -> None:
     """The QP of the step once the tasks have filled J and e: ``H``, ``f`` and the box.
 
-    ``H = 2 (Jᵀ W J + δ I)`` and ``f = −2 Jᵀ W v`` (:func:`pyclik.stack.solvers.qp_matrices`),
-    the box into ``lower`` and ``upper``: what a QP kernel ``(H, f, lower, upper, G, h)``
-    takes.
+    ``H = 2 (Jᵀ W J + δ I)`` and ``f = −2 Jᵀ W v`` (:func:`pyclik.stack.solvers.qp_matrices`,
+    δ at least :data:`~pyclik.stack.solvers.MIN_QP_DAMPING`), the box into ``lower`` and
+    ``upper``: what a QP kernel ``(H, f, lower, upper, G, h)`` takes.
     """
     n_v = ints[Header.VELOCITIES]
     rows = ints[Header.ROWS]
     jacobian, velocity, _, box_lower, box_upper, _, settings = _task_velocity(
         ints, floats, work, q, previous_velocity, box_position, dt, outputs
     )
-    damping = settings[SolverSetting.DAMPING_SQ]
+    damping = max(settings[SolverSetting.DAMPING_SQ], MIN_QP_DAMPING)
     for a in range(n_v):
         lower[a] = box_lower[a]
         upper[a] = box_upper[a]
@@ -339,3 +411,85 @@ def finish_qp_terms(
             value = 2.0 * value + (2.0 * damping if a == b else 0.0)
             hessian[a, b] = value
             hessian[b, a] = value
+
+
+@inline_jit
+def finish_qp(
+    ints: IntArray,
+    floats: FloatArray,
+    work: FloatArray,
+    q: FloatArray,
+    previous_velocity: FloatArray,
+    box_position: FloatArray,
+    dt: float,
+    joint_velocity: FloatArray,
+    outputs: FloatArray,
+    saturated_by: IntArray,
+    qp_floats: FloatArray,
+    qp_ints: IntArray,
+) -> bool:
+    """The rest of a QP step once the tasks have filled J and e; whether it was optimal.
+
+    ``(H, f)`` and the box (:func:`finish_qp_terms`), then
+    :func:`~pyclik.control.active_set_qp.qp_kernel` with the rows ``G v ≤ h`` of the QP's
+    buffers (:func:`carve_qp`), from the last solve's active set where
+    :attr:`QpInt.WARM_START` asks it and that solve was optimal. ``saturated_by`` gets 0 for
+    a column at a bound of the box, −1 for the others.
+    """
+    n_v = ints[Header.VELOCITIES]
+    levels = ints[Header.LEVELS]
+    (
+        rows,
+        limits,
+        hessian,
+        gradient,
+        lower,
+        upper,
+        multipliers,
+        active,
+        solver_floats,
+        solver_ints,
+    ) = carve_qp(n_v, qp_floats, qp_ints)
+    finish_qp_terms(
+        ints,
+        floats,
+        work,
+        q,
+        previous_velocity,
+        box_position,
+        dt,
+        hessian,
+        gradient,
+        lower,
+        upper,
+        outputs,
+    )
+    warm = qp_ints[QpInt.WARM_START] == 1 and qp_ints[QpInt.LAST_OPTIMAL] == 1
+    status, iterations = qp_kernel(
+        hessian,
+        gradient,
+        lower,
+        upper,
+        rows,
+        limits,
+        warm,
+        DEFAULT_MAX_ITERATIONS,
+        joint_velocity,
+        multipliers,
+        active,
+        solver_floats,
+        solver_ints,
+    )
+    qp_ints[QpInt.STATUS] = status
+    qp_ints[QpInt.ITERATIONS] = iterations
+    qp_ints[QpInt.LAST_OPTIMAL] = 1 if status == _OPTIMAL else 0
+    _, _, level_ends, _, _, _, _, _, _, _, _, _, _, _, _ = unpack(ints, floats)
+    _, _, jacobian, velocity, _, _, _, _ = carve_work(ints, work)
+    _residuals(jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :])
+    for c in range(n_v):
+        at_bound = (
+            abs(joint_velocity[c] - lower[c]) <= SATURATION_TOLERANCE
+            or abs(joint_velocity[c] - upper[c]) <= SATURATION_TOLERANCE
+        )
+        saturated_by[c] = 0 if at_bound else -1
+    return status == _OPTIMAL and all_finite(joint_velocity)

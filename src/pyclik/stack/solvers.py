@@ -33,6 +33,10 @@ from pyclik.typing import FloatArray
 if TYPE_CHECKING:
     from pyclik.stack.stack import StackedRows
 
+MIN_QP_DAMPING = 1e-12
+"""The QP's δ at least: with no damping asked, ``H = 2 (Jᵀ W J + δ I)`` stays positive
+definite along the tasks' null space, where the least-squares problem leaves v at 0."""
+
 
 def weighted_levels(rows: StackedRows) -> list[tuple[FloatArray, FloatArray]]:
     """``(diag(sqrt(w)) J_k, diag(sqrt(w)) v_k)`` of each level: the weights in the rows."""

@@ -358,7 +358,9 @@ class Stack:
             raise InvalidInputError(
                 "solver 'qp': the weighted QP takes no secondary objectives; use 'sns'"
             )
-        velocity = solvers.solve_qp(rows, box, inequalities, max(self.damping_sq, 1e-12))
+        velocity = solvers.solve_qp(
+            rows, box, inequalities, max(self.damping_sq, solvers.MIN_QP_DAMPING)
+        )
         return _result(velocity, rows, errors, values, box=box, inequalities=inequalities)
 
 
