@@ -1,17 +1,23 @@
-"""The 14-joint dual-arm stack step beside today's single-arm compiled SNS step, in one run.
+"""The 14-joint dual-arm stack step, SNS and QP, beside the single-arm compiled SNS step.
 
 The stack: the paper's humanoid with both arms limited (±2 rad, the hard runs' 1 rad/s),
 level 1 both tools' poses (12 rows), level 2 a posture (14 rows), the joint box hard over
 both; at seeded random configurations with targets a few centimetres off. Printed side by
-side, medians over rounds:
+side in one run, medians over rounds:
 
-- ``stack, CompiledStack.step from Python``: one call, the arrays checked as a loop pays;
-- ``stack, compiled loop``: the dispatch module's ``sns_step`` in a numba loop, per step;
-- ``stack, numpy reference``: :meth:`pyclik.stack.Stack.solve`;
-- ``single arm, CompiledController.step``: today's compiled SNS step, one arm, one 6-row
-  level, for scale;
+- ``SNS, CompiledStack.step from Python``: one call, the arrays checked as a loop pays;
+- ``SNS, compiled loop``: the dispatch module's ``sns_step`` in a numba loop, per step;
+- ``QP, ...``: the same two for ``CompiledStack(stack, solver="qp")`` (the numba
+  active-set kernel, warm-started from the last step), and ``QP, compiled terms + daqp``:
+  the same ``(H, f)`` and box assembled compiled and solved by daqp from Python, as the
+  compiled QP did before its kernel;
+- ``numpy reference``: :meth:`pyclik.stack.Stack.solve`;
 - ``SNS alone``: :func:`~pyclik.control.compiled_sns.sns_kernel` on the stack's rows, so
-  that what the stack adds to the solver shows.
+  that what the stack adds to the solver shows;
+- ``single arm, CompiledController.step``: today's compiled SNS step, one arm, one 6-row
+  level, for scale.
+
+Then the ratios the goals are stated in (QP over SNS, the stack over the single arm).
 
 ``--dispatch`` also measures how the step reaches the tasks' kernels, each way in fresh
 processes with an empty numba cache (``cold``: everything compiled) and then again with
@@ -43,6 +49,7 @@ from pyclik._jit import jit
 from pyclik.control.compiled import CompiledController
 from pyclik.control.compiled_sns import sns_kernel
 from pyclik.control.controller import ClikController
+from pyclik.control.qp import INFINITY
 from pyclik.geometry.rotations import so3_exp
 from pyclik.limits import JointBox
 from pyclik.paper import GAINS_KP2, ellipse_trajectory
@@ -53,6 +60,7 @@ from pyclik.stack import Stack
 from pyclik.stack import _dispatch as builtin_dispatch
 from pyclik.stack import kernels as stack_kernels
 from pyclik.stack.compiled import CompiledStack
+from pyclik.stack.kernels import QpInt, qp_buffer_sizes
 from pyclik.stack.packing import PackedStack
 from pyclik.tasks import FrameTask, PostureTask
 from pyclik.tasks.base import registered_kinds
@@ -124,8 +132,32 @@ def _stack_loop(
     return total
 
 
+@jit
+def _qp_loop(
+    ints: IntArray,
+    floats: FloatArray,
+    work: FloatArray,
+    q: FloatArray,
+    zeros: FloatArray,
+    velocity: FloatArray,
+    outputs: FloatArray,
+    saturated_by: IntArray,
+    qp_floats: FloatArray,
+    qp_ints: IntArray,
+    rounds: int,
+) -> float:
+    """``rounds`` QP steps of the stack in a compiled loop; a checksum, as :func:`_stack_loop`."""
+    total = 0.0
+    for _ in range(rounds):
+        builtin_dispatch.qp_step(
+            ints, floats, work, q, zeros, q, DT, velocity, outputs, saturated_by, qp_floats, qp_ints
+        )
+        total += velocity[0]
+    return total
+
+
 def loop_us(compiled: CompiledStack, q: FloatArray, rounds: int) -> float:
-    """Per-step time [µs] of the stack's ``sns_step`` in a compiled loop.
+    """Per-step time [µs] of the stack's ``sns_step`` or ``qp_step`` in a compiled loop.
 
     The median over loops of :data:`LOOP_CHUNK` steps: on a shared machine one long loop
     is preempted by other processes, which a median over short ones leaves out.
@@ -141,7 +173,59 @@ def loop_us(compiled: CompiledStack, q: FloatArray, rounds: int) -> float:
         np.zeros(packed.outputs.size),
         np.full(q.shape[0], -1, dtype=np.int64),
     )
+    if compiled.solver == "qp":
+        # The stack's buffers, warm-started as CompiledStack's: no rows G v <= h here.
+        float_size, int_size = qp_buffer_sizes(q.shape[0], 0)
+        buffers = (np.zeros(float_size), np.zeros(int_size, dtype=np.int64))
+        buffers[1][QpInt.WARM_START] = 1
+        return median_us(lambda: _qp_loop(*arguments, *buffers, LOOP_CHUNK), rounds) / LOOP_CHUNK
     return median_us(lambda: _stack_loop(*arguments, LOOP_CHUNK), rounds) / LOOP_CHUNK
+
+
+def daqp_call(compiled: CompiledStack, q: FloatArray) -> Callable[[], FloatArray]:
+    """A QP step as the compiled stack took it before its kernel, daqp from Python.
+
+    The compiled ``(H, f)`` and box (``qp_terms``), then ``daqp.solve``.
+    """
+    import daqp
+
+    packed = compiled.packed
+    n_v = q.shape[0]
+    hessian = np.zeros((n_v, n_v))
+    gradient = np.zeros(n_v)
+    bounds = np.zeros((2, n_v))
+    outputs = np.zeros(packed.outputs.size)
+    zeros = np.zeros(n_v)
+    no_rows = np.zeros((0, n_v))
+
+    def step() -> FloatArray:
+        builtin_dispatch.qp_terms(
+            packed.ints,
+            packed.floats,
+            packed.work,
+            q,
+            zeros,
+            q,
+            DT,
+            hessian,
+            gradient,
+            bounds[0],
+            bounds[1],
+            outputs,
+        )
+        solution, _, exit_flag, _ = daqp.solve(
+            hessian,
+            gradient,
+            no_rows,
+            np.clip(bounds[1], -INFINITY, INFINITY),
+            np.clip(bounds[0], -INFINITY, INFINITY),
+        )
+        if exit_flag != 1:
+            raise RuntimeError(f"daqp: exit flag {exit_flag}, expected 1")
+        result: FloatArray = np.clip(solution, bounds[0], bounds[1])
+        return result
+
+    return step
 
 
 # -- dispatch by literal_unroll: the alternative measured against the generated if/elif ----
@@ -287,8 +371,10 @@ def main() -> None:
     q = rng.uniform(-1.0, 1.0, tree.n_q)
     stack = dual_arm_stack(tree, q, rng)
     compiled = CompiledStack(stack)
+    compiled_qp = CompiledStack(stack, solver="qp")
     at = Configuration(tree, q)
     reference = stack.solve(at, DT)
+    reference_qp = stack.solve(at, DT, solver="qp")
     rows = stack.stacked_rows(at)
     jacobian = np.ascontiguousarray(rows.jacobian)
     velocity = rows.velocity.copy()
@@ -303,11 +389,17 @@ def main() -> None:
     sample = ellipse_trajectory().sample(1.0)
 
     cases = {
-        "stack, CompiledStack.step from Python": median_us(
-            lambda: compiled.step(q, DT), args.rounds
+        "SNS, CompiledStack.step from Python": median_us(lambda: compiled.step(q, DT), args.rounds),
+        "SNS, compiled loop": loop_us(compiled, q, args.rounds),
+        "QP, CompiledStack.step from Python": median_us(
+            lambda: compiled_qp.step(q, DT), args.rounds
         ),
-        "stack, compiled loop": loop_us(compiled, q, args.rounds),
-        "stack, numpy reference": median_us(lambda: stack.solve(at, DT), args.rounds // 10),
+        "QP, compiled loop": loop_us(compiled_qp, q, args.rounds),
+        "QP, compiled terms + daqp from Python": median_us(daqp_call(compiled_qp, q), args.rounds),
+        "SNS, numpy reference": median_us(lambda: stack.solve(at, DT), args.rounds // 10),
+        "QP, numpy reference (daqp)": median_us(
+            lambda: stack.solve(at, DT, solver="qp"), args.rounds // 10
+        ),
         "SNS alone on the stack's rows": median_us(
             lambda: sns_kernel(
                 jacobian, velocity, ends, lower, upper, secondary, False, 1e-2, 1e-3, *outputs
@@ -319,13 +411,34 @@ def main() -> None:
         ),
     }
     agreement = float(np.max(np.abs(compiled.step(q, DT) - reference.joint_velocity)))
+    agreement_qp = float(np.max(np.abs(compiled_qp.step(q, DT) - reference_qp.joint_velocity)))
     print(
         f"14-joint dual-arm stack: 2 levels (12 + 14 rows), joint box; scales "
         f"{compiled.last.level_scales}; medians over {args.rounds} rounds"
     )
     for name, value in cases.items():
         print(f"{name:<42}{value:>10.2f} µs")
-    print(f"compiled step vs numpy reference: {agreement:.1e} rad/s")
+    single_us = cases["single arm, CompiledController.step"]
+    for label, numerator, denominator in (
+        (
+            "QP / SNS, from Python",
+            "QP, CompiledStack.step from Python",
+            "SNS, CompiledStack.step from Python",
+        ),
+        ("QP / SNS, compiled loop", "QP, compiled loop", "SNS, compiled loop"),
+        (
+            "QP, daqp route / kernel, from Python",
+            "QP, compiled terms + daqp from Python",
+            "QP, CompiledStack.step from Python",
+        ),
+    ):
+        print(f"{label:<42}{cases[numerator] / cases[denominator]:>10.2f} ×")
+    print(
+        f"{'SNS stack / single arm, from Python':<42}"
+        f"{cases['SNS, CompiledStack.step from Python'] / single_us:>10.2f} ×"
+    )
+    print(f"SNS compiled step vs numpy reference: {agreement:.1e} rad/s")
+    print(f"QP compiled step vs numpy reference (daqp): {agreement_qp:.1e} rad/s")
     if args.dispatch:
         measure_dispatch(args.rounds)
 
