@@ -15,11 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
+from pyclik._validation import as_rotation
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.control.sns import DEFAULT_THRESHOLD
+from pyclik.control.solvers import SolverKind
 from pyclik.files import Section, brief, read_yaml
 from pyclik.geometry.rotations import rpy_matrix
+from pyclik.limits import JointBox, Limit, LinearLimit
 from pyclik.paper import (
     ELLIPSE_CENTER,
     ELLIPSE_FIRST_AXIS,
@@ -31,10 +34,14 @@ from pyclik.paper import (
     R_INITIAL,
     for_side,
 )
-from pyclik.paper.humanoid import SIDES, HumanoidDimensions, Side, humanoid_arm
+from pyclik.paper.humanoid import SIDES, HumanoidDimensions, Side, humanoid_arm, humanoid_tree
 from pyclik.robot.chain import DH_CONVENTIONS, DHRow, SerialChain, rot_z
 from pyclik.robot.kinematics import forward_kinematics
-from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
+from pyclik.robot.tree import KinematicTree
+from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, IdealPlant, Plant
+from pyclik.stack import Stack
+from pyclik.tasks import ComTask, FrameTask, JointTask, PostureTask, RelativeFrameTask, Task
+from pyclik.tasks.frame import ROW_COUNT, ROW_NAMES
 from pyclik.trajectory.paths import EllipsePath, LinePath
 from pyclik.trajectory.paths import Path as TaskPath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, start_at
@@ -113,9 +120,15 @@ def _transform(spec: Section, key: str) -> FloatArray | None:
     if not spec.has(key):
         return None
     part = spec.section(key)
-    xyz = part.vector("xyz", 3, [0.0, 0.0, 0.0])
-    roll, pitch, yaw = part.vector("rpy", 3, [0.0, 0.0, 0.0])
+    transform = _placement(part)
     part.finish()
+    return transform
+
+
+def _placement(spec: Section) -> FloatArray:
+    """The transform of the section's ``xyz`` [m] and ``rpy`` [rad] keys, both optional."""
+    xyz = spec.vector("xyz", 3, [0.0, 0.0, 0.0])
+    roll, pitch, yaw = spec.vector("rpy", 3, [0.0, 0.0, 0.0])
     transform = np.eye(4)
     transform[:3, :3] = rpy_matrix(roll, pitch, yaw)
     transform[:3, 3] = xyz
@@ -237,15 +250,20 @@ class TaskDefaults:
         (``R_f ≈ Rz(10°) R_i``).
         """
         tool = forward_kinematics(chain, q0)
+        return cls.at_pose(tool.position, tool.rotation)
+
+    @classmethod
+    def at_pose(cls, position: FloatArray, rotation: FloatArray) -> TaskDefaults:
+        """Table II's task moved to start at ``position`` [m], ``rotation`` (:meth:`at_tool`)."""
         offset = ELLIPSE_CENTER - P_INITIAL
         turn = rot_z(math.radians(10.0))[:3, :3]
         return cls(
-            tool.position,
-            tool.position + 2.0 * offset,
-            tool.position + offset,
+            position,
+            position + 2.0 * offset,
+            position + offset,
             ELLIPSE_FIRST_AXIS,
-            tool.rotation,
-            turn @ tool.rotation,
+            rotation,
+            turn @ rotation,
         )
 
 
@@ -601,3 +619,361 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
 def load_simulation(path: Path) -> SimulationSetup:
     """Read a simulation config file; see :func:`build_simulation` for the format."""
     return build_simulation(read_yaml(path), str(path))
+
+
+# -- simulation files of a stack of tasks on a kinematic tree ------------------------------
+
+TREE_PLANTS = ("ideal", "servo")
+"""The plants a tree's simulation file may name (``simulation.plant``)."""
+
+TREE_BUILTINS = ("humanoid_tree",)
+"""The trees a simulation file may name as ``robot.builtin``."""
+
+TASK_TYPES = ("frame", "relative_frame", "com", "joint", "posture")
+"""The ``type`` of a task in a simulation file."""
+
+
+@dataclass(frozen=True, eq=False)
+class TreeSimulationSetup:
+    """Everything :func:`~pyclik.sim.stack_run.simulate_stack` needs, built from a file.
+
+    Attributes:
+        stack: The tasks and limits on the tree, checked.
+        solver: ``"sns"``, ``"qp"``, ``"dls"`` or ``"pinv"``.
+        plant: The joints' plant.
+        q0: Initial configuration, (n_q,).
+        rate_hz: Control rate [Hz].
+        label: Name of the run.
+        time: Simulated time [s], None for the longest trajectory of a task.
+    """
+
+    stack: Stack
+    solver: str
+    plant: Plant
+    q0: FloatArray
+    rate_hz: float
+    label: str
+    time: float | None = None
+
+
+def is_tree_simulation(data: object) -> bool:
+    """Whether a parsed simulation file states tasks on a tree (:func:`build_tree_simulation`)."""
+    return isinstance(data, dict) and "tasks" in data
+
+
+def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulationSetup:
+    """Build a :class:`TreeSimulationSetup` from a parsed file: tasks in levels on a tree.
+
+    Everything is checked here, before the first step; an unknown frame or joint, a
+    relative task between frames no joint connects, a level with more equality rows than
+    the joints can give, or a trajectory whose frame the tree lacks is a one-line
+    :class:`~pyclik.errors.ConfigError` naming the task's key. Format (defaults shown)::
+
+        robot:
+          builtin: humanoid_tree                 # both of the paper's arms on the torso
+          dimensions: {l3: 0.236, l4: 0.150}     # builtin only
+          # or a URDF, relative to this file, whole or below a link:
+          # urdf: talos.urdf, root: base_link, floating_base: false
+          frames: {box: {parent: right_tool, xyz: [0, 0, 0], rpy: [0, 0, 0]}}  # extra frames
+          limits: {joint1: [0, 0.05]}            # [rad or m], by joint
+          velocity_limits: 1.0                   # one value, or one per joint
+        tasks:                                   # levels, highest priority first
+          - - {type: frame, frame: box, name: box, rows: pose, gains: kp2, weight: 1,
+               trajectory: {path: ellipse, ...}} # the single-arm trajectory's keys, its
+                                                 # defaults Table II's task at the frame
+            - {type: relative_frame, frame_a: box, frame_b: left_tool, name: grip,
+               gains: 20, target: current}       # or {position: [m], rotation: 3×3 | rpy}
+          - [{type: posture, gains: 0.1, target: current}]
+        # a frame task holds target: current (its pose at q0, the default) or
+        # {position, rotation | rpy} instead of a trajectory; com: target current or
+        # [x, y, z] [m]; joint: joints: [names], target: current or one value per joint;
+        # a level may be one task's mapping instead of a list.
+        limits:
+          box: {acceleration_limit: null}        # the joint box; box: none for none
+          linear: [{name: rows, G: [[...]], h: [...]}]   # G v <= h (solver qp)
+        solver: {kind: sns, damping_sq: 0.001, damping_threshold: 0.01}  # sns qp dls pinv
+        simulation: {rate_hz: 100, plant: ideal, bandwidth: 30, delay_steps: 0,
+                     q0: null, time: null, label: run}
+        # q0: default 0 for the builtin tree, the middle of the limits for a URDF (0 where
+        # unlimited, a floating base at the origin); time: default the longest trajectory.
+
+    Raises:
+        ConfigError: Naming ``source``, the key and what was expected.
+    """
+    top = Section(data, source, "")
+    tree, builtin = _tree(top.section("robot"))
+    sim = top.section("simulation")
+    q0 = _tree_q0(sim, tree, builtin)
+    tasks = top.raw("tasks")
+    if not isinstance(tasks, list) or not tasks:
+        raise top.error(f"expected a non-empty list of levels, got {brief(tasks)}", "tasks")
+    levels = [
+        [
+            _task(Section(entry, source, f"tasks[{k}]" + (f"[{i}]" if many else "")), tree, q0)
+            for i, entry in enumerate(level if many else [level])
+        ]
+        for k, level in enumerate(tasks)
+        for many in [isinstance(level, list)]
+    ]
+    limits = _tree_limits(top.section("limits"), tree)
+    solver_section = top.section("solver")
+    solver = solver_section.choice("kind", tuple(SolverKind), SolverKind.SNS)
+    damping_sq = solver_section.number("damping_sq", 1e-3)
+    threshold = solver_section.number("damping_threshold", DEFAULT_THRESHOLD)
+    solver_section.finish()
+    stack = top.build(
+        "tasks",
+        lambda: Stack(tree, levels, limits=limits, threshold=threshold, damping_sq=damping_sq),
+    )
+    rate_hz = sim.number("rate_hz", 100.0)
+    plant_kind = sim.choice("plant", TREE_PLANTS, "ideal")
+    bandwidth = sim.number("bandwidth", 30.0)
+    if sim.has("bandwidth") and plant_kind != "servo":
+        raise sim.error("has no effect without plant: servo", "bandwidth")
+    plant: Plant = (
+        IdealPlant()
+        if plant_kind == "ideal"
+        else sim.build("bandwidth", lambda: FirstOrderServoPlant(bandwidth))
+    )
+    delay = sim.raw("delay_steps", 0)
+    if delay:
+        plant = sim.build("delay_steps", lambda: DelayedPlant(plant, delay))
+    label = sim.text("label", "run")
+    time = None if sim.raw("time") is None else sim.number("time")
+    sim.finish()
+    top.finish()
+    if rate_hz <= 0:
+        raise sim.error(f"expected a positive rate [Hz], got {rate_hz}", "rate_hz")
+    if time is not None and not time > 0:
+        raise sim.error(f"expected a positive simulated time [s], got {time}", "time")
+    if time is None and not any(
+        isinstance(task, FrameTask) and task.trajectory is not None for task in stack.tasks
+    ):
+        raise sim.error("expected a simulated time [s]: no task follows a trajectory", "time")
+    return TreeSimulationSetup(stack, solver, plant, q0, rate_hz, label, time)
+
+
+def load_tree_simulation(path: Path) -> TreeSimulationSetup:
+    """Read a tree's simulation file; see :func:`build_tree_simulation` for the format."""
+    return build_tree_simulation(read_yaml(path), str(path))
+
+
+def _tree(spec: Section) -> tuple[KinematicTree, bool]:
+    """The ``robot`` section's tree, with its frames and limits, and whether it is builtin."""
+    builtin = not spec.has("urdf")
+    if not builtin:
+        path = _relative_to(spec, spec.text("urdf"))
+        root = spec.text("root") if spec.has("root") else None
+        floating = spec.raw("floating_base", False)
+        if not isinstance(floating, bool):
+            raise spec.error(f"expected true or false, got {brief(floating)}", "floating_base")
+        tree = spec.build(
+            "urdf", lambda: KinematicTree.from_urdf(path, root=root, floating_base=floating)
+        )
+    else:
+        spec.choice("builtin", TREE_BUILTINS, "humanoid_tree")
+        dims = spec.section("dimensions")
+        defaults = HumanoidDimensions()
+        lengths = {
+            key: dims.number(key, getattr(defaults, key)) for key in ("l1", "l2", "l3", "l4")
+        }
+        dims.finish()
+        tree = spec.build("dimensions", lambda: humanoid_tree(HumanoidDimensions(**lengths)))
+    frames = spec.section("frames")
+    for name in frames.data:
+        frame = frames.section(str(name))
+        parent = frame.text("parent")
+        placement = _placement(frame)
+        frame.finish()
+        tree = frames.build(str(name), partial(tree.with_frame, str(name), parent, placement))
+    frames.finish()
+    limits = spec.section("limits")
+    lower, upper = tree.lower.copy(), tree.upper.copy()
+    for joint_name in limits.data:
+        j = limits.build(str(joint_name), partial(tree.joint_index, str(joint_name)))
+        lower[j], upper[j] = limits.vector(str(joint_name), 2)
+    limits.finish()
+    speeds = spec.raw("velocity_limits", None)
+    velocity_limits = (
+        None
+        if speeds is None
+        else (
+            spec.vector("velocity_limits", tree.joint_count)
+            if isinstance(speeds, list)
+            else np.full(tree.joint_count, spec.number("velocity_limits"))
+        )
+    )
+    spec.finish()
+    limited = spec.build(
+        "limits",
+        lambda: tree.with_limits(lower=lower, upper=upper, velocity_limits=velocity_limits),
+    )
+    return limited, builtin
+
+
+def _tree_q0(spec: Section, tree: KinematicTree, builtin: bool) -> FloatArray:
+    """``simulation.q0``, default 0 for a builtin tree, else the middle of the limits."""
+    q0 = tree.neutral()
+    offset = tree.n_q - tree.joint_count
+    if not builtin:
+        limited = np.isfinite(tree.lower) & np.isfinite(tree.upper)
+        q0[offset:][limited] = (tree.lower[limited] + tree.upper[limited]) / 2.0
+    if spec.raw("q0") is None:
+        return q0
+    given = spec.vector("q0", tree.n_q)
+    return spec.build("q0", lambda: tree.check_configuration(given, "q0"))
+
+
+def _task(spec: Section, tree: KinematicTree, q0: FloatArray) -> Task:
+    """One task of ``tasks``, checked against ``tree``; the section finished."""
+    kind = spec.choice("type", TASK_TYPES, "frame")
+    weight = spec.number("weight", 1.0)
+    name = spec.text("name") if spec.has("name") else None
+    task: Task
+    if kind in ("frame", "relative_frame"):
+        rows = spec.choice("rows", tuple(ROW_NAMES), "pose")
+        gains = _task_gains(spec, ROW_COUNT[ROW_NAMES[rows]])
+        if kind == "frame":
+            frame = spec.text("frame")
+            task = _frame_task(spec, tree, q0, frame, rows, gains, weight, name)
+        else:
+            frame_a, frame_b = spec.text("frame_a"), spec.text("frame_b")
+            task = spec.build(
+                None,
+                lambda: RelativeFrameTask(
+                    frame_a, frame_b, rows=rows, gain=gains, weight=weight, name=name
+                ),
+            )
+            spec.build("frame_b", lambda: task.check(tree))
+            current = tree.relative_pose(q0, frame_a, frame_b)
+            target = _pose_target(spec, current)
+            spec.build("target", partial(task.set_target, target))
+    elif kind == "com":
+        gains = _task_gains(spec, 3)
+        task = spec.build(
+            None, lambda: ComTask(gain=gains, weight=weight, name=name or "centre of mass")
+        )
+        spec.build("type", lambda: task.check(tree))
+        point = spec.raw("target", "current")
+        target = tree.center_of_mass(q0) if point == "current" else spec.vector("target", 3)
+        spec.build("target", partial(task.set_target, target))
+    else:
+        joints = list(tree.joint_names)
+        if kind == "joint":
+            names = spec.raw("joints")
+            if not isinstance(names, list) or not all(isinstance(j, str) for j in names):
+                raise spec.error(f"expected a list of joint names, got {brief(names)}", "joints")
+            joints = names
+        gains = _task_gains(spec, len(joints))
+        task = spec.build(
+            None,
+            lambda: (
+                JointTask(joints, gain=gains, weight=weight, name=name)
+                if kind == "joint"
+                else PostureTask(tree, gain=gains, weight=weight, name=name or "posture")
+            ),
+        )
+        spec.build("joints", lambda: task.check(tree))
+        offset = tree.n_q - tree.joint_count
+        at_q0 = [q0[offset + tree.joint_index(joint)] for joint in joints]
+        value = spec.raw("target", "current")
+        positions = at_q0 if value == "current" else spec.vector("target", len(joints))
+        spec.build("target", partial(task.set_target, positions))
+    spec.finish()
+    return task
+
+
+def _frame_task(
+    spec: Section,
+    tree: KinematicTree,
+    q0: FloatArray,
+    frame: str,
+    rows: str,
+    gains: FloatArray | float,
+    weight: float,
+    name: str | None,
+) -> FrameTask:
+    """A frame task of ``tasks``: a trajectory, or a fixed target (default its pose at q0)."""
+    probe = spec.build(None, lambda: FrameTask(frame, rows=rows, gain=gains, weight=weight))
+    key = "trajectory" if spec.has("trajectory") else "frame"
+    if spec.has("trajectory") and spec.has("target"):
+        raise spec.error("expected a trajectory or a target, got both", "target")
+    spec.build(key, lambda: probe.check(tree))
+    pose = tree.frame_pose(q0, frame)
+    target: object
+    if spec.has("trajectory"):
+        defaults = TaskDefaults.at_pose(pose[:3, 3], pose[:3, :3])
+        target = _trajectory(spec.section("trajectory"), defaults)
+    else:
+        target = _pose_target(spec, pose)
+    return spec.build(
+        None,
+        lambda: FrameTask(frame, target, rows=rows, gain=gains, weight=weight, name=name),
+    )
+
+
+def _pose_target(spec: Section, current: FloatArray) -> FloatArray:
+    """``target``: ``current`` (default) or ``{position: [m], rotation: 3×3 | rpy: [rad]}``."""
+    value = spec.raw("target", "current")
+    if value == "current":
+        return current
+    part = spec.section("target")
+    pose = np.eye(4)
+    pose[:3, 3] = part.vector("position", 3, current[:3, 3].tolist())
+    if part.has("rotation") and part.has("rpy"):
+        raise part.error("expected either rotation or rpy, got both")
+    if part.has("rpy"):
+        pose[:3, :3] = rpy_matrix(*part.vector("rpy", 3))
+    else:
+        matrix = part.matrix("rotation", current[:3, :3].tolist())
+        pose[:3, :3] = part.build("rotation", lambda: as_rotation("rotation", matrix))
+    part.finish()
+    return pose
+
+
+def _task_gains(spec: Section, rows: int) -> FloatArray | float:
+    """``gains``: one number, one per row, or kp1 / kp2 for a 6-row pose task [1/s]."""
+    value = spec.raw("gains", 1.0)
+    if value in ("kp1", "kp2"):
+        if rows != 6:
+            raise spec.error(f"expected {value} on a task of 6 rows (pose), not {rows}", "gains")
+        return GAINS_KP1 if value == "kp1" else GAINS_KP2
+    if isinstance(value, list):
+        return spec.vector("gains", rows)
+    return spec.to_number(value, "gains")
+
+
+def _tree_limits(spec: Section, tree: KinematicTree) -> list[Limit]:
+    """``limits``: the joint box (default on) and linear rows; the section finished."""
+    limits: list[Limit] = []
+    if spec.raw("box", {}) != "none":
+        box = spec.section("box")
+        acceleration = box.raw("acceleration_limit", None)
+        accelerations = (
+            None
+            if acceleration is None
+            else (
+                box.vector("acceleration_limit", tree.joint_count)
+                if isinstance(acceleration, list)
+                else box.number("acceleration_limit")
+            )
+        )
+        box.finish()
+        joint_box = JointBox(acceleration_limit=accelerations)
+        box.build("acceleration_limit", lambda: joint_box.check(tree))
+        limits.append(joint_box)
+    rows = spec.raw("linear", [])
+    if not isinstance(rows, list):
+        raise spec.error(f"expected a list of rows G v <= h, got {brief(rows)}", "linear")
+    for index, entry in enumerate(rows):
+        path = ".".join(part for part in (spec.path, "linear") if part)
+        item = Section(entry, spec.source, f"{path}[{index}]")
+        matrix = item.raw("G")
+        bound = item.raw("h")
+        name = item.text("name", f"linear limit {index}")
+        item.finish()
+        limit = item.build("G", partial(LinearLimit, matrix, bound, name=name))
+        item.build("G", partial(limit.check, tree))
+        limits.append(limit)
+    spec.finish()
+    return limits

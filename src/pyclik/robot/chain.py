@@ -194,20 +194,9 @@ class SerialChain:
             raise InvalidInputError(
                 f"{name}.joint_names: expected {n} distinct names, got {list(names)}"
             )
-        lower_array = _limit_vector(f"{name}.lower", lower, n, -_UNBOUNDED)
-        upper_array = _limit_vector(f"{name}.upper", upper, n, _UNBOUNDED)
-        if np.any(lower_array > upper_array):
-            j = int(np.argmax(lower_array > upper_array))
-            raise InvalidInputError(
-                f"{name}: expected lower <= upper for joint {names[j]}, got "
-                f"lower = {lower_array[j]}, upper = {upper_array[j]}"
-            )
-        speed_array = _limit_vector(f"{name}.velocity_limits", velocity_limits, n, _UNBOUNDED)
-        if np.any(speed_array <= 0.0):
-            raise InvalidInputError(
-                f"{name}.velocity_limits: expected positive limits [rad/s or m/s], got "
-                f"{speed_array.tolist()}"
-            )
+        lower_array, upper_array, speed_array = joint_limits(
+            name, names, lower, upper, velocity_limits
+        )
         for visual in visuals:
             if not -1 <= visual.frame < n:
                 raise InvalidInputError(
@@ -452,6 +441,37 @@ def _check_rows(name: str, rows: Sequence[DHRow]) -> Sequence[DHRow]:
             )
         as_vector(f"{name} DH row {index + 1}", [row.a, row.alpha, row.d, row.theta_offset], 4)
     return rows
+
+
+def joint_limits(
+    name: str,
+    joint_names: Sequence[str],
+    lower: Sequence[float] | FloatArray | None,
+    upper: Sequence[float] | FloatArray | None,
+    velocity_limits: Sequence[float] | FloatArray | None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Checked ``(lower, upper, velocity_limits)`` of the joints ``joint_names``; None: unlimited.
+
+    Raises:
+        InvalidInputError: Not one number per joint, ``lower > upper`` (naming the joint),
+            or a speed limit that is not positive; the message starts with ``name``.
+    """
+    n = len(joint_names)
+    lower_array = _limit_vector(f"{name}.lower", lower, n, -_UNBOUNDED)
+    upper_array = _limit_vector(f"{name}.upper", upper, n, _UNBOUNDED)
+    if np.any(lower_array > upper_array):
+        j = int(np.argmax(lower_array > upper_array))
+        raise InvalidInputError(
+            f"{name}: expected lower <= upper for joint {joint_names[j]}, got "
+            f"lower = {lower_array[j]}, upper = {upper_array[j]}"
+        )
+    speed_array = _limit_vector(f"{name}.velocity_limits", velocity_limits, n, _UNBOUNDED)
+    if np.any(speed_array <= 0.0):
+        raise InvalidInputError(
+            f"{name}.velocity_limits: expected positive limits [rad/s or m/s], got "
+            f"{speed_array.tolist()}"
+        )
+    return lower_array, upper_array, speed_array
 
 
 def _limit_vector(

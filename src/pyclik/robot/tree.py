@@ -38,7 +38,7 @@ from pyclik.errors import InvalidInputError, UrdfError
 from pyclik.files import read_text
 from pyclik.geometry.rotations import skew
 from pyclik.robot import tree_kernels as kernels
-from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain, check_rigid
+from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain, check_rigid, joint_limits
 from pyclik.robot.urdf import _limits, _parse
 from pyclik.typing import FloatArray, IntArray
 
@@ -297,6 +297,28 @@ class KinematicTree:
                 [self.frame_placements, (self.frame_placements[index] @ offset)[None]]
             ),
         )
+
+    def with_limits(
+        self,
+        *,
+        lower: Sequence[float] | FloatArray | None = None,
+        upper: Sequence[float] | FloatArray | None = None,
+        velocity_limits: Sequence[float] | FloatArray | None = None,
+    ) -> KinematicTree:
+        """A copy with some joint limits replaced (one value per joint); omitted ones kept.
+
+        Raises:
+            InvalidInputError: Not one number per joint, ``lower > upper`` (naming the
+                joint), or a speed limit that is not positive.
+        """
+        checked = joint_limits(
+            self.name,
+            self.joint_names,
+            self.lower if lower is None else lower,
+            self.upper if upper is None else upper,
+            self.velocity_limits if velocity_limits is None else velocity_limits,
+        )
+        return replace(self, lower=checked[0], upper=checked[1], velocity_limits=checked[2])
 
     # -- configurations ------------------------------------------------------------------
 

@@ -1,0 +1,744 @@
+"""Fixed-rate closed-loop simulation of a stack of tasks on a kinematic tree, and its verdict.
+
+:func:`simulate_stack` is :func:`pyclik.sim.simulation.simulate` for a
+:class:`~pyclik.stack.Stack`: each period the tasks that follow a trajectory move to
+``t_k``, one step gives ``v`` at the measured ``q`` (the compiled
+:class:`~pyclik.stack.compiled.CompiledStack` or the numpy reference
+:meth:`Stack.solve <pyclik.stack.Stack.solve>`), the reference is integrated, ``q_ref ←
+q_ref ⊕ v dt``, and the plant moves the joints towards it. The box is taken at the
+reference and with the last period's ``v``: what is commanded keeps the limits whatever the
+plant's lag. A plant (:mod:`pyclik.sim.plants`) moves the tree's joints; a floating base
+has no servo and follows its reference.
+
+The run is kept as each task's error norms (:class:`ErrorChannel`: a frame task's position
+[m] and angle [rad] apart), each level's scale (SNS) and residual, and the joints.
+:func:`simulate_stack_to_csv` runs the same loop in chunks and writes the CSV as it goes,
+so that memory is bounded by the chunk, whatever the run's length.
+
+The verdict (:meth:`StackSummary.verdict`) follows :mod:`pyclik.sim.verdict`'s rules on
+every judged task: **diverged** if a joint speed passed its divergence speed or a judged
+error grew :data:`~pyclik.sim.verdict.ERROR_GROWTH` times from the first to the last
+tenth; **degraded** if a judged error passed its tolerance
+(:data:`~pyclik.sim.verdict.TRACKED_DISTANCE` [m],
+:data:`~pyclik.sim.verdict.TRACKED_ANGLE` [rad]), a joint or its reference passed a
+position limit, a speed its limit, or the limits scaled a level below 1 (SNS: the level
+could not be met, named with its tasks and the time); else **tracked**. A posture task is a
+regulariser: its error is reported, not judged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pyclik._validation import as_choice, as_positive
+from pyclik.control.solvers import SolverKind
+from pyclik.errors import InvalidInputError, NumericalError
+from pyclik.robot.chain import PRISMATIC
+from pyclik.robot.configuration import Configuration
+from pyclik.sim.plants import IdealPlant, Plant
+from pyclik.sim.simulation import (
+    DEFAULT_RATE_HZ,
+    LIMIT_TOLERANCE,
+    write_csv_header,
+    write_csv_rows,
+)
+from pyclik.sim.verdict import (
+    ERROR_GROWTH,
+    TRACKED_ANGLE,
+    TRACKED_DISTANCE,
+    RunVerdict,
+    Verdict,
+    divergence_speeds,
+    tenth,
+)
+from pyclik.stack.compiled import COMPILED_SOLVERS, CompiledStack
+from pyclik.stack.stack import Stack
+from pyclik.tasks.base import Task
+from pyclik.tasks.com import ComTask
+from pyclik.tasks.frame import FrameRows, FrameTask
+from pyclik.tasks.joint import JointTask
+from pyclik.tasks.posture import PostureTask
+from pyclik.tasks.relative_frame import RelativeFrameTask
+from pyclik.trajectory.sampling import sample_times
+from pyclik.typing import FloatArray
+
+ENGINES = ("auto", "compiled", "numpy")
+"""How a step is computed: ``compiled`` (:class:`CompiledStack`, SNS and the QP without
+linear rows), ``numpy`` (:meth:`Stack.solve`, every solver and limit) or ``auto`` (compiled
+where it applies)."""
+
+CHUNK_STEPS = 10_000
+"""Steps per chunk of :func:`simulate_stack_to_csv`."""
+
+FIGURE_SAMPLES = 20_000
+"""At most this many rows are kept for the figure (every ``stride``-th of a longer run)."""
+
+
+@dataclass(frozen=True)
+class ErrorChannel:
+    """One error norm of a task over time: a frame task's position or angle, a joint error.
+
+    Attributes:
+        task: The task's name.
+        quantity: ``"position"`` [m], ``"angle"`` [rad], ``"joint"`` (a joint task's) or
+            ``"error"`` (another task's).
+        unit: ``"m"``, ``"rad"`` or ``""`` (joints of both kinds).
+        first: The channel's first row in the task's error.
+        rows: Its number of rows; the channel is their Euclidean norm.
+        tolerance: The largest error of a tracked run, or None: reported, not judged.
+    """
+
+    task: str
+    quantity: str
+    unit: str
+    first: int
+    rows: int
+    tolerance: float | None
+
+    @property
+    def name(self) -> str:
+        """``task quantity``, the channel's name in the CSV, JSON and figure."""
+        return f"{self.task} {self.quantity}"
+
+    @property
+    def label(self) -> str:
+        """The name with its unit, e.g. ``right_tool pose position [m]``."""
+        return f"{self.name} [{self.unit}]" if self.unit else self.name
+
+
+def error_channels(task: Task, stack: Stack) -> tuple[ErrorChannel, ...]:
+    """The error norms a run keeps of ``task``, position and angle apart."""
+    if isinstance(task, FrameTask | RelativeFrameTask):
+        position = ErrorChannel(task.name, "position", "m", 0, 3, TRACKED_DISTANCE)
+        angle = ErrorChannel(task.name, "angle", "rad", 0, 3, TRACKED_ANGLE)
+        if task.mode is FrameRows.POSE:
+            return position, replace(angle, first=3)
+        return (position,) if task.mode is FrameRows.POSITION else (angle,)
+    if isinstance(task, ComTask):
+        return (ErrorChannel(task.name, "position", "m", 0, 3, TRACKED_DISTANCE),)
+    if isinstance(task, JointTask):
+        tree = stack.tree
+        kinds = {tree.joint_kinds[tree.joint_index(joint)] == PRISMATIC for joint in task.joints}
+        unit = "" if len(kinds) > 1 else ("m" if kinds == {True} else "rad")
+        tolerance = {"m": TRACKED_DISTANCE, "rad": TRACKED_ANGLE}.get(unit)
+        judged = None if isinstance(task, PostureTask) else tolerance
+        return (ErrorChannel(task.name, "joint", unit, 0, task.rows, judged),)
+    return (ErrorChannel(task.name, "error", "", 0, task.rows, None),)
+
+
+@dataclass(frozen=True, eq=False)
+class StackLayout:
+    """What a run of ``stack`` records, and the names of its columns.
+
+    Attributes:
+        stack: The stack.
+        solver: The solver of the run.
+        channels: Every task's :class:`ErrorChannel`, in stack order.
+        channel_rows: For each channel, its rows of the stacked error, (C, 2): first, end.
+    """
+
+    stack: Stack
+    solver: str
+    channels: tuple[ErrorChannel, ...]
+    channel_rows: tuple[tuple[int, int], ...]
+
+    @classmethod
+    def of(cls, stack: Stack, solver: str) -> StackLayout:
+        """The layout of ``stack`` solved by ``solver``.
+
+        Raises:
+            InvalidInputError: Two tasks of one name, whose columns could not be told apart.
+        """
+        names = [task.name for task in stack.tasks]
+        twice = sorted({name for name in names if names.count(name) > 1})
+        if twice:
+            raise InvalidInputError(
+                f"stack on {stack.tree.name!r}: tasks {twice} share a name; give each task "
+                "its own (name=...) so that the run's columns tell them apart"
+            )
+        channels: list[ErrorChannel] = []
+        rows: list[tuple[int, int]] = []
+        start = 0
+        for task in stack.tasks:
+            for channel in error_channels(task, stack):
+                channels.append(channel)
+                rows.append((start + channel.first, start + channel.first + channel.rows))
+            start += task.rows
+        return cls(stack, solver, tuple(channels), tuple(rows))
+
+    @property
+    def levels(self) -> int:
+        """L, the stack's levels."""
+        return len(self.stack.levels)
+
+    @property
+    def has_scales(self) -> bool:
+        """Whether the solver scales levels (SNS)."""
+        return self.solver == SolverKind.SNS
+
+    def level_name(self, k: int) -> str:
+        """``level k (task, task)`` for messages."""
+        return f"level {k} ({', '.join(task.name for task in self.stack.levels[k])})"
+
+    def joint_columns(self) -> tuple[list[str], list[str], list[str]]:
+        """Names of the CSV's position, reference and velocity columns, units in the names."""
+        tree = self.stack.tree
+        units = ["m" if kind == PRISMATIC else "rad" for kind in tree.joint_kinds]
+        names = [f"{name}_{unit}" for name, unit in zip(tree.joint_names, units, strict=True)]
+        rates = [
+            f"{name}_velocity_{unit}_s" for name, unit in zip(tree.joint_names, units, strict=True)
+        ]
+        base: list[str] = []
+        base_rates: list[str] = []
+        if tree.floating_base:
+            base = ["base_x_m", "base_y_m", "base_z_m", "base_qx", "base_qy", "base_qz", "base_qw"]
+            base_rates = [f"base_v{a}_m_s" for a in "xyz"] + [f"base_w{a}_rad_s" for a in "xyz"]
+        references = [
+            f"{joint}_reference_{unit}" for joint, unit in zip(tree.joint_names, units, strict=True)
+        ]
+        base_references = [name.replace("base_", "base_reference_", 1) for name in base]
+        return base + names, base_references + references, base_rates + rates
+
+    def csv_header(self) -> list[str]:
+        """Column names of a run's CSV: time, error norms, levels, then every joint."""
+        header = ["time_s"]
+        header += [f"{c.name}_{c.unit}" if c.unit else c.name for c in self.channels]
+        if self.has_scales:
+            header += [f"level{k}_scale" for k in range(self.levels)]
+        header += [f"level{k}_residual" for k in range(self.levels)]
+        positions, references, velocities = self.joint_columns()
+        return header + positions + references + velocities
+
+
+@dataclass(frozen=True, eq=False)
+class StackSeries:
+    """Consecutive samples of a run; row k is the state at ``time[k]`` and its command.
+
+    Attributes:
+        time: t [s], (K,).
+        positions: Measured q, (K, n_q).
+        references: Commanded references q_ref, (K, n_q).
+        velocities: Commanded v, (K, n_v).
+        errors: Each :class:`ErrorChannel`'s norm, (K, C).
+        scales: SNS: each level's scale, (K, L); (K, 0) for the other solvers.
+        residuals: Each level's residual ``‖diag(sqrt(w)) (J_k v − v_k)‖``, (K, L).
+    """
+
+    time: FloatArray
+    positions: FloatArray
+    references: FloatArray
+    velocities: FloatArray
+    errors: FloatArray
+    scales: FloatArray
+    residuals: FloatArray
+
+    def rows(self, index: slice) -> StackSeries:
+        """The samples ``index`` picks, copied."""
+        return StackSeries(**{name: getattr(self, name)[index].copy() for name in _SERIES_FIELDS})
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[StackSeries]) -> StackSeries:
+        """Consecutive pieces joined."""
+        return cls(
+            **{
+                name: np.concatenate([getattr(part, name) for part in parts])
+                for name in _SERIES_FIELDS
+            }
+        )
+
+    def csv_rows(self) -> FloatArray:
+        """The CSV's rows (:meth:`StackLayout.csv_header`)."""
+        return np.column_stack(
+            [
+                self.time,
+                self.errors,
+                self.scales,
+                self.residuals,
+                self.positions,
+                self.references,
+                self.velocities,
+            ]
+        )
+
+
+_SERIES_FIELDS = ("time", "positions", "references", "velocities", "errors", "scales", "residuals")
+
+
+@dataclass(frozen=True)
+class StackSummary:
+    """Extremes, sums and counts of a run's samples; :meth:`merge` joins consecutive rows.
+
+    Attributes:
+        samples: Samples summarised.
+        error_max: Each channel's largest norm, (C,).
+        error_max_time: When it occurred [s], (C,).
+        error_sum_sq: Each channel's sum of squares, for its RMS, (C,).
+        early_error: Each channel's largest norm over the run's first tenth, (C,).
+        late_error: Each channel's largest norm over the run's last tenth, (C,).
+        scale_min: SNS: each level's smallest scale, (L,); empty for the other solvers.
+        scale_min_time: When it occurred [s], (L,).
+        residual_max: Each level's largest residual, (L,).
+        max_joint_speed: Largest |v| of a joint [rad/s or m/s].
+        speed_ratio_max: Largest |v_j| / divergence speed of joint j.
+        limit_violation_samples: Samples with a joint or its reference past a position limit.
+        worst_limit_excess: The largest such excess [rad or m], 0 if none.
+        velocity_violation_samples: Samples with a joint speed above its limit.
+    """
+
+    samples: int
+    error_max: tuple[float, ...]
+    error_max_time: tuple[float, ...]
+    error_sum_sq: tuple[float, ...]
+    early_error: tuple[float, ...]
+    late_error: tuple[float, ...]
+    scale_min: tuple[float, ...]
+    scale_min_time: tuple[float, ...]
+    residual_max: tuple[float, ...]
+    max_joint_speed: float
+    speed_ratio_max: float
+    limit_violation_samples: int
+    worst_limit_excess: float
+    velocity_violation_samples: int
+
+    @classmethod
+    def of(
+        cls, layout: StackLayout, series: StackSeries, first: int = 0, samples: int | None = None
+    ) -> StackSummary:
+        """The summary of ``series``, rows ``first …`` of a run of ``samples`` samples."""
+        tree = layout.stack.tree
+        count = series.time.shape[0]
+        total = count if samples is None else samples
+        index = first + np.arange(count)
+        edge = tenth(total)
+        early, late = index < edge, index >= total - edge
+        errors, time = series.errors, series.time
+        worst = np.argmax(errors, axis=0) if count else np.zeros(0, dtype=np.int64)
+        offset = tree.n_q - tree.joint_count
+        joints = (series.positions[:, offset:], series.references[:, offset:])
+        lowest, highest = np.minimum(*joints), np.maximum(*joints)
+        excess = np.maximum(np.maximum(tree.lower - lowest, highest - tree.upper), 0.0)
+        speed = np.abs(series.velocities[:, tree.joint_offset :])
+        lowest_scale = np.argmin(series.scales, axis=0)
+        return cls(
+            samples=count,
+            error_max=tuple(float(errors[k, c]) for c, k in enumerate(worst)),
+            error_max_time=tuple(float(time[k]) for k in worst),
+            error_sum_sq=tuple(float(s) for s in np.sum(errors**2, axis=0)),
+            early_error=tuple(
+                float(e) for e in np.max(errors, axis=0, where=early[:, None], initial=0.0)
+            ),
+            late_error=tuple(
+                float(e) for e in np.max(errors, axis=0, where=late[:, None], initial=0.0)
+            ),
+            scale_min=tuple(float(series.scales[k, j]) for j, k in enumerate(lowest_scale)),
+            scale_min_time=tuple(float(time[k]) for k in lowest_scale),
+            residual_max=tuple(float(r) for r in np.max(series.residuals, axis=0)),
+            max_joint_speed=float(np.max(speed, initial=0.0)),
+            speed_ratio_max=float(
+                np.max(speed / divergence_speeds(tree.velocity_limits), initial=0.0)
+            ),
+            limit_violation_samples=int(np.count_nonzero(np.any(excess > LIMIT_TOLERANCE, axis=1))),
+            worst_limit_excess=float(np.max(excess, initial=0.0)),
+            velocity_violation_samples=int(
+                np.count_nonzero(np.any(speed - tree.velocity_limits > 0.0, axis=1))
+            ),
+        )
+
+    def merge(self, later: StackSummary) -> StackSummary:
+        """The summary of these rows followed by ``later``'s."""
+        first_max = [a >= b for a, b in zip(self.error_max, later.error_max, strict=True)]
+        first_min = [a <= b for a, b in zip(self.scale_min, later.scale_min, strict=True)]
+        return StackSummary(
+            samples=self.samples + later.samples,
+            error_max=_pick(first_max, self.error_max, later.error_max),
+            error_max_time=_pick(first_max, self.error_max_time, later.error_max_time),
+            error_sum_sq=tuple(
+                a + b for a, b in zip(self.error_sum_sq, later.error_sum_sq, strict=True)
+            ),
+            early_error=tuple(map(max, self.early_error, later.early_error)),
+            late_error=tuple(map(max, self.late_error, later.late_error)),
+            scale_min=_pick(first_min, self.scale_min, later.scale_min),
+            scale_min_time=_pick(first_min, self.scale_min_time, later.scale_min_time),
+            residual_max=tuple(map(max, self.residual_max, later.residual_max)),
+            max_joint_speed=max(self.max_joint_speed, later.max_joint_speed),
+            speed_ratio_max=max(self.speed_ratio_max, later.speed_ratio_max),
+            limit_violation_samples=self.limit_violation_samples + later.limit_violation_samples,
+            worst_limit_excess=max(self.worst_limit_excess, later.worst_limit_excess),
+            velocity_violation_samples=(
+                self.velocity_violation_samples + later.velocity_violation_samples
+            ),
+        )
+
+    def verdict(self, layout: StackLayout) -> RunVerdict:
+        """Tracked, degraded or diverged, by the rules of this module's docstring."""
+        diverged = []
+        if self.speed_ratio_max > 1.0:
+            diverged.append(
+                f"|v| reached {self.speed_ratio_max:.3g} × the divergence speed of a joint"
+            )
+        judged = [
+            (c, channel)
+            for c, channel in enumerate(layout.channels)
+            if channel.tolerance is not None
+        ]
+        for c, channel in judged:
+            assert channel.tolerance is not None  # judged holds only channels with one
+            floor = ERROR_GROWTH * max(self.early_error[c], channel.tolerance)
+            if self.late_error[c] > floor:
+                diverged.append(
+                    f"task {channel.task!r}: its {channel.quantity} error grew from "
+                    f"{self.early_error[c]:.3g} {channel.unit} (first tenth) to "
+                    f"{self.late_error[c]:.3g} {channel.unit} (last tenth)"
+                )
+        if diverged:
+            return RunVerdict(Verdict.DIVERGED, tuple(diverged))
+        missed = []
+        for c, channel in judged:
+            assert channel.tolerance is not None
+            if self.error_max[c] > channel.tolerance:
+                missed.append(
+                    f"task {channel.task!r}: {channel.quantity} error up to "
+                    f"{self.error_max[c]:.3g} {channel.unit} at t = {self.error_max_time[c]:g} s "
+                    f"(tracked: ≤ {channel.tolerance:g} {channel.unit})"
+                )
+        for k, scale in enumerate(self.scale_min):
+            if scale < 1.0:
+                what = "dropped (scale 0)" if scale == 0.0 else f"scaled down to {scale:.3g}"
+                missed.append(
+                    f"{layout.level_name(k)} could not be met: {what} by the limits at "
+                    f"t = {self.scale_min_time[k]:g} s"
+                )
+        if self.limit_violation_samples:
+            missed.append(
+                f"{self.limit_violation_samples} samples past a position limit (worst "
+                f"{self.worst_limit_excess:.3g})"
+            )
+        if self.velocity_violation_samples:
+            missed.append(f"{self.velocity_violation_samples} samples above a velocity limit")
+        if missed:
+            return RunVerdict(Verdict.DEGRADED, tuple(missed))
+        return RunVerdict(Verdict.TRACKED, ())
+
+    def metrics(self, layout: StackLayout) -> dict[str, Any]:
+        """The run's numbers by task and level, for JSON."""
+        tasks: dict[str, dict[str, float]] = {}
+        for c, channel in enumerate(layout.channels):
+            unit = f"_{channel.unit}" if channel.unit else ""
+            entry = tasks.setdefault(channel.task, {})
+            entry[f"{channel.quantity}_error_max{unit}"] = self.error_max[c]
+            entry[f"{channel.quantity}_error_rms{unit}"] = math.sqrt(
+                self.error_sum_sq[c] / self.samples
+            )
+            entry[f"{channel.quantity}_error_max_time_s"] = self.error_max_time[c]
+        levels = []
+        for k, level in enumerate(layout.stack.levels):
+            entry_level: dict[str, Any] = {
+                "tasks": [task.name for task in level],
+                "residual_max": self.residual_max[k],
+            }
+            if self.scale_min:
+                entry_level["scale_min"] = self.scale_min[k]
+                entry_level["scale_min_time_s"] = self.scale_min_time[k]
+            levels.append(entry_level)
+        return {
+            "samples": self.samples,
+            "solver": layout.solver,
+            "tasks": tasks,
+            "levels": levels,
+            "max_joint_speed": self.max_joint_speed,
+            "limit_violation_samples": self.limit_violation_samples,
+            "worst_limit_excess": self.worst_limit_excess,
+            "velocity_violation_samples": self.velocity_violation_samples,
+        }
+
+
+def _pick(first: list[bool], a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, ...]:
+    """``a[i]`` where ``first[i]``, else ``b[i]``."""
+    return tuple(x if take else y for take, x, y in zip(first, a, b, strict=True))
+
+
+@dataclass(frozen=True, eq=False)
+class StackRun:
+    """A run of a stack: its layout, its samples (all, or every ``stride``-th) and summary.
+
+    Attributes:
+        label: The run's name.
+        layout: What was recorded.
+        series: The samples kept: every one from :func:`simulate_stack`, every
+            ``stride``-th from :func:`simulate_stack_to_csv`.
+        summary: Over every sample.
+        stride: Samples between two kept rows.
+        rate_hz: Control rate [Hz].
+    """
+
+    label: str
+    layout: StackLayout
+    series: StackSeries
+    summary: StackSummary
+    stride: int
+    rate_hz: float
+
+    @property
+    def samples(self) -> int:
+        """Samples of the whole run."""
+        return self.summary.samples
+
+    def error(self, task: str, quantity: str) -> FloatArray:
+        """The kept samples of the error norm ``quantity`` of task ``task``, (K,).
+
+        Raises:
+            InvalidInputError: No such task or quantity.
+        """
+        for c, channel in enumerate(self.layout.channels):
+            if channel.task == task and channel.quantity == quantity:
+                result: FloatArray = self.series.errors[:, c]
+                return result
+        known = ", ".join(repr(channel.name) for channel in self.layout.channels)
+        raise InvalidInputError(f"{self.label}: no error {task!r} {quantity!r} (errors: {known})")
+
+    @property
+    def verdict(self) -> RunVerdict:
+        """The run's verdict (this module's rules), over every sample."""
+        return self.summary.verdict(self.layout)
+
+    def metrics(self) -> dict[str, Any]:
+        """The run's numbers (:meth:`StackSummary.metrics`) and its verdict."""
+        return {**self.summary.metrics(self.layout), "verdict": self.verdict.to_dict()}
+
+    def write_csv(self, path: Path) -> None:
+        """Write the kept samples, one row each, a header naming units."""
+        with path.open("wb") as handle:
+            write_csv_header(handle, self.layout.csv_header())
+            write_csv_rows(handle, self.series.csv_rows())
+
+
+def simulate_stack(
+    stack: Stack,
+    q0: object = None,
+    *,
+    solver: str = SolverKind.SNS,
+    plant: Plant | None = None,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    duration: float | None = None,
+    engine: str = "auto",
+    label: str = "run",
+) -> StackRun:
+    """Run ``stack`` on its tree at a fixed rate (this module's loop); keep every sample.
+
+    Args:
+        stack: The tasks and limits; its tasks that follow a trajectory move with time.
+        q0: Initial configuration (n_q,), default the tree's neutral one.
+        solver: ``"sns"``, ``"qp"``, or the soft ``"dls"`` / ``"pinv"`` (numpy engine only).
+        plant: Default :class:`~pyclik.sim.plants.IdealPlant`; it moves the joints.
+        rate_hz: Control rate [Hz].
+        duration: Simulated time [s], default the longest trajectory of a task.
+        engine: One of :data:`ENGINES`.
+        label: The run's name.
+
+    Returns:
+        The samples at ``t_k = k / rate`` for every ``t_k ≤ duration``.
+
+    Raises:
+        InvalidInputError: A bad ``q0``, rate, duration, solver or engine; no duration and
+            no trajectory; two tasks of one name; what :class:`CompiledStack` or
+            :meth:`Stack.solve` refuse (checked before the first step).
+        NumericalError: A step gave a non-finite joint velocity.
+    """
+    run = _Run(stack, q0, solver, plant, rate_hz, duration, engine, label, CHUNK_STEPS)
+    parts = list(run.chunks())
+    series = StackSeries.concatenate([part for part, _ in parts])
+    summary = parts[0][1]
+    for _, later in parts[1:]:
+        summary = summary.merge(later)
+    return StackRun(label, run.layout, series, summary, 1, run.rate_hz)
+
+
+def simulate_stack_to_csv(
+    stack: Stack,
+    path: Path,
+    q0: object = None,
+    *,
+    solver: str = SolverKind.SNS,
+    plant: Plant | None = None,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    duration: float | None = None,
+    engine: str = "auto",
+    label: str = "run",
+    chunk_steps: int = CHUNK_STEPS,
+    progress: Callable[[int, int], None] | None = None,
+) -> StackRun:
+    """:func:`simulate_stack`, its CSV written chunk by chunk to ``path``.
+
+    Memory is bounded by ``chunk_steps`` whatever the run's length: the summary is merged
+    chunk by chunk and every ``stride``-th sample is kept for the figure (at most
+    :data:`FIGURE_SAMPLES`).
+
+    Args:
+        stack: As :func:`simulate_stack`, and so the other arguments but these:
+        path: The CSV file to write.
+        q0: Initial configuration.
+        solver: The solver.
+        plant: The plant.
+        rate_hz: Control rate [Hz].
+        duration: Simulated time [s].
+        engine: One of :data:`ENGINES`.
+        label: The run's name.
+        chunk_steps: Steps per chunk.
+        progress: Called with (steps done, steps in all) after each chunk.
+
+    Raises:
+        InvalidInputError: As :func:`simulate_stack`.
+        NumericalError: As :func:`simulate_stack`.
+    """
+    run = _Run(stack, q0, solver, plant, rate_hz, duration, engine, label, chunk_steps)
+    stride = max(1, math.ceil(run.steps / FIGURE_SAMPLES))
+    kept: list[StackSeries] = []
+    summary: StackSummary | None = None
+    with path.open("wb") as handle:
+        write_csv_header(handle, run.layout.csv_header())
+        first = 0
+        for part, part_summary in run.chunks():
+            write_csv_rows(handle, part.csv_rows())
+            summary = part_summary if summary is None else summary.merge(part_summary)
+            kept.append(part.rows(slice((-first) % stride, None, stride)))
+            first += part.time.shape[0]
+            if progress is not None:
+                progress(first, run.steps)
+    assert summary is not None  # sample_times gives at least one sample
+    return StackRun(label, run.layout, StackSeries.concatenate(kept), summary, stride, run.rate_hz)
+
+
+class _Run:
+    """The loop of :func:`simulate_stack`, checked before its first step, run in chunks."""
+
+    def __init__(
+        self,
+        stack: Stack,
+        q0: object,
+        solver: str,
+        plant: Plant | None,
+        rate_hz: float,
+        duration: float | None,
+        engine: str,
+        label: str,
+        chunk_steps: int,
+    ) -> None:
+        tree = stack.tree
+        self.stack = stack
+        self.label = label
+        self.solver = as_choice("solver", solver, tuple(SolverKind))
+        engine = as_choice("engine", engine, ENGINES)
+        self.rate_hz = as_positive("rate_hz [Hz]", rate_hz)
+        self.q0 = tree.check_configuration(tree.neutral() if q0 is None else q0, "q0")
+        if duration is None:
+            durations = [
+                task.trajectory.duration
+                for task in stack.tasks
+                if isinstance(task, FrameTask) and task.trajectory is not None
+            ]
+            if not durations:
+                raise InvalidInputError(
+                    f"{label}: expected a duration [s]: no task of the stack follows a trajectory"
+                )
+            duration = max(durations)
+        self.time = sample_times(duration, self.rate_hz)
+        self.steps = self.time.shape[0]
+        if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, int) or chunk_steps < 1:
+            raise InvalidInputError(
+                f"chunk_steps: expected a whole number >= 1, got {chunk_steps!r}"
+            )
+        self.chunk_steps = chunk_steps
+        self.plant = plant or IdealPlant()
+        self.layout = StackLayout.of(stack, self.solver)
+        rows = [limit.name for limit in stack.limits if not limit.gives_box]
+        compiled = self.solver in COMPILED_SOLVERS and not rows
+        if engine == "compiled" or (engine == "auto" and compiled):
+            self.compiled: CompiledStack | None = CompiledStack(stack, self.solver)
+        else:
+            self.compiled = None
+            # What Stack.solve refuses, it refuses at the first step: ask it before.
+            start = Configuration(tree, self.q0)
+            stack.solve(start, 1.0 / self.rate_hz, solver=self.solver, time=0.0)
+
+    def chunks(self) -> Iterator[tuple[StackSeries, StackSummary]]:
+        """Run the loop; yield each chunk's samples and summary."""
+        tree = self.stack.tree
+        dt = 1.0 / self.rate_hz
+        q_offset = tree.n_q - tree.joint_count
+        q = self.q0.copy()
+        q[q_offset:] = self.plant.reset(self.q0[q_offset:])
+        reference = self.q0.copy()
+        velocity = np.zeros(tree.n_v)
+        levels = self.layout.levels
+        for first in range(0, self.steps, self.chunk_steps):
+            times = self.time[first : first + self.chunk_steps]
+            count = times.shape[0]
+            series = StackSeries(
+                time=times.copy(),
+                positions=np.empty((count, tree.n_q)),
+                references=np.empty((count, tree.n_q)),
+                velocities=np.empty((count, tree.n_v)),
+                errors=np.empty((count, len(self.layout.channels))),
+                scales=np.empty((count, levels if self.layout.has_scales else 0)),
+                residuals=np.empty((count, levels)),
+            )
+            for k, t in enumerate(times):
+                velocity = self._step(q, reference, velocity, dt, float(t), series, k)
+                series.positions[k] = q
+                series.references[k] = reference
+                series.velocities[k] = velocity
+                reference = tree.integrate(reference, velocity * dt)
+                q = reference.copy()
+                q[q_offset:] = self.plant.step(reference[q_offset:], dt)
+            yield series, StackSummary.of(self.layout, series, first, self.steps)
+
+    def _step(
+        self,
+        q: FloatArray,
+        reference: FloatArray,
+        previous: FloatArray,
+        dt: float,
+        t: float,
+        series: StackSeries,
+        k: int,
+    ) -> FloatArray:
+        """One step's v at ``q``, the box at ``reference``; its diagnostics into row k."""
+        box_position = reference[self.stack.tree.n_q - self.stack.tree.joint_count :]
+        if self.compiled is not None:
+            velocity = self.compiled.step(q, dt, previous, box_position=box_position, time=t)
+            last = self.compiled.last
+            errors, scales, residuals = last.task_errors, last.level_scales, last.level_residuals
+        else:
+            result = self.stack.solve(
+                Configuration(self.stack.tree, q),
+                dt,
+                solver=self.solver,
+                previous_velocity=previous,
+                box_position=box_position,
+                time=t,
+            )
+            velocity = result.joint_velocity
+            errors, scales, residuals = (
+                result.task_errors,
+                result.level_scales,
+                result.level_residuals,
+            )
+            if not np.all(np.isfinite(velocity)):
+                raise NumericalError(
+                    f"{self.label}: the stack gave a non-finite joint velocity at t = {t:g} s"
+                )
+        stacked = np.concatenate(errors)
+        series.errors[k] = [
+            math.sqrt(float(np.dot(stacked[a:b], stacked[a:b])))
+            for a, b in self.layout.channel_rows
+        ]
+        if self.layout.has_scales:
+            series.scales[k] = scales
+        series.residuals[k] = residuals
+        return velocity
