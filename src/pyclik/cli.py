@@ -231,7 +231,7 @@ def _reject_ineffective(args: argparse.Namespace, data: dict[str, Any]) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from pyclik.config import build_simulation
+    from pyclik.config import build_simulation, is_tree_simulation
     from pyclik.files import read_yaml
     from pyclik.plotting import plot_run
     from pyclik.sim.checks import preflight
@@ -245,6 +245,8 @@ def _simulate(args: argparse.Namespace) -> int:
         raise PyclikError(
             f"{source}: expected a mapping at the top level, got {type(data).__name__}"
         )
+    if is_tree_simulation(data):
+        return _simulate_tree(args, data, source)
     for section, values in _overrides(args).items():
         if values:
             merged = data.get(section) or {}
@@ -302,6 +304,112 @@ def _simulate(args: argparse.Namespace) -> int:
             _replay_finished(live, setup, run)
     failed = verdict.verdict in (Verdict.DIVERGED, Verdict.STALLED)
     return 1 if failed and not args.keep_going else 0
+
+
+TREE_FLAGS = {
+    "rate": ("simulation", "rate_hz"),
+    "time": ("simulation", "time"),
+    "plant": ("simulation", "plant"),
+    "bandwidth": ("simulation", "bandwidth"),
+    "solver": ("solver", "kind"),
+}
+"""The flags of ``pyclik simulate`` that a file of tasks takes, and the key each sets."""
+
+SINGLE_ARM_FLAGS = (
+    "arm",
+    "urdf",
+    "base",
+    "tip",
+    "path",
+    "priority",
+    "velocity_limit",
+    "acceleration_limit",
+    "gains",
+    "damping_sq",
+    "objective",
+    "beta",
+    "limit",
+    "duration",
+    "start",
+    "timing",
+    "orientation_feedback",
+    "view",
+    "pace",
+)
+"""The flags of ``pyclik simulate`` that only a single arm's file takes."""
+
+
+def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) -> int:
+    """``pyclik simulate`` of a file of tasks (:func:`~pyclik.config.build_tree_simulation`).
+
+    Writes ``timeseries.csv`` (streamed), ``run.png`` (each task's error, the joints, the
+    levels) and ``metrics.json``; exits 1 for a run that diverged.
+    """
+    from pyclik.config import build_tree_simulation
+    from pyclik.plotting import plot_stack_run
+    from pyclik.sim.stack_run import simulate_stack_to_csv
+    from pyclik.sim.verdict import Verdict
+
+    for name in SINGLE_ARM_FLAGS:
+        if getattr(args, name) not in (None, False):
+            raise PyclikError(
+                f"--{name.replace('_', '-')}: has no effect on a file of tasks ({source} has "
+                "tasks:); set it in the file"
+            )
+    for name, (section, key) in TREE_FLAGS.items():
+        value = getattr(args, name)
+        if value is not None:
+            merged = data.get(section) or {}
+            if not isinstance(merged, dict):
+                raise PyclikError(f"{source}: {section}: expected a mapping, got {merged!r}")
+            data[section] = {**merged, key: value}
+    out = Path(args.out)
+    check_folder(out)
+    setup = build_tree_simulation(data, source)
+    started = time.perf_counter()
+    with replace_folder(out) as staging:
+        run = simulate_stack_to_csv(
+            setup.stack,
+            staging / "timeseries.csv",
+            setup.q0,
+            solver=setup.solver,
+            plant=setup.plant,
+            rate_hz=setup.rate_hz,
+            duration=setup.time,
+            label=setup.label,
+            progress=_ProgressBar("simulate", "steps"),
+        )
+        elapsed = time.perf_counter() - started
+        verdict = run.verdict
+        record = {
+            "pyclik_version": _version(),
+            "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
+            "configuration": {"source": source, "settings": data},
+            **run.metrics(),
+        }
+        title = f"{setup.label}: {setup.stack.tree.name}"
+        if run.stride > 1:
+            title += f" (1 sample in {run.stride} of {run.samples:,} drawn)"
+        plot_stack_run(run, staging / "run.png", title)
+        (staging / "metrics.json").write_text(
+            json.dumps(_json_numbers(record), indent=2, allow_nan=False) + "\n"
+        )
+    summary = run.summary
+    print(
+        f"Simulated {(run.samples - 1) / setup.rate_hz:g} s at {setup.rate_hz:g} Hz in "
+        f"{elapsed:.2f} s ({setup.stack.tree.name}, levels: {len(setup.stack.levels)}, "
+        f"solver {setup.solver})"
+    )
+    for c, channel in enumerate(run.layout.channels):
+        unit = f" {channel.unit}" if channel.unit else ""
+        print(f"  {channel.name:<32} max {summary.error_max[c]:.3e}{unit}")
+    print(
+        f"  limit violations {summary.limit_violation_samples} samples, "
+        f"worst {summary.worst_limit_excess:.3g}; max |v| {summary.max_joint_speed:.3g}"
+    )
+    print(f"Verdict: {verdict.verdict}" + "".join(f"\n  {r}" for r in verdict.reasons))
+    print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
+    return 1 if verdict.verdict is Verdict.DIVERGED and not args.keep_going else 0
 
 
 @contextmanager

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -16,6 +18,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from pyclik.sim.simulation import SimulationResult
+from pyclik.sim.stack_run import StackRun
 from pyclik.tuning import Candidate, Criterion, TuneResult
 from pyclik.typing import FloatArray
 
@@ -367,4 +370,85 @@ def plot_tradeoff(
     axis.set_title(title)
     axis.grid(visible=True, which="both", alpha=0.3)
     axis.legend(fontsize="small", loc="lower left")
+    return _save(figure, path)
+
+
+@dataclass(frozen=True, eq=False)
+class Overlay:
+    """Another run's series drawn on one error panel of :func:`plot_stack_run`.
+
+    Attributes:
+        channel: The panel's error channel (``ErrorChannel.name``, e.g. ``box position``).
+        label: The series' legend label.
+        time: t [s], (K,).
+        values: The error [the channel's unit], (K,).
+    """
+
+    channel: str
+    label: str
+    time: FloatArray
+    values: FloatArray
+
+
+def plot_stack_run(
+    run: StackRun, path: Path, title: str | None = None, overlays: Sequence[Overlay] = ()
+) -> Path:
+    """One panel per task error (position and angle apart), then the joints and levels.
+
+    The error panels are on a log scale, with the tolerance of a judged task; the joints'
+    panel draws, dotted, each finite limit that a joint comes within 10 % of its range of
+    (a joint held at its bound shows against it); the last panel is each level's SNS scale
+    (for the other solvers, its residual). ``overlays`` draw other runs' errors beside.
+
+    Returns:
+        ``path``, written as PNG.
+    """
+    layout, series = run.layout, run.series
+    panels = len(layout.channels) + 2
+    columns = min(3, panels)
+    rows = math.ceil(panels / columns)
+    figure, grid = plt.subplots(
+        rows, columns, figsize=(5 * columns, 3.6 * rows), layout="constrained", squeeze=False
+    )
+    figure.suptitle(title or run.label)
+    axes = list(grid.ravel())
+    for axis in axes[panels:]:
+        axis.set_visible(False)
+    time = series.time
+    for c, (axis, channel) in enumerate(zip(axes, layout.channels, strict=False)):
+        axis.plot(time, series.errors[:, c], label=run.label)
+        for overlay in overlays:
+            if overlay.channel == channel.name:
+                axis.plot(overlay.time, overlay.values, "--", label=overlay.label)
+        if channel.tolerance is not None:
+            axis.axhline(channel.tolerance, color="tab:red", linewidth=1, label="tracked bound")
+        axis.set_yscale("log")
+        axis.set_title(channel.label, fontsize="medium")
+        axis.set_ylabel(f"‖e‖ [{channel.unit}]" if channel.unit else "‖e‖")
+        axis.legend(fontsize="x-small")
+    tree = layout.stack.tree
+    joints_axis, levels_axis = axes[len(layout.channels)], axes[len(layout.channels) + 1]
+    offset = tree.n_q - tree.joint_count
+    for j, name in enumerate(tree.joint_names):
+        (line,) = joints_axis.plot(time, series.positions[:, offset + j], label=name)
+        values = series.positions[:, offset + j]
+        for bound in (tree.lower[j], tree.upper[j]):
+            span = max(float(np.ptp(values)), 1e-9)
+            if np.isfinite(bound) and np.min(np.abs(values - bound)) <= 0.1 * span:
+                joints_axis.axhline(bound, color=line.get_color(), linestyle=":", linewidth=1)
+    joints_axis.set_title("Joints (dotted: a limit a joint reaches)", fontsize="medium")
+    joints_axis.set_ylabel("q [rad or m]")
+    joints_axis.legend(fontsize="xx-small", ncol=2)
+    scales = layout.has_scales
+    values = series.scales if scales else series.residuals
+    for k in range(layout.levels):
+        levels_axis.plot(time, values[:, k], label=layout.level_name(k))
+    levels_axis.set_title(
+        "Level scales (SNS; < 1: cut by the limits)" if scales else "Level residuals",
+        fontsize="medium",
+    )
+    levels_axis.legend(fontsize="x-small")
+    for axis in axes[:panels]:
+        axis.set_xlabel("t [s]")
+        axis.grid(visible=True, alpha=0.3)
     return _save(figure, path)
