@@ -18,6 +18,7 @@ The same task is the simulation file ``pyclik/data/dual_arm_box.yaml`` (``pyclik
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -25,6 +26,7 @@ from pyclik.limits import JointBox
 from pyclik.paper import parameters
 from pyclik.paper.humanoid import HUMANOID_TOOLS, HumanoidDimensions, humanoid_tree
 from pyclik.robot.tree import KinematicTree
+from pyclik.sim.simulation import SimulationResult
 from pyclik.sim.stack_run import StackRun, simulate_stack
 from pyclik.stack import Stack
 from pyclik.tasks import FrameTask, RelativeFrameTask
@@ -126,3 +128,24 @@ def carry_box(
         float(np.max(run.error(BOX_TASK, "position"))),
         float(np.max(run.error(BOX_TASK, "angle"))),
     )
+
+
+def plot_carried_box(result: DualArmResult, one_arm: SimulationResult, path: Path) -> Path:
+    """The run's figure (:func:`~pyclik.plotting.plot_stack_run`), one arm's errors beside.
+
+    Args:
+        result: The dual-arm run.
+        one_arm: The single arm on the same ellipse (the hard run with one 6-D SNS level),
+            whose distance ‖p_d − p‖ and geodesic angle are drawn on the box's panels.
+        path: The PNG to write.
+    """
+    from pyclik.plotting import Overlay, plot_stack_run
+
+    label = f"one arm: {one_arm.label}"
+    distance = np.linalg.norm(one_arm.desired_positions - one_arm.actual_positions, axis=1)
+    overlays = [
+        Overlay(f"{BOX_TASK} position", label, one_arm.time, distance),
+        Overlay(f"{BOX_TASK} angle", label, one_arm.time, one_arm.angle_error),
+    ]
+    title = "Dual-arm: the humanoid carries a box along the paper's ellipse (SNS, hard limits)"
+    return plot_stack_run(result.run, path, title, overlays)

@@ -13,7 +13,8 @@ import numpy as np
 from pyclik import __version__
 from pyclik.paper import parameters
 from pyclik.paper.claims import Goal, hard_goals, span
-from pyclik.paper.runs import HARD_KEYS, HARD_WEIGHTED
+from pyclik.paper.dual_arm import GRIP_GAIN, HELD_ANGLE, HELD_DISTANCE, plot_carried_box
+from pyclik.paper.runs import HARD_KEYS, HARD_POSE, HARD_WEIGHTED
 from pyclik.paper.sweep import SweepRow, theta1_null_space_share
 from pyclik.paper.tradeoff import (
     STEP_TOLERANCE,
@@ -83,6 +84,9 @@ def write_outputs(result: Reproduction, out_dir: Path) -> None:
         "claim3_hard": _hard_json(result),
         "wall_time_s": result.wall_time,
     }
+    if result.dual_arm is not None:
+        payload["dual_arm_box"] = _dual_arm_json(result)
+        plot_carried_box(result.dual_arm, runs[HARD_POSE], out_dir / "dual_arm_box.png")
     (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
     (out_dir / "report.md").write_text(render_report(result))
 
@@ -219,6 +223,64 @@ def _hard_json(result: Reproduction) -> dict[str, object]:
             {**asdict(goal), "met": goal.met, "excess": goal.excess} for goal in _goals(result)
         ],
     }
+
+
+def _dual_arm_json(result: Reproduction) -> dict[str, object]:
+    """The dual-arm run's numbers beside the single arm's on the same ellipse."""
+    carried = result.dual_arm
+    assert carried is not None  # only called with the dual-arm run
+    one_arm = result.runs[HARD_POSE].metrics()
+    return {
+        "grip_distance_max_m": carried.grip_distance_max,
+        "grip_angle_max_rad": carried.grip_angle_max,
+        "grip_held": carried.grip_held,
+        "box_distance_max_m": carried.box_distance_max,
+        "box_angle_max_rad": carried.box_angle_max,
+        "one_arm_run": HARD_POSE,
+        "one_arm_distance_max_m": one_arm.position_distance_max,
+        "one_arm_angle_max_rad": one_arm.angle_error_max,
+        "run": carried.run.metrics(),
+    }
+
+
+def dual_arm_section(result: Reproduction) -> list[str]:
+    """The report's section on the dual-arm task, with both numbers."""
+    carried = result.dual_arm
+    if carried is None:
+        return []
+    one_arm = result.runs[HARD_POSE].metrics()
+    summary = carried.run.summary
+    verdict = carried.run.verdict
+    held = "held" if carried.grip_held else "**not held**"
+    return [
+        "## Dual-arm: carrying a box",
+        "",
+        "The paper runs dual-arm tasks on its humanoid (Section VI) but prints none; this "
+        "is pyclik's. The humanoid carries a box with both hands: the box's frame, held at "
+        "the right hand's tool point, follows the paper's ellipse with its rotation (Table "
+        "II, as above), and the left hand holds its pose relative to the box as at q = 0 "
+        "(0.65 m apart). Both tasks in one SNS level (12 rows on 14 joints, one compiled "
+        f"solve), K_p2 on the box and K_p = {GRIP_GAIN:g} 1/s on the grip, inside the hard "
+        "box of the single-arm hard runs on both arms (θ1 ∈ [0, 0.05] rad, every ǀθ̇ǀ ≤ "
+        "1 rad/s). `pyclik simulate --config` runs the same task from "
+        "`pyclik/data/dual_arm_box.yaml`; `examples/dual_arm_box.py` prints these numbers.",
+        "",
+        "| | distance max [m] | angle max [rad] |",
+        "|---|---|---|",
+        f"| hands' relative pose (goal ≤ {HELD_DISTANCE:g} m, {HELD_ANGLE:g} rad: {held}) | "
+        f"{carried.grip_distance_max:.3e} | {carried.grip_angle_max:.3e} |",
+        f"| box on the ellipse | {carried.box_distance_max:.3e} | {carried.box_angle_max:.3e} |",
+        f"| one arm on the same ellipse (`{HARD_POSE}`) | "
+        f"{one_arm.position_distance_max:.3e} | {one_arm.angle_error_max:.3e} |",
+        "",
+        f"Limit violations: {summary.limit_violation_samples} samples; max ǀθ̇ǀ "
+        f"{summary.max_joint_speed:.3f} rad/s; verdict: {verdict.verdict}"
+        + "".join(f"; {reason}" for reason in verdict.reasons)
+        + ".",
+        "",
+        "![Dual-arm: carrying a box](dual_arm_box.png)",
+        "",
+    ]
 
 
 def hard_section(result: Reproduction) -> list[str]:
@@ -500,6 +562,7 @@ def render_report(result: Reproduction) -> str:
             result.tradeoff, method_distances(result.tradeoff, result.tradeoff_methods)
         )
     lines += hard_section(result)
+    lines += dual_arm_section(result)
     lines += [
         "## Readings of the paper used here (docs/paper.md)",
         "",

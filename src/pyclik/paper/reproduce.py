@@ -8,6 +8,7 @@ from pathlib import Path
 
 from pyclik.paper import parameters
 from pyclik.paper.claims import Claim, check_claims
+from pyclik.paper.dual_arm import DualArmResult, carry_box
 from pyclik.paper.floor import FLOOR_TIMES, theta1_floor
 from pyclik.paper.report import write_outputs
 from pyclik.paper.runs import (
@@ -55,6 +56,8 @@ class Reproduction:
         tradeoff_methods: ``(label, run)`` of each method placed against the floor:
             :data:`TRADEOFF_RUNS` that ran (the QP needs daqp), then the tuned soft run;
             empty if the floor was skipped.
+        dual_arm: The dual-arm task, both arms carrying a box
+            (:func:`~pyclik.paper.dual_arm.carry_box`), None if skipped.
     """
 
     settings: ExperimentSettings
@@ -67,6 +70,7 @@ class Reproduction:
     wall_time: float
     tradeoff: TradeoffFloor | None = None
     tradeoff_methods: list[tuple[str, SimulationResult]] = field(default_factory=list)
+    dual_arm: DualArmResult | None = None
 
 
 def reproduce(
@@ -78,6 +82,7 @@ def reproduce(
     tuning: bool = True,
     floor: bool = True,
     animation: bool = True,
+    dual_arm: bool = True,
 ) -> Reproduction:
     """Run both sets, check the claims, and write figures, ``metrics.json`` and ``report.md``.
 
@@ -96,6 +101,8 @@ def reproduce(
         floor: Also compute Set 2's trade-off floor (:func:`tradeoff_floor`, about a
             second) and place the soft runs against it.
         animation: Also write ``set2_soft_vs_hard.gif`` (:func:`write_set2_animation`).
+        dual_arm: Also run the dual-arm task (:mod:`pyclik.paper.dual_arm`, about a
+            second); writes ``dual_arm_box.png``.
     """
     settings = settings or ExperimentSettings()
     report = progress or (lambda _: None)
@@ -123,9 +130,15 @@ def reproduce(
         methods = [(label, runs[key]) for key, label in TRADEOFF_RUNS.items() if key in runs]
         if tuned is not None and tuned.best is not None:
             methods.append((TUNED_LABEL, tuned_run(settings, tuned.best)))
+    carried = None
+    if dual_arm:
+        report("dual-arm: both arms carrying a box")
+        carried = carry_box(
+            settings.dimensions, settings.duration, settings.timing, settings.rate_hz
+        )
     wall_time = time.perf_counter() - started
     result = Reproduction(
-        settings, betas, runs, claims, rows, tuned, theta1, wall_time, tradeoff, methods
+        settings, betas, runs, claims, rows, tuned, theta1, wall_time, tradeoff, methods, carried
     )
     write_outputs(result, out_dir)
     if animation:
