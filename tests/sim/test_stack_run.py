@@ -1,5 +1,6 @@
 """simulate_stack: a stack of tasks run on a tree, its compiled and numpy steps, its verdict."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -108,7 +109,9 @@ def test_the_streamed_run_matches_the_run_in_memory(tmp_path: Path) -> None:
     whole = simulate_stack(dual_arm_stack(tree), duration=2.0)
     path = tmp_path / "run.csv"
     streamed = simulate_stack_to_csv(dual_arm_stack(tree), path, duration=2.0, chunk_steps=37)
-    assert streamed.summary == whole.summary
+    # Extremes and counts are the same; the sums of squares to rounding (summed by chunk).
+    assert replace(streamed.summary, error_sum_sq=()) == replace(whole.summary, error_sum_sq=())
+    assert streamed.summary.error_sum_sq == pytest.approx(whole.summary.error_sum_sq, rel=1e-12)
     rows = np.loadtxt(path, delimiter=",", skiprows=1)
     np.testing.assert_array_equal(rows, whole.series.csv_rows())
     header = path.read_text().splitlines()[0].split(",")

@@ -1,0 +1,121 @@
+"""Simulation files of tasks on a tree: the shipped dual-arm file, the errors, the CLI."""
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from pyclik.cli import main
+from pyclik.config import build_tree_simulation, load_tree_simulation
+from pyclik.errors import ConfigError
+from pyclik.paper.dual_arm import carry_box
+from pyclik.sim.plants import DelayedPlant
+from pyclik.sim.stack_run import simulate_stack
+from pyclik.tasks import FrameTask, RelativeFrameTask
+
+SHIPPED = Path(__file__).parent.parent / "src" / "pyclik" / "data" / "dual_arm_box.yaml"
+
+
+def shipped() -> dict[str, Any]:
+    data: dict[str, Any] = yaml.safe_load(SHIPPED.read_text())
+    return data
+
+
+def test_the_shipped_file_is_the_papers_dual_arm_task() -> None:
+    setup = load_tree_simulation(SHIPPED)
+    box, grip = setup.stack.tasks
+    assert isinstance(box, FrameTask)
+    assert isinstance(grip, RelativeFrameTask)
+    run = simulate_stack(
+        setup.stack, setup.q0, solver=setup.solver, plant=setup.plant, rate_hz=setup.rate_hz
+    )
+    np.testing.assert_array_equal(run.series.velocities, carry_box().run.series.velocities)
+
+
+def test_a_file_of_tasks_takes_levels_limits_and_a_delayed_servo() -> None:
+    data = shipped()
+    data["tasks"].append({"type": "posture", "gains": 0.1})
+    data["limits"] = {"box": {"acceleration_limit": 5}}
+    data["simulation"] = {"plant": "servo", "bandwidth": 20, "delay_steps": 2, "time": 1.5}
+    setup = build_tree_simulation(data, "file.yaml")
+    assert [len(level) for level in setup.stack.levels] == [2, 1]
+    assert isinstance(setup.plant, DelayedPlant)
+    assert setup.time == 1.5
+
+
+@pytest.mark.parametrize(
+    ("task", "message"),
+    [
+        (
+            {"type": "frame", "frame": "nose"},
+            "tasks[0][0].frame: task 'nose pose': frame: humanoid_upper_body: unknown frame 'nose'",
+        ),
+        (
+            {"type": "frame", "frame": "hand", "trajectory": {"path": "line"}},
+            "tasks[0][0].trajectory: task 'hand pose': frame: humanoid_upper_body: unknown "
+            "frame 'hand'",
+        ),
+        (
+            {"type": "relative_frame", "frame_a": "joint7", "frame_b": "right_tool"},
+            "tasks[0][0].frame_b: task 'right_tool in joint7 pose': no joint connects frames "
+            "'joint7' and 'right_tool'",
+        ),
+        (
+            {"type": "frame", "frame": "right_tool", "rows": "position", "gains": "kp2"},
+            "tasks[0][0].gains: expected kp2 on a task of 6 rows (pose), not 3",
+        ),
+        ({"type": "joint", "joints": ["elbow"]}, "unknown joint 'elbow'"),
+        ({"type": "frame", "frame": "right_tool", "colour": 1}, "unknown key(s) colour"),
+    ],
+)
+def test_a_bad_task_is_one_line_naming_its_key(task: dict[str, Any], message: str) -> None:
+    data = {"tasks": [[task]], "simulation": {"time": 1.0}}
+    with pytest.raises(ConfigError) as error:
+        build_tree_simulation(data, "file.yaml")
+    text = str(error.value)
+    assert text.startswith("file.yaml: ")
+    assert message in text
+    assert "\n" not in text
+
+
+def test_a_level_with_more_rows_than_its_joints_is_refused() -> None:
+    data = {
+        "tasks": [[{"type": "frame", "frame": "right_tool"}, {"type": "frame", "frame": "joint6"}]],
+        "simulation": {"time": 1.0},
+    }
+    with pytest.raises(ConfigError, match=r"file.yaml: tasks: level 0 .*12 equality rows, but "):
+        build_tree_simulation(data, "file.yaml")
+
+
+def test_pyclik_simulate_runs_the_shipped_file(tmp_path: Path, capsys: Any) -> None:
+    out = tmp_path / "run"
+    assert main(["simulate", "--config", str(SHIPPED), "--out", str(out)]) == 0
+    assert {path.name for path in out.iterdir()} == {"metrics.json", "run.png", "timeseries.csv"}
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["verdict"]["verdict"] == "tracked"
+    assert metrics["tasks"]["grip"]["position_error_max_m"] < 1e-4
+    assert metrics["tasks"]["grip"]["angle_error_max_rad"] < 1e-3
+    assert metrics["limit_violation_samples"] == 0
+    rows = (out / "timeseries.csv").read_text().splitlines()
+    assert len(rows) == 1 + 1001
+    assert "Verdict: tracked" in capsys.readouterr().out
+
+
+def test_pyclik_simulate_refuses_a_single_arm_flag_on_a_file_of_tasks(
+    tmp_path: Path, capsys: Any
+) -> None:
+    argv = ["simulate", "--config", str(SHIPPED), "--out", str(tmp_path / "x"), "--arm", "left"]
+    assert main(argv) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("pyclik: error: --arm: has no effect on a file of tasks")
+    assert "\n" not in error
+
+
+def test_pyclik_simulate_takes_the_rate_and_time_flags(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    argv = ["simulate", "--config", str(SHIPPED), "--out", str(out), "--time", "0.5"]
+    assert main([*argv, "--rate", "200"]) == 0
+    assert len((out / "timeseries.csv").read_text().splitlines()) == 1 + 101
