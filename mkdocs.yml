@@ -61,6 +61,7 @@ nav:
       - Tuning: guides/tuning.md
   - File formats:
       - Simulation files: formats/simulation.md
+      - Tasks on a tree: formats/tasks.md
       - Model files: formats/model.md
       - Motion files: formats/motion.md
       - Arms files: formats/arms.md

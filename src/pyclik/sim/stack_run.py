@@ -383,13 +383,12 @@ class StackSummary:
                 f"|v| reached {self.speed_ratio_max:.3g} × the divergence speed of a joint"
             )
         judged = [
-            (c, channel)
+            (c, channel, channel.tolerance)
             for c, channel in enumerate(layout.channels)
             if channel.tolerance is not None
         ]
-        for c, channel in judged:
-            assert channel.tolerance is not None  # judged holds only channels with one
-            floor = ERROR_GROWTH * max(self.early_error[c], channel.tolerance)
+        for c, channel, tolerance in judged:
+            floor = ERROR_GROWTH * max(self.early_error[c], tolerance)
             if self.late_error[c] > floor:
                 diverged.append(
                     f"task {channel.task!r}: its {channel.quantity} error grew from "
@@ -399,13 +398,12 @@ class StackSummary:
         if diverged:
             return RunVerdict(Verdict.DIVERGED, tuple(diverged))
         missed = []
-        for c, channel in judged:
-            assert channel.tolerance is not None
-            if self.error_max[c] > channel.tolerance:
+        for c, channel, tolerance in judged:
+            if self.error_max[c] > tolerance:
                 missed.append(
                     f"task {channel.task!r}: {channel.quantity} error up to "
                     f"{self.error_max[c]:.3g} {channel.unit} at t = {self.error_max_time[c]:g} s "
-                    f"(tracked: ≤ {channel.tolerance:g} {channel.unit})"
+                    f"(tracked: ≤ {tolerance:g} {channel.unit})"
                 )
         for k, scale in enumerate(self.scale_min):
             if scale < 1.0:
@@ -580,16 +578,16 @@ def simulate_stack_to_csv(
     :data:`FIGURE_SAMPLES`).
 
     Args:
-        stack: As :func:`simulate_stack`, and so the other arguments but these:
-        path: The CSV file to write.
-        q0: Initial configuration.
-        solver: The solver.
-        plant: The plant.
+        stack: The tasks and limits.
+        path: The CSV file to write (:meth:`StackLayout.csv_header`'s columns).
+        q0: Initial configuration (n_q,), default the tree's neutral one.
+        solver: As :func:`simulate_stack`.
+        plant: As :func:`simulate_stack`.
         rate_hz: Control rate [Hz].
-        duration: Simulated time [s].
+        duration: Simulated time [s], default the longest trajectory of a task.
         engine: One of :data:`ENGINES`.
         label: The run's name.
-        chunk_steps: Steps per chunk.
+        chunk_steps: Steps per chunk, >= 1.
         progress: Called with (steps done, steps in all) after each chunk.
 
     Raises:
