@@ -29,7 +29,18 @@ RANKS = (
 )
 RANK = {part: rank for rank, parts in enumerate(RANKS) for part in parts}
 CORE_LAYERS = ("geometry", "robot", "trajectory", "control", "tasks", "limits", "stack", "sim")
-FRONT_ENDS = ("paper", "tuning", "plotting", "config", "cli", "output", "ros", "stress", "view")
+FRONT_ENDS = (
+    "paper",
+    "tuning",
+    "plotting",
+    "config",
+    "cli",
+    "output",
+    "ros",
+    "stress",
+    "stress_stack",
+    "view",
+)
 
 
 def imported_modules(path: Path) -> set[str]:

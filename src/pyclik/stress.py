@@ -241,7 +241,8 @@ class StressReport:
         return "\n".join(lines)
 
 
-def _log_uniform(rng: np.random.Generator, bounds: tuple[float, float], size: int) -> FloatArray:
+def log_uniform(rng: np.random.Generator, bounds: tuple[float, float], size: int) -> FloatArray:
+    """``size`` draws whose logarithm is uniform between those of ``bounds`` (both > 0)."""
     low, high = np.log10(bounds[0]), np.log10(bounds[1])
     result: FloatArray = 10.0 ** rng.uniform(low, high, size)
     return result
@@ -256,12 +257,12 @@ def _random_chain(rng: np.random.Generator, arm: SerialChain) -> SerialChain:
     n = arm.dof
     wide = rng.random() < 0.5
     centre = rng.uniform(-0.3, 0.3, n) if wide else rng.uniform(-1.5, 1.5, n)
-    width = _log_uniform(rng, (math.pi, 2.0 * math.pi) if wide else (1e-3, 2.0 * math.pi), n)
+    width = log_uniform(rng, (math.pi, 2.0 * math.pi) if wide else (1e-3, 2.0 * math.pi), n)
     free = rng.random(n) < 0.1
     lower = np.where(free, -np.inf, centre - width / 2.0)
     upper = np.where(free, np.inf, centre + width / 2.0)
     return arm.with_limits(
-        lower=lower, upper=upper, velocity_limits=_log_uniform(rng, (0.2, 5.0), n)
+        lower=lower, upper=upper, velocity_limits=log_uniform(rng, (0.2, 5.0), n)
     )
 
 
@@ -315,25 +316,25 @@ def _random_trajectory(
 
 
 def _random_controller(rng: np.random.Generator, chain: SerialChain, dt: float) -> ClikController:
-    gains = np.repeat(_log_uniform(rng, GAIN_DT_RANGE, 2) / dt, 3)
+    gains = np.repeat(log_uniform(rng, GAIN_DT_RANGE, 2) / dt, 3)
     objectives: list[Objective] = []
     pick = rng.random()
     if pick < 0.2:
-        objectives.append(Manipulability(float(_log_uniform(rng, (1e-2, 10.0), 1)[0])))
+        objectives.append(Manipulability(float(log_uniform(rng, (1e-2, 10.0), 1)[0])))
     elif pick < 0.4 and np.all(np.isfinite(chain.lower)) and np.all(np.isfinite(chain.upper)):
-        gain = float(_log_uniform(rng, (1e-4, 1e-1), 1)[0])
+        gain = float(log_uniform(rng, (1e-4, 1e-1), 1)[0])
         objectives.append(JointLimitAvoidance.from_chain(chain, gain))
     return ClikController(
         chain,
         solver="sns",
         gains=gains,
-        damping_sq=float(_log_uniform(rng, (1e-6, 1e-1), 1)[0]),
+        damping_sq=float(log_uniform(rng, (1e-6, 1e-1), 1)[0]),
         objectives=objectives,
         priorities=PRIORITIES[int(rng.integers(len(PRIORITIES)))],
         acceleration_limit=(
-            float(_log_uniform(rng, (1.0, 300.0), 1)[0]) if rng.random() < 0.5 else None
+            float(log_uniform(rng, (1.0, 300.0), 1)[0]) if rng.random() < 0.5 else None
         ),
-        damping_threshold=float(_log_uniform(rng, (1e-3, 1e-1), 1)[0]),
+        damping_threshold=float(log_uniform(rng, (1e-3, 1e-1), 1)[0]),
     )
 
 
@@ -368,9 +369,7 @@ def stress_suite(
     verdicts = dict.fromkeys((str(v) for v in Verdict), 0)
     batch_time = 0.0
     sizes = np.full(groups, runs // groups) + (np.arange(groups) < runs % groups)
-    for group, (size, dt) in enumerate(
-        zip(sizes, _log_uniform(rng, DT_RANGE, groups), strict=True)
-    ):
+    for group, (size, dt) in enumerate(zip(sizes, log_uniform(rng, DT_RANGE, groups), strict=True)):
         if progress is not None:
             progress(f"group {group + 1}/{groups}: {size} runs, dt = {dt * 1e3:.2f} ms")
         duration = (steps - 0.5) * dt
@@ -548,7 +547,7 @@ def _check_limits(
 def _lagging_plants(rng: np.random.Generator, count: int) -> list[Plant]:
     """Servos of :data:`SERVO_BANDWIDTHS`, half behind a delay of 1 to MAX_DELAY_STEPS."""
     plants: list[Plant] = []
-    for bandwidth in _log_uniform(rng, SERVO_BANDWIDTHS, count):
+    for bandwidth in log_uniform(rng, SERVO_BANDWIDTHS, count):
         servo = FirstOrderServoPlant(float(bandwidth))
         delayed = rng.random() < 0.5
         delay = int(rng.integers(1, MAX_DELAY_STEPS + 1))
