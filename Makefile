@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded lint typecheck unit browser docs bench bench-ik stress fuzz clean
+.PHONY: demo test test-loaded lint typecheck unit browser docs bench bench-ik bench-tasks stress stress-tasks fuzz clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -42,9 +42,19 @@ bench: $(VENV)/.installed-bench
 bench-ik: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_ik.py
 
+# Stacks on trees against pink and mink, the same problems in one run (the dual-arm humanoid
+# and the Panda); writes its tables into docs/benchmarks.md.
+bench-tasks: $(VENV)/.installed-bench
+	$(BIN)/python benchmarks/bench_tasks.py
+
 # The full stress suite (10,000 random SNS runs) and SNS batch throughput; make test runs 1,000.
 stress: $(VENV)/.installed-base
 	$(BIN)/python -m pyclik.stress --runs 10000 --throughput
+
+# 10,000 random stacks on the humanoid, Talos's arms and the Panda, SNS and QP, through the
+# compiled stack step (make test runs 1,000); Talos and the Panda come from example-robot-data.
+stress-tasks: $(VENV)/.installed-dev
+	$(BIN)/python -m pyclik.stress_stack --runs 10000
 
 # Thousands of seeded mutations of valid files and flags through the CLI (make test runs 300):
 # every case must end in exit 0 with finite outputs, 1 with a verdict, or 2 with one line.

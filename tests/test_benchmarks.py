@@ -84,3 +84,33 @@ def test_stack_benchmark_prints_the_dual_arm_step_beside_the_single_arm() -> Non
     agreement = re.search(r"compiled step vs numpy reference: (\S+) rad/s", out)
     assert agreement is not None
     assert float(agreement.group(1)) < 1e-10
+
+
+TASKS = SCRIPT.parent / "bench_tasks.py"
+
+
+def test_tasks_benchmark_writes_both_problems_between_the_markers(tmp_path: Path) -> None:
+    page = tmp_path / "benchmarks.md"
+    page.write_text(
+        "# Benchmarks\n\n<!-- bench_tasks: begin -->\nold\n<!-- bench_tasks: end -->\nafter\n"
+    )
+    result = subprocess.run(
+        [sys.executable, str(TASKS), "--targets", "1", "--steps", "20", "--docs", str(page)],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=900,
+    )
+    written = page.read_text()
+    assert "old" not in written
+    assert written.endswith("<!-- bench_tasks: end -->\nafter\n")
+    table = written.split("<!-- bench_tasks: begin -->")[1].split("<!-- bench_tasks: end -->")[0]
+    assert table.strip() in result.stdout
+    assert "`python benchmarks/bench_tasks.py --targets 1 --steps 20" in table
+    for problem in ("dual arm: humanoid, 14 joints", "Panda, 7 joints"):
+        assert f"| {problem} |" in table, problem
+    for library in ("pyclik SNS", "pyclik QP", "pink", "mink"):
+        rows = re.findall(rf"\| {library} \| (\d+\.\d) µs \|.*\| (\d+) / (\d+) \|", table)
+        assert len(rows) == 2, library  # one per problem
+        assert all(row[1:] == ("0", "0") for row in rows), library  # no sample past a limit
+    assert re.search(r"\| pyclik SNS, numba loop \| \d+\.\d µs \|", table)
