@@ -287,7 +287,6 @@ def pyclik_library(problem: Problem, solver: str) -> Library:
     """:class:`CompiledStack` with ``solver`` (SNS: its default λ²_max; QP: δ = 1e-12)."""
     stack, goals = _stack(problem, QP_DAMPING if solver == "qp" else DEFAULT_MAX_DAMPING_SQ)
     compiled = CompiledStack(stack, solver=solver)
-    previous = np.zeros(problem.tree.n_v)
 
     def set_targets(poses: list[FloatArray]) -> None:
         for goal, pose in zip(goals, poses, strict=True):
@@ -295,7 +294,7 @@ def pyclik_library(problem: Problem, solver: str) -> Library:
         compiled.refresh()
 
     def solve(q: FloatArray) -> FloatArray:
-        return compiled.step(q, DT, previous)
+        return compiled.step(q, DT)
 
     loop = (lambda q: loop_us(compiled, q)) if solver == "sns" else None
     return Library(f"pyclik {solver.upper()}", set_targets, solve, loop)

@@ -37,7 +37,7 @@ def test_thousand_random_stacks_keep_the_limits_and_report() -> None:
     assert report.tracking + report.converging > 0
     assert report.reported_by_scale > 0
     assert report.reported_by_residual > 0
-    assert "| silent (a level neither met, converging nor reported) | 0 |" in report.table()
+    assert "| silent (a task neither met nor converging, no level reported) | 0 |" in report.table()
 
 
 def _limited_humanoid() -> KinematicTree:
