@@ -38,6 +38,7 @@ FRONT_ENDS = (
     "output",
     "ros",
     "stress",
+    "stress_stack",
     "view",
     "warmup",
 )
