@@ -234,7 +234,6 @@ def _simulate(args: argparse.Namespace) -> int:
     from pyclik.config import build_simulation
     from pyclik.files import read_yaml
     from pyclik.plotting import plot_run
-    from pyclik.sim.checks import preflight
     from pyclik.sim.verdict import Verdict
 
     data: Any = read_yaml(Path(args.config)) if args.config else {}
@@ -255,8 +254,7 @@ def _simulate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     check_folder(out)
     setup = build_simulation(data, source)
-    for warning in preflight(setup.controller, setup.trajectory, setup.q0, setup.rate_hz):
-        print(f"pyclik: warning: {warning}", file=sys.stderr)
+    # The run's own checks (pyclik.sim.checks) warn before it starts, as from Python.
     with _simulation_view(setup, args) as live:
         started = time.perf_counter()
         with replace_folder(out) as staging:

@@ -56,3 +56,34 @@ class SafetyError(PyclikError):
     For instance a joint state with missing, non-finite or out-of-range joints, or a motion
     whose start is far from the measured pose. The message names what was refused and why.
     """
+
+
+class PreflightError(InvalidInputError):
+    """A run refused before it started, by ``strict=True``, for what its checks found.
+
+    The message lists every warning of :func:`pyclik.sim.checks.preflight`.
+    """
+
+
+class PyclikWarning(UserWarning):
+    """Base class of every warning issued by pyclik, for ``warnings.filterwarnings``."""
+
+
+class PreflightWarning(PyclikWarning):
+    """A run's settings will not do what they look like (:mod:`pyclik.sim.checks`)."""
+
+
+class GainWarning(PreflightWarning):
+    """``K_p·dt`` is too high for the control rate: the discrete loop overshoots or diverges."""
+
+
+class StartOutsideLimitsWarning(PreflightWarning):
+    """A joint of the start configuration q0 is past its position limits."""
+
+
+class FarStartWarning(PreflightWarning):
+    """The trajectory does not start at the tool's pose at q0."""
+
+
+class NoVelocityLimitWarning(PreflightWarning):
+    """A hard solver without velocity limits drives a plant whose joints lag their references."""

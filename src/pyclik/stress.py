@@ -401,6 +401,7 @@ def stress_suite(
             starts,
             rate_hz=1.0 / float(dt),
             duration=duration,
+            checks=False,  # random settings, bad ones on purpose
         )
         batch_time += time.perf_counter() - tic
         _check(batch.metrics, controllers, starts, batch.time.size, float(dt), counts)
@@ -416,6 +417,7 @@ def stress_suite(
             plants=_lagging_plants(plant_rng, len(controllers[again])),
             rate_hz=1.0 / float(dt),
             duration=duration,
+            checks=False,
         )
         batch_time += time.perf_counter() - tic
         _check_limits(lagged.metrics, controllers[again], starts[again], counts)

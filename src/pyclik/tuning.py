@@ -279,9 +279,11 @@ def tune(
         for start in range(0, len(parameters), chunk):
             part = parameters[start : start + chunk]
             controllers = [make_controller(*p) for p in part]
-            parts.append(
-                simulate_batch(controllers, trajectory, q0, plants=plant, rate_hz=rate_hz).metrics
+            # The search tries gains too high for the rate on purpose: no warning for them.
+            batch = simulate_batch(
+                controllers, trajectory, q0, plants=plant, rate_hz=rate_hz, checks=False
             )
+            parts.append(batch.metrics)
             done += len(part)
             if progress:
                 progress(done, total)

@@ -51,5 +51,8 @@ def theta1_floor(
             )
         )
         starts.append(run.joint_positions[int(np.argmin(np.abs(run.time - t)))])
-    batch = simulate_batch([walk_down] * len(times), holds, np.array(starts), record=True)
+    # Each start is where the soft run was, past θ1's limit on purpose: no warning for it.
+    batch = simulate_batch(
+        [walk_down] * len(times), holds, np.array(starts), record=True, checks=False
+    )
     return [(t, float(batch.run(i).joint_positions[-1, 0])) for i, t in enumerate(times)]

@@ -46,6 +46,7 @@ from pyclik.control.controller import ClikController
 from pyclik.control.objectives import Manipulability
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.robot.chain import SerialChain
+from pyclik.sim.checks import issue, merge_runs, preflight
 from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.sim.simulation import (
     DEFAULT_RATE_HZ,
@@ -828,6 +829,8 @@ def simulate_batch(
     record: bool = False,
     labels: Sequence[str] | None = None,
     kernel_min_runs: int = KERNEL_MIN_RUNS,
+    strict: bool = False,
+    checks: bool = True,
 ) -> BatchResult:
     """Run ``len(controllers)`` closed-loop simulations at once, as ``simulate`` runs one.
 
@@ -844,11 +847,20 @@ def simulate_batch(
         kernel_min_runs: Batches of at least this many runs go through the compiled
             ``prange`` kernel, smaller ones over threads (:data:`KERNEL_MIN_RUNS`); both
             give the same results bit for bit.
+        strict: Refuse the batch if the checks before it warn of a run
+            (:mod:`pyclik.sim.checks`).
+        checks: Run those checks; ``False`` for a search that tries such settings on
+            purpose (``pyclik tune``'s random gains).
 
     Returns:
         Per-run metrics and, with ``record``, the time series.
 
+    Warns:
+        PreflightWarning: For each thing the checks found, once for all the runs it
+            concerns, which it names.
+
     Raises:
+        PreflightError: ``strict`` and a check found something; nothing ran.
         InvalidInputError: On no controllers, mismatched joint counts or sequence lengths,
             a bad ``q0``, rate, duration or ``kernel_min_runs``, or an unsupported
             objective or plant.
@@ -917,6 +929,17 @@ def simulate_batch(
             starts[i] = controller.chain.check_configuration(row, f"q0[{i}]")
     plant_list = _per_run("plants", IdealPlant() if plants is None else plants, runs)
     models = [plant_model(plant, dt, i) for i, plant in enumerate(plant_list)]  # type: ignore[arg-type]
+    run_labels = tuple(labels) if labels is not None else tuple(f"run{i}" for i in range(runs))
+    if len(run_labels) != runs:
+        raise InvalidInputError(f"labels: expected one per run ({runs}), got {len(run_labels)}")
+    if checks:
+        found = [
+            (label, preflight(controller, trajectory, start, rate_hz, plant))  # type: ignore[arg-type]
+            for label, controller, trajectory, start, plant in zip(
+                run_labels, controllers, trajectory_list, starts, plant_list, strict=True
+            )
+        ]
+        issue(merge_runs(found), "simulate_batch", strict=strict, stacklevel=1)
     decay = np.array([model[0] for model in models])
     delay = np.array([model[1] for model in models], dtype=np.int64)
     settings = np.array([pack_settings(controller) for controller in controllers])
@@ -966,7 +989,7 @@ def simulate_batch(
     )
     return BatchResult(
         controllers=tuple(controllers),
-        labels=tuple(labels) if labels is not None else tuple(f"run{i}" for i in range(runs)),
+        labels=run_labels,
         time=time,
         metrics=BatchMetrics.from_summary(summary, steps, verdicts),
         verdicts=verdicts,

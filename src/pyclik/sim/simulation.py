@@ -15,6 +15,7 @@ import orjson
 
 from pyclik.control.controller import ClikController
 from pyclik.geometry.rotations import euler_zyx, so3_log_many, wrap_angle
+from pyclik.sim.checks import check_run
 from pyclik.sim.plants import IdealPlant, Plant
 from pyclik.sim.verdict import Evidence, RunVerdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
@@ -434,6 +435,7 @@ def simulate(
     rate_hz: float = DEFAULT_RATE_HZ,
     duration: float | None = None,
     label: str = "run",
+    strict: bool = False,
 ) -> SimulationResult:
     """Run the controller along ``trajectory`` at a fixed rate.
 
@@ -452,19 +454,27 @@ def simulate(
         rate_hz: Control rate [Hz], default 100.
         duration: Simulated time [s], default the trajectory's duration.
         label: Name of the run, kept in the result.
+        strict: Refuse a run that the checks before it warn of (:mod:`pyclik.sim.checks`:
+            K_p·dt, q0 outside a limit, a far start, no velocity limit behind servos).
 
     Returns:
         The time series at ``t_k = k / rate`` for every ``t_k ≤ duration``, that is
         ``⌊duration·rate⌋ + 1`` samples.
 
+    Warns:
+        PreflightWarning: For each thing the checks before the run found (a subclass per
+            check, :mod:`pyclik.errors`).
+
     Raises:
         InvalidInputError: On a bad ``q0``, rate or duration.
+        PreflightError: ``strict`` and a check before the run found something; nothing ran.
         UnreachableError: A desired position lies beyond the chain's reach; nothing ran.
         NumericalError: The controller produced a non-finite command.
     """
     chain = controller.chain
     q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
     time = sample_times(trajectory.duration if duration is None else duration, rate_hz)
+    check_run(controller, trajectory, q, rate_hz, plant, label=label, strict=strict)
     dt = 1.0 / rate_hz
     steps = time.shape[0]
     plant = plant or IdealPlant()

@@ -29,6 +29,7 @@ from pyclik.sim.batch import (
     run_steps,
     writable_kinematics,
 )
+from pyclik.sim.checks import check_run
 from pyclik.sim.plants import IdealPlant, Plant
 from pyclik.sim.simulation import (
     DEFAULT_RATE_HZ,
@@ -89,6 +90,7 @@ def simulate_to_csv(
     chunk_steps: int = CHUNK_STEPS,
     progress: Callable[[int, int], None] | None = None,
     on_chunk: Callable[[SimulationResult], None] | None = None,
+    strict: bool = False,
 ) -> StreamedRun:
     """Run ``simulate``'s loop on the compiled step and write its CSV to ``path`` as it goes.
 
@@ -109,15 +111,21 @@ def simulate_to_csv(
         progress: Called with (steps done, steps in all) after each chunk.
         on_chunk: Called with each chunk's samples as soon as they are computed (the live
             view of ``pyclik simulate --view``).
+        strict: Refuse a run that the checks before it warn of (:mod:`pyclik.sim.checks`).
+
+    Warns:
+        PreflightWarning: For each thing the checks before the run found.
 
     Raises:
         InvalidInputError: On a bad ``q0``, rate, duration or plant.
+        PreflightError: ``strict`` and a check found something; nothing ran.
         UnreachableError: A desired position lies beyond the chain's reach; nothing ran.
         NumericalError: θ̇ became non-finite.
     """
     chain = controller.chain
     q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
     time = sample_times(trajectory.duration if duration is None else duration, rate_hz)
+    check_run(controller, trajectory, q, rate_hz, plant, label=label, strict=strict)
     dt = 1.0 / rate_hz
     steps = time.shape[0]
     chunks = [time[k : k + chunk_steps] for k in range(0, steps, chunk_steps)]

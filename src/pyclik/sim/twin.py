@@ -17,6 +17,7 @@ import numpy as np
 from pyclik.control.compiled import DIAGNOSTICS_SIZE, CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.sim.batch import recorded_result
+from pyclik.sim.checks import check_run
 from pyclik.sim.mujoco_plant import MujocoPlant, overshoot
 from pyclik.sim.simulation import DEFAULT_RATE_HZ, SimulationResult
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
@@ -115,6 +116,7 @@ def simulate_physics(
     rate_hz: float = DEFAULT_RATE_HZ,
     duration: float | None = None,
     label: str = "run",
+    strict: bool = False,
 ) -> PhysicsRun:
     """Run the compiled CLIK step at ``rate_hz`` on ``plant``.
 
@@ -129,9 +131,14 @@ def simulate_physics(
         rate_hz: Control rate [Hz], default 100.
         duration: Simulated time [s], default the trajectory's duration.
         label: Name of the run.
+        strict: Refuse a run that the checks before it warn of (:mod:`pyclik.sim.checks`).
+
+    Warns:
+        PreflightWarning: For each thing the checks before the run found.
 
     Raises:
         InvalidInputError: A bad ``q0``, rate or duration.
+        PreflightError: ``strict`` and a check found something; nothing ran.
         UnreachableError: A desired position lies beyond the chain's reach.
         NumericalError: θ̇ or the physics became non-finite.
     """
@@ -139,6 +146,7 @@ def simulate_physics(
     compiled = CompiledController(controller)
     q = chain.check_configuration(np.zeros(chain.dof) if q0 is None else q0, "q0")
     time = sample_times(trajectory.duration if duration is None else duration, rate_hz)
+    check_run(controller, trajectory, q, rate_hz, plant, label=label, strict=strict)
     dt = 1.0 / rate_hz
     desired = trajectory.sample_many(time)
     check_reachable(chain, time, desired.positions)
