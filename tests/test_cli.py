@@ -71,7 +71,9 @@ def test_simulate_with_sns_and_priorities(tmp_path: Path) -> None:
 
 def test_mujoco_plant_runs_the_physics_twin_and_records_its_torques(tmp_path: Path) -> None:
     argv = ["simulate", "--plant", "mujoco", "--bandwidth", "20", "--duration", "1"]
-    assert main([*argv, "--out", str(tmp_path)]) == 0
+    # The ellipse in 1 s is more than 20 rad/s servos follow within 1 cm: degraded, exit 1.
+    assert main([*argv, "--out", str(tmp_path)]) == 1
+    assert main([*argv, "--out", str(tmp_path), "--keep-going"]) == 0
     record = json.loads((tmp_path / "metrics.json").read_text())
     assert record["configuration"]["resolved"]["plant"].startswith("MujocoPlant(")
     assert "bandwidth=20 rad/s" in record["configuration"]["resolved"]["plant"]
@@ -655,3 +657,26 @@ def test_an_infinite_limit_is_written_as_standard_json_and_read_back(tmp_path: P
     assert record["configuration"]["settings"]["model"]["velocity_limits"] == "inf"
     # The settings rebuild the run's model, as pyclik animate and view do.
     assert main(["animate", str(out), "--out", str(tmp_path / "still.png")]) == 0
+
+
+def test_set2_under_hard_limits_is_limited_and_exits_0_a_crossed_limit_degraded_and_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    limit = ["--limit", "joint1=0:0.05"]
+    hard = ["--solver", "sns", "--priority", "position,orientation", "--velocity-limit", "1"]
+    assert main(["simulate", "--out", str(tmp_path / "hard"), *limit, *hard]) == 0
+    out = capsys.readouterr().out
+    assert "Verdict: limited" in out
+    assert "orientation (level 2 of 2) gave way to the limits: scaled down to 0.1" in out
+    assert "position and every limit held" in out
+    verdict = json.loads((tmp_path / "hard" / "metrics.json").read_text())["verdict"]
+    assert verdict["verdict"] == "limited"
+    assert list(verdict["gave_way"]) == ["orientation"]
+    # The soft method lets θ1 leave [0, 0.05] rad: a run that did not track exits 1.
+    soft = ["simulate", "--out", str(tmp_path / "soft"), *limit]
+    argv = [*soft, "--objective", "joint_limits", "--beta", "0.5"]
+    assert main(argv) == 1
+    out = capsys.readouterr().out
+    assert "Verdict: degraded" in out
+    assert "samples past a position limit" in out
+    assert main([*argv, "--keep-going"]) == 0

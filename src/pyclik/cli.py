@@ -234,7 +234,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from pyclik.config import build_simulation
     from pyclik.files import read_yaml
     from pyclik.plotting import plot_run
-    from pyclik.sim.verdict import Verdict
+    from pyclik.sim.verdict import PASSING
 
     data: Any = read_yaml(Path(args.config)) if args.config else {}
     source = args.config or "<command line>"
@@ -298,7 +298,7 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
         if live is not None:
             _replay_finished(live, setup, run)
-    failed = verdict.verdict in (Verdict.DIVERGED, Verdict.STALLED)
+    failed = verdict.verdict not in PASSING
     return 1 if failed and not args.keep_going else 0
 
 
@@ -1061,7 +1061,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--keep-going",
         action="store_true",
-        help="exit 0 even when the run diverged or stalled at a singularity",
+        help="exit 0 even when the run was degraded, diverged or stalled at a singularity",
     )
     sim.add_argument("--timing", choices=("linear", "quintic"), help="time scaling")
     sim.add_argument("--rate", type=float, help="control rate [Hz]")
@@ -1230,8 +1230,9 @@ def _let_go_of_stdout() -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pyclik`` console script; returns the exit status.
 
-    0 on success; 1 for a simulated run that diverged or stalled (unless ``--keep-going``)
-    or an ``ik`` target with no solution found;
+    0 on success; 1 for a simulated run whose verdict is degraded, diverged or stalled
+    (unless ``--keep-going``; tracked and limited pass) or an ``ik`` target with no
+    solution found;
     2 for every error, as one line on stderr, a full disk (or stdout on one) included;
     130 on Ctrl-C, 143 on SIGTERM, 129 on SIGHUP (128 + the signal), each after removing the
     command's temporary files; 141 when stdout was closed (``pyclik … | head``). None of

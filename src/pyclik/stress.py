@@ -162,8 +162,9 @@ class StressReport:
         acceleration_yielded: Of those with an acceleration limit, runs that exceeded it
             on the way back inside (the box's order: position first).
         verdicts: Runs per verdict of :func:`pyclik.sim.verdict.judge` (tracked,
-            degraded, stalled, diverged), for information: the verdicts judge the whole run
-            against fixed tolerances, the properties above judge what the solver did.
+            limited, degraded, diverged, stalled), for information: the verdicts judge the
+            whole run against fixed tolerances, the properties above judge what the solver
+            did.
         batch_time: Wall time in ``simulate_batch`` [s].
         wall_time: Wall time of the whole suite, drawing included [s].
     """

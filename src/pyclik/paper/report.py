@@ -209,6 +209,7 @@ def _hard_json(result: Reproduction) -> dict[str, object]:
                 "position_error_max_m": m.position_error_max,
                 "angle_error_max_rad": m.angle_error_max,
                 "floor_factor": _factor(result.tradeoff, run),
+                "verdict": run.verdict().to_dict(),
             }
         )
     return {
@@ -219,6 +220,13 @@ def _hard_json(result: Reproduction) -> dict[str, object]:
             {**asdict(goal), "met": goal.met, "excess": goal.excess} for goal in _goals(result)
         ],
     }
+
+
+def _verdict_cell(run: SimulationResult) -> str:
+    """A run's verdict for a table cell, with the levels that gave way and their scales."""
+    verdict = run.verdict()
+    gave_way = ", ".join(f"{name} at {scale:.3g}" for name, scale in verdict.gave_way.items())
+    return f"{verdict.verdict} ({gave_way})" if gave_way else str(verdict.verdict)
 
 
 def hard_section(result: Reproduction) -> list[str]:
@@ -238,8 +246,8 @@ def hard_section(result: Reproduction) -> list[str]:
         "the paper's eq. (6)-(7); their numbers are those above.",
         "",
         "| run | samples outside | θ1 range [rad] | max ǀθ̇ǀ [rad/s] | pos. max [m] | "
-        "geodesic max [rad] | × floor |",
-        "|---|---|---|---|---|---|---|",
+        "geodesic max [rad] | × floor | verdict |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for _, label, run in _hard_rows(result):
         m = run.metrics()
@@ -247,9 +255,16 @@ def hard_section(result: Reproduction) -> list[str]:
         lines.append(
             f"| {label} | {m.limit_violation_samples} | {span(run.joint_positions[:, 0])} | "
             f"{m.max_joint_speed:.3f} | {m.position_error_max:.3e} | {m.angle_error_max:.3e} | "
-            f"{'–' if factor is None else f'{factor:.3g}'} |"
+            f"{'–' if factor is None else f'{factor:.3g}'} | {_verdict_cell(run)} |"
         )
-    lines.append("")
+    lines += [
+        "",
+        "The verdicts are pyclik.sim.verdict's: *limited* where the limits made a lower "
+        "priority level give way (its smallest scale given) while the higher levels and "
+        "every limit held, as a hard-limit method should; *degraded* where a task was "
+        "missed that the limits did not account for, or a limit was crossed.",
+        "",
+    ]
     if HARD_WEIGHTED not in result.runs:
         lines += [
             "The weighted QP did not run: daqp is not installed (`pip install pyclik[qp]`).",

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import IntEnum
@@ -52,6 +52,8 @@ from pyclik.sim.simulation import (
     DEFAULT_RATE_HZ,
     LIMIT_TOLERANCE,
     SimulationResult,
+    named_scales,
+    scaled_levels,
 )
 from pyclik.sim.verdict import Evidence, RunVerdict, Verdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory
@@ -77,22 +79,23 @@ class Summary(IntEnum):
     LATE_DISTANCE = 12
     SPEED_RATIO_MAX = 13
     WORST_STEP = 14
-    TASK_SCALE_MIN = 15
-    WORST_SPEED_EXCESS = 16
-    WORST_ACCELERATION_EXCESS = 17
-    WORST_EXCESS_GROWTH = 18
-    SCALED_STEPS = 19
-    DROPPED_STEPS = 20
-    LAST_SCALED_STEP = 21
-    FINAL_POSITION_ERROR = 22
-    FINAL_ANGLE_ERROR = 23
-    DAMPED_STEPS = 24
-    LAST_DAMPED_STEP = 25
-    LATE_ANGLE = 26
-    WORST_INSIDE_ACCELERATION_EXCESS = 27
+    WORST_SPEED_EXCESS = 15
+    WORST_ACCELERATION_EXCESS = 16
+    WORST_EXCESS_GROWTH = 17
+    SCALED_STEPS = 18
+    DROPPED_STEPS = 19
+    LAST_SCALED_STEP = 20
+    FINAL_POSITION_ERROR = 21
+    FINAL_ANGLE_ERROR = 22
+    DAMPED_STEPS = 23
+    LAST_DAMPED_STEP = 24
+    LATE_ANGLE = 25
+    WORST_INSIDE_ACCELERATION_EXCESS = 26
+    LEVEL_SCALE_MIN = 27
+    """The smallest scale of each SNS priority level: MAX_LEVELS entries, 1 past the levels."""
 
 
-_SUMMARY_SIZE = 28
+_SUMMARY_SIZE = Summary.LEVEL_SCALE_MIN + MAX_LEVELS
 
 _SOFT = float(HardSolver.NONE)
 """:attr:`Hard.SOLVER` of a soft solver, as the float the kernel compares it with."""
@@ -114,11 +117,11 @@ docs/design/measured-choices.md.
 
 
 def fresh_summary(runs: int) -> FloatArray:
-    """Accumulators of ``runs`` runs before their first step, (runs, 28)."""
+    """Accumulators of ``runs`` runs before their first step, (runs, :class:`Summary`'s size)."""
     summary = np.zeros((runs, _SUMMARY_SIZE))
     summary[:, Summary.MANIPULABILITY_MIN] = np.inf
     summary[:, Summary.DIVERGED_AT] = -1.0
-    summary[:, Summary.TASK_SCALE_MIN] = 1.0
+    summary[:, Summary.LEVEL_SCALE_MIN :] = 1.0
     summary[:, Summary.WORST_SPEED_EXCESS] = -np.inf
     summary[:, Summary.WORST_ACCELERATION_EXCESS] = -np.inf
     summary[:, Summary.WORST_EXCESS_GROWTH] = -np.inf
@@ -255,9 +258,8 @@ def run_steps(
             copy_vector(diagnostics, recorded_diagnostics[c])
         if sns:
             for level in range(levels):
-                summary[Summary.TASK_SCALE_MIN] = min(
-                    summary[Summary.TASK_SCALE_MIN], scales[level]
-                )
+                column = Summary.LEVEL_SCALE_MIN + level
+                summary[column] = min(summary[column], scales[level])
         error_sq = 0.0
         angle_sq = 0.0
         for a in range(3):
@@ -533,6 +535,9 @@ class BatchMetrics:
             step of the last tenth; −1 for none, (N,).
         task_scale_min: Smallest scale ``solver="sns"`` gave a task (1 for the other
             solvers), (N,).
+        task_scales: Smallest scale ``solver="sns"`` gave each priority level, in
+            priority order, 1 past a run's levels and for the other solvers,
+            (N, :data:`~pyclik.control.compiled.MAX_LEVELS`).
         worst_speed_excess: Largest ``|θ̇_j| − v_max,j`` over steps and joints [rad/s],
             negative when every limit is kept with room, (N,).
         worst_acceleration_excess: Largest ``|θ̇_k,j − θ̇_k−1,j|/dt − a_max,j`` over steps
@@ -583,6 +588,7 @@ class BatchMetrics:
     last_damped_step: np.ndarray
     late_distance_max: FloatArray
     late_angle_max: FloatArray
+    task_scales: FloatArray
 
     @classmethod
     def from_summary(
@@ -613,7 +619,7 @@ class BatchMetrics:
             worst_limit_excess=summary[:, Summary.WORST_LIMIT_EXCESS],
             velocity_violation_samples=count(Summary.VELOCITY_VIOLATION_SAMPLES),
             diverged_at=diverged_at.astype(np.int64),
-            task_scale_min=summary[:, Summary.TASK_SCALE_MIN],
+            task_scale_min=np.min(summary[:, Summary.LEVEL_SCALE_MIN :], axis=1),
             worst_speed_excess=summary[:, Summary.WORST_SPEED_EXCESS],
             worst_acceleration_excess=summary[:, Summary.WORST_ACCELERATION_EXCESS],
             worst_excess_growth=summary[:, Summary.WORST_EXCESS_GROWTH],
@@ -627,6 +633,7 @@ class BatchMetrics:
             last_damped_step=last_step(Summary.LAST_DAMPED_STEP),
             late_distance_max=summary[:, Summary.LATE_DISTANCE],
             late_angle_max=summary[:, Summary.LATE_ANGLE],
+            task_scales=summary[:, Summary.LEVEL_SCALE_MIN :],
         )
 
 
@@ -692,7 +699,7 @@ class BatchResult:
             diagnostics[index],
             positions,
             rotations,
-            float(self.metrics.task_scale_min[index]),
+            named_scales(scaled_levels(controller), self.metrics.task_scales[index]),
         )
 
 
@@ -706,12 +713,13 @@ def recorded_result(
     diagnostics: FloatArray,
     positions: FloatArray,
     rotations: FloatArray,
-    task_scale_min: float,
+    task_scales: Mapping[str, float],
 ) -> SimulationResult:
     """The :class:`~pyclik.sim.simulation.SimulationResult` of series :func:`run_steps` kept.
 
     The series: θ, references [rad] and θ̇ [rad/s], (K, n); diagnostics,
-    (K, DIAGNOSTICS_SIZE); the desired positions [m] and rotations, (K, 3) and (K, 3, 3).
+    (K, DIAGNOSTICS_SIZE); the desired positions [m] and rotations, (K, 3) and (K, 3, 3);
+    the smallest scale of each level (:func:`~pyclik.sim.simulation.scaled_levels`).
     """
     chain = controller.chain
     jacobians = _jacobians(*writable_kinematics(chain)[:3], q)
@@ -743,12 +751,13 @@ def recorded_result(
         manipulability=w,
         min_singular_values=sigma[:, -1],
         objective_values=np.column_stack(columns) if columns else np.empty((steps, 0)),
-        task_scale_min=task_scale_min,
+        task_scales=dict(task_scales),
     )
 
 
-def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evidence:
+def _evidence(row: FloatArray, controller: ClikController, worst_q: FloatArray) -> Evidence:
     """A run's :class:`~pyclik.sim.verdict.Evidence` from its accumulators."""
+    chain = controller.chain
     if np.isnan(row[Summary.POSITION_ERROR_MAX]):
         inf = math.inf
         return Evidence(False, inf, inf, inf, inf, inf, 0.0, 0, 0)
@@ -763,7 +772,7 @@ def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evide
         singular_value=float(np.linalg.svd(jacobian, compute_uv=False)[-1]),
         limit_violation_samples=int(row[Summary.LIMIT_VIOLATION_SAMPLES]),
         velocity_violation_samples=int(row[Summary.VELOCITY_VIOLATION_SAMPLES]),
-        task_scale_min=row[Summary.TASK_SCALE_MIN],
+        task_scales=named_scales(scaled_levels(controller), row[Summary.LEVEL_SCALE_MIN :]),
     )
 
 
@@ -984,7 +993,7 @@ def simulate_batch(
     )
     _run_batch(runs, batch, kernel_min_runs)
     verdicts = tuple(
-        judge(_evidence(row, controller.chain, q))
+        judge(_evidence(row, controller, q))
         for row, controller, q in zip(summary, controllers, worst_q, strict=True)
     )
     return BatchResult(

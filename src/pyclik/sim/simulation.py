@@ -5,8 +5,8 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass, replace
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -14,10 +14,18 @@ import numpy as np
 import orjson
 
 from pyclik.control.controller import ClikController
+from pyclik.control.solvers import SolverKind
 from pyclik.geometry.rotations import euler_zyx, so3_log_many, wrap_angle
 from pyclik.sim.checks import check_run
 from pyclik.sim.plants import IdealPlant, Plant
-from pyclik.sim.verdict import Evidence, RunVerdict, divergence_speeds, judge, tenth
+from pyclik.sim.verdict import (
+    Evidence,
+    RunVerdict,
+    divergence_speeds,
+    judge,
+    lowest_scales,
+    tenth,
+)
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.trajectory.sampling import check_reachable, sample_times
 from pyclik.typing import FloatArray
@@ -96,8 +104,9 @@ class SimulationResult:
         manipulability: w, (K,).
         min_singular_values: σ_min of J, (K,).
         objective_values: One column per secondary objective, (K, m).
-        task_scale_min: Smallest scale a hard solver (``"sns"``) gave a task along the run,
-            1 for the other solvers.
+        task_scales: The smallest scale SNS gave each priority level along the run, by
+            level name in priority order (:func:`scaled_levels`); empty for the other
+            solvers.
     """
 
     label: str
@@ -117,7 +126,12 @@ class SimulationResult:
     manipulability: FloatArray
     min_singular_values: FloatArray
     objective_values: FloatArray
-    task_scale_min: float = 1.0
+    task_scales: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def task_scale_min(self) -> float:
+        """The smallest scale SNS gave any priority level along the run, 1 without levels."""
+        return min(self.task_scales.values(), default=1.0)
 
     def rows(self, index: slice) -> SimulationResult:
         """The samples ``index`` picks, e.g. ``slice(0, None, 10)``, copied out of this result.
@@ -129,12 +143,12 @@ class SimulationResult:
 
     @classmethod
     def concatenate(cls, parts: Sequence[SimulationResult]) -> SimulationResult:
-        """Consecutive pieces of one run joined (label, chain and task scale of the first)."""
+        """Consecutive pieces of one run joined (label and chain of the first)."""
         series: dict[str, Any] = {
             name: np.concatenate([getattr(p, name) for p in parts]) for name in SERIES
         }
-        task_scale_min = min(part.task_scale_min for part in parts)
-        return replace(parts[0], **series, task_scale_min=task_scale_min)
+        task_scales = lowest_scales(*(part.task_scales for part in parts))
+        return replace(parts[0], **series, task_scales=task_scales)
 
     @property
     def position_error(self) -> FloatArray:
@@ -228,11 +242,11 @@ class SimulationResult:
             early_distance=float(np.max(distance, where=index < edge, initial=0.0)),
             late_distance=float(np.max(distance, where=index >= total - edge, initial=0.0)),
             speed_ratio_max=float(np.max(speed / divergence_speeds(self.velocity_limits))),
-            task_scale_min=self.task_scale_min,
+            task_scales=dict(self.task_scales),
         )
 
     def verdict(self) -> RunVerdict:
-        """Tracked, degraded, diverged or stalled, by the rules of :mod:`pyclik.sim.verdict`."""
+        """Tracked, limited, degraded, diverged or stalled (:mod:`pyclik.sim.verdict`)."""
         return judge(self.evidence())
 
     def write_csv(self, path: Path) -> None:
@@ -313,7 +327,7 @@ class RunSummary:
     early_distance: float
     late_distance: float
     speed_ratio_max: float
-    task_scale_min: float
+    task_scales: Mapping[str, float]
 
     def merge(self, later: RunSummary) -> RunSummary:
         """The summary of these rows followed by ``later``'s."""
@@ -342,7 +356,7 @@ class RunSummary:
             early_distance=max(self.early_distance, later.early_distance),
             late_distance=max(self.late_distance, later.late_distance),
             speed_ratio_max=max(self.speed_ratio_max, later.speed_ratio_max),
-            task_scale_min=min(self.task_scale_min, later.task_scale_min),
+            task_scales=lowest_scales(self.task_scales, later.task_scales),
         )
 
     def metrics(self) -> Metrics:
@@ -377,8 +391,21 @@ class RunSummary:
             singular_value=self.singular_value,
             limit_violation_samples=self.limit_violation_samples,
             velocity_violation_samples=self.velocity_violation_samples,
-            task_scale_min=self.task_scale_min,
+            task_scales=self.task_scales,
         )
+
+
+def scaled_levels(controller: ClikController) -> tuple[str, ...]:
+    """The priority levels whose scales a run records: SNS's, none for the other solvers.
+
+    The QP weighs its levels instead of scaling them; the soft solvers have one 6-D task.
+    """
+    return tuple(controller.priorities) if controller.solver is SolverKind.SNS else ()
+
+
+def named_scales(levels: Sequence[str], scales: Iterable[float]) -> dict[str, float]:
+    """``scales``, one per level in the order of ``levels``, by level name."""
+    return {name: float(scale) for name, scale in zip(levels, scales, strict=False)}
 
 
 def write_csv_header(handle: BinaryIO, names: Sequence[str]) -> None:
@@ -501,7 +528,7 @@ def simulate(
     # A diverging run overflows on its way to inf; the controller then raises NumericalError,
     # which says more than numpy's overflow warnings would.
     with np.errstate(over="ignore", invalid="ignore"):
-        task_scale_min = _run_loop(controller, desired, plant, q, reference, dt, series)
+        task_scales = _run_loop(controller, desired, plant, q, reference, dt, series)
     return SimulationResult(
         label=label,
         joint_names=chain.joint_names,
@@ -510,7 +537,7 @@ def simulate(
         velocity_limits=chain.velocity_limits,
         time=time,
         **series,
-        task_scale_min=task_scale_min,
+        task_scales=task_scales,
     )
 
 
@@ -522,15 +549,16 @@ def _run_loop(
     reference: FloatArray,
     dt: float,
     series: dict[str, FloatArray],
-) -> float:
-    """Fill ``series``; return the smallest task scale of a hard solver (1 without one)."""
+) -> dict[str, float]:
+    """Fill ``series``; return the smallest scale of each level (:func:`scaled_levels`)."""
     previous_velocity = np.zeros_like(q)
-    task_scale_min = 1.0
+    levels = scaled_levels(controller)
+    task_scales = dict.fromkeys(levels, 1.0)
     for k, desired in enumerate(desired_samples):
         # The box at the reference, which a lagging plant's q trails (ClikController.step).
         result = controller.step(q, desired, dt, previous_velocity, box_position=reference)
         previous_velocity = result.joint_velocity
-        task_scale_min = min((task_scale_min, *result.task_scales))
+        task_scales = lowest_scales(task_scales, named_scales(levels, result.task_scales))
         series["joint_positions"][k] = q
         series["joint_references"][k] = reference
         series["joint_velocities"][k] = result.joint_velocity
@@ -544,4 +572,4 @@ def _run_loop(
         series["objective_values"][k] = result.objective_values
         reference = reference + result.joint_velocity * dt
         q = plant.step(reference, dt)
-    return task_scale_min
+    return task_scales

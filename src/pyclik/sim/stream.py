@@ -36,6 +36,8 @@ from pyclik.sim.simulation import (
     Metrics,
     RunSummary,
     SimulationResult,
+    named_scales,
+    scaled_levels,
     write_csv_header,
     write_csv_rows,
 )
@@ -138,6 +140,7 @@ def simulate_to_csv(
     reference, velocity = q.copy(), np.zeros(chain.dof)
     in_flight = np.tile(q, (delay, 1))
     accumulators, worst_q = fresh_summary(1)[0], np.zeros(chain.dof)
+    levels = scaled_levels(controller)
     stride = max(1, math.ceil(steps / FIGURE_SAMPLES))
     summary: RunSummary | None = None
     kept: list[SimulationResult] = []
@@ -187,7 +190,7 @@ def simulate_to_csv(
                 *series,  # θ, references, θ̇ and diagnostics
                 desired.positions,
                 desired.rotations,
-                float(accumulators[Summary.TASK_SCALE_MIN]),
+                named_scales(levels, accumulators[Summary.LEVEL_SCALE_MIN :]),
             )
             if first == 0:
                 write_csv_header(handle, part.csv_header())

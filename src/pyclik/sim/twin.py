@@ -19,7 +19,8 @@ from pyclik.control.controller import ClikController
 from pyclik.sim.batch import recorded_result
 from pyclik.sim.checks import check_run
 from pyclik.sim.mujoco_plant import MujocoPlant, overshoot
-from pyclik.sim.simulation import DEFAULT_RATE_HZ, SimulationResult
+from pyclik.sim.simulation import DEFAULT_RATE_HZ, SimulationResult, named_scales, scaled_levels
+from pyclik.sim.verdict import lowest_scales
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.trajectory.sampling import check_reachable, sample_times
 from pyclik.typing import FloatArray
@@ -157,7 +158,8 @@ def simulate_physics(
     q = plant.reset(q)
     reference, previous = q.copy(), np.zeros(n)
     hard = controller.hard
-    task_scale_min = 1.0
+    levels = scaled_levels(controller)
+    task_scales = dict.fromkeys(levels, 1.0)
     for k in range(steps):
         positions[k], references[k] = q, reference
         velocities[k], efforts[k] = plant.velocities, plant.efforts
@@ -172,8 +174,9 @@ def simulate_physics(
         previous = compiled.step(q, sample, reference, dt, previous, box_position=box)
         commands[k] = previous
         diagnostics[k] = compiled.diagnostics
-        if hard:
-            task_scale_min = min((task_scale_min, *compiled.last.task_scales))
+        if levels:
+            scales = named_scales(levels, compiled.last.task_scales)
+            task_scales = lowest_scales(task_scales, scales)
         q = plant.step(reference, dt)
     result = recorded_result(
         controller,
@@ -185,7 +188,7 @@ def simulate_physics(
         diagnostics,
         desired.positions,
         desired.rotations,
-        task_scale_min,
+        task_scales,
     )
     lowest, highest = plant.position_extremes
     return PhysicsRun(

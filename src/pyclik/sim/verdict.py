@@ -1,30 +1,45 @@
-"""The verdict on a closed-loop run: tracked, degraded, diverged or stalled at a singularity.
+"""The verdict on a closed-loop run: tracked, limited, degraded, diverged or stalled.
 
 A run that ends without an exception is not necessarily a success: gains too high for the
 rate make θ̇ grow without bound long before it overflows, and at a singularity the
-pseudoinverse and DLS can hold the arm still while the target moves away. :func:`judge`
-decides from a few numbers of the run (:class:`Evidence`), by these rules, in this order:
+pseudoinverse and DLS can hold the arm still while the target moves away. Under hard
+limits a run may also do exactly what it should and still not track everything: when the
+limits leave no way to meet every task, SNS keeps the limits and the higher priority
+levels and lets the lower ones give way. :func:`judge` decides from a few numbers of the
+run (:class:`Evidence`), by these rules, in this order:
 
 1. **diverged** if θ̇ became non-finite; or some joint's |θ̇| exceeded its divergence
    speed (:data:`SPEED_LIMIT_FACTOR` × its velocity limit, or :data:`SPEED_BOUND` for a
    joint without one); or the position distance grew: its max over the last tenth of the
    samples exceeds :data:`ERROR_GROWTH` × max(its max over the first tenth,
    :data:`TRACKED_DISTANCE`).
-2. **stalled** (at a singularity) if the run is not tracked (rule 4) and, at the sample of
-   the largest position distance, the Jacobian's σ_min is below :data:`SINGULAR_SIGMA`
-   (the arm has all but lost a direction of motion).
-3. **degraded** if not tracked, or if a joint went past a position limit or above its
-   velocity limit, or a hard solver scaled a task below 1 (``task_scale_min``).
-4. **tracked** if the position distance ``‖p_d − p‖`` stayed within
+2. **stalled** (at a singularity) if the position distance or the angle error missed its
+   tolerance (rule 5) and, at the sample of the largest position distance, the Jacobian's
+   σ_min is below :data:`SINGULAR_SIGMA` (the arm has all but lost a direction of motion).
+3. **degraded** if a joint went past a position limit or above its velocity limit; or an
+   error missed its tolerance where no lower priority level gave way to the limits for it
+   (a soft solver, an unprioritised task, or a level the limits never scaled); or the
+   highest priority level was scaled below 1 by the joint box.
+4. **limited** if a priority level below the highest gave way to the limits: SNS scaled
+   it below 1 at some sample (:attr:`Evidence.task_scales`), and every error that missed
+   its tolerance belongs to such a level, while the highest level was never scaled and
+   met its tolerance, and no limit was crossed. The verdict names each level that gave
+   way with its smallest scale (:attr:`RunVerdict.gave_way`). A ``position`` level's
+   error is the position distance, an ``orientation`` level's the angle error, a ``pose``
+   level's both.
+5. **tracked** if the position distance ``‖p_d − p‖`` stayed within
    :data:`TRACKED_DISTANCE` and the geodesic angle error within :data:`TRACKED_ANGLE`,
-   with no limit violated.
+   no task was scaled and no limit violated.
 
-The distance is ``‖p_d − p‖``, √3 times the paper's normalised error ``‖p_d − p‖/√3``.
+``pyclik simulate`` exits 0 for tracked and limited runs and 1 for the others (unless
+``--keep-going``). The distance is ``‖p_d − p‖``, √3 times the paper's normalised error
+``‖p_d − p‖/√3``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from enum import StrEnum
 
 import numpy as np
@@ -58,9 +73,14 @@ class Verdict(StrEnum):
     """What a run did."""
 
     TRACKED = "tracked"
+    LIMITED = "limited"
     DEGRADED = "degraded"
     DIVERGED = "diverged"
     STALLED = "stalled"
+
+
+PASSING = frozenset({Verdict.TRACKED, Verdict.LIMITED})
+"""The verdicts of a run that did what its controller should: ``pyclik simulate`` exits 0."""
 
 
 @dataclass(frozen=True)
@@ -78,7 +98,9 @@ class Evidence:
         singular_value: σ_min of J at the sample of the largest distance [m/rad].
         limit_violation_samples: Samples with a joint past a position limit.
         velocity_violation_samples: Samples with |θ̇| above a velocity limit.
-        task_scale_min: Smallest task scale of a hard solver (1 for the others).
+        task_scales: The smallest scale SNS gave each priority level, by level name
+            (``position``, ``orientation``, ``pose``) in priority order; empty for the
+            solvers without priority levels.
     """
 
     finite: bool
@@ -90,7 +112,12 @@ class Evidence:
     singular_value: float
     limit_violation_samples: int
     velocity_violation_samples: int
-    task_scale_min: float = 1.0
+    task_scales: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def task_scale_min(self) -> float:
+        """The smallest scale of any level, 1 without levels."""
+        return min(self.task_scales.values(), default=1.0)
 
 
 @dataclass(frozen=True)
@@ -100,14 +127,21 @@ class RunVerdict:
     Attributes:
         verdict: What the run did.
         reasons: Why, one sentence each (empty for a tracked run).
+        gave_way: The priority levels that gave way to the limits, with their smallest
+            scale, by level name (a limited run's; empty for the others).
     """
 
     verdict: Verdict
     reasons: tuple[str, ...]
+    gave_way: Mapping[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, object]:
         """Plain dictionary for JSON."""
-        return {"verdict": str(self.verdict), "reasons": list(self.reasons)}
+        return {
+            "verdict": str(self.verdict),
+            "reasons": list(self.reasons),
+            "gave_way": dict(self.gave_way),
+        }
 
 
 def divergence_speeds(velocity_limits: FloatArray) -> FloatArray:
@@ -127,41 +161,89 @@ def tenth(samples: int) -> int:
     return max(1, samples // 10)
 
 
-def judge(evidence: Evidence) -> RunVerdict:
-    """The verdict on a run by the rules of this module's docstring."""
-    e = evidence
-    if not e.finite:
-        return RunVerdict(Verdict.DIVERGED, ("θ̇ became non-finite",))
-    diverged = []
+def lowest_scales(*runs: Mapping[str, float]) -> dict[str, float]:
+    """The smallest scale of each level over the pieces ``runs`` of one run."""
+    lowest: dict[str, float] = {}
+    for scales in runs:
+        for name, scale in scales.items():
+            lowest[name] = min(lowest.get(name, scale), scale)
+    return lowest
+
+
+LEVEL_ERRORS = {"position": ("position",), "orientation": ("angle",), "pose": ("position", "angle")}
+"""The errors of each kind of priority level (:class:`~pyclik.control.controller.TaskName`)."""
+
+
+def _missed(e: Evidence) -> dict[str, str]:
+    """The errors that missed their tolerance, ``position`` or ``angle``, with their reason."""
+    missed = {}
+    if e.distance_max > TRACKED_DISTANCE:
+        missed["position"] = (
+            f"position distance up to {e.distance_max:.3g} m (tracked: ≤ {TRACKED_DISTANCE:g} m)"
+        )
+    if e.angle_max > TRACKED_ANGLE:
+        missed["angle"] = (
+            f"angle error up to {e.angle_max:.3g} rad (tracked: ≤ {TRACKED_ANGLE:g} rad)"
+        )
+    return missed
+
+
+def _diverged(e: Evidence) -> list[str]:
+    """Why the run diverged (rule 1 but non-finite θ̇), or nothing."""
+    reasons = []
     if e.speed_ratio_max > 1.0:
-        diverged.append(
+        reasons.append(
             f"|θ̇| reached {e.speed_ratio_max:.3g} × the divergence speed "
             f"({SPEED_LIMIT_FACTOR:g} × the velocity limit, or {SPEED_BOUND:g} rad/s without one)"
         )
     growth_floor = ERROR_GROWTH * max(e.early_distance, TRACKED_DISTANCE)
     if e.late_distance > growth_floor:
-        diverged.append(
+        reasons.append(
             f"the position distance grew from {e.early_distance:.3g} m (first tenth) to "
             f"{e.late_distance:.3g} m (last tenth)"
         )
+    return reasons
+
+
+def _crossed(e: Evidence) -> list[str]:
+    """The limits the run crossed."""
+    crossed = []
+    if e.limit_violation_samples > 0:
+        crossed.append(f"{e.limit_violation_samples} samples past a position limit")
+    if e.velocity_violation_samples > 0:
+        crossed.append(f"{e.velocity_violation_samples} samples above a velocity limit")
+    return crossed
+
+
+def judge(evidence: Evidence) -> RunVerdict:
+    """The verdict on a run by the rules of this module's docstring."""
+    e = evidence
+    if not e.finite:
+        return RunVerdict(Verdict.DIVERGED, ("θ̇ became non-finite",))
+    diverged = _diverged(e)
     if diverged:
         return RunVerdict(Verdict.DIVERGED, tuple(diverged))
-    missed = []
-    if e.distance_max > TRACKED_DISTANCE:
-        missed.append(
-            f"position distance up to {e.distance_max:.3g} m (tracked: ≤ {TRACKED_DISTANCE:g} m)"
-        )
-    if e.angle_max > TRACKED_ANGLE:
-        missed.append(f"angle error up to {e.angle_max:.3g} rad (tracked: ≤ {TRACKED_ANGLE:g} rad)")
+    missed = _missed(e)
     if missed and e.singular_value < SINGULAR_SIGMA:
         stall = f"σ_min of J is {e.singular_value:.2g} at the largest error (singular)"
-        return RunVerdict(Verdict.STALLED, (stall, *missed))
-    if e.limit_violation_samples > 0:
-        missed.append(f"{e.limit_violation_samples} samples past a position limit")
-    if e.velocity_violation_samples > 0:
-        missed.append(f"{e.velocity_violation_samples} samples above a velocity limit")
-    if e.task_scale_min < 1.0:
-        missed.append(f"a task was scaled down to {e.task_scale_min:.3g} by the joint box")
-    if missed:
-        return RunVerdict(Verdict.DEGRADED, tuple(missed))
+        return RunVerdict(Verdict.STALLED, (stall, *missed.values()))
+    levels = list(e.task_scales.items())
+    scaled = {name: scale for name, scale in levels if scale < 1.0}
+    # The errors a level that gave way to the limits accounts for.
+    excused = {error for name in scaled for error in LEVEL_ERRORS[name]}
+    crossed = _crossed(e)
+    unexcused = [reason for error, reason in missed.items() if error not in excused]
+    top_scaled = bool(levels) and levels[0][0] in scaled
+    gave_way = [
+        f"{name} (level {k + 1} of {len(levels)}) gave way to the limits: scaled down to "
+        f"{scale:.3g} by the joint box"
+        for k, (name, scale) in enumerate(levels)
+        if scale < 1.0
+    ]
+    if crossed or unexcused or top_scaled:
+        return RunVerdict(Verdict.DEGRADED, (*crossed, *missed.values(), *gave_way))
+    if scaled:
+        held = ", ".join(name for name, _ in levels if name not in scaled)
+        reasons = (*gave_way, *missed.values(), f"{held} and every limit held")
+        return RunVerdict(Verdict.LIMITED, reasons, scaled)
     return RunVerdict(Verdict.TRACKED, ())
