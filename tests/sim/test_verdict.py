@@ -11,8 +11,8 @@ from pyclik.control.controller import ClikController
 from pyclik.control.objectives import Manipulability
 from pyclik.paper import ellipse_trajectory
 from pyclik.paper.humanoid import humanoid_arm
-from pyclik.robot.kinematics import forward_kinematics
 from pyclik.paper.runs import HARD_POSITION_FIRST, ExperimentSettings, hard_runs
+from pyclik.robot.kinematics import forward_kinematics
 from pyclik.sim.batch import simulate_batch
 from pyclik.sim.simulation import simulate
 from pyclik.sim.stream import simulate_to_csv
