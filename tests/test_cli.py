@@ -1,6 +1,7 @@
 import contextlib
 import json
 import os
+import re
 import shlex
 import signal
 import subprocess
@@ -668,7 +669,7 @@ def test_set2_under_hard_limits_is_limited_and_exits_0_a_crossed_limit_degraded_
     out = capsys.readouterr().out
     assert "Verdict: limited" in out
     assert "orientation (level 2 of 2) gave way to the limits: scaled down to 0.1" in out
-    assert "position and every limit held" in out
+    assert "position, orientation within tolerance; every limit held" in out
     verdict = json.loads((tmp_path / "hard" / "metrics.json").read_text())["verdict"]
     assert verdict["verdict"] == "limited"
     assert list(verdict["gave_way"]) == ["orientation"]
@@ -680,3 +681,59 @@ def test_set2_under_hard_limits_is_limited_and_exits_0_a_crossed_limit_degraded_
     assert "Verdict: degraded" in out
     assert "samples past a position limit" in out
     assert main([*argv, "--keep-going"]) == 0
+
+
+def test_limit_margin_auto_keeps_the_twin_inside_the_limit_the_servos_passed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The issue's run: SNS on the twin with θ1 in [0, 0.05] rad; the servos' overshoot
+    # takes θ1 past its limit, which the verdict says.
+    argv = ["simulate", "--plant", "mujoco", "--solver", "sns", "--limit", "joint1=0:0.05"]
+    argv += ["--priority", "position,orientation", "--velocity-limit", "1"]
+    assert main([*argv, "--out", str(tmp_path / "plain")]) == 1
+    out = capsys.readouterr().out
+    assert "Verdict: degraded" in out
+    assert "samples past a position limit" in out
+    # Planned inside the margin the twin measures on this run, the arm stays inside.
+    assert main([*argv, "--out", str(tmp_path / "auto"), "--limit-margin", "auto"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"Limit margin 0\.\d+ mrad \(calibrated on the physics twin\)", out)
+    assert "limit violations 0 samples" in out
+    assert "Verdict: limited" in out
+    record = json.loads((tmp_path / "auto" / "metrics.json").read_text())
+    assert record["limit_margin"]["calibrated"] is True
+    margin = record["limit_margin"]["rad"]
+    assert 0.0 < margin < 1e-3
+    assert record["limit_margin"]["arm_lower_limits"][0] == 0.0
+    assert record["configuration"]["resolved"]["lower_limits"][0] == pytest.approx(margin)
+    assert record["configuration"]["resolved"]["q0"][0] == pytest.approx(margin)
+    lowest = record["physics"]["lowest_positions_rad"][0]
+    assert lowest >= 0.0
+    # A given margin, in rad, on the ideal plant.
+    ideal = [argv[0], *argv[3:], "--out", str(tmp_path / "rad")]
+    assert main([*ideal, "--limit-margin", "1e-4"]) == 0
+    assert "Limit margin 0.1 mrad (given)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--limit-margin", "-1"], "argument --limit-margin: expected auto or a margin >= 0"),
+        (["--limit-margin", "auto"], "model.limit_margin: auto calibrates the margin on the "),
+        (
+            ["--limit-margin", "0.03", "--limit", "joint1=0:0.05"],
+            "model.limit_margin: expected a margin that leaves joint1 a range",
+        ),
+    ],
+)
+def test_a_bad_limit_margin_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flags: list[str], message: str
+) -> None:
+    try:
+        status = main(["simulate", "--out", str(tmp_path), *flags])
+    except SystemExit as exc:  # argparse's own errors
+        status = exc.code  # type: ignore[assignment]
+    assert status == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert len(err.strip().splitlines()) == 1

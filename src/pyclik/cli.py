@@ -84,7 +84,7 @@ def _twin(args: argparse.Namespace) -> int:
     defaults = ExperimentSettings()
     settings = replace(defaults, duration=args.duration or defaults.duration)
     print(f"Set 2 on the physics twin into {out}/ …", file=sys.stderr)
-    report = twin_report(settings, _progress)
+    report = twin_report(settings, _progress, limit_margin=_twin_margin(args))
     if args.urdf is not None:
         from pyclik.config import build_simulation
         from pyclik.paper.twin import URDF_FIRST_JOINT_LIMITS, urdf_twin
@@ -150,6 +150,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         ("model", "urdf"): None if args.urdf is None else str(Path(args.urdf).resolve()),
         ("model", "base"): args.base,
         ("model", "tip"): args.tip,
+        ("model", "limit_margin"): args.limit_margin,
         ("trajectory", "path"): args.path,
         ("trajectory", "duration"): args.duration,
         ("simulation", "time"): args.time,
@@ -254,6 +255,7 @@ def _simulate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     check_folder(out)
     setup = build_simulation(data, source)
+    _say_margin(setup)
     # The run's own checks (pyclik.sim.checks) warn before it starts, as from Python.
     with _simulation_view(setup, args) as live:
         started = time.perf_counter()
@@ -269,6 +271,7 @@ def _simulate(args: argparse.Namespace) -> int:
                 "verdict": verdict.to_dict(),
                 **metrics.to_dict(),
                 **_physics_record(setup),
+                **_margin_record(setup),
             }
             title = f"{setup.label}: {setup.controller.chain.name}"
             if run.stride > 1:
@@ -357,10 +360,12 @@ def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) ->
             duration=setup.simulated_time,
             label=setup.label,
         )
-        run.result.write_csv(csv_path)
+        arm = setup.judged_chain
+        result = replace(run.result, lower=arm.lower, upper=arm.upper)
+        result.write_csv(csv_path)
         if live is not None:
-            live(run.result)
-        return StreamedRun(run.result.summary(), run.result, 1, run.result.time.shape[0])
+            live(result)
+        return StreamedRun(result.summary(), result, 1, result.time.shape[0])
     return simulate_to_csv(
         controller,
         setup.trajectory,
@@ -373,6 +378,7 @@ def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) ->
         progress=_ProgressBar("simulate", "steps"),
         chunk_steps=CHUNK_STEPS if live is None else live.chunk_steps(setup.rate_hz),
         on_chunk=live,
+        judge_by=setup.judged_chain,
     )
 
 
@@ -391,6 +397,54 @@ def _physics_record(setup: SimulationSetup) -> dict[str, Any]:
             "lowest_positions_rad": lowest.tolist(),
             "highest_positions_rad": highest.tolist(),
             "past_references_rad": plant.overshoot.tolist(),
+        }
+    }
+
+
+def _limit_margin(text: str) -> float | str:
+    """``--limit-margin``: ``auto`` or a margin [rad] ≥ 0."""
+    if text == "auto":
+        return text
+    try:
+        margin = float(text)
+    except ValueError:
+        margin = math.nan
+    if not margin >= 0.0 or math.isinf(margin):
+        raise argparse.ArgumentTypeError(f"expected auto or a margin >= 0 [rad], got {text!r}")
+    return margin
+
+
+def _add_limit_margin(parser: argparse.ArgumentParser, help_text: str) -> None:
+    """``--limit-margin RAD|auto`` on ``parser``."""
+    parser.add_argument("--limit-margin", type=_limit_margin, metavar="RAD|auto", help=help_text)
+
+
+def _twin_margin(args: argparse.Namespace) -> float | None:
+    """``pyclik twin --limit-margin``: the margin [rad], or None for the twin's calibration."""
+    margin = args.limit_margin
+    return None if margin in (None, "auto") else float(margin)
+
+
+def _say_margin(setup: SimulationSetup) -> None:
+    """Say how far inside the arm's limits the controller plans, and why."""
+    if setup.limit_margin > 0.0 or setup.calibrated:
+        origin = "calibrated on the physics twin" if setup.calibrated else "given"
+        print(
+            f"Limit margin {setup.limit_margin * 1e3:.4g} mrad ({origin}): the "
+            "controller plans that far inside the arm's limits; the verdict judges the "
+            "arm's own"
+        )
+
+
+def _margin_record(setup: SimulationSetup) -> dict[str, Any]:
+    """The limit margin and the arm's own limits, for metrics.json."""
+    arm = setup.judged_chain
+    return {
+        "limit_margin": {
+            "rad": setup.limit_margin,
+            "calibrated": setup.calibrated,
+            "arm_lower_limits": _finite(arm.lower),
+            "arm_upper_limits": _finite(arm.upper),
         }
     }
 
@@ -979,6 +1033,11 @@ def build_parser() -> argparse.ArgumentParser:
         "also run a URDF robot with its real inertias (the hard method on the ellipse at its "
         "tool, on the twin and the ideal plant), with --base and --tip",
     )
+    _add_limit_margin(
+        twin,
+        "the margin the last row's hard run plans inside θ1's limits [rad]; auto (default): "
+        "the servos' overshoot near a limit × 1.5, measured by the twin",
+    )
     twin.set_defaults(handler=_twin)
 
     sim = commands.add_parser(
@@ -1042,6 +1101,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="JOINT=LO:HI",
         help="position limit [rad], e.g. joint1=0:0.05 (repeatable)",
+    )
+    _add_limit_margin(
+        sim,
+        "plan this far inside every position limit [rad], for the servos' overshoot; auto: "
+        "the margin the physics twin measures on this run (--plant mujoco); judged by the "
+        "arm's own limits",
     )
     sim.add_argument(
         "--duration",

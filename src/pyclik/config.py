@@ -9,7 +9,7 @@ default. Angles may be written as expressions of ``pi`` (``pi/2``, ``-pi/2``, ``
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 
@@ -179,6 +179,10 @@ class SimulationSetup:
         rate_hz: Control rate [Hz].
         label: Name of the run.
         time: Simulated time [s], None for the trajectory's duration T.
+        arm: The chain with the arm's own limits, which the run is judged by; the
+            controller's chain has them taken ``limit_margin`` inside.
+        limit_margin: How far inside the arm's limits the controller plans [rad].
+        calibrated: Whether ``limit_margin`` is the twin's calibration (``auto``).
     """
 
     controller: ClikController
@@ -188,6 +192,14 @@ class SimulationSetup:
     rate_hz: float
     label: str
     time: float | None = None
+    arm: SerialChain | None = None
+    limit_margin: float = 0.0
+    calibrated: bool = False
+
+    @property
+    def judged_chain(self) -> SerialChain:
+        """The chain whose limits the run is judged by: the arm's, without the margin."""
+        return self.controller.chain if self.arm is None else self.arm
 
     @property
     def simulated_time(self) -> float:
@@ -249,16 +261,35 @@ class TaskDefaults:
         )
 
 
-def _model(spec: Section) -> tuple[SerialChain, Side | None]:
-    """The chain, and the side whose version of the paper's task is the default.
+@dataclass(frozen=True, eq=False)
+class _Model:
+    """A simulation's ``model`` section, read.
 
-    The side is ``None`` for a URDF chain (one not built from a DH table), whose default task
-    starts at its tool instead.
+    Attributes:
+        arm: The chain with its position and velocity limits.
+        planned: The chain the controller plans with: ``arm``'s limits ``margin`` inside.
+        margin: ``limit_margin`` [rad]; None for ``auto``, to be calibrated on the twin.
+        side: The side whose version of the paper's task is the default; ``None`` for a
+            URDF chain (one not built from a DH table), whose default task starts at its
+            tool instead.
     """
+
+    arm: SerialChain
+    planned: SerialChain
+    margin: float | None
+    side: Side | None
+
+
+AUTO_MARGIN = "auto"
+"""``limit_margin: auto``: the margin the physics twin calibrates on the run itself."""
+
+
+def _model(spec: Section) -> _Model:
+    """The ``model`` section: the arm, the chain planned inside its margin, the default side."""
     side: Side | None = "right"
     if spec.has("urdf"):
         chain = _urdf_chain(spec, spec.text("name") if spec.has("name") else None)
-        return _limited(spec, chain), None
+        return _limited(spec, chain, None)
     if spec.has("file"):
         chains = load_model(_relative_to(spec, spec.text("file")))
         name = spec.text("chain", next(iter(chains)))
@@ -277,11 +308,14 @@ def _model(spec: Section) -> tuple[SerialChain, Side | None]:
         dims.finish()
         side = "left" if spec.choice("arm", SIDES, "right") == "left" else "right"
         chain = spec.build("dimensions", lambda: humanoid_arm(side, HumanoidDimensions(**lengths)))
-    return _limited(spec, chain), side
+    return _limited(spec, chain, side)
 
 
-def _limited(spec: Section, chain: SerialChain) -> SerialChain:
-    """``chain`` with the section's ``limits`` and ``velocity_limits``; the section finished."""
+def _limited(spec: Section, chain: SerialChain, side: Side | None) -> _Model:
+    """``chain`` with the section's ``limits``, ``velocity_limits`` and ``limit_margin``.
+
+    The section is finished.
+    """
     limits = spec.section("limits")
     lower, upper = chain.lower.copy(), chain.upper.copy()
     for joint_name in limits.data:
@@ -306,22 +340,24 @@ def _limited(spec: Section, chain: SerialChain) -> SerialChain:
     # The servos' share of the limits: the controller plans this far inside them, so the
     # arm behind its servos, which passes the references by a little, stays inside
     # (measured on the physics twin: PhysicsRun.suggested_limit_margin, pyclik twin).
-    margin = spec.number("limit_margin", 0.0)
+    auto = spec.raw("limit_margin") == AUTO_MARGIN
+    margin = 0.0 if auto else spec.number("limit_margin", 0.0)
     if not margin >= 0.0:
-        raise spec.error(f"expected a margin >= 0 [rad], got {margin}", "limit_margin")
-    lower, upper = lower + margin, upper - margin
-    if np.any(lower > upper):
-        j = int(np.argmax(lower > upper))
+        raise spec.error(f"expected a margin >= 0 [rad] or auto, got {margin}", "limit_margin")
+    if np.any(lower + margin > upper - margin):
+        j = int(np.argmax(lower + margin > upper - margin))
         raise spec.error(
             f"expected a margin that leaves {chain.joint_names[j]} a range, got {margin} rad "
-            f"inside [{lower[j] - margin:g}, {upper[j] + margin:g}] rad",
+            f"inside [{lower[j]:g}, {upper[j]:g}] rad",
             "limit_margin",
         )
     spec.finish()
-    return spec.build(
+    arm = spec.build(
         "limits",
         lambda: chain.with_limits(lower=lower, upper=upper, velocity_limits=velocity_limits),
     )
+    planned = arm.with_limits(lower=arm.lower + margin, upper=arm.upper - margin)
+    return _Model(arm, planned, None if auto else margin, side)
 
 
 def _trajectory(spec: Section, defaults: TaskDefaults) -> PoseTrajectory:
@@ -520,13 +556,19 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         ConfigError: Naming ``source``, the key and what was expected.
     """
     top = Section(data, source, "")
-    chain, side = _model(top.section("model"))
+    model = _model(top.section("model"))
+    chain, side = model.planned, model.side
     sim = top.section("simulation")
     # A URDF's q = 0 may lie outside its limits (the Panda's joint 4): start mid-range.
     middle = np.zeros(chain.dof)
     limited = np.isfinite(chain.lower) & np.isfinite(chain.upper)
     middle[limited] = (chain.lower[limited] + chain.upper[limited]) / 2.0
-    q0 = sim.vector("q0", chain.dof, middle.tolist() if side is None else [0.0] * chain.dof)
+    start = middle if side is None else np.zeros(chain.dof)
+    # Inside the arm's limits, the default start is inside the margin too, as the
+    # controller plans.
+    inside = (model.arm.lower <= start) & (start <= model.arm.upper)
+    start = np.where(inside, np.clip(start, chain.lower, chain.upper), start)
+    q0 = sim.vector("q0", chain.dof, start.tolist())
     defaults = (
         sim.build("q0", lambda: TaskDefaults.at_tool(chain, q0))
         if side is None
@@ -595,7 +637,51 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
         raise sim.error(f"expected a positive rate [Hz], got {rate_hz}", "rate_hz")
     if time is not None and not time > 0:
         raise sim.error(f"expected a positive simulated time [s], got {time}", "time")
-    return SimulationSetup(controller, trajectory, plant, q0, rate_hz, label, time)
+    setup = SimulationSetup(
+        controller, trajectory, plant, q0, rate_hz, label, time, model.arm, model.margin or 0.0
+    )
+    if model.margin is None:
+        if plant_kind != "mujoco":
+            raise top.section("model").error(
+                f"{AUTO_MARGIN} calibrates the margin on the physics twin: expected "
+                "simulation.plant mujoco (--plant mujoco), or a margin [rad]",
+                "limit_margin",
+            )
+        return _calibrated(top.data, source, setup)
+    return setup
+
+
+def _calibrated(data: dict[str, object], source: str, setup: SimulationSetup) -> SimulationSetup:
+    """``setup`` planned inside the margin the twin calibrates on it (``limit_margin: auto``).
+
+    The run once on its own twin without a margin measures how far the servos pass their
+    references near a limit (:attr:`~pyclik.sim.twin.PhysicsRun.suggested_limit_margin`);
+    the setup is then built again with that margin.
+    """
+    import warnings
+
+    from pyclik.errors import PreflightWarning
+    from pyclik.sim.mujoco_plant import MujocoPlant
+    from pyclik.sim.twin import simulate_physics
+
+    plant = setup.plant
+    if not isinstance(plant, MujocoPlant):
+        raise TypeError(f"_calibrated: expected the physics twin, got {plant!r}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PreflightWarning)  # the run itself warns
+        run = simulate_physics(
+            setup.controller,
+            setup.trajectory,
+            plant,
+            setup.q0,
+            rate_hz=setup.rate_hz,
+            duration=setup.simulated_time,
+            label=setup.label,
+        )
+    model = {**(Section(data.get("model"), source, "model").data)}
+    model["limit_margin"] = run.suggested_limit_margin
+    planned = build_simulation({**data, "model": model}, source)
+    return replace(planned, calibrated=True)
 
 
 def load_simulation(path: Path) -> SimulationSetup:

@@ -11,6 +11,7 @@ import pytest
 
 from helpers import PANDA_URDF
 from pyclik.config import build_simulation
+from pyclik.errors import InvalidInputError
 from pyclik.paper.runs import ExperimentSettings
 from pyclik.paper.twin import (
     GOAL,
@@ -114,3 +115,18 @@ def test_a_urdf_robot_runs_with_its_real_inertias_into_the_report(
     assert "A URDF robot with its real inertias: panda.urdf" in (tmp_path / "twin.md").read_text()
     record = json.loads((tmp_path / "twin.json").read_text())
     assert record["urdf_robot"]["torque_limits_nm"] == physics.torque_limits.tolist()
+
+
+def test_a_given_limit_margin_replaces_the_calibration_in_the_last_row() -> None:
+    given = twin_report(
+        replace(ExperimentSettings(), duration=1.0), bandwidths=(30.0,), limit_margin=2e-4
+    )
+    margin = given.rows[-1]
+    assert margin.label == "hard: SNS, limit_margin 0.2000 mrad (given)"
+    assert margin.physics.result.joint_references[:, 0].min() >= 2e-4 - 1e-12
+
+
+@pytest.mark.parametrize("margin", [-1e-3, 0.03])
+def test_a_limit_margin_that_leaves_no_range_is_refused_before_any_run(margin: float) -> None:
+    with pytest.raises(InvalidInputError, match="limit_margin"):
+        twin_report(limit_margin=margin)

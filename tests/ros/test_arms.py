@@ -69,6 +69,11 @@ def test_sections_are_those_of_a_simulation_file(tmp_path: Path) -> None:
             {"arms": {"left": {"controller": {"gains": "kp3"}}}},
             r"arms.yaml: arms.left: controller.gains: expected kp1, kp2",
         ),
+        (
+            {"arms": {"right": {"model": {"limit_margin": "auto"}}}},
+            r"arms.yaml: arms.right.model.limit_margin: auto calibrates the margin on a "
+            r"simulated run, which the ROS nodes do not make: expected the margin \[rad\]",
+        ),
     ],
 )
 def test_errors_name_the_file_arm_and_key(data: object, message: str) -> None:
@@ -84,6 +89,13 @@ arms:
     model: {base: torso_2_link, tip: arm_right_7_link}
     controller: {solver: dls}
 """
+
+
+def test_a_limit_margin_in_rad_has_the_arm_planned_inside_its_limits() -> None:
+    model = {"limits": {"joint1": [0, 0.05]}, "limit_margin": 3e-5}
+    (controller,) = build_arms({"arms": {"right": {"model": model}}}, "arms.yaml").values()
+    assert controller.chain.lower[0] == pytest.approx(3e-5)
+    assert controller.chain.upper[0] == pytest.approx(0.05 - 3e-5)
 
 
 def test_arms_of_a_urdf_share_its_base_and_take_any_name(tmp_path: Path) -> None:

@@ -52,7 +52,15 @@ def _with(**changes: object) -> Evidence:
         (_with(angle_max=0.06), Verdict.DEGRADED),
         (_with(limit_violation_samples=3), Verdict.DEGRADED),
         (_with(velocity_violation_samples=3), Verdict.DEGRADED),
-        (_with(task_scales={"pose": 0.5}), Verdict.DEGRADED),
+        # Scaled, yet within the tolerances: the limits acted, nothing was missed.
+        (_with(task_scales={"pose": 0.5}), Verdict.LIMITED),
+        (_with(task_scales={"position": 0.9, "orientation": 0.15}), Verdict.LIMITED),
+        # The highest level has none to give way to: a miss there is degraded.
+        (_with(task_scales={"pose": 0.5}, angle_max=0.06), Verdict.DEGRADED),
+        (
+            _with(task_scales={"position": 0.9, "orientation": 1.0}, distance_max=0.05),
+            Verdict.DEGRADED,
+        ),
         (_with(task_scales={"position": 1.0, "orientation": 1.0}), Verdict.TRACKED),
         # The limits made the lower level give way; the higher one and the limits held.
         (_with(task_scales={"position": 1.0, "orientation": 0.15}), Verdict.LIMITED),
@@ -61,12 +69,11 @@ def _with(**changes: object) -> Evidence:
             _with(task_scales={"orientation": 1.0, "position": 0.5}, distance_max=0.05),
             Verdict.LIMITED,
         ),
-        # A higher level missed, or was scaled itself: degraded.
+        # A higher level missed: degraded.
         (
             _with(task_scales={"position": 1.0, "orientation": 0.15}, distance_max=0.05),
             Verdict.DEGRADED,
         ),
-        (_with(task_scales={"position": 0.9, "orientation": 0.15}), Verdict.DEGRADED),
         # A level missed that the limits never scaled: not their doing.
         (
             _with(task_scales={"position": 1.0, "orientation": 1.0}, angle_max=0.06),
@@ -91,7 +98,7 @@ def test_a_limited_verdict_names_the_levels_that_gave_way_and_those_that_held() 
     assert result.gave_way == {"orientation": 0.15}
     assert result.reasons == (
         "orientation (level 2 of 2) gave way to the limits: scaled down to 0.15 by the joint box",
-        "position and every limit held",
+        "position, orientation within tolerance; every limit held",
     )
     assert result.to_dict() == {
         "verdict": "limited",

@@ -33,7 +33,9 @@ from typing import Any
 
 import numpy as np
 
+from pyclik._validation import as_non_negative
 from pyclik.control.controller import ClikController
+from pyclik.errors import InvalidInputError
 from pyclik.paper import parameters
 from pyclik.paper.parameters import ellipse_trajectory
 from pyclik.paper.runs import (
@@ -192,13 +194,14 @@ def _specs(settings: ExperimentSettings) -> list[RunSpec]:
     ]
 
 
-def _margin_spec(hard: RunSpec, margin: float) -> RunSpec:
+def _margin_spec(hard: RunSpec, margin: float, measured: bool) -> RunSpec:
     """The hard run planning ``margin`` [rad] inside the arm's limits."""
     arm = hard.chain
+    origin = "measured by the twin" if measured else "given"
     return replace(
         hard,
         key=f"{HARD_POSITION_FIRST}_margin",
-        label=f"hard: SNS, limit_margin {margin * 1e3:.4f} mrad (measured by the twin)",
+        label=f"hard: SNS, limit_margin {margin * 1e3:.4f} mrad ({origin})",
         chain=arm.with_limits(lower=arm.lower + margin, upper=arm.upper - margin),
     )
 
@@ -237,6 +240,7 @@ def twin_report(
     *,
     bandwidths: Sequence[float] = BANDWIDTHS,
     servo: CascadedServo | None = None,
+    limit_margin: float | None = None,
 ) -> TwinReport:
     """Run the methods on both plants, the bandwidth sweep and the mass sensitivity.
 
@@ -245,6 +249,12 @@ def twin_report(
         progress: Called with a line per stage.
         bandwidths: Position-loop bandwidths of the sweep [rad/s].
         servo: The twin's servos, default :class:`CascadedServo`.
+        limit_margin: The margin [rad] of the last row's hard run, planned that far inside
+            the limits; ``None``: the twin's calibration
+            (:attr:`~pyclik.sim.twin.PhysicsRun.suggested_limit_margin` of the hard run).
+
+    Raises:
+        InvalidInputError: A negative ``limit_margin``, or one that leaves θ1 no range.
     """
     settings = settings or ExperimentSettings()
     servo = servo or CascadedServo()
@@ -253,6 +263,13 @@ def twin_report(
     trajectory = ellipse_trajectory(settings.duration, settings.timing)
     specs = _specs(settings)
     arm = specs[1].chain  # the hard arm: θ1 ∈ [0, 0.05] rad, every |θ̇| ≤ 1 rad/s
+    if limit_margin is not None:
+        margin = as_non_negative("limit_margin [rad]", limit_margin)
+        if np.any(arm.lower + margin > arm.upper - margin):
+            raise InvalidInputError(
+                f"limit_margin: expected a margin that leaves θ1 a range inside "
+                f"[{arm.lower[0]:g}, {arm.upper[0]:g}] rad, got {margin:g} rad"
+            )
     # The ideal plant and the first-order lags through the compiled batch (its SNS box is
     # at the measured joints, which are the references on the ideal plant).
     ideal_batch = simulate_batch(
@@ -279,7 +296,9 @@ def twin_report(
         rows.append(TwinRow(f"{hard.key}_{feedforward}", label, rows[1].ideal, fed))
     # The twin calibrates the margin: what the default servos passed the references by
     # near θ1's limits, with headroom; the rerun inside it shows the state stays inside.
-    planned = _margin_spec(hard, rows[1].physics.suggested_limit_margin)
+    measured = limit_margin is None
+    margin = rows[1].physics.suggested_limit_margin if limit_margin is None else limit_margin
+    planned = _margin_spec(hard, margin, measured)
     say(f"twin: {planned.label}")
     start = np.clip(np.zeros(arm.dof), planned.chain.lower, planned.chain.upper)
     margin_ideal = simulate_batch(

@@ -41,7 +41,9 @@ order of this file.
 A model's ``limit_margin`` [rad] (default 0) has the controller plan that far inside the
 arm's position limits, leaving its servos room to pass the references (``model:
 {limits: {joint1: [0, 0.05]}, limit_margin: 3e-5}``); ``pyclik twin`` measures how much
-room the physics twin's servos need (:attr:`pyclik.sim.twin.PhysicsRun.suggested_limit_margin`).
+room the physics twin's servos need (:attr:`pyclik.sim.twin.PhysicsRun.suggested_limit_margin`),
+as does ``pyclik simulate --plant mujoco --limit-margin auto`` on a run of its own. An arms
+file takes the number: ``auto``, which calibrates on a simulated run, is refused here.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from pyclik.config import BUILTIN_MODEL, build_simulation
+from pyclik.config import AUTO_MARGIN, BUILTIN_MODEL, build_simulation
 from pyclik.control.controller import ClikController
 from pyclik.files import Section, read_yaml
 from pyclik.paper.humanoid import SIDES
@@ -94,6 +96,13 @@ def build_arms(data: object, source: str = "<arms>") -> dict[str, ClikController
             model.setdefault("chain", f"{name}_arm")
         else:
             model.setdefault("arm", name)
+        if model.get("limit_margin") == AUTO_MARGIN:
+            raise spec.error(
+                f"{AUTO_MARGIN} calibrates the margin on a simulated run, which the ROS nodes "
+                "do not make: expected the margin [rad] (pyclik simulate --plant mujoco "
+                "--limit-margin auto, or pyclik twin, measures it)",
+                "model.limit_margin",
+            )
         control = spec.section("controller")
         controller: dict[str, Any] = dict(control.data)
         solver = controller.setdefault("solver", DEFAULT_SOLVER)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +21,7 @@ import numpy as np
 from pyclik.control.compiled import DIAGNOSTICS_SIZE, pack_hard_settings, pack_settings
 from pyclik.control.controller import ClikController
 from pyclik.errors import NumericalError
+from pyclik.robot.chain import SerialChain
 from pyclik.sim.batch import (
     Summary,
     fresh_summary,
@@ -93,6 +94,7 @@ def simulate_to_csv(
     progress: Callable[[int, int], None] | None = None,
     on_chunk: Callable[[SimulationResult], None] | None = None,
     strict: bool = False,
+    judge_by: SerialChain | None = None,
 ) -> StreamedRun:
     """Run ``simulate``'s loop on the compiled step and write its CSV to ``path`` as it goes.
 
@@ -114,6 +116,9 @@ def simulate_to_csv(
         on_chunk: Called with each chunk's samples as soon as they are computed (the live
             view of ``pyclik simulate --view``).
         strict: Refuse a run that the checks before it warn of (:mod:`pyclik.sim.checks`).
+        judge_by: The chain whose position limits the run is judged, drawn and recorded
+            by, where the controller plans inside them (a model's ``limit_margin``);
+            default the controller's chain.
 
     Warns:
         PreflightWarning: For each thing the checks before the run found.
@@ -141,6 +146,7 @@ def simulate_to_csv(
     in_flight = np.tile(q, (delay, 1))
     accumulators, worst_q = fresh_summary(1)[0], np.zeros(chain.dof)
     levels = scaled_levels(controller)
+    judged = chain if judge_by is None else judge_by
     stride = max(1, math.ceil(steps / FIGURE_SAMPLES))
     summary: RunSummary | None = None
     kept: list[SimulationResult] = []
@@ -192,6 +198,7 @@ def simulate_to_csv(
                 desired.rotations,
                 named_scales(levels, accumulators[Summary.LEVEL_SCALE_MIN :]),
             )
+            part = replace(part, lower=judged.lower, upper=judged.upper)
             if first == 0:
                 write_csv_header(handle, part.csv_header())
             write_csv_rows(handle, part.csv_rows())

@@ -17,16 +17,15 @@ run (:class:`Evidence`), by these rules, in this order:
    tolerance (rule 5) and, at the sample of the largest position distance, the Jacobian's
    σ_min is below :data:`SINGULAR_SIGMA` (the arm has all but lost a direction of motion).
 3. **degraded** if a joint went past a position limit or above its velocity limit; or an
-   error missed its tolerance where no lower priority level gave way to the limits for it
-   (a soft solver, an unprioritised task, or a level the limits never scaled); or the
-   highest priority level was scaled below 1 by the joint box.
-4. **limited** if a priority level below the highest gave way to the limits: SNS scaled
-   it below 1 at some sample (:attr:`Evidence.task_scales`), and every error that missed
-   its tolerance belongs to such a level, while the highest level was never scaled and
-   met its tolerance, and no limit was crossed. The verdict names each level that gave
-   way with its smallest scale (:attr:`RunVerdict.gave_way`). A ``position`` level's
-   error is the position distance, an ``orientation`` level's the angle error, a ``pose``
-   level's both.
+   error missed its tolerance (rule 5) that no lower priority level's giving way to the
+   limits accounts for: a soft solver's, the highest level's, or a level's that the
+   limits never scaled.
+4. **limited** if SNS scaled a priority level below 1 at some sample (it gave way to the
+   limits, :attr:`Evidence.task_scales`), every error that missed its tolerance belongs to
+   such a level below the highest, and no limit was crossed: the highest level met its
+   tolerance and every limit held. The verdict names each level that gave way with its
+   smallest scale (:attr:`RunVerdict.gave_way`). A ``position`` level's error is the
+   position distance, an ``orientation`` level's the angle error, a ``pose`` level's both.
 5. **tracked** if the position distance ``‖p_d − p‖`` stayed within
    :data:`TRACKED_DISTANCE` and the geodesic angle error within :data:`TRACKED_ANGLE`,
    no task was scaled and no limit violated.
@@ -229,21 +228,21 @@ def judge(evidence: Evidence) -> RunVerdict:
         return RunVerdict(Verdict.STALLED, (stall, *missed.values()))
     levels = list(e.task_scales.items())
     scaled = {name: scale for name, scale in levels if scale < 1.0}
-    # The errors a level that gave way to the limits accounts for.
-    excused = {error for name in scaled for error in LEVEL_ERRORS[name]}
+    # The errors a lower level that gave way to the limits accounts for: the highest level
+    # has no higher one to give way to.
+    excused = {error for name, _ in levels[1:] if name in scaled for error in LEVEL_ERRORS[name]}
     crossed = _crossed(e)
     unexcused = [reason for error, reason in missed.items() if error not in excused]
-    top_scaled = bool(levels) and levels[0][0] in scaled
     gave_way = [
         f"{name} (level {k + 1} of {len(levels)}) gave way to the limits: scaled down to "
         f"{scale:.3g} by the joint box"
         for k, (name, scale) in enumerate(levels)
         if scale < 1.0
     ]
-    if crossed or unexcused or top_scaled:
+    if crossed or unexcused:
         return RunVerdict(Verdict.DEGRADED, (*crossed, *missed.values(), *gave_way))
     if scaled:
-        held = ", ".join(name for name, _ in levels if name not in scaled)
-        reasons = (*gave_way, *missed.values(), f"{held} and every limit held")
-        return RunVerdict(Verdict.LIMITED, reasons, scaled)
+        met = [name for name, _ in levels if not set(LEVEL_ERRORS[name]) & set(missed)]
+        held = f"{', '.join(met)} within tolerance; every limit held"
+        return RunVerdict(Verdict.LIMITED, (*gave_way, *missed.values(), held), scaled)
     return RunVerdict(Verdict.TRACKED, ())
