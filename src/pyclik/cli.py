@@ -652,7 +652,12 @@ def _ros_controller(args: argparse.Namespace) -> int:
         if args.view
         else None
     )
-    return run_controller({k: v for k, v in overrides.items() if v}, _ros_args(args), view)
+    return run_controller(
+        {k: v for k, v in overrides.items() if v},
+        _ros_args(args),
+        view,
+        exit_after=args.exit_after,
+    )
 
 
 def _ros_sim_hw(args: argparse.Namespace) -> int:
@@ -685,11 +690,18 @@ def _add_plot_and_ros(commands: Any) -> None:
         "controller",
         help="the CLIK outer loop: /joint_states in, joint references out",
         description="Run the CLIK controller node (parameters and topics: pyclik.ros.controller).",
-        epilog="example:\n  pyclik ros controller --motion examples/motions/paper_ellipse.yaml "
-        "--log-dir runs -p rate_hz:=100",
+        epilog="examples:\n  pyclik ros controller --motion examples/motions/paper_ellipse.yaml "
+        "--log-dir runs -p rate_hz:=100\n"
+        "  pyclik ros controller --motion examples/motions/paper_ellipse.yaml --exit-after",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     controller.add_argument("--motion", help="motion file to run once joint states arrive")
+    controller.add_argument(
+        "--exit-after",
+        action="store_true",
+        help="exit once the motion has ended and its log is written: 0 if it finished, 1 if "
+        "it was aborted or refused",
+    )
     controller.add_argument("--log-dir", help="folder for one CSV per arm and motion")
     _add_view_flags(controller, "show the arms live in the browser (needs pyclik[view])")
     sim = nodes.add_parser(

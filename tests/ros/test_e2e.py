@@ -377,6 +377,7 @@ BAD_SPLINE = "right:\n  start: current\n  segments:\n    - {path: spline, durati
             "parameter command_interface: expected one of position, trajectory; got 'velocity'",
         ),
         (["controller", "-p", "stale_timeout:=-1"], "stale_timeout [s]: expected a positive"),
+        (["controller", "--exit-after"], "--exit-after: has no effect without a motion"),
         (["sim-hw", "-p", "rate_hz:=abc"], "parameter rate_hz: expected a number, got 'abc'"),
     ],
 )
@@ -851,3 +852,45 @@ def test_bad_joint_states_from_the_hardware_are_rejected_and_a_bad_one_mid_motio
     run = read_run_csv(ros.folder / "runs" / "paper_ellipse_right.csv")
     assert 0.5 < run.time[-1] < 5.0
     assert np.all(np.isfinite(run.joint_positions))
+
+
+def test_exit_after_ends_with_the_motion_and_a_start_meanwhile_is_refused_as_running(
+    ros: Launcher, client: Client
+) -> None:
+    from std_msgs.msg import String
+
+    status, _ = client.status_and_commands()
+    start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
+    lap = laps(ros.folder, "lap.yaml", [4.0])
+    ros.start("sim_hw", "ros", "sim-hw")
+    controller = ros.start("controller", "ros", "controller", "--motion", str(lap), "--exit-after")
+
+    def said(text: str) -> Callable[[], bool]:
+        return lambda: any(text in line for line in status)
+
+    assert client.spin_until(said("started lap.yaml"), 60.0, lambda: None), controller.text()
+    # A second motion while the lap runs: its start (P_i) is far from the arm by now, but
+    # the running motion is the reason given.
+    ellipse = MOTIONS / "paper_ellipse.yaml"
+    running = f"motion refused: {ellipse}: lap.yaml is running; wait until it finishes"
+    send = lambda: start.publish(String(data=str(ellipse)))  # noqa: E731
+    assert client.spin_until(said(running), 20.0, send), status
+    assert not any("the motion's start" in line for line in status), status
+    # Generous: the loop keeps time by the clock, only a stop would take longer.
+    assert controller.process.wait(timeout=120.0) == 0, controller.text()
+    output = controller.text()
+    assert re.search(r"finished lap\.yaml after 4\.\d\d s", output), output
+    assert "pyclik controller: finished lap.yaml; --exit-after: exit status 0" in output
+
+
+def test_exit_after_an_aborted_motion_exits_1_and_says_so(ros: Launcher) -> None:
+    sim_hw, controller = run_motion(ros, "paper_ellipse.yaml", "--exit-after")
+    controller.wait_for(r"started paper_ellipse\.yaml", timeout=60.0)
+    sim_hw.process.kill()  # no more joint states: the motion aborts
+    assert controller.process.wait(timeout=60.0) == 1, controller.text()
+    output = controller.text()
+    assert re.search(
+        r"pyclik controller: aborted: no valid joint state .* paper_ellipse\.yaml; "
+        r"--exit-after: exit status 1",
+        output,
+    ), output

@@ -192,6 +192,22 @@ def test_motion_far_from_the_measured_pose_is_refused() -> None:
         loop.start(load_motion(EXAMPLES / "dual_arm.yaml"), 0.0)
 
 
+def test_a_motion_sent_while_one_runs_is_refused_as_running_before_its_start_is_checked() -> None:
+    loop = make_loop()
+    feed(loop, np.zeros(14), 0.0)
+    loop.start(load_motion(EXAMPLES / "dual_arm.yaml"), 0.0)
+    q = np.zeros(14)
+    q[1] = 0.2  # far from the second motion's start: refused for that when idle
+    feed(loop, q, 0.01)
+    with pytest.raises(SafetyError, match=r"paper_ellipse\.yaml: dual_arm\.yaml is running"):
+        loop.prepare(load_motion(EXAMPLES / "paper_ellipse.yaml"), q)
+    with pytest.raises(SafetyError, match=r"paper_ellipse\.yaml: dual_arm\.yaml is running"):
+        loop.check_idle("paper_ellipse.yaml")
+    loop.stop("interrupted")
+    with pytest.raises(SafetyError, match=r"the motion's start"):
+        loop.prepare(load_motion(EXAMPLES / "paper_ellipse.yaml"), q)
+
+
 def test_unconfigured_arm_and_unreachable_motion_are_refused() -> None:
     arms = {"right": ClikController(humanoid_arm("right"), gains=GAINS_KP2)}
     loop = OuterLoop(arms, LoopSettings())

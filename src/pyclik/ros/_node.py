@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from pyclik.errors import InvalidInputError
@@ -99,10 +99,22 @@ def ask_for_realtime(priority: int) -> str:
     return f"SCHED_FIFO priority {priority}"
 
 
-def spin(node: Any) -> None:
-    """Spin ``node`` until SIGINT or SIGTERM."""
+SPIN_TIMEOUT = 0.1
+"""Longest wait for work [s] before :func:`spin` looks at its ``until`` again."""
+
+
+def spin(node: Any, until: Callable[[], bool] | None = None) -> None:
+    """Spin ``node`` until SIGINT or SIGTERM, or until ``until()`` is true.
+
+    ``until`` is asked after each piece of work the executor did (a timer's callback, a
+    message), and at least every :data:`SPIN_TIMEOUT` seconds.
+    """
     rclpy = import_rclpy()
     executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     with contextlib.suppress(KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        executor.spin()
+        if until is None:
+            executor.spin()
+            return
+        while node.context.ok() and not until():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT)

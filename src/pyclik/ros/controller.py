@@ -12,7 +12,8 @@ Topics (``~`` is the node name, ``pyclik_controller``):
 - publishes per arm ``~/<arm>/actual_pose`` and, while a motion runs, ``~/<arm>/desired_pose``
   (``geometry_msgs/PoseStamped`` in ``frame_id``) and ``~/<arm>/tracking_error``
   (``std_msgs/Float64MultiArray``: ``p_d − p`` [m], then ``log(R_d Rᵀ)`` [rad]);
-- subscribes ``~/start_motion`` (``std_msgs/String``: the path of a motion file);
+- subscribes ``~/start_motion`` (``std_msgs/String``: the path of a motion file), refused
+  while a motion runs, for that reason first;
 - publishes ``~/status`` (``std_msgs/String``, transient local: late subscribers get the
   recent lines): started, finished (with errors and loop timing), refused, aborted, holding.
 
@@ -342,7 +343,11 @@ def _view_samples(loop: OuterLoop, measured: FloatArray, output: CycleOutput) ->
 
 
 def run_controller(
-    overrides: dict[str, str], ros_args: list[str], view: dict[str, Any] | None = None
+    overrides: dict[str, str],
+    ros_args: list[str],
+    view: dict[str, Any] | None = None,
+    *,
+    exit_after: bool = False,
 ) -> int:
     """Run the controller node until it is interrupted; return the exit status.
 
@@ -354,10 +359,15 @@ def run_controller(
         view: Keyword arguments of :class:`pyclik.view.browser.LiveView` (``host``,
             ``port``) to show the arms live in the browser, or None. Each cycle hands the
             view its measurement and desired poses; the view draws from its own thread.
+        exit_after: End the node once the ``motion`` has ended and its report is written:
+            status 0 if it finished, 1 if it was aborted or refused (said on stderr).
+
+    Returns:
+        0, or with ``exit_after`` the motion's status; 0 when interrupted.
 
     Raises:
         PyclikError: rclpy is missing, a parameter, the arms file or the motion file is
-            wrong; nothing is published.
+            wrong, or ``exit_after`` has no ``motion``; nothing is published.
     """
     import_rclpy()
     from rclpy.qos import qos_profile_sensor_data
@@ -368,12 +378,16 @@ def run_controller(
     browser: LiveView | None = None
     feedback: Any = None
     jobs = _Jobs()
+    # With exit_after: the motion's end, as the line saying it and the exit status.
+    ending: tuple[str, int] | None = None
     with open_node(NODE_NAME, ros_args, overrides) as node:
         try:
             settings, texts, priority = _settings(node)
             arms = load_arms(Path(texts["arms_file"]) if texts["arms_file"] else None)
             loop = OuterLoop(arms, settings)
             defaults = path_defaults(arms)
+            if exit_after and not texts["motion"]:
+                raise InvalidInputError("--exit-after: has no effect without a motion (--motion)")
             pending: Motion | None = (
                 load_motion(Path(texts["motion"]), defaults=defaults) if texts["motion"] else None
             )
@@ -382,13 +396,20 @@ def run_controller(
             def refuse(exc: PyclikError) -> None:
                 outputs.status(f"motion refused: {exc}", "error")
 
-            def begin(prepared: PreparedMotion) -> None:
+            def refuse_and_end(exc: PyclikError) -> None:
+                nonlocal ending
+                refuse(exc)
+                ending = (f"motion refused: {exc}", 1)
+
+            def begin(prepared: PreparedMotion, refused: Callable[[PyclikError], None]) -> None:
                 try:
                     outputs.status(loop.begin(prepared, time.monotonic()))
                 except PyclikError as exc:
-                    refuse(exc)
+                    refused(exc)
 
-            def prepare(motion: Motion | Path) -> None:
+            def prepare(
+                motion: Motion | Path, refused: Callable[[PyclikError], None] = refuse
+            ) -> None:
                 # A copy: the worker must not see the measurement change under it.
                 measured = None if loop.measured is None else loop.measured.copy()
 
@@ -400,7 +421,7 @@ def run_controller(
                     )
                     return loop.prepare(loaded, measured)
 
-                jobs.submit(work, begin, refuse)
+                jobs.submit(work, lambda prepared: begin(prepared, refused), refused)
 
             def on_joint_state(message: Any, info: dict[str, int]) -> None:
                 try:
@@ -414,11 +435,20 @@ def run_controller(
                 # A clamp that acted is worth a warning even on a finished motion: the
                 # solver let a command out of the limits.
                 level = "info" if ended.finished and not ended.clamped else "warn"
-                jobs.submit(
-                    ended.report,
-                    lambda line: outputs.status(line, level),
-                    lambda exc: outputs.status(f"{ended.outcome}; no report: {exc}", "error"),
-                )
+
+                def reported(line: str) -> None:
+                    nonlocal ending
+                    outputs.status(line, level)
+                    if exit_after:
+                        ending = (f"{ended.outcome} {ended.run.name}", 0 if ended.finished else 1)
+
+                def not_reported(exc: PyclikError) -> None:
+                    nonlocal ending
+                    outputs.status(f"{ended.outcome}; no report: {exc}", "error")
+                    if exit_after:
+                        ending = (f"{ended.outcome} {ended.run.name}, no report", 1)
+
+                jobs.submit(ended.report, reported, not_reported)
 
             def on_timer() -> None:
                 nonlocal pending
@@ -434,9 +464,15 @@ def run_controller(
                 jobs.deliver()
                 if pending is not None and loop.measured is not None and not loop.holding:
                     motion, pending = pending, None
-                    prepare(motion)
+                    prepare(motion, refuse_and_end if exit_after else refuse)
 
             def on_start_motion(message: Any) -> None:
+                # A running motion is the reason to refuse, whatever else the request has.
+                try:
+                    loop.check_idle(message.data)
+                except PyclikError as exc:
+                    refuse(exc)
+                    return
                 prepare(Path(message.data))
 
             # Before the subscriptions and the timer: the first cycle must not compile.
@@ -463,7 +499,7 @@ def run_controller(
                 f"commands on {outputs.command_topic}; waiting for "
                 f"{texts['joint_states_topic']}"
             )
-            spin(node)
+            spin(node, (lambda: ending is not None) if exit_after else None)
         finally:
             jobs.close()
             if feedback is not None:
@@ -473,4 +509,8 @@ def run_controller(
             # The context may be shut down by now (SIGINT): keep the partial log, print the line.
             for line in loop.stop("interrupted") if loop is not None else []:
                 print(f"pyclik controller: {line}", file=sys.stderr)
-    return 0
+    if ending is None:
+        return 0
+    line, status = ending
+    print(f"pyclik controller: {line}; --exit-after: exit status {status}", file=sys.stderr)
+    return status

@@ -378,6 +378,15 @@ class OuterLoop:
         if self.reference is None:
             self.reference = self.measured.copy()
 
+    def check_idle(self, source: str) -> None:
+        """Refuse a motion from ``source`` while another runs: first, before any other check.
+
+        Raises:
+            SafetyError: A motion is running.
+        """
+        if self.run is not None:
+            raise SafetyError(f"{source}: {self.run.name} is running; wait until it finishes")
+
     def prepare(self, motion: Motion, measured: FloatArray | None) -> PreparedMotion:
         """Build and check ``motion`` at the joint positions ``measured`` [rad], (n,).
 
@@ -386,11 +395,13 @@ class OuterLoop:
         hands the result to :meth:`begin`.
 
         Raises:
-            SafetyError: There is no measurement, the file names an arm that is not
-                configured, or a start is far from the measured pose.
+            SafetyError: A motion is running (:meth:`check_idle`), there is no
+                measurement, the file names an arm that is not configured, or a start is
+                far from the measured pose.
             ConfigError: A path does not fit the measured start (``start: current``).
             UnreachableError: A desired position lies beyond the arm's reach.
         """
+        self.check_idle(motion.source)
         if measured is None:
             raise SafetyError(f"{motion.source}: no valid joint state has arrived yet")
         unknown = [arm for arm in motion.arms if arm not in self.controllers]
@@ -426,10 +437,7 @@ class OuterLoop:
                 arm is no longer at its motion's start.
         """
         motion = prepared.motion
-        if self.run is not None:
-            raise SafetyError(
-                f"{motion.source}: {self.run.name} is running; wait until it finishes"
-            )
+        self.check_idle(motion.source)
         if self.measured is None or self.reference is None or self.watchdog.is_stale(now):
             raise SafetyError(
                 f"{motion.source}: no valid joint state for {self.watchdog.age(now):.3g} s "
