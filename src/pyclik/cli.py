@@ -767,7 +767,8 @@ def _add_view_and_animate(commands: Any) -> None:
     view.add_argument(
         "--screenshot",
         metavar="PNG",
-        help="save the page as drawn by headless Chromium and exit (needs playwright, chromium)",
+        help="save the page as drawn by headless Chromium and exit (needs pyclik[screenshot] "
+        "and the system's chromium)",
     )
     view.add_argument("--time", type=float, default=0.0, help="time shown first [s]")
     _add_view_flags(view, None)

@@ -1,6 +1,6 @@
 """The browser view in a real browser: headless Chromium draws the arm and follows the slider.
 
-Needs Debian's chromium and the playwright package (the test extra); without them the
+Needs Debian's chromium and the playwright package (the screenshot extra); without them the
 tests fail with the install command (pyclik.view.screenshot), they are not skipped.
 """
 

@@ -1,7 +1,7 @@
 """The browser view as headless Chromium draws it: ``pyclik view --screenshot`` and the tests.
 
 Chromium is Debian's (``apt-get install chromium``), driven through the ``playwright``
-package (the ``test`` extra) with no browser download of its own. WebGL is drawn in
+package (the ``screenshot`` extra) with no browser download of its own. WebGL is drawn in
 software (SwiftShader), so no GPU is needed. Every request the page makes is recorded,
 so a caller can check that nothing leaves the machine, and the page counts what it
 receives and draws (:meth:`Page.count_frames`), so the view's frame rate is measured in the
@@ -22,7 +22,10 @@ from typing import Any
 from pyclik.errors import PyclikError
 
 CHROMIUM_INSTALL = "apt-get update && apt-get install -y chromium"
-PLAYWRIGHT_INSTALL = "pip install 'pyclik[test]' (or pip install playwright)"
+SCREENSHOT_EXTRA = "screenshot"
+"""The extra that brings what a screenshot needs: the view and playwright."""
+
+PLAYWRIGHT_INSTALL = f"pip install 'pyclik[{SCREENSHOT_EXTRA}]'"
 
 CHROMIUM_ARGS = (
     "--headless",
