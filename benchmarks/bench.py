@@ -167,7 +167,7 @@ def bench_step(rounds: int) -> tuple[dict[str, float], float]:
         "Robotics Toolbox + numpy": toolbox_step(chain, limits),
     }
     trajectory = ellipse_trajectory()
-    samples = [trajectory.sample(float(t)) for t in sample_times(trajectory.duration, 1 / DT)]
+    samples = [trajectory.sample(float(t)) for t in sample_times(trajectory.duration, 1 / DT, 0)]
     q0 = np.zeros(chain.dof)
     probe = np.full(chain.dof, 0.02)
     disagreement = 0.0
@@ -203,7 +203,7 @@ def bench_batch(runs: int, repeats: int) -> tuple[float, float]:
         for _ in range(runs)
     ]
     trajectory = ellipse_trajectory()
-    steps = sample_times(trajectory.duration, 1 / DT).shape[0]
+    steps = sample_times(trajectory.duration, 1 / DT, 0).shape[0]
     simulate_batch(controllers[:2], trajectory)  # load the compiled code first
     rates = []
     for _ in range(repeats):

@@ -74,7 +74,9 @@ def test_simulate_with_sns_and_priorities(tmp_path: Path) -> None:
 
 def test_mujoco_plant_runs_the_physics_twin_and_records_its_torques(tmp_path: Path) -> None:
     argv = ["simulate", "--plant", "mujoco", "--bandwidth", "20", "--duration", "1"]
-    assert main([*argv, "--out", str(tmp_path)]) == 0
+    # The ellipse in 1 s is more than 20 rad/s servos follow within 1 cm: degraded, exit 1.
+    assert main([*argv, "--out", str(tmp_path)]) == 1
+    assert main([*argv, "--out", str(tmp_path), "--keep-going"]) == 0
     record = json.loads((tmp_path / "metrics.json").read_text())
     assert record["configuration"]["resolved"]["plant"].startswith("MujocoPlant(")
     assert "bandwidth=20 rad/s" in record["configuration"]["resolved"]["plant"]
@@ -887,3 +889,82 @@ def test_an_address_the_view_cannot_serve_on_is_one_line_before_anything_starts(
     assert done.stderr.count("\n") == 1
     assert expected in done.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_set2_under_hard_limits_is_limited_and_exits_0_a_crossed_limit_degraded_and_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    limit = ["--limit", "joint1=0:0.05"]
+    hard = ["--solver", "sns", "--priority", "position,orientation", "--velocity-limit", "1"]
+    assert main(["simulate", "--out", str(tmp_path / "hard"), *limit, *hard]) == 0
+    out = capsys.readouterr().out
+    assert "Verdict: limited" in out
+    assert "orientation (level 2 of 2) gave way to the limits: scaled down to 0.1" in out
+    assert "position, orientation within tolerance; every limit held" in out
+    verdict = json.loads((tmp_path / "hard" / "metrics.json").read_text())["verdict"]
+    assert verdict["verdict"] == "limited"
+    assert list(verdict["gave_way"]) == ["orientation"]
+    # The soft method lets θ1 leave [0, 0.05] rad: a run that did not track exits 1.
+    soft = ["simulate", "--out", str(tmp_path / "soft"), *limit]
+    argv = [*soft, "--objective", "joint_limits", "--beta", "0.5"]
+    assert main(argv) == 1
+    out = capsys.readouterr().out
+    assert "Verdict: degraded" in out
+    assert "samples past a position limit" in out
+    assert main([*argv, "--keep-going"]) == 0
+
+
+def test_limit_margin_auto_keeps_the_twin_inside_the_limit_the_servos_passed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The issue's run: SNS on the twin with θ1 in [0, 0.05] rad; the servos' overshoot
+    # takes θ1 past its limit, which the verdict says.
+    argv = ["simulate", "--plant", "mujoco", "--solver", "sns", "--limit", "joint1=0:0.05"]
+    argv += ["--priority", "position,orientation", "--velocity-limit", "1"]
+    assert main([*argv, "--out", str(tmp_path / "plain")]) == 1
+    out = capsys.readouterr().out
+    assert "Verdict: degraded" in out
+    assert "samples past a position limit" in out
+    # Planned inside the margin the twin measures on this run, the arm stays inside.
+    assert main([*argv, "--out", str(tmp_path / "auto"), "--limit-margin", "auto"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"Limit margin 0\.\d+ mrad \(calibrated on the physics twin\)", out)
+    assert "limit violations 0 samples" in out
+    assert "Verdict: limited" in out
+    record = json.loads((tmp_path / "auto" / "metrics.json").read_text())
+    assert record["limit_margin"]["calibrated"] is True
+    margin = record["limit_margin"]["rad"]
+    assert 0.0 < margin < 1e-3
+    assert record["limit_margin"]["arm_lower_limits"][0] == 0.0
+    assert record["configuration"]["resolved"]["lower_limits"][0] == pytest.approx(margin)
+    assert record["configuration"]["resolved"]["q0"][0] == pytest.approx(margin)
+    lowest = record["physics"]["lowest_positions_rad"][0]
+    assert lowest >= 0.0
+    # A given margin, in rad, on the ideal plant.
+    ideal = [argv[0], *argv[3:], "--out", str(tmp_path / "rad")]
+    assert main([*ideal, "--limit-margin", "1e-4"]) == 0
+    assert "Limit margin 0.1 mrad (given)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--limit-margin", "-1"], "argument --limit-margin: expected auto or a margin >= 0"),
+        (["--limit-margin", "auto"], "model.limit_margin: auto calibrates the margin on the "),
+        (
+            ["--limit-margin", "0.03", "--limit", "joint1=0:0.05"],
+            "model.limit_margin: expected a margin that leaves joint1 a range",
+        ),
+    ],
+)
+def test_a_bad_limit_margin_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flags: list[str], message: str
+) -> None:
+    try:
+        status = main(["simulate", "--out", str(tmp_path), *flags])
+    except SystemExit as exc:  # argparse's own errors
+        status = exc.code  # type: ignore[assignment]
+    assert status == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert len(err.strip().splitlines()) == 1

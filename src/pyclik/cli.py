@@ -84,7 +84,7 @@ def _twin(args: argparse.Namespace) -> int:
     defaults = ExperimentSettings()
     settings = replace(defaults, duration=args.duration or defaults.duration)
     print(f"Set 2 on the physics twin into {out}/ …", file=sys.stderr)
-    report = twin_report(settings, _progress)
+    report = twin_report(settings, _progress, limit_margin=_twin_margin(args))
     if args.urdf is not None:
         from pyclik.config import build_simulation
         from pyclik.paper.twin import URDF_FIRST_JOINT_LIMITS, urdf_twin
@@ -150,6 +150,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         ("model", "urdf"): None if args.urdf is None else str(Path(args.urdf).resolve()),
         ("model", "base"): args.base,
         ("model", "tip"): args.tip,
+        ("model", "limit_margin"): args.limit_margin,
         ("trajectory", "path"): args.path,
         ("trajectory", "duration"): args.duration,
         ("simulation", "time"): args.time,
@@ -266,8 +267,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from pyclik.config import build_simulation, is_tree_simulation
     from pyclik.files import read_yaml
     from pyclik.plotting import plot_run
-    from pyclik.sim.checks import preflight
-    from pyclik.sim.verdict import Verdict
+    from pyclik.sim.verdict import PASSING
 
     data: Any = read_yaml(Path(args.config)) if args.config else {}
     source = args.config or "<command line>"
@@ -291,8 +291,8 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.view:
         _check_view_address(args)
     setup = build_simulation(data, source)
-    for warning in preflight(setup.controller, setup.trajectory, setup.q0, setup.rate_hz):
-        print(f"pyclik: warning: {warning}", file=sys.stderr)
+    _say_margin(setup)
+    # The run's own checks (pyclik.sim.checks) warn before it starts, as from Python.
     with _simulation_view(setup, args) as live:
         started = time.perf_counter()
         with replace_folder(out) as staging:
@@ -307,6 +307,7 @@ def _simulate(args: argparse.Namespace) -> int:
                 "verdict": verdict.to_dict(),
                 **metrics.to_dict(),
                 **_physics_record(setup),
+                **_margin_record(setup),
             }
             title = f"{setup.label}: {setup.controller.chain.name}"
             if run.stride > 1:
@@ -336,7 +337,7 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
         if live is not None:
             _replay_finished(live, setup, run)
-    failed = verdict.verdict in (Verdict.DIVERGED, Verdict.STALLED)
+    failed = verdict.verdict not in PASSING
     return 1 if failed and not args.keep_going else 0
 
 
@@ -507,10 +508,12 @@ def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) ->
             duration=setup.simulated_time,
             label=setup.label,
         )
-        run.result.write_csv(csv_path)
+        arm = setup.judged_chain
+        result = replace(run.result, lower=arm.lower, upper=arm.upper)
+        result.write_csv(csv_path)
         if live is not None:
-            live(run.result)
-        return StreamedRun(run.result.summary(), run.result, 1, run.result.time.shape[0])
+            live(result)
+        return StreamedRun(result.summary(), result, 1, result.time.shape[0])
     return simulate_to_csv(
         controller,
         setup.trajectory,
@@ -527,6 +530,7 @@ def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) ->
         if live is None
         else min(CHUNK_STEPS, live.chunk_steps(setup.rate_hz)),
         on_chunk=live,
+        judge_by=setup.judged_chain,
     )
 
 
@@ -545,6 +549,54 @@ def _physics_record(setup: SimulationSetup) -> dict[str, Any]:
             "lowest_positions_rad": lowest.tolist(),
             "highest_positions_rad": highest.tolist(),
             "past_references_rad": plant.overshoot.tolist(),
+        }
+    }
+
+
+def _limit_margin(text: str) -> float | str:
+    """``--limit-margin``: ``auto`` or a margin [rad] ≥ 0."""
+    if text == "auto":
+        return text
+    try:
+        margin = float(text)
+    except ValueError:
+        margin = math.nan
+    if not margin >= 0.0 or math.isinf(margin):
+        raise argparse.ArgumentTypeError(f"expected auto or a margin >= 0 [rad], got {text!r}")
+    return margin
+
+
+def _add_limit_margin(parser: argparse.ArgumentParser, help_text: str) -> None:
+    """``--limit-margin RAD|auto`` on ``parser``."""
+    parser.add_argument("--limit-margin", type=_limit_margin, metavar="RAD|auto", help=help_text)
+
+
+def _twin_margin(args: argparse.Namespace) -> float | None:
+    """``pyclik twin --limit-margin``: the margin [rad], or None for the twin's calibration."""
+    margin = args.limit_margin
+    return None if margin in (None, "auto") else float(margin)
+
+
+def _say_margin(setup: SimulationSetup) -> None:
+    """Say how far inside the arm's limits the controller plans, and why."""
+    if setup.limit_margin > 0.0 or setup.calibrated:
+        origin = "calibrated on the physics twin" if setup.calibrated else "given"
+        print(
+            f"Limit margin {setup.limit_margin * 1e3:.4g} mrad ({origin}): the "
+            "controller plans that far inside the arm's limits; the verdict judges the "
+            "arm's own"
+        )
+
+
+def _margin_record(setup: SimulationSetup) -> dict[str, Any]:
+    """The limit margin and the arm's own limits, for metrics.json."""
+    arm = setup.judged_chain
+    return {
+        "limit_margin": {
+            "rad": setup.limit_margin,
+            "calibrated": setup.calibrated,
+            "arm_lower_limits": _finite(arm.lower),
+            "arm_upper_limits": _finite(arm.upper),
         }
     }
 
@@ -754,7 +806,12 @@ def _ros_controller(args: argparse.Namespace) -> int:
         if args.view
         else None
     )
-    return run_controller({k: v for k, v in overrides.items() if v}, _ros_args(args), view)
+    return run_controller(
+        {k: v for k, v in overrides.items() if v},
+        _ros_args(args),
+        view,
+        exit_after=args.exit_after,
+    )
 
 
 def _ros_sim_hw(args: argparse.Namespace) -> int:
@@ -787,11 +844,18 @@ def _add_plot_and_ros(commands: Any) -> None:
         "controller",
         help="the CLIK outer loop: /joint_states in, joint references out",
         description="Run the CLIK controller node (parameters and topics: pyclik.ros.controller).",
-        epilog="example:\n  pyclik ros controller --motion examples/motions/paper_ellipse.yaml "
-        "--log-dir runs -p rate_hz:=100",
+        epilog="examples:\n  pyclik ros controller --motion examples/motions/paper_ellipse.yaml "
+        "--log-dir runs -p rate_hz:=100\n"
+        "  pyclik ros controller --motion examples/motions/paper_ellipse.yaml --exit-after",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     controller.add_argument("--motion", help="motion file to run once joint states arrive")
+    controller.add_argument(
+        "--exit-after",
+        action="store_true",
+        help="exit once the motion has ended and its log is written: 0 if it finished, 1 if "
+        "it was aborted or refused",
+    )
     controller.add_argument("--log-dir", help="folder for one CSV per arm and motion")
     _add_view_flags(controller, "show the arms live in the browser (needs pyclik[view])")
     sim = nodes.add_parser(
@@ -871,7 +935,8 @@ def _add_view_and_animate(commands: Any) -> None:
     view.add_argument(
         "--screenshot",
         metavar="PNG",
-        help="save the page as drawn by headless Chromium and exit (needs playwright, chromium)",
+        help="save the page as drawn by headless Chromium and exit (needs pyclik[screenshot] "
+        "and the system's chromium)",
     )
     view.add_argument("--time", type=_non_negative_number, default=0.0, help="time shown first [s]")
     _add_view_flags(view, None)
@@ -1254,6 +1319,11 @@ def build_parser() -> argparse.ArgumentParser:
         "also run a URDF robot with its real inertias (the hard method on the ellipse at its "
         "tool, on the twin and the ideal plant), with --base and --tip",
     )
+    _add_limit_margin(
+        twin,
+        "the margin the last row's hard run plans inside θ1's limits [rad]; auto (default): "
+        "the servos' overshoot near a limit × 1.5, measured by the twin",
+    )
     twin.set_defaults(handler=_twin)
 
     sim = commands.add_parser(
@@ -1318,6 +1388,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="JOINT=LO:HI",
         help="position limit [rad], e.g. joint1=0:0.05 (repeatable)",
     )
+    _add_limit_margin(
+        sim,
+        "plan this far inside every position limit [rad], for the servos' overshoot; auto: "
+        "the margin the physics twin measures on this run (--plant mujoco); judged by the "
+        "arm's own limits",
+    )
     sim.add_argument(
         "--duration",
         type=float,
@@ -1336,7 +1412,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--keep-going",
         action="store_true",
-        help="exit 0 even when the run diverged or stalled at a singularity",
+        help="exit 0 even when the run was degraded, diverged or stalled at a singularity",
     )
     sim.add_argument("--timing", choices=("linear", "quintic"), help="time scaling")
     sim.add_argument("--rate", type=float, help="control rate [Hz]")
@@ -1506,8 +1582,9 @@ def _let_go_of_stdout() -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pyclik`` console script; returns the exit status.
 
-    0 on success; 1 for a simulated run that diverged or stalled (unless ``--keep-going``)
-    or an ``ik`` target with no solution found;
+    0 on success; 1 for a simulated run whose verdict is degraded, diverged or stalled
+    (unless ``--keep-going``; tracked and limited pass) or an ``ik`` target with no
+    solution found;
     2 for every error, as one line on stderr, a full disk (or stdout on one) included;
     130 on Ctrl-C, 143 on SIGTERM, 129 on SIGHUP (128 + the signal), each after removing the
     command's temporary files; 141 when stdout was closed (``pyclik … | head``). None of

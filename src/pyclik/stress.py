@@ -162,8 +162,9 @@ class StressReport:
         acceleration_yielded: Of those with an acceleration limit, runs that exceeded it
             on the way back inside (the box's order: position first).
         verdicts: Runs per verdict of :func:`pyclik.sim.verdict.judge` (tracked,
-            degraded, stalled, diverged), for information: the verdicts judge the whole run
-            against fixed tolerances, the properties above judge what the solver did.
+            limited, degraded, diverged, stalled), for information: the verdicts judge the
+            whole run against fixed tolerances, the properties above judge what the solver
+            did.
         batch_time: Wall time in ``simulate_batch`` [s].
         wall_time: Wall time of the whole suite, drawing included [s].
     """
@@ -400,6 +401,7 @@ def stress_suite(
             starts,
             rate_hz=1.0 / float(dt),
             duration=duration,
+            checks=False,  # random settings, bad ones on purpose
         )
         batch_time += time.perf_counter() - tic
         _check(batch.metrics, controllers, starts, batch.time.size, float(dt), counts)
@@ -415,6 +417,7 @@ def stress_suite(
             plants=_lagging_plants(plant_rng, len(controllers[again])),
             rate_hz=1.0 / float(dt),
             duration=duration,
+            checks=False,
         )
         batch_time += time.perf_counter() - tic
         _check_limits(lagged.metrics, controllers[again], starts[again], counts)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import IntEnum
@@ -46,11 +46,14 @@ from pyclik.control.controller import ClikController
 from pyclik.control.objectives import Manipulability
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.robot.chain import SerialChain
+from pyclik.sim.checks import issue, merge_runs, preflight
 from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.sim.simulation import (
     DEFAULT_RATE_HZ,
     LIMIT_TOLERANCE,
     SimulationResult,
+    named_scales,
+    scaled_levels,
 )
 from pyclik.sim.verdict import Evidence, RunVerdict, Verdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory
@@ -76,22 +79,23 @@ class Summary(IntEnum):
     LATE_DISTANCE = 12
     SPEED_RATIO_MAX = 13
     WORST_STEP = 14
-    TASK_SCALE_MIN = 15
-    WORST_SPEED_EXCESS = 16
-    WORST_ACCELERATION_EXCESS = 17
-    WORST_EXCESS_GROWTH = 18
-    SCALED_STEPS = 19
-    DROPPED_STEPS = 20
-    LAST_SCALED_STEP = 21
-    FINAL_POSITION_ERROR = 22
-    FINAL_ANGLE_ERROR = 23
-    DAMPED_STEPS = 24
-    LAST_DAMPED_STEP = 25
-    LATE_ANGLE = 26
-    WORST_INSIDE_ACCELERATION_EXCESS = 27
+    WORST_SPEED_EXCESS = 15
+    WORST_ACCELERATION_EXCESS = 16
+    WORST_EXCESS_GROWTH = 17
+    SCALED_STEPS = 18
+    DROPPED_STEPS = 19
+    LAST_SCALED_STEP = 20
+    FINAL_POSITION_ERROR = 21
+    FINAL_ANGLE_ERROR = 22
+    DAMPED_STEPS = 23
+    LAST_DAMPED_STEP = 24
+    LATE_ANGLE = 25
+    WORST_INSIDE_ACCELERATION_EXCESS = 26
+    LEVEL_SCALE_MIN = 27
+    """The smallest scale of each SNS priority level: MAX_LEVELS entries, 1 past the levels."""
 
 
-_SUMMARY_SIZE = 28
+_SUMMARY_SIZE = Summary.LEVEL_SCALE_MIN + MAX_LEVELS
 
 _SOFT = float(HardSolver.NONE)
 """:attr:`Hard.SOLVER` of a soft solver, as the float the kernel compares it with."""
@@ -113,11 +117,11 @@ docs/design/measured-choices.md.
 
 
 def fresh_summary(runs: int) -> FloatArray:
-    """Accumulators of ``runs`` runs before their first step, (runs, 28)."""
+    """Accumulators of ``runs`` runs before their first step, (runs, :class:`Summary`'s size)."""
     summary = np.zeros((runs, _SUMMARY_SIZE))
     summary[:, Summary.MANIPULABILITY_MIN] = np.inf
     summary[:, Summary.DIVERGED_AT] = -1.0
-    summary[:, Summary.TASK_SCALE_MIN] = 1.0
+    summary[:, Summary.LEVEL_SCALE_MIN :] = 1.0
     summary[:, Summary.WORST_SPEED_EXCESS] = -np.inf
     summary[:, Summary.WORST_ACCELERATION_EXCESS] = -np.inf
     summary[:, Summary.WORST_EXCESS_GROWTH] = -np.inf
@@ -254,9 +258,8 @@ def run_steps(
             copy_vector(diagnostics, recorded_diagnostics[c])
         if sns:
             for level in range(levels):
-                summary[Summary.TASK_SCALE_MIN] = min(
-                    summary[Summary.TASK_SCALE_MIN], scales[level]
-                )
+                column = Summary.LEVEL_SCALE_MIN + level
+                summary[column] = min(summary[column], scales[level])
         error_sq = 0.0
         angle_sq = 0.0
         for a in range(3):
@@ -532,6 +535,9 @@ class BatchMetrics:
             step of the last tenth; −1 for none, (N,).
         task_scale_min: Smallest scale ``solver="sns"`` gave a task (1 for the other
             solvers), (N,).
+        task_scales: Smallest scale ``solver="sns"`` gave each priority level, in
+            priority order, 1 past a run's levels and for the other solvers,
+            (N, :data:`~pyclik.control.compiled.MAX_LEVELS`).
         worst_speed_excess: Largest ``|θ̇_j| − v_max,j`` over steps and joints [rad/s],
             negative when every limit is kept with room, (N,).
         worst_acceleration_excess: Largest ``|θ̇_k,j − θ̇_k−1,j|/dt − a_max,j`` over steps
@@ -582,6 +588,7 @@ class BatchMetrics:
     last_damped_step: np.ndarray
     late_distance_max: FloatArray
     late_angle_max: FloatArray
+    task_scales: FloatArray
 
     @classmethod
     def from_summary(
@@ -612,7 +619,7 @@ class BatchMetrics:
             worst_limit_excess=summary[:, Summary.WORST_LIMIT_EXCESS],
             velocity_violation_samples=count(Summary.VELOCITY_VIOLATION_SAMPLES),
             diverged_at=diverged_at.astype(np.int64),
-            task_scale_min=summary[:, Summary.TASK_SCALE_MIN],
+            task_scale_min=np.min(summary[:, Summary.LEVEL_SCALE_MIN :], axis=1),
             worst_speed_excess=summary[:, Summary.WORST_SPEED_EXCESS],
             worst_acceleration_excess=summary[:, Summary.WORST_ACCELERATION_EXCESS],
             worst_excess_growth=summary[:, Summary.WORST_EXCESS_GROWTH],
@@ -626,6 +633,7 @@ class BatchMetrics:
             last_damped_step=last_step(Summary.LAST_DAMPED_STEP),
             late_distance_max=summary[:, Summary.LATE_DISTANCE],
             late_angle_max=summary[:, Summary.LATE_ANGLE],
+            task_scales=summary[:, Summary.LEVEL_SCALE_MIN :],
         )
 
 
@@ -691,7 +699,7 @@ class BatchResult:
             diagnostics[index],
             positions,
             rotations,
-            float(self.metrics.task_scale_min[index]),
+            named_scales(scaled_levels(controller), self.metrics.task_scales[index]),
         )
 
 
@@ -705,12 +713,13 @@ def recorded_result(
     diagnostics: FloatArray,
     positions: FloatArray,
     rotations: FloatArray,
-    task_scale_min: float,
+    task_scales: Mapping[str, float],
 ) -> SimulationResult:
     """The :class:`~pyclik.sim.simulation.SimulationResult` of series :func:`run_steps` kept.
 
     The series: θ, references [rad] and θ̇ [rad/s], (K, n); diagnostics,
-    (K, DIAGNOSTICS_SIZE); the desired positions [m] and rotations, (K, 3) and (K, 3, 3).
+    (K, DIAGNOSTICS_SIZE); the desired positions [m] and rotations, (K, 3) and (K, 3, 3);
+    the smallest scale of each level (:func:`~pyclik.sim.simulation.scaled_levels`).
     """
     chain = controller.chain
     jacobians = _jacobians(*writable_kinematics(chain)[:3], q)
@@ -742,12 +751,13 @@ def recorded_result(
         manipulability=w,
         min_singular_values=sigma[:, -1],
         objective_values=np.column_stack(columns) if columns else np.empty((steps, 0)),
-        task_scale_min=task_scale_min,
+        task_scales=dict(task_scales),
     )
 
 
-def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evidence:
+def _evidence(row: FloatArray, controller: ClikController, worst_q: FloatArray) -> Evidence:
     """A run's :class:`~pyclik.sim.verdict.Evidence` from its accumulators."""
+    chain = controller.chain
     if np.isnan(row[Summary.POSITION_ERROR_MAX]):
         inf = math.inf
         return Evidence(False, inf, inf, inf, inf, inf, 0.0, 0, 0)
@@ -762,7 +772,7 @@ def _evidence(row: FloatArray, chain: SerialChain, worst_q: FloatArray) -> Evide
         singular_value=float(np.linalg.svd(jacobian, compute_uv=False)[-1]),
         limit_violation_samples=int(row[Summary.LIMIT_VIOLATION_SAMPLES]),
         velocity_violation_samples=int(row[Summary.VELOCITY_VIOLATION_SAMPLES]),
-        task_scale_min=row[Summary.TASK_SCALE_MIN],
+        task_scales=named_scales(scaled_levels(controller), row[Summary.LEVEL_SCALE_MIN :]),
     )
 
 
@@ -828,6 +838,8 @@ def simulate_batch(
     record: bool = False,
     labels: Sequence[str] | None = None,
     kernel_min_runs: int = KERNEL_MIN_RUNS,
+    strict: bool = False,
+    checks: bool = True,
 ) -> BatchResult:
     """Run ``len(controllers)`` closed-loop simulations at once, as ``simulate`` runs one.
 
@@ -844,11 +856,20 @@ def simulate_batch(
         kernel_min_runs: Batches of at least this many runs go through the compiled
             ``prange`` kernel, smaller ones over threads (:data:`KERNEL_MIN_RUNS`); both
             give the same results bit for bit.
+        strict: Refuse the batch if the checks before it warn of a run
+            (:mod:`pyclik.sim.checks`).
+        checks: Run those checks; ``False`` for a search that tries such settings on
+            purpose (``pyclik tune``'s random gains).
 
     Returns:
         Per-run metrics and, with ``record``, the time series.
 
+    Warns:
+        PreflightWarning: For each thing the checks found, once for all the runs it
+            concerns, which it names.
+
     Raises:
+        PreflightError: ``strict`` and a check found something; nothing ran.
         InvalidInputError: On no controllers, mismatched joint counts or sequence lengths,
             a bad ``q0``, rate, duration or ``kernel_min_runs``, or an unsupported
             objective or plant.
@@ -921,6 +942,17 @@ def simulate_batch(
             starts[i] = controller.chain.check_configuration(row, f"q0[{i}]")
     plant_list = _per_run("plants", IdealPlant() if plants is None else plants, runs)
     models = [plant_model(plant, dt, i) for i, plant in enumerate(plant_list)]  # type: ignore[arg-type]
+    run_labels = tuple(labels) if labels is not None else tuple(f"run{i}" for i in range(runs))
+    if len(run_labels) != runs:
+        raise InvalidInputError(f"labels: expected one per run ({runs}), got {len(run_labels)}")
+    if checks:
+        found = [
+            (label, preflight(controller, trajectory, start, rate_hz, plant))  # type: ignore[arg-type]
+            for label, controller, trajectory, start, plant in zip(
+                run_labels, controllers, trajectory_list, starts, plant_list, strict=True
+            )
+        ]
+        issue(merge_runs(found), "simulate_batch", strict=strict, stacklevel=1)
     decay = np.array([model[0] for model in models])
     delay = np.array([model[1] for model in models], dtype=np.int64)
     settings = np.array([pack_settings(controller) for controller in controllers])
@@ -964,12 +996,12 @@ def simulate_batch(
     )
     _run_batch(runs, batch, kernel_min_runs)
     verdicts = tuple(
-        judge(_evidence(row, controller.chain, q))
+        judge(_evidence(row, controller, q))
         for row, controller, q in zip(summary, controllers, worst_q, strict=True)
     )
     return BatchResult(
         controllers=tuple(controllers),
-        labels=tuple(labels) if labels is not None else tuple(f"run{i}" for i in range(runs)),
+        labels=run_labels,
         time=time,
         metrics=BatchMetrics.from_summary(summary, steps, verdicts),
         verdicts=verdicts,

@@ -645,7 +645,7 @@ class _Run:
                     f"{label}: expected a duration [s]: no task of the stack follows a trajectory"
                 )
             duration = max(durations)
-        self.time = sample_times(duration, self.rate_hz)
+        self.time = sample_times(duration, self.rate_hz, 0, label)
         self.steps = self.time.shape[0]
         if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, int) or chunk_steps < 1:
             raise InvalidInputError(

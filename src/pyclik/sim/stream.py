@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,7 @@ import numpy as np
 from pyclik.control.compiled import DIAGNOSTICS_SIZE, pack_hard_settings, pack_settings
 from pyclik.control.controller import ClikController
 from pyclik.errors import NumericalError
+from pyclik.robot.chain import SerialChain
 from pyclik.sim.batch import (
     Summary,
     fresh_summary,
@@ -31,12 +32,15 @@ from pyclik.sim.batch import (
     run_steps,
     writable_kinematics,
 )
+from pyclik.sim.checks import check_run
 from pyclik.sim.plants import IdealPlant, Plant
 from pyclik.sim.simulation import (
     DEFAULT_RATE_HZ,
     Metrics,
     RunSummary,
     SimulationResult,
+    named_scales,
+    scaled_levels,
     write_csv_header,
     write_csv_rows,
 )
@@ -98,6 +102,8 @@ def simulate_to_csv(
     chunk_steps: int = CHUNK_STEPS,
     progress: Callable[[int, int], None] | None = None,
     on_chunk: Callable[[SimulationResult], None] | None = None,
+    strict: bool = False,
+    judge_by: SerialChain | None = None,
 ) -> StreamedRun:
     """Run ``simulate``'s loop on the compiled step and write its CSV to ``path`` as it goes.
 
@@ -118,10 +124,18 @@ def simulate_to_csv(
         progress: Called with (steps done, steps in all) after each chunk.
         on_chunk: Called with each chunk's samples as soon as they are computed (the live
             view of ``pyclik simulate --view``).
+        strict: Refuse a run that the checks before it warn of (:mod:`pyclik.sim.checks`).
+        judge_by: The chain whose position limits the run is judged, drawn and recorded
+            by, where the controller plans inside them (a model's ``limit_margin``);
+            default the controller's chain.
+
+    Warns:
+        PreflightWarning: For each thing the checks before the run found.
 
     Raises:
         InvalidInputError: On a bad ``q0``, rate, duration or plant, or a chunk that
             would not fit in memory.
+        PreflightError: ``strict`` and a check found something; nothing ran.
         UnreachableError: A desired position lies beyond the chain's reach; nothing ran.
         NumericalError: θ̇ became non-finite.
     """
@@ -132,6 +146,7 @@ def simulate_to_csv(
     # series' floats at most.
     held = 4 * series_bytes(chain.dof, len(controller.objectives))
     check_memory(f"{label}: a chunk of the run", min(chunk_steps, steps), held)
+    check_run(controller, trajectory, q, rate_hz, plant, label=label, strict=strict)
     dt = 1.0 / rate_hz
 
     def chunks() -> Iterator[FloatArray]:
@@ -149,6 +164,8 @@ def simulate_to_csv(
     reference, velocity = q.copy(), np.zeros(chain.dof)
     in_flight = np.tile(q, (delay, 1))
     accumulators, worst_q = fresh_summary(1)[0], np.zeros(chain.dof)
+    levels = scaled_levels(controller)
+    judged = chain if judge_by is None else judge_by
     stride = max(1, math.ceil(steps / FIGURE_SAMPLES))
     summary: RunSummary | None = None
     kept: list[SimulationResult] = []
@@ -198,8 +215,9 @@ def simulate_to_csv(
                 *series,  # θ, references, θ̇ and diagnostics
                 desired.positions,
                 desired.rotations,
-                float(accumulators[Summary.TASK_SCALE_MIN]),
+                named_scales(levels, accumulators[Summary.LEVEL_SCALE_MIN :]),
             )
+            part = replace(part, lower=judged.lower, upper=judged.upper)
             if first == 0:
                 write_csv_header(handle, part.csv_header())
             write_csv_rows(handle, part.csv_rows())

@@ -17,8 +17,10 @@ import numpy as np
 from pyclik.control.compiled import DIAGNOSTICS_SIZE, CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.sim.batch import recorded_result
+from pyclik.sim.checks import check_run
 from pyclik.sim.mujoco_plant import MujocoPlant, overshoot
-from pyclik.sim.simulation import DEFAULT_RATE_HZ, SimulationResult
+from pyclik.sim.simulation import DEFAULT_RATE_HZ, SimulationResult, named_scales, scaled_levels
+from pyclik.sim.verdict import lowest_scales
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.trajectory.sampling import check_reachable, sample_times, series_bytes
 from pyclik.typing import FloatArray
@@ -115,6 +117,7 @@ def simulate_physics(
     rate_hz: float = DEFAULT_RATE_HZ,
     duration: float | None = None,
     label: str = "run",
+    strict: bool = False,
 ) -> PhysicsRun:
     """Run the compiled CLIK step at ``rate_hz`` on ``plant``.
 
@@ -129,9 +132,14 @@ def simulate_physics(
         rate_hz: Control rate [Hz], default 100.
         duration: Simulated time [s], default the trajectory's duration.
         label: Name of the run.
+        strict: Refuse a run that the checks before it warn of (:mod:`pyclik.sim.checks`).
+
+    Warns:
+        PreflightWarning: For each thing the checks before the run found.
 
     Raises:
         InvalidInputError: A bad ``q0``, rate or duration.
+        PreflightError: ``strict`` and a check found something; nothing ran.
         UnreachableError: A desired position lies beyond the chain's reach.
         NumericalError: θ̇ or the physics became non-finite.
     """
@@ -141,6 +149,7 @@ def simulate_physics(
     # Five joint arrays, the diagnostics and the desired samples, then the result's series.
     held = 4 * series_bytes(chain.dof, len(controller.objectives))
     time = sample_times(trajectory.duration if duration is None else duration, rate_hz, held, label)
+    check_run(controller, trajectory, q, rate_hz, plant, label=label, strict=strict)
     dt = 1.0 / rate_hz
     desired = trajectory.sample_many(time)
     check_reachable(chain, time, desired.positions)
@@ -151,7 +160,8 @@ def simulate_physics(
     q = plant.reset(q)
     reference, previous = q.copy(), np.zeros(n)
     hard = controller.hard
-    task_scale_min = 1.0
+    levels = scaled_levels(controller)
+    task_scales = dict.fromkeys(levels, 1.0)
     for k in range(steps):
         positions[k], references[k] = q, reference
         velocities[k], efforts[k] = plant.velocities, plant.efforts
@@ -166,8 +176,9 @@ def simulate_physics(
         previous = compiled.step(q, sample, reference, dt, previous, box_position=box)
         commands[k] = previous
         diagnostics[k] = compiled.diagnostics
-        if hard:
-            task_scale_min = min((task_scale_min, *compiled.last.task_scales))
+        if levels:
+            scales = named_scales(levels, compiled.last.task_scales)
+            task_scales = lowest_scales(task_scales, scales)
         q = plant.step(reference, dt)
     result = recorded_result(
         controller,
@@ -179,7 +190,7 @@ def simulate_physics(
         diagnostics,
         desired.positions,
         desired.rotations,
-        task_scale_min,
+        task_scales,
     )
     lowest, highest = plant.position_extremes
     return PhysicsRun(
