@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import tracemalloc
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from pyclik.sim.plants import FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.sim.runlog import read_run_csv
 from pyclik.sim.simulation import simulate
 from pyclik.sim.stream import simulate_to_csv
+from pyclik.trajectory.sampling import CSV_BYTES_PER_VALUE, memory_budget, series_bytes
 
 ARM = humanoid_arm("right")
 ELLIPSE = ellipse_trajectory(duration=2.0)
@@ -105,7 +107,12 @@ class _StoppedError(Exception):
 
 
 def test_a_run_too_long_for_memory_whole_still_runs_streamed(tmp_path: Path) -> None:
-    # 10^14 samples, petabytes whole, but one chunk at a time.
+    # Twice the samples the memory could hold whole, one chunk at a time.
+    held = 4 * series_bytes(ARM.dof, 0)
+    samples = 2 * memory_budget() // held
+    csv_bytes = samples * (18 + 3 * ARM.dof) * CSV_BYTES_PER_VALUE
+    if csv_bytes > shutil.disk_usage(tmp_path).free:
+        pytest.skip(f"the run's CSV ({csv_bytes / 1e9:.0f} GB) would not fit this disk")
     done: list[tuple[int, int]] = []
 
     def stop_after_the_first_chunk(steps: int, total: int) -> None:
@@ -118,14 +125,23 @@ def test_a_run_too_long_for_memory_whole_still_runs_streamed(tmp_path: Path) -> 
             ClikController(ARM),
             ELLIPSE,
             path,
-            duration=1e12,
+            duration=samples / 100.0,
             chunk_steps=100,
             progress=stop_after_the_first_chunk,
         )
-    assert done == [(100, 100_000_000_000_001)]
+    assert done == [(100, samples + 1)]
     rows = path.read_text().splitlines()
     assert len(rows) == 101
     assert float(rows[-1].split(",")[0]) == pytest.approx(0.99)
+
+
+def test_a_run_whose_csv_the_disk_cannot_hold_is_refused_before_a_step(tmp_path: Path) -> None:
+    # 10^14 samples: about 80 PB of CSV.
+    with pytest.raises(
+        InvalidInputError, match=r"run: would write 78 PB of CSV to .*; its disk has .* free"
+    ):
+        simulate_to_csv(ClikController(ARM), ELLIPSE, tmp_path / "run.csv", duration=1e12)
+    assert not (tmp_path / "run.csv").exists()
 
 
 def test_a_chunk_beyond_memory_is_refused(tmp_path: Path) -> None:

@@ -8,7 +8,9 @@ its rows are appended to the CSV and its :class:`~pyclik.sim.simulation.RunSumma
 into the run's; only every ``stride``-th row is kept, for the figure. Memory is bounded by
 the chunk, whatever the run's length: 600 s at 1 kHz is 600,001 rows and 470 MB of CSV. So
 the run's size is checked by the chunk (:func:`~pyclik.trajectory.sampling.check_memory`),
-not by its length, and its times are made chunk by chunk, never for the whole run at once.
+not by its length, and its times are made chunk by chunk, never for the whole run at once;
+what bounds its length is the disk, checked before the first step
+(:func:`~pyclik.trajectory.sampling.check_disk`).
 """
 
 from __future__ import annotations
@@ -47,6 +49,8 @@ from pyclik.sim.simulation import (
 from pyclik.sim.verdict import RunVerdict, divergence_speeds, judge, tenth
 from pyclik.trajectory.pose import PoseTrajectory
 from pyclik.trajectory.sampling import (
+    CSV_BYTES_PER_VALUE,
+    check_disk,
     check_memory,
     check_reachable,
     chunk_times,
@@ -133,8 +137,8 @@ def simulate_to_csv(
         PreflightWarning: For each thing the checks before the run found.
 
     Raises:
-        InvalidInputError: On a bad ``q0``, rate, duration or plant, or a chunk that
-            would not fit in memory.
+        InvalidInputError: On a bad ``q0``, rate, duration or plant, a chunk that would
+            not fit in memory, or a CSV larger than its disk's free space.
         PreflightError: ``strict`` and a check found something; nothing ran.
         UnreachableError: A desired position lies beyond the chain's reach; nothing ran.
         NumericalError: θ̇ became non-finite.
@@ -146,6 +150,10 @@ def simulate_to_csv(
     # series' floats at most.
     held = 4 * series_bytes(chain.dof, len(controller.objectives))
     check_memory(f"{label}: a chunk of the run", min(chunk_steps, steps), held)
+    # The CSV's columns (SimulationResult.csv_header): time, two poses and their rotation
+    # vectors, five errors and measures, the objectives, three per joint.
+    columns = 18 + len(controller.objectives) + 3 * chain.dof
+    check_disk(label, path.parent, steps * columns * CSV_BYTES_PER_VALUE)
     check_run(controller, trajectory, q, rate_hz, plant, label=label, strict=strict)
     dt = 1.0 / rate_hz
 

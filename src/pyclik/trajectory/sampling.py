@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
+from pathlib import Path
 
 import numpy as np
 
@@ -102,6 +104,37 @@ def check_memory(what: str, samples: int, bytes_per_sample: int) -> None:
             f"{what}: {samples:,} samples would hold {_size(held)} in memory at once "
             f"({_size(bytes_per_sample)} each); expected at most {_size(budget)}, half of "
             "this machine's memory"
+        )
+
+
+CSV_BYTES_PER_VALUE = 20
+"""Bytes a number takes in a run's CSV, separator included: its shortest round-trip decimal
+is up to 24 characters, 19-20 on average (600 s at 1 kHz of a 7-joint arm: 470 MB, 40
+columns of 600,001 rows)."""
+
+
+def check_disk(what: str, folder: Path, needed: int) -> None:
+    """Refuse to write ``needed`` bytes into ``folder`` where its disk has less free.
+
+    A streamed run holds one chunk in memory, whatever its length; what bounds it is the
+    disk its CSV goes to, checked here before the first step instead of at its end.
+
+    Args:
+        what: The run, for the message.
+        folder: The folder the file goes to (or the nearest existing one above it).
+        needed: The bytes it would write, an estimate.
+
+    Raises:
+        InvalidInputError: Naming the size it would take and the space free.
+    """
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    free = shutil.disk_usage(existing).free
+    if needed > free:
+        raise InvalidInputError(
+            f"{what}: would write {_size(needed)} of CSV to {folder}; its disk has "
+            f"{_size(free)} free"
         )
 
 
