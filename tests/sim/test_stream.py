@@ -138,7 +138,7 @@ def test_a_run_too_long_for_memory_whole_still_runs_streamed(tmp_path: Path) -> 
 def test_a_run_whose_csv_the_disk_cannot_hold_is_refused_before_a_step(tmp_path: Path) -> None:
     # 10^14 samples: about 80 PB of CSV.
     with pytest.raises(
-        InvalidInputError, match=r"run: would write 78 PB of CSV to .*; its disk has .* free"
+        InvalidInputError, match=r"run: would write 78 PB of CSV, on a disk with .* free"
     ):
         simulate_to_csv(ClikController(ARM), ELLIPSE, tmp_path / "run.csv", duration=1e12)
     assert not (tmp_path / "run.csv").exists()

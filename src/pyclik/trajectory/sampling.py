@@ -133,8 +133,7 @@ def check_disk(what: str, folder: Path, needed: int) -> None:
     free = shutil.disk_usage(existing).free
     if needed > free:
         raise InvalidInputError(
-            f"{what}: would write {_size(needed)} of CSV to {folder}; its disk has "
-            f"{_size(free)} free"
+            f"{what}: would write {_size(needed)} of CSV, on a disk with {_size(free)} free"
         )
 
 
