@@ -1356,7 +1356,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--solver",
         choices=("pinv", "dls", "sns", "qp"),
         help="generalised inverse (default dls), or a hard-limit solver: sns (priorities), "
-        "qp (weighted, daqp)",
+        "qp (weighted)",
     )
     sim.add_argument(
         "--priority",
