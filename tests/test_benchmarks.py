@@ -74,16 +74,14 @@ def test_stack_benchmark_prints_the_dual_arm_step_beside_the_single_arm() -> Non
         timeout=900,
     )
     out = result.stdout
-    for case in (
-        r"stack, CompiledStack\.step from Python",
-        r"stack, compiled loop",
-        r"stack, numpy reference",
-        r"single arm, CompiledController\.step",
-    ):
-        assert re.search(case + r"\s+\d+\.\d+ µs", out), case
-    agreement = re.search(r"compiled step vs numpy reference: (\S+) rad/s", out)
-    assert agreement is not None
-    assert float(agreement.group(1)) < 1e-10
+    for solver in ("SNS", "QP"):
+        for case in ("CompiledStack\\.step from Python", "compiled loop", "numpy reference"):
+            assert re.search(rf"{solver}, {case}.*\s+\d+\.\d+ µs", out), (solver, case)
+    assert re.search(r"single arm, CompiledController\.step\s+\d+\.\d+ µs", out)
+    for solver in ("SNS", "QP"):
+        agreement = re.search(rf"{solver} compiled step vs numpy reference.*: (\S+) rad/s", out)
+        assert agreement is not None, solver
+        assert float(agreement.group(1)) < 1e-10
 
 
 TASKS = SCRIPT.parent / "bench_tasks.py"
