@@ -331,6 +331,19 @@ def _model(spec: Section) -> _Model:
     return _limited(spec, chain, side)
 
 
+def _velocity_limits(spec: Section, joints: int) -> FloatArray | None:
+    """``velocity_limits`` [rad/s, m/s]: one number for all joints, one per joint, or None.
+
+    None where the key is absent: the model keeps its own.
+    """
+    speeds = spec.raw("velocity_limits", None)
+    if speeds is None:
+        return None
+    if isinstance(speeds, list):
+        return spec.vector("velocity_limits", joints)
+    return np.full(joints, spec.number("velocity_limits"))
+
+
 def _limited(spec: Section, chain: SerialChain, side: Side | None) -> _Model:
     """``chain`` with the section's ``limits``, ``velocity_limits`` and ``limit_margin``.
 
@@ -347,16 +360,7 @@ def _limited(spec: Section, chain: SerialChain, side: Side | None) -> _Model:
         j = chain.joint_names.index(str(joint_name))
         lower[j], upper[j] = limits.vector(str(joint_name), 2)
     limits.finish()
-    speeds = spec.raw("velocity_limits", None)
-    velocity_limits = (
-        None
-        if speeds is None
-        else (
-            spec.vector("velocity_limits", chain.dof)
-            if isinstance(speeds, list)
-            else np.full(chain.dof, spec.number("velocity_limits"))
-        )
-    )
+    velocity_limits = _velocity_limits(spec, chain.dof)
     # The servos' share of the limits: the controller plans this far inside them, so the
     # arm behind its servos, which passes the references by a little, stays inside
     # (measured on the physics twin: PhysicsRun.suggested_limit_margin, pyclik twin).
@@ -905,16 +909,7 @@ def _tree(spec: Section) -> tuple[KinematicTree, bool]:
         j = limits.build(str(joint_name), partial(tree.joint_index, str(joint_name)))
         lower[j], upper[j] = limits.vector(str(joint_name), 2)
     limits.finish()
-    speeds = spec.raw("velocity_limits", None)
-    velocity_limits = (
-        None
-        if speeds is None
-        else (
-            spec.vector("velocity_limits", tree.joint_count)
-            if isinstance(speeds, list)
-            else np.full(tree.joint_count, spec.number("velocity_limits"))
-        )
-    )
+    velocity_limits = _velocity_limits(spec, tree.joint_count)
     spec.finish()
     limited = spec.build(
         "limits",
