@@ -41,6 +41,8 @@ FRONT_ENDS = (
     "stress_stack",
     "view",
     "warmup",
+    # The docs' measured tables, written by the benchmark scripts and the stress suites.
+    "_benchmark_page",
 )
 
 
