@@ -13,8 +13,10 @@ Cases (the goals of issue 3):
 - ``startup``: a fresh process importing pyclik and taking its first compiled step (the
   compiled code comes from numba's on-disk cache) vs a fresh process importing numpy.
 
-Run ``make bench`` (installs the ``[bench]`` extra) or ``python benchmarks/bench.py``. The
-machine is shared and noisy: quote medians and ratios, not single timings.
+Run ``make bench`` (installs the ``[bench]`` extra) or ``python benchmarks/bench.py``
+(``--rounds 1 --runs 4 --repeats 1 --no-write`` for a smoke test); the table is written
+into ``docs/benchmarks.md``, section ``bench``. The machine is shared and noisy: quote
+medians and ratios, not single timings.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from collections.abc import Callable
 import numpy as np
 
 from pyclik import ClikController, JointLimitAvoidance, Manipulability, simulate
+from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik.control.compiled import CompiledController
 from pyclik.geometry.rotations import so3_log
 from pyclik.paper import DAMPING_SQ, GAINS_KP2, ellipse_trajectory
@@ -44,6 +47,9 @@ from pyclik.typing import FloatArray
 DT = 0.01
 BETA_MANIPULABILITY = 10.0
 BETA_LIMITS = 0.5
+
+PEER_PACKAGES = ("pin", "roboticstoolbox-python")
+"""The references' distributions, whose versions the table's heading names."""
 
 Step = Callable[[FloatArray, TrajectorySample, FloatArray], FloatArray]
 """``step(q, desired, reference) -> θ̇``, integrating ``reference`` in place."""
@@ -238,42 +244,84 @@ FIRST_STEP = (
 )
 
 
-def main() -> int:
-    """Run the cases and print the table."""
+def table(
+    rounds: int,
+    medians: dict[str, float],
+    disagreement: float,
+    batch: tuple[int, int, float, float],
+    startup: tuple[float, float],
+) -> str:
+    """The Markdown table of the three cases, each beside its references of the same run.
+
+    Args:
+        rounds: Closed-loop runs per step case.
+        medians: Median step time [µs] per implementation (NaN: not installed).
+        disagreement: Largest θ̇ difference between the implementations [rad/s].
+        batch: N, repeats, the batch's median rate and the reference simulation's
+            [arm-steps/s].
+        startup: Median wall time [s] of a fresh process's first compiled step, and of
+            ``python -c "import numpy"``.
+    """
+    ours = medians["pyclik compiled"]
+    references = [(name, value) for name, value in medians.items() if name != "pyclik compiled"]
+    lines = [
+        "| case | pyclik | reference, same run | ratio |",
+        "|---|---|---|---|",
+    ]
+    for k, (name, value) in enumerate(references):
+        case, mine = (f"full step, median of {rounds} × 1,001", f"{ours:.2f} µs (compiled)")
+        if k:
+            case = mine = ""
+        if np.isnan(value):
+            lines.append(f"| {case} | {mine} | {name}: not installed | |")
+        else:
+            lines.append(
+                f"| {case} | {mine} | {name} {value:.1f} µs | {value / ours:.1f}× faster |"
+            )
+    runs, repeats, rate, reference_rate = batch
+    loop_rate = 1e6 / ours
+    lines += [
+        f"| batch, N = {runs:,} × 1,001 steps, median of {repeats} | {rate:,.0f} arm-steps/s | "
+        f"compiled step looped from Python {loop_rate:,.0f}/s | {rate / loop_rate:.1f}× |",
+        f"| | | reference `simulate` {reference_rate:,.0f} steps/s | "
+        f"{rate / reference_rate:.0f}× |",
+    ]
+    first_step, numpy_only = startup
+    lines += [
+        f"| fresh process: import + first compiled step | {first_step:.2f} s | "
+        f'`python -c "import numpy"` {numpy_only:.2f} s | +{first_step - numpy_only:.2f} s |',
+        "",
+        f"The implementations agree to {disagreement:.1e} rad/s. The startup row loads the "
+        "compiled code from numba's cache (medians of 5 processes).",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the cases, print the table and write it into the docs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5, help="closed-loop runs per step case")
     parser.add_argument("--runs", type=int, default=10_000, help="N of the batch case")
     parser.add_argument("--repeats", type=int, default=3, help="repeats of the batch case")
-    args = parser.parse_args()
-
-    print(f"pyclik benchmarks, {time.strftime('%Y-%m-%d')}, Python {sys.version.split()[0]}")
-    medians, disagreement = bench_step(args.rounds)
-    ours = medians["pyclik compiled"]
-    print(f"\nstep: median of {args.rounds} × 1,001 closed-loop steps [µs]")
-    print(f"  {'implementation':<28}{'median':>10}{'ratio to pyclik':>18}")
-    for name, value in medians.items():
-        ratio = "" if name == "pyclik compiled" else f"{value / ours:>17.1f}×"
-        shown = "not installed" if np.isnan(value) else f"{value:.2f}"
-        print(f"  {name:<28}{shown:>10}{ratio:>18}")
-    print(f"  (largest θ̇ disagreement between implementations: {disagreement:.1e} rad/s)")
-
-    rate, reference_rate = bench_batch(args.runs, args.repeats)
-    loop_rate = 1e6 / ours
-    print(f"\nbatch: N = {args.runs:,} runs × 1,001 steps, median of {args.repeats} [arm-steps/s]")
-    print(f"  pyclik simulate_batch        {rate:>12,.0f}")
-    print(f"  compiled step, Python loop   {loop_rate:>12,.0f}   batch is {rate / loop_rate:.1f}×")
-    print(
-        f"  reference simulate()         {reference_rate:>12,.0f}   batch is "
-        f"{rate / reference_rate:.0f}×"
+    add_page_arguments(parser)
+    args = parser.parse_args(argv)
+    section = open_section(
+        args, "bench", "python benchmarks/bench.py", argv, packages=PEER_PACKAGES
     )
 
+    medians, disagreement = bench_step(args.rounds)
+    rate, reference_rate = bench_batch(args.runs, args.repeats)
     fresh_process_seconds(FIRST_STEP, 1)  # fills numba's cache if it was empty
-    first_step = fresh_process_seconds(FIRST_STEP, 5)
-    numpy_only = fresh_process_seconds("import numpy", 5)
-    print("\nstartup: fresh process, median of 5, compiled code from the cache [s]")
-    print(f"  python -c 'import pyclik; first compiled step'   {first_step:.2f}")
-    print(f"  python -c 'import numpy'                         {numpy_only:.2f}")
-    print(f"  difference                                       {first_step - numpy_only:.2f}")
+    startup = fresh_process_seconds(FIRST_STEP, 5), fresh_process_seconds("import numpy", 5)
+    section.publish(
+        table(
+            args.rounds,
+            medians,
+            disagreement,
+            (args.runs, args.repeats, rate, reference_rate),
+            startup,
+        )
+    )
     return 0
 
 

@@ -19,8 +19,10 @@ soft compiled step (DLS) from Python, and, timed inside compiled loops (no dispa
 with the Jacobian, the SNS solve alone and the whole SNS step. Last, the batch throughput
 of SNS on claim 3's hard task (:func:`pyclik.stress.sns_throughput`, ``--runs`` arms).
 
-Run ``python benchmarks/bench_hard_limits.py`` (``--rounds 20 --runs 100`` for a smoke
-test). The machine is shared and noisy: quote medians and ratios, not single timings.
+Run ``python benchmarks/bench_hard_limits.py`` (``--rounds 20 --runs 100 --no-write`` for
+a smoke test); the tables are written into ``docs/benchmarks.md``, section
+``bench_hard_limits``. The machine is shared and noisy: quote medians and ratios, not
+single timings.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik._jit import jit
 from pyclik._validation import is_kernel_array
 from pyclik.control.bounds import velocity_box
@@ -61,6 +64,9 @@ DT = 1.0 / parameters.RATE_HZ
 V_MAX = 1.0
 POSITION_WEIGHT = 1e4
 WINDOW = (5.0, 7.0)
+
+PEER_PACKAGES = ("daqp", "pin", "pin-pink")
+"""The references' distributions, whose versions the tables' heading names."""
 
 
 def timings(call: Callable[[], object], rounds: int) -> tuple[float, float]:
@@ -313,12 +319,48 @@ def floor(
     ]
 
 
-def main() -> None:
-    """Measure every case and print medians, p90 and ratios to the compiled step."""
+def markdown(
+    state: str,
+    cases: list[tuple[str, tuple[float, float] | None]],
+    pieces: list[tuple[str, float]],
+    batch: str,
+) -> str:
+    """The state, the cases' table (with the batch's row) and the floor's table.
+
+    Args:
+        state: The sentence describing the measured state.
+        cases: Per case its median and p90 [µs], or None if not installed; the first is
+            the compiled step, the others' ratios are to it.
+        pieces: The floor's pieces and their medians [µs].
+        batch: The batch's throughput, as its row's value.
+    """
+    base = next(timing[0] for _, timing in cases if timing is not None)
+    lines = [state, "", "| case | median | p90 | ÷ compiled |", "|---|---|---|---|"]
+    for name, timing in cases:
+        if timing is None:
+            lines.append(f"| {name} | not installed | | |")
+        else:
+            median, p90 = timing
+            lines.append(f"| {name} | {median:.2f} µs | {p90:.2f} µs | {median / base:.1f}× |")
+    lines += [batch, "", "| the floor under the step, same state | median |", "|---|---|"]
+    lines += [f"| {name} | {median:.2f} µs |" for name, median in pieces]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Measure every case, print medians, p90 and ratios to the compiled step, write them."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=20000, help="calls timed per case")
     parser.add_argument("--runs", type=int, default=10_000, help="arms in the batch (10000)")
-    arguments = parser.parse_args()
+    add_page_arguments(parser)
+    arguments = parser.parse_args(argv)
+    section = open_section(
+        arguments,
+        "bench_hard_limits",
+        "python benchmarks/bench_hard_limits.py",
+        argv,
+        packages=PEER_PACKAGES,
+    )
     rounds = arguments.rounds
 
     chain = right_arm(HumanoidDimensions(), theta1_limited=True).with_limits(
@@ -337,11 +379,11 @@ def main() -> None:
 
     result = controller.step(q, desired, DT, previous)
     fast = compiled.step(q, desired, reference_joints, DT, previous)
-    print(
-        f"state: Set 2 SNS run, t = {desired.time:.2f} s (sample {k}), "
+    state = (
+        f"State: Set 2 SNS run, t = {desired.time:.2f} s (sample {k}), "
         f"{len(result.saturated)} joints saturated {list(result.saturated)}, task scales "
         f"{np.round(result.task_scales, 3).tolist()}; compiled vs numpy: "
-        f"{np.max(np.abs(fast - result.joint_velocity)):.1e} rad/s"
+        f"{np.max(np.abs(fast - result.joint_velocity)):.1e} rad/s."
     )
     matrix = jacobian(chain, q)
     task = desired.twist + controller.gains * np.concatenate(
@@ -359,7 +401,7 @@ def main() -> None:
 
         return daqp.solve(hessian, gradient, no_rows, upper, lower)
 
-    cases: list[tuple[str, Callable[[], object] | None]] = [
+    calls: list[tuple[str, Callable[[], object] | None]] = [
         ("pyclik compiled step (fused)", step),
         ("daqp on the same QP", qp),
         ("pyclik numpy reference step", lambda: controller.step(q, desired, DT, previous)),
@@ -368,34 +410,28 @@ def main() -> None:
     try:
         import daqp  # noqa: F401
     except ImportError:
-        cases[1] = ("daqp on the same QP", None)
-    print(f"{'case':44s} {'median µs':>10s} {'p90 µs':>9s} {'÷ compiled':>11s}")
-    base: float | None = None
-    for name, call in cases:
-        if call is None:
-            print(f"{name:44s} not installed")
-            continue
+        calls[1] = ("daqp on the same QP", None)
+    cases = []
+    for name, call in calls:
         slow = "pink" in name or "numpy" in name
-        median, p90 = timings(call, max(1, rounds // 10) if slow else rounds)
-        base = base if base is not None else median
-        print(f"{name:44s} {median:10.2f} {p90:9.2f} {median / base:10.1f}×")
+        count = max(1, rounds // 10) if slow else rounds
+        cases.append((name, None if call is None else timings(call, count)))
 
     soft = CompiledController(
         ClikController(chain, solver="dls", gains=parameters.GAINS_KP2, damping_sq=1e-3)
     )
-    print("\nthe floor under the step, same state:")
-    for name, median in floor(compiled, soft, problem, (q, desired, previous), rounds):
-        print(f"{name:44s} {median:10.2f}")
+    pieces = floor(compiled, soft, problem, (q, desired, previous), rounds)
     started = time.process_time()
     throughput = sns_throughput(arguments.runs)
     # CPU time of every thread of this process, warm-up and setup included: what the batch
     # would give on cores of its own, where other jobs share them.
     per_cpu_second = arguments.runs * 1001 / (time.process_time() - started)
-    print(
-        f"\nbatch SNS, claim 3's hard task, N = {arguments.runs:,} × 1,001 steps: "
+    batch = (
+        f"| batch SNS, claim 3's hard task, N = {arguments.runs:,} × 1,001 steps | "
         f"{throughput:,.0f} arm-steps/s ({per_cpu_second:,.0f} per CPU-second, "
-        f"{2 * per_cpu_second:,.0f}/s on 2 free cores)"
+        f"{2 * per_cpu_second:,.0f}/s on 2 free cores) | | |"
     )
+    section.publish(markdown(state, cases, pieces, batch))
 
 
 if __name__ == "__main__":

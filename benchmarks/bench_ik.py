@@ -24,8 +24,9 @@ example-robot-data wheel, Franka Panda (panda_link0 → panda_hand_tcp), Kinova 
 arm (torso_2_link → arm_left_7_link), loaded with ``SerialChain.from_urdf`` and checked
 against Pinocchio's FK of the same URDF.
 
-Run ``python benchmarks/bench_ik.py`` (``--targets 200 --pink-targets 20`` for a smoke
-test); it needs the ``bench`` extra.
+Run ``python benchmarks/bench_ik.py`` (``--targets 200 --pink-targets 20 --no-write`` for a
+smoke test); it needs the ``bench`` extra. The table is written into ``docs/benchmarks.md``,
+section ``bench_ik``.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik.control.ik import IkSolver
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.chain import SerialChain
@@ -50,6 +52,9 @@ from pyclik.typing import FloatArray
 POSITION_TOLERANCE = 1e-6
 ANGLE_TOLERANCE = 1e-5
 BUDGETS_US = (50.0, 100.0, 250.0, 1000.0, 5000.0)
+
+PEER_PACKAGES = ("roboticstoolbox-python", "pytracik", "pin-pink", "pin", "example-robot-data")
+"""The peers' distributions and the robots', whose versions the table's heading names."""
 
 
 @dataclass(frozen=True)
@@ -344,25 +349,40 @@ def pink_solver(robot: Robot) -> Callable[[FloatArray, FloatArray], FloatArray |
 PEERS = {"rtb ik_LM": rtb_solver, "trac-ik": trac_ik_solver, "pink": pink_solver}
 
 
-def report(robot: Robot, outcomes: list[Outcome]) -> None:
-    """Print one robot's table: success, median, p99 and success within each budget."""
-    print(f"\n{robot.name} ({robot.chain.dof} joints, {robot.base} → {robot.tip})")
-    header = f"{'solver':<10} {'targets':>7} {'success':>8} {'median µs':>10} {'p99 µs':>9}"
-    print(header + "".join(f" {f'≤{b:g} µs':>9}" for b in BUDGETS_US))
-    for outcome in outcomes:
-        row = (
-            f"{outcome.solver:<10} {len(outcome.success):>7} "
-            f"{100 * outcome.success.mean():>7.2f}% {np.median(outcome.times_us):>10.1f} "
-            f"{np.percentile(outcome.times_us, 99):>9.1f}"
-        )
-        for budget in BUDGETS_US:
-            within = outcome.success & (outcome.times_us <= budget)
-            row += f" {100 * within.mean():>8.2f}%"
-        print(row)
+def duration(us: float) -> str:
+    """A time per solve in µs below 1 ms, else in ms."""
+    return f"{us:.0f} µs" if us < 1000.0 else f"{us / 1000.0:.1f} ms"
 
 
-def main() -> None:
-    """Run every solver on every robot and print the tables."""
+def table(results: list[tuple[Robot, list[Outcome]]], notes: list[str]) -> str:
+    """One Markdown table of every robot: success, median, p99, success within each budget.
+
+    Args:
+        results: Per robot, the outcome of each solver.
+        notes: One line per peer that did not load a robot, printed below the table.
+    """
+    header = "| robot | solver | targets | success | median | p99 |"
+    header += "".join(f" ≤ {duration(b)} |" for b in BUDGETS_US)
+    lines = [header, "| --- | --- |" + " ---: |" * (4 + len(BUDGETS_US))]
+    for robot, outcomes in results:
+        label = f"{robot.name} ({robot.chain.dof} joints, `{robot.base}` → `{robot.tip}`)"
+        for k, outcome in enumerate(outcomes):
+            row = (
+                f"| {'' if k else label} | {outcome.solver} | {len(outcome.success):,} | "
+                f"{100 * outcome.success.mean():.2f} % | {duration(np.median(outcome.times_us))} "
+                f"| {duration(np.percentile(outcome.times_us, 99))} |"
+            )
+            for budget in BUDGETS_US:
+                within = outcome.success & (outcome.times_us <= budget)
+                row += f" {100 * within.mean():.2f} % |"
+            lines.append(row)
+    if notes:
+        lines += ["", *notes]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run every solver on every robot, print the table and write it into the docs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--targets", type=int, default=10_000)
     parser.add_argument("--pink-targets", type=int, default=1_000)
@@ -370,8 +390,15 @@ def main() -> None:
         "--robots", default="humanoid,panda,kinova,ur5,talos_arm", help="comma-separated"
     )
     parser.add_argument("--peers", default=",".join(PEERS), help="comma-separated")
-    args = parser.parse_args()
+    add_page_arguments(parser)
+    args = parser.parse_args(argv)
+    section = open_section(
+        args, "bench_ik", "python benchmarks/bench_ik.py", argv, packages=PEER_PACKAGES
+    )
+    started = time.perf_counter()
     robots = build_robots(robots_folder(), args.robots.split(","))
+    results = []
+    notes = []
     for robot in robots:
         rng = np.random.default_rng(2026)
         targets = np.array(
@@ -389,10 +416,11 @@ def main() -> None:
             try:
                 solve = PEERS[peer](robot)
             except Exception as exc:  # a peer that cannot load this robot is reported
-                print(f"{robot.name}: {peer} did not load the robot: {exc}")
+                notes.append(f"- {robot.name}: {peer} did not load the robot: {exc}")
                 continue
             outcomes.append(measure(peer, robot.chain, solve, targets[:count], seeds[:count]))
-        report(robot, outcomes)
+        results.append((robot, outcomes))
+    section.publish(table(results, notes), f"{time.perf_counter() - started:.0f} s wall in all.")
 
 
 if __name__ == "__main__":

@@ -20,8 +20,9 @@ Two problems, each solved by
    random configuration, both hands' positions weighted 1e4 over both orientations (12
    rows), a velocity box, and 20 general rows ``G θ̇ <= h`` of which about a quarter bind.
 
-Run ``python benchmarks/bench_qp.py`` (``--rounds 2000`` for a smoke test). The machine is
-shared and noisy: quote medians and ratios, not single timings.
+Run ``python benchmarks/bench_qp.py`` (``--rounds 2000 --no-write`` for a smoke test); the
+tables are written into ``docs/benchmarks.md``, section ``bench_qp``. The machine is shared
+and noisy: quote medians and ratios, not single timings.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from typing import Any
 import daqp
 import numpy as np
 
+from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik._jit import jit
 from pyclik.control.active_set_qp import (
     DEFAULT_MAX_ITERATIONS,
@@ -232,8 +234,15 @@ def dual_arm_problem(seed: int = 14) -> Qp:
     )
 
 
-def report(problem: Qp, rounds: int, baseline: tuple[str, float] | None) -> None:
-    """Time every way to solve ``problem`` and print medians with ratios to the first."""
+def report(problem: Qp, rounds: int, baseline: list[tuple[str, float, str]] | None = None) -> str:
+    """Time every way to solve ``problem``: a sentence and a Markdown table of medians.
+
+    Args:
+        problem: The QP.
+        rounds: Calls timed per case.
+        baseline: Cases measured elsewhere on the same state, with their median [µs] and
+            a note, appended to the table.
+    """
     cold = problem.kernel_arguments(warm=False)
     warm = problem.kernel_arguments(warm=True)
     x, _, flag, info = problem.daqp()
@@ -241,31 +250,38 @@ def report(problem: Qp, rounds: int, baseline: tuple[str, float] | None) -> None
     agreement = float(np.max(np.abs(cold[8] - x)))
     bounds = int(np.count_nonzero(cold[10][: problem.gradient.size]))
     rows = int(np.count_nonzero(cold[10][problem.gradient.size :]))
-    print(
-        f"\n{problem.name}: {QpStatus(status).name}, {bounds} bounds and {rows} rows active, "
-        f"{iterations} steps cold, {qp_kernel(*warm)[1]} warm; daqp: exit flag {flag}, "
-        f"{info['iterations']} iterations; max|x − x_daqp| = {agreement:.1e}"
-    )
     cases = [
-        ("kernel from Python, cold", median_us(lambda: qp_kernel(*cold), rounds)),
-        ("kernel from Python, warm", median_us(lambda: qp_kernel(*warm), rounds)),
-        ("kernel in a numba loop, cold", looped_us(lambda k: _loop_kernel(cold, k), rounds)),
-        ("kernel in a numba loop, warm", looped_us(lambda k: _loop_kernel(warm, k), rounds)),
-        ("daqp from Python", median_us(problem.daqp, rounds)),
+        ("kernel from Python, cold", median_us(lambda: qp_kernel(*cold), rounds), ""),
+        ("kernel from Python, warm", median_us(lambda: qp_kernel(*warm), rounds), ""),
+        ("kernel in a numba loop, cold", looped_us(lambda k: _loop_kernel(cold, k), rounds), ""),
+        ("kernel in a numba loop, warm", looped_us(lambda k: _loop_kernel(warm, k), rounds), ""),
+        ("daqp from Python", median_us(problem.daqp, rounds), ""),
+        *(baseline or []),
     ]
-    if baseline is not None:
-        cases.append(baseline)
     reference = cases[0][1]
-    print(f"{'case':44s} {'median µs':>10s} {'÷ kernel cold':>14s}")
-    for name, median in cases:
-        print(f"{name:44s} {median:10.2f} {median / reference:13.2f}×")
+    lines = [
+        f"{problem.name}: {QpStatus(status).name}, {bounds} bounds and {rows} rows active, "
+        f"{iterations} steps cold, {qp_kernel(*warm)[1]} warm; daqp: exit flag {flag}, "
+        f"{info['iterations']} iterations; max |x − x_daqp| = {agreement:.1e}.",
+        "",
+        "| case | median | ÷ kernel cold |",
+        "| --- | ---: | ---: |",
+    ]
+    for name, median, note in cases:
+        lines.append(f"| {name} | {median:.2f} µs | {median / reference:.2f}×{note} |")
+    return "\n".join(lines)
 
 
-def main() -> None:
-    """Measure both problems and print the tables."""
+def main(argv: list[str] | None = None) -> None:
+    """Measure both problems, print the tables and write them into the docs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=20000, help="calls timed per case")
-    rounds = parser.parse_args().rounds
+    add_page_arguments(parser)
+    args = parser.parse_args(argv)
+    section = open_section(
+        args, "bench_qp", "python benchmarks/bench_qp.py", argv, packages=("daqp",)
+    )
+    rounds = args.rounds
     clik, tasks, sns_step = clik_problem()
     n = clik.gradient.size
     float_size, int_size = least_squares_workspace_sizes(n)
@@ -286,12 +302,18 @@ def main() -> None:
     )
     sns = median_us(sns_step, rounds)
     front_median = median_us(lambda: least_squares_qp_kernel(*front), rounds)
-    report(clik, rounds, ("compiled SNS step from Python (fused)", sns))
-    print(
-        f"{'least-squares front from Python, warm':44s} {front_median:10.2f}"
-        f"   ({front_median / sns:.2f}× the SNS step)"
+    baseline = [
+        ("compiled SNS step from Python (fused)", sns, ""),
+        (
+            "least-squares front from Python, warm",
+            front_median,
+            f" ({front_median / sns:.2f}× the SNS step)",
+        ),
+    ]
+    section.publish(
+        f"{report(clik, rounds, baseline)}\n\n{report(dual_arm_problem(), rounds)}",
+        f"Medians over {rounds:,} calls.",
     )
-    report(dual_arm_problem(), rounds, None)
 
 
 if __name__ == "__main__":

@@ -25,8 +25,10 @@ that cache (``warm``: what a later process compiles): the generated if/elif of
 :mod:`pyclik.stack.dispatch` and ``numba.literal_unroll`` over a tuple of (kernel, task)
 pairs, one specialisation per stack composition.
 
-Run ``python benchmarks/bench_stack.py [--dispatch]`` (``--rounds 50`` for a smoke test).
-The machine is shared and noisy: quote medians.
+Run ``python benchmarks/bench_stack.py [--dispatch]`` (``--rounds 50 --no-write`` for a
+smoke test); the tables are written into ``docs/architecture.md``, sections
+``bench_stack`` and (``--dispatch``) ``bench_stack_dispatch``. The machine is shared and
+noisy: quote medians.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from typing import Any
 import numpy as np
 from numba import literal_unroll
 
+from pyclik._benchmark_page import ARCHITECTURE_PAGE, add_page_arguments, open_section
 from pyclik._jit import jit
 from pyclik.control.compiled import CompiledController
 from pyclik.control.compiled_sns import sns_kernel
@@ -331,10 +334,13 @@ def dispatch_child(variant: str, rounds: int) -> None:
     )
 
 
-def measure_dispatch(rounds: int) -> None:
-    """Each variant cold (empty cache) then warm (its cache), in fresh processes."""
-    print("\ndispatch (fresh processes; cold: empty numba cache, warm: a later process)")
-    print(f"{'variant':<16}{'cold compile [s]':>18}{'warm start [s]':>16}{'step [µs]':>12}")
+def measure_dispatch(rounds: int) -> str:
+    """Each variant cold (empty cache) then warm (its cache), in fresh processes: a table."""
+    lines = [
+        "| dispatch | cold compile (empty numba cache) | warm start (a later process) "
+        "| step from Python | vs numpy |",
+        "| --- | --- | --- | --- | --- |",
+    ]
     for variant in ("if/elif", "literal_unroll"):
         with tempfile.TemporaryDirectory() as cache:
             env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYCLIK_CACHE_DIR": cache}
@@ -350,22 +356,84 @@ def measure_dispatch(rounds: int) -> None:
                 )
                 runs.append(json.loads(done.stdout.splitlines()[-1]))
         cold, warm = runs
-        print(
-            f"{variant:<16}{cold['compile_s']:>18.1f}{warm['compile_s']:>16.2f}"
-            f"{warm['median_us']:>12.1f}   (vs numpy {max(cold['error'], warm['error']):.1e})"
+        lines.append(
+            f"| {variant} | {cold['compile_s']:.1f} s | {warm['compile_s']:.2f} s "
+            f"| {warm['median_us']:.1f} µs | {max(cold['error'], warm['error']):.1e} rad/s |"
         )
+    return "\n".join(lines)
 
 
-def main() -> None:
-    """Print the step's cases side by side, then (``--dispatch``) the dispatch's."""
+def step_table(
+    scales: object, rounds: int, cases: dict[str, float], agreements: tuple[float, float]
+) -> str:
+    """The step's cases, the ratios the goals are stated in and the agreements, in Markdown.
+
+    Args:
+        scales: The SNS step's level scales at the measured state.
+        rounds: Rounds per median.
+        cases: Median [µs] per case.
+        agreements: Largest difference [rad/s] of the compiled SNS and QP steps from the
+            numpy reference.
+    """
+    lines = [
+        f"14-joint dual-arm stack: 2 levels (12 + 14 rows), joint box; scales {scales}; "
+        f"medians over {rounds:,} rounds.",
+        "",
+        "| case | median |",
+        "| --- | ---: |",
+    ]
+    lines += [f"| {name} | {value:.2f} µs |" for name, value in cases.items()]
+    lines += ["", "| ratio | value |", "| --- | ---: |"]
+    for label, numerator, denominator in (
+        (
+            "QP / SNS, from Python",
+            "QP, CompiledStack.step from Python",
+            "SNS, CompiledStack.step from Python",
+        ),
+        ("QP / SNS, compiled loop", "QP, compiled loop", "SNS, compiled loop"),
+        (
+            "QP, daqp route / kernel, from Python",
+            "QP, compiled terms + daqp from Python",
+            "QP, CompiledStack.step from Python",
+        ),
+        (
+            "SNS stack / single arm, from Python",
+            "SNS, CompiledStack.step from Python",
+            "single arm, CompiledController.step",
+        ),
+    ):
+        lines.append(f"| {label} | {cases[numerator] / cases[denominator]:.2f}× |")
+    sns, qp = agreements
+    lines += [
+        "",
+        f"SNS compiled step vs numpy reference: {sns:.1e} rad/s; QP compiled step vs numpy "
+        f"reference (daqp): {qp:.1e} rad/s.",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Print and write the step's cases side by side, then (``--dispatch``) the dispatch's."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=2000)
     parser.add_argument("--dispatch", action="store_true", help="measure the dispatch too")
     parser.add_argument("--child", choices=("if/elif", "literal_unroll"), help=argparse.SUPPRESS)
-    args = parser.parse_args()
+    add_page_arguments(parser)
+    args = parser.parse_args(argv)
     if args.child:
         dispatch_child(args.child, args.rounds)
         return
+    command = "python benchmarks/bench_stack.py"
+    section = open_section(
+        args, "bench_stack", command, argv, page=ARCHITECTURE_PAGE, packages=("daqp",)
+    )
+    dispatch_section = (
+        open_section(
+            args, "bench_stack_dispatch", command, argv, page=ARCHITECTURE_PAGE, packages=("daqp",)
+        )
+        if args.dispatch
+        else None
+    )
     rng = np.random.default_rng(0)
     tree = dual_arm_tree()
     q = rng.uniform(-1.0, 1.0, tree.n_q)
@@ -412,35 +480,13 @@ def main() -> None:
     }
     agreement = float(np.max(np.abs(compiled.step(q, DT) - reference.joint_velocity)))
     agreement_qp = float(np.max(np.abs(compiled_qp.step(q, DT) - reference_qp.joint_velocity)))
-    print(
-        f"14-joint dual-arm stack: 2 levels (12 + 14 rows), joint box; scales "
-        f"{compiled.last.level_scales}; medians over {args.rounds} rounds"
-    )
-    for name, value in cases.items():
-        print(f"{name:<42}{value:>10.2f} µs")
-    single_us = cases["single arm, CompiledController.step"]
-    for label, numerator, denominator in (
-        (
-            "QP / SNS, from Python",
-            "QP, CompiledStack.step from Python",
-            "SNS, CompiledStack.step from Python",
-        ),
-        ("QP / SNS, compiled loop", "QP, compiled loop", "SNS, compiled loop"),
-        (
-            "QP, daqp route / kernel, from Python",
-            "QP, compiled terms + daqp from Python",
-            "QP, CompiledStack.step from Python",
-        ),
-    ):
-        print(f"{label:<42}{cases[numerator] / cases[denominator]:>10.2f} ×")
-    print(
-        f"{'SNS stack / single arm, from Python':<42}"
-        f"{cases['SNS, CompiledStack.step from Python'] / single_us:>10.2f} ×"
-    )
-    print(f"SNS compiled step vs numpy reference: {agreement:.1e} rad/s")
-    print(f"QP compiled step vs numpy reference (daqp): {agreement_qp:.1e} rad/s")
-    if args.dispatch:
-        measure_dispatch(args.rounds)
+    scales = compiled.last.level_scales
+    section.publish(step_table(scales, args.rounds, cases, (agreement, agreement_qp)))
+    if dispatch_section is not None:
+        dispatch_section.publish(
+            measure_dispatch(args.rounds),
+            "Fresh processes: cold with an empty numba cache, warm a later process.",
+        )
 
 
 if __name__ == "__main__":

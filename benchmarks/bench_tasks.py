@@ -27,29 +27,24 @@ Per library and problem the script prints the median time of one step called fro
 integration is the harness's and not timed), the tasks' errors after :data:`STEPS` steps,
 measured by pyclik's tree on the library's final configuration, and the commanded samples
 past a position or speed limit. The tables, with the command, date and machine, are written
-into ``docs/benchmarks.md`` between the markers :data:`BEGIN` and :data:`END`.
+into ``docs/benchmarks.md``, section ``bench_tasks``.
 
 Run ``python benchmarks/bench_tasks.py`` (``make bench-tasks``; ``--targets 1 --steps 20
---docs /dev/null`` for a smoke test). The machine is shared and noisy: quote medians.
+--no-write`` for a smoke test). The machine is shared and noisy: quote medians.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
 import math
-import os
-import platform
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from datetime import UTC, datetime
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik._jit import jit
 from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ
 from pyclik.errors import PyclikError
@@ -88,10 +83,8 @@ LOOP_CHUNK = 10
 TOLERANCE = 1e-9
 """Excess over a position [rad] or speed [rad/s] limit that counts as a violation."""
 
-BEGIN = "<!-- bench_tasks: begin -->"
-END = "<!-- bench_tasks: end -->"
-
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
+PEER_PACKAGES = ("pin", "pin-pink", "mink", "mujoco", "daqp")
+"""The peers' distributions, whose versions the tables' heading names."""
 
 INERTIAL = (
     '<inertial><mass value="0.1"/>'
@@ -620,49 +613,17 @@ What differs between the libraries, as far as their APIs go:
   the peers' joints are permuted to their order where it differs (MuJoCo's)."""
 
 
-def machine() -> str:
-    """The CPU, cores, Python, numba and the peers' versions, and the load average."""
-    model = platform.processor() or platform.machine()
-    try:
-        cpuinfo = Path("/proc/cpuinfo").read_text()
-        model = next(
-            line.split(":", 1)[1].strip()
-            for line in cpuinfo.splitlines()
-            if line.startswith("model name")
-        )
-    except (OSError, StopIteration):
-        pass
-    versions = []
-    for package in ("numba", "pin", "pin-pink", "mink", "mujoco", "daqp"):
-        try:
-            versions.append(f"{package} {importlib.metadata.version(package)}")
-        except importlib.metadata.PackageNotFoundError:
-            versions.append(f"{package} not installed")
-    load = os.getloadavg()[0]
-    return (
-        f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"{', '.join(versions)}; load average {load:.1f}"
-    )
-
-
-def write_docs(path: Path, text: str) -> None:
-    """Replace what is between :data:`BEGIN` and :data:`END` in ``path`` by ``text``."""
-    document = path.read_text()
-    if BEGIN not in document or END not in document:
-        raise SystemExit(f"{path}: expected the markers {BEGIN} and {END}")
-    head, rest = document.split(BEGIN, 1)
-    tail = rest.split(END, 1)[1]
-    path.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")
-
-
 def main(argv: Sequence[str] | None = None) -> None:
     """Run every library on both problems, print the tables and write them to the docs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--targets", type=int, default=TARGETS, help="targets per problem")
     parser.add_argument("--steps", type=int, default=STEPS, help="closed-loop steps per target")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--docs", type=Path, default=DOCS, help="the page the tables go in")
+    add_page_arguments(parser)
     args = parser.parse_args(argv)
+    section = open_section(
+        args, "bench_tasks", "python benchmarks/bench_tasks.py", argv, packages=PEER_PACKAGES
+    )
     rng = np.random.default_rng(args.seed)
     problems = [dual_arm_problem(args.targets, rng)]
     panda = panda_problem(args.targets, rng)
@@ -670,13 +631,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         print("example-robot-data is not installed: the Panda is left out")
     else:
         problems.append(panda)
-    started = datetime.now(UTC)
-    lines = [
-        f"`{' '.join(['python benchmarks/bench_tasks.py', *sys.argv[1:]])}`, "
-        f"{started:%Y-%m-%d %H:%M} UTC, {machine()}. {args.targets} targets × {args.steps} "
-        f"steps per problem at dt = {DT * 1e3:g} ms; medians over every step.",
-        "",
-    ]
+    lines = []
     for problem in problems:
         libraries: list[Library | None] = [
             pyclik_library(problem, "sns"),
@@ -693,11 +648,11 @@ def main(argv: Sequence[str] | None = None) -> None:
             lines.append(f"\n{', '.join(missing)}: not installed")
         lines.append("")
     lines.append(DIFFERENCES)
-    text = "\n".join(lines)
-    print(text)
-    if str(args.docs) != os.devnull:
-        write_docs(args.docs, text)
-        print(f"\nwritten to {args.docs}")
+    section.publish(
+        "\n".join(lines),
+        f"{args.targets} targets × {args.steps} steps per problem at dt = {DT * 1e3:g} ms; "
+        "medians over every step.",
+    )
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ For Talos (the whole robot, floating base: 32 joints, 60 frames) and the paper's
 - ``Pinocchio``: ``forwardKinematics`` then ``computeFrameJacobian`` (LOCAL_WORLD_ALIGNED)
   from Python.
 
-Run ``python benchmarks/bench_tree.py`` (``--rounds 20`` for a smoke test). The machine is
+Run ``python benchmarks/bench_tree.py`` (``--rounds 20 --no-write`` for a smoke test); the
+table is written into ``docs/architecture.md``, section ``bench_tree``. The machine is
 shared and noisy: quote the medians over rounds, and their ratios.
 """
 
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from pyclik._benchmark_page import ARCHITECTURE_PAGE, add_page_arguments, open_section
 from pyclik._jit import jit
 from pyclik.paper.humanoid import humanoid_tree
 from pyclik.robot import tree_kernels as kernels
@@ -91,8 +93,8 @@ def median_time(call: Callable[[], Any], rounds: int, calls: int) -> float:
     return float(np.median(times))
 
 
-def measure(label: str, tree: KinematicTree, model: Any, frame: str, rounds: int) -> None:
-    """Print the three timings of one robot, and check both give one Jacobian."""
+def measure(label: str, tree: KinematicTree, model: Any, frame: str, rounds: int) -> str:
+    """The three timings of one robot as a table row, with how far the two Jacobians differ."""
     q = tree.random_configurations(1, np.random.default_rng(0))[0]
     index = tree.frame_index(frame)
     joint_poses, frame_poses = kernels.pass_buffers(tree.joint_count, len(tree.frame_names))
@@ -140,10 +142,10 @@ def measure(label: str, tree: KinematicTree, model: Any, frame: str, rounds: int
     pinocchio_time = median_time(pinocchio, rounds, 200)
     want = pin.computeFrameJacobian(model, data, q, frame_id, pin.LOCAL_WORLD_ALIGNED)
     gap = float(np.abs(jacobian - want).max())
-    print(
-        f"{label:<10} {tree.joint_count:>3} joints {len(tree.frame_names):>3} frames  "
-        f"pyclik from Python {python_time * 1e6:6.2f} µs  compiled {compiled_time * 1e6:6.2f} µs  "
-        f"Pinocchio {pinocchio_time * 1e6:6.2f} µs  (Jacobians differ by {gap:.1e})"
+    return (
+        f"| {label} ({tree.joint_count} joints, {len(tree.frame_names)} frames) "
+        f"| {compiled_time * 1e6:.2f} µs | {python_time * 1e6:.2f} µs "
+        f"| {pinocchio_time * 1e6:.2f} µs | {gap:.1e} |"
     )
 
 
@@ -167,17 +169,39 @@ def humanoid_model(tree: KinematicTree) -> Any:
     return model
 
 
-def main() -> None:
-    """Measure Talos and the humanoid."""
+HEADER = (
+    "| robot | pyclik, compiled loop | pyclik, called from Python "
+    "| Pinocchio `forwardKinematics` + `computeFrameJacobian` | Jacobians differ by |\n"
+    "| --- | --- | --- | --- | --- |"
+)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Measure Talos and the humanoid; print the table and write it into the docs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=200, help="rounds per timing")
-    rounds = parser.parse_args().rounds
+    add_page_arguments(parser)
+    args = parser.parse_args(argv)
+    section = open_section(
+        args,
+        "bench_tree",
+        "python benchmarks/bench_tree.py",
+        argv,
+        page=ARCHITECTURE_PAGE,
+        packages=("pin", "example-robot-data"),
+    )
     urdf = robots_folder() / TALOS
     talos = KinematicTree.from_urdf(urdf, floating_base=True)
     talos_model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
-    measure("Talos", talos, talos_model, "arm_left_7_link", rounds)
     humanoid = humanoid_tree()
-    measure("humanoid", humanoid, humanoid_model(humanoid), "right_tool", rounds)
+    rows = [
+        measure("Talos, floating base", talos, talos_model, "arm_left_7_link", args.rounds),
+        measure("humanoid", humanoid, humanoid_model(humanoid), "right_tool", args.rounds),
+    ]
+    section.publish(
+        "\n".join([HEADER, *rows]),
+        f"Medians over {args.rounds} rounds of one full pass plus one frame Jacobian.",
+    )
 
 
 if __name__ == "__main__":

@@ -5,7 +5,9 @@ Simulates example-robot-data's Panda (``pyclik simulate --urdf``, the ellipse, 1
 640 × 480) as ``pyclik animate`` does: once with the meshes the run's ``metrics.json``
 leads to, once with the same chain without them (the links). Prints per case the time to
 load and simplify the meshes, to draw the frames and to encode the file, and the total;
-the cases alternate, ``--repeats`` times, so the load on the machine falls on both.
+the cases alternate, ``--repeats`` times, so the load on the machine falls on both. The
+table is written into ``docs/benchmarks.md``, section ``measure_animate`` (``--no-write``:
+printed only).
 
     .venv/bin/python scripts/measure_animate.py
     .venv/bin/python scripts/measure_animate.py --repeats 3 --out run.mp4
@@ -21,11 +23,15 @@ import time
 from pathlib import Path
 
 import validate_urdf  # the script beside this one (Python puts its folder on the path)
+from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik.cli import main as pyclik
 from pyclik.view import animate as animation
 from pyclik.view.scene import ArmTrack, load_meshes, load_tracks
 
 PANDA = validate_urdf.robots_folder() / "panda_description/urdf/panda.urdf"
+
+PACKAGES = ("matplotlib", "trimesh", "pillow", "imageio-ffmpeg", "example-robot-data")
+"""What draws, loads the meshes and encodes, whose versions the table's heading names."""
 
 
 def measure(track: ArmTrack, out: Path) -> dict[str, float]:
@@ -50,18 +56,37 @@ def measure(track: ArmTrack, out: Path) -> dict[str, float]:
     }
 
 
-def main() -> None:
-    """Simulate the run, animate it both ways, print the medians."""
+def table(results: dict[str, list[dict[str, float]]]) -> str:
+    """The medians of each case's times as a Markdown table [s]."""
+    lines = [
+        "| case | load meshes | frames | encode | total |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for name, runs in results.items():
+        median = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
+        lines.append(
+            f"| {name} | {median['meshes']:.2f} s | {median['frames']:.2f} s "
+            f"| {median['encode']:.2f} s | {median['total']:.2f} s |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Simulate the run, animate it both ways, print the medians and write them."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=2, help="runs of each case (default 2)")
     parser.add_argument("--out", default="run.gif", help="file type written: run.gif or run.mp4")
     parser.add_argument("--seconds", type=float, default=10.0, help="the run's duration [s]")
-    args = parser.parse_args()
+    add_page_arguments(parser)
+    args = parser.parse_args(argv)
+    section = open_section(
+        args, "measure_animate", "python scripts/measure_animate.py", argv, packages=PACKAGES
+    )
     with tempfile.TemporaryDirectory() as folder:
         run = Path(folder) / "panda"
-        argv = ["simulate", "--urdf", str(PANDA), "--base", "panda_link0", "--tip", "panda_hand"]
-        argv += ["--path", "ellipse", "--duration", f"{args.seconds:g}", "--out", str(run)]
-        if pyclik(argv) not in (0, 1):
+        command = ["simulate", "--urdf", str(PANDA), "--base", "panda_link0", "--tip", "panda_hand"]
+        command += ["--path", "ellipse", "--duration", f"{args.seconds:g}", "--out", str(run)]
+        if pyclik(command) not in (0, 1):
             raise SystemExit("simulate failed")
         (meshes,) = load_tracks([run])
         links = dataclasses.replace(meshes, chain=dataclasses.replace(meshes.chain, visuals=()))
@@ -70,17 +95,12 @@ def main() -> None:
         for _ in range(args.repeats):
             for name, track in (("meshes", meshes), ("links", links)):
                 results[name].append(measure(track, out))
-    print(
-        f"\npyclik animate, {args.seconds:g} s Panda run, {int(results['links'][0]['count'])} "
-        f"frames, 640 x 480, {out.suffix}: medians of {args.repeats} [s]"
+    section.publish(
+        table(results),
+        f"`pyclik animate` of a {args.seconds:g} s Panda run, "
+        f"{int(results['links'][0]['count'])} frames, 640 × 480, {out.suffix}: medians of "
+        f"{args.repeats}.",
     )
-    print(f"{'':8} {'load meshes':>12} {'frames':>8} {'encode':>8} {'total':>8}")
-    for name, runs in results.items():
-        median = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
-        print(
-            f"{name:8} {median['meshes']:12.2f} {median['frames']:8.2f} "
-            f"{median['encode']:8.2f} {median['total']:8.2f}"
-        )
 
 
 if __name__ == "__main__":
