@@ -17,7 +17,8 @@ per N:
 
     .venv/bin/python scripts/measure_twin_ros.py --arms 1 5 8 --seconds 10
 
-About 25 s per N on the 2-core machine.
+About 25 s per N on the 2-core machine. The table is written into ``docs/benchmarks.md``,
+section ``measure_twin_ros`` (``--no-write``: printed only).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from typing import Any
 
 import yaml
 
+from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik.config import BUILTIN_MODEL
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -164,8 +166,27 @@ def measure(
     }
 
 
-def main() -> None:
-    """Measure each N of ``--arms`` in turn and print one line per N."""
+def table(results: list[dict[str, Any]]) -> str:
+    """One Markdown row per N of :func:`measure`'s numbers."""
+    lines = [
+        "| N arms | real-time factor | late periods | largest lag | CPU sim-hw | CPU controller "
+        "| loop period mean / p99 jitter | max error | load average before → after |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for result in results:
+        lines.append(
+            f"| {result['arms']} | {result['real_time_factor']:.4f} "
+            f"| {result['late_percent']:.3f} % | {result['largest_lag_ms']:.2f} ms "
+            f"| {result['sim_hw_cpu_percent']:.0f} % | {result['controller_cpu_percent']:.0f} % "
+            f"| {result['loop_period_mean_ms']:.3f} / {result['loop_jitter_p99_ms']:.2f} ms "
+            f"| {max(result['position_error_max_mm']):.2f} mm "
+            f"| {result['load_before']:.1f} → {result['load_after']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Measure each N of ``--arms`` in turn; print the table and write it into the docs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--arms", type=int, nargs="+", default=[1, 5, 8], help="arm counts N")
     parser.add_argument("--seconds", type=float, default=10.0, help="duration of the ellipse")
@@ -173,28 +194,24 @@ def main() -> None:
         "--rate-hz", type=float, help="rate of /joint_states (default sim-hw's, 500 Hz)"
     )
     parser.add_argument("--json", type=Path, help="also write the results to this file")
-    args = parser.parse_args()
+    add_page_arguments(parser)
+    args = parser.parse_args(argv)
+    section = open_section(
+        args, "measure_twin_ros", "python scripts/measure_twin_ros.py", argv, packages=("mujoco",)
+    )
     results = []
     for index, arms in enumerate(args.arms):
         with tempfile.TemporaryDirectory() as folder:
             domain = 1 + (os.getpid() + index) % 100
             result = measure(Path(folder), arms, args.seconds, domain, args.rate_hz)
         results.append(result)
-        errors = result["position_error_max_mm"]
-        print(
-            f"N = {arms}: physics real-time factor {result['real_time_factor']:.4f}, "
-            f"{result['late_periods']} late periods ({result['late_percent']:.3f} %, largest "
-            f"lag {result['largest_lag_ms']:.2f} ms); CPU sim-hw "
-            f"{result['sim_hw_cpu_percent']:.1f} %, controller "
-            f"{result['controller_cpu_percent']:.1f} % of a core; loop period mean "
-            f"{result['loop_period_mean_ms']:.3f} ms, p99 jitter "
-            f"{result['loop_jitter_p99_ms']:.3f} ms; max position error "
-            f"{max(errors):.3f} mm (arms {min(errors):.3f} to {max(errors):.3f}); load "
-            f"{result['load_before']:.2f} -> {result['load_after']:.2f}",
-            flush=True,
-        )
+        print(f"N = {arms}: measured", flush=True)
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
+    section.publish(
+        table(results),
+        f"Each arm draws the ellipse in {args.seconds:g} s over DDS; the CPU in % of one core.",
+    )
 
 
 if __name__ == "__main__":

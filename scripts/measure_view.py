@@ -23,6 +23,9 @@ a time (the render scale, a smaller page, fewer updates per second, no WebGL ant
 in Chromium), and the render scale 0.5 with no antialiasing.
 
     .venv/bin/python scripts/measure_view.py --levers
+
+The runs' table is written into ``docs/benchmarks.md``, section ``measure_view``
+(``--no-write``: printed only); ``--levers`` prints its lines only.
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.paper.parameters import ellipse_trajectory
 from pyclik.view.browser import DEFAULT_FPS, BrowserView, Sample
@@ -226,7 +230,21 @@ def levers(seconds: float) -> None:
         )
 
 
-def main() -> None:
+def table(rows: list[tuple[str, dict[str, float | str]]]) -> str:
+    """One Markdown row per run: the loop's timing, its outcome, the view's and the page's."""
+    lines = [
+        "| `measure_view.py` | loop period mean | p99 jitter | outcome | view; in Chromium |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for label, result in rows:
+        lines.append(
+            f"| {label} | {result['period_ms']:.3f} ms | {result['jitter_p99_ms']:.2f} ms "
+            f"| {result['outcome']} | {result.get('view', '')} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
     """Alternate runs without the view, with it and with it shown in Chromium; print each."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=2, help="runs of each kind")
@@ -246,13 +264,22 @@ def main() -> None:
     parser.add_argument(
         "--levers", action="store_true", help="what limits the browser's frame rate (see above)"
     )
-    args = parser.parse_args()
+    add_page_arguments(parser)
+    args = parser.parse_args(argv)
     if args.levers:
         levers(COUNT_SECONDS)
         return
+    section = open_section(
+        args,
+        "measure_view",
+        "python scripts/measure_view.py",
+        argv,
+        packages=("viser", "playwright"),
+    )
     width, height = (int(side) for side in args.viewport.split("x"))
     scales = [None if scale == "page" else float(scale) for scale in args.render_scale]
     modes = [(False, False, None), (True, False, None)] + [(True, True, s) for s in scales]
+    rows = []
     for index in range(args.runs):
         for mode, (view, page, scale) in enumerate(modes):
             with tempfile.TemporaryDirectory() as folder:
@@ -267,16 +294,18 @@ def main() -> None:
                     tuple(args.browser_arg),
                 )
             label = (
-                ("without view", "view, no page")[mode]
+                ("without the view", "`--view`, no page")[mode]
                 if mode < 2
-                else (f"view in Chromium, render scale {'page' if scale is None else f'{scale:g}'}")
+                else "`--view` in Chromium, render scale "
+                + ("the page's" if scale is None else f"{scale:g}")
             )
-            extra = f"; {result['view']}" if "view" in result else ""
-            print(
-                f"{label:<16}: loop period mean {result['period_ms']:.3f} ms, "
-                f"p99 jitter {result['jitter_p99_ms']:.3f} ms ({result['outcome']}){extra}",
-                flush=True,
-            )
+            rows.append((label, result))
+            print(f"{label}: {result['outcome']}", flush=True)
+    browser = " ".join(f"`{switch}`" for switch in args.browser_arg) or "none"
+    section.publish(
+        table(rows),
+        f"{args.runs} runs of each kind, {width} × {height} page; Chromium switches: {browser}.",
+    )
 
 
 if __name__ == "__main__":
