@@ -39,7 +39,9 @@ the position, velocity and acceleration properties exactly as above, the measure
 for position too; whether such a run tracks is the plant's matter (a slow servo under a
 high gain oscillates), so these runs are not classified as tracking or reported.
 
-Run ``python -m pyclik.stress --runs 10000`` (``make stress``) for the summary table.
+Run ``python -m pyclik.stress --runs 10000`` (``make stress``) for the summary table, which
+is written into the checkout's ``docs/benchmarks.md``, section ``stress`` (``--no-write``:
+printed only).
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.errors import UnreachableError
@@ -591,15 +594,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="also time SNS batch throughput on claim 3's hard task, --runs at once",
     )
+    add_page_arguments(parser)
     args = parser.parse_args(argv)
+    section = open_section(args, "stress", "python -m pyclik.stress", argv)
     # Timed before the suite: after the suite's batches on threads, the prange kernel of a
     # large batch runs a few percent slower in the same process (docs/design).
     throughput = sns_throughput(args.runs) if args.throughput else None
     report = stress_suite(args.runs, args.seed, steps=args.steps, progress=print)
-    print(report.table())
+    summary = report.table()
     if throughput is not None:
-        print(f"SNS batch, claim 3's hard task, N = {args.runs:,} × 1,001 steps: ", end="")
-        print(f"{throughput:,.0f} arm-steps/s")
+        summary += (
+            f"\n\nSNS batch, claim 3's hard task, N = {args.runs:,} × 1,001 steps: "
+            f"{throughput:,.0f} arm-steps/s"
+        )
+    section.publish(summary, f"Exit {1 if report.violations else 0}.")
     return 1 if report.violations else 0
 
 

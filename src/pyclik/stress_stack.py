@@ -41,7 +41,9 @@ its null space (a second-order drift, about ``|v|² dt²`` per step). Such level
 where another level reports, are counted apart (``stalled_beside_report``), for
 information.
 
-Run ``python -m pyclik.stress_stack --runs 10000`` (``make stress-tasks``) for the summary.
+Run ``python -m pyclik.stress_stack --runs 10000`` (``make stress-tasks``) for the summary,
+which is written into the checkout's ``docs/benchmarks.md``, section ``stress_stack``
+(``--no-write``: printed only).
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.limits import JointBox
 from pyclik.paper.humanoid import humanoid_tree
@@ -575,9 +578,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=10_000, help="number of runs (10000)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (0)")
     parser.add_argument("--steps", type=int, default=STEPS, help=f"steps per run ({STEPS})")
+    add_page_arguments(parser)
     args = parser.parse_args(argv)
+    section = open_section(args, "stress_stack", "python -m pyclik.stress_stack", argv)
     report = stack_stress_suite(args.runs, args.seed, steps=args.steps, progress=print)
-    print(report.table())
+    section.publish(report.table(), f"Exit {1 if report.violations else 0}.")
     return 1 if report.violations else 0
 
 
