@@ -86,7 +86,8 @@ def test_a_section_is_replaced_and_the_rest_of_the_page_kept_byte_for_byte(
         (PAGE + "\n<!-- first: begin -->\n", "<!-- first: begin --> is there 2 times"),
         (PAGE.replace("second: end", "first: end"), "<!-- first: end --> is there 2 times"),
         (
-            PAGE.replace("first: begin", "swap").replace("first: end", "first: begin")
+            PAGE.replace("first: begin", "swap")
+            .replace("first: end", "first: begin")
             .replace("swap", "first: end"),
             "<!-- first: end --> comes before <!-- first: begin -->",
         ),
@@ -139,22 +140,58 @@ def test_no_two_scripts_write_one_section() -> None:
     assert len(names) == len(set(names)), names
 
 
-def test_benchmark_prints_each_case_with_a_reference() -> None:
+def run_writing(command: list[str], name: str, tmp_path: Path) -> tuple[str, str]:
+    """Run ``command`` with ``--docs`` a small page holding section ``name``.
+
+    Checks that the page outside the section is unchanged and that the section holds what
+    the command printed, word for word.
+
+    Returns:
+        The command's output and the section's text.
+    """
+    docs = tmp_path / "page.md"
+    begin, end = page.markers(name)
+    before, after = "# Page\n\nkept above\n\n", "\n\nkept below\n"
+    docs.write_text(f"{before}{begin}\nold\n{end}{after}")
     result = subprocess.run(
-        [sys.executable, str(SCRIPT), "--rounds", "1", "--runs", "4", "--repeats", "1"],
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=600,
+        [*command, "--docs", str(docs)], capture_output=True, text=True, check=True, timeout=900
     )
-    out = result.stdout
-    assert re.search(r"pyclik compiled\s+\d+\.\d+", out)
-    assert re.search(r"pyclik reference \(numpy\)\s+\d+\.\d+\s+\d+\.\d×", out)
-    assert re.search(r"Pinocchio \+ numpy\s+(not installed|\d+\.\d+\s+\d+\.\d×)", out)
-    assert re.search(r"pyclik simulate_batch\s+[\d,]+", out)
-    assert re.search(r"reference simulate\(\)\s+[\d,]+\s+batch is \d+×", out)
-    assert "python -c 'import numpy'" in out
-    disagreement = re.search(r"disagreement between implementations: (\S+) rad/s", out)
+    written = docs.read_text()
+    assert written.startswith(f"{before}{begin}\n"), written
+    assert written.endswith(f"\n{end}{after}"), written
+    text = section(written, name).strip("\n")
+    assert "old" not in text
+    assert text in result.stdout
+    assert re.match(r"`python \S+.*`, \d{4}-\d\d-\d\d \d\d:\d\d UTC, .+, \d+ cores, Python ", text)
+    assert re.search(
+        r"numba \d+\.\d+.*; load average [\d.]+ at the start, [\d.]+ at the end\.", text
+    )
+    return result.stdout, text
+
+
+def test_benchmark_writes_each_case_with_a_reference(tmp_path: Path) -> None:
+    _, table = run_writing(
+        [sys.executable, str(SCRIPT), "--rounds", "1", "--runs", "4", "--repeats", "1"],
+        "bench",
+        tmp_path,
+    )
+    assert table.startswith("`python benchmarks/bench.py --rounds 1 --runs 4 --repeats 1 --docs ")
+    assert re.search(
+        r"\| full step, median of 1 × 1,001 \| \d+\.\d+ µs \(compiled\) "
+        r"\| pyclik reference \(numpy\) \d+\.\d µs \| \d+\.\d× faster \|",
+        table,
+    )
+    assert re.search(
+        r"\| Pinocchio \+ numpy( \d+\.\d µs \| \d+\.\d× faster|: not installed \|) \|", table
+    )
+    assert re.search(
+        r"\| batch, N = 4 × 1,001 steps, median of 1 \| [\d,]+ arm-steps/s "
+        r"\| compiled step looped from Python [\d,]+/s \| \d+\.\d× \|",
+        table,
+    )
+    assert re.search(r"\| reference `simulate` [\d,]+ steps/s \| \d+× \|", table)
+    assert re.search(r'`python -c "import numpy"` \d+\.\d\d s \| \+-?\d+\.\d\d s \|', table)
+    disagreement = re.search(r"The implementations agree to (\S+) rad/s", table)
     assert disagreement is not None
     assert float(disagreement.group(1)) < 1e-9
 
@@ -162,22 +199,21 @@ def test_benchmark_prints_each_case_with_a_reference() -> None:
 HARD_LIMITS = SCRIPT.parent / "bench_hard_limits.py"
 
 
-def test_hard_limit_benchmark_prints_the_cases_the_floor_and_the_batch() -> None:
-    result = subprocess.run(
+def test_hard_limit_benchmark_writes_the_cases_the_floor_and_the_batch(tmp_path: Path) -> None:
+    _, out = run_writing(
         [sys.executable, str(HARD_LIMITS), "--rounds", "20", "--runs", "4"],
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=900,
+        "bench_hard_limits",
+        tmp_path,
     )
-    out = result.stdout
     agreement = re.search(r"compiled vs numpy: (\S+) rad/s", out)
     assert agreement is not None
     assert float(agreement.group(1)) < 1e-9
-    assert re.search(r"pyclik compiled step \(fused\)\s+\d+\.\d+\s+\d+\.\d+\s+1\.0×", out)
+    number = r"\d+\.\d+ µs"
+    assert re.search(rf"\| pyclik compiled step \(fused\) \| {number} \| {number} \| 1\.0× \|", out)
     for case in ("daqp on the same QP", "pink solve_ik \\(daqp\\)"):
-        assert re.search(rf"{case}\s+(not installed|\d+\.\d+\s+\d+\.\d+\s+\d+\.\d×)", out)
-    assert re.search(r"pyclik numpy reference step\s+\d+\.\d+", out)
+        found = rf"\| {case} \| (not installed \| \| \||{number} \| {number} \| \d+\.\d× \|)"
+        assert re.search(found, out), case
+    assert re.search(rf"\| pyclik numpy reference step \| {number} \|", out)
     for piece in (
         "numba dispatch, 14 arguments",
         "numba dispatch, 21 arguments",
@@ -187,30 +223,24 @@ def test_hard_limit_benchmark_prints_the_cases_the_floor_and_the_batch() -> None
         "in-kernel: SNS solve alone",
         "in-kernel: whole SNS step",
     ):
-        assert re.search(rf"{piece}.*\s\d+\.\d+\n", out), piece
-    assert re.search(r"N = 4 × 1,001 steps: [\d,]+ arm-steps/s \([\d,]+ per CPU-second", out)
+        assert re.search(rf"\| {piece}[^|]* \| {number} \|", out), piece
+    assert re.search(r"N = 4 × 1,001 steps \| [\d,]+ arm-steps/s \([\d,]+ per CPU-second", out)
 
 
 STACK = SCRIPT.parent / "bench_stack.py"
 
 
-def test_stack_benchmark_prints_the_dual_arm_step_beside_the_single_arm() -> None:
-    result = subprocess.run(
-        [sys.executable, str(STACK), "--rounds", "20"],
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=900,
-    )
-    out = result.stdout
+def test_stack_benchmark_writes_the_dual_arm_step_beside_the_single_arm(tmp_path: Path) -> None:
+    _, out = run_writing([sys.executable, str(STACK), "--rounds", "20"], "bench_stack", tmp_path)
     for case in (
-        r"stack, CompiledStack\.step from Python",
-        r"stack, compiled loop",
-        r"stack, numpy reference",
+        r"SNS, CompiledStack\.step from Python",
+        r"SNS, compiled loop",
+        r"SNS, numpy reference",
         r"single arm, CompiledController\.step",
     ):
-        assert re.search(case + r"\s+\d+\.\d+ µs", out), case
-    agreement = re.search(r"compiled step vs numpy reference: (\S+) rad/s", out)
+        assert re.search(rf"\| {case} \| \d+\.\d+ µs \|", out), case
+    assert re.search(r"\| SNS stack / single arm, from Python \| \d+\.\d+× \|", out)
+    agreement = re.search(r"SNS compiled step vs numpy reference: (\S+) rad/s", out)
     assert agreement is not None
     assert float(agreement.group(1)) < 1e-10
 
@@ -219,23 +249,11 @@ TASKS = SCRIPT.parent / "bench_tasks.py"
 
 
 def test_tasks_benchmark_writes_both_problems_between_the_markers(tmp_path: Path) -> None:
-    page = tmp_path / "benchmarks.md"
-    page.write_text(
-        "# Benchmarks\n\n<!-- bench_tasks: begin -->\nold\n<!-- bench_tasks: end -->\nafter\n"
+    _, table = run_writing(
+        [sys.executable, str(TASKS), "--targets", "1", "--steps", "20"], "bench_tasks", tmp_path
     )
-    result = subprocess.run(
-        [sys.executable, str(TASKS), "--targets", "1", "--steps", "20", "--docs", str(page)],
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=900,
-    )
-    written = page.read_text()
-    assert "old" not in written
-    assert written.endswith("<!-- bench_tasks: end -->\nafter\n")
-    table = written.split("<!-- bench_tasks: begin -->")[1].split("<!-- bench_tasks: end -->")[0]
-    assert table.strip() in result.stdout
-    assert "`python benchmarks/bench_tasks.py --targets 1 --steps 20" in table
+    assert table.startswith("`python benchmarks/bench_tasks.py --targets 1 --steps 20 --docs ")
+    assert "1 targets × 20 steps per problem at dt = 10 ms" in table
     for problem in ("dual arm: humanoid, 14 joints", "Panda, 7 joints"):
         assert f"| {problem} |" in table, problem
     for library in ("pyclik SNS", "pyclik QP", "pink", "mink"):
@@ -243,3 +261,32 @@ def test_tasks_benchmark_writes_both_problems_between_the_markers(tmp_path: Path
         assert len(rows) == 2, library  # one per problem
         assert all(row[1:] == ("0", "0") for row in rows), library  # no sample past a limit
     assert re.search(r"\| pyclik SNS, numba loop \| \d+\.\d µs \|", table)
+
+
+STRESS = [sys.executable, "-m", "pyclik.stress"]
+
+
+def test_the_stress_suite_writes_its_table_and_exits_by_its_verdict(tmp_path: Path) -> None:
+    _, table = run_writing([*STRESS, "--runs", "10", "--steps", "20"], "stress", tmp_path)
+    assert table.startswith("`python -m pyclik.stress --runs 10 --steps 20 --docs ")
+    assert "Exit 0." in table.splitlines()[0]
+    for row in ("position violations", "velocity violations", "silent"):
+        assert re.search(rf"\| {row}[^|]* \| 0 \|", table), row
+
+
+def test_a_page_without_the_section_is_refused_before_anything_runs(tmp_path: Path) -> None:
+    docs = tmp_path / "page.md"
+    docs.write_text("# Page\n\n<!-- stress: begin -->\nold\n")
+    result = subprocess.run(
+        [*STRESS, "--runs", "10000", "--docs", str(docs)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 2
+    assert result.stdout == ""  # not one run drawn
+    assert result.stderr.strip() == (
+        f"error: {docs}: the marker <!-- stress: end --> is missing; expected it once "
+        "(--no-write prints the table only)"
+    )
+    assert docs.read_text() == "# Page\n\n<!-- stress: begin -->\nold\n"
