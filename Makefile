@@ -34,7 +34,9 @@ $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	touch $@
 
-# Not part of test: timings on a shared machine are reported, never asserted.
+# Not part of test: timings on a shared machine are reported, never asserted. bench, bench-ik,
+# bench-tasks, stress and stress-tasks write their tables into docs/benchmarks.md, each
+# between its section's markers.
 bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench.py
 
@@ -43,7 +45,7 @@ bench-ik: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_ik.py
 
 # Stacks on trees against pink and mink, the same problems in one run (the dual-arm humanoid
-# and the Panda); writes its tables into docs/benchmarks.md.
+# and the Panda).
 bench-tasks: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_tasks.py
 

@@ -362,7 +362,7 @@ def table(results: list[tuple[Robot, list[Outcome]]], notes: list[str]) -> str:
         notes: One line per peer that did not load a robot, printed below the table.
     """
     header = "| robot | solver | targets | success | median | p99 |"
-    header += "".join(f" ≤ {duration(b)} |" for b in BUDGETS_US)
+    header += "".join(f" ≤ {b:g} µs |" if b < 1000 else f" ≤ {b / 1000:g} ms |" for b in BUDGETS_US)
     lines = [header, "| --- | --- |" + " ---: |" * (4 + len(BUDGETS_US))]
     for robot, outcomes in results:
         label = f"{robot.name} ({robot.chain.dof} joints, `{robot.base}` → `{robot.tip}`)"
