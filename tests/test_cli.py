@@ -143,13 +143,19 @@ def test_flags_override_the_config_file(tmp_path: Path) -> None:
             "simulation.rate_hz: rate_hz [Hz] 1e-06 over duration [s] 10: one sample, at t = 0",
         ),
         (["simulate", "--duration", "1e300"], "1e+302 samples; expected at most 2^53"),
+        # A run held in memory whole (the twin) is refused by its memory, a streamed one
+        # (every solver on the ideal or servo plant) by the CSV its disk cannot hold.
         (
-            ["simulate", "--solver", "qp", "--time", "1e12"],
+            ["simulate", "--plant", "mujoco", "--time", "1e12"],
             "run: 1e+12 s at 100 Hz: 100,000,000,000,001 samples would hold",
         ),
         (
-            ["simulate", "--solver", "qp", "--rate", "1e9"],
-            "run: 10 s at 1e+09 Hz: 10,000,000,001 samples would hold",
+            ["simulate", "--solver", "qp", "--time", "1e12"],
+            "run: would write 78 PB of CSV, on a disk with",
+        ),
+        (
+            ["simulate", "--rate", "1e9"],
+            "run: would write 7.8 TB of CSV, on a disk with",
         ),
     ],
 )
