@@ -334,7 +334,7 @@ def hard_section(result: Reproduction) -> list[str]:
         ]
     goals = _goals(result)
     if goals:
-        lines += ["Issue 10's goals:", ""]
+        lines += ["The hard-limit method's goals:", ""]
         for goal in goals:
             verdict = "met" if goal.met else f"missed by {goal.excess:.0%}"
             lines.append(
