@@ -48,7 +48,7 @@ def main() -> None:
     )
     verdict = result.run.verdict
     print(f"verdict: {verdict.verdict}" + "".join(f"\n  {reason}" for reason in verdict.reasons))
-    print(f"wrote {plot_carried_box(result, one_arm, out)}")
+    print(f"Wrote {plot_carried_box(result, one_arm, out)}")
 
 
 if __name__ == "__main__":

@@ -419,7 +419,7 @@ def test_plot_out_names_what_it_writes(tmp_path: Path, capsys: pytest.CaptureFix
 def test_a_closed_pipe_exits_quietly(command: str, tmp_path: Path) -> None:
     run = tmp_path / "run"
     if command == "view":
-        assert main(["simulate", "--duration", "0.2", "--out", str(run)]) == 0
+        assert main(["simulate", "--duration", "0.2", "--out", str(run), "--keep-going"]) == 0
     argv = {
         "help": ["--help"],
         "simulate": ["simulate", "--duration", "0.2", "--out", str(run)],
@@ -500,12 +500,14 @@ def test_a_full_disk_is_one_line_and_leaves_nothing_on_it(command: str, tmp_path
     disk.mkdir()
     if command == "simulate":
         out = disk / "run"
-        argv = ["simulate", "--duration", "0.5", "--out", str(out)]
+        # A short run: its CSV fits the disk's free space as checked up front, its figure
+        # does not, so the full disk is met while writing.
+        argv = ["simulate", "--duration", "0.05", "--out", str(out)]
     else:
         assert main(["simulate", "--duration", "0.5", "--out", str(tmp_path / "run")]) == 0
         out = disk / "plot.png"
         argv = ["plot", str(tmp_path / "run" / "timeseries.csv"), "--out", str(out)]
-    # A 16 kB tmpfs: the series (50 kB) or the figure (60 kB) do not fit.
+    # A 16 kB tmpfs: the figure (60 kB) does not fit.
     full = shlex.quote(str(disk))
     script = f"mount -t tmpfs -o size=16k tmpfs {full} && {shlex.join([*PYCLIK, *argv])}"
     script += f"; status=$?; ls -A {full} > {shlex.quote(str(listing))}; exit $status"

@@ -23,6 +23,7 @@ EXPECTED = {
     "ros_nodes": r"finished waypoints\.yaml after .*clamp acted in 0 of",
     "view": r"Wrote .*view\.png: both arms",
     "motion_file": r"right: 2 segments over 8 s(.|\n)*left: 2 segments over 8 s",
+    "dual_arm_box": r"hands' relative pose: max 0\.0\d+ mm, 0\.0\d+ mrad \(held",
 }
 
 TIMEOUT = 900.0
@@ -65,7 +66,9 @@ def test_examples_command_copies_them_out(
     # The copied files are what the README's commands name.
     out = tmp_path / "set2"
     argv = ["simulate", "--config", "pyclik-examples/paper_set2_kp2.yaml", "--out", str(out)]
-    assert main(argv) == 0
+    # Set 2's soft joint-limit avoidance lets θ1 leave its range (degraded, exit 1), as the
+    # paper's claim 3 is reported.
+    assert main([*argv, "--keep-going"]) == 0
     assert (out / "run.png").is_file()
     argv = ["simulate", "--path", "waypoints", "--points", "pyclik-examples/square.csv"]
     assert main([*argv, "--solver", "sns", "--out", str(out)]) == 0

@@ -124,7 +124,7 @@ def test_the_installed_wheel_works_alone(dist: Path, tmp_path: Path) -> None:
     assert Path(where).is_relative_to(site)
     pyclik_command = venv / "bin" / "pyclik"
     copied = run(pyclik_command, "examples", cwd=work)
-    assert "Copied 10 examples" in copied
+    assert f"Copied {len(list((ROOT / 'examples').glob('*.py')))} examples" in copied
     output = run(python, "pyclik-examples/quickstart.py", "figures", cwd=work)
     assert "max position error" in output
     assert (work / "figures" / "quickstart.png").stat().st_size > 10_000

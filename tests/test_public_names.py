@@ -76,7 +76,7 @@ def test_every_public_name_loads_from_the_module_the_table_names() -> None:
 @pytest.mark.parametrize(
     ("old", "new", "expected"),
     [
-        ('"tune",\n]', "]", "tune: in _MODULES, not in __all__"),
+        ('    "tune",\n', "", "tune: in _MODULES, not in __all__"),
         ('"pyclik.tuning": ("tune",),', "", "tune: in __all__, not in _MODULES"),
         ("    from pyclik.tuning import tune\n", "", "tune: in __all__ only"),
         (

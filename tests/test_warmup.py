@@ -25,12 +25,16 @@ from pyclik.paper.humanoid import humanoid_tree
 
 out = Path(sys.argv[1])
 modules = sys.argv[2].split(",")
+# --keep-going: a short run on the ellipse may end degraded (exit 1); what counts is that it
+# runs without compiling.
 calls = [
-    ["simulate", "--duration", "1", "--out", str(out / "dls")],
-    ["simulate", "--duration", "1", "--solver", "pinv", "--out", str(out / "pinv")],
-    ["simulate", "--duration", "1", "--solver", "sns", "--limit", "joint1=0:0.05",
+    ["simulate", "--keep-going", "--duration", "1", "--out", str(out / "dls")],
+    ["simulate", "--keep-going", "--duration", "1", "--solver", "pinv", "--out", str(out / "pinv")],
+    ["simulate", "--keep-going", "--duration", "1", "--solver", "sns", "--limit", "joint1=0:0.05",
      "--velocity-limit", "1", "--out", str(out / "sns")],
-    ["simulate", "--duration", "1", "--plant", "mujoco", "--solver", "sns",
+    ["simulate", "--keep-going", "--duration", "1", "--solver", "qp", "--limit", "joint1=0:0.05",
+     "--velocity-limit", "1", "--priority", "position,orientation", "--out", str(out / "qp")],
+    ["simulate", "--keep-going", "--duration", "1", "--plant", "mujoco", "--solver", "sns",
      "--out", str(out / "twin")],
     ["ik", "--position", "0.3", "-0.4", "-0.1", "--rpy", "0", "1.57", "0"],
     ["reproduce", "--no-sweep", "--no-animation", "--duration", "2", "--out", str(out / "rep")],
@@ -44,6 +48,10 @@ controllers = [ClikController(arm), ClikController(arm, solver="pinv")]
 simulate_batch(controllers, ellipse_trajectory(0.1), record=True, kernel_min_runs=1)
 tree = humanoid_tree()
 tree.frame_jacobian(tree.neutral(), "right_tool")
+from pyclik.paper.dual_arm import box_stack, dual_arm_tree
+from pyclik.sim.stack_run import simulate_stack
+for solver in ("sns", "qp"):
+    simulate_stack(box_stack(dual_arm_tree(), ellipse_trajectory(0.2)), solver=solver)
 compiled = {}
 for module in modules:
     for name, value in vars(import_module(module)).items():

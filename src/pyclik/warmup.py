@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     from pyclik.trajectory.pose import PoseTrajectory
 
 KERNEL_MODULES = (
+    "pyclik.control.active_set_qp",
     "pyclik.control.bounds",
     "pyclik.control.compiled",
     "pyclik.control.compiled_sns",
@@ -35,6 +36,12 @@ KERNEL_MODULES = (
     "pyclik.robot.tree_kernels",
     "pyclik.sim.batch",
     "pyclik.sim.mujoco_plant",
+    "pyclik.stack._dispatch",
+    "pyclik.stack.kernels",
+    "pyclik.tasks.com",
+    "pyclik.tasks.frame",
+    "pyclik.tasks.joint",
+    "pyclik.tasks.relative_frame",
 )
 """The modules whose functions pyclik compiles with numba (:mod:`pyclik._jit`)."""
 
@@ -148,6 +155,17 @@ def _kinematic_tree(folder: Path) -> None:
     tree.relative_jacobian(q, right, left)
 
 
+def _stacks(folder: Path) -> None:
+    """The compiled stack step, SNS and QP: the paper's dual-arm task, a few periods."""
+    from pyclik.paper import ellipse_trajectory
+    from pyclik.paper.dual_arm import box_stack, dual_arm_tree
+    from pyclik.sim.stack_run import simulate_stack
+
+    stack = box_stack(dual_arm_tree(), ellipse_trajectory(duration=0.05))
+    for solver in ("sns", "qp"):
+        simulate_stack(stack, solver=solver, engine="compiled")
+
+
 def _physics_twin(folder: Path) -> None:
     """The twin's servo kernels, a few physics steps (needs MuJoCo)."""
     from pyclik.sim.mujoco_plant import CascadedServo, MujocoPlant
@@ -160,12 +178,13 @@ def _physics_twin(folder: Path) -> None:
 
 
 TASKS: tuple[tuple[str, Callable[[Path], None], str | None], ...] = (
-    ("compiled CLIK steps and streamed runs (pinv, dls, sns)", _clik_steps, None),
+    ("compiled CLIK steps and streamed runs (pinv, dls, sns, qp)", _clik_steps, None),
     ("batch simulation (threads, parallel kernel, servo and delay)", _batches, None),
     ("SNS solver and velocity box", _reference_steps, None),
     ("inverse kinematics (one target, a batch)", _inverse_kinematics, None),
     ("trade-off floor", _tradeoff_floor, None),
     ("kinematic tree", _kinematic_tree, None),
+    ("task stacks (SNS and QP)", _stacks, None),
     ("physics twin servos", _physics_twin, "mujoco"),
 )
 """Each task: what it compiles, the function, the optional package it needs."""
@@ -193,6 +212,7 @@ def _controllers() -> list[ClikController]:
         ClikController(arm, solver="pinv"),
         ClikController(arm, objectives=[Manipulability(1.0)]),
         ClikController(limited, objectives=[JointLimitAvoidance.from_chain(limited, 0.005)]),
+        ClikController(limited, solver="qp", priorities=["position", "orientation"]),
         ClikController(limited, solver="sns", priorities=["position", "orientation"]),
     ]
 

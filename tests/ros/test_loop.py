@@ -254,13 +254,16 @@ def test_a_motion_that_cannot_be_recorded_is_refused_and_the_running_one_goes_on
     loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
     run_with_servo(loop, 4.0)
     assert loop.measured is not None
-    # As the node does: prepared beside the cycles, on a copy of the measurement.
-    with pytest.raises(InvalidInputError, match=message):
+    # As the node does: prepared beside the cycles, on a copy of the measurement. While a
+    # motion runs, any other is refused as running, before its own checks.
+    with pytest.raises(SafetyError, match=r"paper_ellipse\.yaml is running"):
         loop.prepare(segment_motion(duration), loop.measured.copy())
     events = run_with_servo(loop, 6.05, start=4.0)
     assert events[-1].startswith("finished paper_ellipse.yaml after 10.00 s")
     assert read_run_csv(tmp_path / "paper_ellipse_right.csv").time.shape[0] == 1001
-    # Once the loop is idle, a motion that fits runs.
+    # Idle, the motion is refused for its size; one that fits runs.
+    with pytest.raises(InvalidInputError, match=message):
+        loop.prepare(segment_motion(duration), loop.measured.copy())
     assert loop.start(segment_motion(1.0), 10.1).startswith("started long.yaml")
 
 

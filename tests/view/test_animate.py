@@ -224,7 +224,7 @@ def test_meshes_are_simplified_to_a_few_hundred_triangles_of_their_shape(
 
 def test_animate_a_urdf_run_finds_its_meshes(tmp_path: Path) -> None:
     run = tmp_path / "run"
-    argv = ["simulate", "--out", str(run), "--duration", "0.5"]
+    argv = ["simulate", "--out", str(run), "--duration", "0.5", "--keep-going"]
     argv += ["--urdf", str(PANDA_URDF), "--base", "panda_link0", "--tip", "panda_hand"]
     assert main(argv) == 0
     model = tmp_path / "panda.yaml"

@@ -62,7 +62,16 @@ def test_a_track_needs_the_runs_joints() -> None:
 
 def test_tracks_find_their_arm_and_limits(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    argv = ["simulate", "--out", str(out), "--duration", "0.5", "--limit", "joint1=0:0.05"]
+    argv = [
+        "simulate",
+        "--out",
+        str(out),
+        "--duration",
+        "0.5",
+        "--limit",
+        "joint1=0:0.05",
+        "--keep-going",
+    ]
     assert main(argv) == 0
     # The folder's metrics.json gives the run's own arm, θ1's limit included.
     (from_folder,) = load_tracks([out])

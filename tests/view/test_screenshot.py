@@ -31,7 +31,9 @@ def test_the_screenshot_extra_brings_the_view_and_playwright() -> None:
 def test_without_playwright_the_error_names_the_extra(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setitem(sys.modules, "playwright", None)  # as where it is not installed
+    # As where it is not installed, whatever an earlier test of this process imported.
+    monkeypatch.setitem(sys.modules, "playwright", None)
+    monkeypatch.setitem(sys.modules, "playwright.sync_api", None)
     with pytest.raises(PyclikError, match=r"needs playwright: pip install 'pyclik\[screenshot\]'"):
         screenshot("http://127.0.0.1:9/", tmp_path / "view.png")
     assert not (tmp_path / "view.png").exists()
