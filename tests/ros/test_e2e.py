@@ -899,14 +899,18 @@ def test_exit_after_ends_with_the_motion_and_a_start_meanwhile_is_refused_as_run
 
     status, _ = client.status_and_commands()
     start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
-    lap = laps(ros.folder, "lap.yaml", [4.0])
+    # Long enough that, on a loaded machine, the client's start requests meet the controller
+    # (DDS discovery) while the lap still runs.
+    lap = laps(ros.folder, "lap.yaml", [8.0])
     ros.start("sim_hw", "ros", "sim-hw")
     controller = ros.start("controller", "ros", "controller", "--motion", str(lap), "--exit-after")
 
     def said(text: str) -> Callable[[], bool]:
         return lambda: any(text in line for line in status)
 
-    assert client.spin_until(said("started lap.yaml"), 60.0, lambda: None), controller.text()
+    # From the controller's own output: the status message may go out before the client's
+    # subscription has met the controller.
+    controller.wait_for(r"started lap\.yaml", timeout=60.0)
     # A second motion while the lap runs: its start (P_i) is far from the arm by now, but
     # the running motion is the reason given.
     ellipse = MOTIONS / "paper_ellipse.yaml"
@@ -917,7 +921,7 @@ def test_exit_after_ends_with_the_motion_and_a_start_meanwhile_is_refused_as_run
     # Generous: the loop keeps time by the clock, only a stop would take longer.
     assert controller.process.wait(timeout=120.0) == 0, controller.text()
     output = controller.text()
-    assert re.search(r"finished lap\.yaml after 4\.\d\d s", output), output
+    assert re.search(r"finished lap\.yaml after 8\.\d\d s", output), output
     assert "pyclik controller: finished lap.yaml; --exit-after: exit status 0" in output
 
 
