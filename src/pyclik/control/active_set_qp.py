@@ -60,10 +60,10 @@ from typing import Any
 import numpy as np
 
 from pyclik._jit import inline_jit, jit, no_allocation_jit
-from pyclik._validation import as_array, as_positive, as_vector
+from pyclik._validation import as_array, as_vector
 from pyclik.control._checks import as_interval
-from pyclik.control.qp import DEFAULT_DAMPING, QpResult
-from pyclik.control.sns import IntArray, SnsProblem, Task
+from pyclik.control.qp import DEFAULT_DAMPING, QpResult, check_weighted_problem
+from pyclik.control.sns import IntArray, Task
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.typing import FloatArray
 
@@ -299,15 +299,8 @@ def least_squares_qp_solve(
         NumericalError: The solver did not reach the optimum (it always should: a box
             with ``lower <= upper`` is feasible and H is positive definite).
     """
-    problem = SnsProblem.check(tasks, lower, upper, None, 1.0, 0.0)
+    problem, weight, delta = check_weighted_problem(tasks, lower, upper, weights, damping)
     n_tasks = problem.level_ends.shape[0]
-    if weights is None:
-        weight = np.ones(n_tasks)
-    else:
-        weight = as_vector("weights", weights, n_tasks)
-        if np.any(weight <= 0.0):
-            raise InvalidInputError(f"weights: expected positive weights, got {weight.tolist()}")
-    delta = as_positive("damping (δ)", damping)
     n = problem.lower.shape[0]
     velocity = np.empty(n)
     float_size, int_size = least_squares_workspace_sizes(n)

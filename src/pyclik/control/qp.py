@@ -71,6 +71,26 @@ def weighted_qp_matrices(
     return hessian, gradient
 
 
+def check_weighted_problem(
+    tasks: Sequence[Task], lower: Any, upper: Any, weights: Any, damping: float
+) -> tuple[SnsProblem, FloatArray, float]:
+    """The checked tasks and box, the weights (all 1 for None) and δ of a weighted QP.
+
+    Raises:
+        InvalidInputError: As :func:`pyclik.control.sns.sns_solve`, or weights of the wrong
+            size or not positive, or a δ that is not positive.
+    """
+    problem = SnsProblem.check(tasks, lower, upper, None, 1.0, 0.0)
+    n_tasks = problem.level_ends.shape[0]
+    if weights is None:
+        weight = np.ones(n_tasks)
+    else:
+        weight = as_vector("weights", weights, n_tasks)
+        if np.any(weight <= 0.0):
+            raise InvalidInputError(f"weights: expected positive weights, got {weight.tolist()}")
+    return problem, weight, as_positive("damping (δ)", damping)
+
+
 def qp_solve(
     tasks: Sequence[Task],
     lower: Any,
@@ -94,15 +114,8 @@ def qp_solve(
         MissingDependencyError: daqp is not installed.
         NumericalError: daqp reports no optimal solution.
     """
-    problem = SnsProblem.check(tasks, lower, upper, None, 1.0, 0.0)
+    problem, weight, delta = check_weighted_problem(tasks, lower, upper, weights, damping)
     n_tasks = problem.level_ends.shape[0]
-    if weights is None:
-        weight = np.ones(n_tasks)
-    else:
-        weight = as_vector("weights", weights, n_tasks)
-        if np.any(weight <= 0.0):
-            raise InvalidInputError(f"weights: expected positive weights, got {weight.tolist()}")
-    delta = as_positive("damping (δ)", damping)
     try:
         import daqp
     except ImportError as exc:
