@@ -331,6 +331,16 @@ def _model(spec: Section) -> _Model:
     return _limited(spec, chain, side)
 
 
+def _acceleration_limit(spec: Section, joints: int) -> FloatArray | float | None:
+    """``acceleration_limit`` [rad/s²]: one number for all joints, one per joint, or None."""
+    acceleration = spec.raw("acceleration_limit", None)
+    if acceleration is None:
+        return None
+    if isinstance(acceleration, list):
+        return spec.vector("acceleration_limit", joints)
+    return spec.number("acceleration_limit")
+
+
 def _velocity_limits(spec: Section, joints: int) -> FloatArray | None:
     """``velocity_limits`` [rad/s, m/s]: one number for all joints, one per joint, or None.
 
@@ -631,16 +641,7 @@ def build_simulation(data: object, source: str = "<config>") -> SimulationSetup:
     if not isinstance(tasks, list) or not all(isinstance(name, str) for name in tasks):
         raise control.error(f"expected a list of task names, got {brief(tasks)}", "tasks")
     weights = control.vector("task_weights", len(tasks), [1.0] * len(tasks))
-    acceleration = control.raw("acceleration_limit", None)
-    acceleration_limit = (
-        None
-        if acceleration is None
-        else (
-            control.vector("acceleration_limit", chain.dof)
-            if isinstance(acceleration, list)
-            else control.number("acceleration_limit")
-        )
-    )
+    acceleration_limit = _acceleration_limit(control, chain.dof)
     threshold = control.number("damping_threshold", DEFAULT_THRESHOLD)
     compensation = control.raw("curvature_compensation", None)
     control.finish()
@@ -1055,16 +1056,7 @@ def _tree_limits(spec: Section, tree: KinematicTree) -> list[Limit]:
     limits: list[Limit] = []
     if spec.raw("box", {}) != "none":
         box = spec.section("box")
-        acceleration = box.raw("acceleration_limit", None)
-        accelerations = (
-            None
-            if acceleration is None
-            else (
-                box.vector("acceleration_limit", tree.joint_count)
-                if isinstance(acceleration, list)
-                else box.number("acceleration_limit")
-            )
-        )
+        accelerations = _acceleration_limit(box, tree.joint_count)
         box.finish()
         joint_box = JointBox(acceleration_limit=accelerations)
         box.build("acceleration_limit", lambda: joint_box.check(tree))
