@@ -34,6 +34,34 @@ def limited_arm(side: Side) -> SerialChain:
     )
 
 
+def random_tree(rng: np.random.Generator, floating_base: bool) -> KinematicTree:
+    """A URDF of 12 random joints of every kind on random parents, with random inertials."""
+    kinds = ["revolute", "continuous", "prismatic"]
+    links = [
+        '<link name="root"><inertial><mass value="2.0"/><origin xyz="0.1 0 0"/>'
+        '<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+    ]
+    joints = []
+    for j in range(12):
+        parent = "root" if j == 0 else f"link{rng.integers(0, j)}"
+        kind = "fixed" if j % 5 == 4 else kinds[j % 3]
+        xyz, rpy, axis = rng.normal(size=3), rng.uniform(-np.pi, np.pi, 3), rng.normal(size=3)
+        mass = rng.uniform(0.1, 3.0)
+        links.append(
+            f'<link name="link{j}"><inertial><mass value="{mass}"/>'
+            f'<origin xyz="{" ".join(map(str, rng.normal(size=3) * 0.1))}"/>'
+            '<inertia ixx="0.1" iyy="0.2" izz="0.3" ixy="0.01" ixz="0" iyz="0"/></inertial></link>'
+        )
+        joints.append(
+            f'<joint name="j{j}" type="{kind}"><parent link="{parent}"/><child link="link{j}"/>'
+            f'<origin xyz="{" ".join(map(str, xyz))}" rpy="{" ".join(map(str, rpy))}"/>'
+            f'<axis xyz="{" ".join(map(str, axis))}"/>'
+            '<limit lower="-1.5" upper="1.5" velocity="2" effort="1"/></joint>'
+        )
+    text = f'<robot name="random">{"".join(links)}{"".join(joints)}</robot>'
+    return KinematicTree.from_urdf(text, floating_base=floating_base)
+
+
 def limited_humanoid_tree() -> KinematicTree:
     """Both :func:`limited_arm` on the torso, tools ``right_tool`` and ``left_tool``."""
     return KinematicTree.from_chains(

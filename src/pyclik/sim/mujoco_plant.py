@@ -58,6 +58,7 @@ from pyclik._validation import as_array, as_choice, as_non_negative, as_positive
 from pyclik.errors import ConfigError, InvalidInputError, NumericalError, PyclikError
 from pyclik.files import read_text
 from pyclik.robot.chain import PRISMATIC, REVOLUTE, SerialChain
+from pyclik.robot.tree import CONTINUOUS, KinematicTree
 from pyclik.typing import FloatArray
 
 DEFAULT_PHYSICS_RATE_HZ = 1000.0
@@ -83,8 +84,8 @@ faster than ω_v through the joints' coupling and chatter at the torque limits.
 TOOL_SITE = "tool"
 """Name of the tool site in a generated model."""
 
-JOINT_TYPES = {REVOLUTE: "hinge", PRISMATIC: "slide"}
-"""MJCF joint type of each joint kind a chain may have."""
+JOINT_TYPES = {REVOLUTE: "hinge", CONTINUOUS: "hinge", PRISMATIC: "slide"}
+"""MJCF joint type of each joint kind a chain or a tree may have."""
 
 
 def import_mujoco() -> ModuleType:
@@ -223,23 +224,55 @@ def default_link_inertias(
         actuator_mass: Mass of one actuator [kg].
         radius: Radius of the tubes and the actuators [m].
     """
+    segments = [*chain.placements[1:, :3, 3], chain.tool[:3, 3]]
+    return assumed_link_inertias(
+        [[segment] for segment in segments],
+        mass_per_metre=mass_per_metre,
+        actuator_mass=actuator_mass,
+        radius=radius,
+    )
+
+
+def assumed_link_inertias(
+    segments: Sequence[Sequence[FloatArray]],
+    *,
+    mass_per_metre: float = 4.0,
+    actuator_mass: float = 0.25,
+    radius: float = 0.04,
+) -> tuple[LinkInertia, ...]:
+    """:func:`default_link_inertias`' actuator and tubes, for links given by their segments.
+
+    Link ``i`` is an actuator at its joint's origin plus one tube along each vector of
+    ``segments[i]`` (from that origin [m], in the joint's frame): a chain's link has one,
+    to the next joint; a tree's link one to each child joint's origin.
+
+    Args:
+        segments: Per link, its tubes' vectors [m], each (3,).
+        mass_per_metre: Linear density of the tubes [kg/m].
+        actuator_mass: Mass of one actuator [kg].
+        radius: Radius of the tubes and the actuators [m].
+    """
     density = as_positive("mass_per_metre [kg/m]", mass_per_metre)
     motor = as_positive("actuator_mass [kg]", actuator_mass)
     r = as_positive("radius [m]", radius)
-    segments = [*chain.placements[1:, :3, 3], chain.tool[:3, 3]]
     links = []
-    for segment in segments:
-        length = float(np.linalg.norm(segment))
-        tube = density * length
-        mass = motor + tube
-        center = tube * segment / 2.0 / mass
-        # The sphere's and the cylinder's own tensors, moved to the common centre (Steiner).
+    for tubes in segments:
+        lengths = [float(np.linalg.norm(segment)) for segment in tubes]
+        masses = [density * length for length in lengths]
+        mass = motor + sum(masses)
+        first_moment = sum(
+            (tube * segment / 2.0 for tube, segment in zip(masses, tubes, strict=True)),
+            np.zeros(3),
+        )
+        center = first_moment / mass
+        # The sphere's and the cylinders' own tensors, moved to the common centre (Steiner).
         inertia = (0.4 * motor * r * r) * np.eye(3) + _steiner(motor, -center)
-        if length > 0.0:
-            along = segment / length
-            axial, transverse = 0.5 * tube * r * r, tube * (3 * r * r + length * length) / 12
-            own = transverse * np.eye(3) + (axial - transverse) * np.outer(along, along)
-            inertia += own + _steiner(tube, segment / 2.0 - center)
+        for segment, length, tube in zip(tubes, lengths, masses, strict=True):
+            if length > 0.0:
+                along = segment / length
+                axial, transverse = 0.5 * tube * r * r, tube * (3 * r * r + length * length) / 12
+                own = transverse * np.eye(3) + (axial - transverse) * np.outer(along, along)
+                inertia += own + _steiner(tube, segment / 2.0 - center)
         links.append(LinkInertia(mass, center, inertia))
     return tuple(links)
 
@@ -275,7 +308,6 @@ def chain_mjcf(
     Raises:
         InvalidInputError: Wrong number of inertias, or a bad rate or gravity.
     """
-    mujoco = import_mujoco()
     links = default_link_inertias(chain) if inertias is None else tuple(inertias)
     if len(links) != chain.dof:
         raise InvalidInputError(
@@ -285,13 +317,9 @@ def chain_mjcf(
     timestep = 1.0 / as_positive("physics_rate_hz [Hz]", physics_rate_hz)
     g = as_vector("gravity [m/s²]", gravity, 3)
 
-    def numbers(values: Any) -> str:
-        return " ".join(f"{float(v):.17g}" for v in np.ravel(values))
-
     def frame(transform: FloatArray) -> str:
-        quaternion = np.empty(4)
-        mujoco.mju_mat2Quat(quaternion, np.ascontiguousarray(transform[:3, :3]).ravel())
-        return f'pos="{numbers(transform[:3, 3])}" quat="{numbers(quaternion)}"'
+        position, quaternion = mjcf_frame(transform)
+        return f'pos="{position}" quat="{quaternion}"'
 
     lines = [
         f'<mujoco model="{chain.name}">',
@@ -303,15 +331,13 @@ def chain_mjcf(
     segments = [*chain.placements[1:, :3, 3], chain.tool[:3, 3]]
     for index, (name, link) in enumerate(zip(chain.joint_names, links, strict=True)):
         pad = "  " * (index + 2)
-        tensor = link.inertia
-        full = [tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2]]
         lines += [
             f'{pad}<body name="{name}_link" {frame(chain.placements[index])}>',
             f'{pad}  <joint name="{name}" type="{JOINT_TYPES[chain.joint_kinds[index]]}" '
             f'axis="{numbers(chain.axes[index])}" armature="{drive.armature:.17g}" '
             f'damping="{drive.damping:.17g}" frictionloss="{drive.friction:.17g}"/>',
             f'{pad}  <inertial pos="{numbers(link.center)}" mass="{link.mass:.17g}" '
-            f'fullinertia="{numbers(full)}"/>',
+            f'fullinertia="{numbers(full_inertia(link))}"/>',
             f'{pad}  <geom type="sphere" size="0.04" mass="0"/>',
         ]
         if np.linalg.norm(segments[index]) > 0.0:
@@ -323,6 +349,24 @@ def chain_mjcf(
     lines += [f"{'  ' * (index + 2)}</body>" for index in reversed(range(chain.dof))]
     lines += ["  </worldbody>", "</mujoco>"]
     return "\n".join(lines) + "\n"
+
+
+def numbers(values: Any) -> str:
+    """Numbers as an MJCF attribute: space-separated, 17 significant digits (exact doubles)."""
+    return " ".join(f"{float(v):.17g}" for v in np.ravel(values))
+
+
+def mjcf_frame(transform: FloatArray) -> tuple[str, str]:
+    """A rigid transform's ``pos`` and ``quat`` attributes (:func:`numbers`), (4, 4) [m]."""
+    quaternion = np.empty(4)
+    import_mujoco().mju_mat2Quat(quaternion, np.ascontiguousarray(transform[:3, :3]).ravel())
+    return numbers(transform[:3, 3]), numbers(quaternion)
+
+
+def full_inertia(link: LinkInertia) -> FloatArray:
+    """A link's tensor as MJCF's ``fullinertia``: xx yy zz xy xz yz [kg·m²], (6,)."""
+    t = link.inertia
+    return np.array([t[0, 0], t[1, 1], t[2, 2], t[0, 1], t[0, 2], t[1, 2]])
 
 
 def urdf_spec(chain: SerialChain, urdf: str | Path) -> Any:
@@ -386,6 +430,31 @@ def urdf_spec(chain: SerialChain, urdf: str | Path) -> Any:
     return spec
 
 
+def check_fixed_base(tree: KinematicTree) -> None:
+    """Refuse a floating base, which the twin does not model.
+
+    Raises:
+        InvalidInputError: ``tree`` has a floating base.
+    """
+    if tree.floating_base:
+        raise InvalidInputError(
+            f"MujocoPlant: the tree {tree.name} has a floating base ({tree.root!r} moves "
+            "freely); the physics twin holds trees on a fixed base only (floating_base: false)"
+        )
+
+
+def _tree_mjcf(
+    tree: KinematicTree,
+    inertias: Sequence[LinkInertia] | None,
+    joints: JointDynamics | None,
+    physics_rate_hz: float,
+) -> str:
+    """:func:`pyclik.sim.mujoco_tree.tree_mjcf`, imported here: that module builds on this one."""
+    from pyclik.sim.mujoco_tree import tree_mjcf
+
+    return tree_mjcf(tree, inertias, joints, physics_rate_hz=physics_rate_hz)
+
+
 def _model_text(model: str | Path, kind: str) -> str:
     """The document ``model``: given as text, or a file read through :func:`pyclik.files.read_text`.
 
@@ -410,7 +479,7 @@ def brief_source(source: str | Path) -> str:
 
 
 class MujocoPlant:
-    """The arm simulated by MuJoCo, each joint behind a :class:`CascadedServo`.
+    """The arm, or a tree's joints, simulated by MuJoCo, each behind a :class:`CascadedServo`.
 
     Satisfies :class:`~pyclik.sim.plants.Plant`: :meth:`step` holds a reference for ``dt``
     and returns the measured joint positions. It also exposes what a robot's joint states
@@ -418,32 +487,39 @@ class MujocoPlant:
     of the positions and the peak torques over every physics step since :meth:`reset`).
 
     Args:
-        chain: The kinematic chain; its joint names name the model's joints, its speed
-            limits clip the position loop's output.
+        robot: A kinematic chain, or a :class:`~pyclik.robot.tree.KinematicTree` on a fixed
+            base (generated by :func:`pyclik.sim.mujoco_tree.tree_mjcf`, a site per frame);
+            its joint names name the model's joints, its speed limits clip the position
+            loop's output, and the positions are its joints', in its order.
         mjcf: A model to load instead of generating one: a path to an MJCF file, or MJCF
-            text. It must have the chain's joints and ``tool_site``; its actuators are
-            disabled (the servos apply the torques), its other joints are left passive.
-        tool_site: Site whose pose is the tool's, in a loaded model.
+            text. It must have the robot's joints (and a chain's ``tool_site``); its
+            actuators are disabled (the servos apply the torques), its other joints are
+            left passive.
+        tool_site: Site whose pose is a chain's tool's, in a loaded model.
         urdf: A URDF to load instead (a path, or URDF text), with its real inertias
             (:func:`urdf_spec`); the tool pose is then in the frame of the chain's base
             link. Each drive's torque limit is the smaller of the servo's and the URDF's
             effort limit. ``joints`` then sets the chain's joints' drive train; by default
             they keep the URDF's damping and friction and get :data:`URDF_ARMATURE`.
-        inertias: Link mass properties of a generated model (default
-            :func:`default_link_inertias`); not with ``mjcf``.
-        joints: Drive-train properties of a generated model; not with ``mjcf``.
+        inertias: Link mass properties of a generated model, one per joint (default
+            :func:`default_link_inertias`; for a tree
+            :func:`~pyclik.sim.mujoco_tree.tree_link_inertias`); not with ``mjcf``.
+        joints: Drive-train properties of a generated model (default
+            :class:`JointDynamics`; for a tree with inertials of its own, armature
+            :data:`URDF_ARMATURE`); not with ``mjcf``.
         servo: Servo gains and limits, default :class:`CascadedServo`.
         physics_rate_hz: Physics and servo rate [Hz], default 1000.
 
     Raises:
-        InvalidInputError: Inconsistent arguments, a model without the chain's joints or the
-            tool site, or a velocity loop too fast for the physics rate.
+        InvalidInputError: Inconsistent arguments, a tree with a floating base, a model
+            without the robot's joints or the tool site, or a velocity loop too fast for the
+            physics rate.
         PyclikError: MuJoCo is not installed or rejects the model.
     """
 
     def __init__(
         self,
-        chain: SerialChain,
+        robot: SerialChain | KinematicTree,
         *,
         mjcf: str | Path | None = None,
         tool_site: str = TOOL_SITE,
@@ -455,7 +531,19 @@ class MujocoPlant:
     ) -> None:
         mujoco = import_mujoco()
         self._mujoco = mujoco
-        self.chain = chain
+        self.robot = robot
+        if isinstance(robot, KinematicTree):
+            check_fixed_base(robot)
+            if urdf is not None:
+                raise InvalidInputError(
+                    f"MujocoPlant: the tree {robot.name} carries its URDF's inertials: give "
+                    "the tree alone, or an mjcf"
+                )
+            if tool_site != TOOL_SITE:
+                raise InvalidInputError(
+                    f"MujocoPlant: tool_site names a chain's tool; the tree {robot.name}'s "
+                    "frames are its model's sites"
+                )
         self.servo = servo or CascadedServo()
         self.physics_rate_hz = as_positive("physics_rate_hz [Hz]", physics_rate_hz)
         # The servo is explicit in the step: ω_v h must stay well below 2 for stability.
@@ -476,13 +564,17 @@ class MujocoPlant:
             )
         if mjcf is not None and urdf is not None:
             raise InvalidInputError("MujocoPlant: expected an mjcf or a urdf, got both")
-        if urdf is not None:
+        if isinstance(robot, SerialChain) and urdf is not None:
             self.mjcf = ""
-            self.model = urdf_spec(chain, urdf).compile()
+            self.model = urdf_spec(robot, urdf).compile()
             self.model.opt.timestep = 1.0 / self.physics_rate_hz
             self.model.jnt_limited[:] = 0
         elif mjcf is None:
-            self.mjcf = chain_mjcf(chain, inertias, joints, physics_rate_hz=physics_rate_hz)
+            self.mjcf = (
+                _tree_mjcf(robot, inertias, joints, physics_rate_hz)
+                if isinstance(robot, KinematicTree)
+                else chain_mjcf(robot, inertias, joints, physics_rate_hz=physics_rate_hz)
+            )
             self.model = self._compile(mujoco.MjModel.from_xml_string, self.mjcf)
         else:
             self.mjcf = _model_text(mjcf, "MJCF")
@@ -496,11 +588,15 @@ class MujocoPlant:
             self.model.opt.timestep = 1.0 / self.physics_rate_hz
             self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_ACTUATION
         self.data = mujoco.MjData(self.model)
-        self._joint_ids = np.array([self._id("joint", name) for name in chain.joint_names])
-        self._site = self._id("site", tool_site)
+        self._joint_ids = np.array([self._id("joint", name) for name in robot.joint_names])
+        # A chain's tool pose is read from its site; a tree's frames are read by name.
+        self.tool_site = tool_site if isinstance(robot, SerialChain) else None
+        if self.tool_site is not None:
+            self._id("site", self.tool_site)
+        n = len(robot.joint_names)
         self._qpos_index = self.model.jnt_qposadr[self._joint_ids].astype(np.int64)
         self._dof_index = self.model.jnt_dofadr[self._joint_ids].astype(np.int64)
-        self.torque_limits = self.servo.torque_limits(chain.dof)
+        self.torque_limits = self.servo.torque_limits(n)
         if urdf is not None:
             dofs = self._dof_index
             self.model.dof_armature[dofs] = URDF_ARMATURE if joints is None else joints.armature
@@ -522,12 +618,11 @@ class MujocoPlant:
         body[:3, :3] = self.data.xmat[first].reshape(3, 3)
         body[:3, 3] = self.data.xpos[first]
         self._world_to_base = (
-            np.linalg.inv(body @ np.linalg.inv(chain.placements[0]))
-            if urdf is not None
+            np.linalg.inv(body @ np.linalg.inv(robot.placements[0]))
+            if isinstance(robot, SerialChain) and urdf is not None
             else np.eye(4)
         )
-        self._speed_limits = np.array(chain.velocity_limits, dtype=np.float64)
-        n = chain.dof
+        self._speed_limits = np.array(robot.velocity_limits, dtype=np.float64)
         self._integral = np.zeros(n)
         self._kv = np.zeros(n)
         self._ki = np.zeros(n)
@@ -559,7 +654,7 @@ class MujocoPlant:
             return loader(source)
         except ValueError as exc:
             raise PyclikError(
-                f"MujocoPlant: MuJoCo rejected the model of {self.chain.name}: {exc}"
+                f"MujocoPlant: MuJoCo rejected the model of {self.robot.name}: {exc}"
             ) from exc
 
     def _id(self, kind: str, name: str) -> int:
@@ -568,17 +663,14 @@ class MujocoPlant:
         index = int(mujoco.mj_name2id(self.model, object_type, name))
         if index < 0:
             raise InvalidInputError(
-                f"MujocoPlant: expected a {kind} named {name!r} in the model of {self.chain.name}"
+                f"MujocoPlant: expected a {kind} named {name!r} in the model of {self.robot.name}"
             )
         if kind == "joint":
-            joint_kind = self.chain.joint_kinds[self.chain.joint_names.index(name)]
-            expected = {
-                REVOLUTE: mujoco.mjtJoint.mjJNT_HINGE,
-                PRISMATIC: mujoco.mjtJoint.mjJNT_SLIDE,
-            }
-            if int(self.model.jnt_type[index]) != expected[joint_kind]:
+            joint_kind = self.robot.joint_kinds[self.robot.joint_names.index(name)]
+            expected = {"hinge": mujoco.mjtJoint.mjJNT_HINGE, "slide": mujoco.mjtJoint.mjJNT_SLIDE}
+            if int(self.model.jnt_type[index]) != expected[JOINT_TYPES[joint_kind]]:
                 raise InvalidInputError(
-                    f"MujocoPlant: joint {name!r} is {joint_kind} in {self.chain.name}, expected "
+                    f"MujocoPlant: joint {name!r} is {joint_kind} in {self.robot.name}, expected "
                     f"a {JOINT_TYPES[joint_kind]} joint in the model"
                 )
         return index
@@ -586,7 +678,7 @@ class MujocoPlant:
     def __repr__(self) -> str:
         s = self.servo
         return (
-            f"MujocoPlant({self.chain.name}, bandwidth={s.bandwidth:g} rad/s, "
+            f"MujocoPlant({self.robot.name}, bandwidth={s.bandwidth:g} rad/s, "
             f"velocity_bandwidth={s.velocity_bandwidth:g} rad/s, "
             f"torque_limit={s.torque_limit!r} N·m, gravity_compensation="
             f"{s.gravity_compensation}, feedforward={s.feedforward}, physics "
@@ -601,7 +693,7 @@ class MujocoPlant:
     def reset(self, q0: FloatArray) -> FloatArray:
         """Place the joints at ``q0`` [rad] at rest, tune ``K_v`` there; return ``q0``."""
         mujoco = self._mujoco
-        q = self.chain.check_configuration(q0, "q0")
+        q = self.robot.check_configuration(q0, "q0")
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self._qpos_index] = q
         mujoco.mj_forward(self.model, self.data)
@@ -618,7 +710,7 @@ class MujocoPlant:
         if fastest * self.timestep >= 2.0:
             bound = 2.0 / self.timestep * self.servo.velocity_bandwidth / fastest
             raise InvalidInputError(
-                f"MujocoPlant: the velocity loops of {self.chain.name} at q0 are unstable at "
+                f"MujocoPlant: the velocity loops of {self.robot.name} at q0 are unstable at "
                 f"{self.physics_rate_hz:g} Hz: through the joints' coupling they are as fast "
                 f"as {fastest:.0f} rad/s, expected below {2.0 / self.timestep:.0f} rad/s; "
                 f"lower velocity_bandwidth below {bound:.0f} rad/s (now "
@@ -646,7 +738,7 @@ class MujocoPlant:
             InvalidInputError: A reference of the wrong size or not finite, or
                 ``period < 0``.
         """
-        reference = self.chain.check_configuration(reference, "reference")
+        reference = self.robot.check_configuration(reference, "reference")
         period = as_non_negative("period [s]", period)
         np.minimum(self._reference_low, reference, out=self._reference_low)
         np.maximum(self._reference_high, reference, out=self._reference_high)
@@ -738,7 +830,7 @@ class MujocoPlant:
         np.maximum(self._high, q, out=self._high)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(self.velocities))):
             raise NumericalError(
-                f"MujocoPlant: the physics of {self.chain.name} went unstable (non-finite "
+                f"MujocoPlant: the physics of {self.robot.name} went unstable (non-finite "
                 f"state at t = {data.time:.4g} s); lower the servo gains or raise the rate"
             )
         return q
@@ -781,17 +873,37 @@ class MujocoPlant:
         return overshoot(self._low, self._high, self._reference_low, self._reference_high)
 
     def tool_pose(self, q: FloatArray) -> FloatArray:
-        """The tool site's pose at joint positions ``q`` by MuJoCo's kinematics, (4, 4).
+        """A chain's tool site's pose at joint positions ``q`` by MuJoCo's kinematics, (4, 4).
 
-        Sets the state to ``q`` at rest; call :meth:`reset` before stepping again.
+        In the chain's base frame. Sets the state to ``q`` at rest; call :meth:`reset`
+        before stepping again.
+
+        Raises:
+            InvalidInputError: A bad ``q``, or a tree's plant (it has frames, no tool).
         """
-        self.data.qpos[self._qpos_index] = self.chain.check_configuration(q)
+        if self.tool_site is None:
+            raise InvalidInputError(
+                f"MujocoPlant: the tree {self.robot.name} has no tool; ask frame_pose for a frame"
+            )
+        result: FloatArray = self._world_to_base @ self.frame_pose(q, self.tool_site)
+        return result
+
+    def frame_pose(self, q: FloatArray, site: str) -> FloatArray:
+        """The world pose of the model's site ``site`` at joint positions ``q``, (4, 4) [m].
+
+        A generated tree's model has a site per frame of the tree, named after it. Sets the
+        state to ``q`` at rest; call :meth:`reset` before stepping again.
+
+        Raises:
+            InvalidInputError: A bad ``q``, or no site of that name.
+        """
+        index = self._id("site", site)
+        self.data.qpos[self._qpos_index] = self.robot.check_configuration(q)
         self._mujoco.mj_kinematics(self.model, self.data)
         pose = np.eye(4)
-        pose[:3, :3] = self.data.site_xmat[self._site].reshape(3, 3)
-        pose[:3, 3] = self.data.site_xpos[self._site]
-        result: FloatArray = self._world_to_base @ pose
-        return result
+        pose[:3, :3] = self.data.site_xmat[index].reshape(3, 3)
+        pose[:3, 3] = self.data.site_xpos[index]
+        return pose
 
 
 def overshoot(
