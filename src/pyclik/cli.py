@@ -79,6 +79,11 @@ def _twin(args: argparse.Namespace) -> int:
     from pyclik.paper.runs import ExperimentSettings
     from pyclik.paper.twin import twin_report, write_twin
 
+    if args.config is not None:
+        return _twin_tree(args)
+    for flag, given in (("--start", args.start is not None), ("--keep-going", args.keep_going)):
+        if given:
+            raise PyclikError(f"{flag}: has no effect without --config")
     out = Path(args.out)
     check_folder(out)
     defaults = ExperimentSettings()
@@ -127,6 +132,72 @@ def _twin(args: argparse.Namespace) -> int:
     print(f"Real-time factor {report.real_time_factor:.0f}× (1 kHz physics, 100 Hz control)")
     print(f"Wrote {out / 'twin.md'}, {out / 'twin.json'}, {out / 'twin.png'}")
     return 0
+
+
+def _twin_tree(args: argparse.Namespace) -> int:
+    """``pyclik twin --config``: a tree's simulation file on the ideal plant and its twin.
+
+    Writes twin.md and twin.json (:func:`~pyclik.sim.twin.tree_twin_rows`); exits 1 when
+    the run inside the margin did not pass.
+    """
+    from pyclik.config import is_tree_simulation
+    from pyclik.files import read_yaml
+    from pyclik.sim.twin import tree_twin_markdown, tree_twin_rows
+    from pyclik.sim.verdict import PASSING
+
+    source = args.config
+    for flag, given in (
+        ("--duration", args.duration),
+        ("--urdf", args.urdf),
+        ("--base", args.base),
+        ("--tip", args.tip),
+    ):
+        if given is not None:
+            raise PyclikError(f"{flag}: has no effect with --config; set it in {source}")
+    data: Any = read_yaml(Path(source))
+    if not is_tree_simulation(data):
+        raise PyclikError(
+            f"{source}: expected a file of tasks on a kinematic tree (with tasks:); a single "
+            "arm's twin is pyclik twin without --config, or pyclik simulate --plant mujoco"
+        )
+    _tree_overrides(args, data, source, ["start"])
+    out = Path(args.out)
+    check_folder(out)
+    print(f"{source} on the ideal plant and the physics twin into {out}/ …", file=sys.stderr)
+    rows = tree_twin_rows(data, source, _twin_margin(args))
+    title = str((data.get("simulation") or {}).get("label", Path(source).stem))
+    record = {
+        "pyclik_version": _version(),
+        "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
+        "configuration": {"source": source, "settings": data},
+        "runs": [row.record() for row in rows],
+    }
+    with replace_folder(out) as staging:
+        (staging / "twin.md").write_text(tree_twin_markdown(rows, title))
+        (staging / "twin.json").write_text(
+            json.dumps(_json_numbers(record), indent=2, allow_nan=False) + "\n"
+        )
+    for row in rows:
+        errors = ", ".join(
+            f"{channel.name} {value:.3g} {channel.unit}".rstrip()
+            for channel, value in zip(
+                row.run.layout.channels, row.run.summary.error_max, strict=True
+            )
+        )
+        extra = (
+            ""
+            if row.physics is None
+            else (
+                f"; closest to a limit {row.physics.limit_margin:.3g}, peak |τ| "
+                f"{max(row.physics.peak_efforts):.3g} N·m"
+            )
+        )
+        print(
+            f"  {row.label} (margin {row.limit_margin * 1e3:.4g} mrad): max {errors}{extra}: "
+            f"{row.verdict.verdict}"
+        )
+    print(f"Wrote {out / 'twin.md'}, {out / 'twin.json'}")
+    return 0 if rows[-1].verdict.verdict in PASSING or args.keep_going else 1
 
 
 def _urdf_arguments(parser: argparse.ArgumentParser, urdf_help: str) -> None:
@@ -291,7 +362,7 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.view:
         _check_view_address(args)
     setup = build_simulation(data, source)
-    _say_margin(setup)
+    _say_margin(setup.limit_margin, setup.calibrated, "arm")
     # The run's own checks (pyclik.sim.checks) warn before it starts, as from Python.
     with _simulation_view(setup, args) as live:
         started = time.perf_counter()
@@ -346,7 +417,9 @@ TREE_FLAGS = {
     "time": ("simulation", "time"),
     "plant": ("simulation", "plant"),
     "bandwidth": ("simulation", "bandwidth"),
+    "start": ("simulation", "start"),
     "solver": ("solver", "kind"),
+    "limit_margin": ("robot", "limit_margin"),
 }
 """The flags of ``pyclik simulate`` that a file of tasks takes, and the key each sets."""
 
@@ -365,7 +438,6 @@ SINGLE_ARM_FLAGS = (
     "beta",
     "limit",
     "duration",
-    "start",
     "timing",
     "orientation_feedback",
     "view",
@@ -374,15 +446,32 @@ SINGLE_ARM_FLAGS = (
 """The flags of ``pyclik simulate`` that only a single arm's file takes."""
 
 
+def _tree_overrides(
+    args: argparse.Namespace, data: dict[str, Any], source: str, flags: Sequence[str]
+) -> None:
+    """Put the tree flags among ``flags`` that were given into ``data`` (flags beat the file)."""
+    for name in flags:
+        section, key = TREE_FLAGS[name]
+        value = getattr(args, name)
+        if value is not None:
+            merged = data.get(section) or {}
+            if not isinstance(merged, dict):
+                raise PyclikError(f"{source}: {section}: expected a mapping, got {merged!r}")
+            data[section] = {**merged, key: value}
+
+
 def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) -> int:
     """``pyclik simulate`` of a file of tasks (:func:`~pyclik.config.build_tree_simulation`).
 
     Writes ``timeseries.csv`` (streamed), ``run.png`` (each task's error, the joints, the
-    levels) and ``metrics.json``; exits 1 for a run that diverged.
+    levels) and ``metrics.json``; on the physics twin also each joint's extremes and peak
+    torque over every physics step (judged by the verdict too). Exits 1 for a run that
+    diverged.
     """
     from pyclik.config import build_tree_simulation
     from pyclik.plotting import plot_stack_run
     from pyclik.sim.stack_run import simulate_stack_to_csv
+    from pyclik.sim.twin import TreePhysics, tree_twin_of
     from pyclik.sim.verdict import Verdict
 
     for name in SINGLE_ARM_FLAGS:
@@ -391,16 +480,11 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
                 f"--{name.replace('_', '-')}: has no effect on a file of tasks ({source} has "
                 "tasks:); set it in the file"
             )
-    for name, (section, key) in TREE_FLAGS.items():
-        value = getattr(args, name)
-        if value is not None:
-            merged = data.get(section) or {}
-            if not isinstance(merged, dict):
-                raise PyclikError(f"{source}: {section}: expected a mapping, got {merged!r}")
-            data[section] = {**merged, key: value}
+    _tree_overrides(args, data, source, list(TREE_FLAGS))
     out = Path(args.out)
     check_folder(out)
     setup = build_tree_simulation(data, source)
+    _say_margin(setup.limit_margin, setup.calibrated, "robot")
     started = time.perf_counter()
     with replace_folder(out) as staging:
         run = simulate_stack_to_csv(
@@ -413,14 +497,20 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
             duration=setup.time,
             label=setup.label,
             progress=_ProgressBar("simulate", "steps"),
+            judge_by=setup.judged_tree,
         )
         elapsed = time.perf_counter() - started
-        verdict = run.verdict
+        twin = tree_twin_of(setup.plant)
+        physics = None if twin is None else TreePhysics.of(twin, setup.judged_tree)
+        verdict = run.verdict if physics is None else physics.judge(run.verdict)
         record = {
             "pyclik_version": _version(),
             "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
             "configuration": {"source": source, "settings": data},
             **run.metrics(),
+            "verdict": verdict.to_dict(),
+            **({} if physics is None else {"physics": physics.record()}),
+            "limit_margin": {"rad": setup.limit_margin, "calibrated": setup.calibrated},
         }
         title = f"{setup.label}: {setup.stack.tree.name}"
         if run.stride > 1:
@@ -442,6 +532,19 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
         f"  limit violations {summary.limit_violation_samples} samples, "
         f"worst {summary.worst_limit_excess:.3g}; max |v| {summary.max_joint_speed:.3g}"
     )
+    if physics is not None:
+        # A run inside a margin has its references that far from the limits: what it
+        # suggests is the margin it would need on top, not a margin to plan inside.
+        suggested = (
+            f": suggested limit_margin {physics.suggested_limit_margin:.3g} rad"
+            if setup.limit_margin == 0.0
+            else ""
+        )
+        print(
+            f"  physics          peak |τ| {max(physics.peak_efforts):.3g} N·m; closest to "
+            f"a limit {physics.limit_margin:.3g} (< 0: past it); past the references near a "
+            f"limit {physics.limited_overshoot:.3g} rad{suggested}"
+        )
     print(f"Verdict: {verdict.verdict}" + "".join(f"\n  {r}" for r in verdict.reasons))
     print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
     return 1 if verdict.verdict is Verdict.DIVERGED and not args.keep_going else 0
@@ -577,14 +680,13 @@ def _twin_margin(args: argparse.Namespace) -> float | None:
     return None if margin in (None, "auto") else float(margin)
 
 
-def _say_margin(setup: SimulationSetup) -> None:
-    """Say how far inside the arm's limits the controller plans, and why."""
-    if setup.limit_margin > 0.0 or setup.calibrated:
-        origin = "calibrated on the physics twin" if setup.calibrated else "given"
+def _say_margin(margin: float, calibrated: bool, robot: str) -> None:
+    """Say how far inside the ``robot``'s limits the controller plans [rad], and why."""
+    if margin > 0.0 or calibrated:
+        origin = "calibrated on the physics twin" if calibrated else "given"
         print(
-            f"Limit margin {setup.limit_margin * 1e3:.4g} mrad ({origin}): the "
-            "controller plans that far inside the arm's limits; the verdict judges the "
-            "arm's own"
+            f"Limit margin {margin * 1e3:.4g} mrad ({origin}): the controller plans that "
+            f"far inside the {robot}'s limits; the verdict judges the {robot}'s own"
         )
 
 
@@ -1323,6 +1425,23 @@ def build_parser() -> argparse.ArgumentParser:
         twin,
         "the margin the last row's hard run plans inside θ1's limits [rad]; auto (default): "
         "the servos' overshoot near a limit × 1.5, measured by the twin",
+    )
+    twin.add_argument(
+        "--config",
+        metavar="FILE",
+        help="a file of tasks on a kinematic tree (e.g. dual_arm_box.yaml) instead of Set 2: "
+        "on the ideal plant, the twin, and the twin inside the margin it measures; twin.md "
+        "and twin.json",
+    )
+    twin.add_argument(
+        "--start",
+        choices=("trajectory", "current"),
+        help="--config: current moves each trajectory to start at its frame's pose at q0",
+    )
+    twin.add_argument(
+        "--keep-going",
+        action="store_true",
+        help="--config: exit 0 even when the run inside the margin did not pass",
     )
     twin.set_defaults(handler=_twin)
 

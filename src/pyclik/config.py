@@ -9,6 +9,7 @@ default. Angles may be written as expressions of ``pi`` (``pi/2``, ``-pi/2``, ``
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
@@ -371,27 +372,39 @@ def _limited(spec: Section, chain: SerialChain, side: Side | None) -> _Model:
         lower[j], upper[j] = limits.vector(str(joint_name), 2)
     limits.finish()
     velocity_limits = _velocity_limits(spec, chain.dof)
-    # The servos' share of the limits: the controller plans this far inside them, so the
-    # arm behind its servos, which passes the references by a little, stays inside
-    # (measured on the physics twin: PhysicsRun.suggested_limit_margin, pyclik twin).
-    auto = spec.raw("limit_margin") == AUTO_MARGIN
-    margin = 0.0 if auto else spec.number("limit_margin", 0.0)
-    if not margin >= 0.0:
-        raise spec.error(f"expected a margin >= 0 [rad] or auto, got {margin}", "limit_margin")
-    if np.any(lower + margin > upper - margin):
-        j = int(np.argmax(lower + margin > upper - margin))
-        raise spec.error(
-            f"expected a margin that leaves {chain.joint_names[j]} a range, got {margin} rad "
-            f"inside [{lower[j]:g}, {upper[j]:g}] rad",
-            "limit_margin",
-        )
+    margin = _limit_margin(spec, chain.joint_names, lower, upper)
     spec.finish()
     arm = spec.build(
         "limits",
         lambda: chain.with_limits(lower=lower, upper=upper, velocity_limits=velocity_limits),
     )
-    planned = arm.with_limits(lower=arm.lower + margin, upper=arm.upper - margin)
-    return _Model(arm, planned, None if auto else margin, side)
+    inside = margin or 0.0
+    planned = arm.with_limits(lower=arm.lower + inside, upper=arm.upper - inside)
+    return _Model(arm, planned, margin, side)
+
+
+def _limit_margin(
+    spec: Section, joint_names: Sequence[str], lower: FloatArray, upper: FloatArray
+) -> float | None:
+    """``limit_margin`` [rad], default 0; None for :data:`AUTO_MARGIN`.
+
+    The servos' share of the limits: the controller plans this far inside them, so the
+    arm behind its servos, which passes the references by a little, stays inside
+    (measured on the physics twin: PhysicsRun.suggested_limit_margin, pyclik twin).
+    """
+    if spec.raw("limit_margin") == AUTO_MARGIN:
+        return None
+    margin = spec.number("limit_margin", 0.0)
+    if not margin >= 0.0:
+        raise spec.error(f"expected a margin >= 0 [rad] or auto, got {margin}", "limit_margin")
+    if np.any(lower + margin > upper - margin):
+        j = int(np.argmax(lower + margin > upper - margin))
+        raise spec.error(
+            f"expected a margin that leaves {joint_names[j]} a range, got {margin} rad "
+            f"inside [{lower[j]:g}, {upper[j]:g}] rad",
+            "limit_margin",
+        )
+    return margin
 
 
 PATHS = ("ellipse", "circle", "line", "waypoints")
@@ -487,8 +500,12 @@ def _model_file(spec: Section, key: str, kind: str) -> Path | None:
     return path
 
 
-def _mujoco_plant(spec: Section, chain: SerialChain, bandwidth: float) -> Plant:
-    """The physics twin of ``simulation.physics`` (:mod:`pyclik.sim.mujoco_plant`)."""
+def _mujoco_plant(spec: Section, robot: SerialChain | KinematicTree, bandwidth: float) -> Plant:
+    """The physics twin of ``simulation.physics`` (:mod:`pyclik.sim.mujoco_plant`).
+
+    A tree's model is generated from it (or loaded from ``mjcf``); ``urdf`` and
+    ``tool_site`` belong to a chain's, the tree's inertials to its ``robot`` section.
+    """
     from pyclik.sim.mujoco_plant import (
         DEFAULT_PHYSICS_RATE_HZ,
         DEFAULT_TORQUE_LIMIT,
@@ -500,9 +517,17 @@ def _mujoco_plant(spec: Section, chain: SerialChain, bandwidth: float) -> Plant:
     )
 
     servo_defaults, joint_defaults = CascadedServo(), JointDynamics()
+    if isinstance(robot, KinematicTree):
+        for key in ("urdf", "tool_site"):
+            if spec.has(key):
+                raise spec.error(
+                    "belongs to a single arm's twin; a tree's model is written from its "
+                    "robot section (its URDF's inertials), or loaded from mjcf",
+                    key,
+                )
     limit = spec.raw("torque_limit", DEFAULT_TORQUE_LIMIT)
     torque_limit = (
-        tuple(spec.vector("torque_limit", chain.dof))
+        tuple(spec.vector("torque_limit", len(robot.joint_names)))
         if isinstance(limit, list)
         else spec.number("torque_limit", DEFAULT_TORQUE_LIMIT)
     )
@@ -540,7 +565,7 @@ def _mujoco_plant(spec: Section, chain: SerialChain, bandwidth: float) -> Plant:
     return spec.build(
         None,
         lambda: MujocoPlant(
-            chain,
+            robot,
             mjcf=mjcf,
             tool_site=tool_site,
             joints=joints,
@@ -740,7 +765,7 @@ def load_simulation(path: Path) -> SimulationSetup:
 
 # -- simulation files of a stack of tasks on a kinematic tree ------------------------------
 
-TREE_PLANTS = ("ideal", "servo")
+TREE_PLANTS = ("ideal", "servo", "mujoco")
 """The plants a tree's simulation file may name (``simulation.plant``)."""
 
 TREE_BUILTINS = ("humanoid_tree",)
@@ -762,6 +787,11 @@ class TreeSimulationSetup:
         rate_hz: Control rate [Hz].
         label: Name of the run.
         time: Simulated time [s], None for the longest trajectory of a task.
+        judged: The tree with the robot's own limits, which the verdict judges; the
+            stack's tree plans ``limit_margin`` inside them.
+        limit_margin: How far inside the robot's position limits the stack plans [rad].
+        calibrated: Whether ``limit_margin`` was calibrated on the physics twin
+            (``robot: {limit_margin: auto}``).
     """
 
     stack: Stack
@@ -771,6 +801,14 @@ class TreeSimulationSetup:
     rate_hz: float
     label: str
     time: float | None = None
+    judged: KinematicTree | None = None
+    limit_margin: float = 0.0
+    calibrated: bool = False
+
+    @property
+    def judged_tree(self) -> KinematicTree:
+        """The tree whose limits the verdict judges: :attr:`judged`, else the stack's."""
+        return self.stack.tree if self.judged is None else self.judged
 
 
 def is_tree_simulation(data: object) -> bool:
@@ -794,6 +832,8 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
           frames: {box: {parent: right_tool, xyz: [0, 0, 0], rpy: [0, 0, 0]}}  # extra frames
           limits: {joint1: [0, 0.05]}            # [rad or m], by joint
           velocity_limits: 1.0                   # one value, or one per joint
+          limit_margin: 0                        # [rad]: plan that far inside the limits
+                                                 # (auto: calibrated on the twin)
         tasks:                                   # levels, highest priority first
           - - {type: frame, frame: box, name: box, rows: pose, gains: kp2, weight: 1,
                trajectory: {path: ellipse, ...}} # the single-arm trajectory's keys, its
@@ -810,23 +850,43 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
           linear: [{name: rows, G: [[...]], h: [...]}]   # G v <= h (solver qp)
         solver: {kind: sns, damping_sq: 0.001, damping_threshold: 0.01}  # sns qp dls pinv
         simulation: {rate_hz: 100, plant: ideal, bandwidth: 30, delay_steps: 0,
-                     q0: null, time: null, label: run}
+                     q0: null, time: null, label: run, start: trajectory}
         # q0: default 0 for the builtin tree, the middle of the limits for a URDF (0 where
-        # unlimited, a floating base at the origin); time: default the longest trajectory.
+        # unlimited, a floating base at the origin; a default joint starts inside the
+        # limit_margin); time: default the longest trajectory; start: current moves each
+        # frame task's trajectory to start at its frame's pose at q0 (as a single arm's).
+        # plant: ideal, servo (a first-order lag of bandwidth [rad/s]) or mujoco, the
+        # tree's physics twin (pyclik.sim.mujoco_tree; fixed base only), whose position
+        # loops have that bandwidth, with a single arm's physics keys but urdf and
+        # tool_site (the tree's inertials are its URDF's, else assumed ones):
+        simulation: {plant: mujoco, bandwidth: 30,
+                     physics: {velocity_bandwidth: 200, torque_limit: 40, rate_hz: 1000,
+                               feedforward: none, armature: 0.01, mjcf: null}}
+        # The verdict judges the robot's own limits, on the twin at every physics step
+        # too; robot.limit_margin auto runs once on the twin to measure the margin
+        # (TreePhysics.suggested_limit_margin), then inside it.
 
     Raises:
         ConfigError: Naming ``source``, the key and what was expected.
     """
     top = Section(data, source, "")
-    tree, builtin = _tree(top.section("robot"))
+    judged, builtin, margin = _tree(top.section("robot"))
+    inside = margin or 0.0
+    tree = judged.with_limits(lower=judged.lower + inside, upper=judged.upper - inside)
     sim = top.section("simulation")
-    q0 = _tree_q0(sim, tree, builtin)
+    q0 = _tree_q0(sim, tree, judged, builtin)
+    start_current = sim.choice("start", ("trajectory", "current"), "trajectory") == "current"
     tasks = top.raw("tasks")
     if not isinstance(tasks, list) or not tasks:
         raise top.error(f"expected a non-empty list of levels, got {brief(tasks)}", "tasks")
     levels = [
         [
-            _task(Section(entry, source, f"tasks[{k}]" + (f"[{i}]" if many else "")), tree, q0)
+            _task(
+                Section(entry, source, f"tasks[{k}]" + (f"[{i}]" if many else "")),
+                tree,
+                q0,
+                start_current,
+            )
             for i, entry in enumerate(level if many else [level])
         ]
         for k, level in enumerate(tasks)
@@ -845,13 +905,18 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
     rate_hz = sim.number("rate_hz", 100.0)
     plant_kind = sim.choice("plant", TREE_PLANTS, "ideal")
     bandwidth = sim.number("bandwidth", 30.0)
-    if sim.has("bandwidth") and plant_kind != "servo":
-        raise sim.error("has no effect without plant: servo", "bandwidth")
+    if sim.has("bandwidth") and plant_kind == "ideal":
+        raise sim.error("has no effect without plant: servo or mujoco", "bandwidth")
+    if sim.has("physics") and plant_kind != "mujoco":
+        raise sim.error("has no effect without plant: mujoco", "physics")
     plant: Plant = (
         IdealPlant()
         if plant_kind == "ideal"
         else sim.build("bandwidth", lambda: FirstOrderServoPlant(bandwidth))
     )
+    if plant_kind == "mujoco":
+        # The model is the robot's: its ranges are the limits the verdict judges.
+        plant = _mujoco_plant(sim.section("physics"), judged, bandwidth)
     delay = sim.raw("delay_steps", 0)
     if delay:
         plant = sim.build("delay_steps", lambda: DelayedPlant(plant, delay))
@@ -867,7 +932,50 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         isinstance(task, FrameTask) and task.trajectory is not None for task in stack.tasks
     ):
         raise sim.error("expected a simulated time [s]: no task follows a trajectory", "time")
-    return TreeSimulationSetup(stack, solver, plant, q0, rate_hz, label, time)
+    setup = TreeSimulationSetup(
+        stack, solver, plant, q0, rate_hz, label, time, judged, inside, calibrated=False
+    )
+    if margin is not None:
+        return setup
+    if plant_kind != "mujoco" or delay:
+        raise top.section("robot").error(
+            f"{AUTO_MARGIN} calibrates the margin on the physics twin: expected "
+            "simulation.plant mujoco (--plant mujoco) without delay_steps, or a margin [rad]",
+            "limit_margin",
+        )
+    return _calibrated_tree(top.data, source, setup)
+
+
+def _calibrated_tree(
+    data: dict[str, object], source: str, setup: TreeSimulationSetup
+) -> TreeSimulationSetup:
+    """``setup`` planned inside the margin its twin calibrates on it (``limit_margin: auto``).
+
+    The tree's :func:`_calibrated`: the run once on its own twin without a margin measures
+    how far the servos pass their references near a limit
+    (:attr:`~pyclik.sim.twin.TreePhysics.suggested_limit_margin`); the setup is then built
+    again with that margin.
+    """
+    from pyclik.sim.mujoco_plant import MujocoPlant
+    from pyclik.sim.twin import simulate_stack_physics
+
+    plant = setup.plant
+    if not isinstance(plant, MujocoPlant):
+        raise TypeError(f"_calibrated_tree: expected the physics twin, got {plant!r}")
+    run = simulate_stack_physics(
+        setup.stack,
+        plant,
+        setup.q0,
+        solver=setup.solver,
+        rate_hz=setup.rate_hz,
+        duration=setup.time,
+        label=setup.label,
+        judge_by=setup.judged,
+    )
+    robot = {**(Section(data.get("robot"), source, "robot").data)}
+    robot["limit_margin"] = run.physics.suggested_limit_margin
+    planned = build_tree_simulation({**data, "robot": robot}, source)
+    return replace(planned, calibrated=True)
 
 
 def load_tree_simulation(path: Path) -> TreeSimulationSetup:
@@ -875,8 +983,12 @@ def load_tree_simulation(path: Path) -> TreeSimulationSetup:
     return build_tree_simulation(read_yaml(path), str(path))
 
 
-def _tree(spec: Section) -> tuple[KinematicTree, bool]:
-    """The ``robot`` section's tree, with its frames and limits, and whether it is builtin."""
+def _tree(spec: Section) -> tuple[KinematicTree, bool, float | None]:
+    """The ``robot`` section: its tree, whether it is builtin, its ``limit_margin``.
+
+    The tree has the section's frames and limits; the margin [rad] is None for
+    :data:`AUTO_MARGIN`.
+    """
     builtin = not spec.has("urdf")
     if not builtin:
         path = _relative_to(spec, spec.text("urdf"))
@@ -911,29 +1023,43 @@ def _tree(spec: Section) -> tuple[KinematicTree, bool]:
         lower[j], upper[j] = limits.vector(str(joint_name), 2)
     limits.finish()
     velocity_limits = _velocity_limits(spec, tree.joint_count)
+    margin = _limit_margin(spec, tree.joint_names, lower, upper)
     spec.finish()
     limited = spec.build(
         "limits",
         lambda: tree.with_limits(lower=lower, upper=upper, velocity_limits=velocity_limits),
     )
-    return limited, builtin
+    return limited, builtin, margin
 
 
-def _tree_q0(spec: Section, tree: KinematicTree, builtin: bool) -> FloatArray:
-    """``simulation.q0``, default 0 for a builtin tree, else the middle of the limits."""
+def _tree_q0(
+    spec: Section, tree: KinematicTree, judged: KinematicTree, builtin: bool
+) -> FloatArray:
+    """``simulation.q0``, default 0 for a builtin tree, else the middle of the limits.
+
+    A default joint inside the robot's limits (``judged``'s) starts inside the planned
+    ones (``tree``'s, a margin inside), as the stack plans: the builtin tree's θ1 = 0 sits
+    on its lower limit.
+    """
     q0 = tree.neutral()
     offset = tree.n_q - tree.joint_count
     if not builtin:
         limited = np.isfinite(tree.lower) & np.isfinite(tree.upper)
         q0[offset:][limited] = (tree.lower[limited] + tree.upper[limited]) / 2.0
+    joints = q0[offset:]
+    inside = (judged.lower <= joints) & (joints <= judged.upper)
+    q0[offset:] = np.where(inside, np.clip(joints, tree.lower, tree.upper), joints)
     if spec.raw("q0") is None:
         return q0
     given = spec.vector("q0", tree.n_q)
     return spec.build("q0", lambda: tree.check_configuration(given, "q0"))
 
 
-def _task(spec: Section, tree: KinematicTree, q0: FloatArray) -> Task:
-    """One task of ``tasks``, checked against ``tree``; the section finished."""
+def _task(spec: Section, tree: KinematicTree, q0: FloatArray, start_current: bool) -> Task:
+    """One task of ``tasks``, checked against ``tree``; the section finished.
+
+    With ``start_current`` a frame task's trajectory starts at the frame's pose at ``q0``.
+    """
     kind = spec.choice("type", TASK_TYPES, "frame")
     weight = spec.number("weight", 1.0)
     name = spec.text("name") if spec.has("name") else None
@@ -943,7 +1069,7 @@ def _task(spec: Section, tree: KinematicTree, q0: FloatArray) -> Task:
         gains = _task_gains(spec, ROW_COUNT[ROW_NAMES[rows]])
         if kind == "frame":
             frame = spec.text("frame")
-            task = _frame_task(spec, tree, q0, frame, rows, gains, weight, name)
+            task = _frame_task(spec, tree, q0, frame, rows, gains, weight, name, start_current)
         else:
             frame_a, frame_b = spec.text("frame_a"), spec.text("frame_b")
             task = spec.build(
@@ -1000,8 +1126,13 @@ def _frame_task(
     gains: FloatArray | float,
     weight: float,
     name: str | None,
+    start_current: bool,
 ) -> FrameTask:
-    """A frame task of ``tasks``: a trajectory, or a fixed target (default its pose at q0)."""
+    """A frame task of ``tasks``: a trajectory, or a fixed target (default its pose at q0).
+
+    With ``start_current`` the trajectory is moved to start at the frame's pose at ``q0``
+    (:func:`~pyclik.trajectory.pose.start_at`).
+    """
     probe = spec.build(None, lambda: FrameTask(frame, rows=rows, gain=gains, weight=weight))
     key = "trajectory" if spec.has("trajectory") else "frame"
     if spec.has("trajectory") and spec.has("target"):
@@ -1012,6 +1143,8 @@ def _frame_task(
     if spec.has("trajectory"):
         defaults = TaskDefaults.at_pose(pose[:3, 3], pose[:3, :3])
         target = _trajectory(spec.section("trajectory"), defaults)
+        if start_current:
+            target = start_at(target, pose[:3, 3], pose[:3, :3])
     else:
         target = _pose_target(spec, pose)
     return spec.build(

@@ -49,11 +49,12 @@ def body_poses(plant: MujocoPlant, tree: KinematicTree, q: np.ndarray) -> np.nda
 @pytest.mark.parametrize("robot", ["dual arm", "random", "talos"])
 def test_body_and_frame_poses_agree_with_the_trees_forward_kinematics(robot: str) -> None:
     rng = np.random.default_rng(3)
-    tree = {
-        "dual arm": dual_arm_tree,
-        "random": lambda: random_tree(np.random.default_rng(11), False),
-        "talos": lambda: KinematicTree.from_urdf(TALOS_URDF),
-    }[robot]()
+    if robot == "dual arm":
+        tree = dual_arm_tree()
+    elif robot == "random":
+        tree = random_tree(np.random.default_rng(11), False)
+    else:
+        tree = KinematicTree.from_urdf(TALOS_URDF)
     plant = MujocoPlant(tree, servo=COUPLED)
     for _ in range(10):
         q = rng.uniform(-np.pi, np.pi, tree.joint_count)

@@ -41,6 +41,7 @@ from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.robot.chain import PRISMATIC
 from pyclik.robot.configuration import Configuration
+from pyclik.robot.tree import KinematicTree
 from pyclik.sim.plants import IdealPlant, Plant
 from pyclik.sim.simulation import (
     DEFAULT_RATE_HZ,
@@ -141,20 +142,36 @@ class StackLayout:
         solver: The solver of the run.
         channels: Every task's :class:`ErrorChannel`, in stack order.
         channel_rows: For each channel, its rows of the stacked error, (C, 2): first, end.
+        judged: The tree whose position and velocity limits the verdict judges: the
+            stack's own, or the robot's where the stack plans inside a margin of them.
     """
 
     stack: Stack
     solver: str
     channels: tuple[ErrorChannel, ...]
     channel_rows: tuple[tuple[int, int], ...]
+    judged: KinematicTree
 
     @classmethod
-    def of(cls, stack: Stack, solver: str) -> StackLayout:
-        """The layout of ``stack`` solved by ``solver``.
+    def of(cls, stack: Stack, solver: str, judge_by: KinematicTree | None = None) -> StackLayout:
+        """The layout of ``stack`` solved by ``solver``, judged by ``judge_by``'s limits.
+
+        Args:
+            stack: The stack.
+            solver: The solver of the run.
+            judge_by: A tree of the same joints whose limits the verdict judges, default
+                the stack's (a margin's planned limits lie inside the robot's).
 
         Raises:
-            InvalidInputError: Two tasks of one name, whose columns could not be told apart.
+            InvalidInputError: Two tasks of one name, whose columns could not be told apart,
+                or a ``judge_by`` of other joints.
         """
+        judged = stack.tree if judge_by is None else judge_by
+        if judged.joint_names != stack.tree.joint_names or judged.n_q != stack.tree.n_q:
+            raise InvalidInputError(
+                f"judge_by: expected the joints of {stack.tree.name!r} "
+                f"({', '.join(stack.tree.joint_names[:12])}), got those of {judged.name!r}"
+            )
         names = [task.name for task in stack.tasks]
         twice = sorted({name for name in names if names.count(name) > 1})
         if twice:
@@ -170,7 +187,7 @@ class StackLayout:
                 channels.append(channel)
                 rows.append((start + channel.first, start + channel.first + channel.rows))
             start += task.rows
-        return cls(stack, solver, tuple(channels), tuple(rows))
+        return cls(stack, solver, tuple(channels), tuple(rows), judged)
 
     @property
     def levels(self) -> int:
@@ -311,7 +328,7 @@ class StackSummary:
         cls, layout: StackLayout, series: StackSeries, first: int = 0, samples: int | None = None
     ) -> StackSummary:
         """The summary of ``series``, rows ``first …`` of a run of ``samples`` samples."""
-        tree = layout.stack.tree
+        tree = layout.judged
         count = series.time.shape[0]
         total = count if samples is None else samples
         index = first + np.arange(count)
@@ -526,6 +543,7 @@ def simulate_stack(
     duration: float | None = None,
     engine: str = "auto",
     label: str = "run",
+    judge_by: KinematicTree | None = None,
 ) -> StackRun:
     """Run ``stack`` on its tree at a fixed rate (this module's loop); keep every sample.
 
@@ -538,6 +556,8 @@ def simulate_stack(
         duration: Simulated time [s], default the longest trajectory of a task.
         engine: One of :data:`ENGINES`.
         label: The run's name.
+        judge_by: The tree whose limits the verdict judges (:meth:`StackLayout.of`),
+            default the stack's.
 
     Returns:
         The samples at ``t_k = k / rate`` for every ``t_k ≤ duration``.
@@ -545,10 +565,11 @@ def simulate_stack(
     Raises:
         InvalidInputError: A bad ``q0``, rate, duration, solver or engine; no duration and
             no trajectory; two tasks of one name; what :class:`CompiledStack` or
-            :meth:`Stack.solve` refuse (checked before the first step).
+            :meth:`Stack.solve` refuse (checked before the first step); a ``judge_by`` of
+            other joints.
         NumericalError: A step gave a non-finite joint velocity.
     """
-    run = _Run(stack, q0, solver, plant, rate_hz, duration, engine, label, CHUNK_STEPS)
+    run = _Run(stack, q0, solver, plant, rate_hz, duration, engine, label, CHUNK_STEPS, judge_by)
     parts = list(run.chunks())
     series = StackSeries.concatenate([part for part, _ in parts])
     summary = parts[0][1]
@@ -570,6 +591,7 @@ def simulate_stack_to_csv(
     label: str = "run",
     chunk_steps: int = CHUNK_STEPS,
     progress: Callable[[int, int], None] | None = None,
+    judge_by: KinematicTree | None = None,
 ) -> StackRun:
     """:func:`simulate_stack`, its CSV written chunk by chunk to ``path``.
 
@@ -589,12 +611,13 @@ def simulate_stack_to_csv(
         label: The run's name.
         chunk_steps: Steps per chunk, >= 1.
         progress: Called with (steps done, steps in all) after each chunk.
+        judge_by: As :func:`simulate_stack`.
 
     Raises:
         InvalidInputError: As :func:`simulate_stack`.
         NumericalError: As :func:`simulate_stack`.
     """
-    run = _Run(stack, q0, solver, plant, rate_hz, duration, engine, label, chunk_steps)
+    run = _Run(stack, q0, solver, plant, rate_hz, duration, engine, label, chunk_steps, judge_by)
     stride = max(1, math.ceil(run.steps / FIGURE_SAMPLES))
     kept: list[StackSeries] = []
     summary: StackSummary | None = None
@@ -626,6 +649,7 @@ class _Run:
         engine: str,
         label: str,
         chunk_steps: int,
+        judge_by: KinematicTree | None = None,
     ) -> None:
         tree = stack.tree
         self.stack = stack
@@ -653,7 +677,7 @@ class _Run:
             )
         self.chunk_steps = chunk_steps
         self.plant = plant or IdealPlant()
-        self.layout = StackLayout.of(stack, self.solver)
+        self.layout = StackLayout.of(stack, self.solver, judge_by)
         rows = [limit.name for limit in stack.limits if not limit.gives_box]
         compiled = self.solver in COMPILED_SOLVERS and not rows
         if engine == "compiled" or (engine == "auto" and compiled):

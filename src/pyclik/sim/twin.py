@@ -6,21 +6,41 @@ reference controller. :func:`simulate_physics` runs the same loop as the ROS out
 joint-velocity box taken at the commanded reference, which the arm lags behind, so that
 ``q_ref + θ̇ dt`` stays inside the limits. It also records what only physics has: the
 joint velocities and torques, and the extremes of every joint over every physics step.
+
+For a stack of tasks on a kinematic tree, :func:`~pyclik.sim.stack_run.simulate_stack`
+takes the tree's twin as its plant (the box is taken at the reference there too);
+:func:`simulate_stack_physics` adds the same records (:class:`StackPhysicsRun`), and
+:class:`TreePhysics` reads a tree's twin after any run: the extremes, the overshoot near a
+limit and the margin it calibrates, and a verdict that also judges the joints between the
+samples, at every physics step.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from pyclik.control.compiled import DIAGNOSTICS_SIZE, CompiledController
 from pyclik.control.controller import ClikController
+from pyclik.control.solvers import SolverKind
+from pyclik.robot.tree import KinematicTree
 from pyclik.sim.batch import recorded_result
 from pyclik.sim.checks import check_run
 from pyclik.sim.mujoco_plant import MujocoPlant, overshoot
-from pyclik.sim.simulation import DEFAULT_RATE_HZ, SimulationResult, named_scales, scaled_levels
-from pyclik.sim.verdict import lowest_scales
+from pyclik.sim.plants import DelayedPlant, Plant
+from pyclik.sim.simulation import (
+    DEFAULT_RATE_HZ,
+    LIMIT_TOLERANCE,
+    SimulationResult,
+    named_scales,
+    scaled_levels,
+)
+from pyclik.sim.stack_run import StackRun, simulate_stack
+from pyclik.sim.verdict import PASSING, RunVerdict, Verdict, lowest_scales
+from pyclik.stack.stack import Stack
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.trajectory.sampling import check_reachable, sample_times, series_bytes
 from pyclik.typing import FloatArray
@@ -68,9 +88,7 @@ class PhysicsRun:
 
         Negative when a joint went past a limit; +inf for a chain without limits.
         """
-        result = self.result
-        margins = np.minimum(self.lowest - result.lower, result.upper - self.highest)
-        return float(np.min(margins))
+        return limit_margin(self.lowest, self.highest, self.result.lower, self.result.upper)
 
     @property
     def overshoot(self) -> FloatArray:
@@ -86,13 +104,13 @@ class PhysicsRun:
         one the references reached does: the state passes it by the overshoot). 0 when no
         joint came near a limit.
         """
-        result = self.result
-        below = self.reference_lowest - self.lowest
-        above = self.highest - self.reference_highest
-        near_low = self.reference_lowest - result.lower < below
-        near_high = result.upper - self.reference_highest < above
-        return float(
-            max(np.max(below[near_low], initial=0.0), np.max(above[near_high], initial=0.0))
+        return limited_overshoot(
+            self.lowest,
+            self.highest,
+            self.reference_lowest,
+            self.reference_highest,
+            self.result.lower,
+            self.result.upper,
         )
 
     @property
@@ -106,6 +124,29 @@ class PhysicsRun:
         servos.
         """
         return MARGIN_HEADROOM * self.limited_overshoot
+
+
+def limit_margin(
+    lowest: FloatArray, highest: FloatArray, lower: FloatArray, upper: FloatArray
+) -> float:
+    """Smallest distance of any joint's extremes inside its limits [rad]; < 0 past one."""
+    return float(np.min(np.minimum(lowest - lower, upper - highest), initial=np.inf))
+
+
+def limited_overshoot(
+    lowest: FloatArray,
+    highest: FloatArray,
+    reference_lowest: FloatArray,
+    reference_highest: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+) -> float:
+    """:attr:`PhysicsRun.limited_overshoot` of these extremes and limits [rad], ≥ 0."""
+    below = reference_lowest - lowest
+    above = highest - reference_highest
+    near_low = reference_lowest - lower < below
+    near_high = upper - reference_highest < above
+    return float(max(np.max(below[near_low], initial=0.0), np.max(above[near_high], initial=0.0)))
 
 
 def simulate_physics(
@@ -203,3 +244,381 @@ def simulate_physics(
         plant.torque_limits,
         *plant.reference_extremes,
     )
+
+
+@dataclass(frozen=True, eq=False)
+class TreePhysics:
+    """What a tree's physics twin measured over every physics step of a run.
+
+    Attributes:
+        joint_names: The tree's joints, in its order.
+        lower: The position limits the run is judged by [rad or m], (n,): the tree's own
+            (outside a margin the stack planned inside).
+        upper: Upper limits, as ``lower``, (n,).
+        peak_efforts: Largest |τ| of each joint [N·m or N], (n,).
+        torque_limits: The servos' torque limits [N·m or N], (n,).
+        lowest: Lowest position of each joint [rad or m], (n,).
+        highest: Highest position of each joint [rad or m], (n,).
+        reference_lowest: Lowest reference of each joint [rad or m], (n,).
+        reference_highest: Highest reference of each joint [rad or m], (n,).
+    """
+
+    joint_names: tuple[str, ...]
+    lower: FloatArray
+    upper: FloatArray
+    peak_efforts: FloatArray
+    torque_limits: FloatArray
+    lowest: FloatArray
+    highest: FloatArray
+    reference_lowest: FloatArray
+    reference_highest: FloatArray
+
+    @classmethod
+    def of(cls, plant: MujocoPlant, judged: KinematicTree) -> TreePhysics:
+        """The records of ``plant`` since its reset, judged by ``judged``'s limits."""
+        return cls(
+            judged.joint_names,
+            judged.lower.copy(),
+            judged.upper.copy(),
+            plant.peak_efforts,
+            plant.torque_limits.copy(),
+            *plant.position_extremes,
+            *plant.reference_extremes,
+        )
+
+    @property
+    def limit_margin(self) -> float:
+        """:attr:`PhysicsRun.limit_margin` [rad]: < 0 when a joint went past a limit."""
+        return limit_margin(self.lowest, self.highest, self.lower, self.upper)
+
+    @property
+    def overshoot(self) -> FloatArray:
+        """How far each joint went past the range of its references [rad or m], (n,), ≥ 0."""
+        return overshoot(self.lowest, self.highest, self.reference_lowest, self.reference_highest)
+
+    @property
+    def limited_overshoot(self) -> float:
+        """:attr:`PhysicsRun.limited_overshoot`: the overshoot where it matters for a limit."""
+        return limited_overshoot(
+            self.lowest,
+            self.highest,
+            self.reference_lowest,
+            self.reference_highest,
+            self.lower,
+            self.upper,
+        )
+
+    @property
+    def suggested_limit_margin(self) -> float:
+        """:attr:`PhysicsRun.suggested_limit_margin`: the ``limit_margin`` [rad] it calibrates."""
+        return MARGIN_HEADROOM * self.limited_overshoot
+
+    def past_limits(self) -> tuple[str, ...]:
+        """One sentence per joint that went past a position limit at some physics step."""
+        reasons = []
+        for j, name in enumerate(self.joint_names):
+            for side, excess, extreme, limit in (
+                ("lower", self.lower[j] - self.lowest[j], self.lowest[j], self.lower[j]),
+                ("upper", self.highest[j] - self.upper[j], self.highest[j], self.upper[j]),
+            ):
+                if excess > LIMIT_TOLERANCE:
+                    reasons.append(
+                        f"physics: joint {name!r} went {excess:.3g} past its {side} limit "
+                        f"{limit:g} (reached {extreme:.6g} at a physics step)"
+                    )
+        return tuple(reasons)
+
+    def judge(self, verdict: RunVerdict) -> RunVerdict:
+        """``verdict`` with the joints judged at every physics step too.
+
+        A passing run whose joints went past a limit between samples is degraded; the
+        reasons are added to any verdict's.
+        """
+        reasons = self.past_limits()
+        if not reasons:
+            return verdict
+        judged = Verdict.DEGRADED if verdict.verdict in PASSING else verdict.verdict
+        gave_way = {} if judged is Verdict.DEGRADED else dict(verdict.gave_way)
+        return RunVerdict(judged, (*verdict.reasons, *reasons), gave_way)
+
+    def record(self) -> dict[str, Any]:
+        """The records for metrics.json, each joint's in the tree's order."""
+        return {
+            "joints": list(self.joint_names),
+            "peak_efforts_nm": self.peak_efforts.tolist(),
+            "torque_limits_nm": self.torque_limits.tolist(),
+            "lowest_positions_rad": self.lowest.tolist(),
+            "highest_positions_rad": self.highest.tolist(),
+            "past_references_rad": self.overshoot.tolist(),
+            "limited_overshoot_rad": self.limited_overshoot,
+            "suggested_limit_margin_rad": self.suggested_limit_margin,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class StackPhysicsRun:
+    """A run of a stack on its tree's physics twin.
+
+    Attributes:
+        run: The run's samples and summary (positions are the physics state at each).
+        physics: What the twin measured over every physics step.
+        joint_velocities: Measured joint rates at each sample [rad/s or m/s], (K, n).
+        efforts: Servo torques of the last physics step before each sample [N·m], (K, n).
+    """
+
+    run: StackRun
+    physics: TreePhysics
+    joint_velocities: FloatArray
+    efforts: FloatArray
+
+    @property
+    def verdict(self) -> RunVerdict:
+        """The run's verdict, the joints also judged at every physics step."""
+        return self.physics.judge(self.run.verdict)
+
+
+class _RecordedPlant:
+    """A twin that keeps its joint velocities and torques after its reset and each step."""
+
+    def __init__(self, plant: MujocoPlant) -> None:
+        self.plant = plant
+        self.velocities: list[FloatArray] = []
+        self.efforts: list[FloatArray] = []
+
+    def reset(self, q0: FloatArray) -> FloatArray:
+        q = self.plant.reset(q0)
+        self.velocities, self.efforts = [], []
+        self._record()
+        return q
+
+    def step(self, reference: FloatArray, dt: float) -> FloatArray:
+        q = self.plant.step(reference, dt)
+        self._record()
+        return q
+
+    def _record(self) -> None:
+        self.velocities.append(self.plant.velocities)
+        self.efforts.append(self.plant.efforts)
+
+
+def simulate_stack_physics(
+    stack: Stack,
+    plant: MujocoPlant,
+    q0: object = None,
+    *,
+    solver: str = SolverKind.SNS,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    duration: float | None = None,
+    engine: str = "auto",
+    label: str = "run",
+    judge_by: KinematicTree | None = None,
+) -> StackPhysicsRun:
+    """:func:`~pyclik.sim.stack_run.simulate_stack` on ``plant``, with the twin's records.
+
+    Args:
+        stack: The tasks and limits.
+        plant: The twin of ``stack.tree`` (``MujocoPlant(tree)``).
+        q0: Initial configuration, default the tree's neutral one.
+        solver: As :func:`~pyclik.sim.stack_run.simulate_stack`.
+        rate_hz: Control rate [Hz].
+        duration: Simulated time [s], default the longest trajectory of a task.
+        engine: As :func:`~pyclik.sim.stack_run.simulate_stack`.
+        label: The run's name.
+        judge_by: The tree whose limits the verdict judges, default the stack's.
+
+    Raises:
+        InvalidInputError: As :func:`~pyclik.sim.stack_run.simulate_stack`.
+        NumericalError: A non-finite joint velocity, or the physics went unstable.
+    """
+    recorded = _RecordedPlant(plant)
+    run = simulate_stack(
+        stack,
+        q0,
+        solver=solver,
+        plant=recorded,
+        rate_hz=rate_hz,
+        duration=duration,
+        engine=engine,
+        label=label,
+        judge_by=judge_by,
+    )
+    samples = run.samples
+    return StackPhysicsRun(
+        run,
+        TreePhysics.of(plant, stack.tree if judge_by is None else judge_by),
+        np.array(recorded.velocities[:samples]),
+        np.array(recorded.efforts[:samples]),
+    )
+
+
+TREE_TWIN_ROWS = ("ideal plant", "twin", "twin inside the margin")
+"""The runs of :func:`tree_twin_rows`, in order."""
+
+
+@dataclass(frozen=True, eq=False)
+class TreeTwinRow:
+    """One run of a tree's simulation file in :func:`tree_twin_rows`.
+
+    Attributes:
+        label: One of :data:`TREE_TWIN_ROWS`.
+        limit_margin: How far inside the robot's limits the stack planned [rad].
+        calibrated: Whether the margin is the twin row's suggestion (not a given one).
+        run: The run.
+        physics: What the twin measured, None on the ideal plant.
+    """
+
+    label: str
+    limit_margin: float
+    calibrated: bool
+    run: StackRun
+    physics: TreePhysics | None
+
+    @property
+    def verdict(self) -> RunVerdict:
+        """The run's verdict; on the twin, the joints judged at every physics step too."""
+        verdict = self.run.verdict
+        return verdict if self.physics is None else self.physics.judge(verdict)
+
+    def record(self) -> dict[str, Any]:
+        """The row for twin.json."""
+        metrics = self.run.metrics()
+        record: dict[str, Any] = {
+            "label": self.label,
+            "limit_margin_rad": self.limit_margin,
+            "calibrated": self.calibrated,
+            "verdict": self.verdict.to_dict(),
+            "tasks": metrics["tasks"],
+            "levels": metrics["levels"],
+            "limit_violation_samples": metrics["limit_violation_samples"],
+            "worst_limit_excess": metrics["worst_limit_excess"],
+        }
+        if self.physics is not None:
+            record["physics"] = self.physics.record()
+            record["physics"]["limit_margin_rad"] = self.physics.limit_margin
+        return record
+
+
+def tree_twin_rows(
+    data: dict[str, Any], source: str, limit_margin: float | None = None
+) -> tuple[TreeTwinRow, ...]:
+    """A tree's simulation file on the ideal plant, on its twin, and on its twin in a margin.
+
+    The first two plan inside the robot's own limits; the twin's run measures how far the
+    servos pass their references near a limit, and the last plans inside ``limit_margin``
+    or, by default, the margin that run suggests
+    (:attr:`TreePhysics.suggested_limit_margin`). The file's ``simulation.physics`` is
+    kept; its plant and ``robot.limit_margin`` are replaced.
+
+    Args:
+        data: The parsed file (:func:`pyclik.config.build_tree_simulation`'s format).
+        source: Its name, for messages.
+        limit_margin: The last row's margin [rad], default the twin's suggestion.
+
+    Raises:
+        ConfigError: A bad file, naming the key, or a delay (``simulation.delay_steps``).
+        NumericalError: A non-finite velocity, or the physics went unstable.
+    """
+    from pyclik.config import build_tree_simulation
+    from pyclik.files import Section
+
+    simulation = Section(data.get("simulation"), source, "simulation")
+    robot = Section(data.get("robot"), source, "robot").data
+    if simulation.raw("delay_steps", 0):
+        raise simulation.error(
+            "the twin's runs have no delay (its servos are the lag); drop it", "delay_steps"
+        )
+    given = {key: value for key, value in simulation.data.items() if key != "delay_steps"}
+    ideal = {key: value for key, value in given.items() if key not in ("physics", "bandwidth")}
+
+    def run(label: str, plant: dict[str, Any], margin: float, calibrated: bool) -> TreeTwinRow:
+        setup = build_tree_simulation(
+            {**data, "robot": {**robot, "limit_margin": margin}, "simulation": plant}, source
+        )
+        twin = setup.plant if isinstance(setup.plant, MujocoPlant) else None
+        if twin is None:
+            ran = simulate_stack(
+                setup.stack,
+                setup.q0,
+                solver=setup.solver,
+                plant=setup.plant,
+                rate_hz=setup.rate_hz,
+                duration=setup.time,
+                label=label,
+                judge_by=setup.judged_tree,
+            )
+            return TreeTwinRow(label, margin, calibrated, ran, None)
+        physics = simulate_stack_physics(
+            setup.stack,
+            twin,
+            setup.q0,
+            solver=setup.solver,
+            rate_hz=setup.rate_hz,
+            duration=setup.time,
+            label=label,
+            judge_by=setup.judged_tree,
+        )
+        return TreeTwinRow(label, margin, calibrated, physics.run, physics.physics)
+
+    on_twin = {**given, "plant": "mujoco"}
+    rows = [
+        run(TREE_TWIN_ROWS[0], {**ideal, "plant": "ideal"}, 0.0, False),
+        run(TREE_TWIN_ROWS[1], on_twin, 0.0, False),
+    ]
+    twin_physics = rows[1].physics
+    assert twin_physics is not None  # the twin row runs on a MujocoPlant
+    margin = twin_physics.suggested_limit_margin if limit_margin is None else limit_margin
+    rows.append(run(TREE_TWIN_ROWS[2], on_twin, margin, limit_margin is None))
+    return tuple(rows)
+
+
+def tree_twin_markdown(rows: Sequence[TreeTwinRow], title: str) -> str:
+    """twin.md of :func:`tree_twin_rows`: each run's errors, limits, overshoot and torques."""
+    first = rows[0].run
+    channels = first.layout.channels
+    judged = first.layout.judged
+    limited = [
+        j
+        for j in range(judged.joint_count)
+        if np.isfinite(judged.lower[j]) or np.isfinite(judged.upper[j])
+    ]
+    lines = [f"# {title} on the physics twin", ""]
+    header = ["run", "margin [mrad]", *(f"max {c.label}" for c in channels)]
+    header += [f"{judged.joint_names[j]} range" for j in limited]
+    header += ["past the references near a limit", "peak |τ| [N·m]", "verdict"]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in rows:
+        summary = row.run.summary
+        physics = row.physics
+        positions = row.run.series.positions[:, judged.n_q - judged.joint_count :]
+        low = positions.min(axis=0) if physics is None else physics.lowest
+        high = positions.max(axis=0) if physics is None else physics.highest
+        margin = f"{row.limit_margin * 1e3:.4g}" + (" (calibrated)" if row.calibrated else "")
+        cells = [row.label, margin, *(f"{value:.3g}" for value in summary.error_max)]
+        cells += [f"[{low[j]:.6g}, {high[j]:.6g}]" for j in limited]
+        cells += [
+            "—" if physics is None else f"{physics.limited_overshoot * 1e3:.4g} mrad",
+            "—" if physics is None else f"{np.max(physics.peak_efforts):.3g}",
+            str(row.verdict.verdict),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    twin = rows[1].physics
+    if twin is not None:
+        lines += [
+            "",
+            f"On the twin the servos passed their references near a limit by "
+            f"{twin.limited_overshoot * 1e3:.4g} mrad; planned "
+            f"{twin.suggested_limit_margin * 1e3:.4g} mrad inside the limits "
+            f"(× {MARGIN_HEADROOM:g}) the joints stay inside them (robot.limit_margin).",
+        ]
+    for row in rows:
+        if row.verdict.reasons:
+            lines += ["", f"{row.label}: {row.verdict.verdict}"]
+            lines += [f"- {reason}" for reason in row.verdict.reasons]
+    return "\n".join(lines) + "\n"
+
+
+def tree_twin_of(plant: Plant) -> MujocoPlant | None:
+    """The physics twin behind ``plant`` (through a :class:`DelayedPlant`), or None."""
+    while isinstance(plant, DelayedPlant):
+        plant = plant.plant
+    return plant if isinstance(plant, MujocoPlant) else None
