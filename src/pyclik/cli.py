@@ -533,8 +533,8 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
         f"worst {summary.worst_limit_excess:.3g}; max |v| {summary.max_joint_speed:.3g}"
     )
     if physics is not None:
-        # A run inside a margin has its references that far from the limits: what it
-        # suggests is the margin it would need on top, not a margin to plan inside.
+        # Inside a margin the overshoot counts only where it passes the margin: what such a
+        # run suggests is not a margin to plan inside, so only a run without one says it.
         suggested = (
             f": suggested limit_margin {physics.suggested_limit_margin:.3g} rad"
             if setup.limit_margin == 0.0
