@@ -163,7 +163,6 @@ def _twin_tree(args: argparse.Namespace) -> int:
     _tree_overrides(args, data, source, ["start"])
     out = Path(args.out)
     check_folder(out)
-    print(f"{source} on the ideal plant and the physics twin into {out}/ …", file=sys.stderr)
     rows = tree_twin_rows(data, source, _twin_margin(args))
     title = str((data.get("simulation") or {}).get("label", Path(source).stem))
     record = {

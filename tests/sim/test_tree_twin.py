@@ -160,6 +160,30 @@ def test_simulate_and_twin_run_a_tree_file_on_the_twin(
     assert runs[2]["physics"]["lowest_positions_rad"][0] > 0.0
     assert runs[2]["verdict"]["verdict"] == "tracked"
     assert "twin inside the margin" in (tmp_path / "twin" / "twin.md").read_text()
-    capsys.readouterr()
-    assert main(["twin", "--start", "current", "--out", str(tmp_path / "x")]) == 2
-    assert "--start: has no effect without --config" in capsys.readouterr().err
+    calibrated = [*argv, "--limit-margin", "auto", "--start", "current", "--out"]
+    assert main([*calibrated, str(tmp_path / "auto")]) == 0
+    record = json.loads((tmp_path / "auto" / "metrics.json").read_text())
+    assert record["limit_margin"] == {"rad": runs[2]["limit_margin_rad"], "calibrated": True}
+    assert record["verdict"]["verdict"] == "tracked"
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["twin", "--start", "current"], "--start: has no effect without --config"),
+        (["twin", "--config", "arm.yaml"], "arm.yaml: expected a file of tasks"),
+        (["twin", "--config", "delayed.yaml"], "simulation.delay_steps: the twin's runs"),
+        (["twin", "--config", "delayed.yaml", "--urdf", "a.urdf"], "--urdf: has no effect"),
+    ],
+)
+def test_bad_twin_arguments_are_one_line(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "arm.yaml").write_text("simulation: {plant: mujoco}\n")
+    (tmp_path / "delayed.yaml").write_text(json.dumps(box_file(plant="servo", delay_steps=2)))
+    files = [str(tmp_path / word) if word.endswith(".yaml") else word for word in argv]
+    assert main([*files, "--out", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err
+    assert message in error
+    assert error.count("\n") == 1
+    assert not (tmp_path / "out").exists()
