@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -62,6 +63,17 @@ def test_body_and_frame_poses_agree_with_the_trees_forward_kinematics(robot: str
         np.testing.assert_allclose(body_poses(plant, tree, q), joint_poses[:-1], atol=1e-9)
         for f, frame in enumerate(tree.frame_names):
             np.testing.assert_allclose(plant.frame_pose(q, frame), frame_poses[f], atol=1e-9)
+
+
+def test_a_loaded_mjcf_of_a_tree_gives_the_same_frames(tmp_path: Path) -> None:
+    tree = dual_arm_tree()
+    path = tmp_path / "humanoid.xml"
+    path.write_text(tree_mjcf(tree))
+    plant = MujocoPlant(tree, mjcf=path)
+    q = np.linspace(-1.0, 1.0, tree.joint_count)
+    np.testing.assert_allclose(plant.frame_pose(q, "box"), tree.frame_pose(q, "box"), atol=1e-12)
+    with pytest.raises(InvalidInputError, match="site named 'nose'"):
+        plant.frame_pose(q, "nose")
 
 
 def test_a_urdf_tree_keeps_its_inertials_and_a_tree_of_chains_gets_the_arms_masses() -> None:
