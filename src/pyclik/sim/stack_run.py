@@ -23,8 +23,8 @@ tenth; **degraded** if a judged error passed its tolerance
 :data:`~pyclik.sim.verdict.TRACKED_ANGLE` [rad]), a joint or its reference passed a
 position limit, a speed its limit, or the limits scaled a level below 1 (SNS: the level
 could not be met, named with its tasks and the time); else **tracked**. A posture task is a
-regulariser: its error is reported, not judged. The limits judged are the robot's
-(``judge_by``), which a stack planning inside a margin keeps its references inside of.
+regulariser: its error is reported, not judged. The limits judged are the robot's own
+(``judge_by``, by default the stack's tree's), also where the stack plans inside a margin.
 """
 
 from __future__ import annotations
