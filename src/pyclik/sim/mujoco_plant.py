@@ -3,7 +3,8 @@
 Section VI of the paper sends CLIK's joint references to the hardware's cascaded joint
 controllers [18]. :class:`MujocoPlant` stands in for them with rigid-body dynamics: the
 chain becomes an MJCF model (:func:`chain_mjcf`, or a user's own MJCF with real inertias),
-and every joint is driven, at each physics step, by
+as does a kinematic tree (:mod:`pyclik.sim.mujoco_tree`), and every joint is driven, at
+each physics step, by
 
 * a position loop ``v_ref = K_p (q_ref − q)``, clipped to the chain's speed limit,
 * around a PI velocity loop ``τ = K_v (v_ref − q̇) + K_i ∫(v_ref − q̇) dt``,
