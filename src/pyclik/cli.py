@@ -419,7 +419,13 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
         record = {
             "pyclik_version": _version(),
             "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
-            "configuration": {"source": source, "settings": data},
+            # The file's absolute path: pyclik view rebuilds the tree from the settings,
+            # its URDF relative to the file, from wherever it runs.
+            "configuration": {
+                "source": source,
+                "path": str(Path(source).resolve()),
+                "settings": data,
+            },
             **run.metrics(),
         }
         title = f"{setup.label}: {setup.stack.tree.name}"

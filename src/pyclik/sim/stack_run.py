@@ -11,7 +11,9 @@ plant's lag. A plant (:mod:`pyclik.sim.plants`) moves the tree's joints; a float
 has no servo and follows its reference.
 
 The run is kept as each task's error norms (:class:`ErrorChannel`: a frame task's position
-[m] and angle [rad] apart), each level's scale (SNS) and residual, and the joints.
+[m] and angle [rad] apart), each level's scale (SNS) and residual, the joints, and each frame
+task's desired and actual pose (a relative task's: frame B's pose in frame A), which the
+3-D view and the animations draw (:mod:`pyclik.view`).
 :func:`simulate_stack_to_csv` runs the same loop in chunks and writes the CSV as it goes,
 so that memory is bounded by the chunk, whatever the run's length.
 
@@ -39,6 +41,8 @@ import numpy as np
 from pyclik._validation import as_choice, as_positive
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
+from pyclik.geometry.rotations import so3_log_many
+from pyclik.robot import tree_kernels
 from pyclik.robot.chain import PRISMATIC
 from pyclik.robot.configuration import Configuration
 from pyclik.sim.plants import IdealPlant, Plant
@@ -78,6 +82,16 @@ CHUNK_STEPS = 10_000
 
 FIGURE_SAMPLES = 20_000
 """At most this many rows are kept for the figure (every ``stride``-th of a longer run)."""
+
+POSE_COLUMNS = tuple(
+    f"{which}_{prefix}{axis}_{unit}"
+    for which in ("desired", "actual")
+    for prefix, unit in (("", "m"), ("rotvec_", "rad"))
+    for axis in "xyz"
+)
+"""A frame task's pose columns, after its name: its desired then its actual position [m]
+and rotation vector [rad] (a relative task's: frame B's in frame A), as a single arm's run
+names its tool's (``desired_x_m`` ... ``actual_rotvec_z_rad``)."""
 
 
 @dataclass(frozen=True)
@@ -205,15 +219,70 @@ class StackLayout:
         base_references = [name.replace("base_", "base_reference_", 1) for name in base]
         return base + names, base_references + references, base_rates + rates
 
+    @property
+    def pose_tasks(self) -> tuple[FrameTask | RelativeFrameTask, ...]:
+        """The stack's frame and relative frame tasks, whose poses a run records."""
+        return tuple(
+            task for task in self.stack.tasks if isinstance(task, FrameTask | RelativeFrameTask)
+        )
+
+    def pose_columns(self) -> list[str]:
+        """Names of the CSV's pose columns: per :attr:`pose_tasks`, :data:`POSE_COLUMNS`."""
+        return [f"{task.name} {column}" for task in self.pose_tasks for column in POSE_COLUMNS]
+
     def csv_header(self) -> list[str]:
-        """Column names of a run's CSV: time, error norms, levels, then every joint."""
+        """Column names of a run's CSV: time, error norms, levels, every joint, the poses."""
         header = ["time_s"]
         header += [f"{c.name}_{c.unit}" if c.unit else c.name for c in self.channels]
         if self.has_scales:
             header += [f"level{k}_scale" for k in range(self.levels)]
         header += [f"level{k}_residual" for k in range(self.levels)]
         positions, references, velocities = self.joint_columns()
-        return header + positions + references + velocities
+        return header + positions + references + velocities + self.pose_columns()
+
+    def poses(self, time: FloatArray, positions: FloatArray) -> FloatArray:
+        """The pose columns of samples at ``time`` [s], (K,), and measured ``positions``, (K, n_q).
+
+        A frame task's desired pose is its trajectory's at the sample's time, or its fixed
+        target; a relative task's its target, frame B's pose in frame A. The actual poses
+        are the tree's forward kinematics at the measured ``q``, where the errors are taken.
+
+        Returns:
+            (K, 12 × tasks), :meth:`pose_columns`' order.
+        """
+        tasks = self.pose_tasks
+        tree = self.stack.tree
+        count = time.shape[0]
+        desired = np.empty((count, len(tasks), 4, 4))
+        actual = np.empty((count, len(tasks), 4, 4))
+        for i, task in enumerate(tasks):
+            if isinstance(task, FrameTask) and task.trajectory is not None:
+                sampled = task.trajectory.sample_many(time)
+                desired[:, i] = np.eye(4)
+                desired[:, i, :3, :3] = sampled.rotations
+                desired[:, i, :3, 3] = sampled.positions
+            else:
+                desired[:, i] = task.target
+        indices = [
+            (tree.frame_index(task.frame), -1)
+            if isinstance(task, FrameTask)
+            else (tree.frame_index(task.frame_b), tree.frame_index(task.frame_a))
+            for task in tasks
+        ]
+        for k in range(count):
+            frames = tree.forward_kinematics(positions[k])[1]
+            for i, (b, a) in enumerate(indices):
+                if a < 0:
+                    actual[k, i] = frames[b]
+                else:
+                    tree_kernels.relative_pose(a, b, frames, actual[k, i])
+        columns = np.empty((count, len(tasks), 4, 3))
+        for which, poses in enumerate((desired, actual)):
+            columns[:, :, 2 * which] = poses[:, :, :3, 3]
+            columns[:, :, 2 * which + 1] = so3_log_many(poses[:, :, :3, :3]).reshape(
+                count, len(tasks), 3
+            )
+        return columns.reshape(count, -1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -228,6 +297,8 @@ class StackSeries:
         errors: Each :class:`ErrorChannel`'s norm, (K, C).
         scales: SNS: each level's scale, (K, L); (K, 0) for the other solvers.
         residuals: Each level's residual ``‖diag(sqrt(w)) (J_k v − v_k)‖``, (K, L).
+        poses: Each frame task's desired and actual pose, (K, 12 × tasks)
+            (:meth:`StackLayout.poses`).
     """
 
     time: FloatArray
@@ -237,6 +308,7 @@ class StackSeries:
     errors: FloatArray
     scales: FloatArray
     residuals: FloatArray
+    poses: FloatArray
 
     def rows(self, index: slice) -> StackSeries:
         """The samples ``index`` picks, copied."""
@@ -263,11 +335,21 @@ class StackSeries:
                 self.positions,
                 self.references,
                 self.velocities,
+                self.poses,
             ]
         )
 
 
-_SERIES_FIELDS = ("time", "positions", "references", "velocities", "errors", "scales", "residuals")
+_SERIES_FIELDS = (
+    "time",
+    "positions",
+    "references",
+    "velocities",
+    "errors",
+    "scales",
+    "residuals",
+    "poses",
+)
 
 
 @dataclass(frozen=True)
@@ -685,6 +767,7 @@ class _Run:
                 errors=np.empty((count, len(self.layout.channels))),
                 scales=np.empty((count, levels if self.layout.has_scales else 0)),
                 residuals=np.empty((count, levels)),
+                poses=np.empty((count, 12 * len(self.layout.pose_tasks))),
             )
             for k, t in enumerate(times):
                 velocity = self._step(q, reference, velocity, dt, float(t), series, k)
@@ -694,6 +777,7 @@ class _Run:
                 reference = tree.integrate(reference, velocity * dt)
                 q = reference.copy()
                 q[q_offset:] = self.plant.step(reference[q_offset:], dt)
+            series.poses[:] = self.layout.poses(series.time, series.positions)
             yield series, StackSummary.of(self.layout, series, first, self.steps)
 
     def _step(
