@@ -45,6 +45,7 @@ from pyclik.geometry.rotations import so3_log_many
 from pyclik.robot import tree_kernels
 from pyclik.robot.chain import PRISMATIC
 from pyclik.robot.configuration import Configuration
+from pyclik.robot.tree import KinematicTree
 from pyclik.sim.plants import IdealPlant, Plant
 from pyclik.sim.simulation import (
     DEFAULT_RATE_HZ,
@@ -146,6 +147,30 @@ def error_channels(task: Task, stack: Stack) -> tuple[ErrorChannel, ...]:
     return (ErrorChannel(task.name, "error", "", 0, task.rows, None),)
 
 
+def joint_columns(tree: KinematicTree) -> tuple[list[str], list[str], list[str]]:
+    """Names of a run's position, reference and velocity columns of ``tree``, units in the names.
+
+    A floating base's pose and twist come first (``base_x_m`` ... ``base_qw``,
+    ``base_vx_m_s`` ... ``base_wz_rad_s``), then each joint's ``{joint}_{unit}``,
+    ``{joint}_reference_{unit}`` and ``{joint}_velocity_{unit}_s``.
+    """
+    units = ["m" if kind == PRISMATIC else "rad" for kind in tree.joint_kinds]
+    names = [f"{name}_{unit}" for name, unit in zip(tree.joint_names, units, strict=True)]
+    rates = [
+        f"{name}_velocity_{unit}_s" for name, unit in zip(tree.joint_names, units, strict=True)
+    ]
+    base: list[str] = []
+    base_rates: list[str] = []
+    if tree.floating_base:
+        base = ["base_x_m", "base_y_m", "base_z_m", "base_qx", "base_qy", "base_qz", "base_qw"]
+        base_rates = [f"base_v{a}_m_s" for a in "xyz"] + [f"base_w{a}_rad_s" for a in "xyz"]
+    references = [
+        f"{joint}_reference_{unit}" for joint, unit in zip(tree.joint_names, units, strict=True)
+    ]
+    base_references = [name.replace("base_", "base_reference_", 1) for name in base]
+    return base + names, base_references + references, base_rates + rates
+
+
 @dataclass(frozen=True, eq=False)
 class StackLayout:
     """What a run of ``stack`` records, and the names of its columns.
@@ -202,22 +227,7 @@ class StackLayout:
 
     def joint_columns(self) -> tuple[list[str], list[str], list[str]]:
         """Names of the CSV's position, reference and velocity columns, units in the names."""
-        tree = self.stack.tree
-        units = ["m" if kind == PRISMATIC else "rad" for kind in tree.joint_kinds]
-        names = [f"{name}_{unit}" for name, unit in zip(tree.joint_names, units, strict=True)]
-        rates = [
-            f"{name}_velocity_{unit}_s" for name, unit in zip(tree.joint_names, units, strict=True)
-        ]
-        base: list[str] = []
-        base_rates: list[str] = []
-        if tree.floating_base:
-            base = ["base_x_m", "base_y_m", "base_z_m", "base_qx", "base_qy", "base_qz", "base_qw"]
-            base_rates = [f"base_v{a}_m_s" for a in "xyz"] + [f"base_w{a}_rad_s" for a in "xyz"]
-        references = [
-            f"{joint}_reference_{unit}" for joint, unit in zip(tree.joint_names, units, strict=True)
-        ]
-        base_references = [name.replace("base_", "base_reference_", 1) for name in base]
-        return base + names, base_references + references, base_rates + rates
+        return joint_columns(self.stack.tree)
 
     @property
     def pose_tasks(self) -> tuple[FrameTask | RelativeFrameTask, ...]:

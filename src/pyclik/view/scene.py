@@ -1,11 +1,14 @@
-"""What the browser view and the animations draw of a run: the arm, its joints, the paths.
+"""What the browser view and the animations draw of a run: the robot, its joints, the paths.
 
 Both front ends (:mod:`pyclik.view.browser`, :mod:`pyclik.view.animate`) draw the same
-elements from the same numbers, computed here: the arm as a polyline through its base, its
-joint origins and its tool (the skeleton), each joint coloured by how close it is to a
-position limit, the desired and actual tool frames, and the tool's path so far. A chain
-read from a URDF also carries its links' meshes (:attr:`SerialChain.visuals`), loaded by
-:func:`load_meshes` and posed by :func:`visual_poses` from pyclik's own kinematics.
+elements from the same numbers, computed here: the robot as links between points (a
+:class:`Drawing`: an arm's polyline through its base, its joint origins and its tool; a
+kinematic tree's root, every joint origin linked to its parent's and every frame off its
+joint linked to it), each joint coloured by how close it is to a position limit, and per
+frame that follows a target (:class:`FramePath`: an arm's tool, a tree's frame tasks) its
+desired and actual frames and paths. A chain or tree read from a URDF also carries its
+links' meshes (:attr:`SerialChain.visuals`, :attr:`TreeModel.visuals`), loaded by
+:func:`load_meshes` and posed by :meth:`Drawing.visual_poses` from pyclik's own kinematics.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -22,8 +26,9 @@ import numpy as np
 from pyclik.errors import ConfigError
 from pyclik.robot.chain import LinkVisual, SerialChain
 from pyclik.robot.kinematics import forward_kinematics_kernel
+from pyclik.robot.tree import KinematicTree
 from pyclik.sim.simulation import SimulationResult
-from pyclik.typing import FloatArray
+from pyclik.typing import FloatArray, IntArray
 
 if TYPE_CHECKING:
     import trimesh
@@ -71,22 +76,182 @@ def skeleton(chain: SerialChain, q: FloatArray) -> FloatArray:
     return points
 
 
-def visual_poses(chain: SerialChain, q: FloatArray) -> FloatArray:
-    """World pose of each of the chain's :attr:`~SerialChain.visuals` at ``q`` [rad], (V, 4, 4).
+def visual_poses(model: SerialChain | TreeModel, q: FloatArray) -> FloatArray:
+    """World pose of each of the model's visuals at ``q`` [rad or m], (V, 4, 4).
 
-    A visual on joint frame ``j`` sits at ``frames[j] @ origin``, one on the base frame
-    (``j = -1``) at ``origin``: the view's world frame is the chain's base frame, as in
-    :func:`skeleton`.
+    See :meth:`Drawing.visual_poses`.
     """
-    frames, _ = forward_kinematics_kernel(chain.placements, chain.kernel_axes, chain.tool, q)
-    poses = np.array([v.origin for v in chain.visuals]).reshape(-1, 4, 4)
-    for index, visual in enumerate(chain.visuals):
-        if visual.frame >= 0:
-            poses[index] = frames[visual.frame] @ visual.origin
-    return poses
+    return Drawing(model).visual_poses(q)
 
 
-def load_meshes(chain: SerialChain) -> list[tuple[LinkVisual, trimesh.Trimesh]] | None:
+@dataclass(frozen=True)
+class FrameGoal:
+    """A frame task of a tree as the view draws it: a frame and the frame its target is in.
+
+    Attributes:
+        task: The task's name (its columns in the run's CSV start with it).
+        frame: The frame that follows the target (a relative task's frame B).
+        relative_to: The frame the target is given in (a relative task's frame A), or None
+            for a target in the world.
+    """
+
+    task: str
+    frame: str
+    relative_to: str | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class TreeModel:
+    """A kinematic tree as the view draws it: the tree, its frame tasks, its meshes.
+
+    Plain data (it goes to the view's process whole).
+
+    Attributes:
+        tree: The tree.
+        goals: Its frame tasks, whose desired and actual frames and paths are drawn.
+        visuals: The URDF's meshes, each on the tree frame of its link (``frame`` indexes
+            :attr:`KinematicTree.frame_names`; -1: the world).
+    """
+
+    tree: KinematicTree
+    goals: tuple[FrameGoal, ...] = ()
+    visuals: tuple[LinkVisual, ...] = ()
+
+    @property
+    def name(self) -> str:
+        """The tree's name."""
+        return self.tree.name
+
+
+class Drawing:
+    """How a model is drawn: points, links between them, joints, target frames, meshes.
+
+    An arm (:class:`SerialChain`): the points of :func:`skeleton`, each linked to the next;
+    its one target frame is its tool, its target in the world. A tree (:class:`TreeModel`):
+    its root body's origin, every joint's origin, then every frame's origin; each joint is
+    linked to its parent joint (or the root), each frame that sits off its joint's origin to
+    that joint (a tool, a box, a URDF link after a fixed joint); the target frames are its
+    frame tasks' (:class:`FrameGoal`).
+
+    Args:
+        model: The arm or the tree.
+    """
+
+    def __init__(self, model: SerialChain | TreeModel) -> None:
+        self.model = model
+        self.name = model.name
+        self.visuals = model.visuals
+        if isinstance(model, SerialChain):
+            n = model.dof
+            self.segments: IntArray = np.column_stack([np.arange(n + 1), np.arange(1, n + 2)])
+            self.lower, self.upper = model.lower, model.upper
+            self.joint_offset = 0
+            self.goal_names: tuple[str, ...] = ("tool",)
+            self._goal_frames: list[tuple[int, int]] = []
+        else:
+            tree = model.tree
+            n = tree.joint_count
+            links = [(int(parent) + 1, j + 1) for j, parent in enumerate(tree.joint_parents)]
+            offsets = np.linalg.norm(tree.frame_placements[:, :3, 3], axis=1)
+            links += [
+                (int(joint) + 1, 1 + n + f)
+                for f, joint in enumerate(tree.frame_joints)
+                if offsets[f] > 1e-9
+            ]
+            self.segments = np.array(links, dtype=np.int64).reshape(-1, 2)
+            self.lower, self.upper = tree.lower, tree.upper
+            self.joint_offset = tree.n_q - n
+            self.goal_names = tuple(goal.task for goal in model.goals)
+            self._goal_frames = [
+                (
+                    tree.frame_index(goal.frame),
+                    -1 if goal.relative_to is None else tree.frame_index(goal.relative_to),
+                )
+                for goal in model.goals
+            ]
+        self.joint_points: IntArray = np.arange(1, n + 1)
+
+    @cached_property
+    def reach(self) -> float:
+        """A length for the sizes of what is drawn [m]: an arm's reach, a tree's span at 0."""
+        model = self.model
+        if isinstance(model, SerialChain):
+            return float(model.reach)
+        points = self.points(model.tree.neutral())
+        return float(np.max(np.linalg.norm(points - points[0], axis=1), initial=0.0))
+
+    def frames(self, q: FloatArray) -> FloatArray:
+        """World poses of the frames the visuals are on at ``q``, (F, 4, 4).
+
+        An arm's joint frames (:func:`~pyclik.robot.kinematics.forward_kinematics_kernel`,
+        its base frame the world), or a tree's frames.
+        """
+        model = self.model
+        if isinstance(model, SerialChain):
+            frames, _ = forward_kinematics_kernel(
+                model.placements, model.kernel_axes, model.tool, q
+            )
+            return frames
+        poses: FloatArray = model.tree.forward_kinematics(q)[1]
+        return poses
+
+    def points(self, q: FloatArray) -> FloatArray:
+        """The points the model is drawn through at ``q`` [m], (P, 3)."""
+        model = self.model
+        if isinstance(model, SerialChain):
+            return skeleton(model, q)
+        return _tree_points(*model.tree.forward_kinematics(q))
+
+    def sample(
+        self, q: FloatArray, desired: FloatArray
+    ) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray]:
+        """What is drawn at ``q``, given each target frame's desired pose, (G, 4, 4).
+
+        ``desired`` is in the world, or in the frame a :class:`FrameGoal`'s target is given
+        in; NaN where there is none (it stays NaN).
+
+        Returns:
+            The :meth:`points` (P, 3) [m], the joints' :func:`limit_states` (n,), and each
+            target frame's desired and actual world pose, (G, 4, 4) each.
+        """
+        model = self.model
+        states = limit_states(self.lower, self.upper, q[self.joint_offset :])
+        if isinstance(model, SerialChain):
+            _, tool = forward_kinematics_kernel(model.placements, model.kernel_axes, model.tool, q)
+            return skeleton(model, q), states, desired, tool[None]
+        joint_poses, frame_poses = model.tree.forward_kinematics(q)
+        points = _tree_points(joint_poses, frame_poses)
+        world = np.array(desired, dtype=np.float64).reshape(-1, 4, 4)
+        actual = np.empty_like(world)
+        for g, (frame, anchor) in enumerate(self._goal_frames):
+            actual[g] = frame_poses[frame]
+            if anchor >= 0:
+                world[g] = frame_poses[anchor] @ world[g]
+        return points, states, world, actual
+
+    def visual_poses(self, q: FloatArray) -> FloatArray:
+        """World pose of each visual at ``q``, (V, 4, 4).
+
+        A visual on frame ``j`` (of :meth:`frames`) sits at ``frames[j] @ origin``, one on
+        ``j = -1`` (an arm's base frame, a tree's world) at ``origin``: the view's world
+        frame is an arm's base frame, as in :func:`skeleton`.
+        """
+        frames = self.frames(q)
+        poses = np.array([v.origin for v in self.visuals]).reshape(-1, 4, 4)
+        for index, visual in enumerate(self.visuals):
+            if visual.frame >= 0:
+                poses[index] = frames[visual.frame] @ visual.origin
+        return poses
+
+
+def _tree_points(joint_poses: FloatArray, frame_poses: FloatArray) -> FloatArray:
+    """A tree's points: its root body's origin, each joint's, each frame's [m], (P, 3)."""
+    return np.concatenate([joint_poses[-1:, :3, 3], joint_poses[:-1, :3, 3], frame_poses[:, :3, 3]])
+
+
+def load_meshes(
+    chain: SerialChain | TreeModel,
+) -> list[tuple[LinkVisual, trimesh.Trimesh]] | None:
     """The chain's visual meshes, scaled as the URDF says; None if it has none to draw.
 
     A mesh file that is missing or that trimesh cannot read gives a warning naming it and
@@ -136,6 +301,25 @@ def limit_states(lower: FloatArray, upper: FloatArray, q: FloatArray) -> np.ndar
     distance = np.minimum(q - lower, upper - q)
     states = np.where(distance <= margin, NEAR, FREE)
     return np.where(distance <= AT_LIMIT_TOLERANCE, AT, states).astype(np.int8)
+
+
+@dataclass(frozen=True, eq=False)
+class FramePath:
+    """One target frame's poses over a run: an arm's tool, a tree's frame task.
+
+    Attributes:
+        name: ``tool``, or the frame task's name.
+        desired_positions: Its desired position in the world [m], (K, 3); NaN where none.
+        desired_rotations: Its desired rotation, (K, 3, 3); NaN where none.
+        actual_positions: Its position [m], (K, 3).
+        actual_rotations: Its rotation, (K, 3, 3).
+    """
+
+    name: str
+    desired_positions: FloatArray
+    desired_rotations: FloatArray
+    actual_positions: FloatArray
+    actual_rotations: FloatArray
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,13 +378,118 @@ class ArmTrack:
 
     def index(self, t: float) -> int:
         """The last sample at or before ``t`` [s] (the first before the run starts)."""
-        return max(int(np.searchsorted(self.time, t, side="right")) - 1, 0)
+        return sample_index(self.time, t)
+
+    @property
+    def model(self) -> SerialChain:
+        """The arm's model (:attr:`chain`)."""
+        return self.chain
+
+    @cached_property
+    def drawing(self) -> Drawing:
+        """How the arm is drawn."""
+        return Drawing(self.chain)
+
+    @cached_property
+    def paths(self) -> tuple[FramePath, ...]:
+        """The tool's poses, its one target frame."""
+        return (
+            FramePath(
+                "tool",
+                self.desired_positions,
+                self.desired_rotations,
+                self.actual_positions,
+                self.actual_rotations,
+            ),
+        )
 
 
-def bounds(tracks: Sequence[ArmTrack]) -> tuple[FloatArray, float]:
+@dataclass(frozen=True, eq=False)
+class TreeTrack:
+    """One kinematic tree's run, ready to draw sample by sample (as :class:`ArmTrack`).
+
+    Attributes:
+        name: The tree's name in the view (the run's label).
+        model: The tree and its frame tasks.
+        time: Sample times [s], (K,).
+        joint_positions: q of every sample, a floating base's pose first, (K, n_q).
+        points: :meth:`Drawing.points` of every sample [m], (K, P, 3).
+        states: :func:`limit_states` of every sample, (K, n).
+        paths: Per frame task (:attr:`TreeModel.goals`), its desired and actual poses.
+    """
+
+    name: str
+    model: TreeModel
+    time: FloatArray
+    joint_positions: FloatArray
+    points: FloatArray
+    states: np.ndarray
+    paths: tuple[FramePath, ...]
+
+    @classmethod
+    def from_samples(
+        cls, name: str, model: TreeModel, time: FloatArray, q: FloatArray, desired: FloatArray
+    ) -> TreeTrack:
+        """The track of samples at ``time`` [s], (K,), of ``q``, (K, n_q).
+
+        Args:
+            name: The track's name.
+            model: The tree.
+            time: Sample times [s], increasing.
+            q: The tree's configuration at each sample.
+            desired: Each sample's desired pose of each frame task, (K, G, 4, 4), as
+                :meth:`Drawing.sample` takes them; NaN where none.
+        """
+        drawing = Drawing(model)
+        goals = len(model.goals)
+        samples = [drawing.sample(row, wanted) for row, wanted in zip(q, desired, strict=True)]
+        count = len(samples)
+        desired_world = np.array([s[2] for s in samples]).reshape(count, goals, 4, 4)
+        actual_world = np.array([s[3] for s in samples]).reshape(count, goals, 4, 4)
+        paths = tuple(
+            FramePath(
+                goal.task,
+                desired_world[:, g, :3, 3],
+                desired_world[:, g, :3, :3],
+                actual_world[:, g, :3, 3],
+                actual_world[:, g, :3, :3],
+            )
+            for g, goal in enumerate(model.goals)
+        )
+        return cls(
+            name=name,
+            model=model,
+            time=time,
+            joint_positions=q,
+            points=np.array([s[0] for s in samples]).reshape(count, -1, 3),
+            states=np.array([s[1] for s in samples], dtype=np.int8).reshape(count, -1),
+            paths=paths,
+        )
+
+    def index(self, t: float) -> int:
+        """The last sample at or before ``t`` [s] (the first before the run starts)."""
+        return sample_index(self.time, t)
+
+    @cached_property
+    def drawing(self) -> Drawing:
+        """How the tree is drawn."""
+        return Drawing(self.model)
+
+
+Track = ArmTrack | TreeTrack
+"""A run the view and the animations draw: an arm's or a tree's."""
+
+
+def sample_index(time: FloatArray, t: float) -> int:
+    """The last sample of ``time`` [s] at or before ``t`` [s] (the first before it starts)."""
+    return max(int(np.searchsorted(time, t, side="right")) - 1, 0)
+
+
+def bounds(tracks: Sequence[Track]) -> tuple[FloatArray, float]:
     """Centre [m], (3,), and half-width [m] of a cube holding every point of ``tracks``."""
     every = np.concatenate(
-        [np.concatenate([t.points.reshape(-1, 3), t.desired_positions]) for t in tracks]
+        [t.points.reshape(-1, 3) for t in tracks]
+        + [path.desired_positions for t in tracks for path in t.paths]
     )
     # A live arm without a desired pose records NaN for it.
     every = every[np.all(np.isfinite(every), axis=1)]
@@ -253,31 +542,53 @@ def run_files(path: Path) -> list[Path]:
     return files
 
 
-def load_tracks(paths: Sequence[Path], model: Path | None = None) -> list[ArmTrack]:
+def load_tracks(
+    paths: Sequence[Path], model: Path | None = None, config: Path | None = None
+) -> list[Track]:
     """The tracks of the run CSVs ``paths`` name (files or folders, see :func:`run_files`).
 
-    Each run's arm is found by its joint names: in ``model`` (a model file) if given; else
+    A tree's run (:func:`~pyclik.view.tree_run.is_tree_run`) is drawn with the tree of
+    ``config`` (its simulation file of tasks) if given, else of the ``pyclik simulate`` run
+    whose folder holds the CSV (its ``metrics.json``; see :mod:`pyclik.view.tree_run`).
+    An arm's run is found by its joint names: in ``model`` (a model file) if given; else
     the arm of the ``pyclik simulate`` run whose folder holds the CSV (its ``metrics.json``
     keeps the settings, limits included); else a chain of the shipped humanoid model
     (:data:`pyclik.config.BUILTIN_MODEL`, whose limits are a choice, not the paper's).
 
     Raises:
-        ConfigError: A path, a file or a model is wrong, or no chain has a run's joints.
+        ConfigError: A path, a file or a model is wrong, no chain has an arm run's joints,
+            or a tree run's joints are not its tree's (naming those that differ).
     """
-    from pyclik.config import BUILTIN_MODEL, build_simulation, load_model
+    from pyclik.config import BUILTIN_MODEL, build_simulation, is_tree_simulation, load_model
     from pyclik.sim.runlog import read_run_csv, read_run_settings
+    from pyclik.view import tree_run
 
-    models = load_model(model if model is not None else BUILTIN_MODEL)
-    tracks = []
+    given = None if config is None else tree_run.model_from_file(config)
+    models: dict[str, SerialChain] | None = None
+    tracks: list[Track] = []
     for path in paths:
         for file in run_files(path):
-            run = read_run_csv(file)
             metrics = file.with_name("metrics.json")
-            if model is None and metrics.is_file():
-                settings = read_run_settings(metrics)
+            if tree_run.is_tree_run(file):
+                if given is not None:
+                    tracks.append(tree_run.read_tree_run(file, given, str(config)))
+                    continue
+                if not metrics.is_file():
+                    raise ConfigError(
+                        f"{file}: a tree's run, and no metrics.json beside it to rebuild the "
+                        "tree from; give its simulation file with --config"
+                    )
+                tree = tree_run.model_from_metrics(metrics)
+                tracks.append(tree_run.read_tree_run(file, tree, str(metrics)))
+                continue
+            run = read_run_csv(file)
+            settings = read_run_settings(metrics) if model is None and metrics.is_file() else None
+            if settings is not None and not is_tree_simulation(settings):
                 chain = build_simulation(settings, str(metrics)).controller.chain
                 chain = chain_for(run.joint_names, {chain.name: chain}, str(file))
             else:
+                if models is None:
+                    models = load_model(model if model is not None else BUILTIN_MODEL)
                 chain = chain_for(run.joint_names, models, str(file))
             tracks.append(ArmTrack.from_run(chain, run))
     return tracks

@@ -1,0 +1,202 @@
+"""A kinematic tree's run, read for the view: its model rebuilt, its CSV read into a track.
+
+A tree run (``pyclik simulate --config TREEFILE``, :func:`~pyclik.sim.stack_run.simulate_stack`'s
+CSV, or a ROS controller's log of the same columns) holds the tree's joints, not the tree.
+The tree is rebuilt from the simulation file of tasks: the one given (``--config`` of
+``pyclik view`` and ``pyclik animate``), else the one the run folder's ``metrics.json``
+records (its settings, read as if from the file's recorded absolute path, so that a URDF
+named relative to the file is found from wherever the view runs). The run's joints must be
+the tree's, in its order; if not, one line names the joints that differ.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pyclik.errors import ConfigError
+from pyclik.files import read_text
+from pyclik.geometry.rotations import so3_exp_many
+from pyclik.robot.tree import KinematicTree
+from pyclik.robot.urdf import _parse, _visuals
+from pyclik.sim.stack_run import POSE_COLUMNS, joint_columns
+from pyclik.stack.stack import Stack
+from pyclik.tasks.frame import FrameTask
+from pyclik.tasks.relative_frame import RelativeFrameTask
+from pyclik.typing import FloatArray
+from pyclik.view.scene import FrameGoal, TreeModel, TreeTrack
+
+TREE_MARK = "level0_residual"
+"""A column every tree run has and no arm's run has."""
+
+
+def is_tree_run(path: Path) -> bool:
+    """Whether the CSV ``path``'s header names a tree run's columns (:data:`TREE_MARK`)."""
+    try:
+        with path.open("rb") as handle:
+            header = handle.readline(1 << 20).decode("utf-8", errors="replace")
+    except OSError:
+        return False
+    return TREE_MARK in header.strip().split(",")
+
+
+def tree_model(stack: Stack, urdf: Path | None = None) -> TreeModel:
+    """The model the view draws of ``stack``'s tree: its frame tasks and ``urdf``'s meshes.
+
+    Args:
+        stack: The tasks on the tree.
+        urdf: The URDF the tree was read from, for its links' meshes; None for none.
+
+    Raises:
+        UrdfError: The URDF cannot be read.
+    """
+    goals = tuple(
+        FrameGoal(task.name, task.frame)
+        if isinstance(task, FrameTask)
+        else FrameGoal(task.name, task.frame_b, task.frame_a)
+        for task in stack.tasks
+        if isinstance(task, FrameTask | RelativeFrameTask)
+    )
+    tree = stack.tree
+    visuals = () if urdf is None else tree_visuals(urdf, tree)
+    return TreeModel(tree, goals, visuals)
+
+
+def tree_visuals(urdf: Path, tree: KinematicTree) -> tuple[Any, ...]:
+    """The ``<visual>`` meshes of the URDF's links that are frames of ``tree``.
+
+    Each is on its link's frame (:attr:`TreeModel.visuals`); nothing is loaded.
+
+    Raises:
+        UrdfError: The URDF cannot be read.
+    """
+    robot = _parse(read_text(urdf, "URDF"), str(urdf))
+    frames = set(tree.frame_names)
+    return tuple(
+        visual
+        for link in robot.links
+        if link.name in frames
+        for visual in _visuals(robot, link, tree.frame_index(link.name), np.eye(4), urdf.parent)
+    )
+
+
+def model_from_settings(settings: dict[str, Any], source: str) -> TreeModel:
+    """The :class:`TreeModel` of a tree's simulation settings, as if read from ``source``.
+
+    Raises:
+        ConfigError: The settings are wrong (naming ``source`` and the key).
+    """
+    from pyclik.config import build_tree_simulation
+
+    setup = build_tree_simulation(settings, source)
+    robot = settings.get("robot") or {}
+    urdf = robot.get("urdf") if isinstance(robot, dict) else None
+    path = None
+    if isinstance(urdf, str):
+        path = Path(urdf) if Path(urdf).is_absolute() else Path(source).parent / urdf
+    return tree_model(setup.stack, path)
+
+
+def model_from_file(path: Path) -> TreeModel:
+    """The :class:`TreeModel` of the tree's simulation file ``path`` (``tasks:``).
+
+    Raises:
+        ConfigError: The file is not a tree's simulation file, or is wrong.
+    """
+    from pyclik.config import is_tree_simulation
+    from pyclik.files import read_yaml
+
+    data = read_yaml(path)
+    if not is_tree_simulation(data):
+        raise ConfigError(
+            f"{path}: expected a simulation file of tasks on a tree (with tasks:), got none"
+        )
+    return model_from_settings(data, str(path))
+
+
+def model_from_metrics(metrics: Path) -> TreeModel:
+    """The :class:`TreeModel` a ``pyclik simulate`` tree run's ``metrics.json`` records.
+
+    Raises:
+        ConfigError: The file is not such a record, or its settings are wrong.
+    """
+    from pyclik.sim.runlog import read_run_settings
+
+    settings = read_run_settings(metrics)
+    configuration = json.loads(metrics.read_text())["configuration"]
+    source = configuration.get("path") or configuration.get("source") or str(metrics)
+    return model_from_settings(settings, str(source))
+
+
+def read_tree_run(path: Path, model: TreeModel, source: str) -> TreeTrack:
+    """The track of the tree run CSV ``path``, a run of ``model``'s tree.
+
+    Each frame task's desired pose comes from its pose columns (``{task} desired_x_m`` ...,
+    :data:`~pyclik.sim.stack_run.POSE_COLUMNS`); a run without them (a log that records
+    only the joints) has none drawn.
+
+    Args:
+        path: The CSV.
+        model: The tree.
+        source: Where the model came from, for messages.
+
+    Raises:
+        ConfigError: The file is malformed (its line and column), its times do not
+            increase, or its joints are not the tree's (naming the joints that differ).
+    """
+    from pyclik.sim.runlog import _read_table
+
+    header, table = _read_table(path)
+    column = {name: index for index, name in enumerate(header)}
+    tree = model.tree
+    positions = joint_columns(tree)[0]
+    run_joints = [
+        name.removesuffix("_reference_rad").removesuffix("_reference_m")
+        for name in header
+        if name.endswith(("_reference_rad", "_reference_m")) and not name.startswith("base_")
+    ]
+    missing = [name for name in positions if name not in column]
+    if run_joints != list(tree.joint_names) or missing:
+        extra = [joint for joint in run_joints if joint not in tree.joint_names]
+        absent = [name.removesuffix("_rad").removesuffix("_m") for name in missing]
+        differences = []
+        if extra:
+            differences.append(f"not in the model: {', '.join(extra)}")
+        if absent:
+            differences.append(f"missing from the run: {', '.join(absent)}")
+        if not differences:
+            differences.append(f"in another order: {', '.join(run_joints)}")
+        raise ConfigError(
+            f"{path}: expected the joints of tree {tree.name!r} of {source} "
+            f"({', '.join(tree.joint_names)}); {'; '.join(differences)}"
+        )
+    time = table[:, column["time_s"]] if "time_s" in column else None
+    if time is None:
+        raise ConfigError(f"{path}: expected the column time_s")
+    backwards = np.flatnonzero(np.diff(time) <= 0.0)
+    if backwards.size:
+        raise ConfigError(
+            f"{path}: line {int(backwards[0]) + 3}: 'time_s': expected a time after the "
+            "previous row's (rows go in time order)"
+        )
+    q = table[:, [column[name] for name in positions]]
+    count = time.shape[0]
+    desired = np.full((count, len(model.goals), 4, 4), np.nan)
+    for g, goal in enumerate(model.goals):
+        names = [f"{goal.task} {suffix}" for suffix in POSE_COLUMNS[:6]]
+        if all(name in column for name in names):
+            values = table[:, [column[name] for name in names]]
+            desired[:, g] = _poses(values[:, :3], so3_exp_many(values[:, 3:]))
+    return TreeTrack.from_samples(path.stem, model, time, q, desired)
+
+
+def _poses(positions: FloatArray, rotations: FloatArray) -> FloatArray:
+    """Rigid transforms of ``positions`` (K, 3) [m] and ``rotations`` (K, 3, 3), (K, 4, 4)."""
+    poses = np.zeros((positions.shape[0], 4, 4))
+    poses[:, :3, :3] = rotations
+    poses[:, :3, 3] = positions
+    poses[:, 3, 3] = 1.0
+    return poses
