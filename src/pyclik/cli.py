@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from pyclik.config import SimulationSetup
     from pyclik.sim.stream import StreamedRun
     from pyclik.view.browser import LiveRun
+    from pyclik.view.scene import Track
 
 # The handlers import what they use, so that ``pyclik --help`` loads neither numpy's
 # kernels nor numba nor matplotlib.
@@ -922,6 +923,11 @@ def _add_view_flags(parser: Any, help_text: str | None) -> None:
     )
 
 
+TREE_CONFIG_HELP = (
+    "a tree run's simulation file of tasks (default: the one its folder's metrics.json records)"
+)
+
+
 def _add_view_and_animate(commands: Any) -> None:
     """The ``view`` and ``animate`` subcommands."""
     view = commands.add_parser(
@@ -938,6 +944,7 @@ def _add_view_and_animate(commands: Any) -> None:
     )
     view.add_argument("runs", nargs="+", metavar="RUN", help="run CSVs or folders of them")
     view.add_argument("--model", help="model file with the arms (default: found by joint names)")
+    view.add_argument("--config", help=TREE_CONFIG_HELP)
     view.add_argument(
         "--screenshot",
         metavar="PNG",
@@ -963,6 +970,7 @@ def _add_view_and_animate(commands: Any) -> None:
         "--out", required=True, help="output file: .gif, .mp4, or .png (one still, see --time)"
     )
     anim.add_argument("--model", help="model file with the arms (default: found by joint names)")
+    anim.add_argument("--config", help=TREE_CONFIG_HELP)
     anim.add_argument(
         "--fps", type=_positive_number, default=20.0, help="frames per second (default 20)"
     )
@@ -975,17 +983,27 @@ def _add_view_and_animate(commands: Any) -> None:
     anim.set_defaults(handler=_animate)
 
 
+def _load_tracks(args: argparse.Namespace) -> list[Track]:
+    """The runs ``pyclik view`` or ``pyclik animate`` draws, with their models."""
+    from pyclik.view.scene import load_tracks
+
+    return load_tracks(
+        [Path(r) for r in args.runs],
+        Path(args.model) if args.model else None,
+        Path(args.config) if args.config else None,
+    )
+
+
 def _view(args: argparse.Namespace) -> int:
     from pyclik.view.browser import BrowserView
-    from pyclik.view.scene import load_tracks
 
     out = None if args.screenshot is None else Path(args.screenshot)
     if out is not None:
         check_file(out)
     _check_view_address(args)
-    tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
+    tracks = _load_tracks(args)
     view = BrowserView(
-        {t.name: t.chain for t in tracks},
+        {t.name: t.model for t in tracks},
         host=args.host,
         port=args.port,
         render_scale=args.render_scale,
@@ -1009,7 +1027,6 @@ def _view(args: argparse.Namespace) -> int:
 
 def _animate(args: argparse.Namespace) -> int:
     from pyclik.view.animate import FORMATS, animate
-    from pyclik.view.scene import load_tracks
 
     out = Path(args.out)
     if out.suffix.lower() not in FORMATS:
@@ -1017,7 +1034,7 @@ def _animate(args: argparse.Namespace) -> int:
             f"--out {out}: expected a file ending in {', '.join(FORMATS)}, got {out.suffix!r}"
         )
     check_file(out)
-    tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
+    tracks = _load_tracks(args)
     panels = [(t.name, [t]) for t in tracks] if args.side_by_side else [("", tracks)]
     started = time.perf_counter()
     with replace_file(out) as staging:

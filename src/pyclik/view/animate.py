@@ -1,11 +1,12 @@
 """Animations of runs without a browser: ``pyclik animate RUN.csv --out run.mp4|gif``.
 
-The elements of the browser view (:mod:`pyclik.view.scene`) in matplotlib 3-D: the arm's
-links, its joints coloured by their limit state, the desired path (whole, faint) and the
-actual path so far, the desired and actual tool frames. One panel per group of arms, side
-by side (``pyclik reproduce`` puts Set 2's soft and hard-limit runs next to each other).
-An arm read from a URDF with visual meshes is drawn with them, as in the view: each mesh
-simplified once to :data:`MESH_FACES` triangles (:func:`simplify_mesh`), all of an arm's
+The elements of the browser view (:mod:`pyclik.view.scene`) in matplotlib 3-D: the links
+of an arm or a kinematic tree, its joints coloured by their limit state, and per target
+frame (an arm's tool, a tree's frame tasks) the desired path (whole, faint), the actual
+path so far and the desired and actual frames. One panel per group of runs, side by side
+(``pyclik reproduce`` puts Set 2's soft and hard-limit runs next to each other). A model
+read from a URDF with visual meshes is drawn with them, as in the view: each mesh
+simplified once to :data:`MESH_FACES` triangles (:func:`simplify_mesh`), all of a model's
 in one polygon collection, posed each frame by pyclik's forward kinematics and shaded
 flat from one light; its joints then show only near or at a limit.
 
@@ -32,7 +33,6 @@ from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from pyclik.errors import PyclikError
-from pyclik.robot.chain import SerialChain
 from pyclik.typing import FloatArray
 from pyclik.view.scene import (
     ACTUAL_PATH_COLOUR,
@@ -41,11 +41,11 @@ from pyclik.view.scene import (
     LIMIT_SIZES,
     LINK_COLOUR,
     MESH_JOINT_SIZES,
-    ArmTrack,
+    Drawing,
+    Track,
     bounds,
     frame_rate_stride,
     load_meshes,
-    visual_poses,
 )
 
 FORMATS = (".gif", ".mp4", ".png")
@@ -172,14 +172,14 @@ def _normals(corners: FloatArray) -> FloatArray:
 
 
 class _MeshArm:
-    """An arm's URDF meshes, simplified, as one collection of triangles posed each frame.
+    """A model's URDF meshes, simplified, as one collection of triangles posed each frame.
 
     One collection, not one per link: matplotlib orders the triangles of a collection by
     depth, so the links hide each other where they overlap.
     """
 
-    def __init__(self, axes: Any, chain: SerialChain, meshes: Sequence[tuple[Any, Any]]) -> None:
-        self.chain = chain
+    def __init__(self, axes: Any, drawing: Drawing, meshes: Sequence[tuple[Any, Any]]) -> None:
+        self.drawing = drawing
         vertices, faces, normals, colours, owners = [], [], [], [], []
         offset = 0
         for index, (visual, mesh) in enumerate(meshes):
@@ -235,7 +235,7 @@ class _MeshArm:
         Only the triangles facing the camera are drawn (about half of a closed mesh's),
         each shaded by how squarely it faces the light.
         """
-        poses = visual_poses(self.chain, q)
+        poses = self.drawing.visual_poses(q)
         rotations, shifts = poses[:, :3, :3], poses[:, :3, 3]
         owner = self.vertex_owner
         world = np.einsum("vij,vj->vi", rotations[owner], self.vertices) + shifts[owner]
@@ -250,12 +250,12 @@ class _MeshArm:
 
 
 class _Panel:
-    """The moving artists of one panel: per arm its links or meshes, joints, paths, frames."""
+    """The moving artists of one panel: per run its links or meshes, joints, paths, frames."""
 
     def __init__(
         self,
         axes: Any,
-        tracks: Sequence[ArmTrack],
+        tracks: Sequence[Track],
         title: str,
         meshes: dict[int, Sequence[tuple[Any, Any]] | None],
     ) -> None:
@@ -272,53 +272,69 @@ class _Panel:
         axes.tick_params(labelsize=6)
         axes.view_init(elev=20.0, azim=-60.0)
         self.length = 0.15 * half
-        self.artists: list[list[Any]] = []
+        self.artists: list[tuple[Any, Any, list[tuple[Any, list[Any]]]]] = []
+        """Per run: its links, its joints, and per target frame its path and frame lines."""
         self.meshes: list[_MeshArm | None] = []
         for track in tracks:
-            loaded = meshes[id(track.chain)]
-            self.meshes.append(None if loaded is None else _MeshArm(axes, track.chain, loaded))
-            d = track.desired_positions
-            axes.plot(d[:, 0], d[:, 1], d[:, 2], color=_rgb(DESIRED_PATH_COLOUR), lw=0.8, ls="--")
+            loaded = meshes[id(track.model)]
+            drawing = track.drawing
+            self.meshes.append(None if loaded is None else _MeshArm(axes, drawing, loaded))
             links = axes.plot([], [], [], color=_rgb(LINK_COLOUR), lw=3.0, animated=True)[0]
-            path = axes.plot([], [], [], color=_rgb(ACTUAL_PATH_COLOUR), lw=1.2, animated=True)[0]
-            frames = [
-                axes.plot([], [], [], color=colour, lw=lw, animated=True)[0]
-                for lw in (1.0, 2.0)
-                for colour in _AXES
-            ]
             joints = axes.scatter([], [], [], s=_JOINT_SIZE, depthshade=False, animated=True)
-            self.artists.append([links, path, joints, *frames])
+            targets = []
+            for path in track.paths:
+                d = path.desired_positions
+                axes.plot(
+                    d[:, 0], d[:, 1], d[:, 2], color=_rgb(DESIRED_PATH_COLOUR), lw=0.8, ls="--"
+                )
+                actual = axes.plot(
+                    [], [], [], color=_rgb(ACTUAL_PATH_COLOUR), lw=1.2, animated=True
+                )[0]
+                frames = [
+                    axes.plot([], [], [], color=colour, lw=lw, animated=True)[0]
+                    for lw in (1.0, 2.0)
+                    for colour in _AXES
+                ]
+                targets.append((actual, frames))
+            self.artists.append((links, joints, targets))
 
     def update(self, t: float) -> list[Any]:
         """Move every artist to time ``t`` [s]; return them, to be drawn."""
         moved = []
-        for track, mesh, (links, path, joints, *frames) in zip(
+        for track, mesh, (links, joints, targets) in zip(
             self.tracks, self.meshes, self.artists, strict=True
         ):
             k = track.index(t)
+            drawing = track.drawing
             points = track.points[k]
             if mesh is None:
-                links.set_data_3d(points[:, 0], points[:, 1], points[:, 2])
+                # One line through every link, NaN between them: matplotlib breaks it there.
+                ends = points[drawing.segments]
+                gaps = np.full((len(ends), 1, 3), np.nan)
+                polyline = np.concatenate([ends, gaps], axis=1).reshape(-1, 3)
+                links.set_data_3d(polyline[:, 0], polyline[:, 1], polyline[:, 2])
                 moved.append(links)
                 sizes = LIMIT_SIZES
             else:
                 moved.append(mesh.update(track.joint_positions[k]))
                 sizes = MESH_JOINT_SIZES
-            actual = track.actual_positions[: k + 1]
-            path.set_data_3d(actual[:, 0], actual[:, 1], actual[:, 2])
-            joint_points = points[1:-1]
+            joint_points = points[drawing.joint_points]
             joints._offsets3d = (joint_points[:, 0], joint_points[:, 1], joint_points[:, 2])
             joints.set_color(LIMIT_COLOURS[track.states[k]] / 255.0)
             joints.set_sizes(_JOINT_SIZE * sizes[track.states[k]] ** 2)
-            poses = (
-                (track.desired_positions[k], track.desired_rotations[k]),
-                (track.actual_positions[k], track.actual_rotations[k]),
-            )
-            for index, line in enumerate(frames):
-                origin, rotation = poses[index // 3]
-                tip = origin + self.length * rotation[:, index % 3]
-                line.set_data_3d([origin[0], tip[0]], [origin[1], tip[1]], [origin[2], tip[2]])
-            moved += [path, joints, *frames]
+            moved.append(joints)
+            for path, (actual, frames) in zip(track.paths, targets, strict=True):
+                so_far = path.actual_positions[: k + 1]
+                actual.set_data_3d(so_far[:, 0], so_far[:, 1], so_far[:, 2])
+                poses = (
+                    (path.desired_positions[k], path.desired_rotations[k]),
+                    (path.actual_positions[k], path.actual_rotations[k]),
+                )
+                for index, line in enumerate(frames):
+                    origin, rotation = poses[index // 3]
+                    tip = origin + self.length * rotation[:, index % 3]
+                    line.set_data_3d([origin[0], tip[0]], [origin[1], tip[1]], [origin[2], tip[2]])
+                moved += [actual, *frames]
         return moved
 
 
@@ -335,7 +351,7 @@ class Frames(Sequence[np.ndarray]):
 
     def __init__(
         self,
-        panels: Sequence[tuple[str, Sequence[ArmTrack]]],
+        panels: Sequence[tuple[str, Sequence[Track]]],
         times: FloatArray,
         width: int,
         height: int,
@@ -350,12 +366,12 @@ class Frames(Sequence[np.ndarray]):
             self._figure.add_subplot(1, len(panels), i + 1, projection="3d")
             for i in range(len(panels))
         ]
-        # Loaded once per chain: side by side panels of one arm share its meshes.
+        # Loaded once per model: side by side panels of one arm share its meshes.
         meshes: dict[int, Sequence[tuple[Any, Any]] | None] = {}
         for _, tracks in panels:
             for track in tracks:
-                if id(track.chain) not in meshes:
-                    meshes[id(track.chain)] = load_meshes(track.chain)
+                if id(track.model) not in meshes:
+                    meshes[id(track.model)] = load_meshes(track.model)
         self._panels = [
             _Panel(axes, tracks, title, meshes)
             for axes, (title, tracks) in zip(cells, panels, strict=True)
@@ -394,7 +410,7 @@ class Frames(Sequence[np.ndarray]):
 
 
 def render_frames(
-    panels: Sequence[tuple[str, Sequence[ArmTrack]]],
+    panels: Sequence[tuple[str, Sequence[Track]]],
     fps: float = DEFAULT_FPS,
     width: int = 640,
     height: int = 480,
@@ -403,7 +419,7 @@ def render_frames(
     """The frames of an animation, drawn as they are taken (:class:`Frames`), and their rate.
 
     Args:
-        panels: Per panel, its title and the arms drawn in it.
+        panels: Per panel, its title and the runs drawn in it.
         fps: Frames per second wanted; the frames are every k-th sample of the runs,
             so the rate returned is the runs' sample rate over k [1/s].
         width: Image width [px].
@@ -524,7 +540,7 @@ def _write_gif(frames: Sequence[np.ndarray], fps: float, out: Path) -> None:
 
 
 def animate(
-    panels: Sequence[tuple[str, Sequence[ArmTrack]]],
+    panels: Sequence[tuple[str, Sequence[Track]]],
     out: Path,
     fps: float = DEFAULT_FPS,
     width: int = 640,

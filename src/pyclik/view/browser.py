@@ -1,12 +1,13 @@
 """The 3-D view in the browser: ``pyclik view``, ``simulate --view``, ``ros controller --view``.
 
 A :class:`BrowserView` serves a three.js page with `viser <https://viser.studio>`_ (the
-``view`` extra) on a local port and draws, per arm: the links as cylinders and the joints
-as spheres along the joint frames of its model (:func:`pyclik.view.scene.skeleton`), each
-joint coloured by how close it is to a position limit (grey, orange near, red at it), the
-desired and actual tool frames, and the desired and actual tool paths so far. An arm read
-from a URDF with visual meshes is drawn with them instead of cylinders, each posed from
-pyclik's forward kinematics; its joints then show only near or at a limit. A time
+``view`` extra) on a local port and draws, per arm or kinematic tree: the links as
+cylinders and the joints as spheres along the joint frames of its model
+(:class:`pyclik.view.scene.Drawing`), each joint coloured by how close it is to a position
+limit (grey, orange near, red at it), and per target frame (an arm's tool, a tree's frame
+tasks) its desired and actual frames and paths so far. A model read from a URDF with
+visual meshes is drawn with them instead of cylinders, each posed from pyclik's forward
+kinematics; its joints then show only near or at a limit. A time
 slider and a play checkbox replay a finished run; while a control loop runs, the view
 follows it live until the slider is moved.
 
@@ -17,8 +18,9 @@ and loads URDF meshes through yourdfpy.
 
 Drawing never runs in the control loop's thread: :meth:`BrowserView.publish` only stores
 the latest sample (a reference assignment); a daemon thread takes it at
-:data:`DEFAULT_FPS`, computes the arms' joint frames, keeps the history for the slider and
-sends the scene updates.
+:data:`DEFAULT_FPS`, computes the models' joint frames, keeps the history for the slider
+and sends the scene updates. A sample is an arm's :data:`Sample` or a tree's
+:data:`TreeSample`.
 """
 
 from __future__ import annotations
@@ -29,13 +31,12 @@ import signal
 import threading
 import time
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from pyclik.errors import InvalidInputError, PyclikError
 from pyclik.robot.chain import SerialChain
-from pyclik.robot.kinematics import forward_kinematics_kernel
 from pyclik.sim.simulation import SimulationResult
 from pyclik.typing import FloatArray
 from pyclik.view import DEFAULT_PORT
@@ -48,10 +49,13 @@ from pyclik.view.scene import (
     LINK_COLOUR,
     MESH_JOINT_SIZES,
     ArmTrack,
+    Drawing,
+    FramePath,
+    Track,
+    TreeModel,
+    TreeTrack,
     bounds,
-    limit_states,
     load_meshes,
-    skeleton,
 )
 
 START_TIMEOUT = 60.0
@@ -85,6 +89,15 @@ INSTALL_HINT = "pip install 'pyclik[view]'"
 
 Sample = tuple[FloatArray, FloatArray | None, FloatArray | None]
 """One arm's live sample: ``(q [rad], p_d [m] or None, R_d or None)``."""
+
+TreeSample = tuple[FloatArray, Mapping[str, FloatArray | None]]
+"""One tree's live sample: ``(q, desired)``, ``q`` its configuration (n_q,) [rad or m] and
+``desired`` the desired pose (4, 4) [m] of each frame task by name (its
+:attr:`~pyclik.view.scene.FrameGoal.task`), or None for none: a frame task's in the world,
+a relative task's frame B's in frame A (the task's target). A task left out has none."""
+
+Model = SerialChain | TreeModel
+"""What a view draws: an arm or a tree."""
 
 
 def check_render_scale(scale: float | None) -> float | None:
@@ -221,48 +234,91 @@ class _Path:
 
 
 class _Recording:
-    """A live arm's samples, appended by the drawing thread, as a growing :class:`ArmTrack`."""
+    """A live model's samples, appended by the drawing thread, as a growing track."""
 
-    def __init__(self, name: str, chain: SerialChain) -> None:
+    def __init__(self, name: str, model: Model) -> None:
         self.name = name
-        self.chain = chain
+        self.model = model
+        self.drawing = Drawing(model)
         self.count = 0
-        n = chain.dof
+        goals = len(self.drawing.goal_names)
         size = 1024
+        q = model.dof if isinstance(model, SerialChain) else model.tree.n_q
+        points = self.drawing.points(np.zeros(q)).shape[0]
         self._arrays: dict[str, np.ndarray] = {
             "time": np.empty(size),
-            "joint_positions": np.empty((size, n)),
-            "points": np.empty((size, n + 2, 3)),
-            "states": np.empty((size, n), dtype=np.int8),
-            "desired_positions": np.empty((size, 3)),
-            "desired_rotations": np.empty((size, 3, 3)),
-            "actual_positions": np.empty((size, 3)),
-            "actual_rotations": np.empty((size, 3, 3)),
+            "joint_positions": np.empty((size, q)),
+            "points": np.empty((size, points, 3)),
+            "states": np.empty((size, len(self.drawing.joint_points)), dtype=np.int8),
+            "desired": np.empty((size, goals, 4, 4)),
+            "actual": np.empty((size, goals, 4, 4)),
         }
 
-    def append(self, t: float, sample: Sample) -> None:
-        q, desired_position, desired_rotation = sample
+    def append(self, t: float, sample: Sample | TreeSample) -> None:
+        q, desired = _desired_poses(self.model, sample)
         if self.count == self._arrays["time"].shape[0]:
             self._arrays = {
                 key: np.concatenate([array, np.empty_like(array)])
                 for key, array in self._arrays.items()
             }
-        chain, k, a = self.chain, self.count, self._arrays
-        _, tool = forward_kinematics_kernel(chain.placements, chain.kernel_axes, chain.tool, q)
+        k, a = self.count, self._arrays
+        points, states, world, actual = self.drawing.sample(q, desired)
         a["time"][k] = t
         a["joint_positions"][k] = q
-        a["points"][k] = skeleton(chain, q)
-        a["states"][k] = limit_states(chain.lower, chain.upper, q)
-        a["desired_positions"][k] = np.nan if desired_position is None else desired_position
-        a["desired_rotations"][k] = np.nan if desired_rotation is None else desired_rotation
-        a["actual_positions"][k] = tool[:3, 3]
-        a["actual_rotations"][k] = tool[:3, :3]
+        a["points"][k] = points
+        a["states"][k] = states
+        a["desired"][k] = world
+        a["actual"][k] = actual
         self.count += 1
 
-    def track(self) -> ArmTrack:
+    def track(self) -> Track:
         """The samples so far (views, not copies)."""
-        n = self.count
-        return ArmTrack(self.name, self.chain, **{k: a[:n] for k, a in self._arrays.items()})
+        a = {key: array[: self.count] for key, array in self._arrays.items()}
+        desired, actual = a["desired"], a["actual"]
+        if isinstance(self.model, SerialChain):
+            return ArmTrack(
+                self.name,
+                self.model,
+                a["time"],
+                a["joint_positions"],
+                a["points"],
+                a["states"],
+                desired[:, 0, :3, 3],
+                desired[:, 0, :3, :3],
+                actual[:, 0, :3, 3],
+                actual[:, 0, :3, :3],
+            )
+        paths = tuple(
+            FramePath(
+                name,
+                desired[:, g, :3, 3],
+                desired[:, g, :3, :3],
+                actual[:, g, :3, 3],
+                actual[:, g, :3, :3],
+            )
+            for g, name in enumerate(self.drawing.goal_names)
+        )
+        return TreeTrack(
+            self.name, self.model, a["time"], a["joint_positions"], a["points"], a["states"], paths
+        )
+
+
+def _desired_poses(model: Model, sample: Sample | TreeSample) -> tuple[FloatArray, FloatArray]:
+    """A live sample's ``q`` and its target frames' desired poses, (G, 4, 4), NaN for none."""
+    if isinstance(model, SerialChain):
+        q, position, rotation = cast(Sample, sample)
+        desired = np.full((1, 4, 4), np.nan)
+        if position is not None and rotation is not None:
+            desired[0, :3, :3], desired[0, :3, 3] = rotation, position
+            desired[0, 3] = (0.0, 0.0, 0.0, 1.0)
+        return q, desired
+    q, wanted = cast(TreeSample, sample)
+    desired = np.full((len(model.goals), 4, 4), np.nan)
+    for g, goal in enumerate(model.goals):
+        pose = wanted.get(goal.task)
+        if pose is not None:
+            desired[g] = pose
+    return q, desired
 
 
 class _MeshNodes:
@@ -294,36 +350,36 @@ class _MeshNodes:
                     **pose,
                 )
 
-    def draw(self, chain: SerialChain, q: FloatArray) -> None:
-        """Pose every mesh for joint positions ``q`` [rad]."""
-        frames, _ = forward_kinematics_kernel(chain.placements, chain.kernel_axes, chain.tool, q)
+    def draw(self, drawing: Drawing, q: FloatArray) -> None:
+        """Pose every mesh for joint positions ``q`` [rad or m]."""
+        frames = drawing.frames(q)
         for frame, handle in self.frames.items():
             if frame >= 0:
                 handle.position = frames[frame][:3, 3]
                 handle.wxyz = _wxyz(frames[frame][:3, :3])
 
 
-class _ArmNodes:
-    """The scene nodes of one arm, updated in place each frame."""
+class _ModelNodes:
+    """The scene nodes of one arm or tree, updated in place each frame."""
 
-    def __init__(self, server: Any, name: str, chain: SerialChain) -> None:
+    def __init__(self, server: Any, name: str, model: Model) -> None:
         import trimesh
 
         prefix = f"/arms/{name}"
-        meshes = load_meshes(chain)
+        drawing = Drawing(model)
+        meshes = load_meshes(model)
         self.meshes = None if meshes is None else _MeshNodes(server, prefix, meshes)
         self.joint_sizes = LIMIT_SIZES if meshes is None else MESH_JOINT_SIZES
-        radius = LINK_RADIUS_FRACTION * max(chain.reach, 0.1)
+        radius = LINK_RADIUS_FRACTION * max(drawing.reach, 0.1)
         self.radius = radius
         cylinder = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=10)
         sphere = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
-        links = chain.dof + 1
-        identity = np.tile([1.0, 0.0, 0.0, 0.0], (links, 1))
+        links, joints = len(drawing.segments), len(drawing.joint_points)
         self.links = server.scene.add_batched_meshes_simple(
             f"{prefix}/links",
             cylinder.vertices,
             cylinder.faces,
-            batched_wxyzs=identity,
+            batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (links, 1)),
             batched_positions=np.zeros((links, 3)),
             batched_scales=np.zeros((links, 3)),
             batched_colors=LINK_COLOUR,
@@ -334,31 +390,46 @@ class _ArmNodes:
             f"{prefix}/joints",
             sphere.vertices,
             sphere.faces,
-            batched_wxyzs=identity[:-1],
-            batched_positions=np.zeros((chain.dof, 3)),
-            batched_scales=np.zeros(chain.dof),
-            batched_colors=np.repeat(LIMIT_COLOURS[:1], chain.dof, axis=0),
+            batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (joints, 1)),
+            batched_positions=np.zeros((joints, 3)),
+            batched_scales=np.zeros(joints),
+            batched_colors=np.repeat(LIMIT_COLOURS[:1], joints, axis=0),
             lod="off",
         )
         length = 4.0 * radius
-        self.desired = server.scene.add_frame(
-            f"{prefix}/desired_tool",
-            axes_length=1.4 * length,
-            axes_radius=0.08 * length,
-            origin_color=DESIRED_PATH_COLOUR,
-            visible=False,
-        )
-        self.actual = server.scene.add_frame(
-            f"{prefix}/actual_tool",
-            axes_length=length,
-            axes_radius=0.12 * length,
-            origin_color=ACTUAL_PATH_COLOUR,
-            visible=False,
-        )
-        self.paths = (
-            _Path(server, f"{prefix}/desired_path", DESIRED_PATH_COLOUR, 0.4 * radius),
-            _Path(server, f"{prefix}/actual_path", ACTUAL_PATH_COLOUR, 0.4 * radius),
-        )
+        self.desired: list[Any] = []
+        """Per target frame, its desired frame's node."""
+        self.actual: list[Any] = []
+        """Per target frame, its actual frame's node."""
+        self.paths: list[tuple[_Path, _Path]] = []
+        """Per target frame, its desired and actual paths."""
+        for goal in drawing.goal_names:
+            self.desired.append(
+                server.scene.add_frame(
+                    f"{prefix}/{goal}/desired",
+                    axes_length=1.4 * length,
+                    axes_radius=0.08 * length,
+                    origin_color=DESIRED_PATH_COLOUR,
+                    visible=False,
+                )
+            )
+            self.actual.append(
+                server.scene.add_frame(
+                    f"{prefix}/{goal}/actual",
+                    axes_length=length,
+                    axes_radius=0.12 * length,
+                    origin_color=ACTUAL_PATH_COLOUR,
+                    visible=False,
+                )
+            )
+            self.paths.append(
+                (
+                    _Path(
+                        server, f"{prefix}/{goal}/desired_path", DESIRED_PATH_COLOUR, 0.4 * radius
+                    ),
+                    _Path(server, f"{prefix}/{goal}/actual_path", ACTUAL_PATH_COLOUR, 0.4 * radius),
+                )
+            )
         self._states = b""
         self._drawn = -1
 
@@ -366,13 +437,14 @@ class _ArmNodes:
         """Draw the next sample even if its index is the one drawn last (a new track)."""
         self._drawn = -1
 
-    def draw(self, track: ArmTrack, k: int) -> bool:
+    def draw(self, track: Track, k: int) -> bool:
         """Show sample ``k`` of ``track``; return whether anything changed."""
         if k == self._drawn:
             return False
         self._drawn = k
+        drawing = track.drawing
         points = track.points[k]
-        starts, ends = points[:-1], points[1:]
+        starts, ends = points[drawing.segments[:, 0]], points[drawing.segments[:, 1]]
         offsets = ends - starts
         lengths = np.linalg.norm(offsets, axis=1)
         directions = offsets / np.where(lengths > 0.0, lengths, 1.0)[:, None]
@@ -381,35 +453,39 @@ class _ArmNodes:
         self.links.batched_positions = (starts + ends) / 2.0
         self.links.batched_wxyzs = _z_to(directions)
         self.links.batched_scales = scales
-        self.joints.batched_positions = points[1:-1]
+        self.joints.batched_positions = points[drawing.joint_points]
         if self.meshes is not None:
-            self.meshes.draw(track.chain, track.joint_positions[k])
+            self.meshes.draw(drawing, track.joint_positions[k])
         states = track.states[k]
         if states.tobytes() != self._states:
             self._states = states.tobytes()
             self.joints.batched_scales = 1.6 * self.radius * self.joint_sizes[states]
             self.joints.batched_colors = LIMIT_COLOURS[states]
-        if not self.actual.visible:
-            self.actual.visible = True
-        self.actual.position = track.actual_positions[k]
-        self.actual.wxyz = _wxyz(track.actual_rotations[k])
-        desired = track.desired_positions[k]
-        visible = bool(np.all(np.isfinite(desired)))
-        if self.desired.visible != visible:
-            self.desired.visible = visible
-        if visible:
-            self.desired.position = desired
-            self.desired.wxyz = _wxyz(track.desired_rotations[k])
-        self.paths[0].draw(track.desired_positions, k)
-        self.paths[1].draw(track.actual_positions, k)
+        for path, desired, actual, lines in zip(
+            track.paths, self.desired, self.actual, self.paths, strict=True
+        ):
+            if not actual.visible:
+                actual.visible = True
+            actual.position = path.actual_positions[k]
+            actual.wxyz = _wxyz(path.actual_rotations[k])
+            position = path.desired_positions[k]
+            visible = bool(np.all(np.isfinite(position)))
+            if desired.visible != visible:
+                desired.visible = visible
+            if visible:
+                desired.position = position
+                desired.wxyz = _wxyz(path.desired_rotations[k])
+            lines[0].draw(path.desired_positions, k)
+            lines[1].draw(path.actual_positions, k)
         return True
 
 
 class BrowserView:
-    """A viser server drawing arms: a replay of finished runs, or a control loop live.
+    """A viser server drawing arms and trees: a replay of finished runs, or a control loop live.
 
     Args:
-        chains: The arms to draw, by name (a run's label or a controller's arm).
+        models: The arms (:class:`SerialChain`) and trees (:class:`TreeModel`) to draw, by
+            name (a run's label or a controller's arm).
         host: Address to serve on; the default serves this computer only.
         port: TCP port; 0 picks a free one (see :attr:`port`).
         fps: Scene updates per second [1/s].
@@ -426,7 +502,7 @@ class BrowserView:
 
     def __init__(
         self,
-        chains: Mapping[str, SerialChain],
+        models: Mapping[str, Model],
         *,
         host: str = "127.0.0.1",
         port: int = DEFAULT_PORT,
@@ -458,12 +534,12 @@ class BrowserView:
         self.server.scene.add_light_hemisphere(
             "/light", sky_color=(255, 255, 255), ground_color=(160, 160, 170), intensity=1.5
         )
-        self.chains = dict(chains)
-        self._nodes = {name: _ArmNodes(self.server, name, c) for name, c in chains.items()}
-        self._recordings = {name: _Recording(name, c) for name, c in chains.items()}
-        self._tracks: dict[str, ArmTrack] = {}
-        self._latest: tuple[float, Mapping[str, Sample]] | None = None
-        self._taken: tuple[float, Mapping[str, Sample]] | None = None
+        self.models = dict(models)
+        self._nodes = {name: _ModelNodes(self.server, name, m) for name, m in models.items()}
+        self._recordings = {name: _Recording(name, m) for name, m in models.items()}
+        self._tracks: dict[str, Track] = {}
+        self._latest: tuple[float, Mapping[str, Sample | TreeSample]] | None = None
+        self._taken: tuple[float, Mapping[str, Sample | TreeSample]] | None = None
         self._taking = threading.Lock()
         """Held while a live sample is taken into the tracks, so :meth:`show` cannot interleave."""
         self._period = 1.0 / fps
@@ -494,7 +570,7 @@ class BrowserView:
         query = "" if self.render_scale is None else f"?fixedDpr={self.render_scale:g}"
         return f"http://{self.host}:{self.port}/{query}"
 
-    def show(self, tracks: Sequence[ArmTrack]) -> None:
+    def show(self, tracks: Sequence[Track]) -> None:
         """Replay finished runs: the slider spans their time, play runs it at real speed.
 
         Samples of a live run published before are dropped: the finished run replaces them.
@@ -514,14 +590,16 @@ class BrowserView:
         self._look_at(tracks)
         self._draw(0.0)
 
-    def publish(self, t: float, samples: Mapping[str, Sample]) -> None:
+    def publish(self, t: float, samples: Mapping[str, Sample | TreeSample]) -> None:
         """Hand the latest sample of a live run to the drawing thread; returns at once.
 
         Called from the control loop: it stores a reference and nothing else.
 
         Args:
             t: Time of the sample [s].
-            samples: Per arm, its joint positions and its desired tool pose (or None).
+            samples: Per model, by name: an arm's joint positions and its desired tool
+                pose or None (:data:`Sample`); a tree's configuration and its frame tasks'
+                desired poses (:data:`TreeSample`).
         """
         self._latest = (t, samples)
 
@@ -562,7 +640,7 @@ class BrowserView:
             self.follow.value = False
             self._time = float(self.time_slider.value)
 
-    def _look_at(self, tracks: Sequence[ArmTrack]) -> None:
+    def _look_at(self, tracks: Sequence[Track]) -> None:
         centre, half = bounds(tracks)
         # The floor's grid is shaded per pixel each frame: in software WebGL one as wide as
         # the page's view costs a quarter of the frame, so it spans the arms' reach only.
@@ -665,7 +743,7 @@ class LiveView:
     interpreter lock, which a thread of the same process would.
 
     Args:
-        chains: The arms, by name, in the order of the samples.
+        models: The arms and trees, by name, in the order of the samples.
         host: Address to serve on.
         port: TCP port; 0 picks a free one.
         fps: Scene updates per second [1/s].
@@ -679,7 +757,7 @@ class LiveView:
 
     def __init__(
         self,
-        chains: Mapping[str, SerialChain],
+        models: Mapping[str, Model],
         *,
         host: str = "127.0.0.1",
         port: int = DEFAULT_PORT,
@@ -693,8 +771,8 @@ class LiveView:
         check_render_scale(render_scale)
         check_address(host, port)
         import_viser()
-        self.chains = dict(chains)
-        self._layout = _layout(self.chains)
+        self.models = dict(models)
+        self._layout = _layout(self.models)
         size = self._layout[-1]
         self._memory = shared_memory.SharedMemory(create=True, size=8 * size)
         self._buffer: FloatArray = np.ndarray((size,), dtype=np.float64, buffer=self._memory.buf)
@@ -707,7 +785,7 @@ class LiveView:
         self._process = context.Process(
             target=_serve_live,
             args=(
-                self.chains,
+                self.models,
                 (host, port, fps, title, render_scale),
                 self._memory.name,
                 receiver,
@@ -754,30 +832,34 @@ class LiveView:
             return f"error: its process ended (exit code {self._process.exitcode})"
         return reply
 
-    def publish(self, t: float, samples: Mapping[str, Sample]) -> None:
+    def publish(self, t: float, samples: Mapping[str, Sample | TreeSample]) -> None:
         """Write the latest sample for the view's process; returns at once.
 
         Args:
             t: Time of the sample [s].
-            samples: Per arm, its joint positions and its desired tool pose (or None).
+            samples: Per model, by name, in the order of :attr:`models`: an arm's
+                :data:`Sample`, a tree's :data:`TreeSample`.
         """
         buffer = self._buffer
         buffer[0] += 1.0  # odd: a write is under way
         buffer[1] = t
         offsets = self._layout
-        for index, (name, (q, position, rotation)) in enumerate(samples.items()):
+        for index, (name, sample) in enumerate(samples.items()):
+            model = self.models[name]
             start = offsets[index]
-            n = self.chains[name].dof
+            q, desired = _desired_poses(model, sample)
+            n = q.shape[0]
             buffer[start : start + n] = q
-            if position is None or rotation is None:
-                buffer[start + n] = 0.0
-            else:
-                buffer[start + n] = 1.0
-                buffer[start + n + 1 : start + n + 4] = position
-                buffer[start + n + 4 : start + n + 13] = rotation.reshape(9)
+            for g, pose in enumerate(desired):
+                at = start + n + 13 * g
+                known = bool(np.isfinite(pose[0, 0]))
+                buffer[at] = 1.0 if known else 0.0
+                if known:
+                    buffer[at + 1 : at + 4] = pose[:3, 3]
+                    buffer[at + 4 : at + 13] = pose[:3, :3].reshape(9)
         buffer[0] += 1.0
 
-    def show(self, tracks: Sequence[ArmTrack]) -> None:
+    def show(self, tracks: Sequence[Track]) -> None:
         """Replace the live samples by finished runs, for the slider (:meth:`BrowserView.show`).
 
         The tracks are sent to the view's process whole (a pipe); it shows them at its next
@@ -843,19 +925,43 @@ class LiveRun:
             self.view.publish(float(t), {self.name: sample})
 
 
-def _layout(chains: Mapping[str, SerialChain]) -> list[int]:
-    """Offsets of each arm's sample in the shared array, then its size.
+def _layout(models: Mapping[str, Model]) -> list[int]:
+    """Offsets of each model's sample in the shared array, then its size.
 
-    ``[sequence, t]``, then per arm ``q (n), has_desired, p_d (3), R_d (9)``.
+    ``[sequence, t]``, then per model ``q (n_q)`` and per target frame (an arm's tool, a
+    tree's frame tasks) ``has_desired, p_d (3), R_d (9)``.
     """
     offsets = [2]
-    for chain in chains.values():
-        offsets.append(offsets[-1] + chain.dof + 13)
+    for model in models.values():
+        drawing = Drawing(model)
+        size = model.dof if isinstance(model, SerialChain) else model.tree.n_q
+        offsets.append(offsets[-1] + size + 13 * len(drawing.goal_names))
     return offsets
 
 
+def _read_sample(values: FloatArray, model: Model) -> Sample | TreeSample:
+    """The sample of ``model`` that :meth:`LiveView.publish` wrote into ``values``."""
+    n = model.tree.n_q if isinstance(model, TreeModel) else model.dof
+    q = values[:n]
+    poses: list[FloatArray | None] = []
+    goals = (len(values) - n) // 13
+    for g in range(goals):
+        at = n + 13 * g
+        if values[at]:
+            pose = np.eye(4)
+            pose[:3, 3] = values[at + 1 : at + 4]
+            pose[:3, :3] = values[at + 4 : at + 13].reshape(3, 3)
+            poses.append(pose)
+        else:
+            poses.append(None)
+    if isinstance(model, TreeModel):
+        return q, {goal.task: wanted for goal, wanted in zip(model.goals, poses, strict=True)}
+    (tool,) = poses
+    return (q, None, None) if tool is None else (q, tool[:3, 3], tool[:3, :3])
+
+
 def _serve_live(
-    chains: dict[str, SerialChain],
+    models: dict[str, Model],
     serve: tuple[str, int, float, str, float | None],
     memory_name: str,
     commands: Any,
@@ -871,7 +977,7 @@ def _serve_live(
     host, port, fps, title, render_scale = serve
     try:
         view = BrowserView(
-            chains, host=host, port=port, fps=fps, title=title, render_scale=render_scale
+            models, host=host, port=port, fps=fps, title=title, render_scale=render_scale
         )
     # Whatever stops the view from starting is the parent's one line, not this process's
     # traceback: viser and its sockets raise what they raise.
@@ -879,7 +985,7 @@ def _serve_live(
         replies.send(f"error: {exc}" if isinstance(exc, PyclikError) else f"error: {exc!r}")
         return
     memory = shared_memory.SharedMemory(name=memory_name)
-    offsets = _layout(chains)
+    offsets = _layout(models)
     shared: FloatArray = np.ndarray((offsets[-1],), dtype=np.float64, buffer=memory.buf)
     replies.send(view.url)
     seen = 0.0
@@ -896,16 +1002,10 @@ def _serve_live(
             if copy[0] == seen or copy[0] % 2.0 or shared[0] != copy[0]:
                 continue  # nothing new, or a write was under way: the next read will do
             seen = copy[0]
-            samples: dict[str, Sample] = {}
-            for index, (name, chain) in enumerate(chains.items()):
-                start, n = offsets[index], chain.dof
-                q = copy[start : start + n]
-                if copy[start + n]:
-                    position = copy[start + n + 1 : start + n + 4]
-                    rotation = copy[start + n + 4 : start + n + 13].reshape(3, 3)
-                    samples[name] = (q, position, rotation)
-                else:
-                    samples[name] = (q, None, None)
+            samples = {
+                name: _read_sample(copy[offsets[index] : offsets[index + 1]], model)
+                for index, (name, model) in enumerate(models.items())
+            }
             view.publish(float(copy[1]), samples)
     except PyclikError as exc:
         replies.send(f"error: {exc}")

@@ -250,27 +250,27 @@ def _tree_points(joint_poses: FloatArray, frame_poses: FloatArray) -> FloatArray
 
 
 def load_meshes(
-    chain: SerialChain | TreeModel,
+    model: SerialChain | TreeModel,
 ) -> list[tuple[LinkVisual, trimesh.Trimesh]] | None:
-    """The chain's visual meshes, scaled as the URDF says; None if it has none to draw.
+    """The model's visual meshes, scaled as the URDF says; None if it has none to draw.
 
     A mesh file that is missing or that trimesh cannot read gives a warning naming it and
-    None: the arm is then drawn as links, not as a part of its meshes. So does a missing
+    None: the model is then drawn as links, not as a part of its meshes. So does a missing
     trimesh (the ``view`` extra's; ``pyclik animate`` runs without it).
     """
-    if not chain.visuals:
+    if not model.visuals:
         return None
     try:
         import trimesh
     except ImportError:
         warnings.warn(
-            f"view: {chain.name}: cannot draw its meshes without trimesh "
+            f"view: {model.name}: cannot draw its meshes without trimesh "
             "(pip install 'pyclik[view]'); drawing the arm as links",
             stacklevel=2,
         )
         return None
     loaded = []
-    for visual in chain.visuals:
+    for visual in model.visuals:
         problem = "" if visual.found else "no such file"
         mesh = None
         if visual.found:
@@ -281,7 +281,7 @@ def load_meshes(
                 problem = f"{type(exc).__name__}: {exc}"
         if mesh is None or not isinstance(mesh, trimesh.Trimesh) or not len(mesh.faces):
             warnings.warn(
-                f"view: {chain.name}: cannot draw the mesh {visual.mesh} of link "
+                f"view: {model.name}: cannot draw the mesh {visual.mesh} of link "
                 f"{visual.link!r} ({problem or 'no triangles in it'}); drawing the arm as links",
                 stacklevel=2,
             )

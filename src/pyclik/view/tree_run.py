@@ -110,7 +110,7 @@ def model_from_file(path: Path) -> TreeModel:
     from pyclik.files import read_yaml
 
     data = read_yaml(path)
-    if not is_tree_simulation(data):
+    if not isinstance(data, dict) or not is_tree_simulation(data):
         raise ConfigError(
             f"{path}: expected a simulation file of tasks on a tree (with tasks:), got none"
         )
