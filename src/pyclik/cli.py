@@ -23,10 +23,11 @@ from pyclik.errors import PyclikError
 from pyclik.output import check_file, check_folder, describe, replace_file, replace_folder
 
 if TYPE_CHECKING:
-    from pyclik.config import SimulationSetup
+    from pyclik.config import SimulationSetup, TreeSimulationSetup
+    from pyclik.robot.chain import SerialChain
     from pyclik.sim.stream import StreamedRun
     from pyclik.view.browser import LiveRun
-    from pyclik.view.scene import Track
+    from pyclik.view.scene import Track, TreeModel
 
 # The handlers import what they use, so that ``pyclik --help`` loads neither numpy's
 # kernels nor numba nor matplotlib.
@@ -294,7 +295,7 @@ def _simulate(args: argparse.Namespace) -> int:
     setup = build_simulation(data, source)
     _say_margin(setup)
     # The run's own checks (pyclik.sim.checks) warn before it starts, as from Python.
-    with _simulation_view(setup, args) as live:
+    with _simulation_view(setup.label, setup.controller.chain, args) as live:
         started = time.perf_counter()
         with replace_folder(out) as staging:
             run = _run(setup, staging / "timeseries.csv", live)
@@ -369,8 +370,6 @@ SINGLE_ARM_FLAGS = (
     "start",
     "timing",
     "orientation_feedback",
-    "view",
-    "pace",
 )
 """The flags of ``pyclik simulate`` that only a single arm's file takes."""
 
@@ -382,9 +381,6 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
     levels) and ``metrics.json``; exits 1 for a run that diverged.
     """
     from pyclik.config import build_tree_simulation
-    from pyclik.plotting import plot_stack_run
-    from pyclik.sim.stack_run import simulate_stack_to_csv
-    from pyclik.sim.verdict import Verdict
 
     for name in SINGLE_ARM_FLAGS:
         if getattr(args, name) not in (None, False):
@@ -399,9 +395,39 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
             if not isinstance(merged, dict):
                 raise PyclikError(f"{source}: {section}: expected a mapping, got {merged!r}")
             data[section] = {**merged, key: value}
+    if args.pace is not None and not args.view:
+        raise PyclikError("--pace: has no effect without --view")
     out = Path(args.out)
     check_folder(out)
+    if args.view:
+        _check_view_address(args)
     setup = build_tree_simulation(data, source)
+    model = None
+    if args.view:
+        from pyclik.view.tree_run import tree_model, urdf_of
+
+        model = tree_model(setup.stack, urdf_of(data, source))
+    with _simulation_view(setup.label, model, args) as live:
+        return _run_tree(args, data, source, setup, out, (live, model))
+
+
+def _run_tree(
+    args: argparse.Namespace,
+    data: dict[str, Any],
+    source: str,
+    setup: TreeSimulationSetup,
+    out: Path,
+    view: tuple[LiveRun | None, TreeModel | None],
+) -> int:
+    """The run of :func:`_simulate_tree`, its files and its report.
+
+    ``view`` is the live view the run streams to and replays in, and the tree it draws.
+    """
+    from pyclik.plotting import plot_stack_run
+    from pyclik.sim.stack_run import CHUNK_STEPS, simulate_stack_to_csv
+    from pyclik.sim.verdict import Verdict
+
+    live, model = view
     started = time.perf_counter()
     with replace_folder(out) as staging:
         run = simulate_stack_to_csv(
@@ -413,7 +439,9 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
             rate_hz=setup.rate_hz,
             duration=setup.time,
             label=setup.label,
-            progress=_ProgressBar("simulate", "steps"),
+            chunk_steps=CHUNK_STEPS if live is None else live.chunk_steps(setup.rate_hz),
+            progress=None if live is not None else _ProgressBar("simulate", "steps"),
+            on_chunk=live,
         )
         elapsed = time.perf_counter() - started
         verdict = run.verdict
@@ -451,28 +479,34 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
     )
     print(f"Verdict: {verdict.verdict}" + "".join(f"\n  {r}" for r in verdict.reasons))
     print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
+    if live is not None and model is not None:
+        from pyclik.view.tree_run import stack_run_track
+
+        _replay(live, stack_run_track(model, run))
     return 1 if verdict.verdict is Verdict.DIVERGED and not args.keep_going else 0
 
 
 @contextmanager
-def _simulation_view(setup: SimulationSetup, args: argparse.Namespace) -> Iterator[LiveRun | None]:
-    """With ``--view``, a live view of the run (its own process), closed at the end."""
-    if not args.view:
+def _simulation_view(
+    label: str, model: SerialChain | TreeModel | None, args: argparse.Namespace
+) -> Iterator[LiveRun | None]:
+    """With ``--view``, a live view of the run of ``model`` (its own process), closed at the end."""
+    if not args.view or model is None:
         yield None
         return
     from pyclik.view.browser import LiveRun, LiveView
 
     view = LiveView(
-        {setup.label: setup.controller.chain},
+        {label: model},
         host=args.host,
         port=args.port,
-        title=f"pyclik simulate: {setup.label}",
+        title=f"pyclik simulate: {label}",
         render_scale=args.render_scale,
     )
     try:
         # Inside: on a closed pipe this print raises, and the view must still be closed.
         print(f"View at {view.url}, live as the run is computed", flush=True)
-        yield LiveRun(view, setup.label, real_time=args.pace != "computed")
+        yield LiveRun(view, label, real_time=args.pace != "computed")
     finally:
         summary = view.close()
         if view.failure is None:
@@ -486,7 +520,12 @@ def _replay_finished(live: LiveRun, setup: SimulationSetup, run: StreamedRun) ->
     """Hand the whole run to the view for the slider; serve it until Ctrl-C or its end."""
     from pyclik.view.scene import ArmTrack
 
-    live.view.show([ArmTrack.from_run(setup.controller.chain, run.preview)])
+    _replay(live, ArmTrack.from_run(setup.controller.chain, run.preview))
+
+
+def _replay(live: LiveRun, track: Track) -> None:
+    """Hand a finished run to the view for the slider; serve it until Ctrl-C or its end."""
+    live.view.show([track])
     print(f"Replay of the run at {live.view.url} (Ctrl-C to stop)", flush=True)
     while live.view.alive:
         time.sleep(0.5)

@@ -662,6 +662,7 @@ def simulate_stack_to_csv(
     label: str = "run",
     chunk_steps: int = CHUNK_STEPS,
     progress: Callable[[int, int], None] | None = None,
+    on_chunk: Callable[[StackSeries], None] | None = None,
 ) -> StackRun:
     """:func:`simulate_stack`, its CSV written chunk by chunk to ``path``.
 
@@ -681,6 +682,8 @@ def simulate_stack_to_csv(
         label: The run's name.
         chunk_steps: Steps per chunk, >= 1.
         progress: Called with (steps done, steps in all) after each chunk.
+        on_chunk: Called with each chunk's samples once they are written (the live view
+            of ``pyclik simulate --view``).
 
     Raises:
         InvalidInputError: As :func:`simulate_stack`.
@@ -695,6 +698,8 @@ def simulate_stack_to_csv(
         first = 0
         for part, part_summary in run.chunks():
             write_csv_rows(handle, part.csv_rows())
+            if on_chunk is not None:
+                on_chunk(part)
             summary = part_summary if summary is None else summary.merge(part_summary)
             kept.append(part.rows(slice((-first) % stride, None, stride)))
             first += part.time.shape[0]

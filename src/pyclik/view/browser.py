@@ -31,7 +31,7 @@ import signal
 import threading
 import time
 from collections.abc import Mapping, Sequence
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -56,7 +56,11 @@ from pyclik.view.scene import (
     TreeTrack,
     bounds,
     load_meshes,
+    pose_matrices,
 )
+
+if TYPE_CHECKING:
+    from pyclik.sim.stack_run import StackSeries
 
 START_TIMEOUT = 60.0
 """Seconds a :class:`LiveView` waits for its process to serve (it imports viser and numba's
@@ -891,14 +895,16 @@ class LiveView:
 class LiveRun:
     """Streams a simulated run into a :class:`LiveView` as it is computed.
 
-    ``pyclik simulate --view`` hands it each computed chunk of the run
-    (:func:`pyclik.sim.stream.simulate_to_csv`'s ``on_chunk``); it publishes every sample,
-    either at real time (waiting until the wall clock, counted from the first sample,
-    reaches the sample's time) or as soon as it is computed.
+    ``pyclik simulate --view`` hands it each computed chunk of the run: an arm's
+    (:func:`pyclik.sim.stream.simulate_to_csv`'s ``on_chunk``) or a tree's
+    (:func:`pyclik.sim.stack_run.simulate_stack_to_csv`'s, whose frame tasks' desired
+    poses come from its pose columns); it publishes every sample, either at real time
+    (waiting until the wall clock, counted from the first sample, reaches the sample's
+    time) or as soon as it is computed.
 
     Args:
         view: The view to publish to.
-        name: The run's arm in the view.
+        name: The run's arm or tree in the view.
         real_time: Pace the samples at real time; else publish them as they come.
     """
 
@@ -911,9 +917,10 @@ class LiveRun:
         """Steps of a chunk computed between two publications: one frame's worth."""
         return max(1, round(rate_hz / DEFAULT_FPS))
 
-    def __call__(self, part: SimulationResult) -> None:
+    def __call__(self, part: SimulationResult | StackSeries) -> None:
         """Publish the samples of ``part``, a chunk of the run."""
-        for k, t in enumerate(part.time):
+        samples = _samples(self.view.models[self.name], part)
+        for t, sample in zip(part.time, samples, strict=True):
             if self.real_time:
                 now = time.perf_counter()
                 if self._start is None:
@@ -921,8 +928,24 @@ class LiveRun:
                 wait = self._start + float(t) - now
                 if wait > 0.0:
                     time.sleep(wait)
-            sample = (part.joint_positions[k], part.desired_positions[k], part.desired_rotations[k])
             self.view.publish(float(t), {self.name: sample})
+
+
+def _samples(model: Model, part: SimulationResult | StackSeries) -> list[Sample | TreeSample]:
+    """The live samples of a chunk of an arm's or a tree's run."""
+    if isinstance(part, SimulationResult):
+        return [
+            (q, position, rotation)
+            for q, position, rotation in zip(
+                part.joint_positions, part.desired_positions, part.desired_rotations, strict=True
+            )
+        ]
+    goals = cast(TreeModel, model).goals
+    desired = [pose_matrices(part.poses[:, 12 * g : 12 * g + 6]) for g in range(len(goals))]
+    return [
+        (q, {goal.task: desired[g][k] for g, goal in enumerate(goals)})
+        for k, q in enumerate(part.positions)
+    ]
 
 
 def _layout(models: Mapping[str, Model]) -> list[int]:

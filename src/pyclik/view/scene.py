@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pyclik.errors import ConfigError
+from pyclik.geometry.rotations import so3_exp_many
 from pyclik.robot.chain import LinkVisual, SerialChain
 from pyclik.robot.kinematics import forward_kinematics_kernel
 from pyclik.robot.tree import KinematicTree
@@ -478,6 +479,19 @@ class TreeTrack:
 
 Track = ArmTrack | TreeTrack
 """A run the view and the animations draw: an arm's or a tree's."""
+
+
+def pose_matrices(columns: FloatArray) -> FloatArray:
+    """Rigid transforms of a run's pose columns, (K, 6): position [m], rotation vector [rad].
+
+    Returns:
+        (K, 4, 4).
+    """
+    poses = np.zeros((columns.shape[0], 4, 4))
+    poses[:, :3, :3] = so3_exp_many(columns[:, 3:6])
+    poses[:, :3, 3] = columns[:, :3]
+    poses[:, 3, 3] = 1.0
+    return poses
 
 
 def sample_index(time: FloatArray, t: float) -> int:

@@ -19,15 +19,13 @@ import numpy as np
 
 from pyclik.errors import ConfigError
 from pyclik.files import read_text
-from pyclik.geometry.rotations import so3_exp_many
 from pyclik.robot.tree import KinematicTree
 from pyclik.robot.urdf import _parse, _visuals
-from pyclik.sim.stack_run import POSE_COLUMNS, joint_columns
+from pyclik.sim.stack_run import POSE_COLUMNS, StackRun, joint_columns
 from pyclik.stack.stack import Stack
 from pyclik.tasks.frame import FrameTask
 from pyclik.tasks.relative_frame import RelativeFrameTask
-from pyclik.typing import FloatArray
-from pyclik.view.scene import FrameGoal, TreeModel, TreeTrack
+from pyclik.view.scene import FrameGoal, TreeModel, TreeTrack, pose_matrices
 
 TREE_MARK = "level0_residual"
 """A column every tree run has and no arm's run has."""
@@ -92,12 +90,30 @@ def model_from_settings(settings: dict[str, Any], source: str) -> TreeModel:
     from pyclik.config import build_tree_simulation
 
     setup = build_tree_simulation(settings, source)
+    return tree_model(setup.stack, urdf_of(settings, source))
+
+
+def urdf_of(settings: dict[str, Any], source: str) -> Path | None:
+    """The URDF of checked tree settings read from ``source``, as the settings name it.
+
+    Relative to the folder of ``source``, as :func:`~pyclik.config.build_tree_simulation`
+    reads it; None for a builtin tree.
+    """
     robot = settings.get("robot") or {}
     urdf = robot.get("urdf") if isinstance(robot, dict) else None
-    path = None
-    if isinstance(urdf, str):
-        path = Path(urdf) if Path(urdf).is_absolute() else Path(source).parent / urdf
-    return tree_model(setup.stack, path)
+    if not isinstance(urdf, str):
+        return None
+    return Path(urdf) if Path(urdf).is_absolute() else Path(source).parent / urdf
+
+
+def stack_run_track(model: TreeModel, run: StackRun) -> TreeTrack:
+    """The track of a finished :class:`~pyclik.sim.stack_run.StackRun` (its kept samples)."""
+    series = run.series
+    desired = np.stack(
+        [pose_matrices(series.poses[:, 12 * g : 12 * g + 6]) for g in range(len(model.goals))],
+        axis=1,
+    ).reshape(series.time.shape[0], len(model.goals), 4, 4)
+    return TreeTrack.from_samples(run.label, model, series.time, series.positions, desired)
 
 
 def model_from_file(path: Path) -> TreeModel:
@@ -188,15 +204,5 @@ def read_tree_run(path: Path, model: TreeModel, source: str) -> TreeTrack:
     for g, goal in enumerate(model.goals):
         names = [f"{goal.task} {suffix}" for suffix in POSE_COLUMNS[:6]]
         if all(name in column for name in names):
-            values = table[:, [column[name] for name in names]]
-            desired[:, g] = _poses(values[:, :3], so3_exp_many(values[:, 3:]))
+            desired[:, g] = pose_matrices(table[:, [column[name] for name in names]])
     return TreeTrack.from_samples(path.stem, model, time, q, desired)
-
-
-def _poses(positions: FloatArray, rotations: FloatArray) -> FloatArray:
-    """Rigid transforms of ``positions`` (K, 3) [m] and ``rotations`` (K, 3, 3), (K, 4, 4)."""
-    poses = np.zeros((positions.shape[0], 4, 4))
-    poses[:, :3, :3] = rotations
-    poses[:, :3, 3] = positions
-    poses[:, 3, 3] = 1.0
-    return poses
