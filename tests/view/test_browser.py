@@ -95,7 +95,7 @@ def page(view: BrowserView) -> Iterator[Page]:
 
 def arm_visible(view: BrowserView, visible: bool) -> None:
     for nodes in view._nodes.values():
-        for handle in (nodes.links, nodes.joints, nodes.actual, nodes.desired):
+        for handle in (nodes.links, nodes.joints, *nodes.actual, *nodes.desired):
             handle.visible = visible
 
 
