@@ -241,6 +241,7 @@ def test_animate_a_urdf_run_finds_its_meshes(tmp_path: Path) -> None:
             stills.append(np.asarray(image.convert("RGB")).astype(int))
     assert np.array_equal(stills[0], stills[1])
     (track,) = load_tracks([run])
+    assert isinstance(track, ArmTrack)
     assert track.chain.visuals
     bare = dataclasses.replace(track, chain=dataclasses.replace(track.chain, visuals=()))
     links = render_frames([("", [bare])], at=0.2)[0][0].astype(int)

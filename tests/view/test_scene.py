@@ -75,11 +75,13 @@ def test_tracks_find_their_arm_and_limits(tmp_path: Path) -> None:
     assert main(argv) == 0
     # The folder's metrics.json gives the run's own arm, θ1's limit included.
     (from_folder,) = load_tracks([out])
+    assert isinstance(from_folder, ArmTrack)
     assert from_folder.chain.upper[0] == 0.05
     # A CSV elsewhere gets the shipped model's arm of the same joints (its own limits).
     alone = tmp_path / "alone.csv"
     alone.write_text((out / "timeseries.csv").read_text())
     (from_file,) = load_tracks([alone])
+    assert isinstance(from_file, ArmTrack)
     assert from_file.chain.joint_names == from_folder.chain.joint_names
     assert from_file.chain.upper[0] == 2.9
     np.testing.assert_allclose(from_file.points, from_folder.points, atol=1e-12)

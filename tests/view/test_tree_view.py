@@ -21,6 +21,8 @@ from pyclik.cli import main
 from pyclik.config import load_tree_simulation
 from pyclik.geometry.rotations import so3_exp_many
 from pyclik.sim.runlog import _read_table
+from pyclik.tasks.frame import FrameTask
+from pyclik.tasks.relative_frame import RelativeFrameTask
 from pyclik.typing import FloatArray
 from pyclik.view.animate import render_frames
 from pyclik.view.scene import (
@@ -72,6 +74,9 @@ def test_the_run_records_each_frame_tasks_desired_and_actual_pose(box_run: Path)
     setup = load_tree_simulation(BOX)
     tree = setup.stack.tree
     box, grip = setup.stack.tasks
+    assert isinstance(box, FrameTask)
+    assert box.trajectory is not None
+    assert isinstance(grip, RelativeFrameTask)
     table = columns(box_run)
     q = np.column_stack([table[f"{joint}_rad"] for joint in tree.joint_names])
     t = table["time_s"]
