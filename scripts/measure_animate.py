@@ -89,6 +89,8 @@ def main(argv: list[str] | None = None) -> None:
         if pyclik(command) not in (0, 1):
             raise SystemExit("simulate failed")
         (meshes,) = load_tracks([run])
+        if not isinstance(meshes, ArmTrack):
+            raise SystemExit(f"{run}: expected an arm's run")
         links = dataclasses.replace(meshes, chain=dataclasses.replace(meshes.chain, visuals=()))
         out = Path(folder) / Path(args.out).name
         results: dict[str, list[dict[str, float]]] = {"meshes": [], "links": []}
