@@ -24,6 +24,7 @@ import pytest
 from PIL import Image
 
 from helpers import PANDA_URDF, load_script
+from pyclik.cli import main
 from pyclik.control.controller import ClikController
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.paper.parameters import GAINS_KP2, ellipse_trajectory
@@ -32,7 +33,7 @@ from pyclik.sim.simulation import simulate
 from pyclik.sim.stream import simulate_to_csv
 from pyclik.typing import FloatArray
 from pyclik.view.browser import BrowserView, LiveRun, LiveView
-from pyclik.view.scene import ArmTrack, load_meshes, visual_poses
+from pyclik.view.scene import ArmTrack, TreeTrack, load_meshes, load_tracks, visual_poses
 from pyclik.view.screenshot import Page, open_page
 
 WIDTH, HEIGHT = 800, 600
@@ -182,6 +183,31 @@ def test_a_urdf_arm_is_drawn_with_its_meshes() -> None:
     assert np.mean(np.any(np.abs(bare - drawn) > 30.0, axis=2)) > 0.02
 
 
+def test_a_tree_is_drawn_where_its_joints_project(tmp_path: Path) -> None:
+    box = Path(__file__).parents[2] / "src/pyclik/data/dual_arm_box.yaml"
+    out = tmp_path / "box"
+    assert main(["simulate", "--config", str(box), "--out", str(out), "--time", "2"]) == 0
+    (tree,) = load_tracks([out])
+    assert isinstance(tree, TreeTrack)
+    shown = BrowserView({tree.name: tree.model}, port=0)
+    try:
+        shown.show([tree])
+        (nodes,) = shown._nodes.values()
+        # Both frame tasks' desired and actual frames.
+        assert len(nodes.desired) == len(nodes.actual) == 2
+        with open_page(shown.url, WIDTH, HEIGHT) as opened:
+            drawn = image(opened.steady_screenshot())
+            arm_visible(shown, False)
+            empty = image(opened.steady_screenshot())
+            (client,) = shown.server.get_clients().values()
+    finally:
+        shown.close()
+    # Every joint of both arms: something was drawn there that the empty scene lacks.
+    joints = project(client, tree.points[0][tree.drawing.joint_points])
+    assert changed_near(empty, drawn, joints) == len(joints)
+    assert np.mean(np.any(np.abs(empty - drawn) > 30.0, axis=2)) < 0.2
+
+
 def test_live_view_draws_in_its_own_process() -> None:
     chains = {side: humanoid_arm(side) for side in ("right", "left")}
     live = LiveView(chains, port=0)
@@ -204,6 +230,28 @@ def test_live_view_draws_in_its_own_process() -> None:
     found = re.match(r"view: (\d+) scene updates", summary)
     assert found, summary
     # DEFAULT_FPS per second are asked for; a loaded machine gets fewer, but the view did draw.
+    assert int(found[1]) >= 5, summary
+
+
+def test_a_live_tree_view_draws_in_its_own_process() -> None:
+    from pyclik.view.tree_run import model_from_file
+
+    model = model_from_file(Path(__file__).parents[2] / "src/pyclik/data/dual_arm_box.yaml")
+    tree = model.tree
+    target = tree.frame_pose(tree.neutral(), "box")
+    live = LiveView({"box": model}, port=0)
+    try:
+        started = time.monotonic()
+        t = 0.0
+        while t < 1.5:
+            q = np.full(tree.n_q, 0.02 * t)
+            live.publish(t, {"box": (q, {"box": target, "grip": None})})
+            time.sleep(0.01)
+            t = time.monotonic() - started
+    finally:
+        summary = live.close()
+    found = re.match(r"view: (\d+) scene updates", summary)
+    assert found, summary
     assert int(found[1]) >= 5, summary
 
 
