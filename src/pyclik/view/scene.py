@@ -261,12 +261,13 @@ def load_meshes(
     """
     if not model.visuals:
         return None
+    what = "arm" if isinstance(model, SerialChain) else "tree"
     try:
         import trimesh
     except ImportError:
         warnings.warn(
             f"view: {model.name}: cannot draw its meshes without trimesh "
-            "(pip install 'pyclik[view]'); drawing the arm as links",
+            f"(pip install 'pyclik[view]'); drawing the {what} as links",
             stacklevel=2,
         )
         return None
@@ -283,7 +284,7 @@ def load_meshes(
         if mesh is None or not isinstance(mesh, trimesh.Trimesh) or not len(mesh.faces):
             warnings.warn(
                 f"view: {model.name}: cannot draw the mesh {visual.mesh} of link "
-                f"{visual.link!r} ({problem or 'no triangles in it'}); drawing the arm as links",
+                f"{visual.link!r} ({problem or 'no triangles in it'}); drawing the {what} as links",
                 stacklevel=2,
             )
             return None
