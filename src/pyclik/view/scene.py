@@ -578,8 +578,9 @@ def load_tracks(
     from pyclik.sim.runlog import read_run_csv, read_run_settings
     from pyclik.view import tree_run
 
+    # The files given are read first: a wrong one is its own error, whatever the runs.
+    models = None if model is None else load_model(model)
     given = None if config is None else tree_run.model_from_file(config)
-    models: dict[str, SerialChain] | None = None
     tracks: list[Track] = []
     for path in paths:
         for file in run_files(path):
@@ -603,7 +604,7 @@ def load_tracks(
                 chain = chain_for(run.joint_names, {chain.name: chain}, str(file))
             else:
                 if models is None:
-                    models = load_model(model if model is not None else BUILTIN_MODEL)
+                    models = load_model(BUILTIN_MODEL)
                 chain = chain_for(run.joint_names, models, str(file))
             tracks.append(ArmTrack.from_run(chain, run))
     return tracks
