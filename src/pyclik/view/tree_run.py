@@ -19,6 +19,7 @@ import numpy as np
 
 from pyclik.errors import ConfigError
 from pyclik.files import read_text
+from pyclik.robot.chain import LinkVisual
 from pyclik.robot.tree import KinematicTree
 from pyclik.robot.urdf import _parse, _visuals
 from pyclik.sim.stack_run import POSE_COLUMNS, StackRun, joint_columns
@@ -63,7 +64,7 @@ def tree_model(stack: Stack, urdf: Path | None = None) -> TreeModel:
     return TreeModel(tree, goals, visuals)
 
 
-def tree_visuals(urdf: Path, tree: KinematicTree) -> tuple[Any, ...]:
+def tree_visuals(urdf: Path, tree: KinematicTree) -> tuple[LinkVisual, ...]:
     """The ``<visual>`` meshes of the URDF's links that are frames of ``tree``.
 
     Each is on its link's frame (:attr:`TreeModel.visuals`); nothing is loaded.
@@ -172,7 +173,8 @@ def read_tree_run(path: Path, model: TreeModel, source: str) -> TreeTrack:
     run_joints = [
         name.removesuffix("_reference_rad").removesuffix("_reference_m")
         for name in header
-        if name.endswith(("_reference_rad", "_reference_m")) and not name.startswith("base_")
+        # A floating base's references (base_reference_x_m ...) end in their axis.
+        if name.endswith(("_reference_rad", "_reference_m"))
     ]
     missing = [name for name in positions if name not in column]
     if run_joints != list(tree.joint_names) or missing:
