@@ -973,11 +973,12 @@ def _add_view_and_animate(commands: Any) -> None:
         "view",
         help="replay runs in a 3-D view in the browser, with a time slider (needs pyclik[view])",
         description="Serve a 3-D view of run CSVs (from 'pyclik simulate' folders, ROS log "
-        "folders or files) on a local port: the arms, their joints coloured near a limit, the "
-        "desired and actual tool frames and paths, a time slider. Every asset is served from "
-        "the installed package: no internet needed.",
+        "folders or files) on a local port: the arms or kinematic trees, their joints coloured "
+        "near a limit, the desired and actual tool (a tree's frame tasks') frames and paths, a "
+        "time slider. Every asset is served from the installed package: no internet needed.",
         epilog="examples:\n  pyclik view results/simulate\n"
         "  pyclik view runs/paper_ellipse_right.csv runs/paper_ellipse_left.csv\n"
+        "  pyclik view results/box --config src/pyclik/data/dual_arm_box.yaml\n"
         "  pyclik view results/simulate --screenshot view.png --time 5",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -998,7 +999,8 @@ def _add_view_and_animate(commands: Any) -> None:
         "animate",
         help="write an animation of runs (GIF, or MP4 with ffmpeg) without a browser",
         description="Draw run CSVs in matplotlib 3-D, frame by frame, into a GIF or an MP4: "
-        "the elements of 'pyclik view' (a URDF arm with its meshes, simplified), or one still "
+        "the elements of 'pyclik view' (an arm or a tree, a URDF's with its meshes, simplified), "
+        "or one still "
         "into a PNG. Several runs share one panel (both arms of a ROS run); --side-by-side "
         "gives each its own.",
         epilog="example:\n  pyclik animate results/simulate/timeseries.csv --out run.gif",
