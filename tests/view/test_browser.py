@@ -396,6 +396,38 @@ def test_ctrl_c_at_a_terminal_ends_simulate_view_with_no_traceback(
     assert "KeyboardInterrupt" not in log.read_text()
 
 
+def test_simulate_view_of_a_tree_is_live_then_replays_it(tmp_path: Path) -> None:
+    wait_for = load_script("measure_view").wait_for
+    box = Path(__file__).parents[2] / "src/pyclik/data/dual_arm_box.yaml"
+    log = tmp_path / "simulate.log"
+    pyclik = Path(sys.executable).with_name("pyclik")
+    command = [str(pyclik), "simulate", "--config", str(box), "--out", str(tmp_path / "run")]
+    with log.open("w") as out:
+        process = subprocess.Popen(
+            [*command, "--time", "2", "--view", "--port", "0"],
+            stdout=out,
+            stderr=out,
+            start_new_session=True,
+            preexec_fn=_sigint_as_at_a_terminal,
+        )
+    try:
+        url = wait_for(log, r"View at (http://\S+),", 120.0)[1]
+        wait_for(log, r"Replay of the run at", 120.0)
+        with urllib.request.urlopen(url, timeout=30.0) as response:
+            assert b"<html" in response.read(4096).lower()
+    finally:
+        os.killpg(process.pid, signal.SIGINT)
+        process.wait(timeout=60.0)
+    text = log.read_text()
+    assert process.returncode == 130, text
+    assert "Traceback" not in text
+    # At real time, 2 s of the run were drawn as they came.
+    found = re.search(r"pyclik simulate: view: (\d+) scene updates", text)
+    assert found, text
+    assert int(found[1]) >= 5, text
+    assert (tmp_path / "run" / "timeseries.csv").is_file()
+
+
 def test_a_live_run_is_paced_at_real_time_unless_told_otherwise() -> None:
     arm = humanoid_arm("right")
     run = simulate(ClikController(arm, gains=GAINS_KP2), ellipse_trajectory(1.0), label="right")
