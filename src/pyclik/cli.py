@@ -23,9 +23,11 @@ from pyclik.errors import PyclikError
 from pyclik.output import check_file, check_folder, describe, replace_file, replace_folder
 
 if TYPE_CHECKING:
-    from pyclik.config import SimulationSetup
+    from pyclik.config import SimulationSetup, TreeSimulationSetup
+    from pyclik.robot.chain import SerialChain
     from pyclik.sim.stream import StreamedRun
     from pyclik.view.browser import LiveRun
+    from pyclik.view.scene import Track, TreeModel
 
 # The handlers import what they use, so that ``pyclik --help`` loads neither numpy's
 # kernels nor numba nor matplotlib.
@@ -363,7 +365,7 @@ def _simulate(args: argparse.Namespace) -> int:
     setup = build_simulation(data, source)
     _say_margin(setup.limit_margin, setup.calibrated, "arm")
     # The run's own checks (pyclik.sim.checks) warn before it starts, as from Python.
-    with _simulation_view(setup, args) as live:
+    with _simulation_view(setup.label, setup.controller.chain, args) as live:
         started = time.perf_counter()
         with replace_folder(out) as staging:
             run = _run(setup, staging / "timeseries.csv", live)
@@ -439,8 +441,6 @@ SINGLE_ARM_FLAGS = (
     "duration",
     "timing",
     "orientation_feedback",
-    "view",
-    "pace",
 )
 """The flags of ``pyclik simulate`` that only a single arm's file takes."""
 
@@ -465,13 +465,9 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
     Writes ``timeseries.csv`` (streamed), ``run.png`` (each task's error, the joints, the
     levels) and ``metrics.json``; on the physics twin also each joint's extremes and peak
     torque over every physics step (judged by the verdict too). Exits 1 for a run that
-    diverged.
+    neither tracked nor stayed limited, as a single arm's run (``--keep-going``: 0).
     """
     from pyclik.config import build_tree_simulation
-    from pyclik.plotting import plot_stack_run
-    from pyclik.sim.stack_run import simulate_stack_to_csv
-    from pyclik.sim.twin import TreePhysics, tree_twin_of
-    from pyclik.sim.verdict import Verdict
 
     for name in SINGLE_ARM_FLAGS:
         if getattr(args, name) not in (None, False):
@@ -480,10 +476,41 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
                 "tasks:); set it in the file"
             )
     _tree_overrides(args, data, source, list(TREE_FLAGS))
+    if args.pace is not None and not args.view:
+        raise PyclikError("--pace: has no effect without --view")
     out = Path(args.out)
     check_folder(out)
+    if args.view:
+        _check_view_address(args)
     setup = build_tree_simulation(data, source)
     _say_margin(setup.limit_margin, setup.calibrated, "robot")
+    model = None
+    if args.view:
+        from pyclik.view.tree_run import tree_model, urdf_of
+
+        model = tree_model(setup.stack, urdf_of(data, source))
+    with _simulation_view(setup.label, model, args) as live:
+        return _run_tree(args, data, source, setup, out, (live, model))
+
+
+def _run_tree(
+    args: argparse.Namespace,
+    data: dict[str, Any],
+    source: str,
+    setup: TreeSimulationSetup,
+    out: Path,
+    view: tuple[LiveRun | None, TreeModel | None],
+) -> int:
+    """The run of :func:`_simulate_tree`, its files and its report.
+
+    ``view`` is the live view the run streams to and replays in, and the tree it draws.
+    """
+    from pyclik.plotting import plot_stack_run
+    from pyclik.sim.stack_run import CHUNK_STEPS, simulate_stack_to_csv
+    from pyclik.sim.twin import TreePhysics, tree_twin_of
+    from pyclik.sim.verdict import PASSING
+
+    live, model = view
     started = time.perf_counter()
     with replace_folder(out) as staging:
         run = simulate_stack_to_csv(
@@ -495,7 +522,9 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
             rate_hz=setup.rate_hz,
             duration=setup.time,
             label=setup.label,
-            progress=_ProgressBar("simulate", "steps"),
+            chunk_steps=CHUNK_STEPS if live is None else live.chunk_steps(setup.rate_hz),
+            progress=None if live is not None else _ProgressBar("simulate", "steps"),
+            on_chunk=live,
             judge_by=setup.judged_tree,
         )
         elapsed = time.perf_counter() - started
@@ -505,7 +534,13 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
         record = {
             "pyclik_version": _version(),
             "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
-            "configuration": {"source": source, "settings": data},
+            # The file's absolute path: pyclik view rebuilds the tree from the settings,
+            # its URDF relative to the file, from wherever it runs.
+            "configuration": {
+                "source": source,
+                "path": str(Path(source).resolve()),
+                "settings": data,
+            },
             **run.metrics(),
             "verdict": verdict.to_dict(),
             **({} if physics is None else {"physics": physics.record()}),
@@ -546,28 +581,35 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
         )
     print(f"Verdict: {verdict.verdict}" + "".join(f"\n  {r}" for r in verdict.reasons))
     print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
-    return 1 if verdict.verdict is Verdict.DIVERGED and not args.keep_going else 0
+    if live is not None and model is not None:
+        from pyclik.view.tree_run import stack_run_track
+
+        _replay(live, stack_run_track(model, run))
+    failed = verdict.verdict not in PASSING
+    return 1 if failed and not args.keep_going else 0
 
 
 @contextmanager
-def _simulation_view(setup: SimulationSetup, args: argparse.Namespace) -> Iterator[LiveRun | None]:
-    """With ``--view``, a live view of the run (its own process), closed at the end."""
-    if not args.view:
+def _simulation_view(
+    label: str, model: SerialChain | TreeModel | None, args: argparse.Namespace
+) -> Iterator[LiveRun | None]:
+    """With ``--view``, a live view of the run of ``model`` (its own process), closed at the end."""
+    if not args.view or model is None:
         yield None
         return
     from pyclik.view.browser import LiveRun, LiveView
 
     view = LiveView(
-        {setup.label: setup.controller.chain},
+        {label: model},
         host=args.host,
         port=args.port,
-        title=f"pyclik simulate: {setup.label}",
+        title=f"pyclik simulate: {label}",
         render_scale=args.render_scale,
     )
     try:
         # Inside: on a closed pipe this print raises, and the view must still be closed.
         print(f"View at {view.url}, live as the run is computed", flush=True)
-        yield LiveRun(view, setup.label, real_time=args.pace != "computed")
+        yield LiveRun(view, label, real_time=args.pace != "computed")
     finally:
         summary = view.close()
         if view.failure is None:
@@ -581,7 +623,12 @@ def _replay_finished(live: LiveRun, setup: SimulationSetup, run: StreamedRun) ->
     """Hand the whole run to the view for the slider; serve it until Ctrl-C or its end."""
     from pyclik.view.scene import ArmTrack
 
-    live.view.show([ArmTrack.from_run(setup.controller.chain, run.preview)])
+    _replay(live, ArmTrack.from_run(setup.controller.chain, run.preview))
+
+
+def _replay(live: LiveRun, track: Track) -> None:
+    """Hand a finished run to the view for the slider; serve it until Ctrl-C or its end."""
+    live.view.show([track])
     print(f"Replay of the run at {live.view.url} (Ctrl-C to stop)", flush=True)
     while live.view.alive:
         time.sleep(0.5)
@@ -1017,22 +1064,29 @@ def _add_view_flags(parser: Any, help_text: str | None) -> None:
     )
 
 
+TREE_CONFIG_HELP = (
+    "a tree run's simulation file of tasks (default: the one its folder's metrics.json records)"
+)
+
+
 def _add_view_and_animate(commands: Any) -> None:
     """The ``view`` and ``animate`` subcommands."""
     view = commands.add_parser(
         "view",
         help="replay runs in a 3-D view in the browser, with a time slider (needs pyclik[view])",
         description="Serve a 3-D view of run CSVs (from 'pyclik simulate' folders, ROS log "
-        "folders or files) on a local port: the arms, their joints coloured near a limit, the "
-        "desired and actual tool frames and paths, a time slider. Every asset is served from "
-        "the installed package: no internet needed.",
+        "folders or files) on a local port: the arms or kinematic trees, their joints coloured "
+        "near a limit, the desired and actual tool (a tree's frame tasks') frames and paths, a "
+        "time slider. Every asset is served from the installed package: no internet needed.",
         epilog="examples:\n  pyclik view results/simulate\n"
         "  pyclik view runs/paper_ellipse_right.csv runs/paper_ellipse_left.csv\n"
+        "  pyclik view results/box --config src/pyclik/data/dual_arm_box.yaml\n"
         "  pyclik view results/simulate --screenshot view.png --time 5",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     view.add_argument("runs", nargs="+", metavar="RUN", help="run CSVs or folders of them")
     view.add_argument("--model", help="model file with the arms (default: found by joint names)")
+    view.add_argument("--config", help=TREE_CONFIG_HELP)
     view.add_argument(
         "--screenshot",
         metavar="PNG",
@@ -1047,7 +1101,8 @@ def _add_view_and_animate(commands: Any) -> None:
         "animate",
         help="write an animation of runs (GIF, or MP4 with ffmpeg) without a browser",
         description="Draw run CSVs in matplotlib 3-D, frame by frame, into a GIF or an MP4: "
-        "the elements of 'pyclik view' (a URDF arm with its meshes, simplified), or one still "
+        "the elements of 'pyclik view' (an arm or a tree, a URDF's with its meshes, simplified), "
+        "or one still "
         "into a PNG. Several runs share one panel (both arms of a ROS run); --side-by-side "
         "gives each its own.",
         epilog="example:\n  pyclik animate results/simulate/timeseries.csv --out run.gif",
@@ -1058,6 +1113,7 @@ def _add_view_and_animate(commands: Any) -> None:
         "--out", required=True, help="output file: .gif, .mp4, or .png (one still, see --time)"
     )
     anim.add_argument("--model", help="model file with the arms (default: found by joint names)")
+    anim.add_argument("--config", help=TREE_CONFIG_HELP)
     anim.add_argument(
         "--fps", type=_positive_number, default=20.0, help="frames per second (default 20)"
     )
@@ -1070,17 +1126,27 @@ def _add_view_and_animate(commands: Any) -> None:
     anim.set_defaults(handler=_animate)
 
 
+def _load_tracks(args: argparse.Namespace) -> list[Track]:
+    """The runs ``pyclik view`` or ``pyclik animate`` draws, with their models."""
+    from pyclik.view.scene import load_tracks
+
+    return load_tracks(
+        [Path(r) for r in args.runs],
+        Path(args.model) if args.model else None,
+        Path(args.config) if args.config else None,
+    )
+
+
 def _view(args: argparse.Namespace) -> int:
     from pyclik.view.browser import BrowserView
-    from pyclik.view.scene import load_tracks
 
     out = None if args.screenshot is None else Path(args.screenshot)
     if out is not None:
         check_file(out)
     _check_view_address(args)
-    tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
+    tracks = _load_tracks(args)
     view = BrowserView(
-        {t.name: t.chain for t in tracks},
+        {t.name: t.model for t in tracks},
         host=args.host,
         port=args.port,
         render_scale=args.render_scale,
@@ -1104,7 +1170,6 @@ def _view(args: argparse.Namespace) -> int:
 
 def _animate(args: argparse.Namespace) -> int:
     from pyclik.view.animate import FORMATS, animate
-    from pyclik.view.scene import load_tracks
 
     out = Path(args.out)
     if out.suffix.lower() not in FORMATS:
@@ -1112,7 +1177,7 @@ def _animate(args: argparse.Namespace) -> int:
             f"--out {out}: expected a file ending in {', '.join(FORMATS)}, got {out.suffix!r}"
         )
     check_file(out)
-    tracks = load_tracks([Path(r) for r in args.runs], Path(args.model) if args.model else None)
+    tracks = _load_tracks(args)
     panels = [(t.name, [t]) for t in tracks] if args.side_by_side else [("", tracks)]
     started = time.perf_counter()
     with replace_file(out) as staging:

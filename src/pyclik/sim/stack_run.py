@@ -11,7 +11,9 @@ plant's lag. A plant (:mod:`pyclik.sim.plants`) moves the tree's joints; a float
 has no servo and follows its reference.
 
 The run is kept as each task's error norms (:class:`ErrorChannel`: a frame task's position
-[m] and angle [rad] apart), each level's scale (SNS) and residual, and the joints.
+[m] and angle [rad] apart), each level's scale (SNS) and residual, the joints, and each frame
+task's desired and actual pose (a relative task's: frame B's pose in frame A), which the
+3-D view and the animations draw (:mod:`pyclik.view`).
 :func:`simulate_stack_to_csv` runs the same loop in chunks and writes the CSV as it goes,
 so that memory is bounded by the chunk, whatever the run's length.
 
@@ -40,6 +42,8 @@ import numpy as np
 from pyclik._validation import as_choice, as_positive
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
+from pyclik.geometry.rotations import so3_log_many
+from pyclik.robot import tree_kernels
 from pyclik.robot.chain import PRISMATIC
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
@@ -80,6 +84,16 @@ CHUNK_STEPS = 10_000
 
 FIGURE_SAMPLES = 20_000
 """At most this many rows are kept for the figure (every ``stride``-th of a longer run)."""
+
+POSE_COLUMNS = tuple(
+    f"{which}_{prefix}{axis}_{unit}"
+    for which in ("desired", "actual")
+    for prefix, unit in (("", "m"), ("rotvec_", "rad"))
+    for axis in "xyz"
+)
+"""A frame task's pose columns, after its name: its desired then its actual position [m]
+and rotation vector [rad] (a relative task's: frame B's in frame A), as a single arm's run
+names its tool's (``desired_x_m`` ... ``actual_rotvec_z_rad``)."""
 
 
 @dataclass(frozen=True)
@@ -132,6 +146,30 @@ def error_channels(task: Task, stack: Stack) -> tuple[ErrorChannel, ...]:
         judged = None if isinstance(task, PostureTask) else tolerance
         return (ErrorChannel(task.name, "joint", unit, 0, task.rows, judged),)
     return (ErrorChannel(task.name, "error", "", 0, task.rows, None),)
+
+
+def joint_columns(tree: KinematicTree) -> tuple[list[str], list[str], list[str]]:
+    """Names of a run's position, reference and velocity columns of ``tree``, units in the names.
+
+    A floating base's pose and twist come first (``base_x_m`` ... ``base_qw``,
+    ``base_vx_m_s`` ... ``base_wz_rad_s``), then each joint's ``{joint}_{unit}``,
+    ``{joint}_reference_{unit}`` and ``{joint}_velocity_{unit}_s``.
+    """
+    units = ["m" if kind == PRISMATIC else "rad" for kind in tree.joint_kinds]
+    names = [f"{name}_{unit}" for name, unit in zip(tree.joint_names, units, strict=True)]
+    rates = [
+        f"{name}_velocity_{unit}_s" for name, unit in zip(tree.joint_names, units, strict=True)
+    ]
+    base: list[str] = []
+    base_rates: list[str] = []
+    if tree.floating_base:
+        base = ["base_x_m", "base_y_m", "base_z_m", "base_qx", "base_qy", "base_qz", "base_qw"]
+        base_rates = [f"base_v{a}_m_s" for a in "xyz"] + [f"base_w{a}_rad_s" for a in "xyz"]
+    references = [
+        f"{joint}_reference_{unit}" for joint, unit in zip(tree.joint_names, units, strict=True)
+    ]
+    base_references = [name.replace("base_", "base_reference_", 1) for name in base]
+    return base + names, base_references + references, base_rates + rates
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,32 +244,72 @@ class StackLayout:
 
     def joint_columns(self) -> tuple[list[str], list[str], list[str]]:
         """Names of the CSV's position, reference and velocity columns, units in the names."""
-        tree = self.stack.tree
-        units = ["m" if kind == PRISMATIC else "rad" for kind in tree.joint_kinds]
-        names = [f"{name}_{unit}" for name, unit in zip(tree.joint_names, units, strict=True)]
-        rates = [
-            f"{name}_velocity_{unit}_s" for name, unit in zip(tree.joint_names, units, strict=True)
-        ]
-        base: list[str] = []
-        base_rates: list[str] = []
-        if tree.floating_base:
-            base = ["base_x_m", "base_y_m", "base_z_m", "base_qx", "base_qy", "base_qz", "base_qw"]
-            base_rates = [f"base_v{a}_m_s" for a in "xyz"] + [f"base_w{a}_rad_s" for a in "xyz"]
-        references = [
-            f"{joint}_reference_{unit}" for joint, unit in zip(tree.joint_names, units, strict=True)
-        ]
-        base_references = [name.replace("base_", "base_reference_", 1) for name in base]
-        return base + names, base_references + references, base_rates + rates
+        return joint_columns(self.stack.tree)
+
+    @property
+    def pose_tasks(self) -> tuple[FrameTask | RelativeFrameTask, ...]:
+        """The stack's frame and relative frame tasks, whose poses a run records."""
+        return tuple(
+            task for task in self.stack.tasks if isinstance(task, FrameTask | RelativeFrameTask)
+        )
+
+    def pose_columns(self) -> list[str]:
+        """Names of the CSV's pose columns: per :attr:`pose_tasks`, :data:`POSE_COLUMNS`."""
+        return [f"{task.name} {column}" for task in self.pose_tasks for column in POSE_COLUMNS]
 
     def csv_header(self) -> list[str]:
-        """Column names of a run's CSV: time, error norms, levels, then every joint."""
+        """Column names of a run's CSV: time, error norms, levels, every joint, the poses."""
         header = ["time_s"]
         header += [f"{c.name}_{c.unit}" if c.unit else c.name for c in self.channels]
         if self.has_scales:
             header += [f"level{k}_scale" for k in range(self.levels)]
         header += [f"level{k}_residual" for k in range(self.levels)]
         positions, references, velocities = self.joint_columns()
-        return header + positions + references + velocities
+        return header + positions + references + velocities + self.pose_columns()
+
+    def poses(self, time: FloatArray, positions: FloatArray) -> FloatArray:
+        """The pose columns of samples at ``time`` [s], (K,), and measured ``positions``, (K, n_q).
+
+        A frame task's desired pose is its trajectory's at the sample's time, or its fixed
+        target; a relative task's its target, frame B's pose in frame A. The actual poses
+        are the tree's forward kinematics at the measured ``q``, where the errors are taken.
+
+        Returns:
+            (K, 12 × tasks), :meth:`pose_columns`' order.
+        """
+        tasks = self.pose_tasks
+        tree = self.stack.tree
+        count = time.shape[0]
+        desired = np.empty((count, len(tasks), 4, 4))
+        actual = np.empty((count, len(tasks), 4, 4))
+        for i, task in enumerate(tasks):
+            if isinstance(task, FrameTask) and task.trajectory is not None:
+                sampled = task.trajectory.sample_many(time)
+                desired[:, i] = np.eye(4)
+                desired[:, i, :3, :3] = sampled.rotations
+                desired[:, i, :3, 3] = sampled.positions
+            else:
+                desired[:, i] = task.target
+        indices = [
+            (tree.frame_index(task.frame), -1)
+            if isinstance(task, FrameTask)
+            else (tree.frame_index(task.frame_b), tree.frame_index(task.frame_a))
+            for task in tasks
+        ]
+        for k in range(count):
+            frames = tree.forward_kinematics(positions[k])[1]
+            for i, (b, a) in enumerate(indices):
+                if a < 0:
+                    actual[k, i] = frames[b]
+                else:
+                    tree_kernels.relative_pose(a, b, frames, actual[k, i])
+        columns = np.empty((count, len(tasks), 4, 3))
+        for which, poses in enumerate((desired, actual)):
+            columns[:, :, 2 * which] = poses[:, :, :3, 3]
+            columns[:, :, 2 * which + 1] = so3_log_many(poses[:, :, :3, :3]).reshape(
+                count, len(tasks), 3
+            )
+        return columns.reshape(count, -1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -246,6 +324,8 @@ class StackSeries:
         errors: Each :class:`ErrorChannel`'s norm, (K, C).
         scales: SNS: each level's scale, (K, L); (K, 0) for the other solvers.
         residuals: Each level's residual ``‖diag(sqrt(w)) (J_k v − v_k)‖``, (K, L).
+        poses: Each frame task's desired and actual pose, (K, 12 × tasks)
+            (:meth:`StackLayout.poses`).
     """
 
     time: FloatArray
@@ -255,6 +335,7 @@ class StackSeries:
     errors: FloatArray
     scales: FloatArray
     residuals: FloatArray
+    poses: FloatArray
 
     def rows(self, index: slice) -> StackSeries:
         """The samples ``index`` picks, copied."""
@@ -281,11 +362,21 @@ class StackSeries:
                 self.positions,
                 self.references,
                 self.velocities,
+                self.poses,
             ]
         )
 
 
-_SERIES_FIELDS = ("time", "positions", "references", "velocities", "errors", "scales", "residuals")
+_SERIES_FIELDS = (
+    "time",
+    "positions",
+    "references",
+    "velocities",
+    "errors",
+    "scales",
+    "residuals",
+    "poses",
+)
 
 
 @dataclass(frozen=True)
@@ -593,6 +684,7 @@ def simulate_stack_to_csv(
     chunk_steps: int = CHUNK_STEPS,
     progress: Callable[[int, int], None] | None = None,
     judge_by: KinematicTree | None = None,
+    on_chunk: Callable[[StackSeries], None] | None = None,
 ) -> StackRun:
     """:func:`simulate_stack`, its CSV written chunk by chunk to ``path``.
 
@@ -613,6 +705,8 @@ def simulate_stack_to_csv(
         chunk_steps: Steps per chunk, >= 1.
         progress: Called with (steps done, steps in all) after each chunk.
         judge_by: As :func:`simulate_stack`.
+        on_chunk: Called with each chunk's samples once they are written (the live view
+            of ``pyclik simulate --view``).
 
     Raises:
         InvalidInputError: As :func:`simulate_stack`.
@@ -627,6 +721,8 @@ def simulate_stack_to_csv(
         first = 0
         for part, part_summary in run.chunks():
             write_csv_rows(handle, part.csv_rows())
+            if on_chunk is not None:
+                on_chunk(part)
             summary = part_summary if summary is None else summary.merge(part_summary)
             kept.append(part.rows(slice((-first) % stride, None, stride)))
             first += part.time.shape[0]
@@ -710,6 +806,7 @@ class _Run:
                 errors=np.empty((count, len(self.layout.channels))),
                 scales=np.empty((count, levels if self.layout.has_scales else 0)),
                 residuals=np.empty((count, levels)),
+                poses=np.empty((count, 12 * len(self.layout.pose_tasks))),
             )
             for k, t in enumerate(times):
                 velocity = self._step(q, reference, velocity, dt, float(t), series, k)
@@ -719,6 +816,7 @@ class _Run:
                 reference = tree.integrate(reference, velocity * dt)
                 q = reference.copy()
                 q[q_offset:] = self.plant.step(reference[q_offset:], dt)
+            series.poses[:] = self.layout.poses(series.time, series.positions)
             yield series, StackSummary.of(self.layout, series, first, self.steps)
 
     def _step(
