@@ -146,7 +146,8 @@ def test_simulate_and_twin_run_a_tree_file_on_the_twin(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     argv = ["simulate", "--config", str(BOX_FILE), "--plant", "mujoco"]
-    assert main([*argv, "--out", str(tmp_path / "sim")]) == 0
+    # Degraded, by the physics: exit 1, and the files are written.
+    assert main([*argv, "--out", str(tmp_path / "sim")]) == 1
     record = json.loads((tmp_path / "sim" / "metrics.json").read_text())
     assert record["verdict"]["verdict"] == "degraded"
     assert record["physics"]["lowest_positions_rad"][0] < 0.0
