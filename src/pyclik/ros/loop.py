@@ -25,8 +25,10 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Generic, Protocol, TypeVar
 
 import numpy as np
 
@@ -45,7 +47,6 @@ from pyclik.control.safety import (
 )
 from pyclik.errors import PyclikError, SafetyError
 from pyclik.geometry.rotations import euler_zyx
-from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import Pose, forward_kinematics
 from pyclik.sim.runlog import RunRecorder
 from pyclik.trajectory.motion import Motion, MotionTrajectory, check_reachable
@@ -116,14 +117,58 @@ class CycleOutput:
         events: Status lines (joint states back) for the log and topic.
         warnings: Status lines that want attention (holding, a limit reached).
         ended: The motion that ended in this cycle (finished or aborted), to be reported
-            with :meth:`EndedRun.report`.
+            with its :meth:`~EndedMotion.report`.
     """
 
     reference: FloatArray | None
     arms: dict[str, ArmOutput] = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
-    ended: EndedRun | None = None
+    ended: EndedMotion | None = None
+
+
+class EndedMotion(Protocol):
+    """A motion that has ended, reported beside the control cycle (an arm's or a tree's)."""
+
+    @property
+    def outcome(self) -> str:
+        """``finished``, ``aborted: <why>`` or ``interrupted``."""
+
+    @property
+    def name(self) -> str:
+        """The motion file's name."""
+
+    @property
+    def finished(self) -> bool:
+        """Whether the motion ran to its end."""
+
+    @property
+    def clamped(self) -> bool:
+        """Whether the last-resort limiter acted in any cycle."""
+
+    @property
+    def succeeded(self) -> bool:
+        """Whether it finished and, once reported, tracked: what the exit status says."""
+
+    def report(self) -> str:
+        """Write the logs and return the status line."""
+
+
+class _Running(Protocol):
+    """What the shared loop reads of a running motion."""
+
+    cycle_times: list[float]
+    started: float | None
+    last_cycle: float
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def duration(self) -> float: ...
+
+
+RunT = TypeVar("RunT", bound=_Running)
 
 
 @dataclass(eq=False)
@@ -155,38 +200,40 @@ class _Run:
 
 
 def _first_limits(
-    run: _Run,
-    arm: str,
-    chain: SerialChain,
-    last: compiled.CompiledStepResult,
+    limited: set[str],
+    label: str,
+    joint_names: Sequence[str],
+    saturated: Sequence[int],
+    scales: Sequence[float],
     command: LimitedCommand,
 ) -> list[str]:
-    """Status lines for the limits this cycle met that ``run`` has not reported yet.
+    """Status lines for the limits this cycle met that the run has not reported yet.
 
-    The solver's own (joints saturated in the box, tasks scaled) once per arm; the
-    last-resort limiter's once per arm and kind.
+    ``limited`` holds what was reported (and is updated): the solver's own (joints
+    saturated in the box, levels scaled) once per ``label``, an arm or a tree; the
+    last-resort limiter's once per ``label`` and kind.
     """
     lines = []
-    bound = last.saturated or any(scale < 1.0 for scale in last.task_scales)
-    if bound and f"{arm}:box" not in run.limited:
-        run.limited.add(f"{arm}:box")
-        saturated = ", ".join(chain.joint_names[j] for j in last.saturated) or "none"
-        scales = ", ".join(f"{scale:.3g}" for scale in last.task_scales)
+    bound = saturated or any(scale < 1.0 for scale in scales)
+    if bound and f"{label}:box" not in limited:
+        limited.add(f"{label}:box")
+        names = ", ".join(joint_names[j] for j in saturated) or "none"
+        listed = ", ".join(f"{scale:.3g}" for scale in scales)
         lines.append(
-            f"{arm}: limits bind inside the solve: {saturated} saturated, task scales {scales} "
+            f"{label}: limits bind inside the solve: {names} saturated, task scales {listed} "
             "(said once per motion)"
         )
-    if command.acted and command.velocity_scale < 1.0 and f"{arm}:scale" not in run.limited:
-        run.limited.add(f"{arm}:scale")
+    if command.acted and command.velocity_scale < 1.0 and f"{label}:scale" not in limited:
+        limited.add(f"{label}:scale")
         lines.append(
-            f"{arm}: last-resort clamp: joint velocity scaled by {command.velocity_scale:.3g} "
+            f"{label}: last-resort clamp: joint velocity scaled by {command.velocity_scale:.3g} "
             "to the velocity limits (said once per motion)"
         )
     for name in command.clamped:
-        if f"{arm}:{name}" not in run.limited:
-            run.limited.add(f"{arm}:{name}")
+        if f"{label}:{name}" not in limited:
+            limited.add(f"{label}:{name}")
             lines.append(
-                f"{arm}: last-resort clamp: {name} reference held at its position limit "
+                f"{label}: last-resort clamp: {name} reference held at its position limit "
                 "(said once per motion)"
             )
     return lines
@@ -262,9 +309,19 @@ class EndedRun:
     log_dir: Path | None
 
     @property
+    def name(self) -> str:
+        """The motion file's name."""
+        return self.run.name
+
+    @property
     def finished(self) -> bool:
         """Whether the motion ran to its end."""
         return self.outcome == "finished"
+
+    @property
+    def succeeded(self) -> bool:
+        """Whether the motion ran to its end (an arm's run has no verdict)."""
+        return self.finished
 
     @property
     def clamped(self) -> bool:
@@ -335,37 +392,36 @@ def loop_timing(times: FloatArray, rate_hz: float) -> tuple[float, float]:
     return float(np.mean(periods)), float(np.percentile(np.abs(periods - 1.0 / rate_hz), 99))
 
 
-class OuterLoop:
-    """Per-cycle logic of the controller node, for one or more arms.
+class FeedbackLoop(Generic[RunT]):
+    """What every outer loop shares: feedback read and watched, holding, one motion's clock.
+
+    The joint states are read by name and the stale rule holds the last commanded
+    reference; one motion runs at a time. A subclass advances its running motion by one
+    cycle (:meth:`_advance`), says what an idle cycle publishes (:meth:`_idle_outputs`)
+    and how an ended motion is reported (:meth:`_ended`).
 
     Args:
-        controllers: One CLIK controller per arm name, in command order.
+        joint_names: Every joint commanded, in command order.
+        lower: Their lower position limits [rad or m], (n,).
+        upper: Their upper position limits [rad or m], (n,).
         settings: Rate, timeouts, tolerances and the log folder.
     """
 
-    def __init__(self, controllers: dict[str, ClikController], settings: LoopSettings) -> None:
+    def __init__(
+        self,
+        joint_names: Sequence[str],
+        lower: FloatArray,
+        upper: FloatArray,
+        settings: LoopSettings,
+    ) -> None:
         self.settings = settings
-        self.controllers = dict(controllers)
-        self.steps = {arm: CompiledController(c) for arm, c in controllers.items()}
-        self.limiters = {arm: CommandLimiter(c.chain) for arm, c in controllers.items()}
-        self.slices: dict[str, slice] = {}
-        start = 0
-        for arm, controller in controllers.items():
-            self.slices[arm] = slice(start, start + controller.chain.dof)
-            start += controller.chain.dof
-        chains = [c.chain for c in controllers.values()]
-        self.joint_names = tuple(name for chain in chains for name in chain.joint_names)
-        self.reader = JointStateReader(
-            self.joint_names,
-            np.concatenate([chain.lower for chain in chains]),
-            np.concatenate([chain.upper for chain in chains]),
-            settings.feedback_margin,
-        )
+        self.joint_names = tuple(joint_names)
+        self.reader = JointStateReader(self.joint_names, lower, upper, settings.feedback_margin)
         self.watchdog = StaleWatchdog(settings.stale_timeout)
         self.measured: FloatArray | None = None
         self.reference: FloatArray | None = None
         self.holding = False
-        self.run: _Run | None = None
+        self.run: RunT | None = None
         self._previous_cycle: float | None = None
 
     def joint_state(
@@ -393,6 +449,137 @@ class OuterLoop:
         """
         if self.run is not None:
             raise SafetyError(f"{source}: {self.run.name} is running; wait until it finishes")
+
+    def _fresh(self, source: str, now: float) -> tuple[FloatArray, FloatArray]:
+        """The latest measurement and reference, to begin ``source`` at ``now`` [s].
+
+        Raises:
+            SafetyError: A motion runs already, or the feedback is missing or stale.
+        """
+        self.check_idle(source)
+        if self.measured is None or self.reference is None or self.watchdog.is_stale(now):
+            raise SafetyError(
+                f"{source}: no valid joint state for {self.watchdog.age(now):.3g} s "
+                f"(timeout {self.watchdog.timeout:g} s)"
+            )
+        return self.measured, self.reference
+
+    def cycle(self, now: float) -> CycleOutput:
+        """Run one control cycle at ``now`` [s].
+
+        When the feedback goes stale the running motion ends and the reference stays
+        where it was last commanded: the first held command equals the last one sent,
+        so holding moves nothing by a step.
+        """
+        # Time since the previous cycle beyond one period is this node's own delay (it was
+        # not running): its middleware threads could not receive either, so that time
+        # does not count as the feedback's age. A real loss is still seen one timely
+        # cycle later.
+        previous, self._previous_cycle = self._previous_cycle, now
+        period = 1.0 / self.settings.rate_hz
+        own_delay = 0.0 if previous is None else max(0.0, now - previous - period)
+        if self.measured is None or self.reference is None:
+            return CycleOutput(None)
+        events: list[str] = []
+        warnings: list[str] = []
+        if self.watchdog.age(now) - own_delay > self.watchdog.timeout:
+            ended = None
+            if not self.holding:
+                self.holding = True
+                reason = (
+                    f"no valid joint state for {self.watchdog.age(now):.3f} s "
+                    f"(timeout {self.watchdog.timeout:g} s; this cycle "
+                    f"{own_delay:.3f} s late)"
+                )
+                ended = self.end(f"aborted: {reason}")
+                warnings.append(f"holding the last commanded reference: {reason}")
+            idle = self._idle_outputs(self.measured)
+            return CycleOutput(self.reference.copy(), idle, events, warnings, ended)
+        if self.holding:
+            self.holding = False
+            events.append("joint states are back; holding until the next motion")
+        if self.run is None:
+            return CycleOutput(self.reference.copy(), self._idle_outputs(self.measured), events)
+        try:
+            arms = self._advance(self.run, now, self.measured, self.reference, warnings)
+        except PyclikError as exc:
+            idle = self._idle_outputs(self.measured)
+            return CycleOutput(
+                self.reference.copy(), idle, events, warnings, self.end(f"aborted: {exc}")
+            )
+        ended = self.end("finished") if self.run.cycle_times[-1] >= self.run.duration else None
+        return CycleOutput(self.reference.copy(), arms, events, warnings, ended)
+
+    def _clock(self, run: RunT, now: float) -> tuple[float, float]:
+        """The motion's time ``t`` [s] at ``now`` and the measured period ``dt`` [s].
+
+        ``t`` is 0 at the motion's first cycle; ``dt`` is the time since the previous
+        cycle (one nominal period at the first), capped at the stale timeout.
+        """
+        if run.started is None:
+            run.started, run.last_cycle = now, now - 1.0 / self.settings.rate_hz
+        t = now - run.started
+        dt = min(max(now - run.last_cycle, 1e-6), self.settings.stale_timeout)
+        run.last_cycle = now
+        run.cycle_times.append(t)
+        return t, dt
+
+    def _advance(
+        self,
+        run: RunT,
+        now: float,
+        measured: FloatArray,
+        reference: FloatArray,
+        warnings: list[str],
+    ) -> dict[str, ArmOutput]:
+        """One cycle of ``run``; updates ``reference`` and ``warnings`` in place."""
+        raise NotImplementedError
+
+    def _idle_outputs(self, measured: FloatArray) -> dict[str, ArmOutput]:
+        """What a cycle without a running motion publishes besides the reference."""
+        raise NotImplementedError
+
+    def _ended(self, outcome: str, run: RunT) -> EndedMotion:
+        """``run``, ended with ``outcome``, to be reported."""
+        raise NotImplementedError
+
+    def end(self, outcome: str) -> EndedMotion | None:
+        """End the running motion (if any) with ``outcome``, to be reported later."""
+        run, self.run = self.run, None
+        if run is None:
+            return None
+        return self._ended(outcome, run)
+
+    def stop(self, outcome: str) -> list[str]:
+        """End the running motion (if any) with ``outcome`` and report it now."""
+        ended = self.end(outcome)
+        return [] if ended is None else [ended.report()]
+
+
+class OuterLoop(FeedbackLoop[_Run]):
+    """Per-cycle logic of the controller node, for one or more arms.
+
+    Args:
+        controllers: One CLIK controller per arm name, in command order.
+        settings: Rate, timeouts, tolerances and the log folder.
+    """
+
+    def __init__(self, controllers: dict[str, ClikController], settings: LoopSettings) -> None:
+        chains = [c.chain for c in controllers.values()]
+        super().__init__(
+            [name for chain in chains for name in chain.joint_names],
+            np.concatenate([chain.lower for chain in chains]),
+            np.concatenate([chain.upper for chain in chains]),
+            settings,
+        )
+        self.controllers = dict(controllers)
+        self.steps = {arm: CompiledController(c) for arm, c in controllers.items()}
+        self.limiters = {arm: CommandLimiter(c.chain) for arm, c in controllers.items()}
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for arm, controller in controllers.items():
+            self.slices[arm] = slice(start, start + controller.chain.dof)
+            start += controller.chain.dof
 
     def prepare(self, motion: Motion, measured: FloatArray | None) -> PreparedMotion:
         """Build and check ``motion`` at the joint positions ``measured`` [rad], (n,).
@@ -459,17 +646,12 @@ class OuterLoop:
                 arm is no longer at its motion's start.
         """
         motion = prepared.motion
-        self.check_idle(motion.source)
-        if self.measured is None or self.reference is None or self.watchdog.is_stale(now):
-            raise SafetyError(
-                f"{motion.source}: no valid joint state for {self.watchdog.age(now):.3g} s "
-                f"(timeout {self.watchdog.timeout:g} s)"
-            )
+        measured, reference = self._fresh(motion.source, now)
         for arm, trajectory in prepared.trajectories.items():
             first = trajectory.sample(0.0)
             check_start(
                 self.controllers[arm].chain,
-                self.measured[self.slices[arm]],
+                measured[self.slices[arm]],
                 Pose(first.position, first.rotation),
                 self.settings.start_position_tolerance,
                 self.settings.start_angle_tolerance,
@@ -479,7 +661,7 @@ class OuterLoop:
             arm: RunRecorder(self.controllers[arm].chain, f"{label}_{arm}") for arm in motion.arms
         }
         for arm in motion.arms:
-            self.reference[self.slices[arm]] = self.measured[self.slices[arm]]
+            reference[self.slices[arm]] = measured[self.slices[arm]]
         arms = tuple(motion.arms)
         self.run = _Run(
             motion,
@@ -499,52 +681,6 @@ class OuterLoop:
         """
         return self.begin(self.prepare(motion, self.measured), now)
 
-    def cycle(self, now: float) -> CycleOutput:
-        """Run one control cycle at ``now`` [s].
-
-        When the feedback goes stale the running motion ends and the reference stays
-        where it was last commanded: the first held command equals the last one sent,
-        so holding moves nothing by a step.
-        """
-        # Time since the previous cycle beyond one period is this node's own delay (it was
-        # not running): its middleware threads could not receive either, so that time
-        # does not count as the feedback's age. A real loss is still seen one timely
-        # cycle later.
-        previous, self._previous_cycle = self._previous_cycle, now
-        period = 1.0 / self.settings.rate_hz
-        own_delay = 0.0 if previous is None else max(0.0, now - previous - period)
-        if self.measured is None or self.reference is None:
-            return CycleOutput(None)
-        events: list[str] = []
-        warnings: list[str] = []
-        if self.watchdog.age(now) - own_delay > self.watchdog.timeout:
-            ended = None
-            if not self.holding:
-                self.holding = True
-                reason = (
-                    f"no valid joint state for {self.watchdog.age(now):.3f} s "
-                    f"(timeout {self.watchdog.timeout:g} s; this cycle "
-                    f"{own_delay:.3f} s late)"
-                )
-                ended = self.end(f"aborted: {reason}")
-                warnings.append(f"holding the last commanded reference: {reason}")
-            idle = self._idle_outputs(self.measured)
-            return CycleOutput(self.reference.copy(), idle, events, warnings, ended)
-        if self.holding:
-            self.holding = False
-            events.append("joint states are back; holding until the next motion")
-        if self.run is None:
-            return CycleOutput(self.reference.copy(), self._idle_outputs(self.measured), events)
-        try:
-            arms = self._advance(self.run, now, self.measured, self.reference, warnings)
-        except PyclikError as exc:
-            idle = self._idle_outputs(self.measured)
-            return CycleOutput(
-                self.reference.copy(), idle, events, warnings, self.end(f"aborted: {exc}")
-            )
-        ended = self.end("finished") if self.run.cycle_times[-1] >= self.run.duration else None
-        return CycleOutput(self.reference.copy(), arms, events, warnings, ended)
-
     def _advance(
         self,
         run: _Run,
@@ -554,12 +690,7 @@ class OuterLoop:
         warnings: list[str],
     ) -> dict[str, ArmOutput]:
         """One CLIK step per arm of ``run``; updates ``reference`` and ``warnings`` in place."""
-        if run.started is None:
-            run.started, run.last_cycle = now, now - 1.0 / self.settings.rate_hz
-        t = now - run.started
-        dt = min(max(now - run.last_cycle, 1e-6), self.settings.stale_timeout)
-        run.last_cycle = now
-        run.cycle_times.append(t)
+        t, dt = self._clock(run, now)
         outputs = self._idle_outputs(measured, skip=tuple(run.trajectories))
         for arm, trajectory in run.trajectories.items():
             part = self.slices[arm]
@@ -580,7 +711,9 @@ class OuterLoop:
             run.previous_velocity[arm] = command.velocity
             run.clamps[arm] += command.acted
             chain = self.controllers[arm].chain
-            warnings += _first_limits(run, arm, chain, last, command)
+            warnings += _first_limits(
+                run.limited, arm, chain.joint_names, last.saturated, last.task_scales, command
+            )
             step = _step_result(self.controllers[arm], velocity, last, q)
             run.recorders[arm].append(t, q, command.reference, command.velocity, desired, step)
             outputs[arm] = ArmOutput(Pose(step.position, step.rotation), desired, step)
@@ -619,14 +752,5 @@ class OuterLoop:
             if arm not in skip
         }
 
-    def end(self, outcome: str) -> EndedRun | None:
-        """End the running motion (if any) with ``outcome``, to be reported later."""
-        run, self.run = self.run, None
-        if run is None:
-            return None
+    def _ended(self, outcome: str, run: _Run) -> EndedRun:
         return EndedRun(outcome, run, self.settings.rate_hz, self.settings.log_dir)
-
-    def stop(self, outcome: str) -> list[str]:
-        """End the running motion (if any) with ``outcome`` and report it now."""
-        ended = self.end(outcome)
-        return [] if ended is None else [ended.report()]

@@ -38,6 +38,21 @@ do) or ``rpy: [roll, pitch, yaw]`` [rad] with ``R = Rz(yaw) Ry(pitch) Rx(roll)``
 Euler angles (yaw, pitch, roll), as in URDF. Positions are continuous at the joins; the
 velocity is continuous there only with ``quintic`` timing (zero at both ends).
 
+A tree's motion (the ROS nodes' stack file, :mod:`pyclik.ros.stack_file`) names the stack's
+tasks instead of arms: a frame task takes ``start`` and ``segments`` as an arm does; any
+task may instead hold a fixed ``target`` while the motion runs::
+
+    box:                                    # a frame task: its frame follows the segments
+      start: current
+      segments: [{path: ellipse, center: [0.386, -0.405, -0.244], semi_axes: [0.08, 0.05],
+                  duration: 10}]
+    grip:                                   # a relative_frame task
+      target: current                       # its value measured when the motion starts
+      # or: target: {position: [0, 0.65, 0], rpy: [0, 0, 0]}   (B in A)
+    # com: target [x, y, z] [m]; joint, posture: target one value per joint
+
+A task the file does not name holds its value measured when the motion starts.
+
 Every problem raises :class:`~pyclik.errors.ConfigError` naming the file, the line, the
 dotted key and what was expected; unknown and duplicate keys are errors.
 """
@@ -59,6 +74,7 @@ from pyclik.files import LineLoader, LineSection, read_yaml
 from pyclik.geometry.rotations import so3_exp
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import Pose
+from pyclik.tasks.base import Task
 from pyclik.trajectory.paths import EllipsePath, LinePath
 from pyclik.trajectory.paths import Path as TaskPath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
@@ -197,19 +213,50 @@ class ArmMotion:
         return MotionTrajectory(tuple(built))
 
 
+POSE_TASKS = ("frame", "relative_frame")
+"""The task kinds whose target is a pose (a relative task's: frame B in frame A)."""
+
+TRAJECTORY_TASKS = ("frame",)
+"""The task kinds that follow segments: a frame, whose pose the segments give."""
+
+
+@dataclass(frozen=True, eq=False)
+class TaskTarget:
+    """A task's fixed target while a tree's motion runs.
+
+    Attributes:
+        task: The task's name.
+        kind: The task's kind (``frame``, ``relative_frame``, ``com``, ``joint``, ``posture``).
+        value: ``None`` for ``current`` (its value measured when the motion starts); a pose
+            (4, 4) [m] for a frame or relative task, a point (3,) [m] for the centre of
+            mass, one position per joint [rad or m] for a joint or posture task.
+    """
+
+    task: str
+    kind: str
+    value: FloatArray | None
+
+
 @dataclass(frozen=True, eq=False)
 class Motion:
-    """A motion file: one :class:`ArmMotion` per arm it names.
+    """A motion file: one :class:`ArmMotion` per arm it names (or per frame task it moves).
 
     Attributes:
         source: The file, for messages.
         description: Free text from the file ("" if none).
-        arms: By arm name, in file order.
+        arms: By arm name (a tree's motion: frame task name), in file order.
+        targets: A tree's motion: the tasks that hold a fixed target, by name.
     """
 
     source: str
     description: str
     arms: dict[str, ArmMotion]
+    targets: dict[str, TaskTarget] = field(default_factory=dict)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Every arm or task the file names, in file order of arms then targets."""
+        return (*self.arms, *self.targets)
 
 
 def _rotation(spec: LineSection) -> FloatArray | None:
@@ -226,8 +273,14 @@ def _rotation(spec: LineSection) -> FloatArray | None:
 
 
 def _start(top: LineSection, key: str) -> Pose | None:
+    """``key``: ``current`` (``None``) or a pose."""
     if top.raw(key) == "current":
         return None
+    return _pose(top, key)
+
+
+def _pose(top: LineSection, key: str) -> Pose:
+    """``key``: a mapping of ``position`` and ``rotation`` or ``rpy``."""
     if not isinstance(top.raw(key), dict):
         raise top.error(
             f"expected 'current' or a mapping with position and rotation (or rpy); "
@@ -341,6 +394,7 @@ def parse_motion(
     source: str = "<motion>",
     arms: Collection[str] | None = None,
     defaults: Mapping[str, PathDefaults] | None = None,
+    tasks: Mapping[str, Task] | None = None,
 ) -> Motion:
     """Build a :class:`Motion` from parsed YAML (see the module docstring for the format).
 
@@ -355,18 +409,46 @@ def parse_motion(
             ``description`` as an arm.
         defaults: Per arm name, what its closed paths take where a segment leaves a key
             out; arms not in it get :class:`PathDefaults` ``()``.
+        tasks: A tree's motion: the stack's tasks by name, which the file's keys name in
+            place of arms (``arms`` is then unused).
 
     Raises:
-        ConfigError: Naming ``source``, the line, the key and what was expected.
+        ConfigError: Naming ``source``, the line, the key and what was expected: an
+            unknown arm or task, segments for a task that cannot follow them, a target
+            of the wrong kind or size.
     """
     top = LineSection(data, source, "")
     description = top.text("description", "")
+    if tasks is not None:
+        arms = [key for key in top.data if key != "description"]
+        unknown = [name for name in arms if name not in tasks]
+        if unknown:
+            raise top.error(
+                f"unknown task {unknown[0]!r}; expected one of the stack's tasks "
+                f"({', '.join(tasks)})",
+                str(unknown[0]),
+            )
     names = [key for key in top.data if key != "description"] if arms is None else list(arms)
     motions: dict[str, ArmMotion] = {}
+    targets: dict[str, TaskTarget] = {}
     for arm in names:
         if top.raw(arm) is None:  # raw() also lists the arm among the expected keys
             continue
         spec = top.section(str(arm))
+        if tasks is not None and not {"start", "segments"} & set(spec.data):
+            targets[str(arm)] = _task_target(spec, tasks[str(arm)])
+            spec.finish()
+            continue
+        if tasks is not None and tasks[str(arm)].kind not in TRAJECTORY_TASKS:
+            key = "segments" if spec.has("segments") else "start"
+            raise spec.error(
+                f"task {arm!r} is a {tasks[str(arm)].kind} task, which cannot follow segments "
+                f"(only a {' or '.join(TRAJECTORY_TASKS)} task can); give it a target: "
+                "current or a fixed value",
+                key,
+            )
+        if spec.has("target"):
+            raise spec.error("expected start and segments or a target, got both", "target")
         start = _start(spec, "start")
         segments = tuple(_segment(item) for item in spec.items("segments"))
         spec.finish()
@@ -375,16 +457,35 @@ def parse_motion(
         if start is not None:
             motions[arm].build()
     top.finish()
-    if not motions:
-        expected = f" ({', '.join(names)})" if arms is not None else ""
-        raise top.error(f"expected at least one arm{expected}, got none")
-    return Motion(source, description, motions)
+    if not motions and not targets:
+        kind = "task" if tasks is not None else "arm"
+        expected = f" ({', '.join(names)})" if arms is not None and tasks is None else ""
+        raise top.error(f"expected at least one {kind}{expected}, got none")
+    return Motion(source, description, motions, targets)
+
+
+def _task_target(spec: LineSection, task: Task) -> TaskTarget:
+    """A task's ``target``: ``current`` or a value of the task's kind."""
+    if not spec.has("target"):
+        raise spec.error(
+            "expected a target (current or a fixed value), or start and segments for a "
+            "frame task"
+        )
+    if spec.raw("target") == "current":
+        return TaskTarget(task.name, task.kind, None)
+    if task.kind in POSE_TASKS:
+        pose = _pose(spec, "target")
+        matrix = np.eye(4)
+        matrix[:3, :3], matrix[:3, 3] = pose.rotation, pose.position
+        return TaskTarget(task.name, task.kind, matrix)
+    return TaskTarget(task.name, task.kind, spec.vector("target", task.rows))
 
 
 def load_motion(
     path: Path,
     arms: Collection[str] | None = None,
     defaults: Mapping[str, PathDefaults] | None = None,
+    tasks: Mapping[str, Task] | None = None,
 ) -> Motion:
     """Read and validate a motion file; see the module docstring for the format.
 
@@ -392,29 +493,47 @@ def load_motion(
         path: The file.
         arms: The arm names the file may use (see :func:`parse_motion`).
         defaults: Per arm name, the closed paths' defaults (see :func:`parse_motion`).
+        tasks: A tree's motion: the stack's tasks by name (see :func:`parse_motion`).
 
     Raises:
         ConfigError: Missing file, malformed YAML, an unknown, duplicate or missing key, a
             bad value; the message names the file, the line and the key.
     """
-    return parse_motion(read_yaml(Path(path), LineLoader), str(path), arms, defaults)
+    return parse_motion(read_yaml(Path(path), LineLoader), str(path), arms, defaults, tasks)
 
 
 def check_reachable(chain: SerialChain, trajectory: MotionTrajectory, rate_hz: float) -> None:
-    """Refuse a trajectory that leaves ``chain``'s reach, sampled at ``rate_hz`` [Hz] or finer.
+    """Refuse a trajectory that leaves ``chain``'s reach (:func:`check_within_reach`).
+
+    Raises:
+        UnreachableError: Naming the time, the point and both distances.
+    """
+    where = f"the first joint of {chain.name}"
+    check_within_reach(trajectory, chain.first_joint_position, chain.reach, where, rate_hz)
+
+
+def check_within_reach(
+    trajectory: MotionTrajectory, origin: FloatArray, reach: float, where: str, rate_hz: float
+) -> None:
+    """Refuse a trajectory that passes farther than ``reach`` [m] from ``origin`` [m], (3,).
 
     The tool runs through each segment's path once, from s = 0 to s = 1, so the path is
     sampled in s, all samples at once, with as many points as the segment has control
-    cycles: the same points as the cycles for linear timing, finer than the coarsest cycle
-    for quintic timing. The reach is a constant of the chain and is computed once. This
-    keeps the check to milliseconds for a motion of minutes.
+    cycles (``rate_hz`` [Hz]): the same points as the cycles for linear timing, finer than
+    the coarsest cycle for quintic timing. This keeps the check to milliseconds for a
+    motion of minutes.
+
+    Args:
+        trajectory: The motion's trajectory.
+        origin: The point the reach is measured from [m], (3,).
+        reach: The largest distance of the path from ``origin`` [m].
+        where: The origin in words, for the message.
+        rate_hz: Control rate [Hz].
 
     Raises:
         UnreachableError: Naming the time, the point and both distances.
     """
     rate_hz = as_positive("rate_hz [Hz]", rate_hz)
-    reach = chain.reach
-    origin = chain.first_joint_position
     start = 0.0
     for segment in trajectory.segments:
         s = np.linspace(0.0, 1.0, math.ceil(segment.duration * rate_hz) + 1)
@@ -426,8 +545,8 @@ def check_reachable(chain: SerialChain, trajectory: MotionTrajectory, rate_hz: f
             t = start + _time_at(segment, float(s[k]))
             raise UnreachableError(
                 f"trajectory: the desired position {np.round(point, 4).tolist()} m at "
-                f"t = {t:.6g} s is {distances[k]:.4f} m from the first joint of "
-                f"{chain.name}, beyond its reach of {reach:.4f} m"
+                f"t = {t:.6g} s is {distances[k]:.4f} m from {where}, beyond its reach of "
+                f"{reach:.4f} m"
             )
         start += segment.duration
 
