@@ -798,7 +798,12 @@ def _ros_args(args: argparse.Namespace) -> list[str]:
 def _ros_controller(args: argparse.Namespace) -> int:
     from pyclik.ros.controller import run_controller
 
-    overrides = {"arms_file": args.arms, "motion": args.motion, "log_dir": args.log_dir}
+    overrides = {
+        "arms_file": args.arms,
+        "stack_file": args.stack,
+        "motion": args.motion,
+        "log_dir": args.log_dir,
+    }
     if args.view:
         _check_view_address(args)
     view = (
@@ -817,7 +822,7 @@ def _ros_controller(args: argparse.Namespace) -> int:
 def _ros_sim_hw(args: argparse.Namespace) -> int:
     from pyclik.ros.sim_hw import run_sim_hw
 
-    overrides = {"arms_file": args.arms, "physics": args.physics}
+    overrides = {"arms_file": args.arms, "stack_file": args.stack, "physics": args.physics}
     return run_sim_hw({k: v for k, v in overrides.items() if v}, _ros_args(args))
 
 
@@ -846,7 +851,11 @@ def _add_plot_and_ros(commands: Any) -> None:
         description="Run the CLIK controller node (parameters and topics: pyclik.ros.controller).",
         epilog="examples:\n  pyclik ros controller --motion examples/motions/paper_ellipse.yaml "
         "--log-dir runs -p rate_hz:=100\n"
-        "  pyclik ros controller --motion examples/motions/paper_ellipse.yaml --exit-after",
+        "  pyclik ros controller --motion examples/motions/paper_ellipse.yaml --exit-after\n"
+        "the paper's dual-arm box, both arms in one solve (run sim-hw with the same --stack):\n"
+        "  pyclik ros sim-hw --stack examples/dual_arm_box_stack.yaml\n"
+        "  pyclik ros controller --stack examples/dual_arm_box_stack.yaml "
+        "--motion examples/motions/dual_arm_box.yaml",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     controller.add_argument("--motion", help="motion file to run once joint states arrive")
@@ -868,6 +877,11 @@ def _add_plot_and_ros(commands: Any) -> None:
     )
     for node, handler in ((controller, _ros_controller), (sim, _ros_sim_hw)):
         node.add_argument("--arms", help="arms file: models and controllers (pyclik.ros.arms)")
+        node.add_argument(
+            "--stack",
+            help="stack file: one tree, its tasks, limits and solver, every joint in one solve "
+            "(pyclik.ros.stack_file), in place of --arms",
+        )
         node.add_argument(
             "-p", "--param", action="append", metavar="NAME:=VALUE", help="ROS parameter"
         )

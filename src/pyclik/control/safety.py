@@ -223,14 +223,38 @@ def check_start(
         SafetyError: Naming the arm, both poses' distance and angle and the tolerances.
     """
     measured = forward_kinematics(chain, q)
+    check_start_pose(chain.name, "tool", measured, start, position_tolerance, angle_tolerance)
+    return measured
+
+
+def check_start_pose(
+    what: str,
+    frame: str,
+    measured: Pose,
+    start: Pose,
+    position_tolerance: float,
+    angle_tolerance: float,
+) -> None:
+    """Refuse a motion whose start pose is far from the measured pose of a frame.
+
+    Args:
+        what: The arm or task, first in the message.
+        frame: The frame in words (``tool``, ``frame 'box'``).
+        measured: The frame's measured pose.
+        start: The motion's start pose.
+        position_tolerance: Largest accepted distance [m].
+        angle_tolerance: Largest accepted geodesic angle ``‖log(R_sᵀ R)‖`` [rad].
+
+    Raises:
+        SafetyError: Naming ``what``, both poses' distance and angle and the tolerances.
+    """
     distance = float(np.linalg.norm(start.position - measured.position))
     angle = geodesic_angle(start.rotation, measured.rotation)
     if distance > position_tolerance or angle > angle_tolerance:
         raise SafetyError(
-            f"{chain.name}: the motion's start {np.round(start.position, 4).tolist()} m "
-            f"is {distance:.4f} m and {angle:.4f} rad from the measured tool pose "
+            f"{what}: the motion's start {np.round(start.position, 4).tolist()} m "
+            f"is {distance:.4f} m and {angle:.4f} rad from the measured {frame} pose "
             f"{np.round(measured.position, 4).tolist()} m; expected within "
             f"{position_tolerance:g} m and {angle_tolerance:g} rad (move the arm there first, "
             "or start the motion with 'start: current')"
         )
-    return measured

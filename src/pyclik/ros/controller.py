@@ -67,7 +67,9 @@ from pyclik.ros._node import (
     spin,
 )
 from pyclik.ros.arms import load_arms
-from pyclik.ros.loop import CycleOutput, EndedRun, LoopSettings, OuterLoop, PreparedMotion
+from pyclik.ros.loop import CycleOutput, EndedMotion, FeedbackLoop, LoopSettings, OuterLoop
+from pyclik.ros.stack_file import load_stack_file
+from pyclik.ros.tree_loop import TreeLoop
 from pyclik.trajectory.motion import Motion, PathDefaults, load_motion
 from pyclik.typing import FloatArray
 
@@ -135,6 +137,7 @@ def _settings(node: Any) -> tuple[LoopSettings, dict[str, str], int]:
     }
     texts = {
         "arms_file": "",
+        "stack_file": "",
         "motion": "",
         "log_dir": "",
         "command_interface": "position",
@@ -162,12 +165,20 @@ class _Outputs:
 
     Args:
         node: The rclpy node.
-        loop: The outer loop, for the arms and joint names.
+        loop: The outer loop, for the joint names.
+        arms: The arms whose poses and errors are published (none for a tree).
         texts: The node's text parameters (controllers, frame).
         period: Control period [s]; a trajectory command is to be reached in one period.
     """
 
-    def __init__(self, node: Any, loop: OuterLoop, texts: dict[str, str], period: float) -> None:
+    def __init__(
+        self,
+        node: Any,
+        loop: FeedbackLoop[Any, Any],
+        arms: tuple[str, ...],
+        texts: dict[str, str],
+        period: float,
+    ) -> None:
         from geometry_msgs.msg import PoseStamped
         from rclpy.duration import Duration
         from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -193,12 +204,12 @@ class _Outputs:
             self._commands = node.create_publisher(Float64MultiArray, self.command_topic, 10)
         self._poses = {
             (arm, kind): node.create_publisher(PoseStamped, f"~/{arm}/{kind}_pose", 10)
-            for arm in loop.controllers
+            for arm in arms
             for kind in ("actual", "desired")
         }
         self._errors = {
             arm: node.create_publisher(Float64MultiArray, f"~/{arm}/tracking_error", 10)
-            for arm in loop.controllers
+            for arm in arms
         }
         history = QoSProfile(  # type: ignore[no-untyped-call]  # rclpy leaves it unannotated
             depth=50, durability=DurabilityPolicy.TRANSIENT_LOCAL
@@ -342,6 +353,29 @@ def _view_samples(loop: OuterLoop, measured: FloatArray, output: CycleOutput) ->
     return samples
 
 
+def _loop(
+    texts: dict[str, str], settings: LoopSettings
+) -> tuple[FeedbackLoop[Any, Any], Callable[[Path], Motion]]:
+    """The outer loop of the arms file or of the stack file, and how it reads motion files.
+
+    Raises:
+        InvalidInputError: Both files are given.
+        ConfigError: The file is wrong.
+    """
+    if texts["stack_file"]:
+        if texts["arms_file"]:
+            raise InvalidInputError(
+                "parameter stack_file: drives one tree, whose joints are the commanded ones; "
+                "expected it or arms_file (--arms), not both"
+            )
+        stack_file = load_stack_file(Path(texts["stack_file"]))
+        tasks = stack_file.motion_tasks
+        return TreeLoop(stack_file, settings), lambda path: load_motion(path, tasks=tasks)
+    arms = load_arms(Path(texts["arms_file"]) if texts["arms_file"] else None)
+    defaults = path_defaults(arms)
+    return OuterLoop(arms, settings), lambda path: load_motion(path, defaults=defaults)
+
+
 def run_controller(
     overrides: dict[str, str],
     ros_args: list[str],
@@ -353,28 +387,31 @@ def run_controller(
 
     Args:
         overrides: Parameters that beat ``ros_args``: the command line's ``arms_file``
-            (:mod:`pyclik.ros.arms`; default both humanoid arms), ``motion`` (run once the
-            first valid joint state has arrived) and ``log_dir``.
+            (:mod:`pyclik.ros.arms`; default both humanoid arms) or ``stack_file`` (one
+            tree, :mod:`pyclik.ros.stack_file`), ``motion`` (run once the first valid
+            joint state has arrived) and ``log_dir``.
         ros_args: Arguments after ``--ros-args`` (``-p name:=value``, ``--params-file``).
         view: Keyword arguments of :class:`pyclik.view.browser.LiveView` (``host``,
             ``port``) to show the arms live in the browser, or None. Each cycle hands the
             view its measurement and desired poses; the view draws from its own thread.
         exit_after: End the node once the ``motion`` has ended and its report is written:
-            status 0 if it finished, 1 if it was aborted or refused (said on stderr).
+            status 0 if it finished (a tree's: and tracked), 1 if it was aborted, refused
+            or (a tree's) not tracked (said on stderr).
 
     Returns:
         0, or with ``exit_after`` the motion's status; 0 when interrupted.
 
     Raises:
-        PyclikError: rclpy is missing, a parameter, the arms file or the motion file is
-            wrong, or ``exit_after`` has no ``motion``; nothing is published.
+        PyclikError: rclpy is missing, a parameter, the arms or stack file or the motion
+            file is wrong, both an arms and a stack file are given, ``view`` is asked for a
+            tree, or ``exit_after`` has no ``motion``; nothing is published.
     """
     import_rclpy()
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
-    loop: OuterLoop | None = None
+    loop: FeedbackLoop[Any, Any] | None = None
     browser: LiveView | None = None
     feedback: Any = None
     jobs = _Jobs()
@@ -383,15 +420,17 @@ def run_controller(
     with open_node(NODE_NAME, ros_args, overrides) as node:
         try:
             settings, texts, priority = _settings(node)
-            arms = load_arms(Path(texts["arms_file"]) if texts["arms_file"] else None)
-            loop = OuterLoop(arms, settings)
-            defaults = path_defaults(arms)
+            loop, read_motion = _loop(texts, settings)
             if exit_after and not texts["motion"]:
                 raise InvalidInputError("--exit-after: has no effect without a motion (--motion)")
-            pending: Motion | None = (
-                load_motion(Path(texts["motion"]), defaults=defaults) if texts["motion"] else None
-            )
-            outputs = _Outputs(node, loop, texts, 1.0 / settings.rate_hz)
+            if view is not None and not isinstance(loop, OuterLoop):
+                raise InvalidInputError(
+                    "--view: draws the arms of an arms file; the live view of a stack file's "
+                    "tree is not wired yet (replay its log with pyclik view)"
+                )
+            pending: Motion | None = read_motion(Path(texts["motion"])) if texts["motion"] else None
+            arm_names = tuple(loop.controllers) if isinstance(loop, OuterLoop) else ()
+            outputs = _Outputs(node, loop, arm_names, texts, 1.0 / settings.rate_hz)
 
             def refuse(exc: PyclikError) -> None:
                 outputs.status(f"motion refused: {exc}", "error")
@@ -401,7 +440,7 @@ def run_controller(
                 refuse(exc)
                 ending = (f"motion refused: {exc}", 1)
 
-            def begin(prepared: PreparedMotion, refused: Callable[[PyclikError], None]) -> None:
+            def begin(prepared: Any, refused: Callable[[PyclikError], None]) -> None:
                 try:
                     outputs.status(loop.begin(prepared, time.monotonic()))
                 except PyclikError as exc:
@@ -413,12 +452,8 @@ def run_controller(
                 # A copy: the worker must not see the measurement change under it.
                 measured = None if loop.measured is None else loop.measured.copy()
 
-                def work() -> PreparedMotion:
-                    loaded = (
-                        motion
-                        if isinstance(motion, Motion)
-                        else load_motion(motion, defaults=defaults)
-                    )
+                def work() -> Any:
+                    loaded = motion if isinstance(motion, Motion) else read_motion(motion)
                     return loop.prepare(loaded, measured)
 
                 jobs.submit(work, lambda prepared: begin(prepared, refused), refused)
@@ -431,7 +466,7 @@ def run_controller(
                 except PyclikError as exc:
                     outputs.status(f"joint state rejected: {exc}", "error", repeat_key="feedback")
 
-            def report(ended: EndedRun) -> None:
+            def report(ended: EndedMotion) -> None:
                 # A clamp that acted is worth a warning even on a finished motion: the
                 # solver let a command out of the limits.
                 level = "info" if ended.finished and not ended.clamped else "warn"
@@ -440,13 +475,13 @@ def run_controller(
                     nonlocal ending
                     outputs.status(line, level)
                     if exit_after:
-                        ending = (f"{ended.outcome} {ended.run.name}", 0 if ended.finished else 1)
+                        ending = (f"{ended.outcome} {ended.name}", 0 if ended.succeeded else 1)
 
                 def not_reported(exc: PyclikError) -> None:
                     nonlocal ending
                     outputs.status(f"{ended.outcome}; no report: {exc}", "error")
                     if exit_after:
-                        ending = (f"{ended.outcome} {ended.run.name}, no report", 1)
+                        ending = (f"{ended.outcome} {ended.name}, no report", 1)
 
                 jobs.submit(ended.report, reported, not_reported)
 
@@ -457,7 +492,11 @@ def run_controller(
                 now = time.monotonic()
                 output = loop.cycle(now)
                 outputs.cycle(output)
-                if browser is not None and loop.measured is not None:
+                if (
+                    browser is not None
+                    and isinstance(loop, OuterLoop)
+                    and loop.measured is not None
+                ):
                     browser.publish(now, _view_samples(loop, loop.measured, output))
                 if output.ended is not None:
                     report(output.ended)
@@ -477,7 +516,7 @@ def run_controller(
 
             # Before the subscriptions and the timer: the first cycle must not compile.
             warm_up = loop.warm_up()
-            if view is not None:
+            if view is not None and isinstance(loop, OuterLoop):
                 from pyclik.view.browser import LiveView
 
                 chains = {arm: c.chain for arm, c in loop.controllers.items()}
@@ -490,11 +529,10 @@ def run_controller(
             )
             node.create_subscription(String, "~/start_motion", on_start_motion, 10)
             node.create_timer(1.0 / settings.rate_hz, on_timer)
-            solvers = ", ".join(f"{arm} ({c.solver})" for arm, c in loop.controllers.items())
             # This thread spins the executor, so the loop runs under what it gets here.
             scheduling = ask_for_realtime(priority)
             outputs.status(
-                f"ready: {solvers} arm(s) at {settings.rate_hz:g} Hz ({scheduling}), compiled "
+                f"ready: {loop.describe()} at {settings.rate_hz:g} Hz ({scheduling}), compiled "
                 f"steps ready in {warm_up:.2f} s, joints {', '.join(loop.joint_names)}; "
                 f"commands on {outputs.command_topic}; waiting for "
                 f"{texts['joint_states_topic']}"

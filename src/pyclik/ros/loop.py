@@ -169,6 +169,7 @@ class _Running(Protocol):
 
 
 RunT = TypeVar("RunT", bound=_Running)
+PreparedT = TypeVar("PreparedT")
 
 
 @dataclass(eq=False)
@@ -199,7 +200,7 @@ class _Run:
         return max(trajectory.duration for trajectory in self.trajectories.values())
 
 
-def _first_limits(
+def first_limits(
     limited: set[str],
     label: str,
     joint_names: Sequence[str],
@@ -392,7 +393,7 @@ def loop_timing(times: FloatArray, rate_hz: float) -> tuple[float, float]:
     return float(np.mean(periods)), float(np.percentile(np.abs(periods - 1.0 / rate_hz), 99))
 
 
-class FeedbackLoop(Generic[RunT]):
+class FeedbackLoop(Generic[RunT, PreparedT]):
     """What every outer loop shares: feedback read and watched, holding, one motion's clock.
 
     The joint states are read by name and the stale rule holds the last commanded
@@ -463,6 +464,30 @@ class FeedbackLoop(Generic[RunT]):
                 f"(timeout {self.watchdog.timeout:g} s)"
             )
         return self.measured, self.reference
+
+    def describe(self) -> str:
+        """What the loop drives and with which solver, in words, for the ready line."""
+        raise NotImplementedError
+
+    def warm_up(self) -> float:
+        """Compile what a cycle runs (numba) before the first cycle; return the time [s]."""
+        raise NotImplementedError
+
+    def prepare(self, motion: Motion, measured: FloatArray | None) -> PreparedT:
+        """Build and check ``motion`` at the joint positions ``measured``, beside the cycle."""
+        raise NotImplementedError
+
+    def begin(self, prepared: PreparedT, now: float) -> str:
+        """Run ``prepared`` from the next cycle, checked again at ``now`` [s]; the status."""
+        raise NotImplementedError
+
+    def start(self, motion: Motion, now: float) -> str:
+        """:meth:`prepare` at the latest measurement, then :meth:`begin`, in one call.
+
+        Raises:
+            SafetyError, ConfigError, UnreachableError: As those two do.
+        """
+        return self.begin(self.prepare(motion, self.measured), now)
 
     def cycle(self, now: float) -> CycleOutput:
         """Run one control cycle at ``now`` [s].
@@ -556,7 +581,7 @@ class FeedbackLoop(Generic[RunT]):
         return [] if ended is None else [ended.report()]
 
 
-class OuterLoop(FeedbackLoop[_Run]):
+class OuterLoop(FeedbackLoop[_Run, PreparedMotion]):
     """Per-cycle logic of the controller node, for one or more arms.
 
     Args:
@@ -673,14 +698,6 @@ class OuterLoop(FeedbackLoop[_Run]):
         )
         return f"started {self.run.name}: {', '.join(motion.arms)} arm(s), {self.run.duration:g} s"
 
-    def start(self, motion: Motion, now: float) -> str:
-        """:meth:`prepare` at the latest measurement, then :meth:`begin`, in one call.
-
-        Raises:
-            SafetyError, ConfigError, UnreachableError: As those two do.
-        """
-        return self.begin(self.prepare(motion, self.measured), now)
-
     def _advance(
         self,
         run: _Run,
@@ -711,13 +728,17 @@ class OuterLoop(FeedbackLoop[_Run]):
             run.previous_velocity[arm] = command.velocity
             run.clamps[arm] += command.acted
             chain = self.controllers[arm].chain
-            warnings += _first_limits(
+            warnings += first_limits(
                 run.limited, arm, chain.joint_names, last.saturated, last.task_scales, command
             )
             step = _step_result(self.controllers[arm], velocity, last, q)
             run.recorders[arm].append(t, q, command.reference, command.velocity, desired, step)
             outputs[arm] = ArmOutput(Pose(step.position, step.rotation), desired, step)
         return outputs
+
+    def describe(self) -> str:
+        """The arms and their solvers, e.g. ``right (sns), left (sns) arm(s)``."""
+        return ", ".join(f"{arm} ({c.solver})" for arm, c in self.controllers.items()) + " arm(s)"
 
     def warm_up(self) -> float:
         """Compile every arm's step (numba) before the first cycle; return the time [s].

@@ -26,7 +26,13 @@ logs the physics timing (real-time factor, late periods) and, with MuJoCo, each 
 extremes and peak torque. The masses and inertias are the assumed ones of
 :func:`~pyclik.sim.mujoco_plant.default_link_inertias`.
 
-Parameters (``-p NAME:=VALUE``): ``arms_file``, ``rate_hz`` (500), ``bandwidth``
+With ``stack_file`` (``--stack``, :mod:`pyclik.ros.stack_file`) in place of ``arms_file``
+the joints are a kinematic tree's, every one of them in the tree's order, each behind its
+own servo lag: one ``/joint_states`` over all of them, one command vector over all. The
+physics of a tree (``physics:=mujoco``) is made in :func:`tree_physics_plant`, which
+refuses it for now.
+
+Parameters (``-p NAME:=VALUE``): ``arms_file``, ``stack_file``, ``rate_hz`` (500), ``bandwidth``
 (30 rad/s), ``delay`` (0 s), ``noise`` (0 rad, standard deviation), ``seed`` (0),
 ``initial_positions`` (all zeros), ``position_controller``, ``trajectory_controller``,
 ``joint_states_topic``, ``physics`` (``servo`` or ``mujoco``), ``physics_priority``
@@ -56,6 +62,7 @@ import numpy as np
 from pyclik._validation import as_choice, as_non_negative, as_positive, as_vector
 from pyclik.errors import InvalidInputError, PyclikError
 from pyclik.robot.chain import SerialChain
+from pyclik.robot.tree import KinematicTree
 from pyclik.ros import import_rclpy
 from pyclik.ros._node import (
     REALTIME_PRIORITY,
@@ -66,6 +73,7 @@ from pyclik.ros._node import (
     spin,
 )
 from pyclik.ros.arms import load_arms
+from pyclik.ros.stack_file import load_stack_file
 from pyclik.sim.plants import FirstOrderServoPlant
 from pyclik.typing import FloatArray
 
@@ -412,11 +420,13 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
 
     Args:
         overrides: Parameters that beat ``ros_args``, e.g. the command line's ``arms_file``
-            (:mod:`pyclik.ros.arms`; default both humanoid arms).
+            (:mod:`pyclik.ros.arms`; default both humanoid arms) or ``stack_file`` (one
+            tree, :mod:`pyclik.ros.stack_file`).
         ros_args: Arguments after ``--ros-args``.
 
     Raises:
-        PyclikError: rclpy is missing, or a parameter or the arms file is wrong.
+        PyclikError: rclpy is missing, or a parameter, the arms file or the stack file is
+            wrong, or both files are given.
     """
     import_rclpy()
     from sensor_msgs.msg import JointState
@@ -428,6 +438,7 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             node,
             {
                 "arms_file": "",
+                "stack_file": "",
                 "rate_hz": 500.0,
                 "bandwidth": 30.0,
                 "delay": 0.0,
@@ -442,9 +453,13 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
                 **physics_defaults(),
             },
         )
-        controllers = load_arms(Path(p["arms_file"]) if p["arms_file"] else None)
-        names = [name for c in controllers.values() for name in c.chain.joint_names]
-        plant = physics_plant(p, [c.chain for c in controllers.values()])
+        robot = commanded_robot(p["arms_file"], p["stack_file"])
+        names = (
+            list(robot.joint_names)
+            if isinstance(robot, KinematicTree)
+            else [name for chain in robot for name in chain.joint_names]
+        )
+        plant = physics_plant(p, robot)
         joints = SimulatedJoints(
             names,
             np.asarray(p["initial_positions"] or [0.0] * len(names), dtype=np.float64),
@@ -523,11 +538,35 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
     return 0
 
 
-def physics_plant(parameters: dict[str, Any], chains: Sequence[SerialChain]) -> MujocoPlant | None:
-    """The MuJoCo arms of ``physics:=mujoco``; None (servo lags) for ``physics:=servo``.
+def commanded_robot(arms_file: str, stack_file: str) -> list[SerialChain] | KinematicTree:
+    """The arms of the arms file (default both humanoid arms), or the stack file's tree.
 
     Raises:
-        InvalidInputError: An unknown ``physics``, or a physics parameter without mujoco.
+        InvalidInputError: Both files are given.
+        ConfigError: The file is wrong.
+    """
+    if stack_file:
+        if arms_file:
+            raise InvalidInputError(
+                "parameter stack_file: gives the joints of one tree; expected it or "
+                "arms_file (--arms), not both"
+            )
+        return load_stack_file(Path(stack_file)).tree
+    return [c.chain for c in load_arms(Path(arms_file) if arms_file else None).values()]
+
+
+def physics_plant(
+    parameters: dict[str, Any], robot: Sequence[SerialChain] | KinematicTree
+) -> MujocoPlant | None:
+    """The MuJoCo joints of ``physics:=mujoco``; None (servo lags) for ``physics:=servo``.
+
+    Args:
+        parameters: The node's parameters.
+        robot: The arms, in command order, or one tree (:func:`tree_physics_plant`).
+
+    Raises:
+        InvalidInputError: An unknown ``physics``, a physics parameter without mujoco, or
+            mujoco for a tree.
     """
     physics = as_choice("parameter physics", parameters["physics"], PHYSICS)
     if physics == "servo":
@@ -551,4 +590,25 @@ def physics_plant(parameters: dict[str, Any], chains: Sequence[SerialChain]) -> 
         gravity_compensation=parameters["gravity_compensation"],
         feedforward=str(parameters["feedforward"]),
     )
-    return arms_plant(chains, servo, float(parameters["physics_rate_hz"]))
+    if isinstance(robot, KinematicTree):
+        return tree_physics_plant(robot, servo, float(parameters["physics_rate_hz"]))
+    return arms_plant(robot, servo, float(parameters["physics_rate_hz"]))
+
+
+def tree_physics_plant(
+    tree: KinematicTree, servo: CascadedServo, physics_rate_hz: float
+) -> MujocoPlant:
+    """The MuJoCo plant of a tree's joints: where a stack file's physics is made.
+
+    Args:
+        tree: The tree, its joints in command order.
+        servo: The servos of every joint.
+        physics_rate_hz: Physics rate [Hz].
+
+    Raises:
+        InvalidInputError: Always for now: the MuJoCo model of a tree is not wired here yet.
+    """
+    raise InvalidInputError(
+        f"parameter physics: mujoco is not available for the tree {tree.name!r} of a stack "
+        "file yet; use physics:=servo (the default)"
+    )

@@ -39,6 +39,7 @@ from pyclik.robot.chain import REVOLUTE, SerialChain
 from pyclik.robot.tree import CONTINUOUS, KinematicTree
 from pyclik.stack.compiled import COMPILED_SOLVERS
 from pyclik.stack.stack import Stack
+from pyclik.trajectory.motion import MotionTask
 
 SIMULATOR_ONLY = "simulation"
 """The simulation file's section the nodes refuse: a running robot gives what it says."""
@@ -67,9 +68,9 @@ class StackFile:
         return self.stack.tree
 
     @property
-    def task_kinds(self) -> dict[str, str]:
-        """Each task's kind (``frame``, ``relative_frame``, …) by its name, in stack order."""
-        return {task.name: task.kind for task in self.stack.tasks}
+    def motion_tasks(self) -> dict[str, MotionTask]:
+        """Each task's kind and rows by its name, in stack order, for its motion files."""
+        return {task.name: MotionTask(task.kind, task.rows) for task in self.stack.tasks}
 
 
 def build_stack_file(data: object, source: str = "<stack>") -> StackFile:

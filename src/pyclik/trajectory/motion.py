@@ -74,7 +74,6 @@ from pyclik.files import LineLoader, LineSection, read_yaml
 from pyclik.geometry.rotations import so3_exp
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import Pose
-from pyclik.tasks.base import Task
 from pyclik.trajectory.paths import EllipsePath, LinePath
 from pyclik.trajectory.paths import Path as TaskPath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
@@ -218,6 +217,19 @@ POSE_TASKS = ("frame", "relative_frame")
 
 TRAJECTORY_TASKS = ("frame",)
 """The task kinds that follow segments: a frame, whose pose the segments give."""
+
+
+@dataclass(frozen=True)
+class MotionTask:
+    """What a tree's motion file needs to know of a task of the stack it names.
+
+    Attributes:
+        kind: The task's kind (``frame``, ``relative_frame``, ``com``, ``joint``, ``posture``).
+        rows: Its rows: a joint or posture task's target has one value per row.
+    """
+
+    kind: str
+    rows: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -394,7 +406,7 @@ def parse_motion(
     source: str = "<motion>",
     arms: Collection[str] | None = None,
     defaults: Mapping[str, PathDefaults] | None = None,
-    tasks: Mapping[str, Task] | None = None,
+    tasks: Mapping[str, MotionTask] | None = None,
 ) -> Motion:
     """Build a :class:`Motion` from parsed YAML (see the module docstring for the format).
 
@@ -409,8 +421,8 @@ def parse_motion(
             ``description`` as an arm.
         defaults: Per arm name, what its closed paths take where a segment leaves a key
             out; arms not in it get :class:`PathDefaults` ``()``.
-        tasks: A tree's motion: the stack's tasks by name, which the file's keys name in
-            place of arms (``arms`` is then unused).
+        tasks: A tree's motion: the stack's tasks by name (their kind and rows), which
+            the file's keys name in place of arms (``arms`` is then unused).
 
     Raises:
         ConfigError: Naming ``source``, the line, the key and what was expected: an
@@ -436,7 +448,7 @@ def parse_motion(
             continue
         spec = top.section(str(arm))
         if tasks is not None and not {"start", "segments"} & set(spec.data):
-            targets[str(arm)] = _task_target(spec, tasks[str(arm)])
+            targets[str(arm)] = _task_target(spec, str(arm), tasks[str(arm)])
             spec.finish()
             continue
         if tasks is not None and tasks[str(arm)].kind not in TRAJECTORY_TASKS:
@@ -464,7 +476,7 @@ def parse_motion(
     return Motion(source, description, motions, targets)
 
 
-def _task_target(spec: LineSection, task: Task) -> TaskTarget:
+def _task_target(spec: LineSection, name: str, task: MotionTask) -> TaskTarget:
     """A task's ``target``: ``current`` or a value of the task's kind."""
     if not spec.has("target"):
         raise spec.error(
@@ -472,20 +484,20 @@ def _task_target(spec: LineSection, task: Task) -> TaskTarget:
             "frame task"
         )
     if spec.raw("target") == "current":
-        return TaskTarget(task.name, task.kind, None)
+        return TaskTarget(name, task.kind, None)
     if task.kind in POSE_TASKS:
         pose = _pose(spec, "target")
         matrix = np.eye(4)
         matrix[:3, :3], matrix[:3, 3] = pose.rotation, pose.position
-        return TaskTarget(task.name, task.kind, matrix)
-    return TaskTarget(task.name, task.kind, spec.vector("target", task.rows))
+        return TaskTarget(name, task.kind, matrix)
+    return TaskTarget(name, task.kind, spec.vector("target", task.rows))
 
 
 def load_motion(
     path: Path,
     arms: Collection[str] | None = None,
     defaults: Mapping[str, PathDefaults] | None = None,
-    tasks: Mapping[str, Task] | None = None,
+    tasks: Mapping[str, MotionTask] | None = None,
 ) -> Motion:
     """Read and validate a motion file; see the module docstring for the format.
 
