@@ -516,7 +516,10 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
             last.level_scales,
             command,
         )
-        run.recording.append(t, measured, command.reference, command.velocity, last)
+        # The solve's own v where the limiter left it: the limiter's difference quotient
+        # of the references carries round-off past a speed limit the solve sits on.
+        recorded = command.velocity if command.acted else velocity
+        run.recording.append(t, measured, command.reference, recorded, last)
         return {}
 
     def _idle_outputs(self, measured: FloatArray) -> dict[str, ArmOutput]:
