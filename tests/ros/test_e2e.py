@@ -26,14 +26,17 @@ import pytest
 from helpers import TALOS_URDF
 from pyclik import ClikController, FirstOrderServoPlant, humanoid_arm, simulate
 from pyclik.paper import GAINS_KP2, ellipse_trajectory, motion_path_defaults
+from pyclik.paper.dual_arm import HELD_ANGLE, HELD_DISTANCE
 from pyclik.ros.arms import load_arms
-from pyclik.ros.loop import LoopSettings, OuterLoop, loop_timing
+from pyclik.ros.loop import EndedRun, LoopSettings, OuterLoop, loop_timing
+from pyclik.ros.stack_file import load_stack_file
 from pyclik.sim.runlog import read_run_csv
 from pyclik.sim.simulation import SimulationResult
 from pyclik.trajectory.motion import load_motion
 
 PYCLIK = str(Path(sys.executable).with_name("pyclik"))
 MOTIONS = Path(__file__).parents[2] / "examples" / "motions"
+BOX_STACK = Path(__file__).parents[2] / "examples" / "dual_arm_box_stack.yaml"
 
 TRACKING_TOLERANCE = 4e-3
 """Largest normalised position error [m] accepted over DDS with the 30 rad/s servo plant.
@@ -318,6 +321,7 @@ def error_at_exact_periods(motion: Path) -> float:
         now += 0.01
         output = loop.cycle(now)
         if output.ended is not None:
+            assert isinstance(output.ended, EndedRun)
             return output.ended.run.recorders["right"].result().metrics().position_error_max
         assert output.reference is not None
         loop.joint_state(list(loop.joint_names), plant.step(output.reference, 0.01), now)
@@ -936,3 +940,77 @@ def test_exit_after_an_aborted_motion_exits_1_and_says_so(ros: Launcher) -> None
         r"--exit-after: exit status 1",
         output,
     ), output
+
+
+def test_dual_arm_box_over_dds_both_arms_in_one_solve(
+    ros: Launcher, client: Client, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    status, commands = client.status_and_commands()
+    names: list[tuple[str, ...]] = []
+    client.node.create_subscription(
+        JointState, "/joint_states", lambda m: names.append(tuple(m.name)), 10
+    )
+    start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
+    stack = str(BOX_STACK)
+    ros.start("sim_hw", "ros", "sim-hw", "--stack", stack)
+    controller = ros.start(
+        "controller", "ros", "controller", "--stack", stack, "--log-dir", str(ros.folder / "runs")
+    )
+
+    # Start only once this client hears the commands and the controller hears it, so that
+    # it sees the whole motion even where discovery is slow.
+    def connected() -> bool:
+        return len(commands) > 10 and start.get_subscription_count() > 0
+
+    assert client.spin_until(connected, 60.0, lambda: None), controller.text()
+    controller.wait_for(
+        r"ready: tree humanoid_upper_body \(14 joints, sns; level 0: box, grip\)", 5.0
+    )
+    start.publish(String(data=str(MOTIONS / "dual_arm_box.yaml")))
+
+    def said(text: str) -> Callable[[], bool]:
+        return lambda: any(text in line for line in status)
+
+    # The client spins for the whole motion, so that it hears every command and state.
+    assert client.spin_until(said("finished dual_arm_box.yaml"), 90.0, lambda: None), status
+    controller.wait_for(
+        r"started dual_arm_box\.yaml: box following segments, grip held on 14 joints", 5.0
+    )
+    found = controller.wait_for(
+        r"\[INFO\] .*finished dual_arm_box\.yaml after 10\.\d\d s: tracked; (.*); log ", 10.0
+    )
+    # One /joint_states over every joint of the tree, one command vector over all of them.
+    tree = load_stack_file(BOX_STACK).tree
+    assert names
+    assert set(names) == {tree.joint_names}
+    assert {len(command) for command in commands} == {14}
+    sent = np.array(commands)
+    assert np.all(sent >= tree.lower)
+    assert np.all(sent <= tree.upper)
+    # Both arms moved.
+    assert np.all(np.ptp(sent[:, 1:7], axis=0) > 1e-3)
+    assert np.all(np.ptp(sent[:, 8:], axis=0) > 1e-3)
+    numbers = summary(ros.folder, "dual_arm_box_tree")
+    grip, box = numbers["tasks"]["grip"], numbers["tasks"]["box"]
+    show(
+        capsys,
+        f"dual-arm box over DDS: grip held within {grip['position_error_max_m'] * 1e3:.4f} mm "
+        f"and {grip['angle_error_max_rad'] * 1e3:.4f} mrad; box within "
+        f"{box['position_error_max_m'] * 1e3:.3f} mm and {box['angle_error_max_rad'] * 1e3:.3f} "
+        f"mrad of the ellipse; {numbers['cycles']} cycles, clamp {numbers['clamp_cycles']}; "
+        f"{found.group(1)}",
+    )
+    assert grip["position_error_max_m"] <= HELD_DISTANCE
+    assert grip["angle_error_max_rad"] <= HELD_ANGLE
+    assert numbers["clamp_cycles"] == 0
+    assert numbers["limit_violation_samples"] == 0
+    assert numbers["velocity_violation_samples"] == 0
+    references = np.loadtxt(
+        ros.folder / "runs" / "dual_arm_box_tree.csv", delimiter=",", skiprows=1
+    )[:, -28:-14]
+    assert np.all(references >= tree.lower)
+    assert np.all(references <= tree.upper)
+    assert not any("last-resort clamp:" in line for line in status), status

@@ -1,5 +1,6 @@
 import math
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -7,10 +8,12 @@ import pytest
 
 from pyclik.errors import InvalidInputError
 from pyclik.paper.humanoid import humanoid_arm
+from pyclik.robot.tree import KinematicTree
 from pyclik.ros.sim_hw import (
     RealTimePhysics,
     SimulatedJoints,
     arms_plant,
+    commanded_robot,
     physics_defaults,
     physics_plant,
 )
@@ -172,3 +175,27 @@ def test_feedforward_servos_ramp_to_each_command_over_its_period() -> None:
     np.testing.assert_allclose(halfway, target / 2, atol=3e-4)  # held: 26 % of the step
     np.testing.assert_allclose(joints.step(0.5), target, atol=1e-5)
     np.testing.assert_allclose(plant.reference_extremes[1], target)
+
+
+STACK_FILE = Path(__file__).parents[2] / "examples" / "dual_arm_box_stack.yaml"
+
+
+def test_a_stack_file_gives_every_joint_of_its_tree_in_one_set() -> None:
+    robot = commanded_robot("", str(STACK_FILE))
+    assert isinstance(robot, KinematicTree)
+    names = [f"joint{k}" for k in range(1, 15)]
+    assert list(robot.joint_names) == names
+    assert physics_plant({**physics_defaults(), "physics": "servo"}, robot) is None
+    joints = SimulatedJoints(robot.joint_names, np.zeros(14), bandwidth=10.0)
+    joints.step(0.0)
+    joints.command(np.linspace(0.0, 1.3, 14).tolist(), 0.0)
+    expected = np.linspace(0.0, 1.3, 14) * (1.0 - math.exp(-1.0))
+    np.testing.assert_allclose(joints.step(0.1), expected, rtol=1e-12)
+
+
+def test_a_tree_is_refused_mujoco_physics_and_both_files_are_refused() -> None:
+    robot = commanded_robot("", str(STACK_FILE))
+    with pytest.raises(InvalidInputError, match=r"^parameter physics: mujoco is not available"):
+        physics_plant({**physics_defaults(), "physics": "mujoco", "bandwidth": 30.0}, robot)
+    with pytest.raises(InvalidInputError, match=r"^parameter stack_file: .*not both$"):
+        commanded_robot("arms.yaml", str(STACK_FILE))
