@@ -65,6 +65,7 @@ nav:
       - Model files: formats/model.md
       - Motion files: formats/motion.md
       - Arms files: formats/arms.md
+      - Stack files (one tree over ROS): formats/stack.md
   - The paper: paper.md
   - API reference:
       - pyclik: api/index.md
