@@ -1,8 +1,12 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+import pyclik
 from helpers import TALOS_URDF
+from pyclik.cli import main
 from pyclik.paper import R_INITIAL
 from pyclik.ros.arms import build_arms, load_arms
 from pyclik.ros.controller import PATH_DEFAULTS, path_defaults, quaternion_xyzw
@@ -36,3 +40,51 @@ def test_paper_ellipse_defaults_go_to_the_humanoid_arms_only() -> None:
     assert path_defaults(load_arms(None)) == PATH_DEFAULTS
     model = {"urdf": str(TALOS_URDF), "base": "torso_2_link", "tip": "arm_right_7_link"}
     assert path_defaults(build_arms({"arms": {"right": {"model": model}}})) == {}
+
+
+STACK_FILE = Path(__file__).parents[2] / "examples" / "dual_arm_box_stack.yaml"
+MOTIONS = Path(__file__).parents[2] / "examples" / "motions"
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["ros", "controller", "--stack", str(STACK_FILE), "--arms", str(STACK_FILE)],
+            "parameter stack_file: drives one tree, whose joints are the commanded ones; "
+            "expected it or arms_file (--arms), not both",
+        ),
+        (
+            ["ros", "sim-hw", "--stack", str(STACK_FILE), "--physics", "mujoco"],
+            "parameter physics: mujoco is not available for the tree 'humanoid_upper_body' "
+            "of a stack file yet; use physics:=servo (the default)",
+        ),
+        (
+            ["ros", "controller", "--stack", str(STACK_FILE), "--view"],
+            "--view: draws the arms of an arms file; the live view of a stack file's tree is "
+            "not wired yet (replay its log with pyclik view)",
+        ),
+        (
+            ["ros", "controller", "--stack", "{simulation}"],
+            "{simulation}: simulation: is the simulator's (pyclik simulate --config): the "
+            "controller runs at its rate_hz, the hardware answering on /joint_states is the "
+            "plant, and the motion file gives the start and time; remove the section",
+        ),
+        (
+            ["ros", "controller", "--stack", str(STACK_FILE), "--motion", "{arms_motion}"],
+            "{arms_motion}: line 6: right: unknown task 'right'; expected one of the stack's "
+            "tasks (box, grip)",
+        ),
+    ],
+    ids=["both files", "mujoco for a tree", "view of a tree", "simulation section", "arm motion"],
+)
+def test_a_bad_stack_run_exits_2_with_one_line(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    simulation = tmp_path / "box.yaml"
+    simulation.write_text((Path(pyclik.__file__).parent / "data" / "dual_arm_box.yaml").read_text())
+    files = {"simulation": str(simulation), "arms_motion": str(MOTIONS / "paper_ellipse.yaml")}
+    argv = [arg.format(**files) for arg in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err == f"pyclik: error: {message.format(**files)}\n"
