@@ -345,3 +345,18 @@ def test_warm_up_leaves_the_loop_idle() -> None:
     assert loop.run is None
     assert loop.measured is None
     assert loop.reference is None
+
+
+def test_the_qp_carries_the_box_inside_the_same_box_of_limits(tmp_path: Path) -> None:
+    data = stack_data()
+    data["solver"] = {"kind": "qp", "damping_sq": 0.001}
+    loop = make_loop(build_stack_file(data, "qp.yaml"), log_dir=tmp_path)
+    _, reports, references = run(started(loop), FirstOrderServoPlant(30.0), 10.05)
+    assert reports[0].startswith("finished dual_arm_box.yaml after 10.00 s: tracked; box")
+    assert "level 0 (box, grip) residual max" in reports[0]
+    tree = loop.tree
+    assert np.all(references >= tree.lower - LIMIT_TOLERANCE)
+    assert np.all(references <= tree.upper + LIMIT_TOLERANCE)
+    grip = json.loads((tmp_path / "dual_arm_box_tree_summary.json").read_text())["tasks"]["grip"]
+    # The QP weighs the grip against the box (0.13 mm measured) where SNS solves both exactly.
+    assert grip["position_error_max_m"] <= 3 * HELD_DISTANCE

@@ -2,8 +2,9 @@
 
 Only :mod:`pyclik.ros.controller` and :mod:`pyclik.ros.sim_hw` use rclpy, and they
 import it when a node starts, through :func:`import_rclpy`, so ``import pyclik`` works
-without the ``[ros]`` extra. :mod:`pyclik.ros.arms` and :mod:`pyclik.ros.loop` are pure
-Python.
+without the ``[ros]`` extra. :mod:`pyclik.ros.arms`, :mod:`pyclik.ros.loop` (an arms
+file's loop), :mod:`pyclik.ros.stack_file` and :mod:`pyclik.ros.tree_loop` (one tree's
+loop) are pure Python.
 """
 
 from __future__ import annotations

@@ -6,19 +6,26 @@ Topics (``~`` is the node name, ``pyclik_controller``):
   and best-effort publishers both connect), mapped by joint name;
 - publishes the joint references every cycle, once a valid joint state has arrived, as
   ``std_msgs/Float64MultiArray`` on ``/<position_controller>/commands`` (a ros2_control
-  forward position controller; the joints arm by arm in the order of the arms file) or,
+  forward position controller; the joints arm by arm in the order of the arms file, or
+  a stack file's tree's in the tree's order) or,
   with ``command_interface:=trajectory``, as a one-point ``trajectory_msgs/JointTrajectory``
   reached in one period on ``/<trajectory_controller>/joint_trajectory``;
-- publishes per arm ``~/<arm>/actual_pose`` and, while a motion runs, ``~/<arm>/desired_pose``
-  (``geometry_msgs/PoseStamped`` in ``frame_id``) and ``~/<arm>/tracking_error``
+- publishes per arm of an arms file ``~/<arm>/actual_pose`` and, while a motion runs,
+  ``~/<arm>/desired_pose`` (``geometry_msgs/PoseStamped`` in ``frame_id``) and
+  ``~/<arm>/tracking_error``
   (``std_msgs/Float64MultiArray``: ``p_d − p`` [m], then ``log(R_d Rᵀ)`` [rad]);
 - subscribes ``~/start_motion`` (``std_msgs/String``: the path of a motion file), refused
   while a motion runs, for that reason first;
 - publishes ``~/status`` (``std_msgs/String``, transient local: late subscribers get the
   recent lines): started, finished (with errors and loop timing), refused, aborted, holding.
 
+The joints are an arms file's (:mod:`pyclik.ros.arms`, one step per arm:
+:class:`~pyclik.ros.loop.OuterLoop`) or, with ``stack_file``, one tree's
+(:mod:`pyclik.ros.stack_file`, every task on every joint in one step:
+:class:`~pyclik.ros.tree_loop.TreeLoop`).
+
 Parameters (``-p NAME:=VALUE`` on the command line, or ``--params-file``): ``arms_file``,
-``motion``, ``log_dir``, ``rate_hz`` (100), ``stale_timeout`` (0.2 s),
+``stack_file``, ``motion``, ``log_dir``, ``rate_hz`` (100), ``stale_timeout`` (0.2 s),
 ``start_position_tolerance`` (0.01 m), ``start_angle_tolerance`` (0.05 rad),
 ``feedback_margin`` (0.05 rad), ``command_interface`` (``position`` or ``trajectory``),
 ``position_controller`` (``forward_position_controller``), ``trajectory_controller``

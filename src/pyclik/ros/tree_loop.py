@@ -51,6 +51,10 @@ from pyclik.typing import FloatArray
 SPARE_CYCLES = 64
 """Rows a recording holds beyond the motion's nominal cycles before it grows."""
 
+RECORDED_COPIES = 3
+"""Copies of a recording the report holds at once: the recording, its series for the
+summary and the CSV's rows."""
+
 
 class _Recording:
     """A tree run's samples, in :class:`~pyclik.sim.stack_run.StackSeries`' arrays.
@@ -390,7 +394,8 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
         duration = max(trajectory.duration for trajectory in trajectories.values())
         rate = self.settings.rate_hz
         what = f"{motion.source}: {duration:g} s at {rate:g} Hz"
-        check_memory(what, sample_count(duration, rate), _Recording.row_bytes(self.layout))
+        held = RECORDED_COPIES * _Recording.row_bytes(self.layout)
+        check_memory(what, sample_count(duration, rate), held)
         for name, trajectory in trajectories.items():
             reach = self._reach.get(name)
             if reach is not None:
