@@ -129,3 +129,9 @@ def test_an_arm_may_name_its_own_urdf(tmp_path: Path) -> None:
     data["arms"]["arm"]["model"]["tip"] = "arm_left_9_link"
     with pytest.raises(ConfigError, match=r"tip link 'arm_left_9_link' is not in the URDF"):
         build_arms(data, str(tmp_path / "arms.yaml"))
+
+
+def test_a_stack_file_given_as_an_arms_file_says_where_it_goes() -> None:
+    stack = Path(__file__).parents[2] / "examples" / "dual_arm_box_stack.yaml"
+    with pytest.raises(ConfigError, match=r"^.*dual_arm_box_stack.yaml: tasks: is a stack file's"):
+        load_arms(stack)

@@ -67,9 +67,16 @@ def build_arms(data: object, source: str = "<arms>") -> dict[str, ClikController
     """One controller per arm from a parsed arms file (see the module docstring).
 
     Raises:
-        ConfigError: Naming ``source``, the arm, the key and what was expected.
+        ConfigError: Naming ``source``, the arm, the key and what was expected; a stack
+            file's ``tasks`` (:mod:`pyclik.ros.stack_file`) is refused with a pointer to it.
     """
     top = Section(data, source, "")
+    if top.has("tasks"):
+        raise top.error(
+            "is a stack file's (one tree, every joint in one solve): give the file as "
+            "stack_file (--stack), not arms_file (--arms)",
+            "tasks",
+        )
     urdf = top.text("urdf") if top.has("urdf") else None
     arms = top.section("arms")
     top.finish()
