@@ -480,8 +480,7 @@ def _task_target(spec: LineSection, name: str, task: MotionTask) -> TaskTarget:
     """A task's ``target``: ``current`` or a value of the task's kind."""
     if not spec.has("target"):
         raise spec.error(
-            "expected a target (current or a fixed value), or start and segments for a "
-            "frame task"
+            "expected a target (current or a fixed value), or start and segments for a frame task"
         )
     if spec.raw("target") == "current":
         return TaskTarget(name, task.kind, None)
