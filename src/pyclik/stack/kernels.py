@@ -28,6 +28,7 @@ from pyclik.control.sns import SATURATION_TOLERANCE
 from pyclik.robot import tree_kernels
 from pyclik.stack.packing import SOLVER_SIZE, TABLE_WIDTH, Column, Header, SolverSetting
 from pyclik.stack.solvers import MIN_QP_DAMPING
+from pyclik.stack.unsaturated import unsaturated_sns
 from pyclik.typing import FloatArray, IntArray
 
 _OPTIMAL = int(QpStatus.OPTIMAL)
@@ -157,7 +158,8 @@ def carve_work(ints: IntArray, work: FloatArray) -> Any:
     Returns:
         Joint poses (n + 1, 4, 4), frame poses (m, 4, 4), J (M, n_v), v (M,), e (M,), a
         scratch Jacobian (6, n_v), a scratch pose (4, 4), the box's lower and upper bounds
-        and θ̇₀ (n_v each).
+        and θ̇₀ (n_v each), and the scratch of
+        :func:`~pyclik.stack.unsaturated.unsaturated_sns` (the rest).
     """
     n = ints[Header.JOINTS]
     m = ints[Header.FRAMES]
@@ -177,7 +179,8 @@ def carve_work(ints: IntArray, work: FloatArray) -> Any:
     pose = work[offset : offset + 16].reshape((4, 4))
     offset += 16
     bounds = work[offset : offset + 3 * n_v].reshape((3, n_v))
-    return joint_poses, frame_poses, jacobian, velocity, error, scratch, pose, bounds
+    solver = work[offset + 3 * n_v :]
+    return joint_poses, frame_poses, jacobian, velocity, error, scratch, pose, bounds, solver
 
 
 @inline_jit
@@ -206,7 +209,7 @@ def begin(ints: IntArray, floats: FloatArray, work: FloatArray, q: FloatArray) -
         _,
         _,
     ) = unpack(ints, floats)
-    joint_poses, frame_poses, jacobian, _, error, scratch, pose, _ = carve_work(ints, work)
+    joint_poses, frame_poses, jacobian, _, error, scratch, pose, _, _ = carve_work(ints, work)
     tree_kernels.forward_pass(
         q,
         floating,
@@ -276,7 +279,7 @@ def _task_velocity(
     _, _, level_ends, _, _, _, _, _, _, _, limits, terms, _, settings, normalisation = unpack(
         ints, floats
     )
-    _, _, jacobian, velocity, error, _, _, bounds = carve_work(ints, work)
+    _, _, jacobian, velocity, error, _, _, bounds, _ = carve_work(ints, work)
     errors_at = 3 * levels + 2
     for i in range(rows):
         outputs[errors_at + i] = error[i]
@@ -346,26 +349,51 @@ def finish_sns(
     outputs: FloatArray,
     saturated_by: IntArray,
 ) -> bool:
-    """The rest of an SNS step once the tasks have filled J and e; whether v is finite."""
+    """The rest of an SNS step once the tasks have filled J and e; whether v is finite.
+
+    :func:`~pyclik.stack.unsaturated.unsaturated_sns` where no joint saturates, else
+    :func:`~pyclik.control.compiled_sns.sns_kernel`.
+    """
     levels = ints[Header.LEVELS]
     jacobian, velocity, level_ends, lower, upper, secondary, settings = _task_velocity(
         ints, floats, work, q, previous_velocity, box_position, dt, outputs
     )
-    sns_kernel(
+    has_secondary = ints[Header.HAS_SECONDARY] == 1
+    threshold = settings[SolverSetting.THRESHOLD]
+    max_damping_sq = settings[SolverSetting.DAMPING_SQ]
+    scales = outputs[: levels + 1]
+    damping = outputs[levels + 1 : 2 * levels + 2]
+    if not unsaturated_sns(
         jacobian,
         velocity,
         level_ends,
         lower,
         upper,
         secondary,
-        ints[Header.HAS_SECONDARY] == 1,
-        settings[SolverSetting.THRESHOLD],
-        settings[SolverSetting.DAMPING_SQ],
+        has_secondary,
+        threshold,
+        max_damping_sq,
         joint_velocity,
-        outputs[: levels + 1],
+        scales,
         saturated_by,
-        outputs[levels + 1 : 2 * levels + 2],
-    )
+        damping,
+        carve_work(ints, work)[8],
+    ):
+        sns_kernel(
+            jacobian,
+            velocity,
+            level_ends,
+            lower,
+            upper,
+            secondary,
+            has_secondary,
+            threshold,
+            max_damping_sq,
+            joint_velocity,
+            scales,
+            saturated_by,
+            damping,
+        )
     _residuals(jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :])
     return all_finite(joint_velocity)
 
@@ -484,7 +512,7 @@ def finish_qp(
     qp_ints[QpInt.ITERATIONS] = iterations
     qp_ints[QpInt.LAST_OPTIMAL] = 1 if status == _OPTIMAL else 0
     _, _, level_ends, _, _, _, _, _, _, _, _, _, _, _, _ = unpack(ints, floats)
-    _, _, jacobian, velocity, _, _, _, _ = carve_work(ints, work)
+    _, _, jacobian, velocity, _, _, _, _, _ = carve_work(ints, work)
     _residuals(jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :])
     for c in range(n_v):
         at_bound = (

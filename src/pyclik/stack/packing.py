@@ -28,6 +28,7 @@ import numpy.typing as npt
 from pyclik.control.objectives import JointLimitAvoidance
 from pyclik.errors import InvalidInputError
 from pyclik.limits.box import JointBox
+from pyclik.stack import unsaturated
 from pyclik.stack.stack import Stack
 from pyclik.tasks.base import Task
 from pyclik.typing import FloatArray, IntArray
@@ -208,7 +209,17 @@ def work_size(stack: Stack) -> int:
     """The length of a step's scratch (:func:`pyclik.stack.kernels.carve_work`)."""
     tree = stack.tree
     n, m, n_v, rows = tree.joint_count, len(tree.frame_names), tree.n_v, stack.rows
-    return 16 * (n + 1) + 16 * m + rows * n_v + 2 * rows + 6 * n_v + 16 + 3 * n_v
+    widest = max(sum(task.rows for task in level) for level in stack.levels)
+    return (
+        16 * (n + 1)
+        + 16 * m
+        + rows * n_v
+        + 2 * rows
+        + 6 * n_v
+        + 16
+        + 3 * n_v
+        + unsaturated.workspace_size(n_v, widest)
+    )
 
 
 def joint_limit_settings(stack: Stack) -> tuple[float, FloatArray, FloatArray]:
