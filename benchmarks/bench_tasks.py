@@ -1,11 +1,19 @@
 """Tasks on trees against pink and mink: the same problems, one run, side by side.
 
-Two problems, each solved closed loop towards reachable targets by every library from the
-same starts, with the same gains, weights and period as far as their APIs allow:
+Three problems, each solved closed loop by every library from the same starts towards the
+same targets, with the same gains, weights and period as far as their APIs allow:
 
-- **dual arm**: the paper's humanoid (both arms on the torso, 14 joints within ±2 rad and
-  1 rad/s, as in ``benchmarks/bench_stack.py``): the right hand's pose, the left
-  hand's pose relative to the right hand's (two hands holding one box), then a posture;
+- **dual-arm box**: the paper's dual-arm task (:mod:`pyclik.paper.dual_arm`: its tree, 14
+  joints with θ1 ∈ [0, 0.05] rad, the others within ±π, which URDF needs and the task never
+  reaches, and 1 rad/s, from q = 0): the box frame at the right
+  hand along the paper's ellipse (its pose at each step the target, for 10 s), the left
+  hand's pose relative to the box held, then a posture, the second level that the paper's
+  one-level task lacks and that pink and mink weigh;
+- **dual arm, far targets**: the humanoid with every joint within ±2 rad and 1 rad/s (as
+  in ``benchmarks/bench_stack.py``), from starts up to 0.6 rad from random reachable
+  targets: the right hand's pose, the left hand's relative to the right hand's, then a
+  posture. The speed limits bind for the first second or two: the solvers' saturated
+  steps;
 - **Panda**: example-robot-data's Franka Panda up to ``panda_hand`` (its fingers, one of
   them a mimic joint, removed), 7 joints with the URDF's limits: the hand's pose, then a
   posture.
@@ -23,8 +31,9 @@ and axes (:func:`tree_urdf`), and every peer's forward kinematics is checked aga
 tree's before anything is measured.
 
 Per library and problem the script prints the median time of one step called from Python
-(the configuration's update, i.e. forward kinematics and Jacobians, and the solve; the
-integration is the harness's and not timed), the tasks' errors after :data:`STEPS` steps,
+(the configuration's update, i.e. forward kinematics and Jacobians, and the solve; setting
+the targets and the integration are the harness's and not timed), the tasks' errors at
+the end,
 measured by pyclik's tree on the library's final configuration, and the commanded samples
 past a position or speed limit. The tables, with the command, date and machine, are written
 into ``docs/benchmarks.md``, section ``bench_tasks``.
@@ -49,7 +58,8 @@ from pyclik._jit import jit
 from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ
 from pyclik.errors import PyclikError
 from pyclik.limits import JointBox
-from pyclik.paper.humanoid import humanoid_tree
+from pyclik.paper import dual_arm, parameters
+from pyclik.paper.humanoid import HUMANOID_TOOLS, humanoid_tree
 from pyclik.robot.tree import KinematicTree
 from pyclik.stack import Stack
 from pyclik.stack import _dispatch as builtin_dispatch
@@ -118,9 +128,13 @@ class PoseGoal:
         return tree.relative_pose(q, self.relative_to, self.frame)
 
 
+Targets = Callable[[int, float], list[FloatArray]]
+"""Run k's target pose of each goal at time t [s]."""
+
+
 @dataclass(frozen=True)
 class Problem:
-    """One benchmark problem: a tree, its URDF, the pose tasks, the posture and the draws."""
+    """One benchmark problem: a tree, its URDF, the pose tasks, the posture and the runs."""
 
     name: str
     tree: KinematicTree
@@ -128,12 +142,24 @@ class Problem:
     goals: tuple[PoseGoal, ...]
     posture: FloatArray
     starts: FloatArray
-    targets: FloatArray
-    """Configurations whose task poses are the targets, (TARGETS, n)."""
+    """Each run's start, (runs, n)."""
+    targets: Targets
+    checked: FloatArray
+    """Configurations at which each peer's poses of the task frames are checked."""
+    duration: float | None = None
+    """The runs' length [s] where the targets move (set before every step), else None."""
 
-    def target_poses(self, k: int) -> list[FloatArray]:
-        """The pose of each goal at target configuration ``k``."""
-        return [goal.pose(self.tree, self.targets[k]) for goal in self.goals]
+    def steps(self, given: int | None) -> int:
+        """Steps per run: ``--steps`` where given, else the duration's or :data:`STEPS`."""
+        if given is not None:
+            return given
+        return STEPS if self.duration is None else round(self.duration / DT)
+
+
+def static_targets(goals: tuple[PoseGoal, ...], tree: KinematicTree, at: FloatArray) -> Targets:
+    """Targets that hold, for run k, the goals' poses at configuration ``at[k]``."""
+    poses = [[goal.pose(tree, q) for goal in goals] for q in at]
+    return lambda k, _: poses[k]
 
 
 def draws(
@@ -149,8 +175,41 @@ def draws(
     return starts, targets
 
 
+def box_problem() -> Problem:
+    """Problem (a): the paper's dual-arm box along the ellipse, and a posture (module docstring)."""
+    tree = dual_arm.dual_arm_tree()
+    # URDF's revolute joints need bounds: ±π where the paper's tree has none, never reached.
+    tree = tree.with_limits(
+        lower=np.where(np.isfinite(tree.lower), tree.lower, -math.pi),
+        upper=np.where(np.isfinite(tree.upper), tree.upper, math.pi),
+    )
+    start = np.zeros(tree.joint_count)
+    left = HUMANOID_TOOLS["left"]
+    grip = tree.relative_pose(start, dual_arm.BOX_FRAME, left)
+    trajectory = parameters.ellipse_trajectory()
+
+    def targets(_: int, t: float) -> list[FloatArray]:
+        sample = trajectory.sample(t)
+        pose = np.eye(4)
+        pose[:3, :3] = sample.rotation
+        pose[:3, 3] = sample.position
+        return [pose, grip]
+
+    return Problem(
+        name="dual-arm box: the paper's ellipse, 14 joints",
+        tree=tree,
+        urdf=tree_urdf(tree),
+        goals=(PoseGoal(dual_arm.BOX_FRAME), PoseGoal(left, relative_to=dual_arm.BOX_FRAME)),
+        posture=start,
+        starts=start[np.newaxis],
+        targets=targets,
+        checked=tree.random_configurations(3, np.random.default_rng(1)),
+        duration=trajectory.duration,
+    )
+
+
 def dual_arm_problem(targets: int, rng: np.random.Generator) -> Problem:
-    """Problem (a): the humanoid's hands holding one box (module docstring)."""
+    """Problem (b): the humanoid's hands holding one box, far targets (module docstring)."""
     tree = humanoid_tree()
     tree = replace(
         tree,
@@ -159,32 +218,36 @@ def dual_arm_problem(targets: int, rng: np.random.Generator) -> Problem:
         velocity_limits=np.full(tree.joint_count, 1.0),
     )
     starts, configurations = draws(tree, targets, rng)
+    goals = (PoseGoal("right_tool"), PoseGoal("left_tool", relative_to="right_tool"))
     return Problem(
-        name="dual arm: humanoid, 14 joints",
+        name="dual arm, far targets: humanoid, 14 joints",
         tree=tree,
         urdf=tree_urdf(tree),
-        goals=(PoseGoal("right_tool"), PoseGoal("left_tool", relative_to="right_tool")),
+        goals=goals,
         posture=np.zeros(tree.joint_count),
         starts=starts,
-        targets=configurations,
+        targets=static_targets(goals, tree, configurations),
+        checked=configurations,
     )
 
 
 def panda_problem(targets: int, rng: np.random.Generator) -> Problem | None:
-    """Problem (b): the Panda's hand and a posture; None without example-robot-data."""
+    """Problem (c): the Panda's hand and a posture; None without example-robot-data."""
     urdf = panda_urdf(MUJOCO_COMPILER)
     if urdf is None:
         return None
     tree = KinematicTree.from_urdf(urdf, name="panda")
     starts, configurations = draws(tree, targets, rng)
+    goals = (PoseGoal("panda_hand"),)
     return Problem(
         name="Panda, 7 joints",
         tree=tree,
         urdf=urdf,
-        goals=(PoseGoal("panda_hand"),),
+        goals=goals,
         posture=0.5 * (tree.lower + tree.upper),
         starts=starts,
-        targets=configurations,
+        targets=static_targets(goals, tree, configurations),
+        checked=configurations,
     )
 
 
@@ -491,7 +554,7 @@ def check_fk(
     frames = {goal.frame for goal in problem.goals} | {
         goal.relative_to for goal in problem.goals if goal.relative_to is not None
     }
-    for q in problem.targets:
+    for q in problem.checked:
         for frame in sorted(frames):
             error = float(
                 np.max(np.abs(pose(_to_peer(q, order), frame) - tree.frame_pose(q, frame)))
@@ -524,17 +587,20 @@ class Measured:
 
 
 def run(library: Library, problem: Problem, steps: int) -> Measured:
-    """Every target from its start, ``steps`` closed-loop steps each (the ideal plant)."""
+    """Every run from its start, ``steps`` closed-loop steps each (the ideal plant)."""
     tree = problem.tree
     measured = Measured(library.name)
-    for k in range(problem.targets.shape[0]):
-        poses = problem.target_poses(k)
+    for k in range(problem.starts.shape[0]):
+        poses = problem.targets(k, 0.0)
         library.set_targets(poses)
         q = problem.starts[k].copy()
         try:
             for _ in range(min(steps, 20)):
                 library.solve(q)  # warm-up: compilation, caches
-            for _ in range(steps):
+            for step in range(steps):
+                if problem.duration is not None:
+                    poses = problem.targets(k, step * DT)
+                    library.set_targets(poses)
                 tic = time.perf_counter()
                 velocity = library.solve(q)
                 measured.step_us.append((time.perf_counter() - tic) * 1e6)
@@ -547,7 +613,7 @@ def run(library: Library, problem: Problem, steps: int) -> Measured:
         except (PyclikError, ValueError, ArithmeticError) as exc:
             measured.failure = f"{type(exc).__name__}: {exc}"
             return measured
-        if library.loop is not None:
+        if library.loop is not None and problem.duration is None:
             measured.loop_us.append(library.loop(problem.starts[k]))
         positions, angles = [], []
         for goal, target in zip(problem.goals, poses, strict=True):
@@ -591,6 +657,10 @@ def table(problem: Problem, results: list[Measured]) -> list[str]:
             loop = float(np.median(result.loop_us))
             ratios = ", ".join(f"{np.median(p.step_us) / loop:.1f}×" for p in peers)
             lines.append(f"| {result.name}, numba loop | {loop:.1f} µs | {ratios} | (same run) | |")
+    medians = {r.name: float(np.median(r.step_us)) for r in results if r.step_us}
+    if "pyclik SNS" in medians and "pyclik QP" in medians:
+        ratio = medians["pyclik QP"] / medians["pyclik SNS"]
+        lines += ["", f"pyclik QP ÷ pyclik SNS, the same run: {ratio:.2f}×."]
     return lines
 
 
@@ -606,8 +676,11 @@ What differs between the libraries, as far as their APIs go:
 - gains: K_p = 10 1/s for every task; pink's and mink's task gain is α = K_p dt = 0.1;
 - limits: the same position and speed limits: pyclik's box, pink's and mink's inequality
   rows `G Δq ≤ h`, each with a position-limit gain of 1 (pink's default 0.5, mink's 0.95);
-- QP: every QP weighs `‖v‖²` by 1e-12 and is solved by daqp (pink and mink through
-  qpsolvers; pyclik's QP assembles `H, f` compiled and calls daqp from Python);
+- QP: every QP weighs `‖v‖²` by 1e-12; pink and mink solve theirs by daqp through
+  qpsolvers, pyclik's QP by its compiled dual active-set kernel (daqp's algorithm, held to
+  daqp's solutions by the tests), warm-started from the last step's active set;
+- targets: the box's moves along the ellipse at each step, set before the step and not
+  timed, with no feed-forward (pink and mink take none); the other problems' are fixed;
 - SNS's adaptive damping has its default λ²_max 1e-3 (none of the others damp);
 - a step is the configuration's update (forward kinematics, Jacobians) and the solve;
   the peers' joints are permuted to their order where it differs (MuJoCo's)."""
@@ -617,7 +690,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Run every library on both problems, print the tables and write them to the docs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--targets", type=int, default=TARGETS, help="targets per problem")
-    parser.add_argument("--steps", type=int, default=STEPS, help="closed-loop steps per target")
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help=f"closed-loop steps per run (default {STEPS}, the box's 10 s: 1000)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     add_page_arguments(parser)
     args = parser.parse_args(argv)
@@ -625,7 +703,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         args, "bench_tasks", "python benchmarks/bench_tasks.py", argv, packages=PEER_PACKAGES
     )
     rng = np.random.default_rng(args.seed)
-    problems = [dual_arm_problem(args.targets, rng)]
+    box = box_problem()
+    problems = [box, dual_arm_problem(args.targets, rng)]
     panda = panda_problem(args.targets, rng)
     if panda is None:
         print("example-robot-data is not installed: the Panda is left out")
@@ -639,7 +718,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             pink_library(problem),
             mink_library(problem),
         ]
-        results = [run(library, problem, args.steps) for library in libraries if library]
+        steps = problem.steps(args.steps)
+        results = [run(library, problem, steps) for library in libraries if library]
         missing = [
             name for name, lib in zip(("pink", "mink"), libraries[2:], strict=True) if lib is None
         ]
@@ -650,8 +730,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     lines.append(DIFFERENCES)
     section.publish(
         "\n".join(lines),
-        f"{args.targets} targets × {args.steps} steps per problem at dt = {DT * 1e3:g} ms; "
-        "medians over every step.",
+        f"The box: one run of {box.steps(args.steps)} steps; the others: {args.targets} "
+        f"targets × {problems[1].steps(args.steps)} steps; dt = {DT * 1e3:g} ms; medians "
+        "over every step.",
     )
 
 

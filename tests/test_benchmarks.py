@@ -246,19 +246,25 @@ def test_stack_benchmark_writes_the_dual_arm_step_beside_the_single_arm(tmp_path
 TASKS = SCRIPT.parent / "bench_tasks.py"
 
 
-def test_tasks_benchmark_writes_both_problems_between_the_markers(tmp_path: Path) -> None:
+def test_tasks_benchmark_writes_every_problem_between_the_markers(tmp_path: Path) -> None:
     _, table = run_writing(
         [sys.executable, str(TASKS), "--targets", "1", "--steps", "20"], "bench_tasks", tmp_path
     )
     assert table.startswith("`python benchmarks/bench_tasks.py --targets 1 --steps 20 --docs ")
-    assert "1 targets × 20 steps per problem at dt = 10 ms" in table
-    for problem in ("dual arm: humanoid, 14 joints", "Panda, 7 joints"):
+    assert "The box: one run of 20 steps; the others: 1 targets × 20 steps; dt = 10 ms" in table
+    problems = (
+        "dual-arm box: the paper's ellipse, 14 joints",
+        "dual arm, far targets: humanoid, 14 joints",
+        "Panda, 7 joints",
+    )
+    for problem in problems:
         assert f"| {problem} |" in table, problem
     for library in ("pyclik SNS", "pyclik QP", "pink", "mink"):
         rows = re.findall(rf"\| {library} \| (\d+\.\d) µs \|.*\| (\d+) / (\d+) \|", table)
-        assert len(rows) == 2, library  # one per problem
+        assert len(rows) == len(problems), library  # one per problem
         assert all(row[1:] == ("0", "0") for row in rows), library  # no sample past a limit
     assert re.search(r"\| pyclik SNS, numba loop \| \d+\.\d µs \|", table)
+    assert len(re.findall(r"pyclik QP ÷ pyclik SNS, the same run: \d+\.\d\d×", table)) == 3
 
 
 STRESS = [sys.executable, "-m", "pyclik.stress"]
