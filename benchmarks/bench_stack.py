@@ -12,8 +12,10 @@ side in one run, medians over rounds:
   the same ``(H, f)`` and box assembled compiled and solved by daqp from Python, as the
   compiled QP did before its kernel;
 - ``numpy reference``: :meth:`pyclik.stack.Stack.solve`;
-- ``SNS alone``: :func:`~pyclik.control.compiled_sns.sns_kernel` on the stack's rows, so
-  that what the stack adds to the solver shows;
+- ``SNS, ... alone``: the two solvers the step takes on the stack's rows, so that what the
+  stack adds to them shows: the general :func:`~pyclik.control.compiled_sns.sns_kernel`
+  and :func:`~pyclik.stack.unsaturated.unsaturated_sns`, the route of the steps that
+  saturate no joint (this one's);
 - ``single arm, CompiledController.step``: today's compiled SNS step, one arm, one 6-row
   level, for scale.
 
@@ -65,6 +67,7 @@ from pyclik.stack import kernels as stack_kernels
 from pyclik.stack.compiled import CompiledStack
 from pyclik.stack.kernels import QpInt, qp_buffer_sizes
 from pyclik.stack.packing import PackedStack
+from pyclik.stack.unsaturated import unsaturated_sns, workspace_size
 from pyclik.tasks import FrameTask, PostureTask
 from pyclik.tasks.base import registered_kinds
 from pyclik.typing import FloatArray, IntArray
@@ -450,6 +453,7 @@ def main(argv: list[str] | None = None) -> None:
     lower, upper = stack.limits_at(at, DT, np.zeros(tree.n_v), q)[0]
     outputs = (np.empty(14), np.empty(3), np.empty(14, dtype=np.int64), np.empty(3))
     secondary = np.zeros(14)
+    unsaturated_scratch = np.zeros(workspace_size(14, 14))
 
     arm = humanoid_arm("right").with_limits(velocity_limits=np.full(7, 1.0))
     single = CompiledController(ClikController(arm, solver="sns", gains=GAINS_KP2))
@@ -468,9 +472,25 @@ def main(argv: list[str] | None = None) -> None:
         "QP, numpy reference (daqp)": median_us(
             lambda: stack.solve(at, DT, solver="qp"), args.rounds // 10
         ),
-        "SNS alone on the stack's rows": median_us(
+        "SNS, the general kernel alone on the stack's rows": median_us(
             lambda: sns_kernel(
                 jacobian, velocity, ends, lower, upper, secondary, False, 1e-2, 1e-3, *outputs
+            ),
+            args.rounds,
+        ),
+        "SNS, the unsaturated route alone on the stack's rows": median_us(
+            lambda: unsaturated_sns(
+                jacobian,
+                velocity,
+                ends,
+                lower,
+                upper,
+                secondary,
+                False,
+                1e-2,
+                1e-3,
+                *outputs,
+                unsaturated_scratch,
             ),
             args.rounds,
         ),

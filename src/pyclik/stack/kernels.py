@@ -352,7 +352,9 @@ def finish_sns(
     """The rest of an SNS step once the tasks have filled J and e; whether v is finite.
 
     :func:`~pyclik.stack.unsaturated.unsaturated_sns` where no joint saturates, else
-    :func:`~pyclik.control.compiled_sns.sns_kernel`.
+    :func:`~pyclik.control.compiled_sns.sns_kernel`. A step after one that left a joint at
+    a bound (``saturated_by``, as it comes in) goes to ``sns_kernel`` at once: saturation
+    mostly lasts for many steps, and the attempt would add about 2 µs to each.
     """
     levels = ints[Header.LEVELS]
     jacobian, velocity, level_ends, lower, upper, secondary, settings = _task_velocity(
@@ -363,7 +365,10 @@ def finish_sns(
     max_damping_sq = settings[SolverSetting.DAMPING_SQ]
     scales = outputs[: levels + 1]
     damping = outputs[levels + 1 : 2 * levels + 2]
-    if not unsaturated_sns(
+    saturating = False
+    for j in range(saturated_by.shape[0]):
+        saturating = saturating or saturated_by[j] >= 0
+    if saturating or not unsaturated_sns(
         jacobian,
         velocity,
         level_ends,
