@@ -14,8 +14,7 @@ side in one run, medians over rounds:
 - ``numpy reference``: :meth:`pyclik.stack.Stack.solve`;
 - ``SNS, ... alone``: the two solvers the step takes on the stack's rows, so that what the
   stack adds to them shows: the general :func:`~pyclik.control.compiled_sns.sns_kernel`
-  and :func:`~pyclik.stack.unsaturated.unsaturated_sns`, the route of the steps that
-  saturate no joint (this one's);
+  and :func:`~pyclik.stack.null_space.null_space_sns`, the route the step takes first;
 - ``single arm, CompiledController.step``: today's compiled SNS step, one arm, one 6-row
   level, for scale.
 
@@ -66,8 +65,8 @@ from pyclik.stack import _dispatch as builtin_dispatch
 from pyclik.stack import kernels as stack_kernels
 from pyclik.stack.compiled import CompiledStack
 from pyclik.stack.kernels import QpInt, qp_buffer_sizes
+from pyclik.stack.null_space import null_space_sns, workspace_size
 from pyclik.stack.packing import PackedStack
-from pyclik.stack.unsaturated import unsaturated_sns, workspace_size
 from pyclik.tasks import FrameTask, PostureTask
 from pyclik.tasks.base import registered_kinds
 from pyclik.typing import FloatArray, IntArray
@@ -453,7 +452,7 @@ def main(argv: list[str] | None = None) -> None:
     lower, upper = stack.limits_at(at, DT, np.zeros(tree.n_v), q)[0]
     outputs = (np.empty(14), np.empty(3), np.empty(14, dtype=np.int64), np.empty(3))
     secondary = np.zeros(14)
-    unsaturated_scratch = np.zeros(workspace_size(14, 14))
+    null_space_scratch = np.zeros(workspace_size(14, 14, 2))
 
     arm = humanoid_arm("right").with_limits(velocity_limits=np.full(7, 1.0))
     single = CompiledController(ClikController(arm, solver="sns", gains=GAINS_KP2))
@@ -478,8 +477,8 @@ def main(argv: list[str] | None = None) -> None:
             ),
             args.rounds,
         ),
-        "SNS, the unsaturated route alone on the stack's rows": median_us(
-            lambda: unsaturated_sns(
+        "SNS, the null-space route alone on the stack's rows": median_us(
+            lambda: null_space_sns(
                 jacobian,
                 velocity,
                 ends,
@@ -490,7 +489,7 @@ def main(argv: list[str] | None = None) -> None:
                 1e-2,
                 1e-3,
                 *outputs,
-                unsaturated_scratch,
+                null_space_scratch,
             ),
             args.rounds,
         ),

@@ -26,9 +26,9 @@ from pyclik.control.bounds import velocity_box_kernel
 from pyclik.control.compiled_sns import all_finite, sns_kernel
 from pyclik.control.sns import SATURATION_TOLERANCE
 from pyclik.robot import tree_kernels
+from pyclik.stack.null_space import null_space_sns
 from pyclik.stack.packing import SOLVER_SIZE, TABLE_WIDTH, Column, Header, SolverSetting
 from pyclik.stack.solvers import MIN_QP_DAMPING
-from pyclik.stack.unsaturated import unsaturated_sns
 from pyclik.typing import FloatArray, IntArray
 
 _OPTIMAL = int(QpStatus.OPTIMAL)
@@ -159,7 +159,7 @@ def carve_work(ints: IntArray, work: FloatArray) -> Any:
         Joint poses (n + 1, 4, 4), frame poses (m, 4, 4), J (M, n_v), v (M,), e (M,), a
         scratch Jacobian (6, n_v), a scratch pose (4, 4), the box's lower and upper bounds
         and θ̇₀ (n_v each), and the scratch of
-        :func:`~pyclik.stack.unsaturated.unsaturated_sns` (the rest).
+        :func:`~pyclik.stack.null_space.null_space_sns` (the rest).
     """
     n = ints[Header.JOINTS]
     m = ints[Header.FRAMES]
@@ -351,10 +351,8 @@ def finish_sns(
 ) -> bool:
     """The rest of an SNS step once the tasks have filled J and e; whether v is finite.
 
-    :func:`~pyclik.stack.unsaturated.unsaturated_sns` where no joint saturates, else
-    :func:`~pyclik.control.compiled_sns.sns_kernel`. A step after one that left a joint at
-    a bound (``saturated_by``, as it comes in) goes to ``sns_kernel`` at once: saturation
-    mostly lasts for many steps, and the attempt would add about 2 µs to each.
+    :func:`~pyclik.stack.null_space.null_space_sns` where its decisions are certain, else
+    :func:`~pyclik.control.compiled_sns.sns_kernel`.
     """
     levels = ints[Header.LEVELS]
     jacobian, velocity, level_ends, lower, upper, secondary, settings = _task_velocity(
@@ -365,10 +363,7 @@ def finish_sns(
     max_damping_sq = settings[SolverSetting.DAMPING_SQ]
     scales = outputs[: levels + 1]
     damping = outputs[levels + 1 : 2 * levels + 2]
-    saturating = False
-    for j in range(saturated_by.shape[0]):
-        saturating = saturating or saturated_by[j] >= 0
-    if saturating or not unsaturated_sns(
+    if not null_space_sns(
         jacobian,
         velocity,
         level_ends,

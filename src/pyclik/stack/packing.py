@@ -28,7 +28,7 @@ import numpy.typing as npt
 from pyclik.control.objectives import JointLimitAvoidance
 from pyclik.errors import InvalidInputError
 from pyclik.limits.box import JointBox
-from pyclik.stack import unsaturated
+from pyclik.stack import null_space
 from pyclik.stack.stack import Stack
 from pyclik.tasks.base import Task
 from pyclik.typing import FloatArray, IntArray
@@ -218,7 +218,7 @@ def work_size(stack: Stack) -> int:
         + 6 * n_v
         + 16
         + 3 * n_v
-        + unsaturated.workspace_size(n_v, widest)
+        + null_space.workspace_size(n_v, widest, len(stack.levels))
     )
 
 

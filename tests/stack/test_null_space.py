@@ -1,6 +1,6 @@
-"""The stack's SNS where no joint saturates: the general kernel's step, decided the same way.
+"""The stack's SNS through null-space bases: the general kernel's step, decided the same way.
 
-:func:`pyclik.stack.unsaturated.unsaturated_sns` against
+:func:`pyclik.stack.null_space.null_space_sns` against
 :func:`pyclik.control.compiled_sns.sns_kernel` on the same rows, and the compiled stack
 that takes it against the numpy reference along closed loops that saturate now and then.
 """
@@ -18,7 +18,7 @@ from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.stack import Stack
 from pyclik.stack.compiled import CompiledStack
-from pyclik.stack.unsaturated import unsaturated_sns, workspace_size
+from pyclik.stack.null_space import null_space_sns, workspace_size
 from pyclik.tasks import FrameTask, PostureTask, RelativeFrameTask
 from pyclik.typing import FloatArray, IntArray
 
@@ -32,7 +32,7 @@ Outputs = tuple[FloatArray, FloatArray, IntArray, FloatArray]
 def both_solvers(
     jacobians: FloatArray, velocities: FloatArray, level_ends: list[int], bound: float
 ) -> tuple[bool, Outputs, Outputs]:
-    """Whether ``unsaturated_sns`` solved the rows in the box ±bound, its outputs, the kernel's."""
+    """Whether ``null_space_sns`` solved the rows in the box ±bound, its outputs, the kernel's."""
     ends = np.array(level_ends, dtype=np.int64)
     lower, upper = np.full(N, -bound), np.full(N, bound)
     secondary = np.zeros(N)
@@ -43,7 +43,7 @@ def both_solvers(
 
     fast, general = outputs(), outputs()
     widest = int(np.max(np.diff(np.concatenate([[0], ends]))))
-    solved = unsaturated_sns(
+    solved = null_space_sns(
         jacobians,
         velocities,
         ends,
@@ -57,7 +57,7 @@ def both_solvers(
         fast[1],
         fast[2],
         fast[3],
-        np.zeros(workspace_size(N, widest)),
+        np.zeros(workspace_size(N, widest, len(level_ends))),
     )
     assert sns_kernel(
         jacobians,
@@ -114,13 +114,26 @@ def test_a_damped_last_level_is_solved_and_a_damped_upper_one_is_left_to_the_ker
     assert not solved
 
 
-def test_a_move_past_the_box_is_left_to_the_kernel() -> None:
+def test_joints_saturated_one_at_a_time_are_the_kernels() -> None:
+    rng = np.random.default_rng(5)
+    solved_saturating = 0
+    for _ in range(50):
+        jacobians = np.vstack([rng.normal(size=(12, N)), 0.1 * np.eye(N)])
+        velocities = 0.1 * rng.normal(size=12 + N)
+        solved, fast, general = both_solvers(jacobians, velocities, [12, 12 + N], 0.3)
+        if solved:
+            assert_same(fast, general)
+            solved_saturating += bool(np.any(general[2] >= 0))
+    assert solved_saturating >= 25  # most of the draws saturate a joint or two
+
+
+def test_a_level_the_box_cannot_meet_even_saturated_is_left_to_the_kernel() -> None:
     rng = np.random.default_rng(5)
     jacobians = np.vstack([rng.normal(size=(12, N)), np.eye(N)])
     velocities = rng.normal(size=12 + N)
     solved, _, general = both_solvers(jacobians, velocities, [12, 12 + N], 1e-3)
     assert not solved
-    assert np.any(general[2] >= 0)  # the kernel saturated joints
+    assert general[1][0] < 1.0  # the kernel scaled the hands' level
 
 
 def two_hands_stack(tree: KinematicTree, q: FloatArray, target: FloatArray) -> Stack:

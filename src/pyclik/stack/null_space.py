@@ -1,0 +1,699 @@
+"""SNS of a stack through orthonormal bases of the null spaces, where its decisions are certain.
+
+A candidate of SNS (:func:`pyclik.control.compiled_sns.sns_kernel`, the reference's
+``_candidate``) restricts each level to the free joints' motions that keep the levels
+before it. This route keeps an orthonormal basis N (n × d) of those motions, from the
+free joints' columns of I, restricts each level to it, ``M = J_k N`` (``J_k P = M Nᵀ`` for
+the reference's projector ``P = N Nᵀ``), and factors M by Householder QR (of Mᵀ where the
+level has at most d rows, of M where it has more), whose triangle has M's singular values.
+The level's inverse is ``N M⁺``, and the next basis N times the columns of Q that M does
+not reach. On the dual-arm stack (12 + 14 rows, 14 joints) a candidate costs a few
+thousand multiply-adds, where the general kernel's factorisations of the restricted
+n-column levels cost several times more, and its Jacobi eigen-decomposition of a level
+whose smallest singular value is at the damping threshold ε (a posture of weight ε², whose
+rows are ε times the identity) some ten times more.
+
+Around the candidates, SNS's own loop: the critical joint saturates, one at a time, until
+the scaled level fits, and the best scale is kept (the reference's ``_saturate``). What this
+route does not take it leaves to the general kernel, returning False (the caller then
+solves the step again from the start):
+
+- an uncertain decision: a level is full rank and undamped where the lower bound
+  ``λ_min(L Lᵀ) ≥ 1/‖(L Lᵀ)⁻¹‖_F`` of its triangle L clears the rank cut and ε² by
+  :data:`DECISION_MARGIN`; a triangle of at most 2 rows has σ_min in closed form, so it
+  may also be damped where it is the last level (below a damped level ``P − R⁺R`` is no
+  projector, which the bases assume); past :data:`~pyclik.control.compiled_sns.
+  CONDITION_LIMIT` it gives way, as the general kernel's Cholesky route does;
+- a level that stays below scale 1 with joints saturated (the reference then searches
+  swaps of the saturated set), a refinement that would release a saturated joint, and
+  θ̇₀ (the secondary objective) where it does not fit whole.
+
+Its numbers are the general kernel's and the numpy reference's to rounding: the same
+decisions, the same pseudo-inverses by an orthogonal factorisation instead of an SVD. It
+allocates nothing: its scratch is one array of :func:`workspace_size` entries.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from pyclik._jit import no_allocation_jit
+from pyclik.control.compiled_sns import CONDITION_LIMIT, _largest_scale, all_finite
+from pyclik.control.sns import (
+    RANK_TOLERANCE,
+    SATURATION_TOLERANCE,
+    SCALE_TOLERANCE,
+)
+from pyclik.typing import FloatArray, IntArray
+
+DECISION_MARGIN = 1e-6
+"""Relative margin by which a level's bound on ``σ_min²`` must clear the rank cut and ε²:
+far above the bound's rounding (``ε_machine`` times a condition below
+:data:`~pyclik.control.compiled_sns.CONDITION_LIMIT`), so that a level decided here is
+decided as the reference's SVD decides it."""
+
+
+def workspace_size(n: int, widest: int, levels: int) -> int:
+    """Entries of :func:`null_space_sns`'s scratch: n columns, ``levels`` of ≤ ``widest`` rows."""
+    longest = max(n, widest)
+    return 3 * n * n + widest * n + 2 * n + widest + 3 * longest + (n + 7) * n + levels
+
+
+@no_allocation_jit
+def _householder(columns: FloatArray, count: int, length: int, tau: FloatArray) -> bool:
+    """QR of the matrix A whose columns are ``columns[:count, :length]``, in place.
+
+    LAPACK's layout, transposed so that each column is a contiguous row: row c gets R's
+    column c above the diagonal (``columns[k, c] = R[c, k]`` for k ≥ c, so the first
+    ``count`` columns' lower triangle is ``L = Rᵀ``) and the reflector ``v_c`` below
+    (``v_c[c] = 1``), ``H_c = I − tau[c] v_c v_cᵀ`` and ``A = H_0 ⋯ H_{count−1} [R; 0]``.
+
+    Returns:
+        False where a column is zero below the diagonal and on it (R singular).
+    """
+    for c in range(count):
+        column = columns[c]
+        norm_sq = 0.0
+        for i in range(c, length):
+            norm_sq += column[i] * column[i]
+        if not norm_sq > 0.0:
+            return False
+        head = column[c]
+        beta = -math.copysign(math.sqrt(norm_sq), head)
+        tau[c] = (beta - head) / beta
+        scale = 1.0 / (head - beta)
+        for i in range(c + 1, length):
+            column[i] *= scale
+        column[c] = beta
+        for k in range(c + 1, count):
+            other = columns[k]
+            along = other[c]
+            for i in range(c + 1, length):
+                along += column[i] * other[i]
+            along *= tau[c]
+            other[c] -= along
+            for i in range(c + 1, length):
+                other[i] -= along * column[i]
+    return True
+
+
+@no_allocation_jit
+def _reflect(
+    columns: FloatArray, count: int, length: int, tau: FloatArray, x: FloatArray, forward: bool
+) -> None:
+    """``x ← Qᵀ x`` (``forward``) or ``x ← Q x``, Q of :func:`_householder`, x of ``length``."""
+    for step in range(count):
+        c = step if forward else count - 1 - step
+        column = columns[c]
+        along = x[c]
+        for i in range(c + 1, length):
+            along += column[i] * x[i]
+        along *= tau[c]
+        x[c] -= along
+        for i in range(c + 1, length):
+            x[i] -= along * column[i]
+
+
+@no_allocation_jit
+def _smallest_sq(columns: FloatArray, rank: int, inverse: FloatArray) -> tuple[float, float]:
+    """σ_min² of L (:func:`_householder`'s ``rank`` × ``rank`` lower triangle) or a bound.
+
+    ``inverse`` gets ``L⁻¹``. For up to 2 rows σ_min² in closed form (``σ_min =
+    |det L|/σ_max``, as LAPACK's ``dlas2``, accurate to a few ulps); for more, the lower
+    bound ``1/‖L⁻ᵀ L⁻¹‖_F``.
+
+    Returns:
+        σ_min² or its lower bound, and ``tr(L Lᵀ) tr((L Lᵀ)⁻¹)``, which bounds the condition
+        of ``L Lᵀ`` from above (inf where L is singular).
+    """
+    trace = 0.0
+    trace_inverse = 0.0
+    for i in range(rank):
+        inverse[i, i] = 1.0 / columns[i, i]
+        for k in range(i):
+            value = 0.0
+            for p in range(k, i):
+                value -= columns[i, p] * inverse[p, k]
+            inverse[i, k] = value * inverse[i, i]
+        for k in range(i + 1):
+            trace += columns[i, k] * columns[i, k]
+            trace_inverse += inverse[i, k] * inverse[i, k]
+    condition = trace * trace_inverse
+    if not math.isfinite(condition):
+        return 0.0, math.inf
+    if rank == 1:
+        return columns[0, 0] * columns[0, 0], condition
+    if rank == 2:
+        a, b, c = columns[0, 0], columns[1, 0], columns[1, 1]
+        total = a * a + b * b + c * c
+        product = a * c
+        largest_sq = 0.5 * (total + math.sqrt(max(total * total - 4.0 * product * product, 0.0)))
+        return product * product / largest_sq, condition
+    frobenius_sq = 0.0
+    for i in range(rank):
+        for k in range(i + 1):
+            value = 0.0
+            for p in range(i, rank):
+                value += inverse[p, i] * inverse[p, k]
+            frobenius_sq += (2.0 if k < i else 1.0) * value * value
+    return 1.0 / math.sqrt(frobenius_sq), condition
+
+
+@no_allocation_jit
+def _level_damping_sq(
+    smallest_sq: float,
+    exact: bool,
+    condition: float,
+    size: float,
+    threshold: float,
+    max_damping_sq: float,
+) -> float:
+    """The level's λ² as the reference's SVD decides it, or −1 where it is not certain.
+
+    ``smallest_sq`` is σ_min² (``exact``) or a lower bound of it; the level must be full
+    rank by a margin, and, with a bound, undamped by one.
+    """
+    clear = 1.0 + DECISION_MARGIN
+    if not (condition <= CONDITION_LIMIT and size > 0.0):
+        return -1.0
+    if not smallest_sq > clear * (RANK_TOLERANCE * size) ** 2:
+        return -1.0
+    if max_damping_sq == 0.0:
+        return 0.0
+    if exact:
+        sigma_min = math.sqrt(smallest_sq)
+        if sigma_min >= threshold:
+            return 0.0
+        ratio = sigma_min / threshold
+        return (1.0 - ratio * ratio) * max_damping_sq
+    return 0.0 if smallest_sq > clear * threshold * threshold else -1.0
+
+
+@no_allocation_jit
+def _take(
+    velocity: FloatArray,
+    move: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    saturated_by: IntArray,
+    level: int,
+) -> None:
+    """``velocity += move`` in the box, and the joints at a bound marked as SNS marks them."""
+    for j in range(velocity.shape[0]):
+        velocity[j] = min(max(velocity[j] + move[j], lower[j]), upper[j])
+        at_bound = (
+            abs(velocity[j] - lower[j]) <= SATURATION_TOLERANCE
+            or abs(velocity[j] - upper[j]) <= SATURATION_TOLERANCE
+        )
+        if not at_bound:
+            saturated_by[j] = -1
+        elif saturated_by[j] < 0:
+            saturated_by[j] = level
+
+
+@no_allocation_jit
+def _carve(scratch: FloatArray, n: int, widest: int, levels: int) -> Any:
+    """The arrays of :func:`workspace_size`'s scratch: the factorisation's, then SNS's."""
+    longest = max(n, widest)
+    bases = scratch[: 2 * n * n].reshape((2, n, n))
+    offset = 2 * n * n
+    inverse = scratch[offset : offset + n * n].reshape((n, n))
+    offset += n * n
+    factored = scratch[offset : offset + widest * n]
+    offset += widest * n
+    tau = scratch[offset : offset + n]
+    chosen = scratch[offset + n : offset + 2 * n]
+    offset += 2 * n
+    seen = scratch[offset : offset + widest]
+    local = scratch[offset + widest : offset + widest + longest]
+    spare = scratch[offset + widest + longest : offset + widest + 2 * longest]
+    offset += widest + 2 * longest
+    factorisation = (bases, inverse, factored, tau, chosen, seen, local, spare)
+    carried = scratch[offset : offset + (n + 1) * n].reshape((n + 1, n))
+    offset += (n + 1) * n
+    vectors = scratch[offset : offset + 6 * n].reshape((6, n))
+    offset += 6 * n
+    residual = scratch[offset : offset + longest]
+    kept = scratch[offset + longest : offset + longest + levels]
+    return factorisation, carried, vectors, residual, kept
+
+
+@no_allocation_jit
+def _inverse_times(
+    columns: FloatArray,
+    count: int,
+    length: int,
+    tau: FloatArray,
+    wide: bool,
+    damping_sq: float,
+    y: FloatArray,
+    local: FloatArray,
+    spare: FloatArray,
+) -> None:
+    """``local[:d] = M# y`` for the level factored in ``columns`` (M: rows × d), y (rows,).
+
+    M⁺ where ``damping_sq`` is 0, else the damped ``Mᵀ(MMᵀ + λ²I)⁻¹`` resp.
+    ``(MᵀM + λ²I)⁻¹Mᵀ``, through ``L Lᵀ = M Mᵀ`` resp. ``MᵀM`` (L of the QR).
+    """
+    if wide:
+        for i in range(count):
+            local[i] = y[i]
+    else:
+        for i in range(length):
+            spare[i] = y[i]
+        _reflect(columns, count, length, tau, spare, True)
+        for i in range(count):
+            local[i] = spare[i]
+    if damping_sq == 0.0:
+        _solve_triangle(columns, count, local, wide)
+    else:
+        _solve_damped(columns, count, damping_sq, local, wide)
+    if wide:
+        for i in range(count, length):
+            local[i] = 0.0
+        _reflect(columns, count, length, tau, local, False)
+
+
+@no_allocation_jit
+def _lift(
+    local: FloatArray,
+    d: int,
+    basis: FloatArray,
+    selection: bool,
+    chosen: FloatArray,
+    out: FloatArray,
+    add: float,
+) -> None:
+    """``out += add · N local``: N the free joints' columns of I (``selection``) or ``basis``."""
+    if selection:
+        for c in range(d):
+            out[int(chosen[c])] += add * local[c]
+        return
+    for c in range(d):
+        value = add * local[c]
+        for j in range(out.shape[0]):
+            out[j] += value * basis[c, j]
+
+
+@no_allocation_jit
+def _candidate(
+    jacobians: FloatArray,
+    level_ends: IntArray,
+    kept: FloatArray,
+    depth: int,
+    residual: FloatArray,
+    has_level: bool,
+    free: FloatArray,
+    carried: FloatArray,
+    n_carried: int,
+    threshold: float,
+    max_damping_sq: float,
+    may_damp: bool,
+    move: FloatArray,
+    factorisation: Any,
+) -> tuple[bool, int, float, int]:
+    """One SNS candidate: the levels ``kept[:depth]`` restricted to the ``free`` joints.
+
+    The basis N starts as the free joints' columns of I; each level in turn is restricted to
+    it and factored (QR, its decisions as :func:`_level_damping_sq` takes them; damped only
+    the last, where ``may_damp``), each of ``carried[:n_carried]`` is compensated through
+    it, ``x ← x − N M# (J_i x)`` (the reference's compensation), and N becomes the basis
+    of what the level leaves. Where ``has_level`` the last level is the candidate's own:
+    ``move`` gets ``N M# residual``, its part a; else ``move`` gets ``N Nᵀ residual``, θ̇₀
+    projected onto what every level leaves.
+
+    Returns:
+        Whether every decision was certain, the rank of the levels, the last level's λ²,
+        and the dimension d of what the levels leave.
+    """
+    bases, inverse, factored, tau, chosen, seen, local, spare = factorisation
+    n = free.shape[0]
+    d = 0
+    for j in range(n):
+        if free[j] != 0.0:
+            chosen[d] = j
+            d += 1
+    selection = True
+    which = 0
+    rank = 0
+    damping_sq = 0.0
+    for j in range(n):
+        move[j] = 0.0
+    for i in range(depth):
+        level = int(kept[i])
+        first = 0 if level == 0 else level_ends[level - 1]
+        rows = level_ends[level] - first
+        last = i == depth - 1
+        if d == 0:
+            return False, rank, 0.0, 0
+        basis = bases[which]
+        wide = rows <= d
+        count, length = (rows, d) if wide else (d, rows)
+        columns = factored[: count * length].reshape((count, length))
+        size = 0.0
+        for r in range(rows):
+            for c in range(d):
+                if selection:
+                    value = jacobians[first + r, int(chosen[c])]
+                else:
+                    value = 0.0
+                    for j in range(n):
+                        value += jacobians[first + r, j] * basis[c, j]
+                if wide:
+                    columns[r, c] = value
+                else:
+                    columns[c, r] = value
+            for j in range(n):
+                size += jacobians[first + r, j] * jacobians[first + r, j]
+        if not _householder(columns, count, length, tau):
+            return False, rank, 0.0, 0
+        smallest_sq, condition = _smallest_sq(columns, count, inverse)
+        damping_sq = _level_damping_sq(
+            smallest_sq, count <= 2, condition, math.sqrt(size), threshold, max_damping_sq
+        )
+        if damping_sq < 0.0 or (damping_sq > 0.0 and not (last and may_damp and has_level)):
+            return False, rank, 0.0, 0
+        rank += count
+        for v in range(n_carried):
+            x = carried[v]
+            for r in range(rows):
+                value = 0.0
+                for j in range(n):
+                    value += jacobians[first + r, j] * x[j]
+                seen[r] = value
+            _inverse_times(columns, count, length, tau, wide, damping_sq, seen, local, spare)
+            _lift(local, d, basis, selection, chosen, x, -1.0)
+        if last and has_level:
+            _inverse_times(columns, count, length, tau, wide, damping_sq, residual, local, spare)
+            _lift(local, d, basis, selection, chosen, move, 1.0)
+            return True, rank, damping_sq, d - count
+        # The next basis: N times Q's columns past M's rows (none past a tall level).
+        remaining = d - rows if wide else 0
+        following = bases[1 - which]
+        for i_new in range(remaining):
+            for c in range(d):
+                spare[c] = 1.0 if c == rows + i_new else 0.0
+            _reflect(columns, count, length, tau, spare, False)
+            for j in range(n):
+                following[i_new, j] = 0.0
+            _lift(spare, d, basis, selection, chosen, following[i_new], 1.0)
+        which = 1 - which
+        d = remaining
+        selection = False
+    # No level of its own: θ̇₀ projected, N Nᵀ residual.
+    basis = bases[which]
+    for c in range(d):
+        along = 0.0
+        if selection:
+            along = residual[int(chosen[c])]
+        else:
+            for j in range(n):
+                along += basis[c, j] * residual[j]
+        local[c] = along
+    _lift(local, d, basis, selection, chosen, move, 1.0)
+    return True, rank, damping_sq, d
+
+
+@no_allocation_jit
+def _solve_level(
+    jacobians: FloatArray,
+    level_ends: IntArray,
+    kept: FloatArray,
+    n_kept: int,
+    level: int,
+    base: FloatArray,
+    residual: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    threshold: float,
+    max_damping_sq: float,
+    may_damp: bool,
+    carried: FloatArray,
+    vectors: FloatArray,
+    factorisation: Any,
+) -> tuple[bool, float, float]:
+    """SNS on task level ``level`` below ``kept[:n_kept]``, as the reference's ``_solve_level``.
+
+    Its saturation loop (``_saturate``) as it is: joints saturate one at a time, the
+    critical one, until the scaled level fits. What this route does not take it leaves to
+    the general kernel (False): a level that does not reach scale 1 with joints saturated
+    (the reference then tries swaps of the saturated set), and a refinement that would
+    release a joint. ``vectors[0]`` gets the level's Δ.
+
+    Returns:
+        Whether it solved the level, its scale and its λ².
+    """
+    n = base.shape[0]
+    delta, free, moves, direction, best_free = (
+        vectors[0],
+        vectors[1],
+        vectors[2],
+        vectors[3],
+        vectors[4],
+    )
+    kept[n_kept] = level
+    for j in range(n):
+        free[j] = 1.0
+        moves[j] = 0.0
+    best_scale = -2.0
+    best_damping = 0.0
+    best_critical = -1
+    full_rank = -1
+    last_is_best = False
+    for _ in range(n + 1):
+        n_free = 0
+        for j in range(n):
+            n_free += 1 if free[j] != 0.0 else 0
+        if n_free < full_rank:
+            break
+        # carried[0]: the saturated joints' moves; then a unit move per saturated joint,
+        # compensated as the refinement compensates them.
+        # (Nothing to compensate while every joint is free: the moves are zero.)
+        n_carried = 0 if n_free == n else 1
+        for j in range(n):
+            carried[0, j] = 0.0 if free[j] != 0.0 else moves[j]
+        for j in range(n):
+            if free[j] == 0.0:
+                for i in range(n):
+                    carried[n_carried, i] = 1.0 if i == j else 0.0
+                n_carried += 1
+        solved, rank, damping_sq, _ = _candidate(
+            jacobians,
+            level_ends,
+            kept,
+            n_kept + 1,
+            residual,
+            True,
+            free,
+            carried,
+            n_carried,
+            threshold,
+            max_damping_sq,
+            may_damp,
+            direction,
+            factorisation,
+        )
+        if not (solved and all_finite(direction) and all_finite(carried[0])):
+            return False, 0.0, 0.0
+        last_is_best = False  # carried now holds this candidate's vectors
+        if full_rank < 0:
+            full_rank = rank
+        elif rank < full_rank:
+            break
+        offset = carried[0]
+        scale, critical = _largest_scale(base, offset, direction, lower, upper, free)
+        move = 0.0
+        if critical >= 0:
+            reached = base[critical] + offset[critical] + direction[critical]
+            move = min(max(reached, lower[critical]), upper[critical]) - base[critical]
+        last_is_best = scale > best_scale + SCALE_TOLERANCE
+        if last_is_best:
+            best_scale, best_damping, best_critical = scale, damping_sq, critical
+            for j in range(n):
+                delta[j] = offset[j] + scale * direction[j]
+                best_free[j] = free[j]
+        if critical < 0 or n_free == 0:
+            break
+        free[critical] = 0.0
+        moves[critical] = move
+    scale = max(best_scale, -1.0)
+    if scale <= SCALE_TOLERANCE:
+        for j in range(n):
+            delta[j] = 0.0
+        return True, 0.0, 0.0
+    if scale < 1.0 and best_critical >= 0:
+        for j in range(n):
+            if best_free[j] == 0.0:
+                return False, 0.0, 0.0
+    rows = 0
+    for i in range(n_kept + 1):
+        k = int(kept[i])
+        rows += level_ends[k] - (0 if k == 0 else level_ends[k - 1])
+    if best_damping == 0.0 and scale == 1.0 and full_rank == rows:
+        # The refinement's first look: would a saturated joint's release improve the level?
+        if not last_is_best:
+            return False, 0.0, 0.0
+        norm = 0.0
+        for j in range(n):
+            norm += delta[j] * delta[j]
+        v = 1
+        for j in range(n):
+            if best_free[j] != 0.0:
+                continue
+            multiplier = 0.0
+            for i in range(n):
+                multiplier += delta[i] * carried[v, i]
+            v += 1
+            reached = base[j] + delta[j]
+            if upper[j] - reached <= reached - lower[j]:
+                multiplier = -multiplier
+            if multiplier < -1e-12 * max(1.0, norm):
+                return False, 0.0, 0.0
+    return True, scale, best_damping
+
+
+@no_allocation_jit
+def null_space_sns(
+    jacobians: FloatArray,
+    velocities: FloatArray,
+    level_ends: IntArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    secondary: FloatArray,
+    has_secondary: bool,
+    threshold: float,
+    max_damping_sq: float,
+    velocity: FloatArray,
+    scales: FloatArray,
+    saturated_by: IntArray,
+    damping: FloatArray,
+    scratch: FloatArray,
+) -> bool:
+    """:func:`~pyclik.control.compiled_sns.sns_kernel`'s step where its decisions are certain.
+
+    The arguments are ``sns_kernel``'s, and ``scratch`` (:func:`workspace_size`).
+
+    Returns:
+        True where it solved the step (every output written as ``sns_kernel`` writes it);
+        False where a decision is not certain or needs what this route does not take
+        (module docstring): the outputs are then partly written and the caller takes
+        ``sns_kernel``.
+    """
+    n = lower.shape[0]
+    n_tasks = level_ends.shape[0]
+    widest = 0
+    for k in range(n_tasks):
+        widest = max(widest, level_ends[k] - (0 if k == 0 else level_ends[k - 1]))
+    factorisation, carried, vectors, residual, kept = _carve(scratch, n, widest, n_tasks)
+    for j in range(n):
+        velocity[j] = min(max(0.0, lower[j]), upper[j])
+        saturated_by[j] = -1
+    scales[:] = 0.0
+    damping[:] = 0.0
+    levels = n_tasks + (1 if has_secondary else 0)
+    n_kept = 0
+    for k in range(n_tasks):
+        first = 0 if k == 0 else level_ends[k - 1]
+        for r in range(level_ends[k] - first):
+            value = velocities[first + r]
+            for j in range(n):
+                value -= jacobians[first + r, j] * velocity[j]
+            residual[r] = value
+        solved, scale, damping_sq = _solve_level(
+            jacobians,
+            level_ends,
+            kept,
+            n_kept,
+            k,
+            velocity,
+            residual,
+            lower,
+            upper,
+            threshold,
+            max_damping_sq,
+            k == levels - 1,
+            carried,
+            vectors,
+            factorisation,
+        )
+        if not solved:
+            return False
+        _take(velocity, vectors[0], lower, upper, saturated_by, k)
+        scales[k] = scale
+        damping[k] = damping_sq
+        if scale > 0.0:
+            n_kept += 1
+    if has_secondary:
+        # θ̇₀ as the last level: taken where it fits whole, every joint free.
+        free, zeros, direction = vectors[1], vectors[2], vectors[3]
+        for j in range(n):
+            residual[j] = secondary[j]
+            free[j] = 1.0
+            zeros[j] = 0.0
+        solved = _candidate(
+            jacobians,
+            level_ends,
+            kept,
+            n_kept,
+            residual,
+            False,
+            free,
+            carried,
+            0,
+            threshold,
+            max_damping_sq,
+            False,
+            direction,
+            factorisation,
+        )[0]
+        if not (solved and all_finite(direction)):
+            return False
+        scale, critical = _largest_scale(velocity, zeros, direction, lower, upper, free)
+        if critical >= 0 or scale != 1.0:
+            return False
+        _take(velocity, direction, lower, upper, saturated_by, n_tasks)
+        scales[n_tasks] = 1.0
+    return all_finite(velocity)
+
+
+@no_allocation_jit
+def _solve_triangle(columns: FloatArray, rank: int, x: FloatArray, wide: bool) -> None:
+    """``x[:rank] ← L⁻¹ x`` (``wide``: M = L Q₁ᵀ) or ``L⁻ᵀ x`` (M = Q₁ Lᵀ), in place."""
+    if wide:
+        for i in range(rank):
+            value = x[i]
+            for p in range(i):
+                value -= columns[i, p] * x[p]
+            x[i] = value / columns[i, i]
+    else:
+        for i in range(rank - 1, -1, -1):
+            value = x[i]
+            for p in range(i + 1, rank):
+                value -= columns[p, i] * x[p]
+            x[i] = value / columns[i, i]
+
+
+@no_allocation_jit
+def _solve_damped(
+    columns: FloatArray, rank: int, damping_sq: float, x: FloatArray, wide: bool
+) -> None:
+    """``x[:rank] ← Lᵀ (L Lᵀ + λ²I)⁻¹ x`` (``wide``) or ``(L Lᵀ + λ²I)⁻¹ L x``; rank <= 2."""
+    l00 = columns[0, 0]
+    l10 = columns[1, 0] if rank == 2 else 0.0
+    l11 = columns[1, 1] if rank == 2 else 1.0
+    x0 = x[0]
+    x1 = x[1] if rank == 2 else 0.0
+    if not wide:
+        x0, x1 = l00 * x0, l10 * x0 + l11 * x1
+    g00 = l00 * l00 + damping_sq
+    g01 = l00 * l10
+    g11 = l10 * l10 + l11 * l11 + damping_sq
+    determinant = g00 * g11 - g01 * g01
+    y0 = (g11 * x0 - g01 * x1) / determinant
+    y1 = (g00 * x1 - g01 * x0) / determinant
+    if wide:
+        y0, y1 = l00 * y0 + l10 * y1, l11 * y1
+    x[0] = y0
+    if rank == 2:
+        x[1] = y1
