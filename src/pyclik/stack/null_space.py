@@ -57,7 +57,7 @@ decided as the reference's SVD decides it."""
 def workspace_size(n: int, widest: int, levels: int) -> int:
     """Entries of :func:`null_space_sns`'s scratch: n columns, ``levels`` of ≤ ``widest`` rows."""
     longest = max(n, widest)
-    return 3 * n * n + widest * n + 2 * n + widest + 3 * longest + (n + 7) * n + levels
+    return 4 * n * n + widest * n + 2 * n + widest + 3 * longest + 3 + (n + 7) * n + levels
 
 
 @no_allocation_jit
@@ -216,8 +216,8 @@ def _take(
 def _carve(scratch: FloatArray, n: int, widest: int, levels: int) -> Any:
     """The arrays of :func:`workspace_size`'s scratch: the factorisation's, then SNS's."""
     longest = max(n, widest)
-    bases = scratch[: 2 * n * n].reshape((2, n, n))
-    offset = 2 * n * n
+    bases = scratch[: 3 * n * n].reshape((3, n, n))
+    offset = 3 * n * n
     inverse = scratch[offset : offset + n * n].reshape((n, n))
     offset += n * n
     factored = scratch[offset : offset + widest * n]
@@ -229,7 +229,9 @@ def _carve(scratch: FloatArray, n: int, widest: int, levels: int) -> Any:
     local = scratch[offset + widest : offset + widest + longest]
     spare = scratch[offset + widest + longest : offset + widest + 2 * longest]
     offset += widest + 2 * longest
-    factorisation = (bases, inverse, factored, tau, chosen, seen, local, spare)
+    memo = scratch[offset : offset + 3]
+    offset += 3
+    factorisation = (bases, inverse, factored, tau, chosen, seen, local, spare, memo)
     carried = scratch[offset : offset + (n + 1) * n].reshape((n + 1, n))
     offset += (n + 1) * n
     vectors = scratch[offset : offset + 6 * n].reshape((6, n))
@@ -297,6 +299,37 @@ def _lift(
 
 
 @no_allocation_jit
+def _next_basis(
+    columns: FloatArray,
+    count: int,
+    length: int,
+    tau: FloatArray,
+    wide: bool,
+    d: int,
+    basis: FloatArray,
+    selection: bool,
+    chosen: FloatArray,
+    spare: FloatArray,
+    following: FloatArray,
+) -> int:
+    """The basis of what the level leaves, N times Q's columns past M's rows, as rows.
+
+    Returns:
+        Its dimension: d − rows past a wide level, 0 past a tall one.
+    """
+    rows = count if wide else length
+    remaining = d - rows if wide else 0
+    for i in range(remaining):
+        for c in range(d):
+            spare[c] = 1.0 if c == rows + i else 0.0
+        _reflect(columns, count, length, tau, spare, False)
+        for j in range(following.shape[1]):
+            following[i, j] = 0.0
+        _lift(spare, d, basis, selection, chosen, following[i], 1.0)
+    return remaining
+
+
+@no_allocation_jit
 def _candidate(
     jacobians: FloatArray,
     level_ends: IntArray,
@@ -327,27 +360,33 @@ def _candidate(
         Whether every decision was certain, the rank of the levels, the last level's λ²,
         and the dimension d of what the levels leave.
     """
-    bases, inverse, factored, tau, chosen, seen, local, spare = factorisation
+    bases, inverse, factored, tau, chosen, seen, local, spare, memo = factorisation
     n = free.shape[0]
     d = 0
     for j in range(n):
         if free[j] != 0.0:
             chosen[d] = j
             d += 1
+    every_joint = d == n
     selection = True
-    which = 0
+    current = 0
+    start = 0
     rank = 0
     damping_sq = 0.0
+    if has_level and every_joint and depth >= 2 and memo[0] == depth - 1:
+        # The levels above with every joint free, as the last such candidate left them.
+        start, current, d, rank, selection = depth - 1, 2, int(memo[1]), int(memo[2]), False
     for j in range(n):
         move[j] = 0.0
-    for i in range(depth):
+    for i in range(start, depth):
         level = int(kept[i])
         first = 0 if level == 0 else level_ends[level - 1]
         rows = level_ends[level] - first
         last = i == depth - 1
         if d == 0:
             return False, rank, 0.0, 0
-        basis = bases[which]
+        basis = bases[current]
+        following = bases[1 if current == 0 else 0]
         wide = rows <= d
         count, length = (rows, d) if wide else (d, rows)
         columns = factored[: count * length].reshape((count, length))
@@ -387,22 +426,24 @@ def _candidate(
         if last and has_level:
             _inverse_times(columns, count, length, tau, wide, damping_sq, residual, local, spare)
             _lift(local, d, basis, selection, chosen, move, 1.0)
+            if every_joint and not may_damp:
+                # Kept for the next level's first candidate, which factors the same levels
+                # (there is one: only the last level may be damped).
+                remaining = _next_basis(
+                    columns, count, length, tau, wide, d, basis, selection, chosen, spare, following
+                )
+                for c in range(remaining):
+                    for j in range(n):
+                        bases[2, c, j] = following[c, j]
+                memo[0], memo[1], memo[2] = depth, remaining, rank
             return True, rank, damping_sq, d - count
-        # The next basis: N times Q's columns past M's rows (none past a tall level).
-        remaining = d - rows if wide else 0
-        following = bases[1 - which]
-        for i_new in range(remaining):
-            for c in range(d):
-                spare[c] = 1.0 if c == rows + i_new else 0.0
-            _reflect(columns, count, length, tau, spare, False)
-            for j in range(n):
-                following[i_new, j] = 0.0
-            _lift(spare, d, basis, selection, chosen, following[i_new], 1.0)
-        which = 1 - which
-        d = remaining
+        d = _next_basis(
+            columns, count, length, tau, wide, d, basis, selection, chosen, spare, following
+        )
+        current = 1 if current == 0 else 0
         selection = False
     # No level of its own: θ̇₀ projected, N Nᵀ residual.
-    basis = bases[which]
+    basis = bases[current]
     for c in range(d):
         along = 0.0
         if selection:
@@ -586,6 +627,7 @@ def null_space_sns(
     for k in range(n_tasks):
         widest = max(widest, level_ends[k] - (0 if k == 0 else level_ends[k - 1]))
     factorisation, carried, vectors, residual, kept = _carve(scratch, n, widest, n_tasks)
+    factorisation[8][0] = -1.0  # no levels factored yet this step
     for j in range(n):
         velocity[j] = min(max(0.0, lower[j]), upper[j])
         saturated_by[j] = -1
