@@ -172,7 +172,8 @@ class CompiledStack:
                 "previous_velocity", previous_velocity, self._v_shape
             )
         if box_position is None:
-            box_position = q[self._joint_offset_q :]
+            # q itself on a fixed base: a slice would cost as much as an array check.
+            box_position = q[self._joint_offset_q :] if self._joint_offset_q else q
         elif not is_kernel_array(box_position, self._joint_shape):
             box_position = as_kernel_array("box_position", box_position, self._joint_shape)
         if not dt > 0.0:
