@@ -38,6 +38,7 @@ KERNEL_MODULES = (
     "pyclik.sim.mujoco_plant",
     "pyclik.stack._dispatch",
     "pyclik.stack.kernels",
+    "pyclik.stack.null_space",
     "pyclik.tasks.com",
     "pyclik.tasks.frame",
     "pyclik.tasks.joint",
