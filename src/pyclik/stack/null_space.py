@@ -392,19 +392,22 @@ def _candidate(
         columns = factored[: count * length].reshape((count, length))
         size = 0.0
         for r in range(rows):
+            row = jacobians[first + r]
+            for j in range(n):
+                size += row[j] * row[j]
             for c in range(d):
-                if selection:
-                    value = jacobians[first + r, int(chosen[c])]
+                if every_joint and selection:
+                    value = row[c]
+                elif selection:
+                    value = row[int(chosen[c])]
                 else:
                     value = 0.0
                     for j in range(n):
-                        value += jacobians[first + r, j] * basis[c, j]
+                        value += row[j] * basis[c, j]
                 if wide:
                     columns[r, c] = value
                 else:
                     columns[c, r] = value
-            for j in range(n):
-                size += jacobians[first + r, j] * jacobians[first + r, j]
         if not _householder(columns, count, length, tau):
             return False, rank, 0.0, 0
         smallest_sq, condition = _smallest_sq(columns, count, inverse)
