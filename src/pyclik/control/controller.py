@@ -1,4 +1,4 @@
-"""The CLIK step at velocity level (Section IV, eq. 6–7).
+"""The CLIK step at velocity level (Section IV, eq. 6–7), as a stack of one tool task.
 
 ``θ̇ = J#(θ) (V_d + K_p (X_d − X)) + N(J) θ̇₀`` with ``J#`` the pseudoinverse or the
 damped least-squares inverse, ``N = I − J⁺J`` and ``θ̇₀ = Σ sense·β·∇f`` over the
@@ -8,8 +8,17 @@ The hard solvers solve the same task velocity ``v = V_d + K_p (X_d − X)`` insi
 :func:`pyclik.control.bounds.velocity_box` (the chain's position and velocity limits, an
 optional acceleration limit): ``"sns"`` as a stack of tasks with strict priorities, θ̇₀ the
 last level (:func:`pyclik.control.sns.sns_solve`), ``"qp"`` as one weighted least-squares
-cost (:func:`pyclik.control.qp.qp_solve`, without θ̇₀). A joint without a limit has an
-infinite box on that side.
+cost (:func:`pyclik.control.qp.weighted_qp_matrices`, daqp, without θ̇₀). A joint without a
+limit has an infinite box on that side.
+
+:class:`ClikController` is a :class:`~pyclik.stack.Stack` on the chain's one-branch tree
+(:meth:`~pyclik.robot.tree.KinematicTree.from_chains`): one
+:class:`~pyclik.tasks.frame.FrameTask` on the tool per priority level, fed the trajectory's
+sample and twist each step, the :class:`~pyclik.limits.box.JointBox` for the hard solvers
+and the objectives as the stack's; :meth:`ClikController.step` is :meth:`Stack.solve`. The
+kinematics are the chain's kernels (:func:`~pyclik.robot.kinematics.forward_kinematics_kernel`,
+which the tree's agree with to 1e-16), so that the paper's numbers stay the same to the
+last bit. The soft solvers take one 6-D level whatever the priorities, the paper's eq. (6)–(7).
 
 **Curvature compensation** (hard solvers, on by default). The loop holds θ̇ for one period,
 so the task moves by ``x(q + θ̇ dt) − x(q) = J θ̇ dt + ρ(q, θ̇ dt)``, where ρ is the remainder
@@ -24,7 +33,8 @@ fixed-point step from the previous command: the error of the prediction is
 ``O(|θ̇| |θ̇ − θ̇_prev| dt²)``, small wherever θ̇ varies little from period to period). It
 costs one forward kinematics per step, needs no state beyond ``previous_velocity`` (zero
 without it, then no compensation), and bounded θ̇ keeps it bounded. Soft solvers keep the
-paper's eq. (6)–(7) unchanged and take no compensation.
+paper's eq. (6)–(7) unchanged and take no compensation. The stack computes it
+(:meth:`pyclik.stack.Stack.curvature_remainder`), for any frame-like task.
 """
 
 from __future__ import annotations
@@ -32,7 +42,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -45,29 +55,26 @@ from pyclik._validation import (
     is_kernel_array,
 )
 from pyclik.control._checks import as_positive_limits
-from pyclik.control.bounds import velocity_box
 from pyclik.control.objectives import Objective
-from pyclik.control.qp import qp_solve
-from pyclik.control.sns import DEFAULT_THRESHOLD, SATURATION_TOLERANCE, sns_solve
-from pyclik.control.solvers import (
-    DEFAULT_DAMPING_SQ,
-    HARD_SOLVERS,
-    SolverKind,
-    damped_least_squares,
-    null_space_projector,
-    pseudoinverse,
-)
+from pyclik.control.sns import DEFAULT_THRESHOLD
+from pyclik.control.solvers import DEFAULT_DAMPING_SQ, HARD_SOLVERS, SolverKind
 from pyclik.errors import InvalidInputError, NumericalError
-from pyclik.geometry.rotations import euler_zyx, rotation_error, wrap_angle
+from pyclik.geometry.rotations import rotation_error
+from pyclik.limits.box import JointBox
 from pyclik.robot.chain import SerialChain
+from pyclik.robot.configuration import Configuration
 from pyclik.robot.kinematics import (
     forward_kinematics_kernel,
-    jacobian_kernel,
     manipulability_from_singular_values,
     thin_svd,
 )
+from pyclik.robot.tree import KinematicTree
 from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
+
+if TYPE_CHECKING:
+    from pyclik.stack.stack import Stack, StackResult
+    from pyclik.tasks.frame import FrameTask
 
 
 class TaskName(StrEnum):
@@ -161,6 +168,67 @@ class StepResult:
     task_scales: tuple[float, ...] = ()
     dropped_levels: tuple[int, ...] = ()
     task_damping_sq: float = 0.0
+
+
+class ChainConfiguration(Configuration):
+    """A chain's one-branch tree at ``q``, its forward pass by the chain's own kernels.
+
+    The tree's pass (:class:`~pyclik.robot.configuration.Configuration`) agrees with the
+    chain's :func:`~pyclik.robot.kinematics.forward_kinematics_kernel` to 1e-16, not to the
+    last bit; this one takes the chain's, so that the single arm's stack computes today's
+    numbers exactly (the tree's Jacobian kernel on these poses is the chain's Jacobian bit
+    for bit).
+
+    Args:
+        tree: ``KinematicTree.from_chains([chain])``: the base, one frame per joint, the tool.
+        chain: The chain.
+        q: Joint positions [rad], (n,), float64 (unchecked: the controller checked it).
+    """
+
+    def __init__(self, tree: KinematicTree, chain: SerialChain, q: FloatArray) -> None:
+        self.tree = tree
+        self.chain = chain
+        self.q = q
+        frames, tool_pose = forward_kinematics_kernel(
+            chain.placements, chain.kernel_axes, chain.tool, q
+        )
+        n = chain.dof
+        self.joint_poses = np.empty((n + 1, 4, 4))
+        self.joint_poses[:n] = frames
+        self.joint_poses[n] = np.eye(4)
+        # from_chains' frames: the base, one per joint (at the joint), then the tool.
+        self.frame_poses = np.empty((n + 2, 4, 4))
+        self.frame_poses[0] = np.eye(4)
+        self.frame_poses[1 : n + 1] = frames
+        self.frame_poses[n + 1] = tool_pose
+
+    @property
+    def tool_pose(self) -> FloatArray:
+        """The chain's tool pose, (4, 4) [m]."""
+        pose: FloatArray = self.frame_poses[-1]
+        return pose
+
+    def integrate(self, displacement: FloatArray) -> ChainConfiguration:
+        """The configuration at ``q + displacement`` (:meth:`Configuration.integrate`)."""
+        return ChainConfiguration(self.tree, self.chain, self.q + displacement)
+
+
+def chain_tree(chain: SerialChain) -> KinematicTree:
+    """The one-branch tree of ``chain`` whose tool frame is its last frame.
+
+    The base frame is named ``base`` and the tool ``tool``, each with underscores added
+    where a joint of the chain has that name already.
+    """
+    taken = set(chain.joint_names)
+
+    def free(name: str) -> str:
+        while name in taken:
+            name += "_"
+        return name
+
+    return KinematicTree.from_chains(
+        [chain], name=chain.name, base=free("base"), tool_frames=[free("tool")]
+    )
 
 
 class ClikController:
@@ -263,6 +331,56 @@ class ClikController:
         self.curvature_compensation = (
             self.hard if curvature_compensation is None else curvature_compensation
         )
+        self.tree = chain_tree(chain)
+        """The chain as a one-branch tree: the stack's robot."""
+        self.tool_tasks = self._tool_tasks()
+        """The stack's tasks: the tool, one per priority level (one 6-D level if soft)."""
+        self.stack = self._stack()
+        """The stack whose :meth:`~pyclik.stack.Stack.solve` is :meth:`step`."""
+
+    def _tool_tasks(self) -> tuple[FrameTask, ...]:
+        """One FrameTask on the tool per level: the priorities (hard), one pose (soft)."""
+        # The tasks import the compiled kernels, which import this module.
+        from pyclik.tasks.frame import FIRST_ROW, ROW_COUNT, ROW_NAMES, FrameTask
+
+        tool = self.tree.frame_names[-1]
+        names = self.priorities if self.hard else (TaskName.POSE,)
+        tasks = []
+        for k, name in enumerate(names):
+            first = FIRST_ROW[ROW_NAMES[name]]
+            gains = self.gains[first : first + ROW_COUNT[ROW_NAMES[name]]]
+            tasks.append(
+                FrameTask(
+                    tool,
+                    rows=str(name),
+                    gain=gains,
+                    # Only the QP weighs its terms; SNS would scale a level's rows by sqrt(w).
+                    weight=float(self.task_weights[k]) if self.solver is SolverKind.QP else 1.0,
+                    name=f"{self.chain.name} tool {name}",
+                    orientation_feedback=str(self.orientation_feedback),
+                )
+            )
+        return tuple(tasks)
+
+    def _stack(self) -> Stack:
+        # The stack imports the tasks, which import the compiled kernels, which import this.
+        from pyclik.stack.stack import Stack
+        from pyclik.tasks.frame import FrameTask
+
+        whole = len(self.tool_tasks) == 1 and self.tool_tasks[0].rows == 6
+        pose = () if whole else (FrameTask(self.tree.frame_names[-1], name="tool pose"),)
+        limits = (JointBox(self.acceleration_limit, name=f"{self.chain.name} joint box"),)
+        return Stack(
+            self.tree,
+            [[task] for task in self.tool_tasks],
+            limits=limits if self.hard else (),
+            objectives=self.objectives,
+            threshold=self.damping_threshold,
+            damping_sq=self.damping_sq,
+            # The manipulability's Hessian reads the tool's whole J, linear rows first.
+            objective_tasks=None if len(pose) == 0 else pose,
+            curvature_compensation=self.curvature_compensation,
+        )
 
     @property
     def hard(self) -> bool:
@@ -315,134 +433,64 @@ class ClikController:
         shape = (self.chain.dof,)
         if not is_kernel_array(q, shape):
             q = as_kernel_array(f"{self.chain.name}: q [rad]", q, shape)
-        frames, tool_pose = forward_kinematics_kernel(
-            self.chain.placements, self.chain.kernel_axes, self.chain.tool, q
-        )
-        jacobian = jacobian_kernel(frames, self.chain.kernel_axes, tool_pose)
-        svd = thin_svd(jacobian)
-        position = tool_pose[:3, 3]
-        rotation = tool_pose[:3, :3]
-
-        position_error = desired.position - position
-        orientation_error = rotation_error(desired.rotation, rotation)
-        pose_error = np.empty(6)
-        pose_error[:3] = position_error
-        if self.orientation_feedback is OrientationFeedback.LOG:
-            pose_error[3:] = orientation_error
-        else:
-            pose_error[3:] = wrap_angle(desired.euler - euler_zyx(rotation))
-
-        task = desired.twist + self.gains * pose_error
-        values = []
-        secondary = np.zeros(self.chain.dof)
-        for objective in self.objectives:
-            value, gradient = objective.evaluate(q, jacobian, svd)
-            values.append(value)
-            secondary += (int(objective.sense) * objective.gain) * gradient
-        hard: dict[str, Any] = {}
-        if self.hard:
-            joint_velocity, hard = self._hard_solve(
-                q,
-                tool_pose,
-                jacobian,
-                task,
-                secondary,
-                dt,
-                previous_velocity,
-                q if box_position is None else box_position,
-            )
-            null_space_velocity = np.zeros_like(q)
-        else:
-            if self.solver is SolverKind.PSEUDOINVERSE:
-                inverse = pseudoinverse(svd)
-            else:
-                inverse = damped_least_squares(svd, self.damping_sq)
-            null_space_velocity = (
-                null_space_projector(svd) @ secondary if self.objectives else np.zeros_like(q)
-            )
-            joint_velocity = inverse @ task + null_space_velocity
+        configuration = ChainConfiguration(self.tree, self.chain, q)
+        for task in self.tool_tasks:
+            task.follow(desired)
+        result = self._solve(configuration, dt, previous_velocity, box_position)
+        joint_velocity = result.joint_velocity
         if not np.all(np.isfinite(joint_velocity)):
             raise NumericalError(
                 f"{self.chain.name}: the CLIK step gave a non-finite joint velocity at "
                 f"t = {desired.time:g} s, q = {q.tolist()} (gains, β or λ² too large for the "
                 "control period, or a singular configuration with the pseudoinverse)"
             )
-        sigma = svd[1]
+        tool_pose = configuration.tool_pose
+        sigma = thin_svd(configuration.frame_jacobian(self.tree.frame_names[-1]))[1]
         return StepResult(
             joint_velocity=joint_velocity,
-            position=position.copy(),
-            rotation=rotation.copy(),
-            position_error=position_error,
-            orientation_error=orientation_error,
+            position=tool_pose[:3, 3].copy(),
+            rotation=tool_pose[:3, :3].copy(),
+            position_error=desired.position - tool_pose[:3, 3],
+            orientation_error=rotation_error(desired.rotation, tool_pose[:3, :3]),
             manipulability=manipulability_from_singular_values(sigma, 6),
             min_singular_value=float(sigma[-1]),
-            objective_values=tuple(values),
-            null_space_velocity=null_space_velocity,
-            **hard,
+            objective_values=result.objective_values,
+            null_space_velocity=result.null_space_velocity,
+            saturated=result.saturated,
+            task_scales=result.level_scales,
+            dropped_levels=result.dropped_levels,
+            task_damping_sq=max(result.level_damping_sq, default=0.0),
         )
 
-    def _hard_solve(
+    def _solve(
         self,
-        q: FloatArray,
-        tool_pose: FloatArray,
-        jacobian: FloatArray,
-        task: FloatArray,
-        secondary: FloatArray,
+        configuration: ChainConfiguration,
         dt: float | None,
         previous_velocity: FloatArray | None,
-        box_position: FloatArray,
-    ) -> tuple[FloatArray, dict[str, Any]]:
-        """θ̇ of ``"sns"`` or ``"qp"`` inside the box, and the step's hard-limit diagnostics."""
+        box_position: FloatArray | None,
+    ) -> StackResult:
+        """The stack's step; the hard solvers' period, last velocity and box position."""
+        if not self.hard:
+            return self.stack.solve(configuration, solver=self.solver)
         if dt is None:
             raise InvalidInputError(
                 f"{self.chain.name}: solver {str(self.solver)!r} needs the control period "
                 "dt [s] for its joint-velocity box, got None"
             )
-        lower, upper = velocity_box(
-            box_position,
-            self.chain.lower,
-            self.chain.upper,
-            self.chain.velocity_limits,
-            dt,
-            previous_velocity=previous_velocity if self.acceleration_limit is not None else None,
-            a_max=self.acceleration_limit,
-        )
-        if self.curvature_compensation and previous_velocity is not None:
-            task = task - self.curvature_remainder(q, tool_pose, jacobian, previous_velocity, dt)
-        tasks = [
-            (jacobian[list(TASK_ROWS[name])], task[list(TASK_ROWS[name])])
-            for name in self.priorities
-        ]
-        if self.solver is SolverKind.QP:
-            solution = qp_solve(
-                tasks, lower, upper, weights=self.task_weights, damping=self.damping_sq
-            ).joint_velocity
-            scales: tuple[float, ...] = ()
-            dropped: tuple[int, ...] = ()
-            damping_sq = 0.0
-        else:
-            result = sns_solve(
-                tasks,
-                lower,
-                upper,
-                secondary=secondary if self.objectives else None,
-                threshold=self.damping_threshold,
-                max_damping_sq=self.damping_sq,
+        if self.acceleration_limit is not None and previous_velocity is None:
+            raise InvalidInputError(
+                f"{self.chain.name}: previous_velocity [rad/s]: expected the last period's θ̇ "
+                "(n,) with an acceleration limit, got None"
             )
-            solution = result.joint_velocity
-            scales = tuple(float(s) for s in result.task_scales)
-            dropped = result.dropped_levels
-            damping_sq = float(np.max(result.damping_sq[: len(tasks)]))
-        at_bound = (np.abs(solution - lower) <= SATURATION_TOLERANCE) | (
-            np.abs(solution - upper) <= SATURATION_TOLERANCE
+        # θ̇_prev is read only by the acceleration limit and the compensation, as documented.
+        wanted = self.acceleration_limit is not None or self.curvature_compensation
+        return self.stack.solve(
+            configuration,
+            dt,
+            solver=self.solver,
+            previous_velocity=previous_velocity if wanted else None,
+            box_position=box_position,
         )
-        saturated = tuple(int(j) for j in np.flatnonzero(at_bound))
-        return solution, {
-            "saturated": saturated,
-            "task_scales": scales,
-            "dropped_levels": dropped,
-            "task_damping_sq": damping_sq,
-        }
 
     def curvature_remainder(
         self,
@@ -455,7 +503,8 @@ class ClikController:
         """``ρ(q, θ̇ dt)/dt`` [m/s, rad/s], (6,): what one period at θ̇ moves the tool beyond ``J θ̇``.
 
         ``ρ = [p(q + θ̇ dt) − p(q), log(R(q + θ̇ dt) R(q)ᵀ)] − J θ̇ dt``, the remainder of the
-        first-order Taylor expansion of the forward kinematics (module docstring).
+        first-order Taylor expansion of the forward kinematics (module docstring), which
+        the stack subtracts in :meth:`step` (:meth:`pyclik.stack.Stack.curvature_remainder`).
 
         Args:
             q: Joint positions [rad], (n,).
@@ -464,11 +513,9 @@ class ClikController:
             velocity: θ̇ held for the period [rad/s], (n,).
             dt: The period [s].
         """
-        _, moved = forward_kinematics_kernel(
-            self.chain.placements, self.chain.kernel_axes, self.chain.tool, q + velocity * dt
-        )
-        remainder = np.empty(6)
-        remainder[:3] = moved[:3, 3] - tool_pose[:3, 3]
-        remainder[3:] = rotation_error(moved[:3, :3], tool_pose[:3, :3])
-        result: FloatArray = remainder / dt - jacobian @ velocity
+        # The tasks import the compiled kernels, which import this module.
+        from pyclik.tasks.frame import pose_displacement
+
+        moved = ChainConfiguration(self.tree, self.chain, q + velocity * dt).tool_pose
+        result: FloatArray = pose_displacement(tool_pose, moved) / dt - jacobian @ velocity
         return result

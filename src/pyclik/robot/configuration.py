@@ -56,6 +56,14 @@ class Configuration:
         offset = kernels.BASE_CONFIGURATION if self.tree.floating_base else 0
         return self.q[offset:]
 
+    def integrate(self, displacement: FloatArray) -> Configuration:
+        """The configuration reached by moving ``displacement`` (n_v,) from this one.
+
+        ``q ⊕ Δv`` (:meth:`KinematicTree.integrate`): the state one period at ``v`` leads
+        to, for ``displacement = v dt``.
+        """
+        return Configuration(self.tree, self.tree.integrate(self.q, displacement))
+
     def frame_pose(self, frame: str) -> FloatArray:
         """The world pose of ``frame``, (4, 4) [m]."""
         pose: FloatArray = self.frame_poses[self.tree.frame_index(frame)]

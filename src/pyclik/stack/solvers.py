@@ -9,7 +9,7 @@ No solver knows a task kind: each takes the levels as :class:`~pyclik.stack.stac
   level. It takes no linear rows: SNS saturates joints, and a row of ``G`` is not a joint.
 - **QP** (weights, no priorities): ``min Σ w ‖J v − v_d‖² + δ ‖v‖²`` over every row of every
   level, inside the box and the rows ``G v ≤ h``, by daqp
-  (:func:`pyclik.control.qp.weighted_qp_matrices` gives ``H`` and ``f``).
+  (:func:`pyclik.control.qp.weighted_qp_matrices` gives ``H`` and ``f``, task by task).
 - **Soft** (the paper's eq. 6–7, no limits): level by level the damped (or pseudo-)
   inverse of the level restricted to the null space of the levels above (Siciliano &
   Slotine 1991), then ``N θ̇₀``. With one level this is ``J# v + N θ̇₀`` exactly as
@@ -66,9 +66,19 @@ def solve_sns(
 
 
 def qp_matrices(rows: StackedRows, box: Box, damping: float) -> tuple[FloatArray, FloatArray]:
-    """``(H, f)`` of daqp's ``½ vᵀ H v + fᵀ v`` for ``Σ w ‖J v − v_d‖² + δ ‖v‖²``."""
-    problem = SnsProblem.check(weighted_levels(rows), box[0], box[1], None, 1.0, 0.0)
-    return weighted_qp_matrices(problem, np.ones(len(rows.level_ends)), damping)
+    """``(H, f)`` of daqp's ``½ vᵀ H v + fᵀ v`` for ``Σ w ‖J v − v_d‖² + δ ‖v‖²``.
+
+    Each task's rows enter with its weight as :func:`pyclik.control.qp.weighted_qp_matrices`
+    weighs a task (``2 w J_tᵀ J_t``), so that a stack of one task per level is the single
+    arm's weighted QP to the last bit.
+    """
+    starts = (0, *rows.task_ends[:-1])
+    tasks = [
+        (rows.jacobian[a:b], rows.velocity[a:b])
+        for a, b in zip(starts, rows.task_ends, strict=True)
+    ]
+    problem = SnsProblem.check(tasks, box[0], box[1], None, 1.0, 0.0)
+    return weighted_qp_matrices(problem, rows.weights[list(starts)], damping)
 
 
 def solve_qp(rows: StackedRows, box: Box, inequalities: Inequalities, damping: float) -> FloatArray:
@@ -102,8 +112,12 @@ def solve_qp(rows: StackedRows, box: Box, inequalities: Inequalities, damping: f
 
 def solve_soft(
     rows: StackedRows, secondary: FloatArray | None, damping_sq: float | None
-) -> FloatArray:
-    """The paper's eq. (6) (``damping_sq`` None) or (7), level by level, plus ``N θ̇₀``."""
+) -> tuple[FloatArray, FloatArray]:
+    """The paper's eq. (6) (``damping_sq`` None) or (7), level by level, plus ``N θ̇₀``.
+
+    Returns:
+        v and its null-space part ``N θ̇₀`` (zeros without ``secondary``), (n_v,) each.
+    """
     levels = weighted_levels(rows)
     n = rows.jacobian.shape[1]
     velocity = np.zeros(n)
@@ -118,9 +132,10 @@ def solve_soft(
         velocity = inverse @ residual if projector is None else velocity + inverse @ residual
         step = null_space_projector(svd)
         projector = step if projector is None else projector @ step
-    if secondary is not None and projector is not None:
-        velocity = velocity + projector @ secondary
-    return velocity
+    if secondary is None or projector is None:
+        return velocity, np.zeros(n)
+    null_space_velocity = projector @ secondary
+    return velocity + null_space_velocity, null_space_velocity
 
 
 def saturated_columns(velocity: FloatArray, box: Box) -> tuple[int, ...]:

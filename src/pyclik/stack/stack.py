@@ -9,6 +9,16 @@ A :class:`Stack` holds, for one :class:`~pyclik.robot.tree.KinematicTree`,
   null-space gradient ``θ̇₀ = Σ sense·β·∇f``, SNS's last level, so that eq. (6)–(7) stay
   exactly the paper's.
 
+**Curvature compensation** (on by default for the hard solvers, as the single arm's
+:class:`~pyclik.control.controller.ClikController`). A step holds v for one period, over
+which a frame-like task's quantity (a frame's pose, a relative pose, the centre of mass)
+moves by ``Δx = J v dt + ρ(q, v dt)``, ρ the remainder of the first-order expansion of the
+kinematics. Left alone ρ/dt acts as a disturbance on the task velocity and leaves a steady
+error ``ρ/(K_p dt²)``; asking ``J v = v_d − ρ(q, v_prev dt)/dt`` instead, with ρ predicted
+from the last period's velocity (:meth:`Stack.curvature_remainder`), makes the step's motion
+exact to the order of that prediction. It costs a second forward pass per step; without
+``previous_velocity`` there is nothing to predict with, and no compensation.
+
 Everything that can be wrong with the stack is checked when it is built (:meth:`Stack.__init__`),
 before the first step, with a one-line error naming the task, frame or limit.
 
@@ -22,7 +32,7 @@ solver of :mod:`pyclik.stack.solvers`, which knows no task kind, solves them.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -50,6 +60,7 @@ class StackedRows:
         weights: The weight of each row's task, (M,).
         error: Their errors e, (M,).
         level_ends: The row after each level, (L,).
+        task_ends: The row after each task, (T,).
     """
 
     jacobian: FloatArray
@@ -57,6 +68,7 @@ class StackedRows:
     weights: FloatArray
     error: FloatArray
     level_ends: tuple[int, ...]
+    task_ends: tuple[int, ...]
 
     def levels(self) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
         """``(J_k, v_k, w_k)`` of each level, views of the stacked arrays."""
@@ -85,6 +97,9 @@ class StackResult:
         active_inequalities: Rows of the stacked ``G v ≤ h`` that hold with equality
             (:data:`~pyclik.control.sns.SATURATION_TOLERANCE`).
         objective_values: The value of each secondary objective.
+        null_space_velocity: The soft solvers: ``N θ̇₀``, the objectives' part of v
+            (n_v,); zeros for the hard solvers, where θ̇₀ is SNS's last level, saturated
+            with the others, and without objectives.
     """
 
     joint_velocity: FloatArray
@@ -96,6 +111,7 @@ class StackResult:
     saturated: tuple[int, ...]
     active_inequalities: tuple[int, ...]
     objective_values: tuple[float, ...]
+    null_space_velocity: FloatArray
 
 
 class Stack:
@@ -112,13 +128,23 @@ class Stack:
             Jacobian; for a fixed base only.
         threshold: ε of SNS's adaptive damping [units of J].
         damping_sq: λ²: SNS's λ²_max, the DLS inverse's λ², the QP's weight δ of ``‖v‖²``.
+        objective_tasks: The tasks whose stacked Jacobian the objectives are evaluated
+            with (the manipulability of what), default the first level's: a single arm
+            whose levels split its tool's rows gives a pose task on the tool, whose J the
+            manipulability's Hessian reads, linear rows first.
+        curvature_compensation: Subtract each frame-like task's predicted curvature
+            ``ρ(q, v_prev dt)/dt`` from its task velocity (module docstring). None
+            (default): on for the hard solvers ``"sns"`` and ``"qp"``, off for the soft
+            ones, which keep the paper's eq. (6)–(7) and refuse True.
 
     Raises:
         InvalidInputError: No level, an empty level, a task twice, a task on a frame or
             joint the tree lacks, a relative task between frames no joint connects, a level
             with more rows than the joints that move its tasks, two boxes, a limit that
             does not fit the tree, objectives on a floating base or for another number of
-            joints, or damping settings out of range.
+            joints, objective tasks that are not tasks of the tree, a
+            ``curvature_compensation`` that is not a bool or None, or damping settings out
+            of range.
     """
 
     def __init__(
@@ -130,6 +156,8 @@ class Stack:
         objectives: Sequence[Objective] = (),
         threshold: float = DEFAULT_THRESHOLD,
         damping_sq: float = DEFAULT_MAX_DAMPING_SQ,
+        objective_tasks: Sequence[Task] | None = None,
+        curvature_compensation: bool | None = None,
     ) -> None:
         self.tree = tree
         self.levels: tuple[tuple[Task, ...], ...] = tuple(
@@ -142,6 +170,23 @@ class Stack:
         self._check_levels()
         self._check_limits()
         self._check_objectives()
+        self.objective_tasks: tuple[Task, ...] | None = None
+        """The tasks of the objectives' Jacobian; None: the first level's."""
+        if objective_tasks is not None:
+            self.objective_tasks = tuple(objective_tasks)
+            for task in self.objective_tasks:
+                if not isinstance(task, Task):
+                    raise InvalidInputError(
+                        f"stack on {self.tree.name!r}: objective_tasks: expected tasks, got "
+                        f"{type(task).__name__}"
+                    )
+                task.check(self.tree)
+        if curvature_compensation is not None and not isinstance(curvature_compensation, bool):
+            raise InvalidInputError(
+                f"stack on {self.tree.name!r}: curvature_compensation: expected True, False "
+                f"or None, got {curvature_compensation!r}"
+            )
+        self.curvature_compensation = curvature_compensation
 
     @property
     def tasks(self) -> tuple[Task, ...]:
@@ -231,8 +276,36 @@ class Stack:
             ),
             weights=np.concatenate([np.full(task.rows, task.weight) for task in tasks]),
             error=np.concatenate(errors),
-            level_ends=tuple(np.cumsum([sum(t.rows for t in level) for level in self.levels])),
+            level_ends=tuple(
+                int(end) for end in np.cumsum([sum(t.rows for t in level) for level in self.levels])
+            ),
+            task_ends=tuple(int(end) for end in np.cumsum([task.rows for task in tasks])),
         )
+
+    def curvature_remainder(
+        self, configuration: Configuration, rows: StackedRows, velocity: FloatArray, dt: float
+    ) -> FloatArray:
+        """``ρ(q, v dt)/dt`` of every row, (M,): how far a period at v moves a task beyond J v.
+
+        ``ρ = Δx − J v dt`` with ``Δx`` the task's :meth:`~pyclik.tasks.base.Task.displacement`
+        from ``configuration`` to ``configuration ⊕ v dt``; 0 on the rows of a task that has
+        none (its quantity is linear in ``q``).
+
+        Args:
+            configuration: The measured state.
+            rows: The stacked rows at ``configuration`` (:meth:`stacked_rows`).
+            velocity: v held for the period [rad/s, m/s], (n_v,).
+            dt: The period [s].
+        """
+        after = configuration.integrate(velocity * dt)
+        remainder = np.zeros(rows.velocity.shape[0])
+        first = 0
+        for task, end in zip(self.tasks, rows.task_ends, strict=True):
+            moved = task.displacement(configuration, after)
+            if moved is not None:
+                remainder[first:end] = moved / dt - rows.jacobian[first:end] @ velocity
+            first = end
+        return remainder
 
     def secondary_velocity(
         self, configuration: Configuration, rows: StackedRows
@@ -240,11 +313,16 @@ class Stack:
         """θ̇₀ = Σ sense·β·∇f of the objectives (None without any), and their values.
 
         Each objective is evaluated as the single-arm controller evaluates it, with the
-        first level's Jacobian and its SVD.
+        stacked Jacobian of :attr:`objective_tasks` (the first level's rows by default) and
+        its SVD.
         """
         if not self.objectives:
             return None, ()
-        jacobian = rows.levels()[0][0]
+        jacobian = (
+            rows.jacobian[: rows.level_ends[0]]
+            if self.objective_tasks is None
+            else np.vstack([task.jacobian(configuration) for task in self.objective_tasks])
+        )
         svd = thin_svd(jacobian)
         q = configuration.joint_positions
         secondary = np.zeros(self.tree.n_v)
@@ -298,7 +376,8 @@ class Stack:
                 cost inside the box and the linear rows, daqp), or the paper's soft
                 ``"dls"`` / ``"pinv"`` (eq. 6–7 with priorities; they take no limits).
             previous_velocity: v of the last period (n_v,) [rad/s]: the acceleration limit
-                needs it; default zeros.
+                needs it (default zeros), the curvature compensation predicts with it
+                (None: no compensation).
             box_position: Joint positions (n,) the box's position bounds are taken at,
                 default the configuration's.
             time: If given, the trajectories' time [s]: tasks that follow one move there
@@ -306,7 +385,8 @@ class Stack:
 
         Raises:
             InvalidInputError: An unknown solver; a hard solver without a positive ``dt``;
-                SNS with linear rows; a soft solver with limits; vectors of the wrong size.
+                SNS with linear rows; a soft solver with limits or curvature compensation;
+                vectors of the wrong size.
             MissingDependencyError: ``"qp"`` without daqp.
             NumericalError: The QP found no solution.
         """
@@ -317,14 +397,10 @@ class Stack:
         secondary, values = self.secondary_velocity(configuration, rows)
         errors = _split(rows.error, [task.rows for task in self.tasks])
         if kind in (SolverKind.PSEUDOINVERSE, SolverKind.DAMPED_LEAST_SQUARES):
-            if self.limits:
-                raise InvalidInputError(
-                    f"solver {str(kind)!r}: the paper's soft solvers take no limits; this stack "
-                    f"has {[limit.name for limit in self.limits]} (use 'sns' or 'qp')"
-                )
+            self._check_soft(kind)
             damping = self.damping_sq if kind is SolverKind.DAMPED_LEAST_SQUARES else None
-            velocity = solvers.solve_soft(rows, secondary, damping)
-            return _result(velocity, rows, errors, values)
+            velocity, null_space_velocity = solvers.solve_soft(rows, secondary, damping)
+            return _result(velocity, rows, errors, values, null_space=null_space_velocity)
         period = as_positive(f"solver {str(kind)!r}: dt [s]", dt)
         tree = self.tree
         previous = (
@@ -338,12 +414,19 @@ class Stack:
             else _joint_vector(tree, box_position, "box_position")
         )
         box, inequalities = self.limits_at(configuration, period, previous, at)
+        if kind is SolverKind.SNS and inequalities[0].shape[0]:
+            raise InvalidInputError(
+                f"solver 'sns': saturates joints against a box and takes no linear rows "
+                f"G v <= h; this stack has {[lim.name for lim in self.limits]} (use 'qp')"
+            )
+        if kind is SolverKind.QP and secondary is not None:
+            raise InvalidInputError(
+                "solver 'qp': the weighted QP takes no secondary objectives; use 'sns'"
+            )
+        if self.curvature_compensation is not False and previous_velocity is not None:
+            remainder = self.curvature_remainder(configuration, rows, previous, period)
+            rows = replace(rows, velocity=rows.velocity - remainder)
         if kind is SolverKind.SNS:
-            if inequalities[0].shape[0]:
-                raise InvalidInputError(
-                    f"solver 'sns': saturates joints against a box and takes no linear rows "
-                    f"G v <= h; this stack has {[lim.name for lim in self.limits]} (use 'qp')"
-                )
             sns = solvers.solve_sns(rows, box, secondary, self.threshold, self.damping_sq)
             return _result(
                 sns.joint_velocity,
@@ -354,14 +437,23 @@ class Stack:
                 scales=tuple(float(s) for s in sns.task_scales),
                 damping=tuple(float(d) for d in sns.damping_sq[: len(self.levels)]),
             )
-        if secondary is not None:
-            raise InvalidInputError(
-                "solver 'qp': the weighted QP takes no secondary objectives; use 'sns'"
-            )
         velocity = solvers.solve_qp(
             rows, box, inequalities, max(self.damping_sq, solvers.MIN_QP_DAMPING)
         )
         return _result(velocity, rows, errors, values, box=box, inequalities=inequalities)
+
+    def _check_soft(self, kind: SolverKind) -> None:
+        """Raise if the stack asks a soft solver for what only the hard ones do."""
+        if self.limits:
+            raise InvalidInputError(
+                f"solver {str(kind)!r}: the paper's soft solvers take no limits; this stack "
+                f"has {[limit.name for limit in self.limits]} (use 'sns' or 'qp')"
+            )
+        if self.curvature_compensation:
+            raise InvalidInputError(
+                f"solver {str(kind)!r}: curvature_compensation is for the hard solvers "
+                "('sns', 'qp'); the soft ones keep the paper's eq. (6)-(7)"
+            )
 
 
 def _joint_vector(tree: KinematicTree, value: object, name: str) -> FloatArray:
@@ -387,6 +479,7 @@ def _result(
     inequalities: Inequalities | None = None,
     scales: tuple[float, ...] = (),
     damping: tuple[float, ...] = (),
+    null_space: FloatArray | None = None,
 ) -> StackResult:
     """The step's result with the diagnostics every solver shares."""
     residuals = tuple(
@@ -409,4 +502,5 @@ def _result(
         saturated=saturated,
         active_inequalities=active,
         objective_values=values,
+        null_space_velocity=np.zeros_like(velocity) if null_space is None else null_space,
     )

@@ -131,6 +131,17 @@ class Task(ABC):
     def jacobian(self, configuration: Configuration) -> FloatArray:
         """The Jacobian J (k, n_v): the rate of the measured quantity per unit ``v``."""
 
+    def displacement(self, before: Configuration, after: Configuration) -> FloatArray | None:
+        """How far the measured quantity moved from ``before`` to ``after``, (k,), or None.
+
+        In the units of the rows, the finite motion whose first-order part is ``J Δv``: the
+        stack's curvature compensation subtracts what is left beyond it
+        (:meth:`pyclik.stack.Stack.curvature_remainder`). None (the default) for a task
+        whose quantity is linear in ``q`` (joints, posture), which has no remainder.
+        """
+        del before, after
+        return None
+
     @abstractmethod
     def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
         """The integers the task's ``fill`` kernel reads (frame or joint indices, a mode)."""

@@ -84,6 +84,11 @@ class ComTask(Task):
         """The Jacobian J (:meth:`Task.jacobian`)."""
         return configuration.com_jacobian()
 
+    def displacement(self, before: Configuration, after: Configuration) -> FloatArray:
+        """The centre of mass's motion from ``before`` to ``after`` (:meth:`Task.displacement`)."""
+        result: FloatArray = after.center_of_mass() - before.center_of_mass()
+        return result
+
     def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
         """The integers ``fill`` reads (:meth:`Task.kernel_ints`)."""
         return ()

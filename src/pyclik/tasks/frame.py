@@ -6,6 +6,14 @@ world frame; the Jacobian is the frame's (``J v = [ṗ; ω]``, linear rows first
 :class:`~pyclik.trajectory.pose.PoseTrajectory`, the target is its pose at the step's time
 and the feed-forward its twist ``V_d = [ṗ_d; ω_d]``, so that a stack of one pose task is
 eq. (6)–(7)'s ``V_d + K_p (X_d − X)``.
+
+The paper's ZYX Euler-angle difference can replace the log map as the orientation error
+(``orientation_feedback="euler"``, the single arm's comparison mode, ill-defined at gimbal
+lock): the numpy step only, the compiled one refuses it.
+
+Over one period at ``v`` the frame moves by :func:`pose_displacement`, ``[p' − p; log(R'
+Rᵀ)]``, which is ``J v dt`` only to first order: :meth:`FrameTask.displacement` gives it to
+the stack's curvature compensation (:meth:`pyclik.stack.Stack.curvature_remainder`).
 """
 
 from __future__ import annotations
@@ -18,13 +26,14 @@ import numpy as np
 from pyclik._jit import inline_jit
 from pyclik._validation import as_array, as_choice
 from pyclik.control.compiled import so3_log_of_product
-from pyclik.geometry.rotations import rotation_error
+from pyclik.errors import InvalidInputError
+from pyclik.geometry.rotations import euler_zyx, rotation_error, wrap_angle
 from pyclik.robot import tree_kernels as kernels
 from pyclik.robot.chain import check_rigid
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.tasks.base import Task, joint_columns_of_frames, register_task
-from pyclik.trajectory.pose import PoseTrajectory
+from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.typing import FloatArray, IntArray
 
 
@@ -52,6 +61,9 @@ FIRST_ROW = {FrameRows.POSE: 0, FrameRows.POSITION: 0, FrameRows.ORIENTATION: 3}
 ROW_COUNT = {FrameRows.POSE: 6, FrameRows.POSITION: 3, FrameRows.ORIENTATION: 3}
 """The number of rows each mode takes."""
 
+ORIENTATION_FEEDBACKS = ("log", "euler")
+"""The orientation errors a frame task can feed back: the log map, the paper's Euler angles."""
+
 
 class FrameTask(Task):
     """Drive frame ``frame`` to a target pose (all of it, its position or its orientation).
@@ -65,10 +77,14 @@ class FrameTask(Task):
         gain: K_p [1/s], one value or one per row (position rows first).
         weight: w > 0 against the other tasks of its level.
         name: The task's name in messages, default ``frame`` and ``rows``.
+        orientation_feedback: ``"log"`` (default): ``log(R_d Rᵀ)``; ``"euler"``: the
+            paper's ZYX Euler-angle difference wrapped to (−π, π], for comparison only
+            (numpy step only).
 
     Raises:
-        InvalidInputError: An unknown ``rows``, a target that is not a rigid transform or
-            a trajectory, gains of the wrong size or sign, a weight that is not positive.
+        InvalidInputError: An unknown ``rows`` or feedback, a target that is not a rigid
+            transform or a trajectory, gains of the wrong size or sign, a weight that is
+            not positive.
     """
 
     kind = "frame"
@@ -82,12 +98,23 @@ class FrameTask(Task):
         gain: object = 1.0,
         weight: float = 1.0,
         name: str | None = None,
+        orientation_feedback: str = "log",
     ) -> None:
         self.frame = frame
         self.mode = ROW_NAMES[as_choice(f"FrameTask({frame!r}).rows", rows, tuple(ROW_NAMES))]
+        self.euler_feedback = (
+            as_choice(
+                f"FrameTask({frame!r}).orientation_feedback",
+                orientation_feedback,
+                ORIENTATION_FEEDBACKS,
+            )
+            == "euler"
+        )
         super().__init__(name or f"{frame} {rows}", ROW_COUNT[self.mode], gain, weight)
         self.trajectory: PoseTrajectory | None = None
         self.target: FloatArray = np.eye(4)
+        self.target_euler: FloatArray = np.zeros(3)
+        """The target's ZYX Euler angles [rad], what the Euler feedback compares."""
         if isinstance(target, PoseTrajectory):
             self.trajectory = target
             self.update(0.0)
@@ -104,19 +131,29 @@ class FrameTask(Task):
         target = as_array(what, pose, (4, 4))
         check_rigid(what, target)
         self.target = target
+        if self.euler_feedback:
+            self.target_euler = euler_zyx(target[:3, :3])
         full = np.zeros(6) if twist is None else as_array(f"{what} twist", twist, (6,))
         self.feed_forward = pose_rows(full, self.mode).copy()
+
+    def follow(self, sample: TrajectorySample) -> None:
+        """Take a trajectory sample's pose and twist as target and feed-forward.
+
+        The sample checked its own arrays when it was made, so this is the per-step path
+        of a loop that samples the trajectory itself (the single-arm controller).
+        """
+        pose = np.eye(4)
+        pose[:3, :3] = sample.rotation
+        pose[:3, 3] = sample.position
+        self.target = pose
+        self.target_euler = sample.euler
+        self.feed_forward = pose_rows(sample.twist, self.mode).copy()
 
     def update(self, time: float) -> bool:
         """Take the trajectory's pose and twist at ``time`` [s], if the task follows one."""
         if self.trajectory is None:
             return False
-        sample = self.trajectory.sample(time)
-        pose = np.eye(4)
-        pose[:3, :3] = sample.rotation
-        pose[:3, 3] = sample.position
-        self.target = pose
-        self.feed_forward = pose_rows(sample.twist, self.mode).copy()
+        self.follow(self.trajectory.sample(time))
         return True
 
     def check(self, tree: KinematicTree) -> None:
@@ -130,14 +167,34 @@ class FrameTask(Task):
 
     def error(self, configuration: Configuration) -> FloatArray:
         """The error e (:meth:`Task.error`)."""
-        return pose_error(self.target, configuration.frame_pose(self.frame), self.mode)
+        pose = configuration.frame_pose(self.frame)
+        error = pose_error(self.target, pose, self.mode)
+        if self.euler_feedback and self.mode is not FrameRows.POSITION:
+            error[-3:] = wrap_angle(self.target_euler - euler_zyx(pose[:3, :3]))
+        return error
 
     def jacobian(self, configuration: Configuration) -> FloatArray:
         """The Jacobian J (:meth:`Task.jacobian`)."""
         return pose_rows(configuration.frame_jacobian(self.frame), self.mode)
 
+    def displacement(self, before: Configuration, after: Configuration) -> FloatArray:
+        """The frame's motion from ``before`` to ``after`` (:meth:`Task.displacement`)."""
+        return pose_rows(
+            pose_displacement(before.frame_pose(self.frame), after.frame_pose(self.frame)),
+            self.mode,
+        )
+
     def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
-        """The integers ``fill`` reads (:meth:`Task.kernel_ints`)."""
+        """The integers ``fill`` reads (:meth:`Task.kernel_ints`).
+
+        Raises:
+            InvalidInputError: The task feeds back Euler angles, which no kernel computes.
+        """
+        if self.euler_feedback:
+            raise InvalidInputError(
+                f"task {self.name!r}: orientation_feedback 'euler' is for the numpy step "
+                "(Stack.solve) only; the compiled step feeds back 'log'"
+            )
         return (tree.frame_index(self.frame), int(self.mode))
 
     def kernel_floats(self) -> FloatArray:
@@ -147,10 +204,24 @@ class FrameTask(Task):
 
 def pose_error(target: FloatArray, pose: FloatArray, mode: FrameRows) -> FloatArray:
     """``[p_d − p; log(R_d Rᵀ)]`` [m, rad] of two poses (4, 4), the rows ``mode`` takes."""
+    error = np.empty(ROW_COUNT[mode])
+    if mode is not FrameRows.ORIENTATION:
+        error[:3] = target[:3, 3] - pose[:3, 3]
+    if mode is not FrameRows.POSITION:
+        error[-3:] = rotation_error(target[:3, :3], pose[:3, :3])
+    return error
+
+
+def pose_displacement(before: FloatArray, after: FloatArray) -> FloatArray:
+    """``[p' − p; log(R' Rᵀ)]`` [m, rad], (6,): how far a frame moved from pose ``before``.
+
+    The finite motion whose first-order part is ``J v dt``; in the world frame, as the
+    error and the Jacobian rows.
+    """
     full = np.empty(6)
-    full[:3] = target[:3, 3] - pose[:3, 3]
-    full[3:] = rotation_error(target[:3, :3], pose[:3, :3])
-    return pose_rows(full, mode)
+    full[:3] = after[:3, 3] - before[:3, 3]
+    full[3:] = rotation_error(after[:3, :3], before[:3, :3])
+    return full
 
 
 def pose_rows(values: FloatArray, mode: FrameRows) -> FloatArray:

@@ -21,7 +21,14 @@ from pyclik.robot.chain import check_rigid
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.tasks.base import Task, register_task
-from pyclik.tasks.frame import ROW_COUNT, ROW_NAMES, pose_error, pose_rows, write_pose_rows
+from pyclik.tasks.frame import (
+    ROW_COUNT,
+    ROW_NAMES,
+    pose_displacement,
+    pose_error,
+    pose_rows,
+    write_pose_rows,
+)
 from pyclik.typing import FloatArray, IntArray
 
 
@@ -114,6 +121,16 @@ class RelativeFrameTask(Task):
     def jacobian(self, configuration: Configuration) -> FloatArray:
         """The Jacobian J (:meth:`Task.jacobian`)."""
         return pose_rows(configuration.relative_jacobian(self.frame_a, self.frame_b), self.mode)
+
+    def displacement(self, before: Configuration, after: Configuration) -> FloatArray:
+        """B's motion in A from ``before`` to ``after`` (:meth:`Task.displacement`)."""
+        return pose_rows(
+            pose_displacement(
+                before.relative_pose(self.frame_a, self.frame_b),
+                after.relative_pose(self.frame_a, self.frame_b),
+            ),
+            self.mode,
+        )
 
     def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
         """The integers ``fill`` reads (:meth:`Task.kernel_ints`)."""
