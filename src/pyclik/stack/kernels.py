@@ -2,7 +2,8 @@
 
 A step is: the forward pass (:func:`begin`), each task's ``fill`` writing its rows of ``J``
 and ``e`` (the dispatch module's loop over the task table, :mod:`pyclik.stack.dispatch`),
-then :func:`finish_sns`: ``v = feed_forward + K_p e`` row by row, the rows scaled by
+then :func:`finish_sns`: ``v = feed_forward + K_p e − ρ/dt`` row by row (ρ/dt the
+curvature of :func:`curvature_remainder`, 0 without compensation), the rows scaled by
 ``sqrt(w)``, the box of :func:`pyclik.control.bounds.velocity_box_kernel`, the joint-limit
 gradient as θ̇₀ and :func:`pyclik.control.compiled_sns.sns_kernel`, the single-arm step's
 kernels. :func:`finish_qp` ends the step with the QP instead: its ``(H, f)`` and box
@@ -10,7 +11,8 @@ kernels. :func:`finish_qp` ends the step with the QP instead: its ``(H, f)`` and
 :func:`pyclik.control.active_set_qp.qp_kernel`, in the buffers of :func:`carve_qp`.
 
 Every array is a view of the packed buffers (:mod:`pyclik.stack.packing`), of the QP's
-buffers or of the step's scratch: the pieces allocate nothing but what ``sns_kernel`` does.
+buffers or of the step's scratch: the pieces allocate nothing but what ``sns_kernel`` and
+the rotation log (:func:`pyclik.control.compiled.so3_log_of_product`) do.
 """
 
 from __future__ import annotations
@@ -23,14 +25,18 @@ from pyclik._jit import inline_jit
 from pyclik.control.active_set_qp import DEFAULT_MAX_ITERATIONS, QpStatus, qp_kernel
 from pyclik.control.active_set_qp import workspace_sizes as solver_workspace_sizes
 from pyclik.control.bounds import velocity_box_kernel
+from pyclik.control.compiled import so3_log_of_product
 from pyclik.control.compiled_sns import all_finite, sns_kernel
 from pyclik.control.sns import SATURATION_TOLERANCE
 from pyclik.robot import tree_kernels
 from pyclik.stack.packing import SOLVER_SIZE, TABLE_WIDTH, Column, Header, SolverSetting
 from pyclik.stack.solvers import MIN_QP_DAMPING
+from pyclik.tasks.base import Curvature
+from pyclik.tasks.frame import FrameRows
 from pyclik.typing import FloatArray, IntArray
 
 _OPTIMAL = int(QpStatus.OPTIMAL)
+_ORIENTATION_ROWS = int(FrameRows.ORIENTATION)
 
 
 class QpInt(IntEnum):
@@ -254,6 +260,174 @@ def task_rows(
 
 
 @inline_jit
+def carve_curvature(ints: IntArray, work: FloatArray, n_q: int) -> Any:
+    """The curvature compensation's scratch, views of ``work`` (:func:`curvature_remainder`).
+
+    It starts at :attr:`~pyclik.stack.packing.Header.CURVATURE_WORK` and is
+    :func:`pyclik.stack.packing.curvature_work_size` long.
+
+    Returns:
+        The moved configuration (n_q,), its joint poses (n + 1, 4, 4) and frame poses
+        (m, 4, 4), ρ/dt of every row (M,), two scratch poses (4, 4), a displacement (6,).
+    """
+    n = ints[Header.JOINTS]
+    m = ints[Header.FRAMES]
+    rows = ints[Header.ROWS]
+    offset = ints[Header.CURVATURE_WORK]
+    moved = work[offset : offset + n_q]
+    offset += n_q
+    joint_poses = work[offset : offset + 16 * (n + 1)].reshape((n + 1, 4, 4))
+    offset += 16 * (n + 1)
+    frame_poses = work[offset : offset + 16 * m].reshape((m, 4, 4))
+    offset += 16 * m
+    remainder = work[offset : offset + rows]
+    offset += rows
+    before = work[offset : offset + 16].reshape((4, 4))
+    after = work[offset + 16 : offset + 32].reshape((4, 4))
+    displacement = work[offset + 32 : offset + 38]
+    return moved, joint_poses, frame_poses, remainder, before, after, displacement
+
+
+@inline_jit
+def integrate(
+    q: FloatArray, v: FloatArray, dt: float, floating: bool, out: FloatArray, frame: FloatArray
+) -> None:
+    """``q ⊕ v dt`` into ``out``, as :meth:`pyclik.robot.tree.KinematicTree.integrate`.
+
+    Joints add ``v dt``; a floating base follows the body twist ``v[:6] dt`` on SE(3)
+    (``T ← T exp(ξ)``, the quaternion renormalised), ``frame`` (4, 4) its scratch.
+    """
+    offset_q = tree_kernels.BASE_CONFIGURATION if floating else 0
+    offset_v = tree_kernels.BASE_VELOCITY if floating else 0
+    for j in range(q.shape[0] - offset_q):
+        out[offset_q + j] = q[offset_q + j] + v[offset_v + j] * dt
+    if not floating:
+        return
+    nx, ny, nz = v[0] * dt, v[1] * dt, v[2] * dt
+    wx, wy, wz = v[3] * dt, v[4] * dt, v[5] * dt
+    theta = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if theta < 1e-4:
+        a, b = 0.5 - theta * theta / 24.0, 1.0 / 6.0 - theta * theta / 120.0
+    else:
+        a = (1.0 - math.cos(theta)) / (theta * theta)
+        b = (theta - math.sin(theta)) / (theta * theta * theta)
+    # V ν = ν + a ω × ν + b ω × (ω × ν) (Lynch & Park, eq. 3.88).
+    cx, cy, cz = wy * nz - wz * ny, wz * nx - wx * nz, wx * ny - wy * nx
+    ccx, ccy, ccz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
+    sx, sy, sz = nx + a * cx + b * ccx, ny + a * cy + b * ccy, nz + a * cz + b * ccz
+    tree_kernels.base_pose(q, frame)
+    for r in range(3):
+        out[r] = q[r] + frame[r, 0] * sx + frame[r, 1] * sy + frame[r, 2] * sz
+    half = 0.5 * theta
+    scale = math.sin(half) / theta if theta > 0.0 else 0.5
+    dx, dy, dz, dw = wx * scale, wy * scale, wz * scale, math.cos(half)
+    x, y, z, w = q[3], q[4], q[5], q[6]
+    qx = w * dx + x * dw + y * dz - z * dy
+    qy = w * dy - x * dz + y * dw + z * dx
+    qz = w * dz + x * dy - y * dx + z * dw
+    qw = w * dw - x * dx - y * dy - z * dz
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    out[3], out[4], out[5], out[6] = qx / norm, qy / norm, qz / norm, qw / norm
+
+
+@inline_jit
+def _pose_displacement(before: FloatArray, after: FloatArray, out: FloatArray) -> None:
+    """``[p' − p; log(R' Rᵀ)]`` into ``out`` (6,): :func:`pyclik.tasks.frame.pose_displacement`."""
+    for a in range(3):
+        out[a] = after[a, 3] - before[a, 3]
+    so3_log_of_product(after[:3, :3], before[:3, :3], out[3:])
+
+
+@inline_jit
+def curvature_remainder(
+    ints: IntArray,
+    floats: FloatArray,
+    work: FloatArray,
+    q: FloatArray,
+    previous_velocity: FloatArray,
+    dt: float,
+) -> FloatArray:
+    """``ρ(q, v_prev dt)/dt`` of every row, as :meth:`pyclik.stack.Stack.curvature_remainder`.
+
+    For each task of a :class:`~pyclik.tasks.base.Curvature` kind, its displacement from
+    the step's forward pass to a second one at ``q ⊕ v_prev dt``, divided by ``dt``, less
+    its rows of ``J v_prev`` (J as the fills left it, before the weights); 0 on the other
+    rows, and no second pass where no task has a kind. Called once the tasks have filled
+    J; returns the view of the scratch it wrote.
+    """
+    n_v = ints[Header.VELOCITIES]
+    floating = ints[Header.FLOATING] == 1
+    (
+        parents,
+        frame_joints,
+        _,
+        table,
+        task_ints,
+        placements,
+        axes,
+        frame_placements,
+        masses,
+        coms,
+        _,
+        _,
+        _,
+        _,
+        _,
+    ) = unpack(ints, floats)
+    joint_poses, frame_poses, jacobian, _, _, _, _, _ = carve_work(ints, work)
+    moved, moved_joints, moved_frames, remainder, before, after, displacement = carve_curvature(
+        ints, work, q.shape[0]
+    )
+    remainder[:] = 0.0
+    compensated = False
+    for t in range(table.shape[0]):
+        compensated = compensated or table[t, Column.CURVATURE] != Curvature.NONE
+    if not compensated:
+        return remainder
+    integrate(q, previous_velocity, dt, floating, moved, after)
+    tree_kernels.forward_pass(
+        moved,
+        floating,
+        parents,
+        placements,
+        axes,
+        frame_joints,
+        frame_placements,
+        moved_joints,
+        moved_frames,
+    )
+    for t in range(table.shape[0]):
+        kind = table[t, Column.CURVATURE]
+        if kind == Curvature.NONE:
+            continue
+        numbers = task_ints[table[t, Column.INT_OFFSET] :]
+        first = 0
+        if kind == Curvature.COM:
+            tree_kernels.center_of_mass(floating, masses, coms, joint_poses, displacement[:3])
+            tree_kernels.center_of_mass(floating, masses, coms, moved_joints, displacement[3:])
+            for a in range(3):
+                displacement[a] = displacement[3 + a] - displacement[a]
+        else:
+            mode = numbers[1] if kind == Curvature.FRAME else numbers[2]
+            if kind == Curvature.FRAME:
+                before[:, :] = frame_poses[numbers[0]]
+                after[:, :] = moved_frames[numbers[0]]
+            else:
+                tree_kernels.relative_pose(numbers[0], numbers[1], frame_poses, before)
+                tree_kernels.relative_pose(numbers[0], numbers[1], moved_frames, after)
+            _pose_displacement(before, after, displacement)
+            # The rows the mode takes, as write_pose_rows: the orientation alone starts at 3.
+            first = 3 if mode == _ORIENTATION_ROWS else 0
+        row = table[t, Column.FIRST_ROW]
+        for i in range(table[t, Column.ROWS]):
+            value = displacement[first + i] / dt
+            for c in range(n_v):
+                value -= jacobian[row + i, c] * previous_velocity[c]
+            remainder[row + i] = value
+    return remainder
+
+
+@inline_jit
 def _task_velocity(
     ints: IntArray,
     floats: FloatArray,
@@ -277,11 +451,12 @@ def _task_velocity(
         ints, floats
     )
     _, _, jacobian, velocity, error, _, _, bounds = carve_work(ints, work)
+    remainder = curvature_remainder(ints, floats, work, q, previous_velocity, dt)
     errors_at = 3 * levels + 2
     for i in range(rows):
         outputs[errors_at + i] = error[i]
         root = math.sqrt(terms[2, i])
-        velocity[i] = root * (terms[1, i] + terms[0, i] * error[i])
+        velocity[i] = root * (terms[1, i] + terms[0, i] * error[i] - remainder[i])
         for c in range(n_v):
             jacobian[i, c] = root * jacobian[i, c]
     offset = n_v - n

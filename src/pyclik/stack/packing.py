@@ -70,6 +70,9 @@ class Header(IntEnum):
     SOLVER = 20
     """Offset in ``floats`` of :class:`SolverSetting`, then θ_mean and 1/(θ_max − θ_min)
     (n each)."""
+    CURVATURE_WORK = 21
+    """Offset in ``work`` of the curvature compensation's scratch
+    (:func:`pyclik.stack.kernels.carve_curvature`)."""
 
 
 HEADER_SIZE = len(Header)
@@ -89,6 +92,9 @@ class Column(IntEnum):
     FLOAT_OFFSET = 6
     """Where the task's floats start, relative to :attr:`Header.TASK_FLOATS`."""
     FLOAT_COUNT = 7
+    CURVATURE = 8
+    """The task's :class:`~pyclik.tasks.base.Curvature`, NONE where the stack does not
+    compensate it."""
 
 
 TABLE_WIDTH = len(Column)
@@ -211,6 +217,12 @@ def work_size(stack: Stack) -> int:
     return 16 * (n + 1) + 16 * m + rows * n_v + 2 * rows + 6 * n_v + 16 + 3 * n_v
 
 
+def curvature_work_size(stack: Stack) -> int:
+    """The length of the curvature scratch (:func:`pyclik.stack.kernels.carve_curvature`)."""
+    tree = stack.tree
+    return tree.n_q + 16 * (tree.joint_count + 1) + 16 * len(tree.frame_names) + stack.rows + 44
+
+
 def joint_limit_settings(stack: Stack) -> tuple[float, FloatArray, FloatArray]:
     """β, θ_mean and 1/(θ_max − θ_min) of the stack's secondary objective (β 0 without).
 
@@ -259,6 +271,9 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
         table[t, Column.INT_COUNT] = len(numbers)
         table[t, Column.FLOAT_OFFSET] = float_count
         table[t, Column.FLOAT_COUNT] = values.shape[0]
+        # Every compiled solver is a hard one, for which None means on.
+        compensated = stack.curvature_compensation is not False
+        table[t, Column.CURVATURE] = task.curvature if compensated else 0
         task_ints.extend(numbers)
         task_floats.append(values)
         row += task.rows
@@ -313,6 +328,7 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
     header[Header.ROWS] = stack.rows
     header[Header.HAS_BOX] = 1 if box is not None else 0
     header[Header.HAS_SECONDARY] = 1 if stack.objectives else 0
+    header[Header.CURVATURE_WORK] = work_size(stack)
     int_buffer = ints.array(np.int64)
     int_buffer[:HEADER_SIZE] = header
     float_buffer = floats.array(np.float64)
@@ -321,7 +337,7 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
         stack=stack,
         ints=int_buffer,
         floats=float_buffer,
-        work=np.zeros(work_size(stack)),
+        work=np.zeros(work_size(stack) + curvature_work_size(stack)),
         outputs=OutputLayout(len(stack.levels), stack.rows),
         row_starts=tuple(int(r) for r in table[:, Column.FIRST_ROW]),
         float_starts=tuple(task_start + int(f) for f in table[:, Column.FLOAT_OFFSET]),

@@ -27,6 +27,7 @@ The file registers its kind (:func:`register_task`), which binds the class's
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from enum import IntEnum
 from typing import ClassVar
 
 import numpy as np
@@ -54,6 +55,24 @@ KINEMATICS_FIELDS = (
 whether the base floats, the tree's kernel arrays (:mod:`pyclik.robot.tree_kernels`), the
 step's forward pass (joint and frame poses), a scratch Jacobian (6, n_v) and a scratch pose
 (4, 4), both free for the task to overwrite."""
+
+
+class Curvature(IntEnum):
+    """Which displacement the compiled curvature compensation computes for a task's rows.
+
+    The kernel twin of :meth:`Task.displacement` (:func:`pyclik.stack.kernels.curvature_remainder`
+    switches on it): the frame-like kinds the step knows; any other task has none.
+    """
+
+    NONE = 0
+    """A quantity linear in ``q`` (joints, posture), or a kind the kernel does not know."""
+    FRAME = 1
+    """A frame's pose rows; the task's first two integers are the frame and the rows mode."""
+    RELATIVE_FRAME = 2
+    """The pose rows of frame B in frame A; integers A, B and the rows mode."""
+    COM = 3
+    """The centre of mass."""
+
 
 _REGISTRY: dict[str, str] = {}
 
@@ -98,6 +117,9 @@ class Task(ABC):
 
     kind: ClassVar[str]
     """The registered kind whose kernel fills this task's rows (:func:`register_task`)."""
+
+    curvature: ClassVar[Curvature] = Curvature.NONE
+    """The compiled twin of :meth:`displacement`, for the compiled curvature compensation."""
 
     def __init__(self, name: str, rows: int, gain: object, weight: float) -> None:
         self.name = name

@@ -17,7 +17,7 @@ from pyclik.errors import InvalidInputError
 from pyclik.robot import tree_kernels as kernels
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
-from pyclik.tasks.base import Task, register_task
+from pyclik.tasks.base import Curvature, Task, register_task
 from pyclik.typing import FloatArray, IntArray
 
 
@@ -37,6 +37,7 @@ class ComTask(Task):
     """
 
     kind = "com"
+    curvature = Curvature.COM
 
     def __init__(
         self,

@@ -32,7 +32,7 @@ from pyclik.robot import tree_kernels as kernels
 from pyclik.robot.chain import check_rigid
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
-from pyclik.tasks.base import Task, joint_columns_of_frames, register_task
+from pyclik.tasks.base import Curvature, Task, joint_columns_of_frames, register_task
 from pyclik.trajectory.pose import PoseTrajectory, TrajectorySample
 from pyclik.typing import FloatArray, IntArray
 
@@ -88,6 +88,7 @@ class FrameTask(Task):
     """
 
     kind = "frame"
+    curvature = Curvature.FRAME
 
     def __init__(
         self,

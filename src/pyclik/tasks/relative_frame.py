@@ -20,7 +20,7 @@ from pyclik.robot import tree_kernels as kernels
 from pyclik.robot.chain import check_rigid
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
-from pyclik.tasks.base import Task, register_task
+from pyclik.tasks.base import Curvature, Task, register_task
 from pyclik.tasks.frame import (
     ROW_COUNT,
     ROW_NAMES,
@@ -50,6 +50,7 @@ class RelativeFrameTask(Task):
     """
 
     kind = "relative_frame"
+    curvature = Curvature.RELATIVE_FRAME
 
     def __init__(
         self,
