@@ -81,6 +81,37 @@ def test_a_bad_task_is_one_line_naming_its_key(task: dict[str, Any], message: st
     assert "\n" not in text
 
 
+def test_the_solver_takes_curvature_compensation_on_by_default_for_the_hard_ones() -> None:
+    data = shipped()
+    assert build_tree_simulation(data, "file.yaml").stack.curvature_compensation is None
+    data["solver"] = {"kind": "sns", "curvature_compensation": False}
+    assert build_tree_simulation(data, "file.yaml").stack.curvature_compensation is False
+
+
+@pytest.mark.parametrize(
+    ("solver", "message"),
+    [
+        (
+            {"kind": "sns", "curvature_compensation": "yes"},
+            "file.yaml: solver.curvature_compensation: expected true, false or null, got 'yes'",
+        ),
+        (
+            {"kind": "dls", "curvature_compensation": True},
+            "file.yaml: solver.curvature_compensation: only the hard solvers (sns, qp) take "
+            "it; dls keeps",
+        ),
+    ],
+)
+def test_a_bad_curvature_compensation_is_one_line_naming_its_key(
+    solver: dict[str, Any], message: str
+) -> None:
+    data = shipped()
+    data["solver"] = solver
+    with pytest.raises(ConfigError) as error:
+        build_tree_simulation(data, "file.yaml")
+    assert str(error.value).startswith(message)
+
+
 def test_a_level_with_more_rows_than_its_joints_is_refused() -> None:
     data = {
         "tasks": [[{"type": "frame", "frame": "right_tool"}, {"type": "frame", "frame": "joint6"}]],

@@ -19,7 +19,7 @@ from pyclik._validation import as_rotation
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.control.sns import DEFAULT_THRESHOLD
-from pyclik.control.solvers import SolverKind
+from pyclik.control.solvers import HARD_SOLVERS, SolverKind
 from pyclik.files import Section, brief, read_yaml
 from pyclik.geometry.rotations import rpy_matrix
 from pyclik.limits import JointBox, Limit, LinearLimit
@@ -809,6 +809,9 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
           box: {acceleration_limit: null}        # the joint box; box: none for none
           linear: [{name: rows, G: [[...]], h: [...]}]   # G v <= h (solver qp)
         solver: {kind: sns, damping_sq: 0.001, damping_threshold: 0.01}  # sns qp dls pinv
+        # solver: curvature_compensation: true/false; default null, on for sns and qp (the
+        # single arm's), which subtract each frame, relative-frame and CoM task's predicted
+        # curvature over one period; dls and pinv refuse true.
         simulation: {rate_hz: 100, plant: ideal, bandwidth: 30, delay_steps: 0,
                      q0: null, time: null, label: run}
         # q0: default 0 for the builtin tree, the middle of the limits for a URDF (0 where
@@ -837,10 +840,27 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
     solver = solver_section.choice("kind", tuple(SolverKind), SolverKind.SNS)
     damping_sq = solver_section.number("damping_sq", 1e-3)
     threshold = solver_section.number("damping_threshold", DEFAULT_THRESHOLD)
+    compensation = solver_section.raw("curvature_compensation", None)
+    if compensation is not None and not isinstance(compensation, bool):
+        raise solver_section.error(
+            f"expected true, false or null, got {brief(compensation)}", "curvature_compensation"
+        )
+    if compensation and solver not in HARD_SOLVERS:
+        raise solver_section.error(
+            f"only the hard solvers (sns, qp) take it; {solver} keeps the paper's eq. (6)-(7)",
+            "curvature_compensation",
+        )
     solver_section.finish()
     stack = top.build(
         "tasks",
-        lambda: Stack(tree, levels, limits=limits, threshold=threshold, damping_sq=damping_sq),
+        lambda: Stack(
+            tree,
+            levels,
+            limits=limits,
+            threshold=threshold,
+            damping_sq=damping_sq,
+            curvature_compensation=compensation,
+        ),
     )
     rate_hz = sim.number("rate_hz", 100.0)
     plant_kind = sim.choice("plant", TREE_PLANTS, "ideal")

@@ -180,9 +180,8 @@ class FrameTask(Task):
 
     def displacement(self, before: Configuration, after: Configuration) -> FloatArray:
         """The frame's motion from ``before`` to ``after`` (:meth:`Task.displacement`)."""
-        return pose_rows(
-            pose_displacement(before.frame_pose(self.frame), after.frame_pose(self.frame)),
-            self.mode,
+        return pose_displacement(
+            before.frame_pose(self.frame), after.frame_pose(self.frame), self.mode
         )
 
     def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
@@ -213,16 +212,20 @@ def pose_error(target: FloatArray, pose: FloatArray, mode: FrameRows) -> FloatAr
     return error
 
 
-def pose_displacement(before: FloatArray, after: FloatArray) -> FloatArray:
-    """``[p' − p; log(R' Rᵀ)]`` [m, rad], (6,): how far a frame moved from pose ``before``.
+def pose_displacement(
+    before: FloatArray, after: FloatArray, mode: FrameRows = FrameRows.POSE
+) -> FloatArray:
+    """``[p' − p; log(R' Rᵀ)]`` [m, rad]: how far a frame moved from pose ``before``.
 
-    The finite motion whose first-order part is ``J v dt``; in the world frame, as the
-    error and the Jacobian rows.
+    The finite motion whose first-order part is ``J v dt``, in the world frame as the error
+    and the Jacobian rows; the rows ``mode`` takes.
     """
-    full = np.empty(6)
-    full[:3] = after[:3, 3] - before[:3, 3]
-    full[3:] = rotation_error(after[:3, :3], before[:3, :3])
-    return full
+    moved = np.empty(ROW_COUNT[mode])
+    if mode is not FrameRows.ORIENTATION:
+        moved[:3] = after[:3, 3] - before[:3, 3]
+    if mode is not FrameRows.POSITION:
+        moved[-3:] = rotation_error(after[:3, :3], before[:3, :3])
+    return moved
 
 
 def pose_rows(values: FloatArray, mode: FrameRows) -> FloatArray:

@@ -125,11 +125,9 @@ class RelativeFrameTask(Task):
 
     def displacement(self, before: Configuration, after: Configuration) -> FloatArray:
         """B's motion in A from ``before`` to ``after`` (:meth:`Task.displacement`)."""
-        return pose_rows(
-            pose_displacement(
-                before.relative_pose(self.frame_a, self.frame_b),
-                after.relative_pose(self.frame_a, self.frame_b),
-            ),
+        return pose_displacement(
+            before.relative_pose(self.frame_a, self.frame_b),
+            after.relative_pose(self.frame_a, self.frame_b),
             self.mode,
         )
 
