@@ -20,11 +20,13 @@ RANKS = (
     ("_validation", "files"),
     ("robot",),
     ("trajectory",),
-    # pyclik.ik re-exports pyclik.control.ik under a short name.
-    ("control", "ik"),
-    # Tasks and limits on trees use the control layer's kernels (the box, the log map).
+    ("control",),
+    # Tasks and limits on trees use the control layer's kernels (the box, the solvers).
     ("tasks", "limits"),
     ("stack",),
+    # The single arm's controller is a stack of one tool task; its compiled twin packs it,
+    # and IK iterates the compiled twin's kernels. pyclik.ik re-exports pyclik.control.ik.
+    ("control.controller", "control.compiled", "control.ik", "ik"),
     ("sim",),
 )
 RANK = {part: rank for rank, parts in enumerate(RANKS) for part in parts}
@@ -61,14 +63,17 @@ def imported_modules(path: Path) -> set[str]:
 
 
 def part_of(module: str) -> str:
-    """The top-level part of pyclik a module belongs to (``pyclik.robot.chain`` → robot)."""
+    """The part of pyclik a module belongs to: its top level (``pyclik.robot.chain`` → robot),
+    or the module itself where :data:`RANKS` ranks it apart (``control.controller``)."""
     parts = module.split(".")
+    if len(parts) > 2 and ".".join(parts[1:3]) in RANK:
+        return ".".join(parts[1:3])
     return parts[1] if len(parts) > 1 else "pyclik"
 
 
 def core_files() -> list[Path]:
     layers = sorted(path for layer in CORE_LAYERS for path in (PACKAGE / layer).rglob("*.py"))
-    basics = [PACKAGE / f"{part}.py" for part in RANK if part not in CORE_LAYERS]
+    basics = [PACKAGE / f"{part}.py" for part in RANK if part.split(".")[0] not in CORE_LAYERS]
     return basics + layers
 
 
@@ -79,7 +84,8 @@ def test_every_core_layer_exists() -> None:
 
 @pytest.mark.parametrize("path", core_files(), ids=lambda path: str(path.relative_to(PACKAGE)))
 def test_core_imports_only_its_own_and_lower_ranks(path: Path) -> None:
-    part = path.relative_to(PACKAGE).parts[0].removesuffix(".py")
+    relative = path.relative_to(PACKAGE).with_suffix("")
+    part = part_of("pyclik." + ".".join(relative.parts))
     wrong = sorted(m for m in imported_modules(path) if RANK.get(part_of(m), 99) > RANK[part])
     assert not wrong, (
         f"{path.relative_to(PACKAGE)} imports {wrong}, above its rank {RANKS[RANK[part]]}"

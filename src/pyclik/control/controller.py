@@ -42,7 +42,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -69,12 +68,10 @@ from pyclik.robot.kinematics import (
     thin_svd,
 )
 from pyclik.robot.tree import KinematicTree
+from pyclik.stack.stack import Stack, StackResult
+from pyclik.tasks.frame import FIRST_ROW, ROW_COUNT, ROW_NAMES, FrameTask, pose_displacement
 from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
-
-if TYPE_CHECKING:
-    from pyclik.stack.stack import Stack, StackResult
-    from pyclik.tasks.frame import FrameTask
 
 
 class TaskName(StrEnum):
@@ -340,9 +337,6 @@ class ClikController:
 
     def _tool_tasks(self) -> tuple[FrameTask, ...]:
         """One FrameTask on the tool per level: the priorities (hard), one pose (soft)."""
-        # The tasks import the compiled kernels, which import this module.
-        from pyclik.tasks.frame import FIRST_ROW, ROW_COUNT, ROW_NAMES, FrameTask
-
         tool = self.tree.frame_names[-1]
         names = self.priorities if self.hard else (TaskName.POSE,)
         tasks = []
@@ -363,10 +357,6 @@ class ClikController:
         return tuple(tasks)
 
     def _stack(self) -> Stack:
-        # The stack imports the tasks, which import the compiled kernels, which import this.
-        from pyclik.stack.stack import Stack
-        from pyclik.tasks.frame import FrameTask
-
         whole = len(self.tool_tasks) == 1 and self.tool_tasks[0].rows == 6
         pose = () if whole else (FrameTask(self.tree.frame_names[-1], name="tool pose"),)
         limits = (JointBox(self.acceleration_limit, name=f"{self.chain.name} joint box"),)
@@ -513,9 +503,6 @@ class ClikController:
             velocity: θ̇ held for the period [rad/s], (n,).
             dt: The period [s].
         """
-        # The tasks import the compiled kernels, which import this module.
-        from pyclik.tasks.frame import pose_displacement
-
         moved = ChainConfiguration(self.tree, self.chain, q + velocity * dt).tool_pose
         result: FloatArray = pose_displacement(tool_pose, moved) / dt - jacobian @ velocity
         return result

@@ -25,9 +25,9 @@ from pyclik._jit import inline_jit
 from pyclik.control.active_set_qp import DEFAULT_MAX_ITERATIONS, QpStatus, qp_kernel
 from pyclik.control.active_set_qp import workspace_sizes as solver_workspace_sizes
 from pyclik.control.bounds import velocity_box_kernel
-from pyclik.control.compiled import so3_log_of_product
 from pyclik.control.compiled_sns import all_finite, sns_kernel
 from pyclik.control.sns import SATURATION_TOLERANCE
+from pyclik.geometry.rotation_kernels import so3_log_of_product
 from pyclik.robot import tree_kernels
 from pyclik.stack.packing import SOLVER_SIZE, TABLE_WIDTH, Column, Header, SolverSetting
 from pyclik.stack.solvers import MIN_QP_DAMPING
@@ -346,7 +346,7 @@ def curvature_remainder(
     q: FloatArray,
     previous_velocity: FloatArray,
     dt: float,
-) -> FloatArray:
+) -> Any:
     """``ρ(q, v_prev dt)/dt`` of every row, as :meth:`pyclik.stack.Stack.curvature_remainder`.
 
     For each task of a :class:`~pyclik.tasks.base.Curvature` kind, its displacement from

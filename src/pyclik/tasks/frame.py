@@ -25,8 +25,8 @@ import numpy as np
 
 from pyclik._jit import inline_jit
 from pyclik._validation import as_array, as_choice
-from pyclik.control.compiled import so3_log_of_product
 from pyclik.errors import InvalidInputError
+from pyclik.geometry.rotation_kernels import so3_log_of_product
 from pyclik.geometry.rotations import euler_zyx, rotation_error, wrap_angle
 from pyclik.robot import tree_kernels as kernels
 from pyclik.robot.chain import check_rigid
