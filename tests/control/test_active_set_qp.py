@@ -10,7 +10,7 @@ import daqp
 import numpy as np
 import pytest
 
-import pyclik.control.controller as controller_module
+import pyclik.stack.solvers as stack_solvers
 from pyclik.control.active_set_qp import (
     QpSolution,
     QpStatus,
@@ -599,7 +599,8 @@ def controller_problems() -> list[tuple[Any, ...]]:
         task_weights=(1e4, 1.0),
     )
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(controller_module, "qp_solve", recording)
+        # The controller's step is the stack's, whose QP is qp_solve.
+        patch.setattr(stack_solvers, "qp_solve", recording)
         simulate(controller, parameters.ellipse_trajectory())
     return recorded
 

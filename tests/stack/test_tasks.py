@@ -8,9 +8,13 @@ import numpy as np
 import pytest
 
 from helpers import TALOS_URDF
+from pyclik.errors import InvalidInputError
+from pyclik.geometry.rotations import euler_zyx, so3_exp, wrap_angle
 from pyclik.paper.humanoid import humanoid_tree
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
+from pyclik.stack import Stack
+from pyclik.stack.compiled import CompiledStack
 from pyclik.tasks import ComTask, FrameTask, JointTask, PostureTask, RelativeFrameTask
 from pyclik.tasks.base import Task
 from pyclik.typing import FloatArray
@@ -122,3 +126,23 @@ def test_frame_task_error_is_the_controllers_pose_error(humanoid: KinematicTree)
     error = FrameTask("right_tool", target).error(at)
     np.testing.assert_allclose(error[:3], [0.01, -0.02, 0.03], atol=1e-15)
     np.testing.assert_allclose(error[3:], [0.0, 0.0, turn], atol=1e-15)
+
+
+def test_euler_feedback_is_the_papers_wrapped_angle_difference(humanoid: KinematicTree) -> None:
+    at = Configuration(humanoid, np.full(14, 0.2))
+    target = at.frame_pose("right_tool").copy()
+    target[:3, :3] = so3_exp(np.array([0.05, -0.1, 0.2])) @ target[:3, :3]
+    for rows in ("pose", "orientation"):
+        task = FrameTask("right_tool", target, rows=rows, orientation_feedback="euler")
+        expected = wrap_angle(euler_zyx(target[:3, :3]) - euler_zyx(at.frame_pose("right_tool")))
+        np.testing.assert_allclose(task.error(at)[-3:], expected, rtol=0.0, atol=1e-15)
+        # Not the log map: the two differ away from the target.
+        assert np.max(np.abs(expected - FrameTask("right_tool", target).error(at)[3:])) > 1e-3
+
+
+def test_the_compiled_stack_refuses_euler_feedback(humanoid: KinematicTree) -> None:
+    task = FrameTask("right_tool", orientation_feedback="euler")
+    with pytest.raises(InvalidInputError, match="orientation_feedback 'euler' is for the numpy"):
+        CompiledStack(Stack(humanoid, [[task]]))
+    with pytest.raises(InvalidInputError, match="orientation_feedback"):
+        FrameTask("right_tool", orientation_feedback="quaternion")

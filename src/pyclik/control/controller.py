@@ -369,6 +369,8 @@ class ClikController:
             damping_sq=self.damping_sq,
             # The manipulability's Hessian reads the tool's whole J, linear rows first.
             objective_tasks=None if len(pose) == 0 else pose,
+            # A chain of fewer than six joints gets the least squares of its pose, as eq. (6).
+            allow_overdetermined=True,
             curvature_compensation=self.curvature_compensation,
         )
 

@@ -1,6 +1,6 @@
 """The weighted-task QP route: every task in one least-squares cost, the same hard box.
 
-    min_θ̇  Σ_k w_k ‖J_k θ̇ − v_k‖² + δ ‖θ̇‖²   s.t.  lower <= θ̇ <= upper,
+    min_θ̇  Σ_k w_k ‖J_k θ̇ − v_k‖² + δ ‖θ̇‖²   s.t.  lower <= θ̇ <= upper  (and G θ̇ <= h),
 
 the formulation of pink and mink (Caron et al.), solved by DAQP (Arnström, Bemporad &
 Axehill, "A dual active-set solver for embedded quadratic programming using recursive LDLᵀ
@@ -98,6 +98,7 @@ def qp_solve(
     *,
     weights: Any = None,
     damping: float = DEFAULT_DAMPING,
+    inequalities: tuple[FloatArray, FloatArray] | None = None,
 ) -> QpResult:
     """Solve the weighted-task QP inside the box with daqp.
 
@@ -107,15 +108,21 @@ def qp_solve(
         upper: Upper bound of θ̇ [rad/s], (n,) or a scalar, +inf allowed.
         weights: w_k > 0 per task; None for all 1.
         damping: δ > 0, the weight of ``‖θ̇‖²``.
+        inequalities: ``(G, h)``, (m, n) and (m,), rows ``G θ̇ <= h`` beside the box (a
+            stack's linear limits, checked where they were made); None for none.
 
     Raises:
         InvalidInputError: As :func:`pyclik.control.sns.sns_solve`, or weights of the
             wrong size or not positive.
         MissingDependencyError: daqp is not installed.
-        NumericalError: daqp reports no optimal solution.
+        NumericalError: daqp reports no optimal solution (rows ``G θ̇ <= h`` that cannot
+            hold inside the box).
     """
     problem, weight, delta = check_weighted_problem(tasks, lower, upper, weights, damping)
     n_tasks = problem.level_ends.shape[0]
+    n = problem.lower.shape[0]
+    matrix, bound = (np.zeros((0, n)), np.zeros(0)) if inequalities is None else inequalities
+    m = bound.shape[0]
     try:
         import daqp
     except ImportError as exc:
@@ -127,14 +134,16 @@ def qp_solve(
     velocity, _, exit_flag, info = daqp.solve(
         hessian,
         gradient,
-        np.zeros((0, hessian.shape[0])),
-        np.clip(problem.upper, -INFINITY, INFINITY),
-        np.clip(problem.lower, -INFINITY, INFINITY),
+        matrix,
+        np.concatenate([np.clip(problem.upper, -INFINITY, INFINITY), bound]),
+        np.concatenate(
+            [np.clip(problem.lower, -INFINITY, INFINITY), np.full(bound.shape, -INFINITY)]
+        ),
     )
     if exit_flag != 1:
         raise NumericalError(
             f"qp_solve: daqp found no optimal solution (exit flag {exit_flag}, expected 1) "
-            f"for a box of {hessian.shape[0]} joints and {n_tasks} tasks"
+            f"for a box of {n} joints, {n_tasks} tasks and {m} rows G v <= h"
         )
     solution = np.clip(np.asarray(velocity, dtype=np.float64), problem.lower, problem.upper)
     residual = 0.5 * solution @ hessian @ solution + gradient @ solution

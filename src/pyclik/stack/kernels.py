@@ -562,7 +562,7 @@ def finish_qp_terms(
 ) -> None:
     """The QP of the step once the tasks have filled J and e: ``H``, ``f`` and the box.
 
-    ``H = 2 (Jᵀ W J + δ I)`` and ``f = −2 Jᵀ W v`` (:func:`pyclik.stack.solvers.qp_matrices`,
+    ``H = 2 (Jᵀ W J + δ I)`` and ``f = −2 Jᵀ W v`` (:func:`pyclik.control.qp.weighted_qp_matrices`,
     δ at least :data:`~pyclik.stack.solvers.MIN_QP_DAMPING`), the box into ``lower`` and
     ``upper``: what a QP kernel ``(H, f, lower, upper, G, h)`` takes.
     """

@@ -8,8 +8,8 @@ No solver knows a task kind: each takes the levels as :class:`~pyclik.stack.stac
   :func:`pyclik.control.sns.sns_solve` inside the box; the secondary velocity is its last
   level. It takes no linear rows: SNS saturates joints, and a row of ``G`` is not a joint.
 - **QP** (weights, no priorities): ``min Σ w ‖J v − v_d‖² + δ ‖v‖²`` over every row of every
-  level, inside the box and the rows ``G v ≤ h``, by daqp
-  (:func:`pyclik.control.qp.weighted_qp_matrices` gives ``H`` and ``f``, task by task).
+  level, inside the box and the rows ``G v ≤ h``: :func:`pyclik.control.qp.qp_solve` (daqp)
+  with each task a weighted term, as the single arm's QP.
 - **Soft** (the paper's eq. 6–7, no limits): level by level the damped (or pseudo-)
   inverse of the level restricted to the null space of the levels above (Siciliano &
   Slotine 1991), then ``N θ̇₀``. With one level this is ``J# v + N θ̇₀`` exactly as
@@ -22,10 +22,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pyclik.control.qp import INFINITY, MissingDependencyError, weighted_qp_matrices
-from pyclik.control.sns import SATURATION_TOLERANCE, SnsProblem, SnsResult, sns_solve
+from pyclik.control.qp import qp_solve
+from pyclik.control.sns import SATURATION_TOLERANCE, SnsResult, sns_solve
 from pyclik.control.solvers import damped_least_squares, null_space_projector, pseudoinverse
-from pyclik.errors import NumericalError
 from pyclik.limits.base import Box, Inequalities
 from pyclik.robot.kinematics import thin_svd
 from pyclik.typing import FloatArray
@@ -65,8 +64,8 @@ def solve_sns(
     )
 
 
-def qp_matrices(rows: StackedRows, box: Box, damping: float) -> tuple[FloatArray, FloatArray]:
-    """``(H, f)`` of daqp's ``½ vᵀ H v + fᵀ v`` for ``Σ w ‖J v − v_d‖² + δ ‖v‖²``.
+def weighted_tasks(rows: StackedRows) -> tuple[list[tuple[FloatArray, FloatArray]], FloatArray]:
+    """Each task's ``(J_t, v_t)`` and its weight w_t: the terms ``w_t ‖J_t v − v_t‖²``.
 
     Each task's rows enter with its weight as :func:`pyclik.control.qp.weighted_qp_matrices`
     weighs a task (``2 w J_tᵀ J_t``), so that a stack of one task per level is the single
@@ -77,37 +76,20 @@ def qp_matrices(rows: StackedRows, box: Box, damping: float) -> tuple[FloatArray
         (rows.jacobian[a:b], rows.velocity[a:b])
         for a, b in zip(starts, rows.task_ends, strict=True)
     ]
-    problem = SnsProblem.check(tasks, box[0], box[1], None, 1.0, 0.0)
-    return weighted_qp_matrices(problem, rows.weights[list(starts)], damping)
+    return tasks, rows.weights[list(starts)]
 
 
 def solve_qp(rows: StackedRows, box: Box, inequalities: Inequalities, damping: float) -> FloatArray:
-    """The weighted QP over every row inside the box and ``G v ≤ h``, by daqp.
+    """The weighted QP over every task inside the box and ``G v ≤ h``, by daqp.
 
     Raises:
         MissingDependencyError: daqp is not installed.
         NumericalError: daqp reports no optimal solution (infeasible rows ``G v ≤ h``).
     """
-    try:
-        import daqp
-    except ImportError as exc:
-        raise MissingDependencyError(
-            "stack solver 'qp': needs daqp, which is not installed; install the extra with "
-            "`pip install pyclik[qp]`"
-        ) from exc
-    hessian, gradient = qp_matrices(rows, box, damping)
-    matrix, bound = inequalities
-    upper = np.concatenate([np.clip(box[1], -INFINITY, INFINITY), bound])
-    lower = np.concatenate([np.clip(box[0], -INFINITY, INFINITY), np.full(bound.shape, -INFINITY)])
-    velocity, _, exit_flag, _ = daqp.solve(hessian, gradient, matrix, upper, lower)
-    if exit_flag != 1:
-        raise NumericalError(
-            f"stack solver 'qp': daqp found no optimal solution (exit flag {exit_flag}, "
-            f"expected 1) for {hessian.shape[0]} velocities, {rows.velocity.shape[0]} task rows "
-            f"and {bound.shape[0]} rows G v <= h"
-        )
-    result: FloatArray = np.clip(np.asarray(velocity, dtype=np.float64), box[0], box[1])
-    return result
+    tasks, weights = weighted_tasks(rows)
+    return qp_solve(
+        tasks, box[0], box[1], weights=weights, damping=damping, inequalities=inequalities
+    ).joint_velocity
 
 
 def solve_soft(

@@ -132,6 +132,9 @@ class Stack:
             with (the manipulability of what), default the first level's: a single arm
             whose levels split its tool's rows gives a pose task on the tool, whose J the
             manipulability's Hessian reads, linear rows first.
+        allow_overdetermined: Accept a level with more rows than the joint velocities that
+            move its tasks, of which only the least-squares solution exists (the single
+            arm's pose task on a chain of fewer than six joints); default False: refused.
         curvature_compensation: Subtract each frame-like task's predicted curvature
             ``ρ(q, v_prev dt)/dt`` from its task velocity (module docstring). None
             (default): on for the hard solvers ``"sns"`` and ``"qp"``, off for the soft
@@ -157,6 +160,7 @@ class Stack:
         threshold: float = DEFAULT_THRESHOLD,
         damping_sq: float = DEFAULT_MAX_DAMPING_SQ,
         objective_tasks: Sequence[Task] | None = None,
+        allow_overdetermined: bool = False,
         curvature_compensation: bool | None = None,
     ) -> None:
         self.tree = tree
@@ -167,6 +171,7 @@ class Stack:
         self.objectives = tuple(objectives)
         self.threshold = as_positive("threshold (ε)", threshold)
         self.damping_sq = as_non_negative("damping_sq (λ²)", damping_sq)
+        self.allow_overdetermined = allow_overdetermined
         self._check_levels()
         self._check_limits()
         self._check_objectives()
@@ -224,7 +229,7 @@ class Stack:
                 task.check(self.tree)
                 columns.update(int(c) for c in task.columns(self.tree))
             rows = sum(task.rows for task in level)
-            if rows > len(columns):
+            if rows > len(columns) and not self.allow_overdetermined:
                 raise InvalidInputError(
                     f"level {k} ({', '.join(repr(task.name) for task in level)}): {rows} "
                     f"equality rows, but only {len(columns)} joint velocities move its tasks; "
