@@ -69,7 +69,14 @@ from pyclik.robot.kinematics import (
 )
 from pyclik.robot.tree import KinematicTree
 from pyclik.stack.stack import Stack, StackResult
-from pyclik.tasks.frame import FIRST_ROW, ROW_COUNT, ROW_NAMES, FrameTask, pose_displacement
+from pyclik.tasks.frame import (
+    FIRST_ROW,
+    ROW_COUNT,
+    ROW_NAMES,
+    FrameRows,
+    FrameTask,
+    pose_displacement,
+)
 from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
 
@@ -438,12 +445,13 @@ class ClikController:
             )
         tool_pose = configuration.tool_pose
         sigma = thin_svd(configuration.frame_jacobian(self.tree.frame_names[-1]))[1]
+        position_error, orientation_error = self._pose_errors(result, desired, tool_pose)
         return StepResult(
             joint_velocity=joint_velocity,
             position=tool_pose[:3, 3].copy(),
             rotation=tool_pose[:3, :3].copy(),
-            position_error=desired.position - tool_pose[:3, 3],
-            orientation_error=rotation_error(desired.rotation, tool_pose[:3, :3]),
+            position_error=position_error,
+            orientation_error=orientation_error,
             manipulability=manipulability_from_singular_values(sigma, 6),
             min_singular_value=float(sigma[-1]),
             objective_values=result.objective_values,
@@ -453,6 +461,23 @@ class ClikController:
             dropped_levels=result.dropped_levels,
             task_damping_sq=max(result.level_damping_sq, default=0.0),
         )
+
+    def _pose_errors(
+        self, result: StackResult, desired: TrajectorySample, tool_pose: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """``p_d − p`` and ``log(R_d Rᵀ)``: the tool tasks' own errors where they have them."""
+        position_error: FloatArray | None = None
+        orientation_error: FloatArray | None = None
+        for task, error in zip(self.tool_tasks, result.task_errors, strict=True):
+            if task.mode is not FrameRows.ORIENTATION:
+                position_error = error[:3]
+            if task.mode is not FrameRows.POSITION and not task.euler_feedback:
+                orientation_error = error[-3:]
+        if position_error is None:
+            position_error = desired.position - tool_pose[:3, 3]
+        if orientation_error is None:
+            orientation_error = rotation_error(desired.rotation, tool_pose[:3, :3])
+        return position_error, orientation_error
 
     def _solve(
         self,

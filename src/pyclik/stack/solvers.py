@@ -26,7 +26,7 @@ from pyclik.control.qp import qp_solve
 from pyclik.control.sns import SATURATION_TOLERANCE, SnsResult, sns_solve
 from pyclik.control.solvers import damped_least_squares, null_space_projector, pseudoinverse
 from pyclik.limits.base import Box, Inequalities
-from pyclik.robot.kinematics import thin_svd
+from pyclik.robot.kinematics import Svd, thin_svd
 from pyclik.typing import FloatArray
 
 if TYPE_CHECKING:
@@ -93,9 +93,19 @@ def solve_qp(rows: StackedRows, box: Box, inequalities: Inequalities, damping: f
 
 
 def solve_soft(
-    rows: StackedRows, secondary: FloatArray | None, damping_sq: float | None
+    rows: StackedRows,
+    secondary: FloatArray | None,
+    damping_sq: float | None,
+    first_svd: Svd | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """The paper's eq. (6) (``damping_sq`` None) or (7), level by level, plus ``N θ̇₀``.
+
+    Args:
+        rows: The stacked levels.
+        secondary: θ̇₀ (n_v,), or None.
+        damping_sq: λ² of the DLS inverse; None for the pseudoinverse.
+        first_svd: The SVD of the first level's weighted Jacobian, where the caller has it
+            (:meth:`pyclik.stack.Stack.solve` shares the objectives'); None to compute it.
 
     Returns:
         v and its null-space part ``N θ̇₀`` (zeros without ``secondary``), (n_v,) each.
@@ -104,14 +114,16 @@ def solve_soft(
     n = rows.jacobian.shape[1]
     velocity = np.zeros(n)
     projector: FloatArray | None = None
-    for jacobian, target in levels:
+    for k, (jacobian, target) in enumerate(levels):
         restricted = jacobian if projector is None else jacobian @ projector
-        svd = thin_svd(restricted)
+        svd = first_svd if k == 0 and first_svd is not None else thin_svd(restricted)
         inverse = (
             pseudoinverse(svd) if damping_sq is None else damped_least_squares(svd, damping_sq)
         )
         residual = target if projector is None else target - jacobian @ velocity
         velocity = inverse @ residual if projector is None else velocity + inverse @ residual
+        if k == len(levels) - 1 and secondary is None:
+            break  # no level and no θ̇₀ below: the last projector would go unused
         step = null_space_projector(svd)
         projector = step if projector is None else projector @ step
     if secondary is None or projector is None:

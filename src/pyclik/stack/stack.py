@@ -43,7 +43,7 @@ from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError
 from pyclik.limits.base import Box, Inequalities, Limit
 from pyclik.robot.configuration import Configuration
-from pyclik.robot.kinematics import thin_svd
+from pyclik.robot.kinematics import Svd, thin_svd
 from pyclik.robot.tree import KinematicTree
 from pyclik.stack import solvers
 from pyclik.tasks.base import Task
@@ -313,13 +313,13 @@ class Stack:
         return remainder
 
     def secondary_velocity(
-        self, configuration: Configuration, rows: StackedRows
+        self, configuration: Configuration, rows: StackedRows, svd: Svd | None = None
     ) -> tuple[FloatArray | None, tuple[float, ...]]:
         """θ̇₀ = Σ sense·β·∇f of the objectives (None without any), and their values.
 
         Each objective is evaluated as the single-arm controller evaluates it, with the
         stacked Jacobian of :attr:`objective_tasks` (the first level's rows by default) and
-        its SVD.
+        its SVD (``svd`` where the caller has it already).
         """
         if not self.objectives:
             return None, ()
@@ -328,7 +328,8 @@ class Stack:
             if self.objective_tasks is None
             else np.vstack([task.jacobian(configuration) for task in self.objective_tasks])
         )
-        svd = thin_svd(jacobian)
+        if svd is None:
+            svd = thin_svd(jacobian)
         q = configuration.joint_positions
         secondary = np.zeros(self.tree.n_v)
         values = []
@@ -399,12 +400,14 @@ class Stack:
         if time is not None:
             self.update(time)
         rows = self.stacked_rows(configuration)
-        secondary, values = self.secondary_velocity(configuration, rows)
+        soft = kind in (SolverKind.PSEUDOINVERSE, SolverKind.DAMPED_LEAST_SQUARES)
+        shared = self._shared_svd(rows) if soft else None
+        secondary, values = self.secondary_velocity(configuration, rows, shared)
         errors = _split(rows.error, [task.rows for task in self.tasks])
-        if kind in (SolverKind.PSEUDOINVERSE, SolverKind.DAMPED_LEAST_SQUARES):
+        if soft:
             self._check_soft(kind)
             damping = self.damping_sq if kind is SolverKind.DAMPED_LEAST_SQUARES else None
-            velocity, null_space_velocity = solvers.solve_soft(rows, secondary, damping)
+            velocity, null_space_velocity = solvers.solve_soft(rows, secondary, damping, shared)
             return _result(velocity, rows, errors, values, null_space=null_space_velocity)
         period = as_positive(f"solver {str(kind)!r}: dt [s]", dt)
         tree = self.tree
@@ -446,6 +449,20 @@ class Stack:
             rows, box, inequalities, max(self.damping_sq, solvers.MIN_QP_DAMPING)
         )
         return _result(velocity, rows, errors, values, box=box, inequalities=inequalities)
+
+    def _shared_svd(self, rows: StackedRows) -> Svd | None:
+        """The SVD of the first level that both the objectives and a soft solve invert.
+
+        They share it where the objectives see the first level's rows and those rows are
+        unweighted (all w = 1, so that the solve's ``sqrt(w) J`` is J to the last bit);
+        None otherwise, each then factorises its own matrix.
+        """
+        end = rows.level_ends[0]
+        if not self.objectives or self.objective_tasks is not None:
+            return None
+        if not np.all(rows.weights[:end] == 1.0):
+            return None
+        return thin_svd(rows.jacobian[:end])
 
     def _check_soft(self, kind: SolverKind) -> None:
         """Raise if the stack asks a soft solver for what only the hard ones do."""
