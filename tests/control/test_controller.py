@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 from helpers import evaluate
-from pyclik.control.controller import ClikController
+from pyclik.control.controller import ChainConfiguration, ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.geometry.rotations import euler_zyx, so3_exp, so3_log, wrap_angle
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.chain import SerialChain
+from pyclik.robot.configuration import Configuration
 from pyclik.robot.kinematics import forward_kinematics, jacobian
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, TrajectorySample
@@ -262,3 +263,33 @@ def test_task_velocity_is_feedforward_plus_gain_times_error(feedback: str) -> No
     np.testing.assert_allclose(
         jacobian(ARM, q) @ result.joint_velocity, desired.twist + gains * error, atol=1e-9
     )
+
+
+def test_the_controllers_configuration_is_the_trees_own_pass_to_rounding() -> None:
+    """The stack reads the chain's forward pass laid out as the tree's: every joint and
+    frame pose, and the tool's Jacobian, agree with the tree's own pass."""
+    controller = ClikController(ARM)
+    tree = controller.tree
+    rng = np.random.default_rng(21)
+    for q in rng.uniform(-2.0, 2.0, (20, 7)):
+        chain_pass = ChainConfiguration(tree, ARM, q)
+        tree_pass = Configuration(tree, q)
+        np.testing.assert_allclose(chain_pass.joint_poses, tree_pass.joint_poses, atol=1e-14)
+        np.testing.assert_allclose(chain_pass.frame_poses, tree_pass.frame_poses, atol=1e-14)
+        tool = tree.frame_names[-1]
+        np.testing.assert_array_equal(chain_pass.frame_jacobian(tool), jacobian(ARM, q))
+        moved = chain_pass.integrate(0.01 * np.ones(7))
+        np.testing.assert_allclose(
+            moved.tool_pose, Configuration(tree, q + 0.01).frame_pose(tool), atol=1e-14
+        )
+
+
+def test_a_chain_with_joints_named_base_and_tool_keeps_its_frames_apart() -> None:
+    names = ("base", "tool", "tool_", "j4", "j5", "j6", "j7")
+    arm = SerialChain.from_placements("arm", list(ARM.placements), ARM.axes, joint_names=names)
+    controller = ClikController(arm)
+    assert controller.tree.frame_names[0] == "base_"
+    assert controller.tree.frame_names[-1] == "tool__"
+    held = TrajectorySample(0.0, np.full(3, 0.3), np.eye(3), np.zeros(3), np.zeros(6))
+    result = controller.step(np.full(7, 0.2), held)
+    assert np.all(np.isfinite(result.joint_velocity))
