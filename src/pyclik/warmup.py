@@ -32,6 +32,7 @@ KERNEL_MODULES = (
     "pyclik.control.compiled",
     "pyclik.control.compiled_sns",
     "pyclik.control.ik",
+    "pyclik.geometry.rotation_kernels",
     "pyclik.paper.tradeoff",
     "pyclik.robot.tree_kernels",
     "pyclik.sim.batch",
