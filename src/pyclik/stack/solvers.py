@@ -8,8 +8,8 @@ No solver knows a task kind: each takes the levels as :class:`~pyclik.stack.stac
   :func:`pyclik.control.sns.sns_solve` inside the box; the secondary velocity is its last
   level. It takes no linear rows: SNS saturates joints, and a row of ``G`` is not a joint.
 - **QP** (weights, no priorities): ``min Σ w ‖J v − v_d‖² + δ ‖v‖²`` over every row of every
-  level, inside the box and the rows ``G v ≤ h``, by daqp
-  (:func:`pyclik.control.qp.weighted_qp_matrices` gives ``H`` and ``f``).
+  level, inside the box and the rows ``G v ≤ h``: :func:`pyclik.control.qp.qp_solve` (daqp)
+  with each task a weighted term, as the single arm's QP.
 - **Soft** (the paper's eq. 6–7, no limits): level by level the damped (or pseudo-)
   inverse of the level restricted to the null space of the levels above (Siciliano &
   Slotine 1991), then ``N θ̇₀``. With one level this is ``J# v + N θ̇₀`` exactly as
@@ -22,12 +22,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pyclik.control.qp import INFINITY, MissingDependencyError, weighted_qp_matrices
-from pyclik.control.sns import SATURATION_TOLERANCE, SnsProblem, SnsResult, sns_solve
+from pyclik.control.qp import qp_solve
+from pyclik.control.sns import SATURATION_TOLERANCE, SnsResult, sns_solve
 from pyclik.control.solvers import damped_least_squares, null_space_projector, pseudoinverse
-from pyclik.errors import NumericalError
 from pyclik.limits.base import Box, Inequalities
-from pyclik.robot.kinematics import thin_svd
+from pyclik.robot.kinematics import Svd, thin_svd
 from pyclik.typing import FloatArray
 
 if TYPE_CHECKING:
@@ -65,62 +64,72 @@ def solve_sns(
     )
 
 
-def qp_matrices(rows: StackedRows, box: Box, damping: float) -> tuple[FloatArray, FloatArray]:
-    """``(H, f)`` of daqp's ``½ vᵀ H v + fᵀ v`` for ``Σ w ‖J v − v_d‖² + δ ‖v‖²``."""
-    problem = SnsProblem.check(weighted_levels(rows), box[0], box[1], None, 1.0, 0.0)
-    return weighted_qp_matrices(problem, np.ones(len(rows.level_ends)), damping)
+def weighted_tasks(rows: StackedRows) -> tuple[list[tuple[FloatArray, FloatArray]], FloatArray]:
+    """Each task's ``(J_t, v_t)`` and its weight w_t: the terms ``w_t ‖J_t v − v_t‖²``.
+
+    Each task's rows enter with its weight as :func:`pyclik.control.qp.weighted_qp_matrices`
+    weighs a task (``2 w J_tᵀ J_t``), so that a stack of one task per level is the single
+    arm's weighted QP to the last bit.
+    """
+    starts = (0, *rows.task_ends[:-1])
+    tasks = [
+        (rows.jacobian[a:b], rows.velocity[a:b])
+        for a, b in zip(starts, rows.task_ends, strict=True)
+    ]
+    return tasks, rows.weights[list(starts)]
 
 
 def solve_qp(rows: StackedRows, box: Box, inequalities: Inequalities, damping: float) -> FloatArray:
-    """The weighted QP over every row inside the box and ``G v ≤ h``, by daqp.
+    """The weighted QP over every task inside the box and ``G v ≤ h``, by daqp.
 
     Raises:
         MissingDependencyError: daqp is not installed.
         NumericalError: daqp reports no optimal solution (infeasible rows ``G v ≤ h``).
     """
-    try:
-        import daqp
-    except ImportError as exc:
-        raise MissingDependencyError(
-            "stack solver 'qp': needs daqp, which is not installed; install the extra with "
-            "`pip install pyclik[qp]`"
-        ) from exc
-    hessian, gradient = qp_matrices(rows, box, damping)
-    matrix, bound = inequalities
-    upper = np.concatenate([np.clip(box[1], -INFINITY, INFINITY), bound])
-    lower = np.concatenate([np.clip(box[0], -INFINITY, INFINITY), np.full(bound.shape, -INFINITY)])
-    velocity, _, exit_flag, _ = daqp.solve(hessian, gradient, matrix, upper, lower)
-    if exit_flag != 1:
-        raise NumericalError(
-            f"stack solver 'qp': daqp found no optimal solution (exit flag {exit_flag}, "
-            f"expected 1) for {hessian.shape[0]} velocities, {rows.velocity.shape[0]} task rows "
-            f"and {bound.shape[0]} rows G v <= h"
-        )
-    result: FloatArray = np.clip(np.asarray(velocity, dtype=np.float64), box[0], box[1])
-    return result
+    tasks, weights = weighted_tasks(rows)
+    return qp_solve(
+        tasks, box[0], box[1], weights=weights, damping=damping, inequalities=inequalities
+    ).joint_velocity
 
 
 def solve_soft(
-    rows: StackedRows, secondary: FloatArray | None, damping_sq: float | None
-) -> FloatArray:
-    """The paper's eq. (6) (``damping_sq`` None) or (7), level by level, plus ``N θ̇₀``."""
+    rows: StackedRows,
+    secondary: FloatArray | None,
+    damping_sq: float | None,
+    first_svd: Svd | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """The paper's eq. (6) (``damping_sq`` None) or (7), level by level, plus ``N θ̇₀``.
+
+    Args:
+        rows: The stacked levels.
+        secondary: θ̇₀ (n_v,), or None.
+        damping_sq: λ² of the DLS inverse; None for the pseudoinverse.
+        first_svd: The SVD of the first level's weighted Jacobian, where the caller has it
+            (:meth:`pyclik.stack.Stack.solve` shares the objectives'); None to compute it.
+
+    Returns:
+        v and its null-space part ``N θ̇₀`` (zeros without ``secondary``), (n_v,) each.
+    """
     levels = weighted_levels(rows)
     n = rows.jacobian.shape[1]
     velocity = np.zeros(n)
     projector: FloatArray | None = None
-    for jacobian, target in levels:
+    for k, (jacobian, target) in enumerate(levels):
         restricted = jacobian if projector is None else jacobian @ projector
-        svd = thin_svd(restricted)
+        svd = first_svd if k == 0 and first_svd is not None else thin_svd(restricted)
         inverse = (
             pseudoinverse(svd) if damping_sq is None else damped_least_squares(svd, damping_sq)
         )
         residual = target if projector is None else target - jacobian @ velocity
         velocity = inverse @ residual if projector is None else velocity + inverse @ residual
+        if k == len(levels) - 1 and secondary is None:
+            break  # no level and no θ̇₀ below: the last projector would go unused
         step = null_space_projector(svd)
         projector = step if projector is None else projector @ step
-    if secondary is not None and projector is not None:
-        velocity = velocity + projector @ secondary
-    return velocity
+    if secondary is None or projector is None:
+        return velocity, np.zeros(n)
+    null_space_velocity = projector @ secondary
+    return velocity + null_space_velocity, null_space_velocity
 
 
 def saturated_columns(velocity: FloatArray, box: Box) -> tuple[int, ...]:

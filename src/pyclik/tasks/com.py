@@ -17,7 +17,7 @@ from pyclik.errors import InvalidInputError
 from pyclik.robot import tree_kernels as kernels
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
-from pyclik.tasks.base import Task, register_task
+from pyclik.tasks.base import Curvature, Task, register_task
 from pyclik.typing import FloatArray, IntArray
 
 
@@ -37,6 +37,7 @@ class ComTask(Task):
     """
 
     kind = "com"
+    curvature = Curvature.COM
 
     def __init__(
         self,
@@ -83,6 +84,11 @@ class ComTask(Task):
     def jacobian(self, configuration: Configuration) -> FloatArray:
         """The Jacobian J (:meth:`Task.jacobian`)."""
         return configuration.com_jacobian()
+
+    def displacement(self, before: Configuration, after: Configuration) -> FloatArray:
+        """The centre of mass's motion from ``before`` to ``after`` (:meth:`Task.displacement`)."""
+        result: FloatArray = after.center_of_mass() - before.center_of_mass()
+        return result
 
     def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
         """The integers ``fill`` reads (:meth:`Task.kernel_ints`)."""

@@ -20,8 +20,15 @@ from pyclik.robot import tree_kernels as kernels
 from pyclik.robot.chain import check_rigid
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
-from pyclik.tasks.base import Task, register_task
-from pyclik.tasks.frame import ROW_COUNT, ROW_NAMES, pose_error, pose_rows, write_pose_rows
+from pyclik.tasks.base import Curvature, Task, register_task
+from pyclik.tasks.frame import (
+    ROW_COUNT,
+    ROW_NAMES,
+    pose_displacement,
+    pose_error,
+    pose_rows,
+    write_pose_rows,
+)
 from pyclik.typing import FloatArray, IntArray
 
 
@@ -43,6 +50,7 @@ class RelativeFrameTask(Task):
     """
 
     kind = "relative_frame"
+    curvature = Curvature.RELATIVE_FRAME
 
     def __init__(
         self,
@@ -114,6 +122,14 @@ class RelativeFrameTask(Task):
     def jacobian(self, configuration: Configuration) -> FloatArray:
         """The Jacobian J (:meth:`Task.jacobian`)."""
         return pose_rows(configuration.relative_jacobian(self.frame_a, self.frame_b), self.mode)
+
+    def displacement(self, before: Configuration, after: Configuration) -> FloatArray:
+        """B's motion in A from ``before`` to ``after`` (:meth:`Task.displacement`)."""
+        return pose_displacement(
+            before.relative_pose(self.frame_a, self.frame_b),
+            after.relative_pose(self.frame_a, self.frame_b),
+            self.mode,
+        )
 
     def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
         """The integers ``fill`` reads (:meth:`Task.kernel_ints`)."""
