@@ -139,12 +139,12 @@ def _twin(args: argparse.Namespace) -> int:
 def _twin_tree(args: argparse.Namespace) -> int:
     """``pyclik twin --config``: a tree's simulation file on the ideal plant and its twin.
 
-    Writes twin.md and twin.json (:func:`~pyclik.sim.twin.tree_twin_rows`); exits 1 when
+    Writes twin.md and twin.json (:func:`~pyclik.paper.twin.tree_twin_rows`); exits 1 when
     the run inside the margin did not pass.
     """
     from pyclik.config import is_tree_simulation
     from pyclik.files import read_yaml
-    from pyclik.sim.twin import tree_twin_markdown, tree_twin_rows
+    from pyclik.paper.twin import tree_twin_markdown, tree_twin_rows
     from pyclik.sim.verdict import PASSING
 
     source = args.config

@@ -17,6 +17,10 @@ suggested_limit_margin`), from a start as far inside, to show the state then sta
 The paper prints no masses: the twin's are
 :func:`~pyclik.sim.mujoco_plant.default_link_inertias`. The report reruns the physics runs
 with every mass and inertia halved and doubled, to show which numbers move with them.
+
+``pyclik twin --config FILE`` runs a tree's file of tasks the same way
+(:func:`tree_twin_rows`): on the ideal plant, on its twin, and on its twin inside the margin
+the twin measured.
 """
 
 from __future__ import annotations
@@ -34,8 +38,10 @@ from typing import Any
 import numpy as np
 
 from pyclik._validation import as_non_negative
+from pyclik.config import build_tree_simulation
 from pyclik.control.controller import ClikController
 from pyclik.errors import InvalidInputError
+from pyclik.files import Section
 from pyclik.paper import parameters
 from pyclik.paper.parameters import ellipse_trajectory
 from pyclik.paper.runs import (
@@ -51,7 +57,15 @@ from pyclik.sim.batch import simulate_batch
 from pyclik.sim.mujoco_plant import CascadedServo, LinkInertia, MujocoPlant, default_link_inertias
 from pyclik.sim.plants import FirstOrderServoPlant
 from pyclik.sim.simulation import SimulationResult, simulate
-from pyclik.sim.twin import MARGIN_HEADROOM, PhysicsRun, simulate_physics
+from pyclik.sim.stack_run import StackRun, simulate_stack
+from pyclik.sim.twin import (
+    MARGIN_HEADROOM,
+    PhysicsRun,
+    TreePhysics,
+    simulate_physics,
+    simulate_stack_physics,
+)
+from pyclik.sim.verdict import RunVerdict
 from pyclik.trajectory.pose import PoseTrajectory
 from pyclik.typing import FloatArray
 
@@ -640,3 +654,166 @@ def _figure(report: TwinReport, path: Path) -> None:
     figure.suptitle("Set 2 on the physics twin (assumed masses: pyclik.sim.mujoco_plant)")
     figure.savefig(path, dpi=110)
     plt.close(figure)
+
+
+TREE_TWIN_ROWS = ("ideal plant", "twin", "twin inside the margin")
+"""The runs of :func:`tree_twin_rows`, in order."""
+
+
+@dataclass(frozen=True, eq=False)
+class TreeTwinRow:
+    """One run of a tree's simulation file in :func:`tree_twin_rows`.
+
+    Attributes:
+        label: One of :data:`TREE_TWIN_ROWS`.
+        limit_margin: How far inside the robot's limits the stack planned [rad].
+        calibrated: Whether the margin is the twin row's suggestion (not a given one).
+        run: The run.
+        physics: What the twin measured, None on the ideal plant.
+    """
+
+    label: str
+    limit_margin: float
+    calibrated: bool
+    run: StackRun
+    physics: TreePhysics | None
+
+    @property
+    def verdict(self) -> RunVerdict:
+        """The run's verdict; on the twin, the joints judged at every physics step too."""
+        verdict = self.run.verdict
+        return verdict if self.physics is None else self.physics.judge(verdict)
+
+    def record(self) -> dict[str, Any]:
+        """The row for twin.json."""
+        metrics = self.run.metrics()
+        record: dict[str, Any] = {
+            "label": self.label,
+            "limit_margin_rad": self.limit_margin,
+            "calibrated": self.calibrated,
+            "verdict": self.verdict.to_dict(),
+            "tasks": metrics["tasks"],
+            "levels": metrics["levels"],
+            "limit_violation_samples": metrics["limit_violation_samples"],
+            "worst_limit_excess": metrics["worst_limit_excess"],
+        }
+        if self.physics is not None:
+            record["physics"] = self.physics.record()
+            record["physics"]["limit_margin_rad"] = self.physics.limit_margin
+        return record
+
+
+def tree_twin_rows(
+    data: dict[str, Any], source: str, limit_margin: float | None = None
+) -> tuple[TreeTwinRow, ...]:
+    """A tree's simulation file on the ideal plant, on its twin, and on its twin in a margin.
+
+    The first two plan inside the robot's own limits; the twin's run measures how far the
+    servos pass their references near a limit, and the last plans inside ``limit_margin``
+    or, by default, the margin that run suggests
+    (:attr:`~pyclik.sim.twin.TreePhysics.suggested_limit_margin`). The file's
+    ``simulation.physics`` is kept; its plant and ``robot.limit_margin`` are replaced.
+
+    Args:
+        data: The parsed file (:func:`pyclik.config.build_tree_simulation`'s format).
+        source: Its name, for messages.
+        limit_margin: The last row's margin [rad], default the twin's suggestion.
+
+    Raises:
+        ConfigError: A bad file, naming the key, or a delay (``simulation.delay_steps``).
+        NumericalError: A non-finite velocity, or the physics went unstable.
+    """
+    simulation = Section(data.get("simulation"), source, "simulation")
+    robot = Section(data.get("robot"), source, "robot").data
+    if simulation.raw("delay_steps", 0):
+        raise simulation.error(
+            "the twin's runs have no delay (its servos are the lag); drop it", "delay_steps"
+        )
+    given = {key: value for key, value in simulation.data.items() if key != "delay_steps"}
+    ideal = {key: value for key, value in given.items() if key not in ("physics", "bandwidth")}
+
+    def run(label: str, plant: dict[str, Any], margin: float, calibrated: bool) -> TreeTwinRow:
+        setup = build_tree_simulation(
+            {**data, "robot": {**robot, "limit_margin": margin}, "simulation": plant}, source
+        )
+        twin = setup.plant if isinstance(setup.plant, MujocoPlant) else None
+        if twin is None:
+            ran = simulate_stack(
+                setup.stack,
+                setup.q0,
+                solver=setup.solver,
+                plant=setup.plant,
+                rate_hz=setup.rate_hz,
+                duration=setup.time,
+                label=label,
+                judge_by=setup.judged_tree,
+            )
+            return TreeTwinRow(label, margin, calibrated, ran, None)
+        physics = simulate_stack_physics(
+            setup.stack,
+            twin,
+            setup.q0,
+            solver=setup.solver,
+            rate_hz=setup.rate_hz,
+            duration=setup.time,
+            label=label,
+            judge_by=setup.judged_tree,
+        )
+        return TreeTwinRow(label, margin, calibrated, physics.run, physics.physics)
+
+    on_twin = {**given, "plant": "mujoco"}
+    rows = [
+        run(TREE_TWIN_ROWS[0], {**ideal, "plant": "ideal"}, 0.0, False),
+        run(TREE_TWIN_ROWS[1], on_twin, 0.0, False),
+    ]
+    twin_physics = rows[1].physics
+    assert twin_physics is not None  # the twin row runs on a MujocoPlant
+    margin = twin_physics.suggested_limit_margin if limit_margin is None else limit_margin
+    rows.append(run(TREE_TWIN_ROWS[2], on_twin, margin, limit_margin is None))
+    return tuple(rows)
+
+
+def tree_twin_markdown(rows: Sequence[TreeTwinRow], title: str) -> str:
+    """twin.md of :func:`tree_twin_rows`: each run's errors, limits, overshoot and torques."""
+    first = rows[0].run
+    channels = first.layout.channels
+    judged = first.layout.judged
+    limited = [
+        j
+        for j in range(judged.joint_count)
+        if np.isfinite(judged.lower[j]) or np.isfinite(judged.upper[j])
+    ]
+    lines = [f"# {title} on the physics twin", ""]
+    header = ["run", "margin [mrad]", *(f"max {c.label}" for c in channels)]
+    header += [f"{judged.joint_names[j]} range" for j in limited]
+    header += ["past the references near a limit", "peak |τ| [N·m]", "verdict"]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in rows:
+        summary = row.run.summary
+        physics = row.physics
+        positions = row.run.series.positions[:, judged.n_q - judged.joint_count :]
+        low = positions.min(axis=0) if physics is None else physics.lowest
+        high = positions.max(axis=0) if physics is None else physics.highest
+        margin = f"{row.limit_margin * 1e3:.4g}" + (" (calibrated)" if row.calibrated else "")
+        cells = [row.label, margin, *(f"{value:.3g}" for value in summary.error_max)]
+        cells += [f"[{low[j]:.6g}, {high[j]:.6g}]" for j in limited]
+        cells += [
+            "—" if physics is None else f"{physics.limited_overshoot * 1e3:.4g} mrad",
+            "—" if physics is None else f"{np.max(physics.peak_efforts):.3g}",
+            str(row.verdict.verdict),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    twin = rows[1].physics
+    if twin is not None:
+        lines += [
+            "",
+            f"On the twin the servos passed their references near a limit by "
+            f"{twin.limited_overshoot * 1e3:.4g} mrad; planned "
+            f"{twin.suggested_limit_margin * 1e3:.4g} mrad inside the limits "
+            f"(× {MARGIN_HEADROOM:g}) the joints stay inside them (robot.limit_margin).",
+        ]
+    for row in rows:
+        if row.verdict.reasons:
+            lines += ["", f"{row.label}: {row.verdict.verdict}"]
+            lines += [f"- {reason}" for reason in row.verdict.reasons]
+    return "\n".join(lines) + "\n"
