@@ -55,11 +55,6 @@ MOTIONS = Path(__file__).parents[2] / "examples" / "motions"
             "expected it or arms_file (--arms), not both",
         ),
         (
-            ["ros", "sim-hw", "--stack", str(STACK_FILE), "--physics", "mujoco"],
-            "parameter physics: mujoco is not available for the tree 'humanoid_upper_body' "
-            "of a stack file yet; use physics:=servo (the default)",
-        ),
-        (
             ["ros", "controller", "--stack", str(STACK_FILE), "--view"],
             "--view: draws the arms of an arms file; the live view of a stack file's tree is "
             "not wired yet (replay its log with pyclik view)",
@@ -76,7 +71,7 @@ MOTIONS = Path(__file__).parents[2] / "examples" / "motions"
             "tasks (box, grip)",
         ),
     ],
-    ids=["both files", "mujoco for a tree", "view of a tree", "simulation section", "arm motion"],
+    ids=["both files", "view of a tree", "simulation section", "arm motion"],
 )
 def test_a_bad_stack_run_exits_2_with_one_line(
     argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]

@@ -1,4 +1,5 @@
 import math
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -6,21 +7,25 @@ from typing import Any
 import numpy as np
 import pytest
 
-from pyclik.errors import InvalidInputError
+from pyclik.errors import ConfigError, InvalidInputError
 from pyclik.paper.humanoid import humanoid_arm
+from pyclik.robot.chain import SerialChain
 from pyclik.robot.tree import KinematicTree
-from pyclik.ros.sim_hw import (
-    RealTimePhysics,
-    SimulatedJoints,
-    arms_plant,
-    commanded_robot,
-    physics_defaults,
-    physics_plant,
-)
-from pyclik.sim.mujoco_plant import CascadedServo, MujocoPlant
+from pyclik.ros.sim_hw import RealTimePhysics, SimulatedJoints, commanded_tree
+from pyclik.sim.mujoco_plant import MujocoPlant
+from pyclik.sim.mujoco_tree import physics_parameters, tree_physics_plant
 
 NAMES7 = tuple(humanoid_arm("right").joint_names)
 NAMES = ("a", "b", "c")
+MUJOCO: dict[str, Any] = {"physics": "mujoco", "bandwidth": 30.0, **physics_parameters()}
+"""The node's parameters of ``physics:=mujoco``, at their defaults."""
+
+
+def arms_plant(arms: list[SerialChain]) -> MujocoPlant:
+    """The twin sim-hw makes of the arms: one tree, each arm a branch of the base."""
+    plant = tree_physics_plant(MUJOCO, KinematicTree.from_chains(arms))
+    assert plant is not None
+    return plant
 
 
 def test_joints_follow_as_first_order_lags() -> None:
@@ -70,7 +75,7 @@ def test_noise_is_on_the_measurement_only() -> None:
 
 def test_mujoco_arms_follow_commands_and_report_velocities_and_efforts() -> None:
     arms = [humanoid_arm("right"), humanoid_arm("left")]
-    plant = arms_plant(arms, CascadedServo(), 1000.0)
+    plant = arms_plant(arms)
     names = [name for arm in arms for name in arm.joint_names]
     joints = SimulatedJoints(names, np.zeros(14), bandwidth=30.0, plant=plant)
     joints.step(0.0)
@@ -87,7 +92,7 @@ def test_mujoco_arms_follow_commands_and_report_velocities_and_efforts() -> None
 
 def test_one_model_of_every_arm_moves_each_arm_as_its_own_plant_would() -> None:
     arms = [humanoid_arm("right"), humanoid_arm("left")]
-    together = arms_plant(arms, CascadedServo(), 1000.0)
+    together = arms_plant(arms)
     alone = [MujocoPlant(arm) for arm in arms]
     rng = np.random.default_rng(7)
     q0 = rng.uniform(-0.5, 0.5, 14)
@@ -104,14 +109,17 @@ def test_one_model_of_every_arm_moves_each_arm_as_its_own_plant_would() -> None:
         )
 
 
-def test_arms_sharing_a_joint_name_are_refused() -> None:
-    with pytest.raises(InvalidInputError, match=r"joint_names: expected 14 distinct names"):
-        arms_plant([humanoid_arm("right")] * 2, CascadedServo(), 1000.0)
+def test_arms_sharing_a_joint_name_are_refused(tmp_path: Path) -> None:
+    arms = tmp_path / "arms.yaml"
+    arms.write_text("arms:\n  right: {}\n  left: {model: {chain: right_arm}}\n")
+    message = f"{arms}: arms: right_arm + right_arm: two joints are named 'joint1'; each arm "
+    with pytest.raises(ConfigError, match=f"^{re.escape(message)}needs joints of its own$"):
+        commanded_tree(str(arms), "")
 
 
 def test_real_time_physics_steps_every_period_and_publishes_at_its_rate() -> None:
     arms = [humanoid_arm("right")]
-    plant = arms_plant(arms, CascadedServo(), 1000.0)
+    plant = arms_plant(arms)
     joints = SimulatedJoints(arms[0].joint_names, np.zeros(7), bandwidth=30.0, plant=plant)
     published: list[int] = []
     physics = RealTimePhysics(joints, plant.timestep, lambda: published.append(1), 0.004)
@@ -149,21 +157,9 @@ def test_servo_lags_report_no_velocities_or_efforts() -> None:
     assert joints.velocities_and_efforts() == ([], [])
 
 
-def test_physics_parameters_need_mujoco() -> None:
-    parameters: dict[str, Any] = {"physics": "servo", "bandwidth": 30.0, **physics_defaults()}
-    assert physics_plant(parameters, [humanoid_arm("right")]) is None
-    with pytest.raises(InvalidInputError, match="torque_limit: has no effect without physics"):
-        physics_plant({**parameters, "torque_limit": 5.0}, [humanoid_arm("right")])
-    with pytest.raises(InvalidInputError, match="parameter physics: expected one of"):
-        physics_plant({**parameters, "physics": "bullet"}, [humanoid_arm("right")])
-    mujoco = physics_plant({**parameters, "physics": "mujoco"}, [humanoid_arm("right")])
-    assert isinstance(mujoco, MujocoPlant)
-
-
 def test_feedforward_servos_ramp_to_each_command_over_its_period() -> None:
-    parameters: dict[str, Any] = {"physics": "mujoco", "bandwidth": 30.0, **physics_defaults()}
-    parameters.update(feedforward="inertia", command_period=0.02)
-    plant = physics_plant(parameters, [humanoid_arm("right")])
+    parameters = {**MUJOCO, "feedforward": "inertia", "command_period": 0.02}
+    plant = tree_physics_plant(parameters, KinematicTree.from_chains([humanoid_arm("right")]))
     assert isinstance(plant, MujocoPlant)
     assert plant.servo.feedforward == "inertia"
     joints = SimulatedJoints(NAMES7, np.zeros(7), 30.0, plant=plant, command_period=0.02)
@@ -181,21 +177,32 @@ STACK_FILE = Path(__file__).parents[2] / "examples" / "dual_arm_box_stack.yaml"
 
 
 def test_a_stack_file_gives_every_joint_of_its_tree_in_one_set() -> None:
-    robot = commanded_robot("", str(STACK_FILE))
-    assert isinstance(robot, KinematicTree)
+    tree = commanded_tree("", str(STACK_FILE))
     names = [f"joint{k}" for k in range(1, 15)]
-    assert list(robot.joint_names) == names
-    assert physics_plant({**physics_defaults(), "physics": "servo"}, robot) is None
-    joints = SimulatedJoints(robot.joint_names, np.zeros(14), bandwidth=10.0)
+    assert list(tree.joint_names) == names
+    assert tree_physics_plant({**MUJOCO, "physics": "servo"}, tree) is None
+    joints = SimulatedJoints(tree.joint_names, np.zeros(14), bandwidth=10.0)
     joints.step(0.0)
     joints.command(np.linspace(0.0, 1.3, 14).tolist(), 0.0)
     expected = np.linspace(0.0, 1.3, 14) * (1.0 - math.exp(-1.0))
     np.testing.assert_allclose(joints.step(0.1), expected, rtol=1e-12)
 
 
-def test_a_tree_is_refused_mujoco_physics_and_both_files_are_refused() -> None:
-    robot = commanded_robot("", str(STACK_FILE))
-    with pytest.raises(InvalidInputError, match=r"^parameter physics: mujoco is not available"):
-        physics_plant({**physics_defaults(), "physics": "mujoco", "bandwidth": 30.0}, robot)
+def test_a_stack_files_tree_moves_on_its_twin() -> None:
+    tree = commanded_tree("", str(STACK_FILE))
+    plant = tree_physics_plant(MUJOCO, tree)
+    assert isinstance(plant, MujocoPlant)
+    assert repr(plant).startswith("MujocoPlant(humanoid_upper_body, bandwidth=30 rad/s")
+    joints = SimulatedJoints(tree.joint_names, np.zeros(14), 30.0, plant=plant)
+    joints.step(0.0)
+    target = np.clip(np.linspace(-0.1, 0.1, 14), tree.lower, tree.upper)
+    joints.command(target.tolist(), 0.0)
+    np.testing.assert_allclose(joints.step(2.0), target, atol=1e-4)
+    velocities, efforts = joints.velocities_and_efforts()
+    assert len(velocities) == len(efforts) == 14
+    assert any(abs(effort) > 0.1 for effort in efforts)  # against gravity
+
+
+def test_both_files_are_refused() -> None:
     with pytest.raises(InvalidInputError, match=r"^parameter stack_file: .*not both$"):
-        commanded_robot("arms.yaml", str(STACK_FILE))
+        commanded_tree("arms.yaml", str(STACK_FILE))

@@ -6,44 +6,43 @@ loop of Section VI), optionally after a command delay and with Gaussian measurem
 and publishes ``sensor_msgs/JointState`` on ``/joint_states``.
 
 It subscribes to both command forms: ``std_msgs/Float64MultiArray`` on
-``/<position_controller>/commands`` (every joint, in the order of the arms file) and
-``trajectory_msgs/JointTrajectory`` on ``/<trajectory_controller>/joint_trajectory``,
-whose last point is taken as the reference by joint name at once (the plant's lag stands
-in for the interpolation). A command of the wrong size, with unknown joints or non-finite
-values is ignored and logged.
+``/<position_controller>/commands`` (every joint, in the order of the arms file or of the
+stack file's tree) and ``trajectory_msgs/JointTrajectory`` on
+``/<trajectory_controller>/joint_trajectory``, whose last point is taken as the reference by
+joint name at once (the plant's lag stands in for the interpolation). A command of the wrong
+size, with unknown joints or non-finite values is ignored and logged.
 
-With ``physics:=mujoco`` (``pyclik ros sim-hw --physics mujoco``) the arms are one
-:class:`~pyclik.sim.mujoco_plant.MujocoPlant` of every arm (:func:`arms_plant`: one model,
-so one physics step advances them all): rigid-body dynamics at ``physics_rate_hz``
-(1 kHz), each joint behind a cascaded position servo of position-loop ``bandwidth``, and
-``/joint_states`` carries the joint velocities and the servo torques (efforts) as well.
-The physics runs in a thread of its own, one step per period of the wall clock
-(:class:`RealTimePhysics`, ``SCHED_FIFO`` at ``physics_priority`` where permitted), which
-publishes ``/joint_states`` at ``rate_hz``: the physics rate is the servos', the state
+With ``physics:=mujoco`` (``pyclik ros sim-hw --physics mujoco``) the joints are the MuJoCo
+twin of their tree (:func:`pyclik.sim.mujoco_tree.tree_physics_plant`): the stack file's
+tree, or the arms as the branches of one base (:func:`commanded_tree`), one model whose
+physics step advances them all, each arm moving as it would alone. Rigid-body dynamics at
+``physics_rate_hz`` (1 kHz), each joint behind a cascaded position servo of position-loop
+``bandwidth``, and ``/joint_states`` carries the joint velocities and the servo torques
+(efforts) as well. The physics runs in a thread of its own, one step per period of the wall
+clock (:class:`RealTimePhysics`, ``SCHED_FIFO`` at ``physics_priority`` where permitted),
+which publishes ``/joint_states`` at ``rate_hz``: the physics rate is the servos', the state
 rate only needs to be a few times the controller's 100 Hz. The servo lags, exact over any
-interval, are stepped by the same thread once per state period. When the node stops it
-logs the physics timing (real-time factor, late periods) and, with MuJoCo, each joint's
-extremes and peak torque. The masses and inertias are the assumed ones of
-:func:`~pyclik.sim.mujoco_plant.default_link_inertias`.
+interval, are stepped by the same thread once per state period. When the node stops it logs
+the physics timing (real-time factor, late periods) and, with MuJoCo, each joint's extremes
+and peak torque. The masses and inertias are the tree's own inertials, or without any (the
+humanoid's arms) the assumed ones of :func:`~pyclik.sim.mujoco_plant.default_link_inertias`.
 
 With ``stack_file`` (``--stack``, :mod:`pyclik.ros.stack_file`) in place of ``arms_file``
-the joints are a kinematic tree's, every one of them in the tree's order, each behind its
-own servo lag: one ``/joint_states`` over all of them, one command vector over all. The
-physics of a tree (``physics:=mujoco``) is made in :func:`tree_physics_plant`, which
-refuses it for now.
+the joints are a kinematic tree's, every one of them in the tree's order: one
+``/joint_states`` over all of them, one command vector over all.
 
-Parameters (``-p NAME:=VALUE``): ``arms_file``, ``stack_file``, ``rate_hz`` (500), ``bandwidth``
-(30 rad/s), ``delay`` (0 s), ``noise`` (0 rad, standard deviation), ``seed`` (0),
-``initial_positions`` (all zeros), ``position_controller``, ``trajectory_controller``,
-``joint_states_topic``, ``physics`` (``servo`` or ``mujoco``), ``physics_priority``
-(50; 0 for ordinary scheduling); with ``physics:=mujoco`` only: ``physics_rate_hz``
-(1000 Hz), ``velocity_bandwidth`` (200 rad/s), ``torque_limit`` (40 N·m),
-``gravity_compensation`` (true), ``feedforward`` (``none``, ``velocity`` or ``inertia``:
+Parameters (``-p NAME:=VALUE``): ``arms_file``, ``stack_file``, ``rate_hz`` (500),
+``bandwidth`` (30 rad/s), ``delay`` (0 s), ``noise`` (0 rad, standard deviation), ``seed``
+(0), ``initial_positions`` (all zeros), ``position_controller``, ``trajectory_controller``,
+``joint_states_topic``, ``physics`` (``servo`` or ``mujoco``), ``physics_priority`` (50; 0
+for ordinary scheduling); with ``physics:=mujoco`` only: ``physics_rate_hz`` (1000 Hz),
+``velocity_bandwidth`` (200 rad/s), ``torque_limit`` (40 N·m), ``gravity_compensation``
+(true), ``feedforward`` (``none``, ``velocity`` or ``inertia``:
 :class:`~pyclik.sim.mujoco_plant.CascadedServo`) and ``command_period`` (0.01 s, the
 controller's period, over which the ``velocity`` and ``inertia`` servos ramp to each
-command). On shutdown it logs each joint's range and peak torque over every physics
-step, and how far it passed the range of its references: the ``limit_margin`` the arms
-file's models need (:mod:`pyclik.ros.arms`).
+command). On shutdown it logs each joint's range and peak torque over every physics step,
+and how far it passed the range of its references: the ``limit_margin`` the arms file's
+models need (:mod:`pyclik.ros.arms`).
 """
 
 from __future__ import annotations
@@ -55,13 +54,11 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
-from xml.etree import ElementTree
 
 import numpy as np
 
-from pyclik._validation import as_choice, as_non_negative, as_positive, as_vector
-from pyclik.errors import InvalidInputError, PyclikError
-from pyclik.robot.chain import SerialChain
+from pyclik._validation import as_non_negative, as_positive, as_vector
+from pyclik.errors import ConfigError, InvalidInputError, PyclikError
 from pyclik.robot.tree import KinematicTree
 from pyclik.ros import import_rclpy
 from pyclik.ros._node import (
@@ -78,108 +75,13 @@ from pyclik.sim.plants import FirstOrderServoPlant
 from pyclik.typing import FloatArray
 
 if TYPE_CHECKING:
-    from pyclik.sim.mujoco_plant import CascadedServo, MujocoPlant
+    from pyclik.sim.mujoco_plant import MujocoPlant
 
 NODE_NAME = "pyclik_sim_hw"
 
 
-PHYSICS = ("servo", "mujoco")
-"""Values of the ``physics`` parameter: first-order servo lags, or the MuJoCo twin."""
-
-
 WATCH_PERIOD = 0.05
 """How often the node checks the physics thread [s] (and so how soon it sees a signal)."""
-
-
-def physics_defaults() -> dict[str, Any]:
-    """The parameters of ``physics:=mujoco`` alone, with their defaults.
-
-    Imported here, not with the module: the servo lags need neither MuJoCo nor numba.
-    """
-    from pyclik.sim.mujoco_plant import (
-        DEFAULT_PHYSICS_RATE_HZ,
-        DEFAULT_TORQUE_LIMIT,
-        CascadedServo,
-    )
-
-    return {
-        "physics_rate_hz": DEFAULT_PHYSICS_RATE_HZ,
-        "velocity_bandwidth": CascadedServo().velocity_bandwidth,
-        "torque_limit": DEFAULT_TORQUE_LIMIT,
-        "gravity_compensation": True,
-        "feedforward": CascadedServo().feedforward,
-        "command_period": 0.01,
-    }
-
-
-def arms_plant(
-    chains: Sequence[SerialChain], servo: CascadedServo, physics_rate_hz: float
-) -> MujocoPlant:
-    """Every arm in one MuJoCo model, so that one physics step advances them all.
-
-    One model of ``N`` arms steps in one ``mj_step`` and one servo kernel call, where a plant
-    per arm would pay the Python calls around MuJoCo's once per arm (8 arms step in about
-    the time of one). The arms are separate trees of the world
-    body (no contacts), so the joint-space inertia is block diagonal and each arm moves as
-    it would alone. The plant sees the arms as one :func:`joint_set`.
-
-    Args:
-        chains: The arms, in command order; their joint names must differ.
-        servo: The servos of every joint.
-        physics_rate_hz: Physics rate [Hz].
-    """
-    from pyclik.sim.mujoco_plant import TOOL_SITE, MujocoPlant
-
-    return MujocoPlant(
-        joint_set(chains),
-        mjcf=arms_mjcf(chains, physics_rate_hz),
-        tool_site=f"{TOOL_SITE}0",
-        servo=servo,
-        physics_rate_hz=physics_rate_hz,
-    )
-
-
-def joint_set(chains: Sequence[SerialChain]) -> SerialChain:
-    """The joints of every arm, in command order, as one chain: names, kinds and limits.
-
-    Only those are read by a plant loaded from :func:`arms_mjcf`, whose kinematics come
-    from the model; the placements are each arm's own, put end to end, and are not a
-    robot's.
-    """
-    return SerialChain.from_placements(
-        " + ".join(chain.name for chain in chains),
-        np.concatenate([chain.placements for chain in chains]),
-        np.concatenate([chain.axes for chain in chains]),
-        joint_names=[name for chain in chains for name in chain.joint_names],
-        lower=np.concatenate([chain.lower for chain in chains]),
-        upper=np.concatenate([chain.upper for chain in chains]),
-        velocity_limits=np.concatenate([chain.velocity_limits for chain in chains]),
-        joint_kinds=[kind for chain in chains for kind in chain.joint_kinds],
-    )
-
-
-def arms_mjcf(chains: Sequence[SerialChain], physics_rate_hz: float) -> str:
-    """One MJCF model of every arm, each arm's generated bodies under one world body.
-
-    Each arm is :func:`~pyclik.sim.mujoco_plant.chain_mjcf`'s model of it (the default
-    inertias); arm ``k``'s tool site is renamed ``tool<k>``. The joint names must differ
-    between the arms (:func:`joint_set` checks it).
-    """
-    from pyclik.sim.mujoco_plant import TOOL_SITE, chain_mjcf
-
-    documents = [
-        ElementTree.fromstring(chain_mjcf(chain, physics_rate_hz=physics_rate_hz))
-        for chain in chains
-    ]
-    for index, document in enumerate(documents):
-        for site in document.iter("site"):
-            site.set("name", f"{TOOL_SITE}{index}")
-    model = documents[0]
-    model.set("model", "arms")
-    world = next(model.iter("worldbody"))
-    for document in documents[1:]:
-        world.extend(list(next(document.iter("worldbody"))))
-    return ElementTree.tostring(model, encoding="unicode")
 
 
 def physics_extremes(plant: MujocoPlant, names: Sequence[str]) -> str:
@@ -433,6 +335,10 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
+    # Imported here, not with the module: MuJoCo's plant pulls in numba, which the servo
+    # lags and the module's importers (the command line's parser) need not.
+    from pyclik.sim.mujoco_tree import physics_parameters, tree_physics_plant
+
     with open_node(NODE_NAME, ros_args, overrides) as node:
         p = declare_parameters(
             node,
@@ -450,16 +356,12 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
                 "joint_states_topic": "/joint_states",
                 "physics": "servo",
                 "physics_priority": REALTIME_PRIORITY,
-                **physics_defaults(),
+                **physics_parameters(),
             },
         )
-        robot = commanded_robot(p["arms_file"], p["stack_file"])
-        names = (
-            list(robot.joint_names)
-            if isinstance(robot, KinematicTree)
-            else [name for chain in robot for name in chain.joint_names]
-        )
-        plant = physics_plant(p, robot)
+        tree = commanded_tree(p["arms_file"], p["stack_file"])
+        names = list(tree.joint_names)
+        plant = tree_physics_plant(p, tree)
         joints = SimulatedJoints(
             names,
             np.asarray(p["initial_positions"] or [0.0] * len(names), dtype=np.float64),
@@ -538,12 +440,17 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
     return 0
 
 
-def commanded_robot(arms_file: str, stack_file: str) -> list[SerialChain] | KinematicTree:
-    """The arms of the arms file (default both humanoid arms), or the stack file's tree.
+def commanded_tree(arms_file: str, stack_file: str) -> KinematicTree:
+    """The commanded joints as one tree: the stack file's, or the arms file's arms.
+
+    The arms (default both humanoid arms) are the branches of one fixed base
+    (:meth:`KinematicTree.from_chains`), in the order of the arms file, each arm's tool a
+    frame named after its chain: so their twin is one model whose step advances them all,
+    each arm moving as it would alone (the inertia is block diagonal).
 
     Raises:
         InvalidInputError: Both files are given.
-        ConfigError: The file is wrong.
+        ConfigError: The file is wrong, or two of its arms share a joint or chain name.
     """
     if stack_file:
         if arms_file:
@@ -552,63 +459,8 @@ def commanded_robot(arms_file: str, stack_file: str) -> list[SerialChain] | Kine
                 "arms_file (--arms), not both"
             )
         return load_stack_file(Path(stack_file)).tree
-    return [c.chain for c in load_arms(Path(arms_file) if arms_file else None).values()]
-
-
-def physics_plant(
-    parameters: dict[str, Any], robot: Sequence[SerialChain] | KinematicTree
-) -> MujocoPlant | None:
-    """The MuJoCo joints of ``physics:=mujoco``; None (servo lags) for ``physics:=servo``.
-
-    Args:
-        parameters: The node's parameters.
-        robot: The arms, in command order, or one tree (:func:`tree_physics_plant`).
-
-    Raises:
-        InvalidInputError: An unknown ``physics``, a physics parameter without mujoco, or
-            mujoco for a tree.
-    """
-    physics = as_choice("parameter physics", parameters["physics"], PHYSICS)
-    if physics == "servo":
-        given = [k for k, v in physics_defaults().items() if parameters[k] != v]
-        if given:
-            raise InvalidInputError(
-                f"parameter {given[0]}: has no effect without physics:=mujoco (--physics mujoco)"
-            )
-        return None
-    from pyclik.sim.mujoco_plant import CascadedServo
-
-    if not isinstance(parameters["gravity_compensation"], bool):
-        raise InvalidInputError(
-            "parameter gravity_compensation: expected true or false, got "
-            f"{parameters['gravity_compensation']!r}"
-        )
-    servo = CascadedServo(
-        bandwidth=float(parameters["bandwidth"]),
-        velocity_bandwidth=float(parameters["velocity_bandwidth"]),
-        torque_limit=float(parameters["torque_limit"]),
-        gravity_compensation=parameters["gravity_compensation"],
-        feedforward=str(parameters["feedforward"]),
-    )
-    if isinstance(robot, KinematicTree):
-        return tree_physics_plant(robot, servo, float(parameters["physics_rate_hz"]))
-    return arms_plant(robot, servo, float(parameters["physics_rate_hz"]))
-
-
-def tree_physics_plant(
-    tree: KinematicTree, servo: CascadedServo, physics_rate_hz: float
-) -> MujocoPlant:
-    """The MuJoCo plant of a tree's joints: where a stack file's physics is made.
-
-    Args:
-        tree: The tree, its joints in command order.
-        servo: The servos of every joint.
-        physics_rate_hz: Physics rate [Hz].
-
-    Raises:
-        InvalidInputError: Always for now: the MuJoCo model of a tree is not wired here yet.
-    """
-    raise InvalidInputError(
-        f"parameter physics: mujoco is not available for the tree {tree.name!r} of a stack "
-        "file yet; use physics:=servo (the default)"
-    )
+    chains = [c.chain for c in load_arms(Path(arms_file) if arms_file else None).values()]
+    try:
+        return KinematicTree.from_chains(chains, name=" + ".join(chain.name for chain in chains))
+    except InvalidInputError as exc:
+        raise ConfigError(f"{arms_file}: arms: {exc}; each arm needs joints of its own") from None
