@@ -75,6 +75,7 @@ class _Recording:
             "errors": (len(layout.channels),),
             "scales": (layout.levels if layout.has_scales else 0,),
             "residuals": (layout.levels,),
+            "desired": (len(layout.pose_tasks), 4, 4),
         }
         self._arrays = {name: np.empty((capacity, *shape)) for name, shape in self._columns.items()}
 
@@ -106,18 +107,29 @@ class _Recording:
         if self.layout.has_scales:
             arrays["scales"][k] = last.level_scales
         arrays["residuals"][k] = last.level_residuals
+        for i, task in enumerate(self.layout.pose_tasks):
+            arrays["desired"][k, i] = task.target
         self.count += 1
 
     def series(self) -> StackSeries:
-        """The recorded samples, copied."""
-        return StackSeries(**{name: a[: self.count].copy() for name, a in self._arrays.items()})
+        """The recorded samples, copied, with the frame tasks' poses.
+
+        The actual poses are forward kinematics per sample, computed here, at the report,
+        not in the control cycle.
+        """
+        recorded = {name: a[: self.count].copy() for name, a in self._arrays.items()}
+        desired = recorded.pop("desired")
+        poses = self.layout.poses(recorded["time"], recorded["positions"], desired)
+        return StackSeries(**recorded, poses=poses)
 
     @staticmethod
     def row_bytes(layout: StackLayout) -> int:
         """Bytes one recorded cycle holds."""
         tree = layout.stack.tree
         levels = layout.levels * (2 if layout.has_scales else 1)
-        return 8 * (1 + 2 * tree.n_q + tree.n_v + len(layout.channels) + levels)
+        # Each pose task: its target as recorded (16) and its two poses' columns (12).
+        poses = 28 * len(layout.pose_tasks)
+        return 8 * (1 + 2 * tree.n_q + tree.n_v + len(layout.channels) + levels + poses)
 
 
 @dataclass(eq=False)

@@ -267,12 +267,21 @@ class StackLayout:
         positions, references, velocities = self.joint_columns()
         return header + positions + references + velocities + self.pose_columns()
 
-    def poses(self, time: FloatArray, positions: FloatArray) -> FloatArray:
+    def poses(
+        self, time: FloatArray, positions: FloatArray, desired: FloatArray | None = None
+    ) -> FloatArray:
         """The pose columns of samples at ``time`` [s], (K,), and measured ``positions``, (K, n_q).
 
         A frame task's desired pose is its trajectory's at the sample's time, or its fixed
         target; a relative task's its target, frame B's pose in frame A. The actual poses
         are the tree's forward kinematics at the measured ``q``, where the errors are taken.
+
+        Args:
+            time: The samples' times [s], (K,).
+            positions: The measured configurations, (K, n_q).
+            desired: The :attr:`pose_tasks`' targets as they were at each sample, (K,
+                tasks, 4, 4), where something other than the tasks' own trajectories moved
+                them (the ROS loop sets a motion's targets each cycle); default as above.
 
         Returns:
             (K, 12 × tasks), :meth:`pose_columns`' order.
@@ -280,16 +289,17 @@ class StackLayout:
         tasks = self.pose_tasks
         tree = self.stack.tree
         count = time.shape[0]
-        desired = np.empty((count, len(tasks), 4, 4))
         actual = np.empty((count, len(tasks), 4, 4))
-        for i, task in enumerate(tasks):
-            if isinstance(task, FrameTask) and task.trajectory is not None:
-                sampled = task.trajectory.sample_many(time)
-                desired[:, i] = np.eye(4)
-                desired[:, i, :3, :3] = sampled.rotations
-                desired[:, i, :3, 3] = sampled.positions
-            else:
-                desired[:, i] = task.target
+        if desired is None:
+            desired = np.empty((count, len(tasks), 4, 4))
+            for i, task in enumerate(tasks):
+                if isinstance(task, FrameTask) and task.trajectory is not None:
+                    sampled = task.trajectory.sample_many(time)
+                    desired[:, i] = np.eye(4)
+                    desired[:, i, :3, :3] = sampled.rotations
+                    desired[:, i, :3, 3] = sampled.positions
+                else:
+                    desired[:, i] = task.target
         indices = [
             (tree.frame_index(task.frame), -1)
             if isinstance(task, FrameTask)
