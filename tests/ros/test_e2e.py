@@ -32,6 +32,7 @@ from pyclik.ros.loop import EndedRun, LoopSettings, OuterLoop, loop_timing
 from pyclik.ros.stack_file import load_stack_file
 from pyclik.sim.runlog import read_run_csv
 from pyclik.sim.simulation import SimulationResult
+from pyclik.sim.stack_run import joint_columns
 from pyclik.trajectory.motion import load_motion
 
 PYCLIK = str(Path(sys.executable).with_name("pyclik"))
@@ -942,8 +943,19 @@ def test_exit_after_an_aborted_motion_exits_1_and_says_so(ros: Launcher) -> None
     ), output
 
 
+TWIN_GRIP_DISTANCE = 1e-3
+"""Largest relative position error [m] of the box's grip on the physics twin: 1 mm.
+
+Measured on the 2-core machine (2026-12-24): 0.37 to 0.38 mm, at 0.07 s, as the box sets
+off along the ellipse at its full speed and the twin's servos lag each arm by its own
+dynamics; the grip is back within 0.01 mm (HELD_DISTANCE is 0.1 mm) for the rest of the
+motion. A grip that is not solved with the box leaves centimetres.
+"""
+
+
+@pytest.mark.parametrize("physics", ["servo", "mujoco"])
 def test_dual_arm_box_over_dds_both_arms_in_one_solve(
-    ros: Launcher, client: Client, capsys: pytest.CaptureFixture[str]
+    ros: Launcher, client: Client, capsys: pytest.CaptureFixture[str], physics: str
 ) -> None:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
@@ -955,7 +967,7 @@ def test_dual_arm_box_over_dds_both_arms_in_one_solve(
     )
     start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
     stack = str(BOX_STACK)
-    ros.start("sim_hw", "ros", "sim-hw", "--stack", stack)
+    sim_hw = ros.start("sim_hw", "ros", "sim-hw", "--stack", stack, "--physics", physics)
     controller = ros.start(
         "controller", "ros", "controller", "--stack", stack, "--log-dir", str(ros.folder / "runs")
     )
@@ -979,9 +991,13 @@ def test_dual_arm_box_over_dds_both_arms_in_one_solve(
     controller.wait_for(
         r"started dual_arm_box\.yaml: box following segments, grip held on 14 joints", 5.0
     )
+    # On the twin the measured θ1 may pass its limit by the servos' overshoot (below).
     found = controller.wait_for(
-        r"\[INFO\] .*finished dual_arm_box\.yaml after 10\.\d\d s: tracked; (.*); log ", 10.0
+        r"\[INFO\] .*finished dual_arm_box\.yaml after 10\.\d\d s: (tracked|degraded; \d+ "
+        r"samples past a position limit \(worst [\d.e-]+\)); (.*); log ",
+        10.0,
     )
+    assert found.group(1) == "tracked" or physics == "mujoco", found.group(0)
     # One /joint_states over every joint of the tree, one command vector over all of them.
     tree = load_stack_file(BOX_STACK).tree
     assert names
@@ -995,22 +1011,55 @@ def test_dual_arm_box_over_dds_both_arms_in_one_solve(
     assert np.all(np.ptp(sent[:, 8:], axis=0) > 1e-3)
     numbers = summary(ros.folder, "dual_arm_box_tree")
     grip, box = numbers["tasks"]["grip"], numbers["tasks"]["box"]
+    final = numbers["final_errors"]
     show(
         capsys,
-        f"dual-arm box over DDS: grip held within {grip['position_error_max_m'] * 1e3:.4f} mm "
-        f"and {grip['angle_error_max_rad'] * 1e3:.4f} mrad; box within "
+        f"dual-arm box over DDS on {physics}: grip held within "
+        f"{grip['position_error_max_m'] * 1e3:.4f} mm and {grip['angle_error_max_rad'] * 1e3:.4f} "
+        f"mrad (final {final['grip position'] * 1e3:.4f} mm); box within "
         f"{box['position_error_max_m'] * 1e3:.3f} mm and {box['angle_error_max_rad'] * 1e3:.3f} "
         f"mrad of the ellipse; {numbers['cycles']} cycles, clamp {numbers['clamp_cycles']}; "
-        f"{found.group(1)}",
+        f"{found.group(1)}; {found.group(2)}",
     )
-    assert grip["position_error_max_m"] <= HELD_DISTANCE
     assert grip["angle_error_max_rad"] <= HELD_ANGLE
+    assert final["grip position"] <= HELD_DISTANCE
     assert numbers["clamp_cycles"] == 0
-    assert numbers["limit_violation_samples"] == 0
     assert numbers["velocity_violation_samples"] == 0
-    references = np.loadtxt(
-        ros.folder / "runs" / "dual_arm_box_tree.csv", delimiter=",", skiprows=1
-    )[:, -28:-14]
+    log = ros.folder / "runs" / "dual_arm_box_tree.csv"
+    columns = log.read_text().partition("\n")[0].split(",")
+    rows = np.loadtxt(log, delimiter=",", skiprows=1)
+    references = rows[:, [columns.index(name) for name in joint_columns(tree)[1]]]
     assert np.all(references >= tree.lower)
     assert np.all(references <= tree.upper)
     assert not any("last-resort clamp:" in line for line in status), status
+    if physics == "servo":
+        assert grip["position_error_max_m"] <= HELD_DISTANCE
+        assert numbers["limit_violation_samples"] == 0
+        return
+    # The twin: every joint's range, peak torque and overshoot past its references, as
+    # sim-hw reports them over every physics step once it stops.
+    assert grip["position_error_max_m"] <= TWIN_GRIP_DISTANCE
+    assert numbers["worst_limit_excess"] < 1e-3
+    sim_hw.stop()
+    line = sim_hw.wait_for(r"physics over every step: (.*)", 10.0).group(1)
+    extremes = re.findall(
+        r"(joint\d+) \[(-?[\d.]+), (-?[\d.]+)\] rad peak ([\d.]+) N·m past the references "
+        r"([\d.]+) rad",
+        line,
+    )
+    assert [joint for joint, *_ in extremes] == list(tree.joint_names)
+    low, high, peak, past = np.array([values for _, *values in extremes], dtype=float).T
+    worst = int(np.argmax(past))
+    show(
+        capsys,
+        f"the twin over every physics step: joint1 in [{low[0] * 1e3:.4f}, {high[0] * 1e3:.4f}] "
+        f"mrad (limits [0, 50]); largest overshoot past the references {past[worst] * 1e3:.4f} "
+        f"mrad ({extremes[worst][0]}); peak torque {peak.max():.2f} N·m",
+    )
+    assert np.all(peak > 0.0)
+    assert np.all(peak < 40.0)  # the servos' torque limit: never saturated
+    # The servos pass their references by a fraction of a milliradian, the references
+    # being inside the limits: so is the arm, by that much.
+    assert np.all(past < 1e-3)
+    assert np.all(low >= tree.lower - past - 1e-6)
+    assert np.all(high <= tree.upper + past + 1e-6)
