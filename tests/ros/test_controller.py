@@ -55,11 +55,6 @@ MOTIONS = Path(__file__).parents[2] / "examples" / "motions"
             "expected it or arms_file (--arms), not both",
         ),
         (
-            ["ros", "controller", "--stack", str(STACK_FILE), "--view"],
-            "--view: draws the arms of an arms file; the live view of a stack file's tree is "
-            "not wired yet (replay its log with pyclik view)",
-        ),
-        (
             ["ros", "controller", "--stack", "{simulation}"],
             "{simulation}: simulation: is the simulator's (pyclik simulate --config): the "
             "controller runs at its rate_hz, the hardware answering on /joint_states is the "
@@ -70,15 +65,26 @@ MOTIONS = Path(__file__).parents[2] / "examples" / "motions"
             "{arms_motion}: line 6: right: unknown task 'right'; expected one of the stack's "
             "tasks (box, grip)",
         ),
+        (
+            ["ros", "controller", "--stack", "{spaced}"],
+            "{spaced}: 'the box': names the topics ~/the box/actual_pose, … of its frame; expected "
+            "letters, digits and _, not starting with a digit",
+        ),
     ],
-    ids=["both files", "view of a tree", "simulation section", "arm motion"],
+    ids=["both files", "simulation section", "arm motion", "task name not a topic's"],
 )
 def test_a_bad_stack_run_exits_2_with_one_line(
     argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     simulation = tmp_path / "box.yaml"
     simulation.write_text((Path(pyclik.__file__).parent / "data" / "dual_arm_box.yaml").read_text())
-    files = {"simulation": str(simulation), "arms_motion": str(MOTIONS / "paper_ellipse.yaml")}
+    spaced = tmp_path / "spaced.yaml"
+    spaced.write_text(STACK_FILE.read_text().replace("name: box,", "name: the box,"))
+    files = {
+        "simulation": str(simulation),
+        "arms_motion": str(MOTIONS / "paper_ellipse.yaml"),
+        "spaced": str(spaced),
+    }
     argv = [arg.format(**files) for arg in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err

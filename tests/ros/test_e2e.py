@@ -1063,3 +1063,70 @@ def test_dual_arm_box_over_dds_both_arms_in_one_solve(
     assert np.all(past < 1e-3)
     assert np.all(low >= tree.lower - past - 1e-6)
     assert np.all(high <= tree.upper + past + 1e-6)
+
+
+def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
+    ros: Launcher, client: Client, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import urllib.request
+
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import Float64MultiArray
+
+    status, _ = client.status_and_commands()
+    topics: dict[str, list[Any]] = {"actual_pose": [], "desired_pose": [], "tracking_error": []}
+    for name, messages in topics.items():
+        kind = Float64MultiArray if name == "tracking_error" else PoseStamped
+        client.node.create_subscription(
+            kind, f"/pyclik_controller/box/{name}", messages.append, 100
+        )
+    stack = str(BOX_STACK)
+    ros.start("sim_hw", "ros", "sim-hw", "--stack", stack)
+    controller = ros.start(
+        "controller",
+        "ros",
+        "controller",
+        "--stack",
+        stack,
+        "--motion",
+        str(MOTIONS / "dual_arm_box.yaml"),
+        "--view",
+        "--port",
+        "0",
+    )
+    url = controller.wait_for(r"view at (http://\S+)", 120.0)[1]
+    with urllib.request.urlopen(url, timeout=30.0) as response:
+        assert b"<html" in response.read(4096).lower()
+
+    def said(text: str) -> Callable[[], bool]:
+        return lambda: any(text in line for line in status)
+
+    assert client.spin_until(said("finished dual_arm_box.yaml"), 90.0, lambda: None), status
+    # Idle again: the actual pose goes on, the desired pose and the error stop.
+    moving, idle = len(topics["desired_pose"]), len(topics["actual_pose"]) + 20
+    assert client.spin_until(lambda: len(topics["actual_pose"]) >= idle, 10.0, lambda: None)
+    assert len(topics["desired_pose"]) == len(topics["tracking_error"]) == moving
+    controller.stop()
+    text = controller.text()
+    drawn = re.search(r"pyclik controller: view: (\d+) scene updates", text)
+    assert drawn, text
+    # At 40 updates per second over the 10 s motion, a few hundred; a view fed nothing, none.
+    assert int(drawn[1]) >= 20, text
+    desired = np.array([[m.pose.position.y, m.pose.position.z] for m in topics["desired_pose"]])
+    errors = np.array([m.data for m in topics["tracking_error"]])
+    show(
+        capsys,
+        f"tree live view: {drawn[1]} scene updates; ~/box topics: "
+        f"{len(topics['actual_pose'])} actual, {len(desired)} desired poses, largest error "
+        f"{np.max(np.linalg.norm(errors[:, :3], axis=1)) * 1e3:.3f} mm",
+    )
+    # The box's desired poses run the paper's ellipse (centre [-0.405, -0.244] m in y-z,
+    # semi-axes 0.08 and 0.05 m).
+    assert len(desired) > 500
+    assert {m.header.frame_id for m in topics["desired_pose"]} == {"base"}
+    ellipse = ((desired[:, 0] + 0.405) / 0.08) ** 2 + ((desired[:, 1] + 0.244) / 0.05) ** 2
+    np.testing.assert_allclose(ellipse, 1.0, atol=1e-9)
+    assert np.ptp(desired[:, 0]) > 0.15
+    # The error of every cycle: the box's p_d − p [m], then log(R_d Rᵀ) [rad].
+    assert errors.shape == (len(desired), 6)
+    assert 0.0 < np.max(np.linalg.norm(errors[:, :3], axis=1)) < TRACKING_TOLERANCE + 1e-3

@@ -9,11 +9,13 @@ import pytest
 
 from pyclik.errors import ConfigError, PyclikError, SafetyError, UnreachableError
 from pyclik.paper.dual_arm import HELD_ANGLE, HELD_DISTANCE
+from pyclik.robot.kinematics import Pose
 from pyclik.ros.loop import LoopSettings
 from pyclik.ros.stack_file import StackFile, build_stack_file, load_stack_file
 from pyclik.ros.tree_loop import TreeLoop, frame_reach
 from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, Plant
 from pyclik.sim.stack_run import simulate_stack_to_csv
+from pyclik.tasks.frame import FrameRows, pose_error
 from pyclik.tasks.relative_frame import RelativeFrameTask
 from pyclik.trajectory.motion import Motion, load_motion, parse_motion
 from pyclik.typing import FloatArray
@@ -360,3 +362,44 @@ def test_the_qp_carries_the_box_inside_the_same_box_of_limits(tmp_path: Path) ->
     grip = json.loads((tmp_path / "dual_arm_box_tree_summary.json").read_text())["tasks"]["grip"]
     # The QP weighs the grip against the box (0.13 mm measured) where SNS solves both exactly.
     assert grip["position_error_max_m"] <= 3 * HELD_DISTANCE
+
+
+def test_each_cycle_gives_the_frame_tasks_poses_errors_and_the_views_targets() -> None:
+    loop = make_loop()
+    q = np.linspace(0.0, 0.3, 14)
+    feed(loop, q, 0.0)
+    idle = loop.cycle(0.0)
+    frame_poses = loop.tree.forward_kinematics(q)[1]
+    box = frame_poses[loop.tree.frame_index("box")]
+    # Only the frame task has topics; the grip is relative.
+    assert loop.frame_task_names == ("box",)
+    assert list(idle.frames) == ["box"]
+    np.testing.assert_allclose(idle.frames["box"].actual.matrix, box, atol=1e-15)
+    assert idle.frames["box"].desired is None
+    assert idle.frames["box"].error is None
+    assert loop.desired_poses(idle) == {"box": None, "grip": None}
+
+    loop = started(make_loop())
+    paper = load_motion(MOTION, tasks=loop.stack_file.motion_tasks).arms["box"]
+    feed(loop, np.full(14, 1e-3), 0.005)  # off the start: an error to solve for
+    first = loop.cycle(0.01)
+    part = first.frames["box"]
+    assert part.desired is not None
+    assert part.error is not None
+    at_start = loop.tree.forward_kinematics(np.zeros(14))[1]
+    box = at_start[loop.tree.frame_index("box")]
+    expected = paper.build(Pose(box[:3, 3], box[:3, :3])).sample(0.0)  # t = 0 at the first cycle
+    np.testing.assert_allclose(part.desired.position, expected.position, atol=1e-12)
+    np.testing.assert_allclose(part.desired.rotation, expected.rotation, atol=1e-12)
+    # The error the step solved for: p_d − p, then log(R_d Rᵀ), at the measurement.
+    error = pose_error(part.desired.matrix, part.actual.matrix, FrameRows.POSE)
+    np.testing.assert_allclose(part.error, error, atol=1e-12)
+    assert np.linalg.norm(error[:3]) > 1e-4
+    # The view's: the box's desired pose in the world, the grip's left hand in the box.
+    targets = loop.desired_poses(first)
+    box_target, grip_target = targets["box"], targets["grip"]
+    assert box_target is not None
+    assert grip_target is not None
+    np.testing.assert_allclose(box_target, part.desired.matrix, atol=1e-15)
+    held = np.linalg.solve(box, at_start[loop.tree.frame_index("left_tool")])
+    np.testing.assert_allclose(grip_target, held, atol=1e-12)

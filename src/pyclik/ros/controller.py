@@ -10,10 +10,11 @@ Topics (``~`` is the node name, ``pyclik_controller``):
   a stack file's tree's in the tree's order) or,
   with ``command_interface:=trajectory``, as a one-point ``trajectory_msgs/JointTrajectory``
   reached in one period on ``/<trajectory_controller>/joint_trajectory``;
-- publishes per arm of an arms file ``~/<arm>/actual_pose`` and, while a motion runs,
-  ``~/<arm>/desired_pose`` (``geometry_msgs/PoseStamped`` in ``frame_id``) and
-  ``~/<arm>/tracking_error``
-  (``std_msgs/Float64MultiArray``: ``p_d − p`` [m], then ``log(R_d Rᵀ)`` [rad]);
+- publishes per arm of an arms file (its tool), or per frame task of a stack file's tree
+  (its frame), ``~/<name>/actual_pose`` and, while a motion runs, ``~/<name>/desired_pose``
+  (``geometry_msgs/PoseStamped`` in ``frame_id``) and ``~/<name>/tracking_error``
+  (``std_msgs/Float64MultiArray``: ``p_d − p`` [m], then ``log(R_d Rᵀ)`` [rad]; a frame
+  task's: the rows it takes, the error its step solved for);
 - subscribes ``~/start_motion`` (``std_msgs/String``: the path of a motion file), refused
   while a motion runs, for that reason first;
 - publishes ``~/status`` (``std_msgs/String``, transient local: late subscribers get the
@@ -52,6 +53,7 @@ from __future__ import annotations
 
 import collections
 import math
+import re
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -64,6 +66,7 @@ import numpy as np
 from pyclik.control.controller import ClikController
 from pyclik.errors import InvalidInputError, PyclikError
 from pyclik.paper import motion_path_defaults
+from pyclik.robot.kinematics import Pose
 from pyclik.ros import import_rclpy
 from pyclik.ros._node import (
     REALTIME_PRIORITY,
@@ -81,13 +84,16 @@ from pyclik.trajectory.motion import Motion, PathDefaults, load_motion
 from pyclik.typing import FloatArray
 
 if TYPE_CHECKING:
-    from pyclik.view.browser import LiveView
+    from pyclik.view.browser import LiveView, Model
 
 NODE_NAME = "pyclik_controller"
 COMMAND_INTERFACES = ("position", "trajectory")
 _T = TypeVar("_T")
 _REPEAT_PERIOD = 1.0
 """The same feedback complaint is reported at most once per this many seconds [s]."""
+
+TOPIC_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+"""What an arm's or a frame task's name must be to name its topics (a ROS name token)."""
 
 PATH_DEFAULTS = motion_path_defaults()
 """Motion files' ellipse defaults for the humanoid's arms: the paper's."""
@@ -173,16 +179,19 @@ class _Outputs:
     Args:
         node: The rclpy node.
         loop: The outer loop, for the joint names.
-        arms: The arms whose poses and errors are published (none for a tree).
+        frames: The arms (or a tree's frame tasks) whose poses and errors are published.
         texts: The node's text parameters (controllers, frame).
         period: Control period [s]; a trajectory command is to be reached in one period.
+
+    Raises:
+        InvalidInputError: A name that cannot be part of a topic's name.
     """
 
     def __init__(
         self,
         node: Any,
         loop: FeedbackLoop[Any, Any],
-        arms: tuple[str, ...],
+        frames: tuple[str, ...],
         texts: dict[str, str],
         period: float,
     ) -> None:
@@ -209,14 +218,21 @@ class _Outputs:
         else:
             self.command_topic = f"/{texts['position_controller']}/commands"
             self._commands = node.create_publisher(Float64MultiArray, self.command_topic, 10)
+        source = texts["stack_file"] or texts["arms_file"]
+        for name in frames:
+            if not TOPIC_TOKEN.fullmatch(name):
+                raise InvalidInputError(
+                    f"{source}: {name!r}: names the topics ~/{name}/actual_pose, … of its "
+                    "frame; expected letters, digits and _, not starting with a digit"
+                )
         self._poses = {
-            (arm, kind): node.create_publisher(PoseStamped, f"~/{arm}/{kind}_pose", 10)
-            for arm in arms
+            (name, kind): node.create_publisher(PoseStamped, f"~/{name}/{kind}_pose", 10)
+            for name in frames
             for kind in ("actual", "desired")
         }
         self._errors = {
-            arm: node.create_publisher(Float64MultiArray, f"~/{arm}/tracking_error", 10)
-            for arm in arms
+            name: node.create_publisher(Float64MultiArray, f"~/{name}/tracking_error", 10)
+            for name in frames
         }
         history = QoSProfile(  # type: ignore[no-untyped-call]  # rclpy leaves it unannotated
             depth=50, durability=DurabilityPolicy.TRANSIENT_LOCAL
@@ -258,25 +274,21 @@ class _Outputs:
         else:
             command = self._array_type(data=references)
         self._commands.publish(command)
-        for arm, part in output.arms.items():
-            self._poses[arm, "actual"].publish(
-                self._pose(part.actual.position, part.actual.rotation)
-            )
-            if part.desired is not None and part.step is not None:
-                desired = self._pose(part.desired.position, part.desired.rotation)
-                self._poses[arm, "desired"].publish(desired)
-                error = np.concatenate([part.step.position_error, part.step.orientation_error])
-                self._errors[arm].publish(self._array_type(data=error.tolist()))
+        for name, part in output.frames.items():
+            self._poses[name, "actual"].publish(self._pose(part.actual))
+            if part.desired is not None and part.error is not None:
+                self._poses[name, "desired"].publish(self._pose(part.desired))
+                self._errors[name].publish(self._array_type(data=part.error.tolist()))
 
-    def _pose(self, position: FloatArray, rotation: FloatArray) -> Any:
+    def _pose(self, pose: Pose) -> Any:
         message = self._pose_type()
         message.header.stamp = self._node.get_clock().now().to_msg()
         message.header.frame_id = self._frame_id
         message.pose.position.x, message.pose.position.y, message.pose.position.z = (
-            float(v) for v in position
+            float(v) for v in pose.position
         )
         orientation = message.pose.orientation
-        orientation.x, orientation.y, orientation.z, orientation.w = quaternion_xyzw(rotation)
+        orientation.x, orientation.y, orientation.z, orientation.w = quaternion_xyzw(pose.rotation)
         return message
 
 
@@ -348,11 +360,19 @@ def _received(info: dict[str, int], now: float) -> float:
     return now - max(0.0, (time.time_ns() - stamp) * 1e-9)
 
 
-def _view_samples(loop: OuterLoop, measured: FloatArray, output: CycleOutput) -> dict[str, Any]:
-    """Per arm, its measured joints and desired tool pose (None when idle), for the view."""
+def _view_samples(
+    loop: OuterLoop | TreeLoop, measured: FloatArray, output: CycleOutput
+) -> dict[str, Any]:
+    """The view's sample of a cycle: per arm or the tree, its measured joints and targets.
+
+    An arm's desired tool pose, or the tree's frame and relative tasks' targets; None for
+    none while idle.
+    """
+    if isinstance(loop, TreeLoop):
+        return {loop.tree.name: (measured, loop.desired_poses(output))}
     samples = {}
     for arm, part in loop.slices.items():
-        desired = output.arms[arm].desired if arm in output.arms else None
+        desired = output.frames[arm].desired if arm in output.frames else None
         position, rotation = (
             (None, None) if desired is None else (desired.position, desired.rotation)
         )
@@ -360,9 +380,22 @@ def _view_samples(loop: OuterLoop, measured: FloatArray, output: CycleOutput) ->
     return samples
 
 
+def _view_models(loop: OuterLoop | TreeLoop) -> dict[str, Model]:
+    """What the view draws: each arm's chain, or the tree with its frame tasks (and meshes).
+
+    Raises:
+        UrdfError: The stack file's URDF cannot be read for its meshes.
+    """
+    if isinstance(loop, TreeLoop):
+        from pyclik.view.tree_run import tree_model
+
+        return {loop.tree.name: tree_model(loop.stack, loop.stack_file.urdf)}
+    return {arm: c.chain for arm, c in loop.controllers.items()}
+
+
 def _loop(
     texts: dict[str, str], settings: LoopSettings
-) -> tuple[FeedbackLoop[Any, Any], Callable[[Path], Motion]]:
+) -> tuple[OuterLoop | TreeLoop, Callable[[Path], Motion]]:
     """The outer loop of the arms file or of the stack file, and how it reads motion files.
 
     Raises:
@@ -399,8 +432,9 @@ def run_controller(
             joint state has arrived) and ``log_dir``.
         ros_args: Arguments after ``--ros-args`` (``-p name:=value``, ``--params-file``).
         view: Keyword arguments of :class:`pyclik.view.browser.LiveView` (``host``,
-            ``port``) to show the arms live in the browser, or None. Each cycle hands the
-            view its measurement and desired poses; the view draws from its own thread.
+            ``port``) to show the arms or the tree live in the browser, or None. Each cycle
+            hands the view its measurement and desired poses (a tree's: of its frame and
+            relative tasks) and returns: the view draws in a process of its own.
         exit_after: End the node once the ``motion`` has ended and its report is written:
             status 0 if it finished (a tree's: and tracked), 1 if it was aborted, refused
             or (a tree's) not tracked (said on stderr).
@@ -410,15 +444,16 @@ def run_controller(
 
     Raises:
         PyclikError: rclpy is missing, a parameter, the arms or stack file or the motion
-            file is wrong, both an arms and a stack file are given, ``view`` is asked for a
-            tree, or ``exit_after`` has no ``motion``; nothing is published.
+            file is wrong, both an arms and a stack file are given, an arm or frame task's
+            name cannot name its topics, or ``exit_after`` has no ``motion``; nothing is
+            published.
     """
     import_rclpy()
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
-    loop: FeedbackLoop[Any, Any] | None = None
+    loop: OuterLoop | TreeLoop | None = None
     browser: LiveView | None = None
     feedback: Any = None
     jobs = _Jobs()
@@ -430,14 +465,11 @@ def run_controller(
             loop, read_motion = _loop(texts, settings)
             if exit_after and not texts["motion"]:
                 raise InvalidInputError("--exit-after: has no effect without a motion (--motion)")
-            if view is not None and not isinstance(loop, OuterLoop):
-                raise InvalidInputError(
-                    "--view: draws the arms of an arms file; the live view of a stack file's "
-                    "tree is not wired yet (replay its log with pyclik view)"
-                )
             pending: Motion | None = read_motion(Path(texts["motion"])) if texts["motion"] else None
-            arm_names = tuple(loop.controllers) if isinstance(loop, OuterLoop) else ()
-            outputs = _Outputs(node, loop, arm_names, texts, 1.0 / settings.rate_hz)
+            frames = (
+                tuple(loop.controllers) if isinstance(loop, OuterLoop) else loop.frame_task_names
+            )
+            outputs = _Outputs(node, loop, frames, texts, 1.0 / settings.rate_hz)
 
             def refuse(exc: PyclikError) -> None:
                 outputs.status(f"motion refused: {exc}", "error")
@@ -499,11 +531,7 @@ def run_controller(
                 now = time.monotonic()
                 output = loop.cycle(now)
                 outputs.cycle(output)
-                if (
-                    browser is not None
-                    and isinstance(loop, OuterLoop)
-                    and loop.measured is not None
-                ):
+                if browser is not None and loop.measured is not None:
                     browser.publish(now, _view_samples(loop, loop.measured, output))
                 if output.ended is not None:
                     report(output.ended)
@@ -523,11 +551,10 @@ def run_controller(
 
             # Before the subscriptions and the timer: the first cycle must not compile.
             warm_up = loop.warm_up()
-            if view is not None and isinstance(loop, OuterLoop):
+            if view is not None:
                 from pyclik.view.browser import LiveView
 
-                chains = {arm: c.chain for arm, c in loop.controllers.items()}
-                browser = LiveView(chains, title=NODE_NAME, **view)
+                browser = LiveView(_view_models(loop), title=NODE_NAME, **view)
                 outputs.status(f"view at {browser.url}")
             feedback = import_rclpy().create_node(f"{NODE_NAME}_feedback", context=node.context)
             # Never spun: on_timer takes what waits, so the callback is never called.

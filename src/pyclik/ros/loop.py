@@ -92,18 +92,19 @@ class LoopSettings:
 
 
 @dataclass(frozen=True, eq=False)
-class ArmOutput:
-    """One arm's part of a cycle, for the pose and error topics.
+class FrameOutput:
+    """One target frame's part of a cycle (an arm's tool, a tree's frame task), for its topics.
 
     Attributes:
-        actual: The measured tool pose.
-        desired: The desired pose and twist, or ``None`` when no motion runs.
-        step: The CLIK step (errors in it), or ``None`` when no motion runs.
+        actual: The measured pose of the frame.
+        desired: The desired pose, or ``None`` when no motion runs.
+        error: The tracking error, ``p_d − p`` [m] then ``log(R_d Rᵀ)`` [rad] (a tree's
+            frame task: the rows it takes), or ``None`` when no motion runs.
     """
 
     actual: Pose
-    desired: TrajectorySample | None
-    step: StepResult | None
+    desired: Pose | None
+    error: FloatArray | None
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,7 +114,7 @@ class CycleOutput:
     Attributes:
         reference: Joint references of all arms [rad], in :attr:`OuterLoop.joint_names`
             order, or ``None`` (nothing to send: no valid joint state yet).
-        arms: Per arm, once a joint state has arrived.
+        frames: Per arm (or a tree's frame task), once a joint state has arrived.
         events: Status lines (joint states back) for the log and topic.
         warnings: Status lines that want attention (holding, a limit reached).
         ended: The motion that ended in this cycle (finished or aborted), to be reported
@@ -121,7 +122,7 @@ class CycleOutput:
     """
 
     reference: FloatArray | None
-    arms: dict[str, ArmOutput] = field(default_factory=dict)
+    frames: dict[str, FrameOutput] = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     ended: EndedMotion | None = None
@@ -556,11 +557,11 @@ class FeedbackLoop(Generic[RunT, PreparedT]):
         measured: FloatArray,
         reference: FloatArray,
         warnings: list[str],
-    ) -> dict[str, ArmOutput]:
+    ) -> dict[str, FrameOutput]:
         """One cycle of ``run``; updates ``reference`` and ``warnings`` in place."""
         raise NotImplementedError
 
-    def _idle_outputs(self, measured: FloatArray) -> dict[str, ArmOutput]:
+    def _idle_outputs(self, measured: FloatArray) -> dict[str, FrameOutput]:
         """What a cycle without a running motion publishes besides the reference."""
         raise NotImplementedError
 
@@ -705,7 +706,7 @@ class OuterLoop(FeedbackLoop[_Run, PreparedMotion]):
         measured: FloatArray,
         reference: FloatArray,
         warnings: list[str],
-    ) -> dict[str, ArmOutput]:
+    ) -> dict[str, FrameOutput]:
         """One CLIK step per arm of ``run``; updates ``reference`` and ``warnings`` in place."""
         t, dt = self._clock(run, now)
         outputs = self._idle_outputs(measured, skip=tuple(run.trajectories))
@@ -733,7 +734,11 @@ class OuterLoop(FeedbackLoop[_Run, PreparedMotion]):
             )
             step = _step_result(self.controllers[arm], velocity, last, q)
             run.recorders[arm].append(t, q, command.reference, command.velocity, desired, step)
-            outputs[arm] = ArmOutput(Pose(step.position, step.rotation), desired, step)
+            outputs[arm] = FrameOutput(
+                Pose(step.position, step.rotation),
+                Pose(desired.position, desired.rotation),
+                np.concatenate([step.position_error, step.orientation_error]),
+            )
         return outputs
 
     def describe(self) -> str:
@@ -765,10 +770,10 @@ class OuterLoop(FeedbackLoop[_Run, PreparedMotion]):
 
     def _idle_outputs(
         self, measured: FloatArray, skip: tuple[str, ...] = ()
-    ) -> dict[str, ArmOutput]:
+    ) -> dict[str, FrameOutput]:
         """The measured tool pose of every arm but ``skip``, with no desired pose."""
         return {
-            arm: ArmOutput(forward_kinematics(c.chain, measured[self.slices[arm]]), None, None)
+            arm: FrameOutput(forward_kinematics(c.chain, measured[self.slices[arm]]), None, None)
             for arm, c in self.controllers.items()
             if arm not in skip
         }

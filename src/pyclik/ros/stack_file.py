@@ -40,6 +40,7 @@ from pyclik.robot.tree import CONTINUOUS, KinematicTree
 from pyclik.stack.compiled import COMPILED_SOLVERS
 from pyclik.stack.stack import Stack
 from pyclik.trajectory.motion import MotionTask
+from pyclik.view.tree_run import urdf_of
 
 SIMULATOR_ONLY = "simulation"
 """The simulation file's section the nodes refuse: a running robot gives what it says."""
@@ -56,11 +57,14 @@ class StackFile:
         source: The file, for messages.
         stack: The tasks and limits on the tree, checked.
         solver: ``"sns"`` or ``"qp"``.
+        urdf: The URDF the tree was read from (``robot.urdf``, relative to the file), for
+            the view's meshes; None for a builtin tree.
     """
 
     source: str
     stack: Stack
     solver: str
+    urdf: Path | None = None
 
     @property
     def tree(self) -> KinematicTree:
@@ -113,7 +117,7 @@ def build_stack_file(data: object, source: str = "<stack>") -> StackFile:
             f"{source}: robot.floating_base: the ROS nodes command joints, and no servo "
             "moves a floating base; expected a fixed base"
         )
-    return StackFile(source, setup.stack, setup.solver)
+    return StackFile(source, setup.stack, setup.solver, urdf_of(top.data, source))
 
 
 def load_stack_file(path: Path) -> StackFile:

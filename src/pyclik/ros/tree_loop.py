@@ -34,7 +34,14 @@ from pyclik.errors import ConfigError, InvalidInputError, SafetyError
 from pyclik.robot.chain import PRISMATIC
 from pyclik.robot.kinematics import Pose
 from pyclik.robot.tree import KinematicTree
-from pyclik.ros.loop import ArmOutput, FeedbackLoop, LoopSettings, first_limits, loop_timing
+from pyclik.ros.loop import (
+    CycleOutput,
+    FeedbackLoop,
+    FrameOutput,
+    LoopSettings,
+    first_limits,
+    loop_timing,
+)
 from pyclik.ros.stack_file import StackFile, joint_set
 from pyclik.sim.stack_run import StackLayout, StackRun, StackSeries, StackSummary
 from pyclik.sim.verdict import RunVerdict, Verdict
@@ -348,6 +355,11 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
             raise ConfigError(f"{stack_file.source}: {exc}") from exc
         self.limiter = CommandLimiter(joint_set(tree))
         self.tasks: dict[str, Task] = {task.name: task for task in self.stack.tasks}
+        self._frame_tasks = [
+            (i, task, tree.frame_index(task.frame))
+            for i, task in enumerate(self.stack.tasks)
+            if isinstance(task, FrameTask)
+        ]
         self._reach = {
             task.name: frame_reach(tree, task.frame)
             for task in self.stack.tasks
@@ -509,7 +521,7 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
         measured: FloatArray,
         reference: FloatArray,
         warnings: list[str],
-    ) -> dict[str, ArmOutput]:
+    ) -> dict[str, FrameOutput]:
         """One step of the whole stack; updates ``reference`` and ``warnings`` in place."""
         t, dt = self._clock(run, now)
         for name, trajectory in run.trajectories.items():
@@ -537,10 +549,43 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
         # of the references carries round-off past a speed limit the solve sits on.
         recorded = command.velocity if command.acted else velocity
         run.recording.append(t, measured, command.reference, recorded, last)
-        return {}
+        return self._frame_outputs(measured, last)
 
-    def _idle_outputs(self, measured: FloatArray) -> dict[str, ArmOutput]:
-        return {}
+    def _idle_outputs(self, measured: FloatArray) -> dict[str, FrameOutput]:
+        return self._frame_outputs(measured, None)
+
+    def _frame_outputs(
+        self, measured: FloatArray, last: CompiledStepDiagnostics | None
+    ) -> dict[str, FrameOutput]:
+        """Per frame task, its frame's measured pose; with ``last``, its target and error.
+
+        The error is the one the step solved for (``last``'s), at the same measurement.
+        """
+        frame_poses = self.tree.forward_kinematics(measured)[1]
+        outputs = {}
+        for i, task, frame in self._frame_tasks:
+            pose = frame_poses[frame]
+            actual = Pose(pose[:3, 3].copy(), pose[:3, :3].copy())
+            if last is None:
+                outputs[task.name] = FrameOutput(actual, None, None)
+                continue
+            desired = Pose(task.target[:3, 3], task.target[:3, :3])
+            outputs[task.name] = FrameOutput(actual, desired, last.task_errors[i])
+        return outputs
+
+    @property
+    def frame_task_names(self) -> tuple[str, ...]:
+        """The frame tasks, whose poses and errors each cycle gives (:class:`FrameOutput`)."""
+        return tuple(task.name for _, task, _ in self._frame_tasks)
+
+    def desired_poses(self, output: CycleOutput) -> dict[str, FloatArray | None]:
+        """Each frame and relative task's target (4, 4) in ``output``'s cycle, for the view.
+
+        A frame task's pose in the world, a relative task's frame B's in frame A; None for
+        every one in a cycle that ran no motion.
+        """
+        moving = self.run is not None or output.ended is not None
+        return {task.name: task.target if moving else None for task in self.layout.pose_tasks}
 
     def _ended(self, outcome: str, run: _TreeRun) -> TreeEndedRun:
         return TreeEndedRun(outcome, run, self.layout, self.settings.rate_hz, self.settings.log_dir)
