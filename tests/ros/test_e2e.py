@@ -946,10 +946,11 @@ def test_exit_after_an_aborted_motion_exits_1_and_says_so(ros: Launcher) -> None
 TWIN_GRIP_DISTANCE = 1e-3
 """Largest relative position error [m] of the box's grip on the physics twin: 1 mm.
 
-Measured on the 2-core machine (2026-12-24): 0.37 to 0.38 mm, at 0.07 s, as the box sets
-off along the ellipse at its full speed and the twin's servos lag each arm by its own
-dynamics; the grip is back within 0.01 mm (HELD_DISTANCE is 0.1 mm) for the rest of the
-motion. A grip that is not solved with the box leaves centimetres.
+Measured on the 2-core machine (2026-12-24): 0.37 to 0.39 mm over three runs (two with two
+busy processes beside them), at 0.07 s, as the box sets off along the ellipse at its full
+speed and the twin's servos lag each arm by its own dynamics; at the end the grip is within
+0.02 mm (HELD_DISTANCE is 0.1 mm). A grip that is not solved with the box leaves
+centimetres.
 """
 
 
