@@ -8,7 +8,10 @@ motion's segments to the motion's time (their target pose and feed-forward twist
 joints at the measured ``dt``, with the box of the limits taken at the commanded reference
 and the previous commanded velocity, integrates ``q_ref += v dt`` and records the cycle.
 The last-resort limiter (:class:`~pyclik.control.safety.CommandLimiter`) stays behind the
-solve, every cycle it acts counted and reported.
+solve, every cycle it acts counted and reported. Each cycle also gives, per frame task, its
+frame's measured pose and, while a motion runs, its target and the error the step solved for
+(:class:`~pyclik.ros.loop.FrameOutput`: the node's ``~/<task>/…`` topics), and
+:meth:`TreeLoop.desired_poses` the targets the live view draws.
 
 The recording has the columns of :func:`pyclik.sim.stack_run.simulate_stack_to_csv` (each
 task's error norms, a frame task's position [m] and angle [rad] apart, each level's scale
