@@ -36,6 +36,7 @@ KERNEL_MODULES = (
     "pyclik.robot.tree_kernels",
     "pyclik.sim.batch",
     "pyclik.sim.mujoco_plant",
+    "pyclik.sim.stack_batch",
     "pyclik.stack._dispatch",
     "pyclik.stack.kernels",
     "pyclik.tasks.com",
@@ -156,14 +157,16 @@ def _kinematic_tree(folder: Path) -> None:
 
 
 def _stacks(folder: Path) -> None:
-    """The compiled stack step, SNS and QP: the paper's dual-arm task, a few periods."""
+    """The compiled stack step and loop, SNS and QP: the paper's dual-arm task, a few periods."""
     from pyclik.paper import ellipse_trajectory
     from pyclik.paper.dual_arm import box_stack, dual_arm_tree
+    from pyclik.sim.stack_batch import simulate_stack_batch
     from pyclik.sim.stack_run import simulate_stack
 
-    stack = box_stack(dual_arm_tree(), ellipse_trajectory(duration=0.05))
+    trajectory = ellipse_trajectory(duration=0.05)
     for solver in ("sns", "qp"):
-        simulate_stack(stack, solver=solver, engine="compiled")
+        simulate_stack(box_stack(dual_arm_tree(), trajectory), solver=solver, engine="compiled")
+        simulate_stack_batch([box_stack(dual_arm_tree(), trajectory)], solver=solver, record=True)
 
 
 def _physics_twin(folder: Path) -> None:

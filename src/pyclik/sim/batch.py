@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import IntEnum
@@ -469,6 +469,17 @@ def _run_batch(runs: int, batch: tuple[Any, ...], kernel_min_runs: int) -> None:
     if runs >= kernel_min_runs:
         _run_batch_kernel(runs, *batch)
         return
+    spread_over_threads(runs, lambda i: run_steps(*_run_arguments(i, *batch)))
+
+
+def spread_over_threads(runs: int, run_one: Callable[[int], None]) -> None:
+    """``run_one(i)`` for every ``i < runs`` on :data:`BATCH_THREADS` threads.
+
+    ``run_one`` is to spend its time in a compiled kernel that releases the GIL. Each
+    thread takes the next run when it finishes one, so a batch of slow and fast runs keeps
+    every core busy to its end; an error in one run stops the others after their current
+    run and is raised here.
+    """
     following = iter(range(runs))
     handing_out = threading.Lock()
     stop = threading.Event()
@@ -479,7 +490,7 @@ def _run_batch(runs: int, batch: tuple[Any, ...], kernel_min_runs: int) -> None:
                 i = next(following, None)
             if i is None:
                 return
-            run_steps(*_run_arguments(i, *batch))
+            run_one(i)
 
     threads = min(BATCH_THREADS, runs)
     if threads == 1:

@@ -612,6 +612,26 @@ def simulate_stack_to_csv(
     return StackRun(label, run.layout, StackSeries.concatenate(kept), summary, stride, run.rate_hz)
 
 
+def run_duration(stack: Stack, duration: float | None, label: str) -> float:
+    """``duration`` [s], or if None the longest trajectory a task of ``stack`` follows.
+
+    Raises:
+        InvalidInputError: No duration, and no task follows a trajectory.
+    """
+    if duration is not None:
+        return duration
+    durations = [
+        task.trajectory.duration
+        for task in stack.tasks
+        if isinstance(task, FrameTask) and task.trajectory is not None
+    ]
+    if not durations:
+        raise InvalidInputError(
+            f"{label}: expected a duration [s]: no task of the stack follows a trajectory"
+        )
+    return max(durations)
+
+
 class _Run:
     """The loop of :func:`simulate_stack`, checked before its first step, run in chunks."""
 
@@ -634,18 +654,7 @@ class _Run:
         engine = as_choice("engine", engine, ENGINES)
         self.rate_hz = as_positive("rate_hz [Hz]", rate_hz)
         self.q0 = tree.check_configuration(tree.neutral() if q0 is None else q0, "q0")
-        if duration is None:
-            durations = [
-                task.trajectory.duration
-                for task in stack.tasks
-                if isinstance(task, FrameTask) and task.trajectory is not None
-            ]
-            if not durations:
-                raise InvalidInputError(
-                    f"{label}: expected a duration [s]: no task of the stack follows a trajectory"
-                )
-            duration = max(durations)
-        self.time = sample_times(duration, self.rate_hz, 0, label)
+        self.time = sample_times(run_duration(stack, duration, label), self.rate_hz, 0, label)
         self.steps = self.time.shape[0]
         if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, int) or chunk_steps < 1:
             raise InvalidInputError(

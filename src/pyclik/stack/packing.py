@@ -203,6 +203,22 @@ class PackedStack:
         if any(moved):
             self.refresh()
 
+    def task_slots(self, t: int) -> IntArray:
+        """Where task ``t``'s floats, then its feed-forward, are in :attr:`floats`.
+
+        The places :meth:`refresh` writes, for a compiled loop that writes a task's targets
+        itself (:mod:`pyclik.sim.stack_batch`).
+        """
+        task = self.stack.tasks[t]
+        start = self.float_starts[t]
+        feed_forward = int(self.ints[Header.ROW_TERMS]) + self.outputs.rows + self.row_starts[t]
+        return np.concatenate(
+            [
+                np.arange(start, start + task.kernel_floats().shape[0]),
+                np.arange(feed_forward, feed_forward + task.rows),
+            ]
+        ).astype(np.int64)
+
 
 def work_size(stack: Stack) -> int:
     """The length of a step's scratch (:func:`pyclik.stack.kernels.carve_work`)."""
