@@ -17,6 +17,8 @@ The same task is the simulation file ``pyclik/data/dual_arm_box.yaml`` (``pyclik
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -127,6 +129,28 @@ def carry_box(
         float(np.max(run.error(GRIP_TASK, "angle"))),
         float(np.max(run.error(BOX_TASK, "position"))),
         float(np.max(run.error(BOX_TASK, "angle"))),
+    )
+
+
+def compile_step() -> None:
+    """Compile the dual-arm run's kernels into numba's cache: :func:`carry_box`, two periods.
+
+    The kernels are compiled for the types of their arguments, which no setting of the run
+    changes, so a process that runs this leaves nothing to compile for any later
+    :func:`carry_box` (``pyclik reproduce`` runs it beside its other work).
+    """
+    carry_box(duration=2.0 / parameters.RATE_HZ)
+
+
+def start_compiling() -> subprocess.Popen[bytes]:
+    """:func:`compile_step` in a process of its own, started now; wait for it to end.
+
+    numba compiles one kernel at a time per process, holding the GIL, so a second process is
+    what puts a second core to compiling.
+    """
+    command = f"from {__name__} import compile_step; compile_step()"
+    return subprocess.Popen(
+        [sys.executable, "-c", command], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
 
 

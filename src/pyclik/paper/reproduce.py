@@ -8,7 +8,7 @@ from pathlib import Path
 
 from pyclik.paper import parameters
 from pyclik.paper.claims import Claim, check_claims
-from pyclik.paper.dual_arm import DualArmResult, carry_box
+from pyclik.paper.dual_arm import DualArmResult, carry_box, start_compiling
 from pyclik.paper.floor import FLOOR_TIMES, theta1_floor
 from pyclik.paper.report import write_outputs
 from pyclik.paper.runs import (
@@ -107,6 +107,10 @@ def reproduce(
     settings = settings or ExperimentSettings()
     report = progress or (lambda _: None)
     started = time.perf_counter()
+    # On a fresh install the dual-arm run's kernels are half the compiling: another process
+    # compiles them into the cache while this one compiles the sets' (the numbers are this
+    # process's either way; without a writable cache it compiles them again).
+    compiling = start_compiling() if dual_arm else None
     trajectory = parameters.ellipse_trajectory(settings.duration, settings.timing)
     betas = paper_betas(settings)
     specs = [*paper_runs(settings, betas), *hard_runs(settings)]
@@ -133,6 +137,8 @@ def reproduce(
     carried = None
     if dual_arm:
         report("dual-arm: both arms carrying a box")
+        if compiling is not None:
+            compiling.wait()
         carried = carry_box(
             settings.dimensions, settings.duration, settings.timing, settings.rate_hz
         )
