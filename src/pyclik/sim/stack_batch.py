@@ -249,8 +249,7 @@ def _steps(step: Any, run: Any) -> None:
         recorded_references,
         recorded_velocities,
         recorded_errors,
-        recorded_scales,
-        recorded_residuals,
+        recorded_outputs,
     ) = run
     n = ints[Header.JOINTS]
     limits = ints[Header.LIMITS]
@@ -311,8 +310,7 @@ def _steps(step: Any, run: Any) -> None:
             recorded_references[c] = reference
             recorded_velocities[c] = velocity
             recorded_errors[c] = errors
-            recorded_scales[c] = outputs[: recorded_scales.shape[1]]
-            recorded_residuals[c] = outputs[2 * levels + 2 : 3 * levels + 2]
+            recorded_outputs[c] = outputs
         for j in range(n):
             reference[q_offset + j] += velocity[v_offset + j] * dt
         # The plant (run_steps'): q ← q_ref + (q − q_ref)·decay, with q_ref the reference
@@ -371,6 +369,22 @@ def sns_steps(run: Any) -> None:
 def qp_steps(run: Any) -> None:
     """:func:`_steps` with the QP step."""
     _steps(_dispatch.qp_step, run)
+
+
+@dataclass(frozen=True, eq=False)
+class RecordedSteps:
+    """Consecutive samples of a run, as it recorded them.
+
+    Attributes:
+        series: The samples, as :func:`~pyclik.sim.stack_run.simulate_stack` keeps them.
+        outputs: Each step's outputs vector, (K, size), in the layout of
+            :class:`~pyclik.stack.packing.OutputLayout` (the scales, λ², residuals and
+            every task's error e of :attr:`CompiledStack.last
+            <pyclik.stack.compiled.CompiledStack.last>`).
+    """
+
+    series: StackSeries
+    outputs: FloatArray
 
 
 @dataclass(eq=False)
@@ -486,28 +500,22 @@ class StackRunState:
             what = f"the compiled QP step found no optimal solution ({found.name})"
         return f"{self.label}: {tree.name}: {what} at t = {t:g} s, q = {self.q.tolist()}"
 
-    def advance(self, count: int, record: bool) -> StackSeries | None:
-        """Run the next ``count`` samples (fewer at the end); their series if ``record``.
+    def advance(self, count: int, record: bool) -> RecordedSteps | None:
+        """Run the next ``count`` samples (fewer at the end); what they were if ``record``.
 
-        Nothing runs after a failed step: the series then end at the sample before it.
+        Nothing runs after a failed step: the samples then end at the one before it.
         """
         first = self.done
-        count = min(count, self.steps - first)
+        count = max(0, min(count, self.steps - first)) if not self.failed else 0
         tree = self.layout.stack.tree
-        channels, levels = len(self.layout.channels), self.layout.levels
         kept = count if record else 1
-        series = StackSeries(
-            time=chunk_times(first, count, self.rate_hz),
-            positions=np.zeros((kept, tree.n_q)),
-            references=np.zeros((kept, tree.n_q)),
-            velocities=np.zeros((kept, tree.n_v)),
-            errors=np.zeros((kept, channels)),
-            scales=np.zeros((kept, levels if self.layout.has_scales else 0)),
-            residuals=np.zeros((kept, levels)),
-        )
-        if self.failed or count <= 0:
-            return series.rows(slice(0, 0)) if record else None
-        slots, schedule = self._schedule(series.time)
+        time = chunk_times(first, count, self.rate_hz)
+        positions = np.zeros((kept, tree.n_q))
+        references = np.zeros((kept, tree.n_q))
+        velocities = np.zeros((kept, tree.n_v))
+        errors = np.zeros((kept, len(self.layout.channels)))
+        outputs = np.zeros((kept, self.compiled.packed.outputs.size))
+        slots, schedule = self._schedule(time)
         compiled = self.compiled
         packed = compiled.packed
         steps = qp_steps if compiled.solver == SolverKind.QP else sns_steps
@@ -536,19 +544,29 @@ class StackRunState:
                 tenth(self.steps),
                 self.summary,
                 record,
-                series.positions,
-                series.references,
-                series.velocities,
-                series.errors,
-                series.scales,
-                series.residuals,
+                positions,
+                references,
+                velocities,
+                errors,
+                outputs,
             )
         )
         ran = int(self.summary[Total.SAMPLES]) - before
         self.done += ran
         if not record:
             return None
-        return series if ran == count else series.rows(slice(0, ran))
+        layout = self.compiled.packed.outputs
+        levels = layout.levels if self.layout.has_scales else 0
+        series = StackSeries(
+            time=time[:ran],
+            positions=positions[:ran],
+            references=references[:ran],
+            velocities=velocities[:ran],
+            errors=errors[:ran],
+            scales=outputs[:ran, :levels],
+            residuals=outputs[:ran, layout.residuals],
+        )
+        return RecordedSteps(series, outputs[:ran])
 
     def _schedule(self, times: FloatArray) -> tuple[IntArray, FloatArray]:
         """The targets of the tasks that follow a trajectory at ``times``: slots, (K, slots).
@@ -626,11 +644,11 @@ class StackBatchResult:
 
     Attributes:
         states: Each run's final state and accumulators.
-        series: Each run's samples, with ``record``; else None.
+        recorded: Each run's samples, with ``record``; else None.
     """
 
     states: tuple[StackRunState, ...]
-    series: tuple[StackSeries, ...] | None
+    recorded: tuple[RecordedSteps, ...] | None
 
     @property
     def runs(self) -> int:
@@ -659,14 +677,22 @@ class StackBatchResult:
         Raises:
             InvalidInputError: The batch was run without ``record=True``.
         """
-        if self.series is None:
+        state = self.states[i]
+        return StackRun(
+            state.label, state.layout, self.steps(i).series, state.stack_summary(), 1, state.rate_hz
+        )
+
+    def steps(self, i: int) -> RecordedSteps:
+        """Run ``i``'s samples and each step's outputs.
+
+        Raises:
+            InvalidInputError: The batch was run without ``record=True``.
+        """
+        if self.recorded is None:
             raise InvalidInputError(
                 "simulate_stack_batch: the series were not kept; run it with record=True"
             )
-        state = self.states[i]
-        return StackRun(
-            state.label, state.layout, self.series[i], state.stack_summary(), 1, state.rate_hz
-        )
+        return self.recorded[i]
 
 
 def _per_run(name: str, value: object, count: int) -> list[Any]:
@@ -687,7 +713,7 @@ def simulate_stack_batch(
     solver: str | Sequence[str] = SolverKind.SNS,
     plants: Plant | Sequence[Plant] | None = None,
     rate_hz: float | Sequence[float] = DEFAULT_RATE_HZ,
-    duration: float | None = None,
+    duration: float | Sequence[float] | None = None,
     record: bool = False,
     labels: Sequence[str] | None = None,
     progress: Callable[[int], None] | None = None,
@@ -703,7 +729,8 @@ def simulate_stack_batch(
             :class:`~pyclik.sim.plants.FirstOrderServoPlant`, either behind a
             :class:`~pyclik.sim.plants.DelayedPlant` or not; one for all or one per run.
         rate_hz: Control rate [Hz], one for all runs or one per run.
-        duration: Simulated time [s], default each stack's longest trajectory.
+        duration: Simulated time [s], one for all runs or one per run; default each
+            stack's longest trajectory.
         record: Keep every run's samples, for :meth:`StackBatchResult.run`.
         labels: Each run's name, default ``run0, run1, …``.
         progress: Called with the number of runs done after each one (from a worker
@@ -724,29 +751,30 @@ def simulate_stack_batch(
     if len(names) != count:
         raise InvalidInputError(f"labels: expected one per run ({count}), got {len(names)}")
     states = tuple(
-        StackRunState.prepare(stack, start, kind, plant, rate, duration, label, f"q0[{i}]")
-        for i, (stack, start, kind, plant, rate, label) in enumerate(
+        StackRunState.prepare(stack, start, kind, plant, rate, length, label, f"q0[{i}]")
+        for i, (stack, start, kind, plant, rate, length, label) in enumerate(
             zip(
                 stacks,
                 starts,
                 _per_run("solver", solver, count),
                 _per_run("plants", IdealPlant() if plants is None else plants, count),
                 _per_run("rate_hz", rate_hz, count),
+                _per_run("duration", duration, count),
                 names,
                 strict=True,
             )
         )
     )
-    series: list[StackSeries | None] = [None] * count
+    recorded: list[RecordedSteps | None] = [None] * count
     finished = itertools.count(1)
 
     def run_one(i: int) -> None:
         state = states[i]
-        series[i] = state.advance(state.steps, record)
+        recorded[i] = state.advance(state.steps, record)
         done = next(finished)
         if progress is not None:
             progress(done)
 
     spread_over_threads(count, run_one)
-    kept = tuple(part for part in series if part is not None) if record else None
+    kept = tuple(part for part in recorded if part is not None) if record else None
     return StackBatchResult(states, kept)
