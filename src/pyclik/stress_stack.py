@@ -16,8 +16,9 @@ draws
 - a period dt in :data:`pyclik.stress.DT_RANGE`, a start inside the limits or (a quarter of
   the runs) outside some of them, and the solver: SNS or the QP;
 
-and runs :data:`STEPS` steps of :meth:`pyclik.stack.compiled.CompiledStack.step` on the
-ideal plant (the integrated reference ``q_k+1 = q_k + v_k dt`` is what is commanded). Each
+and runs :data:`STEPS` steps of the compiled stack step on the ideal plant (the integrated
+reference ``q_k+1 = q_k + v_k dt`` is what is commanded), :data:`GROUP_RUNS` runs at a time
+through :func:`pyclik.sim.stack_batch.simulate_stack_batch`, which records each step. Each
 run is checked for what :mod:`pyclik.stress` checks, on the commanded reference:
 
 - **position**: from a start inside, no sample past a limit by more than
@@ -60,15 +61,15 @@ from pathlib import Path
 import numpy as np
 
 from pyclik._benchmark_page import add_page_arguments, open_section
-from pyclik.errors import InvalidInputError, NumericalError
+from pyclik.errors import InvalidInputError
 from pyclik.limits import JointBox
 from pyclik.paper.humanoid import humanoid_tree
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
+from pyclik.sim.stack_batch import RecordedSteps, StackRunState, simulate_stack_batch
 from pyclik.sim.verdict import tenth
 from pyclik.stack import Stack
-from pyclik.stack.compiled import CompiledStack
 from pyclik.stress import (
     DT_RANGE,
     GAIN_DT_RANGE,
@@ -98,6 +99,9 @@ MAX_LEVELS = 3
 
 MAX_TASKS_PER_LEVEL = 3
 """Most tasks drawn for one level."""
+
+GROUP_RUNS = 1000
+"""Runs drawn and run together (one batch): their recorded steps are a few MB."""
 
 PANDA_FINGERS = ("panda_leftfinger", "panda_rightfinger")
 """The Panda's finger links: one finger mimics the other, which a tree refuses."""
@@ -212,9 +216,9 @@ def _moving_frames(tree: KinematicTree) -> list[str]:
 
 
 def random_task(
-    rng: np.random.Generator, tree: KinematicTree, target_at: Configuration, dt: float
+    rng: np.random.Generator, tree: KinematicTree, target_at: Configuration, dt: float, name: str
 ) -> Task:
-    """One task of a random kind, its target taken at ``target_at``, its gain and weight."""
+    """One task of a random kind, ``name``, its target taken at ``target_at``; gain, weight."""
     gain = float(log_uniform(rng, GAIN_DT_RANGE, 1)[0]) / dt
     weight = float(log_uniform(rng, (0.1, 10.0), 1)[0])
     frames = _moving_frames(tree)
@@ -222,7 +226,9 @@ def random_task(
     rows = ("pose", "position", "orientation")[int(rng.integers(3))]
     if kind < 0.45:
         frame = frames[int(rng.integers(len(frames)))]
-        return FrameTask(frame, target_at.frame_pose(frame), rows=rows, gain=gain, weight=weight)
+        return FrameTask(
+            frame, target_at.frame_pose(frame), rows=rows, gain=gain, weight=weight, name=name
+        )
     if kind < 0.65:
         while True:
             a, b = rng.choice(len(frames), size=2, replace=False)
@@ -231,14 +237,16 @@ def random_task(
                 break
         relative = target_at.relative_pose(frames[a], frames[b])
         return RelativeFrameTask(
-            frames[a], frames[b], relative, rows=rows, gain=gain, weight=weight
+            frames[a], frames[b], relative, rows=rows, gain=gain, weight=weight, name=name
         )
     q = target_at.joint_positions
     if kind < 0.85:
         count = int(rng.integers(1, tree.joint_count + 1))
         joints = sorted(rng.choice(tree.joint_count, size=count, replace=False))
-        return JointTask([tree.joint_names[j] for j in joints], q[joints], gain=gain, weight=weight)
-    return PostureTask(tree, q, gain=gain, weight=weight)
+        return JointTask(
+            [tree.joint_names[j] for j in joints], q[joints], gain=gain, weight=weight, name=name
+        )
+    return PostureTask(tree, q, gain=gain, weight=weight, name=name)
 
 
 def random_stack(rng: np.random.Generator, tree: KinematicTree, dt: float, solver: str) -> Stack:
@@ -263,7 +271,9 @@ def random_stack(rng: np.random.Generator, tree: KinematicTree, dt: float, solve
                 q = rng.uniform(low, high)
             else:
                 q = rng.uniform(-math.pi, math.pi, low.size)
-            task = random_task(rng, tree, Configuration(tree, q), dt)
+            # Named apart: a run's columns are told apart by name (two may share a frame).
+            name = f"level {len(levels)} task {len(level)}"
+            task = random_task(rng, tree, Configuration(tree, q), dt, name)
             moved = columns | {int(c) for c in task.columns(tree)}
             if sum(t.rows for t in level) + task.rows <= len(moved):
                 level.append(task)
@@ -311,63 +321,113 @@ def _row_groups(task: Task) -> list[tuple[slice, float]]:
     return [(slice(0, 3), tolerance)]
 
 
+@dataclass(frozen=True)
+class StackDraw:
+    """One run of the suite as drawn: its stack, solver, start and period.
+
+    Attributes:
+        stack: The tasks and limits, on the tree with the run's limits.
+        solver: ``"sns"`` or ``"qp"``.
+        start: The start q (n,).
+        dt: The control period [s].
+    """
+
+    stack: Stack
+    solver: str
+    start: FloatArray
+    dt: float
+
+
+def simulate_stacks(draws: Sequence[StackDraw], steps: int) -> list[RunOutcome]:
+    """``steps`` compiled steps of each run on the ideal plant, checked (module docstring).
+
+    The runs go through :func:`~pyclik.sim.stack_batch.simulate_stack_batch`, whole in
+    compiled loops over the cores, each recording its steps; the checks read them.
+    """
+    batch = simulate_stack_batch(
+        [draw.stack for draw in draws],
+        [draw.start for draw in draws],
+        solver=[draw.solver for draw in draws],
+        rate_hz=[1.0 / draw.dt for draw in draws],
+        duration=[(steps - 1) * draw.dt for draw in draws],
+        record=True,
+    )
+    return [
+        check_run(draw.stack, batch.states[i], batch.steps(i), steps)
+        for i, draw in enumerate(draws)
+    ]
+
+
 def simulate_stack(
     stack: Stack, solver: str, start: FloatArray, dt: float, steps: int
 ) -> RunOutcome:
-    """``steps`` compiled steps from ``start`` on the ideal plant, checked (module docstring)."""
+    """One run of :func:`simulate_stacks`."""
+    return simulate_stacks([StackDraw(stack, solver, start, dt)], steps)[0]
+
+
+def check_run(
+    stack: Stack, state: StackRunState, recorded: RecordedSteps, steps: int
+) -> RunOutcome:
+    """The properties of the module docstring, of a run of ``steps`` steps as it ran."""
     tree = stack.tree
     lower, upper, speeds = tree.lower, tree.upper, tree.velocity_limits
     boxes = [limit for limit in stack.limits if isinstance(limit, JointBox)]
     accelerations = boxes[0].accelerations(tree) if boxes else np.full(tree.joint_count, np.inf)
+    dt = 1.0 / state.rate_hz
     outcome = RunOutcome()
-    compiled = CompiledStack(stack, solver=solver)
-    window_start = steps - math.ceil(REPORT_WINDOW * steps)
-    tail = steps - max(2, tenth(steps))
+    # q at every sample the steps reached: the recorded ones, then the state after the last.
+    q = np.vstack([recorded.series.positions, state.q])
+    velocities = recorded.series.velocities
+    ran = velocities.shape[0]
+    excess = np.maximum(np.maximum(lower - q, q - upper), 0.0)
+    outcome.outside = bool(np.any(excess[0] > 0.0))
+    inside = ~np.any(excess[:ran] > TOLERANCE, axis=1)
+    was_inside = np.concatenate([[not outcome.outside], inside])[:ran]
+    outcome.velocity = bool(np.any(np.abs(velocities) > speeds + TOLERANCE))
+    jumps = np.abs(np.diff(velocities, axis=0, prepend=np.zeros((1, tree.n_v)))) / dt
+    checked = was_inside & inside
+    outcome.acceleration = bool(np.any(jumps[checked] > accelerations + TOLERANCE))
+    grown, before = excess[1:], excess[:-1]
+    outcome.position = bool(
+        (not outcome.outside and np.any(grown > TOLERANCE)) or np.any(grown > before + TOLERANCE)
+    )
+    failure = state.failure()
+    if failure is not None:
+        outcome.non_finite = True
+        outcome.message = failure
+        return outcome
+    layout = state.compiled.packed.outputs
     levels = [len(level) for level in stack.levels]
     tasks = stack.tasks
+    starts = state.compiled.packed.row_starts
+
+    def task_errors(k: int) -> tuple[FloatArray, ...]:
+        errors = recorded.outputs[k, layout.errors]
+        return tuple(
+            errors[first : first + task.rows] for task, first in zip(tasks, starts, strict=True)
+        )
+
+    window_start = steps - math.ceil(REPORT_WINDOW * steps)
+    tail = steps - max(2, tenth(steps))
     task_level = np.repeat(np.arange(len(levels)), levels)
     reported = np.zeros(len(levels), dtype=bool)
     late_max = np.zeros(len(tasks))
-    final: tuple[FloatArray, ...] = ()
-    q = start.copy()
-    excess = np.maximum(np.maximum(lower - q, q - upper), 0.0)
-    outcome.outside = bool(np.any(excess > 0.0))
-    was_inside = not outcome.outside
-    previous = np.zeros(tree.n_v)
-    for k in range(steps):
-        try:
-            velocity = compiled.step(q, dt, previous)
-        except NumericalError as exc:
-            outcome.non_finite = True
-            outcome.message = str(exc)
-            return outcome
-        inside = not np.any(excess > TOLERANCE)
-        if np.any(np.abs(velocity) > speeds + TOLERANCE):
-            outcome.velocity = True
-        if was_inside and inside:
-            jump = np.abs(velocity - previous) / dt
-            if np.any(jump > accelerations + TOLERANCE):
-                outcome.acceleration = True
-        q = q + velocity * dt
-        grown = np.maximum(np.maximum(lower - q, q - upper), 0.0)
-        if (not outcome.outside and np.any(grown > TOLERANCE)) or np.any(
-            grown > excess + TOLERANCE
-        ):
-            outcome.position = True
-        excess, was_inside, previous = grown, inside, velocity
-        if k >= tail or k >= window_start:
-            last = compiled.last
-            if k >= tail:
-                norms = np.array([np.linalg.norm(e) for e in last.task_errors])
-                late_max = np.maximum(late_max, norms)
-                final = last.task_errors
-            if k >= window_start:
-                outcome.scaled |= any(s < 1.0 for s in last.level_scales)
-                by_scale = _reported_by_scale(len(levels), last.level_scales, last.level_damping_sq)
-                by_residual = _unmet(stack, last.task_errors, last.level_residuals)
-                outcome.reported_by_scale |= bool(np.any(by_scale))
-                outcome.reported_by_residual |= bool(np.any(by_residual & ~by_scale))
-                reported |= by_scale | by_residual
+    for k in range(min(tail, window_start), steps):
+        errors = task_errors(k)
+        if k >= tail:
+            late_max = np.maximum(late_max, [np.linalg.norm(e) for e in errors])
+        if k >= window_start:
+            outputs = recorded.outputs[k]
+            scales = tuple(outputs[: layout.levels]) if state.layout.has_scales else ()
+            damping = tuple(outputs[layout.damping][: layout.levels]) if scales else ()
+            residuals = tuple(outputs[layout.residuals])
+            outcome.scaled |= any(s < 1.0 for s in scales)
+            by_scale = _reported_by_scale(len(levels), scales, damping)
+            by_residual = _unmet(stack, errors, residuals)
+            outcome.reported_by_scale |= bool(np.any(by_scale))
+            outcome.reported_by_residual |= bool(np.any(by_residual & ~by_scale))
+            reported |= by_scale | by_residual
+    final = task_errors(steps - 1)
     window = steps - tail
     met = np.ones(len(levels), dtype=bool)
     settling = np.ones(len(levels), dtype=bool)
@@ -557,17 +617,18 @@ def stack_stress_suite(
         runs: Number of runs.
         seed: Seed of the random draws.
         steps: Control steps per run.
-        progress: Called with a line of text every 1,000 runs.
+        progress: Called with a line of text every :data:`GROUP_RUNS` runs.
     """
     started = time.perf_counter()
     trees, left_out = stress_trees()
     report = StackStressReport(left_out=left_out)
-    for run in range(runs):
-        if progress is not None and run % 1000 == 0:
-            progress(f"run {run:,}/{runs:,}")
-        stack, solver, start, dt = draw_run(trees, seed, run)
-        outcome = simulate_stack(stack, solver, start, dt, steps)
-        report.add(outcome, f"{stack.tree.name} {solver}", steps, run)
+    for first in range(0, runs, GROUP_RUNS):
+        if progress is not None:
+            progress(f"run {first:,}/{runs:,}")
+        numbers = range(first, min(first + GROUP_RUNS, runs))
+        draws = [StackDraw(*draw_run(trees, seed, run)) for run in numbers]
+        for run, draw, outcome in zip(numbers, draws, simulate_stacks(draws, steps), strict=True):
+            report.add(outcome, f"{draw.stack.tree.name} {draw.solver}", steps, run)
     report.wall_time = time.perf_counter() - started
     return report
 
