@@ -1,5 +1,7 @@
 """simulate_stack_batch: many stack runs in one compiled loop, each as simulate_stack runs it."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,7 @@ from pyclik.paper import GAINS_KP2, ellipse_trajectory
 from pyclik.robot.tree import KinematicTree
 from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, IdealPlant, Plant
 from pyclik.sim.stack_batch import simulate_stack_batch
-from pyclik.sim.stack_run import simulate_stack
+from pyclik.sim.stack_run import simulate_stack, simulate_stack_to_csv
 from pyclik.sim.verdict import Verdict
 from pyclik.stack import Stack
 from pyclik.tasks import FrameTask, PostureTask, RelativeFrameTask
@@ -155,3 +157,19 @@ def test_bad_batches_are_refused_with_one_line() -> None:
         simulate_stack_batch([carry(tree), carry(tree)], [np.zeros(14), np.zeros(3)], duration=1.0)
     with pytest.raises(InvalidInputError, match="expected a duration"):
         simulate_stack_batch([Stack(tree, [[PostureTask(tree, gain=1.0)]])])
+
+
+def test_the_streamed_run_goes_through_the_loop_and_names_when_a_step_fails(
+    tmp_path: Path,
+) -> None:
+    tree = limited_tree()
+    rows = np.zeros((1, 14))
+    rows[0, 1] = 1.0
+    impossible = Stack(
+        tree,
+        [[PostureTask(tree, gain=1.0)]],
+        limits=[JointBox(), LinearLimit(rows, [-2.0], name="too fast")],
+    )
+    path = tmp_path / "run.csv"
+    with pytest.raises(NumericalError, match=r"no optimal solution \(\w+\) at t = 0 s"):
+        simulate_stack_to_csv(impossible, path, solver="qp", engine="compiled", duration=0.2)

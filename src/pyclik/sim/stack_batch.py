@@ -371,6 +371,28 @@ def qp_steps(run: Any) -> None:
     _steps(_dispatch.qp_step, run)
 
 
+def unsupported(stack: Stack, plant: Plant) -> str | None:
+    """Why the loop cannot run ``stack`` (its tree, its tasks) on ``plant``, or None."""
+    try:
+        plant_model(plant, 1.0, 0)
+    except InvalidInputError as exc:
+        return f"the plant: {exc}"
+    tree = stack.tree
+    if tree.floating_base:
+        return f"the tree {tree.name!r} has a floating base, which the loop does not integrate"
+    kinds = {task.kind for task in stack.tasks}
+    if dispatch_module(kinds) is not _dispatch:
+        outside = sorted(kinds - set(_dispatch.KINDS))
+        return f"the task kinds {outside} are registered outside pyclik and have no loop"
+    for task in stack.tasks:
+        if type(task).update not in (Task.update, FrameTask.update):
+            return (
+                f"task {task.name!r} moves with time by its own update(), which the loop "
+                "does not sample"
+            )
+    return None
+
+
 @dataclass(frozen=True, eq=False)
 class RecordedSteps:
     """Consecutive samples of a run, as it recorded them.
@@ -437,30 +459,14 @@ class StackRunState:
 
         Raises:
             InvalidInputError: What :func:`~pyclik.sim.stack_run.simulate_stack` refuses of
-                a compiled run; a floating base, a task kind registered outside pyclik, a
-                task that moves with time other than by a frame task's trajectory, a plant
-                :func:`~pyclik.sim.batch.plant_model` does not model.
+                a compiled run; what :func:`unsupported` names.
         """
         tree = stack.tree
         solver = as_choice(f"{label}: solver", solver, COMPILED_SOLVERS)
         rate_hz = as_positive(f"{label}: rate_hz [Hz]", rate_hz)
-        if tree.floating_base:
-            raise InvalidInputError(
-                f"{label}: the tree {tree.name!r} has a floating base, which the batch does "
-                "not integrate; run it with simulate_stack"
-            )
-        if dispatch_module({task.kind for task in stack.tasks}) is not _dispatch:
-            kinds = sorted({task.kind for task in stack.tasks} - set(_dispatch.KINDS))
-            raise InvalidInputError(
-                f"{label}: the task kinds {kinds} are registered outside pyclik and have no "
-                "batch kernel; run the stack with simulate_stack"
-            )
-        for task in stack.tasks:
-            if type(task).update not in (Task.update, FrameTask.update):
-                raise InvalidInputError(
-                    f"{label}: task {task.name!r} moves with time by its own update(), which "
-                    "the batch does not sample; run the stack with simulate_stack"
-                )
+        reason = unsupported(stack, plant)
+        if reason is not None:
+            raise InvalidInputError(f"{label}: {reason}; run it with simulate_stack")
         q_start = tree.check_configuration(tree.neutral() if q0 is None else q0, q0_name)
         time = sample_times(run_duration(stack, duration, label), rate_hz, 0, label)
         dt = 1.0 / rate_hz

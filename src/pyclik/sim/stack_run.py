@@ -601,7 +601,7 @@ def simulate_stack_to_csv(
     with path.open("wb") as handle:
         write_csv_header(handle, run.layout.csv_header())
         first = 0
-        for part, part_summary in run.chunks():
+        for part, part_summary in run.compiled_chunks():
             write_csv_rows(handle, part.csv_rows())
             summary = part_summary if summary is None else summary.merge(part_summary)
             kept.append(part.rows(slice((-first) % stride, None, stride)))
@@ -654,7 +654,8 @@ class _Run:
         engine = as_choice("engine", engine, ENGINES)
         self.rate_hz = as_positive("rate_hz [Hz]", rate_hz)
         self.q0 = tree.check_configuration(tree.neutral() if q0 is None else q0, "q0")
-        self.time = sample_times(run_duration(stack, duration, label), self.rate_hz, 0, label)
+        self.duration = run_duration(stack, duration, label)
+        self.time = sample_times(self.duration, self.rate_hz, 0, label)
         self.steps = self.time.shape[0]
         if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, int) or chunk_steps < 1:
             raise InvalidInputError(
@@ -704,6 +705,30 @@ class _Run:
                 q = reference.copy()
                 q[q_offset:] = self.plant.step(reference[q_offset:], dt)
             yield series, StackSummary.of(self.layout, series, first, self.steps)
+
+    def compiled_chunks(self) -> Iterator[tuple[StackSeries, StackSummary]]:
+        """:meth:`chunks`, each chunk whole in :mod:`pyclik.sim.stack_batch`'s compiled loop.
+
+        The same numbers bit for bit, without Python per step (several times faster); where
+        the loop does not run the stack or the plant (the numpy engine, a floating base, a
+        plant it does not model), :meth:`chunks`.
+        """
+        # Imported here: stack_batch builds on this module's layout and summaries.
+        from pyclik.sim.stack_batch import StackRunState, unsupported
+
+        if self.compiled is None or unsupported(self.stack, self.plant) is not None:
+            yield from self.chunks()
+            return
+        state = StackRunState.prepare(
+            self.stack, self.q0, self.solver, self.plant, self.rate_hz, self.duration, self.label
+        )
+        while state.done < state.steps:
+            first = state.done
+            recorded = state.advance(self.chunk_steps, record=True)
+            if state.failed:
+                raise NumericalError(state.failure())
+            assert recorded is not None  # record=True
+            yield recorded.series, StackSummary.of(self.layout, recorded.series, first, self.steps)
 
     def _step(
         self,
