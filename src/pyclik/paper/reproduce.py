@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import subprocess
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+from numba.core import event
+
+from pyclik.control.compiled_sns import sns_kernel
 from pyclik.paper import parameters
 from pyclik.paper.claims import Claim, check_claims
 from pyclik.paper.dual_arm import DualArmResult, carry_box, start_compiling
@@ -107,15 +113,13 @@ def reproduce(
     settings = settings or ExperimentSettings()
     report = progress or (lambda _: None)
     started = time.perf_counter()
-    # On a fresh install the dual-arm run's kernels are half the compiling: another process
-    # compiles them into the cache while this one compiles the sets' (the numbers are this
-    # process's either way; without a writable cache it compiles them again).
-    compiling = start_compiling() if dual_arm else None
     trajectory = parameters.ellipse_trajectory(settings.duration, settings.timing)
     betas = paper_betas(settings)
     specs = [*paper_runs(settings, betas), *hard_runs(settings)]
     report(f"Set 1 and Set 2, soft and hard limits: {len(specs)} runs")
-    runs = simulate_specs(specs, trajectory, settings.rate_hz)
+    dual_arm_kernels = _CompileBeside(sns_kernel)
+    with event.install_listener("numba:compile", dual_arm_kernels) if dual_arm else nullcontext():
+        runs = simulate_specs(specs, trajectory, settings.rate_hz)
     claims = check_claims(runs)
     rows = claim3_sweep(settings, betas["joint_limits"], progress) if sweep else []
     tuned = None
@@ -137,8 +141,7 @@ def reproduce(
     carried = None
     if dual_arm:
         report("dual-arm: both arms carrying a box")
-        if compiling is not None:
-            compiling.wait()
+        dual_arm_kernels.wait()
         carried = carry_box(
             settings.dimensions, settings.duration, settings.timing, settings.rate_hz
         )
@@ -151,6 +154,37 @@ def reproduce(
         report(f"animation: {ANIMATION_FILE}")
         write_set2_animation(result, out_dir / ANIMATION_FILE)
     return result
+
+
+class _CompileBeside(event.Listener):
+    """Starts :func:`~pyclik.paper.dual_arm.start_compiling` once ``shared`` is compiled.
+
+    On a fresh install the sets compile their kernels (about 40 s of one core), then the
+    dual-arm run its own (10 s more, one core again: numba compiles one kernel at a time per
+    process). The two share SNS's kernels (``shared`` and its callees); once this process
+    has compiled them into the cache, a second process compiles the dual-arm run's other
+    kernels on the other core while this one goes on with the sets', and :meth:`wait`
+    waits for it before the run, which then loads them. No kernel is compiled twice, and
+    the numbers are this process's; where the sets' kernels come from the cache, nothing
+    starts and the run loads or compiles its own.
+    """
+
+    def __init__(self, shared: Any) -> None:
+        self.shared = shared
+        self.process: subprocess.Popen[bytes] | None = None
+
+    def on_start(self, ev: event.Event) -> None:
+        """Nothing: a kernel is in the cache once its compiling ends."""
+
+    def on_end(self, ev: event.Event) -> None:
+        """Start the second process when ``shared`` is compiled (from a batch's thread)."""
+        if ev.data["dispatcher"] is self.shared and self.process is None:
+            self.process = start_compiling()
+
+    def wait(self) -> None:
+        """Wait for the second process, if it started."""
+        if self.process is not None:
+            self.process.wait()
 
 
 ANIMATION_FILE = "set2_soft_vs_hard.gif"
