@@ -20,16 +20,15 @@ series are kept only when asked for (``record=True``). A run whose step fails (a
 Runs may differ in everything: stack, tree, solver, start, plant, rate, duration. Each has
 its own buffers, and the runs are spread over the cores
 (:func:`~pyclik.sim.batch.spread_over_threads`), so a run's result does not depend on the
-batch it is in, and it is :func:`simulate_stack`'s to rounding (the tests hold them to
-1e-10). A tree with a floating base and a task kind registered outside pyclik (whose
+batch it is in, and it is :func:`simulate_stack`'s (bit for bit in practice; the tests
+hold them to 1e-10). A tree with a floating base and a task kind registered outside pyclik (whose
 dispatch module is generated at run time) are run by :func:`simulate_stack` only.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any
@@ -722,7 +721,6 @@ def simulate_stack_batch(
     duration: float | Sequence[float] | None = None,
     record: bool = False,
     labels: Sequence[str] | None = None,
-    progress: Callable[[int], None] | None = None,
 ) -> StackBatchResult:
     """Run every stack of ``stacks`` on its tree, as :func:`simulate_stack` runs one.
 
@@ -739,8 +737,6 @@ def simulate_stack_batch(
             stack's longest trajectory.
         record: Keep every run's samples, for :meth:`StackBatchResult.run`.
         labels: Each run's name, default ``run0, run1, …``.
-        progress: Called with the number of runs done after each one (from a worker
-            thread).
 
     Raises:
         InvalidInputError: No stacks, sequences of the wrong length, or what
@@ -772,14 +768,9 @@ def simulate_stack_batch(
         )
     )
     recorded: list[RecordedSteps | None] = [None] * count
-    finished = itertools.count(1)
 
     def run_one(i: int) -> None:
-        state = states[i]
-        recorded[i] = state.advance(state.steps, record)
-        done = next(finished)
-        if progress is not None:
-            progress(done)
+        recorded[i] = states[i].advance(states[i].steps, record)
 
     spread_over_threads(count, run_one)
     kept = tuple(part for part in recorded if part is not None) if record else None
