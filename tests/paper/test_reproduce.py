@@ -265,3 +265,25 @@ def test_theta1_floor_shows_the_pose_needs_theta1_past_its_limit_in_mid_path(
     # Early on the pose leaves room below the limit; at t = 6 s it does not.
     assert floor[4.0] < paper.THETA1_LIMITS[1]
     assert paper.THETA1_LIMITS[1] < floor[6.0] < run_theta
+
+
+def test_the_dual_arm_compile_starts_once_the_shared_kernel_is_compiled() -> None:
+    import numba
+    from numba.core import event
+
+    from pyclik.paper.reproduce import _CompileBeside
+
+    # Fresh kernels, never cached: their compiling fires numba's event here.
+    shared = numba.njit(lambda x: x + 1.0)
+    other = numba.njit(lambda x: x * 2.0)
+    beside = _CompileBeside(shared)
+    with event.install_listener("numba:compile", beside):
+        other(1.0)
+        assert beside.process is None  # another kernel starts nothing
+        shared(1.0)
+        started = beside.process
+        assert started is not None
+        shared(1)  # a second compile of it starts no second process
+        assert beside.process is started
+    beside.wait()
+    assert started.returncode == 0  # it compiled (or loaded) the dual-arm run's kernels
