@@ -143,7 +143,7 @@ def compile_step() -> None:
 
 
 def start_compiling() -> subprocess.Popen[bytes]:
-    """:func:`compile_step` in a process of its own, started now; wait for it to end.
+    """:func:`compile_step` in a process of its own, started now (the caller waits for it).
 
     numba compiles one kernel at a time per process, holding the GIL, so a second process is
     what puts a second core to compiling.

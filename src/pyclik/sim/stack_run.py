@@ -13,7 +13,8 @@ has no servo and follows its reference.
 The run is kept as each task's error norms (:class:`ErrorChannel`: a frame task's position
 [m] and angle [rad] apart), each level's scale (SNS) and residual, and the joints.
 :func:`simulate_stack_to_csv` runs the same loop in chunks and writes the CSV as it goes,
-so that memory is bounded by the chunk, whatever the run's length.
+so that memory is bounded by the chunk, whatever the run's length; each chunk goes whole
+through the compiled loop of :mod:`pyclik.sim.stack_batch` where that runs the stack.
 
 The verdict (:meth:`StackSummary.verdict`) follows :mod:`pyclik.sim.verdict`'s rules on
 every judged task: **diverged** if a joint speed passed its divergence speed or a judged
@@ -709,9 +710,9 @@ class _Run:
     def compiled_chunks(self) -> Iterator[tuple[StackSeries, StackSummary]]:
         """:meth:`chunks`, each chunk whole in :mod:`pyclik.sim.stack_batch`'s compiled loop.
 
-        The same numbers bit for bit, without Python per step (several times faster); where
-        the loop does not run the stack or the plant (the numpy engine, a floating base, a
-        plant it does not model), :meth:`chunks`.
+        The same numbers bit for bit, without Python per step (several times faster); with
+        the numpy engine, or where the loop does not run the stack or its plant
+        (:func:`~pyclik.sim.stack_batch.unsupported`), :meth:`chunks`.
         """
         # Imported here: stack_batch builds on this module's layout and summaries.
         from pyclik.sim.stack_batch import StackRunState, unsupported
