@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import subprocess
 import time
-from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -118,7 +118,8 @@ def reproduce(
     specs = [*paper_runs(settings, betas), *hard_runs(settings)]
     report(f"Set 1 and Set 2, soft and hard limits: {len(specs)} runs")
     dual_arm_kernels = _CompileBeside(sns_kernel)
-    with event.install_listener("numba:compile", dual_arm_kernels) if dual_arm else nullcontext():
+    listening = event.install_listener("numba:compile", dual_arm_kernels)
+    with listening if dual_arm else contextlib.nullcontext():
         runs = simulate_specs(specs, trajectory, settings.rate_hz)
     claims = check_claims(runs)
     rows = claim3_sweep(settings, betas["joint_limits"], progress) if sweep else []
@@ -179,7 +180,9 @@ class _CompileBeside(event.Listener):
     def on_end(self, ev: event.Event) -> None:
         """Start the second process when ``shared`` is compiled (from a batch's thread)."""
         if ev.data["dispatcher"] is self.shared and self.process is None:
-            self.process = start_compiling()
+            # No second process (no interpreter to start): this one compiles them later.
+            with contextlib.suppress(OSError):
+                self.process = start_compiling()
 
     def wait(self) -> None:
         """Wait for the second process, if it started."""
