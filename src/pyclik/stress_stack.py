@@ -391,7 +391,7 @@ def check_run(
     outcome.position = bool(
         (not outcome.outside and np.any(grown > TOLERANCE)) or np.any(grown > before + TOLERANCE)
     )
-    failure = state.failure()
+    failure = state.failed_step()
     if failure is not None:
         outcome.non_finite = True
         outcome.message = failure

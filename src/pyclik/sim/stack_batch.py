@@ -492,7 +492,12 @@ class StackRunState:
         return bool(self.summary[Total.STATUS] != Status.RAN)
 
     def failure(self) -> str | None:
-        """Why the run ended early, one line; None if it did not."""
+        """Why the run ended early, one line naming the run; None if it did not."""
+        reason = self.failed_step()
+        return None if reason is None else f"{self.label}: {reason}"
+
+    def failed_step(self) -> str | None:
+        """What stopped the run, its tree, time and q (:meth:`failure` without the label)."""
         status = Status(int(self.summary[Total.STATUS]))
         if status is Status.RAN:
             return None
@@ -503,7 +508,7 @@ class StackRunState:
         else:
             found = QpStatus(int(self.compiled._qp_ints[QpInt.STATUS]))
             what = f"the compiled QP step found no optimal solution ({found.name})"
-        return f"{self.label}: {tree.name}: {what} at t = {t:g} s, q = {self.q.tolist()}"
+        return f"{tree.name}: {what} at t = {t:g} s, q = {self.q.tolist()}"
 
     def advance(self, count: int, record: bool) -> RecordedSteps | None:
         """Run the next ``count`` samples (fewer at the end); what they were if ``record``.
