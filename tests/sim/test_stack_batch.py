@@ -107,6 +107,18 @@ def test_a_run_does_not_depend_on_the_batch_it_is_in() -> None:
             alone.run(0).series.positions, together.run(i).series.positions
         )
         assert alone.summary(0) == together.summary(i)
+    # One stack for two runs: each packs its own buffers.
+    shared = carry(tree, SETUPS[2][1])
+    twice = simulate_stack_batch(
+        [shared, shared], [starts[2], starts[1]], solver="qp", duration=1.0, record=True
+    )
+    for run, i in ((0, 2), (1, 1)):
+        alone = simulate_stack_batch(
+            [carry(tree, SETUPS[2][1])], [starts[i]], solver="qp", duration=1.0, record=True
+        )
+        np.testing.assert_array_equal(
+            twice.run(run).series.positions, alone.run(0).series.positions
+        )
 
 
 def test_without_recording_the_summary_and_verdict_are_kept() -> None:

@@ -730,8 +730,8 @@ def simulate_stack_batch(
     """Run every stack of ``stacks`` on its tree, as :func:`simulate_stack` runs one.
 
     Args:
-        stacks: One stack per run (their trees may differ). A stack is changed by its run
-            (its QP's active set), so give each run its own.
+        stacks: One stack per run (their trees may differ); one stack may serve several
+            runs, each of which packs its own buffers.
         q0: Each run's start (n_q,), default each tree's neutral configuration.
         solver: ``"sns"`` or ``"qp"``, one for all runs or one per run.
         plants: :class:`~pyclik.sim.plants.IdealPlant` (default) or
