@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import contextlib
+import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+from numba.core import event
+
+from pyclik.control.compiled_sns import sns_kernel
 from pyclik.paper import parameters
 from pyclik.paper.claims import Claim, check_claims
-from pyclik.paper.dual_arm import DualArmResult, carry_box
+from pyclik.paper.dual_arm import DualArmResult, carry_box, start_compiling
 from pyclik.paper.floor import FLOOR_TIMES, theta1_floor
 from pyclik.paper.report import write_outputs
 from pyclik.paper.runs import (
@@ -111,7 +117,10 @@ def reproduce(
     betas = paper_betas(settings)
     specs = [*paper_runs(settings, betas), *hard_runs(settings)]
     report(f"Set 1 and Set 2, soft and hard limits: {len(specs)} runs")
-    runs = simulate_specs(specs, trajectory, settings.rate_hz)
+    dual_arm_kernels = _CompileBeside(sns_kernel)
+    listening = event.install_listener("numba:compile", dual_arm_kernels)
+    with listening if dual_arm else contextlib.nullcontext():
+        runs = simulate_specs(specs, trajectory, settings.rate_hz)
     claims = check_claims(runs)
     rows = claim3_sweep(settings, betas["joint_limits"], progress) if sweep else []
     tuned = None
@@ -133,6 +142,7 @@ def reproduce(
     carried = None
     if dual_arm:
         report("dual-arm: both arms carrying a box")
+        dual_arm_kernels.wait()
         carried = carry_box(
             settings.dimensions, settings.duration, settings.timing, settings.rate_hz
         )
@@ -145,6 +155,39 @@ def reproduce(
         report(f"animation: {ANIMATION_FILE}")
         write_set2_animation(result, out_dir / ANIMATION_FILE)
     return result
+
+
+class _CompileBeside(event.Listener):
+    """Starts :func:`~pyclik.paper.dual_arm.start_compiling` once ``shared`` is compiled.
+
+    On a fresh install the sets compile their kernels (about 40 s of one core), then the
+    dual-arm run its own (10 s more, one core again: numba compiles one kernel at a time per
+    process). The two share SNS's kernels (``shared`` and its callees); once this process
+    has compiled them into the cache, a second process compiles the dual-arm run's other
+    kernels on the other core while this one goes on with the sets', and :meth:`wait`
+    waits for it before the run, which then loads them. No kernel is compiled twice, and
+    the numbers are this process's; where the sets' kernels come from the cache, nothing
+    starts and the run loads or compiles its own.
+    """
+
+    def __init__(self, shared: Any) -> None:
+        self.shared = shared
+        self.process: subprocess.Popen[bytes] | None = None
+
+    def on_start(self, ev: event.Event) -> None:
+        """Nothing: a kernel is in the cache once its compiling ends."""
+
+    def on_end(self, ev: event.Event) -> None:
+        """Start the second process when ``shared`` is compiled (from a batch's thread)."""
+        if ev.data["dispatcher"] is self.shared and self.process is None:
+            # No second process (no interpreter to start): this one compiles them later.
+            with contextlib.suppress(OSError):
+                self.process = start_compiling()
+
+    def wait(self) -> None:
+        """Wait for the second process, if it started."""
+        if self.process is not None:
+            self.process.wait()
 
 
 ANIMATION_FILE = "set2_soft_vs_hard.gif"

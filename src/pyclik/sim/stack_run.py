@@ -15,7 +15,8 @@ The run is kept as each task's error norms (:class:`ErrorChannel`: a frame task'
 task's desired and actual pose (a relative task's: frame B's pose in frame A), which the
 3-D view and the animations draw (:mod:`pyclik.view`).
 :func:`simulate_stack_to_csv` runs the same loop in chunks and writes the CSV as it goes,
-so that memory is bounded by the chunk, whatever the run's length.
+so that memory is bounded by the chunk, whatever the run's length; each chunk goes whole
+through the compiled loop of :mod:`pyclik.sim.stack_batch` where that runs the stack.
 
 The verdict (:meth:`StackSummary.verdict`) follows :mod:`pyclik.sim.verdict`'s rules on
 every judged task: **diverged** if a joint speed passed its divergence speed or a judged
@@ -729,7 +730,7 @@ def simulate_stack_to_csv(
     with path.open("wb") as handle:
         write_csv_header(handle, run.layout.csv_header())
         first = 0
-        for part, part_summary in run.chunks():
+        for part, part_summary in run.compiled_chunks():
             write_csv_rows(handle, part.csv_rows())
             if on_chunk is not None:
                 on_chunk(part)
@@ -740,6 +741,26 @@ def simulate_stack_to_csv(
                 progress(first, run.steps)
     assert summary is not None  # sample_times gives at least one sample
     return StackRun(label, run.layout, StackSeries.concatenate(kept), summary, stride, run.rate_hz)
+
+
+def run_duration(stack: Stack, duration: float | None, label: str) -> float:
+    """``duration`` [s], or if None the longest trajectory a task of ``stack`` follows.
+
+    Raises:
+        InvalidInputError: No duration, and no task follows a trajectory.
+    """
+    if duration is not None:
+        return duration
+    durations = [
+        task.trajectory.duration
+        for task in stack.tasks
+        if isinstance(task, FrameTask) and task.trajectory is not None
+    ]
+    if not durations:
+        raise InvalidInputError(
+            f"{label}: expected a duration [s]: no task of the stack follows a trajectory"
+        )
+    return max(durations)
 
 
 class _Run:
@@ -765,18 +786,8 @@ class _Run:
         engine = as_choice("engine", engine, ENGINES)
         self.rate_hz = as_positive("rate_hz [Hz]", rate_hz)
         self.q0 = tree.check_configuration(tree.neutral() if q0 is None else q0, "q0")
-        if duration is None:
-            durations = [
-                task.trajectory.duration
-                for task in stack.tasks
-                if isinstance(task, FrameTask) and task.trajectory is not None
-            ]
-            if not durations:
-                raise InvalidInputError(
-                    f"{label}: expected a duration [s]: no task of the stack follows a trajectory"
-                )
-            duration = max(durations)
-        self.time = sample_times(duration, self.rate_hz, 0, label)
+        self.duration = run_duration(stack, duration, label)
+        self.time = sample_times(self.duration, self.rate_hz, 0, label)
         self.steps = self.time.shape[0]
         if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, int) or chunk_steps < 1:
             raise InvalidInputError(
@@ -828,6 +839,30 @@ class _Run:
                 q[q_offset:] = self.plant.step(reference[q_offset:], dt)
             series.poses[:] = self.layout.poses(series.time, series.positions)
             yield series, StackSummary.of(self.layout, series, first, self.steps)
+
+    def compiled_chunks(self) -> Iterator[tuple[StackSeries, StackSummary]]:
+        """:meth:`chunks`, each chunk whole in :mod:`pyclik.sim.stack_batch`'s compiled loop.
+
+        The same numbers bit for bit, without Python per step (several times faster); with
+        the numpy engine, or where the loop does not run the stack or its plant
+        (:func:`~pyclik.sim.stack_batch.unsupported`), :meth:`chunks`.
+        """
+        # Imported here: stack_batch builds on this module's layout and summaries.
+        from pyclik.sim.stack_batch import StackRunState, unsupported
+
+        if self.compiled is None or unsupported(self.stack, self.plant) is not None:
+            yield from self.chunks()
+            return
+        state = StackRunState.prepare(
+            self.stack, self.q0, self.solver, self.plant, self.rate_hz, self.duration, self.label
+        )
+        while state.done < state.steps:
+            first = state.done
+            recorded = state.advance(self.chunk_steps, record=True)
+            if state.failed:
+                raise NumericalError(state.failure())
+            assert recorded is not None  # record=True
+            yield recorded.series, StackSummary.of(self.layout, recorded.series, first, self.steps)
 
     def _step(
         self,
