@@ -60,6 +60,22 @@ def test_urdf_quick_start_runs_as_written_inside_the_limits(
     assert np.max(np.abs(result.joint_velocities)) <= 1.0 + 1e-9  # type: ignore[attr-defined]
 
 
+def test_tree_quick_start_holds_the_grip_inside_the_limits(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = python_block_after("## Quick start: two hands, one box (tasks on a tree)")
+    monkeypatch.chdir(tmp_path)
+    namespace: dict[str, object] = {"__name__": "__quickstart__"}
+    exec(compile(code, str(README), "exec"), namespace)
+    printed = capsys.readouterr().out
+    assert "verdict tracked" in printed
+    grip = float(re.search(r"max grip error (\S+) m", printed).group(1))  # type: ignore[union-attr]
+    assert 0.0 < grip < 1e-4
+    run = namespace["run"]
+    velocities = run.series.velocities  # type: ignore[attr-defined]
+    assert np.max(np.abs(velocities)) <= 1.0 + 1e-9
+
+
 def test_readme_is_a_user_document() -> None:
     text = README.read_text()
     assert len(text.splitlines()) <= 250
