@@ -575,6 +575,8 @@ class StackRunState:
             errors=errors[:ran],
             scales=outputs[:ran, :levels],
             residuals=outputs[:ran, layout.residuals],
+            # The frame tasks' poses, by forward kinematics per sample, after the loop.
+            poses=self.layout.poses(time[:ran], positions[:ran]),
         )
         return RecordedSteps(series, outputs[:ran])
 

@@ -320,7 +320,7 @@ class StackLayout:
             columns[:, :, 2 * which + 1] = so3_log_many(poses[:, :, :3, :3]).reshape(
                 count, len(tasks), 3
             )
-        return columns.reshape(count, -1)
+        return columns.reshape(count, 12 * len(tasks))
 
 
 @dataclass(frozen=True, eq=False)
