@@ -389,6 +389,282 @@ def test_degenerate_problems_match_daqp_and_the_kkt_conditions(
     assert_same_as_daqp(problem, solution, multipliers=unique)
 
 
+# A QP step of the stress suite of stacks (seed 0, run 9051, step 38: the humanoid, weights
+# beside δ = 1e-9, κ(H) ≈ 3e9), without its three joints that no task moves. The joints
+# STRESS_PINNED start outside their position limits and are pinned (lower == upper); the
+# others have symmetric bounds ±STRESS_BOUND.
+STRESS_HESSIAN = np.array(
+    [
+        [
+            0.3094743072152757,
+            4.163336342344337e-17,
+            0.30947424061015183,
+            0.00018381319019092346,
+            0.12273896911359758,
+            0.004801151037331031,
+            -0.3094743052152757,
+            -1.5612511283791264e-17,
+            -0.15321222988878336,
+            -0.009698253877339112,
+            -0.27383638897738966,
+        ],
+        [
+            4.163336342344337e-17,
+            5.5419187691934155,
+            3.469446951953614e-17,
+            0.12185917548271875,
+            0.2611141766812764,
+            -0.12382126407303495,
+            -4.163336342344337e-17,
+            0.2889783247486964,
+            0.09622653929837538,
+            -0.29076790986088935,
+            -0.041026375158339894,
+        ],
+        [
+            0.30947424061015183,
+            3.469446951953614e-17,
+            0.30947430721527563,
+            1.3877787807814457e-17,
+            0.12281126912418218,
+            0.004984388685044638,
+            -0.30947424061015183,
+            -7.156248249020648e-05,
+            -0.15304996196976545,
+            -0.009630070148428902,
+            -0.2739256433498581,
+        ],
+        [
+            0.00018381319019092346,
+            0.12185917548271875,
+            1.3877787807814457e-17,
+            5.5419187691934155,
+            -4.163336342344337e-17,
+            -0.30942665961883575,
+            -0.00018381319019092346,
+            0.21559269268526135,
+            -0.19299583474169885,
+            -0.2114936630539239,
+            0.1107364089250179,
+        ],
+        [
+            0.12273896911359758,
+            0.2611141766812764,
+            0.12281126912418218,
+            -4.163336342344337e-17,
+            0.3094743072152755,
+            9.71445146547012e-17,
+            -0.12273896911359758,
+            0.20376379602981093,
+            0.11123678836317508,
+            -0.21101250005791244,
+            -0.19321245017066732,
+        ],
+        [
+            0.004801151037331031,
+            -0.12382126407303495,
+            0.004984388685044638,
+            -0.30942665961883575,
+            9.71445146547012e-17,
+            0.3094743072152756,
+            -0.004801151037331031,
+            -0.21710665019164646,
+            0.18919649034459565,
+            0.21287778048772268,
+            -0.11449011104846543,
+        ],
+        [
+            -0.3094743052152757,
+            -4.163336342344337e-17,
+            -0.30947424061015183,
+            -0.00018381319019092346,
+            -0.12273896911359758,
+            -0.004801151037331031,
+            5.541918769193416,
+            1.5612511283791264e-17,
+            0.15321222988878336,
+            0.009698253877339112,
+            0.27383638897738966,
+        ],
+        [
+            -1.5612511283791264e-17,
+            0.2889783247486964,
+            -7.156248249020648e-05,
+            0.21559269268526135,
+            0.20376379602981093,
+            -0.21710665019164646,
+            1.5612511283791264e-17,
+            0.3094743072152755,
+            4.6674903525500966e-17,
+            -0.3092729408753966,
+            0.011155511596401376,
+        ],
+        [
+            -0.15321222988878336,
+            0.09622653929837538,
+            -0.15304996196976545,
+            -0.19299583474169885,
+            0.11123678836317508,
+            0.18919649034459565,
+            0.15321222988878336,
+            4.6674903525500966e-17,
+            0.3094743072152757,
+            -2.6274391721521032e-17,
+            0.010673054773714274,
+        ],
+        [
+            -0.009698253877339112,
+            -0.29076790986088935,
+            -0.009630070148428902,
+            -0.2114936630539239,
+            -0.21101250005791244,
+            0.21287778048772268,
+            0.009698253877339112,
+            -0.3092729408753966,
+            -2.6274391721521032e-17,
+            5.5419187691934155,
+            5.4068166451774177e-17,
+        ],
+        [
+            -0.27383638897738966,
+            -0.041026375158339894,
+            -0.2739256433498581,
+            0.1107364089250179,
+            -0.19321245017066732,
+            -0.11449011104846543,
+            0.27383638897738966,
+            0.011155511596401376,
+            0.010673054773714274,
+            5.4068166451774177e-17,
+            0.3094743072152758,
+        ],
+    ]
+)
+STRESS_GRADIENT = np.array(
+    [
+        -366.75068534204195,
+        90.16647689486446,
+        -366.71491895062877,
+        -124.17878936533938,
+        -28.1230039546204,
+        -1.2423313067013595,
+        236.33832978746284,
+        87.97691869764799,
+        262.25761990594776,
+        -127.55118526838469,
+        284.55143028524776,
+    ]
+)
+STRESS_BOUND = np.array(
+    [
+        0.21029544831360505,
+        0.20915332381822052,
+        2.6867454072272747,
+        1.8992698132436485,
+        0.3306232416162655,
+        4.881338603748506,
+        0.4615537247684914,
+        1.0837725224579695,
+        0.20249204341492505,
+        1.7580275777394323,
+        0.5041354927056442,
+    ]
+)
+STRESS_PINNED = [0, 1, 3, 7, 9]
+
+
+def stress_step_problem() -> Problem:
+    """The QP of :data:`STRESS_HESSIAN`, its box ``±STRESS_BOUND`` with the pinned variables."""
+    lower = -STRESS_BOUND.copy()
+    lower[STRESS_PINNED] = STRESS_BOUND[STRESS_PINNED]
+    n = STRESS_GRADIENT.size
+    return Problem(
+        STRESS_HESSIAN, STRESS_GRADIENT, lower, STRESS_BOUND, np.zeros((0, n)), np.zeros(0)
+    )
+
+
+def test_the_stress_suite_s_pinned_joints_are_solved_as_daqp_solves_them() -> None:
+    """Rounding puts a pinned variable a little past its upper bound, which is no violation.
+
+    Its lower bound is active as the equality, so the upper one cannot be violated at the
+    restricted minimum: the solver must not take it for a constraint that no step meets.
+    """
+    problem = stress_step_problem()
+    assert np.all(problem.lower[STRESS_PINNED] == problem.upper[STRESS_PINNED])
+    for active in (None, problem.solve().active):
+        solution = problem.solve(active=active)
+        assert_kkt(problem, solution)
+        assert_same_as_daqp(problem, solution, multipliers=False)
+
+
+def degenerate_box(seed: int) -> Problem:
+    """A weighted-task QP in a degenerate box, with rows of G some of them duplicated.
+
+    ``H = 2 (JᵀJ + δ I)`` with fewer task rows than variables, weights up to 1e4 and the
+    stress suite's δ = 1e-9: κ(H) from about 1e9 to 1e14.
+
+    The box pins some variables (``lower == upper``), puts the bounds of others within a
+    few roundings of each other, leaves some unbounded on one side or both; the rows hold
+    at a point inside the box, some with no margin. The desired velocities are large, so
+    that most bounds bind, as those of joints outside their limits in the stress suite.
+    """
+    rng = np.random.default_rng(seed)
+    n = int(rng.choice([7, 11, 14]))
+    tasks = int(rng.integers(1, n))
+    jacobian = rng.normal(size=(tasks, n)) * np.sqrt(log_uniform(rng, 0.1, 1e4, tasks))[:, None]
+    hessian = 2.0 * (jacobian.T @ jacobian + 1e-9 * np.eye(n))
+    gradient = -2.0 * jacobian.T @ rng.normal(scale=rng.uniform(1.0, 3000.0), size=tasks)
+    upper = log_uniform(rng, 1e-2, 5.0, n)
+    lower = -upper.copy()
+    kind = rng.integers(0, 8, n)
+    pinned = kind >= 5
+    lower[pinned] = upper[pinned] = rng.uniform(-5.0, 5.0, int(np.sum(pinned)))
+    close = kind == 1
+    base = rng.uniform(-5.0, 5.0, int(np.sum(close)))
+    lower[close] = base
+    upper[close] = base + np.abs(base) * np.finfo(float).eps * rng.integers(1, 8, base.size)
+    lower[kind == 2] = -np.inf
+    upper[kind == 3] = np.inf
+    lower[kind == 4], upper[kind == 4] = -np.inf, np.inf
+    m = int(rng.integers(0, 4))
+    rows = rng.normal(size=(m, n))
+    inside = np.where(np.isfinite(lower), lower, np.minimum(upper, 0.0) - 1.0)
+    inside = np.where(np.isfinite(upper), (inside + upper) / 2.0, inside + 1.0)
+    limits = rows @ inside + rng.uniform(0.0, 1.0, m) * (rng.random(m) < 0.5)
+    twice = rng.integers(0, m + 1)
+    rows, limits = np.vstack([rows, rows[:twice]]), np.concatenate([limits, limits[:twice]])
+    return Problem(hessian, gradient, lower, upper, rows, limits)
+
+
+def log_uniform(rng: np.random.Generator, low: float, high: float, size: int) -> FloatArray:
+    """``size`` values spread evenly in log between ``low`` and ``high``."""
+    return np.exp(rng.uniform(np.log(low), np.log(high), size))
+
+
+@pytest.mark.parametrize("seed", range(1000))
+def test_degenerate_boxes_are_solved_as_daqp_solves_them(seed: int) -> None:
+    """Each is feasible, so optimal; where daqp finds the optimum, the same one.
+
+    "The same" in the metric the QP fixes x in: ``½ dxᵀ H dx``, by which the objective
+    rises from the minimum (the Lagrangian's, so also at a point that violates a
+    constraint by daqp's tolerance), within :data:`RELATIVE` of the objective. Along
+    directions of almost no curvature (κ(H) up to 1e14 here) x is fixed no better, and
+    the two may differ there by far more than rounding.
+
+    daqp calls a few of these problems infeasible or cycles (bounds a rounding apart, rows
+    twice); the KKT conditions alone judge those.
+    """
+    problem = degenerate_box(seed)
+    solution = problem.solve()
+    assert_kkt(problem, solution)
+    x, _, flag, _ = problem.daqp()
+    if flag != DAQP_OPTIMAL:
+        return
+    apart = solution.x - x
+    scale = max(1.0, abs(solution.objective))
+    assert 0.5 * apart @ problem.hessian @ apart <= RELATIVE * scale
+
+
 def test_an_inner_optimum_takes_no_step() -> None:
     problem = random_feasible(11, 8, 0)
     problem = replace(problem, lower=np.full(8, -1e3), upper=np.full(8, 1e3))

@@ -756,12 +756,24 @@ def _most_violated(
     row_norms: FloatArray,
     position: IntArray,
 ) -> int:
-    """The inactive constraint of the most negative slack per unit normal, or −1 if none."""
+    """The inactive constraint of the most negative slack per unit normal, or −1 if none.
+
+    A bound whose opposite bound is active is never violated: x sits on the active one,
+    ``upper − lower >= 0`` from the other, whatever rounding leaves in x (a fixed variable,
+    whose equality is its lower bound, or bounds a few roundings apart). Taken as violated,
+    its normal would depend on the active bound's with no multiplier to drop, which reads
+    as infeasibility.
+    """
     n = x.shape[0]
     entering = -1
     worst = 0.0
     for constraint in range(position.shape[0]):
         if position[constraint] >= 0:
+            continue
+        if (
+            constraint < 2 * n
+            and position[constraint + n if constraint < n else constraint - n] >= 0
+        ):
             continue
         slack = _slack(constraint, x, lower, upper, rows, limits)
         if slack >= 0.0:
