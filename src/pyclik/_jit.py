@@ -8,6 +8,13 @@ compiled for the one process; a process warns once. ``error_model="numpy"`` make
 division by zero give inf/NaN instead of raising, as numpy does: the kernels check their
 outputs for finiteness themselves. ``fastmath`` stays off so that results are bitwise
 reproducible and NaN checks are not optimised away.
+
+A kernel compiles once per signature, and numba types a constant (``0``, ``False``) as a
+literal: a call with ``0`` compiles the callee apart from a call with an ``int``, and a
+counter that starts at ``0`` and grows in a loop compiles its callee twice, once for the
+literal numba sees first. Arguments that are not meant to specialise a callee therefore
+start as :data:`TYPED_ZERO`, :data:`TYPED_FALSE` or :data:`TYPED_TRUE`: one compilation,
+the same code.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
 import numba
+import numpy as np
 from numba.core.caching import (
     CompileResultCacheImpl,
     FunctionCache,
@@ -28,6 +36,14 @@ from numba.core.caching import (
 )
 
 Function = TypeVar("Function", bound=Callable[..., Any])
+
+# numpy scalars, which numba types as int64 and bool where it types 0 and False as literals.
+TYPED_ZERO: int = cast(int, np.int64(0))
+"""``0`` for a kernel to pass as an ordinary int (module docstring)."""
+TYPED_FALSE: bool = cast(bool, np.bool_(False))
+"""``False`` for a kernel to pass as an ordinary bool (module docstring)."""
+TYPED_TRUE: bool = cast(bool, np.bool_(True))
+"""``True`` for a kernel to pass as an ordinary bool (module docstring)."""
 
 _warned = False
 """Whether this process has warned of a cache problem: one warning, not one per kernel."""

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from pyclik._jit import inline_jit, jit, no_allocation_jit
+from pyclik._jit import TYPED_ZERO, inline_jit, jit, no_allocation_jit
 from pyclik.control.sns import (
     BOX_TOLERANCE,
     DEFAULT_MAX_DAMPING_SQ,
@@ -721,7 +721,7 @@ def _factor_stack(
     n = jacobians.shape[1]
     levels = memo_floats.shape[0] // 2
     reused = _reusable_levels(stack, depth, free, max_damping_sq, memo)
-    filled = 0
+    filled = TYPED_ZERO  # not the literal 0: _damped_inverse compiles once (pyclik._jit)
     rank = 0
     damping_sq = 0.0
     for level in range(depth):
@@ -869,7 +869,7 @@ def _candidate(
     for j in range(n):
         correction[j] = 0.0 if free[j] else moves[j]
     _compensate_move(jacobians, starts, ends, stack, n_above, inverse, correction, seen)
-    above_rows = 0
+    above_rows = TYPED_ZERO  # not the literal 0: _project compiles once (pyclik._jit)
     for i in range(n_above):
         above_rows += ends[stack[i]] - starts[stack[i]]
     if level < 0:

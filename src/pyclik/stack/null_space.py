@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from pyclik._jit import no_allocation_jit
+from pyclik._jit import TYPED_FALSE, TYPED_TRUE, TYPED_ZERO, no_allocation_jit
 from pyclik.control.compiled_sns import CONDITION_LIMIT, _largest_scale, all_finite
 from pyclik.control.sns import (
     RANK_TOLERANCE,
@@ -528,7 +528,7 @@ def _solve_level(
             kept,
             n_kept + 1,
             residual,
-            True,
+            TYPED_TRUE,  # as the θ̇₀ level's TYPED_FALSE: one _candidate (pyclik._jit)
             free,
             carried,
             n_carried,
@@ -626,7 +626,9 @@ def null_space_sns(
     """
     n = lower.shape[0]
     n_tasks = level_ends.shape[0]
-    widest = 0
+    # Not the literal 0, nor is n_kept below: _carve, _solve_level and _candidate each
+    # compile once (pyclik._jit).
+    widest = TYPED_ZERO
     for k in range(n_tasks):
         widest = max(widest, level_ends[k] - (0 if k == 0 else level_ends[k - 1]))
     factorisation, carried, vectors, residual, kept = _carve(scratch, n, widest, n_tasks)
@@ -637,7 +639,7 @@ def null_space_sns(
     scales[:] = 0.0
     damping[:] = 0.0
     levels = n_tasks + (1 if has_secondary else 0)
-    n_kept = 0
+    n_kept = TYPED_ZERO
     for k in range(n_tasks):
         first = 0 if k == 0 else level_ends[k - 1]
         for r in range(level_ends[k] - first):
@@ -682,13 +684,13 @@ def null_space_sns(
             kept,
             n_kept,
             residual,
-            False,
+            TYPED_FALSE,
             free,
             carried,
-            0,
+            TYPED_ZERO,
             threshold,
             max_damping_sq,
-            False,
+            TYPED_FALSE,
             direction,
             factorisation,
         )[0]
