@@ -211,3 +211,54 @@ def test_a_function_with_no_place_to_cache_runs_uncached_with_one_warning() -> N
     assert (done.returncode, done.stdout) == (0, "42\n"), done.stderr
     assert done.stderr.count("Warning: ") == 1
     assert "no folder to cache numba's compiled code for double" in done.stderr
+
+
+# In a fresh process with an empty cache: both SNS kernels on one small problem, then each
+# signature compiled that another of the same kernel covers (the same types, or the literal
+# of one where the other has the ordinary type): a compilation that bought nothing.
+COMPILE_SNS = """
+import json
+import numba
+import numpy as np
+from numba.core import types
+from pyclik.control import compiled_sns
+from pyclik.control.compiled_sns import sns_kernel
+from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ, DEFAULT_THRESHOLD
+from pyclik.stack import null_space
+from pyclik.stack.null_space import null_space_sns, workspace_size
+
+n = 3
+jacobian = np.eye(n)[:2].copy()
+task = np.array([0.5, -2.0])
+ends = np.array([1, 2], dtype=np.int64)
+bound = np.ones(n)
+for solve, extra in ((sns_kernel, ()), (null_space_sns, (np.zeros(workspace_size(n, 1, 2)),))):
+    outputs = (np.empty(n), np.empty(3), np.empty(n, dtype=np.int64), np.empty(3))
+    solve(jacobian, task, ends, -bound, bound, np.zeros(n), False, DEFAULT_THRESHOLD,
+          DEFAULT_MAX_DAMPING_SQ, *outputs, *extra)
+
+def covers(general, specific):
+    return general != specific and all(
+        g == s or (isinstance(s, types.Literal) and types.unliteral(s) == g)
+        for g, s in zip(general, specific, strict=True)
+    )
+
+needless = []
+for module in (compiled_sns, null_space):
+    for name, kernel in vars(module).items():
+        if isinstance(kernel, numba.core.registry.CPUDispatcher):
+            signatures = kernel.signatures
+            needless += [
+                f"{name}{specific}"
+                for specific in signatures
+                if any(len(general) == len(specific) and covers(general, specific)
+                       for general in signatures)
+            ]
+print(json.dumps(needless))
+"""
+
+
+def test_no_kernel_compiles_a_literal_beside_its_ordinary_signature(tmp_path: Path) -> None:
+    done = run([sys.executable, "-c", COMPILE_SNS], NUMBA_CACHE_DIR=str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.splitlines()[-1]) == []
