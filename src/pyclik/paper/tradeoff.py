@@ -350,14 +350,17 @@ def _solve(
     """
     lower, upper = chain.lower, chain.upper
     scale = np.sqrt(np.repeat([weight, 1.0 - weight], 3))
+    # Writable copies of the chain's read-only arrays: the kernels _pose_errors calls are
+    # then the ones compiled for the batch's writable arrays, not compiled a second time.
+    placements, axes, tool = chain.placements.copy(), chain.kernel_axes.copy(), chain.tool.copy()
 
     def evaluate(at: FloatArray, rows: IndexArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         errors = np.empty((rows.size, 6))
         jacobians = np.empty((rows.size, 6, chain.dof))
         _pose_errors(
-            chain.placements,
-            chain.kernel_axes,
-            chain.tool,
+            placements,
+            axes,
+            tool,
             at,
             run.desired_positions[rows],
             run.desired_rotations[rows],
