@@ -7,23 +7,30 @@ OUT ?= results
 
 .PHONY: demo test test-loaded lint typecheck unit browser docs bench bench-ik bench-tasks stress stress-tasks fuzz clean
 
+# Without pip: ensurepip takes 2.5 s of CPU that demo does not need (uv installs its
+# packages); the targets that install with pip put it in first (VENV_PIP).
 $(BIN)/python:
-	$(PYTHON) -m venv $(VENV)
+	$(PYTHON) -m venv --without-pip $(VENV)
+
+# The venv's pip, installed where it is missing (about 2.5 s of CPU, once).
+VENV_PIP := { $(BIN)/python -m pip --version >/dev/null 2>&1 || \
+	$(BIN)/python -m ensurepip --default-pip >/dev/null; } && $(BIN)/python -m pip
 
 # [qp] (daqp, one small wheel): reproduce's weighted hard-limit run of claim 3 needs it.
-# uv installs the same wheels in about 1 s of CPU where pip takes 7 s (pip installs uv
-# itself first, about 1 s); where uv cannot (no uv wheel, an index only pip is configured
-# for) pip does it all. Neither byte-compiles the installed files (pip's --no-compile, 5 of
-# its 12 s of CPU otherwise): Python compiles the few modules pyclik imports on first use.
+# uv installs the same wheels in about 1 s of CPU where pip takes 7 s; $(PYTHON)'s own pip
+# puts uv into the venv (--python, about 1.5 s); where that cannot (no pip there, no uv
+# wheel, an index only pip is configured for) the venv's pip does it all. Neither
+# byte-compiles the installed files (pip's --no-compile, 5 of its 12 s of CPU otherwise):
+# Python compiles the few modules pyclik imports on first use.
 $(VENV)/.installed-base: pyproject.toml | $(BIN)/python
-	{ $(BIN)/python -m pip install --quiet --no-compile uv && \
+	{ $(PYTHON) -m pip --python $(BIN)/python install --quiet --no-compile uv && \
 	  $(BIN)/uv pip install --quiet --python $(BIN)/python -e '.[qp]'; } || \
-	  $(BIN)/python -m pip install --quiet --no-compile -e '.[qp]'
+	  { $(VENV_PIP) install --quiet --no-compile -e '.[qp]'; }
 	touch $@
 
 # [ros] too: the tests run both ROS nodes end to end, and mypy checks them against rclpy.
 $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[dev,ros]'
+	$(VENV_PIP) install --quiet -e '.[dev,ros]'
 	touch $@ $(VENV)/.installed-base
 
 demo: $(VENV)/.installed-base
@@ -31,7 +38,7 @@ demo: $(VENV)/.installed-base
 	@echo "Figures, metrics.json and report.md are in $(OUT)/"
 
 $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[bench]'
+	$(VENV_PIP) install --quiet -e '.[bench]'
 	touch $@
 
 # Not part of test: timings on a shared machine are reported, never asserted. bench, bench-ik,
