@@ -299,18 +299,72 @@ def test_fixed_targets_of_a_tree_motion_are_taken_when_it_begins() -> None:
         ),
         ({"solver": {"kind": "dls"}}, r"^stack.yaml: solver.kind: expected one of sns, qp"),
         ({"frames": {"box": {"parent": "nose"}}}, r"^stack.yaml: .*nose"),
+        (
+            {"limit_margin": "auto"},
+            r"^stack.yaml: robot.limit_margin: auto calibrates the margin on a simulated run, "
+            r"which the ROS nodes do not make: expected the margin \[rad\] \(pyclik twin",
+        ),
+        (
+            {"limit_margin": -1e-4},
+            r"^stack.yaml: robot.limit_margin: expected a margin >= 0 \[rad\] or auto",
+        ),
     ],
-    ids=["simulation section", "soft solver", "frame not in the tree"],
+    ids=["simulation section", "soft solver", "frame not in the tree", "auto margin", "negative"],
 )
 def test_a_bad_stack_file_is_refused_with_one_line(change: dict[str, object], message: str) -> None:
     data = stack_data()
-    if "frames" in change:
+    if {"frames", "limit_margin"} & set(change):
         data["robot"] = {**data["robot"], **change}  # type: ignore[dict-item]
     else:
         data.update(change)
     with pytest.raises(ConfigError, match=message) as raised:
         build_stack_file(data, "stack.yaml")
     assert "\n" not in str(raised.value)
+
+
+MARGIN = 2e-4
+"""A limit margin [rad], twice what the physics twin suggests for the box (docs/guides/ros.md)."""
+
+
+def test_a_margin_plans_inside_the_limits_and_the_run_is_judged_by_the_robots_own() -> None:
+    stack_file = build_stack_file(stack_data(limit_margin=MARGIN), "stack.yaml")
+    assert stack_file.limit_margin == MARGIN
+    assert stack_file.tree.lower[0] == MARGIN
+    assert stack_file.tree.upper[0] == pytest.approx(0.05 - MARGIN, abs=1e-15)
+    assert stack_file.robot.lower[0] == 0.0
+    assert stack_file.robot.upper[0] == 0.05
+    loop = make_loop(stack_file)
+    # θ1 = 0 measured at the start: on the robot's limit, a margin outside the planned one.
+    # The motion starts from the measured joints taken inside the planned limits: the
+    # first reference, with θ1 free to rise towards the ellipse's start at q = 0's box
+    # pose. From θ1 = 0 itself the step must raise θ1 with the box's level pinned at that
+    # start, the right arm's six other joints singular there, and SNS drops the level.
+    lines, reports, references = run(started(loop), FirstOrderServoPlant(30.0), 10.05)
+    [report] = reports
+    assert report.startswith("finished dual_arm_box.yaml after 10.00 s: tracked;"), report
+    assert "level 0 (box, grip) scale min 1 (met)" in report
+    assert np.all(references >= loop.tree.lower - LIMIT_TOLERANCE)
+    assert np.all(references <= loop.tree.upper + LIMIT_TOLERANCE)
+    assert not any("last-resort clamp" in line for line in lines)
+
+
+def test_a_joint_past_the_robots_limit_is_named_in_the_verdict() -> None:
+    # Without a margin, θ1 measured below its limit (as the servos' overshoot leaves it)
+    # degrades the run, and the verdict says which joint.
+    loop = make_loop()
+    feed(loop, np.zeros(14), 0.0)
+    loop.start(load_motion(MOTION, tasks=loop.stack_file.motion_tasks), 0.0)
+    below = np.zeros(14)
+    below[0] = -2e-4
+    for k in range(1, 30):
+        feed(loop, below, k * DT - DT)
+        loop.cycle(k * DT)
+    [report] = loop.stop("interrupted")
+    assert re.search(
+        r"^interrupted dual_arm_box.yaml after 0.28 s: degraded; .*29 samples past a "
+        r"position limit \(worst 0.0002: joint1 below its lower limit 0 at t = 0.01 s\)",
+        report,
+    ), report
 
 
 def test_a_stack_file_leaves_trajectories_and_targets_to_the_motion() -> None:

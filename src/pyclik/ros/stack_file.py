@@ -18,6 +18,14 @@ since a running robot gives it instead; each is refused with one line naming the
   paper's Section VI); a task the motion does not name holds its value measured at the
   start.
 
+``robot.limit_margin: RAD`` (default 0) has the controller plan that far inside the tree's
+position limits, as a tree's simulation file does; the run is judged by the robot's own
+limits (:attr:`StackFile.robot`), which the servos may pass by their overshoot inside the
+margin. ``pyclik twin --config FILE --start current`` on the tree's simulation file
+measures the room the physics twin's servos need
+(:attr:`~pyclik.sim.twin.TreePhysics.suggested_limit_margin`); ``auto``, which calibrates
+on a simulated run, is refused here.
+
 The solver is ``sns`` (the default: the levels in priority order, inside the box of the
 joints' position, velocity and acceleration limits taken at the commanded reference) or
 ``qp`` (the levels weighed, inside the same box); the soft ``dls`` and ``pinv`` have no
@@ -32,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from pyclik.config import build_tree_simulation
+from pyclik.config import AUTO_MARGIN, build_tree_simulation
 from pyclik.errors import ConfigError
 from pyclik.files import Section, read_yaml
 from pyclik.robot.chain import REVOLUTE, SerialChain
@@ -59,17 +67,27 @@ class StackFile:
         solver: ``"sns"`` or ``"qp"``.
         urdf: The URDF the tree was read from (``robot.urdf``, relative to the file), for
             the view's meshes; None for a builtin tree.
+        judged: The tree with the robot's own position limits, which the run is judged by
+            (:attr:`robot`); the stack's tree has them ``limit_margin`` inside.
+        limit_margin: How far inside the robot's position limits the stack plans [rad].
     """
 
     source: str
     stack: Stack
     solver: str
     urdf: Path | None = None
+    judged: KinematicTree | None = None
+    limit_margin: float = 0.0
 
     @property
     def tree(self) -> KinematicTree:
-        """The tree the stack is on."""
+        """The tree the stack is on, with the limits it plans inside."""
         return self.stack.tree
+
+    @property
+    def robot(self) -> KinematicTree:
+        """The tree with the robot's own position limits, which the run is judged by."""
+        return self.stack.tree if self.judged is None else self.judged
 
     @property
     def motion_tasks(self) -> dict[str, MotionTask]:
@@ -90,6 +108,14 @@ def build_stack_file(data: object, source: str = "<stack>") -> StackFile:
             "rate_hz, the hardware answering on /joint_states is the plant, and the motion "
             "file gives the start and time; remove the section",
             SIMULATOR_ONLY,
+        )
+    robot = top.raw("robot")
+    if isinstance(robot, dict) and robot.get("limit_margin") == AUTO_MARGIN:
+        raise top.error(
+            f"{AUTO_MARGIN} calibrates the margin on a simulated run, which the ROS nodes do "
+            "not make: expected the margin [rad] (pyclik twin --config FILE --start current "
+            "measures it on the tree's simulation file)",
+            "robot.limit_margin",
         )
     levels = top.raw("tasks")
     for k, level in enumerate(levels if isinstance(levels, list) else []):
@@ -117,7 +143,14 @@ def build_stack_file(data: object, source: str = "<stack>") -> StackFile:
             f"{source}: robot.floating_base: the ROS nodes command joints, and no servo "
             "moves a floating base; expected a fixed base"
         )
-    return StackFile(source, setup.stack, setup.solver, urdf_of(top.data, source))
+    return StackFile(
+        source,
+        setup.stack,
+        setup.solver,
+        urdf_of(top.data, source),
+        setup.judged,
+        setup.limit_margin,
+    )
 
 
 def load_stack_file(path: Path) -> StackFile:

@@ -346,14 +346,14 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
     """
 
     def __init__(self, stack_file: StackFile, settings: LoopSettings) -> None:
-        tree = stack_file.tree
-        super().__init__(tree.joint_names, tree.lower, tree.upper, settings)
+        tree, robot = stack_file.tree, stack_file.robot
+        super().__init__(tree.joint_names, robot.lower, robot.upper, settings)
         self.stack_file = stack_file
         self.stack = stack_file.stack
         self.tree = tree
         try:
             self.step = CompiledStack(self.stack, stack_file.solver)
-            self.layout = StackLayout.of(self.stack, stack_file.solver)
+            self.layout = StackLayout.of(self.stack, stack_file.solver, judge_by=robot)
         except InvalidInputError as exc:
             raise ConfigError(f"{stack_file.source}: {exc}") from exc
         self.limiter = CommandLimiter(joint_set(tree))
@@ -409,7 +409,7 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
                 f"{motion.source}: no task follows segments, so the motion has no duration; "
                 "give a frame task start and segments"
             )
-        frame_poses = self.tree.forward_kinematics(measured)[1]
+        frame_poses = self.tree.forward_kinematics(self.planned_start(measured))[1]
         trajectories = {}
         for name, task_motion in motion.arms.items():
             task = self._moved(motion, name)
@@ -430,6 +430,25 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
                 where = f"the first joint that moves frame {frame!r} of {self.tree.name}"
                 check_within_reach(trajectory, reach[0], reach[1], where, rate)
         return PreparedTreeMotion(motion, trajectories)
+
+    def planned_start(self, measured: FloatArray) -> FloatArray:
+        """The joints ``measured`` [rad], (n,), a motion starts from: inside the planned limits.
+
+        A joint between the robot's limit and the stack's, which plans ``limit_margin``
+        inside it (a robot that rests on its limit, as the humanoid's θ1 = 0), is taken
+        onto the stack's: the frames' poses there are the tasks' starts and held targets,
+        and the first reference. From the measured joint itself the first step must move
+        it inside, away from where the tasks start, and where that joint is all that can
+        (θ1 of the box pinned, the right arm's six others singular at q = 0) SNS drops the
+        level for good. A joint past the robot's own limit is left as measured: the box of
+        limits brings it back at its speed limit.
+        """
+        robot = self.stack_file.robot
+        within = (robot.lower <= measured) & (measured <= robot.upper)
+        inside: FloatArray = np.where(
+            within, np.clip(measured, self.tree.lower, self.tree.upper), measured
+        )
+        return inside
 
     def _moved(self, motion: Motion, name: str) -> FrameTask:
         """The frame task ``name`` that follows segments in ``motion``."""
@@ -454,8 +473,9 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
     def begin(self, prepared: PreparedTreeMotion, now: float) -> str:
         """Run ``prepared`` from the next cycle, checked again at ``now`` [s]; return the status.
 
-        Each start is checked once more against the latest measurement, at which the
-        tasks that hold ``current`` (or are not named) take their targets.
+        Each start is checked once more against the latest measurement, taken inside the
+        planned limits (:meth:`planned_start`), at which the tasks that hold ``current``
+        (or are not named) take their targets.
 
         Raises:
             SafetyError: A motion runs already, the feedback is missing or stale, or a
@@ -463,7 +483,8 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
         """
         motion = prepared.motion
         measured, reference = self._fresh(motion.source, now)
-        frame_poses = self.tree.forward_kinematics(measured)[1]
+        start = self.planned_start(measured)
+        frame_poses = self.tree.forward_kinematics(start)[1]
         moved = {}
         for name, trajectory in prepared.trajectories.items():
             task = self._moved(motion, name)
@@ -477,9 +498,9 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
         for held in self.stack.tasks:
             if held.name not in moved:
                 fixed = motion.targets.get(held.name, TaskTarget(held.name, held.kind, None))
-                self._hold(held, fixed, measured, frame_poses)
+                self._hold(held, fixed, start, frame_poses)
         self.step.refresh()
-        reference[:] = measured
+        reference[:] = start
         duration = max(trajectory.duration for trajectory in prepared.trajectories.values())
         capacity = sample_count(duration, self.settings.rate_hz) + SPARE_CYCLES
         self.run = _TreeRun(
