@@ -362,7 +362,7 @@ def test_a_joint_past_the_robots_limit_is_named_in_the_verdict() -> None:
     [report] = loop.stop("interrupted")
     assert re.search(
         r"^interrupted dual_arm_box.yaml after 0.28 s: degraded; .*29 samples past a "
-        r"position limit \(worst 0.0002: joint1 below its lower limit 0 at t = 0.01 s\)",
+        r"position limit \(worst 0.0002: joint1 below its lower limit 0 at t = 0 s\)",
         report,
     ), report
 

@@ -409,6 +409,9 @@ class StackSummary:
         limit_violation_samples: Samples with a joint or its reference past a position limit.
         worst_limit_excess: The largest such excess [rad or m], 0 if none.
         velocity_violation_samples: Samples with a joint speed above its limit.
+        worst_limit: Where the worst excess was: the joint, the limit it passed and when,
+            e.g. ``joint1 below its lower limit 0 at t = 1.2 s``; empty if none, or where
+            the summary was accumulated without it (:mod:`pyclik.sim.stack_batch`).
     """
 
     samples: int
@@ -425,6 +428,7 @@ class StackSummary:
     limit_violation_samples: int
     worst_limit_excess: float
     velocity_violation_samples: int
+    worst_limit: str = ""
 
     @classmethod
     def of(
@@ -443,6 +447,15 @@ class StackSummary:
         joints = (series.positions[:, offset:], series.references[:, offset:])
         lowest, highest = np.minimum(*joints), np.maximum(*joints)
         excess = np.maximum(np.maximum(tree.lower - lowest, highest - tree.upper), 0.0)
+        worst_limit = ""
+        if count and np.max(excess) > LIMIT_TOLERANCE:
+            k, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
+            below = tree.lower[j] - lowest[k, j] >= highest[k, j] - tree.upper[j]
+            side, limit = ("lower", tree.lower[j]) if below else ("upper", tree.upper[j])
+            worst_limit = (
+                f"{tree.joint_names[j]} {'below' if below else 'above'} its {side} limit "
+                f"{limit:g} at t = {time[k]:g} s"
+            )
         speed = np.abs(series.velocities[:, tree.joint_offset :])
         lowest_scale = np.argmin(series.scales, axis=0)
         return cls(
@@ -468,6 +481,7 @@ class StackSummary:
             velocity_violation_samples=int(
                 np.count_nonzero(np.any(speed - tree.velocity_limits > 0.0, axis=1))
             ),
+            worst_limit=worst_limit,
         )
 
     def merge(self, later: StackSummary) -> StackSummary:
@@ -492,6 +506,11 @@ class StackSummary:
             worst_limit_excess=max(self.worst_limit_excess, later.worst_limit_excess),
             velocity_violation_samples=(
                 self.velocity_violation_samples + later.velocity_violation_samples
+            ),
+            worst_limit=(
+                self.worst_limit
+                if self.worst_limit_excess >= later.worst_limit_excess
+                else later.worst_limit
             ),
         )
 
@@ -535,7 +554,8 @@ class StackSummary:
         if self.limit_violation_samples:
             missed.append(
                 f"{self.limit_violation_samples} samples past a position limit (worst "
-                f"{self.worst_limit_excess:.3g})"
+                f"{self.worst_limit_excess:.3g}"
+                + (f": {self.worst_limit})" if self.worst_limit else ")")
             )
         if self.velocity_violation_samples:
             missed.append(f"{self.velocity_violation_samples} samples above a velocity limit")
@@ -572,6 +592,7 @@ class StackSummary:
             "max_joint_speed": self.max_joint_speed,
             "limit_violation_samples": self.limit_violation_samples,
             "worst_limit_excess": self.worst_limit_excess,
+            "worst_limit": self.worst_limit,
             "velocity_violation_samples": self.velocity_violation_samples,
         }
 
