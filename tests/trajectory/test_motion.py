@@ -322,6 +322,25 @@ def test_closed_path_join_is_checked_at_start_for_current(tmp_path: Path) -> Non
         arm.build(moved)
 
 
+def test_a_closed_path_within_the_join_tolerance_starts_at_the_start_exactly(
+    tmp_path: Path,
+) -> None:
+    # A start measured a fraction of a millimetre off the file's (a robot held inside a limit
+    # margin): the ellipse is moved onto it, so that the first target is where the tool is.
+    path = write(
+        tmp_path, "right:\n  start: current\n  segments:\n    - {path: ellipse, duration: 2}\n"
+    )
+    arm = load_motion(path, defaults=PAPER).arms["right"]
+    offset = np.array([0.0, 3e-5, -2e-4])
+    moved = Pose(q0_pose("right").position + offset, R_INITIAL)
+    trajectory = arm.build(moved)
+    np.testing.assert_allclose(trajectory.sample(0.0).position, moved.position, atol=1e-15)
+    paper = arm.build(q0_pose("right"))
+    np.testing.assert_allclose(
+        trajectory.sample(0.7).position, paper.sample(0.7).position + offset, atol=1e-15
+    )
+
+
 def test_missing_file() -> None:
     with pytest.raises(ConfigError, match="cannot read the file"):
         load_motion(Path("/nonexistent/motion.yaml"))

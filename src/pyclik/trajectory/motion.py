@@ -29,7 +29,8 @@ goal pose; the rotation turns along the geodesic from the start rotation to the 
   ellipse (Table II, mirrored in y for the left arm,
   :func:`pyclik.paper.motion_path_defaults`); without them ``center`` and ``semi_axes``
   are required. It starts at ``center + a·first_axis``, which must be the segment's start
-  within :data:`JOIN_TOLERANCE`, and ends there: ``goal`` holds a rotation only.
+  within :data:`JOIN_TOLERANCE`, and is moved by that gap to start and end there exactly:
+  ``goal`` holds a rotation only.
 - ``circle``: ``radius`` [m] (required), ``first_axis``, ``second_axis`` as for the
   ellipse; ``center`` defaults to ``start − radius·first_axis``, a circle through the start.
 
@@ -388,7 +389,9 @@ def _path(segment: _Segment, start: FloatArray, defaults: PathDefaults) -> TaskP
             "(center + first semi-axis · first_axis)",
             "center",
         )
-    return path
+    # Moved by the gap, the path starts where the tool is: a start measured off the file's
+    # by a margin (a robot held inside its limits) is the first target, not a step to it.
+    return replace(path, center=path.center + (start - path.position(0.0)))
 
 
 def _build_segment(segment: _Segment, start: Pose, defaults: PathDefaults) -> PoseTrajectory:
