@@ -326,7 +326,10 @@ MARGIN = 2e-4
 """A limit margin [rad], twice what the physics twin suggests for the box (docs/guides/ros.md)."""
 
 
-def test_a_margin_plans_inside_the_limits_and_the_run_is_judged_by_the_robots_own() -> None:
+@pytest.mark.parametrize("theta1", [0.0, MARGIN], ids=["on the limit", "inside the margin"])
+def test_a_margin_plans_inside_the_limits_and_the_run_is_judged_by_the_robots_own(
+    theta1: float,
+) -> None:
     stack_file = build_stack_file(stack_data(limit_margin=MARGIN), "stack.yaml")
     assert stack_file.limit_margin == MARGIN
     assert stack_file.tree.lower[0] == MARGIN
@@ -334,12 +337,16 @@ def test_a_margin_plans_inside_the_limits_and_the_run_is_judged_by_the_robots_ow
     assert stack_file.robot.lower[0] == 0.0
     assert stack_file.robot.upper[0] == 0.05
     loop = make_loop(stack_file)
-    # θ1 = 0 measured at the start: on the robot's limit, a margin outside the planned one.
-    # The motion starts from the measured joints taken inside the planned limits: the
-    # first reference, with θ1 free to rise towards the ellipse's start at q = 0's box
-    # pose. From θ1 = 0 itself the step must raise θ1 with the box's level pinned at that
-    # start, the right arm's six other joints singular there, and SNS drops the level.
-    lines, reports, references = run(started(loop), FirstOrderServoPlant(30.0), 10.05)
+    measured = np.zeros(14)
+    measured[0] = theta1
+    feed(loop, measured, 0.0)
+    loop.start(load_motion(MOTION, tasks=loop.stack_file.motion_tasks), 0.0)
+    # The box's ellipse starts at its pose at q = 0; a start a margin off is moved onto
+    # the box's pose at the start, and θ1 = 0 on the robot's limit is taken onto the
+    # planned one. Either missed, the first step needs θ1 below the planned limit (or the
+    # box's level pinned while θ1 rises), the right arm's six other joints are singular at
+    # q = 0, and SNS drops the level for good.
+    lines, reports, references = run(loop, FirstOrderServoPlant(30.0), 10.05)
     [report] = reports
     assert report.startswith("finished dual_arm_box.yaml after 10.00 s: tracked;"), report
     assert "level 0 (box, grip) scale min 1 (met)" in report
@@ -440,7 +447,11 @@ def test_each_cycle_gives_the_frame_tasks_poses_errors_and_the_views_targets() -
     part = first.frames["box"]
     assert part.desired is not None
     assert part.error is not None
-    at_start = loop.tree.forward_kinematics(np.zeros(14))[1]
+    # The start: q = 0 measured, θ1 taken onto the planned limit inside the file's margin.
+    start = np.zeros(14)
+    start[0] = loop.stack_file.limit_margin
+    np.testing.assert_array_equal(loop.planned_start(np.zeros(14)), start)
+    at_start = loop.tree.forward_kinematics(start)[1]
     box = at_start[loop.tree.frame_index("box")]
     expected = paper.build(Pose(box[:3, 3], box[:3, :3])).sample(0.0)  # t = 0 at the first cycle
     np.testing.assert_allclose(part.desired.position, expected.position, atol=1e-12)

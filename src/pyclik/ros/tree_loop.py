@@ -409,15 +409,16 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
                 f"{motion.source}: no task follows segments, so the motion has no duration; "
                 "give a frame task start and segments"
             )
-        frame_poses = self.tree.forward_kinematics(self.planned_start(measured))[1]
+        measured_poses = self.tree.forward_kinematics(measured)[1]
+        start_poses = self.tree.forward_kinematics(self.planned_start(measured))[1]
         trajectories = {}
         for name, task_motion in motion.arms.items():
             task = self._moved(motion, name)
-            pose = frame_poses[self.tree.frame_index(task.frame)]
-            current = Pose(pose[:3, 3], pose[:3, :3])
+            index = self.tree.frame_index(task.frame)
             if task_motion.start is not None:
-                self._check_start(name, task, current, task_motion.start)
-            trajectories[name] = task_motion.build(current)
+                self._check_start(name, task, measured_poses[index], task_motion.start)
+            pose = start_poses[index]
+            trajectories[name] = task_motion.build(Pose(pose[:3, 3], pose[:3, :3]))
         duration = max(trajectory.duration for trajectory in trajectories.values())
         rate = self.settings.rate_hz
         what = f"{motion.source}: {duration:g} s at {rate:g} Hz"
@@ -460,11 +461,12 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
             )
         return task
 
-    def _check_start(self, name: str, task: FrameTask, measured: Pose, start: Pose) -> None:
+    def _check_start(self, name: str, task: FrameTask, measured: FloatArray, start: Pose) -> None:
+        """Refuse ``start`` far from the measured pose (4, 4) of ``task``'s frame."""
         check_start_pose(
             f"task {name!r}",
             f"frame {task.frame!r}",
-            measured,
+            Pose(measured[:3, 3], measured[:3, :3]),
             start,
             self.settings.start_position_tolerance,
             self.settings.start_angle_tolerance,
@@ -473,8 +475,8 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
     def begin(self, prepared: PreparedTreeMotion, now: float) -> str:
         """Run ``prepared`` from the next cycle, checked again at ``now`` [s]; return the status.
 
-        Each start is checked once more against the latest measurement, taken inside the
-        planned limits (:meth:`planned_start`), at which the tasks that hold ``current``
+        Each start is checked once more against the latest measurement, at which, taken
+        inside the planned limits (:meth:`planned_start`), the tasks that hold ``current``
         (or are not named) take their targets.
 
         Raises:
@@ -483,16 +485,16 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
         """
         motion = prepared.motion
         measured, reference = self._fresh(motion.source, now)
+        measured_poses = self.tree.forward_kinematics(measured)[1]
         start = self.planned_start(measured)
         frame_poses = self.tree.forward_kinematics(start)[1]
         moved = {}
         for name, trajectory in prepared.trajectories.items():
             task = self._moved(motion, name)
             first = trajectory.sample(0.0)
-            pose = frame_poses[self.tree.frame_index(task.frame)]
-            self._check_start(
-                name, task, Pose(pose[:3, 3], pose[:3, :3]), Pose(first.position, first.rotation)
-            )
+            frame = self.tree.frame_index(task.frame)
+            start_pose = Pose(first.position, first.rotation)
+            self._check_start(name, task, measured_poses[frame], start_pose)
             task.set_target(_pose_matrix(first.position, first.rotation), first.twist)
             moved[name] = task
         for held in self.stack.tasks:
