@@ -10,6 +10,12 @@
 # controller. The box is held at the right hand's tool point; the left hand holds its pose
 # relative to the box. Both tasks in one level, solved by SNS inside the hard joint limits
 # of the single-arm hard runs: theta1 in [0, 0.05] rad, every joint's speed at most 1 rad/s.
+# The stack plans limit_margin inside those limits, the room the physics twin's servos need
+# past their references (pyclik ros sim-hw --physics mujoco): measured by
+#   pyclik twin --config src/pyclik/data/dual_arm_box.yaml --start current
+# (theta1 0.062 mrad past its references, x 1.5). The run is judged by the limits above; a
+# real robot needs its own margin. The robot may rest on theta1 = 0: a motion starts from
+# the measured joints taken inside the margin (docs/guides/ros.md).
 robot:
   builtin: humanoid_tree
   frames:
@@ -17,6 +23,7 @@ robot:
   limits:
     joint1: [0, 0.05]
   velocity_limits: 1.0
+  limit_margin: 9.3e-5        # [rad]
 tasks:
   - - {type: frame, name: box, frame: box, gains: kp2}
     - {type: relative_frame, name: grip, frame_a: box, frame_b: left_tool, gains: 20}

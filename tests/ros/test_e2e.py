@@ -954,9 +954,8 @@ centimetres.
 """
 
 
-@pytest.mark.parametrize("physics", ["servo", "mujoco"])
 def test_dual_arm_box_over_dds_both_arms_in_one_solve(
-    ros: Launcher, client: Client, capsys: pytest.CaptureFixture[str], physics: str
+    ros: Launcher, client: Client, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
@@ -968,7 +967,7 @@ def test_dual_arm_box_over_dds_both_arms_in_one_solve(
     )
     start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
     stack = str(BOX_STACK)
-    sim_hw = ros.start("sim_hw", "ros", "sim-hw", "--stack", stack, "--physics", physics)
+    ros.start("sim_hw", "ros", "sim-hw", "--stack", stack)
     controller = ros.start(
         "controller", "ros", "controller", "--stack", stack, "--log-dir", str(ros.folder / "runs")
     )
@@ -992,21 +991,26 @@ def test_dual_arm_box_over_dds_both_arms_in_one_solve(
     controller.wait_for(
         r"started dual_arm_box\.yaml: box following segments, grip held on 14 joints", 5.0
     )
-    # On the twin the measured θ1 may pass its limit by the servos' overshoot (below).
     found = controller.wait_for(
-        r"\[INFO\] .*finished dual_arm_box\.yaml after 10\.\d\d s: (tracked|degraded; \d+ "
-        r"samples past a position limit \(worst [\d.e-]+\)); (.*); log ",
-        10.0,
+        r"\[INFO\] .*finished dual_arm_box\.yaml after 10\.\d\d s: tracked; (.*); log ", 10.0
     )
-    assert found.group(1) == "tracked" or physics == "mujoco", found.group(0)
     # One /joint_states over every joint of the tree, one command vector over all of them.
-    tree = load_stack_file(BOX_STACK).tree
+    stack_file = load_stack_file(BOX_STACK)
+    tree, robot = stack_file.tree, stack_file.robot
     assert names
     assert set(names) == {tree.joint_names}
     assert {len(command) for command in commands} == {14}
     sent = np.array(commands)
-    assert np.all(sent >= tree.lower)
-    assert np.all(sent <= tree.upper)
+    # Idle, the controller holds the measured joints (θ1 = 0, on the robot's limit); the
+    # motion's references keep the planned limits, the file's limit_margin inside.
+    assert np.all(sent >= robot.lower)
+    assert np.all(sent <= robot.upper)
+    log = ros.folder / "runs" / "dual_arm_box_tree.csv"
+    columns = log.read_text().partition("\n")[0].split(",")
+    rows = np.loadtxt(log, delimiter=",", skiprows=1)
+    references = rows[:, [columns.index(name) for name in joint_columns(tree)[1]]]
+    assert np.all(references >= tree.lower)
+    assert np.all(references <= tree.upper)
     # Both arms moved.
     assert np.all(np.ptp(sent[:, 1:7], axis=0) > 1e-3)
     assert np.all(np.ptp(sent[:, 8:], axis=0) > 1e-3)
@@ -1015,55 +1019,141 @@ def test_dual_arm_box_over_dds_both_arms_in_one_solve(
     final = numbers["final_errors"]
     show(
         capsys,
-        f"dual-arm box over DDS on {physics}: grip held within "
+        f"dual-arm box over DDS on servo: grip held within "
         f"{grip['position_error_max_m'] * 1e3:.4f} mm and {grip['angle_error_max_rad'] * 1e3:.4f} "
         f"mrad (final {final['grip position'] * 1e3:.4f} mm); box within "
         f"{box['position_error_max_m'] * 1e3:.3f} mm and {box['angle_error_max_rad'] * 1e3:.3f} "
         f"mrad of the ellipse; {numbers['cycles']} cycles, clamp {numbers['clamp_cycles']}; "
-        f"{found.group(1)}; {found.group(2)}",
+        f"{found.group(1)}",
     )
+    assert grip["position_error_max_m"] <= HELD_DISTANCE
     assert grip["angle_error_max_rad"] <= HELD_ANGLE
     assert final["grip position"] <= HELD_DISTANCE
     assert numbers["clamp_cycles"] == 0
+    assert numbers["limit_violation_samples"] == 0
     assert numbers["velocity_violation_samples"] == 0
-    log = ros.folder / "runs" / "dual_arm_box_tree.csv"
-    columns = log.read_text().partition("\n")[0].split(",")
-    rows = np.loadtxt(log, delimiter=",", skiprows=1)
-    references = rows[:, [columns.index(name) for name in joint_columns(tree)[1]]]
-    assert np.all(references >= tree.lower)
-    assert np.all(references <= tree.upper)
     assert not any("last-resort clamp:" in line for line in status), status
-    if physics == "servo":
-        assert grip["position_error_max_m"] <= HELD_DISTANCE
-        assert numbers["limit_violation_samples"] == 0
-        return
-    # The twin: every joint's range, peak torque and overshoot past its references, as
-    # sim-hw reports them over every physics step once it stops.
-    assert grip["position_error_max_m"] <= TWIN_GRIP_DISTANCE
-    assert numbers["worst_limit_excess"] < 1e-3
+
+
+TWIN_GRIP_DISTANCE = 1e-3
+"""Largest relative position error [m] of the box's grip on the physics twin: 1 mm.
+
+Measured on the 2-core machine (2026-12-24): 0.37 to 0.39 mm over three runs (two with two
+busy processes beside them), at 0.07 s, as the box sets off along the ellipse at its full
+speed and the twin's servos lag each arm by its own dynamics; at the end the grip is within
+0.02 mm (HELD_DISTANCE is 0.1 mm). A grip that is not solved with the box leaves
+centimetres.
+"""
+
+
+@pytest.mark.parametrize("margin", ["file", "none"])
+def test_dual_arm_box_on_the_physics_twin_is_tracked_inside_the_files_margin(
+    ros: Launcher, capsys: pytest.CaptureFixture[str], margin: str
+) -> None:
+    # The example's limit_margin is the twin's suggestion for this task (pyclik twin
+    # --config src/pyclik/data/dual_arm_box.yaml --start current); without it the servos'
+    # overshoot takes θ1 below its limit, which the verdict names. sim-hw starts θ1 inside
+    # the margin, where the twin's own runs start: from θ1 = 0 on the limit, the coupling
+    # of the other joints as both arms set off pushes θ1 below it before its servo has
+    # brought it inside (2.6e-5 rad at 0.02 s, 2026-12-24).
+    stack = BOX_STACK
+    if margin == "none":
+        stack = ros.folder / "no_margin.yaml"
+        stack.write_text(BOX_STACK.read_text().replace("limit_margin: 9.3e-5", "limit_margin: 0"))
+    stack_file = load_stack_file(stack)
+    assert stack_file.limit_margin == (9.3e-5 if margin == "file" else 0.0)
+    tree, robot = stack_file.tree, stack_file.robot
+    start = [stack_file.limit_margin] + [0.0] * 13
+    sim_hw = ros.start(
+        "sim_hw",
+        "ros",
+        "sim-hw",
+        "--stack",
+        str(stack),
+        "--physics",
+        "mujoco",
+        "-p",
+        "initial_positions:=[" + ", ".join(map(repr, start)) + "]",
+    )
+    controller = ros.start(
+        "controller",
+        "ros",
+        "controller",
+        "--stack",
+        str(stack),
+        "--motion",
+        str(MOTIONS / "dual_arm_box.yaml"),
+        "--log-dir",
+        str(ros.folder / "runs"),
+        "--exit-after",
+    )
+    sim_hw.wait_for(r"physics: MujocoPlant\(humanoid_upper_body, bandwidth=30 rad/s", 60.0)
+    status = controller.process.wait(timeout=180.0)
+    output = controller.text()
+    found = re.search(
+        r"\[INFO\] .*finished dual_arm_box\.yaml after 10\.\d\d s: (tracked|degraded[^:]*"
+        r"(?::[^;]*)?); (.*); log ",
+        output,
+    )
+    assert found, output
     sim_hw.stop()
     line = sim_hw.wait_for(r"physics over every step: (.*)", 10.0).group(1)
     extremes = re.findall(
-        r"(joint\d+) \[(-?[\d.]+), (-?[\d.]+)\] rad peak ([\d.]+) N·m past the references "
-        r"([\d.]+) rad",
+        r"(joint\d+) \[(-?[\d.e-]+), (-?[\d.e-]+)\] rad peak ([\d.]+) N·m past the "
+        r"references ([\d.e-]+) rad",
         line,
     )
     assert [joint for joint, *_ in extremes] == list(tree.joint_names)
     low, high, peak, past = np.array([values for _, *values in extremes], dtype=float).T
     worst = int(np.argmax(past))
+    numbers = summary(ros.folder, "dual_arm_box_tree")
+    grip = numbers["tasks"]["grip"]
+    log = ros.folder / "runs" / "dual_arm_box_tree.csv"
+    columns = log.read_text().partition("\n")[0].split(",")
+    rows = np.loadtxt(log, delimiter=",", skiprows=1)
+    positions, references, _ = (
+        rows[:, [columns.index(name) for name in names]] for names in joint_columns(tree)
+    )
     show(
         capsys,
-        f"the twin over every physics step: joint1 in [{low[0] * 1e3:.4f}, {high[0] * 1e3:.4f}] "
-        f"mrad (limits [0, 50]); largest overshoot past the references {past[worst] * 1e3:.4f} "
-        f"mrad ({extremes[worst][0]}); peak torque {peak.max():.2f} N·m",
+        f"dual-arm box on the twin over DDS, limit_margin {stack_file.limit_margin * 1e3:g} "
+        f"mrad: exit {status}, {found.group(1)}; measured θ1 in "
+        f"[{positions[:, 0].min() * 1e3:.4f}, {positions[:, 0].max() * 1e3:.4f}] mrad, over "
+        f"every physics step [{low[0] * 1e3:.4f}, {high[0] * 1e3:.4f}] mrad (limits [0, 50]); "
+        f"largest overshoot past the references {past[worst] * 1e3:.4f} mrad "
+        f"({extremes[worst][0]}); grip within {grip['position_error_max_m'] * 1e3:.3f} mm; "
+        f"peak torque {peak.max():.2f} N·m",
     )
+    # The references keep the planned limits; the servos pass them by a fraction of a
+    # milliradian.
+    assert np.all(references >= tree.lower)
+    assert np.all(references <= tree.upper)
+    assert np.all(past < 1e-3)
     assert np.all(peak > 0.0)
     assert np.all(peak < 40.0)  # the servos' torque limit: never saturated
-    # The servos pass their references by a fraction of a milliradian, the references
-    # being inside the limits: so is the arm, by that much.
-    assert np.all(past < 1e-3)
-    assert np.all(low >= tree.lower - past - 1e-6)
-    assert np.all(high <= tree.upper + past + 1e-6)
+    assert grip["position_error_max_m"] <= TWIN_GRIP_DISTANCE
+    assert grip["angle_error_max_rad"] <= HELD_ANGLE
+    assert numbers["clamp_cycles"] == 0
+    assert numbers["velocity_violation_samples"] == 0
+    if margin == "none":
+        assert status == 1, output
+        assert re.match(
+            r"degraded; \d+ samples past a position limit \(worst [\d.e-]+: joint1 below its "
+            r"lower limit 0 at t = [\d.]+ s\)$",
+            found.group(1),
+        ), found.group(0)
+        assert "--exit-after: exit status 1" in output
+        return
+    # Inside the margin: every joint inside the robot's own limits at every sample and at
+    # every physics step.
+    assert status == 0, output
+    assert found.group(1) == "tracked", found.group(0)
+    assert "pyclik controller: finished dual_arm_box.yaml; --exit-after: exit status 0" in output
+    assert numbers["limit_violation_samples"] == 0
+    assert np.all(positions >= robot.lower)
+    assert np.all(positions <= robot.upper)
+    assert np.all(low >= robot.lower)
+    assert np.all(high <= robot.upper)
 
 
 def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
