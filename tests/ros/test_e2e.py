@@ -1212,10 +1212,18 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
         f"{np.max(np.linalg.norm(errors[:, :3], axis=1)) * 1e3:.3f} mm",
     )
     # The box's desired poses run the paper's ellipse (centre [-0.405, -0.244] m in y-z,
-    # semi-axes 0.08 and 0.05 m).
+    # semi-axes 0.08 and 0.05 m), moved onto the box's pose at the start: q = 0 measured,
+    # θ1 taken inside the file's limit_margin.
+    stack_file = load_stack_file(BOX_STACK)
+    start = np.zeros(14)
+    start[0] = stack_file.limit_margin
+    tree = stack_file.tree
+    box = tree.forward_kinematics(start)[1][tree.frame_index("box")][1:3, 3]
+    centre = box - [0.08, 0.0]
+    np.testing.assert_allclose(centre, [-0.405, -0.244], atol=1e-4)
     assert len(desired) > 500
     assert {m.header.frame_id for m in topics["desired_pose"]} == {"base"}
-    ellipse = ((desired[:, 0] + 0.405) / 0.08) ** 2 + ((desired[:, 1] + 0.244) / 0.05) ** 2
+    ellipse = ((desired[:, 0] - centre[0]) / 0.08) ** 2 + ((desired[:, 1] - centre[1]) / 0.05) ** 2
     np.testing.assert_allclose(ellipse, 1.0, atol=1e-9)
     assert np.ptp(desired[:, 0]) > 0.15
     # The error of every cycle: the box's p_d − p [m], then log(R_d Rᵀ) [rad].
