@@ -1014,7 +1014,11 @@ def _add_plot_and_ros(commands: Any) -> None:
         "it was aborted or refused",
     )
     controller.add_argument("--log-dir", help="folder for one CSV per arm and motion")
-    _add_view_flags(controller, "show the arms live in the browser (needs pyclik[view])")
+    _add_view_flags(
+        controller,
+        "show the arms, or the stack file's tree with its tasks' targets, live in the browser "
+        "(needs pyclik[view])",
+    )
     sim = nodes.add_parser(
         "sim-hw",
         help="simulated inner position loops (first-order servo) publishing /joint_states",
