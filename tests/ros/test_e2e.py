@@ -947,8 +947,8 @@ TWIN_GRIP_DISTANCE = 1e-3
 """Largest relative position error [m] of the box's grip on the physics twin: 1 mm.
 
 Measured on the 2-core machine (2026-12-24): 0.37 to 0.39 mm over three runs (two with two
-busy processes beside them), 0.56 mm with the motion started at the first joint state
-(``--motion``), at 0.07 s, as the box sets off along the ellipse at its full
+busy processes beside them), and 0.38 to 0.56 mm over five runs with the motion started
+at the first joint state (``--motion``), at 0.07 s, as the box sets off along the ellipse at its full
 speed and the twin's servos lag each arm by its own dynamics; at the end the grip is within
 0.02 mm (HELD_DISTANCE is 0.1 mm). A grip that is not solved with the box leaves
 centimetres.
@@ -1040,8 +1040,8 @@ TWIN_GRIP_DISTANCE = 1e-3
 """Largest relative position error [m] of the box's grip on the physics twin: 1 mm.
 
 Measured on the 2-core machine (2026-12-24): 0.37 to 0.39 mm over three runs (two with two
-busy processes beside them), 0.56 mm with the motion started at the first joint state
-(``--motion``), at 0.07 s, as the box sets off along the ellipse at its full
+busy processes beside them), and 0.38 to 0.56 mm over five runs with the motion started
+at the first joint state (``--motion``), at 0.07 s, as the box sets off along the ellipse at its full
 speed and the twin's servos lag each arm by its own dynamics; at the end the grip is within
 0.02 mm (HELD_DISTANCE is 0.1 mm). A grip that is not solved with the box leaves
 centimetres.
