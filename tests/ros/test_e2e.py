@@ -947,10 +947,10 @@ TWIN_GRIP_DISTANCE = 1e-3
 """Largest relative position error [m] of the box's grip on the physics twin: 1 mm.
 
 Measured on the 2-core machine (2026-12-24): 0.37 to 0.39 mm over three runs (two with two
-busy processes beside them), and 0.38 to 0.56 mm over five runs with the motion started
-at the first joint state (``--motion``), at 0.07 s, as the box sets off along the ellipse at its full
-speed and the twin's servos lag each arm by its own dynamics; at the end the grip is within
-0.02 mm (HELD_DISTANCE is 0.1 mm). A grip that is not solved with the box leaves
+busy processes beside them), and 0.38 to 0.56 mm over five runs with the motion started at
+the first joint state (``--motion``), at 0.07 s, as the box sets off along the ellipse at
+its full speed and the twin's servos lag each arm by its own dynamics; at the end the grip
+is within 0.02 mm (HELD_DISTANCE is 0.1 mm). A grip that is not solved with the box leaves
 centimetres.
 """
 
@@ -1036,18 +1036,6 @@ def test_dual_arm_box_over_dds_both_arms_in_one_solve(
     assert not any("last-resort clamp:" in line for line in status), status
 
 
-TWIN_GRIP_DISTANCE = 1e-3
-"""Largest relative position error [m] of the box's grip on the physics twin: 1 mm.
-
-Measured on the 2-core machine (2026-12-24): 0.37 to 0.39 mm over three runs (two with two
-busy processes beside them), and 0.38 to 0.56 mm over five runs with the motion started
-at the first joint state (``--motion``), at 0.07 s, as the box sets off along the ellipse at its full
-speed and the twin's servos lag each arm by its own dynamics; at the end the grip is within
-0.02 mm (HELD_DISTANCE is 0.1 mm). A grip that is not solved with the box leaves
-centimetres.
-"""
-
-
 @pytest.mark.parametrize("margin", ["file", "none"])
 def test_dual_arm_box_on_the_physics_twin_is_tracked_inside_the_files_margin(
     ros: Launcher, capsys: pytest.CaptureFixture[str], margin: str
@@ -1057,7 +1045,7 @@ def test_dual_arm_box_on_the_physics_twin_is_tracked_inside_the_files_margin(
     # overshoot takes θ1 below its limit, which the verdict names. sim-hw starts θ1 inside
     # the margin, where the twin's own runs start: from θ1 = 0 on the limit, the coupling
     # of the other joints as both arms set off pushes θ1 below it before its servo has
-    # brought it inside (2.6e-5 rad at 0.02 s, 2026-12-24).
+    # brought it inside (2.2e-5 to 2.6e-5 rad at 0.02 s, 2026-12-24).
     stack = BOX_STACK
     if margin == "none":
         stack = ros.folder / "no_margin.yaml"
