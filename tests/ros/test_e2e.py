@@ -1043,9 +1043,10 @@ def test_dual_arm_box_on_the_physics_twin_is_tracked_inside_the_files_margin(
     # The example's limit_margin is the twin's suggestion for this task (pyclik twin
     # --config src/pyclik/data/dual_arm_box.yaml --start current); without it the servos'
     # overshoot takes θ1 below its limit, which the verdict names. sim-hw starts θ1 inside
-    # the margin, where the twin's own runs start: from θ1 = 0 on the limit, the coupling
-    # of the other joints as both arms set off pushes θ1 below it before its servo has
-    # brought it inside (2.2e-5 to 2.6e-5 rad at 0.02 s, 2026-12-24).
+    # the margin by default (zeros moved inside the planned limits), where the twin's own
+    # runs start: from θ1 = 0 on the limit, the coupling of the other joints as both arms
+    # set off pushes θ1 below it before its servo has brought it inside (2.2e-5 to 2.6e-5
+    # rad at 0.02 s, 2026-12-24).
     stack = BOX_STACK
     if margin == "none":
         stack = ros.folder / "no_margin.yaml"
@@ -1053,18 +1054,7 @@ def test_dual_arm_box_on_the_physics_twin_is_tracked_inside_the_files_margin(
     stack_file = load_stack_file(stack)
     assert stack_file.limit_margin == (9.3e-5 if margin == "file" else 0.0)
     tree, robot = stack_file.tree, stack_file.robot
-    start = [stack_file.limit_margin] + [0.0] * 13
-    sim_hw = ros.start(
-        "sim_hw",
-        "ros",
-        "sim-hw",
-        "--stack",
-        str(stack),
-        "--physics",
-        "mujoco",
-        "-p",
-        "initial_positions:=[" + ", ".join(map(repr, start)) + "]",
-    )
+    sim_hw = ros.start("sim_hw", "ros", "sim-hw", "--stack", str(stack), "--physics", "mujoco")
     controller = ros.start(
         "controller",
         "ros",

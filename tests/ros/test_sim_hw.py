@@ -11,7 +11,7 @@ from pyclik.errors import ConfigError, InvalidInputError
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.tree import KinematicTree
-from pyclik.ros.sim_hw import RealTimePhysics, SimulatedJoints, commanded_tree
+from pyclik.ros.sim_hw import RealTimePhysics, SimulatedJoints, commanded_tree, default_start
 from pyclik.sim.mujoco_plant import MujocoPlant
 from pyclik.sim.mujoco_tree import physics_parameters, tree_physics_plant
 
@@ -186,6 +186,17 @@ def test_a_stack_file_gives_every_joint_of_its_tree_in_one_set() -> None:
     joints.command(np.linspace(0.0, 1.3, 14).tolist(), 0.0)
     expected = np.linspace(0.0, 1.3, 14) * (1.0 - math.exp(-1.0))
     np.testing.assert_allclose(joints.step(0.1), expected, rtol=1e-12)
+
+
+def test_a_stack_files_tree_starts_inside_the_limits_it_plans_within() -> None:
+    tree = commanded_tree("", str(STACK_FILE))
+    start = default_start(tree, from_stack_file=True)
+    # θ1's planned range is [margin, 0.05 - margin]: its zero moves onto the margin.
+    assert start[0] == pytest.approx(9.3e-5, abs=1e-12)
+    np.testing.assert_array_equal(start[1:], np.zeros(13))
+    assert np.all((tree.lower <= start) & (start <= tree.upper))
+    arms = commanded_tree("", "")
+    np.testing.assert_array_equal(default_start(arms, from_stack_file=False), np.zeros(14))
 
 
 def test_a_stack_files_tree_moves_on_its_twin() -> None:

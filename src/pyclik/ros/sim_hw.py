@@ -33,7 +33,8 @@ the joints are a kinematic tree's, every one of them in the tree's order: one
 
 Parameters (``-p NAME:=VALUE``): ``arms_file``, ``stack_file``, ``rate_hz`` (500),
 ``bandwidth`` (30 rad/s), ``delay`` (0 s), ``noise`` (0 rad, standard deviation), ``seed``
-(0), ``initial_positions`` (all zeros), ``position_controller``, ``trajectory_controller``,
+(0), ``initial_positions`` (all zeros; a stack file's tree: zeros moved inside the limits
+it plans within, its ``limit_margin``), ``position_controller``, ``trajectory_controller``,
 ``joint_states_topic``, ``physics`` (``servo`` or ``mujoco``), ``physics_priority`` (50; 0
 for ordinary scheduling); with ``physics:=mujoco`` only: ``physics_rate_hz`` (1000 Hz),
 ``velocity_bandwidth`` (200 rad/s), ``torque_limit`` (40 N·m), ``gravity_compensation``
@@ -364,7 +365,10 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
         plant = tree_physics_plant(p, tree)
         joints = SimulatedJoints(
             names,
-            np.asarray(p["initial_positions"] or [0.0] * len(names), dtype=np.float64),
+            np.asarray(
+                p["initial_positions"] or default_start(tree, bool(p["stack_file"])),
+                dtype=np.float64,
+            ),
             float(p["bandwidth"]),
             float(p["delay"]),
             float(p["noise"]),
@@ -438,6 +442,17 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
         if plant is not None:
             logger.info(f"physics over every step: {physics_extremes(plant, names)}")
     return 0
+
+
+def default_start(tree: KinematicTree, from_stack_file: bool) -> FloatArray:
+    """The joints' start without ``initial_positions`` [rad or m]: zeros.
+
+    A stack file's tree moves them inside the limits it plans within (its ``limit_margin``),
+    as a tree simulation file's default q0 is: a start on the robot's own limit is one its
+    servos pass as the motion sets off.
+    """
+    start = np.zeros(tree.joint_count)
+    return np.clip(start, tree.lower, tree.upper) if from_stack_file else start
 
 
 def commanded_tree(arms_file: str, stack_file: str) -> KinematicTree:
