@@ -155,50 +155,52 @@ class EndedMotion(Protocol):
         """Write the logs and return the status line."""
 
 
-class _Running(Protocol):
-    """What the shared loop reads of a running motion."""
+@dataclass(eq=False, kw_only=True)
+class MotionRun:
+    """What the shared loop keeps of a running motion, whatever drives it.
 
-    cycle_times: list[float]
-    started: float | None
-    last_cycle: float
-
-    @property
-    def name(self) -> str: ...
-
-    @property
-    def duration(self) -> float: ...
-
-
-RunT = TypeVar("RunT", bound=_Running)
-PreparedT = TypeVar("PreparedT")
-
-
-@dataclass(eq=False)
-class _Run:
-    """The motion being run."""
+    Attributes:
+        motion: The motion file.
+        trajectories: Per arm or frame task that follows segments, its trajectory.
+        cycle_times: When each cycle ran [s, monotonic clock].
+        limited: Limits already reported in this run, so each is said once.
+        started: The first cycle's time [s], None before it.
+        last_cycle: The last cycle's time [s].
+    """
 
     motion: Motion
     trajectories: dict[str, MotionTrajectory]
-    recorders: dict[str, RunRecorder]
-    previous_velocity: dict[str, FloatArray]
-    """Per arm, the θ̇ commanded last cycle [rad/s], for the box's acceleration bounds."""
     cycle_times: list[float] = field(default_factory=list)
-    step_times: dict[str, list[float]] = field(default_factory=dict)
-    """Per arm, the compute time of each cycle's compiled step [s]."""
-    clamps: dict[str, int] = field(default_factory=dict)
-    """Per arm, the cycles in which the last-resort limiter acted."""
     limited: set[str] = field(default_factory=set)
-    """Limits already reported in this run, so each is said once."""
     started: float | None = None
     last_cycle: float = 0.0
 
     @property
     def name(self) -> str:
+        """The motion file's name."""
         return Path(self.motion.source).name
 
     @property
     def duration(self) -> float:
+        """The longest trajectory [s]."""
         return max(trajectory.duration for trajectory in self.trajectories.values())
+
+
+RunT = TypeVar("RunT", bound=MotionRun)
+PreparedT = TypeVar("PreparedT")
+
+
+@dataclass(eq=False, kw_only=True)
+class _Run(MotionRun):
+    """The arms' motion being run."""
+
+    recorders: dict[str, RunRecorder]
+    previous_velocity: dict[str, FloatArray]
+    """Per arm, the θ̇ commanded last cycle [rad/s], for the box's acceleration bounds."""
+    step_times: dict[str, list[float]] = field(default_factory=dict)
+    """Per arm, the compute time of each cycle's compiled step [s]."""
+    clamps: dict[str, int] = field(default_factory=dict)
+    """Per arm, the cycles in which the last-resort limiter acted."""
 
 
 def first_limits(
@@ -690,9 +692,9 @@ class OuterLoop(FeedbackLoop[_Run, PreparedMotion]):
             reference[self.slices[arm]] = measured[self.slices[arm]]
         arms = tuple(motion.arms)
         self.run = _Run(
-            motion,
-            prepared.trajectories,
-            recorders,
+            motion=motion,
+            trajectories=prepared.trajectories,
+            recorders=recorders,
             previous_velocity={arm: np.zeros(self.controllers[arm].chain.dof) for arm in arms},
             step_times={arm: [] for arm in arms},
             clamps=dict.fromkeys(arms, 0),

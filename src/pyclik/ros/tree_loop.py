@@ -42,6 +42,7 @@ from pyclik.ros.loop import (
     FeedbackLoop,
     FrameOutput,
     LoopSettings,
+    MotionRun,
     first_limits,
     loop_timing,
 )
@@ -142,35 +143,19 @@ class _Recording:
         return 8 * (1 + 2 * tree.n_q + tree.n_v + len(layout.channels) + levels + poses)
 
 
-@dataclass(eq=False)
-class _TreeRun:
+@dataclass(eq=False, kw_only=True)
+class _TreeRun(MotionRun):
     """The tree's motion being run."""
 
-    motion: Motion
-    trajectories: dict[str, MotionTrajectory]
-    """Per frame task that follows segments, its trajectory from the measured start."""
     moved: dict[str, FrameTask]
-    """Those tasks, by name."""
+    """The frame tasks that follow segments (:attr:`trajectories`), by name."""
     recording: _Recording
     previous_velocity: FloatArray
     """The v commanded last cycle [rad/s], for the box's acceleration bounds."""
-    cycle_times: list[float] = field(default_factory=list)
     step_times: list[float] = field(default_factory=list)
     """The compute time of each cycle's compiled step [s]."""
     clamps: int = 0
     """The cycles in which the last-resort limiter acted."""
-    limited: set[str] = field(default_factory=set)
-    """Limits already reported in this run, so each is said once."""
-    started: float | None = None
-    last_cycle: float = 0.0
-
-    @property
-    def name(self) -> str:
-        return Path(self.motion.source).name
-
-    @property
-    def duration(self) -> float:
-        return max(trajectory.duration for trajectory in self.trajectories.values())
 
 
 @dataclass(frozen=True, eq=False)
@@ -506,10 +491,10 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
         duration = max(trajectory.duration for trajectory in prepared.trajectories.values())
         capacity = sample_count(duration, self.settings.rate_hz) + SPARE_CYCLES
         self.run = _TreeRun(
-            motion,
-            prepared.trajectories,
-            moved,
-            _Recording(self.layout, capacity),
+            motion=motion,
+            trajectories=prepared.trajectories,
+            moved=moved,
+            recording=_Recording(self.layout, capacity),
             previous_velocity=np.zeros(self.tree.n_v),
         )
         holding = [task.name for task in self.stack.tasks if task.name not in moved]
