@@ -827,8 +827,12 @@ def plant_model(plant: Plant, dt: float, index: int) -> tuple[float, int]:
     )
 
 
-def _per_run(name: str, value: object, count: int) -> list[object]:
-    """One item for all runs, or a sequence of exactly ``count`` items."""
+def per_run(name: str, value: object, count: int) -> list[Any]:
+    """One item for all runs, or a sequence of exactly ``count`` items.
+
+    Raises:
+        InvalidInputError: A sequence of another length, naming ``name``.
+    """
     if isinstance(value, Sequence) and not isinstance(value, str):
         if len(value) != count:
             raise InvalidInputError(
@@ -902,7 +906,7 @@ def simulate_batch(
             f"simulate_batch: expected chains with one joint count, got {sorted(dofs)}"
         )
     n = dofs.pop()
-    trajectory_list = _per_run("trajectories", trajectories, runs)
+    trajectory_list = per_run("trajectories", trajectories, runs)
     distinct: dict[int, PoseTrajectory] = {}
     for trajectory in trajectory_list:
         if not isinstance(trajectory, PoseTrajectory):
@@ -951,14 +955,14 @@ def simulate_batch(
             )
         for i, (controller, row) in enumerate(zip(controllers, rows, strict=True)):
             starts[i] = controller.chain.check_configuration(row, f"q0[{i}]")
-    plant_list = _per_run("plants", IdealPlant() if plants is None else plants, runs)
-    models = [plant_model(plant, dt, i) for i, plant in enumerate(plant_list)]  # type: ignore[arg-type]
+    plant_list = per_run("plants", IdealPlant() if plants is None else plants, runs)
+    models = [plant_model(plant, dt, i) for i, plant in enumerate(plant_list)]
     run_labels = tuple(labels) if labels is not None else tuple(f"run{i}" for i in range(runs))
     if len(run_labels) != runs:
         raise InvalidInputError(f"labels: expected one per run ({runs}), got {len(run_labels)}")
     if checks:
         found = [
-            (label, preflight(controller, trajectory, start, rate_hz, plant))  # type: ignore[arg-type]
+            (label, preflight(controller, trajectory, start, rate_hz, plant))
             for label, controller, trajectory, start, plant in zip(
                 run_labels, controllers, trajectory_list, starts, plant_list, strict=True
             )

@@ -40,7 +40,7 @@ from pyclik._validation import as_choice, as_positive
 from pyclik.control.active_set_qp import QpStatus
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError
-from pyclik.sim.batch import plant_model, spread_over_threads
+from pyclik.sim.batch import per_run, plant_model, spread_over_threads
 from pyclik.sim.plants import IdealPlant, Plant
 from pyclik.sim.simulation import DEFAULT_RATE_HZ, LIMIT_TOLERANCE
 from pyclik.sim.stack_run import (
@@ -48,6 +48,7 @@ from pyclik.sim.stack_run import (
     StackRun,
     StackSeries,
     StackSummary,
+    limit_passed,
     run_duration,
 )
 from pyclik.sim.verdict import RunVerdict, Verdict, divergence_speeds, tenth
@@ -76,6 +77,11 @@ class Total(IntEnum):
     LIMIT_VIOLATION_SAMPLES = 5
     WORST_LIMIT_EXCESS = 6
     VELOCITY_VIOLATION_SAMPLES = 7
+    WORST_LIMIT_JOINT = 8
+    """The joint of the worst excess (its first sample), -1 while none."""
+    WORST_LIMIT_STEP = 9
+    WORST_LIMIT_BELOW = 10
+    """1 where the worst excess is below the joint's lower limit, 0 above its upper."""
 
 
 class PerChannel(IntEnum):
@@ -128,6 +134,7 @@ def fresh_summary(channels: int, levels: int) -> FloatArray:
     """A run's summary before its first step: maxima at -inf, minima at +inf, sums 0."""
     summary = np.zeros(summary_size(channels, levels))
     summary[Total.FAILED_STEP] = -1.0
+    summary[Total.WORST_LIMIT_JOINT] = -1.0
     per_channel = summary[TOTALS : TOTALS + PER_CHANNEL * channels]
     per_channel.reshape(channels, PER_CHANNEL)[:, PerChannel.MAX] = -np.inf
     per_level = summary[TOTALS + PER_CHANNEL * channels :].reshape(levels, PER_LEVEL)
@@ -195,9 +202,15 @@ def _accumulate(
     for j in range(n):
         lowest = min(q[q_offset + j], reference[q_offset + j])
         highest = max(q[q_offset + j], reference[q_offset + j])
-        excess = max(max(lower[j] - lowest, highest - upper[j]), 0.0)
+        below = lower[j] - lowest
+        excess = max(max(below, highest - upper[j]), 0.0)
         past_limit |= excess > LIMIT_TOLERANCE
-        summary[Total.WORST_LIMIT_EXCESS] = max(summary[Total.WORST_LIMIT_EXCESS], excess)
+        # Strictly larger: the first sample and joint of the largest, as StackSummary.of.
+        if excess > summary[Total.WORST_LIMIT_EXCESS]:
+            summary[Total.WORST_LIMIT_EXCESS] = excess
+            summary[Total.WORST_LIMIT_JOINT] = j
+            summary[Total.WORST_LIMIT_STEP] = k
+            summary[Total.WORST_LIMIT_BELOW] = 1.0 if below >= highest - upper[j] else 0.0
         speed = abs(velocity[v_offset + j])
         summary[Total.MAX_JOINT_SPEED] = max(summary[Total.MAX_JOINT_SPEED], speed)
         summary[Total.SPEED_RATIO_MAX] = max(summary[Total.SPEED_RATIO_MAX], speed / divergence[j])
@@ -633,6 +646,19 @@ class StackRunState:
             limit_violation_samples=int(summary[Total.LIMIT_VIOLATION_SAMPLES]),
             worst_limit_excess=float(summary[Total.WORST_LIMIT_EXCESS]),
             velocity_violation_samples=int(summary[Total.VELOCITY_VIOLATION_SAMPLES]),
+            worst_limit=self._worst_limit(),
+        )
+
+    def _worst_limit(self) -> str:
+        """:attr:`StackSummary.worst_limit` of the run so far, from its summary."""
+        summary = self.summary
+        if not summary[Total.WORST_LIMIT_EXCESS] > LIMIT_TOLERANCE:
+            return ""
+        return limit_passed(
+            self.layout.judged,
+            int(summary[Total.WORST_LIMIT_JOINT]),
+            summary[Total.WORST_LIMIT_BELOW] == 1.0,
+            float(summary[Total.WORST_LIMIT_STEP] / self.rate_hz),
         )
 
     def final_errors(self) -> FloatArray:
@@ -707,17 +733,6 @@ class StackBatchResult:
         return self.recorded[i]
 
 
-def _per_run(name: str, value: object, count: int) -> list[Any]:
-    """One item for all runs, or a sequence of exactly ``count`` items."""
-    if isinstance(value, Sequence) and not isinstance(value, str):
-        if len(value) != count:
-            raise InvalidInputError(
-                f"{name}: expected one for all runs or {count} (one per run), got {len(value)}"
-            )
-        return list(value)
-    return [value] * count
-
-
 def simulate_stack_batch(
     stacks: Sequence[Stack],
     q0: Sequence[object] | None = None,
@@ -765,10 +780,10 @@ def simulate_stack_batch(
             zip(
                 stacks,
                 starts,
-                _per_run("solver", solver, count),
-                _per_run("plants", IdealPlant() if plants is None else plants, count),
-                _per_run("rate_hz", rate_hz, count),
-                _per_run("duration", duration, count),
+                per_run("solver", solver, count),
+                per_run("plants", IdealPlant() if plants is None else plants, count),
+                per_run("rate_hz", rate_hz, count),
+                per_run("duration", duration, count),
                 names,
                 strict=True,
             )

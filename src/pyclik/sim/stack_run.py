@@ -390,6 +390,22 @@ _SERIES_FIELDS = (
 )
 
 
+def limit_passed(tree: KinematicTree, joint: int, below: bool, time: float) -> str:
+    """Where a limit was passed, e.g. ``joint1 below its lower limit 0 at t = 1.2 s``.
+
+    Args:
+        tree: The tree whose limits were passed.
+        joint: The joint's index among the tree's joints.
+        below: Below its lower limit, else above its upper one.
+        time: When [s].
+    """
+    side, limit = ("lower", tree.lower[joint]) if below else ("upper", tree.upper[joint])
+    return (
+        f"{tree.joint_names[joint]} {'below' if below else 'above'} its {side} limit "
+        f"{limit:g} at t = {time:g} s"
+    )
+
+
 @dataclass(frozen=True)
 class StackSummary:
     """Extremes, sums and counts of a run's samples; :meth:`merge` joins consecutive rows.
@@ -410,8 +426,7 @@ class StackSummary:
         worst_limit_excess: The largest such excess [rad or m], 0 if none.
         velocity_violation_samples: Samples with a joint speed above its limit.
         worst_limit: Where the worst excess was: the joint, the limit it passed and when,
-            e.g. ``joint1 below its lower limit 0 at t = 1.2 s``; empty if none, or where
-            the summary was accumulated without it (:mod:`pyclik.sim.stack_batch`).
+            e.g. ``joint1 below its lower limit 0 at t = 1.2 s``; empty if none.
     """
 
     samples: int
@@ -451,11 +466,7 @@ class StackSummary:
         if count and np.max(excess) > LIMIT_TOLERANCE:
             k, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
             below = tree.lower[j] - lowest[k, j] >= highest[k, j] - tree.upper[j]
-            side, limit = ("lower", tree.lower[j]) if below else ("upper", tree.upper[j])
-            worst_limit = (
-                f"{tree.joint_names[j]} {'below' if below else 'above'} its {side} limit "
-                f"{limit:g} at t = {time[k]:g} s"
-            )
+            worst_limit = limit_passed(tree, int(j), bool(below), float(time[k]))
         speed = np.abs(series.velocities[:, tree.joint_offset :])
         lowest_scale = np.argmin(series.scales, axis=0)
         return cls(
