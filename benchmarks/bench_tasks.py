@@ -335,7 +335,16 @@ def _stack(problem: Problem, damping_sq: float) -> tuple[Stack, list[Task]]:
         for goal in problem.goals
     ]
     posture = PostureTask(tree, problem.posture, gain=GAIN, weight=POSTURE_WEIGHT)
-    stack = Stack(tree, [goals, [posture]], limits=[JointBox()], damping_sq=damping_sq)
+    # The peers' steps take no curvature term, so neither does this one: pyclik's default
+    # for SNS and the QP subtracts the next period's predicted curvature, one more forward
+    # pass per step (about 1.7 µs on the box, measured beside this table).
+    stack = Stack(
+        tree,
+        [goals, [posture]],
+        limits=[JointBox()],
+        damping_sq=damping_sq,
+        curvature_compensation=False,
+    )
     return stack, goals
 
 
