@@ -13,6 +13,7 @@ from scipy.linalg import polar
 
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import Objective
+from pyclik.geometry.rotations import so3_exp
 from pyclik.paper.humanoid import Side, humanoid_arm
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import forward_kinematics, thin_svd
@@ -165,3 +166,11 @@ def in_mount_namespace(script: str) -> list[str]:
     if probe.returncode != 0:
         pytest.skip(f"cannot make a mount namespace: {probe.stderr.decode().strip()}")
     return [*unshare, "sh", "-c", script]
+
+
+def moved(pose: FloatArray, rng: np.random.Generator, size: float) -> FloatArray:
+    """``pose`` moved by a random twist of about ``size`` [m, rad]."""
+    result = pose.copy()
+    result[:3, 3] += size * rng.normal(size=3)
+    result[:3, :3] = so3_exp(size * rng.normal(size=3)) @ pose[:3, :3]
+    return result

@@ -8,9 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from helpers import TALOS_URDF, limited_humanoid_tree
+from helpers import moved
 from pyclik.errors import InvalidInputError
-from pyclik.geometry.rotations import so3_exp
 from pyclik.limits import JointBox
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
@@ -18,26 +17,8 @@ from pyclik.stack import Stack
 from pyclik.stack.compiled import CompiledStack
 from pyclik.tasks import ComTask, FrameTask, JointTask, RelativeFrameTask
 from pyclik.tasks.base import Task
-from pyclik.typing import FloatArray
 
 DT = 0.01
-
-
-@pytest.fixture(scope="module")
-def dual() -> KinematicTree:
-    return limited_humanoid_tree()
-
-
-@pytest.fixture(scope="module")
-def talos() -> KinematicTree:
-    return KinematicTree.from_urdf(TALOS_URDF, floating_base=True)
-
-
-def moved(pose: FloatArray, rng: np.random.Generator, size: float) -> FloatArray:
-    result = pose.copy()
-    result[:3, 3] += size * rng.normal(size=3)
-    result[:3, :3] = so3_exp(size * rng.normal(size=3)) @ pose[:3, :3]
-    return result
 
 
 def dual_tasks(dual: KinematicTree, at: Configuration, rng: np.random.Generator) -> list[Task]:

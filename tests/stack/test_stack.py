@@ -6,12 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from helpers import TALOS_URDF, limited_arm, limited_humanoid_tree
+from helpers import limited_arm, moved
 from pyclik.control.compiled import CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
 from pyclik.errors import InvalidInputError, NumericalError
-from pyclik.geometry.rotations import so3_exp
 from pyclik.limits import JointBox, LinearLimit
 from pyclik.paper import GAINS_KP2, ellipse_trajectory
 from pyclik.paper.humanoid import humanoid_arm, humanoid_tree
@@ -25,24 +24,6 @@ from pyclik.tasks.base import Task
 from pyclik.typing import FloatArray
 
 DT = 0.01
-
-
-@pytest.fixture(scope="module")
-def dual() -> KinematicTree:
-    return limited_humanoid_tree()
-
-
-@pytest.fixture(scope="module")
-def talos() -> KinematicTree:
-    return KinematicTree.from_urdf(TALOS_URDF, floating_base=True)
-
-
-def moved(pose: FloatArray, rng: np.random.Generator, size: float) -> FloatArray:
-    """``pose`` moved by a random twist of about ``size`` [m, rad]."""
-    result = pose.copy()
-    result[:3, 3] += size * rng.normal(size=3)
-    result[:3, :3] = so3_exp(size * rng.normal(size=3)) @ pose[:3, :3]
-    return result
 
 
 def random_stack(tree: KinematicTree, rng: np.random.Generator, q: FloatArray) -> Stack:

@@ -7,7 +7,6 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from helpers import TALOS_URDF
 from pyclik.errors import InvalidInputError
 from pyclik.geometry.rotations import euler_zyx, so3_exp, wrap_angle
 from pyclik.paper.humanoid import humanoid_tree
@@ -21,11 +20,6 @@ from pyclik.typing import FloatArray
 
 CONFIGURATIONS = 20
 STEP = 1e-6
-
-
-@pytest.fixture(scope="module")
-def talos() -> KinematicTree:
-    return KinematicTree.from_urdf(TALOS_URDF, floating_base=True)
 
 
 @pytest.fixture(scope="module")
