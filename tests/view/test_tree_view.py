@@ -330,3 +330,20 @@ def test_a_live_tree_is_recorded_as_published() -> None:
     q = track.joint_positions[-1]
     np.testing.assert_allclose(box.actual_positions[-1], tree.frame_pose(q, "box")[:3, 3])
     np.testing.assert_allclose(grip.actual_positions[-1], tree.frame_pose(q, "left_tool")[:3, 3])
+
+
+def test_a_tree_without_frame_tasks_has_a_track_of_its_joints_alone() -> None:
+    from pyclik.limits import JointBox
+    from pyclik.paper.humanoid import humanoid_tree
+    from pyclik.sim.stack_run import simulate_stack
+    from pyclik.stack import Stack
+    from pyclik.tasks import PostureTask
+    from pyclik.view.tree_run import stack_run_track, tree_model
+
+    tree = humanoid_tree()
+    stack = Stack(tree, [[PostureTask(tree, np.full(tree.joint_count, 0.1))]], limits=[JointBox()])
+    run = simulate_stack(stack, duration=0.1)
+    track = stack_run_track(tree_model(stack, None), run)
+    assert track.paths == ()
+    np.testing.assert_array_equal(track.time, run.series.time)
+    np.testing.assert_array_equal(track.joint_positions, run.series.positions)

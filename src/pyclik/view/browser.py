@@ -55,8 +55,8 @@ from pyclik.view.scene import (
     TreeModel,
     TreeTrack,
     bounds,
+    desired_from_columns,
     load_meshes,
-    pose_matrices,
 )
 
 if TYPE_CHECKING:
@@ -941,9 +941,9 @@ def _samples(model: Model, part: SimulationResult | StackSeries) -> list[Sample 
             )
         ]
     goals = cast(TreeModel, model).goals
-    desired = [pose_matrices(part.poses[:, 12 * g : 12 * g + 6]) for g in range(len(goals))]
+    desired = desired_from_columns(part.poses, len(goals))
     return [
-        (q, {goal.task: desired[g][k] for g, goal in enumerate(goals)})
+        (q, {goal.task: desired[k, g] for g, goal in enumerate(goals)})
         for k, q in enumerate(part.positions)
     ]
 

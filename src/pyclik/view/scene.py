@@ -495,6 +495,17 @@ def pose_matrices(columns: FloatArray) -> FloatArray:
     return poses
 
 
+def desired_from_columns(columns: FloatArray, goals: int) -> FloatArray:
+    """Each frame task's desired pose from a tree run's pose columns (K, 12 × goals).
+
+    Returns:
+        (K, goals, 4, 4); (K, 0, 4, 4) for a tree without frame tasks.
+    """
+    count = columns.shape[0]
+    desired = columns.reshape(count, goals, 12)[:, :, :6].reshape(-1, 6)
+    return pose_matrices(desired).reshape(count, goals, 4, 4)
+
+
 def sample_index(time: FloatArray, t: float) -> int:
     """The last sample of ``time`` [s] at or before ``t`` [s] (the first before it starts)."""
     return max(int(np.searchsorted(time, t, side="right")) - 1, 0)

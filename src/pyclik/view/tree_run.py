@@ -26,7 +26,13 @@ from pyclik.sim.stack_run import POSE_COLUMNS, StackRun, joint_columns
 from pyclik.stack.stack import Stack
 from pyclik.tasks.frame import FrameTask
 from pyclik.tasks.relative_frame import RelativeFrameTask
-from pyclik.view.scene import FrameGoal, TreeModel, TreeTrack, pose_matrices
+from pyclik.view.scene import (
+    FrameGoal,
+    TreeModel,
+    TreeTrack,
+    desired_from_columns,
+    pose_matrices,
+)
 
 TREE_MARK = "level0_residual"
 """A column every tree run has and no arm's run has."""
@@ -110,10 +116,7 @@ def urdf_of(settings: dict[str, Any], source: str) -> Path | None:
 def stack_run_track(model: TreeModel, run: StackRun) -> TreeTrack:
     """The track of a finished :class:`~pyclik.sim.stack_run.StackRun` (its kept samples)."""
     series = run.series
-    desired = np.stack(
-        [pose_matrices(series.poses[:, 12 * g : 12 * g + 6]) for g in range(len(model.goals))],
-        axis=1,
-    ).reshape(series.time.shape[0], len(model.goals), 4, 4)
+    desired = desired_from_columns(series.poses, len(model.goals))
     return TreeTrack.from_samples(run.label, model, series.time, series.positions, desired)
 
 
