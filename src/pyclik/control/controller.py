@@ -75,7 +75,7 @@ from pyclik.tasks.frame import (
     ROW_NAMES,
     FrameRows,
     FrameTask,
-    pose_displacement,
+    pose_error,
 )
 from pyclik.trajectory.pose import TrajectorySample
 from pyclik.typing import FloatArray
@@ -531,5 +531,5 @@ class ClikController:
             dt: The period [s].
         """
         moved = ChainConfiguration(self.tree, self.chain, q + velocity * dt).tool_pose
-        result: FloatArray = pose_displacement(tool_pose, moved) / dt - jacobian @ velocity
+        result: FloatArray = pose_error(moved, tool_pose, FrameRows.POSE) / dt - jacobian @ velocity
         return result

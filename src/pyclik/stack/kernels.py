@@ -336,7 +336,10 @@ def integrate(
 
 @inline_jit
 def _pose_displacement(before: FloatArray, after: FloatArray, out: FloatArray) -> None:
-    """``[p' − p; log(R' Rᵀ)]`` into ``out`` (6,): :func:`pyclik.tasks.frame.pose_displacement`."""
+    """``[p' − p; log(R' Rᵀ)]`` into ``out`` (6,).
+
+    :func:`~pyclik.tasks.frame.pose_error` of ``after`` from ``before``.
+    """
     for a in range(3):
         out[a] = after[a, 3] - before[a, 3]
     so3_log_of_product(after[:3, :3], before[:3, :3], out[3:])

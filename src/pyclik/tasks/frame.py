@@ -11,9 +11,10 @@ The paper's ZYX Euler-angle difference can replace the log map as the orientatio
 (``orientation_feedback="euler"``, the single arm's comparison mode, ill-defined at gimbal
 lock): the numpy step only, the compiled one refuses it.
 
-Over one period at ``v`` the frame moves by :func:`pose_displacement`, ``[p' − p; log(R'
-Rᵀ)]``, which is ``J v dt`` only to first order: :meth:`FrameTask.displacement` gives it to
-the stack's curvature compensation (:meth:`pyclik.stack.Stack.curvature_remainder`).
+Over one period at ``v`` the frame moves by ``[p' − p; log(R' Rᵀ)]``, the
+:func:`pose_error` of its new pose from its old, which is ``J v dt`` only to first order:
+:meth:`FrameTask.displacement` gives it to the stack's curvature compensation
+(:meth:`pyclik.stack.Stack.curvature_remainder`).
 """
 
 from __future__ import annotations
@@ -180,9 +181,8 @@ class FrameTask(Task):
 
     def displacement(self, before: Configuration, after: Configuration) -> FloatArray:
         """The frame's motion from ``before`` to ``after`` (:meth:`Task.displacement`)."""
-        return pose_displacement(
-            before.frame_pose(self.frame), after.frame_pose(self.frame), self.mode
-        )
+        # [p' − p; log(R' Rᵀ)]: the error of the new pose from the old.
+        return pose_error(after.frame_pose(self.frame), before.frame_pose(self.frame), self.mode)
 
     def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
         """The integers ``fill`` reads (:meth:`Task.kernel_ints`).
@@ -210,22 +210,6 @@ def pose_error(target: FloatArray, pose: FloatArray, mode: FrameRows) -> FloatAr
     if mode is not FrameRows.POSITION:
         error[-3:] = rotation_error(target[:3, :3], pose[:3, :3])
     return error
-
-
-def pose_displacement(
-    before: FloatArray, after: FloatArray, mode: FrameRows = FrameRows.POSE
-) -> FloatArray:
-    """``[p' − p; log(R' Rᵀ)]`` [m, rad]: how far a frame moved from pose ``before``.
-
-    The finite motion whose first-order part is ``J v dt``, in the world frame as the error
-    and the Jacobian rows; the rows ``mode`` takes.
-    """
-    moved = np.empty(ROW_COUNT[mode])
-    if mode is not FrameRows.ORIENTATION:
-        moved[:3] = after[:3, 3] - before[:3, 3]
-    if mode is not FrameRows.POSITION:
-        moved[-3:] = rotation_error(after[:3, :3], before[:3, :3])
-    return moved
 
 
 def pose_rows(values: FloatArray, mode: FrameRows) -> FloatArray:

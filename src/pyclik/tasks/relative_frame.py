@@ -24,7 +24,6 @@ from pyclik.tasks.base import Curvature, Task, register_task
 from pyclik.tasks.frame import (
     ROW_COUNT,
     ROW_NAMES,
-    pose_displacement,
     pose_error,
     pose_rows,
     write_pose_rows,
@@ -125,9 +124,9 @@ class RelativeFrameTask(Task):
 
     def displacement(self, before: Configuration, after: Configuration) -> FloatArray:
         """B's motion in A from ``before`` to ``after`` (:meth:`Task.displacement`)."""
-        return pose_displacement(
-            before.relative_pose(self.frame_a, self.frame_b),
+        return pose_error(
             after.relative_pose(self.frame_a, self.frame_b),
+            before.relative_pose(self.frame_a, self.frame_b),
             self.mode,
         )
 
