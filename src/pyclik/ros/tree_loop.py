@@ -24,7 +24,6 @@ simulated run does; the report judges it by the same rules
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -110,11 +109,7 @@ class _Recording:
         arrays["positions"][k] = q
         arrays["references"][k] = reference
         arrays["velocities"][k] = velocity
-        stacked = np.concatenate(last.task_errors)
-        arrays["errors"][k] = [
-            math.sqrt(float(np.dot(stacked[a:b], stacked[a:b])))
-            for a, b in self.layout.channel_rows
-        ]
+        arrays["errors"][k] = self.layout.channel_errors(last.task_errors)
         if self.layout.has_scales:
             arrays["scales"][k] = last.level_scales
         arrays["residuals"][k] = last.level_residuals
@@ -311,14 +306,6 @@ def frame_reach(tree: KinematicTree, frame: str) -> tuple[FloatArray, float] | N
     return origin, reach
 
 
-def _pose_matrix(position: FloatArray, rotation: FloatArray) -> FloatArray:
-    """The rigid transform (4, 4) of a position [m] and a rotation."""
-    pose = np.eye(4)
-    pose[:3, :3] = rotation
-    pose[:3, 3] = position
-    return pose
-
-
 class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
     """Per-cycle logic of the controller node for one tree: one solve over all its joints.
 
@@ -480,7 +467,7 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
             frame = self.tree.frame_index(task.frame)
             start_pose = Pose(first.position, first.rotation)
             self._check_start(name, task, measured_poses[frame], start_pose)
-            task.set_target(_pose_matrix(first.position, first.rotation), first.twist)
+            task.follow(first)
             moved[name] = task
         for held in self.stack.tasks:
             if held.name not in moved:
@@ -536,9 +523,7 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
         """One step of the whole stack; updates ``reference`` and ``warnings`` in place."""
         t, dt = self._clock(run, now)
         for name, trajectory in run.trajectories.items():
-            desired = trajectory.sample(t)
-            pose = _pose_matrix(desired.position, desired.rotation)
-            run.moved[name].set_target(pose, desired.twist)
+            run.moved[name].follow(trajectory.sample(t))
         self.step.refresh()
         started = time.perf_counter()
         velocity = self.step.step(measured, dt, run.previous_velocity, box_position=reference)

@@ -239,6 +239,11 @@ class StackLayout:
         """Whether the solver scales levels (SNS)."""
         return self.solver == SolverKind.SNS
 
+    def channel_errors(self, task_errors: Sequence[FloatArray]) -> list[float]:
+        """Each channel's error norm, from a step's task errors in stack order."""
+        stacked = np.concatenate(task_errors)
+        return [math.sqrt(float(np.dot(stacked[a:b], stacked[a:b]))) for a, b in self.channel_rows]
+
     def level_name(self, k: int) -> str:
         """``level k (task, task)`` for messages."""
         return f"level {k} ({', '.join(task.name for task in self.stack.levels[k])})"
@@ -931,11 +936,7 @@ class _Run:
                 raise NumericalError(
                     f"{self.label}: the stack gave a non-finite joint velocity at t = {t:g} s"
                 )
-        stacked = np.concatenate(errors)
-        series.errors[k] = [
-            math.sqrt(float(np.dot(stacked[a:b], stacked[a:b])))
-            for a, b in self.layout.channel_rows
-        ]
+        series.errors[k] = self.layout.channel_errors(errors)
         if self.layout.has_scales:
             series.scales[k] = scales
         series.residuals[k] = residuals
