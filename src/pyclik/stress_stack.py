@@ -351,6 +351,8 @@ def simulate_stacks(draws: Sequence[StackDraw], steps: int) -> list[RunOutcome]:
         rate_hz=[1.0 / draw.dt for draw in draws],
         duration=[(steps - 1) * draw.dt for draw in draws],
         record=True,
+        # The checks read the joints, velocities and raw outputs, never the poses.
+        record_poses=False,
     )
     return [
         check_run(draw.stack, batch.states[i], batch.steps(i), steps)

@@ -137,6 +137,17 @@ def test_without_recording_the_summary_and_verdict_are_kept() -> None:
         batch.run(0)
 
 
+def test_a_recording_without_poses_keeps_the_rest_of_the_series() -> None:
+    stack = carry(limited_tree())
+    full = simulate_stack_batch([stack], duration=0.3, record=True).run(0).series
+    bare = simulate_stack_batch([stack], duration=0.3, record=True, record_poses=False)
+    series = bare.run(0).series
+    assert full.poses.shape == (full.time.shape[0], 24)
+    assert series.poses.shape == (full.time.shape[0], 0)
+    for name in ("time", "positions", "references", "velocities", "errors", "scales"):
+        np.testing.assert_array_equal(getattr(series, name), getattr(full, name))
+
+
 def test_a_run_whose_step_fails_is_reported_and_the_others_finish() -> None:
     tree = limited_tree()
     # v_1 <= -2 rad/s with every speed at most 1 rad/s: the QP has no solution.

@@ -523,10 +523,12 @@ class StackRunState:
             what = f"the compiled QP step found no optimal solution ({found.name})"
         return f"{tree.name}: {what} at t = {t:g} s, q = {self.q.tolist()}"
 
-    def advance(self, count: int, record: bool) -> RecordedSteps | None:
+    def advance(self, count: int, record: bool, poses: bool = True) -> RecordedSteps | None:
         """Run the next ``count`` samples (fewer at the end); what they were if ``record``.
 
         Nothing runs after a failed step: the samples then end at the one before it.
+        ``poses``: with ``record``, the frame tasks' poses too (forward kinematics per
+        sample, in Python, after the loop); without, the series' poses are (K, 0).
         """
         first = self.done
         count = max(0, min(count, self.steps - first)) if not self.failed else 0
@@ -588,8 +590,7 @@ class StackRunState:
             errors=errors[:ran],
             scales=outputs[:ran, :levels],
             residuals=outputs[:ran, layout.residuals],
-            # The frame tasks' poses, by forward kinematics per sample, after the loop.
-            poses=self.layout.poses(time[:ran], positions[:ran]),
+            poses=self.layout.poses(time[:ran], positions[:ran]) if poses else np.zeros((ran, 0)),
         )
         return RecordedSteps(series, outputs[:ran])
 
@@ -742,6 +743,7 @@ def simulate_stack_batch(
     rate_hz: float | Sequence[float] = DEFAULT_RATE_HZ,
     duration: float | Sequence[float] | None = None,
     record: bool = False,
+    record_poses: bool = True,
     labels: Sequence[str] | None = None,
 ) -> StackBatchResult:
     """Run every stack of ``stacks`` on its tree, as :func:`simulate_stack` runs one.
@@ -758,6 +760,8 @@ def simulate_stack_batch(
         duration: Simulated time [s], one for all runs or one per run; default each
             stack's longest trajectory.
         record: Keep every run's samples, for :meth:`StackBatchResult.run`.
+        record_poses: With ``record``, keep the frame tasks' poses too (forward kinematics
+            of every sample, in Python); False leaves them out, (K, 0).
         labels: Each run's name, default ``run0, run1, …``.
 
     Raises:
@@ -792,7 +796,7 @@ def simulate_stack_batch(
     recorded: list[RecordedSteps | None] = [None] * count
 
     def run_one(i: int) -> None:
-        recorded[i] = states[i].advance(states[i].steps, record)
+        recorded[i] = states[i].advance(states[i].steps, record, record_poses)
 
     spread_over_threads(count, run_one)
     kept = tuple(part for part in recorded if part is not None) if record else None
