@@ -343,16 +343,12 @@ def test_other_bad_stacks_are_refused(dual: KinematicTree) -> None:
     )
 
 
-def test_sns_refuses_linear_rows_with_a_clear_error(dual: KinematicTree) -> None:
+def test_the_compiled_sns_refuses_linear_rows_with_a_clear_error(dual: KinematicTree) -> None:
     stack = Stack(
         dual,
         [[FrameTask("right_tool")]],
         limits=[JointBox(), LinearLimit(np.ones((1, 14)), [1.0], name="polygon")],
     )
-    with pytest.raises(
-        InvalidInputError, match=r"takes no linear rows .* \['joint box', 'polygon'\]"
-    ):
-        stack.solve(Configuration(dual, np.zeros(14)), DT)
     with pytest.raises(InvalidInputError, match="takes no linear rows"):
         CompiledStack(stack)
 

@@ -99,6 +99,7 @@ def qp_solve(
     weights: Any = None,
     damping: float = DEFAULT_DAMPING,
     inequalities: tuple[FloatArray, FloatArray] | None = None,
+    equalities: tuple[FloatArray, FloatArray] | None = None,
 ) -> QpResult:
     """Solve the weighted-task QP inside the box with daqp.
 
@@ -110,19 +111,22 @@ def qp_solve(
         damping: δ > 0, the weight of ``‖θ̇‖²``.
         inequalities: ``(G, h)``, (m, n) and (m,), rows ``G θ̇ <= h`` beside the box (a
             stack's linear limits, checked where they were made); None for none.
+        equalities: ``(A, b)``, (p, n) and (p,), rows ``A θ̇ = b`` (a stack's constraints,
+            checked where they were made); None for none.
 
     Raises:
         InvalidInputError: As :func:`pyclik.control.sns.sns_solve`, or weights of the
             wrong size or not positive.
         MissingDependencyError: daqp is not installed.
-        NumericalError: daqp reports no optimal solution (rows ``G θ̇ <= h`` that cannot
-            hold inside the box).
+        NumericalError: daqp reports no optimal solution (rows ``G θ̇ <= h`` or ``A θ̇ =
+            b`` that cannot hold inside the box).
     """
     problem, weight, delta = check_weighted_problem(tasks, lower, upper, weights, damping)
     n_tasks = problem.level_ends.shape[0]
     n = problem.lower.shape[0]
     matrix, bound = (np.zeros((0, n)), np.zeros(0)) if inequalities is None else inequalities
-    m = bound.shape[0]
+    fixed, target = (np.zeros((0, n)), np.zeros(0)) if equalities is None else equalities
+    m, p = bound.shape[0], target.shape[0]
     try:
         import daqp
     except ImportError as exc:
@@ -131,19 +135,26 @@ def qp_solve(
             "with `pip install pyclik[qp]`"
         ) from exc
     hessian, gradient = weighted_qp_matrices(problem, weight, delta)
+    # daqp's sense 5 marks a row as an equality, blower = bupper = b.
+    sense = np.concatenate([np.zeros(n + m, dtype=np.int32), np.full(p, 5, dtype=np.int32)])
     velocity, _, exit_flag, info = daqp.solve(
         hessian,
         gradient,
-        matrix,
-        np.concatenate([np.clip(problem.upper, -INFINITY, INFINITY), bound]),
+        np.vstack([matrix, fixed]),
+        np.concatenate([np.clip(problem.upper, -INFINITY, INFINITY), bound, target]),
         np.concatenate(
-            [np.clip(problem.lower, -INFINITY, INFINITY), np.full(bound.shape, -INFINITY)]
+            [
+                np.clip(problem.lower, -INFINITY, INFINITY),
+                np.full(bound.shape, -INFINITY),
+                target,
+            ]
         ),
+        sense,
     )
     if exit_flag != 1:
         raise NumericalError(
             f"qp_solve: daqp found no optimal solution (exit flag {exit_flag}, expected 1) "
-            f"for a box of {n} joints, {n_tasks} tasks and {m} rows G v <= h"
+            f"for a box of {n} joints, {n_tasks} tasks, {m} rows G v <= h and {p} equalities"
         )
     solution = np.clip(np.asarray(velocity, dtype=np.float64), problem.lower, problem.upper)
     residual = 0.5 * solution @ hessian @ solution + gradient @ solution

@@ -1,11 +1,13 @@
 """Hard limits on a tree's joint velocity: a box (:class:`JointBox`) or rows ``G v ≤ h``.
 
 :mod:`~pyclik.limits.base` says what a limit is, :mod:`~pyclik.limits.box` holds the joint
-box of :mod:`pyclik.control.bounds`, :mod:`~pyclik.limits.linear` fixed linear rows.
+box of :mod:`pyclik.control.bounds`, :mod:`~pyclik.limits.linear` fixed linear rows,
+:mod:`~pyclik.limits.support_polygon` the centre of mass inside the feet's polygon.
 """
 
 from pyclik.limits.base import Box, Inequalities, Limit
 from pyclik.limits.box import JointBox
 from pyclik.limits.linear import LinearLimit
+from pyclik.limits.support_polygon import SupportPolygon
 
-__all__ = ["Box", "Inequalities", "JointBox", "Limit", "LinearLimit"]
+__all__ = ["Box", "Inequalities", "JointBox", "Limit", "LinearLimit", "SupportPolygon"]

@@ -4,10 +4,14 @@ Limits are hard: every level of a stack is solved inside them. A limit gives eit
 
 - a box ``lower ≤ v ≤ upper`` [rad/s or m/s] (:meth:`Limit.box`), which SNS saturates
   against joint by joint and the QP takes as simple bounds; or
-- rows ``G v ≤ h`` (:meth:`Limit.inequalities`), the seam for the support polygon and the
-  collision dampers to come, which the QP takes as they are.
+- rows ``G v ≤ h`` (:meth:`Limit.inequalities`): the support polygon's
+  (:mod:`~pyclik.limits.support_polygon`), fixed ones (:mod:`~pyclik.limits.linear`). The QP
+  takes them as they are; SNS holds the ones its solution would break as equalities of its
+  first level, one at a time, and solves again (:func:`pyclik.stack.solvers.solve_sns`).
 
-Both may depend on the configuration, the control period and the last velocity.
+Both may depend on the configuration, the control period and the last velocity. A limit
+that only holds from where the robot stands (the centre of mass inside its support
+polygon) checks that start in :meth:`Limit.check_start`, before the first step.
 """
 
 from __future__ import annotations
@@ -70,3 +74,13 @@ class Limit(ABC):
         """``(G, h)`` of the rows ``G v ≤ h`` the limit imposes, or None if it gives a box."""
         del configuration, dt
         return None
+
+    def check_start(self, configuration: Configuration) -> None:
+        """Raise if the limit cannot hold from ``configuration``, the run's start.
+
+        The default checks nothing: a box and fixed rows hold from anywhere.
+
+        Raises:
+            InvalidInputError: A start the limit already breaks; the message names it.
+        """
+        del configuration

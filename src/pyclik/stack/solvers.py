@@ -6,10 +6,15 @@ No solver knows a task kind: each takes the levels as :class:`~pyclik.stack.stac
 - **SNS** (strict priorities): the tasks of a level weighed by scaling their rows by
   ``sqrt(w)`` (the least-squares solution of the level is then the weighted one), solved by
   :func:`pyclik.control.sns.sns_solve` inside the box; the secondary velocity is its last
-  level. It takes no linear rows: SNS saturates joints, and a row of ``G`` is not a joint.
+  level. SNS saturates joints, and a row of ``G v ≤ h`` is not a joint: a row its solution
+  breaks is held as an equality of the first level (the constraints' where the stack has
+  them, else a level of its own above the tasks) and the levels are solved again, the most
+  broken row first, until none is broken (an active-set search over the rows, as Flacco,
+  De Luca & Khatib's SNS saturates joints one at a time).
 - **QP** (weights, no priorities): ``min Σ w ‖J v − v_d‖² + δ ‖v‖²`` over every row of every
   level, inside the box and the rows ``G v ≤ h``: :func:`pyclik.control.qp.qp_solve` (daqp)
-  with each task a weighted term, as the single arm's QP.
+  with each task a weighted term, as the single arm's QP. A stack's constraints (its level
+  0, contacts) are equality constraints ``J_c v = v_c``, not a cost.
 - **Soft** (the paper's eq. 6–7, no limits): level by level the damped (or pseudo-)
   inverse of the level restricted to the null space of the levels above (Siciliano &
   Slotine 1991), then ``N θ̇₀``. With one level this is ``J# v + N θ̇₀`` exactly as
@@ -18,6 +23,7 @@ No solver knows a task kind: each takes the levels as :class:`~pyclik.stack.stac
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -52,16 +58,64 @@ def solve_sns(
     secondary: FloatArray | None,
     threshold: float,
     max_damping_sq: float,
-) -> SnsResult:
-    """SNS over the levels inside the box, ``secondary`` (θ̇₀) as its last level."""
-    return sns_solve(
-        weighted_levels(rows),
-        box[0],
-        box[1],
-        secondary=secondary,
-        threshold=threshold,
-        max_damping_sq=max_damping_sq,
+    inequalities: Inequalities | None = None,
+    constrained: bool = False,
+) -> tuple[SnsResult, tuple[int, ...]]:
+    """SNS over the levels inside the box and the rows ``G v ≤ h``, θ̇₀ as its last level.
+
+    Args:
+        rows: The stacked levels.
+        box: The box of v.
+        secondary: θ̇₀ (n_v,), or None.
+        threshold: ε of the adaptive damping.
+        max_damping_sq: λ²_max.
+        inequalities: ``(G, h)``; None or no rows for none.
+        constrained: Whether the first level is the stack's constraints, to which held rows
+            are added (else they make a level of their own, left out of the result's scales).
+
+    Returns:
+        The solve of the last round (module docstring) and the rows of ``G`` it held as
+        equalities, in the order they were taken.
+    """
+    levels = weighted_levels(rows)
+    matrix, bound = (
+        (np.zeros((0, rows.jacobian.shape[1])), np.zeros(0))
+        if inequalities is None
+        else inequalities
     )
+    norms = np.maximum(np.linalg.norm(matrix, axis=1), np.finfo(float).tiny)
+    held: list[int] = []
+    while True:
+        rounds = levels
+        if held:
+            extra = (matrix[held], bound[held])
+            if constrained:
+                first = (
+                    np.vstack([levels[0][0], extra[0]]),
+                    np.concatenate([levels[0][1], extra[1]]),
+                )
+                rounds = [first, *levels[1:]]
+            else:
+                rounds = [extra, *levels]
+        result = sns_solve(
+            rounds,
+            box[0],
+            box[1],
+            secondary=secondary,
+            threshold=threshold,
+            max_damping_sq=max_damping_sq,
+        )
+        broken = (matrix @ result.joint_velocity - bound) / norms
+        broken[held] = -np.inf
+        worst = int(np.argmax(broken)) if broken.size else -1
+        if worst < 0 or broken[worst] <= SATURATION_TOLERANCE or len(held) == matrix.shape[1]:
+            break
+        held.append(worst)
+    if held and not constrained:
+        result = replace(
+            result, task_scales=result.task_scales[1:], damping_sq=result.damping_sq[1:]
+        )
+    return result, tuple(held)
 
 
 def weighted_tasks(rows: StackedRows) -> tuple[list[tuple[FloatArray, FloatArray]], FloatArray]:
@@ -79,16 +133,38 @@ def weighted_tasks(rows: StackedRows) -> tuple[list[tuple[FloatArray, FloatArray
     return tasks, rows.weights[list(starts)]
 
 
-def solve_qp(rows: StackedRows, box: Box, inequalities: Inequalities, damping: float) -> FloatArray:
+def solve_qp(
+    rows: StackedRows,
+    box: Box,
+    inequalities: Inequalities,
+    damping: float,
+    constrained: bool = False,
+) -> FloatArray:
     """The weighted QP over every task inside the box and ``G v ≤ h``, by daqp.
+
+    With ``constrained`` the first level's rows are equalities ``J_c v = v_c`` and the
+    other levels' tasks the cost.
 
     Raises:
         MissingDependencyError: daqp is not installed.
-        NumericalError: daqp reports no optimal solution (infeasible rows ``G v ≤ h``).
+        NumericalError: daqp reports no optimal solution (infeasible rows ``G v ≤ h`` or
+            constraints).
     """
     tasks, weights = weighted_tasks(rows)
+    equalities = None
+    if constrained:
+        first = rows.level_ends[0]
+        count = sum(1 for end in rows.task_ends if end <= first)
+        equalities = (rows.jacobian[:first], rows.velocity[:first])
+        tasks, weights = tasks[count:], weights[count:]
     return qp_solve(
-        tasks, box[0], box[1], weights=weights, damping=damping, inequalities=inequalities
+        tasks,
+        box[0],
+        box[1],
+        weights=weights,
+        damping=damping,
+        inequalities=inequalities,
+        equalities=equalities,
     ).joint_velocity
 
 

@@ -2,6 +2,8 @@
 
 A :class:`Stack` holds, for one :class:`~pyclik.robot.tree.KinematicTree`,
 
+- optionally **constraints**: tasks held as hard equalities above every level (the feet's
+  contacts, :class:`~pyclik.tasks.contact.ContactTask`), the stack's level 0;
 - levels of tasks in decreasing priority (:mod:`pyclik.tasks`), the tasks of a level
   weighted against each other;
 - limits (:mod:`pyclik.limits`): at most one box, any number of linear rows ``G v ≤ h``;
@@ -20,7 +22,9 @@ exact to the order of that prediction. It costs a second forward pass per step; 
 ``previous_velocity`` there is nothing to predict with, and no compensation.
 
 Everything that can be wrong with the stack is checked when it is built (:meth:`Stack.__init__`),
-before the first step, with a one-line error naming the task, frame or limit.
+before the first step, with a one-line error naming the task, frame or limit; what depends on
+where the robot starts (constraints that over-constrain it there, a centre of mass outside
+its support polygon) by :meth:`Stack.check_start`, which every runner calls at its start.
 
 :meth:`Stack.solve` is the numpy reference: each task computes its error and Jacobian from
 one :class:`~pyclik.robot.configuration.Configuration`, the levels are stacked into
@@ -121,6 +125,9 @@ class Stack:
         tree: The robot.
         levels: The priority levels, highest first; each a sequence of tasks (weighted
             within the level) or a single task.
+        constraints: Tasks held as hard equalities ``J v = feed_forward + K_p e`` above every
+            level (contacts): with any, :attr:`levels` starts with theirs, level 0, which
+            SNS solves first and the QP takes as equality constraints, not as a cost.
         limits: Hard limits over every level: at most one box
             (:class:`~pyclik.limits.box.JointBox`), any number of linear rows.
         objectives: The paper's secondary objectives, as a null-space gradient after the
@@ -141,11 +148,12 @@ class Stack:
             ones, which keep the paper's eq. (6)–(7) and refuse True.
 
     Raises:
-        InvalidInputError: No level, an empty level, a task twice, a task on a frame or
-            joint the tree lacks, a relative task between frames no joint connects, a level
-            with more rows than the joints that move its tasks, two boxes, a limit that
-            does not fit the tree, objectives on a floating base or for another number of
-            joints, objective tasks that are not tasks of the tree, a
+        InvalidInputError: No level, an empty level, a task twice, constraints with more
+            rows than the joint velocities that move them (they over-constrain the robot),
+            a task on a frame or joint the tree lacks, a relative task between frames no
+            joint connects, a level with more rows than the joints that move its tasks, two
+            boxes, a limit that does not fit the tree, objectives on a floating base or for
+            another number of joints, objective tasks that are not tasks of the tree, a
             ``curvature_compensation`` that is not a bool or None, or damping settings out
             of range.
     """
@@ -155,6 +163,7 @@ class Stack:
         tree: KinematicTree,
         levels: Sequence[Sequence[Task] | Task],
         *,
+        constraints: Sequence[Task] = (),
         limits: Sequence[Limit] = (),
         objectives: Sequence[Objective] = (),
         threshold: float = DEFAULT_THRESHOLD,
@@ -164,9 +173,14 @@ class Stack:
         curvature_compensation: bool | None = None,
     ) -> None:
         self.tree = tree
-        self.levels: tuple[tuple[Task, ...], ...] = tuple(
-            (level,) if isinstance(level, Task) else tuple(level) for level in levels
+        self.constraints: tuple[Task, ...] = tuple(constraints)
+        """The tasks held as hard equalities: level 0 of :attr:`levels` where there are any."""
+        if not levels:
+            raise InvalidInputError(f"stack on {self.tree.name!r}: expected at least one level")
+        self.levels: tuple[tuple[Task, ...], ...] = ((self.constraints,) if constraints else ()) + (
+            tuple((level,) if isinstance(level, Task) else tuple(level) for level in levels)
         )
+        """Every priority level, highest first: the constraints' first, then the tasks'."""
         self.limits = tuple(limits)
         self.objectives = tuple(objectives)
         self.threshold = as_positive("threshold (ε)", threshold)
@@ -199,6 +213,11 @@ class Stack:
         return tuple(task for level in self.levels for task in level)
 
     @property
+    def constrained(self) -> bool:
+        """Whether level 0 holds :attr:`constraints` (hard equalities, not a task level)."""
+        return bool(self.constraints)
+
+    @property
     def rows(self) -> int:
         """M, the rows of every level together."""
         return sum(task.rows for task in self.tasks)
@@ -229,6 +248,12 @@ class Stack:
                 task.check(self.tree)
                 columns.update(int(c) for c in task.columns(self.tree))
             rows = sum(task.rows for task in level)
+            if k == 0 and self.constrained and rows > len(columns):
+                raise InvalidInputError(
+                    f"constraints ({', '.join(repr(task.name) for task in level)}): {rows} "
+                    f"equality rows, but only {len(columns)} joint velocities move them: they "
+                    "over-constrain the robot"
+                )
             if rows > len(columns) and not self.allow_overdetermined:
                 raise InvalidInputError(
                     f"level {k} ({', '.join(repr(task.name) for task in level)}): {rows} "
@@ -264,6 +289,28 @@ class Stack:
                     f"objectives: {objective.name} is defined for {objective.dof} joints, but "
                     f"{self.tree.name!r} has {self.tree.joint_count}"
                 )
+
+    def check_start(self, configuration: Configuration) -> None:
+        """Raise if the stack cannot start from ``configuration``; the message names why.
+
+        The constraints' rows must be independent there (else they over-constrain the
+        robot: two contacts on one body, a contact no joint can hold), and every limit must
+        hold (:meth:`~pyclik.limits.base.Limit.check_start`).
+
+        Raises:
+            InvalidInputError: Dependent constraint rows, or a limit the start breaks.
+        """
+        if self.constrained:
+            jacobian = np.vstack([task.jacobian(configuration) for task in self.constraints])
+            rank = int(np.linalg.matrix_rank(jacobian))
+            if rank < jacobian.shape[0]:
+                raise InvalidInputError(
+                    f"constraints ({', '.join(repr(task.name) for task in self.constraints)}): "
+                    f"{jacobian.shape[0]} equality rows of rank {rank} at the start: they "
+                    "over-constrain the robot"
+                )
+        for limit in self.limits:
+            limit.check_start(configuration)
 
     def update(self, time: float) -> None:
         """Move every task that follows a trajectory to time ``time`` [s]."""
@@ -318,13 +365,15 @@ class Stack:
         """θ̇₀ = Σ sense·β·∇f of the objectives (None without any), and their values.
 
         Each objective is evaluated as the single-arm controller evaluates it, with the
-        stacked Jacobian of :attr:`objective_tasks` (the first level's rows by default) and
+        stacked Jacobian of :attr:`objective_tasks` (the first task level's rows by default) and
         its SVD (``svd`` where the caller has it already).
         """
         if not self.objectives:
             return None, ()
+        first = 1 if self.constrained else 0
+        start = rows.level_ends[0] if self.constrained else 0
         jacobian = (
-            rows.jacobian[: rows.level_ends[0]]
+            rows.jacobian[start : rows.level_ends[first]]
             if self.objective_tasks is None
             else np.vstack([task.jacobian(configuration) for task in self.objective_tasks])
         )
@@ -391,7 +440,7 @@ class Stack:
 
         Raises:
             InvalidInputError: An unknown solver; a hard solver without a positive ``dt``;
-                SNS with linear rows; a soft solver with limits or curvature compensation;
+                a soft solver with limits, constraints or curvature compensation;
                 vectors of the wrong size.
             MissingDependencyError: ``"qp"`` without daqp.
             NumericalError: The QP found no solution.
@@ -422,11 +471,6 @@ class Stack:
             else _joint_vector(tree, box_position, "box_position")
         )
         box, inequalities = self.limits_at(configuration, period, previous, at)
-        if kind is SolverKind.SNS and inequalities[0].shape[0]:
-            raise InvalidInputError(
-                f"solver 'sns': saturates joints against a box and takes no linear rows "
-                f"G v <= h; this stack has {[lim.name for lim in self.limits]} (use 'qp')"
-            )
         if kind is SolverKind.QP and secondary is not None:
             raise InvalidInputError(
                 "solver 'qp': the weighted QP takes no secondary objectives; use 'sns'"
@@ -435,18 +479,31 @@ class Stack:
             remainder = self.curvature_remainder(configuration, rows, previous, period)
             rows = replace(rows, velocity=rows.velocity - remainder)
         if kind is SolverKind.SNS:
-            sns = solvers.solve_sns(rows, box, secondary, self.threshold, self.damping_sq)
+            sns, _ = solvers.solve_sns(
+                rows,
+                box,
+                secondary,
+                self.threshold,
+                self.damping_sq,
+                inequalities,
+                self.constrained,
+            )
             return _result(
                 sns.joint_velocity,
                 rows,
                 errors,
                 values,
                 box=box,
-                scales=tuple(float(s) for s in sns.task_scales),
+                inequalities=inequalities,
+                scales=tuple(float(s) for s in sns.task_scales[: len(self.levels)]),
                 damping=tuple(float(d) for d in sns.damping_sq[: len(self.levels)]),
             )
         velocity = solvers.solve_qp(
-            rows, box, inequalities, max(self.damping_sq, solvers.MIN_QP_DAMPING)
+            rows,
+            box,
+            inequalities,
+            max(self.damping_sq, solvers.MIN_QP_DAMPING),
+            self.constrained,
         )
         return _result(velocity, rows, errors, values, box=box, inequalities=inequalities)
 
@@ -466,10 +523,11 @@ class Stack:
 
     def _check_soft(self, kind: SolverKind) -> None:
         """Raise if the stack asks a soft solver for what only the hard ones do."""
-        if self.limits:
+        if self.limits or self.constrained:
+            held = [limit.name for limit in self.limits] + [task.name for task in self.constraints]
             raise InvalidInputError(
-                f"solver {str(kind)!r}: the paper's soft solvers take no limits; this stack "
-                f"has {[limit.name for limit in self.limits]} (use 'sns' or 'qp')"
+                f"solver {str(kind)!r}: the paper's soft solvers take no limits or constraints; "
+                f"this stack has {held} (use 'sns' or 'qp')"
             )
         if self.curvature_compensation:
             raise InvalidInputError(

@@ -1,0 +1,195 @@
+"""Tests of a stack's hard constraints and rows: contacts held as equalities above every
+level, and the support polygon's rows, in SNS and in the QP (numpy reference)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pyclik.errors import InvalidInputError
+from pyclik.limits import JointBox, LinearLimit, SupportPolygon
+from pyclik.robot.configuration import Configuration
+from pyclik.robot.tree import KinematicTree
+from pyclik.stack import Stack
+from pyclik.tasks import ContactTask, FrameTask, PostureTask
+from pyclik.typing import FloatArray
+
+DT = 0.01
+SOLES = ("left_sole_link", "right_sole_link")
+SOLE_SIZE = (0.2, 0.1)
+
+
+def standing(talos: KinematicTree) -> FloatArray:
+    """Talos with slightly bent knees, the base 1 m up (where does not matter here)."""
+    q = talos.neutral()
+    q[2] = 1.0
+    for side in ("left", "right"):
+        for joint, angle in ((2, -0.4), (3, 0.8), (4, -0.4)):
+            q[7 + talos.joint_index(f"leg_{side}_{joint + 1}_joint")] = angle
+    return q
+
+
+def whole_body_stack(talos: KinematicTree, q: FloatArray, reach: FloatArray) -> Stack:
+    """Both soles held, the CoM in their polygon, the right hand moved by ``reach``."""
+    at = Configuration(talos, q)
+    feet = [ContactTask.at(at, sole) for sole in SOLES]
+    polygon = SupportPolygon.of_feet(at, dict.fromkeys(SOLES, SOLE_SIZE), margin=0.02)
+    goal = at.frame_pose("gripper_right_base_link").copy()
+    goal[:3, 3] += reach
+    hand = FrameTask("gripper_right_base_link", goal, gain=5.0)
+    posture = PostureTask(talos, q[7:], gain=1.0, weight=1e-2)
+    return Stack(talos, [[hand], [posture]], constraints=feet, limits=[JointBox(), polygon])
+
+
+@pytest.mark.parametrize("solver", ["sns", "qp"])
+def test_contacts_and_the_polygon_hold_at_every_step(talos: KinematicTree, solver: str) -> None:
+    q = standing(talos)
+    stack = whole_body_stack(talos, q, np.array([0.35, -0.1, -0.25]))
+    polygon = stack.limits[1]
+    assert isinstance(polygon, SupportPolygon)
+    stack.check_start(Configuration(talos, q))
+    previous = None
+    for _ in range(150):
+        at = Configuration(talos, q)
+        result = stack.solve(at, DT, solver=solver, previous_velocity=previous)
+        v = result.joint_velocity
+        rows = stack.stacked_rows(at)
+        contacts = slice(0, rows.level_ends[0])
+        remainder = stack.curvature_remainder(at, rows, previous, DT) if previous is not None else 0
+        wanted = (rows.velocity - remainder)[contacts]
+        np.testing.assert_allclose(rows.jacobian[contacts] @ v, wanted, atol=1e-9)
+        matrix, bound = polygon.inequalities(at, DT)
+        assert np.all(matrix @ v <= bound + 1e-9)
+        previous = v
+        q = talos.integrate(q, v * DT)
+    at = Configuration(talos, q)
+    for foot in stack.constraints:
+        assert np.max(np.abs(foot.error(at))) < 1e-7
+    assert polygon.clearance(at.center_of_mass()[:2]) > -1e-6
+    # The far reach pulls the CoM onto the shrunk polygon's edge, where the rows hold it.
+    assert polygon.clearance(at.center_of_mass()[:2]) < 1e-3
+
+
+def test_sns_without_binding_rows_is_sns_without_rows(dual: KinematicTree) -> None:
+    q = np.full(14, 0.2)
+    at = Configuration(dual, q)
+    goal = at.frame_pose("right_tool").copy()
+    goal[:3, 3] += [0.02, 0.01, -0.01]
+    hand = FrameTask("right_tool", goal, gain=2.0)
+    free = Stack(dual, [[hand]], limits=[JointBox()])
+    rows = LinearLimit(np.ones((1, 14)), [1e3], name="loose")
+    loose = Stack(dual, [[hand]], limits=[JointBox(), rows])
+    expected = free.solve(at, DT).joint_velocity
+    np.testing.assert_array_equal(loose.solve(at, DT).joint_velocity, expected)
+
+
+def test_sns_holds_a_binding_row_and_reports_it(dual: KinematicTree) -> None:
+    q = np.full(14, 0.2)
+    at = Configuration(dual, q)
+    goal = at.frame_pose("right_tool").copy()
+    goal[:3, 3] += [0.05, 0.0, 0.0]
+    hand = FrameTask("right_tool", goal, gain=2.0)
+    free = Stack(dual, [[hand]], limits=[JointBox()]).solve(at, DT).joint_velocity
+    row = np.zeros((1, 14))
+    row[0, 7:] = 1.0  # the right arm's rates summed
+    cap = 0.5 * float(row[0] @ free)
+    limited = Stack(dual, [[hand]], limits=[JointBox(), LinearLimit(row, [cap], name="cap")])
+    result = limited.solve(at, DT)
+    assert float(row[0] @ result.joint_velocity) == pytest.approx(cap, abs=1e-10)
+    assert result.active_inequalities == (0,)
+    assert len(result.level_scales) == 1
+
+
+def test_a_soft_solver_refuses_constraints(talos: KinematicTree) -> None:
+    q = standing(talos)
+    stack = whole_body_stack(talos, q, np.zeros(3))
+    bare = Stack(talos, [[stack.levels[1][0]]], constraints=stack.constraints)
+    with pytest.raises(InvalidInputError, match=r"no limits or constraints.*left_sole_link"):
+        bare.solve(Configuration(talos, q), DT, solver="dls")
+
+
+def test_constraints_that_over_constrain_the_robot_are_refused(
+    dual: KinematicTree, talos: KinematicTree
+) -> None:
+    at = Configuration(dual, np.zeros(14))
+    hand = FrameTask("right_tool")
+    # joint1's frame moves with one joint only: six equality rows cannot hold on one.
+    with pytest.raises(InvalidInputError, match=r"6 equality rows, but only 1 .* over-constrain"):
+        Stack(dual, [[hand]], constraints=[ContactTask.at(at, "joint1")])
+    # Two contacts on one body: twelve rows of rank six.
+    q = standing(talos)
+    standing_at = Configuration(talos, q)
+    twice = [
+        ContactTask.at(standing_at, "left_sole_link"),
+        ContactTask.at(standing_at, "leg_left_6_link"),
+    ]
+    stack = Stack(talos, [[FrameTask("gripper_right_base_link")]], constraints=twice)
+    with pytest.raises(InvalidInputError, match=r"12 equality rows of rank 6 .* over-constrain"):
+        stack.check_start(standing_at)
+
+
+def test_a_contact_frame_the_robot_lacks_is_named(talos: KinematicTree) -> None:
+    at = Configuration(talos, standing(talos))
+    with pytest.raises(InvalidInputError, match="'left_foot_sole'"):
+        ContactTask.at(at, "left_foot_sole")
+    with pytest.raises(InvalidInputError, match="contact: expected one of"):
+        ContactTask("left_sole_link", None, contact="glued")
+
+
+def test_a_point_contact_holds_the_position_only(talos: KinematicTree) -> None:
+    at = Configuration(talos, standing(talos))
+    point = ContactTask.at(at, "left_sole_link", contact="point")
+    assert point.rows == 3
+    np.testing.assert_array_equal(point.error(at), np.zeros(3))
+
+
+@pytest.mark.parametrize(
+    ("points", "margin", "message"),
+    [
+        ([[0.0, 0.0], [1.0, 0.0]], 0.0, "at least three points"),
+        ([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]], 0.0, "at least three points"),
+        ([[0.0, 0.0], [0.1, 0.0], [0.0, 0.1]], 0.05, "leaves nothing"),
+        ([[0.0, 0.0], [0.1, 0.0], [0.0, 0.1]], -0.01, "margin"),
+        ([[0.0, np.nan], [0.1, 0.0], [0.0, 0.1]], 0.0, "points"),
+    ],
+)
+def test_bad_polygons_are_refused(points: list[list[float]], margin: float, message: str) -> None:
+    with pytest.raises(InvalidInputError, match=message):
+        SupportPolygon(points, margin=margin)
+
+
+def test_the_polygon_is_the_hull_and_its_clearance_is_signed() -> None:
+    square = SupportPolygon([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5], [0.5, 0]], margin=0.1)
+    assert square.vertices.shape == (4, 2)
+    assert square.clearance([0.5, 0.5]) == pytest.approx(0.4)
+    assert square.clearance([0.05, 0.5]) == pytest.approx(-0.05)
+    assert square.clearance([2.0, 0.5]) == pytest.approx(-1.1)
+
+
+def test_a_centre_of_mass_outside_the_polygon_is_refused_at_the_start(
+    talos: KinematicTree,
+) -> None:
+    at = Configuration(talos, standing(talos))
+    far = SupportPolygon([[1.0, 1.0], [1.2, 1.0], [1.1, 1.2]], name="far")
+    with pytest.raises(InvalidInputError, match=r"far: the centre of mass starts at .* outside"):
+        far.check_start(at)
+
+
+def test_the_polygon_rows_are_the_centre_of_mass_one_period_ahead(talos: KinematicTree) -> None:
+    rng = np.random.default_rng(3)
+    q = standing(talos)
+    at = Configuration(talos, q)
+    polygon = SupportPolygon.of_feet(at, dict.fromkeys(SOLES, SOLE_SIZE), margin=0.01)
+    matrix, bound = polygon.inequalities(at, DT)
+    for _ in range(5):
+        v = rng.normal(size=talos.n_v) * 1e-3
+        after = Configuration(talos, talos.integrate(q, v * DT))
+        moved = polygon.normals @ after.center_of_mass()[:2] - polygon.offsets - polygon.margin
+        # Row i's slack (h − G v) dt is edge i's clearance after the period, to first order.
+        np.testing.assert_allclose((bound - matrix @ v) * DT, moved, atol=1e-9)
+
+
+def test_a_polygon_on_a_tree_without_mass_is_refused(dual: KinematicTree) -> None:
+    polygon = SupportPolygon([[0, 0], [1, 0], [0, 1]])
+    with pytest.raises(InvalidInputError, match=r"no centre of mass.*inertias"):
+        Stack(dual, [[FrameTask("right_tool")]], limits=[polygon])
