@@ -118,6 +118,9 @@ ROBOTS_FOLDER: Path = VALIDATE_URDF.robots_folder()
 
 PANDA_URDF = ROBOTS_FOLDER / "panda_description/urdf/panda.urdf"
 TALOS_URDF = ROBOTS_FOLDER / "talos_data/robots/talos_reduced.urdf"
+G1_URDF = ROBOTS_FOLDER / "g1_description/urdf/g1_29dof_rev_1_0.urdf"
+"""Unitree's G1 humanoid, 29 revolute joints below its pelvis: the floating-base tests'
+second humanoid beside Talos (another maker, another root link, a three-joint waist)."""
 
 
 def damped_outside_start(

@@ -1,7 +1,8 @@
-"""Tests of pyclik.robot.tree: Talos, the Panda and the humanoid against Pinocchio, FD, errors."""
+"""Tests of pyclik.robot.tree: Talos, G1, Panda, the humanoid against Pinocchio, FD, errors."""
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Any
 
@@ -9,9 +10,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from helpers import PANDA_URDF, TALOS_URDF, random_rigid, random_tree
+from helpers import G1_URDF, PANDA_URDF, TALOS_URDF, random_rigid, random_tree
 from pyclik.errors import ConfigError, InvalidInputError, UrdfError
-from pyclik.geometry.rotations import so3_log
+from pyclik.geometry.rotations import so3_log, so3_log_many
 from pyclik.paper.humanoid import (
     HUMANOID_TOOLS,
     SIDES,
@@ -26,7 +27,10 @@ from pyclik.robot.tree import KinematicTree
 from pyclik.typing import FloatArray
 
 CONFIGURATIONS = 1000
+FREE_FLYER_CONFIGURATIONS = 25
 TOLERANCE = 1e-12
+FD_STEP = 1e-6
+FD_RELATIVE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -94,6 +98,22 @@ def talos() -> Robot:
 
 
 @pytest.fixture(scope="module")
+def g1() -> Robot:
+    return Robot(
+        "G1",
+        KinematicTree.from_urdf(G1_URDF, floating_base=True),
+        pin.buildModelFromUrdf(str(G1_URDF), pin.JointModelFreeFlyer()),
+        ("pelvis", "left_rubber_hand", "right_ankle_roll_link", "torso_link", "d435_link"),
+        (
+            ("right_rubber_hand", "left_rubber_hand"),
+            ("pelvis", "right_ankle_roll_link"),
+            ("left_ankle_roll_link", "right_rubber_hand"),
+        ),
+        True,
+    )
+
+
+@pytest.fixture(scope="module")
 def panda() -> Robot:
     text = panda_without_mimic()
     return Robot(
@@ -118,7 +138,9 @@ def humanoid() -> Robot:
     )
 
 
-ROBOTS = ("talos", "panda", "humanoid")
+ROBOTS = ("talos", "g1", "panda", "humanoid")
+FLOATING = ("talos", "g1")
+"""The humanoids on Pinocchio's free-flyer: nothing of the floating base is Talos's own."""
 
 
 def frame_id(model: Any, name: str) -> int:
@@ -191,7 +213,52 @@ def test_kinematics_equal_pinocchio_at_random_configurations(
     assert max(errors.values()) <= TOLERANCE, errors
 
 
-@pytest.mark.parametrize("name", ["talos", "panda"])
+def largest_gap(errors: dict[str, float], quantity: str, got: FloatArray, want: Any) -> None:
+    """Keep in ``errors`` the largest ``|got - want|`` of ``quantity`` so far."""
+    errors[quantity] = max(errors.get(quantity, 0.0), float(np.abs(got - np.asarray(want)).max()))
+
+
+@pytest.mark.parametrize("name", FLOATING)
+def test_every_frame_equals_pinocchios_free_flyer(
+    name: str, request: pytest.FixtureRequest
+) -> None:
+    """Every frame: pose, Jacobian with the base's six columns, relative to a random other."""
+    robot: Robot = request.getfixturevalue(name)
+    tree, model = robot.tree, robot.model
+    data = model.createData()
+    ids = [frame_id(model, frame) for frame in tree.frame_names]
+    rng = np.random.default_rng(21)
+    errors: dict[str, float] = {}
+    for q in tree.random_configurations(FREE_FLYER_CONFIGURATIONS, rng):
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        poses = tree.forward_kinematics(q)[1]
+        for index, frame in enumerate(tree.frame_names):
+            here = ids[index]
+            largest_gap(errors, "pose", poses[index], data.oMf[here].homogeneous)
+            want = pin.getFrameJacobian(model, data, here, pin.LOCAL_WORLD_ALIGNED)
+            largest_gap(errors, "jacobian", tree.frame_jacobian(q, frame), want)
+            other = int(rng.integers(len(ids)))
+            seen_from = tree.frame_names[other]
+            largest_gap(
+                errors,
+                "relative pose",
+                tree.relative_pose(q, seen_from, frame),
+                (data.oMf[ids[other]].inverse() * data.oMf[here]).homogeneous,
+            )
+            largest_gap(
+                errors,
+                "relative jacobian",
+                tree.relative_jacobian(q, seen_from, frame),
+                pinocchio_relative_jacobian(model, data, ids[other], here),
+            )
+        largest_gap(errors, "com", tree.center_of_mass(q), pin.centerOfMass(model, data, q))
+        com_jacobian = pin.jacobianCenterOfMass(model, data, q)
+        largest_gap(errors, "com jacobian", tree.com_jacobian(q), com_jacobian)
+    assert max(errors.values()) <= TOLERANCE, errors
+
+
+@pytest.mark.parametrize("name", ["talos", "g1", "panda"])
 def test_inertials_equal_pinocchios_bodies(name: str, request: pytest.FixtureRequest) -> None:
     robot: Robot = request.getfixturevalue(name)
     tree, model = robot.tree, robot.model
@@ -204,16 +271,31 @@ def test_inertials_equal_pinocchios_bodies(name: str, request: pytest.FixtureReq
     assert tree.total_mass == pytest.approx(pin.computeTotalMass(model), abs=1e-12)
 
 
-def test_integrate_is_pinocchios_on_the_floating_base(talos: Robot) -> None:
+# Base rotation angles |ω| [rad] of the integrate test: zero, tiny, both sides of the
+# series' switch at 1e-4 rad, a half turn, a whole turn and several turns.
+BASE_ANGLES = (0.0, 1e-12, 1e-8, 0.99e-4, 1.01e-4, 1e-2, 1.0, np.pi, 2 * np.pi, 20.0)
+
+
+@pytest.mark.parametrize("name", FLOATING)
+def test_integrate_is_pinocchios_on_the_floating_base(
+    name: str, request: pytest.FixtureRequest
+) -> None:
+    robot: Robot = request.getfixturevalue(name)
+    tree = robot.tree
     rng = np.random.default_rng(3)
-    for q in talos.tree.random_configurations(50, rng):
-        v = rng.normal(size=talos.tree.n_v)
-        got = talos.tree.integrate(q, v)
-        want = pin.integrate(talos.model, q, v)
-        np.testing.assert_allclose(got[:3], want[:3], atol=1e-12)
-        np.testing.assert_allclose(got[7:], want[7:], atol=1e-12)
-        # A quaternion and its negative are one rotation.
-        assert min(np.abs(got[3:7] - want[3:7]).max(), np.abs(got[3:7] + want[3:7]).max()) < 1e-12
+    for q in tree.random_configurations(FREE_FLYER_CONFIGURATIONS, rng):
+        for angle, speed in itertools.product(BASE_ANGLES, (1.0, 50.0)):
+            v = rng.normal(size=tree.n_v)
+            v[:3] *= speed / np.linalg.norm(v[:3])
+            v[3:6] *= angle / np.linalg.norm(v[3:6])
+            got = tree.integrate(q, v)
+            want = pin.integrate(robot.model, q, v)
+            np.testing.assert_allclose(got[:3], want[:3], rtol=0.0, atol=TOLERANCE * speed)
+            np.testing.assert_allclose(got[7:], want[7:], rtol=0.0, atol=TOLERANCE)
+            # A quaternion and its negative are one rotation.
+            turn = min(np.abs(got[3:7] - want[3:7]).max(), np.abs(got[3:7] + want[3:7]).max())
+            assert turn <= TOLERANCE, (angle, speed, turn)
+            assert abs(np.linalg.norm(got[3:7]) - 1.0) <= TOLERANCE
 
 
 def finite_difference_twist(
@@ -248,6 +330,54 @@ def test_jacobians_equal_finite_differences(name: str, request: pytest.FixtureRe
                 - tree.center_of_mass(tree.integrate(q, -step * v))
             ) / (2 * step)
             np.testing.assert_allclose(tree.com_jacobian(q) @ v, rate, atol=1e-8)
+
+
+def column_twists(poses_ahead: FloatArray, poses_behind: FloatArray) -> FloatArray:
+    """``[ṗ; ω]`` of each pose, (K, 6), from its poses ``FD_STEP`` ahead and behind, (K, 4, 4)."""
+    linear = poses_ahead[:, :3, 3] - poses_behind[:, :3, 3]
+    angular = so3_log_many(poses_ahead[:, :3, :3] @ poses_behind[:, :3, :3].transpose(0, 2, 1))
+    result: FloatArray = np.hstack([linear, angular]) / (2 * FD_STEP)
+    return result
+
+
+def assert_columns_close(label: str, got: FloatArray, want: FloatArray) -> None:
+    """``got`` within ``FD_RELATIVE`` of ``want``'s largest entry (at least 1 m or rad)."""
+    scale = max(1.0, float(np.abs(want).max()))
+    np.testing.assert_allclose(got, want, rtol=0.0, atol=FD_RELATIVE * scale, err_msg=label)
+
+
+@pytest.mark.parametrize("name", FLOATING)
+def test_every_jacobian_column_is_the_rate_along_that_velocity(
+    name: str, request: pytest.FixtureRequest
+) -> None:
+    """Column i of every frame's Jacobian, the base's six too, is d pose(q ⊕ ε e_i)/dε."""
+    robot: Robot = request.getfixturevalue(name)
+    tree = robot.tree
+    frames = tree.frame_names
+    pairs = [(tree.frame_index(a), tree.frame_index(b)) for a, b in robot.relative_pairs]
+    for q in tree.random_configurations(20, np.random.default_rng(13)):
+        twists = np.empty((len(frames), 6, tree.n_v))
+        relative = np.empty((len(pairs), 6, tree.n_v))
+        com = np.empty((3, tree.n_v))
+        for i, direction in enumerate(np.eye(tree.n_v)):
+            ahead = tree.integrate(q, FD_STEP * direction)
+            behind = tree.integrate(q, -FD_STEP * direction)
+            poses_ahead = tree.forward_kinematics(ahead)[1]
+            poses_behind = tree.forward_kinematics(behind)[1]
+            twists[:, :, i] = column_twists(poses_ahead, poses_behind)
+            relative[:, :, i] = column_twists(
+                *(
+                    np.array([np.linalg.inv(poses[a]) @ poses[b] for a, b in pairs])
+                    for poses in (poses_ahead, poses_behind)
+                )
+            )
+            com_rate = tree.center_of_mass(ahead) - tree.center_of_mass(behind)
+            com[:, i] = com_rate / (2 * FD_STEP)
+        for index, frame in enumerate(frames):
+            assert_columns_close(frame, twists[index], tree.frame_jacobian(q, frame))
+        for index, (a, b) in enumerate(robot.relative_pairs):
+            assert_columns_close(f"{b} in {a}", relative[index], tree.relative_jacobian(q, a, b))
+        assert_columns_close("centre of mass", com, tree.com_jacobian(q))
 
 
 @pytest.mark.parametrize("floating_base", [False, True])
