@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
+from xml.etree import ElementTree
 
 import numpy as np
 import pytest
@@ -121,6 +122,23 @@ TALOS_URDF = ROBOTS_FOLDER / "talos_data/robots/talos_reduced.urdf"
 G1_URDF = ROBOTS_FOLDER / "g1_description/urdf/g1_29dof_rev_1_0.urdf"
 """Unitree's G1 humanoid, 29 revolute joints below its pelvis: the floating-base tests'
 second humanoid beside Talos (another maker, another root link, a three-joint waist)."""
+
+
+def talos_without_inertials(*links: str, mass: str | None = None) -> str:
+    """Talos's URDF with the ``<inertial>`` of ``links`` dropped, every link's if none named.
+
+    With ``mass`` the inertials stay and those links' masses become ``mass`` [kg] instead.
+    """
+    robot = ElementTree.fromstring(TALOS_URDF.read_text())
+    for link in robot.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None or (links and link.get("name") not in links):
+            continue
+        if mass is None:
+            link.remove(inertial)
+        else:
+            inertial.find("mass").set("value", mass)  # type: ignore[union-attr]
+    return ElementTree.tostring(robot, encoding="unicode")
 
 
 def damped_outside_start(

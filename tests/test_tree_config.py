@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
+from helpers import talos_without_inertials
 from pyclik.cli import main
 from pyclik.config import build_tree_simulation, load_tree_simulation
 from pyclik.errors import ConfigError
@@ -150,3 +151,52 @@ def test_pyclik_simulate_takes_the_rate_and_time_flags(tmp_path: Path) -> None:
     argv = ["simulate", "--config", str(SHIPPED), "--out", str(out), "--time", "0.5"]
     assert main([*argv, "--rate", "200"]) == 0
     assert len((out / "timeseries.csv").read_text().splitlines()) == 1 + 101
+
+
+def floating_talos(tmp_path: Path, urdf: str, tasks: list[Any], solver: str = "sns") -> Path:
+    """A file of ``tasks`` on Talos's URDF ``urdf`` (a document) on a floating base, 0.5 s."""
+    (tmp_path / "talos.urdf").write_text(urdf)
+    data = {
+        "robot": {"urdf": "talos.urdf", "floating_base": True},
+        "tasks": tasks,
+        "solver": {"kind": solver},
+        "simulation": {"time": 0.5},
+    }
+    path = tmp_path / "talos.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+HAND_AND_POSTURE = [
+    {"type": "frame", "frame": "gripper_right_base_link", "gains": "kp2", "trajectory": {}},
+    {"type": "posture", "gains": 0.1},
+]
+
+
+@pytest.mark.parametrize("mass", [None, "0"], ids=["no inertial", "zero masses"])
+def test_a_com_task_on_a_floating_base_without_masses_is_one_line(
+    tmp_path: Path, capsys: Any, mass: str | None
+) -> None:
+    path = floating_talos(tmp_path, talos_without_inertials(mass=mass), [{"type": "com"}])
+    with pytest.raises(ConfigError) as error:
+        load_tree_simulation(path)
+    assert str(error.value) == (
+        f"{path}: tasks[0].type: task 'centre of mass': tree 'talos': a floating base needs "
+        "the bodies' inertias for the centre of mass; its total mass is 0 kg (no <inertial> "
+        "with a mass in its URDF)"
+    )
+    assert main(["simulate", "--config", str(path), "--out", str(tmp_path / "run")]) == 2
+    message = capsys.readouterr().err.strip()
+    assert "\n" not in message
+    assert "a floating base needs the bodies' inertias" in message
+
+
+def test_a_floating_base_without_inertials_still_runs_tasks_of_frames(tmp_path: Path) -> None:
+    path = floating_talos(tmp_path, talos_without_inertials(), HAND_AND_POSTURE)
+    assert main(["simulate", "--config", str(path), "--out", str(tmp_path / "run")]) == 0
+
+
+def test_a_com_task_on_a_floating_base_with_a_massless_root_link_runs(tmp_path: Path) -> None:
+    tasks = [[{"type": "com", "gains": 5.0}], [{"type": "posture", "gains": 0.1}]]
+    path = floating_talos(tmp_path, talos_without_inertials("base_link"), tasks)
+    assert main(["simulate", "--config", str(path), "--out", str(tmp_path / "run")]) == 0

@@ -4,13 +4,21 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from helpers import G1_URDF, PANDA_URDF, TALOS_URDF, random_rigid, random_tree
+from helpers import (
+    G1_URDF,
+    PANDA_URDF,
+    TALOS_URDF,
+    random_rigid,
+    random_tree,
+    talos_without_inertials,
+)
 from pyclik.errors import ConfigError, InvalidInputError, UrdfError
 from pyclik.geometry.rotations import so3_log, so3_log_many
 from pyclik.paper.humanoid import (
@@ -22,6 +30,7 @@ from pyclik.paper.humanoid import (
 )
 from pyclik.robot import tree_reference as reference
 from pyclik.robot.chain import SerialChain
+from pyclik.robot.configuration import Configuration
 from pyclik.robot.kinematics import forward_kinematics_kernel, jacobian_kernel
 from pyclik.robot.tree import KinematicTree
 from pyclik.typing import FloatArray
@@ -534,6 +543,55 @@ def test_bad_input_gives_one_line_errors(talos: Robot, humanoid: Robot) -> None:
         InvalidInputError,
         lambda: KinematicTree.from_chains([humanoid_arm("right"), humanoid_arm("right")]),
         "'joint1'",
+    )
+
+
+def free_flyer(text: str) -> tuple[KinematicTree, Any, Any, FloatArray]:
+    """A URDF document on a floating base in both models, its Pinocchio data, a random q."""
+    tree = KinematicTree.from_urdf(text, floating_base=True)
+    model = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
+    q = tree.random_configurations(1, np.random.default_rng(6))[0]
+    return tree, model, model.createData(), q
+
+
+@pytest.mark.parametrize("mass", [None, "0"], ids=["no inertial", "zero masses"])
+def test_a_floating_base_without_masses_moves_but_has_no_centre_of_mass(mass: str | None) -> None:
+    tree, model, data, q = free_flyer(talos_without_inertials(mass=mass))
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    hand = frame_id(model, "gripper_right_base_link")
+    np.testing.assert_allclose(
+        tree.frame_pose(q, "gripper_right_base_link"), data.oMf[hand].homogeneous, atol=TOLERANCE
+    )
+    np.testing.assert_allclose(
+        tree.frame_jacobian(q, "gripper_right_base_link"),
+        pin.getFrameJacobian(model, data, hand, pin.LOCAL_WORLD_ALIGNED),
+        atol=TOLERANCE,
+    )
+    at = Configuration(tree, q)
+    for needs_mass in (
+        partial(tree.center_of_mass, q),
+        partial(tree.com_jacobian, q),
+        at.center_of_mass,
+        at.com_jacobian,
+    ):
+        one_line_error(
+            InvalidInputError,
+            needs_mass,
+            "tree 'talos': a floating base needs the bodies' inertias for the centre of mass",
+            "total mass is 0 kg",
+        )
+
+
+def test_a_floating_base_on_a_massless_root_link_has_pinocchios_centre_of_mass() -> None:
+    tree, model, data, q = free_flyer(talos_without_inertials("base_link"))
+    assert tree.body_masses[-1] == 0.0
+    assert tree.total_mass > 0.0
+    np.testing.assert_allclose(
+        tree.center_of_mass(q), pin.centerOfMass(model, data, q), atol=TOLERANCE
+    )
+    np.testing.assert_allclose(
+        tree.com_jacobian(q), pin.jacobianCenterOfMass(model, data, q), atol=TOLERANCE
     )
 
 

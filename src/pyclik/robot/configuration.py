@@ -115,7 +115,12 @@ class Configuration:
         return jacobian
 
     def center_of_mass(self) -> FloatArray:
-        """The centre of mass of the moving bodies, world frame, (3,) [m]."""
+        """The centre of mass of the moving bodies, world frame, (3,) [m].
+
+        Raises:
+            InvalidInputError: The tree has no moving mass (:meth:`KinematicTree.check_mass`).
+        """
+        self.tree.check_mass()
         com = np.empty(3)
         kernels.center_of_mass(
             self.tree.floating_base,
@@ -127,8 +132,13 @@ class Configuration:
         return com
 
     def com_jacobian(self) -> FloatArray:
-        """The Jacobian of :meth:`center_of_mass`, world frame, (3, n_v)."""
+        """The Jacobian of :meth:`center_of_mass`, world frame, (3, n_v).
+
+        Raises:
+            InvalidInputError: The tree has no moving mass (:meth:`KinematicTree.check_mass`).
+        """
         tree = self.tree
+        tree.check_mass()
         jacobian = np.empty((3, tree.n_v))
         kernels.com_jacobian(
             tree.floating_base,

@@ -243,11 +243,35 @@ class KinematicTree:
         packed.setflags(write=False)
         return packed
 
-    @property
+    @cached_property
     def total_mass(self) -> float:
         """The mass that moves with ``q`` [kg]: every body, the root's only when floating."""
         moving = self.body_masses if self.floating_base else self.body_masses[:-1]
         return float(np.sum(moving))
+
+    def check_mass(self) -> None:
+        """Raise unless the moving bodies have mass: the centre of mass needs it.
+
+        The one guard of everything that needs the centre of mass (the tree's and a
+        :class:`~pyclik.robot.configuration.Configuration`'s, a CoM task). A tree without
+        mass is whole for kinematics, a floating base's too (poses, Jacobians,
+        :meth:`integrate`), so only those call it.
+
+        Raises:
+            InvalidInputError: The moving bodies' masses sum to 0 kg; the message names the
+                tree and, for a floating base, that it needs the bodies' inertias.
+        """
+        if self.total_mass > 0.0:
+            return
+        if self.floating_base:
+            raise InvalidInputError(
+                f"tree {self.name!r}: a floating base needs the bodies' inertias for the centre "
+                "of mass; its total mass is 0 kg (no <inertial> with a mass in its URDF)"
+            )
+        raise InvalidInputError(
+            f"tree {self.name!r} has no centre of mass: its moving bodies have no mass (no "
+            "<inertial> in the URDF, or a tree of serial chains)"
+        )
 
     def frame_index(self, frame: str) -> int:
         """The index of frame ``frame`` in :attr:`frame_names`, as the kernels take it.
@@ -479,9 +503,9 @@ class KinematicTree:
         """The centre of mass of the moving bodies at ``q``, world frame, (3,) [m].
 
         Raises:
-            InvalidInputError: The tree has no moving mass (no inertials).
+            InvalidInputError: The tree has no moving mass (:meth:`check_mass`).
         """
-        self._check_mass()
+        self.check_mass()
         joint_poses, _ = self.forward_kinematics(q)
         com = np.empty(3)
         kernels.center_of_mass(
@@ -490,8 +514,12 @@ class KinematicTree:
         return com
 
     def com_jacobian(self, q: object) -> FloatArray:
-        """The Jacobian of :meth:`center_of_mass`, ``ċ = J v``, world frame, (3, n_v)."""
-        self._check_mass()
+        """The Jacobian of :meth:`center_of_mass`, ``ċ = J v``, world frame, (3, n_v).
+
+        Raises:
+            InvalidInputError: The tree has no moving mass (:meth:`check_mass`).
+        """
+        self.check_mass()
         joint_poses, _ = self.forward_kinematics(q)
         jacobian = np.empty((3, self.n_v))
         kernels.com_jacobian(
@@ -504,13 +532,6 @@ class KinematicTree:
             jacobian,
         )
         return jacobian
-
-    def _check_mass(self) -> None:
-        if not self.total_mass > 0.0:
-            raise InvalidInputError(
-                f"{self.name}: has no centre of mass: its moving bodies have no mass (no "
-                "<inertial> in the URDF, or a tree of serial chains)"
-            )
 
 
 def _integrate_base(pose: FloatArray, twist: FloatArray) -> FloatArray:

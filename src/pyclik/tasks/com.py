@@ -58,11 +58,10 @@ class ComTask(Task):
 
     def check(self, tree: KinematicTree) -> None:
         """Raise if the task cannot run on ``tree`` (:meth:`Task.check`)."""
-        if not tree.total_mass > 0.0:
-            raise InvalidInputError(
-                f"task {self.name!r}: tree {tree.name!r} has no centre of mass (its moving "
-                "bodies have no mass: no <inertial> in the URDF, or a tree of serial chains)"
-            )
+        try:
+            tree.check_mass()
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"task {self.name!r}: {exc}") from None
 
     def columns(self, tree: KinematicTree) -> IntArray:
         """The columns of ``v`` that can move the task (:meth:`Task.columns`)."""
