@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 import yaml
 
-from helpers import talos_without_inertials
+from helpers import TALOS_URDF, talos_without_inertials
 from pyclik.cli import main
 from pyclik.config import build_tree_simulation, load_tree_simulation
 from pyclik.errors import ConfigError
+from pyclik.geometry.rotations import so3_log
 from pyclik.paper.dual_arm import carry_box
 from pyclik.sim.plants import DelayedPlant
 from pyclik.sim.stack_run import simulate_stack
@@ -200,3 +201,33 @@ def test_a_com_task_on_a_floating_base_with_a_massless_root_link_runs(tmp_path: 
     tasks = [[{"type": "com", "gains": 5.0}], [{"type": "posture", "gains": 0.1}]]
     path = floating_talos(tmp_path, talos_without_inertials("base_link"), tasks)
     assert main(["simulate", "--config", str(path), "--out", str(tmp_path / "run")]) == 0
+
+
+@pytest.mark.parametrize("solver", ["sns", "qp"])
+def test_a_hand_task_on_a_floating_talos_runs_end_to_end(tmp_path: Path, solver: str) -> None:
+    # No contacts hold the robot: the base carries the hand along its ellipse.
+    path = floating_talos(tmp_path, TALOS_URDF.read_text(), HAND_AND_POSTURE, solver)
+    out = tmp_path / "run"
+    assert main(["simulate", "--config", str(path), "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["verdict"]["verdict"] == "tracked"
+    assert metrics["limit_violation_samples"] == 0
+    with (out / "timeseries.csv").open() as stream:
+        header = stream.readline().strip().split(",")
+    table = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
+    assert table.shape == (51, len(header))
+    assert np.all(np.isfinite(table))
+    columns = {name: table[:, k] for k, name in enumerate(header)}
+    base = np.column_stack([columns[f"base_{a}"] for a in ("x_m", "y_m", "z_m")])
+    quaternion = np.column_stack([columns[f"base_q{a}"] for a in "xyzw"])
+    np.testing.assert_allclose(np.linalg.norm(quaternion, axis=1), 1.0, atol=1e-12)
+    assert np.linalg.norm(base[-1] - base[0]) > 1e-3
+    # The hand's recorded pose is the tree's at the recorded q, base and joints.
+    tree = load_tree_simulation(path).stack.tree
+    first = header.index("base_x_m")
+    q = table[-1, first : first + tree.n_q]
+    hand = tree.frame_pose(q, "gripper_right_base_link")
+    actual = [f"gripper_right_base_link pose actual_{a}_m" for a in "xyz"]
+    np.testing.assert_allclose([columns[name][-1] for name in actual], hand[:3, 3], atol=1e-12)
+    turn = [columns[f"gripper_right_base_link pose actual_rotvec_{a}_rad"][-1] for a in "xyz"]
+    np.testing.assert_allclose(turn, so3_log(hand[:3, :3]), atol=1e-12)
