@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from helpers import TALOS_URDF, talos_without_inertials
+from helpers import G1_URDF, TALOS_URDF, talos_without_inertials
 from pyclik.cli import main
 from pyclik.config import build_tree_simulation, load_tree_simulation
 from pyclik.errors import ConfigError
@@ -154,11 +154,11 @@ def test_pyclik_simulate_takes_the_rate_and_time_flags(tmp_path: Path) -> None:
     assert len((out / "timeseries.csv").read_text().splitlines()) == 1 + 101
 
 
-def floating_talos(tmp_path: Path, urdf: str, tasks: list[Any], solver: str = "sns") -> Path:
-    """A file of ``tasks`` on Talos's URDF ``urdf`` (a document) on a floating base, 0.5 s."""
-    (tmp_path / "talos.urdf").write_text(urdf)
+def floating_robot(tmp_path: Path, urdf: str, tasks: list[Any], solver: str = "sns") -> Path:
+    """A file of ``tasks`` on the URDF document ``urdf`` on a floating base, 0.5 s."""
+    (tmp_path / "robot.urdf").write_text(urdf)
     data = {
-        "robot": {"urdf": "talos.urdf", "floating_base": True},
+        "robot": {"urdf": "robot.urdf", "floating_base": True},
         "tasks": tasks,
         "solver": {"kind": solver},
         "simulation": {"time": 0.5},
@@ -168,17 +168,19 @@ def floating_talos(tmp_path: Path, urdf: str, tasks: list[Any], solver: str = "s
     return path
 
 
-HAND_AND_POSTURE = [
-    {"type": "frame", "frame": "gripper_right_base_link", "gains": "kp2", "trajectory": {}},
-    {"type": "posture", "gains": 0.1},
-]
+def hand_and_posture(hand: str) -> list[Any]:
+    """A level of the hand's pose along Table II's ellipse at it, then a posture."""
+    return [
+        {"type": "frame", "frame": hand, "gains": "kp2", "trajectory": {}},
+        {"type": "posture", "gains": 0.1},
+    ]
 
 
 @pytest.mark.parametrize("mass", [None, "0"], ids=["no inertial", "zero masses"])
 def test_a_com_task_on_a_floating_base_without_masses_is_one_line(
     tmp_path: Path, capsys: Any, mass: str | None
 ) -> None:
-    path = floating_talos(tmp_path, talos_without_inertials(mass=mass), [{"type": "com"}])
+    path = floating_robot(tmp_path, talos_without_inertials(mass=mass), [{"type": "com"}])
     with pytest.raises(ConfigError) as error:
         load_tree_simulation(path)
     assert str(error.value) == (
@@ -193,20 +195,28 @@ def test_a_com_task_on_a_floating_base_without_masses_is_one_line(
 
 
 def test_a_floating_base_without_inertials_still_runs_tasks_of_frames(tmp_path: Path) -> None:
-    path = floating_talos(tmp_path, talos_without_inertials(), HAND_AND_POSTURE)
+    tasks = hand_and_posture("gripper_right_base_link")
+    path = floating_robot(tmp_path, talos_without_inertials(), tasks)
     assert main(["simulate", "--config", str(path), "--out", str(tmp_path / "run")]) == 0
 
 
 def test_a_com_task_on_a_floating_base_with_a_massless_root_link_runs(tmp_path: Path) -> None:
     tasks = [[{"type": "com", "gains": 5.0}], [{"type": "posture", "gains": 0.1}]]
-    path = floating_talos(tmp_path, talos_without_inertials("base_link"), tasks)
+    path = floating_robot(tmp_path, talos_without_inertials("base_link"), tasks)
     assert main(["simulate", "--config", str(path), "--out", str(tmp_path / "run")]) == 0
 
 
 @pytest.mark.parametrize("solver", ["sns", "qp"])
-def test_a_hand_task_on_a_floating_talos_runs_end_to_end(tmp_path: Path, solver: str) -> None:
+@pytest.mark.parametrize(
+    ("urdf", "hand"),
+    [(TALOS_URDF, "gripper_right_base_link"), (G1_URDF, "right_rubber_hand")],
+    ids=["Talos", "G1"],
+)
+def test_a_hand_task_on_a_floating_humanoid_runs_end_to_end(
+    tmp_path: Path, urdf: Path, hand: str, solver: str
+) -> None:
     # No contacts hold the robot: the base carries the hand along its ellipse.
-    path = floating_talos(tmp_path, TALOS_URDF.read_text(), HAND_AND_POSTURE, solver)
+    path = floating_robot(tmp_path, urdf.read_text(), hand_and_posture(hand), solver)
     out = tmp_path / "run"
     assert main(["simulate", "--config", str(path), "--out", str(out)]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
@@ -226,8 +236,8 @@ def test_a_hand_task_on_a_floating_talos_runs_end_to_end(tmp_path: Path, solver:
     tree = load_tree_simulation(path).stack.tree
     first = header.index("base_x_m")
     q = table[-1, first : first + tree.n_q]
-    hand = tree.frame_pose(q, "gripper_right_base_link")
-    actual = [f"gripper_right_base_link pose actual_{a}_m" for a in "xyz"]
-    np.testing.assert_allclose([columns[name][-1] for name in actual], hand[:3, 3], atol=1e-12)
-    turn = [columns[f"gripper_right_base_link pose actual_rotvec_{a}_rad"][-1] for a in "xyz"]
-    np.testing.assert_allclose(turn, so3_log(hand[:3, :3]), atol=1e-12)
+    pose = tree.frame_pose(q, hand)
+    actual = [columns[f"{hand} pose actual_{a}_m"][-1] for a in "xyz"]
+    np.testing.assert_allclose(actual, pose[:3, 3], atol=1e-12)
+    turn = [columns[f"{hand} pose actual_rotvec_{a}_rad"][-1] for a in "xyz"]
+    np.testing.assert_allclose(turn, so3_log(pose[:3, :3]), atol=1e-12)
