@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 import yaml
 
+from helpers import G1_URDF, TALOS_URDF, talos_without_inertials
 from pyclik.cli import main
 from pyclik.config import build_tree_simulation, load_tree_simulation
 from pyclik.errors import ConfigError
+from pyclik.geometry.rotations import so3_log
 from pyclik.paper.dual_arm import carry_box
 from pyclik.sim.plants import DelayedPlant
 from pyclik.sim.stack_run import simulate_stack
@@ -150,3 +152,92 @@ def test_pyclik_simulate_takes_the_rate_and_time_flags(tmp_path: Path) -> None:
     argv = ["simulate", "--config", str(SHIPPED), "--out", str(out), "--time", "0.5"]
     assert main([*argv, "--rate", "200"]) == 0
     assert len((out / "timeseries.csv").read_text().splitlines()) == 1 + 101
+
+
+def floating_robot(tmp_path: Path, urdf: str, tasks: list[Any], solver: str = "sns") -> Path:
+    """A file of ``tasks`` on the URDF document ``urdf`` on a floating base, 0.5 s."""
+    (tmp_path / "robot.urdf").write_text(urdf)
+    data = {
+        "robot": {"urdf": "robot.urdf", "floating_base": True},
+        "tasks": tasks,
+        "solver": {"kind": solver},
+        "simulation": {"time": 0.5},
+    }
+    path = tmp_path / "talos.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def hand_and_posture(hand: str) -> list[Any]:
+    """A level of the hand's pose along Table II's ellipse at it, then a posture."""
+    return [
+        {"type": "frame", "frame": hand, "gains": "kp2", "trajectory": {}},
+        {"type": "posture", "gains": 0.1},
+    ]
+
+
+@pytest.mark.parametrize("mass", [None, "0"], ids=["no inertial", "zero masses"])
+def test_a_com_task_on_a_floating_base_without_masses_is_one_line(
+    tmp_path: Path, capsys: Any, mass: str | None
+) -> None:
+    path = floating_robot(tmp_path, talos_without_inertials(mass=mass), [{"type": "com"}])
+    with pytest.raises(ConfigError) as error:
+        load_tree_simulation(path)
+    assert str(error.value) == (
+        f"{path}: tasks[0].type: task 'centre of mass': tree 'talos': a floating base needs "
+        "the bodies' inertias for the centre of mass; its total mass is 0 kg (no <inertial> "
+        "with a mass in its URDF)"
+    )
+    assert main(["simulate", "--config", str(path), "--out", str(tmp_path / "run")]) == 2
+    message = capsys.readouterr().err.strip()
+    assert "\n" not in message
+    assert "a floating base needs the bodies' inertias" in message
+
+
+def test_a_floating_base_without_inertials_still_runs_tasks_of_frames(tmp_path: Path) -> None:
+    tasks = hand_and_posture("gripper_right_base_link")
+    path = floating_robot(tmp_path, talos_without_inertials(), tasks)
+    assert main(["simulate", "--config", str(path), "--out", str(tmp_path / "run")]) == 0
+
+
+def test_a_com_task_on_a_floating_base_with_a_massless_root_link_runs(tmp_path: Path) -> None:
+    tasks = [[{"type": "com", "gains": 5.0}], [{"type": "posture", "gains": 0.1}]]
+    path = floating_robot(tmp_path, talos_without_inertials("base_link"), tasks)
+    assert main(["simulate", "--config", str(path), "--out", str(tmp_path / "run")]) == 0
+
+
+@pytest.mark.parametrize("solver", ["sns", "qp"])
+@pytest.mark.parametrize(
+    ("urdf", "hand"),
+    [(TALOS_URDF, "gripper_right_base_link"), (G1_URDF, "right_rubber_hand")],
+    ids=["Talos", "G1"],
+)
+def test_a_hand_task_on_a_floating_humanoid_runs_end_to_end(
+    tmp_path: Path, urdf: Path, hand: str, solver: str
+) -> None:
+    # No contacts hold the robot: the base carries the hand along its ellipse.
+    path = floating_robot(tmp_path, urdf.read_text(), hand_and_posture(hand), solver)
+    out = tmp_path / "run"
+    assert main(["simulate", "--config", str(path), "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["verdict"]["verdict"] == "tracked"
+    assert metrics["limit_violation_samples"] == 0
+    with (out / "timeseries.csv").open() as stream:
+        header = stream.readline().strip().split(",")
+    table = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
+    assert table.shape == (51, len(header))
+    assert np.all(np.isfinite(table))
+    columns = {name: table[:, k] for k, name in enumerate(header)}
+    base = np.column_stack([columns[f"base_{a}"] for a in ("x_m", "y_m", "z_m")])
+    quaternion = np.column_stack([columns[f"base_q{a}"] for a in "xyzw"])
+    np.testing.assert_allclose(np.linalg.norm(quaternion, axis=1), 1.0, atol=1e-12)
+    assert np.linalg.norm(base[-1] - base[0]) > 1e-3
+    # The hand's recorded pose is the tree's at the recorded q, base and joints.
+    tree = load_tree_simulation(path).stack.tree
+    first = header.index("base_x_m")
+    q = table[-1, first : first + tree.n_q]
+    pose = tree.frame_pose(q, hand)
+    actual = [columns[f"{hand} pose actual_{a}_m"][-1] for a in "xyz"]
+    np.testing.assert_allclose(actual, pose[:3, 3], atol=1e-12)
+    turn = [columns[f"{hand} pose actual_rotvec_{a}_rad"][-1] for a in "xyz"]
+    np.testing.assert_allclose(turn, so3_log(pose[:3, :3]), atol=1e-12)
