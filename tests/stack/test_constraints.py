@@ -191,5 +191,5 @@ def test_the_polygon_rows_are_the_centre_of_mass_one_period_ahead(talos: Kinemat
 
 def test_a_polygon_on_a_tree_without_mass_is_refused(dual: KinematicTree) -> None:
     polygon = SupportPolygon([[0, 0], [1, 0], [0, 1]])
-    with pytest.raises(InvalidInputError, match=r"no centre of mass.*inertias"):
+    with pytest.raises(InvalidInputError, match=r"support polygon: tree .* has no centre of mass"):
         Stack(dual, [[FrameTask("right_tool")]], limits=[polygon])

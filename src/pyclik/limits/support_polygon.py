@@ -147,12 +147,15 @@ class SupportPolygon(Limit):
         return cls(np.vstack(corners), margin=margin, name=name)
 
     def check(self, tree: KinematicTree) -> None:
-        """Raise if ``tree`` has no centre of mass (:meth:`Limit.check`)."""
-        if not tree.total_mass > 0.0:
-            raise InvalidInputError(
-                f"{self.name}: tree {tree.name!r} has no centre of mass (its moving bodies have "
-                "no mass: no <inertial> in the URDF); balance needs the robot's inertias"
-            )
+        """Raise if ``tree`` has no centre of mass (:meth:`Limit.check`).
+
+        Raises:
+            InvalidInputError: Its moving bodies have no mass; the message names the limit.
+        """
+        try:
+            tree.check_mass()
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"{self.name}: {exc}") from None
 
     def clearance(self, point: object) -> float:
         """Signed distance [m] of a ground point (2,) to the shrunk polygon: > 0 inside."""
