@@ -49,7 +49,9 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import numpy as np
 
@@ -64,9 +66,13 @@ from pyclik.robot.tree import KinematicTree
 from pyclik.stack import Stack
 from pyclik.stack import _dispatch as builtin_dispatch
 from pyclik.stack.compiled import CompiledStack
-from pyclik.stress_stack import panda_urdf
+from pyclik.stress_stack import example_robot, panda_urdf, urdf_without
 from pyclik.tasks import FrameTask, PostureTask, RelativeFrameTask
 from pyclik.tasks.base import Task
+from pyclik.trajectory.motion import MotionTrajectory
+from pyclik.trajectory.paths import LinePath, ShiftedPath
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
+from pyclik.trajectory.timing import time_scaling
 from pyclik.typing import FloatArray, IntArray
 
 DT = 0.01
@@ -249,6 +255,222 @@ def panda_problem(targets: int, rng: np.random.Generator) -> Problem | None:
         targets=static_targets(goals, tree, configurations),
         checked=configurations,
     )
+
+
+# -- the Talos whole-body problem --------------------------------------------------------------
+
+TALOS_URDF = "talos_data/robots/talos_reduced.urdf"
+"""Talos under example-robot-data's ``robots`` folder: 32 joints (legs, torso, arms, grippers,
+head) below ``base_link``, which floats."""
+
+TALOS_SRDF = "talos_data/srdf/talos.srdf"
+"""Its SRDF, whose ``half_sitting`` group state is the start and the posture."""
+
+TALOS_SOLES = ("left_sole_link", "right_sole_link")
+"""The frames of the two soles, held where they start."""
+
+SOLE_SIZE = (0.21, 0.13)
+"""Length along its frame's x and width along its y [m] of each sole's rectangle, centred on
+the sole frame: the sole collision boxes of example-robot-data's ``talos_reduced_box.urdf``
+(``talos_reduced.urdf`` has meshes there)."""
+
+TALOS_HAND = "gripper_right_base_link"
+"""The frame that follows the ellipse: the right gripper's base, at the wrist's end."""
+
+TALOS_HELD_HAND = "gripper_left_base_link"
+"""The frame held at its start pose: the left gripper's base."""
+
+REACH_OFFSET = np.array([0.25, 0.0, -0.10])
+"""Where the ellipse starts from the right hand's position at half-sitting [m], world axes:
+forward and down, beyond the arm alone (base, legs and torso fixed) and within the whole
+body's reach; the table's reach line shows both."""
+
+APPROACH = 2.0
+"""Duration [s] of the quintic line from the hand's start to the ellipse's start."""
+
+COM_WEIGHT = (1.0, 1.0, 0.0)
+"""Weights of the centre of mass's x, y and z held at their start: horizontal only."""
+
+
+@dataclass(frozen=True)
+class WholeBodyProblem:
+    """A standing humanoid's whole-body problem, the same for every library.
+
+    The soles stay where they start (a hard constraint where the library has one), the
+    centre of mass's horizontal position stays within the soles' support polygon, one hand
+    follows a trajectory, the other holds its start pose, then a posture; position and speed
+    limits are hard. ``q`` and ``v`` follow the tree (a floating base: Pinocchio's).
+
+    Attributes:
+        name: The name in the tables.
+        tree: The floating-base tree.
+        urdf: Its URDF document, without meshes, with MuJoCo's compiler extension.
+        start: The start configuration, also the posture's target, (n_q,).
+        feet: The sole frames held where they start.
+        sole_size: Each sole's length and width [m], centred on its frame.
+        hand: The frame that follows :attr:`trajectory`.
+        held_hand: The frame held at its start pose.
+        trajectory: The hand's pose over time.
+        tracking_from: When the trajectory's tracked part starts (after the approach) [s].
+        gain: K_p [1/s] of every task; the peers' task gain is ``K_p dt``.
+        hand_weight: Weight of each hand's pose task (position and orientation).
+        com_weight: Weight of each coordinate of the centre of mass held at its start, (3,).
+        posture_weight: Weight of the posture.
+        checked: Configurations at which each peer's kinematics are checked, (k, n_q).
+    """
+
+    name: str
+    tree: KinematicTree
+    urdf: str
+    start: FloatArray
+    feet: tuple[str, ...]
+    sole_size: tuple[float, float]
+    hand: str
+    held_hand: str
+    trajectory: MotionTrajectory
+    tracking_from: float
+    gain: float
+    hand_weight: float
+    com_weight: FloatArray
+    posture_weight: float
+    checked: FloatArray
+
+    def hand_target(self, t: float) -> FloatArray:
+        """The hand's target pose at time ``t`` [s], (4, 4)."""
+        sample = self.trajectory.sample(t)
+        pose = np.eye(4)
+        pose[:3, :3] = sample.rotation
+        pose[:3, 3] = sample.position
+        return pose
+
+    def steps(self, given: int | None) -> int:
+        """Steps of the run: ``--steps`` where given, else the trajectory's duration."""
+        return given if given is not None else round(self.trajectory.duration / DT)
+
+    def support_polygon(self) -> FloatArray:
+        """The convex hull of the soles' rectangles at the start, world (x, y) [m], (k, 2)."""
+        half = 0.5 * np.array(self.sole_size)
+        corners = [
+            pose[:2, 3] + pose[:2, :2] @ (half * signs)
+            for pose in (self.tree.frame_pose(self.start, foot) for foot in self.feet)
+            for signs in ((1, 1), (-1, 1), (-1, -1), (1, -1))
+        ]
+        return convex_hull(np.array(corners))
+
+
+def srdf_configuration(tree: KinematicTree, srdf: Path, state: str) -> FloatArray:
+    """The configuration of SRDF group state ``state``: its joints by name, 0 elsewhere.
+
+    A floating base takes the state's ``root_joint`` value (x, y, z, qx, qy, qz, qw).
+    """
+    root = ElementTree.parse(srdf).getroot()
+    found = root.find(f"group_state[@name='{state}']")
+    if found is None:
+        raise SystemExit(f"{srdf}: no group_state {state!r}")
+    q = tree.neutral()
+    offset = tree.n_q - tree.joint_count
+    for joint in found.iter("joint"):
+        name, values = joint.get("name", ""), [float(x) for x in joint.get("value", "").split()]
+        if name == "root_joint" and tree.floating_base:
+            q[:offset] = values
+        elif name in tree.joint_names:
+            q[offset + tree.joint_index(name)] = values[0]
+    return tree.check_configuration(q, f"{srdf}: group_state {state}")
+
+
+def on_ground(tree: KinematicTree, q: FloatArray, soles: Sequence[str]) -> FloatArray:
+    """``q`` with the floating base moved vertically so that the lowest sole is at z = 0."""
+    lowest = min(float(tree.frame_pose(q, sole)[2, 3]) for sole in soles)
+    placed = q.copy()
+    placed[2] -= lowest
+    return placed
+
+
+def reach_trajectory(start: FloatArray) -> MotionTrajectory:
+    """From the hand's ``start`` pose to the paper's ellipse at :data:`REACH_OFFSET`, then it.
+
+    A quintic line of :data:`APPROACH` s to the ellipse's first point, the orientation held;
+    then the paper's ellipse (semi-axes 0.08 × 0.05 m in the world's y–z plane, 10 s, linear
+    timing) from there, the orientation turning from the start's by the paper's turn
+    ``R_f R_iᵀ`` (about 10° about the world's z).
+    """
+    paper = parameters.ellipse_trajectory()
+    position, rotation = start[:3, 3], start[:3, :3]
+    first = position + REACH_OFFSET
+    approach = PoseTrajectory(
+        LinePath(position, first),
+        GeodesicRotation(rotation, rotation),
+        time_scaling("quintic", APPROACH),
+    )
+    turn = paper.orientation.end @ paper.orientation.start.T
+    ellipse = PoseTrajectory(
+        ShiftedPath(paper.path, first - paper.path.position(0.0)),
+        GeodesicRotation(rotation, turn @ rotation),
+        paper.timing,
+    )
+    return MotionTrajectory((approach, ellipse))
+
+
+def talos_problem() -> WholeBodyProblem | None:
+    """Talos at half-sitting, its right hand reaching the ellipse (module docstring).
+
+    None without example-robot-data.
+    """
+    path = example_robot(TALOS_URDF)
+    if path is None:
+        return None
+    urdf = urdf_without(path.read_text(), (), MUJOCO_COMPILER)
+    tree = KinematicTree.from_urdf(urdf, floating_base=True, name="talos")
+    start = srdf_configuration(tree, path.parents[1] / "srdf" / "talos.srdf", "half_sitting")
+    start = on_ground(tree, start, TALOS_SOLES)
+    return WholeBodyProblem(
+        name=f"Talos whole body: the ellipse out of the arm's reach, {tree.n_v} DOF",
+        tree=tree,
+        urdf=urdf,
+        start=start,
+        feet=TALOS_SOLES,
+        sole_size=SOLE_SIZE,
+        hand=TALOS_HAND,
+        held_hand=TALOS_HELD_HAND,
+        trajectory=reach_trajectory(tree.frame_pose(start, TALOS_HAND)),
+        tracking_from=APPROACH,
+        gain=GAIN,
+        hand_weight=1.0,
+        com_weight=np.array(COM_WEIGHT),
+        posture_weight=POSTURE_WEIGHT,
+        checked=tree.random_configurations(3, np.random.default_rng(2)),
+    )
+
+
+def convex_hull(points: FloatArray) -> FloatArray:
+    """The convex hull of 2-D ``points``, counter-clockwise (Andrew's monotone chain), (k, 2)."""
+    ordered = list(points[np.lexsort((points[:, 1], points[:, 0]))])
+
+    def half(sequence: list[FloatArray]) -> list[FloatArray]:
+        chain: list[FloatArray] = []
+        for point in sequence:
+            while len(chain) >= 2 and _cross(chain[-2], chain[-1], point) <= 0.0:
+                chain.pop()
+            chain.append(point)
+        return chain[:-1]
+
+    return np.array(half(ordered) + half(ordered[::-1]))
+
+
+def _cross(o: FloatArray, a: FloatArray, b: FloatArray) -> float:
+    """The z of ``(a − o) × (b − o)``: positive where o, a, b turn counter-clockwise."""
+    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+
+def distance_outside(point: FloatArray, polygon: FloatArray) -> float:
+    """How far 2-D ``point`` is outside the convex counter-clockwise ``polygon`` [m]; 0 inside."""
+    ends = np.roll(polygon, -1, axis=0)
+    if all(_cross(a, b, point) >= 0.0 for a, b in zip(polygon, ends, strict=True)):
+        return 0.0
+    edges = ends - polygon
+    along = np.clip(np.einsum("ij,ij->i", point - polygon, edges) / np.sum(edges**2, 1), 0, 1)
+    nearest = polygon + along[:, None] * edges
+    return float(np.min(np.linalg.norm(point - nearest, axis=1)))
 
 
 # -- URDFs for the peers -----------------------------------------------------------------------
@@ -540,6 +762,224 @@ def mink_library(problem: Problem) -> Library | None:
     return Library("mink", set_targets, solve)
 
 
+# -- the peers on the whole-body problem ------------------------------------------------------
+
+
+def whole_body_checks(
+    problem: WholeBodyProblem,
+    pose: Callable[[FloatArray, str], FloatArray],
+    com: Callable[[FloatArray], FloatArray],
+) -> list[Check]:
+    """A peer's task frames' poses and centre of mass against the tree's, at the tree's q."""
+    tree = problem.tree
+    frames = {*problem.feet, problem.hand, problem.held_hand}
+    return [
+        *frame_checks(tree, frames, pose),
+        ("the centre of mass", com, tree.center_of_mass),
+    ]
+
+
+def pink_whole_body(problem: WholeBodyProblem) -> Library | None:
+    """Pink's ``solve_ik`` (daqp) with the soles as equality constraints; None without pink.
+
+    Pinocchio's free-flyer has the tree's ``q`` and ``v`` conventions and, from the URDF,
+    its joint order, which is checked.
+    """
+    try:
+        import pink
+        import pinocchio as pin
+        from pink.limits import ConfigurationLimit, VelocityLimit
+        from pink.tasks import ComTask
+        from pink.tasks import FrameTask as PinkFrameTask
+        from pink.tasks import PostureTask as PinkPosture
+    except ImportError:
+        return None
+    tree = problem.tree
+    model = pin.buildModelFromXML(problem.urdf, pin.JointModelFreeFlyer())
+    data = model.createData()
+    if tuple(model.names)[2:] != tree.joint_names:
+        raise SystemExit(f"pink: {problem.name}: Pinocchio's joint order is not the tree's")
+    check_agreement(
+        f"pink: {problem.name}",
+        problem.checked,
+        whole_body_checks(
+            problem,
+            lambda q, frame: pink_pose(pin, model, data, q, frame),
+            lambda q: np.array(pin.centerOfMass(model, data, q)),
+        ),
+    )
+    alpha = problem.gain * DT
+    hand_cost = math.sqrt(problem.hand_weight)
+
+    def frame_task(frame: str) -> Any:
+        task = PinkFrameTask(frame, position_cost=hand_cost, orientation_cost=hand_cost, gain=alpha)
+        task.set_target(pin.SE3(tree.frame_pose(problem.start, frame)))
+        return task
+
+    hand, held = frame_task(problem.hand), frame_task(problem.held_hand)
+    feet = [frame_task(foot) for foot in problem.feet]
+    com = ComTask(cost=np.sqrt(problem.com_weight), gain=alpha)
+    com.set_target(tree.center_of_mass(problem.start))
+    posture = PinkPosture(cost=math.sqrt(problem.posture_weight), gain=alpha)
+    posture.set_target(problem.start)
+    tasks = [hand, held, com, posture]
+    limits = [ConfigurationLimit(model, config_limit_gain=1.0), VelocityLimit(model)]
+    configuration = pink.Configuration(model, data, problem.start.copy())
+
+    def set_targets(poses: list[FloatArray]) -> None:
+        hand.set_target(pin.SE3(poses[0].copy()))
+
+    def solve(q: FloatArray) -> FloatArray:
+        configuration.update(q)
+        velocity = pink.solve_ik(
+            configuration,
+            tasks,
+            DT,
+            solver="daqp",
+            damping=QP_DAMPING,
+            limits=limits,
+            constraints=feet,
+        )
+        return np.asarray(velocity, dtype=float)
+
+    return Library("pink", set_targets, solve)
+
+
+def pink_arm_alone(problem: WholeBodyProblem) -> Library | None:
+    """Pink with only the hand's arm moving: the rest locked at the start; None without pink.
+
+    The reach check of the problem: the hand's task and the posture on Pinocchio's model
+    reduced to the seven joints from the shoulder to the wrist, the same limits; its step
+    returns the whole tree's ``v``, zero but for those joints.
+    """
+    try:
+        import pink
+        import pinocchio as pin
+        from pink.limits import ConfigurationLimit, VelocityLimit
+        from pink.tasks import FrameTask as PinkFrameTask
+        from pink.tasks import PostureTask as PinkPosture
+    except ImportError:
+        return None
+    tree = problem.tree
+    side = "right" if "right" in problem.hand else "left"
+    arm = [j for j, name in enumerate(tree.joint_names) if name.startswith(f"arm_{side}_")]
+    full = pin.buildModelFromXML(problem.urdf, pin.JointModelFreeFlyer())
+    moving = {name for j, name in enumerate(tree.joint_names) if j in arm}
+    locked = [i for i, name in enumerate(full.names) if i > 0 and name not in moving]
+    model = pin.buildReducedModel(full, locked, problem.start)
+    data = model.createData()
+    columns = np.array(arm) + tree.joint_offset
+    entries = np.array(arm) + (tree.n_q - tree.joint_count)
+    alpha = problem.gain * DT
+    cost = math.sqrt(problem.hand_weight)
+    hand = PinkFrameTask(problem.hand, position_cost=cost, orientation_cost=cost, gain=alpha)
+    posture = PinkPosture(cost=math.sqrt(problem.posture_weight), gain=alpha)
+    posture.set_target(problem.start[entries])
+    limits = [ConfigurationLimit(model, config_limit_gain=1.0), VelocityLimit(model)]
+    configuration = pink.Configuration(model, data, problem.start[entries])
+
+    def set_targets(poses: list[FloatArray]) -> None:
+        hand.set_target(pin.SE3(poses[0].copy()))
+
+    def solve(q: FloatArray) -> FloatArray:
+        configuration.update(q[entries])
+        velocity = np.zeros(tree.n_v)
+        velocity[columns] = pink.solve_ik(
+            configuration, [hand, posture], DT, solver="daqp", damping=QP_DAMPING, limits=limits
+        )
+        return velocity
+
+    return Library(f"pink, the {side} arm alone", set_targets, solve)
+
+
+def mink_whole_body(problem: WholeBodyProblem) -> Library | None:
+    """Mink's ``solve_ik`` (daqp) with the soles as equality constraints; None without mink.
+
+    MuJoCo compiles the URDF with a free joint added to the root body. Its ``qpos`` holds
+    the base's quaternion as (qw, qx, qy, qz) and its ``qvel`` the base's linear velocity in
+    the world's axes (the tree's: in the base's), the joints in its own order: each step
+    converts both ways.
+    """
+    try:
+        import mink
+        import mujoco
+    except ImportError:
+        return None
+    tree = problem.tree
+    spec = mujoco.MjSpec.from_string(problem.urdf)
+    spec.body(tree.root).add_freejoint()
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    order = _order([model.joint(i).name for i in range(1, model.njnt)], tree)
+    base_rotation = np.empty(9)
+
+    def to_mujoco(q: FloatArray) -> FloatArray:
+        return np.concatenate([q[:3], q[6:7], q[3:6], _to_peer(q[7:], order)])
+
+    def from_mujoco(qpos: FloatArray, qvel: FloatArray) -> FloatArray:
+        mujoco.mju_quat2Mat(base_rotation, qpos[3:7])
+        linear = base_rotation.reshape(3, 3).T @ qvel[:3]
+        return np.concatenate([linear, qvel[3:6], _from_peer(qvel[6:], order)])
+
+    def mujoco_pose(q: FloatArray, frame: str) -> FloatArray:
+        data.qpos[:] = to_mujoco(q)
+        mujoco.mj_kinematics(model, data)
+        body = model.body(frame).id
+        pose = np.eye(4)
+        pose[:3, :3] = data.xmat[body].reshape(3, 3)
+        pose[:3, 3] = data.xpos[body]
+        return pose
+
+    def mujoco_com(q: FloatArray) -> FloatArray:
+        data.qpos[:] = to_mujoco(q)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        return np.array(data.subtree_com[0])
+
+    check_agreement(
+        f"mink: {problem.name}",
+        problem.checked,
+        whole_body_checks(problem, mujoco_pose, mujoco_com),
+    )
+    alpha = problem.gain * DT
+    cost = math.sqrt(problem.hand_weight)
+
+    def frame_task(frame: str) -> Any:
+        task = mink.FrameTask(frame, "body", position_cost=cost, orientation_cost=cost, gain=alpha)
+        task.set_target(mink.SE3.from_matrix(tree.frame_pose(problem.start, frame)))
+        return task
+
+    hand, held = frame_task(problem.hand), frame_task(problem.held_hand)
+    feet = [frame_task(foot) for foot in problem.feet]
+    com = mink.ComTask(cost=np.sqrt(problem.com_weight), gain=alpha)
+    com.set_target(tree.center_of_mass(problem.start))
+    posture = mink.PostureTask(model, cost=math.sqrt(problem.posture_weight), gain=alpha)
+    posture.set_target(to_mujoco(problem.start))
+    tasks = [hand, held, com, posture]
+    speeds = dict(zip(tree.joint_names, tree.velocity_limits.tolist(), strict=True))
+    limits = [mink.ConfigurationLimit(model, gain=1.0), mink.VelocityLimit(model, speeds)]
+    configuration = mink.Configuration(model, to_mujoco(problem.start))
+
+    def set_targets(poses: list[FloatArray]) -> None:
+        hand.set_target(mink.SE3.from_matrix(poses[0]))
+
+    def solve(q: FloatArray) -> FloatArray:
+        qpos = to_mujoco(q)
+        configuration.update(qpos)
+        velocity = mink.solve_ik(
+            configuration,
+            tasks,
+            DT,
+            solver="daqp",
+            damping=QP_DAMPING,
+            limits=limits,
+            constraints=feet,
+        )
+        return from_mujoco(qpos, velocity)
+
+    return Library("mink", set_targets, solve)
+
+
 def _to_peer(q: FloatArray, order: IntArray | None) -> FloatArray:
     if order is None:
         return q.copy()
@@ -559,23 +999,72 @@ def check_fk(
     order: IntArray | None,
 ) -> None:
     """Exit naming the library if its pose of a task frame differs from the tree's by > 1e-9."""
-    tree = problem.tree
     frames = {goal.frame for goal in problem.goals} | {
         goal.relative_to for goal in problem.goals if goal.relative_to is not None
     }
-    for q in problem.checked:
-        for frame in sorted(frames):
-            error = float(
-                np.max(np.abs(pose(_to_peer(q, order), frame) - tree.frame_pose(q, frame)))
-            )
+    check_agreement(
+        f"{name}: {problem.name}",
+        problem.checked,
+        frame_checks(problem.tree, frames, lambda q, frame: pose(_to_peer(q, order), frame)),
+    )
+
+
+Check = tuple[str, Callable[[FloatArray], FloatArray], Callable[[FloatArray], FloatArray]]
+"""What is compared, the peer's value at the tree's q and the tree's own."""
+
+
+def frame_checks(
+    tree: KinematicTree, frames: set[str], pose: Callable[[FloatArray, str], FloatArray]
+) -> list[Check]:
+    """The comparisons of each frame's world pose: the peer's ``pose`` and the tree's."""
+
+    def checked(frame: str) -> Check:
+        return (
+            f"frame {frame}'s pose",
+            lambda q: pose(q, frame),
+            lambda q: tree.frame_pose(q, frame),
+        )
+
+    return [checked(frame) for frame in sorted(frames)]
+
+
+def check_agreement(what: str, configurations: FloatArray, checks: list[Check]) -> None:
+    """Exit naming ``what`` and the quantity if a peer's value and the tree's differ by > 1e-9."""
+    for q in configurations:
+        for quantity, peer, own in checks:
+            error = float(np.max(np.abs(peer(q) - own(q))))
             if error > 1e-9:
-                raise SystemExit(
-                    f"{name}: {problem.name}: frame {frame}'s pose differs from the tree's by "
-                    f"{error:.1e}"
-                )
+                raise SystemExit(f"{what}: {quantity} differs from the tree's by {error:.1e}")
 
 
 # -- the runs --------------------------------------------------------------------------------
+
+
+@dataclass
+class Violations:
+    """The commanded samples past a joint's position or speed limit, over a run."""
+
+    position: int = 0
+    speed: int = 0
+    worst_excess: float = 0.0
+    """The largest excess over a limit [rad or rad/s]."""
+
+    def record(self, tree: KinematicTree, joints: FloatArray, rates: FloatArray) -> None:
+        """Count one sample: the joints' positions reached and the rates commanded."""
+        position = float(np.maximum(tree.lower - joints, joints - tree.upper).max())
+        speed = float((np.abs(rates) - tree.velocity_limits).max())
+        self.position += int(position > TOLERANCE)
+        self.speed += int(speed > TOLERANCE)
+        self.worst_excess = max(self.worst_excess, position, speed, 0.0)
+
+
+def pose_error(target: FloatArray, pose: FloatArray) -> tuple[float, float]:
+    """The position [m] and angle [rad] of ``pose`` from ``target``, both (4, 4)."""
+    cosine = 0.5 * (np.trace(target[:3, :3].T @ pose[:3, :3]) - 1.0)
+    return (
+        float(np.linalg.norm(target[:3, 3] - pose[:3, 3])),
+        float(np.arccos(np.clip(cosine, -1.0, 1.0))),
+    )
 
 
 @dataclass
@@ -589,9 +1078,7 @@ class Measured:
     """Per target, each goal's final position error [m]."""
     angle_errors: list[list[float]] = field(default_factory=list)
     """Per target, each goal's final angle error [rad]."""
-    position_violations: int = 0
-    speed_violations: int = 0
-    worst_excess: float = 0.0
+    violations: Violations = field(default_factory=Violations)
     failure: str | None = None
 
 
@@ -614,24 +1101,83 @@ def run(library: Library, problem: Problem, steps: int) -> Measured:
                 velocity = library.solve(q)
                 measured.step_us.append((time.perf_counter() - tic) * 1e6)
                 q = q + velocity * DT
-                position = np.maximum(tree.lower - q, q - tree.upper).max()
-                speed = (np.abs(velocity) - tree.velocity_limits).max()
-                measured.position_violations += int(position > TOLERANCE)
-                measured.speed_violations += int(speed > TOLERANCE)
-                measured.worst_excess = max(measured.worst_excess, position, speed, 0.0)
+                measured.violations.record(tree, q, velocity)
         except (PyclikError, ValueError, ArithmeticError) as exc:
             measured.failure = f"{type(exc).__name__}: {exc}"
             return measured
         if library.loop is not None and problem.duration is None:
             measured.loop_us.append(library.loop(problem.starts[k]))
-        positions, angles = [], []
-        for goal, target in zip(problem.goals, poses, strict=True):
-            pose = goal.pose(tree, q)
-            positions.append(float(np.linalg.norm(target[:3, 3] - pose[:3, 3])))
-            cosine = 0.5 * (np.trace(target[:3, :3].T @ pose[:3, :3]) - 1.0)
-            angles.append(float(np.arccos(np.clip(cosine, -1.0, 1.0))))
-        measured.position_errors.append(positions)
-        measured.angle_errors.append(angles)
+        errors = [
+            pose_error(target, goal.pose(tree, q))
+            for goal, target in zip(problem.goals, poses, strict=True)
+        ]
+        measured.position_errors.append([position for position, _ in errors])
+        measured.angle_errors.append([angle for _, angle in errors])
+    return measured
+
+
+@dataclass
+class WholeBodyMeasured:
+    """One library on the whole-body problem, over its run."""
+
+    name: str
+    step_us: list[float] = field(default_factory=list)
+    hand_max: tuple[float, float] | None = None
+    """The hand's largest position [m] and angle [rad] errors after the approach; None for a
+    run that ends before it."""
+    hand_final: tuple[float, float] = (0.0, 0.0)
+    held_max: tuple[float, float] = (0.0, 0.0)
+    """The held hand's largest position [m] and angle [rad] from its start pose."""
+    feet_max: tuple[float, float] = (0.0, 0.0)
+    """The soles' largest position [m] and angle [rad] from their start poses."""
+    com_outside: float = 0.0
+    """The centre of mass's largest horizontal distance outside the support polygon [m]."""
+    violations: Violations = field(default_factory=Violations)
+    failure: str | None = None
+
+
+def _larger(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]:
+    return max(a[0], b[0]), max(a[1], b[1])
+
+
+def run_whole_body(library: Library, problem: WholeBodyProblem, steps: int) -> WholeBodyMeasured:
+    """One run from the start, ``steps`` closed-loop steps on the ideal plant (``q ⊕ v dt``).
+
+    Every quantity is measured by the tree on the configuration each step reaches, against
+    the target that step was given.
+    """
+    tree = problem.tree
+    offset = tree.n_q - tree.joint_count
+    frames = [tree.frame_index(frame) for frame in (problem.hand, problem.held_hand)]
+    feet = [tree.frame_index(foot) for foot in problem.feet]
+    start = tree.forward_kinematics(problem.start)[1]
+    polygon = problem.support_polygon()
+    measured = WholeBodyMeasured(library.name)
+    q = problem.start.copy()
+    try:
+        library.set_targets([problem.hand_target(0.0)])
+        for _ in range(min(steps, 20)):
+            library.solve(q)  # warm-up: compilation, caches
+        for step in range(steps):
+            target = problem.hand_target(step * DT)
+            library.set_targets([target])
+            tic = time.perf_counter()
+            velocity = library.solve(q)
+            measured.step_us.append((time.perf_counter() - tic) * 1e6)
+            q = tree.integrate(q, velocity * DT)
+            measured.violations.record(tree, q[offset:], velocity[tree.joint_offset :])
+            poses = tree.forward_kinematics(q)[1]
+            measured.hand_final = pose_error(target, poses[frames[0]])
+            if step * DT >= problem.tracking_from:
+                measured.hand_max = _larger(measured.hand_max or (0.0, 0.0), measured.hand_final)
+            held = pose_error(start[frames[1]], poses[frames[1]])
+            measured.held_max = _larger(measured.held_max, held)
+            for foot in feet:
+                measured.feet_max = _larger(measured.feet_max, pose_error(start[foot], poses[foot]))
+            outside = distance_outside(tree.center_of_mass(q)[:2], polygon)
+            measured.com_outside = max(measured.com_outside, outside)
+    except (PyclikError, ValueError, ArithmeticError) as exc:
+        measured.failure = f"{type(exc).__name__}: {exc}"
     return measured
 
 
@@ -652,24 +1198,74 @@ def table(problem: Problem, results: list[Measured]) -> list[str]:
             lines.append(f"| {result.name} | failed: {result.failure} | | | |")
             continue
         median = float(np.median(result.step_us))
-        ratios = ", ".join(f"{np.median(p.step_us) / median:.1f}×" for p in peers)
         errors = " / ".join(
             f"{1e3 * max(p[g] for p in result.position_errors):.3g}, "
             f"{1e3 * max(a[g] for a in result.angle_errors):.3g}"
             for g in range(len(problem.goals))
         )
         lines.append(
-            f"| {result.name} | {median:.1f} µs | {ratios} | {errors} | "
-            f"{result.position_violations} / {result.speed_violations} |"
+            f"| {result.name} | {median:.1f} µs | {peer_ratios(peers, median)} | {errors} | "
+            f"{result.violations.position} / {result.violations.speed} |"
         )
         if result.loop_us:
             loop = float(np.median(result.loop_us))
-            ratios = ", ".join(f"{np.median(p.step_us) / loop:.1f}×" for p in peers)
-            lines.append(f"| {result.name}, numba loop | {loop:.1f} µs | {ratios} | (same run) | |")
+            lines.append(
+                f"| {result.name}, numba loop | {loop:.1f} µs | {peer_ratios(peers, loop)} | "
+                "(same run) | |"
+            )
     medians = {r.name: float(np.median(r.step_us)) for r in results if r.step_us}
     if "pyclik SNS" in medians and "pyclik QP" in medians:
         ratio = medians["pyclik QP"] / medians["pyclik SNS"]
         lines += ["", f"pyclik QP ÷ pyclik SNS, the same run: {ratio:.2f}×."]
+    return lines
+
+
+def peer_ratios(peers: Sequence[Measured | WholeBodyMeasured], median: float) -> str:
+    """Each peer's median step over ``median``, as the tables print them."""
+    return ", ".join(f"{np.median(p.step_us) / median:.1f}×" for p in peers)
+
+
+def whole_body_table(
+    problem: WholeBodyProblem, results: list[WholeBodyMeasured], reach: WholeBodyMeasured | None
+) -> list[str]:
+    """The Markdown table of the whole-body problem, and the reach line of the arm alone."""
+
+    def pair(values: tuple[float, float] | None) -> str:
+        return (
+            "(not reached)" if values is None else f"{1e3 * values[0]:.3g}, {1e3 * values[1]:.3g}"
+        )
+
+    lines = [
+        f"| {problem.name} | step from Python | pink, mink ÷ this | {problem.hand} on the "
+        f"ellipse, max / final [mm, mrad] | {problem.held_hand} held, max [mm, mrad] | soles' "
+        "drift, max [mm, mrad] | CoM outside the support polygon, max [mm] | samples past "
+        "a limit: position / speed (the largest excess [rad, rad/s]) |",
+        "| --- | ---: | ---: | --- | --- | --- | ---: | ---: |",
+    ]
+    peers = [r for r in results if r.name in ("pink", "mink") and r.step_us]
+    for result in results:
+        if result.failure is not None:
+            lines.append(f"| {result.name} | failed: {result.failure} | | | | | | |")
+            continue
+        median = float(np.median(result.step_us))
+        lines.append(
+            f"| {result.name} | {median:.1f} µs | {peer_ratios(peers, median)} | "
+            f"{pair(result.hand_max)} / {pair(result.hand_final)} | {pair(result.held_max)} | "
+            f"{pair(result.feet_max)} | {1e3 * result.com_outside:.3g} | "
+            f"{result.violations.position} / {result.violations.speed} "
+            f"({result.violations.worst_excess:.1e}) |"
+        )
+    if reach is not None:
+        outcome = (
+            f"failed: {reach.failure}"
+            if reach.failure is not None
+            else f"{pair(reach.hand_max)} / {pair(reach.hand_final)} [mm, mrad]"
+        )
+        lines += [
+            "",
+            f"Reach: {reach.name} (base, legs, torso, head and the other arm locked at the "
+            f"start), {problem.hand} on the ellipse, max / final: {outcome}.",
+        ]
     return lines
 
 
@@ -695,30 +1291,81 @@ What differs between the libraries, as far as their APIs go:
   the peers' joints are permuted to their order where it differs (MuJoCo's)."""
 
 
+PROBLEMS = ("box", "far", "panda", "talos")
+"""The problems ``--problems`` chooses from: the dual-arm box, its far targets, the Panda,
+Talos's whole body."""
+
+
+def _missing(libraries: Sequence[Library | None], peers: Sequence[str]) -> list[str]:
+    """Where a peer's library is None, a line saying that it is not installed, else none."""
+    absent = [name for name, library in zip(peers, libraries, strict=True) if library is None]
+    return [f"\n{', '.join(absent)}: not installed"] if absent else []
+
+
+WHOLE_BODY_DIFFERENCES = """\
+Talos's whole body (talos_reduced.urdf with a free-flyer base: 6 + 32 DOF, from the SRDF's
+half-sitting with the soles at z = 0), as pink and mink state it:
+
+- the soles: both held where they start as hard equality constraints (`solve_ik`'s
+  `constraints`: each sole's `FrameTask` row block `J Δq = −α e`, α = 0.1), not costs;
+- the centre of mass: neither library has a support-polygon constraint, so a `ComTask`
+  keeps its start's x and y (weight 1, z free); the table measures how far it leaves the
+  soles' convex hull (each sole 0.21 × 0.13 m, talos_reduced_box.urdf's collision boxes);
+- the hands: `gripper_right_base_link` along a quintic 2 s line 0.25 m forward and 0.1 m
+  down, then the paper's ellipse (0.08 × 0.05 m in the world's y–z plane, 10 s, the
+  paper's 10° turn), its pose at each step the target without feed-forward; its errors are
+  over the ellipse (after the line); `gripper_left_base_link` held at its start pose; both
+  weight 1, then the half-sitting posture at 1e-4;
+- limits: `ConfigurationLimit` (gain 1) and `VelocityLimit`, the URDF's, on the 32 joints
+  (none on the base); the grippers start at their upper bound, 0, where daqp's tolerance
+  lets them past by up to about 1e-6 rad;
+- conventions: mink's `qpos` stores the base's quaternion as (qw, qx, qy, qz) and its
+  `qvel` the base's linear velocity in world axes, converted inside the timed step; every
+  run is integrated by the tree (`q ⊕ v dt` on SE(3), Pinocchio's) and measured by it;
+- the reach line: pink with only the right arm's seven joints moving, the same hand task
+  and limits, shows the ellipse is beyond the arm alone."""
+
+
 def main(argv: Sequence[str] | None = None) -> None:
-    """Run every library on both problems, print the tables and write them to the docs."""
+    """Run every library on the chosen problems, print the tables and write them to the docs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--targets", type=int, default=TARGETS, help="targets per problem")
     parser.add_argument(
         "--steps",
         type=int,
         default=None,
-        help=f"closed-loop steps per run (default {STEPS}, the box's 10 s: 1000)",
+        help=f"closed-loop steps per run (default {STEPS}; the box's 10 s: 1000, Talos's 12 s: "
+        "1200)",
     )
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--problems",
+        nargs="+",
+        choices=PROBLEMS,
+        default=list(PROBLEMS),
+        help="the problems to run (default all; the section written holds only these)",
+    )
     add_page_arguments(parser)
     args = parser.parse_args(argv)
     section = open_section(
         args, "bench_tasks", "python benchmarks/bench_tasks.py", argv, packages=PEER_PACKAGES
     )
+    chosen = set(args.problems)
+    # Both random problems are drawn whichever run, so that each one's targets depend on
+    # the seed alone.
     rng = np.random.default_rng(args.seed)
     box = box_problem()
-    problems = [box, dual_arm_problem(args.targets, rng)]
+    far = dual_arm_problem(args.targets, rng)
     panda = panda_problem(args.targets, rng)
-    if panda is None:
-        print("example-robot-data is not installed: the Panda is left out")
-    else:
-        problems.append(panda)
+    talos = talos_problem() if "talos" in chosen else None
+    for name, problem in (("the Panda", panda), ("Talos", talos)):
+        if problem is None and ({"panda", "talos"} & chosen):
+            print(f"example-robot-data is not installed: {name} is left out")
+    problems = [
+        problem
+        for key, problem in (("box", box), ("far", far), ("panda", panda))
+        if key in chosen and problem is not None
+    ]
     lines = []
     for problem in problems:
         libraries: list[Library | None] = [
@@ -729,19 +1376,32 @@ def main(argv: Sequence[str] | None = None) -> None:
         ]
         steps = problem.steps(args.steps)
         results = [run(library, problem, steps) for library in libraries if library]
-        missing = [
-            name for name, lib in zip(("pink", "mink"), libraries[2:], strict=True) if lib is None
-        ]
-        lines += table(problem, results)
-        if missing:
-            lines.append(f"\n{', '.join(missing)}: not installed")
+        lines += table(problem, results) + _missing(libraries[2:], ("pink", "mink"))
         lines.append("")
-    lines.append(DIFFERENCES)
+    if problems:
+        lines += [DIFFERENCES, ""]
+    counts = []
+    if "box" in chosen:
+        counts.append(f"the box: one run of {box.steps(args.steps)} steps")
+    if {"far", "panda"} & chosen:
+        counts.append(
+            f"far targets and the Panda: {args.targets} targets × {far.steps(args.steps)} steps"
+        )
+    if talos is not None:
+        peers = [pink_whole_body(talos), mink_whole_body(talos)]
+        steps = talos.steps(args.steps)
+        alone = pink_arm_alone(talos)
+        lines += whole_body_table(
+            talos,
+            [run_whole_body(library, talos, steps) for library in peers if library],
+            None if alone is None else run_whole_body(alone, talos, steps),
+        )
+        lines += [*_missing(peers, ("pink", "mink")), "", WHOLE_BODY_DIFFERENCES]
+        counts.append(f"Talos: one run of {steps} steps")
+    summary = "; ".join(counts)
     section.publish(
-        "\n".join(lines),
-        f"The box: one run of {box.steps(args.steps)} steps; the others: {args.targets} "
-        f"targets × {problems[1].steps(args.steps)} steps; dt = {DT * 1e3:g} ms; medians "
-        "over every step.",
+        "\n".join(lines).strip("\n"),
+        f"{summary[0].upper()}{summary[1:]}; dt = {DT * 1e3:g} ms; medians over every step.",
     )
 
 

@@ -251,7 +251,10 @@ def test_tasks_benchmark_writes_every_problem_between_the_markers(tmp_path: Path
         [sys.executable, str(TASKS), "--targets", "1", "--steps", "20"], "bench_tasks", tmp_path
     )
     assert table.startswith("`python benchmarks/bench_tasks.py --targets 1 --steps 20 --docs ")
-    assert "The box: one run of 20 steps; the others: 1 targets × 20 steps; dt = 10 ms" in table
+    assert (
+        "The box: one run of 20 steps; far targets and the Panda: 1 targets × 20 steps; "
+        "Talos: one run of 20 steps; dt = 10 ms"
+    ) in table
     problems = (
         "dual-arm box: the paper's ellipse, 14 joints",
         "dual arm, far targets: humanoid, 14 joints",
@@ -265,6 +268,21 @@ def test_tasks_benchmark_writes_every_problem_between_the_markers(tmp_path: Path
         assert all(row[1:] == ("0", "0") for row in rows), library  # no sample past a limit
     assert re.search(r"\| pyclik SNS, numba loop \| \d+\.\d µs \|", table)
     assert len(re.findall(r"pyclik QP ÷ pyclik SNS, the same run: \d+\.\d\d×", table)) == 3
+    number = r"[\d.]+(?:e[+-]\d+)?"
+    for library in ("pink", "mink"):
+        row = re.search(
+            rf"\| {library} \| \d+\.\d µs \| [^|]+ \| \(not reached\) / {number}, {number} "
+            rf"\| {number}, {number} \| ({number}), ({number}) \| ({number}) "
+            rf"\| \d+ / (\d+) \({number}\) \|",
+            table,
+        )
+        assert row is not None, library  # the Talos whole-body row
+        sole_drift, sole_turn, com_outside, speed_violations = map(float, row.groups())
+        assert sole_drift < 1e-3, library  # [mm]: the soles are held hard
+        assert sole_turn < 1e-3, library  # [mrad]
+        assert com_outside == 0.0, library
+        assert speed_violations == 0, library
+    assert "Reach: pink, the right arm alone" in table
 
 
 STRESS = [sys.executable, "-m", "pyclik.stress"]
