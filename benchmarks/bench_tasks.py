@@ -1,6 +1,6 @@
 """Tasks on trees against pink and mink: the same problems, one run, side by side.
 
-Three problems, each solved closed loop by every library from the same starts towards the
+Four problems, each solved closed loop by every library from the same starts towards the
 same targets, with the same gains, weights and period as far as their APIs allow:
 
 - **dual-arm box**: the paper's dual-arm task (:mod:`pyclik.paper.dual_arm`: its tree, 14
@@ -16,7 +16,15 @@ same targets, with the same gains, weights and period as far as their APIs allow
   steps;
 - **Panda**: example-robot-data's Franka Panda up to ``panda_hand`` (its fingers, one of
   them a mimic joint, removed), 7 joints with the URDF's limits: the hand's pose, then a
-  posture.
+  posture;
+- **Talos whole body** (:func:`talos_problem`, the problem any library's entry takes):
+  example-robot-data's Talos with a free-flyer base, 6 + 32 DOF, from the SRDF's
+  half-sitting with the soles at z = 0: both soles held where they start, the centre of
+  mass's horizontal position within the soles' support polygon, the right gripper along a
+  2 s line to the paper's ellipse placed out of the arm's reach (0.25 m forward, 0.1 m
+  down) and then along it for 10 s, the left gripper held, then the half-sitting posture;
+  the URDF's position and speed limits. Its table adds the soles' drift, the centre of
+  mass outside the polygon, and a reach line: pink with the right arm alone.
 
 The libraries:
 
@@ -30,6 +38,11 @@ The humanoid has no URDF of its own: one is written here from the tree's joint p
 and axes (:func:`tree_urdf`), and every peer's forward kinematics is checked against the
 tree's before anything is measured.
 
+On Talos the table has pink and mink (pyclik's entry is to take :func:`talos_problem`
+too); they hold the soles by hard equality constraints and the centre of mass
+by a cost (neither has a polygon constraint); MuJoCo's model is the URDF with a free joint
+added, its base quaternion and linear velocity converted at each step.
+
 Per library and problem the script prints the median time of one step called from Python
 (the configuration's update, i.e. forward kinematics and Jacobians, and the solve; setting
 the targets and the integration are the harness's and not timed), the tasks' errors at
@@ -39,7 +52,8 @@ past a position or speed limit. The tables, with the command, date and machine, 
 into ``docs/benchmarks.md``, section ``bench_tasks``.
 
 Run ``python benchmarks/bench_tasks.py`` (``make bench-tasks``; ``--targets 1 --steps 20
---no-write`` for a smoke test). The machine is shared and noisy: quote medians.
+--no-write`` for a smoke test; ``--problems talos`` for one problem). The machine is
+shared and noisy: quote medians.
 """
 
 from __future__ import annotations
@@ -416,12 +430,12 @@ def talos_problem() -> WholeBodyProblem | None:
 
     None without example-robot-data.
     """
-    path = example_robot(TALOS_URDF)
-    if path is None:
+    path, srdf = example_robot(TALOS_URDF), example_robot(TALOS_SRDF)
+    if path is None or srdf is None:
         return None
     urdf = urdf_without(path.read_text(), (), MUJOCO_COMPILER)
     tree = KinematicTree.from_urdf(urdf, floating_base=True, name="talos")
-    start = srdf_configuration(tree, path.parents[1] / "srdf" / "talos.srdf", "half_sitting")
+    start = srdf_configuration(tree, srdf, "half_sitting")
     start = on_ground(tree, start, TALOS_SOLES)
     return WholeBodyProblem(
         name=f"Talos whole body: the ellipse out of the arm's reach, {tree.n_v} DOF",
