@@ -547,7 +547,7 @@ def tree_urdf(tree: KinematicTree) -> str:
 # -- the libraries -------------------------------------------------------------------------------
 
 Solve = Callable[[FloatArray], FloatArray]
-"""One step at q (the tree's joint order): the joint velocity [rad/s] in the same order."""
+"""One step at the tree's q: its velocity v (joint rates [rad/s], a floating base's twist first)."""
 
 
 @dataclass
