@@ -7,11 +7,14 @@ tested here on small pages; every section a script writes must be on its page on
 from __future__ import annotations
 
 import ast
+import importlib.util
 import re
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 
+import numpy as np
 import pytest
 
 from pyclik import _benchmark_page as page
@@ -312,3 +315,41 @@ def test_a_page_without_the_section_is_refused_before_anything_runs(tmp_path: Pa
         "(--no-write prints the table only)"
     )
     assert docs.read_text() == "# Page\n\n<!-- stress: begin -->\nold\n"
+
+
+def bench_tasks_module() -> ModuleType:
+    """``benchmarks/bench_tasks.py`` imported (the folder is not a package)."""
+    spec = importlib.util.spec_from_file_location("bench_tasks", TASKS)
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # where its dataclasses look their annotations up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_support_polygon_is_the_hull_and_a_point_outside_is_at_its_distance() -> None:
+    bench = bench_tasks_module()
+    # Two 2 × 1 soles side by side, their hull the 2 × 3 box, and a point inside it.
+    soles = [(x, y) for x in (-1, 1) for y in (-1.5, -0.5, 0.5, 1.5)] + [(0.2, 0.1)]
+    hull = bench.convex_hull(np.array(soles, dtype=float))
+    assert sorted(map(tuple, hull.tolist())) == [(-1, -1.5), (-1, 1.5), (1, -1.5), (1, 1.5)]
+    assert bench.distance_outside(np.array([0.9, 1.4]), hull) == 0.0
+    assert bench.distance_outside(np.array([1.5, 0.0]), hull) == pytest.approx(0.5)  # an edge
+    assert bench.distance_outside(np.array([4.0, 5.5]), hull) == pytest.approx(5.0)  # a corner
+
+
+def test_talos_starts_at_half_sitting_with_its_soles_flat_on_the_ground() -> None:
+    bench = bench_tasks_module()
+    problem = bench.talos_problem()
+    if problem is None:
+        pytest.skip("example-robot-data is not installed")
+    tree, q = problem.tree, problem.start
+    assert q[7 + tree.joint_index("leg_left_4_joint")] == 0.859395  # the SRDF's value
+    for sole in problem.feet:
+        pose = tree.frame_pose(q, sole)
+        assert abs(pose[2, 3]) < 1e-12
+        # Level to 1.7 mrad: the SRDF's ankle rolls (leg_*_6_joint) are −0.001708 rad.
+        assert np.allclose(pose[:3, :3], np.eye(3), atol=2e-3)
+    com = tree.center_of_mass(q)
+    assert bench.distance_outside(com[:2], problem.support_polygon()) == 0.0
