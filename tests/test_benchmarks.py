@@ -7,11 +7,14 @@ tested here on small pages; every section a script writes must be on its page on
 from __future__ import annotations
 
 import ast
+import importlib.util
 import re
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 
+import numpy as np
 import pytest
 
 from pyclik import _benchmark_page as page
@@ -251,7 +254,10 @@ def test_tasks_benchmark_writes_every_problem_between_the_markers(tmp_path: Path
         [sys.executable, str(TASKS), "--targets", "1", "--steps", "20"], "bench_tasks", tmp_path
     )
     assert table.startswith("`python benchmarks/bench_tasks.py --targets 1 --steps 20 --docs ")
-    assert "The box: one run of 20 steps; the others: 1 targets × 20 steps; dt = 10 ms" in table
+    assert (
+        "The box: one run of 20 steps; far targets and the Panda: 1 targets × 20 steps; "
+        "Talos: one run of 20 steps; dt = 10 ms"
+    ) in table
     problems = (
         "dual-arm box: the paper's ellipse, 14 joints",
         "dual arm, far targets: humanoid, 14 joints",
@@ -265,6 +271,21 @@ def test_tasks_benchmark_writes_every_problem_between_the_markers(tmp_path: Path
         assert all(row[1:] == ("0", "0") for row in rows), library  # no sample past a limit
     assert re.search(r"\| pyclik SNS, numba loop \| \d+\.\d µs \|", table)
     assert len(re.findall(r"pyclik QP ÷ pyclik SNS, the same run: \d+\.\d\d×", table)) == 3
+    number = r"[\d.]+(?:e[+-]\d+)?"
+    for library in ("pink", "mink"):
+        row = re.search(
+            rf"\| {library} \| \d+\.\d µs \| [^|]+ \| \(not reached\) / {number}, {number} "
+            rf"\| {number}, {number} \| ({number}), ({number}) \| ({number}) "
+            rf"\| \d+ / (\d+) \({number}\) \|",
+            table,
+        )
+        assert row is not None, library  # the Talos whole-body row
+        sole_drift, sole_turn, com_outside, speed_violations = map(float, row.groups())
+        assert sole_drift < 1e-3, library  # [mm]: the soles are held hard
+        assert sole_turn < 1e-3, library  # [mrad]
+        assert com_outside == 0.0, library
+        assert speed_violations == 0, library
+    assert "Reach: pink, the right arm alone" in table
 
 
 STRESS = [sys.executable, "-m", "pyclik.stress"]
@@ -294,3 +315,41 @@ def test_a_page_without_the_section_is_refused_before_anything_runs(tmp_path: Pa
         "(--no-write prints the table only)"
     )
     assert docs.read_text() == "# Page\n\n<!-- stress: begin -->\nold\n"
+
+
+def bench_tasks_module() -> ModuleType:
+    """``benchmarks/bench_tasks.py`` imported (the folder is not a package)."""
+    spec = importlib.util.spec_from_file_location("bench_tasks", TASKS)
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # where its dataclasses look their annotations up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_support_polygon_is_the_hull_and_a_point_outside_is_at_its_distance() -> None:
+    bench = bench_tasks_module()
+    # Two 2 × 1 soles side by side, their hull the 2 × 3 box, and a point inside it.
+    soles = [(x, y) for x in (-1, 1) for y in (-1.5, -0.5, 0.5, 1.5)] + [(0.2, 0.1)]
+    hull = bench.convex_hull(np.array(soles, dtype=float))
+    assert sorted(map(tuple, hull.tolist())) == [(-1, -1.5), (-1, 1.5), (1, -1.5), (1, 1.5)]
+    assert bench.distance_outside(np.array([0.9, 1.4]), hull) == 0.0
+    assert bench.distance_outside(np.array([1.5, 0.0]), hull) == pytest.approx(0.5)  # an edge
+    assert bench.distance_outside(np.array([4.0, 5.5]), hull) == pytest.approx(5.0)  # a corner
+
+
+def test_talos_starts_at_half_sitting_with_its_soles_flat_on_the_ground() -> None:
+    bench = bench_tasks_module()
+    problem = bench.talos_problem()
+    if problem is None:
+        pytest.skip("example-robot-data is not installed")
+    tree, q = problem.tree, problem.start
+    assert q[7 + tree.joint_index("leg_left_4_joint")] == 0.859395  # the SRDF's value
+    for sole in problem.feet:
+        pose = tree.frame_pose(q, sole)
+        assert abs(pose[2, 3]) < 1e-12
+        # Level to 1.7 mrad: the SRDF's ankle rolls (leg_*_6_joint) are −0.001708 rad.
+        assert np.allclose(pose[:3, :3], np.eye(3), atol=2e-3)
+    com = tree.center_of_mass(q)
+    assert bench.distance_outside(com[:2], problem.support_polygon()) == 0.0
