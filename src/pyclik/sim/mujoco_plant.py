@@ -46,7 +46,7 @@ plant is built.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -440,7 +440,8 @@ def check_fixed_base(tree: KinematicTree) -> None:
     if tree.floating_base:
         raise InvalidInputError(
             f"MujocoPlant: the tree {tree.name} has a floating base ({tree.root!r} moves "
-            "freely); the physics twin holds trees on a fixed base only (floating_base: false)"
+            "freely); MujocoPlant holds trees on a fixed base only (floating_base: false); a "
+            "standing robot's twin is pyclik.sim.mujoco_tree.FloatingTreePlant(tree, feet)"
         )
 
 
@@ -534,7 +535,7 @@ class MujocoPlant:
         self._mujoco = mujoco
         self.robot = robot
         if isinstance(robot, KinematicTree):
-            check_fixed_base(robot)
+            self._check_tree(robot)
             if urdf is not None:
                 raise InvalidInputError(
                     f"MujocoPlant: the tree {robot.name} carries its URDF's inertials: give "
@@ -572,7 +573,7 @@ class MujocoPlant:
             self.model.jnt_limited[:] = 0
         elif mjcf is None:
             self.mjcf = (
-                _tree_mjcf(robot, inertias, joints, physics_rate_hz)
+                self._generated_tree_model(robot, inertias, joints)
                 if isinstance(robot, KinematicTree)
                 else chain_mjcf(robot, inertias, joints, physics_rate_hz=physics_rate_hz)
             )
@@ -646,9 +647,58 @@ class MujocoPlant:
         self._pending = 0.0
         # One physics step now compiles (or loads) the servo kernel, so that the first
         # step of a run, or of a ROS node's timer, is not late by that.
-        self.reset(np.zeros(n))
-        self.step(np.zeros(n), self.timestep)
-        self.reset(np.zeros(n))
+        rest = robot.neutral() if isinstance(robot, KinematicTree) else np.zeros(n)
+        self.reset(rest)
+        self.step(rest, self.timestep)
+        self.reset(rest)
+
+    def _check_tree(self, tree: KinematicTree) -> None:
+        """Refuse a tree this plant cannot hold: a floating base (:func:`check_fixed_base`)."""
+        check_fixed_base(tree)
+
+    def _generated_tree_model(
+        self,
+        tree: KinematicTree,
+        inertias: Sequence[LinkInertia] | None,
+        joints: JointDynamics | None,
+    ) -> str:
+        """The generated model of ``tree``: :func:`~pyclik.sim.mujoco_tree.tree_mjcf`'s."""
+        return _tree_mjcf(tree, inertias, joints, self.physics_rate_hz)
+
+    def _set_configuration(self, q: object, name: str) -> FloatArray:
+        """Write the robot's configuration ``q`` into the state; return its joint positions."""
+        joints = self.robot.check_configuration(q, name)
+        self.data.qpos[self._qpos_index] = joints
+        return joints
+
+    def _joint_reference(self, reference: object) -> FloatArray:
+        """The joints' part of a commanded reference, checked: all of it here."""
+        return self.robot.check_configuration(reference, "reference")
+
+    def _servo_inertia(
+        self, mass_matrix: FloatArray
+    ) -> tuple[FloatArray, Callable[[FloatArray], FloatArray]]:
+        """What the velocity loops are tuned to at the reset state.
+
+        Args:
+            mass_matrix: MuJoCo's joint-space inertia there, (nv, nv).
+
+        Returns:
+            Each joint's inertia [kg·m² or kg], (n,), and the joints' inverse inertia as
+            a map of a joint-torque matrix to accelerations, ``X ↦ M_jj⁻¹ X``: here the
+            joints' block of ``M``, the robot's base fixed.
+        """
+        block = mass_matrix[np.ix_(self._dof_index, self._dof_index)]
+        diagonal: FloatArray = mass_matrix[self._dof_index, self._dof_index]
+
+        def mobility(torques: FloatArray) -> FloatArray:
+            accelerations: FloatArray = np.asarray(np.linalg.solve(block, torques), np.float64)
+            return accelerations
+
+        return diagonal, mobility
+
+    def _after_physics_step(self) -> None:
+        """Called after every physics step, for what a subclass records there."""
 
     def _compile(self, loader: Any, source: str) -> Any:
         try:
@@ -692,22 +742,20 @@ class MujocoPlant:
         return float(self.model.opt.timestep)
 
     def reset(self, q0: FloatArray) -> FloatArray:
-        """Place the joints at ``q0`` [rad] at rest, tune ``K_v`` there; return ``q0``."""
+        """Place the robot at ``q0`` [rad] at rest, tune ``K_v`` there; return the measurement."""
         mujoco = self._mujoco
-        q = self.robot.check_configuration(q0, "q0")
         mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[self._qpos_index] = q
+        q = self._set_configuration(q0, "q0")
         mujoco.mj_forward(self.model, self.data)
         mass_matrix = np.zeros((self.model.nv, self.model.nv))
         mujoco.mj_fullM(self.model, self.data, mass_matrix)
-        diagonal = mass_matrix[self._dof_index, self._dof_index]
+        diagonal, mobility = self._servo_inertia(mass_matrix)
         self._kv = self.servo.velocity_bandwidth * diagonal
         # The decentralised velocity loops together: q̈ = M⁻¹ K_v (v_ref − q̇), explicit in
         # the physics step, is stable while every eigenvalue λ of M⁻¹ K_v has λ h < 2
         # (forward Euler's |1 − λ h| < 1). The joints' coupling makes the largest λ a
         # multiple of ω_v: about 7× on the default humanoid, 13× on the Panda.
-        block = mass_matrix[np.ix_(self._dof_index, self._dof_index)]
-        fastest = float(np.max(np.linalg.eigvals(np.linalg.solve(block, np.diag(self._kv))).real))
+        fastest = float(np.max(np.linalg.eigvals(mobility(np.diag(self._kv))).real))
         if fastest * self.timestep >= 2.0:
             bound = 2.0 / self.timestep * self.servo.velocity_bandwidth / fastest
             raise InvalidInputError(
@@ -727,7 +775,7 @@ class MujocoPlant:
         self._low, self._high = q.copy(), q.copy()
         self._reference_low, self._reference_high = q.copy(), q.copy()
         self._pending = 0.0
-        return q.copy()
+        return self.configuration
 
     def command(self, reference: FloatArray, period: float) -> None:
         """Take a new reference [rad], sent once per ``period`` [s] (the command period).
@@ -739,7 +787,7 @@ class MujocoPlant:
             InvalidInputError: A reference of the wrong size or not finite, or
                 ``period < 0``.
         """
-        reference = self.robot.check_configuration(reference, "reference")
+        reference = self._joint_reference(reference)
         period = as_non_negative("period [s]", period)
         np.minimum(self._reference_low, reference, out=self._reference_low)
         np.maximum(self._reference_high, reference, out=self._reference_high)
@@ -754,7 +802,7 @@ class MujocoPlant:
         self._reference, self._period = reference, period
 
     def step(self, reference: FloatArray, dt: float) -> FloatArray:
-        """Command ``reference`` [rad] for a period ``dt`` [s], run it; return the positions.
+        """Command ``reference`` [rad] for a period ``dt`` [s], run it; return the measurement.
 
         :meth:`command`, then :meth:`advance`.
 
@@ -766,7 +814,7 @@ class MujocoPlant:
         return self.advance(dt)
 
     def advance(self, dt: float) -> FloatArray:
-        """Run ``dt`` [s] of physics under the last command; return the joint positions.
+        """Run ``dt`` [s] of physics under the last command; return :attr:`configuration`.
 
         Runs as many physics steps as fit in ``dt`` plus what earlier calls left over, so
         calls of any length add up to the right simulated time.
@@ -826,21 +874,27 @@ class MujocoPlant:
                 self._high,
             )
             mujoco.mj_step2(model, data)
+            self._after_physics_step()
         q = self.positions
         np.minimum(self._low, q, out=self._low)
         np.maximum(self._high, q, out=self._high)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(self.velocities))):
+        if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
             raise NumericalError(
                 f"MujocoPlant: the physics of {self.robot.name} went unstable (non-finite "
                 f"state at t = {data.time:.4g} s); lower the servo gains or raise the rate"
             )
-        return q
+        return self.configuration
 
     @property
     def positions(self) -> FloatArray:
         """Joint positions now [rad], (n,)."""
         result: FloatArray = self.data.qpos[self._qpos_index].copy()
         return result
+
+    @property
+    def configuration(self) -> FloatArray:
+        """What :meth:`step` measures: the robot's configuration now, here its joints."""
+        return self.positions
 
     @property
     def velocities(self) -> FloatArray:
@@ -899,7 +953,7 @@ class MujocoPlant:
             InvalidInputError: A bad ``q``, or no site of that name.
         """
         index = self._id("site", site)
-        self.data.qpos[self._qpos_index] = self.robot.check_configuration(q)
+        self._set_configuration(q, "q")
         self._mujoco.mj_kinematics(self.model, self.data)
         pose = np.eye(4)
         pose[:3, :3] = self.data.site_xmat[index].reshape(3, 3)
