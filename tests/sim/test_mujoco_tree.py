@@ -132,8 +132,6 @@ def test_a_tree_the_twin_cannot_hold_is_a_one_line_error() -> None:
     with pytest.raises(InvalidInputError, match="floating base") as caught:
         MujocoPlant(floating)
     assert "\n" not in str(caught.value)
-    with pytest.raises(InvalidInputError, match="floating base"):
-        tree_mjcf(floating)
     tree = dual_arm_tree()
     with pytest.raises(InvalidInputError, match="expected 14 LinkInertia"):
         tree_mjcf(tree, tree_link_inertias(tree)[:3])

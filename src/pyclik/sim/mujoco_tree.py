@@ -20,14 +20,18 @@ from its node parameters (``physics:=mujoco``).
 from __future__ import annotations
 
 import xml.etree.ElementTree as ElementTree
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pyclik._validation import as_choice, as_positive, as_vector
-from pyclik.errors import InvalidInputError
+from pyclik.errors import ConfigError, InvalidInputError, UrdfError
+from pyclik.files import read_text
 from pyclik.robot.tree import KinematicTree
+from pyclik.robot.urdf import _parse
 from pyclik.sim.mujoco_plant import (
     DEFAULT_PHYSICS_RATE_HZ,
     DEFAULT_TORQUE_LIMIT,
@@ -39,7 +43,6 @@ from pyclik.sim.mujoco_plant import (
     LinkInertia,
     MujocoPlant,
     assumed_link_inertias,
-    check_fixed_base,
     full_inertia,
     mjcf_frame,
     numbers,
@@ -103,6 +106,64 @@ def tree_link_inertias(tree: KinematicTree) -> tuple[LinkInertia, ...]:
     return tuple(links)
 
 
+@dataclass(frozen=True)
+class FootContact:
+    """A foot of a standing robot: a box under a sole frame, the only geom that touches the floor.
+
+    The box's bottom face lies in the sole frame's x-y plane, centred on its origin, so a
+    sole at z = 0 (:func:`pyclik.robot.stance.place_on_ground`) rests on the floor.
+
+    Attributes:
+        frame: The sole frame, a frame of the tree.
+        length: The box's size along the frame's x axis [m].
+        width: Its size along the frame's y axis [m].
+        thickness: Its size along the frame's z axis, above the sole [m].
+    """
+
+    frame: str
+    length: float
+    width: float
+    thickness: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name in ("length", "width", "thickness"):
+            as_positive(f"FootContact.{name} [m]", getattr(self, name))
+
+    @property
+    def corners(self) -> FloatArray:
+        """The bottom face's corners in the sole frame [m], (4, 3), counter-clockwise."""
+        x, y = 0.5 * self.length, 0.5 * self.width
+        return np.array([[x, y, 0.0], [-x, y, 0.0], [-x, -y, 0.0], [x, -y, 0.0]])
+
+
+TALOS_FEET = (
+    FootContact("left_sole_link", 0.21, 0.13),
+    FootContact("right_sole_link", 0.21, 0.13),
+)
+"""Talos' feet: talos_reduced.urdf's ankles collide through meshes; the box variant of the
+same robot (example-robot-data's ``talos_reduced_box.urdf``) gives each ankle a 0.21 × 0.13
+× 0.02 m box centred below the ankle, over the sole frame."""
+
+FREEJOINT = "floating_base"
+"""Name of a floating tree's ``<freejoint>`` in its generated model."""
+
+FLOOR = "floor"
+"""Name of the floor plane of a floating tree's generated model (z = 0, world frame)."""
+
+FOOT_CONTACT = {
+    "condim": "3",
+    "friction": "1 0.005 0.0001",
+    "solref": "0.004 1",
+    "solimp": "0.95 0.99 0.001",
+}
+"""MuJoCo contact settings of every foot box; :func:`tree_mjcf` says why these."""
+
+
+def foot_geom(contact: FootContact) -> str:
+    """The name of a foot's box in a generated model: ``{frame}_foot``."""
+    return f"{contact.frame}_foot"
+
+
 def tree_mjcf(
     tree: KinematicTree,
     inertias: Sequence[LinkInertia] | None = None,
@@ -110,6 +171,7 @@ def tree_mjcf(
     *,
     physics_rate_hz: float = DEFAULT_PHYSICS_RATE_HZ,
     gravity: Sequence[float] = GRAVITY,
+    contacts: Sequence[FootContact] = (),
 ) -> str:
     """The MJCF model of ``tree`` (this module's docstring): a body per joint, a site per frame.
 
@@ -117,20 +179,50 @@ def tree_mjcf(
     joint's body (the world body for the root's joints), written as position and unit
     quaternion with 17 significant digits. Geoms are visual only (no contacts).
 
+    A floating tree's root body (named after :attr:`KinematicTree.root`, with the root's
+    inertial) moves on a ``<freejoint>`` (:data:`FREEJOINT`) and holds the root's joints'
+    bodies; the world holds a floor plane at z = 0 (:data:`FLOOR`) and, in the body of each
+    contact's sole frame, a box (:class:`FootContact`, :func:`foot_geom`). Only foot and
+    floor collide (the feet have ``contype`` 1 and ``conaffinity`` 0, the floor the
+    reverse, every other geom neither), so the robot neither trips over itself nor needs
+    meshes. The contacts (:data:`FOOT_CONTACT`) are those of a stiff floor under a rubber
+    sole: ``condim`` 3 (normal and sliding friction; a box on a plane touches at its four
+    corners, whose spread resists twisting and tipping), sliding friction 1.0, elliptic
+    friction cones (MuJoCo's exact Coulomb cone; the pyramidal default lets feet creep),
+    ``solref`` 0.004 s at damping ratio 1 (a contact time constant of 4 physics steps at
+    1 kHz: MuJoCo's own default of 0.02 s lets 90 kg sink about 1 cm; MuJoCo raises it to
+    two steps at lower rates) and ``solimp`` 0.95-0.99 over 1 mm (the contact stiffens to
+    near-rigid within a millimetre of penetration). The timestep is ``1 /
+    physics_rate_hz`` (1 ms by default: the servos are explicit in the step, and stiff
+    contacts of a 4 ms time constant want several steps each).
+
     Args:
-        tree: The tree, on a fixed base.
+        tree: The tree.
         inertias: One per joint, default :func:`tree_link_inertias`.
         joints: Drive-train properties of every joint, default :class:`JointDynamics`,
             with armature :data:`~pyclik.sim.mujoco_plant.URDF_ARMATURE` for a tree with
             inertials of its own (as for a chain's URDF).
         physics_rate_hz: Physics rate [Hz], the model's timestep is its inverse.
-        gravity: Gravity in the root's frame [m/s²], (3,).
+        gravity: Gravity in the root's frame (a floating tree's: the world's) [m/s²], (3,).
+        contacts: A floating tree's feet, each below one of its frames.
 
     Raises:
-        InvalidInputError: A floating base, the wrong number of inertias, a body without
-            an inertial, or a bad rate or gravity.
+        InvalidInputError: The wrong number of inertias, a body without an inertial, a
+            floating tree without inertials, contacts on a fixed base or on an unknown
+            frame, or a bad rate or gravity.
     """
-    check_fixed_base(tree)
+    if tree.floating_base and not tree.total_mass > 0.0:
+        raise InvalidInputError(
+            f"{tree.name}: a floating tree's twin moves by its bodies' masses, and it has none "
+            "(no <inertial> in its URDF)"
+        )
+    if contacts and not tree.floating_base:
+        raise InvalidInputError(
+            f"contacts of {tree.name}: feet stand a floating base on the floor, and "
+            f"{tree.name} is on a fixed base"
+        )
+    for contact in contacts:
+        tree.frame_index(contact.frame)
     links = tree_link_inertias(tree) if inertias is None else tuple(inertias)
     if len(links) != tree.joint_count:
         raise InvalidInputError(
@@ -144,15 +236,19 @@ def tree_mjcf(
 
     root = ElementTree.Element("mujoco", model=tree.name)
     ElementTree.SubElement(root, "compiler", angle="radian", autolimits="true")
-    ElementTree.SubElement(
+    option = ElementTree.SubElement(
         root, "option", timestep=f"{timestep:.17g}", integrator="implicitfast", gravity=numbers(g)
     )
+    if tree.floating_base:
+        option.set("cone", "elliptic")
     default = ElementTree.SubElement(root, "default")
     ElementTree.SubElement(
         default, "geom", contype="0", conaffinity="0", group="1", rgba="0.6 0.6 0.7 1"
     )
     world = ElementTree.SubElement(root, "worldbody")
     bodies: dict[int, ElementTree.Element] = {-1: world}
+    if tree.floating_base:
+        bodies[-1] = _floating_root(tree, world)
     segments = link_segments(tree)
     # Parents come before their children in the tree's joint order.
     for j, name in enumerate(tree.joint_names):
@@ -203,8 +299,63 @@ def tree_mjcf(
     ):
         position, quaternion = mjcf_frame(placement)
         ElementTree.SubElement(bodies[int(joint)], "site", name=name, pos=position, quat=quaternion)
+    for contact in contacts:
+        index = tree.frame_index(contact.frame)
+        # The box's centre sits half its thickness above the sole, in the sole's axes.
+        centre = tree.frame_placements[index] @ np.array([0, 0, 0.5 * contact.thickness, 1.0])
+        _, quaternion = mjcf_frame(tree.frame_placements[index])
+        size = 0.5 * np.array([contact.length, contact.width, contact.thickness])
+        geom = {
+            "name": foot_geom(contact),
+            "type": "box",
+            "size": numbers(size),
+            "pos": numbers(centre[:3]),
+            "quat": quaternion,
+            "mass": "0",
+            "contype": "1",
+            "conaffinity": "0",
+            "rgba": "0.3 0.3 0.3 1",
+        }
+        ElementTree.SubElement(
+            bodies[int(tree.frame_joints[index])], "geom", {**geom, **FOOT_CONTACT}
+        )
     ElementTree.indent(root)
     return ElementTree.tostring(root, encoding="unicode") + "\n"
+
+
+def _floating_root(tree: KinematicTree, world: ElementTree.Element) -> ElementTree.Element:
+    """A floating tree's root body on its freejoint, with the root's inertial, and the floor.
+
+    Raises:
+        InvalidInputError: The root body has no usable inertial.
+    """
+    ElementTree.SubElement(
+        world,
+        "geom",
+        name=FLOOR,
+        type="plane",
+        size="0 0 1",
+        contype="0",
+        conaffinity="1",
+        rgba="0.8 0.8 0.8 1",
+    )
+    try:
+        inertia = LinkInertia(tree.body_masses[-1], tree.body_coms[-1], tree.body_inertias[-1])
+    except InvalidInputError as exc:
+        raise InvalidInputError(
+            f"{tree.name}: the floating root {tree.root!r} has no usable inertial (mass "
+            f"{tree.body_masses[-1]:g} kg): {exc}; give its link an <inertial>"
+        ) from None
+    body = ElementTree.SubElement(world, "body", name=tree.root)
+    ElementTree.SubElement(body, "freejoint", name=FREEJOINT)
+    ElementTree.SubElement(
+        body,
+        "inertial",
+        pos=numbers(inertia.center),
+        mass=f"{inertia.mass:.17g}",
+        fullinertia=numbers(full_inertia(inertia)),
+    )
+    return body
 
 
 def physics_parameters() -> dict[str, Any]:
@@ -255,3 +406,278 @@ def tree_physics_plant(parameters: Mapping[str, Any], tree: KinematicTree) -> Mu
         feedforward=str(parameters["feedforward"]),
     )
     return MujocoPlant(tree, servo=servo, physics_rate_hz=float(parameters["physics_rate_hz"]))
+
+
+def urdf_effort_limits(tree: KinematicTree, urdf: str | Path) -> FloatArray:
+    """The effort limit of each joint of ``tree`` in its URDF [N·m or N], (n,); inf if none.
+
+    Args:
+        tree: The tree, read from the same URDF.
+        urdf: A path to the URDF file.
+
+    Raises:
+        UrdfError: The file cannot be read, or a joint of the tree is not in it.
+    """
+    path = Path(urdf)
+    try:
+        robot = _parse(read_text(path, "URDF"), str(path))
+    except ConfigError as exc:
+        raise UrdfError(str(exc)) from None
+    joints = {str(joint.name): joint for joint in robot.joints}
+    limits = np.full(tree.joint_count, np.inf)
+    for j, name in enumerate(tree.joint_names):
+        if name not in joints:
+            raise UrdfError(f"{path}: joint {name!r} of the tree {tree.name} is not in the URDF")
+        limit = joints[name].limit
+        if limit is not None and limit.effort is not None and float(limit.effort) > 0.0:
+            limits[j] = float(limit.effort)
+    return limits
+
+
+@dataclass(frozen=True, eq=False)
+class ContactRecord:
+    """What a floating twin measured at every physics step since its reset.
+
+    Row ``s`` is the state at the start of physics step ``s`` and the contact forces MuJoCo
+    solved in that step. Feet are in the plant's :attr:`FloatingTreePlant.feet` order.
+
+    Attributes:
+        time: The step's start [s], (S,).
+        com: The centre of mass (MuJoCo's ``subtree_com`` of the root), world [m], (S, 3).
+        base_height: The floating base's z, world [m], (S,).
+        forces: The floor's force on each foot, summed over its contacts, world [N],
+            (S, F, 3).
+        centres_of_pressure: Each foot's centre of pressure on the floor, world x, y [m],
+            (S, F, 2); NaN while the foot carries no load.
+        sole_positions: Each sole frame's origin, world [m], (S, F, 3).
+        sole_rotations: Each sole frame's axes, world, (S, F, 3, 3).
+    """
+
+    time: FloatArray
+    com: FloatArray
+    base_height: FloatArray
+    forces: FloatArray
+    centres_of_pressure: FloatArray
+    sole_positions: FloatArray
+    sole_rotations: FloatArray
+
+
+STANDING_VELOCITY_BANDWIDTH = 50.0
+"""ω_v of a standing twin's velocity loops by default [rad/s].
+
+Measured on Talos at half-sitting, references held, 2 s at 1 kHz: at 50 rad/s the soles
+drift 1.4 mm and both feet stay loaded; at 100 and at the arm's 200 rad/s the stiff loops
+through both legs and the floor chatter, the feet slide 4 cm and one foot lifts; at 25 rad/s
+the legs are soft and the CoM sways 3 cm."""
+
+
+STANDING_SERVO = CascadedServo(
+    velocity_bandwidth=STANDING_VELOCITY_BANDWIDTH, torque_limit=float("inf")
+)
+"""A standing twin's default servos: :data:`STANDING_VELOCITY_BANDWIDTH`, no torque limit of
+their own (the robot's effort limits apply)."""
+
+
+class FloatingTreePlant(MujocoPlant):
+    """The twin of a standing robot: its base free, its feet on a floor, servos on its joints.
+
+    The model is :func:`tree_mjcf`'s with ``contacts=feet``. Every joint is behind the same
+    :class:`~pyclik.sim.mujoco_plant.CascadedServo` as on a fixed base; the base has none:
+    it moves only as the feet's contacts and gravity move it.
+
+    As a :class:`~pyclik.sim.plants.Plant` it takes and returns the whole configuration
+    (:attr:`measures_base`): :meth:`reset` places the base and the joints; :meth:`step`
+    commands the joints' part of the reference (its base part is not commanded: nothing
+    drives a free base) and measures the full ``q``, the base pose read from the freejoint
+    (MuJoCo's ``[x y z qw qx qy qz]`` turned into pyclik's ``[x y z qx qy qz qw]``,
+    normalised). A closed loop therefore integrates the joints' part of its ``v`` into their
+    reference and takes the measured base as the reference's base
+    (:func:`~pyclik.sim.stack_run.simulate_stack`).
+
+    At every physics step it records (:meth:`contact_record`) the centre of mass, the
+    base's height, the floor's force on each foot (``mj_contactForce`` summed over the
+    foot's contacts, in the world frame) and its centre of pressure, and each sole's pose.
+
+    Args:
+        tree: A tree on a floating base, with inertials.
+        feet: Its feet (:class:`FootContact`), e.g. :data:`TALOS_FEET`.
+        joints: Drive-train properties, as :func:`tree_mjcf`.
+        servo: Servo gains and limits, default :class:`CascadedServo` with velocity
+            bandwidth :data:`STANDING_VELOCITY_BANDWIDTH` and without a torque limit of its
+            own (the robot's legs carry its weight: the default 40 N·m is an arm's).
+        effort_limits: Each joint's effort limit [N·m or N], (n,) (e.g.
+            :func:`urdf_effort_limits`); a drive's torque limit is the smaller of the
+            servo's and this.
+        physics_rate_hz: Physics and servo rate [Hz].
+
+    Raises:
+        InvalidInputError: A fixed base, no inertials, a foot on an unknown frame, bad
+            effort limits, or the arguments :class:`MujocoPlant` refuses.
+        PyclikError: MuJoCo is not installed or rejects the model.
+    """
+
+    measures_base = True
+    """The plant measures a floating base: it takes and returns the whole configuration."""
+
+    def __init__(
+        self,
+        tree: KinematicTree,
+        feet: Sequence[FootContact],
+        *,
+        joints: JointDynamics | None = None,
+        servo: CascadedServo | None = None,
+        effort_limits: object = None,
+        physics_rate_hz: float = DEFAULT_PHYSICS_RATE_HZ,
+    ) -> None:
+        self.feet = tuple(feet)
+        self.tree = tree
+        self._records: list[list[FloatArray]] = []
+        # False while the base class warms the servo kernel up, before the feet are known.
+        self._feet_known = False
+        super().__init__(
+            tree,
+            joints=joints,
+            servo=servo or STANDING_SERVO,
+            physics_rate_hz=physics_rate_hz,
+        )
+        if effort_limits is not None:
+            efforts = as_vector(
+                f"effort_limits [N·m] of {tree.name}", effort_limits, tree.joint_count
+            )
+            if np.any(~(efforts > 0)):
+                raise InvalidInputError(
+                    f"effort_limits of {tree.name}: expected positive limits [N·m], got "
+                    f"{efforts.tolist()}"
+                )
+            self.torque_limits = np.minimum(self.torque_limits, efforts)
+        mujoco = self._mujoco
+        self._root_body = int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, tree.root))
+        self._foot_geoms = np.array(
+            [
+                mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, foot_geom(foot))
+                for foot in self.feet
+            ]
+        )
+        self._sole_sites = np.array([self._id("site", foot.frame) for foot in self.feet])
+        self._contact_force = np.zeros(6)
+        self._feet_known = True
+        self.reset(tree.neutral())
+
+    def _check_tree(self, tree: KinematicTree) -> None:
+        if not tree.floating_base:
+            raise InvalidInputError(
+                f"FloatingTreePlant: the tree {tree.name} is on a fixed base; its twin is "
+                "MujocoPlant(tree)"
+            )
+
+    def _generated_tree_model(
+        self,
+        tree: KinematicTree,
+        inertias: Sequence[LinkInertia] | None,
+        joints: JointDynamics | None,
+    ) -> str:
+        return tree_mjcf(
+            tree, inertias, joints, physics_rate_hz=self.physics_rate_hz, contacts=self.feet
+        )
+
+    def _set_configuration(self, q: object, name: str) -> FloatArray:
+        configuration = self.robot.check_configuration(q, name)
+        x, y, z, w = configuration[3:7] / np.linalg.norm(configuration[3:7])
+        self.data.qpos[:7] = [*configuration[:3], w, x, y, z]
+        joints: FloatArray = configuration[7:]
+        self.data.qpos[self._qpos_index] = joints
+        return joints
+
+    def _joint_reference(self, reference: object) -> FloatArray:
+        joints: FloatArray = self.robot.check_configuration(reference, "reference")[7:]
+        return joints
+
+    def _servo_inertia(
+        self, mass_matrix: FloatArray
+    ) -> tuple[FloatArray, Callable[[FloatArray], FloatArray]]:
+        """The joints' inertia standing on every foot, as a drive's auto-tuning measures it.
+
+        A standing leg's joint moves the body above it, not the leg below: at Talos'
+        half-sitting the ankle pitch sees 13 kg·m² standing, 0.11 kg·m² with the base held,
+        and velocity loops tuned to the latter are a hundred times too soft to hold the
+        robot up. With the feet held (their sole frames' Jacobians ``J``), the inverse
+        inertia is ``A = M⁻¹ − M⁻¹ Jᵀ (J M⁻¹ Jᵀ)⁺ J M⁻¹``; each joint's inertia is
+        ``1 / A_jj`` and the loops' coupling that of the joints' block of ``A``.
+        """
+        if not self._feet_known:
+            return super()._servo_inertia(mass_matrix)
+        mujoco, model, data = self._mujoco, self.model, self.data
+        inverse = np.linalg.inv(mass_matrix)
+        jacobians = []
+        for site in self._sole_sites:
+            linear, angular = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+            mujoco.mj_jacSite(model, data, linear, angular, int(site))
+            jacobians += [linear, angular]
+        held = np.vstack(jacobians)
+        reach = inverse @ held.T
+        constrained = inverse - reach @ np.linalg.pinv(held @ reach) @ reach.T
+        block = constrained[np.ix_(self._dof_index, self._dof_index)]
+        diagonal: FloatArray = 1.0 / np.diag(block)
+
+        def mobility(torques: FloatArray) -> FloatArray:
+            accelerations: FloatArray = block @ torques
+            return accelerations
+
+        return diagonal, mobility
+
+    def reset(self, q0: FloatArray) -> FloatArray:
+        """Place the base and the joints at ``q0`` at rest; forget the records."""
+        q = super().reset(q0)
+        self._records = []
+        return q
+
+    @property
+    def configuration(self) -> FloatArray:
+        """The measured ``q``: the base's position and unit quaternion (x, y, z, w), the joints."""
+        qpos = self.data.qpos
+        w, x, y, z = qpos[3:7] / np.linalg.norm(qpos[3:7])
+        return np.concatenate([qpos[:3], [x, y, z, w], qpos[self._qpos_index]])
+
+    def _after_physics_step(self) -> None:
+        if not self._feet_known:
+            return
+        mujoco, model, data = self._mujoco, self.model, self.data
+        feet = len(self.feet)
+        forces = np.zeros((feet, 3))
+        moments = np.zeros((feet, 2))
+        contacts = data.contact
+        for i in range(data.ncon):
+            geoms = contacts.geom[i]
+            # The contact frame's normal points from geom1 to geom2: the force pushes geom2.
+            for sign, geom in ((1.0, geoms[1]), (-1.0, geoms[0])):
+                hits = np.flatnonzero(self._foot_geoms == geom)
+                if hits.size:
+                    mujoco.mj_contactForce(model, data, i, self._contact_force)
+                    frame = contacts.frame[i].reshape(3, 3)
+                    force = sign * (frame.T @ self._contact_force[:3])
+                    forces[hits[0]] += force
+                    moments[hits[0]] += force[2] * contacts.pos[i][:2]
+        loaded = forces[:, 2] > 0.0
+        pressure = np.full((feet, 2), np.nan)
+        pressure[loaded] = moments[loaded] / forces[loaded, 2:3]
+        self._records.append(
+            [
+                np.array([data.time - self.timestep]),
+                data.subtree_com[self._root_body].copy(),
+                data.qpos[2:3].copy(),
+                forces,
+                pressure,
+                data.site_xpos[self._sole_sites].copy(),
+                data.site_xmat[self._sole_sites].reshape(feet, 3, 3).copy(),
+            ]
+        )
+
+    def contact_record(self) -> ContactRecord:
+        """Every physics step's record since :meth:`reset` (:class:`ContactRecord`)."""
+        feet = len(self.feet)
+        shapes = ((), (3,), (), (feet, 3), (feet, 2), (feet, 3), (feet, 3, 3))
+        columns = [
+            np.array([row[c] for row in self._records]).reshape(len(self._records), *shape)
+            for c, shape in enumerate(shapes)
+        ]
+        return ContactRecord(*columns)
