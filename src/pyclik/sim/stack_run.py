@@ -8,7 +8,10 @@
 q_ref ⊕ v dt``, and the plant moves the joints towards it. The box is taken at the
 reference and with the last period's ``v``: what is commanded keeps the limits whatever the
 plant's lag. A plant (:mod:`pyclik.sim.plants`) moves the tree's joints; a floating base
-has no servo and follows its reference.
+has no servo and follows its reference, but on a plant that measures it (``measures_base``,
+the standing twin :class:`~pyclik.sim.mujoco_tree.FloatingTreePlant`), which takes and
+returns the whole ``q``: there the reference's base is the measured one at every period,
+and only the joints' part of ``v`` is integrated into a command.
 
 The run is kept as each task's error norms (:class:`ErrorChannel`: a frame task's position
 [m] and angle [rad] apart), each level's scale (SNS) and residual, the joints, and each frame
@@ -848,8 +851,12 @@ class _Run:
         tree = self.stack.tree
         dt = 1.0 / self.rate_hz
         q_offset = tree.n_q - tree.joint_count
+        # A plant that measures the floating base (the standing twin) takes and returns all
+        # of q: the loop takes its base as the reference's, and integrates only the joints'.
+        measured_base = q_offset > 0 and getattr(self.plant, "measures_base", False)
+        plant_offset = 0 if measured_base else q_offset
         q = self.q0.copy()
-        q[q_offset:] = self.plant.reset(self.q0[q_offset:])
+        q[plant_offset:] = self.plant.reset(self.q0[plant_offset:])
         reference = self.q0.copy()
         velocity = np.zeros(tree.n_v)
         levels = self.layout.levels
@@ -873,7 +880,9 @@ class _Run:
                 series.velocities[k] = velocity
                 reference = tree.integrate(reference, velocity * dt)
                 q = reference.copy()
-                q[q_offset:] = self.plant.step(reference[q_offset:], dt)
+                q[plant_offset:] = self.plant.step(reference[plant_offset:], dt)
+                if measured_base:
+                    reference[:q_offset] = q[:q_offset]
             series.poses[:] = self.layout.poses(series.time, series.positions)
             yield series, StackSummary.of(self.layout, series, first, self.steps)
 

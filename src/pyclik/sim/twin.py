@@ -17,6 +17,7 @@ samples, at every physics step.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +30,7 @@ from pyclik.robot.tree import KinematicTree
 from pyclik.sim.batch import recorded_result
 from pyclik.sim.checks import check_run
 from pyclik.sim.mujoco_plant import MujocoPlant, overshoot
+from pyclik.sim.mujoco_tree import ContactRecord, FloatingTreePlant
 from pyclik.sim.plants import DelayedPlant, Plant
 from pyclik.sim.simulation import (
     DEFAULT_RATE_HZ,
@@ -363,12 +365,15 @@ class StackPhysicsRun:
         physics: What the twin measured over every physics step.
         joint_velocities: Measured joint rates at each sample [rad/s or m/s], (K, n).
         efforts: Servo torques of the last physics step before each sample [N·m], (K, n).
+        stance: On a standing twin (:class:`~pyclik.sim.mujoco_tree.FloatingTreePlant`),
+            whether the robot stood, and how (:class:`StanceReport`); else None.
     """
 
     run: StackRun
     physics: TreePhysics
     joint_velocities: FloatArray
     efforts: FloatArray
+    stance: StanceReport | None = None
 
     @property
     def verdict(self) -> RunVerdict:
@@ -381,6 +386,7 @@ class _RecordedPlant:
 
     def __init__(self, plant: MujocoPlant) -> None:
         self.plant = plant
+        self.measures_base = getattr(plant, "measures_base", False)
         self.velocities: list[FloatArray] = []
         self.efforts: list[FloatArray] = []
 
@@ -413,6 +419,11 @@ def simulate_stack_physics(
     judge_by: KinematicTree | None = None,
 ) -> StackPhysicsRun:
     """:func:`~pyclik.sim.stack_run.simulate_stack` on ``plant``, with the twin's records.
+
+    On a standing twin (:class:`~pyclik.sim.mujoco_tree.FloatingTreePlant`, ``q0`` a
+    standing start such as :func:`pyclik.robot.stance.place_on_ground` gives) the loop
+    measures the base and commands the joints (:mod:`pyclik.sim.stack_run`), and the run
+    also says whether the robot stood (:attr:`StackPhysicsRun.stance`).
 
     Args:
         stack: The tasks and limits.
@@ -447,7 +458,213 @@ def simulate_stack_physics(
         TreePhysics.of(plant, stack.tree if judge_by is None else judge_by),
         np.array(recorded.velocities[:samples]),
         np.array(recorded.efforts[:samples]),
+        StanceReport.of(plant) if isinstance(plant, FloatingTreePlant) else None,
     )
+
+
+LOADED_FRACTION = 0.01
+"""A foot is in contact while the floor carries at least this fraction of the robot's weight
+on it: a lifted or tipping foot's last grazing contacts carry less, a standing foot about
+half the weight."""
+
+SETTLING_TIME = 0.1
+"""The first part of a standing run [s] that the contacts and the margin are not judged in.
+
+The twin starts with the soles on the floor at zero load; the contacts take the weight up
+over the first steps, and the feet chatter at a tenth of a millimetre meanwhile (on Talos
+at half-sitting each foot's load jumps between 5 % and 90 % of the weight for 45 ms, then
+settles within 5 %)."""
+
+FALL_DROP = 0.1
+"""A robot fell when its base dropped this far below its start [m]: a standing robot's
+base moves millimetres as its knees and the contacts give; a tumbling one's a decimetre
+within a fraction of a second of losing its balance."""
+
+
+def support_margin(point: FloatArray, corners: FloatArray) -> float:
+    """Signed distance of ``point`` to the convex hull of ``corners``' edges [m].
+
+    Positive inside (the distance to the nearest edge), negative outside (how far past the
+    edge whose line it is farthest beyond); -inf without corners.
+
+    Args:
+        point: A point of the ground, (2,) [m].
+        corners: Points of the ground, (N, 2) [m].
+    """
+    hull = convex_hull(corners)
+    if hull.shape[0] < 3:
+        return -math.inf
+    edges = np.roll(hull, -1, axis=0) - hull
+    lengths = np.linalg.norm(edges, axis=1)
+    # Counter-clockwise: the inside is to the left of every edge.
+    offsets = point - hull
+    inside = (edges[:, 0] * offsets[:, 1] - edges[:, 1] * offsets[:, 0]) / lengths
+    return float(np.min(inside))
+
+
+def convex_hull(points: FloatArray) -> FloatArray:
+    """The convex hull of points of a plane, counter-clockwise (Andrew's monotone chain), (H, 2)."""
+    unique = np.unique(np.asarray(points, dtype=np.float64).reshape(-1, 2), axis=0)
+    if unique.shape[0] < 3:
+        return unique
+
+    def half(ordered: FloatArray) -> list[FloatArray]:
+        chain: list[FloatArray] = []
+        for p in ordered:
+            while len(chain) >= 2:
+                a, b = chain[-2], chain[-1]
+                if (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) > 0.0:
+                    break
+                chain.pop()
+            chain.append(p)
+        return chain
+
+    lower, upper = half(unique), half(unique[::-1])
+    return np.array(lower[:-1] + upper[:-1])
+
+
+@dataclass(frozen=True, eq=False)
+class StanceReport:
+    """Whether a standing twin stood, judged at every physics step of a run.
+
+    It **stood** when no foot lost contact (the floor's normal force on it fell below
+    :data:`LOADED_FRACTION` of the weight after :data:`SETTLING_TIME`) and the base never
+    dropped :data:`FALL_DROP` below its start: a robot that tips over first unloads a foot,
+    one that collapses drops. The CoM margin is reported, not judged: the CoM's ground
+    projection may leave the support polygon for a moment while the feet's torques still
+    hold the robot.
+
+    Attributes:
+        feet: The sole frames, the plant's feet in order.
+        time: Each physics step's start [s], (S,).
+        weight: The robot's weight, m g [N].
+        com_ground: The CoM's ground projection, world x, y [m], (S, 2).
+        margin: Its :func:`support_margin` to the support polygon (the convex hull of the
+            bottom corners of the feet in contact) [m], (S,); -inf with no foot in contact.
+        normal_forces: The floor's vertical force on each foot [N], (S, F).
+        forces: The floor's force on each foot, world [N], (S, F, 3).
+        centres_of_pressure: Each foot's centre of pressure, world x, y [m], (S, F, 2).
+        position_drift: Each sole's largest distance from its start [m], (F,).
+        rotation_drift: Each sole's largest rotation from its start [rad], (F,).
+        base_drop: How far the base went below its start at most [m], ≥ 0.
+        contact_lost: Per foot that lost contact, the first time it did [s].
+        fell_at: When the base first dropped :data:`FALL_DROP`, or None [s].
+        left_polygon_at: When the CoM's projection first left the support polygon, or None [s].
+    """
+
+    feet: tuple[str, ...]
+    time: FloatArray
+    weight: float
+    com_ground: FloatArray
+    margin: FloatArray
+    normal_forces: FloatArray
+    forces: FloatArray
+    centres_of_pressure: FloatArray
+    position_drift: FloatArray
+    rotation_drift: FloatArray
+    base_drop: float
+    contact_lost: dict[str, float]
+    fell_at: float | None
+    left_polygon_at: float | None
+
+    @classmethod
+    def of(cls, plant: FloatingTreePlant) -> StanceReport:
+        """The report of every physics step ``plant`` ran since its reset."""
+        record: ContactRecord = plant.contact_record()
+        tree = plant.tree
+        gravity = float(np.linalg.norm(plant.model.opt.gravity))
+        weight = tree.total_mass * gravity
+        normal = record.forces[:, :, 2]
+        loaded = normal >= LOADED_FRACTION * weight
+        corners = [foot.corners for foot in plant.feet]
+        margins = np.empty(record.time.shape[0])
+        for s in range(margins.shape[0]):
+            points = [
+                record.sole_positions[s, f] + corners[f] @ record.sole_rotations[s, f].T
+                for f in np.flatnonzero(loaded[s])
+            ]
+            margins[s] = (
+                support_margin(record.com[s, :2], np.vstack(points)[:, :2]) if points else -math.inf
+            )
+        start_rotations = record.sole_rotations[:1]
+        relative = np.einsum("sfji,sfjk->sfik", start_rotations, record.sole_rotations)
+        cosine = np.clip((np.trace(relative, axis1=2, axis2=3) - 1.0) / 2.0, -1.0, 1.0)
+        feet = tuple(foot.frame for foot in plant.feet)
+        settled = record.time >= SETTLING_TIME - 1e-9
+        unloaded = settled[:, None] & ~loaded
+        lost = {
+            feet[f]: float(record.time[np.argmax(unloaded[:, f])])
+            for f in range(len(feet))
+            if unloaded[:, f].any()
+        }
+        drop = record.base_height[0] - record.base_height
+        fell = np.flatnonzero(drop >= FALL_DROP)
+        outside = np.flatnonzero(settled & (margins < 0.0))
+        return cls(
+            feet=feet,
+            time=record.time,
+            weight=weight,
+            com_ground=record.com[:, :2],
+            margin=margins,
+            normal_forces=normal,
+            forces=record.forces,
+            centres_of_pressure=record.centres_of_pressure,
+            position_drift=np.max(
+                np.linalg.norm(record.sole_positions - record.sole_positions[:1], axis=2), axis=0
+            ),
+            rotation_drift=np.max(np.arccos(cosine), axis=0),
+            base_drop=float(max(0.0, np.max(drop))),
+            contact_lost=lost,
+            fell_at=float(record.time[fell[0]]) if fell.size else None,
+            left_polygon_at=float(record.time[outside[0]]) if outside.size else None,
+        )
+
+    @property
+    def stood(self) -> bool:
+        """No foot lost contact and the base did not fall (the class docstring)."""
+        return not self.contact_lost and self.fell_at is None
+
+    @property
+    def smallest_margin(self) -> float:
+        """The CoM's smallest margin in its support polygon after :data:`SETTLING_TIME` [m]."""
+        settled = self.time >= SETTLING_TIME - 1e-9
+        return float(np.min(self.margin[settled], initial=math.inf))
+
+    def reasons(self) -> tuple[str, ...]:
+        """One sentence per way the robot did not stand, with its time; none if it stood."""
+        reasons = [
+            f"stance: foot {foot!r} lost contact at t = {time:.3f} s (the floor carried under "
+            f"{LOADED_FRACTION:.0%} of the weight on it)"
+            for foot, time in self.contact_lost.items()
+        ]
+        if self.left_polygon_at is not None:
+            reasons.append(
+                f"stance: the CoM's ground projection left the support polygon at t = "
+                f"{self.left_polygon_at:.3f} s (margin down to {self.smallest_margin:.3g} m)"
+            )
+        if self.fell_at is not None:
+            reasons.append(
+                f"stance: the robot fell: its base dropped {FALL_DROP:g} m at t = "
+                f"{self.fell_at:.3f} s"
+            )
+        return tuple(reasons) if not self.stood else ()
+
+    def record(self) -> dict[str, Any]:
+        """The report for metrics.json."""
+        return {
+            "stood": self.stood,
+            "feet": list(self.feet),
+            "smallest_com_margin_m": self.smallest_margin,
+            "mean_normal_forces_n": self.normal_forces.mean(axis=0).tolist(),
+            "weight_n": self.weight,
+            "sole_drift_m": self.position_drift.tolist(),
+            "sole_rotation_drift_rad": self.rotation_drift.tolist(),
+            "base_drop_m": self.base_drop,
+            "contact_lost_s": self.contact_lost,
+            "fell_at_s": self.fell_at,
+            "com_left_polygon_at_s": self.left_polygon_at,
+            "reasons": list(self.reasons()),
+        }
 
 
 def tree_twin_of(plant: Plant) -> MujocoPlant | None:
