@@ -86,10 +86,11 @@ def test_half_sitting_held_for_two_seconds_stands(
 ) -> None:
     report = held(plant, standing, lambda t: standing, 2.0)
     assert report.stood, report.reasons()
-    assert report.smallest_margin > 0.02
-    assert np.max(report.position_drift) < 0.005
-    # The servos hold the posture but the feet rock on their edges by up to 0.042 rad.
-    assert np.max(report.rotation_drift) < 0.05
+    assert report.smallest_margin > 0.05
+    assert np.max(report.position_drift) < 0.001
+    # Half-sitting tilts each sole by 0.0017 rad; on the floor the feet lie flat.
+    assert np.max(report.rotation_drift) < 0.003
+    assert np.min(report.normal_forces) > 0.25 * report.weight
     last_second = report.time >= 1.0
     carried = report.normal_forces[last_second].sum(axis=1).mean()
     assert carried == pytest.approx(report.weight, rel=0.02)
@@ -108,9 +109,11 @@ def test_a_slow_motion_of_the_right_arm_stays_standing(
 
     report = held(plant, standing, reference, 1.5)
     assert report.stood, report.reasons()
-    assert report.smallest_margin > 0.0
-    assert np.max(report.position_drift) < 0.01
+    assert report.smallest_margin > 0.05
+    assert np.max(report.position_drift) < 0.001
     assert report.reasons() == ()
+    # The arm moved: its weight moved the CoM.
+    assert np.ptp(report.com_ground[:, 1]) > 0.005
 
 
 def test_leaning_far_falls_and_the_report_says_when(
@@ -123,9 +126,15 @@ def test_leaning_far_falls_and_the_report_says_when(
     assert not report.stood
     assert set(report.contact_lost) == set(SOLES)
     assert report.left_polygon_at is not None
+    assert report.fell_at is not None
+    assert report.left_polygon_at < report.fell_at < 1.0
     reasons = " ".join(report.reasons())
-    assert "foot 'left_sole_link' lost contact at t = 0." in reasons
+    assert (
+        f"foot 'left_sole_link' lost contact at t = {report.contact_lost[SOLES[0]]:.3f} s"
+        in reasons
+    )
     assert "left the support polygon" in reasons
+    assert "the robot fell" in reasons
 
 
 def test_a_stack_on_the_standing_twin_measures_the_base_and_reports_the_stance(

@@ -697,6 +697,14 @@ class MujocoPlant:
 
         return diagonal, mobility
 
+    def _bias_forces(self) -> FloatArray:
+        """The bias forces the servos feed forward at this physics step [N·m], (nv,).
+
+        MuJoCo's ``qfrc_bias`` (``c(q, q̇) + g(q)``), as :func:`mj_step1` left it.
+        """
+        bias: FloatArray = self.data.qfrc_bias
+        return bias
+
     def _after_physics_step(self) -> None:
         """Called after every physics step, for what a subclass records there."""
 
@@ -828,12 +836,13 @@ class MujocoPlant:
         steps = math.floor(self._pending / h + 1e-9)
         self._pending -= steps * h
         mujoco, model, data = self._mujoco, self.model, self.data
-        qpos, qvel, bias, applied = data.qpos, data.qvel, data.qfrc_bias, data.qfrc_applied
+        qpos, qvel, applied = data.qpos, data.qvel, data.qfrc_applied
         compensation = 1.0 if self.servo.gravity_compensation else 0.0
         ramp = self.servo.feedforward != "none"
         inertia = self.servo.feedforward == "inertia"
         for _ in range(steps):
             mujoco.mj_step1(model, data)
+            bias = self._bias_forces()
             if ramp:
                 ramp_references(
                     self._start,

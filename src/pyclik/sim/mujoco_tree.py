@@ -462,20 +462,26 @@ class ContactRecord:
     sole_rotations: FloatArray
 
 
-STANDING_VELOCITY_BANDWIDTH = 50.0
+STANDING_VELOCITY_BANDWIDTH = 25.0
 """ω_v of a standing twin's velocity loops by default [rad/s].
 
-Measured on Talos at half-sitting, references held, 2 s at 1 kHz: at 50 rad/s the soles
-drift 1.4 mm and both feet stay loaded; at 100 and at the arm's 200 rad/s the stiff loops
-through both legs and the floor chatter, the feet slide 4 cm and one foot lifts; at 25 rad/s
-the legs are soft and the CoM sways 3 cm."""
-
+Measured on Talos at half-sitting, references held, 2 s at 1 kHz with the standing
+feed-forward (:meth:`FloatingTreePlant._bias_forces`): at 25 rad/s the joints stay within
+0.7 mrad of their references, the soles within 0.2 mm of their start, each foot carries
+over 30 % of the weight from the first step; at 50 rad/s the feet chatter for the first
+0.13 s (a foot unloads), at 100 rad/s and the arm's 200 rad/s the loops of both legs,
+closed through the floor, chatter on: the feet slide 4 to 7 cm."""
 
 STANDING_SERVO = CascadedServo(
-    velocity_bandwidth=STANDING_VELOCITY_BANDWIDTH, torque_limit=float("inf")
+    velocity_bandwidth=STANDING_VELOCITY_BANDWIDTH, integral_ratio=0.0, torque_limit=float("inf")
 )
 """A standing twin's default servos: :data:`STANDING_VELOCITY_BANDWIDTH`, no torque limit of
-their own (the robot's effort limits apply)."""
+their own (the robot's effort limits apply), and no integral in the velocity loops: the
+integrators of two legs standing on one floor wind up against each other through it (the
+internal forces of a closed chain, which no joint's error shows); with the default
+``integral_ratio`` 0.25 Talos rocks on its soles' edges by 0.05 rad within 3 s. The
+standing feed-forward already carries the weight, so the proportional loops only correct
+what it leaves."""
 
 
 class FloatingTreePlant(MujocoPlant):
@@ -483,7 +489,11 @@ class FloatingTreePlant(MujocoPlant):
 
     The model is :func:`tree_mjcf`'s with ``contacts=feet``. Every joint is behind the same
     :class:`~pyclik.sim.mujoco_plant.CascadedServo` as on a fixed base; the base has none:
-    it moves only as the feet's contacts and gravity move it.
+    it moves only as the feet's contacts and gravity move it. Two things differ, because the
+    robot stands: the velocity loops are tuned to the joints' inertia with the feet held
+    (:meth:`_servo_inertia`), and the bias forces fed forward are those of the robot
+    standing on its loaded feet (:meth:`_bias_forces`); the default servo is
+    :data:`STANDING_SERVO`.
 
     As a :class:`~pyclik.sim.plants.Plant` it takes and returns the whole configuration
     (:attr:`measures_base`): :meth:`reset` places the base and the joints; :meth:`step`
@@ -502,9 +512,8 @@ class FloatingTreePlant(MujocoPlant):
         tree: A tree on a floating base, with inertials.
         feet: Its feet (:class:`FootContact`), e.g. :data:`TALOS_FEET`.
         joints: Drive-train properties, as :func:`tree_mjcf`.
-        servo: Servo gains and limits, default :class:`CascadedServo` with velocity
-            bandwidth :data:`STANDING_VELOCITY_BANDWIDTH` and without a torque limit of its
-            own (the robot's legs carry its weight: the default 40 N·m is an arm's).
+        servo: Servo gains and limits, default :data:`STANDING_SERVO` (the legs carry the
+            robot's weight: the default 40 N·m of :class:`CascadedServo` is an arm's).
         effort_limits: Each joint's effort limit [N·m or N], (n,) (e.g.
             :func:`urdf_effort_limits`); a drive's torque limit is the smaller of the
             servo's and this.
@@ -534,6 +543,7 @@ class FloatingTreePlant(MujocoPlant):
         self._records: list[list[FloatArray]] = []
         # False while the base class warms the servo kernel up, before the feet are known.
         self._feet_known = False
+        self._loaded = np.ones(len(self.feet), dtype=bool)
         super().__init__(
             tree,
             joints=joints,
@@ -559,6 +569,7 @@ class FloatingTreePlant(MujocoPlant):
             ]
         )
         self._sole_sites = np.array([self._id("site", foot.frame) for foot in self.feet])
+        self._jacobians = np.zeros((6 * len(self.feet), self.model.nv))
         self._contact_force = np.zeros(6)
         self._feet_known = True
         self.reset(tree.neutral())
@@ -606,14 +617,8 @@ class FloatingTreePlant(MujocoPlant):
         """
         if not self._feet_known:
             return super()._servo_inertia(mass_matrix)
-        mujoco, model, data = self._mujoco, self.model, self.data
         inverse = np.linalg.inv(mass_matrix)
-        jacobians = []
-        for site in self._sole_sites:
-            linear, angular = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-            mujoco.mj_jacSite(model, data, linear, angular, int(site))
-            jacobians += [linear, angular]
-        held = np.vstack(jacobians)
+        held = self._sole_jacobians().copy()
         reach = inverse @ held.T
         constrained = inverse - reach @ np.linalg.pinv(held @ reach) @ reach.T
         block = constrained[np.ix_(self._dof_index, self._dof_index)]
@@ -627,6 +632,8 @@ class FloatingTreePlant(MujocoPlant):
 
     def reset(self, q0: FloatArray) -> FloatArray:
         """Place the base and the joints at ``q0`` at rest; forget the records."""
+        # Until the first step's contacts are known, every foot is taken to carry load.
+        self._loaded = np.ones(len(self.feet), dtype=bool)
         q = super().reset(q0)
         self._records = []
         return q
@@ -637,6 +644,36 @@ class FloatingTreePlant(MujocoPlant):
         qpos = self.data.qpos
         w, x, y, z = qpos[3:7] / np.linalg.norm(qpos[3:7])
         return np.concatenate([qpos[:3], [x, y, z, w], qpos[self._qpos_index]])
+
+    def _sole_jacobians(self) -> FloatArray:
+        """The soles' frame Jacobians at the state, ``[ṗ; ω]`` in the world, (6 F, nv)."""
+        mujoco, model, data = self._mujoco, self.model, self.data
+        jacobian = self._jacobians
+        for f, site in enumerate(self._sole_sites):
+            mujoco.mj_jacSite(
+                model, data, jacobian[6 * f : 6 * f + 3], jacobian[6 * f + 3 : 6 * f + 6], int(site)
+            )
+        return jacobian
+
+    def _bias_forces(self) -> FloatArray:
+        """The bias forces of the robot standing on its loaded feet [N·m], (nv,).
+
+        ``qfrc_bias`` (``c + g``) is what holds a robot up in the air; standing, the floor
+        carries the weight through the feet, and a knee holds the body above it instead of
+        the shank below. The floor's wrenches ``w`` on the feet the floor carried in the last
+        physics step are the least-norm ones that balance the base's rows, ``J_bᵀ w =
+        (c + g)_b``; the joints get ``c + g − Jᵀ w``. The feed-forward is then static
+        balance, and the servo loops only correct what it leaves.
+        """
+        bias: FloatArray = self.data.qfrc_bias
+        if not self._feet_known or not self._loaded.any():
+            return bias
+        jacobian = self._sole_jacobians()
+        rows = np.repeat(self._loaded, 6)
+        carried = jacobian[rows]
+        wrenches = np.linalg.lstsq(carried[:, :6].T, bias[:6], rcond=None)[0]
+        standing: FloatArray = bias - carried.T @ wrenches
+        return standing
 
     def _after_physics_step(self) -> None:
         if not self._feet_known:
@@ -658,6 +695,7 @@ class FloatingTreePlant(MujocoPlant):
                     forces[hits[0]] += force
                     moments[hits[0]] += force[2] * contacts.pos[i][:2]
         loaded = forces[:, 2] > 0.0
+        self._loaded = loaded
         pressure = np.full((feet, 2), np.nan)
         pressure[loaded] = moments[loaded] / forces[loaded, 2:3]
         self._records.append(

@@ -467,14 +467,6 @@ LOADED_FRACTION = 0.01
 on it: a lifted or tipping foot's last grazing contacts carry less, a standing foot about
 half the weight."""
 
-SETTLING_TIME = 0.1
-"""The first part of a standing run [s] that the contacts and the margin are not judged in.
-
-The twin starts with the soles on the floor at zero load; the contacts take the weight up
-over the first steps, and the feet chatter at a tenth of a millimetre meanwhile (on Talos
-at half-sitting each foot's load jumps between 5 % and 90 % of the weight for 45 ms, then
-settles within 5 %)."""
-
 FALL_DROP = 0.1
 """A robot fell when its base dropped this far below its start [m]: a standing robot's
 base moves millimetres as its knees and the contacts give; a tumbling one's a decimetre
@@ -528,11 +520,10 @@ class StanceReport:
     """Whether a standing twin stood, judged at every physics step of a run.
 
     It **stood** when no foot lost contact (the floor's normal force on it fell below
-    :data:`LOADED_FRACTION` of the weight after :data:`SETTLING_TIME`) and the base never
-    dropped :data:`FALL_DROP` below its start: a robot that tips over first unloads a foot,
-    one that collapses drops. The CoM margin is reported, not judged: the CoM's ground
-    projection may leave the support polygon for a moment while the feet's torques still
-    hold the robot.
+    :data:`LOADED_FRACTION` of the weight at a physics step) and the base never dropped
+    :data:`FALL_DROP` below its start: a robot that tips over first unloads a foot, one that
+    collapses drops. The CoM margin is reported, not judged: the CoM's ground projection may
+    leave the support polygon for a moment while the feet's torques still hold the robot.
 
     Attributes:
         feet: The sole frames, the plant's feet in order.
@@ -590,8 +581,7 @@ class StanceReport:
         relative = np.einsum("sfji,sfjk->sfik", start_rotations, record.sole_rotations)
         cosine = np.clip((np.trace(relative, axis1=2, axis2=3) - 1.0) / 2.0, -1.0, 1.0)
         feet = tuple(foot.frame for foot in plant.feet)
-        settled = record.time >= SETTLING_TIME - 1e-9
-        unloaded = settled[:, None] & ~loaded
+        unloaded = ~loaded
         lost = {
             feet[f]: float(record.time[np.argmax(unloaded[:, f])])
             for f in range(len(feet))
@@ -599,7 +589,7 @@ class StanceReport:
         }
         drop = record.base_height[0] - record.base_height
         fell = np.flatnonzero(drop >= FALL_DROP)
-        outside = np.flatnonzero(settled & (margins < 0.0))
+        outside = np.flatnonzero(margins < 0.0)
         return cls(
             feet=feet,
             time=record.time,
@@ -626,9 +616,8 @@ class StanceReport:
 
     @property
     def smallest_margin(self) -> float:
-        """The CoM's smallest margin in its support polygon after :data:`SETTLING_TIME` [m]."""
-        settled = self.time >= SETTLING_TIME - 1e-9
-        return float(np.min(self.margin[settled], initial=math.inf))
+        """The CoM's smallest margin in its support polygon over the run [m]."""
+        return float(np.min(self.margin, initial=math.inf))
 
     def reasons(self) -> tuple[str, ...]:
         """One sentence per way the robot did not stand, with its time; none if it stood."""
