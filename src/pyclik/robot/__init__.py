@@ -5,5 +5,7 @@ axes and limits, built from DH tables), :mod:`~pyclik.robot.kinematics` its forw
 kinematics, geometric Jacobian and manipulability. :mod:`~pyclik.robot.tree` holds
 :class:`~pyclik.robot.tree.KinematicTree` (joints, frames and inertials of a tree-shaped
 robot, from a URDF or from chains on one base), :mod:`~pyclik.robot.tree_kernels` its
-compiled kinematics and :mod:`~pyclik.robot.tree_reference` their numpy reference.
+compiled kinematics and :mod:`~pyclik.robot.tree_reference` their numpy reference;
+:mod:`~pyclik.robot.stance` a standing start (an SRDF's reference configuration, placed on
+the ground).
 """

@@ -700,7 +700,7 @@ class MujocoPlant:
     def _bias_forces(self) -> FloatArray:
         """The bias forces the servos feed forward at this physics step [N·m], (nv,).
 
-        MuJoCo's ``qfrc_bias`` (``c(q, q̇) + g(q)``), as :func:`mj_step1` left it.
+        MuJoCo's ``qfrc_bias`` (``c(q, q̇) + g(q)``), as ``mj_step1`` left it.
         """
         bias: FloatArray = self.data.qfrc_bias
         return bias

@@ -1,12 +1,19 @@
-"""The physics twin of a kinematic tree: its MuJoCo model, and the plant of many arms.
+"""The physics twin of a kinematic tree: its MuJoCo model, the plant of many arms, a robot standing.
 
-:func:`tree_mjcf` writes a :class:`~pyclik.robot.tree.KinematicTree` on a fixed base as
-MJCF: one body per joint, nested as the joints are, at the joint's placement in its parent
-(so MuJoCo's body poses are the tree's forward kinematics to rounding), the joint's axis,
-kind and position limits (written, not enforced: the twin measures how far the servos
-pass them, as :mod:`pyclik.sim.mujoco_plant` does for a chain), and a site per frame of the
-tree, named after it. :class:`~pyclik.sim.mujoco_plant.MujocoPlant` drives its joints by
+:func:`tree_mjcf` writes a :class:`~pyclik.robot.tree.KinematicTree` as MJCF: one body per
+joint, nested as the joints are, at the joint's placement in its parent (so MuJoCo's body
+poses are the tree's forward kinematics to rounding), the joint's axis, kind and position
+limits (written, not enforced: the twin measures how far the servos pass them, as
+:mod:`pyclik.sim.mujoco_plant` does for a chain), and a site per frame of the tree, named
+after it. :class:`~pyclik.sim.mujoco_plant.MujocoPlant` drives its joints by
 name behind the same cascaded servos as a chain's.
+
+A tree on a floating base (a humanoid standing) gets a free root body, a floor and a box
+under each sole (:class:`FootContact`), the only geoms that collide;
+:class:`FloatingTreePlant` is its twin: the base free, servos on every joint, and at every
+physics step the floor's force on each foot, its centre of pressure and the centre of
+mass recorded (:class:`ContactRecord`), which :class:`pyclik.sim.twin.StanceReport`
+judges.
 
 The bodies' mass properties are the tree's own inertials (a URDF's ``<inertial>`` tags,
 merged over fixed joints as :meth:`KinematicTree.from_urdf` does); a tree without any (the
@@ -466,7 +473,7 @@ STANDING_VELOCITY_BANDWIDTH = 25.0
 """ω_v of a standing twin's velocity loops by default [rad/s].
 
 Measured on Talos at half-sitting, references held, 2 s at 1 kHz with the standing
-feed-forward (:meth:`FloatingTreePlant._bias_forces`): at 25 rad/s the joints stay within
+feed-forward (:class:`FloatingTreePlant`): at 25 rad/s the joints stay within
 0.7 mrad of their references, the soles within 0.2 mm of their start, each foot carries
 over 30 % of the weight from the first step; at 50 rad/s the feet chatter for the first
 0.13 s (a foot unloads), at 100 rad/s and the arm's 200 rad/s the loops of both legs,
@@ -490,10 +497,19 @@ class FloatingTreePlant(MujocoPlant):
     The model is :func:`tree_mjcf`'s with ``contacts=feet``. Every joint is behind the same
     :class:`~pyclik.sim.mujoco_plant.CascadedServo` as on a fixed base; the base has none:
     it moves only as the feet's contacts and gravity move it. Two things differ, because the
-    robot stands: the velocity loops are tuned to the joints' inertia with the feet held
-    (:meth:`_servo_inertia`), and the bias forces fed forward are those of the robot
-    standing on its loaded feet (:meth:`_bias_forces`); the default servo is
-    :data:`STANDING_SERVO`.
+    robot stands on its feet rather than hangs from its base:
+
+    * ``K_v = ω_v / A_jj`` is tuned to the joint's inertia with the feet held, where ``A =
+      M⁻¹ − M⁻¹ Jᵀ (J M⁻¹ Jᵀ)⁺ J M⁻¹`` (``J`` the soles' Jacobians at the reset state) is
+      the inverse inertia of the robot on its feet: a standing leg's joint moves the body
+      above it, not the leg below (Talos' ankle pitch: 13 kg·m² standing, 0.11 kg·m² with
+      the base held; loops tuned to the latter are a hundred times too soft).
+    * The bias forces fed forward are those of the robot standing on the feet the floor
+      carried in the last physics step: the least-norm wrenches ``w`` on them that balance
+      the base's rows, ``J_bᵀ w = (c + g)_b``, and ``c + g − Jᵀ w`` for the joints (in the
+      air, ``c + g`` would have each knee hold up the shank below it, not the body above).
+
+    The default servo is :data:`STANDING_SERVO`.
 
     As a :class:`~pyclik.sim.plants.Plant` it takes and returns the whole configuration
     (:attr:`measures_base`): :meth:`reset` places the base and the joints; :meth:`step`
