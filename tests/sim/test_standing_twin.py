@@ -20,6 +20,7 @@ from pyclik.sim.mujoco_tree import (
     urdf_effort_limits,
 )
 from pyclik.sim.twin import StanceReport, simulate_stack_physics, support_margin
+from pyclik.sim.verdict import Verdict
 from pyclik.stack.stack import Stack
 from pyclik.tasks.posture import PostureTask
 from pyclik.typing import FloatArray
@@ -129,12 +130,42 @@ def test_leaning_far_falls_and_the_report_says_when(
     assert report.fell_at is not None
     assert report.left_polygon_at < report.fell_at < 1.0
     reasons = " ".join(report.reasons())
+    assert report.record()["reasons"] == list(report.reasons())
     assert (
         f"foot 'left_sole_link' lost contact at t = {report.contact_lost[SOLES[0]]:.3f} s"
         in reasons
     )
     assert "left the support polygon" in reasons
     assert "the robot fell" in reasons
+
+
+def test_a_fall_under_a_stack_degrades_its_verdict(
+    talos: KinematicTree, plant: FloatingTreePlant, standing: FloatArray
+) -> None:
+    bowed = standing[7:].copy()
+    for side in ("left", "right"):
+        bowed[talos.joint_index(f"leg_{side}_3_joint")] -= 1.0
+    stack = Stack(talos, [[PostureTask(talos, bowed, gain=10.0)]])
+    run = simulate_stack_physics(stack, plant, standing, solver="dls", duration=1.0)
+    assert run.stance is not None
+    assert not run.stance.stood
+    assert run.verdict.verdict is Verdict.DEGRADED
+    assert set(run.stance.reasons()) <= set(run.verdict.reasons)
+
+
+def test_a_report_before_any_physics_step_is_a_one_line_error(
+    plant: FloatingTreePlant, standing: FloatArray
+) -> None:
+    plant.reset(standing)
+    with pytest.raises(InvalidInputError, match="ran no physics step"):
+        StanceReport.of(plant)
+
+
+def test_effort_limits_are_the_urdf_s(talos: KinematicTree, plant: FloatingTreePlant) -> None:
+    efforts = urdf_effort_limits(talos, TALOS_URDF)
+    assert efforts[talos.joint_index("leg_left_4_joint")] == 300.0
+    assert efforts[talos.joint_index("arm_right_5_joint")] == 3.0
+    assert np.array_equal(plant.torque_limits, efforts)
 
 
 def test_a_stack_on_the_standing_twin_measures_the_base_and_reports_the_stance(

@@ -26,6 +26,7 @@ import numpy as np
 from pyclik.control.compiled import DIAGNOSTICS_SIZE, CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.control.solvers import SolverKind
+from pyclik.errors import InvalidInputError
 from pyclik.robot.tree import KinematicTree
 from pyclik.sim.batch import recorded_result
 from pyclik.sim.checks import check_run
@@ -247,6 +248,18 @@ def simulate_physics(
     )
 
 
+def degraded_by(verdict: RunVerdict, reasons: tuple[str, ...]) -> RunVerdict:
+    """``verdict`` with what only the physics saw: a passing run is degraded by any reason.
+
+    The reasons are added to any verdict's; without reasons, ``verdict`` itself.
+    """
+    if not reasons:
+        return verdict
+    judged = Verdict.DEGRADED if verdict.verdict in PASSING else verdict.verdict
+    gave_way = {} if judged is Verdict.DEGRADED else dict(verdict.gave_way)
+    return RunVerdict(judged, (*verdict.reasons, *reasons), gave_way)
+
+
 @dataclass(frozen=True, eq=False)
 class TreePhysics:
     """What a tree's physics twin measured over every physics step of a run.
@@ -335,12 +348,7 @@ class TreePhysics:
         A passing run whose joints went past a limit between samples is degraded; the
         reasons are added to any verdict's.
         """
-        reasons = self.past_limits()
-        if not reasons:
-            return verdict
-        judged = Verdict.DEGRADED if verdict.verdict in PASSING else verdict.verdict
-        gave_way = {} if judged is Verdict.DEGRADED else dict(verdict.gave_way)
-        return RunVerdict(judged, (*verdict.reasons, *reasons), gave_way)
+        return degraded_by(verdict, self.past_limits())
 
     def record(self) -> dict[str, Any]:
         """The records for metrics.json, each joint's in the tree's order."""
@@ -377,8 +385,13 @@ class StackPhysicsRun:
 
     @property
     def verdict(self) -> RunVerdict:
-        """The run's verdict, the joints also judged at every physics step."""
-        return self.physics.judge(self.run.verdict)
+        """The run's verdict, the joints and a standing robot's stance judged at every step.
+
+        A joint past a limit between samples, or a robot that did not stand
+        (:attr:`StanceReport.stood`), degrades a passing run.
+        """
+        verdict = self.physics.judge(self.run.verdict)
+        return verdict if self.stance is None else degraded_by(verdict, self.stance.reasons())
 
 
 class _RecordedPlant:
@@ -562,6 +575,10 @@ class StanceReport:
     def of(cls, plant: FloatingTreePlant) -> StanceReport:
         """The report of every physics step ``plant`` ran since its reset."""
         record: ContactRecord = plant.contact_record()
+        if not record.time.size:
+            raise InvalidInputError(
+                f"StanceReport: the twin of {plant.tree.name} ran no physics step since its reset"
+            )
         tree = plant.tree
         gravity = float(np.linalg.norm(plant.model.opt.gravity))
         weight = tree.total_mass * gravity
