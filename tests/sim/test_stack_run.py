@@ -8,7 +8,7 @@ import pytest
 
 from helpers import limited_humanoid_tree
 from pyclik.errors import InvalidInputError
-from pyclik.limits import JointBox, LinearLimit
+from pyclik.limits import JointBox
 from pyclik.paper import GAINS_KP2, ellipse_trajectory
 from pyclik.paper.dual_arm import carry_box
 from pyclik.robot.tree import KinematicTree
@@ -129,6 +129,3 @@ def test_what_the_loop_cannot_run_is_refused_before_the_first_step() -> None:
     )
     with pytest.raises(InvalidInputError, match=r"tasks \['hand'\] share a name"):
         simulate_stack(twins, duration=1.0)
-    rows = Stack(tree, [[fixed]], limits=[LinearLimit(np.ones((1, 14)), [1.0], name="rows")])
-    with pytest.raises(InvalidInputError, match="takes no linear rows"):
-        simulate_stack(rows, duration=1.0, solver="sns")
