@@ -46,7 +46,13 @@ from pyclik.ros.loop import (
     loop_timing,
 )
 from pyclik.ros.stack_file import StackFile, joint_set
-from pyclik.sim.stack_run import StackLayout, StackRun, StackSeries, StackSummary
+from pyclik.sim.stack_run import (
+    COM_COLUMNS,
+    StackLayout,
+    StackRun,
+    StackSeries,
+    StackSummary,
+)
 from pyclik.sim.verdict import RunVerdict, Verdict
 from pyclik.stack.compiled import CompiledStack, CompiledStepDiagnostics
 from pyclik.tasks.base import Task
@@ -118,15 +124,16 @@ class _Recording:
         self.count += 1
 
     def series(self) -> StackSeries:
-        """The recorded samples, copied, with the frame tasks' poses.
+        """The recorded samples, copied, with the frame tasks' poses and the centre of mass.
 
-        The actual poses are forward kinematics per sample, computed here, at the report,
-        not in the control cycle.
+        The actual poses and the centre of mass are forward kinematics per sample, computed
+        here, at the report, not in the control cycle.
         """
         recorded = {name: a[: self.count].copy() for name, a in self._arrays.items()}
         desired = recorded.pop("desired")
         poses = self.layout.poses(recorded["time"], recorded["positions"], desired)
-        return StackSeries(**recorded, poses=poses)
+        com = self.layout.centres_of_mass(recorded["positions"])
+        return StackSeries(**recorded, poses=poses, com=com)
 
     @staticmethod
     def row_bytes(layout: StackLayout) -> int:
@@ -135,7 +142,8 @@ class _Recording:
         levels = layout.levels * (2 if layout.has_scales else 1)
         # Each pose task: its target as recorded (16) and its two poses' columns (12).
         poses = 28 * len(layout.pose_tasks)
-        return 8 * (1 + 2 * tree.n_q + tree.n_v + len(layout.channels) + levels + poses)
+        com = len(COM_COLUMNS) if layout.has_com else 0
+        return 8 * (1 + 2 * tree.n_q + tree.n_v + len(layout.channels) + levels + poses + com)
 
 
 @dataclass(eq=False, kw_only=True)

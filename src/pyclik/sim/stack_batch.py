@@ -527,8 +527,9 @@ class StackRunState:
         """Run the next ``count`` samples (fewer at the end); what they were if ``record``.
 
         Nothing runs after a failed step: the samples then end at the one before it.
-        ``poses``: with ``record``, the frame tasks' poses too (forward kinematics per
-        sample, in Python, after the loop); without, the series' poses are (K, 0).
+        ``poses``: with ``record``, the frame tasks' poses and the centre of mass too
+        (forward kinematics per sample, in Python, after the loop); without, the series'
+        poses and centre of mass are (K, 0).
         """
         first = self.done
         count = max(0, min(count, self.steps - first)) if not self.failed else 0
@@ -591,6 +592,7 @@ class StackRunState:
             scales=outputs[:ran, :levels],
             residuals=outputs[:ran, layout.residuals],
             poses=self.layout.poses(time[:ran], positions[:ran]) if poses else np.zeros((ran, 0)),
+            com=self.layout.centres_of_mass(positions[:ran]) if poses else np.zeros((ran, 0)),
         )
         return RecordedSteps(series, outputs[:ran])
 
@@ -760,8 +762,9 @@ def simulate_stack_batch(
         duration: Simulated time [s], one for all runs or one per run; default each
             stack's longest trajectory.
         record: Keep every run's samples, for :meth:`StackBatchResult.run`.
-        record_poses: With ``record``, keep the frame tasks' poses too (forward kinematics
-            of every sample, in Python); False leaves them out, (K, 0).
+        record_poses: With ``record``, keep the frame tasks' poses and the centre of mass
+            too (forward kinematics of every sample, in Python); False leaves them out,
+            (K, 0).
         labels: Each run's name, default ``run0, run1, …``.
 
     Raises:

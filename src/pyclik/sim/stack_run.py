@@ -11,9 +11,10 @@ plant's lag. A plant (:mod:`pyclik.sim.plants`) moves the tree's joints; a float
 has no servo and follows its reference.
 
 The run is kept as each task's error norms (:class:`ErrorChannel`: a frame task's position
-[m] and angle [rad] apart), each level's scale (SNS) and residual, the joints, and each frame
-task's desired and actual pose (a relative task's: frame B's pose in frame A), which the
-3-D view and the animations draw (:mod:`pyclik.view`).
+[m] and angle [rad] apart), each level's scale (SNS) and residual, the joints, each frame
+task's desired and actual pose (a relative task's: frame B's pose in frame A) and, for a
+tree with mass, its centre of mass (:data:`COM_COLUMNS`), which the 3-D view and the
+animations draw (:mod:`pyclik.view`).
 :func:`simulate_stack_to_csv` runs the same loop in chunks and writes the CSV as it goes,
 so that memory is bounded by the chunk, whatever the run's length; each chunk goes whole
 through the compiled loop of :mod:`pyclik.sim.stack_batch` where that runs the stack.
@@ -95,6 +96,10 @@ POSE_COLUMNS = tuple(
 """A frame task's pose columns, after its name: its desired then its actual position [m]
 and rotation vector [rad] (a relative task's: frame B's in frame A), as a single arm's run
 names its tool's (``desired_x_m`` ... ``actual_rotvec_z_rad``)."""
+
+COM_COLUMNS = ("com_x_m", "com_y_m", "com_z_m")
+"""The centre of mass of the measured q [m], the last columns of a run of a tree with mass
+(:attr:`KinematicTree.total_mass` > 0); a tree without has none."""
 
 
 @dataclass(frozen=True)
@@ -263,15 +268,21 @@ class StackLayout:
         """Names of the CSV's pose columns: per :attr:`pose_tasks`, :data:`POSE_COLUMNS`."""
         return [f"{task.name} {column}" for task in self.pose_tasks for column in POSE_COLUMNS]
 
+    @property
+    def has_com(self) -> bool:
+        """Whether the run records the centre of mass (the tree has moving mass)."""
+        return self.stack.tree.total_mass > 0.0
+
     def csv_header(self) -> list[str]:
-        """Column names of a run's CSV: time, error norms, levels, every joint, the poses."""
+        """Column names of a run's CSV: time, error norms, levels, joints, poses, the CoM."""
         header = ["time_s"]
         header += [f"{c.name}_{c.unit}" if c.unit else c.name for c in self.channels]
         if self.has_scales:
             header += [f"level{k}_scale" for k in range(self.levels)]
         header += [f"level{k}_residual" for k in range(self.levels)]
         positions, references, velocities = self.joint_columns()
-        return header + positions + references + velocities + self.pose_columns()
+        com = list(COM_COLUMNS) if self.has_com else []
+        return header + positions + references + velocities + self.pose_columns() + com
 
     def poses(
         self, time: FloatArray, positions: FloatArray, desired: FloatArray | None = None
@@ -327,6 +338,24 @@ class StackLayout:
             )
         return columns.reshape(count, 12 * len(tasks))
 
+    def centres_of_mass(self, positions: FloatArray) -> FloatArray:
+        """The centre of mass at each measured q of ``positions``, (K, n_q) [m].
+
+        Returns:
+            (K, 3); (K, 0) if the tree has no mass (:attr:`has_com`).
+        """
+        count = positions.shape[0]
+        if not self.has_com:
+            return np.zeros((count, 0))
+        tree = self.stack.tree
+        com = np.empty((count, 3))
+        for k in range(count):
+            joint_poses = tree.forward_kinematics(positions[k])[0]
+            tree_kernels.center_of_mass(
+                tree.floating_base, tree.body_masses, tree.body_coms, joint_poses, com[k]
+            )
+        return com
+
 
 @dataclass(frozen=True, eq=False)
 class StackSeries:
@@ -342,6 +371,9 @@ class StackSeries:
         residuals: Each level's residual ``‖diag(sqrt(w)) (J_k v − v_k)‖``, (K, L).
         poses: Each frame task's desired and actual pose, (K, 12 × tasks)
             (:meth:`StackLayout.poses`).
+        com: The centre of mass at each measured q [m], (K, 3); (K, 0) for a tree
+            without mass, or a run that keeps no kinematics
+            (:meth:`StackLayout.centres_of_mass`).
     """
 
     time: FloatArray
@@ -352,6 +384,7 @@ class StackSeries:
     scales: FloatArray
     residuals: FloatArray
     poses: FloatArray
+    com: FloatArray
 
     def rows(self, index: slice) -> StackSeries:
         """The samples ``index`` picks, copied."""
@@ -379,6 +412,7 @@ class StackSeries:
                 self.references,
                 self.velocities,
                 self.poses,
+                self.com,
             ]
         )
 
@@ -392,6 +426,7 @@ _SERIES_FIELDS = (
     "scales",
     "residuals",
     "poses",
+    "com",
 )
 
 
@@ -865,6 +900,7 @@ class _Run:
                 scales=np.empty((count, levels if self.layout.has_scales else 0)),
                 residuals=np.empty((count, levels)),
                 poses=np.empty((count, 12 * len(self.layout.pose_tasks))),
+                com=np.empty((count, len(COM_COLUMNS) if self.layout.has_com else 0)),
             )
             for k, t in enumerate(times):
                 velocity = self._step(q, reference, velocity, dt, float(t), series, k)
@@ -875,6 +911,7 @@ class _Run:
                 q = reference.copy()
                 q[q_offset:] = self.plant.step(reference[q_offset:], dt)
             series.poses[:] = self.layout.poses(series.time, series.positions)
+            series.com[:] = self.layout.centres_of_mass(series.positions)
             yield series, StackSummary.of(self.layout, series, first, self.steps)
 
     def compiled_chunks(self) -> Iterator[tuple[StackSeries, StackSummary]]:
