@@ -8,7 +8,11 @@ path so far and the desired and actual frames. One panel per group of runs, side
 read from a URDF with visual meshes is drawn with them, as in the view: each mesh
 simplified once to :data:`MESH_FACES` triangles (:func:`simplify_mesh`), all of a model's
 in one polygon collection, posed each frame by pyclik's forward kinematics and shaded
-flat from one light; its joints then show only near or at a limit.
+flat from one light; its joints then show only near or at a limit. A standing tree
+(:class:`~pyclik.view.scene.Ground`) also has its floor's grid, its support polygon and the
+polygon shrunk by the margin, its centre of mass with a line down to its ground projection
+(coloured by :func:`~pyclik.view.scene.balance_states`), and its contact frames as small
+axes.
 
 Fast because nothing is redrawn that does not move: the axes, panes and the desired path
 are drawn once and kept as a bitmap; each frame restores it and draws only the moving
@@ -36,15 +40,22 @@ from pyclik.errors import PyclikError
 from pyclik.typing import FloatArray
 from pyclik.view.scene import (
     ACTUAL_PATH_COLOUR,
+    BALANCE_COLOURS,
+    CONTACT_FRAME_FRACTION,
     DESIRED_PATH_COLOUR,
     LIMIT_COLOURS,
     LIMIT_SIZES,
     LINK_COLOUR,
     MESH_JOINT_SIZES,
+    SHRUNK_COLOUR,
+    SUPPORT_COLOUR,
     Drawing,
+    Ground,
     Track,
+    TreeTrack,
     bounds,
     frame_rate_stride,
+    ground_points,
     load_meshes,
 )
 
@@ -74,6 +85,12 @@ marks a pixel left as the frame before drew it."""
 
 AMBIENT = 0.35
 """Brightness of a face turned away from the light; one facing it has 1."""
+
+FLOOR_COLOUR = (0.75, 0.75, 0.75)
+"""The floor's grid lines (light grey)."""
+
+FLOOR_CELLS = 10
+"""Cells of the floor's grid along each side of the panel's box."""
 
 
 def _rgb(colour: Sequence[int] | np.ndarray) -> tuple[float, ...]:
@@ -272,27 +289,35 @@ class _Panel:
         axes.tick_params(labelsize=6)
         axes.view_init(elev=20.0, azim=-60.0)
         self.length = 0.15 * half
-        self.artists: list[tuple[Any, Any, list[tuple[Any, list[Any]]]]] = []
-        """Per run: its links, its joints, and per target frame its path and frame lines."""
+        self.artists: list[tuple[Any, Any, list[tuple[Any | None, list[Any]]]]] = []
+        """Per run: its links, its joints, and per target frame its path (None for a
+        contact's) and frame lines."""
         self.meshes: list[_MeshArm | None] = []
+        self.balance: list[list[Any]] = []
+        """Per run: its ground's moving artists (:func:`_draw_ground`), none without one."""
         for track in tracks:
+            ground = track.model.ground if isinstance(track, TreeTrack) else None
+            self.balance.append([] if ground is None else _draw_ground(axes, ground, centre, half))
             loaded = meshes[id(track.model)]
             drawing = track.drawing
             self.meshes.append(None if loaded is None else _MeshArm(axes, drawing, loaded))
             links = axes.plot([], [], [], color=_rgb(LINK_COLOUR), lw=3.0, animated=True)[0]
             joints = axes.scatter([], [], [], s=_JOINT_SIZE, depthshade=False, animated=True)
             targets = []
-            for path in track.paths:
-                d = path.desired_positions
-                axes.plot(
-                    d[:, 0], d[:, 1], d[:, 2], color=_rgb(DESIRED_PATH_COLOUR), lw=0.8, ls="--"
-                )
-                actual = axes.plot(
-                    [], [], [], color=_rgb(ACTUAL_PATH_COLOUR), lw=1.2, animated=True
-                )[0]
+            for path, contact in zip(track.paths, drawing.goal_contacts, strict=True):
+                # A contact: only its frame where it is, small; it has no path to follow.
+                actual = None
+                if not contact:
+                    d = path.desired_positions
+                    axes.plot(
+                        d[:, 0], d[:, 1], d[:, 2], color=_rgb(DESIRED_PATH_COLOUR), lw=0.8, ls="--"
+                    )
+                    actual = axes.plot(
+                        [], [], [], color=_rgb(ACTUAL_PATH_COLOUR), lw=1.2, animated=True
+                    )[0]
                 frames = [
                     axes.plot([], [], [], color=colour, lw=lw, animated=True)[0]
-                    for lw in (1.0, 2.0)
+                    for lw in ((2.0,) if contact else (1.0, 2.0))
                     for colour in _AXES
                 ]
                 targets.append((actual, frames))
@@ -301,8 +326,8 @@ class _Panel:
     def update(self, t: float) -> list[Any]:
         """Move every artist to time ``t`` [s]; return them, to be drawn."""
         moved = []
-        for track, mesh, (links, joints, targets) in zip(
-            self.tracks, self.meshes, self.artists, strict=True
+        for track, mesh, balance, (links, joints, targets) in zip(
+            self.tracks, self.meshes, self.balance, self.artists, strict=True
         ):
             k = track.index(t)
             drawing = track.drawing
@@ -324,18 +349,81 @@ class _Panel:
             joints.set_sizes(_JOINT_SIZE * sizes[track.states[k]] ** 2)
             moved.append(joints)
             for path, (actual, frames) in zip(track.paths, targets, strict=True):
-                so_far = path.actual_positions[: k + 1]
-                actual.set_data_3d(so_far[:, 0], so_far[:, 1], so_far[:, 2])
-                poses = (
-                    (path.desired_positions[k], path.desired_rotations[k]),
-                    (path.actual_positions[k], path.actual_rotations[k]),
-                )
+                here = (path.actual_positions[k], path.actual_rotations[k])
+                length = self.length
+                if actual is None:
+                    poses: tuple[tuple[FloatArray, FloatArray], ...] = (here,)
+                    length *= CONTACT_FRAME_FRACTION
+                else:
+                    so_far = path.actual_positions[: k + 1]
+                    actual.set_data_3d(so_far[:, 0], so_far[:, 1], so_far[:, 2])
+                    poses = ((path.desired_positions[k], path.desired_rotations[k]), here)
+                    moved.append(actual)
                 for index, line in enumerate(frames):
                     origin, rotation = poses[index // 3]
-                    tip = origin + self.length * rotation[:, index % 3]
-                    line.set_data_3d([origin[0], tip[0]], [origin[1], tip[1]], [origin[2], tip[2]])
-                moved += [actual, *frames]
+                    tip = origin + length * rotation[:, index % 3]
+                    # Arrays, not lists: mplot3d masks a frame with NaN (no desired pose) as arrays.
+                    line.set_data_3d(*np.column_stack([origin, tip]))
+                moved += frames
+            if balance:
+                moved += _move_balance(balance, cast(TreeTrack, track), k)
         return moved
+
+
+def _draw_ground(axes: Any, ground: Ground, centre: FloatArray, half: float) -> list[Any]:
+    """Draw the floor once; return the polygons' and the centre of mass's artists.
+
+    The floor is a grid over the panel's box at the ground's height, drawn into the kept
+    background. The support polygon (solid) and the shrunk one (dashed) are drawn each
+    frame after the robot: under the soles they bound, they would be hidden by them.
+    """
+    height = ground.height
+    for offset in np.linspace(-half, half, FLOOR_CELLS + 1):
+        for xs, ys in (
+            ([centre[0] + offset] * 2, [centre[1] - half, centre[1] + half]),
+            ([centre[0] - half, centre[0] + half], [centre[1] + offset] * 2),
+        ):
+            axes.plot(xs, ys, [height, height], color=FLOOR_COLOUR, lw=0.5)
+    artists = []
+    for corners, colour, style in (
+        (ground.polygon, SUPPORT_COLOUR, "-"),
+        (ground.shrunk, SHRUNK_COLOUR, "--"),
+    ):
+        if len(corners):
+            ring = ground_points(np.vstack([corners, corners[:1]]), height)
+            artists.append(
+                axes.plot(
+                    ring[:, 0],
+                    ring[:, 1],
+                    ring[:, 2],
+                    color=_rgb(colour),
+                    lw=1.5,
+                    ls=style,
+                    animated=True,
+                )[0]
+            )
+    if len(ground.polygon):
+        artists.append(
+            axes.plot([], [], [], color=(0.3, 0.3, 0.3), lw=0.8, ls=":", animated=True)[0]
+        )
+        artists.append(axes.scatter([], [], [], s=_JOINT_SIZE, depthshade=False, animated=True))
+    return artists
+
+
+def _move_balance(artists: list[Any], track: TreeTrack, k: int) -> list[Any]:
+    """Put the centre of mass and its ground projection at sample ``k``; return the artists.
+
+    The last two of ``artists`` (:func:`_draw_ground`'s, if the tree has a polygon) are the
+    line from the centre of mass down to the floor and the markers at both its ends.
+    """
+    if track.drawing.has_com:
+        drop, marker = artists[-2:]
+        com = track.com[k]
+        ends = np.array([com, [com[0], com[1], cast(Ground, track.model.ground).height]])
+        drop.set_data_3d(ends[:, 0], ends[:, 1], ends[:, 2])
+        marker._offsets3d = (ends[:, 0], ends[:, 1], ends[:, 2])
+        marker.set_color(BALANCE_COLOURS[track.com_states[k]] / 255.0)
+    return artists
 
 
 class Frames(Sequence[np.ndarray]):

@@ -43,19 +43,25 @@ from pyclik.view import DEFAULT_PORT
 from pyclik.view.address import check_address
 from pyclik.view.scene import (
     ACTUAL_PATH_COLOUR,
+    BALANCE_COLOURS,
+    CONTACT_FRAME_FRACTION,
     DESIRED_PATH_COLOUR,
     LIMIT_COLOURS,
     LIMIT_SIZES,
     LINK_COLOUR,
     MESH_JOINT_SIZES,
+    SHRUNK_COLOUR,
+    SUPPORT_COLOUR,
     ArmTrack,
     Drawing,
     FramePath,
+    Ground,
     Track,
     TreeModel,
     TreeTrack,
     bounds,
     desired_from_columns,
+    ground_points,
     load_meshes,
 )
 
@@ -247,8 +253,11 @@ class _Recording:
         self.count = 0
         goals = len(self.drawing.goal_names)
         size = 1024
-        q = model.dof if isinstance(model, SerialChain) else model.tree.n_q
-        points = self.drawing.points(np.zeros(q)).shape[0]
+        # Counted at the neutral configuration: all zeros is none for a floating base (its
+        # quaternion would have no norm).
+        start = np.zeros(model.dof) if isinstance(model, SerialChain) else model.tree.neutral()
+        q = start.shape[0]
+        points = self.drawing.points(start).shape[0]
         self._arrays: dict[str, np.ndarray] = {
             "time": np.empty(size),
             "joint_positions": np.empty((size, q)),
@@ -256,6 +265,7 @@ class _Recording:
             "states": np.empty((size, len(self.drawing.joint_points)), dtype=np.int8),
             "desired": np.empty((size, goals, 4, 4)),
             "actual": np.empty((size, goals, 4, 4)),
+            "com": np.empty((size, 3)),
         }
 
     def append(self, t: float, sample: Sample | TreeSample) -> None:
@@ -266,13 +276,14 @@ class _Recording:
                 for key, array in self._arrays.items()
             }
         k, a = self.count, self._arrays
-        points, states, world, actual = self.drawing.sample(q, desired)
+        drawn = self.drawing.sample(q, desired)
         a["time"][k] = t
         a["joint_positions"][k] = q
-        a["points"][k] = points
-        a["states"][k] = states
-        a["desired"][k] = world
-        a["actual"][k] = actual
+        a["points"][k] = drawn.points
+        a["states"][k] = drawn.states
+        a["desired"][k] = drawn.desired
+        a["actual"][k] = drawn.actual
+        a["com"][k] = drawn.com
         self.count += 1
 
     def track(self) -> Track:
@@ -303,7 +314,14 @@ class _Recording:
             for g, name in enumerate(self.drawing.goal_names)
         )
         return TreeTrack(
-            self.name, self.model, a["time"], a["joint_positions"], a["points"], a["states"], paths
+            self.name,
+            self.model,
+            a["time"],
+            a["joint_positions"],
+            a["points"],
+            a["states"],
+            paths,
+            a["com"],
         )
 
 
@@ -402,12 +420,26 @@ class _ModelNodes:
         )
         length = 4.0 * radius
         self.desired: list[Any] = []
-        """Per target frame, its desired frame's node."""
+        """Per target frame, its desired frame's node; None for a contact's."""
         self.actual: list[Any] = []
         """Per target frame, its actual frame's node."""
-        self.paths: list[tuple[_Path, _Path]] = []
-        """Per target frame, its desired and actual paths."""
-        for goal in drawing.goal_names:
+        self.paths: list[tuple[_Path, _Path] | None] = []
+        """Per target frame, its desired and actual paths; None for a contact's."""
+        for goal, contact in zip(drawing.goal_names, drawing.goal_contacts, strict=True):
+            if contact:
+                # Small axes where it is: a contact has no path and does not leave its target.
+                self.actual.append(
+                    server.scene.add_frame(
+                        f"{prefix}/{goal}/actual",
+                        axes_length=CONTACT_FRAME_FRACTION * length,
+                        axes_radius=0.12 * CONTACT_FRAME_FRACTION * length,
+                        origin_color=ACTUAL_PATH_COLOUR,
+                        visible=False,
+                    )
+                )
+                self.desired.append(None)
+                self.paths.append(None)
+                continue
             self.desired.append(
                 server.scene.add_frame(
                     f"{prefix}/{goal}/desired",
@@ -434,6 +466,8 @@ class _ModelNodes:
                     _Path(server, f"{prefix}/{goal}/actual_path", ACTUAL_PATH_COLOUR, 0.4 * radius),
                 )
             )
+        ground = model.ground if isinstance(model, TreeModel) else None
+        self.ground = None if ground is None else _GroundNodes(server, prefix, ground, radius)
         self._states = b""
         self._drawn = -1
 
@@ -472,6 +506,8 @@ class _ModelNodes:
                 actual.visible = True
             actual.position = path.actual_positions[k]
             actual.wxyz = _wxyz(path.actual_rotations[k])
+            if desired is None or lines is None:
+                continue
             position = path.desired_positions[k]
             visible = bool(np.all(np.isfinite(position)))
             if desired.visible != visible:
@@ -481,7 +517,72 @@ class _ModelNodes:
                 desired.wxyz = _wxyz(path.desired_rotations[k])
             lines[0].draw(path.desired_positions, k)
             lines[1].draw(path.actual_positions, k)
+        if self.ground is not None:
+            self.ground.draw(cast(TreeTrack, track), k)
         return True
+
+
+class _GroundNodes:
+    """A standing tree's support polygons, and its centre of mass over its projection.
+
+    The polygons are fixed in the world (sent once); the centre of mass and the marker
+    of its ground projection are one batch of two spheres, coloured by where it projects
+    (:func:`~pyclik.view.scene.balance_states`), with a line between them.
+    """
+
+    def __init__(self, server: Any, prefix: str, ground: Ground, radius: float) -> None:
+        import trimesh
+
+        self.height = ground.height
+        self.polygons: list[Any] = []
+        """The support polygon's edges, then the shrunk polygon's (if any is left)."""
+        for name, corners, colour in (
+            ("polygon", ground.polygon, SUPPORT_COLOUR),
+            ("shrunk", ground.shrunk, SHRUNK_COLOUR),
+        ):
+            if len(corners):
+                ring = ground_points(corners, ground.height)
+                handle = server.scene.add_line_segments(
+                    f"{prefix}/ground/{name}",
+                    np.stack([ring, np.roll(ring, -1, axis=0)], axis=1),
+                    colour,
+                    thickness=0.4 * radius,
+                )
+                self.polygons.append(handle)
+        self.com: Any = None
+        """The centre of mass and its ground projection, two spheres; None without a polygon."""
+        self.drop: Any = None
+        """The line between them."""
+        self._state = -1
+        if not len(ground.polygon):
+            return
+        sphere = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
+        self.com = server.scene.add_batched_meshes_simple(
+            f"{prefix}/ground/com",
+            sphere.vertices,
+            sphere.faces,
+            batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)),
+            batched_positions=np.zeros((2, 3)),
+            batched_scales=np.full(2, 1.2 * radius),
+            batched_colors=np.repeat(BALANCE_COLOURS[:1], 2, axis=0),
+            lod="off",
+        )
+        self.drop = server.scene.add_line_segments(
+            f"{prefix}/ground/com_drop", np.zeros((1, 2, 3)), (90, 90, 90), thickness=0.15 * radius
+        )
+
+    def draw(self, track: TreeTrack, k: int) -> None:
+        """Put the centre of mass and its projection at sample ``k``."""
+        if self.com is None:
+            return
+        com = track.com[k]
+        ends = np.array([com, [com[0], com[1], self.height]])
+        self.com.batched_positions = ends
+        self.drop.points = ends[None].astype(np.float32)
+        state = int(track.com_states[k])
+        if state != self._state:
+            self._state = state
+            self.com.batched_colors = np.repeat(BALANCE_COLOURS[state : state + 1], 2, axis=0)
 
 
 class BrowserView:
@@ -542,6 +643,8 @@ class BrowserView:
         self._nodes = {name: _ModelNodes(self.server, name, m) for name, m in models.items()}
         self._recordings = {name: _Recording(name, m) for name, m in models.items()}
         self._tracks: dict[str, Track] = {}
+        self.floor: Any = None
+        """The floor's grid, once runs are shown: under them, or at a standing tree's ground."""
         self._latest: tuple[float, Mapping[str, Sample | TreeSample]] | None = None
         self._taken: tuple[float, Mapping[str, Sample | TreeSample]] | None = None
         self._taking = threading.Lock()
@@ -647,10 +750,16 @@ class BrowserView:
     def _look_at(self, tracks: Sequence[Track]) -> None:
         centre, half = bounds(tracks)
         # The floor's grid is shaded per pixel each frame: in software WebGL one as wide as
-        # the page's view costs a quarter of the frame, so it spans the arms' reach only.
+        # the page's view costs a quarter of the frame, so it spans the arms' reach only. A
+        # standing tree's floor is its ground's; the others' is below everything drawn.
         size = 2.4 * half
-        floor = (centre[0], centre[1], centre[2] - half)
-        self.server.scene.add_grid(
+        heights = [
+            track.model.ground.height
+            for track in tracks
+            if isinstance(track, TreeTrack) and track.model.ground is not None
+        ]
+        floor = (centre[0], centre[1], min(heights, default=centre[2] - half))
+        self.floor = self.server.scene.add_grid(
             "/grid", width=size, height=size, cell_size=size / 12, position=floor
         )
         camera = self.server.initial_camera

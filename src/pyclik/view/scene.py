@@ -9,6 +9,10 @@ frame that follows a target (:class:`FramePath`: an arm's tool, a tree's frame t
 desired and actual frames and paths. A chain or tree read from a URDF also carries its
 links' meshes (:attr:`SerialChain.visuals`, :attr:`TreeModel.visuals`), loaded by
 :func:`load_meshes` and posed by :meth:`Drawing.visual_poses` from pyclik's own kinematics.
+A tree that stands (:class:`Ground`: its stack holds contacts or a support polygon) also
+has its floor, its support polygon and the polygon shrunk by the limit's margin, and its
+centre of mass with its ground projection, coloured by where it projects
+(:func:`balance_states`); its contact frames (:attr:`FrameGoal.contact`) are small axes.
 """
 
 from __future__ import annotations
@@ -16,15 +20,16 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from pyclik.errors import ConfigError
 from pyclik.geometry.rotations import so3_exp_many
+from pyclik.robot import tree_kernels
 from pyclik.robot.chain import LinkVisual, SerialChain
 from pyclik.robot.kinematics import forward_kinematics_kernel
 from pyclik.robot.tree import KinematicTree
@@ -57,6 +62,21 @@ mesh shows it), one near or at a limit sticks out of the mesh."""
 LINK_COLOUR = (40, 80, 150)
 DESIRED_PATH_COLOUR = (60, 170, 90)
 ACTUAL_PATH_COLOUR = (230, 120, 30)
+SUPPORT_COLOUR = (40, 110, 220)
+"""The support polygon's edges (blue)."""
+SHRUNK_COLOUR = (180, 60, 200)
+"""The edges of the polygon shrunk by the limit's margin, the centre of mass's bound (purple)."""
+
+CONTACT_FRAME_FRACTION = 0.5
+"""A contact frame's axes, as a fraction of a target frame's: it marks, it does not move."""
+
+INSIDE, MARGIN, OUTSIDE = 0, 1, 2
+"""Where the centre of mass projects: inside the shrunk polygon, in the margin between it
+and the support polygon, outside the support polygon."""
+
+BALANCE_COLOURS = np.array([[0, 150, 170], [250, 150, 0], [220, 20, 20]], dtype=np.uint8)
+"""RGB colour of the centre of mass's marker in each :data:`INSIDE` ... state (teal,
+orange, red)."""
 
 
 def skeleton(chain: SerialChain, q: FloatArray) -> FloatArray:
@@ -94,11 +114,86 @@ class FrameGoal:
         frame: The frame that follows the target (a relative task's frame B).
         relative_to: The frame the target is given in (a relative task's frame A), or None
             for a target in the world.
+        contact: Whether the frame is held in contact (a stack's constraint): drawn as
+            small axes where it is, without its target's frame or paths, which it does
+            not leave.
     """
 
     task: str
     frame: str
     relative_to: str | None = None
+    contact: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class Ground:
+    """What a standing tree is drawn on: the floor and its support polygon.
+
+    Attributes:
+        height: The floor's height [m] (the lowest contact's).
+        polygon: The support polygon's corners, counter-clockwise, (k, 2) [m]; (0, 2)
+            for none (then no centre of mass is drawn).
+        normals: Each edge's inward unit normal, (k, 2).
+        offsets: Each edge's ``d_i``, ``n_iᵀ p ≥ d_i`` inside, (k,) [m].
+        margin: How far inside the edges the centre of mass must stay [m].
+    """
+
+    height: float
+    polygon: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    normals: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    offsets: FloatArray = field(default_factory=lambda: np.zeros(0))
+    margin: float = 0.0
+
+    @cached_property
+    def shrunk(self) -> FloatArray:
+        """The corners of the polygon shrunk by :attr:`margin`, counter-clockwise, (m, 2) [m]."""
+        return shrunk_polygon(self.polygon, self.normals, self.offsets + self.margin)
+
+
+def shrunk_polygon(vertices: FloatArray, normals: FloatArray, offsets: FloatArray) -> FloatArray:
+    """The corners of the convex polygon ``vertices`` inside every ``n_iᵀ p ≥ offsets_i``.
+
+    The polygon clipped by each half-plane in turn (Sutherland and Hodgman 1974): the
+    shrunk polygon's corners where short edges vanish too, which moving each corner along
+    its bisector would not give.
+
+    Args:
+        vertices: The polygon's corners, counter-clockwise, (k, 2) [m].
+        normals: The half-planes' unit normals, pointing inside, (h, 2).
+        offsets: Their offsets, (h,) [m].
+
+    Returns:
+        (m, 2) [m], counter-clockwise; (0, 2) if nothing is left.
+    """
+    corners = np.asarray(vertices, dtype=np.float64).reshape(-1, 2)
+    for normal, offset in zip(normals, offsets, strict=True):
+        side = corners @ normal - offset
+        kept: list[FloatArray] = []
+        for i in range(len(corners)):
+            j = (i + 1) % len(corners)
+            if side[i] >= 0.0:
+                kept.append(corners[i])
+            if side[i] * side[j] < 0.0:
+                kept.append(corners[i] + side[i] / (side[i] - side[j]) * (corners[j] - corners[i]))
+        corners = np.array(kept).reshape(-1, 2)
+    return corners
+
+
+def balance_states(ground: Ground, com: FloatArray) -> np.ndarray:
+    """:data:`INSIDE`, :data:`MARGIN` or :data:`OUTSIDE` of each centre of mass, (K, 3) [m].
+
+    Where its ground projection is against ``ground``'s polygon; NaN rows (no centre of
+    mass drawn) are :data:`INSIDE`.
+
+    Returns:
+        (K,) int8.
+    """
+    if not len(ground.polygon):
+        return np.full(com.shape[0], INSIDE, dtype=np.int8)
+    clearance = np.min(com[:, :2] @ ground.normals.T - ground.offsets, axis=1, initial=np.inf)
+    clearance = np.where(np.isfinite(clearance), clearance, np.inf)
+    states = np.where(clearance < ground.margin, MARGIN, INSIDE)
+    return np.where(clearance < 0.0, OUTSIDE, states).astype(np.int8)
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,16 +207,33 @@ class TreeModel:
         goals: Its frame tasks, whose desired and actual frames and paths are drawn.
         visuals: The URDF's meshes, each on the tree frame of its link (``frame`` indexes
             :attr:`KinematicTree.frame_names`; -1: the world).
+        ground: What it stands on, or None: a tree drawn in the air.
     """
 
     tree: KinematicTree
     goals: tuple[FrameGoal, ...] = ()
     visuals: tuple[LinkVisual, ...] = ()
+    ground: Ground | None = None
 
     @property
     def name(self) -> str:
         """The tree's name."""
         return self.tree.name
+
+
+class DrawnSample(NamedTuple):
+    """What :meth:`Drawing.sample` gives of one sample."""
+
+    points: FloatArray
+    """The :meth:`Drawing.points` [m], (P, 3)."""
+    states: np.ndarray
+    """The joints' :func:`limit_states`, (n,)."""
+    desired: FloatArray
+    """Each target frame's desired world pose, (G, 4, 4); NaN where none."""
+    actual: FloatArray
+    """Each target frame's world pose, (G, 4, 4)."""
+    com: FloatArray
+    """The centre of mass [m], (3,); NaN where none is drawn (no support polygon)."""
 
 
 class Drawing:
@@ -132,7 +244,8 @@ class Drawing:
     its root body's origin, every joint's origin, then every frame's origin; each joint is
     linked to its parent joint (or the root), each frame that sits off its joint's origin to
     that joint (a tool, a box, a URDF link after a fixed joint); the target frames are its
-    frame tasks' (:class:`FrameGoal`).
+    frame tasks' (:class:`FrameGoal`). A tree on a :class:`Ground` with a support polygon
+    also has its centre of mass.
 
     Args:
         model: The arm or the tree.
@@ -148,7 +261,9 @@ class Drawing:
             self.lower, self.upper = model.lower, model.upper
             self.joint_offset = 0
             self.goal_names: tuple[str, ...] = ("tool",)
+            self.goal_contacts: tuple[bool, ...] = (False,)
             self._goal_frames: list[tuple[int, int]] = []
+            self.has_com = False
         else:
             tree = model.tree
             n = tree.joint_count
@@ -163,6 +278,7 @@ class Drawing:
             self.lower, self.upper = tree.lower, tree.upper
             self.joint_offset = tree.n_q - n
             self.goal_names = tuple(goal.task for goal in model.goals)
+            self.goal_contacts = tuple(goal.contact for goal in model.goals)
             self._goal_frames = [
                 (
                     tree.frame_index(goal.frame),
@@ -170,6 +286,9 @@ class Drawing:
                 )
                 for goal in model.goals
             ]
+            ground = model.ground
+            self.has_com = ground is not None and len(ground.polygon) > 0
+            """Whether the centre of mass is drawn: with the polygon it must stay in."""
         self.joint_points: IntArray = np.arange(1, n + 1)
 
     @cached_property
@@ -203,24 +322,20 @@ class Drawing:
             return skeleton(model, q)
         return _tree_points(*model.tree.forward_kinematics(q))
 
-    def sample(
-        self, q: FloatArray, desired: FloatArray
-    ) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray]:
+    def sample(self, q: FloatArray, desired: FloatArray) -> DrawnSample:
         """What is drawn at ``q``, given each target frame's desired pose, (G, 4, 4).
 
         ``desired`` is in the world, or in the frame a :class:`FrameGoal`'s target is given
         in; NaN where there is none (it stays NaN).
-
-        Returns:
-            The :meth:`points` (P, 3) [m], the joints' :func:`limit_states` (n,), and each
-            target frame's desired and actual world pose, (G, 4, 4) each.
         """
         model = self.model
         states = limit_states(self.lower, self.upper, q[self.joint_offset :])
+        com = np.full(3, np.nan)
         if isinstance(model, SerialChain):
             _, tool = forward_kinematics_kernel(model.placements, model.kernel_axes, model.tool, q)
-            return skeleton(model, q), states, desired, tool[None]
-        joint_poses, frame_poses = model.tree.forward_kinematics(q)
+            return DrawnSample(skeleton(model, q), states, desired, tool[None], com)
+        tree = model.tree
+        joint_poses, frame_poses = tree.forward_kinematics(q)
         points = _tree_points(joint_poses, frame_poses)
         world = np.array(desired, dtype=np.float64).reshape(-1, 4, 4)
         actual = np.empty_like(world)
@@ -228,7 +343,11 @@ class Drawing:
             actual[g] = frame_poses[frame]
             if anchor >= 0:
                 world[g] = frame_poses[anchor] @ world[g]
-        return points, states, world, actual
+        if self.has_com:
+            tree_kernels.center_of_mass(
+                tree.floating_base, tree.body_masses, tree.body_coms, joint_poses, com
+            )
+        return DrawnSample(points, states, world, actual, com)
 
     def visual_poses(self, q: FloatArray) -> FloatArray:
         """World pose of each visual at ``q``, (V, 4, 4).
@@ -418,6 +537,7 @@ class TreeTrack:
         points: :meth:`Drawing.points` of every sample [m], (K, P, 3).
         states: :func:`limit_states` of every sample, (K, n).
         paths: Per frame task (:attr:`TreeModel.goals`), its desired and actual poses.
+        com: The centre of mass of every sample [m], (K, 3); NaN where none is drawn.
     """
 
     name: str
@@ -427,6 +547,7 @@ class TreeTrack:
     points: FloatArray
     states: np.ndarray
     paths: tuple[FramePath, ...]
+    com: FloatArray
 
     @classmethod
     def from_samples(
@@ -446,8 +567,9 @@ class TreeTrack:
         goals = len(model.goals)
         samples = [drawing.sample(row, wanted) for row, wanted in zip(q, desired, strict=True)]
         count = len(samples)
-        desired_world = np.array([s[2] for s in samples]).reshape(count, goals, 4, 4)
-        actual_world = np.array([s[3] for s in samples]).reshape(count, goals, 4, 4)
+        desired_world = np.array([s.desired for s in samples]).reshape(count, goals, 4, 4)
+        actual_world = np.array([s.actual for s in samples]).reshape(count, goals, 4, 4)
+
         paths = tuple(
             FramePath(
                 goal.task,
@@ -463,10 +585,19 @@ class TreeTrack:
             model=model,
             time=time,
             joint_positions=q,
-            points=np.array([s[0] for s in samples]).reshape(count, -1, 3),
-            states=np.array([s[1] for s in samples], dtype=np.int8).reshape(count, -1),
+            points=np.array([s.points for s in samples]).reshape(count, -1, 3),
+            states=np.array([s.states for s in samples], dtype=np.int8).reshape(count, -1),
             paths=paths,
+            com=np.array([s.com for s in samples]).reshape(count, 3),
         )
+
+    @cached_property
+    def com_states(self) -> np.ndarray:
+        """Where the centre of mass projects at each sample (:func:`balance_states`), (K,)."""
+        ground = self.model.ground
+        if ground is None:
+            return np.full(self.time.shape[0], INSIDE, dtype=np.int8)
+        return balance_states(ground, self.com)
 
     def index(self, t: float) -> int:
         """The last sample at or before ``t`` [s] (the first before the run starts)."""
@@ -506,16 +637,26 @@ def desired_from_columns(columns: FloatArray, goals: int) -> FloatArray:
     return pose_matrices(desired).reshape(count, goals, 4, 4)
 
 
+def ground_points(corners: FloatArray, height: float) -> FloatArray:
+    """Corners (k, 2) of a polygon on the floor at ``height`` [m], as points (k, 3) [m]."""
+    return np.column_stack([corners, np.full(len(corners), height)])
+
+
 def sample_index(time: FloatArray, t: float) -> int:
     """The last sample of ``time`` [s] at or before ``t`` [s] (the first before it starts)."""
     return max(int(np.searchsorted(time, t, side="right")) - 1, 0)
 
 
 def bounds(tracks: Sequence[Track]) -> tuple[FloatArray, float]:
-    """Centre [m], (3,), and half-width [m] of a cube holding every point of ``tracks``."""
+    """Centre [m], (3,), and half-width [m] of a cube holding every point of ``tracks``.
+
+    The points drawn, the desired paths, and a standing tree's support polygon on its floor.
+    """
+    grounds = [t.model.ground for t in tracks if isinstance(t, TreeTrack)]
     every = np.concatenate(
         [t.points.reshape(-1, 3) for t in tracks]
         + [path.desired_positions for t in tracks for path in t.paths]
+        + [ground_points(ground.polygon, ground.height) for ground in grounds if ground]
     )
     # A live arm without a desired pose records NaN for it.
     every = every[np.all(np.isfinite(every), axis=1)]

@@ -19,6 +19,7 @@ import numpy as np
 
 from pyclik.errors import ConfigError
 from pyclik.files import read_text
+from pyclik.limits.support_polygon import SupportPolygon
 from pyclik.robot.chain import LinkVisual
 from pyclik.robot.tree import KinematicTree
 from pyclik.robot.urdf import _parse, _visuals
@@ -28,6 +29,7 @@ from pyclik.tasks.frame import FrameTask
 from pyclik.tasks.relative_frame import RelativeFrameTask
 from pyclik.view.scene import (
     FrameGoal,
+    Ground,
     TreeModel,
     TreeTrack,
     desired_from_columns,
@@ -49,7 +51,11 @@ def is_tree_run(path: Path) -> bool:
 
 
 def tree_model(stack: Stack, urdf: Path | None = None) -> TreeModel:
-    """The model the view draws of ``stack``'s tree: its frame tasks and ``urdf``'s meshes.
+    """The model the view draws of ``stack``'s tree: its frame tasks, ``urdf``'s meshes, its ground.
+
+    The stack's contacts (its constraints that are frame tasks) are frame goals drawn as
+    contacts (:attr:`FrameGoal.contact`); with contacts or a support polygon the tree
+    stands on a :func:`ground`.
 
     Args:
         stack: The tasks on the tree.
@@ -58,8 +64,9 @@ def tree_model(stack: Stack, urdf: Path | None = None) -> TreeModel:
     Raises:
         UrdfError: The URDF cannot be read.
     """
+    # In the order of the run's pose columns (StackLayout.pose_tasks): the goals read them.
     goals = tuple(
-        FrameGoal(task.name, task.frame)
+        FrameGoal(task.name, task.frame, contact=task in stack.constraints)
         if isinstance(task, FrameTask)
         else FrameGoal(task.name, task.frame_b, task.frame_a)
         for task in stack.tasks
@@ -67,7 +74,24 @@ def tree_model(stack: Stack, urdf: Path | None = None) -> TreeModel:
     )
     tree = stack.tree
     visuals = () if urdf is None else tree_visuals(urdf, tree)
-    return TreeModel(tree, goals, visuals)
+    return TreeModel(tree, goals, visuals, ground(stack))
+
+
+def ground(stack: Stack) -> Ground | None:
+    """The floor and support polygon of ``stack``; None if it has no contact and no polygon.
+
+    The floor is at the lowest contact's target; with none, at z = 0. The polygon is the
+    stack's :class:`~pyclik.limits.SupportPolygon` limit (the first, if several).
+    """
+    heights = [task.target[2, 3] for task in stack.constraints if isinstance(task, FrameTask)]
+    polygons = [limit for limit in stack.limits if isinstance(limit, SupportPolygon)]
+    if not heights and not polygons:
+        return None
+    height = float(min(heights, default=0.0))
+    if not polygons:
+        return Ground(height)
+    polygon = polygons[0]
+    return Ground(height, polygon.vertices, polygon.normals, polygon.offsets, polygon.margin)
 
 
 def tree_visuals(urdf: Path, tree: KinematicTree) -> tuple[LinkVisual, ...]:
