@@ -348,13 +348,7 @@ class StackLayout:
         if not self.has_com:
             return np.zeros((count, 0))
         tree = self.stack.tree
-        com = np.empty((count, 3))
-        for k in range(count):
-            joint_poses = tree.forward_kinematics(positions[k])[0]
-            tree_kernels.center_of_mass(
-                tree.floating_base, tree.body_masses, tree.body_coms, joint_poses, com[k]
-            )
-        return com
+        return np.array([tree.center_of_mass(q) for q in positions]).reshape(count, 3)
 
 
 @dataclass(frozen=True, eq=False)

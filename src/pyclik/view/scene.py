@@ -29,7 +29,6 @@ import numpy as np
 
 from pyclik.errors import ConfigError
 from pyclik.geometry.rotations import so3_exp_many
-from pyclik.robot import tree_kernels
 from pyclik.robot.chain import LinkVisual, SerialChain
 from pyclik.robot.kinematics import forward_kinematics_kernel
 from pyclik.robot.tree import KinematicTree
@@ -344,9 +343,7 @@ class Drawing:
             if anchor >= 0:
                 world[g] = frame_poses[anchor] @ world[g]
         if self.has_com:
-            tree_kernels.center_of_mass(
-                tree.floating_base, tree.body_masses, tree.body_coms, joint_poses, com
-            )
+            com = tree.center_of_mass(q)
         return DrawnSample(points, states, world, actual, com)
 
     def visual_poses(self, q: FloatArray) -> FloatArray:
