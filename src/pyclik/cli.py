@@ -319,6 +319,7 @@ def _reject_ineffective(args: argparse.Namespace, data: dict[str, Any]) -> None:
         ("--damping-sq", args.damping_sq is not None and solver == "pinv", "a solver but pinv"),
         ("--priority", args.priority is not None and not hard, "--solver sns or qp"),
         ("--pace", args.pace is not None and not args.view, "--view"),
+        ("--engine", args.engine is not None, "a file of tasks (tasks:)"),
         (
             "--points",
             args.points is not None and (data.get("trajectory") or {}).get("path") != "waypoints",
@@ -421,6 +422,7 @@ TREE_FLAGS = {
     "start": ("simulation", "start"),
     "solver": ("solver", "kind"),
     "limit_margin": ("robot", "limit_margin"),
+    "engine": ("simulation", "engine"),
 }
 """The flags of ``pyclik simulate`` that a file of tasks takes, and the key each sets."""
 
@@ -521,6 +523,7 @@ def _run_tree(
             plant=setup.plant,
             rate_hz=setup.rate_hz,
             duration=setup.time,
+            engine=setup.engine,
             label=setup.label,
             chunk_steps=CHUNK_STEPS if live is None else live.chunk_steps(setup.rate_hz),
             progress=None if live is not None else _ProgressBar("simulate", "steps"),
@@ -1614,6 +1617,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--keep-going",
         action="store_true",
         help="exit 0 even when the run was degraded, diverged or stalled at a singularity",
+    )
+    sim.add_argument(
+        "--engine",
+        choices=("auto", "compiled", "numpy"),
+        help="a file of tasks' step: compiled, numpy (Stack.solve: every limit and row) or "
+        "auto (compiled where it applies; default)",
     )
     sim.add_argument("--timing", choices=("linear", "quintic"), help="time scaling")
     sim.add_argument("--rate", type=float, help="control rate [Hz]")

@@ -21,9 +21,9 @@ from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.control.sns import DEFAULT_THRESHOLD
 from pyclik.control.solvers import HARD_SOLVERS, SolverKind
-from pyclik.files import Section, brief, read_yaml
+from pyclik.files import Section, brief, package_file, read_yaml
 from pyclik.geometry.rotations import rpy_matrix
-from pyclik.limits import JointBox, Limit, LinearLimit
+from pyclik.limits import JointBox, Limit, LinearLimit, SupportPolygon
 from pyclik.paper import (
     ELLIPSE_CENTER,
     ELLIPSE_FIRST_AXIS,
@@ -37,11 +37,23 @@ from pyclik.paper import (
 )
 from pyclik.paper.humanoid import SIDES, HumanoidDimensions, Side, humanoid_arm, humanoid_tree
 from pyclik.robot.chain import DH_CONVENTIONS, DHRow, SerialChain, rot_z
+from pyclik.robot.configuration import Configuration
 from pyclik.robot.kinematics import forward_kinematics
+from pyclik.robot.stance import place_on_ground, reference_configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, IdealPlant, Plant
+from pyclik.sim.stack_run import ENGINES
 from pyclik.stack import Stack
-from pyclik.tasks import ComTask, FrameTask, JointTask, PostureTask, RelativeFrameTask, Task
+from pyclik.tasks import (
+    ComTask,
+    ContactTask,
+    FrameTask,
+    JointTask,
+    PostureTask,
+    RelativeFrameTask,
+    Task,
+)
+from pyclik.tasks.contact import CONTACT_KINDS, DEFAULT_CONTACT_GAIN, FLAT
 from pyclik.tasks.frame import ROW_COUNT, ROW_NAMES
 from pyclik.trajectory.paths import EllipsePath, LinePath
 from pyclik.trajectory.paths import Path as TaskPath
@@ -116,6 +128,21 @@ def _relative_to(spec: Section, name: str) -> Path:
     """``name`` as a path, relative to the folder of the file ``spec`` comes from."""
     path = Path(name)
     return path if path.is_absolute() else Path(spec.source).parent / path
+
+
+def _model_path(spec: Section, key: str) -> Path:
+    """The file under ``key``: a path relative to the config file, or a robot-data wheel's.
+
+    ``{package: example-robot-data, path: talos_data/robots/talos_reduced.urdf}`` names a
+    file of an installed wheel of robots (:func:`~pyclik.files.package_file`), so that a
+    file runs on any machine where the wheel is.
+    """
+    if not isinstance(spec.raw(key), dict):
+        return _relative_to(spec, spec.text(key))
+    part = spec.section(key)
+    package, relative = part.text("package"), part.text("path")
+    part.finish()
+    return part.build("package", partial(package_file, package, relative))
 
 
 def _transform(spec: Section, key: str) -> FloatArray | None:
@@ -792,6 +819,8 @@ class TreeSimulationSetup:
         limit_margin: How far inside the robot's position limits the stack plans [rad].
         calibrated: Whether ``limit_margin`` was calibrated on the physics twin
             (``robot: {limit_margin: auto}``).
+        engine: How each step is computed, one of
+            :data:`~pyclik.sim.stack_run.ENGINES` (``simulation.engine``).
     """
 
     stack: Stack
@@ -804,6 +833,7 @@ class TreeSimulationSetup:
     judged: KinematicTree | None = None
     limit_margin: float = 0.0
     calibrated: bool = False
+    engine: str = "auto"
 
     @property
     def judged_tree(self) -> KinematicTree:
@@ -822,13 +852,19 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
     Everything is checked here, before the first step; an unknown frame or joint, a
     relative task between frames no joint connects, a level with more equality rows than
     the joints can give, or a trajectory whose frame the tree lacks is a one-line
-    :class:`~pyclik.errors.ConfigError` naming the task's key. Format (defaults shown)::
+    :class:`~pyclik.errors.ConfigError` naming the task's key; contacts that over-constrain
+    the robot at q0 or a centre of mass outside its support polygon there name
+    ``simulation.q0`` (:meth:`~pyclik.stack.stack.Stack.check_start`). Format (defaults
+    shown)::
 
         robot:
           builtin: humanoid_tree                 # both of the paper's arms on the torso
           dimensions: {l3: 0.236, l4: 0.150}     # builtin only
           # or a URDF, relative to this file, whole or below a link:
           # urdf: talos.urdf, root: base_link, floating_base: false
+          # or one of an installed robot-data wheel (pip install 'pyclik[wholebody]'):
+          # urdf: {package: example-robot-data, path: talos_data/robots/talos_reduced.urdf}
+          # (floating_base: true needs the URDF's inertials)
           frames: {box: {parent: right_tool, xyz: [0, 0, 0], rpy: [0, 0, 0]}}  # extra frames
           limits: {joint1: [0, 0.05]}            # [rad or m], by joint
           velocity_limits: 1.0                   # one value, or one per joint
@@ -845,18 +881,29 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         # {position, rotation | rpy} instead of a trajectory; com: target current or
         # [x, y, z] [m]; joint: joints: [names], target: current or one value per joint;
         # a level may be one task's mapping instead of a list.
+        constraints:                             # hard equalities above every level
+          - {type: contact, frame: left_sole_link, contact: flat, gain: 50,
+             target: current, name: null}        # flat: 6 rows, point: 3; or a target
+                                                 # {position, rotation | rpy}
         limits:
           box: {acceleration_limit: null}        # the joint box; box: none for none
           linear: [{name: rows, G: [[...]], h: [...]}]   # G v <= h (solver qp)
+          support_polygon: {feet: {left_sole_link: [0.21, 0.13]}, margin: 0.02}
+          # the CoM's ground point inside the soles' polygon ([length, width] [m] each,
+          # where they are at q0) shrunk by margin [m]; or points: [[x, y], ...] [m]
         solver: {kind: sns, damping_sq: 0.001, damping_threshold: 0.01}  # sns qp dls pinv
         # solver: curvature_compensation: true/false; default null, on for sns and qp (the
         # single arm's), which subtract each frame, relative-frame and CoM task's predicted
         # curvature over one period; dls and pinv refuse true.
         simulation: {rate_hz: 100, plant: ideal, bandwidth: 30, delay_steps: 0,
-                     q0: null, time: null, label: run, start: trajectory}
+                     q0: null, time: null, label: run, start: trajectory, engine: auto}
         # q0: default 0 for the builtin tree, the middle of the limits for a URDF (0 where
         # unlimited, a floating base at the origin; a default joint starts inside the
-        # limit_margin); time: default the longest trajectory; start: current moves each
+        # limit_margin); or standing: {reference: half_sitting, srdf: FILE or {package,
+        # path}, on_ground: [left_sole_link, ...], height: 0}, the SRDF's group_state with
+        # the floating base moved so that the lowest of on_ground is at height [m];
+        # engine: compiled, numpy (Stack.solve, every limit) or auto (compiled where it
+        # applies); time: default the longest trajectory; start: current moves each
         # frame task's trajectory to start at its frame's pose at q0 (as a single arm's).
         # plant: ideal, servo (a first-order lag of bandwidth [rad/s]) or mujoco, the
         # tree's physics twin (pyclik.sim.mujoco_tree; fixed base only), whose position
@@ -895,7 +942,8 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         for k, level in enumerate(tasks)
         for many in [isinstance(level, list)]
     ]
-    limits = _tree_limits(top.section("limits"), tree)
+    constraints = _constraints(top, tree, q0)
+    limits = _tree_limits(top.section("limits"), tree, q0)
     solver_section = top.section("solver")
     solver = solver_section.choice("kind", tuple(SolverKind), SolverKind.SNS)
     damping_sq = solver_section.number("damping_sq", 1e-3)
@@ -916,6 +964,7 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         lambda: Stack(
             tree,
             levels,
+            constraints=constraints,
             limits=limits,
             threshold=threshold,
             damping_sq=damping_sq,
@@ -942,18 +991,22 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         plant = sim.build("delay_steps", lambda: DelayedPlant(plant, delay))
     label = sim.text("label", "run")
     time = None if sim.raw("time") is None else sim.number("time")
+    engine = sim.choice("engine", ENGINES, "auto")
     sim.finish()
     top.finish()
     if rate_hz <= 0:
         raise sim.error(f"expected a positive rate [Hz], got {rate_hz}", "rate_hz")
     if time is not None and not time > 0:
         raise sim.error(f"expected a positive simulated time [s], got {time}", "time")
+    # What depends on the start (dependent contacts, a centre of mass outside its polygon)
+    # is refused here too, naming the file, before anything runs.
+    top.build("simulation.q0", lambda: stack.check_start(Configuration(tree, q0)))
     if time is None and not any(
         isinstance(task, FrameTask) and task.trajectory is not None for task in stack.tasks
     ):
         raise sim.error("expected a simulated time [s]: no task follows a trajectory", "time")
     setup = TreeSimulationSetup(
-        stack, solver, plant, q0, rate_hz, label, time, judged, inside, calibrated=False
+        stack, solver, plant, q0, rate_hz, label, time, judged, inside, False, engine
     )
     if margin is not None:
         return setup
@@ -1011,7 +1064,7 @@ def _tree(spec: Section) -> tuple[KinematicTree, bool, float | None]:
     """
     builtin = not spec.has("urdf")
     if not builtin:
-        path = _relative_to(spec, spec.text("urdf"))
+        path = _model_path(spec, "urdf")
         root = spec.text("root") if spec.has("root") else None
         floating = spec.raw("floating_base", False)
         if not isinstance(floating, bool):
@@ -1019,6 +1072,14 @@ def _tree(spec: Section) -> tuple[KinematicTree, bool, float | None]:
         tree = spec.build(
             "urdf", lambda: KinematicTree.from_urdf(path, root=root, floating_base=floating)
         )
+        if floating and not tree.total_mass > 0.0:
+            # A free base moves as the contacts and the balance of the whole body let it,
+            # which the bodies' masses decide: without them it is not a robot that stands.
+            raise spec.error(
+                f"{path.name} has no <inertial> on its moving links: a floating base needs "
+                "the robot's masses (its centre of mass, its balance)",
+                "floating_base",
+            )
     else:
         spec.choice("builtin", TREE_BUILTINS, "humanoid_tree")
         dims = spec.section("dimensions")
@@ -1071,8 +1132,34 @@ def _tree_q0(
     q0[offset:] = np.where(inside, np.clip(joints, tree.lower, tree.upper), joints)
     if spec.raw("q0") is None:
         return q0
+    if isinstance(spec.raw("q0"), dict):
+        return _standing_q0(spec.section("q0"), tree)
     given = spec.vector("q0", tree.n_q)
     return spec.build("q0", lambda: tree.check_configuration(given, "q0"))
+
+
+def _standing_q0(spec: Section, tree: KinematicTree) -> FloatArray:
+    """``simulation.q0: {reference, srdf, on_ground, height}``: a standing start.
+
+    The joints at the SRDF's ``group_state`` ``reference`` (:mod:`pyclik.robot.stance`),
+    the floating base moved up or down so that the lowest frame of ``on_ground`` is at
+    ``height`` [m].
+    """
+    name = spec.text("reference")
+    srdf = _model_path(spec, "srdf")
+    q0 = spec.build("srdf", lambda: reference_configuration(tree, srdf, name))
+    soles = spec.raw("on_ground", [])
+    if not isinstance(soles, list) or not all(isinstance(sole, str) for sole in soles):
+        raise spec.error(f"expected a list of frame names, got {brief(soles)}", "on_ground")
+    height = spec.number("height", 0.0)
+    spec.finish()
+    if soles:
+        if not tree.floating_base:
+            raise spec.error(
+                "expected robot.floating_base: true to put it on the ground", "on_ground"
+            )
+        q0 = spec.build("on_ground", lambda: place_on_ground(tree, q0, soles, height))
+    return q0
 
 
 def _task(spec: Section, tree: KinematicTree, q0: FloatArray, start_current: bool) -> Task:
@@ -1204,8 +1291,66 @@ def _task_gains(spec: Section, rows: int) -> FloatArray | float:
     return spec.to_number(value, "gains")
 
 
-def _tree_limits(spec: Section, tree: KinematicTree) -> list[Limit]:
-    """``limits``: the joint box (default on) and linear rows; the section finished."""
+def _constraints(top: Section, tree: KinematicTree, q0: FloatArray) -> list[Task]:
+    """``constraints``: the contacts held as hard equalities above every level.
+
+    Each ``{type: contact, frame, contact: flat | point, gain, target, name}``; its target
+    ``current`` (default: where the frame is at ``q0``) or ``{position, rotation | rpy}``.
+    """
+    entries = top.raw("constraints", [])
+    if not isinstance(entries, list):
+        raise top.error(f"expected a list of contacts, got {brief(entries)}", "constraints")
+    return [
+        _contact(Section(entry, top.source, f"constraints[{index}]"), tree, q0)
+        for index, entry in enumerate(entries)
+    ]
+
+
+def _contact(spec: Section, tree: KinematicTree, q0: FloatArray) -> ContactTask:
+    """One contact of ``constraints``, checked against ``tree``; the section finished."""
+    spec.choice("type", ("contact",), "contact")
+    frame = spec.text("frame")
+    kind = spec.choice("contact", CONTACT_KINDS, FLAT)
+    value = spec.raw("gain", DEFAULT_CONTACT_GAIN)
+    rows = 6 if kind == FLAT else 3
+    gain = spec.vector("gain", rows) if isinstance(value, list) else spec.to_number(value, "gain")
+    name = spec.text("name") if spec.has("name") else None
+    probe = spec.build(None, lambda: ContactTask(frame, None, contact=kind, name=name))
+    spec.build("frame", lambda: probe.check(tree))
+    target = _pose_target(spec, tree.frame_pose(q0, frame))
+    contact = spec.build(
+        "gain", lambda: ContactTask(frame, target, contact=kind, gain=gain, name=name)
+    )
+    spec.finish()
+    return contact
+
+
+def _support_polygon(spec: Section, tree: KinematicTree, q0: FloatArray) -> SupportPolygon:
+    """``limits.support_polygon``: ``{feet: {sole: [length, width]}, margin}`` or ``{points}``.
+
+    The feet's polygon is taken where they are at ``q0``; the section finished.
+    """
+    margin = spec.number("margin", 0.0)
+    if spec.has("feet") == spec.has("points"):
+        raise spec.error("expected feet (sole: [length, width] [m]) or points, one of them")
+    polygon: SupportPolygon
+    if spec.has("feet"):
+        feet = spec.section("feet")
+        sizes = {str(sole): feet.vector(str(sole), 2) for sole in feet.data}
+        feet.finish()
+        start = Configuration(tree, q0)
+        sized = {sole: (float(size[0]), float(size[1])) for sole, size in sizes.items()}
+        polygon = spec.build("feet", lambda: SupportPolygon.of_feet(start, sized, margin=margin))
+    else:
+        points = spec.raw("points")
+        polygon = spec.build("points", lambda: SupportPolygon(points, margin=margin))
+    spec.build(None, lambda: polygon.check(tree))
+    spec.finish()
+    return polygon
+
+
+def _tree_limits(spec: Section, tree: KinematicTree, q0: FloatArray) -> list[Limit]:
+    """``limits``: the joint box (default on), linear rows and a support polygon; finished."""
     limits: list[Limit] = []
     if spec.raw("box", {}) != "none":
         box = spec.section("box")
@@ -1227,5 +1372,7 @@ def _tree_limits(spec: Section, tree: KinematicTree) -> list[Limit]:
         limit = item.build("G", partial(LinearLimit, matrix, bound, name=name))
         item.build("G", partial(limit.check, tree))
         limits.append(limit)
+    if spec.has("support_polygon"):
+        limits.append(_support_polygon(spec.section("support_polygon"), tree, q0))
     spec.finish()
     return limits

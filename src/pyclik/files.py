@@ -13,6 +13,7 @@ operators. Every file, YAML or not (URDF, MJCF), is read by :func:`read_text`.
 from __future__ import annotations
 
 import ast
+import importlib.metadata
 import math
 import operator
 import os
@@ -330,6 +331,40 @@ def _read_regular_file(path: Path, most: int) -> bytes:
         return b"".join(chunks)
     finally:
         os.close(descriptor)
+
+
+ROBOT_DATA_PACKAGES = {
+    "example-robot-data": ("cmeel.prefix/share/example-robot-data/robots", "wholebody")
+}
+"""The wheels of robot models a file may name as ``{package, path}``: each one's folder of
+robots inside the installed wheel, and the pyclik extra that installs it."""
+
+
+def package_file(package: str, relative: str) -> Path:
+    """The file ``relative`` in the robots folder of the installed wheel ``package``.
+
+    A model file names a robot of example-robot-data as ``{package: example-robot-data,
+    path: talos_data/robots/talos_reduced.urdf}``, without a path of one machine.
+
+    Raises:
+        InvalidInputError: An unknown package, the wheel not installed (the message names
+            the extra that installs it), or no such file in it.
+    """
+    if package not in ROBOT_DATA_PACKAGES:
+        raise InvalidInputError(
+            f"expected a package among {', '.join(ROBOT_DATA_PACKAGES)}, got {package!r}"
+        )
+    folder, extra = ROBOT_DATA_PACKAGES[package]
+    try:
+        wheel = importlib.metadata.distribution(package)
+    except importlib.metadata.PackageNotFoundError:
+        raise InvalidInputError(
+            f"package {package!r} is not installed: pip install 'pyclik[{extra}]'"
+        ) from None
+    path = Path(str(wheel.locate_file(folder))) / relative
+    if not path.is_file():
+        raise InvalidInputError(f"package {package!r} has no file {relative!r}")
+    return path
 
 
 def read_yaml(path: Path, loader: type[FileLoader] = FileLoader) -> object:

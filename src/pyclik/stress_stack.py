@@ -50,7 +50,6 @@ which is written into the checkout's ``docs/benchmarks.md``, section ``stress_st
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
 import math
 import time
 import xml.etree.ElementTree as ElementTree
@@ -62,6 +61,7 @@ import numpy as np
 
 from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik.errors import InvalidInputError
+from pyclik.files import package_file
 from pyclik.limits import JointBox
 from pyclik.paper.humanoid import humanoid_tree
 from pyclik.robot.chain import SerialChain
@@ -115,11 +115,9 @@ Progress = Callable[[str], None]
 def example_robot(relative: str) -> Path | None:
     """A file of example-robot-data's ``robots`` folder, None without the wheel."""
     try:
-        wheel = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
+        return package_file("example-robot-data", relative)
+    except InvalidInputError:
         return None
-    path = Path(str(wheel.locate_file("cmeel.prefix/share/example-robot-data/robots")))
-    return path / relative
 
 
 def urdf_without(text: str, links: Sequence[str], header: str = "") -> str:

@@ -40,6 +40,7 @@ from pyclik._validation import as_choice, as_positive
 from pyclik.control.active_set_qp import QpStatus
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError
+from pyclik.robot.configuration import Configuration
 from pyclik.sim.batch import per_run, plant_model, spread_over_threads
 from pyclik.sim.plants import IdealPlant, Plant
 from pyclik.sim.simulation import DEFAULT_RATE_HZ, LIMIT_TOLERANCE
@@ -471,7 +472,8 @@ class StackRunState:
 
         Raises:
             InvalidInputError: What :func:`~pyclik.sim.stack_run.simulate_stack` refuses of
-                a compiled run; what :func:`unsupported` names.
+                a compiled run (a start :meth:`~pyclik.stack.stack.Stack.check_start`
+                refuses among it); what :func:`unsupported` names.
         """
         tree = stack.tree
         solver = as_choice(f"{label}: solver", solver, COMPILED_SOLVERS)
@@ -480,6 +482,10 @@ class StackRunState:
         if reason is not None:
             raise InvalidInputError(f"{label}: {reason}; run it with simulate_stack")
         q_start = tree.check_configuration(tree.neutral() if q0 is None else q0, q0_name)
+        try:
+            stack.check_start(Configuration(tree, q_start))
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"{label}: {exc}") from None
         time = sample_times(run_duration(stack, duration, label), rate_hz, 0, label)
         dt = 1.0 / rate_hz
         decay, delay = plant_model(plant, dt, 0)

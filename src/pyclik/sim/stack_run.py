@@ -704,9 +704,10 @@ def simulate_stack(
 
     Raises:
         InvalidInputError: A bad ``q0``, rate, duration, solver or engine; no duration and
-            no trajectory; two tasks of one name; what :class:`CompiledStack` or
-            :meth:`Stack.solve` refuse (checked before the first step); a ``judge_by`` of
-            other joints.
+            no trajectory; two tasks of one name; a start the stack refuses
+            (:meth:`Stack.check_start`: dependent contacts, a centre of mass outside its
+            polygon); what :class:`CompiledStack` or :meth:`Stack.solve` refuse (checked
+            before the first step); a ``judge_by`` of other joints.
         NumericalError: A step gave a non-finite joint velocity.
     """
     run = _Run(stack, q0, solver, plant, rate_hz, duration, engine, label, CHUNK_STEPS, judge_by)
@@ -833,6 +834,7 @@ class _Run:
         self.chunk_steps = chunk_steps
         self.plant = plant or IdealPlant()
         self.layout = StackLayout.of(stack, self.solver, judge_by)
+        stack.check_start(Configuration(tree, self.q0))
         rows = [limit.name for limit in stack.limits if not limit.gives_box]
         compiled = self.solver in COMPILED_SOLVERS and not rows
         if engine == "compiled" or (engine == "auto" and compiled):
