@@ -205,3 +205,10 @@ def test_pyclik_simulate_takes_the_engine(
     error = capsys.readouterr().err.strip()
     assert "support polygon" in error
     assert "\n" not in error
+
+
+def test_the_view_finds_a_robot_package_urdf(scenario: dict[str, Any]) -> None:
+    from pyclik.view.tree_run import urdf_of
+
+    urdf = urdf_of(scenario, str(SHIPPED))
+    assert urdf == package_file("example-robot-data", "talos_data/robots/talos_reduced.urdf")

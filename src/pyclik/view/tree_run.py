@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from pyclik.errors import ConfigError
-from pyclik.files import read_text
+from pyclik.files import package_file, read_text
 from pyclik.robot.chain import LinkVisual
 from pyclik.robot.tree import KinematicTree
 from pyclik.robot.urdf import _parse, _visuals
@@ -103,11 +103,13 @@ def model_from_settings(settings: dict[str, Any], source: str) -> TreeModel:
 def urdf_of(settings: dict[str, Any], source: str) -> Path | None:
     """The URDF of checked tree settings read from ``source``, as the settings name it.
 
-    Relative to the folder of ``source``, as :func:`~pyclik.config.build_tree_simulation`
-    reads it; None for a builtin tree.
+    Relative to the folder of ``source``, or in a robot-data wheel (``{package, path}``),
+    as :func:`~pyclik.config.build_tree_simulation` reads it; None for a builtin tree.
     """
     robot = settings.get("robot") or {}
     urdf = robot.get("urdf") if isinstance(robot, dict) else None
+    if isinstance(urdf, dict):
+        return package_file(str(urdf["package"]), str(urdf["path"]))
     if not isinstance(urdf, str):
         return None
     return Path(urdf) if Path(urdf).is_absolute() else Path(source).parent / urdf
