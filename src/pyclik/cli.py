@@ -136,6 +136,63 @@ def _twin(args: argparse.Namespace) -> int:
     return 0
 
 
+def _wholebody(args: argparse.Namespace) -> int:
+    """``pyclik wholebody``: the whole-body scenario with SNS and the QP, and the arm alone."""
+    from pyclik.paper.wholebody import SCENARIO, SOLVERS, wholebody_report, write_wholebody
+
+    out = Path(args.out)
+    check_folder(out)
+    config = Path(args.config) if args.config else SCENARIO
+    solvers = SOLVERS if args.solver == "both" else (args.solver,)
+    with replace_folder(out) as staging:
+        report = wholebody_report(
+            config, solvers, staging, lambda label: _ProgressBar(f"wholebody {label}", "steps")
+        )
+        record = write_wholebody(report, staging)
+    for label, run in record["runs"].items():
+        print(
+            f"  {label:<10} {run['verdict']['verdict']:<9} hand max "
+            f"{run['hand_position_error_max_m'] * 1e3:.3g} mm, "
+            f"{run['hand_angle_error_max_rad']:.2g} rad; feet drift "
+            f"{run['feet_drift_max_m']:.2g} m, {run['feet_turn_max_rad']:.2g} rad; "
+            f"CoM clearance min {run['com_clearance_min_m'] * 1e3:.3g} mm; "
+            f"{run['limit_violation_samples']} + {run['velocity_violation_samples']} samples "
+            f"past a limit; step {run['step_time_median_s'] * 1e6:.0f} µs"
+        )
+    print(f"The arm alone misses the ellipse by up to {record['arm_alone_miss_m'] * 1e3:.1f} mm")
+    verdict = "holds" if record["holds"] else "DOES NOT HOLD"
+    print(f"Verdict: the whole body {verdict}" + "".join(f"\n  {r}" for r in record["failures"]))
+    print(f"Wrote {out / 'report.md'}, {out / 'metrics.json'}, {out / 'wholebody.png'}")
+    return 0 if record["holds"] else 1
+
+
+def _add_wholebody(commands: Any) -> None:
+    """The ``wholebody`` command's parser."""
+    body = commands.add_parser(
+        "wholebody",
+        help="Talos standing, its right hand on the paper's ellipse: whole body vs the arm alone",
+        description="Run the whole-body scenario (pyclik/data/talos_wholebody.yaml: Talos "
+        "half-sitting on both soles, flat contacts and the support polygon hard, the right "
+        "hand on the paper's ellipse out of the arm's reach) with SNS and the QP, and with "
+        "the arm alone; write report.md, metrics.json, wholebody.png and each run's CSV. "
+        "Exits 1 when the whole body misses the hand's goal or breaks a contact, the balance "
+        "or a limit, or the arm alone reaches. Needs pyclik[wholebody].",
+    )
+    body.add_argument(
+        "--out", default="wholebody", help="output folder, replaced whole (default: wholebody)"
+    )
+    body.add_argument(
+        "--config", metavar="FILE", help="a whole-body file (default: the shipped scenario)"
+    )
+    body.add_argument(
+        "--solver",
+        choices=("sns", "qp", "both"),
+        default="both",
+        help="the whole-body runs' solver (default: both); the arm alone runs SNS",
+    )
+    body.set_defaults(handler=_wholebody)
+
+
 def _twin_tree(args: argparse.Namespace) -> int:
     """``pyclik twin --config``: a tree's simulation file on the ideal plant and its twin.
 
@@ -1672,6 +1729,7 @@ def build_parser() -> argparse.ArgumentParser:
     tun.set_defaults(handler=_tune)
     _add_ik(commands)
     _add_examples(commands)
+    _add_wholebody(commands)
     _add_plot_and_ros(commands)
     _add_view_and_animate(commands)
     return parser

@@ -11,7 +11,7 @@
 # hand turning 10 degrees about z, T = 10 s, linear timing, 100 Hz, K_p2). The ellipse
 # starts where the hand is at half-sitting, as Table II's starts at the tool, and its
 # plane is the x-z plane turned by 45 degrees, so that it reaches 16 cm forward and down:
-# out of reach of the right arm alone (it misses by up to 28 cm), so the legs and the
+# out of reach of the right arm alone (it misses by about 11 cm), so the legs and the
 # torso must move. The left hand holds its pose in the same level; the posture to
 # half-sitting is the lowest.
 #
