@@ -54,6 +54,7 @@ nav:
   - Guides:
       - Reproducing the paper: guides/reproduce.md
       - Hard limits and priorities: guides/hard-limits.md
+      - "Whole body: standing, contacts and balance": guides/wholebody.md
       - URDF robots and IK: urdf.md
       - The physics twin: guides/twin.md
       - ROS 2 on a real robot: guides/ros.md
