@@ -212,3 +212,9 @@ def test_the_view_finds_a_robot_package_urdf(scenario: dict[str, Any]) -> None:
 
     urdf = urdf_of(scenario, str(SHIPPED))
     assert urdf == package_file("example-robot-data", "talos_data/robots/talos_reduced.urdf")
+
+
+def test_the_engine_flag_is_refused_on_a_single_arm(tmp_path: Path, capsys: Any) -> None:
+    assert main(["simulate", "--engine", "numpy", "--out", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error == "pyclik: error: --engine: has no effect without a file of tasks (tasks:)"
