@@ -16,10 +16,10 @@ from pyclik.paper.wholebody import ARM_ALONE_MISS, SCENARIO, shrunk_polygon
 DUAL_ARM = SCENARIO.parent / "dual_arm_box.yaml"
 
 
-def cut_down(tmp_path: Path, seconds: float) -> Path:
+def cut_down(tmp_path: Path, seconds: float, **simulation: Any) -> Path:
     """The shipped scenario simulated for ``seconds`` only, as a file in ``tmp_path``."""
     data: dict[str, Any] = copy.deepcopy(yaml.safe_load(SCENARIO.read_text()))
-    data["simulation"]["time"] = seconds
+    data["simulation"].update(time=seconds, **simulation)
     path = tmp_path / "short.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -84,3 +84,13 @@ def test_the_shrunk_polygon_is_the_polygon_moved_inward_by_its_margin() -> None:
     expected = [[0.05, 0.05], [0.35, 0.05], [0.35, 0.15], [0.05, 0.15]]
     assert sorted(map(tuple, np.round(corners, 12))) == sorted(map(tuple, expected))
     assert all(square.clearance(corner) == pytest.approx(0.0, abs=1e-12) for corner in corners)
+
+
+def test_the_step_is_timed_on_the_engine_the_run_chose(tmp_path: Path) -> None:
+    # auto steps the polygon's rows with numpy, and so must the timing.
+    config = cut_down(tmp_path, 0.5, engine="auto")
+    argv = ["wholebody", "--config", str(config), "--solver", "qp", "--out", str(tmp_path / "r")]
+    assert main(argv) == 1  # half a second in, the arm alone still follows
+    metrics = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert metrics["engine"] == "auto"
+    assert metrics["runs"]["qp"]["step_time_median_s"] > 0.0

@@ -33,7 +33,7 @@ from pyclik.config import TreeSimulationSetup, load_tree_simulation
 from pyclik.errors import ConfigError
 from pyclik.limits import SupportPolygon
 from pyclik.robot.configuration import Configuration
-from pyclik.sim.stack_run import StackRun, simulate_stack_to_csv
+from pyclik.sim.stack_run import StackRun, runs_compiled, simulate_stack_to_csv
 from pyclik.sim.verdict import PASSING
 from pyclik.stack import Stack
 from pyclik.stack.compiled import CompiledStack
@@ -303,7 +303,7 @@ def _step_time_median(
     tree = stack.tree
     offset = tree.n_q - tree.joint_count
     picks = np.unique(np.linspace(1, series.time.shape[0] - 1, TIMED_STEPS).astype(int))
-    compiled = None if setup.engine == "numpy" else CompiledStack(stack, solver)
+    compiled = CompiledStack(stack, solver) if runs_compiled(stack, solver, setup.engine) else None
     times = []
     for k in picks:
         q, previous, t = series.positions[k], series.velocities[k - 1], float(series.time[k])

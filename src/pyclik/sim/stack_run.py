@@ -801,6 +801,17 @@ def run_duration(stack: Stack, duration: float | None, label: str) -> float:
     return max(durations)
 
 
+def runs_compiled(stack: Stack, solver: str, engine: str) -> bool:
+    """Whether a run of ``stack`` by ``solver`` on ``engine`` steps with :class:`CompiledStack`.
+
+    ``auto`` takes the compiled step for SNS and the QP without rows ``G v ≤ h`` (the
+    numpy one otherwise).
+    """
+    rows = [limit.name for limit in stack.limits if not limit.gives_box]
+    compiled = solver in COMPILED_SOLVERS and not rows
+    return engine == "compiled" or (engine == "auto" and compiled)
+
+
 class _Run:
     """The loop of :func:`simulate_stack`, checked before its first step, run in chunks."""
 
@@ -835,9 +846,7 @@ class _Run:
         self.plant = plant or IdealPlant()
         self.layout = StackLayout.of(stack, self.solver, judge_by)
         stack.check_start(Configuration(tree, self.q0))
-        rows = [limit.name for limit in stack.limits if not limit.gives_box]
-        compiled = self.solver in COMPILED_SOLVERS and not rows
-        if engine == "compiled" or (engine == "auto" and compiled):
+        if runs_compiled(stack, self.solver, engine):
             self.compiled: CompiledStack | None = CompiledStack(stack, self.solver)
         else:
             self.compiled = None
