@@ -138,7 +138,8 @@ def test_an_unknown_reference_posture_names_the_srdf(scenario: dict[str, Any]) -
     simulation = copy.deepcopy(scenario["simulation"])
     simulation["q0"]["reference"] = "crouching"
     message = refused(edited(scenario, simulation=simulation))
-    assert "talos.srdf: no group_state 'crouching' (it has ['half_sitting'])" in message
+    assert message.startswith("wb.yaml: simulation.q0.srdf: ")
+    assert message.endswith("talos.srdf: no group_state 'crouching' (it has ['half_sitting'])")
 
 
 def test_a_robot_package_file_names_what_is_missing(

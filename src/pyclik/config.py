@@ -21,6 +21,7 @@ from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.control.sns import DEFAULT_THRESHOLD
 from pyclik.control.solvers import HARD_SOLVERS, SolverKind
+from pyclik.errors import ConfigError
 from pyclik.files import Section, brief, package_file, read_yaml
 from pyclik.geometry.rotations import rpy_matrix
 from pyclik.limits import JointBox, Limit, LinearLimit, SupportPolygon
@@ -1147,7 +1148,10 @@ def _standing_q0(spec: Section, tree: KinematicTree) -> FloatArray:
     """
     name = spec.text("reference")
     srdf = _model_path(spec, "srdf")
-    q0 = spec.build("srdf", lambda: reference_configuration(tree, srdf, name))
+    try:
+        q0 = spec.build("srdf", lambda: reference_configuration(tree, srdf, name))
+    except ConfigError as exc:  # the SRDF's own problem, named by its file: here its key too
+        raise spec.error(str(exc), "srdf") from None
     soles = spec.raw("on_ground", [])
     if not isinstance(soles, list) or not all(isinstance(sole, str) for sole in soles):
         raise spec.error(f"expected a list of frame names, got {brief(soles)}", "on_ground")
