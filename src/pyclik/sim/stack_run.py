@@ -736,9 +736,10 @@ def simulate_stack(
 
     Raises:
         InvalidInputError: A bad ``q0``, rate, duration, solver or engine; no duration and
-            no trajectory; two tasks of one name; what :class:`CompiledStack` or
-            :meth:`Stack.solve` refuse (checked before the first step); a ``judge_by`` of
-            other joints.
+            no trajectory; two tasks of one name; a start the stack refuses
+            (:meth:`Stack.check_start`: dependent contacts, a centre of mass outside its
+            polygon); what :class:`CompiledStack` or :meth:`Stack.solve` refuse (checked
+            before the first step); a ``judge_by`` of other joints.
         NumericalError: A step gave a non-finite joint velocity.
     """
     run = _Run(stack, q0, solver, plant, rate_hz, duration, engine, label, CHUNK_STEPS, judge_by)
@@ -832,6 +833,17 @@ def run_duration(stack: Stack, duration: float | None, label: str) -> float:
     return max(durations)
 
 
+def runs_compiled(stack: Stack, solver: str, engine: str) -> bool:
+    """Whether a run of ``stack`` by ``solver`` on ``engine`` steps with :class:`CompiledStack`.
+
+    ``auto`` takes the compiled step for SNS and the QP without rows ``G v ≤ h`` (the
+    numpy one otherwise).
+    """
+    rows = [limit.name for limit in stack.limits if not limit.gives_box]
+    compiled = solver in COMPILED_SOLVERS and not rows
+    return engine == "compiled" or (engine == "auto" and compiled)
+
+
 class _Run:
     """The loop of :func:`simulate_stack`, checked before its first step, run in chunks."""
 
@@ -865,9 +877,8 @@ class _Run:
         self.chunk_steps = chunk_steps
         self.plant = plant or IdealPlant()
         self.layout = StackLayout.of(stack, self.solver, judge_by)
-        rows = [limit.name for limit in stack.limits if not limit.gives_box]
-        compiled = self.solver in COMPILED_SOLVERS and not rows
-        if engine == "compiled" or (engine == "auto" and compiled):
+        stack.check_start(Configuration(tree, self.q0))
+        if runs_compiled(stack, self.solver, engine):
             self.compiled: CompiledStack | None = CompiledStack(stack, self.solver)
         else:
             self.compiled = None
