@@ -125,12 +125,13 @@ def test_a_floating_base_without_inertias_is_refused(
     )
     data = {
         "robot": {"urdf": "bare.urdf", "floating_base": True},
+        "constraints": [{"type": "contact", "frame": "foot"}],
         "tasks": [{"type": "posture"}],
         "simulation": {"time": 1},
     }
     with pytest.raises(ConfigError) as caught:
         build_tree_simulation(data, str(tmp_path / "wb.yaml"))
-    assert str(caught.value).startswith(f"{tmp_path / 'wb.yaml'}: robot.floating_base: bare.urdf")
+    assert str(caught.value).startswith(f"{tmp_path / 'wb.yaml'}: robot.floating_base: bare has")
     assert "no <inertial>" in str(caught.value)
 
 
@@ -139,7 +140,7 @@ def test_an_unknown_reference_posture_names_the_srdf(scenario: dict[str, Any]) -
     simulation["q0"]["reference"] = "crouching"
     message = refused(edited(scenario, simulation=simulation))
     assert message.startswith("wb.yaml: simulation.q0.srdf: ")
-    assert message.endswith("talos.srdf: no group_state 'crouching' (it has ['half_sitting'])")
+    assert message.endswith("talos.srdf: no <group_state name='crouching'> (states: half_sitting)")
 
 
 def test_a_robot_package_file_names_what_is_missing(

@@ -21,7 +21,6 @@ from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.control.sns import DEFAULT_THRESHOLD
 from pyclik.control.solvers import HARD_SOLVERS, SolverKind
-from pyclik.errors import ConfigError
 from pyclik.files import Section, brief, package_file, read_yaml
 from pyclik.geometry.rotations import rpy_matrix
 from pyclik.limits import JointBox, Limit, LinearLimit, SupportPolygon
@@ -922,6 +921,14 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
     """
     top = Section(data, source, "")
     judged, builtin, margin = _tree(top.section("robot"))
+    if judged.floating_base and top.has("constraints") and not judged.total_mass > 0.0:
+        # A base held by contacts moves as the balance of the whole body lets it, which the
+        # bodies' masses decide; a flying base (no contacts) is kinematics and needs none.
+        raise top.section("robot").error(
+            f"{judged.name} has no <inertial> on its moving links: a floating base standing "
+            "on contacts needs the robot's masses (its centre of mass, its balance)",
+            "floating_base",
+        )
     inside = margin or 0.0
     tree = judged.with_limits(lower=judged.lower + inside, upper=judged.upper - inside)
     sim = top.section("simulation")
@@ -1073,14 +1080,6 @@ def _tree(spec: Section) -> tuple[KinematicTree, bool, float | None]:
         tree = spec.build(
             "urdf", lambda: KinematicTree.from_urdf(path, root=root, floating_base=floating)
         )
-        if floating and not tree.total_mass > 0.0:
-            # A free base moves as the contacts and the balance of the whole body let it,
-            # which the bodies' masses decide: without them it is not a robot that stands.
-            raise spec.error(
-                f"{path.name} has no <inertial> on its moving links: a floating base needs "
-                "the robot's masses (its centre of mass, its balance)",
-                "floating_base",
-            )
     else:
         spec.choice("builtin", TREE_BUILTINS, "humanoid_tree")
         dims = spec.section("dimensions")
@@ -1148,10 +1147,7 @@ def _standing_q0(spec: Section, tree: KinematicTree) -> FloatArray:
     """
     name = spec.text("reference")
     srdf = _model_path(spec, "srdf")
-    try:
-        q0 = spec.build("srdf", lambda: reference_configuration(tree, srdf, name))
-    except ConfigError as exc:  # the SRDF's own problem, named by its file: here its key too
-        raise spec.error(str(exc), "srdf") from None
+    q0 = spec.build("srdf", lambda: reference_configuration(tree, srdf, name))
     soles = spec.raw("on_ground", [])
     if not isinstance(soles, list) or not all(isinstance(sole, str) for sole in soles):
         raise spec.error(f"expected a list of frame names, got {brief(soles)}", "on_ground")
