@@ -41,7 +41,7 @@ posture = PostureTask(talos, q0[7:], gain=0.5, weight=1e-4)
 feet = [ContactTask.at(start, sole) for sole in SOLES]
 polygon = SupportPolygon.of_feet(start, dict.fromkeys(SOLES, (0.21, 0.13)), margin=0.02)
 limits = [JointBox(), polygon]
-stack = Stack(talos, [[right, left], [posture]], constraints=feet, limits=limits, damping_sq=1e-6)
+stack = Stack(talos, [[right], [left], [posture]], constraints=feet, limits=limits, damping_sq=1e-6)
 run = simulate_stack(stack, q0, solver="sns", engine="numpy")  # numpy: the polygon's rows
 
 error = run.error("right hand", "position")

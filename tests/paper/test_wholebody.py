@@ -37,7 +37,7 @@ def test_the_whole_body_tracks_and_holds_where_the_arm_alone_misses(
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["failures"] == []
     assert metrics["holds"]
-    assert (metrics["velocity_dof"], metrics["levels"]) == (38, 3)
+    assert (metrics["velocity_dof"], metrics["levels"]) == (38, 4)
     for solver in ("sns", "qp"):
         run = metrics["runs"][solver]
         assert run["verdict"]["verdict"] == "tracked"

@@ -12,8 +12,8 @@
 # starts where the hand is at half-sitting, as Table II's starts at the tool, and its
 # plane is the x-z plane turned by 45 degrees, so that it reaches 16 cm forward and down:
 # out of reach of the right arm alone (it misses by about 11 cm), so the legs and the
-# torso must move. The left hand holds its pose in the same level; the posture to
-# half-sitting is the lowest.
+# torso must move. The lower levels: the left hand holds its pose, then the posture to
+# half-sitting.
 #
 # The soles are 0.21 m x 0.13 m: the collision boxes of talos_reduced_box.urdf (the
 # reduced model's own collisions are meshes), centred under the sole frames.
@@ -43,7 +43,7 @@ tasks:
            [-0.400374, 0.173881, 0.899704]]
         duration: 10
         timing: linear
-    - {type: frame, name: left hand, frame: gripper_left_base_link, gains: 20, target: current}
+  - [{type: frame, name: left hand, frame: gripper_left_base_link, gains: 20, target: current}]
   - [{type: posture, name: posture, gains: 0.5, weight: 0.0001, target: current}]
 limits:
   box: {acceleration_limit: null}

@@ -4,7 +4,8 @@ The scenario is the simulation file ``pyclik/data/talos_wholebody.yaml``: Talos 
 robot-data) on a floating base, half-sitting, both soles flat contacts held as hard
 equalities above every level, its centre of mass inside the soles' support polygon shrunk
 by a margin, every joint's limits hard; the right hand follows Table II's ellipse with its
-rotation where the arm alone cannot follow it, the left hand held, the posture lowest.
+rotation where the arm alone cannot follow it; the left hand held, then the posture, the
+lower levels.
 
 :func:`wholebody_report` runs it with SNS and with the QP, and once more with the arm
 alone: every joint but the right arm's held at its start by a level above the hand's (the
