@@ -566,7 +566,7 @@ def _run_tree(
     """
     from pyclik.plotting import plot_stack_run
     from pyclik.sim.stack_run import CHUNK_STEPS, simulate_stack_to_csv
-    from pyclik.sim.twin import TreePhysics, tree_twin_of
+    from pyclik.sim.twin import StanceReport, TreePhysics, judged_on_twin, tree_twin_of
     from pyclik.sim.verdict import PASSING
 
     live, model = view
@@ -590,7 +590,8 @@ def _run_tree(
         elapsed = time.perf_counter() - started
         twin = tree_twin_of(setup.plant)
         physics = None if twin is None else TreePhysics.of(twin, setup.judged_tree)
-        verdict = run.verdict if physics is None else physics.judge(run.verdict)
+        stance = None if twin is None else StanceReport.of_twin(twin)
+        verdict = run.verdict if physics is None else judged_on_twin(run.verdict, physics, stance)
         record = {
             "pyclik_version": _version(),
             "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
@@ -604,6 +605,7 @@ def _run_tree(
             **run.metrics(),
             "verdict": verdict.to_dict(),
             **({} if physics is None else {"physics": physics.record()}),
+            **({} if stance is None else {"stance": stance.record()}),
             "limit_margin": {"rad": setup.limit_margin, "calibrated": setup.calibrated},
         }
         title = f"{setup.label}: {setup.stack.tree.name}"
@@ -639,6 +641,8 @@ def _run_tree(
             f"a limit {physics.limit_margin:.3g} (< 0: past it); past the references near a "
             f"limit {physics.limited_overshoot:.3g} rad{suggested}"
         )
+    if stance is not None:
+        print(f"  stance           {stance.summary()}")
     print(f"Verdict: {verdict.verdict}" + "".join(f"\n  {r}" for r in verdict.reasons))
     print(f"Wrote {out / 'run.png'}, {out / 'timeseries.csv'}, {out / 'metrics.json'}")
     if live is not None and model is not None:

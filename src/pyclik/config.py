@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -62,6 +63,9 @@ from pyclik.trajectory.sampling import sample_count
 from pyclik.trajectory.timing import TIMINGS, time_scaling
 from pyclik.trajectory.waypoints import read_waypoints, waypoint_path
 from pyclik.typing import FloatArray
+
+if TYPE_CHECKING:
+    from pyclik.sim.mujoco_tree import FootContact
 
 
 def _chain(spec: Section, name: str, urdf: Path | None = None) -> SerialChain:
@@ -515,6 +519,60 @@ PLANTS = ("ideal", "servo", "mujoco")
 """The plants a config may name (``simulation.plant``)."""
 
 
+@dataclass(frozen=True, eq=False)
+class _Standing:
+    """What the twin of a tree standing on its contacts takes from its file.
+
+    Attributes:
+        feet: A box under each contact's sole, its size the support polygon's.
+        effort_limits: Each joint's effort limit, its URDF's [N·m or N], (n,).
+    """
+
+    feet: tuple[FootContact, ...]
+    effort_limits: FloatArray
+
+
+def _standing(top: Section, tree: KinematicTree, constraints: Sequence[Task]) -> _Standing:
+    """The feet and effort limits of a floating tree's twin (``simulation.plant: mujoco``).
+
+    Every contact of ``constraints`` is a foot: a box the size its sole has in
+    ``limits.support_polygon.feet``. A floating tree without contacts would fall at once on
+    the twin, and a point contact has no sole to stand a box on: both are refused.
+    """
+    from pyclik.sim.mujoco_tree import FootContact, urdf_effort_limits
+
+    if not constraints:
+        raise top.section("simulation").error(
+            "mujoco: a floating base stands on the twin on its contacts' soles, and "
+            "constraints has none, so it would fall at once; add contacts, or plant: ideal",
+            "plant",
+        )
+    polygon = top.section("limits").section("support_polygon")
+    given = polygon.raw("feet") if isinstance(polygon.raw("feet"), dict) else {}
+    sizes = Section(given, top.source, "limits.support_polygon.feet")
+    feet = []
+    for index, contact in enumerate(constraints):
+        entry = Section(None, top.source, f"constraints[{index}]")
+        if not isinstance(contact, ContactTask) or contact.contact != FLAT:
+            raise entry.error(
+                "the twin stands a flat sole (a box) under each contact, and a point contact "
+                "has none: contact: flat, or simulation.plant: ideal",
+                "contact",
+            )
+        if not sizes.has(contact.frame):
+            raise entry.error(
+                f"the twin needs the size of the sole under {contact.frame!r}: give it in "
+                f"limits.support_polygon.feet ({contact.frame}: [length, width] [m])",
+                "frame",
+            )
+        length, width = sizes.vector(contact.frame, 2)
+        feet.append(
+            entry.build("frame", partial(FootContact, contact.frame, float(length), float(width)))
+        )
+    urdf = _model_path(top.section("robot"), "urdf")
+    return _Standing(tuple(feet), urdf_effort_limits(tree, urdf))
+
+
 def _model_file(spec: Section, key: str, kind: str) -> Path | None:
     """The file under ``key``, relative to the config file; None if absent."""
     if not spec.has(key):
@@ -527,23 +585,33 @@ def _model_file(spec: Section, key: str, kind: str) -> Path | None:
     return path
 
 
-def _mujoco_plant(spec: Section, robot: SerialChain | KinematicTree, bandwidth: float) -> Plant:
+def _mujoco_plant(
+    spec: Section,
+    robot: SerialChain | KinematicTree,
+    bandwidth: float,
+    standing: _Standing | None = None,
+) -> Plant:
     """The physics twin of ``simulation.physics`` (:mod:`pyclik.sim.mujoco_plant`).
 
     A tree's model is generated from it (or loaded from ``mjcf``); ``urdf`` and
-    ``tool_site`` belong to a chain's, the tree's inertials to its ``robot`` section.
+    ``tool_site`` belong to a chain's, the tree's inertials to its ``robot`` section. A
+    standing tree (``standing``: its feet and effort limits) is a
+    :class:`~pyclik.sim.mujoco_tree.FloatingTreePlant` whose servos default to
+    :data:`~pyclik.sim.mujoco_tree.STANDING_SERVO`'s; its model always has the feet, so it
+    takes no ``mjcf``.
     """
     from pyclik.sim.mujoco_plant import (
         DEFAULT_PHYSICS_RATE_HZ,
-        DEFAULT_TORQUE_LIMIT,
         FEEDFORWARDS,
         TOOL_SITE,
         CascadedServo,
         JointDynamics,
         MujocoPlant,
     )
+    from pyclik.sim.mujoco_tree import STANDING_SERVO, FloatingTreePlant
 
-    servo_defaults, joint_defaults = CascadedServo(), JointDynamics()
+    servo_defaults = CascadedServo() if standing is None else STANDING_SERVO
+    joint_defaults = JointDynamics()
     if isinstance(robot, KinematicTree):
         for key in ("urdf", "tool_site"):
             if spec.has(key):
@@ -552,11 +620,19 @@ def _mujoco_plant(spec: Section, robot: SerialChain | KinematicTree, bandwidth: 
                     "robot section (its URDF's inertials), or loaded from mjcf",
                     key,
                 )
-    limit = spec.raw("torque_limit", DEFAULT_TORQUE_LIMIT)
-    torque_limit = (
+    if standing is not None and spec.has("mjcf"):
+        raise spec.error(
+            "a standing tree's twin is written with its feet (limits.support_polygon.feet); "
+            "a loaded model has none",
+            "mjcf",
+        )
+    limit = spec.raw("torque_limit")
+    torque_limit: float | tuple[float, ...] = (
         tuple(spec.vector("torque_limit", len(robot.joint_names)))
         if isinstance(limit, list)
-        else spec.number("torque_limit", DEFAULT_TORQUE_LIMIT)
+        else servo_defaults.torque_limit
+        if limit is None
+        else spec.number("torque_limit")
     )
     compensation = spec.raw("gravity_compensation", True)
     if not isinstance(compensation, bool):
@@ -589,6 +665,18 @@ def _mujoco_plant(spec: Section, robot: SerialChain | KinematicTree, bandwidth: 
         raise spec.error(f"{', '.join(drive)}: a loaded mjcf has its own", "mjcf")
     joints = spec.build(None, lambda: JointDynamics(**drive)) if drive else None
     spec.finish()
+    if standing is not None and isinstance(robot, KinematicTree):
+        return spec.build(
+            None,
+            lambda: FloatingTreePlant(
+                robot,
+                standing.feet,
+                joints=joints,
+                servo=servo,
+                effort_limits=standing.effort_limits,
+                physics_rate_hz=rate_hz,
+            ),
+        )
     return spec.build(
         None,
         lambda: MujocoPlant(
@@ -906,14 +994,19 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         # applies); time: default the longest trajectory; start: current moves each
         # frame task's trajectory to start at its frame's pose at q0 (as a single arm's).
         # plant: ideal, servo (a first-order lag of bandwidth [rad/s]) or mujoco, the
-        # tree's physics twin (pyclik.sim.mujoco_tree; fixed base only), whose position
-        # loops have that bandwidth, with a single arm's physics keys but urdf and
-        # tool_site (the tree's inertials are its URDF's, else assumed ones):
+        # tree's physics twin (pyclik.sim.mujoco_tree), whose position loops have that
+        # bandwidth, with a single arm's physics keys but urdf and tool_site (the tree's
+        # inertials are its URDF's, else assumed ones). A floating tree's twin stands on
+        # its contacts (FloatingTreePlant): each a flat sole, a box of its size in
+        # limits.support_polygon.feet; its servos default to STANDING_SERVO's
+        # (velocity_bandwidth 25, integral_ratio 0, no torque_limit but the URDF's effort
+        # limits), it takes no mjcf, and no contacts or a point contact are refused:
         simulation: {plant: mujoco, bandwidth: 30,
                      physics: {velocity_bandwidth: 200, torque_limit: 40, rate_hz: 1000,
                                feedforward: none, armature: 0.01, mjcf: null}}
         # The verdict judges the robot's own limits, on the twin at every physics step
-        # too; robot.limit_margin auto runs once on the twin to measure the margin
+        # too, and a standing twin's stance (a foot that lost contact, a fall);
+        # robot.limit_margin auto runs once on the twin to measure the margin
         # (TreePhysics.suggested_limit_margin), then inside it.
 
     Raises:
@@ -993,7 +1086,8 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
     )
     if plant_kind == "mujoco":
         # The model is the robot's: its ranges are the limits the verdict judges.
-        plant = _mujoco_plant(sim.section("physics"), judged, bandwidth)
+        standing = _standing(top, judged, constraints) if judged.floating_base else None
+        plant = _mujoco_plant(sim.section("physics"), judged, bandwidth, standing)
     delay = sim.raw("delay_steps", 0)
     if delay:
         plant = sim.build("delay_steps", lambda: DelayedPlant(plant, delay))

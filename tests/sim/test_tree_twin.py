@@ -66,14 +66,16 @@ def test_a_bad_physics_section_is_a_one_line_error(
     assert "\n" not in message
 
 
-def test_a_floating_base_tree_on_the_twin_is_a_one_line_error() -> None:
+def test_a_floating_base_tree_without_contacts_on_the_twin_is_a_one_line_error() -> None:
     data = {
         "robot": {"urdf": str(TALOS_URDF), "floating_base": True},
         "tasks": [[{"type": "posture", "gains": 1.0}]],
         "solver": {"kind": "dls"},
         "simulation": {"plant": "mujoco", "time": 0.1},
     }
-    with pytest.raises(ConfigError, match=r"simulation\.physics: .*floating base") as caught:
+    # On its twin a floating base stands on its contacts; without any it would just fall.
+    match = r"simulation\.plant: mujoco: a floating base stands .* it would fall at once"
+    with pytest.raises(ConfigError, match=match) as caught:
         build_tree_simulation(data, "talos.yaml")
     assert "\n" not in str(caught.value)
 

@@ -61,7 +61,9 @@ from pyclik.sim.stack_run import StackRun, simulate_stack
 from pyclik.sim.twin import (
     MARGIN_HEADROOM,
     PhysicsRun,
+    StanceReport,
     TreePhysics,
+    judged_on_twin,
     simulate_physics,
     simulate_stack_physics,
 )
@@ -670,6 +672,8 @@ class TreeTwinRow:
         calibrated: Whether the margin is the twin row's suggestion (not a given one).
         run: The run.
         physics: What the twin measured, None on the ideal plant.
+        stance: Whether a standing robot stood on its twin; None on the ideal plant or
+            a fixed base.
     """
 
     label: str
@@ -677,12 +681,15 @@ class TreeTwinRow:
     calibrated: bool
     run: StackRun
     physics: TreePhysics | None
+    stance: StanceReport | None = None
 
     @property
     def verdict(self) -> RunVerdict:
-        """The run's verdict; on the twin, the joints judged at every physics step too."""
+        """The run's verdict; on the twin the joints and a standing robot's stance judged too."""
         verdict = self.run.verdict
-        return verdict if self.physics is None else self.physics.judge(verdict)
+        if self.physics is None:
+            return verdict
+        return judged_on_twin(verdict, self.physics, self.stance)
 
     def record(self) -> dict[str, Any]:
         """The row for twin.json."""
@@ -700,6 +707,8 @@ class TreeTwinRow:
         if self.physics is not None:
             record["physics"] = self.physics.record()
             record["physics"]["limit_margin_rad"] = self.physics.limit_margin
+        if self.stance is not None:
+            record["stance"] = self.stance.record()
         return record
 
 
@@ -759,7 +768,7 @@ def tree_twin_rows(
             label=label,
             judge_by=setup.judged_tree,
         )
-        return TreeTwinRow(label, margin, calibrated, physics.run, physics.physics)
+        return TreeTwinRow(label, margin, calibrated, physics.run, physics.physics, physics.stance)
 
     on_twin = {**given, "plant": "mujoco"}
     rows = [

@@ -390,8 +390,20 @@ class StackPhysicsRun:
         A joint past a limit between samples, or a robot that did not stand
         (:attr:`StanceReport.stood`), degrades a passing run.
         """
-        verdict = self.physics.judge(self.run.verdict)
-        return verdict if self.stance is None else degraded_by(verdict, self.stance.reasons())
+        return judged_on_twin(self.run.verdict, self.physics, self.stance)
+
+
+def judged_on_twin(
+    verdict: RunVerdict, physics: TreePhysics, stance: StanceReport | None
+) -> RunVerdict:
+    """``verdict`` with what a tree's twin saw: its joints at every physics step, its stance.
+
+    A joint past a limit between samples (:meth:`TreePhysics.judge`), or a robot that did
+    not stand (:attr:`StanceReport.stood`: a foot lost contact, the base fell), degrades a
+    passing run; the reasons are added to any verdict's.
+    """
+    judged = physics.judge(verdict)
+    return judged if stance is None else degraded_by(judged, stance.reasons())
 
 
 class _RecordedPlant:
@@ -471,7 +483,7 @@ def simulate_stack_physics(
         TreePhysics.of(plant, stack.tree if judge_by is None else judge_by),
         np.array(recorded.velocities[:samples]),
         np.array(recorded.efforts[:samples]),
-        StanceReport.of(plant) if isinstance(plant, FloatingTreePlant) else None,
+        StanceReport.of_twin(plant),
     )
 
 
@@ -626,6 +638,11 @@ class StanceReport:
             left_polygon_at=float(record.time[outside[0]]) if outside.size else None,
         )
 
+    @classmethod
+    def of_twin(cls, plant: MujocoPlant) -> StanceReport | None:
+        """:meth:`of` a standing twin (:class:`FloatingTreePlant`); None for any other twin."""
+        return cls.of(plant) if isinstance(plant, FloatingTreePlant) else None
+
     @property
     def stood(self) -> bool:
         """No foot lost contact and the base did not fall (the class docstring)."""
@@ -635,6 +652,28 @@ class StanceReport:
     def smallest_margin(self) -> float:
         """The CoM's smallest margin in its support polygon over the run [m]."""
         return float(np.min(self.margin, initial=math.inf))
+
+    @property
+    def carried(self) -> FloatArray:
+        """The floor's vertical force on all the feet together at each physics step [N], (S,)."""
+        total: FloatArray = self.normal_forces.sum(axis=1)
+        return total
+
+    def summary(self) -> str:
+        """One sentence: whether the robot stood, its smallest CoM margin, the feet's forces."""
+        verdict = "stood" if self.stood else "did NOT stand"
+        margin = (
+            f"CoM margin down to {self.smallest_margin * 1e3:.3g} mm"
+            if math.isfinite(self.smallest_margin)
+            else "at times no foot in contact"
+        )
+        return (
+            f"{verdict}: {margin}; normal forces "
+            f"{np.min(self.normal_forces):.4g} to {np.max(self.normal_forces):.4g} N a foot, "
+            f"{np.min(self.carried):.4g} to {np.max(self.carried):.4g} N in all (m g = "
+            f"{self.weight:.4g} N); soles moved up to {np.max(self.position_drift) * 1e3:.3g} mm "
+            f"and {np.max(self.rotation_drift):.3g} rad"
+        )
 
     def reasons(self) -> tuple[str, ...]:
         """One sentence per way the robot did not stand, with its time; none if it stood."""
