@@ -138,15 +138,31 @@ def _twin(args: argparse.Namespace) -> int:
 
 def _wholebody(args: argparse.Namespace) -> int:
     """``pyclik wholebody``: the whole-body scenario with SNS and the QP, and the arm alone."""
-    from pyclik.paper.wholebody import SCENARIO, SOLVERS, wholebody_report, write_wholebody
+    from pyclik.paper.wholebody import (
+        SCENARIO,
+        SOLVERS,
+        TWIN_FIGURE,
+        TWIN_SOLVER,
+        wholebody_report,
+        write_wholebody,
+    )
 
     out = Path(args.out)
     check_folder(out)
     config = Path(args.config) if args.config else SCENARIO
     solvers = SOLVERS if args.solver == "both" else (args.solver,)
+    if args.physics and TWIN_SOLVER not in solvers:
+        raise PyclikError(
+            f"--physics: the twin runs {TWIN_SOLVER} beside its ideal run, which --solver "
+            f"{args.solver} leaves out; use --solver {TWIN_SOLVER} or both"
+        )
     with replace_folder(out) as staging:
         report = wholebody_report(
-            config, solvers, staging, lambda label: _ProgressBar(f"wholebody {label}", "steps")
+            config,
+            solvers,
+            staging,
+            lambda label: _ProgressBar(f"wholebody {label}", "steps"),
+            physics=args.physics,
         )
         record = write_wholebody(report, staging)
     for label, run in record["runs"].items():
@@ -159,10 +175,19 @@ def _wholebody(args: argparse.Namespace) -> int:
             f"{run['limit_violation_samples']} + {run['velocity_violation_samples']} samples "
             f"past a limit; step {run['step_time_median_s'] * 1e6:.0f} µs"
         )
+    if report.twin is not None:
+        twin = record["twin"]
+        print(
+            f"  on the twin ({twin['solver']}) {twin['verdict']['verdict']}: hand max "
+            f"{twin['hand_position_error_max_m'] * 1e3:.3g} mm; "
+            f"Talos {report.twin.stance.summary()}"
+        )
     print(f"The arm alone misses the ellipse by up to {record['arm_alone_miss_m'] * 1e3:.1f} mm")
     verdict = "holds" if record["holds"] else "DOES NOT HOLD"
     print(f"Verdict: the whole body {verdict}" + "".join(f"\n  {r}" for r in record["failures"]))
-    print(f"Wrote {out / 'report.md'}, {out / 'metrics.json'}, {out / 'wholebody.png'}")
+    figures = ["wholebody.png", *([TWIN_FIGURE] if report.twin is not None else [])]
+    written = ", ".join(str(out / name) for name in ("report.md", "metrics.json", *figures))
+    print(f"Wrote {written}")
     return 0 if record["holds"] else 1
 
 
@@ -189,6 +214,13 @@ def _add_wholebody(commands: Any) -> None:
         choices=("sns", "qp", "both"),
         default="both",
         help="the whole-body runs' solver (default: both); the arm alone runs SNS",
+    )
+    body.add_argument(
+        "--physics",
+        action="store_true",
+        help="also run SNS on the MuJoCo twin (base free, soles on a floor, servos on every "
+        "joint; needs pyclik[physics]): whether Talos stands, its CoM margin and contact "
+        "forces, in report.md, metrics.json and wholebody_twin.png; a fall exits 1",
     )
     body.set_defaults(handler=_wholebody)
 

@@ -94,3 +94,63 @@ def test_the_step_is_timed_on_the_engine_the_run_chose(tmp_path: Path) -> None:
     metrics = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert metrics["engine"] == "auto"
     assert metrics["runs"]["qp"]["step_time_median_s"] > 0.0
+
+
+def test_physics_adds_the_scenario_on_the_twin_to_the_report(tmp_path: Path, capsys: Any) -> None:
+    out = tmp_path / "report"
+    argv = ["wholebody", "--config", str(cut_down(tmp_path, 1.0)), "--solver", "sns"]
+    # A second in, the arm alone still follows: exit 1 for that, not for the twin.
+    assert main([*argv, "--physics", "--out", str(out)]) == 1
+    assert (out / "wholebody_twin.png").stat().st_size > 20_000
+    metrics = json.loads((out / "metrics.json").read_text())
+    twin = metrics["twin"]
+    assert twin["solver"] == "sns"
+    assert twin["stance"]["stood"]
+    assert twin["stance"]["smallest_com_margin_m"] > 0.05
+    weight = twin["stance"]["weight_n"]
+    low, high = twin["carried_range_n"]
+    assert low < weight < high
+    assert "first_contact_lost" not in twin
+    assert not any("physics twin" in reason for reason in metrics["failures"])
+    report = (out / "report.md").read_text()
+    assert "## On the physics twin" in report
+    assert "On the physics twin (sns, 1 s) Talos stood." in report
+    assert "on the twin (sns)" in capsys.readouterr().out
+
+
+def test_a_fall_on_the_twin_fails_the_scenario_and_says_why(tmp_path: Path) -> None:
+    data: dict[str, Any] = copy.deepcopy(yaml.safe_load(SCENARIO.read_text()))
+    data["simulation"]["time"] = 1.0
+    data["limits"]["support_polygon"]["margin"] = 0.0
+    hand = data["tasks"][0][0]
+    del hand["trajectory"]
+    # Far forward and down: the CoM follows the hand to the soles' front edge, and past it.
+    hand.update(target={"position": [0.9, -0.4, 0.5], "rpy": [0, 1.2, 0]}, gains=1.0)
+    config = tmp_path / "lean.yaml"
+    config.write_text(yaml.safe_dump(data))
+    out = tmp_path / "report"
+    argv = ["wholebody", "--config", str(config), "--solver", "sns", "--physics"]
+    assert main([*argv, "--out", str(out)]) == 1
+    metrics = json.loads((out / "metrics.json").read_text())
+    twin = metrics["twin"]
+    assert not twin["stance"]["stood"]
+    first = twin["first_contact_lost"]
+    assert first["foot"] in twin["stance"]["contact_lost_s"]
+    assert first["time_s"] == min(twin["stance"]["contact_lost_s"].values())
+    # It tipped: the CoM had left the soles before the first foot lifted.
+    assert first["com_margin_m"] < 0.0
+    falls = [reason for reason in metrics["failures"] if reason.startswith("on the physics twin")]
+    assert falls == [f"on the physics twin: {reason}" for reason in twin["stance"]["reasons"]]
+    report = (out / "report.md").read_text()
+    assert "Talos did NOT stand." in report
+    assert f"- Why: foot {first['foot']!r} lost contact first, at t = {first['time_s']:.3f} s" in (
+        report
+    )
+
+
+def test_physics_without_the_sns_run_is_one_line(tmp_path: Path, capsys: Any) -> None:
+    argv = ["wholebody", "--solver", "qp", "--physics", "--out", str(tmp_path / "report")]
+    assert main(argv) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("pyclik: error: --physics: the twin runs sns beside its ideal run")
+    assert not (tmp_path / "report").exists()

@@ -15,6 +15,13 @@ polygon and no joint passes a position or speed limit; the arm alone must miss t
 by at least :data:`ARM_ALONE_MISS`, else the scenario does not show what it claims.
 :func:`write_wholebody` writes ``report.md``, ``metrics.json``, ``wholebody.png`` and each
 run's ``*.csv``.
+
+With ``physics``, the SNS run goes once more on the physics twin
+(:class:`~pyclik.sim.mujoco_tree.FloatingTreePlant`: the base free, the soles boxes on a
+floor, the servos on every joint, ``simulation.plant: mujoco``): :class:`WholeBodyTwin`
+says whether Talos stood (:class:`~pyclik.sim.twin.StanceReport`), and a fall is a
+failure of the scenario; ``wholebody_twin.png`` draws the CoM's margin, the feet's forces,
+their drift and the hand's error on the twin against the ideal plant.
 """
 
 from __future__ import annotations
@@ -29,11 +36,14 @@ from typing import Any
 
 import numpy as np
 
-from pyclik.config import TreeSimulationSetup, load_tree_simulation
-from pyclik.errors import ConfigError
+from pyclik.config import TreeSimulationSetup, build_tree_simulation, load_tree_simulation
+from pyclik.errors import ConfigError, InvalidInputError
+from pyclik.files import Section, read_yaml
 from pyclik.limits import SupportPolygon
 from pyclik.robot.configuration import Configuration
+from pyclik.sim.mujoco_tree import FloatingTreePlant
 from pyclik.sim.stack_run import StackRun, runs_compiled, simulate_stack_to_csv
+from pyclik.sim.twin import StackPhysicsRun, StanceReport, simulate_stack_physics
 from pyclik.sim.verdict import PASSING
 from pyclik.stack import Stack
 from pyclik.stack.compiled import CompiledStack
@@ -66,6 +76,13 @@ FOOT_TURN = 1e-5
 
 HOLD_GAIN = 10.0
 """K_p of the arm-alone run's hold of every other joint at its start [1/s]."""
+
+TWIN_SOLVER = "sns"
+"""The solver of the run on the physics twin: once the robot tips, the QP's constraints
+(the contacts, the polygon) have no solution and it stops, where SNS runs on."""
+
+TWIN_FIGURE = "wholebody_twin.png"
+"""The figure of the run on the physics twin."""
 
 TIMED_STEPS = 200
 """Steps timed again after each run for the step time's median (evenly over the run)."""
@@ -100,9 +117,7 @@ class WholeBodyRun:
 
     def feet(self, quantity: str) -> FloatArray:
         """The worst sole's ``position`` [m] or ``angle`` [rad] drift at each sample, (K,)."""
-        contacts = self.run.layout.stack.constraints
-        worst: FloatArray = np.max([self.run.error(t.name, quantity) for t in contacts], axis=0)
-        return worst
+        return worst_sole(self.run, quantity)
 
     def record(self) -> dict[str, Any]:
         """The run's numbers for ``metrics.json``."""
@@ -125,6 +140,134 @@ class WholeBodyRun:
         }
 
 
+def worst_sole(run: StackRun, quantity: str) -> FloatArray:
+    """The worst contact's ``position`` [m] or ``angle`` [rad] error at each sample, (K,)."""
+    contacts = run.layout.stack.constraints
+    worst: FloatArray = np.max([run.error(task.name, quantity) for task in contacts], axis=0)
+    return worst
+
+
+@dataclass(frozen=True, eq=False)
+class WholeBodyTwin:
+    """The scenario's SNS run on the physics twin, beside the same run on the ideal plant.
+
+    Attributes:
+        physics: The run on the twin (its stance included).
+        ideal: The same solver's run on the ideal plant.
+        wall_time: Wall time of the twin's run [s].
+    """
+
+    physics: StackPhysicsRun
+    ideal: WholeBodyRun
+    wall_time: float
+
+    @property
+    def stance(self) -> StanceReport:
+        """Whether Talos stood on the twin, and how."""
+        stance = self.physics.stance
+        if stance is None:
+            raise TypeError("WholeBodyTwin: the run was not on a standing twin")
+        return stance
+
+    def hand(self) -> FloatArray:
+        """The hand's position error on the twin at each sample [m], (K,)."""
+        return self.physics.run.error(HAND_TASK, "position")
+
+    def first_loss(self) -> tuple[str, float] | None:
+        """The foot that lost contact first and when [s], or None if none did."""
+        lost = self.stance.contact_lost
+        if not lost:
+            return None
+        foot = min(lost, key=lost.__getitem__)
+        return foot, lost[foot]
+
+    def runaway(self, until: float) -> tuple[str, float]:
+        """The joint whose reference ran farthest from its measured position up to ``until``.
+
+        Returns:
+            The joint's name and the distance [rad or m].
+        """
+        series = self.physics.run.series
+        tree = self.physics.run.layout.stack.tree
+        offset = tree.n_q - tree.joint_count
+        kept = series.time <= until
+        gaps = np.abs(series.references[kept, offset:] - series.positions[kept, offset:])
+        joint = int(np.argmax(np.max(gaps, axis=0)))
+        return tree.joint_names[joint], float(np.max(gaps[:, joint]))
+
+    def margin_at(self, time: float) -> float:
+        """The CoM's margin in the polygon of the loaded soles at physics time ``time`` [m]."""
+        stance = self.stance
+        step = min(int(np.searchsorted(stance.time, time)), stance.time.shape[0] - 1)
+        return float(stance.margin[step])
+
+    def record(self) -> dict[str, Any]:
+        """The twin's numbers for ``metrics.json``."""
+        stance = self.stance
+        record: dict[str, Any] = {
+            "solver": self.ideal.solver,
+            "verdict": self.physics.verdict.to_dict(),
+            "stance": stance.record(),
+            "normal_force_range_n": [
+                float(np.min(stance.normal_forces)),
+                float(np.max(stance.normal_forces)),
+            ],
+            "carried_range_n": [float(np.min(stance.carried)), float(np.max(stance.carried))],
+            "hand_position_error_max_m": float(np.max(self.hand())),
+            "ideal_hand_position_error_max_m": float(np.max(self.ideal.hand("position"))),
+            "wall_time_s": self.wall_time,
+        }
+        loss = self.first_loss()
+        if loss is not None:
+            joint, gap = self.runaway(loss[1])
+            record["first_contact_lost"] = {
+                "foot": loss[0],
+                "time_s": loss[1],
+                "com_margin_m": self.margin_at(loss[1] - 1e-9),
+                "farthest_reference": {"joint": joint, "from_measured": gap},
+            }
+        return record
+
+    def words(self) -> list[str]:
+        """What the run on the twin shows, in sentences."""
+        stance = self.stance
+        end = float(self.physics.run.series.time[-1])
+        lines = [
+            f"On the physics twin ({TWIN_SOLVER}, {end:g} s) Talos "
+            + ("stood." if stance.stood else "did NOT stand."),
+            "",
+            f"- {stance.summary()}.",
+            f"- The hand's largest error: {np.max(self.hand()) * 1e3:.3g} mm on the twin, "
+            f"{np.max(self.ideal.hand('position')) * 1e3:.3g} mm on the ideal plant.",
+        ]
+        loss = self.first_loss()
+        if loss is not None:
+            foot, time_lost = loss
+            before = stance.time < time_lost
+            forces, carried = stance.normal_forces[before], stance.carried[before]
+            lines.append(
+                f"- Until then, standing (t < {time_lost:.3f} s): CoM margin down to "
+                f"{np.min(stance.margin[before]) * 1e3:.3g} mm; normal forces "
+                f"{np.min(forces):.4g} to {np.max(forces):.4g} N a foot, {np.min(carried):.4g} "
+                f"to {np.max(carried):.4g} N in all."
+            )
+            margin = self.margin_at(time_lost - 1e-9)
+            side = "inside" if margin >= 0 else "outside"
+            gaps = []
+            for until in time_lost * np.array([1 / 3, 2 / 3, 1]):
+                joint, gap = self.runaway(until)
+                gaps.append(f"{gap:.3g} ({joint}) by t = {until:.2f} s")
+            growth = ", ".join(gaps)
+            lines.append(
+                f"- Why: foot {foot!r} lost contact first, at t = {time_lost:.3f} s, with the "
+                f"CoM {abs(margin) * 1e3:.3g} mm {side} the soles' polygon. The joints' "
+                f"references ran away from the measured joints: the largest gap grew to "
+                f"{growth} [rad or m]."
+            )
+        lines += [f"- {reason}" for reason in stance.reasons()]
+        return lines
+
+
 @dataclass(frozen=True, eq=False)
 class WholeBodyReport:
     """The scenario's runs and what they show.
@@ -134,12 +277,14 @@ class WholeBodyReport:
         polygon: Its support polygon.
         runs: The whole-body runs, one per solver, then the arm alone's.
         wall_time: Wall time of every run [s].
+        twin: The SNS run on the physics twin, None without ``physics``.
     """
 
     setup: TreeSimulationSetup
     polygon: SupportPolygon
     runs: tuple[WholeBodyRun, ...]
     wall_time: float
+    twin: WholeBodyTwin | None = None
 
     @property
     def whole_body(self) -> tuple[WholeBodyRun, ...]:
@@ -184,6 +329,8 @@ class WholeBodyReport:
                 f"the arm alone follows the ellipse within {miss:.3g} m (< {ARM_ALONE_MISS:g} m): "
                 "the scenario does not need the whole body"
             )
+        if self.twin is not None and not self.twin.stance.stood:
+            reasons += [f"on the physics twin: {reason}" for reason in self.twin.stance.reasons()]
         return reasons
 
 
@@ -218,6 +365,8 @@ def wholebody_report(
     solvers: Sequence[str] = SOLVERS,
     out: Path | None = None,
     progress: Progress | None = None,
+    *,
+    physics: bool = False,
 ) -> WholeBodyReport:
     """Run the scenario of ``config`` with each of ``solvers``, then the arm alone (SNS).
 
@@ -228,11 +377,19 @@ def wholebody_report(
         out: A folder to write each run's CSV into (``sns.csv``, ``qp.csv``,
             ``arm_alone.csv``); None writes them to a temporary folder.
         progress: Called with each run's label; what it returns gets the run's progress.
+        physics: Also run :data:`TWIN_SOLVER` on the physics twin (:class:`WholeBodyTwin`;
+            it needs pyclik[physics]).
 
     Raises:
         ConfigError: A bad file, or one without contacts, a polygon or the hand's task.
         InvalidInputError: What a run refuses before its first step.
+        NumericalError: The twin's physics went unstable.
     """
+    if physics and TWIN_SOLVER not in solvers:
+        raise InvalidInputError(
+            f"physics: the twin's run is compared with the ideal plant's {TWIN_SOLVER} run, "
+            f"and the solvers {', '.join(solvers)} leave it out"
+        )
     started = time.perf_counter()
     setup = load_tree_simulation(config)
     polygon = _polygon_of(setup, config)
@@ -244,7 +401,39 @@ def wholebody_report(
             _run(setup, polygon, label, solver, stack, folder, progress)
             for label, solver, stack in plans
         )
-    return WholeBodyReport(setup, polygon, runs, time.perf_counter() - started)
+    twin = None
+    if physics:
+        if progress is not None:
+            progress(f"{TWIN_SOLVER} on the twin")
+        twin = _twin_run(config, next(run for run in runs if run.label == TWIN_SOLVER))
+    return WholeBodyReport(setup, polygon, runs, time.perf_counter() - started, twin)
+
+
+def _twin_run(config: Path, ideal: WholeBodyRun) -> WholeBodyTwin:
+    """The scenario of ``config`` with :data:`TWIN_SOLVER` on its twin (``plant: mujoco``)."""
+    # The file was read once already (load_tree_simulation): a mapping of sections.
+    data = Section(read_yaml(config), str(config), "").data
+    simulation = Section(data.get("simulation"), str(config), "simulation").data
+    data["simulation"] = {**simulation, "plant": "mujoco"}
+    setup = build_tree_simulation(data, str(config))
+    if not isinstance(setup.plant, FloatingTreePlant):
+        raise ConfigError(
+            f"{config}: the physics twin stands a floating base on its soles: expected "
+            "robot.floating_base: true"
+        )
+    started = time.perf_counter()
+    run = simulate_stack_physics(
+        setup.stack,
+        setup.plant,
+        setup.q0,
+        solver=TWIN_SOLVER,
+        rate_hz=setup.rate_hz,
+        duration=setup.time,
+        engine=setup.engine,
+        label=f"{TWIN_SOLVER} on the twin",
+        judge_by=setup.judged_tree,
+    )
+    return WholeBodyTwin(run, ideal, time.perf_counter() - started)
 
 
 def _polygon_of(setup: TreeSimulationSetup, config: Path) -> SupportPolygon:
@@ -367,10 +556,28 @@ def write_wholebody(report: WholeBodyReport, out: Path) -> dict[str, Any]:
         "failures": failures,
         "wall_time_s": report.wall_time,
     }
-    (out / "metrics.json").write_text(json.dumps(record, indent=2, allow_nan=False) + "\n")
+    if report.twin is not None:
+        record["twin"] = report.twin.record()
+    (out / "metrics.json").write_text(json.dumps(_finite(record), indent=2, allow_nan=False) + "\n")
     (out / "report.md").write_text(_markdown(report, record))
     _figure(report, out / "wholebody.png")
+    if report.twin is not None:
+        _twin_figure(report.twin, out / TWIN_FIGURE)
     return record
+
+
+def _finite(value: Any) -> Any:
+    """``value`` with every non-finite float as None: JSON has no infinity.
+
+    A stance's CoM margin is -inf while no foot touches the floor.
+    """
+    if isinstance(value, float):
+        return value if np.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _finite(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(item) for item in value]
+    return value
 
 
 def _markdown(report: WholeBodyReport, record: dict[str, Any]) -> str:
@@ -412,9 +619,17 @@ def _markdown(report: WholeBodyReport, record: dict[str, Any]) -> str:
         "",
         "![hand errors, centre of mass, clearance, feet drift](wholebody.png)",
         "",
-        f"Wall time {report.wall_time:.1f} s.",
-        "",
     ]
+    if report.twin is not None:
+        lines += [
+            "## On the physics twin",
+            "",
+            *report.twin.words(),
+            "",
+            f"![CoM margin, normal forces, feet drift, hand error on the twin]({TWIN_FIGURE})",
+            "",
+        ]
+    lines += [f"Wall time {report.wall_time:.1f} s.", ""]
     return "\n".join(lines)
 
 
@@ -460,5 +675,52 @@ def _figure(report: WholeBodyReport, path: Path) -> None:
         axis.grid(True, alpha=0.3)
         axis.legend(fontsize=7)
     figure.suptitle(f"{report.setup.stack.tree.name}: whole body against the arm alone")
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def _twin_figure(twin: WholeBodyTwin, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, as pyclik.plotting
+    import matplotlib.pyplot as plt
+
+    stance = twin.stance
+    figure, axes = plt.subplots(2, 2, figsize=(12, 8), layout="constrained")
+    margin, forces, drift, hand = axes.ravel()
+    floor = 1e-12  # a log axis draws no zero
+    touching = np.isfinite(stance.margin)
+    margin.plot(stance.time[touching], stance.margin[touching] * 1e3, lw=0.9)
+    margin.axhline(0.0, color="k", lw=0.8, ls=":")
+    for f, foot in enumerate(stance.feet):
+        forces.plot(stance.time, stance.normal_forces[:, f], lw=0.8, label=foot)
+    forces.plot(stance.time, stance.carried, "k", lw=0.9, label="sum")
+    forces.axhline(stance.weight, color="k", lw=0.8, ls=":", label="m g")
+    t_twin = twin.physics.run.series.time
+    t_ideal = twin.ideal.run.series.time
+    drift.semilogy(
+        t_twin, np.maximum(worst_sole(twin.physics.run, "position"), floor), label="twin"
+    )
+    drift.semilogy(t_ideal, np.maximum(twin.ideal.feet("position"), floor), label="ideal plant")
+    hand.semilogy(t_twin, np.maximum(twin.hand(), floor), label="twin")
+    hand.semilogy(t_ideal, np.maximum(twin.ideal.hand("position"), floor), label="ideal plant")
+    hand.axhline(HAND_TOLERANCE, color="k", lw=0.8, ls=":")
+    for lost in stance.contact_lost.values():
+        for axis in axes.ravel():
+            axis.axvline(lost, color="r", lw=0.7, ls="--")
+    for axis, title, ylabel in (
+        (margin, "(a) CoM margin in the loaded soles' polygon, a foot lost: red", "margin [mm]"),
+        (forces, "(b) floor's normal force on each foot, m g dotted", "force [N]"),
+        (drift, "(c) feet drift (worst sole)", "position [m]"),
+        (hand, "(d) hand position error, goal dotted", "‖p_d − p‖ [m]"),
+    ):
+        axis.set_title(title)
+        axis.set_xlabel("t [s]")
+        axis.set_ylabel(ylabel)
+        axis.grid(True, alpha=0.3)
+        if axis is not margin:
+            axis.legend(fontsize=7)
+    verdict = "stood" if stance.stood else "did not stand"
+    figure.suptitle(f"{twin.ideal.label} on the physics twin: Talos {verdict}")
     figure.savefig(path, dpi=110)
     plt.close(figure)

@@ -683,9 +683,14 @@ class StanceReport:
             for foot, time in self.contact_lost.items()
         ]
         if self.left_polygon_at is not None:
+            lowest = (
+                f"margin down to {self.smallest_margin:.3g} m"
+                if math.isfinite(self.smallest_margin)
+                else "at times no foot in contact"
+            )
             reasons.append(
                 f"stance: the CoM's ground projection left the support polygon at t = "
-                f"{self.left_polygon_at:.3f} s (margin down to {self.smallest_margin:.3g} m)"
+                f"{self.left_polygon_at:.3f} s ({lowest})"
             )
         if self.fell_at is not None:
             reasons.append(
