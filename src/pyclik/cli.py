@@ -286,6 +286,8 @@ def _twin_tree(args: argparse.Namespace) -> int:
             f"  {row.label} (margin {row.limit_margin * 1e3:.4g} mrad): max {errors}{extra}: "
             f"{row.verdict.verdict}"
         )
+        if row.stance is not None:
+            print(f"    stance: {row.stance.summary()}")
     print(f"Wrote {out / 'twin.md'}, {out / 'twin.json'}")
     return 0 if rows[-1].verdict.verdict in PASSING or args.keep_going else 1
 

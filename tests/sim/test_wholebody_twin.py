@@ -146,3 +146,24 @@ def test_the_file_s_physics_keys_reach_the_standing_twin(scenario: dict[str, Any
     # The smaller of the file's and the URDF's: the knee's 300, the wrist's 3.
     assert plant.torque_limits[tree.joint_index("leg_left_4_joint")] == 150.0
     assert plant.torque_limits[tree.joint_index("arm_right_5_joint")] == 3.0
+
+
+def test_pyclik_twin_gives_the_whole_body_rows_with_their_stance(
+    scenario: dict[str, Any], tmp_path: Path, capsys: Any
+) -> None:
+    config = tmp_path / "wb.yaml"
+    data = copy.deepcopy(scenario)
+    data["simulation"]["time"] = 0.5
+    config.write_text(yaml.safe_dump(data))
+    out = tmp_path / "twin"
+    # The grippers sit on their upper limit 0 at half-sitting and sag 10 µm past it on
+    # the twin: its rows are degraded, exit 1.
+    assert main(["twin", "--config", str(config), "--out", str(out)]) == 1
+    runs = json.loads((out / "twin.json").read_text())["runs"]
+    assert [run["label"] for run in runs] == ["ideal plant", "twin", "twin inside the margin"]
+    assert "stance" not in runs[0]
+    for run in runs[1:]:
+        assert run["stance"]["stood"]
+        assert run["stance"]["smallest_com_margin_m"] > 0.05
+    assert "twin: the robot stood: CoM margin down to" in (out / "twin.md").read_text()
+    assert "    stance: stood: CoM margin down to" in capsys.readouterr().out

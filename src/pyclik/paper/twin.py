@@ -783,7 +783,10 @@ def tree_twin_rows(
 
 
 def tree_twin_markdown(rows: Sequence[TreeTwinRow], title: str) -> str:
-    """twin.md of :func:`tree_twin_rows`: each run's errors, limits, overshoot and torques."""
+    """twin.md of :func:`tree_twin_rows`: each run's errors, limits, overshoot and torques.
+
+    A standing robot's rows also say whether it stood (:meth:`StanceReport.summary`).
+    """
     first = rows[0].run
     channels = first.layout.channels
     judged = first.layout.judged
@@ -821,6 +824,9 @@ def tree_twin_markdown(rows: Sequence[TreeTwinRow], title: str) -> str:
             f"{twin.suggested_limit_margin * 1e3:.4g} mrad inside the limits "
             f"(× {MARGIN_HEADROOM:g}) the joints stay inside them (robot.limit_margin).",
         ]
+    for row in rows:
+        if row.stance is not None:
+            lines += ["", f"{row.label}: the robot {row.stance.summary()}."]
     for row in rows:
         if row.verdict.reasons:
             lines += ["", f"{row.label}: {row.verdict.verdict}"]
