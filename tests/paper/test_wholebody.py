@@ -139,6 +139,7 @@ def test_a_fall_on_the_twin_fails_the_scenario_and_says_why(tmp_path: Path) -> N
     assert first["time_s"] == min(twin["stance"]["contact_lost_s"].values())
     # It tipped: the CoM had left the soles before the first foot lifted.
     assert first["com_margin_m"] < 0.0
+    assert all(time <= first["time_s"] for time in first["torque_limited_s"].values())
     falls = [reason for reason in metrics["failures"] if reason.startswith("on the physics twin")]
     assert falls == [f"on the physics twin: {reason}" for reason in twin["stance"]["reasons"]]
     report = (out / "report.md").read_text()
@@ -154,3 +155,12 @@ def test_physics_without_the_sns_run_is_one_line(tmp_path: Path, capsys: Any) ->
     error = capsys.readouterr().err.strip()
     assert error.startswith("pyclik: error: --physics: the twin runs sns beside its ideal run")
     assert not (tmp_path / "report").exists()
+
+
+def test_physics_on_a_file_not_on_the_ideal_plant_is_one_line(tmp_path: Path, capsys: Any) -> None:
+    config = cut_down(tmp_path, 0.5, plant="mujoco")
+    argv = ["wholebody", "--config", str(config), "--solver", "sns", "--physics"]
+    assert main([*argv, "--out", str(tmp_path / "report")]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith(f"pyclik: error: {config}: simulation.plant: the physics twin's run")
+    assert "\n" not in error

@@ -42,6 +42,7 @@ from pyclik.files import Section, read_yaml
 from pyclik.limits import SupportPolygon
 from pyclik.robot.configuration import Configuration
 from pyclik.sim.mujoco_tree import FloatingTreePlant
+from pyclik.sim.plants import IdealPlant
 from pyclik.sim.stack_run import StackRun, runs_compiled, simulate_stack_to_csv
 from pyclik.sim.twin import StackPhysicsRun, StanceReport, simulate_stack_physics
 from pyclik.sim.verdict import PASSING
@@ -80,6 +81,9 @@ HOLD_GAIN = 10.0
 TWIN_SOLVER = "sns"
 """The solver of the run on the physics twin: once the robot tips, the QP's constraints
 (the contacts, the polygon) have no solution and it stops, where SNS runs on."""
+
+SATURATED = 0.999
+"""A servo is at its torque limit from this fraction of it on (its torque is clipped there)."""
 
 TWIN_FIGURE = "wholebody_twin.png"
 """The figure of the run on the physics twin."""
@@ -195,6 +199,23 @@ class WholeBodyTwin:
         joint = int(np.argmax(np.max(gaps, axis=0)))
         return tree.joint_names[joint], float(np.max(gaps[:, joint]))
 
+    def saturated(self, until: float) -> dict[str, float]:
+        """The joints whose servo gave its whole torque limit at a sample up to ``until``.
+
+        Returns:
+            Each such joint's first time at its limit [s] (the torque of the last physics
+            step before a sample).
+        """
+        physics = self.physics
+        time = physics.run.series.time
+        limits = physics.physics.torque_limits
+        at_limit = (np.abs(physics.efforts) >= SATURATED * limits) & (time <= until)[:, None]
+        names = physics.physics.joint_names
+        return {
+            names[j]: float(time[np.argmax(at_limit[:, j])])
+            for j in np.flatnonzero(at_limit.any(axis=0))
+        }
+
     def margin_at(self, time: float) -> float:
         """The CoM's margin in the polygon of the loaded soles at physics time ``time`` [m]."""
         stance = self.stance
@@ -225,6 +246,7 @@ class WholeBodyTwin:
                 "time_s": loss[1],
                 "com_margin_m": self.margin_at(loss[1] - 1e-9),
                 "farthest_reference": {"joint": joint, "from_measured": gap},
+                "torque_limited_s": self.saturated(loss[1]),
             }
         return record
 
@@ -264,6 +286,23 @@ class WholeBodyTwin:
                 f"references ran away from the measured joints: the largest gap grew to "
                 f"{growth} [rad or m]."
             )
+            limited = self.saturated(time_lost)
+            if limited:
+                limits = dict(
+                    zip(
+                        self.physics.physics.joint_names,
+                        self.physics.physics.torque_limits,
+                        strict=True,
+                    )
+                )
+                lines.append(
+                    "- At their torque limit before then: "
+                    + ", ".join(
+                        f"{joint} ({limits[joint]:.4g} N·m, from t = {time:.2f} s)"
+                        for joint, time in limited.items()
+                    )
+                    + "."
+                )
         lines += [f"- {reason}" for reason in stance.reasons()]
         return lines
 
@@ -393,6 +432,11 @@ def wholebody_report(
     started = time.perf_counter()
     setup = load_tree_simulation(config)
     polygon = _polygon_of(setup, config)
+    if physics and not isinstance(setup.plant, IdealPlant):
+        raise ConfigError(
+            f"{config}: simulation.plant: the physics twin's run is set beside the ideal "
+            "plant's, and the file's runs are on another plant; expected plant: ideal"
+        )
     plans = [(solver, solver, setup.stack) for solver in solvers]
     plans.append(("arm alone", "sns", arm_alone_stack(setup.stack, setup.q0)))
     with tempfile.TemporaryDirectory() as scratch:
