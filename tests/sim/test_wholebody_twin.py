@@ -86,6 +86,8 @@ def test_the_first_second_of_the_scenario_stands_on_the_twin(scenario: dict[str,
     assert stance.carried[settled].mean() == pytest.approx(stance.weight, rel=0.03)
     assert np.max(stance.position_drift) < 1e-3
     assert stance.base_drop < 0.005
+    # Neither foot's centre of pressure came near its sole's edge once the soles lay flat.
+    assert stance.tipping == {}
 
 
 def test_a_lean_past_the_soles_falls_and_the_verdict_says_when(
@@ -104,6 +106,9 @@ def test_a_lean_past_the_soles_falls_and_the_verdict_says_when(
     assert left_at is not None
     assert stance["fell_at_s"] is not None
     assert left_at < min(stance["contact_lost_s"].values()) < stance["fell_at_s"] < 1.0
+    # Before a foot lifts, it tips about its sole's edge.
+    assert set(stance["tipping_at_s"]) == set(SOLES)
+    assert max(stance["tipping_at_s"].values()) < min(stance["contact_lost_s"].values())
     assert metrics["verdict"]["verdict"] != Verdict.TRACKED
     assert set(stance["reasons"]) <= set(metrics["verdict"]["reasons"])
     printed = capsys.readouterr().out

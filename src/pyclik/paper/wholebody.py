@@ -286,6 +286,13 @@ class WholeBodyTwin:
                 f"references ran away from the measured joints: the largest gap grew to "
                 f"{growth} [rad or m]."
             )
+            if stance.tipping:
+                lines.append(
+                    "- The centres of pressure reached their soles' edges (the feet tipping "
+                    "about them): "
+                    + ", ".join(f"{foot} at t = {at:.3f} s" for foot, at in stance.tipping.items())
+                    + "."
+                )
             limited = self.saturated(time_lost)
             if limited:
                 limits = dict(

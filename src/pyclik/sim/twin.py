@@ -492,6 +492,12 @@ LOADED_FRACTION = 0.01
 on it: a lifted or tipping foot's last grazing contacts carry less, a standing foot about
 half the weight."""
 
+TIPPING_EDGE = 0.001
+"""A loaded foot tips about its sole's edge when its centre of pressure comes this close to
+it [m]: the floor can push only inside the sole, and a centre of pressure on the edge is
+all the moment it can give (the box's corners are its contacts, so the centre of pressure
+reaches the edge exactly)."""
+
 FALL_DROP = 0.1
 """A robot fell when its base dropped this far below its start [m]: a standing robot's
 base moves millimetres as its knees and the contacts give; a tumbling one's a decimetre
@@ -566,6 +572,11 @@ class StanceReport:
         contact_lost: Per foot that lost contact, the first time it did [s].
         fell_at: When the base first dropped :data:`FALL_DROP`, or None [s].
         left_polygon_at: When the CoM's projection first left the support polygon, or None [s].
+        pressure_margin: Each loaded foot's centre of pressure's :func:`support_margin` to
+            its own sole [m], (S, F); NaN while the foot carries no load.
+        tipping: Per foot whose centre of pressure came within :data:`TIPPING_EDGE` of its
+            sole's edge (the foot tipping about it) after the foot first lay flat, the
+            first time it did [s].
     """
 
     feet: tuple[str, ...]
@@ -582,6 +593,8 @@ class StanceReport:
     contact_lost: dict[str, float]
     fell_at: float | None
     left_polygon_at: float | None
+    pressure_margin: FloatArray
+    tipping: dict[str, float]
 
     @classmethod
     def of(cls, plant: FloatingTreePlant) -> StanceReport:
@@ -596,16 +609,15 @@ class StanceReport:
         weight = tree.total_mass * gravity
         normal = record.forces[:, :, 2]
         loaded = normal >= LOADED_FRACTION * weight
-        corners = [foot.corners for foot in plant.feet]
+        corners = np.array([foot.corners for foot in plant.feet])
+        # Each sole's bottom corners in the world at each step, (S, F, 4, 3).
+        soles = record.sole_positions[:, :, None, :] + np.einsum(
+            "fcj,sfij->sfci", corners, record.sole_rotations
+        )
         margins = np.empty(record.time.shape[0])
         for s in range(margins.shape[0]):
-            points = [
-                record.sole_positions[s, f] + corners[f] @ record.sole_rotations[s, f].T
-                for f in np.flatnonzero(loaded[s])
-            ]
-            margins[s] = (
-                support_margin(record.com[s, :2], np.vstack(points)[:, :2]) if points else -math.inf
-            )
+            points = soles[s, loaded[s], :, :2].reshape(-1, 2)
+            margins[s] = support_margin(record.com[s, :2], points) if points.size else -math.inf
         start_rotations = record.sole_rotations[:1]
         relative = np.einsum("sfji,sfjk->sfik", start_rotations, record.sole_rotations)
         cosine = np.clip((np.trace(relative, axis1=2, axis2=3) - 1.0) / 2.0, -1.0, 1.0)
@@ -619,6 +631,13 @@ class StanceReport:
         drop = record.base_height[0] - record.base_height
         fell = np.flatnonzero(drop >= FALL_DROP)
         outside = np.flatnonzero(margins < 0.0)
+        pressure = np.full(normal.shape, np.nan)
+        for s, f in zip(*np.nonzero(loaded), strict=True):
+            pressure[s, f] = support_margin(record.centres_of_pressure[s, f], soles[s, f, :, :2])
+        edge = loaded & (pressure <= TIPPING_EDGE)
+        # A sole placed with a tilt lands on an edge; it tips once it lay flat first.
+        flat = np.maximum.accumulate(loaded & (pressure > TIPPING_EDGE), axis=0)
+        edge &= flat
         return cls(
             feet=feet,
             time=record.time,
@@ -636,6 +655,12 @@ class StanceReport:
             contact_lost=lost,
             fell_at=float(record.time[fell[0]]) if fell.size else None,
             left_polygon_at=float(record.time[outside[0]]) if outside.size else None,
+            pressure_margin=pressure,
+            tipping={
+                feet[f]: float(record.time[np.argmax(edge[:, f])])
+                for f in range(len(feet))
+                if edge[:, f].any()
+            },
         )
 
     @classmethod
@@ -713,6 +738,7 @@ class StanceReport:
             "contact_lost_s": self.contact_lost,
             "fell_at_s": self.fell_at,
             "com_left_polygon_at_s": self.left_polygon_at,
+            "tipping_at_s": self.tipping,
             "reasons": list(self.reasons()),
         }
 
