@@ -390,8 +390,20 @@ class StackPhysicsRun:
         A joint past a limit between samples, or a robot that did not stand
         (:attr:`StanceReport.stood`), degrades a passing run.
         """
-        verdict = self.physics.judge(self.run.verdict)
-        return verdict if self.stance is None else degraded_by(verdict, self.stance.reasons())
+        return judged_on_twin(self.run.verdict, self.physics, self.stance)
+
+
+def judged_on_twin(
+    verdict: RunVerdict, physics: TreePhysics, stance: StanceReport | None
+) -> RunVerdict:
+    """``verdict`` with what a tree's twin saw: its joints at every physics step, its stance.
+
+    A joint past a limit between samples (:meth:`TreePhysics.judge`), or a robot that did
+    not stand (:attr:`StanceReport.stood`: a foot lost contact, the base fell), degrades a
+    passing run; the reasons are added to any verdict's.
+    """
+    judged = physics.judge(verdict)
+    return judged if stance is None else degraded_by(judged, stance.reasons())
 
 
 class _RecordedPlant:
@@ -471,7 +483,7 @@ def simulate_stack_physics(
         TreePhysics.of(plant, stack.tree if judge_by is None else judge_by),
         np.array(recorded.velocities[:samples]),
         np.array(recorded.efforts[:samples]),
-        StanceReport.of(plant) if isinstance(plant, FloatingTreePlant) else None,
+        StanceReport.of_twin(plant),
     )
 
 
@@ -479,6 +491,12 @@ LOADED_FRACTION = 0.01
 """A foot is in contact while the floor carries at least this fraction of the robot's weight
 on it: a lifted or tipping foot's last grazing contacts carry less, a standing foot about
 half the weight."""
+
+TIPPING_EDGE = 0.001
+"""A loaded foot tips about its sole's edge when its centre of pressure comes this close to
+it [m]: the floor can push only inside the sole, and a centre of pressure on the edge is
+all the moment it can give (the box's corners are its contacts, so the centre of pressure
+reaches the edge exactly)."""
 
 FALL_DROP = 0.1
 """A robot fell when its base dropped this far below its start [m]: a standing robot's
@@ -554,6 +572,11 @@ class StanceReport:
         contact_lost: Per foot that lost contact, the first time it did [s].
         fell_at: When the base first dropped :data:`FALL_DROP`, or None [s].
         left_polygon_at: When the CoM's projection first left the support polygon, or None [s].
+        pressure_margin: Each loaded foot's centre of pressure's :func:`support_margin` to
+            its own sole [m], (S, F); NaN while the foot carries no load.
+        tipping: Per foot whose centre of pressure came within :data:`TIPPING_EDGE` of its
+            sole's edge (the foot tipping about it) after the foot first lay flat, the
+            first time it did [s].
     """
 
     feet: tuple[str, ...]
@@ -570,6 +593,8 @@ class StanceReport:
     contact_lost: dict[str, float]
     fell_at: float | None
     left_polygon_at: float | None
+    pressure_margin: FloatArray
+    tipping: dict[str, float]
 
     @classmethod
     def of(cls, plant: FloatingTreePlant) -> StanceReport:
@@ -584,16 +609,15 @@ class StanceReport:
         weight = tree.total_mass * gravity
         normal = record.forces[:, :, 2]
         loaded = normal >= LOADED_FRACTION * weight
-        corners = [foot.corners for foot in plant.feet]
+        corners = np.array([foot.corners for foot in plant.feet])
+        # Each sole's bottom corners in the world at each step, (S, F, 4, 3).
+        soles = record.sole_positions[:, :, None, :] + np.einsum(
+            "fcj,sfij->sfci", corners, record.sole_rotations
+        )
         margins = np.empty(record.time.shape[0])
         for s in range(margins.shape[0]):
-            points = [
-                record.sole_positions[s, f] + corners[f] @ record.sole_rotations[s, f].T
-                for f in np.flatnonzero(loaded[s])
-            ]
-            margins[s] = (
-                support_margin(record.com[s, :2], np.vstack(points)[:, :2]) if points else -math.inf
-            )
+            points = soles[s, loaded[s], :, :2].reshape(-1, 2)
+            margins[s] = support_margin(record.com[s, :2], points) if points.size else -math.inf
         start_rotations = record.sole_rotations[:1]
         relative = np.einsum("sfji,sfjk->sfik", start_rotations, record.sole_rotations)
         cosine = np.clip((np.trace(relative, axis1=2, axis2=3) - 1.0) / 2.0, -1.0, 1.0)
@@ -607,6 +631,13 @@ class StanceReport:
         drop = record.base_height[0] - record.base_height
         fell = np.flatnonzero(drop >= FALL_DROP)
         outside = np.flatnonzero(margins < 0.0)
+        pressure = np.full(normal.shape, np.nan)
+        for s, f in zip(*np.nonzero(loaded), strict=True):
+            pressure[s, f] = support_margin(record.centres_of_pressure[s, f], soles[s, f, :, :2])
+        edge = loaded & (pressure <= TIPPING_EDGE)
+        # A sole placed with a tilt lands on an edge; it tips once it lay flat first.
+        flat = np.maximum.accumulate(loaded & (pressure > TIPPING_EDGE), axis=0)
+        edge &= flat
         return cls(
             feet=feet,
             time=record.time,
@@ -624,7 +655,18 @@ class StanceReport:
             contact_lost=lost,
             fell_at=float(record.time[fell[0]]) if fell.size else None,
             left_polygon_at=float(record.time[outside[0]]) if outside.size else None,
+            pressure_margin=pressure,
+            tipping={
+                feet[f]: float(record.time[np.argmax(edge[:, f])])
+                for f in range(len(feet))
+                if edge[:, f].any()
+            },
         )
+
+    @classmethod
+    def of_twin(cls, plant: MujocoPlant) -> StanceReport | None:
+        """:meth:`of` a standing twin (:class:`FloatingTreePlant`); None for any other twin."""
+        return cls.of(plant) if isinstance(plant, FloatingTreePlant) else None
 
     @property
     def stood(self) -> bool:
@@ -636,6 +678,28 @@ class StanceReport:
         """The CoM's smallest margin in its support polygon over the run [m]."""
         return float(np.min(self.margin, initial=math.inf))
 
+    @property
+    def carried(self) -> FloatArray:
+        """The floor's vertical force on all the feet together at each physics step [N], (S,)."""
+        total: FloatArray = self.normal_forces.sum(axis=1)
+        return total
+
+    def summary(self) -> str:
+        """One sentence: whether the robot stood, its smallest CoM margin, the feet's forces."""
+        verdict = "stood" if self.stood else "did NOT stand"
+        margin = (
+            f"CoM margin down to {self.smallest_margin * 1e3:.3g} mm"
+            if math.isfinite(self.smallest_margin)
+            else "at times no foot in contact"
+        )
+        return (
+            f"{verdict}: {margin}; normal forces "
+            f"{np.min(self.normal_forces):.4g} to {np.max(self.normal_forces):.4g} N a foot, "
+            f"{np.min(self.carried):.4g} to {np.max(self.carried):.4g} N in all (m g = "
+            f"{self.weight:.4g} N); soles moved up to {np.max(self.position_drift) * 1e3:.3g} mm "
+            f"and {np.max(self.rotation_drift):.3g} rad"
+        )
+
     def reasons(self) -> tuple[str, ...]:
         """One sentence per way the robot did not stand, with its time; none if it stood."""
         reasons = [
@@ -644,9 +708,14 @@ class StanceReport:
             for foot, time in self.contact_lost.items()
         ]
         if self.left_polygon_at is not None:
+            lowest = (
+                f"margin down to {self.smallest_margin:.3g} m"
+                if math.isfinite(self.smallest_margin)
+                else "at times no foot in contact"
+            )
             reasons.append(
                 f"stance: the CoM's ground projection left the support polygon at t = "
-                f"{self.left_polygon_at:.3f} s (margin down to {self.smallest_margin:.3g} m)"
+                f"{self.left_polygon_at:.3f} s ({lowest})"
             )
         if self.fell_at is not None:
             reasons.append(
@@ -669,6 +738,7 @@ class StanceReport:
             "contact_lost_s": self.contact_lost,
             "fell_at_s": self.fell_at,
             "com_left_polygon_at_s": self.left_polygon_at,
+            "tipping_at_s": self.tipping,
             "reasons": list(self.reasons()),
         }
 
