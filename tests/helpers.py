@@ -13,12 +13,18 @@ from scipy.linalg import polar
 
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import Objective
+from pyclik.errors import InvalidInputError
 from pyclik.geometry.rotations import so3_exp
+from pyclik.limits import JointBox
 from pyclik.paper.humanoid import Side, humanoid_arm
 from pyclik.robot.chain import SerialChain
+from pyclik.robot.configuration import Configuration
 from pyclik.robot.kinematics import forward_kinematics, thin_svd
 from pyclik.robot.tree import KinematicTree
+from pyclik.stack import Stack
 from pyclik.stress import stretched_elbow
+from pyclik.tasks import FrameTask, JointTask, PostureTask, RelativeFrameTask
+from pyclik.tasks.base import Task
 from pyclik.trajectory.paths import LinePath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
 from pyclik.trajectory.timing import LinearTimeScaling
@@ -174,3 +180,44 @@ def moved(pose: FloatArray, rng: np.random.Generator, size: float) -> FloatArray
     result[:3, 3] += size * rng.normal(size=3)
     result[:3, :3] = so3_exp(size * rng.normal(size=3)) @ pose[:3, :3]
     return result
+
+
+def random_stack(tree: KinematicTree, rng: np.random.Generator, q: FloatArray) -> Stack:
+    """Two or three levels of random tasks near the configuration, and the joint box."""
+    at = Configuration(tree, q)
+    frames = [f for f in tree.frame_names if tree.frame_joints[tree.frame_index(f)] >= 0]
+    size = float(rng.uniform(0.01, 0.3))
+
+    def frame() -> Task:
+        name = str(rng.choice(frames))
+        rows = str(rng.choice(["pose", "position", "orientation"]))
+        return FrameTask(
+            name,
+            moved(at.frame_pose(name), rng, size),
+            rows=rows,
+            gain=rng.uniform(0.5, 5.0, 6 if rows == "pose" else 3),
+            weight=float(rng.uniform(0.5, 2.0)),
+        )
+
+    def relative() -> Task:
+        while True:
+            a, b = (str(f) for f in rng.choice(frames, 2, replace=False))
+            if tree.frame_joints[tree.frame_index(a)] != tree.frame_joints[tree.frame_index(b)]:
+                break
+        return RelativeFrameTask(a, b, moved(at.relative_pose(a, b), rng, size), rows="position")
+
+    def joints() -> Task:
+        chosen = [str(j) for j in rng.choice(tree.joint_names, 2, replace=False)]
+        return JointTask(chosen, rng.uniform(-1.0, 1.0, 2), gain=2.0)
+
+    while True:  # a random level may ask more rows than its joints can give: draw again
+        first = [frame()] if rng.random() < 0.5 else [frame(), relative()]
+        second = [joints()] if rng.random() < 0.5 else [frame()]
+        levels: list[list[Task]] = [first, second]
+        if rng.random() < 0.5:
+            levels.append([PostureTask(tree, gain=0.5, weight=0.1)])
+        try:
+            return Stack(tree, levels, limits=[JointBox(acceleration_limit=30.0)])
+        except InvalidInputError as exc:
+            if "equality rows" not in str(exc):
+                raise

@@ -6,12 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from helpers import random_stack
 from pyclik.errors import InvalidInputError
 from pyclik.limits import JointBox, LinearLimit, SupportPolygon
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.stack import Stack
-from pyclik.tasks import ContactTask, FrameTask, PostureTask
+from pyclik.stack.compiled import CompiledStack
+from pyclik.tasks import ContactTask, FrameTask, JointTask, PostureTask
 from pyclik.typing import FloatArray
 
 DT = 0.01
@@ -193,3 +195,122 @@ def test_a_polygon_on_a_tree_without_mass_is_refused(dual: KinematicTree) -> Non
     polygon = SupportPolygon([[0, 0], [1, 0], [0, 1]])
     with pytest.raises(InvalidInputError, match=r"no centre of mass.*inertias"):
         Stack(dual, [[FrameTask("right_tool")]], limits=[polygon])
+
+
+# -- the compiled SNS with rows G v <= h ------------------------------------------------------
+
+
+def assert_compiled_sns_is_the_reference(
+    compiled: CompiledStack, q: FloatArray, previous: FloatArray | None
+) -> tuple[FloatArray, tuple[int, ...]]:
+    """One compiled SNS step against :meth:`Stack.solve` at ``q``; returns v and the held rows.
+
+    v, the level scales, λ² and residuals agree to 1e-10 and every row holds to 1e-10. The
+    rows it held include every row the reference's v meets with equality; a held row is
+    met below its bound where level 0 is scaled (the box cannot fit it whole).
+    """
+    stack = compiled.stack
+    at = Configuration(stack.tree, q)
+    reference = stack.solve(at, DT, solver="sns", previous_velocity=previous)
+    velocity = compiled.step(q, DT, previous)
+    np.testing.assert_allclose(velocity, reference.joint_velocity, rtol=0.0, atol=1e-10)
+    last = compiled.last
+    np.testing.assert_allclose(last.level_scales, reference.level_scales, atol=1e-10)
+    np.testing.assert_allclose(last.level_damping_sq, reference.level_damping_sq, atol=1e-10)
+    np.testing.assert_allclose(last.level_residuals, reference.level_residuals, atol=1e-10)
+    assert set(reference.active_inequalities) <= set(last.active_inequalities)
+    (matrix, bound) = stack.limits_at(at, DT, np.zeros(stack.tree.n_v), at.joint_positions)[1]
+    assert np.all(matrix @ velocity <= bound + 1e-10)
+    return velocity, last.active_inequalities
+
+
+def capped_hand_stack(dual: KinematicTree, q: FloatArray) -> tuple[Stack, FrameTask]:
+    """The right tool's pose, a posture below, the box and two rows capping its arm's rates."""
+    hand = FrameTask("right_tool", Configuration(dual, q).frame_pose("right_tool"), gain=4.0)
+    posture = PostureTask(dual, q, gain=0.5, weight=0.1)
+    caps = np.zeros((2, 14))
+    caps[0, [0, 3]] = [1.0, -1.0]  # joints 1 and 4 of the right arm, against each other
+    caps[1, [4, 5]] = [1.0, -1.0]
+    rows = LinearLimit(caps, [0.8, 0.6], name="caps")
+    return Stack(dual, [[hand], [posture]], limits=[JointBox(), rows]), hand
+
+
+def test_the_compiled_sns_holds_rows_as_the_reference_over_a_closed_loop(
+    dual: KinematicTree,
+) -> None:
+    """Goals switched every 60 steps: the caps bind while the tool moves fast, not once it
+    has arrived, so rows are taken and let go along the run."""
+    q = np.full(14, 0.2)
+    stack, hand = capped_hand_stack(dual, q)
+    compiled = CompiledStack(stack, "sns")
+    start = Configuration(dual, q).frame_pose("right_tool")
+    previous = None
+    held_counts = set()
+    for step in range(240):
+        if step % 60 == 0:
+            goal = start.copy()
+            goal[:3, 3] += [0.06, -0.04, 0.05] if step % 120 == 0 else [-0.05, 0.03, -0.06]
+            hand.set_target(goal)
+            compiled.refresh()
+        velocity, held = assert_compiled_sns_is_the_reference(compiled, q, previous)
+        held_counts.add(len(held))
+        previous = velocity
+        q = dual.integrate(q, velocity * DT)
+    assert {0, 1, 2} <= held_counts
+
+
+def test_the_compiled_sns_holds_the_polygon_rows_on_talos(talos: KinematicTree) -> None:
+    """The whole body with both soles held (constraints) and the support polygon's rows,
+    written each step into a fixed LinearLimit: the far reach brings the centre of mass to
+    the shrunk edge, where rows are held with the contacts in level 0."""
+    q = standing(talos)
+    whole = whole_body_stack(talos, q, np.array([0.35, -0.1, -0.25]))
+    polygon = whole.limits[1]
+    assert isinstance(polygon, SupportPolygon)
+    rows = LinearLimit(*polygon.inequalities(Configuration(talos, q), DT), name="polygon rows")
+    stack = Stack(
+        talos, list(whole.levels[1:]), constraints=whole.constraints, limits=[JointBox(), rows]
+    )
+    compiled = CompiledStack(stack, "sns")
+    previous = None
+    held_counts = set()
+    for _ in range(150):
+        rows.matrix[:], rows.bound[:] = polygon.inequalities(Configuration(talos, q), DT)
+        compiled.refresh()
+        velocity, held = assert_compiled_sns_is_the_reference(compiled, q, previous)
+        held_counts.add(len(held))
+        previous = velocity
+        q = talos.integrate(q, velocity * DT)
+    assert 0 in held_counts
+    assert max(held_counts) >= 1
+    assert polygon.clearance(Configuration(talos, q).center_of_mass()[:2]) > -1e-6
+
+
+def test_the_compiled_sns_is_the_reference_on_random_stacks_with_rows(
+    dual: KinematicTree,
+) -> None:
+    """200 random dual-arm stacks, half with two joints held as constraints, and 1-4
+    random rows feasible at v = 0 (h >= 0), cutting into the velocity the stack would
+    take without them where they point along it."""
+    rng = np.random.default_rng(21)
+    held_somewhere = 0
+    for q in dual.random_configurations(200, rng):
+        drawn = random_stack(dual, rng, q)
+        constraints = []
+        if rng.random() < 0.5:
+            joints = [str(j) for j in rng.choice(dual.joint_names, 2, replace=False)]
+            constraints = [JointTask(joints, rng.uniform(-1.0, 1.0, 2), gain=2.0)]
+        free = Stack(dual, list(drawn.levels), constraints=constraints, limits=drawn.limits)
+        # Within a period's acceleration of 0 (30 rad/s² · DT), so that v = 0 is in the box.
+        previous = rng.uniform(-0.2, 0.2, dual.n_v)
+        at = Configuration(dual, q)
+        unlimited = free.solve(at, DT, previous_velocity=previous).joint_velocity
+        directions = rng.normal(size=(int(rng.integers(1, 5)), dual.n_v))
+        bound = rng.uniform(0.0, 1.0, directions.shape[0]) * np.abs(directions @ unlimited)
+        rows = LinearLimit(directions, bound, name="random rows")
+        stack = Stack(
+            dual, list(drawn.levels), constraints=constraints, limits=[*drawn.limits, rows]
+        )
+        _, held = assert_compiled_sns_is_the_reference(CompiledStack(stack, "sns"), q, previous)
+        held_somewhere += 1 if held else 0
+    assert held_somewhere >= 50

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from helpers import limited_arm, moved
+from helpers import limited_arm, moved, random_stack
 from pyclik.control.compiled import CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
@@ -24,47 +24,6 @@ from pyclik.tasks.base import Task
 from pyclik.typing import FloatArray
 
 DT = 0.01
-
-
-def random_stack(tree: KinematicTree, rng: np.random.Generator, q: FloatArray) -> Stack:
-    """Two or three levels of random tasks near the configuration, and the joint box."""
-    at = Configuration(tree, q)
-    frames = [f for f in tree.frame_names if tree.frame_joints[tree.frame_index(f)] >= 0]
-    size = float(rng.uniform(0.01, 0.3))
-
-    def frame() -> Task:
-        name = str(rng.choice(frames))
-        rows = str(rng.choice(["pose", "position", "orientation"]))
-        return FrameTask(
-            name,
-            moved(at.frame_pose(name), rng, size),
-            rows=rows,
-            gain=rng.uniform(0.5, 5.0, 6 if rows == "pose" else 3),
-            weight=float(rng.uniform(0.5, 2.0)),
-        )
-
-    def relative() -> Task:
-        while True:
-            a, b = (str(f) for f in rng.choice(frames, 2, replace=False))
-            if tree.frame_joints[tree.frame_index(a)] != tree.frame_joints[tree.frame_index(b)]:
-                break
-        return RelativeFrameTask(a, b, moved(at.relative_pose(a, b), rng, size), rows="position")
-
-    def joints() -> Task:
-        chosen = [str(j) for j in rng.choice(tree.joint_names, 2, replace=False)]
-        return JointTask(chosen, rng.uniform(-1.0, 1.0, 2), gain=2.0)
-
-    while True:  # a random level may ask more rows than its joints can give: draw again
-        first = [frame()] if rng.random() < 0.5 else [frame(), relative()]
-        second = [joints()] if rng.random() < 0.5 else [frame()]
-        levels: list[list[Task]] = [first, second]
-        if rng.random() < 0.5:
-            levels.append([PostureTask(tree, gain=0.5, weight=0.1)])
-        try:
-            return Stack(tree, levels, limits=[JointBox(acceleration_limit=30.0)])
-        except InvalidInputError as exc:
-            if "equality rows" not in str(exc):
-                raise
 
 
 def assert_steps_agree(stack: Stack, q: FloatArray, previous: FloatArray) -> None:

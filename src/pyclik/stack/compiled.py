@@ -2,11 +2,13 @@
 
 Build it once per stack (the stack is packed, :mod:`pyclik.stack.packing`, and the dispatch
 module of its task kinds loaded, :mod:`pyclik.stack.dispatch`); each :meth:`CompiledStack.step`
-is one call into machine code: the forward pass, every task's rows, the box and SNS, or
-for the QP its ``(H, f)``, the box and the limits' rows ``G v ≤ h`` solved by the dual
-active-set kernel :func:`pyclik.control.active_set_qp.qp_kernel` in buffers made once, from
-the last step's active set. Its numbers are :meth:`pyclik.stack.Stack.solve`'s (daqp's for
-the QP), to which the tests hold it.
+is one call into machine code: the forward pass, every task's rows, the box and SNS (which
+holds the rows ``G v ≤ h`` it would break as equalities,
+:func:`pyclik.stack.kernels.finish_sns`), or for the QP its ``(H, f)``, the box and the
+limits' rows ``G v ≤ h`` solved by the dual active-set kernel
+:func:`pyclik.control.active_set_qp.qp_kernel` in buffers made once, from the last step's
+active set. Its numbers are :meth:`pyclik.stack.Stack.solve`'s (daqp's for the QP), to
+which the tests hold it.
 """
 
 from __future__ import annotations
@@ -41,8 +43,9 @@ class CompiledStepDiagnostics:
         level_damping_sq: SNS: the λ² applied to each level.
         level_residuals: ``‖diag(sqrt(w)) (J_k v − v_k)‖`` of each level.
         saturated: Columns of ``v`` at a bound of the box.
-        active_inequalities: QP: the rows of ``G v ≤ h`` in its active set (held with
-            equality).
+        active_inequalities: The rows of ``G v ≤ h`` held with equality: the QP's active
+            set; the rows SNS held as equalities of its level 0 (met below their bound
+            where the box scales that level).
     """
 
     task_errors: tuple[FloatArray, ...]
@@ -68,10 +71,9 @@ class CompiledStack:
             same optimum, fewer steps where the limits that bind change little).
 
     Raises:
-        InvalidInputError: An unknown solver; SNS with linear rows; the QP with secondary
-            objectives or with rows of a limit other than a fixed
-            :class:`~pyclik.limits.linear.LinearLimit`; a task kind that is not
-            registered; an objective other than one
+        InvalidInputError: An unknown solver; rows of a limit other than a fixed
+            :class:`~pyclik.limits.linear.LinearLimit`; the QP with secondary objectives;
+            a task kind that is not registered; an objective other than one
             :class:`~pyclik.control.objectives.JointLimitAvoidance`.
     """
 
@@ -79,11 +81,6 @@ class CompiledStack:
         self.stack = stack
         self.solver = as_choice("solver", solver, COMPILED_SOLVERS)
         row_limits = [limit for limit in stack.limits if not limit.gives_box]
-        if self.solver == "sns" and row_limits:
-            raise InvalidInputError(
-                f"solver 'sns': saturates joints against a box and takes no linear rows "
-                f"G v <= h; this stack has {[limit.name for limit in row_limits]} (use 'qp')"
-            )
         unfixed = [limit.name for limit in row_limits if not isinstance(limit, LinearLimit)]
         if unfixed:
             raise InvalidInputError(
@@ -115,11 +112,18 @@ class CompiledStack:
         if self.solver == "qp":
             self._qp_ints[QpInt.ROWS] = m
             self._qp_ints[QpInt.WARM_START] = 1 if warm_start else 0
-            self._write_rows()
+        self._write_rows()
 
     def _write_rows(self) -> None:
-        """The linear limits' ``(G, h)``, stacked, into the QP's buffers."""
-        rows, limits = carve_qp(self.stack.tree.n_v, self._qp_floats, self._qp_ints)[:2]
+        """The linear limits' ``(G, h)``, stacked, where the solver reads them.
+
+        The QP's buffers for the QP, the step's ``work`` for SNS
+        (:meth:`~pyclik.stack.packing.PackedStack.limit_rows`).
+        """
+        if self.solver == "qp":
+            rows, limits = carve_qp(self.stack.tree.n_v, self._qp_floats, self._qp_ints)[:2]
+        else:
+            rows, limits = self.packed.limit_rows()
         first = 0
         for limit in self._linear:
             last = first + limit.matrix.shape[0]
@@ -130,8 +134,7 @@ class CompiledStack:
     def refresh(self) -> None:
         """Take every task's target and feed-forward (after ``set_target``), and G and h."""
         self.packed.refresh()
-        if self.solver == "qp":
-            self._write_rows()
+        self._write_rows()
 
     def step(
         self,
@@ -266,4 +269,5 @@ class CompiledStack:
             level_damping_sq=tuple(float(d) for d in outputs[layout.damping][:levels]),
             level_residuals=residuals,
             saturated=saturated,
+            active_inequalities=self.packed.held_rows(),
         )

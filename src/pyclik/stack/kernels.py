@@ -21,6 +21,8 @@ import math
 from enum import IntEnum
 from typing import Any
 
+import numpy as np
+
 from pyclik._jit import inline_jit
 from pyclik.control.active_set_qp import DEFAULT_MAX_ITERATIONS, QpStatus, qp_kernel
 from pyclik.control.active_set_qp import workspace_sizes as solver_workspace_sizes
@@ -37,6 +39,7 @@ from pyclik.tasks.frame import FrameRows
 from pyclik.typing import FloatArray, IntArray
 
 _OPTIMAL = int(QpStatus.OPTIMAL)
+_TINY = float(np.finfo(np.float64).tiny)
 _ORIENTATION_ROWS = int(FrameRows.ORIENTATION)
 
 
@@ -162,32 +165,65 @@ def carve_work(ints: IntArray, work: FloatArray) -> Any:
     """The step's scratch arrays, views of ``work`` (:func:`pyclik.stack.packing.work_size`).
 
     Returns:
-        Joint poses (n + 1, 4, 4), frame poses (m, 4, 4), J (M, n_v), v (M,), e (M,), a
+        Joint poses (n + 1, 4, 4), frame poses (m_f, 4, 4), J (M, n_v), v (M,), e (M,), a
         scratch Jacobian (6, n_v), a scratch pose (4, 4), the box's lower and upper bounds
-        and θ̇₀ (n_v each), and the scratch of
-        :func:`~pyclik.stack.null_space.null_space_sns` (up to the curvature's scratch,
-        :func:`carve_curvature`).
+        and θ̇₀ (n_v each), the limits' rows ``limit_matrix`` G (m, n_v) and
+        ``limit_bound`` h (m,), SNS's rounds (:func:`finish_sns`): J and v each after a
+        block of m rows for the held rows of G, (m + M, n_v) and (m + M,), a flag per
+        row of G (1 where held), their norms (m each), a round's level scales and λ²
+        (L + 2 each); and the scratch of :func:`~pyclik.stack.null_space.null_space_sns`
+        (up to the curvature's scratch, :func:`carve_curvature`).
     """
     n = ints[Header.JOINTS]
-    m = ints[Header.FRAMES]
+    m_f = ints[Header.FRAMES]
     n_v = ints[Header.VELOCITIES]
     rows = ints[Header.ROWS]
+    m = ints[Header.LIMIT_ROWS]
+    levels = ints[Header.LEVELS]
     joint_poses = work[: 16 * (n + 1)].reshape((n + 1, 4, 4))
     offset = 16 * (n + 1)
-    frame_poses = work[offset : offset + 16 * m].reshape((m, 4, 4))
-    offset += 16 * m
-    jacobian = work[offset : offset + rows * n_v].reshape((rows, n_v))
-    offset += rows * n_v
-    velocity = work[offset : offset + rows]
-    error = work[offset + rows : offset + 2 * rows]
-    offset += 2 * rows
+    frame_poses = work[offset : offset + 16 * m_f].reshape((m_f, 4, 4))
+    offset += 16 * m_f
+    held_jacobian = work[offset : offset + (m + rows) * n_v].reshape((m + rows, n_v))
+    jacobian = held_jacobian[m:]
+    offset += (m + rows) * n_v
+    held_velocity = work[offset : offset + m + rows]
+    velocity = held_velocity[m:]
+    offset += m + rows
+    error = work[offset : offset + rows]
+    offset += rows
     scratch = work[offset : offset + 6 * n_v].reshape((6, n_v))
     offset += 6 * n_v
     pose = work[offset : offset + 16].reshape((4, 4))
     offset += 16
     bounds = work[offset : offset + 3 * n_v].reshape((3, n_v))
-    solver = work[offset + 3 * n_v : ints[Header.CURVATURE_WORK]]
-    return joint_poses, frame_poses, jacobian, velocity, error, scratch, pose, bounds, solver
+    offset += 3 * n_v
+    limit_matrix = work[offset : offset + m * n_v].reshape((m, n_v))
+    offset += m * n_v
+    limit_bound = work[offset : offset + m]
+    offset += m
+    held = work[offset : offset + m]
+    norms = work[offset + m : offset + 2 * m]
+    offset += 2 * m
+    round_scales = work[offset : offset + levels + 2]
+    round_damping = work[offset + levels + 2 : offset + 2 * levels + 4]
+    offset += 2 * levels + 4
+    solver = work[offset : ints[Header.CURVATURE_WORK]]
+    rounds = (held_jacobian, held_velocity, held, norms, round_scales, round_damping)
+    return (
+        joint_poses,
+        frame_poses,
+        jacobian,
+        velocity,
+        error,
+        scratch,
+        pose,
+        bounds,
+        limit_matrix,
+        limit_bound,
+        rounds,
+        solver,
+    )
 
 
 @inline_jit
@@ -216,7 +252,7 @@ def begin(ints: IntArray, floats: FloatArray, work: FloatArray, q: FloatArray) -
         _,
         _,
     ) = unpack(ints, floats)
-    joint_poses, frame_poses, jacobian, _, error, scratch, pose, _, _ = carve_work(ints, work)
+    joint_poses, frame_poses, jacobian, _, error, scratch, pose = carve_work(ints, work)[:7]
     tree_kernels.forward_pass(
         q,
         floating,
@@ -381,7 +417,7 @@ def curvature_remainder(
         _,
         _,
     ) = unpack(ints, floats)
-    joint_poses, frame_poses, jacobian, _, _, _, _, _, _ = carve_work(ints, work)
+    joint_poses, frame_poses, jacobian = carve_work(ints, work)[:3]
     moved, moved_joints, moved_frames, remainder, before, after, displacement = carve_curvature(
         ints, work, q.shape[0]
     )
@@ -457,7 +493,7 @@ def _task_velocity(
     _, _, level_ends, _, _, _, _, _, _, _, limits, terms, _, settings, normalisation = unpack(
         ints, floats
     )
-    _, _, jacobian, velocity, error, _, _, bounds, _ = carve_work(ints, work)
+    _, _, jacobian, velocity, error, _, _, bounds = carve_work(ints, work)[:8]
     remainder = curvature_remainder(ints, floats, work, q, previous_velocity, dt)
     errors_at = 3 * levels + 2
     for i in range(rows):
@@ -516,32 +552,27 @@ def _residuals(
 
 
 @inline_jit
-def finish_sns(
-    ints: IntArray,
-    floats: FloatArray,
-    work: FloatArray,
-    q: FloatArray,
-    previous_velocity: FloatArray,
-    box_position: FloatArray,
-    dt: float,
+def _solve_round(
+    jacobian: FloatArray,
+    velocity: FloatArray,
+    level_ends: IntArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    secondary: FloatArray,
+    has_secondary: bool,
+    threshold: float,
+    max_damping_sq: float,
     joint_velocity: FloatArray,
-    outputs: FloatArray,
+    scales: FloatArray,
     saturated_by: IntArray,
-) -> bool:
-    """The rest of an SNS step once the tasks have filled J and e; whether v is finite.
+    damping: FloatArray,
+    scratch: FloatArray,
+) -> None:
+    """SNS on the levels of one round: the fast route where its decisions are certain.
 
-    :func:`~pyclik.stack.null_space.null_space_sns` where its decisions are certain, else
-    :func:`~pyclik.control.compiled_sns.sns_kernel`.
+    :func:`~pyclik.stack.null_space.null_space_sns`, else
+    :func:`~pyclik.control.compiled_sns.sns_kernel`; the arguments are theirs.
     """
-    levels = ints[Header.LEVELS]
-    jacobian, velocity, level_ends, lower, upper, secondary, settings = _task_velocity(
-        ints, floats, work, q, previous_velocity, box_position, dt, outputs
-    )
-    has_secondary = ints[Header.HAS_SECONDARY] == 1
-    threshold = settings[SolverSetting.THRESHOLD]
-    max_damping_sq = settings[SolverSetting.DAMPING_SQ]
-    scales = outputs[: levels + 1]
-    damping = outputs[levels + 1 : 2 * levels + 2]
     if not null_space_sns(
         jacobian,
         velocity,
@@ -556,7 +587,7 @@ def finish_sns(
         scales,
         saturated_by,
         damping,
-        carve_work(ints, work)[8],
+        scratch,
     ):
         sns_kernel(
             jacobian,
@@ -573,6 +604,121 @@ def finish_sns(
             saturated_by,
             damping,
         )
+
+
+@inline_jit
+def _most_broken_row(
+    matrix: FloatArray,
+    bound: FloatArray,
+    held: FloatArray,
+    norms: FloatArray,
+    joint_velocity: FloatArray,
+) -> tuple[int, float]:
+    """The row of ``G v ≤ h`` not held that v breaks most, by ``(G_i v − h_i)/‖G_i‖``.
+
+    Returns:
+        Its index and that amount; −1 and −inf where every row is held.
+    """
+    worst = -1
+    worst_value = -math.inf
+    for i in range(bound.shape[0]):
+        if held[i] != 0.0:
+            continue
+        value = -bound[i]
+        for c in range(joint_velocity.shape[0]):
+            value += matrix[i, c] * joint_velocity[c]
+        value /= norms[i]
+        if worst < 0 or value > worst_value:
+            worst, worst_value = i, value
+    return worst, worst_value
+
+
+@inline_jit
+def finish_sns(
+    ints: IntArray,
+    floats: FloatArray,
+    work: FloatArray,
+    q: FloatArray,
+    previous_velocity: FloatArray,
+    box_position: FloatArray,
+    dt: float,
+    joint_velocity: FloatArray,
+    outputs: FloatArray,
+    saturated_by: IntArray,
+) -> bool:
+    """The rest of an SNS step once the tasks have filled J and e; whether v is finite.
+
+    Each round is SNS on the levels (:func:`_solve_round`); a row of the limits' ``G v ≤
+    h`` its v breaks (beyond :data:`~pyclik.control.sns.SATURATION_TOLERANCE`, normalised
+    by ‖G_i‖) is held as an equality of level 0, the most broken first, and the levels
+    solved again, until none is broken or n_v rows are held, as
+    :func:`pyclik.stack.solvers.solve_sns`. The held rows go into the block of m rows in
+    front of J and v (:func:`carve_work`), so that a round with h held rows solves the
+    view that starts h rows before the task rows, no copy of J: with constraints the
+    held rows and level 0 are one level, without they are a level of their own, whose
+    scale and λ² are left out of ``outputs`` (the round's levels are a row of
+    :attr:`~pyclik.stack.packing.Header.HELD_ENDS`).
+    """
+    levels = ints[Header.LEVELS]
+    n_v = ints[Header.VELOCITIES]
+    m = ints[Header.LIMIT_ROWS]
+    constrained = ints[Header.CONSTRAINED] == 1
+    jacobian, velocity, level_ends, lower, upper, secondary, settings = _task_velocity(
+        ints, floats, work, q, previous_velocity, box_position, dt, outputs
+    )
+    carved = carve_work(ints, work)
+    matrix, bound, rounds, scratch = carved[8], carved[9], carved[10], carved[11]
+    held_jacobian, held_velocity, held, norms, round_scales, round_damping = rounds
+    start = ints[Header.HELD_ENDS]
+    held_ends = ints[start : start + (m + 1) * (levels + 1)].reshape((m + 1, levels + 1))
+    has_secondary = ints[Header.HAS_SECONDARY] == 1
+    threshold = settings[SolverSetting.THRESHOLD]
+    max_damping_sq = settings[SolverSetting.DAMPING_SQ]
+    scales = outputs[: levels + 1]
+    damping = outputs[levels + 1 : 2 * levels + 2]
+    for i in range(m):
+        held[i] = 0.0
+        size = 0.0
+        for c in range(n_v):
+            size += matrix[i, c] * matrix[i, c]
+        norms[i] = max(math.sqrt(size), _TINY)
+    count = 0
+    front = False
+    while True:
+        front = count > 0 and not constrained
+        _solve_round(
+            held_jacobian[m - count :],
+            held_velocity[m - count :],
+            held_ends[count] if front else held_ends[count, 1:],
+            lower,
+            upper,
+            secondary,
+            has_secondary,
+            threshold,
+            max_damping_sq,
+            joint_velocity,
+            round_scales if front else scales,
+            saturated_by,
+            round_damping if front else damping,
+            scratch,
+        )
+        worst, broken = _most_broken_row(matrix, bound, held, norms, joint_velocity)
+        if worst < 0 or broken <= SATURATION_TOLERANCE or count == n_v:
+            break
+        held[worst] = 1.0
+        count += 1
+        row = m - count
+        for c in range(n_v):
+            held_jacobian[row, c] = matrix[worst, c]
+        held_velocity[row] = bound[worst]
+    if front:
+        for k in range(levels + 1):
+            scales[k] = round_scales[k + 1]
+            damping[k] = round_damping[k + 1]
+        for c in range(n_v):
+            # The levels as the outputs number them, the held rows' own counted as 0.
+            if saturated_by[c] > 0:
+                saturated_by[c] -= 1
     _residuals(jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :])
     return all_finite(joint_velocity)
 
@@ -691,7 +837,7 @@ def finish_qp(
     qp_ints[QpInt.ITERATIONS] = iterations
     qp_ints[QpInt.LAST_OPTIMAL] = 1 if status == _OPTIMAL else 0
     _, _, level_ends, _, _, _, _, _, _, _, _, _, _, _, _ = unpack(ints, floats)
-    _, _, jacobian, velocity, _, _, _, _, _ = carve_work(ints, work)
+    _, _, jacobian, velocity = carve_work(ints, work)[:4]
     _residuals(jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :])
     for c in range(n_v):
         at_bound = (

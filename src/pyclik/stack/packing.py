@@ -28,6 +28,7 @@ import numpy.typing as npt
 from pyclik.control.objectives import JointLimitAvoidance
 from pyclik.errors import InvalidInputError
 from pyclik.limits.box import JointBox
+from pyclik.limits.linear import LinearLimit
 from pyclik.stack import null_space
 from pyclik.stack.stack import Stack
 from pyclik.tasks.base import Task
@@ -74,6 +75,14 @@ class Header(IntEnum):
     CURVATURE_WORK = 21
     """Offset in ``work`` of the curvature compensation's scratch
     (:func:`pyclik.stack.kernels.carve_curvature`)."""
+    LIMIT_ROWS = 22
+    """m, the rows ``G v ≤ h`` of the limits (:func:`limit_rows`)."""
+    CONSTRAINED = 23
+    """1 where level 0 holds the stack's constraints, else 0."""
+    HELD_ENDS = 24
+    """Offset in ``ints`` of the level ends of each SNS round, (m + 1) × (L + 1): row h,
+    for h rows of ``G`` held as equalities in front of the task rows, is
+    ``[h, h + e_0, …, h + e_{L−1}]`` (:func:`pyclik.stack.kernels.finish_sns`)."""
 
 
 HEADER_SIZE = len(Header)
@@ -153,6 +162,49 @@ class OutputLayout:
         return 3 * self.levels + 2 + self.rows
 
 
+@dataclass(frozen=True)
+class WorkPlaces:
+    """Offsets in a step's ``work`` of what Python reads or writes there.
+
+    As :func:`pyclik.stack.kernels.carve_work` lays it out (:func:`work_places`).
+
+    Attributes:
+        limit_rows: m, the rows ``G v ≤ h``.
+        jacobian: The weighted task rows ``diag(sqrt(w)) J`` (M × n_v), after m rows
+            for SNS's held rows of ``G``.
+        velocity: The weighted task velocities (M), after m for the held rows' h.
+        limit_matrix: G (m × n_v), then h (m).
+        held: 1 for each row of ``G`` the last SNS step held, else 0 (m).
+    """
+
+    limit_rows: int
+    jacobian: int
+    velocity: int
+    limit_matrix: int
+    held: int
+
+
+def work_places(stack: Stack) -> WorkPlaces:
+    """Where :func:`pyclik.stack.kernels.carve_work` puts what :class:`WorkPlaces` names."""
+    tree = stack.tree
+    n_v, rows, m = tree.n_v, stack.rows, limit_rows(stack)
+    held_jacobian = 16 * (tree.joint_count + 1) + 16 * len(tree.frame_names)
+    held_velocity = held_jacobian + (m + rows) * n_v
+    limit_matrix = held_velocity + (m + rows) + rows + 6 * n_v + 16 + 3 * n_v
+    return WorkPlaces(
+        limit_rows=m,
+        jacobian=held_jacobian + m * n_v,
+        velocity=held_velocity + m,
+        limit_matrix=limit_matrix,
+        held=limit_matrix + m * n_v + m,
+    )
+
+
+def limit_rows(stack: Stack) -> int:
+    """m, the rows ``G v ≤ h`` of the stack's fixed limits (:class:`LinearLimit`)."""
+    return sum(limit.matrix.shape[0] for limit in stack.limits if isinstance(limit, LinearLimit))
+
+
 @dataclass(frozen=True, eq=False)
 class PackedStack:
     """A stack as flat arrays (module docstring).
@@ -165,6 +217,7 @@ class PackedStack:
         outputs: The layout of a step's ``outputs``.
         row_starts: Each task's first row.
         float_starts: Each task's first float in ``floats``.
+        places: Where the arrays Python reads are in :attr:`work`.
     """
 
     stack: Stack
@@ -174,6 +227,7 @@ class PackedStack:
     outputs: OutputLayout
     row_starts: tuple[int, ...]
     float_starts: tuple[int, ...]
+    places: WorkPlaces
 
     @property
     def level_ends(self) -> tuple[int, ...]:
@@ -186,11 +240,26 @@ class PackedStack:
 
         Where :func:`pyclik.stack.kernels.carve_work` puts them in :attr:`work`.
         """
-        tree = self.stack.tree
-        n_v, rows = tree.n_v, self.outputs.rows
-        start = 16 * (tree.joint_count + 1) + 16 * len(tree.frame_names)
-        jacobian = self.work[start : start + rows * n_v].reshape(rows, n_v)
-        return jacobian, self.work[start + rows * n_v : start + rows * n_v + rows]
+        n_v, rows = self.stack.tree.n_v, self.outputs.rows
+        jacobian = self.work[self.places.jacobian : self.places.jacobian + rows * n_v]
+        velocity = self.work[self.places.velocity : self.places.velocity + rows]
+        return jacobian.reshape(rows, n_v), velocity
+
+    def limit_rows(self) -> tuple[FloatArray, FloatArray]:
+        """``G`` (m, n_v) and ``h`` (m,) as the step reads them, views of :attr:`work`.
+
+        :func:`pyclik.stack.kernels.carve_work`'s ``limit_matrix`` and ``limit_bound``.
+        """
+        n_v, m = self.stack.tree.n_v, self.places.limit_rows
+        start = self.places.limit_matrix
+        matrix = self.work[start : start + m * n_v].reshape(m, n_v)
+        return matrix, self.work[start + m * n_v : start + m * n_v + m]
+
+    def held_rows(self) -> tuple[int, ...]:
+        """The rows of ``G`` the last SNS step held as equalities, in index order."""
+        start = self.places.held
+        flags = self.work[start : start + self.places.limit_rows]
+        return tuple(int(i) for i in np.flatnonzero(flags))
 
     def refresh(self) -> None:
         """Write every task's target and feed-forward into ``floats`` again."""
@@ -228,19 +297,20 @@ class PackedStack:
 
 
 def work_size(stack: Stack) -> int:
-    """The length of a step's scratch (:func:`pyclik.stack.kernels.carve_work`)."""
-    tree = stack.tree
-    n, m, n_v, rows = tree.joint_count, len(tree.frame_names), tree.n_v, stack.rows
-    widest = max(sum(task.rows for task in level) for level in stack.levels)
+    """The length of a step's scratch (:func:`pyclik.stack.kernels.carve_work`).
+
+    SNS holds up to m rows of ``G`` as equalities: in level 0 (the constraints') or as a
+    level of their own in front, so its solver's scratch is sized for both.
+    """
+    places = work_places(stack)
+    n_v, m = stack.tree.n_v, places.limit_rows
+    levels = [sum(task.rows for task in level) for level in stack.levels]
+    widest = max(levels[0] + m, *levels) if stack.constrained else max(m, *levels)
     return (
-        16 * (n + 1)
-        + 16 * m
-        + rows * n_v
-        + 2 * rows
-        + 6 * n_v
-        + 16
-        + 3 * n_v
-        + null_space.workspace_size(n_v, widest, len(stack.levels))
+        places.held
+        + 2 * m
+        + 2 * (len(levels) + 2)
+        + null_space.workspace_size(n_v, widest, len(levels) + 1)
     )
 
 
@@ -306,6 +376,8 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
         row += task.rows
         float_count += values.shape[0]
     level_ends = np.cumsum([sum(task.rows for task in level) for level in stack.levels])
+    m = limit_rows(stack)
+    held_ends = np.arange(m + 1)[:, None] + np.concatenate([[0], level_ends])[None, :]
 
     ints = _Buffer(HEADER_SIZE)
     header = np.zeros(HEADER_SIZE, dtype=np.int64)
@@ -314,6 +386,7 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
     header[Header.LEVEL_ENDS] = ints.add(level_ends)
     header[Header.TABLE] = ints.add(table)
     header[Header.TASK_INTS] = ints.add(np.array(task_ints, dtype=np.int64))
+    header[Header.HELD_ENDS] = ints.add(held_ends)
 
     floats = _Buffer(0)
     box = stack.box
@@ -356,6 +429,8 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
     header[Header.HAS_BOX] = 1 if box is not None else 0
     header[Header.HAS_SECONDARY] = 1 if stack.objectives else 0
     header[Header.CURVATURE_WORK] = work_size(stack)
+    header[Header.LIMIT_ROWS] = m
+    header[Header.CONSTRAINED] = 1 if stack.constrained else 0
     int_buffer = ints.array(np.int64)
     int_buffer[:HEADER_SIZE] = header
     float_buffer = floats.array(np.float64)
@@ -368,6 +443,7 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
         outputs=OutputLayout(len(stack.levels), stack.rows),
         row_starts=tuple(int(r) for r in table[:, Column.FIRST_ROW]),
         float_starts=tuple(task_start + int(f) for f in table[:, Column.FLOAT_OFFSET]),
+        places=work_places(stack),
     )
 
 
