@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from itertools import pairwise
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -444,3 +447,24 @@ def test_compiled_equals_reference_on_large_levels(seed: int) -> None:
     np.testing.assert_allclose(compiled.task_scales, reference.task_scales, atol=tolerance)
     np.testing.assert_allclose(compiled.damping_sq, reference.damping_sq, rtol=1e-9, atol=1e-15)
     np.testing.assert_array_equal(compiled.saturated_by, reference.saturated_by)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the compiled kernel and the reference part ways on this stack (a level of 2 rows, "
+    "a 3-row level scaled to 0.16, a damped 6-row level): the last level's scale and λ² differ",
+)
+def test_compiled_equals_reference_below_a_scaled_level_and_damped() -> None:
+    """A stack the compiled stack's random rows found (its held rows a level in front of
+    two task levels); the first level's rows in the other order part ways as much."""
+    case = np.load(Path(__file__).with_name("data") / "sns_kernel_disagreement.npz")
+    ends = [0, *case["level_ends"]]
+    jacobian, velocity = case["jacobian"], case["velocity"]
+    levels = [(jacobian[a:b], velocity[a:b]) for a, b in pairwise(ends)]
+    settings = {
+        "threshold": float(case["threshold"]),
+        "max_damping_sq": float(case["max_damping_sq"]),
+    }
+    expected = sns_solve(levels, case["lower"], case["upper"], **settings).joint_velocity
+    result = compiled_sns_solve(levels, case["lower"], case["upper"], **settings)
+    np.testing.assert_allclose(result.joint_velocity, expected, atol=1e-10)

@@ -129,6 +129,16 @@ def test_what_the_loop_cannot_run_is_refused_before_the_first_step() -> None:
     )
     with pytest.raises(InvalidInputError, match=r"tasks \['hand'\] share a name"):
         simulate_stack(twins, duration=1.0)
-    rows = Stack(tree, [[fixed]], limits=[LinearLimit(np.ones((1, 14)), [1.0], name="rows")])
-    with pytest.raises(InvalidInputError, match="takes no linear rows"):
-        simulate_stack(rows, duration=1.0, solver="sns")
+
+
+def test_the_loop_runs_sns_with_fixed_rows_and_holds_them() -> None:
+    tree = limited_tree()
+    goal = tree.frame_pose(np.zeros(14), "right_tool")
+    goal[:3, 3] += [0.05, -0.05, 0.05]
+    cap = np.zeros((1, 14))
+    cap[0, [0, 3]] = 1.0  # joints 1 and 4 of the right arm, which the goal moves up to 1 rad/s
+    rows = LinearLimit(cap, [0.2], name="cap")
+    stack = Stack(tree, [[FrameTask("right_tool", goal, gain=5.0)]], limits=[JointBox(), rows])
+    velocities = simulate_stack(stack, duration=0.5, solver="sns").series.velocities
+    assert np.all(velocities @ cap[0] <= 0.2 + 1e-10)
+    assert np.max(velocities @ cap[0]) == pytest.approx(0.2, abs=1e-10)

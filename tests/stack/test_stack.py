@@ -11,7 +11,7 @@ from pyclik.control.compiled import CompiledController
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability
 from pyclik.errors import InvalidInputError, NumericalError
-from pyclik.limits import JointBox, LinearLimit
+from pyclik.limits import JointBox, LinearLimit, SupportPolygon
 from pyclik.paper import GAINS_KP2, ellipse_trajectory
 from pyclik.paper.humanoid import humanoid_arm, humanoid_tree
 from pyclik.robot.chain import SerialChain
@@ -302,14 +302,21 @@ def test_other_bad_stacks_are_refused(dual: KinematicTree) -> None:
     )
 
 
-def test_the_compiled_sns_refuses_linear_rows_with_a_clear_error(dual: KinematicTree) -> None:
-    stack = Stack(
-        dual,
-        [[FrameTask("right_tool")]],
-        limits=[JointBox(), LinearLimit(np.ones((1, 14)), [1.0], name="polygon")],
-    )
-    with pytest.raises(InvalidInputError, match="takes no linear rows"):
-        CompiledStack(stack)
+@pytest.mark.parametrize("solver", ["sns", "qp"])
+def test_the_compiled_step_refuses_rows_that_change_with_the_state(
+    talos: KinematicTree, solver: str
+) -> None:
+    """Fixed rows G v <= h run compiled (tests/stack/test_constraints.py); the support
+    polygon's follow the centre of mass and have no kernel yet: a one-line error."""
+    at = Configuration(talos, talos.neutral())
+    polygon = SupportPolygon([[-1.0, -1.0], [1.0, -1.0], [0.0, 1.0]], name="polygon")
+    fixed = LinearLimit(np.ones((1, talos.n_v)), [1.0], name="fixed")
+    hand = FrameTask("gripper_right_base_link", at.frame_pose("gripper_right_base_link"))
+    CompiledStack(Stack(talos, [[hand]], limits=[JointBox(), fixed]), solver)
+    stack = Stack(talos, [[hand]], limits=[JointBox(), fixed, polygon])
+    with pytest.raises(InvalidInputError, match=r"\['polygon'\] change with the state") as caught:
+        CompiledStack(stack, solver)
+    assert "\n" not in str(caught.value)
 
 
 def test_the_papers_humanoid_tree_takes_a_stack_without_limits() -> None:

@@ -1,8 +1,9 @@
 """LinearLimit: fixed rows ``G v ≤ h``, the seam for the polygon and collision limits to come.
 
-The QP takes the rows as they are. SNS does not: it saturates joints against a box, and a
-general row is not a joint, so a stack with a LinearLimit is refused by SNS with an error
-that says so (``docs/architecture.md``, "Tasks and limits").
+The QP takes the rows as they are. SNS saturates joints against a box, and a general row is
+not a joint: it holds a row its solution would break as an equality of its first level and
+solves again (:func:`pyclik.stack.solvers.solve_sns`; compiled,
+:func:`pyclik.stack.kernels.finish_sns`).
 """
 
 from __future__ import annotations
