@@ -57,7 +57,7 @@ decided as the reference's SVD decides it."""
 def workspace_size(n: int, widest: int, levels: int) -> int:
     """Entries of :func:`null_space_sns`'s scratch: n columns, ``levels`` of ≤ ``widest`` rows."""
     longest = max(n, widest)
-    return 4 * n * n + widest * n + 2 * n + widest + 3 * longest + 3 + (n + 7) * n + levels
+    return 4 * n * n + 2 * widest * n + 2 * n + 2 * widest + 3 * longest + 3 + (n + 7) * n + levels
 
 
 @no_allocation_jit
@@ -231,7 +231,22 @@ def _carve(scratch: FloatArray, n: int, widest: int, levels: int) -> Any:
     offset += widest + 2 * longest
     memo = scratch[offset : offset + 3]
     offset += 3
-    factorisation = (bases, inverse, factored, tau, chosen, seen, local, spare, memo)
+    nonzero = scratch[offset : offset + widest * n].reshape((widest, n))
+    offset += widest * n
+    nonzero_counts = scratch[offset : offset + widest]
+    offset += widest
+    factorisation = (
+        bases,
+        inverse,
+        factored,
+        tau,
+        chosen,
+        seen,
+        local,
+        spare,
+        memo,
+        (nonzero, nonzero_counts),
+    )
     carried = scratch[offset : offset + (n + 1) * n].reshape((n + 1, n))
     offset += (n + 1) * n
     vectors = scratch[offset : offset + 6 * n].reshape((6, n))
@@ -311,21 +326,53 @@ def _next_basis(
     chosen: FloatArray,
     spare: FloatArray,
     following: FloatArray,
+    block: FloatArray,
 ) -> int:
     """The basis of what the level leaves, N times Q's columns past M's rows, as rows.
+
+    Q's columns are :func:`_reflect` of the unit vectors, all at once: ``block`` (at least
+    d × (d − rows)) holds them as columns and each reflector meets every one in the same
+    pass, each vector's arithmetic in :func:`_reflect`'s order (the same numbers, its dot
+    products side by side); ``spare`` gets their reflector coefficients.
 
     Returns:
         Its dimension: d − rows past a wide level, 0 past a tall one.
     """
     rows = count if wide else length
     remaining = d - rows if wide else 0
+    if remaining == 0:
+        return 0
+    for t in range(d):
+        for i in range(remaining):
+            block[t, i] = 1.0 if t == rows + i else 0.0
+    for step in range(count):
+        c = count - 1 - step
+        column = columns[c]
+        for i in range(remaining):
+            spare[i] = block[c, i]
+        for t in range(c + 1, length):
+            along = column[t]
+            for i in range(remaining):
+                spare[i] += along * block[t, i]
+        for i in range(remaining):
+            spare[i] *= tau[c]
+            block[c, i] -= spare[i]
+        for t in range(c + 1, length):
+            along = column[t]
+            for i in range(remaining):
+                block[t, i] -= spare[i] * along
     for i in range(remaining):
+        out = following[i]
+        for j in range(out.shape[0]):
+            out[j] = 0.0
+        if selection:
+            for c in range(d):
+                out[int(chosen[c])] += block[c, i]
+            continue
         for c in range(d):
-            spare[c] = 1.0 if c == rows + i else 0.0
-        _reflect(columns, count, length, tau, spare, False)
-        for j in range(following.shape[1]):
-            following[i, j] = 0.0
-        _lift(spare, d, basis, selection, chosen, following[i], 1.0)
+            value = block[c, i]
+            for j in range(out.shape[0]):
+                out[j] += value * basis[c, j]
     return remaining
 
 
@@ -360,7 +407,8 @@ def _candidate(
         Whether every decision was certain, the rank of the levels, the last level's λ²,
         and the dimension d of what the levels leave.
     """
-    bases, inverse, factored, tau, chosen, seen, local, spare, memo = factorisation
+    bases, inverse, factored, tau, chosen, seen, local, spare, memo, sparsity = factorisation
+    nonzero, nonzero_counts = sparsity
     n = free.shape[0]
     d = 0
     for j in range(n):
@@ -393,21 +441,37 @@ def _candidate(
         size = 0.0
         for r in range(rows):
             row = jacobians[first + r]
+            # A row's products skip its zero columns (a posture row has one nonzero, a
+            # foot's the base and its leg): the same sums, without the terms that are 0.
+            count_r = 0
             for j in range(n):
                 size += row[j] * row[j]
+                if row[j] != 0.0:
+                    nonzero[r, count_r] = j
+                    count_r += 1
+            nonzero_counts[r] = count_r
+            if selection:
+                for c in range(d):
+                    value = row[c] if every_joint else row[int(chosen[c])]
+                    if wide:
+                        columns[r, c] = value
+                    else:
+                        columns[c, r] = value
+                continue
+            # M's row r, one column of J at a time: each entry sums its terms in the order
+            # of the columns as a dot product would, but d sums run side by side.
             for c in range(d):
-                if every_joint and selection:
-                    value = row[c]
-                elif selection:
-                    value = row[int(chosen[c])]
-                else:
-                    value = 0.0
-                    for j in range(n):
-                        value += row[j] * basis[c, j]
+                local[c] = 0.0
+            for k in range(count_r):
+                j = int(nonzero[r, k])
+                along = row[j]
+                for c in range(d):
+                    local[c] += along * basis[c, j]
+            for c in range(d):
                 if wide:
-                    columns[r, c] = value
+                    columns[r, c] = local[c]
                 else:
-                    columns[c, r] = value
+                    columns[c, r] = local[c]
         if not _householder(columns, count, length, tau):
             return False, rank, 0.0, 0
         smallest_sq, condition = _smallest_sq(columns, count, inverse)
@@ -421,7 +485,8 @@ def _candidate(
             x = carried[v]
             for r in range(rows):
                 value = 0.0
-                for j in range(n):
+                for k in range(int(nonzero_counts[r])):
+                    j = int(nonzero[r, k])
                     value += jacobians[first + r, j] * x[j]
                 seen[r] = value
             _inverse_times(columns, count, length, tau, wide, damping_sq, seen, local, spare)
@@ -433,7 +498,18 @@ def _candidate(
                 # Kept for the next level's first candidate, which factors the same levels
                 # (there is one: only the last level may be damped).
                 remaining = _next_basis(
-                    columns, count, length, tau, wide, d, basis, selection, chosen, spare, following
+                    columns,
+                    count,
+                    length,
+                    tau,
+                    wide,
+                    d,
+                    basis,
+                    selection,
+                    chosen,
+                    spare,
+                    following,
+                    inverse,
                 )
                 for c in range(remaining):
                     for j in range(n):
@@ -441,7 +517,18 @@ def _candidate(
                 memo[0], memo[1], memo[2] = depth, remaining, rank
             return True, rank, damping_sq, d - count
         d = _next_basis(
-            columns, count, length, tau, wide, d, basis, selection, chosen, spare, following
+            columns,
+            count,
+            length,
+            tau,
+            wide,
+            d,
+            basis,
+            selection,
+            chosen,
+            spare,
+            following,
+            inverse,
         )
         current = 1 if current == 0 else 0
         selection = False
