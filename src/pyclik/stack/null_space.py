@@ -57,7 +57,18 @@ decided as the reference's SVD decides it."""
 def workspace_size(n: int, widest: int, levels: int) -> int:
     """Entries of :func:`null_space_sns`'s scratch: n columns, ``levels`` of ≤ ``widest`` rows."""
     longest = max(n, widest)
-    return 4 * n * n + 2 * widest * n + 2 * n + 2 * widest + 3 * longest + 3 + (n + 7) * n + levels
+    return (
+        4 * n * n
+        + widest * n
+        + 2 * n
+        + widest
+        + 3 * longest
+        + 3
+        + levels * widest * (n + 1)
+        + levels
+        + (n + 7) * n
+        + levels
+    )
 
 
 @no_allocation_jit
@@ -231,10 +242,13 @@ def _carve(scratch: FloatArray, n: int, widest: int, levels: int) -> Any:
     offset += widest + 2 * longest
     memo = scratch[offset : offset + 3]
     offset += 3
-    nonzero = scratch[offset : offset + widest * n].reshape((widest, n))
-    offset += widest * n
-    nonzero_counts = scratch[offset : offset + widest]
-    offset += widest
+    # Each row's nonzero columns and their count, each level's ‖J_k‖²_F (_find_nonzeros).
+    nonzero = scratch[offset : offset + levels * widest * n].reshape((levels * widest, n))
+    offset += levels * widest * n
+    nonzero_counts = scratch[offset : offset + levels * widest]
+    offset += levels * widest
+    sizes = scratch[offset : offset + levels]
+    offset += levels
     factorisation = (
         bases,
         inverse,
@@ -245,7 +259,7 @@ def _carve(scratch: FloatArray, n: int, widest: int, levels: int) -> Any:
         local,
         spare,
         memo,
-        (nonzero, nonzero_counts),
+        (nonzero, nonzero_counts, sizes),
     )
     carried = scratch[offset : offset + (n + 1) * n].reshape((n + 1, n))
     offset += (n + 1) * n
@@ -254,6 +268,36 @@ def _carve(scratch: FloatArray, n: int, widest: int, levels: int) -> Any:
     residual = scratch[offset : offset + longest]
     kept = scratch[offset + longest : offset + longest + levels]
     return factorisation, carried, vectors, residual, kept
+
+
+@no_allocation_jit
+def _find_nonzeros(
+    jacobians: FloatArray,
+    level_ends: IntArray,
+    nonzero: FloatArray,
+    counts: FloatArray,
+    sizes: FloatArray,
+) -> None:
+    """Each row's nonzero columns (``nonzero[i, :counts[i]]``) and each level's ``‖J_k‖²_F``.
+
+    A level's products skip its rows' zero columns (a posture row has one nonzero, a foot's
+    its leg and the base): the same sums, less terms that are 0, found once per solve.
+    """
+    n = jacobians.shape[1]
+    first = 0
+    for k in range(level_ends.shape[0]):
+        size = 0.0
+        for i in range(first, level_ends[k]):
+            count = 0
+            for j in range(n):
+                value = jacobians[i, j]
+                if value != 0.0:
+                    size += value * value
+                    nonzero[i, count] = j
+                    count += 1
+            counts[i] = count
+        sizes[k] = size
+        first = level_ends[k]
 
 
 @no_allocation_jit
@@ -327,13 +371,17 @@ def _next_basis(
     spare: FloatArray,
     following: FloatArray,
     block: FloatArray,
+    touched: FloatArray,
 ) -> int:
     """The basis of what the level leaves, N times Q's columns past M's rows, as rows.
 
     Q's columns are :func:`_reflect` of the unit vectors, all at once: ``block`` (at least
     d × (d − rows)) holds them as columns and each reflector meets every one in the same
     pass, each vector's arithmetic in :func:`_reflect`'s order (the same numbers, its dot
-    products side by side); ``spare`` gets their reflector coefficients.
+    products side by side); ``spare`` gets their reflector coefficients. A reflector is 0
+    outside the level's columns (a foot's contact reaches the base and its leg only): a
+    unit vector no reflector reaches is Q's column as it is, N's row (``touched``, of d,
+    marks the coordinates reached), and the others skip the reflectors' zeros.
 
     Returns:
         Its dimension: d − rows past a wide level, 0 past a tall one.
@@ -343,36 +391,59 @@ def _next_basis(
     if remaining == 0:
         return 0
     for t in range(d):
-        for i in range(remaining):
-            block[t, i] = 1.0 if t == rows + i else 0.0
+        touched[t] = 1.0 if t < count else 0.0
+    for c in range(count):
+        column = columns[c]
+        for t in range(c + 1, length):
+            if column[t] != 0.0:
+                touched[t] = 1.0
+    # The reached unit vectors, in order, as the first columns of block.
+    active = 0
+    for i in range(remaining):
+        if touched[rows + i] != 0.0:
+            for t in range(d):
+                block[t, active] = 1.0 if t == rows + i else 0.0
+            active += 1
     for step in range(count):
         c = count - 1 - step
         column = columns[c]
-        for i in range(remaining):
-            spare[i] = block[c, i]
+        for a in range(active):
+            spare[a] = block[c, a]
         for t in range(c + 1, length):
             along = column[t]
-            for i in range(remaining):
-                spare[i] += along * block[t, i]
-        for i in range(remaining):
-            spare[i] *= tau[c]
-            block[c, i] -= spare[i]
+            if along != 0.0:
+                for a in range(active):
+                    spare[a] += along * block[t, a]
+        for a in range(active):
+            spare[a] *= tau[c]
+            block[c, a] -= spare[a]
         for t in range(c + 1, length):
             along = column[t]
-            for i in range(remaining):
-                block[t, i] -= spare[i] * along
+            if along != 0.0:
+                for a in range(active):
+                    block[t, a] -= spare[a] * along
+    a = 0
     for i in range(remaining):
         out = following[i]
         for j in range(out.shape[0]):
             out[j] = 0.0
-        if selection:
-            for c in range(d):
-                out[int(chosen[c])] += block[c, i]
+        if touched[rows + i] == 0.0:
+            if selection:
+                out[int(chosen[rows + i])] = 1.0
+            else:
+                for j in range(out.shape[0]):
+                    out[j] = basis[rows + i, j]
             continue
         for c in range(d):
-            value = block[c, i]
-            for j in range(out.shape[0]):
-                out[j] += value * basis[c, j]
+            value = block[c, a]
+            if value == 0.0:
+                continue
+            if selection:
+                out[int(chosen[c])] += value
+            else:
+                for j in range(out.shape[0]):
+                    out[j] += value * basis[c, j]
+        a += 1
     return remaining
 
 
@@ -408,7 +479,7 @@ def _candidate(
         and the dimension d of what the levels leave.
     """
     bases, inverse, factored, tau, chosen, seen, local, spare, memo, sparsity = factorisation
-    nonzero, nonzero_counts = sparsity
+    nonzero, nonzero_counts, sizes = sparsity
     n = free.shape[0]
     d = 0
     for j in range(n):
@@ -438,18 +509,9 @@ def _candidate(
         wide = rows <= d
         count, length = (rows, d) if wide else (d, rows)
         columns = factored[: count * length].reshape((count, length))
-        size = 0.0
+        size = sizes[level]
         for r in range(rows):
             row = jacobians[first + r]
-            # A row's products skip its zero columns (a posture row has one nonzero, a
-            # foot's the base and its leg): the same sums, without the terms that are 0.
-            count_r = 0
-            for j in range(n):
-                size += row[j] * row[j]
-                if row[j] != 0.0:
-                    nonzero[r, count_r] = j
-                    count_r += 1
-            nonzero_counts[r] = count_r
             if selection:
                 for c in range(d):
                     value = row[c] if every_joint else row[int(chosen[c])]
@@ -462,8 +524,8 @@ def _candidate(
             # of the columns as a dot product would, but d sums run side by side.
             for c in range(d):
                 local[c] = 0.0
-            for k in range(count_r):
-                j = int(nonzero[r, k])
+            for k in range(int(nonzero_counts[first + r])):
+                j = int(nonzero[first + r, k])
                 along = row[j]
                 for c in range(d):
                     local[c] += along * basis[c, j]
@@ -485,8 +547,8 @@ def _candidate(
             x = carried[v]
             for r in range(rows):
                 value = 0.0
-                for k in range(int(nonzero_counts[r])):
-                    j = int(nonzero[r, k])
+                for k in range(int(nonzero_counts[first + r])):
+                    j = int(nonzero[first + r, k])
                     value += jacobians[first + r, j] * x[j]
                 seen[r] = value
             _inverse_times(columns, count, length, tau, wide, damping_sq, seen, local, spare)
@@ -510,6 +572,7 @@ def _candidate(
                     spare,
                     following,
                     inverse,
+                    local,
                 )
                 for c in range(remaining):
                     for j in range(n):
@@ -529,6 +592,7 @@ def _candidate(
             spare,
             following,
             inverse,
+            local,
         )
         current = 1 if current == 0 else 0
         selection = False
@@ -720,6 +784,8 @@ def null_space_sns(
         widest = max(widest, level_ends[k] - (0 if k == 0 else level_ends[k - 1]))
     factorisation, carried, vectors, residual, kept = _carve(scratch, n, widest, n_tasks)
     factorisation[8][0] = -1.0  # no levels factored yet this step
+    nonzero, nonzero_counts, sizes = factorisation[9]
+    _find_nonzeros(jacobians, level_ends, nonzero, nonzero_counts, sizes)
     for j in range(n):
         velocity[j] = min(max(0.0, lower[j]), upper[j])
         saturated_by[j] = -1
@@ -731,7 +797,8 @@ def null_space_sns(
         first = 0 if k == 0 else level_ends[k - 1]
         for r in range(level_ends[k] - first):
             value = velocities[first + r]
-            for j in range(n):
+            for i in range(int(nonzero_counts[first + r])):
+                j = int(nonzero[first + r, i])
                 value -= jacobians[first + r, j] * velocity[j]
             residual[r] = value
         solved, scale, damping_sq = _solve_level(
