@@ -8,7 +8,7 @@ import pytest
 
 from helpers import limited_humanoid_tree
 from pyclik.errors import InvalidInputError
-from pyclik.limits import JointBox
+from pyclik.limits import JointBox, LinearLimit
 from pyclik.paper import GAINS_KP2, ellipse_trajectory
 from pyclik.paper.dual_arm import carry_box
 from pyclik.robot.tree import KinematicTree
@@ -129,3 +129,16 @@ def test_what_the_loop_cannot_run_is_refused_before_the_first_step() -> None:
     )
     with pytest.raises(InvalidInputError, match=r"tasks \['hand'\] share a name"):
         simulate_stack(twins, duration=1.0)
+
+
+def test_the_loop_runs_sns_with_fixed_rows_and_holds_them() -> None:
+    tree = limited_tree()
+    goal = tree.frame_pose(np.zeros(14), "right_tool")
+    goal[:3, 3] += [0.05, -0.05, 0.05]
+    cap = np.zeros((1, 14))
+    cap[0, [0, 3]] = 1.0  # joints 1 and 4 of the right arm, which the goal moves up to 1 rad/s
+    rows = LinearLimit(cap, [0.2], name="cap")
+    stack = Stack(tree, [[FrameTask("right_tool", goal, gain=5.0)]], limits=[JointBox(), rows])
+    velocities = simulate_stack(stack, duration=0.5, solver="sns").series.velocities
+    assert np.all(velocities @ cap[0] <= 0.2 + 1e-10)
+    assert np.max(velocities @ cap[0]) == pytest.approx(0.2, abs=1e-10)

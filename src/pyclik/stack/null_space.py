@@ -57,7 +57,18 @@ decided as the reference's SVD decides it."""
 def workspace_size(n: int, widest: int, levels: int) -> int:
     """Entries of :func:`null_space_sns`'s scratch: n columns, ``levels`` of ≤ ``widest`` rows."""
     longest = max(n, widest)
-    return 4 * n * n + widest * n + 2 * n + widest + 3 * longest + 3 + (n + 7) * n + levels
+    return (
+        4 * n * n
+        + widest * n
+        + 2 * n
+        + widest
+        + 3 * longest
+        + 3
+        + levels * widest * (n + 1)
+        + levels
+        + (n + 7) * n
+        + levels
+    )
 
 
 @no_allocation_jit
@@ -231,7 +242,25 @@ def _carve(scratch: FloatArray, n: int, widest: int, levels: int) -> Any:
     offset += widest + 2 * longest
     memo = scratch[offset : offset + 3]
     offset += 3
-    factorisation = (bases, inverse, factored, tau, chosen, seen, local, spare, memo)
+    # Each row's nonzero columns and their count, each level's ‖J_k‖²_F (_find_nonzeros).
+    nonzero = scratch[offset : offset + levels * widest * n].reshape((levels * widest, n))
+    offset += levels * widest * n
+    nonzero_counts = scratch[offset : offset + levels * widest]
+    offset += levels * widest
+    sizes = scratch[offset : offset + levels]
+    offset += levels
+    factorisation = (
+        bases,
+        inverse,
+        factored,
+        tau,
+        chosen,
+        seen,
+        local,
+        spare,
+        memo,
+        (nonzero, nonzero_counts, sizes),
+    )
     carried = scratch[offset : offset + (n + 1) * n].reshape((n + 1, n))
     offset += (n + 1) * n
     vectors = scratch[offset : offset + 6 * n].reshape((6, n))
@@ -239,6 +268,36 @@ def _carve(scratch: FloatArray, n: int, widest: int, levels: int) -> Any:
     residual = scratch[offset : offset + longest]
     kept = scratch[offset + longest : offset + longest + levels]
     return factorisation, carried, vectors, residual, kept
+
+
+@no_allocation_jit
+def _find_nonzeros(
+    jacobians: FloatArray,
+    level_ends: IntArray,
+    nonzero: FloatArray,
+    counts: FloatArray,
+    sizes: FloatArray,
+) -> None:
+    """Each row's nonzero columns (``nonzero[i, :counts[i]]``) and each level's ``‖J_k‖²_F``.
+
+    A level's products skip its rows' zero columns (a posture row has one nonzero, a foot's
+    its leg and the base): the same sums, less terms that are 0, found once per solve.
+    """
+    n = jacobians.shape[1]
+    first = 0
+    for k in range(level_ends.shape[0]):
+        size = 0.0
+        for i in range(first, level_ends[k]):
+            count = 0
+            for j in range(n):
+                value = jacobians[i, j]
+                if value != 0.0:
+                    size += value * value
+                    nonzero[i, count] = j
+                    count += 1
+            counts[i] = count
+        sizes[k] = size
+        first = level_ends[k]
 
 
 @no_allocation_jit
@@ -311,21 +370,80 @@ def _next_basis(
     chosen: FloatArray,
     spare: FloatArray,
     following: FloatArray,
+    block: FloatArray,
+    touched: FloatArray,
 ) -> int:
     """The basis of what the level leaves, N times Q's columns past M's rows, as rows.
+
+    Q's columns are :func:`_reflect` of the unit vectors, all at once: ``block`` (at least
+    d × (d − rows)) holds them as columns and each reflector meets every one in the same
+    pass, each vector's arithmetic in :func:`_reflect`'s order (the same numbers, its dot
+    products side by side); ``spare`` gets their reflector coefficients. A reflector is 0
+    outside the level's columns (a foot's contact reaches the base and its leg only): a
+    unit vector no reflector reaches is Q's column as it is, N's row (``touched``, of d,
+    marks the coordinates reached), and the others skip the reflectors' zeros.
 
     Returns:
         Its dimension: d − rows past a wide level, 0 past a tall one.
     """
     rows = count if wide else length
     remaining = d - rows if wide else 0
+    if remaining == 0:
+        return 0
+    for t in range(d):
+        touched[t] = 1.0 if t < count else 0.0
+    for c in range(count):
+        column = columns[c]
+        for t in range(c + 1, length):
+            if column[t] != 0.0:
+                touched[t] = 1.0
+    # The reached unit vectors, in order, as the first columns of block.
+    active = 0
     for i in range(remaining):
+        if touched[rows + i] != 0.0:
+            for t in range(d):
+                block[t, active] = 1.0 if t == rows + i else 0.0
+            active += 1
+    for step in range(count):
+        c = count - 1 - step
+        column = columns[c]
+        for a in range(active):
+            spare[a] = block[c, a]
+        for t in range(c + 1, length):
+            along = column[t]
+            if along != 0.0:
+                for a in range(active):
+                    spare[a] += along * block[t, a]
+        for a in range(active):
+            spare[a] *= tau[c]
+            block[c, a] -= spare[a]
+        for t in range(c + 1, length):
+            along = column[t]
+            if along != 0.0:
+                for a in range(active):
+                    block[t, a] -= spare[a] * along
+    a = 0
+    for i in range(remaining):
+        out = following[i]
+        for j in range(out.shape[0]):
+            out[j] = 0.0
+        if touched[rows + i] == 0.0:
+            if selection:
+                out[int(chosen[rows + i])] = 1.0
+            else:
+                for j in range(out.shape[0]):
+                    out[j] = basis[rows + i, j]
+            continue
         for c in range(d):
-            spare[c] = 1.0 if c == rows + i else 0.0
-        _reflect(columns, count, length, tau, spare, False)
-        for j in range(following.shape[1]):
-            following[i, j] = 0.0
-        _lift(spare, d, basis, selection, chosen, following[i], 1.0)
+            value = block[c, a]
+            if value == 0.0:
+                continue
+            if selection:
+                out[int(chosen[c])] += value
+            else:
+                for j in range(out.shape[0]):
+                    out[j] += value * basis[c, j]
+        a += 1
     return remaining
 
 
@@ -360,7 +478,8 @@ def _candidate(
         Whether every decision was certain, the rank of the levels, the last level's λ²,
         and the dimension d of what the levels leave.
     """
-    bases, inverse, factored, tau, chosen, seen, local, spare, memo = factorisation
+    bases, inverse, factored, tau, chosen, seen, local, spare, memo, sparsity = factorisation
+    nonzero, nonzero_counts, sizes = sparsity
     n = free.shape[0]
     d = 0
     for j in range(n):
@@ -390,24 +509,31 @@ def _candidate(
         wide = rows <= d
         count, length = (rows, d) if wide else (d, rows)
         columns = factored[: count * length].reshape((count, length))
-        size = 0.0
+        size = sizes[level]
         for r in range(rows):
             row = jacobians[first + r]
-            for j in range(n):
-                size += row[j] * row[j]
+            if selection:
+                for c in range(d):
+                    value = row[c] if every_joint else row[int(chosen[c])]
+                    if wide:
+                        columns[r, c] = value
+                    else:
+                        columns[c, r] = value
+                continue
+            # M's row r, one column of J at a time: each entry sums its terms in the order
+            # of the columns as a dot product would, but d sums run side by side.
             for c in range(d):
-                if every_joint and selection:
-                    value = row[c]
-                elif selection:
-                    value = row[int(chosen[c])]
-                else:
-                    value = 0.0
-                    for j in range(n):
-                        value += row[j] * basis[c, j]
+                local[c] = 0.0
+            for k in range(int(nonzero_counts[first + r])):
+                j = int(nonzero[first + r, k])
+                along = row[j]
+                for c in range(d):
+                    local[c] += along * basis[c, j]
+            for c in range(d):
                 if wide:
-                    columns[r, c] = value
+                    columns[r, c] = local[c]
                 else:
-                    columns[c, r] = value
+                    columns[c, r] = local[c]
         if not _householder(columns, count, length, tau):
             return False, rank, 0.0, 0
         smallest_sq, condition = _smallest_sq(columns, count, inverse)
@@ -421,7 +547,8 @@ def _candidate(
             x = carried[v]
             for r in range(rows):
                 value = 0.0
-                for j in range(n):
+                for k in range(int(nonzero_counts[first + r])):
+                    j = int(nonzero[first + r, k])
                     value += jacobians[first + r, j] * x[j]
                 seen[r] = value
             _inverse_times(columns, count, length, tau, wide, damping_sq, seen, local, spare)
@@ -433,7 +560,19 @@ def _candidate(
                 # Kept for the next level's first candidate, which factors the same levels
                 # (there is one: only the last level may be damped).
                 remaining = _next_basis(
-                    columns, count, length, tau, wide, d, basis, selection, chosen, spare, following
+                    columns,
+                    count,
+                    length,
+                    tau,
+                    wide,
+                    d,
+                    basis,
+                    selection,
+                    chosen,
+                    spare,
+                    following,
+                    inverse,
+                    local,
                 )
                 for c in range(remaining):
                     for j in range(n):
@@ -441,7 +580,19 @@ def _candidate(
                 memo[0], memo[1], memo[2] = depth, remaining, rank
             return True, rank, damping_sq, d - count
         d = _next_basis(
-            columns, count, length, tau, wide, d, basis, selection, chosen, spare, following
+            columns,
+            count,
+            length,
+            tau,
+            wide,
+            d,
+            basis,
+            selection,
+            chosen,
+            spare,
+            following,
+            inverse,
+            local,
         )
         current = 1 if current == 0 else 0
         selection = False
@@ -633,6 +784,8 @@ def null_space_sns(
         widest = max(widest, level_ends[k] - (0 if k == 0 else level_ends[k - 1]))
     factorisation, carried, vectors, residual, kept = _carve(scratch, n, widest, n_tasks)
     factorisation[8][0] = -1.0  # no levels factored yet this step
+    nonzero, nonzero_counts, sizes = factorisation[9]
+    _find_nonzeros(jacobians, level_ends, nonzero, nonzero_counts, sizes)
     for j in range(n):
         velocity[j] = min(max(0.0, lower[j]), upper[j])
         saturated_by[j] = -1
@@ -644,7 +797,8 @@ def null_space_sns(
         first = 0 if k == 0 else level_ends[k - 1]
         for r in range(level_ends[k] - first):
             value = velocities[first + r]
-            for j in range(n):
+            for i in range(int(nonzero_counts[first + r])):
+                j = int(nonzero[first + r, i])
                 value -= jacobians[first + r, j] * velocity[j]
             residual[r] = value
         solved, scale, damping_sq = _solve_level(
