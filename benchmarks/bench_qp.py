@@ -120,6 +120,7 @@ class Qp:
             self.upper,
             self.rows,
             self.limits,
+            0,
             warm,
             DEFAULT_MAX_ITERATIONS,
             np.empty(n),
@@ -129,7 +130,7 @@ class Qp:
             np.empty(int_size, dtype=np.int64),
         )
         # A warm start from the optimal active set, which the cold solve leaves in `active`.
-        qp_kernel(*arguments[:6], False, *arguments[7:])
+        qp_kernel(*arguments[:7], False, *arguments[8:])
         return arguments
 
     def daqp(self) -> tuple[FloatArray, float, int, dict[str, Any]]:
@@ -247,9 +248,9 @@ def report(problem: Qp, rounds: int, baseline: list[tuple[str, float, str]] | No
     warm = problem.kernel_arguments(warm=True)
     x, _, flag, info = problem.daqp()
     status, iterations = qp_kernel(*cold)
-    agreement = float(np.max(np.abs(cold[8] - x)))
-    bounds = int(np.count_nonzero(cold[10][: problem.gradient.size]))
-    rows = int(np.count_nonzero(cold[10][problem.gradient.size :]))
+    agreement = float(np.max(np.abs(cold[9] - x)))
+    bounds = int(np.count_nonzero(cold[11][: problem.gradient.size]))
+    rows = int(np.count_nonzero(cold[11][problem.gradient.size :]))
     cases = [
         ("kernel from Python, cold", median_us(lambda: qp_kernel(*cold), rounds), ""),
         ("kernel from Python, warm", median_us(lambda: qp_kernel(*warm), rounds), ""),

@@ -40,7 +40,8 @@ KKT = 1e-9
 
 @dataclass(frozen=True)
 class Problem:
-    """``min ½ xᵀHx + cᵀx`` s.t. ``lower <= x <= upper``, ``G x <= h``."""
+    """``min ½ xᵀHx + cᵀx`` s.t. ``lower <= x <= upper``, ``G x <= h``, its first
+    ``equalities`` rows with equality."""
 
     hessian: FloatArray
     gradient: FloatArray
@@ -48,10 +49,18 @@ class Problem:
     upper: FloatArray
     rows: FloatArray
     limits: FloatArray
+    equalities: int = 0
 
     def solve(self, **options: Any) -> QpSolution:
         return solve_qp(
-            self.hessian, self.gradient, self.lower, self.upper, self.rows, self.limits, **options
+            self.hessian,
+            self.gradient,
+            self.lower,
+            self.upper,
+            self.rows,
+            self.limits,
+            equalities=self.equalities,
+            **options,
         )
 
     def daqp(self) -> tuple[FloatArray, float, int, FloatArray]:
@@ -59,14 +68,18 @@ class Problem:
 
         Its default (1e-6) lets a constraint be violated by that much at its optimum.
         """
+        lower_rows = np.full(self.limits.size, -DAQP_INFINITY)
+        lower_rows[: self.equalities] = self.limits[: self.equalities]
+        # daqp's sense 5: an equality row, its lower and upper bounds both h.
+        sense = np.zeros(self.gradient.size + self.limits.size, dtype=np.int32)
+        sense[self.gradient.size : self.gradient.size + self.equalities] = 5
         x, objective, flag, info = daqp.solve(
             self.hessian,
             self.gradient,
             self.rows,
             np.concatenate([np.minimum(self.upper, DAQP_INFINITY), self.limits]),
-            np.concatenate(
-                [np.maximum(self.lower, -DAQP_INFINITY), np.full(self.limits.size, -DAQP_INFINITY)]
-            ),
+            np.concatenate([np.maximum(self.lower, -DAQP_INFINITY), lower_rows]),
+            sense,
             primal_tol=1e-12,
         )
         return np.asarray(x), float(objective), int(flag), np.asarray(info["lam"])
@@ -142,9 +155,12 @@ def assert_kkt(problem: Problem, solution: QpSolution) -> None:
     slack = problem.limits - problem.rows @ x
     row_size = 1.0 + np.abs(problem.limits) + np.abs(problem.rows) @ np.abs(x)
     assert np.all(slack >= -KKT * row_size)
+    # The equality rows hold both ways, with multipliers of either sign.
+    p = problem.equalities
+    assert np.all(np.abs(slack[:p]) <= KKT * row_size[:p])
     # Dual feasibility and complementarity, and the active set says where each binds.
-    assert np.all(rows >= 0.0)
-    assert np.all(rows * np.maximum(slack, 0.0) <= KKT * row_size * (1.0 + rows))
+    assert np.all(rows[p:] >= 0.0)
+    assert np.all(rows[p:] * np.maximum(slack[p:], 0.0) <= KKT * row_size[p:] * (1.0 + rows[p:]))
     code = solution.active
     assert np.all(code[:n][box > 0.0] == 1)
     assert np.all(code[:n][box < 0.0] == -1)
@@ -934,3 +950,173 @@ def test_the_least_squares_front_refuses_what_qp_solve_refuses(
     for solve in (least_squares_qp_solve, qp_solve):
         with pytest.raises(InvalidInputError, match=message):
             solve([(np.eye(1, N), [0.0])], **arguments)
+
+
+def random_with_equalities(seed: int, n: int, m: int, p: int, box: bool) -> Problem:
+    """:func:`random_feasible` with its first ``p`` rows met with equality at the inner point.
+
+    Without ``box`` the bounds are infinite; ``m`` counts the equality rows too.
+    """
+    problem = random_feasible(seed, n, m)
+    rng = np.random.default_rng(seed + 1)
+    lower, upper = problem.lower, problem.upper
+    if not box:
+        lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
+    low = np.where(np.isfinite(lower), lower, -1.0)
+    high = np.where(np.isfinite(upper), upper, 1.0)
+    inside = np.where(lower == upper, lower, low + rng.uniform(0.1, 0.9, n) * (high - low))
+    limits = problem.rows @ inside + np.where(np.arange(m) < p, 0.0, rng.uniform(0.0, 1.0, m))
+    return replace(problem, lower=lower, upper=upper, limits=limits, equalities=p)
+
+
+EQUALITY_SIZES = {
+    "equalities only": (8, 3, 3, False, 250),
+    "equalities and rows": (10, 9, 4, False, 250),
+    "equalities in a box": (12, 5, 5, True, 250),
+    "whole body 38, 12 equalities, box and rows": (38, 16, 12, True, 250),
+}
+EQUALITY_SEEDS = [
+    (name, n, m, p, box, seed)
+    for index, (name, (n, m, p, box, count)) in enumerate(EQUALITY_SIZES.items())
+    for seed in range(5000 + 1000 * index, 5000 + 1000 * index + count)
+]
+EQUALITY_CASES = [
+    pytest.param(n, m, p, box, seed, id=f"{name}-{seed}")
+    for name, n, m, p, box, seed in EQUALITY_SEEDS
+]
+
+
+@pytest.mark.parametrize(("n", "m", "p", "box", "seed"), EQUALITY_CASES)
+def test_equality_rows_match_daqp_and_the_kkt_conditions(
+    n: int, m: int, p: int, box: bool, seed: int
+) -> None:
+    problem = random_with_equalities(seed, n, m, p, box)
+    solution = problem.solve()
+    assert_kkt(problem, solution)
+    assert_same_as_daqp(problem, solution)
+    # A warm start from the optimum takes no step and keeps it.
+    again = problem.solve(active=solution.active)
+    assert again.iterations == 0
+    np.testing.assert_allclose(again.x, solution.x, rtol=0.0, atol=1e-10)
+
+
+def test_the_equality_rows_bind_with_multipliers_of_both_signs() -> None:
+    """The random set exercises equalities: their multipliers are not all of one sign."""
+    signs = set()
+    for _, n, m, p, box, seed in EQUALITY_SEEDS[::25]:
+        multipliers = random_with_equalities(seed, n, m, p, box).solve().multipliers[n : n + p]
+        signs.update(np.sign(multipliers).tolist())
+    assert {-1.0, 1.0} <= signs
+
+
+def test_dependent_equality_rows_that_agree_are_met() -> None:
+    problem = random_with_equalities(77, 6, 3, 2, True)
+    twice = replace(
+        problem,
+        rows=np.vstack([problem.rows[:2], 2.0 * problem.rows[:1], problem.rows[2:]]),
+        limits=np.concatenate([problem.limits[:2], 2.0 * problem.limits[:1], problem.limits[2:]]),
+        equalities=3,
+    )
+    solution = twice.solve()
+    assert solution.status is QpStatus.OPTIMAL
+    np.testing.assert_allclose(solution.x, problem.solve().x, rtol=0.0, atol=1e-10)
+
+
+def contradictory_equalities(rng: np.random.Generator, n: int) -> Problem:
+    """``g x = 1`` and ``2 g x = −2``: dependent rows that disagree."""
+    g = rng.normal(size=n)
+    return Problem(
+        random_hessian(rng, n),
+        rng.normal(size=n),
+        np.full(n, -np.inf),
+        np.full(n, np.inf),
+        np.array([g, 2.0 * g]),
+        np.array([1.0, -2.0]),
+        equalities=2,
+    )
+
+
+def equality_outside_the_box(rng: np.random.Generator, n: int) -> Problem:
+    """``aᵀx = max over the box of aᵀx + ½``."""
+    lower, upper = -rng.uniform(0.1, 1.0, n), rng.uniform(0.1, 1.0, n)
+    a = rng.normal(size=n)
+    highest = np.sum(np.where(a > 0.0, a * upper, a * lower))
+    return Problem(
+        random_hessian(rng, n),
+        rng.normal(size=n),
+        lower,
+        upper,
+        a[None, :],
+        np.array([highest + 0.5]),
+        equalities=1,
+    )
+
+
+def equality_against_a_row(rng: np.random.Generator, n: int) -> Problem:
+    """``gᵀx = 1`` and ``gᵀx + hᵀx <= −1`` with ``hᵀx = 0``: the row cannot hold."""
+    g = rng.normal(size=n)
+    h = rng.normal(size=n)
+    h -= (h @ g) / (g @ g) * g
+    return Problem(
+        random_hessian(rng, n),
+        rng.normal(size=n),
+        np.full(n, -np.inf),
+        np.full(n, np.inf),
+        np.array([g, h, g]),
+        np.array([1.0, 0.0, -1.0]),
+        equalities=2,
+    )
+
+
+def too_many_equalities(rng: np.random.Generator, n: int) -> Problem:
+    """n + 1 random equality rows: the last depends on the first n, with an h they miss."""
+    rows = rng.normal(size=(n + 1, n))
+    return Problem(
+        random_hessian(rng, n),
+        rng.normal(size=n),
+        np.full(n, -np.inf),
+        np.full(n, np.inf),
+        rows,
+        rng.normal(size=n + 1),
+        equalities=n + 1,
+    )
+
+
+def zero_equality(rng: np.random.Generator, n: int) -> Problem:
+    """``0 x = 1``."""
+    return Problem(
+        random_hessian(rng, n),
+        rng.normal(size=n),
+        np.full(n, -1.0),
+        np.full(n, 1.0),
+        np.zeros((1, n)),
+        np.ones(1),
+        equalities=1,
+    )
+
+
+INFEASIBLE_EQUALITIES = [
+    contradictory_equalities,
+    equality_outside_the_box,
+    equality_against_a_row,
+    too_many_equalities,
+    zero_equality,
+]
+
+
+@pytest.mark.parametrize("seed", range(20))
+@pytest.mark.parametrize("make", INFEASIBLE_EQUALITIES, ids=lambda make: make.__name__)
+def test_infeasible_equalities_are_reported_infeasible(
+    make: Callable[[np.random.Generator, int], Problem], seed: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    problem = make(rng, int(rng.integers(2, 15)))
+    assert problem.solve().status is QpStatus.INFEASIBLE
+
+
+@pytest.mark.parametrize("equalities", [-1, 2, 1.0, True])
+def test_an_equality_count_outside_the_rows_is_refused(equalities: Any) -> None:
+    with pytest.raises(InvalidInputError, match=r"equalities: expected an integer count .* 0 … 1"):
+        solve_qp(
+            np.eye(3), np.ones(3), -1.0, 1.0, np.ones((1, 3)), np.ones(1), equalities=equalities
+        )

@@ -2,7 +2,7 @@
 
 Solves
 
-    min_x  ½ xᵀ H x + cᵀ x   s.t.  lower <= x <= upper,   G x <= h,
+    min_x  ½ xᵀ H x + cᵀ x   s.t.  lower <= x <= upper,   G x <= h,   (G x)ᵢ = hᵢ for i < p,
 
 H symmetric positive definite, by the dual method of Goldfarb & Idnani ("A numerically
 stable dual method for solving strictly convex quadratic programs", Math. Programming 27,
@@ -17,13 +17,17 @@ leaves (O(n²) each).
 Bounds are a constraint kind of their own, not 2n rows of G: the normal of a bound is a
 unit vector, so its projection ``Jᵀ eᵢ`` is a row of J (n products instead of n²) and its
 slack one subtraction. A bound with ``lower == upper`` is an equality: it enters first and
-never leaves, its multiplier of either sign. Infinite bounds are absent constraints.
+never leaves, its multiplier of either sign. Infinite bounds are absent constraints. The
+first p rows of G are equalities the same way (a stack's contacts): they enter after the
+fixed variables, before anything else, and never leave; one that depends on those before
+it cannot enter, and is met by them or proves the problem infeasible.
 
 Constraints are numbered 0 … n−1 for the lower bounds, n … 2n−1 for the upper bounds and
 2n … 2n+m−1 for the rows of G. An active set is given and returned as a vector of n + m
 codes, one per variable then one per row: −1 at its lower bound, +1 at its upper bound (or
 the row active), 0 free. Multipliers follow daqp's convention, ``H x + c + λ_box +
-Gᵀ μ = 0``: λᵢ <= 0 at a lower bound, >= 0 at an upper bound, μ >= 0.
+Gᵀ μ = 0``: λᵢ <= 0 at a lower bound, >= 0 at an upper bound, μ >= 0 (of either sign for
+an equality row).
 
 J = L⁻ᵀ is an explicit inverse, so a solve through it is accurate to about ``κ(H)
 ε_machine`` relative. The CLIK's weighted problems reach κ = 1e7 (a task weighted 1e4
@@ -102,6 +106,11 @@ PROXIMAL_ROUNDS = 50
 
 SYMMETRY_TOLERANCE = 1e-10
 """Largest ``max|H − Hᵀ|`` accepted of H, relative to ``max|H|``."""
+
+EQUALITY_TOLERANCE = 1e-9
+"""An equality row that depends on the ones entered before it is met when its residual is
+below this, relative to ``‖aᵢ‖ max(1, ‖x‖_∞) + |bᵢ|``; else no x meets them all. Looser
+than :data:`PRIMAL_TOLERANCE`: the row is met through the others' solve, not on its own."""
 
 DEFAULT_MAX_ITERATIONS = 1000
 """Steps (a constraint added or dropped) before :attr:`QpStatus.ITERATION_LIMIT`. Each
@@ -185,8 +194,11 @@ def solve_qp(
     *,
     active: Any = None,
     max_iterations: int = DEFAULT_MAX_ITERATIONS,
+    equalities: int = 0,
 ) -> QpSolution:
     """Solve ``min ½ xᵀHx + cᵀx`` s.t. ``lower <= x <= upper``, ``G x <= h`` (checked).
+
+    The first ``equalities`` rows of G hold with equality, ``(G x)ᵢ = hᵢ``.
 
     Args:
         hessian: H (n, n), symmetric positive definite.
@@ -198,12 +210,14 @@ def solve_qp(
         active: An active set to warm-start from, (n + m,) codes as
             :attr:`QpSolution.active`; None to start cold.
         max_iterations: Steps before giving up (:attr:`QpStatus.ITERATION_LIMIT`).
+        equalities: p, how many of the first rows of G are equalities, 0 … m.
 
     Raises:
         InvalidInputError: An argument of the wrong shape, not finite (the bounds may be
             infinite, not NaN), ``lower > upper``, H not symmetric or not positive
             definite, G given without h or h without G, an active code outside −1/0/+1 (a
-            row's outside 0/+1) or a ``max_iterations`` below 1.
+            row's outside 0/+1), a ``max_iterations`` below 1 or ``equalities`` not an
+            integer in 0 … m.
     """
     h_matrix = as_array("H", hessian, (None, None))
     n = h_matrix.shape[0]
@@ -230,6 +244,14 @@ def solve_qp(
         raise InvalidInputError(f"max_iterations: expected an integer, got {max_iterations!r}")
     if max_iterations < 1:
         raise InvalidInputError(f"max_iterations: expected at least 1, got {max_iterations}")
+    if (
+        isinstance(equalities, bool)
+        or not isinstance(equalities, int | np.integer)
+        or not 0 <= equalities <= m
+    ):
+        raise InvalidInputError(
+            f"equalities: expected an integer count of rows of G in 0 … {m}, got {equalities!r}"
+        )
     x = np.empty(n)
     multipliers = np.empty(n + m)
     float_size, int_size = workspace_sizes(n, m)
@@ -240,6 +262,7 @@ def solve_qp(
         high,
         np.ascontiguousarray(g_matrix),
         h_vector,
+        int(equalities),
         active is not None,
         int(max_iterations),
         x,
@@ -431,6 +454,7 @@ def least_squares_qp_kernel(
         upper,
         no_rows,
         work[:0],
+        no_rows.shape[0],
         warm_start,
         max_iterations,
         velocity,
@@ -482,9 +506,16 @@ def _offset(constraint: int, lower: FloatArray, upper: FloatArray, limits: Float
 
 
 @inline_jit
-def _is_equality(constraint: int, lower: FloatArray, upper: FloatArray) -> bool:
-    """Whether the constraint is a fixed variable (``lower == upper``), entered as its lower."""
-    return constraint < lower.shape[0] and bool(lower[constraint] == upper[constraint])
+def _is_equality(constraint: int, lower: FloatArray, upper: FloatArray, equalities: int) -> bool:
+    """Whether the constraint never leaves: a fixed variable or an equality row.
+
+    A fixed variable (``lower == upper``) enters as its lower bound; the equality rows are
+    the first ``equalities`` rows of G.
+    """
+    n = lower.shape[0]
+    if constraint < n:
+        return bool(lower[constraint] == upper[constraint])
+    return bool(2 * n <= constraint < 2 * n + equalities)
 
 
 @inline_jit
@@ -693,17 +724,23 @@ def _restricted_solution(
 
 @inline_jit
 def _warm_constraint(
-    entry: int, code: int, lower: FloatArray, upper: FloatArray, limits: FloatArray
+    entry: int,
+    code: int,
+    lower: FloatArray,
+    upper: FloatArray,
+    limits: FloatArray,
+    equalities: int,
 ) -> int:
     """The constraint that code ``code`` of active-set entry ``entry`` names, or −1.
 
-    −1 too for a free entry, a fixed variable (already entered) and an infinite bound.
+    −1 too for a free entry, a fixed variable or an equality row (already entered) and an
+    infinite bound.
     """
     n: int = lower.shape[0]
     if code == 0:
         return -1
     if entry >= n:
-        return n + entry
+        return n + entry if entry - n >= equalities else -1
     if lower[entry] == upper[entry]:
         return -1
     constraint = entry if code < 0 else n + entry
@@ -738,6 +775,32 @@ def _enter_without_step(
 
 
 @inline_jit
+def _unmet_equality(
+    x: FloatArray, rows: FloatArray, limits: FloatArray, equalities: int, position: IntArray
+) -> bool:
+    """Whether an equality row left out as dependent is not met at x (:data:`EQUALITY_TOLERANCE`).
+
+    It depends on the equalities entered before it, which never leave: x meets it now or
+    no x meets them all.
+    """
+    n = x.shape[0]
+    size = 1.0
+    for i in range(n):
+        size = max(size, abs(x[i]))
+    for row in range(equalities):
+        if position[2 * n + row] >= 0:
+            continue
+        value = limits[row]
+        norm = 0.0
+        for j in range(n):
+            value -= rows[row, j] * x[j]
+            norm += rows[row, j] * rows[row, j]
+        if abs(value) > EQUALITY_TOLERANCE * (math.sqrt(norm) * size + abs(limits[row])):
+            return True
+    return False
+
+
+@inline_jit
 def _outside_share(projected: FloatArray, q: int) -> float:
     """``‖(Jᵀa)[q:]‖²``: the normal's part outside the active span, in H⁻¹'s metric."""
     total = 0.0
@@ -755,8 +818,12 @@ def _most_violated(
     limits: FloatArray,
     row_norms: FloatArray,
     position: IntArray,
+    equalities: int,
 ) -> int:
     """The inactive constraint of the most negative slack per unit normal, or −1 if none.
+
+    An equality row is never taken: the ones not active depend on the active ones, which
+    meet them or not whatever the dual method does (:func:`_unmet_equality`).
 
     A bound whose opposite bound is active is never violated: x sits on the active one,
     ``upper − lower >= 0`` from the other, whatever rounding leaves in x (a fixed variable,
@@ -768,7 +835,7 @@ def _most_violated(
     entering = -1
     worst = 0.0
     for constraint in range(position.shape[0]):
-        if position[constraint] >= 0:
+        if position[constraint] >= 0 or 2 * n <= constraint < 2 * n + equalities:
             continue
         if (
             constraint < 2 * n
@@ -806,6 +873,7 @@ def _step_towards(
     duals: FloatArray,
     projected: FloatArray,
     dual_step: FloatArray,
+    equalities: int,
 ) -> tuple[int, int, int]:
     """Steps of the dual method until the violated constraint ``entering`` is active.
 
@@ -832,7 +900,7 @@ def _step_towards(
         partial = math.inf
         leaving = -1
         for i in range(q):
-            if dual_step[i] > 0.0 and not _is_equality(order[i], lower, upper):
+            if dual_step[i] > 0.0 and not _is_equality(order[i], lower, upper, equalities):
                 ratio = duals[i] / dual_step[i]
                 if ratio < partial:
                     partial, leaving = ratio, i
@@ -879,6 +947,7 @@ def _dual_method(
     x: FloatArray,
     duals: FloatArray,
     vectors: Any,
+    equalities: int,
 ) -> tuple[int, int, int]:
     """The dual method from the factored active set of q constraints, with gradient c.
 
@@ -903,7 +972,7 @@ def _dual_method(
         leaving = -1
         most = 0.0
         for i in range(q):
-            if duals[i] < most and not _is_equality(order[i], lower, upper):
+            if duals[i] < most and not _is_equality(order[i], lower, upper, equalities):
                 leaving, most = i, duals[i]
         if leaving >= 0:
             if iterations >= max_iterations:
@@ -913,7 +982,7 @@ def _dual_method(
             iterations += 1
             restart = True
             continue
-        entering = _most_violated(x, lower, upper, rows, limits, row_norms, position)
+        entering = _most_violated(x, lower, upper, rows, limits, row_norms, position, equalities)
         if entering < 0:
             return q, status, iterations
         q, status, iterations = _step_towards(
@@ -933,6 +1002,7 @@ def _dual_method(
             duals,
             projected,
             dual_step,
+            equalities,
         )
         if status != _OPTIMAL:
             return q, status, iterations
@@ -946,6 +1016,7 @@ def qp_kernel(
     upper: FloatArray,
     rows: FloatArray,
     limits: FloatArray,
+    equalities: int,
     warm_start: bool,
     max_iterations: int,
     x: FloatArray,
@@ -963,6 +1034,7 @@ def qp_kernel(
         upper: Upper bounds (n,), +inf for none, >= lower.
         rows: G (m, n), finite.
         limits: h (m,), finite.
+        equalities: p: the first p rows of G hold with equality, 0 … m.
         warm_start: Whether to start from ``active``.
         max_iterations: Steps before :attr:`QpStatus.ITERATION_LIMIT`.
         x: Output minimiser (n,).
@@ -1004,14 +1076,17 @@ def qp_kernel(
         row_norms[row] = math.sqrt(norm)
     for constraint in range(position.shape[0]):
         position[constraint] = -1
-    # The fixed variables first, then the warm start's constraints, all as equalities.
+    # The fixed variables first, the equality rows, then the warm start's constraints, all
+    # entered as equalities: those of the warm start leave where their multipliers say so.
     q = 0
     for variable in range(n):
         if lower[variable] == upper[variable]:
             q = _enter_without_step(variable, q, factor, triangle, rows, projected, order, position)
+    for row in range(equalities):
+        q = _enter_without_step(2 * n + row, q, factor, triangle, rows, projected, order, position)
     if warm_start:
         for entry in range(n + m):
-            constraint = _warm_constraint(entry, active[entry], lower, upper, limits)
+            constraint = _warm_constraint(entry, active[entry], lower, upper, limits, equalities)
             if constraint >= 0:
                 q = _enter_without_step(
                     constraint, q, factor, triangle, rows, projected, order, position
@@ -1043,6 +1118,7 @@ def qp_kernel(
             x,
             duals,
             (projected, dual_step, scratch, offsets),
+            equalities,
         )
         if status != _OPTIMAL or shift == 0.0:
             converged = True
@@ -1062,6 +1138,8 @@ def qp_kernel(
         previous = moved
     if not converged:
         status = _ITERATION_LIMIT
+    if status == _OPTIMAL and _unmet_equality(x, rows, limits, equalities, position):
+        status = _INFEASIBLE
     for entry in range(n + m):
         active[entry] = 0
         multipliers[entry] = 0.0
@@ -1075,7 +1153,7 @@ def qp_kernel(
             x[constraint] = lower[constraint]
             # A fixed variable's multiplier may have either sign: it sits at both bounds.
             multipliers[constraint] = -duals[i]
-            fixed = _is_equality(constraint, lower, upper)
+            fixed = _is_equality(constraint, lower, upper, equalities)
             active[constraint] = 1 if fixed and duals[i] < 0.0 else -1
         else:
             if constraint < 2 * n:

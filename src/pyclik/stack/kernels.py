@@ -53,6 +53,8 @@ class QpInt(IntEnum):
     """Written: the constraints it added and dropped."""
     LAST_OPTIMAL = 4
     """Written: 1 where the last solve was optimal, so its active set can start the next."""
+    EQUALITIES = 5
+    """p, the first rows of ``G`` that hold with equality: a constrained stack's level 0."""
 
 
 QP_INT_HEADER = len(QpInt)
@@ -679,6 +681,7 @@ def finish_qp(
         upper,
         rows,
         limits,
+        qp_ints[QpInt.EQUALITIES],
         warm,
         DEFAULT_MAX_ITERATIONS,
         joint_velocity,
