@@ -12,6 +12,14 @@ Limits are hard: every level of a stack is solved inside them. A limit gives eit
 Both may depend on the configuration, the control period and the last velocity. A limit
 that only holds from where the robot stands (the centre of mass inside its support
 polygon) checks that start in :meth:`Limit.check_start`, before the first step.
+
+A limit that gives rows runs in the compiled step as a task does (:mod:`pyclik.tasks.base`):
+its class gives a fixed row count (:attr:`Limit.rows`) and packs what its kernel needs
+(:meth:`Limit.kernel_ints`, :meth:`Limit.kernel_floats`); its file holds a compiled
+``fill_rows(kinematics, ints, floats, dt, matrix, bound)`` (an ``@inline_jit`` function)
+that writes its rows of ``G`` (m, n_v) and ``h`` (m,) from the step's one forward pass
+(``kinematics`` as a task's ``fill`` takes it, :data:`~pyclik.tasks.base.KINEMATICS_FIELDS`;
+``dt`` the control period [s]) and registers its kind (:func:`register_limit`).
 """
 
 from __future__ import annotations
@@ -19,6 +27,9 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import ClassVar
 
+import numpy as np
+
+from pyclik._registry import KernelRegistry
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.typing import FloatArray
@@ -30,6 +41,26 @@ Inequalities = tuple[FloatArray, FloatArray]
 """``(G, h)`` of ``G v ≤ h``: (m, n_v) and (m,)."""
 
 
+_REGISTRY = KernelRegistry("register_limit")
+
+
+def register_limit(kind: str, module: str) -> None:
+    """Bind limit kind ``kind`` to the module whose ``fill_rows`` kernel computes its rows.
+
+    Called once by the file that defines the limit (``register_limit(MyLimit.kind,
+    __name__)``). Registering a kind again with the same module is a no-op.
+
+    Raises:
+        InvalidInputError: ``kind`` is not an identifier, or is registered to another module.
+    """
+    _REGISTRY.register(kind, module)
+
+
+def registered_limit_kinds() -> tuple[tuple[str, str], ...]:
+    """Every registered limit ``(kind, module)``, in the order of registration."""
+    return _REGISTRY.kinds()
+
+
 class Limit(ABC):
     """A hard limit on the joint velocity ``v`` of a tree.
 
@@ -39,6 +70,10 @@ class Limit(ABC):
 
     gives_box: ClassVar[bool] = False
     """Whether :meth:`box` gives the box (else :meth:`inequalities` gives rows)."""
+
+    kind: ClassVar[str | None] = None
+    """The registered kind whose ``fill_rows`` kernel computes the limit's rows
+    (:func:`register_limit`); None for a box, or rows the compiled step has no kernel of."""
 
     def __init__(self, name: str) -> None:
         self.name = name
@@ -74,6 +109,20 @@ class Limit(ABC):
         """``(G, h)`` of the rows ``G v ≤ h`` the limit imposes, or None if it gives a box."""
         del configuration, dt
         return None
+
+    @property
+    def rows(self) -> int:
+        """m, the rows of ``G v ≤ h`` the limit gives at every step; 0 for a box."""
+        return 0
+
+    def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
+        """The integers the limit's ``fill_rows`` kernel reads (frame indices, a mode)."""
+        del tree
+        return ()
+
+    def kernel_floats(self) -> FloatArray:
+        """The floats the limit's ``fill_rows`` kernel reads, 1-D."""
+        return np.zeros(0)
 
     def check_start(self, configuration: Configuration) -> None:
         """Raise if the limit cannot hold from ``configuration``, the run's start.

@@ -7,11 +7,17 @@ that says so (``docs/architecture.md``, "Tasks and limits").
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
+
+from pyclik._jit import inline_jit
 from pyclik._validation import as_array
 from pyclik.errors import InvalidInputError
-from pyclik.limits.base import Inequalities, Limit
+from pyclik.limits.base import Inequalities, Limit, register_limit
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
+from pyclik.typing import FloatArray, IntArray
 
 
 class LinearLimit(Limit):
@@ -25,6 +31,8 @@ class LinearLimit(Limit):
     Raises:
         InvalidInputError: G not 2-D, h not one value per row of G, or values not finite.
     """
+
+    kind = "linear"
 
     def __init__(self, matrix: object, bound: object, *, name: str = "linear limit") -> None:
         super().__init__(name)
@@ -43,3 +51,32 @@ class LinearLimit(Limit):
         """``(G, h)``, the same at every step (:meth:`Limit.inequalities`)."""
         del configuration, dt
         return self.matrix, self.bound
+
+    @property
+    def rows(self) -> int:
+        """m, the rows of G (:attr:`Limit.rows`)."""
+        return int(self.matrix.shape[0])
+
+    def kernel_floats(self) -> FloatArray:
+        """G row by row, then h (:meth:`Limit.kernel_floats`): a new G or h is taken on refresh."""
+        return np.concatenate([self.matrix.ravel(), self.bound])
+
+
+@inline_jit
+def fill_rows(
+    kinematics: Any,
+    ints: IntArray,
+    floats: FloatArray,
+    dt: float,
+    matrix: FloatArray,
+    bound: FloatArray,
+) -> None:
+    """The limit's rows of ``G`` and ``h`` (:mod:`pyclik.limits.base`): its floats copied."""
+    rows, columns = matrix.shape
+    for i in range(rows):
+        for c in range(columns):
+            matrix[i, c] = floats[i * columns + c]
+        bound[i] = floats[rows * columns + i]
+
+
+register_limit(LinearLimit.kind, __name__)

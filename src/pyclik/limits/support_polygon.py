@@ -17,15 +17,18 @@ error. The polygon is fixed in the world: the feet in contact do not move.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+from pyclik._jit import inline_jit
 from pyclik._validation import as_array, as_non_negative
 from pyclik.errors import InvalidInputError
-from pyclik.limits.base import Inequalities, Limit
+from pyclik.limits.base import Inequalities, Limit, register_limit
+from pyclik.robot import tree_kernels
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
-from pyclik.typing import FloatArray
+from pyclik.typing import FloatArray, IntArray
 
 AREA_TOLERANCE = 1e-9
 """Smallest area of a support polygon [m²]: points on a line (or one point) support nothing."""
@@ -86,6 +89,8 @@ class SupportPolygon(Limit):
             points or points on a line (no area), a negative margin, or a margin that
             leaves nothing of the polygon.
     """
+
+    kind = "support_polygon"
 
     def __init__(
         self, points: object, *, margin: float = 0.0, name: str = "support polygon"
@@ -173,6 +178,15 @@ class SupportPolygon(Limit):
                 f"{-clearance:.4g} m outside the support polygon shrunk by {self.margin:.4g} m"
             )
 
+    @property
+    def rows(self) -> int:
+        """One row per edge (:attr:`Limit.rows`)."""
+        return int(self.normals.shape[0])
+
+    def kernel_floats(self) -> FloatArray:
+        """Each edge's inward normal, then its ``d_i + margin`` (:meth:`Limit.kernel_floats`)."""
+        return np.concatenate([self.normals.ravel(), self.offsets + self.margin])
+
     def inequalities(self, configuration: Configuration, dt: float) -> Inequalities:
         """One row per edge, the projection inside it after one period (module docstring)."""
         centre = configuration.center_of_mass()[:2]
@@ -180,6 +194,36 @@ class SupportPolygon(Limit):
         matrix: FloatArray = -self.normals @ planar
         bound: FloatArray = (self.normals @ centre - self.offsets - self.margin) / dt
         return matrix, bound
+
+
+@inline_jit
+def fill_rows(
+    kinematics: Any,
+    ints: IntArray,
+    floats: FloatArray,
+    dt: float,
+    matrix: FloatArray,
+    bound: FloatArray,
+) -> None:
+    """The polygon's rows of ``G`` and ``h`` (:mod:`pyclik.limits.base`), as :meth:`inequalities`.
+
+    The centre of mass and its Jacobian from the step's forward pass, in the kinematics'
+    scratch Jacobian (its first three rows, the centre in the fourth).
+    """
+    _, floating, parents, axes, _, masses, coms, joint_poses, _, scratch, _ = kinematics
+    edges = matrix.shape[0]
+    planar = scratch[:3]
+    centre = scratch[3, :3]
+    tree_kernels.com_jacobian(floating, parents, axes, masses, coms, joint_poses, planar)
+    tree_kernels.center_of_mass(floating, masses, coms, joint_poses, centre)
+    for i in range(edges):
+        nx, ny = floats[2 * i], floats[2 * i + 1]
+        for c in range(matrix.shape[1]):
+            matrix[i, c] = -(nx * planar[0, c] + ny * planar[1, c])
+        bound[i] = (nx * centre[0] + ny * centre[1] - floats[2 * edges + i]) / dt
+
+
+register_limit(SupportPolygon.kind, __name__)
 
 
 def _area(vertices: FloatArray) -> float:

@@ -2,8 +2,9 @@
 
 Build it once per stack (the stack is packed, :mod:`pyclik.stack.packing`, and the dispatch
 module of its task kinds loaded, :mod:`pyclik.stack.dispatch`); each :meth:`CompiledStack.step`
-is one call into machine code: the forward pass, every task's rows, the box and SNS, or
-for the QP its ``(H, f)``, the box and the limits' rows ``G v ≤ h`` solved by the dual
+is one call into machine code: the forward pass, every task's rows and every row limit's
+``G v ≤ h`` (each by its kind's kernel), the box and SNS, or for the QP its ``(H, f)``,
+the box, the constraints' rows as equalities and the limits' rows solved by the dual
 active-set kernel :func:`pyclik.control.active_set_qp.qp_kernel` in buffers made once, from
 the last step's active set. Its numbers are :meth:`pyclik.stack.Stack.solve`'s (daqp's for
 the QP), to which the tests hold it.
@@ -19,7 +20,6 @@ import numpy as np
 from pyclik._validation import as_choice, as_kernel_array, is_kernel_array
 from pyclik.control.active_set_qp import QpStatus
 from pyclik.errors import InvalidInputError, NumericalError
-from pyclik.limits.linear import LinearLimit
 from pyclik.stack.dispatch import dispatch_module
 from pyclik.stack.kernels import QpInt, carve_qp, qp_buffer_sizes
 from pyclik.stack.packing import PackedStack, pack
@@ -57,9 +57,11 @@ class CompiledStepDiagnostics:
 class CompiledStack:
     """A :class:`~pyclik.stack.Stack` run through one compiled step.
 
-    The stack's tasks and settings are packed at construction; a task's new target reaches
-    the step through :meth:`refresh` (or ``time`` in :meth:`step`, for the tasks that follow
-    a trajectory), and so do new rows of a :class:`~pyclik.limits.linear.LinearLimit`.
+    The stack's tasks, limits and settings are packed at construction; a task's new target
+    reaches the step through :meth:`refresh` (or ``time`` in :meth:`step`, for the tasks
+    that follow a trajectory), and so do new rows of a
+    :class:`~pyclik.limits.linear.LinearLimit`. A limit whose rows follow the state (the
+    :class:`~pyclik.limits.support_polygon.SupportPolygon`) has them computed in the step.
 
     Args:
         stack: The stack.
@@ -69,9 +71,8 @@ class CompiledStack:
 
     Raises:
         InvalidInputError: An unknown solver; SNS with linear rows; the QP with secondary
-            objectives or with rows of a limit other than a fixed
-            :class:`~pyclik.limits.linear.LinearLimit`; a task kind that is not
-            registered; an objective other than one
+            objectives; a limit giving rows without a registered kind (no kernel); a task
+            kind that is not registered; an objective other than one
             :class:`~pyclik.control.objectives.JointLimitAvoidance`.
     """
 
@@ -84,21 +85,15 @@ class CompiledStack:
                 f"solver 'sns': saturates joints against a box and takes no linear rows "
                 f"G v <= h; this stack has {[limit.name for limit in row_limits]} (use 'qp')"
             )
-        unfixed = [limit.name for limit in row_limits if not isinstance(limit, LinearLimit)]
-        if unfixed:
-            raise InvalidInputError(
-                f"compiled stack: the rows of {unfixed} change with the state and have no "
-                "kernel yet; use Stack.solve"
-            )
         if self.solver == "qp" and stack.objectives:
             raise InvalidInputError(
                 "solver 'qp': the weighted QP takes no secondary objectives; use 'sns'"
             )
-        self._linear: tuple[LinearLimit, ...] = tuple(
-            limit for limit in row_limits if isinstance(limit, LinearLimit)
+        self._kernels = dispatch_module(
+            {task.kind for task in stack.tasks},
+            {limit.kind for limit in row_limits if limit.kind is not None},
         )
-        self._kernels = dispatch_module({task.kind for task in stack.tasks})
-        self.packed: PackedStack = pack(stack, self._kernels.KINDS)
+        self.packed: PackedStack = pack(stack, self._kernels.KINDS, self._kernels.LIMIT_KINDS)
         tree = stack.tree
         layout = self.packed.outputs
         self._outputs = np.zeros(layout.size)
@@ -108,30 +103,19 @@ class CompiledStack:
         self._v_shape = (tree.n_v,)
         self._joint_shape = (tree.joint_count,)
         self._joint_offset_q = tree.n_q - tree.joint_count
-        m = sum(limit.matrix.shape[0] for limit in self._linear)
+        self._equalities = self.packed.level_ends[0] if stack.constrained else 0
+        m = self._equalities + self.packed.limit_rows
         float_size, int_size = qp_buffer_sizes(tree.n_v, m) if self.solver == "qp" else (0, 0)
         self._qp_floats = np.zeros(float_size)
         self._qp_ints = np.zeros(int_size, dtype=np.int64)
         if self.solver == "qp":
             self._qp_ints[QpInt.ROWS] = m
+            self._qp_ints[QpInt.EQUALITIES] = self._equalities
             self._qp_ints[QpInt.WARM_START] = 1 if warm_start else 0
-            self._write_rows()
-
-    def _write_rows(self) -> None:
-        """The linear limits' ``(G, h)``, stacked, into the QP's buffers."""
-        rows, limits = carve_qp(self.stack.tree.n_v, self._qp_floats, self._qp_ints)[:2]
-        first = 0
-        for limit in self._linear:
-            last = first + limit.matrix.shape[0]
-            rows[first:last] = limit.matrix
-            limits[first:last] = limit.bound
-            first = last
 
     def refresh(self) -> None:
         """Take every task's target and feed-forward (after ``set_target``), and G and h."""
         self.packed.refresh()
-        if self.solver == "qp":
-            self._write_rows()
 
     def step(
         self,
@@ -219,11 +203,12 @@ class CompiledStack:
 
     def _refuse_qp(self, q: FloatArray) -> NoReturn:
         status = QpStatus(int(self._qp_ints[QpInt.STATUS]))
-        rows = int(self._qp_ints[QpInt.ROWS])
+        rows = int(self._qp_ints[QpInt.ROWS]) - self._equalities
         raise NumericalError(
             f"{self.stack.tree.name}: the compiled QP step found no optimal solution "
             f"({status.name}) for {self.stack.tree.n_v} velocities, {self.stack.rows} task "
-            f"rows and {rows} rows G v <= h at q = {q.tolist()}"
+            f"rows ({self._equalities} of them equalities) and {rows} rows G v <= h at "
+            f"q = {q.tolist()}"
         )
 
     def _refuse_period(self, dt: object) -> NoReturn:
@@ -248,7 +233,7 @@ class CompiledStack:
         residuals = tuple(float(r) for r in outputs[layout.residuals])
         if self.solver == "qp":
             active = carve_qp(self.stack.tree.n_v, self._qp_floats, self._qp_ints)[7]
-            rows = active[self.stack.tree.n_v :]
+            rows = active[self.stack.tree.n_v + self._equalities :]
             return CompiledStepDiagnostics(
                 task_errors=task_errors,
                 level_scales=(),

@@ -44,7 +44,8 @@ class QpInt(IntEnum):
     """The header of the QP's integer buffer (:func:`carve_qp`)."""
 
     ROWS = 0
-    """m, the rows of ``G v ≤ h``."""
+    """p + m, the rows of ``G``: the constraints' p equalities, then the limits' m rows
+    ``G v ≤ h``."""
     WARM_START = 1
     """1: start from the active set of the last solve (after an optimal one), else 0."""
     STATUS = 2
@@ -72,7 +73,8 @@ def carve_qp(n_v: int, qp_floats: FloatArray, qp_ints: IntArray) -> Any:
     """The QP's arrays, views of its two buffers (:func:`qp_buffer_sizes`).
 
     Returns:
-        G (m, n_v) and h (m,), as the limits give them; H (n_v, n_v), f, the box's lower
+        G (p + m, n_v) and h (p + m,), the constraints' rows (``J_c v = v_c``, p of
+        :attr:`QpInt.EQUALITIES`) then the limits'; H (n_v, n_v), f, the box's lower
         and upper bounds (n_v each) of the step; the multipliers and the active set
         (n_v + m each, :func:`~pyclik.control.active_set_qp.qp_kernel`'s); the solver's
         float and int workspaces.
@@ -166,9 +168,11 @@ def carve_work(ints: IntArray, work: FloatArray) -> Any:
     Returns:
         Joint poses (n + 1, 4, 4), frame poses (m, 4, 4), J (M, n_v), v (M,), e (M,), a
         scratch Jacobian (6, n_v), a scratch pose (4, 4), the box's lower and upper bounds
-        and θ̇₀ (n_v each), and the scratch of
+        and θ̇₀ (n_v each), the scratch of
         :func:`~pyclik.stack.null_space.null_space_sns` (up to the curvature's scratch,
-        :func:`carve_curvature`).
+        :func:`carve_curvature`), and after that the row limits' ``G`` (m, n_v) and ``h``
+        (m,) (``limit_matrix``, ``limit_bound``), which the dispatch module's fill step
+        writes right after the tasks' rows.
     """
     n = ints[Header.JOINTS]
     m = ints[Header.FRAMES]
@@ -189,7 +193,36 @@ def carve_work(ints: IntArray, work: FloatArray) -> Any:
     offset += 16
     bounds = work[offset : offset + 3 * n_v].reshape((3, n_v))
     solver = work[offset + 3 * n_v : ints[Header.CURVATURE_WORK]]
-    return joint_poses, frame_poses, jacobian, velocity, error, scratch, pose, bounds, solver
+    limit_rows = ints[Header.LIMIT_ROWS]
+    offset = ints[Header.LIMIT_WORK]
+    limit_matrix = work[offset : offset + limit_rows * n_v].reshape((limit_rows, n_v))
+    offset += limit_rows * n_v
+    limit_bound = work[offset : offset + limit_rows]
+    return (
+        joint_poses,
+        frame_poses,
+        jacobian,
+        velocity,
+        error,
+        scratch,
+        pose,
+        bounds,
+        solver,
+        limit_matrix,
+        limit_bound,
+    )
+
+
+@inline_jit
+def limit_parts(ints: IntArray, floats: FloatArray, work: FloatArray) -> Any:
+    """The limit table, the row limits' integers and floats, and ``G`` and ``h`` to fill."""
+    count = ints[Header.ROW_LIMITS]
+    start = ints[Header.LIMIT_TABLE]
+    table = ints[start : start + count * TABLE_WIDTH].reshape((count, TABLE_WIDTH))
+    limit_ints = ints[ints[Header.LIMIT_INTS] :]
+    limit_floats = floats[ints[Header.LIMIT_FLOATS] :]
+    _, _, _, _, _, _, _, _, _, limit_matrix, limit_bound = carve_work(ints, work)
+    return table, limit_ints, limit_floats, limit_matrix, limit_bound
 
 
 @inline_jit
@@ -218,7 +251,9 @@ def begin(ints: IntArray, floats: FloatArray, work: FloatArray, q: FloatArray) -
         _,
         _,
     ) = unpack(ints, floats)
-    joint_poses, frame_poses, jacobian, _, error, scratch, pose, _, _ = carve_work(ints, work)
+    joint_poses, frame_poses, jacobian, _, error, scratch, pose, _, _, _, _ = carve_work(
+        ints, work
+    )
     tree_kernels.forward_pass(
         q,
         floating,
@@ -383,7 +418,7 @@ def curvature_remainder(
         _,
         _,
     ) = unpack(ints, floats)
-    joint_poses, frame_poses, jacobian, _, _, _, _, _, _ = carve_work(ints, work)
+    joint_poses, frame_poses, jacobian, _, _, _, _, _, _, _, _ = carve_work(ints, work)
     moved, moved_joints, moved_frames, remainder, before, after, displacement = carve_curvature(
         ints, work, q.shape[0]
     )
@@ -459,7 +494,7 @@ def _task_velocity(
     _, _, level_ends, _, _, _, _, _, _, _, limits, terms, _, settings, normalisation = unpack(
         ints, floats
     )
-    _, _, jacobian, velocity, error, _, _, bounds, _ = carve_work(ints, work)
+    _, _, jacobian, velocity, error, _, _, bounds, _, _, _ = carve_work(ints, work)
     remainder = curvature_remainder(ints, floats, work, q, previous_velocity, dt)
     errors_at = 3 * levels + 2
     for i in range(rows):
@@ -597,27 +632,42 @@ def finish_qp_terms(
     """The QP of the step once the tasks have filled J and e: ``H``, ``f`` and the box.
 
     ``H = 2 (Jᵀ W J + δ I)`` and ``f = −2 Jᵀ W v`` (:func:`pyclik.control.qp.weighted_qp_matrices`,
-    δ at least :data:`~pyclik.stack.solvers.MIN_QP_DAMPING`), the box into ``lower`` and
-    ``upper``: what a QP kernel ``(H, f, lower, upper, G, h)`` takes.
+    δ at least :data:`~pyclik.stack.solvers.MIN_QP_DAMPING`) over the rows of the task
+    levels (a constrained stack's level 0 is its equalities, not a cost), the box into
+    ``lower`` and ``upper``: what a QP kernel ``(H, f, lower, upper, G, h)`` takes.
+
+    ``Jᵀ W J`` adds each row's products of its nonzero entries only, in the order of the
+    rows: a hand's row moves about 15 of a humanoid's 38 columns, a posture's one, and
+    the sums are the dense ones to the last bit (a zero product adds nothing).
     """
     n_v = ints[Header.VELOCITIES]
     rows = ints[Header.ROWS]
-    jacobian, velocity, _, box_lower, box_upper, _, settings = _task_velocity(
+    jacobian, velocity, level_ends, box_lower, box_upper, _, settings = _task_velocity(
         ints, floats, work, q, previous_velocity, box_position, dt, outputs
     )
+    first = level_ends[0] if ints[Header.CONSTRAINED] == 1 else 0
     damping = max(settings[SolverSetting.DAMPING_SQ], MIN_QP_DAMPING)
     for a in range(n_v):
         lower[a] = box_lower[a]
         upper[a] = box_upper[a]
         value = 0.0
-        for i in range(rows):
+        for i in range(first, rows):
             value += jacobian[i, a] * velocity[i]
         gradient[a] = -2.0 * value
         for b in range(a + 1):
-            value = 0.0
-            for i in range(rows):
-                value += jacobian[i, a] * jacobian[i, b]
-            value = 2.0 * value + (2.0 * damping if a == b else 0.0)
+            hessian[a, b] = 0.0
+    for i in range(first, rows):
+        for a in range(n_v):
+            along = jacobian[i, a]
+            if along == 0.0:
+                continue
+            for b in range(a + 1):
+                other = jacobian[i, b]
+                if other != 0.0:
+                    hessian[a, b] += along * other
+    for a in range(n_v):
+        for b in range(a + 1):
+            value = 2.0 * hessian[a, b] + (2.0 * damping if a == b else 0.0)
             hessian[a, b] = value
             hessian[b, a] = value
 
@@ -640,8 +690,10 @@ def finish_qp(
     """The rest of a QP step once the tasks have filled J and e; whether it was optimal.
 
     ``(H, f)`` and the box (:func:`finish_qp_terms`), then
-    :func:`~pyclik.control.active_set_qp.qp_kernel` with the rows ``G v ≤ h`` of the QP's
-    buffers (:func:`carve_qp`), from the last solve's active set where
+    :func:`~pyclik.control.active_set_qp.qp_kernel` with the rows of the QP's buffers
+    (:func:`carve_qp`): a constrained stack's level 0 as equalities ``J_c v = v_c`` (its
+    weighted rows, the curvature's remainder subtracted as from every row), then the row
+    limits' ``G v ≤ h`` from the step's fill; from the last solve's active set where
     :attr:`QpInt.WARM_START` asks it and that solve was optimal. ``saturated_by`` gets 0 for
     a column at a bound of the box, −1 for the others.
     """
@@ -673,6 +725,16 @@ def finish_qp(
         upper,
         outputs,
     )
+    equalities = qp_ints[QpInt.EQUALITIES]
+    _, _, jacobian, velocity, _, _, _, _, _, limit_matrix, limit_bound = carve_work(ints, work)
+    for i in range(equalities):
+        limits[i] = velocity[i]
+        for c in range(n_v):
+            rows[i, c] = jacobian[i, c]
+    for i in range(limit_bound.shape[0]):
+        limits[equalities + i] = limit_bound[i]
+        for c in range(n_v):
+            rows[equalities + i, c] = limit_matrix[i, c]
     warm = qp_ints[QpInt.WARM_START] == 1 and qp_ints[QpInt.LAST_OPTIMAL] == 1
     status, iterations = qp_kernel(
         hessian,
@@ -681,7 +743,7 @@ def finish_qp(
         upper,
         rows,
         limits,
-        qp_ints[QpInt.EQUALITIES],
+        equalities,
         warm,
         DEFAULT_MAX_ITERATIONS,
         joint_velocity,
@@ -694,7 +756,6 @@ def finish_qp(
     qp_ints[QpInt.ITERATIONS] = iterations
     qp_ints[QpInt.LAST_OPTIMAL] = 1 if status == _OPTIMAL else 0
     _, _, level_ends, _, _, _, _, _, _, _, _, _, _, _, _ = unpack(ints, floats)
-    _, _, jacobian, velocity, _, _, _, _, _ = carve_work(ints, work)
     _residuals(jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :])
     for c in range(n_v):
         at_bound = (

@@ -6,14 +6,16 @@ about 60 ns apiece to pass from Python):
 - ``ints`` (int64): a header (:class:`Header`) of sizes and offsets, the tree's joint
   parents and frame joints, the level ends, the **task table** (one row per task,
   :class:`Column`: kind, level, first row, rows, and where its own integers and floats are)
-  and the tasks' integers (frame and joint indices, modes);
+  and the tasks' integers (frame and joint indices, modes); then the **limit table** of the
+  limits that give rows ``G v ≤ h`` (the same columns: kind, first row of G, rows, where its
+  integers and floats are) and their integers;
 - ``floats`` (float64): the tree's placements, axes, inertials and limits, the **row
   terms** (each row's gain K_p, feed-forward and weight), the tasks' floats (targets), the
-  solver's settings and the secondary objective's.
+  solver's settings and the secondary objective's, then the row limits' floats.
 
 A task's target changes without repacking: :meth:`PackedStack.refresh` writes every task's
-floats and feed-forward into their places again (Python per task, once per change of
-targets, never inside the step).
+floats and feed-forward, and every row limit's floats, into their places again (Python per
+task, once per change of targets, never inside the step).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import numpy.typing as npt
 
 from pyclik.control.objectives import JointLimitAvoidance
 from pyclik.errors import InvalidInputError
+from pyclik.limits.base import Limit
 from pyclik.limits.box import JointBox
 from pyclik.stack import null_space
 from pyclik.stack.stack import Stack
@@ -74,24 +77,42 @@ class Header(IntEnum):
     CURVATURE_WORK = 21
     """Offset in ``work`` of the curvature compensation's scratch
     (:func:`pyclik.stack.kernels.carve_curvature`)."""
+    CONSTRAINED = 22
+    """1 where the stack's level 0 is its constraints (hard equalities), else 0."""
+    ROW_LIMITS = 23
+    """The limits that give rows ``G v ≤ h`` (the rows of the limit table)."""
+    LIMIT_ROWS = 24
+    """m, the rows of ``G`` all row limits give together."""
+    LIMIT_TABLE = 25
+    """Offset in ``ints`` of the limit table (:attr:`ROW_LIMITS` × :data:`TABLE_WIDTH`)."""
+    LIMIT_INTS = 26
+    """Offset in ``ints`` of the row limits' integers."""
+    LIMIT_FLOATS = 27
+    """Offset in ``floats`` of the row limits' floats."""
+    LIMIT_WORK = 28
+    """Offset in ``work`` of ``G`` (m, n_v) then ``h`` (m,), which the row limits' kernels
+    fill each step (:func:`pyclik.stack.kernels.carve_work`)."""
 
 
 HEADER_SIZE = len(Header)
 
 
 class Column(IntEnum):
-    """The columns of the task table."""
+    """The columns of the task table, and of the limit table (whose LEVEL and CURVATURE are 0)."""
 
     KIND = 0
-    """The kind's id in the dispatch module's ``KINDS``."""
+    """The kind's id in the dispatch module's ``KINDS`` (``LIMIT_KINDS`` for a limit)."""
     LEVEL = 1
     FIRST_ROW = 2
+    """The first row of J (of G for a limit)."""
     ROWS = 3
     INT_OFFSET = 4
-    """Where the task's integers start, relative to :attr:`Header.TASK_INTS`."""
+    """Where the task's integers start, relative to :attr:`Header.TASK_INTS` (a limit's to
+    :attr:`Header.LIMIT_INTS`)."""
     INT_COUNT = 5
     FLOAT_OFFSET = 6
-    """Where the task's floats start, relative to :attr:`Header.TASK_FLOATS`."""
+    """Where the task's floats start, relative to :attr:`Header.TASK_FLOATS` (a limit's to
+    :attr:`Header.LIMIT_FLOATS`)."""
     FLOAT_COUNT = 7
     CURVATURE = 8
     """The task's :class:`~pyclik.tasks.base.Curvature`, NONE where the stack does not
@@ -165,6 +186,8 @@ class PackedStack:
         outputs: The layout of a step's ``outputs``.
         row_starts: Each task's first row.
         float_starts: Each task's first float in ``floats``.
+        row_limits: The limits that give rows ``G v ≤ h``, in the order of their rows.
+        limit_float_starts: Each row limit's first float in ``floats``.
     """
 
     stack: Stack
@@ -174,6 +197,13 @@ class PackedStack:
     outputs: OutputLayout
     row_starts: tuple[int, ...]
     float_starts: tuple[int, ...]
+    row_limits: tuple[Limit, ...] = ()
+    limit_float_starts: tuple[int, ...] = ()
+
+    @property
+    def limit_rows(self) -> int:
+        """m, the rows of ``G v ≤ h`` of every row limit."""
+        return int(self.ints[Header.LIMIT_ROWS])
 
     @property
     def level_ends(self) -> tuple[int, ...]:
@@ -193,7 +223,7 @@ class PackedStack:
         return jacobian, self.work[start + rows * n_v : start + rows * n_v + rows]
 
     def refresh(self) -> None:
-        """Write every task's target and feed-forward into ``floats`` again."""
+        """Write every task's target and feed-forward, and every row limit's floats, again."""
         floats = self.floats
         terms = int(self.ints[Header.ROW_TERMS])
         rows = self.outputs.rows
@@ -203,6 +233,9 @@ class PackedStack:
             values = task.kernel_floats()
             floats[start : start + values.shape[0]] = values
             floats[terms + rows + first : terms + rows + first + task.rows] = task.feed_forward
+        for limit, start in zip(self.row_limits, self.limit_float_starts, strict=True):
+            values = limit.kernel_floats()
+            floats[start : start + values.shape[0]] = values
 
     def update(self, time: float) -> None:
         """Move the tasks that follow a trajectory to ``time`` [s] and write their targets."""
@@ -244,6 +277,12 @@ def work_size(stack: Stack) -> int:
     )
 
 
+def limit_work_size(stack: Stack) -> int:
+    """The length of the row limits' ``G`` and ``h`` in ``work`` (:attr:`Header.LIMIT_WORK`)."""
+    rows = sum(limit.rows for limit in stack.limits if not limit.gives_box)
+    return rows * (stack.tree.n_v + 1)
+
+
 def curvature_work_size(stack: Stack) -> int:
     """The length of the curvature scratch (:func:`pyclik.stack.kernels.carve_curvature`)."""
     tree = stack.tree
@@ -270,12 +309,16 @@ def joint_limit_settings(stack: Stack) -> tuple[float, FloatArray, FloatArray]:
     return objective.gain, mean, inverse_span
 
 
-def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
-    """The stack as flat arrays, with each task's kind numbered as in ``kinds``.
+def pack(
+    stack: Stack, kinds: tuple[str, ...], limit_kinds: tuple[str, ...] = ()
+) -> PackedStack:
+    """The stack as flat arrays, each task's kind numbered as in ``kinds``, each row limit's
+    as in ``limit_kinds``.
 
     Raises:
-        InvalidInputError: A task whose kind is not in ``kinds`` (not registered), or an
-            objective the compiled step does not know (:func:`joint_limit_settings`).
+        InvalidInputError: A task whose kind is not in ``kinds`` (not registered), a limit
+            giving rows whose kind is None or not in ``limit_kinds``, or an objective the
+            compiled step does not know (:func:`joint_limit_settings`).
     """
     tree = stack.tree
     tasks = stack.tasks
@@ -306,6 +349,26 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
         row += task.rows
         float_count += values.shape[0]
     level_ends = np.cumsum([sum(task.rows for task in level) for level in stack.levels])
+    row_limits = tuple(limit for limit in stack.limits if not limit.gives_box)
+    limit_table = np.zeros((len(row_limits), TABLE_WIDTH), dtype=np.int64)
+    limit_ints: list[int] = []
+    limit_floats: list[FloatArray] = []
+    limit_row = 0
+    limit_float_count = 0
+    for r, limit in enumerate(row_limits):
+        values = np.asarray(limit.kernel_floats(), dtype=np.float64)
+        numbers = limit.kernel_ints(tree)
+        limit_table[r, Column.KIND] = _limit_kind_id(limit, limit_kinds)
+        limit_table[r, Column.FIRST_ROW] = limit_row
+        limit_table[r, Column.ROWS] = limit.rows
+        limit_table[r, Column.INT_OFFSET] = len(limit_ints)
+        limit_table[r, Column.INT_COUNT] = len(numbers)
+        limit_table[r, Column.FLOAT_OFFSET] = limit_float_count
+        limit_table[r, Column.FLOAT_COUNT] = values.shape[0]
+        limit_ints.extend(numbers)
+        limit_floats.append(values)
+        limit_row += limit.rows
+        limit_float_count += values.shape[0]
 
     ints = _Buffer(HEADER_SIZE)
     header = np.zeros(HEADER_SIZE, dtype=np.int64)
@@ -314,6 +377,8 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
     header[Header.LEVEL_ENDS] = ints.add(level_ends)
     header[Header.TABLE] = ints.add(table)
     header[Header.TASK_INTS] = ints.add(np.array(task_ints, dtype=np.int64))
+    header[Header.LIMIT_TABLE] = ints.add(limit_table)
+    header[Header.LIMIT_INTS] = ints.add(np.array(limit_ints, dtype=np.int64))
 
     floats = _Buffer(0)
     box = stack.box
@@ -345,6 +410,9 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
     header[Header.SOLVER] = floats.add(settings)
     floats.add(mean)
     floats.add(inverse_span)
+    header[Header.LIMIT_FLOATS] = floats.add(
+        np.concatenate(limit_floats) if limit_floats else np.zeros(0)
+    )
 
     header[Header.JOINTS] = n
     header[Header.FRAMES] = len(tree.frame_names)
@@ -356,6 +424,10 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
     header[Header.HAS_BOX] = 1 if box is not None else 0
     header[Header.HAS_SECONDARY] = 1 if stack.objectives else 0
     header[Header.CURVATURE_WORK] = work_size(stack)
+    header[Header.CONSTRAINED] = 1 if stack.constrained else 0
+    header[Header.ROW_LIMITS] = len(row_limits)
+    header[Header.LIMIT_ROWS] = limit_row
+    header[Header.LIMIT_WORK] = work_size(stack) + curvature_work_size(stack)
     int_buffer = ints.array(np.int64)
     int_buffer[:HEADER_SIZE] = header
     float_buffer = floats.array(np.float64)
@@ -364,10 +436,14 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
         stack=stack,
         ints=int_buffer,
         floats=float_buffer,
-        work=np.zeros(work_size(stack) + curvature_work_size(stack)),
+        work=np.zeros(work_size(stack) + curvature_work_size(stack) + limit_work_size(stack)),
         outputs=OutputLayout(len(stack.levels), stack.rows),
         row_starts=tuple(int(r) for r in table[:, Column.FIRST_ROW]),
         float_starts=tuple(task_start + int(f) for f in table[:, Column.FLOAT_OFFSET]),
+        row_limits=row_limits,
+        limit_float_starts=tuple(
+            int(header[Header.LIMIT_FLOATS]) + int(f) for f in limit_table[:, Column.FLOAT_OFFSET]
+        ),
     )
 
 
@@ -379,6 +455,21 @@ def _kind_id(task: Task, kinds: tuple[str, ...]) -> int:
             f"its file; registered: {', '.join(kinds)})"
         )
     return kinds.index(task.kind)
+
+
+def _limit_kind_id(limit: Limit, kinds: tuple[str, ...]) -> int:
+    """The id of ``limit``'s kind in ``kinds``, or raise naming the limit."""
+    if limit.kind is None:
+        raise InvalidInputError(
+            f"compiled stack: limit {limit.name!r} ({type(limit).__name__}) gives rows G v <= h "
+            "but has no kernel kind (a kind and register_limit in its file); use Stack.solve"
+        )
+    if limit.kind not in kinds:
+        raise InvalidInputError(
+            f"limit {limit.name!r}: its kind {limit.kind!r} is not registered (register_limit "
+            f"in its file; registered: {', '.join(kinds)})"
+        )
+    return kinds.index(limit.kind)
 
 
 class _Buffer:

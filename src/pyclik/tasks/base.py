@@ -32,6 +32,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from pyclik._registry import KernelRegistry
 from pyclik._validation import as_gain_vector, as_positive
 from pyclik.errors import InvalidInputError
 from pyclik.robot.configuration import Configuration
@@ -74,7 +75,7 @@ class Curvature(IntEnum):
     """The centre of mass."""
 
 
-_REGISTRY: dict[str, str] = {}
+_REGISTRY = KernelRegistry("register_task")
 
 
 def register_task(kind: str, module: str) -> None:
@@ -86,19 +87,12 @@ def register_task(kind: str, module: str) -> None:
     Raises:
         InvalidInputError: ``kind`` is not an identifier, or is registered to another module.
     """
-    if not kind.isidentifier():
-        raise InvalidInputError(f"register_task: expected an identifier as kind, got {kind!r}")
-    known = _REGISTRY.get(kind)
-    if known is not None and known != module:
-        raise InvalidInputError(
-            f"register_task: kind {kind!r} is registered to {known} already, not {module}"
-        )
-    _REGISTRY[kind] = module
+    _REGISTRY.register(kind, module)
 
 
 def registered_kinds() -> tuple[tuple[str, str], ...]:
     """Every registered ``(kind, module)``, in the order of registration."""
-    return tuple(_REGISTRY.items())
+    return _REGISTRY.kinds()
 
 
 class Task(ABC):
