@@ -1,5 +1,6 @@
 """Tests of a stack's hard constraints and rows: contacts held as equalities above every
-level, and the support polygon's rows, in SNS and in the QP (numpy reference)."""
+level, and the support polygon's rows, in SNS and in the QP (numpy reference), and the
+compiled QP step held to the reference on them."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from pyclik.limits import JointBox, LinearLimit, SupportPolygon
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.stack import Stack
+from pyclik.stack.compiled import CompiledStack
+from pyclik.stack.packing import Header
 from pyclik.tasks import ContactTask, FrameTask, PostureTask
 from pyclik.typing import FloatArray
 
@@ -187,6 +190,78 @@ def test_the_polygon_rows_are_the_centre_of_mass_one_period_ahead(talos: Kinemat
         moved = polygon.normals @ after.center_of_mass()[:2] - polygon.offsets - polygon.margin
         # Row i's slack (h − G v) dt is edge i's clearance after the period, to first order.
         np.testing.assert_allclose((bound - matrix @ v) * DT, moved, atol=1e-9)
+
+
+def whole_body_with_both_hands(talos: KinematicTree, q: FloatArray, reach: FloatArray) -> Stack:
+    """:func:`whole_body_stack` with the left hand's pose held beside the right's reach."""
+    stack = whole_body_stack(talos, q, reach)
+    left = FrameTask(
+        "gripper_left_base_link", Configuration(talos, q).frame_pose("gripper_left_base_link")
+    )
+    hand, posture = stack.levels[1][0], stack.levels[2][0]
+    return Stack(
+        talos, [[hand, left], [posture]], constraints=stack.constraints, limits=stack.limits
+    )
+
+
+@pytest.mark.parametrize(
+    "reach", [np.array([0.35, -0.1, -0.25]), np.array([0.1, 0.1, 0.1])], ids=["far", "near"]
+)
+def test_the_compiled_qp_is_the_reference_on_whole_body_stacks(
+    talos: KinematicTree, reach: FloatArray
+) -> None:
+    q = standing(talos)
+    stack = whole_body_with_both_hands(talos, q, reach)
+    polygon = stack.limits[1]
+    assert isinstance(polygon, SupportPolygon)
+    stack.check_start(Configuration(talos, q))
+    compiled = CompiledStack(stack, "qp")
+    previous = None
+    active_polygon = 0
+    for _ in range(120):
+        at = Configuration(talos, q)
+        reference = stack.solve(at, DT, solver="qp", previous_velocity=previous)
+        v = compiled.step(q, DT, previous)
+        # daqp's answer against the Goldfarb–Idnani kernel's, as the single arm's QP tests.
+        np.testing.assert_allclose(v, reference.joint_velocity, rtol=0.0, atol=1e-8)
+        rows = stack.stacked_rows(at)
+        contacts = slice(0, rows.level_ends[0])
+        remainder = stack.curvature_remainder(at, rows, previous, DT) if previous is not None else 0
+        # The contacts as equalities, their curvature's remainder subtracted as any task's.
+        wanted = (rows.velocity - remainder)[contacts]
+        np.testing.assert_allclose(rows.jacobian[contacts] @ v, wanted, rtol=0.0, atol=1e-10)
+        matrix, bound = polygon.inequalities(at, DT)
+        assert np.all(matrix @ v <= bound + 1e-10)
+        assert compiled.last.active_inequalities == reference.active_inequalities
+        active_polygon += bool(reference.active_inequalities)
+        previous = v
+        q = talos.integrate(q, v * DT)
+    at = Configuration(talos, q)
+    for foot in stack.constraints:
+        assert np.max(np.abs(foot.error(at))) < 1e-7
+    assert polygon.clearance(at.center_of_mass()[:2]) > -1e-6
+    # The far reach holds the CoM on the shrunk polygon's edge, the near one never reaches it.
+    assert (active_polygon > 20) == (reach[0] > 0.3)
+
+
+def test_the_compiled_polygon_rows_are_the_reference_rows(talos: KinematicTree) -> None:
+    rng = np.random.default_rng(5)
+    q = standing(talos)
+    stack = whole_body_stack(talos, q, np.zeros(3))
+    polygon = stack.limits[1]
+    compiled = CompiledStack(stack, "qp")
+    packed = compiled.packed
+    for _ in range(5):
+        moved = talos.integrate(q, rng.normal(scale=0.05, size=talos.n_v))
+        compiled.step(moved, DT)
+        start = int(packed.ints[Header.LIMIT_WORK])
+        rows = packed.limit_rows
+        matrix = packed.work[start : start + rows * talos.n_v].reshape(rows, talos.n_v)
+        bound = packed.work[start + rows * talos.n_v : start + rows * (talos.n_v + 1)]
+        assert isinstance(polygon, SupportPolygon)
+        expected = polygon.inequalities(Configuration(talos, moved), DT)
+        np.testing.assert_allclose(matrix, expected[0], rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(bound, expected[1], rtol=0.0, atol=1e-10)
 
 
 def test_a_polygon_on_a_tree_without_mass_is_refused(dual: KinematicTree) -> None:

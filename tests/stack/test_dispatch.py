@@ -196,9 +196,7 @@ def test_a_limit_added_in_its_own_file_runs_in_the_compiled_qp(
     goal[2, 3] -= 0.05
     # The floor 1 cm below the tool: the task asks 5 cm down, the row lets it go 1 cm.
     floor = floor_limit.FloorLimit("right_tool", here[2, 3] - 0.01)
-    stack = Stack(
-        tree, [[FrameTask("right_tool", goal, gain=20.0)]], limits=[JointBox(), floor]
-    )
+    stack = Stack(tree, [[FrameTask("right_tool", goal, gain=20.0)]], limits=[JointBox(), floor])
     compiled = CompiledStack(stack, "qp")
     assert "floor" in compiled._kernels.LIMIT_KINDS
     assert Path(str(compiled._kernels.__file__)).parent == tmp_path / "cache" / "dispatch"

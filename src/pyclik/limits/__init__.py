@@ -2,8 +2,8 @@
 
 :mod:`~pyclik.limits.base` says what a limit is, :mod:`~pyclik.limits.box` holds the joint
 box of :mod:`pyclik.control.bounds`, :mod:`~pyclik.limits.linear` fixed linear rows,
-:mod:`~pyclik.limits.support_polygon` the centre of mass inside the feet's polygon. Importing this package registers the kinds
-of the limits that give rows.
+:mod:`~pyclik.limits.support_polygon` the centre of mass inside the feet's polygon.
+Importing this package registers the kinds of the limits that give rows.
 """
 
 from pyclik.limits.base import Box, Inequalities, Limit, register_limit, registered_limit_kinds

@@ -31,7 +31,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from types import ModuleType
 
-import pyclik.limits  # noqa: F401  (its import registers pyclik's own limit kinds)
+import pyclik.limits  # (its import registers pyclik's own limit kinds)
 import pyclik.tasks  # noqa: F401  (its import registers pyclik's own task kinds)
 from pyclik.limits.base import registered_limit_kinds
 from pyclik.tasks.base import registered_kinds
@@ -251,18 +251,14 @@ def cache_folder() -> Path:
     return Path(base) / "pyclik"
 
 
-def dispatch_module(
-    kinds_used: Iterable[str], limit_kinds_used: Iterable[str] = ()
-) -> ModuleType:
-    """The dispatch module whose ``KINDS`` include every task kind of ``kinds_used`` and
-    whose ``LIMIT_KINDS`` every limit kind of ``limit_kinds_used``.
+def dispatch_module(kinds_used: Iterable[str], limit_kinds_used: Iterable[str] = ()) -> ModuleType:
+    """The dispatch module of the task kinds ``kinds_used`` and limit kinds ``limit_kinds_used``.
 
-    pyclik's checked-in module where it suffices, else one generated for the registries.
+    Its ``KINDS`` and ``LIMIT_KINDS`` include them: pyclik's checked-in module where it
+    suffices, else one generated for the registries.
     """
     builtin = importlib.import_module(BUILTIN_MODULE)
-    if set(kinds_used) <= set(builtin.KINDS) and set(limit_kinds_used) <= set(
-        builtin.LIMIT_KINDS
-    ):
+    if set(kinds_used) <= set(builtin.KINDS) and set(limit_kinds_used) <= set(builtin.LIMIT_KINDS):
         return builtin
     source = dispatch_source(registered_kinds(), registered_limit_kinds())
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]

@@ -251,9 +251,7 @@ def begin(ints: IntArray, floats: FloatArray, work: FloatArray, q: FloatArray) -
         _,
         _,
     ) = unpack(ints, floats)
-    joint_poses, frame_poses, jacobian, _, error, scratch, pose, _, _, _, _ = carve_work(
-        ints, work
-    )
+    joint_poses, frame_poses, jacobian, _, error, scratch, pose, _, _, _, _ = carve_work(ints, work)
     tree_kernels.forward_pass(
         q,
         floating,

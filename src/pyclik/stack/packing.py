@@ -309,11 +309,8 @@ def joint_limit_settings(stack: Stack) -> tuple[float, FloatArray, FloatArray]:
     return objective.gain, mean, inverse_span
 
 
-def pack(
-    stack: Stack, kinds: tuple[str, ...], limit_kinds: tuple[str, ...] = ()
-) -> PackedStack:
-    """The stack as flat arrays, each task's kind numbered as in ``kinds``, each row limit's
-    as in ``limit_kinds``.
+def pack(stack: Stack, kinds: tuple[str, ...], limit_kinds: tuple[str, ...] = ()) -> PackedStack:
+    """The stack as flat arrays, task and row limit kinds numbered as in ``kinds``, ``limit_kinds``.
 
     Raises:
         InvalidInputError: A task whose kind is not in ``kinds`` (not registered), a limit
