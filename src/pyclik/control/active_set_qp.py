@@ -12,10 +12,12 @@ constraints whose multipliers would turn negative, so that every iterate solves 
 restricted to its active set; a violated constraint that no step can satisfy proves the
 problem infeasible. The active normals ``N`` are kept as ``J = L⁻ᵀ Q`` and ``R`` with
 ``L⁻¹ N = Q [R; 0]``, ``H = L Lᵀ``, updated by Givens rotations when a constraint enters or
-leaves (O(n²) each).
+leaves (O(n²) each). J is stored transposed, its columns as rows: a rotation turns two
+columns of J, which then run along memory (the whole-body QP's 38 columns took 2–3 times
+longer to turn strided).
 
 Bounds are a constraint kind of their own, not 2n rows of G: the normal of a bound is a
-unit vector, so its projection ``Jᵀ eᵢ`` is a row of J (n products instead of n²) and its
+unit vector, so its projection ``Jᵀ eᵢ`` is a row of J (n values instead of n² products) and its
 slack one subtraction. A bound with ``lower == upper`` is an equality: it enters first and
 never leaves, its multiplier of either sign. Infinite bounds are absent constraints. The
 first p rows of G are equalities the same way (a stack's contacts): they enter after the
@@ -170,7 +172,7 @@ def workspace_sizes(n: int, m: int) -> tuple[int, int]:
         n: Variables.
         m: Rows of G.
     """
-    return 2 * n * n + 7 * n + m, 3 * n + m
+    return 2 * n * n + 7 * n + m, 4 * n + m
 
 
 @jit
@@ -520,30 +522,36 @@ def _is_equality(constraint: int, lower: FloatArray, upper: FloatArray, equaliti
 
 @inline_jit
 def _project_normal(
-    constraint: int, factor: FloatArray, rows: FloatArray, projected: FloatArray
+    constraint: int, factor: FloatArray, rows: FloatArray, projected: FloatArray, columns: IntArray
 ) -> float:
-    """``projected = Jᵀ a`` of the constraint's normal a; returns ``‖Jᵀ a‖²``."""
+    """``projected = Jᵀ a`` of the constraint's normal a; returns ``‖Jᵀ a‖²``.
+
+    A row's products run over its nonzero entries only, listed once in ``columns`` (n,
+    scratch): a contact's row has 9 to 12 of a humanoid's 38.
+    """
     n = projected.shape[0]
     total = 0.0
     if constraint < 2 * n:
         variable = constraint if constraint < n else constraint - n
         sign = 1.0 if constraint < n else -1.0
         for i in range(n):
-            value = sign * factor[variable, i]
+            value = sign * factor[i, variable]
             projected[i] = value
             total += value * value
         return total
     row = constraint - 2 * n
-    for i in range(n):
-        projected[i] = 0.0
+    count = 0
     for j in range(n):
-        along = rows[row, j]
-        if along == 0.0:
-            continue
-        for i in range(n):
-            projected[i] -= along * factor[j, i]
+        if rows[row, j] != 0.0:
+            columns[count] = j
+            count += 1
     for i in range(n):
-        total += projected[i] * projected[i]
+        value = 0.0
+        for c in range(count):
+            j = columns[c]
+            value -= rows[row, j] * factor[i, j]
+        projected[i] = value
+        total += value * value
     return total
 
 
@@ -551,7 +559,7 @@ def _project_normal(
 def _factor_hessian(
     hessian: FloatArray, shift: float, lower_factor: FloatArray, factor: FloatArray
 ) -> bool:
-    """``J = L⁻ᵀ`` of ``H + shift I = L Lᵀ`` into ``factor``; ``lower_factor`` is scratch.
+    """``Jᵀ = L⁻¹`` of ``H + shift I = L Lᵀ`` into ``factor``; ``lower_factor`` is scratch.
 
     Reads the lower triangle of H only. Returns False where it is not positive definite.
     """
@@ -569,16 +577,19 @@ def _factor_hessian(
             for k in range(j):
                 value -= lower_factor[i, k] * lower_factor[j, k]
             lower_factor[i, j] = value / diagonal
-    # Column j of L⁻¹ by forward substitution, written transposed as row j of J.
-    for j in range(n):
-        for i in range(j):
-            factor[j, i] = 0.0
-        factor[j, j] = 1.0 / lower_factor[j, j]
-        for i in range(j + 1, n):
-            value = 0.0
-            for k in range(j, i):
-                value -= lower_factor[i, k] * factor[j, k]
-            factor[j, i] = value / lower_factor[i, i]
+    # L⁻¹ by forward substitution, row by row: row i less L[i, k] times each row k < i
+    # (whole rows, which run along memory), then over L[i, i].
+    for i in range(n):
+        for c in range(n):
+            factor[i, c] = 0.0
+        for k in range(i):
+            along = lower_factor[i, k]
+            for c in range(k + 1):
+                factor[i, c] -= along * factor[k, c]
+        diagonal = lower_factor[i, i]
+        for c in range(i):
+            factor[i, c] = factor[i, c] / diagonal
+        factor[i, i] = 1.0 / diagonal
     return True
 
 
@@ -597,7 +608,7 @@ def _proximal_shift(hessian: FloatArray, factor: FloatArray) -> float:
         largest = max(largest, hessian[i, i])
         row = 0.0
         for j in range(n):
-            row += factor[i, j] * factor[i, j]
+            row += factor[j, i] * factor[j, i]
         inverse_largest = max(inverse_largest, row)
     return PROXIMAL_SHIFT * largest if largest * inverse_largest > PROXIMAL_CONDITION else 0.0
 
@@ -607,7 +618,7 @@ def _add_to_factor(factor: FloatArray, triangle: FloatArray, q: int, projected: 
     """Append the normal whose ``Jᵀ a`` is ``projected`` as active column ``q``.
 
     Givens rotations fold ``projected[q + 1:]`` into ``projected[q]`` and turn the columns
-    of J alike, so that column q of R is ``projected[: q + 1]``.
+    of J (the rows of ``factor``) alike, so that column q of R is ``projected[: q + 1]``.
     """
     n = projected.shape[0]
     for i in range(n - 1, q, -1):
@@ -620,9 +631,51 @@ def _add_to_factor(factor: FloatArray, triangle: FloatArray, q: int, projected: 
         projected[i - 1] = length
         projected[i] = 0.0
         for k in range(n):
-            first, second = factor[k, i - 1], factor[k, i]
-            factor[k, i - 1] = cosine * first + sine * second
-            factor[k, i] = cosine * second - sine * first
+            first, second = factor[i - 1, k], factor[i, k]
+            factor[i - 1, k] = cosine * first + sine * second
+            factor[i, k] = cosine * second - sine * first
+    for i in range(q + 1):
+        triangle[i, q] = projected[i]
+
+
+@inline_jit
+def _reflect_into_factor(
+    factor: FloatArray, triangle: FloatArray, q: int, projected: FloatArray, along: FloatArray
+) -> None:
+    """:func:`_add_to_factor` by one Householder reflection instead of n − q − 1 rotations.
+
+    For the equality rows, which enter together at the start: each rotation's ``hypot``
+    is a chain of dependent library calls (about 30 ns each, 1 µs per row of a 38-column
+    QP), the reflection one square root and two passes over the rows of ``factor``. The
+    reflection ``I − 2 u uᵀ/uᵀu`` with ``u = p − α e_q`` maps ``p = projected[q:]`` onto
+    ``α e_q``, ``|α| = ‖p‖`` of the sign that avoids cancellation; column q of J is then
+    negated where α < 0, so that R's diagonal stays positive as the rotations leave it.
+    ``along`` (n,) is scratch.
+    """
+    n = projected.shape[0]
+    total = 0.0
+    for i in range(q, n):
+        total += projected[i] * projected[i]
+    norm = math.sqrt(total)
+    alpha = -norm if projected[q] >= 0.0 else norm
+    # u = p − α e_q, in place; uᵀu = 2‖p‖ (‖p‖ + |p_q|).
+    projected[q] -= alpha
+    scale = 2.0 / (2.0 * norm * (norm + abs(projected[q] + alpha)))
+    for k in range(n):
+        along[k] = 0.0
+    for i in range(q, n):
+        weight = projected[i]
+        for k in range(n):
+            along[k] += weight * factor[i, k]
+    for i in range(q, n):
+        weight = scale * projected[i]
+        for k in range(n):
+            factor[i, k] -= weight * along[k]
+        projected[i] = 0.0
+    if alpha < 0.0:
+        for k in range(n):
+            factor[q, k] = -factor[q, k]
+    projected[q] = abs(alpha)
     for i in range(q + 1):
         triangle[i, q] = projected[i]
 
@@ -662,9 +715,9 @@ def _drop_from_factor(
             triangle[i + 1, column] = cosine * second - sine * first
         triangle[i + 1, i] = 0.0
         for k in range(n):
-            first, second = factor[k, i], factor[k, i + 1]
-            factor[k, i] = cosine * first + sine * second
-            factor[k, i + 1] = cosine * second - sine * first
+            first, second = factor[i, k], factor[i + 1, k]
+            factor[i, k] = cosine * first + sine * second
+            factor[i + 1, k] = cosine * second - sine * first
 
 
 @inline_jit
@@ -694,7 +747,7 @@ def _restricted_solution(
     ``x = J₁ w − J₂ J₂ᵀ g`` and ``u = R⁻¹ (w + J₁ᵀ g)``.
 
     Args:
-        factor: J (n, n).
+        factor: Jᵀ (n, n), the columns of J as rows.
         triangle: R, upper triangular in its first q rows and columns.
         q: Active constraints.
         residual: g (n,).
@@ -712,12 +765,12 @@ def _restricted_solution(
     for j in range(n):
         along = 0.0
         for i in range(n):
-            along += factor[i, j] * residual[i]
+            along += factor[j, i] * residual[i]
         scratch[j] = along + offsets[j] if j < q else along
     for i in range(n):
         value = 0.0
         for j in range(n):
-            value += factor[i, j] * (offsets[j] if j < q else -scratch[j])
+            value += factor[j, i] * (offsets[j] if j < q else -scratch[j])
         x[i] = value
     _solve_triangle(triangle, q, scratch, multipliers)
 
@@ -757,18 +810,26 @@ def _enter_without_step(
     projected: FloatArray,
     order: IntArray,
     position: IntArray,
+    reflect: bool,
+    along: FloatArray,
+    columns: IntArray,
 ) -> int:
     """Add the constraint to the factorisation alone (x follows later); returns the new q.
 
-    A constraint dependent on the active ones is left out.
+    A constraint dependent on the active ones is left out. ``reflect``: by
+    :func:`_reflect_into_factor` (``along`` its scratch), else by rotations; ``columns``
+    is :func:`_project_normal`'s scratch.
     """
     n = projected.shape[0]
     if q == n:
         return q
-    size = _project_normal(constraint, factor, rows, projected)
+    size = _project_normal(constraint, factor, rows, projected, columns)
     if _outside_share(projected, q) <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * size:
         return q
-    _add_to_factor(factor, triangle, q, projected)
+    if reflect:
+        _reflect_into_factor(factor, triangle, q, projected, along)
+    else:
+        _add_to_factor(factor, triangle, q, projected)
     order[q] = constraint
     position[constraint] = q
     return q + 1
@@ -874,6 +935,7 @@ def _step_towards(
     projected: FloatArray,
     dual_step: FloatArray,
     equalities: int,
+    columns: IntArray,
 ) -> tuple[int, int, int]:
     """Steps of the dual method until the violated constraint ``entering`` is active.
 
@@ -894,7 +956,7 @@ def _step_towards(
         if iterations >= max_iterations:
             return q, _ITERATION_LIMIT, iterations
         iterations += 1
-        size = _project_normal(entering, factor, rows, projected)
+        size = _project_normal(entering, factor, rows, projected, columns)
         outside = _outside_share(projected, q)
         _solve_triangle(triangle, q, projected, dual_step)
         partial = math.inf
@@ -913,7 +975,7 @@ def _step_towards(
             for i in range(n):
                 along = 0.0
                 for j in range(q, n):
-                    along += factor[i, j] * projected[j]
+                    along += factor[j, i] * projected[j]
                 x[i] += step * along
             slack += step * outside
         for i in range(q):
@@ -948,6 +1010,7 @@ def _dual_method(
     duals: FloatArray,
     vectors: Any,
     equalities: int,
+    columns: IntArray,
 ) -> tuple[int, int, int]:
     """The dual method from the factored active set of q constraints, with gradient c.
 
@@ -955,7 +1018,7 @@ def _dual_method(
     feasibility is the method's invariant, so a negative multiplier drops its constraint
     first (and the restricted minimum is solved again); then steps towards the most
     violated constraint (:func:`_step_towards`) until none is. ``vectors`` are four (n,)
-    scratch vectors.
+    scratch vectors, ``columns`` an (n,) integer one.
 
     Returns:
         The new q, the status and the steps counted so far.
@@ -1003,6 +1066,7 @@ def _dual_method(
             projected,
             dual_step,
             equalities,
+            columns,
         )
         if status != _OPTIMAL:
             return q, status, iterations
@@ -1061,6 +1125,7 @@ def qp_kernel(
     row_norms = work[offset + 7 * n : offset + 7 * n + m]
     order = indices[:n]
     position = indices[n : 3 * n + m]
+    columns = indices[3 * n + m : 4 * n + m]
     # R's storage holds L until the first constraint enters.
     if not _factor_hessian(hessian, 0.0, triangle, factor):
         for i in range(n):
@@ -1081,15 +1146,49 @@ def qp_kernel(
     q = 0
     for variable in range(n):
         if lower[variable] == upper[variable]:
-            q = _enter_without_step(variable, q, factor, triangle, rows, projected, order, position)
+            q = _enter_without_step(
+                variable,
+                q,
+                factor,
+                triangle,
+                rows,
+                projected,
+                order,
+                position,
+                False,
+                scratch,
+                columns,
+            )
     for row in range(equalities):
-        q = _enter_without_step(2 * n + row, q, factor, triangle, rows, projected, order, position)
+        q = _enter_without_step(
+            2 * n + row,
+            q,
+            factor,
+            triangle,
+            rows,
+            projected,
+            order,
+            position,
+            True,
+            scratch,
+            columns,
+        )
     if warm_start:
         for entry in range(n + m):
             constraint = _warm_constraint(entry, active[entry], lower, upper, limits, equalities)
             if constraint >= 0:
                 q = _enter_without_step(
-                    constraint, q, factor, triangle, rows, projected, order, position
+                    constraint,
+                    q,
+                    factor,
+                    triangle,
+                    rows,
+                    projected,
+                    order,
+                    position,
+                    False,
+                    scratch,
+                    columns,
                 )
     for i in range(n):
         center[i] = 0.0
@@ -1119,6 +1218,7 @@ def qp_kernel(
             duals,
             (projected, dual_step, scratch, offsets),
             equalities,
+            columns,
         )
         if status != _OPTIMAL or shift == 0.0:
             converged = True
