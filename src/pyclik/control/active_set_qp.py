@@ -557,16 +557,29 @@ def _project_normal(
 
 @inline_jit
 def _factor_hessian(
-    hessian: FloatArray, shift: float, lower_factor: FloatArray, factor: FloatArray
+    hessian: FloatArray,
+    shift: float,
+    lower_factor: FloatArray,
+    factor: FloatArray,
+    columns: IntArray,
 ) -> bool:
     """``Jᵀ = L⁻¹`` of ``H + shift I = L Lᵀ`` into ``factor``; ``lower_factor`` is scratch.
 
     Reads the lower triangle of H only. Returns False where it is not positive definite.
+    The sums run over the nonzero entries of L's rows only (``columns`` (n,) is scratch):
+    a whole-body QP's legs, which no cost term couples (the contacts hold them as
+    equalities), leave two thirds of L zero, which the products would add as zeros.
     """
     n = hessian.shape[0]
     for j in range(n):
-        pivot = hessian[j, j] + shift
+        count = 0
         for k in range(j):
+            if lower_factor[j, k] != 0.0:
+                columns[count] = k
+                count += 1
+        pivot = hessian[j, j] + shift
+        for c in range(count):
+            k = columns[c]
             pivot -= lower_factor[j, k] * lower_factor[j, k]
         if not pivot > 0.0:
             return False
@@ -574,7 +587,8 @@ def _factor_hessian(
         lower_factor[j, j] = diagonal
         for i in range(j + 1, n):
             value = hessian[i, j]
-            for k in range(j):
+            for c in range(count):
+                k = columns[c]
                 value -= lower_factor[i, k] * lower_factor[j, k]
             lower_factor[i, j] = value / diagonal
     # L⁻¹ by forward substitution, row by row: row i less L[i, k] times each row k < i
@@ -584,6 +598,8 @@ def _factor_hessian(
             factor[i, c] = 0.0
         for k in range(i):
             along = lower_factor[i, k]
+            if along == 0.0:
+                continue
             for c in range(k + 1):
                 factor[i, c] -= along * factor[k, c]
         diagonal = lower_factor[i, i]
@@ -1127,13 +1143,13 @@ def qp_kernel(
     position = indices[n : 3 * n + m]
     columns = indices[3 * n + m : 4 * n + m]
     # R's storage holds L until the first constraint enters.
-    if not _factor_hessian(hessian, 0.0, triangle, factor):
+    if not _factor_hessian(hessian, 0.0, triangle, factor, columns):
         for i in range(n):
             x[i] = 0.0
         return _NOT_POSITIVE_DEFINITE, 0
     shift = _proximal_shift(hessian, factor)
     if shift > 0.0:
-        _factor_hessian(hessian, shift, triangle, factor)
+        _factor_hessian(hessian, shift, triangle, factor, columns)
     for row in range(m):
         norm = 0.0
         for j in range(n):
