@@ -134,6 +134,24 @@ def forward_pass(
             root body's last.
         frame_poses: Output, (m, 4, 4): each frame's world pose.
     """
+    joint_pass(q, floating, joint_parents, joint_placements, joint_axes, joint_poses)
+    for f in range(frame_joints.shape[0]):
+        frame_pose(f, frame_joints, frame_placements, joint_poses, frame_poses[f])
+
+
+@inline_jit
+def joint_pass(
+    q: FloatArray,
+    floating: bool,
+    joint_parents: IntArray,
+    joint_placements: FloatArray,
+    joint_axes: FloatArray,
+    joint_poses: FloatArray,
+) -> None:
+    """The joints' part of :func:`forward_pass`: every joint's world pose, no frame's.
+
+    For a caller that needs a few frames only (:func:`frame_pose` each).
+    """
     n = joint_parents.shape[0]
     root = joint_poses[n]
     offset = 0
@@ -148,8 +166,18 @@ def forward_pass(
         pose = joint_poses[j]
         _compose(joint_poses[joint_parents[j]], joint_placements[j], pose)
         _move_along_axis(pose, joint_axes[j], q[offset + j])
-    for f in range(frame_joints.shape[0]):
-        _compose(joint_poses[frame_joints[f]], frame_placements[f], frame_poses[f])
+
+
+@inline_jit
+def frame_pose(
+    frame: int,
+    frame_joints: IntArray,
+    frame_placements: FloatArray,
+    joint_poses: FloatArray,
+    pose: FloatArray,
+) -> None:
+    """Frame ``frame``'s world pose from a pass's joint poses into ``pose`` (4, 4)."""
+    _compose(joint_poses[frame_joints[frame]], frame_placements[frame], pose)
 
 
 @inline_jit

@@ -394,8 +394,9 @@ def curvature_remainder(
     For each task of a :class:`~pyclik.tasks.base.Curvature` kind, its displacement from
     the step's forward pass to a second one at ``q ⊕ v_prev dt``, divided by ``dt``, less
     its rows of ``J v_prev`` (J as the fills left it, before the weights); 0 on the other
-    rows, and no second pass where no task has a kind. Called once the tasks have filled
-    J; returns the view of the scratch it wrote.
+    rows, and no second pass where no task has a kind. The second pass moves the joints
+    and only the frames of those tasks (a humanoid's four of sixty). Called once the tasks
+    have filled J; returns the view of the scratch it wrote.
     """
     n_v = ints[Header.VELOCITIES]
     floating = ints[Header.FLOATING] == 1
@@ -427,22 +428,22 @@ def curvature_remainder(
     if not compensated:
         return remainder
     integrate(q, previous_velocity, dt, floating, moved, after)
-    tree_kernels.forward_pass(
-        moved,
-        floating,
-        parents,
-        placements,
-        axes,
-        frame_joints,
-        frame_placements,
-        moved_joints,
-        moved_frames,
-    )
+    tree_kernels.joint_pass(moved, floating, parents, placements, axes, moved_joints)
     for t in range(table.shape[0]):
         kind = table[t, Column.CURVATURE]
         if kind == Curvature.NONE:
             continue
         numbers = task_ints[table[t, Column.INT_OFFSET] :]
+        if kind != Curvature.COM:
+            # The frames the kind reads: the first integer, and the second of a relative one.
+            for f in range(2 if kind == Curvature.RELATIVE_FRAME else 1):
+                tree_kernels.frame_pose(
+                    numbers[f],
+                    frame_joints,
+                    frame_placements,
+                    moved_joints,
+                    moved_frames[numbers[f]],
+                )
         first = 0
         if kind == Curvature.COM:
             tree_kernels.center_of_mass(floating, masses, coms, joint_poses, displacement[:3])
