@@ -33,6 +33,8 @@ KERNEL_MODULES = (
     "pyclik.control.compiled_sns",
     "pyclik.control.ik",
     "pyclik.geometry.rotation_kernels",
+    "pyclik.limits.linear",
+    "pyclik.limits.support_polygon",
     "pyclik.paper.tradeoff",
     "pyclik.robot.tree_kernels",
     "pyclik.sim.batch",
