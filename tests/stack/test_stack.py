@@ -280,6 +280,30 @@ def test_the_warm_started_qp_follows_the_cold_one_along_a_motion(dual: Kinematic
         previous = velocity
 
 
+def test_new_linear_rows_reach_the_compiled_qp_on_refresh(dual: KinematicTree) -> None:
+    q = np.full(14, 0.2)
+    at = Configuration(dual, q)
+    far = at.frame_pose("right_tool").copy()
+    far[:3, 3] += [0.1, 0.0, 0.0]
+    row = np.zeros((1, 14))
+    row[0, 7:] = 1.0  # the right arm's rates summed
+    rows = LinearLimit(row, [1e3], name="cap")
+    stack = Stack(dual, [[FrameTask("right_tool", far, gain=5.0)]], limits=[JointBox(), rows])
+    compiled = CompiledStack(stack, solver="qp")
+    loose = compiled.step(q, DT)
+    rows.bound = np.array([0.5 * float(row[0] @ loose)])
+    compiled.refresh()
+    capped = compiled.step(q, DT)
+    np.testing.assert_allclose(
+        capped, stack.solve(at, DT, solver="qp").joint_velocity, rtol=0.0, atol=1e-9
+    )
+    assert float(row[0] @ capped) == pytest.approx(rows.bound[0], abs=1e-10)
+    rows.matrix, rows.bound = np.vstack([row, row]), np.array([1.0, 1.0])
+    with pytest.raises(InvalidInputError, match=r"limit 'cap': .* changed in number") as caught:
+        compiled.refresh()
+    assert "\n" not in str(caught.value)
+
+
 def test_rows_the_box_cannot_meet_fail_the_compiled_qp_in_one_line(dual: KinematicTree) -> None:
     rows = LinearLimit([np.eye(14)[0], -np.eye(14)[0]], [-1.0, -1.0], name="contradiction")
     stack = Stack(dual, [[FrameTask("right_tool")]], limits=[JointBox(), rows])

@@ -188,6 +188,7 @@ class PackedStack:
         float_starts: Each task's first float in ``floats``.
         row_limits: The limits that give rows ``G v ≤ h``, in the order of their rows.
         limit_float_starts: Each row limit's first float in ``floats``.
+        limit_float_sizes: How many floats each row limit packed.
     """
 
     stack: Stack
@@ -199,6 +200,7 @@ class PackedStack:
     float_starts: tuple[int, ...]
     row_limits: tuple[Limit, ...] = ()
     limit_float_starts: tuple[int, ...] = ()
+    limit_float_sizes: tuple[int, ...] = ()
 
     @property
     def limit_rows(self) -> int:
@@ -223,7 +225,12 @@ class PackedStack:
         return jacobian, self.work[start + rows * n_v : start + rows * n_v + rows]
 
     def refresh(self) -> None:
-        """Write every task's target and feed-forward, and every row limit's floats, again."""
+        """Write every task's target and feed-forward, and every row limit's floats, again.
+
+        Raises:
+            InvalidInputError: A row limit whose floats changed size since it was packed
+                (new rows: its row count is fixed in the packed step).
+        """
         floats = self.floats
         terms = int(self.ints[Header.ROW_TERMS])
         rows = self.outputs.rows
@@ -233,9 +240,16 @@ class PackedStack:
             values = task.kernel_floats()
             floats[start : start + values.shape[0]] = values
             floats[terms + rows + first : terms + rows + first + task.rows] = task.feed_forward
-        for limit, start in zip(self.row_limits, self.limit_float_starts, strict=True):
+        for limit, start, size in zip(
+            self.row_limits, self.limit_float_starts, self.limit_float_sizes, strict=True
+        ):
             values = limit.kernel_floats()
-            floats[start : start + values.shape[0]] = values
+            if values.shape[0] != size:
+                raise InvalidInputError(
+                    f"limit {limit.name!r}: {values.shape[0]} kernel floats, but {size} were "
+                    "packed: its rows changed in number; build a new CompiledStack"
+                )
+            floats[start : start + size] = values
 
     def update(self, time: float) -> None:
         """Move the tasks that follow a trajectory to ``time`` [s] and write their targets."""
@@ -441,6 +455,7 @@ def pack(stack: Stack, kinds: tuple[str, ...], limit_kinds: tuple[str, ...] = ()
         limit_float_starts=tuple(
             int(header[Header.LIMIT_FLOATS]) + int(f) for f in limit_table[:, Column.FLOAT_OFFSET]
         ),
+        limit_float_sizes=tuple(int(f) for f in limit_table[:, Column.FLOAT_COUNT]),
     )
 
 
