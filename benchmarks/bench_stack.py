@@ -202,6 +202,7 @@ def daqp_call(compiled: CompiledStack, q: FloatArray) -> Callable[[], FloatArray
     outputs = np.zeros(packed.outputs.size)
     zeros = np.zeros(n_v)
     no_rows = np.zeros((0, n_v))
+    columns = np.zeros(n_v, dtype=np.int64)
 
     def step() -> FloatArray:
         builtin_dispatch.qp_terms(
@@ -217,6 +218,7 @@ def daqp_call(compiled: CompiledStack, q: FloatArray) -> Callable[[], FloatArray
             bounds[0],
             bounds[1],
             outputs,
+            columns,
         )
         solution, _, exit_flag, _ = daqp.solve(
             hessian,

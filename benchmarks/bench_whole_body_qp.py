@@ -158,6 +158,7 @@ def main() -> None:
             vectors[1],
             vectors[2],
             outputs,
+            saturated,
         ),
         "+ solve (qp_step)": lambda q, previous: builtin_dispatch.qp_step(
             ints,

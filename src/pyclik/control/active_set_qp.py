@@ -783,11 +783,13 @@ def _restricted_solution(
         for i in range(n):
             along += factor[j, i] * residual[i]
         scratch[j] = along + offsets[j] if j < q else along
+    # x = J c row by row of factor (J's columns), each x[i] summed over j in order.
     for i in range(n):
-        value = 0.0
-        for j in range(n):
-            value += factor[j, i] * (offsets[j] if j < q else -scratch[j])
-        x[i] = value
+        x[i] = 0.0
+    for j in range(n):
+        along = offsets[j] if j < q else -scratch[j]
+        for i in range(n):
+            x[i] += factor[j, i] * along
     _solve_triangle(triangle, q, scratch, multipliers)
 
 

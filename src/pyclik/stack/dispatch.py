@@ -168,8 +168,12 @@ def qp_terms(
     lower: FloatArray,
     upper: FloatArray,
     outputs: FloatArray,
+    columns: IntArray,
 ) -> None:
-    """The QP of one step of a packed stack (:func:`pyclik.stack.kernels.finish_qp_terms`)."""
+    """The QP of one step of a packed stack (:func:`pyclik.stack.kernels.finish_qp_terms`).
+
+    ``columns`` (n_v,) is scratch.
+    """
     fill_tasks(ints, floats, work, q, dt)
     kernels.finish_qp_terms(
         ints,
@@ -184,6 +188,7 @@ def qp_terms(
         lower,
         upper,
         outputs,
+        columns,
     )
 '''
 

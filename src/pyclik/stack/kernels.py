@@ -65,7 +65,7 @@ def qp_buffer_sizes(n_v: int, m: int) -> tuple[int, int]:
     """Entries of the QP's float and int64 buffers (:func:`carve_qp`) for n_v and m rows."""
     solver_floats, solver_ints = solver_workspace_sizes(n_v, m)
     floats = m * n_v + m + n_v * n_v + 3 * n_v + (n_v + m) + solver_floats
-    return int(floats), int(QP_INT_HEADER + (n_v + m) + solver_ints)
+    return int(floats), int(QP_INT_HEADER + (n_v + m) + solver_ints + n_v)
 
 
 @inline_jit
@@ -77,7 +77,7 @@ def carve_qp(n_v: int, qp_floats: FloatArray, qp_ints: IntArray) -> Any:
         :attr:`QpInt.EQUALITIES`) then the limits'; H (n_v, n_v), f, the box's lower
         and upper bounds (n_v each) of the step; the multipliers and the active set
         (n_v + m each, :func:`~pyclik.control.active_set_qp.qp_kernel`'s); the solver's
-        float and int workspaces.
+        float and int workspaces; the columns scratch of :func:`finish_qp_terms` (n_v).
     """
     m = qp_ints[QpInt.ROWS]
     rows = qp_floats[: m * n_v].reshape((m, n_v))
@@ -93,7 +93,8 @@ def carve_qp(n_v: int, qp_floats: FloatArray, qp_ints: IntArray) -> Any:
     multipliers = qp_floats[offset : offset + n_v + m]
     solver_floats = qp_floats[offset + n_v + m :]
     active = qp_ints[QP_INT_HEADER : QP_INT_HEADER + n_v + m]
-    solver_ints = qp_ints[QP_INT_HEADER + n_v + m :]
+    solver_ints = qp_ints[QP_INT_HEADER + n_v + m : qp_ints.shape[0] - n_v]
+    columns = qp_ints[qp_ints.shape[0] - n_v :]
     return (
         rows,
         limits,
@@ -105,6 +106,7 @@ def carve_qp(n_v: int, qp_floats: FloatArray, qp_ints: IntArray) -> Any:
         active,
         solver_floats,
         solver_ints,
+        columns,
     )
 
 
@@ -627,6 +629,7 @@ def finish_qp_terms(
     lower: FloatArray,
     upper: FloatArray,
     outputs: FloatArray,
+    columns: IntArray,
 ) -> None:
     """The QP of the step once the tasks have filled J and e: ``H``, ``f`` and the box.
 
@@ -635,9 +638,10 @@ def finish_qp_terms(
     levels (a constrained stack's level 0 is its equalities, not a cost), the box into
     ``lower`` and ``upper``: what a QP kernel ``(H, f, lower, upper, G, h)`` takes.
 
-    ``Jᵀ W J`` adds each row's products of its nonzero entries only, in the order of the
-    rows: a hand's row moves about 15 of a humanoid's 38 columns, a posture's one, and
-    the sums are the dense ones to the last bit (a zero product adds nothing).
+    ``Jᵀ W J`` adds each row's products of its nonzero entries only (listed in ``columns``,
+    (n_v,) scratch), in the order of the rows: a hand's row moves about 15 of a humanoid's
+    38 columns, a posture's one, and the sums are the dense ones to the last bit (a zero
+    product adds nothing).
     """
     n_v = ints[Header.VELOCITIES]
     rows = ints[Header.ROWS]
@@ -656,14 +660,17 @@ def finish_qp_terms(
         for b in range(a + 1):
             hessian[a, b] = 0.0
     for i in range(first, rows):
+        count = 0
         for a in range(n_v):
+            if jacobian[i, a] != 0.0:
+                columns[count] = a
+                count += 1
+        for p in range(count):
+            a = columns[p]
             along = jacobian[i, a]
-            if along == 0.0:
-                continue
-            for b in range(a + 1):
-                other = jacobian[i, b]
-                if other != 0.0:
-                    hessian[a, b] += along * other
+            for r in range(p + 1):
+                b = columns[r]
+                hessian[a, b] += along * jacobian[i, b]
     for a in range(n_v):
         for b in range(a + 1):
             value = 2.0 * hessian[a, b] + (2.0 * damping if a == b else 0.0)
@@ -709,6 +716,7 @@ def finish_qp(
         active,
         solver_floats,
         solver_ints,
+        columns,
     ) = carve_qp(n_v, qp_floats, qp_ints)
     finish_qp_terms(
         ints,
@@ -723,6 +731,7 @@ def finish_qp(
         lower,
         upper,
         outputs,
+        columns,
     )
     equalities = qp_ints[QpInt.EQUALITIES]
     _, _, jacobian, velocity, _, _, _, _, _, limit_matrix, limit_bound = carve_work(ints, work)
