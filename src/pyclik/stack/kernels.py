@@ -653,13 +653,13 @@ def finish_qp_terms(
     for a in range(n_v):
         lower[a] = box_lower[a]
         upper[a] = box_upper[a]
-        value = 0.0
-        for i in range(first, rows):
-            value += jacobian[i, a] * velocity[i]
-        gradient[a] = -2.0 * value
+        gradient[a] = 0.0
         for b in range(a + 1):
             hessian[a, b] = 0.0
     for i in range(first, rows):
+        # Jᵀ v row by row (along memory), each column's sum in the order of the rows.
+        for a in range(n_v):
+            gradient[a] += jacobian[i, a] * velocity[i]
         count = 0
         for a in range(n_v):
             if jacobian[i, a] != 0.0:
@@ -672,6 +672,7 @@ def finish_qp_terms(
                 b = columns[r]
                 hessian[a, b] += along * jacobian[i, b]
     for a in range(n_v):
+        gradient[a] = -2.0 * gradient[a]
         for b in range(a + 1):
             value = 2.0 * hessian[a, b] + (2.0 * damping if a == b else 0.0)
             hessian[a, b] = value
