@@ -610,22 +610,24 @@ def _factor_hessian(
 
 
 @inline_jit
-def _proximal_shift(hessian: FloatArray, factor: FloatArray) -> float:
+def _proximal_shift(hessian: FloatArray, factor: FloatArray, rows: FloatArray) -> float:
     """ρ of the proximal iterations, or 0 where H is well enough conditioned to solve as is.
 
-    ``max diag(H) · max diag(H⁻¹)`` (the latter the largest squared row of J = L⁻ᵀ) is
-    within a factor n² below κ(H); above :data:`PROXIMAL_CONDITION` the shift is
-    :data:`PROXIMAL_SHIFT` of ``max diag(H)``.
+    ``max diag(H) · max diag(H⁻¹)`` (the latter the largest squared row of J = L⁻ᵀ, summed
+    into ``rows`` (n,) along the rows of ``factor``) is within a factor n² below κ(H);
+    above :data:`PROXIMAL_CONDITION` the shift is :data:`PROXIMAL_SHIFT` of ``max diag(H)``.
     """
     n = hessian.shape[0]
+    for i in range(n):
+        rows[i] = 0.0
+    for j in range(n):
+        for i in range(n):
+            rows[i] += factor[j, i] * factor[j, i]
     largest = 0.0
     inverse_largest = 0.0
     for i in range(n):
         largest = max(largest, hessian[i, i])
-        row = 0.0
-        for j in range(n):
-            row += factor[j, i] * factor[j, i]
-        inverse_largest = max(inverse_largest, row)
+        inverse_largest = max(inverse_largest, rows[i])
     return PROXIMAL_SHIFT * largest if largest * inverse_largest > PROXIMAL_CONDITION else 0.0
 
 
@@ -1149,7 +1151,7 @@ def qp_kernel(
         for i in range(n):
             x[i] = 0.0
         return _NOT_POSITIVE_DEFINITE, 0
-    shift = _proximal_shift(hessian, factor)
+    shift = _proximal_shift(hessian, factor, center)
     if shift > 0.0:
         _factor_hessian(hessian, shift, triangle, factor, columns)
     for row in range(m):
