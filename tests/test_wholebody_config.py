@@ -58,7 +58,7 @@ def test_the_shipped_file_stands_talos_on_both_soles() -> None:
         assert abs(tree.frame_pose(setup.q0, sole)[2, 3]) < 1e-9
     offset = tree.n_q - tree.joint_count
     assert setup.q0[offset + tree.joint_index("leg_left_4_joint")] == pytest.approx(0.859395)
-    assert (setup.engine, setup.rate_hz, setup.time) == ("numpy", 100.0, None)
+    assert (setup.engine, setup.rate_hz, setup.time) == ("auto", 100.0, None)
 
 
 @pytest.mark.parametrize("solver", ["sns", "qp"])
@@ -202,11 +202,8 @@ def test_pyclik_simulate_takes_the_engine(
     argv = ["simulate", "--config", str(config), "--out", str(tmp_path / "out")]
     assert main([*argv, "--engine", "numpy"]) == 0
     assert "Verdict: tracked" in capsys.readouterr().out
-    # The compiled step has no kernel for the polygon's rows: one line, before any step.
-    assert main([*argv, "--engine", "compiled"]) == 2
-    error = capsys.readouterr().err.strip()
-    assert "support polygon" in error
-    assert "\n" not in error
+    assert main([*argv, "--engine", "compiled"]) == 0
+    assert "Verdict: tracked" in capsys.readouterr().out
 
 
 def test_the_view_finds_a_robot_package_urdf(scenario: dict[str, Any]) -> None:

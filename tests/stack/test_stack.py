@@ -239,6 +239,30 @@ def test_the_warm_started_qp_follows_the_cold_one_along_a_motion(dual: Kinematic
         previous = velocity
 
 
+def test_new_linear_rows_reach_the_compiled_qp_on_refresh(dual: KinematicTree) -> None:
+    q = np.full(14, 0.2)
+    at = Configuration(dual, q)
+    far = at.frame_pose("right_tool").copy()
+    far[:3, 3] += [0.1, 0.0, 0.0]
+    row = np.zeros((1, 14))
+    row[0, 7:] = 1.0  # the right arm's rates summed
+    rows = LinearLimit(row, [1e3], name="cap")
+    stack = Stack(dual, [[FrameTask("right_tool", far, gain=5.0)]], limits=[JointBox(), rows])
+    compiled = CompiledStack(stack, solver="qp")
+    loose = compiled.step(q, DT)
+    rows.bound = np.array([0.5 * float(row[0] @ loose)])
+    compiled.refresh()
+    capped = compiled.step(q, DT)
+    np.testing.assert_allclose(
+        capped, stack.solve(at, DT, solver="qp").joint_velocity, rtol=0.0, atol=1e-9
+    )
+    assert float(row[0] @ capped) == pytest.approx(rows.bound[0], abs=1e-10)
+    rows.matrix, rows.bound = np.vstack([row, row]), np.array([1.0, 1.0])
+    with pytest.raises(InvalidInputError, match=r"limit 'cap': .* changed in number") as caught:
+        compiled.refresh()
+    assert "\n" not in str(caught.value)
+
+
 def test_rows_the_box_cannot_meet_fail_the_compiled_qp_in_one_line(dual: KinematicTree) -> None:
     rows = LinearLimit([np.eye(14)[0], -np.eye(14)[0]], [-1.0, -1.0], name="contradiction")
     stack = Stack(dual, [[FrameTask("right_tool")]], limits=[JointBox(), rows])
@@ -303,20 +327,25 @@ def test_other_bad_stacks_are_refused(dual: KinematicTree) -> None:
 
 
 @pytest.mark.parametrize("solver", ["sns", "qp"])
-def test_the_compiled_step_refuses_rows_that_change_with_the_state(
+def test_the_compiled_step_takes_fixed_rows_and_rows_that_follow_the_state(
     talos: KinematicTree, solver: str
 ) -> None:
-    """Fixed rows G v <= h run compiled (tests/stack/test_constraints.py); the support
-    polygon's follow the centre of mass and have no kernel yet: a one-line error."""
+    """The support polygon's rows follow the centre of mass: the step's kernel fills them,
+    beside fixed ones, and the compiled step is the reference's."""
     at = Configuration(talos, talos.neutral())
-    polygon = SupportPolygon([[-1.0, -1.0], [1.0, -1.0], [0.0, 1.0]], name="polygon")
+    polygon = SupportPolygon([[-1.0, -1.0], [1.0, -1.0], [0.0, 1.0]], margin=0.1, name="polygon")
     fixed = LinearLimit(np.ones((1, talos.n_v)), [1.0], name="fixed")
-    hand = FrameTask("gripper_right_base_link", at.frame_pose("gripper_right_base_link"))
-    CompiledStack(Stack(talos, [[hand]], limits=[JointBox(), fixed]), solver)
+    goal = at.frame_pose("gripper_right_base_link").copy()
+    goal[:3, 3] += [0.2, 0.0, -0.1]
+    hand = FrameTask("gripper_right_base_link", goal, gain=5.0)
     stack = Stack(talos, [[hand]], limits=[JointBox(), fixed, polygon])
-    with pytest.raises(InvalidInputError, match=r"\['polygon'\] change with the state") as caught:
-        CompiledStack(stack, solver)
-    assert "\n" not in str(caught.value)
+    compiled = CompiledStack(stack, solver)
+    q = talos.neutral()
+    for _ in range(20):
+        v = compiled.step(q, DT)
+        expected = stack.solve(Configuration(talos, q), DT, solver=solver).joint_velocity
+        np.testing.assert_allclose(v, expected, atol=1e-8)
+        q = talos.integrate(q, v * DT)
 
 
 def test_the_papers_humanoid_tree_takes_a_stack_without_limits() -> None:

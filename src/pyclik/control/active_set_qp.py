@@ -2,7 +2,7 @@
 
 Solves
 
-    min_x  ½ xᵀ H x + cᵀ x   s.t.  lower <= x <= upper,   G x <= h,
+    min_x  ½ xᵀ H x + cᵀ x   s.t.  lower <= x <= upper,   G x <= h,   (G x)ᵢ = hᵢ for i < p,
 
 H symmetric positive definite, by the dual method of Goldfarb & Idnani ("A numerically
 stable dual method for solving strictly convex quadratic programs", Math. Programming 27,
@@ -12,18 +12,24 @@ constraints whose multipliers would turn negative, so that every iterate solves 
 restricted to its active set; a violated constraint that no step can satisfy proves the
 problem infeasible. The active normals ``N`` are kept as ``J = L⁻ᵀ Q`` and ``R`` with
 ``L⁻¹ N = Q [R; 0]``, ``H = L Lᵀ``, updated by Givens rotations when a constraint enters or
-leaves (O(n²) each).
+leaves (O(n²) each). J is stored transposed, its columns as rows: a rotation turns two
+columns of J, which then run along memory (the whole-body QP's 38 columns took 2–3 times
+longer to turn strided).
 
 Bounds are a constraint kind of their own, not 2n rows of G: the normal of a bound is a
-unit vector, so its projection ``Jᵀ eᵢ`` is a row of J (n products instead of n²) and its
+unit vector, so its projection ``Jᵀ eᵢ`` is a row of J (n values instead of n² products) and its
 slack one subtraction. A bound with ``lower == upper`` is an equality: it enters first and
-never leaves, its multiplier of either sign. Infinite bounds are absent constraints.
+never leaves, its multiplier of either sign. Infinite bounds are absent constraints. The
+first p rows of G are equalities the same way (a stack's contacts): they enter after the
+fixed variables, before anything else, and never leave; one that depends on those before
+it cannot enter, and is met by them or proves the problem infeasible.
 
 Constraints are numbered 0 … n−1 for the lower bounds, n … 2n−1 for the upper bounds and
 2n … 2n+m−1 for the rows of G. An active set is given and returned as a vector of n + m
 codes, one per variable then one per row: −1 at its lower bound, +1 at its upper bound (or
 the row active), 0 free. Multipliers follow daqp's convention, ``H x + c + λ_box +
-Gᵀ μ = 0``: λᵢ <= 0 at a lower bound, >= 0 at an upper bound, μ >= 0.
+Gᵀ μ = 0``: λᵢ <= 0 at a lower bound, >= 0 at an upper bound, μ >= 0 (of either sign for
+an equality row).
 
 J = L⁻ᵀ is an explicit inverse, so a solve through it is accurate to about ``κ(H)
 ε_machine`` relative. The CLIK's weighted problems reach κ = 1e7 (a task weighted 1e4
@@ -103,6 +109,11 @@ PROXIMAL_ROUNDS = 50
 SYMMETRY_TOLERANCE = 1e-10
 """Largest ``max|H − Hᵀ|`` accepted of H, relative to ``max|H|``."""
 
+EQUALITY_TOLERANCE = 1e-9
+"""An equality row that depends on the ones entered before it is met when its residual is
+below this, relative to ``‖aᵢ‖ max(1, ‖x‖_∞) + |bᵢ|``; else no x meets them all. Looser
+than :data:`PRIMAL_TOLERANCE`: the row is met through the others' solve, not on its own."""
+
 DEFAULT_MAX_ITERATIONS = 1000
 """Steps (a constraint added or dropped) before :attr:`QpStatus.ITERATION_LIMIT`. Each
 step raises the dual objective, so the limit only stops a cycle in degenerate problems."""
@@ -161,7 +172,7 @@ def workspace_sizes(n: int, m: int) -> tuple[int, int]:
         n: Variables.
         m: Rows of G.
     """
-    return 2 * n * n + 7 * n + m, 3 * n + m
+    return 2 * n * n + 7 * n + m, 4 * n + m
 
 
 @jit
@@ -185,8 +196,11 @@ def solve_qp(
     *,
     active: Any = None,
     max_iterations: int = DEFAULT_MAX_ITERATIONS,
+    equalities: int = 0,
 ) -> QpSolution:
     """Solve ``min ½ xᵀHx + cᵀx`` s.t. ``lower <= x <= upper``, ``G x <= h`` (checked).
+
+    The first ``equalities`` rows of G hold with equality, ``(G x)ᵢ = hᵢ``.
 
     Args:
         hessian: H (n, n), symmetric positive definite.
@@ -198,12 +212,14 @@ def solve_qp(
         active: An active set to warm-start from, (n + m,) codes as
             :attr:`QpSolution.active`; None to start cold.
         max_iterations: Steps before giving up (:attr:`QpStatus.ITERATION_LIMIT`).
+        equalities: p, how many of the first rows of G are equalities, 0 … m.
 
     Raises:
         InvalidInputError: An argument of the wrong shape, not finite (the bounds may be
             infinite, not NaN), ``lower > upper``, H not symmetric or not positive
             definite, G given without h or h without G, an active code outside −1/0/+1 (a
-            row's outside 0/+1) or a ``max_iterations`` below 1.
+            row's outside 0/+1), a ``max_iterations`` below 1 or ``equalities`` not an
+            integer in 0 … m.
     """
     h_matrix = as_array("H", hessian, (None, None))
     n = h_matrix.shape[0]
@@ -230,6 +246,14 @@ def solve_qp(
         raise InvalidInputError(f"max_iterations: expected an integer, got {max_iterations!r}")
     if max_iterations < 1:
         raise InvalidInputError(f"max_iterations: expected at least 1, got {max_iterations}")
+    if (
+        isinstance(equalities, bool)
+        or not isinstance(equalities, int | np.integer)
+        or not 0 <= equalities <= m
+    ):
+        raise InvalidInputError(
+            f"equalities: expected an integer count of rows of G in 0 … {m}, got {equalities!r}"
+        )
     x = np.empty(n)
     multipliers = np.empty(n + m)
     float_size, int_size = workspace_sizes(n, m)
@@ -240,6 +264,7 @@ def solve_qp(
         high,
         np.ascontiguousarray(g_matrix),
         h_vector,
+        int(equalities),
         active is not None,
         int(max_iterations),
         x,
@@ -431,6 +456,7 @@ def least_squares_qp_kernel(
         upper,
         no_rows,
         work[:0],
+        no_rows.shape[0],
         warm_start,
         max_iterations,
         velocity,
@@ -482,52 +508,78 @@ def _offset(constraint: int, lower: FloatArray, upper: FloatArray, limits: Float
 
 
 @inline_jit
-def _is_equality(constraint: int, lower: FloatArray, upper: FloatArray) -> bool:
-    """Whether the constraint is a fixed variable (``lower == upper``), entered as its lower."""
-    return constraint < lower.shape[0] and bool(lower[constraint] == upper[constraint])
+def _is_equality(constraint: int, lower: FloatArray, upper: FloatArray, equalities: int) -> bool:
+    """Whether the constraint never leaves: a fixed variable or an equality row.
+
+    A fixed variable (``lower == upper``) enters as its lower bound; the equality rows are
+    the first ``equalities`` rows of G.
+    """
+    n = lower.shape[0]
+    if constraint < n:
+        return bool(lower[constraint] == upper[constraint])
+    return bool(2 * n <= constraint < 2 * n + equalities)
 
 
 @inline_jit
 def _project_normal(
-    constraint: int, factor: FloatArray, rows: FloatArray, projected: FloatArray
+    constraint: int, factor: FloatArray, rows: FloatArray, projected: FloatArray, columns: IntArray
 ) -> float:
-    """``projected = Jᵀ a`` of the constraint's normal a; returns ``‖Jᵀ a‖²``."""
+    """``projected = Jᵀ a`` of the constraint's normal a; returns ``‖Jᵀ a‖²``.
+
+    A row's products run over its nonzero entries only, listed once in ``columns`` (n,
+    scratch): a contact's row has 9 to 12 of a humanoid's 38.
+    """
     n = projected.shape[0]
     total = 0.0
     if constraint < 2 * n:
         variable = constraint if constraint < n else constraint - n
         sign = 1.0 if constraint < n else -1.0
         for i in range(n):
-            value = sign * factor[variable, i]
+            value = sign * factor[i, variable]
             projected[i] = value
             total += value * value
         return total
     row = constraint - 2 * n
-    for i in range(n):
-        projected[i] = 0.0
+    count = 0
     for j in range(n):
-        along = rows[row, j]
-        if along == 0.0:
-            continue
-        for i in range(n):
-            projected[i] -= along * factor[j, i]
+        if rows[row, j] != 0.0:
+            columns[count] = j
+            count += 1
     for i in range(n):
-        total += projected[i] * projected[i]
+        value = 0.0
+        for c in range(count):
+            j = columns[c]
+            value -= rows[row, j] * factor[i, j]
+        projected[i] = value
+        total += value * value
     return total
 
 
 @inline_jit
 def _factor_hessian(
-    hessian: FloatArray, shift: float, lower_factor: FloatArray, factor: FloatArray
+    hessian: FloatArray,
+    shift: float,
+    lower_factor: FloatArray,
+    factor: FloatArray,
+    columns: IntArray,
 ) -> bool:
-    """``J = L⁻ᵀ`` of ``H + shift I = L Lᵀ`` into ``factor``; ``lower_factor`` is scratch.
+    """``Jᵀ = L⁻¹`` of ``H + shift I = L Lᵀ`` into ``factor``; ``lower_factor`` is scratch.
 
     Reads the lower triangle of H only. Returns False where it is not positive definite.
+    The sums run over the nonzero entries of L's rows only (``columns`` (n,) is scratch):
+    a whole-body QP's legs, which no cost term couples (the contacts hold them as
+    equalities), leave two thirds of L zero, which the products would add as zeros.
     """
     n = hessian.shape[0]
     for j in range(n):
-        pivot = hessian[j, j] + shift
+        count = 0
         for k in range(j):
+            if lower_factor[j, k] != 0.0:
+                columns[count] = k
+                count += 1
+        pivot = hessian[j, j] + shift
+        for c in range(count):
+            k = columns[c]
             pivot -= lower_factor[j, k] * lower_factor[j, k]
         if not pivot > 0.0:
             return False
@@ -535,39 +587,47 @@ def _factor_hessian(
         lower_factor[j, j] = diagonal
         for i in range(j + 1, n):
             value = hessian[i, j]
-            for k in range(j):
+            for c in range(count):
+                k = columns[c]
                 value -= lower_factor[i, k] * lower_factor[j, k]
             lower_factor[i, j] = value / diagonal
-    # Column j of L⁻¹ by forward substitution, written transposed as row j of J.
-    for j in range(n):
-        for i in range(j):
-            factor[j, i] = 0.0
-        factor[j, j] = 1.0 / lower_factor[j, j]
-        for i in range(j + 1, n):
-            value = 0.0
-            for k in range(j, i):
-                value -= lower_factor[i, k] * factor[j, k]
-            factor[j, i] = value / lower_factor[i, i]
+    # L⁻¹ by forward substitution, row by row: row i less L[i, k] times each row k < i
+    # (whole rows, which run along memory), then over L[i, i].
+    for i in range(n):
+        for c in range(n):
+            factor[i, c] = 0.0
+        for k in range(i):
+            along = lower_factor[i, k]
+            if along == 0.0:
+                continue
+            for c in range(k + 1):
+                factor[i, c] -= along * factor[k, c]
+        diagonal = lower_factor[i, i]
+        for c in range(i):
+            factor[i, c] = factor[i, c] / diagonal
+        factor[i, i] = 1.0 / diagonal
     return True
 
 
 @inline_jit
-def _proximal_shift(hessian: FloatArray, factor: FloatArray) -> float:
+def _proximal_shift(hessian: FloatArray, factor: FloatArray, rows: FloatArray) -> float:
     """ρ of the proximal iterations, or 0 where H is well enough conditioned to solve as is.
 
-    ``max diag(H) · max diag(H⁻¹)`` (the latter the largest squared row of J = L⁻ᵀ) is
-    within a factor n² below κ(H); above :data:`PROXIMAL_CONDITION` the shift is
-    :data:`PROXIMAL_SHIFT` of ``max diag(H)``.
+    ``max diag(H) · max diag(H⁻¹)`` (the latter the largest squared row of J = L⁻ᵀ, summed
+    into ``rows`` (n,) along the rows of ``factor``) is within a factor n² below κ(H);
+    above :data:`PROXIMAL_CONDITION` the shift is :data:`PROXIMAL_SHIFT` of ``max diag(H)``.
     """
     n = hessian.shape[0]
+    for i in range(n):
+        rows[i] = 0.0
+    for j in range(n):
+        for i in range(n):
+            rows[i] += factor[j, i] * factor[j, i]
     largest = 0.0
     inverse_largest = 0.0
     for i in range(n):
         largest = max(largest, hessian[i, i])
-        row = 0.0
-        for j in range(n):
-            row += factor[i, j] * factor[i, j]
-        inverse_largest = max(inverse_largest, row)
+        inverse_largest = max(inverse_largest, rows[i])
     return PROXIMAL_SHIFT * largest if largest * inverse_largest > PROXIMAL_CONDITION else 0.0
 
 
@@ -576,7 +636,7 @@ def _add_to_factor(factor: FloatArray, triangle: FloatArray, q: int, projected: 
     """Append the normal whose ``Jᵀ a`` is ``projected`` as active column ``q``.
 
     Givens rotations fold ``projected[q + 1:]`` into ``projected[q]`` and turn the columns
-    of J alike, so that column q of R is ``projected[: q + 1]``.
+    of J (the rows of ``factor``) alike, so that column q of R is ``projected[: q + 1]``.
     """
     n = projected.shape[0]
     for i in range(n - 1, q, -1):
@@ -589,9 +649,51 @@ def _add_to_factor(factor: FloatArray, triangle: FloatArray, q: int, projected: 
         projected[i - 1] = length
         projected[i] = 0.0
         for k in range(n):
-            first, second = factor[k, i - 1], factor[k, i]
-            factor[k, i - 1] = cosine * first + sine * second
-            factor[k, i] = cosine * second - sine * first
+            first, second = factor[i - 1, k], factor[i, k]
+            factor[i - 1, k] = cosine * first + sine * second
+            factor[i, k] = cosine * second - sine * first
+    for i in range(q + 1):
+        triangle[i, q] = projected[i]
+
+
+@inline_jit
+def _reflect_into_factor(
+    factor: FloatArray, triangle: FloatArray, q: int, projected: FloatArray, along: FloatArray
+) -> None:
+    """:func:`_add_to_factor` by one Householder reflection instead of n − q − 1 rotations.
+
+    For the equality rows, which enter together at the start: each rotation's ``hypot``
+    is a chain of dependent library calls (about 30 ns each, 1 µs per row of a 38-column
+    QP), the reflection one square root and two passes over the rows of ``factor``. The
+    reflection ``I − 2 u uᵀ/uᵀu`` with ``u = p − α e_q`` maps ``p = projected[q:]`` onto
+    ``α e_q``, ``|α| = ‖p‖`` of the sign that avoids cancellation; column q of J is then
+    negated where α < 0, so that R's diagonal stays positive as the rotations leave it.
+    ``along`` (n,) is scratch.
+    """
+    n = projected.shape[0]
+    total = 0.0
+    for i in range(q, n):
+        total += projected[i] * projected[i]
+    norm = math.sqrt(total)
+    alpha = -norm if projected[q] >= 0.0 else norm
+    # u = p − α e_q, in place; uᵀu = 2‖p‖ (‖p‖ + |p_q|).
+    projected[q] -= alpha
+    scale = 2.0 / (2.0 * norm * (norm + abs(projected[q] + alpha)))
+    for k in range(n):
+        along[k] = 0.0
+    for i in range(q, n):
+        weight = projected[i]
+        for k in range(n):
+            along[k] += weight * factor[i, k]
+    for i in range(q, n):
+        weight = scale * projected[i]
+        for k in range(n):
+            factor[i, k] -= weight * along[k]
+        projected[i] = 0.0
+    if alpha < 0.0:
+        for k in range(n):
+            factor[q, k] = -factor[q, k]
+    projected[q] = abs(alpha)
     for i in range(q + 1):
         triangle[i, q] = projected[i]
 
@@ -631,9 +733,9 @@ def _drop_from_factor(
             triangle[i + 1, column] = cosine * second - sine * first
         triangle[i + 1, i] = 0.0
         for k in range(n):
-            first, second = factor[k, i], factor[k, i + 1]
-            factor[k, i] = cosine * first + sine * second
-            factor[k, i + 1] = cosine * second - sine * first
+            first, second = factor[i, k], factor[i + 1, k]
+            factor[i, k] = cosine * first + sine * second
+            factor[i + 1, k] = cosine * second - sine * first
 
 
 @inline_jit
@@ -663,7 +765,7 @@ def _restricted_solution(
     ``x = J₁ w − J₂ J₂ᵀ g`` and ``u = R⁻¹ (w + J₁ᵀ g)``.
 
     Args:
-        factor: J (n, n).
+        factor: Jᵀ (n, n), the columns of J as rows.
         triangle: R, upper triangular in its first q rows and columns.
         q: Active constraints.
         residual: g (n,).
@@ -681,29 +783,37 @@ def _restricted_solution(
     for j in range(n):
         along = 0.0
         for i in range(n):
-            along += factor[i, j] * residual[i]
+            along += factor[j, i] * residual[i]
         scratch[j] = along + offsets[j] if j < q else along
+    # x = J c row by row of factor (J's columns), each x[i] summed over j in order.
     for i in range(n):
-        value = 0.0
-        for j in range(n):
-            value += factor[i, j] * (offsets[j] if j < q else -scratch[j])
-        x[i] = value
+        x[i] = 0.0
+    for j in range(n):
+        along = offsets[j] if j < q else -scratch[j]
+        for i in range(n):
+            x[i] += factor[j, i] * along
     _solve_triangle(triangle, q, scratch, multipliers)
 
 
 @inline_jit
 def _warm_constraint(
-    entry: int, code: int, lower: FloatArray, upper: FloatArray, limits: FloatArray
+    entry: int,
+    code: int,
+    lower: FloatArray,
+    upper: FloatArray,
+    limits: FloatArray,
+    equalities: int,
 ) -> int:
     """The constraint that code ``code`` of active-set entry ``entry`` names, or −1.
 
-    −1 too for a free entry, a fixed variable (already entered) and an infinite bound.
+    −1 too for a free entry, a fixed variable or an equality row (already entered) and an
+    infinite bound.
     """
     n: int = lower.shape[0]
     if code == 0:
         return -1
     if entry >= n:
-        return n + entry
+        return n + entry if entry - n >= equalities else -1
     if lower[entry] == upper[entry]:
         return -1
     constraint = entry if code < 0 else n + entry
@@ -720,21 +830,55 @@ def _enter_without_step(
     projected: FloatArray,
     order: IntArray,
     position: IntArray,
+    reflect: bool,
+    along: FloatArray,
+    columns: IntArray,
 ) -> int:
     """Add the constraint to the factorisation alone (x follows later); returns the new q.
 
-    A constraint dependent on the active ones is left out.
+    A constraint dependent on the active ones is left out. ``reflect``: by
+    :func:`_reflect_into_factor` (``along`` its scratch), else by rotations; ``columns``
+    is :func:`_project_normal`'s scratch.
     """
     n = projected.shape[0]
     if q == n:
         return q
-    size = _project_normal(constraint, factor, rows, projected)
+    size = _project_normal(constraint, factor, rows, projected, columns)
     if _outside_share(projected, q) <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * size:
         return q
-    _add_to_factor(factor, triangle, q, projected)
+    if reflect:
+        _reflect_into_factor(factor, triangle, q, projected, along)
+    else:
+        _add_to_factor(factor, triangle, q, projected)
     order[q] = constraint
     position[constraint] = q
     return q + 1
+
+
+@inline_jit
+def _unmet_equality(
+    x: FloatArray, rows: FloatArray, limits: FloatArray, equalities: int, position: IntArray
+) -> bool:
+    """Whether an equality row left out as dependent is not met at x (:data:`EQUALITY_TOLERANCE`).
+
+    It depends on the equalities entered before it, which never leave: x meets it now or
+    no x meets them all.
+    """
+    n = x.shape[0]
+    size = 1.0
+    for i in range(n):
+        size = max(size, abs(x[i]))
+    for row in range(equalities):
+        if position[2 * n + row] >= 0:
+            continue
+        value = limits[row]
+        norm = 0.0
+        for j in range(n):
+            value -= rows[row, j] * x[j]
+            norm += rows[row, j] * rows[row, j]
+        if abs(value) > EQUALITY_TOLERANCE * (math.sqrt(norm) * size + abs(limits[row])):
+            return True
+    return False
 
 
 @inline_jit
@@ -755,8 +899,12 @@ def _most_violated(
     limits: FloatArray,
     row_norms: FloatArray,
     position: IntArray,
+    equalities: int,
 ) -> int:
     """The inactive constraint of the most negative slack per unit normal, or −1 if none.
+
+    An equality row is never taken: the ones not active depend on the active ones, which
+    meet them or not whatever the dual method does (:func:`_unmet_equality`).
 
     A bound whose opposite bound is active is never violated: x sits on the active one,
     ``upper − lower >= 0`` from the other, whatever rounding leaves in x (a fixed variable,
@@ -768,7 +916,7 @@ def _most_violated(
     entering = -1
     worst = 0.0
     for constraint in range(position.shape[0]):
-        if position[constraint] >= 0:
+        if position[constraint] >= 0 or 2 * n <= constraint < 2 * n + equalities:
             continue
         if (
             constraint < 2 * n
@@ -806,6 +954,8 @@ def _step_towards(
     duals: FloatArray,
     projected: FloatArray,
     dual_step: FloatArray,
+    equalities: int,
+    columns: IntArray,
 ) -> tuple[int, int, int]:
     """Steps of the dual method until the violated constraint ``entering`` is active.
 
@@ -826,13 +976,13 @@ def _step_towards(
         if iterations >= max_iterations:
             return q, _ITERATION_LIMIT, iterations
         iterations += 1
-        size = _project_normal(entering, factor, rows, projected)
+        size = _project_normal(entering, factor, rows, projected, columns)
         outside = _outside_share(projected, q)
         _solve_triangle(triangle, q, projected, dual_step)
         partial = math.inf
         leaving = -1
         for i in range(q):
-            if dual_step[i] > 0.0 and not _is_equality(order[i], lower, upper):
+            if dual_step[i] > 0.0 and not _is_equality(order[i], lower, upper, equalities):
                 ratio = duals[i] / dual_step[i]
                 if ratio < partial:
                     partial, leaving = ratio, i
@@ -845,7 +995,7 @@ def _step_towards(
             for i in range(n):
                 along = 0.0
                 for j in range(q, n):
-                    along += factor[i, j] * projected[j]
+                    along += factor[j, i] * projected[j]
                 x[i] += step * along
             slack += step * outside
         for i in range(q):
@@ -879,6 +1029,8 @@ def _dual_method(
     x: FloatArray,
     duals: FloatArray,
     vectors: Any,
+    equalities: int,
+    columns: IntArray,
 ) -> tuple[int, int, int]:
     """The dual method from the factored active set of q constraints, with gradient c.
 
@@ -886,7 +1038,7 @@ def _dual_method(
     feasibility is the method's invariant, so a negative multiplier drops its constraint
     first (and the restricted minimum is solved again); then steps towards the most
     violated constraint (:func:`_step_towards`) until none is. ``vectors`` are four (n,)
-    scratch vectors.
+    scratch vectors, ``columns`` an (n,) integer one.
 
     Returns:
         The new q, the status and the steps counted so far.
@@ -903,7 +1055,7 @@ def _dual_method(
         leaving = -1
         most = 0.0
         for i in range(q):
-            if duals[i] < most and not _is_equality(order[i], lower, upper):
+            if duals[i] < most and not _is_equality(order[i], lower, upper, equalities):
                 leaving, most = i, duals[i]
         if leaving >= 0:
             if iterations >= max_iterations:
@@ -913,7 +1065,7 @@ def _dual_method(
             iterations += 1
             restart = True
             continue
-        entering = _most_violated(x, lower, upper, rows, limits, row_norms, position)
+        entering = _most_violated(x, lower, upper, rows, limits, row_norms, position, equalities)
         if entering < 0:
             return q, status, iterations
         q, status, iterations = _step_towards(
@@ -933,6 +1085,8 @@ def _dual_method(
             duals,
             projected,
             dual_step,
+            equalities,
+            columns,
         )
         if status != _OPTIMAL:
             return q, status, iterations
@@ -946,6 +1100,7 @@ def qp_kernel(
     upper: FloatArray,
     rows: FloatArray,
     limits: FloatArray,
+    equalities: int,
     warm_start: bool,
     max_iterations: int,
     x: FloatArray,
@@ -963,6 +1118,7 @@ def qp_kernel(
         upper: Upper bounds (n,), +inf for none, >= lower.
         rows: G (m, n), finite.
         limits: h (m,), finite.
+        equalities: p: the first p rows of G hold with equality, 0 … m.
         warm_start: Whether to start from ``active``.
         max_iterations: Steps before :attr:`QpStatus.ITERATION_LIMIT`.
         x: Output minimiser (n,).
@@ -989,14 +1145,15 @@ def qp_kernel(
     row_norms = work[offset + 7 * n : offset + 7 * n + m]
     order = indices[:n]
     position = indices[n : 3 * n + m]
+    columns = indices[3 * n + m : 4 * n + m]
     # R's storage holds L until the first constraint enters.
-    if not _factor_hessian(hessian, 0.0, triangle, factor):
+    if not _factor_hessian(hessian, 0.0, triangle, factor, columns):
         for i in range(n):
             x[i] = 0.0
         return _NOT_POSITIVE_DEFINITE, 0
-    shift = _proximal_shift(hessian, factor)
+    shift = _proximal_shift(hessian, factor, center)
     if shift > 0.0:
-        _factor_hessian(hessian, shift, triangle, factor)
+        _factor_hessian(hessian, shift, triangle, factor, columns)
     for row in range(m):
         norm = 0.0
         for j in range(n):
@@ -1004,17 +1161,54 @@ def qp_kernel(
         row_norms[row] = math.sqrt(norm)
     for constraint in range(position.shape[0]):
         position[constraint] = -1
-    # The fixed variables first, then the warm start's constraints, all as equalities.
+    # The fixed variables first, the equality rows, then the warm start's constraints, all
+    # entered as equalities: those of the warm start leave where their multipliers say so.
     q = 0
     for variable in range(n):
         if lower[variable] == upper[variable]:
-            q = _enter_without_step(variable, q, factor, triangle, rows, projected, order, position)
+            q = _enter_without_step(
+                variable,
+                q,
+                factor,
+                triangle,
+                rows,
+                projected,
+                order,
+                position,
+                False,
+                scratch,
+                columns,
+            )
+    for row in range(equalities):
+        q = _enter_without_step(
+            2 * n + row,
+            q,
+            factor,
+            triangle,
+            rows,
+            projected,
+            order,
+            position,
+            True,
+            scratch,
+            columns,
+        )
     if warm_start:
         for entry in range(n + m):
-            constraint = _warm_constraint(entry, active[entry], lower, upper, limits)
+            constraint = _warm_constraint(entry, active[entry], lower, upper, limits, equalities)
             if constraint >= 0:
                 q = _enter_without_step(
-                    constraint, q, factor, triangle, rows, projected, order, position
+                    constraint,
+                    q,
+                    factor,
+                    triangle,
+                    rows,
+                    projected,
+                    order,
+                    position,
+                    False,
+                    scratch,
+                    columns,
                 )
     for i in range(n):
         center[i] = 0.0
@@ -1043,6 +1237,8 @@ def qp_kernel(
             x,
             duals,
             (projected, dual_step, scratch, offsets),
+            equalities,
+            columns,
         )
         if status != _OPTIMAL or shift == 0.0:
             converged = True
@@ -1062,6 +1258,8 @@ def qp_kernel(
         previous = moved
     if not converged:
         status = _ITERATION_LIMIT
+    if status == _OPTIMAL and _unmet_equality(x, rows, limits, equalities, position):
+        status = _INFEASIBLE
     for entry in range(n + m):
         active[entry] = 0
         multipliers[entry] = 0.0
@@ -1075,7 +1273,7 @@ def qp_kernel(
             x[constraint] = lower[constraint]
             # A fixed variable's multiplier may have either sign: it sits at both bounds.
             multipliers[constraint] = -duals[i]
-            fixed = _is_equality(constraint, lower, upper)
+            fixed = _is_equality(constraint, lower, upper, equalities)
             active[constraint] = 1 if fixed and duals[i] < 0.0 else -1
         else:
             if constraint < 2 * n:

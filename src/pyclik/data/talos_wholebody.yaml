@@ -59,5 +59,3 @@ simulation:
     reference: half_sitting
     srdf: {package: example-robot-data, path: talos_data/srdf/talos.srdf}
     on_ground: [left_sole_link, right_sole_link]
-  # The compiled step takes no support-polygon rows yet: numpy (Stack.solve) runs them.
-  engine: numpy

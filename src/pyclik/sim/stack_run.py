@@ -836,11 +836,11 @@ def run_duration(stack: Stack, duration: float | None, label: str) -> float:
 def runs_compiled(stack: Stack, solver: str, engine: str) -> bool:
     """Whether a run of ``stack`` by ``solver`` on ``engine`` steps with :class:`CompiledStack`.
 
-    ``auto`` takes the compiled step for SNS and the QP without rows ``G v ≤ h`` (the
-    numpy one otherwise).
+    ``auto`` takes the compiled step for SNS and the QP where every limit that gives rows
+    ``G v ≤ h`` has a kernel (a registered kind), the numpy one otherwise.
     """
-    rows = [limit.name for limit in stack.limits if not limit.gives_box]
-    compiled = solver in COMPILED_SOLVERS and not rows
+    kernels = all(limit.kind is not None for limit in stack.limits if not limit.gives_box)
+    compiled = solver in COMPILED_SOLVERS and kernels
     return engine == "compiled" or (engine == "auto" and compiled)
 
 

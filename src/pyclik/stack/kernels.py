@@ -47,7 +47,8 @@ class QpInt(IntEnum):
     """The header of the QP's integer buffer (:func:`carve_qp`)."""
 
     ROWS = 0
-    """m, the rows of ``G v ≤ h``."""
+    """p + m, the rows of ``G``: the constraints' p equalities, then the limits' m rows
+    ``G v ≤ h``."""
     WARM_START = 1
     """1: start from the active set of the last solve (after an optimal one), else 0."""
     STATUS = 2
@@ -56,6 +57,8 @@ class QpInt(IntEnum):
     """Written: the constraints it added and dropped."""
     LAST_OPTIMAL = 4
     """Written: 1 where the last solve was optimal, so its active set can start the next."""
+    EQUALITIES = 5
+    """p, the first rows of ``G`` that hold with equality: a constrained stack's level 0."""
 
 
 QP_INT_HEADER = len(QpInt)
@@ -65,7 +68,7 @@ def qp_buffer_sizes(n_v: int, m: int) -> tuple[int, int]:
     """Entries of the QP's float and int64 buffers (:func:`carve_qp`) for n_v and m rows."""
     solver_floats, solver_ints = solver_workspace_sizes(n_v, m)
     floats = m * n_v + m + n_v * n_v + 3 * n_v + (n_v + m) + solver_floats
-    return int(floats), int(QP_INT_HEADER + (n_v + m) + solver_ints)
+    return int(floats), int(QP_INT_HEADER + (n_v + m) + solver_ints + n_v)
 
 
 @inline_jit
@@ -73,10 +76,11 @@ def carve_qp(n_v: int, qp_floats: FloatArray, qp_ints: IntArray) -> Any:
     """The QP's arrays, views of its two buffers (:func:`qp_buffer_sizes`).
 
     Returns:
-        G (m, n_v) and h (m,), as the limits give them; H (n_v, n_v), f, the box's lower
+        G (p + m, n_v) and h (p + m,), the constraints' rows (``J_c v = v_c``, p of
+        :attr:`QpInt.EQUALITIES`) then the limits'; H (n_v, n_v), f, the box's lower
         and upper bounds (n_v each) of the step; the multipliers and the active set
         (n_v + m each, :func:`~pyclik.control.active_set_qp.qp_kernel`'s); the solver's
-        float and int workspaces.
+        float and int workspaces; the columns scratch of :func:`finish_qp_terms` (n_v).
     """
     m = qp_ints[QpInt.ROWS]
     rows = qp_floats[: m * n_v].reshape((m, n_v))
@@ -92,7 +96,8 @@ def carve_qp(n_v: int, qp_floats: FloatArray, qp_ints: IntArray) -> Any:
     multipliers = qp_floats[offset : offset + n_v + m]
     solver_floats = qp_floats[offset + n_v + m :]
     active = qp_ints[QP_INT_HEADER : QP_INT_HEADER + n_v + m]
-    solver_ints = qp_ints[QP_INT_HEADER + n_v + m :]
+    solver_ints = qp_ints[QP_INT_HEADER + n_v + m : qp_ints.shape[0] - n_v]
+    columns = qp_ints[qp_ints.shape[0] - n_v :]
     return (
         rows,
         limits,
@@ -104,6 +109,7 @@ def carve_qp(n_v: int, qp_floats: FloatArray, qp_ints: IntArray) -> Any:
         active,
         solver_floats,
         solver_ints,
+        columns,
     )
 
 
@@ -168,11 +174,12 @@ def carve_work(ints: IntArray, work: FloatArray) -> Any:
         Joint poses (n + 1, 4, 4), frame poses (m_f, 4, 4), J (M, n_v), v (M,), e (M,), a
         scratch Jacobian (6, n_v), a scratch pose (4, 4), the box's lower and upper bounds
         and θ̇₀ (n_v each), the limits' rows ``limit_matrix`` G (m, n_v) and
-        ``limit_bound`` h (m,), SNS's rounds (:func:`finish_sns`): J and v each after a
-        block of m rows for the held rows of G, (m + M, n_v) and (m + M,), a flag per
-        row of G (1 where held), their norms (m each), a round's level scales and λ²
-        (L + 2 each); and the scratch of :func:`~pyclik.stack.null_space.null_space_sns`
-        (up to the curvature's scratch, :func:`carve_curvature`).
+        ``limit_bound`` h (m,) (which the dispatch module's fill step writes right after
+        the tasks' rows), SNS's rounds (:func:`finish_sns`): J and v each after a block of
+        m rows for the held rows of G, (m + M, n_v) and (m + M,), a flag per row of G (1
+        where held), their norms (m each), a round's level scales and λ² (L + 2 each); and
+        the scratch of :func:`~pyclik.stack.null_space.null_space_sns` (up to the
+        curvature's scratch, :func:`carve_curvature`).
     """
     n = ints[Header.JOINTS]
     m_f = ints[Header.FRAMES]
@@ -224,6 +231,18 @@ def carve_work(ints: IntArray, work: FloatArray) -> Any:
         rounds,
         solver,
     )
+
+
+@inline_jit
+def limit_parts(ints: IntArray, floats: FloatArray, work: FloatArray) -> Any:
+    """The limit table, the row limits' integers and floats, and ``G`` and ``h`` to fill."""
+    count = ints[Header.ROW_LIMITS]
+    start = ints[Header.LIMIT_TABLE]
+    table = ints[start : start + count * TABLE_WIDTH].reshape((count, TABLE_WIDTH))
+    limit_ints = ints[ints[Header.LIMIT_INTS] :]
+    limit_floats = floats[ints[Header.LIMIT_FLOATS] :]
+    limit_matrix, limit_bound = carve_work(ints, work)[8:10]
+    return table, limit_ints, limit_floats, limit_matrix, limit_bound
 
 
 @inline_jit
@@ -395,8 +414,9 @@ def curvature_remainder(
     For each task of a :class:`~pyclik.tasks.base.Curvature` kind, its displacement from
     the step's forward pass to a second one at ``q ⊕ v_prev dt``, divided by ``dt``, less
     its rows of ``J v_prev`` (J as the fills left it, before the weights); 0 on the other
-    rows, and no second pass where no task has a kind. Called once the tasks have filled
-    J; returns the view of the scratch it wrote.
+    rows, and no second pass where no task has a kind. The second pass moves the joints
+    and only the frames of those tasks (a humanoid's four of sixty). Called once the tasks
+    have filled J; returns the view of the scratch it wrote.
     """
     n_v = ints[Header.VELOCITIES]
     floating = ints[Header.FLOATING] == 1
@@ -428,22 +448,22 @@ def curvature_remainder(
     if not compensated:
         return remainder
     integrate(q, previous_velocity, dt, floating, moved, after)
-    tree_kernels.forward_pass(
-        moved,
-        floating,
-        parents,
-        placements,
-        axes,
-        frame_joints,
-        frame_placements,
-        moved_joints,
-        moved_frames,
-    )
+    tree_kernels.joint_pass(moved, floating, parents, placements, axes, moved_joints)
     for t in range(table.shape[0]):
         kind = table[t, Column.CURVATURE]
         if kind == Curvature.NONE:
             continue
         numbers = task_ints[table[t, Column.INT_OFFSET] :]
+        if kind != Curvature.COM:
+            # The frames the kind reads: the first integer, and the second of a relative one.
+            for f in range(2 if kind == Curvature.RELATIVE_FRAME else 1):
+                tree_kernels.frame_pose(
+                    numbers[f],
+                    frame_joints,
+                    frame_placements,
+                    moved_joints,
+                    moved_frames[numbers[f]],
+                )
         first = 0
         if kind == Curvature.COM:
             tree_kernels.center_of_mass(floating, masses, coms, joint_poses, displacement[:3])
@@ -737,31 +757,52 @@ def finish_qp_terms(
     lower: FloatArray,
     upper: FloatArray,
     outputs: FloatArray,
+    columns: IntArray,
 ) -> None:
     """The QP of the step once the tasks have filled J and e: ``H``, ``f`` and the box.
 
     ``H = 2 (Jᵀ W J + δ I)`` and ``f = −2 Jᵀ W v`` (:func:`pyclik.control.qp.weighted_qp_matrices`,
-    δ at least :data:`~pyclik.stack.solvers.MIN_QP_DAMPING`), the box into ``lower`` and
-    ``upper``: what a QP kernel ``(H, f, lower, upper, G, h)`` takes.
+    δ at least :data:`~pyclik.stack.solvers.MIN_QP_DAMPING`) over the rows of the task
+    levels (a constrained stack's level 0 is its equalities, not a cost), the box into
+    ``lower`` and ``upper``: what a QP kernel ``(H, f, lower, upper, G, h)`` takes.
+
+    ``Jᵀ W J`` adds each row's products of its nonzero entries only (listed in ``columns``,
+    (n_v,) scratch), in the order of the rows: a hand's row moves about 15 of a humanoid's
+    38 columns, a posture's one, and the sums are the dense ones to the last bit (a zero
+    product adds nothing).
     """
     n_v = ints[Header.VELOCITIES]
     rows = ints[Header.ROWS]
-    jacobian, velocity, _, box_lower, box_upper, _, settings = _task_velocity(
+    jacobian, velocity, level_ends, box_lower, box_upper, _, settings = _task_velocity(
         ints, floats, work, q, previous_velocity, box_position, dt, outputs
     )
+    first = level_ends[0] if ints[Header.CONSTRAINED] == 1 else 0
     damping = max(settings[SolverSetting.DAMPING_SQ], MIN_QP_DAMPING)
     for a in range(n_v):
         lower[a] = box_lower[a]
         upper[a] = box_upper[a]
-        value = 0.0
-        for i in range(rows):
-            value += jacobian[i, a] * velocity[i]
-        gradient[a] = -2.0 * value
+        gradient[a] = 0.0
         for b in range(a + 1):
-            value = 0.0
-            for i in range(rows):
-                value += jacobian[i, a] * jacobian[i, b]
-            value = 2.0 * value + (2.0 * damping if a == b else 0.0)
+            hessian[a, b] = 0.0
+    for i in range(first, rows):
+        # Jᵀ v row by row (along memory), each column's sum in the order of the rows.
+        for a in range(n_v):
+            gradient[a] += jacobian[i, a] * velocity[i]
+        count = 0
+        for a in range(n_v):
+            if jacobian[i, a] != 0.0:
+                columns[count] = a
+                count += 1
+        for p in range(count):
+            a = columns[p]
+            along = jacobian[i, a]
+            for r in range(p + 1):
+                b = columns[r]
+                hessian[a, b] += along * jacobian[i, b]
+    for a in range(n_v):
+        gradient[a] = -2.0 * gradient[a]
+        for b in range(a + 1):
+            value = 2.0 * hessian[a, b] + (2.0 * damping if a == b else 0.0)
             hessian[a, b] = value
             hessian[b, a] = value
 
@@ -784,8 +825,10 @@ def finish_qp(
     """The rest of a QP step once the tasks have filled J and e; whether it was optimal.
 
     ``(H, f)`` and the box (:func:`finish_qp_terms`), then
-    :func:`~pyclik.control.active_set_qp.qp_kernel` with the rows ``G v ≤ h`` of the QP's
-    buffers (:func:`carve_qp`), from the last solve's active set where
+    :func:`~pyclik.control.active_set_qp.qp_kernel` with the rows of the QP's buffers
+    (:func:`carve_qp`): a constrained stack's level 0 as equalities ``J_c v = v_c`` (its
+    weighted rows, the curvature's remainder subtracted as from every row), then the row
+    limits' ``G v ≤ h`` from the step's fill; from the last solve's active set where
     :attr:`QpInt.WARM_START` asks it and that solve was optimal. ``saturated_by`` gets 0 for
     a column at a bound of the box, −1 for the others.
     """
@@ -802,6 +845,7 @@ def finish_qp(
         active,
         solver_floats,
         solver_ints,
+        columns,
     ) = carve_qp(n_v, qp_floats, qp_ints)
     finish_qp_terms(
         ints,
@@ -816,7 +860,18 @@ def finish_qp(
         lower,
         upper,
         outputs,
+        columns,
     )
+    equalities = qp_ints[QpInt.EQUALITIES]
+    _, _, jacobian, velocity, _, _, _, _, limit_matrix, limit_bound = carve_work(ints, work)[:10]
+    for i in range(equalities):
+        limits[i] = velocity[i]
+        for c in range(n_v):
+            rows[i, c] = jacobian[i, c]
+    for i in range(limit_bound.shape[0]):
+        limits[equalities + i] = limit_bound[i]
+        for c in range(n_v):
+            rows[equalities + i, c] = limit_matrix[i, c]
     warm = qp_ints[QpInt.WARM_START] == 1 and qp_ints[QpInt.LAST_OPTIMAL] == 1
     status, iterations = qp_kernel(
         hessian,
@@ -825,6 +880,7 @@ def finish_qp(
         upper,
         rows,
         limits,
+        equalities,
         warm,
         DEFAULT_MAX_ITERATIONS,
         joint_velocity,
@@ -837,7 +893,6 @@ def finish_qp(
     qp_ints[QpInt.ITERATIONS] = iterations
     qp_ints[QpInt.LAST_OPTIMAL] = 1 if status == _OPTIMAL else 0
     _, _, level_ends, _, _, _, _, _, _, _, _, _, _, _, _ = unpack(ints, floats)
-    _, _, jacobian, velocity = carve_work(ints, work)[:4]
     _residuals(jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :])
     for c in range(n_v):
         at_bound = (

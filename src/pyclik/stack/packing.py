@@ -6,14 +6,16 @@ about 60 ns apiece to pass from Python):
 - ``ints`` (int64): a header (:class:`Header`) of sizes and offsets, the tree's joint
   parents and frame joints, the level ends, the **task table** (one row per task,
   :class:`Column`: kind, level, first row, rows, and where its own integers and floats are)
-  and the tasks' integers (frame and joint indices, modes);
+  and the tasks' integers (frame and joint indices, modes); then the **limit table** of the
+  limits that give rows ``G v ≤ h`` (the same columns: kind, first row of G, rows, where its
+  integers and floats are) and their integers;
 - ``floats`` (float64): the tree's placements, axes, inertials and limits, the **row
   terms** (each row's gain K_p, feed-forward and weight), the tasks' floats (targets), the
-  solver's settings and the secondary objective's.
+  solver's settings and the secondary objective's, then the row limits' floats.
 
 A task's target changes without repacking: :meth:`PackedStack.refresh` writes every task's
-floats and feed-forward into their places again (Python per task, once per change of
-targets, never inside the step).
+floats and feed-forward, and every row limit's floats, into their places again (Python per
+task, once per change of targets, never inside the step).
 """
 
 from __future__ import annotations
@@ -27,8 +29,8 @@ import numpy.typing as npt
 
 from pyclik.control.objectives import JointLimitAvoidance
 from pyclik.errors import InvalidInputError
+from pyclik.limits.base import Limit
 from pyclik.limits.box import JointBox
-from pyclik.limits.linear import LinearLimit
 from pyclik.stack import null_space
 from pyclik.stack.stack import Stack
 from pyclik.tasks.base import Task
@@ -83,24 +85,35 @@ class Header(IntEnum):
     """Offset in ``ints`` of the level ends of each SNS round, (m + 1) × (L + 1): row h,
     for h rows of ``G`` held as equalities in front of the task rows, is
     ``[h, h + e_0, …, h + e_{L−1}]`` (:func:`pyclik.stack.kernels.finish_sns`)."""
+    ROW_LIMITS = 25
+    """The limits that give rows ``G v ≤ h`` (the rows of the limit table)."""
+    LIMIT_TABLE = 26
+    """Offset in ``ints`` of the limit table (:attr:`ROW_LIMITS` × :data:`TABLE_WIDTH`)."""
+    LIMIT_INTS = 27
+    """Offset in ``ints`` of the row limits' integers."""
+    LIMIT_FLOATS = 28
+    """Offset in ``floats`` of the row limits' floats."""
 
 
 HEADER_SIZE = len(Header)
 
 
 class Column(IntEnum):
-    """The columns of the task table."""
+    """The columns of the task table, and of the limit table (whose LEVEL and CURVATURE are 0)."""
 
     KIND = 0
-    """The kind's id in the dispatch module's ``KINDS``."""
+    """The kind's id in the dispatch module's ``KINDS`` (``LIMIT_KINDS`` for a limit)."""
     LEVEL = 1
     FIRST_ROW = 2
+    """The first row of J (of G for a limit)."""
     ROWS = 3
     INT_OFFSET = 4
-    """Where the task's integers start, relative to :attr:`Header.TASK_INTS`."""
+    """Where the task's integers start, relative to :attr:`Header.TASK_INTS` (a limit's to
+    :attr:`Header.LIMIT_INTS`)."""
     INT_COUNT = 5
     FLOAT_OFFSET = 6
-    """Where the task's floats start, relative to :attr:`Header.TASK_FLOATS`."""
+    """Where the task's floats start, relative to :attr:`Header.TASK_FLOATS` (a limit's to
+    :attr:`Header.LIMIT_FLOATS`)."""
     FLOAT_COUNT = 7
     CURVATURE = 8
     """The task's :class:`~pyclik.tasks.base.Curvature`, NONE where the stack does not
@@ -201,8 +214,8 @@ def work_places(stack: Stack) -> WorkPlaces:
 
 
 def limit_rows(stack: Stack) -> int:
-    """m, the rows ``G v ≤ h`` of the stack's fixed limits (:class:`LinearLimit`)."""
-    return sum(limit.matrix.shape[0] for limit in stack.limits if isinstance(limit, LinearLimit))
+    """m, the rows ``G v ≤ h`` of every limit that gives rows."""
+    return sum(limit.rows for limit in stack.limits if not limit.gives_box)
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,6 +231,9 @@ class PackedStack:
         row_starts: Each task's first row.
         float_starts: Each task's first float in ``floats``.
         places: Where the arrays Python reads are in :attr:`work`.
+        row_limits: The limits that give rows ``G v ≤ h``, in the order of their rows.
+        limit_float_starts: Each row limit's first float in ``floats``.
+        limit_float_sizes: How many floats each row limit packed.
     """
 
     stack: Stack
@@ -228,6 +244,9 @@ class PackedStack:
     row_starts: tuple[int, ...]
     float_starts: tuple[int, ...]
     places: WorkPlaces
+    row_limits: tuple[Limit, ...] = ()
+    limit_float_starts: tuple[int, ...] = ()
+    limit_float_sizes: tuple[int, ...] = ()
 
     @property
     def level_ends(self) -> tuple[int, ...]:
@@ -262,7 +281,12 @@ class PackedStack:
         return tuple(int(i) for i in np.flatnonzero(flags))
 
     def refresh(self) -> None:
-        """Write every task's target and feed-forward into ``floats`` again."""
+        """Write every task's target and feed-forward, and every row limit's floats, again.
+
+        Raises:
+            InvalidInputError: A row limit whose floats changed size since it was packed
+                (new rows: its row count is fixed in the packed step).
+        """
         floats = self.floats
         terms = int(self.ints[Header.ROW_TERMS])
         rows = self.outputs.rows
@@ -272,6 +296,16 @@ class PackedStack:
             values = task.kernel_floats()
             floats[start : start + values.shape[0]] = values
             floats[terms + rows + first : terms + rows + first + task.rows] = task.feed_forward
+        for limit, start, size in zip(
+            self.row_limits, self.limit_float_starts, self.limit_float_sizes, strict=True
+        ):
+            values = limit.kernel_floats()
+            if values.shape[0] != size:
+                raise InvalidInputError(
+                    f"limit {limit.name!r}: {values.shape[0]} kernel floats, but {size} were "
+                    "packed: its rows changed in number; build a new CompiledStack"
+                )
+            floats[start : start + size] = values
 
     def update(self, time: float) -> None:
         """Move the tasks that follow a trajectory to ``time`` [s] and write their targets."""
@@ -340,12 +374,13 @@ def joint_limit_settings(stack: Stack) -> tuple[float, FloatArray, FloatArray]:
     return objective.gain, mean, inverse_span
 
 
-def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
-    """The stack as flat arrays, with each task's kind numbered as in ``kinds``.
+def pack(stack: Stack, kinds: tuple[str, ...], limit_kinds: tuple[str, ...] = ()) -> PackedStack:
+    """The stack as flat arrays, task and row limit kinds numbered as in ``kinds``, ``limit_kinds``.
 
     Raises:
-        InvalidInputError: A task whose kind is not in ``kinds`` (not registered), or an
-            objective the compiled step does not know (:func:`joint_limit_settings`).
+        InvalidInputError: A task whose kind is not in ``kinds`` (not registered), a limit
+            giving rows whose kind is None or not in ``limit_kinds``, or an objective the
+            compiled step does not know (:func:`joint_limit_settings`).
     """
     tree = stack.tree
     tasks = stack.tasks
@@ -378,6 +413,26 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
     level_ends = np.cumsum([sum(task.rows for task in level) for level in stack.levels])
     m = limit_rows(stack)
     held_ends = np.arange(m + 1)[:, None] + np.concatenate([[0], level_ends])[None, :]
+    row_limits = tuple(limit for limit in stack.limits if not limit.gives_box)
+    limit_table = np.zeros((len(row_limits), TABLE_WIDTH), dtype=np.int64)
+    limit_ints: list[int] = []
+    limit_floats: list[FloatArray] = []
+    limit_row = 0
+    limit_float_count = 0
+    for r, limit in enumerate(row_limits):
+        values = np.asarray(limit.kernel_floats(), dtype=np.float64)
+        numbers = limit.kernel_ints(tree)
+        limit_table[r, Column.KIND] = _limit_kind_id(limit, limit_kinds)
+        limit_table[r, Column.FIRST_ROW] = limit_row
+        limit_table[r, Column.ROWS] = limit.rows
+        limit_table[r, Column.INT_OFFSET] = len(limit_ints)
+        limit_table[r, Column.INT_COUNT] = len(numbers)
+        limit_table[r, Column.FLOAT_OFFSET] = limit_float_count
+        limit_table[r, Column.FLOAT_COUNT] = values.shape[0]
+        limit_ints.extend(numbers)
+        limit_floats.append(values)
+        limit_row += limit.rows
+        limit_float_count += values.shape[0]
 
     ints = _Buffer(HEADER_SIZE)
     header = np.zeros(HEADER_SIZE, dtype=np.int64)
@@ -387,6 +442,8 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
     header[Header.TABLE] = ints.add(table)
     header[Header.TASK_INTS] = ints.add(np.array(task_ints, dtype=np.int64))
     header[Header.HELD_ENDS] = ints.add(held_ends)
+    header[Header.LIMIT_TABLE] = ints.add(limit_table)
+    header[Header.LIMIT_INTS] = ints.add(np.array(limit_ints, dtype=np.int64))
 
     floats = _Buffer(0)
     box = stack.box
@@ -418,6 +475,9 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
     header[Header.SOLVER] = floats.add(settings)
     floats.add(mean)
     floats.add(inverse_span)
+    header[Header.LIMIT_FLOATS] = floats.add(
+        np.concatenate(limit_floats) if limit_floats else np.zeros(0)
+    )
 
     header[Header.JOINTS] = n
     header[Header.FRAMES] = len(tree.frame_names)
@@ -431,6 +491,7 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
     header[Header.CURVATURE_WORK] = work_size(stack)
     header[Header.LIMIT_ROWS] = m
     header[Header.CONSTRAINED] = 1 if stack.constrained else 0
+    header[Header.ROW_LIMITS] = len(row_limits)
     int_buffer = ints.array(np.int64)
     int_buffer[:HEADER_SIZE] = header
     float_buffer = floats.array(np.float64)
@@ -444,6 +505,11 @@ def pack(stack: Stack, kinds: tuple[str, ...]) -> PackedStack:
         row_starts=tuple(int(r) for r in table[:, Column.FIRST_ROW]),
         float_starts=tuple(task_start + int(f) for f in table[:, Column.FLOAT_OFFSET]),
         places=work_places(stack),
+        row_limits=row_limits,
+        limit_float_starts=tuple(
+            int(header[Header.LIMIT_FLOATS]) + int(f) for f in limit_table[:, Column.FLOAT_OFFSET]
+        ),
+        limit_float_sizes=tuple(int(f) for f in limit_table[:, Column.FLOAT_COUNT]),
     )
 
 
@@ -455,6 +521,21 @@ def _kind_id(task: Task, kinds: tuple[str, ...]) -> int:
             f"its file; registered: {', '.join(kinds)})"
         )
     return kinds.index(task.kind)
+
+
+def _limit_kind_id(limit: Limit, kinds: tuple[str, ...]) -> int:
+    """The id of ``limit``'s kind in ``kinds``, or raise naming the limit."""
+    if limit.kind is None:
+        raise InvalidInputError(
+            f"compiled stack: limit {limit.name!r} ({type(limit).__name__}) gives rows G v <= h "
+            "but has no kernel kind (a kind and register_limit in its file); use Stack.solve"
+        )
+    if limit.kind not in kinds:
+        raise InvalidInputError(
+            f"limit {limit.name!r}: its kind {limit.kind!r} is not registered (register_limit "
+            f"in its file; registered: {', '.join(kinds)})"
+        )
+    return kinds.index(limit.kind)
 
 
 class _Buffer:
