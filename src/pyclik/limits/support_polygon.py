@@ -12,6 +12,18 @@ one period at v, as Sentis & Khatib and PlaCo's CoM polygon constraint take it).
 start inside the shrunk polygon every step then ends inside it to first order; the
 curvature of one period (``O(|v|² dt²)``) is what the margin absorbs besides the model's
 error. The polygon is fixed in the world: the feet in contact do not move.
+
+One period's rows let the centre of mass run at an edge at full speed and stop it there
+within a period: a jolt a robot on its feet feels (its centres of pressure jump to the
+toes). With a ``gain`` ξ [1/s] the rows are the velocity damper instead (Faverjon &
+Tournassoud; Kanoun's and Del Prete's task-priority balance):
+
+    −n_iᵀ J_xy v ≤ ξ (n_iᵀ c_xy − d_i − margin),
+
+each edge's clearance shrinking at most at the rate ξ times itself, so that the centre of
+mass slows down as it nears the edge and reaches it only asymptotically. ξ = 1/dt is one
+period's rows; a larger ξ asks a step to go past the edge's next period, so the rows take
+``min(ξ, 1/dt)``.
 """
 
 from __future__ import annotations
@@ -22,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from pyclik._jit import inline_jit
-from pyclik._validation import as_array, as_non_negative
+from pyclik._validation import as_array, as_non_negative, as_positive
 from pyclik.errors import InvalidInputError
 from pyclik.limits.base import Inequalities, Limit, register_limit
 from pyclik.robot import tree_kernels
@@ -82,22 +94,32 @@ class SupportPolygon(Limit):
         points: Points whose convex hull is the support polygon, (k, 2) world x, y [m]
             (:meth:`of_feet` takes them from the soles in contact).
         margin: How far inside the polygon's edges the projection must stay [m], >= 0.
+        gain: The velocity damper's ξ [1/s], > 0: how fast each edge's clearance may shrink
+            relative to itself; None (default): one period's rows, ξ = 1/dt (module
+            docstring).
         name: The limit's name in messages.
 
     Raises:
         InvalidInputError: Points that are not (k, 2) finite values, fewer than three
-            points or points on a line (no area), a negative margin, or a margin that
-            leaves nothing of the polygon.
+            points or points on a line (no area), a negative margin, a margin that leaves
+            nothing of the polygon, or a gain that is not a finite positive rate.
     """
 
     kind = "support_polygon"
 
     def __init__(
-        self, points: object, *, margin: float = 0.0, name: str = "support polygon"
+        self,
+        points: object,
+        *,
+        margin: float = 0.0,
+        gain: float | None = None,
+        name: str = "support polygon",
     ) -> None:
         super().__init__(name)
         given = as_array(f"{name}: points [m]", points, (None, 2))
         self.margin = as_non_negative(f"{name}: margin [m]", margin)
+        self.gain = None if gain is None else as_positive(f"{name}: gain [1/s]", gain)
+        """The velocity damper's ξ [1/s]; None: one period's rows."""
         self.vertices = convex_hull(given)
         """The polygon's corners, counter-clockwise, (k, 2) [m]."""
         if self.vertices.shape[0] < 3 or _area(self.vertices) < AREA_TOLERANCE:
@@ -126,9 +148,12 @@ class SupportPolygon(Limit):
         feet: Mapping[str, tuple[float, float]],
         *,
         margin: float = 0.0,
+        gain: float | None = None,
         name: str = "support polygon",
     ) -> SupportPolygon:
         """The polygon of the soles ``feet`` (frame: (length, width) [m]) at ``configuration``.
+
+        ``margin`` and ``gain`` are :class:`SupportPolygon`'s.
 
         Raises:
             InvalidInputError: No foot, a frame the tree lacks, a size that is not two
@@ -149,7 +174,7 @@ class SupportPolygon(Limit):
             except InvalidInputError as exc:
                 raise InvalidInputError(f"{name}: foot: {exc}") from None
             corners.append(foot_corners(pose, (float(dims[0]), float(dims[1]))))
-        return cls(np.vstack(corners), margin=margin, name=name)
+        return cls(np.vstack(corners), margin=margin, gain=gain, name=name)
 
     def check(self, tree: KinematicTree) -> None:
         """Raise if ``tree`` has no centre of mass (:meth:`Limit.check`).
@@ -187,15 +212,24 @@ class SupportPolygon(Limit):
         return int(self.normals.shape[0])
 
     def kernel_floats(self) -> FloatArray:
-        """Each edge's inward normal, then its ``d_i + margin`` (:meth:`Limit.kernel_floats`)."""
-        return np.concatenate([self.normals.ravel(), self.offsets + self.margin])
+        """Each edge's inward normal, its ``d_i + margin``, then ξ (:meth:`Limit.kernel_floats`).
+
+        ξ is infinite without a gain: the kernel takes ``min(ξ, 1/dt)`` as :meth:`rate`.
+        """
+        gain = np.inf if self.gain is None else self.gain
+        return np.concatenate([self.normals.ravel(), self.offsets + self.margin, [gain]])
+
+    def rate(self, dt: float) -> float:
+        """How fast each clearance may shrink relative to itself [1/s]: ``min(ξ, 1/dt)``."""
+        return 1.0 / dt if self.gain is None else min(self.gain, 1.0 / dt)
 
     def inequalities(self, configuration: Configuration, dt: float) -> Inequalities:
-        """One row per edge, the projection inside it after one period (module docstring)."""
+        """One row per edge, its clearance shrinking at most at :meth:`rate` (module docstring)."""
         centre = configuration.center_of_mass()[:2]
         planar = configuration.com_jacobian()[:2]
         matrix: FloatArray = -self.normals @ planar
-        bound: FloatArray = (self.normals @ centre - self.offsets - self.margin) / dt
+        clearances = self.normals @ centre - self.offsets - self.margin
+        bound: FloatArray = self.rate(dt) * clearances
         return matrix, bound
 
 
@@ -219,11 +253,12 @@ def fill_rows(
     centre = scratch[3, :3]
     tree_kernels.com_jacobian(floating, parents, axes, masses, coms, joint_poses, planar)
     tree_kernels.center_of_mass(floating, masses, coms, joint_poses, centre)
+    rate = min(floats[3 * edges], 1.0 / dt)
     for i in range(edges):
         nx, ny = floats[2 * i], floats[2 * i + 1]
         for c in range(matrix.shape[1]):
             matrix[i, c] = -(nx * planar[0, c] + ny * planar[1, c])
-        bound[i] = (nx * centre[0] + ny * centre[1] - floats[2 * edges + i]) / dt
+        bound[i] = rate * (nx * centre[0] + ny * centre[1] - floats[2 * edges + i])
 
 
 register_limit(SupportPolygon.kind, __name__)
