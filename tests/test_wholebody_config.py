@@ -217,3 +217,26 @@ def test_the_engine_flag_is_refused_on_a_single_arm(tmp_path: Path, capsys: Any)
     assert main(["simulate", "--engine", "numpy", "--out", str(tmp_path / "out")]) == 2
     error = capsys.readouterr().err.strip()
     assert error == "pyclik: error: --engine: has no effect without a file of tasks (tasks:)"
+
+
+def test_the_polygon_s_gain_is_its_velocity_damper(scenario: dict[str, Any]) -> None:
+    limits = copy.deepcopy(scenario["limits"])
+    limits["support_polygon"]["gain"] = 2.5
+    setup = build_tree_simulation(edited(scenario, limits=limits), "wb.yaml")
+    polygon = setup.stack.limits[1]
+    assert isinstance(polygon, SupportPolygon)
+    assert polygon.gain == 2.5
+    assert polygon.rate(0.01) == 2.5
+    limits["support_polygon"]["gain"] = None
+    setup = build_tree_simulation(edited(scenario, limits=limits), "wb.yaml")
+    polygon = setup.stack.limits[1]
+    assert isinstance(polygon, SupportPolygon)
+    assert polygon.gain is None
+
+
+@pytest.mark.parametrize("gain", [0, -2, "fast", True])
+def test_a_polygon_gain_that_is_not_a_rate_is_refused(scenario: dict[str, Any], gain: Any) -> None:
+    limits = copy.deepcopy(scenario["limits"])
+    limits["support_polygon"]["gain"] = gain
+    message = refused(edited(scenario, limits=limits))
+    assert message.startswith("wb.yaml: limits.support_polygon.gain: expected")

@@ -976,9 +976,10 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         limits:
           box: {acceleration_limit: null}        # the joint box; box: none for none
           linear: [{name: rows, G: [[...]], h: [...]}]   # G v <= h (solver qp)
-          support_polygon: {feet: {left_sole_link: [0.21, 0.13]}, margin: 0.02}
+          support_polygon: {feet: {left_sole_link: [0.21, 0.13]}, margin: 0.02, gain: null}
           # the CoM's ground point inside the soles' polygon ([length, width] [m] each,
-          # where they are at q0) shrunk by margin [m]; or points: [[x, y], ...] [m]
+          # where they are at q0) shrunk by margin [m]; or points: [[x, y], ...] [m];
+          # gain [1/s]: each edge's clearance shrinks at most that fast (null: one period)
         solver: {kind: sns, damping_sq: 0.001, damping_threshold: 0.01}  # sns qp dls pinv
         # solver: curvature_compensation: true/false; default null, on for sns and qp (the
         # single arm's), which subtract each frame, relative-frame and CoM task's predicted
@@ -1420,11 +1421,15 @@ def _contact(spec: Section, tree: KinematicTree, q0: FloatArray) -> ContactTask:
 
 
 def _support_polygon(spec: Section, tree: KinematicTree, q0: FloatArray) -> SupportPolygon:
-    """``limits.support_polygon``: ``{feet: {sole: [length, width]}, margin}`` or ``{points}``.
+    """``limits.support_polygon``: ``{feet: {sole: [length, width]}, margin, gain}`` or points.
 
-    The feet's polygon is taken where they are at ``q0``; the section finished.
+    The feet's polygon is taken where they are at ``q0``; ``gain`` [1/s] is the velocity
+    damper's (null, the default: one period's rows); the section finished.
     """
     margin = spec.number("margin", 0.0)
+    gain = None if spec.raw("gain") is None else spec.number("gain")
+    if gain is not None and not gain > 0.0:
+        raise spec.error(f"expected a positive rate [1/s] or null, got {gain:g}", "gain")
     if spec.has("feet") == spec.has("points"):
         raise spec.error("expected feet (sole: [length, width] [m]) or points, one of them")
     polygon: SupportPolygon
@@ -1434,10 +1439,12 @@ def _support_polygon(spec: Section, tree: KinematicTree, q0: FloatArray) -> Supp
         feet.finish()
         start = Configuration(tree, q0)
         sized = {sole: (float(size[0]), float(size[1])) for sole, size in sizes.items()}
-        polygon = spec.build("feet", lambda: SupportPolygon.of_feet(start, sized, margin=margin))
+        polygon = spec.build(
+            "feet", lambda: SupportPolygon.of_feet(start, sized, margin=margin, gain=gain)
+        )
     else:
         points = spec.raw("points")
-        polygon = spec.build("points", lambda: SupportPolygon(points, margin=margin))
+        polygon = spec.build("points", lambda: SupportPolygon(points, margin=margin, gain=gain))
     spec.build(None, lambda: polygon.check(tree))
     spec.finish()
     return polygon
