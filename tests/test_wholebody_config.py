@@ -240,3 +240,21 @@ def test_a_polygon_gain_that_is_not_a_rate_is_refused(scenario: dict[str, Any], 
     limits["support_polygon"]["gain"] = gain
     message = refused(edited(scenario, limits=limits))
     assert message.startswith("wb.yaml: limits.support_polygon.gain: expected")
+
+
+def test_a_levelled_standing_start_lays_the_soles_flat(scenario: dict[str, Any]) -> None:
+    simulation = copy.deepcopy(scenario["simulation"])
+    for level, tilt in ((True, 0.0), (False, 0.001708)):
+        simulation["q0"]["level"] = level
+        setup = build_tree_simulation(edited(scenario, simulation=simulation), "wb.yaml")
+        for sole in SOLES:
+            pose = setup.stack.tree.frame_pose(setup.q0, sole)
+            assert np.arccos(min(pose[2, 2], 1.0)) == pytest.approx(tilt, abs=1e-6)
+            assert abs(pose[2, 3]) < 1e-9
+
+
+def test_a_q0_level_that_is_not_a_boolean_is_refused(scenario: dict[str, Any]) -> None:
+    simulation = copy.deepcopy(scenario["simulation"])
+    simulation["q0"]["level"] = "yes"
+    message = refused(edited(scenario, simulation=simulation))
+    assert message == "wb.yaml: simulation.q0.level: expected true or false, got 'yes'"

@@ -990,7 +990,8 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         # unlimited, a floating base at the origin; a default joint starts inside the
         # limit_margin); or standing: {reference: half_sitting, srdf: FILE or {package,
         # path}, on_ground: [left_sole_link, ...], height: 0}, the SRDF's group_state with
-        # the floating base moved so that the lowest of on_ground is at height [m];
+        # the floating base moved so that the lowest of on_ground is at height [m]
+        # (level: true first lays each of them flat, moving the legs);
         # engine: compiled, numpy (Stack.solve, every limit) or auto (compiled where it
         # applies); time: default the longest trajectory; start: current moves each
         # frame task's trajectory to start at its frame's pose at q0 (as a single arm's).
@@ -1234,11 +1235,11 @@ def _tree_q0(
 
 
 def _standing_q0(spec: Section, tree: KinematicTree) -> FloatArray:
-    """``simulation.q0: {reference, srdf, on_ground, height}``: a standing start.
+    """``simulation.q0: {reference, srdf, on_ground, height, level}``: a standing start.
 
     The joints at the SRDF's ``group_state`` ``reference`` (:mod:`pyclik.robot.stance`),
-    the floating base moved up or down so that the lowest frame of ``on_ground`` is at
-    ``height`` [m].
+    with ``level`` the legs moved so that each frame of ``on_ground`` lies flat, the
+    floating base moved up or down so that the lowest of them is at ``height`` [m].
     """
     name = spec.text("reference")
     srdf = _model_path(spec, "srdf")
@@ -1247,13 +1248,16 @@ def _standing_q0(spec: Section, tree: KinematicTree) -> FloatArray:
     if not isinstance(soles, list) or not all(isinstance(sole, str) for sole in soles):
         raise spec.error(f"expected a list of frame names, got {brief(soles)}", "on_ground")
     height = spec.number("height", 0.0)
+    level = spec.raw("level", False)
+    if not isinstance(level, bool):
+        raise spec.error(f"expected true or false, got {brief(level)}", "level")
     spec.finish()
     if soles:
         if not tree.floating_base:
             raise spec.error(
                 "expected robot.floating_base: true to put it on the ground", "on_ground"
             )
-        q0 = spec.build("on_ground", lambda: place_on_ground(tree, q0, soles, height))
+        q0 = spec.build("on_ground", lambda: place_on_ground(tree, q0, soles, height, level=level))
     return q0
 
 

@@ -51,6 +51,31 @@ def test_place_on_ground_puts_the_lowest_sole_at_the_height(talos: KinematicTree
     assert heights[1] > heights[0] + 0.01
 
 
+def test_a_levelled_start_lays_both_soles_flat_where_they_stood(talos: KinematicTree) -> None:
+    standing = reference_configuration(talos, TALOS_SRDF)
+    q = place_on_ground(talos, standing, SOLES, level=True)
+    tilted = place_on_ground(talos, standing, SOLES)
+    np.testing.assert_allclose(q[:7], tilted[:7], rtol=0.0, atol=1e-12)
+    for sole in SOLES:
+        pose, before = talos.frame_pose(q, sole), talos.frame_pose(tilted, sole)
+        np.testing.assert_allclose(pose[:3, 2], [0.0, 0.0, 1.0], rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(pose[:3, 3], before[:3, 3], rtol=0.0, atol=1e-12)
+        # The yaw stays: the sole's x axis points where it did on the ground.
+        np.testing.assert_allclose(pose[:2, 0], before[:2, 0], rtol=0.0, atol=1e-8)
+    # Only the legs moved, each joint by about the tilt, 1.708 mrad.
+    moved = [talos.joint_names[j] for j in np.flatnonzero(np.abs(q[7:] - standing[7:]) > 1e-9)]
+    assert moved
+    assert all(name.startswith("leg_") for name in moved)
+    assert np.max(np.abs(q[7:] - standing[7:])) < 2e-3
+
+
+def test_a_frame_the_joints_cannot_turn_is_refused_level(talos: KinematicTree) -> None:
+    q = reference_configuration(talos, TALOS_SRDF)
+    q[3:7] = [np.sin(0.05), 0.0, 0.0, np.cos(0.05)]  # the base rolled by 0.1 rad
+    with pytest.raises(InvalidInputError, match=r"cannot lay the soles \['base_link'\] flat"):
+        place_on_ground(talos, q, ["base_link"], level=True)
+
+
 def test_a_fixed_base_cannot_be_placed_on_the_ground() -> None:
     fixed = KinematicTree.from_urdf(TALOS_URDF)
     with pytest.raises(InvalidInputError, match="fixed base"):

@@ -3,7 +3,9 @@
 :func:`reference_configuration` reads a configuration an SRDF names (a ``<group_state>``,
 such as Talos' ``half_sitting``) into a tree's ``q``; :func:`place_on_ground` then moves a
 floating base straight up or down until the lowest sole touches the ground, so that a
-physics twin starts standing rather than falling onto or sinking into its floor.
+physics twin starts standing rather than falling onto or sinking into its floor, and with
+``level`` first moves the joints so that the soles lie flat (a reference posture need not
+have them so: Talos' half-sitting tilts each sole by 1.7 mrad).
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ import numpy as np
 from pyclik._validation import as_scalar
 from pyclik.errors import ConfigError, InvalidInputError, UrdfError
 from pyclik.files import read_text
+from pyclik.geometry.rotations import rotation_error, so3_exp
+from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.typing import FloatArray
 
@@ -103,25 +107,34 @@ def _srdf_root(path: Path) -> Any:
 
 
 def place_on_ground(
-    tree: KinematicTree, q: object, soles: Sequence[str], height: float = 0.0
+    tree: KinematicTree,
+    q: object,
+    soles: Sequence[str],
+    height: float = 0.0,
+    *,
+    level: bool = False,
 ) -> FloatArray:
     """``q`` with the floating base moved vertically so that the lowest sole is at ``height``.
 
-    Only the base's z changes: the joints, the base's x, y and orientation stay, so the
-    feet keep their shape and the robot its posture.
+    Without ``level`` only the base's z changes: the joints stay, so the feet keep their
+    shape and the robot its posture. With ``level`` the joints first lay each sole flat (its
+    z axis the floor's normal) where it stands, its yaw kept: a sole tilted on a flat floor
+    stands on an edge, and a contact held at its start would ask the floor for that tilt.
 
     Args:
         tree: A tree on a floating base.
         q: Its configuration, (n_q,).
-        soles: Frames of the tree whose origins may touch the ground (the soles).
+        soles: Frames of the tree whose origins may touch the ground (the soles), their z
+            axes the soles' normals.
         height: The ground's height [m], world frame.
+        level: Whether to lay the soles flat first.
 
     Returns:
         The moved configuration, (n_q,).
 
     Raises:
-        InvalidInputError: A fixed base, no soles, a frame the tree does not have, or a bad
-            ``q`` or ``height``.
+        InvalidInputError: A fixed base, no soles, a frame the tree does not have, a bad
+            ``q`` or ``height``, or (``level``) soles the joints cannot lay flat.
     """
     if not tree.floating_base:
         raise InvalidInputError(
@@ -133,8 +146,59 @@ def place_on_ground(
     indices = [tree.frame_index(sole) for sole in soles]
     ground = as_scalar("height [m]", height)
     placed = tree.check_configuration(q).copy()
+    if level:
+        placed = _levelled(tree, placed, indices, soles)
     frames = tree.forward_kinematics(placed)[1]
     lowest = min(float(frames[i, 2, 3]) for i in indices)
     # q[2] is the base's z in the world: it shifts every frame's z by as much.
     placed[2] += ground - lowest
     return placed
+
+
+LEVEL_TOLERANCE = 1e-12
+"""How close to flat :func:`place_on_ground` lays each sole [rad], and to where it stood [m]."""
+
+LEVEL_ITERATIONS = 20
+"""Newton steps :func:`place_on_ground` takes at most to lay the soles flat."""
+
+
+def _levelled(
+    tree: KinematicTree, q: FloatArray, indices: Sequence[int], soles: Sequence[str]
+) -> FloatArray:
+    """``q`` with the joints moved so each sole lies flat where it stands, its yaw kept.
+
+    Newton's method on the soles' poses with the joints only (the base stays): each sole's
+    target is its own position and the rotation about the world's z of its yaw. For a
+    standing posture the legs are what move, by about the tilt (Talos: the ankles' roll).
+
+    Raises:
+        InvalidInputError: The joints cannot lay the soles flat (a leg at a singularity or
+            out of reach).
+    """
+    frames = tree.forward_kinematics(q)[1]
+    targets = []
+    for i in indices:
+        pose = frames[i]
+        yaw = float(np.arctan2(pose[1, 0], pose[0, 0]))
+        targets.append((pose[:3, 3].copy(), so3_exp(np.array([0.0, 0.0, yaw]))))
+    moved = q.copy()
+    joints = slice(tree.joint_offset, tree.n_v)
+    for _ in range(LEVEL_ITERATIONS):
+        at = Configuration(tree, moved)
+        errors = []
+        for sole, (position, rotation) in zip(soles, targets, strict=True):
+            pose = at.frame_pose(sole)
+            errors.append(
+                np.concatenate([position - pose[:3, 3], rotation_error(rotation, pose[:3, :3])])
+            )
+        error = np.concatenate(errors)
+        if np.max(np.abs(error)) < LEVEL_TOLERANCE:
+            return moved
+        jacobian = np.vstack([at.frame_jacobian(sole)[:, joints] for sole in soles])
+        step = np.zeros(tree.n_v)
+        step[joints] = np.linalg.lstsq(jacobian, error, rcond=None)[0]
+        moved = tree.integrate(moved, step)
+    raise InvalidInputError(
+        f"place_on_ground: the joints cannot lay the soles {list(soles)} flat where they "
+        f"stand (still {np.max(np.abs(error)):.3g} off after {LEVEL_ITERATIONS} steps)"
+    )
