@@ -28,7 +28,7 @@ talos = KinematicTree.from_urdf(
     package_file("example-robot-data", "talos_data/robots/talos_reduced.urdf"), floating_base=True
 )
 srdf = package_file("example-robot-data", "talos_data/srdf/talos.srdf")
-q0 = place_on_ground(talos, reference_configuration(talos, srdf, "half_sitting"), SOLES)
+q0 = place_on_ground(talos, reference_configuration(talos, srdf, "half_sitting"), SOLES, level=True)
 start = Configuration(talos, q0)
 hand = start.frame_pose(HAND)
 reach, across = np.array([-1.0, 0, 1]) / math.sqrt(2), np.array([1.0, 0, 1]) / math.sqrt(2)
@@ -36,10 +36,10 @@ ellipse = EllipsePath(hand[:3, 3] - 0.08 * reach, 0.08, 0.05, reach, across)
 turn = GeodesicRotation(hand[:3, :3], rot_z(math.radians(10))[:3, :3] @ hand[:3, :3])
 trajectory = PoseTrajectory(ellipse, turn, time_scaling("linear", 10.0))
 right = FrameTask(HAND, trajectory, gain=GAINS_KP2, name="right hand")
-left = FrameTask("gripper_left_base_link", start.frame_pose("gripper_left_base_link"), gain=20.0)
+left = FrameTask("gripper_left_base_link", start.frame_pose("gripper_left_base_link"), gain=3.0)
 posture = PostureTask(talos, q0[7:], gain=0.5, weight=1e-4)
-feet = [ContactTask.at(start, sole) for sole in SOLES]
-polygon = SupportPolygon.of_feet(start, dict.fromkeys(SOLES, (0.21, 0.13)), margin=0.02)
+feet = [ContactTask.at(start, sole, gain=10.0) for sole in SOLES]
+polygon = SupportPolygon.of_feet(start, dict.fromkeys(SOLES, (0.21, 0.13)), margin=0.02, gain=2.0)
 limits = [JointBox(), polygon]
 stack = Stack(talos, [[right], [left], [posture]], constraints=feet, limits=limits, damping_sq=1e-6)
 run = simulate_stack(stack, q0, solver="sns")

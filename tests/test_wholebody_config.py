@@ -54,10 +54,14 @@ def test_the_shipped_file_stands_talos_on_both_soles() -> None:
         SOLES
     )
     assert [type(limit) for limit in stack.limits] == [JointBox, SupportPolygon]
-    for sole in SOLES:  # half-sitting, the soles flat on the ground
-        assert abs(tree.frame_pose(setup.q0, sole)[2, 3]) < 1e-9
+    for sole in SOLES:  # half-sitting, the soles levelled flat on the ground
+        pose = tree.frame_pose(setup.q0, sole)
+        assert abs(pose[2, 3]) < 1e-9
+        np.testing.assert_allclose(pose[:3, 2], [0.0, 0.0, 1.0], rtol=0.0, atol=1e-12)
     offset = tree.n_q - tree.joint_count
-    assert setup.q0[offset + tree.joint_index("leg_left_4_joint")] == pytest.approx(0.859395)
+    # Levelling the soles moves the legs by about their 1.7 mrad tilt, the knee much less.
+    knee = setup.q0[offset + tree.joint_index("leg_left_4_joint")]
+    assert knee == pytest.approx(0.859395, abs=1e-5)
     assert (setup.engine, setup.rate_hz, setup.time) == ("auto", 100.0, None)
 
 

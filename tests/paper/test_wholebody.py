@@ -121,7 +121,8 @@ def test_physics_adds_the_scenario_on_the_twin_to_the_report(tmp_path: Path, cap
 def test_a_fall_on_the_twin_fails_the_scenario_and_says_why(tmp_path: Path) -> None:
     data: dict[str, Any] = copy.deepcopy(yaml.safe_load(SCENARIO.read_text()))
     data["simulation"]["time"] = 1.0
-    data["limits"]["support_polygon"]["margin"] = 0.0
+    # One period's rows, not the damper: they let the CoM run at the edge at full speed.
+    data["limits"]["support_polygon"].update(margin=0.0, gain=None)
     hand = data["tasks"][0][0]
     del hand["trajectory"]
     # Far forward and down: the CoM follows the hand to the soles' front edge, and past it.

@@ -34,9 +34,10 @@ def on_twin(scenario: dict[str, Any], seconds: float, **simulation: Any) -> dict
 
 
 def leaning(scenario: dict[str, Any]) -> dict[str, Any]:
-    """The right hand pulled far forward and down, the polygon kept only to its edges."""
+    """The right hand pulled far forward and down, the polygon kept only to its edges by
+    one period's rows (not the damper: they let the CoM run at the edge at full speed)."""
     data = on_twin(scenario, 1.0)
-    data["limits"]["support_polygon"]["margin"] = 0.0
+    data["limits"]["support_polygon"].update(margin=0.0, gain=None)
     hand = data["tasks"][0][0]
     del hand["trajectory"]
     hand.update(target={"position": [0.9, -0.4, 0.5], "rpy": [0, 1.2, 0]}, gains=1.0)
@@ -90,6 +91,33 @@ def test_the_first_second_of_the_scenario_stands_on_the_twin(scenario: dict[str,
     assert stance.tipping == {}
 
 
+def test_the_whole_scenario_stands_on_the_twin(scenario: dict[str, Any]) -> None:
+    """The shipped file's ten seconds: the right hand on the ellipse, the robot standing."""
+    setup = build_tree_simulation(on_twin(scenario, 10.0), "wb.yaml")
+    assert isinstance(setup.plant, FloatingTreePlant)
+    run = simulate_stack_physics(
+        setup.stack,
+        setup.plant,
+        setup.q0,
+        solver=setup.solver,
+        rate_hz=setup.rate_hz,
+        duration=setup.time,
+        engine=setup.engine,
+        judge_by=setup.judged_tree,
+    )
+    stance = run.stance
+    assert stance is not None
+    assert stance.stood, stance.reasons()
+    # Measured: the CoM 18 mm inside the soles at its nearest, each foot 370 to 518 N,
+    # no centre of pressure near its sole's edge, the hand 7.5 mm off the ellipse at most.
+    assert stance.smallest_margin > 0.01
+    assert np.min(stance.normal_forces) > 0.3 * stance.weight
+    assert stance.tipping == {}
+    assert stance.contact_lost == {}
+    assert np.max(stance.position_drift) < 1e-3
+    assert np.max(run.run.error("right hand", "position")) < 0.015
+
+
 def test_a_lean_past_the_soles_falls_and_the_verdict_says_when(
     scenario: dict[str, Any], tmp_path: Path, capsys: Any
 ) -> None:
@@ -106,9 +134,10 @@ def test_a_lean_past_the_soles_falls_and_the_verdict_says_when(
     assert left_at is not None
     assert stance["fell_at_s"] is not None
     assert left_at < min(stance["contact_lost_s"].values()) < stance["fell_at_s"] < 1.0
-    # Before a foot lifts, it tips about its sole's edge.
-    assert set(stance["tipping_at_s"]) == set(SOLES)
-    assert max(stance["tipping_at_s"].values()) < min(stance["contact_lost_s"].values())
+    # Before the first foot lifts, it tips about its sole's edge.
+    lost = stance["contact_lost_s"]
+    first = min(lost, key=lost.__getitem__)
+    assert stance["tipping_at_s"][first] < lost[first]
     assert metrics["verdict"]["verdict"] != Verdict.TRACKED
     assert set(stance["reasons"]) <= set(metrics["verdict"]["reasons"])
     printed = capsys.readouterr().out

@@ -17,12 +17,19 @@
 #
 # The soles are 0.21 m x 0.13 m: the collision boxes of talos_reduced_box.urdf (the
 # reduced model's own collisions are meshes), centred under the sole frames.
+#
+# Chosen so that Talos also stands on the physics twin (pyclik wholebody --physics,
+# docs/guides/wholebody.md): the start levels the soles (half-sitting tilts each by
+# 1.7 mrad, which the floor would undo and the contacts would push back for); the
+# contacts' gain 10 and the left hand's 3 [1/s] are slower than the standing servos
+# follow (25 rad/s); the polygon's rows are a velocity damper (gain 2 [1/s]), so the CoM
+# slows down as it nears the shrunk edge instead of stopping there within a period.
 robot:
   urdf: {package: example-robot-data, path: talos_data/robots/talos_reduced.urdf}
   floating_base: true
 constraints:
-  - {type: contact, frame: left_sole_link, contact: flat, gain: 50, target: current}
-  - {type: contact, frame: right_sole_link, contact: flat, gain: 50, target: current}
+  - {type: contact, frame: left_sole_link, contact: flat, gain: 10, target: current}
+  - {type: contact, frame: right_sole_link, contact: flat, gain: 10, target: current}
 tasks:
   - - type: frame
       name: right hand
@@ -43,13 +50,14 @@ tasks:
            [-0.400374, 0.173881, 0.899704]]
         duration: 10
         timing: linear
-  - [{type: frame, name: left hand, frame: gripper_left_base_link, gains: 20, target: current}]
+  - [{type: frame, name: left hand, frame: gripper_left_base_link, gains: 3, target: current}]
   - [{type: posture, name: posture, gains: 0.5, weight: 0.0001, target: current}]
 limits:
   box: {acceleration_limit: null}
   support_polygon:
     feet: {left_sole_link: [0.21, 0.13], right_sole_link: [0.21, 0.13]}
     margin: 0.02
+    gain: 2
 solver: {kind: sns, damping_sq: 1.0e-6}
 simulation:
   rate_hz: 100
@@ -59,3 +67,4 @@ simulation:
     reference: half_sitting
     srdf: {package: example-robot-data, path: talos_data/srdf/talos.srdf}
     on_ground: [left_sole_link, right_sole_link]
+    level: true
