@@ -190,7 +190,7 @@ def test_pyclik_twin_gives_the_whole_body_rows_with_their_stance(
     data["simulation"]["time"] = 0.5
     config.write_text(yaml.safe_dump(data))
     out = tmp_path / "twin"
-    # The grippers sit on their upper limit 0 at half-sitting and sag 10 µm past it on
+    # The grippers sit on their upper limit 0 at half-sitting and sag past it (~1 µm) on
     # the twin: its rows are degraded, exit 1.
     assert main(["twin", "--config", str(config), "--out", str(out)]) == 1
     runs = json.loads((out / "twin.json").read_text())["runs"]

@@ -71,10 +71,11 @@ ARM_ALONE_MISS = 0.05
 """Least the arm alone must miss the ellipse by [m]: that the legs and torso are needed."""
 
 FOOT_DRIFT = 1e-6
-"""Largest drift of a sole from where it stood [m] (the issue's goal)."""
+"""Largest drift of a sole from its contact's target [m] (the issue's goal): with
+``target: current``, where it stood at the start."""
 
 FOOT_TURN = 1e-5
-"""Largest rotation of a sole from how it stood [rad] (the issue's goal)."""
+"""Largest rotation of a sole from its contact's target [rad] (the issue's goal)."""
 
 HOLD_GAIN = 10.0
 """K_p of the arm-alone run's hold of every other joint at its start [1/s]."""
