@@ -80,7 +80,7 @@ def test_the_first_second_of_the_scenario_stands_on_the_twin(scenario: dict[str,
     assert stance is not None
     assert stance.stood, stance.reasons()
     assert stance.reasons() == ()
-    # Measured: 84 mm, both feet 288 N or more, the soles within 0.3 mm.
+    # Measured: 90 mm, both feet 424 N or more, the soles within 0.23 mm and 0.3 mrad.
     assert stance.smallest_margin > 0.05
     assert np.min(stance.normal_forces) > 0.25 * stance.weight
     settled = stance.time >= 0.5
