@@ -54,10 +54,14 @@ def test_the_shipped_file_stands_talos_on_both_soles() -> None:
         SOLES
     )
     assert [type(limit) for limit in stack.limits] == [JointBox, SupportPolygon]
-    for sole in SOLES:  # half-sitting, the soles flat on the ground
-        assert abs(tree.frame_pose(setup.q0, sole)[2, 3]) < 1e-9
+    for sole in SOLES:  # half-sitting, the soles levelled flat on the ground
+        pose = tree.frame_pose(setup.q0, sole)
+        assert abs(pose[2, 3]) < 1e-9
+        np.testing.assert_allclose(pose[:3, 2], [0.0, 0.0, 1.0], rtol=0.0, atol=1e-12)
     offset = tree.n_q - tree.joint_count
-    assert setup.q0[offset + tree.joint_index("leg_left_4_joint")] == pytest.approx(0.859395)
+    # Levelling the soles moves the legs by about their 1.7 mrad tilt, the knee much less.
+    knee = setup.q0[offset + tree.joint_index("leg_left_4_joint")]
+    assert knee == pytest.approx(0.859395, abs=1e-5)
     assert (setup.engine, setup.rate_hz, setup.time) == ("auto", 100.0, None)
 
 
@@ -217,3 +221,44 @@ def test_the_engine_flag_is_refused_on_a_single_arm(tmp_path: Path, capsys: Any)
     assert main(["simulate", "--engine", "numpy", "--out", str(tmp_path / "out")]) == 2
     error = capsys.readouterr().err.strip()
     assert error == "pyclik: error: --engine: has no effect without a file of tasks (tasks:)"
+
+
+def test_the_polygon_s_gain_is_its_velocity_damper(scenario: dict[str, Any]) -> None:
+    limits = copy.deepcopy(scenario["limits"])
+    limits["support_polygon"]["gain"] = 2.5
+    setup = build_tree_simulation(edited(scenario, limits=limits), "wb.yaml")
+    polygon = setup.stack.limits[1]
+    assert isinstance(polygon, SupportPolygon)
+    assert polygon.gain == 2.5
+    assert polygon.rate(0.01) == 2.5
+    limits["support_polygon"]["gain"] = None
+    setup = build_tree_simulation(edited(scenario, limits=limits), "wb.yaml")
+    polygon = setup.stack.limits[1]
+    assert isinstance(polygon, SupportPolygon)
+    assert polygon.gain is None
+
+
+@pytest.mark.parametrize("gain", [0, -2, "fast", True])
+def test_a_polygon_gain_that_is_not_a_rate_is_refused(scenario: dict[str, Any], gain: Any) -> None:
+    limits = copy.deepcopy(scenario["limits"])
+    limits["support_polygon"]["gain"] = gain
+    message = refused(edited(scenario, limits=limits))
+    assert message.startswith("wb.yaml: limits.support_polygon.gain: expected")
+
+
+def test_a_levelled_standing_start_lays_the_soles_flat(scenario: dict[str, Any]) -> None:
+    simulation = copy.deepcopy(scenario["simulation"])
+    for level, tilt in ((True, 0.0), (False, 0.001708)):
+        simulation["q0"]["level"] = level
+        setup = build_tree_simulation(edited(scenario, simulation=simulation), "wb.yaml")
+        for sole in SOLES:
+            pose = setup.stack.tree.frame_pose(setup.q0, sole)
+            assert np.arccos(min(pose[2, 2], 1.0)) == pytest.approx(tilt, abs=1e-6)
+            assert abs(pose[2, 3]) < 1e-9
+
+
+def test_a_q0_level_that_is_not_a_boolean_is_refused(scenario: dict[str, Any]) -> None:
+    simulation = copy.deepcopy(scenario["simulation"])
+    simulation["q0"]["level"] = "yes"
+    message = refused(edited(scenario, simulation=simulation))
+    assert message == "wb.yaml: simulation.q0.level: expected true or false, got 'yes'"

@@ -976,9 +976,10 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         limits:
           box: {acceleration_limit: null}        # the joint box; box: none for none
           linear: [{name: rows, G: [[...]], h: [...]}]   # G v <= h (solver qp)
-          support_polygon: {feet: {left_sole_link: [0.21, 0.13]}, margin: 0.02}
+          support_polygon: {feet: {left_sole_link: [0.21, 0.13]}, margin: 0.02, gain: null}
           # the CoM's ground point inside the soles' polygon ([length, width] [m] each,
-          # where they are at q0) shrunk by margin [m]; or points: [[x, y], ...] [m]
+          # where they are at q0) shrunk by margin [m]; or points: [[x, y], ...] [m];
+          # gain [1/s]: each edge's clearance shrinks at most that fast (null: one period)
         solver: {kind: sns, damping_sq: 0.001, damping_threshold: 0.01}  # sns qp dls pinv
         # solver: curvature_compensation: true/false; default null, on for sns and qp (the
         # single arm's), which subtract each frame, relative-frame and CoM task's predicted
@@ -989,7 +990,8 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         # unlimited, a floating base at the origin; a default joint starts inside the
         # limit_margin); or standing: {reference: half_sitting, srdf: FILE or {package,
         # path}, on_ground: [left_sole_link, ...], height: 0}, the SRDF's group_state with
-        # the floating base moved so that the lowest of on_ground is at height [m];
+        # the floating base moved so that the lowest of on_ground is at height [m]
+        # (level: true first lays each of them flat, moving the legs);
         # engine: compiled, numpy (Stack.solve, every limit) or auto (compiled where it
         # applies); time: default the longest trajectory; start: current moves each
         # frame task's trajectory to start at its frame's pose at q0 (as a single arm's).
@@ -1233,11 +1235,11 @@ def _tree_q0(
 
 
 def _standing_q0(spec: Section, tree: KinematicTree) -> FloatArray:
-    """``simulation.q0: {reference, srdf, on_ground, height}``: a standing start.
+    """``simulation.q0: {reference, srdf, on_ground, height, level}``: a standing start.
 
     The joints at the SRDF's ``group_state`` ``reference`` (:mod:`pyclik.robot.stance`),
-    the floating base moved up or down so that the lowest frame of ``on_ground`` is at
-    ``height`` [m].
+    with ``level`` the legs moved so that each frame of ``on_ground`` lies flat, the
+    floating base moved up or down so that the lowest of them is at ``height`` [m].
     """
     name = spec.text("reference")
     srdf = _model_path(spec, "srdf")
@@ -1246,13 +1248,16 @@ def _standing_q0(spec: Section, tree: KinematicTree) -> FloatArray:
     if not isinstance(soles, list) or not all(isinstance(sole, str) for sole in soles):
         raise spec.error(f"expected a list of frame names, got {brief(soles)}", "on_ground")
     height = spec.number("height", 0.0)
+    level = spec.raw("level", False)
+    if not isinstance(level, bool):
+        raise spec.error(f"expected true or false, got {brief(level)}", "level")
     spec.finish()
     if soles:
         if not tree.floating_base:
             raise spec.error(
                 "expected robot.floating_base: true to put it on the ground", "on_ground"
             )
-        q0 = spec.build("on_ground", lambda: place_on_ground(tree, q0, soles, height))
+        q0 = spec.build("on_ground", lambda: place_on_ground(tree, q0, soles, height, level=level))
     return q0
 
 
@@ -1420,11 +1425,15 @@ def _contact(spec: Section, tree: KinematicTree, q0: FloatArray) -> ContactTask:
 
 
 def _support_polygon(spec: Section, tree: KinematicTree, q0: FloatArray) -> SupportPolygon:
-    """``limits.support_polygon``: ``{feet: {sole: [length, width]}, margin}`` or ``{points}``.
+    """``limits.support_polygon``: ``{feet: {sole: [length, width]}, margin, gain}`` or points.
 
-    The feet's polygon is taken where they are at ``q0``; the section finished.
+    The feet's polygon is taken where they are at ``q0``; ``gain`` [1/s] is the velocity
+    damper's (null, the default: one period's rows); the section finished.
     """
     margin = spec.number("margin", 0.0)
+    gain = None if spec.raw("gain") is None else spec.number("gain")
+    if gain is not None and not gain > 0.0:
+        raise spec.error(f"expected a positive rate [1/s] or null, got {gain:g}", "gain")
     if spec.has("feet") == spec.has("points"):
         raise spec.error("expected feet (sole: [length, width] [m]) or points, one of them")
     polygon: SupportPolygon
@@ -1434,10 +1443,12 @@ def _support_polygon(spec: Section, tree: KinematicTree, q0: FloatArray) -> Supp
         feet.finish()
         start = Configuration(tree, q0)
         sized = {sole: (float(size[0]), float(size[1])) for sole, size in sizes.items()}
-        polygon = spec.build("feet", lambda: SupportPolygon.of_feet(start, sized, margin=margin))
+        polygon = spec.build(
+            "feet", lambda: SupportPolygon.of_feet(start, sized, margin=margin, gain=gain)
+        )
     else:
         points = spec.raw("points")
-        polygon = spec.build("points", lambda: SupportPolygon(points, margin=margin))
+        polygon = spec.build("points", lambda: SupportPolygon(points, margin=margin, gain=gain))
     spec.build(None, lambda: polygon.check(tree))
     spec.finish()
     return polygon
