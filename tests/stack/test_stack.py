@@ -359,3 +359,48 @@ def test_the_papers_humanoid_tree_takes_a_stack_without_limits() -> None:
     result = Stack(tree, [hands]).solve(at, solver="dls")
     assert result.level_residuals[0] < 1e-2
     assert np.all(np.isfinite(result.joint_velocity))
+
+
+def hand_over_weighted_level(dual: KinematicTree, weights: tuple[float, ...]) -> Stack:
+    """The right tool moved, and below it one level weighted ``weights``: a posture alone,
+    or the left tool's pose and three of the right arm's joints."""
+    q = np.full(14, 0.2)
+    at = Configuration(dual, q)
+    rng = np.random.default_rng(11)
+    hand = FrameTask("right_tool", moved(at.frame_pose("right_tool"), rng, 0.1), gain=4.0)
+    if len(weights) == 1:
+        below: list[Task] = [PostureTask(dual, np.zeros(14), gain=0.5, weight=weights[0])]
+    else:
+        left = moved(at.frame_pose("left_tool"), rng, 0.1)
+        joints = dual.joint_names[:3]
+        below = [
+            FrameTask("left_tool", left, gain=2.0, weight=weights[0]),
+            JointTask(joints, np.zeros(3), gain=0.5, weight=weights[1]),
+        ]
+    return Stack(dual, [[hand], below], limits=[JointBox()])
+
+
+@pytest.mark.parametrize(
+    ("light", "heavy"), [((1e-4,), (1.0,)), ((2e-4, 1e-4), (1.0, 0.5))], ids=["one", "two"]
+)
+def test_sns_weighs_a_levels_tasks_against_its_heaviest_and_the_qp_by_their_weights(
+    dual: KinematicTree, light: tuple[float, ...], heavy: tuple[float, ...]
+) -> None:
+    """A level weighted 1e-4 solves as weighted 1 in SNS (its weights only say how its tasks
+    trade), bit for bit in the reference and compiled; the QP weighs it against the hand."""
+    q = np.full(14, 0.2)
+    at = Configuration(dual, q)
+    previous = np.full(14, 0.05)
+    scaled, unscaled = (hand_over_weighted_level(dual, w) for w in (light, heavy))
+    for solver in ("sns", "qp"):
+        got = [
+            s.solve(at, DT, solver=solver, previous_velocity=previous) for s in (scaled, unscaled)
+        ]
+        compiled = [CompiledStack(s, solver).step(q, DT, previous) for s in (scaled, unscaled)]
+        if solver == "sns":
+            np.testing.assert_array_equal(got[0].joint_velocity, got[1].joint_velocity)
+            np.testing.assert_array_equal(got[0].level_residuals, got[1].level_residuals)
+            np.testing.assert_array_equal(compiled[0], compiled[1])
+        else:
+            assert np.max(np.abs(got[0].joint_velocity - got[1].joint_velocity)) > 1e-6
+            np.testing.assert_allclose(compiled[0], got[0].joint_velocity, rtol=0.0, atol=1e-10)

@@ -40,7 +40,8 @@ class CompiledStepDiagnostics:
         level_scales: SNS: each level's scale in [0, 1]; empty for the QP.
         dropped_levels: SNS: the levels with scale 0.
         level_damping_sq: SNS: the λ² applied to each level.
-        level_residuals: ``‖diag(sqrt(w)) (J_k v − v_k)‖`` of each level.
+        level_residuals: ``‖diag(sqrt(w)) (J_k v − v_k)‖`` of each level, w as the solver
+            weighs the rows (SNS: relative to the level's heaviest weight).
         saturated: Columns of ``v`` at a bound of the box.
         active_inequalities: The rows of ``G v ≤ h`` held with equality: the QP's active
             set; the rows SNS held as equalities of its level 0 (met below their bound

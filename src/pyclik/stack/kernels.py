@@ -500,15 +500,17 @@ def _task_velocity(
     box_position: FloatArray,
     dt: float,
     outputs: FloatArray,
+    within_levels: bool,
 ) -> Any:
     """``v = feed_forward + K_p e`` with the rows scaled by sqrt(w), the box and θ̇₀.
 
+    With ``within_levels`` (SNS) each w is taken relative to the heaviest of its level, as
+    :meth:`pyclik.stack.stack.StackedRows.weighed_within_levels`; else (the QP) as given.
     Writes the errors into ``outputs`` and returns what the solvers read: the weighted J
     and v, the level ends, the box's lower and upper bounds, θ̇₀ and the settings.
     """
     n = ints[Header.JOINTS]
     n_v = ints[Header.VELOCITIES]
-    rows = ints[Header.ROWS]
     levels = ints[Header.LEVELS]
     _, _, level_ends, _, _, _, _, _, _, _, limits, terms, _, settings, normalisation = unpack(
         ints, floats
@@ -516,12 +518,20 @@ def _task_velocity(
     _, _, jacobian, velocity, error, _, _, bounds = carve_work(ints, work)[:8]
     remainder = curvature_remainder(ints, floats, work, q, previous_velocity, dt)
     errors_at = 3 * levels + 2
-    for i in range(rows):
-        outputs[errors_at + i] = error[i]
-        root = math.sqrt(terms[2, i])
-        velocity[i] = root * (terms[1, i] + terms[0, i] * error[i] - remainder[i])
-        for c in range(n_v):
-            jacobian[i, c] = root * jacobian[i, c]
+    first = 0
+    for k in range(levels):
+        heaviest = 1.0
+        if within_levels:
+            heaviest = 0.0
+            for i in range(first, level_ends[k]):
+                heaviest = max(heaviest, terms[2, i])
+        for i in range(first, level_ends[k]):
+            outputs[errors_at + i] = error[i]
+            root = math.sqrt(terms[2, i] / heaviest)
+            velocity[i] = root * (terms[1, i] + terms[0, i] * error[i] - remainder[i])
+            for c in range(n_v):
+                jacobian[i, c] = root * jacobian[i, c]
+        first = level_ends[k]
     offset = n_v - n
     lower, upper, secondary = bounds[0], bounds[1], bounds[2]
     for c in range(n_v):
@@ -684,7 +694,7 @@ def finish_sns(
     m = ints[Header.LIMIT_ROWS]
     constrained = ints[Header.CONSTRAINED] == 1
     jacobian, velocity, level_ends, lower, upper, secondary, settings = _task_velocity(
-        ints, floats, work, q, previous_velocity, box_position, dt, outputs
+        ints, floats, work, q, previous_velocity, box_position, dt, outputs, True
     )
     carved = carve_work(ints, work)
     matrix, bound, rounds, scratch = carved[8], carved[9], carved[10], carved[11]
@@ -774,7 +784,7 @@ def finish_qp_terms(
     n_v = ints[Header.VELOCITIES]
     rows = ints[Header.ROWS]
     jacobian, velocity, level_ends, box_lower, box_upper, _, settings = _task_velocity(
-        ints, floats, work, q, previous_velocity, box_position, dt, outputs
+        ints, floats, work, q, previous_velocity, box_position, dt, outputs, False
     )
     first = level_ends[0] if ints[Header.CONSTRAINED] == 1 else 0
     damping = max(settings[SolverSetting.DAMPING_SQ], MIN_QP_DAMPING)

@@ -4,7 +4,10 @@ No solver knows a task kind: each takes the levels as :class:`~pyclik.stack.stac
 (``J``, ``v`` and the weight of each row, and where each level ends).
 
 - **SNS** (strict priorities): the tasks of a level weighed by scaling their rows by
-  ``sqrt(w)`` (the least-squares solution of the level is then the weighted one), solved by
+  ``sqrt(w)``, w relative to the level's heaviest weight (the least-squares solution of the
+  level is then the weighted one, and the level's scale against ε that of its heaviest
+  task: :meth:`~pyclik.stack.stack.StackedRows.weighed_within_levels`, which
+  :meth:`~pyclik.stack.Stack.solve` applies before :func:`solve_sns`), solved by
   :func:`pyclik.control.sns.sns_solve` inside the box; the secondary velocity is its last
   level. SNS saturates joints, and a row of ``G v ≤ h`` is not a joint: a row its solution
   breaks is held as an equality of the first level (the constraints' where the stack has
@@ -64,7 +67,8 @@ def solve_sns(
     """SNS over the levels inside the box and the rows ``G v ≤ h``, θ̇₀ as its last level.
 
     Args:
-        rows: The stacked levels.
+        rows: The stacked levels, weighed as SNS weighs them (relative to each level's
+            heaviest weight: :meth:`~pyclik.stack.stack.StackedRows.weighed_within_levels`).
         box: The box of v.
         secondary: θ̇₀ (n_v,), or None.
         threshold: ε of the adaptive damping.

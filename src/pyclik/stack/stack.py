@@ -5,7 +5,9 @@ A :class:`Stack` holds, for one :class:`~pyclik.robot.tree.KinematicTree`,
 - optionally **constraints**: tasks held as hard equalities above every level (the feet's
   contacts, :class:`~pyclik.tasks.contact.ContactTask`), the stack's level 0;
 - levels of tasks in decreasing priority (:mod:`pyclik.tasks`), the tasks of a level
-  weighted against each other;
+  weighted against each other (SNS: each weight relative to the level's heaviest, so that
+  a weight trades a task against its level's others and never moves the level against
+  SNS's damping threshold; the QP: the weights as given, one cost over every level);
 - limits (:mod:`pyclik.limits`): at most one box, any number of linear rows ``G v ≤ h``;
 - optionally the paper's secondary objectives (:mod:`pyclik.control.objectives`), kept as a
   null-space gradient ``θ̇₀ = Σ sense·β·∇f``, SNS's last level, so that eq. (6)–(7) stay
@@ -82,6 +84,21 @@ class StackedRows:
             for a, b in zip(starts, self.level_ends, strict=True)
         ]
 
+    def weighed_within_levels(self) -> StackedRows:
+        """These rows with each weight divided by the heaviest of its level: SNS's weights.
+
+        A task's weight says how it trades against the other tasks of its level; a level's
+        scale would move its singular values against SNS's ε, which decides its damping (a
+        lone posture weighted 1e-4 has them at 0.01 × its own, ε itself). A level whose
+        heaviest weight is 1 keeps its weights to the last bit (``w / 1 = w``).
+        """
+        weights = self.weights.copy()
+        starts = (0, *self.level_ends[:-1])
+        for a, b in zip(starts, self.level_ends, strict=True):
+            if b > a:
+                weights[a:b] = weights[a:b] / np.max(weights[a:b])
+        return replace(self, weights=weights)
+
 
 @dataclass(frozen=True, eq=False)
 class StackResult:
@@ -95,8 +112,10 @@ class StackResult:
         dropped_levels: SNS: the levels with scale 0.
         level_damping_sq: SNS: the λ² its adaptive damping applied to each level, 0 where
             the level was inverted undamped.
-        level_residuals: ``‖diag(sqrt(w)) (J_k v − v_k)‖`` of each level: 0 where the level
-            is met, every solver.
+        level_residuals: ``‖diag(sqrt(w)) (J_k v − v_k)‖`` of each level, w as the solver
+            weighs the rows (SNS: relative to the level's heaviest weight,
+            :meth:`StackedRows.weighed_within_levels`): 0 where the level is met, every
+            solver.
         saturated: Columns of ``v`` at a bound of the box, in index order.
         active_inequalities: Rows of the stacked ``G v ≤ h`` that hold with equality
             (:data:`~pyclik.control.sns.SATURATION_TOLERANCE`).
@@ -124,7 +143,7 @@ class Stack:
     Args:
         tree: The robot.
         levels: The priority levels, highest first; each a sequence of tasks (weighted
-            within the level) or a single task.
+            within the level; SNS relative to its heaviest task) or a single task.
         constraints: Tasks held as hard equalities ``J v = feed_forward + K_p e`` above every
             level (contacts): with any, :attr:`levels` starts with theirs, level 0, which
             SNS solves first and the QP takes as equality constraints, not as a cost.
@@ -479,6 +498,7 @@ class Stack:
             remainder = self.curvature_remainder(configuration, rows, previous, period)
             rows = replace(rows, velocity=rows.velocity - remainder)
         if kind is SolverKind.SNS:
+            rows = rows.weighed_within_levels()
             sns, _ = solvers.solve_sns(
                 rows,
                 box,

@@ -5,7 +5,8 @@ A task asks the joint velocity ``v`` (n_v,) for ``J v = feed_forward + K_p e``: 
 ``v`` to the rate of change of the measured quantity, so that ``ė = −J v`` for a fixed
 target and the feedback ``K_p e`` closes the loop (the CLIK law ``V_d + K_p (X_d − X)``). The
 weight ``w`` weighs a task against the others of its priority level (SNS: rows scaled by
-``sqrt(w)``) or of the whole stack (the QP: ``w ‖J v − v_d‖²``).
+``sqrt(w / w_max)``, w_max the level's heaviest weight) or of the whole stack (the QP:
+``w ‖J v − v_d‖²``).
 
 Each task is two things, in its own file:
 
