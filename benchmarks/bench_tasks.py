@@ -17,14 +17,16 @@ same targets, with the same gains, weights and period as far as their APIs allow
 - **Panda**: example-robot-data's Franka Panda up to ``panda_hand`` (its fingers, one of
   them a mimic joint, removed), 7 joints with the URDF's limits: the hand's pose, then a
   posture;
-- **Talos whole body** (:func:`talos_problem`, the problem any library's entry takes):
-  example-robot-data's Talos with a free-flyer base, 6 + 32 DOF, from the SRDF's
-  half-sitting with the soles at z = 0: both soles held where they start, the centre of
-  mass's horizontal position within the soles' support polygon, the right gripper along a
-  2 s line to the paper's ellipse placed out of the arm's reach (0.25 m forward, 0.1 m
-  down) and then along it for 10 s, the left gripper held, then the half-sitting posture;
-  the URDF's position and speed limits. Its table adds the soles' drift, the centre of
-  mass outside the polygon, and a reach line: pink with the right arm alone.
+- **Talos whole body** (:func:`talos_problem`): the shipped scenario
+  ``pyclik/data/talos_wholebody.yaml`` (``pyclik wholebody``) as
+  :func:`~pyclik.config.load_tree_simulation` loads it: example-robot-data's Talos with a
+  free-flyer base, 6 + 32 DOF, from the SRDF's half-sitting with the soles on the ground;
+  both soles' contacts held hard, the right gripper along the scenario's ellipse (the
+  paper's, its plane turned 45° so that it reaches 16 cm forward and down, K_p2, 10 s), the
+  left gripper held, then the half-sitting posture; the URDF's position and speed limits
+  and the centre of mass inside the soles' polygon shrunk by 2 cm. Its table adds the
+  soles' drift, the centre of mass outside the shrunk polygon, and a reach line: pink with
+  the right arm alone.
 
 The libraries:
 
@@ -38,10 +40,13 @@ The humanoid has no URDF of its own: one is written here from the tree's joint p
 and axes (:func:`tree_urdf`), and every peer's forward kinematics is checked against the
 tree's before anything is measured.
 
-On Talos the table has pink and mink (pyclik's entry is to take :func:`talos_problem`
-too); they hold the soles by hard equality constraints and the centre of mass
-by a cost (neither has a polygon constraint); MuJoCo's model is the URDF with a free joint
-added, its base quaternion and linear velocity converted at each step.
+On Talos pyclik's entries are :class:`~pyclik.stack.compiled.CompiledStack` on the
+scenario's own stack (its levels, contacts, limits, damping and curvature compensation),
+checked against :meth:`~pyclik.stack.Stack.solve` on its first steps; pink and mink take
+its frames, gains, weights and targets (:data:`WHOLE_BODY_DIFFERENCES`), hold the soles by
+hard equality constraints and the centre of mass by a cost (neither has a polygon
+constraint); MuJoCo's model is the URDF with a free joint added, its base quaternion and
+linear velocity converted at each step.
 
 Per library and problem the script prints the median time of one step called from Python
 (the configuration's update, i.e. forward kinematics and Jacobians, and the solve; setting
@@ -63,19 +68,20 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
-from xml.etree import ElementTree
 
 import numpy as np
 
 from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik._jit import jit
+from pyclik.config import TreeSimulationSetup, load_tree_simulation
 from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ
 from pyclik.errors import PyclikError
-from pyclik.limits import JointBox
+from pyclik.limits import JointBox, SupportPolygon
 from pyclik.paper import dual_arm, parameters
 from pyclik.paper.humanoid import HUMANOID_TOOLS, humanoid_tree
+from pyclik.paper.wholebody import HAND_TASK, SCENARIO, shrunk_polygon
+from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.stack import Stack
 from pyclik.stack import _dispatch as builtin_dispatch
@@ -83,10 +89,8 @@ from pyclik.stack.compiled import CompiledStack
 from pyclik.stress_stack import example_robot, panda_urdf, urdf_without
 from pyclik.tasks import FrameTask, PostureTask, RelativeFrameTask
 from pyclik.tasks.base import Task
-from pyclik.trajectory.motion import MotionTrajectory
-from pyclik.trajectory.paths import LinePath, ShiftedPath
-from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
-from pyclik.trajectory.timing import time_scaling
+from pyclik.tasks.contact import ContactTask
+from pyclik.trajectory.pose import PoseTrajectory
 from pyclik.typing import FloatArray, IntArray
 
 DT = 0.01
@@ -274,80 +278,73 @@ def panda_problem(targets: int, rng: np.random.Generator) -> Problem | None:
 # -- the Talos whole-body problem --------------------------------------------------------------
 
 TALOS_URDF = "talos_data/robots/talos_reduced.urdf"
-"""Talos under example-robot-data's ``robots`` folder: 32 joints (legs, torso, arms, grippers,
-head) below ``base_link``, which floats."""
-
-TALOS_SRDF = "talos_data/srdf/talos.srdf"
-"""Its SRDF, whose ``half_sitting`` group state is the start and the posture."""
-
-TALOS_SOLES = ("left_sole_link", "right_sole_link")
-"""The frames of the two soles, held where they start."""
-
-SOLE_SIZE = (0.21, 0.13)
-"""Length along its frame's x and width along its y [m] of each sole's rectangle, centred on
-the sole frame: the sole collision boxes of example-robot-data's ``talos_reduced_box.urdf``
-(``talos_reduced.urdf`` has meshes there)."""
-
-TALOS_HAND = "gripper_right_base_link"
-"""The frame that follows the ellipse: the right gripper's base, at the wrist's end."""
-
-TALOS_HELD_HAND = "gripper_left_base_link"
-"""The frame held at its start pose: the left gripper's base."""
-
-REACH_OFFSET = np.array([0.25, 0.0, -0.10])
-"""Where the ellipse starts from the right hand's position at half-sitting [m], world axes:
-forward and down, beyond the arm alone (base, legs and torso fixed) and within the whole
-body's reach; the table's reach line shows both."""
-
-APPROACH = 2.0
-"""Duration [s] of the quintic line from the hand's start to the ellipse's start."""
+"""The scenario's URDF under example-robot-data's ``robots`` folder, which the peers load too:
+32 joints (legs, torso, arms, grippers, head) below ``base_link``, which floats."""
 
 COM_WEIGHT = (1.0, 1.0, 0.0)
-"""Weights of the centre of mass's x, y and z held at their start: horizontal only."""
+"""The peers' weights of the centre of mass's x, y and z held at their start: horizontal
+only, where pyclik has the support polygon, a hard limit that neither peer has."""
+
+REFERENCE_STEPS = 5
+"""Closed-loop steps at the start on which pyclik's compiled step is checked against
+:meth:`~pyclik.stack.Stack.solve`."""
+
+REFERENCE_TOLERANCE = 1e-8
+"""Largest difference [rad/s, m/s] allowed between the compiled step and the reference
+(SNS agrees to about 1e-12; the QP's kernel and daqp to their tolerances)."""
 
 
 @dataclass(frozen=True)
 class WholeBodyProblem:
-    """A standing humanoid's whole-body problem, the same for every library.
+    """The shipped whole-body scenario, the same for every library.
 
-    The soles stay where they start (a hard constraint where the library has one), the
-    centre of mass's horizontal position stays within the soles' support polygon, one hand
-    follows a trajectory, the other holds its start pose, then a posture; position and speed
-    limits are hard. ``q`` and ``v`` follow the tree (a floating base: Pinocchio's).
+    :data:`pyclik.paper.wholebody.SCENARIO` as pyclik loads it: the soles' contacts held
+    hard, the right hand along the scenario's ellipse, the left hand held, the posture,
+    the box and the support polygon. The peers take its frames, gains, weights and targets
+    (:data:`WHOLE_BODY_DIFFERENCES`). ``q`` and ``v`` follow the tree (Pinocchio's).
 
     Attributes:
         name: The name in the tables.
-        tree: The floating-base tree.
-        urdf: Its URDF document, without meshes, with MuJoCo's compiler extension.
-        start: The start configuration, also the posture's target, (n_q,).
-        feet: The sole frames held where they start.
-        sole_size: Each sole's length and width [m], centred on its frame.
-        hand: The frame that follows :attr:`trajectory`.
-        held_hand: The frame held at its start pose.
-        trajectory: The hand's pose over time.
-        tracking_from: When the trajectory's tracked part starts (after the approach) [s].
-        gain: K_p [1/s] of every task; the peers' task gain is ``K_p dt``.
-        hand_weight: Weight of each hand's pose task (position and orientation).
-        com_weight: Weight of each coordinate of the centre of mass held at its start, (3,).
-        posture_weight: Weight of the posture.
+        setup: The scenario: its stack (contacts, levels, limits), q0 and rate.
+        urdf: The tree's URDF document, without meshes, with MuJoCo's compiler extension.
+        hand: The task that follows the ellipse.
+        held: The task that holds the other hand.
+        posture: The posture task.
+        contacts: The soles' contacts.
+        polygon: The support polygon the centre of mass stays in, shrunk by its margin.
         checked: Configurations at which each peer's kinematics are checked, (k, n_q).
     """
 
     name: str
-    tree: KinematicTree
+    setup: TreeSimulationSetup
     urdf: str
-    start: FloatArray
-    feet: tuple[str, ...]
-    sole_size: tuple[float, float]
-    hand: str
-    held_hand: str
-    trajectory: MotionTrajectory
-    tracking_from: float
-    gain: float
-    hand_weight: float
-    com_weight: FloatArray
-    posture_weight: float
+    hand: FrameTask
+    held: FrameTask
+    posture: PostureTask
+    contacts: tuple[ContactTask, ...]
+    polygon: SupportPolygon
     checked: FloatArray
+
+    @property
+    def tree(self) -> KinematicTree:
+        """The floating-base tree of the scenario's stack."""
+        return self.setup.stack.tree
+
+    @property
+    def start(self) -> FloatArray:
+        """The scenario's q0 (half-sitting, the soles on the ground), (n_q,)."""
+        return self.setup.q0
+
+    @property
+    def feet(self) -> tuple[str, ...]:
+        """The contacts' frames."""
+        return tuple(contact.frame for contact in self.contacts)
+
+    @property
+    def trajectory(self) -> PoseTrajectory:
+        """The hand's trajectory (the scenario's ellipse)."""
+        assert self.hand.trajectory is not None  # talos_problem checks it
+        return self.hand.trajectory
 
     def hand_target(self, t: float) -> FloatArray:
         """The hand's target pose at time ``t`` [s], (4, 4)."""
@@ -361,114 +358,51 @@ class WholeBodyProblem:
         """Steps of the run: ``--steps`` where given, else the trajectory's duration."""
         return given if given is not None else round(self.trajectory.duration / DT)
 
-    def support_polygon(self) -> FloatArray:
-        """The convex hull of the soles' rectangles at the start, world (x, y) [m], (k, 2)."""
-        half = 0.5 * np.array(self.sole_size)
-        corners = [
-            pose[:2, 3] + pose[:2, :2] @ (half * signs)
-            for pose in (self.tree.frame_pose(self.start, foot) for foot in self.feet)
-            for signs in ((1, 1), (-1, 1), (-1, -1), (1, -1))
-        ]
-        return convex_hull(np.array(corners))
-
-
-def srdf_configuration(tree: KinematicTree, srdf: Path, state: str) -> FloatArray:
-    """The configuration of SRDF group state ``state``: its joints by name, 0 elsewhere.
-
-    A floating base takes the state's ``root_joint`` value (x, y, z, qx, qy, qz, qw).
-    """
-    root = ElementTree.parse(srdf).getroot()
-    found = root.find(f"group_state[@name='{state}']")
-    if found is None:
-        raise SystemExit(f"{srdf}: no group_state {state!r}")
-    q = tree.neutral()
-    offset = tree.n_q - tree.joint_count
-    for joint in found.iter("joint"):
-        name, values = joint.get("name", ""), [float(x) for x in joint.get("value", "").split()]
-        if name == "root_joint" and tree.floating_base:
-            q[:offset] = values
-        elif name in tree.joint_names:
-            q[offset + tree.joint_index(name)] = values[0]
-    return tree.check_configuration(q, f"{srdf}: group_state {state}")
-
-
-def on_ground(tree: KinematicTree, q: FloatArray, soles: Sequence[str]) -> FloatArray:
-    """``q`` with the floating base moved vertically so that the lowest sole is at z = 0."""
-    lowest = min(float(tree.frame_pose(q, sole)[2, 3]) for sole in soles)
-    placed = q.copy()
-    placed[2] -= lowest
-    return placed
-
-
-def reach_trajectory(start: FloatArray) -> MotionTrajectory:
-    """From the hand's ``start`` pose to the paper's ellipse at :data:`REACH_OFFSET`, then it.
-
-    A quintic line of :data:`APPROACH` s to the ellipse's first point, the orientation held;
-    then the paper's ellipse (semi-axes 0.08 × 0.05 m in the world's y–z plane, 10 s, linear
-    timing) from there, the orientation turning from the start's by the paper's turn
-    ``R_f R_iᵀ`` (about 10° about the world's z).
-    """
-    paper = parameters.ellipse_trajectory()
-    position, rotation = start[:3, 3], start[:3, :3]
-    first = position + REACH_OFFSET
-    approach = PoseTrajectory(
-        LinePath(position, first),
-        GeodesicRotation(rotation, rotation),
-        time_scaling("quintic", APPROACH),
-    )
-    turn = paper.orientation.end @ paper.orientation.start.T
-    ellipse = PoseTrajectory(
-        ShiftedPath(paper.path, first - paper.path.position(0.0)),
-        GeodesicRotation(rotation, turn @ rotation),
-        paper.timing,
-    )
-    return MotionTrajectory((approach, ellipse))
+    def com_outside(self, q: FloatArray) -> float:
+        """How far the centre of mass's projection is outside the shrunk polygon [m], ≥ 0."""
+        return distance_outside(self.tree.center_of_mass(q)[:2], shrunk_polygon(self.polygon))
 
 
 def talos_problem() -> WholeBodyProblem | None:
-    """Talos at half-sitting, its right hand reaching the ellipse (module docstring).
+    """The shipped scenario, loaded as ``pyclik wholebody`` loads it (module docstring).
 
     None without example-robot-data.
     """
-    path, srdf = example_robot(TALOS_URDF), example_robot(TALOS_SRDF)
-    if path is None or srdf is None:
+    path = example_robot(TALOS_URDF)
+    if path is None:
         return None
-    urdf = urdf_without(path.read_text(), (), MUJOCO_COMPILER)
-    tree = KinematicTree.from_urdf(urdf, floating_base=True, name="talos")
-    start = srdf_configuration(tree, srdf, "half_sitting")
-    start = on_ground(tree, start, TALOS_SOLES)
+    setup = load_tree_simulation(SCENARIO)
+    stack = setup.stack
+    if abs(1.0 / setup.rate_hz - DT) > 1e-12:
+        raise SystemExit(f"{SCENARIO}: rate_hz {setup.rate_hz:g}, expected {1 / DT:g}")
+    named = {task.name: task for task in stack.tasks}
+    hand, held, posture = (named.get(name) for name in (HAND_TASK, "left hand", "posture"))
+    contacts = tuple(task for task in stack.constraints if isinstance(task, ContactTask))
+    polygons = [limit for limit in stack.limits if isinstance(limit, SupportPolygon)]
+    if (
+        not isinstance(hand, FrameTask)
+        or hand.trajectory is None
+        or not isinstance(held, FrameTask)
+        or not isinstance(posture, PostureTask)
+        or not contacts
+        or not polygons
+    ):
+        raise SystemExit(
+            f"{SCENARIO}: expected contacts, a support polygon, a frame task {HAND_TASK!r} "
+            "along a trajectory, a frame task 'left hand' and a posture task 'posture'"
+        )
+    tree = stack.tree
     return WholeBodyProblem(
-        name=f"Talos whole body: the ellipse out of the arm's reach, {tree.n_v} DOF",
-        tree=tree,
-        urdf=urdf,
-        start=start,
-        feet=TALOS_SOLES,
-        sole_size=SOLE_SIZE,
-        hand=TALOS_HAND,
-        held_hand=TALOS_HELD_HAND,
-        trajectory=reach_trajectory(tree.frame_pose(start, TALOS_HAND)),
-        tracking_from=APPROACH,
-        gain=GAIN,
-        hand_weight=1.0,
-        com_weight=np.array(COM_WEIGHT),
-        posture_weight=POSTURE_WEIGHT,
+        name=f"Talos whole body: the scenario's ellipse, {tree.n_v} DOF",
+        setup=setup,
+        urdf=urdf_without(path.read_text(), (), MUJOCO_COMPILER),
+        hand=hand,
+        held=held,
+        posture=posture,
+        contacts=contacts,
+        polygon=polygons[0],
         checked=tree.random_configurations(3, np.random.default_rng(2)),
     )
-
-
-def convex_hull(points: FloatArray) -> FloatArray:
-    """The convex hull of 2-D ``points``, counter-clockwise (Andrew's monotone chain), (k, 2)."""
-    ordered = list(points[np.lexsort((points[:, 1], points[:, 0]))])
-
-    def half(sequence: list[FloatArray]) -> list[FloatArray]:
-        chain: list[FloatArray] = []
-        for point in sequence:
-            while len(chain) >= 2 and _cross(chain[-2], chain[-1], point) <= 0.0:
-                chain.pop()
-            chain.append(point)
-        return chain[:-1]
-
-    return np.array(half(ordered) + half(ordered[::-1]))
 
 
 def _cross(o: FloatArray, a: FloatArray, b: FloatArray) -> float:
@@ -779,6 +713,47 @@ def mink_library(problem: Problem) -> Library | None:
 # -- the peers on the whole-body problem ------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class WholeBodyLibrary:
+    """A library on the whole-body problem: how it follows the scenario's time, and its step."""
+
+    name: str
+    follow: Callable[[float], None]
+    """Move the targets to time t [s] of the scenario's trajectory (the harness's, not timed)."""
+    solve: Callable[[FloatArray, FloatArray], FloatArray]
+    """v at q, given the last period's v (pyclik's curvature compensation predicts with it)."""
+
+
+def pyclik_whole_body(problem: WholeBodyProblem, solver: str) -> WholeBodyLibrary:
+    """:class:`CompiledStack` on the scenario's stack with ``solver``, as the scenario runs it.
+
+    The compiled step whatever the file's ``engine``, first checked against
+    :meth:`~pyclik.stack.Stack.solve` on :data:`REFERENCE_STEPS` closed-loop steps.
+    """
+    stack = problem.setup.stack
+    compiled = CompiledStack(stack, solver=solver)
+    tree = problem.tree
+    q, previous = problem.start.copy(), np.zeros(tree.n_v)
+    for step in range(REFERENCE_STEPS):
+        compiled.packed.update(step * DT)
+        velocity = compiled.step(q, DT, previous)
+        reference = stack.solve(
+            Configuration(tree, q), DT, solver=solver, previous_velocity=previous
+        ).joint_velocity
+        difference = float(np.max(np.abs(velocity - reference)))
+        if difference > REFERENCE_TOLERANCE:
+            raise SystemExit(
+                f"pyclik {solver}: {problem.name}: the compiled step differs from Stack.solve "
+                f"by {difference:.1e} at step {step}"
+            )
+        q, previous = tree.integrate(q, velocity * DT), velocity
+
+    def solve(at: FloatArray, last: FloatArray) -> FloatArray:
+        return compiled.step(at, DT, last)
+
+    return WholeBodyLibrary(f"pyclik {solver.upper()}", compiled.packed.update, solve)
+
+
 def whole_body_checks(
     problem: WholeBodyProblem,
     pose: Callable[[FloatArray, str], FloatArray],
@@ -786,14 +761,26 @@ def whole_body_checks(
 ) -> list[Check]:
     """A peer's task frames' poses and centre of mass against the tree's, at the tree's q."""
     tree = problem.tree
-    frames = {*problem.feet, problem.hand, problem.held_hand}
+    frames = {*problem.feet, problem.hand.frame, problem.held.frame}
     return [
         *frame_checks(tree, frames, pose),
         ("the centre of mass", com, tree.center_of_mass),
     ]
 
 
-def pink_whole_body(problem: WholeBodyProblem) -> Library | None:
+def peer_gain(task: Task) -> float:
+    """A peer's gain α = K_p dt of ``task``: one per task, its first row's (the position's)."""
+    return float(task.gain[0]) * DT
+
+
+def posture_target(problem: WholeBodyProblem) -> FloatArray:
+    """The posture's target as a peer's configuration: q0's base, the task's joints."""
+    target = problem.start.copy()
+    target[problem.tree.n_q - problem.tree.joint_count :] = problem.posture.target
+    return target
+
+
+def pink_whole_body(problem: WholeBodyProblem) -> WholeBodyLibrary | None:
     """Pink's ``solve_ik`` (daqp) with the soles as equality constraints; None without pink.
 
     Pinocchio's free-flyer has the tree's ``q`` and ``v`` conventions and, from the URDF,
@@ -822,44 +809,47 @@ def pink_whole_body(problem: WholeBodyProblem) -> Library | None:
             lambda q: np.array(pin.centerOfMass(model, data, q)),
         ),
     )
-    alpha = problem.gain * DT
-    hand_cost = math.sqrt(problem.hand_weight)
 
-    def frame_task(frame: str) -> Any:
-        task = PinkFrameTask(frame, position_cost=hand_cost, orientation_cost=hand_cost, gain=alpha)
-        task.set_target(pin.SE3(tree.frame_pose(problem.start, frame)))
-        return task
+    def frame_task(task: FrameTask, target: FloatArray) -> Any:
+        cost = math.sqrt(task.weight)
+        peer = PinkFrameTask(
+            task.frame, position_cost=cost, orientation_cost=cost, gain=peer_gain(task)
+        )
+        peer.set_target(pin.SE3(target))
+        return peer
 
-    hand, held = frame_task(problem.hand), frame_task(problem.held_hand)
-    feet = [frame_task(foot) for foot in problem.feet]
-    com = ComTask(cost=np.sqrt(problem.com_weight), gain=alpha)
+    hand = frame_task(problem.hand, problem.hand_target(0.0))
+    held = frame_task(problem.held, problem.held.target)
+    feet = [frame_task(contact, contact.target) for contact in problem.contacts]
+    com = ComTask(cost=np.sqrt(COM_WEIGHT), gain=GAIN * DT)
     com.set_target(tree.center_of_mass(problem.start))
-    posture = PinkPosture(cost=math.sqrt(problem.posture_weight), gain=alpha)
-    posture.set_target(problem.start)
+    posture = PinkPosture(cost=math.sqrt(problem.posture.weight), gain=peer_gain(problem.posture))
+    posture.set_target(posture_target(problem))
     tasks = [hand, held, com, posture]
     limits = [ConfigurationLimit(model, config_limit_gain=1.0), VelocityLimit(model)]
     configuration = pink.Configuration(model, data, problem.start.copy())
+    damping = problem.setup.stack.damping_sq
 
-    def set_targets(poses: list[FloatArray]) -> None:
-        hand.set_target(pin.SE3(poses[0].copy()))
+    def follow(t: float) -> None:
+        hand.set_target(pin.SE3(problem.hand_target(t)))
 
-    def solve(q: FloatArray) -> FloatArray:
+    def solve(q: FloatArray, _: FloatArray) -> FloatArray:
         configuration.update(q)
         velocity = pink.solve_ik(
             configuration,
             tasks,
             DT,
             solver="daqp",
-            damping=QP_DAMPING,
+            damping=damping,
             limits=limits,
             constraints=feet,
         )
         return np.asarray(velocity, dtype=float)
 
-    return Library("pink", set_targets, solve)
+    return WholeBodyLibrary("pink", follow, solve)
 
 
-def pink_arm_alone(problem: WholeBodyProblem) -> Library | None:
+def pink_arm_alone(problem: WholeBodyProblem) -> WholeBodyLibrary | None:
     """Pink with only the hand's arm moving: the rest locked at the start; None without pink.
 
     The reach check of the problem: the hand's task and the posture on Pinocchio's model
@@ -875,7 +865,7 @@ def pink_arm_alone(problem: WholeBodyProblem) -> Library | None:
     except ImportError:
         return None
     tree = problem.tree
-    side = "right" if "right" in problem.hand else "left"
+    side = "right" if "right" in problem.hand.frame else "left"
     arm = [j for j, name in enumerate(tree.joint_names) if name.startswith(f"arm_{side}_")]
     full = pin.buildModelFromXML(problem.urdf, pin.JointModelFreeFlyer())
     moving = {name for j, name in enumerate(tree.joint_names) if j in arm}
@@ -884,29 +874,34 @@ def pink_arm_alone(problem: WholeBodyProblem) -> Library | None:
     data = model.createData()
     columns = np.array(arm) + tree.joint_offset
     entries = np.array(arm) + (tree.n_q - tree.joint_count)
-    alpha = problem.gain * DT
-    cost = math.sqrt(problem.hand_weight)
-    hand = PinkFrameTask(problem.hand, position_cost=cost, orientation_cost=cost, gain=alpha)
-    posture = PinkPosture(cost=math.sqrt(problem.posture_weight), gain=alpha)
-    posture.set_target(problem.start[entries])
+    cost = math.sqrt(problem.hand.weight)
+    hand = PinkFrameTask(
+        problem.hand.frame,
+        position_cost=cost,
+        orientation_cost=cost,
+        gain=peer_gain(problem.hand),
+    )
+    posture = PinkPosture(cost=math.sqrt(problem.posture.weight), gain=peer_gain(problem.posture))
+    posture.set_target(posture_target(problem)[entries])
     limits = [ConfigurationLimit(model, config_limit_gain=1.0), VelocityLimit(model)]
     configuration = pink.Configuration(model, data, problem.start[entries])
+    damping = problem.setup.stack.damping_sq
 
-    def set_targets(poses: list[FloatArray]) -> None:
-        hand.set_target(pin.SE3(poses[0].copy()))
+    def follow(t: float) -> None:
+        hand.set_target(pin.SE3(problem.hand_target(t)))
 
-    def solve(q: FloatArray) -> FloatArray:
+    def solve(q: FloatArray, _: FloatArray) -> FloatArray:
         configuration.update(q[entries])
         velocity = np.zeros(tree.n_v)
         velocity[columns] = pink.solve_ik(
-            configuration, [hand, posture], DT, solver="daqp", damping=QP_DAMPING, limits=limits
+            configuration, [hand, posture], DT, solver="daqp", damping=damping, limits=limits
         )
         return velocity
 
-    return Library(f"pink, the {side} arm alone", set_targets, solve)
+    return WholeBodyLibrary(f"pink, the {side} arm alone", follow, solve)
 
 
-def mink_whole_body(problem: WholeBodyProblem) -> Library | None:
+def mink_whole_body(problem: WholeBodyProblem) -> WholeBodyLibrary | None:
     """Mink's ``solve_ik`` (daqp) with the soles as equality constraints; None without mink.
 
     MuJoCo compiles the URDF with a free joint added to the root body. Its ``qpos`` holds
@@ -955,29 +950,34 @@ def mink_whole_body(problem: WholeBodyProblem) -> Library | None:
         problem.checked,
         whole_body_checks(problem, mujoco_pose, mujoco_com),
     )
-    alpha = problem.gain * DT
-    cost = math.sqrt(problem.hand_weight)
 
-    def frame_task(frame: str) -> Any:
-        task = mink.FrameTask(frame, "body", position_cost=cost, orientation_cost=cost, gain=alpha)
-        task.set_target(mink.SE3.from_matrix(tree.frame_pose(problem.start, frame)))
-        return task
+    def frame_task(task: FrameTask, target: FloatArray) -> Any:
+        cost = math.sqrt(task.weight)
+        peer = mink.FrameTask(
+            task.frame, "body", position_cost=cost, orientation_cost=cost, gain=peer_gain(task)
+        )
+        peer.set_target(mink.SE3.from_matrix(target))
+        return peer
 
-    hand, held = frame_task(problem.hand), frame_task(problem.held_hand)
-    feet = [frame_task(foot) for foot in problem.feet]
-    com = mink.ComTask(cost=np.sqrt(problem.com_weight), gain=alpha)
+    hand = frame_task(problem.hand, problem.hand_target(0.0))
+    held = frame_task(problem.held, problem.held.target)
+    feet = [frame_task(contact, contact.target) for contact in problem.contacts]
+    com = mink.ComTask(cost=np.sqrt(COM_WEIGHT), gain=GAIN * DT)
     com.set_target(tree.center_of_mass(problem.start))
-    posture = mink.PostureTask(model, cost=math.sqrt(problem.posture_weight), gain=alpha)
-    posture.set_target(to_mujoco(problem.start))
+    posture = mink.PostureTask(
+        model, cost=math.sqrt(problem.posture.weight), gain=peer_gain(problem.posture)
+    )
+    posture.set_target(to_mujoco(posture_target(problem)))
     tasks = [hand, held, com, posture]
     speeds = dict(zip(tree.joint_names, tree.velocity_limits.tolist(), strict=True))
     limits = [mink.ConfigurationLimit(model, gain=1.0), mink.VelocityLimit(model, speeds)]
     configuration = mink.Configuration(model, to_mujoco(problem.start))
+    damping = problem.setup.stack.damping_sq
 
-    def set_targets(poses: list[FloatArray]) -> None:
-        hand.set_target(mink.SE3.from_matrix(poses[0]))
+    def follow(t: float) -> None:
+        hand.set_target(mink.SE3.from_matrix(problem.hand_target(t)))
 
-    def solve(q: FloatArray) -> FloatArray:
+    def solve(q: FloatArray, _: FloatArray) -> FloatArray:
         qpos = to_mujoco(q)
         configuration.update(qpos)
         velocity = mink.solve_ik(
@@ -985,13 +985,13 @@ def mink_whole_body(problem: WholeBodyProblem) -> Library | None:
             tasks,
             DT,
             solver="daqp",
-            damping=QP_DAMPING,
+            damping=damping,
             limits=limits,
             constraints=feet,
         )
         return from_mujoco(qpos, velocity)
 
-    return Library("mink", set_targets, solve)
+    return WholeBodyLibrary("mink", follow, solve)
 
 
 def _to_peer(q: FloatArray, order: IntArray | None) -> FloatArray:
@@ -1136,9 +1136,8 @@ class WholeBodyMeasured:
 
     name: str
     step_us: list[float] = field(default_factory=list)
-    hand_max: tuple[float, float] | None = None
-    """The hand's largest position [m] and angle [rad] errors after the approach; None for a
-    run that ends before it."""
+    hand_max: tuple[float, float] = (0.0, 0.0)
+    """The hand's largest position [m] and angle [rad] errors along the ellipse."""
     hand_final: tuple[float, float] = (0.0, 0.0)
     held_max: tuple[float, float] = (0.0, 0.0)
     """The held hand's largest position [m] and angle [rad] from its start pose."""
@@ -1154,7 +1153,9 @@ def _larger(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, floa
     return max(a[0], b[0]), max(a[1], b[1])
 
 
-def run_whole_body(library: Library, problem: WholeBodyProblem, steps: int) -> WholeBodyMeasured:
+def run_whole_body(
+    library: WholeBodyLibrary, problem: WholeBodyProblem, steps: int
+) -> WholeBodyMeasured:
     """One run from the start, ``steps`` closed-loop steps on the ideal plant (``q ⊕ v dt``).
 
     Every quantity is measured by the tree on the configuration each step reaches, against
@@ -1162,34 +1163,31 @@ def run_whole_body(library: Library, problem: WholeBodyProblem, steps: int) -> W
     """
     tree = problem.tree
     offset = tree.n_q - tree.joint_count
-    frames = [tree.frame_index(frame) for frame in (problem.hand, problem.held_hand)]
+    frames = [tree.frame_index(task.frame) for task in (problem.hand, problem.held)]
     feet = [tree.frame_index(foot) for foot in problem.feet]
     start = tree.forward_kinematics(problem.start)[1]
-    polygon = problem.support_polygon()
     measured = WholeBodyMeasured(library.name)
-    q = problem.start.copy()
+    q, previous = problem.start.copy(), np.zeros(tree.n_v)
     try:
-        library.set_targets([problem.hand_target(0.0)])
+        library.follow(0.0)
         for _ in range(min(steps, 20)):
-            library.solve(q)  # warm-up: compilation, caches
+            library.solve(q, previous)  # warm-up: compilation, caches
         for step in range(steps):
+            library.follow(step * DT)
             target = problem.hand_target(step * DT)
-            library.set_targets([target])
             tic = time.perf_counter()
-            velocity = library.solve(q)
+            velocity = library.solve(q, previous)
             measured.step_us.append((time.perf_counter() - tic) * 1e6)
-            q = tree.integrate(q, velocity * DT)
+            q, previous = tree.integrate(q, velocity * DT), velocity
             measured.violations.record(tree, q[offset:], velocity[tree.joint_offset :])
             poses = tree.forward_kinematics(q)[1]
             measured.hand_final = pose_error(target, poses[frames[0]])
-            if step * DT >= problem.tracking_from:
-                measured.hand_max = _larger(measured.hand_max or (0.0, 0.0), measured.hand_final)
+            measured.hand_max = _larger(measured.hand_max, measured.hand_final)
             held = pose_error(start[frames[1]], poses[frames[1]])
             measured.held_max = _larger(measured.held_max, held)
             for foot in feet:
                 measured.feet_max = _larger(measured.feet_max, pose_error(start[foot], poses[foot]))
-            outside = distance_outside(tree.center_of_mass(q)[:2], polygon)
-            measured.com_outside = max(measured.com_outside, outside)
+            measured.com_outside = max(measured.com_outside, problem.com_outside(q))
     except (PyclikError, ValueError, ArithmeticError) as exc:
         measured.failure = f"{type(exc).__name__}: {exc}"
     return measured
@@ -1244,16 +1242,15 @@ def whole_body_table(
 ) -> list[str]:
     """The Markdown table of the whole-body problem, and the reach line of the arm alone."""
 
-    def pair(values: tuple[float, float] | None) -> str:
-        return (
-            "(not reached)" if values is None else f"{1e3 * values[0]:.3g}, {1e3 * values[1]:.3g}"
-        )
+    def pair(values: tuple[float, float]) -> str:
+        return f"{1e3 * values[0]:.3g}, {1e3 * values[1]:.3g}"
 
     lines = [
-        f"| {problem.name} | step from Python | pink, mink ÷ this | {problem.hand} on the "
-        f"ellipse, max / final [mm, mrad] | {problem.held_hand} held, max [mm, mrad] | soles' "
-        "drift, max [mm, mrad] | CoM outside the support polygon, max [mm] | samples past "
-        "a limit: position / speed (the largest excess [rad, rad/s]) |",
+        f"| {problem.name} | step from Python | pink, mink ÷ this | {problem.hand.frame} on "
+        f"the ellipse, max / final [mm, mrad] | {problem.held.frame} held, max [mm, mrad] | "
+        "soles' drift, max [mm, mrad] | CoM outside the support polygon shrunk by "
+        f"{1e3 * problem.polygon.margin:g} mm, max [mm] | samples past a limit: position / "
+        "speed (the largest excess [rad, rad/s]) |",
         "| --- | ---: | ---: | --- | --- | --- | ---: | ---: |",
     ]
     peers = [r for r in results if r.name in ("pink", "mink") and r.step_us]
@@ -1278,8 +1275,12 @@ def whole_body_table(
         lines += [
             "",
             f"Reach: {reach.name} (base, legs, torso, head and the other arm locked at the "
-            f"start), {problem.hand} on the ellipse, max / final: {outcome}.",
+            f"start), {problem.hand.frame} on the ellipse, max / final: {outcome}.",
         ]
+    medians = {r.name: float(np.median(r.step_us)) for r in results if r.step_us}
+    if "pyclik SNS" in medians and "pyclik QP" in medians:
+        ratio = medians["pyclik QP"] / medians["pyclik SNS"]
+        lines += ["", f"pyclik QP ÷ pyclik SNS, the same run: {ratio:.2f}×."]
     return lines
 
 
@@ -1290,8 +1291,10 @@ What differs between the libraries, as far as their APIs go:
   first hand's frame for the relative task); pink's and mink's is the SE(3) log of the
   body-frame error, which couples translation and rotation. The final errors of every
   library are measured the same way, by pyclik's tree on its final configuration;
-- priorities: pyclik SNS ranks the pose tasks strictly above the posture; pyclik QP, pink and
-  mink weigh them (1 against the posture's 1e-4), so the posture pulls the tasks a little;
+- priorities: pyclik SNS ranks the pose tasks strictly above the posture (a level of its
+  own, which SNS weighs as its only task: its weight does not matter there); pyclik QP, pink
+  and mink weigh them (1 against the posture's 1e-4), so the posture pulls the tasks a
+  little;
 - gains: K_p = 10 1/s for every task; pink's and mink's task gain is α = K_p dt = 0.1;
 - limits: the same position and speed limits: pyclik's box, pink's and mink's inequality
   rows `G Δq ≤ h`, each with a position-limit gain of 1 (pink's default 0.5, mink's 0.95);
@@ -1310,29 +1313,42 @@ PROBLEMS = ("box", "far", "panda", "talos")
 Talos's whole body."""
 
 
-def _missing(libraries: Sequence[Library | None], peers: Sequence[str]) -> list[str]:
+def _missing(libraries: Sequence[object | None], peers: Sequence[str]) -> list[str]:
     """Where a peer's library is None, a line saying that it is not installed, else none."""
     absent = [name for name, library in zip(peers, libraries, strict=True) if library is None]
     return [f"\n{', '.join(absent)}: not installed"] if absent else []
 
 
 WHOLE_BODY_DIFFERENCES = """\
-Talos's whole body (talos_reduced.urdf with a free-flyer base: 6 + 32 DOF, from the SRDF's
-half-sitting with the soles at z = 0), as pink and mink state it:
+Talos's whole body, the shipped scenario (`pyclik/data/talos_wholebody.yaml`, loaded by
+`load_tree_simulation`: talos_reduced.urdf with a free-flyer base, 6 + 32 DOF, from the
+SRDF's half-sitting with the soles on the ground), as each library states it:
 
-- the soles: both held where they start as hard equality constraints (`solve_ik`'s
-  `constraints`: each sole's `FrameTask` row block `J Δq = −α e`, α = 0.1), not costs;
-- the centre of mass: neither library has a support-polygon constraint, so a `ComTask`
-  keeps its start's x and y (weight 1, z free); the table measures how far it leaves the
-  soles' convex hull (each sole 0.21 × 0.13 m, talos_reduced_box.urdf's collision boxes);
-- the hands: `gripper_right_base_link` along a quintic 2 s line 0.25 m forward and 0.1 m
-  down, then the paper's ellipse (0.08 × 0.05 m in the world's y–z plane, 10 s, the
-  paper's 10° turn), its pose at each step the target without feed-forward; its errors are
-  over the ellipse (after the line); `gripper_left_base_link` held at its start pose; both
-  weight 1, then the half-sitting posture at 1e-4;
+- pyclik: `CompiledStack` on the scenario's stack, SNS and the QP: the soles' flat contacts
+  (gain 50) as hard equalities above the levels [right hand], [left hand], [posture]; the
+  box of the URDF's position and speed limits; the support polygon (each sole 0.21 × 0.13
+  m, talos_reduced_box.urdf's collision boxes, shrunk by 2 cm) as rows `G v ≤ h`; λ² =
+  1e-6 (SNS's λ²_max, the QP's weight of `‖v‖²`); the curvature compensation on (a second
+  forward pass per step, the scenario's default); each step checked against `Stack.solve`
+  on the first steps. SNS ranks the levels; the QP weighs them (1, 1 and the posture's
+  1e-4);
+- the soles: pink and mink keep both where they start by hard equality constraints
+  (`solve_ik`'s `constraints`: each sole's `FrameTask` row block `J Δq = −α e`, α = 0.5,
+  the contacts' K_p dt), not costs;
+- the centre of mass: neither peer has a support-polygon constraint, so a `ComTask` keeps
+  its start's x and y (weight 1, z free, α = 0.1); the table measures how far every
+  library's leaves the shrunk polygon;
+- the right hand: its target at each step the scenario's ellipse at that time (no
+  feed-forward for the peers, which take none; pyclik's task has the trajectory's twist as
+  its feed-forward); K_p2 is per row (2.56 1/s on the position, 0.0256, 0.0711 and 0.64 on
+  the world's rotation axes) and a peer has one gain per task: α = 2.56 dt, the
+  position's. The left hand held at its start pose (K_p = 20, α = 0.2), both weight 1
+  (pink's and mink's costs: the roots of the weights); the posture to half-sitting at
+  weight 1e-4 and K_p = 0.5 (α = 0.005). No priorities: the peers weigh every task in one
+  cost, as pyclik's QP;
 - limits: `ConfigurationLimit` (gain 1) and `VelocityLimit`, the URDF's, on the 32 joints
   (none on the base); the grippers start at their upper bound, 0, where daqp's tolerance
-  lets them past by up to about 1e-6 rad;
+  lets them past by up to about 1e-6 rad; every QP weighs `‖v‖²` by the scenario's 1e-6;
 - conventions: mink's `qpos` stores the base's quaternion as (qw, qx, qy, qz) and its
   `qvel` the base's linear velocity in world axes, converted inside the timed step; every
   run is integrated by the tree (`q ⊕ v dt` on SE(3), Pinocchio's) and measured by it;
@@ -1403,11 +1419,12 @@ def main(argv: Sequence[str] | None = None) -> None:
         )
     if talos is not None:
         peers = [pink_whole_body(talos), mink_whole_body(talos)]
+        entries = [pyclik_whole_body(talos, "sns"), pyclik_whole_body(talos, "qp"), *peers]
         steps = talos.steps(args.steps)
         alone = pink_arm_alone(talos)
         lines += whole_body_table(
             talos,
-            [run_whole_body(library, talos, steps) for library in peers if library],
+            [run_whole_body(library, talos, steps) for library in entries if library],
             None if alone is None else run_whole_body(alone, talos, steps),
         )
         lines += [*_missing(peers, ("pink", "mink")), "", WHOLE_BODY_DIFFERENCES]

@@ -270,21 +270,23 @@ def test_tasks_benchmark_writes_every_problem_between_the_markers(tmp_path: Path
         assert len(rows) == len(problems), library  # one per problem
         assert all(row[1:] == ("0", "0") for row in rows), library  # no sample past a limit
     assert re.search(r"\| pyclik SNS, numba loop \| \d+\.\d µs \|", table)
-    assert len(re.findall(r"pyclik QP ÷ pyclik SNS, the same run: \d+\.\d\d×", table)) == 3
+    assert len(re.findall(r"pyclik QP ÷ pyclik SNS, the same run: \d+\.\d\d×", table)) == 4
     number = r"[\d.]+(?:e[+-]\d+)?"
-    for library in ("pink", "mink"):
+    for library in ("pyclik SNS", "pyclik QP", "pink", "mink"):
         row = re.search(
-            rf"\| {library} \| \d+\.\d µs \| [^|]+ \| \(not reached\) / {number}, {number} "
+            rf"\| {library} \| \d+\.\d µs \| [^|]+ \| {number}, {number} / {number}, {number} "
             rf"\| {number}, {number} \| ({number}), ({number}) \| ({number}) "
-            rf"\| \d+ / (\d+) \({number}\) \|",
+            rf"\| (\d+) / (\d+) \({number}\) \|",
             table,
         )
         assert row is not None, library  # the Talos whole-body row
-        sole_drift, sole_turn, com_outside, speed_violations = map(float, row.groups())
+        sole_drift, sole_turn, com_outside, positions, speeds = map(float, row.groups())
         assert sole_drift < 1e-3, library  # [mm]: the soles are held hard
         assert sole_turn < 1e-3, library  # [mrad]
         assert com_outside == 0.0, library
-        assert speed_violations == 0, library
+        assert speeds == 0, library
+        if library.startswith("pyclik"):
+            assert positions == 0, library  # the box holds the grippers at their bound
     assert "Reach: pink, the right arm alone" in table
 
 
@@ -328,15 +330,12 @@ def bench_tasks_module() -> ModuleType:
     return module
 
 
-def test_the_support_polygon_is_the_hull_and_a_point_outside_is_at_its_distance() -> None:
+def test_a_point_outside_the_polygon_is_at_its_distance() -> None:
     bench = bench_tasks_module()
-    # Two 2 × 1 soles side by side, their hull the 2 × 3 box, and a point inside it.
-    soles = [(x, y) for x in (-1, 1) for y in (-1.5, -0.5, 0.5, 1.5)] + [(0.2, 0.1)]
-    hull = bench.convex_hull(np.array(soles, dtype=float))
-    assert sorted(map(tuple, hull.tolist())) == [(-1, -1.5), (-1, 1.5), (1, -1.5), (1, 1.5)]
-    assert bench.distance_outside(np.array([0.9, 1.4]), hull) == 0.0
-    assert bench.distance_outside(np.array([1.5, 0.0]), hull) == pytest.approx(0.5)  # an edge
-    assert bench.distance_outside(np.array([4.0, 5.5]), hull) == pytest.approx(5.0)  # a corner
+    box = np.array([(-1, -1.5), (1, -1.5), (1, 1.5), (-1, 1.5)], dtype=float)
+    assert bench.distance_outside(np.array([0.9, 1.4]), box) == 0.0
+    assert bench.distance_outside(np.array([1.5, 0.0]), box) == pytest.approx(0.5)  # an edge
+    assert bench.distance_outside(np.array([4.0, 5.5]), box) == pytest.approx(5.0)  # a corner
 
 
 def test_talos_starts_at_half_sitting_with_its_soles_flat_on_the_ground() -> None:
@@ -351,5 +350,7 @@ def test_talos_starts_at_half_sitting_with_its_soles_flat_on_the_ground() -> Non
         assert abs(pose[2, 3]) < 1e-12
         # Level to 1.7 mrad: the SRDF's ankle rolls (leg_*_6_joint) are −0.001708 rad.
         assert np.allclose(pose[:3, :3], np.eye(3), atol=2e-3)
-    com = tree.center_of_mass(q)
-    assert bench.distance_outside(com[:2], problem.support_polygon()) == 0.0
+    assert problem.com_outside(q) == 0.0
+    # The scenario's ellipse starts where the hand is at half-sitting (to its 6 decimals).
+    start = tree.frame_pose(q, problem.hand.frame)
+    np.testing.assert_allclose(problem.hand_target(0.0)[:3, 3], start[:3, 3], atol=1e-5)
