@@ -722,6 +722,9 @@ class WholeBodyLibrary:
     """Move the targets to time t [s] of the scenario's trajectory (the harness's, not timed)."""
     solve: Callable[[FloatArray, FloatArray], FloatArray]
     """v at q, given the last period's v (pyclik's curvature compensation predicts with it)."""
+    agreement: float | None = None
+    """pyclik's: the largest difference [rad/s, m/s] of its compiled step from
+    :meth:`~pyclik.stack.Stack.solve` over the first :data:`REFERENCE_STEPS` steps."""
 
 
 def pyclik_whole_body(problem: WholeBodyProblem, solver: str) -> WholeBodyLibrary:
@@ -734,6 +737,7 @@ def pyclik_whole_body(problem: WholeBodyProblem, solver: str) -> WholeBodyLibrar
     compiled = CompiledStack(stack, solver=solver)
     tree = problem.tree
     q, previous = problem.start.copy(), np.zeros(tree.n_v)
+    agreement = 0.0
     for step in range(REFERENCE_STEPS):
         compiled.packed.update(step * DT)
         velocity = compiled.step(q, DT, previous)
@@ -746,12 +750,13 @@ def pyclik_whole_body(problem: WholeBodyProblem, solver: str) -> WholeBodyLibrar
                 f"pyclik {solver}: {problem.name}: the compiled step differs from Stack.solve "
                 f"by {difference:.1e} at step {step}"
             )
+        agreement = max(agreement, difference)
         q, previous = tree.integrate(q, velocity * DT), velocity
 
     def solve(at: FloatArray, last: FloatArray) -> FloatArray:
         return compiled.step(at, DT, last)
 
-    return WholeBodyLibrary(f"pyclik {solver.upper()}", compiled.packed.update, solve)
+    return WholeBodyLibrary(f"pyclik {solver.upper()}", compiled.packed.update, solve, agreement)
 
 
 def whole_body_checks(
@@ -1427,7 +1432,19 @@ def main(argv: Sequence[str] | None = None) -> None:
             [run_whole_body(library, talos, steps) for library in entries if library],
             None if alone is None else run_whole_body(alone, talos, steps),
         )
-        lines += [*_missing(peers, ("pink", "mink")), "", WHOLE_BODY_DIFFERENCES]
+        agreements = [
+            f"{library.name} {library.agreement:.1e}"
+            for library in entries
+            if library is not None and library.agreement is not None
+        ]
+        lines += [
+            "",
+            f"pyclik's compiled steps against Stack.solve over the first {REFERENCE_STEPS} "
+            f"steps, the largest difference of v [rad/s, m/s]: {', '.join(agreements)}.",
+            *_missing(peers, ("pink", "mink")),
+            "",
+            WHOLE_BODY_DIFFERENCES,
+        ]
         counts.append(f"Talos: one run of {steps} steps")
     summary = "; ".join(counts)
     section.publish(

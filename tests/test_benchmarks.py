@@ -287,6 +287,13 @@ def test_tasks_benchmark_writes_every_problem_between_the_markers(tmp_path: Path
         assert speeds == 0, library
         if library.startswith("pyclik"):
             assert positions == 0, library  # the box holds the grippers at their bound
+    agreement = re.search(
+        rf"against Stack\.solve over the first \d+ steps, [^:]+: pyclik SNS ({number}), "
+        rf"pyclik QP ({number})\.",
+        table,
+    )
+    assert agreement is not None
+    assert max(map(float, agreement.groups())) < 1e-8
     assert "Reach: pink, the right arm alone" in table
 
 
