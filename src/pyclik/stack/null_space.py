@@ -10,8 +10,9 @@ The level's inverse is ``N M⁺``, and the next basis N times the columns of Q t
 not reach. On the dual-arm stack (12 + 14 rows, 14 joints) a candidate costs a few
 thousand multiply-adds, where the general kernel's factorisations of the restricted
 n-column levels cost several times more, and its Jacobi eigen-decomposition of a level
-whose smallest singular value is at the damping threshold ε (a posture of weight ε², whose
-rows are ε times the identity) some ten times more.
+whose smallest singular value is at the damping threshold ε (a posture weighted ε² beside a
+task of weight 1 in its level, whose rows are then ε times the identity) some ten times
+more.
 
 Around the candidates, SNS's own loop: the critical joint saturates, one at a time, until
 the scaled level fits, and the best scale is kept (the reference's ``_saturate``). What this
