@@ -365,32 +365,72 @@ def simulate_stack(
     return simulate_stacks([StackDraw(stack, solver, start, dt)], steps)[0]
 
 
+@dataclass(frozen=True)
+class LimitCheck:
+    """What a run did with its joints' limits (module docstring), and its worst numbers.
+
+    Attributes:
+        position: Past a position limit from inside, or further out from outside.
+        velocity: A speed above its limit.
+        acceleration: An acceleration above its limit at a step computed inside.
+        outside: Whether the run started outside a limit.
+        worst_excess: The largest excess past a position limit at a sample [rad or m].
+        worst_speed_ratio: The largest ``|v_j|`` over its limit.
+    """
+
+    position: bool
+    velocity: bool
+    acceleration: bool
+    outside: bool
+    worst_excess: float
+    worst_speed_ratio: float
+
+
+def check_limits(stack: Stack, q: FloatArray, velocities: FloatArray, dt: float) -> LimitCheck:
+    """The limit properties of a run on ``stack``'s tree (module docstring).
+
+    Args:
+        stack: The run's stack: its tree's limits, its joint box's acceleration limits.
+        q: The configuration at every sample, the state after the last step included,
+            (K + 1, n_q); a floating base's part is not judged.
+        velocities: Each step's v, (K, n_v).
+        dt: The control period [s].
+    """
+    tree = stack.tree
+    joints = q[:, tree.n_q - tree.joint_count :]
+    speeds = velocities[:, tree.n_v - tree.joint_count :]
+    boxes = [limit for limit in stack.limits if isinstance(limit, JointBox)]
+    accelerations = boxes[0].accelerations(tree) if boxes else np.full(tree.joint_count, np.inf)
+    ran = speeds.shape[0]
+    excess = np.maximum(np.maximum(tree.lower - joints, joints - tree.upper), 0.0)
+    outside = bool(np.any(excess[0] > 0.0))
+    inside = ~np.any(excess[:ran] > TOLERANCE, axis=1)
+    was_inside = np.concatenate([[not outside], inside])[:ran]
+    jumps = np.abs(np.diff(speeds, axis=0, prepend=np.zeros((1, tree.joint_count)))) / dt
+    grown, before = excess[1:], excess[:-1]
+    return LimitCheck(
+        position=bool(
+            (not outside and np.any(grown > TOLERANCE)) or np.any(grown > before + TOLERANCE)
+        ),
+        velocity=bool(np.any(np.abs(speeds) > tree.velocity_limits + TOLERANCE)),
+        acceleration=bool(np.any(jumps[was_inside & inside] > accelerations + TOLERANCE)),
+        outside=outside,
+        worst_excess=float(np.max(excess, initial=0.0)),
+        worst_speed_ratio=float(np.max(np.abs(speeds) / tree.velocity_limits, initial=0.0)),
+    )
+
+
 def check_run(
     stack: Stack, state: StackRunState, recorded: RecordedSteps, steps: int
 ) -> RunOutcome:
     """The properties of the module docstring, of a run of ``steps`` steps as it ran."""
-    tree = stack.tree
-    lower, upper, speeds = tree.lower, tree.upper, tree.velocity_limits
-    boxes = [limit for limit in stack.limits if isinstance(limit, JointBox)]
-    accelerations = boxes[0].accelerations(tree) if boxes else np.full(tree.joint_count, np.inf)
     dt = 1.0 / state.rate_hz
     outcome = RunOutcome()
     # q at every sample the steps reached: the recorded ones, then the state after the last.
     q = np.vstack([recorded.series.positions, state.q])
-    velocities = recorded.series.velocities
-    ran = velocities.shape[0]
-    excess = np.maximum(np.maximum(lower - q, q - upper), 0.0)
-    outcome.outside = bool(np.any(excess[0] > 0.0))
-    inside = ~np.any(excess[:ran] > TOLERANCE, axis=1)
-    was_inside = np.concatenate([[not outcome.outside], inside])[:ran]
-    outcome.velocity = bool(np.any(np.abs(velocities) > speeds + TOLERANCE))
-    jumps = np.abs(np.diff(velocities, axis=0, prepend=np.zeros((1, tree.n_v)))) / dt
-    checked = was_inside & inside
-    outcome.acceleration = bool(np.any(jumps[checked] > accelerations + TOLERANCE))
-    grown, before = excess[1:], excess[:-1]
-    outcome.position = bool(
-        (not outcome.outside and np.any(grown > TOLERANCE)) or np.any(grown > before + TOLERANCE)
-    )
+    limits = check_limits(stack, q, recorded.series.velocities, dt)
+    outcome.position, outcome.velocity = limits.position, limits.velocity
+    outcome.acceleration, outcome.outside = limits.acceleration, limits.outside
     failure = state.failed_step()
     if failure is not None:
         outcome.non_finite = True
