@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded lint typecheck unit browser docs bench bench-ik bench-tasks stress stress-tasks fuzz clean
+.PHONY: demo test test-loaded lint typecheck unit browser docs bench bench-ik bench-tasks stress stress-tasks stress-wholebody fuzz clean
 
 # Without pip: ensurepip takes 2.5 s of CPU that demo does not need (uv installs its
 # packages); the targets that install with pip put it in first (VENV_PIP).
@@ -42,8 +42,8 @@ $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
 	touch $@
 
 # Not part of test: timings on a shared machine are reported, never asserted. bench, bench-ik,
-# bench-tasks, stress and stress-tasks write their tables into docs/benchmarks.md, each
-# between its section's markers.
+# bench-tasks, stress, stress-tasks and stress-wholebody write their tables into
+# docs/benchmarks.md, each between its section's markers.
 bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench.py
 
@@ -64,6 +64,11 @@ stress: $(VENV)/.installed-base
 # compiled stack step (make test runs 1,000); Talos and the Panda come from example-robot-data.
 stress-tasks: $(VENV)/.installed-dev
 	$(BIN)/python -m pyclik.stress_stack --runs 10000
+
+# 5,000 random hand targets while Talos and the G1 stand on both feet (contacts, balance and
+# every URDF limit hard), SNS and QP (make test runs 200); both from example-robot-data.
+stress-wholebody: $(VENV)/.installed-dev
+	$(BIN)/python -m pyclik.stress_wholebody --runs 5000
 
 # Thousands of seeded mutations of valid files and flags through the CLI (make test runs 300):
 # every case must end in exit 0 with finite outputs, 1 with a verdict, or 2 with one line.
