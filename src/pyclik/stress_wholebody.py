@@ -27,8 +27,8 @@ acceleration limit: the URDFs give none). SNS and the QP alternate; :data:`DURAT
 
 Each run is judged at every sample, the state after the last step included:
 
-- **contact**: a sole's drift from where it stood above :data:`~pyclik.paper.wholebody.
-  FOOT_DRIFT` [m] or :data:`~pyclik.paper.wholebody.FOOT_TURN` [rad];
+- **contact**: a sole's drift from where it stood above 1e-6 m or its rotation above
+  1e-5 rad (:mod:`pyclik.paper.wholebody`'s ``FOOT_DRIFT`` and ``FOOT_TURN``);
 - **balance**: the centre of mass's ground point outside the shrunk polygon by more than
   :data:`BALANCE_TOLERANCE` [m];
 - **limits**: :func:`pyclik.stress_stack.check_limits` (position from inside, speed);
@@ -494,6 +494,8 @@ class WholeBodyStressReport:
         com_clearance: The smallest clearance of the CoM to the shrunk polygon [m].
         limit_excess: The largest excess past a position limit [rad or m].
         speed_ratio: The largest joint speed over its limit.
+        worst_drift_run: The run of the worst sole drift, ``run N, robot solver``.
+        worst_clearance_run: The run of the smallest CoM clearance, likewise.
         left_out: Robots left out (example-robot-data not installed).
         by_case: Runs per ``(robot, solver)``.
         failures: The first messages of failed runs, for the table.
@@ -515,6 +517,8 @@ class WholeBodyStressReport:
     com_clearance: float = math.inf
     limit_excess: float = 0.0
     speed_ratio: float = 0.0
+    worst_drift_run: str = ""
+    worst_clearance_run: str = ""
     left_out: list[str] = field(default_factory=list)
     by_case: dict[str, int] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
@@ -545,9 +549,12 @@ class WholeBodyStressReport:
         self.silent += outcome.silent
         self.tracking += outcome.tracking
         self.reported += outcome.reported
-        self.feet_drift = max(self.feet_drift, outcome.feet_drift)
+        if outcome.feet_drift > self.feet_drift:
+            self.feet_drift, self.worst_drift_run = outcome.feet_drift, f"run {run}, {case}"
+        if outcome.com_clearance < self.com_clearance:
+            self.com_clearance = outcome.com_clearance
+            self.worst_clearance_run = f"run {run}, {case}"
         self.feet_turn = max(self.feet_turn, outcome.feet_turn)
-        self.com_clearance = min(self.com_clearance, outcome.com_clearance)
         self.limit_excess = max(self.limit_excess, outcome.limit_excess)
         self.speed_ratio = max(self.speed_ratio, outcome.speed_ratio)
         if outcome.message and len(self.failures) < 5:
@@ -575,8 +582,14 @@ class WholeBodyStressReport:
                 "end: every target met / a hand level reported",
                 f"{self.tracking:,} / {self.reported:,}",
             ),
-            ("worst feet drift / rotation", f"{self.feet_drift:.3g} m / {self.feet_turn:.3g} rad"),
-            ("smallest CoM clearance to the shrunk polygon", f"{self.com_clearance:.3g} m"),
+            (
+                "worst feet drift / rotation",
+                f"{self.feet_drift:.3g} m ({self.worst_drift_run}) / {self.feet_turn:.3g} rad",
+            ),
+            (
+                "smallest CoM clearance to the shrunk polygon",
+                f"{self.com_clearance:.3g} m ({self.worst_clearance_run})",
+            ),
             (
                 "worst limit excess / speed over its limit",
                 f"{self.limit_excess:.3g} / {self.speed_ratio:.3g}×",
