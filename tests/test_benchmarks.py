@@ -40,6 +40,7 @@ WRITERS = [
     ROOT / "scripts" / "measure_view.py",
     ROOT / "src" / "pyclik" / "stress.py",
     ROOT / "src" / "pyclik" / "stress_stack.py",
+    ROOT / "src" / "pyclik" / "stress_wholebody.py",
 ]
 """Every script whose table is in the docs."""
 

@@ -41,6 +41,7 @@ FRONT_ENDS = (
     "ros",
     "stress",
     "stress_stack",
+    "stress_wholebody",
     "view",
     "warmup",
     # The docs' measured tables, written by the benchmark scripts and the stress suites.
