@@ -15,7 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "pyclik"
 # The core library, lowest first; a module may import its own rank and the ranks below.
 # Input checks (_validation) project rotations, so geometry sits below them.
 RANKS = (
-    ("errors", "typing", "_jit"),
+    ("errors", "typing", "_jit", "_registry"),
     ("geometry",),
     ("_validation", "files"),
     ("robot",),
