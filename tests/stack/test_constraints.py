@@ -44,6 +44,23 @@ def whole_body_stack(talos: KinematicTree, q: FloatArray, reach: FloatArray) -> 
     return Stack(talos, [[hand], [posture]], constraints=feet, limits=[JointBox(), polygon])
 
 
+def prediction_of(
+    stack: Stack, at: Configuration, previous: FloatArray | None, solver: str
+) -> FloatArray:
+    """The velocity a step predicts its curvature from: the last one, or on the first step
+    (:attr:`Stack.predicts_first_step`) the step's own first solve, uncompensated."""
+    if previous is not None:
+        return previous
+    first = Stack(
+        stack.tree,
+        stack.levels[1:],
+        constraints=stack.constraints,
+        limits=stack.limits,
+        curvature_compensation=False,
+    )
+    return first.solve(at, DT, solver=solver).joint_velocity
+
+
 @pytest.mark.parametrize("solver", ["sns", "qp"])
 def test_contacts_and_the_polygon_hold_at_every_step(talos: KinematicTree, solver: str) -> None:
     q = standing(talos)
@@ -58,7 +75,8 @@ def test_contacts_and_the_polygon_hold_at_every_step(talos: KinematicTree, solve
         v = result.joint_velocity
         rows = stack.stacked_rows(at)
         contacts = slice(0, rows.level_ends[0])
-        remainder = stack.curvature_remainder(at, rows, previous, DT) if previous is not None else 0
+        prediction = prediction_of(stack, at, previous, solver)
+        remainder = stack.curvature_remainder(at, rows, prediction, DT)
         wanted = (rows.velocity - remainder)[contacts]
         np.testing.assert_allclose(rows.jacobian[contacts] @ v, wanted, atol=1e-9)
         matrix, bound = polygon.inequalities(at, DT)
@@ -226,7 +244,8 @@ def test_the_compiled_qp_is_the_reference_on_whole_body_stacks(
         np.testing.assert_allclose(v, reference.joint_velocity, rtol=0.0, atol=1e-8)
         rows = stack.stacked_rows(at)
         contacts = slice(0, rows.level_ends[0])
-        remainder = stack.curvature_remainder(at, rows, previous, DT) if previous is not None else 0
+        prediction = prediction_of(stack, at, previous, "qp")
+        remainder = stack.curvature_remainder(at, rows, prediction, DT)
         # The contacts as equalities, their curvature's remainder subtracted as any task's.
         wanted = (rows.velocity - remainder)[contacts]
         np.testing.assert_allclose(rows.jacobian[contacts] @ v, wanted, rtol=0.0, atol=1e-10)

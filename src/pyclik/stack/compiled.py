@@ -97,6 +97,7 @@ class CompiledStack:
         self._outputs = np.zeros(layout.size)
         self._saturated_by = np.full(tree.n_v, -1, dtype=np.int64)
         self._zeros = np.zeros(tree.n_v)
+        self._predicts_first_step = stack.predicts_first_step
         self._q_shape = (tree.n_q,)
         self._v_shape = (tree.n_v,)
         self._joint_shape = (tree.joint_count,)
@@ -147,12 +148,9 @@ class CompiledStack:
         """
         if not is_kernel_array(q, self._q_shape):
             q = as_kernel_array(f"{self.stack.tree.name}: q", q, self._q_shape)
-        if previous_velocity is None:
-            previous_velocity = self._zeros
-        elif not is_kernel_array(previous_velocity, self._v_shape):
-            previous_velocity = as_kernel_array(
-                "previous_velocity", previous_velocity, self._v_shape
-            )
+        previous = self._zeros if previous_velocity is None else previous_velocity
+        if previous is not self._zeros and not is_kernel_array(previous, self._v_shape):
+            previous = as_kernel_array("previous_velocity", previous, self._v_shape)
         if box_position is None:
             # q itself on a fixed base: a slice would cost as much as an array check.
             box_position = q[self._joint_offset_q :] if self._joint_offset_q else q
@@ -163,6 +161,23 @@ class CompiledStack:
         if time is not None:
             self.packed.update(time)
         velocity = np.empty(self._v_shape[0])
+        if previous is self._zeros and self._predicts_first_step:
+            # The first step of a constrained stack (Stack.predicts_first_step): its
+            # curvature predicted from a first solve.
+            self._solve(q, previous, box_position, dt, velocity)
+            previous = velocity.copy()
+        self._solve(q, previous, box_position, dt, velocity)
+        return velocity
+
+    def _solve(
+        self,
+        q: FloatArray,
+        previous_velocity: FloatArray,
+        box_position: FloatArray,
+        dt: float,
+        velocity: FloatArray,
+    ) -> None:
+        """One call of the step's kernel into ``velocity``, its arrays checked already."""
         packed = self.packed
         if self.solver == "qp":
             if not self._kernels.qp_step(
@@ -180,7 +195,7 @@ class CompiledStack:
                 self._qp_ints,
             ):
                 self._refuse_qp(q)
-            return velocity
+            return
         if not self._kernels.sns_step(
             packed.ints,
             packed.floats,
@@ -197,7 +212,6 @@ class CompiledStack:
                 f"{self.stack.tree.name}: the compiled stack step gave a non-finite joint "
                 f"velocity at q = {q.tolist()}"
             )
-        return velocity
 
     def _refuse_qp(self, q: FloatArray) -> NoReturn:
         status = QpStatus(int(self._qp_ints[QpInt.STATUS]))

@@ -48,6 +48,7 @@ from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ, DEFAULT_THRESHOLD
 from pyclik.control.solvers import SolverKind
 from pyclik.errors import InvalidInputError
 from pyclik.limits.base import Box, Inequalities, Limit
+from pyclik.limits.box import JointBox
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.kinematics import Svd, thin_svd
 from pyclik.robot.tree import KinematicTree
@@ -494,9 +495,41 @@ class Stack:
             raise InvalidInputError(
                 "solver 'qp': the weighted QP takes no secondary objectives; use 'sns'"
             )
-        if self.curvature_compensation is not False and previous_velocity is not None:
-            remainder = self.curvature_remainder(configuration, rows, previous, period)
+        compensated = self.curvature_compensation is not False
+        prediction = previous if previous_velocity is not None else None
+        if compensated and prediction is None and self.predicts_first_step:
+            first = self._hard_solve(kind, rows, box, inequalities, secondary, errors, values)
+            prediction = first.joint_velocity
+        if compensated and prediction is not None:
+            remainder = self.curvature_remainder(configuration, rows, prediction, period)
             rows = replace(rows, velocity=rows.velocity - remainder)
+        return self._hard_solve(kind, rows, box, inequalities, secondary, errors, values)
+
+    @property
+    def predicts_first_step(self) -> bool:
+        """Whether a step without a last velocity predicts its curvature from a first solve.
+
+        A stack's constraints are equalities that must hold to the curvature of a period (a
+        foot that slides by it slides for good), and the first step of a run has no last
+        velocity to predict it with: a constrained stack solves that step twice, the second
+        time with the first solve's velocity as the prediction. Not with an acceleration
+        limit, whose box the last velocity centres (the first solve's is not the robot's).
+        """
+        box = self.box
+        accelerating = isinstance(box, JointBox) and box.acceleration_limit is not None
+        return self.constrained and not accelerating
+
+    def _hard_solve(
+        self,
+        kind: SolverKind,
+        rows: StackedRows,
+        box: Box,
+        inequalities: Inequalities,
+        secondary: FloatArray | None,
+        errors: tuple[FloatArray, ...],
+        values: tuple[float, ...],
+    ) -> StackResult:
+        """SNS or the QP over ``rows`` (their task velocities final) inside the limits."""
         if kind is SolverKind.SNS:
             rows = rows.weighed_within_levels()
             sns, _ = solvers.solve_sns(
