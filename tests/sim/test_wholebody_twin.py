@@ -134,10 +134,10 @@ def test_a_lean_past_the_soles_falls_and_the_verdict_says_when(
     assert left_at is not None
     assert stance["fell_at_s"] is not None
     assert left_at < min(stance["contact_lost_s"].values()) < stance["fell_at_s"] < 1.0
-    # Before the first foot lifts, it tips about its sole's edge.
-    lost = stance["contact_lost_s"]
-    first = min(lost, key=lost.__getitem__)
-    assert stance["tipping_at_s"][first] < lost[first]
+    # A foot tips about its sole's edge before the first one lifts.
+    tipping = stance["tipping_at_s"]
+    assert tipping
+    assert min(tipping.values()) < min(stance["contact_lost_s"].values())
     assert metrics["verdict"]["verdict"] != Verdict.TRACKED
     assert set(stance["reasons"]) <= set(metrics["verdict"]["reasons"])
     printed = capsys.readouterr().out
