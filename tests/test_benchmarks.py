@@ -352,7 +352,8 @@ def test_talos_starts_at_half_sitting_with_its_soles_flat_on_the_ground() -> Non
     if problem is None:
         pytest.skip("example-robot-data is not installed")
     tree, q = problem.tree, problem.start
-    assert q[7 + tree.joint_index("leg_left_4_joint")] == 0.859395  # the SRDF's value
+    # The SRDF's value, to the micro-radian the soles' levelling moves the knee by.
+    assert q[7 + tree.joint_index("leg_left_4_joint")] == pytest.approx(0.859395, abs=1e-5)
     for sole in problem.feet:
         pose = tree.frame_pose(q, sole)
         assert abs(pose[2, 3]) < 1e-12
