@@ -1,4 +1,4 @@
-"""LinearLimit: fixed rows ``G v ≤ h``, the seam for the polygon and collision limits to come.
+"""LinearLimit: fixed rows ``G v ≤ h``, given as matrices rather than computed from the state.
 
 The QP takes the rows as they are. SNS saturates joints against a box, and a general row is
 not a joint: it holds a row its solution would break as an equality of its first level and
