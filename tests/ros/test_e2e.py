@@ -591,20 +591,54 @@ def test_a_motion_too_long_to_record_is_refused_mid_motion_and_the_node_goes_on(
         "right:\n  start: current\n  segments:\n"
         "    - {path: line, goal: {position: [0.3, -0.3, -0.1]}, duration: 1e12}\n"
     )
-    _, controller = run_motion(ros, "paper_ellipse.yaml")
     status, commands = client.status_and_commands()
     start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
-    controller.wait_for(r"started paper_ellipse\.yaml", timeout=60.0)
-    refused = f"motion refused: {huge}: 1e+12 s at 100 Hz: 100,000,000,000,001 samples would hold"
+    ros.start("sim_hw", "ros", "sim-hw")
+    # The watchdog is not what this test is about: a loaded machine may leave the joint
+    # states a third of a second late, which would abort the ellipse at the default 0.2 s.
+    controller = ros.start(
+        "controller",
+        "ros",
+        "controller",
+        "--log-dir",
+        str(ros.folder / "runs"),
+        "-p",
+        "stale_timeout:=2.0",
+    )
 
-    def said() -> bool:
-        return any(refused in line for line in status)
+    def connected() -> bool:
+        return len(commands) > 10 and start.get_subscription_count() > 0
 
-    assert client.spin_until(said, 20.0, lambda: start.publish(String(data=str(huge)))), status
-    sent = len(commands)
+    assert client.spin_until(connected, 60.0, lambda: None), controller.text()
+    start.publish(String(data=str(MOTIONS / "paper_ellipse.yaml")))
+    controller.wait_for(r"started paper_ellipse\.yaml", timeout=30.0)
+
+    def said(text: str) -> Callable[[], bool]:
+        return lambda: any(text in line for line in status)
+
+    def every_tenth_of_a_second(action: Callable[[], Any]) -> Callable[[], None]:
+        # Not at each wake-up of this client (each command and status): a flood of
+        # requests is not what this test is about either.
+        last = [-math.inf]
+
+        def throttled() -> None:
+            if time.monotonic() - last[0] >= 0.1:
+                last[0] = time.monotonic()
+                action()
+
+        return throttled
+
+    send_huge = every_tenth_of_a_second(lambda: start.publish(String(data=str(huge))))
+    # Mid-motion the running motion is the reason, before the file is even read.
+    running = f"motion refused: {huge}: paper_ellipse.yaml is running; wait until it finishes"
+    assert client.spin_until(said(running), 8.0, send_huge), status
     controller.wait_for(r"finished paper_ellipse\.yaml after", timeout=60.0)
+    # Idle, the file is read, and its size refused before the samples are made.
+    too_long = f"motion refused: {huge}: 1e+12 s at 100 Hz: 100,000,000,000,001 samples would hold"
+    assert client.spin_until(said(too_long), 20.0, send_huge), status
+    sent = len(commands)
     assert controller.process.poll() is None
-    # The commands go on after the motion, from the same node.
+    # The commands go on after the refusal, from the same node.
     assert client.spin_until(lambda: len(commands) > sent + 50, 20.0, lambda: None), sent
 
 
