@@ -480,18 +480,48 @@ def test_a_signal_during_simulate_leaves_the_old_run_and_no_temporary_folder(
     out = tmp_path / "run"
     out.mkdir()
     (out / "metrics.json").write_text("the old run")
-    command = [*PYCLIK, "simulate", "--duration", "3600", "--out", str(out)]
-    running = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    # Signalled once it writes its series (into a temporary folder beside --out).
-    while not any(tmp_path.glob(".run.new-*/timeseries.csv")):
-        assert running.poll() is None
-        time.sleep(0.05)
-    running.send_signal(signum)
+    running = simulate_signalled_mid_run(out, 3600.0, signum, signal.SIG_DFL)
     stderr = running.communicate(timeout=600)[1]
     assert running.returncode == 128 + signum
     assert b"Traceback" not in stderr
     assert os.listdir(tmp_path) == ["run"]
     assert os.listdir(out) == ["metrics.json"]
+
+
+def simulate_signalled_mid_run(
+    out: Path, duration: float, signum: signal.Signals, disposition: signal.Handlers
+) -> subprocess.Popen[bytes]:
+    """``pyclik simulate`` of ``duration`` [s] into ``out``, sent ``signum`` mid-run.
+
+    The command starts with ``disposition`` for ``signum``, whatever this process has: a
+    suite run under ``nohup`` would otherwise hand its ignored SIGHUP on.
+    """
+    command = [*PYCLIK, "simulate", "--duration", f"{duration:g}", "--out", str(out)]
+    running = subprocess.Popen(
+        command,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        preexec_fn=lambda: signal.signal(signum, disposition),
+    )
+    # Signalled once it writes its series (into a temporary folder beside --out).
+    while not any(out.parent.glob(f".{out.name}.new-*/timeseries.csv")):
+        assert running.poll() is None
+        time.sleep(0.05)
+    assert running.poll() is None, "ended before it could be signalled"
+    running.send_signal(signum)
+    return running
+
+
+def test_a_hangup_ignored_by_the_caller_stays_ignored(tmp_path: Path) -> None:
+    # As under nohup: the run goes on to its end and replaces the old one.
+    out = tmp_path / "run"
+    running = simulate_signalled_mid_run(out, 600.0, signal.SIGHUP, signal.SIG_IGN)
+    stderr = running.communicate(timeout=600)[1]
+    assert running.returncode == 0, stderr
+    assert os.listdir(tmp_path) == ["run"]
+    assert sorted(os.listdir(out)) == ["metrics.json", "run.png", "timeseries.csv"]
+    last = (out / "timeseries.csv").read_bytes().rstrip().rsplit(b"\n", 1)[1]
+    assert float(last.split(b",")[0]) == 600.0
 
 
 @pytest.mark.parametrize("command", ["simulate", "plot"])
