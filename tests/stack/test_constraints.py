@@ -14,6 +14,7 @@ from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.stack import Stack
 from pyclik.stack.compiled import CompiledStack
+from pyclik.stack.hold import HOLD_TOLERANCE
 from pyclik.tasks import ContactTask, FrameTask, JointTask, PostureTask
 from pyclik.typing import FloatArray
 
@@ -44,25 +45,8 @@ def whole_body_stack(talos: KinematicTree, q: FloatArray, reach: FloatArray) -> 
     return Stack(talos, [[hand], [posture]], constraints=feet, limits=[JointBox(), polygon])
 
 
-def prediction_of(
-    stack: Stack, at: Configuration, previous: FloatArray | None, solver: str
-) -> FloatArray:
-    """The velocity a step predicts its curvature from: the last one, or on the first step
-    (:attr:`Stack.predicts_first_step`) the step's own first solve, uncompensated."""
-    if previous is not None:
-        return previous
-    first = Stack(
-        stack.tree,
-        stack.levels[1:],
-        constraints=stack.constraints,
-        limits=stack.limits,
-        curvature_compensation=False,
-    )
-    return first.solve(at, DT, solver=solver).joint_velocity
-
-
 @pytest.mark.parametrize("solver", ["sns", "qp"])
-def test_contacts_and_the_polygon_hold_at_every_step(talos: KinematicTree, solver: str) -> None:
+def test_contacts_and_the_polygon_hold_at_every_step_end(talos: KinematicTree, solver: str) -> None:
     q = standing(talos)
     stack = whole_body_stack(talos, q, np.array([0.35, -0.1, -0.25]))
     polygon = stack.limits[1]
@@ -74,19 +58,23 @@ def test_contacts_and_the_polygon_hold_at_every_step(talos: KinematicTree, solve
         result = stack.solve(at, DT, solver=solver, previous_velocity=previous)
         v = result.joint_velocity
         rows = stack.stacked_rows(at)
-        contacts = slice(0, rows.level_ends[0])
-        prediction = prediction_of(stack, at, previous, solver)
-        remainder = stack.curvature_remainder(at, rows, prediction, DT)
-        wanted = (rows.velocity - remainder)[contacts]
-        np.testing.assert_allclose(rows.jacobian[contacts] @ v, wanted, atol=1e-9)
-        matrix, bound = polygon.inequalities(at, DT)
-        assert np.all(matrix @ v <= bound + 1e-9)
+        box = stack.limits_at(at, DT, np.zeros(talos.n_v) if previous is None else previous, q[7:])[
+            0
+        ]
+        assert np.all(v >= box[0])
+        assert np.all(v <= box[1])
+        after = at.integrate(v * DT)
+        # Each sole moved by what its rows asked over the period, to the hold's tolerance:
+        # not only to first order, as J v alone would have it.
+        moved = np.concatenate([foot.displacement(at, after) for foot in stack.constraints])
+        asked = rows.velocity[: rows.level_ends[0]] * DT
+        np.testing.assert_allclose(moved, asked, rtol=0.0, atol=HOLD_TOLERANCE)
+        assert polygon.clearance(after.center_of_mass()[:2]) >= -HOLD_TOLERANCE
         previous = v
-        q = talos.integrate(q, v * DT)
+        q = after.q
     at = Configuration(talos, q)
     for foot in stack.constraints:
-        assert np.max(np.abs(foot.error(at))) < 1e-7
-    assert polygon.clearance(at.center_of_mass()[:2]) > -1e-6
+        assert np.max(np.abs(foot.error(at))) < 1e-8
     # The far reach pulls the CoM onto the shrunk polygon's edge, where the rows hold it.
     assert polygon.clearance(at.center_of_mass()[:2]) < 1e-3
 
@@ -243,15 +231,15 @@ def test_the_compiled_qp_is_the_reference_on_whole_body_stacks(
         # daqp's answer against the Goldfarb–Idnani kernel's, as the single arm's QP tests.
         np.testing.assert_allclose(v, reference.joint_velocity, rtol=0.0, atol=1e-8)
         rows = stack.stacked_rows(at)
-        contacts = slice(0, rows.level_ends[0])
-        prediction = prediction_of(stack, at, previous, "qp")
-        remainder = stack.curvature_remainder(at, rows, prediction, DT)
-        # The contacts as equalities, their curvature's remainder subtracted as any task's.
-        wanted = (rows.velocity - remainder)[contacts]
-        np.testing.assert_allclose(rows.jacobian[contacts] @ v, wanted, rtol=0.0, atol=1e-10)
-        matrix, bound = polygon.inequalities(at, DT)
-        assert np.all(matrix @ v <= bound + 1e-10)
+        after = at.integrate(v * DT)
+        moved = np.concatenate([foot.displacement(at, after) for foot in stack.constraints])
+        asked = rows.velocity[: rows.level_ends[0]] * DT
+        np.testing.assert_allclose(moved, asked, rtol=0.0, atol=HOLD_TOLERANCE)
+        assert polygon.clearance(after.center_of_mass()[:2]) >= -HOLD_TOLERANCE
         assert compiled.last.active_inequalities == reference.active_inequalities
+        np.testing.assert_allclose(
+            compiled.last.level_residuals, reference.level_residuals, rtol=0.0, atol=1e-8
+        )
         active_polygon += bool(reference.active_inequalities)
         previous = v
         q = talos.integrate(q, v * DT)

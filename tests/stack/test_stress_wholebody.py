@@ -50,12 +50,6 @@ def test_two_hundred_random_targets_keep_the_limits_and_report(
     assert report.reported > 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the stack's contact and polygon rows are first order, their curvature "
-    "compensated from the previous step's v (none at the first step): a sole drifts "
-    "|v|² dt² (2e-6 to 2e-3 m at 0.5 to 20 rad/s)",
-)
 def test_two_hundred_random_targets_keep_the_feet_and_the_balance(
     report: WholeBodyStressReport,
 ) -> None:

@@ -20,6 +20,12 @@ its class gives a fixed row count (:attr:`Limit.rows`) and packs what its kernel
 that writes its rows of ``G`` (m, n_v) and ``h`` (m,) from the step's one forward pass
 (``kinematics`` as a task's ``fill`` takes it, :data:`~pyclik.tasks.base.KINEMATICS_FIELDS`;
 ``dt`` the control period [s]) and registers its kind (:func:`register_limit`).
+
+Rows that keep a function of the state from going negative, ``s(q) ≥ 0`` (the polygon's
+clearances; a distance), hold only to first order over a period: such a limit gives
+``s`` as well (:meth:`Limit.end_slack`, and in its file a compiled ``end_slack(kinematics,
+ints, floats, slack)`` at a pass of the period's end), and the stack holds it there
+(:mod:`pyclik.stack.hold`).
 """
 
 from __future__ import annotations
@@ -123,6 +129,23 @@ class Limit(ABC):
     def kernel_floats(self) -> FloatArray:
         """The floats the limit's ``fill_rows`` kernel reads, 1-D."""
         return np.zeros(0)
+
+    @property
+    def keeps_state(self) -> bool:
+        """Whether the rows keep a function of the state: :meth:`end_slack` gives it."""
+        return type(self).end_slack is not Limit.end_slack
+
+    def end_slack(self, configuration: Configuration) -> FloatArray | None:
+        """Each row's slack ``s_i(q)`` at ``configuration``, (m,), or None for rows on v alone.
+
+        For a limit whose rows keep a function of the state from going negative, ``s(q) ≥
+        0``, their ``G = −∂s/∂q`` per unit of v: the stack holds it at the period's end as
+        well, past the rows' first order (:mod:`pyclik.stack.hold`). Its kernel twin is the
+        ``end_slack`` of the limit's kind, in the same file as its ``fill_rows``. None, the
+        default: rows on v alone, which the solve holds exactly.
+        """
+        del configuration
+        return None
 
     def check_start(self, configuration: Configuration) -> None:
         """Raise if the limit cannot hold from ``configuration``, the run's start.

@@ -223,6 +223,15 @@ class SupportPolygon(Limit):
         """How fast each clearance may shrink relative to itself [1/s]: ``min(ξ, 1/dt)``."""
         return 1.0 / dt if self.gain is None else min(self.gain, 1.0 / dt)
 
+    def end_slack(self, configuration: Configuration) -> FloatArray:
+        """Each edge's clearance of the centre of mass's ground point [m], (m,).
+
+        The rows' state function (:meth:`Limit.end_slack`), as :meth:`clearance` edge by edge.
+        """
+        centre = configuration.center_of_mass()[:2]
+        slack: FloatArray = self.normals @ centre - self.offsets - self.margin
+        return slack
+
     def inequalities(self, configuration: Configuration, dt: float) -> Inequalities:
         """One row per edge, its clearance shrinking at most at :meth:`rate` (module docstring)."""
         centre = configuration.center_of_mass()[:2]
@@ -259,6 +268,18 @@ def fill_rows(
         for c in range(matrix.shape[1]):
             matrix[i, c] = -(nx * planar[0, c] + ny * planar[1, c])
         bound[i] = rate * (nx * centre[0] + ny * centre[1] - floats[2 * edges + i])
+
+
+@inline_jit
+def end_slack(kinematics: Any, ints: IntArray, floats: FloatArray, slack: FloatArray) -> None:
+    """Each edge's clearance at the kinematics' pass, as :meth:`SupportPolygon.end_slack`."""
+    _, floating, _, _, _, masses, coms, joint_poses, _, scratch, _ = kinematics
+    edges = slack.shape[0]
+    centre = scratch[0, :3]
+    tree_kernels.center_of_mass(floating, masses, coms, joint_poses, centre)
+    for i in range(edges):
+        nx, ny = floats[2 * i], floats[2 * i + 1]
+        slack[i] = nx * centre[0] + ny * centre[1] - floats[2 * edges + i]
 
 
 register_limit(SupportPolygon.kind, __name__)

@@ -14,7 +14,8 @@ import pyclik.tasks.frame as kind_1
 import pyclik.tasks.joint as kind_2
 import pyclik.tasks.relative_frame as kind_3
 from pyclik._jit import jit
-from pyclik.stack import kernels
+from pyclik.stack import hold_kernels, kernels
+from pyclik.stack.packing import Header
 from pyclik.typing import FloatArray, IntArray
 
 KINDS = ("com", "frame", "joint", "relative_frame")
@@ -58,6 +59,59 @@ def fill_tasks(
 
 
 @jit
+def hold_end(
+    ints: IntArray,
+    floats: FloatArray,
+    work: FloatArray,
+    q: FloatArray,
+    dt: float,
+    joint_velocity: FloatArray,
+    outputs: FloatArray,
+    met: bool,
+) -> None:
+    """The solve's v held at the period's end (:mod:`pyclik.stack.hold_kernels`).
+
+    ``met``: the solve left the constraints unscaled.
+    """
+    limit_table, limit_ints, limit_floats, _, _ = kernels.limit_parts(ints, floats, work)
+    tasks = ints[Header.TASKS]
+    for round_ in range(hold_kernels.rounds(ints, work, met)):
+        kinematics = hold_kernels.moved(ints, floats, work, q, joint_velocity, dt)
+        slack, state_rows, state_bound = hold_kernels.state_parts(ints, work)
+        for r in range(limit_table.shape[0]):
+            kind, numbers, values, matrix, bound, slacks = hold_kernels.limit_rows(
+                r, limit_table, limit_ints, limit_floats, state_rows, state_bound, slack
+            )
+            if kind == 1:
+                limit_kind_1.end_slack(kinematics, numbers, values, slacks)
+        if hold_kernels.settled(ints, work, joint_velocity, round_):
+            break
+        for t in range(tasks):
+            constraint, kind, numbers, values, rows, errors = hold_kernels.constraint_rows(
+                t, ints, floats, work
+            )
+            if not constraint:
+                break
+            if kind == 0:
+                kind_0.fill(kinematics, numbers, values, rows, errors)
+            elif kind == 1:
+                kind_1.fill(kinematics, numbers, values, rows, errors)
+            elif kind == 2:
+                kind_2.fill(kinematics, numbers, values, rows, errors)
+            elif kind == 3:
+                kind_3.fill(kinematics, numbers, values, rows, errors)
+        for r in range(limit_table.shape[0]):
+            kind, numbers, values, matrix, bound, slacks = hold_kernels.limit_rows(
+                r, limit_table, limit_ints, limit_floats, state_rows, state_bound, slack
+            )
+            if kind == 1:
+                limit_kind_1.fill_rows(kinematics, numbers, values, dt, matrix, bound)
+        if not hold_kernels.correct(ints, floats, work, dt, joint_velocity):
+            break
+    hold_kernels.level_residuals(ints, floats, work, joint_velocity, outputs)
+
+
+@jit
 def sns_step(
     ints: IntArray,
     floats: FloatArray,
@@ -70,9 +124,10 @@ def sns_step(
     outputs: FloatArray,
     saturated_by: IntArray,
 ) -> bool:
-    """One SNS step of a packed stack (:func:`pyclik.stack.kernels.finish_sns`)."""
+    """One SNS step of a packed stack (:func:`pyclik.stack.kernels.finish_sns`), held."""
     fill_tasks(ints, floats, work, q, dt)
-    return kernels.finish_sns(
+    hold_kernels.keep(ints, floats, work)
+    finite = kernels.finish_sns(
         ints,
         floats,
         work,
@@ -84,6 +139,10 @@ def sns_step(
         outputs,
         saturated_by,
     )
+    if finite and ints[Header.HOLDS] == 1:
+        met = ints[Header.CONSTRAINED] == 0 or outputs[0] >= 1.0
+        hold_end(ints, floats, work, q, dt, joint_velocity, outputs, met)
+    return finite
 
 
 @jit
@@ -101,9 +160,10 @@ def qp_step(
     qp_floats: FloatArray,
     qp_ints: IntArray,
 ) -> bool:
-    """One QP step of a packed stack (:func:`pyclik.stack.kernels.finish_qp`)."""
+    """One QP step of a packed stack (:func:`pyclik.stack.kernels.finish_qp`), held."""
     fill_tasks(ints, floats, work, q, dt)
-    return kernels.finish_qp(
+    hold_kernels.keep(ints, floats, work)
+    optimal = kernels.finish_qp(
         ints,
         floats,
         work,
@@ -117,6 +177,9 @@ def qp_step(
         qp_floats,
         qp_ints,
     )
+    if optimal and ints[Header.HOLDS] == 1:
+        hold_end(ints, floats, work, q, dt, joint_velocity, outputs, True)
+    return optimal
 
 
 @jit

@@ -22,6 +22,8 @@ from pyclik._validation import as_choice, as_kernel_array, is_kernel_array
 from pyclik.control.active_set_qp import QpStatus
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.stack.dispatch import dispatch_module
+from pyclik.stack.hold import HOLD_TOLERANCE, MAX_RESOLVES
+from pyclik.stack.hold_kernels import carve_hold
 from pyclik.stack.kernels import QpInt, carve_qp, qp_buffer_sizes
 from pyclik.stack.packing import PackedStack, pack
 from pyclik.stack.stack import Stack
@@ -97,7 +99,8 @@ class CompiledStack:
         self._outputs = np.zeros(layout.size)
         self._saturated_by = np.full(tree.n_v, -1, dtype=np.int64)
         self._zeros = np.zeros(tree.n_v)
-        self._predicts_first_step = stack.predicts_first_step
+        self._resolves = stack.resolves_to_hold and stack.curvature_compensation is not False
+        self._hold_error = carve_hold(self.packed.ints, self.packed.work)[15]
         self._q_shape = (tree.n_q,)
         self._v_shape = (tree.n_v,)
         self._joint_shape = (tree.joint_count,)
@@ -161,12 +164,12 @@ class CompiledStack:
         if time is not None:
             self.packed.update(time)
         velocity = np.empty(self._v_shape[0])
-        if previous is self._zeros and self._predicts_first_step:
-            # The first step of a constrained stack (Stack.predicts_first_step): its
-            # curvature predicted from a first solve.
-            self._solve(q, previous, box_position, dt, velocity)
-            previous = velocity.copy()
         self._solve(q, previous, box_position, dt, velocity)
+        for _ in range(MAX_RESOLVES if self._resolves else 0):
+            if self._hold_error[0] <= HOLD_TOLERANCE:
+                break
+            # Stack.resolves_to_hold: the curvature predicted from the held v.
+            self._solve(q, velocity.copy(), box_position, dt, velocity)
         return velocity
 
     def _solve(

@@ -401,6 +401,53 @@ def _pose_displacement(before: FloatArray, after: FloatArray, out: FloatArray) -
 
 
 @inline_jit
+def task_displacement(
+    kind: int,
+    numbers: IntArray,
+    floating: bool,
+    frame_joints: IntArray,
+    frame_placements: FloatArray,
+    masses: FloatArray,
+    coms: FloatArray,
+    joint_poses: FloatArray,
+    frame_poses: FloatArray,
+    moved_joints: FloatArray,
+    moved_frames: FloatArray,
+    before: FloatArray,
+    after: FloatArray,
+    displacement: FloatArray,
+) -> int:
+    """A task's :meth:`~pyclik.tasks.base.Task.displacement` between two passes, by its kind.
+
+    From the pass of ``joint_poses`` and ``frame_poses`` to the moved one, whose joints are
+    ``moved_joints``; the task's frames of ``moved_frames`` are written first. Into
+    ``displacement`` (6,); returns the first of its entries the task's rows take (3 for
+    the orientation rows alone, else 0). ``before`` and ``after`` (4, 4) are scratch.
+    """
+    if kind == Curvature.COM:
+        tree_kernels.center_of_mass(floating, masses, coms, joint_poses, displacement[:3])
+        tree_kernels.center_of_mass(floating, masses, coms, moved_joints, displacement[3:])
+        for a in range(3):
+            displacement[a] = displacement[3 + a] - displacement[a]
+        return 0
+    # The frames the kind reads: the first integer, and the second of a relative one.
+    for f in range(2 if kind == Curvature.RELATIVE_FRAME else 1):
+        tree_kernels.frame_pose(
+            numbers[f], frame_joints, frame_placements, moved_joints, moved_frames[numbers[f]]
+        )
+    mode = numbers[1] if kind == Curvature.FRAME else numbers[2]
+    if kind == Curvature.FRAME:
+        before[:, :] = frame_poses[numbers[0]]
+        after[:, :] = moved_frames[numbers[0]]
+    else:
+        tree_kernels.relative_pose(numbers[0], numbers[1], frame_poses, before)
+        tree_kernels.relative_pose(numbers[0], numbers[1], moved_frames, after)
+    _pose_displacement(before, after, displacement)
+    # The rows the mode takes, as write_pose_rows: the orientation alone starts at 3.
+    return 3 if mode == _ORIENTATION_ROWS else 0
+
+
+@inline_jit
 def curvature_remainder(
     ints: IntArray,
     floats: FloatArray,
@@ -453,34 +500,22 @@ def curvature_remainder(
         kind = table[t, Column.CURVATURE]
         if kind == Curvature.NONE:
             continue
-        numbers = task_ints[table[t, Column.INT_OFFSET] :]
-        if kind != Curvature.COM:
-            # The frames the kind reads: the first integer, and the second of a relative one.
-            for f in range(2 if kind == Curvature.RELATIVE_FRAME else 1):
-                tree_kernels.frame_pose(
-                    numbers[f],
-                    frame_joints,
-                    frame_placements,
-                    moved_joints,
-                    moved_frames[numbers[f]],
-                )
-        first = 0
-        if kind == Curvature.COM:
-            tree_kernels.center_of_mass(floating, masses, coms, joint_poses, displacement[:3])
-            tree_kernels.center_of_mass(floating, masses, coms, moved_joints, displacement[3:])
-            for a in range(3):
-                displacement[a] = displacement[3 + a] - displacement[a]
-        else:
-            mode = numbers[1] if kind == Curvature.FRAME else numbers[2]
-            if kind == Curvature.FRAME:
-                before[:, :] = frame_poses[numbers[0]]
-                after[:, :] = moved_frames[numbers[0]]
-            else:
-                tree_kernels.relative_pose(numbers[0], numbers[1], frame_poses, before)
-                tree_kernels.relative_pose(numbers[0], numbers[1], moved_frames, after)
-            _pose_displacement(before, after, displacement)
-            # The rows the mode takes, as write_pose_rows: the orientation alone starts at 3.
-            first = 3 if mode == _ORIENTATION_ROWS else 0
+        first = task_displacement(
+            kind,
+            task_ints[table[t, Column.INT_OFFSET] :],
+            floating,
+            frame_joints,
+            frame_placements,
+            masses,
+            coms,
+            joint_poses,
+            frame_poses,
+            moved_joints,
+            moved_frames,
+            before,
+            after,
+            displacement,
+        )
         row = table[t, Column.FIRST_ROW]
         for i in range(table[t, Column.ROWS]):
             value = displacement[first + i] / dt

@@ -93,6 +93,11 @@ class Header(IntEnum):
     """Offset in ``ints`` of the row limits' integers."""
     LIMIT_FLOATS = 28
     """Offset in ``floats`` of the row limits' floats."""
+    HOLDS = 29
+    """1 where the step holds its constraints and state limits at the period's end
+    (:mod:`pyclik.stack.hold`), else 0."""
+    HOLD_WORK = 30
+    """Offset in ``work`` of the hold's scratch (:func:`pyclik.stack.hold.carve_hold`)."""
 
 
 HEADER_SIZE = len(Header)
@@ -118,6 +123,9 @@ class Column(IntEnum):
     CURVATURE = 8
     """The task's :class:`~pyclik.tasks.base.Curvature`, NONE where the stack does not
     compensate it."""
+    DISPLACEMENT = 9
+    """The task's :class:`~pyclik.tasks.base.Curvature` whether compensated or not: how the
+    hold at the period's end measures a constraint's displacement."""
 
 
 TABLE_WIDTH = len(Column)
@@ -354,6 +362,14 @@ def curvature_work_size(stack: Stack) -> int:
     return tree.n_q + 16 * (tree.joint_count + 1) + 16 * len(tree.frame_names) + stack.rows + 44
 
 
+def hold_work_size(stack: Stack) -> int:
+    """The length of the hold's scratch (:func:`pyclik.stack.hold.carve_hold`)."""
+    n_v, m = stack.tree.n_v, limit_rows(stack)
+    p = sum(task.rows for task in stack.constraints)
+    rows = p + 2 * m
+    return (p + rows + m) * n_v + rows * rows + 3 * rows + 5 * n_v + 4 * m + 3 * p + 1
+
+
 def joint_limit_settings(stack: Stack) -> tuple[float, FloatArray, FloatArray]:
     """β, θ_mean and 1/(θ_max − θ_min) of the stack's secondary objective (β 0 without).
 
@@ -406,6 +422,7 @@ def pack(stack: Stack, kinds: tuple[str, ...], limit_kinds: tuple[str, ...] = ()
         # Every compiled solver is a hard one, for which None means on.
         compensated = stack.curvature_compensation is not False
         table[t, Column.CURVATURE] = task.curvature if compensated else 0
+        table[t, Column.DISPLACEMENT] = task.curvature
         task_ints.extend(numbers)
         task_floats.append(values)
         row += task.rows
@@ -492,6 +509,8 @@ def pack(stack: Stack, kinds: tuple[str, ...], limit_kinds: tuple[str, ...] = ()
     header[Header.LIMIT_ROWS] = m
     header[Header.CONSTRAINED] = 1 if stack.constrained else 0
     header[Header.ROW_LIMITS] = len(row_limits)
+    header[Header.HOLDS] = 1 if stack.holds_at_end else 0
+    header[Header.HOLD_WORK] = work_size(stack) + curvature_work_size(stack)
     int_buffer = ints.array(np.int64)
     int_buffer[:HEADER_SIZE] = header
     float_buffer = floats.array(np.float64)
@@ -500,7 +519,7 @@ def pack(stack: Stack, kinds: tuple[str, ...], limit_kinds: tuple[str, ...] = ()
         stack=stack,
         ints=int_buffer,
         floats=float_buffer,
-        work=np.zeros(work_size(stack) + curvature_work_size(stack)),
+        work=np.zeros(work_size(stack) + curvature_work_size(stack) + hold_work_size(stack)),
         outputs=OutputLayout(len(stack.levels), stack.rows),
         row_starts=tuple(int(r) for r in table[:, Column.FIRST_ROW]),
         float_starts=tuple(task_start + int(f) for f in table[:, Column.FLOAT_OFFSET]),

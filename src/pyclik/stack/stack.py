@@ -37,7 +37,7 @@ solver of :mod:`pyclik.stack.solvers`, which knows no task kind, solves them.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -53,6 +53,7 @@ from pyclik.robot.configuration import Configuration
 from pyclik.robot.kinematics import Svd, thin_svd
 from pyclik.robot.tree import KinematicTree
 from pyclik.stack import solvers
+from pyclik.stack.hold import HOLD_TOLERANCE, MAX_RESOLVES, hold_constraints
 from pyclik.tasks.base import Task
 from pyclik.typing import FloatArray
 
@@ -117,9 +118,11 @@ class StackResult:
             weighs the rows (SNS: relative to the level's heaviest weight,
             :meth:`StackedRows.weighed_within_levels`): 0 where the level is met, every
             solver.
-        saturated: Columns of ``v`` at a bound of the box, in index order.
+        saturated: Columns of the solve's ``v`` at a bound of the box, in index order (the
+            solve's, before a constrained stack's hold at the period's end,
+            :mod:`pyclik.stack.hold`, moves it by the curvature of a period).
         active_inequalities: Rows of the stacked ``G v ≤ h`` that hold with equality
-            (:data:`~pyclik.control.sns.SATURATION_TOLERANCE`).
+            (:data:`~pyclik.control.sns.SATURATION_TOLERANCE`) at the solve's ``v``.
         objective_values: The value of each secondary objective.
         null_space_velocity: The soft solvers: ``N θ̇₀``, the objectives' part of v
             (n_v,); zeros for the hard solvers, where θ̇₀ is SNS's last level, saturated
@@ -236,6 +239,15 @@ class Stack:
     def constrained(self) -> bool:
         """Whether level 0 holds :attr:`constraints` (hard equalities, not a task level)."""
         return bool(self.constraints)
+
+    @property
+    def holds_at_end(self) -> bool:
+        """Whether a hard step holds its constraints and state limits at the period's end.
+
+        Where it has constraints or a limit that keeps a function of the state
+        (:attr:`~pyclik.limits.base.Limit.keeps_state`): :mod:`pyclik.stack.hold`.
+        """
+        return self.constrained or any(limit.keeps_state for limit in self.limits)
 
     @property
     def rows(self) -> int:
@@ -496,28 +508,76 @@ class Stack:
                 "solver 'qp': the weighted QP takes no secondary objectives; use 'sns'"
             )
         compensated = self.curvature_compensation is not False
-        prediction = previous if previous_velocity is not None else None
-        if compensated and prediction is None and self.predicts_first_step:
-            first = self._hard_solve(kind, rows, box, inequalities, secondary, errors, values)
-            prediction = first.joint_velocity
-        if compensated and prediction is not None:
-            remainder = self.curvature_remainder(configuration, rows, prediction, period)
-            rows = replace(rows, velocity=rows.velocity - remainder)
-        return self._hard_solve(kind, rows, box, inequalities, secondary, errors, values)
+        prediction = previous if previous_velocity is not None and compensated else None
+        for _ in range(MAX_RESOLVES + 1):
+            solved = rows
+            if prediction is not None:
+                remainder = self.curvature_remainder(configuration, rows, prediction, period)
+                solved = replace(rows, velocity=rows.velocity - remainder)
+            left = [0.0]
+
+            def hold(velocity: FloatArray, met: bool, left: list[float] = left) -> FloatArray:
+                if not self.holds_at_end or not met:
+                    return velocity
+                held, left[0] = self._hold(configuration, rows, velocity, period, box, inequalities)
+                return held
+
+            result = self._hard_solve(
+                kind, solved, box, inequalities, secondary, errors, values, hold
+            )
+            if left[0] <= HOLD_TOLERANCE or not (compensated and self.resolves_to_hold):
+                break
+            prediction = result.joint_velocity
+        return result
 
     @property
-    def predicts_first_step(self) -> bool:
-        """Whether a step without a last velocity predicts its curvature from a first solve.
+    def resolves_to_hold(self) -> bool:
+        """Whether a step the hold cannot correct is solved again, predicting from its v.
 
-        A stack's constraints are equalities that must hold to the curvature of a period (a
-        foot that slides by it slides for good), and the first step of a run has no last
-        velocity to predict it with: a constrained stack solves that step twice, the second
-        time with the first solve's velocity as the prediction. Not with an acceleration
-        limit, whose box the last velocity centres (the first solve's is not the robot's).
+        The hold (:mod:`pyclik.stack.hold`) corrects v by the constraints' rows alone; where
+        the joints they need are at their bounds, only the levels can give way: the step is
+        solved again, its curvature predicted from the held v (as from the last period's),
+        up to :data:`~pyclik.stack.hold.MAX_RESOLVES` times. Not with an acceleration limit,
+        whose box the last velocity centres, and which keeps v's change, and so the
+        prediction's error, small.
         """
         box = self.box
         accelerating = isinstance(box, JointBox) and box.acceleration_limit is not None
-        return self.constrained and not accelerating
+        return self.holds_at_end and not accelerating
+
+    def _hold(
+        self,
+        configuration: Configuration,
+        rows: StackedRows,
+        velocity: FloatArray,
+        dt: float,
+        box: Box,
+        inequalities: Inequalities,
+    ) -> tuple[FloatArray, float]:
+        """The joint velocity held to the constraints and state limits at the period's end.
+
+        With the error it leaves (:func:`~pyclik.stack.hold.hold_constraints`).
+        """
+        constrained = rows.level_ends[0] if self.constrained else 0
+        matrix, bound = inequalities
+        on_v = np.concatenate(
+            [
+                np.full(limit.rows, not limit.keeps_state)
+                for limit in self.limits
+                if not limit.gives_box
+            ]
+            + [np.zeros(0, dtype=bool)]
+        )
+        return hold_constraints(
+            configuration,
+            self.constraints,
+            rows.velocity[:constrained],
+            [limit for limit in self.limits if limit.keeps_state],
+            (matrix[on_v], bound[on_v]),
+            velocity,
+            dt,
+            box,
+        )
 
     def _hard_solve(
         self,
@@ -528,8 +588,14 @@ class Stack:
         secondary: FloatArray | None,
         errors: tuple[FloatArray, ...],
         values: tuple[float, ...],
+        hold: Callable[[FloatArray, bool], FloatArray],
     ) -> StackResult:
-        """SNS or the QP over ``rows`` (their task velocities final) inside the limits."""
+        """SNS or the QP over ``rows`` (their task velocities final) inside the limits.
+
+        ``hold`` corrects the solve's v at the period's end (:meth:`_hold`), before the
+        result's diagnostics are taken of it, where the solve left the constraints
+        unscaled (its second argument).
+        """
         if kind is SolverKind.SNS:
             rows = rows.weighed_within_levels()
             sns, _ = solvers.solve_sns(
@@ -546,6 +612,7 @@ class Stack:
                 rows,
                 errors,
                 values,
+                held=hold(sns.joint_velocity, not self.constrained or sns.task_scales[0] >= 1.0),
                 box=box,
                 inequalities=inequalities,
                 scales=tuple(float(s) for s in sns.task_scales[: len(self.levels)]),
@@ -558,7 +625,15 @@ class Stack:
             max(self.damping_sq, solvers.MIN_QP_DAMPING),
             self.constrained,
         )
-        return _result(velocity, rows, errors, values, box=box, inequalities=inequalities)
+        return _result(
+            velocity,
+            rows,
+            errors,
+            values,
+            held=hold(velocity, True),
+            box=box,
+            inequalities=inequalities,
+        )
 
     def _shared_svd(self, rows: StackedRows) -> Svd | None:
         """The SVD of the first level that both the objectives and a soft solve invert.
@@ -602,23 +677,34 @@ def _split(values: FloatArray, sizes: Sequence[int]) -> tuple[FloatArray, ...]:
     return tuple(values[end - size : end].copy() for end, size in zip(ends, sizes, strict=True))
 
 
+def _level_residuals(rows: StackedRows, velocity: FloatArray) -> tuple[float, ...]:
+    """``‖sqrt(w) (J_k v − v_k)‖`` of each level."""
+    return tuple(
+        float(np.linalg.norm(np.sqrt(w) * (jacobian @ velocity - v)))
+        for jacobian, v, w in rows.levels()
+    )
+
+
 def _result(
     velocity: FloatArray,
     rows: StackedRows,
     errors: tuple[FloatArray, ...],
     values: tuple[float, ...],
     *,
+    held: FloatArray | None = None,
     box: Box | None = None,
     inequalities: Inequalities | None = None,
     scales: tuple[float, ...] = (),
     damping: tuple[float, ...] = (),
     null_space: FloatArray | None = None,
 ) -> StackResult:
-    """The step's result with the diagnostics every solver shares."""
-    residuals = tuple(
-        float(np.linalg.norm(np.sqrt(w) * (jacobian @ velocity - v)))
-        for jacobian, v, w in rows.levels()
-    )
+    """The step's result with the diagnostics every solver shares.
+
+    ``velocity`` is the solve's, ``held`` (default: it) what the hold at the period's end
+    made of it: the result's v, whose residuals it reports.
+    """
+    final = velocity if held is None else held
+    residuals = _level_residuals(rows, final)
     saturated: tuple[int, ...] = ()
     if box is not None:
         saturated = solvers.saturated_columns(velocity, box)
@@ -626,7 +712,7 @@ def _result(
     if inequalities is not None:
         active = solvers.active_rows(velocity, inequalities)
     return StackResult(
-        joint_velocity=velocity,
+        joint_velocity=final,
         task_errors=errors,
         level_scales=scales,
         dropped_levels=tuple(k for k, s in enumerate(scales) if s == 0.0),

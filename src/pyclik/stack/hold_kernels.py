@@ -1,0 +1,514 @@
+"""The compiled twin of :mod:`pyclik.stack.hold`: the period's end held, in the step's pieces.
+
+The dispatch module's steps (:mod:`pyclik.stack.dispatch`) put them together: :func:`keep`
+right after the tasks' fills (the constraints' rows at ``q`` before the solvers weigh
+them), then after the solve, each round: :func:`moved` (the pass at ``q ⊕ v dt`` and the
+constraints' missing displacements), the state limits' ``end_slack`` kernels into
+:func:`state_parts`'s slack, :func:`held` (within :data:`~pyclik.stack.hold.HOLD_TOLERANCE`?),
+the constraints' ``fill`` and the state limits' ``fill_rows`` at the moved pass, and
+:func:`correct`. Every array is a view of the packed buffers or of the step's scratch,
+:func:`carve_hold`'s from :attr:`~pyclik.stack.packing.Header.HOLD_WORK`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from pyclik._jit import inline_jit
+from pyclik.robot import tree_kernels
+from pyclik.stack.hold import (
+    BOUND_SLACK,
+    CORRECTION_DAMPING,
+    HOLD_TOLERANCE,
+    MAX_HOLD_ROUNDS,
+)
+from pyclik.stack.kernels import (
+    _residuals,
+    carve_curvature,
+    carve_work,
+    integrate,
+    task_displacement,
+    unpack,
+)
+from pyclik.stack.packing import Column, Header
+from pyclik.tasks.base import Curvature
+from pyclik.typing import FloatArray, IntArray
+
+__all__ = [
+    "MAX_HOLD_ROUNDS",
+    "carve_hold",
+    "constraint_rows",
+    "correct",
+    "keep",
+    "level_residuals",
+    "limit_rows",
+    "moved",
+    "rounds",
+    "settled",
+    "state_parts",
+]
+
+
+@inline_jit
+def carve_hold(ints: IntArray, work: FloatArray) -> Any:
+    """The hold's scratch, views of ``work`` (:func:`pyclik.stack.packing.hold_work_size`).
+
+    With p the constraints' rows, m the limits' rows and K = p + 2 m. Returns, in order:
+    the constraints' J at q (p, n_v) and their task velocities (p,) as :func:`keep` kept
+    them; A (K, n_v), whose first p rows the constraints' fills at the moved pass write;
+    the limits' G and h there (m, n_v) and (m,); the fills' errors (p,); b, the normal
+    matrix, two scratch vectors (K, (K, K), K, K); δ, its lower and upper bounds, a flag
+    per free column and the last round's v (n_v each); the limits' slacks (m,), the
+    constraints' missing displacements (p,), a flag per row on v held at its bound and its
+    room ``(h − G v) dt`` (m each); the last round's error (1,).
+    """
+    n_v = ints[Header.VELOCITIES]
+    m = ints[Header.LIMIT_ROWS]
+    p = ints[ints[Header.LEVEL_ENDS]] if ints[Header.CONSTRAINED] == 1 else 0
+    k = p + 2 * m
+    offset = ints[Header.HOLD_WORK]
+    kept = work[offset : offset + p * n_v].reshape((p, n_v))
+    offset += p * n_v
+    asked = work[offset : offset + p]
+    offset += p
+    matrix = work[offset : offset + k * n_v].reshape((k, n_v))
+    offset += k * n_v
+    state_rows = work[offset : offset + m * n_v].reshape((m, n_v))
+    offset += m * n_v
+    state_bound = work[offset : offset + m]
+    offset += m
+    errors = work[offset : offset + p]
+    offset += p
+    needed = work[offset : offset + k]
+    offset += k
+    normal = work[offset : offset + k * k].reshape((k, k))
+    offset += k * k
+    rest = work[offset : offset + k]
+    solved = work[offset + k : offset + 2 * k]
+    offset += 2 * k
+    columns = work[offset : offset + 5 * n_v].reshape((5, n_v))
+    offset += 5 * n_v
+    slack = work[offset : offset + m]
+    offset += m
+    missing = work[offset : offset + p]
+    offset += p
+    held_rows = work[offset : offset + m]
+    room = work[offset + m : offset + 2 * m]
+    offset += 2 * m
+    best = work[offset : offset + 1]
+    return (
+        kept,
+        asked,
+        matrix,
+        state_rows,
+        state_bound,
+        errors,
+        needed,
+        normal,
+        rest,
+        solved,
+        columns,
+        slack,
+        missing,
+        held_rows,
+        room,
+        best,
+    )
+
+
+@inline_jit
+def keep(ints: IntArray, floats: FloatArray, work: FloatArray) -> None:
+    """The constraints' J at q and task velocities ``feed_forward + K_p e``, before the solve.
+
+    Called right after the fills, which leave J and e unweighted and uncompensated.
+    """
+    if ints[Header.HOLDS] != 1:
+        return
+    n_v = ints[Header.VELOCITIES]
+    terms = unpack(ints, floats)[11]
+    jacobian, _, error = carve_work(ints, work)[2:5]
+    kept, asked = carve_hold(ints, work)[:2]
+    for i in range(kept.shape[0]):
+        asked[i] = terms[1, i] + terms[0, i] * error[i]
+        for c in range(n_v):
+            kept[i, c] = jacobian[i, c]
+
+
+@inline_jit
+def moved(
+    ints: IntArray, floats: FloatArray, work: FloatArray, q: FloatArray, v: FloatArray, dt: float
+) -> Any:
+    """The pass at ``q ⊕ v dt`` and each constraint row's missing displacement.
+
+    As :func:`pyclik.stack.hold.hold_constraints`; returns the pass's kinematics tuple (the
+    one a task's ``fill`` and a limit's ``end_slack`` take).
+    """
+    n_v = ints[Header.VELOCITIES]
+    floating = ints[Header.FLOATING] == 1
+    (
+        parents,
+        frame_joints,
+        _,
+        table,
+        task_ints,
+        placements,
+        axes,
+        frame_placements,
+        masses,
+        coms,
+        _,
+        _,
+        _,
+        _,
+        _,
+    ) = unpack(ints, floats)
+    joint_poses, frame_poses, _, _, _, scratch, pose = carve_work(ints, work)[:7]
+    position, moved_joints, moved_frames, _, before, after, displacement = carve_curvature(
+        ints, work, q.shape[0]
+    )
+    carved = carve_hold(ints, work)
+    kept, asked, missing = carved[0], carved[1], carved[12]
+    integrate(q, v, dt, floating, position, after)
+    tree_kernels.forward_pass(
+        position,
+        floating,
+        parents,
+        placements,
+        axes,
+        frame_joints,
+        frame_placements,
+        moved_joints,
+        moved_frames,
+    )
+    for t in range(table.shape[0]):
+        row = table[t, Column.FIRST_ROW]
+        if row >= missing.shape[0]:
+            break
+        kind = table[t, Column.DISPLACEMENT]
+        first = 0
+        if kind != Curvature.NONE:
+            first = task_displacement(
+                kind,
+                task_ints[table[t, Column.INT_OFFSET] :],
+                floating,
+                frame_joints,
+                frame_placements,
+                masses,
+                coms,
+                joint_poses,
+                frame_poses,
+                moved_joints,
+                moved_frames,
+                before,
+                after,
+                displacement,
+            )
+        for i in range(table[t, Column.ROWS]):
+            if kind == Curvature.NONE:
+                # Linear in q: its J is the same at every q.
+                value = 0.0
+                for c in range(n_v):
+                    value += kept[row + i, c] * v[c]
+                displacement[i] = value * dt
+            missing[row + i] = asked[row + i] * dt - displacement[first + i]
+    return (
+        position,
+        floating,
+        parents,
+        axes,
+        frame_joints,
+        masses,
+        coms,
+        moved_joints,
+        moved_frames,
+        scratch,
+        pose,
+    )
+
+
+@inline_jit
+def rounds(ints: IntArray, work: FloatArray, met: bool) -> int:
+    """The checks of the period's end to make: none where the solve scaled the constraints.
+
+    ``met``: level 0 unscaled, or no constraints. Without checks the error is 0: nothing
+    to hold.
+    """
+    if met:
+        return MAX_HOLD_ROUNDS + 1
+    carve_hold(ints, work)[15][0] = 0.0
+    return 0
+
+
+@inline_jit
+def state_parts(ints: IntArray, work: FloatArray) -> Any:
+    """The limits' slacks (each +inf until its ``end_slack`` writes it), G and h to fill."""
+    carved = carve_hold(ints, work)
+    slack = carved[11]
+    for i in range(slack.shape[0]):
+        slack[i] = math.inf
+    return slack, carved[3], carved[4]
+
+
+@inline_jit
+def limit_rows(
+    r: int,
+    table: IntArray,
+    limit_ints: IntArray,
+    limit_floats: FloatArray,
+    rows: FloatArray,
+    bound: FloatArray,
+    slack: FloatArray,
+) -> Any:
+    """Row limit ``r``'s kind, integers and floats, and its rows of G, h and the slacks."""
+    first = table[r, Column.FIRST_ROW]
+    last = first + table[r, Column.ROWS]
+    start = table[r, Column.INT_OFFSET]
+    numbers = limit_ints[start : start + table[r, Column.INT_COUNT]]
+    start = table[r, Column.FLOAT_OFFSET]
+    values = limit_floats[start : start + table[r, Column.FLOAT_COUNT]]
+    kind = table[r, Column.KIND]
+    return kind, numbers, values, rows[first:last], bound[first:last], slack[first:last]
+
+
+@inline_jit
+def constraint_rows(t: int, ints: IntArray, floats: FloatArray, work: FloatArray) -> Any:
+    """Whether task ``t`` is a constraint; its kind, integers and floats, rows of A and errors."""
+    unpacked = unpack(ints, floats)
+    table, task_ints, task_floats = unpacked[3], unpacked[4], unpacked[12]
+    carved = carve_hold(ints, work)
+    matrix, errors = carved[2], carved[5]
+    first = table[t, Column.FIRST_ROW]
+    last = first + table[t, Column.ROWS]
+    start = table[t, Column.INT_OFFSET]
+    numbers = task_ints[start : start + table[t, Column.INT_COUNT]]
+    start = table[t, Column.FLOAT_OFFSET]
+    values = task_floats[start : start + table[t, Column.FLOAT_COUNT]]
+    constraint = last <= errors.shape[0]
+    return (
+        constraint,
+        table[t, Column.KIND],
+        numbers,
+        values,
+        matrix[first:last],
+        errors[first:last],
+    )
+
+
+@inline_jit
+def settled(ints: IntArray, work: FloatArray, v: FloatArray, round_: int) -> bool:
+    """Whether the hold stops at this round's check, ``v`` then final.
+
+    It stops where no displacement is missing and no slack negative past
+    :data:`~pyclik.stack.hold.HOLD_TOLERANCE`, after the last round, or where the last
+    correction made the error no smaller: ``v`` is then put back to the last round's. The
+    error of the ``v`` it keeps is left in :func:`carve_hold`'s last entry, for
+    :attr:`pyclik.stack.Stack.resolves_to_hold`.
+    """
+    carved = carve_hold(ints, work)
+    previous = carved[10][4]
+    slack, missing, best = carved[11], carved[12], carved[15]
+    error = 0.0
+    for i in range(missing.shape[0]):
+        error = max(error, abs(missing[i]))
+    for i in range(slack.shape[0]):
+        error = max(error, -slack[i])
+    if round_ > 0 and error >= best[0] and error > HOLD_TOLERANCE:
+        for c in range(v.shape[0]):
+            v[c] = previous[c]
+        return True
+    best[0] = error
+    if error <= HOLD_TOLERANCE or round_ == MAX_HOLD_ROUNDS:
+        return True
+    for c in range(v.shape[0]):
+        previous[c] = v[c]
+    return False
+
+
+@inline_jit
+def correct(ints: IntArray, floats: FloatArray, work: FloatArray, dt: float, v: FloatArray) -> bool:
+    """Correct v by the least-norm δ/dt in the limits; whether it could be (module docstring).
+
+    A's first p rows are the constraints' J at the moved pass (their fills), then the G
+    rows there of the negative slacks; the rows on v alone (the limits without a slack,
+    +inf) and the box are the step's (:func:`carve_work`), kept as
+    :func:`pyclik.stack.hold._least_norm_in_limits` keeps them. False where no column is
+    left free or the rows cannot be met (a non-positive pivot): v is left as it is.
+    """
+    n_v = ints[Header.VELOCITIES]
+    (
+        _,
+        _,
+        matrix,
+        state_rows,
+        _,
+        _,
+        needed,
+        normal,
+        rest,
+        solved,
+        columns,
+        slack,
+        missing,
+        held_rows,
+        room,
+        _,
+    ) = carve_hold(ints, work)
+    carved = carve_work(ints, work)
+    bounds, limit_matrix, limit_bound = carved[7], carved[8], carved[9]
+    p = missing.shape[0]
+    k = p
+    for i in range(p):
+        needed[i] = missing[i]
+    for j in range(slack.shape[0]):
+        if slack[j] < -HOLD_TOLERANCE:
+            needed[k] = slack[j]
+            for c in range(n_v):
+                matrix[k, c] = state_rows[j, c]
+            k += 1
+        # A row on v alone: its room left by the solve's v, in δ's units.
+        held_rows[j] = 0.0
+        value = limit_bound[j]
+        for c in range(n_v):
+            value -= limit_matrix[j, c] * v[c]
+        room[j] = value * dt if slack[j] == math.inf else math.inf
+    delta, low, high = columns[0], columns[1], columns[2]
+    for c in range(n_v):
+        low[c] = min((bounds[0, c] - v[c]) * dt, 0.0)
+        high[c] = max((bounds[1, c] - v[c]) * dt, 0.0)
+    if not _least_norm_in_limits(
+        matrix, needed, k, limit_matrix, room, held_rows, columns, normal, rest, solved
+    ):
+        return False
+    for c in range(n_v):
+        v[c] += delta[c] / dt
+    return True
+
+
+@inline_jit
+def _least_norm_in_limits(
+    matrix: FloatArray,
+    needed: FloatArray,
+    k: int,
+    inequalities: FloatArray,
+    room: FloatArray,
+    held_rows: FloatArray,
+    columns: FloatArray,
+    normal: FloatArray,
+    rest: FloatArray,
+    solved: FloatArray,
+) -> bool:
+    """δ as :func:`pyclik.stack.hold._least_norm_in_limits`, into ``columns[0]``.
+
+    ``matrix[:k] δ = needed[:k]``; the rows ``inequalities`` with ``room`` (inf: none) held
+    at their bound as they break, appended to ``matrix`` from row k; ``columns`` holds δ,
+    its bounds, the free flags (and the hold's last v, untouched). Whether it was found.
+    """
+    n_v = matrix.shape[1]
+    delta, low, high, free = columns[0], columns[1], columns[2], columns[3]
+    for c in range(n_v):
+        delta[c] = 0.0
+        free[c] = 1.0
+    rows = k
+    for _ in range(n_v + room.shape[0]):
+        count = 0
+        for c in range(n_v):
+            if free[c] == 1.0:
+                count += 1
+        if count == 0:
+            return False
+        for r in range(rows):
+            value = needed[r]
+            for c in range(n_v):
+                if free[c] == 0.0:
+                    value -= matrix[r, c] * delta[c]
+            rest[r] = value
+        for a in range(rows):
+            for b in range(a + 1):
+                value = CORRECTION_DAMPING if a == b else 0.0
+                for c in range(n_v):
+                    if free[c] == 1.0:
+                        value += matrix[a, c] * matrix[b, c]
+                normal[a, b] = value
+        if not _cholesky_solve(normal[:rows, :rows], rest[:rows], solved[:rows]):
+            return False
+        for c in range(n_v):
+            if free[c] == 1.0:
+                value = 0.0
+                for r in range(rows):
+                    value += matrix[r, c] * solved[r]
+                delta[c] = value
+        over = False
+        for c in range(n_v):
+            if free[c] == 1.0 and (
+                delta[c] < low[c] - BOUND_SLACK or delta[c] > high[c] + BOUND_SLACK
+            ):
+                delta[c] = min(max(delta[c], low[c]), high[c])
+                free[c] = 0.0
+                over = True
+        if over:
+            continue
+        broken = False
+        for j in range(room.shape[0]):
+            if held_rows[j] == 1.0:
+                continue
+            value = 0.0
+            for c in range(n_v):
+                value += inequalities[j, c] * delta[c]
+            if value > room[j] + BOUND_SLACK:
+                held_rows[j] = 1.0
+                needed[rows] = room[j]
+                for c in range(n_v):
+                    matrix[rows, c] = inequalities[j, c]
+                rows += 1
+                broken = True
+        if not broken:
+            break
+    # Inside the box to the last bit: the bound slack is for deciding, not for the command.
+    for c in range(n_v):
+        delta[c] = min(max(delta[c], low[c]), high[c])
+    return True
+
+
+@inline_jit
+def _cholesky_solve(matrix: FloatArray, right: FloatArray, out: FloatArray) -> bool:
+    """``out = matrix⁻¹ right`` by Cholesky, its lower triangle overwritten by the factor.
+
+    Only the lower triangle of ``matrix`` is read. False at a non-positive pivot.
+    """
+    k = matrix.shape[0]
+    for j in range(k):
+        value = matrix[j, j]
+        for i in range(j):
+            value -= matrix[j, i] * matrix[j, i]
+        if not value > 0.0:
+            return False
+        pivot = math.sqrt(value)
+        matrix[j, j] = pivot
+        for r in range(j + 1, k):
+            value = matrix[r, j]
+            for i in range(j):
+                value -= matrix[r, i] * matrix[j, i]
+            matrix[r, j] = value / pivot
+    for r in range(k):
+        value = right[r]
+        for i in range(r):
+            value -= matrix[r, i] * out[i]
+        out[r] = value / matrix[r, r]
+    for r in range(k - 1, -1, -1):
+        value = out[r]
+        for i in range(r + 1, k):
+            value -= matrix[i, r] * out[i]
+        out[r] = value / matrix[r, r]
+    return True
+
+
+@inline_jit
+def level_residuals(
+    ints: IntArray, floats: FloatArray, work: FloatArray, v: FloatArray, outputs: FloatArray
+) -> None:
+    """Each level's residual of the held v into ``outputs``, as the solve's were."""
+    levels = ints[Header.LEVELS]
+    level_ends = unpack(ints, floats)[2]
+    jacobian, velocity = carve_work(ints, work)[2:4]
+    _residuals(jacobian, velocity, level_ends, v, outputs[2 * levels + 2 :])
