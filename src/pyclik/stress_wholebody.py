@@ -105,11 +105,11 @@ POSTURE_WEIGHT = 1e-4
 DAMPING_SQ = 1e-6
 """SNS's largest λ² and the QP's δ, the whole-body scenario's."""
 
-BALANCE_TOLERANCE = 1e-5
+BALANCE_TOLERANCE = 1e-7
 """How far the centre of mass's ground point may pass the shrunk polygon's edge [m]: the
-polygon's rows hold it one period ahead to first order, and the curvature of one period
-(``O(|v|² dt²)``, about 1e-5 m at the speeds of these runs) is what is left; far below any
-margin a robot needs (the polygon is shrunk by 2 cm)."""
+stack holds the period's end to :data:`~pyclik.stack.hold.HOLD_TOLERANCE` (1e-9 m), and
+Newton's last correction leaves its rounding; a hundred times that, far below any margin a
+robot needs (the polygon is shrunk by 2 cm)."""
 
 G1_URDF = "g1_description/urdf/g1_29dof_rev_1_0.urdf"
 """Unitree's G1, 29 joints, in example-robot-data's robots folder."""
