@@ -74,21 +74,25 @@ def hold_end(
     ``met``: the solve left the constraints unscaled.
     """
     limit_table, limit_ints, limit_floats, _, _ = kernels.limit_parts(ints, floats, work)
-    tasks = ints[Header.TASKS]
-    for round_ in range(hold_kernels.rounds(ints, work, met)):
-        kinematics = hold_kernels.moved(ints, floats, work, q, joint_velocity, dt)
-        slack, state_rows, state_bound = hold_kernels.state_parts(ints, work)
+    unpacked = kernels.unpack(ints, floats)
+    carved = kernels.carve_work(ints, work)
+    hold = hold_kernels.carve_hold(ints, work)
+    state_rows, state_bound, slack = hold[3], hold[4], hold[11]
+    corrected = False
+    for round_ in range(hold_kernels.rounds(hold, met)):
+        kinematics = hold_kernels.moved(ints, work, unpacked, carved, hold, q, joint_velocity, dt)
+        hold_kernels.unbound(slack)
         for r in range(limit_table.shape[0]):
             kind, numbers, values, matrix, bound, slacks = hold_kernels.limit_rows(
                 r, limit_table, limit_ints, limit_floats, state_rows, state_bound, slack
             )
             if kind == 1:
                 limit_kind_1.end_slack(kinematics, numbers, values, slacks)
-        if hold_kernels.settled(ints, work, joint_velocity, round_):
+        if hold_kernels.settled(hold, joint_velocity, round_):
             break
-        for t in range(tasks):
+        for t in range(ints[Header.TASKS]):
             constraint, kind, numbers, values, rows, errors = hold_kernels.constraint_rows(
-                t, ints, floats, work
+                t, unpacked, hold
             )
             if not constraint:
                 break
@@ -106,9 +110,11 @@ def hold_end(
             )
             if kind == 1:
                 limit_kind_1.fill_rows(kinematics, numbers, values, dt, matrix, bound)
-        if not hold_kernels.correct(ints, floats, work, dt, joint_velocity):
+        if not hold_kernels.correct(carved, hold, dt, joint_velocity):
             break
-    hold_kernels.level_residuals(ints, floats, work, joint_velocity, outputs)
+        corrected = True
+    if corrected:
+        hold_kernels.level_residuals(ints, floats, work, joint_velocity, outputs)
 
 
 @jit

@@ -46,7 +46,7 @@ __all__ = [
     "moved",
     "rounds",
     "settled",
-    "state_parts",
+    "unbound",
 ]
 
 
@@ -137,50 +137,36 @@ def keep(ints: IntArray, floats: FloatArray, work: FloatArray) -> None:
 
 @inline_jit
 def moved(
-    ints: IntArray, floats: FloatArray, work: FloatArray, q: FloatArray, v: FloatArray, dt: float
+    ints: IntArray,
+    work: FloatArray,
+    unpacked: Any,
+    carved: Any,
+    hold: Any,
+    q: FloatArray,
+    v: FloatArray,
+    dt: float,
 ) -> Any:
     """The pass at ``q ⊕ v dt`` and each constraint row's missing displacement.
 
-    As :func:`pyclik.stack.hold.hold_constraints`; returns the pass's kinematics tuple (the
-    one a task's ``fill`` and a limit's ``end_slack`` take).
+    As :func:`pyclik.stack.hold.hold_constraints`, from the views of :func:`unpack`,
+    :func:`carve_work` and :func:`carve_hold`. The pass moves every joint and the
+    constraints' frames (their displacements write them): a limit's ``end_slack`` or
+    ``fill_rows`` that reads another frame computes it from the joints
+    (:func:`pyclik.robot.tree_kernels.frame_pose`). Returns the pass's kinematics tuple,
+    the one a task's ``fill`` and a limit's ``end_slack`` take.
     """
     n_v = ints[Header.VELOCITIES]
     floating = ints[Header.FLOATING] == 1
-    (
-        parents,
-        frame_joints,
-        _,
-        table,
-        task_ints,
-        placements,
-        axes,
-        frame_placements,
-        masses,
-        coms,
-        _,
-        _,
-        _,
-        _,
-        _,
-    ) = unpack(ints, floats)
-    joint_poses, frame_poses, _, _, _, scratch, pose = carve_work(ints, work)[:7]
+    parents, frame_joints, table, task_ints = unpacked[0], unpacked[1], unpacked[3], unpacked[4]
+    placements, axes, frame_placements = unpacked[5], unpacked[6], unpacked[7]
+    masses, coms = unpacked[8], unpacked[9]
+    joint_poses, frame_poses, scratch, pose = carved[0], carved[1], carved[5], carved[6]
     position, moved_joints, moved_frames, _, before, after, displacement = carve_curvature(
         ints, work, q.shape[0]
     )
-    carved = carve_hold(ints, work)
-    kept, asked, missing = carved[0], carved[1], carved[12]
+    kept, asked, missing = hold[0], hold[1], hold[12]
     integrate(q, v, dt, floating, position, after)
-    tree_kernels.forward_pass(
-        position,
-        floating,
-        parents,
-        placements,
-        axes,
-        frame_joints,
-        frame_placements,
-        moved_joints,
-        moved_frames,
-    )
+    tree_kernels.joint_pass(position, floating, parents, placements, axes, moved_joints)
     for t in range(table.shape[0]):
         row = table[t, Column.FIRST_ROW]
         if row >= missing.shape[0]:
@@ -228,7 +214,7 @@ def moved(
 
 
 @inline_jit
-def rounds(ints: IntArray, work: FloatArray, met: bool) -> int:
+def rounds(hold: Any, met: bool) -> int:
     """The checks of the period's end to make: none where the solve scaled the constraints.
 
     ``met``: level 0 unscaled, or no constraints. Without checks the error is 0: nothing
@@ -236,18 +222,15 @@ def rounds(ints: IntArray, work: FloatArray, met: bool) -> int:
     """
     if met:
         return MAX_HOLD_ROUNDS + 1
-    carve_hold(ints, work)[15][0] = 0.0
+    hold[15][0] = 0.0
     return 0
 
 
 @inline_jit
-def state_parts(ints: IntArray, work: FloatArray) -> Any:
-    """The limits' slacks (each +inf until its ``end_slack`` writes it), G and h to fill."""
-    carved = carve_hold(ints, work)
-    slack = carved[11]
+def unbound(slack: FloatArray) -> None:
+    """Every slack +inf until its limit's ``end_slack`` writes it: rows on v alone keep it."""
     for i in range(slack.shape[0]):
         slack[i] = math.inf
-    return slack, carved[3], carved[4]
 
 
 @inline_jit
@@ -272,12 +255,10 @@ def limit_rows(
 
 
 @inline_jit
-def constraint_rows(t: int, ints: IntArray, floats: FloatArray, work: FloatArray) -> Any:
+def constraint_rows(t: int, unpacked: Any, hold: Any) -> Any:
     """Whether task ``t`` is a constraint; its kind, integers and floats, rows of A and errors."""
-    unpacked = unpack(ints, floats)
     table, task_ints, task_floats = unpacked[3], unpacked[4], unpacked[12]
-    carved = carve_hold(ints, work)
-    matrix, errors = carved[2], carved[5]
+    matrix, errors = hold[2], hold[5]
     first = table[t, Column.FIRST_ROW]
     last = first + table[t, Column.ROWS]
     start = table[t, Column.INT_OFFSET]
@@ -296,7 +277,7 @@ def constraint_rows(t: int, ints: IntArray, floats: FloatArray, work: FloatArray
 
 
 @inline_jit
-def settled(ints: IntArray, work: FloatArray, v: FloatArray, round_: int) -> bool:
+def settled(hold: Any, v: FloatArray, round_: int) -> bool:
     """Whether the hold stops at this round's check, ``v`` then final.
 
     It stops where no displacement is missing and no slack negative past
@@ -305,9 +286,8 @@ def settled(ints: IntArray, work: FloatArray, v: FloatArray, round_: int) -> boo
     error of the ``v`` it keeps is left in :func:`carve_hold`'s last entry, for
     :attr:`pyclik.stack.Stack.resolves_to_hold`.
     """
-    carved = carve_hold(ints, work)
-    previous = carved[10][4]
-    slack, missing, best = carved[11], carved[12], carved[15]
+    previous = hold[10][4]
+    slack, missing, best = hold[11], hold[12], hold[15]
     error = 0.0
     for i in range(missing.shape[0]):
         error = max(error, abs(missing[i]))
@@ -326,7 +306,7 @@ def settled(ints: IntArray, work: FloatArray, v: FloatArray, round_: int) -> boo
 
 
 @inline_jit
-def correct(ints: IntArray, floats: FloatArray, work: FloatArray, dt: float, v: FloatArray) -> bool:
+def correct(carved: Any, hold: Any, dt: float, v: FloatArray) -> bool:
     """Correct v by the least-norm δ/dt in the limits; whether it could be (module docstring).
 
     A's first p rows are the constraints' J at the moved pass (their fills), then the G
@@ -335,7 +315,6 @@ def correct(ints: IntArray, floats: FloatArray, work: FloatArray, dt: float, v: 
     :func:`pyclik.stack.hold._least_norm_in_limits` keeps them. False where no column is
     left free or the rows cannot be met (a non-positive pivot): v is left as it is.
     """
-    n_v = ints[Header.VELOCITIES]
     (
         _,
         _,
@@ -353,8 +332,8 @@ def correct(ints: IntArray, floats: FloatArray, work: FloatArray, dt: float, v: 
         held_rows,
         room,
         _,
-    ) = carve_hold(ints, work)
-    carved = carve_work(ints, work)
+    ) = hold
+    n_v = v.shape[0]
     bounds, limit_matrix, limit_bound = carved[7], carved[8], carved[9]
     p = missing.shape[0]
     k = p
