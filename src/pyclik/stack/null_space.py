@@ -76,6 +76,10 @@ def workspace_size(n: int, widest: int, levels: int) -> int:
 def _householder(columns: FloatArray, count: int, length: int, tau: FloatArray) -> bool:
     """QR of the matrix A whose columns are ``columns[:count, :length]``, in place.
 
+    ``length`` may stop short of the rows of ``columns`` where every column is 0 past it
+    (:func:`_reach`): the reflectors are 0 there too, and the sums skip only terms that
+    are 0.
+
     LAPACK's layout, transposed so that each column is a contiguous row: row c gets R's
     column c above the diagonal (``columns[k, c] = R[c, k]`` for k ≥ c, so the first
     ``count`` columns' lower triangle is ``L = Rᵀ``) and the reflector ``v_c`` below
@@ -108,6 +112,25 @@ def _householder(columns: FloatArray, count: int, length: int, tau: FloatArray) 
             for i in range(c + 1, length):
                 other[i] -= along * column[i]
     return True
+
+
+@no_allocation_jit
+def _reach(columns: FloatArray, count: int, length: int) -> int:
+    """How far the columns ``columns[:count, :length]`` reach: past it every one is 0.
+
+    A wide level's rows of M are 0 past the last basis vector they move: the humanoid's
+    contacts move its base and legs, the first 18 of its 38 velocities, and its
+    factorisation, the reflections and the next basis need not run over the other 20. At
+    least ``count``.
+    """
+    reach = count
+    for c in range(count):
+        end = length
+        column = columns[c]
+        while end > reach and column[end - 1] == 0.0:
+            end -= 1
+        reach = end
+    return reach
 
 
 @no_allocation_jit
@@ -306,6 +329,7 @@ def _inverse_times(
     columns: FloatArray,
     count: int,
     length: int,
+    d: int,
     tau: FloatArray,
     wide: bool,
     damping_sq: float,
@@ -316,7 +340,8 @@ def _inverse_times(
     """``local[:d] = M# y`` for the level factored in ``columns`` (M: rows × d), y (rows,).
 
     M⁺ where ``damping_sq`` is 0, else the damped ``Mᵀ(MMᵀ + λ²I)⁻¹`` resp.
-    ``(MᵀM + λ²I)⁻¹Mᵀ``, through ``L Lᵀ = M Mᵀ`` resp. ``MᵀM`` (L of the QR).
+    ``(MᵀM + λ²I)⁻¹Mᵀ``, through ``L Lᵀ = M Mᵀ`` resp. ``MᵀM`` (L of the QR). ``length``
+    is :func:`_householder`'s: a wide level's entries of ``local`` past it are 0.
     """
     if wide:
         for i in range(count):
@@ -332,7 +357,7 @@ def _inverse_times(
     else:
         _solve_damped(columns, count, damping_sq, local, wide)
     if wide:
-        for i in range(count, length):
+        for i in range(count, d):
             local[i] = 0.0
         _reflect(columns, count, length, tau, local, False)
 
@@ -383,6 +408,8 @@ def _next_basis(
     outside the level's columns (a foot's contact reaches the base and its leg only): a
     unit vector no reflector reaches is Q's column as it is, N's row (``touched``, of d,
     marks the coordinates reached), and the others skip the reflectors' zeros.
+
+    ``length`` is :func:`_householder`'s.
 
     Returns:
         Its dimension: d − rows past a wide level, 0 past a tall one.
@@ -535,7 +562,8 @@ def _candidate(
                     columns[r, c] = local[c]
                 else:
                     columns[c, r] = local[c]
-        if not _householder(columns, count, length, tau):
+        reach = _reach(columns, count, length) if wide else length
+        if not _householder(columns, count, reach, tau):
             return False, rank, 0.0, 0
         smallest_sq, condition = _smallest_sq(columns, count, inverse)
         damping_sq = _level_damping_sq(
@@ -552,10 +580,10 @@ def _candidate(
                     j = int(nonzero[first + r, k])
                     value += jacobians[first + r, j] * x[j]
                 seen[r] = value
-            _inverse_times(columns, count, length, tau, wide, damping_sq, seen, local, spare)
+            _inverse_times(columns, count, reach, d, tau, wide, damping_sq, seen, local, spare)
             _lift(local, d, basis, selection, chosen, x, -1.0)
         if last and has_level:
-            _inverse_times(columns, count, length, tau, wide, damping_sq, residual, local, spare)
+            _inverse_times(columns, count, reach, d, tau, wide, damping_sq, residual, local, spare)
             _lift(local, d, basis, selection, chosen, move, 1.0)
             if every_joint and not may_damp:
                 # Kept for the next level's first candidate, which factors the same levels
@@ -563,7 +591,7 @@ def _candidate(
                 remaining = _next_basis(
                     columns,
                     count,
-                    length,
+                    reach,
                     tau,
                     wide,
                     d,
@@ -583,7 +611,7 @@ def _candidate(
         d = _next_basis(
             columns,
             count,
-            length,
+            reach,
             tau,
             wide,
             d,
