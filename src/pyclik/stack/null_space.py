@@ -88,29 +88,33 @@ def _householder(columns: FloatArray, count: int, length: int, tau: FloatArray) 
     Returns:
         False where a column is zero below the diagonal and on it (R singular).
     """
+    # The loops below the diagonal run over slices from 0: an index numba cannot prove
+    # nonnegative gets a wraparound test per access, which also keeps the updates scalar.
     for c in range(count):
         column = columns[c]
-        norm_sq = 0.0
-        for i in range(c, length):
-            norm_sq += column[i] * column[i]
+        below = column[c + 1 : length]
+        head = column[c]
+        norm_sq = head * head
+        for i in range(below.shape[0]):
+            norm_sq += below[i] * below[i]
         if not norm_sq > 0.0:
             return False
-        head = column[c]
         beta = -math.copysign(math.sqrt(norm_sq), head)
         tau[c] = (beta - head) / beta
         scale = 1.0 / (head - beta)
-        for i in range(c + 1, length):
-            column[i] *= scale
+        for i in range(below.shape[0]):
+            below[i] *= scale
         column[c] = beta
         for k in range(c + 1, count):
             other = columns[k]
+            rest = other[c + 1 : length]
             along = other[c]
-            for i in range(c + 1, length):
-                along += column[i] * other[i]
+            for i in range(rest.shape[0]):
+                along += below[i] * rest[i]
             along *= tau[c]
             other[c] -= along
-            for i in range(c + 1, length):
-                other[i] -= along * column[i]
+            for i in range(rest.shape[0]):
+                rest[i] -= along * below[i]
     return True
 
 
@@ -140,14 +144,15 @@ def _reflect(
     """``x ← Qᵀ x`` (``forward``) or ``x ← Q x``, Q of :func:`_householder`, x of ``length``."""
     for step in range(count):
         c = step if forward else count - 1 - step
-        column = columns[c]
+        below = columns[c, c + 1 : length]  # slices from 0, as in _householder
+        rest = x[c + 1 : length]
         along = x[c]
-        for i in range(c + 1, length):
-            along += column[i] * x[i]
+        for i in range(below.shape[0]):
+            along += below[i] * rest[i]
         along *= tau[c]
         x[c] -= along
-        for i in range(c + 1, length):
-            x[i] -= along * column[i]
+        for i in range(below.shape[0]):
+            rest[i] -= along * below[i]
 
 
 @no_allocation_jit
@@ -312,14 +317,16 @@ def _find_nonzeros(
     for k in range(level_ends.shape[0]):
         size = 0.0
         for i in range(first, level_ends[k]):
+            row, columns = jacobians[i], nonzero[i]
+            # Every column written, the nonzero ones kept: no branch to mispredict.
             count = 0
             for j in range(n):
-                value = jacobians[i, j]
-                if value != 0.0:
-                    size += value * value
-                    nonzero[i, count] = j
-                    count += 1
+                columns[count] = j
+                count += 1 if row[j] != 0.0 else 0
             counts[i] = count
+            for q in range(count):
+                value = row[int(columns[q])]
+                size += value * value
         sizes[k] = size
         first = level_ends[k]
 
