@@ -545,13 +545,18 @@ def _project_normal(
         if rows[row, j] != 0.0:
             columns[count] = j
             count += 1
+    # Column by column, each entry's sum in the order of the columns as a row-by-row dot
+    # product would take it: the n sums are independent, where one dot product after
+    # another waits on each product's rounding in turn.
     for i in range(n):
-        value = 0.0
-        for c in range(count):
-            j = columns[c]
-            value -= rows[row, j] * factor[i, j]
-        projected[i] = value
-        total += value * value
+        projected[i] = 0.0
+    for c in range(count):
+        j = columns[c]
+        entry = rows[row, j]
+        for i in range(n):
+            projected[i] -= entry * factor[i, j]
+    for i in range(n):
+        total += projected[i] * projected[i]
     return total
 
 
@@ -585,7 +590,24 @@ def _factor_hessian(
             return False
         diagonal = math.sqrt(pivot)
         lower_factor[j, j] = diagonal
-        for i in range(j + 1, n):
+        # Four rows at a time: four independent sums, where one dot product after another
+        # waits on each subtraction in turn; each in the order of row j's nonzeros.
+        blocked = j + 1 + (n - j - 1) // 4 * 4
+        for i in range(j + 1, blocked, 4):
+            first, second = hessian[i, j], hessian[i + 1, j]
+            third, fourth = hessian[i + 2, j], hessian[i + 3, j]
+            for c in range(count):
+                k = columns[c]
+                along = lower_factor[j, k]
+                first -= lower_factor[i, k] * along
+                second -= lower_factor[i + 1, k] * along
+                third -= lower_factor[i + 2, k] * along
+                fourth -= lower_factor[i + 3, k] * along
+            lower_factor[i, j] = first / diagonal
+            lower_factor[i + 1, j] = second / diagonal
+            lower_factor[i + 2, j] = third / diagonal
+            lower_factor[i + 3, j] = fourth / diagonal
+        for i in range(blocked, n):
             value = hessian[i, j]
             for c in range(count):
                 k = columns[c]
@@ -658,7 +680,12 @@ def _add_to_factor(factor: FloatArray, triangle: FloatArray, q: int, projected: 
 
 @inline_jit
 def _reflect_into_factor(
-    factor: FloatArray, triangle: FloatArray, q: int, projected: FloatArray, along: FloatArray
+    factor: FloatArray,
+    triangle: FloatArray,
+    q: int,
+    projected: FloatArray,
+    along: FloatArray,
+    touched: IntArray,
 ) -> None:
     """:func:`_add_to_factor` by one Householder reflection instead of n − q − 1 rotations.
 
@@ -668,7 +695,10 @@ def _reflect_into_factor(
     reflection ``I − 2 u uᵀ/uᵀu`` with ``u = p − α e_q`` maps ``p = projected[q:]`` onto
     ``α e_q``, ``|α| = ‖p‖`` of the sign that avoids cancellation; column q of J is then
     negated where α < 0, so that R's diagonal stays positive as the rotations leave it.
-    ``along`` (n,) is scratch.
+    Only the rows of ``factor`` where u is nonzero take part (listed in ``touched``, (n,)
+    scratch): a contact's row reaches neither the other leg's columns of J nor those of
+    the joints no cost term couples to the base, about a quarter of the rows, where the
+    reflection would add zeros. ``along`` (n,) is scratch.
     """
     n = projected.shape[0]
     total = 0.0
@@ -679,16 +709,50 @@ def _reflect_into_factor(
     # u = p − α e_q, in place; uᵀu = 2‖p‖ (‖p‖ + |p_q|).
     projected[q] -= alpha
     scale = 2.0 / (2.0 * norm * (norm + abs(projected[q] + alpha)))
+    count = 0
+    for i in range(q, n):
+        if projected[i] != 0.0:
+            touched[count] = i
+            count += 1
     for k in range(n):
         along[k] = 0.0
-    for i in range(q, n):
+    # Four rows a pass, each sum in the order of the rows: a quarter of the passes over
+    # ``along``, which would otherwise be read and written back once per row.
+    blocked = count // 4 * 4
+    for c in range(0, blocked, 4):
+        first, second, third, fourth = touched[c], touched[c + 1], touched[c + 2], touched[c + 3]
+        a, b = projected[first], projected[second]
+        d, e = projected[third], projected[fourth]
+        for k in range(n):
+            along[k] = (
+                along[k]
+                + a * factor[first, k]
+                + b * factor[second, k]
+                + d * factor[third, k]
+                + e * factor[fourth, k]
+            )
+    for c in range(blocked, count):
+        i = touched[c]
         weight = projected[i]
         for k in range(n):
             along[k] += weight * factor[i, k]
-    for i in range(q, n):
+    # And four rows an update, each entry of ``along`` read once for the four.
+    for c in range(0, blocked, 4):
+        first, second, third, fourth = touched[c], touched[c + 1], touched[c + 2], touched[c + 3]
+        a, b = scale * projected[first], scale * projected[second]
+        d, e = scale * projected[third], scale * projected[fourth]
+        for k in range(n):
+            value = along[k]
+            factor[first, k] -= a * value
+            factor[second, k] -= b * value
+            factor[third, k] -= d * value
+            factor[fourth, k] -= e * value
+    for c in range(blocked, count):
+        i = touched[c]
         weight = scale * projected[i]
         for k in range(n):
             factor[i, k] -= weight * along[k]
+    for i in range(q, n):
         projected[i] = 0.0
     if alpha < 0.0:
         for k in range(n):
@@ -847,7 +911,7 @@ def _enter_without_step(
     if _outside_share(projected, q) <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * size:
         return q
     if reflect:
-        _reflect_into_factor(factor, triangle, q, projected, along)
+        _reflect_into_factor(factor, triangle, q, projected, along, columns)
     else:
         _add_to_factor(factor, triangle, q, projected)
     order[q] = constraint
