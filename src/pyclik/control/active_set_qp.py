@@ -521,6 +521,21 @@ def _is_equality(constraint: int, lower: FloatArray, upper: FloatArray, equaliti
 
 
 @inline_jit
+def _list_nonzero(values: FloatArray, first: int, indices: IntArray) -> int:
+    """The indices from ``first`` on where ``values`` is nonzero, into ``indices``; how many.
+
+    Without a branch: each index is written and the count moves past the nonzero ones
+    only, where a branch per entry would mispredict on rows that alternate zeros and
+    nonzeros (a hand's Jacobian row, a contact's).
+    """
+    count = 0
+    for i in range(first, values.shape[0]):
+        indices[count] = i
+        count += values[i] != 0.0
+    return count
+
+
+@inline_jit
 def _project_normal(
     constraint: int, factor: FloatArray, rows: FloatArray, projected: FloatArray, columns: IntArray
 ) -> float:
@@ -540,11 +555,7 @@ def _project_normal(
             total += value * value
         return total
     row = constraint - 2 * n
-    count = 0
-    for j in range(n):
-        if rows[row, j] != 0.0:
-            columns[count] = j
-            count += 1
+    count = _list_nonzero(rows[row], 0, columns)
     # Column by column, each entry's sum in the order of the columns as a row-by-row dot
     # product would take it: the n sums are independent, where one dot product after
     # another waits on each product's rounding in turn.
@@ -577,11 +588,7 @@ def _factor_hessian(
     """
     n = hessian.shape[0]
     for j in range(n):
-        count = 0
-        for k in range(j):
-            if lower_factor[j, k] != 0.0:
-                columns[count] = k
-                count += 1
+        count = _list_nonzero(lower_factor[j, :j], 0, columns)
         pivot = hessian[j, j] + shift
         for c in range(count):
             k = columns[c]
@@ -709,11 +716,7 @@ def _reflect_into_factor(
     # u = p − α e_q, in place; uᵀu = 2‖p‖ (‖p‖ + |p_q|).
     projected[q] -= alpha
     scale = 2.0 / (2.0 * norm * (norm + abs(projected[q] + alpha)))
-    count = 0
-    for i in range(q, n):
-        if projected[i] != 0.0:
-            touched[count] = i
-            count += 1
+    count = _list_nonzero(projected, q, touched)
     for k in range(n):
         along[k] = 0.0
     # Four rows a pass, each sum in the order of the rows: a quarter of the passes over
@@ -813,6 +816,31 @@ def _solve_triangle(triangle: FloatArray, q: int, right: FloatArray, out: FloatA
 
 
 @inline_jit
+def _rows_times(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None:
+    """``out = matrix @ vector``, each row's sum in the order of the columns.
+
+    Four rows at a time: four independent sums, where one dot product after another
+    waits on each addition in turn.
+    """
+    rows, n = matrix.shape
+    blocked = rows // 4 * 4
+    for j in range(0, blocked, 4):
+        first = second = third = fourth = 0.0
+        for i in range(n):
+            value = vector[i]
+            first += matrix[j, i] * value
+            second += matrix[j + 1, i] * value
+            third += matrix[j + 2, i] * value
+            fourth += matrix[j + 3, i] * value
+        out[j], out[j + 1], out[j + 2], out[j + 3] = first, second, third, fourth
+    for j in range(blocked, rows):
+        total = 0.0
+        for i in range(n):
+            total += matrix[j, i] * vector[i]
+        out[j] = total
+
+
+@inline_jit
 def _restricted_solution(
     factor: FloatArray,
     triangle: FloatArray,
@@ -844,11 +872,9 @@ def _restricted_solution(
         for k in range(i):
             value -= triangle[k, i] * offsets[k]
         offsets[i] = value / triangle[i, i]
-    for j in range(n):
-        along = 0.0
-        for i in range(n):
-            along += factor[j, i] * residual[i]
-        scratch[j] = along + offsets[j] if j < q else along
+    _rows_times(factor, residual, scratch)
+    for j in range(q):
+        scratch[j] += offsets[j]
     # x = J c row by row of factor (J's columns), each x[i] summed over j in order.
     for i in range(n):
         x[i] = 0.0
@@ -1218,7 +1244,8 @@ def qp_kernel(
     shift = _proximal_shift(hessian, factor, center)
     if shift > 0.0:
         _factor_hessian(hessian, shift, triangle, factor, columns)
-    for row in range(m):
+    # Of the inequality rows only: the equality rows are never scored (_most_violated).
+    for row in range(equalities, m):
         norm = 0.0
         for j in range(n):
             norm += rows[row, j] * rows[row, j]
