@@ -798,11 +798,12 @@ def finish_qp_terms(
         # Jᵀ v row by row (along memory), each column's sum in the order of the rows.
         for a in range(n_v):
             gradient[a] += jacobian[i, a] * velocity[i]
+        # Listed without a branch: each column written, the count moved past the nonzero
+        # ones (a hand's row alternates zeros and nonzeros in a pattern no branch predicts).
         count = 0
         for a in range(n_v):
-            if jacobian[i, a] != 0.0:
-                columns[count] = a
-                count += 1
+            columns[count] = a
+            count += jacobian[i, a] != 0.0
         for p in range(count):
             a = columns[p]
             along = jacobian[i, a]
