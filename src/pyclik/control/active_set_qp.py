@@ -521,6 +521,21 @@ def _is_equality(constraint: int, lower: FloatArray, upper: FloatArray, equaliti
 
 
 @inline_jit
+def _list_nonzero(values: FloatArray, first: int, indices: IntArray) -> int:
+    """The indices from ``first`` on where ``values`` is nonzero, into ``indices``; how many.
+
+    Without a branch: each index is written and the count moves past the nonzero ones
+    only, where a branch per entry would mispredict on rows that alternate zeros and
+    nonzeros (a hand's Jacobian row, a contact's).
+    """
+    count = 0
+    for i in range(first, values.shape[0]):
+        indices[count] = i
+        count += values[i] != 0.0
+    return count
+
+
+@inline_jit
 def _project_normal(
     constraint: int, factor: FloatArray, rows: FloatArray, projected: FloatArray, columns: IntArray
 ) -> float:
@@ -540,18 +555,19 @@ def _project_normal(
             total += value * value
         return total
     row = constraint - 2 * n
-    count = 0
-    for j in range(n):
-        if rows[row, j] != 0.0:
-            columns[count] = j
-            count += 1
+    count = _list_nonzero(rows[row], 0, columns)
+    # Column by column, each entry's sum in the order of the columns as a row-by-row dot
+    # product would take it: the n sums are independent, where one dot product after
+    # another waits on each product's rounding in turn.
     for i in range(n):
-        value = 0.0
-        for c in range(count):
-            j = columns[c]
-            value -= rows[row, j] * factor[i, j]
-        projected[i] = value
-        total += value * value
+        projected[i] = 0.0
+    for c in range(count):
+        j = columns[c]
+        entry = rows[row, j]
+        for i in range(n):
+            projected[i] -= entry * factor[i, j]
+    for i in range(n):
+        total += projected[i] * projected[i]
     return total
 
 
@@ -572,11 +588,7 @@ def _factor_hessian(
     """
     n = hessian.shape[0]
     for j in range(n):
-        count = 0
-        for k in range(j):
-            if lower_factor[j, k] != 0.0:
-                columns[count] = k
-                count += 1
+        count = _list_nonzero(lower_factor[j, :j], 0, columns)
         pivot = hessian[j, j] + shift
         for c in range(count):
             k = columns[c]
@@ -585,7 +597,24 @@ def _factor_hessian(
             return False
         diagonal = math.sqrt(pivot)
         lower_factor[j, j] = diagonal
-        for i in range(j + 1, n):
+        # Four rows at a time: four independent sums, where one dot product after another
+        # waits on each subtraction in turn; each in the order of row j's nonzeros.
+        blocked = j + 1 + (n - j - 1) // 4 * 4
+        for i in range(j + 1, blocked, 4):
+            first, second = hessian[i, j], hessian[i + 1, j]
+            third, fourth = hessian[i + 2, j], hessian[i + 3, j]
+            for c in range(count):
+                k = columns[c]
+                along = lower_factor[j, k]
+                first -= lower_factor[i, k] * along
+                second -= lower_factor[i + 1, k] * along
+                third -= lower_factor[i + 2, k] * along
+                fourth -= lower_factor[i + 3, k] * along
+            lower_factor[i, j] = first / diagonal
+            lower_factor[i + 1, j] = second / diagonal
+            lower_factor[i + 2, j] = third / diagonal
+            lower_factor[i + 3, j] = fourth / diagonal
+        for i in range(blocked, n):
             value = hessian[i, j]
             for c in range(count):
                 k = columns[c]
@@ -658,7 +687,12 @@ def _add_to_factor(factor: FloatArray, triangle: FloatArray, q: int, projected: 
 
 @inline_jit
 def _reflect_into_factor(
-    factor: FloatArray, triangle: FloatArray, q: int, projected: FloatArray, along: FloatArray
+    factor: FloatArray,
+    triangle: FloatArray,
+    q: int,
+    projected: FloatArray,
+    along: FloatArray,
+    touched: IntArray,
 ) -> None:
     """:func:`_add_to_factor` by one Householder reflection instead of n − q − 1 rotations.
 
@@ -668,7 +702,10 @@ def _reflect_into_factor(
     reflection ``I − 2 u uᵀ/uᵀu`` with ``u = p − α e_q`` maps ``p = projected[q:]`` onto
     ``α e_q``, ``|α| = ‖p‖`` of the sign that avoids cancellation; column q of J is then
     negated where α < 0, so that R's diagonal stays positive as the rotations leave it.
-    ``along`` (n,) is scratch.
+    Only the rows of ``factor`` where u is nonzero take part (listed in ``touched``, (n,)
+    scratch): a contact's row reaches neither the other leg's columns of J nor those of
+    the joints no cost term couples to the base, about a quarter of the rows, where the
+    reflection would add zeros. ``along`` (n,) is scratch.
     """
     n = projected.shape[0]
     total = 0.0
@@ -679,16 +716,46 @@ def _reflect_into_factor(
     # u = p − α e_q, in place; uᵀu = 2‖p‖ (‖p‖ + |p_q|).
     projected[q] -= alpha
     scale = 2.0 / (2.0 * norm * (norm + abs(projected[q] + alpha)))
+    count = _list_nonzero(projected, q, touched)
     for k in range(n):
         along[k] = 0.0
-    for i in range(q, n):
+    # Four rows a pass, each sum in the order of the rows: a quarter of the passes over
+    # ``along``, which would otherwise be read and written back once per row.
+    blocked = count // 4 * 4
+    for c in range(0, blocked, 4):
+        first, second, third, fourth = touched[c], touched[c + 1], touched[c + 2], touched[c + 3]
+        a, b = projected[first], projected[second]
+        d, e = projected[third], projected[fourth]
+        for k in range(n):
+            along[k] = (
+                along[k]
+                + a * factor[first, k]
+                + b * factor[second, k]
+                + d * factor[third, k]
+                + e * factor[fourth, k]
+            )
+    for c in range(blocked, count):
+        i = touched[c]
         weight = projected[i]
         for k in range(n):
             along[k] += weight * factor[i, k]
-    for i in range(q, n):
+    # And four rows an update, each entry of ``along`` read once for the four.
+    for c in range(0, blocked, 4):
+        first, second, third, fourth = touched[c], touched[c + 1], touched[c + 2], touched[c + 3]
+        a, b = scale * projected[first], scale * projected[second]
+        d, e = scale * projected[third], scale * projected[fourth]
+        for k in range(n):
+            value = along[k]
+            factor[first, k] -= a * value
+            factor[second, k] -= b * value
+            factor[third, k] -= d * value
+            factor[fourth, k] -= e * value
+    for c in range(blocked, count):
+        i = touched[c]
         weight = scale * projected[i]
         for k in range(n):
             factor[i, k] -= weight * along[k]
+    for i in range(q, n):
         projected[i] = 0.0
     if alpha < 0.0:
         for k in range(n):
@@ -749,6 +816,31 @@ def _solve_triangle(triangle: FloatArray, q: int, right: FloatArray, out: FloatA
 
 
 @inline_jit
+def _rows_times(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None:
+    """``out = matrix @ vector``, each row's sum in the order of the columns.
+
+    Four rows at a time: four independent sums, where one dot product after another
+    waits on each addition in turn.
+    """
+    rows, n = matrix.shape
+    blocked = rows // 4 * 4
+    for j in range(0, blocked, 4):
+        first = second = third = fourth = 0.0
+        for i in range(n):
+            value = vector[i]
+            first += matrix[j, i] * value
+            second += matrix[j + 1, i] * value
+            third += matrix[j + 2, i] * value
+            fourth += matrix[j + 3, i] * value
+        out[j], out[j + 1], out[j + 2], out[j + 3] = first, second, third, fourth
+    for j in range(blocked, rows):
+        total = 0.0
+        for i in range(n):
+            total += matrix[j, i] * vector[i]
+        out[j] = total
+
+
+@inline_jit
 def _restricted_solution(
     factor: FloatArray,
     triangle: FloatArray,
@@ -780,11 +872,9 @@ def _restricted_solution(
         for k in range(i):
             value -= triangle[k, i] * offsets[k]
         offsets[i] = value / triangle[i, i]
-    for j in range(n):
-        along = 0.0
-        for i in range(n):
-            along += factor[j, i] * residual[i]
-        scratch[j] = along + offsets[j] if j < q else along
+    _rows_times(factor, residual, scratch)
+    for j in range(q):
+        scratch[j] += offsets[j]
     # x = J c row by row of factor (J's columns), each x[i] summed over j in order.
     for i in range(n):
         x[i] = 0.0
@@ -847,7 +937,7 @@ def _enter_without_step(
     if _outside_share(projected, q) <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * size:
         return q
     if reflect:
-        _reflect_into_factor(factor, triangle, q, projected, along)
+        _reflect_into_factor(factor, triangle, q, projected, along, columns)
     else:
         _add_to_factor(factor, triangle, q, projected)
     order[q] = constraint
@@ -1154,7 +1244,8 @@ def qp_kernel(
     shift = _proximal_shift(hessian, factor, center)
     if shift > 0.0:
         _factor_hessian(hessian, shift, triangle, factor, columns)
-    for row in range(m):
+    # Of the inequality rows only: the equality rows are never scored (_most_violated).
+    for row in range(equalities, m):
         norm = 0.0
         for j in range(n):
             norm += rows[row, j] * rows[row, j]
