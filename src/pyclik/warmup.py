@@ -41,6 +41,7 @@ KERNEL_MODULES = (
     "pyclik.sim.mujoco_plant",
     "pyclik.sim.stack_batch",
     "pyclik.stack._dispatch",
+    "pyclik.stack.hold_kernels",
     "pyclik.stack.kernels",
     "pyclik.stack.null_space",
     "pyclik.tasks.com",

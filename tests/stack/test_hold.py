@@ -128,6 +128,6 @@ def test_the_hold_scratch_ends_where_the_work_buffer_ends(talos: Standing) -> No
     # come back empty, not raise.
     packed = CompiledStack(lunge(talos), "sns").packed
     last = carve_hold(packed.ints, packed.work)[-1]
-    assert last.size == 1
+    assert last.size == packed.places.limit_rows
     end = last.__array_interface__["data"][0] + last.nbytes
     assert end == packed.work.__array_interface__["data"][0] + packed.work.nbytes

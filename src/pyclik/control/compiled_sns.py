@@ -205,6 +205,25 @@ def _cholesky(a: FloatArray, damping_sq: float, factor: FloatArray) -> bool:
     return True
 
 
+@inline_jit
+def _cholesky_solve(factor: FloatArray, right: FloatArray, out: FloatArray) -> None:
+    """``out = (L Lᵀ)⁻¹ right`` by forward and back substitution on the lower factor L.
+
+    ``out`` may be ``right``: row i of ``right`` is read before ``out[i]`` is written.
+    """
+    m = factor.shape[0]
+    for i in range(m):
+        value = right[i]
+        for p in range(i):
+            value -= factor[i, p] * out[p]
+        out[i] = value / factor[i, i]
+    for i in range(m - 1, -1, -1):
+        value = out[i]
+        for p in range(i + 1, m):
+            value -= factor[p, i] * out[p]
+        out[i] = value / factor[i, i]
+
+
 @no_allocation_jit
 def _inverse_from_cholesky(factor: FloatArray, inverse: FloatArray) -> None:
     """``(L Lᵀ)⁻¹`` from the lower factor L, into ``inverse``; allocates nothing.

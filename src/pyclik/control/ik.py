@@ -48,7 +48,7 @@ from pyclik.control.compiled import (
     geometric_jacobian,
     so3_log_of_product,
 )
-from pyclik.control.compiled_sns import _cholesky, all_finite
+from pyclik.control.compiled_sns import _cholesky, _cholesky_solve, all_finite
 from pyclik.errors import InvalidInputError, NotARotationError
 from pyclik.geometry.rotations import project_to_so3
 from pyclik.robot.chain import SerialChain
@@ -1014,25 +1014,6 @@ def _masked_gram(jacobian: FloatArray, locked: npt.NDArray[np.bool_], gram: Floa
                     value += jacobian[a, j] * jacobian[c, j]
             gram[a, c] = value
             gram[c, a] = value
-
-
-@inline_jit
-def _cholesky_solve(factor: FloatArray, right: FloatArray, out: FloatArray) -> None:
-    """``out = (L Lᵀ)⁻¹ right`` by forward and back substitution on the lower factor L.
-
-    ``out`` may be ``right``: row i of ``right`` is read before ``out[i]`` is written.
-    """
-    m = factor.shape[0]
-    for i in range(m):
-        value = right[i]
-        for p in range(i):
-            value -= factor[i, p] * out[p]
-        out[i] = value / factor[i, i]
-    for i in range(m - 1, -1, -1):
-        value = out[i]
-        for p in range(i + 1, m):
-            value -= factor[p, i] * out[p]
-        out[i] = value / factor[i, i]
 
 
 @parallel_jit

@@ -77,9 +77,18 @@ def hold_end(
     unpacked = kernels.unpack(ints, floats)
     carved = kernels.carve_work(ints, work)
     hold = hold_kernels.carve_hold(ints, work)
-    state_rows, state_bound, slack = hold[3], hold[4], hold[11]
+    state_rows, state_bound, slack, floor = hold[3], hold[4], hold[11], hold[16]
+    kinematics = hold_kernels.at_start(unpacked, carved, q, ints[Header.FLOATING] == 1)
+    hold_kernels.unbound(floor)
+    for r in range(limit_table.shape[0]):
+        kind, numbers, values, matrix, bound, slacks = hold_kernels.limit_rows(
+            r, limit_table, limit_ints, limit_floats, state_rows, state_bound, floor
+        )
+        if kind == 1:
+            limit_kind_1.end_slack(kinematics, numbers, values, slacks)
+    hold_kernels.floors(hold, carved, joint_velocity, dt)
     corrected = False
-    for round_ in range(hold_kernels.rounds(hold, met)):
+    for round_ in range(hold_kernels.rounds(ints, work, hold, q, joint_velocity, met)):
         kinematics = hold_kernels.moved(ints, work, unpacked, carved, hold, q, joint_velocity, dt)
         hold_kernels.unbound(slack)
         for r in range(limit_table.shape[0]):
@@ -132,7 +141,7 @@ def sns_step(
 ) -> bool:
     """One SNS step of a packed stack (:func:`pyclik.stack.kernels.finish_sns`), held."""
     fill_tasks(ints, floats, work, q, dt)
-    hold_kernels.keep(ints, floats, work)
+    hold_kernels.keep(ints, work)
     finite = kernels.finish_sns(
         ints,
         floats,
@@ -168,7 +177,7 @@ def qp_step(
 ) -> bool:
     """One QP step of a packed stack (:func:`pyclik.stack.kernels.finish_qp`), held."""
     fill_tasks(ints, floats, work, q, dt)
-    hold_kernels.keep(ints, floats, work)
+    hold_kernels.keep(ints, work)
     optimal = kernels.finish_qp(
         ints,
         floats,

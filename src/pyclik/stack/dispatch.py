@@ -104,9 +104,17 @@ def hold_end(
     unpacked = kernels.unpack(ints, floats)
     carved = kernels.carve_work(ints, work)
     hold = hold_kernels.carve_hold(ints, work)
-    state_rows, state_bound, slack = hold[3], hold[4], hold[11]
+    state_rows, state_bound, slack, floor = hold[3], hold[4], hold[11], hold[16]
+    kinematics = hold_kernels.at_start(unpacked, carved, q, ints[Header.FLOATING] == 1)
+    hold_kernels.unbound(floor)
+    for r in range(limit_table.shape[0]):
+        kind, numbers, values, matrix, bound, slacks = hold_kernels.limit_rows(
+            r, limit_table, limit_ints, limit_floats, state_rows, state_bound, floor
+        )
+{start_slack_branches}
+    hold_kernels.floors(hold, carved, joint_velocity, dt)
     corrected = False
-    for round_ in range(hold_kernels.rounds(hold, met)):
+    for round_ in range(hold_kernels.rounds(ints, work, hold, q, joint_velocity, met)):
         kinematics = hold_kernels.moved(ints, work, unpacked, carved, hold, q, joint_velocity, dt)
         hold_kernels.unbound(slack)
         for r in range(limit_table.shape[0]):
@@ -147,6 +155,9 @@ _CONSTRAINT_BRANCH = """            {keyword} kind == {index}:
 _SLACK_BRANCH = """            {keyword} kind == {index}:
                 limit_kind_{index}.end_slack(kinematics, numbers, values, slacks)"""
 
+_START_SLACK_BRANCH = """        {keyword} kind == {index}:
+            limit_kind_{index}.end_slack(kinematics, numbers, values, slacks)"""
+
 _STATE_BRANCH = """            {keyword} kind == {index}:
                 limit_kind_{index}.fill_rows(kinematics, numbers, values, dt, matrix, bound)"""
 
@@ -167,7 +178,7 @@ def sns_step(
 ) -> bool:
     """One SNS step of a packed stack (:func:`pyclik.stack.kernels.finish_sns`), held."""
     fill_tasks(ints, floats, work, q, dt)
-    hold_kernels.keep(ints, floats, work)
+    hold_kernels.keep(ints, work)
     finite = kernels.finish_sns(
         ints,
         floats,
@@ -203,7 +214,7 @@ def qp_step(
 ) -> bool:
     """One QP step of a packed stack (:func:`pyclik.stack.kernels.finish_qp`), held."""
     fill_tasks(ints, floats, work, q, dt)
-    hold_kernels.keep(ints, floats, work)
+    hold_kernels.keep(ints, work)
     optimal = kernels.finish_qp(
         ints,
         floats,
@@ -300,6 +311,7 @@ def dispatch_source(
             limit_branches=_branches(_LIMIT_BRANCH, len(limit_kinds)),
             constraint_branches=_branches(_CONSTRAINT_BRANCH, len(kinds), indent=12),
             slack_branches=_branches(_SLACK_BRANCH, len(limit_kinds), state_kinds, 12),
+            start_slack_branches=_branches(_START_SLACK_BRANCH, len(limit_kinds), state_kinds),
             state_branches=_branches(_STATE_BRANCH, len(limit_kinds), state_kinds, 12),
         )
         + _ENTRIES

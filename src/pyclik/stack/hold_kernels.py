@@ -16,6 +16,7 @@ import math
 from typing import Any
 
 from pyclik._jit import inline_jit
+from pyclik.control.compiled_sns import _cholesky, _cholesky_solve
 from pyclik.robot import tree_kernels
 from pyclik.stack.hold import (
     BOUND_SLACK,
@@ -37,9 +38,11 @@ from pyclik.typing import FloatArray, IntArray
 
 __all__ = [
     "MAX_HOLD_ROUNDS",
+    "at_start",
     "carve_hold",
     "constraint_rows",
     "correct",
+    "floors",
     "keep",
     "level_residuals",
     "limit_rows",
@@ -61,7 +64,8 @@ def carve_hold(ints: IntArray, work: FloatArray) -> Any:
     matrix, two scratch vectors (K, (K, K), K, K); δ, its lower and upper bounds, a flag
     per free column and the last round's v (n_v each); the limits' slacks (m,), the
     constraints' missing displacements (p,), a flag per row on v held at its bound and its
-    room ``(h − G v) dt`` (m each); the last round's error (1,).
+    room ``(h − G v) dt`` (m each); the last round's error (1,); how low each slack may end
+    (m,, :func:`floors`).
     """
     n_v = ints[Header.VELOCITIES]
     m = ints[Header.LIMIT_ROWS]
@@ -97,6 +101,7 @@ def carve_hold(ints: IntArray, work: FloatArray) -> Any:
     room = work[offset + m : offset + 2 * m]
     offset += 2 * m
     best = work[offset : offset + 1]
+    floor = work[offset + 1 : offset + 1 + m]
     return (
         kept,
         asked,
@@ -114,23 +119,22 @@ def carve_hold(ints: IntArray, work: FloatArray) -> Any:
         held_rows,
         room,
         best,
+        floor,
     )
 
 
 @inline_jit
-def keep(ints: IntArray, floats: FloatArray, work: FloatArray) -> None:
-    """The constraints' J at q and task velocities ``feed_forward + K_p e``, before the solve.
+def keep(ints: IntArray, work: FloatArray) -> None:
+    """The constraints' J at q, before the solve weighs it.
 
-    Called right after the fills, which leave J and e unweighted and uncompensated.
+    Called right after the fills, which leave J unweighted.
     """
     if ints[Header.HOLDS] != 1:
         return
     n_v = ints[Header.VELOCITIES]
-    terms = unpack(ints, floats)[11]
-    jacobian, _, error = carve_work(ints, work)[2:5]
-    kept, asked = carve_hold(ints, work)[:2]
+    jacobian = carve_work(ints, work)[2]
+    kept = carve_hold(ints, work)[0]
     for i in range(kept.shape[0]):
-        asked[i] = terms[1, i] + terms[0, i] * error[i]
         for c in range(n_v):
             kept[i, c] = jacobian[i, c]
 
@@ -214,16 +218,62 @@ def moved(
 
 
 @inline_jit
-def rounds(hold: Any, met: bool) -> int:
+def rounds(
+    ints: IntArray, work: FloatArray, hold: Any, q: FloatArray, v: FloatArray, met: bool
+) -> int:
     """The checks of the period's end to make: none where the solve scaled the constraints.
 
     ``met``: level 0 unscaled, or no constraints. Without checks the error is 0: nothing
-    to hold.
+    to hold. With them, the rates the constraints are held to become the solve's: ``J v``
+    plus the curvature the step predicted (:func:`pyclik.stack.hold.hold_constraints`).
     """
-    if met:
-        return MAX_HOLD_ROUNDS + 1
-    hold[15][0] = 0.0
-    return 0
+    if not met:
+        hold[15][0] = 0.0
+        return 0
+    kept, asked = hold[0], hold[1]
+    remainder = carve_curvature(ints, work, q.shape[0])[3]
+    for i in range(kept.shape[0]):
+        value = remainder[i]
+        for c in range(kept.shape[1]):
+            value += kept[i, c] * v[c]
+        asked[i] = value
+    return MAX_HOLD_ROUNDS + 1
+
+
+@inline_jit
+def at_start(unpacked: Any, carved: Any, q: FloatArray, floating: bool) -> Any:
+    """The kinematics tuple of the step's own pass at q, for the limits' ``end_slack``."""
+    return (
+        q,
+        floating,
+        unpacked[0],
+        unpacked[6],
+        unpacked[1],
+        unpacked[8],
+        unpacked[9],
+        carved[0],
+        carved[1],
+        carved[5],
+        carved[6],
+    )
+
+
+@inline_jit
+def floors(hold: Any, carved: Any, v: FloatArray, dt: float) -> None:
+    """Each slack's floor from its value at q (written there), as the numpy hold's ``_floor``.
+
+    ``min(s(q) − G v dt, 0)`` for a state limit's row, 0 for a row on v alone (+inf).
+    """
+    floor = hold[16]
+    limit_matrix = carved[8]
+    for j in range(floor.shape[0]):
+        if floor[j] == math.inf:
+            floor[j] = 0.0
+            continue
+        value = floor[j]
+        for c in range(v.shape[0]):
+            value -= limit_matrix[j, c] * v[c] * dt
+        floor[j] = min(value, 0.0)
 
 
 @inline_jit
@@ -287,12 +337,12 @@ def settled(hold: Any, v: FloatArray, round_: int) -> bool:
     :attr:`pyclik.stack.Stack.resolves_to_hold`.
     """
     previous = hold[10][4]
-    slack, missing, best = hold[11], hold[12], hold[15]
+    slack, missing, best, floor = hold[11], hold[12], hold[15], hold[16]
     error = 0.0
     for i in range(missing.shape[0]):
         error = max(error, abs(missing[i]))
     for i in range(slack.shape[0]):
-        error = max(error, -slack[i])
+        error = max(error, floor[i] - slack[i])
     if round_ > 0 and error >= best[0] and error > HOLD_TOLERANCE:
         for c in range(v.shape[0]):
             v[c] = previous[c]
@@ -332,6 +382,7 @@ def correct(carved: Any, hold: Any, dt: float, v: FloatArray) -> bool:
         held_rows,
         room,
         _,
+        floor,
     ) = hold
     n_v = v.shape[0]
     bounds, limit_matrix, limit_bound = carved[7], carved[8], carved[9]
@@ -340,8 +391,8 @@ def correct(carved: Any, hold: Any, dt: float, v: FloatArray) -> bool:
     for i in range(p):
         needed[i] = missing[i]
     for j in range(slack.shape[0]):
-        if slack[j] < -HOLD_TOLERANCE:
-            needed[k] = slack[j]
+        if slack[j] - floor[j] < -HOLD_TOLERANCE:
+            needed[k] = slack[j] - floor[j]
             for c in range(n_v):
                 matrix[k, c] = state_rows[j, c]
             k += 1
@@ -404,13 +455,16 @@ def _least_norm_in_limits(
             rest[r] = value
         for a in range(rows):
             for b in range(a + 1):
-                value = CORRECTION_DAMPING if a == b else 0.0
+                value = 0.0
                 for c in range(n_v):
                     if free[c] == 1.0:
                         value += matrix[a, c] * matrix[b, c]
                 normal[a, b] = value
-        if not _cholesky_solve(normal[:rows, :rows], rest[:rows], solved[:rows]):
+        # In place: the factor's entry (a, b) is written after the Gram matrix's is read.
+        factor = normal[:rows, :rows]
+        if not _cholesky(factor, CORRECTION_DAMPING, factor):
             return False
+        _cholesky_solve(factor, rest[:rows], solved[:rows])
         for c in range(n_v):
             if free[c] == 1.0:
                 value = 0.0
@@ -446,39 +500,6 @@ def _least_norm_in_limits(
     # Inside the box to the last bit: the bound slack is for deciding, not for the command.
     for c in range(n_v):
         delta[c] = min(max(delta[c], low[c]), high[c])
-    return True
-
-
-@inline_jit
-def _cholesky_solve(matrix: FloatArray, right: FloatArray, out: FloatArray) -> bool:
-    """``out = matrix⁻¹ right`` by Cholesky, its lower triangle overwritten by the factor.
-
-    Only the lower triangle of ``matrix`` is read. False at a non-positive pivot.
-    """
-    k = matrix.shape[0]
-    for j in range(k):
-        value = matrix[j, j]
-        for i in range(j):
-            value -= matrix[j, i] * matrix[j, i]
-        if not value > 0.0:
-            return False
-        pivot = math.sqrt(value)
-        matrix[j, j] = pivot
-        for r in range(j + 1, k):
-            value = matrix[r, j]
-            for i in range(j):
-                value -= matrix[r, i] * matrix[j, i]
-            matrix[r, j] = value / pivot
-    for r in range(k):
-        value = right[r]
-        for i in range(r):
-            value -= matrix[r, i] * out[i]
-        out[r] = value / matrix[r, r]
-    for r in range(k - 1, -1, -1):
-        value = out[r]
-        for i in range(r + 1, k):
-            value -= matrix[i, r] * out[i]
-        out[r] = value / matrix[r, r]
     return True
 
 
