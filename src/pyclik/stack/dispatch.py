@@ -114,7 +114,7 @@ def hold_end(
 {start_slack_branches}
     hold_kernels.floors(hold, carved, joint_velocity, dt)
     corrected = False
-    for round_ in range(hold_kernels.rounds(ints, work, hold, q, joint_velocity, met)):
+    for round_ in range(hold_kernels.rounds(ints, floats, work, hold, met)):
         kinematics = hold_kernels.moved(ints, work, unpacked, carved, hold, q, joint_velocity, dt)
         hold_kernels.unbound(slack)
         for r in range(limit_table.shape[0]):

@@ -10,13 +10,11 @@ end ``q⁺ = q ⊕ v dt`` is checked:
 
 - each constraint's displacement from ``q`` to ``q⁺`` (its
   :meth:`~pyclik.tasks.base.Task.displacement`; ``J v dt`` for a task linear in ``q``)
-  against the one the solve gave it: ``J v dt`` and the curvature it predicted, which is
-  ``(feed_forward + K_p e) dt`` where the solve met the rows (SNS may damp them, near a
-  singularity: the hold corrects the prediction, not that choice);
+  against the one its rows asked for, ``(feed_forward + K_p e) dt``;
 - each state limit's slack at ``q⁺`` (:meth:`~pyclik.limits.base.Limit.end_slack`),
-  which must not be negative, or, where the state is outside its limit and the rows let
-  it return at their rate (the polygon's damper), not below where the rows leave it to
-  first order.
+  which must not be negative, or, where the state is outside its limit already (a
+  measured robot past it) and the rows let it return at their rate (the polygon's
+  damper), not below where the rows leave it to first order.
 
 Where a constraint is off, or a slack negative, by more than :data:`HOLD_TOLERANCE`, v is
 corrected by ``δ/dt``, δ the least-norm displacement that meets them to first order at
@@ -96,9 +94,7 @@ def hold_constraints(
     Args:
         configuration: The measured state q.
         constraints: The stack's constraints (level 0), in the order of their rows.
-        asked: The rates their rows are held to [m/s, rad/s], (p,): the solve's ``J v``
-            plus the curvature it predicted (``ρ/dt``), so that the hold corrects what
-            the prediction missed, not what the solve chose (a damped level's residual).
+        asked: Their rows' task velocities ``feed_forward + K_p e`` at q [m/s, rad/s], (p,).
         state_limits: The limits that keep a function of the state
             (:attr:`~pyclik.limits.base.Limit.keeps_state`).
         rows_on_v: ``(G, h)`` of the other limits' rows ``G v ≤ h``, which the corrected v
@@ -151,12 +147,13 @@ def hold_constraints(
 
 
 def _floor(slack: FloatArray, rows: FloatArray, velocity: FloatArray, dt: float) -> FloatArray:
-    """How low each slack may end: 0, or where the solve's rows leave it to first order.
+    """How low each slack may end: 0, or where the rows leave a state already outside.
 
-    ``s(q) − G v dt`` below 0 (a state outside its limit, which the rows let return at
-    their rate, the polygon's damper): the hold corrects the curvature, not that rate.
+    For ``s(q) < 0`` (the measured robot past its limit), ``min(s(q) − G v dt, 0)``: the
+    rows let it return at their rate (the polygon's damper), and the hold corrects the
+    curvature, not that rate.
     """
-    floor: FloatArray = np.minimum(slack - rows @ velocity * dt, 0.0)
+    floor: FloatArray = np.where(slack < 0.0, np.minimum(slack - rows @ velocity * dt, 0.0), 0.0)
     return floor
 
 

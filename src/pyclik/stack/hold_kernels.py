@@ -58,9 +58,9 @@ def carve_hold(ints: IntArray, work: FloatArray) -> Any:
     """The hold's scratch, views of ``work`` (:func:`pyclik.stack.packing.hold_work_size`).
 
     With p the constraints' rows, m the limits' rows and K = p + 2 m. Returns, in order:
-    the constraints' J at q (p, n_v) and their task velocities (p,) as :func:`keep` kept
-    them; A (K, n_v), whose first p rows the constraints' fills at the moved pass write;
-    the limits' G and h there (m, n_v) and (m,); the fills' errors (p,); b, the normal
+    the constraints' J at q (p, n_v) as :func:`keep` kept it, their task velocities (p,)
+    as :func:`rounds` takes them; A (K, n_v), whose first p rows the constraints' fills
+    at the moved pass write; the limits' G and h there (m, n_v) and (m,); the fills' errors (p,); b, the normal
     matrix, two scratch vectors (K, (K, K), K, K); δ, its lower and upper bounds, a flag
     per free column and the last round's v (n_v each); the limits' slacks (m,), the
     constraints' missing displacements (p,), a flag per row on v held at its bound and its
@@ -218,25 +218,21 @@ def moved(
 
 
 @inline_jit
-def rounds(
-    ints: IntArray, work: FloatArray, hold: Any, q: FloatArray, v: FloatArray, met: bool
-) -> int:
+def rounds(ints: IntArray, floats: FloatArray, work: FloatArray, hold: Any, met: bool) -> int:
     """The checks of the period's end to make: none where the solve scaled the constraints.
 
     ``met``: level 0 unscaled, or no constraints. Without checks the error is 0: nothing
-    to hold. With them, the rates the constraints are held to become the solve's: ``J v``
-    plus the curvature the step predicted (:func:`pyclik.stack.hold.hold_constraints`).
+    to hold. With them, the constraints' task velocities ``feed_forward + K_p e`` are
+    taken (:func:`pyclik.stack.hold.hold_constraints`'s ``asked``).
     """
     if not met:
         hold[15][0] = 0.0
         return 0
-    kept, asked = hold[0], hold[1]
-    remainder = carve_curvature(ints, work, q.shape[0])[3]
-    for i in range(kept.shape[0]):
-        value = remainder[i]
-        for c in range(kept.shape[1]):
-            value += kept[i, c] * v[c]
-        asked[i] = value
+    asked = hold[1]
+    terms = unpack(ints, floats)[11]
+    error = carve_work(ints, work)[4]
+    for i in range(asked.shape[0]):
+        asked[i] = terms[1, i] + terms[0, i] * error[i]
     return MAX_HOLD_ROUNDS + 1
 
 
@@ -262,12 +258,13 @@ def at_start(unpacked: Any, carved: Any, q: FloatArray, floating: bool) -> Any:
 def floors(hold: Any, carved: Any, v: FloatArray, dt: float) -> None:
     """Each slack's floor from its value at q (written there), as the numpy hold's ``_floor``.
 
-    ``min(s(q) − G v dt, 0)`` for a state limit's row, 0 for a row on v alone (+inf).
+    ``min(s(q) − G v dt, 0)`` for a state limit's row outside its limit at q, else 0 (a
+    row on v alone is +inf there).
     """
     floor = hold[16]
     limit_matrix = carved[8]
     for j in range(floor.shape[0]):
-        if floor[j] == math.inf:
+        if floor[j] >= 0.0:
             floor[j] = 0.0
             continue
         value = floor[j]

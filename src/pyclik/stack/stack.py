@@ -516,17 +516,10 @@ class Stack:
                 solved = replace(rows, velocity=rows.velocity - remainder)
             left = [0.0]
 
-            def hold(
-                velocity: FloatArray,
-                met: bool,
-                left: list[float] = left,
-                solved: StackedRows = solved,
-            ) -> FloatArray:
+            def hold(velocity: FloatArray, met: bool, left: list[float] = left) -> FloatArray:
                 if not self.holds_at_end or not met:
                     return velocity
-                held, left[0] = self._hold(
-                    configuration, rows, solved, velocity, period, box, inequalities
-                )
+                held, left[0] = self._hold(configuration, rows, velocity, period, box, inequalities)
                 return held
 
             result = self._hard_solve(
@@ -556,7 +549,6 @@ class Stack:
         self,
         configuration: Configuration,
         rows: StackedRows,
-        solved: StackedRows,
         velocity: FloatArray,
         dt: float,
         box: Box,
@@ -564,14 +556,10 @@ class Stack:
     ) -> tuple[FloatArray, float]:
         """The joint velocity held to the constraints and state limits at the period's end.
 
-        With the error it leaves (:func:`~pyclik.stack.hold.hold_constraints`). ``rows``
-        are the step's, ``solved`` the ones the solve took (the predicted curvature
-        subtracted): the constraints are held to the rate the solve gave them, ``J v``,
-        plus that prediction, so that the hold corrects the curvature, not the solve.
+        With the error it leaves (:func:`~pyclik.stack.hold.hold_constraints`); ``rows``
+        are the step's, their task velocities before the curvature's prediction.
         """
         constrained = rows.level_ends[0] if self.constrained else 0
-        prediction = (rows.velocity - solved.velocity)[:constrained]
-        intended = rows.jacobian[:constrained] @ velocity + prediction
         matrix, bound = inequalities
         on_v = np.concatenate(
             [
@@ -584,7 +572,7 @@ class Stack:
         return hold_constraints(
             configuration,
             self.constraints,
-            intended,
+            rows.velocity[:constrained],
             [limit for limit in self.limits if limit.keeps_state],
             (matrix[on_v], bound[on_v]),
             velocity,
