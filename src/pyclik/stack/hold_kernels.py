@@ -61,11 +61,11 @@ def carve_hold(ints: IntArray, work: FloatArray) -> Any:
     the constraints' J at q (p, n_v) as :func:`keep` kept it, their task velocities (p,)
     as :func:`rounds` takes them; A (K, n_v), whose first p rows the constraints' fills
     at the moved pass write; the limits' G and h there (m, n_v) and (m,); the fills'
-    errors (p,); b, the normal matrix, two scratch vectors (K, (K, K), K, K); δ, its lower and upper bounds, a flag
-    per free column and the last round's v (n_v each); the limits' slacks (m,), the
-    constraints' missing displacements (p,), a flag per row on v held at its bound and its
-    room ``(h − G v) dt`` (m each); the last round's error (1,); how low each slack may end
-    (m,, :func:`floors`).
+    errors (p,); b, the normal matrix, two scratch vectors (K, (K, K), K, K); δ, its
+    lower and upper bounds, a flag per free column and the last round's v (n_v each); the
+    limits' slacks (m,), the constraints' missing displacements (p,), a flag per row on v
+    held at its bound and its room ``(h − G v) dt`` (m each); the last round's error
+    (1,); how low each slack may end (m,, :func:`floors`).
     """
     n_v = ints[Header.VELOCITIES]
     m = ints[Header.LIMIT_ROWS]
