@@ -99,7 +99,7 @@ class CompiledStack:
         self._outputs = np.zeros(layout.size)
         self._saturated_by = np.full(tree.n_v, -1, dtype=np.int64)
         self._zeros = np.zeros(tree.n_v)
-        self._resolves = stack.resolves_to_hold and stack.curvature_compensation is not False
+        self._resolves = stack.resolves_to_hold
         self._hold_error = carve_hold(self.packed.ints, self.packed.work)[15]
         self._q_shape = (tree.n_q,)
         self._v_shape = (tree.n_v,)

@@ -116,10 +116,8 @@ def hold_constraints(
     for round_ in range(MAX_HOLD_ROUNDS + 1):
         after = configuration.integrate(v * dt)
         missing = asked * dt - _displacements(constraints, configuration, after, v, dt)
-        slacks = [
-            _state_part(limit, after, dt)[0] - floor
-            for limit, floor in zip(state_limits, floors, strict=True)
-        ]
+        parts = [_state_part(limit, after, dt) for limit in state_limits]
+        slacks = [slack - floor for (slack, _), floor in zip(parts, floors, strict=True)]
         error = max([np.max(np.abs(missing), initial=0.0)] + [-np.min(s) for s in slacks])
         if error <= HOLD_TOLERANCE:
             return v, error
@@ -130,9 +128,9 @@ def hold_constraints(
         best, previous = error, v
         rows = [task.jacobian(after) for task in constraints]
         needed = [missing]
-        for limit, slack in zip(state_limits, slacks, strict=True):
+        for (_, matrix), slack in zip(parts, slacks, strict=True):
             below = slack < -HOLD_TOLERANCE
-            rows.append(_state_part(limit, after, dt)[1][below])
+            rows.append(matrix[below])
             needed.append(slack[below])
         correction = _least_norm_in_limits(
             np.vstack(rows),

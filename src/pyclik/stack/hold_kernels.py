@@ -2,12 +2,14 @@
 
 The dispatch module's steps (:mod:`pyclik.stack.dispatch`) put them together: :func:`keep`
 right after the tasks' fills (the constraints' rows at ``q`` before the solvers weigh
-them), then after the solve, each round: :func:`moved` (the pass at ``q ⊕ v dt`` and the
-constraints' missing displacements), the state limits' ``end_slack`` kernels into
-:func:`state_parts`'s slack, :func:`held` (within :data:`~pyclik.stack.hold.HOLD_TOLERANCE`?),
-the constraints' ``fill`` and the state limits' ``fill_rows`` at the moved pass, and
-:func:`correct`. Every array is a view of the packed buffers or of the step's scratch,
-:func:`carve_hold`'s from :attr:`~pyclik.stack.packing.Header.HOLD_WORK`.
+them); after the solve, the state limits' ``end_slack`` kernels at q (:func:`at_start`)
+into the floors (:func:`floors`) and :func:`rounds`; then each round: :func:`moved` (the
+pass at ``q ⊕ v dt`` and the constraints' missing displacements), the ``end_slack``
+kernels there into the slacks (+inf first, :func:`unbound`), :func:`settled` (within
+:data:`~pyclik.stack.hold.HOLD_TOLERANCE`, or no better?), the constraints' ``fill`` and
+the state limits' ``fill_rows`` at the moved pass, and :func:`correct`. Every array is a
+view of the packed buffers or of the step's scratch, :func:`carve_hold`'s from
+:attr:`~pyclik.stack.packing.Header.HOLD_WORK`.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from pyclik.stack.kernels import (
     carve_work,
     integrate,
     task_displacement,
+    task_rows,
     unpack,
 )
 from pyclik.stack.packing import Column, Header
@@ -291,36 +294,23 @@ def limit_rows(
     slack: FloatArray,
 ) -> Any:
     """Row limit ``r``'s kind, integers and floats, and its rows of G, h and the slacks."""
+    kind, numbers, values, matrix, limits = task_rows(
+        r, table, limit_ints, limit_floats, rows, bound
+    )
     first = table[r, Column.FIRST_ROW]
-    last = first + table[r, Column.ROWS]
-    start = table[r, Column.INT_OFFSET]
-    numbers = limit_ints[start : start + table[r, Column.INT_COUNT]]
-    start = table[r, Column.FLOAT_OFFSET]
-    values = limit_floats[start : start + table[r, Column.FLOAT_COUNT]]
-    kind = table[r, Column.KIND]
-    return kind, numbers, values, rows[first:last], bound[first:last], slack[first:last]
+    return kind, numbers, values, matrix, limits, slack[first : first + table[r, Column.ROWS]]
 
 
 @inline_jit
 def constraint_rows(t: int, unpacked: Any, hold: Any) -> Any:
     """Whether task ``t`` is a constraint; its kind, integers and floats, rows of A and errors."""
-    table, task_ints, task_floats = unpacked[3], unpacked[4], unpacked[12]
-    matrix, errors = hold[2], hold[5]
-    first = table[t, Column.FIRST_ROW]
-    last = first + table[t, Column.ROWS]
-    start = table[t, Column.INT_OFFSET]
-    numbers = task_ints[start : start + table[t, Column.INT_COUNT]]
-    start = table[t, Column.FLOAT_OFFSET]
-    values = task_floats[start : start + table[t, Column.FLOAT_COUNT]]
-    constraint = last <= errors.shape[0]
-    return (
-        constraint,
-        table[t, Column.KIND],
-        numbers,
-        values,
-        matrix[first:last],
-        errors[first:last],
+    table = unpacked[3]
+    errors = hold[5]
+    kind, numbers, values, matrix, task_errors = task_rows(
+        t, table, unpacked[4], unpacked[12], hold[2], errors
     )
+    constraint = table[t, Column.FIRST_ROW] + table[t, Column.ROWS] <= errors.shape[0]
+    return constraint, kind, numbers, values, matrix, task_errors
 
 
 @inline_jit

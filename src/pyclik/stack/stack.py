@@ -525,7 +525,7 @@ class Stack:
             result = self._hard_solve(
                 kind, solved, box, inequalities, secondary, errors, values, hold
             )
-            if left[0] <= HOLD_TOLERANCE or not (compensated and self.resolves_to_hold):
+            if left[0] <= HOLD_TOLERANCE or not self.resolves_to_hold:
                 break
             prediction = result.joint_velocity
         return result
@@ -537,13 +537,15 @@ class Stack:
         The hold (:mod:`pyclik.stack.hold`) corrects v by the constraints' rows alone; where
         the joints they need are at their bounds, only the levels can give way: the step is
         solved again, its curvature predicted from the held v (as from the last period's),
-        up to :data:`~pyclik.stack.hold.MAX_RESOLVES` times. Not with an acceleration limit,
-        whose box the last velocity centres, and which keeps v's change, and so the
+        up to :data:`~pyclik.stack.hold.MAX_RESOLVES` times. Not without the curvature
+        compensation, which the prediction is for, nor with an acceleration limit, whose
+        box the last velocity centres, and which keeps v's change, and so the
         prediction's error, small.
         """
         box = self.box
         accelerating = isinstance(box, JointBox) and box.acceleration_limit is not None
-        return self.holds_at_end and not accelerating
+        compensated = self.curvature_compensation is not False
+        return self.holds_at_end and compensated and not accelerating
 
     def _hold(
         self,
@@ -678,14 +680,6 @@ def _split(values: FloatArray, sizes: Sequence[int]) -> tuple[FloatArray, ...]:
     return tuple(values[end - size : end].copy() for end, size in zip(ends, sizes, strict=True))
 
 
-def _level_residuals(rows: StackedRows, velocity: FloatArray) -> tuple[float, ...]:
-    """``‖sqrt(w) (J_k v − v_k)‖`` of each level."""
-    return tuple(
-        float(np.linalg.norm(np.sqrt(w) * (jacobian @ velocity - v)))
-        for jacobian, v, w in rows.levels()
-    )
-
-
 def _result(
     velocity: FloatArray,
     rows: StackedRows,
@@ -705,7 +699,10 @@ def _result(
     made of it: the result's v, whose residuals it reports.
     """
     final = velocity if held is None else held
-    residuals = _level_residuals(rows, final)
+    residuals = tuple(
+        float(np.linalg.norm(np.sqrt(w) * (jacobian @ final - v)))
+        for jacobian, v, w in rows.levels()
+    )
     saturated: tuple[int, ...] = ()
     if box is not None:
         saturated = solvers.saturated_columns(velocity, box)
