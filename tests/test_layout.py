@@ -13,11 +13,12 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "pyclik"
 
 # The core library, lowest first; a module may import its own rank and the ranks below.
-# Input checks (_validation) project rotations, so geometry sits below them.
+# Input checks (_validation) project rotations, and geometry's checked fronts (the shapes'
+# distances) use the checks: the two share a rank.
 RANKS = (
     ("errors", "typing", "_jit", "_registry"),
-    ("geometry",),
-    ("_validation", "files"),
+    ("geometry", "_validation"),
+    ("files",),
     ("robot",),
     ("trajectory",),
     ("control",),
