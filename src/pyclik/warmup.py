@@ -32,6 +32,7 @@ KERNEL_MODULES = (
     "pyclik.control.compiled",
     "pyclik.control.compiled_sns",
     "pyclik.control.ik",
+    "pyclik.geometry.distance_kernels",
     "pyclik.geometry.rotation_kernels",
     "pyclik.limits.linear",
     "pyclik.limits.support_polygon",
@@ -161,6 +162,28 @@ def _kinematic_tree(folder: Path) -> None:
     tree.relative_jacobian(q, right, left)
 
 
+def _shape_distances(folder: Path) -> None:
+    """Every pair of shapes' distance and its Jacobian row, through the checked functions."""
+    from pyclik.geometry import distance
+
+    start, end, centre, rotation, sizes = (
+        np.zeros(3),
+        np.ones(3),
+        np.full(3, 2.0),
+        np.eye(3),
+        np.ones(3),
+    )
+    found = [
+        distance.capsule_capsule_distance(start, end, 0.1, centre, end, 0.1),
+        distance.capsule_sphere_distance(start, end, 0.1, centre, 0.1),
+        distance.capsule_box_distance(start, end, 0.1, centre, rotation, sizes),
+        distance.sphere_sphere_distance(start, 0.1, centre, 0.1),
+        distance.sphere_box_distance(start, 0.1, centre, rotation, sizes),
+    ]
+    jacobian = np.zeros((6, 7))
+    distance.distance_jacobian_row(found[0], np.eye(4), jacobian, np.eye(4), jacobian)
+
+
 def _stacks(folder: Path) -> None:
     """The compiled stack step and loop, SNS and QP: the paper's dual-arm task, a few periods."""
     from pyclik.paper import ellipse_trajectory
@@ -192,6 +215,7 @@ TASKS: tuple[tuple[str, Callable[[Path], None], str | None], ...] = (
     ("inverse kinematics (one target, a batch)", _inverse_kinematics, None),
     ("trade-off floor", _tradeoff_floor, None),
     ("kinematic tree", _kinematic_tree, None),
+    ("distances between shapes", _shape_distances, None),
     ("task stacks (SNS and QP)", _stacks, None),
     ("physics twin servos", _physics_twin, "mujoco"),
 )
