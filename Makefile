@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded lint typecheck unit browser docs bench bench-ik bench-tasks stress stress-tasks stress-wholebody fuzz clean
+.PHONY: demo test test-loaded lint typecheck unit browser docs bench bench-ik bench-tasks bench-collision stress stress-tasks stress-wholebody fuzz clean
 
 # Without pip: ensurepip takes 2.5 s of CPU that demo does not need (uv installs its
 # packages); the targets that install with pip put it in first (VENV_PIP).
@@ -42,8 +42,8 @@ $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
 	touch $@
 
 # Not part of test: timings on a shared machine are reported, never asserted. bench, bench-ik,
-# bench-tasks, stress, stress-tasks and stress-wholebody write their tables into
-# docs/benchmarks.md, each between its section's markers.
+# bench-tasks, bench-collision, stress, stress-tasks and stress-wholebody write their tables
+# into docs/benchmarks.md, each between its section's markers.
 bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench.py
 
@@ -55,6 +55,11 @@ bench-ik: $(VENV)/.installed-bench
 # and the Panda).
 bench-tasks: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_tasks.py
+
+# The shapes' distances and Jacobian rows (capsules, spheres, boxes) in a compiled loop,
+# beside coal's distances on the same 1,000 seeded poses per pair type.
+bench-collision: $(VENV)/.installed-bench
+	$(BIN)/python benchmarks/bench_distance.py
 
 # The full stress suite (10,000 random SNS runs) and SNS batch throughput; make test runs 1,000.
 stress: $(VENV)/.installed-base

@@ -27,6 +27,7 @@ WRITERS = [
     ROOT / "benchmarks" / name
     for name in (
         "bench.py",
+        "bench_distance.py",
         "bench_hard_limits.py",
         "bench_ik.py",
         "bench_qp.py",
@@ -229,6 +230,23 @@ def test_hard_limit_benchmark_writes_the_cases_the_floor_and_the_batch(tmp_path:
     ):
         assert re.search(rf"\| {piece}[^|]* \| {number} \|", out), piece
     assert re.search(r"N = 4 × 1,001 steps \| [\d,]+ arm-steps/s \([\d,]+ per CPU-second", out)
+
+
+DISTANCE = SCRIPT.parent / "bench_distance.py"
+
+
+def test_distance_benchmark_writes_every_pair_beside_coal(tmp_path: Path) -> None:
+    _, table = run_writing(
+        [sys.executable, str(DISTANCE), "--poses", "20", "--rounds", "3", "--repeats", "1"],
+        "bench_distance",
+        tmp_path,
+    )
+    time = r"\d+\.\d+ µs"
+    for pair in ("capsule–capsule", "capsule–sphere", "capsule–box", "sphere–sphere", "sphere–box"):
+        found = re.search(rf"\| {pair} \|( {time} \|){{5}} (\S+) m \|", table)
+        assert found is not None, pair
+        # coal's default tolerances: its distances within 1e-5 m of the exact ones.
+        assert float(found.group(2)) < 1e-5, pair
 
 
 STACK = SCRIPT.parent / "bench_stack.py"
