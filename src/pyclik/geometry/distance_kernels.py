@@ -19,7 +19,8 @@ penetration too, which is what makes :func:`distance_jacobian_row` one formula.
 Where the answer is not unique the kernels choose deterministically:
 
 - Parallel segments touch along an overlap: the closest points are those of Ericson's
-  clamped closed form with ``s = 0`` (the first segment's start, or its projection's clamp).
+  clamped closed form with ``s = 0`` (the first segment's start, or its projection's
+  clamp), unless an endpoint of either segment is closer to the other by rounding.
 - A zero-length segment (shorter than 1e-15 m) is a point: a capsule of it is a sphere.
 - Axes that meet (closest points closer than :data:`COINCIDENT` [m]) leave the normal to
   the geometry: two crossing segments take ``normalize(d_a × d_b)`` (there the penetration
@@ -60,8 +61,9 @@ _NEAR_PARALLEL = 1e-6
 compared as well."""
 
 _EDGE_AXIS = 1e-12
-"""``sin²`` of the angle between a segment and a box axis below which their cross product is
-no separating axis (it is one of the box's face normals already tested)."""
+"""``sin²`` of the angle between two directions below which their cross product is taken as
+zero: no normal of two segments, no axis of a segment and a box edge (which would then be
+one of the box's face normals, already tested)."""
 
 
 @jit
@@ -436,15 +438,16 @@ def capsule_box(
 ) -> None:
     """The signed distance from a capsule to a box, into ``result`` (module docstring).
 
-    In the box's coordinates. Apart, the segment's point closest to the box is found exactly
-    (:func:`_closest_box_parameter`) and the box's closest point is its clamp. Where the
-    segment reaches into the box, the penetration depth is the distance from the origin to
-    the boundary of the Minkowski difference box − segment, a polytope whose facet normals
-    are the box's face normals and the cross products of the box's edges with the segment:
-    the smallest overlap over those six axes (both senses) is the segment's depth, the
-    radius adds to it, and the axis reversed is the normal. Its witness points are the
-    segment's deepest endpoint and its foot on the face, or for an edge axis the closest
-    points of the box's supporting edge and the segment.
+    In the box's coordinates. Apart (farther than :data:`COINCIDENT`), the segment's point
+    closest to the box is found exactly (:func:`_closest_box_parameter`) and the box's
+    closest point is its clamp. Where the segment touches or reaches into the box, its
+    depth is the distance from the origin to the boundary of the Minkowski difference box −
+    segment, a polytope whose facet normals are the box's face normals and the cross
+    products of the box's edges with the segment: the smallest overlap over those six axes
+    (both senses) is the segment's depth, the radius adds to it, and the axis reversed is
+    the normal. Its witness points are the segment's deepest endpoint and its foot on the
+    face, or for an edge axis the closest points of the box's supporting edge and the
+    segment.
 
     Args:
         start: The capsule's segment start, (3,) [m].
