@@ -9,7 +9,7 @@ default. Angles may be written as expressions of ``pi`` (``pi/2``, ``-pi/2``, ``
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
@@ -36,8 +36,16 @@ from pyclik.paper import (
     R_INITIAL,
     for_side,
 )
-from pyclik.paper.humanoid import SIDES, HumanoidDimensions, Side, humanoid_arm, humanoid_tree
+from pyclik.paper.humanoid import (
+    SIDES,
+    HumanoidDimensions,
+    Side,
+    humanoid_arm,
+    humanoid_shapes,
+    humanoid_tree,
+)
 from pyclik.robot.chain import DH_CONVENTIONS, DHRow, SerialChain, rot_z
+from pyclik.robot.collision import Box, Capsule, CollisionModel, Shape, Sphere, urdf_shapes
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.robot.stance import place_on_ground, reference_configuration
@@ -909,6 +917,8 @@ class TreeSimulationSetup:
             (``robot: {limit_margin: auto}``).
         engine: How each step is computed, one of
             :data:`~pyclik.sim.stack_run.ENGINES` (``simulation.engine``).
+        collision: The links' collision shapes and the pairs to check, of the file's
+            ``collision`` section; None without one.
     """
 
     stack: Stack
@@ -922,6 +932,7 @@ class TreeSimulationSetup:
     limit_margin: float = 0.0
     calibrated: bool = False
     engine: str = "auto"
+    collision: CollisionModel | None = None
 
     @property
     def judged_tree(self) -> KinematicTree:
@@ -1015,7 +1026,7 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         ConfigError: Naming ``source``, the key and what was expected.
     """
     top = Section(data, source, "")
-    judged, builtin, margin = _tree(top.section("robot"))
+    judged, builtin, margin, own_shapes = _tree(top.section("robot"))
     if judged.floating_base and top.has("constraints") and not judged.total_mass > 0.0:
         # A base held by contacts moves as the balance of the whole body lets it, which the
         # bodies' masses decide; a flying base (no contacts) is kinematics and needs none.
@@ -1047,6 +1058,9 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
     ]
     constraints = _constraints(top, tree, q0)
     limits = _tree_limits(top.section("limits"), tree, q0)
+    collision = (
+        _collision(top.section("collision"), tree, own_shapes) if top.has("collision") else None
+    )
     solver_section = top.section("solver")
     solver = solver_section.choice("kind", tuple(SolverKind), SolverKind.SNS)
     damping_sq = solver_section.number("damping_sq", 1e-3)
@@ -1110,7 +1124,7 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
     ):
         raise sim.error("expected a simulated time [s]: no task follows a trajectory", "time")
     setup = TreeSimulationSetup(
-        stack, solver, plant, q0, rate_hz, label, time, judged, inside, False, engine
+        stack, solver, plant, q0, rate_hz, label, time, judged, inside, False, engine, collision
     )
     if margin is not None:
         return setup
@@ -1160,11 +1174,16 @@ def load_tree_simulation(path: Path) -> TreeSimulationSetup:
     return build_tree_simulation(read_yaml(path), str(path))
 
 
-def _tree(spec: Section) -> tuple[KinematicTree, bool, float | None]:
-    """The ``robot`` section: its tree, whether it is builtin, its ``limit_margin``.
+RobotShapes = Callable[[KinematicTree], dict[str, tuple[Shape, ...]]]
+"""The robot's own collision shapes on a tree of it: its URDF's, or the humanoid's."""
+
+
+def _tree(spec: Section) -> tuple[KinematicTree, bool, float | None, RobotShapes]:
+    """The ``robot`` section: its tree, whether it is builtin, its ``limit_margin``, its shapes.
 
     The tree has the section's frames and limits; the margin [rad] is None for
-    :data:`AUTO_MARGIN`.
+    :data:`AUTO_MARGIN`. The shapes are read only when asked for (a ``collision`` section):
+    a URDF's meshes are fitted then.
     """
     builtin = not spec.has("urdf")
     if not builtin:
@@ -1176,6 +1195,7 @@ def _tree(spec: Section) -> tuple[KinematicTree, bool, float | None]:
         tree = spec.build(
             "urdf", lambda: KinematicTree.from_urdf(path, root=root, floating_base=floating)
         )
+        own_shapes: RobotShapes = partial(urdf_shapes, urdf=path)
     else:
         spec.choice("builtin", TREE_BUILTINS, "humanoid_tree")
         dims = spec.section("dimensions")
@@ -1185,6 +1205,7 @@ def _tree(spec: Section) -> tuple[KinematicTree, bool, float | None]:
         }
         dims.finish()
         tree = spec.build("dimensions", lambda: humanoid_tree(HumanoidDimensions(**lengths)))
+        own_shapes = partial(_humanoid_shapes, HumanoidDimensions(**lengths))
     frames = spec.section("frames")
     for name in frames.data:
         frame = frames.section(str(name))
@@ -1206,7 +1227,81 @@ def _tree(spec: Section) -> tuple[KinematicTree, bool, float | None]:
         "limits",
         lambda: tree.with_limits(lower=lower, upper=upper, velocity_limits=velocity_limits),
     )
-    return limited, builtin, margin
+    return limited, builtin, margin, own_shapes
+
+
+def _humanoid_shapes(
+    dimensions: HumanoidDimensions, tree: KinematicTree
+) -> dict[str, tuple[Shape, ...]]:
+    """The humanoid's shapes, which depend on its dimensions only (not on ``tree``)."""
+    return humanoid_shapes(dimensions)
+
+
+COLLISION_SHAPES = ("capsule", "sphere", "box")
+"""The ``type`` of a shape in a simulation file's ``collision.links``."""
+
+
+def _collision(spec: Section, tree: KinematicTree, own_shapes: RobotShapes) -> CollisionModel:
+    """The ``collision`` section: the links' shapes and the pairs to check.
+
+    The robot's own shapes (its URDF's ``<collision>``, the humanoid's capsules and box),
+    each link's replaced by those ``links`` gives it; then ``pairs`` (or the automatic
+    ones, ``adjacent`` deep) minus the ``exclude`` filters (docs/formats/collision.md).
+    """
+    links = spec.section("links")
+    shapes = dict(own_shapes(tree))
+    for link in links.data:
+        name = str(link)
+        links.build(name, partial(tree.frame_index, name))
+        entries = links.raw(name)
+        if not isinstance(entries, list):
+            raise links.error(f"expected a list of shapes, got {brief(entries)}", name)
+        shapes[name] = tuple(
+            _collision_shape(Section(entry, spec.source, f"{links.path}.{name}[{i}]"))
+            for i, entry in enumerate(entries)
+        )
+    links.finish()
+    pairs = _name_lists(spec, "pairs") if spec.has("pairs") else None
+    if pairs is not None and spec.has("adjacent"):
+        raise spec.error("has no effect with pairs (the pairs are given)", "adjacent")
+    adjacent = spec.raw("adjacent", 1)
+    exclude = _name_lists(spec, "exclude") if spec.has("exclude") else []
+    spec.finish()
+    key = "pairs" if pairs is not None else "exclude" if exclude else "adjacent"
+    return spec.build(
+        key, lambda: CollisionModel(tree, shapes, pairs, adjacent=adjacent, exclude=exclude)
+    )
+
+
+def _name_lists(spec: Section, key: str) -> list[str | list[str]]:
+    """``key``'s list of link names or patterns, each one name or a pair of them."""
+    value = spec.raw(key)
+    if not isinstance(value, list) or not all(
+        isinstance(entry, str)
+        or (isinstance(entry, list) and all(isinstance(name, str) for name in entry))
+        for entry in value
+    ):
+        raise spec.error(f"expected a list of names or [name, name] pairs, got {brief(value)}", key)
+    return value
+
+
+def _collision_shape(spec: Section) -> Shape:
+    """One shape of ``collision.links``: ``{type: capsule | sphere | box, …}`` [m]."""
+    kind = spec.choice("type", COLLISION_SHAPES, "capsule")
+    shape: Shape
+    if kind == "capsule":
+        start, end = spec.vector("start", 3), spec.vector("end", 3)
+        radius = spec.number("radius")
+        shape = spec.build("radius", lambda: Capsule(start, end, radius))
+    elif kind == "sphere":
+        center, radius = spec.vector("center", 3, [0.0, 0.0, 0.0]), spec.number("radius")
+        shape = spec.build("radius", lambda: Sphere(center, radius))
+    else:
+        pose = _placement(spec)
+        half = spec.vector("half_extents", 3)
+        shape = spec.build("half_extents", lambda: Box(pose[:3, 3], pose[:3, :3], half))
+    spec.finish()
+    return shape
 
 
 def _tree_q0(

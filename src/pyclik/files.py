@@ -316,6 +316,29 @@ def read_text(path: Path, kind: str = "YAML") -> str:
         ) from exc
 
 
+def read_bytes(path: Path, most: int, kind: str) -> bytes:
+    """The whole of a regular file of at most ``most`` bytes, as :func:`read_text` reads.
+
+    For binary files larger than a settings file (a link's collision mesh).
+
+    Args:
+        path: The file.
+        most: Largest accepted size [bytes].
+        kind: What the file should be ("mesh"), for the messages.
+
+    Raises:
+        ConfigError: Naming the file: missing, unreadable, not a regular file, or larger
+            than ``most``.
+    """
+    try:
+        data = _read_regular_file(path, most + 1)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the {kind} file ({exc.strerror})") from exc
+    if len(data) > most:
+        raise ConfigError(f"{path}: the {kind} file has more than the {most:,} bytes accepted")
+    return data
+
+
 def _read_regular_file(path: Path, most: int) -> bytes:
     """At most ``most`` bytes of ``path``, which must be a regular file (else ConfigError)."""
     descriptor = os.open(path, _OPEN_FLAGS)

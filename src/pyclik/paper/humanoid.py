@@ -16,6 +16,7 @@ from pyclik._validation import as_choice, as_positive
 from pyclik.robot.chain import DHRow, SerialChain
 
 if TYPE_CHECKING:
+    from pyclik.robot.collision import Shape
     from pyclik.robot.tree import KinematicTree
 
 Side = Literal["right", "left"]
@@ -132,3 +133,47 @@ def humanoid_tree(dimensions: HumanoidDimensions | None = None) -> KinematicTree
         base=HUMANOID_BASE,
         tool_frames=[HUMANOID_TOOLS["right"], HUMANOID_TOOLS["left"]],
     )
+
+
+HUMANOID_RADII = {"upper_arm": 0.05, "forearm": 0.045, "hand": 0.04}
+"""Radii of the humanoid's link capsules [m]: pyclik's choice, the paper gives none.
+
+Plausible for an adult-sized arm: about 10, 9 and 8 cm across upper arm, forearm and hand.
+"""
+
+HUMANOID_TORSO_HALF_EXTENTS = (0.10, 0.20, 0.25)
+"""Half size of the humanoid's torso box along the torso frame's x (forward), y (across)
+and z (up) [m]: pyclik's choice, 20 cm deep and 40 cm wide, so that it clears the upper
+arms hanging from the shoulders 2·l1 = 65 cm apart."""
+
+HUMANOID_TORSO_TOP = 0.05
+"""Height of the torso box's top above the shoulders' axis [m] (pyclik's choice)."""
+
+
+def humanoid_shapes(dimensions: HumanoidDimensions | None = None) -> dict[str, tuple[Shape, ...]]:
+    """Collision shapes of :func:`humanoid_tree`, per frame: a capsule per arm link, a torso box.
+
+    The capsules follow the arm's segments of Table I: the upper arm from the shoulder
+    centre to the elbow (``l2``, on frame ``joint3``, whose origin is the elbow and whose
+    z axis points to the shoulder's opposite), the forearm from the elbow to the wrist
+    centre (``l3``, on ``joint5``) and the hand from the wrist centre to the tool point
+    (``l4``, on ``joint7``); the left arm's on ``joint10``, ``joint12``, ``joint14``. The
+    radii (:data:`HUMANOID_RADII`) and the torso box (:data:`HUMANOID_TORSO_HALF_EXTENTS`,
+    its top :data:`HUMANOID_TORSO_TOP` above the shoulders) are pyclik's choices.
+
+    Args:
+        dimensions: Link lengths, default :class:`HumanoidDimensions`.
+    """
+    from pyclik.robot.collision import Box, Capsule
+
+    dims = dimensions or HumanoidDimensions()
+    half = np.array(HUMANOID_TORSO_HALF_EXTENTS)
+    torso = Box(np.array([0.0, 0.0, HUMANOID_TORSO_TOP - half[2]]), np.eye(3), half)
+    shapes: dict[str, tuple[Shape, ...]] = {HUMANOID_BASE: (torso,)}
+    segments = (("upper_arm", 3, dims.l2), ("forearm", 5, dims.l3), ("hand", 7, dims.l4))
+    for first in (0, 7):
+        for part, joint, length in segments:
+            shapes[f"joint{first + joint}"] = (
+                Capsule(np.array([0.0, 0.0, -length]), np.zeros(3), HUMANOID_RADII[part]),
+            )
+    return shapes

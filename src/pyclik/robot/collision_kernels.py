@@ -1,0 +1,74 @@
+"""Compiled placement of a :class:`~pyclik.robot.collision.CollisionModel`'s shapes.
+
+One kernel, :func:`place_shapes`, moves every shape from its frame into the world at the
+frame poses of :func:`~pyclik.robot.tree_kernels.forward_pass`: plain arrays in, arrays the
+caller owns out, nothing allocated, so a compiled limit can call it once per step. Shapes
+come packed by type (see :class:`~pyclik.robot.collision.CollisionModel`): each type's
+frame indices, (c,), (s,), (b,) int64, and its geometry in those frames.
+"""
+
+from __future__ import annotations
+
+from pyclik._jit import jit
+from pyclik.typing import FloatArray, IntArray
+
+
+@jit
+def place_shapes(
+    frame_poses: FloatArray,
+    capsule_frames: IntArray,
+    capsule_ends: FloatArray,
+    sphere_frames: IntArray,
+    sphere_centres: FloatArray,
+    box_frames: IntArray,
+    box_poses: FloatArray,
+    world_capsule_ends: FloatArray,
+    world_sphere_centres: FloatArray,
+    world_box_centres: FloatArray,
+    world_box_rotations: FloatArray,
+) -> None:
+    """Every shape's geometry in the world frame.
+
+    Args:
+        frame_poses: The tree's frame poses in the world, (m, 4, 4) [m].
+        capsule_frames: The frame of each capsule, (c,).
+        capsule_ends: Each capsule's two segment ends in its frame, (c, 2, 3) [m].
+        sphere_frames: The frame of each sphere, (s,).
+        sphere_centres: Each sphere's centre in its frame, (s, 3) [m].
+        box_frames: The frame of each box, (b,).
+        box_poses: Each box's pose in its frame, (b, 4, 4) [m].
+        world_capsule_ends: Out: the capsules' ends in the world, (c, 2, 3) [m].
+        world_sphere_centres: Out: the spheres' centres in the world, (s, 3) [m].
+        world_box_centres: Out: the boxes' centres in the world, (b, 3) [m].
+        world_box_rotations: Out: the boxes' axes in the world (columns), (b, 3, 3).
+    """
+    for i in range(capsule_frames.shape[0]):
+        pose = frame_poses[capsule_frames[i]]
+        for end in range(2):
+            for row in range(3):
+                world_capsule_ends[i, end, row] = (
+                    pose[row, 0] * capsule_ends[i, end, 0]
+                    + pose[row, 1] * capsule_ends[i, end, 1]
+                    + pose[row, 2] * capsule_ends[i, end, 2]
+                    + pose[row, 3]
+                )
+    for i in range(sphere_frames.shape[0]):
+        pose = frame_poses[sphere_frames[i]]
+        for row in range(3):
+            world_sphere_centres[i, row] = (
+                pose[row, 0] * sphere_centres[i, 0]
+                + pose[row, 1] * sphere_centres[i, 1]
+                + pose[row, 2] * sphere_centres[i, 2]
+                + pose[row, 3]
+            )
+    for i in range(box_frames.shape[0]):
+        pose = frame_poses[box_frames[i]]
+        local = box_poses[i]
+        for row in range(3):
+            for column in range(4):
+                value = pose[row, 0] * local[0, column]
+                value += pose[row, 1] * local[1, column] + pose[row, 2] * local[2, column]
+                if column == 3:
+                    world_box_centres[i, row] = value + pose[row, 3]
+                else:
+                    world_box_rotations[i, row, column] = value
