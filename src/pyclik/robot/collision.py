@@ -439,7 +439,9 @@ def automatic_pairs(
         InvalidInputError: ``adjacent`` is not a whole number ≥ 1, or a link is unknown.
     """
     if isinstance(adjacent, bool) or not isinstance(adjacent, int) or adjacent < 1:
-        raise InvalidInputError(f"adjacent: expected a whole number >= 1, got {adjacent!r}")
+        raise InvalidInputError(
+            f"{tree.name}: adjacent: expected a whole number >= 1, got {adjacent!r}"
+        )
     ordered = sorted(links, key=tree.frame_index)
     parents = _body_parents(tree, ordered)
 
@@ -479,11 +481,11 @@ def exclude_pairs(
         patterns = (entry,) if isinstance(entry, str) else tuple(entry)
         if len(patterns) not in (1, 2) or not all(isinstance(p, str) for p in patterns):
             raise InvalidInputError(
-                f"exclude: expected a link pattern or a pair of them, got {entry!r}"
+                f"{tree.name}: an exclude filter is a link pattern or a pair of them, got {entry!r}"
             )
         for pattern in patterns:
             if not fnmatch.filter(tree.frame_names, pattern):
-                raise InvalidInputError(f"exclude: {pattern!r} matches no link of {tree.name}")
+                raise InvalidInputError(f"{tree.name}: exclude pattern {pattern!r} matches no link")
 
         def matches(pair: LinkPair, patterns: tuple[str, ...] = patterns) -> bool:
             if len(patterns) == 1:
@@ -512,16 +514,19 @@ def checked_pairs(
     for entry in pairs:
         names = (entry,) if isinstance(entry, str) else tuple(entry)
         if len(names) != 2 or not all(isinstance(name, str) for name in names):
-            raise InvalidInputError(f"pairs: expected two link names, got {entry!r}")
+            raise InvalidInputError(f"{tree.name}: a pair is two link names, got {entry!r}")
         for name in names:
             if name not in with_shapes:
-                problem = "carries no collision shape" if name in tree.frame_names else "unknown"
+                problem = (
+                    f"link {name!r} of a pair carries no collision shape"
+                    if name in tree.frame_names
+                    else f"unknown link {name!r} in a pair"
+                )
                 raise InvalidInputError(
-                    f"pairs: link {name!r} of {tree.name}: {problem} (links with shapes: "
-                    f"{', '.join(links) or 'none'})"
+                    f"{tree.name}: {problem} (links with shapes: {', '.join(links) or 'none'})"
                 )
         if names[0] == names[1]:
-            raise InvalidInputError(f"pairs: link {names[0]!r} is paired with itself")
+            raise InvalidInputError(f"{tree.name}: link {names[0]!r} is paired with itself")
         pair = tuple(sorted(names, key=tree.frame_index))
         ordered: LinkPair = (pair[0], pair[1])
         if ordered not in chosen:
