@@ -63,6 +63,7 @@ nav:
   - File formats:
       - Simulation files: formats/simulation.md
       - Tasks on a tree: formats/tasks.md
+      - Collision shapes and pairs: formats/collision.md
       - Model files: formats/model.md
       - Motion files: formats/motion.md
       - Arms files: formats/arms.md

@@ -16,7 +16,7 @@ import yaml
 
 import pyclik
 from helpers import PANDA_URDF
-from pyclik.config import BUILTIN_MODEL, build_simulation, load_model
+from pyclik.config import BUILTIN_MODEL, build_simulation, build_tree_simulation, load_model
 from pyclik.errors import ConfigError
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.ros.arms import build_arms, load_arms
@@ -123,6 +123,36 @@ def test_simulation_format_lists_the_keys_the_parser_accepts(tmp_path: Path) -> 
         data = {"model": urdf_model, "simulation": {**mujoco, "physics": {**physics, PROBE: 1}}}
         accepted |= accepted_keys(simulation, data, "simulation.physics")
     check_format("simulation.md", accepted, {})
+
+
+def test_collision_format_lists_the_keys_the_parser_accepts() -> None:
+    def tree_simulation(collision: object) -> object:
+        data = {
+            "robot": {"builtin": "humanoid_tree"},
+            "tasks": [[{"type": "posture", "target": "current"}]],
+            "simulation": {"time": 1.0},
+            "collision": collision,
+        }
+        return build_tree_simulation(data, "run.yaml")
+
+    accepted = accepted_keys(tree_simulation, {PROBE: 1}, "collision")
+    required = {
+        "capsule": {"start": [0, 0, 0], "end": [0, 0, 1], "radius": 0.1},
+        "sphere": {"radius": 0.1},
+        "box": {"half_extents": [0.1, 0.1, 0.1]},
+    }
+    for kind in choices(tree_simulation, {"links": {"joint3": [{"type": PROBE}]}}):
+        shape = {"type": kind, **required[kind], PROBE: 1}
+        where = "collision.links.joint3[0]"
+        accepted |= accepted_keys(tree_simulation, {"links": {"joint3": [shape]}}, where)
+    check_format("collision.md", accepted, {"joint3": "LINK"})
+    example = re.search(
+        r"```yaml\n(.*?)```", (DOCS / "formats" / "collision.md").read_text(), re.DOTALL
+    )
+    assert example
+    setup = build_tree_simulation(yaml.safe_load(example.group(1)), "collision.md")
+    assert setup.collision is not None
+    assert ("torso", "joint12") not in setup.collision.pairs
 
 
 def test_model_format_lists_the_keys_the_parser_accepts(tmp_path: Path) -> None:

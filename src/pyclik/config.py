@@ -991,6 +991,11 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
           # the CoM's ground point inside the soles' polygon ([length, width] [m] each,
           # where they are at q0) shrunk by margin [m]; or points: [[x, y], ...] [m];
           # gain [1/s]: each edge's clearance shrinks at most that fast (null: one period)
+        collision:                               # optional: the links' collision shapes
+          links: {joint7: [{type: sphere, center: [0, 0, 0], radius: 0.06}]}  # [m]
+          exclude: [[torso, "joint1?"]]          # or pairs: [[joint5, joint12]]; adjacent: 1
+        # (docs/formats/collision.md: capsules, spheres, boxes per link, replacing the
+        # URDF's <collision> or the humanoid's; the pairs to check)
         solver: {kind: sns, damping_sq: 0.001, damping_threshold: 0.01}  # sns qp dls pinv
         # solver: curvature_compensation: true/false; default null, on for sns and qp (the
         # single arm's), which subtract each frame, relative-frame and CoM task's predicted
@@ -1261,11 +1266,11 @@ def _collision(spec: Section, tree: KinematicTree, own_shapes: RobotShapes) -> C
             for i, entry in enumerate(entries)
         )
     links.finish()
-    pairs = _name_lists(spec, "pairs") if spec.has("pairs") else None
+    pairs = _name_lists(spec, "pairs")
     if pairs is not None and spec.has("adjacent"):
         raise spec.error("has no effect with pairs (the pairs are given)", "adjacent")
     adjacent = spec.raw("adjacent", 1)
-    exclude = _name_lists(spec, "exclude") if spec.has("exclude") else []
+    exclude = _name_lists(spec, "exclude") or []
     spec.finish()
     key = "pairs" if pairs is not None else "exclude" if exclude else "adjacent"
     return spec.build(
@@ -1273,9 +1278,11 @@ def _collision(spec: Section, tree: KinematicTree, own_shapes: RobotShapes) -> C
     )
 
 
-def _name_lists(spec: Section, key: str) -> list[str | list[str]]:
-    """``key``'s list of link names or patterns, each one name or a pair of them."""
+def _name_lists(spec: Section, key: str) -> list[str | list[str]] | None:
+    """``key``'s list of link names or patterns, each one name or a pair; None if absent."""
     value = spec.raw(key)
+    if value is None:
+        return None
     if not isinstance(value, list) or not all(
         isinstance(entry, str)
         or (isinstance(entry, list) and all(isinstance(name, str) for name in entry))

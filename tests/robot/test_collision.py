@@ -227,6 +227,15 @@ def test_world_arrays_follow_the_frames(tmp_path: Path) -> None:
     np.testing.assert_allclose(world.sphere_centres[0], tip[:3, :3] @ [0.02, 0, 0] + tip[:3, 3])
     np.testing.assert_allclose(world.box_rotations[1], tip[:3, :3], atol=1e-15)
     np.testing.assert_allclose(world.box_half_extents, [[0.2, 0.1, 0.05], [0.01, 0.01, 0.01]])
+    # Every shape as the numpy path moves it (frame_pose, then Shape.placed).
+    placed = [shape for link in model.links for shape in model.link_shapes_at(q, link)]
+    boxes = [shape for shape in placed if isinstance(shape, Box)]
+    np.testing.assert_allclose(world.box_centres, [box.center for box in boxes], atol=1e-15)
+    np.testing.assert_allclose(world.box_rotations, [box.rotation for box in boxes], atol=1e-15)
+    spheres = [shape for shape in placed if isinstance(shape, Sphere)]
+    np.testing.assert_allclose(world.sphere_centres, [sphere.center for sphere in spheres])
+    capsules = [shape for shape in placed if isinstance(shape, Capsule)]
+    np.testing.assert_allclose(world.capsule_ends, [[c.start, c.end] for c in capsules])
 
 
 def test_shape_pairs_index_the_packed_arrays(tmp_path: Path) -> None:

@@ -7,5 +7,8 @@ kinematics, geometric Jacobian and manipulability. :mod:`~pyclik.robot.tree` hol
 robot, from a URDF or from chains on one base), :mod:`~pyclik.robot.tree_kernels` its
 compiled kinematics and :mod:`~pyclik.robot.tree_reference` their numpy reference;
 :mod:`~pyclik.robot.stance` a standing start (an SRDF's reference configuration, placed on
-the ground).
+the ground). :mod:`~pyclik.robot.collision` holds the links' collision shapes (capsules,
+spheres, boxes) and the pairs to check, :mod:`~pyclik.robot.collision_kernels` their
+compiled placement in the world, :mod:`~pyclik.robot.meshes` the capsules fitted to
+collision meshes.
 """
