@@ -454,6 +454,31 @@ def test_bad_meshes_are_one_line_errors_naming_link_and_file(
     assert name in message
 
 
+@pytest.mark.parametrize(
+    ("geometry", "words"),
+    [
+        ('<sphere radius="-0.1"/>', "Sphere.radius"),
+        ('<cylinder radius="-0.05" length="0.2"/>', "Capsule.radius"),
+        ('<box size="0.1 0 0.1"/>', "Box.half_extents"),
+    ],
+)
+def test_bad_urdf_primitives_are_one_line_errors_naming_the_link(
+    tmp_path: Path, geometry: str, words: str
+) -> None:
+    urdf = tmp_path / "robot.urdf"
+    urdf.write_text(
+        f"""<robot name="r"><link name="base"/>
+        <link name="hand"><collision><geometry>{geometry}</geometry></collision></link>
+        <joint name="j" type="revolute"><parent link="base"/><child link="hand"/>
+        <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"""
+    )
+    tree = KinematicTree.from_urdf(urdf)
+    with pytest.raises(UrdfError, match=words) as raised:
+        urdf_shapes(tree, urdf)
+    assert "\n" not in str(raised.value)
+    assert str(raised.value).startswith(f"{urdf}: link 'hand': <collision>: ")
+
+
 def test_collada_without_pycollada_names_the_package(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -600,29 +600,31 @@ def urdf_shapes(
 
 
 def _collision_shape(collision: Any, where: str, folder: Path, cache: Path | None) -> Shape:
-    """One ``<collision>``'s shape in its link's frame."""
+    """One ``<collision>``'s shape in its link's frame; ``where`` names the URDF and link."""
     origin = np.eye(4) if collision.origin is None else np.asarray(collision.origin, float)
     geometry = collision.geometry
     try:
-        shape: Shape
-        if geometry.sphere is not None:
-            shape = Sphere(np.zeros(3), geometry.sphere.radius)
-        elif geometry.box is not None:
-            shape = Box(np.zeros(3), np.eye(3), np.asarray(geometry.box.size, float) / 2.0)
-        elif geometry.cylinder is not None:
-            shape = cylinder_capsule(geometry.cylinder.radius, geometry.cylinder.length)
-        else:
-            mesh = geometry.mesh
-            path, exists = _mesh_file(str(mesh.filename), folder)
-            if not exists:
-                raise UrdfError(f"{where}: collision mesh {mesh.filename!r} not found")
-            scale = np.ones(3) if mesh.scale is None else np.broadcast_to(mesh.scale, 3)
-            start, end, radius = mesh_capsule(Path(path), np.asarray(scale, float), cache)
-            shape = Capsule(start, end, radius)
-    except UrdfError as exc:
-        if str(exc).startswith(where):
-            raise
-        raise UrdfError(f"{where}: {exc}") from exc
-    except InvalidInputError as exc:
+        shape = _primitive(geometry) if geometry.mesh is None else None
+    except InvalidInputError as exc:  # a negative radius or a flat box, which yourdfpy takes
         raise UrdfError(f"{where}: <collision>: {exc}") from exc
+    if shape is None:
+        mesh = geometry.mesh
+        path, exists = _mesh_file(str(mesh.filename), folder)
+        if not exists:
+            raise UrdfError(f"{where}: collision mesh {mesh.filename!r} not found")
+        scale = np.ones(3) if mesh.scale is None else np.broadcast_to(mesh.scale, 3)
+        try:
+            start, end, radius = mesh_capsule(Path(path), np.asarray(scale, float), cache)
+        except UrdfError as exc:
+            raise UrdfError(f"{where}: {exc}") from exc
+        shape = Capsule(start, end, radius)
     return shape.placed(origin)
+
+
+def _primitive(geometry: Any) -> Shape:
+    """A ``<sphere>``, ``<box>`` or ``<cylinder>`` (as its bounding capsule), at the origin."""
+    if geometry.sphere is not None:
+        return Sphere(np.zeros(3), geometry.sphere.radius)
+    if geometry.box is not None:
+        return Box(np.zeros(3), np.eye(3), np.asarray(geometry.box.size, float) / 2.0)
+    return cylinder_capsule(geometry.cylinder.radius, geometry.cylinder.length)
