@@ -136,7 +136,7 @@ def test_collision_format_lists_the_keys_the_parser_accepts() -> None:
         return build_tree_simulation(data, "run.yaml")
 
     accepted = accepted_keys(tree_simulation, {PROBE: 1}, "collision")
-    required = {
+    required: dict[str, dict[str, object]] = {
         "capsule": {"start": [0, 0, 0], "end": [0, 0, 1], "radius": 0.1},
         "sphere": {"radius": 0.1},
         "box": {"half_extents": [0.1, 0.1, 0.1]},
