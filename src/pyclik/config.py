@@ -22,7 +22,7 @@ from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.control.sns import DEFAULT_THRESHOLD
 from pyclik.control.solvers import HARD_SOLVERS, SolverKind
-from pyclik.files import Section, brief, package_file, read_yaml
+from pyclik.files import LineLoader, LineSection, Section, brief, package_file, read_yaml
 from pyclik.geometry.rotations import rpy_matrix
 from pyclik.limits import JointBox, Limit, LinearLimit, SupportPolygon
 from pyclik.paper import (
@@ -64,6 +64,8 @@ from pyclik.tasks import (
 )
 from pyclik.tasks.contact import CONTACT_KINDS, DEFAULT_CONTACT_GAIN, FLAT
 from pyclik.tasks.frame import ROW_COUNT, ROW_NAMES
+from pyclik.trajectory.motion import read_rotation
+from pyclik.trajectory.obstacles import Obstacle, PosePath, Scene
 from pyclik.trajectory.paths import EllipsePath, LinePath
 from pyclik.trajectory.paths import Path as TaskPath
 from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory, start_at
@@ -919,6 +921,8 @@ class TreeSimulationSetup:
             :data:`~pyclik.sim.stack_run.ENGINES` (``simulation.engine``).
         collision: The links' collision shapes and the pairs to check, of the file's
             ``collision`` section; None without one.
+        scene: The obstacles of the file's ``scene`` (a scene file or the mapping of
+            one, docs/formats/scene.md); None without one.
     """
 
     stack: Stack
@@ -933,6 +937,7 @@ class TreeSimulationSetup:
     calibrated: bool = False
     engine: str = "auto"
     collision: CollisionModel | None = None
+    scene: Scene | None = None
 
     @property
     def judged_tree(self) -> KinematicTree:
@@ -996,6 +1001,9 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
           exclude: [[torso, "joint1?"]]          # or pairs: [[joint5, joint12]]; adjacent: 1
         # (docs/formats/collision.md: capsules, spheres, boxes per link, replacing the
         # URDF's <collision> or the humanoid's; the pairs to check)
+        scene: obstacles.yaml                    # optional: obstacles, a scene file relative
+                                                 # to this one, or its mapping inline
+                                                 # (docs/formats/scene.md)
         solver: {kind: sns, damping_sq: 0.001, damping_threshold: 0.01}  # sns qp dls pinv
         # solver: curvature_compensation: true/false; default null, on for sns and qp (the
         # single arm's), which subtract each frame, relative-frame and CoM task's predicted
@@ -1066,6 +1074,7 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
     collision = (
         _collision(top.section("collision"), tree, own_shapes) if top.has("collision") else None
     )
+    scene = _scene(top)
     solver_section = top.section("solver")
     solver = solver_section.choice("kind", tuple(SolverKind), SolverKind.SNS)
     damping_sq = solver_section.number("damping_sq", 1e-3)
@@ -1129,7 +1138,19 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
     ):
         raise sim.error("expected a simulated time [s]: no task follows a trajectory", "time")
     setup = TreeSimulationSetup(
-        stack, solver, plant, q0, rate_hz, label, time, judged, inside, False, engine, collision
+        stack,
+        solver,
+        plant,
+        q0,
+        rate_hz,
+        label,
+        time,
+        judged,
+        inside,
+        False,
+        engine,
+        collision,
+        scene,
     )
     if margin is not None:
         return setup
@@ -1309,6 +1330,125 @@ def _collision_shape(spec: Section) -> Shape:
         shape = spec.build("half_extents", lambda: Box(pose[:3, 3], pose[:3, :3], half))
     spec.finish()
     return shape
+
+
+def _scene(top: Section) -> Scene | None:
+    """``scene``: a scene file's name (relative to this file) or a scene's mapping; or None."""
+    if not top.has("scene"):
+        return None
+    if isinstance(top.raw("scene"), str):
+        return load_scene(_relative_to(top, top.text("scene")))
+    return build_scene(top.section("scene"))
+
+
+def load_scene(path: Path) -> Scene:
+    """Read a scene file, the obstacles of a world (docs/formats/scene.md).
+
+    Format::
+
+        obstacles:
+          - name: table                                  # unique
+            shape: {type: box, half_extents: [0.4, 0.6, 0.02]}   # in the obstacle's frame,
+                                                         # as collision.links' shapes [m]
+            pose: {position: [0.5, 0, 0.7], rpy: [0, 0, 0]}      # or rotation: 3×3
+          - name: ball
+            shape: {type: sphere, radius: 0.05}
+            path:                                        # waypoints, times increasing [s]
+              - {time: 0, position: [0.4, -0.3, 1.0]}
+              - {time: 4, position: [0.4, 0.3, 1.0], rpy: [0, 0, pi/2]}
+
+    Raises:
+        ConfigError: The file is missing, over the size guard, malformed, or a key is
+            unknown, missing or wrong; naming the file, the line and the key.
+    """
+    return build_scene(LineSection(read_yaml(Path(path), LineLoader), str(path), ""))
+
+
+def build_scene(spec: Section) -> Scene:
+    """The :class:`~pyclik.trajectory.obstacles.Scene` of a scene's mapping (:func:`load_scene`).
+
+    Raises:
+        ConfigError: Naming the file, the key (and the line, for a :class:`LineSection`).
+    """
+    entries = spec.raw("obstacles")
+    if not isinstance(entries, list) or not entries:
+        raise spec.error(
+            f"expected a non-empty list of obstacles, got {brief(entries)}", "obstacles"
+        )
+    obstacles: list[Obstacle] = []
+    for index, entry in enumerate(entries):
+        part = _entry(spec, "obstacles", index, entry)
+        obstacle = _obstacle(part)
+        if any(obstacle.name == other.name for other in obstacles):
+            raise part.error(f"obstacle {obstacle.name!r} is named twice", "name")
+        obstacles.append(obstacle)
+    spec.finish()
+    return spec.build("obstacles", lambda: Scene(obstacles))
+
+
+def _entry(spec: Section, key: str, index: int, entry: object) -> Section:
+    """Item ``index`` of ``spec``'s list ``key``, a mapping, as a section of ``spec``'s kind."""
+    if not isinstance(entry, dict):
+        raise spec.error(
+            f"expected a mapping, got {type(entry).__name__} {brief(entry)}", f"{key}[{index}]"
+        )
+    path = ".".join(part for part in (spec.path, f"{key}[{index}]") if part)
+    return type(spec)(entry, spec.source, path)
+
+
+def _obstacle(spec: Section) -> Obstacle:
+    """One obstacle of ``obstacles``: ``name``, ``shape``, and ``pose`` or ``path``."""
+    name = spec.text("name")
+    if not name:
+        raise spec.error("expected a non-empty name", "name")
+    if not isinstance(spec.raw("shape"), dict):
+        raise spec.error(f"expected a shape's mapping, got {brief(spec.raw('shape'))}", "shape")
+    shape = _collision_shape(spec.section("shape"))
+    if spec.has("pose") == spec.has("path"):
+        raise spec.error(
+            "expected either pose (static) or path (moving), got "
+            + ("both" if spec.has("pose") else "neither")
+        )
+    if spec.has("pose"):
+        pose = _obstacle_pose(spec.section("pose"))
+        path = spec.build("pose", partial(PosePath.fixed, pose))
+    else:
+        waypoints = spec.raw("path")
+        if not isinstance(waypoints, list) or not waypoints:
+            raise spec.error(
+                f"expected a non-empty list of waypoints, got {brief(waypoints)}", "path"
+            )
+        times: list[float] = []
+        poses: list[FloatArray] = []
+        for index, entry in enumerate(waypoints):
+            part = _entry(spec, "path", index, entry)
+            time = part.number("time")
+            if time < 0.0:
+                raise part.error(f"expected a time >= 0 [s], got {time:g}", "time")
+            if index and not time > times[-1]:
+                raise part.error(
+                    f"expected a time after the waypoint before ({times[-1]:g} s), got {time:g} s",
+                    "time",
+                )
+            times.append(time)
+            poses.append(_obstacle_pose(part))
+        matrices = np.array(poses)
+        path = spec.build(
+            "path", lambda: PosePath(np.array(times), matrices[:, :3, 3], matrices[:, :3, :3])
+        )
+    spec.finish()
+    return spec.build(None, lambda: Obstacle(name, shape, path))
+
+
+def _obstacle_pose(spec: Section) -> FloatArray:
+    """``position`` [m] and ``rotation`` (3×3) or ``rpy`` [rad] (default none) of ``spec``."""
+    pose = np.eye(4)
+    pose[:3, 3] = spec.vector("position", 3)
+    rotation = read_rotation(spec)
+    if rotation is not None:
+        pose[:3, :3] = rotation
+    spec.finish()
+    return pose
 
 
 def _tree_q0(

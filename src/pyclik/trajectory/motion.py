@@ -71,7 +71,7 @@ import numpy as np
 
 from pyclik._validation import as_positive, as_rotation, as_vector
 from pyclik.errors import ConfigError, InvalidInputError, UnreachableError
-from pyclik.files import LineLoader, LineSection, read_yaml
+from pyclik.files import LineLoader, LineSection, Section, read_yaml
 from pyclik.geometry.rotations import so3_exp
 from pyclik.robot.chain import SerialChain
 from pyclik.robot.kinematics import Pose
@@ -272,7 +272,7 @@ class Motion:
         return (*self.arms, *self.targets)
 
 
-def _rotation(spec: LineSection) -> FloatArray | None:
+def read_rotation(spec: Section) -> FloatArray | None:
     """``rotation`` (matrix) or ``rpy`` of ``spec``, projected onto SO(3); ``None`` if neither."""
     if spec.has("rotation") and spec.has("rpy"):
         raise spec.error("expected either rotation or rpy, got both")
@@ -302,7 +302,7 @@ def _pose(top: LineSection, key: str) -> Pose:
         )
     spec = top.section(key)
     position = spec.vector("position", 3)
-    rotation = _rotation(spec)
+    rotation = read_rotation(spec)
     if rotation is None:
         raise spec.error("expected a rotation (3×3 matrix) or rpy [rad], but neither is given")
     spec.finish()
@@ -330,7 +330,7 @@ def _segment(spec: LineSection) -> _Segment:
         options["points"] = points
         options["times"] = times
         options["end"] = goal.vector("position", 3) if goal.has("position") else points[-1]
-    rotation = _rotation(goal)
+    rotation = read_rotation(goal)
     goal.finish()
     for key in ("center", "first_axis", "second_axis"):
         if kind in CLOSED_PATHS and spec.has(key):
