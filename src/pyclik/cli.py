@@ -581,7 +581,7 @@ def _simulate_tree(args: argparse.Namespace, data: dict[str, Any], source: str) 
     if args.view:
         from pyclik.view.tree_run import tree_model, urdf_of
 
-        model = tree_model(setup.stack, urdf_of(data, source))
+        model = tree_model(setup.stack, urdf_of(data, source), setup.collision, setup.scene)
     with _simulation_view(setup.label, model, args) as live:
         return _run_tree(args, data, source, setup, out, (live, model))
 
@@ -1210,6 +1210,7 @@ def _add_view_and_animate(commands: Any) -> None:
         "and the system's chromium)",
     )
     view.add_argument("--time", type=_non_negative_number, default=0.0, help="time shown first [s]")
+    _add_collision_flag(view)
     _add_view_flags(view, None)
     view.set_defaults(handler=_view)
 
@@ -1239,18 +1240,31 @@ def _add_view_and_animate(commands: Any) -> None:
         type=_non_negative_number,
         help="the still's time for a .png [s] (default: middle)",
     )
+    _add_collision_flag(anim)
     anim.set_defaults(handler=_animate)
+
+
+def _add_collision_flag(parser: argparse.ArgumentParser) -> None:
+    """``--collision/--no-collision``: whether a tree's collision shapes are drawn."""
+    parser.add_argument(
+        "--collision",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="draw a tree's collision shapes, where its file has a collision: section "
+        "(default on; a scene's obstacles are drawn either way)",
+    )
 
 
 def _load_tracks(args: argparse.Namespace) -> list[Track]:
     """The runs ``pyclik view`` or ``pyclik animate`` draws, with their models."""
-    from pyclik.view.scene import load_tracks
+    from pyclik.view.scene import load_tracks, without_collision
 
-    return load_tracks(
+    tracks = load_tracks(
         [Path(r) for r in args.runs],
         Path(args.model) if args.model else None,
         Path(args.config) if args.config else None,
     )
+    return tracks if args.collision else without_collision(tracks)
 
 
 def _view(args: argparse.Namespace) -> int:

@@ -12,7 +12,8 @@ flat from one light; its joints then show only near or at a limit. A standing tr
 (:class:`~pyclik.view.scene.Ground`) also has its floor's grid, its support polygon and the
 polygon shrunk by the margin, its centre of mass with a line down to its ground projection
 (coloured by :func:`~pyclik.view.scene.balance_states`), and its contact frames as small
-axes.
+axes. A tree with collision shapes or a scene of obstacles has them drawn semi-transparent,
+each shape's triangles posed each frame (:class:`_Shapes`).
 
 Fast because nothing is redrawn that does not move: the axes, panes and the desired path
 are drawn once and kept as a bitmap; each frame restores it and draws only the moving
@@ -47,6 +48,9 @@ from pyclik.view.scene import (
     LIMIT_SIZES,
     LINK_COLOUR,
     MESH_JOINT_SIZES,
+    OBSTACLE_COLOUR,
+    ROBOT_SHAPE_COLOUR,
+    SHAPE_OPACITY,
     SHRUNK_COLOUR,
     SUPPORT_COLOUR,
     Drawing,
@@ -57,6 +61,9 @@ from pyclik.view.scene import (
     frame_rate_stride,
     ground_points,
     load_meshes,
+    posed_vertices,
+    shape_meshes,
+    shape_poses,
 )
 
 FORMATS = (".gif", ".mp4", ".png")
@@ -266,6 +273,45 @@ class _MeshArm:
         return self.collection
 
 
+class _Shapes:
+    """A tree's collision shapes and its scene's obstacles: one collection of triangles.
+
+    The meshes are built once (their sizes do not change), then posed at each sample.
+    """
+
+    def __init__(self, axes: Any, track: TreeTrack) -> None:
+        self.track = track
+        robot, obstacles = track.robot_shapes(0), track.obstacle_shapes(0)
+        self.robot = [] if robot is None else shape_meshes(robot)
+        self.obstacles = [] if obstacles is None else shape_meshes(obstacles)
+        faces = [len(mesh.faces) for mesh in (*self.robot, *self.obstacles)]
+        colours = [ROBOT_SHAPE_COLOUR] * len(self.robot) + [OBSTACLE_COLOUR] * len(self.obstacles)
+        rgba = [(*_rgb(colour), SHAPE_OPACITY) for colour in colours]
+        self.collection = Poly3DCollection(
+            np.zeros((0, 3, 3)),
+            facecolors=np.repeat(np.array(rgba).reshape(-1, 4), faces, axis=0),
+            linewidths=0.0,
+            animated=True,
+        )
+        axes.add_collection3d(self.collection, autolim=False)
+
+    def update(self, k: int) -> Any:
+        """Pose every shape at sample ``k``; return the collection to draw."""
+        triangles = []
+        for meshes, world in (
+            (self.robot, self.track.robot_shapes(k)),
+            (self.obstacles, self.track.obstacle_shapes(k)),
+        ):
+            if world is None:
+                continue
+            for mesh, corners in zip(
+                meshes, posed_vertices(meshes, shape_poses(world)), strict=True
+            ):
+                triangles.append(corners[mesh.faces])
+        self.collection.set_verts(np.concatenate(triangles) if triangles else np.zeros((0, 3, 3)))
+        return self.collection
+
+
 class _Panel:
     """The moving artists of one panel: per run its links or meshes, joints, paths, frames."""
 
@@ -295,9 +341,15 @@ class _Panel:
         self.meshes: list[_MeshArm | None] = []
         self.balance: list[list[Any]] = []
         """Per run: its ground's moving artists (:func:`_draw_ground`), none without one."""
+        self.shapes: list[_Shapes | None] = []
+        """Per run: its collision shapes and obstacles, None without either."""
         for track in tracks:
             ground = track.model.ground if isinstance(track, TreeTrack) else None
             self.balance.append([] if ground is None else _draw_ground(axes, ground, centre, half))
+            drawn = isinstance(track, TreeTrack) and (
+                track.model.collision is not None or track.model.scene is not None
+            )
+            self.shapes.append(_Shapes(axes, cast(TreeTrack, track)) if drawn else None)
             loaded = meshes[id(track.model)]
             drawing = track.drawing
             self.meshes.append(None if loaded is None else _MeshArm(axes, drawing, loaded))
@@ -367,6 +419,10 @@ class _Panel:
                 moved += frames
             if balance:
                 moved += _move_balance(balance, cast(TreeTrack, track), k)
+        for track, shapes in zip(self.tracks, self.shapes, strict=True):
+            if shapes is not None:
+                # Last: transparent, they let the robot drawn before show through.
+                moved.append(shapes.update(track.index(t)))
         return moved
 
 

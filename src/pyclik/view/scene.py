@@ -13,6 +13,11 @@ A tree that stands (:class:`Ground`: its stack holds contacts or a support polyg
 has its floor, its support polygon and the polygon shrunk by the limit's margin, and its
 centre of mass with its ground projection, coloured by where it projects
 (:func:`balance_states`); its contact frames (:attr:`FrameGoal.contact`) are small axes.
+A tree whose simulation file has a ``collision:`` section also has its links' collision
+shapes (:attr:`TreeModel.collision`), and one with a ``scene:`` its obstacles
+(:attr:`TreeModel.scene`, moving ones where they are at each sample's time), both drawn
+semi-transparent as meshes fixed in their own frames (:func:`shape_meshes`) posed at each
+sample (:func:`shape_poses`, :meth:`TreeTrack.robot_shapes`, :meth:`TreeTrack.obstacle_shapes`).
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
@@ -30,9 +35,11 @@ import numpy as np
 from pyclik.errors import ConfigError
 from pyclik.geometry.rotations import so3_exp_many
 from pyclik.robot.chain import LinkVisual, SerialChain
+from pyclik.robot.collision import CollisionModel, WorldShapes
 from pyclik.robot.kinematics import forward_kinematics_kernel
 from pyclik.robot.tree import KinematicTree
 from pyclik.sim.simulation import SimulationResult
+from pyclik.trajectory.obstacles import Scene
 from pyclik.typing import FloatArray, IntArray
 
 if TYPE_CHECKING:
@@ -76,6 +83,16 @@ and the support polygon, outside the support polygon."""
 BALANCE_COLOURS = np.array([[0, 150, 170], [250, 150, 0], [220, 20, 20]], dtype=np.uint8)
 """RGB colour of the centre of mass's marker in each :data:`INSIDE` ... state (teal,
 orange, red)."""
+
+ROBOT_SHAPE_COLOUR = (70, 150, 230)
+"""The robot's collision shapes (light blue)."""
+OBSTACLE_COLOUR = (210, 90, 50)
+"""The scene's obstacles (brick red)."""
+SHAPE_OPACITY = 0.35
+"""Opacity of the collision shapes and obstacles: the links and meshes show through them."""
+
+SHAPE_SEGMENTS = 12
+"""Points around a drawn capsule or sphere; a quarter of them from its equator to a pole."""
 
 
 def skeleton(chain: SerialChain, q: FloatArray) -> FloatArray:
@@ -207,12 +224,16 @@ class TreeModel:
         visuals: The URDF's meshes, each on the tree frame of its link (``frame`` indexes
             :attr:`KinematicTree.frame_names`; -1: the world).
         ground: What it stands on, or None: a tree drawn in the air.
+        collision: Its links' collision shapes, drawn; None for none.
+        scene: The obstacles around it, drawn; None for none.
     """
 
     tree: KinematicTree
     goals: tuple[FrameGoal, ...] = ()
     visuals: tuple[LinkVisual, ...] = ()
     ground: Ground | None = None
+    collision: CollisionModel | None = None
+    scene: Scene | None = None
 
     @property
     def name(self) -> str:
@@ -605,9 +626,144 @@ class TreeTrack:
         """How the tree is drawn."""
         return Drawing(self.model)
 
+    def robot_shapes(self, k: int) -> WorldShapes | None:
+        """The links' collision shapes in the world at sample ``k``; None without a model."""
+        collision = self.model.collision
+        if collision is None:
+            return None
+        world = collision.world_buffers()
+        collision.place(self.drawing.frames(self.joint_positions[k]), world)
+        return world
+
+    def obstacle_shapes(self, k: int) -> WorldShapes | None:
+        """The obstacles in the world at sample ``k``'s time; None without a scene."""
+        scene = self.model.scene
+        return None if scene is None else scene.world_shapes(float(self.time[k]))
+
 
 Track = ArmTrack | TreeTrack
 """A run the view and the animations draw: an arm's or a tree's."""
+
+
+class ShapeMesh(NamedTuple):
+    """A collision shape's surface as triangles, in a frame of its own (:func:`shape_poses`)."""
+
+    vertices: FloatArray
+    """The corners [m], (V, 3)."""
+    faces: IntArray
+    """Each triangle's three corners, indices into :attr:`vertices`, (F, 3)."""
+
+
+def capsule_mesh(length: float, radius: float, segments: int = SHAPE_SEGMENTS) -> ShapeMesh:
+    """A capsule's surface: its segment of ``length`` [m] along z, centred, ``radius`` [m].
+
+    Rings of a sphere from pole to pole, the upper hemisphere's lifted by half the length
+    and the lower's lowered: the two rings of the equator bound the cylinder between. A
+    sphere is a capsule of length 0.
+    """
+    quarter = max(segments // 4, 1)
+    polar = np.concatenate(
+        [np.linspace(0.0, np.pi / 2, quarter + 1), np.linspace(np.pi / 2, np.pi, quarter + 1)]
+    )
+    lift = np.where(np.arange(len(polar)) <= quarter, length / 2.0, -length / 2.0)
+    around = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    across = radius * np.sin(polar)
+    heights = np.repeat((radius * np.cos(polar) + lift)[:, None], segments, axis=1)
+    vertices = np.stack(
+        [np.outer(across, np.cos(around)), np.outer(across, np.sin(around)), heights], axis=-1
+    ).reshape(-1, 3)
+    ring = (np.arange(len(polar) - 1) * segments)[:, None]
+    here = (ring + np.arange(segments)).ravel()
+    after = (ring + (np.arange(segments) + 1) % segments).ravel()
+    faces = np.concatenate(
+        [
+            np.column_stack([here, here + segments, after]),
+            np.column_stack([after, here + segments, after + segments]),
+        ]
+    )
+    return ShapeMesh(vertices, faces.astype(np.int64))
+
+
+_BOX_FACES = np.array(
+    [
+        [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6],
+        [0, 1, 4], [1, 5, 4], [2, 6, 3], [3, 6, 7],
+        [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+    ],
+    dtype=np.int64,
+)  # fmt: skip
+"""The twelve triangles of a box's corners ordered as the bits of (x, y, z), each outward."""
+
+
+def box_mesh(half_extents: FloatArray) -> ShapeMesh:
+    """A box's surface: centred, its axes along x, y, z, ``half_extents`` [m], (3,)."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    return ShapeMesh(signs * np.asarray(half_extents, float), _BOX_FACES)
+
+
+def shape_meshes(world: WorldShapes) -> list[ShapeMesh]:
+    """The surface of each of ``world``'s shapes in its own frame: capsules, spheres, boxes.
+
+    Sizes do not change as shapes move, so the meshes of one sample's shapes serve every
+    sample, each placed by its :func:`shape_poses` pose.
+    """
+    lengths = np.linalg.norm(world.capsule_ends[:, 1] - world.capsule_ends[:, 0], axis=1)
+    return (
+        [
+            capsule_mesh(float(n), float(r))
+            for n, r in zip(lengths, world.capsule_radii, strict=True)
+        ]
+        + [capsule_mesh(0.0, float(r)) for r in world.sphere_radii]
+        + [box_mesh(half) for half in world.box_half_extents]
+    )
+
+
+def shape_poses(world: WorldShapes) -> FloatArray:
+    """The world pose of each :func:`shape_meshes` mesh, (N, 4, 4) [m].
+
+    A capsule's frame is at its segment's middle, z along the segment (any axes about it:
+    a capsule is round); a sphere's at its centre; a box's its centre and axes.
+    """
+    ends = world.capsule_ends
+    count = len(ends) + len(world.sphere_centres) + len(world.box_centres)
+    poses = np.tile(np.eye(4), (count, 1, 1))
+    c, s = len(ends), len(world.sphere_centres)
+    poses[:c, :3, 3] = (ends[:, 0] + ends[:, 1]) / 2.0
+    poses[:c, :3, :3] = _z_along(ends[:, 1] - ends[:, 0])
+    poses[c : c + s, :3, 3] = world.sphere_centres
+    poses[c + s :, :3, 3] = world.box_centres
+    poses[c + s :, :3, :3] = world.box_rotations
+    return poses
+
+
+def _z_along(directions: FloatArray) -> FloatArray:
+    """Rotations whose z axis is each direction (z itself where it is zero), (N, 3, 3)."""
+    lengths = np.linalg.norm(directions, axis=1)
+    z = np.where(lengths[:, None] > 0.0, directions / np.maximum(lengths, 1e-300)[:, None], 0.0)
+    z[lengths == 0.0] = (0.0, 0.0, 1.0)
+    # x: z crossed with the world axis it is least along, so the cross never vanishes.
+    helper = np.eye(3)[np.argmin(np.abs(z), axis=1)]
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x, axis=1)[:, None]
+    return np.stack([x, np.cross(z, x), z], axis=-1)
+
+
+def posed_vertices(meshes: Sequence[ShapeMesh], poses: FloatArray) -> list[FloatArray]:
+    """Each mesh's corners in the world at its pose, (V_i, 3) each [m]."""
+    return [
+        mesh.vertices @ pose[:3, :3].T + pose[:3, 3]
+        for mesh, pose in zip(meshes, poses, strict=True)
+    ]
+
+
+def without_collision(tracks: Sequence[Track]) -> list[Track]:
+    """``tracks`` with no tree's collision shapes drawn (their obstacles still are)."""
+    return [
+        replace(track, model=replace(track.model, collision=None))
+        if isinstance(track, TreeTrack)
+        else track
+        for track in tracks
+    ]
 
 
 def pose_matrices(columns: FloatArray) -> FloatArray:
@@ -647,13 +803,16 @@ def sample_index(time: FloatArray, t: float) -> int:
 def bounds(tracks: Sequence[Track]) -> tuple[FloatArray, float]:
     """Centre [m], (3,), and half-width [m] of a cube holding every point of ``tracks``.
 
-    The points drawn, the desired paths, and a standing tree's support polygon on its floor.
+    The points drawn, the desired paths, a standing tree's support polygon on its floor,
+    and the waypoints of a scene's obstacles (their frames move between them).
     """
     grounds = [t.model.ground for t in tracks if isinstance(t, TreeTrack)]
+    scenes = [t.model.scene for t in tracks if isinstance(t, TreeTrack)]
     every = np.concatenate(
         [t.points.reshape(-1, 3) for t in tracks]
         + [path.desired_positions for t in tracks for path in t.paths]
         + [ground_points(ground.polygon, ground.height) for ground in grounds if ground]
+        + [o.path.positions for scene in scenes if scene for o in scene.obstacles]
     )
     # A live arm without a desired pose records NaN for it.
     every = every[np.all(np.isfinite(every), axis=1)]

@@ -21,12 +21,14 @@ from pyclik.errors import ConfigError
 from pyclik.files import package_file, read_text
 from pyclik.limits.support_polygon import SupportPolygon
 from pyclik.robot.chain import LinkVisual
+from pyclik.robot.collision import CollisionModel
 from pyclik.robot.tree import KinematicTree
 from pyclik.robot.urdf import _parse, _visuals
 from pyclik.sim.stack_run import POSE_COLUMNS, StackRun, joint_columns
 from pyclik.stack.stack import Stack
 from pyclik.tasks.frame import FrameTask
 from pyclik.tasks.relative_frame import RelativeFrameTask
+from pyclik.trajectory.obstacles import Scene
 from pyclik.view.scene import (
     FrameGoal,
     Ground,
@@ -50,7 +52,12 @@ def is_tree_run(path: Path) -> bool:
     return TREE_MARK in header.strip().split(",")
 
 
-def tree_model(stack: Stack, urdf: Path | None = None) -> TreeModel:
+def tree_model(
+    stack: Stack,
+    urdf: Path | None = None,
+    collision: CollisionModel | None = None,
+    scene: Scene | None = None,
+) -> TreeModel:
     """The model the view draws of ``stack``'s tree: its frame tasks, ``urdf``'s meshes, its ground.
 
     The stack's contacts (its constraints that are frame tasks) are frame goals drawn as
@@ -60,6 +67,8 @@ def tree_model(stack: Stack, urdf: Path | None = None) -> TreeModel:
     Args:
         stack: The tasks on the tree.
         urdf: The URDF the tree was read from, for its links' meshes; None for none.
+        collision: The links' collision shapes to draw; None for none.
+        scene: The obstacles to draw; None for none.
 
     Raises:
         UrdfError: The URDF cannot be read.
@@ -74,7 +83,7 @@ def tree_model(stack: Stack, urdf: Path | None = None) -> TreeModel:
     )
     tree = stack.tree
     visuals = () if urdf is None else tree_visuals(urdf, tree)
-    return TreeModel(tree, goals, visuals, ground(stack))
+    return TreeModel(tree, goals, visuals, ground(stack), collision, scene)
 
 
 def ground(stack: Stack) -> Ground | None:
@@ -115,13 +124,16 @@ def tree_visuals(urdf: Path, tree: KinematicTree) -> tuple[LinkVisual, ...]:
 def model_from_settings(settings: dict[str, Any], source: str) -> TreeModel:
     """The :class:`TreeModel` of a tree's simulation settings, as if read from ``source``.
 
+    With the settings' collision shapes and obstacles (a ``scene`` file found relative to
+    ``source``).
+
     Raises:
         ConfigError: The settings are wrong (naming ``source`` and the key).
     """
     from pyclik.config import build_tree_simulation
 
     setup = build_tree_simulation(settings, source)
-    return tree_model(setup.stack, urdf_of(settings, source))
+    return tree_model(setup.stack, urdf_of(settings, source), setup.collision, setup.scene)
 
 
 def urdf_of(settings: dict[str, Any], source: str) -> Path | None:
