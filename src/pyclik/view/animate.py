@@ -61,8 +61,8 @@ from pyclik.view.scene import (
     frame_rate_stride,
     ground_points,
     load_meshes,
+    model_shape_meshes,
     posed_vertices,
-    shape_meshes,
     shape_poses,
 )
 
@@ -281,9 +281,7 @@ class _Shapes:
 
     def __init__(self, axes: Any, track: TreeTrack) -> None:
         self.track = track
-        robot, obstacles = track.robot_shapes(0), track.obstacle_shapes(0)
-        self.robot = [] if robot is None else shape_meshes(robot)
-        self.obstacles = [] if obstacles is None else shape_meshes(obstacles)
+        self.robot, self.obstacles = model_shape_meshes(track.model)
         faces = [len(mesh.faces) for mesh in (*self.robot, *self.obstacles)]
         colours = [ROBOT_SHAPE_COLOUR] * len(self.robot) + [OBSTACLE_COLOUR] * len(self.obstacles)
         rgba = [(*_rgb(colour), SHAPE_OPACITY) for colour in colours]

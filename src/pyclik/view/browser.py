@@ -7,7 +7,8 @@ cylinders and the joints as spheres along the joint frames of its model
 limit (grey, orange near, red at it), and per target frame (an arm's tool, a tree's frame
 tasks) its desired and actual frames and paths so far. A model read from a URDF with
 visual meshes is drawn with them instead of cylinders, each posed from pyclik's forward
-kinematics; its joints then show only near or at a limit. A time
+kinematics; its joints then show only near or at a limit. A tree's collision shapes and
+its scene's obstacles are semi-transparent meshes, posed at each sample. A time
 slider and a play checkbox replay a finished run; while a control loop runs, the view
 follows it live until the slider is moved.
 
@@ -50,6 +51,9 @@ from pyclik.view.scene import (
     LIMIT_SIZES,
     LINK_COLOUR,
     MESH_JOINT_SIZES,
+    OBSTACLE_COLOUR,
+    ROBOT_SHAPE_COLOUR,
+    SHAPE_OPACITY,
     SHRUNK_COLOUR,
     SUPPORT_COLOUR,
     ArmTrack,
@@ -63,6 +67,8 @@ from pyclik.view.scene import (
     desired_from_columns,
     ground_points,
     load_meshes,
+    model_shape_meshes,
+    shape_poses,
 )
 
 if TYPE_CHECKING:
@@ -468,6 +474,7 @@ class _ModelNodes:
             )
         ground = model.ground if isinstance(model, TreeModel) else None
         self.ground = None if ground is None else _GroundNodes(server, prefix, ground, radius)
+        self.shapes = _ShapeNodes(server, prefix, model) if isinstance(model, TreeModel) else None
         self._states = b""
         self._drawn = -1
 
@@ -519,7 +526,50 @@ class _ModelNodes:
             lines[1].draw(path.actual_positions, k)
         if self.ground is not None:
             self.ground.draw(cast(TreeTrack, track), k)
+        if self.shapes is not None:
+            self.shapes.draw(cast(TreeTrack, track), k)
         return True
+
+
+class _ShapeNodes:
+    """A tree's collision shapes and its scene's obstacles: a mesh each, moved each sample."""
+
+    def __init__(self, server: Any, prefix: str, model: TreeModel) -> None:
+        robot, obstacles = model_shape_meshes(model)
+        self.robot, self.obstacles = (
+            [
+                server.scene.add_mesh_simple(
+                    f"{prefix}/{kind}/{index}",
+                    mesh.vertices,
+                    mesh.faces,
+                    color=colour,
+                    opacity=SHAPE_OPACITY,
+                    side="double",
+                    cast_shadow=False,
+                    receive_shadow=False,
+                    visible=False,
+                )
+                for index, mesh in enumerate(meshes)
+            ]
+            for kind, meshes, colour in (
+                ("collision", robot, ROBOT_SHAPE_COLOUR),
+                ("obstacles", obstacles, OBSTACLE_COLOUR),
+            )
+        )
+
+    def draw(self, track: TreeTrack, k: int) -> None:
+        """Pose every shape at sample ``k`` of ``track``."""
+        for handles, world in (
+            (self.robot, track.robot_shapes(k)),
+            (self.obstacles, track.obstacle_shapes(k)),
+        ):
+            if world is None:
+                continue
+            for handle, pose in zip(handles, shape_poses(world), strict=True):
+                handle.position = pose[:3, 3]
+                handle.wxyz = _wxyz(pose[:3, :3])
+                if not handle.visible:
+                    handle.visible = True
 
 
 class _GroundNodes:

@@ -748,6 +748,32 @@ def _z_along(directions: FloatArray) -> FloatArray:
     return np.stack([x, np.cross(z, x), z], axis=-1)
 
 
+def model_shape_meshes(model: TreeModel) -> tuple[list[ShapeMesh], list[ShapeMesh]]:
+    """The :func:`shape_meshes` of a tree's collision shapes and of its scene's obstacles.
+
+    Either list is empty without a collision model (or a scene). Their poses at a sample
+    are :func:`shape_poses` of :meth:`TreeTrack.robot_shapes` and
+    :meth:`TreeTrack.obstacle_shapes`, in the same order.
+    """
+    collision, scene = model.collision, model.scene
+    robot = []
+    if collision is not None:
+        # In the links' own frames: the sizes are those in the world.
+        robot = shape_meshes(
+            WorldShapes(
+                collision.capsule_ends,
+                collision.capsule_radii,
+                collision.sphere_centres,
+                collision.sphere_radii,
+                collision.box_poses[:, :3, 3],
+                collision.box_poses[:, :3, :3],
+                collision.box_half_extents,
+            )
+        )
+    obstacles = [] if scene is None else shape_meshes(scene.world_shapes(0.0))
+    return robot, obstacles
+
+
 def posed_vertices(meshes: Sequence[ShapeMesh], poses: FloatArray) -> list[FloatArray]:
     """Each mesh's corners in the world at its pose, (V_i, 3) each [m]."""
     return [
