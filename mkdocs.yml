@@ -64,6 +64,7 @@ nav:
       - Simulation files: formats/simulation.md
       - Tasks on a tree: formats/tasks.md
       - Collision shapes and pairs: formats/collision.md
+      - Scene files (obstacles): formats/scene.md
       - Model files: formats/model.md
       - Motion files: formats/motion.md
       - Arms files: formats/arms.md
