@@ -16,8 +16,15 @@ import yaml
 
 import pyclik
 from helpers import PANDA_URDF
-from pyclik.config import BUILTIN_MODEL, build_simulation, build_tree_simulation, load_model
+from pyclik.config import (
+    BUILTIN_MODEL,
+    build_scene,
+    build_simulation,
+    build_tree_simulation,
+    load_model,
+)
 from pyclik.errors import ConfigError
+from pyclik.files import Section
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.ros.arms import build_arms, load_arms
 from pyclik.trajectory.motion import load_motion, parse_motion
@@ -153,6 +160,31 @@ def test_collision_format_lists_the_keys_the_parser_accepts() -> None:
     setup = build_tree_simulation(yaml.safe_load(example.group(1)), "collision.md")
     assert setup.collision is not None
     assert ("torso", "joint12") not in setup.collision.pairs
+
+
+def test_scene_format_lists_the_keys_the_parser_accepts() -> None:
+    def scene(data: object) -> object:
+        return build_scene(Section(data, "scene.yaml", ""))
+
+    sphere = {"name": "ball", "shape": {"type": "sphere", "radius": 0.1}}
+    still = {**sphere, "pose": {"position": [0, 0, 0]}}
+    accepted = accepted_keys(scene, {"obstacles": [still], PROBE: 1}, "")
+    moving = {**sphere, "path": [{"time": 0, "position": [0, 0, 0]}]}
+    for entry in (still, moving):
+        accepted |= accepted_keys(scene, {"obstacles": [{**entry, PROBE: 1}]}, "obstacles[0]")
+    for rotation in ({"rpy": [0, 0, 0]}, {"rotation": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}):
+        pose = {"position": [0, 0, 0], **rotation, PROBE: 1}
+        data = {"obstacles": [{**sphere, "pose": pose}]}
+        accepted |= accepted_keys(scene, data, "obstacles[0].pose")
+        data = {"obstacles": [{**sphere, "path": [{"time": 0, **pose}]}]}
+        accepted |= accepted_keys(scene, data, "obstacles[0].path[0]")
+    check_format("scene.md", accepted, {})
+    example = re.search(
+        r"```yaml\n(.*?)```", (DOCS / "formats" / "scene.md").read_text(), re.DOTALL
+    )
+    assert example
+    built = build_scene(Section(yaml.safe_load(example.group(1)), "scene.md", ""))
+    assert [o.name for o in built.obstacles] == ["table", "post", "ball"]
 
 
 def test_model_format_lists_the_keys_the_parser_accepts(tmp_path: Path) -> None:
