@@ -166,15 +166,15 @@ def test_scene_format_lists_the_keys_the_parser_accepts() -> None:
     def scene(data: object) -> object:
         return build_scene(Section(data, "scene.yaml", ""))
 
-    sphere = {"name": "ball", "shape": {"type": "sphere", "radius": 0.1}}
+    sphere: dict[str, object] = {"name": "ball", "shape": {"type": "sphere", "radius": 0.1}}
     still = {**sphere, "pose": {"position": [0, 0, 0]}}
     accepted = accepted_keys(scene, {"obstacles": [still], PROBE: 1}, "")
     moving = {**sphere, "path": [{"time": 0, "position": [0, 0, 0]}]}
     for entry in (still, moving):
         accepted |= accepted_keys(scene, {"obstacles": [{**entry, PROBE: 1}]}, "obstacles[0]")
     for rotation in ({"rpy": [0, 0, 0]}, {"rotation": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}):
-        pose = {"position": [0, 0, 0], **rotation, PROBE: 1}
-        data = {"obstacles": [{**sphere, "pose": pose}]}
+        pose: dict[str, object] = {"position": [0, 0, 0], **rotation, PROBE: 1}
+        data: dict[str, object] = {"obstacles": [{**sphere, "pose": pose}]}
         accepted |= accepted_keys(scene, data, "obstacles[0].pose")
         data = {"obstacles": [{**sphere, "path": [{"time": 0, **pose}]}]}
         accepted |= accepted_keys(scene, data, "obstacles[0].path[0]")
