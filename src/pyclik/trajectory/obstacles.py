@@ -172,7 +172,7 @@ class Obstacle:
 _KINDS: dict[type, int] = {Capsule: CAPSULE, Sphere: SPHERE, Box: BOX}
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Scene:
     """The obstacles of a world, packed by type as a robot's shapes are.
 
@@ -184,12 +184,18 @@ class Scene:
 
     Raises:
         InvalidInputError: An entry that is not an :class:`Obstacle`, or a name given twice.
+
+    Attributes:
+        obstacles: The obstacles, in the order given.
+        capsule_obstacles: Per packed capsule of :meth:`world_shapes`, its obstacle's index.
+        sphere_obstacles: Per packed sphere, its obstacle's index.
+        box_obstacles: Per packed box, its obstacle's index.
     """
 
     obstacles: tuple[Obstacle, ...]
-    capsule_obstacles: tuple[int, ...] = field(init=False)
-    sphere_obstacles: tuple[int, ...] = field(init=False)
-    box_obstacles: tuple[int, ...] = field(init=False)
+    capsule_obstacles: tuple[int, ...]
+    sphere_obstacles: tuple[int, ...]
+    box_obstacles: tuple[int, ...]
 
     def __init__(self, obstacles: Sequence[Obstacle]) -> None:
         listed = tuple(obstacles)
