@@ -8,6 +8,7 @@ against the collision model and the scene themselves.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -31,7 +32,7 @@ from pyclik.view.scene import (
 
 BOX = Path(__file__).parents[2] / "src/pyclik/data/dual_arm_box.yaml"
 
-SCENE = {
+SCENE: dict[str, list[dict[str, Any]]] = {
     "obstacles": [
         {
             "name": "table",
@@ -201,3 +202,20 @@ def test_the_browser_view_poses_a_mesh_per_shape_at_the_sample_shown(track: Tree
         assert all(handle.visible for handle in (*shapes.robot, *shapes.obstacles))
     finally:
         shown.close()
+
+
+def test_a_bad_scene_file_is_one_line_naming_it_and_exit_2(
+    run: Path, config: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    room = tmp_path / "room.yaml"
+    broken = {"obstacles": [{**SCENE["obstacles"][1], "shape": {"type": "sphere", "radius": -1}}]}
+    room.write_text(yaml.safe_dump(broken, sort_keys=False))
+    data = yaml.safe_load(config.read_text())
+    data["scene"] = str(room)
+    bad = tmp_path / "box.yaml"
+    bad.write_text(yaml.safe_dump(data, sort_keys=False))
+    capsys.readouterr()
+    assert main(["animate", str(run), "--out", str(tmp_path / "x.png"), "--config", str(bad)]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1
+    assert f"{room}: line 5: obstacles[0].shape.radius: Sphere.radius [m]" in error
