@@ -213,11 +213,6 @@ class Scene:
             indices = tuple(i for i, o in enumerate(listed) if _KINDS[type(o.shape)] == kind)
             object.__setattr__(self, f"{name}_obstacles", indices)
 
-    @property
-    def moves(self) -> bool:
-        """Whether any obstacle moves."""
-        return any(obstacle.path.moves for obstacle in self.obstacles)
-
     def world_shapes(self, t: float) -> WorldShapes:
         """Every obstacle in the world at ``t`` [s], packed by type in new arrays.
 
@@ -246,7 +241,3 @@ class Scene:
         origin: a point ``p`` of the obstacle moves at ``v + ω × (p − origin)``.
         """
         return np.array([o.path.twist(t) for o in self.obstacles], dtype=np.float64).reshape(-1, 6)
-
-    def origins(self, t: float) -> FloatArray:
-        """Each obstacle frame's origin at ``t`` [s], in :attr:`obstacles` order, (o, 3) [m]."""
-        return np.array([o.path.pose(t)[:3, 3] for o in self.obstacles]).reshape(-1, 3)
