@@ -152,6 +152,13 @@ def test_the_meshes_of_each_kind_hold_their_shapes_size() -> None:
     edges = np.sort(box.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     _, counts = np.unique(edges, axis=0, return_counts=True)
     assert set(counts.tolist()) == {2}
+    for mesh in (capsule, box):
+        # Each triangle faces outward (its corners counterclockwise seen from outside).
+        corners = mesh.vertices[mesh.faces]
+        normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        spanned = np.linalg.norm(normals, axis=1) > 1e-12  # a pole's ring is one point
+        outward = np.einsum("ij,ij->i", normals, corners.mean(axis=1))
+        assert np.all(outward[spanned] > 0.0)
 
 
 def test_a_capsules_pose_puts_its_mesh_between_its_ends() -> None:

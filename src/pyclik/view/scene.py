@@ -686,9 +686,9 @@ def capsule_mesh(length: float, radius: float, segments: int = SHAPE_SEGMENTS) -
 
 _BOX_FACES = np.array(
     [
-        [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6],
-        [0, 1, 4], [1, 5, 4], [2, 6, 3], [3, 6, 7],
-        [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+        [0, 1, 2], [1, 3, 2], [4, 6, 5], [5, 6, 7],
+        [0, 4, 1], [1, 4, 5], [2, 3, 6], [3, 7, 6],
+        [0, 2, 4], [2, 6, 4], [1, 5, 3], [3, 5, 7],
     ],
     dtype=np.int64,
 )  # fmt: skip
@@ -739,7 +739,7 @@ def shape_poses(world: WorldShapes) -> FloatArray:
 def _z_along(directions: FloatArray) -> FloatArray:
     """Rotations whose z axis is each direction (z itself where it is zero), (N, 3, 3)."""
     lengths = np.linalg.norm(directions, axis=1)
-    z = np.where(lengths[:, None] > 0.0, directions / np.maximum(lengths, 1e-300)[:, None], 0.0)
+    z = directions / np.where(lengths > 0.0, lengths, 1.0)[:, None]
     z[lengths == 0.0] = (0.0, 0.0, 1.0)
     # x: z crossed with the world axis it is least along, so the cross never vanishes.
     helper = np.eye(3)[np.argmin(np.abs(z), axis=1)]
