@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded lint typecheck unit browser docs bench bench-ik bench-tasks bench-collision stress stress-tasks stress-wholebody fuzz clean
+.PHONY: demo test test-loaded test-heavy lint typecheck unit browser docs bench bench-ik bench-tasks bench-collision stress stress-tasks stress-wholebody fuzz clean
 
 # Without pip: ensurepip takes 2.5 s of CPU that demo does not need (uv installs its
 # packages); the targets that install with pip put it in first (VENV_PIP).
@@ -88,7 +88,7 @@ typecheck: $(VENV)/.installed-dev
 	$(BIN)/mypy
 
 unit: $(VENV)/.installed-dev
-	$(BIN)/pytest
+	$(BIN)/pytest -m "not heavy"
 
 # The browser view's tests (tests/view/test_browser.py) drive Debian's Chromium headless:
 # installed here where it is missing (apt-get, as root), so that make test runs on a fresh
@@ -113,6 +113,12 @@ test-loaded: $(VENV)/.installed-dev
 	$(PYTHON) -c 'while True: pass' & two=$$!; \
 	trap 'kill $$one $$two 2>/dev/null' EXIT INT TERM; \
 	$(BIN)/pytest -s tests/ros/test_e2e.py
+
+# The tests marked heavy, left out of make test for its time: each compiles every kernel
+# afresh in a process of its own (pyclik warmup into an empty cache; the built wheel installed
+# into a new environment, running its examples and reproduce), 10-20 minutes together.
+test-heavy: $(VENV)/.installed-dev
+	$(BIN)/pytest -m heavy
 
 clean:
 	rm -rf $(VENV) $(OUT) site .mypy_cache .ruff_cache .pytest_cache

@@ -92,6 +92,7 @@ def test_twine_check_passes(dist: Path) -> None:
     assert output.count("PASSED") == 2
 
 
+@pytest.mark.heavy
 def test_the_installed_wheel_works_alone(dist: Path, tmp_path: Path) -> None:
     venv = tmp_path / "venv"
     run(sys.executable, "-m", "venv", "--without-pip", venv, cwd=tmp_path)

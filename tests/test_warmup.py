@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from pyclik.warmup import KERNEL_MODULES
 from test_jit import kernel_modules
 
@@ -67,6 +69,7 @@ def test_the_warmup_names_every_module_with_kernels() -> None:
     assert sorted(KERNEL_MODULES) == sorted(kernel_modules())
 
 
+@pytest.mark.heavy
 def test_after_warmup_a_new_process_compiles_nothing(tmp_path: Path) -> None:
     env = os.environ | {"NUMBA_CACHE_DIR": str(tmp_path / "cache")}
 
