@@ -287,6 +287,7 @@ def floor(
         problem.has_secondary,
         problem.threshold,
         problem.max_damping_sq,
+        problem.hard_levels,
         velocity,
         np.empty(3),
         saturated_by,

@@ -475,7 +475,7 @@ def main(argv: list[str] | None = None) -> None:
         ),
         "SNS, the general kernel alone on the stack's rows": median_us(
             lambda: sns_kernel(
-                jacobian, velocity, ends, lower, upper, secondary, False, 1e-2, 1e-3, *outputs
+                jacobian, velocity, ends, lower, upper, secondary, False, 1e-2, 1e-3, 0, *outputs
             ),
             args.rounds,
         ),
@@ -490,6 +490,7 @@ def main(argv: list[str] | None = None) -> None:
                 False,
                 1e-2,
                 1e-3,
+                0,
                 *outputs,
                 null_space_scratch,
             ),

@@ -198,7 +198,8 @@ def sns_routes(compiled: CompiledStack, states: list[State], dt: float) -> list[
         carved = kernels.carve_work(packed.ints, packed.work)
         lower, upper, secondary = (np.ascontiguousarray(b[:n_v]) for b in carved[7][:3])
         scratch = carved[11]
-        settings = (lower, upper, secondary, False, stack.threshold, stack.damping_sq)
+        hard_levels = 1 if stack.constrained else 0
+        settings = (lower, upper, secondary, False, stack.threshold, stack.damping_sq, hard_levels)
         for m in range(1, levels + 1):
             end = int(ends[m - 1])
             started = time.perf_counter_ns()

@@ -29,7 +29,7 @@ from typing import Any, NoReturn
 import numpy as np
 import numpy.typing as npt
 
-from pyclik._jit import inline_jit, jit
+from pyclik._jit import TYPED_ZERO, inline_jit, jit
 from pyclik._validation import as_kernel_array, is_kernel_array
 from pyclik.control.active_set_qp import (
     DEFAULT_MAX_ITERATIONS,
@@ -1032,6 +1032,7 @@ def hard_clik_step(
             hard[Hard.SECONDARY] == 1.0,
             hard[Hard.THRESHOLD],
             settings[Setting.DAMPING_SQ],
+            TYPED_ZERO,  # no hard level: the controller has no constraints
             joint_velocity,
             scales,
             saturated_by,

@@ -99,6 +99,7 @@ def compiled_sns_solve(
     secondary: Any = None,
     threshold: float = DEFAULT_THRESHOLD,
     max_damping_sq: float = DEFAULT_MAX_DAMPING_SQ,
+    hard_levels: int = 0,
 ) -> SnsResult:
     """:func:`pyclik.control.sns.sns_solve` through the compiled kernel :func:`sns_kernel`.
 
@@ -106,7 +107,9 @@ def compiled_sns_solve(
         InvalidInputError: See :meth:`pyclik.control.sns.SnsProblem.check`.
         NumericalError: The kernel returned a non-finite θ̇ (it never should).
     """
-    problem = SnsProblem.check(tasks, lower, upper, secondary, threshold, max_damping_sq)
+    problem = SnsProblem.check(
+        tasks, lower, upper, secondary, threshold, max_damping_sq, hard_levels
+    )
     n = problem.lower.shape[0]
     n_tasks = problem.level_ends.shape[0]
     velocity = np.empty(n)
@@ -123,6 +126,7 @@ def compiled_sns_solve(
         problem.has_secondary,
         problem.threshold,
         problem.max_damping_sq,
+        problem.hard_levels,
         velocity,
         scales,
         saturated_by,
@@ -676,13 +680,14 @@ def _damped_inverse(
 
 @no_allocation_jit
 def _reusable_levels(
-    stack: IntArray, depth: int, free: Any, max_damping_sq: float, memo: Any
+    stack: IntArray, depth: int, free: Any, max_damping_sq: float, hard_levels: int, memo: Any
 ) -> int:
     """How many of the first levels of ``stack[:depth]`` the last factorisation left as is.
 
     A level is as it would be computed now where the free joints and the levels above are
-    the same and so is λ²_max, or where there is none now and the level was undamped (its
-    λ² is 0 either way, and so is the rest of its arithmetic).
+    the same and so is its λ²_max (0 for a hard level, :func:`_factor_stack`), or where
+    there is none now and the level was undamped (its λ² is 0 either way, and so is the
+    rest of its arithmetic).
 
     ``memo`` is (integers, floats): the depth factored, the free joints (0/1, n), the
     levels, their ranks (L each); the λ²_max each level was computed with, its λ² (L each).
@@ -699,7 +704,8 @@ def _reusable_levels(
             break
         used = memo_floats[reused]
         undamped = memo_floats[levels + reused] == 0.0
-        if not (used == max_damping_sq or (max_damping_sq == 0.0 and undamped)):
+        wanted = 0.0 if stack[reused] < hard_levels else max_damping_sq
+        if not (used == wanted or (wanted == 0.0 and undamped)):
             break
         reused += 1
     return reused
@@ -715,12 +721,16 @@ def _factor_stack(
     free: Any,
     threshold: float,
     max_damping_sq: float,
+    hard_levels: int,
     restricted: FloatArray,
     inverse: FloatArray,
     scratch: Any,
     memo: Any,
 ) -> tuple[int, float]:
     """The restricted tasks of ``stack[:depth]`` and their damped inverses, for ``free``.
+
+    The levels numbered below ``hard_levels`` are hard: inverted undamped
+    (:mod:`pyclik.control.sns`, its hard levels).
 
     Level i of the stack, task ``J_i``, is restricted to the motions of the free joints
     that keep the levels before it: ``R_i = J_i P_{i−1}`` with ``P_0 = diag(free)`` and
@@ -739,7 +749,7 @@ def _factor_stack(
     memo_ints, memo_floats = memo
     n = jacobians.shape[1]
     levels = memo_floats.shape[0] // 2
-    reused = _reusable_levels(stack, depth, free, max_damping_sq, memo)
+    reused = _reusable_levels(stack, depth, free, max_damping_sq, hard_levels, memo)
     filled = TYPED_ZERO  # not the literal 0: _damped_inverse compiles once (pyclik._jit)
     rank = 0
     damping_sq = 0.0
@@ -765,13 +775,14 @@ def _factor_stack(
         for r in range(rows):
             for j in range(n):
                 size += jacobians[first + r, j] * jacobians[first + r, j]
+        cap = 0.0 if stack[level] < hard_levels else max_damping_sq
         level_rank, damping_sq = _damped_inverse(
             restricted,
             filled,
             rows,
             math.sqrt(size),
             threshold,
-            max_damping_sq,
+            cap,
             inverse,
             scratch,
         )
@@ -779,7 +790,7 @@ def _factor_stack(
         filled += rows
         memo_ints[1 + n + level] = stack[level]
         memo_ints[1 + n + levels + level] = level_rank
-        memo_floats[level] = max_damping_sq
+        memo_floats[level] = cap
         memo_floats[levels + level] = damping_sq
     if reused < depth:
         memo_ints[0] = depth
@@ -855,6 +866,7 @@ def _candidate(
     moves: FloatArray,
     threshold: float,
     max_damping_sq: float,
+    hard_levels: int,
     factors: Any,
     a: FloatArray,
     b: FloatArray,
@@ -880,6 +892,7 @@ def _candidate(
         free,
         threshold,
         max_damping_sq,
+        hard_levels,
         restricted,
         inverse,
         scratch,
@@ -978,6 +991,7 @@ def _saturate(
     full_rank: int,
     threshold: float,
     max_damping_sq: float,
+    hard_levels: int,
     factors: Any,
     a: FloatArray,
     b: FloatArray,
@@ -1016,6 +1030,7 @@ def _saturate(
             moves,
             threshold,
             max_damping_sq,
+            hard_levels,
             factors,
             a,
             b,
@@ -1091,6 +1106,7 @@ def _refine(
             free,
             threshold,
             0.0,
+            TYPED_ZERO,  # undamped throughout: no level needs telling apart
             restricted,
             inverse,
             scratch,
@@ -1127,6 +1143,7 @@ def _refine(
             delta,
             threshold,
             0.0,
+            TYPED_ZERO,
             factors,
             a,
             b,
@@ -1160,6 +1177,7 @@ def _solve_level(
     upper: FloatArray,
     threshold: float,
     max_damping_sq: float,
+    hard_levels: int,
     delta: FloatArray,
     free: Any,
     factors: Any,
@@ -1200,6 +1218,7 @@ def _solve_level(
         np.int64(-1),  # type: ignore[arg-type]
         threshold,
         max_damping_sq,
+        hard_levels,
         factors,
         a,
         b,
@@ -1242,6 +1261,7 @@ def _solve_level(
                 full_rank,
                 threshold,
                 max_damping_sq,
+                hard_levels,
                 factors,
                 a,
                 b,
@@ -1297,6 +1317,7 @@ def sns_kernel(
     has_secondary: bool,
     threshold: float,
     max_damping_sq: float,
+    hard_levels: int,
     velocity: FloatArray,
     scales: FloatArray,
     saturated_by: IntArray,
@@ -1314,6 +1335,8 @@ def sns_kernel(
         has_secondary: Whether θ̇₀ is a last level.
         threshold: ε of the adaptive damping.
         max_damping_sq: λ²_max of the adaptive damping.
+        hard_levels: How many of the first levels are hard, never damped
+            (:attr:`~pyclik.control.sns.SnsProblem.hard_levels`).
         velocity: Output θ̇ [rad/s] (n,).
         scales: Output task scales (L + 1,), θ̇₀'s last (0 without one).
         saturated_by: Output (n,), as :attr:`SnsResult.saturated_by`.
@@ -1394,6 +1417,7 @@ def sns_kernel(
             upper,
             threshold,
             max_damping_sq,
+            hard_levels,
             delta,
             free,
             factors,

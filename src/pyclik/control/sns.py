@@ -50,6 +50,14 @@ Nakamura & Hanafusa, ASME J. Dyn. Syst. Meas. Control 108, 1986), and
 ``(J_k P)^# = V diag(σ/(σ² + λ²)) Uᵀ``. Away from singularities the inverse is the
 pseudoinverse and priorities are exact; near one, the projector of the damped level lets the
 levels below disturb it slightly, as in any damped task-priority scheme.
+
+**Hard levels.** The first ``hard_levels`` levels are equalities that must hold exactly (a
+stack's contacts, the limits' rows held as equalities): they are never damped, neither
+where they are solved nor where a level below compensates its saturated joints through
+them. Where the joints left free meet them only ill-conditioned, the exact inverse asks
+more of the box, and the level below that needs it scales; where a hard level itself does
+not fit the box, its scale falls below 1, which says it is missed, instead of a damped
+inverse missing it by a residual that scale 1 would hide.
 """
 
 from __future__ import annotations
@@ -151,6 +159,8 @@ class SnsProblem:
         has_secondary: Whether a θ̇₀ was given.
         threshold: ε of the adaptive damping.
         max_damping_sq: λ²_max of the adaptive damping.
+        hard_levels: How many of the first levels are hard: never damped (module
+            docstring).
     """
 
     jacobians: FloatArray
@@ -162,6 +172,7 @@ class SnsProblem:
     has_secondary: bool
     threshold: float
     max_damping_sq: float
+    hard_levels: int = 0
 
     @classmethod
     def check(
@@ -172,14 +183,16 @@ class SnsProblem:
         secondary: Any,
         threshold: float,
         max_damping_sq: float,
+        hard_levels: int = 0,
     ) -> SnsProblem:
         """Validate the arguments of :func:`sns_solve`.
 
         Raises:
             InvalidInputError: No task, a Jacobian that is not 2-D or has another number
                 of columns than the first, a velocity of the wrong size, NaN or inf in a
-                task or θ̇₀, NaN in the box or ``lower > upper``, or damping settings that
-                are not positive (ε) or not >= 0 (λ²_max).
+                task or θ̇₀, NaN in the box or ``lower > upper``, damping settings that
+                are not positive (ε) or not >= 0 (λ²_max), or ``hard_levels`` that is not
+                a count of the tasks.
         """
         if isinstance(tasks, str | bytes) or not isinstance(tasks, Sequence) or not tasks:
             raise InvalidInputError(
@@ -204,6 +217,15 @@ class SnsProblem:
             velocities.append(
                 as_array(f"tasks[{k}] velocity", task[1], (jacobian.shape[0],)).reshape(-1)
             )
+        if not (
+            isinstance(hard_levels, int | np.integer)
+            and not isinstance(hard_levels, bool)
+            and 0 <= hard_levels <= len(jacobians)
+        ):
+            raise InvalidInputError(
+                f"hard_levels: expected a count from 0 to {len(jacobians)} (the tasks), got "
+                f"{hard_levels!r}"
+            )
         n = jacobians[0].shape[1]
         low, high = as_interval("lower [rad/s]", lower, "upper [rad/s]", upper, n)
         has_secondary = secondary is not None
@@ -221,6 +243,7 @@ class SnsProblem:
             has_secondary=has_secondary,
             threshold=as_positive("threshold (ε)", threshold),
             max_damping_sq=as_non_negative("max_damping_sq (λ²_max)", max_damping_sq),
+            hard_levels=int(hard_levels),
         )
 
     @property
@@ -241,6 +264,7 @@ def sns_solve(
     secondary: Any = None,
     threshold: float = DEFAULT_THRESHOLD,
     max_damping_sq: float = DEFAULT_MAX_DAMPING_SQ,
+    hard_levels: int = 0,
 ) -> SnsResult:
     """Solve a stack of prioritised tasks inside a joint-velocity box (numpy reference).
 
@@ -253,6 +277,8 @@ def sns_solve(
             none.
         threshold: ε, the σ_min below which damping sets in.
         max_damping_sq: λ²_max, the damping at an exact singularity.
+        hard_levels: How many of the first tasks are hard equalities, never damped
+            (module docstring).
 
     Returns:
         θ̇ inside the box and the diagnostics (module docstring).
@@ -260,7 +286,9 @@ def sns_solve(
     Raises:
         InvalidInputError: See :meth:`SnsProblem.check`.
     """
-    return solve_numpy(SnsProblem.check(tasks, lower, upper, secondary, threshold, max_damping_sq))
+    return solve_numpy(
+        SnsProblem.check(tasks, lower, upper, secondary, threshold, max_damping_sq, hard_levels)
+    )
 
 
 def adaptive_damping_sq(sigma_min: float, threshold: float, max_damping_sq: float) -> float:
@@ -308,11 +336,13 @@ def _compensate(
     moves: FloatArray,
     threshold: float,
     max_damping_sq: float,
+    hard: int = 0,
 ) -> tuple[FloatArray, FloatArray, int]:
     """Move the joints outside ``free`` by ``moves`` and compensate with the free ones.
 
     Level by level, the free joints cancel what the move does to each task above, within
-    the null space of the tasks before it (Siciliano & Slotine 1991).
+    the null space of the tasks before it (Siciliano & Slotine 1991); the first ``hard``
+    of them undamped (module docstring).
 
     Returns:
         The compensated move (n,), the projector onto the free joints' motions that leave
@@ -321,10 +351,11 @@ def _compensate(
     correction = np.where(free, 0.0, moves)
     projector = np.diag(free.astype(np.float64))
     rank = 0
-    for task in above:
+    for i, task in enumerate(above):
         restricted = task @ projector
         size = float(np.linalg.norm(task))
-        inverse, task_rank, _ = damped_inverse(restricted, size, threshold, max_damping_sq)
+        cap = 0.0 if i < hard else max_damping_sq
+        inverse, task_rank, _ = damped_inverse(restricted, size, threshold, cap)
         correction = correction - inverse @ (task @ correction)
         projector = projector - inverse @ restricted
         rank += task_rank
@@ -339,18 +370,19 @@ def _candidate(
     moves: FloatArray,
     threshold: float,
     max_damping_sq: float,
+    hard: int = 0,
 ) -> _Candidate:
     """The level's correction with the joints outside ``free`` moved by ``moves``.
 
     ``jacobian`` None is the secondary level (J = I), whose inverse is the projector itself.
+    ``hard``: how many levels of ``[*above, jacobian]`` are hard, never damped.
     """
-    correction, projector, rank = _compensate(above, free, moves, threshold, max_damping_sq)
+    correction, projector, rank = _compensate(above, free, moves, threshold, max_damping_sq, hard)
     if jacobian is None:
         return _Candidate(projector @ residual, correction - projector @ correction, rank, 0.0)
     size = float(np.linalg.norm(jacobian))
-    inverse, task_rank, damping_sq = damped_inverse(
-        jacobian @ projector, size, threshold, max_damping_sq
-    )
+    cap = 0.0 if len(above) < hard else max_damping_sq
+    inverse, task_rank, damping_sq = damped_inverse(jacobian @ projector, size, threshold, cap)
     return _Candidate(
         a=inverse @ residual,
         b=correction - inverse @ (jacobian @ correction),
@@ -459,6 +491,7 @@ def _saturate(
     full_rank: int,
     threshold: float,
     max_damping_sq: float,
+    hard: int,
 ) -> tuple[_Level | None, int]:
     """The SNS loop from a saturated set: saturate the most critical joint until none is.
 
@@ -473,7 +506,9 @@ def _saturate(
     for _ in range(n + 1):
         if jacobian is not None and np.count_nonzero(free) < full_rank:
             break
-        candidate = _candidate(above, jacobian, residual, free, moves, threshold, max_damping_sq)
+        candidate = _candidate(
+            above, jacobian, residual, free, moves, threshold, max_damping_sq, hard
+        )
         if not (np.all(np.isfinite(candidate.a)) and np.all(np.isfinite(candidate.b))):
             break
         if full_rank < 0:
@@ -511,8 +546,11 @@ def _solve_level(
     upper: FloatArray,
     threshold: float,
     max_damping_sq: float,
+    hard: int,
 ) -> tuple[FloatArray, float, npt.NDArray[np.bool_], float]:
     """SNS on one level: the correction Δ, its scale, the saturated joints and the λ².
+
+    ``hard``: how many levels of ``[*above, jacobian]`` are hard, never damped.
 
     Where the best scale is below 1, saturated sets one swap away (a saturated joint
     released, the limiting joint saturated: a pivot of the simplex method on the linear
@@ -522,7 +560,8 @@ def _solve_level(
     n = base.shape[0]
     args = (base, above, jacobian, residual, lower, upper)
     everything = np.ones(n, dtype=np.bool_)
-    best, full_rank = _saturate(*args, everything, np.zeros(n), -1, threshold, max_damping_sq)
+    damping = (threshold, max_damping_sq, hard)
+    best, full_rank = _saturate(*args, everything, np.zeros(n), -1, *damping)
     if best is None or best.scale <= SCALE_TOLERANCE:
         return np.zeros(n), 0.0, everything, 0.0
     for _ in range(n * n):
@@ -536,7 +575,7 @@ def _solve_level(
             moves = best.moves.copy()
             moves[j] = 0.0
             moves[best.critical] = best.critical_move
-            trial, _ = _saturate(*args, free, moves, full_rank, threshold, max_damping_sq)
+            trial, _ = _saturate(*args, free, moves, full_rank, *damping)
             if trial is not None and trial.scale > best.scale + SCALE_TOLERANCE:
                 better = trial
                 break
@@ -612,7 +651,9 @@ def solve_numpy(problem: SnsProblem) -> SnsResult:
     damping = np.zeros(len(levels))
     saturated_by = np.full(n, -1, dtype=np.int64)
     above: list[FloatArray] = []
+    hard_above = 0  # the hard levels kept in above, its first entries
     for k, (jacobian, target) in enumerate(levels):
+        hard = k < problem.hard_levels
         residual = target if jacobian is None else target - jacobian @ velocity
         delta, scales[k], _, damping[k] = _solve_level(
             velocity,
@@ -623,6 +664,7 @@ def solve_numpy(problem: SnsProblem) -> SnsResult:
             upper,
             problem.threshold,
             problem.max_damping_sq,
+            hard_above + (1 if hard else 0),
         )
         velocity = np.clip(velocity + delta, lower, upper)
         at_bound = (np.abs(velocity - lower) <= SATURATION_TOLERANCE) | (
@@ -632,6 +674,7 @@ def solve_numpy(problem: SnsProblem) -> SnsResult:
         saturated_by[at_bound & (saturated_by < 0)] = k
         if jacobian is not None and scales[k] > 0.0:
             above.append(jacobian)
+            hard_above += 1 if hard else 0
     n_tasks = problem.level_ends.shape[0]
     return SnsResult(
         joint_velocity=velocity,

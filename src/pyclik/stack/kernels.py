@@ -627,6 +627,7 @@ def _solve_round(
     has_secondary: bool,
     threshold: float,
     max_damping_sq: float,
+    hard_levels: int,
     joint_velocity: FloatArray,
     scales: FloatArray,
     saturated_by: IntArray,
@@ -636,7 +637,8 @@ def _solve_round(
     """SNS on the levels of one round: the fast route where its decisions are certain.
 
     :func:`~pyclik.stack.null_space.null_space_sns`, else
-    :func:`~pyclik.control.compiled_sns.sns_kernel`; the arguments are theirs.
+    :func:`~pyclik.control.compiled_sns.sns_kernel`; the arguments are theirs
+    (``hard_levels``: 1 where the round's first level holds equalities, else 0).
     """
     if not null_space_sns(
         jacobian,
@@ -648,6 +650,7 @@ def _solve_round(
         has_secondary,
         threshold,
         max_damping_sq,
+        hard_levels,
         joint_velocity,
         scales,
         saturated_by,
@@ -664,6 +667,7 @@ def _solve_round(
             has_secondary,
             threshold,
             max_damping_sq,
+            hard_levels,
             joint_velocity,
             scales,
             saturated_by,
@@ -761,6 +765,8 @@ def finish_sns(
             has_secondary,
             threshold,
             max_damping_sq,
+            # The first level is hard: the constraints and the held rows, or the held rows'.
+            1 if constrained or front else 0,
             joint_velocity,
             round_scales if front else scales,
             saturated_by,

@@ -495,6 +495,7 @@ def _candidate(
     n_carried: int,
     threshold: float,
     max_damping_sq: float,
+    hard_levels: int,
     may_damp: bool,
     move: FloatArray,
     factorisation: Any,
@@ -503,11 +504,12 @@ def _candidate(
 
     The basis N starts as the free joints' columns of I; each level in turn is restricted to
     it and factored (QR, its decisions as :func:`_level_damping_sq` takes them; damped only
-    the last, where ``may_damp``), each of ``carried[:n_carried]`` is compensated through
-    it, ``x ← x − N M# (J_i x)`` (the reference's compensation), and N becomes the basis
-    of what the level leaves. Where ``has_level`` the last level is the candidate's own:
-    ``move`` gets ``N M# residual``, its part a; else ``move`` gets ``N Nᵀ residual``, θ̇₀
-    projected onto what every level leaves.
+    the last, where ``may_damp``, and never one numbered below ``hard_levels``), each of
+    ``carried[:n_carried]`` is compensated through it, ``x ← x − N M# (J_i x)`` (the
+    reference's compensation), and N becomes the basis of what the level leaves. Where
+    ``has_level`` the last level is the candidate's own: ``move`` gets ``N M# residual``,
+    its part a; else ``move`` gets ``N Nᵀ residual``, θ̇₀ projected onto what every level
+    leaves.
 
     Returns:
         Whether every decision was certain, the rank of the levels, the last level's λ²,
@@ -573,8 +575,9 @@ def _candidate(
         if not _householder(columns, count, reach, tau):
             return False, rank, 0.0, 0
         smallest_sq, condition = _smallest_sq(columns, count, inverse)
+        cap = 0.0 if level < hard_levels else max_damping_sq
         damping_sq = _level_damping_sq(
-            smallest_sq, count <= 2, condition, math.sqrt(size), threshold, max_damping_sq
+            smallest_sq, count <= 2, condition, math.sqrt(size), threshold, cap
         )
         if damping_sq < 0.0 or (damping_sq > 0.0 and not (last and may_damp and has_level)):
             return False, rank, 0.0, 0
@@ -659,6 +662,7 @@ def _solve_level(
     upper: FloatArray,
     threshold: float,
     max_damping_sq: float,
+    hard_levels: int,
     may_damp: bool,
     carried: FloatArray,
     vectors: FloatArray,
@@ -721,6 +725,7 @@ def _solve_level(
             n_carried,
             threshold,
             max_damping_sq,
+            hard_levels,
             may_damp,
             direction,
             factorisation,
@@ -795,6 +800,7 @@ def null_space_sns(
     has_secondary: bool,
     threshold: float,
     max_damping_sq: float,
+    hard_levels: int,
     velocity: FloatArray,
     scales: FloatArray,
     saturated_by: IntArray,
@@ -849,6 +855,7 @@ def null_space_sns(
             upper,
             threshold,
             max_damping_sq,
+            hard_levels,
             k == levels - 1,
             carried,
             vectors,
@@ -880,6 +887,7 @@ def null_space_sns(
             TYPED_ZERO,
             threshold,
             max_damping_sq,
+            hard_levels,
             TYPED_FALSE,
             direction,
             factorisation,

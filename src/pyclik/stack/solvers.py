@@ -13,7 +13,9 @@ No solver knows a task kind: each takes the levels as :class:`~pyclik.stack.stac
   breaks is held as an equality of the first level (the constraints' where the stack has
   them, else a level of its own above the tasks) and the levels are solved again, the most
   broken row first, until none is broken (an active-set search over the rows, as Flacco,
-  De Luca & Khatib's SNS saturates joints one at a time).
+  De Luca & Khatib's SNS saturates joints one at a time). That first level of equalities
+  is hard: never damped (:mod:`pyclik.control.sns`'s ``hard_levels``), so that where SNS
+  reports it at scale 1 it is met exactly.
 - **QP** (weights, no priorities): ``min Σ w ‖J v − v_d‖² + δ ‖v‖²`` over every row of every
   level, inside the box and the rows ``G v ≤ h``: :func:`pyclik.control.qp.qp_solve` (daqp)
   with each task a weighted term, as the single arm's QP. A stack's constraints (its level
@@ -108,6 +110,7 @@ def solve_sns(
             secondary=secondary,
             threshold=threshold,
             max_damping_sq=max_damping_sq,
+            hard_levels=1 if constrained or held else 0,
         )
         broken = (matrix @ result.joint_velocity - bound) / norms
         broken[held] = -np.inf
