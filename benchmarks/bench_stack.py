@@ -253,9 +253,8 @@ def _unrolled_step(
     fills: Any,
 ) -> bool:
     """The stack step with one inlined ``fill`` per task, chosen at compile time."""
-    kinematics, table, task_ints, task_floats, jacobian, error = stack_kernels.begin(
-        ints, floats, work, q
-    )
+    views = stack_kernels.carve_step(ints, floats, work, q.shape[0])
+    kinematics, table, task_ints, task_floats, jacobian, error = stack_kernels.begin(ints, views, q)
     for entry in literal_unroll(fills):
         fill, t = entry
         _, numbers, values, rows, errors = stack_kernels.task_rows(
@@ -264,8 +263,7 @@ def _unrolled_step(
         fill(kinematics, numbers, values, rows, errors)
     return stack_kernels.finish_sns(
         ints,
-        floats,
-        work,
+        views,
         q,
         previous_velocity,
         box_position,

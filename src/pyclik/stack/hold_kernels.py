@@ -28,12 +28,9 @@ from pyclik.stack.hold import (
 )
 from pyclik.stack.kernels import (
     _residuals,
-    carve_curvature,
-    carve_work,
     integrate,
     task_displacement,
     task_rows,
-    unpack,
 )
 from pyclik.stack.packing import Column, Header
 from pyclik.tasks.base import Curvature
@@ -127,16 +124,17 @@ def carve_hold(ints: IntArray, work: FloatArray) -> Any:
 
 
 @inline_jit
-def keep(ints: IntArray, work: FloatArray) -> None:
+def keep(ints: IntArray, views: Any, hold: Any) -> None:
     """The constraints' J at q, before the solve weighs it.
 
-    Called right after the fills, which leave J unweighted.
+    Called right after the fills, which leave J unweighted, with the step's ``views``
+    (:func:`pyclik.stack.kernels.carve_step`) and :func:`carve_hold`'s.
     """
     if ints[Header.HOLDS] != 1:
         return
     n_v = ints[Header.VELOCITIES]
-    jacobian = carve_work(ints, work)[2]
-    kept = carve_hold(ints, work)[0]
+    jacobian = views[1][2]
+    kept = hold[0]
     for i in range(kept.shape[0]):
         for c in range(n_v):
             kept[i, c] = jacobian[i, c]
@@ -145,9 +143,7 @@ def keep(ints: IntArray, work: FloatArray) -> None:
 @inline_jit
 def moved(
     ints: IntArray,
-    work: FloatArray,
-    unpacked: Any,
-    carved: Any,
+    views: Any,
     hold: Any,
     q: FloatArray,
     v: FloatArray,
@@ -155,22 +151,21 @@ def moved(
 ) -> Any:
     """The pass at ``q ⊕ v dt`` and each constraint row's missing displacement.
 
-    As :func:`pyclik.stack.hold.hold_constraints`, from the views of :func:`unpack`,
-    :func:`carve_work` and :func:`carve_hold`. The pass moves every joint and the
-    constraints' frames (their displacements write them): a limit's ``end_slack`` or
-    ``fill_rows`` that reads another frame computes it from the joints
+    As :func:`pyclik.stack.hold.hold_constraints`, from the step's ``views``
+    (:func:`pyclik.stack.kernels.carve_step`) and :func:`carve_hold`'s. The pass moves
+    every joint and the constraints' frames (their displacements write them): a limit's
+    ``end_slack`` or ``fill_rows`` that reads another frame computes it from the joints
     (:func:`pyclik.robot.tree_kernels.frame_pose`). Returns the pass's kinematics tuple,
     the one a task's ``fill`` and a limit's ``end_slack`` take.
     """
     n_v = ints[Header.VELOCITIES]
     floating = ints[Header.FLOATING] == 1
+    unpacked, carved = views[0], views[1]
     parents, frame_joints, table, task_ints = unpacked[0], unpacked[1], unpacked[3], unpacked[4]
     placements, axes, frame_placements = unpacked[5], unpacked[6], unpacked[7]
     masses, coms = unpacked[8], unpacked[9]
     joint_poses, frame_poses, scratch, pose = carved[0], carved[1], carved[5], carved[6]
-    position, moved_joints, moved_frames, _, before, after, displacement = carve_curvature(
-        ints, work, q.shape[0]
-    )
+    position, moved_joints, moved_frames, _, before, after, displacement = views[2]
     kept, asked, missing = hold[0], hold[1], hold[12]
     integrate(q, v, dt, floating, position, after)
     tree_kernels.joint_pass(position, floating, parents, placements, axes, moved_joints)
@@ -221,19 +216,20 @@ def moved(
 
 
 @inline_jit
-def rounds(ints: IntArray, floats: FloatArray, work: FloatArray, hold: Any, met: bool) -> int:
+def rounds(views: Any, hold: Any, met: bool) -> int:
     """The checks of the period's end to make: none where the solve scaled the constraints.
 
     ``met``: level 0 unscaled, or no constraints. Without checks the error is 0: nothing
     to hold. With them, the constraints' task velocities ``feed_forward + K_p e`` are
-    taken (:func:`pyclik.stack.hold.hold_constraints`'s ``asked``).
+    taken (:func:`pyclik.stack.hold.hold_constraints`'s ``asked``). ``views``: the step's
+    (:func:`pyclik.stack.kernels.carve_step`).
     """
     if not met:
         hold[15][0] = 0.0
         return 0
     asked = hold[1]
-    terms = unpack(ints, floats)[11]
-    error = carve_work(ints, work)[4]
+    terms = views[0][11]
+    error = views[1][4]
     for i in range(asked.shape[0]):
         asked[i] = terms[1, i] + terms[0, i] * error[i]
     return MAX_HOLD_ROUNDS + 1
@@ -348,7 +344,7 @@ def correct(carved: Any, hold: Any, dt: float, v: FloatArray) -> bool:
 
     A's first p rows are the constraints' J at the moved pass (their fills), then the G
     rows there of the negative slacks; the rows on v alone (the limits without a slack,
-    +inf) and the box are the step's (:func:`carve_work`), kept as
+    +inf) and the box are the step's (:func:`~pyclik.stack.kernels.carve_work`), kept as
     :func:`pyclik.stack.hold._least_norm_in_limits` keeps them. False where no column is
     left free or the rows cannot be met (a non-positive pivot): v is left as it is.
     """
@@ -491,11 +487,12 @@ def _least_norm_in_limits(
 
 
 @inline_jit
-def level_residuals(
-    ints: IntArray, floats: FloatArray, work: FloatArray, v: FloatArray, outputs: FloatArray
-) -> None:
-    """Each level's residual of the held v into ``outputs``, as the solve's were."""
+def level_residuals(ints: IntArray, views: Any, v: FloatArray, outputs: FloatArray) -> None:
+    """Each level's residual of the held v into ``outputs``, as the solve's were.
+
+    ``views``: the step's (:func:`pyclik.stack.kernels.carve_step`).
+    """
     levels = ints[Header.LEVELS]
-    level_ends = unpack(ints, floats)[2]
-    jacobian, velocity = carve_work(ints, work)[2:4]
+    level_ends = views[0][2]
+    jacobian, velocity = views[1][2:4]
     _residuals(jacobian, velocity, level_ends, v, outputs[2 * levels + 2 :])

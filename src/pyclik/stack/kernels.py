@@ -12,7 +12,8 @@ kernels. :func:`finish_qp` ends the step with the QP instead: its ``(H, f)`` and
 
 Every array is a view of the packed buffers (:mod:`pyclik.stack.packing`), of the QP's
 buffers or of the step's scratch: the pieces allocate nothing but what ``sns_kernel`` and
-the rotation log (:func:`pyclik.control.compiled.so3_log_of_product`) do.
+the rotation log (:func:`pyclik.control.compiled.so3_log_of_product`) do. A step carves
+its views once (:func:`carve_step`) and hands them to each piece.
 """
 
 from __future__ import annotations
@@ -234,20 +235,25 @@ def carve_work(ints: IntArray, work: FloatArray) -> Any:
 
 
 @inline_jit
-def limit_parts(ints: IntArray, floats: FloatArray, work: FloatArray) -> Any:
-    """The limit table, the row limits' integers and floats, and ``G`` and ``h`` to fill."""
+def limit_parts(ints: IntArray, floats: FloatArray, views: Any) -> Any:
+    """The limit table, the row limits' integers and floats, and ``G`` and ``h`` to fill.
+
+    ``views``: :func:`carve_step`'s.
+    """
     count = ints[Header.ROW_LIMITS]
     start = ints[Header.LIMIT_TABLE]
     table = ints[start : start + count * TABLE_WIDTH].reshape((count, TABLE_WIDTH))
     limit_ints = ints[ints[Header.LIMIT_INTS] :]
     limit_floats = floats[ints[Header.LIMIT_FLOATS] :]
-    limit_matrix, limit_bound = carve_work(ints, work)[8:10]
+    limit_matrix, limit_bound = views[1][8:10]
     return table, limit_ints, limit_floats, limit_matrix, limit_bound
 
 
 @inline_jit
-def begin(ints: IntArray, floats: FloatArray, work: FloatArray, q: FloatArray) -> Any:
+def begin(ints: IntArray, views: Any, q: FloatArray) -> Any:
     """The forward pass at ``q``; returns what the fills read and write.
+
+    ``views``: :func:`carve_step`'s.
 
     Returns:
         The kinematics tuple every ``fill`` takes (:data:`pyclik.tasks.base.KINEMATICS_FIELDS`),
@@ -270,8 +276,8 @@ def begin(ints: IntArray, floats: FloatArray, work: FloatArray, q: FloatArray) -
         task_floats,
         _,
         _,
-    ) = unpack(ints, floats)
-    joint_poses, frame_poses, jacobian, _, error, scratch, pose = carve_work(ints, work)[:7]
+    ) = views[0]
+    joint_poses, frame_poses, jacobian, _, error, scratch, pose = views[1][:7]
     tree_kernels.forward_pass(
         q,
         floating,
@@ -345,6 +351,18 @@ def carve_curvature(ints: IntArray, work: FloatArray, n_q: int) -> Any:
     after = work[offset + 16 : offset + 32].reshape((4, 4))
     displacement = work[offset + 32 : offset + 38]
     return moved, joint_poses, frame_poses, remainder, before, after, displacement
+
+
+@inline_jit
+def carve_step(ints: IntArray, floats: FloatArray, work: FloatArray, n_q: int) -> Any:
+    """A step's views, carved once: :func:`unpack`'s, :func:`carve_work`'s and the curvature's.
+
+    The last are :func:`carve_curvature`'s. Each piece of the step takes them from here:
+    one carve of a humanoid's buffers costs about a quarter of a µs (each view's reference
+    count, each reshape's check), and pieces that carved their own paid it some fifteen
+    times a step.
+    """
+    return unpack(ints, floats), carve_work(ints, work), carve_curvature(ints, work, n_q)
 
 
 @inline_jit
@@ -450,8 +468,7 @@ def task_displacement(
 @inline_jit
 def curvature_remainder(
     ints: IntArray,
-    floats: FloatArray,
-    work: FloatArray,
+    views: Any,
     q: FloatArray,
     previous_velocity: FloatArray,
     dt: float,
@@ -463,7 +480,8 @@ def curvature_remainder(
     its rows of ``J v_prev`` (J as the fills left it, before the weights); 0 on the other
     rows, and no second pass where no task has a kind. The second pass moves the joints
     and only the frames of those tasks (a humanoid's four of sixty). Called once the tasks
-    have filled J; returns the view of the scratch it wrote.
+    have filled J, with :func:`carve_step`'s ``views``; returns the view of the scratch it
+    wrote.
     """
     n_v = ints[Header.VELOCITIES]
     floating = ints[Header.FLOATING] == 1
@@ -483,11 +501,9 @@ def curvature_remainder(
         _,
         _,
         _,
-    ) = unpack(ints, floats)
-    joint_poses, frame_poses, jacobian = carve_work(ints, work)[:3]
-    moved, moved_joints, moved_frames, remainder, before, after, displacement = carve_curvature(
-        ints, work, q.shape[0]
-    )
+    ) = views[0]
+    joint_poses, frame_poses, jacobian = views[1][:3]
+    moved, moved_joints, moved_frames, remainder, before, after, displacement = views[2]
     remainder[:] = 0.0
     compensated = False
     for t in range(table.shape[0]):
@@ -528,8 +544,7 @@ def curvature_remainder(
 @inline_jit
 def _task_velocity(
     ints: IntArray,
-    floats: FloatArray,
-    work: FloatArray,
+    views: Any,
     q: FloatArray,
     previous_velocity: FloatArray,
     box_position: FloatArray,
@@ -547,11 +562,9 @@ def _task_velocity(
     n = ints[Header.JOINTS]
     n_v = ints[Header.VELOCITIES]
     levels = ints[Header.LEVELS]
-    _, _, level_ends, _, _, _, _, _, _, _, limits, terms, _, settings, normalisation = unpack(
-        ints, floats
-    )
-    _, _, jacobian, velocity, error, _, _, bounds = carve_work(ints, work)[:8]
-    remainder = curvature_remainder(ints, floats, work, q, previous_velocity, dt)
+    _, _, level_ends, _, _, _, _, _, _, _, limits, terms, _, settings, normalisation = views[0]
+    _, _, jacobian, velocity, error, _, _, bounds = views[1][:8]
+    remainder = curvature_remainder(ints, views, q, previous_velocity, dt)
     errors_at = 3 * levels + 2
     first = 0
     for k in range(levels):
@@ -701,8 +714,7 @@ def _most_broken_row(
 @inline_jit
 def finish_sns(
     ints: IntArray,
-    floats: FloatArray,
-    work: FloatArray,
+    views: Any,
     q: FloatArray,
     previous_velocity: FloatArray,
     box_position: FloatArray,
@@ -722,16 +734,16 @@ def finish_sns(
     view that starts h rows before the task rows, no copy of J: with constraints the
     held rows and level 0 are one level, without they are a level of their own, whose
     scale and λ² are left out of ``outputs`` (the round's levels are a row of
-    :attr:`~pyclik.stack.packing.Header.HELD_ENDS`).
+    :attr:`~pyclik.stack.packing.Header.HELD_ENDS`). ``views``: :func:`carve_step`'s.
     """
     levels = ints[Header.LEVELS]
     n_v = ints[Header.VELOCITIES]
     m = ints[Header.LIMIT_ROWS]
     constrained = ints[Header.CONSTRAINED] == 1
     jacobian, velocity, level_ends, lower, upper, secondary, settings = _task_velocity(
-        ints, floats, work, q, previous_velocity, box_position, dt, outputs, True
+        ints, views, q, previous_velocity, box_position, dt, outputs, True
     )
-    carved = carve_work(ints, work)
+    carved = views[1]
     matrix, bound, rounds, scratch = carved[8], carved[9], carved[10], carved[11]
     held_jacobian, held_velocity, held, norms, round_scales, round_damping = rounds
     start = ints[Header.HELD_ENDS]
@@ -791,8 +803,7 @@ def finish_sns(
 @inline_jit
 def finish_qp_terms(
     ints: IntArray,
-    floats: FloatArray,
-    work: FloatArray,
+    views: Any,
     q: FloatArray,
     previous_velocity: FloatArray,
     box_position: FloatArray,
@@ -814,12 +825,12 @@ def finish_qp_terms(
     ``Jᵀ W J`` adds each row's products of its nonzero entries only (listed in ``columns``,
     (n_v,) scratch), in the order of the rows: a hand's row moves about 15 of a humanoid's
     38 columns, a posture's one, and the sums are the dense ones to the last bit (a zero
-    product adds nothing).
+    product adds nothing). ``views``: :func:`carve_step`'s.
     """
     n_v = ints[Header.VELOCITIES]
     rows = ints[Header.ROWS]
     jacobian, velocity, level_ends, box_lower, box_upper, _, settings = _task_velocity(
-        ints, floats, work, q, previous_velocity, box_position, dt, outputs, False
+        ints, views, q, previous_velocity, box_position, dt, outputs, False
     )
     first = level_ends[0] if ints[Header.CONSTRAINED] == 1 else 0
     damping = max(settings[SolverSetting.DAMPING_SQ], MIN_QP_DAMPING)
@@ -856,8 +867,7 @@ def finish_qp_terms(
 @inline_jit
 def finish_qp(
     ints: IntArray,
-    floats: FloatArray,
-    work: FloatArray,
+    views: Any,
     q: FloatArray,
     previous_velocity: FloatArray,
     box_position: FloatArray,
@@ -876,7 +886,7 @@ def finish_qp(
     weighted rows, the curvature's remainder subtracted as from every row), then the row
     limits' ``G v ≤ h`` from the step's fill; from the last solve's active set where
     :attr:`QpInt.WARM_START` asks it and that solve was optimal. ``saturated_by`` gets 0 for
-    a column at a bound of the box, −1 for the others.
+    a column at a bound of the box, −1 for the others. ``views``: :func:`carve_step`'s.
     """
     n_v = ints[Header.VELOCITIES]
     levels = ints[Header.LEVELS]
@@ -895,8 +905,7 @@ def finish_qp(
     ) = carve_qp(n_v, qp_floats, qp_ints)
     finish_qp_terms(
         ints,
-        floats,
-        work,
+        views,
         q,
         previous_velocity,
         box_position,
@@ -909,7 +918,7 @@ def finish_qp(
         columns,
     )
     equalities = qp_ints[QpInt.EQUALITIES]
-    _, _, jacobian, velocity, _, _, _, _, limit_matrix, limit_bound = carve_work(ints, work)[:10]
+    _, _, jacobian, velocity, _, _, _, _, limit_matrix, limit_bound = views[1][:10]
     for i in range(equalities):
         limits[i] = velocity[i]
         for c in range(n_v):
@@ -938,7 +947,7 @@ def finish_qp(
     qp_ints[QpInt.STATUS] = status
     qp_ints[QpInt.ITERATIONS] = iterations
     qp_ints[QpInt.LAST_OPTIMAL] = 1 if status == _OPTIMAL else 0
-    _, _, level_ends, _, _, _, _, _, _, _, _, _, _, _, _ = unpack(ints, floats)
+    level_ends = views[0][2]
     _residuals(jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :])
     for c in range(n_v):
         at_bound = (
