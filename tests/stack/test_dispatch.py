@@ -39,7 +39,7 @@ def test_the_checked_in_dispatch_module_is_generated_from_the_registry() -> None
     assert tuple(kind for kind, _ in builtin_kinds()) == builtin.KINDS
     assert set(builtin.KINDS) == {"com", "frame", "joint", "relative_frame"}
     assert tuple(kind for kind, _ in builtin_limit_kinds()) == builtin.LIMIT_KINDS
-    assert set(builtin.LIMIT_KINDS) == {"linear", "support_polygon"}
+    assert set(builtin.LIMIT_KINDS) == {"collision", "linear", "support_polygon"}
 
 
 def test_a_kind_registered_to_another_module_is_refused() -> None:

@@ -11,15 +11,17 @@ them into the world at the tree's frame poses with one compiled kernel
 
 Pairs of links to check: by default every two links that carry shapes, minus adjacent ones
 (:func:`automatic_pairs`), or a list given explicitly (:func:`checked_pairs`); either minus
-what ``exclude`` filters match (:func:`exclude_pairs`). Pairs that already overlap at a neutral
-configuration (links whose shapes meet at a joint) are dropped by
-:func:`drop_overlapping` given a distance function.
+what ``exclude`` filters match (:func:`exclude_pairs`). Automatic pairs that already overlap
+at the tree's neutral configuration (links whose shapes meet at a joint) are dropped too
+(:func:`drop_overlapping`, measured by :meth:`CollisionModel.link_distance`); a list given
+explicitly is kept as given.
 """
 
 from __future__ import annotations
 
 import fnmatch
 import itertools
+import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -31,6 +33,14 @@ import numpy as np
 from pyclik._validation import as_non_negative, as_rotation, as_vector
 from pyclik.errors import InvalidInputError, UrdfError
 from pyclik.files import read_text
+from pyclik.geometry.distance import (
+    ShapeDistance,
+    capsule_box_distance,
+    capsule_capsule_distance,
+    capsule_sphere_distance,
+    sphere_box_distance,
+    sphere_sphere_distance,
+)
 from pyclik.robot import collision_kernels as kernels
 from pyclik.robot.meshes import mesh_capsule
 from pyclik.robot.tree import KinematicTree
@@ -197,7 +207,9 @@ class CollisionModel:
         shapes: Per link (frame name), its shapes in that frame; a link with none may be
             left out.
         pairs: The pairs of links to check (:func:`checked_pairs`), default
-            :func:`automatic_pairs` of the links with shapes, ``adjacent`` deep.
+            :func:`automatic_pairs` of the links with shapes, ``adjacent`` deep, less those
+            that overlap at the tree's neutral configuration (:func:`drop_overlapping`; a
+            pair of two boxes, which no kernel measures, is not dropped for them).
         adjacent: How many steps between shape-carrying bodies links are still adjacent
             (never checked), ≥ 1 (:func:`automatic_pairs`).
         exclude: Filters of :func:`exclude_pairs`, applied to the pairs (given or not).
@@ -248,6 +260,11 @@ class CollisionModel:
         object.__setattr__(self, "tree", tree)
         object.__setattr__(self, "shapes", {link: carried[link] for link in links})
         object.__setattr__(self, "links", links)
+        if pairs is None:
+            neutral = tree.neutral()
+            chosen = drop_overlapping(
+                chosen, lambda a, b, q: self.link_distance(a, b, q, measurable=True), neutral
+            )
         object.__setattr__(self, "pairs", chosen)
 
     def with_pairs(self, pairs: Iterable[Sequence[str]]) -> CollisionModel:
@@ -398,6 +415,66 @@ class CollisionModel:
         """The shapes of ``link`` in the world at ``q``, as shape objects (not for a loop)."""
         pose = self.tree.frame_pose(q, link)
         return tuple(shape.placed(pose) for shape in self.shapes.get(link, ()))
+
+    def link_distance(
+        self, first: str, second: str, q: object, *, measurable: bool = False
+    ) -> float:
+        """The least signed distance between two links' shapes at ``q`` [m] (not for a loop).
+
+        Each pair of their shapes by :func:`shape_distance`; negative, the deepest
+        penetration.
+
+        Args:
+            first: A link with shapes.
+            second: Another.
+            q: The configuration, (n_q,).
+            measurable: Skip the pairs of two boxes, which no kernel measures (+inf if no
+                other pair is left), instead of refusing them.
+
+        Raises:
+            InvalidInputError: ``q`` is not a configuration of the tree, or two boxes
+                without ``measurable``.
+        """
+        least = math.inf
+        for a in self.link_shapes_at(q, first):
+            for b in self.link_shapes_at(q, second):
+                if measurable and isinstance(a, Box) and isinstance(b, Box):
+                    continue
+                least = min(least, shape_distance(a, b).distance)
+        return least
+
+
+def shape_distance(first: Shape, second: Shape) -> ShapeDistance:
+    """The signed distance between two shapes in one frame (the world's), by its kernel.
+
+    The pair is measured with the lower kind first (capsule, sphere, box), as
+    :attr:`CollisionModel.shape_pairs` orders it; the witness points and the normal are
+    then swapped back, so that ``witness_a`` lies on ``first`` and the normal points from
+    ``first`` to ``second``.
+
+    Raises:
+        InvalidInputError: Two boxes: no kernel measures them (give one link a capsule).
+    """
+    swap = _KIND_OF[type(first)] > _KIND_OF[type(second)]
+    a, b = (second, first) if swap else (first, second)
+    found: ShapeDistance
+    if isinstance(a, Capsule) and isinstance(b, Capsule):
+        found = capsule_capsule_distance(a.start, a.end, a.radius, b.start, b.end, b.radius)
+    elif isinstance(a, Capsule) and isinstance(b, Sphere):
+        found = capsule_sphere_distance(a.start, a.end, a.radius, b.center, b.radius)
+    elif isinstance(a, Capsule) and isinstance(b, Box):
+        found = capsule_box_distance(a.start, a.end, a.radius, b.center, b.rotation, b.half_extents)
+    elif isinstance(a, Sphere) and isinstance(b, Sphere):
+        found = sphere_sphere_distance(a.center, a.radius, b.center, b.radius)
+    elif isinstance(a, Sphere) and isinstance(b, Box):
+        found = sphere_box_distance(a.center, a.radius, b.center, b.rotation, b.half_extents)
+    else:
+        raise InvalidInputError(
+            "no distance kernel for two boxes: give one of the links a capsule or a sphere"
+        )
+    if not swap:
+        return found
+    return ShapeDistance(found.distance, found.witness_b, found.witness_a, -found.normal)
 
 
 def _body_parents(tree: KinematicTree, links: Sequence[str]) -> dict[int, int | None]:

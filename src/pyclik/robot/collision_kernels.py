@@ -1,8 +1,9 @@
 """Compiled placement of a :class:`~pyclik.robot.collision.CollisionModel`'s shapes.
 
-One kernel, :func:`place_shapes`, moves every shape from its frame into the world at the
-frame poses of :func:`~pyclik.robot.tree_kernels.forward_pass`: plain arrays in, arrays the
-caller owns out, nothing allocated, so a compiled limit can call it once per step. Shapes
+:func:`place_shapes` moves every shape from its frame into the world at the frame poses of
+:func:`~pyclik.robot.tree_kernels.forward_pass`, and :func:`pair_distance` measures one pair
+of the placed shapes: plain arrays in, arrays the caller owns out, nothing allocated, so a
+compiled limit can call them at every step. Shapes
 come packed by type (see :class:`~pyclik.robot.collision.CollisionModel`): each type's
 frame indices, (c,), (s,), (b,) int64, and its geometry in those frames.
 """
@@ -10,6 +11,7 @@ frame indices, (c,), (s,), (b,) int64, and its geometry in those frames.
 from __future__ import annotations
 
 from pyclik._jit import jit
+from pyclik.geometry import distance_kernels
 from pyclik.typing import FloatArray, IntArray
 
 
@@ -72,3 +74,74 @@ def place_shapes(
                     world_box_centres[i, row] = value + pose[row, 3]
                 else:
                     world_box_rotations[i, row, column] = value
+
+
+@jit
+def pair_distance(
+    kind_a: int,
+    index_a: int,
+    kind_b: int,
+    index_b: int,
+    capsule_ends: FloatArray,
+    capsule_radii: FloatArray,
+    sphere_centres: FloatArray,
+    sphere_radii: FloatArray,
+    box_centres: FloatArray,
+    box_rotations: FloatArray,
+    box_half_extents: FloatArray,
+    result: FloatArray,
+) -> None:
+    """The signed distance of one shape pair in the world, into ``result``.
+
+    A row of :attr:`~pyclik.robot.collision.CollisionModel.shape_pairs` (kinds ``0``
+    capsule, ``1`` sphere, ``2`` box, ``kind_a <= kind_b``) read against the placed shapes
+    of :func:`place_shapes`, by the pair's kernel of :mod:`pyclik.geometry.distance_kernels`;
+    ``result`` is that kernel's. Two boxes have no kernel: the caller refuses them first.
+    """
+    if kind_a == 0:
+        start, end, radius = (
+            capsule_ends[index_a, 0],
+            capsule_ends[index_a, 1],
+            capsule_radii[index_a],
+        )
+        if kind_b == 0:
+            distance_kernels.capsule_capsule(
+                start,
+                end,
+                radius,
+                capsule_ends[index_b, 0],
+                capsule_ends[index_b, 1],
+                capsule_radii[index_b],
+                result,
+            )
+        elif kind_b == 1:
+            distance_kernels.capsule_sphere(
+                start, end, radius, sphere_centres[index_b], sphere_radii[index_b], result
+            )
+        else:
+            distance_kernels.capsule_box(
+                start,
+                end,
+                radius,
+                box_centres[index_b],
+                box_rotations[index_b],
+                box_half_extents[index_b],
+                result,
+            )
+    elif kind_b == 1:
+        distance_kernels.sphere_sphere(
+            sphere_centres[index_a],
+            sphere_radii[index_a],
+            sphere_centres[index_b],
+            sphere_radii[index_b],
+            result,
+        )
+    else:
+        distance_kernels.sphere_box(
+            sphere_centres[index_a],
+            sphere_radii[index_a],
+            box_centres[index_b],
+            box_rotations[index_b],
+            box_half_extents[index_b],
+            result,
+        )

@@ -200,7 +200,7 @@ def _joint_column(
 
 
 @inline_jit
-def _add_point_jacobian(
+def add_point_jacobian(
     px: float,
     py: float,
     pz: float,
@@ -285,7 +285,7 @@ def frame_jacobian(
     """
     pose = frame_poses[frame]
     _zero(jacobian)
-    _add_point_jacobian(
+    add_point_jacobian(
         pose[0, 3],
         pose[1, 3],
         pose[2, 3],
@@ -464,7 +464,7 @@ def com_jacobian(
             continue
         cx, cy, cz = _body_com(body, body_coms, joint_poses)
         joint = body if body < n else -1
-        _add_point_jacobian(
+        add_point_jacobian(
             cx,
             cy,
             cz,
