@@ -24,7 +24,7 @@ from pyclik.control.sns import DEFAULT_THRESHOLD
 from pyclik.control.solvers import HARD_SOLVERS, SolverKind
 from pyclik.files import Section, brief, package_file, read_yaml
 from pyclik.geometry.rotations import rpy_matrix
-from pyclik.limits import JointBox, Limit, LinearLimit, SupportPolygon
+from pyclik.limits import CollisionLimit, JointBox, Limit, LinearLimit, SupportPolygon
 from pyclik.paper import (
     ELLIPSE_CENTER,
     ELLIPSE_FIRST_AXIS,
@@ -994,6 +994,9 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
         collision:                               # optional: the links' collision shapes
           links: {joint7: [{type: sphere, center: [0, 0, 0], radius: 0.06}]}  # [m]
           exclude: [[torso, "joint1?"]]          # or pairs: [[joint5, joint12]]; adjacent: 1
+          limit: {margin: 0.01, influence: 0.05, gain: null}  # optional: keep the pairs
+          # margin [m] apart; pairs beyond influence [m] give no row; gain [1/s] the
+          # velocity damper's (null: one period)
         # (docs/formats/collision.md: capsules, spheres, boxes per link, replacing the
         # URDF's <collision> or the humanoid's; the pairs to check)
         solver: {kind: sns, damping_sq: 0.001, damping_threshold: 0.01}  # sns qp dls pinv
@@ -1063,9 +1066,13 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
     ]
     constraints = _constraints(top, tree, q0)
     limits = _tree_limits(top.section("limits"), tree, q0)
-    collision = (
-        _collision(top.section("collision"), tree, own_shapes) if top.has("collision") else None
+    collision, avoidance = (
+        _collision(top.section("collision"), tree, own_shapes)
+        if top.has("collision")
+        else (None, None)
     )
+    if avoidance is not None:
+        limits.append(avoidance)
     solver_section = top.section("solver")
     solver = solver_section.choice("kind", tuple(SolverKind), SolverKind.SNS)
     damping_sq = solver_section.number("damping_sq", 1e-3)
@@ -1246,12 +1253,16 @@ COLLISION_SHAPES = ("capsule", "sphere", "box")
 """The ``type`` of a shape in a simulation file's ``collision.links``."""
 
 
-def _collision(spec: Section, tree: KinematicTree, own_shapes: RobotShapes) -> CollisionModel:
-    """The ``collision`` section: the links' shapes and the pairs to check.
+def _collision(
+    spec: Section, tree: KinematicTree, own_shapes: RobotShapes
+) -> tuple[CollisionModel, CollisionLimit | None]:
+    """The ``collision`` section: the links' shapes, the pairs to check, and the limit.
 
     The robot's own shapes (its URDF's ``<collision>``, the humanoid's capsules and box),
     each link's replaced by those ``links`` gives it; then ``pairs`` (or the automatic
     ones, ``adjacent`` deep) minus the ``exclude`` filters (docs/formats/collision.md).
+    With a ``limit`` subsection, the :class:`~pyclik.limits.collision.CollisionLimit`
+    that keeps those pairs apart (:func:`_collision_limit`); else None.
     """
     links = spec.section("links")
     shapes = dict(own_shapes(tree))
@@ -1271,10 +1282,37 @@ def _collision(spec: Section, tree: KinematicTree, own_shapes: RobotShapes) -> C
         raise spec.error("has no effect with pairs (the pairs are given)", "adjacent")
     adjacent = spec.raw("adjacent", 1)
     exclude = _name_lists(spec, "exclude") or []
+    damper = spec.section("limit") if spec.has("limit") else None
     spec.finish()
     key = "pairs" if pairs is not None else "exclude" if exclude else "adjacent"
-    return spec.build(
+    model = spec.build(
         key, lambda: CollisionModel(tree, shapes, pairs, adjacent=adjacent, exclude=exclude)
+    )
+    return model, None if damper is None else _collision_limit(damper, model)
+
+
+def _collision_limit(spec: Section, model: CollisionModel) -> CollisionLimit:
+    """``collision.limit``: ``{margin, influence, gain}`` of the velocity damper; finished.
+
+    ``margin`` [m] the safety distance (default 0.01), ``influence`` [m] beyond which a
+    pair's row is inactive (default 0.05), ``gain`` [1/s] the damper's ξ (null, the
+    default: one period's rows).
+    """
+    margin = spec.number("margin", 0.01)
+    influence = spec.number("influence", 0.05)
+    gain = None if spec.raw("gain") is None else spec.number("gain")
+    spec.finish()
+    if not margin >= 0.0:
+        raise spec.error(f"expected a safety distance >= 0 [m], got {margin:g}", "margin")
+    if not influence > margin:
+        raise spec.error(
+            f"expected a distance beyond the margin ({margin:g} m) [m], got {influence:g}",
+            "influence",
+        )
+    if gain is not None and not gain > 0.0:
+        raise spec.error(f"expected a positive rate [1/s] or null, got {gain:g}", "gain")
+    return spec.build(
+        None, lambda: CollisionLimit(model, margin=margin, influence=influence, gain=gain)
     )
 
 

@@ -109,7 +109,9 @@ def solve_sns(
             threshold=threshold,
             max_damping_sq=max_damping_sq,
         )
-        broken = (matrix @ result.joint_velocity - bound) / norms
+        with np.errstate(over="ignore"):
+            # A zero row (an inactive one) is broken by ±inf, as in the compiled rounds.
+            broken = (matrix @ result.joint_velocity - bound) / norms
         broken[held] = -np.inf
         worst = int(np.argmax(broken)) if broken.size else -1
         if worst < 0 or broken[worst] <= SATURATION_TOLERANCE or len(held) == matrix.shape[1]:
