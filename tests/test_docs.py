@@ -18,6 +18,7 @@ import pyclik
 from helpers import PANDA_URDF
 from pyclik.config import BUILTIN_MODEL, build_simulation, build_tree_simulation, load_model
 from pyclik.errors import ConfigError
+from pyclik.limits import CollisionLimit
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.ros.arms import build_arms, load_arms
 from pyclik.trajectory.motion import load_motion, parse_motion
@@ -145,6 +146,7 @@ def test_collision_format_lists_the_keys_the_parser_accepts() -> None:
         shape = {"type": kind, **required[kind], PROBE: 1}
         where = "collision.links.joint3[0]"
         accepted |= accepted_keys(tree_simulation, {"links": {"joint3": [shape]}}, where)
+    accepted |= accepted_keys(tree_simulation, {"limit": {PROBE: 1}}, "collision.limit")
     check_format("collision.md", accepted, {"joint3": "LINK"})
     example = re.search(
         r"```yaml\n(.*?)```", (DOCS / "formats" / "collision.md").read_text(), re.DOTALL
@@ -153,6 +155,7 @@ def test_collision_format_lists_the_keys_the_parser_accepts() -> None:
     setup = build_tree_simulation(yaml.safe_load(example.group(1)), "collision.md")
     assert setup.collision is not None
     assert ("torso", "joint12") not in setup.collision.pairs
+    assert any(isinstance(limit, CollisionLimit) for limit in setup.stack.limits)
 
 
 def test_model_format_lists_the_keys_the_parser_accepts(tmp_path: Path) -> None:

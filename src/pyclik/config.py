@@ -1282,7 +1282,7 @@ def _collision(
         raise spec.error("has no effect with pairs (the pairs are given)", "adjacent")
     adjacent = spec.raw("adjacent", 1)
     exclude = _name_lists(spec, "exclude") or []
-    damper = spec.section("limit") if spec.has("limit") else None
+    damper = None if spec.raw("limit") is None else spec.section("limit")
     spec.finish()
     key = "pairs" if pairs is not None else "exclude" if exclude else "adjacent"
     model = spec.build(
