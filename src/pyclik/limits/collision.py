@@ -21,8 +21,9 @@ positive) and stays finite for every kernel that computes with it. The rows hold
 order over a period; the rows' state function is ``d − d_s`` (:meth:`CollisionLimit.end_slack`),
 which the stack holds at the period's end as well (:mod:`pyclik.stack.hold`).
 
-The compiled ``fill_rows`` places the shapes at the step's frame poses
-(:func:`~pyclik.robot.collision_kernels.place_shapes`), measures each pair
+The compiled ``fill_rows`` places the shapes at the pass's joint poses
+(:func:`~pyclik.robot.collision_kernels.place_shapes`; each shape packed in its frame's
+body, as the pass at the period's end moves the joints, not every frame), measures each pair
 (:func:`~pyclik.robot.collision_kernels.pair_distance`) and writes its row from the two
 witness points' point Jacobians, ``r = nᵀ (J_{p_b} − J_{p_a})``, in the kinematics' scratch
 Jacobian. The placed shapes and a pair's result are the kernel's scratch: they sit at the
@@ -65,7 +66,7 @@ _SETTINGS = 3
 """The floats before the shapes: the margin, the influence distance, ξ."""
 
 _COUNTS = 4
-"""The integers before the frames: the capsules, spheres, boxes and shape pairs."""
+"""The integers before the bodies: the capsules, spheres, boxes and shape pairs."""
 
 _SHAPE_CLASSES = (Capsule, Sphere, Box)
 """The shape classes, indexed by kind."""
@@ -219,29 +220,42 @@ class CollisionLimit(Limit):
         return matrix, bound
 
     def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
-        """The shape counts, each shape's frame, the shape pairs (:meth:`Limit.kernel_ints`)."""
-        del tree
+        """The shape counts, each shape's body, the shape pairs (:meth:`Limit.kernel_ints`).
+
+        A shape's body is the joint its frame moves with, the root body's the joint count
+        (its index among the pass's joint poses).
+        """
         model = self.model
+        bodies = [
+            np.where(tree.frame_joints[frames] < 0, tree.joint_count, tree.frame_joints[frames])
+            for frames in (model.capsule_frames, model.sphere_frames, model.box_frames)
+        ]
         return (
-            len(model.capsule_frames),
-            len(model.sphere_frames),
-            len(model.box_frames),
+            *(len(kind) for kind in bodies),
             self.rows,
-            *model.capsule_frames.tolist(),
-            *model.sphere_frames.tolist(),
-            *model.box_frames.tolist(),
+            *(int(body) for kind in bodies for body in kind),
             *model.shape_pairs.ravel().tolist(),
         )
 
     def kernel_floats(self) -> FloatArray:
-        """The settings, the shapes in their frames, then the kernel's scratch (zeros).
+        """The settings, the shapes in their bodies' frames, then the kernel's scratch (zeros).
 
         The margin, the influence distance and ξ (infinite without a gain: the kernel takes
         ``min(ξ, 1/dt)`` as :meth:`rate`); each capsule's ends and radius, each sphere's
-        centre and radius, each box's pose and half extents; then room for the shapes in
-        the world and one pair's result, which the kernels overwrite (module docstring).
+        centre and radius, each box's pose and half extents, placed in the frame of its
+        body (:meth:`kernel_ints`); then room for the shapes in the world and one pair's
+        result, which the kernels overwrite (module docstring).
         """
         model = self.model
+        placements = model.tree.frame_placements
+
+        def in_bodies(frames: IntArray, local: FloatArray) -> FloatArray:
+            """Points of shapes on ``frames``, (k, …, 3), in their bodies' frames, (k, p, 3)."""
+            flat = local.reshape(len(frames), local.size // max(3 * len(frames), 1), 3)
+            moved: FloatArray = np.einsum("fij,fpj->fpi", placements[frames, :3, :3], flat)
+            return moved + placements[frames, None, :3, 3]
+
+        box_poses = placements[model.box_frames] @ model.box_poses
         gain = np.inf if self.gain is None else self.gain
         capsules, spheres, boxes = (
             len(model.capsule_frames),
@@ -252,11 +266,11 @@ class CollisionLimit(Limit):
         return np.concatenate(
             [
                 [self.margin, self.influence, gain],
-                model.capsule_ends.ravel(),
+                in_bodies(model.capsule_frames, model.capsule_ends).ravel(),
                 model.capsule_radii,
-                model.sphere_centres.ravel(),
+                in_bodies(model.sphere_frames, model.sphere_centres).ravel(),
                 model.sphere_radii,
-                model.box_poses.ravel(),
+                box_poses.ravel(),
                 model.box_half_extents.ravel(),
                 np.zeros(scratch),
             ]
@@ -265,14 +279,14 @@ class CollisionLimit(Limit):
 
 @inline_jit
 def _unpack(ints: IntArray, floats: FloatArray) -> Any:
-    """The packed shapes' views: the frames, the shapes in their frames and in the world."""
+    """The packed shapes' views: the bodies, the shapes in their bodies and in the world."""
     capsules, spheres, boxes, pairs = ints[0], ints[1], ints[2], ints[3]
     at = _COUNTS
-    capsule_frames = ints[at : at + capsules]
+    capsule_bodies = ints[at : at + capsules]
     at += capsules
-    sphere_frames = ints[at : at + spheres]
+    sphere_bodies = ints[at : at + spheres]
     at += spheres
-    box_frames = ints[at : at + boxes]
+    box_bodies = ints[at : at + boxes]
     at += boxes
     shape_pairs = ints[at : at + 4 * pairs].reshape((pairs, 4))
     at = _SETTINGS
@@ -297,7 +311,7 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
     world_box_rotations = floats[at : at + 9 * boxes].reshape((boxes, 3, 3))
     at += 9 * boxes
     result = floats[at : at + distance_kernels.RESULT_SIZE]
-    frames = (capsule_frames, sphere_frames, box_frames)
+    bodies = (capsule_bodies, sphere_bodies, box_bodies)
     local = (capsule_ends, sphere_centres, box_poses)
     world = (
         world_ends,
@@ -308,7 +322,7 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
         world_box_rotations,
         box_half_extents,
     )
-    return shape_pairs, frames, local, world, result
+    return shape_pairs, bodies, local, world, result
 
 
 @inline_jit
@@ -332,15 +346,15 @@ def _measure(pair: int, shape_pairs: IntArray, world: Any, result: FloatArray) -
 
 
 @inline_jit
-def _place(frame_poses: FloatArray, frames: Any, local: Any, world: Any) -> None:
-    """Every shape in the world at the pass's frame poses."""
+def _place(joint_poses: FloatArray, bodies: Any, local: Any, world: Any) -> None:
+    """Every shape in the world at the pass's joint poses."""
     collision_kernels.place_shapes(
-        frame_poses,
-        frames[0],
+        joint_poses,
+        bodies[0],
         local[0],
-        frames[1],
+        bodies[1],
         local[1],
-        frames[2],
+        bodies[2],
         local[2],
         world[0],
         world[2],
@@ -350,15 +364,12 @@ def _place(frame_poses: FloatArray, frames: Any, local: Any, world: Any) -> None
 
 
 @inline_jit
-def _frame_of(pair: int, second: int, shape_pairs: IntArray, frames: Any) -> int:
-    """The frame of pair ``pair``'s first (``second`` 0) or second (1) shape."""
+def _joint_of(pair: int, second: int, shape_pairs: IntArray, bodies: Any, joints: int) -> int:
+    """The joint moving pair ``pair``'s first (``second`` 0) or second (1) shape; −1: the root."""
     kind = shape_pairs[pair, 2 * second]
     index = shape_pairs[pair, 2 * second + 1]
-    if kind == 0:
-        return int(frames[0][index])
-    if kind == 1:
-        return int(frames[1][index])
-    return int(frames[2][index])
+    body = bodies[0][index] if kind == 0 else (bodies[1][index] if kind == 1 else bodies[2][index])
+    return -1 if body == joints else int(body)
 
 
 @inline_jit
@@ -375,11 +386,10 @@ def fill_rows(
     Each active row is ``−nᵀ (J_{p_b} − J_{p_a})``, the witness points' point Jacobians in
     the kinematics' scratch Jacobian (its first three rows).
     """
-    _, floating, parents, axes, frame_joints, _, _, joint_poses, frame_poses, scratch, _ = (
-        kinematics
-    )
-    shape_pairs, frames, local, world, result = _unpack(ints, floats)
-    _place(frame_poses, frames, local, world)
+    _, floating, parents, axes, _, _, _, joint_poses, _, scratch, _ = kinematics
+    shape_pairs, bodies, local, world, result = _unpack(ints, floats)
+    _place(joint_poses, bodies, local, world)
+    joints = parents.shape[0]
     margin, influence = floats[0], floats[1]
     rate = min(floats[2], 1.0 / dt)
     linear = scratch[:3]
@@ -399,7 +409,7 @@ def fill_rows(
                 result[witness],
                 result[witness + 1],
                 result[witness + 2],
-                frame_joints[_frame_of(i, second, shape_pairs, frames)],
+                _joint_of(i, second, shape_pairs, bodies, joints),
                 weight,
                 floating,
                 parents,
@@ -416,9 +426,8 @@ def fill_rows(
 @inline_jit
 def end_slack(kinematics: Any, ints: IntArray, floats: FloatArray, slack: FloatArray) -> None:
     """Each pair's gap above the margin at the pass, as :meth:`CollisionLimit.end_slack`."""
-    frame_poses = kinematics[8]
-    shape_pairs, frames, local, world, result = _unpack(ints, floats)
-    _place(frame_poses, frames, local, world)
+    shape_pairs, bodies, local, world, result = _unpack(ints, floats)
+    _place(kinematics[7], bodies, local, world)
     for i in range(slack.shape[0]):
         _measure(i, shape_pairs, world, result)
         slack[i] = result[distance_kernels.DISTANCE] - floats[0]
