@@ -461,10 +461,11 @@ def test_compiled_equals_reference_below_a_scaled_level_and_damped() -> None:
     ends = [0, *case["level_ends"]]
     jacobian, velocity = case["jacobian"], case["velocity"]
     levels = [(jacobian[a:b], velocity[a:b]) for a, b in pairwise(ends)]
-    settings = {
-        "threshold": float(case["threshold"]),
-        "max_damping_sq": float(case["max_damping_sq"]),
-    }
-    expected = sns_solve(levels, case["lower"], case["upper"], **settings).joint_velocity
-    result = compiled_sns_solve(levels, case["lower"], case["upper"], **settings)
+    threshold, max_damping_sq = float(case["threshold"]), float(case["max_damping_sq"])
+    expected = sns_solve(
+        levels, case["lower"], case["upper"], threshold=threshold, max_damping_sq=max_damping_sq
+    ).joint_velocity
+    result = compiled_sns_solve(
+        levels, case["lower"], case["upper"], threshold=threshold, max_damping_sq=max_damping_sq
+    )
     np.testing.assert_allclose(result.joint_velocity, expected, atol=1e-10)
