@@ -235,7 +235,7 @@ bound = np.ones(n)
 for solve, extra in ((sns_kernel, ()), (null_space_sns, (np.zeros(workspace_size(n, 1, 2)),))):
     outputs = (np.empty(n), np.empty(3), np.empty(n, dtype=np.int64), np.empty(3))
     solve(jacobian, task, ends, -bound, bound, np.zeros(n), False, DEFAULT_THRESHOLD,
-          DEFAULT_MAX_DAMPING_SQ, *outputs, *extra)
+          DEFAULT_MAX_DAMPING_SQ, 0, *outputs, *extra)
 
 def covers(general, specific):
     return general != specific and all(

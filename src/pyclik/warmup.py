@@ -34,9 +34,11 @@ KERNEL_MODULES = (
     "pyclik.control.ik",
     "pyclik.geometry.distance_kernels",
     "pyclik.geometry.rotation_kernels",
+    "pyclik.limits.collision",
     "pyclik.limits.linear",
     "pyclik.limits.support_polygon",
     "pyclik.paper.tradeoff",
+    "pyclik.robot.collision_kernels",
     "pyclik.robot.tree_kernels",
     "pyclik.sim.batch",
     "pyclik.sim.mujoco_plant",
@@ -184,6 +186,15 @@ def _shape_distances(folder: Path) -> None:
     distance.distance_jacobian_row(found[0], np.eye(4), jacobian, np.eye(4), jacobian)
 
 
+def _collision_shapes(folder: Path) -> None:
+    """The humanoid's collision shapes placed in the world, its pairs measured at neutral."""
+    from pyclik.paper.humanoid import humanoid_shapes, humanoid_tree
+    from pyclik.robot.collision import CollisionModel
+
+    tree = humanoid_tree()
+    CollisionModel(tree, humanoid_shapes()).world_shapes(tree.neutral())
+
+
 def _stacks(folder: Path) -> None:
     """The compiled stack step and loop, SNS and QP: the paper's dual-arm task, a few periods."""
     from pyclik.paper import ellipse_trajectory
@@ -216,6 +227,7 @@ TASKS: tuple[tuple[str, Callable[[Path], None], str | None], ...] = (
     ("trade-off floor", _tradeoff_floor, None),
     ("kinematic tree", _kinematic_tree, None),
     ("distances between shapes", _shape_distances, None),
+    ("collision shapes", _collision_shapes, None),
     ("task stacks (SNS and QP)", _stacks, None),
     ("physics twin servos", _physics_twin, "mujoco"),
 )
