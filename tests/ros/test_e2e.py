@@ -48,6 +48,18 @@ that comes 0.1 s late leaves the servo without a new reference for that long, ab
 behind on this path. A wrong joint mapping or a lost feed-forward term gives centimetres.
 """
 
+LATE_CYCLE = 0.03
+"""A gap between two cycles [s] (three periods at 100 Hz) past which the tracking is not judged.
+
+The trajectory is sampled at the time since a motion's first cycle, so a cycle that comes
+late (a loaded machine holds the controller) takes a reference further along the path: the
+error jumps, then the loop closes it at its gain. CI once held the controller about 1.7 s
+at the start of the dual-arm box, and the box's error began at 13.7 mm.
+"""
+
+SETTLING = 0.5
+"""The time after a late cycle [s] the loop is given to close the error it left."""
+
 STALE_TIMEOUT = 0.2
 """The controller's default stale timeout [s]."""
 
@@ -182,6 +194,15 @@ def summary(folder: Path, label: str) -> dict[str, Any]:
     """The summary the controller wrote for one arm's run in ``folder``/runs."""
     data: dict[str, Any] = json.loads((folder / "runs" / f"{label}_summary.json").read_text())
     return data
+
+
+def settled(stamps: np.ndarray) -> np.ndarray:
+    """Which of the cycles at ``stamps`` [s] come ``SETTLING`` or more after a late cycle."""
+    late = stamps[1:][np.diff(stamps) > LATE_CYCLE]
+    since = stamps[:, None] - late[None, :]
+    settling = (since >= 0.0) & (since < SETTLING)
+    result: np.ndarray = ~np.any(settling, axis=1)
+    return result
 
 
 def show(capsys: pytest.CaptureFixture[str], line: str) -> None:
@@ -1219,11 +1240,18 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
     assert int(drawn[1]) >= 20, text
     desired = np.array([[m.pose.position.y, m.pose.position.z] for m in topics["desired_pose"]])
     errors = np.array([m.data for m in topics["tracking_error"]])
+    position_errors = np.linalg.norm(errors[:, :3], axis=1)
+    stamps = np.array(
+        [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in topics["desired_pose"]]
+    )
+    judged = settled(stamps)
     show(
         capsys,
         f"tree live view: {drawn[1]} scene updates; ~/box topics: "
         f"{len(topics['actual_pose'])} actual, {len(desired)} desired poses, largest error "
-        f"{np.max(np.linalg.norm(errors[:, :3], axis=1)) * 1e3:.3f} mm",
+        f"{np.max(position_errors[judged]) * 1e3:.3f} mm over {np.sum(judged)} settled cycles "
+        f"({np.max(position_errors) * 1e3:.3f} mm over all; longest gap "
+        f"{np.max(np.diff(stamps)) * 1e3:.0f} ms)",
     )
     # The box's desired poses run the paper's ellipse (centre [-0.405, -0.244] m in y-z,
     # semi-axes 0.08 and 0.05 m), moved onto the box's pose at the start: q = 0 measured,
@@ -1242,4 +1270,6 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
     assert np.ptp(desired[:, 0]) > 0.15
     # The error of every cycle: the box's p_d − p [m], then log(R_d Rᵀ) [rad].
     assert errors.shape == (len(desired), 6)
-    assert 0.0 < np.max(np.linalg.norm(errors[:, :3], axis=1)) < TRACKING_TOLERANCE + 1e-3
+    # Most of the motion is judged, and the loop has closed the error after every late cycle.
+    assert np.sum(judged) > 500
+    assert 0.0 < np.max(position_errors[judged]) < TRACKING_TOLERANCE + 1e-3
