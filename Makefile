@@ -87,8 +87,11 @@ lint: $(VENV)/.installed-dev
 typecheck: $(VENV)/.installed-dev
 	$(BIN)/mypy
 
+# Both cores of the project's 2-core machines; a file's tests stay on one worker (--dist
+# loadfile), so the ROS end-to-end tests never run beside each other and a module's
+# fixtures are built once.
 unit: $(VENV)/.installed-dev
-	$(BIN)/pytest -m "not heavy"
+	$(BIN)/pytest -m "not heavy" -n 2 --dist loadfile
 
 # The browser view's tests (tests/view/test_browser.py) drive Debian's Chromium headless:
 # installed here where it is missing (apt-get, as root), so that make test runs on a fresh

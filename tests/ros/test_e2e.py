@@ -66,13 +66,26 @@ STALE_TIMEOUT = 0.2
 _DOMAINS = itertools.count()
 
 
+def fresh_domain() -> int:
+    """A DDS domain no other test of this run uses at the same time, 1 to 100.
+
+    Each pytest-xdist worker (``PYTEST_XDIST_WORKER`` gw0, gw1, ...) takes its own residue
+    modulo the workers' count; within one, successive tests take successive domains, offset
+    by the process id so that two runs side by side on the machine rarely meet.
+    """
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
+    per_worker = 100 // workers
+    return 1 + worker + workers * ((os.getpid() + next(_DOMAINS)) % per_worker)
+
+
 def ros_environment() -> dict[str, str]:
     """The environment of one test: a fresh domain, discovery on this machine only."""
     env = os.environ.copy()
     for name in ("ROS_LOCALHOST_ONLY", "ROS_STATIC_PEERS"):
         env.pop(name, None)
     env.update(
-        ROS_DOMAIN_ID=str(1 + (os.getpid() + next(_DOMAINS)) % 100),
+        ROS_DOMAIN_ID=str(fresh_domain()),
         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
         RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
         PYTHONUNBUFFERED="1",
