@@ -145,3 +145,39 @@ def pair_distance(
             box_half_extents[index_b],
             result,
         )
+
+
+@jit
+def pair_distances(
+    shape_pairs: IntArray,
+    capsule_ends: FloatArray,
+    capsule_radii: FloatArray,
+    sphere_centres: FloatArray,
+    sphere_radii: FloatArray,
+    box_centres: FloatArray,
+    box_rotations: FloatArray,
+    box_half_extents: FloatArray,
+    result: FloatArray,
+    distances: FloatArray,
+) -> None:
+    """Every row of ``shape_pairs``' signed distance [m] into ``distances``, (p,).
+
+    :func:`pair_distance` of each pair of the placed shapes, in one call: what a checker
+    measures at every step of a run; ``result`` (``RESULT_SIZE``,) is its scratch.
+    """
+    for i in range(shape_pairs.shape[0]):
+        pair_distance(
+            shape_pairs[i, 0],
+            shape_pairs[i, 1],
+            shape_pairs[i, 2],
+            shape_pairs[i, 3],
+            capsule_ends,
+            capsule_radii,
+            sphere_centres,
+            sphere_radii,
+            box_centres,
+            box_rotations,
+            box_half_extents,
+            result,
+        )
+        distances[i] = result[distance_kernels.DISTANCE]
