@@ -1,6 +1,6 @@
 """Tasks on trees against pink and mink: the same problems, one run, side by side.
 
-Four problems, each solved closed loop by every library from the same starts towards the
+Five problems, each solved closed loop by every library from the same starts towards the
 same targets, with the same gains, weights and period as far as their APIs allow:
 
 - **dual-arm box**: the paper's dual-arm task (:mod:`pyclik.paper.dual_arm`: its tree, 14
@@ -26,7 +26,15 @@ same targets, with the same gains, weights and period as far as their APIs allow
   left gripper held, then the half-sitting posture; the URDF's position and speed limits
   and the centre of mass inside the soles' polygon shrunk by 2 cm. Its table adds the
   soles' drift, the centre of mass outside the shrunk polygon, and a reach line: pink with
-  the right arm alone.
+  the right arm alone;
+- **collision** (:func:`collision_problem`): the humanoid of
+  :func:`pyclik.stress_collision.collision_humanoid` (±2 rad, 1 rad/s, its capsules, torso
+  box and head, 23 checked pairs of shapes), from q = 0, both hands' positions sent past
+  each other in front of the torso to random targets, the arms kept 2 cm apart by pyclik's
+  :class:`~pyclik.limits.CollisionLimit` and by mink's ``CollisionAvoidanceLimit`` on the
+  same geometry (MuJoCo geoms of the same sizes on the same bodies, whose distances are
+  checked against pyclik's; pink is left out, :data:`COLLISION_DIFFERENCES`). Its table
+  adds the closest distance of any pair over the runs and the verdict on the issue's goal.
 
 The libraries:
 
@@ -54,16 +62,19 @@ the targets and the integration are the harness's and not timed), the tasks' err
 the end,
 measured by pyclik's tree on the library's final configuration, and the commanded samples
 past a position or speed limit. The tables, with the command, date and machine, are written
-into ``docs/benchmarks.md``, section ``bench_tasks``.
+into ``docs/benchmarks.md``, section ``bench_tasks`` (the collision problem's, section
+``bench_tasks_collision``).
 
 Run ``python benchmarks/bench_tasks.py`` (``make bench-tasks``; ``--targets 1 --steps 20
---no-write`` for a smoke test; ``--problems talos`` for one problem). The machine is
+--no-write`` for a smoke test; ``--problems talos`` for one problem, ``--problems
+collision`` for the collision problem alone). The machine is
 shared and noisy: quote medians.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -77,15 +88,24 @@ from pyclik._jit import jit
 from pyclik.config import TreeSimulationSetup, load_tree_simulation
 from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ
 from pyclik.errors import PyclikError
-from pyclik.limits import JointBox, SupportPolygon
+from pyclik.limits import CollisionLimit, JointBox, SupportPolygon
 from pyclik.paper import dual_arm, parameters
 from pyclik.paper.humanoid import HUMANOID_TOOLS, humanoid_tree
 from pyclik.paper.wholebody import HAND_TASK, SCENARIO, shrunk_polygon
+from pyclik.robot.collision import Capsule, CollisionModel, Sphere
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.stack import Stack
 from pyclik.stack import _dispatch as builtin_dispatch
 from pyclik.stack.compiled import CompiledStack
+from pyclik.stress_collision import POSTURE_GAIN as STRESS_POSTURE_GAIN
+from pyclik.stress_collision import POSTURE_WEIGHT as STRESS_POSTURE_WEIGHT
+from pyclik.stress_collision import (
+    PairDistances,
+    collision_limit,
+    crossing_targets,
+    hands_stack,
+)
 from pyclik.stress_stack import example_robot, panda_urdf, urdf_without
 from pyclik.tasks import FrameTask, PostureTask, RelativeFrameTask
 from pyclik.tasks.base import Task
@@ -1289,6 +1309,312 @@ def whole_body_table(
     return lines
 
 
+# -- the collision problem ---------------------------------------------------------------------
+
+GEOMETRY_TOLERANCE = 1e-6
+"""Largest difference [m] allowed between MuJoCo's distance of a checked pair and pyclik's:
+``mj_geomDistance`` of a capsule and a box iterates to about this; the capsule pairs agree
+to rounding."""
+
+
+@dataclass(frozen=True)
+class CollisionProblem:
+    """The hands crossing in front of the torso, their arms kept apart, for every library.
+
+    Attributes:
+        name: The name in the tables.
+        limit: pyclik's collision limit: the model (:func:`collision_humanoid`), margin,
+            influence distance and damper gain that mink's limit takes too.
+        urdf: The tree's URDF document, with MuJoCo's compiler extension (no shapes).
+        targets: Each run's right and left hand target positions, (3,) each [m].
+        checked: Configurations at which mink's distances are checked, (k, 14).
+    """
+
+    name: str
+    limit: CollisionLimit
+    urdf: str
+    targets: list[tuple[FloatArray, FloatArray]]
+    checked: FloatArray
+
+    @property
+    def tree(self) -> KinematicTree:
+        """The humanoid with its limits."""
+        return self.limit.model.tree
+
+
+def collision_problem(targets: int, rng: np.random.Generator) -> CollisionProblem:
+    """The collision problem (module docstring): ``targets`` random crossing target pairs."""
+    limit = collision_limit()
+    tree = limit.model.tree
+    return CollisionProblem(
+        name=f"collision: hands crossing, humanoid, 14 joints, {limit.rows} pairs",
+        limit=limit,
+        urdf=tree_urdf(tree),
+        targets=[crossing_targets(rng) for _ in range(targets)],
+        checked=tree.random_configurations(3, np.random.default_rng(3)),
+    )
+
+
+Start = Callable[[tuple[FloatArray, FloatArray]], Solve]
+"""A library's step for one run's hand targets."""
+
+
+def pyclik_collision(problem: CollisionProblem, solver: str) -> tuple[str, Start]:
+    """:class:`CompiledStack` of :func:`~pyclik.stress_collision.hands_stack` with ``solver``."""
+    damping = QP_DAMPING if solver == "qp" else DEFAULT_MAX_DAMPING_SQ
+
+    def start(targets: tuple[FloatArray, FloatArray]) -> Solve:
+        stack = hands_stack(
+            targets, GAIN, problem.limit, damping_sq=damping, curvature_compensation=False
+        )
+        compiled = CompiledStack(stack, solver=solver)
+        return lambda q: compiled.step(q, DT)
+
+    return f"pyclik {solver.upper()}", start
+
+
+def mujoco_shapes(spec: Any, model: CollisionModel) -> dict[str, list[str]]:
+    """Add each link's shapes to MuJoCo's body of that link as geoms; their names per link."""
+    import mujoco
+
+    names: dict[str, list[str]] = {}
+    for link in model.links:
+        body = spec.body(link)
+        names[link] = []
+        for i, shape in enumerate(model.shapes[link]):
+            geom = body.add_geom()
+            geom.name = f"{link}_shape{i}"
+            names[link].append(geom.name)
+            if isinstance(shape, Capsule):
+                geom.type = mujoco.mjtGeom.mjGEOM_CAPSULE
+                geom.fromto = np.concatenate([shape.start, shape.end])
+                geom.size = [shape.radius, 0.0, 0.0]
+            elif isinstance(shape, Sphere):
+                geom.type = mujoco.mjtGeom.mjGEOM_SPHERE
+                geom.pos = shape.center
+                geom.size = [shape.radius, 0.0, 0.0]
+            else:
+                geom.type = mujoco.mjtGeom.mjGEOM_BOX
+                quaternion = np.empty(4)
+                mujoco.mju_mat2Quat(quaternion, shape.rotation.ravel())
+                geom.pos, geom.quat, geom.size = shape.center, quaternion, shape.half_extents
+    return names
+
+
+def mink_collision(problem: CollisionProblem) -> tuple[str, Start] | None:
+    """Mink's ``solve_ik`` (daqp) with its ``CollisionAvoidanceLimit``; None without mink.
+
+    The shapes are MuJoCo geoms of the same sizes on the same bodies (:func:`mujoco_shapes`),
+    each checked pair of links one pair of geom groups; mink's pairs, distances at
+    :attr:`CollisionProblem.checked` and poses are checked against pyclik's first.
+    """
+    try:
+        import mink
+        import mujoco
+    except ImportError:
+        return None
+    tree, model = problem.tree, problem.limit.model
+    spec = mujoco.MjSpec.from_string(problem.urdf)
+    geoms = mujoco_shapes(spec, model)
+    mj_model = spec.compile()
+    data = mujoco.MjData(mj_model)
+    order = _order([mj_model.joint(i).name for i in range(mj_model.njnt)], tree)
+    limit = problem.limit
+    collision = mink.CollisionAvoidanceLimit(
+        mj_model,
+        [(geoms[first], geoms[second]) for first, second in model.pairs],
+        gain=limit.rate(DT) * DT,
+        minimum_distance_from_collisions=limit.margin,
+        collision_detection_distance=limit.influence,
+    )
+    if len(collision.geom_id_pairs) != limit.rows:
+        raise SystemExit(
+            f"mink: {problem.name}: {len(collision.geom_id_pairs)} geom pairs, pyclik "
+            f"checks {limit.rows}"
+        )
+    pair_ids = [
+        (mj_model.geom(a).id, mj_model.geom(b).id)
+        for first, second in model.pairs
+        for a, b in itertools.product(geoms[first], geoms[second])
+    ]
+    fromto = np.empty(6)
+
+    def mujoco_distances(q: FloatArray) -> FloatArray:
+        data.qpos[:] = _to_peer(q, order)
+        mujoco.mj_kinematics(mj_model, data)
+        return np.array(
+            [mujoco.mj_geomDistance(mj_model, data, a, b, 10.0, fromto) for a, b in pair_ids]
+        )
+
+    measure = PairDistances(model)
+    for q in problem.checked:
+        error = float(np.max(np.abs(mujoco_distances(q) - measure(tree.forward_kinematics(q)[1]))))
+        if error > GEOMETRY_TOLERANCE:
+            raise SystemExit(f"mink: {problem.name}: a pair's distance differs by {error:.1e} m")
+    alpha = GAIN * DT
+    hands = [
+        mink.FrameTask(frame, "body", position_cost=1.0, orientation_cost=0.0, gain=alpha)
+        for frame in HUMANOID_TOOLS.values()
+    ]
+    posture = mink.PostureTask(
+        mj_model, cost=math.sqrt(STRESS_POSTURE_WEIGHT), gain=STRESS_POSTURE_GAIN * DT
+    )
+    posture.set_target(_to_peer(tree.neutral(), order))
+    speeds = dict(zip(tree.joint_names, tree.velocity_limits.tolist(), strict=True))
+    limits = [
+        mink.ConfigurationLimit(mj_model, gain=1.0),
+        mink.VelocityLimit(mj_model, speeds),
+        collision,
+    ]
+    configuration = mink.Configuration(mj_model, _to_peer(tree.neutral(), order))
+
+    def start(targets: tuple[FloatArray, FloatArray]) -> Solve:
+        for task, position in zip(hands, targets, strict=True):
+            pose = np.eye(4)
+            pose[:3, 3] = position
+            task.set_target(mink.SE3.from_matrix(pose))
+
+        def solve(q: FloatArray) -> FloatArray:
+            configuration.update(_to_peer(q, order))
+            velocity = mink.solve_ik(
+                configuration,
+                [*hands, posture],
+                DT,
+                solver="daqp",
+                damping=QP_DAMPING,
+                limits=limits,
+            )
+            return _from_peer(velocity, order)
+
+        return solve
+
+    return "mink", start
+
+
+@dataclass
+class CollisionMeasured:
+    """One library on the collision problem, over every run."""
+
+    name: str
+    step_us: list[float] = field(default_factory=list)
+    closest: float = math.inf
+    """The closest any checked pair came over the runs, measured by pyclik [m]."""
+    closest_pair: tuple[str, str] = ("", "")
+    hand_errors: list[tuple[float, float]] = field(default_factory=list)
+    """Per run, the right and the left hand's final position error [m]."""
+    violations: Violations = field(default_factory=Violations)
+    failure: str | None = None
+
+
+def run_collision(
+    name: str, start: Start, problem: CollisionProblem, steps: int
+) -> CollisionMeasured:
+    """Every run from q = 0, ``steps`` closed-loop steps each (the ideal plant)."""
+    tree = problem.tree
+    measure = PairDistances(problem.limit.model)
+    tools = [tree.frame_index(frame) for frame in HUMANOID_TOOLS.values()]
+    measured = CollisionMeasured(name)
+    for targets in problem.targets:
+        solve = start(targets)
+        q = tree.neutral()
+        try:
+            for _ in range(min(steps, 20)):
+                solve(q)  # warm-up: compilation, caches
+            for _ in range(steps):
+                tic = time.perf_counter()
+                velocity = solve(q)
+                measured.step_us.append((time.perf_counter() - tic) * 1e6)
+                q = q + velocity * DT
+                measured.violations.record(tree, q, velocity)
+                distances = measure(tree.forward_kinematics(q)[1])
+                pair = int(np.argmin(distances))
+                if distances[pair] < measured.closest:
+                    measured.closest = float(distances[pair])
+                    measured.closest_pair = problem.limit.links[pair]
+        except (PyclikError, ValueError, ArithmeticError) as exc:
+            measured.failure = f"{type(exc).__name__}: {exc}"
+            return measured
+        poses = tree.forward_kinematics(q)[1]
+        right, left = (
+            float(np.linalg.norm(poses[tool, :3, 3] - target))
+            for tool, target in zip(tools, targets, strict=True)
+        )
+        measured.hand_errors.append((right, left))
+    return measured
+
+
+COLLISION_GOAL_US = 15.0
+"""The issue's goal for the 14-joint dual-arm step with 20 pairs: a median at most this [µs]."""
+
+COLLISION_GOAL_RATIO = 5.0
+"""And at least this many times faster than mink's in the same run."""
+
+
+def collision_table(problem: CollisionProblem, results: list[CollisionMeasured]) -> list[str]:
+    """The Markdown table of the collision problem, and the goal's verdict."""
+    margin = problem.limit.margin
+    lines = [
+        f"| {problem.name} | step from Python | mink ÷ this | closest pair over the runs "
+        f"(margin {1e3 * margin:g}) [mm] | final hand error, max over targets: right / left "
+        "[mm] | samples past a limit: position / speed |",
+        "| --- | ---: | ---: | --- | --- | ---: |",
+    ]
+    mink = next((r for r in results if r.name == "mink" and r.step_us), None)
+    medians = {r.name: float(np.median(r.step_us)) for r in results if r.step_us}
+    for result in results:
+        if result.failure is not None:
+            lines.append(f"| {result.name} | failed: {result.failure} | | | | |")
+            continue
+        median = medians[result.name]
+        ratio = "" if mink is None else f"{medians['mink'] / median:.1f}×"
+        right = max(error[0] for error in result.hand_errors)
+        left = max(error[1] for error in result.hand_errors)
+        lines.append(
+            f"| {result.name} | {median:.1f} µs | {ratio} | {1e3 * result.closest:.4f} "
+            f"({' and '.join(result.closest_pair)}) | {1e3 * right:.3g} / {1e3 * left:.3g} | "
+            f"{result.violations.position} / {result.violations.speed} |"
+        )
+    verdicts = []
+    for name in ("pyclik SNS", "pyclik QP"):
+        if name not in medians or "mink" not in medians:
+            continue
+        ratio = medians["mink"] / medians[name]
+        met = medians[name] <= COLLISION_GOAL_US and ratio >= COLLISION_GOAL_RATIO
+        verdicts.append(
+            f"{name} {medians[name]:.1f} µs, {ratio:.1f}× mink: {'met' if met else 'not met'}"
+        )
+    if verdicts:
+        lines += [
+            "",
+            f"The goal, a median of at most {COLLISION_GOAL_US:g} µs and at least "
+            f"{COLLISION_GOAL_RATIO:g}× mink in the same run: {'; '.join(verdicts)}.",
+        ]
+    return lines
+
+
+COLLISION_DIFFERENCES = """\
+The collision problem, as each library states it:
+
+- the robot: the paper's humanoid, every joint within ±2 rad and 1 rad/s, from q = 0
+  (the hands 0.65 m apart); each run sends the right hand's position to a random target
+  on the left of the torso's mid-plane and the left hand's to the right
+  (`pyclik.stress_collision.crossing_targets`), K_p = 10 1/s (mink's α = 0.1), the
+  posture to q = 0 below (weight 1e-4, K_p = 0.5 1/s);
+- the shapes: `humanoid_shapes`' capsules on the upper arms, forearms and hands and the
+  torso box, and a head sphere (`pyclik.stress_collision.HEAD`); the pairs: every pair of
+  links with shapes but an arm's consecutive links, 17 pairs of links, 23 of shapes. Mink
+  has the same capsules, box and sphere as MuJoCo geoms on the same bodies of the MJCF that
+  MuJoCo compiles from the URDF, one geom pair per pyclik row (checked), and its distances
+  (`mj_geomDistance`) agree with pyclik's at three random configurations to 1e-6 m;
+- the damper: pyclik's `CollisionLimit` (margin 2 cm, influence 0.1 m, ξ = 20 1/s) and
+  mink's `CollisionAvoidanceLimit` with the same minimum distance, detection distance and
+  gain ξ dt = 0.2: both rows are `ḋ ≥ −ξ (d − d_s)` within the detection distance. Inside
+  the margin mink's bound is 0 (the gap may not shrink), pyclik's asks it to grow back;
+- the closest distance is measured by pyclik's kernels on each library's configuration
+  after every step; pink is left out: its collision avoidance is a barrier on Pinocchio's
+  geometry model (coal), not a limit of this kind."""
+
+
 DIFFERENCES = """\
 What differs between the libraries, as far as their APIs go:
 
@@ -1313,9 +1639,9 @@ What differs between the libraries, as far as their APIs go:
   the peers' joints are permuted to their order where it differs (MuJoCo's)."""
 
 
-PROBLEMS = ("box", "far", "panda", "talos")
+PROBLEMS = ("box", "far", "panda", "talos", "collision")
 """The problems ``--problems`` chooses from: the dual-arm box, its far targets, the Panda,
-Talos's whole body."""
+Talos's whole body, the hands crossing with collision avoidance."""
 
 
 def _missing(libraries: Sequence[object | None], peers: Sequence[str]) -> list[str]:
@@ -1378,20 +1704,38 @@ def main(argv: Sequence[str] | None = None) -> None:
         nargs="+",
         choices=PROBLEMS,
         default=list(PROBLEMS),
-        help="the problems to run (default all; the section written holds only these)",
+        help="the problems to run (default all; the sections written hold only these)",
     )
     add_page_arguments(parser)
     args = parser.parse_args(argv)
-    section = open_section(
-        args, "bench_tasks", "python benchmarks/bench_tasks.py", argv, packages=PEER_PACKAGES
-    )
     chosen = set(args.problems)
+    # The collision problem has a section of its own, so that it runs alone without
+    # emptying the others' tables.
+    section = (
+        open_section(
+            args, "bench_tasks", "python benchmarks/bench_tasks.py", argv, packages=PEER_PACKAGES
+        )
+        if chosen - {"collision"}
+        else None
+    )
+    collision_section = (
+        open_section(
+            args,
+            "bench_tasks_collision",
+            "python benchmarks/bench_tasks.py",
+            argv,
+            packages=PEER_PACKAGES,
+        )
+        if "collision" in chosen
+        else None
+    )
     # Both random problems are drawn whichever run, so that each one's targets depend on
     # the seed alone.
     rng = np.random.default_rng(args.seed)
     box = box_problem()
     far = dual_arm_problem(args.targets, rng)
     panda = panda_problem(args.targets, rng)
+    collision = collision_problem(args.targets, rng)
     talos = talos_problem() if "talos" in chosen else None
     for name, problem in (("the Panda", panda), ("Talos", talos)):
         if problem is None and ({"panda", "talos"} & chosen):
@@ -1446,11 +1790,31 @@ def main(argv: Sequence[str] | None = None) -> None:
             WHOLE_BODY_DIFFERENCES,
         ]
         counts.append(f"Talos: one run of {steps} steps")
-    summary = "; ".join(counts)
-    section.publish(
-        "\n".join(lines).strip("\n"),
-        f"{summary[0].upper()}{summary[1:]}; dt = {DT * 1e3:g} ms; medians over every step.",
-    )
+    if section is not None:
+        summary = "; ".join(counts)
+        section.publish(
+            "\n".join(lines).strip("\n"),
+            f"{summary[0].upper()}{summary[1:]}; dt = {DT * 1e3:g} ms; medians over every step.",
+        )
+    if collision_section is not None:
+        steps = args.steps if args.steps is not None else STEPS
+        avoiding: list[tuple[str, Start] | None] = [
+            pyclik_collision(collision, "sns"),
+            pyclik_collision(collision, "qp"),
+            mink_collision(collision),
+        ]
+        measured = [run_collision(*entry, collision, steps) for entry in avoiding if entry]
+        collision_lines = [
+            *collision_table(collision, measured),
+            *_missing(avoiding[2:], ("mink",)),
+            "",
+            COLLISION_DIFFERENCES,
+        ]
+        collision_section.publish(
+            "\n".join(collision_lines),
+            f"The collision problem: {args.targets} targets × {steps} steps; dt = "
+            f"{DT * 1e3:g} ms; medians over every step.",
+        )
 
 
 if __name__ == "__main__":

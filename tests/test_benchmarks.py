@@ -42,6 +42,7 @@ WRITERS = [
     ROOT / "src" / "pyclik" / "stress.py",
     ROOT / "src" / "pyclik" / "stress_stack.py",
     ROOT / "src" / "pyclik" / "stress_wholebody.py",
+    ROOT / "src" / "pyclik" / "stress_collision.py",
 ]
 """Every script whose table is in the docs."""
 
@@ -268,11 +269,20 @@ def test_stack_benchmark_writes_the_dual_arm_step_beside_the_single_arm(tmp_path
 TASKS = SCRIPT.parent / "bench_tasks.py"
 
 
+WITHOUT_COLLISION = ["--problems", "box", "far", "panda", "talos"]
+"""Every problem of ``bench_tasks`` but the collision one, which has a section of its own."""
+
+
 def test_tasks_benchmark_writes_every_problem_between_the_markers(tmp_path: Path) -> None:
     _, table = run_writing(
-        [sys.executable, str(TASKS), "--targets", "1", "--steps", "20"], "bench_tasks", tmp_path
+        [sys.executable, str(TASKS), "--targets", "1", "--steps", "20", *WITHOUT_COLLISION],
+        "bench_tasks",
+        tmp_path,
     )
-    assert table.startswith("`python benchmarks/bench_tasks.py --targets 1 --steps 20 --docs ")
+    assert table.startswith(
+        "`python benchmarks/bench_tasks.py --targets 1 --steps 20 --problems box far panda "
+        "talos --docs "
+    )
     assert (
         "The box: one run of 20 steps; far targets and the Panda: 1 targets × 20 steps; "
         "Talos: one run of 20 steps; dt = 10 ms"
@@ -314,6 +324,32 @@ def test_tasks_benchmark_writes_every_problem_between_the_markers(tmp_path: Path
     assert agreement is not None
     assert max(map(float, agreement.groups())) < 1e-8
     assert "Reach: pink, the right arm alone" in table
+
+
+def test_tasks_benchmark_writes_the_collision_problem_in_its_own_section(
+    tmp_path: Path,
+) -> None:
+    _, table = run_writing(
+        [sys.executable, str(TASKS), "--targets", "1", "--steps", "20", "--problems", "collision"],
+        "bench_tasks_collision",
+        tmp_path,
+    )
+    assert "The collision problem: 1 targets × 20 steps; dt = 10 ms" in table
+    assert "| collision: hands crossing, humanoid, 14 joints, 23 pairs |" in table
+    number = r"[\d.]+(?:e[+-]\d+)?"
+    closest = {}
+    for library in ("pyclik SNS", "pyclik QP", "mink"):
+        row = re.search(
+            rf"\| {library} \| \d+\.\d µs \| {number}× \| (-?{number}) \([a-z0-9]+ and "
+            rf"[a-z0-9]+\) \| {number} / {number} \| (\d+) / (\d+) \|",
+            table,
+        )
+        assert row is not None, library
+        closest[library] = float(row.group(1))
+        assert row.groups()[1:] == ("0", "0"), library  # no sample past a joint limit
+    for library in ("pyclik SNS", "pyclik QP"):
+        assert closest[library] >= 20.0 - 1e-3, library  # [mm]: the margin, to 1 µm
+    assert re.search(r"The goal, .*: pyclik SNS .*: (met|not met); pyclik QP .*: (met|not met)\.", table)
 
 
 STRESS = [sys.executable, "-m", "pyclik.stress"]

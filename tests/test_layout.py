@@ -43,6 +43,7 @@ FRONT_ENDS = (
     "stress",
     "stress_stack",
     "stress_wholebody",
+    "stress_collision",
     "view",
     "warmup",
     # The docs' measured tables, written by the benchmark scripts and the stress suites.

@@ -49,6 +49,7 @@ from functools import cache
 import numpy as np
 
 from pyclik._benchmark_page import add_page_arguments, open_section
+from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ
 from pyclik.errors import InvalidInputError, NumericalError
 from pyclik.geometry.distance_kernels import RESULT_SIZE
 from pyclik.limits import CollisionLimit, JointBox
@@ -222,9 +223,22 @@ def draw_run(seed: int, run: int) -> CollisionDraw:
 
 
 def hands_stack(
-    targets: tuple[FloatArray, FloatArray], gain: float, limit: CollisionLimit | None
+    targets: tuple[FloatArray, FloatArray],
+    gain: float,
+    limit: CollisionLimit | None,
+    *,
+    damping_sq: float = DEFAULT_MAX_DAMPING_SQ,
+    curvature_compensation: bool | None = None,
 ) -> Stack:
-    """Both hands' position tasks, then the posture; the joint box and ``limit`` hard."""
+    """Both hands' position tasks, then the posture; the joint box and ``limit`` hard.
+
+    Args:
+        targets: The right and the left hand's target positions, (3,) each [m].
+        gain: The hands' K_p [1/s].
+        limit: The collision limit, or None for none.
+        damping_sq: SNS's largest λ², the QP's weight of ``‖v‖²`` (:class:`Stack`).
+        curvature_compensation: As :class:`Stack` takes it.
+    """
     tree = collision_humanoid().tree
     hands = []
     for frame, position in zip(HUMANOID_TOOLS.values(), targets, strict=True):
@@ -235,7 +249,13 @@ def hands_stack(
         tree, tree.neutral(), gain=POSTURE_GAIN, weight=POSTURE_WEIGHT, name="posture"
     )
     limits = [JointBox(), *([] if limit is None else [limit])]
-    return Stack(tree, [hands, [posture]], limits=limits)
+    return Stack(
+        tree,
+        [hands, [posture]],
+        limits=limits,
+        damping_sq=damping_sq,
+        curvature_compensation=curvature_compensation,
+    )
 
 
 def collision_limit() -> CollisionLimit:
