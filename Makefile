@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded test-heavy lint typecheck unit browser docs bench bench-ik bench-tasks bench-collision stress stress-tasks stress-wholebody fuzz clean
+.PHONY: demo test test-loaded test-heavy lint typecheck unit browser docs bench bench-ik bench-tasks bench-collision stress stress-tasks stress-wholebody stress-collision fuzz clean
 
 # Without pip: ensurepip takes 2.5 s of CPU that demo does not need (uv installs its
 # packages); the targets that install with pip put it in first (VENV_PIP).
@@ -42,7 +42,7 @@ $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
 	touch $@
 
 # Not part of test: timings on a shared machine are reported, never asserted. bench, bench-ik,
-# bench-tasks, bench-collision, stress, stress-tasks and stress-wholebody write their tables
+# bench-tasks, bench-collision, stress, stress-tasks, stress-wholebody and stress-collision write their tables
 # into docs/benchmarks.md, each between its section's markers.
 bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench.py
@@ -51,8 +51,8 @@ bench: $(VENV)/.installed-bench
 bench-ik: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_ik.py
 
-# Stacks on trees against pink and mink, the same problems in one run (the dual-arm humanoid
-# and the Panda).
+# Stacks on trees against pink and mink, the same problems in one run (the dual-arm humanoid,
+# the Panda, Talos standing, and the hands crossing with collision avoidance against mink).
 bench-tasks: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_tasks.py
 
@@ -74,6 +74,11 @@ stress-tasks: $(VENV)/.installed-dev
 # every URDF limit hard), SNS and QP (make test runs 200); both from example-robot-data.
 stress-wholebody: $(VENV)/.installed-dev
 	$(BIN)/python -m pyclik.stress_wholebody --runs 5000
+
+# 10,000 random crossing hand targets on the dual-arm humanoid with CollisionLimit, SNS and QP:
+# no pair inside the margin, no joint past a limit, no silent run (make test runs 100).
+stress-collision: $(VENV)/.installed-dev
+	$(BIN)/python -m pyclik.stress_collision --runs 10000
 
 # Thousands of seeded mutations of valid files and flags through the CLI (make test runs 300):
 # every case must end in exit 0 with finite outputs, 1 with a verdict, or 2 with one line.

@@ -1566,11 +1566,11 @@ def collision_table(problem: CollisionProblem, results: list[CollisionMeasured])
             lines.append(f"| {result.name} | failed: {result.failure} | | | | |")
             continue
         median = medians[result.name]
-        ratio = "" if mink is None else f"{medians['mink'] / median:.1f}×"
+        versus = "" if mink is None else f"{medians['mink'] / median:.1f}×"
         right = max(error[0] for error in result.hand_errors)
         left = max(error[1] for error in result.hand_errors)
         lines.append(
-            f"| {result.name} | {median:.1f} µs | {ratio} | {1e3 * result.closest:.4f} "
+            f"| {result.name} | {median:.1f} µs | {versus} | {1e3 * result.closest:.4f} "
             f"({' and '.join(result.closest_pair)}) | {1e3 * right:.3g} / {1e3 * left:.3g} | "
             f"{result.violations.position} / {result.violations.speed} |"
         )

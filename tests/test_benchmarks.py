@@ -349,7 +349,9 @@ def test_tasks_benchmark_writes_the_collision_problem_in_its_own_section(
         assert row.groups()[1:] == ("0", "0"), library  # no sample past a joint limit
     for library in ("pyclik SNS", "pyclik QP"):
         assert closest[library] >= 20.0 - 1e-3, library  # [mm]: the margin, to 1 µm
-    assert re.search(r"The goal, .*: pyclik SNS .*: (met|not met); pyclik QP .*: (met|not met)\.", table)
+    assert re.search(
+        r"The goal, .*: pyclik SNS .*: (met|not met); pyclik QP .*: (met|not met)\.", table
+    )
 
 
 STRESS = [sys.executable, "-m", "pyclik.stress"]

@@ -40,6 +40,7 @@ summary, written into the checkout's ``docs/benchmarks.md``, section ``stress_co
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -158,9 +159,7 @@ def collision_humanoid() -> CollisionModel:
     )
     shapes = dict(humanoid_shapes())
     shapes[HUMANOID_BASE] = (*shapes[HUMANOID_BASE], HEAD)
-    consecutive = {
-        pair for arm in ARM_LINKS.values() for pair in zip(arm[:-1], arm[1:], strict=True)
-    }
+    consecutive = {pair for arm in ARM_LINKS.values() for pair in itertools.pairwise(arm)}
     links = [HUMANOID_BASE, *ARM_LINKS["right"], *ARM_LINKS["left"]]
     pairs = [
         (first, second)
@@ -177,7 +176,11 @@ links (12), the arms' nine pairs and each upper arm with its own hand (2)."""
 
 
 def crossing_targets(rng: np.random.Generator) -> tuple[FloatArray, FloatArray]:
-    """The right and the left hand's target positions [m], each past the mid-plane (module docstring)."""
+    """The right and the left hand's target positions [m], each past the mid-plane.
+
+    Each on the other hand's side of the torso's mid-plane, in front of the torso (module
+    docstring): the right hand's ``y`` positive, the left hand's negative.
+    """
     targets = []
     for side in (1.0, -1.0):
         targets.append(
