@@ -421,7 +421,8 @@ def judge(
     if result.penetration:
         first, second = result.closest_pair
         reasons.append(
-            f"{first} and {second} {closest:.4g} m apart at sample {sample}, inside the margin"
+            f"{first} and {second} {limit.margin - closest:.3g} m inside the margin at sample "
+            f"{sample} ({closest:.6g} m apart)"
         )
     if result.position or result.velocity:
         reasons.append(

@@ -60,8 +60,9 @@ def test_a_hundred_crossing_runs_keep_the_limits_and_report(
 
 @pytest.mark.xfail(
     strict=True,
-    reason="SNS leaves a pair up to 1e-5 m inside the 2 cm margin (seed 0, runs 28 and 50), "
-    "the period-end hold unresolved by up to 2.8e-6 m: reported, not hidden",
+    reason="CollisionLimit lets pairs inside the margin: here SNS's runs 28 and 50 by 1e-5 m "
+    "(the period-end hold left unresolved); over 10,000 runs of seed 0, 170 runs, the "
+    "deepest 3.2 mm (run 2901, QP, forearm and torso box): reported, not hidden",
 )
 def test_a_hundred_crossing_runs_keep_every_pair_outside_the_margin(
     report: CollisionStressReport,
