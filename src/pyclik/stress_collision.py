@@ -161,12 +161,7 @@ def collision_humanoid() -> CollisionModel:
     shapes[HUMANOID_BASE] = (*shapes[HUMANOID_BASE], HEAD)
     consecutive = {pair for arm in ARM_LINKS.values() for pair in itertools.pairwise(arm)}
     links = [HUMANOID_BASE, *ARM_LINKS["right"], *ARM_LINKS["left"]]
-    pairs = [
-        (first, second)
-        for i, first in enumerate(links)
-        for second in links[i + 1 :]
-        if (first, second) not in consecutive
-    ]
+    pairs = [pair for pair in itertools.combinations(links, 2) if pair not in consecutive]
     return CollisionModel(tree, shapes, pairs)
 
 
