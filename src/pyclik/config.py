@@ -1001,7 +1001,8 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
           exclude: [[torso, "joint1?"]]          # or pairs: [[joint5, joint12]]; adjacent: 1
           limit: {margin: 0.01, influence: 0.05, gain: null}  # optional: keep the pairs
           # margin [m] apart; pairs beyond influence [m] give no row; gain [1/s] the
-          # velocity damper's (null: one period)
+          # velocity damper's (null: one period); with a scene, the links keep off its
+          # obstacles too: obstacle_links: [joint7] (default null: every link with shapes)
         # (docs/formats/collision.md: capsules, spheres, boxes per link, replacing the
         # URDF's <collision> or the humanoid's; the pairs to check)
         scene: obstacles.yaml                    # optional: obstacles, a scene file relative
@@ -1074,12 +1075,12 @@ def build_tree_simulation(data: object, source: str = "<config>") -> TreeSimulat
     ]
     constraints = _constraints(top, tree, q0)
     limits = _tree_limits(top.section("limits"), tree, q0)
+    scene = _scene(top)
     collision, avoidance = (
-        _collision(top.section("collision"), tree, own_shapes)
+        _collision(top.section("collision"), tree, own_shapes, scene)
         if top.has("collision")
         else (None, None)
     )
-    scene = _scene(top)
     if avoidance is not None:
         limits.append(avoidance)
     solver_section = top.section("solver")
@@ -1275,7 +1276,7 @@ COLLISION_SHAPES = ("capsule", "sphere", "box")
 
 
 def _collision(
-    spec: Section, tree: KinematicTree, own_shapes: RobotShapes
+    spec: Section, tree: KinematicTree, own_shapes: RobotShapes, scene: Scene | None
 ) -> tuple[CollisionModel, CollisionLimit | None]:
     """The ``collision`` section: the links' shapes, the pairs to check, and the limit.
 
@@ -1283,7 +1284,8 @@ def _collision(
     each link's replaced by those ``links`` gives it; then ``pairs`` (or the automatic
     ones, ``adjacent`` deep) minus the ``exclude`` filters (docs/formats/collision.md).
     With a ``limit`` subsection, the :class:`~pyclik.limits.collision.CollisionLimit`
-    that keeps those pairs apart (:func:`_collision_limit`); else None.
+    that keeps those pairs apart, and off the file's ``scene`` obstacles
+    (:func:`_collision_limit`); else None.
     """
     links = spec.section("links")
     shapes = dict(own_shapes(tree))
@@ -1309,19 +1311,25 @@ def _collision(
     model = spec.build(
         key, lambda: CollisionModel(tree, shapes, pairs, adjacent=adjacent, exclude=exclude)
     )
-    return model, None if damper is None else _collision_limit(damper, model)
+    return model, None if damper is None else _collision_limit(damper, model, scene)
 
 
-def _collision_limit(spec: Section, model: CollisionModel) -> CollisionLimit:
-    """``collision.limit``: ``{margin, influence, gain}`` of the velocity damper; finished.
+def _collision_limit(spec: Section, model: CollisionModel, scene: Scene | None) -> CollisionLimit:
+    """``collision.limit``: ``{margin, influence, gain, obstacle_links}`` of the damper.
 
     ``margin`` [m] the safety distance (default 0.01), ``influence`` [m] beyond which a
     pair's row is inactive (default 0.05), ``gain`` [1/s] the damper's ξ (null, the
-    default: one period's rows).
+    default: one period's rows); with a ``scene``, ``obstacle_links`` the links that keep
+    off its obstacles (null, the default: every link with shapes).
     """
     margin = spec.number("margin", 0.01)
     influence = spec.number("influence", 0.05)
     gain = None if spec.raw("gain") is None else spec.number("gain")
+    avoiding = spec.raw("obstacle_links")
+    if avoiding is not None and (
+        not isinstance(avoiding, list) or not all(isinstance(link, str) for link in avoiding)
+    ):
+        raise spec.error(f"expected a list of link names, got {brief(avoiding)}", "obstacle_links")
     spec.finish()
     if not margin >= 0.0:
         raise spec.error(f"expected a safety distance >= 0 [m], got {margin:g}", "margin")
@@ -1332,8 +1340,20 @@ def _collision_limit(spec: Section, model: CollisionModel) -> CollisionLimit:
         )
     if gain is not None and not gain > 0.0:
         raise spec.error(f"expected a positive rate [1/s] or null, got {gain:g}", "gain")
+    if avoiding is not None and scene is None:
+        raise spec.error(
+            "names links to keep off obstacles, but the file has no scene", "obstacle_links"
+        )
     return spec.build(
-        None, lambda: CollisionLimit(model, margin=margin, influence=influence, gain=gain)
+        "obstacle_links" if avoiding is not None else None,
+        lambda: CollisionLimit(
+            model,
+            margin=margin,
+            influence=influence,
+            gain=gain,
+            scene=scene,
+            obstacle_links=avoiding,
+        ),
     )
 
 

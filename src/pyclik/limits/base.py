@@ -26,6 +26,12 @@ clearances; a distance), hold only to first order over a period: such a limit gi
 ``s`` as well (:meth:`Limit.end_slack`, and in its file a compiled ``end_slack(kinematics,
 ints, floats, slack)`` at a pass of the period's end), and the stack holds it there
 (:mod:`pyclik.stack.hold`).
+
+A limit whose rows follow the world's time (obstacles that move: the
+:class:`~pyclik.limits.collision.CollisionLimit`'s) moves there in :meth:`Limit.update`, which
+the stack calls with the step's time and period before it asks for rows, and rewrites its
+kernel floats in place (:attr:`Limit.moves_with_time`), as a task's target moves with its
+trajectory.
 """
 
 from __future__ import annotations
@@ -129,6 +135,19 @@ class Limit(ABC):
     def kernel_floats(self) -> FloatArray:
         """The floats the limit's ``fill_rows`` kernel reads, 1-D."""
         return np.zeros(0)
+
+    @property
+    def moves_with_time(self) -> bool:
+        """Whether :meth:`update` moves the limit: its kernel floats change with time."""
+        return False
+
+    def update(self, time: float, dt: float) -> None:
+        """Move the limit to a step at ``time`` [s] of period ``dt`` [s]; the default stays.
+
+        Called by :meth:`pyclik.stack.Stack.solve` and
+        :meth:`~pyclik.stack.compiled.CompiledStack.step` when they are given a time.
+        """
+        del time, dt
 
     @property
     def keeps_state(self) -> bool:

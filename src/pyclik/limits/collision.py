@@ -1,4 +1,4 @@
-"""CollisionLimit: the links' collision shapes kept apart by a safety distance.
+"""CollisionLimit: the links' collision shapes kept apart, and away from obstacles.
 
 Each checked pair of shapes of a :class:`~pyclik.robot.collision.CollisionModel` gives one
 row, the velocity damper of Faverjon & Tournassoud (ICRA 1987), as Kanoun et al.'s
@@ -14,25 +14,42 @@ near each other and reach the margin only asymptotically. ξ = 1/dt (no gain) le
 close the whole gap in one period; a larger ξ would ask to pass it, so the rows take
 ``min(ξ, 1/dt)``, as :mod:`~pyclik.limits.support_polygon` does.
 
+A scene's obstacles (:class:`~pyclik.trajectory.obstacles.Scene`) add one row per robot
+shape and obstacle. An obstacle moves on its own: with ``n`` the unit normal from the
+robot's witness point ``a`` to the obstacle's ``b``, ``ḋ = r v + nᵀ v_b``, ``v_b = v_o +
+ω_o × (b − o)`` the obstacle's velocity at ``b`` (its frame's origin ``o`` moving at
+``v_o``, turning at ``ω_o``), so the damper's row is
+
+    −r v ≤ ξ (d − d_s) + nᵀ v_b:
+
+an obstacle coming closer (``nᵀ v_b < 0``) asks the robot to move away at that speed, as
+Kanoun, Lamiraux and Wieber's moving-obstacle constraint does (IEEE T-RO 27(4), 2011,
+eq. 21, the damper with the obstacle's own rate). The obstacles are pairs of the same
+limit rather than a limit of their own: the same damper, the same distance kernels over
+one packing of the robot's and the obstacles' shapes, and one ``fill_rows``.
+
 A pair farther than the influence distance ``d_i`` cannot reach the margin within a few
 periods: its row is inactive, zero with the bound :data:`INACTIVE_BOUND`, which never binds
 (SNS's worst row is the largest ``(G v − h) / ‖G_i‖``, the QP's slack ``h − G v`` stays
 positive) and stays finite for every kernel that computes with it. The rows hold to first
 order over a period; the rows' state function is ``d − d_s`` (:meth:`CollisionLimit.end_slack`),
-which the stack holds at the period's end as well (:mod:`pyclik.stack.hold`).
+which the stack holds at the period's end as well (:mod:`pyclik.stack.hold`), with the
+obstacles where they are then, at ``t + dt`` (:meth:`CollisionLimit.update`).
 
 The compiled ``fill_rows`` places the shapes at the pass's joint poses
 (:func:`~pyclik.robot.collision_kernels.place_shapes`; each shape packed in its frame's
-body, as the pass at the period's end moves the joints, not every frame), measures each pair
+body, as the pass at the period's end moves the joints, not every frame), copies the
+obstacles after them, measures each pair
 (:func:`~pyclik.robot.collision_kernels.pair_distance`) and writes its row from the two
-witness points' point Jacobians, ``r = nᵀ (J_{p_b} − J_{p_a})``, in the kinematics' scratch
-Jacobian. The placed shapes and a pair's result are the kernel's scratch: they sit at the
-end of the limit's own floats (:meth:`CollisionLimit.kernel_floats`), which the step
-overwrites and nothing else reads, so the hot path allocates nothing.
+witness points' point Jacobians, ``r = nᵀ (J_{p_b} − J_{p_a})`` (an obstacle's is zero), in
+the kinematics' scratch Jacobian. The placed shapes and a pair's result are the kernel's
+scratch: they sit at the end of the limit's own floats (:meth:`CollisionLimit.kernel_floats`),
+which the step overwrites and nothing else reads, so the hot path allocates nothing.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -45,17 +62,10 @@ from pyclik.geometry import distance_kernels
 from pyclik.geometry.distance import distance_jacobian_row
 from pyclik.limits.base import Inequalities, Limit, register_limit
 from pyclik.robot import collision_kernels, tree_kernels
-from pyclik.robot.collision import (
-    BOX,
-    SHAPE_KINDS,
-    Box,
-    Capsule,
-    CollisionModel,
-    Sphere,
-    shape_distance,
-)
+from pyclik.robot.collision import BOX, SHAPE_KINDS, CollisionModel, WorldShapes
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
+from pyclik.trajectory.obstacles import Scene
 from pyclik.typing import FloatArray, IntArray
 
 INACTIVE_BOUND = INFINITY
@@ -65,15 +75,17 @@ enough never to bind, finite for the kernels, and where daqp reads a bound as ab
 _SETTINGS = 3
 """The floats before the shapes: the margin, the influence distance, ξ."""
 
-_COUNTS = 4
-"""The integers before the bodies: the capsules, spheres, boxes and shape pairs."""
-
-_SHAPE_CLASSES = (Capsule, Sphere, Box)
-"""The shape classes, indexed by kind."""
+_COUNTS = 7
+"""The integers before the bodies: the robot's capsules, spheres, boxes, the rows, and the
+obstacles' capsules, spheres and boxes."""
 
 
 class CollisionLimit(Limit):
-    """Keep every checked pair of a collision model's shapes ``margin`` apart (module docstring).
+    """Keep every checked pair of shapes ``margin`` apart, and the robot off obstacles.
+
+    The rows: first the model's pairs (:attr:`~pyclik.robot.collision.CollisionModel.shape_pairs`,
+    named by :attr:`links`), then with a scene one per shape of :attr:`obstacle_links` and
+    obstacle (:attr:`obstacle_pairs`), as the module docstring says.
 
     Args:
         model: The shapes per link and the pairs of links to check; one row per pair of
@@ -84,11 +96,18 @@ class CollisionLimit(Limit):
         gain: The velocity damper's ξ [1/s], > 0: how fast a pair's gap above the margin
             may shrink relative to itself; None (default): one period's rows, ξ = 1/dt.
         name: The limit's name in messages.
+        scene: Obstacles to keep the robot's shapes away from; their poses at the step's
+            time come through :meth:`update` (time 0 until then). None: none.
+        obstacle_links: The links whose shapes avoid the obstacles; None (default): every
+            link with shapes, less a box of the robot against a box obstacle (no kernel
+            measures two boxes).
 
     Raises:
         InvalidInputError: A negative margin, an influence distance not beyond the margin,
-            a gain that is not a finite positive rate, a model without a pair to check,
-            or a pair of two boxes (no kernel measures it), named by its links.
+            a gain that is not a finite positive rate, nothing to check (no pair, no
+            obstacle), a pair of two boxes (no kernel measures it) named by its links or
+            its link and obstacle, or ``obstacle_links`` naming a link without shapes or
+            given without a scene.
     """
 
     kind = "collision"
@@ -101,6 +120,8 @@ class CollisionLimit(Limit):
         influence: float = 0.05,
         gain: float | None = None,
         name: str = "collision",
+        scene: Scene | None = None,
+        obstacle_links: Iterable[str] | None = None,
     ) -> None:
         super().__init__(name)
         self.model = model
@@ -113,27 +134,90 @@ class CollisionLimit(Limit):
             )
         self.gain = None if gain is None else as_positive(f"{name}: gain [1/s]", gain)
         """The velocity damper's ξ [1/s]; None: one period's rows."""
-        frames_of = (model.capsule_frames, model.sphere_frames, model.box_frames)
-        pairs = model.shape_pairs
-        if pairs.shape[0] == 0:
-            raise InvalidInputError(f"{name}: the collision model checks no pair of links")
-        self.frames: IntArray = np.array(
-            [[frames_of[a][i], frames_of[b][j]] for a, i, b, j in pairs], dtype=np.int64
-        )
-        """Each row's two frames (the first shape's, the second's), (m, 2)."""
-        self.frames.setflags(write=False)
+        if scene is not None and not isinstance(scene, Scene):
+            raise InvalidInputError(f"{name}: scene: expected a Scene, got {type(scene).__name__}")
+        self.scene = scene
+        """The obstacles, or None."""
         names = model.tree.frame_names
+        frames_of = (model.capsule_frames, model.sphere_frames, model.box_frames)
         self.links: tuple[tuple[str, str], ...] = tuple(
-            (names[a], names[b]) for a, b in self.frames
+            (names[frames_of[a][i]], names[frames_of[b][j]]) for a, i, b, j in model.shape_pairs
         )
-        """Each row's two links."""
-        for (kind_a, _, kind_b, _), (first, second) in zip(pairs, self.links, strict=True):
+        """The two links of each of the model's pairs' rows (the first rows)."""
+        self.obstacle_links = self._avoiding(scene, obstacle_links)
+        """The links whose shapes avoid the obstacles (none without a scene)."""
+        rows, self.obstacle_pairs = self._obstacle_rows(scene, every=obstacle_links is None)
+        """The link and the obstacle of each obstacle row (the rows after :attr:`links`')."""
+        if not self.links and not self.obstacle_pairs:
+            raise InvalidInputError(
+                f"{name}: the collision model checks no pair of links and no obstacle"
+            )
+        self.shape_pairs: IntArray = np.vstack([model.shape_pairs, rows]).astype(np.int64)
+        """Each row's shapes ``(kind_a, index_a, kind_b, index_b)``, (m, 4): indices into
+        the robot's shapes of each kind followed by the obstacles'
+        (:meth:`~pyclik.robot.collision.WorldShapes.joined`)."""
+        self.shape_pairs.setflags(write=False)
+        for row, (kind_a, _, kind_b, _) in enumerate(self.shape_pairs):
             if kind_a == BOX and kind_b == BOX:
                 raise InvalidInputError(
-                    f"{name}: links {first!r} and {second!r}: no distance kernel for a "
+                    f"{name}: {self._row_names(row)}: no distance kernel for a "
                     f"{SHAPE_KINDS[kind_a]} and a {SHAPE_KINDS[kind_b]} (give one of them a "
                     "capsule or a sphere, or exclude the pair)"
                 )
+        self._floats, self._views = self._pack()
+        self._time, self._period = 0.0, 0.0
+        self._write_obstacles(0.0, 0.0)
+
+    def _avoiding(self, scene: Scene | None, listed: Iterable[str] | None) -> tuple[str, ...]:
+        """The links of ``obstacle_links`` in frame order, checked; every link by default."""
+        model = self.model
+        if listed is None:
+            return model.links if scene is not None else ()
+        if scene is None:
+            raise InvalidInputError(f"{self.name}: obstacle_links given without a scene")
+        if isinstance(listed, str):
+            raise InvalidInputError(
+                f"{self.name}: obstacle_links: expected a list of link names, got {listed!r}"
+            )
+        chosen = list(listed)
+        for link in chosen:
+            if link not in model.shapes:
+                raise InvalidInputError(
+                    f"{self.name}: obstacle_links: {link!r} is not a link with collision "
+                    f"shapes (links with shapes: {', '.join(model.links) or 'none'})"
+                )
+        return tuple(link for link in model.links if link in chosen)
+
+    def _obstacle_rows(
+        self, scene: Scene | None, *, every: bool
+    ) -> tuple[IntArray, tuple[tuple[str, str], ...]]:
+        """The obstacle rows' shape pairs, (k, 4), and each row's link and obstacle.
+
+        With ``every`` link (no list given), a box of the robot and a box obstacle, which no
+        kernel measures, are skipped; a listed link's box is refused with them.
+        """
+        if scene is None:
+            return np.zeros((0, 4), dtype=np.int64), ()
+        model = self.model
+        counts = (len(model.capsule_frames), len(model.sphere_frames), len(model.box_frames))
+        packed = [
+            (kind, counts[kind] + index, obstacle)
+            for kind, indices in enumerate(
+                (scene.capsule_obstacles, scene.sphere_obstacles, scene.box_obstacles)
+            )
+            for index, obstacle in enumerate(indices)
+        ]
+        rows, named = [], []
+        for link in self.obstacle_links:
+            for robot in model.packed_shapes[link]:
+                for kind, index, obstacle in packed:
+                    if every and kind == BOX and robot[0] == BOX:
+                        continue
+                    # The robot's shape first unless its kind is the higher (kinds ascend).
+                    first, second = sorted([robot, (kind, index)], key=lambda shape: shape[0])
+                    rows.append((*first, *second))
+                    named.append((link, scene.obstacles[obstacle].name))
+        return np.array(rows, dtype=np.int64).reshape(-1, 4), tuple(named)
 
     def check(self, tree: KinematicTree) -> None:
         """Raise if ``tree`` is not the model's (:meth:`Limit.check`).
@@ -151,101 +235,189 @@ class CollisionLimit(Limit):
 
     @property
     def rows(self) -> int:
-        """One row per checked pair of shapes (:attr:`Limit.rows`)."""
-        return int(self.frames.shape[0])
+        """One row per checked pair of shapes and per shape and obstacle (:attr:`Limit.rows`)."""
+        return int(self.shape_pairs.shape[0])
 
     def rate(self, dt: float) -> float:
         """How fast a pair's gap above the margin may shrink relative to itself [1/s]."""
         return 1.0 / dt if self.gain is None else min(self.gain, 1.0 / dt)
 
-    def distances(self, configuration: Configuration) -> FloatArray:
-        """Each row's signed distance at ``configuration`` [m], (m,)."""
-        return np.array([found.distance for found in self._measured(configuration)])
+    @property
+    def moves_with_time(self) -> bool:
+        """Whether an obstacle moves: :meth:`update` then changes the kernel floats."""
+        return self.scene is not None and any(o.path.moves for o in self.scene.obstacles)
 
-    def _measured(self, configuration: Configuration) -> list[Any]:
-        """Each row's :class:`~pyclik.geometry.distance.ShapeDistance`, the first shape's first."""
-        model = self.model
-        placed = [
-            shape.placed(configuration.frame_pose(link))
-            for link in model.links
-            for shape in model.shapes[link]
-        ]
-        # Per kind in the model's packing order: links in frame order, shapes as listed.
-        flat = [[shape for shape in placed if isinstance(shape, cls)] for cls in _SHAPE_CLASSES]
-        return [
-            shape_distance(flat[kind_a][index_a], flat[kind_b][index_b])
-            for kind_a, index_a, kind_b, index_b in model.shape_pairs
-        ]
+    def update(self, time: float, dt: float) -> None:
+        """Place the obstacles at ``time`` [s] for the rows, and at ``time + dt`` for the end.
 
-    def check_start(self, configuration: Configuration) -> None:
-        """Raise if a checked pair starts closer than the margin.
+        The rows take the obstacles' poses and twists at the step's time; the slack at
+        the period's end (:meth:`end_slack`) their poses at its end, as they move during
+        the period. Written into the limit's floats in place (:meth:`kernel_floats`).
+
+        Args:
+            time: The step's time [s].
+            dt: Control period [s], >= 0.
 
         Raises:
-            InvalidInputError: It does; the message names the closest such pair's links and
-                its distance.
+            InvalidInputError: A time that is not finite.
+        """
+        if self.scene is None or (time, dt) == (self._time, self._period):
+            return
+        self._write_obstacles(time, dt)
+
+    def _write_obstacles(self, time: float, dt: float) -> None:
+        if self.scene is None:
+            return
+        now, motion, end = self._views
+        scene = self.scene
+        for out, at in ((now, time), (end, time + dt)):
+            placed = scene.world_shapes(at)
+            out.capsule_ends[:] = placed.capsule_ends
+            out.sphere_centres[:] = placed.sphere_centres
+            out.box_centres[:] = placed.box_centres
+            out.box_rotations[:] = placed.box_rotations
+        twists = scene.twists(time)
+        for row, obstacle in enumerate(
+            scene.capsule_obstacles + scene.sphere_obstacles + scene.box_obstacles
+        ):
+            motion[row, :3] = scene.obstacles[obstacle].path.pose(time)[:3, 3]
+            motion[row, 3:] = twists[obstacle]
+        self._time, self._period = time, dt
+
+    def distances(self, configuration: Configuration) -> FloatArray:
+        """Each row's signed distance at ``configuration`` [m], (m,).
+
+        The obstacles where the last :meth:`update` put them for its step's time.
+        """
+        return np.array([found.distance for found in self._measured(configuration)])
+
+    def _measured(self, configuration: Configuration, *, at_end: bool = False) -> list[Any]:
+        """Each row's :class:`~pyclik.geometry.distance.ShapeDistance`, the first shape's first."""
+        now, _, end = self._views
+        return self.model.pair_distances(configuration, end if at_end else now, self.shape_pairs)
+
+    def _row_names(self, row: int) -> str:
+        """Row ``row``'s two links, or its link and obstacle, for a message."""
+        if row < len(self.links):
+            first, second = self.links[row]
+            return f"links {first!r} and {second!r}"
+        link, obstacle = self.obstacle_pairs[row - len(self.links)]
+        return f"link {link!r} and obstacle {obstacle!r}"
+
+    def check_start(self, configuration: Configuration) -> None:
+        """Raise if a checked pair, or a link and an obstacle, start closer than the margin.
+
+        Raises:
+            InvalidInputError: They do; the message names the closest such pair's links
+                (or link and obstacle) and its distance.
         """
         distances = self.distances(configuration)
         closest = int(np.argmin(distances))
         if distances[closest] < self.margin:
-            first, second = self.links[closest]
             raise InvalidInputError(
-                f"{self.name}: links {first!r} and {second!r} start {distances[closest]:.4g} m "
+                f"{self.name}: {self._row_names(closest)} start {distances[closest]:.4g} m "
                 f"apart, closer than the margin {self.margin:.4g} m"
             )
 
     def end_slack(self, configuration: Configuration) -> FloatArray:
-        """Each row's gap above the margin, ``d − d_s`` [m], (m,) (:meth:`Limit.end_slack`)."""
-        slack: FloatArray = self.distances(configuration) - self.margin
+        """Each row's gap above the margin, ``d − d_s`` [m], (m,) (:meth:`Limit.end_slack`).
+
+        The obstacles where they are at the period's end (:meth:`update`'s ``time + dt``).
+        """
+        found = self._measured(configuration, at_end=True)
+        slack: FloatArray = np.array([pair.distance for pair in found]) - self.margin
         return slack
 
     def inequalities(self, configuration: Configuration, dt: float) -> Inequalities:
         """One row per pair: the damper within the influence distance, else inactive."""
         tree = configuration.tree
         names = tree.frame_names
+        model = self.model
+        frames_of = (model.capsule_frames, model.sphere_frames, model.box_frames)
+        _, motion, _ = self._views
         matrix = np.zeros((self.rows, tree.n_v))
         bound = np.full(self.rows, INACTIVE_BOUND)
         rate = self.rate(dt)
+        still, fixed = np.eye(4), np.zeros((6, tree.n_v))
         for i, found in enumerate(self._measured(configuration)):
             if found.distance >= self.influence:
                 continue
-            frame_a, frame_b = (names[f] for f in self.frames[i])
+            poses, jacobians, obstacle_rate = [], [], 0.0
+            for kind, index, witness, weight in (
+                (*self.shape_pairs[i, :2], found.witness_a, -1.0),
+                (*self.shape_pairs[i, 2:], found.witness_b, 1.0),
+            ):
+                if index < len(frames_of[kind]):
+                    frame = names[frames_of[kind][index]]
+                    poses.append(configuration.frame_pose(frame))
+                    jacobians.append(configuration.frame_jacobian(frame))
+                    continue
+                origin, velocity, spin = np.split(motion[self._motion_row(kind, index)], 3)
+                point_velocity = velocity + np.cross(spin, witness - origin)
+                obstacle_rate += weight * float(found.normal @ point_velocity)
+                poses.append(still)
+                jacobians.append(fixed)
             matrix[i] = -distance_jacobian_row(
-                found,
-                configuration.frame_pose(frame_a),
-                configuration.frame_jacobian(frame_a),
-                configuration.frame_pose(frame_b),
-                configuration.frame_jacobian(frame_b),
+                found, poses[0], jacobians[0], poses[1], jacobians[1]
             )
-            bound[i] = rate * (found.distance - self.margin)
+            bound[i] = rate * (found.distance - self.margin) + obstacle_rate
         return matrix, bound
 
-    def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
-        """The shape counts, each shape's body, the shape pairs (:meth:`Limit.kernel_ints`).
+    def _motion_row(self, kind: int, index: int) -> int:
+        """The motion row of the obstacle shape at ``index`` of its kind's joined arrays."""
+        model = self.model
+        scene = self.scene
+        assert scene is not None  # only obstacle shapes have indices past the robot's
+        robot = (len(model.capsule_frames), len(model.sphere_frames), len(model.box_frames))
+        before = (
+            0,
+            len(scene.capsule_obstacles),
+            len(scene.capsule_obstacles) + len(scene.sphere_obstacles),
+        )
+        return before[kind] + index - robot[kind]
 
-        A shape's body is the joint its frame moves with, the root body's the joint count
-        (its index among the pass's joint poses).
+    def kernel_ints(self, tree: KinematicTree) -> tuple[int, ...]:
+        """The shape counts, each robot shape's body, the shape pairs (:meth:`Limit.kernel_ints`).
+
+        The robot's capsules, spheres and boxes, the rows, the obstacles' capsules, spheres
+        and boxes; a shape's body is the joint its frame moves with, the root body's the
+        joint count (its index among the pass's joint poses).
         """
         model = self.model
         bodies = [
             np.where(tree.frame_joints[frames] < 0, tree.joint_count, tree.frame_joints[frames])
             for frames in (model.capsule_frames, model.sphere_frames, model.box_frames)
         ]
+        now, _, _ = self._views
         return (
             *(len(kind) for kind in bodies),
             self.rows,
+            now.capsule_ends.shape[0],
+            now.sphere_centres.shape[0],
+            now.box_centres.shape[0],
             *(int(body) for kind in bodies for body in kind),
-            *model.shape_pairs.ravel().tolist(),
+            *self.shape_pairs.ravel().tolist(),
         )
 
     def kernel_floats(self) -> FloatArray:
-        """The settings, the shapes in their bodies' frames, then the kernel's scratch (zeros).
+        """The settings, the shapes, the obstacles, then the kernel's scratch (read-only view).
 
         The margin, the influence distance and ξ (infinite without a gain: the kernel takes
-        ``min(ξ, 1/dt)`` as :meth:`rate`); each capsule's ends and radius, each sphere's
-        centre and radius, each box's pose and half extents, placed in the frame of its
-        body (:meth:`kernel_ints`); then room for the shapes in the world and one pair's
+        ``min(ξ, 1/dt)`` as :meth:`rate`); each robot capsule's ends, each sphere's centre,
+        each box's pose, placed in the frame of its body (:meth:`kernel_ints`); the radii
+        of the robot's capsules then the obstacles', the spheres' radii and the boxes' half
+        extents alike; the obstacles in the world at the step's time (capsule ends, sphere
+        centres, box centres and axes), each obstacle shape's frame origin [m], velocity
+        [m/s] and angular velocity [rad/s] then, and the obstacles at the period's end
+        (:meth:`update` writes both); then room for every shape in the world and one pair's
         result, which the kernels overwrite (module docstring).
         """
+        view = self._floats.view()
+        view.setflags(write=False)
+        return view
+
+    def _pack(self) -> tuple[FloatArray, tuple[WorldShapes, FloatArray, WorldShapes]]:
+        """The kernel floats, and their views of the obstacles now, their motion, at the end."""
         model = self.model
         placements = model.tree.frame_placements
 
@@ -255,32 +427,61 @@ class CollisionLimit(Limit):
             moved: FloatArray = np.einsum("fij,fpj->fpi", placements[frames, :3, :3], flat)
             return moved + placements[frames, None, :3, 3]
 
-        box_poses = placements[model.box_frames] @ model.box_poses
+        obstacles = (Scene([]) if self.scene is None else self.scene).world_shapes(0.0)
+        joined = model.world_buffers().joined(obstacles)
         gain = np.inf if self.gain is None else self.gain
-        capsules, spheres, boxes = (
-            len(model.capsule_frames),
-            len(model.sphere_frames),
-            len(model.box_frames),
+        parts: list[FloatArray] = [
+            np.array([self.margin, self.influence, gain]),
+            in_bodies(model.capsule_frames, model.capsule_ends),
+            in_bodies(model.sphere_frames, model.sphere_centres),
+            placements[model.box_frames] @ model.box_poses,
+            joined.capsule_radii,
+            joined.sphere_radii,
+            joined.box_half_extents,
+        ]
+        sizes = [part.size for part in parts]
+        placed = (
+            obstacles.capsule_ends,
+            obstacles.sphere_centres,
+            obstacles.box_centres,
+            obstacles.box_rotations,
         )
-        scratch = 6 * capsules + 3 * spheres + 12 * boxes + distance_kernels.RESULT_SIZE
-        return np.concatenate(
-            [
-                [self.margin, self.influence, gain],
-                in_bodies(model.capsule_frames, model.capsule_ends).ravel(),
-                model.capsule_radii,
-                in_bodies(model.sphere_frames, model.sphere_centres).ravel(),
-                model.sphere_radii,
-                box_poses.ravel(),
-                model.box_half_extents.ravel(),
-                np.zeros(scratch),
-            ]
-        )
+        count = obstacles.capsule_radii.size + obstacles.sphere_radii.size
+        count += obstacles.box_centres.shape[0]
+        room = [*placed, np.zeros((count, 9)), *placed]
+        room += [joined.capsule_ends, joined.sphere_centres, joined.box_centres]
+        room += [joined.box_rotations, np.zeros(distance_kernels.RESULT_SIZE)]
+        floats = np.concatenate([part.ravel() for part in parts + room])
+        ends = np.cumsum(sizes + [part.size for part in room])
+        views = [
+            floats[end - part.size : end].reshape(part.shape)
+            for part, end in zip(parts + room, ends, strict=True)
+        ]
+        robot = (len(model.capsule_frames), len(model.sphere_frames), len(model.box_frames))
+        radii = (views[4][robot[0] :], views[5][robot[1] :], views[6][robot[2] :])
+
+        def obstacles_in(first: int) -> WorldShapes:
+            ends, centres, box_centres, rotations = views[first : first + 4]
+            return WorldShapes(ends, radii[0], centres, radii[1], box_centres, rotations, radii[2])
+
+        first = len(parts)
+        return floats, (obstacles_in(first), views[first + 4], obstacles_in(first + 5))
 
 
 @inline_jit
 def _unpack(ints: IntArray, floats: FloatArray) -> Any:
-    """The packed shapes' views: the bodies, the shapes in their bodies and in the world."""
+    """The packed shapes' views (:meth:`CollisionLimit.kernel_floats`' layout).
+
+    The pairs; the robot's and the obstacles' counts per kind; the robot's bodies and its
+    shapes in them; the obstacles now, their motion, and at the period's end; every shape
+    in the world (the robot's then the obstacles', with the radii and half extents); and
+    one pair's result.
+    """
     capsules, spheres, boxes, pairs = ints[0], ints[1], ints[2], ints[3]
+    obstacle_capsules, obstacle_spheres, obstacle_boxes = ints[4], ints[5], ints[6]
+    all_capsules = capsules + obstacle_capsules
+    all_spheres = spheres + obstacle_spheres
+    all_boxes = boxes + obstacle_boxes
     at = _COUNTS
     capsule_bodies = ints[at : at + capsules]
     at += capsules
@@ -292,25 +493,34 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
     at = _SETTINGS
     capsule_ends = floats[at : at + 6 * capsules].reshape((capsules, 2, 3))
     at += 6 * capsules
-    capsule_radii = floats[at : at + capsules]
-    at += capsules
     sphere_centres = floats[at : at + 3 * spheres].reshape((spheres, 3))
     at += 3 * spheres
-    sphere_radii = floats[at : at + spheres]
-    at += spheres
     box_poses = floats[at : at + 16 * boxes].reshape((boxes, 4, 4))
     at += 16 * boxes
-    box_half_extents = floats[at : at + 3 * boxes].reshape((boxes, 3))
-    at += 3 * boxes
-    world_ends = floats[at : at + 6 * capsules].reshape((capsules, 2, 3))
-    at += 6 * capsules
-    world_centres = floats[at : at + 3 * spheres].reshape((spheres, 3))
-    at += 3 * spheres
-    world_box_centres = floats[at : at + 3 * boxes].reshape((boxes, 3))
-    at += 3 * boxes
-    world_box_rotations = floats[at : at + 9 * boxes].reshape((boxes, 3, 3))
-    at += 9 * boxes
+    capsule_radii = floats[at : at + all_capsules]
+    at += all_capsules
+    sphere_radii = floats[at : at + all_spheres]
+    at += all_spheres
+    box_half_extents = floats[at : at + 3 * all_boxes].reshape((all_boxes, 3))
+    at += 3 * all_boxes
+    moving = 6 * obstacle_capsules + 3 * obstacle_spheres + 12 * obstacle_boxes
+    now = _obstacles_at(floats, at, obstacle_capsules, obstacle_spheres, obstacle_boxes)
+    at += moving
+    count = obstacle_capsules + obstacle_spheres + obstacle_boxes
+    motion = floats[at : at + 9 * count].reshape((count, 9))
+    at += 9 * count
+    end = _obstacles_at(floats, at, obstacle_capsules, obstacle_spheres, obstacle_boxes)
+    at += moving
+    world_ends = floats[at : at + 6 * all_capsules].reshape((all_capsules, 2, 3))
+    at += 6 * all_capsules
+    world_centres = floats[at : at + 3 * all_spheres].reshape((all_spheres, 3))
+    at += 3 * all_spheres
+    world_box_centres = floats[at : at + 3 * all_boxes].reshape((all_boxes, 3))
+    at += 3 * all_boxes
+    world_box_rotations = floats[at : at + 9 * all_boxes].reshape((all_boxes, 3, 3))
+    at += 9 * all_boxes
     result = floats[at : at + distance_kernels.RESULT_SIZE]
+    counts = (capsules, spheres, boxes, obstacle_capsules, obstacle_spheres)
     bodies = (capsule_bodies, sphere_bodies, box_bodies)
     local = (capsule_ends, sphere_centres, box_poses)
     world = (
@@ -322,7 +532,20 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
         world_box_rotations,
         box_half_extents,
     )
-    return shape_pairs, bodies, local, world, result
+    return shape_pairs, counts, bodies, local, (now, motion, end), world, result
+
+
+@inline_jit
+def _obstacles_at(floats: FloatArray, at: int, capsules: int, spheres: int, boxes: int) -> Any:
+    """The obstacles' capsule ends, sphere centres, box centres and axes packed from ``at``."""
+    ends = floats[at : at + 6 * capsules].reshape((capsules, 2, 3))
+    at += 6 * capsules
+    centres = floats[at : at + 3 * spheres].reshape((spheres, 3))
+    at += 3 * spheres
+    box_centres = floats[at : at + 3 * boxes].reshape((boxes, 3))
+    at += 3 * boxes
+    rotations = floats[at : at + 9 * boxes].reshape((boxes, 3, 3))
+    return ends, centres, box_centres, rotations
 
 
 @inline_jit
@@ -346,8 +569,11 @@ def _measure(pair: int, shape_pairs: IntArray, world: Any, result: FloatArray) -
 
 
 @inline_jit
-def _place(joint_poses: FloatArray, bodies: Any, local: Any, world: Any) -> None:
-    """Every shape in the world at the pass's joint poses."""
+def _place(
+    joint_poses: FloatArray, counts: Any, bodies: Any, local: Any, obstacles: Any, world: Any
+) -> None:
+    """Every shape in the world: the robot's at the pass's joint poses, then ``obstacles``."""
+    capsules, spheres, boxes = counts[0], counts[1], counts[2]
     collision_kernels.place_shapes(
         joint_poses,
         bodies[0],
@@ -356,20 +582,32 @@ def _place(joint_poses: FloatArray, bodies: Any, local: Any, world: Any) -> None
         local[1],
         bodies[2],
         local[2],
-        world[0],
-        world[2],
-        world[4],
-        world[5],
+        world[0][:capsules],
+        world[2][:spheres],
+        world[4][:boxes],
+        world[5][:boxes],
     )
+    world[0][capsules:] = obstacles[0]
+    world[2][spheres:] = obstacles[1]
+    world[4][boxes:] = obstacles[2]
+    world[5][boxes:] = obstacles[3]
 
 
 @inline_jit
-def _joint_of(pair: int, second: int, shape_pairs: IntArray, bodies: Any, joints: int) -> int:
-    """The joint moving pair ``pair``'s first (``second`` 0) or second (1) shape; −1: the root."""
-    kind = shape_pairs[pair, 2 * second]
-    index = shape_pairs[pair, 2 * second + 1]
+def _joint_of(kind: int, index: int, bodies: Any, joints: int) -> int:
+    """The joint moving the robot's shape ``index`` of ``kind``; −1: the root."""
     body = bodies[0][index] if kind == 0 else (bodies[1][index] if kind == 1 else bodies[2][index])
     return -1 if body == joints else int(body)
+
+
+@inline_jit
+def _motion_row(kind: int, index: int, counts: Any) -> int:
+    """The motion row of the obstacle shape at ``index`` of its kind's joined arrays."""
+    if kind == 0:
+        return index - counts[0]
+    if kind == 1:
+        return counts[3] + index - counts[1]
+    return counts[3] + counts[4] + index - counts[2]
 
 
 @inline_jit
@@ -383,12 +621,14 @@ def fill_rows(
 ) -> None:
     """The pairs' rows of ``G`` and ``h`` (:mod:`pyclik.limits.base`), as :meth:`inequalities`.
 
-    Each active row is ``−nᵀ (J_{p_b} − J_{p_a})``, the witness points' point Jacobians in
-    the kinematics' scratch Jacobian (its first three rows).
+    Each active row is ``−nᵀ (J_{p_b} − J_{p_a})``, the robot's witness points' point
+    Jacobians in the kinematics' scratch Jacobian (its first three rows); an obstacle's
+    witness adds its point velocity's ``± nᵀ v_b`` to the bound instead (module docstring).
     """
     _, floating, parents, axes, _, _, _, joint_poses, _, scratch, _ = kinematics
-    shape_pairs, bodies, local, world, result = _unpack(ints, floats)
-    _place(joint_poses, bodies, local, world)
+    shape_pairs, counts, bodies, local, obstacles, world, result = _unpack(ints, floats)
+    _, motion, _ = obstacles
+    _place(joint_poses, counts, bodies, local, obstacles[0], world)
     joints = parents.shape[0]
     margin, influence = floats[0], floats[1]
     rate = min(floats[2], 1.0 / dt)
@@ -404,30 +644,42 @@ def fill_rows(
             bound[i] = INACTIVE_BOUND
             continue
         linear[:] = 0.0
-        for second, witness, weight in ((1, witness_b, 1.0), (0, witness_a, -1.0)):
-            tree_kernels.add_point_jacobian(
-                result[witness],
-                result[witness + 1],
-                result[witness + 2],
-                _joint_of(i, second, shape_pairs, bodies, joints),
-                weight,
-                floating,
-                parents,
-                axes,
-                joint_poses,
-                linear,
-            )
         nx, ny, nz = result[normal], result[normal + 1], result[normal + 2]
+        obstacle_rate = 0.0
+        for second, witness, weight in ((1, witness_b, 1.0), (0, witness_a, -1.0)):
+            kind, index = shape_pairs[i, 2 * second], shape_pairs[i, 2 * second + 1]
+            px, py, pz = result[witness], result[witness + 1], result[witness + 2]
+            if index < counts[kind]:
+                tree_kernels.add_point_jacobian(
+                    px,
+                    py,
+                    pz,
+                    _joint_of(kind, index, bodies, joints),
+                    weight,
+                    floating,
+                    parents,
+                    axes,
+                    joint_poses,
+                    linear,
+                )
+                continue
+            # v_b = v_o + ω_o × (b − o), the obstacle's velocity at its witness point.
+            m = motion[_motion_row(kind, index, counts)]
+            rx, ry, rz = px - m[0], py - m[1], pz - m[2]
+            ux = m[3] + m[7] * rz - m[8] * ry
+            uy = m[4] + m[8] * rx - m[6] * rz
+            uz = m[5] + m[6] * ry - m[7] * rx
+            obstacle_rate += weight * (nx * ux + ny * uy + nz * uz)
         for c in range(matrix.shape[1]):
             matrix[i, c] = -(nx * linear[0, c] + ny * linear[1, c] + nz * linear[2, c])
-        bound[i] = rate * (distance - margin)
+        bound[i] = rate * (distance - margin) + obstacle_rate
 
 
 @inline_jit
 def end_slack(kinematics: Any, ints: IntArray, floats: FloatArray, slack: FloatArray) -> None:
-    """Each pair's gap above the margin at the pass, as :meth:`CollisionLimit.end_slack`."""
-    shape_pairs, bodies, local, world, result = _unpack(ints, floats)
-    _place(kinematics[7], bodies, local, world)
+    """Each pair's gap above the margin at the pass, the obstacles at the period's end."""
+    shape_pairs, counts, bodies, local, obstacles, world, result = _unpack(ints, floats)
+    _place(kinematics[7], counts, bodies, local, obstacles[2], world)
     for i in range(slack.shape[0]):
         _measure(i, shape_pairs, world, result)
         slack[i] = result[distance_kernels.DISTANCE] - floats[0]

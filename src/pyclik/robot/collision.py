@@ -41,7 +41,9 @@ from pyclik.geometry.distance import (
     sphere_box_distance,
     sphere_sphere_distance,
 )
+from pyclik.geometry.distance_kernels import RESULT_SIZE
 from pyclik.robot import collision_kernels as kernels
+from pyclik.robot.configuration import Configuration
 from pyclik.robot.meshes import mesh_capsule
 from pyclik.robot.tree import KinematicTree
 from pyclik.robot.urdf import _mesh_file, _parse
@@ -197,6 +199,56 @@ class WorldShapes:
     box_rotations: FloatArray
     box_half_extents: FloatArray
 
+    def joined(self, other: WorldShapes) -> WorldShapes:
+        """These shapes followed by ``other``'s, per type, in new arrays.
+
+        One layout for pairs across the two sets (a robot's shapes and a scene's
+        obstacles): a shape of ``other`` is at its own index plus this set's count of its
+        type.
+        """
+        return WorldShapes(
+            *(
+                np.concatenate([mine, theirs])
+                for mine, theirs in zip(_fields(self), _fields(other), strict=True)
+            )
+        )
+
+
+def _fields(shapes: WorldShapes) -> tuple[FloatArray, ...]:
+    return (
+        shapes.capsule_ends,
+        shapes.capsule_radii,
+        shapes.sphere_centres,
+        shapes.sphere_radii,
+        shapes.box_centres,
+        shapes.box_rotations,
+        shapes.box_half_extents,
+    )
+
+
+def measure_pairs(shapes: WorldShapes, pairs: IntArray) -> list[ShapeDistance]:
+    """Each pair of placed shapes' signed distance, by the compiled pair kernel.
+
+    Args:
+        shapes: The shapes in the world, packed by type.
+        pairs: One row ``(kind_a, index_a, kind_b, index_b)`` per pair, ``kind_a <=
+            kind_b``, indices into ``shapes``' arrays of their kinds, (p, 4)
+            (:attr:`CollisionModel.shape_pairs`).
+
+    Raises:
+        InvalidInputError: A pair of two boxes, which no kernel measures.
+    """
+    result = np.empty(RESULT_SIZE)
+    found = []
+    for kind_a, index_a, kind_b, index_b in pairs:
+        if kind_a == BOX and kind_b == BOX:
+            raise InvalidInputError(
+                "no distance kernel for two boxes: give one of the links a capsule or a sphere"
+            )
+        kernels.pair_distance(kind_a, index_a, kind_b, index_b, *_fields(shapes), result)
+        found.append(ShapeDistance.from_result(result))
+    return found
+
 
 @dataclass(frozen=True, eq=False, init=False)
 class CollisionModel:
@@ -342,20 +394,32 @@ class CollisionModel:
         return self._stacked(BOX, lambda s: s.half_extents, (3,))
 
     @cached_property
+    def packed_shapes(self) -> Mapping[str, tuple[tuple[int, int], ...]]:
+        """Per link of :attr:`links`, each of its shapes' ``(kind, index)`` in the packing.
+
+        The one place the packing order is decided: per kind, links in frame order, each
+        link's shapes as listed; :attr:`capsule_frames` and the other packed arrays follow it.
+        """
+        where: dict[str, tuple[tuple[int, int], ...]] = {}
+        counts = dict.fromkeys((CAPSULE, SPHERE, BOX), 0)
+        for link in self.links:
+            listed = []
+            for shape in self.shapes[link]:
+                kind = _KIND_OF[type(shape)]
+                listed.append((kind, counts[kind]))
+                counts[kind] += 1
+            where[link] = tuple(listed)
+        return where
+
+    @cached_property
     def shape_pairs(self) -> IntArray:
         """The pairs of shapes to check, one row ``(kind_a, index_a, kind_b, index_b)``, (p, 4).
 
         Every shape of one link of :attr:`pairs` with every shape of the other; a kind is
         :data:`CAPSULE`, :data:`SPHERE` or :data:`BOX`, an index is into that kind's
-        arrays, and ``kind_a <= kind_b``.
+        arrays (:attr:`packed_shapes`), and ``kind_a <= kind_b``.
         """
-        where: dict[str, list[tuple[int, int]]] = {link: [] for link in self.links}
-        counts = dict.fromkeys((CAPSULE, SPHERE, BOX), 0)
-        for link in self.links:
-            for shape in self.shapes[link]:
-                kind = _KIND_OF[type(shape)]
-                where[link].append((kind, counts[kind]))
-                counts[kind] += 1
+        where = self.packed_shapes
         rows = [
             (*min(a, b), *max(a, b))
             for first, second in self.pairs
@@ -402,14 +466,44 @@ class CollisionModel:
         )
 
     def world_shapes(self, q: object) -> WorldShapes:
-        """Every shape in the world at configuration ``q``, (n_q,), in new arrays.
+        """Every shape in the world at ``q``, in new arrays.
+
+        Args:
+            q: A :class:`~pyclik.robot.configuration.Configuration` (of the tree, its frame
+                poses are taken as they are), or a configuration vector, (n_q,).
 
         Raises:
             InvalidInputError: ``q`` is not a configuration of the tree.
         """
         out = self.world_buffers()
-        self.place(self.tree.forward_kinematics(q)[1], out)
+        if isinstance(q, Configuration) and q.tree is self.tree:
+            self.place(q.frame_poses, out)
+        else:
+            vector = q.q if isinstance(q, Configuration) else q
+            self.place(self.tree.forward_kinematics(vector)[1], out)
         return out
+
+    def pair_distances(
+        self, q: object, obstacles: WorldShapes | None = None, pairs: IntArray | None = None
+    ) -> list[ShapeDistance]:
+        """Each pair's signed distance at ``q``, the first shape's witness first.
+
+        Args:
+            q: A configuration, as :meth:`world_shapes` takes it.
+            obstacles: Shapes fixed in the world (a scene's) measured against the robot's:
+                the pairs index the robot's shapes followed by these
+                (:meth:`WorldShapes.joined`); None: the robot's alone.
+            pairs: The pairs, as :attr:`shape_pairs` lists them; default
+                :attr:`shape_pairs`.
+
+        Raises:
+            InvalidInputError: ``q`` is not a configuration of the tree, or a pair of two
+                boxes.
+        """
+        shapes = self.world_shapes(q)
+        if obstacles is not None:
+            shapes = shapes.joined(obstacles)
+        return measure_pairs(shapes, self.shape_pairs if pairs is None else pairs)
 
     def link_shapes_at(self, q: object, link: str) -> tuple[Shape, ...]:
         """The shapes of ``link`` in the world at ``q``, as shape objects (not for a loop)."""

@@ -403,6 +403,9 @@ def unsupported(stack: Stack, plant: Plant) -> str | None:
                 f"task {task.name!r} moves with time by its own update(), which the loop "
                 "does not sample"
             )
+    for limit in stack.limits:
+        if limit.moves_with_time:
+            return f"limit {limit.name!r} moves with time (obstacles), which the loop does not sample"
     return None
 
 

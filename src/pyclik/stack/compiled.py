@@ -142,7 +142,8 @@ class CompiledStack:
             box_position: Joint positions (n,) the box's position bounds are taken at,
                 default the joints of ``q``.
             time: If given, the trajectories' time [s]: tasks that follow one move there
-                first (Python per such task).
+                first, and limits that move with the world's time (Python per such task
+                or limit).
 
         Raises:
             InvalidInputError: A vector of the wrong size or not numbers, ``dt`` not > 0.
@@ -162,7 +163,7 @@ class CompiledStack:
         if not dt > 0.0:
             self._refuse_period(dt)
         if time is not None:
-            self.packed.update(time)
+            self.packed.update(time, dt)
         velocity = np.empty(self._v_shape[0])
         self._solve(q, previous, box_position, dt, velocity)
         for _ in range(MAX_RESOLVES if self._resolves else 0):

@@ -315,11 +315,23 @@ class PackedStack:
                 )
             floats[start : start + size] = values
 
-    def update(self, time: float) -> None:
-        """Move the tasks that follow a trajectory to ``time`` [s] and write their targets."""
+    def update(self, time: float, dt: float | None = None) -> None:
+        """Move the tasks that follow a trajectory to ``time`` [s] and write their targets.
+
+        With the period ``dt`` [s], the row limits that move with time too
+        (:meth:`~pyclik.limits.base.Limit.update`): their floats are written in place.
+        """
         moved = [task.update(time) for task in self.stack.tasks]
         if any(moved):
             self.refresh()
+        if dt is None:
+            return
+        for limit, start, size in zip(
+            self.row_limits, self.limit_float_starts, self.limit_float_sizes, strict=True
+        ):
+            if limit.moves_with_time:
+                limit.update(time, dt)
+                self.floats[start : start + size] = limit.kernel_floats()
 
     def task_slots(self, t: int) -> IntArray:
         """Where task ``t``'s floats, then its feed-forward, are in :attr:`floats`.

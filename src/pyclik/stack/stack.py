@@ -468,7 +468,8 @@ class Stack:
             box_position: Joint positions (n,) the box's position bounds are taken at,
                 default the configuration's.
             time: If given, the trajectories' time [s]: tasks that follow one move there
-                first (:meth:`update`).
+                first (:meth:`update`), and limits that follow the world's time
+                (:meth:`~pyclik.limits.base.Limit.update`, with ``dt``).
 
         Raises:
             InvalidInputError: An unknown solver; a hard solver without a positive ``dt``;
@@ -502,6 +503,9 @@ class Stack:
             if box_position is None
             else _joint_vector(tree, box_position, "box_position")
         )
+        if time is not None:
+            for limit in self.limits:
+                limit.update(time, period)
         box, inequalities = self.limits_at(configuration, period, previous, at)
         if kind is SolverKind.QP and secondary is not None:
             raise InvalidInputError(
