@@ -192,7 +192,7 @@ def _collision_shapes(folder: Path) -> None:
     from pyclik.robot.collision import CollisionModel
 
     tree = humanoid_tree()
-    CollisionModel(tree, humanoid_shapes()).world_shapes(tree.neutral())
+    CollisionModel(tree, humanoid_shapes()).pair_distances(tree.neutral())
 
 
 def _stacks(folder: Path) -> None:

@@ -45,7 +45,8 @@ def model(humanoid: KinematicTree) -> CollisionModel:
 
 def near_hand(x: float, y: float, z: float) -> FloatArray:
     """The point ``(x, y, z)`` [m] from the resting right tool point."""
-    return HAND_AT_REST + np.array([x, y, z])
+    point: FloatArray = HAND_AT_REST + np.array([x, y, z])
+    return point
 
 
 def at_position(position: FloatArray) -> FloatArray:

@@ -604,10 +604,10 @@ def _joint_of(kind: int, index: int, bodies: Any, joints: int) -> int:
 def _motion_row(kind: int, index: int, counts: Any) -> int:
     """The motion row of the obstacle shape at ``index`` of its kind's joined arrays."""
     if kind == 0:
-        return index - counts[0]
+        return int(index - counts[0])
     if kind == 1:
-        return counts[3] + index - counts[1]
-    return counts[3] + counts[4] + index - counts[2]
+        return int(counts[3] + index - counts[1])
+    return int(counts[3] + counts[4] + index - counts[2])
 
 
 @inline_jit

@@ -245,7 +245,20 @@ def measure_pairs(shapes: WorldShapes, pairs: IntArray) -> list[ShapeDistance]:
             raise InvalidInputError(
                 "no distance kernel for two boxes: give one of the links a capsule or a sphere"
             )
-        kernels.pair_distance(kind_a, index_a, kind_b, index_b, *_fields(shapes), result)
+        kernels.pair_distance(
+            kind_a,
+            index_a,
+            kind_b,
+            index_b,
+            shapes.capsule_ends,
+            shapes.capsule_radii,
+            shapes.sphere_centres,
+            shapes.sphere_radii,
+            shapes.box_centres,
+            shapes.box_rotations,
+            shapes.box_half_extents,
+            result,
+        )
         found.append(ShapeDistance.from_result(result))
     return found
 

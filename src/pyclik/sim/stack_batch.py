@@ -405,7 +405,9 @@ def unsupported(stack: Stack, plant: Plant) -> str | None:
             )
     for limit in stack.limits:
         if limit.moves_with_time:
-            return f"limit {limit.name!r} moves with time (obstacles), which the loop does not sample"
+            return (
+                f"limit {limit.name!r} moves with time (obstacles), which the loop does not sample"
+            )
     return None
 
 
