@@ -49,6 +49,7 @@ which the step overwrites and nothing else reads, so the hot path allocates noth
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -165,7 +166,7 @@ class CollisionLimit(Limit):
                     "capsule or a sphere, or exclude the pair)"
                 )
         self._floats, self._views = self._pack()
-        self._time, self._period = 0.0, 0.0
+        self._time, self._period = math.nan, math.nan
         self._write_obstacles(0.0, 0.0)
 
     def _avoiding(self, scene: Scene | None, listed: Iterable[str] | None) -> tuple[str, ...]:
@@ -270,12 +271,8 @@ class CollisionLimit(Limit):
             return
         now, motion, end = self._views
         scene = self.scene
-        for out, at in ((now, time), (end, time + dt)):
-            placed = scene.world_shapes(at)
-            out.capsule_ends[:] = placed.capsule_ends
-            out.sphere_centres[:] = placed.sphere_centres
-            out.box_centres[:] = placed.box_centres
-            out.box_rotations[:] = placed.box_rotations
+        scene.place(time, now)
+        scene.place(time + dt, end)
         twists = scene.twists(time)
         for row, obstacle in enumerate(
             scene.capsule_obstacles + scene.sphere_obstacles + scene.box_obstacles

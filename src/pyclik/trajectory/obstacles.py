@@ -220,19 +220,49 @@ class Scene:
         ends (c, 2, 3) [m] and radii, sphere centres (s, 3) [m] and radii, box centres
         (b, 3) [m], axes (b, 3, 3) and half extents (b, 3) [m].
         """
-        placed = [obstacle.shape_at(t) for obstacle in self.obstacles]
-        capsules = [shape for shape in placed if isinstance(shape, Capsule)]
-        spheres = [shape for shape in placed if isinstance(shape, Sphere)]
-        boxes = [shape for shape in placed if isinstance(shape, Box)]
-        return WorldShapes(
-            capsule_ends=np.array([[c.start, c.end] for c in capsules]).reshape(-1, 2, 3),
-            capsule_radii=np.array([c.radius for c in capsules], dtype=np.float64),
-            sphere_centres=np.array([s.center for s in spheres]).reshape(-1, 3),
+        shapes = [self.obstacles[i].shape for i in self.capsule_obstacles]
+        spheres = [self.obstacles[i].shape for i in self.sphere_obstacles]
+        boxes = [self.obstacles[i].shape for i in self.box_obstacles]
+        out = WorldShapes(
+            capsule_ends=np.empty((len(shapes), 2, 3)),
+            capsule_radii=np.array([c.radius for c in shapes], dtype=np.float64),
+            sphere_centres=np.empty((len(spheres), 3)),
             sphere_radii=np.array([s.radius for s in spheres], dtype=np.float64),
-            box_centres=np.array([b.center for b in boxes]).reshape(-1, 3),
-            box_rotations=np.array([b.rotation for b in boxes]).reshape(-1, 3, 3),
+            box_centres=np.empty((len(boxes), 3)),
+            box_rotations=np.empty((len(boxes), 3, 3)),
             box_half_extents=np.array([b.half_extents for b in boxes]).reshape(-1, 3),
         )
+        self.place(t, out)
+        return out
+
+    def place(self, t: float, out: WorldShapes) -> None:
+        """Write every obstacle's place in the world at ``t`` [s] into ``out``, in place.
+
+        The capsule ends, sphere centres, box centres and axes of :meth:`world_shapes`'
+        layout; ``out``'s radii and half extents are left as they are (shapes do not
+        change size). One pose per obstacle, no shape objects: for a loop at every step.
+
+        Raises:
+            InvalidInputError: A time that is not finite.
+        """
+        obstacles = self.obstacles
+        for row, index in enumerate(self.capsule_obstacles):
+            capsule = obstacles[index].shape
+            assert isinstance(capsule, Capsule)  # packed by type in __init__
+            pose = obstacles[index].path.pose(t)
+            out.capsule_ends[row, 0] = pose[:3, :3] @ capsule.start + pose[:3, 3]
+            out.capsule_ends[row, 1] = pose[:3, :3] @ capsule.end + pose[:3, 3]
+        for row, index in enumerate(self.sphere_obstacles):
+            sphere = obstacles[index].shape
+            assert isinstance(sphere, Sphere)
+            pose = obstacles[index].path.pose(t)
+            out.sphere_centres[row] = pose[:3, :3] @ sphere.center + pose[:3, 3]
+        for row, index in enumerate(self.box_obstacles):
+            box = obstacles[index].shape
+            assert isinstance(box, Box)
+            pose = obstacles[index].path.pose(t)
+            out.box_centres[row] = pose[:3, :3] @ box.center + pose[:3, 3]
+            out.box_rotations[row] = pose[:3, :3] @ box.rotation
 
     def twists(self, t: float) -> FloatArray:
         """Each obstacle's frame twist at ``t`` [s], in :attr:`obstacles` order, (o, 6).
