@@ -220,12 +220,13 @@ class Scene:
         ends (c, 2, 3) [m] and radii, sphere centres (s, 3) [m] and radii, box centres
         (b, 3) [m], axes (b, 3, 3) and half extents (b, 3) [m].
         """
-        shapes = [self.obstacles[i].shape for i in self.capsule_obstacles]
-        spheres = [self.obstacles[i].shape for i in self.sphere_obstacles]
-        boxes = [self.obstacles[i].shape for i in self.box_obstacles]
+        shapes = [obstacle.shape for obstacle in self.obstacles]
+        capsules = [shape for shape in shapes if isinstance(shape, Capsule)]
+        spheres = [shape for shape in shapes if isinstance(shape, Sphere)]
+        boxes = [shape for shape in shapes if isinstance(shape, Box)]
         out = WorldShapes(
-            capsule_ends=np.empty((len(shapes), 2, 3)),
-            capsule_radii=np.array([c.radius for c in shapes], dtype=np.float64),
+            capsule_ends=np.empty((len(capsules), 2, 3)),
+            capsule_radii=np.array([c.radius for c in capsules], dtype=np.float64),
             sphere_centres=np.empty((len(spheres), 3)),
             sphere_radii=np.array([s.radius for s in spheres], dtype=np.float64),
             box_centres=np.empty((len(boxes), 3)),
