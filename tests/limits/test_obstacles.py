@@ -17,6 +17,7 @@ from pyclik.paper.humanoid import HUMANOID_TOOLS, humanoid_shapes, humanoid_tree
 from pyclik.robot.collision import Box, Capsule, CollisionModel, Sphere
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
+from pyclik.sim.stack_run import simulate_stack
 from pyclik.stack import Stack
 from pyclik.stack.compiled import CompiledStack
 from pyclik.stack.hold import HOLD_TOLERANCE
@@ -305,8 +306,15 @@ def test_the_file_gives_the_scene_to_the_limit(tmp_path: Path) -> None:
     data = {
         "robot": {"builtin": "humanoid_tree"},
         "tasks": [[{"type": "posture", "gains": 0.1, "target": "current"}]],
-        "simulation": {"time": 0.2},
-        "collision": {"limit": {"margin": 0.02, "influence": 0.1, "obstacle_links": ["joint7"]}},
+        "simulation": {"time": 1.0},
+        "collision": {
+            "limit": {
+                "margin": MARGIN,
+                "influence": 0.1,
+                "gain": 10.0,
+                "obstacle_links": ["joint5", "joint7"],
+            }
+        },
         "scene": {
             "obstacles": [
                 {
@@ -323,8 +331,18 @@ def test_the_file_gives_the_scene_to_the_limit(tmp_path: Path) -> None:
     setup = build_tree_simulation(data, "run.yaml")
     (limit,) = [limit for limit in setup.stack.limits if isinstance(limit, CollisionLimit)]
     assert limit.scene is setup.scene
-    assert limit.obstacle_links == ("joint7",)
+    assert limit.obstacle_links == ("joint5", "joint7")
     assert limit.moves_with_time
+    # The loop moves the ball at every step: it comes down on the resting hand, which the
+    # posture holds, and the limit moves the hand off (twice: each run starts at t = 0).
+    for engine in ("compiled", "numpy"):
+        run = simulate_stack(setup.stack, rate_hz=100.0, duration=1.0, engine=engine)
+        closest = np.inf
+        for t, q in zip(run.series.time, run.series.positions, strict=True):
+            limit.update(float(t), 0.0)
+            at = Configuration(setup.stack.tree, q)
+            closest = min(closest, float(np.min(limit.distances(at)[len(limit.links) :])))
+        assert MARGIN - HOLD_TOLERANCE <= closest < MARGIN + 1e-3
     bad = {**data, "collision": {"limit": {"obstacle_links": ["joint99"]}}}
     with pytest.raises(ConfigError, match=r"run.yaml: collision.limit.*'joint99'"):
         build_tree_simulation(bad, "run.yaml")

@@ -877,6 +877,10 @@ class _Run:
         self.chunk_steps = chunk_steps
         self.plant = plant or IdealPlant()
         self.layout = StackLayout.of(stack, self.solver, judge_by)
+        # Limits that move with time (a scene's obstacles) start from where they are at
+        # the run's start, whatever time they were left at; each step moves them on.
+        for limit in stack.limits:
+            limit.update(float(self.time[0]), 1.0 / self.rate_hz)
         stack.check_start(Configuration(tree, self.q0))
         if runs_compiled(stack, self.solver, engine):
             self.compiled: CompiledStack | None = CompiledStack(stack, self.solver)
