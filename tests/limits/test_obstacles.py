@@ -296,6 +296,8 @@ def test_bad_obstacle_input_is_refused(model: CollisionModel) -> None:
     limit = limit_of(model, scene)
     with pytest.raises(InvalidInputError, match=r"t \[s\]: expected a finite time"):
         limit.update(float("nan"), DT)
+    with pytest.raises(InvalidInputError, match=r"collision: dt \[s\]: expected a number >= 0"):
+        limit.update(0.5, -DT)
     lone = CollisionModel(model.tree, {"joint7": model.shapes["joint7"]})
     with pytest.raises(InvalidInputError, match=r"checks no pair of links and no obstacle"):
         CollisionLimit(lone, scene=scene, obstacle_links=[])

@@ -167,7 +167,7 @@ class CollisionLimit(Limit):
                 )
         self._floats, self._views = self._pack()
         self._time, self._period = math.nan, math.nan
-        self._write_obstacles(0.0, 0.0)
+        self.update(0.0, 0.0)
 
     def _avoiding(self, scene: Scene | None, listed: Iterable[str] | None) -> tuple[str, ...]:
         """The links of ``obstacle_links`` in frame order, checked; every link by default."""
@@ -260,26 +260,22 @@ class CollisionLimit(Limit):
             dt: Control period [s], >= 0.
 
         Raises:
-            InvalidInputError: A time that is not finite.
+            InvalidInputError: A time that is not finite, or a negative period.
         """
-        if self.scene is None or (time, dt) == (self._time, self._period):
-            return
-        self._write_obstacles(time, dt)
-
-    def _write_obstacles(self, time: float, dt: float) -> None:
-        if self.scene is None:
+        period = as_non_negative(f"{self.name}: dt [s]", dt)
+        scene = self.scene
+        if scene is None or (time, period) == (self._time, self._period):
             return
         now, motion, end = self._views
-        scene = self.scene
         scene.place(time, now)
-        scene.place(time + dt, end)
+        scene.place(time + period, end)
         twists = scene.twists(time)
         for row, obstacle in enumerate(
             scene.capsule_obstacles + scene.sphere_obstacles + scene.box_obstacles
         ):
             motion[row, :3] = scene.obstacles[obstacle].path.pose(time)[:3, 3]
             motion[row, 3:] = twists[obstacle]
-        self._time, self._period = time, dt
+        self._time, self._period = time, period
 
     def distances(self, configuration: Configuration) -> FloatArray:
         """Each row's signed distance at ``configuration`` [m], (m,).
