@@ -225,6 +225,78 @@ def _add_wholebody(commands: Any) -> None:
     body.set_defaults(handler=_wholebody)
 
 
+def _crossing(args: argparse.Namespace) -> int:
+    """``pyclik crossing``: the crossing hands with SNS and the QP, without and with the limit."""
+    from pyclik.paper.crossing import SCENARIO, SOLVERS, crossing_report, write_crossing
+
+    out = Path(args.out)
+    check_folder(out)
+    config = Path(args.config) if args.config else SCENARIO
+    solvers = SOLVERS if args.solver == "both" else (args.solver,)
+    with replace_folder(out) as staging:
+        report = crossing_report(
+            config, solvers, staging, lambda label: _ProgressBar(f"crossing {label}", "steps")
+        )
+        record = write_crossing(report, staging, plot=not args.no_plot)
+    margin = report.limit.margin
+    for label, run in record["runs"].items():
+        print(
+            f"  {label:<17} {run['verdict']['verdict']:<9} closest "
+            f"{run['closest_distance_m'] * 1e3:.4g} mm, margin "
+            f"{run['closest_distance_m'] - margin:+.2g} m ({' - '.join(run['closest_pair'])} at "
+            f"{run['closest_time_s']:.2f} s); hands max {run['right_hand_error_max_m'] * 1e3:.3g}"
+            f" / {run['left_hand_error_max_m'] * 1e3:.3g} mm, final "
+            f"{run['right_hand_error_final_m'] * 1e3:.3g} / "
+            f"{run['left_hand_error_final_m'] * 1e3:.3g} mm; {run['limit_violation_samples']} + "
+            f"{run['velocity_violation_samples']} samples past a limit"
+        )
+    for label, hands in record["degradation"].items():
+        costs = ", ".join(
+            f"{task} {cost['final_m'] * 1e3:.3g} mm" for task, cost in hands.items()
+        )
+        print(f"The {margin * 1e3:g} mm margin costs the hands ({label}) at the end: {costs}")
+    refusal = record["start_in_collision"]
+    print(
+        f"Start in collision ({refusal['start_from']}): "
+        + (refusal["message"] if refusal["refused"] else "NOT refused")
+    )
+    verdict = "holds" if record["holds"] else "DOES NOT HOLD"
+    print(f"Verdict: the crossing {verdict}" + "".join(f"\n  {r}" for r in record["failures"]))
+    figures = () if args.no_plot else ("crossing.png",)
+    written = ", ".join(str(out / name) for name in ("report.md", "metrics.json", *figures))
+    print(f"Wrote {written}")
+    return 0 if record["holds"] else 1
+
+
+def _add_crossing(commands: Any) -> None:
+    """The ``crossing`` command's parser."""
+    crossing = commands.add_parser(
+        "crossing",
+        help="the humanoid's hands crossing in front of its torso: without and with the "
+        "collision limit",
+        description="Run the crossing scenario (pyclik/data/crossing.yaml: the paper's "
+        "humanoid, each hand on a line past the body's mid-plane, the lines crossing) with "
+        "SNS and the QP, each without and with the collision limit; write report.md, "
+        "metrics.json, crossing.png and each run's CSV. Exits 1 when a pair comes closer "
+        "than the margin with the limit, no pair penetrates without it, a joint passes a "
+        "limit, or a start in collision is not refused.",
+    )
+    crossing.add_argument(
+        "--out", default="crossing", help="output folder, replaced whole (default: crossing)"
+    )
+    crossing.add_argument(
+        "--config", metavar="FILE", help="a crossing file (default: the shipped scenario)"
+    )
+    crossing.add_argument(
+        "--solver",
+        choices=("sns", "qp", "both"),
+        default="both",
+        help="the runs' solver (default: both)",
+    )
+    crossing.add_argument("--no-plot", action="store_true", help="write no crossing.png")
+    crossing.set_defaults(handler=_crossing)
+
+
 def _twin_tree(args: argparse.Namespace) -> int:
     """``pyclik twin --config``: a tree's simulation file on the ideal plant and its twin.
 
@@ -1782,6 +1854,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_ik(commands)
     _add_examples(commands)
     _add_wholebody(commands)
+    _add_crossing(commands)
     _add_plot_and_ros(commands)
     _add_view_and_animate(commands)
     return parser
