@@ -24,6 +24,8 @@ EXPECTED = {
     "view": r"Wrote .*view\.png: both arms",
     "motion_file": r"right: 2 segments over 8 s(.|\n)*left: 2 segments over 8 s",
     "dual_arm_box": r"hands' relative pose: max 0\.0\d+ mm, 0\.0\d+ mrad \(held",
+    "crossing": r"without the limit: closest pair -[1-9][0-9.]* mm apart(.|\n)*with the limit: "
+    r"closest pair 20\.0 mm apart; right hand [1-9][0-9.]* mm from .* 0 samples past a limit",
     "wholebody": r"right hand: max 0\.0\d\d mm from the ellipse; feet drift max \d\.\de-0[7-9] m; "
     r"CoM clearance min [1-9][0-9.]* mm; 0 samples past a limit \(tracked\)",
 }

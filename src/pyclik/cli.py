@@ -251,9 +251,7 @@ def _crossing(args: argparse.Namespace) -> int:
             f"{run['velocity_violation_samples']} samples past a limit"
         )
     for label, hands in record["degradation"].items():
-        costs = ", ".join(
-            f"{task} {cost['final_m'] * 1e3:.3g} mm" for task, cost in hands.items()
-        )
+        costs = ", ".join(f"{task} {cost['final_m'] * 1e3:.3g} mm" for task, cost in hands.items())
         print(f"The {margin * 1e3:g} mm margin costs the hands ({label}) at the end: {costs}")
     refusal = record["start_in_collision"]
     print(

@@ -32,7 +32,9 @@ def cut_down(folder: Path, **ends: list[float]) -> Path:
     data: dict[str, Any] = copy.deepcopy(yaml.safe_load(SCENARIO.read_text()))
     for task in data["tasks"][0]:
         task["trajectory"]["duration"] = 2.0
-        task["trajectory"]["end"] = ends.get(task["name"].replace(" ", "_"), task["trajectory"]["end"])
+        task["trajectory"]["end"] = ends.get(
+            task["name"].replace(" ", "_"), task["trajectory"]["end"]
+        )
     data["simulation"]["time"] = 2.5
     path = folder / "short.yaml"
     path.write_text(yaml.safe_dump(data))

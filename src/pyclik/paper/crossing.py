@@ -227,7 +227,9 @@ class CrossingReport:
                     )
                 verdict = entry.run.verdict
                 if verdict.verdict in FAILING_VERDICTS:
-                    reasons.append(f"{entry.label}: {verdict.verdict}: {'; '.join(verdict.reasons)}")
+                    reasons.append(
+                        f"{entry.label}: {verdict.verdict}: {'; '.join(verdict.reasons)}"
+                    )
             summary = entry.run.summary
             for count, what in (
                 (summary.limit_violation_samples, "a position limit"),
