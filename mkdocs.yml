@@ -55,6 +55,7 @@ nav:
       - Reproducing the paper: guides/reproduce.md
       - Hard limits and priorities: guides/hard-limits.md
       - "Whole body: standing, contacts and balance": guides/wholebody.md
+      - "Collision avoidance: the crossing hands": guides/collisions.md
       - URDF robots and IK: urdf.md
       - The physics twin: guides/twin.md
       - ROS 2 on a real robot: guides/ros.md

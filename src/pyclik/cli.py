@@ -242,8 +242,8 @@ def _crossing(args: argparse.Namespace) -> int:
     for label, run in record["runs"].items():
         print(
             f"  {label:<17} {run['verdict']['verdict']:<9} closest "
-            f"{run['closest_distance_m'] * 1e3:.4g} mm, margin "
-            f"{run['closest_distance_m'] - margin:+.2g} m ({' - '.join(run['closest_pair'])} at "
+            f"{run['closest_distance_m'] * 1e3:.4g} mm, {run['closest_distance_m'] - margin:+.2g} m "
+            f"from the margin ({' - '.join(run['closest_pair'])} at "
             f"{run['closest_time_s']:.2f} s); hands max {run['right_hand_error_max_m'] * 1e3:.3g}"
             f" / {run['left_hand_error_max_m'] * 1e3:.3g} mm, final "
             f"{run['right_hand_error_final_m'] * 1e3:.3g} / "
