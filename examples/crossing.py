@@ -26,13 +26,13 @@ tree = arms.with_limits(
 start = Configuration(tree, tree.neutral())
 ends = {"right": [0.40, 0.08, -0.10], "left": [0.40, -0.08, -0.10]}  # past the mid-plane [m]
 hands = []
-for side, end in ends.items():
-    pose = start.frame_pose(HUMANOID_TOOLS[side])
+for tool, end in zip(HUMANOID_TOOLS.values(), ends.values(), strict=True):
+    pose = start.frame_pose(tool)
     line = LinePath(pose[:3, 3], np.array(end))
     trajectory = PoseTrajectory(
         line, GeodesicRotation(pose[:3, :3], pose[:3, :3]), time_scaling("quintic", 4.0)
     )
-    hands.append(FrameTask(HUMANOID_TOOLS[side], trajectory, rows="position", gain=10.0))
+    hands.append(FrameTask(tool, trajectory, rows="position", gain=10.0))
 posture = PostureTask(tree, tree.neutral(), gain=0.5, weight=1e-4)
 limit = CollisionLimit(CollisionModel(tree, humanoid_shapes()), margin=0.02, influence=0.1, gain=10)
 
@@ -42,10 +42,11 @@ for name, limits in (("without the limit", [JointBox()]), ("with the limit", [Jo
     closest = np.array(
         [np.min(limit.distances(Configuration(tree, q))) for q in run.series.positions]
     )
-    error = run.error(hands[0].name, "position")
+    error = run.error(hands[0].name, "position")[-1]
+    past = run.summary.limit_violation_samples
     print(
-        f"{name}: closest pair {np.min(closest) * 1e3:.1f} mm apart; right hand {error[-1] * 1e3:.1f} mm "
-        f"from its line's end; {run.summary.limit_violation_samples} samples past a limit"
+        f"{name}: closest pair {np.min(closest) * 1e3:.1f} mm apart; right hand "
+        f"{error * 1e3:.1f} mm from its line's end; {past} samples past a limit"
     )
     plt.plot(run.series.time, closest * 1e3, label=name)
 plt.axhline(limit.margin * 1e3, color="k", ls=":", label="margin")

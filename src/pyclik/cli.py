@@ -240,12 +240,12 @@ def _crossing(args: argparse.Namespace) -> int:
         record = write_crossing(report, staging, plot=not args.no_plot)
     margin = report.limit.margin
     for label, run in record["runs"].items():
+        closest, pair = run["closest_distance_m"], " - ".join(run["closest_pair"])
         print(
-            f"  {label:<17} {run['verdict']['verdict']:<9} closest "
-            f"{run['closest_distance_m'] * 1e3:.4g} mm, {run['closest_distance_m'] - margin:+.2g} m "
-            f"from the margin ({' - '.join(run['closest_pair'])} at "
-            f"{run['closest_time_s']:.2f} s); hands max {run['right_hand_error_max_m'] * 1e3:.3g}"
-            f" / {run['left_hand_error_max_m'] * 1e3:.3g} mm, final "
+            f"  {label:<17} {run['verdict']['verdict']:<9} closest {closest * 1e3:.4g} mm, "
+            f"{closest - margin:+.2g} m from the margin ({pair} at {run['closest_time_s']:.2f} s); "
+            f"hands max {run['right_hand_error_max_m'] * 1e3:.3g} / "
+            f"{run['left_hand_error_max_m'] * 1e3:.3g} mm, final "
             f"{run['right_hand_error_final_m'] * 1e3:.3g} / "
             f"{run['left_hand_error_final_m'] * 1e3:.3g} mm; {run['limit_violation_samples']} + "
             f"{run['velocity_violation_samples']} samples past a limit"

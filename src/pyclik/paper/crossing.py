@@ -429,14 +429,15 @@ def _markdown(report: CrossingReport, record: dict[str, Any], plot: bool) -> str
         f"{limit.rows} pairs of shapes {limit.margin:g} m apart (influence {limit.influence:g} "
         f"m); every joint's position and speed limits are hard.",
         "",
-        "| run | verdict | closest [mm] | closest − margin [m] | pair | at [s] | right hand max / final [mm] | "
-        "left hand max / final [mm] | limit / speed violations |",
+        "| run | verdict | closest [mm] | closest − margin [m] | pair | at [s] | "
+        "right hand max / final [mm] | left hand max / final [mm] | limit / speed violations |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for label, run in record["runs"].items():
         lines.append(
             f"| {label} | {run['verdict']['verdict']} | {run['closest_distance_m'] * 1e3:.4g} | "
-            f"{run['closest_distance_m'] - limit.margin:+.2e} | {' - '.join(run['closest_pair'])} | {run['closest_time_s']:.2f} | "
+            f"{run['closest_distance_m'] - limit.margin:+.2e} | "
+            f"{' - '.join(run['closest_pair'])} | {run['closest_time_s']:.2f} | "
             f"{_mm(run['right_hand_error_max_m'])} / {_mm(run['right_hand_error_final_m'])} | "
             f"{_mm(run['left_hand_error_max_m'])} / {_mm(run['left_hand_error_final_m'])} | "
             f"{run['limit_violation_samples']} / {run['velocity_violation_samples']} |"
