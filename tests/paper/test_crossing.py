@@ -11,7 +11,6 @@ import yaml
 
 from pyclik.cli import main
 from pyclik.paper.crossing import (
-    DISTANCE_TOLERANCE,
     HAND_TASKS,
     SCENARIO,
     CrossingReport,
@@ -67,7 +66,7 @@ def test_with_the_limit_every_pair_keeps_the_margin_and_without_it_the_arms_pass
         assert entry.time.shape[0] == entry.run.samples  # every sample measured
         closest, _, _ = entry.closest()
         if entry.limited:
-            assert closest >= margin - DISTANCE_TOLERANCE
+            assert closest >= margin - report.tolerance
             # The hands are stopped at the margin, not short of it.
             assert np.min(entry.distances[:, hands]) < margin + 1e-4
         else:
@@ -134,7 +133,9 @@ def test_the_command_writes_its_report_and_exits_0(
     assert metrics["holds"]
     assert sorted(metrics["runs"]) == ["sns", "sns without limit"]
     limited, free = metrics["runs"]["sns"], metrics["runs"]["sns without limit"]
-    assert limited["closest_distance_m"] >= metrics["collision"]["margin_m"] - DISTANCE_TOLERANCE
+    goals = metrics["goals"]
+    assert limited["closest_distance_m"] >= goals["closest_with_limit_min_m"]
+    assert goals["distance_tolerance_m"] == pytest.approx(1e-8)  # 1e-9 / (10 1/s · 0.01 s)
     assert free["closest_distance_m"] < 0.0
     assert metrics["start_in_collision"]["names_the_pair"]
     assert metrics["degradation"]["sns"]["right hand"]["final_m"] > 0.1

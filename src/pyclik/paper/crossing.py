@@ -12,7 +12,7 @@ shapes ``margin`` apart.
 :func:`crossing_report` runs it with each solver twice: without the collision limit, where
 the arms must pass through each other (a pair's signed distance below zero, else the
 scenario shows nothing), and with it, where every pair's distance must stay at least the
-margin, to :data:`DISTANCE_TOLERANCE`. Every sample is measured (not only those kept for
+margin, to :func:`distance_tolerance`. Every sample is measured (not only those kept for
 the figure): each pair's distance, the hands' errors, the joints against their limits. It
 also starts the scenario in the free run's deepest penetration, which the file's
 ``simulation.q0`` check must refuse, naming the pair and the distance.
@@ -41,6 +41,7 @@ from pyclik.robot.configuration import Configuration
 from pyclik.sim.stack_run import StackRun, StackSeries, simulate_stack_to_csv
 from pyclik.sim.verdict import Verdict
 from pyclik.stack import Stack
+from pyclik.stack.hold import HOLD_TOLERANCE
 from pyclik.typing import FloatArray
 
 SCENARIO = Path(__file__).resolve().parent.parent / "data" / "crossing.yaml"
@@ -52,11 +53,19 @@ HAND_TASKS = ("right hand", "left hand")
 SOLVERS = ("sns", "qp")
 """The scenario's solvers."""
 
-DISTANCE_TOLERANCE = 1e-8
-"""How far below the margin a pair may come with the limit [m]. The rows hold to first
-order over a period and the stack's hold corrects a period's end that is more than
-``HOLD_TOLERANCE`` (1e-9 m) short of it; with both hands and both forearms pressing at the
-margin, the shipped run still drifts to 3.8e-9 m below it over 0.4 s."""
+
+def distance_tolerance(limit: CollisionLimit, dt: float) -> float:
+    """How far below the margin a pair may come with ``limit`` at period ``dt`` [s], in [m].
+
+    The stack's hold (:mod:`pyclik.stack.hold`) lets a period end up to ``HOLD_TOLERANCE``
+    below where the rows leave a pair to first order; once a pair is that little below
+    the margin, its damper row asks it back at the rate ξ, so the gap ``s = d − d_s`` obeys
+    ``s⁺ ≥ s (1 − ξ dt) − HOLD_TOLERANCE``, whose floor is ``−HOLD_TOLERANCE / (ξ dt)``:
+    1e-8 m at ξ = 10 1/s and 100 Hz, ``HOLD_TOLERANCE`` itself for one period's rows
+    (ξ = 1/dt). As a contact's drift, ``HOLD_TOLERANCE / (K_p dt)``.
+    """
+    return HOLD_TOLERANCE / (limit.rate(dt) * dt)
+
 
 FREE_HAND_TOLERANCE = 1e-3
 """Largest error of a hand without the limit [m]: the lines are within reach, so that what
@@ -181,6 +190,11 @@ class CrossingReport:
     refusal: StartRefusal
     wall_time: float
 
+    @property
+    def tolerance(self) -> float:
+        """How far below the margin a pair may come with the limit [m] (distance_tolerance)."""
+        return distance_tolerance(self.limit, 1.0 / self.setup.rate_hz)
+
     def pair(self, entry: CrossingRun) -> tuple[str, str]:
         """The links of the pair that came closest in ``entry``."""
         return self.limit.links[entry.closest()[1]]
@@ -208,7 +222,7 @@ class CrossingReport:
             closest, _, k = entry.closest()
             first, second = self.pair(entry)
             where = f"links {first!r} and {second!r} at t = {entry.time[k]:.2f} s"
-            if entry.limited and closest < margin - DISTANCE_TOLERANCE:
+            if entry.limited and closest < margin - self.tolerance:
                 reasons.append(
                     f"{entry.label}: {where} came {closest:.6g} m apart, closer than the margin "
                     f"{margin:g} m"
@@ -393,7 +407,8 @@ def write_crossing(report: CrossingReport, out: Path, *, plot: bool = True) -> d
             "gain_per_s": limit.gain,
         },
         "goals": {
-            "closest_with_limit_min_m": limit.margin - DISTANCE_TOLERANCE,
+            "closest_with_limit_min_m": limit.margin - report.tolerance,
+            "distance_tolerance_m": report.tolerance,
             "closest_without_limit_below_m": 0.0,
             "hand_error_without_limit_max_m": FREE_HAND_TOLERANCE,
         },
