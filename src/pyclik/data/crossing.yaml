@@ -3,11 +3,12 @@
 #
 # The paper's humanoid (Table I, both arms on the torso, 14 joints) starts at q = 0, its
 # forearms and hands pointing forward, the tool points 0.65 m apart at y = -0.325 (right)
-# and +0.325 (left). Each hand follows a straight line, quintic timing over 4 s, to a
-# point 0.15 m past the body's mid-plane on the other side, at the same height and depth:
-# the two lines lie on one another, so without the collision limit the hands' capsules
-# meet head-on and pass through each other. The hands' positions are one level (the
-# orientation is free), the posture the level below.
+# and +0.325 (left), 0.244 m below the shoulders. Each hand follows a straight line,
+# quintic timing over 4 s, to a point 8 cm past the body's mid-plane on the other side,
+# 0.40 m forward and 0.10 m below the shoulders (within the arm's 0.63 m reach), the two
+# points at the same height and depth: the lines cross on the mid-plane, so without the
+# collision limit the hands' capsules meet and pass through each other. The hands'
+# positions are one level (the orientation is free), the posture the level below.
 #
 # Collision shapes: the humanoid's own (pyclik.paper.humanoid.humanoid_shapes: a capsule
 # per upper arm, forearm and hand, radii 5.0, 4.5, 4.0 cm, and a torso box), the pairs

@@ -63,6 +63,10 @@ def distance_tolerance(limit: CollisionLimit, dt: float) -> float:
     ``s⁺ ≥ s (1 − ξ dt) − HOLD_TOLERANCE``, whose floor is ``−HOLD_TOLERANCE / (ξ dt)``:
     1e-8 m at ξ = 10 1/s and 100 Hz, ``HOLD_TOLERANCE`` itself for one period's rows
     (ξ = 1/dt). As a contact's drift, ``HOLD_TOLERANCE / (K_p dt)``.
+
+    Args:
+        limit: The collision limit, whose rate ξ is :meth:`CollisionLimit.rate`.
+        dt: Control period [s].
     """
     return HOLD_TOLERANCE / (limit.rate(dt) * dt)
 
