@@ -669,27 +669,18 @@ def _run_tree(
     ``view`` is the live view the run streams to and replays in, and the tree it draws.
     """
     from pyclik.plotting import plot_stack_run
-    from pyclik.sim.stack_run import CHUNK_STEPS, simulate_stack_to_csv
+    from pyclik.sim.stack_run import CHUNK_STEPS
     from pyclik.sim.twin import StanceReport, TreePhysics, judged_on_twin, tree_twin_of
     from pyclik.sim.verdict import PASSING
 
     live, model = view
     started = time.perf_counter()
     with replace_folder(out) as staging:
-        run = simulate_stack_to_csv(
-            setup.stack,
+        run = setup.run_to_csv(
             staging / "timeseries.csv",
-            setup.q0,
-            solver=setup.solver,
-            plant=setup.plant,
-            rate_hz=setup.rate_hz,
-            duration=setup.time,
-            engine=setup.engine,
-            label=setup.label,
             chunk_steps=CHUNK_STEPS if live is None else live.chunk_steps(setup.rate_hz),
             progress=None if live is not None else _ProgressBar("simulate", "steps"),
             on_chunk=live,
-            judge_by=setup.judged_tree,
         )
         elapsed = time.perf_counter() - started
         twin = tree_twin_of(setup.plant)

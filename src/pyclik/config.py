@@ -51,7 +51,7 @@ from pyclik.robot.kinematics import forward_kinematics
 from pyclik.robot.stance import place_on_ground, reference_configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, IdealPlant, Plant
-from pyclik.sim.stack_run import ENGINES
+from pyclik.sim.stack_run import CHUNK_STEPS, ENGINES, StackRun, StackSeries, simulate_stack_to_csv
 from pyclik.stack import Stack
 from pyclik.tasks import (
     ComTask,
@@ -943,6 +943,49 @@ class TreeSimulationSetup:
     def judged_tree(self) -> KinematicTree:
         """The tree whose limits the verdict judges: :attr:`judged`, else the stack's."""
         return self.stack.tree if self.judged is None else self.judged
+
+    def run_to_csv(
+        self,
+        path: Path,
+        *,
+        stack: Stack | None = None,
+        solver: str | None = None,
+        label: str | None = None,
+        chunk_steps: int = CHUNK_STEPS,
+        progress: Callable[[int, int], None] | None = None,
+        on_chunk: Callable[[StackSeries], None] | None = None,
+    ) -> StackRun:
+        """Simulate this setup, its CSV written to ``path`` as it goes.
+
+        :func:`~pyclik.sim.stack_run.simulate_stack_to_csv` with the file's initial
+        configuration, plant, rate, duration, engine and judged tree; ``stack``, ``solver``
+        and ``label`` default to the file's and let a scenario run variants of it (another
+        solver, a limit left out).
+
+        Args:
+            path: The CSV file to write.
+            stack: The tasks and limits, default :attr:`stack`.
+            solver: The solver, default :attr:`solver`.
+            label: The run's name, default :attr:`label`.
+            chunk_steps: Steps per chunk, >= 1.
+            progress: Called with (steps done, steps in all) after each chunk.
+            on_chunk: Called with each chunk's samples once they are written.
+        """
+        return simulate_stack_to_csv(
+            self.stack if stack is None else stack,
+            path,
+            self.q0,
+            solver=self.solver if solver is None else solver,
+            plant=self.plant,
+            rate_hz=self.rate_hz,
+            duration=self.time,
+            engine=self.engine,
+            label=self.label if label is None else label,
+            chunk_steps=chunk_steps,
+            progress=progress,
+            judge_by=self.judged_tree,
+            on_chunk=on_chunk,
+        )
 
 
 def is_tree_simulation(data: object) -> bool:

@@ -38,7 +38,7 @@ from pyclik.errors import ConfigError
 from pyclik.files import Section, read_yaml
 from pyclik.limits import CollisionLimit
 from pyclik.robot.configuration import Configuration
-from pyclik.sim.stack_run import StackRun, StackSeries, simulate_stack_to_csv
+from pyclik.sim.stack_run import StackRun, StackSeries
 from pyclik.sim.verdict import Verdict
 from pyclik.stack import Stack
 from pyclik.stack.hold import HOLD_TOLERANCE
@@ -347,18 +347,12 @@ def _run(
         distances = [limit.distances(Configuration(tree, q)) for q in part.positions]
         chunks.append((part.time, part.positions, np.array(distances), part.errors))
 
-    run = simulate_stack_to_csv(
-        stack,
+    run = setup.run_to_csv(
         folder / f"{label.replace(' ', '_')}.csv",
-        setup.q0,
+        stack=stack,
         solver=solver,
-        plant=setup.plant,
-        rate_hz=setup.rate_hz,
-        duration=setup.time,
-        engine=setup.engine,
         label=label,
         progress=None if progress is None else progress(label),
-        judge_by=setup.judged_tree,
         on_chunk=measure,
     )
     time, positions, distances, errors = (

@@ -44,7 +44,7 @@ from pyclik.limits import SupportPolygon
 from pyclik.robot.configuration import Configuration
 from pyclik.sim.mujoco_tree import FloatingTreePlant
 from pyclik.sim.plants import IdealPlant
-from pyclik.sim.stack_run import StackRun, runs_compiled, simulate_stack_to_csv
+from pyclik.sim.stack_run import StackRun, runs_compiled
 from pyclik.sim.twin import StackPhysicsRun, StanceReport, simulate_stack_physics
 from pyclik.sim.verdict import PASSING
 from pyclik.stack import Stack
@@ -513,18 +513,12 @@ def _run(
     progress: Progress | None,
 ) -> WholeBodyRun:
     """One run of ``stack``, its CSV into ``folder``, and what the report reads of it."""
-    run = simulate_stack_to_csv(
-        stack,
+    run = setup.run_to_csv(
         folder / f"{label.replace(' ', '_')}.csv",
-        setup.q0,
+        stack=stack,
         solver=solver,
-        plant=setup.plant,
-        rate_hz=setup.rate_hz,
-        duration=setup.time,
-        engine=setup.engine,
         label=label,
         progress=None if progress is None else progress(label),
-        judge_by=setup.judged_tree,
     )
     tree = stack.tree
     com = np.array([tree.center_of_mass(q)[:2] for q in run.series.positions])
