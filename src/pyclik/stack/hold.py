@@ -128,14 +128,18 @@ def hold_constraints(
         best, previous = error, v
         rows = [task.jacobian(after) for task in constraints]
         needed = [missing]
+        kept_rows, kept_room = [matrix_on_v], [(bound_on_v - matrix_on_v @ v) * dt]
         for (_, matrix), slack in zip(parts, slacks, strict=True):
             below = slack < -HOLD_TOLERANCE
             rows.append(matrix[below])
             needed.append(slack[below])
+            # A slack not below may not be pushed below by δ: ``G_i δ ≤ s_i`` to first order.
+            kept_rows.append(matrix[~below])
+            kept_room.append(slack[~below])
         correction = _least_norm_in_limits(
             np.vstack(rows),
             np.concatenate(needed),
-            (matrix_on_v, (bound_on_v - matrix_on_v @ v) * dt),
+            (np.vstack(kept_rows), np.concatenate(kept_room)),
             ((box[0] - v) * dt, (box[1] - v) * dt),
         )
         if correction is None:

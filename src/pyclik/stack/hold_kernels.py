@@ -374,23 +374,31 @@ def correct(carved: Any, hold: Any, dt: float, v: FloatArray) -> bool:
     for i in range(p):
         needed[i] = missing[i]
     for j in range(slack.shape[0]):
-        if slack[j] - floor[j] < -HOLD_TOLERANCE:
-            needed[k] = slack[j] - floor[j]
+        held_rows[j] = 0.0
+        above = slack[j] - floor[j]
+        if slack[j] == math.inf:
+            # A row on v alone: its room left by the solve's v, in δ's units; its row of G
+            # (the step's) beside the state rows, which the correction's rows are.
+            value = limit_bound[j]
+            for c in range(n_v):
+                value -= limit_matrix[j, c] * v[c]
+                state_rows[j, c] = limit_matrix[j, c]
+            room[j] = value * dt
+        elif above < -HOLD_TOLERANCE:
+            needed[k] = above
             for c in range(n_v):
                 matrix[k, c] = state_rows[j, c]
             k += 1
-        # A row on v alone: its room left by the solve's v, in δ's units.
-        held_rows[j] = 0.0
-        value = limit_bound[j]
-        for c in range(n_v):
-            value -= limit_matrix[j, c] * v[c]
-        room[j] = value * dt if slack[j] == math.inf else math.inf
+            room[j] = math.inf
+        else:
+            # A slack not below may not be pushed below by δ: ``G_j δ ≤ s_j``.
+            room[j] = above
     delta, low, high = columns[0], columns[1], columns[2]
     for c in range(n_v):
         low[c] = min((bounds[0, c] - v[c]) * dt, 0.0)
         high[c] = max((bounds[1, c] - v[c]) * dt, 0.0)
     if not _least_norm_in_limits(
-        matrix, needed, k, limit_matrix, room, held_rows, columns, normal, rest, solved
+        matrix, needed, k, state_rows, room, held_rows, columns, normal, rest, solved
     ):
         return False
     for c in range(n_v):
