@@ -12,14 +12,21 @@ import pytest
 
 from pyclik._benchmark_page import markers
 from pyclik.paper.humanoid import HUMANOID_BASE
+from pyclik.robot.configuration import Configuration
+from pyclik.stack.compiled import CompiledStack
+from pyclik.stack.hold import HOLD_TOLERANCE
 from pyclik.stress_collision import (
     CHECKED_PAIRS,
     MARGIN,
     PENETRATION_TOLERANCE,
+    RATE_HZ,
     CollisionDraw,
     CollisionStressReport,
     collision_humanoid,
+    collision_limit,
     collision_stress_suite,
+    draw_run,
+    hands_stack,
     main,
     simulate_draw,
 )
@@ -58,17 +65,48 @@ def test_a_hundred_crossing_runs_keep_the_limits_and_report(
     assert sum(report.outcomes.values()) == report.runs
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="CollisionLimit lets pairs inside the margin: here SNS's runs 28 and 50 by 1e-5 m "
-    "(the period-end hold left unresolved); over 10,000 runs of seed 0, 170 runs, the "
-    "deepest 3.2 mm (run 2901, QP, forearm and torso box): reported, not hidden",
-)
 def test_a_hundred_crossing_runs_keep_every_pair_outside_the_margin(
     report: CollisionStressReport,
 ) -> None:
     assert report.penetrations == 0, report.failures
     assert report.closest >= MARGIN - PENETRATION_TOLERANCE
+
+
+FOREARM_ON_THE_TORSO = np.array(
+    [
+        *(0.7786426913212445, 0.26077323922062406, -1.2309830688227572, 0.10126912171704301),
+        *(-1.0635911082072733, -0.12053116000214895, -0.0666599639822377, 0.9318685215086803),
+        *(-0.3643058796325232, 0.9234957478104956, -0.4445183589779052, 0.881577302541501),
+        *(0.6840989240576677, -0.03405890999844513),
+    ]
+)
+"""Seed 0, run 2901 (QP) at its step 162: the right forearm 7 µm above its margin from the
+torso box, sliding along it with two joints at their speed limit, and 0.18 mm above its
+margin from the left hand. The rows' first order leaves the forearm 0.8 mm inside the
+box's margin at the period's end; the correction that puts it back pushes the forearm and
+the hand 1 mm inside theirs, unless the hold keeps the slacks it does not correct."""
+
+
+@pytest.mark.parametrize("reference", [False, True], ids=["compiled", "numpy"])
+def test_the_hold_puts_the_forearm_back_without_pushing_it_into_the_hand(
+    reference: bool,
+) -> None:
+    draw = draw_run(0, 2901)
+    limit = collision_limit()
+    stack = hands_stack(draw.targets, draw.gain, limit)
+    tree = stack.tree
+    at = Configuration(tree, FOREARM_ON_THE_TORSO)
+    dt = 1.0 / RATE_HZ
+    torso, hand = (limit.links.index(pair) for pair in [("joint5", "torso"), ("joint5", "joint14")])
+    before = limit.end_slack(at)
+    assert 0.0 < before[torso] < 1e-5
+    assert 0.0 < before[hand] < 2e-4
+    if reference:
+        v = stack.solve(at, dt, solver=draw.solver).joint_velocity
+    else:
+        v = CompiledStack(stack, draw.solver).step(at.q, dt)
+    assert np.max(np.abs(v) / tree.velocity_limits) == pytest.approx(1.0)
+    assert float(np.min(limit.end_slack(at.integrate(v * dt)))) >= -HOLD_TOLERANCE
 
 
 def test_arms_driven_through_each_other_are_caught_without_the_limit() -> None:
