@@ -25,7 +25,9 @@ slacks (``s(q⁺ + δ) ≈ s(q⁺) − G δ``, so ``G_i δ = s_i`` puts it on th
 missing displacements and the slacks. δ keeps the limits as the solve's v kept them, by
 an active set as SNS's: a joint δ would push past its bound of the box is held there, a
 row on v alone (a :class:`~pyclik.limits.linear.LinearLimit`'s) that δ would break is held
-at its bound, and δ solved again. Then ``q⁺`` is checked again, at most
+at its bound, and so is the row of a slack that is not negative where δ would make it so
+to first order (``G_i δ ≤ s_i``: the correction that puts one pair of shapes back on its
+margin must not push a neighbouring pair inside theirs), and δ solved again. Then ``q⁺`` is checked again, at most
 :data:`MAX_HOLD_ROUNDS` corrections; where one leaves the error no smaller, the v before it
 is kept. Constraints SNS scaled (they do not fit inside the limits) are not
 held: the hold is for the curvature of constraints the solve met. Newton's step converges
@@ -98,7 +100,7 @@ def hold_constraints(
         state_limits: The limits that keep a function of the state
             (:attr:`~pyclik.limits.base.Limit.keeps_state`).
         rows_on_v: ``(G, h)`` of the other limits' rows ``G v ≤ h``, which the corrected v
-            keeps as the solve's did.
+            keeps as the solve's did (the state limits' slacks it keeps at ``q⁺``).
         velocity: v from the solve [rad/s, m/s], (n_v,).
         dt: Control period [s].
         box: The box's lower and upper bounds of v (n_v each).

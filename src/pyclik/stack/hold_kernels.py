@@ -344,9 +344,12 @@ def correct(carved: Any, hold: Any, dt: float, v: FloatArray) -> bool:
 
     A's first p rows are the constraints' J at the moved pass (their fills), then the G
     rows there of the negative slacks; the rows on v alone (the limits without a slack,
-    +inf) and the box are the step's (:func:`~pyclik.stack.kernels.carve_work`), kept as
-    :func:`pyclik.stack.hold._least_norm_in_limits` keeps them. False where no column is
-    left free or the rows cannot be met (a non-positive pivot): v is left as it is.
+    +inf) and the box are the step's (:func:`~pyclik.stack.kernels.carve_work`), and the
+    G rows of the other slacks ``G_j δ ≤ s_j``, kept as
+    :func:`pyclik.stack.hold._least_norm_in_limits` keeps them (the rows on v alone are
+    copied beside the state rows, into the limits' rows at the moved pass, so that one
+    matrix holds them all). False where no column is left free or the rows cannot be met
+    (a non-positive pivot): v is left as it is.
     """
     (
         _,
