@@ -27,14 +27,14 @@ an active set as SNS's: a joint δ would push past its bound of the box is held 
 row on v alone (a :class:`~pyclik.limits.linear.LinearLimit`'s) that δ would break is held
 at its bound, and so is the row of a slack that is not negative where δ would make it so
 to first order (``G_i δ ≤ s_i``: the correction that puts one pair of shapes back on its
-margin must not push a neighbouring pair inside theirs), and δ solved again. Then ``q⁺`` is checked again, at most
-:data:`MAX_HOLD_ROUNDS` corrections; where one leaves the error no smaller, the v before it
-is kept. Constraints SNS scaled (they do not fit inside the limits) are not
-held: the hold is for the curvature of constraints the solve met. Newton's step converges
-quadratically: one round at a humanoid's usual speeds, three at its joints' top speeds
-(0.4 rad a period). The correction is of the size of the curvature (below a micrometre at
-the usual speeds, millimetres at the top ones), and it moves the tasks below by as much,
-which their feedback takes back the next period.
+margin must not push a neighbouring pair inside theirs), and δ solved again. Then ``q⁺``
+is checked again, at most :data:`MAX_HOLD_ROUNDS` corrections; where one leaves the error
+no smaller, the v before it is kept. Constraints SNS scaled (they do not fit inside the
+limits) are not held: the hold is for the curvature of constraints the solve met.
+Newton's step converges quadratically: one round at a humanoid's usual speeds, three at
+its joints' top speeds (0.4 rad a period). The correction is of the size of the curvature
+(below a micrometre at the usual speeds, millimetres at the top ones), and it moves the
+tasks below by as much, which their feedback takes back the next period.
 
 The numpy reference is :func:`hold_constraints` (:meth:`pyclik.stack.Stack.solve`); its
 compiled twin is :mod:`pyclik.stack.hold_kernels`, which the dispatch module's steps call
