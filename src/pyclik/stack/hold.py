@@ -25,14 +25,16 @@ slacks (``s(q⁺ + δ) ≈ s(q⁺) − G δ``, so ``G_i δ = s_i`` puts it on th
 missing displacements and the slacks. δ keeps the limits as the solve's v kept them, by
 an active set as SNS's: a joint δ would push past its bound of the box is held there, a
 row on v alone (a :class:`~pyclik.limits.linear.LinearLimit`'s) that δ would break is held
-at its bound, and δ solved again. Then ``q⁺`` is checked again, at most
-:data:`MAX_HOLD_ROUNDS` corrections; where one leaves the error no smaller, the v before it
-is kept. Constraints SNS scaled (they do not fit inside the limits) are not
-held: the hold is for the curvature of constraints the solve met. Newton's step converges
-quadratically: one round at a humanoid's usual speeds, three at its joints' top speeds
-(0.4 rad a period). The correction is of the size of the curvature (below a micrometre at
-the usual speeds, millimetres at the top ones), and it moves the tasks below by as much,
-which their feedback takes back the next period.
+at its bound, and so is the row of a slack that is not negative where δ would make it so
+to first order (``G_i δ ≤ s_i``: the correction that puts one pair of shapes back on its
+margin must not push a neighbouring pair inside theirs), and δ solved again. Then ``q⁺``
+is checked again, at most :data:`MAX_HOLD_ROUNDS` corrections; where one leaves the error
+no smaller, the v before it is kept. Constraints SNS scaled (they do not fit inside the
+limits) are not held: the hold is for the curvature of constraints the solve met.
+Newton's step converges quadratically: one round at a humanoid's usual speeds, three at
+its joints' top speeds (0.4 rad a period). The correction is of the size of the curvature
+(below a micrometre at the usual speeds, millimetres at the top ones), and it moves the
+tasks below by as much, which their feedback takes back the next period.
 
 The numpy reference is :func:`hold_constraints` (:meth:`pyclik.stack.Stack.solve`); its
 compiled twin is :mod:`pyclik.stack.hold_kernels`, which the dispatch module's steps call
@@ -98,7 +100,7 @@ def hold_constraints(
         state_limits: The limits that keep a function of the state
             (:attr:`~pyclik.limits.base.Limit.keeps_state`).
         rows_on_v: ``(G, h)`` of the other limits' rows ``G v ≤ h``, which the corrected v
-            keeps as the solve's did.
+            keeps as the solve's did (the state limits' slacks it keeps at ``q⁺``).
         velocity: v from the solve [rad/s, m/s], (n_v,).
         dt: Control period [s].
         box: The box's lower and upper bounds of v (n_v each).
@@ -128,14 +130,18 @@ def hold_constraints(
         best, previous = error, v
         rows = [task.jacobian(after) for task in constraints]
         needed = [missing]
+        kept_rows, kept_room = [matrix_on_v], [(bound_on_v - matrix_on_v @ v) * dt]
         for (_, matrix), slack in zip(parts, slacks, strict=True):
             below = slack < -HOLD_TOLERANCE
             rows.append(matrix[below])
             needed.append(slack[below])
+            # A slack not below may not be pushed below by δ: ``G_i δ ≤ s_i`` to first order.
+            kept_rows.append(matrix[~below])
+            kept_room.append(slack[~below])
         correction = _least_norm_in_limits(
             np.vstack(rows),
             np.concatenate(needed),
-            (matrix_on_v, (bound_on_v - matrix_on_v @ v) * dt),
+            (np.vstack(kept_rows), np.concatenate(kept_room)),
             ((box[0] - v) * dt, (box[1] - v) * dt),
         )
         if correction is None:
