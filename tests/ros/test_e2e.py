@@ -1185,9 +1185,12 @@ def test_dual_arm_box_on_the_physics_twin_is_tracked_inside_the_files_margin(
     assert numbers["velocity_violation_samples"] == 0
     if margin == "none":
         assert status == 1, output
+        # Mostly below θ1's lower limit as the arms set off; on a loaded machine, whose late
+        # cycles make the servos overshoot more, above its upper one mid-motion (CI: 2e-4 rad
+        # at t = 6 s, cycles 10.8 ms apart on average).
         assert re.match(
-            r"degraded; \d+ samples past a position limit \(worst [\d.e-]+: joint1 below its "
-            r"lower limit 0 at t = [\d.]+ s\)$",
+            r"degraded; \d+ samples past a position limit \(worst [\d.e-]+: joint1 (below its "
+            r"lower limit 0|above its upper limit 0\.05) at t = [\d.]+ s\)$",
             found.group(1),
         ), found.group(0)
         assert "--exit-after: exit status 1" in output
