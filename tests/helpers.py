@@ -2,8 +2,10 @@
 
 import importlib.util
 import os
+import re
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from xml.etree import ElementTree
@@ -12,6 +14,7 @@ import numpy as np
 import pytest
 from scipy.linalg import polar
 
+from pyclik._benchmark_page import markers
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import Objective
 from pyclik.errors import InvalidInputError
@@ -242,3 +245,22 @@ def random_stack(tree: KinematicTree, rng: np.random.Generator, q: FloatArray) -
         except InvalidInputError as exc:
             if "equality rows" not in str(exc):
                 raise
+
+
+def stress_table_counts(
+    main: Callable[[list[str]], int], section: str, counted: str, folder: Path
+) -> tuple[int, list[int]]:
+    """Run a stress suite's ``main`` on 4 runs into a page in ``folder``; its exit and counts.
+
+    The table replaces what stood between ``section``'s markers, says its runs and its exit;
+    the counts are those of the rows whose names match ``counted`` (a regex), in order.
+    """
+    docs = folder / "page.md"
+    begin, end = markers(section)
+    docs.write_text(f"# Page\n\n{begin}\nold\n{end}\n")
+    code = main(["--runs", "4", "--docs", str(docs)])
+    text = docs.read_text()
+    assert "old" not in text
+    assert "| runs | 4 |" in text
+    assert f"Exit {code}." in text
+    return code, [int(count) for count in re.findall(rf"\| (?:{counted})[^|]*\| (\d+) \|", text)]

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pyclik._benchmark_page import markers
+from helpers import stress_table_counts
 from pyclik.paper.humanoid import HUMANOID_BASE
 from pyclik.robot.configuration import Configuration
 from pyclik.stack.compiled import CompiledStack
@@ -129,15 +129,8 @@ def test_a_start_in_collision_is_refused_with_its_pair_and_distance() -> None:
 
 
 def test_the_suite_writes_its_table_and_exits_by_its_verdict(tmp_path: Path) -> None:
-    docs = tmp_path / "page.md"
-    begin, end = markers("stress_collision")
-    docs.write_text(f"# Page\n\n{begin}\nold\n{end}\n")
-    code = main(["--runs", "4", "--docs", str(docs)])
-    text = docs.read_text()
-    assert "old" not in text
-    assert "| runs | 4 |" in text
-    assert f"Exit {code}." in text
-    row = r"\| (?:penetrations|[a-z ]*violations|failed steps|silent)[^|]*\| (\d+) \|"
-    counts = [int(count) for count in re.findall(row, text)]
+    code, counts = stress_table_counts(
+        main, "stress_collision", r"penetrations|[a-z ]*violations|failed steps|silent", tmp_path
+    )
     assert len(counts) == 5
     assert code == (1 if any(counts) else 0)

@@ -4,13 +4,12 @@ And the checks can fail: feet left free drift off, a centre of mass left without
 support polygon leaves it.
 """
 
-import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from pyclik._benchmark_page import markers
+from helpers import stress_table_counts
 from pyclik.limits import JointBox
 from pyclik.robot.configuration import Configuration
 from pyclik.stack import Stack
@@ -108,15 +107,8 @@ def test_a_centre_of_mass_without_its_polygon_is_caught_outside(
 
 
 def test_the_suite_writes_its_table_and_exits_by_its_verdict(tmp_path: Path) -> None:
-    docs = tmp_path / "page.md"
-    begin, end = markers("stress_wholebody")
-    docs.write_text(f"# Page\n\n{begin}\nold\n{end}\n")
-    code = main(["--runs", "4", "--docs", str(docs)])
-    text = docs.read_text()
-    assert "old" not in text
-    assert "| runs | 4 |" in text
-    assert f"Exit {code}." in text
-    row = r"\| (?:[a-z ]*violations|failed steps|silent)[^|]*\| (\d+) \|"
-    counts = [int(count) for count in re.findall(row, text)]
+    code, counts = stress_table_counts(
+        main, "stress_wholebody", r"[a-z ]*violations|failed steps|silent", tmp_path
+    )
     assert len(counts) == 6
     assert code == (1 if any(counts) else 0)
