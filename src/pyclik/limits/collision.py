@@ -497,21 +497,17 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
     box_half_extents = floats[at : at + 3 * all_boxes].reshape((all_boxes, 3))
     at += 3 * all_boxes
     moving = 6 * obstacle_capsules + 3 * obstacle_spheres + 12 * obstacle_boxes
-    now = _obstacles_at(floats, at, obstacle_capsules, obstacle_spheres, obstacle_boxes)
+    now = _placed_at(floats, at, obstacle_capsules, obstacle_spheres, obstacle_boxes)
     at += moving
     count = obstacle_capsules + obstacle_spheres + obstacle_boxes
     motion = floats[at : at + 9 * count].reshape((count, 9))
     at += 9 * count
-    end = _obstacles_at(floats, at, obstacle_capsules, obstacle_spheres, obstacle_boxes)
+    end = _placed_at(floats, at, obstacle_capsules, obstacle_spheres, obstacle_boxes)
     at += moving
-    world_ends = floats[at : at + 6 * all_capsules].reshape((all_capsules, 2, 3))
-    at += 6 * all_capsules
-    world_centres = floats[at : at + 3 * all_spheres].reshape((all_spheres, 3))
-    at += 3 * all_spheres
-    world_box_centres = floats[at : at + 3 * all_boxes].reshape((all_boxes, 3))
-    at += 3 * all_boxes
-    world_box_rotations = floats[at : at + 9 * all_boxes].reshape((all_boxes, 3, 3))
-    at += 9 * all_boxes
+    world_ends, world_centres, world_box_centres, world_box_rotations = _placed_at(
+        floats, at, all_capsules, all_spheres, all_boxes
+    )
+    at += 6 * all_capsules + 3 * all_spheres + 12 * all_boxes
     result = floats[at : at + distance_kernels.RESULT_SIZE]
     counts = (capsules, spheres, boxes, obstacle_capsules, obstacle_spheres)
     bodies = (capsule_bodies, sphere_bodies, box_bodies)
@@ -529,8 +525,12 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
 
 
 @inline_jit
-def _obstacles_at(floats: FloatArray, at: int, capsules: int, spheres: int, boxes: int) -> Any:
-    """The obstacles' capsule ends, sphere centres, box centres and axes packed from ``at``."""
+def _placed_at(floats: FloatArray, at: int, capsules: int, spheres: int, boxes: int) -> Any:
+    """Placed shapes' capsule ends, sphere centres, box centres and axes packed from ``at``.
+
+    The layout of the obstacles at a time and of the robot's and obstacles' shapes in the
+    world, which the kernels place there.
+    """
     ends = floats[at : at + 6 * capsules].reshape((capsules, 2, 3))
     at += 6 * capsules
     centres = floats[at : at + 3 * spheres].reshape((spheres, 3))

@@ -214,7 +214,11 @@ class WorldShapes:
         )
 
 
-def _fields(shapes: WorldShapes) -> tuple[FloatArray, ...]:
+_Fields = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+"""A :class:`WorldShapes`' arrays in the order the pair kernels take them."""
+
+
+def _fields(shapes: WorldShapes) -> _Fields:
     return (
         shapes.capsule_ends,
         shapes.capsule_radii,
@@ -245,20 +249,7 @@ def measure_pairs(shapes: WorldShapes, pairs: IntArray) -> list[ShapeDistance]:
             raise InvalidInputError(
                 "no distance kernel for two boxes: give one of the links a capsule or a sphere"
             )
-        kernels.pair_distance(
-            kind_a,
-            index_a,
-            kind_b,
-            index_b,
-            shapes.capsule_ends,
-            shapes.capsule_radii,
-            shapes.sphere_centres,
-            shapes.sphere_radii,
-            shapes.box_centres,
-            shapes.box_rotations,
-            shapes.box_half_extents,
-            result,
-        )
+        kernels.pair_distance(kind_a, index_a, kind_b, index_b, *_fields(shapes), result)
         found.append(ShapeDistance.from_result(result))
     return found
 
