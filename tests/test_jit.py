@@ -262,3 +262,44 @@ def test_no_kernel_compiles_a_literal_beside_its_ordinary_signature(tmp_path: Pa
     done = run([sys.executable, "-c", COMPILE_SNS], NUMBA_CACHE_DIR=str(tmp_path))
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout.splitlines()[-1]) == []
+
+
+CALLER = """
+from pyclik._jit import jit
+from callee import inner
+
+@jit
+def outer(x):
+    return inner(x) + 1
+
+print(outer(1))
+"""
+
+
+@pytest.mark.parametrize("inlined", [False, True])
+def test_a_cached_kernel_is_compiled_again_when_a_kernel_it_calls_changes(
+    tmp_path: Path, inlined: bool
+) -> None:
+    # numba's own stamp is the caller's file: the edit of a callee in another module would
+    # leave the caller's cached machine code, the old callee built into it, running.
+    decorator = "inline_jit" if inlined else "jit"
+    callee = tmp_path / "callee.py"
+    (tmp_path / "caller.py").write_text(CALLER)
+    env = os.environ | {"PYTHONPATH": f"{tmp_path}{os.pathsep}{PACKAGE.parent}"}
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def printed(body: str) -> str:
+        callee.write_text(f"from pyclik._jit import {decorator}\n\n@{decorator}\n{body}")
+        done = subprocess.run(
+            [sys.executable, str(tmp_path / "caller.py")],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        assert done.returncode == 0, done.stderr
+        return done.stdout
+
+    assert printed("def inner(x):\n    return 10 * x\n") == "11\n"
+    assert list(tmp_path.rglob("caller*.nbi"))
+    assert printed("def inner(x):\n    return 100 * x\n") == "101\n"

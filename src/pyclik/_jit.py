@@ -34,6 +34,7 @@ from numba.core.caching import (
     InTreeCacheLocator,
     NullCache,
 )
+from numba.core.dispatcher import Dispatcher
 
 Function = TypeVar("Function", bound=Callable[..., Any])
 
@@ -80,18 +81,65 @@ class _KernelCacheImpl(CompileResultCacheImpl):
     ]
 
 
+def _callee_files(function: Callable[..., Any]) -> list[str]:
+    """The source files of the kernels ``function`` can call, its own file left out.
+
+    numba resolves a kernel's callees through its module's globals when it compiles, and
+    builds them (inlined or not) into its machine code; so every compiled function in those
+    globals, and in theirs in turn, is followed. Only numba's own stamp (the kernel's file)
+    would keep a kernel whose callee in another module changed: its stale code ran.
+    """
+    own = function.__code__.co_filename
+    files: set[str] = set()
+    pending = [function.__globals__]
+    visited: set[int] = set()
+    while pending:
+        namespace = pending.pop()
+        if id(namespace) in visited:
+            continue
+        visited.add(id(namespace))
+        for value in list(namespace.values()):
+            if isinstance(value, Dispatcher):
+                files.add(value.py_func.__code__.co_filename)
+                pending.append(value.py_func.__globals__)
+    files.discard(own)
+    return sorted(file for file in files if os.path.isfile(file))
+
+
 class KernelCache(FunctionCache):
     """numba's cache of one kernel, which no damaged or unwritable file can stop.
 
     A file that cannot be read (empty, truncated, overwritten: unpickling it can raise
     nearly any exception) is a miss: the kernel is compiled again and the file rewritten.
-    A cache that cannot be written leaves the kernel compiled for this process only.
+    A cache that cannot be written leaves the kernel compiled for this process only. The
+    cache is stale when the kernel's file or the file of any kernel it calls has changed
+    (:func:`_callee_files`), numba's own stamp covering the first only.
     """
 
     _impl_class = _KernelCacheImpl
+    _callees_stamped = False
+
+    def _stamp_callees(self) -> None:
+        """Add the callees' files (modification time, size) to the cache's stamp, once.
+
+        At the first load or save, not at decoration: by then every module the kernel's
+        module imports has defined its kernels.
+        """
+        if self._callees_stamped:
+            return
+        self._callees_stamped = True
+        # Paths relative to the kernel's folder, so that a moved tree keeps its cache.
+        folder = os.path.dirname(self._py_func.__code__.co_filename)
+        callees = []
+        for file in _callee_files(self._py_func):
+            status = os.stat(file)
+            callees.append((os.path.relpath(file, folder), status.st_mtime, status.st_size))
+        cache_file = self._cache_file
+        cache_file._source_stamp = (cache_file._source_stamp, tuple(callees))
 
     def load_overload(self, sig: Any, target_context: Any) -> Any:
         """The cached compilation of ``sig``, or ``None`` to compile it (also if unreadable)."""
+        self._stamp_callees()
         try:
             return super().load_overload(sig, target_context)  # type: ignore[no-untyped-call]
         # Whatever unpickling a damaged file raises.
@@ -109,6 +157,7 @@ class KernelCache(FunctionCache):
 
     def save_overload(self, sig: Any, data: Any) -> None:
         """Cache the compilation of ``sig`` where the cache can be written."""
+        self._stamp_callees()
         try:
             super().save_overload(sig, data)  # type: ignore[no-untyped-call]
         # An unwritable folder, or a damaged index that could not be rewritten.
