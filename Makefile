@@ -120,7 +120,7 @@ test-loaded: $(VENV)/.installed-dev
 	@$(PYTHON) -c 'while True: pass' & one=$$!; \
 	$(PYTHON) -c 'while True: pass' & two=$$!; \
 	trap 'kill $$one $$two 2>/dev/null' EXIT INT TERM; \
-	$(BIN)/pytest -s tests/ros/test_e2e.py
+	$(BIN)/pytest -s tests/ros/test_e2e_*.py
 
 # The tests marked heavy, left out of make test for its time: each compiles every kernel
 # afresh in a process of its own (pyclik warmup into an empty cache; the built wheel installed
