@@ -140,9 +140,17 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
         return lambda: any(text in line for line in status)
 
     assert client.spin_until(said("finished dual_arm_box.yaml"), 90.0, lambda: None), status
-    # Idle again: the actual pose goes on, the desired pose and the error stop.
-    moving, idle = len(topics["desired_pose"]), len(topics["actual_pose"]) + 20
-    assert client.spin_until(lambda: len(topics["actual_pose"]) >= idle, 10.0, lambda: None)
+
+    # Idle again: the actual pose goes on, the desired pose and the error stop. The status
+    # is another topic, which can overtake the motion's last poses: they are counted once
+    # 20 idle cycles have come.
+    def idle_cycles(count: int) -> bool:
+        idle = len(topics["actual_pose"]) + count
+        return client.spin_until(lambda: len(topics["actual_pose"]) >= idle, 10.0, lambda: None)
+
+    assert idle_cycles(20)
+    moving = len(topics["desired_pose"])
+    assert idle_cycles(20)
     assert len(topics["desired_pose"]) == len(topics["tracking_error"]) == moving
     controller.stop()
     text = controller.text()
