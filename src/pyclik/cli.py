@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from pyclik.config import SimulationSetup, TreeSimulationSetup
     from pyclik.robot.chain import SerialChain
     from pyclik.sim.stream import StreamedRun
+    from pyclik.tuning import StudyOptions, TuneResult
     from pyclik.view.browser import LiveRun
     from pyclik.view.scene import Track, TreeModel
 
@@ -985,19 +986,33 @@ class _ProgressBar:
         print(line, end=end, file=sys.stderr, flush=True)
 
 
+_STUDY_ONLY = ("trials", "batch", "objectives", "storage", "study", "resume")
+"""``pyclik tune`` options of an Optuna study, refused by the random search."""
+
+
 def _tune(args: argparse.Namespace) -> int:
     from pyclik.config import load_simulation
     from pyclik.paper.runs import ExperimentSettings, paper_betas
     from pyclik.paper.set2_tuning import set2_tuning
-    from pyclik.plotting import plot_tuning
-    from pyclik.tuning import factory_from, tune
+    from pyclik.tuning import factory_from, load_study, tune
 
     out = Path(args.out)
     check_folder(out)
+    if args.report is not None:
+        for option in ("config", "resume"):
+            if getattr(args, option):
+                raise PyclikError(f"--report reads a stored study: --{option} does not apply")
+        if args.storage is None:
+            raise PyclikError("--report: expected --storage URL, the database of the study")
+        stored = load_study(args.storage, args.report)
+        print(f"Study {args.report!r} in {args.storage}: {stored.trials} trials")
+        _write_tuning(stored.result, stored.task, out, args.top)
+        return 0
+    setup = load_simulation(Path(args.config)) if args.config else None
+    title = "Set 2 tuning" if setup is None else f"{setup.label} tuning"
+    study = _study_options(args, title)
     started = time.perf_counter()
-    if args.config:
-        setup = load_simulation(Path(args.config))
-        title = f"{setup.label} tuning"
+    if setup is not None:
         result = tune(
             factory_from(setup.controller),
             setup.trajectory,
@@ -1013,9 +1028,9 @@ def _tune(args: argparse.Namespace) -> int:
             },
             seed=args.seed,
             progress=_ProgressBar("tune", "runs"),
+            study=study,
         )
     else:
-        title = "Set 2 tuning"
         settings = replace(
             ExperimentSettings(),
             tune_samples=args.samples,
@@ -1024,25 +1039,95 @@ def _tune(args: argparse.Namespace) -> int:
         )
         beta = paper_betas(settings)["joint_limits"]
         result = set2_tuning(
-            settings, beta, _ProgressBar("tune", "runs"), criterion=args.criterion, seed=args.seed
+            settings,
+            beta,
+            _ProgressBar("tune", "runs"),
+            criterion=args.criterion,
+            seed=args.seed,
+            study=study,
         )
     elapsed = time.perf_counter() - started
+    search = "random search" if study is None else f"{study.sampler} study"
+    print(f"{len(result.candidates)} candidates in {elapsed:.1f} s ({search}); {title}")
+    if study is not None and study.storage is not None:
+        print(
+            f"Study {study.name!r} in {study.storage}; browse it: optuna-dashboard {study.storage}"
+        )
+    _write_tuning(result, title, out, args.top)
+    return 0
+
+
+def _study_options(args: argparse.Namespace, task: str) -> StudyOptions | None:
+    """The Optuna study ``args`` ask for, None for the random search (the one without Optuna)."""
+    from pyclik.tuning import OPTUNA_EXTRA, StudyOptions, optuna_available
+
+    given = [name for name in _STUDY_ONLY if getattr(args, name) not in (None, False)]
+    sampler = args.sampler
+    if sampler is None:
+        if not optuna_available():
+            if given:
+                raise PyclikError(
+                    f"--{given[0]} needs Optuna, which is not installed: {OPTUNA_EXTRA}"
+                )
+            return None
+        sampler = "tpe"
+    if sampler == "random":
+        if given:
+            raise PyclikError(
+                f"--{given[0]}: an option of Optuna's samplers (--sampler tpe, cmaes or "
+                "nsga2), not of the random search"
+            )
+        return None
+    if not optuna_available():
+        raise PyclikError(
+            f"--sampler {sampler} needs Optuna, which is not installed: {OPTUNA_EXTRA}"
+        )
+    if args.storage is not None and args.study is None:
+        raise PyclikError(f"--storage {args.storage}: expected --study NAME, the study to keep")
+    if args.study is not None and args.storage is None:
+        raise PyclikError(f"--study {args.study}: expected --storage URL (e.g. sqlite:///tune.db)")
+    if args.resume and args.storage is None:
+        raise PyclikError("--resume: expected --storage URL and --study NAME")
+    goals = tuple((args.objectives or "position").split(","))
+    return StudyOptions(
+        sampler=sampler,
+        trials=args.trials or args.samples * args.rounds,
+        batch=args.batch or 100,
+        goals=goals,
+        storage=args.storage,
+        name=args.study,
+        resume=args.resume,
+        task=task,
+    )
+
+
+def _write_tuning(result: TuneResult, title: str, out: Path, top: int) -> None:
+    """The figures and tables of a search into ``out``, and its best rows on stdout."""
+    from pyclik.plotting import plot_pareto, plot_tuning
+
+    several = len(result.goals) > 1
     with replace_folder(out) as staging:
         plot_tuning(result, staging / "tune.png", title)
         result.write_csv(staging / "tune.csv")
-    print(f"{len(result.candidates)} candidates in {elapsed:.1f} s; {title}")
+        if several:
+            plot_pareto(result, staging / "pareto.png", title)
+            result.write_pareto_csv(staging / "pareto.csv")
     header = f"  {'':<8}{'K_p pos':>9}{'K_p rot':>9}{'λ²':>10}{'β':>10}{'max [m]':>11}"
-    print(header + f"{'RMS [m]':>11}{'outside':>9}{'max|θ̇|':>9}")
-    for row in [*result.baselines, *result.ranked()[: args.top]]:
+    print(header + f"{'RMS [m]':>11}{'max [rad]':>11}{'outside':>9}{'max|θ̇|':>9}")
+    rows = result.pareto() if several else result.ranked()
+    for row in [*result.baselines, *rows[:top]]:
         print(
             f"  {row.label:<8}{row.gains[0]:>9.3g}{row.gains[3]:>9.3g}{row.damping_sq:>10.3g}"
             f"{row.beta:>10.3g}{row.position_error_max:>11.3e}{row.position_error_rms:>11.3e}"
-            f"{row.limit_violation_samples:>9}{row.max_joint_speed:>9.3f}"
+            f"{row.angle_error_max:>11.3e}{row.limit_violation_samples:>9}"
+            f"{row.max_joint_speed:>9.3f}"
         )
     if result.best is None:
         print("No feasible candidate: widen the search or relax --max-joint-speed.")
-    print(f"Wrote {out / 'tune.png'}, {out / 'tune.csv'}")
-    return 0
+    elif several:
+        print(f"Pareto front: {len(rows)} candidates over {', '.join(result.goals)}")
+    files = ["tune.png", "tune.csv", *(["pareto.png", "pareto.csv"] if several else [])]
+    print(f"Wrote {', '.join(str(out / name) for name in files)}")
 
 
 def _beta(setup: SimulationSetup) -> float:
@@ -1822,17 +1907,57 @@ def build_parser() -> argparse.ArgumentParser:
     tun = commands.add_parser(
         "tune",
         help="search K_p, λ² and β (default: the paper's Set 2)",
-        description="Random search in log space over K_p (one position and one orientation "
-        "gain), λ² and β, refined around the best, minimising the max or RMS position error "
-        "with no joint-limit violation and |θ̇| under a bound. Writes tune.png and tune.csv. "
-        "Default task: Set 2 (DLS, joint-limit avoidance, θ1 in [0, 0.05] rad) with the "
-        "paper's K_p1 and K_p2 as baselines; --config tunes a simulation file with one "
-        "secondary objective instead.",
+        description="Search K_p (one position and one orientation gain), λ² and β, "
+        "minimising the max or RMS position error with no divergence, no joint-limit "
+        "violation and |θ̇| under a bound, candidates run as compiled batches. With Optuna "
+        "(pip install 'pyclik[tune]') an Optuna study, TPE by default, feasibility as its "
+        "constraints, kept in a database with --storage; without it, or with --sampler "
+        "random, a random search in log space refined around the best. Writes tune.png and "
+        "tune.csv (and pareto.png, pareto.csv for several --objectives). Default task: Set 2 "
+        "(DLS, joint-limit avoidance, θ1 in [0, 0.05] rad) with the paper's K_p1 and K_p2 as "
+        "baselines; --config tunes a simulation file with one secondary objective instead.",
     )
     tun.add_argument("--config", help="YAML simulation file (default: the paper's Set 2)")
     tun.add_argument("--out", default="results/tune", help="output folder")
-    tun.add_argument("--samples", type=_positive, default=1000, help="candidates per round")
-    tun.add_argument("--rounds", type=_positive, default=3, help="search rounds")
+    tun.add_argument(
+        "--sampler",
+        choices=("tpe", "cmaes", "nsga2", "random"),
+        help="Optuna's TPE (the default with Optuna), CMA-ES or NSGA-II, or the random search "
+        "(the default without Optuna)",
+    )
+    tun.add_argument(
+        "--samples", type=_positive, default=1000, help="random search: candidates per round"
+    )
+    tun.add_argument("--rounds", type=_positive, default=3, help="random search: rounds")
+    tun.add_argument(
+        "--trials",
+        type=_positive,
+        help="Optuna: trials the study reaches, a resumed run's included (default "
+        "--samples × --rounds)",
+    )
+    tun.add_argument(
+        "--batch",
+        type=_positive,
+        help="Optuna: trials run as one compiled batch and told together; CMA-ES's and "
+        "NSGA-II's population (default 100)",
+    )
+    tun.add_argument(
+        "--objectives",
+        help="Optuna: comma-separated goals of a multi-objective study among position, angle "
+        "and joint_speed (default position)",
+    )
+    tun.add_argument("--storage", help="Optuna: database URL of the study, e.g. sqlite:///tune.db")
+    tun.add_argument("--study", help="Optuna: name of the study in --storage")
+    tun.add_argument(
+        "--resume",
+        action="store_true",
+        help="Optuna: go on with the stored --study up to --trials",
+    )
+    tun.add_argument(
+        "--report",
+        metavar="STUDY",
+        help="write the table and figures of STUDY in --storage, running nothing",
+    )
     tun.add_argument("--criterion", choices=("max", "rms"), default="max", help="error minimised")
     tun.add_argument(
         "--max-joint-speed", type=float, default=1.0, help="bound on |θ̇| [rad/s] (default 1)"

@@ -42,6 +42,15 @@ class UrdfError(ConfigError):
     """
 
 
+class StudyError(PyclikError):
+    """A tuning study cannot be opened, is locked, is missing or differs from the one asked for.
+
+    Raised by :func:`pyclik.tuning.tune` and :func:`pyclik.tuning.load_study`: the storage URL
+    does not open or is locked, no study has the name, or the stored one was run with another
+    search space, objectives or task.
+    """
+
+
 class SingularityError(PyclikError):
     """A computation needs a full-rank Jacobian and the configuration is singular."""
 

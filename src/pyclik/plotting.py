@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -19,7 +20,7 @@ from matplotlib.figure import Figure
 
 from pyclik.sim.simulation import SimulationResult
 from pyclik.sim.stack_run import StackRun
-from pyclik.tuning import Candidate, Criterion, TuneResult
+from pyclik.tuning import Candidate, Criterion, Goal, TuneResult
 from pyclik.typing import FloatArray
 
 _STYLES = ("-", "--", "-.", ":")
@@ -307,6 +308,73 @@ def plot_tuning(result: TuneResult, path: Path, title: str = "pyclik tune") -> P
         axis.grid(visible=True, alpha=0.3)
     axes[0].set_ylabel(f"{criterion.value} position error [m]")
     axes[0].legend(loc="best", fontsize=8)
+    return _save(figure, path)
+
+
+def _goal_label(goal: Goal, criterion: Criterion) -> str:
+    if goal is Goal.JOINT_SPEED:
+        return "max |θ̇| [rad/s]"
+    unit = "m" if goal is Goal.POSITION else "rad"
+    return f"{criterion.value} {goal.value} error [{unit}]"
+
+
+def plot_pareto(result: TuneResult, path: Path, title: str = "pyclik tune") -> Path:
+    """The Pareto front of a multi-objective study, one panel per pair of goals.
+
+    Feasible candidates in blue, the front in red, the baselines (feasible or not) as black
+    markers.
+
+    Returns:
+        ``path``, written as PNG.
+    """
+    pairs = list(itertools.combinations(result.goals, 2))
+    figure, axes = plt.subplots(
+        1, len(pairs), figsize=(6.5 * len(pairs), 5.0), layout="constrained", squeeze=False
+    )
+    front = result.pareto()
+    feasible = [c for c in result.candidates if c.feasible]
+    figure.suptitle(
+        f"{title}: Pareto front, {len(front)} of {len(feasible)} feasible candidates "
+        f"({result.criterion.value} errors, |θ̇| ≤ {result.max_joint_speed:g} rad/s)"
+    )
+    criterion = result.criterion
+    for axis, (x_goal, y_goal) in zip(axes[0], pairs, strict=True):
+
+        def values(candidates: Sequence[Candidate], goal: Goal) -> list[float]:
+            return [c.objective(goal, criterion) for c in candidates]
+
+        axis.scatter(
+            values(feasible, x_goal),
+            values(feasible, y_goal),
+            s=6,
+            color="tab:blue",
+            label="feasible",
+        )
+        ordered = sorted(front, key=lambda c: c.objective(x_goal, criterion))
+        axis.plot(
+            values(ordered, x_goal),
+            values(ordered, y_goal),
+            "o-",
+            color="tab:red",
+            ms=4,
+            label="Pareto front",
+        )
+        for baseline, marker in zip(result.baselines, ("s", "D", "^", "v"), strict=False):
+            axis.scatter(
+                values([baseline], x_goal),
+                values([baseline], y_goal),
+                s=60,
+                marker=marker,
+                color="k",
+                label=f"{baseline.label}{'' if baseline.feasible else ' (infeasible)'}",
+                zorder=3,
+            )
+        axis.set_xscale("log")
+        axis.set_yscale("log")
+        axis.set_xlabel(_goal_label(x_goal, criterion))
+        axis.set_ylabel(_goal_label(y_goal, criterion))
+        axis.grid(visible=True, alpha=0.3)
+        axis.legend(loc="best", fontsize=8)
     return _save(figure, path)
 
 

@@ -11,7 +11,7 @@ from pyclik.paper import parameters
 from pyclik.paper.runs import ExperimentSettings, right_arm
 from pyclik.sim.batch import simulate_batch
 from pyclik.sim.simulation import SimulationResult
-from pyclik.tuning import Candidate, TuneResult, factory_from, tune
+from pyclik.tuning import Candidate, StudyOptions, TuneResult, factory_from, tune
 from pyclik.tuning import Progress as TuneProgress
 
 
@@ -32,11 +32,13 @@ def set2_tuning(
     *,
     criterion: str = "max",
     seed: int = 0,
+    study: StudyOptions | None = None,
 ) -> TuneResult:
     """Search K_p, λ² and β for Set 2 (DLS, joint-limit avoidance, θ1 ∈ [0, 0.05] rad).
 
     The paper's K_p1 and K_p2, with its λ² and the rule's ``beta``, are the baselines;
-    ``criterion`` and ``seed`` are passed to :func:`~pyclik.tuning.tune`.
+    ``criterion``, ``seed`` and ``study`` (an Optuna study instead of the random search) are
+    passed to :func:`~pyclik.tuning.tune`.
     """
     return tune(
         factory_from(_template(settings, beta)),
@@ -52,6 +54,7 @@ def set2_tuning(
         criterion=criterion,
         seed=seed,
         progress=progress,
+        study=study,
     )
 
 
