@@ -34,6 +34,7 @@ WRITERS = [
         "bench_stack.py",
         "bench_tasks.py",
         "bench_tree.py",
+        "bench_tune.py",
     )
 ] + [
     ROOT / "scripts" / "measure_animate.py",
@@ -248,6 +249,21 @@ def test_distance_benchmark_writes_every_pair_beside_coal(tmp_path: Path) -> Non
         assert found is not None, pair
         # coal's default tolerances: its distances within 1e-5 m of the exact ones.
         assert float(found.group(2)) < 1e-5, pair
+
+
+TUNE = SCRIPT.parent / "bench_tune.py"
+
+
+def test_tune_benchmark_writes_every_problem_sampler_and_the_goal(tmp_path: Path) -> None:
+    pytest.importorskip("optuna")
+    command = [sys.executable, str(TUNE), "--trials", "60", "--seeds", "1", "--batch", "20"]
+    _, table = run_writing(command, "bench_tune", tmp_path)
+    cell = r"(\d+\.\d{3} mm|none feasible) \(\d+% feasible\)"
+    for problem in ("Set 2", "Panda circle"):
+        assert re.search(rf"\| {problem} \| 0 \|( {cell} \|){{3}} (yes|no) \|", table), problem
+    for sampler in ("tpe", "cmaes", "random"):
+        assert re.search(rf"\| {sampler} \| \d+\.\d s \| \d+\.\d× \|", table), sampler
+    assert re.search(r"Goal \(TPE's .*\): (met|not met), \d of 2\.", table)
 
 
 STACK = SCRIPT.parent / "bench_stack.py"
