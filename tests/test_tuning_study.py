@@ -354,3 +354,16 @@ def test_without_optuna_its_options_name_the_extra(
     assert "pip install 'pyclik[tune]'" in run.stderr
     assert run.stderr.count("\n") == 1
     assert not (tmp_path / "t.db").exists()
+
+
+def test_a_hard_limit_controller_is_tuned_inside_its_box() -> None:
+    arm = ARM.with_limits(velocity_limits=np.full(7, 1.0))
+    hard = ClikController(arm, solver="sns", objectives=[JointLimitAvoidance.from_chain(arm, 1.0)])
+    result = tune(
+        factory_from(hard), SHORT, max_joint_speed=1.0, study=StudyOptions(trials=40, batch=20)
+    )
+    assert len(result.candidates) == 40
+    # SNS keeps θ̇ in the box of the position and velocity limits, whatever the gains.
+    assert all(c.limit_violation_samples == 0 for c in result.candidates if not c.diverged)
+    assert all(c.max_joint_speed <= 1.0 + 1e-9 for c in result.candidates if not c.diverged)
+    assert result.best is not None
