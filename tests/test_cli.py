@@ -645,16 +645,16 @@ class _Terminal:
 def test_progress_bar_shows_only_on_a_terminal_and_after_a_while(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from pyclik.cli import _ProgressBar
+    from pyclik.output import ProgressBar
 
-    _ProgressBar("simulate", "steps")(5, 10)  # not a terminal
+    ProgressBar("simulate", "steps")(5, 10)  # not a terminal
     assert capsys.readouterr().err == ""
     terminal = _Terminal()
     monkeypatch.setattr(sys, "stderr", terminal)
-    bar = _ProgressBar("simulate", "steps")
+    bar = ProgressBar("simulate", "steps")
     bar(1_000, 600_001)
     assert terminal.text == ""  # a short task prints nothing
-    bar.started -= _ProgressBar.DELAY
+    bar.started -= ProgressBar.DELAY
     bar(300_000, 600_001)
     assert terminal.text.endswith("] 300,000/600,001 steps")
     bar(600_001, 600_001)

@@ -16,7 +16,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "pyclik"
 # Input checks (_validation) project rotations, and geometry's checked fronts (the shapes'
 # distances) use the checks: the two share a rank.
 RANKS = (
-    ("errors", "typing", "_jit", "_registry"),
+    # Where chunks of runs execute (this process or Ray) is below every layer that has any.
+    ("errors", "typing", "_jit", "_registry", "cluster"),
     ("geometry", "_validation"),
     ("files",),
     ("robot",),

@@ -20,7 +20,14 @@ from types import FrameType
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from pyclik.errors import PyclikError
-from pyclik.output import check_file, check_folder, describe, replace_file, replace_folder
+from pyclik.output import (
+    ProgressBar,
+    check_file,
+    check_folder,
+    describe,
+    replace_file,
+    replace_folder,
+)
 
 if TYPE_CHECKING:
     from pyclik.config import SimulationSetup, TreeSimulationSetup
@@ -161,7 +168,7 @@ def _wholebody(args: argparse.Namespace) -> int:
             config,
             solvers,
             staging,
-            lambda label: _ProgressBar(f"wholebody {label}", "steps"),
+            lambda label: ProgressBar(f"wholebody {label}", "steps"),
             physics=args.physics,
         )
         record = write_wholebody(report, staging)
@@ -235,7 +242,7 @@ def _crossing(args: argparse.Namespace) -> int:
     solvers = SOLVERS if args.solver == "both" else (args.solver,)
     with replace_folder(out) as staging:
         report = crossing_report(
-            config, solvers, staging, lambda label: _ProgressBar(f"crossing {label}", "steps")
+            config, solvers, staging, lambda label: ProgressBar(f"crossing {label}", "steps")
         )
         record = write_crossing(report, staging, plot=not args.no_plot)
     margin = report.limit.margin
@@ -679,7 +686,7 @@ def _run_tree(
         run = setup.run_to_csv(
             staging / "timeseries.csv",
             chunk_steps=CHUNK_STEPS if live is None else live.chunk_steps(setup.rate_hz),
-            progress=None if live is not None else _ProgressBar("simulate", "steps"),
+            progress=None if live is not None else ProgressBar("simulate", "steps"),
             on_chunk=live,
         )
         elapsed = time.perf_counter() - started
@@ -831,7 +838,7 @@ def _run(setup: SimulationSetup, csv_path: Path, live: LiveRun | None = None) ->
         rate_hz=setup.rate_hz,
         duration=setup.simulated_time,
         label=setup.label,
-        progress=_ProgressBar("simulate", "steps"),
+        progress=ProgressBar("simulate", "steps"),
         # A frame's worth for the view, but never more than a chunk: at 1 GHz a frame is
         # 25 million steps, which would not fit in memory.
         chunk_steps=CHUNK_STEPS
@@ -958,33 +965,6 @@ def _resolved(setup: SimulationSetup) -> dict[str, Any]:
     }
 
 
-class _ProgressBar:
-    """A progress bar on stderr, drawn only on a terminal and once a task has run a while."""
-
-    DELAY = 2.0
-    """Seconds before the bar appears: short tasks print nothing [s]."""
-
-    def __init__(self, task: str, unit: str) -> None:
-        self.task = task
-        self.unit = unit
-        self.started = time.perf_counter()
-        self.shown = False
-
-    def __call__(self, done: int, total: int) -> None:
-        """Draw the bar at ``done`` of ``total`` units."""
-        if not sys.stderr.isatty():
-            return
-        if not self.shown and time.perf_counter() - self.started < self.DELAY and done < total:
-            return
-        self.shown = True
-        width = 30
-        filled = round(width * done / total)
-        end = "\n" if done == total else ""
-        bar = "#" * filled + "." * (width - filled)
-        line = f"\r  {self.task} [{bar}] {done:,}/{total:,} {self.unit}"
-        print(line, end=end, file=sys.stderr, flush=True)
-
-
 def _tune(args: argparse.Namespace) -> int:
     from pyclik.config import load_simulation
     from pyclik.paper.runs import ExperimentSettings, paper_betas
@@ -1012,7 +992,7 @@ def _tune(args: argparse.Namespace) -> int:
                 "given": (setup.controller.gains, setup.controller.damping_sq, _beta(setup))
             },
             seed=args.seed,
-            progress=_ProgressBar("tune", "runs"),
+            progress=ProgressBar("tune", "runs"),
         )
     else:
         title = "Set 2 tuning"
@@ -1024,7 +1004,7 @@ def _tune(args: argparse.Namespace) -> int:
         )
         beta = paper_betas(settings)["joint_limits"]
         result = set2_tuning(
-            settings, beta, _ProgressBar("tune", "runs"), criterion=args.criterion, seed=args.seed
+            settings, beta, ProgressBar("tune", "runs"), criterion=args.criterion, seed=args.seed
         )
     elapsed = time.perf_counter() - started
     with replace_folder(out) as staging:
@@ -1573,7 +1553,7 @@ def _warmup(args: argparse.Namespace) -> int:
     where = os.environ.get("NUMBA_CACHE_DIR") or "beside pyclik's sources"
     print(f"Compiling pyclik's kernels once for this machine (numba cache: {where}) …")
     started = time.perf_counter()
-    results = warmup(_ProgressBar("warmup", "tasks"))
+    results = warmup(ProgressBar("warmup", "tasks"))
     width = max(len(result.task) for result in results)
     for result in results:
         done = (

@@ -65,6 +65,14 @@ class PreflightError(InvalidInputError):
     """
 
 
+class ClusterError(PyclikError):
+    """Work cannot go out to a Ray cluster (:mod:`pyclik.cluster`).
+
+    Ray is not installed (the message names the extra that brings it), the address is
+    malformed or unreachable, or Ray refused the connection; the message says which.
+    """
+
+
 class PyclikWarning(UserWarning):
     """Base class of every warning issued by pyclik, for ``warnings.filterwarnings``."""
 

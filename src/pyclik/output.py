@@ -5,6 +5,7 @@ before a command computes anything: a target that is a file (or a folder), lies 
 file, or cannot be written. :func:`replace_folder` writes into a temporary folder beside the
 target and swaps it in at once, so the target holds either the old run or the new one at
 every instant, never a mix; :func:`replace_file` does the same for one file.
+:class:`ProgressBar` shows long work on the terminal.
 """
 
 from __future__ import annotations
@@ -17,8 +18,10 @@ import glob
 import os
 import shutil
 import signal
+import sys
 import tempfile
 import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
@@ -278,3 +281,35 @@ def replace_file(target: Path, name: str = "--out") -> Iterator[Path]:
             os.replace(staging, target)
         finally:
             staging.unlink(missing_ok=True)
+
+
+class ProgressBar:
+    """A progress bar on stderr, drawn only on a terminal and once a task has run a while.
+
+    Args:
+        task: What is shown before the bar.
+        unit: What ``done`` and ``total`` count.
+    """
+
+    DELAY = 2.0
+    """Seconds before the bar appears: short tasks print nothing [s]."""
+
+    def __init__(self, task: str, unit: str) -> None:
+        self.task = task
+        self.unit = unit
+        self.started = time.perf_counter()
+        self.shown = False
+
+    def __call__(self, done: int, total: int) -> None:
+        """Draw the bar at ``done`` of ``total`` units."""
+        if not sys.stderr.isatty():
+            return
+        if not self.shown and time.perf_counter() - self.started < self.DELAY and done < total:
+            return
+        self.shown = True
+        width = 30
+        filled = round(width * done / total)
+        end = "\n" if done == total else ""
+        bar = "#" * filled + "." * (width - filled)
+        line = f"\r  {self.task} [{bar}] {done:,}/{total:,} {self.unit}"
+        print(line, end=end, file=sys.stderr, flush=True)

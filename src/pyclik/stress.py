@@ -47,19 +47,23 @@ printed only).
 from __future__ import annotations
 
 import argparse
+import functools
 import math
+import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from pyclik._benchmark_page import add_page_arguments, open_section
+from pyclik.cluster import EXTRA, ChunkProgress, Executor, LocalExecutor, executor_for
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
-from pyclik.errors import UnreachableError
+from pyclik.errors import PyclikError, UnreachableError
 from pyclik.geometry.rotations import so3_exp
+from pyclik.output import ProgressBar
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.paper.parameters import ellipse_trajectory
 from pyclik.paper.runs import ExperimentSettings, hard_runs
@@ -109,8 +113,6 @@ SERVO_BANDWIDTHS = (2.0, 50.0)
 
 MAX_DELAY_STEPS = 5
 """Longest transport delay of a lagging run [control periods]."""
-
-Progress = Callable[[str], None]
 
 
 def stretched_elbow(chain: SerialChain) -> float:
@@ -342,90 +344,165 @@ def _random_controller(rng: np.random.Generator, chain: SerialChain, dt: float) 
     )
 
 
+GROUP_RUNS = 1_000
+"""Most runs in one group: a larger suite draws more groups (:func:`suite_groups`)."""
+
+
+TALLIES = (
+    "refused",
+    "steps",
+    "position",
+    "velocity",
+    "acceleration",
+    "finite",
+    "silent",
+    "tracking",
+    "scaled",
+    "dropped",
+    "converging",
+    "reported",
+    "damped",
+    "outside",
+    "yielded",
+    "lagged",
+)
+"""The keys of :attr:`GroupTally.counts`."""
+
+
+def suite_groups(runs: int) -> int:
+    """Groups of a suite of ``runs``: :data:`GROUPS`, or more of at most :data:`GROUP_RUNS`."""
+    return max(GROUPS, math.ceil(runs / GROUP_RUNS))
+
+
+@dataclass(frozen=True)
+class GroupTally:
+    """What one group of the suite found, to be summed over the groups.
+
+    Attributes:
+        counts: Runs per property (:func:`_check`'s keys), refused runs and arm-steps.
+        verdicts: Runs per verdict.
+        batch_time: Wall time in ``simulate_batch`` [s].
+    """
+
+    counts: dict[str, int]
+    verdicts: dict[str, int]
+    batch_time: float
+
+
+@functools.cache
+def _stress_arm() -> tuple[SerialChain, float]:
+    """The paper's right arm and the q4 [rad] that stretches it, once per process."""
+    arm = humanoid_arm("right")
+    return arm, stretched_elbow(arm)
+
+
+def stress_group(seed: int, group: int, size: int, steps: int = STEPS) -> GroupTally:
+    """Draw group ``group`` of the suite of ``seed`` (``size`` runs), simulate and check it.
+
+    The group's draws come from a stream of its own, ``(seed, group)``, and its lagging
+    plants from ``(seed, group, 1)``: a group is the same wherever and in whatever order
+    it runs, which is what lets the groups go out over a cluster (:mod:`pyclik.cluster`).
+
+    Args:
+        seed: Seed of the suite.
+        group: Index of the group in the suite.
+        size: Runs in the group, all at one random period dt.
+        steps: Control steps per run.
+    """
+    arm, stretch = _stress_arm()
+    rng = np.random.default_rng([seed, group])
+    plant_rng = np.random.default_rng([seed, group, 1])
+    counts = dict.fromkeys(TALLIES, 0)
+    verdicts = dict.fromkeys((str(v) for v in Verdict), 0)
+    batch_time = 0.0
+    dt = float(log_uniform(rng, DT_RANGE, 1)[0])
+    duration = (steps - 0.5) * dt
+    trajectories = [
+        _random_trajectory(rng, arm, stretch, 0.6 * duration) for _ in range(TRAJECTORIES_PER_GROUP)
+    ]
+    times = sample_times(duration, 1.0 / dt, series_bytes(0), "stress")
+    reachable = []
+    for trajectory in trajectories:
+        try:
+            check_reachable(arm, times, trajectory.sample_many(times).positions)
+            reachable.append(True)
+        except UnreachableError:
+            reachable.append(False)
+    chosen = rng.integers(len(trajectories), size=size)
+    kept = [i for i in chosen if reachable[i]]
+    counts["refused"] += size - len(kept)
+    if not kept:
+        return GroupTally(counts, verdicts, batch_time)
+    chains = [_random_chain(rng, arm) for _ in kept]
+    starts = np.array([_random_start(rng, chain, stretch) for chain in chains])
+    controllers = [_random_controller(rng, chain, dt) for chain in chains]
+    tic = time.perf_counter()
+    batch = simulate_batch(
+        controllers,
+        [trajectories[i] for i in kept],
+        starts,
+        rate_hz=1.0 / dt,
+        duration=duration,
+        checks=False,  # random settings, bad ones on purpose
+    )
+    batch_time += time.perf_counter() - tic
+    _check(batch.metrics, controllers, starts, batch.time.size, dt, counts)
+    for verdict in batch.verdicts:
+        verdicts[str(verdict.verdict)] += 1
+    counts["steps"] += len(kept) * batch.time.size
+    again = slice(0, None, 2)
+    tic = time.perf_counter()
+    lagged = simulate_batch(
+        controllers[again],
+        [trajectories[i] for i in kept[again]],
+        starts[again],
+        plants=_lagging_plants(plant_rng, len(controllers[again])),
+        rate_hz=1.0 / dt,
+        duration=duration,
+        checks=False,
+    )
+    batch_time += time.perf_counter() - tic
+    _check_limits(lagged.metrics, controllers[again], starts[again], counts)
+    counts["lagged"] += len(controllers[again])
+    counts["steps"] += len(controllers[again]) * lagged.time.size
+    return GroupTally(counts, verdicts, batch_time)
+
+
 def stress_suite(
     runs: int,
     seed: int = 0,
     *,
     steps: int = STEPS,
-    groups: int = GROUPS,
-    progress: Progress | None = None,
+    groups: int | None = None,
+    executor: Executor | None = None,
+    progress: ChunkProgress | None = None,
 ) -> StressReport:
     """Draw ``runs`` random runs (module docstring), simulate them in batch and check them.
 
+    The runs are split evenly over ``groups`` groups, each at one random period and
+    drawn from its own stream (:func:`stress_group`), and the groups go to ``executor``
+    as its chunks: the report is the same, bit for bit, in this process or over a cluster.
+
     Args:
-        runs: Number of runs, split evenly over ``groups`` periods.
+        runs: Number of runs.
         seed: Seed of the random draws.
         steps: Control steps per run.
-        groups: Number of random periods dt.
-        progress: Called with a line of text before each group.
+        groups: Number of groups (random periods dt); default :func:`suite_groups`.
+        executor: Where the groups run (:mod:`pyclik.cluster`); default this process.
+        progress: Called with (groups done, groups) as each group finishes.
     """
     started = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    arm = humanoid_arm("right")
-    stretch = stretched_elbow(arm)
-    counts = {"refused": 0, "steps": 0, "position": 0, "velocity": 0, "acceleration": 0}
-    counts |= {"finite": 0, "silent": 0, "tracking": 0, "scaled": 0, "dropped": 0}
-    counts |= {"converging": 0, "reported": 0, "damped": 0}
-    counts |= {"outside": 0, "yielded": 0, "lagged": 0}
-    # The lagging plants from their own stream, so the other draws stay those of a suite
-    # without them.
-    plant_rng = np.random.default_rng([seed, 1])
+    count = suite_groups(runs) if groups is None else groups
+    sizes = np.full(count, runs // count) + (np.arange(count) < runs % count)
+    chunks = [(seed, group, int(size), steps) for group, size in enumerate(sizes)]
+    tallies = (executor or LocalExecutor()).map(stress_group, chunks, progress=progress)
+    counts = dict.fromkeys(TALLIES, 0)
     verdicts = dict.fromkeys((str(v) for v in Verdict), 0)
-    batch_time = 0.0
-    sizes = np.full(groups, runs // groups) + (np.arange(groups) < runs % groups)
-    for group, (size, dt) in enumerate(zip(sizes, log_uniform(rng, DT_RANGE, groups), strict=True)):
-        if progress is not None:
-            progress(f"group {group + 1}/{groups}: {size} runs, dt = {dt * 1e3:.2f} ms")
-        duration = (steps - 0.5) * dt
-        trajectories = [
-            _random_trajectory(rng, arm, stretch, 0.6 * duration)
-            for _ in range(TRAJECTORIES_PER_GROUP)
-        ]
-        times = sample_times(duration, 1.0 / dt, series_bytes(0), "stress")
-        reachable = []
-        for trajectory in trajectories:
-            try:
-                check_reachable(arm, times, trajectory.sample_many(times).positions)
-                reachable.append(True)
-            except UnreachableError:
-                reachable.append(False)
-        chosen = rng.integers(len(trajectories), size=int(size))
-        kept = [i for i in chosen if reachable[i]]
-        counts["refused"] += int(size) - len(kept)
-        if not kept:
-            continue
-        chains = [_random_chain(rng, arm) for _ in kept]
-        starts = np.array([_random_start(rng, chain, stretch) for chain in chains])
-        controllers = [_random_controller(rng, chain, float(dt)) for chain in chains]
-        tic = time.perf_counter()
-        batch = simulate_batch(
-            controllers,
-            [trajectories[i] for i in kept],
-            starts,
-            rate_hz=1.0 / float(dt),
-            duration=duration,
-            checks=False,  # random settings, bad ones on purpose
-        )
-        batch_time += time.perf_counter() - tic
-        _check(batch.metrics, controllers, starts, batch.time.size, float(dt), counts)
-        for verdict in batch.verdicts:
-            verdicts[str(verdict.verdict)] += 1
-        counts["steps"] += len(kept) * batch.time.size
-        again = slice(0, None, 2)
-        tic = time.perf_counter()
-        lagged = simulate_batch(
-            controllers[again],
-            [trajectories[i] for i in kept[again]],
-            starts[again],
-            plants=_lagging_plants(plant_rng, len(controllers[again])),
-            rate_hz=1.0 / float(dt),
-            duration=duration,
-            checks=False,
-        )
-        batch_time += time.perf_counter() - tic
-        _check_limits(lagged.metrics, controllers[again], starts[again], counts)
-        counts["lagged"] += len(controllers[again])
-        counts["steps"] += len(controllers[again]) * lagged.time.size
+    for tally in tallies:
+        for key, value in tally.counts.items():
+            counts[key] += value
+        for key, value in tally.verdicts.items():
+            verdicts[key] += value
     return StressReport(
         runs=runs,
         refused=counts["refused"],
@@ -445,7 +522,7 @@ def stress_suite(
         outside_starts=counts["outside"],
         acceleration_yielded=counts["yielded"],
         verdicts=verdicts,
-        batch_time=batch_time,
+        batch_time=sum(tally.batch_time for tally in tallies),
         wall_time=time.perf_counter() - started,
     )
 
@@ -594,13 +671,39 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="also time SNS batch throughput on claim 3's hard task, --runs at once",
     )
+    parser.add_argument(
+        "--groups",
+        type=int,
+        help=f"groups of runs, each at one period and one chunk of work (default: "
+        f"{GROUPS}, or more of at most {GROUP_RUNS:,} runs)",
+    )
+    parser.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="run the groups on Ray: 'local' starts it on this machine, HOST:PORT joins a "
+        f"running cluster's head ({EXTRA})",
+    )
     add_page_arguments(parser)
     args = parser.parse_args(argv)
+    if args.groups is not None and args.groups < 1:
+        parser.error(f"--groups: expected at least 1, got {args.groups}")
     section = open_section(args, "stress", "python -m pyclik.stress", argv)
-    # Timed before the suite: after the suite's batches on threads, the prange kernel of a
-    # large batch runs a few percent slower in the same process (docs/design).
-    throughput = sns_throughput(args.runs) if args.throughput else None
-    report = stress_suite(args.runs, args.seed, steps=args.steps, progress=print)
+    try:
+        # Timed before the suite: after the suite's batches on threads, the prange kernel
+        # of a large batch runs a few percent slower in the same process (docs/design).
+        throughput = sns_throughput(args.runs) if args.throughput else None
+        with executor_for(args.cluster) as executor:
+            report = stress_suite(
+                args.runs,
+                args.seed,
+                steps=args.steps,
+                groups=args.groups,
+                executor=executor,
+                progress=ProgressBar("stress", "groups"),
+            )
+    except PyclikError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     summary = report.table()
     if throughput is not None:
         summary += (

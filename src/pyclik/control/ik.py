@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import IntEnum
 from typing import Any, cast
 
@@ -43,6 +43,7 @@ import numpy.typing as npt
 
 from pyclik._jit import inline_jit, jit, parallel_jit
 from pyclik._validation import as_kernel_array, as_positive, precision_of
+from pyclik.cluster import ChunkProgress, Executor, chunk_ranges
 from pyclik.control.compiled import (
     forward_kinematics,
     geometric_jacobian,
@@ -599,6 +600,10 @@ def solve_ik(
     return solver.solve(target_pose, seed, random_seed=random_seed)
 
 
+IK_CHUNK_TARGETS = 10_000
+"""Targets per chunk when :func:`solve_ik_batch` hands its targets to an executor."""
+
+
 def solve_ik_batch(
     chain: SerialChain,
     targets: object,
@@ -610,22 +615,74 @@ def solve_ik_batch(
     restarts: int = DEFAULT_RESTARTS,
     random_seed: int = 0,
     damping_sq: float = DEFAULT_DAMPING_SQ,
+    executor: Executor | None = None,
+    chunk_targets: int = IK_CHUNK_TARGETS,
+    progress: ChunkProgress | None = None,
 ) -> IkBatchResult:
     """:meth:`IkSolver.solve_batch` through a solver kept as :func:`solve_ik` keeps it.
 
+    With an ``executor`` (:mod:`pyclik.cluster`), the targets go to it in chunks of
+    ``chunk_targets``, each chunk a compiled batch whose target i keeps the random seed
+    ``random_seed + i`` it has in one batch: the answers are the same bit for bit, in this
+    process or over a cluster.
+
+    Args:
+        chain: The arm.
+        targets: Desired tool poses, (m, 4, 4).
+        seeds: Starts [rad], (m, n), or None for random ones.
+        position_tolerance: Largest accepted position error [m].
+        angle_tolerance: Largest accepted rotation error [rad].
+        max_iterations: Steps per attempt.
+        restarts: Random restarts after the first attempt.
+        random_seed: Seed of target 0's draws; target i uses ``random_seed + i``.
+        damping_sq: The floor w̄_N of the damped step's λ, > 0.
+        executor: Where the chunks run; None: one batch in this process.
+        chunk_targets: Targets per chunk given to ``executor``.
+        progress: Called with (chunks done, chunks) as each chunk finishes.
+
     Raises:
-        InvalidInputError: As :class:`IkSolver` and :meth:`IkSolver.solve_batch`.
+        InvalidInputError: As :class:`IkSolver` and :meth:`IkSolver.solve_batch`, or a
+            ``chunk_targets`` below 1.
         NotARotationError: As :meth:`IkSolver.solve_batch`.
+        ClusterError: The executor lost a chunk (:class:`~pyclik.cluster.RayExecutor`).
     """
-    solver = _solver(
-        chain,
-        position_tolerance,
-        angle_tolerance,
-        max_iterations,
-        restarts,
-        damping_sq,
+    settings = (position_tolerance, angle_tolerance, max_iterations, restarts, damping_sq)
+    solver = _solver(chain, *settings)
+    if executor is None:
+        return solver.solve_batch(targets, seeds, random_seed=random_seed)
+    poses = _as_targets("targets", targets)
+    starts = None if seeds is None else _as_float("seeds [rad]", seeds)
+    # Checked whole here, so that an error names the row of ``targets``, not of a chunk.
+    solver._check_batch(poses, starts, single=False)
+    first = _as_seed_number(random_seed)
+    ranges = chunk_ranges(poses.shape[0], chunk_targets, "chunk_targets")
+    if not ranges:
+        return solver.solve_batch(poses, starts, random_seed=first)
+    chunks = [
+        (
+            chain,
+            settings,
+            poses[rows.start : rows.stop],
+            None if starts is None else starts[rows.start : rows.stop],
+            (first + rows.start) % (1 << 64),
+        )
+        for rows in ranges
+    ]
+    parts = executor.map(_solve_chunk, chunks, progress=progress)
+    return IkBatchResult(
+        *(np.concatenate([getattr(part, f.name) for part in parts]) for f in fields(IkBatchResult))
     )
-    return solver.solve_batch(targets, seeds, random_seed=random_seed)
+
+
+def _solve_chunk(
+    chain: SerialChain,
+    settings: tuple[float, float, int, int, float],
+    poses: FloatArray,
+    starts: FloatArray | None,
+    random_seed: int,
+) -> IkBatchResult:
+    """One chunk of :func:`solve_ik_batch`, on whichever process the executor chose."""
+    return _solver(chain, *settings).solve_batch(poses, starts, random_seed=random_seed)
 
 
 _FAILED = 0
