@@ -122,9 +122,10 @@ test-loaded: $(VENV)/.installed-dev
 	trap 'kill $$one $$two 2>/dev/null' EXIT INT TERM; \
 	$(BIN)/pytest -s tests/ros/test_e2e.py
 
-# The tests marked heavy, left out of make test for its time: each compiles every kernel
+# The tests marked heavy, left out of make test for its time: two compile every kernel
 # afresh in a process of its own (pyclik warmup into an empty cache; the built wheel installed
-# into a new environment, running its examples and reproduce), 10-20 minutes together.
+# into a new environment, running its examples and reproduce), 10-20 minutes together; one
+# kills a Ray worker node mid-sweep (tests/test_cluster.py).
 test-heavy: $(VENV)/.installed-dev
 	$(BIN)/pytest -m heavy
 
