@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded test-heavy lint typecheck unit browser docs bench bench-ik bench-tasks bench-collision stress stress-tasks stress-wholebody stress-collision fuzz clean
+.PHONY: demo test test-loaded test-heavy lint typecheck unit browser docs bench bench-ik bench-tasks bench-collision bench-cluster stress stress-tasks stress-wholebody stress-collision fuzz clean
 
 # Without pip: ensurepip takes 2.5 s of CPU that demo does not need (uv installs its
 # packages); the targets that install with pip put it in first (VENV_PIP).
@@ -42,7 +42,7 @@ $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
 	touch $@
 
 # Not part of test: timings on a shared machine are reported, never asserted. bench, bench-ik,
-# bench-tasks, bench-collision, stress, stress-tasks, stress-wholebody and stress-collision write their tables
+# bench-tasks, bench-collision, bench-cluster, stress, stress-tasks, stress-wholebody and stress-collision write their tables
 # into docs/benchmarks.md, each between its section's markers.
 bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench.py
@@ -60,6 +60,11 @@ bench-tasks: $(VENV)/.installed-bench
 # beside coal's distances on the same 1,000 seeded poses per pair type.
 bench-collision: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_distance.py
+
+# The stress suite's chunks in this process and over 1 and 2 local Ray workers ([cluster],
+# in [dev]): throughput, Ray's overhead per chunk, and a 10^8-run sweep on paper.
+bench-cluster: $(VENV)/.installed-dev
+	$(BIN)/python benchmarks/bench_cluster.py
 
 # The full stress suite (10,000 random SNS runs) and SNS batch throughput; make test runs 1,000.
 stress: $(VENV)/.installed-base

@@ -27,6 +27,7 @@ WRITERS = [
     ROOT / "benchmarks" / name
     for name in (
         "bench.py",
+        "bench_cluster.py",
         "bench_distance.py",
         "bench_hard_limits.py",
         "bench_ik.py",

@@ -468,6 +468,22 @@ def stress_group(seed: int, group: int, size: int, steps: int = STEPS) -> GroupT
     return GroupTally(counts, verdicts, batch_time)
 
 
+def suite_chunks(
+    runs: int, seed: int = 0, *, steps: int = STEPS, groups: int | None = None
+) -> list[tuple[int, int, int, int]]:
+    """The arguments of :func:`stress_group` for each group of a suite, in group order.
+
+    Args:
+        runs: Number of runs, split evenly over the groups.
+        seed: Seed of the random draws.
+        steps: Control steps per run.
+        groups: Number of groups; default :func:`suite_groups`.
+    """
+    count = suite_groups(runs) if groups is None else groups
+    sizes = np.full(count, runs // count) + (np.arange(count) < runs % count)
+    return [(seed, group, int(size), steps) for group, size in enumerate(sizes)]
+
+
 def stress_suite(
     runs: int,
     seed: int = 0,
@@ -492,9 +508,7 @@ def stress_suite(
         progress: Called with (groups done, groups) as each group finishes.
     """
     started = time.perf_counter()
-    count = suite_groups(runs) if groups is None else groups
-    sizes = np.full(count, runs // count) + (np.arange(count) < runs % count)
-    chunks = [(seed, group, int(size), steps) for group, size in enumerate(sizes)]
+    chunks = suite_chunks(runs, seed, steps=steps, groups=groups)
     tallies = (executor or LocalExecutor()).map(stress_group, chunks, progress=progress)
     counts = dict.fromkeys(TALLIES, 0)
     verdicts = dict.fromkeys((str(v) for v in Verdict), 0)
