@@ -61,6 +61,7 @@ nav:
       - ROS 2 on a real robot: guides/ros.md
       - The 3-D view: guides/view.md
       - Tuning: guides/tuning.md
+      - "Running at scale: Ray": guides/scale.md
   - File formats:
       - Simulation files: formats/simulation.md
       - Tasks on a tree: formats/tasks.md

@@ -39,6 +39,11 @@ the position, velocity and acceleration properties exactly as above, the measure
 for position too; whether such a run tracks is the plant's matter (a slow servo under a
 high gain oscillates), so these runs are not classified as tracking or reported.
 
+**In groups.** The runs are drawn in groups, each at one random period, from a stream of
+its own (:func:`stress_group`): a group is one compiled batch that depends on the seed and
+its index alone, so the groups can go out over a Ray cluster (``--cluster local`` or
+``--cluster HOST:PORT``, :mod:`pyclik.cluster`) with the same counts, bit for bit.
+
 Run ``python -m pyclik.stress --runs 10000`` (``make stress``) for the summary table, which
 is written into the checkout's ``docs/benchmarks.md``, section ``stress`` (``--no-write``:
 printed only).
