@@ -688,6 +688,71 @@ def test_ik_failure_is_one_line_and_status_1(capsys: pytest.CaptureFixture[str])
     assert "quaternion: expected finite numbers, not all zero" in capsys.readouterr().err
 
 
+def write_ik_targets(path: Path, count: int, unreachable: bool = False) -> None:
+    """``count`` tool poses of the right arm at seeded configurations, as pyclik ik reads them."""
+    from pyclik.robot.kinematics import forward_kinematics
+
+    arm = humanoid_arm("right")
+    rng = np.random.default_rng(4)
+    lines = ["x,y,z,qw,qx,qy,qz"]
+    for q in rng.uniform(-1.2, 1.2, (count, arm.dof)):
+        pose = forward_kinematics(arm, q)
+        w = np.sqrt(max(1.0 + np.trace(pose.rotation), 1e-12)) / 2.0
+        r = pose.rotation
+        axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / (4.0 * w)
+        position = [5.0, 0.0, 0.0] if unreachable else pose.position
+        lines.append(",".join(repr(float(v)) for v in (*position, w, *axis)))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_ik_over_a_target_file_writes_one_answer_per_row(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pyclik.cli import _read_ik_targets
+    from pyclik.config import BUILTIN_MODEL, load_model
+    from pyclik.control.ik import solve_ik_batch
+
+    targets, out = tmp_path / "targets.csv", tmp_path / "answers.csv"
+    write_ik_targets(targets, 30)
+    assert main(["ik", "--targets", str(targets), "--out", str(out), "--chunk-targets", "7"]) == 0
+    assert capsys.readouterr().out.startswith("right_arm: 30 of 30 targets solved")
+    lines = out.read_text().splitlines()
+    assert lines[0].endswith(",success,position_error_m,angle_error_rad")
+    answers = np.array([[float(cell) for cell in line.split(",")] for line in lines[1:]])
+    expected = solve_ik_batch(load_model(BUILTIN_MODEL)["right_arm"], _read_ik_targets(targets))
+    # Chunks of 7 give what one batch gives, to the last bit (repr round-trips a float).
+    assert answers[:, :7].tobytes() == expected.q.tobytes()
+    assert answers[:, 7].tolist() == [1.0] * 30
+
+
+def test_ik_over_a_target_file_refuses_bad_rows_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    targets, out = tmp_path / "targets.csv", tmp_path / "answers.csv"
+    cases = [
+        ("x,y,z\n1,2,3\n", "line 1: expected the header x,y,z,qw,qx,qy,qz, got 'x,y,z'"),
+        ("x,y,z,qw,qx,qy,qz\n0.1,0,0,1,0,0\n", "line 2: expected 7 finite numbers"),
+        ("x,y,z,qw,qx,qy,qz\n\n0.1,0,0,nan,0,0,0\n", "line 3: expected 7 finite numbers"),
+        ("x,y,z,qw,qx,qy,qz\n0.1,0,0,0,0,0,0\n", "line 2: quaternion: expected finite"),
+        ("x,y,z,qw,qx,qy,qz\n", "expected at least one target after the header"),
+    ]
+    for text, expected in cases:
+        targets.write_text(text)
+        assert main(["ik", "--targets", str(targets), "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert expected in err, err
+        assert err.count("\n") == 1
+    assert not out.exists()
+    write_ik_targets(targets, 3, unreachable=True)
+    assert main(["ik", "--targets", str(targets), "--out", str(out), "--restarts", "2"]) == 1
+    assert "3 of 3 targets without a solution" in capsys.readouterr().err
+    assert [line.split(",")[7] for line in out.read_text().splitlines()[1:]] == ["0"] * 3
+    assert main(["ik", "--targets", str(targets)]) == 2
+    assert "--targets: expected --out FILE.csv" in capsys.readouterr().err
+    assert main([*IK, "--rpy", "0", "0", "0", "--cluster", "local"]) == 2
+    assert "--cluster: expected with --targets FILE" in capsys.readouterr().err
+
+
 IK = ["ik", "--position", "0.3", "-0.4", "-0.1"]
 
 

@@ -189,6 +189,28 @@ def test_ik_over_the_cluster_is_the_local_batch_bit_for_bit(cluster: Cluster) ->
     assert whole.success.any()
 
 
+def test_ik_cli_over_the_cluster_writes_the_local_answers(cluster: Cluster, tmp_path: Path) -> None:
+    targets = tmp_path / "targets.csv"
+    lines = ["x,y,z,qw,qx,qy,qz"]
+    for pose in _ik_targets(40)[1]:
+        # A rotation about z by the pose's own yaw, so the quaternion is exact to write.
+        yaw = float(np.arctan2(pose[1, 0], pose[0, 0]))
+        lines.append(
+            ",".join(map(repr, (*pose[:3, 3], np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))))
+        )
+    targets.write_text("\n".join(lines) + "\n")
+    answers = {}
+    for name, extra in (("local", []), ("cluster", ["--cluster", cluster.address])):
+        out = tmp_path / f"{name}.csv"
+        command = [sys.executable, "-m", "pyclik", "ik", "--targets", str(targets)]
+        command += ["--out", str(out), "--chunk-targets", "9", "--restarts", "20", *extra]
+        result = subprocess.run(command, capture_output=True, text=True, timeout=START_TIMEOUT)
+        assert result.returncode in (0, 1), result.stderr
+        answers[name] = out.read_bytes()
+    assert answers["cluster"] == answers["local"]
+    assert answers["local"].count(b"\n") == 41
+
+
 def test_a_chunks_own_error_comes_back_as_it_is(cluster: Cluster) -> None:
     arm, targets = _ik_targets(4)
     # A PyclikError raised on a worker, not a RayTaskError wrapping its traceback.

@@ -1421,6 +1421,14 @@ def _ik(args: argparse.Namespace) -> int:
         if name not in chains:
             raise PyclikError(f"--chain: expected one of {', '.join(chains)}, got {name!r}")
         chain = chains[name]
+    restarts = DEFAULT_RESTARTS if args.restarts is None else args.restarts
+    if args.targets is not None:
+        return _ik_targets(args, chain, restarts)
+    if args.position is None or (args.rpy is None and args.quaternion is None):
+        raise PyclikError("ik: expected --position and --rpy or --quaternion, or --targets FILE")
+    for flag, given in (("--out", args.out), ("--cluster", args.cluster)):
+        if given is not None:
+            raise PyclikError(f"{flag}: expected with --targets FILE")
     target = np.eye(4)
     target[:3, 3] = args.position
     if args.quaternion is not None:
@@ -1431,7 +1439,7 @@ def _ik(args: argparse.Namespace) -> int:
         chain,
         position_tolerance=args.position_tolerance,
         angle_tolerance=args.angle_tolerance,
-        restarts=DEFAULT_RESTARTS if args.restarts is None else args.restarts,
+        restarts=restarts,
     )
     result = solver.solve(target, args.seed, random_seed=args.random_seed)
     summary = (
@@ -1447,6 +1455,99 @@ def _ik(args: argparse.Namespace) -> int:
     print(f"{chain.name}: solved, {summary}")
     for joint, value, prismatic in zip(chain.joint_names, result.q, chain.prismatic, strict=True):
         print(f"  {joint:<{width}}  {value: .9f} {'m' if prismatic else 'rad'}")
+    return 0
+
+
+IK_TARGET_COLUMNS = ("x", "y", "z", "qw", "qx", "qy", "qz")
+"""The header of ``pyclik ik --targets``'s CSV: a position [m] and a quaternion per row."""
+
+
+def _read_ik_targets(path: Path) -> Any:
+    """The (m, 4, 4) tool poses of a ``--targets`` CSV (:data:`IK_TARGET_COLUMNS`).
+
+    Raises:
+        PyclikError: Naming the file and line of a wrong header, a row of the wrong
+            length, a value that is not a finite number, or a zero quaternion.
+    """
+    import numpy as np
+
+    from pyclik.files import read_text
+    from pyclik.geometry.rotations import quaternion_matrix
+
+    lines = read_text(path, "CSV").splitlines()
+    expected = ",".join(IK_TARGET_COLUMNS)
+    if not lines or lines[0].replace(" ", "") != expected:
+        found = lines[0] if lines else "an empty file"
+        raise PyclikError(f"{path}: line 1: expected the header {expected}, got {found!r}")
+    rows = [(number, line) for number, line in enumerate(lines[1:], start=2) if line.strip()]
+    if not rows:
+        raise PyclikError(f"{path}: expected at least one target after the header")
+    poses = np.zeros((len(rows), 4, 4))
+    for index, (number, line) in enumerate(rows):
+        cells = line.split(",")
+        try:
+            values = [float(cell) for cell in cells]
+        except ValueError:
+            values = []
+        if len(values) != len(IK_TARGET_COLUMNS) or not all(map(math.isfinite, values)):
+            raise PyclikError(
+                f"{path}: line {number}: expected {len(IK_TARGET_COLUMNS)} finite numbers "
+                f"({expected}), got {line!r}"
+            )
+        try:
+            poses[index, :3, :3] = quaternion_matrix(*values[3:])
+        except PyclikError as exc:
+            raise PyclikError(f"{path}: line {number}: {exc}") from None
+        poses[index, :3, 3] = values[:3]
+        poses[index, 3, 3] = 1.0
+    return poses
+
+
+def _ik_targets(args: argparse.Namespace, chain: Any, restarts: int) -> int:
+    """``pyclik ik --targets FILE --out FILE``: every row solved, in chunks, to a CSV."""
+    from pyclik.cluster import executor_for
+    from pyclik.control.ik import solve_ik_batch
+
+    if args.out is None:
+        raise PyclikError("--targets: expected --out FILE.csv for the answers")
+    for flag, given in (("--position", args.position), ("--seed", args.seed)):
+        if given is not None:
+            raise PyclikError(f"{flag}: has no effect with --targets")
+    if args.rpy is not None or args.quaternion is not None:
+        raise PyclikError("--rpy/--quaternion: have no effect with --targets")
+    out = Path(args.out)
+    check_file(out)
+    poses = _read_ik_targets(Path(args.targets))
+    with executor_for(args.cluster) as executor:
+        answers = solve_ik_batch(
+            chain,
+            poses,
+            position_tolerance=args.position_tolerance,
+            angle_tolerance=args.angle_tolerance,
+            restarts=restarts,
+            random_seed=args.random_seed,
+            executor=executor,
+            chunk_targets=args.chunk_targets,
+            progress=ProgressBar("ik", "chunks"),
+        )
+    header = [*chain.joint_names, "success", "position_error_m", "angle_error_rad"]
+    lines = [",".join(header)]
+    for q, success, position_error, angle_error in zip(
+        answers.q, answers.success, answers.position_error, answers.angle_error, strict=True
+    ):
+        cells = [repr(float(value)) for value in q]
+        cells += [str(int(success)), repr(float(position_error)), repr(float(angle_error))]
+        lines.append(",".join(cells))
+    with replace_file(out) as staging:
+        staging.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    solved = int(answers.success.sum())
+    print(f"{chain.name}: {solved:,} of {len(answers):,} targets solved; answers in {out}")
+    if solved < len(answers):
+        raise IkFailedError(
+            f"ik: {len(answers) - solved:,} of {len(answers):,} targets without a solution "
+            f"within {args.position_tolerance:g} m and {args.angle_tolerance:g} rad "
+            f"(success 0 in {out})"
+        )
     return 0
 
 
@@ -1477,7 +1578,8 @@ def _add_ik(commands: Any) -> None:
         "  pyclik ik --model arm.yaml --chain left_arm --position 0.3 0.4 -0.1 "
         "--quaternion 1 0 0 0\n"
         "  pyclik ik --urdf panda.urdf --base panda_link0 --tip panda_hand "
-        "--position 0.4 0 0.4 --rpy 3.14159 0 0",
+        "--position 0.4 0 0.4 --rpy 3.14159 0 0\n"
+        "  pyclik ik --targets targets.csv --out answers.csv --cluster local",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ik.add_argument(
@@ -1491,11 +1593,10 @@ def _add_ik(commands: Any) -> None:
         "--position",
         type=float,
         nargs=3,
-        required=True,
         metavar=("X", "Y", "Z"),
         help="target tool position in the base frame [m]",
     )
-    turn = ik.add_mutually_exclusive_group(required=True)
+    turn = ik.add_mutually_exclusive_group()
     turn.add_argument(
         "--rpy",
         type=float,
@@ -1517,6 +1618,26 @@ def _add_ik(commands: Any) -> None:
         "--restarts", type=_non_negative, help="random restarts (default: solve_ik's, 300)"
     )
     ik.add_argument("--random-seed", type=_non_negative, default=0, help="seed of the restarts")
+    ik.add_argument(
+        "--targets",
+        metavar="FILE",
+        help="a CSV of targets instead of one, header "
+        + ",".join(IK_TARGET_COLUMNS)
+        + " (position [m], quaternion); the answers go to --out",
+    )
+    ik.add_argument("--out", metavar="FILE", help="--targets: the CSV of answers, one row each")
+    ik.add_argument(
+        "--chunk-targets",
+        type=_positive,
+        default=10_000,
+        help="--targets: targets per chunk of work (default 10000)",
+    )
+    ik.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="--targets: solve the chunks on Ray: 'local' starts it here, HOST:PORT joins a "
+        "running cluster (pip install 'pyclik[cluster]')",
+    )
     ik.set_defaults(handler=_ik)
 
 
