@@ -195,9 +195,8 @@ def test_ik_cli_over_the_cluster_writes_the_local_answers(cluster: Cluster, tmp_
     for pose in _ik_targets(40)[1]:
         # A rotation about z by the pose's own yaw, so the quaternion is exact to write.
         yaw = float(np.arctan2(pose[1, 0], pose[0, 0]))
-        lines.append(
-            ",".join(map(repr, (*pose[:3, 3], np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))))
-        )
+        row = (*pose[:3, 3], np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        lines.append(",".join(repr(float(value)) for value in row))
     targets.write_text("\n".join(lines) + "\n")
     answers = {}
     for name, extra in (("local", []), ("cluster", ["--cluster", cluster.address])):
