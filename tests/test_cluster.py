@@ -23,7 +23,7 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 import pytest
@@ -43,7 +43,15 @@ RAY = shutil.which("ray", path=str(Path(sys.executable).parent)) or "ray"
 START_TIMEOUT = 300.0
 """Longest wait for a node to start or stop, on a loaded machine [s]."""
 
-SUITE = {"runs": 160, "seed": 5, "steps": 150, "groups": 8}
+
+class Suite(TypedDict):
+    runs: int
+    seed: int
+    steps: int
+    groups: int
+
+
+SUITE = Suite(runs=160, seed=5, steps=150, groups=8)
 """A stress suite of 8 chunks, small enough to run here too as the reference."""
 
 
@@ -254,7 +262,7 @@ def test_without_ray_the_suite_runs_here_and_cluster_names_the_extra() -> None:
 @pytest.mark.heavy
 def test_a_worker_node_killed_mid_sweep_loses_no_chunk(cluster: Cluster) -> None:
     # Last in the module: the worker node does not come back.
-    suite = {**SUITE, "runs": 480, "groups": 48}
+    suite = Suite(runs=480, seed=5, steps=150, groups=48)
     node = cluster.worker_node.pid
     first_done, over = threading.Event(), threading.Event()
     killed: list[int] = []
@@ -262,7 +270,10 @@ def test_a_worker_node_killed_mid_sweep_loses_no_chunk(cluster: Cluster) -> None
     def kill_the_worker_node() -> None:
         # Once a chunk has finished, the next one the worker node runs dies with it.
         first_done.wait(START_TIMEOUT)
-        running = lambda: session(node, "stress_group")  # noqa: E731
+
+        def running() -> list[int]:
+            return session(node, "stress_group")
+
         wait_for(lambda: running() or over.is_set(), "a chunk on the worker node or the end")
         killed.extend(running())
         for pid in session(node):
