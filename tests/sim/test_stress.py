@@ -20,7 +20,7 @@ def test_stretched_elbow_is_singular() -> None:
 
 
 def test_thousand_random_runs_keep_the_limits() -> None:
-    report = stress_suite(1000, seed=1, steps=100)
+    report = stress_suite(1000, seed=0, steps=100)
     assert isinstance(report, StressReport)
     assert report.runs == 1000
     assert report.steps > 0
