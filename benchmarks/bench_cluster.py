@@ -146,8 +146,8 @@ def sweep_estimate(two: Measured, steps: int) -> str:
         f"On paper: {SWEEP_RUNS:.0e} runs of {steps} steps on {SWEEP_NODES} nodes like this "
         f"one, each at the 2-worker rate measured here ({runs_per_second:,.0f} runs/s), take "
         f"{seconds / 3600:.1f} h of wall time: {chunks:,} chunks of {two.chunk_runs} runs, "
-        f"{rate:,.0f} chunks/s for the driver to hand out and gather (Ray's driver handles "
-        "thousands of tasks per second), plus each worker's first chunk."
+        f"{rate:,.0f} chunks/s for the one driver to hand out and gather (its cost per "
+        "chunk is within the overhead above), plus each worker's first chunk."
     )
 
 
