@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= results
 
-.PHONY: demo test test-loaded test-heavy lint typecheck unit browser docs bench bench-ik bench-tasks bench-collision bench-tune stress stress-tasks stress-wholebody stress-collision fuzz clean
+.PHONY: demo test test-loaded test-heavy lint typecheck unit browser docs bench bench-ik bench-tasks bench-collision bench-tune bench-cluster stress stress-tasks stress-wholebody stress-collision fuzz clean
 
 # Without pip: ensurepip takes 2.5 s of CPU that demo does not need (uv installs its
 # packages); the targets that install with pip put it in first (VENV_PIP).
@@ -42,7 +42,7 @@ $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
 	touch $@
 
 # Not part of test: timings on a shared machine are reported, never asserted. bench, bench-ik,
-# bench-tasks, bench-collision, bench-tune, stress, stress-tasks, stress-wholebody and stress-collision write their tables
+# bench-tasks, bench-collision, bench-tune, bench-cluster, stress, stress-tasks, stress-wholebody and stress-collision write their tables
 # into docs/benchmarks.md, each between its section's markers.
 bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench.py
@@ -65,6 +65,11 @@ bench-collision: $(VENV)/.installed-bench
 # on Set 2 and the Panda tracking a circle under its URDF limits (tens of minutes).
 bench-tune: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_tune.py
+
+# The stress suite's chunks in this process and over 1 and 2 local Ray workers ([cluster],
+# in [dev]): throughput, Ray's overhead per chunk, and a 10^8-run sweep on paper.
+bench-cluster: $(VENV)/.installed-dev
+	$(BIN)/python benchmarks/bench_cluster.py
 
 # The full stress suite (10,000 random SNS runs) and SNS batch throughput; make test runs 1,000.
 stress: $(VENV)/.installed-base
@@ -127,9 +132,10 @@ test-loaded: $(VENV)/.installed-dev
 	trap 'kill $$one $$two 2>/dev/null' EXIT INT TERM; \
 	$(BIN)/pytest -s tests/ros/test_e2e_*.py
 
-# The tests marked heavy, left out of make test for its time: each compiles every kernel
+# The tests marked heavy, left out of make test for its time: two compile every kernel
 # afresh in a process of its own (pyclik warmup into an empty cache; the built wheel installed
-# into a new environment, running its examples and reproduce), 10-20 minutes together.
+# into a new environment, running its examples and reproduce), 10-20 minutes together; one
+# kills a Ray worker node mid-sweep (tests/test_cluster.py).
 test-heavy: $(VENV)/.installed-dev
 	$(BIN)/pytest -m heavy
 
