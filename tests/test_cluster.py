@@ -29,11 +29,14 @@ import numpy as np
 import pytest
 
 from pyclik.cluster import EXTRA, LocalExecutor, RayExecutor, chunk_ranges
+from pyclik.control.controller import ClikController
 from pyclik.control.ik import solve_ik_batch
 from pyclik.errors import InvalidInputError
+from pyclik.paper import GAINS_KP2, ellipse_trajectory
 from pyclik.paper.humanoid import humanoid_arm
 from pyclik.robot.kinematics import forward_kinematics
 from pyclik.stress import StressReport, stress_suite
+from pyclik.tuning import StudyOptions, TuneResult, factory_from, tune
 
 pytest.importorskip("ray")
 
@@ -195,6 +198,36 @@ def test_ik_over_the_cluster_is_the_local_batch_bit_for_bit(cluster: Cluster) ->
     )
     _assert_same_answers(whole, spread)
     assert whole.success.any()
+
+
+@pytest.mark.parametrize("study", [None, StudyOptions(trials=40, batch=40)], ids=["random", "tpe"])
+def test_tune_over_the_cluster_is_the_local_search_bit_for_bit(
+    cluster: Cluster, study: StudyOptions | None
+) -> None:
+    # The random search's rounds and a study's batches cut into chunks of 15 runs on the
+    # workers, against each in one batch here.
+    factory = factory_from(ClikController(humanoid_arm("right"), gains=GAINS_KP2))
+    trajectory = ellipse_trajectory(duration=1.0)
+
+    def search(chunk: int, executor: RayExecutor | None = None) -> TuneResult:
+        return tune(
+            factory,
+            trajectory,
+            samples=30,
+            rounds=2,
+            seed=5,
+            max_joint_speed=2.0,
+            chunk=chunk,
+            study=study,
+            executor=executor,
+        )
+
+    whole = search(1000)
+    spread = search(15, cluster.executor)
+    # repr: exact for floats, and NaN (a diverged run's errors) equal to NaN.
+    assert repr(spread.candidates) == repr(whole.candidates)
+    assert len(whole.candidates) == (60 if study is None else 40)
+    assert any(candidate.feasible for candidate in whole.candidates)
 
 
 def test_ik_cli_over_the_cluster_writes_the_local_answers(cluster: Cluster, tmp_path: Path) -> None:

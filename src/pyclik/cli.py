@@ -30,6 +30,7 @@ from pyclik.output import (
 )
 
 if TYPE_CHECKING:
+    from pyclik.cluster import Executor
     from pyclik.config import SimulationSetup, TreeSimulationSetup
     from pyclik.robot.chain import SerialChain
     from pyclik.sim.stream import StreamedRun
@@ -971,10 +972,9 @@ _STUDY_ONLY = ("trials", "batch", "objectives", "storage", "study", "resume")
 
 
 def _tune(args: argparse.Namespace) -> int:
+    from pyclik.cluster import executor_for
     from pyclik.config import load_simulation
-    from pyclik.paper.runs import ExperimentSettings, paper_betas
-    from pyclik.paper.set2_tuning import set2_tuning
-    from pyclik.tuning import factory_from, load_study, tune
+    from pyclik.tuning import load_study
 
     out = Path(args.out)
     check_folder(out)
@@ -992,8 +992,32 @@ def _tune(args: argparse.Namespace) -> int:
     title = "Set 2 tuning" if setup is None else f"{setup.label} tuning"
     study = _study_options(args, title)
     started = time.perf_counter()
+    with executor_for(args.cluster) as executor:
+        result = _search(args, setup, study, executor)
+    elapsed = time.perf_counter() - started
+    search = "random search" if study is None else f"{study.sampler} study"
+    print(f"{len(result.candidates)} candidates in {elapsed:.1f} s ({search}); {title}")
+    if study is not None and study.storage is not None:
+        print(
+            f"Study {study.name!r} in {study.storage}; browse it: optuna-dashboard {study.storage}"
+        )
+    _write_tuning(result, title, out, args.top)
+    return 0
+
+
+def _search(
+    args: argparse.Namespace,
+    setup: SimulationSetup | None,
+    study: StudyOptions | None,
+    executor: Executor,
+) -> TuneResult:
+    """The search ``args`` ask for: the file's controller tuned, or Set 2 without a file."""
+    from pyclik.paper.runs import ExperimentSettings, paper_betas
+    from pyclik.paper.set2_tuning import set2_tuning
+    from pyclik.tuning import factory_from, tune
+
     if setup is not None:
-        result = tune(
+        return tune(
             factory_from(setup.controller),
             setup.trajectory,
             setup.q0,
@@ -1007,34 +1031,28 @@ def _tune(args: argparse.Namespace) -> int:
                 "given": (setup.controller.gains, setup.controller.damping_sq, _beta(setup))
             },
             seed=args.seed,
+            chunk=args.chunk_runs,
             progress=ProgressBar("tune", "runs"),
             study=study,
+            executor=executor,
         )
-    else:
-        settings = replace(
-            ExperimentSettings(),
-            tune_samples=args.samples,
-            tune_rounds=args.rounds,
-            tune_max_joint_speed=args.max_joint_speed,
-        )
-        beta = paper_betas(settings)["joint_limits"]
-        result = set2_tuning(
-            settings,
-            beta,
-            ProgressBar("tune", "runs"),
-            criterion=args.criterion,
-            seed=args.seed,
-            study=study,
-        )
-    elapsed = time.perf_counter() - started
-    search = "random search" if study is None else f"{study.sampler} study"
-    print(f"{len(result.candidates)} candidates in {elapsed:.1f} s ({search}); {title}")
-    if study is not None and study.storage is not None:
-        print(
-            f"Study {study.name!r} in {study.storage}; browse it: optuna-dashboard {study.storage}"
-        )
-    _write_tuning(result, title, out, args.top)
-    return 0
+    settings = replace(
+        ExperimentSettings(),
+        tune_samples=args.samples,
+        tune_rounds=args.rounds,
+        tune_max_joint_speed=args.max_joint_speed,
+    )
+    beta = paper_betas(settings)["joint_limits"]
+    return set2_tuning(
+        settings,
+        beta,
+        ProgressBar("tune", "runs"),
+        criterion=args.criterion,
+        seed=args.seed,
+        study=study,
+        executor=executor,
+        chunk=args.chunk_runs,
+    )
 
 
 def _study_options(args: argparse.Namespace, task: str) -> StudyOptions | None:
@@ -2035,6 +2053,19 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive,
         help="Optuna: trials the study reaches, a resumed run's included (default "
         "--samples × --rounds)",
+    )
+    tun.add_argument(
+        "--chunk-runs",
+        type=_positive,
+        default=500,
+        help="runs per compiled batch, the unit of work --cluster spreads: a round of the "
+        "random search or a study's --batch is cut into chunks of this many (default 500)",
+    )
+    tun.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="run the chunks on Ray: 'local' starts it here, HOST:PORT joins a running "
+        "cluster (pip install 'pyclik[cluster]'); the candidates are the same as here",
     )
     tun.add_argument(
         "--batch",

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from pyclik._validation import as_choice, as_positive
+from pyclik.cluster import Executor, LocalExecutor
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance, Manipulability, Objective
 from pyclik.control.qp import MissingDependencyError
@@ -432,6 +433,7 @@ def tune(
     chunk: int = 500,
     progress: Progress | None = None,
     study: StudyOptions | None = None,
+    executor: Executor | None = None,
 ) -> TuneResult:
     """Search K_p, λ² and β for ``trajectory``; see the module docstring.
 
@@ -450,10 +452,14 @@ def tune(
         max_joint_speed: Bound on every |θ̇| [rad/s].
         baselines: ``name -> (K_p, λ², β)`` evaluated alongside, e.g. the paper's gains.
         seed: Seed of the search: the same seed gives the same candidates.
-        chunk: Runs per batch of the random search (the progress granularity).
-        progress: Called after each batch.
-        study: Run an Optuna study instead of the random search (``samples``, ``rounds``
-            and ``chunk`` then do not apply).
+        chunk: Runs per compiled batch (:func:`evaluate_batch`): a round of the random
+            search, or a study's batch of trials, is cut into chunks of this many runs,
+            the unit of progress and of the work ``executor`` spreads.
+        progress: Called after each chunk.
+        study: Run an Optuna study instead of the random search (``samples`` and
+            ``rounds`` then do not apply).
+        executor: Where the chunks run (:mod:`pyclik.cluster`, e.g. over Ray); default
+            this process. The candidates are the same wherever they run.
 
     Raises:
         InvalidInputError: On a non-positive count or speed bound, an unknown criterion,
@@ -470,10 +476,19 @@ def tune(
     space = space or SearchSpace()
     baseline_parameters = list((baselines or {}).items())
 
-    def evaluate(parameters: Sequence[tuple[FloatArray, float, float]]) -> list[Candidate]:
-        return evaluate_batch(
-            make_controller, trajectory, q0, plant, rate_hz, parameters, speed_bound
-        )
+    runner = executor or LocalExecutor()
+
+    def evaluate(
+        parameters: Sequence[tuple[FloatArray, float, float]],
+        on_chunk: Callable[[int, int], None] | None = None,
+    ) -> list[Candidate]:
+        inputs = (make_controller, trajectory, q0, plant, rate_hz)
+        chunks = [
+            (*inputs, parameters[start : start + chunk], speed_bound)
+            for start in range(0, len(parameters), chunk)
+        ]
+        parts = runner.map(evaluate_batch, chunks, progress=on_chunk)
+        return [candidate for part in parts for candidate in part]
 
     if study is not None:
         return _run_study(study, evaluate, space, criterion, speed_bound, baselines, seed, progress)
@@ -482,13 +497,14 @@ def tune(
 
     def evaluate_chunks(parameters: list[tuple[FloatArray, float, float]]) -> list[Candidate]:
         nonlocal done
-        result = []
-        for start in range(0, len(parameters), chunk):
-            part = parameters[start : start + chunk]
-            result += evaluate(part)
-            done += len(part)
+        before = done
+
+        def on_chunk(finished: int, chunks: int) -> None:
             if progress:
-                progress(done, total)
+                progress(before + min(finished * chunk, len(parameters)), total)
+
+        result = evaluate(parameters, on_chunk)
+        done = before + len(parameters)
         return result
 
     evaluated_baselines = [

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pyclik.cluster import Executor
 from pyclik.control.controller import ClikController
 from pyclik.control.objectives import JointLimitAvoidance
 from pyclik.control.solvers import SolverKind
@@ -33,12 +34,15 @@ def set2_tuning(
     criterion: str = "max",
     seed: int = 0,
     study: StudyOptions | None = None,
+    executor: Executor | None = None,
+    chunk: int = 500,
 ) -> TuneResult:
     """Search K_p, λ² and β for Set 2 (DLS, joint-limit avoidance, θ1 ∈ [0, 0.05] rad).
 
     The paper's K_p1 and K_p2, with its λ² and the rule's ``beta``, are the baselines;
-    ``criterion``, ``seed`` and ``study`` (an Optuna study instead of the random search) are
-    passed to :func:`~pyclik.tuning.tune`.
+    ``criterion``, ``seed``, ``study`` (an Optuna study instead of the random search),
+    ``executor`` (where the batches run) and ``chunk`` (runs per batch) are passed to
+    :func:`~pyclik.tuning.tune`.
     """
     return tune(
         factory_from(_template(settings, beta)),
@@ -55,6 +59,8 @@ def set2_tuning(
         seed=seed,
         progress=progress,
         study=study,
+        executor=executor,
+        chunk=chunk,
     )
 
 
