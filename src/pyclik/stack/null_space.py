@@ -73,7 +73,9 @@ def workspace_size(n: int, widest: int, levels: int) -> int:
 
 
 @no_allocation_jit
-def _householder(columns: FloatArray, count: int, length: int, tau: FloatArray) -> bool:
+def _householder(
+    columns: FloatArray, count: int, length: int, tau: FloatArray, along: FloatArray
+) -> bool:
     """QR of the matrix A whose columns are ``columns[:count, :length]``, in place.
 
     ``length`` may stop short of the rows of ``columns`` where every column is 0 past it
@@ -84,6 +86,7 @@ def _householder(columns: FloatArray, count: int, length: int, tau: FloatArray) 
     column c above the diagonal (``columns[k, c] = R[c, k]`` for k ≥ c, so the first
     ``count`` columns' lower triangle is ``L = Rᵀ``) and the reflector ``v_c`` below
     (``v_c[c] = 1``), ``H_c = I − tau[c] v_c v_cᵀ`` and ``A = H_0 ⋯ H_{count−1} [R; 0]``.
+    ``along`` (≥ count) is scratch.
 
     Returns:
         False where a column is zero below the diagonal and on it (R singular).
@@ -105,16 +108,24 @@ def _householder(columns: FloatArray, count: int, length: int, tau: FloatArray) 
         for i in range(below.shape[0]):
             below[i] *= scale
         column[c] = beta
-        for k in range(c + 1, count):
-            other = columns[k]
-            rest = other[c + 1 : length]
-            along = other[c]
-            for i in range(rest.shape[0]):
-                along += below[i] * rest[i]
-            along *= tau[c]
-            other[c] -= along
-            for i in range(rest.shape[0]):
-                rest[i] -= along * below[i]
+        # The later columns' products with the reflector side by side: each sums its terms
+        # in the order of i, as one dot product at a time would, but a sum no longer waits
+        # for the one before it (without fastmath a dot product is one add per latency).
+        later = columns[c + 1 : count]
+        rest = later[:, c + 1 : length]
+        for k in range(later.shape[0]):
+            along[k] = later[k, c]
+        for i in range(below.shape[0]):
+            value = below[i]
+            for k in range(later.shape[0]):
+                along[k] += value * rest[k, i]
+        for k in range(later.shape[0]):
+            scaled = along[k] * tau[c]
+            other = columns[c + 1 + k]
+            other[c] -= scaled
+            tail = other[c + 1 : length]
+            for i in range(tail.shape[0]):
+                tail[i] -= scaled * below[i]
     return True
 
 
@@ -156,12 +167,14 @@ def _reflect(
 
 
 @no_allocation_jit
-def _smallest_sq(columns: FloatArray, rank: int, inverse: FloatArray) -> tuple[float, float]:
+def _smallest_sq(
+    columns: FloatArray, rank: int, inverse: FloatArray, sums: FloatArray
+) -> tuple[float, float]:
     """σ_min² of L (:func:`_householder`'s ``rank`` × ``rank`` lower triangle) or a bound.
 
-    ``inverse`` gets ``L⁻¹``. For up to 2 rows σ_min² in closed form (``σ_min =
-    |det L|/σ_max``, as LAPACK's ``dlas2``, accurate to a few ulps); for more, the lower
-    bound ``1/‖L⁻ᵀ L⁻¹‖_F``.
+    ``inverse`` gets ``L⁻¹``; ``sums`` (≥ rank) is scratch. For up to 2 rows σ_min² in
+    closed form (``σ_min = |det L|/σ_max``, as LAPACK's ``dlas2``, accurate to a few ulps);
+    for more, the lower bound ``1/‖L⁻ᵀ L⁻¹‖_F``.
 
     Returns:
         σ_min² or its lower bound, and ``tr(L Lᵀ) tr((L Lᵀ)⁻¹)``, which bounds the condition
@@ -170,15 +183,23 @@ def _smallest_sq(columns: FloatArray, rank: int, inverse: FloatArray) -> tuple[f
     trace = 0.0
     trace_inverse = 0.0
     for i in range(rank):
-        inverse[i, i] = 1.0 / columns[i, i]
+        # Row i of L⁻¹ by forward substitution, its entries' sums side by side (each in
+        # the order of p, as _householder's products).
+        row = inverse[i]
+        diagonal = 1.0 / columns[i, i]
         for k in range(i):
-            value = 0.0
-            for p in range(k, i):
-                value -= columns[i, p] * inverse[p, k]
-            inverse[i, k] = value * inverse[i, i]
+            row[k] = 0.0
+        for p in range(i):
+            along = columns[i, p]
+            above = inverse[p]
+            for k in range(p + 1):
+                row[k] -= along * above[k]
+        for k in range(i):
+            row[k] *= diagonal
+        row[i] = diagonal
         for k in range(i + 1):
             trace += columns[i, k] * columns[i, k]
-            trace_inverse += inverse[i, k] * inverse[i, k]
+            trace_inverse += row[k] * row[k]
     condition = trace * trace_inverse
     if not math.isfinite(condition):
         return 0.0, math.inf
@@ -190,13 +211,19 @@ def _smallest_sq(columns: FloatArray, rank: int, inverse: FloatArray) -> tuple[f
         product = a * c
         largest_sq = 0.5 * (total + math.sqrt(max(total * total - 4.0 * product * product, 0.0)))
         return product * product / largest_sq, condition
+    # ‖L⁻ᵀ L⁻¹‖²_F from its lower triangle: entry (i, k) is column i of L⁻¹ dotted with
+    # column k, the sums of one i side by side.
     frobenius_sq = 0.0
     for i in range(rank):
         for k in range(i + 1):
-            value = 0.0
-            for p in range(i, rank):
-                value += inverse[p, i] * inverse[p, k]
-            frobenius_sq += (2.0 if k < i else 1.0) * value * value
+            sums[k] = 0.0
+        for p in range(i, rank):
+            along = inverse[p, i]
+            below = inverse[p]
+            for k in range(i + 1):
+                sums[k] += along * below[k]
+        for k in range(i + 1):
+            frobenius_sq += (2.0 if k < i else 1.0) * sums[k] * sums[k]
     return 1.0 / math.sqrt(frobenius_sq), condition
 
 
@@ -572,9 +599,9 @@ def _candidate(
                 else:
                     columns[c, r] = local[c]
         reach = _reach(columns, count, length) if wide else length
-        if not _householder(columns, count, reach, tau):
+        if not _householder(columns, count, reach, tau, local):
             return False, rank, 0.0, 0
-        smallest_sq, condition = _smallest_sq(columns, count, inverse)
+        smallest_sq, condition = _smallest_sq(columns, count, inverse, local)
         cap = 0.0 if level < hard_levels else max_damping_sq
         damping_sq = _level_damping_sq(
             smallest_sq, count <= 2, condition, math.sqrt(size), threshold, cap
