@@ -9,11 +9,13 @@ import pytest
 
 from pyclik.errors import InvalidInputError
 from pyclik.geometry.rotations import euler_zyx, so3_exp, wrap_angle
+from pyclik.limits import Limit
 from pyclik.paper.humanoid import humanoid_tree
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
 from pyclik.stack import Stack
 from pyclik.stack.compiled import CompiledStack
+from pyclik.stack.packing import pass_frames
 from pyclik.tasks import ComTask, FrameTask, JointTask, PostureTask, RelativeFrameTask
 from pyclik.tasks.base import Task
 from pyclik.typing import FloatArray
@@ -140,3 +142,25 @@ def test_the_compiled_stack_refuses_euler_feedback(humanoid: KinematicTree) -> N
         CompiledStack(Stack(humanoid, [[task]]))
     with pytest.raises(InvalidInputError, match="orientation_feedback"):
         FrameTask("right_tool", orientation_feedback="quaternion")
+
+
+def test_the_compiled_pass_computes_the_frames_its_kernels_read(humanoid: KinematicTree) -> None:
+    q = np.full(humanoid.n_q, 0.3)
+    at = Configuration(humanoid, q)
+    relative = relative_task("left_tool", "right_tool", "position")(humanoid, at)
+    hand = FrameTask("right_tool", at.frame_pose("right_tool"))
+    stack = Stack(humanoid, [[hand], [relative, ComTask(at.center_of_mass())]])
+    frames = sorted({humanoid.frame_index("left_tool"), humanoid.frame_index("right_tool")})
+    assert pass_frames(stack).tolist() == frames
+    # A kind that does not list its frames reads any: the pass computes every frame.
+    unlisted = Stack(humanoid, [[relative], [PostureTask(humanoid)]], limits=[Unlisted("any")])
+    assert pass_frames(unlisted).tolist() == list(range(len(humanoid.frame_names)))
+    velocity = CompiledStack(stack).step(q, 0.01)
+    np.testing.assert_allclose(velocity, stack.solve(at, 0.01).joint_velocity, atol=1e-10)
+
+
+class Unlisted(Limit):
+    """A row limit whose kernel frames are the base class's: not said."""
+
+    def check(self, tree: KinematicTree) -> None:
+        del tree

@@ -136,6 +136,14 @@ class Limit(ABC):
         """The floats the limit's ``fill_rows`` kernel reads, 1-D."""
         return np.zeros(0)
 
+    def kernel_frames(self, tree: KinematicTree) -> tuple[int, ...] | None:
+        """The frames whose poses ``fill_rows`` reads from the step's pass, or None.
+
+        As :meth:`pyclik.tasks.base.Task.kernel_frames`: None, the default, is every frame.
+        """
+        del tree
+        return None
+
     @property
     def moves_with_time(self) -> bool:
         """Whether :meth:`update` moves the limit: its kernel floats change with time."""

@@ -62,6 +62,10 @@ class LinearLimit(Limit):
         """G row by row, then h (:meth:`Limit.kernel_floats`): a new G or h is taken on refresh."""
         return np.concatenate([self.matrix.ravel(), self.bound])
 
+    def kernel_frames(self, tree: KinematicTree) -> tuple[int, ...]:
+        """No frame: the rows are constant (:meth:`Limit.kernel_frames`)."""
+        return ()
+
 
 @inline_jit
 def fill_rows(

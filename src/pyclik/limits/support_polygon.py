@@ -219,6 +219,10 @@ class SupportPolygon(Limit):
         gain = np.inf if self.gain is None else self.gain
         return np.concatenate([self.normals.ravel(), self.offsets + self.margin, [gain]])
 
+    def kernel_frames(self, tree: KinematicTree) -> tuple[int, ...]:
+        """No frame: the centre of mass is the joints' (:meth:`Limit.kernel_frames`)."""
+        return ()
+
     def rate(self, dt: float) -> float:
         """How fast each clearance may shrink relative to itself [1/s]: ``min(ξ, 1/dt)``."""
         return 1.0 / dt if self.gain is None else min(self.gain, 1.0 / dt)

@@ -140,6 +140,29 @@ def forward_pass(
 
 
 @inline_jit
+def forward_pass_of(
+    q: FloatArray,
+    floating: bool,
+    joint_parents: IntArray,
+    joint_placements: FloatArray,
+    joint_axes: FloatArray,
+    frame_joints: IntArray,
+    frame_placements: FloatArray,
+    frames: IntArray,
+    joint_poses: FloatArray,
+    frame_poses: FloatArray,
+) -> None:
+    """:func:`forward_pass` for the listed ``frames`` only (k,): the others are not written.
+
+    For a caller that reads a few frames of many (a humanoid's step reads four of sixty,
+    whose composition would cost as much as the joints'); each pose as the full pass's.
+    """
+    joint_pass(q, floating, joint_parents, joint_placements, joint_axes, joint_poses)
+    for f in frames:
+        frame_pose(f, frame_joints, frame_placements, joint_poses, frame_poses[f])
+
+
+@inline_jit
 def joint_pass(
     q: FloatArray,
     floating: bool,

@@ -253,7 +253,8 @@ def limit_parts(ints: IntArray, floats: FloatArray, views: Any) -> Any:
 def begin(ints: IntArray, views: Any, q: FloatArray) -> Any:
     """The forward pass at ``q``; returns what the fills read and write.
 
-    ``views``: :func:`carve_step`'s.
+    The pass computes the frames the tasks and limits read
+    (:func:`pyclik.stack.packing.pass_frames`); ``views``: :func:`carve_step`'s.
 
     Returns:
         The kinematics tuple every ``fill`` takes (:data:`pyclik.tasks.base.KINEMATICS_FIELDS`),
@@ -278,7 +279,8 @@ def begin(ints: IntArray, views: Any, q: FloatArray) -> Any:
         _,
     ) = views[0]
     joint_poses, frame_poses, jacobian, _, error, scratch, pose = views[1][:7]
-    tree_kernels.forward_pass(
+    start = ints[Header.PASS_FRAMES]
+    tree_kernels.forward_pass_of(
         q,
         floating,
         parents,
@@ -286,6 +288,7 @@ def begin(ints: IntArray, views: Any, q: FloatArray) -> Any:
         axes,
         frame_joints,
         frame_placements,
+        ints[start : start + ints[Header.PASS_FRAME_COUNT]],
         joint_poses,
         frame_poses,
     )

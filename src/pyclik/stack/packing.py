@@ -98,6 +98,11 @@ class Header(IntEnum):
     (:mod:`pyclik.stack.hold`), else 0."""
     HOLD_WORK = 30
     """Offset in ``work`` of the hold's scratch (:func:`pyclik.stack.hold.carve_hold`)."""
+    PASS_FRAMES = 31
+    """Offset in ``ints`` of the frames the step's forward pass computes
+    (:func:`pass_frames`)."""
+    PASS_FRAME_COUNT = 32
+    """How many frames the step's forward pass computes."""
 
 
 HEADER_SIZE = len(Header)
@@ -473,6 +478,9 @@ def pack(stack: Stack, kinds: tuple[str, ...], limit_kinds: tuple[str, ...] = ()
     header[Header.HELD_ENDS] = ints.add(held_ends)
     header[Header.LIMIT_TABLE] = ints.add(limit_table)
     header[Header.LIMIT_INTS] = ints.add(np.array(limit_ints, dtype=np.int64))
+    frames = pass_frames(stack)
+    header[Header.PASS_FRAMES] = ints.add(frames)
+    header[Header.PASS_FRAME_COUNT] = frames.shape[0]
 
     floats = _Buffer(0)
     box = stack.box
@@ -542,6 +550,22 @@ def pack(stack: Stack, kinds: tuple[str, ...], limit_kinds: tuple[str, ...] = ()
         ),
         limit_float_sizes=tuple(int(f) for f in limit_table[:, Column.FLOAT_COUNT]),
     )
+
+
+def pass_frames(stack: Stack) -> IntArray:
+    """The frames the compiled step's forward pass computes, in increasing order.
+
+    Those its tasks' and row limits' kernels read (``kernel_frames``); every frame where
+    one of them does not say. The others' poses are never read: a humanoid's pass computes
+    four of its sixty.
+    """
+    listed: set[int] = set()
+    for source in (*stack.tasks, *(limit for limit in stack.limits if not limit.gives_box)):
+        frames = source.kernel_frames(stack.tree)
+        if frames is None:
+            return np.arange(len(stack.tree.frame_names), dtype=np.int64)
+        listed.update(frames)
+    return np.array(sorted(listed), dtype=np.int64)
 
 
 def _kind_id(task: Task, kinds: tuple[str, ...]) -> int:

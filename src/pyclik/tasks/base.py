@@ -167,6 +167,16 @@ class Task(ABC):
     def kernel_floats(self) -> FloatArray:
         """The floats the task's ``fill`` kernel reads (its target), 1-D."""
 
+    def kernel_frames(self, tree: KinematicTree) -> tuple[int, ...] | None:
+        """The frames whose poses the task's ``fill`` reads from the step's pass, or None.
+
+        The compiled step's forward pass computes only the frames its tasks and limits
+        list (a humanoid's four of sixty); None, the default, is every frame, for a kernel
+        that does not say.
+        """
+        del tree
+        return None
+
     def update(self, time: float) -> bool:
         """Move the target to time ``time`` [s]; whether it moves with time at all.
 

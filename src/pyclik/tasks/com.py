@@ -93,6 +93,10 @@ class ComTask(Task):
         """The integers ``fill`` reads (:meth:`Task.kernel_ints`)."""
         return ()
 
+    def kernel_frames(self, tree: KinematicTree) -> tuple[int, ...]:
+        """No frame: ``fill`` reads the joints' poses (:meth:`Task.kernel_frames`)."""
+        return ()
+
     def kernel_floats(self) -> FloatArray:
         """The floats ``fill`` reads: the target (:meth:`Task.kernel_floats`)."""
         return self.target.copy()

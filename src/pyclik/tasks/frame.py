@@ -197,6 +197,10 @@ class FrameTask(Task):
             )
         return (tree.frame_index(self.frame), int(self.mode))
 
+    def kernel_frames(self, tree: KinematicTree) -> tuple[int, ...]:
+        """The frame ``fill`` reads (:meth:`Task.kernel_frames`)."""
+        return (tree.frame_index(self.frame),)
+
     def kernel_floats(self) -> FloatArray:
         """The floats ``fill`` reads: the target (:meth:`Task.kernel_floats`)."""
         return np.ravel(self.target)

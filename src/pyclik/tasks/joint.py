@@ -94,6 +94,10 @@ class JointTask(Task):
         """The integers ``fill`` reads (:meth:`Task.kernel_ints`)."""
         return tuple(tree.joint_index(joint) for joint in self.joints)
 
+    def kernel_frames(self, tree: KinematicTree) -> tuple[int, ...]:
+        """No frame: ``fill`` reads q (:meth:`Task.kernel_frames`)."""
+        return ()
+
     def kernel_floats(self) -> FloatArray:
         """The floats ``fill`` reads: the target (:meth:`Task.kernel_floats`)."""
         return self.target.copy()

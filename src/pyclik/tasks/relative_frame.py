@@ -134,6 +134,10 @@ class RelativeFrameTask(Task):
         """The integers ``fill`` reads (:meth:`Task.kernel_ints`)."""
         return (tree.frame_index(self.frame_a), tree.frame_index(self.frame_b), int(self.mode))
 
+    def kernel_frames(self, tree: KinematicTree) -> tuple[int, ...]:
+        """Frames A and B, which ``fill`` reads (:meth:`Task.kernel_frames`)."""
+        return (tree.frame_index(self.frame_a), tree.frame_index(self.frame_b))
+
     def kernel_floats(self) -> FloatArray:
         """The floats ``fill`` reads: the target (:meth:`Task.kernel_floats`)."""
         return np.ravel(self.target)
