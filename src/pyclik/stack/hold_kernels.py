@@ -506,4 +506,4 @@ def level_residuals(ints: IntArray, views: Any, v: FloatArray, outputs: FloatArr
     levels = ints[Header.LEVELS]
     level_ends = views[0][2]
     jacobian, velocity = views[1][2:4]
-    _residuals(jacobian, velocity, level_ends, v, outputs[2 * levels + 2 :])
+    _residuals(jacobian, velocity, level_ends, v, outputs[2 * levels + 2 :], views[2][3])

@@ -486,7 +486,6 @@ def curvature_remainder(
     have filled J, with :func:`carve_step`'s ``views``; returns the view of the scratch it
     wrote.
     """
-    n_v = ints[Header.VELOCITIES]
     floating = ints[Header.FLOATING] == 1
     (
         parents,
@@ -536,12 +535,37 @@ def curvature_remainder(
             displacement,
         )
         row = table[t, Column.FIRST_ROW]
-        for i in range(table[t, Column.ROWS]):
-            value = displacement[first + i] / dt
-            for c in range(n_v):
-                value -= jacobian[row + i, c] * previous_velocity[c]
-            remainder[row + i] = value
+        rows = table[t, Column.ROWS]
+        for i in range(rows):
+            remainder[row + i] = displacement[first + i] / dt
+        less_rows_times(jacobian[row : row + rows], previous_velocity, remainder[row : row + rows])
     return remainder
+
+
+@inline_jit
+def less_rows_times(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None:
+    """``out −= matrix @ vector``, each row's terms subtracted in the order of the columns.
+
+    Four rows at a time: four independent sums, where one dot product after another waits
+    on each subtraction in turn (without fastmath a sum is one add per latency); each
+    row's numbers are those of its own loop.
+    """
+    rows, n = matrix.shape
+    blocked = rows // 4 * 4
+    for j in range(0, blocked, 4):
+        first, second, third, fourth = out[j], out[j + 1], out[j + 2], out[j + 3]
+        for i in range(n):
+            value = vector[i]
+            first -= matrix[j, i] * value
+            second -= matrix[j + 1, i] * value
+            third -= matrix[j + 2, i] * value
+            fourth -= matrix[j + 3, i] * value
+        out[j], out[j + 1], out[j + 2], out[j + 3] = first, second, third, fourth
+    for j in range(blocked, rows):
+        total = out[j]
+        for i in range(n):
+            total -= matrix[j, i] * vector[i]
+        out[j] = total
 
 
 @inline_jit
@@ -580,8 +604,9 @@ def _task_velocity(
             outputs[errors_at + i] = error[i]
             root = math.sqrt(terms[2, i] / heaviest)
             velocity[i] = root * (terms[1, i] + terms[0, i] * error[i] - remainder[i])
-            for c in range(n_v):
-                jacobian[i, c] = root * jacobian[i, c]
+            if root != 1.0:  # a row at its level's heaviest weight stays as it is
+                for c in range(n_v):
+                    jacobian[i, c] = root * jacobian[i, c]
         first = level_ends[k]
     offset = n_v - n
     lower, upper, secondary = bounds[0], bounds[1], bounds[2]
@@ -618,16 +643,22 @@ def _residuals(
     level_ends: IntArray,
     joint_velocity: FloatArray,
     residuals: FloatArray,
+    scratch: FloatArray,
 ) -> None:
-    """``‖J_k v − v_k‖`` of each level (rows already weighted) into ``residuals``."""
+    """``‖J_k v − v_k‖`` of each level (rows already weighted) into ``residuals``.
+
+    Every row's ``v_i − J_i v`` into ``scratch`` (M,) first, by :func:`less_rows_times`:
+    the curvature's remainder (:func:`carve_curvature`), which the weighting has used.
+    """
+    rows = level_ends[level_ends.shape[0] - 1] if level_ends.shape[0] > 0 else 0
+    for i in range(rows):
+        scratch[i] = velocity[i]
+    less_rows_times(jacobian[:rows], joint_velocity, scratch[:rows])
     first = 0
     for k in range(level_ends.shape[0]):
         total = 0.0
         for i in range(first, level_ends[k]):
-            value = -velocity[i]
-            for c in range(joint_velocity.shape[0]):
-                value += jacobian[i, c] * joint_velocity[c]
-            total += value * value
+            total += scratch[i] * scratch[i]
         residuals[k] = math.sqrt(total)
         first = level_ends[k]
 
@@ -805,7 +836,9 @@ def finish_sns(
             # The levels as the outputs number them, the held rows' own counted as 0.
             if saturated_by[c] > 0:
                 saturated_by[c] -= 1
-    _residuals(jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :])
+    _residuals(
+        jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :], views[2][3]
+    )
     return all_finite(joint_velocity)
 
 
@@ -957,7 +990,9 @@ def finish_qp(
     qp_ints[QpInt.ITERATIONS] = iterations
     qp_ints[QpInt.LAST_OPTIMAL] = 1 if status == _OPTIMAL else 0
     level_ends = views[0][2]
-    _residuals(jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :])
+    _residuals(
+        jacobian, velocity, level_ends, joint_velocity, outputs[2 * levels + 2 :], views[2][3]
+    )
     for c in range(n_v):
         at_bound = (
             abs(joint_velocity[c] - lower[c]) <= SATURATION_TOLERANCE
