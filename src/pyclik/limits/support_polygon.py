@@ -258,13 +258,16 @@ def fill_rows(
     """The polygon's rows of ``G`` and ``h`` (:mod:`pyclik.limits.base`), as :meth:`inequalities`.
 
     The centre of mass and its Jacobian from the step's forward pass, in the kinematics'
-    scratch Jacobian (its first three rows, the centre in the fourth).
+    scratch Jacobian (its first three rows, the centre in the fourth, which is the
+    Jacobian's scratch before).
     """
     _, floating, parents, axes, _, masses, coms, joint_poses, _, scratch, _ = kinematics
     edges = matrix.shape[0]
     planar = scratch[:3]
     centre = scratch[3, :3]
-    tree_kernels.com_jacobian(floating, parents, axes, masses, coms, joint_poses, planar)
+    tree_kernels.com_jacobian(
+        floating, parents, axes, masses, coms, joint_poses, planar, scratch[3]
+    )
     tree_kernels.center_of_mass(floating, masses, coms, joint_poses, centre)
     rate = min(floats[3 * edges], 1.0 / dt)
     for i in range(edges):

@@ -148,5 +148,6 @@ class Configuration:
             tree.body_coms,
             self.joint_poses,
             jacobian,
+            np.empty(tree.joint_count),
         )
         return jacobian

@@ -530,6 +530,7 @@ class KinematicTree:
             self.body_coms,
             joint_poses,
             jacobian,
+            np.empty(self.joint_count),
         )
         return jacobian
 

@@ -211,15 +211,26 @@ def _joint_column(
 
     Siciliano et al., *Robotics*, eq. 3.30, with ``z`` the joint's axis in the world frame.
     """
-    pose = joint_poses[j]
-    axis = joint_axes[j]
-    zx = pose[0, 0] * axis[0] + pose[0, 1] * axis[1] + pose[0, 2] * axis[2]
-    zy = pose[1, 0] * axis[0] + pose[1, 1] * axis[1] + pose[1, 2] * axis[2]
-    zz = pose[2, 0] * axis[0] + pose[2, 1] * axis[1] + pose[2, 2] * axis[2]
-    if axis[3] != 0.0:
+    zx, zy, zz = _world_axis(j, joint_axes, joint_poses)
+    if joint_axes[j, 3] != 0.0:
         return zx, zy, zz, 0.0, 0.0, 0.0
+    pose = joint_poses[j]
     lx, ly, lz = px - pose[0, 3], py - pose[1, 3], pz - pose[2, 3]
     return zy * lz - zz * ly, zz * lx - zx * lz, zx * ly - zy * lx, zx, zy, zz
+
+
+@inline_jit
+def _world_axis(
+    j: int, joint_axes: FloatArray, joint_poses: FloatArray
+) -> tuple[float, float, float]:
+    """Joint ``j``'s axis in the world frame, ``z = R_j u_j``."""
+    pose = joint_poses[j]
+    axis = joint_axes[j]
+    return (
+        pose[0, 0] * axis[0] + pose[0, 1] * axis[1] + pose[0, 2] * axis[2],
+        pose[1, 0] * axis[0] + pose[1, 1] * axis[1] + pose[1, 2] * axis[2],
+        pose[2, 0] * axis[0] + pose[2, 1] * axis[1] + pose[2, 2] * axis[2],
+    )
 
 
 @inline_jit
@@ -464,10 +475,18 @@ def com_jacobian(
     body_coms: FloatArray,
     joint_poses: FloatArray,
     jacobian: FloatArray,
+    subtree_shares: FloatArray,
 ) -> None:
     """The Jacobian of :func:`center_of_mass`, ``ċ = J v``, into ``jacobian`` (3, n_v).
 
-    The mass-weighted mean of the bodies' centre-of-mass Jacobians, ``J = Σ m_k J_k / M``.
+    The mass-weighted mean of the bodies' centre-of-mass Jacobians, ``J = Σ m_k J_k / M``,
+    summed per joint over the bodies it moves (its subtree, as Pinocchio's
+    ``jacobianCenterOfMass``): with ``W_j = Σ m_k / M`` and ``s_j = Σ m_k c_k / M`` over the
+    subtree, joint j's column is ``z_j × (s_j − W_j p_j)``, or ``W_j z_j`` if prismatic
+    (Siciliano et al., *Robotics*, eq. 3.30, summed), and the base's ``W R_b`` and ``(R_b
+    e_b) × (s − W p_b)`` over every body. One pass up the tree from the leaves (children
+    come after their parents): each joint's sums are whole when it is reached, and added
+    to its parent's.
 
     Args:
         floating: Whether the root body is a floating base.
@@ -476,29 +495,69 @@ def com_jacobian(
         body_masses: Mass moving with each joint, the root body's last, (n + 1,) [kg].
         body_coms: Each body's centre of mass in its joint's frame, (n + 1, 3) [m].
         joint_poses: The pass's joint poses, (n + 1, 4, 4).
-        jacobian: Output, (3, n_v).
+        jacobian: Output, (3, n_v); joint j's column holds ``s_j`` until j is reached.
+        subtree_shares: Scratch, at least (n,): each joint's ``W_j`` as it is summed.
     """
     n = body_masses.shape[0] - 1
     total = _moving_mass(floating, body_masses)
+    offset = BASE_VELOCITY if floating else 0
     _zero(jacobian)
-    for body in range(n + 1 if floating else n):
-        mass = body_masses[body]
-        if mass == 0.0:
+    for j in range(n):
+        share = body_masses[j] / total
+        cx, cy, cz = _body_com(j, body_coms, joint_poses)
+        column = offset + j
+        jacobian[0, column] = share * cx
+        jacobian[1, column] = share * cy
+        jacobian[2, column] = share * cz
+        subtree_shares[j] = share
+    # The root body's sums: the floating base's own mass, and every joint's subtree.
+    root_share = 0.0
+    rx = ry = rz = 0.0
+    if floating:
+        root_share = body_masses[n] / total
+        cx, cy, cz = _body_com(n, body_coms, joint_poses)
+        rx, ry, rz = root_share * cx, root_share * cy, root_share * cz
+    for step in range(n):
+        j = n - 1 - step
+        column = offset + j
+        share = subtree_shares[j]
+        sx, sy, sz = jacobian[0, column], jacobian[1, column], jacobian[2, column]
+        parent = joint_parents[j]
+        if parent >= 0:
+            above = offset + parent
+            jacobian[0, above] += sx
+            jacobian[1, above] += sy
+            jacobian[2, above] += sz
+            subtree_shares[parent] += share
+        else:
+            root_share += share
+            rx, ry, rz = rx + sx, ry + sy, rz + sz
+        zx, zy, zz = _world_axis(j, joint_axes, joint_poses)
+        if joint_axes[j, 3] != 0.0:
+            jacobian[0, column] = share * zx
+            jacobian[1, column] = share * zy
+            jacobian[2, column] = share * zz
             continue
-        cx, cy, cz = _body_com(body, body_coms, joint_poses)
-        joint = body if body < n else -1
-        add_point_jacobian(
-            cx,
-            cy,
-            cz,
-            joint,
-            mass / total,
-            floating,
-            joint_parents,
-            joint_axes,
-            joint_poses,
-            jacobian,
-        )
+        pose = joint_poses[j]
+        lx, ly, lz = sx - share * pose[0, 3], sy - share * pose[1, 3], sz - share * pose[2, 3]
+        jacobian[0, column] = zy * lz - zz * ly
+        jacobian[1, column] = zz * lx - zx * lz
+        jacobian[2, column] = zx * ly - zy * lx
+    if not floating:
+        return
+    base = joint_poses[n]
+    lx = rx - root_share * base[0, 3]
+    ly = ry - root_share * base[1, 3]
+    lz = rz - root_share * base[2, 3]
+    for b in range(3):
+        ax, ay, az = base[0, b], base[1, b], base[2, b]
+        jacobian[0, b] = root_share * ax
+        jacobian[1, b] = root_share * ay
+        jacobian[2, b] = root_share * az
+        # (R_b e_b) × (s − W p_b): the base turning about its own axis b.
+        jacobian[0, 3 + b] = ay * lz - az * ly
+        jacobian[1, 3 + b] = az * lx - ax * lz
+        jacobian[2, 3 + b] = ax * ly - ay * lx
 
 
 def pass_buffers(joints: int, frames: int) -> tuple[FloatArray, FloatArray]:

@@ -112,7 +112,7 @@ def fill(
     kernels.center_of_mass(floating, masses, coms, joint_poses, centre)
     for a in range(3):
         error[a] = floats[a] - centre[a]
-    kernels.com_jacobian(floating, parents, axes, masses, coms, joint_poses, jacobian)
+    kernels.com_jacobian(floating, parents, axes, masses, coms, joint_poses, jacobian, scratch[0])
 
 
 register_task(ComTask.kind, __name__)
