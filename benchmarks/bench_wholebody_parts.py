@@ -7,8 +7,9 @@ for ``--steps`` periods, SNS and the QP. Each part is then timed once at each of
 own states, the targets moved to that state's time first (outside the timing), and the
 median printed:
 
-- the forward pass alone, then the dispatch module's ``fill_tasks`` (the pass, the tasks'
-  rows, the polygon's rows);
+- the step's forward pass alone (the joints and the frames its kernels read,
+  :func:`~pyclik.stack.packing.pass_frames`), then the dispatch module's ``fill_tasks``
+  (the pass, the tasks' rows, the polygon's rows);
 - SNS: ``sns_step`` (everything but the Python wrapper's checks), the same with the
   curvature compensation off, and ``CompiledStack.step``; then the null-space route
   (:func:`~pyclik.stack.null_space.null_space_sns`) on the step's weighted rows, on its
@@ -37,6 +38,7 @@ from pyclik.robot import tree_kernels
 from pyclik.stack import kernels
 from pyclik.stack.compiled import CompiledStack
 from pyclik.stack.null_space import null_space_sns
+from pyclik.stack.packing import pass_frames
 from pyclik.typing import FloatArray
 
 WARM_UP = 20
@@ -77,7 +79,7 @@ def median_us(compiled: CompiledStack, states: list[State], call: Part) -> float
 
 
 def row_parts(compiled: CompiledStack, dt: float) -> dict[str, Part]:
-    """The forward pass alone, and with the tasks' and the limits' rows."""
+    """The step's forward pass alone (the frames it reads), and with the tasks' and limits' rows."""
     tree = compiled.stack.tree
     packed = compiled.packed
     joint_poses = np.zeros((tree.joint_count + 1, 4, 4))
@@ -85,18 +87,22 @@ def row_parts(compiled: CompiledStack, dt: float) -> dict[str, Part]:
     placements = tree.joint_placements.reshape(-1, 4, 4)
     axes = tree.kernel_axes.reshape(-1, 4)
     frame_placements = tree.frame_placements.reshape(-1, 4, 4)
+    frames = pass_frames(compiled.stack)
     dispatch: Any = compiled._kernels
     return {
-        "forward pass": lambda q, _: tree_kernels.forward_pass(
-            q,
-            True,
-            tree.joint_parents,
-            placements,
-            axes,
-            tree.frame_joints,
-            frame_placements,
-            joint_poses,
-            frame_poses,
+        f"forward pass ({frames.shape[0]} of {len(tree.frame_names)} frames)": lambda q, _: (
+            tree_kernels.forward_pass_of(
+                q,
+                True,
+                tree.joint_parents,
+                placements,
+                axes,
+                tree.frame_joints,
+                frame_placements,
+                frames,
+                joint_poses,
+                frame_poses,
+            )
         ),
         "+ task and polygon rows (fill_tasks)": lambda q, _: dispatch.fill_tasks(
             packed.ints, packed.floats, packed.work, q, dt
