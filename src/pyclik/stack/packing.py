@@ -559,13 +559,12 @@ def pass_frames(stack: Stack) -> IntArray:
     one of them does not say. The others' poses are never read: a humanoid's pass computes
     four of its sixty.
     """
-    listed: set[int] = set()
-    for source in (*stack.tasks, *(limit for limit in stack.limits if not limit.gives_box)):
-        frames = source.kernel_frames(stack.tree)
-        if frames is None:
-            return np.arange(len(stack.tree.frame_names), dtype=np.int64)
-        listed.update(frames)
-    return np.array(sorted(listed), dtype=np.int64)
+    tree = stack.tree
+    readers = [task.kernel_frames(tree) for task in stack.tasks]
+    readers += [limit.kernel_frames(tree) for limit in stack.limits if not limit.gives_box]
+    if any(frames is None for frames in readers):
+        return np.arange(len(tree.frame_names), dtype=np.int64)
+    return np.array(sorted({f for frames in readers if frames for f in frames}), dtype=np.int64)
 
 
 def _kind_id(task: Task, kinds: tuple[str, ...]) -> int:
