@@ -149,7 +149,7 @@ def test_the_compiled_pass_computes_the_frames_its_kernels_read(humanoid: Kinema
     at = Configuration(humanoid, q)
     relative = relative_task("left_tool", "right_tool", "position")(humanoid, at)
     hand = FrameTask("right_tool", at.frame_pose("right_tool"))
-    stack = Stack(humanoid, [[hand], [relative, ComTask(at.center_of_mass())]])
+    stack = Stack(humanoid, [[hand], [relative], [JointTask(["joint3"], [0.1])]])
     frames = sorted({humanoid.frame_index("left_tool"), humanoid.frame_index("right_tool")})
     assert pass_frames(stack).tolist() == frames
     # A kind that does not list its frames reads any: the pass computes every frame.
