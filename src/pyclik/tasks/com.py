@@ -93,6 +93,10 @@ class ComTask(Task):
         """The integers ``fill`` reads (:meth:`Task.kernel_ints`)."""
         return ()
 
+    def kernel_frames(self, tree: KinematicTree) -> tuple[int, ...]:
+        """No frame: ``fill`` reads the joints' poses (:meth:`Task.kernel_frames`)."""
+        return ()
+
     def kernel_floats(self) -> FloatArray:
         """The floats ``fill`` reads: the target (:meth:`Task.kernel_floats`)."""
         return self.target.copy()
@@ -108,7 +112,7 @@ def fill(
     kernels.center_of_mass(floating, masses, coms, joint_poses, centre)
     for a in range(3):
         error[a] = floats[a] - centre[a]
-    kernels.com_jacobian(floating, parents, axes, masses, coms, joint_poses, jacobian)
+    kernels.com_jacobian(floating, parents, axes, masses, coms, joint_poses, jacobian, scratch[0])
 
 
 register_task(ComTask.kind, __name__)
