@@ -8,13 +8,15 @@ import numpy as np
 import pytest
 
 from pyclik.errors import ConfigError, PyclikError, SafetyError, UnreachableError
+from pyclik.limits import CollisionLimit
 from pyclik.paper.dual_arm import HELD_ANGLE, HELD_DISTANCE
+from pyclik.robot.configuration import Configuration
 from pyclik.robot.kinematics import Pose
 from pyclik.ros.loop import LoopSettings
 from pyclik.ros.stack_file import StackFile, build_stack_file, load_stack_file
 from pyclik.ros.tree_loop import TreeLoop, frame_reach
 from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant, Plant
-from pyclik.sim.stack_run import simulate_stack_to_csv
+from pyclik.sim.stack_run import joint_columns, simulate_stack_to_csv
 from pyclik.tasks.frame import FrameRows, pose_error
 from pyclik.tasks.relative_frame import RelativeFrameTask
 from pyclik.trajectory.motion import Motion, load_motion, parse_motion
@@ -468,3 +470,67 @@ def test_each_cycle_gives_the_frame_tasks_poses_errors_and_the_views_targets() -
     np.testing.assert_allclose(box_target, part.desired.matrix, atol=1e-15)
     held = np.linalg.solve(box, at_start[loop.tree.frame_index("left_tool")])
     np.testing.assert_allclose(grip_target, held, atol=1e-12)
+
+
+BOX_LINE = """
+box:
+  start: current
+  segments: [{path: line, goal: {position: [0.386, -0.285, -0.244]}, duration: 3}]
+"""
+"""The box's frame 4 cm along y in 3 s, the grip held: the right hand near its start."""
+
+BALL = {
+    "obstacles": [
+        {
+            "name": "ball",
+            "shape": {"type": "sphere", "radius": 0.03},
+            "path": [
+                {"time": 0.0, "position": [0.386, -0.3, 0.1]},
+                {"time": 2.5, "position": [0.386, -0.3, -0.244]},
+            ],
+        }
+    ]
+}
+"""A ball that comes down from 0.34 m above the right hand onto the hand's line."""
+
+OBSTACLE_MARGIN = 0.02
+"""The collision limit's margin [m] in the moving-obstacle test."""
+
+OBSTACLE_TOLERANCE = 2e-4
+"""How far below the margin a link may come to the moving ball [m].
+
+Measured 5.5e-5 m (2026-12-24): the limit acts at the measured joints, which the 30 rad/s
+servo holds behind the references while the ball comes down at 0.14 m/s. A ball frozen at
+its start leaves the arm on its line, 4.8 cm inside the ball.
+"""
+
+
+def test_a_moving_obstacle_follows_the_motions_time_and_the_hand_keeps_the_margin(
+    tmp_path: Path,
+) -> None:
+    collision = {"limit": {"margin": OBSTACLE_MARGIN, "influence": 0.1, "gain": 10}}
+    data = {**stack_data(), "collision": collision, "scene": BALL}
+    avoiding = build_stack_file(data, "ball.yaml")
+    [limit] = [limit for limit in avoiding.stack.limits if isinstance(limit, CollisionLimit)]
+    rows = [i for i in range(limit.rows) if i >= len(limit.links)]
+    logs = {}
+    for name, stack in (("free", load_stack_file(STACK)), ("avoiding", avoiding)):
+        loop = make_loop(stack, log_dir=tmp_path / name)
+        run(started(loop, tree_motion(loop, BOX_LINE)), FirstOrderServoPlant(30.0), 3.05)
+        logs[name] = tmp_path / name / "motion_tree.csv"
+    # Measured once both have run: measuring moves the limit's ball.
+    closest = {}
+    for name, log in logs.items():
+        columns = log.read_text().partition("\n")[0].split(",")
+        recorded = np.loadtxt(log, delimiter=",", skiprows=1)
+        positions = recorded[:, [columns.index(c) for c in joint_columns(avoiding.tree)[0]]]
+        distances = []
+        for t, q in zip(recorded[:, columns.index("time_s")], positions, strict=True):
+            limit.update(float(t), 0.0)
+            distances.append(limit.distances(Configuration(limit.model.tree, q))[rows])
+        closest[name] = float(np.min(distances))
+    # Without the limit the ball comes down through the arm; with it, where the ball is
+    # at each cycle's time, no link comes closer than the margin (a frozen ball, at its
+    # start 0.3 m above the hand, would leave the arm on its line and the ball through it).
+    assert closest["free"] < 0.0
+    assert closest["avoiding"] >= OBSTACLE_MARGIN - OBSTACLE_TOLERANCE, closest

@@ -5,8 +5,10 @@
 (:class:`~pyclik.ros.loop.FeedbackLoop`). Per cycle it moves the tasks that follow the
 motion's segments to the motion's time (their target pose and feed-forward twist), runs one
 :meth:`CompiledStack.step <pyclik.stack.compiled.CompiledStack.step>` over all the tree's
-joints at the measured ``dt``, with the box of the limits taken at the commanded reference
-and the previous commanded velocity, integrates ``q_ref += v dt`` and records the cycle.
+joints at the measured ``dt`` and the motion's time, which moves a limit that follows the
+world's time there (a scene's obstacles: :attr:`~pyclik.limits.base.Limit.moves_with_time`),
+with the box of the limits taken at the commanded reference and the previous commanded
+velocity, integrates ``q_ref += v dt`` and records the cycle.
 The last-resort limiter (:class:`~pyclik.control.safety.CommandLimiter`) stays behind the
 solve, every cycle it acts counted and reported. Each cycle also gives, per frame task, its
 frame's measured pose and, while a motion runs, its target and the error the step solved for
@@ -534,7 +536,9 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
             run.moved[name].follow(trajectory.sample(t))
         self.step.refresh()
         started = time.perf_counter()
-        velocity = self.step.step(measured, dt, run.previous_velocity, box_position=reference)
+        velocity = self.step.step(
+            measured, dt, run.previous_velocity, box_position=reference, time=t
+        )
         run.step_times.append(time.perf_counter() - started)
         last = self.step.last
         command = self.limiter.limit(reference, velocity, dt)
