@@ -25,8 +25,8 @@ import numpy as np
 import pytest
 
 PYCLIK = str(Path(sys.executable).with_name("pyclik"))
-MOTIONS = Path(__file__).parents[2] / "examples" / "motions"
-BOX_STACK = Path(__file__).parents[2] / "examples" / "dual_arm_box_stack.yaml"
+MOTIONS = Path(__file__).parents[1] / "examples" / "motions"
+BOX_STACK = Path(__file__).parents[1] / "examples" / "dual_arm_box_stack.yaml"
 
 TRACKING_TOLERANCE = 4e-3
 """Largest normalised position error [m] accepted over DDS with the 30 rad/s servo plant.
