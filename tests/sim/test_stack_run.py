@@ -1,5 +1,6 @@
 """simulate_stack: a stack of tasks run on a tree, its compiled and numpy steps, its verdict."""
 
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -14,9 +15,12 @@ from pyclik.paper.dual_arm import carry_box
 from pyclik.robot.tree import KinematicTree
 from pyclik.sim.plants import DelayedPlant, FirstOrderServoPlant
 from pyclik.sim.stack_run import simulate_stack, simulate_stack_to_csv
-from pyclik.sim.verdict import Verdict
+from pyclik.sim.verdict import PASSING, Verdict
 from pyclik.stack import Stack
 from pyclik.tasks import FrameTask, PostureTask, RelativeFrameTask
+from pyclik.trajectory.paths import LinePath
+from pyclik.trajectory.pose import GeodesicRotation, PoseTrajectory
+from pyclik.trajectory.timing import LinearTimeScaling
 
 
 def limited_tree() -> KinematicTree:
@@ -142,3 +146,42 @@ def test_the_loop_runs_sns_with_fixed_rows_and_holds_them() -> None:
     velocities = simulate_stack(stack, duration=0.5, solver="sns").series.velocities
     assert np.all(velocities @ cap[0] <= 0.2 + 1e-10)
     assert np.max(velocities @ cap[0]) == pytest.approx(0.2, abs=1e-10)
+
+
+def reach_out(tree: KinematicTree, rows: LinearLimit, gain: float) -> Stack:
+    """The right hand 10 cm forward over 1 s, inside ``rows``."""
+    start = tree.frame_pose(np.zeros(14), "right_tool")
+    end = start[:3, 3] + [0.1, 0.0, 0.0]
+    rotation = GeodesicRotation(start[:3, :3], start[:3, :3])
+    line = PoseTrajectory(LinePath(start[:3, 3], end), rotation, LinearTimeScaling(1.0))
+    hand = FrameTask("right_tool", line, gain=gain, rows="position", name="hand")
+    return Stack(tree, [[hand]], limits=[rows])
+
+
+def test_a_task_rows_hold_short_of_its_target_is_held_by_them() -> None:
+    # Rows that keep every joint still: the hand's error grows from zero to the line's
+    # length, where the rows bind at every sample (the growth's: the crossing's tests).
+    tree = limited_humanoid_tree()
+    still = LinearLimit(np.vstack([np.eye(14), -np.eye(14)]), np.zeros(28), name="still")
+    verdict = simulate_stack(reach_out(tree, still, 10.0), duration=1.5).verdict
+    assert verdict.verdict is Verdict.HELD
+    assert verdict.verdict in PASSING
+    [reason] = verdict.reasons
+    assert re.match(
+        r"task 'hand' held by limit 'still': position error up to 0\.1 m at t = 1 s \(tracked: "
+        r"≤ 0\.01 m\), where the limit's rows bound$",
+        reason,
+    )
+
+
+def test_a_diverging_run_beside_rows_that_never_bind_is_diverged() -> None:
+    # A gain past 2/dt: each period overshoots the target by more than the last. A row
+    # far from its bound holds nothing.
+    tree = limited_humanoid_tree()
+    loose = LinearLimit(np.eye(14)[:1], [1e3], name="loose")
+    verdict = simulate_stack(reach_out(tree, loose, 210.0), duration=1.5).verdict
+    assert verdict.verdict is Verdict.DIVERGED
+    assert any(
+        reason.startswith("task 'hand': its position error grew from") for reason in verdict.reasons
+    )
+    assert not any("held" in reason for reason in verdict.reasons)

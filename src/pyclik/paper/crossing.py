@@ -76,8 +76,9 @@ FREE_HAND_TOLERANCE = 1e-3
 the limit costs the hands is the limit's alone."""
 
 FAILING_VERDICTS = frozenset({Verdict.DIVERGED, Verdict.STALLED})
-"""Verdicts that fail a run without the limit. A run with it is judged by its distances:
-its blocked hands' errors grow from zero, which the verdict reads as diverging."""
+"""Verdicts that fail a run. With the limit the hands' errors grow from zero where they
+meet at the margin, which the verdict reads as ``held`` by the limit (its rows bind there),
+not as diverging."""
 
 Progress = Callable[[str], Callable[[int, int], None] | None]
 """Given a run's label, what to call with (steps done, steps in all) as it runs."""
@@ -243,11 +244,9 @@ class CrossingReport:
                         f"{entry.label}: a hand missed its line by {worst:.3g} m "
                         f"(> {FREE_HAND_TOLERANCE:g} m): the paths are not within reach"
                     )
-                verdict = entry.run.verdict
-                if verdict.verdict in FAILING_VERDICTS:
-                    reasons.append(
-                        f"{entry.label}: {verdict.verdict}: {'; '.join(verdict.reasons)}"
-                    )
+            verdict = entry.run.verdict
+            if verdict.verdict in FAILING_VERDICTS:
+                reasons.append(f"{entry.label}: {verdict.verdict}: {'; '.join(verdict.reasons)}")
             summary = entry.run.summary
             for count, what in (
                 (summary.limit_violation_samples, "a position limit"),

@@ -55,7 +55,7 @@ from pyclik.sim.stack_run import (
     StackSeries,
     StackSummary,
 )
-from pyclik.sim.verdict import RunVerdict, Verdict
+from pyclik.sim.verdict import PASSING, RunVerdict
 from pyclik.stack.compiled import CompiledStack, CompiledStepDiagnostics
 from pyclik.tasks.base import Task
 from pyclik.tasks.com import ComTask
@@ -213,9 +213,12 @@ class TreeEndedRun:
 
     @property
     def succeeded(self) -> bool:
-        """Whether the motion finished and, once reported, its verdict is ``tracked``."""
-        tracked = self.verdict is None or self.verdict.verdict is Verdict.TRACKED
-        return self.finished and tracked
+        """Whether the motion finished and, once reported, its verdict passes.
+
+        ``tracked``, or ``held`` by a limit (:data:`~pyclik.sim.verdict.PASSING`).
+        """
+        passed = self.verdict is None or self.verdict.verdict in PASSING
+        return self.finished and passed
 
     def report(self) -> str:
         """Judge the run, write the logs and return the status line.
@@ -236,7 +239,7 @@ class TreeEndedRun:
             return parts[0]
         series = run.recording.series()
         label = f"{Path(run.motion.source).stem}_tree"
-        summary = StackSummary.of(self.layout, series)
+        summary = StackSummary.of(self.layout, series, dt=1.0 / self.rate_hz)
         result = StackRun(label, self.layout, series, summary, 1, self.rate_hz)
         self.verdict = result.verdict
         parts[0] += f": {self.verdict.verdict}" + "".join(

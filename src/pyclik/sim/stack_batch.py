@@ -660,6 +660,10 @@ class StackRunState:
             limit_violation_samples=int(summary[Total.LIMIT_VIOLATION_SAMPLES]),
             worst_limit_excess=float(summary[Total.WORST_LIMIT_EXCESS]),
             velocity_violation_samples=int(summary[Total.VELOCITY_VIOLATION_SAMPLES]),
+            # The accumulators keep no configuration at a channel's largest error, where
+            # StackSummary.of asks which limits bound: a run a limit held is not told apart.
+            error_max_held_by=("",) * channels,
+            late_error_held_by=("",) * channels,
             worst_limit=self._worst_limit(),
         )
 

@@ -25,12 +25,15 @@ through the compiled loop of :mod:`pyclik.sim.stack_batch` where that runs the s
 The verdict (:meth:`StackSummary.verdict`) follows :mod:`pyclik.sim.verdict`'s rules on
 every judged task: **diverged** if a joint speed passed its divergence speed or a judged
 error grew :data:`~pyclik.sim.verdict.ERROR_GROWTH` times from the first to the last
-tenth; **degraded** if a judged error passed its tolerance
-(:data:`~pyclik.sim.verdict.TRACKED_DISTANCE` [m],
-:data:`~pyclik.sim.verdict.TRACKED_ANGLE` [rad]), a joint or its reference passed a
-position limit, a speed its limit, or the limits scaled a level below 1 (SNS: the level
-could not be met, named with its tasks and the time); else **tracked**. A posture task is a
-regulariser: its error is reported, not judged. The limits judged are the robot's own
+tenth with no limit's rows binding at the last tenth's largest error; **degraded** if a
+judged error passed its tolerance (:data:`~pyclik.sim.verdict.TRACKED_DISTANCE` [m],
+:data:`~pyclik.sim.verdict.TRACKED_ANGLE` [rad]) where no limit's rows bound, a joint
+or its reference passed a position limit, a speed its limit, or the limits scaled a level
+below 1 (SNS: the level could not be met, named with its tasks and the time); **held** if
+a judged error grew or passed its tolerance only where a limit's rows ``G v ≤ h`` bound
+(:func:`binding_limits`: two links at their collision margin, the centre of mass at its
+polygon's edge), the limit named; else **tracked**. A posture task is a regulariser: its
+error is reported, not judged. The limits judged are the robot's own
 (``judge_by``, by default the stack's tree's), also where the stack plans inside a margin.
 """
 
@@ -40,7 +43,7 @@ import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -99,6 +102,8 @@ POSE_COLUMNS = tuple(
 """A frame task's pose columns, after its name: its desired then its actual position [m]
 and rotation vector [rad] (a relative task's: frame B's in frame A), as a single arm's run
 names its tool's (``desired_x_m`` ... ``actual_rotvec_z_rad``)."""
+
+Picked = TypeVar("Picked")
 
 COM_COLUMNS = ("com_x_m", "com_y_m", "com_z_m")
 """The centre of mass of the measured q [m], the last columns of a run of a tree with mass
@@ -462,6 +467,10 @@ class StackSummary:
         limit_violation_samples: Samples with a joint or its reference past a position limit.
         worst_limit_excess: The largest such excess [rad or m], 0 if none.
         velocity_violation_samples: Samples with a joint speed above its limit.
+        error_max_held_by: Each channel's limits whose rows bound at its largest norm, where
+            that missed the channel's tolerance (:func:`binding_limits`), (C,); empty
+            strings elsewhere.
+        late_error_held_by: The same at each channel's largest norm over the last tenth.
         worst_limit: Where the worst excess was: the joint, the limit it passed and when,
             e.g. ``joint1 below its lower limit 0 at t = 1.2 s``; empty if none.
     """
@@ -480,13 +489,30 @@ class StackSummary:
     limit_violation_samples: int
     worst_limit_excess: float
     velocity_violation_samples: int
+    error_max_held_by: tuple[str, ...]
+    late_error_held_by: tuple[str, ...]
     worst_limit: str = ""
 
     @classmethod
     def of(
-        cls, layout: StackLayout, series: StackSeries, first: int = 0, samples: int | None = None
+        cls,
+        layout: StackLayout,
+        series: StackSeries,
+        first: int = 0,
+        samples: int | None = None,
+        *,
+        dt: float,
     ) -> StackSummary:
-        """The summary of ``series``, rows ``first …`` of a run of ``samples`` samples."""
+        """The summary of ``series``, rows ``first …`` of a run of ``samples`` samples.
+
+        Args:
+            layout: What the run records.
+            series: The rows.
+            first: The index of the first row in the run.
+            samples: The run's samples in all; default the rows'.
+            dt: Control period [s], at which the limits' rows are taken to see which bind
+                (:func:`binding_limits`).
+        """
         tree = layout.judged
         count = series.time.shape[0]
         total = count if samples is None else samples
@@ -495,6 +521,24 @@ class StackSummary:
         early, late = index < edge, index >= total - edge
         errors, time = series.errors, series.time
         worst = np.argmax(errors, axis=0) if count else np.zeros(0, dtype=np.int64)
+        late_worst = (
+            np.argmax(np.where(late[:, None], errors, -np.inf), axis=0)
+            if np.any(late)
+            else np.zeros(errors.shape[1], dtype=np.int64)
+        )
+        held_by: dict[int, str] = {}
+
+        def held_at(k: int, c: int, error: float) -> str:
+            """The limits binding at row k, where channel c's ``error`` missed its tolerance."""
+            tolerance = layout.channels[c].tolerance
+            if tolerance is None or not error > tolerance:
+                return ""
+            if k not in held_by:
+                held_by[k] = binding_limits(
+                    layout.stack, float(time[k]), series.positions[k], series.velocities[k], dt
+                )
+            return held_by[k]
+
         offset = tree.n_q - tree.joint_count
         joints = (series.positions[:, offset:], series.references[:, offset:])
         lowest, highest = np.minimum(*joints), np.maximum(*joints)
@@ -530,11 +574,19 @@ class StackSummary:
                 np.count_nonzero(np.any(speed - tree.velocity_limits > 0.0, axis=1))
             ),
             worst_limit=worst_limit,
+            error_max_held_by=tuple(
+                held_at(int(k), c, float(errors[k, c])) for c, k in enumerate(worst)
+            ),
+            late_error_held_by=tuple(
+                held_at(int(k), c, float(errors[k, c])) if np.any(late) else ""
+                for c, k in enumerate(late_worst)
+            ),
         )
 
     def merge(self, later: StackSummary) -> StackSummary:
         """The summary of these rows followed by ``later``'s."""
         first_max = [a >= b for a, b in zip(self.error_max, later.error_max, strict=True)]
+        first_late = [a >= b for a, b in zip(self.late_error, later.late_error, strict=True)]
         first_min = [a <= b for a, b in zip(self.scale_min, later.scale_min, strict=True)]
         return StackSummary(
             samples=self.samples + later.samples,
@@ -560,10 +612,12 @@ class StackSummary:
                 if self.worst_limit_excess >= later.worst_limit_excess
                 else later.worst_limit
             ),
+            error_max_held_by=_pick(first_max, self.error_max_held_by, later.error_max_held_by),
+            late_error_held_by=_pick(first_late, self.late_error_held_by, later.late_error_held_by),
         )
 
     def verdict(self, layout: StackLayout) -> RunVerdict:
-        """Tracked, degraded or diverged, by the rules of this module's docstring."""
+        """Tracked, held, degraded or diverged, by the rules of this module's docstring."""
         diverged = []
         if self.speed_ratio_max > 1.0:
             diverged.append(
@@ -574,24 +628,40 @@ class StackSummary:
             for c, channel in enumerate(layout.channels)
             if channel.tolerance is not None
         ]
+        held = []
         for c, channel, tolerance in judged:
             floor = ERROR_GROWTH * max(self.early_error[c], tolerance)
             if self.late_error[c] > floor:
-                diverged.append(
-                    f"task {channel.task!r}: its {channel.quantity} error grew from "
-                    f"{self.early_error[c]:.3g} {channel.unit} (first tenth) to "
-                    f"{self.late_error[c]:.3g} {channel.unit} (last tenth)"
+                grew = (
+                    f"its {channel.quantity} error grew from {self.early_error[c]:.3g} "
+                    f"{channel.unit} (first tenth) to {self.late_error[c]:.3g} {channel.unit} "
+                    "(last tenth)"
                 )
+                limits = self.late_error_held_by[c]
+                if limits:
+                    held.append(
+                        f"task {channel.task!r} held by limit {limits}: {grew}, where the "
+                        "limit's rows bound"
+                    )
+                else:
+                    diverged.append(f"task {channel.task!r}: {grew}")
         if diverged:
             return RunVerdict(Verdict.DIVERGED, tuple(diverged))
         missed = []
         for c, channel, tolerance in judged:
             if self.error_max[c] > tolerance:
-                missed.append(
-                    f"task {channel.task!r}: {channel.quantity} error up to "
-                    f"{self.error_max[c]:.3g} {channel.unit} at t = {self.error_max_time[c]:g} s "
-                    f"(tracked: ≤ {tolerance:g} {channel.unit})"
+                error = (
+                    f"{channel.quantity} error up to {self.error_max[c]:.3g} {channel.unit} at "
+                    f"t = {self.error_max_time[c]:g} s (tracked: ≤ {tolerance:g} {channel.unit})"
                 )
+                limits = self.error_max_held_by[c]
+                if not limits:
+                    missed.append(f"task {channel.task!r}: {error}")
+                elif not any(reason.startswith(f"task {channel.task!r} ") for reason in held):
+                    held.append(
+                        f"task {channel.task!r} held by limit {limits}: {error}, where the "
+                        "limit's rows bound"
+                    )
         for k, scale in enumerate(self.scale_min):
             if scale < 1.0:
                 what = "dropped (scale 0)" if scale == 0.0 else f"scaled down to {scale:.3g}"
@@ -608,7 +678,9 @@ class StackSummary:
         if self.velocity_violation_samples:
             missed.append(f"{self.velocity_violation_samples} samples above a velocity limit")
         if missed:
-            return RunVerdict(Verdict.DEGRADED, tuple(missed))
+            return RunVerdict(Verdict.DEGRADED, (*missed, *held))
+        if held:
+            return RunVerdict(Verdict.HELD, tuple(held))
         return RunVerdict(Verdict.TRACKED, ())
 
     def metrics(self, layout: StackLayout) -> dict[str, Any]:
@@ -645,7 +717,47 @@ class StackSummary:
         }
 
 
-def _pick(first: list[bool], a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, ...]:
+BINDING_TOLERANCE = 1e-6
+"""How near its bound a row of ``G v ≤ h`` binds: ``h − G v`` at most this, in the row's
+units (m/s for a pair's distance). A row the solve holds (SNS as an equality, the QP in its
+active set) comes within round-off of its bound; a pair the hold keeps at its margin
+within the hold's tolerance per period."""
+
+
+def binding_limits(
+    stack: Stack, time: float, q: FloatArray, velocity: FloatArray, dt: float
+) -> str:
+    """The limits whose rows ``G v ≤ h`` bind at a sample, by name, or an empty string.
+
+    A row binds where ``h − G v`` is at most :data:`BINDING_TOLERANCE` at the sample's
+    configuration and velocity: the step could not move further along it. A limit that
+    moves with time is placed at the sample's ``time`` first; a box is not a row.
+
+    Args:
+        stack: The run's stack.
+        time: The sample's time [s].
+        q: Its configuration, (n_q,).
+        velocity: The velocity solved there, (n_v,).
+        dt: Control period [s].
+    """
+    rows = [limit for limit in stack.limits if not limit.gives_box and limit.rows]
+    if not rows:
+        return ""
+    configuration = Configuration(stack.tree, q)
+    binding = []
+    for limit in rows:
+        if limit.moves_with_time:
+            limit.update(time, dt)
+        inequalities = limit.inequalities(configuration, dt)
+        if inequalities is None:
+            continue
+        matrix, bound = inequalities
+        if np.any(bound - matrix @ velocity <= BINDING_TOLERANCE):
+            binding.append(repr(limit.name))
+    return ", ".join(binding)
+
+
+def _pick(first: list[bool], a: tuple[Picked, ...], b: tuple[Picked, ...]) -> tuple[Picked, ...]:
     """``a[i]`` where ``first[i]``, else ``b[i]``."""
     return tuple(x if take else y for take, x, y in zip(first, a, b, strict=True))
 
@@ -930,7 +1042,7 @@ class _Run:
                     reference[:q_offset] = q[:q_offset]
             series.poses[:] = self.layout.poses(series.time, series.positions)
             series.com[:] = self.layout.centres_of_mass(series.positions)
-            yield series, StackSummary.of(self.layout, series, first, self.steps)
+            yield series, StackSummary.of(self.layout, series, first, self.steps, dt=dt)
 
     def compiled_chunks(self) -> Iterator[tuple[StackSeries, StackSummary]]:
         """:meth:`chunks`, each chunk whole in :mod:`pyclik.sim.stack_batch`'s compiled loop.
@@ -954,7 +1066,12 @@ class _Run:
             if state.failed:
                 raise NumericalError(state.failure())
             assert recorded is not None  # record=True
-            yield recorded.series, StackSummary.of(self.layout, recorded.series, first, self.steps)
+            yield (
+                recorded.series,
+                StackSummary.of(
+                    self.layout, recorded.series, first, self.steps, dt=1.0 / self.rate_hz
+                ),
+            )
 
     def _step(
         self,

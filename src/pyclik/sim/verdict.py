@@ -1,4 +1,4 @@
-"""The verdict on a closed-loop run: tracked, limited, degraded, diverged or stalled.
+"""The verdict on a closed-loop run: tracked, limited, held, degraded, diverged or stalled.
 
 A run that ends without an exception is not necessarily a success: gains too high for the
 rate make θ̇ grow without bound long before it overflows, and at a singularity the
@@ -30,7 +30,12 @@ run (:class:`Evidence`), by these rules, in this order:
    :data:`TRACKED_DISTANCE` and the geodesic angle error within :data:`TRACKED_ANGLE`,
    no task was scaled and no limit violated.
 
-``pyclik simulate`` exits 0 for tracked and limited runs and 1 for the others (unless
+A run of a stack of tasks on a tree (:meth:`pyclik.sim.stack_run.StackSummary.verdict`)
+may also be **held** by a limit of rows ``G v ≤ h``: a task's error grew, or missed its
+tolerance, where some limit's rows bound (two links at their collision margin), which is
+that limit doing its job rather than divergence; the verdict names the limit.
+
+``pyclik simulate`` exits 0 for tracked, limited and held runs and 1 for the others (unless
 ``--keep-going``). The distance is ``‖p_d − p‖``, √3 times the paper's normalised error
 ``‖p_d − p‖/√3``.
 """
@@ -73,12 +78,13 @@ class Verdict(StrEnum):
 
     TRACKED = "tracked"
     LIMITED = "limited"
+    HELD = "held"
     DEGRADED = "degraded"
     DIVERGED = "diverged"
     STALLED = "stalled"
 
 
-PASSING = frozenset({Verdict.TRACKED, Verdict.LIMITED})
+PASSING = frozenset({Verdict.TRACKED, Verdict.LIMITED, Verdict.HELD})
 """The verdicts of a run that did what its controller should: ``pyclik simulate`` exits 0."""
 
 
