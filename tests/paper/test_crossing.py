@@ -16,6 +16,9 @@ from pyclik.paper.crossing import (
     CrossingReport,
     crossing_report,
 )
+from pyclik.robot.kinematics import Pose
+from pyclik.ros.stack_file import load_stack_file
+from pyclik.trajectory.motion import load_motion
 
 DUAL_ARM = SCENARIO.parent / "dual_arm_box.yaml"
 
@@ -141,9 +144,25 @@ def test_the_command_writes_its_report_and_exits_0(
     assert metrics["degradation"]["sns"]["right hand"]["final_m"] > 0.1
     assert (out / "crossing.png").stat().st_size > 20_000
     assert "| sns without limit | tracked |" in (out / "report.md").read_text()
+    assert "| sns | held |" in (out / "report.md").read_text()
+    assert limited["verdict"]["verdict"] == "held"
     printed = capsys.readouterr().out
     assert "Verdict: the crossing holds" in printed
     assert "margin costs the hands (sns) at the end" in printed
+
+
+def test_simulate_on_the_scenario_exits_0_with_the_hands_held_by_the_collision_limit(
+    short: Path, tmp_path: Path, capsys: Any
+) -> None:
+    # The hands' errors grow tenfold where they meet at the margin: the collision limit
+    # held them, which is what it is for, not a divergence.
+    assert main(["simulate", "--config", str(short), "--out", str(tmp_path / "run")]) == 0
+    printed = capsys.readouterr().out
+    assert "Verdict: held" in printed
+    for task in HAND_TASKS:
+        assert f"task {task!r} held by limit 'collision': its position error grew" in printed
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["verdict"]["verdict"] == "held"
 
 
 def test_no_plot_writes_no_figure(short: Path, tmp_path: Path) -> None:
@@ -177,3 +196,38 @@ def test_a_file_that_is_not_a_crossing_is_one_line(tmp_path: Path, capsys: Any) 
         "'right hand' and 'left hand'"
     )
     assert not (tmp_path / "report").exists()
+
+
+def test_the_ros_stack_and_motion_files_are_the_scenarios_stack_and_lines() -> None:
+    # The ROS nodes' files split the simulation file: the stack without what the motion
+    # gives (the lines, the posture's target at the start) and without the simulator's
+    # section, and the motion's lines from each hand's start at q = 0 to its line's end.
+    # A task's name there names its topics: right_hand for "right hand".
+    examples = Path(__file__).parents[2] / "examples"
+    stack = load_stack_file(examples / "crossing_stack.yaml")
+    scenario: dict[str, Any] = yaml.safe_load(SCENARIO.read_text())
+    shipped: dict[str, Any] = yaml.safe_load((examples / "crossing_stack.yaml").read_text())
+    del scenario["simulation"]
+    lines = {}
+    for level in scenario["tasks"]:
+        for task in level:
+            task["name"] = task["name"].replace(" ", "_")
+            lines[task["name"]] = task.pop("trajectory", None)
+            task.pop("target", None)
+    assert shipped == scenario
+    motion = load_motion(examples / "motions" / "crossing.yaml", tasks=stack.motion_tasks)
+    tree = stack.tree
+    poses = tree.forward_kinematics(tree.neutral())[1]
+    for name in (hand.replace(" ", "_") for hand in HAND_TASKS):
+        task = next(task for task in stack.stack.tasks if task.name == name)
+        start = poses[tree.frame_index(task.frame)]
+        np.testing.assert_allclose(start[:3, 3], lines[name]["start"], atol=5e-4)
+        trajectory = motion.arms[name].build(Pose(start[:3, 3], start[:3, :3]))
+        assert trajectory.duration == lines[name]["duration"]
+        halfway = trajectory.sample(trajectory.duration / 2).position
+        np.testing.assert_allclose(
+            halfway, (start[:3, 3] + np.array(lines[name]["end"])) / 2, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            trajectory.sample(trajectory.duration).position, lines[name]["end"], atol=1e-12
+        )
