@@ -18,6 +18,7 @@ from pyclik.paper.crossing import (
 )
 from pyclik.robot.kinematics import Pose
 from pyclik.ros.stack_file import load_stack_file
+from pyclik.tasks import FrameTask
 from pyclik.trajectory.motion import load_motion
 
 DUAL_ARM = SCENARIO.parent / "dual_arm_box.yaml"
@@ -219,7 +220,8 @@ def test_the_ros_stack_and_motion_files_are_the_scenarios_stack_and_lines() -> N
     tree = stack.tree
     poses = tree.forward_kinematics(tree.neutral())[1]
     for name in (hand.replace(" ", "_") for hand in HAND_TASKS):
-        task = next(task for task in stack.stack.tasks if task.name == name)
+        [task] = [task for task in stack.stack.tasks if task.name == name]
+        assert isinstance(task, FrameTask)
         start = poses[tree.frame_index(task.frame)]
         np.testing.assert_allclose(start[:3, 3], lines[name]["start"], atol=5e-4)
         trajectory = motion.arms[name].build(Pose(start[:3, 3], start[:3, :3]))
