@@ -5,8 +5,10 @@
 (:class:`~pyclik.ros.loop.FeedbackLoop`). Per cycle it moves the tasks that follow the
 motion's segments to the motion's time (their target pose and feed-forward twist), runs one
 :meth:`CompiledStack.step <pyclik.stack.compiled.CompiledStack.step>` over all the tree's
-joints at the measured ``dt``, with the box of the limits taken at the commanded reference
-and the previous commanded velocity, integrates ``q_ref += v dt`` and records the cycle.
+joints at the measured ``dt`` and the motion's time, which moves a limit that follows the
+world's time there (a scene's obstacles: :attr:`~pyclik.limits.base.Limit.moves_with_time`),
+with the box of the limits taken at the commanded reference and the previous commanded
+velocity, integrates ``q_ref += v dt`` and records the cycle.
 The last-resort limiter (:class:`~pyclik.control.safety.CommandLimiter`) stays behind the
 solve, every cycle it acts counted and reported. Each cycle also gives, per frame task, its
 frame's measured pose and, while a motion runs, its target and the error the step solved for
@@ -53,7 +55,7 @@ from pyclik.sim.stack_run import (
     StackSeries,
     StackSummary,
 )
-from pyclik.sim.verdict import RunVerdict, Verdict
+from pyclik.sim.verdict import PASSING, RunVerdict
 from pyclik.stack.compiled import CompiledStack, CompiledStepDiagnostics
 from pyclik.tasks.base import Task
 from pyclik.tasks.com import ComTask
@@ -211,9 +213,12 @@ class TreeEndedRun:
 
     @property
     def succeeded(self) -> bool:
-        """Whether the motion finished and, once reported, its verdict is ``tracked``."""
-        tracked = self.verdict is None or self.verdict.verdict is Verdict.TRACKED
-        return self.finished and tracked
+        """Whether the motion finished and, once reported, its verdict passes.
+
+        ``tracked``, or ``held`` by a limit (:data:`~pyclik.sim.verdict.PASSING`).
+        """
+        passed = self.verdict is None or self.verdict.verdict in PASSING
+        return self.finished and passed
 
     def report(self) -> str:
         """Judge the run, write the logs and return the status line.
@@ -234,7 +239,7 @@ class TreeEndedRun:
             return parts[0]
         series = run.recording.series()
         label = f"{Path(run.motion.source).stem}_tree"
-        summary = StackSummary.of(self.layout, series)
+        summary = StackSummary.of(self.layout, series, dt=1.0 / self.rate_hz)
         result = StackRun(label, self.layout, series, summary, 1, self.rate_hz)
         self.verdict = result.verdict
         parts[0] += f": {self.verdict.verdict}" + "".join(
@@ -534,7 +539,9 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
             run.moved[name].follow(trajectory.sample(t))
         self.step.refresh()
         started = time.perf_counter()
-        velocity = self.step.step(measured, dt, run.previous_velocity, box_position=reference)
+        velocity = self.step.step(
+            measured, dt, run.previous_velocity, box_position=reference, time=t
+        )
         run.step_times.append(time.perf_counter() - started)
         last = self.step.last
         command = self.limiter.limit(reference, velocity, dt)
