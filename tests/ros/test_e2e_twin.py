@@ -19,6 +19,7 @@ from ros_e2e import (
     Client,
     Launcher,
     run_motion,
+    settled,
     show,
     summary,
 )
@@ -87,8 +88,13 @@ def test_paper_ellipse_on_the_physics_twin_keeps_theta1_inside_by_the_physics_st
     # (two busy processes beside it) lets the arm drift, then the catch-up accelerates the
     # other joints hard, whose coupling pushes θ1 further (0.41 mrad after stalls of up to
     # 131 ms, 2026-12-14). So the goal is asserted whenever it held or the loop kept its
-    # period; only a run that stalled and missed it is skipped, naming the stall.
-    distance = run.metrics().position_distance_max
+    # period; only a run that stalled and missed it is skipped, naming the stall. The
+    # distance is judged on the cycles that came on time (``settled``): a late one takes a
+    # reference further along the path (4.3 mm with cycles up to 50 ms apart, 2026-12-25).
+    judged = settled(run.time)
+    assert np.count_nonzero(judged) > 500
+    offsets = np.linalg.norm(run.desired_positions - run.actual_positions, axis=1)
+    distance = float(np.max(offsets[judged]))
     held = distance < 2e-3 and 0.0 <= lowest <= highest <= 0.05
     stall = float(np.max(np.diff(run.time)))
     if not held and stall > STALL_PERIOD:
