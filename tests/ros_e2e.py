@@ -164,6 +164,29 @@ def run_motion(
     return sim_hw, controller
 
 
+def run_stack_on_twin(ros: Launcher, stack: Path, motion: str) -> tuple[Node, Node, int]:
+    """Run ``motion`` of a stack file on the physics twin, the controller to ``--exit-after``.
+
+    Returns sim-hw (still running), the controller and the controller's exit status; the
+    controller logs to runs/.
+    """
+    sim_hw = ros.start("sim_hw", "ros", "sim-hw", "--stack", str(stack), "--physics", "mujoco")
+    controller = ros.start(
+        "controller",
+        "ros",
+        "controller",
+        "--stack",
+        str(stack),
+        "--motion",
+        str(MOTIONS / motion),
+        "--log-dir",
+        str(ros.folder / "runs"),
+        "--exit-after",
+    )
+    sim_hw.wait_for(r"physics: MujocoPlant\(humanoid_upper_body, bandwidth=30 rad/s", 60.0)
+    return sim_hw, controller, controller.process.wait(timeout=180.0)
+
+
 @contextlib.contextmanager
 def launched(folder: Path) -> Iterator[Launcher]:
     launcher = Launcher(folder)

@@ -10,7 +10,7 @@ from pyclik.robot.configuration import Configuration
 from pyclik.ros.stack_file import load_stack_file
 from pyclik.sim.stack_run import joint_columns
 from pyclik.sim.verdict import TRACKED_DISTANCE
-from ros_e2e import MOTIONS, Launcher, settled, show, summary
+from ros_e2e import MOTIONS, Launcher, run_stack_on_twin, settled, show, summary
 
 CROSSING_STACK = MOTIONS.parent / "crossing_stack.yaml"
 
@@ -41,22 +41,7 @@ def test_crossing_hands_on_the_physics_twin_keep_the_margin(
     stack_file = load_stack_file(CROSSING_STACK)
     tree, robot = stack_file.tree, stack_file.robot
     [limit] = [limit for limit in stack_file.stack.limits if isinstance(limit, CollisionLimit)]
-    stack = str(CROSSING_STACK)
-    sim_hw = ros.start("sim_hw", "ros", "sim-hw", "--stack", stack, "--physics", "mujoco")
-    controller = ros.start(
-        "controller",
-        "ros",
-        "controller",
-        "--stack",
-        stack,
-        "--motion",
-        str(MOTIONS / "crossing.yaml"),
-        "--log-dir",
-        str(ros.folder / "runs"),
-        "--exit-after",
-    )
-    sim_hw.wait_for(r"physics: MujocoPlant\(humanoid_upper_body, bandwidth=30 rad/s", 60.0)
-    status = controller.process.wait(timeout=180.0)
+    sim_hw, controller, status = run_stack_on_twin(ros, CROSSING_STACK, "crossing.yaml")
     output = controller.text()
     found = re.search(
         r"\[INFO\] .*finished crossing\.yaml after 4\.\d\d s: (\w+)((?:; task [^;]*)*); ", output

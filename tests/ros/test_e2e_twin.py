@@ -14,11 +14,11 @@ from pyclik.sim.runlog import read_run_csv
 from pyclik.sim.stack_run import joint_columns
 from ros_e2e import (
     BOX_STACK,
-    MOTIONS,
     TRACKING_TOLERANCE,
     Client,
     Launcher,
     run_motion,
+    run_stack_on_twin,
     settled,
     show,
     summary,
@@ -161,21 +161,7 @@ def test_dual_arm_box_on_the_physics_twin_is_tracked_inside_the_files_margin(
     stack_file = load_stack_file(stack)
     assert stack_file.limit_margin == (9.3e-5 if margin == "file" else 0.0)
     tree, robot = stack_file.tree, stack_file.robot
-    sim_hw = ros.start("sim_hw", "ros", "sim-hw", "--stack", str(stack), "--physics", "mujoco")
-    controller = ros.start(
-        "controller",
-        "ros",
-        "controller",
-        "--stack",
-        str(stack),
-        "--motion",
-        str(MOTIONS / "dual_arm_box.yaml"),
-        "--log-dir",
-        str(ros.folder / "runs"),
-        "--exit-after",
-    )
-    sim_hw.wait_for(r"physics: MujocoPlant\(humanoid_upper_body, bandwidth=30 rad/s", 60.0)
-    status = controller.process.wait(timeout=180.0)
+    sim_hw, controller, status = run_stack_on_twin(ros, stack, "dual_arm_box.yaml")
     output = controller.text()
     found = re.search(
         r"\[INFO\] .*finished dual_arm_box\.yaml after 10\.\d\d s: (tracked|degraded[^:]*"
