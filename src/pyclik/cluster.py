@@ -69,7 +69,25 @@ class Executor(Protocol):
         ...
 
 
-class LocalExecutor:
+class _ClosedOnExit:
+    """``with executor:`` closes it on leaving the block, whatever happened inside."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        value: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class LocalExecutor(_ClosedOnExit):
     """Each chunk in this process, one after the other: what runs without ``--cluster``."""
 
     def map(
@@ -89,17 +107,6 @@ class LocalExecutor:
 
     def close(self) -> None:
         """Nothing to let go of."""
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        value: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 def import_ray() -> Any:
@@ -159,7 +166,7 @@ def _first_line(exc: BaseException) -> str:
     return lines[0] if lines else type(exc).__name__
 
 
-class RayExecutor:
+class RayExecutor(_ClosedOnExit):
     """Chunks as Ray tasks over a cluster's workers, retried where a worker dies.
 
     ``address`` :data:`LOCAL` starts Ray on this machine with ``cpus`` workers (no
@@ -284,17 +291,6 @@ class RayExecutor:
         if self._open:
             self._ray.shutdown()
             self._open = False
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        value: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 def executor_for(address: str | None, *, cpus: int | None = None) -> LocalExecutor | RayExecutor:
