@@ -49,8 +49,14 @@ at the start of the dual-arm box, and the box's error began at 13.7 mm.
 SETTLING = 0.5
 """The time after a late cycle [s] the loop is given to close the error it left."""
 
-STALE_TIMEOUT = 0.2
-"""The controller's default stale timeout [s]."""
+TEST_STALE_TIMEOUT = 1.0
+"""The stale timeout [s] the tests' controllers run with, unless a test gives its own.
+
+The controller's default, 0.2 s, is for a robot's computer. On the shared test machines a
+process can go unscheduled for longer (CI once held a controller 1.7 s), and the simulated
+hardware too: at 0.2 s such a pause aborts a motion whose test is about something else. The
+watchdog's rule itself is tested on the loop (tests/ros/test_loop.py).
+"""
 
 _DOMAINS = itertools.count()
 
@@ -134,6 +140,8 @@ class Launcher:
         self.nodes: list[Node] = []
 
     def start(self, name: str, *args: str) -> Node:
+        if args[:2] == ("ros", "controller") and not any("stale_timeout:=" in a for a in args):
+            args = (*args, "-p", f"stale_timeout:={TEST_STALE_TIMEOUT:g}")
         node = Node(list(args), self.env, self.folder / f"{name}.log")
         self.nodes.append(node)
         return node

@@ -18,7 +18,7 @@ from pyclik.sim.simulation import SimulationResult
 from pyclik.trajectory.motion import load_motion
 from ros_e2e import (
     PYCLIK,
-    STALE_TIMEOUT,
+    TEST_STALE_TIMEOUT,
     TRACKING_TOLERANCE,
     Launcher,
     laps,
@@ -130,13 +130,14 @@ def test_stopping_the_hardware_makes_the_controller_hold(
     delay = float(found.group(1)) - killed
     show(
         capsys,
-        f"holding {delay * 1e3:.0f} ms after the last joint state (timeout {STALE_TIMEOUT} s)",
+        f"holding {delay * 1e3:.0f} ms after the last joint state "
+        f"(timeout {TEST_STALE_TIMEOUT:g} s)",
     )
-    assert delay < STALE_TIMEOUT + 0.5
+    assert delay < TEST_STALE_TIMEOUT + 0.5
     # The report (errors, the CSV) is written beside the control cycle, so it comes after.
     controller.wait_for(
-        r"aborted: no valid joint state for 0\.2\d+ s \(timeout 0\.2 s; this cycle 0\.\d+ s "
-        r"late\) paper_ellipse\.yaml "
+        r"aborted: no valid joint state for \d\.\d+ s \(timeout 1 s; not counting the "
+        r"node's own delay of 0\.\d+ s\) paper_ellipse\.yaml "
         r"after .*; log ",
         timeout=10.0,
     )

@@ -15,6 +15,7 @@ from pyclik.ros.arms import load_arms
 from pyclik.sim.runlog import read_run_csv
 from ros_e2e import (
     MOTIONS,
+    TEST_STALE_TIMEOUT,
     TRACKING_TOLERANCE,
     Client,
     Launcher,
@@ -149,17 +150,7 @@ def test_a_motion_too_long_to_record_is_refused_mid_motion_and_the_node_goes_on(
     status, commands = client.status_and_commands()
     start = client.node.create_publisher(String, "/pyclik_controller/start_motion", 10)
     ros.start("sim_hw", "ros", "sim-hw")
-    # The watchdog is not what this test is about: a loaded machine may leave the joint
-    # states a third of a second late, which would abort the ellipse at the default 0.2 s.
-    controller = ros.start(
-        "controller",
-        "ros",
-        "controller",
-        "--log-dir",
-        str(ros.folder / "runs"),
-        "-p",
-        "stale_timeout:=2.0",
-    )
+    controller = ros.start("controller", "ros", "controller", "--log-dir", str(ros.folder / "runs"))
 
     def connected() -> bool:
         return len(commands) > 10 and start.get_subscription_count() > 0
@@ -380,7 +371,8 @@ def test_bad_joint_states_from_the_hardware_are_rejected_and_a_bad_one_mid_motio
     assert client.spin_until(said(holding), 10.0, lambda: None), status
     controller.wait_for(r"aborted: no valid joint state .*; log ", timeout=10.0)
     run = read_run_csv(ros.folder / "runs" / "paper_ellipse_right.csv")
-    assert 0.5 < run.time[-1] < 5.0
+    # One second of motion, then the bad states until the timeout.
+    assert 1.0 + TEST_STALE_TIMEOUT < run.time[-1] < 5.0 + TEST_STALE_TIMEOUT
     assert np.all(np.isfinite(run.joint_positions))
 
 

@@ -105,7 +105,10 @@ def test_stale_feedback_aborts_and_holds_the_last_command_without_a_step(
     # The feedback stops: cycles go on from the frozen measurement until the timeout.
     sent = [loop.cycle(1.005 + k * DT).reference for k in range(10)]
     output = loop.cycle(1.105)
-    reason = "no valid joint state for 0.105 s (timeout 0.1 s; this cycle 0.000 s late)"
+    reason = (
+        "no valid joint state for 0.105 s (timeout 0.1 s; not counting the node's own delay "
+        "of 0.000 s)"
+    )
     assert output.warnings == [f"holding the last commanded reference: {reason}"]
     assert output.ended is not None
     assert re.match(
@@ -138,17 +141,25 @@ def test_feedback_age_is_from_its_receipt_not_its_processing() -> None:
     assert loop.cycle(0.5).events == ["joint states are back; holding until the next motion"]
 
 
-def test_a_late_cycle_does_not_count_its_own_delay_as_feedback_age() -> None:
+def test_the_nodes_own_delays_do_not_count_as_feedback_age() -> None:
     loop = make_loop(stale_timeout=0.1)
     feed(loop, np.zeros(14), 0.0)
     for k in range(1, 6):
         assert loop.cycle(k * DT).warnings == []
-    # The node did not run from 0.05 to 0.35 s: nor did its middleware threads.
-    assert loop.cycle(0.35).warnings == []
-    # One timely cycle later, still nothing: the feedback is lost.
-    assert loop.cycle(0.36).warnings == [
-        "holding the last commanded reference: no valid joint state for 0.360 s "
-        "(timeout 0.1 s; this cycle 0.000 s late)"
+    # The node did not run from 0.05 to 0.35 s: nor did its middleware threads, and the
+    # states that queued meanwhile may come only after the next cycles.
+    for k in range(5):
+        assert loop.cycle(0.35 + k * DT).warnings == []
+    feed(loop, np.zeros(14), 0.363)  # a state that queued during the delay: all is well
+    for k in range(1, 6):
+        assert loop.cycle(0.39 + k * DT).warnings == []
+    # The feedback is lost now, and the node is late once more (0.05 s at 0.50 s): the
+    # timeout counts only the time the node ran, so the loss is seen at 0.52 s, not 0.47 s.
+    for k in range(2):
+        assert loop.cycle(0.50 + k * DT).warnings == []
+    assert loop.cycle(0.52).warnings == [
+        "holding the last commanded reference: no valid joint state for 0.157 s "
+        "(timeout 0.1 s; not counting the node's own delay of 0.050 s)"
     ]
 
 

@@ -427,6 +427,7 @@ class FeedbackLoop(Generic[RunT, PreparedT]):
         self.holding = False
         self.run: RunT | None = None
         self._previous_cycle: float | None = None
+        self._late_since_feed = 0.0
 
     def joint_state(
         self, names: list[str], positions: list[float] | FloatArray, received: float
@@ -442,6 +443,7 @@ class FeedbackLoop(Generic[RunT, PreparedT]):
         """
         self.measured = self.reader.read(names, positions)
         self.watchdog.feed(received)
+        self._late_since_feed = 0.0
         if self.reference is None:
             self.reference = self.measured.copy()
 
@@ -500,24 +502,26 @@ class FeedbackLoop(Generic[RunT, PreparedT]):
         so holding moves nothing by a step.
         """
         # Time since the previous cycle beyond one period is this node's own delay (it was
-        # not running): its middleware threads could not receive either, so that time
-        # does not count as the feedback's age. A real loss is still seen one timely
-        # cycle later.
+        # not running): its middleware threads could not receive either, and after it the
+        # executor may run a cycle before the messages that queued meanwhile. So the node's
+        # delays since the last accepted state do not count as the feedback's age: the
+        # timeout is of the node's running time, and a real loss is seen after it.
         previous, self._previous_cycle = self._previous_cycle, now
         period = 1.0 / self.settings.rate_hz
-        own_delay = 0.0 if previous is None else max(0.0, now - previous - period)
+        if previous is not None:
+            self._late_since_feed += max(0.0, now - previous - period)
         if self.measured is None or self.reference is None:
             return CycleOutput(None)
         events: list[str] = []
         warnings: list[str] = []
-        if self.watchdog.age(now) - own_delay > self.watchdog.timeout:
+        if self.watchdog.age(now) - self._late_since_feed > self.watchdog.timeout:
             ended = None
             if not self.holding:
                 self.holding = True
                 reason = (
                     f"no valid joint state for {self.watchdog.age(now):.3f} s "
-                    f"(timeout {self.watchdog.timeout:g} s; this cycle "
-                    f"{own_delay:.3f} s late)"
+                    f"(timeout {self.watchdog.timeout:g} s; not counting the node's own "
+                    f"delay of {self._late_since_feed:.3f} s)"
                 )
                 ended = self.end(f"aborted: {reason}")
                 warnings.append(f"holding the last commanded reference: {reason}")
