@@ -8,6 +8,7 @@ import importlib
 import re
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 import pytest
@@ -27,6 +28,7 @@ from pyclik.stack.dispatch import (
 )
 from pyclik.tasks import FrameTask, PostureTask
 from pyclik.tasks.base import register_task, registered_kinds
+from pyclik.typing import FloatArray
 
 ROOT = Path(__file__).resolve().parents[2]
 ARCHITECTURE = ROOT / "docs" / "architecture.md"
@@ -73,9 +75,9 @@ def test_the_worked_example_is_under_80_lines() -> None:
     assert len(worked_example().splitlines()) < 80
 
 
-def test_a_task_added_in_its_own_file_runs_in_the_compiled_step(
-    height_task: ModuleType, tmp_path: Path
-) -> None:
+def height_stack(height_task: ModuleType) -> tuple[Stack, FloatArray]:
+    """docs/architecture.md's HeightTask 5 cm above the right tool, with the left tool's
+    pose and a posture below it, at a seeded configuration; its Jacobian checked first."""
     rng = np.random.default_rng(11)
     tree = limited_humanoid_tree()
     q = tree.random_configurations(1, rng)[0]
@@ -87,23 +89,37 @@ def test_a_task_added_in_its_own_file_runs_in_the_compiled_step(
     ahead = height.error(Configuration(tree, q + step * v))
     behind = height.error(Configuration(tree, q - step * v))
     np.testing.assert_allclose((ahead - behind) / (2 * step), -height.jacobian(at) @ v, atol=1e-8)
-
     stack = Stack(
         tree,
         [[height, FrameTask("left_tool", at.frame_pose("left_tool"))], [PostureTask(tree)]],
         limits=[JointBox()],
     )
+    return stack, q
+
+
+def test_a_task_added_in_its_own_file_gets_a_dispatch_module_of_its_own(
+    height_task: ModuleType, tmp_path: Path
+) -> None:
+    stack, _ = height_stack(height_task)
     compiled = CompiledStack(stack)
     module = dispatch_module({"height"})
+    assert compiled._kernels is module
     assert module.__name__ != builtin.__name__
     assert "height" in module.KINDS
     assert Path(str(module.__file__)).parent == tmp_path / "cache" / "dispatch"
-    reference = stack.solve(at, 0.01)
+    # Stacks of pyclik's own kinds keep the checked-in module.
+    own = CompiledStack(Stack(stack.tree, [[FrameTask("left_tool")]], limits=[JointBox()]))
+    assert own._kernels is builtin
+
+
+# Compiles the whole step anew for the new kind: minutes, so in make test-heavy.
+@pytest.mark.heavy
+def test_a_task_added_in_its_own_file_runs_in_the_compiled_step(height_task: ModuleType) -> None:
+    stack, q = height_stack(height_task)
+    reference = stack.solve(Configuration(stack.tree, q), 0.01)
+    compiled = CompiledStack(stack)
     np.testing.assert_allclose(compiled.step(q, 0.01), reference.joint_velocity, atol=1e-10)
     np.testing.assert_allclose(compiled.last.task_errors[0], [0.05], atol=1e-12)
-    # Stacks of pyclik's own kinds keep the checked-in module.
-    own = CompiledStack(Stack(tree, [[FrameTask("left_tool")]], limits=[JointBox()]))
-    assert own._kernels is builtin
 
 
 FLOOR_LIMIT = '''"""FloorLimit: a frame's origin kept above a height [m], one period ahead."""
@@ -185,30 +201,45 @@ def floor_limit(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> ModuleType:
     return importlib.import_module("floor_limit")
 
 
-def test_a_limit_added_in_its_own_file_runs_in_the_compiled_qp(
-    floor_limit: ModuleType, tmp_path: Path
-) -> None:
+def floor_stack(floor_limit: ModuleType) -> tuple[Stack, FloatArray, Any]:
+    """A floor 1 cm below the right tool, which a task asks to go 5 cm down."""
     tree = limited_humanoid_tree()
     q = np.full(tree.n_q, 0.2)
-    at = Configuration(tree, q)
-    here = at.frame_pose("right_tool")
+    here = Configuration(tree, q).frame_pose("right_tool")
     goal = here.copy()
     goal[2, 3] -= 0.05
-    # The floor 1 cm below the tool: the task asks 5 cm down, the row lets it go 1 cm.
     floor = floor_limit.FloorLimit("right_tool", here[2, 3] - 0.01)
     stack = Stack(tree, [[FrameTask("right_tool", goal, gain=20.0)]], limits=[JointBox(), floor])
+    return stack, q, floor
+
+
+def test_a_limit_added_in_its_own_file_holds_and_gets_a_dispatch_module_of_its_own(
+    floor_limit: ModuleType, tmp_path: Path
+) -> None:
+    stack, q, floor = floor_stack(floor_limit)
     compiled = CompiledStack(stack, "qp")
     assert "floor" in compiled._kernels.LIMIT_KINDS
     assert Path(str(compiled._kernels.__file__)).parent == tmp_path / "cache" / "dispatch"
     for _ in range(20):
-        at = Configuration(tree, q)
-        reference = stack.solve(at, 0.01, solver="qp")
+        reference = stack.solve(Configuration(stack.tree, q), 0.01, solver="qp")
+        q = stack.tree.integrate(q, reference.joint_velocity * 0.01)
+    assert reference.active_inequalities == (0,)
+    assert Configuration(stack.tree, q).frame_pose("right_tool")[2, 3] >= floor.floor - 1e-6
+
+
+# Compiles the whole QP step anew for the new kind: minutes, so in make test-heavy.
+@pytest.mark.heavy
+def test_a_limit_added_in_its_own_file_runs_in_the_compiled_qp(floor_limit: ModuleType) -> None:
+    stack, q, floor = floor_stack(floor_limit)
+    compiled = CompiledStack(stack, "qp")
+    for _ in range(20):
+        reference = stack.solve(Configuration(stack.tree, q), 0.01, solver="qp")
         v = compiled.step(q, 0.01)
         np.testing.assert_allclose(v, reference.joint_velocity, atol=1e-8)
         assert compiled.last.active_inequalities == reference.active_inequalities
-        q = tree.integrate(q, v * 0.01)
+        q = stack.tree.integrate(q, v * 0.01)
     assert reference.active_inequalities == (0,)
-    assert Configuration(tree, q).frame_pose("right_tool")[2, 3] >= floor.floor - 1e-6
+    assert Configuration(stack.tree, q).frame_pose("right_tool")[2, 3] >= floor.floor - 1e-6
 
 
 def test_a_row_limit_without_a_kind_is_refused_by_name() -> None:
