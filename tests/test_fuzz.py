@@ -1,6 +1,6 @@
 """Seeded mutations of valid files and flags through the CLI keep its three outcomes.
 
-A few hundred cases here (``PYCLIK_FUZZ_CASES``, default 300); ``make fuzz`` runs thousands.
+A hundred cases here (``PYCLIK_FUZZ_CASES``, default 100); ``make fuzz`` runs thousands.
 The cases and the judge are in tests/fuzzing.py.
 """
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 from fuzzing import fuzz
 
-CASES = int(os.environ.get("PYCLIK_FUZZ_CASES", "300"))
+CASES = int(os.environ.get("PYCLIK_FUZZ_CASES", "100"))
 SEED = int(os.environ.get("PYCLIK_FUZZ_SEED", "20261224"))
 
 

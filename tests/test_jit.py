@@ -258,8 +258,9 @@ print(json.dumps(needless))
 """
 
 
-def test_no_kernel_compiles_a_literal_beside_its_ordinary_signature(tmp_path: Path) -> None:
-    done = run([sys.executable, "-c", COMPILE_SNS], NUMBA_CACHE_DIR=str(tmp_path))
+def test_no_kernel_compiles_a_literal_beside_its_ordinary_signature() -> None:
+    # The project's own cache: a process lists only the signatures it loads or compiles.
+    done = run([sys.executable, "-c", COMPILE_SNS])
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout.splitlines()[-1]) == []
 
