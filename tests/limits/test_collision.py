@@ -14,7 +14,7 @@ from helpers import TALOS_URDF
 from pyclik.config import build_tree_simulation
 from pyclik.errors import ConfigError, InvalidInputError
 from pyclik.limits import CollisionLimit, JointBox
-from pyclik.limits.collision import INACTIVE_BOUND
+from pyclik.limits.collision import FAR_SLACK, INACTIVE_BOUND, _unpack, shape_levers
 from pyclik.paper.humanoid import HUMANOID_TOOLS, humanoid_shapes, humanoid_tree
 from pyclik.robot.collision import Box, Capsule, CollisionModel, urdf_shapes
 from pyclik.robot.configuration import Configuration
@@ -163,6 +163,70 @@ def test_the_compiled_rows_and_step_are_the_numpy_reference(
     matrix, bound = talos_compiled.packed.limit_rows()
     np.testing.assert_allclose(matrix, expected[0], rtol=0.0, atol=1e-12)
     np.testing.assert_allclose(bound, expected[1], rtol=1e-12, atol=1e-12)
+
+
+def pair_motions(model: CollisionModel, before: FloatArray, after: FloatArray) -> FloatArray:
+    """Each pair's bound on how far its two shapes move from ``before`` to ``after`` [m]."""
+    motions = shape_levers(model) @ np.abs(after - before)
+    first = np.cumsum([0, len(model.capsule_frames), len(model.sphere_frames)])
+    pairs = model.shape_pairs
+    return motions[first[pairs[:, 0]] + pairs[:, 1]] + motions[first[pairs[:, 2]] + pairs[:, 3]]
+
+
+@pytest.mark.parametrize("size", [0.001, 0.01, 0.1, 1.0])
+def test_no_pair_comes_closer_than_its_distance_less_the_motion_bound(
+    humanoid: KinematicTree, size: float
+) -> None:
+    model = CollisionModel(humanoid, humanoid_shapes())
+    limit = CollisionLimit(model, margin=0.0, influence=10.0)
+    rng = np.random.default_rng(5)
+    for q in humanoid.random_configurations(20, rng):
+        # Every joint turned by the same amount, either way: the shapes' worst case.
+        after = q + size * rng.choice([-1.0, 1.0], size=q.shape[0])
+        distances = limit.distances(Configuration(humanoid, q))
+        moved = limit.distances(Configuration(humanoid, after))
+        assert np.all(moved >= distances - pair_motions(model, q, after))
+
+
+def test_the_bound_lets_a_far_pair_go_unmeasured_only_where_it_stays_beyond(
+    humanoid: KinematicTree,
+) -> None:
+    """A pair just outside the bound at the kernels' last measure skips, just inside measures."""
+    model = CollisionModel(humanoid, humanoid_shapes())
+    rng = np.random.default_rng(6)
+    measure = CollisionLimit(model, margin=0.0, influence=10.0)
+    # A start with every pair apart: the posture there asks for no motion.
+    start = next(
+        q
+        for q in humanoid.random_configurations(50, rng)
+        if np.all(measure.distances(Configuration(humanoid, q)) > 0.0)
+    )
+    after = start + rng.uniform(-0.01, 0.01, size=start.shape[0])
+    distances = measure.distances(Configuration(humanoid, start))
+    floors = distances - pair_motions(model, start, after)
+    pair = int(np.argmax(floors))
+    assert floors[pair] > 0.1
+    for influence, skipped in (
+        (floors[pair] - 2 * FAR_SLACK, True),
+        (floors[pair], False),
+    ):
+        limit = CollisionLimit(model, margin=0.0, influence=influence)
+        # The posture at the start: v = 0 there, so that the hold measures nothing new.
+        posture = PostureTask(humanoid, start, gain=1.0)
+        compiled = CompiledStack(Stack(humanoid, [[posture]], limits=[limit]), "sns")
+        assert np.all(compiled.step(start, DT) == 0.0)
+        compiled.step(after, DT)
+        matrix, bound = compiled.packed.limit_rows()
+        expected = limit.inequalities(Configuration(humanoid, after), DT)
+        np.testing.assert_allclose(matrix, expected[0], rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(bound, expected[1], rtol=1e-12, atol=1e-12)
+        assert bound[pair] == INACTIVE_BOUND
+        packed = compiled.packed
+        first = packed.limit_float_starts[0]
+        floats = packed.floats[first : first + packed.limit_float_sizes[0]]
+        ints = np.array(limit.kernel_ints(humanoid), dtype=np.int64)
+        measured_at = _unpack(ints, floats)[7][2]
+        assert np.array_equal(measured_at[pair], start) == skipped
 
 
 def closest_over_run(stack: Stack, solver: str, steps: int) -> tuple[float, bool]:

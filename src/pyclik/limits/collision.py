@@ -45,10 +45,21 @@ witness points' point Jacobians, ``r = nᵀ (J_{p_b} − J_{p_a})`` (an obstacle
 the kinematics' scratch Jacobian. The placed shapes and a pair's result are the kernel's
 scratch: they sit at the end of the limit's own floats (:meth:`CollisionLimit.kernel_floats`),
 which the step overwrites and nothing else reads, so the hot path allocates nothing.
+
+A step measures every pair several times: for the rows at q, for the hold's slacks at q,
+at each round's end ``q ⊕ v dt`` and for the rows there. The kernels keep each pair of
+robot shapes' last result and the q it was measured at (in the same scratch), which makes
+most of these measures unnecessary, with the same numbers: where no joint that moves either
+shape changed since, the kept result is the one the kernel would compute, bit for bit; and
+where the joints moved the shapes by less than the kept distance's excess over ``d_i``
+(each shape's motion bounded by its lever arms, :func:`shape_levers`), the pair is beyond
+``d_i`` still, its row the inactive one and its slack positive (:func:`_pair`). A pair with
+an obstacle is measured every time: its obstacle moves with time.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable
 from typing import Any
@@ -63,6 +74,7 @@ from pyclik.geometry import distance_kernels
 from pyclik.geometry.distance import distance_jacobian_row
 from pyclik.limits.base import Inequalities, Limit, register_limit
 from pyclik.robot import collision_kernels, tree_kernels
+from pyclik.robot.chain import PRISMATIC
 from pyclik.robot.collision import BOX, SHAPE_KINDS, CollisionModel, WorldShapes
 from pyclik.robot.configuration import Configuration
 from pyclik.robot.tree import KinematicTree
@@ -76,9 +88,14 @@ enough never to bind, finite for the kernels, and where daqp reads a bound as ab
 _SETTINGS = 3
 """The floats before the shapes: the margin, the influence distance, ξ."""
 
-_COUNTS = 7
-"""The integers before the bodies: the robot's capsules, spheres, boxes, the rows, and the
-obstacles' capsules, spheres and boxes."""
+_COUNTS = 9
+"""The integers before the bodies: the robot's capsules, spheres, boxes, the rows, the
+obstacles' capsules, spheres and boxes, the tree's joints and the size of its q."""
+
+FAR_SLACK = 1e-9
+"""How far [m] a pair's lower bound of its distance must clear the influence distance for
+the kernels to take it as beyond it unmeasured: far above the rounding of the bound and of
+the exact kernels, so that the distance they would compute is beyond it as well."""
 
 
 class CollisionLimit(Limit):
@@ -388,6 +405,8 @@ class CollisionLimit(Limit):
             now.capsule_ends.shape[0],
             now.sphere_centres.shape[0],
             now.box_centres.shape[0],
+            tree.joint_count,
+            tree.n_q,
             *(int(body) for kind in bodies for body in kind),
             *self.shape_pairs.ravel().tolist(),
         )
@@ -402,8 +421,10 @@ class CollisionLimit(Limit):
         extents alike; the obstacles in the world at the step's time (capsule ends, sphere
         centres, box centres and axes), each obstacle shape's frame origin [m], velocity
         [m/s] and angular velocity [rad/s] then, and the obstacles at the period's end
-        (:meth:`update` writes both); then room for every shape in the world and one pair's
-        result, which the kernels overwrite (module docstring).
+        (:meth:`update` writes both); each robot shape's lever arm about each joint
+        (:func:`shape_levers`); then room for every shape in the world, one pair's result, and
+        each pair's last measured result, the q it was measured at and whether it was,
+        which the kernels overwrite (module docstring).
         """
         view = self._floats.view()
         view.setflags(write=False)
@@ -414,20 +435,17 @@ class CollisionLimit(Limit):
         model = self.model
         placements = model.tree.frame_placements
 
-        def in_bodies(frames: IntArray, local: FloatArray) -> FloatArray:
-            """Points of shapes on ``frames``, (k, …, 3), in their bodies' frames, (k, p, 3)."""
-            flat = local.reshape(len(frames), local.size // max(3 * len(frames), 1), 3)
-            moved: FloatArray = np.einsum("fij,fpj->fpi", placements[frames, :3, :3], flat)
-            return moved + placements[frames, None, :3, 3]
-
         obstacles = (Scene([]) if self.scene is None else self.scene).world_shapes(0.0)
         joined = model.world_buffers().joined(obstacles)
         gain = np.inf if self.gain is None else self.gain
+        capsule_ends = _in_bodies(placements, model.capsule_frames, model.capsule_ends)
+        sphere_centres = _in_bodies(placements, model.sphere_frames, model.sphere_centres)
+        box_poses = placements[model.box_frames] @ model.box_poses
         parts: list[FloatArray] = [
             np.array([self.margin, self.influence, gain]),
-            in_bodies(model.capsule_frames, model.capsule_ends),
-            in_bodies(model.sphere_frames, model.sphere_centres),
-            placements[model.box_frames] @ model.box_poses,
+            capsule_ends,
+            sphere_centres,
+            box_poses,
             joined.capsule_radii,
             joined.sphere_radii,
             joined.box_half_extents,
@@ -444,6 +462,13 @@ class CollisionLimit(Limit):
         room = [*placed, np.zeros((count, 9)), *placed]
         room += [joined.capsule_ends, joined.sphere_centres, joined.box_centres]
         room += [joined.box_rotations, np.zeros(distance_kernels.RESULT_SIZE)]
+        # After the obstacles' room so that the views below keep their places.
+        room += [
+            shape_levers(model),
+            np.zeros((self.rows, distance_kernels.RESULT_SIZE)),
+            np.zeros((self.rows, model.tree.n_q)),
+            np.zeros(self.rows),
+        ]
         floats = np.concatenate([part.ravel() for part in parts + room])
         ends = np.cumsum(sizes + [part.size for part in room])
         views = [
@@ -461,17 +486,75 @@ class CollisionLimit(Limit):
         return floats, (obstacles_in(first), views[first + 4], obstacles_in(first + 5))
 
 
+def _in_bodies(placements: FloatArray, frames: IntArray, local: FloatArray) -> FloatArray:
+    """Points of shapes on ``frames``, (k, …, 3), in their bodies' frames, (k, p, 3) [m]."""
+    flat = local.reshape(len(frames), local.size // max(3 * len(frames), 1), 3)
+    moved: FloatArray = np.einsum("fij,fpj->fpi", placements[frames, :3, :3], flat)
+    return moved + placements[frames, None, :3, 3]
+
+
+def shape_levers(model: CollisionModel) -> FloatArray:
+    """Each robot shape's lever arm [m] about each joint, (shapes, joints).
+
+    The shapes in the packing's order (capsules, spheres, boxes). A lever arm is how far
+    any point of the shape can be from the joint's origin at any q: the shape's reach from
+    its body's origin plus the lengths of the joint placements between that joint and the
+    body; 0 for a joint that does not move it. A revolute joint turned by Δθ moves such a
+    point by at most its lever arm times |Δθ|, so that a move of the joints by Δq moves no
+    point of the shape by more than ``Σ_j lever_j |Δq_j|`` (Schwarzer, Saha and Latombe,
+    IEEE T-RO 21(3), 2005, §III, the bound that certifies a motion free of collision). A
+    prismatic joint's slide, or a floating base, moves the shape by more than such a sum:
+    its levers are +inf (the kernels measure the shape once it moves).
+    """
+    tree = model.tree
+    placements = tree.frame_placements
+
+    def reach(frames: IntArray, local: FloatArray) -> FloatArray:
+        """The largest distance [m] of shapes' points on ``frames`` from their bodies' origins."""
+        lengths = np.linalg.norm(_in_bodies(placements, frames, local), axis=2)
+        farthest: FloatArray = lengths.max(axis=1, initial=0.0)
+        return farthest
+
+    boxes = model.box_frames
+    reaches = np.concatenate(
+        [
+            reach(model.capsule_frames, model.capsule_ends) + model.capsule_radii,
+            reach(model.sphere_frames, model.sphere_centres) + model.sphere_radii,
+            reach(boxes, model.box_poses[:, :3, 3])
+            + np.linalg.norm(model.box_half_extents, axis=1),
+        ]
+    )
+    frames = np.concatenate([model.capsule_frames, model.sphere_frames, boxes])
+    levers = np.zeros((frames.shape[0], tree.joint_count))
+    for shape, (frame, shape_reach) in enumerate(zip(frames, reaches, strict=True)):
+        joint = int(tree.frame_joints[frame])
+        chain = []
+        while joint >= 0:
+            chain.append(joint)
+            joint = int(tree.joint_parents[joint])
+        if chain:
+            levers[shape, chain[0]] = lever = float(shape_reach)
+        for child, joint in itertools.pairwise(chain):
+            lever += float(np.linalg.norm(tree.joint_placements[child][:3, 3]))
+            levers[shape, joint] = lever
+        if tree.floating_base or any(tree.joint_kinds[j] == PRISMATIC for j in chain):
+            levers[shape, chain] = np.inf
+    return levers
+
+
 @inline_jit
 def _unpack(ints: IntArray, floats: FloatArray) -> Any:
     """The packed shapes' views (:meth:`CollisionLimit.kernel_floats`' layout).
 
     The pairs; the robot's and the obstacles' counts per kind; the robot's bodies and its
     shapes in them; the obstacles now, their motion, and at the period's end; every shape
-    in the world (the robot's then the obstacles', with the radii and half extents); and
-    one pair's result.
+    in the world (the robot's then the obstacles', with the radii and half extents); one
+    pair's result; and the robot shapes' levers and the pairs' last measures
+    (:func:`_pair`).
     """
     capsules, spheres, boxes, pairs = ints[0], ints[1], ints[2], ints[3]
     obstacle_capsules, obstacle_spheres, obstacle_boxes = ints[4], ints[5], ints[6]
+    joints, positions = ints[7], ints[8]
     all_capsules = capsules + obstacle_capsules
     all_spheres = spheres + obstacle_spheres
     all_boxes = boxes + obstacle_boxes
@@ -508,7 +591,17 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
         floats, at, all_capsules, all_spheres, all_boxes
     )
     at += 6 * all_capsules + 3 * all_spheres + 12 * all_boxes
-    result = floats[at : at + distance_kernels.RESULT_SIZE]
+    size = distance_kernels.RESULT_SIZE
+    result = floats[at : at + size]
+    at += size
+    shapes = capsules + spheres + boxes
+    levers = floats[at : at + shapes * joints].reshape((shapes, joints))
+    at += shapes * joints
+    measured = floats[at : at + pairs * size].reshape((pairs, size))
+    at += pairs * size
+    measured_at = floats[at : at + pairs * positions].reshape((pairs, positions))
+    at += pairs * positions
+    known = floats[at : at + pairs]
     counts = (capsules, spheres, boxes, obstacle_capsules, obstacle_spheres)
     bodies = (capsule_bodies, sphere_bodies, box_bodies)
     local = (capsule_ends, sphere_centres, box_poses)
@@ -521,7 +614,8 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
         world_box_rotations,
         box_half_extents,
     )
-    return shape_pairs, counts, bodies, local, (now, motion, end), world, result
+    memory = (levers, measured, measured_at, known)
+    return shape_pairs, counts, bodies, local, (now, motion, end), world, result, memory
 
 
 @inline_jit
@@ -559,6 +653,100 @@ def _measure(pair: int, shape_pairs: IntArray, world: Any, result: FloatArray) -
         half_extents,
         result,
     )
+
+
+@inline_jit
+def _shape_motion(
+    kind: int,
+    index: int,
+    counts: Any,
+    bodies: Any,
+    levers: FloatArray,
+    position: FloatArray,
+    before: FloatArray,
+    floating: bool,
+    parents: IntArray,
+) -> tuple[float, bool]:
+    """How far [m] a robot shape can have moved from q = ``before`` to ``position``; whether it did.
+
+    ``Σ_j lever_j |Δq_j|`` over the joints that move it (:func:`shape_levers`),
+    +inf where a floating base moved; moved: a joint that moves it (or the base) changed.
+    """
+    offset = 0
+    motion = 0.0
+    moved = False
+    if floating:
+        offset = tree_kernels.BASE_CONFIGURATION
+        for c in range(offset):
+            if position[c] != before[c]:
+                motion = math.inf
+                moved = True
+    shape = index + (0 if kind == 0 else (counts[0] if kind == 1 else counts[0] + counts[1]))
+    j = _joint_of(kind, index, bodies, parents.shape[0])
+    while j >= 0:
+        change = position[offset + j] - before[offset + j]
+        if change != 0.0:
+            motion += levers[shape, j] * abs(change)
+            moved = True
+        j = parents[j]
+    return motion, moved
+
+
+@inline_jit
+def _pair(
+    pair: int,
+    shape_pairs: IntArray,
+    counts: Any,
+    bodies: Any,
+    world: Any,
+    result: FloatArray,
+    memory: Any,
+    position: FloatArray,
+    floating: bool,
+    parents: IntArray,
+    influence: float,
+) -> tuple[bool, float]:
+    """Pair ``pair``'s result into ``result``, unless it is surely beyond ``influence`` [m].
+
+    A pair of two robot shapes keeps its last measure and the q it was taken at: where
+    neither shape's joints changed since, that result is the one measuring would give, to
+    the bit; where they moved less than the last distance's excess over ``influence`` (by
+    :data:`FAR_SLACK`), the pair is beyond it still: the distance is 1-Lipschitz in each
+    shape's largest point displacement (:func:`_shape_motion`), so that it is at least the
+    last distance less both shapes' motions. An obstacle's pair is measured every time.
+
+    Returns:
+        Whether the pair is beyond ``influence`` unmeasured, and its distance [m] there a
+        lower bound of it, else the distance in ``result``.
+    """
+    levers, measured, measured_at, known = memory
+    kind_a, index_a = shape_pairs[pair, 0], shape_pairs[pair, 1]
+    kind_b, index_b = shape_pairs[pair, 2], shape_pairs[pair, 3]
+    robot = index_a < counts[kind_a] and index_b < counts[kind_b]
+    if robot and known[pair] == 1.0:
+        before = measured_at[pair]
+        motion_a, moved_a = _shape_motion(
+            kind_a, index_a, counts, bodies, levers, position, before, floating, parents
+        )
+        motion_b, moved_b = _shape_motion(
+            kind_b, index_b, counts, bodies, levers, position, before, floating, parents
+        )
+        last = measured[pair]
+        if not (moved_a or moved_b):
+            for k in range(result.shape[0]):
+                result[k] = last[k]
+            return False, result[distance_kernels.DISTANCE]
+        floor = last[distance_kernels.DISTANCE] - motion_a - motion_b
+        if floor >= influence + FAR_SLACK:
+            return True, floor
+    _measure(pair, shape_pairs, world, result)
+    if robot:
+        for k in range(result.shape[0]):
+            measured[pair, k] = result[k]
+        for c in range(position.shape[0]):
+            measured_at[pair, c] = position[c]
+        known[pair] = 1.0
+    return False, result[distance_kernels.DISTANCE]
 
 
 @inline_jit
@@ -618,8 +806,8 @@ def fill_rows(
     Jacobians in the kinematics' scratch Jacobian (its first three rows); an obstacle's
     witness adds its point velocity's ``± nᵀ v_b`` to the bound instead (module docstring).
     """
-    _, floating, parents, axes, _, _, _, joint_poses, _, scratch, _ = kinematics
-    shape_pairs, counts, bodies, local, obstacles, world, result = _unpack(ints, floats)
+    position, floating, parents, axes, _, _, _, joint_poses, _, scratch, _ = kinematics
+    shape_pairs, counts, bodies, local, obstacles, world, result, memory = _unpack(ints, floats)
     _, motion, _ = obstacles
     _place(joint_poses, counts, bodies, local, obstacles[0], world)
     joints = parents.shape[0]
@@ -629,9 +817,20 @@ def fill_rows(
     witness_a, witness_b = distance_kernels.WITNESS_A, distance_kernels.WITNESS_B
     normal = distance_kernels.NORMAL
     for i in range(matrix.shape[0]):
-        _measure(i, shape_pairs, world, result)
-        distance = result[distance_kernels.DISTANCE]
-        if distance >= influence:
+        far, distance = _pair(
+            i,
+            shape_pairs,
+            counts,
+            bodies,
+            world,
+            result,
+            memory,
+            position,
+            floating,
+            parents,
+            influence,
+        )
+        if far or distance >= influence:
             for c in range(matrix.shape[1]):
                 matrix[i, c] = 0.0
             bound[i] = INACTIVE_BOUND
@@ -670,12 +869,32 @@ def fill_rows(
 
 @inline_jit
 def end_slack(kinematics: Any, ints: IntArray, floats: FloatArray, slack: FloatArray) -> None:
-    """Each pair's gap above the margin at the pass, the obstacles at the period's end."""
-    shape_pairs, counts, bodies, local, obstacles, world, result = _unpack(ints, floats)
+    """Each pair's gap above the margin at the pass, the obstacles at the period's end.
+
+    A pair surely beyond the influence distance (:func:`_pair`) gets its distance's lower
+    bound's gap instead of its own: positive, as its own is, and its row at the pass is zero
+    either way, so that the hold (:mod:`pyclik.stack.hold`) neither corrects it nor keeps a
+    correction off it, as with its own.
+    """
+    position, floating, parents = kinematics[0], kinematics[1], kinematics[2]
+    shape_pairs, counts, bodies, local, obstacles, world, result, memory = _unpack(ints, floats)
     _place(kinematics[7], counts, bodies, local, obstacles[2], world)
+    margin, influence = floats[0], floats[1]
     for i in range(slack.shape[0]):
-        _measure(i, shape_pairs, world, result)
-        slack[i] = result[distance_kernels.DISTANCE] - floats[0]
+        _, distance = _pair(
+            i,
+            shape_pairs,
+            counts,
+            bodies,
+            world,
+            result,
+            memory,
+            position,
+            floating,
+            parents,
+            influence,
+        )
+        slack[i] = distance - margin
 
 
 register_limit(CollisionLimit.kind, __name__)
