@@ -66,7 +66,7 @@ from typing import Any
 
 import numpy as np
 
-from pyclik._jit import inline_jit
+from pyclik._jit import inline_jit, no_allocation_jit
 from pyclik._validation import as_non_negative, as_positive
 from pyclik.control.qp import INFINITY
 from pyclik.errors import InvalidInputError
@@ -808,12 +808,50 @@ def fill_rows(
     """
     position, floating, parents, axes, _, _, _, joint_poses, _, scratch, _ = kinematics
     shape_pairs, counts, bodies, local, obstacles, world, result, memory = _unpack(ints, floats)
-    _, motion, _ = obstacles
     _place(joint_poses, counts, bodies, local, obstacles[0], world)
+    _rows(
+        shape_pairs,
+        counts,
+        bodies,
+        world,
+        result,
+        memory,
+        (position, floating, parents, axes, joint_poses),
+        obstacles[1],
+        (floats[0], floats[1], min(floats[2], 1.0 / dt)),
+        scratch[:3],
+        matrix,
+        bound,
+    )
+
+
+@no_allocation_jit
+def _rows(
+    shape_pairs: IntArray,
+    counts: Any,
+    bodies: Any,
+    world: Any,
+    result: FloatArray,
+    memory: Any,
+    kinematics: Any,
+    motion: FloatArray,
+    settings: Any,
+    linear: FloatArray,
+    matrix: FloatArray,
+    bound: FloatArray,
+) -> None:
+    """:func:`fill_rows`' loop over the pairs, the shapes placed.
+
+    ``kinematics``: the pass's q, whether the base floats, the joints' parents and axes
+    and their poses; ``settings``: the margin, the influence distance and the rate
+    ``min(ξ, 1/dt)``; ``linear``: the (3, n_v) scratch of the witness points' Jacobians.
+    Compiled without numba's reference counts, as one call per pass: inlined, every
+    array the loop reads costs an atomic increment and decrement per pair, which took
+    most of a pass (measured with ``perf``).
+    """
+    position, floating, parents, axes, joint_poses = kinematics
+    margin, influence, rate = settings
     joints = parents.shape[0]
-    margin, influence = floats[0], floats[1]
-    rate = min(floats[2], 1.0 / dt)
-    linear = scratch[:3]
     witness_a, witness_b = distance_kernels.WITNESS_A, distance_kernels.WITNESS_B
     normal = distance_kernels.NORMAL
     for i in range(matrix.shape[0]):
@@ -835,7 +873,9 @@ def fill_rows(
                 matrix[i, c] = 0.0
             bound[i] = INACTIVE_BOUND
             continue
-        linear[:] = 0.0
+        for r in range(3):
+            for c in range(linear.shape[1]):
+                linear[r, c] = 0.0
         nx, ny, nz = result[normal], result[normal + 1], result[normal + 2]
         obstacle_rate = 0.0
         for second, witness, weight in ((1, witness_b, 1.0), (0, witness_a, -1.0)):
@@ -879,7 +919,38 @@ def end_slack(kinematics: Any, ints: IntArray, floats: FloatArray, slack: FloatA
     position, floating, parents = kinematics[0], kinematics[1], kinematics[2]
     shape_pairs, counts, bodies, local, obstacles, world, result, memory = _unpack(ints, floats)
     _place(kinematics[7], counts, bodies, local, obstacles[2], world)
-    margin, influence = floats[0], floats[1]
+    _slacks(
+        shape_pairs,
+        counts,
+        bodies,
+        world,
+        result,
+        memory,
+        (position, floating, parents),
+        (floats[0], floats[1]),
+        slack,
+    )
+
+
+@no_allocation_jit
+def _slacks(
+    shape_pairs: IntArray,
+    counts: Any,
+    bodies: Any,
+    world: Any,
+    result: FloatArray,
+    memory: Any,
+    kinematics: Any,
+    settings: Any,
+    slack: FloatArray,
+) -> None:
+    """:func:`end_slack`'s loop over the pairs, the shapes placed, as one call (:func:`_rows`).
+
+    ``kinematics``: the pass's q, whether the base floats and the joints' parents;
+    ``settings``: the margin and the influence distance.
+    """
+    position, floating, parents = kinematics
+    margin, influence = settings
     for i in range(slack.shape[0]):
         _, distance = _pair(
             i,

@@ -3,19 +3,21 @@
 :func:`place_shapes` moves every shape from its frame into the world at the frame poses of
 :func:`~pyclik.robot.tree_kernels.forward_pass`, and :func:`pair_distance` measures one pair
 of the placed shapes: plain arrays in, arrays the caller owns out, nothing allocated, so a
-compiled limit can call them at every step. Shapes
-come packed by type (see :class:`~pyclik.robot.collision.CollisionModel`): each type's
+compiled limit can call them at every step. Both are compiled without numba's reference
+counts (:func:`~pyclik._jit.no_allocation_jit`): each view of a shape they make would
+otherwise cost an atomic increment and decrement, several per pair. Shapes come packed by
+type (see :class:`~pyclik.robot.collision.CollisionModel`): each type's
 frame indices, (c,), (s,), (b,) int64, and its geometry in those frames.
 """
 
 from __future__ import annotations
 
-from pyclik._jit import jit
+from pyclik._jit import jit, no_allocation_jit
 from pyclik.geometry import distance_kernels
 from pyclik.typing import FloatArray, IntArray
 
 
-@jit
+@no_allocation_jit
 def place_shapes(
     frame_poses: FloatArray,
     capsule_frames: IntArray,
@@ -76,7 +78,7 @@ def place_shapes(
                     world_box_rotations[i, row, column] = value
 
 
-@jit
+@no_allocation_jit
 def pair_distance(
     kind_a: int,
     index_a: int,
