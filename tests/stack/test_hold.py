@@ -11,7 +11,8 @@ from pyclik.limits.base import Limit
 from pyclik.robot.configuration import Configuration
 from pyclik.stack import Stack
 from pyclik.stack.compiled import CompiledStack
-from pyclik.stack.hold import HOLD_TOLERANCE
+from pyclik.stack.hold import HOLD_TOLERANCE, _least_norm_in_limits
+from pyclik.stack.hold_kernels import _least_norm_in_limits as compiled_least_norm
 from pyclik.stack.hold_kernels import carve_hold
 from pyclik.stress_wholebody import Standing, talos_standing
 from pyclik.tasks import FrameTask, PostureTask
@@ -131,3 +132,33 @@ def test_the_hold_scratch_ends_where_the_work_buffer_ends(talos: Standing) -> No
     assert last.size == packed.places.limit_rows
     end = last.__array_interface__["data"][0] + last.nbytes
     assert end == packed.work.__array_interface__["data"][0] + packed.work.nbytes
+
+
+def test_the_compiled_correction_is_the_numpy_holds_on_sparse_rows() -> None:
+    # The compiled Gram matrix sums each row's free nonzero columns only: contact-like rows
+    # (the base's 6 columns and one leg's 6 of 38), two dense limit rows, a tight box that
+    # takes columns out of the free set.
+    rng = np.random.default_rng(7)
+    n_v, p, m = 38, 12, 2
+    matrix = np.zeros((p + m, n_v))
+    for row in range(p):
+        leg = 6 + 6 * (row // 6)
+        matrix[row, :6] = rng.standard_normal(6)
+        matrix[row, leg : leg + 6] = rng.standard_normal(6)
+    needed = np.zeros(p + m)
+    needed[:p] = 0.01 * rng.standard_normal(p)
+    inequalities = rng.standard_normal((m, n_v))
+    room = np.array([-1e-4, 1e-3])
+    columns = np.zeros((6, n_v))
+    columns[1], columns[2] = -4e-3, 4e-3
+    held = np.zeros(m)
+    normal, rest, solved = np.zeros((p + m, p + m)), np.zeros(p + m), np.zeros(p + m)
+    expected = _least_norm_in_limits(
+        matrix[:p].copy(), needed[:p].copy(), (inequalities, room), (columns[1], columns[2])
+    )
+    assert compiled_least_norm(
+        matrix, needed, p, inequalities, room, held, columns, normal, rest, solved
+    )
+    assert expected is not None
+    assert np.any(np.abs(expected) == 4e-3)  # the box took columns out of the free set
+    np.testing.assert_allclose(columns[0], expected, rtol=0.0, atol=1e-12)

@@ -62,7 +62,8 @@ def carve_hold(ints: IntArray, work: FloatArray) -> Any:
     as :func:`rounds` takes them; A (K, n_v), whose first p rows the constraints' fills
     at the moved pass write; the limits' G and h there (m, n_v) and (m,); the fills'
     errors (p,); b, the normal matrix, two scratch vectors (K, (K, K), K, K); δ, its
-    lower and upper bounds, a flag per free column and the last round's v (n_v each); the
+    lower and upper bounds, a flag per free column, the last round's v and the
+    correction's list of a row's free nonzero columns (n_v each); the
     limits' slacks (m,), the constraints' missing displacements (p,), a flag per row on v
     held at its bound and its room ``(h − G v) dt`` (m each); the last round's error
     (1,); how low each slack may end (m,, :func:`floors`).
@@ -91,8 +92,8 @@ def carve_hold(ints: IntArray, work: FloatArray) -> Any:
     rest = work[offset : offset + k]
     solved = work[offset + k : offset + 2 * k]
     offset += 2 * k
-    columns = work[offset : offset + 5 * n_v].reshape((5, n_v))
-    offset += 5 * n_v
+    columns = work[offset : offset + 6 * n_v].reshape((6, n_v))
+    offset += 6 * n_v
     slack = work[offset : offset + m]
     offset += m
     missing = work[offset : offset + p]
@@ -426,10 +427,17 @@ def _least_norm_in_limits(
 
     ``matrix[:k] δ = needed[:k]``; the rows ``inequalities`` with ``room`` (inf: none) held
     at their bound as they break, appended to ``matrix`` from row k; ``columns`` holds δ,
-    its bounds, the free flags (and the hold's last v, untouched). Whether it was found.
+    its bounds, the free flags (and the hold's last v, untouched) and scratch. Whether it
+    was found.
+
+    Each entry of the Gram matrix sums the products of its first row's free nonzero columns
+    only (listed in ``columns[5]``), in the order of the columns: a sole's contact row moves
+    12 of a humanoid's 38 columns, and the terms it skips are zeros, which leave each sum as
+    it is.
     """
     n_v = matrix.shape[1]
     delta, low, high, free = columns[0], columns[1], columns[2], columns[3]
+    listed = columns[5]
     for c in range(n_v):
         delta[c] = 0.0
         free[c] = 1.0
@@ -448,11 +456,17 @@ def _least_norm_in_limits(
                     value -= matrix[r, c] * delta[c]
             rest[r] = value
         for a in range(rows):
+            # Listed without a branch: each column written, the count moved past the free
+            # nonzero ones.
+            count = 0
+            for c in range(n_v):
+                listed[count] = c
+                count += 1 if free[c] == 1.0 and matrix[a, c] != 0.0 else 0
             for b in range(a + 1):
                 value = 0.0
-                for c in range(n_v):
-                    if free[c] == 1.0:
-                        value += matrix[a, c] * matrix[b, c]
+                for i in range(count):
+                    c = int(listed[i])
+                    value += matrix[a, c] * matrix[b, c]
                 normal[a, b] = value
         # In place: the factor's entry (a, b) is written after the Gram matrix's is read.
         factor = normal[:rows, :rows]

@@ -384,7 +384,7 @@ def hold_work_size(stack: Stack) -> int:
     n_v, m = stack.tree.n_v, limit_rows(stack)
     p = sum(task.rows for task in stack.constraints)
     rows = p + 2 * m
-    return (p + rows + m) * n_v + rows * rows + 3 * rows + 5 * n_v + 5 * m + 3 * p + 1
+    return (p + rows + m) * n_v + rows * rows + 3 * rows + 6 * n_v + 5 * m + 3 * p + 1
 
 
 def joint_limit_settings(stack: Stack) -> tuple[float, FloatArray, FloatArray]:
