@@ -267,25 +267,33 @@ def test_no_kernel_compiles_a_literal_beside_its_ordinary_signature() -> None:
 
 CALLER = """
 from pyclik._jit import jit
-from callee import inner
+{import_line}
 
 @jit
 def outer(x):
-    return inner(x) + 1
+    return {call}(x) + 1
 
 print(outer(1))
 """
 
+REACHED = {
+    "by name": ("from callee import inner", "inner"),
+    "by module": ("import callee", "callee.inner"),
+}
+"""How the caller reaches the kernel it calls: its import line and the call."""
 
+
+@pytest.mark.parametrize("reached", REACHED)
 @pytest.mark.parametrize("inlined", [False, True])
 def test_a_cached_kernel_is_compiled_again_when_a_kernel_it_calls_changes(
-    tmp_path: Path, inlined: bool
+    tmp_path: Path, inlined: bool, reached: str
 ) -> None:
     # numba's own stamp is the caller's file: the edit of a callee in another module would
     # leave the caller's cached machine code, the old callee built into it, running.
     decorator = "inline_jit" if inlined else "jit"
     callee = tmp_path / "callee.py"
-    (tmp_path / "caller.py").write_text(CALLER)
+    import_line, call = REACHED[reached]
+    (tmp_path / "caller.py").write_text(CALLER.format(import_line=import_line, call=call))
     env = os.environ | {"PYTHONPATH": f"{tmp_path}{os.pathsep}{PACKAGE.parent}"}
     env.pop("NUMBA_CACHE_DIR", None)
 

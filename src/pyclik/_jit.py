@@ -22,8 +22,10 @@ from __future__ import annotations
 import contextlib
 import inspect
 import os
+import sys
 import warnings
 from collections.abc import Callable
+from types import ModuleType
 from typing import Any, TypeVar, cast
 
 import numba
@@ -81,12 +83,22 @@ class _KernelCacheImpl(CompileResultCacheImpl):
     ]
 
 
+_KERNEL_FREE_PACKAGES = frozenset({"numba", "numpy", "llvmlite", *sys.stdlib_module_names})
+"""Top-level packages whose modules :func:`_callee_files` does not follow."""
+
+
+def _may_hold_kernels(module: ModuleType) -> bool:
+    return module.__name__.partition(".")[0] not in _KERNEL_FREE_PACKAGES
+
+
 def _callee_files(function: Callable[..., Any]) -> list[str]:
     """The source files of the kernels ``function`` can call, its own file left out.
 
     numba resolves a kernel's callees through its module's globals when it compiles, and
     builds them (inlined or not) into its machine code; so every compiled function in those
-    globals, and in theirs in turn, is followed. Only numba's own stamp (the kernel's file)
+    globals, and in theirs in turn, is followed, and so are the modules there (a kernel
+    may call ``kernels.frame_jacobian``), but for numba's, NumPy's and the standard
+    library's, which hold no kernel of a user's. Only numba's own stamp (the kernel's file)
     would keep a kernel whose callee in another module changed: its stale code ran.
     """
     own = function.__code__.co_filename
@@ -102,6 +114,8 @@ def _callee_files(function: Callable[..., Any]) -> list[str]:
             if isinstance(value, Dispatcher):
                 files.add(value.py_func.__code__.co_filename)
                 pending.append(value.py_func.__globals__)
+            elif isinstance(value, ModuleType) and _may_hold_kernels(value):
+                pending.append(vars(value))
     files.discard(own)
     return sorted(file for file in files if os.path.isfile(file))
 
