@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pyclik.errors import ConfigError, PyclikError, SafetyError, UnreachableError
+from pyclik.errors import ConfigError, InvalidInputError, PyclikError, SafetyError, UnreachableError
 from pyclik.limits import CollisionLimit
 from pyclik.paper.dual_arm import HELD_ANGLE, HELD_DISTANCE
 from pyclik.robot.configuration import Configuration
@@ -534,3 +534,19 @@ def test_a_moving_obstacle_follows_the_motions_time_and_the_hand_keeps_the_margi
     # start 0.3 m above the hand, would leave the arm on its line and the ball through it).
     assert closest["free"] < 0.0
     assert closest["avoiding"] >= OBSTACLE_MARGIN - OBSTACLE_TOLERANCE, closest
+
+
+def test_a_start_closer_than_the_collision_margin_is_refused_with_the_pair() -> None:
+    collision = {"limit": {"margin": OBSTACLE_MARGIN, "influence": 0.1, "gain": 10}}
+    free = make_loop(build_stack_file({**stack_data(), "collision": collision}))
+    # The right elbow bent: a ball rests where the right hand is then, far from it at q0.
+    q = np.zeros(14)
+    q[3] = 1.0
+    hand = free.tree.forward_kinematics(free.planned_start(q))[1]
+    position = hand[free.tree.frame_index("right_tool"), :3, 3].tolist()
+    scene = {"obstacles": [{**BALL["obstacles"][0], "path": [{"time": 0.0, "position": position}]}]}
+    loop = make_loop(build_stack_file({**stack_data(), "collision": collision, "scene": scene}))
+    feed(loop, q, 0.0)
+    with pytest.raises(InvalidInputError, match=r"^collision: link .* and obstacle 'ball' start "):
+        loop.prepare(tree_motion(loop, BOX_LINE), loop.measured)
+    assert loop.run is None

@@ -36,6 +36,7 @@ import numpy as np
 from pyclik.control.safety import CommandLimiter, check_start_pose
 from pyclik.errors import ConfigError, InvalidInputError, SafetyError
 from pyclik.robot.chain import PRISMATIC
+from pyclik.robot.configuration import Configuration
 from pyclik.robot.kinematics import Pose
 from pyclik.robot.tree import KinematicTree
 from pyclik.ros.loop import (
@@ -376,8 +377,10 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
                 task the stack lacks or has no task that follows segments (so no
                 duration), or a start is far from its frame's measured pose.
             ConfigError: A path does not fit the measured start (``start: current``).
-            InvalidInputError: The recording would not fit in memory, or the motion
-                lasts less than two cycles.
+            InvalidInputError: The stack cannot start where the joints are
+                (:meth:`~pyclik.stack.Stack.check_start`: a limit broken there, e.g. two
+                links closer than the collision margin), the recording would not fit in
+                memory, or the motion lasts less than two cycles.
             UnreachableError: A desired position lies beyond its frame's reach.
         """
         self.check_idle(motion.source)
@@ -394,8 +397,16 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
                 f"{motion.source}: no task follows segments, so the motion has no duration; "
                 "give a frame task start and segments"
             )
+        start = self.planned_start(measured)
+        # As a simulation's start: no contact over-constrains the robot, no limit is broken
+        # (two links, or a link and an obstacle, closer than the margin), with the limits
+        # that move (a scene's obstacles) where they are at the motion's start. Idle, no
+        # step reads them meanwhile.
+        for limit in self.stack.limits:
+            limit.update(0.0, 1.0 / self.settings.rate_hz)
+        self.stack.check_start(Configuration(self.tree, start))
         measured_poses = self.tree.forward_kinematics(measured)[1]
-        start_poses = self.tree.forward_kinematics(self.planned_start(measured))[1]
+        start_poses = self.tree.forward_kinematics(start)[1]
         trajectories = {}
         for name, task_motion in motion.arms.items():
             task = self._moved(motion, name)
