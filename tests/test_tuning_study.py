@@ -91,6 +91,13 @@ def test_constraints_reach_the_sampler(tmp_path: Path) -> None:
     assert feasible[1] >= 5 * max(feasible[0], 1)
 
 
+def test_tpe_draws_a_third_at_random_then_learns_every_20_trials() -> None:
+    done: list[int] = []
+    study(StudyOptions(trials=150, batch=40), progress=lambda n, _: done.append(n))
+    # The random startup (50 trials) in batches of 40, the last cut where it ends.
+    assert done == [40, 50, 70, 90, 110, 130, 150]
+
+
 def test_a_seed_gives_the_same_study() -> None:
     options = StudyOptions(trials=60, batch=20)
     first, second = study(options, seed=3), study(options, seed=3)

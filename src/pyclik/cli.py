@@ -2071,7 +2071,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--batch",
         type=_positive,
         help="Optuna: trials run as one compiled batch and told together; CMA-ES's and "
-        "NSGA-II's population (default 100)",
+        "NSGA-II's population; TPE's while it draws its first third of --trials at random, "
+        "then at most 20 (default 100)",
     )
     tun.add_argument(
         "--objectives",

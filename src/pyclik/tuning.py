@@ -79,7 +79,9 @@ class Sampler(StrEnum):
     """Optuna's sampler of a study."""
 
     TPE = "tpe"
-    """Tree-structured Parzen estimator, multivariate; single or multi-objective."""
+    """Tree-structured Parzen estimator, multivariate; single or multi-objective. A third of
+    the trials at random first (:data:`TPE_STARTUP_SHARE`), then batches of at most
+    :data:`TPE_BATCH`."""
     CMAES = "cmaes"
     """CMA-ES, one generation per batch; single objective only."""
     NSGA2 = "nsga2"
@@ -93,6 +95,25 @@ INFEASIBLE_VALUE = 1e3
 """Added to an infeasible trial's told values, so CMA-ES (which takes no constraints) ranks
 it behind every feasible one; the constrained samplers rank infeasible trials by their
 constraints and never read it."""
+
+TPE_STARTUP_SHARE = 1 / 3
+"""Share of a study's trials TPE draws at random before it models, as many as the random
+search's first round: a narrow feasible basin (a high K_p held under the speed bound by a
+large λ² only) is then likely to be seen at all before the model settles on a wide basin
+found first, which Optuna's 10 random trials seldom allow."""
+
+TPE_BATCH = 20
+"""Most trials TPE is asked before it is told, once past its random startup. Each trial asked
+and not yet told counts as a bad one where it was drawn (Optuna's constant liar), so a batch
+much larger than TPE's set of good trials (at most 25) buries the best region under pending
+trials and pushes the rest of the batch away from it; batches of 20 refit the model every 20
+trials and refine the best region, still 20 runs to a compiled batch."""
+
+TPE_EI_CANDIDATES = 100
+"""Candidates TPE draws from its model of the good trials at each ask, keeping the likeliest
+to be good: more than Optuna's 24, for an ask costs far less than the run it picks, and the
+finer choice brings the next trials closer to the best, also when the best lies on a bound of
+the box (a K_p at its highest)."""
 
 CONSTRAINTS = ("diverged", "limit_violation_samples", "joint_speed_excess")
 """Names of a trial's Optuna constraints, each > 0 when broken: 1 for a divergence, the
@@ -396,9 +417,12 @@ class StudyOptions:
 
     Attributes:
         sampler: TPE, CMA-ES or NSGA-II.
-        trials: Trials the study reaches, those of a resumed run included.
+        trials: Trials the study reaches, those of a resumed run included; TPE draws the
+            first third of them at random.
         batch: Trials asked, run as one compiled batch and told back at a time; a crash
-            loses at most one batch. CMA-ES and NSGA-II make it their population size.
+            loses at most one batch. CMA-ES and NSGA-II make it their population size; TPE
+            asks its random startup in batches of this many and then at most
+            :data:`TPE_BATCH`, to learn from its trials more often.
         goals: The objectives; two or three make a multi-objective study.
         storage: Database URL (``sqlite:///tune.db``), None for a study in memory.
         name: The study's name in ``storage``.
@@ -568,13 +592,39 @@ def _quiet(optuna: ModuleType) -> Iterator[None]:
         optuna.logging.set_verbosity(verbosity)
 
 
-def _sampler(optuna: ModuleType, kind: Sampler, seed: int, batch: int) -> Any:
+def _tpe_startup(trials: int) -> int:
+    """Trials TPE draws at random before it models: :data:`TPE_STARTUP_SHARE` of ``trials``."""
+    return math.ceil(TPE_STARTUP_SHARE * trials)
+
+
+def _sampler(optuna: ModuleType, kind: Sampler, seed: int, batch: int, trials: int) -> Any:
     samplers = optuna.samplers
     if kind is Sampler.CMAES:
         return samplers.CmaEsSampler(seed=seed, popsize=batch, warn_independent_sampling=False)
     if kind is Sampler.NSGA2:
         return samplers.NSGAIISampler(seed=seed, population_size=batch)
-    return samplers.TPESampler(seed=seed, multivariate=True)
+    return samplers.TPESampler(
+        seed=seed,
+        multivariate=True,
+        n_startup_trials=_tpe_startup(trials),
+        n_ei_candidates=TPE_EI_CANDIDATES,
+    )
+
+
+def _batch_size(kind: Sampler, options: StudyOptions, done: int) -> int:
+    """Trials of the next batch, ``done`` told so far.
+
+    CMA-ES and NSGA-II take whole generations of ``batch``. TPE's random startup is asked in
+    batches of ``batch`` too, the last cut where the startup ends so that no trial after it
+    is drawn at random; then at most :data:`TPE_BATCH` a batch.
+    """
+    left = options.trials - done
+    if kind is not Sampler.TPE:
+        return min(options.batch, left)
+    startup = _tpe_startup(options.trials)
+    if done < startup:
+        return min(options.batch, startup - done, left)
+    return min(options.batch, TPE_BATCH, left)
 
 
 def _study_attrs(
@@ -668,10 +718,10 @@ def _run_study(
         }
         done = len(study.trials)
         while done < options.trials:
-            count = min(options.batch, options.trials - done)
+            count = _batch_size(sampler, options, done)
             # Seeded by the trials told so far: a resumed study draws what an unbroken one
             # would have, the batch lost in flight never having reached the database.
-            study.sampler = _sampler(optuna, sampler, seed + done, options.batch)
+            study.sampler = _sampler(optuna, sampler, seed + done, options.batch, options.trials)
             trials = [study.ask(distributions) for _ in range(count)]
             candidates = evaluate([_trial_parameters(t.params) for t in trials])
             for trial, candidate in zip(trials, candidates, strict=True):
