@@ -161,8 +161,10 @@ def run_writing(command: list[str], name: str, tmp_path: Path) -> tuple[str, str
     begin, end = page.markers(name)
     before, after = "# Page\n\nkept above\n\n", "\n\nkept below\n"
     docs.write_text(f"{before}{begin}\nold\n{end}{after}")
+    # A guard against a hang only: with numba's cache cold and the machine shared, the
+    # stack benchmarks compile for over 15 min.
     result = subprocess.run(
-        [*command, "--docs", str(docs)], capture_output=True, text=True, check=True, timeout=900
+        [*command, "--docs", str(docs)], capture_output=True, text=True, check=True, timeout=2400
     )
     written = docs.read_text()
     assert written.startswith(f"{before}{begin}\n"), written
