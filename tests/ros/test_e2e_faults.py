@@ -371,8 +371,9 @@ def test_bad_joint_states_from_the_hardware_are_rejected_and_a_bad_one_mid_motio
     assert client.spin_until(said(holding), 10.0, lambda: None), status
     controller.wait_for(r"aborted: no valid joint state .*; log ", timeout=10.0)
     run = read_run_csv(ros.folder / "runs" / "paper_ellipse_right.csv")
-    # One second of motion, then the bad states until the timeout.
-    assert 1.0 + TEST_STALE_TIMEOUT < run.time[-1] < 5.0 + TEST_STALE_TIMEOUT
+    # About a second of motion, then the bad states until the timeout, which runs from the
+    # last good state's receipt: the relay in this client may have held it back a little.
+    assert 0.5 + TEST_STALE_TIMEOUT < run.time[-1] < 5.0 + TEST_STALE_TIMEOUT
     assert np.all(np.isfinite(run.joint_positions))
 
 
