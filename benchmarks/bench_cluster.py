@@ -17,8 +17,9 @@ it is given for the chunks of the throughput runs and for chunks a tenth their s
 show where it stops being small. From the 2-worker figures, the wall time of a sweep of
 10⁸ runs on 100 such nodes follows on paper.
 
-Run ``python benchmarks/bench_cluster.py`` (``make bench-cluster``; ``--chunks 2
---chunk-runs 4 --steps 20 --no-write`` for a smoke test); the table is written into
+Each way runs three rounds (``--rounds``) and the table shows the round of median wall
+time. Run ``python benchmarks/bench_cluster.py`` (``make bench-cluster``; ``--chunks 2
+--chunk-runs 4 --steps 20 --rounds 1 --no-write`` for a smoke test); the table is written into
 ``docs/benchmarks.md``, section ``bench_cluster``. The machine is shared: the load average
 is in the heading, and a loaded machine scales worse than 2×.
 """
@@ -29,7 +30,7 @@ import argparse
 import os
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik.cluster import Executor, LocalExecutor, RayExecutor
@@ -112,6 +113,30 @@ def measure(
     )
 
 
+def median_round(
+    label: str,
+    executor: Executor,
+    workers: int,
+    chunks: int,
+    chunk_runs: int,
+    steps: int,
+    rounds: int,
+) -> tuple[Measured, list[float]]:
+    """:func:`measure` ``rounds`` times; the round of median wall time, and every round's [s].
+
+    On a shared machine one round can be slowed by other work; the median is what a
+    sweep of many chunks sees. The warm-up is the first round's: only that one loads the
+    kernels.
+    """
+    measured = [measure(label, executor, workers, chunks, chunk_runs, steps)]
+    measured += [
+        measure(label, executor, workers, chunks, chunk_runs, steps) for _ in range(rounds - 1)
+    ]
+    walls = sorted(row.wall for row in measured)
+    median = next(row for row in measured if row.wall == walls[len(walls) // 2])
+    return replace(median, warm_up=measured[0].warm_up), walls
+
+
 def table(rows: Sequence[Measured]) -> str:
     """Throughput and overhead of each way, against the local batch and one Ray worker."""
     local = rows[0]
@@ -157,23 +182,40 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--chunks", type=int, default=16, help="chunks timed per way (16)")
     parser.add_argument("--chunk-runs", type=int, default=100, help="runs per chunk (100)")
     parser.add_argument("--steps", type=int, default=STEPS, help=f"steps per run ({STEPS})")
+    parser.add_argument(
+        "--rounds", type=int, default=3, help="rounds per way; the table shows the median (3)"
+    )
     add_page_arguments(parser)
     args = parser.parse_args(argv)
     section = open_section(
         args, "bench_cluster", "python benchmarks/bench_cluster.py", argv, packages=("ray",)
     )
-    chunks, size, steps = args.chunks, args.chunk_runs, args.steps
+    chunks, size, steps, rounds = args.chunks, args.chunk_runs, args.steps, args.rounds
     small = max(size // 10, 1)
-    rows = [measure("local batch", LocalExecutor(), 1, chunks, size, steps)]
+    walls: dict[str, list[float]] = {}
+
+    def add(label: str, executor: Executor, workers: int, chunk_runs: int) -> None:
+        row, walls[label] = median_round(
+            label, executor, workers, chunks, chunk_runs, steps, rounds
+        )
+        rows.append(row)
+
+    rows: list[Measured] = []
+    add("local batch", LocalExecutor(), 1, size)
     with RayExecutor(cpus=1) as executor:
-        rows.append(measure("Ray, 1 worker", executor, 1, chunks, size, steps))
-        rows.append(measure("Ray, 1 worker, small chunks", executor, 1, chunks, small, steps))
+        add("Ray, 1 worker", executor, 1, size)
+        add("Ray, 1 worker, small chunks", executor, 1, small)
     with RayExecutor(cpus=2) as executor:
-        rows.append(measure("Ray, 2 workers", executor, 2, chunks, size, steps))
+        add("Ray, 2 workers", executor, 2, size)
     two = rows[-1]
     load = os.getloadavg()
+    spread = "; ".join(
+        f"{label} " + ", ".join(f"{wall:.2f}" for wall in label_walls)
+        for label, label_walls in walls.items()
+    )
     body = (
-        f"{table(rows)}\n\n{sweep_estimate(two, steps)} Load average now {load[0]:.1f} "
+        f"{table(rows)}\n\nEach row is the median of {rounds} rounds; their wall times [s]: "
+        f"{spread}.\n\n{sweep_estimate(two, steps)} Load average now {load[0]:.1f} "
         f"(5 min: {load[1]:.1f}) on {os.cpu_count()} cores: where other work runs beside "
         "it, 2 workers scale by less than 2×."
     )
