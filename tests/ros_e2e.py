@@ -17,7 +17,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +47,12 @@ at the start of the dual-arm box, and the box's error began at 13.7 mm.
 """
 
 SETTLING = 0.5
-"""The time after a late cycle [s] the loop is given to close the error it left."""
+"""The time after a late cycle [s] the loop is given to close the error it left.
+
+After a gap of T (a late cycle, or the simulated hardware held), twice T more: the robot
+is as far behind along the path, and catches up within its speed limits (a dual-arm box
+held 0.4 s came back within 4 mm 0.65 s later, 2026-12-25).
+"""
 
 TEST_STALE_TIMEOUT = 1.0
 """The stale timeout [s] the tests' controllers run with, unless a test gives its own.
@@ -210,12 +215,21 @@ def summary(folder: Path, label: str) -> dict[str, Any]:
     return data
 
 
-def settled(stamps: np.ndarray) -> np.ndarray:
-    """Which of the cycles at ``stamps`` [s] come ``SETTLING`` or more after a late cycle."""
-    late = stamps[1:][np.diff(stamps) > LATE_CYCLE]
-    since = stamps[:, None] - late[None, :]
-    settling = (since >= 0.0) & (since < SETTLING)
-    result: np.ndarray = ~np.any(settling, axis=1)
+def settled(stamps: np.ndarray, late_states: Sequence[Sequence[float]] = ()) -> np.ndarray:
+    """Which of the cycles at ``stamps`` [s] have settled after every gap.
+
+    A gap is two cycles more than ``LATE_CYCLE`` apart, or one of ``late_states``, the
+    summary's spans of motion time [s] stepped from a late joint state (the simulated
+    hardware was held meanwhile). The cycles in a gap of T and ``SETTLING`` plus 2 T after
+    it are not judged.
+    """
+    gaps = np.array([*itertools.pairwise(stamps), *late_states]).reshape(-1, 2)
+    begins, ends = gaps[:, 0], gaps[:, 1]
+    late = ends - begins > LATE_CYCLE
+    begins, ends = begins[late], ends[late]
+    until = ends + SETTLING + 2.0 * (ends - begins)
+    inside = (stamps[:, None] > begins[None, :]) & (stamps[:, None] < until[None, :])
+    result: np.ndarray = ~np.any(inside, axis=1)
     return result
 
 

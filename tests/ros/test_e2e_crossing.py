@@ -60,8 +60,8 @@ def test_crossing_hands_on_the_physics_twin_keep_the_margin(
         rows[:, [columns.index(name) for name in names]] for names in joint_columns(tree)
     )
     measured, commanded = closest_pairs(limit, positions), closest_pairs(limit, references)
-    on_time = settled(stamps)
     numbers = summary(ros.folder, "crossing_tree")
+    on_time = settled(stamps, numbers["late_states"])
     hands = {
         task: numbers["tasks"][task]["position_error_max_m"] for task in ("right_hand", "left_hand")
     }

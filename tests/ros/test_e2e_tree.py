@@ -1,5 +1,6 @@
 """End to end over real DDS: the dual-arm box as one tree stack, and the tree drawn live."""
 
+import itertools
 import re
 from collections.abc import Callable
 from typing import Any
@@ -10,8 +11,10 @@ import pytest
 from pyclik.paper.dual_arm import HELD_ANGLE, HELD_DISTANCE
 from pyclik.ros.stack_file import load_stack_file
 from pyclik.sim.stack_run import joint_columns
+from pyclik.sim.verdict import TRACKED_DISTANCE
 from ros_e2e import (
     BOX_STACK,
+    LATE_CYCLE,
     MOTIONS,
     TRACKING_TOLERANCE,
     Client,
@@ -59,8 +62,14 @@ def test_dual_arm_box_over_dds_both_arms_in_one_solve(
     controller.wait_for(
         r"started dual_arm_box\.yaml: box following segments, grip held on 14 joints", 5.0
     )
+    # Tracked, or degraded only where this shared machine held the controller or the
+    # simulated hardware: CI once held sim-hw about 0.4 s, and the box came 19.7 mm off as
+    # it caught up. The tracking is judged below on the settled cycles.
     found = controller.wait_for(
-        r"\[INFO\] .*finished dual_arm_box\.yaml after 10\.\d\d s: tracked; (.*); log ", 10.0
+        r"\[INFO\] .*finished dual_arm_box\.yaml after 10\.\d\d s: (tracked|degraded; task "
+        r"'box': position error up to [\d.]+ m at t = ([\d.]+) s \(tracked: ≤ 0\.01 m\)); "
+        r"(.*); log ",
+        10.0,
     )
     # One /joint_states over every joint of the tree, one command vector over all of them.
     stack_file = load_stack_file(BOX_STACK)
@@ -83,20 +92,29 @@ def test_dual_arm_box_over_dds_both_arms_in_one_solve(
     assert np.all(np.ptp(sent[:, 1:7], axis=0) > 1e-3)
     assert np.all(np.ptp(sent[:, 8:], axis=0) > 1e-3)
     numbers = summary(ros.folder, "dual_arm_box_tree")
-    grip, box = numbers["tasks"]["grip"], numbers["tasks"]["box"]
     final = numbers["final_errors"]
+    time = rows[:, columns.index("time_s")]
+    errors = {name: rows[:, columns.index(name)] for name in columns[1:5]}
+    judged = settled(time, numbers["late_states"])
+    box, grip, grip_angle = (
+        float(np.max(errors[name][judged]))
+        for name in ("box position_m", "grip position_m", "grip angle_rad")
+    )
     show(
         capsys,
-        f"dual-arm box over DDS on servo: grip held within "
-        f"{grip['position_error_max_m'] * 1e3:.4f} mm and {grip['angle_error_max_rad'] * 1e3:.4f} "
-        f"mrad (final {final['grip position'] * 1e3:.4f} mm); box within "
-        f"{box['position_error_max_m'] * 1e3:.3f} mm and {box['angle_error_max_rad'] * 1e3:.3f} "
-        f"mrad of the ellipse; {numbers['cycles']} cycles, clamp {numbers['clamp_cycles']}; "
-        f"{found.group(1)}",
+        f"dual-arm box over DDS on servo, over {np.sum(judged)} settled cycles of "
+        f"{numbers['cycles']}: grip held within {grip * 1e3:.4f} mm and {grip_angle * 1e3:.4f} "
+        f"mrad (final {final['grip position'] * 1e3:.4f} mm); box within {box * 1e3:.3f} mm of "
+        f"the ellipse; longest gap between cycles {np.max(np.diff(time)) * 1e3:.0f} ms; clamp "
+        f"{numbers['clamp_cycles']}; {found.group(1)}; {found.group(3)}",
     )
-    assert grip["position_error_max_m"] <= HELD_DISTANCE
-    assert grip["angle_error_max_rad"] <= HELD_ANGLE
-    assert final["grip position"] <= HELD_DISTANCE
+    assert np.sum(judged) > 500
+    if found.group(2) is not None:
+        # A degraded run's worst error came while the loop closed what a stall left.
+        assert not judged[np.argmin(np.abs(time - float(found.group(2))))], found.group(0)
+    assert box <= TRACKED_DISTANCE
+    assert grip <= HELD_DISTANCE
+    assert grip_angle <= HELD_ANGLE
     assert numbers["clamp_cycles"] == 0
     assert numbers["limit_violation_samples"] == 0
     assert numbers["velocity_violation_samples"] == 0
@@ -109,9 +127,17 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
     import urllib.request
 
     from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     status, _ = client.status_and_commands()
+    states: list[float] = []
+    client.node.create_subscription(
+        JointState,
+        "/joint_states",
+        lambda m: states.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9),
+        100,
+    )
     topics: dict[str, list[Any]] = {"actual_pose": [], "desired_pose": [], "tracking_error": []}
     for name, messages in topics.items():
         kind = Float64MultiArray if name == "tracking_error" else PoseStamped
@@ -164,14 +190,17 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
     stamps = np.array(
         [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in topics["desired_pose"]]
     )
-    judged = settled(stamps)
+    # sim-hw stamps its states on the same clock: where it was held, the gap between two.
+    held = [(a, b) for a, b in itertools.pairwise(states) if b - a > LATE_CYCLE]
+    judged = settled(stamps, held)
     show(
         capsys,
         f"tree live view: {drawn[1]} scene updates; ~/box topics: "
         f"{len(topics['actual_pose'])} actual, {len(desired)} desired poses, largest error "
         f"{np.max(position_errors[judged]) * 1e3:.3f} mm over {np.sum(judged)} settled cycles "
         f"({np.max(position_errors) * 1e3:.3f} mm over all; longest gap "
-        f"{np.max(np.diff(stamps)) * 1e3:.0f} ms)",
+        f"{np.max(np.diff(stamps)) * 1e3:.0f} ms between cycles, "
+        f"{np.max(np.diff(states)) * 1e3:.0f} ms between joint states)",
     )
     # The box's desired poses run the paper's ellipse (centre [-0.405, -0.244] m in y-z,
     # semi-axes 0.08 and 0.05 m), moved onto the box's pose at the start: q = 0 measured,

@@ -163,6 +163,42 @@ def test_the_nodes_own_delays_do_not_count_as_feedback_age() -> None:
     ]
 
 
+def test_a_cycle_without_a_new_state_steps_from_the_last_one_advanced_by_the_references(
+    tmp_path: Path,
+) -> None:
+    # An ideal arm (θ = its reference) that reports every cycle, and one that reports every
+    # tenth: the estimate is exact for it, so both command the same references. From the
+    # stale state itself the second's references would run ahead along the path.
+    loops = {"every": make_loop(tmp_path / "every"), "tenth": make_loop(tmp_path / "tenth")}
+    sent: dict[str, list[FloatArray]] = {name: [] for name in loops}
+    for loop in loops.values():
+        feed(loop, np.zeros(14), 0.0)
+        loop.start(load_motion(EXAMPLES / "paper_ellipse.yaml"), 0.0)
+    reports = []
+    for k in range(1010):
+        now = (k + 1) * DT
+        for name, loop in loops.items():
+            output = loop.cycle(now)
+            assert output.reference is not None
+            sent[name].append(output.reference)
+            if output.ended is not None:
+                reports.append(output.ended.report())
+            if name == "every" or k % 10 == 9:
+                feed(loop, output.reference, now)
+    np.testing.assert_allclose(sent["tenth"], sent["every"], rtol=0.0, atol=1e-12)
+    assert "; joint states up to 10 ms old; log " in reports[0]
+    assert re.search(
+        r"; joint states up to 100 ms old \(\d+ cycles stepped from a state older than 2 "
+        r"periods, advanced by the references since\); log ",
+        reports[1],
+    ), reports[1]
+    every, tenth = (summary(tmp_path / name, "paper_ellipse_right") for name in loops)
+    assert every["state_age_max_s"] == pytest.approx(DT)
+    assert every["late_states"] == []
+    assert tenth["state_age_max_s"] == pytest.approx(0.1)
+    assert len(tenth["late_states"]) == 100
+
+
 def test_prepared_motion_is_checked_again_when_it_begins() -> None:
     loop = make_loop()
     feed(loop, np.zeros(14), 0.0)

@@ -550,3 +550,40 @@ def test_a_start_closer_than_the_collision_margin_is_refused_with_the_pair() -> 
     with pytest.raises(InvalidInputError, match=r"^collision: link .* and obstacle 'ball' start "):
         loop.prepare(tree_motion(loop, BOX_LINE), loop.measured)
     assert loop.run is None
+
+
+def test_states_that_come_late_do_not_wind_the_references_into_the_collision_margin(
+    tmp_path: Path,
+) -> None:
+    # The crossing, its hands pressing at the margin, with an ideal plant that reports
+    # only every 20th cycle (0.2 s). Each cycle steps from the last state advanced by the
+    # references since, which is exact here; from the stale state itself, every cycle
+    # would take the same allowed approach again, and the references came 17 mm inside.
+    stack = load_stack_file(EXAMPLES / "crossing_stack.yaml")
+    [limit] = [limit for limit in stack.stack.limits if isinstance(limit, CollisionLimit)]
+    loop = TreeLoop(stack, LoopSettings(stale_timeout=1.0, log_dir=tmp_path))
+    feed(loop, np.zeros(stack.tree.joint_count), 0.0)
+    loop.start(load_motion(EXAMPLES / "motions" / "crossing.yaml", tasks=stack.motion_tasks), 0.0)
+    references, reports = [], []
+    for k in range(410):
+        now = (k + 1) * DT
+        output = loop.cycle(now)
+        assert output.reference is not None
+        references.append(output.reference)
+        if output.ended is not None:
+            reports.append(output.ended.report())
+        if k % 20 == 19:
+            feed(loop, output.reference, now)
+    closest = min(float(limit.distances(Configuration(loop.tree, q)).min()) for q in references)
+    assert closest >= limit.margin - OBSTACLE_TOLERANCE, closest
+    [report] = reports
+    assert re.search(
+        r"; joint states up to 200 ms old \(\d+ cycles stepped from a state older than 2 "
+        r"periods, advanced by the references since\); log ",
+        report,
+    ), report
+    numbers = json.loads((tmp_path / "crossing_tree_summary.json").read_text())
+    assert numbers["state_age_max_s"] == pytest.approx(0.2)
+    spans = numbers["late_states"]
+    assert len(spans) == 20
+    assert spans[1] == pytest.approx([0.19, 0.39])

@@ -28,7 +28,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Generic, Protocol, TypeVar
+from typing import Any, Generic, Protocol, TypeVar
 
 import numpy as np
 
@@ -166,11 +166,13 @@ class MotionRun:
         limited: Limits already reported in this run, so each is said once.
         started: The first cycle's time [s], None before it.
         last_cycle: The last cycle's time [s].
+        state_ages: Per cycle, the age of the joint state it stepped from [s].
     """
 
     motion: Motion
     trajectories: dict[str, MotionTrajectory]
     cycle_times: list[float] = field(default_factory=list)
+    state_ages: list[float] = field(default_factory=list)
     limited: set[str] = field(default_factory=set)
     started: float | None = None
     last_cycle: float = 0.0
@@ -374,6 +376,10 @@ class EndedRun:
                 f"loop period mean {timing['loop_period_mean_s'] * 1e3:.3f} ms, p99 jitter "
                 f"{timing['loop_period_jitter_p99_s'] * 1e3:.3f} ms"
             )
+        feedback, said = feedback_timing(run, self.rate_hz)
+        parts.append(said)
+        for numbers in summaries.values():
+            numbers.update(feedback)
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             for arm, result in results.items():
@@ -383,6 +389,40 @@ class EndedRun:
                 summary.write_text(json.dumps(summaries[arm], indent=2) + "\n")
                 parts.append(f"log {path}")
         return "; ".join(parts)
+
+
+LATE_STATE_PERIODS = 2.0
+"""Periods past which a cycle's joint state counts as late in the report.
+
+Such a cycle steps from the last state advanced by the references commanded since
+(:meth:`FeedbackLoop.state_estimate`), an estimate; the report and the summary say where.
+"""
+
+
+def feedback_timing(run: MotionRun, rate_hz: float) -> tuple[dict[str, Any], str]:
+    """The ages of the joint states ``run``'s cycles stepped from, for its summary and line.
+
+    Returns:
+        ``state_age_max_s`` [s] and ``late_states``: the spans of motion time [s] in which
+        the cycles' state was older than :data:`LATE_STATE_PERIODS` periods, each from
+        that state's arrival to the last cycle before the next; and the report's words.
+    """
+    times, ages = np.array(run.cycle_times), np.array(run.state_ages)
+    late = ages > LATE_STATE_PERIODS / rate_hz
+    spans: list[list[float]] = []
+    for k in np.flatnonzero(late):
+        if k > 0 and late[k - 1] and ages[k] > ages[k - 1]:  # still the same state
+            spans[-1][1] = float(times[k])
+        else:
+            spans.append([float(times[k] - ages[k]), float(times[k])])
+    oldest = float(np.max(ages)) if ages.size else 0.0
+    said = f"joint states up to {oldest * 1e3:.0f} ms old"
+    if spans:
+        said += (
+            f" ({np.count_nonzero(late)} cycles stepped from a state older than "
+            f"{LATE_STATE_PERIODS:g} periods, advanced by the references since)"
+        )
+    return {"state_age_max_s": oldest, "late_states": spans}, said
 
 
 def loop_timing(times: FloatArray, rate_hz: float) -> tuple[float, float]:
@@ -400,9 +440,10 @@ class FeedbackLoop(Generic[RunT, PreparedT]):
     """What every outer loop shares: feedback read and watched, holding, one motion's clock.
 
     The joint states are read by name and the stale rule holds the last commanded
-    reference; one motion runs at a time. A subclass advances its running motion by one
-    cycle (:meth:`_advance`), says what an idle cycle publishes (:meth:`_idle_outputs`)
-    and how an ended motion is reported (:meth:`_ended`).
+    reference; a cycle steps from the latest state advanced by the references commanded
+    since it came (:meth:`state_estimate`); one motion runs at a time. A subclass advances
+    its running motion by one cycle (:meth:`_advance`), says what an idle cycle publishes
+    (:meth:`_idle_outputs`) and how an ended motion is reported (:meth:`_ended`).
 
     Args:
         joint_names: Every joint commanded, in command order.
@@ -428,6 +469,7 @@ class FeedbackLoop(Generic[RunT, PreparedT]):
         self.run: RunT | None = None
         self._previous_cycle: float | None = None
         self._late_since_feed = 0.0
+        self._reference_at_feed: FloatArray | None = None
 
     def joint_state(
         self, names: list[str], positions: list[float] | FloatArray, received: float
@@ -446,6 +488,7 @@ class FeedbackLoop(Generic[RunT, PreparedT]):
         self._late_since_feed = 0.0
         if self.reference is None:
             self.reference = self.measured.copy()
+        self._reference_at_feed = self.reference.copy()
 
     def check_idle(self, source: str) -> None:
         """Refuse a motion from ``source`` while another runs: first, before any other check.
@@ -542,6 +585,24 @@ class FeedbackLoop(Generic[RunT, PreparedT]):
         ended = self.end("finished") if self.run.cycle_times[-1] >= self.run.duration else None
         return CycleOutput(self.reference.copy(), arms, events, warnings, ended)
 
+    def state_estimate(self) -> FloatArray:
+        """The joint positions a cycle steps from [rad or m], (n,).
+
+        The latest measurement, advanced by the references commanded since it came: a
+        cycle without a new joint state must not apply the same tracking error and the
+        same limit rows again, or the references run ahead of a stale measurement (a
+        velocity damper's allowed approach, repeated each cycle, winds the references into
+        the margin). With a state per cycle the offset is zero; it is the estimate that
+        keeps the robot's lag behind its references as it was last measured.
+
+        Raises:
+            SafetyError: No joint state has come yet.
+        """
+        if self.measured is None or self.reference is None or self._reference_at_feed is None:
+            raise SafetyError("no joint state has come yet")
+        state: FloatArray = self.measured + (self.reference - self._reference_at_feed)
+        return state
+
     def _clock(self, run: RunT, now: float) -> tuple[float, float]:
         """The motion's time ``t`` [s] at ``now`` and the measured period ``dt`` [s].
 
@@ -554,6 +615,7 @@ class FeedbackLoop(Generic[RunT, PreparedT]):
         dt = min(max(now - run.last_cycle, 1e-6), self.settings.stale_timeout)
         run.last_cycle = now
         run.cycle_times.append(t)
+        run.state_ages.append(self.watchdog.age(now))
         return t, dt
 
     def _advance(
@@ -564,7 +626,10 @@ class FeedbackLoop(Generic[RunT, PreparedT]):
         reference: FloatArray,
         warnings: list[str],
     ) -> dict[str, FrameOutput]:
-        """One cycle of ``run``; updates ``reference`` and ``warnings`` in place."""
+        """One cycle of ``run``; updates ``reference`` and ``warnings`` in place.
+
+        The step runs from :meth:`state_estimate`; the log keeps ``measured``.
+        """
         raise NotImplementedError
 
     def _idle_outputs(self, measured: FloatArray) -> dict[str, FrameOutput]:
@@ -716,9 +781,10 @@ class OuterLoop(FeedbackLoop[_Run, PreparedMotion]):
         """One CLIK step per arm of ``run``; updates ``reference`` and ``warnings`` in place."""
         t, dt = self._clock(run, now)
         outputs = self._idle_outputs(measured, skip=tuple(run.trajectories))
+        state = self.state_estimate()
         for arm, trajectory in run.trajectories.items():
             part = self.slices[arm]
-            q = measured[part]
+            q = state[part]
             desired = trajectory.sample(t)
             started = time.perf_counter()
             velocity = self.steps[arm].step(
@@ -739,7 +805,9 @@ class OuterLoop(FeedbackLoop[_Run, PreparedMotion]):
                 run.limited, arm, chain.joint_names, last.saturated, last.task_scales, command
             )
             step = _step_result(self.controllers[arm], velocity, last, q)
-            run.recorders[arm].append(t, q, command.reference, command.velocity, desired, step)
+            run.recorders[arm].append(
+                t, measured[part], command.reference, command.velocity, desired, step
+            )
             outputs[arm] = FrameOutput(
                 Pose(step.position, step.rotation),
                 Pose(desired.position, desired.rotation),

@@ -45,6 +45,7 @@ from pyclik.ros.loop import (
     FrameOutput,
     LoopSettings,
     MotionRun,
+    feedback_timing,
     first_limits,
     loop_timing,
 )
@@ -272,6 +273,8 @@ class TreeEndedRun:
             mean, jitter = loop_timing(np.array(run.cycle_times), self.rate_hz)
             timing = {"loop_period_mean_s": mean, "loop_period_jitter_p99_s": jitter}
             parts.append(f"loop period mean {mean * 1e3:.3f} ms, p99 jitter {jitter * 1e3:.3f} ms")
+        feedback, said = feedback_timing(run, self.rate_hz)
+        parts.append(said)
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             path = self.log_dir / f"{label}.csv"
@@ -283,6 +286,7 @@ class TreeEndedRun:
                 "clamp_cycles": run.clamps,
                 "step_time_median_s": step_time,
                 **timing,
+                **feedback,
                 **result.metrics(),
                 "final_errors": {
                     channel.name: float(final[c]) for c, channel in enumerate(self.layout.channels)
@@ -551,7 +555,7 @@ class TreeLoop(FeedbackLoop[_TreeRun, PreparedTreeMotion]):
         self.step.refresh()
         started = time.perf_counter()
         velocity = self.step.step(
-            measured, dt, run.previous_velocity, box_position=reference, time=t
+            self.state_estimate(), dt, run.previous_velocity, box_position=reference, time=t
         )
         run.step_times.append(time.perf_counter() - started)
         last = self.step.last
