@@ -90,7 +90,7 @@ stress-wholebody: $(VENV)/.installed-dev
 stress-collision: $(VENV)/.installed-dev
 	$(BIN)/python -m pyclik.stress_collision --runs 10000
 
-# Thousands of seeded mutations of valid files and flags through the CLI (make test runs 300):
+# Thousands of seeded mutations of valid files and flags through the CLI (make test runs 100):
 # every case must end in exit 0 with finite outputs, 1 with a verdict, or 2 with one line.
 fuzz: $(VENV)/.installed-dev
 	$(BIN)/python tests/fuzzing.py --cases 3000

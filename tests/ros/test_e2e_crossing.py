@@ -86,7 +86,13 @@ def test_crossing_hands_on_the_physics_twin_keep_the_margin(
         f"{np.max(np.diff(stamps)) * 1e3:.0f} ms",
     )
     assert np.count_nonzero(free) > 50
-    assert np.all(errors[free] <= TRACKED_DISTANCE)
+    worst = int(np.argmax(np.where(free[:, None], errors, 0.0).max(axis=1)))
+    assert np.all(errors[free] <= TRACKED_DISTANCE), (
+        f"{errors[worst].max() * 1e3:.3f} mm at t = {stamps[worst]:.3f} s, hands "
+        f"{apart[worst] * 1e3:.1f} mm apart; cycle gaps over 20 ms at "
+        f"{stamps[1:][np.diff(stamps) > 0.02].round(3).tolist()} s; late states "
+        f"{numbers['late_states']}"
+    )
     assert np.all(measured >= limit.margin - TWIN_DISTANCE_TOLERANCE)
     assert np.all(commanded >= limit.margin - TWIN_DISTANCE_TOLERANCE)
     # The hands meet 2 cm apart and stay there, short of their lines' ends: the limit held

@@ -175,9 +175,9 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
         return client.spin_until(lambda: len(topics["actual_pose"]) >= idle, 10.0, lambda: None)
 
     assert idle_cycles(20)
-    moving = len(topics["desired_pose"])
+    moving = len(topics["desired_pose"]), len(topics["tracking_error"])
     assert idle_cycles(20)
-    assert len(topics["desired_pose"]) == len(topics["tracking_error"]) == moving
+    assert (len(topics["desired_pose"]), len(topics["tracking_error"])) == moving
     controller.stop()
     text = controller.text()
     drawn = re.search(r"pyclik controller: view: (\d+) scene updates", text)
@@ -186,10 +186,16 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
     assert int(drawn[1]) >= 20, text
     desired = np.array([[m.pose.position.y, m.pose.position.z] for m in topics["desired_pose"]])
     errors = np.array([m.data for m in topics["tracking_error"]])
-    position_errors = np.linalg.norm(errors[:, :3], axis=1)
     stamps = np.array(
         [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in topics["desired_pose"]]
     )
+    # Each cycle of the motion publishes both; a loaded machine can match this client's
+    # subscriptions a few cycles apart as the motion starts (20 cycles once), so the two
+    # are paired from the motion's last cycle back.
+    paired = min(len(desired), len(errors))
+    assert paired > 500
+    position_errors = np.linalg.norm(errors[-paired:, :3], axis=1)
+    stamps = stamps[-paired:]
     # sim-hw stamps its states on the same clock: where it was held, the gap between two.
     held = [(a, b) for a, b in itertools.pairwise(states) if b - a > LATE_CYCLE]
     judged = settled(stamps, held)
@@ -218,7 +224,7 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
     np.testing.assert_allclose(ellipse, 1.0, atol=1e-9)
     assert np.ptp(desired[:, 0]) > 0.15
     # The error of every cycle: the box's p_d − p [m], then log(R_d Rᵀ) [rad].
-    assert errors.shape == (len(desired), 6)
+    assert errors.shape[1] == 6
     # Most of the motion is judged, and the loop has closed the error after every late cycle.
     assert np.sum(judged) > 500
     assert 0.0 < np.max(position_errors[judged]) < TRACKING_TOLERANCE + 1e-3
