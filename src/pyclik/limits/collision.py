@@ -768,10 +768,22 @@ def _place(
         world[4][:boxes],
         world[5][:boxes],
     )
-    world[0][capsules:] = obstacles[0]
-    world[2][spheres:] = obstacles[1]
-    world[4][boxes:] = obstacles[2]
-    world[5][boxes:] = obstacles[3]
+    _copy(obstacles[0], world[0][capsules:])
+    _copy(obstacles[1], world[2][spheres:])
+    _copy(obstacles[2], world[4][boxes:])
+    _copy(obstacles[3], world[5][boxes:])
+
+
+@inline_jit
+def _copy(source: FloatArray, target: FloatArray) -> None:
+    """``target[...] = source``, entry by entry.
+
+    numba's slice assignment copies a source that may overlap the target first, which its
+    runtime must allocate, and the loops that place the shapes run without it
+    (:func:`_rows`).
+    """
+    for k in range(source.size):
+        target.flat[k] = source.flat[k]
 
 
 @inline_jit
@@ -807,18 +819,11 @@ def fill_rows(
     witness adds its point velocity's ``± nᵀ v_b`` to the bound instead (module docstring).
     """
     position, floating, parents, axes, _, _, _, joint_poses, _, scratch, _ = kinematics
-    shape_pairs, counts, bodies, local, obstacles, world, result, memory = _unpack(ints, floats)
-    _place(joint_poses, counts, bodies, local, obstacles[0], world)
     _rows(
-        shape_pairs,
-        counts,
-        bodies,
-        world,
-        result,
-        memory,
+        ints,
+        floats,
         (position, floating, parents, axes, joint_poses),
-        obstacles[1],
-        (floats[0], floats[1], min(floats[2], 1.0 / dt)),
+        dt,
         scratch[:3],
         matrix,
         bound,
@@ -827,30 +832,28 @@ def fill_rows(
 
 @no_allocation_jit
 def _rows(
-    shape_pairs: IntArray,
-    counts: Any,
-    bodies: Any,
-    world: Any,
-    result: FloatArray,
-    memory: Any,
+    ints: IntArray,
+    floats: FloatArray,
     kinematics: Any,
-    motion: FloatArray,
-    settings: Any,
+    dt: float,
     linear: FloatArray,
     matrix: FloatArray,
     bound: FloatArray,
 ) -> None:
-    """:func:`fill_rows`' loop over the pairs, the shapes placed.
+    """:func:`fill_rows`' work: the shapes placed, then the loop over the pairs.
 
     ``kinematics``: the pass's q, whether the base floats, the joints' parents and axes
-    and their poses; ``settings``: the margin, the influence distance and the rate
-    ``min(ξ, 1/dt)``; ``linear``: the (3, n_v) scratch of the witness points' Jacobians.
-    Compiled without numba's reference counts, as one call per pass: inlined, every
-    array the loop reads costs an atomic increment and decrement per pair, which took
-    most of a pass (measured with ``perf``).
+    and their poses; ``linear``: the (3, n_v) scratch of the witness points' Jacobians.
+    Compiled without numba's reference counts, as one call per pass, the views of the
+    packed floats made here too: inlined, every view costs an atomic increment and
+    decrement (several per pair in the loop, some 40 in the unpacking), which took most
+    of a pass (measured with ``perf``).
     """
+    shape_pairs, counts, bodies, local, obstacles, world, result, memory = _unpack(ints, floats)
     position, floating, parents, axes, joint_poses = kinematics
-    margin, influence, rate = settings
+    _place(joint_poses, counts, bodies, local, obstacles[0], world)
+    motion = obstacles[1]
+    margin, influence, rate = floats[0], floats[1], min(floats[2], 1.0 / dt)
     joints = parents.shape[0]
     witness_a, witness_b = distance_kernels.WITNESS_A, distance_kernels.WITNESS_B
     normal = distance_kernels.NORMAL
@@ -916,41 +919,20 @@ def end_slack(kinematics: Any, ints: IntArray, floats: FloatArray, slack: FloatA
     either way, so that the hold (:mod:`pyclik.stack.hold`) neither corrects it nor keeps a
     correction off it, as with its own.
     """
-    position, floating, parents = kinematics[0], kinematics[1], kinematics[2]
-    shape_pairs, counts, bodies, local, obstacles, world, result, memory = _unpack(ints, floats)
-    _place(kinematics[7], counts, bodies, local, obstacles[2], world)
-    _slacks(
-        shape_pairs,
-        counts,
-        bodies,
-        world,
-        result,
-        memory,
-        (position, floating, parents),
-        (floats[0], floats[1]),
-        slack,
-    )
+    _slacks(ints, floats, (kinematics[0], kinematics[1], kinematics[2], kinematics[7]), slack)
 
 
 @no_allocation_jit
-def _slacks(
-    shape_pairs: IntArray,
-    counts: Any,
-    bodies: Any,
-    world: Any,
-    result: FloatArray,
-    memory: Any,
-    kinematics: Any,
-    settings: Any,
-    slack: FloatArray,
-) -> None:
-    """:func:`end_slack`'s loop over the pairs, the shapes placed, as one call (:func:`_rows`).
+def _slacks(ints: IntArray, floats: FloatArray, kinematics: Any, slack: FloatArray) -> None:
+    """:func:`end_slack`'s work, as one call without reference counts (:func:`_rows`).
 
-    ``kinematics``: the pass's q, whether the base floats and the joints' parents;
-    ``settings``: the margin and the influence distance.
+    ``kinematics``: the pass's q, whether the base floats, the joints' parents and their
+    poses.
     """
-    position, floating, parents = kinematics
-    margin, influence = settings
+    shape_pairs, counts, bodies, local, obstacles, world, result, memory = _unpack(ints, floats)
+    position, floating, parents, joint_poses = kinematics
+    _place(joint_poses, counts, bodies, local, obstacles[2], world)
+    margin, influence = floats[0], floats[1]
     for i in range(slack.shape[0]):
         _, distance = _pair(
             i,
