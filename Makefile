@@ -102,13 +102,11 @@ lint: $(VENV)/.installed-dev
 typecheck: $(VENV)/.installed-dev
 	$(BIN)/mypy
 
-# Three workers on the project's 2-core machines: much of the suite waits on real time
-# (the ROS nodes at 100 Hz, the browser, the CLI's subprocesses), and a third worker keeps
-# both cores busy meanwhile; the timed tests are made to pass under such load (make
-# test-loaded). A file's tests stay on one worker (--dist loadfile), so the ROS end-to-end
-# tests of a file never run beside each other and a module's fixtures are built once.
+# Both cores of the project's 2-core machines; a file's tests stay on one worker (--dist
+# loadfile), so the ROS end-to-end tests never run beside each other and a module's
+# fixtures are built once.
 unit: $(VENV)/.installed-dev
-	$(BIN)/pytest -m "not heavy" -n 3 --dist loadfile
+	$(BIN)/pytest -m "not heavy" -n 2 --dist loadfile
 
 # The browser view's tests (tests/view/test_browser.py) drive Debian's Chromium headless:
 # installed here where it is missing (apt-get, as root), so that make test runs on a fresh
