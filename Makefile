@@ -120,7 +120,11 @@ browser:
 docs: $(VENV)/.installed-dev
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
-test: browser lint typecheck unit docs
+# The checks that take one core each (lint, types, the docs site) run side by side, their
+# output kept apart; then the suite, which takes both.
+test: browser
+	@$(MAKE) --no-print-directory -j3 --output-sync=target lint typecheck docs
+	@$(MAKE) --no-print-directory unit
 
 # The ROS end-to-end tests on a loaded machine: two busy processes (one per core of the
 # 2-core machine they were measured on) run beside them, so that a controller that lets
