@@ -128,13 +128,10 @@ def median_round(
     sweep of many chunks sees. The warm-up is the first round's: only that one loads the
     kernels.
     """
-    measured = [measure(label, executor, workers, chunks, chunk_runs, steps)]
-    measured += [
-        measure(label, executor, workers, chunks, chunk_runs, steps) for _ in range(rounds - 1)
-    ]
-    walls = sorted(row.wall for row in measured)
-    median = next(row for row in measured if row.wall == walls[len(walls) // 2])
-    return replace(median, warm_up=measured[0].warm_up), walls
+    measured = [measure(label, executor, workers, chunks, chunk_runs, steps) for _ in range(rounds)]
+    by_wall = sorted(measured, key=lambda row: row.wall)
+    median = replace(by_wall[len(by_wall) // 2], warm_up=measured[0].warm_up)
+    return median, [row.wall for row in by_wall]
 
 
 def table(rows: Sequence[Measured]) -> str:
@@ -192,6 +189,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     chunks, size, steps, rounds = args.chunks, args.chunk_runs, args.steps, args.rounds
     small = max(size // 10, 1)
+    rows: list[Measured] = []
     walls: dict[str, list[float]] = {}
 
     def add(label: str, executor: Executor, workers: int, chunk_runs: int) -> None:
@@ -200,7 +198,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         rows.append(row)
 
-    rows: list[Measured] = []
     add("local batch", LocalExecutor(), 1, size)
     with RayExecutor(cpus=1) as executor:
         add("Ray, 1 worker", executor, 1, size)
