@@ -233,6 +233,15 @@ def settled(stamps: np.ndarray, late_states: Sequence[Sequence[float]] = ()) -> 
     return result
 
 
+def longest_hold(stamps: np.ndarray, numbers: dict[str, Any]) -> float:
+    """The longest the loop or the simulated hardware was held in a run [s].
+
+    The largest gap between the cycles at ``stamps`` or, from the run's summary
+    ``numbers``, the oldest joint state a cycle stepped from.
+    """
+    return max(float(np.max(np.diff(stamps))), float(numbers["state_age_max_s"]))
+
+
 def show(capsys: pytest.CaptureFixture[str], line: str) -> None:
     """Print a measured number in the test run's output, captured or not."""
     with capsys.disabled():

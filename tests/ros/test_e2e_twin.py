@@ -17,6 +17,7 @@ from ros_e2e import (
     TRACKING_TOLERANCE,
     Client,
     Launcher,
+    longest_hold,
     run_motion,
     run_stack_on_twin,
     settled,
@@ -105,7 +106,7 @@ def test_paper_ellipse_on_the_physics_twin_keeps_theta1_inside_by_the_physics_st
     offsets = np.linalg.norm(run.desired_positions - run.actual_positions, axis=1)
     distance = float(np.max(offsets[judged]))
     held = distance < 2e-3 and 0.0 <= lowest <= highest <= 0.05
-    stall = max(float(np.max(np.diff(run.time))), numbers["state_age_max_s"])
+    stall = longest_hold(run.time, numbers)
     if not held and stall > STALL_PERIOD:
         pytest.skip(
             f"the loop stalled for {stall * 1e3:.0f} ms: {distance * 1e3:.3f} mm, θ1 in "
@@ -214,7 +215,7 @@ def test_dual_arm_box_on_the_physics_twin_is_tracked_inside_the_files_margin(
     # The margin was calibrated at the loop's period: where this shared machine held the
     # twin or the loop longer than TWIN_HELD, only the limits above are asserted.
     time = rows[:, columns.index("time_s")]
-    stall = max(float(np.max(np.diff(time))), numbers["state_age_max_s"])
+    stall = longest_hold(time, numbers)
     if stall > TWIN_HELD:
         pytest.skip(
             f"the loop or the twin stalled for {stall * 1e3:.0f} ms: {found.group(1)}; the "
