@@ -1,6 +1,5 @@
 """End to end over real DDS: the dual-arm box as one tree stack, and the tree drawn live."""
 
-import itertools
 import re
 from collections.abc import Callable
 from typing import Any
@@ -14,7 +13,6 @@ from pyclik.sim.stack_run import joint_columns
 from pyclik.sim.verdict import TRACKED_DISTANCE
 from ros_e2e import (
     BOX_STACK,
-    LATE_CYCLE,
     MOTIONS,
     TRACKING_TOLERANCE,
     Client,
@@ -127,17 +125,9 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
     import urllib.request
 
     from geometry_msgs.msg import PoseStamped
-    from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     status, _ = client.status_and_commands()
-    states: list[float] = []
-    client.node.create_subscription(
-        JointState,
-        "/joint_states",
-        lambda m: states.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9),
-        100,
-    )
     topics: dict[str, list[Any]] = {"actual_pose": [], "desired_pose": [], "tracking_error": []}
     for name, messages in topics.items():
         kind = Float64MultiArray if name == "tracking_error" else PoseStamped
@@ -157,6 +147,8 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
         "--view",
         "--port",
         "0",
+        "--log-dir",
+        str(ros.folder / "runs"),
     )
     url = controller.wait_for(r"view at (http://\S+)", 120.0)[1]
     with urllib.request.urlopen(url, timeout=30.0) as response:
@@ -196,17 +188,23 @@ def test_the_tree_is_drawn_live_and_its_frame_task_has_pose_and_error_topics(
     assert paired > 500
     position_errors = np.linalg.norm(errors[-paired:, :3], axis=1)
     stamps = stamps[-paired:]
-    # sim-hw stamps its states on the same clock: where it was held, the gap between two.
-    held = [(a, b) for a, b in itertools.pairwise(states) if b - a > LATE_CYCLE]
-    judged = settled(stamps, held)
+    # Where sim-hw was held, the controller's summary has the spans it stepped from late
+    # joint states, in motion time; the stamps are on the clock the motion's time counts
+    # on, offset by its start. (This client's own /joint_states would show gaps of its
+    # own: at sim-hw's 500 Hz a loaded client loses states from a full queue.)
+    numbers = summary(ros.folder, "dual_arm_box_tree")
+    log = ros.folder / "runs" / "dual_arm_box_tree.csv"
+    motion_end = float(np.loadtxt(log, delimiter=",", skiprows=1, usecols=0)[-1])
+    late_states = np.reshape(numbers["late_states"], (-1, 2)) + (stamps[-1] - motion_end)
+    judged = settled(stamps, late_states)
     show(
         capsys,
         f"tree live view: {drawn[1]} scene updates; ~/box topics: "
         f"{len(topics['actual_pose'])} actual, {len(desired)} desired poses, largest error "
         f"{np.max(position_errors[judged]) * 1e3:.3f} mm over {np.sum(judged)} settled cycles "
         f"({np.max(position_errors) * 1e3:.3f} mm over all; longest gap "
-        f"{np.max(np.diff(stamps)) * 1e3:.0f} ms between cycles, "
-        f"{np.max(np.diff(states)) * 1e3:.0f} ms between joint states)",
+        f"{np.max(np.diff(stamps)) * 1e3:.0f} ms between cycles, joint states up to "
+        f"{numbers['state_age_max_s'] * 1e3:.0f} ms old)",
     )
     # The box's desired poses run the paper's ellipse (centre [-0.405, -0.244] m in y-z,
     # semi-axes 0.08 and 0.05 m), moved onto the box's pose at the start: q = 0 measured,

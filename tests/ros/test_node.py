@@ -61,3 +61,32 @@ def test_the_thread_alone_gets_sched_fifo_and_what_it_starts_does_not() -> None:
     assert results["process"] == os.SCHED_OTHER
     # The calling (test) thread was never changed.
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+SIGNALLED_IN_A_CALLBACK = """
+import os, signal
+from pyclik.ros._node import open_node, spin
+
+done = []
+with open_node("signalled", [], {}) as node:
+    def callback():
+        os.kill(os.getpid(), signal.SIGINT)
+        done.append("after the signal")
+    node.create_timer(0.01, callback)
+    spin(node)
+print(done, signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+"""
+
+
+def test_a_signal_during_a_callback_lets_it_finish_and_ends_the_spin() -> None:
+    pytest.importorskip("rclpy")
+    # A KeyboardInterrupt raised where the signal lands would stop the callback half-way or,
+    # inside rclpy's bindings, come out as a RuntimeError: the spin ends after the work.
+    child = subprocess.run(
+        [sys.executable, "-c", SIGNALLED_IN_A_CALLBACK],
+        capture_output=True,
+        text=True,
+        timeout=60.0,
+    )
+    assert child.returncode == 0, child.stderr
+    assert child.stdout.split() == ["['after", "the", "signal']", "True"], child.stderr

@@ -7,6 +7,7 @@ import os
 import re
 import signal
 import tempfile
+import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -27,8 +28,9 @@ def open_node(name: str, ros_args: list[str], overrides: dict[str, str]) -> Iter
         ConfigError: rcl refused ``ros_args`` (a parameter file it cannot read or parse).
     """
     rclpy = import_rclpy()
-    # Both signals end spin() with KeyboardInterrupt, so the node cleans up (the controller
-    # writes a running motion's log); SIGINT also where the parent started us ignoring it.
+    # Both signals stop the node, which cleans up (the controller writes a running motion's
+    # log): KeyboardInterrupt while it starts, a request spin() takes (see there) while it
+    # runs; SIGINT also where the parent started us ignoring it.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     context = rclpy.context.Context()
@@ -141,15 +143,40 @@ SPIN_TIMEOUT = 0.1
 def spin(node: Any, until: Callable[[], bool] | None = None) -> None:
     """Spin ``node`` until SIGINT or SIGTERM, or until ``until()`` is true.
 
-    ``until`` is asked after each piece of work the executor did (a timer's callback, a
-    message), and at least every :data:`SPIN_TIMEOUT` seconds.
+    ``until`` and the signals are looked at after each piece of work the executor did (a
+    timer's callback, a message), and at least every :data:`SPIN_TIMEOUT` seconds. A signal
+    only asks the spin to end: the work under way finishes. Raised as KeyboardInterrupt, it
+    could come inside rclpy's bindings, where pybind11 turns it into a RuntimeError ("Unable
+    to convert call argument '0' to Python object" from ``take_message``) and the node would
+    die with a traceback instead of cleaning up.
     """
     rclpy = import_rclpy()
     executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
-    with contextlib.suppress(KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        if until is None:
-            executor.spin()
-            return
-        while node.context.ok() and not until():
+    with (
+        _signals_ask_to_stop() as asked,
+        contextlib.suppress(rclpy.executors.ExternalShutdownException),
+    ):
+        while node.context.ok() and not asked() and (until is None or not until()):
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+
+
+@contextlib.contextmanager
+def _signals_ask_to_stop() -> Iterator[Callable[[], bool]]:
+    """SIGINT and SIGTERM recorded, not raised, inside; whether one came, as a callable.
+
+    Only the main thread receives signals (and may set their handlers): elsewhere, none.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+    signals = (signal.SIGINT, signal.SIGTERM)
+    came: list[int] = []
+    before = [
+        signal.signal(number, lambda number, _frame: came.append(number)) for number in signals
+    ]
+    try:
+        yield lambda: bool(came)
+    finally:
+        for number, handler in zip(signals, before, strict=True):
+            signal.signal(number, handler)
