@@ -102,11 +102,12 @@ lint: $(VENV)/.installed-dev
 typecheck: $(VENV)/.installed-dev
 	$(BIN)/mypy
 
-# Both cores of the project's 2-core machines; a file's tests stay on one worker (--dist
-# loadfile), so the ROS end-to-end tests never run beside each other and a module's
-# fixtures are built once.
+# Both cores of the project's 2-core machines; a file's tests stay on one worker and the
+# ROS end-to-end tests run one after another on one worker (--dist loadgroup, the groups
+# of tests/conftest.py), so a module's fixtures are built once and no two controller and
+# hardware pairs take the real-time scheduler from each other.
 unit: $(VENV)/.installed-dev
-	$(BIN)/pytest -m "not heavy" -n 2 --dist loadfile
+	$(BIN)/pytest -m "not heavy" -n 2 --dist loadgroup
 
 # The browser view's tests (tests/view/test_browser.py) drive Debian's Chromium headless:
 # installed here where it is missing (apt-get, as root), so that make test runs on a fresh

@@ -36,14 +36,14 @@ Parameters (``-p NAME:=VALUE``): ``arms_file``, ``stack_file``, ``rate_hz`` (500
 (0), ``initial_positions`` (all zeros; a stack file's tree: zeros moved inside the limits
 it plans within, its ``limit_margin``), ``position_controller``, ``trajectory_controller``,
 ``joint_states_topic``, ``physics`` (``servo`` or ``mujoco``), ``physics_priority`` (50; 0
-for ordinary scheduling); with ``physics:=mujoco`` only: ``physics_rate_hz`` (1000 Hz),
-``velocity_bandwidth`` (200 rad/s), ``torque_limit`` (40 N·m), ``gravity_compensation``
-(true), ``feedforward`` (``none``, ``velocity`` or ``inertia``:
-:class:`~pyclik.sim.mujoco_plant.CascadedServo`) and ``command_period`` (0.01 s, the
-controller's period, over which the ``velocity`` and ``inertia`` servos ramp to each
-command). On shutdown it logs each joint's range and peak torque over every physics step,
-and how far it passed the range of its references: the ``limit_margin`` the arms file's
-models need (:mod:`pyclik.ros.arms`).
+for ordinary scheduling; the executor, which takes the commands, one below); with
+``physics:=mujoco`` only: ``physics_rate_hz`` (1000 Hz), ``velocity_bandwidth`` (200
+rad/s), ``torque_limit`` (40 N·m), ``gravity_compensation`` (true), ``feedforward``
+(``none``, ``velocity`` or ``inertia``: :class:`~pyclik.sim.mujoco_plant.CascadedServo`)
+and ``command_period`` (0.01 s, the controller's period, over which the ``velocity`` and
+``inertia`` servos ramp to each command). On shutdown it logs each joint's range and peak
+torque over every physics step, and how far it passed the range of its references: the
+``limit_margin`` the arms file's models need (:mod:`pyclik.ros.arms`).
 """
 
 from __future__ import annotations
@@ -431,8 +431,14 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             + (f"; physics: {joints.plant!r}" if plant is not None else "")
         )
         scheduling = physics.start()
-        (logger.info if "refused" not in scheduling else logger.warning)(
-            f"physics thread: {scheduling}"
+        # The executor stamps each command as it takes it (SimulatedJoints.command): under
+        # ordinary scheduling a loaded machine delays it, and commands that come in bunches
+        # reach the servos as steps, which overshoot more than the twin's margin allows for.
+        # Real hardware reads each command in its real-time loop: this thread takes them just
+        # below the physics.
+        taking = ask_for_realtime(max(0, physics.priority - 1))
+        (logger.info if "refused" not in scheduling + taking else logger.warning)(
+            f"physics thread: {scheduling}; commands taken at {taking}"
         )
         try:
             spin(node)
