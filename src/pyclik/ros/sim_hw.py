@@ -431,11 +431,11 @@ def run_sim_hw(overrides: dict[str, str], ros_args: list[str]) -> int:
             + (f"; physics: {joints.plant!r}" if plant is not None else "")
         )
         scheduling = physics.start()
-        # The executor stamps each command as it takes it (SimulatedJoints.command): under
-        # ordinary scheduling a loaded machine delays it, and commands that come in bunches
-        # reach the servos as steps, which overshoot more than the twin's margin allows for.
-        # Real hardware reads each command in its real-time loop: this thread takes them just
-        # below the physics.
+        # This thread, the executor's, holds the GIL the physics thread needs: under ordinary
+        # scheduling a busy process preempts it while it does, and the physics periods come
+        # late (docs/design/measured-choices.md). It also stamps each command as it takes it
+        # (SimulatedJoints.command), and commands taken in bunches reach the servos as steps.
+        # Real hardware reads each command in its real-time loop: this one runs just below it.
         taking = ask_for_realtime(max(0, physics.priority - 1))
         (logger.info if "refused" not in scheduling + taking else logger.warning)(
             f"physics thread: {scheduling}; commands taken at {taking}"
