@@ -49,6 +49,13 @@ until the point is dual feasible, from where the dual method continues: one fact
 and no step for an active set that is still right, as in a control loop whose problem
 changes little from one period to the next.
 
+The equality rows' reflections wait: where they enter first and the problem is solved once
+(no fixed variable, no proximal shift), they are kept as the Householder QR of ``L⁻¹ Aᵀ``
+and J is left at ``L⁻ᵀ``; the minimum on the equalities alone is found through them on
+vectors, and J takes them only where a constraint then enters or leaves. In a control loop
+whose equalities (a humanoid's contacts) are all that binds, J is then never turned, the
+largest part of the solve on the whole-body QP (38 variables, 12 contact rows).
+
 The kernel :func:`qp_kernel` takes checked arrays and a workspace
 (:func:`workspace_sizes`) and allocates nothing, so a compiled caller can run it in every
 control period; :func:`solve_qp` is its checked numpy front. :func:`least_squares_qp_solve`
@@ -172,7 +179,7 @@ def workspace_sizes(n: int, m: int) -> tuple[int, int]:
         n: Variables.
         m: Rows of G.
     """
-    return 2 * n * n + 7 * n + m, 4 * n + m
+    return 3 * n * n + 9 * n + m, 4 * n + m
 
 
 @jit
@@ -440,7 +447,7 @@ def least_squares_qp_kernel(
         The :class:`QpStatus` value, the steps taken and the cost at θ̇.
     """
     n = velocity.shape[0]
-    solver_size = 2 * n * n + 7 * n
+    solver_size = workspace_sizes(n, 0)[0]
     hessian = work[solver_size : solver_size + n * n].reshape((n, n))
     gradient = work[solver_size + n * n : solver_size + n * n + n]
     multipliers = work[solver_size + n * n + n : solver_size + n * n + 2 * n]
@@ -686,6 +693,99 @@ def _add_to_factor(factor: FloatArray, triangle: FloatArray, q: int, projected: 
 
 
 @inline_jit
+def _householder_vector(projected: FloatArray, q: int) -> tuple[float, float]:
+    """The reflection ``I − scale u uᵀ`` that maps ``p = projected[q:]`` onto ``α e_q``.
+
+    ``u = p − α e_q`` replaces p in place, ``|α| = ‖p‖`` of the sign that avoids
+    cancellation. Returns scale and α.
+    """
+    n = projected.shape[0]
+    total = 0.0
+    for i in range(q, n):
+        total += projected[i] * projected[i]
+    norm = math.sqrt(total)
+    alpha = -norm if projected[q] >= 0.0 else norm
+    # uᵀu = 2‖p‖ (‖p‖ + |p_q|).
+    projected[q] -= alpha
+    return 2.0 / (2.0 * norm * (norm + abs(projected[q] + alpha))), alpha
+
+
+@inline_jit
+def _set_column(triangle: FloatArray, q: int, projected: FloatArray, alpha: float) -> None:
+    """Column q of R after a reflection: ``projected[:q]`` above the diagonal, ``|α|`` on it.
+
+    Positive on the diagonal, as the rotations leave it: the reflection's row q of J is
+    negated where α < 0 (:func:`_reflect_rows`).
+    """
+    for i in range(q):
+        triangle[i, q] = projected[i]
+    triangle[q, q] = abs(alpha)
+
+
+@inline_jit
+def _reflect_rows(
+    factor: FloatArray,
+    q: int,
+    reflector: FloatArray,
+    scale: float,
+    negate: bool,
+    along: FloatArray,
+    touched: IntArray,
+) -> None:
+    """Rows q… of ``factor`` (the columns of J) turned by ``I − scale u uᵀ``, u = ``reflector[q:]``.
+
+    Row q negated after where ``negate`` (α < 0, :func:`_set_column`). Only the rows where
+    u is nonzero take part (listed in ``touched``, (n,) scratch): a contact's row reaches
+    neither the other leg's columns of J nor those of the joints no cost term couples to
+    the base, about a quarter of the rows, where the reflection would add zeros.
+    ``along`` (n,) is scratch; ``reflector`` is left as it is.
+    """
+    n = factor.shape[0]
+    count = _list_nonzero(reflector, q, touched)
+    for k in range(n):
+        along[k] = 0.0
+    # Four rows a pass, each sum in the order of the rows: a quarter of the passes over
+    # ``along``, which would otherwise be read and written back once per row.
+    blocked = count // 4 * 4
+    for c in range(0, blocked, 4):
+        first, second, third, fourth = touched[c], touched[c + 1], touched[c + 2], touched[c + 3]
+        a, b = reflector[first], reflector[second]
+        d, e = reflector[third], reflector[fourth]
+        for k in range(n):
+            along[k] = (
+                along[k]
+                + a * factor[first, k]
+                + b * factor[second, k]
+                + d * factor[third, k]
+                + e * factor[fourth, k]
+            )
+    for c in range(blocked, count):
+        i = touched[c]
+        weight = reflector[i]
+        for k in range(n):
+            along[k] += weight * factor[i, k]
+    # And four rows an update, each entry of ``along`` read once for the four.
+    for c in range(0, blocked, 4):
+        first, second, third, fourth = touched[c], touched[c + 1], touched[c + 2], touched[c + 3]
+        a, b = scale * reflector[first], scale * reflector[second]
+        d, e = scale * reflector[third], scale * reflector[fourth]
+        for k in range(n):
+            value = along[k]
+            factor[first, k] -= a * value
+            factor[second, k] -= b * value
+            factor[third, k] -= d * value
+            factor[fourth, k] -= e * value
+    for c in range(blocked, count):
+        i = touched[c]
+        weight = scale * reflector[i]
+        for k in range(n):
+            factor[i, k] -= weight * along[k]
+    if negate:
+        for k in range(n):
+            factor[q, k] = -factor[q, k]
+
+
+@inline_jit
 def _reflect_into_factor(
     factor: FloatArray,
     triangle: FloatArray,
@@ -698,71 +798,152 @@ def _reflect_into_factor(
 
     For the equality rows, which enter together at the start: each rotation's ``hypot``
     is a chain of dependent library calls (about 30 ns each, 1 µs per row of a 38-column
-    QP), the reflection one square root and two passes over the rows of ``factor``. The
-    reflection ``I − 2 u uᵀ/uᵀu`` with ``u = p − α e_q`` maps ``p = projected[q:]`` onto
-    ``α e_q``, ``|α| = ‖p‖`` of the sign that avoids cancellation; column q of J is then
-    negated where α < 0, so that R's diagonal stays positive as the rotations leave it.
-    Only the rows of ``factor`` where u is nonzero take part (listed in ``touched``, (n,)
-    scratch): a contact's row reaches neither the other leg's columns of J nor those of
-    the joints no cost term couples to the base, about a quarter of the rows, where the
-    reflection would add zeros. ``along`` (n,) is scratch.
+    QP), the reflection one square root and two passes over the rows of ``factor``
+    (:func:`_householder_vector`, :func:`_reflect_rows`). ``along`` and ``touched`` (n,)
+    are scratch.
     """
-    n = projected.shape[0]
-    total = 0.0
-    for i in range(q, n):
-        total += projected[i] * projected[i]
-    norm = math.sqrt(total)
-    alpha = -norm if projected[q] >= 0.0 else norm
-    # u = p − α e_q, in place; uᵀu = 2‖p‖ (‖p‖ + |p_q|).
-    projected[q] -= alpha
-    scale = 2.0 / (2.0 * norm * (norm + abs(projected[q] + alpha)))
-    count = _list_nonzero(projected, q, touched)
-    for k in range(n):
-        along[k] = 0.0
-    # Four rows a pass, each sum in the order of the rows: a quarter of the passes over
-    # ``along``, which would otherwise be read and written back once per row.
-    blocked = count // 4 * 4
-    for c in range(0, blocked, 4):
-        first, second, third, fourth = touched[c], touched[c + 1], touched[c + 2], touched[c + 3]
-        a, b = projected[first], projected[second]
-        d, e = projected[third], projected[fourth]
-        for k in range(n):
-            along[k] = (
-                along[k]
-                + a * factor[first, k]
-                + b * factor[second, k]
-                + d * factor[third, k]
-                + e * factor[fourth, k]
-            )
-    for c in range(blocked, count):
-        i = touched[c]
-        weight = projected[i]
-        for k in range(n):
-            along[k] += weight * factor[i, k]
-    # And four rows an update, each entry of ``along`` read once for the four.
-    for c in range(0, blocked, 4):
-        first, second, third, fourth = touched[c], touched[c + 1], touched[c + 2], touched[c + 3]
-        a, b = scale * projected[first], scale * projected[second]
-        d, e = scale * projected[third], scale * projected[fourth]
-        for k in range(n):
-            value = along[k]
-            factor[first, k] -= a * value
-            factor[second, k] -= b * value
-            factor[third, k] -= d * value
-            factor[fourth, k] -= e * value
-    for c in range(blocked, count):
-        i = touched[c]
-        weight = scale * projected[i]
-        for k in range(n):
-            factor[i, k] -= weight * along[k]
-    for i in range(q, n):
-        projected[i] = 0.0
-    if alpha < 0.0:
-        for k in range(n):
-            factor[q, k] = -factor[q, k]
-    projected[q] = abs(alpha)
-    for i in range(q + 1):
-        triangle[i, q] = projected[i]
+    scale, alpha = _householder_vector(projected, q)
+    _reflect_rows(factor, q, projected, scale, alpha < 0.0, along, touched)
+    _set_column(triangle, q, projected, alpha)
+
+
+@inline_jit
+def _defer_equalities(
+    factor: FloatArray,
+    triangle: FloatArray,
+    rows: FloatArray,
+    equalities: int,
+    order: IntArray,
+    position: IntArray,
+    reflections: Any,
+    sizes: FloatArray,
+    columns: IntArray,
+) -> int:
+    """The equality rows entered by Householder reflections kept aside; returns q.
+
+    As :func:`_enter_without_step` with :func:`_reflect_into_factor` for each row in turn,
+    J (``factor``, L⁻¹ and so lower triangular: nothing has entered yet) left as it is:
+    ``reflections`` gets u of each reflection as a row (n, n), its scale and its sign (n
+    each, −1 where row q of J is negated), the ``Jᵀ ← T Jᵀ`` of :func:`_deferred_times`.
+    The rows' projections ``Jᵀ a`` are u's rows first, and each reflection turns the
+    projections after it (four side by side, each sum in the order of the entries, as
+    one after another), the QR of ``L⁻¹ Aᵀ``; a row dependent on those before it is left
+    out. At most n rows; ``sizes`` (≥ the rows) and ``columns`` (n) are scratch.
+    """
+    reflectors, scales, signs = reflections
+    n = factor.shape[0]
+    for row in range(equalities):
+        projected = reflectors[row]
+        for i in range(n):
+            projected[i] = 0.0
+        count = _list_nonzero(rows[row], 0, columns)
+        # The normal is −G's row (_project_normal); L⁻¹'s column j is 0 above row j. The
+        # loops run over slices from 0: an index numba cannot prove nonnegative gets a
+        # wraparound test per access, which also keeps the updates scalar.
+        for c in range(count):
+            j = columns[c]
+            entry = rows[row, j]
+            below = projected[j:]
+            column = factor[j:, j]
+            for i in range(below.shape[0]):
+                below[i] -= entry * column[i]
+        size = 0.0
+        for i in range(n):
+            size += projected[i] * projected[i]
+        sizes[row] = size
+    q = 0
+    for row in range(equalities):
+        if q == n:
+            break
+        projected = reflectors[row]
+        if _outside_share(projected, q) <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * sizes[row]:
+            continue
+        reflector = reflectors[q]
+        if row != q:
+            for i in range(n):
+                reflector[i] = projected[i]
+        scale, alpha = _householder_vector(reflector, q)
+        scales[q] = scale
+        signs[q] = -1.0 if alpha < 0.0 else 1.0
+        _set_column(triangle, q, reflector, alpha)
+        _turn_later(reflector[q:], reflectors[row + 1 : equalities, q:], scale, signs[q])
+        order[q] = 2 * n + row
+        position[2 * n + row] = q
+        q += 1
+    return q
+
+
+@inline_jit
+def _turn_later(reflector: FloatArray, later: FloatArray, scale: float, sign: float) -> None:
+    """Each row of ``later`` ← ``(I − scale u uᵀ)`` of it, its first entry times ``sign``.
+
+    u is ``reflector``; four rows side by side, each sum in the order of the entries.
+    """
+    blocked = later.shape[0] // 4 * 4
+    length = reflector.shape[0]
+    for t in range(0, blocked, 4):
+        first, second, third, fourth = later[t], later[t + 1], later[t + 2], later[t + 3]
+        a = b = d = e = 0.0
+        for i in range(length):
+            value = reflector[i]
+            a += value * first[i]
+            b += value * second[i]
+            d += value * third[i]
+            e += value * fourth[i]
+        a, b, d, e = scale * a, scale * b, scale * d, scale * e
+        for i in range(length):
+            value = reflector[i]
+            first[i] -= a * value
+            second[i] -= b * value
+            third[i] -= d * value
+            fourth[i] -= e * value
+        first[0] *= sign
+        second[0] *= sign
+        third[0] *= sign
+        fourth[0] *= sign
+    for t in range(blocked, later.shape[0]):
+        other = later[t]
+        along = 0.0
+        for i in range(length):
+            along += reflector[i] * other[i]
+        along *= scale
+        for i in range(length):
+            other[i] -= along * reflector[i]
+        other[0] *= sign
+
+
+@inline_jit
+def _deferred_times(q: int, reflections: Any, y: FloatArray, transposed: bool) -> None:
+    """``y ← T y``, or ``Tᵀ y``, T the q deferred reflections (:func:`_defer_equalities`).
+
+    ``T = D_{q−1} H_{q−1} ⋯ D_0 H_0``, ``H_k = I − scale_k u_k u_kᵀ`` and ``D_k`` the sign
+    of row k: the ``Jᵀ ← T Jᵀ`` the reflections would have made.
+    """
+    reflectors, scales, signs = reflections
+    for step in range(q):
+        k = q - 1 - step if transposed else step
+        reflector = reflectors[k, k:]  # slices from 0, as in _defer_equalities
+        tail = y[k:]
+        if transposed:
+            tail[0] *= signs[k]
+        along = 0.0
+        for i in range(tail.shape[0]):
+            along += reflector[i] * tail[i]
+        along *= scales[k]
+        for i in range(tail.shape[0]):
+            tail[i] -= along * reflector[i]
+        if not transposed:
+            tail[0] *= signs[k]
+
+
+@inline_jit
+def _apply_deferred(
+    factor: FloatArray, q: int, reflections: Any, along: FloatArray, touched: IntArray
+) -> None:
+    """The q deferred reflections applied to J (the rows of ``factor``), in their order."""
+    reflectors, scales, signs = reflections
+    for k in range(q):
+        _reflect_rows(factor, k, reflectors[k], scales[k], signs[k] < 0.0, along, touched)
 
 
 @inline_jit
@@ -883,6 +1064,48 @@ def _restricted_solution(
         for i in range(n):
             x[i] += factor[j, i] * along
     _solve_triangle(triangle, q, scratch, multipliers)
+
+
+@inline_jit
+def _deferred_solution(
+    factor: FloatArray,
+    triangle: FloatArray,
+    q: int,
+    reflections: Any,
+    gradient: FloatArray,
+    offsets: FloatArray,
+    x: FloatArray,
+    multipliers: FloatArray,
+    scratch: FloatArray,
+) -> None:
+    """:func:`_restricted_solution` with J's reflections deferred: ``J = factorᵀ Tᵀ``.
+
+    ``Jᵀ g = T (factor g)`` and ``J c = factorᵀ (Tᵀ c)``: two passes over ``factor`` and
+    the reflections on vectors, where applying them to J costs two passes per reflection.
+    """
+    n = x.shape[0]
+    for i in range(q):
+        value = offsets[i]
+        for k in range(i):
+            value -= triangle[k, i] * offsets[k]
+        offsets[i] = value / triangle[i, i]
+    _rows_times(factor, gradient, scratch)
+    _deferred_times(q, reflections, scratch, False)
+    for j in range(q):
+        scratch[j] += offsets[j]
+    _solve_triangle(triangle, q, scratch, multipliers)
+    # c = [w; −(Jᵀ g)[q:]], then x = J c.
+    for j in range(q):
+        scratch[j] = offsets[j]
+    for j in range(q, n):
+        scratch[j] = -scratch[j]
+    _deferred_times(q, reflections, scratch, True)
+    for i in range(n):
+        x[i] = 0.0
+    for j in range(n):
+        along = scratch[j]
+        for i in range(n):
+            x[i] += factor[j, i] * along
 
 
 @inline_jit
@@ -1224,7 +1447,8 @@ def qp_kernel(
     m = limits.shape[0]
     factor = work[: n * n].reshape((n, n))
     triangle = work[n * n : 2 * n * n].reshape((n, n))
-    offset = 2 * n * n
+    reflectors = work[2 * n * n : 3 * n * n].reshape((n, n))
+    offset = 3 * n * n
     projected = work[offset : offset + n]
     dual_step = work[offset + n : offset + 2 * n]
     duals = work[offset + 2 * n : offset + 3 * n]
@@ -1232,7 +1456,10 @@ def qp_kernel(
     offsets = work[offset + 4 * n : offset + 5 * n]
     shifted = work[offset + 5 * n : offset + 6 * n]
     center = work[offset + 6 * n : offset + 7 * n]
-    row_norms = work[offset + 7 * n : offset + 7 * n + m]
+    scales = work[offset + 7 * n : offset + 8 * n]
+    signs = work[offset + 8 * n : offset + 9 * n]
+    row_norms = work[offset + 9 * n : offset + 9 * n + m]
+    reflections = (reflectors, scales, signs)
     order = indices[:n]
     position = indices[n : 3 * n + m]
     columns = indices[3 * n + m : 4 * n + m]
@@ -1270,24 +1497,38 @@ def qp_kernel(
                 scratch,
                 columns,
             )
-    for row in range(equalities):
-        q = _enter_without_step(
-            2 * n + row,
-            q,
-            factor,
-            triangle,
-            rows,
-            projected,
-            order,
-            position,
-            True,
-            scratch,
-            columns,
+    # The equality rows' reflections wait where they come first and the problem is solved
+    # once (no shift): the minimum on them alone is found through them without J
+    # (:func:`_deferred_solution`), and where it breaks no constraint, as in a control
+    # loop's usual step, J is never needed.
+    deferred = 0
+    if q == 0 and shift == 0.0 and equalities <= n:
+        q = _defer_equalities(
+            factor, triangle, rows, equalities, order, position, reflections, projected, columns
         )
+        deferred = q
+    else:
+        for row in range(equalities):
+            q = _enter_without_step(
+                2 * n + row,
+                q,
+                factor,
+                triangle,
+                rows,
+                projected,
+                order,
+                position,
+                True,
+                scratch,
+                columns,
+            )
     if warm_start:
         for entry in range(n + m):
             constraint = _warm_constraint(entry, active[entry], lower, upper, limits, equalities)
             if constraint >= 0:
+                if deferred > 0:
+                    _apply_deferred(factor, deferred, reflections, scratch, columns)
+                    deferred = 0
                 q = _enter_without_step(
                     constraint,
                     q,
@@ -1305,12 +1546,22 @@ def qp_kernel(
         center[i] = 0.0
         shifted[i] = gradient[i]
     iterations = 0
-    # With a shift, the proximal-point iterations: each solves the problem with
-    # H + ρI and c − ρ x_k from the active set of the last, until x stops moving.
     status = _OPTIMAL
     converged = False
+    if deferred > 0:
+        # As _dual_method's first look, which drops no equality: the restricted minimum,
+        # then the most violated constraint.
+        for i in range(q):
+            offsets[i] = _offset(order[i], lower, upper, limits)
+        _deferred_solution(factor, triangle, q, reflections, gradient, offsets, x, duals, scratch)
+        entering = _most_violated(x, lower, upper, rows, limits, row_norms, position, equalities)
+        converged = entering < 0
+        if not converged:
+            _apply_deferred(factor, deferred, reflections, scratch, columns)
+    # With a shift, the proximal-point iterations: each solves the problem with
+    # H + ρI and c − ρ x_k from the active set of the last, until x stops moving.
     previous = math.inf
-    for _ in range(PROXIMAL_ROUNDS if shift > 0.0 else 1):
+    for _ in range(0 if converged else PROXIMAL_ROUNDS if shift > 0.0 else 1):
         q, status, iterations = _dual_method(
             shifted,
             lower,
