@@ -13,11 +13,15 @@ import subprocess
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numba
+import numpy as np
 import pytest
 
 from helpers import in_mount_namespace
+from pyclik._jit import packed_view
+from pyclik.typing import FloatArray
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "pyclik"
 
@@ -312,3 +316,30 @@ def test_a_cached_kernel_is_compiled_again_when_a_kernel_it_calls_changes(
     assert printed("def inner(x):\n    return 10 * x\n") == "11\n"
     assert list(tmp_path.rglob("caller*.nbi"))
     assert printed("def inner(x):\n    return 100 * x\n") == "101\n"
+
+
+def _views(flat: FloatArray, start: int) -> tuple[FloatArray, FloatArray]:
+    return packed_view(flat, start, (2, 3, 4)), packed_view(flat, start + 24, (5, 2))
+
+
+def _entries(flat: FloatArray, start: int) -> tuple[float, float, float]:
+    grid = packed_view(flat, start, (2, 3, 4))
+    pairs = packed_view(flat, start + 24, (5, 2))
+    return grid[1, 2, 3], pairs[4, 1], grid[0, 0, 0]
+
+
+def test_a_packed_view_is_the_reshaped_slice_and_shares_its_memory() -> None:
+    # Uncached (numba's own njit): these test kernels leave no cache beside the tests.
+    views: Any = numba.njit(_views)
+    # Without numba's runtime, as the collision limit's loops carve them (a private option).
+    without_runtime: dict[str, Any] = {"_nrt": False}
+    entries: Any = numba.njit(**without_runtime)(_entries)
+    flat = np.arange(40.0)
+    grid, pairs = views(flat, 3)
+    np.testing.assert_array_equal(grid, flat[3:27].reshape(2, 3, 4))
+    np.testing.assert_array_equal(pairs, flat[27:37].reshape(5, 2))
+    assert grid.flags.c_contiguous
+    assert np.shares_memory(grid, flat)
+    del flat
+    grid[0, 0, 0] = -1.0  # the views keep the memory alive
+    assert entries(np.arange(40.0), 3) == (26.0, 36.0, 3.0)

@@ -30,6 +30,7 @@ from typing import Any, TypeVar, cast
 
 import numba
 import numpy as np
+from numba.core import cgutils, types
 from numba.core.caching import (
     CompileResultCacheImpl,
     FunctionCache,
@@ -37,6 +38,9 @@ from numba.core.caching import (
     NullCache,
 )
 from numba.core.dispatcher import Dispatcher
+from numba.core.imputils import impl_ret_borrowed
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 Function = TypeVar("Function", bound=Callable[..., Any])
 
@@ -232,3 +236,74 @@ def no_allocation_jit(function: Function) -> Function:
     # A private option of numba's, absent from its type stubs.
     without_runtime: dict[str, Any] = {"_nrt": False}
     return _compile(function, **without_runtime)
+
+
+@intrinsic
+def _contiguous_view(typing_context: Any, flat: Any, start: Any, shape: Any) -> Any:
+    """The C-contiguous array of ``shape`` over ``flat`` from entry ``start`` (typing and code).
+
+    The strides are the row-major ones of ``shape``; the view borrows ``flat``'s memory (its
+    reference counted as a slice's is, where the runtime counts).
+    """
+    dim_types: Any = shape  # numba's tuple type, iterable over its items' types
+    if not (
+        isinstance(flat, types.Array)
+        and flat.ndim == 1
+        and flat.layout == "C"
+        and isinstance(start, types.Integer)
+        and isinstance(shape, types.BaseTuple)
+        and all(isinstance(dim, types.Integer) for dim in dim_types)
+    ):
+        return None
+    view_type = flat.copy(ndim=len(shape), layout="C")
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        intp = types.intp
+        source = make_array(flat)(context, builder, args[0])  # type: ignore[no-untyped-call]
+        first = context.cast(builder, args[1], start, intp)
+        given = cgutils.unpack_tuple(builder, args[2])  # type: ignore[no-untyped-call]
+        dims = [
+            context.cast(builder, dim, dim_type, intp)
+            for dim, dim_type in zip(given, dim_types, strict=True)
+        ]
+        strides: list[Any] = []
+        stride = source.itemsize
+        for dim in reversed(dims):
+            strides.insert(0, stride)
+            stride = builder.mul(stride, dim)
+        view = make_array(view_type)(context, builder)  # type: ignore[no-untyped-call]
+        populate_array(  # type: ignore[no-untyped-call]
+            view,
+            data=builder.gep(source.data, [first]),
+            shape=dims,
+            strides=strides,
+            itemsize=source.itemsize,
+            meminfo=source.meminfo,
+        )
+        return impl_ret_borrowed(  # type: ignore[no-untyped-call]
+            context, builder, view_type, view._getvalue()
+        )
+
+    return view_type(flat, start, shape), codegen
+
+
+@inline_jit
+def packed_view(flat: Any, start: int, shape: tuple[int, ...]) -> Any:
+    """``flat[start : start + prod(shape)].reshape(shape)``, made without numba's reshape.
+
+    numba's ``reshape`` calls a C helper to check that the view needs no copy (some 18 ns);
+    this view of a C-contiguous 1-D array is the array header alone (about 1 ns), which
+    counts where a kernel carves dozens of views per call (the collision limit's packed
+    floats, :mod:`pyclik.limits.collision`). Nothing is checked: the caller's layout must
+    put the view inside ``flat``, as the packed buffers' sizes do.
+
+    Args:
+        flat: A C-contiguous 1-D array.
+        start: The view's first entry in ``flat``.
+        shape: The view's shape, a tuple of integers.
+
+    Returns:
+        The view, C-contiguous, sharing ``flat``'s memory.
+    """
+    # numba passes the typing context itself.
+    return _contiguous_view(flat, start, shape)  # type: ignore[call-arg]

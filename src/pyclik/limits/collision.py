@@ -66,7 +66,7 @@ from typing import Any
 
 import numpy as np
 
-from pyclik._jit import inline_jit, no_allocation_jit
+from pyclik._jit import inline_jit, no_allocation_jit, packed_view
 from pyclik._validation import as_non_negative, as_positive
 from pyclik.control.qp import INFINITY
 from pyclik.errors import InvalidInputError
@@ -565,25 +565,25 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
     at += spheres
     box_bodies = ints[at : at + boxes]
     at += boxes
-    shape_pairs = ints[at : at + 4 * pairs].reshape((pairs, 4))
+    shape_pairs = packed_view(ints, at, (pairs, 4))
     at = _SETTINGS
-    capsule_ends = floats[at : at + 6 * capsules].reshape((capsules, 2, 3))
+    capsule_ends = packed_view(floats, at, (capsules, 2, 3))
     at += 6 * capsules
-    sphere_centres = floats[at : at + 3 * spheres].reshape((spheres, 3))
+    sphere_centres = packed_view(floats, at, (spheres, 3))
     at += 3 * spheres
-    box_poses = floats[at : at + 16 * boxes].reshape((boxes, 4, 4))
+    box_poses = packed_view(floats, at, (boxes, 4, 4))
     at += 16 * boxes
     capsule_radii = floats[at : at + all_capsules]
     at += all_capsules
     sphere_radii = floats[at : at + all_spheres]
     at += all_spheres
-    box_half_extents = floats[at : at + 3 * all_boxes].reshape((all_boxes, 3))
+    box_half_extents = packed_view(floats, at, (all_boxes, 3))
     at += 3 * all_boxes
     moving = 6 * obstacle_capsules + 3 * obstacle_spheres + 12 * obstacle_boxes
     now = _placed_at(floats, at, obstacle_capsules, obstacle_spheres, obstacle_boxes)
     at += moving
     count = obstacle_capsules + obstacle_spheres + obstacle_boxes
-    motion = floats[at : at + 9 * count].reshape((count, 9))
+    motion = packed_view(floats, at, (count, 9))
     at += 9 * count
     end = _placed_at(floats, at, obstacle_capsules, obstacle_spheres, obstacle_boxes)
     at += moving
@@ -595,11 +595,11 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
     result = floats[at : at + size]
     at += size
     shapes = capsules + spheres + boxes
-    levers = floats[at : at + shapes * joints].reshape((shapes, joints))
+    levers = packed_view(floats, at, (shapes, joints))
     at += shapes * joints
-    measured = floats[at : at + pairs * size].reshape((pairs, size))
+    measured = packed_view(floats, at, (pairs, size))
     at += pairs * size
-    measured_at = floats[at : at + pairs * positions].reshape((pairs, positions))
+    measured_at = packed_view(floats, at, (pairs, positions))
     at += pairs * positions
     known = floats[at : at + pairs]
     counts = (capsules, spheres, boxes, obstacle_capsules, obstacle_spheres)
@@ -625,13 +625,13 @@ def _placed_at(floats: FloatArray, at: int, capsules: int, spheres: int, boxes: 
     The layout of the obstacles at a time and of the robot's and obstacles' shapes in the
     world, which the kernels place there.
     """
-    ends = floats[at : at + 6 * capsules].reshape((capsules, 2, 3))
+    ends = packed_view(floats, at, (capsules, 2, 3))
     at += 6 * capsules
-    centres = floats[at : at + 3 * spheres].reshape((spheres, 3))
+    centres = packed_view(floats, at, (spheres, 3))
     at += 3 * spheres
-    box_centres = floats[at : at + 3 * boxes].reshape((boxes, 3))
+    box_centres = packed_view(floats, at, (boxes, 3))
     at += 3 * boxes
-    rotations = floats[at : at + 9 * boxes].reshape((boxes, 3, 3))
+    rotations = packed_view(floats, at, (boxes, 3, 3))
     return ends, centres, box_centres, rotations
 
 
