@@ -53,8 +53,12 @@ most of these measures unnecessary, with the same numbers: where no joint that m
 shape changed since, the kept result is the one the kernel would compute, bit for bit; and
 where the joints moved the shapes by less than the kept distance's excess over ``d_i``
 (each shape's motion bounded by its lever arms, :func:`shape_levers`), the pair is beyond
-``d_i`` still, its row the inactive one and its slack positive (:func:`_pair`). A pair with
-an obstacle is measured every time: its obstacle moves with time.
+``d_i`` still, its row the inactive one and its slack positive (:func:`_pair_at_new_q`). A
+pair with an obstacle is measured every time: its obstacle moves with time. A pass at the
+same q as the last pass (the rows at q after the last step's hold ended there, the slacks
+at q after the rows, the rows at the moved q after the slacks there) takes each robot
+pair's answer from that pass whole, without placing the shapes or checking any joint
+(:func:`_pair`).
 """
 
 from __future__ import annotations
@@ -422,9 +426,11 @@ class CollisionLimit(Limit):
         centres, box centres and axes), each obstacle shape's frame origin [m], velocity
         [m/s] and angular velocity [rad/s] then, and the obstacles at the period's end
         (:meth:`update` writes both); each robot shape's lever arm about each joint
-        (:func:`shape_levers`); then room for every shape in the world, one pair's result, and
-        each pair's last measured result, the q it was measured at and whether it was,
-        which the kernels overwrite (module docstring).
+        (:func:`shape_levers`); then room for every shape in the world, one pair's result,
+        each pair's last measured result, the q it was measured at and whether it was, each
+        pair's answer at the last pass (beyond the influence distance unmeasured, and its
+        distance or lower bound), that pass's q and whether there was one, which the kernels
+        overwrite (module docstring).
         """
         view = self._floats.view()
         view.setflags(write=False)
@@ -468,6 +474,8 @@ class CollisionLimit(Limit):
             np.zeros((self.rows, distance_kernels.RESULT_SIZE)),
             np.zeros((self.rows, model.tree.n_q)),
             np.zeros(self.rows),
+            np.zeros((self.rows, 2)),
+            np.zeros(model.tree.n_q + 1),
         ]
         floats = np.concatenate([part.ravel() for part in parts + room])
         ends = np.cumsum(sizes + [part.size for part in room])
@@ -549,8 +557,8 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
     The pairs; the robot's and the obstacles' counts per kind; the robot's bodies and its
     shapes in them; the obstacles now, their motion, and at the period's end; every shape
     in the world (the robot's then the obstacles', with the radii and half extents); one
-    pair's result; and the robot shapes' levers and the pairs' last measures
-    (:func:`_pair`).
+    pair's result; and the robot shapes' levers, the pairs' last measures
+    (:func:`_pair_at_new_q`) and the last pass's answers (:func:`_pair`).
     """
     capsules, spheres, boxes, pairs = ints[0], ints[1], ints[2], ints[3]
     obstacle_capsules, obstacle_spheres, obstacle_boxes = ints[4], ints[5], ints[6]
@@ -602,6 +610,11 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
     measured_at = packed_view(floats, at, (pairs, positions))
     at += pairs * positions
     known = floats[at : at + pairs]
+    at += pairs
+    answers = packed_view(floats, at, (pairs, 2))
+    at += 2 * pairs
+    answered_at = floats[at : at + positions]
+    answered = floats[at + positions : at + positions + 1]
     counts = (capsules, spheres, boxes, obstacle_capsules, obstacle_spheres)
     bodies = (capsule_bodies, sphere_bodies, box_bodies)
     local = (capsule_ends, sphere_centres, box_poses)
@@ -614,7 +627,7 @@ def _unpack(ints: IntArray, floats: FloatArray) -> Any:
         world_box_rotations,
         box_half_extents,
     )
-    memory = (levers, measured, measured_at, known)
+    memory = (levers, measured, measured_at, known, answers, answered_at, answered)
     return shape_pairs, counts, bodies, local, (now, motion, end), world, result, memory
 
 
@@ -695,6 +708,7 @@ def _shape_motion(
 @inline_jit
 def _pair(
     pair: int,
+    same: bool,
     shape_pairs: IntArray,
     counts: Any,
     bodies: Any,
@@ -708,21 +722,78 @@ def _pair(
 ) -> tuple[bool, float]:
     """Pair ``pair``'s result into ``result``, unless it is surely beyond ``influence`` [m].
 
-    A pair of two robot shapes keeps its last measure and the q it was taken at: where
-    neither shape's joints changed since, that result is the one measuring would give, to
-    the bit; where they moved less than the last distance's excess over ``influence`` (by
-    :data:`FAR_SLACK`), the pair is beyond it still: the distance is 1-Lipschitz in each
-    shape's largest point displacement (:func:`_shape_motion`), so that it is at least the
-    last distance less both shapes' motions. An obstacle's pair is measured every time.
+    ``same``: the pass is at the last pass's q (:func:`_same_pass`). A pair of two robot
+    shapes then answers as it did there, which is what :func:`_pair_at_new_q` would answer
+    again, to the bit: its memory is what that pass left, and the answer a function of it
+    and of q. This pays where a step's passes repeat a q (the rows at q, and the hold's
+    slacks at q and its rows at the moved q, each right after a pass there). Otherwise as
+    :func:`_pair_at_new_q`, whose answer each robot pair keeps.
+
+    Returns:
+        As :func:`_pair_at_new_q`.
+    """
+    answers = memory[4]
+    kind_a, kind_b = shape_pairs[pair, 0], shape_pairs[pair, 2]
+    robot = shape_pairs[pair, 1] < counts[kind_a] and shape_pairs[pair, 3] < counts[kind_b]
+    if robot and same:
+        far = answers[pair, 0] == 1.0
+        if not far:
+            last = memory[1][pair]
+            for k in range(result.shape[0]):
+                result[k] = last[k]
+        return far, answers[pair, 1]
+    far, distance = _pair_at_new_q(
+        pair,
+        robot,
+        shape_pairs,
+        counts,
+        bodies,
+        world,
+        result,
+        memory,
+        position,
+        floating,
+        parents,
+        influence,
+    )
+    if robot:
+        answers[pair, 0] = 1.0 if far else 0.0
+        answers[pair, 1] = distance
+    return far, distance
+
+
+@inline_jit
+def _pair_at_new_q(
+    pair: int,
+    robot: bool,
+    shape_pairs: IntArray,
+    counts: Any,
+    bodies: Any,
+    world: Any,
+    result: FloatArray,
+    memory: Any,
+    position: FloatArray,
+    floating: bool,
+    parents: IntArray,
+    influence: float,
+) -> tuple[bool, float]:
+    """Pair ``pair``'s result into ``result``, unless it is surely beyond ``influence`` [m].
+
+    ``robot``: both shapes are the robot's. A pair of two robot shapes keeps its last
+    measure and the q it was taken at: where neither shape's joints changed since, that
+    result is the one measuring would give, to the bit; where they moved less than the last
+    distance's excess over ``influence`` (by :data:`FAR_SLACK`), the pair is beyond it
+    still: the distance is 1-Lipschitz in each shape's largest point displacement
+    (:func:`_shape_motion`), so that it is at least the last distance less both shapes'
+    motions. An obstacle's pair is measured every time.
 
     Returns:
         Whether the pair is beyond ``influence`` unmeasured, and its distance [m] there a
         lower bound of it, else the distance in ``result``.
     """
-    levers, measured, measured_at, known = memory
+    levers, measured, measured_at, known = memory[:4]
     kind_a, index_a = shape_pairs[pair, 0], shape_pairs[pair, 1]
     kind_b, index_b = shape_pairs[pair, 2], shape_pairs[pair, 3]
-    robot = index_a < counts[kind_a] and index_b < counts[kind_b]
     if robot and known[pair] == 1.0:
         before = measured_at[pair]
         motion_a, moved_a = _shape_motion(
@@ -747,6 +818,19 @@ def _pair(
             measured_at[pair, c] = position[c]
         known[pair] = 1.0
     return False, result[distance_kernels.DISTANCE]
+
+
+@inline_jit
+def _same_pass(position: FloatArray, memory: Any) -> bool:
+    """Whether a pass at ``position`` repeats the last pass's q; ``position`` kept as that q."""
+    answered_at, answered = memory[5], memory[6]
+    same: bool = answered[0] == 1.0
+    for c in range(position.shape[0]):
+        if answered_at[c] != position[c]:
+            same = False
+            answered_at[c] = position[c]
+    answered[0] = 1.0
+    return same
 
 
 @inline_jit
@@ -784,6 +868,12 @@ def _copy(source: FloatArray, target: FloatArray) -> None:
     """
     for k in range(source.size):
         target.flat[k] = source.flat[k]
+
+
+@inline_jit
+def _has_obstacles(ints: IntArray) -> bool:
+    """Whether the limit has obstacles, whose pairs every pass measures (:func:`_pair`)."""
+    return bool(ints[4] + ints[5] + ints[6] > 0)
 
 
 @inline_jit
@@ -851,7 +941,9 @@ def _rows(
     """
     shape_pairs, counts, bodies, local, obstacles, world, result, memory = _unpack(ints, floats)
     position, floating, parents, axes, joint_poses = kinematics
-    _place(joint_poses, counts, bodies, local, obstacles[0], world)
+    same = _same_pass(position, memory)
+    if not same or _has_obstacles(ints):
+        _place(joint_poses, counts, bodies, local, obstacles[0], world)
     motion = obstacles[1]
     margin, influence, rate = floats[0], floats[1], min(floats[2], 1.0 / dt)
     joints = parents.shape[0]
@@ -860,6 +952,7 @@ def _rows(
     for i in range(matrix.shape[0]):
         far, distance = _pair(
             i,
+            same,
             shape_pairs,
             counts,
             bodies,
@@ -931,11 +1024,14 @@ def _slacks(ints: IntArray, floats: FloatArray, kinematics: Any, slack: FloatArr
     """
     shape_pairs, counts, bodies, local, obstacles, world, result, memory = _unpack(ints, floats)
     position, floating, parents, joint_poses = kinematics
-    _place(joint_poses, counts, bodies, local, obstacles[2], world)
+    same = _same_pass(position, memory)
+    if not same or _has_obstacles(ints):
+        _place(joint_poses, counts, bodies, local, obstacles[2], world)
     margin, influence = floats[0], floats[1]
     for i in range(slack.shape[0]):
         _, distance = _pair(
             i,
+            same,
             shape_pairs,
             counts,
             bodies,
