@@ -254,7 +254,8 @@ def begin(ints: IntArray, views: Any, q: FloatArray) -> Any:
     """The forward pass at ``q``; returns what the fills read and write.
 
     The pass computes the frames the tasks and limits read
-    (:func:`pyclik.stack.packing.pass_frames`); ``views``: :func:`carve_step`'s.
+    (:func:`pyclik.stack.packing.pass_frames`), from the joint poses of the last moved pass
+    where that was at ``q`` (:func:`_moved_pass_at`); ``views``: :func:`carve_step`'s.
 
     Returns:
         The kinematics tuple every ``fill`` takes (:data:`pyclik.tasks.base.KINEMATICS_FIELDS`),
@@ -280,18 +281,30 @@ def begin(ints: IntArray, views: Any, q: FloatArray) -> Any:
     ) = views[0]
     joint_poses, frame_poses, jacobian, _, error, scratch, pose = views[1][:7]
     start = ints[Header.PASS_FRAMES]
-    tree_kernels.forward_pass_of(
-        q,
-        floating,
-        parents,
-        placements,
-        axes,
-        frame_joints,
-        frame_placements,
-        ints[start : start + ints[Header.PASS_FRAME_COUNT]],
-        joint_poses,
-        frame_poses,
-    )
+    frames = ints[start : start + ints[Header.PASS_FRAME_COUNT]]
+    moved, moved_joints = views[2][0], views[2][1]
+    if _moved_pass_at(q, moved, moved_joints):
+        # The last step's hold ended its passes at this q (the plant followed its v): the
+        # joint poses are that pass's, to the bit, for a copy of 16 (n + 1) floats.
+        for j in range(joint_poses.shape[0]):
+            for a in range(4):
+                for b in range(4):
+                    joint_poses[j, a, b] = moved_joints[j, a, b]
+        for f in frames:
+            tree_kernels.frame_pose(f, frame_joints, frame_placements, joint_poses, frame_poses[f])
+    else:
+        tree_kernels.forward_pass_of(
+            q,
+            floating,
+            parents,
+            placements,
+            axes,
+            frame_joints,
+            frame_placements,
+            frames,
+            joint_poses,
+            frame_poses,
+        )
     kinematics = (
         q,
         floating,
@@ -306,6 +319,23 @@ def begin(ints: IntArray, views: Any, q: FloatArray) -> Any:
         pose,
     )
     return kinematics, table, task_ints, task_floats, jacobian, error
+
+
+@inline_jit
+def _moved_pass_at(q: FloatArray, moved: FloatArray, moved_joints: FloatArray) -> bool:
+    """Whether the last moved pass (:func:`carve_curvature`'s q and joint poses) was at ``q``.
+
+    The hold and the curvature compensation write the moved q and then its joint poses
+    (:func:`~pyclik.robot.tree_kernels.joint_pass`), which set the root pose's last entry to
+    1: 0 there is the zeroed scratch of a stack that has made no such pass yet.
+    """
+    if moved_joints[moved_joints.shape[0] - 1, 3, 3] != 1.0:
+        return False
+    # A loop, not all(): numba compiles generator expressions poorly.
+    for c in range(q.shape[0]):  # noqa: SIM110
+        if moved[c] != q[c]:
+            return False
+    return True
 
 
 @inline_jit
