@@ -997,6 +997,16 @@ def _solve_triangle(triangle: FloatArray, q: int, right: FloatArray, out: FloatA
 
 
 @inline_jit
+def _solve_transposed_triangle(triangle: FloatArray, q: int, values: FloatArray) -> None:
+    """``values[:q] = R⁻ᵀ values[:q]`` in place (forward substitution)."""
+    for i in range(q):
+        value = values[i]
+        for k in range(i):
+            value -= triangle[k, i] * values[k]
+        values[i] = value / triangle[i, i]
+
+
+@inline_jit
 def _rows_times(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None:
     """``out = matrix @ vector``, each row's sum in the order of the columns.
 
@@ -1048,11 +1058,7 @@ def _restricted_solution(
         scratch: (n,).
     """
     n = x.shape[0]
-    for i in range(q):
-        value = offsets[i]
-        for k in range(i):
-            value -= triangle[k, i] * offsets[k]
-        offsets[i] = value / triangle[i, i]
+    _solve_transposed_triangle(triangle, q, offsets)
     _rows_times(factor, residual, scratch)
     for j in range(q):
         scratch[j] += offsets[j]
@@ -1084,11 +1090,7 @@ def _deferred_solution(
     the reflections on vectors, where applying them to J costs two passes per reflection.
     """
     n = x.shape[0]
-    for i in range(q):
-        value = offsets[i]
-        for k in range(i):
-            value -= triangle[k, i] * offsets[k]
-        offsets[i] = value / triangle[i, i]
+    _solve_transposed_triangle(triangle, q, offsets)
     _rows_times(factor, gradient, scratch)
     _deferred_times(q, reflections, scratch, False)
     for j in range(q):
