@@ -105,9 +105,10 @@ typecheck: $(VENV)/.installed-dev
 # Both cores of the project's 2-core machines; a file's tests stay on one worker and the
 # ROS end-to-end tests run one after another on one worker (--dist loadgroup, the groups
 # of tests/conftest.py), so a module's fixtures are built once and no two controller and
-# hardware pairs take the real-time scheduler from each other.
+# hardware pairs take the real-time scheduler from each other. The 20 slowest tests are
+# listed at the end, where the suite's time goes.
 unit: $(VENV)/.installed-dev
-	$(BIN)/pytest -m "not heavy" -n 2 --dist loadgroup
+	$(BIN)/pytest -m "not heavy" -n 2 --dist loadgroup --durations=20
 
 # The browser view's tests (tests/view/test_browser.py) drive Debian's Chromium headless:
 # installed here where it is missing (apt-get, as root), so that make test runs on a fresh
