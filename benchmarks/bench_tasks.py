@@ -62,12 +62,13 @@ the targets and the integration are the harness's and not timed), the tasks' err
 the end,
 measured by pyclik's tree on the library's final configuration, and the commanded samples
 past a position or speed limit. The tables, with the command, date and machine, are written
-into ``docs/benchmarks.md``, section ``bench_tasks`` (the collision problem's, section
-``bench_tasks_collision``).
+into ``docs/benchmarks.md``: the arms' problems (box, far targets, Panda) in section
+``bench_tasks``, Talos's in ``bench_tasks_talos``, the collision problem's in
+``bench_tasks_collision``. A run writes only the sections of the problems it runs, so that
+``--problems talos`` leaves the others' tables as they were.
 
 Run ``python benchmarks/bench_tasks.py`` (``make bench-tasks``; ``--targets 1 --steps 20
---no-write`` for a smoke test; ``--problems talos`` for one problem, ``--problems
-collision`` for the collision problem alone). The machine is
+--no-write`` for a smoke test; ``--problems talos`` for one problem). The machine is
 shared and noisy: quote medians.
 """
 
@@ -83,7 +84,7 @@ from typing import Any
 
 import numpy as np
 
-from pyclik._benchmark_page import add_page_arguments, open_section
+from pyclik._benchmark_page import Section, add_page_arguments, open_section
 from pyclik._jit import jit
 from pyclik.config import TreeSimulationSetup, load_tree_simulation
 from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ
@@ -1704,31 +1705,25 @@ def main(argv: Sequence[str] | None = None) -> None:
         nargs="+",
         choices=PROBLEMS,
         default=list(PROBLEMS),
-        help="the problems to run (default all; the sections written hold only these)",
+        help="the problems to run (default all); a section of the page is written where one "
+        "of its problems runs (the arms: box, far, panda; talos; collision), with those that ran",
     )
     add_page_arguments(parser)
     args = parser.parse_args(argv)
     chosen = set(args.problems)
-    # The collision problem has a section of its own, so that it runs alone without
-    # emptying the others' tables.
-    section = (
-        open_section(
-            args, "bench_tasks", "python benchmarks/bench_tasks.py", argv, packages=PEER_PACKAGES
-        )
-        if chosen - {"collision"}
-        else None
-    )
-    collision_section = (
-        open_section(
-            args,
-            "bench_tasks_collision",
-            "python benchmarks/bench_tasks.py",
-            argv,
-            packages=PEER_PACKAGES,
-        )
-        if "collision" in chosen
-        else None
-    )
+
+    def section_of(name: str, problems: set[str]) -> Section | None:
+        """The page's section ``name`` where one of ``problems`` runs, else None."""
+        if not problems & chosen:
+            return None
+        command = "python benchmarks/bench_tasks.py"
+        return open_section(args, name, command, argv, packages=PEER_PACKAGES)
+
+    # Talos and the collision problem have sections of their own, so that either runs
+    # alone without emptying the others' tables.
+    section = section_of("bench_tasks", {"box", "far", "panda"})
+    talos_section = section_of("bench_tasks_talos", {"talos"})
+    collision_section = section_of("bench_tasks_collision", {"collision"})
     # Both random problems are drawn whichever run, so that each one's targets depend on
     # the seed alone.
     rng = np.random.default_rng(args.seed)
@@ -1737,9 +1732,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     panda = panda_problem(args.targets, rng)
     collision = collision_problem(args.targets, rng)
     talos = talos_problem() if "talos" in chosen else None
-    for name, problem in (("the Panda", panda), ("Talos", talos)):
-        if problem is None and ({"panda", "talos"} & chosen):
-            print(f"example-robot-data is not installed: {name} is left out")
+    if panda is None and "panda" in chosen:
+        print("example-robot-data is not installed: the Panda is left out")
     problems = [
         problem
         for key, problem in (("box", box), ("far", far), ("panda", panda))
@@ -1766,12 +1760,20 @@ def main(argv: Sequence[str] | None = None) -> None:
         counts.append(
             f"far targets and the Panda: {args.targets} targets × {far.steps(args.steps)} steps"
         )
-    if talos is not None:
+    if section is not None:
+        summary = "; ".join(counts)
+        section.publish(
+            "\n".join(lines).strip("\n"),
+            f"{summary[0].upper()}{summary[1:]}; dt = {DT * 1e3:g} ms; medians over every step.",
+        )
+    if talos_section is not None and talos is None:
+        talos_section.publish("example-robot-data is not installed: Talos is left out.", "")
+    elif talos_section is not None and talos is not None:
         peers = [pink_whole_body(talos), mink_whole_body(talos)]
         entries = [pyclik_whole_body(talos, "sns"), pyclik_whole_body(talos, "qp"), *peers]
         steps = talos.steps(args.steps)
         alone = pink_arm_alone(talos)
-        lines += whole_body_table(
+        talos_lines = whole_body_table(
             talos,
             [run_whole_body(library, talos, steps) for library in entries if library],
             None if alone is None else run_whole_body(alone, talos, steps),
@@ -1781,7 +1783,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             for library in entries
             if library is not None and library.agreement is not None
         ]
-        lines += [
+        talos_lines += [
             "",
             f"pyclik's compiled steps against Stack.solve over the first {REFERENCE_STEPS} "
             f"steps, the largest difference of v [rad/s, m/s]: {', '.join(agreements)}.",
@@ -1789,12 +1791,9 @@ def main(argv: Sequence[str] | None = None) -> None:
             "",
             WHOLE_BODY_DIFFERENCES,
         ]
-        counts.append(f"Talos: one run of {steps} steps")
-    if section is not None:
-        summary = "; ".join(counts)
-        section.publish(
-            "\n".join(lines).strip("\n"),
-            f"{summary[0].upper()}{summary[1:]}; dt = {DT * 1e3:g} ms; medians over every step.",
+        talos_section.publish(
+            "\n".join(talos_lines).strip("\n"),
+            f"Talos: one run of {steps} steps; dt = {DT * 1e3:g} ms; medians over every step.",
         )
     if collision_section is not None:
         steps = args.steps if args.steps is not None else STEPS

@@ -288,23 +288,17 @@ def test_stack_benchmark_writes_the_dual_arm_step_beside_the_single_arm(tmp_path
 TASKS = SCRIPT.parent / "bench_tasks.py"
 
 
-WITHOUT_COLLISION = ["--problems", "box", "far", "panda", "talos"]
-"""Every problem of ``bench_tasks`` but the collision one, which has a section of its own."""
+SHORT = [sys.executable, str(TASKS), "--targets", "1", "--steps", "20"]
+"""``bench_tasks`` on one target and 20 steps per problem."""
 
 
-def test_tasks_benchmark_writes_every_problem_between_the_markers(tmp_path: Path) -> None:
-    _, table = run_writing(
-        [sys.executable, str(TASKS), "--targets", "1", "--steps", "20", *WITHOUT_COLLISION],
-        "bench_tasks",
-        tmp_path,
-    )
+def test_tasks_benchmark_writes_the_arms_problems_between_their_markers(tmp_path: Path) -> None:
+    _, table = run_writing([*SHORT, "--problems", "box", "far", "panda"], "bench_tasks", tmp_path)
     assert table.startswith(
-        "`python benchmarks/bench_tasks.py --targets 1 --steps 20 --problems box far panda "
-        "talos --docs "
+        "`python benchmarks/bench_tasks.py --targets 1 --steps 20 --problems box far panda --docs "
     )
     assert (
-        "The box: one run of 20 steps; far targets and the Panda: 1 targets × 20 steps; "
-        "Talos: one run of 20 steps; dt = 10 ms"
+        "The box: one run of 20 steps; far targets and the Panda: 1 targets × 20 steps; dt = 10 ms"
     ) in table
     problems = (
         "dual-arm box: the paper's ellipse, 14 joints",
@@ -318,7 +312,14 @@ def test_tasks_benchmark_writes_every_problem_between_the_markers(tmp_path: Path
         assert len(rows) == len(problems), library  # one per problem
         assert all(row[1:] == ("0", "0") for row in rows), library  # no sample past a limit
     assert re.search(r"\| pyclik SNS, numba loop \| \d+\.\d µs \|", table)
-    assert len(re.findall(r"pyclik QP ÷ pyclik SNS, the same run: \d+\.\d\d×", table)) == 4
+    assert len(re.findall(r"pyclik QP ÷ pyclik SNS, the same run: \d+\.\d\d×", table)) == 3
+    assert "Talos" not in table
+
+
+def test_tasks_benchmark_writes_talos_in_its_own_section(tmp_path: Path) -> None:
+    _, table = run_writing([*SHORT, "--problems", "talos"], "bench_tasks_talos", tmp_path)
+    assert "Talos: one run of 20 steps; dt = 10 ms" in table
+    assert len(re.findall(r"pyclik QP ÷ pyclik SNS, the same run: \d+\.\d\d×", table)) == 1
     number = r"[\d.]+(?:e[+-]\d+)?"
     for library in ("pyclik SNS", "pyclik QP", "pink", "mink"):
         row = re.search(
