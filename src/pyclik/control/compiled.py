@@ -1074,8 +1074,10 @@ def _weighted_solve(
         settings[Setting.DAMPING_SQ],
         lower,
         upper,
-        False,
-        DEFAULT_MAX_ITERATIONS,
+        # bool() and int(): constants would be typed as literals and compile the QP kernels
+        # once more for them, as solve_qp's and the stack's calls do not.
+        bool(False),  # noqa: UP018 (the literal False is what must not reach numba)
+        int(DEFAULT_MAX_ITERATIONS),
         joint_velocity,
         np.zeros(n, dtype=np.int64),
         np.empty(float_size),

@@ -1009,7 +1009,8 @@ def finish_qp(
         limits,
         equalities,
         warm,
-        DEFAULT_MAX_ITERATIONS,
+        # int(): a constant would be typed Literal[int] and compile qp_kernel once more.
+        int(DEFAULT_MAX_ITERATIONS),
         joint_velocity,
         multipliers,
         active,
