@@ -16,7 +16,7 @@ import pyclik.tasks.com as kind_0
 import pyclik.tasks.frame as kind_1
 import pyclik.tasks.joint as kind_2
 import pyclik.tasks.relative_frame as kind_3
-from pyclik._jit import inline_jit, jit
+from pyclik._jit import inline_jit, no_allocation_jit
 from pyclik.stack import hold_kernels, kernels
 from pyclik.stack.packing import Header
 from pyclik.typing import FloatArray, IntArray
@@ -62,7 +62,7 @@ def fill(ints: IntArray, floats: FloatArray, views: Any, q: FloatArray, dt: floa
             limit_kind_2.fill_rows(kinematics, numbers, values, dt, matrix, bound)
 
 
-@jit
+@no_allocation_jit
 def fill_tasks(
     ints: IntArray, floats: FloatArray, work: FloatArray, q: FloatArray, dt: float
 ) -> None:
@@ -145,7 +145,7 @@ def hold_end(
         hold_kernels.level_residuals(ints, views, joint_velocity, outputs)
 
 
-@jit
+@no_allocation_jit
 def sns_step(
     ints: IntArray,
     floats: FloatArray,
@@ -180,7 +180,7 @@ def sns_step(
     return finite
 
 
-@jit
+@no_allocation_jit
 def qp_step(
     ints: IntArray,
     floats: FloatArray,
@@ -218,7 +218,7 @@ def qp_step(
     return optimal
 
 
-@jit
+@no_allocation_jit
 def qp_terms(
     ints: IntArray,
     floats: FloatArray,

@@ -8,7 +8,10 @@ and limit registries (:func:`pyclik.tasks.base.register_task`,
 :func:`pyclik.limits.base.register_limit`), holds one ``if kind == i:`` branch per
 registered kind, each calling that kind's kernel (inlined), and the step's entry points
 around the loops. ``docs/architecture.md`` ("Tasks and limits") has the measurements
-behind the choice.
+behind the choice. The entry points are compiled without numba's reference counts
+(:func:`pyclik._jit.no_allocation_jit`): the step allocates nothing, and the views that
+its inlined pieces make of the buffers each cost an atomic increment and decrement there,
+a third of the collision step.
 
 - pyclik's own kinds are in the checked-in module :mod:`pyclik.stack._dispatch`
   (regenerate it with ``python -m pyclik.stack.dispatch`` after adding a task to
@@ -52,7 +55,7 @@ from __future__ import annotations
 
 from typing import Any
 {imports}
-from pyclik._jit import inline_jit, jit
+from pyclik._jit import inline_jit, no_allocation_jit
 from pyclik.stack import hold_kernels, kernels
 from pyclik.stack.packing import Header
 from pyclik.typing import FloatArray, IntArray
@@ -86,7 +89,7 @@ def fill(ints: IntArray, floats: FloatArray, views: Any, q: FloatArray, dt: floa
 {limit_branches}
 
 
-@jit
+@no_allocation_jit
 def fill_tasks(
     ints: IntArray, floats: FloatArray, work: FloatArray, q: FloatArray, dt: float
 ) -> None:
@@ -173,7 +176,7 @@ _STATE_BRANCH = """            {keyword} kind == {index}:
 
 _ENTRIES = '''
 
-@jit
+@no_allocation_jit
 def sns_step(
     ints: IntArray,
     floats: FloatArray,
@@ -208,7 +211,7 @@ def sns_step(
     return finite
 
 
-@jit
+@no_allocation_jit
 def qp_step(
     ints: IntArray,
     floats: FloatArray,
@@ -246,7 +249,7 @@ def qp_step(
     return optimal
 
 
-@jit
+@no_allocation_jit
 def qp_terms(
     ints: IntArray,
     floats: FloatArray,

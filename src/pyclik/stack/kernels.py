@@ -488,8 +488,10 @@ def task_displacement(
         )
     mode = numbers[1] if kind == Curvature.FRAME else numbers[2]
     if kind == Curvature.FRAME:
-        before[:, :] = frame_poses[numbers[0]]
-        after[:, :] = moved_frames[numbers[0]]
+        for r in range(4):
+            for c in range(4):
+                before[r, c] = frame_poses[numbers[0], r, c]
+                after[r, c] = moved_frames[numbers[0], r, c]
     else:
         tree_kernels.relative_pose(numbers[0], numbers[1], frame_poses, before)
         tree_kernels.relative_pose(numbers[0], numbers[1], moved_frames, after)
