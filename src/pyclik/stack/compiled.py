@@ -114,6 +114,17 @@ class CompiledStack:
             self._qp_ints[QpInt.ROWS] = m
             self._qp_ints[QpInt.EQUALITIES] = self._equalities
             self._qp_ints[QpInt.WARM_START] = 1 if warm_start else 0
+        # Bound once: each attribute looked up in a step costs as much as a kernel's line.
+        self._kernel = self._kernels.qp_step if self.solver == "qp" else self._kernels.sns_step
+        self._buffers = (
+            self.packed.ints,
+            self.packed.floats,
+            self.packed.work,
+            self._outputs,
+            self._saturated_by,
+            self._qp_floats,
+            self._qp_ints,
+        )
 
     def refresh(self) -> None:
         """Take every task's target and feed-forward (after ``set_target``), and G and h."""
@@ -182,35 +193,35 @@ class CompiledStack:
         velocity: FloatArray,
     ) -> None:
         """One call of the step's kernel into ``velocity``, its arrays checked already."""
-        packed = self.packed
+        ints, floats, work, outputs, saturated_by, qp_floats, qp_ints = self._buffers
         if self.solver == "qp":
-            if not self._kernels.qp_step(
-                packed.ints,
-                packed.floats,
-                packed.work,
+            if not self._kernel(
+                ints,
+                floats,
+                work,
                 q,
                 previous_velocity,
                 box_position,
                 dt,
                 velocity,
-                self._outputs,
-                self._saturated_by,
-                self._qp_floats,
-                self._qp_ints,
+                outputs,
+                saturated_by,
+                qp_floats,
+                qp_ints,
             ):
                 self._refuse_qp(q)
             return
-        if not self._kernels.sns_step(
-            packed.ints,
-            packed.floats,
-            packed.work,
+        if not self._kernel(
+            ints,
+            floats,
+            work,
             q,
             previous_velocity,
             box_position,
             dt,
             velocity,
-            self._outputs,
-            self._saturated_by,
+            outputs,
+            saturated_by,
         ):
             raise NumericalError(
                 f"{self.stack.tree.name}: the compiled stack step gave a non-finite joint "
