@@ -85,6 +85,10 @@ def register_task(kind: str, module: str) -> None:
     Called once by the file that defines the task (``register_task(MyTask.kind,
     __name__)``). Registering a kind again with the same module is a no-op.
 
+    The ``fill`` kernel is inlined into the compiled step, which runs without numba's
+    runtime: it writes into the arrays it is given and allocates none (``np.empty`` or a
+    slice assignment in it fails to compile, numba naming the call).
+
     Raises:
         InvalidInputError: ``kind`` is not an identifier, or is registered to another module.
     """
