@@ -1007,17 +1007,19 @@ def _solve_transposed_triangle(triangle: FloatArray, q: int, values: FloatArray)
 
 
 @inline_jit
-def _rows_times(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None:
+def _rows_times(matrix: FloatArray, vector: FloatArray, out: FloatArray, lower: bool) -> None:
     """``out = matrix @ vector``, each row's sum in the order of the columns.
 
     Four rows at a time: four independent sums, where one dot product after another
-    waits on each addition in turn.
+    waits on each addition in turn. ``lower``: the matrix is lower triangular (square),
+    and each block of rows sums only up to its last row's diagonal; the zeros it leaves
+    out would add nothing.
     """
     rows, n = matrix.shape
     blocked = rows // 4 * 4
     for j in range(0, blocked, 4):
         first = second = third = fourth = 0.0
-        for i in range(n):
+        for i in range(j + 4 if lower else n):
             value = vector[i]
             first += matrix[j, i] * value
             second += matrix[j + 1, i] * value
@@ -1026,7 +1028,7 @@ def _rows_times(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None
         out[j], out[j + 1], out[j + 2], out[j + 3] = first, second, third, fourth
     for j in range(blocked, rows):
         total = 0.0
-        for i in range(n):
+        for i in range(j + 1 if lower else n):
             total += matrix[j, i] * vector[i]
         out[j] = total
 
@@ -1059,7 +1061,7 @@ def _restricted_solution(
     """
     n = x.shape[0]
     _solve_transposed_triangle(triangle, q, offsets)
-    _rows_times(factor, residual, scratch)
+    _rows_times(factor, residual, scratch, False)
     for j in range(q):
         scratch[j] += offsets[j]
     # x = J c row by row of factor (J's columns), each x[i] summed over j in order.
@@ -1088,10 +1090,11 @@ def _deferred_solution(
 
     ``Jᵀ g = T (factor g)`` and ``J c = factorᵀ (Tᵀ c)``: two passes over ``factor`` and
     the reflections on vectors, where applying them to J costs two passes per reflection.
+    ``factor`` is still L⁻¹, lower triangular: the passes skip its upper half.
     """
     n = x.shape[0]
     _solve_transposed_triangle(triangle, q, offsets)
-    _rows_times(factor, gradient, scratch)
+    _rows_times(factor, gradient, scratch, True)
     _deferred_times(q, reflections, scratch, False)
     for j in range(q):
         scratch[j] += offsets[j]
@@ -1106,7 +1109,7 @@ def _deferred_solution(
         x[i] = 0.0
     for j in range(n):
         along = scratch[j]
-        for i in range(n):
+        for i in range(j + 1):
             x[i] += factor[j, i] * along
 
 
