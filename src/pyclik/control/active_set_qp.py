@@ -650,14 +650,15 @@ def _proximal_shift(hessian: FloatArray, factor: FloatArray, rows: FloatArray) -
     """ρ of the proximal iterations, or 0 where H is well enough conditioned to solve as is.
 
     ``max diag(H) · max diag(H⁻¹)`` (the latter the largest squared row of J = L⁻ᵀ, summed
-    into ``rows`` (n,) along the rows of ``factor``) is within a factor n² below κ(H);
-    above :data:`PROXIMAL_CONDITION` the shift is :data:`PROXIMAL_SHIFT` of ``max diag(H)``.
+    into ``rows`` (n,) along the rows of ``factor``, L⁻¹: its zero upper half is left
+    out) is within a factor n² below κ(H); above :data:`PROXIMAL_CONDITION` the shift is
+    :data:`PROXIMAL_SHIFT` of ``max diag(H)``.
     """
     n = hessian.shape[0]
     for i in range(n):
         rows[i] = 0.0
     for j in range(n):
-        for i in range(n):
+        for i in range(j + 1):
             rows[i] += factor[j, i] * factor[j, i]
     largest = 0.0
     inverse_largest = 0.0
