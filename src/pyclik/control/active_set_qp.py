@@ -604,6 +604,9 @@ def _factor_hessian(
             return False
         diagonal = math.sqrt(pivot)
         lower_factor[j, j] = diagonal
+        # One division per column, products below: a division each of the n − j entries
+        # (one every few cycles, dependent or not) took a fifth of the factorisation.
+        reciprocal = 1.0 / diagonal
         # Four rows at a time: four independent sums, where one dot product after another
         # waits on each subtraction in turn; each in the order of row j's nonzeros.
         blocked = j + 1 + (n - j - 1) // 4 * 4
@@ -617,16 +620,16 @@ def _factor_hessian(
                 second -= lower_factor[i + 1, k] * along
                 third -= lower_factor[i + 2, k] * along
                 fourth -= lower_factor[i + 3, k] * along
-            lower_factor[i, j] = first / diagonal
-            lower_factor[i + 1, j] = second / diagonal
-            lower_factor[i + 2, j] = third / diagonal
-            lower_factor[i + 3, j] = fourth / diagonal
+            lower_factor[i, j] = first * reciprocal
+            lower_factor[i + 1, j] = second * reciprocal
+            lower_factor[i + 2, j] = third * reciprocal
+            lower_factor[i + 3, j] = fourth * reciprocal
         for i in range(blocked, n):
             value = hessian[i, j]
             for c in range(count):
                 k = columns[c]
                 value -= lower_factor[i, k] * lower_factor[j, k]
-            lower_factor[i, j] = value / diagonal
+            lower_factor[i, j] = value * reciprocal
     # L⁻¹ by forward substitution, row by row: row i less L[i, k] times each row k < i
     # (whole rows, which run along memory), then over L[i, i].
     for i in range(n):
