@@ -604,6 +604,9 @@ def _factor_hessian(
             return False
         diagonal = math.sqrt(pivot)
         lower_factor[j, j] = diagonal
+        # One division per column, products below: a division each of the n − j entries
+        # (one every few cycles, dependent or not) took a fifth of the factorisation.
+        reciprocal = 1.0 / diagonal
         # Four rows at a time: four independent sums, where one dot product after another
         # waits on each subtraction in turn; each in the order of row j's nonzeros.
         blocked = j + 1 + (n - j - 1) // 4 * 4
@@ -617,16 +620,16 @@ def _factor_hessian(
                 second -= lower_factor[i + 1, k] * along
                 third -= lower_factor[i + 2, k] * along
                 fourth -= lower_factor[i + 3, k] * along
-            lower_factor[i, j] = first / diagonal
-            lower_factor[i + 1, j] = second / diagonal
-            lower_factor[i + 2, j] = third / diagonal
-            lower_factor[i + 3, j] = fourth / diagonal
+            lower_factor[i, j] = first * reciprocal
+            lower_factor[i + 1, j] = second * reciprocal
+            lower_factor[i + 2, j] = third * reciprocal
+            lower_factor[i + 3, j] = fourth * reciprocal
         for i in range(blocked, n):
             value = hessian[i, j]
             for c in range(count):
                 k = columns[c]
                 value -= lower_factor[i, k] * lower_factor[j, k]
-            lower_factor[i, j] = value / diagonal
+            lower_factor[i, j] = value * reciprocal
     # L⁻¹ by forward substitution, row by row: row i less L[i, k] times each row k < i
     # (whole rows, which run along memory), then over L[i, i].
     for i in range(n):
@@ -650,14 +653,15 @@ def _proximal_shift(hessian: FloatArray, factor: FloatArray, rows: FloatArray) -
     """ρ of the proximal iterations, or 0 where H is well enough conditioned to solve as is.
 
     ``max diag(H) · max diag(H⁻¹)`` (the latter the largest squared row of J = L⁻ᵀ, summed
-    into ``rows`` (n,) along the rows of ``factor``) is within a factor n² below κ(H);
-    above :data:`PROXIMAL_CONDITION` the shift is :data:`PROXIMAL_SHIFT` of ``max diag(H)``.
+    into ``rows`` (n,) along the rows of ``factor``, L⁻¹: its zero upper half is left
+    out) is within a factor n² below κ(H); above :data:`PROXIMAL_CONDITION` the shift is
+    :data:`PROXIMAL_SHIFT` of ``max diag(H)``.
     """
     n = hessian.shape[0]
     for i in range(n):
         rows[i] = 0.0
     for j in range(n):
-        for i in range(n):
+        for i in range(j + 1):
             rows[i] += factor[j, i] * factor[j, i]
     largest = 0.0
     inverse_largest = 0.0
@@ -1007,17 +1011,19 @@ def _solve_transposed_triangle(triangle: FloatArray, q: int, values: FloatArray)
 
 
 @inline_jit
-def _rows_times(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None:
+def _rows_times(matrix: FloatArray, vector: FloatArray, out: FloatArray, lower: bool) -> None:
     """``out = matrix @ vector``, each row's sum in the order of the columns.
 
     Four rows at a time: four independent sums, where one dot product after another
-    waits on each addition in turn.
+    waits on each addition in turn. ``lower``: the matrix is lower triangular (square),
+    and each block of rows sums only up to its last row's diagonal; the zeros it leaves
+    out would add nothing.
     """
     rows, n = matrix.shape
     blocked = rows // 4 * 4
     for j in range(0, blocked, 4):
         first = second = third = fourth = 0.0
-        for i in range(n):
+        for i in range(j + 4 if lower else n):
             value = vector[i]
             first += matrix[j, i] * value
             second += matrix[j + 1, i] * value
@@ -1026,7 +1032,7 @@ def _rows_times(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> None
         out[j], out[j + 1], out[j + 2], out[j + 3] = first, second, third, fourth
     for j in range(blocked, rows):
         total = 0.0
-        for i in range(n):
+        for i in range(j + 1 if lower else n):
             total += matrix[j, i] * vector[i]
         out[j] = total
 
@@ -1059,7 +1065,7 @@ def _restricted_solution(
     """
     n = x.shape[0]
     _solve_transposed_triangle(triangle, q, offsets)
-    _rows_times(factor, residual, scratch)
+    _rows_times(factor, residual, scratch, False)
     for j in range(q):
         scratch[j] += offsets[j]
     # x = J c row by row of factor (J's columns), each x[i] summed over j in order.
@@ -1088,10 +1094,11 @@ def _deferred_solution(
 
     ``Jᵀ g = T (factor g)`` and ``J c = factorᵀ (Tᵀ c)``: two passes over ``factor`` and
     the reflections on vectors, where applying them to J costs two passes per reflection.
+    ``factor`` is still L⁻¹, lower triangular: the passes skip its upper half.
     """
     n = x.shape[0]
     _solve_transposed_triangle(triangle, q, offsets)
-    _rows_times(factor, gradient, scratch)
+    _rows_times(factor, gradient, scratch, True)
     _deferred_times(q, reflections, scratch, False)
     for j in range(q):
         scratch[j] += offsets[j]
@@ -1106,7 +1113,7 @@ def _deferred_solution(
         x[i] = 0.0
     for j in range(n):
         along = scratch[j]
-        for i in range(n):
+        for i in range(j + 1):
             x[i] += factor[j, i] * along
 
 
