@@ -84,7 +84,7 @@ from typing import Any
 
 import numpy as np
 
-from pyclik._benchmark_page import Section, add_page_arguments, open_section
+from pyclik._benchmark_page import add_page_arguments, open_section
 from pyclik._jit import jit
 from pyclik.config import TreeSimulationSetup, load_tree_simulation
 from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ
@@ -1711,19 +1711,24 @@ def main(argv: Sequence[str] | None = None) -> None:
     add_page_arguments(parser)
     args = parser.parse_args(argv)
     chosen = set(args.problems)
-
-    def section_of(name: str, problems: set[str]) -> Section | None:
-        """The page's section ``name`` where one of ``problems`` runs, else None."""
-        if not problems & chosen:
-            return None
-        command = "python benchmarks/bench_tasks.py"
-        return open_section(args, name, command, argv, packages=PEER_PACKAGES)
-
+    command = "python benchmarks/bench_tasks.py"
     # Talos and the collision problem have sections of their own, so that either runs
     # alone without emptying the others' tables.
-    section = section_of("bench_tasks", {"box", "far", "panda"})
-    talos_section = section_of("bench_tasks_talos", {"talos"})
-    collision_section = section_of("bench_tasks_collision", {"collision"})
+    section = (
+        open_section(args, "bench_tasks", command, argv, packages=PEER_PACKAGES)
+        if chosen & {"box", "far", "panda"}
+        else None
+    )
+    talos_section = (
+        open_section(args, "bench_tasks_talos", command, argv, packages=PEER_PACKAGES)
+        if "talos" in chosen
+        else None
+    )
+    collision_section = (
+        open_section(args, "bench_tasks_collision", command, argv, packages=PEER_PACKAGES)
+        if "collision" in chosen
+        else None
+    )
     # Both random problems are drawn whichever run, so that each one's targets depend on
     # the seed alone.
     rng = np.random.default_rng(args.seed)
