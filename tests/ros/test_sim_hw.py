@@ -136,6 +136,23 @@ def test_real_time_physics_steps_every_period_and_publishes_at_its_rate() -> Non
     assert f"{physics.steps} steps of 1 ms" in physics.report()
 
 
+def test_the_twin_keeps_every_period_at_the_clock_stamps_of_a_machine_up_for_hours() -> None:
+    # The physics advances to monotonic stamps: at 18 h of uptime, start + k T is off by up
+    # to 4e-9 of a 1 ms step on either side, and a period short by that is still a step.
+    arms = [humanoid_arm("right")]
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        plant = arms_plant(arms)
+        joints = SimulatedJoints(arms[0].joint_names, np.zeros(7), bandwidth=30.0, plant=plant)
+        start = 66_806.0 + rng.uniform(0.0, 100.0)
+        joints.advance(start)
+        due = 0
+        for _ in range(300):
+            due += 1 if rng.uniform() < 0.9 else 2  # a late period now and then
+            joints.advance(start + due * plant.timestep)
+        assert plant.data.time == pytest.approx(due * plant.timestep, abs=1e-9), start
+
+
 def test_real_time_physics_hands_its_failure_to_the_node() -> None:
     joints = SimulatedJoints(NAMES, np.zeros(3), bandwidth=10.0)
 

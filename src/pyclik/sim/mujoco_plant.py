@@ -65,6 +65,13 @@ from pyclik.typing import FloatArray
 DEFAULT_PHYSICS_RATE_HZ = 1000.0
 """Physics steps per second [Hz]; the servo loops run at this rate too."""
 
+STEP_TOLERANCE = 1e-6
+"""Time short of a whole physics step by at most this fraction of a step counts as the step.
+
+A caller's durations are differences of clock stamps: at a day of a monotonic clock
+(8.6e4 s) each is off by up to 1e-11 s, 1e-8 of a 1 ms step, and a period that came out
+short by that would leave the physics one step behind the wall clock for good."""
+
 GRAVITY = (0.0, 0.0, -9.81)
 """Gravity in the chain's base frame [m/s²]: the humanoid's base z axis points up."""
 
@@ -825,7 +832,8 @@ class MujocoPlant:
         """Run ``dt`` [s] of physics under the last command; return :attr:`configuration`.
 
         Runs as many physics steps as fit in ``dt`` plus what earlier calls left over, so
-        calls of any length add up to the right simulated time.
+        calls of any length add up to the right simulated time. Time within
+        :data:`STEP_TOLERANCE` of a step counts as that step.
 
         Raises:
             InvalidInputError: ``dt < 0``.
@@ -833,7 +841,7 @@ class MujocoPlant:
         """
         self._pending += as_non_negative("dt [s]", dt)
         h = self.timestep
-        steps = math.floor(self._pending / h + 1e-9)
+        steps = math.floor(self._pending / h + STEP_TOLERANCE)
         self._pending -= steps * h
         mujoco, model, data = self._mujoco, self.model, self.data
         qpos, qvel, applied = data.qpos, data.qvel, data.qfrc_applied
