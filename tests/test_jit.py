@@ -343,3 +343,70 @@ def test_a_packed_view_is_the_reshaped_slice_and_shares_its_memory() -> None:
     del flat
     grid[0, 0, 0] = -1.0  # the views keep the memory alive
     assert entries(np.arange(40.0), 3) == (26.0, 36.0, 3.0)
+
+
+STEP_MODULES = (
+    *sorted(PACKAGE.glob("tasks/*.py")),
+    *sorted(PACKAGE.glob("limits/*.py")),
+    PACKAGE / "stack" / "kernels.py",
+    PACKAGE / "stack" / "hold_kernels.py",
+    PACKAGE / "robot" / "tree_kernels.py",
+    PACKAGE / "geometry" / "rotation_kernels.py",
+    PACKAGE / "geometry" / "distance_kernels.py",
+    PACKAGE / "control" / "bounds.py",
+)
+"""The modules whose kernels the compiled stack's steps call."""
+
+KERNEL_DECORATORS = {"jit", "inline_jit", "no_allocation_jit"}
+ALLOCATIONS = {"empty", "zeros", "ones", "full", "eye", "array", "copy"}
+ALLOCATIONS |= {f"{name}_like" for name in ("empty", "zeros", "ones", "full")}
+
+
+def allocating_kernels(path: Path) -> list[str]:
+    """``module.function: call`` of each compiled function in ``path`` that makes an array."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if not isinstance(node, ast.FunctionDef):
+            continue
+        decorators = {d.id for d in node.decorator_list if isinstance(d, ast.Name)}
+        if not decorators & KERNEL_DECORATORS:
+            continue
+        for call in ast.walk(node):
+            if not (isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute)):
+                continue
+            numpy_call = isinstance(call.func.value, ast.Name) and call.func.value.id == "np"
+            if call.func.attr in ALLOCATIONS and (numpy_call or call.func.attr == "copy"):
+                found.append(f"{path.stem}.{node.name}: {ast.unparse(call)}")
+    return found
+
+
+def test_no_kernel_that_the_compiled_stack_step_calls_allocates() -> None:
+    # The steps run without numba's runtime: a kernel that makes an array compiles only
+    # where an earlier caller with the runtime compiled it first, and fails where not.
+    assert [found for path in STEP_MODULES for found in allocating_kernels(path)] == []
+
+
+WITHOUT_RUNTIME_FIRST = """
+import numpy as np
+from pyclik._jit import no_allocation_jit
+from pyclik.geometry.rotation_kernels import so3_log_of_product
+from pyclik.geometry.rotations import rotation_error, so3_exp
+
+@no_allocation_jit
+def log_of_product(desired, actual, out):
+    so3_log_of_product(desired, actual, out)
+
+out = np.empty(3)
+for angle in (1e-9, 0.7, np.pi - 1e-7):
+    desired = so3_exp(angle * np.array([0.6, 0.0, 0.8]))
+    log_of_product(desired, np.eye(3), out)
+    print(float(np.max(np.abs(out - rotation_error(desired, np.eye(3))))))
+"""
+
+
+def test_the_log_map_compiles_first_in_a_step_without_the_runtime(tmp_path: Path) -> None:
+    # A fresh cache and a caller without the runtime first, as a new machine's first
+    # compiled stack step with a frame task.
+    done = run([sys.executable, "-c", WITHOUT_RUNTIME_FIRST], NUMBA_CACHE_DIR=str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    assert [float(line) for line in done.stdout.split()] == pytest.approx([0.0] * 3, abs=1e-12)
