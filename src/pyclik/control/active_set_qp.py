@@ -179,7 +179,7 @@ def workspace_sizes(n: int, m: int) -> tuple[int, int]:
         n: Variables.
         m: Rows of G.
     """
-    return 3 * n * n + 9 * n + m, 4 * n + m
+    return 3 * n * n + 9 * n + m, 5 * n + m
 
 
 @jit
@@ -822,6 +822,7 @@ def _defer_equalities(
     reflections: Any,
     sizes: FloatArray,
     columns: IntArray,
+    ends: IntArray,
 ) -> int:
     """The equality rows entered by Householder reflections kept aside; returns q.
 
@@ -832,10 +833,17 @@ def _defer_equalities(
     The rows' projections ``Jᵀ a`` are u's rows first, and each reflection turns the
     projections after it (four side by side, each sum in the order of the entries, as
     one after another), the QR of ``L⁻¹ Aᵀ``; a row dependent on those before it is left
-    out. At most n rows; ``sizes`` (≥ the rows) and ``columns`` (n) are scratch.
+    out. At most n rows; ``sizes`` (≥ the rows), ``columns`` and ``ends`` (n each) are
+    scratch.
+
+    A column of L⁻¹ is added down to its last nonzero only (``ends``, found once per
+    column a row uses): a whole-body QP's leg columns, which no cost term couples, are
+    zero below their diagonal, and half a contact row's products were of those zeros.
     """
     reflectors, scales, signs = reflections
     n = factor.shape[0]
+    for j in range(n):
+        ends[j] = 0
     for row in range(equalities):
         projected = reflectors[row]
         for i in range(n):
@@ -847,8 +855,15 @@ def _defer_equalities(
         for c in range(count):
             j = columns[c]
             entry = rows[row, j]
-            below = projected[j:]
-            column = factor[j:, j]
+            end = ends[j]
+            if end == 0:
+                # Its diagonal 1 / L[j, j] is nonzero: the end is past it.
+                end = n
+                while end > j + 1 and factor[end - 1, j] == 0.0:
+                    end -= 1
+                ends[j] = end
+            below = projected[j:end]
+            column = factor[j:end, j]
             for i in range(below.shape[0]):
                 below[i] -= entry * column[i]
         size = 0.0
@@ -1472,6 +1487,7 @@ def qp_kernel(
     order = indices[:n]
     position = indices[n : 3 * n + m]
     columns = indices[3 * n + m : 4 * n + m]
+    ends = indices[4 * n + m : 5 * n + m]
     # R's storage holds L until the first constraint enters.
     if not _factor_hessian(hessian, 0.0, triangle, factor, columns):
         for i in range(n):
@@ -1513,7 +1529,16 @@ def qp_kernel(
     deferred = 0
     if q == 0 and shift == 0.0 and equalities <= n:
         q = _defer_equalities(
-            factor, triangle, rows, equalities, order, position, reflections, projected, columns
+            factor,
+            triangle,
+            rows,
+            equalities,
+            order,
+            position,
+            reflections,
+            projected,
+            columns,
+            ends,
         )
         deferred = q
     else:
