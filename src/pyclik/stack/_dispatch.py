@@ -253,4 +253,5 @@ def qp_terms(
         upper,
         outputs,
         columns,
+        True,
     )

@@ -104,7 +104,6 @@ class CompiledStack:
         self._q_shape = (tree.n_q,)
         self._v_shape = (tree.n_v,)
         self._joint_shape = (tree.joint_count,)
-        self._joint_offset_q = tree.n_q - tree.joint_count
         self._equalities = self.packed.level_ends[0] if stack.constrained else 0
         m = self._equalities + self.packed.places.limit_rows
         float_size, int_size = qp_buffer_sizes(tree.n_v, m) if self.solver == "qp" else (0, 0)
@@ -167,8 +166,9 @@ class CompiledStack:
         if previous is not self._zeros and not is_kernel_array(previous, self._v_shape):
             previous = as_kernel_array("previous_velocity", previous, self._v_shape)
         if box_position is None:
-            # q itself on a fixed base: a slice would cost as much as an array check.
-            box_position = q[self._joint_offset_q :] if self._joint_offset_q else q
+            # q itself, whose last n entries the kernel takes: a slice would cost as much as
+            # an array check.
+            box_position = q
         elif not is_kernel_array(box_position, self._joint_shape):
             box_position = as_kernel_array("box_position", box_position, self._joint_shape)
         if not dt > 0.0:

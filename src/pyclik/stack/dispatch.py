@@ -284,6 +284,7 @@ def qp_terms(
         upper,
         outputs,
         columns,
+        True,
     )
 '''
 

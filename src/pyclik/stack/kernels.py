@@ -617,6 +617,8 @@ def _task_velocity(
     :meth:`pyclik.stack.stack.StackedRows.weighed_within_levels`; else (the QP) as given.
     Writes the errors into ``outputs`` and returns what the solvers read: the weighted J
     and v, the level ends, the box's lower and upper bounds, θ̇₀ and the settings.
+    ``box_position``: the joint positions (n,) the box is taken at, or a configuration
+    whose last n entries they are (q itself, which spares a caller the slice).
     """
     n = ints[Header.JOINTS]
     n_v = ints[Header.VELOCITIES]
@@ -648,7 +650,8 @@ def _task_velocity(
         secondary[c] = 0.0
     if ints[Header.HAS_BOX] == 1:
         velocity_box_kernel(
-            box_position,
+            # The joints: the last n entries, of the positions themselves or of a q.
+            box_position[box_position.shape[0] - n :],
             limits[0],
             limits[1],
             limits[2],
@@ -888,6 +891,7 @@ def finish_qp_terms(
     upper: FloatArray,
     outputs: FloatArray,
     columns: IntArray,
+    symmetric: bool,
 ) -> None:
     """The QP of the step once the tasks have filled J and e: ``H``, ``f`` and the box.
 
@@ -899,7 +903,9 @@ def finish_qp_terms(
     ``Jᵀ W J`` adds each row's products of its nonzero entries only (listed in ``columns``,
     (n_v,) scratch), in the order of the rows: a hand's row moves about 15 of a humanoid's
     38 columns, a posture's one, and the sums are the dense ones to the last bit (a zero
-    product adds nothing). ``views``: :func:`carve_step`'s.
+    product adds nothing). Only H's lower triangle is written unless ``symmetric`` (the QP
+    kernel reads no more; another solver takes the whole matrix). ``views``:
+    :func:`carve_step`'s.
     """
     n_v = ints[Header.VELOCITIES]
     rows = ints[Header.ROWS]
@@ -935,7 +941,8 @@ def finish_qp_terms(
         for b in range(a + 1):
             value = 2.0 * hessian[a, b] + (2.0 * damping if a == b else 0.0)
             hessian[a, b] = value
-            hessian[b, a] = value
+            if symmetric:
+                hessian[b, a] = value
 
 
 @inline_jit
@@ -990,6 +997,7 @@ def finish_qp(
         upper,
         outputs,
         columns,
+        False,
     )
     equalities = qp_ints[QpInt.EQUALITIES]
     _, _, jacobian, velocity, _, _, _, _, limit_matrix, limit_bound = views[1][:10]
