@@ -496,7 +496,7 @@ def task_displacement(
         tree_kernels.relative_pose(numbers[0], numbers[1], frame_poses, before)
         tree_kernels.relative_pose(numbers[0], numbers[1], moved_frames, after)
     _pose_displacement(before, after, displacement)
-    # The rows the mode takes, as write_pose_rows: the orientation alone starts at 3.
+    # The rows the mode takes, as copy_pose_rows: the orientation alone starts at 3.
     return 3 if mode == _ORIENTATION_ROWS else 0
 
 

@@ -223,23 +223,20 @@ def pose_rows(values: FloatArray, mode: FrameRows) -> FloatArray:
 
 
 @inline_jit
-def write_pose_rows(
-    mode: int,
-    target: FloatArray,
-    pose: FloatArray,
-    full_jacobian: FloatArray,
-    jacobian: FloatArray,
-    error: FloatArray,
-) -> None:
-    """The rows ``mode`` takes of a pose's Jacobian (6, n_v) and of its error to ``target``.
-
-    The kernel twin of :func:`pose_rows` and :func:`pose_error`, shared by every task whose
-    rows are a pose's.
-    """
+def copy_pose_rows(mode: int, full_jacobian: FloatArray, jacobian: FloatArray) -> None:
+    """The rows ``mode`` takes of a pose's Jacobian (6, n_v): :func:`pose_rows` compiled."""
     first = 3 if mode == FrameRows.ORIENTATION else 0
     for r in range(jacobian.shape[0]):
         for c in range(jacobian.shape[1]):
             jacobian[r, c] = full_jacobian[first + r, c]
+
+
+@inline_jit
+def write_pose_error(mode: int, target: FloatArray, pose: FloatArray, error: FloatArray) -> None:
+    """The rows ``mode`` takes of a pose's error to ``target``: :func:`pose_error` compiled.
+
+    Shared by every task whose rows are a pose's.
+    """
     if mode != FrameRows.ORIENTATION:
         for a in range(3):
             error[a] = target[a, 3] - pose[a, 3]
@@ -255,12 +252,18 @@ def fill(
     _, floating, parents, axes, frame_joints, _, _, joint_poses, frame_poses, scratch, _ = (
         kinematics
     )
-    frame = ints[0]
-    kernels.frame_jacobian(
-        frame, floating, parents, axes, frame_joints, joint_poses, frame_poses, scratch
-    )
-    target = floats[:16].reshape((4, 4))
-    write_pose_rows(ints[1], target, frame_poses[frame], scratch, jacobian, error)
+    frame, mode = ints[0], ints[1]
+    if mode == FrameRows.POSE:
+        # All six rows: the Jacobian straight into the task's, with no copy.
+        kernels.frame_jacobian(
+            frame, floating, parents, axes, frame_joints, joint_poses, frame_poses, jacobian
+        )
+    else:
+        kernels.frame_jacobian(
+            frame, floating, parents, axes, frame_joints, joint_poses, frame_poses, scratch
+        )
+        copy_pose_rows(mode, scratch, jacobian)
+    write_pose_error(mode, floats[:16].reshape((4, 4)), frame_poses[frame], error)
 
 
 register_task(FrameTask.kind, __name__)

@@ -24,9 +24,10 @@ from pyclik.tasks.base import Curvature, Task, register_task
 from pyclik.tasks.frame import (
     ROW_COUNT,
     ROW_NAMES,
+    copy_pose_rows,
     pose_error,
     pose_rows,
-    write_pose_rows,
+    write_pose_error,
 )
 from pyclik.typing import FloatArray, IntArray
 
@@ -157,7 +158,8 @@ def fill(
         frame_a, frame_b, floating, parents, axes, frame_joints, joint_poses, frame_poses, scratch
     )
     target = floats[:16].reshape((4, 4))
-    write_pose_rows(ints[2], target, pose, scratch, jacobian, error)
+    copy_pose_rows(ints[2], scratch, jacobian)
+    write_pose_error(ints[2], target, pose, error)
 
 
 register_task(RelativeFrameTask.kind, __name__)
