@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ast
 import importlib.util
+import math
 import re
 import subprocess
 import sys
@@ -174,9 +175,19 @@ def run_writing(command: list[str], name: str, tmp_path: Path) -> tuple[str, str
     assert text in result.stdout
     assert re.match(r"`python \S+.*`, \d{4}-\d\d-\d\d \d\d:\d\d UTC, .+, \d+ cores, Python ", text)
     assert re.search(
-        r"numba \d+\.\d+.*; load average [\d.]+ at the start, [\d.]+ at the end\.", text
+        r"numba \d+\.\d+.*; load average [\d.]+ at the start, [\d.]+ at the end; machine "
+        r"reference \d+\.\d µs at the start, \d+\.\d µs at the end "
+        r"\(`pyclik\._benchmark_page\.machine_reference_us`\)\.",
+        text,
     )
     return result.stdout, text
+
+
+def test_the_machine_reference_is_a_time() -> None:
+    # No bound on its value: the machine's speed is reported, never asserted.
+    reference = page.machine_reference_us()
+    assert math.isfinite(reference)
+    assert reference > 0.0
 
 
 def test_benchmark_writes_each_case_with_a_reference(tmp_path: Path) -> None:

@@ -5,8 +5,8 @@ A page holds each script's table between two markers of the script's section nam
 measures anything (:func:`open_section`: a page without that pair of markers, exactly once
 each and in order, is refused then, not after minutes of measuring), formats its table
 once, and :meth:`Section.publish` prints that text and writes it between the markers,
-headed by the command, the date (UTC) and the machine. Everything else on the page is
-kept byte for byte.
+headed by the command, the date (UTC), the machine and its speed at the start and the end
+(:func:`machine_reference_us`). Everything else on the page is kept byte for byte.
 
 Shared by the scripts of ``benchmarks/`` and ``scripts/`` and by the package's stress
 suites, which is why it lives in the package.
@@ -20,11 +20,14 @@ import os
 import platform
 import shlex
 import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import NoReturn
+
+import numpy as np
 
 from pyclik.errors import ConfigError, PyclikError
 from pyclik.files import read_text
@@ -41,6 +44,43 @@ ARCHITECTURE_PAGE = DOCS / "architecture.md"
 
 PACKAGES = ("numpy", "numba")
 """The packages whose versions every heading names, before a script's own."""
+
+REFERENCE_CALLS = 300
+"""Timed calls of the machine reference's computation, whose median it is."""
+
+REFERENCE_SIZE = 40
+"""The side of the machine reference's square matrices."""
+
+
+def machine_reference_us() -> float:
+    """The machine's speed now: the median time [µs] of one fixed numpy computation.
+
+    The benchmarks' machine is shared, and it runs in phases: for seconds to minutes every
+    computation takes about 1.4 times as long. A step time alone cannot tell a run in such
+    a phase from code that got slower; this reference, measured beside it, can: it is the
+    same computation on the same inputs whatever pyclik's code does. The computation is a
+    product of two seeded 40 × 40 matrices and the Cholesky factor of ``A Aᵀ + 40 I``,
+    :data:`REFERENCE_CALLS` times after a few untimed calls (about 5 ms in all).
+
+    Returns:
+        The median of the calls' times [µs].
+    """
+    rng = np.random.default_rng(0)
+    a, b = rng.standard_normal((2, REFERENCE_SIZE, REFERENCE_SIZE))
+    shift = REFERENCE_SIZE * np.eye(REFERENCE_SIZE)
+
+    def computation() -> None:
+        np.dot(a, b)
+        np.linalg.cholesky(a @ a.T + shift)
+
+    for _ in range(10):
+        computation()  # warm-up: the first calls pay for cold caches, not the machine
+    times = np.empty(REFERENCE_CALLS)
+    for k in range(REFERENCE_CALLS):
+        tic = time.perf_counter()
+        computation()
+        times[k] = time.perf_counter() - tic
+    return float(np.median(times) * 1e6)
 
 
 def markers(name: str) -> tuple[str, str]:
@@ -146,6 +186,7 @@ class Section:
         packages: The distributions whose versions the heading names.
         started: When the run started (UTC).
         load_at_start: The 1-minute load average then.
+        reference_at_start: :func:`machine_reference_us` then [µs].
         note: Why the page is not written, printed after the table; empty if it is.
     """
 
@@ -155,15 +196,21 @@ class Section:
     packages: tuple[str, ...]
     started: datetime = field(default_factory=lambda: datetime.now(UTC))
     load_at_start: float = field(default_factory=lambda: os.getloadavg()[0])
+    reference_at_start: float = field(default_factory=machine_reference_us)
     note: str = ""
 
     def heading(self) -> str:
-        """The command, the start (UTC), the machine and the load at the start and now."""
+        """The command, the start (UTC), the machine, its load and speed at the start and now.
+
+        The speed is :func:`machine_reference_us`, measured again here (about 5 ms).
+        """
         return (
             f"`{self.command}`, {self.started:%Y-%m-%d %H:%M} UTC, {cpu_model()}, "
             f"{os.cpu_count()} cores, Python {platform.python_version()}, "
             f"{versions(self.packages)}; load average {self.load_at_start:.1f} at the start, "
-            f"{os.getloadavg()[0]:.1f} at the end."
+            f"{os.getloadavg()[0]:.1f} at the end; machine reference "
+            f"{self.reference_at_start:.1f} µs at the start, {machine_reference_us():.1f} µs "
+            "at the end (`pyclik._benchmark_page.machine_reference_us`)."
         )
 
     def publish(self, body: str, details: str = "") -> str:
