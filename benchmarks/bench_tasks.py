@@ -67,9 +67,19 @@ into ``docs/benchmarks.md``: the arms' problems (box, far targets, Panda) in sec
 ``bench_tasks_collision``. A run writes only the sections of the problems it runs, so that
 ``--problems talos`` leaves the others' tables as they were.
 
+The machine is shared, and it runs in phases: for seconds to minutes every computation
+takes about 1.4 times as long. So that a library's steps do not all land in a phase the
+others' miss, each problem runs in rounds (``--rounds N``, default :data:`ROUNDS`): a round
+runs every library once, in the tables' order, and
+:func:`~pyclik._benchmark_page.machine_reference_us` is measured after each. A table's
+step times, and the ratios between libraries, are medians over the steps of every round;
+its other columns are the first round's (the runs are deterministic: a line says whether
+the rounds reached the same results), and the line under it gives each round's machine
+reference, so that a slowed round shows.
+
 Run ``python benchmarks/bench_tasks.py`` (``make bench-tasks``; ``--targets 1 --steps 20
---no-write`` for a smoke test; ``--problems talos`` for one problem). The machine is
-shared and noisy: quote medians.
+--rounds 1 --no-write`` for a smoke test; ``--problems talos`` for one problem). The
+machine is shared and noisy: quote medians, beside the machine reference.
 """
 
 from __future__ import annotations
@@ -79,12 +89,13 @@ import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
-from typing import Any
+from dataclasses import dataclass, field, fields, replace
+from functools import partial
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-from pyclik._benchmark_page import add_page_arguments, open_section
+from pyclik._benchmark_page import add_page_arguments, machine_reference_us, open_section
 from pyclik._jit import jit
 from pyclik.config import TreeSimulationSetup, load_tree_simulation
 from pyclik.control.sns import DEFAULT_MAX_DAMPING_SQ
@@ -131,6 +142,9 @@ STEPS = 300
 
 TARGETS = 5
 """Random reachable targets per problem."""
+
+ROUNDS = 3
+"""Rounds per problem, each running every library once (``--rounds``)."""
 
 LOOP_CHUNK = 10
 """Steps per timed compiled loop."""
@@ -1107,13 +1121,18 @@ def pose_error(target: FloatArray, pose: FloatArray) -> tuple[float, float]:
     )
 
 
+TIMED = {"timed": True}
+"""The metadata of a result's times [µs], which the rounds pool (:func:`run_rounds`); its
+other fields are what the runs reached, the same in every round."""
+
+
 @dataclass
 class Measured:
     """One library on one problem, over every target."""
 
     name: str
-    step_us: list[float] = field(default_factory=list)
-    loop_us: list[float] = field(default_factory=list)
+    step_us: list[float] = field(default_factory=list, metadata=TIMED)
+    loop_us: list[float] = field(default_factory=list, metadata=TIMED)
     position_errors: list[list[float]] = field(default_factory=list)
     """Per target, each goal's final position error [m]."""
     angle_errors: list[list[float]] = field(default_factory=list)
@@ -1161,7 +1180,7 @@ class WholeBodyMeasured:
     """One library on the whole-body problem, over its run."""
 
     name: str
-    step_us: list[float] = field(default_factory=list)
+    step_us: list[float] = field(default_factory=list, metadata=TIMED)
     hand_max: tuple[float, float] = (0.0, 0.0)
     """The hand's largest position [m] and angle [rad] errors along the ellipse."""
     hand_final: tuple[float, float] = (0.0, 0.0)
@@ -1497,7 +1516,7 @@ class CollisionMeasured:
     """One library on the collision problem, over every run."""
 
     name: str
-    step_us: list[float] = field(default_factory=list)
+    step_us: list[float] = field(default_factory=list, metadata=TIMED)
     closest: float = math.inf
     """The closest any checked pair came over the runs, measured by pyclik [m]."""
     closest_pair: tuple[str, str] = ("", "")
@@ -1542,6 +1561,63 @@ def run_collision(
         )
         measured.hand_errors.append((right, left))
     return measured
+
+
+Result = TypeVar("Result", Measured, WholeBodyMeasured, CollisionMeasured)
+Entry = TypeVar("Entry")
+
+
+@dataclass
+class Rounds(Generic[Result]):
+    """Every library's results on one problem, over the rounds.
+
+    Attributes:
+        results: Each library's first round, its times (the fields of :data:`TIMED`) those
+            of every round.
+        references: :func:`~pyclik._benchmark_page.machine_reference_us` after each
+            round [µs].
+        differing: The libraries whose rounds did not all reach the first round's results.
+    """
+
+    results: list[Result]
+    references: list[float]
+    differing: list[str]
+
+    def lines(self) -> list[str]:
+        """The lines under the table: each round's machine reference, whether they agree."""
+        agreement = (
+            f"The rounds reached different results for {', '.join(self.differing)}: the "
+            "columns but the step times are the first round's."
+            if self.differing
+            else "The rounds reached the same results in every column but the step times."
+        )
+        references = ", ".join(f"{reference:.1f}" for reference in self.references)
+        return ["", f"Machine reference per round [µs]: {references}. {agreement}"]
+
+
+def run_rounds(
+    rounds: int, entries: Sequence[Entry], measure: Callable[[Entry], Result]
+) -> Rounds[Result]:
+    """``rounds`` rounds of ``measure`` on every entry in turn, the machine reference after each.
+
+    Each library's steps are spread over the rounds, so that a slowed phase of the shared
+    machine slows every library's median alike instead of one library's alone.
+    """
+    per_round: list[list[Result]] = []
+    references = []
+    for _ in range(rounds):
+        per_round.append([measure(entry) for entry in entries])
+        references.append(machine_reference_us())
+    results: list[Result] = []
+    differing = []
+    for first, *others in zip(*per_round, strict=True):
+        timed = [f.name for f in fields(first) if f.metadata.get("timed")]
+        pooled = {name: [t for r in (first, *others) for t in getattr(r, name)] for name in timed}
+        results.append(replace(first, **pooled))
+        untimed: dict[str, list[float]] = {name: [] for name in timed}
+        if any(replace(other, **untimed) != replace(first, **untimed) for other in others):
+            differing.append(first.name)
+    return Rounds(results, references, differing)
 
 
 COLLISION_GOAL_US = 15.0
@@ -1688,6 +1764,14 @@ SRDF's half-sitting with the soles on the ground), as each library states it:
   and limits, shows the ellipse is beyond the arm alone."""
 
 
+def timing(rounds: int) -> str:
+    """The end of a table's heading: the period, the rounds, what the medians are over."""
+    return (
+        f"dt = {DT * 1e3:g} ms; {rounds} rounds, each running every library once in the "
+        "table's order; medians over every step of every round."
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Run every library on the chosen problems, print the tables and write them to the docs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -1701,6 +1785,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--rounds",
+        type=int,
+        default=ROUNDS,
+        help="rounds per problem, each running every library once in turn, the machine "
+        "reference measured after each; the step times are medians over every round "
+        f"(default {ROUNDS})",
+    )
+    parser.add_argument(
         "--problems",
         nargs="+",
         choices=PROBLEMS,
@@ -1710,6 +1802,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     add_page_arguments(parser)
     args = parser.parse_args(argv)
+    if args.rounds < 1:
+        parser.error("--rounds must be at least 1")
     chosen = set(args.problems)
     command = "python benchmarks/bench_tasks.py"
     # Talos and the collision problem have sections of their own, so that either runs
@@ -1752,9 +1846,11 @@ def main(argv: Sequence[str] | None = None) -> None:
             pink_library(problem),
             mink_library(problem),
         ]
-        steps = problem.steps(args.steps)
-        results = [run(library, problem, steps) for library in libraries if library]
-        lines += table(problem, results) + _missing(libraries[2:], ("pink", "mink"))
+        present = [library for library in libraries if library]
+        measure = partial(run, problem=problem, steps=problem.steps(args.steps))
+        rounds = run_rounds(args.rounds, present, measure)
+        lines += table(problem, rounds.results) + rounds.lines()
+        lines += _missing(libraries[2:], ("pink", "mink"))
         lines.append("")
     if problems:
         lines += [DIFFERENCES, ""]
@@ -1769,7 +1865,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         summary = "; ".join(counts)
         section.publish(
             "\n".join(lines).strip("\n"),
-            f"{summary[0].upper()}{summary[1:]}; dt = {DT * 1e3:g} ms; medians over every step.",
+            f"{summary[0].upper()}{summary[1:]}; {timing(args.rounds)}",
         )
     if talos_section is not None and talos is None:
         talos_section.publish("example-robot-data is not installed: Talos is left out.", "")
@@ -1777,12 +1873,19 @@ def main(argv: Sequence[str] | None = None) -> None:
         peers = [pink_whole_body(talos), mink_whole_body(talos)]
         entries = [pyclik_whole_body(talos, "sns"), pyclik_whole_body(talos, "qp"), *peers]
         steps = talos.steps(args.steps)
+        whole_body = run_rounds(
+            args.rounds,
+            [library for library in entries if library],
+            partial(run_whole_body, problem=talos, steps=steps),
+        )
+        # The reach line reports where the arm gets to, not its time: one run says it.
         alone = pink_arm_alone(talos)
         talos_lines = whole_body_table(
             talos,
-            [run_whole_body(library, talos, steps) for library in entries if library],
+            whole_body.results,
             None if alone is None else run_whole_body(alone, talos, steps),
         )
+        talos_lines += whole_body.lines()
         agreements = [
             f"{library.name} {library.agreement:.1e}"
             for library in entries
@@ -1798,7 +1901,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         ]
         talos_section.publish(
             "\n".join(talos_lines).strip("\n"),
-            f"Talos: one run of {steps} steps; dt = {DT * 1e3:g} ms; medians over every step.",
+            f"Talos: one run of {steps} steps; {timing(args.rounds)}",
         )
     if collision_section is not None:
         steps = args.steps if args.steps is not None else STEPS
@@ -1807,17 +1910,21 @@ def main(argv: Sequence[str] | None = None) -> None:
             pyclik_collision(collision, "qp"),
             mink_collision(collision),
         ]
-        measured = [run_collision(*entry, collision, steps) for entry in avoiding if entry]
+        crossing = run_rounds(
+            args.rounds,
+            [entry for entry in avoiding if entry],
+            lambda entry: run_collision(*entry, collision, steps),
+        )
         collision_lines = [
-            *collision_table(collision, measured),
+            *collision_table(collision, crossing.results),
+            *crossing.lines(),
             *_missing(avoiding[2:], ("mink",)),
             "",
             COLLISION_DIFFERENCES,
         ]
         collision_section.publish(
             "\n".join(collision_lines),
-            f"The collision problem: {args.targets} targets × {steps} steps; dt = "
-            f"{DT * 1e3:g} ms; medians over every step.",
+            f"The collision problem: {args.targets} targets × {steps} steps; {timing(args.rounds)}",
         )
 
 

@@ -303,6 +303,18 @@ SHORT = [sys.executable, str(TASKS), "--targets", "1", "--steps", "20"]
 """``bench_tasks`` on one target and 20 steps per problem."""
 
 
+def check_rounds(table: str, rounds: int, tables: int = 1) -> None:
+    """Under each of the ``tables`` tables, the machine reference of each of ``rounds`` rounds.
+
+    And the rounds agree: the runs are deterministic, only their times differ.
+    """
+    agreed = "The rounds reached the same results in every column but the step times."
+    values = r"\d+\.\d" + r", \d+\.\d" * (rounds - 1)
+    lines = re.findall(rf"^Machine reference per round \[µs\]: {values}\. (.*)$", table, re.M)
+    assert lines == [agreed] * tables, table
+    assert f"{rounds} rounds, each running every library once in the table's order" in table
+
+
 def test_tasks_benchmark_writes_the_arms_problems_between_their_markers(tmp_path: Path) -> None:
     _, table = run_writing([*SHORT, "--problems", "box", "far", "panda"], "bench_tasks", tmp_path)
     assert table.startswith(
@@ -324,12 +336,16 @@ def test_tasks_benchmark_writes_the_arms_problems_between_their_markers(tmp_path
         assert all(row[1:] == ("0", "0") for row in rows), library  # no sample past a limit
     assert re.search(r"\| pyclik SNS, numba loop \| \d+\.\d µs \|", table)
     assert len(re.findall(r"pyclik QP ÷ pyclik SNS, the same run: \d+\.\d\d×", table)) == 3
+    check_rounds(table, 3, tables=len(problems))  # the default rounds
     assert "Talos" not in table
 
 
 def test_tasks_benchmark_writes_talos_in_its_own_section(tmp_path: Path) -> None:
-    _, table = run_writing([*SHORT, "--problems", "talos"], "bench_tasks_talos", tmp_path)
+    _, table = run_writing(
+        [*SHORT, "--problems", "talos", "--rounds", "2"], "bench_tasks_talos", tmp_path
+    )
     assert "Talos: one run of 20 steps; dt = 10 ms" in table
+    check_rounds(table, 2)
     assert len(re.findall(r"pyclik QP ÷ pyclik SNS, the same run: \d+\.\d\d×", table)) == 1
     number = r"[\d.]+(?:e[+-]\d+)?"
     for library in ("pyclik SNS", "pyclik QP", "pink", "mink"):
@@ -367,6 +383,7 @@ def test_tasks_benchmark_writes_the_collision_problem_in_its_own_section(
     )
     assert "The collision problem: 1 targets × 20 steps; dt = 10 ms" in table
     assert "| collision: hands crossing, humanoid, 14 joints, 23 pairs |" in table
+    check_rounds(table, 3)
     number = r"[\d.]+(?:e[+-]\d+)?"
     closest = {}
     for library in ("pyclik SNS", "pyclik QP", "mink"):
