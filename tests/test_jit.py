@@ -410,3 +410,30 @@ def test_the_log_map_compiles_first_in_a_step_without_the_runtime(tmp_path: Path
     done = run([sys.executable, "-c", WITHOUT_RUNTIME_FIRST], NUMBA_CACHE_DIR=str(tmp_path))
     assert done.returncode == 0, done.stderr
     assert [float(line) for line in done.stdout.split()] == pytest.approx([0.0] * 3, abs=1e-12)
+
+
+ALLOCATING_CALLEE_FIRST = """
+import numpy as np
+from pyclik._jit import jit, no_allocation_jit
+
+@jit
+def doubled_total(x):
+    doubled = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        doubled[i] = 2.0 * x[i]
+    return doubled.sum()
+
+@no_allocation_jit
+def caller(x):
+    return doubled_total(x)
+
+print(caller(np.arange(4.0)))
+"""
+
+
+def test_a_kernel_that_allocates_compiles_first_under_a_caller_without_the_runtime() -> None:
+    # numba compiles a callee with its caller's runtime setting where the callee gives
+    # none: the SNS kernel, first compiled by a fresh cache's first stack step, failed so.
+    done = run([sys.executable, "-W", "ignore", "-c", ALLOCATING_CALLEE_FIRST])
+    assert done.returncode == 0, done.stderr
+    assert float(done.stdout.split()[-1]) == 12.0

@@ -205,8 +205,16 @@ def _compile(function: Function, **options: Any) -> Function:
 
 
 def jit(function: Function) -> Function:
-    """Compile ``function`` with numba (nopython, cached, numpy error model)."""
-    return _compile(function)
+    """Compile ``function`` with numba (nopython, cached, numpy error model).
+
+    With numba's runtime always: a function that numba first compiles while it compiles a
+    caller inherits the caller's setting where its own is not given, and a
+    :func:`no_allocation_jit` caller would leave it unable to make an array (a fresh cache's
+    first compiled stack step failed so on the SNS kernel).
+    """
+    # A private option of numba's, absent from its type stubs.
+    with_runtime: dict[str, Any] = {"_nrt": True}
+    return _compile(function, **with_runtime)
 
 
 def parallel_jit(function: Function) -> Function:
