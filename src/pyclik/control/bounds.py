@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from pyclik._jit import jit
+from pyclik._jit import no_allocation_jit
 from pyclik._validation import as_array, as_positive
 from pyclik.control._checks import as_interval, as_positive_limits
 from pyclik.errors import InvalidInputError
@@ -193,7 +193,7 @@ def velocity_box_numpy(
     return _narrow_or_yield(lower, upper, previous_velocity - step, previous_velocity + step)
 
 
-@jit
+@no_allocation_jit
 def _braking_speed(distance: float, a_max: float, dt: float) -> float:
     """:func:`braking_speed` for one joint."""
     reach = max(distance, 0.0)
@@ -204,12 +204,12 @@ def _braking_speed(distance: float, a_max: float, dt: float) -> float:
     return reach / (dt * (steps + 1.0)) + 0.5 * step * steps
 
 
-@jit
+@no_allocation_jit
 def _clip(value: float, low: float, high: float) -> float:
     return min(max(value, low), high)
 
 
-@jit
+@no_allocation_jit
 def velocity_box_kernel(
     q: FloatArray,
     q_min: FloatArray,

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 
-from pyclik._jit import jit
+from pyclik._jit import no_allocation_jit
 from pyclik.typing import FloatArray
 
 DISTANCE = 0
@@ -66,12 +66,12 @@ zero: no normal of two segments, no axis of a segment and a box edge (which woul
 one of the box's face normals, already tested)."""
 
 
-@jit
+@no_allocation_jit
 def _clamp(value: float, low: float, high: float) -> float:
     return low if value < low else (high if value > high else value)
 
 
-@jit
+@no_allocation_jit
 def _point_segment_parameter(
     px: float,
     py: float,
@@ -90,7 +90,7 @@ def _point_segment_parameter(
     return _clamp(((px - ox) * dx + (py - oy) * dy + (pz - oz) * dz) / length_squared, 0.0, 1.0)
 
 
-@jit
+@no_allocation_jit
 def _gap_squared(
     ax: float,
     ay: float,
@@ -114,7 +114,7 @@ def _gap_squared(
     return gx * gx + gy * gy + gz * gz
 
 
-@jit
+@no_allocation_jit
 def _segment_parameters(
     ax: float,
     ay: float,
@@ -181,7 +181,7 @@ def _segment_parameters(
     return s, t
 
 
-@jit
+@no_allocation_jit
 def _perpendicular(dx: float, dy: float, dz: float) -> tuple[float, float, float]:
     """A unit vector perpendicular to ``d``, the x axis if ``d`` is zero.
 
@@ -201,7 +201,7 @@ def _perpendicular(dx: float, dy: float, dz: float) -> tuple[float, float, float
     return px / norm, py / norm, pz / norm
 
 
-@jit
+@no_allocation_jit
 def _axes_normal(
     ux: float, uy: float, uz: float, vx: float, vy: float, vz: float
 ) -> tuple[float, float, float]:
@@ -218,7 +218,7 @@ def _axes_normal(
     return _perpendicular(vx, vy, vz)
 
 
-@jit
+@no_allocation_jit
 def _write(
     distance: float,
     ax: float,
@@ -238,7 +238,7 @@ def _write(
     result[NORMAL], result[NORMAL + 1], result[NORMAL + 2] = nx, ny, nz
 
 
-@jit
+@no_allocation_jit
 def _rounded_segments(
     a0: FloatArray,
     a1: FloatArray,
@@ -275,7 +275,7 @@ def _rounded_segments(
     )
 
 
-@jit
+@no_allocation_jit
 def capsule_capsule(
     start_a: FloatArray,
     end_a: FloatArray,
@@ -304,7 +304,7 @@ def capsule_capsule(
     _rounded_segments(start_a, end_a, radius_a, start_b, end_b, radius_b, result)
 
 
-@jit
+@no_allocation_jit
 def capsule_sphere(
     start: FloatArray,
     end: FloatArray,
@@ -326,7 +326,7 @@ def capsule_sphere(
     _rounded_segments(start, end, radius, centre, centre, sphere_radius, result)
 
 
-@jit
+@no_allocation_jit
 def sphere_sphere(
     centre_a: FloatArray,
     radius_a: float,
@@ -346,7 +346,7 @@ def sphere_sphere(
     _rounded_segments(centre_a, centre_a, radius_a, centre_b, centre_b, radius_b, result)
 
 
-@jit
+@no_allocation_jit
 def _box_slope(
     s: float,
     px: float,
@@ -371,7 +371,7 @@ def _box_slope(
     )
 
 
-@jit
+@no_allocation_jit
 def _closest_box_parameter(
     px: float,
     py: float,
@@ -415,7 +415,7 @@ def _closest_box_parameter(
     return low - (high - low) * low_slope / (high_slope - low_slope)
 
 
-@jit
+@no_allocation_jit
 def _face_axis_depth(sign: float, p0: float, p1: float, half: float) -> tuple[float, bool]:
     """A segment's overlap with a box along the face normal ``u = sign · e``, and its deepest end.
 
@@ -426,7 +426,7 @@ def _face_axis_depth(sign: float, p0: float, p1: float, half: float) -> tuple[fl
     return half - sign * (p1 if end_is_deepest else p0), end_is_deepest
 
 
-@jit
+@no_allocation_jit
 def capsule_box(
     start: FloatArray,
     end: FloatArray,
@@ -547,7 +547,7 @@ def capsule_box(
     )
 
 
-@jit
+@no_allocation_jit
 def sphere_box(
     centre: FloatArray,
     radius: float,
@@ -569,7 +569,7 @@ def sphere_box(
     capsule_box(centre, centre, radius, box_centre, rotation, half_extents, result)
 
 
-@jit
+@no_allocation_jit
 def distance_jacobian_row(
     result: FloatArray,
     pose_a: FloatArray,

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import math
 
-from pyclik._jit import inline_jit, jit
+from pyclik._jit import inline_jit, no_allocation_jit
 from pyclik.geometry.rotations import _NEAR_PI, _SMALL_ANGLE
 from pyclik.typing import FloatArray
 
 
-@jit
+@no_allocation_jit
 def so3_log_of_product(desired: FloatArray, actual: FloatArray, out: FloatArray) -> None:
     """``log(R_d Rᵀ)`` [rad] into ``out``, as :func:`pyclik.geometry.rotations.rotation_error`.
 

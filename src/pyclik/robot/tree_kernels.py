@@ -43,7 +43,7 @@ import math
 
 import numpy as np
 
-from pyclik._jit import inline_jit, jit
+from pyclik._jit import inline_jit, jit, no_allocation_jit
 from pyclik.typing import FloatArray, IntArray
 
 BASE_CONFIGURATION = 7
@@ -294,7 +294,7 @@ def _zero(matrix: FloatArray) -> None:
             matrix[a, b] = 0.0
 
 
-@jit
+@no_allocation_jit
 def frame_jacobian(
     frame: int,
     floating: bool,
@@ -333,7 +333,7 @@ def frame_jacobian(
     )
 
 
-@jit
+@no_allocation_jit
 def relative_pose(frame_a: int, frame_b: int, frame_poses: FloatArray, pose: FloatArray) -> None:
     """The pose of frame B in frame A, ``T_A⁻¹ T_B``, into ``pose`` (4, 4)."""
     a = frame_poses[frame_a]
@@ -348,7 +348,7 @@ def relative_pose(frame_a: int, frame_b: int, frame_poses: FloatArray, pose: Flo
     pose[3, 3] = 1.0
 
 
-@jit
+@no_allocation_jit
 def relative_jacobian(
     frame_a: int,
     frame_b: int,
@@ -431,7 +431,7 @@ def _moving_mass(floating: bool, body_masses: FloatArray) -> float:
     return total
 
 
-@jit
+@no_allocation_jit
 def center_of_mass(
     floating: bool,
     body_masses: FloatArray,
@@ -466,7 +466,7 @@ def center_of_mass(
         com[a] /= total
 
 
-@jit
+@no_allocation_jit
 def com_jacobian(
     floating: bool,
     joint_parents: IntArray,
