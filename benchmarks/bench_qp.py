@@ -37,6 +37,7 @@ import daqp
 import numpy as np
 
 from pyclik._benchmark_page import add_page_arguments, open_section
+from pyclik._benchmark_page import median_us as page_median_us
 from pyclik._jit import jit
 from pyclik.control.active_set_qp import (
     DEFAULT_MAX_ITERATIONS,
@@ -65,15 +66,8 @@ WINDOW = (5.0, 7.0)
 
 
 def median_us(call: Callable[[], object], rounds: int) -> float:
-    """Median [µs] of ``rounds`` calls, after a warm-up."""
-    for _ in range(min(rounds, 100)):
-        call()
-    samples = np.empty(rounds)
-    for k in range(rounds):
-        started = time.perf_counter_ns()
-        call()
-        samples[k] = time.perf_counter_ns() - started
-    return float(np.median(samples)) / 1e3
+    """Median [µs] of ``rounds`` calls, after as many untimed ones (100 at most)."""
+    return page_median_us(call, rounds, warm_up=min(rounds, 100))
 
 
 def looped_us(call: Callable[[int], object], rounds: int) -> float:

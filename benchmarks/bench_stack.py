@@ -48,7 +48,12 @@ from typing import Any
 import numpy as np
 from numba import literal_unroll
 
-from pyclik._benchmark_page import ARCHITECTURE_PAGE, add_page_arguments, open_section
+from pyclik._benchmark_page import (
+    ARCHITECTURE_PAGE,
+    add_page_arguments,
+    median_us,
+    open_section,
+)
 from pyclik._jit import jit
 from pyclik.control.compiled import CompiledController
 from pyclik.control.compiled_sns import sns_kernel
@@ -101,18 +106,6 @@ def dual_arm_stack(tree: KinematicTree, q: FloatArray, rng: np.random.Generator)
         hands.append(FrameTask(frame, target, gain=GAINS_KP2))
     posture = PostureTask(tree, gain=0.5)
     return Stack(tree, [hands, [posture]], limits=[JointBox()])
-
-
-def median_us(call: Callable[[], object], rounds: int) -> float:
-    """Median wall time of ``call`` [µs] over ``rounds`` after a warm-up."""
-    for _ in range(5):
-        call()
-    times = np.empty(rounds)
-    for k in range(rounds):
-        start = time.perf_counter()
-        call()
-        times[k] = time.perf_counter() - start
-    return float(np.median(times) * 1e6)
 
 
 @jit

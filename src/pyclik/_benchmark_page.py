@@ -21,7 +21,7 @@ import platform
 import shlex
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -60,7 +60,8 @@ def machine_reference_us() -> float:
     a phase from code that got slower; this reference, measured beside it, can: it is the
     same computation on the same inputs whatever pyclik's code does. The computation is a
     product of two seeded 40 × 40 matrices and the Cholesky factor of ``A Aᵀ + 40 I``,
-    :data:`REFERENCE_CALLS` times after a few untimed calls (about 5 ms in all).
+    :data:`REFERENCE_CALLS` times after a few untimed calls (about 5 ms in all,
+    :func:`median_us`).
 
     Returns:
         The median of the calls' times [µs].
@@ -73,14 +74,20 @@ def machine_reference_us() -> float:
         np.dot(a, b)
         np.linalg.cholesky(a @ a.T + shift)
 
-    for _ in range(10):
-        computation()  # warm-up: the first calls pay for cold caches, not the machine
-    times = np.empty(REFERENCE_CALLS)
-    for k in range(REFERENCE_CALLS):
-        tic = time.perf_counter()
-        computation()
-        times[k] = time.perf_counter() - tic
-    return float(np.median(times) * 1e6)
+    # Warm-up: the first calls pay for cold caches, not the machine's speed.
+    return median_us(computation, REFERENCE_CALLS, warm_up=10)
+
+
+def median_us(call: Callable[[], object], calls: int, warm_up: int = 5) -> float:
+    """The median time [µs] of ``calls`` calls of ``call``, after ``warm_up`` untimed ones."""
+    for _ in range(warm_up):
+        call()
+    samples = np.empty(calls)
+    for k in range(calls):
+        started = time.perf_counter_ns()
+        call()
+        samples[k] = time.perf_counter_ns() - started
+    return float(np.median(samples)) / 1e3
 
 
 def markers(name: str) -> tuple[str, str]:
