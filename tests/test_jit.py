@@ -381,8 +381,8 @@ def allocating_kernels(path: Path) -> list[str]:
 
 
 def test_no_kernel_that_the_compiled_stack_step_calls_allocates() -> None:
-    # The steps run without numba's runtime: a kernel that makes an array compiles only
-    # where an earlier caller with the runtime compiled it first, and fails where not.
+    # The steps run without numba's runtime: an inlined or no_allocation_jit kernel that
+    # makes an array does not compile, and a jit one would allocate in every step.
     assert [found for path in STEP_MODULES for found in allocating_kernels(path)] == []
 
 

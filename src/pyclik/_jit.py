@@ -209,8 +209,8 @@ def jit(function: Function) -> Function:
 
     With numba's runtime always: a function that numba first compiles while it compiles a
     caller inherits the caller's setting where its own is not given, and a
-    :func:`no_allocation_jit` caller would leave it unable to make an array (a fresh cache's
-    first compiled stack step failed so on the SNS kernel).
+    :func:`no_allocation_jit` caller would leave it unable to make an array (the SNS
+    kernel, which the compiled stack's SNS step calls, makes its scratch).
     """
     # A private option of numba's, absent from its type stubs.
     with_runtime: dict[str, Any] = {"_nrt": True}
